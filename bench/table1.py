@@ -1,0 +1,193 @@
+"""The paper's Table I, reproduced and beaten.
+
+Protocol (the paper's): for each object, random sets of 3 non-aligned fixed contacts at vertices
+that are not force closure; every vertex is a candidate for the 4th finger; mu = 0.5, m = 6.
+Every method runs on the same contacts in the same process, so times are compared side by side:
+each is given as a share of the classic 6D convex-hull test's time on the same runs.
+
+Methods: classic (one qhull hull per candidate), paper (100 random bases, normal wrench only),
+sufficient with 100 random bases, sufficient with 100 lp_margin bases, sufficient with all bases,
+and the exact mode. "found" is the share of the classic solutions found; "FP" counts candidates
+a method accepts that the classic test rejects (must be 0), and for the exact mode "diff" counts
+any disagreement with classic at all (must be 0).
+
+Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+import numpy as np
+import trimesh
+
+from planner import nth_finger
+from planner.classic import classic_nth_finger
+from planner.cone import fixed_cone
+from planner.objects import benchmark_objects
+from planner.wrenches import primitive_wrenches
+
+MU, M = 0.5, 6
+METHODS = {
+    "paper": {"method": "sufficient", "selection": "random", "test_wrenches": "normal"},
+    "random-100": {"method": "sufficient", "selection": "random"},
+    "lp_margin-100": {"method": "sufficient", "selection": "lp_margin"},
+    "all bases": {"method": "sufficient", "selection": "all"},
+    "exact": {"method": "exact", "selection": "lp_margin"},
+}
+
+
+def pick_contacts(
+    vertices: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    rho: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """3 vertex indices whose wrenches have rank 6 and are not force closure."""
+    while True:
+        idx = rng.choice(len(vertices), 3, replace=False)
+        w = primitive_wrenches(vertices[idx], normals[idx], MU, M, center, rho).reshape(-1, 6)
+        sv = np.linalg.svd(w, compute_uv=False)
+        if sv[-1] <= 1e-9 * sv[0]:
+            continue
+        if not fixed_cone(w).full_space:
+            return idx
+
+
+def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[str, object]:
+    vertices = np.asarray(mesh.vertices)
+    normals = np.asarray(mesh.vertex_normals)
+    center = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    rng = np.random.default_rng(seed)
+    stats: dict[str, dict[str, float]] = {
+        k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0} for k in ["classic", *METHODS]
+    }
+    cand = primitive_wrenches(vertices, normals, MU, M, center, rho)
+    for run in range(runs):
+        idx = pick_contacts(vertices, normals, center, rho, rng)
+        fixed = cand[idx].reshape(-1, 6)
+        t = time.perf_counter()
+        classic = classic_nth_finger(fixed, cand).feasible
+        stats["classic"]["time"] += time.perf_counter() - t
+        stats["classic"]["found"] += int(classic.sum())
+        for key, kwargs in METHODS.items():
+            t = time.perf_counter()
+            res = nth_finger(
+                vertices[idx],
+                normals[idx],
+                vertices,
+                normals,
+                friction=MU,
+                cone_edges=M,
+                center=center,
+                torque_scale=rho,
+                bases=100,
+                seed=seed + run,
+                **kwargs,
+            )
+            stats[key]["time"] += time.perf_counter() - t
+            stats[key]["found"] += int((res.feasible & classic).sum())
+            stats[key]["fp"] += int((res.feasible & ~classic).sum())
+            stats[key]["diff"] += int((res.feasible != classic).sum())
+        print(
+            f"  {name} run {run + 1}/{runs}: classic {int(classic.sum())} solutions",
+            file=sys.stderr,
+        )
+    return stats
+
+
+def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int]:
+    """Median seconds to decide n surface samples of the torus exactly."""
+    mesh = benchmark_objects()["torus1225"]
+    points, faces = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    normals = mesh.face_normals[faces]
+    vertices = np.asarray(mesh.vertices)
+    center = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    rng = np.random.default_rng(seed)
+    vn = np.asarray(mesh.vertex_normals)
+    idx = pick_contacts(vertices, vn, center, rho, rng)
+    times = []
+    feasible = 0
+    for _ in range(repeats):
+        t = time.perf_counter()
+        res = nth_finger(
+            vertices[idx],
+            vn[idx],
+            points,
+            normals,
+            friction=MU,
+            cone_edges=M,
+            center=center,
+            torque_scale=rho,
+            method="exact",
+        )
+        times.append(time.perf_counter() - t)
+        feasible = int(res.feasible.sum())
+    return statistics.median(times), feasible, n
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--large", type=int, default=100_000, help="surface candidates (0: skip)")
+    parser.add_argument("--objects", nargs="*", default=None)
+    args = parser.parse_args(argv)
+    objects = benchmark_objects()
+    names = args.objects or list(objects)
+    rows = []
+    checks: list[tuple[str, bool]] = []
+    for name in names:
+        stats = run_object(name, objects[name], args.runs, args.seed)
+        rows.append((name, stats))
+    head = "| object | classic sol. | classic s |" + "".join(
+        f" {k} found | {k} FP | {k} time |" for k in METHODS
+    )
+    print(
+        f"\nmu = {MU}, m = {M}, {args.runs} runs per object, seed {args.seed}; "
+        "found and time as a share of classic on the same runs\n"
+    )
+    print(head)
+    print("|" + "---|" * (3 + 3 * len(METHODS)))
+    for name, s in rows:
+        c = s["classic"]
+        line = f"| {name} | {c['found'] / args.runs:.1f} | {c['time']:.2f} |"
+        for k in METHODS:
+            share = s[k]["found"] / c["found"] if c["found"] else float("nan")
+            fp = s[k]["diff"] if k == "exact" else s[k]["fp"]
+            line += f" {share:.1%} | {int(fp)} | {s[k]['time'] / c['time']:.2%} |"
+        print(line)
+        ex = s["exact"]
+        checks.append((f"{name}: exact identical to classic", ex["diff"] == 0))
+        checks.append((f"{name}: exact time <= 2% of classic", ex["time"] <= 0.02 * c["time"]))
+        for k in ("paper", "random-100", "lp_margin-100", "all bases"):
+            checks.append((f"{name}: {k} zero false positives", s[k]["fp"] == 0))
+        lp, rnd, al = s["lp_margin-100"], s["random-100"], s["all bases"]
+        checks.append(
+            (f"{name}: lp_margin-100 >= 90% of all bases", lp["found"] >= 0.9 * al["found"])
+        )
+        checks.append((f"{name}: lp_margin-100 > random-100", lp["found"] > rnd["found"]))
+        checks.append(
+            (f"{name}: lp_margin-100 time <= 1% of classic", lp["time"] <= 0.01 * c["time"])
+        )
+    if args.large:
+        med, feas, n = large_surface(args.large, 3, args.seed)
+        print(
+            f"\nexact mode, {n} surface candidates on torus1225: median {med:.3f} s "
+            f"over 3 runs ({feas} feasible)"
+        )
+        checks.append((f"{n} surface candidates exact < 2 s", med < 2.0))
+    print("\ntargets:")
+    for label, ok in checks:
+        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

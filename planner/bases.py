@@ -1,0 +1,267 @@
+"""6D bases extracted from the fixed contacts' primitive wrenches, and how to choose them.
+
+A basis is a 6-subset of the ``N = k m`` fixed primitive wrenches whose 6 x 6 matrix ``B``
+(columns are the wrenches) is well conditioned. A candidate wrench ``g`` with ``B^-1 g < 0``
+strictly completes force closure (the paper's Proposition 9): ``-g`` lies in the open simplicial
+cone ``cone(B)``, which is inside ``C = cone(W)``.
+
+Selections:
+
+* ``"random"`` -- the paper's choice: uniformly random 6-subsets.
+* ``"lp_margin"`` -- ours. The pool is the set of simplicial cones of a triangulation of ``C``
+  (:func:`triangulation_pool`): together they cover all of ``C``, so every wrench that *any*
+  basis certifies is certified by one of them, up to their shared walls. The score of a basis on
+  a target wrench ``g`` is its *margin*: the
+  radius of the largest ball around ``-g`` inside ``cone(B)``, i.e. the optimum of the LP
+  ``max r s.t. x + r u in cone(B) for all |u| <= 1``. It has the closed form
+  ``min_i -(B^-1 g)_i / |row_i(B^-1)|`` (proof in :func:`basis_margins`). Targets are the
+  normal and edge wrenches of a seeded sample of the candidates that lie inside ``-int(C)``
+  (known from ``C``'s facets), so only wrenches that *can* be certified count. From the pool a
+  greedy maximum-coverage pass picks, one at a time, the basis with a positive margin
+  on the most targets not yet covered (ties: the largest total margin), starting a new round of
+  coverage when every coverable target is covered, so the chosen bases spread over the part of
+  ``-C`` where candidate wrenches actually fall instead of crowding at its centre.
+* ``"all"`` -- every 6-subset (for the benchmark; enumerated only when there are at most
+  ``ALL_BASES_LIMIT``, otherwise a seeded sample of that size).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+
+from planner._types import FloatArray, IntArray, Wrenches
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+
+ALL_BASES_LIMIT = 200_000
+
+
+@dataclass(frozen=True)
+class BasisSet:
+    """A set of 6D bases of the fixed wrenches.
+
+    Attributes
+    ----------
+    indices : (nb, 6) int
+        Rows of the flattened fixed wrenches ``W`` (row ``contact * m + edge``) forming each basis.
+    inverse : (nb, 6, 6) float
+        ``B^-1`` of each basis (``B[:, i] = W[indices[b, i]]``).
+    unit_rows : (nb, 6, 6) float
+        ``B^-1`` with each row scaled to unit length: ``-(unit_rows @ g)`` are the distances from
+        ``-g`` to the facet hyperplanes of ``cone(B)``.
+    """
+
+    indices: IntArray
+    inverse: FloatArray
+    unit_rows: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.indices.shape[0])
+
+    def take(self, rows: IntArray) -> BasisSet:
+        """The bases at positions ``rows``."""
+        return BasisSet(self.indices[rows], self.inverse[rows], self.unit_rows[rows])
+
+
+def _all_subsets(n: int) -> IntArray:
+    """(C(n, 6), 6) int: every sorted 6-subset of ``range(n)``, in lexicographic order."""
+    from itertools import combinations
+
+    return np.array(list(combinations(range(n), 6)), dtype=np.intp).reshape(-1, 6)
+
+
+def _random_subsets(n: int, count: int, rng: np.random.Generator) -> IntArray:
+    """(<= count, 6) int: distinct sorted random 6-subsets of ``range(n)``."""
+    total = comb(n, 6)
+    if total <= 4 * count:
+        subsets = _all_subsets(n)
+        return subsets[np.sort(rng.permutation(total)[: min(count, total)])]
+    keys = rng.random((int(count * 1.2) + 8, n)).argsort(axis=1)[:, :6]
+    keys.sort(axis=1)
+    unique = np.unique(keys, axis=0)
+    return unique[rng.permutation(len(unique))[:count]]
+
+
+def make_bases(
+    wrenches: Wrenches, subsets: IntArray, tol: Tolerances = DEFAULT_TOLERANCES
+) -> BasisSet:
+    """Invert the 6-subsets of ``wrenches`` and keep the well-conditioned ones.
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+        Flattened fixed primitive wrenches.
+    subsets : (nb, 6) int
+        Candidate 6-subsets (rows of ``wrenches``).
+
+    Returns
+    -------
+    BasisSet
+        Only subsets whose condition number (Frobenius estimate ``|B| |B^-1|``) is below
+        ``tol.basis_condition``; order preserved.
+    """
+    if len(subsets) == 0:
+        empty = np.zeros((0, 6, 6))
+        return BasisSet(np.zeros((0, 6), dtype=np.intp), empty, empty)
+    mats = wrenches[subsets].transpose(0, 2, 1)
+    det = np.linalg.det(mats)
+    ok = np.abs(det) > 1e-14
+    inv = np.zeros_like(mats)
+    inv[ok] = np.linalg.inv(mats[ok])
+    cond = np.linalg.norm(mats, axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
+    ok &= np.isfinite(cond) & (cond < tol.basis_condition)
+    inv = inv[ok]
+    rows = inv / np.linalg.norm(inv, axis=2, keepdims=True)
+    return BasisSet(subsets[ok], inv, rows)
+
+
+def _stacked_rows(bases: BasisSet) -> FloatArray:
+    """(6, 6 nb) float: ``unit_rows`` laid out so that row ``i`` of basis ``b`` is column
+    ``i * nb + b`` (the max over ``i`` is then a max of 6 contiguous blocks)."""
+    nb = len(bases)
+    return bases.unit_rows.transpose(1, 0, 2).reshape(6 * nb, 6).T.copy()
+
+
+def max_projection(rows: FloatArray, targets: Wrenches, nb: int) -> FloatArray:
+    """(T, nb) float: ``max_i (unit_rows[b] @ g_t)_i`` for stacked rows (see ``_stacked_rows``)."""
+    proj = targets @ rows
+    out = proj[:, :nb].copy()
+    for i in range(1, 6):
+        np.maximum(out, proj[:, i * nb : (i + 1) * nb], out=out)
+    return out
+
+
+def basis_margins(bases: BasisSet, targets: Wrenches) -> FloatArray:
+    """Margin of every basis on every target wrench.
+
+    The margin of basis ``B`` on ``g`` is the LP optimum
+    ``max r  s.t.  -g + r u in cone(B)  for every |u| <= 1``. Closed form: ``cone(B)`` is
+    ``{x : B^-1 x >= 0}``, an intersection of 6 half-spaces with inward normals ``c_i``
+    (rows of ``B^-1``). A ball of radius ``r`` around ``x`` lies in the half-space
+    ``c_i . y >= 0`` iff ``c_i . x >= r |c_i|``, so the largest ball has
+    ``r = min_i c_i . x / |c_i|``; with ``x = -g`` that is ``min_i -(B^-1 g)_i / |c_i|``. It is
+    positive exactly when ``B^-1 g < 0`` strictly (the sufficient test), and it is the distance
+    from ``-g`` to the boundary of ``cone(B)`` when positive.
+
+    Parameters
+    ----------
+    bases : BasisSet, nb bases
+    targets : (T, 6) float
+
+    Returns
+    -------
+    margins : (nb, T) float
+    """
+    if len(bases) == 0:
+        return np.zeros((0, len(targets)))
+    return -max_projection(_stacked_rows(bases), targets, len(bases)).T
+
+
+def triangulation_pool(
+    wrenches: Wrenches, rng: np.random.Generator, tol: Tolerances = DEFAULT_TOLERANCES
+) -> BasisSet:
+    """Bases that triangulate the cone ``C = cone(W)``.
+
+    The Delaunay triangulation of ``{0} u W`` triangulates ``conv({0} u W)``, which coincides with
+    ``C`` near the origin (see :mod:`planner.cone`); the simplices at the origin are therefore
+    simplicial cones ``cone(B)`` whose union is ``C``. Any wrench with ``-g`` in ``int(C)``, off
+    the cells' shared walls, is certified by exactly one of them. Falls back to a seeded random
+    pool when qhull cannot triangulate (the origin is then not a vertex).
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    points = np.vstack([np.zeros((1, 6)), wrenches])
+    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    star = np.zeros((0, 6), dtype=np.intp)
+    for options in (None, "QJ"):
+        try:
+            tri = Delaunay(points / scale, qhull_options=options)
+        except (QhullError, ValueError):
+            continue
+        cells = tri.simplices[(tri.simplices == 0).any(axis=1)]
+        if len(cells):
+            star = np.sort(cells, axis=1)[:, 1:] - 1
+            break
+    if len(star) == 0:
+        star = _random_subsets(len(wrenches), 1000, rng)
+    return make_bases(wrenches, np.unique(star, axis=0), tol)
+
+
+def select_random(
+    wrenches: Wrenches, count: int, rng: np.random.Generator, tol: Tolerances = DEFAULT_TOLERANCES
+) -> BasisSet:
+    """The paper's selection: ``count`` uniformly random well-conditioned bases."""
+    n = len(wrenches)
+    subsets = _random_subsets(n, int(count * 1.5) + 16, rng)
+    bases = make_bases(wrenches, subsets, tol)
+    return bases.take(np.arange(min(count, len(bases))))
+
+
+def select_all(
+    wrenches: Wrenches, rng: np.random.Generator, tol: Tolerances = DEFAULT_TOLERANCES
+) -> BasisSet:
+    """Every well-conditioned basis (a seeded sample of ``ALL_BASES_LIMIT`` when there are more)."""
+    n = len(wrenches)
+    if comb(n, 6) <= ALL_BASES_LIMIT:
+        subsets = _all_subsets(n)
+    else:
+        subsets = _random_subsets(n, ALL_BASES_LIMIT, rng)
+    return make_bases(wrenches, subsets, tol)
+
+
+def select_lp_margin(
+    pool: BasisSet,
+    count: int,
+    targets: Wrenches,
+    target_groups: IntArray,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> BasisSet:
+    """Greedy maximum coverage of target wrenches by basis margin (see the module docstring).
+
+    Parameters
+    ----------
+    pool : BasisSet
+        Bases to choose from (:func:`triangulation_pool`).
+    count : int
+        Number of bases to return (fewer if the pool has fewer).
+    targets : (T, 6) float
+        Target wrenches ``g`` (each with ``-g`` inside ``int(C)``).
+    target_groups : (T,) int
+        The sample candidate each target belongs to, ``0 .. S-1``: a candidate counts as covered
+        when a basis has a positive margin on any of its wrenches.
+
+    Returns
+    -------
+    BasisSet
+    """
+    if len(pool) <= count:
+        return pool
+    if len(targets) == 0:
+        return pool.take(np.arange(count))
+    margins = basis_margins(pool, targets)
+    groups = int(target_groups.max()) + 1
+    hit = np.zeros((len(pool), groups), dtype=bool)
+    positive = margins > tol.strict
+    np.logical_or.at(hit.T, target_groups, positive.T)
+    # pack each basis's covered groups into bits, so a greedy step is a popcount
+    words = np.packbits(hit, axis=1, bitorder="little")
+    pad = (-words.shape[1]) % 8
+    words = np.pad(words, ((0, 0), (0, pad))).view(np.uint64)
+    strength = margins.clip(min=0).sum(axis=1)
+    strength = strength / (strength.max() + 1e-300)
+    coverable = np.bitwise_or.reduce(words, axis=0)
+    uncovered = coverable.copy()
+    chosen: list[int] = []
+    available = np.ones(len(pool), dtype=bool)
+    while len(chosen) < count and available.any():
+        if not uncovered.any():
+            uncovered = coverable.copy()
+        gain = np.bitwise_count(words & uncovered).sum(axis=1).astype(np.float64)
+        score = np.where(available, gain + strength, -1.0)
+        best = int(np.argmax(score))
+        chosen.append(best)
+        available[best] = False
+        uncovered &= ~words[best]
+    return pool.take(np.asarray(chosen, dtype=np.intp))

@@ -1,0 +1,237 @@
+"""The exact, complete n-th finger test for linearised friction cones.
+
+Let ``C = cone(W)`` be the cone of the fixed primitive wrenches, full-dimensional (rank 6) and
+not the whole space, with unit outward facet normals ``a_f`` (:mod:`planner.cone`).
+
+**Claim.** A candidate whose linearised cone generates the wrenches ``G`` completes force closure
+iff some ``g`` in ``cone(G)`` has ``-g`` in ``int(C)``.
+*If*: every nonzero ``y`` of the dual ``C*`` has ``y . (-g) > 0``, so ``y . g < 0`` and ``y`` does
+not separate; hence ``cone(W u G)`` has a trivial dual and is ``R^6``.
+*Only if*: a positively spanning set has a strictly positive combination summing to zero,
+``sum a_i w_i + sum b_j g_j = 0``; ``g = sum b_j g_j`` then has ``-g = sum a_i w_i`` with every
+``a_i > 0``, a point of ``relint(C) = int(C)``.
+
+**Reduction to a plane.** The forces of the candidate's cone with unit normal component are
+``f(x) = n_in + x1 t1 + x2 t2`` for ``x`` in the regular m-gon ``Q`` with vertices
+``mu (cos 2 pi j / m, sin 2 pi j / m)``, and the wrench ``g(x)`` is linear in ``f``. So
+``h_f(x) = a_f . g(x)`` is affine in ``x`` and the candidate is feasible iff
+``max_{x in Q} min_f h_f(x) > 0``. That maximum is the *margin*: the largest distance from
+``-g(x)`` to the boundary of ``C`` (for a point inside a convex polyhedron the distance to the
+boundary is the distance to the nearest facet hyperplane), in normalised wrench units, over the
+wrenches the finger can push with a unit normal force.
+
+**Algorithm, vectorised over candidates.**
+
+1. Values at the m vertices of ``Q`` and at its centre (the normal wrench). If one of them has
+   ``min_f h_f > tol``: feasible (witness found). If some facet has ``h_f <= tol`` at every vertex
+   (hence on all of ``Q``, ``h_f`` being affine): infeasible.
+2. The rest: clip ``Q`` by the half-planes ``h_f(x) >= 2 tol`` of the facets not already satisfied
+   on all of ``Q`` (Sutherland-Hodgman on padded arrays, most-cutting facet first, candidates
+   dropped as soon as their polygon is empty). A non-empty result is a convex polygon on which every
+   ``h_f >= 2 tol``; its vertex centroid is the witness (``min_f h_f`` is concave, so the centroid
+   keeps the bound). Empty: infeasible.
+
+The factor 2 in step 2 makes "feasible" mean a witness with ``min_f h_f >= 2 tol`` there, which
+settles boundary cases (flat faces, symmetric contacts: ``h_f`` exactly 0 in exact arithmetic,
+``1e-16`` in floating point) as not force closure, the same way the hull test does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner._types import BoolArray, FloatArray, Normals, Points
+from planner.cone import FixedCone
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.wrenches import cone_angles, contact_frames, wrenches_of_forces
+
+_CHUNK_FLOATS = 4_000_000
+
+#: values of ``ExactOutcome.decided_by``
+VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
+
+
+@dataclass(frozen=True)
+class ExactOutcome:
+    """Per-candidate result of the exact test.
+
+    Attributes
+    ----------
+    feasible : (V,) bool
+    margin : (V,) float
+        ``min_f h_f`` at the witness: the distance from ``-g(witness)`` to the boundary of ``C``
+        where feasible (> 0); where infeasible, the best value over the vertices and centre of
+        ``Q``, clipped to at most 0.
+    witness : (V, 2) float
+        Section coordinates of the witness force ``n_in + x1 t1 + x2 t2`` (0 where infeasible).
+    decided_by : (V,) int8
+        ``VERTEX_ACCEPT``, ``CLIP_ACCEPT``, ``FACET_REJECT`` or ``CLIP_REJECT``.
+    """
+
+    feasible: BoolArray
+    margin: FloatArray
+    witness: FloatArray
+    decided_by: np.ndarray
+
+
+def section_basis_wrenches(
+    points: Points, normals: Normals, center: FloatArray, torque_scale: float
+) -> FloatArray:
+    """(V, 3, 6) float: the wrenches of the unit forces ``n_in``, ``t1``, ``t2`` at each point.
+
+    The wrench of ``f(x) = n_in + x1 t1 + x2 t2`` is ``E[0] + x1 E[1] + x2 E[2]``.
+    """
+    n_in, t1, t2 = contact_frames(normals)
+    forces = np.stack([n_in, t1, t2], axis=1)
+    return wrenches_of_forces(points, forces, center, torque_scale)
+
+
+def polygon_vertices(friction: float, cone_edges: int) -> FloatArray:
+    """(m, 2) float: vertices of the friction polygon ``Q`` in section coordinates, in order."""
+    theta = cone_angles(cone_edges)
+    return friction * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+
+
+def _clip(coef: FloatArray, verts: FloatArray, level: float) -> tuple[BoolArray, FloatArray]:
+    """Clip the polygon ``verts`` by ``coef[:, r, 0] + coef[:, r, 1:] . x >= level`` for every r.
+
+    Parameters
+    ----------
+    coef : (c, R, 3) float
+        Affine functions per candidate (padding rows must hold everywhere, e.g. ``(1, 0, 0)``).
+    verts : (m, 2) float
+        The starting convex polygon, counter-clockwise, shared by all candidates.
+
+    Returns
+    -------
+    nonempty : (c,) bool
+    centroid : (c, 2) float
+        Vertex centroid of the clipped polygon (0 where empty).
+    """
+    n_cand, n_rows = coef.shape[:2]
+    nonempty = np.ones(n_cand, dtype=bool)
+    centroid = np.zeros((n_cand, 2))
+    alive = np.arange(n_cand)
+    poly = np.broadcast_to(verts, (n_cand, *verts.shape)).copy()
+    count = np.full(n_cand, len(verts))
+    for r in range(n_rows):
+        if len(alive) == 0:
+            break
+        c = coef[alive, r]
+        width = poly.shape[1]
+        slot = np.arange(width)
+        valid = slot[None, :] < count[:, None]
+        s = c[:, 0:1] + c[:, 1:2] * poly[..., 0] + c[:, 2:3] * poly[..., 1] - level
+        nxt = np.where(slot[None, :] + 1 < count[:, None], slot[None, :] + 1, 0)
+        s_next = np.take_along_axis(s, nxt, axis=1)
+        p_next = np.take_along_axis(poly, nxt[..., None], axis=1)
+        inside = s >= 0.0
+        keep = valid & inside
+        cross = valid & (inside != (s_next >= 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(cross, s / (s - s_next), 0.0)
+        cut = poly + t[..., None] * (p_next - poly)
+        out = np.stack([poly, cut], axis=2).reshape(len(alive), 2 * width, 2)
+        mask = np.stack([keep, cross], axis=2).reshape(len(alive), 2 * width)
+        order = np.argsort(~mask, axis=1, kind="stable")
+        count = mask.sum(axis=1)
+        width = max(int(count.max()), 1)
+        poly = np.take_along_axis(out, order[:, :width, None], axis=1)
+        empty = count == 0
+        if empty.any():
+            nonempty[alive[empty]] = False
+            alive, poly, count = alive[~empty], poly[~empty], count[~empty]
+    if len(alive):
+        slot = np.arange(poly.shape[1])
+        weight = (slot[None, :] < count[:, None]) / count[:, None]
+        centroid[alive] = np.einsum("cv,cvk->ck", weight, poly)
+    return nonempty, centroid
+
+
+def exact_test(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> ExactOutcome:
+    """Decide every candidate exactly (see the module docstring).
+
+    Parameters
+    ----------
+    cone : FixedCone
+        Facets of the fixed contacts' cone; must not be the full space.
+    points : (V, 3) float, metres
+    normals : (V, 3) float, outward unit normals
+    friction : float
+    cone_edges : int
+    center : (3,) float, metres
+    torque_scale : float, metres
+
+    Returns
+    -------
+    ExactOutcome
+    """
+    n_cand = len(points)
+    feasible = np.zeros(n_cand, dtype=bool)
+    margin = np.zeros(n_cand)
+    witness = np.zeros((n_cand, 2))
+    decided = np.zeros(n_cand, dtype=np.int8)
+    if n_cand == 0:
+        return ExactOutcome(feasible, margin, witness, decided)
+    facets = cone.facets
+    n_fac = len(facets)
+    verts = polygon_vertices(friction, cone_edges)
+    # the centre first, then the m vertices
+    samples = np.vstack([np.zeros((1, 2)), verts])
+    basis = section_basis_wrenches(points, normals, center, torque_scale)
+    chunk = max(1, _CHUNK_FLOATS // (n_fac * (cone_edges + 1)))
+    level = 2.0 * tol.strict
+    for start in range(0, n_cand, chunk):
+        sl = slice(start, min(start + chunk, n_cand))
+        h = basis[sl] @ facets.T  # (c, 3, F): h_f(x) = h[0] + x1 h[1] + x2 h[2]
+        vals = (
+            h[:, 0:1, :]
+            + samples[None, :, 0:1] * h[:, 1:2, :]
+            + samples[None, :, 1:2] * h[:, 2:3, :]
+        )
+        worst = vals.min(axis=2)  # (c, 1 + m): min over facets at each sample
+        best = worst.argmax(axis=1)
+        best_val = worst[np.arange(len(best)), best]
+        accept = best_val > tol.strict
+        row_max = vals[:, 1:, :].max(axis=1)  # (c, F): max over Q of each h_f
+        reject = ~accept & (row_max <= tol.strict).any(axis=1)
+        idx = np.arange(sl.start, sl.stop)
+        feasible[idx[accept]] = True
+        witness[idx[accept]] = samples[best[accept]]
+        margin[idx] = best_val
+        decided[idx[accept]] = VERTEX_ACCEPT
+        decided[idx[reject]] = FACET_REJECT
+        amb = np.flatnonzero(~accept & ~reject)
+        if len(amb) == 0:
+            continue
+        row_min = vals[amb, 1:, :].min(axis=1)  # (a, F)
+        order = np.argsort(row_min, axis=1)
+        n_mixed = int((row_min < level).sum(axis=1).max())
+        order = order[:, :n_mixed]
+        coef = np.take_along_axis(h[amb].transpose(0, 2, 1), order[..., None], axis=1)
+        satisfied = np.take_along_axis(row_min, order, axis=1) >= level
+        coef[satisfied] = (1.0, 0.0, 0.0)
+        nonempty, centroid = _clip(coef, verts, level)
+        hc = h[amb]
+        at = hc[:, 0, :] + centroid[:, 0:1] * hc[:, 1, :] + centroid[:, 1:2] * hc[:, 2, :]
+        value = at.min(axis=1)
+        ok = nonempty & (value > tol.strict)
+        gi = idx[amb]
+        feasible[gi[ok]] = True
+        witness[gi[ok]] = centroid[ok]
+        margin[gi[ok]] = value[ok]
+        decided[gi[ok]] = CLIP_ACCEPT
+        decided[gi[~ok]] = CLIP_REJECT
+    margin[~feasible] = np.minimum(margin[~feasible], 0.0)
+    return ExactOutcome(feasible, margin, witness, decided)

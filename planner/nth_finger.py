@@ -1,0 +1,424 @@
+"""Where can the n-th finger go? The public entry point :func:`nth_finger`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Literal
+
+import numpy as np
+from scipy.optimize import linprog
+
+from planner._types import BoolArray, FloatArray, IntArray
+from planner.bases import (
+    BasisSet,
+    basis_margins,
+    select_all,
+    select_lp_margin,
+    select_random,
+    triangulation_pool,
+)
+from planner.certificate import Certificate
+from planner.cone import FixedCone, fixed_cone
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.errors import DegenerateContactsError, InputError
+from planner.exact import exact_test, section_basis_wrenches
+from planner.sufficient import candidate_wrenches, sufficient_test
+from planner.validation import (
+    as_rows,
+    as_vector,
+    choice,
+    int_at_least,
+    positive_float,
+    unit_normals,
+)
+from planner.wrenches import primitive_wrenches
+
+Method = Literal["exact", "sufficient"]
+Selection = Literal["lp_margin", "random", "all"]
+
+#: values of :attr:`NthFingerResult.decided_by`
+DECIDED_BY = {
+    0: "not decided (sufficient test did not accept)",
+    1: "sufficient test: basis",
+    2: "exact: vertex or normal of the friction polygon",
+    3: "exact: clipped friction polygon",
+    4: "fixed contacts already force closure",
+    -1: "exact: a single facet of the fixed cone separates",
+    -2: "exact: clipped friction polygon is empty",
+}
+
+#: candidates sampled as targets by the lp_margin selection
+_TARGET_SAMPLE = 1024
+
+
+@dataclass(frozen=True)
+class NthFingerResult:
+    """Verdict for every candidate location of the n-th finger.
+
+    Attributes
+    ----------
+    feasible : (V,) bool
+        The grasp (fixed contacts plus this candidate) is force closure. With
+        ``method="sufficient"`` only the accepted candidates are True; the rest are unknown.
+    margin : (V,) float
+        Positive exactly where feasible. Exact method: the distance from ``-g`` to the boundary of
+        the fixed cone ``C`` for the certificate wrench ``g`` (normalised wrench units, unit normal
+        force). Sufficient method: the distance from ``-g`` to the boundary of the certificate
+        basis's simplicial cone (a lower bound of the former). Not positive where infeasible.
+    certificate_basis : (V, 6, 2) int
+        ``(contact, edge)`` pairs of each feasible candidate's basis; -1 elsewhere.
+    certificate_wrench : (V, 6) float
+    certificate_coefficients : (V, 6) float
+        ``B^-1 g`` (all negative where feasible); 0 elsewhere.
+    decided_by : (V,) int8
+        How each verdict was reached (see ``DECIDED_BY``).
+    fixed_force_closure : bool
+        The fixed contacts alone are force closure (then every candidate is feasible).
+    method, selection : str
+    n_bases : int
+        Bases used by the sufficient test.
+    n_facets : int
+        Facets of the fixed cone.
+    uncertified : int
+        Feasible candidates for which no certificate basis was found (expected 0; non-zero only
+        when the whole feasible part of a candidate's cone lies on a wall between simplicial cones).
+    friction, cone_edges, center, torque_scale
+        The physics used (``center`` (3,) metres, ``torque_scale`` metres).
+    timings_ms : mapping str -> float
+        Wall time per stage.
+    """
+
+    feasible: BoolArray
+    margin: FloatArray
+    certificate_basis: IntArray
+    certificate_wrench: FloatArray
+    certificate_coefficients: FloatArray
+    decided_by: np.ndarray
+    fixed_force_closure: bool
+    method: str
+    selection: str
+    n_bases: int
+    n_facets: int
+    uncertified: int
+    friction: float
+    cone_edges: int
+    center: FloatArray
+    torque_scale: float
+    timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
+
+    def certificate(self, candidate: int) -> Certificate | None:
+        """The certificate of one candidate, or None where it is not feasible."""
+        if not self.feasible[candidate] or self.certificate_basis[candidate, 0, 0] < 0:
+            return None
+        return Certificate(
+            candidate=int(candidate),
+            basis=self.certificate_basis[candidate].copy(),
+            wrench=self.certificate_wrench[candidate].copy(),
+            coefficients=self.certificate_coefficients[candidate].copy(),
+        )
+
+    @property
+    def certificates(self) -> dict[int, Certificate]:
+        """A certificate for every feasible candidate, keyed by candidate index."""
+        out: dict[int, Certificate] = {}
+        for i in np.flatnonzero(self.feasible):
+            cert = self.certificate(int(i))
+            if cert is not None:
+                out[int(i)] = cert
+        return out
+
+
+def _rank(wrenches: FloatArray, tol: Tolerances) -> int:
+    sv = np.linalg.svd(wrenches, compute_uv=False)
+    return int((sv > tol.rank * sv[0]).sum()) if sv.size and sv[0] > 0 else 0
+
+
+def _select(
+    selection: str,
+    flat: FloatArray,
+    count: int,
+    cand: FloatArray,
+    cone: FixedCone,
+    rng: np.random.Generator,
+    tol: Tolerances,
+) -> tuple[BasisSet, BasisSet | None]:
+    """The selected bases, and the triangulation pool when it was built."""
+    if selection == "random":
+        return select_random(flat, count, rng, tol), None
+    if selection == "all":
+        return select_all(flat, rng, tol), None
+    pool = triangulation_pool(flat, rng, tol)
+    n_sample = min(len(cand), _TARGET_SAMPLE)
+    sample = np.sort(rng.permutation(len(cand))[:n_sample])
+    targets = cand[sample].reshape(-1, 6)
+    groups = np.repeat(np.arange(n_sample), cand.shape[1])
+    keep = cone.depth(-targets) > tol.strict
+    return select_lp_margin(pool, count, targets[keep], groups[keep], tol), pool
+
+
+def _lp_basis(flat: FloatArray, g: FloatArray, tol: Tolerances) -> IntArray | None:
+    """A basis B with B^-1 g < 0 from a vertex solution of ``W a = -g, a >= 0`` (HiGHS simplex)."""
+    res = linprog(np.ones(len(flat)), A_eq=flat.T, b_eq=-g, bounds=(0, None), method="highs-ds")
+    if res.status != 0 or res.x is None:
+        return None
+    support = np.flatnonzero(res.x > 1e-12 * max(float(res.x.max()), 1e-300))
+    if len(support) != 6:
+        return None
+    return support
+
+
+def _certify(
+    wrenches: FloatArray,
+    pools: list[BasisSet],
+    flat: FloatArray,
+    triangulation: BasisSet | None,
+    rng: np.random.Generator,
+    tol: Tolerances,
+) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+    """Find, for each wrench ``g``, a basis with ``B^-1 g < 0`` strictly.
+
+    Returns
+    -------
+    indices : (U, 6) int
+        Rows of ``flat`` forming each basis.
+    coefficients : (U, 6) float
+        ``B^-1 g``.
+    margins : (U,) float
+        The basis margin of ``g`` (see :func:`planner.bases.basis_margins`).
+    found : (U,) bool
+    """
+    n = len(wrenches)
+    indices = np.zeros((n, 6), dtype=np.intp)
+    coeffs = np.zeros((n, 6))
+    found_margin = np.zeros(n)
+    found = np.zeros(n, dtype=bool)
+
+    def use(pool: BasisSet) -> None:
+        todo = np.flatnonzero(~found)
+        if len(todo) == 0 or len(pool) == 0:
+            return
+        for start in range(0, len(todo), 256):
+            part = todo[start : start + 256]
+            margins = basis_margins(pool, wrenches[part])  # (nb, u)
+            best = margins.argmax(axis=0)
+            value = margins[best, np.arange(len(part))]
+            ok = value > tol.strict
+            hit = part[ok]
+            found_margin[hit] = value[ok]
+            indices[hit] = pool.indices[best[ok]]
+            coeffs[hit] = np.einsum("uij,uj->ui", pool.inverse[best[ok]], wrenches[hit])
+            found[hit] = True
+
+    for pool in pools:
+        use(pool)
+    if not found.all():
+        use(triangulation if triangulation is not None else triangulation_pool(flat, rng, tol))
+    for i in np.flatnonzero(~found):
+        support = _lp_basis(flat, wrenches[i], tol)
+        if support is None:
+            continue
+        try:
+            beta = np.linalg.solve(flat[support].T, wrenches[i])
+        except np.linalg.LinAlgError:
+            continue
+        inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
+        value = float(np.min(-beta / inv_rows))
+        if value > tol.strict:
+            indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+    return indices, coeffs, found_margin, found
+
+
+def nth_finger(
+    fixed_points: object,
+    fixed_normals: object,
+    points: object,
+    normals: object,
+    *,
+    friction: float = 0.5,
+    cone_edges: int = 8,
+    center: object,
+    torque_scale: float | None = None,
+    method: Method = "exact",
+    bases: int = 100,
+    selection: Selection = "lp_margin",
+    seed: int = 0,
+    test_wrenches: Literal["cone", "normal"] = "cone",
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> NthFingerResult:
+    """Decide, for every candidate location of the n-th finger, whether the grasp is force closure.
+
+    Parameters
+    ----------
+    fixed_points : (k, 3) float, metres, object frame
+        The n-1 fixed fingertip contacts, k >= 3, not all aligned.
+    fixed_normals : (k, 3) float
+        Their outward surface normals (normalised here).
+    points : (V, 3) float, metres
+        Candidate contact points of the n-th finger.
+    normals : (V, 3) float
+        Their outward normals.
+    friction : float
+        Coulomb coefficient mu > 0.
+    cone_edges : int
+        Edges m >= 3 of each linearised friction cone.
+    center : (3,) float, metres
+        Centre of mass (torque reference point).
+    torque_scale : float, metres, optional
+        rho; torques are divided by it. Default: the largest distance from ``center`` to a fixed or
+        candidate point (for vertex candidates, the conventional largest distance to a vertex).
+        The verdict does not depend on it; margins do.
+    method : "exact" or "sufficient"
+        ``"sufficient"``: the paper's test with ``bases`` bases (fast, incomplete, no false
+        positives). ``"exact"``: the same verdict as the classic convex-hull test, with the
+        sufficient test as its filter.
+    bases : int
+        Number of bases for the sufficient test (>= 1).
+    selection : "lp_margin", "random" or "all"
+        How bases are chosen (see :mod:`planner.bases`).
+    seed : int
+        Seeds every random choice; the same call gives the same answer.
+    test_wrenches : "cone" or "normal"
+        Candidate wrenches tried by the sufficient test: the normal and the m edges, or the normal
+        only (the paper's protocol).
+
+    Returns
+    -------
+    NthFingerResult
+
+    Raises
+    ------
+    InputError
+        A malformed argument, naming it.
+    DegenerateContactsError
+        The fixed wrenches have rank < 6 (for example three aligned contacts).
+    SolverError
+        qhull failed on the fixed cone even with joggled input.
+    """
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    fp = as_rows(fixed_points, "fixed_points", min_rows=3)
+    fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
+    cp = as_rows(points, "points")
+    cn = unit_normals(normals, "normals", len(cp))
+    mu = positive_float(friction, "friction")
+    if mu > 100.0:
+        raise InputError("friction", f"expected a friction coefficient <= 100; got {mu!r}")
+    m = int_at_least(cone_edges, "cone_edges", 3, 64)
+    c = as_vector(center, "center")
+    n_bases = int_at_least(bases, "bases", 1, 1_000_000)
+    method = choice(method, "method", ("exact", "sufficient"))  # type: ignore[assignment]
+    selection = choice(selection, "selection", ("lp_margin", "random", "all"))  # type: ignore[assignment]
+    test_wrenches = choice(test_wrenches, "test_wrenches", ("cone", "normal"))  # type: ignore[assignment]
+    seed = int_at_least(seed, "seed", 0)
+    if torque_scale is None:
+        dist = np.linalg.norm(np.vstack([fp, cp]) - c, axis=1)
+        rho = float(dist.max())
+        if not rho > 0:
+            raise InputError("torque_scale", "cannot default it: every point is at the centre")
+    else:
+        rho = positive_float(torque_scale, "torque_scale")
+    rng = np.random.default_rng(seed)
+
+    fixed = primitive_wrenches(fp, fn, mu, m, c, rho)
+    flat = fixed.reshape(-1, 6)
+    rank = _rank(flat, tol)
+    if rank < 6:
+        raise DegenerateContactsError(
+            "fixed_points",
+            f"the fixed contacts' wrenches have rank {rank} < 6, so no n-th finger can complete "
+            "force closure; three aligned contacts do this (their forces all meet one line)",
+            rank,
+        )
+    times["validate"] = (time.perf_counter() - t0) * 1e3
+
+    t = time.perf_counter()
+    cone = fixed_cone(flat, tol)
+    times["fixed_cone"] = (time.perf_counter() - t) * 1e3
+
+    n_cand = len(cp)
+    cand = candidate_wrenches(cp, cn, mu, m, c, rho, include_edges=test_wrenches == "cone")
+    t = time.perf_counter()
+    basis_set, tri_pool = _select(selection, flat, n_bases, cand, cone, rng, tol)
+    times["select_bases"] = (time.perf_counter() - t) * 1e3
+
+    t = time.perf_counter()
+    suff = sufficient_test(basis_set, cand, tol)
+    times["sufficient"] = (time.perf_counter() - t) * 1e3
+
+    feasible = suff.accepted.copy()
+    decided = np.where(feasible, 1, 0).astype(np.int8)
+    cert_idx = np.full((n_cand, 6), -1, dtype=np.intp)
+    cert_wrench = np.zeros((n_cand, 6))
+    cert_coef = np.zeros((n_cand, 6))
+    acc = np.flatnonzero(suff.accepted)
+    if len(acc):
+        cert_idx[acc] = basis_set.indices[suff.basis[acc]]
+        cert_wrench[acc] = cand[acc, suff.wrench[acc]]
+        cert_coef[acc] = np.einsum(
+            "uij,uj->ui", basis_set.inverse[suff.basis[acc]], cert_wrench[acc]
+        )
+    margin = np.minimum(suff.margin, 0.0)
+    margin[acc] = suff.margin[acc]
+
+    n_uncertified = 0
+    if method == "exact":
+        t = time.perf_counter()
+        rest = np.flatnonzero(~suff.accepted)
+        basis3 = section_basis_wrenches(cp[rest], cn[rest], c, rho)
+        if cone.full_space:
+            feasible[rest] = True
+            decided[rest] = 4
+            witness_wrench = basis3[:, 0, :]
+            newly = rest
+        else:
+            if len(acc):
+                margin[acc] = cone.depth(-cert_wrench[acc])
+            out = exact_test(cone, cp[rest], cn[rest], mu, m, c, rho, tol)
+            feasible[rest] = out.feasible
+            margin[rest] = out.margin
+            decided[rest] = np.select(
+                [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
+            )
+            ok = out.feasible
+            w = out.witness[ok]
+            b3 = basis3[ok]
+            witness_wrench = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
+            newly = rest[ok]
+        times["exact"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        if len(newly):
+            idx, coef, cmargin, found = _certify(
+                witness_wrench, [basis_set], flat, tri_pool, rng, tol
+            )
+            cert_idx[newly[found]] = idx[found]
+            cert_wrench[newly] = witness_wrench
+            cert_coef[newly] = coef
+            if cone.full_space:
+                margin[newly] = cmargin
+            n_uncertified = int((~found).sum())
+        times["certificates"] = (time.perf_counter() - t) * 1e3
+
+    basis_pairs = np.stack([cert_idx // m, cert_idx % m], axis=2)
+    basis_pairs[cert_idx < 0] = -1
+    times["total"] = (time.perf_counter() - t0) * 1e3
+    return NthFingerResult(
+        feasible=feasible,
+        margin=margin,
+        certificate_basis=basis_pairs,
+        certificate_wrench=cert_wrench,
+        certificate_coefficients=cert_coef,
+        decided_by=decided,
+        fixed_force_closure=cone.full_space,
+        method=method,
+        selection=selection,
+        n_bases=len(basis_set),
+        n_facets=len(cone.facets),
+        uncertified=n_uncertified,
+        friction=mu,
+        cone_edges=m,
+        center=c,
+        torque_scale=rho,
+        timings_ms=MappingProxyType(times),
+    )

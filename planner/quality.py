@@ -1,0 +1,177 @@
+"""Grasp quality: the Ferrari-Canny epsilon in the L1 metric.
+
+The L1 epsilon of a grasp is the radius of the largest ball around the origin of the wrench space
+that fits inside the convex hull of all contacts' primitive wrenches (unit edge forces, torques
+divided by the torque scale ``rho``): the smallest wrench, in that metric, the grasp can resist
+with a unit total contact force. It is positive iff the grasp is force closure.
+
+Unlike implementations that return 0 both for "not force closure" and for "the hull could not be
+computed" (Dex-Net's classic pitfall), :class:`Epsilon` carries a :class:`QualityStatus`: a value
+of 0.0 with status OK or RANK_DEFICIENT means "not force closure"; QHULL_ERROR means "unknown" and
+comes with ``value = nan``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from planner._types import FloatArray, Wrenches
+from planner.classic import HullStatus, HullTest, hull_force_closure
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.validation import as_rows, as_vector, int_at_least, positive_float, unit_normals
+from planner.wrenches import primitive_wrenches
+
+__all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny"]
+
+
+class QualityStatus(enum.Enum):
+    """How an :class:`Epsilon` was obtained."""
+
+    #: The hull was computed; ``value`` is the epsilon (0.0 when not force closure).
+    OK = "ok"
+    #: The wrenches have rank < 6: certainly not force closure, ``value`` is 0.0.
+    RANK_DEFICIENT = "rank_deficient"
+    #: qhull failed even with joggled input: the epsilon is unknown, ``value`` is ``nan``.
+    QHULL_ERROR = "qhull_error"
+
+
+_FROM_HULL = {
+    HullStatus.OK: QualityStatus.OK,
+    HullStatus.RANK_DEFICIENT: QualityStatus.RANK_DEFICIENT,
+    HullStatus.QHULL_ERROR: QualityStatus.QHULL_ERROR,
+}
+
+
+@dataclass(frozen=True)
+class Epsilon:
+    """A Ferrari-Canny L1 epsilon.
+
+    Attributes
+    ----------
+    value : float, dimensionless (units of the normalised wrenches)
+        Distance from the origin to the boundary of the primitive wrenches' convex hull when the
+        origin is strictly inside (force closure); 0.0 when it is not; ``nan`` when the hull could
+        not be computed (status QHULL_ERROR).
+    force_closure : bool
+        Whether the grasp is force closure (False when QHULL_ERROR: unknown is not a yes).
+    status : QualityStatus
+        OK, RANK_DEFICIENT or QHULL_ERROR.
+    torque_scale : float or None, metres
+        The torque scale ``rho`` the wrenches were normalised with; None when the epsilon was
+        computed from given wrenches (:func:`epsilon_of_wrenches`).
+    message : str
+        Human-readable explanation (empty when nothing noteworthy happened).
+    """
+
+    value: float
+    force_closure: bool
+    status: QualityStatus
+    torque_scale: float | None
+    message: str
+
+
+def _epsilon_of_hull(test: HullTest, torque_scale: float | None) -> Epsilon:
+    if test.status is HullStatus.QHULL_ERROR:
+        value = math.nan
+    elif test.force_closure:
+        value = test.distance
+    else:
+        value = 0.0
+    return Epsilon(
+        value=value,
+        force_closure=test.force_closure,
+        status=_FROM_HULL[test.status],
+        torque_scale=torque_scale,
+        message=test.message,
+    )
+
+
+def epsilon_of_wrenches(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Epsilon:
+    """L1 epsilon of a set of primitive wrenches.
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+        Normalised primitive wrenches of every contact and cone edge, one per row.
+    tol : Tolerances
+        ``tol.rank`` for the rank check and ``tol.strict`` for the force-closure margin.
+
+    Returns
+    -------
+    Epsilon
+        With ``torque_scale = None``.
+
+    Raises
+    ------
+    InputError
+        ``wrenches`` is not an ``(N, 6)`` array of finite numbers.
+
+    Notes
+    -----
+    One call to :func:`planner.classic.hull_force_closure`: the epsilon is its ``distance`` when
+    that exceeds ``tol.strict``.
+    """
+    return _epsilon_of_hull(hull_force_closure(wrenches, tol), None)
+
+
+def ferrari_canny(
+    points: Any,
+    normals: Any,
+    *,
+    friction: float,
+    cone_edges: int,
+    center: Any,
+    torque_scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> Epsilon:
+    """Ferrari-Canny L1 epsilon of a grasp of point contacts with linearised Coulomb friction.
+
+    Parameters
+    ----------
+    points : (n, 3) float, metres
+        Contact points in the object frame, ``n >= 2``.
+    normals : (n, 3) float
+        Outward surface normals at the contacts (normalised here; zero rows are refused).
+    friction : float
+        Coulomb coefficient mu > 0.
+    cone_edges : int
+        Number of edges m >= 3 of each linearised friction cone.
+    center : (3,) float, metres
+        Centre of mass (the torque reference point).
+    torque_scale : float, metres
+        rho > 0: torques are divided by it. Scaling the object and ``torque_scale`` by the same
+        factor leaves the epsilon unchanged.
+    tol : Tolerances
+        ``tol.rank`` for the rank check and ``tol.strict`` for the force-closure margin.
+
+    Returns
+    -------
+    Epsilon
+        With ``torque_scale`` set to the value used.
+
+    Raises
+    ------
+    InputError
+        An argument is invalid; its ``field`` names it (``"points"``, ``"normals"``,
+        ``"friction"``, ``"cone_edges"``, ``"center"``, ``"torque_scale"``).
+
+    Notes
+    -----
+    The primitive wrenches are :func:`planner.wrenches.primitive_wrenches` (unit edge forces,
+    ``(p - c) x f / rho`` torques). The epsilon is invariant under permutations of the contacts.
+    It is invariant under rigid motions of the whole grasp only up to the linearisation: the cone
+    edges' angular position about each normal follows the fixed tangent convention of
+    :mod:`planner.wrenches`, which does not rotate with the grasp. (Exceptions: rotations about the
+    x axis when no normal has ``|n . x| >= 0.9``.) The difference shrinks as ``cone_edges`` grows.
+    """
+    pts = as_rows(points, "points", width=3, min_rows=2)
+    nrm = unit_normals(normals, "normals", pts.shape[0])
+    mu = positive_float(friction, "friction")
+    m = int_at_least(cone_edges, "cone_edges", 3)
+    c = as_vector(center, "center")
+    rho = positive_float(torque_scale, "torque_scale")
+    wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho).reshape(-1, 6)
+    return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)

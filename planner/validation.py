@@ -1,0 +1,91 @@
+"""Validation of public arguments, in one place. Every function raises
+:class:`planner.errors.InputError` naming the field, what was expected and what was received."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.errors import InputError
+
+
+def as_rows(value: Any, field: str, width: int = 3, min_rows: int = 0) -> FloatArray:
+    """Convert ``value`` to a finite float array of shape ``(n, width)`` with ``n >= min_rows``.
+
+    A single row of shape ``(width,)`` is accepted as ``(1, width)``.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(
+            field, f"expected an array of numbers with shape (n, {width}); {exc}"
+        ) from exc
+    if arr.ndim == 1 and arr.shape[0] == width:
+        arr = arr.reshape(1, width)
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise InputError(field, f"expected shape (n, {width}); got {arr.shape}")
+    if arr.shape[0] < min_rows:
+        raise InputError(
+            field, f"expected shape (n, {width}) with n >= {min_rows}; got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
+        raise InputError(field, f"expected finite values; row {bad} is {arr[bad].tolist()}")
+    return arr
+
+
+def as_vector(value: Any, field: str, width: int = 3) -> FloatArray:
+    """Convert ``value`` to a finite float vector of shape ``(width,)``."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(field, f"expected {width} numbers; {exc}") from exc
+    if arr.shape != (width,):
+        raise InputError(field, f"expected shape ({width},); got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(field, f"expected finite values; got {arr.tolist()}")
+    return arr
+
+
+def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
+    """Normals of shape ``(n_rows, 3)``, normalised to unit length; zero rows are an error."""
+    arr = as_rows(value, field)
+    if arr.shape[0] != n_rows:
+        raise InputError(field, f"expected {n_rows} rows to match the points; got {arr.shape[0]}")
+    norms = np.linalg.norm(arr, axis=1)
+    if arr.shape[0] and not np.all(norms > 1e-12):
+        bad = int(np.argmin(norms))
+        raise InputError(field, f"expected non-zero normals; row {bad} has length {norms[bad]:.3g}")
+    return arr / norms[:, None]
+
+
+def positive_float(value: Any, field: str) -> float:
+    """A finite float strictly greater than zero."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(field, f"expected a number > 0; got {value!r}") from exc
+    if not math.isfinite(out) or out <= 0.0:
+        raise InputError(field, f"expected a finite number > 0; got {value!r}")
+    return out
+
+
+def int_at_least(value: Any, field: str, minimum: int, maximum: int | None = None) -> int:
+    """An integer in ``[minimum, maximum]`` (bools are refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(field, f"expected an integer >= {minimum}; got {value!r}")
+    out = int(value)
+    if out < minimum or (maximum is not None and out > maximum):
+        upper = f" and <= {maximum}" if maximum is not None else ""
+        raise InputError(field, f"expected an integer >= {minimum}{upper}; got {out}")
+    return out
+
+
+def choice(value: Any, field: str, options: tuple[str, ...]) -> str:
+    """One of a fixed set of strings."""
+    if value not in options:
+        raise InputError(field, f"expected one of {list(options)}; got {value!r}")
+    return str(value)
