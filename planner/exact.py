@@ -233,5 +233,5 @@ def exact_test(
         margin[gi[ok]] = value[ok]
         decided[gi[ok]] = CLIP_ACCEPT
         decided[gi[~ok]] = CLIP_REJECT
-    margin[~feasible] = np.minimum(margin[~feasible], 0.0)
+    margin[~feasible] = 0.0
     return ExactOutcome(feasible, margin, witness, decided)

@@ -14,6 +14,7 @@ from planner._types import BoolArray, FloatArray, IntArray
 from planner.bases import (
     BasisSet,
     basis_margins,
+    exact_margins,
     select_all,
     select_lp_margin,
     select_random,
@@ -51,6 +52,8 @@ DECIDED_BY = {
 
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
+#: at most this many of their wrenches are scored (a seeded subsample beyond it)
+_TARGET_WRENCHES = 2048
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,7 @@ class NthFingerResult:
         Positive exactly where feasible. Exact method: the distance from ``-g`` to the boundary of
         the fixed cone ``C`` for the certificate wrench ``g`` (normalised wrench units, unit normal
         force). Sufficient method: the distance from ``-g`` to the boundary of the certificate
-        basis's simplicial cone (a lower bound of the former). Not positive where infeasible.
+        basis's simplicial cone (a lower bound of the former). 0 where not feasible.
     certificate_basis : (V, 6, 2) int
         ``(contact, edge)`` pairs of each feasible candidate's basis; -1 elsewhere.
     certificate_wrench : (V, 6) float
@@ -154,7 +157,9 @@ def _select(
     sample = np.sort(rng.permutation(len(cand))[:n_sample])
     targets = cand[sample].reshape(-1, 6)
     groups = np.repeat(np.arange(n_sample), cand.shape[1])
-    keep = cone.depth(-targets) > tol.strict
+    keep = np.flatnonzero(cone.depth(-targets) > tol.strict)
+    if len(keep) > _TARGET_WRENCHES:
+        keep = np.sort(rng.choice(keep, _TARGET_WRENCHES, replace=False))
     return select_lp_margin(pool, count, targets[keep], groups[keep], tol), pool
 
 
@@ -201,9 +206,8 @@ def _certify(
             return
         for start in range(0, len(todo), 256):
             part = todo[start : start + 256]
-            margins = basis_margins(pool, wrenches[part])  # (nb, u)
-            best = margins.argmax(axis=0)
-            value = margins[best, np.arange(len(part))]
+            best = basis_margins(pool, wrenches[part]).argmax(axis=0)  # float32 screening
+            value = exact_margins(pool, best, wrenches[part])
             ok = value > tol.strict
             hit = part[ok]
             found_margin[hit] = value[ok]
@@ -359,7 +363,7 @@ def nth_finger(
         cert_coef[acc] = np.einsum(
             "uij,uj->ui", basis_set.inverse[suff.basis[acc]], cert_wrench[acc]
         )
-    margin = np.minimum(suff.margin, 0.0)
+    margin = np.zeros(n_cand)
     margin[acc] = suff.margin[acc]
 
     n_uncertified = 0

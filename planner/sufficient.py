@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.bases import BasisSet, _stacked_rows, max_projection
+from planner.bases import BasisSet, _stacked_rows, exact_margins, max_projection
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.wrenches import friction_cone_edges, wrenches_of_forces
 
-#: floats of the (chunk, J, nb, 6) intermediate, bounding the memory of one chunk (~32 MB)
-_CHUNK_FLOATS = 4_000_000
+#: floats of the (chunk, J, nb, 6) intermediate, bounding the memory of one chunk (~4 MB in float32)
+_CHUNK_FLOATS = 1_000_000
 
 
 def candidate_wrenches(
@@ -84,6 +84,12 @@ def sufficient_test(
     Returns
     -------
     SufficientOutcome
+
+    Notes
+    -----
+    The best pair per candidate is chosen from float32 margins and then re-checked in float64, so
+    an acceptance is always exact to float64; a candidate whose best margin is within ~1e-6 of 0
+    may be missed (the test is incomplete anyway; the exact mode decides it).
     """
     n_cand, n_wr = wrenches.shape[:2]
     nb = len(bases)
@@ -99,7 +105,9 @@ def sufficient_test(
         depth = -max_projection(rows, wrenches[start:stop].reshape(-1, 6), nb)
         depth = depth.reshape(stop - start, n_wr * nb)
         best = depth.argmax(axis=1)
-        margin[start:stop] = depth[np.arange(stop - start), best]
         best_wrench[start:stop] = best // nb
         best_basis[start:stop] = best % nb
+    # the screening pass is float32: recompute the chosen pair's margin in float64
+    chosen = wrenches[np.arange(n_cand), best_wrench]
+    margin = exact_margins(bases, best_basis, chosen)
     return SufficientOutcome(margin > tol.strict, margin, best_basis, best_wrench)
