@@ -69,7 +69,9 @@ class NthFingerResult:
         Positive exactly where feasible. Exact method: the distance from ``-g`` to the boundary of
         the fixed cone ``C`` for the certificate wrench ``g`` (normalised wrench units, unit normal
         force). Sufficient method: the distance from ``-g`` to the boundary of the certificate
-        basis's simplicial cone (a lower bound of the former). 0 where not feasible.
+        basis's simplicial cone (a lower bound of the former), which is also
+        what both methods report when the fixed contacts are already force closure (the depth
+        in ``C = R^6`` is infinite). 0 where not feasible.
     certificate_basis : (V, 6, 2) int
         ``(contact, edge)`` pairs of each feasible candidate's basis; -1 elsewhere.
     certificate_wrench : (V, 6) float
