@@ -203,6 +203,46 @@ def triangulation_pool(
     return make_bases(wrenches, np.unique(star, axis=0), tol)
 
 
+def pulling_pool(
+    wrenches: Wrenches,
+    cells: IntArray,
+    apexes: int = 3,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> BasisSet:
+    """Bases of pulling triangulations of ``C = cone(W)`` from a few of its generators.
+
+    For a generator ``a`` of a pointed cone ``C``, the cones ``cone(a, F)`` over the boundary
+    cells ``F`` not containing ``a`` cover ``C`` (every ray of ``C`` leaves it through the
+    boundary, away from ``a``). The cells come with the fixed cone's facets
+    (:attr:`planner.cone.FixedCone.cells`), so this costs no extra qhull call, unlike
+    :func:`triangulation_pool`. Several apexes (generators spread evenly over the wrench rows,
+    row 0 first) give overlapping covers and so larger certificate margins.
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+        Flattened fixed primitive wrenches.
+    cells : (S, 5) int
+        Boundary cells (rows of ``wrenches``).
+    apexes : int
+        Number of apex generators.
+
+    Returns
+    -------
+    BasisSet
+        Empty when ``cells`` is empty.
+    """
+    if len(cells) == 0:
+        return make_bases(wrenches, np.zeros((0, 6), dtype=np.intp), tol)
+    n = len(wrenches)
+    step = max(1, n // max(apexes, 1))
+    subsets = []
+    for a in range(0, n, step)[:apexes]:
+        use = cells[~(cells == a).any(axis=1)]
+        subsets.append(np.sort(np.hstack([np.full((len(use), 1), a), use]), axis=1))
+    return make_bases(wrenches, np.unique(np.vstack(subsets), axis=0), tol)
+
+
 def select_random(
     wrenches: Wrenches, count: int, rng: np.random.Generator, tol: Tolerances = DEFAULT_TOLERANCES
 ) -> BasisSet:

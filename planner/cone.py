@@ -15,12 +15,12 @@ closure).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from planner._types import FloatArray, Wrenches
+from planner._types import FloatArray, IntArray, Wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
 
@@ -35,10 +35,16 @@ class FixedCone:
         Unit outward facet normals: ``C = {x : facets @ x <= 0}``. Empty when ``C = R^6``.
     full_space : bool
         ``C`` is the whole wrench space: the fixed contacts alone are force closure.
+    cells : (S, 5) int
+        Rows of ``W`` spanning, with the origin, the simplices of qhull's triangulated facets
+        through the origin that have the origin as a vertex. Their cones cover the boundary of
+        ``C`` (near a vertex, a triangulation is covered by the simplices at that vertex); empty
+        when ``C = R^6`` or the origin is not a vertex (``C`` has a lineality space).
     """
 
     facets: FloatArray
     full_space: bool
+    cells: IntArray = field(default_factory=lambda: np.zeros((0, 5), dtype=np.intp))
 
     def depth(self, wrenches: Wrenches) -> FloatArray:
         """Signed Euclidean distance from each point to the boundary of ``C``.
@@ -112,4 +118,9 @@ def fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Fixe
     if len(normals) == 0:
         return FixedCone(facets=np.zeros((0, 6)), full_space=True)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    return FixedCone(facets=_dedupe(normals, tol.facet_dedupe), full_space=False)
+    simplices = hull.simplices[through_origin]
+    at_origin = simplices[(simplices == 0).any(axis=1)]
+    cells = np.sort(at_origin, axis=1)[:, 1:] - 1
+    return FixedCone(
+        facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
+    )

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner._types import BoolArray, FloatArray, Normals, Points
+from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
 from planner.cone import FixedCone
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.wrenches import cone_angles, contact_frames, wrenches_of_forces
@@ -94,8 +94,15 @@ def polygon_vertices(friction: float, cone_edges: int) -> FloatArray:
     return friction * np.stack([np.cos(theta), np.sin(theta)], axis=1)
 
 
-def _clip(coef: FloatArray, verts: FloatArray, level: float) -> tuple[BoolArray, FloatArray]:
+def _clip(
+    coef: FloatArray, verts: FloatArray, level: float, rng: np.random.Generator | None = None
+) -> tuple[BoolArray, FloatArray]:
     """Clip the polygon ``verts`` by ``coef[:, r, 0] + coef[:, r, 1:] . x >= level`` for every r.
+
+    Most-violated cut first: each round, every candidate is clipped by the row its current polygon
+    violates most (at a vertex); a candidate whose polygon satisfies every row is final (the
+    polygon is convex and the rows affine, so checking its vertices is enough). A row is used at
+    most once, so there are at most R rounds; typically a handful.
 
     Parameters
     ----------
@@ -108,7 +115,8 @@ def _clip(coef: FloatArray, verts: FloatArray, level: float) -> tuple[BoolArray,
     -------
     nonempty : (c,) bool
     centroid : (c, 2) float
-        Vertex centroid of the clipped polygon (0 where empty).
+        Vertex centroid of the clipped polygon (0 where empty); with ``rng``, a random convex
+        combination of its vertices instead (Dirichlet weights).
     """
     n_cand, n_rows = coef.shape[:2]
     nonempty = np.ones(n_cand, dtype=bool)
@@ -116,14 +124,36 @@ def _clip(coef: FloatArray, verts: FloatArray, level: float) -> tuple[BoolArray,
     alive = np.arange(n_cand)
     poly = np.broadcast_to(verts, (n_cand, *verts.shape)).copy()
     count = np.full(n_cand, len(verts))
-    for r in range(n_rows):
+    used = np.zeros((n_cand, n_rows), dtype=bool)
+    rows_t = np.ascontiguousarray(coef.transpose(0, 2, 1))  # (c, 3, R)
+    for _ in range(n_rows):
         if len(alive) == 0:
             break
-        c = coef[alive, r]
         width = poly.shape[1]
         slot = np.arange(width)
         valid = slot[None, :] < count[:, None]
-        s = c[:, 0:1] + c[:, 1:2] * poly[..., 0] + c[:, 2:3] * poly[..., 1] - level
+        lifted = np.concatenate([np.ones((len(alive), width, 1)), poly], axis=2)
+        every = lifted @ rows_t[alive]  # (a, W, R): every row at every vertex
+        every[~valid] = np.inf
+        worst_row = every.min(axis=1)  # (a, R)
+        worst_row[used[alive]] = np.inf
+        r = worst_row.argmin(axis=1)
+        done = worst_row[np.arange(len(alive)), r] >= level
+        if done.any():
+            _centroids(centroid, alive[done], poly[done], count[done], rng)
+            keep_rows = ~done
+            alive, poly, count, r = (
+                alive[keep_rows],
+                poly[keep_rows],
+                count[keep_rows],
+                r[keep_rows],
+            )
+            every, valid = every[keep_rows], valid[keep_rows]
+            if len(alive) == 0:
+                break
+        used[alive, r] = True
+        s = np.take_along_axis(every, r[:, None, None], axis=2)[:, :, 0] - level
+        s[~valid] = 0.0
         nxt = np.where(slot[None, :] + 1 < count[:, None], slot[None, :] + 1, 0)
         s_next = np.take_along_axis(s, nxt, axis=1)
         p_next = np.take_along_axis(poly, nxt[..., None], axis=1)
@@ -144,10 +174,25 @@ def _clip(coef: FloatArray, verts: FloatArray, level: float) -> tuple[BoolArray,
             nonempty[alive[empty]] = False
             alive, poly, count = alive[~empty], poly[~empty], count[~empty]
     if len(alive):
-        slot = np.arange(poly.shape[1])
-        weight = (slot[None, :] < count[:, None]) / count[:, None]
-        centroid[alive] = np.einsum("cv,cvk->ck", weight, poly)
+        _centroids(centroid, alive, poly, count, rng)
     return nonempty, centroid
+
+
+def _centroids(
+    out: FloatArray,
+    rows: IntArray,
+    poly: FloatArray,
+    count: IntArray,
+    rng: np.random.Generator | None = None,
+) -> None:
+    """Write the vertex centroid of each padded polygon ``poly[i, :count[i]]`` to ``out[rows]``
+    (with ``rng``: a random convex combination of its vertices)."""
+    slot = np.arange(poly.shape[1])
+    weight = (slot[None, :] < count[:, None]).astype(float)
+    if rng is not None:
+        weight *= -np.log(rng.random(weight.shape) + 1e-300)
+    weight /= weight.sum(axis=1, keepdims=True)
+    out[rows] = np.einsum("cv,cvk->ck", weight, poly)
 
 
 def exact_test(
@@ -159,6 +204,7 @@ def exact_test(
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances = DEFAULT_TOLERANCES,
+    rng: np.random.Generator | None = None,
 ) -> ExactOutcome:
     """Decide every candidate exactly (see the module docstring).
 
@@ -172,6 +218,10 @@ def exact_test(
     cone_edges : int
     center : (3,) float, metres
     torque_scale : float, metres
+    rng : numpy.random.Generator, optional
+        Pick each feasible candidate's witness at random in its feasible polygon (a random convex
+        combination of the clipped polygon's vertices) instead of the first vertex or centroid
+        found: a generic witness, off the walls between simplicial cones, for certificates.
 
     Returns
     -------
@@ -189,21 +239,18 @@ def exact_test(
     verts = polygon_vertices(friction, cone_edges)
     # the centre first, then the m vertices
     samples = np.vstack([np.zeros((1, 2)), verts])
+    affine = np.hstack([np.ones((len(samples), 1)), samples])  # (1 + m, 3): rows (1, x1, x2)
     basis = section_basis_wrenches(points, normals, center, torque_scale)
     chunk = max(1, _CHUNK_FLOATS // (n_fac * (cone_edges + 1)))
     level = 2.0 * tol.strict
     for start in range(0, n_cand, chunk):
         sl = slice(start, min(start + chunk, n_cand))
         h = basis[sl] @ facets.T  # (c, 3, F): h_f(x) = h[0] + x1 h[1] + x2 h[2]
-        vals = (
-            h[:, 0:1, :]
-            + samples[None, :, 0:1] * h[:, 1:2, :]
-            + samples[None, :, 1:2] * h[:, 2:3, :]
-        )
+        vals = affine @ h  # (c, 1 + m, F): h_f at the centre and the vertices of Q
         worst = vals.min(axis=2)  # (c, 1 + m): min over facets at each sample
         best = worst.argmax(axis=1)
         best_val = worst[np.arange(len(best)), best]
-        accept = best_val > tol.strict
+        accept = (best_val > tol.strict) & (rng is None)
         row_max = vals[:, 1:, :].max(axis=1)  # (c, F): max over Q of each h_f
         reject = ~accept & (row_max <= tol.strict).any(axis=1)
         idx = np.arange(sl.start, sl.stop)
@@ -222,7 +269,7 @@ def exact_test(
         coef = np.take_along_axis(h[amb].transpose(0, 2, 1), order[..., None], axis=1)
         satisfied = np.take_along_axis(row_min, order, axis=1) >= level
         coef[satisfied] = (1.0, 0.0, 0.0)
-        nonempty, centroid = _clip(coef, verts, level)
+        nonempty, centroid = _clip(coef, verts, level, rng)
         hc = h[amb]
         at = hc[:, 0, :] + centroid[:, 0:1] * hc[:, 1, :] + centroid[:, 1:2] * hc[:, 2, :]
         value = at.min(axis=1)

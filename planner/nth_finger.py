@@ -15,6 +15,7 @@ from planner.bases import (
     BasisSet,
     basis_margins,
     exact_margins,
+    pulling_pool,
     select_all,
     select_lp_margin,
     select_random,
@@ -24,7 +25,7 @@ from planner.certificate import Certificate
 from planner.cone import FixedCone, fixed_cone
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.exact import exact_test, section_basis_wrenches
+from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.sufficient import candidate_wrenches, sufficient_test
 from planner.validation import (
     as_rows,
@@ -52,6 +53,10 @@ DECIDED_BY = {
 
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
+#: fresh random witnesses tried for a candidate no basis certifies
+_WITNESS_RETRIES = 3
+#: random bases tried for wrenches that no triangulation cell certifies
+_FALLBACK_BASES = 4000
 #: at most this many of their wrenches are scored (a seeded subsample beyond it)
 _TARGET_WRENCHES = 2048
 
@@ -73,8 +78,10 @@ class NthFingerResult:
         what both methods report when the fixed contacts are already force closure (the depth
         in ``C = R^6`` is infinite). 0 where not feasible.
     certificate_basis : (V, 6, 2) int
-        ``(contact, edge)`` pairs of each feasible candidate's basis; -1 elsewhere.
+        ``(contact, edge)`` pairs of each feasible candidate's basis; -1 elsewhere (and for
+        every candidate when ``certify=False``).
     certificate_wrench : (V, 6) float
+        The candidate's witness wrench ``g`` (unit normal force) where feasible; 0 elsewhere.
     certificate_coefficients : (V, 6) float
         ``B^-1 g`` (all negative where feasible); 0 elsewhere.
     decided_by : (V,) int8
@@ -83,7 +90,7 @@ class NthFingerResult:
         The fixed contacts alone are force closure (then every candidate is feasible).
     method, selection : str
     n_bases : int
-        Bases used by the sufficient test.
+        Bases used by the sufficient test (0 for the exact method).
     n_facets : int
         Facets of the fixed cone.
     uncertified : int
@@ -176,6 +183,27 @@ def _lp_basis(flat: FloatArray, g: FloatArray, tol: Tolerances) -> IntArray | No
     return support
 
 
+def _random_witnesses(
+    cone: FixedCone,
+    points: FloatArray,
+    normals: FloatArray,
+    mu: float,
+    m: int,
+    center: FloatArray,
+    rho: float,
+    tol: Tolerances,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """(U, 6) float: a random witness wrench in each (feasible) candidate's friction cone."""
+    basis3 = section_basis_wrenches(points, normals, center, rho)
+    if cone.full_space:
+        weight = -np.log(rng.random((len(points), m)) + 1e-300)
+        x = (weight / weight.sum(axis=1, keepdims=True)) @ polygon_vertices(mu, m)
+    else:
+        x = exact_test(cone, points, normals, mu, m, center, rho, tol, rng=rng).witness
+    return basis3[:, 0] + x[:, 0:1] * basis3[:, 1] + x[:, 1:2] * basis3[:, 2]
+
+
 def _certify(
     wrenches: FloatArray,
     pools: list[BasisSet],
@@ -221,6 +249,9 @@ def _certify(
         use(pool)
     if not found.all():
         use(triangulation if triangulation is not None else triangulation_pool(flat, rng, tol))
+    if not found.all():
+        # wrenches on the walls of every cell so far: a large random pool is off those walls
+        use(select_random(flat, _FALLBACK_BASES, rng, tol))
     for i in np.flatnonzero(~found):
         support = _lp_basis(flat, wrenches[i], tol)
         if support is None:
@@ -251,6 +282,7 @@ def nth_finger(
     selection: Selection = "lp_margin",
     seed: int = 0,
     test_wrenches: Literal["cone", "normal"] = "cone",
+    certify: bool = True,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> NthFingerResult:
     """Decide, for every candidate location of the n-th finger, whether the grasp is force closure.
@@ -277,8 +309,9 @@ def nth_finger(
         The verdict does not depend on it; margins do.
     method : "exact" or "sufficient"
         ``"sufficient"``: the paper's test with ``bases`` bases (fast, incomplete, no false
-        positives). ``"exact"``: the same verdict as the classic convex-hull test, with the
-        sufficient test as its filter.
+        positives). ``"exact"``: the same verdict as the classic convex-hull test, decided on the
+        friction polygon against the fixed cone's facets (:mod:`planner.exact`); ``bases``,
+        ``selection`` and ``test_wrenches`` do not apply to it.
     bases : int
         Number of bases for the sufficient test (>= 1).
     selection : "lp_margin", "random" or "all"
@@ -288,6 +321,10 @@ def nth_finger(
     test_wrenches : "cone" or "normal"
         Candidate wrenches tried by the sufficient test: the normal and the m edges, or the normal
         only (the paper's protocol).
+    certify : bool
+        Exact method: find a certificate basis for every feasible candidate (the witness wrench
+        is stored either way; see :func:`certify_wrenches` to certify a few later). The
+        sufficient method always has its certificates.
 
     Returns
     -------
@@ -344,67 +381,89 @@ def nth_finger(
     times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
     n_cand = len(cp)
-    cand = candidate_wrenches(cp, cn, mu, m, c, rho, include_edges=test_wrenches == "cone")
-    t = time.perf_counter()
-    basis_set, tri_pool = _select(selection, flat, n_bases, cand, cone, rng, tol)
-    times["select_bases"] = (time.perf_counter() - t) * 1e3
-
-    t = time.perf_counter()
-    suff = sufficient_test(basis_set, cand, tol)
-    times["sufficient"] = (time.perf_counter() - t) * 1e3
-
-    feasible = suff.accepted.copy()
-    decided = np.where(feasible, 1, 0).astype(np.int8)
+    feasible = np.zeros(n_cand, dtype=bool)
+    decided = np.zeros(n_cand, dtype=np.int8)
     cert_idx = np.full((n_cand, 6), -1, dtype=np.intp)
     cert_wrench = np.zeros((n_cand, 6))
     cert_coef = np.zeros((n_cand, 6))
-    acc = np.flatnonzero(suff.accepted)
-    if len(acc):
-        cert_idx[acc] = basis_set.indices[suff.basis[acc]]
-        cert_wrench[acc] = cand[acc, suff.wrench[acc]]
-        cert_coef[acc] = np.einsum(
-            "uij,uj->ui", basis_set.inverse[suff.basis[acc]], cert_wrench[acc]
-        )
     margin = np.zeros(n_cand)
-    margin[acc] = suff.margin[acc]
-
     n_uncertified = 0
-    if method == "exact":
+    n_used_bases = 0
+    pools: list[BasisSet] = []
+    tri_pool: BasisSet | None = None
+
+    if method == "sufficient":
+        cand = candidate_wrenches(cp, cn, mu, m, c, rho, include_edges=test_wrenches == "cone")
         t = time.perf_counter()
-        rest = np.flatnonzero(~suff.accepted)
-        basis3 = section_basis_wrenches(cp[rest], cn[rest], c, rho)
-        if cone.full_space:
-            feasible[rest] = True
-            decided[rest] = 4
-            witness_wrench = basis3[:, 0, :]
-            newly = rest
-        else:
-            if len(acc):
-                margin[acc] = cone.depth(-cert_wrench[acc])
-            out = exact_test(cone, cp[rest], cn[rest], mu, m, c, rho, tol)
-            feasible[rest] = out.feasible
-            margin[rest] = out.margin
-            decided[rest] = np.select(
-                [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
+        basis_set, tri_pool = _select(selection, flat, n_bases, cand, cone, rng, tol)
+        times["select_bases"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        suff = sufficient_test(basis_set, cand, tol)
+        times["sufficient"] = (time.perf_counter() - t) * 1e3
+        n_used_bases = len(basis_set)
+        feasible = suff.accepted.copy()
+        decided = np.where(feasible, 1, 0).astype(np.int8)
+        acc = np.flatnonzero(suff.accepted)
+        if len(acc):
+            cert_idx[acc] = basis_set.indices[suff.basis[acc]]
+            cert_wrench[acc] = cand[acc, suff.wrench[acc]]
+            cert_coef[acc] = np.einsum(
+                "uij,uj->ui", basis_set.inverse[suff.basis[acc]], cert_wrench[acc]
             )
-            ok = out.feasible
+        margin[acc] = suff.margin[acc]
+    else:
+        t = time.perf_counter()
+        basis3 = section_basis_wrenches(cp, cn, c, rho)
+        if cone.full_space:
+            feasible[:] = True
+            decided[:] = 4
+            cert_wrench[:] = basis3[:, 0, :]
+        else:
+            out = exact_test(cone, cp, cn, mu, m, c, rho, tol)
+            feasible = out.feasible
+            margin = out.margin
+            decided = np.select(
+                [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
+            ).astype(np.int8)
+            ok = np.flatnonzero(feasible)
             w = out.witness[ok]
             b3 = basis3[ok]
-            witness_wrench = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
-            newly = rest[ok]
+            cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
         times["exact"] = (time.perf_counter() - t) * 1e3
-        t = time.perf_counter()
-        if len(newly):
-            idx, coef, cmargin, found = _certify(
-                witness_wrench, [basis_set], flat, tri_pool, rng, tol
-            )
-            cert_idx[newly[found]] = idx[found]
-            cert_wrench[newly] = witness_wrench
-            cert_coef[newly] = coef
-            if cone.full_space:
-                margin[newly] = cmargin
-            n_uncertified = int((~found).sum())
-        times["certificates"] = (time.perf_counter() - t) * 1e3
+        if certify or cone.full_space:
+            t = time.perf_counter()
+            newly = np.flatnonzero(feasible)
+            if len(newly):
+                if cone.full_space:
+                    # every basis's cone lies in C = R^6: random bases (the paper's pool) and
+                    # then the triangulation's
+                    pools = [select_random(flat, n_bases, rng, tol)]
+                else:
+                    pools = [pulling_pool(flat, cone.cells, tol=tol)]
+                idx, coef, cmargin, found = _certify(
+                    cert_wrench[newly], pools, flat, tri_pool, rng, tol
+                )
+                cert_idx[newly[found]] = idx[found]
+                cert_coef[newly] = coef
+                if cone.full_space:
+                    margin[newly] = cmargin
+                for _ in range(_WITNESS_RETRIES):
+                    if found.all():
+                        break
+                    # the witness lies on walls between cells (symmetry): a random one does not
+                    redo = newly[~found]
+                    g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
+                    idx2, coef2, cmargin2, found2 = _certify(g, pools, flat, tri_pool, rng, tol)
+                    hit = redo[found2]
+                    cert_idx[hit], cert_coef[hit], cert_wrench[hit] = (
+                        idx2[found2],
+                        coef2[found2],
+                        g[found2],
+                    )
+                    margin[hit] = cmargin2[found2] if cone.full_space else cone.depth(-g[found2])
+                    found[np.flatnonzero(~found)[found2]] = True
+                n_uncertified = int((~found).sum())
+            times["certificates"] = (time.perf_counter() - t) * 1e3
 
     basis_pairs = np.stack([cert_idx // m, cert_idx % m], axis=2)
     basis_pairs[cert_idx < 0] = -1
@@ -419,7 +478,7 @@ def nth_finger(
         fixed_force_closure=cone.full_space,
         method=method,
         selection=selection,
-        n_bases=len(basis_set),
+        n_bases=n_used_bases,
         n_facets=len(cone.facets),
         uncertified=n_uncertified,
         friction=mu,

@@ -203,6 +203,58 @@ def test_every_certificate_verifies(torus) -> None:  # type: ignore[no-untyped-d
             assert check.valid, (i, check.reasons)
 
 
+def _verify_all(res, v, n, c, rho, idx, m):  # type: ignore[no-untyped-def]
+    for i, cert in res.certificates.items():
+        check = verify_certificate(
+            cert, v[idx], n[idx], v[i], n[i], friction=MU, cone_edges=m, center=c, torque_scale=rho
+        )
+        assert check.valid, (i, check.reasons)
+
+
+def test_symmetric_box_witnesses_are_certified(box) -> None:  # type: ignore[no-untyped-def]
+    """On the box the first witness found (a cone edge) can lie on the walls between every
+    simplicial cone of the fixed wrenches; a random witness in the feasible polygon must then be
+    certified instead (these contacts left one candidate uncertified before that retry)."""
+    v, n, c, rho = box
+    idx = np.array([307, 283, 454])
+    res = _run(v, n, c, rho, idx, cone_edges=8)
+    assert res.feasible.sum() > 100
+    assert res.uncertified == 0
+    assert set(res.certificates) == set(np.flatnonzero(res.feasible).tolist())
+    _verify_all(res, v, n, c, rho, idx, 8)
+
+
+def test_full_space_certificates_verify(sphere) -> None:  # type: ignore[no-untyped-def]
+    """Fixed contacts already force closure: every candidate is feasible, each with a valid
+    certificate (C = R^6 has no facets, so no pulling cells: random bases and retries)."""
+    v, n, c, rho = sphere
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho).reshape(-1, 6)
+        if fixed_cone(w).full_space:
+            break
+    else:
+        pytest.skip("no force-closure triple drawn")
+    res = _run(v, n, c, rho, idx, cone_edges=8)
+    assert res.fixed_force_closure and res.feasible.all() and res.uncertified == 0
+    assert (res.margin > 0).all()
+    _verify_all(res, v, n, c, rho, idx, 8)
+
+
+def test_certify_false_keeps_verdicts_and_witnesses(torus) -> None:  # type: ignore[no-untyped-def]
+    v, n, c, rho = torus
+    idx = _pick(v, n, c, rho, np.random.default_rng(5))
+    full = _run(v, n, c, rho, idx)
+    bare = _run(v, n, c, rho, idx, certify=False)
+    assert np.array_equal(full.feasible, bare.feasible)
+    assert np.array_equal(full.margin, bare.margin)
+    assert (bare.certificate_basis == -1).all() and bare.certificates == {}
+    feasible = full.feasible
+    assert np.allclose(bare.certificate_wrench[feasible], full.certificate_wrench[feasible])
+    assert np.all(np.abs(bare.certificate_wrench[~feasible]) == 0)
+
+
 def test_tampered_certificates_fail(sphere) -> None:  # type: ignore[no-untyped-def]
     v, n, c, rho = sphere
     idx = _pick(v, n, c, rho, np.random.default_rng(1))
