@@ -94,9 +94,7 @@ def polygon_vertices(friction: float, cone_edges: int) -> FloatArray:
     return friction * np.stack([np.cos(theta), np.sin(theta)], axis=1)
 
 
-def _clip(
-    coef: FloatArray, verts: FloatArray, level: float, rng: np.random.Generator | None = None
-) -> tuple[BoolArray, FloatArray]:
+def clip_polygons(coef: FloatArray, verts: FloatArray, level: float) -> tuple[FloatArray, IntArray]:
     """Clip the polygon ``verts`` by ``coef[:, r, 0] + coef[:, r, 1:] . x >= level`` for every r.
 
     Most-violated cut first: each round, every candidate is clipped by the row its current polygon
@@ -113,14 +111,13 @@ def _clip(
 
     Returns
     -------
-    nonempty : (c,) bool
-    centroid : (c, 2) float
-        Vertex centroid of the clipped polygon (0 where empty); with ``rng``, a random convex
-        combination of its vertices instead (Dirichlet weights).
+    poly : (c, P, 2) float
+        Vertices of each clipped polygon, counter-clockwise, padded (``P`` is the largest count).
+    count : (c,) int
+        Number of vertices of each; 0 where the polygon is empty.
     """
     n_cand, n_rows = coef.shape[:2]
-    nonempty = np.ones(n_cand, dtype=bool)
-    centroid = np.zeros((n_cand, 2))
+    pieces: list[tuple[IntArray, FloatArray, IntArray]] = []
     alive = np.arange(n_cand)
     poly = np.broadcast_to(verts, (n_cand, *verts.shape)).copy()
     count = np.full(n_cand, len(verts))
@@ -140,7 +137,7 @@ def _clip(
         r = worst_row.argmin(axis=1)
         done = worst_row[np.arange(len(alive)), r] >= level
         if done.any():
-            _centroids(centroid, alive[done], poly[done], count[done], rng)
+            pieces.append((alive[done], poly[done], count[done]))
             keep_rows = ~done
             alive, poly, count, r = (
                 alive[keep_rows],
@@ -171,28 +168,33 @@ def _clip(
         poly = np.take_along_axis(out, order[:, :width, None], axis=1)
         empty = count == 0
         if empty.any():
-            nonempty[alive[empty]] = False
             alive, poly, count = alive[~empty], poly[~empty], count[~empty]
     if len(alive):
-        _centroids(centroid, alive, poly, count, rng)
-    return nonempty, centroid
+        pieces.append((alive, poly, count))
+    width = max([p.shape[1] for _, p, _ in pieces], default=1)
+    poly_out = np.zeros((n_cand, width, 2))
+    count_out = np.zeros(n_cand, dtype=np.intp)
+    for rows, p, k in pieces:
+        poly_out[rows, : p.shape[1]] = p
+        count_out[rows] = k
+    return poly_out, count_out
 
 
-def _centroids(
-    out: FloatArray,
-    rows: IntArray,
-    poly: FloatArray,
-    count: IntArray,
-    rng: np.random.Generator | None = None,
-) -> None:
-    """Write the vertex centroid of each padded polygon ``poly[i, :count[i]]`` to ``out[rows]``
-    (with ``rng``: a random convex combination of its vertices)."""
+def _clip(
+    coef: FloatArray, verts: FloatArray, level: float, rng: np.random.Generator | None = None
+) -> tuple[BoolArray, FloatArray]:
+    """:func:`clip_polygons`, reduced to (nonempty (c,) bool, witness (c, 2) float): the vertex
+    centroid of each non-empty polygon (with ``rng``: a random convex combination of its
+    vertices, Dirichlet weights); 0 where empty."""
+    poly, count = clip_polygons(coef, verts, level)
+    nonempty = count > 0
     slot = np.arange(poly.shape[1])
     weight = (slot[None, :] < count[:, None]).astype(float)
     if rng is not None:
         weight *= -np.log(rng.random(weight.shape) + 1e-300)
-    weight /= weight.sum(axis=1, keepdims=True)
-    out[rows] = np.einsum("cv,cvk->ck", weight, poly)
+    total = weight.sum(axis=1, keepdims=True)
+    weight = np.divide(weight, total, out=np.zeros_like(weight), where=total > 0)
+    return nonempty, np.einsum("cv,cvk->ck", weight, poly)
 
 
 def exact_test(
@@ -282,3 +284,92 @@ def exact_test(
         decided[gi[~ok]] = CLIP_REJECT
     margin[~feasible] = 0.0
     return ExactOutcome(feasible, margin, witness, decided)
+
+
+def min_friction(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> FloatArray:
+    """The smallest friction coefficient at which each candidate still completes force closure.
+
+    Only the candidate's coefficient varies: the fixed contacts keep ``friction`` (their cone
+    ``C`` is given). With the candidate's polygon ``s Q1`` (``Q1`` the unit regular m-gon), the
+    candidate is feasible at ``s`` iff some ``x`` in ``s Q1`` has ``min_f h_f(x) >= 2 tol`` (the
+    level of :func:`exact_test`), so the answer is the least gauge ``||x||_Q1`` over the polygon
+    ``R = {x in friction Q1 : h_f(x) >= 2 tol for all f}``: a convex piecewise-linear function on
+    a convex polygon, least at a vertex of ``R`` or where an edge of ``R`` crosses a ray through a
+    vertex of ``Q1`` (where the gauge changes piece), or 0 when ``R`` holds the origin. Exact up
+    to rounding; no bisection.
+
+    Parameters
+    ----------
+    cone : FixedCone
+    points : (V, 3) float, metres
+    normals : (V, 3) float, outward unit normals
+    friction : float
+        The coefficient of the fixed contacts, and the largest value searched.
+    cone_edges : int
+    center : (3,) float, metres
+    torque_scale : float, metres
+
+    Returns
+    -------
+    min_friction : (V,) float
+        In ``[0, friction]``; 0 where the normal force alone completes force closure (also for
+        every candidate when ``C = R^6``); ``nan`` where the candidate is not feasible at
+        ``friction``.
+    """
+    n_cand = len(points)
+    if cone.full_space:
+        return np.zeros(n_cand)
+    out = np.full(n_cand, np.nan)
+    if n_cand == 0:
+        return out
+    level = 2.0 * tol.strict
+    m = cone_edges
+    theta = cone_angles(m)
+    rays = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (m, 2) vertices of Q1
+    phi = theta + np.pi / m
+    sides = np.stack([np.cos(phi), np.sin(phi)], axis=1) / np.cos(np.pi / m)  # gauge = max x.side
+    basis = section_basis_wrenches(points, normals, center, torque_scale)
+    chunk = max(1, _CHUNK_FLOATS // (3 * max(len(cone.facets), 1) * (m + 2)))
+    for start in range(0, n_cand, chunk):
+        sl = slice(start, min(start + chunk, n_cand))
+        h = basis[sl] @ cone.facets.T  # (c, 3, F)
+        part = np.full(h.shape[0], np.nan)
+        origin_ok = h[:, 0, :].min(axis=1) >= level
+        part[origin_ok] = 0.0
+        todo = np.flatnonzero(~origin_ok)
+        if len(todo):
+            poly, count = clip_polygons(
+                h[todo].transpose(0, 2, 1), polygon_vertices(friction, m), level
+            )
+            width = poly.shape[1]
+            slot = np.arange(width)
+            valid = slot[None, :] < count[:, None]
+            gauge_v = np.where(valid, (poly @ sides.T).max(axis=2), np.inf)  # (a, W)
+            nxt = np.where(slot[None, :] + 1 < count[:, None], slot[None, :] + 1, 0)
+            edge = np.take_along_axis(poly, nxt[..., None], axis=1) - poly  # (a, W, 2)
+            # p + t e = s d  <=>  t = -(d x p) / (d x e)
+            d_x_p = (
+                rays[None, None, :, 0] * poly[..., 1:2] - rays[None, None, :, 1] * poly[..., 0:1]
+            )
+            d_x_e = (
+                rays[None, None, :, 0] * edge[..., 1:2] - rays[None, None, :, 1] * edge[..., 0:1]
+            )
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = -d_x_p / d_x_e  # (a, W, m)
+            hit = valid[..., None] & np.isfinite(t) & (t >= 0.0) & (t <= 1.0)
+            cross = poly[:, :, None, :] + np.where(hit, t, 0.0)[..., None] * edge[:, :, None, :]
+            gauge_c = np.where(hit, (cross @ sides.T).max(axis=3), np.inf)  # (a, W, m)
+            best = np.minimum(gauge_v.min(axis=1), gauge_c.min(axis=(1, 2)))
+            best = np.where(count > 0, np.clip(best, 0.0, friction), np.nan)
+            part[todo] = best
+        out[sl] = part
+    return out

@@ -100,6 +100,9 @@ class NthFingerResult:
         The physics used (``center`` (3,) metres, ``torque_scale`` metres).
     timings_ms : mapping str -> float
         Wall time per stage.
+    fixed_cone : FixedCone
+        Facets of the fixed contacts' cone, for follow-up queries on the same fixed contacts
+        (:func:`planner.exact.min_friction`).
     """
 
     feasible: BoolArray
@@ -119,6 +122,7 @@ class NthFingerResult:
     center: FloatArray
     torque_scale: float
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    fixed_cone: FixedCone | None = field(default=None, repr=False, compare=False)
 
     def certificate(self, candidate: int) -> Certificate | None:
         """The certificate of one candidate, or None where it is not feasible."""
@@ -486,4 +490,5 @@ def nth_finger(
         center=c,
         torque_scale=rho,
         timings_ms=MappingProxyType(times),
+        fixed_cone=cone,
     )

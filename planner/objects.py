@@ -216,6 +216,13 @@ def cylinder(
     return _mesh(np.concatenate(vertices), np.concatenate(faces))
 
 
+#: the demo problem: three fixed fingertips at these torus1225 vertices (not force closure,
+#: above a table at the torus's lowest point), ...
+DEMO_CONTACT_VERTICES = (464, 562, 924)
+#: ... and a finger of radius 4 mm, link 30 mm, clearance 1 mm (metres)
+DEMO_FINGER = (0.004, 0.03, 0.001)
+
+
 def benchmark_objects() -> dict[str, trimesh.Trimesh]:
     """The benchmark objects with default sizes, in a fixed order.
 

@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import enum
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, Wrenches
 from planner.classic import HullStatus, HullTest, hull_force_closure
@@ -24,7 +28,7 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.validation import as_rows, as_vector, int_at_least, positive_float, unit_normals
 from planner.wrenches import primitive_wrenches
 
-__all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny"]
+__all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny", "grasp_epsilons"]
 
 
 class QualityStatus(enum.Enum):
@@ -175,3 +179,65 @@ def ferrari_canny(
     rho = positive_float(torque_scale, "torque_scale")
     wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho).reshape(-1, 6)
     return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)
+
+
+def _hull_epsilon(wrenches: FloatArray, nearest: int = 1) -> tuple[float, FloatArray]:
+    """Signed distance from the origin to the hull boundary, and the nearest facets' normals.
+
+    Joggled input ("QJ") first: the per-contact edge wrenches lie on planar polygons, so the
+    exact hull needs many facet merges and costs about twice as much; joggling moves the value
+    by about 1e-11 of the wrench scale. On failure, the exact hull; ``(nan, zeros)`` when both
+    fail. The normals are ``(nearest, 6)``, nearest facet first, zero rows as padding.
+    """
+    normals = np.zeros((nearest, wrenches.shape[1]))
+    for options in ("QJ", None):
+        try:
+            eq = ConvexHull(wrenches, qhull_options=options).equations
+        except (QhullError, ValueError):
+            continue
+        order = np.argsort(-eq[:, -1], kind="stable")[:nearest]
+        normals[: len(order)] = eq[order, :-1]
+        return -float(eq[order[0], -1]), normals
+    return math.nan, normals
+
+
+def grasp_epsilons(
+    fixed_wrenches: Wrenches, candidate_wrenches: FloatArray, threads: int = 1, nearest: int = 1
+) -> tuple[FloatArray, FloatArray]:
+    """L1 epsilon of each grasp "fixed contacts + one candidate", computed in parallel.
+
+    Parameters
+    ----------
+    fixed_wrenches : (N, 6) float
+        Primitive wrenches of the fixed contacts.
+    candidate_wrenches : (U, m, 6) float
+        The m primitive wrenches of each candidate.
+    threads : int
+        Worker threads (qhull releases the GIL).
+    nearest : int
+        Number of facet normals returned per grasp.
+
+    Returns
+    -------
+    value : (U,) float
+        Signed distance from the origin to the boundary of the hull of the ``N + m`` wrenches:
+        the epsilon where positive; ``<= 0`` where the grasp is not force closure; ``nan`` where
+        qhull failed.
+    normals : (U, nearest, 6) float
+        Unit outward normals of the facets nearest the origin, nearest first (zero rows where
+        qhull failed or the hull has fewer facets): the weakest wrench directions, which also
+        bound other candidates' epsilons (see :mod:`planner.plan`).
+    """
+    sets = [np.vstack([fixed_wrenches, c]) for c in candidate_wrenches]
+
+    def one(w: FloatArray) -> tuple[float, FloatArray]:
+        return _hull_epsilon(w, nearest)
+
+    if threads > 1 and len(sets) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            out = list(pool.map(one, sets))
+    else:
+        out = [one(w) for w in sets]
+    values = np.array([v for v, _ in out], dtype=np.float64).reshape(len(sets))
+    normals = np.array([u for _, u in out], dtype=np.float64).reshape(len(sets), nearest, 6)
+    return values, normals

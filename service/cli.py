@@ -1,66 +1,230 @@
-"""Command-line face of the planner: ``grasp-planner demo``.
+"""Command-line face of the planner: ``grasp-planner plan`` and ``grasp-planner demo``.
 
-Like the HTTP layer, it only converts arguments to planner calls and results to text.
+Like the HTTP layer, it only converts arguments to planner calls and results to text or JSON
+(the same document as the REST API: :meth:`planner.plan.PlanResult.to_dict`).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from planner import nth_finger
-from planner.objects import torus1225
+from planner.collision import FingerModel, Plane
+from planner.errors import InputError, PlannerError
+from planner.export import export_heatmap
+from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
+from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
+from planner.plan import Contact, PlanResult, plan
 
-#: built-in demo: three fingertips on the torus (vertex indices of torus1225)
-DEMO_CONTACTS = (0, 400, 800)
+#: options whose value may start with a minus sign (a coordinate)
+_VALUE_OPTIONS = ("--contact", "--table")
 
 
-def _demo(args: argparse.Namespace) -> int:
-    mesh = torus1225()
-    vertices = np.asarray(mesh.vertices)
-    normals = np.asarray(mesh.vertex_normals)
-    idx = list(DEMO_CONTACTS)
-    result = nth_finger(
-        vertices[idx],
-        normals[idx],
-        vertices,
-        normals,
+def _join_values(argv: Sequence[str]) -> list[str]:
+    """``--contact -0.02,0.01,0.03`` -> ``--contact=-0.02,0.01,0.03``.
+
+    argparse takes a token starting with ``-`` for an option unless it looks like one negative
+    number, which a comma-separated triple does not.
+    """
+    out: list[str] = []
+    it = iter(range(len(argv)))
+    for i in it:
+        token = argv[i]
+        if token in _VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            nxt = argv[i + 1]
+            if len(nxt) > 1 and (nxt[1].isdigit() or nxt[1] == "."):
+                out.append(f"{token}={nxt}")
+                next(it, None)
+                continue
+        out.append(token)
+    return out
+
+
+def _contact(text: str) -> Contact:
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected X,Y,Z or X,Y,Z,NX,NY,NZ (numbers, metres); got {text!r}"
+        ) from None
+    if len(values) not in (3, 6):
+        raise argparse.ArgumentTypeError(
+            f"expected 3 numbers (position) or 6 (position and normal); got {len(values)} in "
+            f"{text!r}"
+        )
+    if not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"expected finite numbers; got {text!r}")
+    return Contact(position=values[:3], normal=values[3:] if len(values) == 6 else None)
+
+
+def _progress(quiet: bool) -> Any:
+    if quiet:
+        return None
+
+    def report(stage: str, elapsed_ms: float) -> None:
+        print(f"[plan] {stage:<14} {elapsed_ms:9.1f} ms", file=sys.stderr, flush=True)
+
+    return report
+
+
+def _print_table(result: PlanResult, name: str) -> None:
+    kind = "vertex" if result.candidate_source == "vertices" else "sample"
+    print(
+        f"{name}: {result.candidates_tested} candidates ({result.candidate_source}) tested, "
+        f"{len(result.fixed_contacts)} fixed contacts (n = {len(result.fixed_contacts) + 1})"
+    )
+    for i, c in enumerate(result.fixed_contacts):
+        p, n = c.position, c.normal
+        print(
+            f"  contact {i}: ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) normal ({n[0]:.3f}, {n[1]:.3f}, "
+            f"{n[2]:.3f}), moved {c.distance_moved * 1e3:.3f} mm"
+        )
+    print(f"fixed contacts already force closure: {result.fixed_force_closure}")
+    free = (
+        ""
+        if result.collision_free_count is None
+        else f", {result.collision_free_count} collision-free"
+    )
+    print(
+        f"force closure: {result.feasible_count}{free} ({result.method}, friction "
+        f"{result.friction:g}, {result.cone_edges} cone edges, torque scale "
+        f"{result.torque_scale:.4f} m, {result.timings_ms['total']:.1f} ms)"
+    )
+    for w in result.warnings:
+        print(f"warning: {w}")
+    if not result.grasps:
+        print("no grasp to rank")
+        return
+    print(
+        f"{'rank':>4} {kind:>7} {'x':>8} {'y':>8} {'z':>8} {'epsilon':>8} {'margin':>8} "
+        f"{'min_mu':>7} {'robust_mm':>9} {'clear_mm':>8}"
+    )
+    for g in result.grasps:
+        x, y, z = g.position
+        robust = "inf" if not np.isfinite(g.robustness) else f"{g.robustness * 1e3:.2f}"
+        if g.clearance is None:
+            clear = "-"
+        else:
+            clear = "inf" if not np.isfinite(g.clearance) else f"{g.clearance * 1e3:.2f}"
+        print(
+            f"{g.rank:>4} {g.candidate:>7} {x:8.4f} {y:8.4f} {z:8.4f} {g.epsilon:8.5f} "
+            f"{g.margin:8.5f} {g.min_friction:7.4f} {robust:>9} {clear:>8}"
+        )
+
+
+def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name: str) -> int:
+    finger = None
+    if args.finger_radius is not None:
+        finger = FingerModel(
+            radius=args.finger_radius, length=args.finger_length, clearance=args.clearance
+        )
+    obstacles = [] if args.table is None else [Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0])]
+    result = plan(
+        mesh,
+        contacts,
         friction=args.friction,
         cone_edges=args.cone_edges,
-        center=np.asarray(mesh.center_mass),
         method=args.method,
+        bases=args.bases,
+        candidates=args.candidates,
+        samples=args.samples,
+        seed=args.seed,
+        finger=finger,
+        obstacles=obstacles,
+        top_k=args.top,
+        rank_by=args.rank_by,
+        progress=_progress(args.quiet),
     )
-    order = np.argsort(-result.margin, kind="stable")[: args.top]
-    print(f"torus1225: {len(vertices)} vertex candidates, fixed contacts at vertices {idx}")
-    print(f"fixed contacts already force closure: {result.fixed_force_closure}")
-    print(
-        f"feasible: {int(result.feasible.sum())} ({result.method}, {result.n_bases} bases, "
-        f"{result.n_facets} facets, torque scale {result.torque_scale:.4f} m, "
-        f"{result.timings_ms['total']:.1f} ms)"
-    )
-    print(f"{'rank':>4} {'vertex':>6} {'x':>8} {'y':>8} {'z':>8} {'margin':>9}")
-    for rank, i in enumerate(order, 1):
-        if not result.feasible[i]:
-            break
-        x, y, z = vertices[i]
-        print(f"{rank:>4} {i:>6} {x:8.4f} {y:8.4f} {z:8.4f} {result.margin[i]:9.5f}")
+    if args.export:
+        path = export_heatmap(args.export, mesh, result)
+        print(f"[plan] heatmap written to {path}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(result.to_dict(include_feasible=args.feasible), allow_nan=False))
+    else:
+        _print_table(result, name)
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``grasp-planner`` console script."""
-    parser = argparse.ArgumentParser(prog="grasp-planner", description=__doc__.splitlines()[0])
+def _plan(args: argparse.Namespace) -> int:
+    mesh = load_mesh(args.mesh, units=args.units)
+    if len(args.contact) < 3:
+        raise InputError(
+            "contacts", f"expected at least 3 --contact options; got {len(args.contact)}"
+        )
+    return _run(args, mesh, args.contact, str(args.mesh))
+
+
+def _demo(args: argparse.Namespace) -> int:
+    torus = torus1225()
+    mesh = mesh_from_arrays(np.asarray(torus.vertices), np.asarray(torus.faces))
+    vertices = np.asarray(mesh.mesh.vertices)
+    contacts = [Contact(position=vertices[i]) for i in DEMO_CONTACT_VERTICES]
+    if args.finger_radius is None:
+        args.finger_radius, args.finger_length, args.clearance = DEMO_FINGER
+    if args.table is None:
+        args.table = float(vertices[:, 2].min())
+    return _run(args, mesh, contacts, "torus1225 (demo)")
+
+
+def _common(p: argparse.ArgumentParser, top: int) -> None:
+    p.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
+    p.add_argument("--cone-edges", type=int, default=8, help="edges per friction cone (8)")
+    p.add_argument("--method", choices=["exact", "sufficient"], default="exact")
+    p.add_argument("--bases", type=int, default=100, help="bases of the sufficient method")
+    p.add_argument("--candidates", choices=["vertices", "surface"], default="vertices")
+    p.add_argument("--samples", type=int, default=2000, help="surface samples (2000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--finger-radius", type=float, default=None, help="metres; enables collisions")
+    p.add_argument("--finger-length", type=float, default=0.03, help="link length, metres")
+    p.add_argument("--clearance", type=float, default=0.0, help="metres between fingers")
+    p.add_argument("--table", type=float, default=None, help="table plane z = Z (metres)")
+    p.add_argument("--top", type=int, default=top, help=f"grasps to list ({top})")
+    p.add_argument("--rank-by", choices=["epsilon", "margin"], default="epsilon")
+    p.add_argument("--json", action="store_true", help="print the REST API's JSON document")
+    p.add_argument("--feasible", action="store_true", help="include feasible indices in --json")
+    p.add_argument("--export", metavar="FILE", help="write a heatmap mesh (.ply or .glb)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="grasp-planner", description="Force-closure planning of the n-th finger."
+    )
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
-    demo.add_argument("--friction", type=float, default=0.5)
-    demo.add_argument("--cone-edges", type=int, default=8)
-    demo.add_argument("--method", choices=["exact", "sufficient"], default="exact")
-    demo.add_argument("--top", type=int, default=10)
-    demo.set_defaults(func=_demo)
-    args = parser.parse_args(argv)
-    return int(args.func(args))
+    p = sub.add_parser("plan", help="plan the n-th finger on a mesh file")
+    p.add_argument("mesh", help="mesh file: .stl .obj .ply .off .glb")
+    p.add_argument(
+        "--contact",
+        type=_contact,
+        action="append",
+        default=[],
+        metavar="X,Y,Z[,NX,NY,NZ]",
+        help="a fixed fingertip (metres, object frame), at least 3",
+    )
+    p.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
+    _common(p, 10)
+    p.set_defaults(func=_plan)
+    d = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
+    _common(d, 10)
+    d.set_defaults(func=_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``grasp-planner`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(_join_values(list(sys.argv[1:] if argv is None else argv)))
+    try:
+        return int(args.func(args))
+    except PlannerError as exc:
+        print(f"grasp-planner: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
