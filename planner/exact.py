@@ -48,6 +48,11 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.wrenches import cone_angles, contact_frames, wrenches_of_forces
 
 _CHUNK_FLOATS = 4_000_000
+#: reject screening (see :func:`_rejecting_facets`): used from this many candidates, with at
+#: most this many facets found on a sample of this size
+_SCREEN_MIN_CANDIDATES = 2000
+_SCREEN_FACETS = 16
+_SCREEN_SAMPLE = 512
 
 #: values of ``ExactOutcome.decided_by``
 VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
@@ -197,6 +202,28 @@ def _clip(
     return nonempty, np.einsum("cv,cvk->ck", weight, poly)
 
 
+def _rejecting_facets(
+    basis: FloatArray, facets: FloatArray, affine: FloatArray, tol: Tolerances
+) -> IntArray:
+    """Up to ``_SCREEN_FACETS`` facets that alone reject most of an evenly spaced sample of the
+    candidates (greedy set cover); empty when they would reject too few to pay off."""
+    n = len(basis)
+    sample = np.linspace(0, n - 1, min(n, _SCREEN_SAMPLE)).astype(np.intp)
+    row_max = (affine[1:] @ (basis[sample] @ facets.T)).max(axis=1)  # (s, F)
+    rejects = row_max <= tol.strict
+    chosen: list[int] = []
+    left = rejects.copy()
+    while len(chosen) < _SCREEN_FACETS:
+        gain = left.sum(axis=0)
+        best = int(np.argmax(gain))
+        if gain[best] < max(2, len(sample) // 200):
+            break
+        chosen.append(best)
+        left &= ~left[:, best : best + 1]
+    covered = rejects[:, chosen].any(axis=1).mean() if chosen else 0.0
+    return np.array(chosen if covered >= 0.25 else [], dtype=np.intp)
+
+
 def exact_test(
     cone: FixedCone,
     points: Points,
@@ -245,9 +272,19 @@ def exact_test(
     basis = section_basis_wrenches(points, normals, center, torque_scale)
     chunk = max(1, _CHUNK_FLOATS // (n_fac * (cone_edges + 1)))
     level = 2.0 * tol.strict
-    for start in range(0, n_cand, chunk):
-        sl = slice(start, min(start + chunk, n_cand))
-        h = basis[sl] @ facets.T  # (c, 3, F): h_f(x) = h[0] + x1 h[1] + x2 h[2]
+    todo = np.arange(n_cand)
+    if n_cand >= _SCREEN_MIN_CANDIDATES and n_fac > _SCREEN_FACETS:
+        # Most candidates are rejected by a single facet, and mostly by the same few: find those
+        # on an evenly spaced sample and reject with them first (the same rule on fewer facets).
+        few = _rejecting_facets(basis, facets, affine, tol)
+        if len(few):
+            row_max = (affine[1:] @ (basis @ facets[few].T)).max(axis=1)  # (V, s)
+            out = (row_max <= tol.strict).any(axis=1)
+            decided[out] = FACET_REJECT
+            todo = np.flatnonzero(~out)
+    for start in range(0, len(todo), chunk):
+        idx = todo[start : start + chunk]
+        h = basis[idx] @ facets.T  # (c, 3, F): h_f(x) = h[0] + x1 h[1] + x2 h[2]
         vals = affine @ h  # (c, 1 + m, F): h_f at the centre and the vertices of Q
         worst = vals.min(axis=2)  # (c, 1 + m): min over facets at each sample
         best = worst.argmax(axis=1)
@@ -255,7 +292,6 @@ def exact_test(
         accept = (best_val > tol.strict) & (rng is None)
         row_max = vals[:, 1:, :].max(axis=1)  # (c, F): max over Q of each h_f
         reject = ~accept & (row_max <= tol.strict).any(axis=1)
-        idx = np.arange(sl.start, sl.stop)
         feasible[idx[accept]] = True
         witness[idx[accept]] = samples[best[accept]]
         margin[idx] = best_val

@@ -26,7 +26,16 @@ from planner._types import FloatArray, IntArray
 from planner.errors import InputError
 from planner.validation import int_at_least, positive_float
 
-__all__ = ["benchmark_objects", "box602", "cylinder", "icosphere642", "torus1225"]
+__all__ = [
+    "DEMO_CONTACT_VERTICES",
+    "DEMO_FINGER",
+    "benchmark_objects",
+    "box602",
+    "cylinder",
+    "icosphere642",
+    "torus",
+    "torus1225",
+]
 
 _BOX_GRID = 11
 _TORUS_GRID = 35
@@ -95,8 +104,8 @@ def box602(size: float = 0.1) -> trimesh.Trimesh:
     return _mesh(vertices, np.concatenate(faces))
 
 
-def torus1225(major: float = 0.05, minor: float = 0.02) -> trimesh.Trimesh:
-    """Torus about the z axis on a 35 x 35 parametric grid.
+def torus(major: float = 0.05, minor: float = 0.02, grid: int = 35) -> trimesh.Trimesh:
+    """Torus about the z axis on a ``grid x grid`` parametric grid.
 
     Parameters
     ----------
@@ -104,25 +113,33 @@ def torus1225(major: float = 0.05, minor: float = 0.02) -> trimesh.Trimesh:
         Distance from the centre to the tube's centre line.
     minor : float, metres
         Tube radius, ``0 < minor < major``.
+    grid : int
+        Samples of each angle, 3..2000 (224 gives 100,352 faces, the large benchmark mesh).
 
     Returns
     -------
     trimesh.Trimesh
-        1225 vertices ``((R + r cos v) cos u, (R + r cos v) sin u, r sin v)`` for
-        ``u, v = 2 pi k / 35``, 2450 triangles.
+        ``grid**2`` vertices ``((R + r cos v) cos u, (R + r cos v) sin u, r sin v)`` for
+        ``u, v = 2 pi k / grid``, ``2 grid**2`` triangles, wound outward.
     """
     big = positive_float(major, "major")
     small = positive_float(minor, "minor")
     if small >= big:
         raise InputError("minor", f"expected minor < major = {big}; got {small}")
-    angles = 2.0 * np.pi * np.arange(_TORUS_GRID) / _TORUS_GRID
+    n = int_at_least(grid, "grid", 3, 2000)
+    angles = 2.0 * np.pi * np.arange(n) / n
     u, v = np.meshgrid(angles, angles, indexing="ij")
     ring = big + small * np.cos(v)
     vertices = np.stack([ring * np.cos(u), ring * np.sin(u), small * np.sin(v)], -1).reshape(-1, 3)
     # d/du is along +phi and d/dv along the tube's circle, so (d/du) x (d/dv) points out of the
     # tube: the grid's triangles are wound outward as they are.
-    faces = _grid_quads(_TORUS_GRID, _TORUS_GRID, True, True)
+    faces = _grid_quads(n, n, True, True)
     return _mesh(vertices, faces)
+
+
+def torus1225(major: float = 0.05, minor: float = 0.02) -> trimesh.Trimesh:
+    """The paper-sized torus: :func:`torus` on a 35 x 35 grid (1225 vertices, 2450 triangles)."""
+    return torus(major, minor, _TORUS_GRID)
 
 
 def icosphere642(radius: float = 0.05) -> trimesh.Trimesh:

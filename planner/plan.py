@@ -32,6 +32,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal
@@ -64,7 +65,9 @@ _CORNER_BARY = 1.0 - _EDGE_BARY
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
 #: facet normals (nearest the origin) each computed hull adds to the bound directions
-_LEARNED_FACETS = 32
+_LEARNED_FACETS = 16
+#: candidates (highest bounds first) that receive transplanted facets after each batch
+_TRANSPLANT_ROWS = 48
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
 
@@ -488,6 +491,44 @@ def _hull_normals(points: FloatArray) -> FloatArray:
         return np.zeros((0, points.shape[1]))
 
 
+def _transplanted_bounds(
+    fixed: FloatArray, cand: FloatArray, rows: IntArray, facets: IntArray, n_fixed: int
+) -> FloatArray:
+    """Epsilon bounds for candidates ``rows`` from other candidates' nearest facets.
+
+    A facet of another candidate's hull with vertices among the fixed wrenches and that
+    candidate's wrenches ``j`` becomes, for candidate ``c``, the hyperplane through the same
+    fixed wrenches and ``c``'s wrenches ``j``: for neighbouring candidates it is nearly the facet
+    that limits ``c``, so its support value ``max(h_W(u), h_c(u))`` is a tight upper bound.
+    """
+    f = facets.reshape(-1, 6)
+    f = f[(f >= 0).all(axis=1) & (f >= n_fixed).any(axis=1)]  # facets that involve the candidate
+    if len(f) == 0 or len(rows) == 0:
+        return np.full(len(rows), np.inf)
+    f = np.unique(f, axis=0)
+    out = np.full(len(rows), np.inf)
+    chunk = max(1, 20_000 // len(f))
+    safe = np.where(f < n_fixed, f, 0)
+    fixed_part = fixed[safe]  # (F, 6, 6)
+    for start in range(0, len(rows), chunk):
+        part = rows[start : start + chunk]
+        own = cand[part][:, np.where(f >= n_fixed, f - n_fixed, 0)]  # (r, F, 6, 6)
+        pts = np.where((f >= n_fixed)[None, :, :, None], own, fixed_part[None])
+        # Any unit direction gives a valid bound, so the hyperplane need not be exact: a tiny
+        # ridge keeps the systems of coplanar points (4 edges of one cone) from being singular.
+        ridge = 1e-12 * float(np.abs(pts).max()) * np.eye(6)
+        with np.errstate(all="ignore"):
+            normal = np.linalg.solve(pts + ridge, np.ones((*pts.shape[:3], 1)))[..., 0]
+        length = np.linalg.norm(normal, axis=2, keepdims=True)
+        ok = np.isfinite(length[..., 0]) & (length[..., 0] > 0)
+        u = np.where(ok[..., None], normal / np.where(ok[..., None], length, 1.0), 0.0)
+        hf = np.einsum("rfd,nd->rfn", u, fixed).max(axis=2)
+        hc = np.einsum("rfd,rjd->rfj", u, cand[part]).max(axis=2)
+        value = np.where(ok, np.maximum(hf, hc), np.inf)
+        out[start : start + len(part)] = value.min(axis=1)
+    return out
+
+
 def _top_by_epsilon(
     fixed: FloatArray,
     extra: FloatArray,
@@ -505,34 +546,49 @@ def _top_by_epsilon(
     random_dirs = rng.standard_normal((_BOUND_DIRECTIONS, 6))
     dirs = np.vstack([_hull_normals(fixed), extra, random_dirs])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    fixed32 = fixed.astype(np.float32)
+    cand32 = cand.astype(np.float32)
+    # float32 products: pad the bound by far more than their rounding (wrenches are O(1))
+    slack = 1e-5 * max(1.0, float(np.abs(cand).max()), float(np.abs(fixed).max()))
 
     def bounds(u: FloatArray, rows: IntArray) -> FloatArray:
-        hf = (fixed @ u.T).max(axis=0)  # (D,)
-        hc = (cand[rows] @ u.T).max(axis=1)  # (r, D)
-        return np.maximum(hc, hf[None, :]).min(axis=1)
+        u32 = u.astype(np.float32).T
+        hf = (fixed32 @ u32).max(axis=0)  # (D,)
+        hc = (cand32[rows] @ u32).max(axis=1)  # (r, D)
+        return np.maximum(hc, hf[None, :]).min(axis=1).astype(np.float64) + slack
 
     ub = bounds(dirs, np.arange(n))
     eps = np.full(n, np.nan)
     done = np.zeros(n, dtype=bool)
-    batch = 4 * threads
-    while True:
-        todo = np.flatnonzero(~done)
-        if len(todo) == 0:
-            break
-        if done.sum() >= k:
-            best = np.sort(np.where(np.isfinite(eps[done]), eps[done], -np.inf))[::-1]
-            if best[k - 1] >= ub[todo].max():
+    batch = 2 * threads
+    n_fixed = len(fixed)
+    with ThreadPoolExecutor(max_workers=threads) as executor:
+        while True:
+            todo = np.flatnonzero(~done)
+            if len(todo) == 0:
                 break
-        size = k if not done.any() else batch
-        pick = todo[_order(ub[todo], ids[todo])[:size]]
-        values, normals = grasp_epsilons(fixed, cand[pick], threads, _LEARNED_FACETS)
-        eps[pick] = values
-        done[pick] = True
-        normals = normals.reshape(-1, 6)
-        new = normals[np.linalg.norm(normals, axis=1) > 0]
-        rest = np.flatnonzero(~done)
-        if len(new) and len(rest):
+            kth = -np.inf
+            if done.sum() >= k:
+                best = np.sort(np.where(np.isfinite(eps[done]), eps[done], -np.inf))[::-1]
+                kth = best[k - 1]
+                if kth >= ub[todo].max():
+                    break
+            pick = todo[_order(ub[todo], ids[todo])[:batch]]
+            values, normals, facets = grasp_epsilons(
+                fixed, cand[pick], threads, _LEARNED_FACETS, executor=executor
+            )
+            eps[pick] = values
+            done[pick] = True
+            rest = np.flatnonzero(~done & (ub > kth))
+            if len(rest) == 0:
+                continue
+            normals = normals.reshape(-1, 6)
+            new = normals[np.linalg.norm(normals, axis=1) > 0]
             ub[rest] = np.minimum(ub[rest], bounds(new, rest))
+            # transplanting facets costs a 6 x 6 solve per (candidate, facet): only for the
+            # candidates next in line
+            nxt = rest[_order(ub[rest], ids[rest])[:_TRANSPLANT_ROWS]]
+            ub[nxt] = np.minimum(ub[nxt], _transplanted_bounds(fixed, cand, nxt, facets, n_fixed))
     chosen = np.flatnonzero(done)
     chosen = chosen[_order(eps[chosen], ids[chosen])][:k]
     return chosen, eps[chosen], int(done.sum())
@@ -732,7 +788,7 @@ def plan(
             )
         else:
             chosen = _order(margin[pool], ids[pool])[:k]
-            eps, _ = grasp_epsilons(fixed_w, cand_w[chosen], n_threads)
+            eps, _, _ = grasp_epsilons(fixed_w, cand_w[chosen], n_threads)
             n_hulls = len(chosen)
         top = pool[chosen]
     else:

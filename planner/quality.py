@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import enum
 import math
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, Wrenches
@@ -181,29 +182,41 @@ def ferrari_canny(
     return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)
 
 
-def _hull_epsilon(wrenches: FloatArray, nearest: int = 1) -> tuple[float, FloatArray]:
-    """Signed distance from the origin to the hull boundary, and the nearest facets' normals.
+def _hull_epsilon(
+    wrenches: FloatArray, nearest: int = 1
+) -> tuple[float, FloatArray, npt.NDArray[np.intp]]:
+    """Signed distance from the origin to the hull boundary, and the nearest facets.
 
     Joggled input ("QJ") first: the per-contact edge wrenches lie on planar polygons, so the
     exact hull needs many facet merges and costs about twice as much; joggling moves the value
-    by about 1e-11 of the wrench scale. On failure, the exact hull; ``(nan, zeros)`` when both
-    fail. The normals are ``(nearest, 6)``, nearest facet first, zero rows as padding.
+    by about 1e-11 of the wrench scale. On failure, the exact hull; ``nan`` when both fail.
+    Returns the value, the ``(nearest, 6)`` unit normals and the ``(nearest, 6)`` vertex indices
+    (rows of ``wrenches``) of the facets nearest the origin, nearest first, padded with zero
+    normals and -1 indices.
     """
     normals = np.zeros((nearest, wrenches.shape[1]))
+    vertices = np.full((nearest, wrenches.shape[1]), -1, dtype=np.intp)
     for options in ("QJ", None):
         try:
-            eq = ConvexHull(wrenches, qhull_options=options).equations
+            hull = ConvexHull(wrenches, qhull_options=options)
         except (QhullError, ValueError):
             continue
+        eq = hull.equations
         order = np.argsort(-eq[:, -1], kind="stable")[:nearest]
         normals[: len(order)] = eq[order, :-1]
-        return -float(eq[order[0], -1]), normals
-    return math.nan, normals
+        vertices[: len(order)] = hull.simplices[order]
+        return -float(eq[order[0], -1]), normals, vertices
+    return math.nan, normals, vertices
 
 
 def grasp_epsilons(
-    fixed_wrenches: Wrenches, candidate_wrenches: FloatArray, threads: int = 1, nearest: int = 1
-) -> tuple[FloatArray, FloatArray]:
+    fixed_wrenches: Wrenches,
+    candidate_wrenches: FloatArray,
+    threads: int = 1,
+    nearest: int = 1,
+    *,
+    executor: Executor | None = None,
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
     """L1 epsilon of each grasp "fixed contacts + one candidate", computed in parallel.
 
     Parameters
@@ -216,6 +229,8 @@ def grasp_epsilons(
         Worker threads (qhull releases the GIL).
     nearest : int
         Number of facet normals returned per grasp.
+    executor : concurrent.futures.Executor, optional
+        Runs the hulls (instead of a pool of ``threads`` made for this call).
 
     Returns
     -------
@@ -227,17 +242,23 @@ def grasp_epsilons(
         Unit outward normals of the facets nearest the origin, nearest first (zero rows where
         qhull failed or the hull has fewer facets): the weakest wrench directions, which also
         bound other candidates' epsilons (see :mod:`planner.plan`).
+    facets : (U, nearest, 6) int
+        Their vertices: rows of the stacked ``(fixed_wrenches, candidate's wrenches)`` (an index
+        ``N + j`` is the candidate's wrench ``j``); -1 as padding.
     """
     sets = [np.vstack([fixed_wrenches, c]) for c in candidate_wrenches]
 
-    def one(w: FloatArray) -> tuple[float, FloatArray]:
+    def one(w: FloatArray) -> tuple[float, FloatArray, npt.NDArray[np.intp]]:
         return _hull_epsilon(w, nearest)
 
-    if threads > 1 and len(sets) > 1:
+    if executor is not None:
+        out = list(executor.map(one, sets))
+    elif threads > 1 and len(sets) > 1:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             out = list(pool.map(one, sets))
     else:
         out = [one(w) for w in sets]
-    values = np.array([v for v, _ in out], dtype=np.float64).reshape(len(sets))
-    normals = np.array([u for _, u in out], dtype=np.float64).reshape(len(sets), nearest, 6)
-    return values, normals
+    values = np.array([v for v, _, _ in out], dtype=np.float64).reshape(len(sets))
+    normals = np.array([u for _, u, _ in out], dtype=np.float64).reshape(len(sets), nearest, 6)
+    facets = np.array([f for _, _, f in out], dtype=np.intp).reshape(len(sets), nearest, 6)
+    return values, normals, facets

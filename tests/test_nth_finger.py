@@ -255,6 +255,42 @@ def test_certify_false_keeps_verdicts_and_witnesses(torus) -> None:  # type: ign
     assert np.all(np.abs(bare.certificate_wrench[~feasible]) == 0)
 
 
+def test_reject_screening_on_many_candidates_changes_nothing(torus, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """From 2,000 candidates the exact test first rejects with a few facets found on a sample;
+    the verdicts must equal the unscreened test's, and the classic test's on a subsample."""
+    import trimesh
+
+    import planner.exact as exact
+    from planner.objects import torus1225
+
+    v, n, c, rho = torus
+    mesh = torus1225()
+    pts, face = trimesh.sample.sample_surface(mesh, 6000, seed=2)
+    nrm = np.asarray(mesh.face_normals)[face]
+    idx = _pick(v, n, c, rho, np.random.default_rng(8), m=8)
+    kw = {"friction": MU, "cone_edges": 8, "center": c, "torque_scale": rho, "certify": False}
+    found: list[int] = []
+    original = exact._rejecting_facets
+
+    def spy(*args):  # type: ignore[no-untyped-def]
+        out = original(*args)
+        found.append(len(out))
+        return out
+
+    monkeypatch.setattr(exact, "_rejecting_facets", spy)
+    screened = nth_finger(v[idx], n[idx], pts, nrm, **kw)
+    assert found and found[0] > 0  # the screen ran with some facets
+    assert (screened.decided_by == -1).mean() > 0.3
+    monkeypatch.setattr(exact, "_SCREEN_MIN_CANDIDATES", 10**9)
+    plain = nth_finger(v[idx], n[idx], pts, nrm, **kw)
+    assert np.array_equal(screened.feasible, plain.feasible)
+    assert np.array_equal(screened.decided_by, plain.decided_by)
+    sub = np.arange(0, 6000, 40)
+    fixed = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho).reshape(-1, 6)
+    cand = primitive_wrenches(pts[sub], nrm[sub], MU, 8, c, rho)
+    assert np.array_equal(classic_nth_finger(fixed, cand).feasible, screened.feasible[sub])
+
+
 def test_tampered_certificates_fail(sphere) -> None:  # type: ignore[no-untyped-def]
     v, n, c, rho = sphere
     idx = _pick(v, n, c, rho, np.random.default_rng(1))

@@ -1,0 +1,108 @@
+"""End-to-end planning time by stage.
+
+Two cases, each run ``--runs`` times in this process after one warm-up run (the mesh is loaded
+once, as a lab or the service does, so ``mesh`` is not part of the plan time):
+
+* ``torus1225``: the demo problem (3 fixed fingertips, vertex candidates, exact, finger radius
+  4 mm / link 30 mm / clearance 1 mm, a table at the lowest point, top 20 by epsilon);
+* ``torus100k``: the same problem on a torus of 100,352 faces (``planner.objects.torus`` with a
+  224 x 224 grid) with 20,000 seeded surface candidates.
+
+Prints the median of each stage (ms), the total's median and spread, the number of epsilon hulls
+computed, and PASS/FAIL against the targets: torus1225 median under 50 ms, the large mesh under
+1 s.
+
+Run: ``python bench/plan.py [--runs 15] [--threads N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import numpy as np
+
+from planner.collision import FingerModel, Plane
+from planner.mesh import MeshInfo, mesh_from_arrays
+from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus, torus1225
+from planner.plan import plan
+
+STAGES = ("snap", "candidates", "force_closure", "collisions", "ranking", "details", "total")
+
+
+def _case(mesh: MeshInfo, contacts: np.ndarray, runs: int, threads: int | None, **kw: object):  # type: ignore[no-untyped-def]
+    zmin = float(np.asarray(mesh.mesh.vertices)[:, 2].min())
+    args = {
+        "finger": FingerModel(*DEMO_FINGER),
+        "obstacles": [Plane([0.0, 0.0, zmin], [0.0, 0.0, 1.0])],
+        "top_k": 20,
+        "threads": threads,
+        **kw,
+    }
+    plan(mesh, contacts, **args)  # warm-up
+    results = [plan(mesh, contacts, **args) for _ in range(runs)]
+    return results
+
+
+def _row(name: str, results) -> tuple[str, float]:  # type: ignore[no-untyped-def]
+    med = {s: statistics.median(r.timings_ms[s] for r in results) for s in STAGES}
+    totals = [r.timings_ms["total"] for r in results]
+    r0 = results[0]
+    cells = " | ".join(f"{med[s]:.1f}" for s in STAGES)
+    line = (
+        f"| {name} | {len(r0.candidate_ids)} | {r0.feasible_count} | {r0.collision_free_count} | "
+        f"{int(r0.timings_ms['epsilon_hulls'])} | {cells} | {min(totals):.1f}-{max(totals):.1f} |"
+    )
+    return line, med["total"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=15)
+    parser.add_argument("--threads", type=int, default=None)
+    args = parser.parse_args(argv)
+
+    small = torus1225()
+    small_info = mesh_from_arrays(np.asarray(small.vertices), np.asarray(small.faces))
+    contacts = np.asarray(small_info.mesh.vertices)[list(DEMO_CONTACT_VERTICES)]
+    big = torus(grid=224)
+    big_info = mesh_from_arrays(np.asarray(big.vertices), np.asarray(big.faces))
+
+    rows = []
+    small_runs = _case(small_info, contacts, args.runs, args.threads)
+    rows.append(_row("torus1225 (vertices)", small_runs))
+    big_runs = _case(
+        big_info,
+        contacts,
+        max(3, args.runs // 3),
+        args.threads,
+        candidates="surface",
+        samples=20_000,
+    )
+    rows.append(_row(f"torus100k ({len(big_info.mesh.faces)} faces, 20k surface)", big_runs))
+
+    print(
+        f"\nplan(): exact, finger collisions + table, top 20 by epsilon; median ms per stage over "
+        f"{args.runs} runs (torus1225) and {max(3, args.runs // 3)} runs (torus100k)\n"
+    )
+    print(
+        "| case | candidates | feasible | collision-free | eps hulls | "
+        + " | ".join(STAGES)
+        + " | total range |"
+    )
+    print("|" + "---|" * (6 + len(STAGES)))
+    for line, _ in rows:
+        print(line)
+    checks = [
+        ("torus1225 median total < 50 ms", rows[0][1] < 50.0),
+        ("torus100k median total < 1000 ms", rows[1][1] < 1000.0),
+    ]
+    print(f"\nratio torus100k / torus1225 median total: {rows[1][1] / rows[0][1]:.1f}")
+    print("\ntargets:")
+    for label, ok in checks:
+        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
