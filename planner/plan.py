@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -40,6 +41,7 @@ from typing import Any, Literal
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
+from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.certificate import Certificate
@@ -65,9 +67,9 @@ _CORNER_BARY = 1.0 - _EDGE_BARY
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
 #: facet normals (nearest the origin) each computed hull adds to the bound directions
-_LEARNED_FACETS = 16
+_LEARNED_FACETS = 8
 #: candidates (highest bounds first) that receive transplanted facets after each batch
-_TRANSPLANT_ROWS = 48
+_TRANSPLANT_ROWS = 24
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
 
@@ -529,6 +531,21 @@ def _transplanted_bounds(
     return out
 
 
+_EXECUTORS: dict[int, ThreadPoolExecutor] = {}
+_EXECUTORS_LOCK = threading.Lock()
+
+
+def _executor(threads: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``threads`` workers for the epsilon hulls (warm threads: a fresh
+    pool per request costs about as much as a hull)."""
+    with _EXECUTORS_LOCK:
+        pool = _EXECUTORS.get(threads)
+        if pool is None:
+            pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="epsilon")
+            _EXECUTORS[threads] = pool
+        return pool
+
+
 def _top_by_epsilon(
     fixed: FloatArray,
     extra: FloatArray,
@@ -562,33 +579,33 @@ def _top_by_epsilon(
     done = np.zeros(n, dtype=bool)
     batch = 2 * threads
     n_fixed = len(fixed)
-    with ThreadPoolExecutor(max_workers=threads) as executor:
-        while True:
-            todo = np.flatnonzero(~done)
-            if len(todo) == 0:
+    executor = _executor(threads)
+    while True:
+        todo = np.flatnonzero(~done)
+        if len(todo) == 0:
+            break
+        kth = -np.inf
+        if done.sum() >= k:
+            best = np.sort(np.where(np.isfinite(eps[done]), eps[done], -np.inf))[::-1]
+            kth = best[k - 1]
+            if kth >= ub[todo].max():
                 break
-            kth = -np.inf
-            if done.sum() >= k:
-                best = np.sort(np.where(np.isfinite(eps[done]), eps[done], -np.inf))[::-1]
-                kth = best[k - 1]
-                if kth >= ub[todo].max():
-                    break
-            pick = todo[_order(ub[todo], ids[todo])[:batch]]
-            values, normals, facets = grasp_epsilons(
-                fixed, cand[pick], threads, _LEARNED_FACETS, executor=executor
-            )
-            eps[pick] = values
-            done[pick] = True
-            rest = np.flatnonzero(~done & (ub > kth))
-            if len(rest) == 0:
-                continue
-            normals = normals.reshape(-1, 6)
-            new = normals[np.linalg.norm(normals, axis=1) > 0]
-            ub[rest] = np.minimum(ub[rest], bounds(new, rest))
-            # transplanting facets costs a 6 x 6 solve per (candidate, facet): only for the
-            # candidates next in line
-            nxt = rest[_order(ub[rest], ids[rest])[:_TRANSPLANT_ROWS]]
-            ub[nxt] = np.minimum(ub[nxt], _transplanted_bounds(fixed, cand, nxt, facets, n_fixed))
+        pick = todo[_order(ub[todo], ids[todo])[:batch]]
+        values, normals, facets = grasp_epsilons(
+            fixed, cand[pick], threads, _LEARNED_FACETS, executor=executor
+        )
+        eps[pick] = values
+        done[pick] = True
+        rest = np.flatnonzero(~done & (ub > kth))
+        if len(rest) == 0:
+            continue
+        normals = normals.reshape(-1, 6)
+        new = normals[np.linalg.norm(normals, axis=1) > 0]
+        ub[rest] = np.minimum(ub[rest], bounds(new, rest))
+        # transplanting facets costs a 6 x 6 solve per (candidate, facet): only for the
+        # candidates next in line
+        nxt = rest[_order(ub[rest], ids[rest])[:_TRANSPLANT_ROWS]]
+        ub[nxt] = np.minimum(ub[nxt], _transplanted_bounds(fixed, cand, nxt, facets, n_fixed))
     chosen = np.flatnonzero(done)
     chosen = chosen[_order(eps[chosen], ids[chosen])][:k]
     return chosen, eps[chosen], int(done.sum())
@@ -782,14 +799,19 @@ def plan(
             pts[pool], nrm[pool], fc.friction, fc.cone_edges, fc.center, fc.torque_scale
         )
         cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
-        if rank_by == "epsilon":
-            chosen, eps, n_hulls = _top_by_epsilon(
-                fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads
-            )
-        else:
-            chosen = _order(margin[pool], ids[pool])[:k]
-            eps, _, _ = grasp_epsilons(fixed_w, cand_w[chosen], n_threads)
-            n_hulls = len(chosen)
+        # OpenBLAS worker threads spin for a while after each product and would compete with
+        # the qhull threads for the cores: keep BLAS single-threaded while ranking.
+        with threadpool_limits(limits=1, user_api="blas"):
+            if rank_by == "epsilon":
+                chosen, eps, n_hulls = _top_by_epsilon(
+                    fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads
+                )
+            else:
+                chosen = _order(margin[pool], ids[pool])[:k]
+                eps, _, _ = grasp_epsilons(
+                    fixed_w, cand_w[chosen], n_threads, executor=_executor(n_threads)
+                )
+                n_hulls = len(chosen)
         top = pool[chosen]
     else:
         top, eps, n_hulls = np.zeros(0, dtype=np.intp), np.zeros(0), 0
