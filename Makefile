@@ -26,7 +26,7 @@ test: lint typecheck
 	$(BIN)/pytest -q
 
 run: $(STAMP)
-	$(BIN)/python bench/table1.py --runs 3
+	$(BIN)/grasp-planner serve --host 127.0.0.1 --port 8000
 
 bench: $(STAMP)
 	$(BIN)/python bench/table1.py

@@ -11,6 +11,7 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import (
     DegenerateContactsError,
     InputError,
+    LimitError,
     PlannerError,
     PlannerWarning,
     SolverError,
@@ -23,6 +24,7 @@ __all__ = [
     "CertificateCheck",
     "DegenerateContactsError",
     "InputError",
+    "LimitError",
     "NthFingerResult",
     "PlannerError",
     "PlannerWarning",

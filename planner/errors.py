@@ -32,6 +32,10 @@ class InputError(PlannerError, ValueError):
         self.message = message
 
 
+class LimitError(InputError):
+    """The input is valid in form but larger than a configured limit (``max_faces``)."""
+
+
 class DegenerateContactsError(InputError):
     """The fixed contacts' primitive wrenches have rank < 6 (for example three aligned contacts,
     the paper's Proposition 6), so no n-th finger can complete force closure with them."""

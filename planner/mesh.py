@@ -39,7 +39,7 @@ from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _components
 
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.errors import InputError
+from planner.errors import InputError, LimitError
 from planner.validation import as_rows, choice, int_at_least, positive_float
 
 logger = logging.getLogger(__name__)
@@ -255,7 +255,7 @@ def _check_stl(data: bytes, max_faces: int) -> None:
         count = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
         if size == _STL_HEADER + _STL_RECORD * count:
             if count > max_faces:
-                raise InputError(
+                raise LimitError(
                     "mesh.faces",
                     f"expected at most max_faces = {max_faces} faces; the binary STL header "
                     f"declares {count}",
@@ -343,7 +343,7 @@ def _validate_faces(faces: Any, n_vertices: int, max_faces: int) -> IntArray:
     if arr.shape[0] == 0:
         raise InputError("mesh.faces", "expected a non-empty mesh; got 0 faces")
     if arr.shape[0] > max_faces:
-        raise InputError(
+        raise LimitError(
             "mesh.faces", f"expected at most max_faces = {max_faces} faces; got {arr.shape[0]}"
         )
     bad = (arr < 0) | (arr >= n_vertices)

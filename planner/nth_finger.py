@@ -294,7 +294,8 @@ def nth_finger(
     Parameters
     ----------
     fixed_points : (k, 3) float, metres, object frame
-        The n-1 fixed fingertip contacts, k >= 3, not all aligned.
+        The n-1 fixed fingertip contacts, k >= 2 (usually k >= 3: two contacts reach rank 6 only
+        in general position, and three aligned contacts never do).
     fixed_normals : (k, 3) float
         Their outward surface normals (normalised here).
     points : (V, 3) float, metres
@@ -345,7 +346,7 @@ def nth_finger(
     """
     times: dict[str, float] = {}
     t0 = time.perf_counter()
-    fp = as_rows(fixed_points, "fixed_points", min_rows=3)
+    fp = as_rows(fixed_points, "fixed_points", min_rows=2)
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     cp = as_rows(points, "points")
     cn = unit_normals(normals, "normals", len(cp))

@@ -364,6 +364,7 @@ def snap_contacts(
     contacts: Sequence[Contact] | Any,
     *,
     tolerance: float | None = None,
+    min_contacts: int = 3,
 ) -> tuple[FixedContact, ...]:
     """Snap fixed contacts to the surface and check that they make a usable grasp.
 
@@ -375,6 +376,9 @@ def snap_contacts(
         Positions (metres), optionally with outward normals; k >= 3.
     tolerance : float, metres, optional
         Largest distance a contact may be moved; default 1% of the bounding-box diagonal.
+    min_contacts : int
+        Fewest contacts accepted (3 for the n-1 fixed fingers of :func:`plan`; 2 for a whole
+        grasp, :func:`planner.grasp.evaluate_grasp`).
 
     Returns
     -------
@@ -390,9 +394,9 @@ def snap_contacts(
     info = _as_mesh(mesh)
     tri = info.mesh
     positions, normals = _as_contacts(contacts)
-    if len(positions) < 3:
+    if len(positions) < min_contacts:
         raise InputError(
-            "contacts", f"expected at least 3 fixed contacts (n-1 >= 3); got {len(positions)}"
+            "contacts", f"expected at least {min_contacts} contacts; got {len(positions)}"
         )
     diag = float(np.linalg.norm(info.extents))
     tol = SNAP_FRACTION * diag if tolerance is None else positive_float(tolerance, "snap_tolerance")
@@ -436,7 +440,7 @@ def snap_contacts(
             f"({gap[a, b]:.3g} m apart after snapping)",
         )
     spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
-    if spread[1] <= DUPLICATE_FRACTION * diag:
+    if len(pts) >= 3 and spread[1] <= DUPLICATE_FRACTION * diag:
         raise InputError(
             "contacts",
             "expected contacts that are not all aligned; got all of them on one line (their "

@@ -172,6 +172,12 @@ def _demo(args: argparse.Namespace) -> int:
     return _run(args, mesh, contacts, "torus1225 (demo)")
 
 
+def _serve(args: argparse.Namespace) -> int:
+    from service.server import serve
+
+    return serve(host=args.host, port=args.port, workers=args.workers)
+
+
 def _common(p: argparse.ArgumentParser, top: int) -> None:
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
     p.add_argument("--cone-edges", type=int, default=8, help="edges per friction cone (8)")
@@ -213,6 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
     _common(d, 10)
     d.set_defaults(func=_demo)
+    s = sub.add_parser("serve", help="run the REST service (docs at /docs)")
+    s.add_argument("--host", default=None, help="default GRASP_HOST or 127.0.0.1")
+    s.add_argument("--port", type=int, default=None, help="default GRASP_PORT or 8000")
+    s.add_argument("--workers", type=int, default=None, help="uvicorn processes (GRASP_WORKERS)")
+    s.set_defaults(func=_serve)
     return parser
 
 

@@ -407,7 +407,7 @@ GOOD = dict(
 @pytest.mark.parametrize(
     ("change", "field", "message"),
     [
-        ({"fixed_points": np.zeros((2, 3))}, "fixed_points", r"n >= 3; got \(2, 3\)"),
+        ({"fixed_points": np.zeros((1, 3))}, "fixed_points", r"n >= 2; got \(1, 3\)"),
         ({"fixed_points": np.zeros((3, 2))}, "fixed_points", r"shape \(n, 3\); got \(3, 2\)"),
         ({"fixed_normals": np.ones((2, 3))}, "fixed_normals", "expected 3 rows"),
         ({"fixed_normals": np.zeros((3, 3))}, "fixed_normals", "non-zero normals"),

@@ -99,7 +99,7 @@ def test_contact_off_the_surface_names_it_and_its_distance(torus, demo_contacts)
 @pytest.mark.parametrize(
     ("contacts", "field", "words"),
     [
-        ("two", "contacts", "at least 3"),
+        ("two", "contacts", "at least 3 contacts"),
         ("duplicate", "contacts", "same point"),
         ("aligned", "contacts", "aligned"),
         ("zero_normal", "contacts[0].normal", "non-zero"),

@@ -1,0 +1,251 @@
+"""Request and response models of the REST API (JSON field names are the public contract).
+
+Every request model carries a worked example that runs against the built-in demo mesh (id
+``demo``), so "Try it out" on ``/docs`` works as is. Unknown fields are refused (422 naming
+them); numbers must be finite.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
+Units = Literal["m", "cm", "mm"]
+MeshFormat = Literal["stl", "obj", "ply", "off", "glb"]
+
+
+#: a vertex of torus1225 that completes the demo contacts to a force-closure grasp
+DEMO_FOURTH_VERTEX = 1224
+
+
+def _demo() -> tuple[list[list[float]], float, list[float]]:
+    mesh = torus1225()
+    v = np.asarray(mesh.vertices)
+    positions = [[float(x) for x in v[i]] for i in DEMO_CONTACT_VERTICES]
+    return positions, float(v[:, 2].min()), [float(x) for x in v[DEMO_FOURTH_VERTEX]]
+
+
+DEMO_POSITIONS, DEMO_TABLE_Z, DEMO_FOURTH = _demo()
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# ---------------------------------------------------------------------------------- requests
+
+
+class MeshById(Strict):
+    """A mesh uploaded before (``POST /v1/meshes``), or ``demo``."""
+
+    id: Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
+
+
+class MeshArrays(Strict):
+    """A mesh given inline as vertex and face arrays."""
+
+    vertices: Annotated[list[Vec3], Field(min_length=3)]
+    faces: Annotated[
+        list[Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3, max_length=3)]],
+        Field(min_length=1),
+    ]
+    units: Units = "m"
+
+
+class MeshData(Strict):
+    """A mesh file given inline, base64-encoded, with its format."""
+
+    data: Annotated[str, Field(min_length=1, description="base64 of the file's bytes")]
+    format: MeshFormat
+    units: Units = "m"
+
+
+MeshRef = MeshById | MeshArrays | MeshData
+
+
+class ContactIn(Strict):
+    """A fingertip contact: position (metres, object frame) and optional outward normal."""
+
+    position: Vec3
+    normal: Vec3 | None = None
+
+
+class BasesIn(Strict):
+    count: Annotated[int, Field(ge=1, le=100_000)] = 100
+    selection: Literal["lp_margin", "random"] = "lp_margin"
+
+
+class CandidatesIn(Strict):
+    source: Literal["vertices", "surface"] = "vertices"
+    count: Annotated[int, Field(ge=1, le=200_000, description="surface samples")] = 2000
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+
+
+class FingerIn(Strict):
+    """Fingertip sphere and link capsule of radius ``radius``, link ``length`` (metres)."""
+
+    radius: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False)]
+    length: Annotated[float, Field(ge=0, le=10.0, allow_inf_nan=False)] = 0.03
+    clearance: Annotated[float, Field(ge=0, le=1.0, allow_inf_nan=False)] = 0.0
+
+
+class PlaneIn(Strict):
+    """A table: the half-space below the plane (opposite ``normal``) is solid."""
+
+    type: Literal["plane"]
+    point: Vec3
+    normal: Vec3
+
+
+class BoxIn(Strict):
+    """A solid axis-aligned box (``extents`` are full side lengths, metres)."""
+
+    type: Literal["box"]
+    center: Vec3
+    extents: Vec3
+
+
+Obstacle = Annotated[PlaneIn | BoxIn, Field(discriminator="type")]
+
+_PLAN_EXAMPLE: Any = {
+    "mesh": {"id": "demo"},
+    "contacts": [{"position": p} for p in DEMO_POSITIONS],
+    "friction": 0.5,
+    "cone_edges": 8,
+    "method": "exact",
+    "bases": {"count": 100, "selection": "lp_margin"},
+    "candidates": {"source": "vertices", "count": 2000, "seed": 0},
+    "finger": {"radius": DEMO_FINGER[0], "length": DEMO_FINGER[1], "clearance": DEMO_FINGER[2]},
+    "obstacles": [{"type": "plane", "point": [0.0, 0.0, DEMO_TABLE_Z], "normal": [0.0, 0.0, 1.0]}],
+    "top_k": 5,
+    "rank_by": "epsilon",
+    "return_feasible": False,
+}
+
+
+class PlanRequest(Strict):
+    """Where can the n-th finger go, given n-1 fixed fingertips?"""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_PLAN_EXAMPLE]})
+
+    mesh: MeshRef
+    contacts: Annotated[list[ContactIn], Field(min_length=3, max_length=64)]
+    friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
+    cone_edges: Annotated[int, Field(ge=3, le=64)] = 8
+    method: Literal["exact", "sufficient"] = "exact"
+    bases: BasesIn = BasesIn()
+    candidates: CandidatesIn = CandidatesIn()
+    finger: FingerIn | None = None
+    obstacles: Annotated[list[Obstacle], Field(max_length=64)] = []
+    top_k: Annotated[int, Field(ge=1, le=1000)] = 20
+    rank_by: Literal["epsilon", "margin"] = "epsilon"
+    return_feasible: bool = False
+
+
+_FC_EXAMPLE: Any = {
+    "mesh": {"id": "demo"},
+    "contacts": [{"position": p} for p in DEMO_POSITIONS] + [{"position": DEMO_FOURTH}],
+    "friction": 0.5,
+    "cone_edges": 8,
+}
+
+
+class ForceClosureRequest(Strict):
+    """Is this whole grasp force closure, and how good is it?"""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_FC_EXAMPLE]})
+
+    mesh: MeshRef
+    contacts: Annotated[list[ContactIn], Field(min_length=2, max_length=64)]
+    friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
+    cone_edges: Annotated[int, Field(ge=3, le=64)] = 8
+
+
+# --------------------------------------------------------------------------------- responses
+
+
+class MeshOut(BaseModel):
+    id: str
+    vertices: int
+    faces: int
+    watertight: bool
+    volume: float | None
+    center_of_mass: list[float]
+    extents: list[float]
+    warnings: list[str]
+
+
+class CertificateOut(BaseModel):
+    basis: Annotated[
+        list[Annotated[list[int], Field(min_length=2, max_length=2)]],
+        Field(min_length=6, max_length=6, description="(contact, edge) of each basis wrench"),
+    ]
+    wrench: Vec6
+    coefficients: Vec6
+
+
+class FixedContactOut(BaseModel):
+    position: list[float]
+    normal: list[float]
+    distance_moved: float
+
+
+class GraspOut(BaseModel):
+    rank: int
+    candidate: int
+    position: list[float]
+    normal: list[float]
+    epsilon: float | None
+    margin: float
+    min_friction: float
+    robustness: float | None = Field(description="metres; null when no candidate is infeasible")
+    certificate: CertificateOut | None
+    collision_free: bool | None
+    clearance: float | None
+
+
+class PlanResponse(BaseModel):
+    frame_id: Literal["object"]
+    units: Literal["m"]
+    fingers: int
+    center_of_mass: list[float]
+    torque_scale: float
+    fixed_contacts: list[FixedContactOut]
+    fixed_force_closure: bool
+    candidates_tested: int
+    feasible_count: int
+    collision_free_count: int | None
+    feasible: list[int] | None
+    grasps: list[GraspOut]
+    timings_ms: dict[str, float]
+    warnings: list[str]
+
+
+class ForceClosureResponse(BaseModel):
+    force_closure: bool
+    epsilon: float | None
+    margin: float
+    certificate: CertificateOut | None
+    torque_scale: float
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details (``application/problem+json``)."""
+
+    type: str
+    title: str
+    status: int
+    detail: str
+    field: str | None = None
+    errors: list[dict[str, object]] | None = None
+
+
+class Health(BaseModel):
+    status: str

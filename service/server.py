@@ -1,0 +1,64 @@
+"""``grasp-planner serve``: uvicorn with a graceful drain.
+
+On SIGTERM or SIGINT the app's readiness turns 503 first (``/readyz``: load balancers stop
+sending), then uvicorn stops accepting connections and waits for in-flight requests before the
+planning workers are stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from typing import Any
+
+import uvicorn
+
+from service.app import create_app
+from service.settings import Settings
+
+
+class DrainingServer(uvicorn.Server):
+    """uvicorn.Server that marks the app as draining before it shuts down."""
+
+    def __init__(self, config: uvicorn.Config, app: Any) -> None:
+        super().__init__(config)
+        self._app = app
+
+    def handle_exit(self, sig: int, frame: Any) -> None:
+        self._app.state.draining = True
+        super().handle_exit(sig, frame)
+
+
+def serve(host: str | None = None, port: int | None = None, workers: int | None = None) -> int:
+    overrides: dict[str, Any] = {}
+    if host is not None:
+        overrides["host"] = host
+    if port is not None:
+        overrides["port"] = port
+    if workers is not None:
+        overrides["workers"] = workers
+    settings = Settings(**overrides)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    url = f"http://{settings.host}:{settings.port}"
+    print(f"grasp-planner: docs at {url}/docs, demo mesh id 'demo'", file=sys.stderr, flush=True)
+    if settings.workers > 1:
+        # several processes: uvicorn imports the factory in each (settings from GRASP_*)
+        uvicorn.run(
+            "service.app:create_app",
+            factory=True,
+            host=settings.host,
+            port=settings.port,
+            workers=settings.workers,
+            timeout_graceful_shutdown=int(settings.deadline_s) + 5,
+        )
+        return 0
+    app = create_app(settings)
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        timeout_graceful_shutdown=int(settings.deadline_s) + 5,
+        log_level="info",
+    )
+    DrainingServer(config, app).run()
+    return 0

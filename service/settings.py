@@ -1,0 +1,54 @@
+"""Service settings, from environment variables prefixed ``GRASP_`` (pydantic-settings).
+
+``GRASP_PORT=9000 grasp-planner serve`` or, in a container, ``-e GRASP_POOL_SIZE=4``.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Limits, pool and cache of the REST service.
+
+    Attributes
+    ----------
+    host, port
+        Where ``grasp-planner serve`` listens.
+    workers : int
+        uvicorn worker processes (each has its own planning pool and mesh cache).
+    pool_size : int
+        Planning worker processes per server process.
+    queue_size : int
+        Requests that may wait for a free planning worker; beyond it: 503.
+    deadline_s : float
+        Per-request deadline (queueing plus work); beyond it: 504 and the worker is replaced.
+    max_body_bytes : int
+        Largest request body accepted (counted on the bytes received); beyond it: 413.
+    max_mesh_faces : int
+        Largest mesh accepted; beyond it: 413.
+    cache_bytes : int
+        Byte bound of the mesh cache (least recently used meshes are evicted first).
+    worker_memory_bytes : int
+        Address-space limit of each planning worker (a hostile file fails alone); 0: none.
+    plan_threads : int
+        Threads per plan for the epsilon hulls (the pool already runs plans in parallel).
+    preload_demo : bool
+        Load the built-in demo mesh as id ``demo`` at start-up.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+    workers: int = Field(1, ge=1, le=64)
+    pool_size: int = Field(2, ge=1, le=64)
+    queue_size: int = Field(16, ge=0, le=10_000)
+    deadline_s: float = Field(30.0, gt=0, le=3600)
+    max_body_bytes: int = Field(64 * 1024 * 1024, ge=1024)
+    max_mesh_faces: int = Field(500_000, ge=4)
+    cache_bytes: int = Field(512 * 1024 * 1024, ge=1024 * 1024)
+    worker_memory_bytes: int = Field(3 * 1024**3, ge=0)
+    plan_threads: int = Field(1, ge=1, le=16)
+    preload_demo: bool = True

@@ -1,0 +1,300 @@
+"""A bounded pool of planning worker processes with per-request deadlines.
+
+Why not ``concurrent.futures.ProcessPoolExecutor``: it can neither stop one task that runs past
+its deadline nor survive a worker that dies (the whole pool breaks). Here each worker is a
+process with a pipe; a request waits (bounded: ``queue_size`` waiting requests at most, beyond
+that :class:`QueueFull` at once) for an idle worker, sends it the job and waits for the answer in
+a helper thread until the deadline. Past the deadline the worker is killed and replaced
+(:class:`DeadlineExceeded`); a worker that dies is replaced too (:class:`WorkerDied`). The
+helper thread, not the request's coroutine, hands the worker back, so a client that disconnects
+(its coroutine cancelled) leaks nothing.
+
+Workers start from a fork server that has imported the planner already, so a replacement is
+ready in well under a second. Each worker may get an address-space limit, so one hostile mesh
+fails alone (``MemoryError`` in that worker, reported as :class:`JobFailed` kind ``memory``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+
+class PoolError(Exception):
+    """Base of the pool's errors."""
+
+
+class QueueFull(PoolError):
+    """Too many requests are already waiting for a worker."""
+
+
+class DeadlineExceeded(PoolError):
+    """The request ran out of time (waiting or working); its worker was replaced."""
+
+
+class WorkerDied(PoolError):
+    """The worker running the job died; it was replaced."""
+
+
+class PoolClosed(PoolError):
+    """The pool is shutting down."""
+
+
+@dataclass
+class JobFailed(PoolError):
+    """The job raised. ``kind``: ``input`` (a planner InputError: ``field`` names it), ``limit``
+    (over a size limit), ``degenerate``, ``solver``, ``memory`` or ``internal``."""
+
+    kind: str
+    message: str
+    field: str | None = None
+
+    def __str__(self) -> str:
+        return f"{self.kind}: {self.message}"
+
+
+def _worker_main(conn: Connection, memory_bytes: int) -> None:
+    """Serve jobs from ``conn`` until it closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when workers stop
+    if memory_bytes > 0:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+    from planner.errors import (
+        DegenerateContactsError,
+        InputError,
+        LimitError,
+        PlannerError,
+        SolverError,
+    )
+    from service.jobs import JOBS
+
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        name, payload = message
+        try:
+            reply: tuple[str, Any] = ("ok", JOBS[name](payload))
+        except LimitError as exc:
+            reply = ("error", ("limit", exc.message, exc.field))
+        except DegenerateContactsError as exc:
+            reply = ("error", ("degenerate", exc.message, exc.field))
+        except InputError as exc:
+            reply = ("error", ("input", exc.message, exc.field))
+        except SolverError as exc:
+            reply = ("error", ("solver", str(exc), None))
+        except PlannerError as exc:
+            reply = ("error", ("internal", str(exc), None))
+        except MemoryError:
+            reply = ("error", ("memory", "the job ran out of its memory limit", None))
+        except Exception as exc:  # a bug: report it, keep serving
+            logger.exception("job %s failed", name)
+            reply = ("error", ("internal", f"{type(exc).__name__}: {exc}", None))
+        try:
+            conn.send(reply)
+        except (OSError, ValueError):
+            return
+
+
+class _Worker:
+    def __init__(self, ctx: Any, memory_bytes: int) -> None:
+        parent, child = ctx.Pipe(duplex=True)
+        self.conn: Connection = parent
+        self.process = ctx.Process(target=_worker_main, args=(child, memory_bytes), daemon=True)
+        self.process.start()
+        child.close()
+
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid
+
+    def kill(self) -> None:
+        try:
+            self.process.kill()
+        except (OSError, ValueError):
+            pass
+        self.process.join(timeout=5)
+        self.conn.close()
+
+
+class WorkerPool:
+    """``size`` worker processes; at most ``queue_size`` requests wait for one.
+
+    Use from one asyncio event loop: ``await pool.run(name, payload, timeout)``.
+    """
+
+    def __init__(self, size: int, queue_size: int, memory_bytes: int = 0) -> None:
+        self.size = size
+        self.queue_size = queue_size
+        self.memory_bytes = memory_bytes
+        method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        self._ctx = mp.get_context(method)
+        if method == "forkserver":
+            self._ctx.set_forkserver_preload(["service.jobs"])
+        self._workers: list[_Worker] = []
+        self._idle: asyncio.Queue[_Worker] | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._threads = ThreadPoolExecutor(max_workers=size, thread_name_prefix="pool-io")
+        self._waiting = 0
+        self._busy = 0
+        self._closed = False
+        self._lock = threading.Lock()
+        self.replaced = 0
+
+    # -- life cycle ---------------------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Start the workers and wait until each answers."""
+        self._loop = asyncio.get_running_loop()
+        self._idle = asyncio.Queue()
+        # BLAS in workers: one thread each (the pool is the parallelism)
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        started = await self._loop.run_in_executor(None, self._start_all)
+        for w in started:
+            self._idle.put_nowait(w)
+
+    def _start_all(self) -> list[_Worker]:
+        workers = [_Worker(self._ctx, self.memory_bytes) for _ in range(self.size)]
+        for w in workers:
+            w.conn.send(("pid", {}))
+        for w in workers:
+            if not w.conn.poll(60):
+                raise RuntimeError("a planning worker did not start within 60 s")
+            w.conn.recv()
+        with self._lock:
+            self._workers = list(workers)
+        return workers
+
+    async def close(self) -> None:
+        """Stop every worker (in-flight jobs are abandoned; drain requests first)."""
+        self._closed = True
+        with self._lock:
+            workers, self._workers = list(self._workers), []
+        for w in workers:
+            try:
+                w.conn.send(None)
+            except (OSError, ValueError):
+                pass
+        for w in workers:
+            w.process.join(timeout=2)
+            if w.process.is_alive():
+                w.kill()
+        self._threads.shutdown(wait=False, cancel_futures=True)
+
+    # -- state --------------------------------------------------------------------------------
+
+    @property
+    def pids(self) -> list[int]:
+        with self._lock:
+            return [w.pid for w in self._workers if w.pid is not None]
+
+    @property
+    def busy(self) -> int:
+        return self._busy
+
+    @property
+    def waiting(self) -> int:
+        return self._waiting
+
+    # -- work ---------------------------------------------------------------------------------
+
+    async def run(self, name: str, payload: Any, timeout: float) -> Any:
+        """Run job ``name`` with ``payload`` in a worker within ``timeout`` seconds.
+
+        Raises
+        ------
+        QueueFull, DeadlineExceeded, WorkerDied, JobFailed, PoolClosed
+        """
+        if self._closed or self._idle is None or self._loop is None:
+            raise PoolClosed("the planning pool is not running")
+        deadline = time.monotonic() + timeout
+        if self._idle.empty() and self._waiting >= self.queue_size:
+            raise QueueFull(f"{self._waiting} requests are already waiting for a worker")
+        self._waiting += 1
+        try:
+            worker = await asyncio.wait_for(self._idle.get(), timeout=timeout)
+        except TimeoutError:
+            raise DeadlineExceeded(f"no worker became free within {timeout:g} s") from None
+        finally:
+            self._waiting -= 1
+        self._busy += 1
+        remaining = max(0.0, deadline - time.monotonic())
+        future = self._loop.run_in_executor(
+            self._threads, self._exchange, worker, name, payload, remaining
+        )
+        status, value = await asyncio.shield(future)
+        if status == "ok":
+            return value
+        if status == "error":
+            kind, message, field = value
+            raise JobFailed(kind, message, field)
+        if status == "deadline":
+            raise DeadlineExceeded(f"the job ran past the {timeout:g} s deadline")
+        raise WorkerDied(str(value))
+
+    def _exchange(
+        self, worker: _Worker, name: str, payload: Any, timeout: float
+    ) -> tuple[str, Any]:
+        """In a helper thread: send, wait, hand the worker (or its replacement) back."""
+        outcome: tuple[str, Any]
+        healthy = True
+        if not worker.process.is_alive():  # died while idle: the job has not started
+            worker.kill()
+            worker = self._replace(worker)
+        try:
+            try:
+                worker.conn.send((name, payload))
+            except (OSError, BrokenPipeError):  # died just now: never delivered, so retry once
+                worker.kill()
+                worker = self._replace(worker)
+                worker.conn.send((name, payload))
+            if worker.conn.poll(timeout):
+                outcome = worker.conn.recv()
+            else:
+                outcome, healthy = ("deadline", None), False
+        except (EOFError, OSError, BrokenPipeError) as exc:
+            code = worker.process.exitcode
+            outcome, healthy = ("died", f"the worker died ({exc!r}, exit code {code})"), False
+        if not healthy:
+            logger.warning("replacing worker %s: %s", worker.pid, outcome[0])
+            worker.kill()
+            worker = self._replace(worker)
+        self._give_back(worker)
+        return outcome
+
+    def _replace(self, old: _Worker) -> _Worker:
+        new = _Worker(self._ctx, self.memory_bytes)
+        with self._lock:
+            self._workers = [new if w is old else w for w in self._workers]
+            self.replaced += 1
+        return new
+
+    def _give_back(self, worker: _Worker) -> None:
+        def put() -> None:
+            self._busy -= 1
+            if self._closed:
+                return
+            assert self._idle is not None
+            self._idle.put_nowait(worker)
+
+        assert self._loop is not None
+        try:
+            self._loop.call_soon_threadsafe(put)
+        except RuntimeError:  # the loop is closed
+            pass

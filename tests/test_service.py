@@ -1,0 +1,324 @@
+"""The REST service through TestClient: every endpoint and every error status."""
+
+from __future__ import annotations
+
+import base64
+import json
+import time
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from planner.objects import box602, torus1225
+from service.app import create_app
+from service.cli import main as cli_main
+from service.models import ForceClosureRequest, MeshOut, PlanRequest, PlanResponse
+from service.settings import Settings
+
+PLAN = PlanRequest.model_config["json_schema_extra"]["examples"][0]  # type: ignore[index]
+FC = ForceClosureRequest.model_config["json_schema_extra"]["examples"][0]  # type: ignore[index]
+BOX_CONTACTS = [
+    {"position": [-0.05, 0.01, 0.02]},
+    {"position": [0.05, -0.02, 0.01]},
+    {"position": [0.01, 0.03, -0.05]},
+]
+
+
+def _client(**settings: object) -> TestClient:
+    return TestClient(create_app(Settings(**settings)))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def client():  # type: ignore[no-untyped-def]
+    with _client(pool_size=2) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def box_stl() -> bytes:
+    return bytes(box602().export(file_type="stl"))
+
+
+def _problem(r, status: int, field: str | None = None) -> dict:  # type: ignore[no-untyped-def]
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    assert body["status"] == status and body["title"] and body["detail"] and body["type"]
+    if field is not None:  # "mesh" also matches "mesh.faces" (the planner's finer name)
+        assert body["field"] == field or body["field"].startswith(field + "."), body
+    return dict(body)
+
+
+# ---------------------------------------------------------------- health, docs, metrics
+
+
+def test_health_ready_metrics(client) -> None:  # type: ignore[no-untyped-def]
+    assert client.get("/healthz").json() == {"status": "ok"}
+    assert client.get("/readyz").json() == {"status": "ready"}
+    client.post("/v1/plan", json=PLAN)
+    text = client.get("/metrics").text
+    for name in (
+        "grasp_requests_total",
+        "grasp_request_seconds_bucket",
+        'grasp_plan_stage_seconds_bucket{le="0.005",stage="force_closure"}',
+        "grasp_pool_busy",
+        "grasp_mesh_cache_bytes",
+    ):
+        assert name in text
+    assert 'route="/v1/plan",status="200"' in text
+
+
+def test_readyz_is_503_while_draining(client) -> None:  # type: ignore[no-untyped-def]
+    app = client.app
+    app.state.draining = True
+    try:
+        assert client.get("/readyz").status_code == 503
+        assert client.get("/healthz").status_code == 200
+        _problem(client.post("/v1/plan", json=PLAN), 503)
+    finally:
+        app.state.draining = False
+    assert client.get("/readyz").status_code == 200
+
+
+def test_docs_are_served_locally_and_examples_are_in_the_schema(client) -> None:  # type: ignore[no-untyped-def]
+    html = client.get("/docs").text
+    assert "/static/swagger/swagger-ui-bundle.js" in html and "cdn" not in html
+    assert client.get("/static/swagger/swagger-ui-bundle.js").status_code == 200
+    assert client.get("/static/swagger/swagger-ui.css").status_code == 200
+    schema = client.get("/openapi.json").json()
+    comps = schema["components"]["schemas"]
+    assert comps["PlanRequest"]["examples"][0]["mesh"] == {"id": "demo"}
+    assert comps["ForceClosureRequest"]["examples"][0]["mesh"] == {"id": "demo"}
+    for path in ("/v1/plan", "/v1/force-closure"):
+        responses = schema["paths"][path]["post"]["responses"]
+        assert {"404", "413", "422", "503", "504"} <= set(responses)
+
+
+# ---------------------------------------------------------------- meshes
+
+
+def test_upload_raw_multipart_and_same_id(client, box_stl) -> None:  # type: ignore[no-untyped-def]
+    raw = client.post("/v1/meshes", content=box_stl, headers={"content-type": "model/stl"})
+    assert raw.status_code == 201, raw.text
+    doc = MeshOut.model_validate(raw.json())
+    assert doc.faces == 1200 and doc.watertight and abs(doc.volume - 1e-3) < 1e-9
+    multi = client.post("/v1/meshes", files={"file": ("box.STL", box_stl)})
+    assert multi.status_code == 201 and multi.json()["id"] == doc.id
+    field = client.post("/v1/meshes", files={"file": ("blob", box_stl)}, data={"format": "stl"})
+    assert field.status_code == 201 and field.json()["id"] == doc.id
+    query = client.post(
+        "/v1/meshes?format=stl",
+        content=box_stl,
+        headers={"content-type": "application/octet-stream"},
+    )
+    assert query.json()["id"] == doc.id
+    # same mesh as an OBJ file: same cleaned arrays, same id
+    obj = box602().export(file_type="obj")
+    as_obj = client.post("/v1/meshes", content=obj, headers={"content-type": "model/obj"})
+    assert as_obj.status_code == 201
+    got = client.get(f"/v1/meshes/{doc.id}")
+    assert got.status_code == 200 and got.json() == raw.json()
+    mm = client.post("/v1/meshes?units=mm", content=box_stl, headers={"content-type": "model/stl"})
+    assert mm.status_code == 201 and mm.json()["id"] != doc.id
+    assert np.allclose(mm.json()["extents"], 1e-4, rtol=1e-6)
+
+
+def test_delete_mesh(client, box_stl) -> None:  # type: ignore[no-untyped-def]
+    mesh_id = client.post(
+        "/v1/meshes?units=cm", content=box_stl, headers={"content-type": "model/stl"}
+    ).json()["id"]
+    assert client.delete(f"/v1/meshes/{mesh_id}").status_code == 204
+    _problem(client.get(f"/v1/meshes/{mesh_id}"), 404, "mesh_id")
+    _problem(client.delete(f"/v1/meshes/{mesh_id}"), 404, "mesh_id")
+    _problem(client.delete("/v1/meshes/demo"), 409, "mesh_id")
+    assert client.get("/v1/meshes/demo").json()["vertices"] == 1225
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"content": b"", "headers": {"content-type": "model/stl"}}, "body"),
+        ({"content": b"solid x\nnot numbers\n", "headers": {"content-type": "model/stl"}}, "mesh"),
+        ({"content": b"\x00" * 300, "headers": {"content-type": "model/stl"}}, "mesh"),
+        ({"content": b"abc", "headers": {"content-type": "image/png"}}, "format"),
+        (
+            {
+                "content": b"abc",
+                "headers": {"content-type": "model/stl"},
+                "params": {"format": "x"},
+            },
+            "format",
+        ),
+        (
+            {
+                "content": b"abc",
+                "headers": {"content-type": "model/stl"},
+                "params": {"units": "in"},
+            },
+            "units",
+        ),
+        ({"files": {"other": ("a.stl", b"abc")}}, "file"),
+    ],
+)
+def test_bad_uploads_are_422_naming_the_field(client, kwargs, field) -> None:  # type: ignore[no-untyped-def]
+    _problem(client.post("/v1/meshes", **kwargs), 422, field)
+
+
+# ---------------------------------------------------------------- plan
+
+
+def test_plan_the_documented_example(client) -> None:  # type: ignore[no-untyped-def]
+    r = client.post("/v1/plan", json=PLAN)
+    assert r.status_code == 200, r.text
+    doc = PlanResponse.model_validate(r.json())
+    assert doc.fingers == 4 and doc.frame_id == "object" and doc.units == "m"
+    assert len(doc.grasps) == PLAN["top_k"] and doc.feasible is None
+    assert all(g.collision_free and g.certificate is not None for g in doc.grasps)
+    assert [g.rank for g in doc.grasps] == list(range(1, PLAN["top_k"] + 1))
+    # when candidates are vertices, candidate is the vertex index
+    v = np.asarray(torus1225().vertices)
+    for g in doc.grasps:
+        assert np.allclose(g.position, v[g.candidate])
+    # deterministic
+    again = client.post("/v1/plan", json=PLAN).json()
+    first = r.json()
+    first.pop("timings_ms"), again.pop("timings_ms")
+    assert first == again
+
+
+def test_plan_inline_meshes_and_feasible_list(client, box_stl) -> None:  # type: ignore[no-untyped-def]
+    box = box602()
+    arrays = {
+        "vertices": np.asarray(box.vertices).tolist(),
+        "faces": np.asarray(box.faces).tolist(),
+        "units": "m",
+    }
+    body = {"mesh": arrays, "contacts": BOX_CONTACTS, "top_k": 3, "return_feasible": True}
+    a = client.post("/v1/plan", json=body)
+    assert a.status_code == 200, a.text
+    assert len(a.json()["feasible"]) == a.json()["feasible_count"] > 0
+    data = {"data": base64.b64encode(box_stl).decode(), "format": "stl"}
+    b = client.post("/v1/plan", json={**body, "mesh": data})
+    assert b.status_code == 200, b.text
+    assert b.json()["feasible_count"] == a.json()["feasible_count"]
+
+
+def test_plan_no_solution_is_200_with_a_warning(client) -> None:  # type: ignore[no-untyped-def]
+    ceiling = {"type": "plane", "point": [0, 0, 0.05], "normal": [0, 0, 1]}
+    r = client.post("/v1/plan", json={**PLAN, "obstacles": [ceiling]})
+    assert r.status_code == 200 and r.json()["grasps"] == []
+    assert any("collides" in w for w in r.json()["warnings"])
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"friction": 0}, "friction"),
+        ({"cone_edges": 2}, "cone_edges"),
+        ({"cone_edges": 10**6}, "cone_edges"),
+        ({"top_k": 0}, "top_k"),
+        ({"top_k": 10**7}, "top_k"),
+        ({"method": "guess"}, "method"),
+        ({"rank_by": "luck"}, "rank_by"),
+        ({"bogus": 1}, "bogus"),
+        ({"contacts": PLAN["contacts"][:2]}, "contacts"),
+        ({"contacts": [{"position": [0, 0]}] * 3}, "contacts[0].position"),
+        ({"contacts": [{"position": [0, 0, 0], "extra": 1}] * 3}, "contacts[0].extra"),
+        ({"finger": {"radius": -1}}, "finger.radius"),
+        ({"candidates": {"source": "faces"}}, "candidates.source"),
+        ({"obstacles": [{"type": "cone"}]}, "obstacles[0]"),
+        ({"mesh": {"data": "!!!", "format": "stl"}}, "mesh.data"),
+        ({"mesh": {"vertices": [[0, 0, 0]] * 3, "faces": [[0, 1, 2]]}}, "mesh.faces"),
+    ],
+)
+def test_plan_invalid_values_are_422_naming_the_field(client, change, field) -> None:  # type: ignore[no-untyped-def]
+    _problem(client.post("/v1/plan", json={**PLAN, **change}), 422, field)
+
+
+def test_plan_planner_errors_are_422_naming_the_field(client) -> None:  # type: ignore[no-untyped-def]
+    far = [dict(c) for c in PLAN["contacts"]]
+    far[1] = {"position": [0.0, 0.0, 0.5]}
+    body = _problem(client.post("/v1/plan", json={**PLAN, "contacts": far}), 422, "contacts[1]")
+    assert "from it" in body["detail"]
+    dup = [PLAN["contacts"][0]] * 3
+    _problem(client.post("/v1/plan", json={**PLAN, "contacts": dup}), 422, "contacts")
+
+
+def test_plan_unknown_mesh_is_404(client) -> None:  # type: ignore[no-untyped-def]
+    _problem(client.post("/v1/plan", json={**PLAN, "mesh": {"id": "0123abcd"}}), 404, "mesh.id")
+
+
+def test_plan_not_json_is_422(client) -> None:  # type: ignore[no-untyped-def]
+    r = client.post("/v1/plan", content=b"{not json", headers={"content-type": "application/json"})
+    _problem(r, 422)
+
+
+# ---------------------------------------------------------------- force closure
+
+
+def test_force_closure(client) -> None:  # type: ignore[no-untyped-def]
+    r = client.post("/v1/force-closure", json=FC)
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert doc["force_closure"] and doc["epsilon"] > 0 and doc["margin"] > 0
+    assert len(doc["certificate"]["basis"]) == 6 and max(doc["certificate"]["coefficients"]) < 0
+    two = client.post("/v1/force-closure", json={**FC, "contacts": FC["contacts"][:2]})
+    assert two.status_code == 200 and two.json()["force_closure"] is False
+    assert two.json()["certificate"] is None
+    _problem(client.post("/v1/force-closure", json={**FC, "contacts": FC["contacts"][:1]}), 422)
+
+
+# ---------------------------------------------------------------- limits, overload, deadline
+
+
+def test_limits_are_413() -> None:
+    with _client(pool_size=1, max_body_bytes=64 * 1024, max_mesh_faces=500) as c:
+        big = bytes(torus1225().export(file_type="stl"))  # 2450 faces, 122 kB
+        r = c.post("/v1/meshes", content=big, headers={"content-type": "model/stl"})
+        _problem(r, 413, "body")
+
+        def chunks():  # type: ignore[no-untyped-def]
+            for i in range(0, len(big), 8192):
+                yield big[i : i + 8192]
+
+        # no Content-Length: counted on the bytes received
+        r = c.post("/v1/meshes", content=chunks(), headers={"content-type": "model/stl"})
+        assert "content-length" not in {k.lower() for k in r.request.headers}
+        _problem(r, 413, "body")
+        box = bytes(box602().export(file_type="stl"))  # 1200 faces > 500, 60 kB < 64 kB
+        _problem(c.post("/v1/meshes", content=box, headers={"content-type": "model/stl"}), 413)
+        arrays = {"vertices": np.asarray(box602().vertices).tolist(), "faces": [[0, 1, 2]] * 501}
+        r = c.post("/v1/plan", json={**PLAN, "mesh": arrays})
+        _problem(r, 413, "mesh.faces")
+        assert c.get("/healthz").status_code == 200
+
+
+def test_queue_full_is_503_and_deadline_is_504() -> None:
+    with _client(pool_size=1, queue_size=0, deadline_s=1.5) as c:
+        pool = c.app.state.pool
+        # occupy the only worker for a while, from the app's own event loop
+        busy = c.portal.start_task_soon(pool.run, "sleep", {"seconds": 1.0}, 10.0)
+        time.sleep(0.2)
+        body = _problem(c.post("/v1/plan", json=PLAN), 503)
+        assert body["type"].endswith("overloaded")
+        assert busy.result(timeout=10)["slept"] == 1.0
+        assert c.post("/v1/plan", json=PLAN).status_code == 200
+        # a job past the deadline: 504, and its worker is replaced
+        before = set(pool.pids)
+        heavy = {**PLAN, "candidates": {"source": "surface", "count": 200_000, "seed": 1}}
+        _problem(c.post("/v1/plan", json=heavy), 504)
+        assert c.post("/v1/plan", json=PLAN).status_code == 200
+        assert pool.replaced >= 1 and set(pool.pids) != before
+        assert c.get("/healthz").status_code == 200
+
+
+# ---------------------------------------------------------------- one schema for CLI and API
+
+
+def test_cli_json_is_the_api_response_model(capsys) -> None:  # type: ignore[no-untyped-def]
+    assert cli_main(["demo", "--json", "--quiet", "--top", "4"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    model = PlanResponse.model_validate(doc)
+    assert len(model.grasps) == 4
+    assert set(doc) == set(PlanResponse.model_fields)
