@@ -192,7 +192,7 @@ def _field_of(loc: tuple[Any, ...]) -> str:
     for p in parts:
         if p.isdigit():
             out += f"[{p}]"
-        elif p in ("MeshById", "MeshArrays", "MeshData", "PlaneIn", "BoxIn", "plane", "box"):
+        elif p in ("by-id", "arrays", "file-data", "plane", "box"):
             continue
         elif "[" in p or "-" in p:  # union member tags like "function-after[...]"
             continue

@@ -15,6 +15,7 @@ import numpy as np
 import trimesh
 
 from planner.collision import Box, FingerModel, Plane
+from planner.errors import InputError
 from planner.grasp import evaluate_grasp
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.plan import Contact, plan
@@ -70,10 +71,18 @@ def _mesh(mesh_id: str, data: dict[str, Any]) -> MeshInfo:
 
 
 def parse_file(job: dict[str, Any]) -> dict[str, Any]:
-    """Parse mesh bytes of an explicit format (``data``, ``format``, ``units``, ``max_faces``)."""
-    info = load_mesh(
-        job["data"], file_type=job["format"], units=job["units"], max_faces=job["max_faces"]
-    )
+    """Parse mesh bytes of an explicit format (``data``, ``format``, ``units``, ``max_faces``).
+
+    The planner names unparsable bytes ``source`` (its argument); over HTTP they are ``mesh``.
+    """
+    try:
+        info = load_mesh(
+            job["data"], file_type=job["format"], units=job["units"], max_faces=job["max_faces"]
+        )
+    except InputError as exc:
+        if exc.field != "source":
+            raise
+        raise InputError("mesh", exc.message) from None
     return _payload(info)
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
 from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 
@@ -67,7 +67,31 @@ class MeshData(Strict):
     units: Units = "m"
 
 
-MeshRef = MeshById | MeshArrays | MeshData
+def _mesh_kind(value: Any) -> str | None:
+    """Which mesh form a request uses, from its keys (so errors name that form's fields)."""
+    if isinstance(value, dict):
+        keys = set(value)
+    else:
+        keys = {k for k in ("id", "vertices", "faces", "data") if hasattr(value, k)}
+    if "id" in keys:
+        return "by-id"
+    if keys & {"vertices", "faces"}:
+        return "arrays"
+    if "data" in keys:
+        return "file-data"
+    return None
+
+
+MeshRef = Annotated[
+    Annotated[MeshById, Tag("by-id")]
+    | Annotated[MeshArrays, Tag("arrays")]
+    | Annotated[MeshData, Tag("file-data")],
+    Discriminator(
+        _mesh_kind,
+        custom_error_type="mesh_form",
+        custom_error_message="expected {'id'}, {'vertices', 'faces'} or {'data', 'format'}",
+    ),
+]
 
 
 class ContactIn(Strict):
