@@ -16,7 +16,15 @@ from scipy.optimize import nnls
 
 from planner._types import FloatArray, IntArray
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.validation import as_rows, as_vector, int_at_least, positive_float, unit_normals
+from planner.validation import (
+    MAX_COORDINATE,
+    MIN_TORQUE_SCALE,
+    as_rows,
+    as_vector,
+    int_at_least,
+    positive_float,
+    unit_normals,
+)
 from planner.wrenches import friction_cone_edges, primitive_wrenches
 
 
@@ -99,14 +107,14 @@ def verify_certificate(
     -------
     CertificateCheck
     """
-    fp = as_rows(fixed_points, "fixed_points", min_rows=1)
+    fp = as_rows(fixed_points, "fixed_points", min_rows=1, max_abs=MAX_COORDINATE)
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
-    p = as_vector(point, "point")
+    p = as_vector(point, "point", max_abs=MAX_COORDINATE)
     n = unit_normals(as_vector(normal, "normal").reshape(1, 3), "normal", 1)
-    mu = positive_float(friction, "friction")
+    mu = positive_float(friction, "friction", maximum=100.0)
     m = int_at_least(cone_edges, "cone_edges", 3)
-    c = as_vector(center, "center")
-    rho = positive_float(torque_scale, "torque_scale")
+    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
+    rho = positive_float(torque_scale, "torque_scale", MIN_TORQUE_SCALE, MAX_COORDINATE)
     reasons: list[str] = []
     basis = np.asarray(certificate.basis)
     g = np.asarray(certificate.wrench, dtype=np.float64)

@@ -60,7 +60,7 @@ import trimesh
 from planner._types import BoolArray, FloatArray
 from planner.errors import InputError
 from planner.mesh import MeshInfo
-from planner.validation import as_rows, as_vector, positive_float, unit_normals
+from planner.validation import MAX_COORDINATE, as_rows, as_vector, positive_float, unit_normals
 
 logger = logging.getLogger(__name__)
 
@@ -135,7 +135,7 @@ class Plane:
     normal: FloatArray
 
     def __init__(self, point: npt.ArrayLike, normal: npt.ArrayLike) -> None:
-        p = as_vector(point, "plane.point")
+        p = as_vector(point, "plane.point", max_abs=MAX_COORDINATE)
         n = as_vector(normal, "plane.normal")
         length = float(np.linalg.norm(n))
         if length <= 1e-12:
@@ -160,8 +160,8 @@ class Box:
     extents: FloatArray
 
     def __init__(self, center: npt.ArrayLike, extents: npt.ArrayLike) -> None:
-        c = as_vector(center, "box.center")
-        e = as_vector(extents, "box.extents")
+        c = as_vector(center, "box.center", max_abs=MAX_COORDINATE)
+        e = as_vector(extents, "box.extents", max_abs=MAX_COORDINATE)
         if not np.all(e > 0.0):
             raise InputError("box.extents", f"expected side lengths > 0; got {e.tolist()}")
         object.__setattr__(self, "center", _readonly(c))
@@ -364,7 +364,7 @@ def _is_empty(value: Any) -> bool:
 def _rows(value: Any, field: str) -> FloatArray:
     if _is_empty(value):
         return np.zeros((0, 3))
-    return as_rows(value, field)
+    return as_rows(value, field, max_abs=MAX_COORDINATE)
 
 
 def _normals(value: Any, field: str, n_rows: int) -> FloatArray:

@@ -40,7 +40,7 @@ from scipy.sparse.csgraph import connected_components as _components
 
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.errors import InputError, LimitError
-from planner.validation import as_rows, choice, int_at_least, positive_float
+from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
 
 logger = logging.getLogger(__name__)
 
@@ -365,7 +365,7 @@ def _build(
     max_extent: float,
     notes: list[str] | None = None,
 ) -> MeshInfo:
-    verts = as_rows(vertices, "mesh.vertices", 3)
+    verts = as_rows(vertices, "mesh.vertices", 3, max_abs=MAX_COORDINATE / UNIT_SCALES[units])
     if verts.shape[0] == 0:
         raise InputError("mesh.vertices", "expected a non-empty mesh; got 0 vertices")
     tris = _validate_faces(faces, verts.shape[0], max_faces)

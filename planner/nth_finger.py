@@ -28,6 +28,8 @@ from planner.errors import DegenerateContactsError, InputError
 from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.sufficient import candidate_wrenches, sufficient_test
 from planner.validation import (
+    MAX_COORDINATE,
+    MIN_TORQUE_SCALE,
     as_rows,
     as_vector,
     choice,
@@ -346,15 +348,15 @@ def nth_finger(
     """
     times: dict[str, float] = {}
     t0 = time.perf_counter()
-    fp = as_rows(fixed_points, "fixed_points", min_rows=2)
+    fp = as_rows(fixed_points, "fixed_points", min_rows=2, max_abs=MAX_COORDINATE)
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
-    cp = as_rows(points, "points")
+    cp = as_rows(points, "points", max_abs=MAX_COORDINATE)
     cn = unit_normals(normals, "normals", len(cp))
     mu = positive_float(friction, "friction")
     if mu > 100.0:
         raise InputError("friction", f"expected a friction coefficient <= 100; got {mu!r}")
     m = int_at_least(cone_edges, "cone_edges", 3, 64)
-    c = as_vector(center, "center")
+    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
     n_bases = int_at_least(bases, "bases", 1, 1_000_000)
     method = choice(method, "method", ("exact", "sufficient"))  # type: ignore[assignment]
     selection = choice(selection, "selection", ("lp_margin", "random", "all"))  # type: ignore[assignment]
@@ -366,7 +368,7 @@ def nth_finger(
         if not rho > 0:
             raise InputError("torque_scale", "cannot default it: every point is at the centre")
     else:
-        rho = positive_float(torque_scale, "torque_scale")
+        rho = positive_float(torque_scale, "torque_scale", MIN_TORQUE_SCALE, MAX_COORDINATE)
     rng = np.random.default_rng(seed)
 
     fixed = primitive_wrenches(fp, fn, mu, m, c, rho)

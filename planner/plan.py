@@ -52,7 +52,14 @@ from planner.exact import min_friction as _min_friction
 from planner.mesh import MeshInfo, mesh_from_arrays
 from planner.nth_finger import nth_finger
 from planner.quality import grasp_epsilons
-from planner.validation import as_rows, as_vector, choice, int_at_least, positive_float
+from planner.validation import (
+    MAX_COORDINATE,
+    as_rows,
+    as_vector,
+    choice,
+    int_at_least,
+    positive_float,
+)
 from planner.wrenches import primitive_wrenches
 
 __all__ = ["Contact", "FixedContact", "Grasp", "PlanResult", "plan", "snap_contacts"]
@@ -294,7 +301,9 @@ def _as_contacts(contacts: Any) -> tuple[FloatArray, list[FloatArray | None]]:
         for i, c in enumerate(contacts):
             if not isinstance(c, Contact):
                 raise InputError(f"contacts[{i}]", f"expected a Contact; got {type(c).__name__}")
-            positions.append(as_vector(c.position, f"contacts[{i}].position"))
+            positions.append(
+                as_vector(c.position, f"contacts[{i}].position", max_abs=MAX_COORDINATE)
+            )
             normals.append(
                 None if c.normal is None else as_vector(c.normal, f"contacts[{i}].normal")
             )
@@ -306,7 +315,7 @@ def _as_contacts(contacts: Any) -> tuple[FloatArray, list[FloatArray | None]]:
             "expected a list of Contact or a (k, 3) / (k, 6) array of positions [and normals]; "
             f"got shape {arr.shape}",
         )
-    rows = as_rows(np.asarray(contacts), "contacts", width=arr.shape[1])
+    rows = as_rows(np.asarray(contacts), "contacts", width=arr.shape[1], max_abs=MAX_COORDINATE)
     if rows.shape[1] == 3:
         return rows, [None] * len(rows)
     return rows[:, :3].copy(), [r for r in rows[:, 3:].copy()]

@@ -26,7 +26,15 @@ from scipy.spatial import ConvexHull, QhullError
 from planner._types import FloatArray, Wrenches
 from planner.classic import HullStatus, HullTest, hull_force_closure
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.validation import as_rows, as_vector, int_at_least, positive_float, unit_normals
+from planner.validation import (
+    MAX_COORDINATE,
+    MIN_TORQUE_SCALE,
+    as_rows,
+    as_vector,
+    int_at_least,
+    positive_float,
+    unit_normals,
+)
 from planner.wrenches import primitive_wrenches
 
 __all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny", "grasp_epsilons"]
@@ -172,12 +180,12 @@ def ferrari_canny(
     :mod:`planner.wrenches`, which does not rotate with the grasp. (Exceptions: rotations about the
     x axis when no normal has ``|n . x| >= 0.9``.) The difference shrinks as ``cone_edges`` grows.
     """
-    pts = as_rows(points, "points", width=3, min_rows=2)
+    pts = as_rows(points, "points", width=3, min_rows=2, max_abs=MAX_COORDINATE)
     nrm = unit_normals(normals, "normals", pts.shape[0])
-    mu = positive_float(friction, "friction")
+    mu = positive_float(friction, "friction", maximum=100.0)
     m = int_at_least(cone_edges, "cone_edges", 3)
-    c = as_vector(center, "center")
-    rho = positive_float(torque_scale, "torque_scale")
+    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
+    rho = positive_float(torque_scale, "torque_scale", MIN_TORQUE_SCALE, MAX_COORDINATE)
     wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho).reshape(-1, 6)
     return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)
 

@@ -11,9 +11,18 @@ import numpy as np
 from planner._types import FloatArray
 from planner.errors import InputError
 
+#: largest coordinate accepted, metres (a kilometre-scale object is already not a grasp problem;
+#: far beyond, products of coordinates overflow)
+MAX_COORDINATE = 1e6
+#: smallest torque scale accepted, metres
+MIN_TORQUE_SCALE = 1e-9
 
-def as_rows(value: Any, field: str, width: int = 3, min_rows: int = 0) -> FloatArray:
-    """Convert ``value`` to a finite float array of shape ``(n, width)`` with ``n >= min_rows``.
+
+def as_rows(
+    value: Any, field: str, width: int = 3, min_rows: int = 0, max_abs: float | None = None
+) -> FloatArray:
+    """Convert ``value`` to a finite float array of shape ``(n, width)`` with ``n >= min_rows``
+    (and every ``|value| <= max_abs`` when given).
 
     A single row of shape ``(width,)`` is accepted as ``(1, width)``.
     """
@@ -34,11 +43,16 @@ def as_rows(value: Any, field: str, width: int = 3, min_rows: int = 0) -> FloatA
     if not np.all(np.isfinite(arr)):
         bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
         raise InputError(field, f"expected finite values; row {bad} is {arr[bad].tolist()}")
+    if max_abs is not None and arr.size and float(np.abs(arr).max()) > max_abs:
+        bad = int(np.argwhere(np.abs(arr) > max_abs)[0, 0])
+        raise InputError(
+            field, f"expected |values| <= {max_abs:g}; row {bad} is {arr[bad].tolist()}"
+        )
     return arr
 
 
-def as_vector(value: Any, field: str, width: int = 3) -> FloatArray:
-    """Convert ``value`` to a finite float vector of shape ``(width,)``."""
+def as_vector(value: Any, field: str, width: int = 3, max_abs: float | None = None) -> FloatArray:
+    """Convert ``value`` to a finite float vector of shape ``(width,)`` (``|x| <= max_abs``)."""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -47,6 +61,8 @@ def as_vector(value: Any, field: str, width: int = 3) -> FloatArray:
         raise InputError(field, f"expected shape ({width},); got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise InputError(field, f"expected finite values; got {arr.tolist()}")
+    if max_abs is not None and float(np.abs(arr).max()) > max_abs:
+        raise InputError(field, f"expected |values| <= {max_abs:g}; got {arr.tolist()}")
     return arr
 
 
@@ -55,21 +71,30 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     arr = as_rows(value, field)
     if arr.shape[0] != n_rows:
         raise InputError(field, f"expected {n_rows} rows to match the points; got {arr.shape[0]}")
-    norms = np.linalg.norm(arr, axis=1)
+    # scale each row by its largest entry first: the norm of (1e300, 1e300, 0) overflows
+    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
+    safe = np.where(scale > 0, scale, 1.0)
+    unit = arr / safe[:, None]
+    norms = np.linalg.norm(unit, axis=1) * scale
     if arr.shape[0] and not np.all(norms > 1e-12):
         bad = int(np.argmin(norms))
         raise InputError(field, f"expected non-zero normals; row {bad} has length {norms[bad]:.3g}")
-    return arr / norms[:, None]
+    out: FloatArray = unit / np.linalg.norm(unit, axis=1)[:, None]
+    return out
 
 
-def positive_float(value: Any, field: str) -> float:
-    """A finite float strictly greater than zero."""
+def positive_float(
+    value: Any, field: str, minimum: float = 0.0, maximum: float = math.inf
+) -> float:
+    """A finite float ``> 0`` (and in ``[minimum, maximum]`` when given)."""
     try:
         out = float(value)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InputError(field, f"expected a number > 0; got {value!r}") from exc
     if not math.isfinite(out) or out <= 0.0:
         raise InputError(field, f"expected a finite number > 0; got {value!r}")
+    if out < minimum or out > maximum:
+        raise InputError(field, f"expected a number in [{minimum:g}, {maximum:g}]; got {value!r}")
     return out
 
 
