@@ -1,0 +1,73 @@
+# Lab container of the grasp-planner REST service.
+#
+# Build from the repository root (the build context must be the root, see /.dockerignore):
+#   docker build -f docker/Dockerfile -t grasp-planner:0.1.0 .
+#   docker run --rm -p 8000:8000 grasp-planner:0.1.0
+# or: docker compose -f docker/compose.yaml up -d   (see docker/README.md)
+#
+# Two stages on the same slim Debian Python: the builder fills a virtualenv at /opt/venv from the
+# pinned docker/requirements.txt (manylinux wheels only, so no compiler and no apt packages) and
+# then installs the project itself without dependencies; the runtime stage copies only that
+# virtualenv and runs it as an unprivileged user.
+
+# ---------------------------------------------------------------------------------------------
+FROM python:3.11-slim-bookworm AS builder
+
+ENV PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PIP_NO_INPUT=1
+
+RUN python -m venv /opt/venv
+ENV PATH=/opt/venv/bin:$PATH
+
+WORKDIR /src
+
+# Dependencies first: this layer is rebuilt only when the pinned requirements change.
+# --only-binary: every pin ships a wheel; fail instead of trying to compile an sdist.
+COPY docker/requirements.txt docker/requirements.txt
+RUN pip install --no-cache-dir --only-binary=:all: -r docker/requirements.txt
+
+# The project itself (its dependencies are all pinned above, hence --no-deps).
+COPY pyproject.toml README.md ./
+COPY planner/ planner/
+COPY service/ service/
+RUN pip install --no-cache-dir --no-deps . \
+    && grasp-planner --help > /dev/null
+
+# ---------------------------------------------------------------------------------------------
+FROM python:3.11-slim-bookworm AS runtime
+
+ARG VERSION=0.1.0
+LABEL org.opencontainers.image.title="grasp-planner" \
+      org.opencontainers.image.description="Force-closure planning of the n-th finger of a grasp: REST service (FastAPI, uvicorn)." \
+      org.opencontainers.image.version="${VERSION}" \
+      org.opencontainers.image.licenses="MIT" \
+      org.opencontainers.image.base.name="docker.io/library/python:3.11-slim-bookworm"
+
+# Unprivileged user with no home and no login shell; the only writable place at run time is /tmp.
+RUN groupadd --system --gid 10001 grasp \
+    && useradd --system --uid 10001 --gid grasp --no-create-home --home-dir /nonexistent \
+       --shell /usr/sbin/nologin grasp
+
+COPY --from=builder /opt/venv /opt/venv
+
+# HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml).
+# GRASP_* are the service settings (service/settings.py); more can be set with -e at run time.
+ENV PATH=/opt/venv/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    HOME=/tmp \
+    TMPDIR=/tmp \
+    GRASP_HOST=0.0.0.0 \
+    GRASP_PORT=8000
+
+WORKDIR /tmp
+USER 10001:10001
+
+EXPOSE 8000
+
+# No curl or wget in the image: the stdlib client asks the liveness endpoint.
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=4).status == 200 else 1)"]
+
+# Host and port come from GRASP_HOST / GRASP_PORT (set above, overridable with -e).
+CMD ["grasp-planner", "serve"]

@@ -1,0 +1,45 @@
+# grasp-planner REST service for a lab machine (Compose specification; no `version:` key).
+#
+#   docker compose -f docker/compose.yaml up -d --build
+#   curl -fsS http://127.0.0.1:8000/readyz          # or open http://127.0.0.1:8000/docs
+#   docker compose -f docker/compose.yaml down
+#
+# Paths below are relative to this file: the build context is the repository root.
+# The health check is the image's own (HEALTHCHECK in docker/Dockerfile, GET /healthz).
+name: grasp-planner
+
+services:
+  grasp-planner:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    image: grasp-planner:0.1.0
+    ports:
+      - "8000:8000"
+    restart: unless-stopped
+    # tini as PID 1: forwards SIGTERM to the server and reaps exited planning workers
+    init: true
+    # Immutable root; the service writes only to /tmp, a size-bounded tmpfs.
+    read_only: true
+    tmpfs:
+      - /tmp:size=256m,mode=1777
+    cap_drop:
+      - ALL
+    security_opt:
+      - no-new-privileges:true
+    environment:
+      # Settings of service/settings.py (prefix GRASP_). The image listens on GRASP_HOST=0.0.0.0,
+      # GRASP_PORT=8000; change the published port above rather than GRASP_PORT.
+      GRASP_POOL_SIZE: "2"
+      GRASP_QUEUE_SIZE: "16"
+      GRASP_DEADLINE_S: "30"
+      GRASP_MAX_BODY_BYTES: "67108864"
+      GRASP_MAX_MESH_FACES: "500000"
+      GRASP_CACHE_BYTES: "268435456"
+    deploy:
+      resources:
+        limits:
+          cpus: "2"
+          memory: 2g
+    # SIGTERM drains: /readyz turns 503, in-flight requests get GRASP_DEADLINE_S + 5 s to finish
+    stop_grace_period: 40s

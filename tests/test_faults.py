@@ -1,0 +1,139 @@
+"""Faults: deadlines, cancelled requests, dying workers, concurrent and streamed uploads."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+from fastapi.testclient import TestClient
+
+from planner.objects import box602
+from service.app import create_app
+from service.models import PlanRequest
+from service.settings import Settings
+
+PLAN = PlanRequest.model_config["json_schema_extra"]["examples"][0]  # type: ignore[index]
+
+
+def _settle(pool, timeout: float = 10.0) -> None:  # type: ignore[no-untyped-def]
+    end = time.monotonic() + timeout
+    while pool.busy and time.monotonic() < end:
+        time.sleep(0.05)
+    assert pool.busy == 0
+
+
+@pytest.fixture
+def client():  # type: ignore[no-untyped-def]
+    with TestClient(create_app(Settings(pool_size=2, queue_size=8, deadline_s=3.0))) as c:
+        yield c
+
+
+def test_deadline_is_504_and_frees_the_worker(client) -> None:  # type: ignore[no-untyped-def]
+    pool = client.app.state.pool
+    before = set(pool.pids)
+    heavy = {**PLAN, "candidates": {"source": "surface", "count": 200_000, "seed": 2}}
+    t = time.monotonic()
+    r = client.post("/v1/plan", json=heavy)
+    assert r.status_code == 504 and r.json()["type"].endswith("deadline")
+    assert time.monotonic() - t < 3.0 + 2.0  # answered at the deadline, not when the work ends
+    _settle(pool)
+    assert pool.replaced == 1 and len(set(pool.pids) - before) == 1
+    with ThreadPoolExecutor(2) as ex:  # both workers serve again
+        codes = list(ex.map(lambda _: client.post("/v1/plan", json=PLAN).status_code, range(4)))
+    assert codes == [200] * 4
+
+
+def test_a_cancelled_request_leaks_no_worker(client) -> None:  # type: ignore[no-untyped-def]
+    """A client that disconnects cancels its request's coroutine; the worker is handed back
+    when its job ends (by the pool's helper thread, not by the cancelled coroutine)."""
+    pool = client.app.state.pool
+    futures = [
+        client.portal.start_task_soon(pool.run, "sleep", {"seconds": 0.5}, 5.0) for _ in range(2)
+    ]
+    time.sleep(0.1)
+    assert pool.busy == 2
+    for f in futures:
+        f.cancel()
+    _settle(pool)
+    with ThreadPoolExecutor(2) as ex:
+        codes = list(ex.map(lambda _: client.post("/v1/plan", json=PLAN).status_code, range(2)))
+    assert codes == [200, 200] and pool.replaced == 0
+
+
+def test_a_killed_idle_worker_is_replaced_and_the_next_request_succeeds(client) -> None:  # type: ignore[no-untyped-def]
+    pool = client.app.state.pool
+    victim = pool.pids[0]
+    os.kill(victim, signal.SIGKILL)
+    time.sleep(0.2)
+    with ThreadPoolExecutor(2) as ex:
+        codes = list(ex.map(lambda _: client.post("/v1/plan", json=PLAN).status_code, range(4)))
+    assert codes == [200] * 4
+    assert victim not in pool.pids and pool.replaced == 1
+
+
+def test_a_worker_killed_mid_job_fails_that_request_only(client) -> None:  # type: ignore[no-untyped-def]
+    pool = client.app.state.pool
+    job = client.portal.start_task_soon(pool.run, "pid", {}, 5.0)
+    job.result(timeout=5)
+    slow = client.portal.start_task_soon(pool.run, "sleep", {"seconds": 2.0}, 10.0)
+    time.sleep(0.3)
+    busy_pids = set(pool.pids)
+    # kill every worker: the sleeping one's request fails, the pool heals
+    for pid in busy_pids:
+        os.kill(pid, signal.SIGKILL)
+    with pytest.raises(Exception) as info:
+        slow.result(timeout=10)
+    assert type(info.value).__name__ == "WorkerDied"
+    time.sleep(0.2)
+    assert client.post("/v1/plan", json=PLAN).status_code == 200
+    assert client.post("/v1/plan", json=PLAN).status_code == 200
+    assert not busy_pids & set(pool.pids)
+    assert client.get("/healthz").status_code == 200
+
+
+def test_concurrent_uploads_of_one_mesh_give_one_entry(client) -> None:  # type: ignore[no-untyped-def]
+    cache = client.app.state.cache
+    before = len(cache)
+    data = bytes(box602(0.07).export(file_type="stl"))
+
+    def upload(_: int) -> tuple[int, str]:
+        r = client.post("/v1/meshes", content=data, headers={"content-type": "model/stl"})
+        return r.status_code, r.json()["id"]
+
+    with ThreadPoolExecutor(8) as ex:
+        results = list(ex.map(upload, range(16)))
+    assert {code for code, _ in results} == {201}
+    assert len({mesh_id for _, mesh_id in results}) == 1
+    assert len(cache) == before + 1
+
+
+def test_the_cache_stays_within_its_byte_bound() -> None:
+    bound = 1024 * 1024
+    with TestClient(create_app(Settings(pool_size=1, cache_bytes=bound))) as c:
+        cache = c.app.state.cache
+        ids = []
+        for i in range(40):  # 40 distinct boxes of about 43 kB each after cleaning
+            data = bytes(box602(0.05 + 0.001 * i).export(file_type="stl"))
+            r = c.post("/v1/meshes", content=data, headers={"content-type": "model/stl"})
+            assert r.status_code == 201
+            ids.append(r.json()["id"])
+            assert cache.nbytes <= bound
+        assert cache.evictions > 0
+        assert c.get(f"/v1/meshes/{ids[0]}").status_code == 404  # least recently used: gone
+        assert c.get(f"/v1/meshes/{ids[-1]}").status_code == 200
+        assert c.get("/v1/meshes/demo").status_code == 200  # pinned
+        plan = {
+            **PLAN,
+            "mesh": {"id": ids[-1]},
+            "contacts": [
+                {"position": [-0.089 / 2, 0.01, 0.02]},
+                {"position": [0.089 / 2, -0.02, 0.01]},
+                {"position": [0.01, 0.03, -0.089 / 2]},
+            ],
+            "finger": None,
+            "obstacles": [],
+        }
+        assert c.post("/v1/plan", json=plan).status_code == 200
