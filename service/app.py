@@ -130,15 +130,38 @@ _RESPONSES: dict[int | str, dict[str, Any]] = {
 
 class BodyLimit:
     """Refuse bodies over ``max_bytes``, counted on the bytes actually received (a lying or
-    absent Content-Length, chunked transfer) as well as on the declared length."""
+    absent Content-Length, chunked transfer) as well as on the declared length. Also sheds
+    work requests with 503 before reading their bodies when the planning pool is saturated
+    (``overloaded()``), so overload is answered in constant time."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(
+        self, app: ASGIApp, max_bytes: int, overloaded: Any = None, on_shed: Any = None
+    ) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.overloaded = overloaded
+        self.on_shed = on_shed
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
+            return
+        if (
+            self.overloaded is not None
+            and scope.get("method") == "POST"
+            and str(scope.get("path", "")).startswith("/v1/")
+            and self.overloaded()
+        ):
+            if self.on_shed is not None:
+                self.on_shed()
+            response = problem(
+                503,
+                "Overloaded",
+                "every planning worker is busy and the queue is full; retry later",
+                kind="overloaded",
+                headers={"Retry-After": "1"},
+            )
+            await response(scope, receive, send)
             return
         declared = dict(scope.get("headers") or []).get(b"content-length")
         if declared is not None:
@@ -256,7 +279,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.mount(
         "/static/swagger", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger"
     )
-    app.add_middleware(BodyLimit, max_bytes=cfg.max_body_bytes)
+    app.add_middleware(
+        BodyLimit,
+        max_bytes=cfg.max_body_bytes,
+        overloaded=lambda: pool.saturated,
+        on_shed=metrics.shed,
+    )
 
     @app.middleware("http")
     async def count(request: Request, call_next: Any) -> Response:

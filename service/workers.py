@@ -31,6 +31,10 @@ from typing import Any
 logger = logging.getLogger(__name__)
 
 
+#: niceness added to worker processes
+_WORKER_NICENESS = 10
+
+
 class PoolError(Exception):
     """Base of the pool's errors."""
 
@@ -67,6 +71,12 @@ class JobFailed(PoolError):
 def _worker_main(conn: Connection, memory_bytes: int) -> None:
     """Serve jobs from ``conn`` until it closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when workers stop
+    # Lower priority than the server process: its event loop (health checks, shedding, parsing
+    # requests) must answer at once even when every worker keeps a core busy.
+    try:
+        os.nice(_WORKER_NICENESS)
+    except OSError:
+        pass
     if memory_bytes > 0:
         import resource
 
@@ -211,6 +221,12 @@ class WorkerPool:
     @property
     def waiting(self) -> int:
         return self._waiting
+
+    @property
+    def saturated(self) -> bool:
+        """No idle worker and the waiting queue is full: a new job would be refused."""
+        idle = self._idle.qsize() if self._idle is not None else 0
+        return idle == 0 and self._waiting >= self.queue_size
 
     # -- work ---------------------------------------------------------------------------------
 

@@ -1,0 +1,304 @@
+"""Load test of the REST service against a real uvicorn on 127.0.0.1.
+
+Starts ``grasp-planner serve`` on a free port (settings from the environment, defaults
+otherwise), then for each concurrency level sends a fixed number of demo plan requests
+(torus1225, exact, finger collisions and a table, top 20), with one upload of a distinct mesh
+per 20 plans, from that many client threads (keep-alive connections). A separate thread asks
+``/healthz`` every 50 ms throughout. Finally an overload level (concurrency 64 by default) checks
+that the service sheds with 503 quickly instead of queueing without bound.
+
+Prints per level: requests, throughput, p50/p95/p99 latency of the plans, errors (non-2xx), 5xx,
+503s and their p99, the health-check p99 and max, and the server's RSS (main process plus
+workers) before and after. Then PASS/FAIL against the targets: zero errors and zero 5xx at
+every level; p99 under 200 ms at concurrency 4; RSS growth under 10% over the run (at least
+2,000 requests); at overload, 503s answered quickly (p99 under 100 ms) and every health check
+under 100 ms.
+
+Run: ``python bench/load.py [--requests 700] [--levels 1,4,16] [--overload 64]``
+(bounded: each level stops after its request count or ``--max-seconds``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.client
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from planner.objects import box602  # noqa: E402
+from service.models import PlanRequest  # noqa: E402
+
+PLAN = {**PlanRequest.model_config["json_schema_extra"]["examples"][0], "top_k": 20}  # type: ignore[index]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _rss_bytes(pid: int) -> int:
+    """RSS of ``pid`` and all its descendants (Linux /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        children.setdefault(ppid, []).append(int(entry))
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) * 1024
+        except OSError:
+            pass
+        todo.extend(children.get(p, []))
+    return total
+
+
+@dataclass
+class Level:
+    name: str
+    concurrency: int
+    latencies: list[float] = field(default_factory=list)
+    shed: list[float] = field(default_factory=list)
+    statuses: dict[int, int] = field(default_factory=dict)
+    uploads: int = 0
+    seconds: float = 0.0
+    rss_before: int = 0
+    rss_after: int = 0
+    health: list[float] = field(default_factory=list)
+
+
+class Server:
+    def __init__(self, port: int) -> None:
+        env = {**os.environ, "GRASP_PORT": str(port), "GRASP_HOST": "127.0.0.1"}
+        self.port = port
+        self.log = open(ROOT / "bench" / ".load-server.log", "w")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve"],
+            cwd=ROOT,
+            env=env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+        )
+        end = time.monotonic() + 90
+        while time.monotonic() < end:
+            try:
+                if self.get("/readyz")[0] == 200:
+                    return
+            except OSError:
+                pass
+            time.sleep(0.2)
+        self.stop()
+        raise RuntimeError("the server did not become ready; see bench/.load-server.log")
+
+    def connection(self) -> http.client.HTTPConnection:
+        return http.client.HTTPConnection("127.0.0.1", self.port, timeout=120)
+
+    def get(self, path: str) -> tuple[int, bytes]:
+        c = self.connection()
+        try:
+            c.request("GET", path)
+            r = c.getresponse()
+            return r.status, r.read()
+        finally:
+            c.close()
+
+    def stop(self) -> None:
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        self.log.close()
+
+
+def _mesh(i: int) -> bytes:
+    return bytes(box602(0.05 + 1e-4 * i).export(file_type="stl"))
+
+
+def run_level(
+    server: Server, level: Level, requests: int, max_seconds: float, seq: list[int]
+) -> None:
+    body = json.dumps(PLAN).encode()
+    counter = iter(range(requests))
+    lock = threading.Lock()
+    stop_at = time.monotonic() + max_seconds
+
+    def client() -> None:
+        conn = server.connection()
+        while time.monotonic() < stop_at:
+            with lock:
+                i = next(counter, None)
+            if i is None:
+                break
+            upload = i % 20 == 19
+            t = time.perf_counter()
+            try:
+                if upload:
+                    with lock:
+                        seq[0] += 1
+                        k = seq[0]
+                    conn.request("POST", "/v1/meshes", _mesh(k), {"content-type": "model/stl"})
+                else:
+                    conn.request("POST", "/v1/plan", body, {"content-type": "application/json"})
+                r = conn.getresponse()
+                r.read()
+                status = r.status
+            except (OSError, http.client.HTTPException):
+                status = 599
+                conn.close()
+                conn = server.connection()
+            dt = time.perf_counter() - t
+            with lock:
+                level.statuses[status] = level.statuses.get(status, 0) + 1
+                if upload:
+                    level.uploads += 1
+                elif status == 200:
+                    level.latencies.append(dt)
+                elif status == 503:
+                    level.shed.append(dt)
+        conn.close()
+
+    level.rss_before = _rss_bytes(server.proc.pid)
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=client) for _ in range(level.concurrency)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    level.seconds = time.perf_counter() - t0
+    level.rss_after = _rss_bytes(server.proc.pid)
+
+
+def _pct(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    return float(np.percentile(np.asarray(values) * 1e3, q))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--requests", type=int, default=700, help="requests per level")
+    parser.add_argument("--levels", default="1,4,16")
+    parser.add_argument("--overload", type=int, default=64)
+    parser.add_argument("--overload-requests", type=int, default=640)
+    parser.add_argument("--max-seconds", type=float, default=300.0, help="per level")
+    args = parser.parse_args(argv)
+
+    server = Server(_free_port())
+    health: list[float] = []
+    health_errors = [0]
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.is_set():
+            t = time.perf_counter()
+            try:
+                status, _ = server.get("/healthz")
+            except OSError:
+                status = 599
+            health.append(time.perf_counter() - t)
+            if status != 200:
+                health_errors[0] += 1
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    levels = [Level(f"c={c}", c) for c in (int(x) for x in args.levels.split(","))]
+    if args.overload:
+        levels.append(Level(f"overload c={args.overload}", args.overload))
+    seq = [0]
+    try:
+        # warm-up: every worker has the demo mesh and its BVH
+        for _ in range(6):
+            run_level(server, Level("warm-up", 2), 2, 60, seq)
+        rss_start = _rss_bytes(server.proc.pid)
+        watcher.start()
+        for level in levels:
+            n = args.overload_requests if level.name.startswith("overload") else args.requests
+            mark = len(health)
+            run_level(server, level, n, args.max_seconds, seq)
+            level.health = health[mark:]
+        rss_end = _rss_bytes(server.proc.pid)
+    finally:
+        done.set()
+        server.stop()
+
+    print(
+        f"\nbench/load.py: demo plan (torus1225, exact, finger + table, top 20), one distinct mesh "
+        f"upload per 20 requests, server: grasp-planner serve (GRASP_POOL_SIZE="
+        f"{os.environ.get('GRASP_POOL_SIZE', '2')}, GRASP_QUEUE_SIZE="
+        f"{os.environ.get('GRASP_QUEUE_SIZE', '16')}), {os.cpu_count()} cores\n"
+    )
+    print(
+        "| level | requests | plans/s | p50 ms | p95 ms | p99 ms | errors | 5xx | 503 | 503 p99 ms "
+        "| health p99 ms | health max ms | RSS before MB | RSS after MB |"
+    )
+    print("|" + "---|" * 14)
+    total = 0
+    for lv in levels:
+        n = sum(lv.statuses.values())
+        total += n
+        errors = sum(v for k, v in lv.statuses.items() if not 200 <= k < 300)
+        five = sum(v for k, v in lv.statuses.items() if k >= 500)
+        print(
+            f"| {lv.name} | {n} | {len(lv.latencies) / lv.seconds:.1f} "
+            f"| {_pct(lv.latencies, 50):.0f} | {_pct(lv.latencies, 95):.0f} "
+            f"| {_pct(lv.latencies, 99):.0f} | {errors} | {five} | "
+            f"{lv.statuses.get(503, 0)} | {_pct(lv.shed, 99):.0f} | {_pct(lv.health, 99):.0f} | "
+            f"{max(lv.health, default=0) * 1e3:.0f} | {lv.rss_before / 2**20:.0f} | "
+            f"{lv.rss_after / 2**20:.0f} |"
+        )
+    growth = (rss_end - rss_start) / rss_start
+    print(
+        f"\nRSS (server + workers) {rss_start / 2**20:.0f} MB -> {rss_end / 2**20:.0f} MB over "
+        f"{total} requests ({growth:+.1%}); health checks: {len(health)}, failed {health_errors[0]}"
+    )
+    normal = [lv for lv in levels if not lv.name.startswith("overload")]
+    checks = []
+    for lv in normal:
+        bad = sum(v for k, v in lv.statuses.items() if not 200 <= k < 300)
+        checks.append((f"{lv.name}: zero errors and zero 5xx", bad == 0))
+    c4 = [lv for lv in normal if lv.concurrency == 4]
+    if c4:
+        checks.append(("c=4: p99 < 200 ms", _pct(c4[0].latencies, 99) < 200))
+    checks.append(
+        (f"RSS growth < 10% over {total} requests (>= 2000)", total >= 2000 and growth < 0.10)
+    )
+    over = [lv for lv in levels if lv.name.startswith("overload")]
+    if over:
+        lv = over[0]
+        others = {k: v for k, v in lv.statuses.items() if k not in (200, 201, 503)}
+        checks.append((f"{lv.name}: sheds with 503", lv.statuses.get(503, 0) > 0 and not others))
+        checks.append((f"{lv.name}: 503 p99 < 100 ms", _pct(lv.shed, 99) < 100))
+    checks.append(
+        ("health checks all 200 and max < 100 ms", health_errors[0] == 0 and max(health) < 0.1)
+    )
+    print("\ntargets:")
+    for label, ok in checks:
+        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
