@@ -26,6 +26,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from planner.objects import torus1225
@@ -116,9 +117,17 @@ def problem(
     return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
 
 
+def _problem_response(text: str) -> dict[str, Any]:
+    return {
+        "description": text,
+        "content": {PROBLEM: {"schema": {"$ref": "#/components/schemas/Problem"}}},
+    }
+
+
 _RESPONSES: dict[int | str, dict[str, Any]] = {
-    code: {"model": Problem, "content": {PROBLEM: {}}, "description": text}
+    code: _problem_response(text)
     for code, text in {
+        400: "Unreadable body (not decodable, malformed multipart)",
         404: "Unknown mesh id",
         413: "Body or mesh over the configured limits",
         422: "Invalid values (the problem's `field` names the offending one)",
@@ -210,6 +219,8 @@ async def _send_problem(send: Send, status: int, detail: str) -> None:
 
 
 def _field_of(loc: tuple[Any, ...]) -> str:
+    if len(loc) == 2 and loc[0] == "body" and isinstance(loc[1], int):
+        return "body"  # a JSON decode error: loc[1] is the character offset
     parts = [str(p) for p in loc if p not in ("body", "query", "path")]
     out = ""
     for p in parts:
@@ -322,8 +333,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             errors=errors,
         )
 
-    @app.exception_handler(HTTPException)
-    async def http_error(request: Request, exc: HTTPException) -> JSONResponse:
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         if isinstance(exc, ProblemError):
             return problem(
                 exc.status_code,
@@ -348,8 +359,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return problem(500, "Internal error", f"{type(exc).__name__}: the service failed")
 
     async def run(name: str, payload: Any) -> Any:
-        if app.state.draining:
-            raise ProblemError(503, "Draining", "the service is shutting down; retry elsewhere")
+        # While draining, requests already received still run: uvicorn has stopped accepting
+        # connections and /readyz says 503, so no new work arrives.
         try:
             return await pool.run(name, payload, cfg.deadline_s)
         except QueueFull as exc:
@@ -632,7 +643,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         tags=["meshes"],
         responses={
             404: _RESPONSES[404],
-            409: {"model": Problem, "description": "The built-in demo mesh cannot be deleted"},
+            409: _problem_response("The built-in demo mesh cannot be deleted"),
             422: _RESPONSES[422],
         },
     )
@@ -690,4 +701,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         return dict(out)
 
+    def openapi() -> dict[str, Any]:
+        """The generated document, with the Problem schema the error responses refer to."""
+        if app.openapi_schema is None:
+            from fastapi.openapi.utils import get_openapi
+
+            doc = get_openapi(
+                title=app.title,
+                version=app.version,
+                summary=app.summary,
+                description=app.description,
+                routes=app.routes,
+            )
+            schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+            schemas["Problem"] = Problem.model_json_schema(
+                ref_template="#/components/schemas/{model}"
+            )
+            app.openapi_schema = doc
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app

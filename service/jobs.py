@@ -111,11 +111,15 @@ def run_plan(job: dict[str, Any]) -> dict[str, Any]:
         f = req["finger"]
         finger = FingerModel(radius=f["radius"], length=f["length"], clearance=f["clearance"])
     obstacles: list[Plane | Box] = []
-    for o in req.get("obstacles", []):
-        if o["type"] == "plane":
-            obstacles.append(Plane(o["point"], o["normal"]))
-        else:
-            obstacles.append(Box(o["center"], o["extents"]))
+    for i, o in enumerate(req.get("obstacles", [])):
+        try:
+            if o["type"] == "plane":
+                obstacles.append(Plane(o["point"], o["normal"]))
+            else:
+                obstacles.append(Box(o["center"], o["extents"]))
+        except InputError as exc:  # "plane.normal" -> "obstacles[1].normal"
+            attr = exc.field.split(".", 1)[-1]
+            raise InputError(f"obstacles[{i}].{attr}", exc.message) from None
     result = plan(
         info,
         _contacts(req["contacts"]),

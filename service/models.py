@@ -14,6 +14,10 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
 from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 
+#: largest cone_edges over HTTP: the demo plan takes 0.13 s at 8 edges, 1 s at 16, 6 s at 32 and
+#: 31 s at 53 (the fixed cone's facets grow fast), so beyond 32 a request cannot meet the deadline
+MAX_CONE_EDGES = 32
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
@@ -162,7 +166,14 @@ class PlanRequest(Strict):
     mesh: MeshRef
     contacts: Annotated[list[ContactIn], Field(min_length=3, max_length=64)]
     friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
-    cone_edges: Annotated[int, Field(ge=3, le=64)] = 8
+    cone_edges: Annotated[
+        int,
+        Field(
+            ge=3,
+            le=MAX_CONE_EDGES,
+            description="edges per linearised cone; the fixed cone's facets grow fast with it",
+        ),
+    ] = 8
     method: Literal["exact", "sufficient"] = "exact"
     bases: BasesIn = BasesIn()
     candidates: CandidatesIn = CandidatesIn()
@@ -189,7 +200,7 @@ class ForceClosureRequest(Strict):
     mesh: MeshRef
     contacts: Annotated[list[ContactIn], Field(min_length=2, max_length=64)]
     friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
-    cone_edges: Annotated[int, Field(ge=3, le=64)] = 8
+    cone_edges: Annotated[int, Field(ge=3, le=MAX_CONE_EDGES)] = 8
 
 
 # --------------------------------------------------------------------------------- responses

@@ -27,6 +27,9 @@ class DrainingServer(uvicorn.Server):
     def handle_exit(self, sig: int, frame: Any) -> None:
         self._app.state.draining = True
         super().handle_exit(sig, frame)
+        # uvicorn re-raises the captured signal after its graceful shutdown, so the process
+        # would die of it (exit status -15); a drained stop is a clean exit
+        self._captured_signals.clear()
 
 
 def serve(host: str | None = None, port: int | None = None, workers: int | None = None) -> int:

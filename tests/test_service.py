@@ -75,7 +75,8 @@ def test_readyz_is_503_while_draining(client) -> None:  # type: ignore[no-untype
     try:
         assert client.get("/readyz").status_code == 503
         assert client.get("/healthz").status_code == 200
-        _problem(client.post("/v1/plan", json=PLAN), 503)
+        # a request that reached the app while draining still runs (uvicorn stops accepting)
+        assert client.post("/v1/plan", json=PLAN).status_code == 200
     finally:
         app.state.draining = False
     assert client.get("/readyz").status_code == 200
@@ -251,7 +252,24 @@ def test_plan_unknown_mesh_is_404(client) -> None:  # type: ignore[no-untyped-de
 
 def test_plan_not_json_is_422(client) -> None:  # type: ignore[no-untyped-def]
     r = client.post("/v1/plan", content=b"{not json", headers={"content-type": "application/json"})
-    _problem(r, 422)
+    _problem(r, 422, "body")
+
+
+def test_framework_errors_are_problem_json(client) -> None:  # type: ignore[no-untyped-def]
+    _problem(client.get("/no/such/path"), 404)
+    _problem(client.put("/v1/plan", json=PLAN), 405)
+    r = client.post("/v1/plan", content=b"\xa0v", headers={"content-type": "application/json"})
+    assert r.status_code in (400, 422)
+    _problem(r, r.status_code)
+    r = client.post("/v1/meshes", content=b"x", headers={"content-type": "multipart/form-data"})
+    _problem(r, 400)
+
+
+def test_obstacle_errors_name_the_obstacle(client) -> None:  # type: ignore[no-untyped-def]
+    bad = {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}
+    table = PLAN["obstacles"][0]
+    r = client.post("/v1/plan", json={**PLAN, "obstacles": [table, bad]})
+    _problem(r, 422, "obstacles[1].normal")
 
 
 # ---------------------------------------------------------------- force closure

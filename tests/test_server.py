@@ -1,0 +1,297 @@
+"""The service over real HTTP: ``python -m service.cli serve`` (uvicorn, forkserver workers) on a
+free loopback port, exercised with httpx2.
+
+Covers what the in-process ASGI tests cannot: the CLI entry point, the worker processes behind a
+real socket, the SIGTERM drain and the offline ``/docs`` assets.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from html.parser import HTMLParser
+from pathlib import Path
+from typing import Any
+
+import httpx2
+import pytest
+from live_server import LiveServer, http_status, shared_server, start_server
+
+from planner.objects import box602
+from service.models import MeshOut, PlanRequest, PlanResponse
+
+_EXTRA: Any = PlanRequest.model_config["json_schema_extra"]
+PLAN_EXAMPLE: dict[str, Any] = _EXTRA["examples"][0]
+
+#: a plan on the demo mesh that keeps a worker busy for seconds (50 000 surface samples, all
+#: feasible ones ranked by epsilon), long enough to land a SIGTERM in the middle of it
+SLOW_PLAN: dict[str, Any] = {
+    **PLAN_EXAMPLE,
+    "candidates": {"source": "surface", "count": 50_000, "seed": 0},
+    "top_k": 1000,
+}
+
+#: points on three different faces of the 0.1 m cube centred at the origin (x = -0.05,
+#: x = +0.05, z = -0.05)
+BOX_CONTACTS = [[-0.05, 0.01, 0.02], [0.05, -0.02, 0.01], [0.01, 0.03, -0.05]]
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    with shared_server(log_dir=tmp_path_factory.mktemp("server")) as live:
+        yield live
+
+
+@pytest.fixture(scope="module")
+def client(server: LiveServer) -> Iterator[httpx2.Client]:
+    with httpx2.Client(base_url=server.base_url, timeout=60.0) as c:
+        yield c
+
+
+def _fail_with_log(server: LiveServer, response: httpx2.Response, what: str) -> str:
+    return (
+        f"{what}: {response.status_code} {response.headers.get('content-type')}\n"
+        f"{response.text[:2000]}\n--- server stderr ---\n{server.stderr(4000)}"
+    )
+
+
+# ------------------------------------------------------------------------------------ planning
+
+
+def test_plan_example_over_http(server: LiveServer, client: httpx2.Client) -> None:
+    r = client.post("/v1/plan", json=PLAN_EXAMPLE)
+    assert r.status_code == 200, _fail_with_log(server, r, "POST /v1/plan (example)")
+    assert r.headers["content-type"].startswith("application/json")
+    body = PlanResponse.model_validate(r.json())
+    assert body.grasps, "the documented example should find grasps on the demo mesh"
+    assert all(g.collision_free is True for g in body.grasps)
+    assert [g.rank for g in body.grasps] == list(range(1, len(body.grasps) + 1))
+    assert len(body.grasps) <= PLAN_EXAMPLE["top_k"]
+    assert body.fingers == len(PLAN_EXAMPLE["contacts"]) + 1
+
+
+def test_upload_get_and_plan_on_box(server: LiveServer, client: httpx2.Client) -> None:
+    stl = box602().export(file_type="stl")
+    assert isinstance(stl, bytes) and stl
+    r = client.post("/v1/meshes", content=stl, headers={"content-type": "model/stl"})
+    assert r.status_code == 201, _fail_with_log(server, r, "POST /v1/meshes (box stl)")
+    mesh = MeshOut.model_validate(r.json())
+    assert mesh.id and re.fullmatch(r"[A-Za-z0-9_.-]+", mesh.id)
+    assert mesh.faces == 1200
+    assert mesh.watertight
+    assert mesh.extents == pytest.approx([0.1, 0.1, 0.1], abs=1e-6)  # STL: float32
+
+    # the id is a content hash: the same upload gives the same id
+    again = client.post("/v1/meshes", content=stl, headers={"content-type": "model/stl"})
+    assert again.status_code == 201 and again.json()["id"] == mesh.id
+
+    got = client.get(f"/v1/meshes/{mesh.id}")
+    assert got.status_code == 200, _fail_with_log(server, got, "GET /v1/meshes/{id}")
+    assert MeshOut.model_validate(got.json()) == mesh
+
+    plan = client.post(
+        "/v1/plan",
+        json={
+            "mesh": {"id": mesh.id},
+            "contacts": [{"position": p} for p in BOX_CONTACTS],
+            "friction": 0.5,
+            "top_k": 5,
+        },
+    )
+    assert plan.status_code == 200, _fail_with_log(server, plan, "POST /v1/plan (box)")
+    body = PlanResponse.model_validate(plan.json())
+    assert body.fingers == 4
+    assert len(body.fixed_contacts) == 3
+    # the contacts lie on the surface already: snapping moves them (next to) nothing
+    assert all(c.distance_moved < 1e-6 for c in body.fixed_contacts)
+    assert body.grasps, "a fourth finger on the box should complete force closure"
+
+
+# ------------------------------------------------------------------------------ SIGTERM drain
+
+
+@dataclass
+class DrainRun:
+    """What happened when a server got SIGTERM during a slow plan."""
+
+    plan_status: int | None = None
+    plan_body: Any = None
+    plan_error: BaseException | None = None
+    busy_before_sigterm: bool = False
+    stopped_accepting_s: float | None = None
+    readyz_after_sigterm: list[int | None] = field(default_factory=list)
+    plan_running_after_probes: bool = False
+    exit_code: int | None = None
+    exit_seconds: float | None = None
+    stderr: str = ""
+
+
+def _pool_busy(base_url: str) -> float:
+    try:
+        text = httpx2.get(base_url + "/metrics", timeout=2.0).text
+    except httpx2.HTTPError:
+        return 0.0
+    m = re.search(r"^grasp_pool_busy\s+(\S+)$", text, re.MULTILINE)
+    return float(m.group(1)) if m else 0.0
+
+
+@pytest.fixture(scope="module")
+def drain_run(tmp_path_factory: pytest.TempPathFactory) -> DrainRun:
+    """A private server: a slow plan in a thread, SIGTERM once a worker runs it, then watch."""
+    live = start_server(log_dir=tmp_path_factory.mktemp("drain-server"))
+    run = DrainRun()
+    try:
+
+        def post() -> None:
+            try:
+                r = httpx2.post(live.base_url + "/v1/plan", json=SLOW_PLAN, timeout=60.0)
+                run.plan_status, run.plan_body = r.status_code, r.json()
+            except BaseException as exc:  # reported by the test
+                run.plan_error = exc
+
+        thread = threading.Thread(target=post, daemon=True)
+        thread.start()
+        # the request is in flight once a planning worker is busy with it
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and thread.is_alive():
+            if _pool_busy(live.base_url) >= 1:
+                run.busy_before_sigterm = True
+                break
+            time.sleep(0.02)
+        sent = time.monotonic()
+        live.proc.send_signal(signal.SIGTERM)
+        # stop accepting: /readyz answers 503 (draining) or the connection is refused, once the
+        # signal has been handled (uvicorn's main loop notices it within ~0.1 s)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and http_status(live.base_url + "/readyz", 1.0) == 200:
+            time.sleep(0.02)
+        run.stopped_accepting_s = time.monotonic() - sent
+        for _ in range(3):
+            run.readyz_after_sigterm.append(http_status(live.base_url + "/readyz", timeout=2.0))
+            time.sleep(0.05)
+        run.plan_running_after_probes = thread.is_alive()
+        thread.join(timeout=60)
+        try:
+            run.exit_code = live.proc.wait(timeout=30)
+            run.exit_seconds = time.monotonic() - sent
+        except subprocess.TimeoutExpired:
+            run.exit_code = None
+    finally:
+        live.stop(timeout=10)
+        run.stderr = live.stderr()
+    return run
+
+
+def test_sigterm_drains_in_flight_request(drain_run: DrainRun) -> None:
+    run = drain_run
+    assert run.busy_before_sigterm, f"the slow plan never reached a worker\n{run.stderr}"
+    assert run.plan_error is None, f"in-flight request failed: {run.plan_error!r}\n{run.stderr}"
+    assert run.plan_status == 200, f"{run.plan_status}: {run.plan_body}\n{run.stderr}"
+    body = PlanResponse.model_validate(run.plan_body)
+    assert body.candidates_tested > 0
+
+
+def test_sigterm_stops_accepting(drain_run: DrainRun) -> None:
+    """Soon after SIGTERM (while the in-flight plan still runs) /readyz answers 503 (draining)
+    or the connection is refused."""
+    run = drain_run
+    stopped = run.stopped_accepting_s
+    assert stopped is not None and stopped < 5, f"/readyz still 200 {stopped} s after SIGTERM"
+    statuses = run.readyz_after_sigterm
+    assert statuses and all(s in (503, None) for s in statuses), statuses
+    assert run.plan_running_after_probes, "the plan ended before the probes: nothing was drained"
+
+
+def test_sigterm_exits_within_30_s(drain_run: DrainRun) -> None:
+    assert drain_run.exit_code is not None, f"still running 30 s after SIGTERM\n{drain_run.stderr}"
+    assert drain_run.exit_seconds is not None and drain_run.exit_seconds < 30
+    assert "Application shutdown complete" in drain_run.stderr, drain_run.stderr
+
+
+def test_sigterm_exit_code_is_zero(drain_run: DrainRun) -> None:
+    assert drain_run.exit_code == 0, f"exit code {drain_run.exit_code}"
+
+
+def _read_response(sock: socket.socket) -> tuple[int, bytes]:
+    """Read one HTTP/1.1 response (the server closes the connection after it) from ``sock``."""
+    data = b""
+    while True:
+        chunk = sock.recv(65536)
+        if not chunk:
+            break
+        data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    status = int(head.split(b" ", 2)[1])
+    return status, body
+
+
+def test_sigterm_drains_request_still_receiving_its_body(tmp_path: Path) -> None:
+    """Deterministic in-flight request: the app has started reading the body (uvicorn answers
+    ``100 Continue`` on the app's first ``receive()``) when SIGTERM lands; the rest of the body
+    follows once the server has stopped accepting."""
+    live = start_server(log_dir=tmp_path / "server")
+    try:
+        body = json.dumps(PLAN_EXAMPLE).encode()
+        head = (
+            "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {len(body)}\r\nExpect: 100-continue\r\n\r\n"
+        ).encode()
+        with socket.create_connection(("127.0.0.1", live.port), timeout=30) as sock:
+            sock.sendall(head)
+            interim = sock.recv(4096)
+            assert interim.startswith(b"HTTP/1.1 100"), interim
+            sock.sendall(body[:10])
+            live.terminate()
+            deadline = time.monotonic() + 10
+            while http_status(live.base_url + "/readyz", timeout=1.0) == 200:
+                assert time.monotonic() < deadline, "SIGTERM was not handled within 10 s"
+                time.sleep(0.05)
+            sock.sendall(body[10:])
+            status, payload = _read_response(sock)
+        live.proc.wait(timeout=30)
+    finally:
+        live.stop(timeout=10)
+    assert status == 200, payload.decode(errors="replace")[:500]
+
+
+# ------------------------------------------------------------------------------------- /docs
+
+
+class _Assets(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.urls: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag in ("script", "img", "iframe") and a.get("src"):
+            self.urls.append(str(a["src"]))
+        if tag == "link" and a.get("href"):
+            self.urls.append(str(a["href"]))
+
+
+def test_docs_load_without_internet(server: LiveServer, client: httpx2.Client) -> None:
+    r = client.get("/docs")
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("text/html")
+    parser = _Assets()
+    parser.feed(r.text)
+    assert any(u.endswith(".js") for u in parser.urls), parser.urls
+    assert any(u.endswith(".css") for u in parser.urls), parser.urls
+    remote = [u for u in parser.urls if not u.startswith("/static/")]
+    assert not remote, f"/docs references assets outside /static/: {remote}"
+    for url in parser.urls:
+        asset = client.get(url)
+        assert asset.status_code == 200, f"GET {url}: {asset.status_code}"
+        assert asset.content, f"GET {url}: empty"
+    # the page loads the app's own OpenAPI document
+    m = re.search(r"url:\s*'([^']+)'", r.text)
+    assert m and m.group(1) == "/openapi.json", r.text
+    assert client.get(m.group(1)).json()["info"]["title"] == "grasp-planner"
