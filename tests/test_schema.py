@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import base64
 import copy
+import json
+import os
 from collections import Counter
 from collections.abc import Iterator
 from typing import Any
@@ -54,7 +56,8 @@ CHECKS = [
     content_type_conformance,
     response_schema_conformance,
 ]
-MAX_EXAMPLES = 40
+#: examples per operation (bench/fuzz.py raises it through the environment)
+MAX_EXAMPLES = int(os.environ.get("GRASP_FUZZ_EXAMPLES", "40"))
 SEED = 20240611
 
 #: the raw upload media types the service accepts besides multipart; schemathesis only sends a
@@ -320,6 +323,11 @@ def test_generated_requests_reached_the_planner() -> None:
     planner with a valid mesh), uploads got 201s and a stored mesh was found."""
     if not OUTCOMES:
         pytest.skip("the schemathesis run did not run in this session")
+    report = os.environ.get("GRASP_FUZZ_REPORT")
+    if report:  # for bench/fuzz.py
+        rows = [[label, status, n] for (label, status), n in sorted(OUTCOMES.items())]
+        with open(report, "w") as f:
+            json.dump(rows, f)
     for label, ok in [
         ("POST /v1/plan", 200),
         ("POST /v1/force-closure", 200),

@@ -1,0 +1,88 @@
+"""Schema fuzzing of the live service with schemathesis, at benchmark size.
+
+Runs the suite's property test (``tests/test_schema.py::test_api_conforms_to_its_schema``: a real
+uvicorn, every operation, generated valid and invalid requests, valid meshes mixed in by hooks;
+checks: no 5xx, status codes, content types and bodies conform to the OpenAPI document) with
+``--examples`` examples per operation instead of the suite's 40, then prints the generated cases
+per operation and status and PASS/FAIL against the target: at least 1,000 cases, zero 5xx and
+zero schema violations (pytest exits 0 only when every check passed).
+
+Run: ``python bench/fuzz.py [--examples 200]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--examples", type=int, default=200, help="examples per operation")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "outcomes.json"
+        env = {
+            **os.environ,
+            "GRASP_FUZZ_EXAMPLES": str(args.examples),
+            "GRASP_FUZZ_REPORT": str(report),
+        }
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "pytest",
+                "-q",
+                "-p",
+                "no:cacheprovider",
+                "tests/test_schema.py::test_api_conforms_to_its_schema",
+                "tests/test_schema.py::test_generated_requests_reached_the_planner",
+            ],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        seconds = time.perf_counter() - t0
+        rows = json.loads(report.read_text()) if report.exists() else []
+    per_op: dict[str, dict[int, int]] = defaultdict(dict)
+    for label, status, n in rows:
+        per_op[label][int(status)] = int(n)
+    total = sum(n for _, _, n in rows)
+    five = sum(n for _, status, n in rows if int(status) >= 500)
+    print(
+        f"\nbench/fuzz.py: schemathesis, {args.examples} examples per operation against a live "
+        f"uvicorn, {seconds:.0f} s\n"
+    )
+    print("| operation | cases | statuses |")
+    print("|---|---|---|")
+    for label in sorted(per_op):
+        counts = per_op[label]
+        statuses = ", ".join(f"{s}: {n}" for s, n in sorted(counts.items()))
+        print(f"| {label} | {sum(counts.values())} | {statuses} |")
+    print(f"\ntotal {total} cases, {five} with a 5xx; pytest exit code {proc.returncode}")
+    if proc.returncode != 0:
+        print(proc.stdout[-4000:])
+    checks = [
+        ("at least 1,000 generated cases", total >= 1000),
+        ("zero 5xx", five == 0),
+        ("zero schema violations (every check passed)", proc.returncode == 0),
+    ]
+    print("\ntargets:")
+    for label, ok in checks:
+        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
