@@ -60,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         per_op[label][int(status)] = int(n)
     total = sum(n for _, _, n in rows)
     five = sum(n for _, status, n in rows if int(status) >= 500)
+    # a case that failed a check stops the run before it is counted: look at the failure too
+    five += proc.stdout.count("ServerError")
     print(
         f"\nbench/fuzz.py: schemathesis, {args.examples} examples per operation against a live "
         f"uvicorn, {seconds:.0f} s\n"

@@ -57,7 +57,11 @@ class MeshArrays(Strict):
 
     vertices: Annotated[list[Vec3], Field(min_length=3)]
     faces: Annotated[
-        list[Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3, max_length=3)]],
+        list[
+            Annotated[
+                list[Annotated[int, Field(ge=0, lt=2**31)]], Field(min_length=3, max_length=3)
+            ]
+        ],
         Field(min_length=1),
     ]
     units: Units = "m"

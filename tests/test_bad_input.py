@@ -194,6 +194,12 @@ PLANS = [
         "mesh.faces",
     ),
     (
+        "face-index-overflows-int64",
+        {"mesh": {**ARRAYS, "faces": [[0, 1, 2**100], *ARRAYS["faces"][1:]]}},
+        422,
+        "mesh.faces[0][2]",
+    ),
+    (
         "negative-face-index",
         {"mesh": {**ARRAYS, "faces": [[0, 1, -1], *ARRAYS["faces"][1:]]}},
         422,
