@@ -58,13 +58,7 @@ class GraspEvaluation:
     decided_by: str
 
     def to_dict(self) -> dict[str, Any]:
-        cert = None
-        if self.certificate is not None:
-            cert = {
-                "basis": self.certificate.basis.tolist(),
-                "wrench": self.certificate.wrench.tolist(),
-                "coefficients": self.certificate.coefficients.tolist(),
-            }
+        cert = None if self.certificate is None else self.certificate.to_dict()
         return {
             "force_closure": bool(self.force_closure),
             "epsilon": float(self.epsilon) if math.isfinite(self.epsilon) else None,

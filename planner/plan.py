@@ -175,14 +175,7 @@ class Grasp:
     clearance: float | None
 
     def to_dict(self) -> dict[str, Any]:
-        cert = None
-        if self.certificate is not None:
-            c = self.certificate
-            cert = {
-                "basis": c.basis.tolist(),
-                "wrench": c.wrench.tolist(),
-                "coefficients": c.coefficients.tolist(),
-            }
+        cert = None if self.certificate is None else self.certificate.to_dict()
         return {
             "rank": self.rank,
             "candidate": self.candidate,
