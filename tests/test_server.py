@@ -77,6 +77,37 @@ def test_plan_example_over_http(server: LiveServer, client: httpx2.Client) -> No
     assert body.fingers == len(PLAN_EXAMPLE["contacts"]) + 1
 
 
+def _gauge(client: httpx2.Client, name: str) -> float:
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith(name + " "):
+            return float(line.split()[1])
+    raise AssertionError(f"{name} not in /metrics")
+
+
+def test_clients_that_disconnect_mid_request_leak_nothing(
+    server: LiveServer, client: httpx2.Client
+) -> None:
+    """Eight clients send a plan and hang up at once; the workers finish, are handed back, and
+    the service answers everyone after them."""
+    heavy = {**PLAN_EXAMPLE, "candidates": {"source": "surface", "count": 20000, "seed": 3}}
+    body = json.dumps(heavy).encode()
+    head = (
+        "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+        f"Content-Length: {len(body)}\r\n\r\n"
+    ).encode()
+    for _ in range(8):
+        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
+            sock.sendall(head + body)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if _gauge(client, "grasp_pool_busy") == 0 and _gauge(client, "grasp_pool_waiting") == 0:
+            break
+        time.sleep(0.2)
+    assert _gauge(client, "grasp_pool_busy") == 0 and _gauge(client, "grasp_pool_waiting") == 0
+    codes = [client.post("/v1/plan", json=PLAN_EXAMPLE).status_code for _ in range(3)]
+    assert codes == [200, 200, 200]
+
+
 def test_upload_get_and_plan_on_box(server: LiveServer, client: httpx2.Client) -> None:
     stl = box602().export(file_type="stl")
     assert isinstance(stl, bytes) and stl
