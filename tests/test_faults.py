@@ -18,6 +18,13 @@ from service.settings import Settings
 PLAN = PlanRequest.model_config["json_schema_extra"]["examples"][0]  # type: ignore[index]
 
 
+def _wait_busy(pool, n: int, timeout: float = 10.0) -> None:  # type: ignore[no-untyped-def]
+    end = time.monotonic() + timeout
+    while pool.busy < n and time.monotonic() < end:
+        time.sleep(0.01)
+    assert pool.busy == n
+
+
 def _settle(pool, timeout: float = 10.0) -> None:  # type: ignore[no-untyped-def]
     end = time.monotonic() + timeout
     while pool.busy and time.monotonic() < end:
@@ -53,8 +60,7 @@ def test_a_cancelled_request_leaks_no_worker(client) -> None:  # type: ignore[no
     futures = [
         client.portal.start_task_soon(pool.run, "sleep", {"seconds": 0.5}, 5.0) for _ in range(2)
     ]
-    time.sleep(0.1)
-    assert pool.busy == 2
+    _wait_busy(pool, 2)
     for f in futures:
         f.cancel()
     _settle(pool)
@@ -79,7 +85,8 @@ def test_a_worker_killed_mid_job_fails_that_request_only(client) -> None:  # typ
     job = client.portal.start_task_soon(pool.run, "pid", {}, 5.0)
     job.result(timeout=5)
     slow = client.portal.start_task_soon(pool.run, "sleep", {"seconds": 2.0}, 10.0)
-    time.sleep(0.3)
+    _wait_busy(pool, 1)
+    time.sleep(0.1)  # the job has reached the worker
     busy_pids = set(pool.pids)
     # kill every worker: the sleeping one's request fails, the pool heals
     for pid in busy_pids:

@@ -317,7 +317,9 @@ def test_queue_full_is_503_and_deadline_is_504() -> None:
         pool = c.app.state.pool
         # occupy the only worker for a while, from the app's own event loop
         busy = c.portal.start_task_soon(pool.run, "sleep", {"seconds": 1.0}, 10.0)
-        time.sleep(0.2)
+        end = time.monotonic() + 10
+        while pool.busy < 1 and time.monotonic() < end:
+            time.sleep(0.01)
         body = _problem(c.post("/v1/plan", json=PLAN), 503)
         assert body["type"].endswith("overloaded")
         assert busy.result(timeout=10)["slept"] == 1.0
