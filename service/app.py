@@ -34,6 +34,7 @@ from service import jobs
 from service.cache import MeshCache, StoredMesh, stored
 from service.metrics import Metrics
 from service.models import (
+    DEMO_PLAN,
     ForceClosureRequest,
     ForceClosureResponse,
     Health,
@@ -258,7 +259,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     "max_faces": len(demo.faces),  # built in: not subject to the upload limit
                 },
             )
-            cache.pin(stored(payload, "demo"))
+            demo_mesh = stored(payload, "demo")
+            cache.pin(demo_mesh)
+            # warm up: one demo plan per worker (imports, trimesh caches, the BVH), at once so
+            # that each worker takes one; ready only after
+            request = PlanRequest.model_validate(DEMO_PLAN).model_dump(exclude={"mesh"})
+            job = {"mesh_id": "demo", "mesh": demo_mesh.payload, "request": request}
+            await asyncio.gather(
+                *(pool.run("plan", job, max(cfg.deadline_s, 60.0)) for _ in range(cfg.pool_size))
+            )
         app.state.ready = True
         logger.info("grasp-planner ready: %d planning workers", cfg.pool_size)
         try:

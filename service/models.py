@@ -162,6 +162,10 @@ _PLAN_EXAMPLE: Any = {
 }
 
 
+#: the documented plan example (also the service's warm-up request)
+DEMO_PLAN = _PLAN_EXAMPLE
+
+
 class PlanRequest(Strict):
     """Where can the n-th finger go, given n-1 fixed fingertips?"""
 
