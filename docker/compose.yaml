@@ -36,6 +36,10 @@ services:
       GRASP_MAX_BODY_BYTES: "67108864"
       GRASP_MAX_MESH_FACES: "500000"
       GRASP_CACHE_BYTES: "268435456"
+      # address space per planning worker: 2 x 768 MiB plus the server fit the 2 GiB limit (a
+      # plan on a 100,000-face mesh with 20,000 candidates peaks at about 600 MB); a hostile
+      # file that needs more fails alone with 413 instead of getting the container OOM-killed
+      GRASP_WORKER_MEMORY_BYTES: "805306368"
     deploy:
       resources:
         limits:
