@@ -158,6 +158,12 @@ def sleep(job: dict[str, Any]) -> dict[str, Any]:
     return {"slept": float(job["seconds"])}
 
 
+def allocate(job: dict[str, Any]) -> dict[str, Any]:
+    """Allocate and touch ``bytes`` bytes (for tests of the workers' memory limit)."""
+    block = np.ones(int(job["bytes"]), dtype=np.uint8)
+    return {"allocated": int(block.sum())}
+
+
 def pid(job: dict[str, Any]) -> dict[str, Any]:
     """The worker's process id (for tests)."""
     import os
@@ -172,4 +178,5 @@ JOBS = {
     "force_closure": run_force_closure,
     "sleep": sleep,
     "pid": pid,
+    "allocate": allocate,
 }

@@ -144,3 +144,20 @@ def test_the_cache_stays_within_its_byte_bound() -> None:
             "obstacles": [],
         }
         assert c.post("/v1/plan", json=plan).status_code == 200
+
+
+def test_a_job_over_the_memory_limit_fails_alone() -> None:
+    """A worker's address space is bounded: a job that needs more gets MemoryError, reported
+    as kind "memory" (413 over HTTP), and the same worker goes on serving."""
+    settings = Settings(pool_size=1, worker_memory_bytes=1024**3)
+    with TestClient(create_app(settings)) as c:
+        pool = c.app.state.pool
+        pids = list(pool.pids)
+        job = c.portal.start_task_soon(pool.run, "allocate", {"bytes": 2 * 1024**3}, 30.0)
+        with pytest.raises(Exception) as info:
+            job.result(timeout=30)
+        assert type(info.value).__name__ == "JobFailed" and info.value.kind == "memory"
+        small = c.portal.start_task_soon(pool.run, "allocate", {"bytes": 10**7}, 30.0)
+        assert small.result(timeout=30)["allocated"] == 10**7
+        assert c.post("/v1/plan", json=PLAN).status_code == 200
+        assert pool.pids == pids and pool.replaced == 0
