@@ -45,9 +45,7 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
-import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -57,6 +55,7 @@ import numpy as np
 import numpy.typing as npt
 import trimesh
 
+from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray
 from planner.errors import InputError
 from planner.mesh import MeshInfo
@@ -385,35 +384,24 @@ def _axis(
     return c0, c0 + finger.length * approach
 
 
-#: fcl models already built, per mesh object: (content hash, collision object)
-_BVH_CACHE: weakref.WeakKeyDictionary[trimesh.Trimesh, tuple[int, fcl.CollisionObject]] = (
-    weakref.WeakKeyDictionary()
-)
-_BVH_LOCK = threading.Lock()
-
-
 def _mesh_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
     """The mesh's fcl BVH (OBBRSS) as a collision object, built once per mesh.
 
     Building costs about 3 us per face (0.3 s for 100,000 faces), far more than checking a
-    thousand fingers, so the model is cached for as long as the mesh object lives, keyed also
-    by the mesh's content hash (a mesh edited in place gets a new model).
+    thousand fingers, so the model is kept for as long as the mesh object lives
+    (:func:`planner._meshcache.derived`; a mesh edited in place gets a new model).
     """
-    key = hash(mesh)
-    with _BVH_LOCK:
-        hit = _BVH_CACHE.get(mesh)
-    if hit is not None and hit[0] == key:
-        return hit[1]
+    return derived(mesh, "fcl_bvh", _build_mesh_object)
+
+
+def _build_mesh_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
     vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     bvh = fcl.BVHModel()
     bvh.beginModel(len(vertices), len(faces))
     bvh.addSubModel(vertices, faces)
     bvh.endModel()
-    obj = fcl.CollisionObject(bvh, fcl.Transform())
-    with _BVH_LOCK:
-        _BVH_CACHE[mesh] = (key, obj)
-    return obj
+    return fcl.CollisionObject(bvh, fcl.Transform())
 
 
 def _quaternions(directions: FloatArray) -> FloatArray:

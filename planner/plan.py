@@ -43,6 +43,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 from threadpoolctl import threadpool_limits
 
+from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
@@ -314,6 +315,13 @@ def _as_contacts(contacts: Any) -> tuple[FloatArray, list[FloatArray | None]]:
     return rows[:, :3].copy(), [r for r in rows[:, 3:].copy()]
 
 
+def _face_bounds(mesh: trimesh.Trimesh) -> tuple[FloatArray, FloatArray]:
+    """(F, 3) centroids and (F,) circumradii about them (30 ms for 100,000 faces: per mesh)."""
+    tri = np.asarray(mesh.triangles)
+    centroid = tri.mean(axis=1)
+    return centroid, np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
+
+
 def _closest_points(
     mesh: trimesh.Trimesh, queries: FloatArray
 ) -> tuple[FloatArray, FloatArray, IntArray]:
@@ -323,8 +331,7 @@ def _closest_points(
     face's circumradius about the centroid), so only those faces are measured exactly.
     """
     tri = np.asarray(mesh.triangles)
-    centroid = tri.mean(axis=1)
-    radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
+    centroid, radius = derived(mesh, "face_bounds", _face_bounds)
     verts = np.asarray(mesh.vertices)
     points = np.zeros_like(queries)
     dist = np.zeros(len(queries))

@@ -138,7 +138,7 @@ _RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
-class BodyLimit:
+class Intake:
     """Refuse bodies over ``max_bytes``, counted on the bytes actually received (a lying or
     absent Content-Length, chunked transfer) as well as on the declared length. Also sheds
     work requests with 503 before reading their bodies when the planning pool is saturated
@@ -300,7 +300,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "/static/swagger", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger"
     )
     app.add_middleware(
-        BodyLimit,
+        Intake,
         max_bytes=cfg.max_body_bytes,
         overloaded=lambda: pool.saturated,
         on_shed=metrics.shed,
@@ -418,7 +418,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics.cache(cache)
         return cache.get(mesh.id) or mesh
 
-    async def parse_bytes(data: bytes, fmt: str, units: str, field: str) -> StoredMesh:
+    async def parse_bytes(data: bytes, fmt: str, units: str) -> StoredMesh:
         payload = await run(
             "parse_file",
             {"data": data, "format": fmt, "units": units, "max_faces": cfg.max_mesh_faces},
@@ -467,7 +467,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 field="mesh.data",
                 kind="invalid-input",
             ) from None
-        return await parse_bytes(data, ref.format, ref.units, "mesh.data")
+        return await parse_bytes(data, ref.format, ref.units)
 
     # -- routes -------------------------------------------------------------------------------
 
@@ -624,7 +624,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 field=field,
                 kind="invalid-input",
             )
-        mesh = await parse_bytes(data, fmt, units, field)
+        mesh = await parse_bytes(data, fmt, units)
         return MeshOut(**mesh.summary())
 
     @app.get(

@@ -464,3 +464,27 @@ def test_cli_demo(capsys) -> None:  # type: ignore[no-untyped-def]
     assert main(["demo", "--top", "3", "--json", "--quiet"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert len(doc["grasps"]) == 3 and doc["collision_free_count"] > 0
+
+
+def test_per_mesh_derived_data_follows_edits() -> None:
+    """Face bounds (and the fcl BVH) are built once per mesh and rebuilt after an edit."""
+    from planner._meshcache import derived
+
+    mesh = box602()
+    calls: list[int] = []
+
+    def build(m):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return float(np.asarray(m.vertices)[:, 0].max())
+
+    assert derived(mesh, "xmax", build) == pytest.approx(0.05)
+    assert derived(mesh, "xmax", build) == pytest.approx(0.05) and len(calls) == 1
+    mesh.vertices = np.asarray(mesh.vertices) * 2.0
+    assert derived(mesh, "xmax", build) == pytest.approx(0.1) and len(calls) == 2
+    # snapping on the edited mesh uses the new geometry
+    info = mesh_from_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    first = snap_contacts(info, BOX_CONTACTS_2X)
+    assert all(c.distance_moved < 1e-9 for c in first)
+
+
+BOX_CONTACTS_2X = np.array([[-0.1, 0.02, 0.04], [0.1, -0.04, 0.02], [0.02, 0.06, -0.1]])
