@@ -9,9 +9,19 @@
 # pinned docker/requirements.txt (manylinux wheels only, so no compiler and no apt packages) and
 # then installs the project itself without dependencies; the runtime stage copies only that
 # virtualenv and runs it as an unprivileged user.
+#
+# Built and run for real by `make container-test` (docker/smoke.sh, with podman; see
+# docker/README.md for a machine without an image registry or behind a TLS-intercepting proxy).
 
 # ---------------------------------------------------------------------------------------------
 FROM python:3.11-slim-bookworm AS builder
+
+# Behind a proxy with its own certificate authority, pip must trust it: pass the CA bundle as a
+# build-time mount and point pip at it, e.g.
+#   podman build -v /etc/ssl/certs/ca-certificates.crt:/run/host-ca.crt:ro \
+#       --build-arg PIP_CERT=/run/host-ca.crt ...
+# A build argument of the builder stage and a mount: neither is kept in the image.
+ARG PIP_CERT
 
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PIP_NO_INPUT=1
@@ -26,12 +36,20 @@ WORKDIR /src
 COPY docker/requirements.txt docker/requirements.txt
 RUN pip install --no-cache-dir --only-binary=:all: -r docker/requirements.txt
 
-# The project itself (its dependencies are all pinned above, hence --no-deps).
+# The project itself (its dependencies are all pinned above, hence --no-deps), with its package
+# data (service/static, see [tool.setuptools.package-data] in pyproject.toml).
 COPY pyproject.toml README.md ./
 COPY planner/ planner/
 COPY service/ service/
 RUN pip install --no-cache-dir --no-deps . \
     && grasp-planner --help > /dev/null
+
+# What the service never runs: pip and setuptools (nothing installs at run time, the root is
+# read-only) and the test suites numpy and scipy ship (about 40 MB).
+RUN python -m pip uninstall --yes --quiet pip setuptools \
+    && find /opt/venv/lib/python3.11/site-packages/numpy /opt/venv/lib/python3.11/site-packages/scipy \
+       -depth -type d -name tests -exec rm -rf {} + \
+    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.app"
 
 # ---------------------------------------------------------------------------------------------
 FROM python:3.11-slim-bookworm AS runtime
