@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test run lint typecheck bench clean
+.PHONY: test run lint typecheck bench clean container-test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,16 @@ test: lint typecheck
 
 run: $(STAMP)
 	$(BIN)/grasp-planner serve --host 127.0.0.1 --port 8000
+
+# The lab container, built and run for real with podman (docker/README.md). As root: apt-get
+# installs podman and what it needs where missing and sets up containers.conf
+# (docker/podman-host.sh), pulls the base image or makes a stand-in where no registry answers
+# (docker/base-image.sh), then builds the image and checks a hardened container of it
+# (docker/smoke.sh). $(STAMP): the smoke test compares the container's plan with this venv's CLI.
+container-test: $(STAMP)
+	bash docker/podman-host.sh
+	bash docker/base-image.sh
+	bash docker/smoke.sh
 
 bench: $(STAMP)
 	$(BIN)/python bench/table1.py

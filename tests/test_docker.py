@@ -1,14 +1,20 @@
 """The lab container: docker/Dockerfile, compose.yaml and requirements.txt, and .dockerignore.
 
-No Docker engine is needed. hadolint lints the Dockerfile, dockerfile-parse checks its structure
-(stages, base image, user, health check, command), the pinned requirements are checked against
-pyproject.toml, and a fresh virtualenv is filled the way the image's builder stage fills
-/opt/venv: the same files copied, the same pip commands in the same order.
+No container engine is needed here. hadolint lints the Dockerfile, dockerfile-parse checks its
+structure (stages, base image, user, health check, command), the pinned requirements are checked
+against pyproject.toml, and a fresh virtualenv is filled the way the image's builder stage fills
+/opt/venv: the same files copied, the same pip commands in the same order. The scripts of
+`make container-test` (docker/*.sh: shellcheck; docker/*.py: ruff) are linted, the smoke test's
+`podman run` is checked against the compose file, and its HTTP checker is run against a real
+server. The image itself is built and run by `make container-test` (docker/smoke.sh).
 """
 
 from __future__ import annotations
 
+import ast
 import fnmatch
+import importlib.metadata
+import importlib.util
 import json
 import os
 import re
@@ -18,11 +24,14 @@ import subprocess
 import sys
 import time
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+import numpy as np
 import pytest
 from dockerfile_parse import DockerfileParser
+from live_server import LiveServer, free_port, start_server
 from packaging.requirements import Requirement
 from packaging.version import Version
 
@@ -32,6 +41,10 @@ DOCKERFILE = DOCKER / "Dockerfile"
 REQUIREMENTS = DOCKER / "requirements.txt"
 COMPOSE = DOCKER / "compose.yaml"
 DOCKERIGNORE = ROOT / ".dockerignore"
+SMOKE = DOCKER / "smoke.sh"
+SMOKE_HTTP = DOCKER / "smoke_http.py"
+LOCK = DOCKER / "lock.py"
+SCRIPTS = sorted(DOCKER.glob("*.sh"))
 
 #: seconds for one subprocess (pip may download a few hundred MB of wheels)
 TIMEOUT = 900
@@ -353,17 +366,76 @@ def test_requirements_are_pinned() -> None:
     assert "pip freeze" in header and "venv" in header, "header: how to regenerate the file"
 
 
+def _excluded() -> set[str]:
+    """Dependencies of pyproject.toml left out of the image (``#   excluded: NAME`` lines)."""
+    text = REQUIREMENTS.read_text()
+    return {normalise(n) for n in re.findall(r"^#\s+excluded:\s+(\S+)", text, re.MULTILINE)}
+
+
+def _lock_module() -> Any:
+    spec = importlib.util.spec_from_file_location("docker_lock", LOCK)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_requirements_cover_runtime_dependencies() -> None:
-    """Every [project] dependency is pinned, at a version its specifier accepts."""
+    """Every [project] dependency is pinned, at a version its specifier accepts (except those
+    docker/lock.py leaves out of the image)."""
     pins = _pins()
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     for spec in project["dependencies"]:
         req = Requirement(spec)
         name = normalise(req.name)
-        assert name in pins, f"{name} (pyproject.toml) is not pinned in docker/requirements.txt"
+        if name in _excluded():
+            assert name not in pins, f"{name} is both excluded and pinned"
+            continue
+        assert name in pins, (
+            f"{name} (pyproject.toml) is not pinned in docker/requirements.txt: run "
+            "`python3 docker/lock.py`"
+        )
         assert req.specifier.contains(Version(pins[name]), prereleases=True), (
             f"{name}=={pins[name]} does not satisfy pyproject.toml's {spec!r}: regenerate "
-            "docker/requirements.txt"
+            "docker/requirements.txt (`python3 docker/lock.py`)"
+        )
+
+
+def _imported_modules(package: Path) -> set[str]:
+    """Top-level names of every absolute import in ``package``, and string constants (an
+    ``importlib.import_module("x")`` counts)."""
+    names: set[str] = set()
+    for path in package.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names.update(alias.name.split(".")[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+            elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+                if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", node.value):
+                    names.add(node.value.split(".")[0])
+    return names
+
+
+def test_excluded_requirements_are_not_imported() -> None:
+    """What the image leaves out is declared in pyproject.toml, listed the same in lock.py and
+    the file's header, and imported nowhere in planner/ or service/: the day a module imports
+    it, this fails (remove it from EXCLUDED in docker/lock.py and rerun it)."""
+    lock = _lock_module()
+    assert {normalise(n) for n in lock.EXCLUDED} == _excluded(), "rerun python3 docker/lock.py"
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {normalise(Requirement(d).name) for d in project["dependencies"]}
+    assert _excluded() <= declared, _excluded() - declared
+    modules_of = importlib.metadata.packages_distributions()
+    imported = _imported_modules(ROOT / "planner") | _imported_modules(ROOT / "service")
+    assert {"numpy", "scipy", "trimesh", "fcl", "fastapi"} <= imported, "the scan finds nothing"
+    for name in _excluded():
+        modules = {m for m, dists in modules_of.items() if name in map(normalise, dists)}
+        modules = modules or {name.replace("-", "_")}
+        used = modules & imported
+        assert not used, (
+            f"{name} is left out of the image (docker/lock.py EXCLUDED) but planner/ or "
+            f"service/ imports {sorted(used)}: remove it from EXCLUDED and rerun docker/lock.py"
         )
 
 
@@ -411,11 +483,35 @@ def _run(argv: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Complete
     return proc
 
 
+def _package_data(root: Path) -> set[str]:
+    """Non-Python files of the planner and service packages under ``root`` (relative paths)."""
+    out = set()
+    for package in ("planner", "service"):
+        for path in (root / package).rglob("*"):
+            rel = path.relative_to(root)
+            if (
+                path.is_file()
+                and path.suffix not in {".py", ".pyc"}
+                and "__pycache__" not in rel.parts
+            ):
+                out.add(rel.as_posix())
+    return out
+
+
+#: package data planted in the copied context: it must come out installed (pyproject.toml's
+#: [tool.setuptools.package-data]), as the vendored assets under service/static will
+PROBES = ("service/static/probe.js", "service/static/vendor/lib/probe.css")
+
+
 def test_fresh_venv_install(tmp_path: Path) -> None:
     """Install as the builder stage does, into a new virtualenv; then the CLI and the packages
-    load, nothing but the pins got installed, and the pins are mutually consistent."""
+    load, nothing but the pins got installed, the pins are mutually consistent, and the
+    packages' data files (service/static) are installed with them."""
     started = time.perf_counter()
     context = _copy_build_context(tmp_path / "image")
+    for probe in PROBES:
+        (context / probe).parent.mkdir(parents=True, exist_ok=True)
+        (context / probe).write_text(f"/* {probe} */\n")
     venv = tmp_path / "venv"
     env = {
         k: v for k, v in os.environ.items() if k not in {"PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV"}
@@ -446,7 +542,27 @@ def test_fresh_venv_install(tmp_path: Path) -> None:
     )
     for line in probe.stdout.split():
         assert Path(line).resolve().is_relative_to(venv.resolve()), probe.stdout
-    _run([pip, "check"], cwd=neutral, env=env)
+    site = Path(probe.stdout.split()[0]).resolve().parent.parent
+
+    # every data file of the source packages, and the planted ones, is installed
+    wanted = _package_data(ROOT) | set(PROBES)
+    missing = sorted(f for f in wanted if not (site / f).is_file())
+    assert not missing, f"package data not installed (pyproject.toml package-data): {missing}"
+
+    # pip check passes, but for the dependencies left out of the image on purpose
+    check = subprocess.run(
+        [pip, "check"], cwd=neutral, env=env, capture_output=True, text=True, timeout=TIMEOUT
+    )
+    complaints = [line for line in check.stdout.splitlines() if line.strip()]
+    allowed = re.compile(r"^grasp-planner \S+ requires (\S+), which is not installed\.$")
+    unexpected = [
+        line
+        for line in complaints
+        if not ((m := allowed.match(line)) and normalise(m.group(1)) in _excluded())
+        and "No broken requirements" not in line
+    ]
+    assert not unexpected, f"pip check: {unexpected}\n{check.stderr}"
+    assert check.returncode == (1 if _excluded() else 0), check.stdout
 
     # the lock is complete: pip pulled in nothing that docker/requirements.txt does not pin
     freeze = _run([pip, "freeze", "--exclude", "grasp-planner"], cwd=neutral, env=env)
@@ -574,7 +690,174 @@ def test_dockerignore() -> None:
             for source in words[:-1]:
                 assert not _ignored(source, patterns), f"{source} is copied but dockerignored"
                 src = ROOT / source
-                files = [src] if src.is_file() else [p for p in src.rglob("*.py")]
+                # every source file and package data file (service/static) of a copied folder
+                files = (
+                    [src]
+                    if src.is_file()
+                    else [
+                        p
+                        for p in src.rglob("*")
+                        if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc"
+                    ]
+                )
                 for f in files:
                     rel = f.relative_to(ROOT).as_posix()
                     assert not _ignored(rel, patterns), f"{rel} is copied but dockerignored"
+
+
+# ---------------------------------------------------------------------------------------------
+# the scripts of `make container-test`
+
+
+def _dev_tool(name: str) -> Path:
+    beside = Path(sys.executable).parent / name
+    if beside.is_file():
+        return beside
+    found = shutil.which(name)
+    if not found:
+        pytest.fail(f"{name} not found next to the interpreter nor on PATH: a dev dependency")
+    return Path(found)
+
+
+def test_shell_scripts_pass_shellcheck() -> None:
+    assert {p.name for p in SCRIPTS} >= {"smoke.sh", "podman-host.sh", "base-image.sh"}, SCRIPTS
+    proc = subprocess.run(
+        [str(_dev_tool("shellcheck")), "--severity=style", "--shell=bash", *map(str, SCRIPTS)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_shellcheck_catches_a_bad_script(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.sh"
+    bad.write_text("#!/usr/bin/env bash\nrm -rf $DIR/*\nfor f in $(ls); do echo $f; done\n")
+    proc = subprocess.run(
+        [str(_dev_tool("shellcheck")), "--shell=bash", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode != 0 and "SC2086" in proc.stdout, proc.stdout
+
+
+def test_docker_python_scripts_lint() -> None:
+    scripts = [str(p) for p in sorted(DOCKER.glob("*.py"))]
+    assert str(LOCK) in scripts and str(SMOKE_HTTP) in scripts, scripts
+    ruff = str(_dev_tool("ruff"))
+    for argv in ([ruff, "check", *scripts], [ruff, "format", "--check", *scripts]):
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, check=False)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def _smoke_run_args() -> list[str]:
+    proc = subprocess.run(
+        ["bash", str(SMOKE), "--print-run"], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    argv = proc.stdout.splitlines()
+    assert argv[0] == "run", argv
+    return argv[1:]
+
+
+def test_smoke_runs_the_container_as_compose_does() -> None:
+    """docker/smoke.sh's `podman run` has the compose file's hardening, limits and settings, and
+    publishes on the loopback interface only."""
+    data = _load_compose()
+    assert data is not None, "PyYAML (installed with schemathesis, a dev dependency) is missing"
+    service = data["services"]["grasp-planner"]
+    argv = _smoke_run_args()
+    image = argv[-1]
+    options: dict[str, list[str]] = {}
+    flags: set[str] = set()
+    i = 0
+    while i < len(argv) - 1:
+        if argv[i] in {"--init", "--read-only", "--detach"}:
+            flags.add(argv[i])
+            i += 1
+        else:
+            options.setdefault(argv[i], []).append(argv[i + 1])
+            i += 2
+    assert image == service["image"], (image, service["image"])
+    assert ("--init" in flags) == bool(service.get("init")), flags
+    assert ("--read-only" in flags) == bool(service.get("read_only")), flags
+    tmpfs = service["tmpfs"]
+    assert options["--tmpfs"] == ([tmpfs] if isinstance(tmpfs, str) else tmpfs), options
+    assert options["--cap-drop"] == service["cap_drop"], options
+    assert options["--security-opt"] == service["security_opt"], options
+    limits = service["deploy"]["resources"]["limits"]
+    assert options["--memory"] == [str(limits["memory"])], options
+    (cpus,) = options["--cpus"]
+    assert 0 < float(cpus) <= float(limits["cpus"]), (cpus, limits)
+    (publish,) = options["--publish"]
+    host, host_port, container_port = publish.split(":")
+    assert host == "127.0.0.1", f"published beyond the loopback interface: {publish}"
+    assert 1024 <= int(host_port) <= 65535, publish
+    targets = {str(p).split(":")[-1] for p in service["ports"]}
+    assert container_port in targets, (publish, service["ports"])
+    env = dict(kv.split("=", 1) for kv in options["--env"])
+    assert env == {str(k): str(v) for k, v in service["environment"].items()}, env
+
+
+def _load_smoke_http() -> Any:
+    spec = importlib.util.spec_from_file_location("smoke_http", SMOKE_HTTP)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_smoke_stl_is_the_demo_torus() -> None:
+    """The checker's STL (built without the project) is torus1225, to float32 precision."""
+    from planner.mesh import load_mesh
+    from planner.objects import torus1225
+
+    info = load_mesh(_load_smoke_http().torus_stl(), file_type="stl", units="m")
+    assert info.watertight and len(info.mesh.vertices) == 1225
+    ours = np.asarray(info.mesh.vertices)
+    ref = np.asarray(torus1225().vertices)
+    # same point sets: each vertex of one is within float32 rounding of one of the other
+    nearest = np.min(np.linalg.norm(ours[:, None, :] - ref[None, :, :], axis=2), axis=1)
+    assert nearest.max() < 1e-7, nearest.max()
+    assert info.volume == pytest.approx(torus1225().volume, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    server = start_server(log_dir=tmp_path_factory.mktemp("smoke-server"))
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+def test_smoke_http_checks_pass_on_a_real_server(live: LiveServer) -> None:
+    """The HTTP half of the smoke test, run against `grasp-planner serve` on the host: the
+    checker works with this version of the service (the container run uses the same script)."""
+    proc = subprocess.run(
+        [sys.executable, str(SMOKE_HTTP), "--url", live.base_url, "--wait", "60"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr + live.stderr()
+    for seen in ("/healthz and /readyz: 200", "GET /docs: 200", "POST /v1/plan (demo): 200"):
+        assert seen in proc.stdout, proc.stdout
+    assert "host cross-check: the host's CLI ranks the same" in proc.stdout, proc.stdout
+
+
+def test_smoke_http_fails_without_a_server() -> None:
+    url = f"http://127.0.0.1:{free_port()}"
+    proc = subprocess.run(
+        [sys.executable, str(SMOKE_HTTP), "--url", url, "--wait", "1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "FAILED: not ready within 1 s" in proc.stderr, proc.stderr
