@@ -99,12 +99,16 @@ if [[ ${NO_CACHE:-0} == 1 ]]; then
     cache="no cache"
 fi
 say "build $IMAGE (${CA_BUNDLE:+CA bundle $CA_BUNDLE mounted, }pull=$PULL, $cache)"
+previous=$(podman image inspect --format '{{.Id}}' "$IMAGE" 2>/dev/null || true)
 t0=$(date +%s.%N)
 podman "${build[@]}" . >"/tmp/$NAME.build.log" 2>&1 || {
     tail -n 40 "/tmp/$NAME.build.log" >&2
     fail "build failed"
 }
 t1=$(date +%s.%N)
+# the image this build replaced (its own copy of the virtualenv, 250 MB) would only fill the disk
+current=$(podman image inspect --format '{{.Id}}' "$IMAGE")
+if [[ -n $previous && $previous != "$current" ]]; then podman rmi "$previous" >/dev/null 2>&1 || true; fi
 size=$(podman image inspect --format '{{.Size}}' "$IMAGE")
 venv_mb=$(podman run --rm --network none --no-healthcheck --entrypoint du "$IMAGE" -sm /opt/venv | cut -f1)
 base_ref=$(sed -nE 's/^FROM ([^ ]+) AS runtime/\1/p' docker/Dockerfile)
