@@ -12,18 +12,17 @@ from __future__ import annotations
 import asyncio
 import base64
 import binascii
+import json
 import logging
 import time
 from collections.abc import AsyncIterator, Mapping
 from contextlib import asynccontextmanager
-from pathlib import PurePath
-from typing import Any
+from pathlib import Path, PurePath
+from typing import Annotated, Any
 
 import numpy as np
-import swagger_ui_bundle
-from fastapi import FastAPI, HTTPException, Request, Response
+from fastapi import Body, FastAPI, HTTPException, Request, Response
 from fastapi.exceptions import RequestValidationError
-from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -35,6 +34,10 @@ from service.cache import MeshCache, StoredMesh, stored
 from service.metrics import Metrics
 from service.models import (
     DEMO_PLAN,
+    FC_EXAMPLES,
+    MESH_OUT_EXAMPLE,
+    PLAN_EXAMPLES,
+    UPLOAD_OBJ_EXAMPLE,
     ForceClosureRequest,
     ForceClosureResponse,
     Health,
@@ -46,6 +49,8 @@ from service.models import (
     PlanResponse,
     Problem,
 )
+from service.problems import TYPE_BASE, markdown_table
+from service.problems import responses as problem_responses
 from service.settings import Settings
 from service.workers import (
     DeadlineExceeded,
@@ -59,7 +64,9 @@ from service.workers import (
 logger = logging.getLogger(__name__)
 
 PROBLEM = "application/problem+json"
-_TYPES = "https://grasp-planner.dev/problems/"
+_TYPES = TYPE_BASE
+#: Swagger UI (npm swagger-ui-dist, vendored by ``vendor.sh`` there): the /docs page's assets
+SWAGGER_DIR = Path(__file__).resolve().parent / "static" / "swagger"
 
 #: raw upload content types
 RAW_TYPES = {
@@ -75,6 +82,7 @@ RAW_TYPES = {
     "application/octet-stream": None,
 }
 FORMATS = ("stl", "obj", "ply", "off", "glb")
+UNITS = ("m", "cm", "mm")
 
 
 class ProblemError(HTTPException):
@@ -118,24 +126,72 @@ def problem(
     return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
 
 
-def _problem_response(text: str) -> dict[str, Any]:
-    return {
-        "description": text,
-        "content": {PROBLEM: {"schema": {"$ref": "#/components/schemas/Problem"}}},
+DESCRIPTION = f"""POST a mesh and n-1 fingertip contacts, get ranked, collision-checked \
+locations for the n-th finger, each with a certificate that anyone can re-check.
+
+* Units are metres in the object frame; normals point outward.
+* The built-in demo mesh (a torus, 1225 vertices) has id `demo`; every example runs against it \
+as is: open an operation, **Try it out**, **Execute**.
+* Meshes come by id (`POST /v1/meshes` first), inline as `vertices`/`faces`, or inline as a \
+base64 file (`data`, `format`); see the examples of `POST /v1/plan`.
+
+### Errors
+
+Every error is `application/problem+json` (RFC 9457): `type`, `title`, `status`, `detail`, and \
+`field`, which names the offending input (`contacts[1]`, `friction`, `mesh.data`, `format`). \
+Each `type` is `{TYPE_BASE}` followed by one of these names:
+
+{markdown_table(full_uris=False)}
+"""
+
+TAGS = [
+    {"name": "planning", "description": "Where can the n-th finger go; is a grasp force closure"},
+    {"name": "meshes", "description": "Upload meshes once, refer to them by id"},
+    {"name": "health", "description": "Liveness, readiness and Prometheus metrics"},
+]
+
+
+def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
+    """The documented error responses of one operation, with an example of each problem."""
+    return problem_responses(method, path, "#/components/schemas/Problem")
+
+
+def _swagger_page(root: str, openapi_url: str) -> str:
+    """The /docs page: Swagger UI 5 from this service's own static files (no CDN)."""
+    assets = f"{root}/static/swagger"
+    config = {
+        "url": openapi_url,
+        "dom_id": "#swagger-ui",
+        "layout": "BaseLayout",
+        "deepLinking": True,
+        "docExpansion": "list",
+        "defaultModelsExpandDepth": 0,
+        "displayRequestDuration": True,
+        "showExtensions": True,
+        "showCommonExtensions": True,
+        "validatorUrl": None,
     }
-
-
-_RESPONSES: dict[int | str, dict[str, Any]] = {
-    code: _problem_response(text)
-    for code, text in {
-        400: "Unreadable body (not decodable, malformed multipart)",
-        404: "Unknown mesh id",
-        413: "Body or mesh over the configured limits",
-        422: "Invalid values (the problem's `field` names the offending one)",
-        503: "Too many requests waiting, or a worker died (retry)",
-        504: "Past the request deadline",
-    }.items()
-}
+    settings = json.dumps(config).replace("<", "\\u003c")
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>grasp-planner API</title>
+<link rel="stylesheet" href="{assets}/swagger-ui.css">
+<link rel="icon" type="image/png" href="{assets}/favicon-32x32.png">
+<style>.swagger-ui .renderedMarkdown th {{ padding-right: 1em; }}</style>
+</head>
+<body>
+<div id="swagger-ui"></div>
+<script src="{assets}/swagger-ui-bundle.js" charset="utf-8"></script>
+<script>
+window.ui = SwaggerUIBundle(Object.assign({settings},
+  {{presets: [SwaggerUIBundle.presets.apis]}}));
+</script>
+</body>
+</html>
+"""
 
 
 class Intake:
@@ -236,6 +292,79 @@ def _field_of(loc: tuple[Any, ...]) -> str:
     return out or "body"
 
 
+def _invalid(field: str, detail: str) -> ProblemError:
+    return ProblemError(
+        422, "Invalid input", f"{field}: {detail}", field=field, kind="invalid-input"
+    )
+
+
+def _agreed(name: str, sources: list[tuple[str, str | None]]) -> str | None:
+    """The one value the named ``sources`` give for option ``name`` (None if none gives one);
+    a 422 naming both when two disagree."""
+    given = [(where, value) for where, value in sources if value is not None]
+    for where, value in given[1:]:
+        if value != given[0][1]:
+            first_where, first = given[0]
+            raise _invalid(
+                name,
+                f"{first_where} says {first!r} but {where} says {value!r}; give one, or make "
+                "them agree",
+            )
+    return given[0][1] if given else None
+
+
+def _checked(name: str, where: str, value: str | None, allowed: tuple[str, ...]) -> str | None:
+    if value is None:
+        return None
+    clean = value.strip().lower().lstrip(".")
+    if clean not in allowed:
+        raise _invalid(name, f"expected one of {list(allowed)}; {where} is {value!r}")
+    return clean
+
+
+def _upload_options(
+    content_type: str,
+    filename: str | None,
+    query: tuple[str | None, str | None],
+    form: tuple[str | None, str | None] = (None, None),
+) -> tuple[str, str]:
+    """The (format, units) of an upload, from every place that can say them: ``query`` and
+    ``form`` (``?format=``, ``?units=`` and the multipart form fields of the same names), the
+    file name's extension when it is a known format (multipart) or the Content-Type (raw body).
+    A place that is not set says nothing (no default overrides the file name); two places that
+    disagree are a 422 naming both."""
+    multipart = content_type == "multipart/form-data"
+    q = "the query parameter"
+    f = "the form field"
+    formats = [
+        (f"{q} format", _checked("format", f"{q} format", query[0], FORMATS)),
+        (f"{f} format", _checked("format", f"{f} format", form[0], FORMATS)),
+    ]
+    if multipart:
+        told = f"the file name {filename!r}"
+        ext = PurePath(filename or "").suffix.lstrip(".").lower()
+        if ext in FORMATS:
+            formats.append((told, ext))
+    else:
+        told = f"the Content-Type {content_type!r}"
+        if RAW_TYPES.get(content_type):
+            formats.append((told, RAW_TYPES[content_type]))
+    fmt = _agreed("format", formats)
+    if fmt is None:
+        raise _invalid(
+            "format",
+            f"cannot tell the mesh format from {told}; give ?format= one of {list(FORMATS)}",
+        )
+    units = _agreed(
+        "units",
+        [
+            (f"{q} units", _checked("units", f"{q} units", query[1], UNITS)),
+            (f"{f} units", _checked("units", f"{f} units", form[1], UNITS)),
+        ],
+    )
+    return fmt, units or "m"
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service as an ASGI app (a factory: settings from ``GRASP_*`` environment variables
     unless given)."""
@@ -280,11 +409,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         title="grasp-planner",
         version="0.1.0",
         summary="Force-closure planning of the n-th finger of a grasp.",
-        description=(
-            "POST a mesh and n-1 fingertip contacts, get ranked, collision-checked locations "
-            "for the n-th finger with certificates. Units are metres in the object frame; "
-            "normals point outward. The built-in demo mesh has id `demo` (the examples use it)."
-        ),
+        description=DESCRIPTION,
+        openapi_tags=TAGS,
         docs_url=None,
         redoc_url=None,
         lifespan=lifespan,
@@ -296,9 +422,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.pool = pool
     app.state.metrics = metrics
 
-    app.mount(
-        "/static/swagger", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger"
-    )
+    app.mount("/static/swagger", StaticFiles(directory=SWAGGER_DIR), name="swagger")
     app.add_middleware(
         Intake,
         max_bytes=cfg.max_body_bytes,
@@ -323,6 +447,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        for e in exc.errors():
+            if e.get("type") == "json_invalid":  # not a value problem: the body is unreadable
+                ctx = e.get("ctx") or {}
+                loc = tuple(e.get("loc", ()))
+                where = f" at character {loc[1]}" if len(loc) == 2 else ""
+                return problem(
+                    400,
+                    "Malformed body",
+                    f"body: not valid JSON ({ctx.get('error', 'JSON decode error')}{where})",
+                    field="body",
+                    kind="malformed-body",
+                )
         errors = []
         for e in exc.errors():
             errors.append(
@@ -354,18 +490,38 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 exc.errors,
                 headers=exc.headers,
             )
-        titles = {404: "Not found", 405: "Method not allowed", 400: "Bad request"}
+        headers = getattr(exc, "headers", None)
+        if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
+            cause = exc.__cause__
+            why = f"{type(cause).__name__}: {cause}" if cause is not None else str(exc.detail)
+            return problem(
+                400,
+                "Malformed body",
+                f"body: cannot be read ({why})",
+                field="body",
+                kind="malformed-body",
+                headers=headers,
+            )
+        if exc.status_code == 404:
+            return problem(404, "Not found", str(exc.detail), kind="not-found", headers=headers)
+        if exc.status_code == 405:
+            return problem(
+                405,
+                "Method not allowed",
+                str(exc.detail),
+                kind="method-not-allowed",
+                headers=headers,
+            )
         return problem(
-            exc.status_code,
-            titles.get(exc.status_code, "Error"),
-            str(exc.detail),
-            headers=getattr(exc, "headers", None),
+            exc.status_code, "Error", str(exc.detail), kind="http-error", headers=headers
         )
 
     @app.exception_handler(Exception)
     async def crashed(request: Request, exc: Exception) -> JSONResponse:
         logger.exception("unhandled error on %s", request.url.path)
-        return problem(500, "Internal error", f"{type(exc).__name__}: the service failed")
+        return problem(
+            500, "Internal error", f"{type(exc).__name__}: the service failed", kind="internal"
+        )
 
     async def run(name: str, payload: Any) -> Any:
         # While draining, requests already received still run: uvicorn has stopped accepting
@@ -472,37 +628,71 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # -- routes -------------------------------------------------------------------------------
 
     @app.get("/docs", include_in_schema=False)
-    async def docs() -> HTMLResponse:
-        return get_swagger_ui_html(
-            openapi_url=app.openapi_url or "/openapi.json",
-            title="grasp-planner API",
-            swagger_js_url="/static/swagger/swagger-ui-bundle.js",
-            swagger_css_url="/static/swagger/swagger-ui.css",
-            swagger_favicon_url="/static/swagger/favicon-32x32.png",
-        )
+    async def docs(request: Request) -> HTMLResponse:
+        root = str(request.scope.get("root_path", "")).rstrip("/")
+        return HTMLResponse(_swagger_page(root, root + (app.openapi_url or "/openapi.json")))
 
-    @app.get("/healthz", response_model=Health, tags=["health"])
+    @app.get(
+        "/healthz",
+        response_model=Health,
+        tags=["health"],
+        summary="Liveness check",
+        operation_id="healthz",
+    )
     async def healthz() -> Health:
-        """Liveness: the process answers."""
+        """The process answers (200 `{"status": "ok"}`), even while it starts or drains."""
         return Health(status="ok")
 
     @app.get(
         "/readyz",
         response_model=Health,
         tags=["health"],
-        responses={503: {"model": Health, "description": "Starting or draining"}},
+        summary="Readiness check",
+        operation_id="readyz",
+        responses={
+            200: {"content": {"application/json": {"example": {"status": "ready"}}}},
+            503: {
+                "model": Health,
+                "description": "Starting or draining",
+                "content": {"application/json": {"example": {"status": "starting"}}},
+            },
+        },
     )
     async def readyz() -> Response:
-        """Readiness: workers started and demo mesh loaded; 503 while draining."""
+        """200 once every planning worker has run a warm-up demo plan; 503 `starting` before,
+        503 `draining` after SIGTERM (send traffic elsewhere)."""
         if app.state.draining:
             return JSONResponse({"status": "draining"}, status_code=503)
         if not app.state.ready:
             return JSONResponse({"status": "starting"}, status_code=503)
         return JSONResponse({"status": "ready"})
 
-    @app.get("/metrics", tags=["health"], response_class=Response)
+    @app.get(
+        "/metrics",
+        tags=["health"],
+        summary="Prometheus metrics",
+        operation_id="metrics",
+        response_class=Response,
+        responses={
+            200: {
+                "description": "Prometheus text exposition format (`text/plain; version=...`)",
+                "content": {
+                    "text/plain": {
+                        "schema": {"type": "string"},
+                        "example": (
+                            "# HELP grasp_requests_total HTTP requests\n"
+                            "# TYPE grasp_requests_total counter\n"
+                            'grasp_requests_total{method="POST",route="/v1/plan",'
+                            'status="200"} 1.0\n'
+                        ),
+                    }
+                },
+            }
+        },
+    )
     async def prometheus() -> Response:
-        """Prometheus metrics: requests, latencies, planner stages, pool and cache."""
+        """Requests by route and status, latencies, planner stage histograms, pool (busy,
+        waiting, replaced workers) and mesh cache gauges."""
         metrics.pool(pool)
         metrics.cache(cache)
         body, content_type = metrics.render()
@@ -513,20 +703,29 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         status_code=201,
         response_model=MeshOut,
         tags=["meshes"],
-        responses={k: v for k, v in _RESPONSES.items() if k != 404},
+        summary="Upload a mesh",
+        operation_id="uploadMesh",
+        responses={
+            201: {"content": {"application/json": {"example": MESH_OUT_EXAMPLE}}},
+            **_responses("post", "/v1/meshes"),
+        },
         openapi_extra={
             "parameters": [
                 {
                     "name": "format",
                     "in": "query",
                     "required": False,
+                    "description": "the file format; only needed when neither the file name "
+                    "(multipart) nor the Content-Type (raw body) tells it. If given, it must "
+                    "agree with them.",
                     "schema": {"type": "string", "enum": list(FORMATS)},
                 },
                 {
                     "name": "units",
                     "in": "query",
                     "required": False,
-                    "schema": {"type": "string", "enum": ["m", "cm", "mm"], "default": "m"},
+                    "description": "the file's length unit; the stored mesh is in metres",
+                    "schema": {"type": "string", "enum": list(UNITS), "default": "m"},
                 },
             ],
             "requestBody": {
@@ -537,32 +736,44 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                             "type": "object",
                             "required": ["file"],
                             "properties": {
-                                "file": {"type": "string", "format": "binary"},
-                                "format": {"type": "string", "enum": list(FORMATS)},
-                                "units": {"type": "string", "enum": ["m", "cm", "mm"]},
+                                "file": {
+                                    "type": "string",
+                                    "format": "binary",
+                                    "description": "the mesh file; its extension (.stl, .obj, "
+                                    ".ply, .off, .glb) gives the format",
+                                },
                             },
                         }
                     },
+                    "model/obj": {
+                        "schema": {"type": "string"},
+                        "example": UPLOAD_OBJ_EXAMPLE,
+                    },
                     **{
                         t: {"schema": {"type": "string", "format": "binary"}}
-                        for t in (
-                            "model/stl",
-                            "model/obj",
-                            "application/ply",
-                            "application/octet-stream",
-                        )
+                        for t in ("model/stl", "application/ply", "application/octet-stream")
                     },
                 },
             },
         },
     )
     async def upload(request: Request) -> MeshOut:
-        """Upload a mesh: multipart (field `file`; format from the file name or a `format`
-        field) or a raw body (`Content-Type` model/stl, model/obj, application/ply, or
-        `?format=`). The id is a content hash: the same mesh uploaded twice has one id."""
+        """A mesh file, as a multipart form (field `file`) or as the raw body. The format comes
+        from the file name (multipart) or the Content-Type (`model/stl`, `model/obj`,
+        `application/ply`, `model/gltf-binary`, `application/off`), else from `?format=`;
+        units from `?units=` (m, cm or mm; default m). A `format` or `units` form field
+        (`curl -F units=mm`) is read too; values given in two places must agree, otherwise
+        422 naming both. The answer's `id` is a hash of the cleaned mesh: the same mesh
+        uploaded twice, even as another format, has one id.
+
+        ```
+        curl -F file=@mug.stl 'http://127.0.0.1:8000/v1/meshes?units=mm'
+        curl --data-binary @mug.stl -H 'content-type: model/stl' http://127.0.0.1:8000/v1/meshes
+        ```"""
         content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
-        fmt = request.query_params.get("format")
-        units = request.query_params.get("units", "m")
+        query_fmt = request.query_params.get("format")
+        query_units = request.query_params.get("units")
+        form_fmt = form_units = filename = None
         field = "body"
         if content_type == "multipart/form-data":
             form = await request.form(max_files=1, max_fields=8)
@@ -576,46 +787,29 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                         field="file",
                         kind="invalid-input",
                     )
+                extra = sorted(set(form.keys()) - {"file", "format", "units"})
+                if extra:
+                    raise ProblemError(
+                        422,
+                        "Invalid input",
+                        f"{extra[0]}: unknown form field; the form takes 'file', and "
+                        "optionally 'format' and 'units' (also query parameters)",
+                        field=extra[0],
+                        kind="invalid-input",
+                    )
                 data = await upload_file.read()
-                raw_fmt = form.get("format")
-                fmt = raw_fmt if isinstance(raw_fmt, str) else fmt
-                raw_units = form.get("units")
-                units = raw_units if isinstance(raw_units, str) else units
-                if fmt is None and upload_file.filename:
-                    fmt = PurePath(upload_file.filename).suffix.lstrip(".").lower() or None
+                raw_fmt, raw_units = form.get("format"), form.get("units")
+                form_fmt = raw_fmt if isinstance(raw_fmt, str) else None
+                form_units = raw_units if isinstance(raw_units, str) else None
+                filename = upload_file.filename
             finally:
                 await form.close()
             field = "file"
         else:
             data = await request.body()
-            if fmt is None:
-                fmt = RAW_TYPES.get(content_type)
-        if fmt is None:
-            raise ProblemError(
-                422,
-                "Invalid input",
-                f"format: cannot tell the mesh format from content type {content_type!r}; give "
-                f"?format= one of {list(FORMATS)}",
-                field="format",
-                kind="invalid-input",
-            )
-        fmt = fmt.lower().lstrip(".")
-        if fmt not in FORMATS:
-            raise ProblemError(
-                422,
-                "Invalid input",
-                f"format: expected one of {list(FORMATS)}; got {fmt!r}",
-                field="format",
-                kind="invalid-input",
-            )
-        if units not in ("m", "cm", "mm"):
-            raise ProblemError(
-                422,
-                "Invalid input",
-                f"units: expected m, cm or mm; got {units!r}",
-                field="units",
-                kind="invalid-input",
-            )
+        fmt, units = _upload_options(
+            content_type, filename, (query_fmt, query_units), (form_fmt, form_units)
+        )
         if not data:
             raise ProblemError(
                 422,
@@ -631,10 +825,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "/v1/meshes/{mesh_id}",
         response_model=MeshOut,
         tags=["meshes"],
-        responses={404: _RESPONSES[404], 422: _RESPONSES[422]},
+        summary="Describe a stored mesh",
+        operation_id="getMesh",
+        responses={
+            200: {"content": {"application/json": {"example": MESH_OUT_EXAMPLE}}},
+            **_responses("get", "/v1/meshes/{mesh_id}"),
+        },
     )
     async def get_mesh(mesh_id: str) -> MeshOut:
-        """A stored mesh's summary."""
+        """The summary of a mesh uploaded before (or of `demo`), as the upload answered it."""
         mesh = cache.get(mesh_id)
         if mesh is None:
             raise ProblemError(
@@ -650,14 +849,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "/v1/meshes/{mesh_id}",
         status_code=204,
         tags=["meshes"],
-        responses={
-            404: _RESPONSES[404],
-            409: _problem_response("The built-in demo mesh cannot be deleted"),
-            422: _RESPONSES[422],
-        },
+        summary="Forget a stored mesh",
+        operation_id="deleteMesh",
+        responses=_responses("delete", "/v1/meshes/{mesh_id}"),
     )
     async def delete_mesh(mesh_id: str) -> Response:
-        """Forget a stored mesh."""
+        """Remove a mesh from the cache (the cache also forgets the least recently used meshes
+        when it is full). The built-in `demo` mesh stays."""
         if mesh_id == "demo":
             raise ProblemError(
                 409, "Built in", "the demo mesh cannot be deleted", field="mesh_id", kind="built-in"
@@ -673,10 +871,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics.cache(cache)
         return Response(status_code=204)
 
-    @app.post("/v1/plan", response_model=PlanResponse, tags=["planning"], responses=_RESPONSES)
-    async def plan_route(body: PlanRequest) -> dict[str, Any]:
-        """Ranked, collision-checked locations of the n-th finger. No solution is a 200 with
-        an empty `grasps` list and a warning."""
+    @app.post(
+        "/v1/plan",
+        response_model=PlanResponse,
+        tags=["planning"],
+        summary="Plan the n-th finger",
+        operation_id="plan",
+        responses=_responses("post", "/v1/plan"),
+    )
+    async def plan_route(
+        body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)],
+    ) -> dict[str, Any]:
+        """Given a mesh and the n-1 fixed fingertips, every candidate location of the n-th
+        finger is tested for force closure; the feasible ones are checked for collisions of the
+        finger model with the object, the other fingers and the obstacles, and the best `top_k`
+        are ranked by Ferrari-Canny epsilon (or margin), each with a certificate,
+        `min_friction` and `robustness`. No solution is a 200 with an empty `grasps` list and a
+        warning. Positions are metres in the object frame; normals point outward."""
         mesh = await resolve(body.mesh)
         out = await run(
             "plan",
@@ -694,11 +905,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "/v1/force-closure",
         response_model=ForceClosureResponse,
         tags=["planning"],
-        responses=_RESPONSES,
+        summary="Evaluate a whole grasp",
+        operation_id="forceClosure",
+        responses=_responses("post", "/v1/force-closure"),
     )
-    async def force_closure_route(body: ForceClosureRequest) -> dict[str, Any]:
-        """Evaluate a whole grasp: force closure (exact), epsilon, margin and a certificate
-        (the last contact plays the n-th finger)."""
+    async def force_closure_route(
+        body: Annotated[ForceClosureRequest, Body(openapi_examples=FC_EXAMPLES)],
+    ) -> dict[str, Any]:
+        """Is this grasp force closure (exact test), and how good is it: Ferrari-Canny epsilon,
+        margin and a certificate anyone can re-check. The last contact plays the n-th finger
+        for the margin and the certificate."""
         mesh = await resolve(body.mesh)
         out = await run(
             "force_closure",
@@ -721,8 +937,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 summary=app.summary,
                 description=app.description,
                 routes=app.routes,
+                tags=app.openapi_tags,
             )
+            # FastAPI documents a plain-JSON 422 on every operation with parameters; the ones
+            # that can really answer 422 declare it (as problem+json), the others cannot
+            for item in doc["paths"].values():
+                for op in item.values():
+                    default = op.get("responses", {}).get("422", {})
+                    if default.get("description") == "Validation Error":
+                        del op["responses"]["422"]
             schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+            if "HTTPValidationError" not in json.dumps(doc["paths"]):
+                schemas.pop("HTTPValidationError", None)
+                schemas.pop("ValidationError", None)
             schemas["Problem"] = Problem.model_json_schema(
                 ref_template="#/components/schemas/{model}"
             )

@@ -7,6 +7,7 @@ them); numbers must be finite.
 
 from __future__ import annotations
 
+import base64
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -38,6 +39,57 @@ def _demo() -> tuple[list[list[float]], float, list[float]]:
 
 DEMO_POSITIONS, DEMO_TABLE_Z, DEMO_FOURTH = _demo()
 
+#: the inline-mesh examples: a 0.1 m cube centred at the origin (8 vertices, 12 outward faces)
+CUBE_VERTICES = [
+    [-0.05, -0.05, -0.05],
+    [-0.05, -0.05, 0.05],
+    [-0.05, 0.05, -0.05],
+    [-0.05, 0.05, 0.05],
+    [0.05, -0.05, -0.05],
+    [0.05, -0.05, 0.05],
+    [0.05, 0.05, -0.05],
+    [0.05, 0.05, 0.05],
+]
+CUBE_FACES = [
+    [1, 3, 0],
+    [4, 1, 0],
+    [0, 3, 2],
+    [2, 4, 0],
+    [1, 7, 3],
+    [5, 1, 4],
+    [5, 7, 1],
+    [3, 7, 2],
+    [6, 4, 2],
+    [2, 7, 6],
+    [6, 5, 4],
+    [7, 5, 6],
+]
+#: the cube as an OBJ file (the raw upload example) and as base64 of a binary STL
+UPLOAD_OBJ_EXAMPLE = (
+    "# a 0.1 m cube\n"
+    + "".join(f"v {x:g} {y:g} {z:g}\n" for x, y, z in CUBE_VERTICES)
+    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in CUBE_FACES)
+)
+
+
+def _binary_stl(vertices: list[list[float]], faces: list[list[int]]) -> bytes:
+    v = np.asarray(vertices, dtype=np.float64)
+    tris = v[np.asarray(faces)]
+    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    records = np.zeros(len(faces), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    records["n"], records["v"] = normals, tris
+    header = b"grasp-planner example: a 0.1 m cube".ljust(80, b" ")
+    return header + np.uint32(len(faces)).astype("<u4").tobytes() + records.tobytes()
+
+
+_CUBE_ARRAYS: Any = {"vertices": CUBE_VERTICES, "faces": CUBE_FACES, "units": "m"}
+CUBE_STL_BASE64 = base64.b64encode(_binary_stl(CUBE_VERTICES, CUBE_FACES)).decode()
+#: contacts on the cube: an opposed pair (-x, +x) and one on +y (not force closure: the plan
+#: puts the n-th finger on -y), and a fourth on -y for a whole grasp
+CUBE_CONTACTS = [[-0.05, 0.01, 0.02], [0.05, 0.01, 0.02], [0.01, 0.05, 0.0]]
+CUBE_FOURTH = [0.01, -0.05, 0.0]
+
 
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -49,11 +101,16 @@ class Strict(BaseModel):
 class MeshById(Strict):
     """A mesh uploaded before (``POST /v1/meshes``), or ``demo``."""
 
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"id": "demo"}]})
+
     id: Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
 
 
 class MeshArrays(Strict):
-    """A mesh given inline as vertex and face arrays."""
+    """A mesh given inline as vertex and face arrays (rows are items: vertices (V, 3) in
+    ``units``, faces (F, 3) vertex indices, counter-clockwise seen from outside)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_CUBE_ARRAYS]})
 
     vertices: Annotated[list[Vec3], Field(min_length=3)]
     faces: Annotated[
@@ -69,6 +126,11 @@ class MeshArrays(Strict):
 
 class MeshData(Strict):
     """A mesh file given inline, base64-encoded, with its format."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"data": CUBE_STL_BASE64, "format": "stl", "units": "m"}]},
+    )
 
     data: Annotated[str, Field(min_length=1, description="base64 of the file's bytes")]
     format: MeshFormat
@@ -165,6 +227,32 @@ _PLAN_EXAMPLE: Any = {
 #: the documented plan example (also the service's warm-up request)
 DEMO_PLAN = _PLAN_EXAMPLE
 
+_CUBE_PLAN: Any = {
+    "contacts": [{"position": p} for p in CUBE_CONTACTS],
+    "friction": 0.5,
+    "candidates": {"source": "surface", "count": 300, "seed": 0},
+    "finger": {"radius": 0.005, "length": 0.03, "clearance": 0.001},
+    "obstacles": [{"type": "plane", "point": [0.0, 0.0, -0.05], "normal": [0.0, 0.0, 1.0]}],
+    "top_k": 5,
+}
+
+#: the request examples of ``POST /v1/plan`` (the first is what "Try it out" fills in)
+PLAN_EXAMPLES: dict[str, Any] = {
+    "demo": {
+        "summary": "The demo torus by id, 3 fingertips, a finger model and a table",
+        "value": _PLAN_EXAMPLE,
+    },
+    "inline-arrays": {
+        "summary": "A 0.1 m cube given inline as vertices and faces, on a table",
+        "description": "300 seeded surface samples as candidates (a cube has only 8 vertices).",
+        "value": {"mesh": {"vertices": CUBE_VERTICES, "faces": CUBE_FACES}, **_CUBE_PLAN},
+    },
+    "inline-file": {
+        "summary": "The same cube as a base64 binary STL file",
+        "value": {"mesh": {"data": CUBE_STL_BASE64, "format": "stl"}, **_CUBE_PLAN},
+    },
+}
+
 
 class PlanRequest(Strict):
     """Where can the n-th finger go, given n-1 fixed fingertips?"""
@@ -197,6 +285,28 @@ _FC_EXAMPLE: Any = {
     "contacts": [{"position": p} for p in DEMO_POSITIONS] + [{"position": DEMO_FOURTH}],
     "friction": 0.5,
     "cone_edges": 8,
+}
+
+
+#: the request examples of ``POST /v1/force-closure``
+FC_EXAMPLES: dict[str, Any] = {
+    "demo": {
+        "summary": "Four fingertips on the demo torus (force closure)",
+        "value": _FC_EXAMPLE,
+    },
+    "inline-arrays": {
+        "summary": "Four fingertips on a 0.1 m cube given inline (force closure)",
+        "value": {
+            "mesh": _CUBE_ARRAYS,
+            "contacts": [{"position": p} for p in [*CUBE_CONTACTS, CUBE_FOURTH]],
+            "friction": 0.5,
+            "cone_edges": 8,
+        },
+    },
+    "two-fingers": {
+        "summary": "Two fingertips on the demo torus (not force closure: 200, false)",
+        "value": {**_FC_EXAMPLE, "contacts": _FC_EXAMPLE["contacts"][:2]},
+    },
 }
 
 
@@ -292,3 +402,16 @@ class Problem(BaseModel):
 
 class Health(BaseModel):
     status: str
+
+
+#: what uploading the cube example answers (``UPLOAD_OBJ_EXAMPLE``, or its STL)
+MESH_OUT_EXAMPLE: dict[str, Any] = {
+    "id": "cc4765790235fa71a7311d5b0b551dfc",
+    "vertices": 8,
+    "faces": 12,
+    "watertight": True,
+    "volume": 0.0010000000000000002,
+    "center_of_mass": [0.0, 0.0, 0.0],
+    "extents": [0.1, 0.1, 0.1],
+    "warnings": [],
+}

@@ -281,7 +281,7 @@ def test_bad_plan_requests(client, change, status, field) -> None:  # type: igno
 
 def test_not_json_at_all(client) -> None:  # type: ignore[no-untyped-def]
     r = client.post("/v1/plan", content=b"\xff\xfe{{", headers={"content-type": "application/json"})
-    _check(r, 422, None)
+    _check(r, 400, "body")
     assert client.get("/healthz").status_code == 200
 
 

@@ -366,11 +366,11 @@ def test_openapi_document_loads(api_schema: Any) -> None:
 
 #: the 4xx answers each operation that takes input can give (service/app.py)
 EXPECTED_4XX: dict[tuple[str, str], set[int]] = {
-    ("post", "/v1/meshes"): {413, 422},
-    ("get", "/v1/meshes/{mesh_id}"): {404, 422},
-    ("delete", "/v1/meshes/{mesh_id}"): {404, 409, 422},
-    ("post", "/v1/plan"): {404, 413, 422},
-    ("post", "/v1/force-closure"): {404, 413, 422},
+    ("post", "/v1/meshes"): {400, 413, 422},
+    ("get", "/v1/meshes/{mesh_id}"): {404},
+    ("delete", "/v1/meshes/{mesh_id}"): {404, 409},
+    ("post", "/v1/plan"): {400, 404, 413, 422},
+    ("post", "/v1/force-closure"): {400, 404, 413, 422},
 }
 
 

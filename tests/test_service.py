@@ -83,6 +83,8 @@ def test_readyz_is_503_while_draining(client) -> None:  # type: ignore[no-untype
 
 
 def test_docs_are_served_locally_and_examples_are_in_the_schema(client) -> None:  # type: ignore[no-untyped-def]
+    """The page's assets answer here; that the page renders is tested in a browser
+    (tests/test_docs_page.py)."""
     html = client.get("/docs").text
     assert "/static/swagger/swagger-ui-bundle.js" in html and "cdn" not in html
     assert client.get("/static/swagger/swagger-ui-bundle.js").status_code == 200
@@ -123,6 +125,86 @@ def test_upload_raw_multipart_and_same_id(client, box_stl) -> None:  # type: ign
     mm = client.post("/v1/meshes?units=mm", content=box_stl, headers={"content-type": "model/stl"})
     assert mm.status_code == 201 and mm.json()["id"] != doc.id
     assert np.allclose(mm.json()["extents"], 1e-4, rtol=1e-6)
+
+
+def test_upload_format_comes_from_the_file_name_unless_given(client, box_stl) -> None:  # type: ignore[no-untyped-def]
+    """What a browser form sends: the file alone. Its name tells the format; nothing
+    preselected overrides it (an OBJ once came back as "binary STL size mismatch")."""
+    obj = box602().export(file_type="obj")
+    raw = client.post("/v1/meshes", content=obj, headers={"content-type": "model/obj"}).json()
+    for name in ("box.obj", "BOX.OBJ", "scans/box.v2.obj"):
+        r = client.post("/v1/meshes", files={"file": (name, obj)})
+        assert r.status_code == 201 and r.json()["id"] == raw["id"], r.text
+    for explicit in ({"params": {"format": "obj"}}, {"data": {"format": "obj"}}):
+        r = client.post("/v1/meshes", files={"file": ("box.obj", obj)}, **explicit)
+        assert r.status_code == 201 and r.json()["id"] == raw["id"], r.text
+    r = client.post("/v1/meshes", files={"file": ("scan.dat", obj)}, params={"format": "obj"})
+    assert r.status_code == 201 and r.json()["id"] == raw["id"], r.text
+    body = _problem(client.post("/v1/meshes", files={"file": ("blob", box_stl)}), 422, "format")
+    assert "the file name 'blob'" in body["detail"] and "?format=" in body["detail"]
+
+
+@pytest.mark.parametrize(
+    ("request_kwargs", "field", "names"),
+    [
+        (
+            {"params": {"format": "stl"}, "files": {"file": ("box.obj", b"v 0 0 0\n")}},
+            "format",
+            ["the query parameter format says 'stl'", "the file name 'box.obj' says 'obj'"],
+        ),
+        (
+            {"data": {"format": "ply"}, "files": {"file": ("box.stl", b"x")}},
+            "format",
+            ["the form field format says 'ply'", "the file name 'box.stl' says 'stl'"],
+        ),
+        (
+            {
+                "params": {"format": "obj"},
+                "data": {"format": "stl"},
+                "files": {"file": ("b", b"x")},
+            },
+            "format",
+            ["the query parameter format says 'obj'", "the form field format says 'stl'"],
+        ),
+        (
+            {"params": {"units": "mm"}, "data": {"units": "m"}, "files": {"file": ("b.stl", b"x")}},
+            "units",
+            ["the query parameter units says 'mm'", "the form field units says 'm'"],
+        ),
+        (
+            {
+                "params": {"format": "obj"},
+                "content": b"x",
+                "headers": {"content-type": "model/stl"},
+            },
+            "format",
+            ["the query parameter format says 'obj'", "the Content-Type 'model/stl' says 'stl'"],
+        ),
+    ],
+    ids=["query-vs-name", "form-vs-name", "query-vs-form", "units-query-vs-form", "query-vs-type"],
+)
+def test_upload_options_given_twice_must_agree(client, request_kwargs, field, names) -> None:  # type: ignore[no-untyped-def]
+    body = _problem(client.post("/v1/meshes", **request_kwargs), 422, field)
+    for name in names:
+        assert name in body["detail"], body["detail"]
+
+
+def test_upload_units_from_the_query_or_the_form(client, box_stl) -> None:  # type: ignore[no-untyped-def]
+    """`?units=mm` applies to a multipart upload (it was once overridden by a form default)."""
+    metres = client.post("/v1/meshes", files={"file": ("box.stl", box_stl)}).json()
+    assert np.allclose(metres["extents"], 0.1, rtol=1e-6)
+    by_query = client.post("/v1/meshes?units=mm", files={"file": ("box.stl", box_stl)})
+    by_form = client.post("/v1/meshes", files={"file": ("box.stl", box_stl)}, data={"units": "mm"})
+    both = client.post(
+        "/v1/meshes?units=mm", files={"file": ("box.stl", box_stl)}, data={"units": "MM"}
+    )
+    for r in (by_query, by_form, both):
+        assert r.status_code == 201, r.text
+        assert np.allclose(r.json()["extents"], 1e-4, rtol=1e-6)
+        assert r.json()["id"] == by_query.json()["id"] != metres["id"]
+    _problem(client.post("/v1/meshes?units=km", files={"file": ("box.stl", box_stl)}), 422, "units")
+    r = client.post("/v1/meshes", files={"file": ("box.stl", box_stl)}, data={"unit": "mm"})
+    assert "unknown form field" in _problem(r, 422, "unit")["detail"]
 
 
 def test_delete_mesh(client, box_stl) -> None:  # type: ignore[no-untyped-def]
@@ -250,19 +332,32 @@ def test_plan_unknown_mesh_is_404(client) -> None:  # type: ignore[no-untyped-de
     _problem(client.post("/v1/plan", json={**PLAN, "mesh": {"id": "0123abcd"}}), 404, "mesh.id")
 
 
-def test_plan_not_json_is_422(client) -> None:  # type: ignore[no-untyped-def]
-    r = client.post("/v1/plan", content=b"{not json", headers={"content-type": "application/json"})
-    _problem(r, 422, "body")
+@pytest.mark.parametrize(
+    ("body", "says"),
+    [
+        (b"{not json", "not valid JSON (Expecting property name enclosed in double quotes at"),
+        (b'{"mesh": {"id": "demo"}, ', "not valid JSON (Expecting property name enclosed"),
+        (b"\xa0v", "cannot be read (UnicodeDecodeError: 'utf-8' codec can't decode byte 0xa0"),
+    ],
+    ids=["not-json", "truncated", "not-utf8"],
+)
+def test_unreadable_json_is_400_malformed_body(client, body: bytes, says: str) -> None:  # type: ignore[no-untyped-def]
+    """A body that is not JSON at all is a 400 (the request cannot be read), as documented;
+    JSON with wrong values stays a 422."""
+    for path in ("/v1/plan", "/v1/force-closure"):
+        r = client.post(path, content=body, headers={"content-type": "application/json"})
+        doc = _problem(r, 400, "body")
+        assert doc["type"] == "https://grasp-planner.dev/problems/malformed-body", doc
+        assert doc["detail"].startswith("body: " + says), doc["detail"]
+    valid_json = client.post("/v1/plan", json={**PLAN, "friction": -1})
+    assert _problem(valid_json, 422, "friction")["type"].endswith("/validation")
 
 
 def test_framework_errors_are_problem_json(client) -> None:  # type: ignore[no-untyped-def]
     _problem(client.get("/no/such/path"), 404)
     _problem(client.put("/v1/plan", json=PLAN), 405)
-    r = client.post("/v1/plan", content=b"\xa0v", headers={"content-type": "application/json"})
-    assert r.status_code in (400, 422)
-    _problem(r, r.status_code)
     r = client.post("/v1/meshes", content=b"x", headers={"content-type": "multipart/form-data"})
-    _problem(r, 400)
+    assert _problem(r, 400, "body")["type"].endswith("/malformed-body")
 
 
 def test_obstacle_errors_name_the_obstacle(client) -> None:  # type: ignore[no-untyped-def]

@@ -1,0 +1,276 @@
+"""Every problem type the service answers with (RFC 9457 ``application/problem+json``).
+
+One table, used three ways: the OpenAPI document lists, per operation and status code, a real
+example body of each problem that operation can return; the API description on ``/docs``
+shows the table; the tests check that the service's error sites use only these types, with
+these statuses and titles, and that each example is what the service really answers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+#: the base of every problem ``type`` URI
+TYPE_BASE = "https://grasp-planner.dev/problems/"
+PROBLEM = "application/problem+json"
+
+
+@dataclass(frozen=True)
+class ProblemType:
+    """One problem type: ``kind`` (the last segment of its URI), HTTP status, title, when it
+    happens, and an example body's ``detail`` and ``field`` (copied from a real answer)."""
+
+    kind: str
+    status: int
+    title: str
+    when: str
+    detail: str
+    field: str | None = None
+    errors: tuple[dict[str, str], ...] | None = None
+
+    @property
+    def uri(self) -> str:
+        return TYPE_BASE + self.kind
+
+    def example(self, **override: Any) -> dict[str, Any]:
+        body: dict[str, Any] = {
+            "type": self.uri,
+            "title": self.title,
+            "status": self.status,
+            "detail": self.detail,
+            "field": self.field,
+            **override,
+        }
+        if self.errors is not None:
+            body["errors"] = [dict(e) for e in self.errors]
+        return body
+
+
+PROBLEM_TYPES: dict[str, ProblemType] = {
+    p.kind: p
+    for p in (
+        ProblemType(
+            "malformed-body",
+            400,
+            "Malformed body",
+            "the body cannot be read: not JSON, not UTF-8, or a broken multipart form (no "
+            "boundary, more than one file)",
+            "body: not valid JSON (Expecting property name enclosed in double quotes at "
+            "character 1)",
+            "body",
+        ),
+        ProblemType(
+            "unknown-mesh",
+            404,
+            "Unknown mesh",
+            "`mesh.id` (or the path's `mesh_id`) names no stored mesh: upload it first",
+            "no mesh with id '0123abcd' (upload it first)",
+            "mesh.id",
+        ),
+        ProblemType(
+            "not-found",
+            404,
+            "Not found",
+            "no such path",
+            "Not Found",
+        ),
+        ProblemType(
+            "method-not-allowed",
+            405,
+            "Method not allowed",
+            "the path exists, the method does not (e.g. `PUT /v1/plan`)",
+            "Method Not Allowed",
+        ),
+        ProblemType(
+            "built-in",
+            409,
+            "Built in",
+            "`DELETE /v1/meshes/demo`: the demo mesh cannot be deleted",
+            "the demo mesh cannot be deleted",
+            "mesh_id",
+        ),
+        ProblemType(
+            "payload-too-large",
+            413,
+            "Payload too large",
+            "the body is over `GRASP_MAX_BODY_BYTES`, counted on the bytes received (chunked "
+            "uploads included)",
+            "the request body declares 70000000 bytes; the limit is 67108864 bytes "
+            "(GRASP_MAX_BODY_BYTES)",
+            "body",
+        ),
+        ProblemType(
+            "mesh-limit",
+            413,
+            "Mesh too large",
+            "the mesh has more faces than `GRASP_MAX_MESH_FACES`, parsing it needs more than "
+            "the worker memory limit, or the cleaned mesh is bigger than the cache",
+            "600000 faces; the limit is 500000 (GRASP_MAX_MESH_FACES)",
+            "mesh.faces",
+        ),
+        ProblemType(
+            "validation",
+            422,
+            "Invalid request",
+            "the request does not match its schema: a missing, unknown, mistyped or "
+            "out-of-range field; `errors` lists every one",
+            "friction: Input should be greater than 0",
+            "friction",
+            (
+                {
+                    "field": "friction",
+                    "message": "Input should be greater than 0",
+                    "type": "greater_than",
+                },
+            ),
+        ),
+        ProblemType(
+            "invalid-input",
+            422,
+            "Invalid input",
+            "the values fit the schema but cannot be used: a contact off the surface, "
+            "degenerate contacts, a mesh file that does not parse, an unknown or conflicting "
+            "`format` or `units`, bad base64",
+            "contacts[1]: expected a point on the surface (within 0.002017 m); got one 0.4825 m "
+            "from it (position [0.  0.  0.5])",
+            "contacts[1]",
+        ),
+        ProblemType(
+            "internal",
+            500,
+            "Internal error",
+            "a bug or a solver failure; logged with its traceback (please report it)",
+            "RuntimeError: the service failed",
+        ),
+        ProblemType(
+            "overloaded",
+            503,
+            "Overloaded",
+            "every planning worker is busy and `GRASP_QUEUE_SIZE` requests already wait; "
+            "comes with `Retry-After`",
+            "every planning worker is busy and the queue is full; retry later",
+        ),
+        ProblemType(
+            "worker-died",
+            503,
+            "Worker died",
+            "the planning process died during the request (it was replaced); comes with "
+            "`Retry-After`",
+            "the worker died (EOFError(), exit code -9); it was replaced, retry",
+        ),
+        ProblemType(
+            "not-ready",
+            503,
+            "Not ready",
+            "the planning pool is shutting down",
+            "the planning pool is not running",
+        ),
+        ProblemType(
+            "deadline",
+            504,
+            "Deadline exceeded",
+            "the request ran longer than `GRASP_DEADLINE_S`; its worker was killed and replaced",
+            "the job ran past the 30 s deadline",
+        ),
+        ProblemType(
+            "http-error",
+            0,
+            "Error",
+            "any other HTTP error the web framework raises, with its status (none is known "
+            "to occur)",
+            "",
+        ),
+    )
+}
+
+#: the problems a JSON request that names a mesh and runs the planner can answer with
+_PLANNING = (
+    "malformed-body",
+    "unknown-mesh",
+    "payload-too-large",
+    "mesh-limit",
+    "validation",
+    "invalid-input",
+    "overloaded",
+    "worker-died",
+    "not-ready",
+    "deadline",
+)
+
+#: per operation (method, path), the problem types it can return
+OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = {
+    ("post", "/v1/plan"): _PLANNING,
+    ("post", "/v1/force-closure"): _PLANNING,
+    ("post", "/v1/meshes"): (
+        "malformed-body",
+        "payload-too-large",
+        "mesh-limit",
+        "invalid-input",
+        "overloaded",
+        "worker-died",
+        "not-ready",
+        "deadline",
+    ),
+    ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh",),
+    ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in"),
+}
+
+#: where an operation's example differs from the type's (the mesh id is in the path there)
+_BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
+EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
+    ("get", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH},
+    ("delete", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH},
+    ("post", "/v1/meshes"): {
+        "invalid-input": {
+            "detail": "format: the query parameter format says 'stl' but the file name "
+            "'box.obj' says 'obj'; give one, or make them agree",
+            "field": "format",
+        }
+    },
+}
+
+#: what each status code means, as the response description
+_STATUS_TEXT = {
+    400: "Malformed body: not JSON, not UTF-8, or a broken multipart form",
+    404: "Unknown mesh id",
+    409: "The built-in demo mesh cannot be deleted",
+    413: "Body or mesh over the configured limits",
+    422: "Invalid values (the problem's `field` names the offending one)",
+    503: "Overloaded, a worker died, or shutting down (retry after `Retry-After`)",
+    504: "Past the request deadline",
+}
+
+
+def responses(method: str, path: str, schema_ref: str) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI responses of the problems operation ``method path`` can return: one entry per
+    status code, whose problem+json content refers to ``schema_ref`` and carries one named
+    example per problem type."""
+    out: dict[int | str, dict[str, Any]] = {}
+    overrides = EXAMPLE_OVERRIDES.get((method, path), {})
+    for kind in OPERATION_PROBLEMS[(method, path)]:
+        p = PROBLEM_TYPES[kind]
+        entry = out.setdefault(
+            p.status,
+            {
+                "description": _STATUS_TEXT.get(p.status, p.title),
+                "content": {PROBLEM: {"schema": {"$ref": schema_ref}, "examples": {}}},
+            },
+        )
+        entry["content"][PROBLEM]["examples"][kind] = {
+            "summary": p.title,
+            "description": p.when,
+            "value": p.example(**overrides.get(kind, {})),
+        }
+    return out
+
+
+def markdown_table(full_uris: bool = True) -> str:
+    """The problem types as a Markdown table: the README's (full ``type`` URIs), the API
+    description's (``full_uris=False``: the last segment, after a sentence naming the base)."""
+    rows = ["| type | status | when |", "|---|---|---|"]
+    rows += [
+        f"| `{p.uri if full_uris else p.kind}` | {p.status or 'any'} | {p.when} |"
+        for p in PROBLEM_TYPES.values()
+    ]
+    return "\n".join(rows)

@@ -1,0 +1,428 @@
+"""The API's documentation, without a browser: the vendored Swagger UI, the /docs page's HTML,
+the assets in an installed wheel, every problem type (its table, its examples, the code that
+raises it) and every request example of the OpenAPI document, run against the service.
+
+What the page looks like in a browser is tested in ``tests/test_docs_page.py``.
+"""
+
+from __future__ import annotations
+
+import ast
+import base64
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from service.app import SWAGGER_DIR, create_app
+from service.models import (
+    DEMO_PLAN,
+    FC_EXAMPLES,
+    MESH_OUT_EXAMPLE,
+    PLAN_EXAMPLES,
+    UPLOAD_OBJ_EXAMPLE,
+)
+from service.problems import EXAMPLE_OVERRIDES, OPERATION_PROBLEMS, PROBLEM, PROBLEM_TYPES
+from service.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the files the /docs page loads, and the licences that come with them
+ASSETS = ["swagger-ui-bundle.js", "swagger-ui.css", "favicon-32x32.png"]
+LICENCES = ["LICENSE", "NOTICE", "swagger-ui-bundle.js.LICENSE.txt"]
+
+
+@pytest.fixture(scope="module")
+def app() -> FastAPI:
+    """An app that is not started: enough for the page, its assets and the document."""
+    return create_app(Settings(preload_demo=False))
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(pool_size=1))) as c:
+        yield c
+
+
+# ------------------------------------------------------------------------ Swagger UI, vendored
+
+
+def _pins() -> tuple[str, str]:
+    script = (SWAGGER_DIR / "vendor.sh").read_text()
+    version = re.search(r'VERSION="\$\{1:-([^}]+)\}"', script)
+    integrity = re.search(r'INTEGRITY="\$\{2:-([^}]+)\}"', script)
+    assert version and integrity, "vendor.sh lost its pins"
+    return version.group(1), integrity.group(1)
+
+
+def test_vendored_swagger_ui_is_the_pinned_v5() -> None:
+    """The committed files are the version vendor.sh pins (>= 5, the first that reads the
+    OpenAPI 3.1 FastAPI emits), and the bundle itself says so."""
+    version, integrity = _pins()
+    assert int(version.split(".")[0]) >= 5, version
+    assert (SWAGGER_DIR / "VERSION").read_text().split() == ["swagger-ui-dist", version, integrity]
+    bundle = (SWAGGER_DIR / "swagger-ui-bundle.js").read_text(encoding="utf-8")
+    assert f'"{version}"' in bundle  # the version string compiled into the bundle
+    assert "Apache License" in (SWAGGER_DIR / "LICENSE").read_text()
+    for name in ASSETS + LICENCES:
+        assert (SWAGGER_DIR / name).stat().st_size > 0, name
+
+
+def test_docs_page_is_local_and_declares_its_charset(app: FastAPI) -> None:
+    client = TestClient(app)
+    r = client.get("/docs")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    html = r.text
+    head = html[html.index("<head>") : html.index("</head>")]
+    assert head[len("<head>") :].lstrip().startswith('<meta charset="utf-8">'), head
+    assert "http://" not in html and "https://" not in html and "//cdn" not in html
+    refs = re.findall(r'(?:src|href)="([^"]+)"', html)
+    assert sorted(refs) == sorted(f"/static/swagger/{a}" for a in ASSETS), refs
+    types = {".js": "javascript", ".css": "text/css", ".png": "image/png"}
+    for ref in refs:
+        asset = client.get(ref)
+        assert asset.status_code == 200, ref
+        assert types[Path(ref).suffix] in asset.headers["content-type"], asset.headers
+        assert asset.content == (SWAGGER_DIR / Path(ref).name).read_bytes()
+    assert '"url": "/openapi.json"' in html
+
+
+def test_docs_page_follows_the_root_path(app: FastAPI) -> None:
+    """Behind a proxy that mounts the service under a prefix, the page asks for its assets and
+    its document under that prefix."""
+    html = TestClient(app, root_path="/grasp").get("/docs").text
+    assert 'src="/grasp/static/swagger/swagger-ui-bundle.js"' in html
+    assert '"url": "/grasp/openapi.json"' in html
+
+
+def test_an_installed_wheel_serves_the_docs_assets(tmp_path: Path) -> None:
+    """A regular (non-editable) install carries the static files: build the wheel from a copy
+    of the sources, install it into a directory, and serve /docs from there."""
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "planner", "service"):
+        if (ROOT / name).is_dir():
+            shutil.copytree(
+                ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc")
+            )
+        else:
+            shutil.copy2(ROOT / name, src / name)
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run(
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path / "dist"), "."],
+        cwd=src,
+        check=True,
+        timeout=300,
+    )
+    (wheel,) = (tmp_path / "dist").glob("grasp_planner-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for name in ASSETS + LICENCES:
+        assert f"service/static/swagger/{name}" in names, sorted(names)
+    assert "service/static/swagger/vendor.sh" not in names
+    site = tmp_path / "site"
+    subprocess.run(
+        [*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True, timeout=300
+    )
+    check = (
+        "import service.app as a, sys\n"
+        f"assert a.__file__.startswith({str(site)!r}), a.__file__\n"
+        "from fastapi.testclient import TestClient\n"
+        "from service.settings import Settings\n"
+        "c = TestClient(a.create_app(Settings(preload_demo=False)))\n"
+        "assert c.get('/docs').status_code == 200\n"
+        "for f in ('swagger-ui-bundle.js', 'swagger-ui.css', 'favicon-32x32.png'):\n"
+        "    r = c.get('/static/swagger/' + f)\n"
+        "    assert r.status_code == 200 and len(r.content) > 500, (f, r.status_code)\n"
+        "print('served from', a.__file__)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    out = subprocess.run(
+        [sys.executable, "-c", check],
+        cwd=tmp_path,  # not the repository: the installed copy must be the one imported
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert str(site) in out.stdout
+
+
+# ------------------------------------------------------------------------------ problem types
+
+
+def _problem_sites() -> list[tuple[int, int | None, str, str]]:
+    """Every problem the service's code can build: (line, status or None when computed,
+    title, kind), from the calls of ``ProblemError`` and ``problem`` in service/app.py."""
+    tree = ast.parse((ROOT / "service" / "app.py").read_text())
+    sites = []
+    for node in ast.walk(tree):
+        if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)):
+            continue
+        if node.func.id not in ("ProblemError", "problem") or len(node.args) < 2:
+            continue
+        status_node, title_node = node.args[0], node.args[1]
+        if not isinstance(title_node, ast.Constant):
+            continue  # re-raising a ProblemError's own title and kind
+        title = str(title_node.value)
+        kind = title.lower().replace(" ", "-")
+        for kw in node.keywords:
+            if kw.arg == "kind" and isinstance(kw.value, ast.Constant):
+                kind = str(kw.value.value)
+        status = status_node.value if isinstance(status_node, ast.Constant) else None
+        sites.append((node.lineno, status, title, kind))
+    return sites
+
+
+def test_every_problem_the_code_raises_is_documented() -> None:
+    sites = _problem_sites()
+    assert len(sites) > 20
+    for line, status, title, kind in sites:
+        assert kind in PROBLEM_TYPES, f"service/app.py:{line}: {kind!r} is not in the table"
+        documented = PROBLEM_TYPES[kind]
+        assert title == documented.title, f"service/app.py:{line}: {title!r} vs {documented}"
+        if status is not None:
+            assert status == documented.status, f"service/app.py:{line}: {status} vs {documented}"
+    assert {kind for *_, kind in sites} == set(PROBLEM_TYPES), "a documented type is never used"
+
+
+def test_the_readme_lists_every_problem_type() -> None:
+    readme = (ROOT / "README.md").read_text()
+    for p in PROBLEM_TYPES.values():
+        row = f"| `{p.uri}` | {p.status or 'any'} | {p.when} |"
+        assert row in readme, f"README.md lacks the row\n{row}"
+
+
+def test_the_api_description_lists_every_problem_type(app: FastAPI) -> None:
+    description = app.openapi()["info"]["description"]
+    for p in PROBLEM_TYPES.values():
+        assert f"| `{p.kind}` | {p.status or 'any'} |" in description, p.kind
+
+
+def test_every_operation_documents_an_example_of_each_of_its_problems(app: FastAPI) -> None:
+    doc = app.openapi()
+    for (method, path), kinds in OPERATION_PROBLEMS.items():
+        responses = doc["paths"][path][method]["responses"]
+        for kind in kinds:
+            p = PROBLEM_TYPES[kind]
+            content = responses[str(p.status)]["content"][PROBLEM]
+            assert content["schema"] == {"$ref": "#/components/schemas/Problem"}
+            example = content["examples"][kind]["value"]
+            assert example["type"] == p.uri and example["status"] == p.status
+            assert example["title"] == p.title and example["detail"]
+        statuses = {PROBLEM_TYPES[k].status for k in kinds}
+        documented = {int(c) for c in responses if int(c) >= 400}
+        assert documented == statuses, f"{method} {path}: {documented} vs {statuses}"
+
+
+def _same_problem(got: Any, example: dict[str, Any], exact: bool = True) -> None:
+    """``got`` (a response) answers the documented ``example``: the same body, or with
+    ``exact=False`` the same body up to the numbers in ``detail`` (limits, timings)."""
+    assert got.headers["content-type"].startswith(PROBLEM), got.headers
+    body = got.json()
+    assert got.status_code == example["status"], body
+    if exact:
+        assert body == example
+        return
+    assert {k: v for k, v in body.items() if k != "detail"} == {
+        k: v for k, v in example.items() if k != "detail"
+    }
+    number = r"-?\d+(?:\.\d+)?"
+    pattern = number.join(re.escape(part) for part in re.split(number, example["detail"]))
+    assert re.fullmatch(pattern, body["detail"]), (body["detail"], example["detail"])
+
+
+def _example(kind: str, method: str = "post", path: str = "/v1/plan") -> dict[str, Any]:
+    return PROBLEM_TYPES[kind].example(**EXAMPLE_OVERRIDES.get((method, path), {}).get(kind, {}))
+
+
+def _wait(predicate: Any, timeout: float = 10.0) -> None:
+    end = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.01)
+
+
+def test_every_documented_problem_example_is_what_the_service_answers() -> None:
+    """Each example in the table, provoked for real (the numbers of limits and timings may
+    differ: these run with small limits and a short deadline)."""
+    limits = Settings(pool_size=1, queue_size=0, deadline_s=1.5, max_body_bytes=256 * 1024)
+    with TestClient(create_app(limits.model_copy(update={"max_mesh_faces": 500}))) as c:
+        far = [dict(x) for x in DEMO_PLAN["contacts"]]
+        far[1] = {"position": [0.0, 0.0, 0.5]}
+        json_type = {"content-type": "application/json"}
+        _same_problem(
+            c.post("/v1/plan", content=b"{not json", headers=json_type), _example("malformed-body")
+        )
+        _same_problem(
+            c.post("/v1/plan", json={**DEMO_PLAN, "mesh": {"id": "0123abcd"}}),
+            _example("unknown-mesh"),
+        )
+        for method in ("get", "delete"):
+            _same_problem(
+                c.request(method.upper(), "/v1/meshes/0123abcd"),
+                _example("unknown-mesh", method, "/v1/meshes/{mesh_id}"),
+            )
+        _same_problem(c.get("/no/such/path"), _example("not-found"))
+        _same_problem(c.put("/v1/plan"), _example("method-not-allowed"))
+        _same_problem(c.delete("/v1/meshes/demo"), _example("built-in"))
+        _same_problem(
+            c.post("/v1/meshes", content=b"\0" * 300_000, headers={"content-type": "model/stl"}),
+            _example("payload-too-large"),
+            exact=False,
+        )
+        faces = [[0, 1, 2]] * 600
+        arrays = {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "faces": faces}
+        _same_problem(
+            c.post("/v1/plan", json={**DEMO_PLAN, "mesh": arrays}), _example("mesh-limit"), False
+        )
+        _same_problem(
+            c.post("/v1/plan", json={**DEMO_PLAN, "friction": -1}), _example("validation")
+        )
+        _same_problem(
+            c.post("/v1/plan", json={**DEMO_PLAN, "contacts": far}), _example("invalid-input")
+        )
+        _same_problem(
+            c.post(
+                "/v1/meshes",
+                params={"format": "stl"},
+                files={"file": ("box.obj", UPLOAD_OBJ_EXAMPLE.encode())},
+            ),
+            _example("invalid-input", "post", "/v1/meshes"),
+        )
+        pool = c.app.state.pool
+        # overloaded: the only worker busy, no room to wait
+        busy = c.portal.start_task_soon(pool.run, "sleep", {"seconds": 1.0}, 10.0)
+        _wait(lambda: pool.busy == 1)
+        _same_problem(c.post("/v1/plan", json=DEMO_PLAN), _example("overloaded"))
+        busy.result(timeout=10)
+        # deadline: a plan longer than 1.5 s
+        heavy = {**DEMO_PLAN, "candidates": {"source": "surface", "count": 200_000, "seed": 3}}
+        _same_problem(c.post("/v1/plan", json=heavy), _example("deadline"), exact=False)
+        _wait(lambda: pool.busy == 0)
+        # worker-died: the worker is killed during the request
+        answers: list[Any] = []
+        request = threading.Thread(target=lambda: answers.append(c.post("/v1/plan", json=heavy)))
+        request.start()
+        _wait(lambda: pool.busy == 1)
+        time.sleep(0.2)  # the job has reached the worker
+        for pid in pool.pids:
+            os.kill(pid, signal.SIGKILL)
+        request.join(timeout=30)
+        (died,) = answers
+        assert died.status_code == 503 and died.headers["retry-after"] == "1", died.text
+        assert died.json()["detail"].startswith("the worker died (")
+        assert died.json()["detail"].endswith("); it was replaced, retry")
+        assert {k: v for k, v in died.json().items() if k != "detail"} == {
+            k: v for k, v in _example("worker-died").items() if k != "detail"
+        }
+    # not-ready: the pool has stopped with the app's lifespan
+    with TestClient(create_app(Settings(pool_size=1, preload_demo=False))) as stopped:
+        pass
+    _same_problem(
+        stopped.post(
+            "/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers={"content-type": "model/obj"}
+        ),
+        _example("not-ready"),
+    )
+
+
+def test_internal_and_other_framework_errors_are_typed() -> None:
+    app = create_app(Settings(preload_demo=False))
+
+    @app.get("/boom")
+    async def boom() -> None:
+        raise RuntimeError("a bug")
+
+    @app.get("/teapot")
+    async def teapot() -> None:
+        raise StarletteHTTPException(418, "short and stout")
+
+    c = TestClient(app, raise_server_exceptions=False)
+    _same_problem(c.get("/boom"), _example("internal"))
+    r = c.get("/teapot")
+    assert r.status_code == 418 and r.json()["type"] == PROBLEM_TYPES["http-error"].uri
+
+
+# ------------------------------------------------------------------------- request examples
+
+
+def test_every_request_example_runs(client: TestClient) -> None:
+    """Every example of the plan and force-closure bodies runs as documented: plans find
+    grasps, whole grasps get the verdict their summary states."""
+    doc = client.app.openapi()  # type: ignore[attr-defined]
+    for path, examples in [("/v1/plan", PLAN_EXAMPLES), ("/v1/force-closure", FC_EXAMPLES)]:
+        documented = doc["paths"][path]["post"]["requestBody"]["content"]["application/json"]
+        assert documented["examples"] == examples
+        for name, example in examples.items():
+            r = client.post(path, json=example["value"])
+            assert r.status_code == 200, (path, name, r.text)
+            if path == "/v1/plan":
+                assert r.json()["grasps"], (name, r.json()["warnings"])
+            else:
+                expected = "not force closure" not in example["summary"]
+                assert r.json()["force_closure"] is expected, (name, r.json())
+    assert next(iter(PLAN_EXAMPLES.values()))["value"] == DEMO_PLAN  # what "Try it out" fills in
+
+
+def test_the_inline_mesh_forms_agree(client: TestClient) -> None:
+    """The arrays example and the base64 STL example are the same cube: same plan."""
+    by_arrays = client.post("/v1/plan", json=PLAN_EXAMPLES["inline-arrays"]["value"]).json()
+    by_file = client.post("/v1/plan", json=PLAN_EXAMPLES["inline-file"]["value"]).json()
+    assert [g["candidate"] for g in by_arrays["grasps"]] == [
+        g["candidate"] for g in by_file["grasps"]
+    ]
+    doc = client.app.openapi()  # type: ignore[attr-defined]
+    schemas = doc["components"]["schemas"]
+    arrays = schemas["MeshArrays"]["examples"][0]
+    data = schemas["MeshData"]["examples"][0]
+    assert arrays == PLAN_EXAMPLES["inline-arrays"]["value"]["mesh"] | {"units": "m"}
+    assert base64.b64decode(data["data"], validate=True)[80:84] == (12).to_bytes(4, "little")
+
+
+def test_the_upload_example_answers_what_is_documented(client: TestClient) -> None:
+    doc = client.app.openapi()  # type: ignore[attr-defined]
+    op = doc["paths"]["/v1/meshes"]["post"]
+    assert op["requestBody"]["content"]["model/obj"]["example"] == UPLOAD_OBJ_EXAMPLE
+    documented = op["responses"]["201"]["content"]["application/json"]["example"]
+    assert documented == MESH_OUT_EXAMPLE
+    r = client.post("/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers={"content-type": "model/obj"})
+    assert r.status_code == 201 and r.json() == MESH_OUT_EXAMPLE
+    multipart = client.post("/v1/meshes", files={"file": ("cube.obj", UPLOAD_OBJ_EXAMPLE)})
+    assert multipart.status_code == 201 and multipart.json() == MESH_OUT_EXAMPLE
+    got = client.get(f"/v1/meshes/{MESH_OUT_EXAMPLE['id']}")
+    assert got.json() == MESH_OUT_EXAMPLE
+
+
+def test_metrics_declare_the_content_type_they_answer_with(client: TestClient) -> None:
+    doc = client.app.openapi()  # type: ignore[attr-defined]
+    declared = doc["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
+    r = client.get("/metrics")
+    assert list(declared) == ["text/plain"]
+    assert r.headers["content-type"].split(";")[0] == "text/plain"
+    assert "# TYPE grasp_requests_total counter" in r.text
+
+
+def test_every_operation_has_a_human_summary(app: FastAPI) -> None:
+    doc = app.openapi()
+    seen = set()
+    for item in doc["paths"].values():
+        for op in item.values():
+            summary = op["summary"]
+            assert summary[0].isupper() and " " in summary, summary
+            assert not summary.endswith(" Route") and summary not in seen, summary
+            assert op["description"], summary
+            seen.add(summary)
+    assert len(seen) == 8
