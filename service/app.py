@@ -49,7 +49,7 @@ from service.models import (
     PlanResponse,
     Problem,
 )
-from service.problems import TYPE_BASE, markdown_table
+from service.problems import OPERATION_PROBLEMS, TYPE_BASE, markdown_table
 from service.problems import responses as problem_responses
 from service.settings import Settings
 from service.workers import (
@@ -640,7 +640,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         operation_id="healthz",
     )
     async def healthz() -> Health:
-        """The process answers (200 `{"status": "ok"}`), even while it starts or drains."""
+        """The process answers: 200 `{"status": "ok"}`."""
         return Health(status="ok")
 
     @app.get(
@@ -659,8 +659,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         },
     )
     async def readyz() -> Response:
-        """200 once every planning worker has run a warm-up demo plan; 503 `starting` before,
-        503 `draining` after SIGTERM (send traffic elsewhere)."""
+        """200 once the planning workers have started (and, with the demo mesh preloaded, the
+        default, each has run a warm-up demo plan); 503 `starting` before, 503 `draining` after
+        SIGTERM (send traffic elsewhere)."""
         if app.state.draining:
             return JSONResponse({"status": "draining"}, status_code=503)
         if not app.state.ready:
@@ -939,13 +940,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 routes=app.routes,
                 tags=app.openapi_tags,
             )
-            # FastAPI documents a plain-JSON 422 on every operation with parameters; the ones
-            # that can really answer 422 declare it (as problem+json), the others cannot
-            for item in doc["paths"].values():
-                for op in item.values():
+            # FastAPI documents a plain-JSON 422 on every operation with parameters. The
+            # operations of OPERATION_PROBLEMS declare what they can answer (the mesh routes'
+            # string ids cannot fail validation); any other answers its 422 as problem+json.
+            for path, item in doc["paths"].items():
+                for method, op in item.items():
                     default = op.get("responses", {}).get("422", {})
-                    if default.get("description") == "Validation Error":
+                    if default.get("description") != "Validation Error":
+                        continue
+                    if (method, path) in OPERATION_PROBLEMS:
                         del op["responses"]["422"]
+                    else:
+                        op["responses"]["422"] = problem_responses(
+                            method, path, "#/components/schemas/Problem", ("validation",)
+                        )[422]
             schemas = doc.setdefault("components", {}).setdefault("schemas", {})
             if "HTTPValidationError" not in json.dumps(doc["paths"]):
                 schemas.pop("HTTPValidationError", None)

@@ -242,13 +242,15 @@ _STATUS_TEXT = {
 }
 
 
-def responses(method: str, path: str, schema_ref: str) -> dict[int | str, dict[str, Any]]:
-    """OpenAPI responses of the problems operation ``method path`` can return: one entry per
-    status code, whose problem+json content refers to ``schema_ref`` and carries one named
-    example per problem type."""
+def responses(
+    method: str, path: str, schema_ref: str, kinds: tuple[str, ...] | None = None
+) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI responses of the problems operation ``method path`` can return (``kinds``, by
+    default its entry in ``OPERATION_PROBLEMS``): one entry per status code, whose problem+json
+    content refers to ``schema_ref`` and carries one named example per problem type."""
     out: dict[int | str, dict[str, Any]] = {}
     overrides = EXAMPLE_OVERRIDES.get((method, path), {})
-    for kind in OPERATION_PROBLEMS[(method, path)]:
+    for kind in OPERATION_PROBLEMS[(method, path)] if kinds is None else kinds:
         p = PROBLEM_TYPES[kind]
         entry = out.setdefault(
             p.status,

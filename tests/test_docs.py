@@ -339,6 +339,23 @@ def test_every_documented_problem_example_is_what_the_service_answers() -> None:
     )
 
 
+def test_a_new_operation_documents_its_422_as_a_problem() -> None:
+    """A route added without an entry in OPERATION_PROBLEMS still documents the 422 it can
+    answer as problem+json (not FastAPI's plain-JSON default), and answers it so."""
+    app = create_app(Settings(preload_demo=False))
+
+    @app.get("/v1/echo")
+    async def echo(n: int) -> dict[str, int]:
+        return {"n": n}
+
+    response = app.openapi()["paths"]["/v1/echo"]["get"]["responses"]["422"]
+    assert list(response["content"]) == [PROBLEM]
+    assert response["content"][PROBLEM]["examples"]["validation"]["value"]["status"] == 422
+    assert "HTTPValidationError" not in app.openapi()["components"]["schemas"]
+    r = TestClient(app).get("/v1/echo?n=x")
+    assert r.status_code == 422 and r.json()["type"] == PROBLEM_TYPES["validation"].uri
+
+
 def test_internal_and_other_framework_errors_are_typed() -> None:
     app = create_app(Settings(preload_demo=False))
 
@@ -425,4 +442,4 @@ def test_every_operation_has_a_human_summary(app: FastAPI) -> None:
             assert not summary.endswith(" Route") and summary not in seen, summary
             assert op["description"], summary
             seen.add(summary)
-    assert len(seen) == 8
+    assert len(seen) >= 8

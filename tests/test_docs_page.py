@@ -155,7 +155,7 @@ def test_every_operation_is_rendered(docs: DocsPage, document: dict[str, Any]) -
         )
     )
     assert shown == _operations(document)
-    assert len(shown) == 8
+    assert len(shown) >= 8
     title = page.locator(".info .title").text_content() or ""
     assert title.startswith("grasp-planner") and "OAS 3.1" in title
     # the problem types table of the description

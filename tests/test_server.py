@@ -323,6 +323,6 @@ def test_docs_load_without_internet(server: LiveServer, client: httpx2.Client) -
         assert asset.status_code == 200, f"GET {url}: {asset.status_code}"
         assert asset.content, f"GET {url}: empty"
     # the page loads the app's own OpenAPI document
-    m = re.search(r"url:\s*'([^']+)'", r.text)
+    m = re.search(r'"url":\s*"([^"]+)"', r.text)
     assert m and m.group(1) == "/openapi.json", r.text
     assert client.get(m.group(1)).json()["info"]["title"] == "grasp-planner"
