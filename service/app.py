@@ -30,7 +30,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from planner.objects import torus1225
-from service import jobs
+from service import jobs, viewer
 from service.cache import MeshCache, StoredMesh, stored
 from service.metrics import Metrics
 from service.models import (
@@ -41,6 +41,7 @@ from service.models import (
     MeshArrays,
     MeshById,
     MeshData,
+    MeshGeometry,
     MeshOut,
     PlanRequest,
     PlanResponse,
@@ -646,6 +647,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         return MeshOut(**mesh.summary())
 
+    @app.get(
+        "/v1/meshes/{mesh_id}/geometry",
+        response_model=MeshGeometry,
+        tags=["meshes"],
+        responses={404: _RESPONSES[404], 422: _RESPONSES[422]},
+    )
+    async def get_geometry(mesh_id: str) -> Response:
+        """A stored mesh's cleaned vertices and faces (what the planner and the viewer use)."""
+        mesh = cache.get(mesh_id)
+        if mesh is None:
+            raise ProblemError(
+                404,
+                "Unknown mesh",
+                f"no mesh with id {mesh_id!r}",
+                field="mesh_id",
+                kind="unknown-mesh",
+            )
+        body = {
+            "id": mesh.id,
+            "units": "m",
+            "vertices": mesh.payload["vertices"].tolist(),
+            "faces": mesh.payload["faces"].tolist(),
+        }
+        return JSONResponse(body)  # plain lists: no per-element validation on large meshes
+
     @app.delete(
         "/v1/meshes/{mesh_id}",
         status_code=204,
@@ -730,4 +756,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+    viewer.install(app, DEMO_PLAN)
     return app

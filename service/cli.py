@@ -16,7 +16,7 @@ import numpy as np
 
 from planner.collision import FingerModel, Plane
 from planner.errors import InputError, PlannerError
-from planner.export import export_heatmap
+from planner.export import export_heatmap, heatmap_document
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 from planner.plan import Contact, PlanResult, plan
@@ -145,7 +145,9 @@ def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name
         path = export_heatmap(args.export, mesh, result)
         print(f"[plan] heatmap written to {path}", file=sys.stderr)
     if args.json:
-        print(json.dumps(result.to_dict(include_feasible=args.feasible), allow_nan=False))
+        doc = result.to_dict(include_feasible=args.feasible)
+        doc["heatmap"] = heatmap_document(mesh, result) if args.heatmap else None
+        print(json.dumps(doc, allow_nan=False))
     else:
         _print_table(result, name)
     return 0
@@ -194,6 +196,9 @@ def _common(p: argparse.ArgumentParser, top: int) -> None:
     p.add_argument("--rank-by", choices=["epsilon", "margin"], default="epsilon")
     p.add_argument("--json", action="store_true", help="print the REST API's JSON document")
     p.add_argument("--feasible", action="store_true", help="include feasible indices in --json")
+    p.add_argument(
+        "--heatmap", action="store_true", help="include per-vertex states in --json (heatmap)"
+    )
     p.add_argument("--export", metavar="FILE", help="write a heatmap mesh (.ply or .glb)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 

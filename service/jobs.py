@@ -16,6 +16,7 @@ import trimesh
 
 from planner.collision import Box, FingerModel, Plane
 from planner.errors import InputError
+from planner.export import heatmap_document
 from planner.grasp import evaluate_grasp
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.plan import Contact, plan
@@ -137,7 +138,10 @@ def run_plan(job: dict[str, Any]) -> dict[str, Any]:
         rank_by=req["rank_by"],
         threads=job.get("threads", 1),
     )
-    return result.to_dict(include_feasible=bool(req.get("return_feasible")))
+    out = result.to_dict(include_feasible=bool(req.get("return_feasible")))
+    if req.get("return_heatmap"):
+        out["heatmap"] = heatmap_document(info, result)
+    return out
 
 
 def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:

@@ -190,6 +190,13 @@ class PlanRequest(Strict):
     top_k: Annotated[int, Field(ge=1, le=1000)] = 20
     rank_by: Literal["epsilon", "margin"] = "epsilon"
     return_feasible: bool = False
+    return_heatmap: bool = Field(
+        default=False,
+        description=(
+            "also return `heatmap`: the status, quality and margin of every vertex of the mesh "
+            "(the colours of the PLY export, planner/export.py), for viewers"
+        ),
+    )
 
 
 _FC_EXAMPLE: Any = {
@@ -254,6 +261,34 @@ class GraspOut(BaseModel):
     clearance: float | None
 
 
+class LegendEntry(BaseModel):
+    status: int
+    label: str
+    colours: list[Annotated[list[int], Field(min_length=3, max_length=3)]] = Field(
+        description="sRGB 0-255: one colour, or two (quality 0 and 1, interpolated linearly)"
+    )
+
+
+class HeatmapOut(BaseModel):
+    """Per-vertex states of a plan, in the order of the mesh's vertices
+    (``GET /v1/meshes/{id}/geometry``); colour a vertex by its status's legend entry."""
+
+    status: list[int] = Field(description="(V,) status code of each vertex (see `legend`)")
+    quality: list[float] = Field(description="(V,) margin / largest feasible margin, in [0, 1]")
+    margin: list[float] = Field(description="(V,) force-closure margin, 0 where not feasible")
+    legend: list[LegendEntry]
+
+
+class MeshGeometry(BaseModel):
+    """A stored mesh's cleaned arrays: the vertices and faces the planner uses (vertex
+    candidates and heatmaps are indexed by these vertices)."""
+
+    id: str
+    units: Literal["m"]
+    vertices: list[list[float]] = Field(description="(V, 3) metres, object frame")
+    faces: list[list[int]] = Field(description="(F, 3) vertex indices, counter-clockwise outside")
+
+
 class PlanResponse(BaseModel):
     frame_id: Literal["object"]
     units: Literal["m"]
@@ -269,6 +304,7 @@ class PlanResponse(BaseModel):
     grasps: list[GraspOut]
     timings_ms: dict[str, float]
     warnings: list[str]
+    heatmap: HeatmapOut | None = Field(default=None, description="with `return_heatmap`")
 
 
 class ForceClosureResponse(BaseModel):

@@ -1,0 +1,69 @@
+"""The 3D viewer page (``GET /viewer``): a static page and its vendored three.js, offline.
+
+The page (``service/static/viewer/``) talks to the REST API only: it fetches a stored mesh's
+arrays from ``GET /v1/meshes/{id}/geometry``, uploads dropped files to ``POST /v1/meshes`` and
+plans with ``POST /v1/plan`` (``return_heatmap``), so it shows exactly what the API returns.
+three.js is vendored from the npm registry under ``service/static/vendor/three/`` (version in
+its ``VERSION`` file; ``service/static/vendor/revendor-three.sh`` refreshes it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlencode
+
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import FileResponse, RedirectResponse
+from fastapi.staticfiles import StaticFiles
+
+STATIC = Path(__file__).resolve().parent / "static"
+VIEWER_DIR = STATIC / "viewer"
+THREE_DIR = STATIC / "vendor" / "three"
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))  # round-trips: a link reproduces the plan bit for bit
+
+
+def viewer_query(plan: dict[str, Any]) -> str:
+    """The viewer's address parameters (``mesh=...&contact=...``) for a plan request document
+    (the JSON of ``POST /v1/plan`` with ``mesh`` given by id; a table is its first plane
+    obstacle with normal +z)."""
+    params: list[tuple[str, str]] = [("mesh", str(plan["mesh"]["id"]))]
+    for c in plan["contacts"]:
+        values = list(c["position"]) + list(c.get("normal") or [])
+        params.append(("contact", ",".join(_fmt(v) for v in values)))
+    for key in ("friction", "cone_edges", "top_k", "method", "rank_by"):
+        if key in plan:
+            params.append((key, str(plan[key])))
+    finger = plan.get("finger")
+    if finger:
+        params.append(("finger_radius", _fmt(finger["radius"])))
+        params.append(("finger_length", _fmt(finger.get("length", 0.03))))
+        params.append(("clearance", _fmt(finger.get("clearance", 0.0))))
+    for o in plan.get("obstacles", []):
+        if o.get("type") == "plane" and list(o["normal"]) == [0.0, 0.0, 1.0]:
+            params.append(("table", _fmt(o["point"][2])))
+            break
+    return urlencode(params, safe=",")
+
+
+def install(app: FastAPI, demo_plan: dict[str, Any]) -> None:
+    """Add ``/viewer``, ``/viewer/demo`` and the page's static files to ``app``."""
+    router = APIRouter(include_in_schema=False)
+
+    @router.get("/viewer", name="viewer_page")
+    async def viewer_page() -> FileResponse:
+        return FileResponse(VIEWER_DIR / "index.html", media_type="text/html; charset=utf-8")
+
+    @router.get("/viewer/demo")
+    async def viewer_demo(request: Request) -> RedirectResponse:
+        """The documented demo plan, opened in the viewer."""
+        return RedirectResponse(
+            f"{request.url_for('viewer_page')}?{viewer_query(demo_plan)}", status_code=307
+        )
+
+    app.include_router(router)
+    app.mount("/static/viewer", StaticFiles(directory=VIEWER_DIR), name="viewer")
+    app.mount("/static/vendor/three", StaticFiles(directory=THREE_DIR), name="three")
