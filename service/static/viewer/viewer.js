@@ -1,0 +1,935 @@
+// The grasp-planner viewer: a stored mesh, the fixed fingertips, and where the n-th finger can go.
+//
+// It only talks to the REST API (relative URLs, so it works behind a path prefix):
+//   GET  v1/meshes/{id} and v1/meshes/{id}/geometry   the mesh's summary and cleaned arrays
+//   POST v1/meshes?format=..&units=..                  a dropped or chosen file
+//   POST v1/plan (return_heatmap: true)                 grasps and the per-vertex states
+//   POST v1/force-closure                               epsilon of an inspected vertex
+// The heatmap colours are the server's (the legend of the plan's `heatmap`, the same rules as
+// the PLY export of planner/export.py); nothing numerical is re-derived here.
+// Units: metres in the object frame (z up); lengths are shown in millimetres.
+
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+
+const $ = (sel) => document.querySelector(sel);
+const NEUTRAL = [205, 208, 214]; // the mesh before a plan
+const FIXED_RGB = [0, 90, 255];
+const GRASP_RGB = [255, 0, 200];
+const MAX_LABELS = 20;
+const PARAMS = [
+  "friction", "cone_edges", "finger_radius", "finger_length", "clearance", "table", "top_k",
+  "method", "rank_by", "candidates",
+];
+
+// ------------------------------------------------------------------------------------ state
+
+const state = {
+  meshId: null,
+  summary: null,
+  geometry: null, // {vertices: Float64Array (3V), faces: Uint32Array (3F), count}
+  contacts: [], // {position: [x,y,z], normal: [..] | null, shown: [..] normal for drawing}
+  plan: null, // the POST /v1/plan document
+  request: null, // the body that produced it
+  vertexColours: null, // Uint8Array (3V), sRGB, what the mesh shows
+  selected: null, // {kind: "grasp", index} | {kind: "vertex", index}
+  inspect: null, // the /v1/force-closure answer for the inspected vertex
+  mode: "place",
+  status: "loading",
+  error: null,
+  busy: 0,
+  requestSeq: 0,
+};
+
+function setStatus(s) {
+  state.status = s;
+  document.body.dataset.state = s;
+}
+
+// ---------------------------------------------------------------------------------- the API
+
+class ApiError extends Error {
+  constructor(problem) {
+    super(problem.detail || problem.title);
+    this.problem = problem;
+  }
+}
+
+async function api(path, options = {}) {
+  let response;
+  try {
+    response = await fetch(path, options);
+  } catch (exc) {
+    throw new ApiError({ title: "The service did not answer", detail: String(exc), status: 0 });
+  }
+  const type = response.headers.get("content-type") || "";
+  let body = null;
+  if (type.includes("json")) {
+    try {
+      body = await response.json();
+    } catch (exc) {
+      body = null;
+    }
+  } else {
+    body = await response.text();
+  }
+  if (!response.ok) {
+    if (body && typeof body === "object" && body.detail) throw new ApiError(body);
+    const text = typeof body === "string" ? body.slice(0, 300) : "";
+    throw new ApiError({
+      title: `HTTP ${response.status} ${response.statusText}`,
+      detail: text || `${options.method || "GET"} ${path} failed`,
+      status: response.status,
+    });
+  }
+  return body;
+}
+
+function showError(exc, context) {
+  const p = exc instanceof ApiError ? exc.problem : { title: "Error", detail: String(exc) };
+  state.error = { ...p, context };
+  const box = $("#error");
+  box.hidden = false;
+  const status = p.status ? ` (HTTP ${p.status})` : "";
+  box.querySelector(".title").textContent = `${context}: ${p.title || "failed"}${status}`;
+  box.querySelector(".detail").textContent = p.detail || "";
+  markField(p.field);
+  setStatus("error");
+}
+
+function clearError() {
+  state.error = null;
+  $("#error").hidden = true;
+  markField(null);
+}
+
+function markField(field) {
+  for (const el of document.querySelectorAll(".bad")) el.classList.remove("bad");
+  if (!field) return;
+  const m = /^contacts\[(\d+)\]/.exec(field);
+  if (m) {
+    const li = $("#contacts").children[Number(m[1])];
+    if (li) li.classList.add("bad");
+    return;
+  }
+  const name = field.startsWith("finger.") ? `finger_${field.slice(7)}` : field.split(/[.[]/)[0];
+  const input = $(`#params [name="${name === "obstacles" ? "table" : name}"]`);
+  if (input) input.closest("label").classList.add("bad");
+}
+
+function busy(on, text) {
+  state.busy += on ? 1 : -1;
+  $("#busy").hidden = state.busy <= 0;
+  if (on) $("#busy").textContent = text;
+  $("#plan").disabled = state.busy > 0;
+}
+
+// -------------------------------------------------------------------------------- the scene
+
+const canvas = $("#canvas");
+let renderer;
+try {
+  renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true, preserveDrawingBuffer: true });
+} catch (exc) {
+  showError(new ApiError({ title: "No WebGL", detail: `this browser cannot draw 3D: ${exc.message || exc}` }), "Viewer");
+  throw exc;
+}
+renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(35, 1, 0.001, 100);
+camera.up.set(0, 0, 1);
+const controls = new OrbitControls(camera, canvas);
+controls.enableDamping = false;
+scene.add(new THREE.HemisphereLight(0xffffff, 0x60646c, 1.6));
+const headlight = new THREE.DirectionalLight(0xffffff, 1.9);
+headlight.position.set(0.4, 0.6, 1);
+camera.add(headlight);
+const keyLight = new THREE.DirectionalLight(0xffffff, 0.6);
+keyLight.position.set(1, -1, 2);
+scene.add(camera, keyLight);
+
+const groups = {
+  object: new THREE.Group(),
+  fingers: new THREE.Group(),
+  markers: new THREE.Group(),
+  table: new THREE.Group(),
+};
+for (const g of Object.values(groups)) scene.add(g);
+let objectMesh = null;
+let frame = { center: new THREE.Vector3(), diag: 0.1 };
+let renderQueued = false;
+let labelTimer = null;
+
+function requestRender() {
+  if (renderQueued) return;
+  renderQueued = true;
+  requestAnimationFrame(() => {
+    renderQueued = false;
+    renderer.render(scene, camera);
+    placeLabels();
+    clearTimeout(labelTimer);
+    labelTimer = setTimeout(occludeLabels, 120);
+  });
+}
+controls.addEventListener("change", requestRender);
+
+function resize() {
+  const stage = $("#stage");
+  const w = stage.clientWidth, h = stage.clientHeight;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+  requestRender();
+}
+new ResizeObserver(resize).observe($("#stage"));
+
+function srgbToLinear(rgb) {
+  const c = new THREE.Color().setRGB(rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, THREE.SRGBColorSpace);
+  return [c.r, c.g, c.b];
+}
+
+function material(rgb, opacity = 1, extra = {}) {
+  const c = new THREE.Color().setRGB(rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, THREE.SRGBColorSpace);
+  return new THREE.MeshStandardMaterial({
+    color: c, roughness: 0.55, metalness: 0.0, transparent: opacity < 1, opacity,
+    depthWrite: opacity >= 1, ...extra,
+  });
+}
+
+function clearGroup(g) {
+  for (const child of [...g.children]) {
+    g.remove(child);
+    child.traverse((o) => {
+      if (o.geometry) o.geometry.dispose();
+      if (o.material) o.material.dispose();
+    });
+  }
+}
+
+function buildObject(geo) {
+  clearGroup(groups.object);
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", new THREE.BufferAttribute(new Float32Array(geo.vertices), 3));
+  g.setIndex(new THREE.BufferAttribute(geo.faces, 1));
+  g.setAttribute("color", new THREE.BufferAttribute(new Float32Array(geo.vertices.length), 3));
+  g.computeVertexNormals();
+  g.computeBoundingBox();
+  objectMesh = new THREE.Mesh(
+    g,
+    new THREE.MeshStandardMaterial({ vertexColors: true, roughness: 0.62, metalness: 0.0, side: THREE.DoubleSide }),
+  );
+  groups.object.add(objectMesh);
+  const box = g.boundingBox;
+  frame = { center: box.getCenter(new THREE.Vector3()), diag: box.getSize(new THREE.Vector3()).length() };
+  paint(null);
+  frameCamera();
+}
+
+function frameCamera() {
+  const { center, diag } = frame;
+  const dir = new THREE.Vector3(0.45, -1.0, 0.8).normalize();
+  camera.position.copy(center).addScaledVector(dir, diag * 1.85);
+  camera.near = diag / 200;
+  camera.far = diag * 200;
+  camera.updateProjectionMatrix();
+  controls.target.copy(center);
+  controls.update();
+  requestRender();
+}
+
+// The colour of each vertex: the legend entry of its status (quality interpolates the
+// two-colour entry), or NEUTRAL without a plan.
+function paint(heatmap) {
+  if (!objectMesh) return;
+  const n = state.geometry.count;
+  const srgb = new Uint8Array(3 * n);
+  if (!heatmap) {
+    for (let i = 0; i < n; i++) srgb.set(NEUTRAL, 3 * i);
+  } else {
+    const byStatus = new Map(heatmap.legend.map((e) => [e.status, e.colours]));
+    for (let i = 0; i < n; i++) {
+      const colours = byStatus.get(heatmap.status[i]) || [NEUTRAL];
+      let rgb = colours[0];
+      if (colours.length === 2) {
+        const q = heatmap.quality[i], a = colours[0], b = colours[1];
+        rgb = [0, 1, 2].map((k) => Math.round(a[k] + q * (b[k] - a[k])));
+      }
+      srgb.set(rgb, 3 * i);
+    }
+  }
+  state.vertexColours = srgb;
+  const attr = objectMesh.geometry.getAttribute("color");
+  const lut = new Map();
+  for (let i = 0; i < n; i++) {
+    const key = (srgb[3 * i] << 16) | (srgb[3 * i + 1] << 8) | srgb[3 * i + 2];
+    let lin = lut.get(key);
+    if (!lin) {
+      lin = srgbToLinear([srgb[3 * i], srgb[3 * i + 1], srgb[3 * i + 2]]);
+      lut.set(key, lin);
+    }
+    attr.setXYZ(i, lin[0], lin[1], lin[2]);
+  }
+  attr.needsUpdate = true;
+  requestRender();
+}
+
+// A finger: fingertip sphere centred at p + r n and a link capsule of radius r, length L along
+// n (planner/collision.py). Without a finger model: a small marker sphere at p.
+function fingerMesh(position, normal, finger, rgb, opacity) {
+  const p = new THREE.Vector3(...position);
+  const n = new THREE.Vector3(...normal).normalize();
+  if (!finger) {
+    const s = new THREE.Mesh(new THREE.SphereGeometry(frame.diag * 0.012, 24, 16), material(rgb));
+    s.position.copy(p);
+    return s;
+  }
+  const r = finger.radius, L = finger.length;
+  const group = new THREE.Group();
+  const c0 = p.clone().addScaledVector(n, r);
+  const capsule = new THREE.Mesh(new THREE.CapsuleGeometry(r, L, 8, 24), material(rgb, opacity));
+  capsule.position.copy(c0).addScaledVector(n, L / 2);
+  capsule.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), n);
+  group.add(capsule);
+  const tip = new THREE.Mesh(new THREE.SphereGeometry(r * 0.22, 12, 8), material(rgb));
+  tip.position.copy(p);
+  group.add(tip);
+  return group;
+}
+
+function drawScene() {
+  clearGroup(groups.fingers);
+  clearGroup(groups.markers);
+  clearGroup(groups.table);
+  const req = state.plan ? state.request : requestBody(false);
+  const f = req && req.finger ? req.finger : null;
+  const finger = f && typeof f.radius === "number" && f.radius > 0 && typeof f.length === "number" && f.length >= 0 ? f : null;
+  const contacts = state.plan
+    ? state.plan.fixed_contacts.map((c) => ({ position: c.position, shown: c.normal }))
+    : state.contacts;
+  for (const c of contacts) {
+    groups.fingers.add(fingerMesh(c.position, c.shown || [0, 0, 1], finger, FIXED_RGB, 0.55));
+  }
+  if (state.plan) {
+    const dot = new THREE.SphereGeometry(frame.diag * 0.0085, 20, 14);
+    const mat = material(GRASP_RGB, 1, { emissive: new THREE.Color(0x40002f) });
+    state.plan.grasps.forEach((g, i) => {
+      const m = new THREE.Mesh(dot, i === selectedGrasp() ? material([30, 30, 30]) : mat);
+      m.position.set(...g.position).addScaledVector(new THREE.Vector3(...g.normal), frame.diag * 0.004);
+      groups.markers.add(m);
+    });
+    const gi = selectedGrasp();
+    if (gi !== null) {
+      const g = state.plan.grasps[gi];
+      groups.fingers.add(fingerMesh(g.position, g.normal, finger, GRASP_RGB, 0.6));
+    }
+  }
+  if (state.selected && state.selected.kind === "vertex") {
+    const v = vertex(state.selected.index);
+    const ring = new THREE.Mesh(
+      new THREE.SphereGeometry(frame.diag * 0.009, 20, 14),
+      material([20, 20, 20], 1, { emissive: new THREE.Color(0x111111) }),
+    );
+    ring.position.set(...v);
+    groups.markers.add(ring);
+  }
+  const table = req && req.obstacles && req.obstacles.length ? req.obstacles[0] : null;
+  if (table && table.type === "plane" && typeof table.point[2] === "number") {
+    const size = frame.diag * 2.2;
+    const plane = new THREE.Mesh(
+      new THREE.PlaneGeometry(size, size),
+      material([150, 128, 98], 0.45, { side: THREE.DoubleSide, roughness: 0.9 }),
+    );
+    plane.position.set(frame.center.x, frame.center.y, table.point[2]);
+    groups.table.add(plane);
+    const grid = new THREE.GridHelper(size, 22, 0x6b5a44, 0x8c7a62);
+    grid.rotation.x = Math.PI / 2;
+    grid.position.set(frame.center.x, frame.center.y, table.point[2] + frame.diag * 0.0005);
+    grid.material.transparent = true;
+    grid.material.opacity = 0.35;
+    groups.table.add(grid);
+  }
+  buildLabels();
+  requestRender();
+}
+
+function selectedGrasp() {
+  return state.selected && state.selected.kind === "grasp" ? state.selected.index : null;
+}
+
+function vertex(i) {
+  const v = state.geometry.vertices;
+  return [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
+}
+
+// Rank labels over the view, dimmed where the object hides the grasp.
+let labels = [];
+function buildLabels() {
+  const root = $("#labels");
+  root.replaceChildren();
+  labels = [];
+  if (!state.plan) return;
+  state.plan.grasps.slice(0, MAX_LABELS).forEach((g, i) => {
+    const el = document.createElement("div");
+    el.className = "label" + (i === selectedGrasp() ? " selected" : "");
+    el.textContent = String(g.rank);
+    root.appendChild(el);
+    labels.push({ el, position: new THREE.Vector3(...g.position), normal: new THREE.Vector3(...g.normal) });
+  });
+}
+
+function toScreen(point) {
+  const rect = canvas.getBoundingClientRect();
+  const v = new THREE.Vector3(...point).project(camera);
+  return { x: (v.x + 1) / 2 * rect.width, y: (1 - v.y) / 2 * rect.height, inFront: v.z < 1 };
+}
+
+function placeLabels() {
+  for (const l of labels) {
+    const s = toScreen(l.position.toArray());
+    l.el.style.display = s.inFront ? "" : "none";
+    l.el.style.left = `${s.x}px`;
+    l.el.style.top = `${s.y}px`;
+  }
+}
+
+const raycaster = new THREE.Raycaster();
+function occludeLabels() {
+  if (!objectMesh) return;
+  for (const l of labels) {
+    const from = l.position.clone().addScaledVector(l.normal, frame.diag * 0.01);
+    const to = camera.position.clone().sub(from);
+    const dist = to.length();
+    raycaster.set(from, to.normalize());
+    raycaster.far = dist;
+    l.el.classList.toggle("hidden-behind", raycaster.intersectObject(objectMesh, false).length > 0);
+  }
+  raycaster.far = Infinity;
+}
+
+// ------------------------------------------------------------------------ picking (clicks)
+
+let downAt = null;
+canvas.addEventListener("pointerdown", (e) => {
+  downAt = { x: e.clientX, y: e.clientY, button: e.button };
+});
+canvas.addEventListener("pointerup", (e) => {
+  if (!downAt || downAt.button !== 0) return;
+  const moved = Math.hypot(e.clientX - downAt.x, e.clientY - downAt.y);
+  downAt = null;
+  if (moved > 4 || !objectMesh) return;
+  const rect = canvas.getBoundingClientRect();
+  const ndc = new THREE.Vector2(
+    ((e.clientX - rect.left) / rect.width) * 2 - 1,
+    -((e.clientY - rect.top) / rect.height) * 2 + 1,
+  );
+  raycaster.setFromCamera(ndc, camera);
+  const hit = raycaster.intersectObject(objectMesh, false)[0];
+  if (!hit) return;
+  if (state.mode === "place") placeContact(hit);
+  else inspectVertex(nearestCorner(hit));
+});
+
+function nearestCorner(hit) {
+  let best = hit.face.a, bestD = Infinity;
+  for (const i of [hit.face.a, hit.face.b, hit.face.c]) {
+    const d = new THREE.Vector3(...vertex(i)).distanceToSquared(hit.point);
+    if (d < bestD) { best = i; bestD = d; }
+  }
+  return best;
+}
+
+function placeContact(hit) {
+  const p = hit.point;
+  state.contacts.push({
+    position: [p.x, p.y, p.z].map((x) => Number(x.toFixed(6))),
+    normal: null,
+    shown: hit.face.normal.toArray(),
+  });
+  contactsChanged();
+}
+
+function contactsChanged() {
+  state.plan = null;
+  state.selected = null;
+  clearError();
+  paint(null);
+  renderContacts();
+  renderResult();
+  drawScene();
+  updateAddress();
+  if ($("#auto").checked && state.contacts.length >= 3) runPlan();
+  else setStatus("ready");
+}
+
+// -------------------------------------------------------------------------- the side panel
+
+const fmt = (x, digits = 4) => (x === null || x === undefined ? "—" : Number(x).toFixed(digits));
+const mm = (x, digits = 2) => (x === null || x === undefined ? "—" : `${(x * 1e3).toFixed(digits)} mm`);
+const vec = (v, digits = 4) => `(${v.map((x) => Number(x).toFixed(digits)).join(", ")})`;
+
+function renderContacts() {
+  const ol = $("#contacts");
+  ol.replaceChildren();
+  $("#contact-count").textContent = state.contacts.length ? `(${state.contacts.length})` : "";
+  if (!state.contacts.length) {
+    const li = document.createElement("li");
+    li.className = "empty";
+    li.textContent = "none yet: click on the object (at least 3)";
+    ol.appendChild(li);
+  }
+  state.contacts.forEach((c, i) => {
+    const li = document.createElement("li");
+    const dot = document.createElement("span");
+    dot.className = "dot";
+    const xyz = document.createElement("span");
+    xyz.className = "xyz";
+    xyz.textContent = `${i}: ${c.position.map((x) => (x * 1e3).toFixed(1)).join(", ")} mm` + (c.normal ? " n" : "");
+    xyz.title = `position (m) ${c.position.join(", ")}` + (c.normal ? `; normal ${c.normal.join(", ")}` : "");
+    const rm = document.createElement("button");
+    rm.type = "button";
+    rm.textContent = "×";
+    rm.title = "remove";
+    rm.addEventListener("click", () => {
+      state.contacts.splice(i, 1);
+      contactsChanged();
+    });
+    li.append(dot, xyz, rm);
+    ol.appendChild(li);
+  });
+}
+
+function renderMeshInfo() {
+  const s = state.summary;
+  if (!s) {
+    $("#mesh-info").textContent = "no mesh";
+    return;
+  }
+  const ext = s.extents.map((x) => (x * 1e3).toFixed(1)).join(" × ");
+  $("#mesh-info").textContent =
+    `${s.id === "demo" ? "demo (torus)" : s.id.slice(0, 12)} · ${s.vertices} vertices, ${s.faces} faces · ` +
+    `${ext} mm${s.watertight ? "" : " · not watertight"}`;
+  $("#mesh-info").title = [s.id, ...s.warnings].join("\n");
+  $("#mesh-id").value = s.id;
+}
+
+function renderResult() {
+  const doc = state.plan;
+  const wasHidden = $("#results").hidden;
+  $("#results").hidden = !doc;
+  if (wasHidden !== !doc) resize();
+  $("#legend").hidden = !doc || !doc.heatmap;
+  if (!doc) {
+    renderDetails();
+    return;
+  }
+  const free = doc.collision_free_count === null ? "" : `, ${doc.collision_free_count} collision-free`;
+  $("#summary").textContent =
+    `${doc.fingers} fingers: ${doc.candidates_tested} candidates tested, ${doc.feasible_count} ` +
+    `force closure${free} · ${fmt(doc.timings_ms.total, 0)} ms`;
+  const ul = $("#warnings");
+  ul.replaceChildren(...doc.warnings.map((w) => Object.assign(document.createElement("li"), { textContent: w })));
+  const body = $("#grasps tbody");
+  body.replaceChildren();
+  doc.grasps.forEach((g, i) => {
+    const tr = document.createElement("tr");
+    tr.dataset.rank = String(g.rank);
+    if (i === selectedGrasp()) tr.classList.add("selected");
+    const cells = [g.rank, fmt(g.epsilon), fmt(g.margin), fmt(g.min_friction, 3),
+      g.robustness === null ? "∞" : (g.robustness * 1e3).toFixed(1)];
+    cells.forEach((text, k) => {
+      const td = document.createElement("td");
+      if (k === 0) td.className = "rank";
+      td.textContent = String(text);
+      tr.appendChild(td);
+    });
+    tr.addEventListener("click", () => selectGrasp(i));
+    body.appendChild(tr);
+  });
+  if (!doc.grasps.length) {
+    const tr = document.createElement("tr");
+    const td = Object.assign(document.createElement("td"), { colSpan: 5, textContent: "no grasp to rank" });
+    tr.appendChild(td);
+    body.appendChild(tr);
+  }
+  renderLegend(doc.heatmap);
+  renderDetails();
+}
+
+function renderLegend(heatmap) {
+  const root = $("#legend");
+  root.replaceChildren();
+  if (!heatmap) return;
+  const order = [4, 5, 3, 2, 1, 0];
+  const entries = [...heatmap.legend].sort((a, b) => order.indexOf(a.status) - order.indexOf(b.status));
+  for (const e of entries) {
+    const row = document.createElement("div");
+    row.className = "entry";
+    row.dataset.status = String(e.status);
+    const sw = document.createElement("span");
+    sw.className = "swatch";
+    const css = e.colours.map((c) => `rgb(${c.join(",")})`);
+    sw.style.background = css.length === 2 ? `linear-gradient(90deg, ${css[0]}, ${css[1]})` : css[0];
+    const count = heatmap.status.filter((s) => s === e.status).length;
+    const label = document.createElement("span");
+    label.textContent = `${e.label} · ${count}`;
+    row.append(sw, label);
+    root.appendChild(row);
+  }
+}
+
+function renderDetails() {
+  const box = $("#details");
+  const dl = $("#details-list");
+  dl.replaceChildren();
+  const rows = [];
+  const sel = state.selected;
+  if (!sel || !state.plan) {
+    box.hidden = true;
+    return;
+  }
+  if (sel.kind === "grasp") {
+    const g = state.plan.grasps[sel.index];
+    $("#details-title").textContent = `Grasp ${g.rank}: finger ${state.plan.fingers} here`;
+    rows.push(
+      ["epsilon", fmt(g.epsilon, 5)], ["margin", fmt(g.margin, 5)],
+      ["min_friction", fmt(g.min_friction, 4)], ["robustness", g.robustness === null ? "∞" : mm(g.robustness)],
+      ["clearance", g.clearance === null ? "— (no finger model)" : mm(g.clearance)],
+      ["collision free", g.collision_free === null ? "not checked" : String(g.collision_free)],
+      [state.request.candidates && state.request.candidates.source === "surface" ? "sample" : "vertex", String(g.candidate)],
+      ["position", vec(g.position)], ["normal", vec(g.normal, 3)],
+      ["certificate", g.certificate ? `B⁻¹g < 0, max ${fmt(Math.max(...g.certificate.coefficients), 4)}` : "—"],
+    );
+  } else {
+    const i = sel.index;
+    const h = state.plan.heatmap;
+    const entry = h.legend.find((e) => e.status === h.status[i]);
+    $("#details-title").textContent = `Vertex ${i}`;
+    rows.push(["status", entry ? entry.label : String(h.status[i])], ["margin", fmt(h.margin[i], 5)],
+      ["quality", fmt(h.quality[i], 3)]);
+    const fc = state.inspect && state.inspect.vertex === i ? state.inspect : null;
+    if (fc && fc.pending) rows.push(["epsilon", "…"]);
+    else if (fc && fc.error) rows.push(["epsilon", fc.error]);
+    else if (fc) rows.push(["force closure", String(fc.doc.force_closure)], ["epsilon", fmt(fc.doc.epsilon, 5)]);
+    rows.push(["min_friction, robustness, clearance", "computed for ranked grasps"], ["position", vec(vertex(i))]);
+  }
+  for (const [k, v] of rows) {
+    dl.append(Object.assign(document.createElement("dt"), { textContent: k }),
+      Object.assign(document.createElement("dd"), { textContent: v }));
+  }
+  box.hidden = false;
+}
+
+function selectGrasp(i) {
+  state.selected = { kind: "grasp", index: i };
+  renderResult();
+  drawScene();
+}
+
+async function inspectVertex(i) {
+  if (!state.plan || !state.plan.heatmap) {
+    showError(new ApiError({ title: "Nothing to inspect", detail: "plan first: the vertices' states come with a plan" }), "Inspect");
+    return;
+  }
+  const h = state.plan.heatmap;
+  if (h.status[i] === 5) { // the vertex of a ranked grasp: its full details
+    let best = 0, bestD = Infinity;
+    state.plan.grasps.forEach((g, k) => {
+      const d = new THREE.Vector3(...g.position).distanceToSquared(new THREE.Vector3(...vertex(i)));
+      if (d < bestD) { best = k; bestD = d; }
+    });
+    selectGrasp(best);
+    return;
+  }
+  state.selected = { kind: "vertex", index: i };
+  state.inspect = { vertex: i, pending: true };
+  renderResult();
+  drawScene();
+  if (h.status[i] === 4) {
+    state.inspect = { vertex: i, error: "a fixed contact" };
+    renderDetails();
+    return;
+  }
+  const body = {
+    mesh: { id: state.meshId },
+    contacts: [...state.plan.fixed_contacts.map((c) => ({ position: c.position, normal: c.normal })),
+      { position: vertex(i) }],
+    friction: state.request.friction,
+    cone_edges: state.request.cone_edges,
+  };
+  try {
+    const doc = await api("v1/force-closure", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
+    if (state.inspect && state.inspect.vertex === i) state.inspect = { vertex: i, doc };
+  } catch (exc) {
+    if (state.inspect && state.inspect.vertex === i) state.inspect = { vertex: i, error: exc.message };
+  }
+  renderDetails();
+}
+
+// ------------------------------------------------------------------- requests and address
+
+function formValues() {
+  const out = {};
+  for (const name of PARAMS) out[name] = $(`#params [name="${name}"]`).value.trim();
+  return out;
+}
+
+function num(text) {
+  const x = Number(text);
+  return text !== "" && Number.isFinite(x) ? x : text; // the service names a bad value
+}
+
+function requestBody(heatmap = true) {
+  if (!state.meshId) return null;
+  const f = formValues();
+  const body = {
+    mesh: { id: state.meshId },
+    contacts: state.contacts.map((c) => (c.normal ? { position: c.position, normal: c.normal } : { position: c.position })),
+    friction: num(f.friction),
+    cone_edges: num(f.cone_edges),
+    method: f.method,
+    rank_by: f.rank_by,
+    top_k: num(f.top_k),
+    candidates: { source: f.candidates },
+    obstacles: [],
+    return_heatmap: heatmap,
+  };
+  if (f.finger_radius !== "") {
+    body.finger = { radius: num(f.finger_radius), length: num(f.finger_length || "0.03"), clearance: num(f.clearance || "0") };
+  }
+  if (f.table !== "") body.obstacles.push({ type: "plane", point: [0, 0, num(f.table)], normal: [0, 0, 1] });
+  return body;
+}
+
+function addressQuery() {
+  const q = new URLSearchParams();
+  if (state.meshId) q.set("mesh", state.meshId);
+  for (const c of state.contacts) q.append("contact", [...c.position, ...(c.normal || [])].map(String).join(","));
+  const f = formValues();
+  const defaults = { friction: "0.5", cone_edges: "8", finger_length: "0.03", clearance: "0", top_k: "10", method: "exact", rank_by: "epsilon", candidates: "vertices" };
+  for (const name of PARAMS) {
+    if (f[name] === "" || f[name] === defaults[name]) continue;
+    if ((name === "finger_length" || name === "clearance") && f.finger_radius === "") continue;
+    q.set(name, f[name]);
+  }
+  return q.toString().replace(/%2C/g, ",");
+}
+
+function updateAddress() {
+  const query = addressQuery();
+  const url = `${location.pathname}?${query}`;
+  history.replaceState(null, "", url);
+  $("#permalink").href = url;
+}
+
+async function runPlan() {
+  const body = requestBody(true);
+  if (!body) return;
+  if (state.contacts.length < 3) {
+    showError(new ApiError({ title: "Too few fingertips", detail: `place at least 3 fixed fingertips; ${state.contacts.length} so far`, field: "contacts" }), "Plan");
+    return;
+  }
+  const seq = ++state.requestSeq;
+  clearError();
+  setStatus("planning");
+  busy(true, "planning…");
+  updateAddress();
+  try {
+    const doc = await api("v1/plan", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
+    if (seq !== state.requestSeq) return; // a newer request superseded this one
+    state.plan = doc;
+    state.request = body;
+    state.selected = doc.grasps.length ? { kind: "grasp", index: 0 } : null;
+    paint(doc.heatmap);
+    renderResult();
+    drawScene();
+    setStatus("planned");
+  } catch (exc) {
+    if (seq !== state.requestSeq) return;
+    state.plan = null;
+    paint(null);
+    renderResult();
+    drawScene();
+    showError(exc, "Plan");
+  } finally {
+    busy(false);
+  }
+}
+
+async function openMesh(id, { keepContacts = false } = {}) {
+  clearError();
+  setStatus("loading");
+  busy(true, "loading mesh…");
+  state.plan = null;
+  state.selected = null;
+  if (!keepContacts) state.contacts = [];
+  try {
+    const [summary, geo] = await Promise.all([
+      api(`v1/meshes/${encodeURIComponent(id)}`),
+      api(`v1/meshes/${encodeURIComponent(id)}/geometry`),
+    ]);
+    state.meshId = summary.id;
+    state.summary = summary;
+    state.geometry = {
+      vertices: Float64Array.from(geo.vertices.flat()),
+      faces: Uint32Array.from(geo.faces.flat()),
+      count: geo.vertices.length,
+    };
+    buildObject(state.geometry);
+    renderMeshInfo();
+    renderContacts();
+    renderResult();
+    drawScene();
+    updateAddress();
+    setStatus("ready");
+    return true;
+  } catch (exc) {
+    state.meshId = null;
+    state.summary = null;
+    renderMeshInfo();
+    renderContacts();
+    renderResult();
+    showError(exc, `Mesh ${id}`);
+    return false;
+  } finally {
+    busy(false);
+  }
+}
+
+const FORMATS = ["stl", "obj", "ply", "off", "glb"];
+async function uploadFile(file) {
+  const ext = (file.name.split(".").pop() || "").toLowerCase();
+  const units = $("#units").value;
+  const query = new URLSearchParams({ units });
+  if (FORMATS.includes(ext)) query.set("format", ext);
+  clearError();
+  busy(true, `uploading ${file.name}…`);
+  let summary;
+  try {
+    summary = await api(`v1/meshes?${query}`, {
+      method: "POST", headers: { "content-type": "application/octet-stream" }, body: file,
+    });
+  } catch (exc) {
+    showError(exc, `Upload of ${file.name}`);
+    return;
+  } finally {
+    busy(false);
+  }
+  await openMesh(summary.id);
+  if (summary.warnings.length) $("#mesh-info").title = summary.warnings.join("\n");
+}
+
+// --------------------------------------------------------------------------- wiring, start
+
+function parseContact(text, i) {
+  const parts = text.split(",").map((s) => s.trim());
+  const values = parts.map(Number);
+  if (!(values.length === 3 || values.length === 6) || values.some((x) => parts[0] === "" || !Number.isFinite(x))) {
+    throw new ApiError({
+      title: "Invalid address",
+      detail: `contact[${i}]: expected X,Y,Z or X,Y,Z,NX,NY,NZ (numbers, metres); got ${JSON.stringify(text)}`,
+      field: `contacts[${i}]`,
+    });
+  }
+  return { position: values.slice(0, 3), normal: values.length === 6 ? values.slice(3) : null, shown: values.length === 6 ? values.slice(3) : null };
+}
+
+function setMode(mode) {
+  state.mode = mode;
+  for (const r of document.querySelectorAll('input[name="mode"]')) r.checked = r.value === mode;
+  canvas.style.cursor = mode === "place" ? "crosshair" : "help";
+}
+
+function wire() {
+  for (const r of document.querySelectorAll('input[name="mode"]')) {
+    r.addEventListener("change", () => setMode(r.value));
+  }
+  $("#params").addEventListener("submit", (e) => {
+    e.preventDefault();
+    runPlan();
+  });
+  $("#params").addEventListener("change", () => {
+    updateAddress();
+    if (!state.plan) drawScene();
+  });
+  $("#clear").addEventListener("click", () => {
+    state.contacts = [];
+    contactsChanged();
+  });
+  $("#mesh-form").addEventListener("submit", (e) => {
+    e.preventDefault();
+    const id = $("#mesh-id").value.trim();
+    if (id) openMesh(id);
+  });
+  $("#file").addEventListener("change", () => {
+    const file = $("#file").files[0];
+    if (file) uploadFile(file);
+    $("#file").value = "";
+  });
+  $("#error .close").addEventListener("click", () => { $("#error").hidden = true; });
+  const stage = $("#stage");
+  let depth = 0;
+  stage.addEventListener("dragenter", (e) => { e.preventDefault(); depth++; $("#drop").hidden = false; });
+  stage.addEventListener("dragover", (e) => { e.preventDefault(); });
+  stage.addEventListener("dragleave", () => { depth = Math.max(0, depth - 1); if (!depth) $("#drop").hidden = true; });
+  stage.addEventListener("drop", (e) => {
+    e.preventDefault();
+    depth = 0;
+    $("#drop").hidden = true;
+    const file = e.dataTransfer && e.dataTransfer.files[0];
+    if (file) uploadFile(file);
+  });
+}
+
+async function start() {
+  wire();
+  const q = new URLSearchParams(location.search);
+  for (const name of PARAMS) {
+    if (q.has(name)) $(`#params [name="${name}"]`).value = q.get(name);
+  }
+  let contacts = [];
+  let addressError = null;
+  try {
+    contacts = q.getAll("contact").map(parseContact);
+  } catch (exc) {
+    addressError = exc;
+  }
+  setMode(contacts.length ? "inspect" : "place");
+  const ok = await openMesh(q.get("mesh") || "demo");
+  if (!ok) return;
+  state.contacts = contacts;
+  for (const c of contacts) if (!c.shown) c.shown = nearestVertexNormal(c.position);
+  renderContacts();
+  drawScene();
+  if (addressError) {
+    showError(addressError, "Address"); // a malformed contact: shown, not planned
+    return;
+  }
+  updateAddress();
+  if (contacts.length >= 3) await runPlan();
+}
+
+// The (three.js, smooth) normal of the vertex nearest a point: only for drawing a finger that
+// has no normal yet; the planner snaps contacts itself.
+function nearestVertexNormal(p) {
+  if (!objectMesh) return [0, 0, 1];
+  const v = state.geometry.vertices;
+  let best = 0, bestD = Infinity;
+  for (let i = 0; i < state.geometry.count; i++) {
+    const d = (v[3 * i] - p[0]) ** 2 + (v[3 * i + 1] - p[1]) ** 2 + (v[3 * i + 2] - p[2]) ** 2;
+    if (d < bestD) { best = i; bestD = d; }
+  }
+  const n = objectMesh.geometry.getAttribute("normal");
+  return [n.getX(best), n.getY(best), n.getZ(best)];
+}
+
+// For tests and the console: the state, and where a point of the object is on the canvas.
+window.viewer = {
+  state,
+  toScreen,
+  runPlan,
+  openMesh,
+  selectGrasp,
+  inspectVertex,
+  THREE_REVISION: THREE.REVISION,
+};
+start();
