@@ -22,7 +22,9 @@ MeshLab shows as a scalar field.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -33,7 +35,18 @@ from planner.errors import InputError
 from planner.mesh import MeshInfo
 from planner.plan import PlanResult
 
-__all__ = ["STATUS_COLOURS", "export_heatmap", "heatmap"]
+__all__ = [
+    "HIGH",
+    "LOW",
+    "STATUS_COLOURS",
+    "STATUS_LABELS",
+    "VertexStates",
+    "export_heatmap",
+    "heatmap",
+    "heatmap_document",
+    "vertex_colours",
+    "vertex_states",
+]
 
 #: RGB of each status (3 is interpolated between LOW and HIGH)
 STATUS_COLOURS = {
@@ -43,13 +56,48 @@ STATUS_COLOURS = {
     4: (0, 90, 255),
     5: (255, 0, 200),
 }
+#: RGB of status 3 at quality 0 (yellow) and quality 1 (green), interpolated linearly between
 LOW, HIGH = np.array([255, 220, 0]), np.array([0, 150, 60])
+#: what each status means (the legend of a heatmap)
+STATUS_LABELS = {
+    0: "excluded (near a fixed finger)",
+    1: "not force closure",
+    2: "force closure, collides",
+    3: "force closure, free (low to high margin)",
+    4: "fixed contact",
+    5: "ranked grasp",
+}
 
 
-def heatmap(
+@dataclass(frozen=True, eq=False)
+class VertexStates:
+    """The state of every mesh vertex in a plan (see the module docstring).
+
+    Attributes
+    ----------
+    status : (V,) int
+        The status code of each vertex (:data:`STATUS_LABELS`).
+    quality : (V,) float in [0, 1]
+        The margin of the vertex's candidate divided by the largest feasible margin; 0 where
+        not feasible.
+    margin : (V,) float
+        The force-closure margin of the vertex's candidate (:class:`planner.NthFingerResult`);
+        0 where not feasible or not tested.
+    """
+
+    status: IntArray
+    quality: FloatArray
+    margin: FloatArray
+
+
+def vertex_states(
     mesh: MeshInfo | trimesh.Trimesh, result: PlanResult, *, mark_radius: float | None = None
-) -> trimesh.Trimesh:
-    """A copy of the planned mesh coloured by the plan (see the module docstring).
+) -> VertexStates:
+    """The status, quality and margin of every vertex of the planned mesh.
+
+    Each vertex takes the state of its candidate (vertex candidates) or of the nearest
+    candidate (surface samples); the vertex nearest each ranked grasp is status 5, and the
+    vertices within ``mark_radius`` of a fixed contact (at least the nearest) status 4.
 
     Parameters
     ----------
@@ -58,13 +106,12 @@ def heatmap(
     result : PlanResult
     mark_radius : float, metres, optional
         Vertices this close to a fixed contact are marked; default 2% of the bounding-box
-        diagonal (at least the nearest vertex is always marked).
+        diagonal.
 
     Returns
     -------
-    trimesh.Trimesh
-        With ``visual.vertex_colors`` (V, 4) uint8 and ``vertex_attributes`` ``quality`` (V,)
-        float and ``status`` (V,) int.
+    VertexStates
+        Arrays of shape (V,), V the mesh's vertex count.
 
     Raises
     ------
@@ -96,9 +143,8 @@ def heatmap(
     status = np.where(~result.tested[which], 0, np.where(~feasible, 1, np.where(free, 3, 2)))
     margins = result.margin[result.feasible_mask]
     top = float(margins.max()) if margins.size else 0.0
-    quality: FloatArray = np.where(
-        feasible & (top > 0), result.margin[which] / max(top, 1e-300), 0.0
-    )
+    margin: FloatArray = np.where(feasible, result.margin[which], 0.0)
+    quality: FloatArray = np.where(feasible & (top > 0), margin / max(top, 1e-300), 0.0)
     quality = np.clip(quality, 0.0, 1.0)
 
     tree = cKDTree(verts)
@@ -110,24 +156,90 @@ def heatmap(
         marked = tree.query_ball_point(c.position, radius)
         status[marked] = 4
         status[tree.query(c.position, k=1)[1]] = 4
+    return VertexStates(status=status.astype(np.int64), quality=quality, margin=margin)
 
-    rgb = np.zeros((n_vert, 3))
+
+def vertex_colours(status: IntArray, quality: FloatArray) -> IntArray:
+    """RGBA colours of vertices from their status (V,) int and quality (V,) float in [0, 1]:
+    :data:`STATUS_COLOURS`, and status 3 from :data:`LOW` to :data:`HIGH` by quality.
+
+    Returns
+    -------
+    (V, 4) uint8
+    """
+    status = np.asarray(status)
+    rgb = np.zeros((len(status), 3))
     for value, colour in STATUS_COLOURS.items():
         rgb[status == value] = colour
     good = status == 3
-    rgb[good] = LOW + quality[good, None] * (HIGH - LOW)
-    colours = np.hstack([np.rint(rgb), np.full((n_vert, 1), 255)]).astype(np.uint8)
+    rgb[good] = LOW + np.asarray(quality)[good, None] * (HIGH - LOW)
+    return np.hstack([np.rint(rgb), np.full((len(status), 1), 255)]).astype(np.uint8)
 
+
+def heatmap(
+    mesh: MeshInfo | trimesh.Trimesh, result: PlanResult, *, mark_radius: float | None = None
+) -> trimesh.Trimesh:
+    """A copy of the planned mesh coloured by the plan (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : MeshInfo or trimesh.Trimesh
+        The mesh the plan ran on (metres; for vertex candidates, the same vertex order).
+    result : PlanResult
+    mark_radius : float, metres, optional
+        Vertices this close to a fixed contact are marked; default 2% of the bounding-box
+        diagonal (at least the nearest vertex is always marked).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        With ``visual.vertex_colors`` (V, 4) uint8 and ``vertex_attributes`` ``quality`` (V,)
+        float and ``status`` (V,) int.
+
+    Raises
+    ------
+    InputError
+        ``mesh`` does not match ``result`` (vertex candidates on a different vertex count).
+    """
+    states = vertex_states(mesh, result, mark_radius=mark_radius)
+    tri = mesh.mesh if isinstance(mesh, MeshInfo) else mesh
     out = trimesh.Trimesh(
-        vertices=verts.copy(),
+        vertices=np.asarray(tri.vertices, dtype=np.float64).copy(),
         faces=np.asarray(tri.faces).copy(),
-        vertex_colors=colours,
+        vertex_colors=vertex_colours(states.status, states.quality),
         process=False,
         validate=False,
     )
-    out.vertex_attributes["quality"] = quality.astype(np.float32)
-    out.vertex_attributes["status"] = status.astype(np.int32)
+    out.vertex_attributes["quality"] = states.quality.astype(np.float32)
+    out.vertex_attributes["status"] = states.status.astype(np.int32)
     return out
+
+
+def heatmap_document(
+    mesh: MeshInfo | trimesh.Trimesh, result: PlanResult, *, mark_radius: float | None = None
+) -> dict[str, Any]:
+    """:func:`vertex_states` as a JSON-ready document, with the legend of the colours.
+
+    Returns
+    -------
+    dict
+        ``status`` (V,) int, ``quality`` (V,) float, ``margin`` (V,) float as lists, and
+        ``legend``: per status its ``label`` and ``colours`` (sRGB 0-255; two for status 3,
+        at quality 0 and 1). The REST API's ``heatmap`` (``return_heatmap``).
+    """
+    states = vertex_states(mesh, result, mark_radius=mark_radius)
+    legend = []
+    for code, label in STATUS_LABELS.items():
+        colours = [LOW, HIGH] if code == 3 else [STATUS_COLOURS[code]]
+        legend.append(
+            {"status": code, "label": label, "colours": [[int(x) for x in c] for c in colours]}
+        )
+    return {
+        "status": states.status.tolist(),
+        "quality": states.quality.tolist(),
+        "margin": states.margin.tolist(),
+        "legend": legend,
+    }
 
 
 def export_heatmap(
