@@ -9,7 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import urllib.error
+import urllib.parse
+import urllib.request
+import webbrowser
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -118,6 +123,79 @@ def _print_table(result: PlanResult, name: str) -> None:
         )
 
 
+#: where ``--viewer`` and ``--open`` look without a URL (``make run``'s address)
+DEFAULT_SERVICE = "http://127.0.0.1:8000"
+
+
+def _upload(base: str, path: str, units: str) -> str:
+    """Upload a mesh file to the service at ``base``; its id."""
+    data = Path(path).read_bytes()
+    fmt = Path(path).suffix.lstrip(".").lower()
+    query = urllib.parse.urlencode({"format": fmt, "units": units})
+    request = urllib.request.Request(
+        f"{base}/v1/meshes?{query}",
+        data=data,
+        headers={"content-type": "application/octet-stream"},
+        method="POST",
+    )
+    try:
+        with urllib.request.urlopen(request, timeout=120) as response:
+            return str(json.loads(response.read())["id"])
+    except urllib.error.HTTPError as exc:
+        try:
+            detail = json.loads(exc.read()).get("detail", exc.reason)
+        except ValueError:
+            detail = exc.reason
+        raise InputError("viewer", f"the service at {base} refused the mesh: {detail}") from None
+    except (urllib.error.URLError, OSError) as exc:
+        raise InputError("viewer", f"cannot reach the service at {base}: {exc}") from None
+
+
+def _viewer_link(args: argparse.Namespace, mesh_id: str, contacts: list[Contact]) -> str:
+    """The viewer's address that replans this plan on the service (``/viewer?mesh=...``)."""
+    from service.viewer import viewer_query
+
+    doc: dict[str, Any] = {
+        "mesh": {"id": mesh_id},
+        "contacts": [
+            {
+                "position": [float(x) for x in c.position],
+                "normal": None if c.normal is None else [float(x) for x in c.normal],
+            }
+            for c in contacts
+        ],
+        "friction": args.friction,
+        "cone_edges": args.cone_edges,
+        "top_k": args.top,
+        "method": args.method,
+        "rank_by": args.rank_by,
+        "candidates": {"source": args.candidates, "count": args.samples, "seed": args.seed},
+        "obstacles": []
+        if args.table is None
+        else [{"type": "plane", "point": [0.0, 0.0, args.table], "normal": [0.0, 0.0, 1.0]}],
+    }
+    if args.finger_radius is not None:
+        doc["finger"] = {
+            "radius": args.finger_radius,
+            "length": args.finger_length,
+            "clearance": args.clearance,
+        }
+    return f"{args.viewer.rstrip('/')}/viewer?{viewer_query(doc)}"
+
+
+def _show(args: argparse.Namespace, mesh_id: str | None, contacts: list[Contact]) -> None:
+    """``--viewer`` / ``--open``: print (and open) the viewer link of this plan."""
+    if args.viewer is None and not args.open:
+        return
+    args.viewer = (args.viewer or DEFAULT_SERVICE).rstrip("/")
+    if mesh_id is None:
+        mesh_id = _upload(args.viewer, args.mesh, args.units)
+    link = _viewer_link(args, mesh_id, contacts)
+    print(f"[plan] viewer: {link}", file=sys.stderr, flush=True)
+    if args.open:
+        webbrowser.open(link)
+
+
 def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name: str) -> int:
     finger = None
     if args.finger_radius is not None:
@@ -159,7 +237,9 @@ def _plan(args: argparse.Namespace) -> int:
         raise InputError(
             "contacts", f"expected at least 3 --contact options; got {len(args.contact)}"
         )
-    return _run(args, mesh, args.contact, str(args.mesh))
+    code = _run(args, mesh, args.contact, str(args.mesh))
+    _show(args, None, args.contact)
+    return code
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -171,7 +251,9 @@ def _demo(args: argparse.Namespace) -> int:
         args.finger_radius, args.finger_length, args.clearance = DEMO_FINGER
     if args.table is None:
         args.table = float(vertices[:, 2].min())
-    return _run(args, mesh, contacts, "torus1225 (demo)")
+    code = _run(args, mesh, contacts, "torus1225 (demo)")
+    _show(args, "demo", contacts)
+    return code
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -201,6 +283,15 @@ def _common(p: argparse.ArgumentParser, top: int) -> None:
     )
     p.add_argument("--export", metavar="FILE", help="write a heatmap mesh (.ply or .glb)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument(
+        "--viewer",
+        nargs="?",
+        const=DEFAULT_SERVICE,
+        metavar="URL",
+        help="print a link that opens this plan in the viewer of the service at URL "
+        f"(default {DEFAULT_SERVICE}; a mesh file is uploaded there first)",
+    )
+    p.add_argument("--open", action="store_true", help="open the --viewer link in a web browser")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -37,6 +37,12 @@ def viewer_query(plan: dict[str, Any]) -> str:
     for key in ("friction", "cone_edges", "top_k", "method", "rank_by"):
         if key in plan:
             params.append((key, str(plan[key])))
+    candidates = plan.get("candidates") or {}
+    if candidates.get("source") == "surface":
+        params.append(("candidates", "surface"))
+        for key, name in (("count", "samples"), ("seed", "seed")):
+            if key in candidates:
+                params.append((name, str(candidates[key])))
     finger = plan.get("finger")
     if finger:
         params.append(("finger_radius", _fmt(finger["radius"])))

@@ -19,7 +19,7 @@ const GRASP_RGB = [255, 0, 200];
 const MAX_LABELS = 20;
 const PARAMS = [
   "friction", "cone_edges", "finger_radius", "finger_length", "clearance", "table", "top_k",
-  "method", "rank_by", "candidates",
+  "method", "rank_by", "candidates", "samples", "seed",
 ];
 
 // ------------------------------------------------------------------------------------ state
@@ -228,7 +228,7 @@ function buildObject(geo) {
 function frameCamera() {
   const { center, diag } = frame;
   const dir = new THREE.Vector3(0.45, -1.0, 0.8).normalize();
-  camera.position.copy(center).addScaledVector(dir, diag * 1.85);
+  camera.position.copy(center).addScaledVector(dir, diag * 2.0);
   camera.near = diag / 200;
   camera.far = diag * 200;
   camera.updateProjectionMatrix();
@@ -378,6 +378,7 @@ function buildLabels() {
 }
 
 function toScreen(point) {
+  camera.updateMatrixWorld(); // current even before the next frame is drawn
   const rect = canvas.getBoundingClientRect();
   const v = new THREE.Vector3(...point).project(camera);
   return { x: (v.x + 1) / 2 * rect.width, y: (1 - v.y) / 2 * rect.height, inFront: v.z < 1 };
@@ -416,18 +417,25 @@ canvas.addEventListener("pointerup", (e) => {
   if (!downAt || downAt.button !== 0) return;
   const moved = Math.hypot(e.clientX - downAt.x, e.clientY - downAt.y);
   downAt = null;
-  if (moved > 4 || !objectMesh) return;
-  const rect = canvas.getBoundingClientRect();
-  const ndc = new THREE.Vector2(
-    ((e.clientX - rect.left) / rect.width) * 2 - 1,
-    -((e.clientY - rect.top) / rect.height) * 2 + 1,
-  );
-  raycaster.setFromCamera(ndc, camera);
-  const hit = raycaster.intersectObject(objectMesh, false)[0];
+  if (moved > 4) return;
+  const hit = pick(e.clientX, e.clientY);
   if (!hit) return;
   if (state.mode === "place") placeContact(hit);
   else inspectVertex(nearestCorner(hit));
 });
+
+// The object's surface under a point of the window (client pixels), or null.
+function pick(clientX, clientY) {
+  if (!objectMesh) return null;
+  const rect = canvas.getBoundingClientRect();
+  const ndc = new THREE.Vector2(
+    ((clientX - rect.left) / rect.width) * 2 - 1,
+    -((clientY - rect.top) / rect.height) * 2 + 1,
+  );
+  camera.updateMatrixWorld();
+  raycaster.setFromCamera(ndc, camera);
+  return raycaster.intersectObject(objectMesh, false)[0] || null;
+}
 
 function nearestCorner(hit) {
   let best = hit.face.a, bestD = Infinity;
@@ -500,7 +508,15 @@ function renderContacts() {
 
 function renderMeshInfo() {
   const s = state.summary;
+  $("#empty").hidden = Boolean(s);
   if (!s) {
+    clearGroup(groups.object);
+    clearGroup(groups.fingers);
+    clearGroup(groups.markers);
+    clearGroup(groups.table);
+    objectMesh = null;
+    buildLabels();
+    requestRender();
     $("#mesh-info").textContent = "no mesh";
     return;
   }
@@ -563,13 +579,13 @@ function renderLegend(heatmap) {
   const entries = [...heatmap.legend].sort((a, b) => order.indexOf(a.status) - order.indexOf(b.status));
   for (const e of entries) {
     const row = document.createElement("div");
-    row.className = "entry";
     row.dataset.status = String(e.status);
     const sw = document.createElement("span");
     sw.className = "swatch";
     const css = e.colours.map((c) => `rgb(${c.join(",")})`);
     sw.style.background = css.length === 2 ? `linear-gradient(90deg, ${css[0]}, ${css[1]})` : css[0];
     const count = heatmap.status.filter((s) => s === e.status).length;
+    row.className = count ? "entry" : "entry zero";
     const label = document.createElement("span");
     label.textContent = `${e.label} · ${count}`;
     row.append(sw, label);
@@ -689,7 +705,9 @@ function requestBody(heatmap = true) {
     method: f.method,
     rank_by: f.rank_by,
     top_k: num(f.top_k),
-    candidates: { source: f.candidates },
+    candidates: f.candidates === "surface"
+      ? { source: "surface", count: num(f.samples), seed: num(f.seed) }
+      : { source: "vertices" },
     obstacles: [],
     return_heatmap: heatmap,
   };
@@ -705,10 +723,14 @@ function addressQuery() {
   if (state.meshId) q.set("mesh", state.meshId);
   for (const c of state.contacts) q.append("contact", [...c.position, ...(c.normal || [])].map(String).join(","));
   const f = formValues();
-  const defaults = { friction: "0.5", cone_edges: "8", finger_length: "0.03", clearance: "0", top_k: "10", method: "exact", rank_by: "epsilon", candidates: "vertices" };
+  const defaults = {
+    friction: "0.5", cone_edges: "8", finger_length: "0.03", clearance: "0", top_k: "10",
+    method: "exact", rank_by: "epsilon", candidates: "vertices", samples: "2000", seed: "0",
+  };
   for (const name of PARAMS) {
     if (f[name] === "" || f[name] === defaults[name]) continue;
     if ((name === "finger_length" || name === "clearance") && f.finger_radius === "") continue;
+    if ((name === "samples" || name === "seed") && f.candidates !== "surface") continue;
     q.set(name, f[name]);
   }
   return q.toString().replace(/%2C/g, ",");
@@ -925,7 +947,12 @@ function nearestVertexNormal(p) {
 // For tests and the console: the state, and where a point of the object is on the canvas.
 window.viewer = {
   state,
-  toScreen,
+  toScreen, // object point (m) -> canvas pixels {x, y, inFront}
+  pickAt(x, y) { // canvas pixels -> {point, vertex} a click there would place or inspect
+    const rect = canvas.getBoundingClientRect();
+    const hit = pick(rect.left + x, rect.top + y);
+    return hit ? { point: hit.point.toArray(), vertex: nearestCorner(hit) } : null;
+  },
   runPlan,
   openMesh,
   selectGrasp,
