@@ -197,6 +197,17 @@ def test_clicking_a_ranked_grasp_shows_its_numbers(page: Page, server: LiveServe
     assert values["robustness"] == f"{g['robustness'] * 1e3:.2f} mm"
     assert values["clearance"] == f"{g['clearance'] * 1e3:.2f} mm"
     assert values["vertex"] == str(g["candidate"])
+    # a changed parameter replans, and the address follows
+    page.fill("input[name=friction]", "0.3")
+    page.press("input[name=friction]", "Enter")
+    page.wait_for_function(
+        "viewer.state.request.friction === 0.3 && document.body.dataset.state === 'planned'",
+        timeout=TIMEOUT_MS,
+    )
+    assert parse_qs(urlsplit(page.url).query)["friction"] == ["0.3"]
+    lower = api(server, "/v1/plan", {**DEMO_PLAN, "friction": 0.3})
+    shown = page.evaluate("viewer.state.plan.grasps.map(g => g.candidate)")
+    assert shown == [g["candidate"] for g in lower["grasps"]]
 
 
 def test_clicking_a_vertex_inspects_it(page: Page, server: LiveServer) -> None:

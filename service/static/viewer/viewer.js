@@ -112,8 +112,11 @@ function markField(field) {
     if (li) li.classList.add("bad");
     return;
   }
-  const name = field.startsWith("finger.") ? `finger_${field.slice(7)}` : field.split(/[.[]/)[0];
-  const input = $(`#params [name="${name === "obstacles" ? "table" : name}"]`);
+  const aliases = { obstacles: "table", "candidates.count": "samples", "candidates.seed": "seed" };
+  const name = field.startsWith("finger.")
+    ? `finger_${field.slice(7)}`
+    : aliases[field] || aliases[field.split(/[.[]/)[0]] || field.split(/[.[]/)[0];
+  const input = $(`#params [name="${name}"]`);
   if (input) input.closest("label").classList.add("bad");
 }
 
@@ -778,6 +781,7 @@ async function runPlan() {
 }
 
 async function openMesh(id, { keepContacts = false } = {}) {
+  state.requestSeq++; // a plan still in flight was for the previous mesh: drop its answer
   clearError();
   setStatus("loading");
   busy(true, "loading mesh…");
@@ -871,7 +875,8 @@ function wire() {
   });
   $("#params").addEventListener("change", () => {
     updateAddress();
-    if (!state.plan) drawScene();
+    if ($("#auto").checked && state.contacts.length >= 3) runPlan();
+    else if (!state.plan) drawScene();
   });
   $("#clear").addEventListener("click", () => {
     state.contacts = [];
