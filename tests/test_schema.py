@@ -368,6 +368,7 @@ def test_openapi_document_loads(api_schema: Any) -> None:
 EXPECTED_4XX: dict[tuple[str, str], set[int]] = {
     ("post", "/v1/meshes"): {413, 422},
     ("get", "/v1/meshes/{mesh_id}"): {404, 422},
+    ("get", "/v1/meshes/{mesh_id}/geometry"): {404, 422},
     ("delete", "/v1/meshes/{mesh_id}"): {404, 409, 422},
     ("post", "/v1/plan"): {404, 413, 422},
     ("post", "/v1/force-closure"): {404, 413, 422},
