@@ -213,7 +213,7 @@ def register_hooks(schema: Any) -> None:
             return st.sampled_from(BODY_VARIANTS).map(body_variant)
         if path == "/v1/meshes" and method == "POST":
             return st.sampled_from(UPLOAD_VARIANTS).map(lambda v: with_upload(case, v))
-        if path == "/v1/meshes/{mesh_id}":
+        if path in ("/v1/meshes/{mesh_id}", "/v1/meshes/{mesh_id}/geometry"):
             # an existing mesh now and then (DELETE removes the scratch mesh, not the planned one)
             ids = ["generated", "generated", "demo", STATE["scratch_id"]]
             if method == "GET":
@@ -333,6 +333,7 @@ def test_generated_requests_reached_the_planner() -> None:
         ("POST /v1/force-closure", 200),
         ("POST /v1/meshes", 201),
         ("GET /v1/meshes/{mesh_id}", 200),
+        ("GET /v1/meshes/{mesh_id}/geometry", 200),
     ]:
         got = {status: n for (lab, status), n in OUTCOMES.items() if lab == label}
         assert got.get(ok, 0) >= 1, f"{label}: no {ok} among {got}"
@@ -358,6 +359,7 @@ def test_openapi_document_loads(api_schema: Any) -> None:
         "GET /metrics",
         "POST /v1/meshes",
         "GET /v1/meshes/{mesh_id}",
+        "GET /v1/meshes/{mesh_id}/geometry",
         "DELETE /v1/meshes/{mesh_id}",
         "POST /v1/plan",
         "POST /v1/force-closure",
