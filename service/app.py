@@ -29,7 +29,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from planner.objects import torus1225
-from service import jobs
+from service import jobs, viewer
 from service.cache import MeshCache, StoredMesh, stored
 from service.metrics import Metrics
 from service.models import (
@@ -44,6 +44,7 @@ from service.models import (
     MeshArrays,
     MeshById,
     MeshData,
+    MeshGeometry,
     MeshOut,
     PlanRequest,
     PlanResponse,
@@ -846,6 +847,33 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         return MeshOut(**mesh.summary())
 
+    @app.get(
+        "/v1/meshes/{mesh_id}/geometry",
+        response_model=MeshGeometry,
+        tags=["meshes"],
+        summary="A stored mesh's vertices and faces",
+        operation_id="getMeshGeometry",
+        responses=_responses("get", "/v1/meshes/{mesh_id}/geometry"),
+    )
+    async def get_geometry(mesh_id: str) -> Response:
+        """A stored mesh's cleaned vertices and faces (what the planner and the viewer use)."""
+        mesh = cache.get(mesh_id)
+        if mesh is None:
+            raise ProblemError(
+                404,
+                "Unknown mesh",
+                f"no mesh with id {mesh_id!r}",
+                field="mesh_id",
+                kind="unknown-mesh",
+            )
+        body = {
+            "id": mesh.id,
+            "units": "m",
+            "vertices": mesh.payload["vertices"].tolist(),
+            "faces": mesh.payload["faces"].tolist(),
+        }
+        return JSONResponse(body)  # plain lists: no per-element validation on large meshes
+
     @app.delete(
         "/v1/meshes/{mesh_id}",
         status_code=204,
@@ -965,4 +993,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+    viewer.install(app, DEMO_PLAN)
     return app

@@ -213,6 +213,7 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = {
         "deadline",
     ),
     ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh",),
+    ("get", "/v1/meshes/{mesh_id}/geometry"): ("unknown-mesh",),
     ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in"),
 }
 
@@ -220,6 +221,7 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = {
 _BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
 EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
     ("get", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH},
+    ("get", "/v1/meshes/{mesh_id}/geometry"): {"unknown-mesh": _BY_PATH},
     ("delete", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH},
     ("post", "/v1/meshes"): {
         "invalid-input": {
