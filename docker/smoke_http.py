@@ -121,6 +121,8 @@ def check_page(base: str, path: str) -> None:
     check(not remote, f"{path} references remote assets (offline lab): {remote}")
     check(bool(parser.urls), f"{path} references no script or stylesheet")
     for url in parser.urls:
+        if url.startswith("data:"):  # inline (e.g. the viewer's empty favicon): nothing to fetch
+            continue
         target = url if url.startswith("/") else path.rsplit("/", 1)[0] + "/" + url
         status, _, asset = request(base + target)
         check(status == 200 and len(asset) > 0, f"{path} asset {target}: {status}, {len(asset)} B")

@@ -483,8 +483,20 @@ def _run(argv: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Complete
     return proc
 
 
+def _excluded_package_data(root: Path) -> set[str]:
+    """The files pyproject.toml deliberately keeps out of the wheel (exclude-package-data: the
+    scripts that re-vendor the JS assets), as paths relative to ``root``."""
+    setuptools = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    out = set()
+    for package, patterns in setuptools.get("exclude-package-data", {}).items():
+        for pattern in patterns:
+            out |= {p.relative_to(root).as_posix() for p in (root / package).glob(pattern)}
+    return out
+
+
 def _package_data(root: Path) -> set[str]:
-    """Non-Python files of the planner and service packages under ``root`` (relative paths)."""
+    """Non-Python files of the planner and service packages under ``root`` (relative paths),
+    less those pyproject.toml excludes on purpose."""
     out = set()
     for package in ("planner", "service"):
         for path in (root / package).rglob("*"):
@@ -495,7 +507,7 @@ def _package_data(root: Path) -> set[str]:
                 and "__pycache__" not in rel.parts
             ):
                 out.add(rel.as_posix())
-    return out
+    return out - _excluded_package_data(root)
 
 
 #: package data planted in the copied context: it must come out installed (pyproject.toml's
