@@ -116,11 +116,12 @@ base_size=$(podman image inspect --format '{{.Size}}' "$base_ref" 2>/dev/null ||
 echo "  built in $(elapsed "$t0" "$t1") s; image $((size / 1000000)) MB" \
     "(base $((base_size / 1000000)) MB, /opt/venv $venv_mb MB)"
 ((venv_mb <= VENV_BUDGET_MB)) || fail "/opt/venv is $venv_mb MB, over VENV_BUDGET_MB=$VENV_BUDGET_MB"
-# the packages' data files (vendored assets under service/static) made it into the image
+# the packages' data files (vendored assets under service/static) made it into the image; the
+# re-vendor scripts (*.sh) are kept out of the wheel on purpose (pyproject exclude-package-data)
 # shellcheck disable=SC2016  # expanded by the container's shell
 shipped=$(podman run --rm --network none --no-healthcheck --entrypoint sh "$IMAGE" -c \
     'cd /opt/venv/lib/python3.11/site-packages && find planner service -type f ! -name "*.py" ! -name "*.pyc" | sort')
-wanted=$(find planner service -type f ! -name '*.py' ! -name '*.pyc' ! -path '*/__pycache__/*' | sort)
+wanted=$(find planner service -type f ! -name '*.py' ! -name '*.pyc' ! -name '*.sh' ! -path '*/__pycache__/*' | sort)
 lost=$(comm -23 <(echo "$wanted") <(echo "$shipped") | grep -v '^$' || true)
 [[ -z $lost ]] || fail "package data missing from the image: $lost"
 echo "  package data in the image: $(echo "$wanted" | grep -c . || true) files of planner/ and service/, all there"
