@@ -39,6 +39,7 @@ from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _components
 
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.bodies import overlapping_pairs, split_bodies
 from planner.errors import InputError, LimitError
 from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
 
@@ -53,6 +54,10 @@ UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 #: Default bounds on the largest extent of a mesh, metres (after unit conversion).
 DEFAULT_MIN_EXTENT = 1e-6
 DEFAULT_MAX_EXTENT = 100.0
+
+#: A largest extent outside this range (metres) is implausible for a grasp: a warning asks
+#: whether the units are right.
+PLAUSIBLE_EXTENT = (0.005, 5.0)
 
 #: A mesh whose smallest principal spread is below this fraction of its largest is flat.
 _FLAT_RATIO = 1e-9
@@ -183,9 +188,9 @@ def load_mesh(
 
     if kind == "stl":
         _check_stl(data, limit)
-    vertices, faces, notes = _parse(data, kind)
+    vertices, faces, notes, objects = _parse(data, kind)
     logger.debug("parsed %s: %d vertices, %d faces", origin, len(vertices), len(faces))
-    return _build(vertices, faces, unit, limit, lo, hi, notes)
+    return _build(vertices, faces, unit, limit, lo, hi, notes, objects)
 
 
 def mesh_from_arrays(
@@ -287,45 +292,92 @@ def _looks_like_ascii_stl(data: bytes) -> bool:
     return all(byte in text for byte in head)
 
 
-def _parse(data: bytes, kind: str) -> tuple[FloatArray, IntArray, list[str]]:
-    """Parse with trimesh and flatten whatever it returns into one (vertices, faces) pair.
+#: Keyword arguments of trimesh's loaders: geometry only. Materials, textures and colours are
+#: never read (they are not needed to plan, and reading them could fail on a missing ``.mtl``,
+#: a broken image or an optional image library); OBJ objects stay separate so they can be
+#: counted.
+_LOAD_OPTIONS: dict[str, dict[str, Any]] = {
+    "obj": {"skip_materials": True, "split_objects": True, "group_material": False},
+    "ply": {"skip_materials": True},
+    "glb": {"skip_materials": True},
+}
 
-    Returns the vertices, the faces and notes on geometry that was ignored (points, lines).
+
+def _parse(data: bytes, kind: str) -> tuple[FloatArray, IntArray, list[str], list[str]]:
+    """Parse with trimesh and flatten its scene into one (vertices, faces) pair.
+
+    Only geometry is taken: every geometry instance of the scene graph (an OBJ object, a glTF
+    mesh node, an STL solid) has its node transform applied to its vertices; visuals are never
+    touched (``Scene.dump`` would copy them, and copying a texture needs Pillow). Anything the
+    parser raises on the bytes is an :class:`InputError` on ``source``.
+
+    Returns the vertices, the faces, notes on geometry that was ignored (points, lines) and the
+    names of the file's objects (scene nodes) that were merged.
     """
     try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=kind, process=False)
+        scene = trimesh.load(
+            io.BytesIO(data),
+            file_type=kind,
+            force="scene",
+            process=False,
+            **_LOAD_OPTIONS.get(kind, {}),
+        )
+        if not isinstance(scene, trimesh.Scene):
+            scene = trimesh.Scene(scene)
+        instances = [(node, scene.graph[node]) for node in scene.graph.nodes_geometry]
+        parts = [
+            (node, name, np.asarray(transform, dtype=np.float64), scene.geometry[name])
+            for node, (transform, name) in instances
+        ]
+    except MemoryError:
+        raise  # over the memory limit: not the bytes' fault alone (the service says 413)
     except Exception as exc:  # trimesh raises many types on malformed input
         raise InputError(
             "source", f"could not parse the data as {kind}: {type(exc).__name__}: {exc}"
         ) from exc
+    if kind == "obj":
+        parts.reverse()  # trimesh's OBJ reader emits the objects last first
 
-    if isinstance(loaded, trimesh.Scene):
-        parts = loaded.dump()
-    else:
-        parts = [loaded]
-    meshes = [p for p in parts if isinstance(p, trimesh.Trimesh) and len(p.faces) > 0]
+    meshes = []
+    ignored: list[str] = []
+    for node, _name, transform, geometry in parts:
+        if isinstance(geometry, trimesh.Trimesh) and len(geometry.faces) > 0:
+            meshes.append((str(node), transform, geometry))
+        else:
+            ignored.append(type(geometry).__name__)
     if not meshes:
-        found = sorted({type(p).__name__ for p in parts})
+        found = sorted(set(ignored))
         what = f"only {', '.join(found)} without faces" if found else "no geometry"
         raise InputError(
             "mesh.faces",
             f"expected a triangle mesh with at least one face in the {kind} data; found {what} "
             "(empty, a point cloud or unparsable)",
         )
-    ignored = [p for p in parts if not any(p is m for m in meshes)]
     notes = []
     if ignored:
-        names = ", ".join(sorted({type(p).__name__ for p in ignored}))
+        names = ", ".join(sorted(set(ignored)))
         notes.append(f"ignored {len(ignored)} geometries without triangles ({names})")
     vertices = []
     faces = []
     offset = 0
-    for part in meshes:
-        v = np.asarray(part.vertices, dtype=np.float64)
+    for _node, transform, geometry in meshes:
+        v = _transformed(np.asarray(geometry.vertices, dtype=np.float64), transform)
+        f = np.asarray(geometry.faces)
         vertices.append(v)
-        faces.append(np.asarray(part.faces, dtype=np.intp) + offset)
+        faces.append(f.astype(np.intp) + offset if f.dtype.kind in "iu" else f)
         offset += len(v)
-    return np.concatenate(vertices, axis=0), np.concatenate(faces, axis=0), notes
+    objects = [node for node, _, _ in meshes]
+    return np.concatenate(vertices, axis=0), np.concatenate(faces, axis=0), notes, objects
+
+
+def _transformed(points: FloatArray, transform: FloatArray) -> FloatArray:
+    """``points`` (n, 3) moved by the homogeneous ``transform`` (4, 4); the identity is exact."""
+    if transform.shape != (4, 4):
+        raise InputError("mesh", f"expected 4 x 4 node transforms; got shape {transform.shape}")
+    if np.array_equal(transform, np.eye(4)):
+        return points
+    with np.errstate(all="ignore"):  # non-finite results are refused by validation
+        return points @ transform[:3, :3].T + transform[:3, 3]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -364,6 +416,7 @@ def _build(
     min_extent: float,
     max_extent: float,
     notes: list[str] | None = None,
+    objects: list[str] | None = None,
 ) -> MeshInfo:
     verts = as_rows(vertices, "mesh.vertices", 3, max_abs=MAX_COORDINATE / UNIT_SCALES[units])
     if verts.shape[0] == 0:
@@ -434,6 +487,11 @@ def _build(
         notes.append(f"turned {inverted} inside-out faces (watertight bodies) the right way out")
     normals_fixed = bool(flipped or inverted)
 
+    notes.extend(_body_notes(mesh, objects or []))
+    size_note = _size_note(largest, units)
+    if size_note:
+        notes.append(size_note)
+
     watertight = bool(mesh.is_watertight)
     winding = bool(mesh.is_winding_consistent)
     volume: float | None = None
@@ -476,6 +534,70 @@ def _build(
         extents=extents,
         warnings=tuple(notes),
     )
+
+
+def _length(metres: float) -> str:
+    """A length for a person: millimetres under a metre, metres above."""
+    return f"{metres * 1e3:.3g} mm" if metres < 1.0 else f"{metres:.3g} m"
+
+
+def _size_note(largest: float, units: str) -> str | None:
+    """A warning when the largest extent (metres) is implausible for a grasp, else None."""
+    lo, hi = PLAUSIBLE_EXTENT
+    if lo <= largest <= hi:
+        return None
+    given = largest / UNIT_SCALES[units]
+    plausible = [
+        f"units={u} would make it {_length(given * UNIT_SCALES[u])}"
+        for u in UNIT_SCALES
+        if u != units and lo <= given * UNIT_SCALES[u] <= hi
+    ]
+    hint = f" ({'; '.join(plausible)})" if plausible else ""
+    return (
+        f"implausible size for a grasp (largest extent {_length(largest)}, expected "
+        f"{_length(lo)} to {_length(hi)}): are the units right? got {given:.3g} {units}; "
+        f"units={units} was given{hint}"
+    )
+
+
+def _names(names: list[str], show: int = 5) -> str:
+    cut = [repr(n if len(n) <= 40 else n[:37] + "...") for n in names[:show]]
+    return ", ".join(cut) + (f", ... ({len(names) - show} more)" if len(names) > show else "")
+
+
+def _body_notes(mesh: trimesh.Trimesh, objects: list[str]) -> list[str]:
+    """Warnings on a mesh of several bodies or objects: how many were merged, which overlap.
+
+    ``objects`` are the names of the file's objects (scene nodes), empty for arrays.
+    """
+    faces = np.asarray(mesh.faces, dtype=np.intp)
+    parts = split_bodies(faces, len(mesh.vertices))
+    source = f" (the file's {len(objects)} objects: {_names(objects)})" if len(objects) > 1 else ""
+    if parts.count < 2:
+        if len(objects) < 2:
+            return []
+        return [f"merged the file's {len(objects)} objects ({_names(objects)}) into one mesh"]
+    notes = [
+        f"merged {parts.count} bodies (disconnected parts) into one object, planned as one "
+        f"rigid body{source}"
+    ]
+    pairs, untested = overlapping_pairs(np.asarray(mesh.vertices), faces, parts)
+    if pairs:
+        shown = ", ".join(f"{i} and {j}" for i, j in pairs[:5]) + (
+            ", ..." if len(pairs) > 5 else ""
+        )
+        notes.append(
+            f"{len(pairs)} {'pair' if len(pairs) == 1 else 'pairs'} of bodies overlap or touch "
+            f"(bodies {shown}, numbered in file order): part of the surface lies inside the "
+            "object (a contact there cannot be reached), and the volume and centre of mass count "
+            "the overlap twice"
+        )
+    if untested:
+        notes.append(
+            f"{untested} pairs of bodies with intersecting bounding boxes were not "
+            "checked for overlap"
+        )
+    return notes
 
 
 def _boundary_edge_count(mesh: trimesh.Trimesh) -> int:

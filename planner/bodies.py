@@ -1,0 +1,171 @@
+"""The bodies of a mesh: its connected parts, and which of them overlap.
+
+Robot links exported from CAD or Blender often hold several bodies in one file (a housing and
+its screws, a finger pad glued on a link, primitives stacked into a shape). The planner treats
+the merged mesh as one rigid object; :mod:`planner.mesh` uses this module to say how many bodies
+were merged and which of them overlap or touch, because then the merged surface is not the
+object's boundary: part of it lies inside the object, the enclosed volume counts the overlap
+twice and the centre of mass is weighted towards it.
+
+Two bodies overlap when their surfaces meet (an fcl BVH collision test of the two triangle sets)
+or when one lies inside the other (the generalised winding number of its vertices with respect
+to the other body's triangles is at least 1/2 in magnitude). Only pairs whose axis-aligned
+bounding boxes intersect are tested.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import fcl
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from planner._types import FloatArray, IntArray
+
+#: At most this many bounding-box-overlapping pairs are tested (the rest are reported untested).
+MAX_PAIRS = 2000
+
+#: Vertices of a body tested for lying inside another one.
+_PROBES = 8
+
+
+@dataclass(frozen=True)
+class Bodies:
+    """The connected parts of a triangle mesh.
+
+    Attributes
+    ----------
+    count : int
+        Number of bodies (sets of faces connected through shared vertices).
+    labels : (F,) int
+        Body index of each face, in ``[0, count)``; bodies are numbered by their first face.
+    """
+
+    count: int
+    labels: IntArray
+
+
+def split_bodies(faces: IntArray, n_vertices: int) -> Bodies:
+    """The bodies of a mesh: faces connected through shared vertices.
+
+    Parameters
+    ----------
+    faces : (F, 3) int
+        Vertex indices of each triangle, in ``[0, n_vertices)``.
+    n_vertices : int
+        Number of vertices.
+
+    Returns
+    -------
+    Bodies
+    """
+    f = np.asarray(faces, dtype=np.intp)
+    rows = np.concatenate([f[:, 0], f[:, 1]])
+    cols = np.concatenate([f[:, 1], f[:, 2]])
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices, n_vertices))
+    _, vertex_labels = connected_components(graph, directed=False)
+    raw = vertex_labels[f[:, 0]]
+    # number the bodies by their first face, so the numbering follows the file
+    _, first = np.unique(raw, return_index=True)
+    order = np.argsort(first)
+    renumber = np.empty(len(order), dtype=np.intp)
+    renumber[np.unique(raw)[order]] = np.arange(len(order))
+    return Bodies(count=len(order), labels=renumber[raw])
+
+
+def winding_numbers(points: FloatArray, triangles: FloatArray) -> FloatArray:
+    """Generalised winding numbers of ``points`` with respect to a triangle set.
+
+    The sum of the signed solid angles of the triangles seen from each point, over 4 pi
+    (van Oosterom and Strackee's formula): +-1 inside a closed, consistently wound surface, 0
+    outside, in between near holes. Vectorised over triangles, looped over points.
+
+    Parameters
+    ----------
+    points : (n, 3) float, metres
+    triangles : (T, 3, 3) float, metres
+
+    Returns
+    -------
+    (n,) float
+    """
+    out = np.empty(len(points), dtype=np.float64)
+    for i, p in enumerate(points):
+        a, b, c = (triangles[:, k, :] - p for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+        det = np.einsum("ij,ij->i", a, np.cross(b, c))
+        den = (
+            la * lb * lc
+            + np.einsum("ij,ij->i", a, b) * lc
+            + np.einsum("ij,ij->i", a, c) * lb
+            + np.einsum("ij,ij->i", b, c) * la
+        )
+        out[i] = float(np.sum(np.arctan2(det, den))) * 2.0 / (4.0 * np.pi)
+    return out
+
+
+def overlapping_pairs(
+    vertices: FloatArray, faces: IntArray, bodies: Bodies
+) -> tuple[list[tuple[int, int]], int]:
+    """Pairs of bodies that overlap or touch.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, metres
+    faces : (F, 3) int
+    bodies : Bodies
+        The bodies of ``faces`` (:func:`split_bodies`).
+
+    Returns
+    -------
+    pairs : list of (int, int)
+        Body indices ``(i, j)``, ``i < j``, of the pairs found to overlap or touch.
+    untested : int
+        Pairs with intersecting bounding boxes left untested (beyond :data:`MAX_PAIRS`).
+    """
+    if bodies.count < 2:
+        return [], 0
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.intp)
+    order = np.argsort(bodies.labels, kind="stable")
+    starts = np.searchsorted(bodies.labels[order], np.arange(bodies.count + 1))
+    members = [order[starts[k] : starts[k + 1]] for k in range(bodies.count)]
+    points = v[f]  # (F, 3, 3)
+    lo = np.array([points[m].reshape(-1, 3).min(axis=0) for m in members])
+    hi = np.array([points[m].reshape(-1, 3).max(axis=0) for m in members])
+    boxes_meet = np.all(
+        (lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :]), axis=2
+    )
+    i_idx, j_idx = np.nonzero(np.triu(boxes_meet, k=1))
+    untested = max(0, len(i_idx) - MAX_PAIRS)
+    objects: dict[int, fcl.CollisionObject] = {}
+
+    def collision_object(k: int) -> fcl.CollisionObject:
+        if k not in objects:
+            tri = f[members[k]]
+            used, local = np.unique(tri, return_inverse=True)
+            bvh = fcl.BVHModel()
+            bvh.beginModel(len(used), len(tri))
+            bvh.addSubModel(np.ascontiguousarray(v[used]), local.reshape(-1, 3).astype(np.int64))
+            bvh.endModel()
+            objects[k] = fcl.CollisionObject(bvh, fcl.Transform())
+        return objects[k]
+
+    def inside(a: int, b: int) -> bool:
+        corners = np.unique(f[members[a]])
+        probes = v[
+            corners[np.linspace(0, len(corners) - 1, min(_PROBES, len(corners))).astype(int)]
+        ]
+        w = np.abs(winding_numbers(probes, points[members[b]]))
+        return bool(np.count_nonzero(w >= 0.5) * 2 > len(probes))
+
+    found = []
+    request = fcl.CollisionRequest()
+    for i, j in zip(i_idx[:MAX_PAIRS].tolist(), j_idx[:MAX_PAIRS].tolist(), strict=True):
+        result = fcl.CollisionResult()
+        meet = fcl.collide(collision_object(i), collision_object(j), request, result) > 0
+        if meet or inside(i, j) or inside(j, i):
+            found.append((i, j))
+    return found, untested
