@@ -28,6 +28,7 @@ from __future__ import annotations
 import io
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,6 +189,8 @@ def load_mesh(
 
     if kind == "stl":
         _check_stl(data, limit)
+    if kind == "obj":
+        data = _absolute_obj_indices(data)
     vertices, faces, notes, objects = _parse(data, kind)
     logger.debug("parsed %s: %d vertices, %d faces", origin, len(vertices), len(faces))
     return _build(vertices, faces, unit, limit, lo, hi, notes, objects)
@@ -301,6 +304,54 @@ _LOAD_OPTIONS: dict[str, dict[str, Any]] = {
     "ply": {"skip_materials": True},
     "glb": {"skip_materials": True},
 }
+
+
+_NEGATIVE_INDEX = re.compile(rb"^[ \t]*[fl][ \t][^\n]*?(?<=[\s/])-\d", re.MULTILINE)
+_OBJ_COUNTED = {b"v": 0, b"vt": 1, b"vn": 2}
+
+
+def _absolute_obj_indices(data: bytes) -> bytes:
+    """OBJ text with negative (relative) face and line indices made absolute.
+
+    A negative index counts back from the last vertex (texture coordinate, normal) defined
+    before the line that uses it, so ``f -3 -2 -1`` is the last three vertices so far. trimesh
+    counts back from the end of the whole file instead, which is the same only when every
+    vertex comes before every face; with several objects each using ``-1``.. it turns every
+    object into the last one. Text without negative indices is returned as is.
+    """
+    if _NEGATIVE_INDEX.search(data) is None:
+        return data
+    lines = data.replace(b"\r\n", b"\n").replace(b"\\\n", b"").split(b"\n")
+    counts = [0, 0, 0]
+    out = []
+    for number, line in enumerate(lines, start=1):
+        words = line.split()
+        if not words:
+            out.append(line)
+            continue
+        head = words[0]
+        slot = _OBJ_COUNTED.get(head)
+        if slot is not None:
+            counts[slot] += 1
+        elif head in (b"f", b"l") and b"-" in line:
+            tokens = []
+            for word in words[1:]:
+                parts = word.split(b"/")
+                for k, part in enumerate(parts[:3]):
+                    if part.startswith(b"-") and part[1:].isdigit():
+                        index = counts[k] + 1 + int(part)
+                        if index < 1:
+                            what = ("vertices", "texture coordinates", "normals")[k]
+                            raise InputError(
+                                "mesh",
+                                f"OBJ line {number}: relative index {part.decode()} refers "
+                                f"before the first of the {counts[k]} {what} defined so far",
+                            )
+                        parts[k] = str(index).encode()
+                tokens.append(b"/".join(parts))
+            line = b" ".join([head, *tokens])
+        out.append(line)
+    return b"\n".join(out)
 
 
 def _parse(data: bytes, kind: str) -> tuple[FloatArray, IntArray, list[str], list[str]]:
@@ -461,13 +512,13 @@ def _build(
         raise InputError(
             "mesh",
             f"expected a largest extent <= max_extent = {max_extent:g} m; got {largest:.6g} m "
-            f"with units={units!r} (wrong units?)",
+            f"with units={units!r} (wrong units?{_unit_hint(largest, units, ' ')})",
         )
     if largest < min_extent:
         raise InputError(
             "mesh",
             f"expected a largest extent >= min_extent = {min_extent:g} m; got {largest:.6g} m "
-            f"with units={units!r} (wrong units?)",
+            f"with units={units!r} (wrong units?{_unit_hint(largest, units, ' ')})",
         )
     spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
     if spread[-1] <= _FLAT_RATIO * spread[0]:
@@ -547,17 +598,24 @@ def _size_note(largest: float, units: str) -> str | None:
     if lo <= largest <= hi:
         return None
     given = largest / UNIT_SCALES[units]
+    hint = _unit_hint(largest, units, " (")
+    return (
+        f"implausible size for a grasp (largest extent {_length(largest)}, expected "
+        f"{_length(lo)} to {_length(hi)}): are the units right? got {given:.3g} {units}; "
+        f"units={units} was given{hint}{')' if hint else ''}"
+    )
+
+
+def _unit_hint(largest: float, units: str, lead: str) -> str:
+    """``lead`` and the other units that would make the size plausible, or ``""``."""
+    lo, hi = PLAUSIBLE_EXTENT
+    given = largest / UNIT_SCALES[units]
     plausible = [
         f"units={u} would make it {_length(given * UNIT_SCALES[u])}"
         for u in UNIT_SCALES
         if u != units and lo <= given * UNIT_SCALES[u] <= hi
     ]
-    hint = f" ({'; '.join(plausible)})" if plausible else ""
-    return (
-        f"implausible size for a grasp (largest extent {_length(largest)}, expected "
-        f"{_length(lo)} to {_length(hi)}): are the units right? got {given:.3g} {units}; "
-        f"units={units} was given{hint}"
-    )
+    return lead + "; ".join(plausible) if plausible else ""
 
 
 def _names(names: list[str], show: int = 5) -> str:

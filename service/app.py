@@ -418,10 +418,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics.cache(cache)
         return cache.get(mesh.id) or mesh
 
-    async def parse_bytes(data: bytes, fmt: str, units: str) -> StoredMesh:
+    async def parse_bytes(data: bytes, fmt: str, units: str, field: str = "mesh") -> StoredMesh:
         payload = await run(
             "parse_file",
-            {"data": data, "format": fmt, "units": units, "max_faces": cfg.max_mesh_faces},
+            {
+                "data": data,
+                "format": fmt,
+                "units": units,
+                "max_faces": cfg.max_mesh_faces,
+                "field": field,
+            },
         )
         return await store(payload)
 
@@ -624,7 +630,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 field=field,
                 kind="invalid-input",
             )
-        mesh = await parse_bytes(data, fmt, units)
+        mesh = await parse_bytes(data, fmt, units, "file" if field == "file" else "mesh")
         return MeshOut(**mesh.summary())
 
     @app.get(

@@ -153,11 +153,18 @@ def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name
 
 def _plan(args: argparse.Namespace) -> int:
     mesh = load_mesh(args.mesh, units=args.units)
-    if len(args.contact) < 3:
-        raise InputError(
-            "contacts", f"expected at least 3 --contact options; got {len(args.contact)}"
-        )
-    return _run(args, mesh, args.contact, str(args.mesh))
+    try:
+        if len(args.contact) < 3:
+            raise InputError(
+                "contacts", f"expected at least 3 --contact options; got {len(args.contact)}"
+            )
+        return _run(args, mesh, args.contact, str(args.mesh))
+    except PlannerError:
+        # the plan's warnings are not printed when it fails, but the mesh's may explain why
+        # (wrong units put every contact off the surface)
+        for w in mesh.warnings:
+            print(f"grasp-planner: mesh warning: {w}", file=sys.stderr)
+        raise
 
 
 def _demo(args: argparse.Namespace) -> int:

@@ -15,7 +15,7 @@ import numpy as np
 import trimesh
 
 from planner.collision import Box, FingerModel, Plane
-from planner.errors import InputError
+from planner.errors import InputError, LimitError
 from planner.grasp import evaluate_grasp
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.plan import Contact, plan
@@ -71,18 +71,23 @@ def _mesh(mesh_id: str, data: dict[str, Any]) -> MeshInfo:
 
 
 def parse_file(job: dict[str, Any]) -> dict[str, Any]:
-    """Parse mesh bytes of an explicit format (``data``, ``format``, ``units``, ``max_faces``).
+    """Parse mesh bytes of an explicit format (``data``, ``format``, ``units``, ``max_faces``,
+    optional ``field``).
 
-    The planner names unparsable bytes ``source`` (its argument); over HTTP they are ``mesh``.
+    The planner names unparsable bytes ``source`` (its argument) and a refused whole mesh
+    ``mesh``; over HTTP both are the field the bytes came in (``field``: ``mesh`` for a raw body
+    or inline data, ``file`` for a multipart upload). Finer names (``mesh.faces``) stay.
     """
     try:
         info = load_mesh(
             job["data"], file_type=job["format"], units=job["units"], max_faces=job["max_faces"]
         )
+    except LimitError:
+        raise
     except InputError as exc:
-        if exc.field != "source":
+        if exc.field not in ("source", "mesh"):
             raise
-        raise InputError("mesh", exc.message) from None
+        raise InputError(job.get("field", "mesh"), exc.message) from None
     return _payload(info)
 
 

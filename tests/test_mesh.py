@@ -489,7 +489,7 @@ def test_too_large() -> None:
     with pytest.raises(
         InputError,
         match=r"^mesh: expected a largest extent <= max_extent = 100 m; got 200 m with units='m' "
-        r"\(wrong units\?\)",
+        r"\(wrong units\? units=cm would make it 2 m; units=mm would make it 200 mm\)$",
     ):
         mesh_from_arrays(box.vertices, box.faces)
     # the same numbers in mm are fine
