@@ -532,7 +532,8 @@ def _build(
     if flipped:
         notes.append(f"made the winding consistent by flipping {flipped} faces")
     before = mesh.faces.copy()
-    trimesh.repair.fix_inversion(mesh, multibody=True)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a flat body: 0 / 0 centre, kept
+        trimesh.repair.fix_inversion(mesh, multibody=True)
     inverted = int(np.count_nonzero(np.any(before != mesh.faces, axis=1)))
     if inverted:
         notes.append(f"turned {inverted} inside-out faces (watertight bodies) the right way out")

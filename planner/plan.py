@@ -355,7 +355,11 @@ def _landing_normal(mesh: trimesh.Trimesh, face: int, point: FloatArray) -> Floa
     bary = trimesh.triangles.points_to_barycentric(corners[None], point[None])[0]
     on = np.flatnonzero(bary > _CORNER_BARY)
     if len(on) == 1:
-        return np.asarray(mesh.vertex_normals[mesh.faces[face][on[0]]], dtype=np.float64)
+        normal = np.asarray(mesh.vertex_normals[mesh.faces[face][on[0]]], dtype=np.float64)
+        if np.all(np.isfinite(normal)) and float(np.linalg.norm(normal)) > 0.5:
+            return normal
+        # trimesh gives a zero normal where its angle weights fail (slivers): the face's
+        return np.asarray(mesh.face_normals[face], dtype=np.float64)
     small = np.flatnonzero(np.abs(bary) < _EDGE_BARY)
     if len(small) == 1:
         a, b = (int(v) for v in np.delete(mesh.faces[face], small[0]))
@@ -750,6 +754,15 @@ def plan(
             f"excluded {n_excluded} candidates closer than 2 finger radii ({keep_out:.4g} m) to a "
             "fixed contact"
         )
+    # trimesh's normals are unit or zero (a vertex whose faces cancel, or sliver faces whose
+    # angle weights fail): a candidate without a direction cannot be tested
+    undefined = ~(np.linalg.norm(nrm, axis=1) > 0.5) if len(nrm) else np.zeros(0, dtype=bool)
+    if np.any(undefined & tested):
+        warnings.append(
+            f"excluded {int(np.count_nonzero(undefined & tested))} candidates whose surface "
+            "normal is undefined (opposite or degenerate faces meet there)"
+        )
+        tested &= ~undefined
     t_idx = np.flatnonzero(tested)
     stage("candidates")
 

@@ -472,3 +472,27 @@ def test_a_bug_in_a_job_stays_internal(client) -> None:  # type: ignore[no-untyp
     with pytest.raises(JobFailed) as info:
         client.portal.call(pool.run, "parse_file", {"format": "obj"}, 10.0)
     assert info.value.kind == "internal" and "KeyError" in info.value.message
+
+
+def test_candidates_without_a_normal_are_excluded_not_an_error() -> None:
+    """Two triangles back to back at one vertex (a flap in a CAD export) cancel that vertex's
+    normal. Before, the plan refused the whole mesh ("normals: expected non-zero normals"), a
+    typed error the user could not fix; now that vertex is excluded with a warning."""
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    p = np.array([0.0, 0.0, 0.05])
+    flap_v = p + np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, -0.01, 0], [-0.01, 0, 0]])
+    flap_f = np.array([[0, 1, 2], [0, 3, 4]]) + len(box.vertices)  # +z and -z, right angles at p
+    info = mesh_from_arrays(np.vstack([box.vertices, flap_v]), np.vstack([box.faces, flap_f]))
+    zero = np.flatnonzero(np.linalg.norm(info.mesh.vertex_normals, axis=1) < 0.5)
+    assert len(zero) == 1 and np.allclose(info.mesh.vertices[zero[0]], p)
+    contacts = [
+        Contact([-0.02, 0.005, 0.0]),
+        Contact([0.02, -0.005, 0.003]),
+        Contact([0.004, 0.02, -0.01]),
+    ]
+    result = plan(info, contacts, friction=0.5, top_k=3)
+    assert any("1 candidates whose surface normal is undefined" in w for w in result.warnings)
+    assert all(g.candidate != zero[0] for g in result.grasps) and result.grasps
+    # a fixed contact on that vertex takes the normal of the face it lands on
+    result = plan(info, [*contacts[:2], Contact(p)], friction=0.5, top_k=3)
+    assert np.linalg.norm(result.fixed_contacts[2].normal) == pytest.approx(1.0)
