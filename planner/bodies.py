@@ -22,13 +22,23 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from planner._types import FloatArray, IntArray
+from planner._types import BoolArray, FloatArray, IntArray
 
 #: At most this many bounding-box-overlapping pairs are tested (the rest are reported untested).
 MAX_PAIRS = 2000
 
 #: Vertices of a body tested for lying inside another one.
 _PROBES = 8
+
+#: Point-triangle pairs per block of :func:`winding_numbers` (memory: about 1 kB each).
+_BLOCK = 20_000
+
+#: Point-triangle pairs :func:`buried` evaluates at most per call (about a second).
+BURIED_BUDGET = 30_000_000
+
+#: A point whose winding number with respect to another body is at least this is inside that
+#: body or on its surface (1/2 on the surface: sandwiched between touching bodies).
+_INSIDE = 0.5 - 1e-6
 
 
 @dataclass(frozen=True)
@@ -80,7 +90,8 @@ def winding_numbers(points: FloatArray, triangles: FloatArray) -> FloatArray:
 
     The sum of the signed solid angles of the triangles seen from each point, over 4 pi
     (van Oosterom and Strackee's formula): +-1 inside a closed, consistently wound surface, 0
-    outside, in between near holes. Vectorised over triangles, looped over points.
+    outside, +-1/2 on the surface, in between near holes. Vectorised over blocks of points and
+    triangles.
 
     Parameters
     ----------
@@ -91,18 +102,24 @@ def winding_numbers(points: FloatArray, triangles: FloatArray) -> FloatArray:
     -------
     (n,) float
     """
-    out = np.empty(len(points), dtype=np.float64)
-    for i, p in enumerate(points):
-        a, b, c = (triangles[:, k, :] - p for k in range(3))
-        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
-        det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    out = np.zeros(len(pts), dtype=np.float64)
+    if len(tri) == 0:
+        return out
+    block = max(1, _BLOCK // len(tri))
+    for start in range(0, len(pts), block):
+        p = pts[start : start + block, None, None, :]  # (b, 1, 1, 3)
+        a, b, c = (tri[None, :, k, :] - p[:, :, 0, :] for k in range(3))  # (b, T, 3) each
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        det = np.einsum("ptj,ptj->pt", a, np.cross(b, c))
         den = (
             la * lb * lc
-            + np.einsum("ij,ij->i", a, b) * lc
-            + np.einsum("ij,ij->i", a, c) * lb
-            + np.einsum("ij,ij->i", b, c) * la
+            + np.einsum("ptj,ptj->pt", a, b) * lc
+            + np.einsum("ptj,ptj->pt", a, c) * lb
+            + np.einsum("ptj,ptj->pt", b, c) * la
         )
-        out[i] = float(np.sum(np.arctan2(det, den))) * 2.0 / (4.0 * np.pi)
+        out[start : start + block] = np.arctan2(det, den).sum(axis=1) / (2.0 * np.pi)
     return out
 
 
@@ -169,3 +186,96 @@ def overlapping_pairs(
         if meet or inside(i, j) or inside(j, i):
             found.append((i, j))
     return found, untested
+
+
+@dataclass(frozen=True)
+class BodyIndex:
+    """The bodies of a mesh and which of them overlap (built once per mesh by the planner).
+
+    Attributes
+    ----------
+    bodies : Bodies
+    vertex_body : (V,) int
+        Body of each vertex.
+    pairs : tuple of (int, int)
+        Bodies that overlap or touch (:func:`overlapping_pairs`).
+    untested : int
+        Pairs with intersecting bounding boxes left untested.
+    """
+
+    bodies: Bodies
+    vertex_body: IntArray
+    pairs: tuple[tuple[int, int], ...]
+    untested: int
+
+
+def body_index(vertices: FloatArray, faces: IntArray) -> BodyIndex:
+    """:class:`BodyIndex` of a mesh: ``vertices`` (V, 3) metres, ``faces`` (F, 3) int."""
+    f = np.asarray(faces, dtype=np.intp)
+    parts = split_bodies(f, len(vertices))
+    vertex_body = np.zeros(len(vertices), dtype=np.intp)
+    vertex_body[f.ravel()] = np.repeat(parts.labels, 3)
+    pairs, untested = overlapping_pairs(vertices, f, parts)
+    return BodyIndex(parts, vertex_body, tuple(pairs), untested)
+
+
+def buried(
+    index: BodyIndex,
+    triangles: FloatArray,
+    points: FloatArray,
+    owner: IntArray,
+    budget: int = BURIED_BUDGET,
+) -> tuple[BoolArray, int]:
+    """Which surface points lie inside (or on the surface of) another body of the mesh.
+
+    Such a point is part of the merged surface but not of the object's boundary: a finger
+    cannot touch it. Only bodies that overlap the point's own body are asked, and only for
+    points inside their bounding box.
+
+    Parameters
+    ----------
+    index : BodyIndex
+    triangles : (F, 3, 3) float, metres
+        The mesh's triangles, in the order of ``index.bodies.labels``.
+    points : (n, 3) float, metres
+        Points on the surface.
+    owner : (n,) int
+        The body each point lies on.
+    budget : int
+        Point-triangle pairs to evaluate at most; points past it are left unchecked.
+
+    Returns
+    -------
+    mask : (n,) bool
+        True where the point is inside or on another body.
+    unchecked : int
+        Points that needed a check the budget did not allow (counted as not buried).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    mask = np.zeros(len(pts), dtype=bool)
+    if not index.pairs or len(pts) == 0:
+        return mask, 0
+    tri = np.asarray(triangles, dtype=np.float64)
+    labels = index.bodies.labels
+    unchecked = np.zeros(len(pts), dtype=bool)
+    spent = 0
+    for i, j in index.pairs:
+        for mine, other in ((i, j), (j, i)):
+            theirs = tri[labels == other]
+            lo = theirs.reshape(-1, 3).min(axis=0)
+            hi = theirs.reshape(-1, 3).max(axis=0)
+            pad = 1e-9 * max(1.0, float(np.abs(hi - lo).max()))
+            ask = np.flatnonzero(
+                (owner == mine) & ~mask & np.all((pts >= lo - pad) & (pts <= hi + pad), axis=1)
+            )
+            if len(ask) == 0:
+                continue
+            affordable = max(0, (budget - spent) // len(theirs))
+            if affordable < len(ask):
+                unchecked[ask[affordable:]] = True
+                ask = ask[:affordable]
+            spent += len(ask) * len(theirs)
+            if len(ask):
+                w = np.abs(winding_numbers(pts[ask], theirs))
+                mask[ask[w >= _INSIDE]] = True
+    return mask, int(np.count_nonzero(unchecked & ~mask))

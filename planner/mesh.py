@@ -648,7 +648,7 @@ def _body_notes(mesh: trimesh.Trimesh, objects: list[str]) -> list[str]:
         notes.append(
             f"{len(pairs)} {'pair' if len(pairs) == 1 else 'pairs'} of bodies overlap or touch "
             f"(bodies {shown}, numbered in file order): part of the surface lies inside the "
-            "object (a contact there cannot be reached), and the volume and centre of mass count "
+            "object (plans exclude candidates there), and the volume and centre of mass count "
             "the overlap twice"
         )
     if untested:

@@ -45,6 +45,7 @@ from threadpoolctl import threadpool_limits
 
 from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.bodies import BodyIndex, body_index, buried
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -474,14 +475,30 @@ def _frozen(arr: FloatArray) -> FloatArray:
 
 def _candidates(
     mesh: trimesh.Trimesh, source: str, samples: int, seed: int
-) -> tuple[IntArray, FloatArray, FloatArray]:
+) -> tuple[IntArray, FloatArray, FloatArray, BoolArray, int]:
+    """ids, points, normals, and which candidates lie inside another body of the mesh (with
+    the number left unchecked)."""
+    index = derived(mesh, "bodies", _body_index)
     if source == "vertices":
         pts = np.asarray(mesh.vertices, dtype=np.float64)
         nrm = np.asarray(mesh.vertex_normals, dtype=np.float64)
-        return np.arange(len(pts)), pts, nrm
+        inside, unchecked = derived(mesh, "buried_vertices", _buried_vertices)
+        return np.arange(len(pts)), pts, nrm, inside, unchecked
     pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+    pts = np.asarray(pts, dtype=np.float64)
     nrm = np.asarray(mesh.face_normals, dtype=np.float64)[face]
-    return np.arange(len(pts)), np.asarray(pts, dtype=np.float64), nrm
+    owner = index.bodies.labels[face]
+    inside, unchecked = buried(index, np.asarray(mesh.triangles), pts, owner)
+    return np.arange(len(pts)), pts, nrm, inside, unchecked
+
+
+def _body_index(mesh: trimesh.Trimesh) -> BodyIndex:
+    return body_index(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+
+
+def _buried_vertices(mesh: trimesh.Trimesh) -> tuple[BoolArray, int]:
+    index = derived(mesh, "bodies", _body_index)
+    return buried(index, np.asarray(mesh.triangles), np.asarray(mesh.vertices), index.vertex_body)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -743,7 +760,7 @@ def plan(
             )
     stage("snap")
 
-    ids, pts, nrm = _candidates(tri, source, n_samples, seed)
+    ids, pts, nrm, inside, unchecked = _candidates(tri, source, n_samples, seed)
     diag = float(np.linalg.norm(info.extents))
     keep_out = 2.0 * finger.radius if finger is not None else DUPLICATE_FRACTION * diag
     near = cKDTree(fp).query(pts, k=1)[0] if len(pts) else np.zeros(0)
@@ -763,6 +780,18 @@ def plan(
             "normal is undefined (opposite or degenerate faces meet there)"
         )
         tested &= ~undefined
+    # where bodies overlap, part of the merged surface is inside the object: no finger gets there
+    if np.any(inside & tested):
+        warnings.append(
+            f"excluded {int(np.count_nonzero(inside & tested))} candidates inside another body "
+            "of the mesh (where its bodies overlap or touch)"
+        )
+        tested &= ~inside
+    if unchecked:
+        warnings.append(
+            f"{unchecked} candidates near overlapping bodies were not checked for lying inside "
+            "one (over the work budget)"
+        )
     t_idx = np.flatnonzero(tested)
     stage("candidates")
 

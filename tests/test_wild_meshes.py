@@ -279,21 +279,53 @@ def test_winding_numbers_known_answers() -> None:
     np.testing.assert_allclose(winding_numbers(points, flipped), [-1, -1, 0, 0], atol=1e-9)
 
 
-def test_plan_on_overlapping_bodies_runs() -> None:
-    """A plan on a merged multi-body mesh gives a result, with the body warnings in it."""
+def _inside_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return np.all((points > lo + 1e-9) & (points < hi - 1e-9), axis=1)
+
+
+@pytest.mark.parametrize("source", ["vertices", "surface"])
+def test_plans_exclude_candidates_inside_another_body(source: str) -> None:
+    """Cube B is cube A moved by half its side along x, y and z: one corner of each lies inside
+    the other (vertex candidates: exactly 2 excluded), and no surface sample inside the other
+    cube is offered (surface candidates: every sample checked against the boxes)."""
     s = 0.03
-    info = load_mesh(blender_obj([(0, 0, 0), (s / 2, s / 2, 0)], scale=s), file_type="obj")
-    v = np.asarray(info.mesh.vertices)
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    mid = (lo + hi) / 2
+    info = load_mesh(blender_obj([(0, 0, 0), (s / 2, s / 2, s / 2)], scale=s), file_type="obj")
+    assert _overlap_warnings(info)
     contacts = [
-        Contact([lo[0], 0.01, 0.01]),
-        Contact([hi[0], mid[1] + 0.01, 0.02]),
-        Contact([0.01, lo[1], 0.015]),
+        Contact([0.0, 0.01, 0.01]),
+        Contact([0.045, 0.03, 0.035]),
+        Contact([0.01, 0.0, 0.02]),
     ]
-    result = plan(info, contacts, friction=0.8, top_k=5)
-    assert any("overlap or touch" in w for w in result.warnings)
-    assert result.feasible_count >= 0 and len(result.grasps) <= 5
+    kw = {"candidates": source, "samples": 3000, "seed": 1} if source == "surface" else {}
+    result = plan(info, contacts, friction=1.0, top_k=50, **kw)  # type: ignore[arg-type]
+    excluded = [w for w in result.warnings if "inside another body" in w]
+    if source == "vertices":
+        assert excluded == [
+            "excluded 2 candidates inside another body of the mesh (where its bodies overlap or "
+            "touch)"
+        ]
+    else:
+        n = int(excluded[0].split()[1])
+        area_inside = 2 * 3 * (s / 2) ** 2  # of each cube, three half-size faces are inside
+        assert n == pytest.approx(3000 * area_inside / (2 * 6 * s**2), rel=0.25)
+    a_lo, b_lo = np.zeros(3), np.full(3, s / 2)
+    positions = np.array([g.position for g in result.grasps])
+    assert len(positions) > 0
+    assert not np.any(
+        _inside_box(positions, a_lo, a_lo + s) | _inside_box(positions, b_lo, b_lo + s)
+    )
+
+
+def test_no_body_no_exclusion() -> None:
+    """A single body pays nothing and says nothing about bodies."""
+    info = load_mesh(blender_obj([(0, 0, 0)], scale=0.03), file_type="obj")
+    contacts = [
+        Contact([0.0, 0.01, 0.01]),
+        Contact([0.03, 0.02, 0.015]),
+        Contact([0.01, 0.0, 0.02]),
+    ]
+    result = plan(info, contacts, friction=1.0, top_k=5)
+    assert not any("bod" in w for w in result.warnings), result.warnings
 
 
 # ---------------------------------------------------------------- implausible sizes
