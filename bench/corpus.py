@@ -89,7 +89,9 @@ def _traits(path: Path) -> set[str]:
 
 
 def sample_files(files: list[Path], n: int, seed: int = 0) -> list[Path]:
-    """A seeded sample of ``n`` files: up to two of each tricky trait first, then at random."""
+    """A seeded sample of ``n`` files: up to two of each tricky trait first (half the sample at
+    most), then one file per top-level folder in turn, so that no folder dominates (the 1,000
+    generated objects of ``pybullet_data/random_urdfs`` would)."""
     rng = random.Random(seed)
     shuffled = list(files)
     rng.shuffle(shuffled)
@@ -102,12 +104,27 @@ def sample_files(files: list[Path], n: int, seed: int = 0) -> list[Path]:
         if new:
             chosen.append(path)
             per_trait.update(new)
+    root = Path(*_common_parts(files))
+    groups: dict[str, list[Path]] = {}
     for path in shuffled:
-        if len(chosen) >= n:
-            break
         if path not in chosen:
-            chosen.append(path)
+            groups.setdefault(path.relative_to(root).parts[0], []).append(path)
+    queues = [groups[k] for k in sorted(groups, key=lambda k: rng.random())]
+    while len(chosen) < n and any(queues):
+        for queue in queues:
+            if queue and len(chosen) < n:
+                chosen.append(queue.pop())
     return sorted(chosen)
+
+
+def _common_parts(files: list[Path]) -> tuple[str, ...]:
+    parts = files[0].parent.parts if files else ()
+    for path in files[1:]:
+        k = 0
+        while k < min(len(parts), len(path.parent.parts)) and parts[k] == path.parent.parts[k]:
+            k += 1
+        parts = parts[:k]
+    return tuple(parts)
 
 
 def error_kind(exc: PlannerError) -> str:

@@ -190,7 +190,7 @@ def load_mesh(
     if kind == "stl":
         _check_stl(data, limit)
     if kind == "obj":
-        data = _absolute_obj_indices(data)
+        data = _absolute_obj_indices(_normal_obj_text(data))
     vertices, faces, notes, objects = _parse(data, kind)
     logger.debug("parsed %s: %d vertices, %d faces", origin, len(vertices), len(faces))
     return _build(vertices, faces, unit, limit, lo, hi, notes, objects)
@@ -304,6 +304,18 @@ _LOAD_OPTIONS: dict[str, dict[str, Any]] = {
     "ply": {"skip_materials": True},
     "glb": {"skip_materials": True},
 }
+
+
+def _normal_obj_text(data: bytes) -> bytes:
+    """OBJ bytes without what trimesh's reader trips on: a UTF-8 byte order mark (it breaks
+    the first line), carriage returns alone as line ends (classic Mac), tabs as separators."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    if b"\t" in data:
+        data = data.replace(b"\t", b" ")
+    return data
 
 
 _NEGATIVE_INDEX = re.compile(rb"^[ \t]*[fl][ \t][^\n]*?(?<=[\s/])-\d", re.MULTILINE)

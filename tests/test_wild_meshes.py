@@ -153,6 +153,25 @@ def test_negative_indices_in_a_multi_object_obj() -> None:
     np.testing.assert_allclose(info.extents, [0.07, 0.02, 0.02], atol=1e-12)
 
 
+@pytest.mark.parametrize(
+    "variant",
+    ["bom", "crlf", "cr", "tabs", "bom-crlf-tabs"],
+)
+def test_obj_text_conventions(variant: str) -> None:
+    """A UTF-8 byte order mark (it broke the first vertex), Windows and classic Mac line ends
+    (CR alone failed), tabs as separators (no geometry was found): the same cube."""
+    text = "\n".join(_cube_lines((0, 0, 0), 0.02, 0, "full")) + "\n"
+    if "tabs" in variant:
+        text = text.replace(" ", "\t")
+    if "crlf" in variant:
+        text = text.replace("\n", "\r\n")
+    elif variant == "cr":
+        text = text.replace("\n", "\r")
+    data = ("\ufeff" if "bom" in variant else "").encode() + text.encode()
+    info = load_mesh(data, file_type="obj")
+    assert len(info.mesh.faces) == 12 and info.volume == pytest.approx(0.02**3, rel=1e-9)
+
+
 def test_groups_and_smoothing_lines() -> None:
     """``g`` groups (one per side, as CAD exporters write), ``s 1`` and a usemtl per group make
     one connected body: no body warning."""
