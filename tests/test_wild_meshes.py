@@ -547,3 +547,39 @@ def test_candidates_without_a_normal_are_excluded_not_an_error() -> None:
     # a fixed contact on that vertex takes the normal of the face it lands on
     result = plan(info, [*contacts[:2], Contact(p)], friction=0.5, top_k=3)
     assert np.linalg.norm(result.fixed_contacts[2].normal) == pytest.approx(1.0)
+
+
+def test_glb_nested_rotated_and_instanced_nodes() -> None:
+    """Node transforms compose down the hierarchy and one geometry used by two nodes counts
+    twice: the flattened vertices are those of trimesh's own (visual-copying) flattening."""
+    tf = trimesh.transformations
+    scene = trimesh.Scene()
+    link = trimesh.creation.box(extents=(0.04, 0.02, 0.01))
+    pad = trimesh.creation.icosphere(subdivisions=1, radius=0.006)
+    scene.add_geometry(
+        link, node_name="link", geom_name="link", transform=tf.rotation_matrix(0.7, [0, 0, 1])
+    )
+    scene.add_geometry(
+        pad,
+        node_name="pad_a",
+        geom_name="pad",
+        parent_node_name="link",
+        transform=tf.translation_matrix([0.02, 0, 0]),
+    )
+    scene.add_geometry(
+        pad,
+        node_name="pad_b",
+        geom_name="pad",
+        parent_node_name="link",
+        transform=tf.concatenate_matrices(
+            tf.translation_matrix([-0.02, 0, 0]), tf.rotation_matrix(1.1, [1, 0, 0])
+        ),
+    )
+    data = bytes(scene.export(file_type="glb"))
+    expected = trimesh.load(trimesh.util.wrap_as_stream(data), file_type="glb").to_mesh()
+    info = load_mesh(data, file_type="glb")
+    assert len(info.mesh.faces) == len(expected.faces) == 12 + 2 * 80
+    got = np.unique(np.round(info.mesh.vertices, 9), axis=0)
+    want = np.unique(np.round(expected.vertices, 9), axis=0)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert any(w.startswith("merged 3 bodies") for w in info.warnings), info.warnings
