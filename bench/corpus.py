@@ -135,7 +135,7 @@ def error_kind(exc: PlannerError) -> str:
         return f"{type(exc).__name__} {field_name}: parser {type(cause).__name__}"
     message = str(getattr(exc, "message", exc))
     clause = re.split(r";| got |\(wrong", message, maxsplit=1)[0]
-    clause = re.sub(r"-?\d[\d.e+-]*", "N", clause).strip()
+    clause = re.sub(r"(?<![\w.])-?\d[\d.e+-]*(?![\w])", "N", clause).strip()
     return f"{type(exc).__name__} {field_name}: {clause[:60]}"
 
 

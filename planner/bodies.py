@@ -15,12 +15,13 @@ bounding boxes intersect are tested.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import fcl
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import BoolArray, FloatArray, IntArray
 
@@ -30,11 +31,11 @@ MAX_PAIRS = 2000
 #: Vertices of a body tested for lying inside another one.
 _PROBES = 8
 
-#: Point-triangle pairs per block of :func:`winding_numbers` (memory: about 1 kB each).
-_BLOCK = 20_000
+#: Point-triangle pairs per block of :func:`winding_numbers` (about 25 arrays of 8 bytes each).
+_BLOCK = 100_000
 
-#: Point-triangle pairs :func:`buried` evaluates at most per call (about a second).
-BURIED_BUDGET = 30_000_000
+#: Point-triangle pairs :func:`buried` evaluates at most per call (about 60 ns each).
+BURIED_BUDGET = 5_000_000
 
 #: A point whose winding number with respect to another body is at least this is inside that
 #: body or on its surface (1/2 on the surface: sandwiched between touching bodies).
@@ -107,17 +108,27 @@ def winding_numbers(points: FloatArray, triangles: FloatArray) -> FloatArray:
     out = np.zeros(len(pts), dtype=np.float64)
     if len(tri) == 0:
         return out
+    # coordinates as separate (T,) arrays: plain elementwise arithmetic on (b, T) blocks small
+    # enough to stay in cache is several times faster than einsum over 3-vectors
+    ax0, ay0, az0, bx0, by0, bz0, cx0, cy0, cz0 = (
+        np.ascontiguousarray(tri[:, k, d]) for k in range(3) for d in range(3)
+    )
     block = max(1, _BLOCK // len(tri))
     for start in range(0, len(pts), block):
-        p = pts[start : start + block, None, None, :]  # (b, 1, 1, 3)
-        a, b, c = (tri[None, :, k, :] - p[:, :, 0, :] for k in range(3))  # (b, T, 3) each
-        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
-        det = np.einsum("ptj,ptj->pt", a, np.cross(b, c))
+        p = pts[start : start + block]
+        px, py, pz = p[:, 0:1], p[:, 1:2], p[:, 2:3]
+        ax, ay, az = ax0 - px, ay0 - py, az0 - pz
+        bx, by, bz = bx0 - px, by0 - py, bz0 - pz
+        cx, cy, cz = cx0 - px, cy0 - py, cz0 - pz
+        la = np.sqrt(ax * ax + ay * ay + az * az)
+        lb = np.sqrt(bx * bx + by * by + bz * bz)
+        lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+        det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
         den = (
             la * lb * lc
-            + np.einsum("ptj,ptj->pt", a, b) * lc
-            + np.einsum("ptj,ptj->pt", a, c) * lb
-            + np.einsum("ptj,ptj->pt", b, c) * la
+            + (ax * bx + ay * by + az * bz) * lc
+            + (ax * cx + ay * cy + az * cz) * lb
+            + (bx * cx + by * cy + bz * cz) * la
         )
         out[start : start + block] = np.arctan2(det, den).sum(axis=1) / (2.0 * np.pi)
     return out
@@ -201,12 +212,20 @@ class BodyIndex:
         Bodies that overlap or touch (:func:`overlapping_pairs`).
     untested : int
         Pairs with intersecting bounding boxes left untested.
+    hulls : dict of int to (H, 4) float
+        For each body in a pair: the facet planes of its convex hull (unit outward normal and
+        offset, ``n . x + d <= 0`` inside); missing where qhull fails (a flat body).
+    convex : frozenset of int
+        Bodies in a pair that are closed and fill their hull (volume within 1e-6 of it): inside
+        the hull is inside the body.
     """
 
     bodies: Bodies
     vertex_body: IntArray
     pairs: tuple[tuple[int, int], ...]
     untested: int
+    hulls: dict[int, FloatArray] = field(default_factory=dict)
+    convex: frozenset[int] = frozenset()
 
 
 def body_index(vertices: FloatArray, faces: IntArray) -> BodyIndex:
@@ -216,7 +235,28 @@ def body_index(vertices: FloatArray, faces: IntArray) -> BodyIndex:
     vertex_body = np.zeros(len(vertices), dtype=np.intp)
     vertex_body[f.ravel()] = np.repeat(parts.labels, 3)
     pairs, untested = overlapping_pairs(vertices, f, parts)
-    return BodyIndex(parts, vertex_body, tuple(pairs), untested)
+    v = np.asarray(vertices, dtype=np.float64)
+    hulls: dict[int, FloatArray] = {}
+    convex = set()
+    for k in sorted({b for pair in pairs for b in pair}):
+        tri = f[parts.labels == k]
+        try:
+            hull = ConvexHull(v[np.unique(tri)])
+        except (QhullError, ValueError):
+            continue
+        hulls[k] = np.asarray(hull.equations, dtype=np.float64)
+        edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        corners = v[tri]
+        volume = abs(
+            float(
+                np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum()
+            )
+            / 6.0
+        )
+        if np.all(counts == 2) and volume >= (1.0 - 1e-6) * float(hull.volume):
+            convex.add(k)
+    return BodyIndex(parts, vertex_body, tuple(pairs), untested, hulls, frozenset(convex))
 
 
 def buried(
@@ -268,6 +308,16 @@ def buried(
             ask = np.flatnonzero(
                 (owner == mine) & ~mask & np.all((pts >= lo - pad) & (pts <= hi + pad), axis=1)
             )
+            planes = index.hulls.get(other)
+            if planes is not None and len(ask):
+                # outside the other body's hull is outside the body; inside the hull of a
+                # convex body is inside it (on its surface included)
+                height = (pts[ask] @ planes[:, :3].T + planes[:, 3]).max(axis=1)
+                in_hull = height <= pad
+                if other in index.convex:
+                    mask[ask[in_hull]] = True
+                    continue
+                ask = ask[in_hull]
             if len(ask) == 0:
                 continue
             affordable = max(0, (budget - spent) // len(theirs))

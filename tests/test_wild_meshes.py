@@ -12,7 +12,7 @@ import pytest
 import trimesh
 from fastapi.testclient import TestClient
 
-from planner.bodies import overlapping_pairs, split_bodies, winding_numbers
+from planner.bodies import body_index, buried, overlapping_pairs, split_bodies, winding_numbers
 from planner.errors import InputError
 from planner.mesh import load_mesh, mesh_from_arrays
 from planner.plan import Contact, plan
@@ -583,3 +583,21 @@ def test_glb_nested_rotated_and_instanced_nodes() -> None:
     want = np.unique(np.round(expected.vertices, 9), axis=0)
     np.testing.assert_allclose(got, want, atol=1e-9)
     assert any(w.startswith("merged 3 bodies") for w in info.warnings), info.warnings
+
+
+def test_buried_inside_a_non_convex_body_and_the_work_budget() -> None:
+    """A bead inside the tube of a torus (not convex: the winding number decides, not the
+    hull): every bead vertex is buried; with no work budget none is checked, and says so."""
+    torus = trimesh.creation.torus(major_radius=0.05, minor_radius=0.015)
+    bead = trimesh.creation.icosphere(subdivisions=1, radius=0.005)
+    bead.apply_translation([0.05, 0.0, 0.0])
+    both = trimesh.util.concatenate([torus, bead])
+    index = body_index(np.asarray(both.vertices), np.asarray(both.faces))
+    assert index.bodies.count == 2 and index.pairs == ((0, 1),) and index.convex == {1}
+    owner = index.vertex_body
+    mask, unchecked = buried(index, np.asarray(both.triangles), np.asarray(both.vertices), owner)
+    assert unchecked == 0 and np.array_equal(mask, owner == 1)
+    mask, unchecked = buried(
+        index, np.asarray(both.triangles), np.asarray(both.vertices), owner, budget=0
+    )
+    assert not mask.any() and unchecked == len(bead.vertices)
