@@ -19,10 +19,12 @@ from dataclasses import dataclass, field
 
 import fcl
 import numpy as np
+import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
+from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
 
 #: At most this many bounding-box-overlapping pairs are tested (the rest are reported untested).
@@ -257,6 +259,14 @@ def body_index(vertices: FloatArray, faces: IntArray) -> BodyIndex:
         if np.all(counts == 2) and volume >= (1.0 - 1e-6) * float(hull.volume):
             convex.add(k)
     return BodyIndex(parts, vertex_body, tuple(pairs), untested, hulls, frozenset(convex))
+
+
+def mesh_bodies(mesh: trimesh.Trimesh) -> BodyIndex:
+    """:func:`body_index` of a trimesh mesh, computed once per mesh content (the loader's
+    warnings and every plan on the mesh share it)."""
+    return derived(
+        mesh, "bodies", lambda m: body_index(np.asarray(m.vertices), np.asarray(m.faces))
+    )
 
 
 def buried(

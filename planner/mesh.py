@@ -40,7 +40,7 @@ from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _components
 
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.bodies import overlapping_pairs, split_bodies
+from planner.bodies import mesh_bodies
 from planner.errors import InputError, LimitError
 from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
 
@@ -641,8 +641,8 @@ def _body_notes(mesh: trimesh.Trimesh, objects: list[str]) -> list[str]:
 
     ``objects`` are the names of the file's objects (scene nodes), empty for arrays.
     """
-    faces = np.asarray(mesh.faces, dtype=np.intp)
-    parts = split_bodies(faces, len(mesh.vertices))
+    index = mesh_bodies(mesh)
+    parts = index.bodies
     source = f" (the file's {len(objects)} objects: {_names(objects)})" if len(objects) > 1 else ""
     if parts.count < 2:
         if len(objects) < 2:
@@ -652,7 +652,7 @@ def _body_notes(mesh: trimesh.Trimesh, objects: list[str]) -> list[str]:
         f"merged {parts.count} bodies (disconnected parts) into one object, planned as one "
         f"rigid body{source}"
     ]
-    pairs, untested = overlapping_pairs(np.asarray(mesh.vertices), faces, parts)
+    pairs, untested = index.pairs, index.untested
     if pairs:
         shown = ", ".join(f"{i} and {j}" for i, j in pairs[:5]) + (
             ", ..." if len(pairs) > 5 else ""

@@ -45,7 +45,7 @@ from threadpoolctl import threadpool_limits
 
 from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.bodies import BodyIndex, body_index, buried
+from planner.bodies import buried, mesh_bodies
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -478,7 +478,7 @@ def _candidates(
 ) -> tuple[IntArray, FloatArray, FloatArray, BoolArray, int]:
     """ids, points, normals, and which candidates lie inside another body of the mesh (with
     the number left unchecked)."""
-    index = derived(mesh, "bodies", _body_index)
+    index = mesh_bodies(mesh)
     if source == "vertices":
         pts = np.asarray(mesh.vertices, dtype=np.float64)
         nrm = np.asarray(mesh.vertex_normals, dtype=np.float64)
@@ -492,12 +492,8 @@ def _candidates(
     return np.arange(len(pts)), pts, nrm, inside, unchecked
 
 
-def _body_index(mesh: trimesh.Trimesh) -> BodyIndex:
-    return body_index(np.asarray(mesh.vertices), np.asarray(mesh.faces))
-
-
 def _buried_vertices(mesh: trimesh.Trimesh) -> tuple[BoolArray, int]:
-    index = derived(mesh, "bodies", _body_index)
+    index = mesh_bodies(mesh)
     return buried(index, np.asarray(mesh.triangles), np.asarray(mesh.vertices), index.vertex_body)
 
 
