@@ -205,6 +205,11 @@ def plan_one(outcome: Outcome, info: MeshInfo, seed: int) -> None:
         outcome.plan, outcome.plan_kind = "crash", f"{type(exc).__name__}: {str(exc)[:80]}"
     else:
         outcome.plan, outcome.grasps = "ok", len(result.grasps)
+        for w in result.warnings:
+            if "inside another body" in w:
+                outcome.extra["buried"] = int(w.split()[1])
+            if "not checked for lying inside" in w:
+                outcome.extra["unchecked"] = int(w.split()[0])
         json.dumps(result.to_dict(), allow_nan=False)  # the REST document must serialise
     outcome.plan_ms = (time.perf_counter() - start) * 1e3
 
@@ -290,6 +295,13 @@ def report(outcomes: list[Outcome], root: Path, http_checked: bool) -> int:
         print(
             f"| {len(planned)} | {p['ok']} | {sum(1 for o in ok if o.grasps)} | {p['typed']} | "
             f"{p['crash']} | {_ms([o.plan_ms for o in planned])} |"
+        )
+        buried = [o.extra["buried"] for o in planned if "buried" in o.extra]
+        unchecked = [o.extra["unchecked"] for o in planned if "unchecked" in o.extra]
+        print(
+            f"  candidates inside another body excluded: in {len(buried)} plans "
+            f"({sum(buried)} candidates); left unchecked (work budget): in {len(unchecked)} "
+            f"plans ({sum(unchecked)} candidates)"
         )
         typed_plans = Counter(o.plan_kind for o in planned if o.plan == "typed")
         for kind, n in typed_plans.most_common():
