@@ -7,6 +7,10 @@ metres.
 
 Processing, in order (the same for both entry points):
 
+0. (files) parse the geometry only: no materials, textures or colours are read, each scene
+   node's transform is applied to its vertices, OBJ relative indices count back from the
+   vertices defined so far, and anything the parser raises is an :class:`InputError` on
+   ``source``;
 1. validate the raw arrays (shape, finite vertices, integer in-range face indices, face count
    at most ``max_faces``);
 2. scale the vertices to metres (``units``);
@@ -21,6 +25,10 @@ Processing, in order (the same for both entry points):
    watertight bodies the right way out (``trimesh.repair.fix_inversion``);
 6. measure: watertightness, volume and volumetric centre of mass when watertight, otherwise the
    area-weighted surface centroid (with a warning), and the torque scale.
+
+Warnings (``MeshInfo.warnings``) also say how many bodies and file objects were merged, which
+bodies overlap or touch (:mod:`planner.bodies`), and when the largest extent is implausible for
+a grasp (outside :data:`PLAUSIBLE_EXTENT`: "are the units right?").
 """
 
 from __future__ import annotations
@@ -318,7 +326,8 @@ def _normal_obj_text(data: bytes) -> bytes:
     return data
 
 
-_NEGATIVE_INDEX = re.compile(rb"^[ \t]*[fl][ \t][^\n]*?(?<=[\s/])-\d", re.MULTILINE)
+#: a face or line element with a minus sign (after :func:`_normal_obj_text`: no tabs, no CR)
+_NEGATIVE_INDEX = re.compile(rb"\n[ ]*[fl] [^\n-]*-")
 _OBJ_COUNTED = {b"v": 0, b"vt": 1, b"vn": 2}
 
 
@@ -331,7 +340,7 @@ def _absolute_obj_indices(data: bytes) -> bytes:
     vertex comes before every face; with several objects each using ``-1``.. it turns every
     object into the last one. Text without negative indices is returned as is.
     """
-    if _NEGATIVE_INDEX.search(data) is None:
+    if _NEGATIVE_INDEX.search(b"\n" + data) is None:
         return data
     lines = data.replace(b"\r\n", b"\n").replace(b"\\\n", b"").split(b"\n")
     counts = [0, 0, 0]
