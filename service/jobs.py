@@ -1,25 +1,36 @@
 """Work done in the planning worker processes: mesh parsing, planning, grasp evaluation.
 
-Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). A
-planner error is raised as is and reported by :mod:`service.workers` as a typed error dict.
+Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). The
+planner-error mapping lives here, both ways: in the worker a planner error becomes a
+:class:`service.workers.JobFailed` (kind, message, field), and in the server :func:`rebuild`
+turns it back into the planner's exception, which :mod:`service.problems` answers.
 Each process keeps its last few meshes (as :class:`planner.mesh.MeshInfo`, with trimesh's caches
 and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them.
 """
 
 from __future__ import annotations
 
+import functools
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import trimesh
 
 from planner.collision import Box, FingerModel, Plane
-from planner.errors import InputError, LimitError
+from planner.errors import (
+    DegenerateContactsError,
+    InputError,
+    LimitError,
+    PlannerError,
+    SolverError,
+)
 from planner.export import heatmap_document
 from planner.grasp import evaluate_grasp
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.plan import Contact, plan
+from service.workers import JobFailed
 
 #: meshes kept per worker process
 _KEEP = 8
@@ -159,33 +170,63 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
     return out.to_dict()
 
 
-def sleep(job: dict[str, Any]) -> dict[str, Any]:
-    """Sleep ``seconds`` (for tests of deadlines and worker replacement)."""
-    import time
-
-    time.sleep(float(job["seconds"]))
-    return {"slept": float(job["seconds"])}
+class JobCrashed(Exception):
+    """A job failed on a bug or a planner error that names no input (kind ``internal``)."""
 
 
-def allocate(job: dict[str, Any]) -> dict[str, Any]:
-    """Allocate and touch ``bytes`` bytes (for tests of the workers' memory limit)."""
-    block = np.ones(int(job["bytes"]), dtype=np.uint8)
-    return {"allocated": int(block.sum())}
+class JobOutOfMemory(Exception):
+    """A job ran out of its worker's memory limit (kind ``memory``)."""
 
 
-def pid(job: dict[str, Any]) -> dict[str, Any]:
-    """The worker's process id (for tests)."""
-    import os
+#: the planner's errors as job-failure kinds, most derived first (both directions)
+_KINDS: tuple[tuple[type[PlannerError], str], ...] = (
+    (LimitError, "limit"),
+    (DegenerateContactsError, "degenerate"),
+    (InputError, "input"),
+    (SolverError, "solver"),
+    (PlannerError, "internal"),
+)
 
-    return {"pid": os.getpid()}
+
+def _typed(job: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """``job``, with a planner error raised as :class:`JobFailed` (its kind, message, field):
+    the pool carries it back without knowing the planner."""
+
+    @functools.wraps(job)
+    def run(payload: Any) -> Any:
+        try:
+            return job(payload)
+        except PlannerError as exc:
+            kind = next(k for t, k in _KINDS if isinstance(exc, t))
+            if isinstance(exc, InputError):
+                raise JobFailed(kind, exc.message, exc.field) from None
+            raise JobFailed(kind, str(exc), None) from None
+
+    return run
 
 
-JOBS = {
-    "parse_file": parse_file,
-    "parse_arrays": parse_arrays,
-    "plan": run_plan,
-    "force_closure": run_force_closure,
-    "sleep": sleep,
-    "pid": pid,
-    "allocate": allocate,
+def rebuild(failed: JobFailed) -> Exception:
+    """The exception a failed job stands for, in the server: the planner's own InputError,
+    LimitError or SolverError (with the field and message it had in the worker), or
+    :class:`JobCrashed` / :class:`JobOutOfMemory`."""
+    if failed.kind == "memory":
+        return JobOutOfMemory(failed.message)
+    if failed.kind == "limit":
+        return LimitError(failed.field or "mesh", failed.message)
+    if failed.kind in ("input", "degenerate"):
+        return InputError(failed.field or "body", failed.message)
+    if failed.kind == "solver":
+        return SolverError(failed.message)
+    return JobCrashed(failed.message)
+
+
+#: the production job table (``service.jobs:JOBS``, the pool's default)
+JOBS: dict[str, Callable[[Any], Any]] = {
+    name: _typed(job)
+    for name, job in (
+        ("parse_file", parse_file),
+        ("parse_arrays", parse_arrays),
+        ("plan", run_plan),
+        ("force_closure", run_force_closure),
+    )
 }

@@ -8,12 +8,27 @@ these statuses and titles, and that each example is what the service really answ
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from planner.errors import InputError, LimitError, PlannerError, SolverError
+from service.jobs import JobCrashed, JobOutOfMemory
+from service.workers import DeadlineExceeded, PoolClosed, QueueFull, WorkerDied
+
+logger = logging.getLogger(__name__)
 
 #: the base of every problem ``type`` URI
 TYPE_BASE = "https://grasp-planner.dev/problems/"
 PROBLEM = "application/problem+json"
+#: where the OpenAPI document keeps the Problem schema
+SCHEMA_REF = "#/components/schemas/Problem"
 
 
 @dataclass(frozen=True)
@@ -278,3 +293,211 @@ def markdown_table(full_uris: bool = True) -> str:
         for p in PROBLEM_TYPES.values()
     ]
     return "\n".join(rows)
+
+
+class ProblemError(HTTPException):
+    """An error answered as problem+json: ``status``, ``title``, ``detail``, the offending
+    ``field`` and the problem ``kind`` (a key of :data:`PROBLEM_TYPES`; by default the title in
+    lower case with dashes)."""
+
+    def __init__(
+        self,
+        status: int,
+        title: str,
+        detail: str,
+        field: str | None = None,
+        kind: str | None = None,
+        errors: list[dict[str, Any]] | None = None,
+        headers: Mapping[str, str] | None = None,
+    ) -> None:
+        super().__init__(
+            status_code=status, detail=detail, headers=dict(headers) if headers else None
+        )
+        self.title = title
+        self.field = field
+        self.kind = kind or title.lower().replace(" ", "-")
+        self.errors = errors
+
+    def response(self) -> JSONResponse:
+        """The problem+json answer (also an ASGI app: middleware can ``await`` it)."""
+        body: dict[str, Any] = {
+            "type": TYPE_BASE + self.kind,
+            "title": self.title,
+            "status": self.status_code,
+            "detail": str(self.detail),
+            "field": self.field,
+        }
+        if self.errors is not None:
+            body["errors"] = self.errors
+        return JSONResponse(
+            body, status_code=self.status_code, media_type=PROBLEM, headers=self.headers
+        )
+
+
+def invalid_input(field: str, detail: str) -> ProblemError:
+    """422 ``invalid-input`` naming ``field``; the detail reads ``"field: detail"``."""
+    return ProblemError(
+        422, "Invalid input", f"{field}: {detail}", field=field, kind="invalid-input"
+    )
+
+
+def unknown_mesh(mesh_id: str, field: str, hint: str = "") -> ProblemError:
+    """404 ``unknown-mesh``: no stored mesh has id ``mesh_id`` (given as ``field``)."""
+    return ProblemError(
+        404, "Unknown mesh", f"no mesh with id {mesh_id!r}{hint}", field=field, kind="unknown-mesh"
+    )
+
+
+# -- from exceptions to problems ---------------------------------------------------------------
+
+_RETRY = {"Retry-After": "1"}
+
+#: The one table from an exception raised while answering a request to its problem. Job errors
+#: come back from the worker pool rebuilt as the planner's own exceptions (service.jobs.rebuild),
+#: so a planner error maps to the same problem whether it was raised here or in a worker. Each
+#: type gets its own handler, so Starlette picks the most derived one (LimitError before
+#: InputError); no bare ValueError here (pydantic and Starlette raise it).
+EXCEPTION_PROBLEMS: tuple[tuple[type[Exception], Any], ...] = (
+    (
+        LimitError,
+        lambda e: ProblemError(
+            413, "Mesh too large", e.message, e.field or "mesh", kind="mesh-limit"
+        ),
+    ),
+    (
+        JobOutOfMemory,
+        lambda e: ProblemError(413, "Mesh too large", str(e), "mesh", kind="mesh-limit"),
+    ),
+    (
+        InputError,
+        lambda e: ProblemError(422, "Invalid input", str(e), e.field, kind="invalid-input"),
+    ),
+    (SolverError, lambda e: ProblemError(500, "Internal error", str(e), kind="internal")),
+    (JobCrashed, lambda e: ProblemError(500, "Internal error", str(e), kind="internal")),
+    (PlannerError, lambda e: ProblemError(500, "Internal error", str(e), kind="internal")),
+    (QueueFull, lambda e: ProblemError(503, "Overloaded", str(e), headers=_RETRY)),
+    (
+        DeadlineExceeded,
+        lambda e: ProblemError(504, "Deadline exceeded", str(e), kind="deadline"),
+    ),
+    (
+        WorkerDied,
+        lambda e: ProblemError(503, "Worker died", f"{e}; it was replaced, retry", headers=_RETRY),
+    ),
+    (PoolClosed, lambda e: ProblemError(503, "Not ready", str(e))),
+)
+
+
+def problem_of(exc: BaseException) -> ProblemError | None:
+    """The problem :data:`EXCEPTION_PROBLEMS` gives ``exc`` (its most derived listed type), or
+    None if it lists none of its types."""
+    makers = dict(EXCEPTION_PROBLEMS)
+    for cls in type(exc).__mro__:
+        if cls in makers:
+            found: ProblemError = makers[cls](exc)
+            return found
+    return None
+
+
+def field_of(loc: tuple[Any, ...]) -> str:
+    """The problem ``field`` of a pydantic error location (``contacts[1].position``)."""
+    if len(loc) == 2 and loc[0] == "body" and isinstance(loc[1], int):
+        return "body"  # a JSON decode error: loc[1] is the character offset
+    parts = [str(p) for p in loc if p not in ("body", "query", "path")]
+    out = ""
+    for p in parts:
+        if p.isdigit():
+            out += f"[{p}]"
+        elif p in ("by-id", "arrays", "file-data", "plane", "box"):
+            continue
+        elif "[" in p or "-" in p:  # union member tags like "function-after[...]"
+            continue
+        else:
+            out += ("." if out else "") + p
+    return out or "body"
+
+
+async def _validation(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    for e in exc.errors():
+        if e.get("type") == "json_invalid":  # not a value problem: the body is unreadable
+            ctx = e.get("ctx") or {}
+            loc = tuple(e.get("loc", ()))
+            where = f" at character {loc[1]}" if len(loc) == 2 else ""
+            return ProblemError(
+                400,
+                "Malformed body",
+                f"body: not valid JSON ({ctx.get('error', 'JSON decode error')}{where})",
+                field="body",
+                kind="malformed-body",
+            ).response()
+    errors = [
+        {
+            "field": field_of(tuple(e.get("loc", ()))),
+            "message": str(e.get("msg", "")),
+            "type": str(e.get("type", "")),
+        }
+        for e in exc.errors()
+    ]
+    first = errors[0] if errors else {"field": "body", "message": "invalid request"}
+    return ProblemError(
+        422,
+        "Invalid request",
+        f"{first['field']}: {first['message']}",
+        field=first["field"],
+        kind="validation",
+        errors=errors,
+    ).response()
+
+
+async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    if isinstance(exc, ProblemError):
+        return exc.response()
+    headers = getattr(exc, "headers", None)
+    if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
+        cause = exc.__cause__
+        why = f"{type(cause).__name__}: {cause}" if cause is not None else str(exc.detail)
+        return ProblemError(
+            400,
+            "Malformed body",
+            f"body: cannot be read ({why})",
+            field="body",
+            kind="malformed-body",
+            headers=headers,
+        ).response()
+    if exc.status_code == 404:
+        return ProblemError(
+            404, "Not found", str(exc.detail), kind="not-found", headers=headers
+        ).response()
+    if exc.status_code == 405:
+        return ProblemError(
+            405, "Method not allowed", str(exc.detail), kind="method-not-allowed", headers=headers
+        ).response()
+    return ProblemError(
+        exc.status_code, "Error", str(exc.detail), kind="http-error", headers=headers
+    ).response()
+
+
+async def _mapped(request: Request, exc: Exception) -> JSONResponse:
+    found = problem_of(exc)
+    assert found is not None  # registered only for the types of EXCEPTION_PROBLEMS
+    return found.response()
+
+
+async def _crashed(request: Request, exc: Exception) -> JSONResponse:
+    logger.exception("unhandled error on %s", request.url.path)
+    return ProblemError(
+        500, "Internal error", f"{type(exc).__name__}: the service failed", kind="internal"
+    ).response()
+
+
+def install(app: FastAPI) -> None:
+    """Answer every error of ``app`` as problem+json: request validation, HTTP errors (and
+    :class:`ProblemError`), the exceptions of :data:`EXCEPTION_PROBLEMS`, and any other
+    exception as a logged 500."""
+    app.add_exception_handler(RequestValidationError, _validation)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+    for cls, _ in EXCEPTION_PROBLEMS:
+        app.add_exception_handler(cls, _mapped)
+    app.add_exception_handler(Exception, _crashed)

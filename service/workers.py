@@ -9,20 +9,24 @@ a helper thread until the deadline. Past the deadline the worker is killed and r
 helper thread, not the request's coroutine, hands the worker back, so a client that disconnects
 (its coroutine cancelled) leaks nothing.
 
-Workers start from a fork server that has imported the planner already, so a replacement is
-ready in well under a second. Each worker may get an address-space limit, so one hostile mesh
-fails alone (``MemoryError`` in that worker, reported as :class:`JobFailed` kind ``memory``).
+Workers start from a fork server that has imported the job table's module already, so a
+replacement is ready in well under a second. Each worker may get an address-space limit, so one
+hostile mesh fails alone (``MemoryError`` in that worker, reported as :class:`JobFailed` kind
+``memory``). The pool knows nothing of the planner: a job table (``service.jobs:JOBS``) says
+what runs, and its jobs report typed failures as :class:`JobFailed`.
 """
 
 from __future__ import annotations
 
 import asyncio
+import importlib
 import logging
 import multiprocessing as mp
 import os
 import signal
 import threading
 import time
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -57,8 +61,9 @@ class PoolClosed(PoolError):
 
 @dataclass
 class JobFailed(PoolError):
-    """The job raised. ``kind``: ``input`` (a planner InputError: ``field`` names it), ``limit``
-    (over a size limit), ``degenerate``, ``solver``, ``memory`` or ``internal``."""
+    """The job failed. ``kind``: what the job table says (``service.jobs``: ``input``,
+    ``limit``, ``degenerate``, ``solver``), or the pool's own ``memory`` (the worker's
+    address-space limit) and ``internal`` (any other exception); ``field`` names the input."""
 
     kind: str
     message: str
@@ -68,8 +73,20 @@ class JobFailed(PoolError):
         return f"{self.kind}: {self.message}"
 
 
-def _worker_main(conn: Connection, memory_bytes: int) -> None:
-    """Serve jobs from ``conn`` until it closes."""
+#: the start handshake's job, built in (every table answers it with the worker's pid)
+_PING = "__ping__"
+
+
+def _job_table(spec: str) -> Mapping[str, Callable[[Any], Any]]:
+    """The job table named ``"module:attr"`` (imported in the worker: the fork server is shared
+    by every pool of a process, so its preload may be another table's module)."""
+    module, _, attr = spec.partition(":")
+    table: Mapping[str, Callable[[Any], Any]] = getattr(importlib.import_module(module), attr)
+    return table
+
+
+def _worker_main(conn: Connection, memory_bytes: int, job_table: str) -> None:
+    """Serve jobs of ``job_table`` from ``conn`` until it closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when workers stop
     # Lower priority than the server process: its event loop (health checks, shedding, parsing
     # requests) must answer at once even when every worker keeps a core busy.
@@ -81,15 +98,7 @@ def _worker_main(conn: Connection, memory_bytes: int) -> None:
         import resource
 
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-    from planner.errors import (
-        DegenerateContactsError,
-        InputError,
-        LimitError,
-        PlannerError,
-        SolverError,
-    )
-    from service.jobs import JOBS
-
+    table = _job_table(job_table)
     while True:
         try:
             message = conn.recv()
@@ -99,17 +108,12 @@ def _worker_main(conn: Connection, memory_bytes: int) -> None:
             return
         name, payload = message
         try:
-            reply: tuple[str, Any] = ("ok", JOBS[name](payload))
-        except LimitError as exc:
-            reply = ("error", ("limit", exc.message, exc.field))
-        except DegenerateContactsError as exc:
-            reply = ("error", ("degenerate", exc.message, exc.field))
-        except InputError as exc:
-            reply = ("error", ("input", exc.message, exc.field))
-        except SolverError as exc:
-            reply = ("error", ("solver", str(exc), None))
-        except PlannerError as exc:
-            reply = ("error", ("internal", str(exc), None))
+            if name == _PING:
+                reply: tuple[str, Any] = ("ok", os.getpid())
+            else:
+                reply = ("ok", table[name](payload))
+        except JobFailed as exc:
+            reply = ("error", (exc.kind, exc.message, exc.field))
         except MemoryError:
             reply = ("error", ("memory", "the job ran out of its memory limit", None))
         except Exception as exc:  # a bug: report it, keep serving
@@ -122,10 +126,12 @@ def _worker_main(conn: Connection, memory_bytes: int) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx: Any, memory_bytes: int) -> None:
+    def __init__(self, ctx: Any, memory_bytes: int, job_table: str) -> None:
         parent, child = ctx.Pipe(duplex=True)
         self.conn: Connection = parent
-        self.process = ctx.Process(target=_worker_main, args=(child, memory_bytes), daemon=True)
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, memory_bytes, job_table), daemon=True
+        )
         self.process.start()
         child.close()
 
@@ -145,17 +151,32 @@ class _Worker:
 class WorkerPool:
     """``size`` worker processes; at most ``queue_size`` requests wait for one.
 
-    Use from one asyncio event loop: ``await pool.run(name, payload, timeout)``.
+    Use from one asyncio event loop: ``await pool.run(name, payload, timeout)``. The jobs are
+    those of ``job_table`` (``"module:attr"``, a mapping from name to a function of one
+    picklable payload); a job reports a typed failure by raising :class:`JobFailed`.
+    ``preload``: the modules the fork server imports once (by default the table's module), so
+    that a replacement worker starts with its heavy imports done.
     """
 
-    def __init__(self, size: int, queue_size: int, memory_bytes: int = 0) -> None:
+    def __init__(
+        self,
+        size: int,
+        queue_size: int,
+        memory_bytes: int = 0,
+        job_table: str = "service.jobs:JOBS",
+        preload: tuple[str, ...] | None = None,
+    ) -> None:
         self.size = size
         self.queue_size = queue_size
         self.memory_bytes = memory_bytes
+        self.job_table = job_table
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         self._ctx = mp.get_context(method)
         if method == "forkserver":
-            self._ctx.set_forkserver_preload(["service.jobs"])
+            # Python 3.11's fork server ignores the parent's sys.path: preload modules that
+            # import from site-packages (a test table's module would fail there, silently)
+            modules = preload if preload is not None else (job_table.partition(":")[0],)
+            self._ctx.set_forkserver_preload(list(modules))
         self._workers: list[_Worker] = []
         self._idle: asyncio.Queue[_Worker] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -180,9 +201,9 @@ class WorkerPool:
             self._idle.put_nowait(w)
 
     def _start_all(self) -> list[_Worker]:
-        workers = [_Worker(self._ctx, self.memory_bytes) for _ in range(self.size)]
+        workers = [_Worker(self._ctx, self.memory_bytes, self.job_table) for _ in range(self.size)]
         for w in workers:
-            w.conn.send(("pid", {}))
+            w.conn.send((_PING, None))
         for w in workers:
             if not w.conn.poll(60):
                 raise RuntimeError("a planning worker did not start within 60 s")
@@ -295,7 +316,7 @@ class WorkerPool:
         return outcome
 
     def _replace(self, old: _Worker) -> _Worker:
-        new = _Worker(self._ctx, self.memory_bytes)
+        new = _Worker(self._ctx, self.memory_bytes, self.job_table)
         with self._lock:
             self._workers = [new if w is old else w for w in self._workers]
             self.replaced += 1

@@ -25,6 +25,7 @@ from typing import Any
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from pool_jobs import TABLE
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.app import SWAGGER_DIR, create_app
@@ -163,12 +164,19 @@ def test_an_installed_wheel_serves_the_docs_assets(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------ problem types
 
 
-def _problem_sites() -> list[tuple[int, int | None, str, str]]:
-    """Every problem the service's code can build: (line, status or None when computed,
-    title, kind), from the calls of ``ProblemError`` and ``problem`` in service/app.py."""
-    tree = ast.parse((ROOT / "service" / "app.py").read_text())
+def _problem_sites() -> list[tuple[str, int | None, str, str]]:
+    """Every problem the service's code can build: (file:line, status or None when computed,
+    title, kind), from the calls of ``ProblemError`` in every module of service/."""
     sites = []
-    for node in ast.walk(tree):
+    for path in sorted((ROOT / "service").rglob("*.py")):
+        sites += _problem_sites_in(path)
+    return sites
+
+
+def _problem_sites_in(path: Path) -> list[tuple[str, int | None, str, str]]:
+    sites = []
+    where = path.relative_to(ROOT)
+    for node in ast.walk(ast.parse(path.read_text())):
         if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)):
             continue
         if node.func.id not in ("ProblemError", "problem") or len(node.args) < 2:
@@ -182,7 +190,7 @@ def _problem_sites() -> list[tuple[int, int | None, str, str]]:
             if kw.arg == "kind" and isinstance(kw.value, ast.Constant):
                 kind = str(kw.value.value)
         status = status_node.value if isinstance(status_node, ast.Constant) else None
-        sites.append((node.lineno, status, title, kind))
+        sites.append((f"{where}:{node.lineno}", status, title, kind))
     return sites
 
 
@@ -190,11 +198,11 @@ def test_every_problem_the_code_raises_is_documented() -> None:
     sites = _problem_sites()
     assert len(sites) > 20
     for line, status, title, kind in sites:
-        assert kind in PROBLEM_TYPES, f"service/app.py:{line}: {kind!r} is not in the table"
+        assert kind in PROBLEM_TYPES, f"{line}: {kind!r} is not in the table"
         documented = PROBLEM_TYPES[kind]
-        assert title == documented.title, f"service/app.py:{line}: {title!r} vs {documented}"
+        assert title == documented.title, f"{line}: {title!r} vs {documented}"
         if status is not None:
-            assert status == documented.status, f"service/app.py:{line}: {status} vs {documented}"
+            assert status == documented.status, f"{line}: {status} vs {documented}"
     assert {kind for *_, kind in sites} == set(PROBLEM_TYPES), "a documented type is never used"
 
 
@@ -259,7 +267,9 @@ def test_every_documented_problem_example_is_what_the_service_answers() -> None:
     """Each example in the table, provoked for real (the numbers of limits and timings may
     differ: these run with small limits and a short deadline)."""
     limits = Settings(pool_size=1, queue_size=0, deadline_s=1.5, max_body_bytes=256 * 1024)
-    with TestClient(create_app(limits.model_copy(update={"max_mesh_faces": 500}))) as c:
+    with TestClient(
+        create_app(limits.model_copy(update={"max_mesh_faces": 500}), job_table=TABLE)
+    ) as c:
         far = [dict(x) for x in DEMO_PLAN["contacts"]]
         far[1] = {"position": [0.0, 0.0, 0.5]}
         json_type = {"content-type": "application/json"}

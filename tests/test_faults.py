@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from fastapi.testclient import TestClient
+from pool_jobs import TABLE
 
 from planner.objects import box602
 from service.app import create_app
@@ -34,7 +35,9 @@ def _settle(pool, timeout: float = 10.0) -> None:  # type: ignore[no-untyped-def
 
 @pytest.fixture
 def client():  # type: ignore[no-untyped-def]
-    with TestClient(create_app(Settings(pool_size=2, queue_size=8, deadline_s=3.0))) as c:
+    with TestClient(
+        create_app(Settings(pool_size=2, queue_size=8, deadline_s=3.0), job_table=TABLE)
+    ) as c:
         yield c
 
 
@@ -150,7 +153,7 @@ def test_a_job_over_the_memory_limit_fails_alone() -> None:
     """A worker's address space is bounded: a job that needs more gets MemoryError, reported
     as kind "memory" (413 over HTTP), and the same worker goes on serving."""
     settings = Settings(pool_size=1, worker_memory_bytes=1024**3)
-    with TestClient(create_app(settings)) as c:
+    with TestClient(create_app(settings, job_table=TABLE)) as c:
         pool = c.app.state.pool
         pids = list(pool.pids)
         job = c.portal.start_task_soon(pool.run, "allocate", {"bytes": 2 * 1024**3}, 30.0)

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from pool_jobs import TABLE
 
 from planner.objects import box602, torus1225
 from service.app import create_app
@@ -26,7 +27,7 @@ BOX_CONTACTS = [
 
 
 def _client(**settings: object) -> TestClient:
-    return TestClient(create_app(Settings(**settings)))  # type: ignore[arg-type]
+    return TestClient(create_app(Settings(**settings), job_table=TABLE))  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")

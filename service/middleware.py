@@ -1,0 +1,103 @@
+"""The service's ASGI middleware: body limits and shedding (:class:`Intake`), request metrics
+(:func:`count`)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from fastapi import Request, Response
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from service.metrics import Metrics
+from service.problems import ProblemError
+
+
+class Intake:
+    """Refuse bodies over ``max_bytes``, counted on the bytes actually received (a lying or
+    absent Content-Length, chunked transfer) as well as on the declared length. Also sheds
+    work requests with 503 before reading their bodies when the planning pool is saturated
+    (``overloaded()``), so overload is answered in constant time."""
+
+    def __init__(
+        self, app: ASGIApp, max_bytes: int, overloaded: Any = None, on_shed: Any = None
+    ) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+        self.overloaded = overloaded
+        self.on_shed = on_shed
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        if (
+            self.overloaded is not None
+            and scope.get("method") == "POST"
+            and str(scope.get("path", "")).startswith("/v1/")
+            and self.overloaded()
+        ):
+            if self.on_shed is not None:
+                self.on_shed()
+            response = ProblemError(
+                503,
+                "Overloaded",
+                "every planning worker is busy and the queue is full; retry later",
+                kind="overloaded",
+                headers={"Retry-After": "1"},
+            ).response()
+            await response(scope, receive, send)
+            return
+        declared = dict(scope.get("headers") or []).get(b"content-length")
+        if declared is not None:
+            try:
+                size = int(declared)
+            except ValueError:
+                size = -1
+            if size > self.max_bytes:
+                too_large = ProblemError(
+                    413,
+                    "Payload too large",
+                    self._detail(f"declares {size} bytes"),
+                    field="body",
+                )
+                await too_large.response()(scope, receive, send)
+                return
+        received = 0
+        limit = self.max_bytes
+
+        async def counted() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > limit:
+                    raise ProblemError(
+                        413,
+                        "Payload too large",
+                        self._detail(f"sent more than {limit} bytes"),
+                        field="body",
+                    )
+            return message
+
+        await self.app(scope, counted, send)
+
+    def _detail(self, what: str) -> str:
+        return (
+            f"the request body {what}; the limit is {self.max_bytes} bytes (GRASP_MAX_BODY_BYTES)"
+        )
+
+
+async def count(request: Request, call_next: Any) -> Response:
+    """Count every request by method, route and status, with its latency."""
+    metrics: Metrics = request.app.state.metrics
+    start = time.perf_counter()
+    status = 500
+    try:
+        response = await call_next(request)
+        status = response.status_code
+        return response
+    finally:
+        route = request.scope.get("route")
+        path = getattr(route, "path", None) or "unmatched"
+        metrics.request(request.method, path, status, time.perf_counter() - start)

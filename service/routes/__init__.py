@@ -1,0 +1,1 @@
+"""The service's routes, one APIRouter per concern: health, docs, meshes, planning."""

@@ -1,0 +1,88 @@
+"""``POST /v1/plan`` and ``POST /v1/force-closure``: planner calls in the worker pool."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body
+
+from service.deps import MeshesDep, MetricsDep, RunnerDep, SettingsDep
+from service.models import (
+    FC_EXAMPLES,
+    PLAN_EXAMPLES,
+    ForceClosureRequest,
+    ForceClosureResponse,
+    PlanRequest,
+    PlanResponse,
+)
+from service.problems import SCHEMA_REF
+from service.problems import responses as problem_responses
+
+router = APIRouter()
+
+
+def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
+    return problem_responses(method, path, SCHEMA_REF)
+
+
+@router.post(
+    "/v1/plan",
+    response_model=PlanResponse,
+    tags=["planning"],
+    summary="Plan the n-th finger",
+    operation_id="plan",
+    responses=_responses("post", "/v1/plan"),
+)
+async def plan_route(
+    body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)],
+    meshes: MeshesDep,
+    run: RunnerDep,
+    settings: SettingsDep,
+    metrics: MetricsDep,
+) -> dict[str, Any]:
+    """Given a mesh and the n-1 fixed fingertips, every candidate location of the n-th
+    finger is tested for force closure; the feasible ones are checked for collisions of the
+    finger model with the object, the other fingers and the obstacles, and the best `top_k`
+    are ranked by Ferrari-Canny epsilon (or margin), each with a certificate,
+    `min_friction` and `robustness`. No solution is a 200 with an empty `grasps` list and a
+    warning. Positions are metres in the object frame; normals point outward."""
+    mesh = await meshes.resolve(body.mesh)
+    out = await run(
+        "plan",
+        {
+            "mesh_id": mesh.id,
+            "mesh": mesh.payload,
+            "request": body.model_dump(exclude={"mesh"}),
+            "threads": settings.plan_threads,
+        },
+    )
+    metrics.stages(out.get("timings_ms", {}))
+    return dict(out)
+
+
+@router.post(
+    "/v1/force-closure",
+    response_model=ForceClosureResponse,
+    tags=["planning"],
+    summary="Evaluate a whole grasp",
+    operation_id="forceClosure",
+    responses=_responses("post", "/v1/force-closure"),
+)
+async def force_closure_route(
+    body: Annotated[ForceClosureRequest, Body(openapi_examples=FC_EXAMPLES)],
+    meshes: MeshesDep,
+    run: RunnerDep,
+) -> dict[str, Any]:
+    """Is this grasp force closure (exact test), and how good is it: Ferrari-Canny epsilon,
+    margin and a certificate anyone can re-check. The last contact plays the n-th finger
+    for the margin and the certificate."""
+    mesh = await meshes.resolve(body.mesh)
+    out = await run(
+        "force_closure",
+        {
+            "mesh_id": mesh.id,
+            "mesh": mesh.payload,
+            "request": body.model_dump(exclude={"mesh"}),
+        },
+    )
+    return dict(out)

@@ -1,0 +1,43 @@
+"""Test-only jobs for the worker pool: the production table plus ``sleep``, ``allocate`` and
+``pid``. Apps that run them are built with ``create_app(settings, job_table=TABLE)``; the
+workers import this module by name (pytest puts tests/ on sys.path, the fork server inherits
+it)."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from service.jobs import JOBS as SERVICE_JOBS
+
+#: the job table spec for create_app / WorkerPool
+TABLE = "pool_jobs:JOBS"
+
+
+def sleep(job: dict[str, Any]) -> dict[str, Any]:
+    """Sleep ``seconds`` (for tests of deadlines and worker replacement)."""
+    time.sleep(float(job["seconds"]))
+    return {"slept": float(job["seconds"])}
+
+
+def allocate(job: dict[str, Any]) -> dict[str, Any]:
+    """Allocate and touch ``bytes`` bytes (for tests of the workers' memory limit)."""
+    block = np.ones(int(job["bytes"]), dtype=np.uint8)
+    return {"allocated": int(block.sum())}
+
+
+def pid(job: dict[str, Any]) -> dict[str, Any]:
+    """The worker's process id."""
+    return {"pid": os.getpid()}
+
+
+JOBS: dict[str, Callable[[Any], Any]] = {
+    **SERVICE_JOBS,
+    "sleep": sleep,
+    "allocate": allocate,
+    "pid": pid,
+}
