@@ -9,8 +9,8 @@ committed: the files are read where pip put them.
 
 For each file (units taken as metres: the files carry none):
 
-* **load**: ``planner.mesh.load_mesh(path)``: loaded, a typed error (``InputError``, by kind)
-  or a crash (any other exception: a bug);
+* **load**: ``planner.geometry.mesh.load_mesh(path)``: loaded, a typed error (``InputError``, by
+  kind) or a crash (any other exception: a bug);
 * **plan** (a seeded sample of the loaded meshes): three fixed fingertips at the vertices most
   extreme along three seeded directions, a fingertip sphere and link sized to the mesh
   (radius 2% of the largest extent, within 1-10 mm; link 8 radii), a table under the lowest
@@ -44,10 +44,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from planner.collision import FingerModel, Plane  # noqa: E402
+from planner import Contact, plan  # noqa: E402
 from planner.errors import InputError, PlannerError  # noqa: E402
-from planner.mesh import FILE_TYPES, MeshInfo, load_mesh  # noqa: E402
-from planner.plan import Contact, plan  # noqa: E402
+from planner.geometry.collision import FingerModel, Plane  # noqa: E402
+from planner.geometry.mesh import FILE_TYPES, MeshInfo, load_mesh  # noqa: E402
 
 #: the package whose data files make the default corpus
 DEFAULT_PACKAGE = "pybullet_data"
@@ -62,7 +62,7 @@ def package_dir(name: str = DEFAULT_PACKAGE) -> Path | None:
 
 
 def corpus_files(root: Path) -> list[Path]:
-    """Every mesh file under ``root`` that :func:`planner.mesh.load_mesh` reads, sorted."""
+    """Every mesh file under ``root`` that :func:`planner.geometry.mesh.load_mesh` reads, sorted."""
     return sorted(
         p for p in root.rglob("*") if p.is_file() and p.suffix.lower().lstrip(".") in FILE_TYPES
     )

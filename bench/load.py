@@ -38,7 +38,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from planner.objects import box602  # noqa: E402
+from planner.geometry.objects import box602  # noqa: E402
 from service.models import PlanRequest  # noqa: E402
 
 PLAN = {**PlanRequest.model_config["json_schema_extra"]["examples"][0], "top_k": 20}  # type: ignore[index]

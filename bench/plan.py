@@ -5,8 +5,8 @@ once, as a lab or the service does, so ``mesh`` is not part of the plan time):
 
 * ``torus1225``: the demo problem (3 fixed fingertips, vertex candidates, exact, finger radius
   4 mm / link 30 mm / clearance 1 mm, a table at the lowest point, top 20 by epsilon);
-* ``torus100k``: the same problem on a torus of 100,352 faces (``planner.objects.torus`` with a
-  224 x 224 grid) with 20,000 seeded surface candidates.
+* ``torus100k``: the same problem on a torus of 100,352 faces (``planner.geometry.objects.torus``
+  with a 224 x 224 grid) with 20,000 seeded surface candidates.
 
 Prints the median of each stage (ms), the total's median and spread, the number of epsilon hulls
 computed, and PASS/FAIL against the targets: torus1225 median under 50 ms, the large mesh under
@@ -22,10 +22,10 @@ import statistics
 
 import numpy as np
 
-from planner.collision import FingerModel, Plane
-from planner.mesh import MeshInfo, mesh_from_arrays
-from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus, torus1225
-from planner.plan import plan
+from planner import plan
+from planner.geometry.collision import FingerModel, Plane
+from planner.geometry.mesh import MeshInfo, mesh_from_arrays
+from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus, torus1225
 
 STAGES = ("snap", "candidates", "force_closure", "collisions", "ranking", "details", "total")
 

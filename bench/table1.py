@@ -27,7 +27,7 @@ import trimesh
 from planner import nth_finger
 from planner.classic import classic_nth_finger
 from planner.cone import fixed_cone
-from planner.objects import benchmark_objects
+from planner.geometry.objects import benchmark_objects
 from planner.wrenches import primitive_wrenches
 
 MU, M = 0.5, 6

@@ -4,6 +4,10 @@ Given n-1 fixed fingertip contacts on an object, decide where the n-th finger ca
 grasp is force closure: the paper's fast sufficient test, an exact complete mode, checkable
 certificates and the Ferrari-Canny quality. Units are metres in the object frame, normals point
 outward.
+
+This module is the public API: everything a caller needs is importable from ``planner``
+itself. The layout behind it (README, Layout): ``planner.closure`` is wrench-space
+mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
 from planner.certificate import Certificate, CertificateCheck, verify_certificate
@@ -13,23 +17,45 @@ from planner.errors import (
     InputError,
     LimitError,
     PlannerError,
-    PlannerWarning,
     SolverError,
 )
+from planner.export import export_heatmap
+from planner.geometry.collision import Box, FingerModel, Plane
+from planner.geometry.contacts import Contact, FixedContact, snap_contacts
+from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
+from planner.grasp import GraspEvaluation, evaluate_grasp
 from planner.nth_finger import NthFingerResult, nth_finger
+from planner.plan import Grasp, PlanResult, plan
+from planner.quality import Epsilon, ferrari_canny
 
 __all__ = [
     "DEFAULT_TOLERANCES",
+    "Box",
     "Certificate",
     "CertificateCheck",
+    "Contact",
     "DegenerateContactsError",
+    "Epsilon",
+    "FingerModel",
+    "FixedContact",
+    "Grasp",
+    "GraspEvaluation",
     "InputError",
     "LimitError",
+    "MeshInfo",
     "NthFingerResult",
+    "PlanResult",
+    "Plane",
     "PlannerError",
-    "PlannerWarning",
     "SolverError",
     "Tolerances",
+    "evaluate_grasp",
+    "export_heatmap",
+    "ferrari_canny",
+    "load_mesh",
+    "mesh_from_arrays",
     "nth_finger",
+    "plan",
+    "snap_contacts",
     "verify_certificate",
 ]

@@ -15,3 +15,10 @@ Points = FloatArray
 Normals = FloatArray
 #: (n, 6) float, normalised wrenches (force; torque / torque_scale)
 Wrenches = FloatArray
+
+
+def readonly(arr: npt.ArrayLike) -> FloatArray:
+    """A float64 copy of ``arr`` that cannot be written (arrays held by frozen results)."""
+    out = np.array(arr, dtype=np.float64)
+    out.setflags(write=False)
+    return out

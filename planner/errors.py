@@ -1,4 +1,4 @@
-"""Exceptions and warnings raised by the planner.
+"""Exceptions raised by the planner (warnings are strings in each result's ``warnings``).
 
 The tree::
 
@@ -6,8 +6,6 @@ The tree::
     ├── InputError (ValueError)     an argument is invalid: names the field, what was expected
     │   └── DegenerateContactsError the fixed contacts do not span the wrench space (aligned)
     └── SolverError (RuntimeError)  a numerical back end (qhull, an LP) failed on valid input
-
-    PlannerWarning (UserWarning)    something was computed, but a user should know how
 """
 
 from __future__ import annotations
@@ -47,7 +45,3 @@ class DegenerateContactsError(InputError):
 
 class SolverError(PlannerError, RuntimeError):
     """A numerical back end failed on valid input (never a disguised "not force closure")."""
-
-
-class PlannerWarning(UserWarning):
-    """The result is valid, but something about it deserves attention."""

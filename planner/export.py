@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from planner._types import FloatArray, IntArray
 from planner.errors import InputError
-from planner.mesh import MeshInfo
+from planner.geometry.mesh import MeshInfo
 from planner.plan import PlanResult
 
 __all__ = [

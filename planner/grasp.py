@@ -20,9 +20,9 @@ import trimesh
 
 from planner.certificate import Certificate
 from planner.errors import DegenerateContactsError
-from planner.mesh import MeshInfo
+from planner.geometry.contacts import Contact, FixedContact, snap_contacts
+from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.nth_finger import nth_finger
-from planner.plan import Contact, FixedContact, _as_mesh, snap_contacts
 from planner.quality import QualityStatus, ferrari_canny
 
 __all__ = ["GraspEvaluation", "evaluate_grasp"]
@@ -96,7 +96,7 @@ def evaluate_grasp(
     InputError
         Naming the field (``contacts``, ``contacts[i]``, ``friction``, ``cone_edges``, ...).
     """
-    info = _as_mesh(mesh)
+    info = as_mesh_info(mesh)
     snapped = snap_contacts(info, contacts, tolerance=snap_tolerance, min_contacts=2)
     pts = np.array([c.position for c in snapped])
     nrm = np.array([c.normal for c in snapped])

@@ -19,12 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from planner.collision import FingerModel, Plane
 from planner.errors import InputError, PlannerError
 from planner.export import export_heatmap, heatmap_document
-from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
-from planner.plan import Contact, PlanResult, plan
+from planner.geometry.collision import FingerModel, Plane
+from planner.geometry.contacts import Contact
+from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
+from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
+from planner.plan import PlanResult, plan
 
 #: options whose value may start with a minus sign (a coordinate)
 _VALUE_OPTIONS = ("--contact", "--table")

@@ -4,8 +4,8 @@ Each job takes and returns plain picklable data (dicts of numbers, lists and num
 planner-error mapping lives here, both ways: in the worker a planner error becomes a
 :class:`service.workers.JobFailed` (kind, message, field), and in the server :func:`rebuild`
 turns it back into the planner's exception, which :mod:`service.problems` answers.
-Each process keeps its last few meshes (as :class:`planner.mesh.MeshInfo`, with trimesh's caches
-and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them.
+Each process keeps its last few meshes (as :class:`planner.geometry.mesh.MeshInfo`, with trimesh's
+caches and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from planner.collision import Box, FingerModel, Plane
 from planner.errors import (
     DegenerateContactsError,
     InputError,
@@ -27,9 +26,11 @@ from planner.errors import (
     SolverError,
 )
 from planner.export import heatmap_document
+from planner.geometry.collision import Box, FingerModel, Plane
+from planner.geometry.contacts import Contact
+from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.grasp import evaluate_grasp
-from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.plan import Contact, plan
+from planner.plan import plan
 from service.workers import JobFailed
 
 #: meshes kept per worker process

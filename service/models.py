@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
-from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
+from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 
 #: largest cone_edges over HTTP: the demo plan takes 0.13 s at 8 edges, 1 s at 16, 6 s at 32 and
 #: 31 s at 53 (the fixed cone's facets grow fast), so beyond 32 a request cannot meet the deadline

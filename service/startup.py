@@ -11,7 +11,7 @@ from contextlib import asynccontextmanager
 import numpy as np
 from fastapi import FastAPI
 
-from planner.objects import torus1225
+from planner.geometry.objects import torus1225
 from service import jobs
 from service.cache import MeshCache, StoredMesh, stored
 from service.models import DEMO_PLAN, PlanRequest

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.objects import box602, icosphere642, torus1225
+from planner.geometry.objects import box602, icosphere642, torus1225
 
 
 def _arrays(mesh):  # type: ignore[no-untyped-def]

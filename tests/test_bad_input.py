@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from planner.objects import box602
+from planner.geometry.objects import box602
 from service.app import create_app
 from service.models import PlanRequest
 from service.settings import Settings

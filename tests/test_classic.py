@@ -20,7 +20,7 @@ from planner.classic import (
     wrench_rank,
 )
 from planner.errors import InputError
-from planner.objects import box602, icosphere642
+from planner.geometry.objects import box602, icosphere642
 from planner.wrenches import primitive_wrenches
 
 ORIGIN = np.zeros(3)

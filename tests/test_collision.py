@@ -1,4 +1,5 @@
-"""Tests of planner.collision: finger checks against the object, fixed fingers and obstacles."""
+"""Tests of planner.geometry.collision: finger checks against the object, fixed fingers and
+obstacles."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner.collision import Box, CollisionReport, FingerModel, Plane, check_fingers
 from planner.errors import InputError
-from planner.mesh import mesh_from_arrays
+from planner.geometry.collision import Box, CollisionReport, FingerModel, Plane, check_fingers
+from planner.geometry.mesh import mesh_from_arrays
 
 R = 0.01  # finger radius, metres
 FINGER = FingerModel(radius=R, length=0.05)

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from planner import plan
 from planner.errors import InputError, PlannerError
-from planner.mesh import MeshInfo, load_mesh
-from planner.plan import plan
+from planner.geometry.mesh import MeshInfo, load_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

@@ -824,8 +824,8 @@ def _load_smoke_http() -> Any:
 
 def test_smoke_stl_is_the_demo_torus() -> None:
     """The checker's STL (built without the project) is torus1225, to float32 precision."""
-    from planner.mesh import load_mesh
-    from planner.objects import torus1225
+    from planner.geometry.mesh import load_mesh
+    from planner.geometry.objects import torus1225
 
     info = load_mesh(_load_smoke_http().torus_stl(), file_type="stl", units="m")
     assert info.watertight and len(info.mesh.vertices) == 1225

@@ -22,7 +22,7 @@ from browser import chromium
 from live_server import LiveServer, shared_server
 from playwright.sync_api import Browser, Locator, Page
 
-from planner.objects import box602
+from planner.geometry.objects import box602
 from service.models import FC_EXAMPLES, PLAN_EXAMPLES
 
 TIMEOUT_MS = 30_000

@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 from pool_jobs import TABLE
 
-from planner.objects import box602
+from planner.geometry.objects import box602
 from service.app import create_app
 from service.models import PlanRequest
 from service.settings import Settings

@@ -1,4 +1,4 @@
-"""Tests of planner.mesh: loading, cleaning, repairs, measurements and every error path."""
+"""Tests of planner.geometry.mesh: loading, cleaning, repairs, measurements and every error path."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 from planner.errors import InputError
-from planner.mesh import FILE_TYPES, MeshInfo, load_mesh, mesh_from_arrays
+from planner.geometry.mesh import FILE_TYPES, MeshInfo, load_mesh, mesh_from_arrays
 
 # trimesh exporter name -> the file type load_mesh is given
 EXPORTS = {

@@ -261,7 +261,7 @@ def test_reject_screening_on_many_candidates_changes_nothing(torus, monkeypatch)
     import trimesh
 
     import planner.exact as exact
-    from planner.objects import torus1225
+    from planner.geometry.objects import torus1225
 
     v, n, c, rho = torus
     mesh = torus1225()

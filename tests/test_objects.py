@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from planner.errors import InputError
-from planner.objects import benchmark_objects, box602, cylinder, icosphere642, torus1225
+from planner.geometry.objects import benchmark_objects, box602, cylinder, icosphere642, torus1225
 
 EXPECTED_COUNTS = {"box602": 602, "torus1225": 1225, "icosphere642": 642, "cylinder546": 546}
 

@@ -8,12 +8,18 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner import DegenerateContactsError, InputError, verify_certificate
-from planner.collision import FingerModel, Plane
+from planner import (
+    Contact,
+    DegenerateContactsError,
+    InputError,
+    plan,
+    snap_contacts,
+    verify_certificate,
+)
 from planner.export import STATUS_COLOURS, export_heatmap
-from planner.mesh import load_mesh, mesh_from_arrays
-from planner.objects import DEMO_CONTACT_VERTICES, box602, icosphere642, torus1225
-from planner.plan import Contact, plan, snap_contacts
+from planner.geometry.collision import FingerModel, Plane
+from planner.geometry.mesh import load_mesh, mesh_from_arrays
+from planner.geometry.objects import DEMO_CONTACT_VERTICES, box602, icosphere642, torus1225
 from planner.quality import ferrari_canny
 from planner.wrenches import primitive_wrenches
 from service.cli import main
@@ -468,7 +474,7 @@ def test_cli_demo(capsys) -> None:  # type: ignore[no-untyped-def]
 
 def test_per_mesh_derived_data_follows_edits() -> None:
     """Face bounds (and the fcl BVH) are built once per mesh and rebuilt after an edit."""
-    from planner._meshcache import derived
+    from planner.geometry._meshcache import derived
 
     mesh = box602()
     calls: list[int] = []

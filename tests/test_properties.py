@@ -12,10 +12,9 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from planner import PlannerError, nth_finger
-from planner.mesh import mesh_from_arrays
-from planner.objects import DEMO_CONTACT_VERTICES, torus1225
-from planner.plan import plan
+from planner import PlannerError, nth_finger, plan
+from planner.geometry.mesh import mesh_from_arrays
+from planner.geometry.objects import DEMO_CONTACT_VERTICES, torus1225
 from planner.quality import QualityStatus, ferrari_canny
 
 SETTINGS = settings(

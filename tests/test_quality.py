@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 import planner.classic as classic
 from planner.classic import hull_force_closure
 from planner.errors import InputError
-from planner.objects import icosphere642
+from planner.geometry.objects import icosphere642
 from planner.quality import Epsilon, QualityStatus, epsilon_of_wrenches, ferrari_canny
 from planner.wrenches import primitive_wrenches
 

@@ -45,7 +45,7 @@ from schemathesis.specs.openapi.checks import (
 )
 from schemathesis.transport.serialization import Binary
 
-from planner.objects import box602
+from planner.geometry.objects import box602
 from service.app import create_app
 from service.models import DEMO_FOURTH, DEMO_POSITIONS
 

@@ -24,7 +24,7 @@ import httpx2
 import pytest
 from live_server import LiveServer, http_status, shared_server, start_server
 
-from planner.objects import box602
+from planner.geometry.objects import box602
 from service.models import MeshOut, PlanRequest, PlanResponse
 
 _EXTRA: Any = PlanRequest.model_config["json_schema_extra"]

@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 from pool_jobs import TABLE
 
-from planner.objects import box602, torus1225
+from planner.geometry.objects import box602, torus1225
 from service.app import create_app
 from service.cli import main as cli_main
 from service.models import ForceClosureRequest, MeshOut, PlanRequest, PlanResponse

@@ -21,11 +21,11 @@ from live_server import LiveServer, shared_server
 from PIL import Image
 from playwright.sync_api import Browser, Page
 
-from planner.collision import FingerModel, Plane
+from planner import Contact, plan
 from planner.export import heatmap
-from planner.mesh import load_mesh, mesh_from_arrays
-from planner.objects import DEMO_FINGER, box602, torus1225
-from planner.plan import Contact, plan
+from planner.geometry.collision import FingerModel, Plane
+from planner.geometry.mesh import load_mesh, mesh_from_arrays
+from planner.geometry.objects import DEMO_FINGER, box602, torus1225
 from service.cli import main as cli_main
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z
 

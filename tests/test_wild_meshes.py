@@ -12,10 +12,16 @@ import pytest
 import trimesh
 from fastapi.testclient import TestClient
 
-from planner.bodies import body_index, buried, overlapping_pairs, split_bodies, winding_numbers
+from planner import Contact, plan
 from planner.errors import InputError
-from planner.mesh import load_mesh, mesh_from_arrays
-from planner.plan import Contact, plan
+from planner.geometry.bodies import (
+    body_index,
+    buried,
+    overlapping_pairs,
+    split_bodies,
+    winding_numbers,
+)
+from planner.geometry.mesh import load_mesh, mesh_from_arrays
 from service.app import create_app
 from service.cli import main as cli_main
 from service.settings import Settings

@@ -2,8 +2,8 @@
 
 Robot links exported from CAD or Blender often hold several bodies in one file (a housing and
 its screws, a finger pad glued on a link, primitives stacked into a shape). The planner treats
-the merged mesh as one rigid object; :mod:`planner.mesh` uses this module to say how many bodies
-were merged and which of them overlap or touch, because then the merged surface is not the
+the merged mesh as one rigid object; :mod:`planner.geometry.mesh` uses this module to say how many
+bodies were merged and which of them overlap or touch, because then the merged surface is not the
 object's boundary: part of it lies inside the object, the enclosed volume counts the overlap
 twice and the centre of mass is weighted towards it.
 
@@ -24,8 +24,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
-from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.geometry._meshcache import derived
 
 #: At most this many bounding-box-overlapping pairs are tested (the rest are reported untested).
 MAX_PAIRS = 2000

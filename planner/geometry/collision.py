@@ -55,10 +55,10 @@ import numpy as np
 import numpy.typing as npt
 import trimesh
 
-from planner._meshcache import derived
-from planner._types import BoolArray, FloatArray
+from planner._types import BoolArray, FloatArray, readonly
 from planner.errors import InputError
-from planner.mesh import MeshInfo
+from planner.geometry._meshcache import derived
+from planner.geometry.mesh import MeshInfo
 from planner.validation import MAX_COORDINATE, as_rows, as_vector, positive_float, unit_normals
 
 logger = logging.getLogger(__name__)
@@ -74,12 +74,6 @@ def _non_negative(value: Any, field: str) -> float:
         raise InputError(field, f"expected a number >= 0; got {value!r}") from exc
     if not math.isfinite(out) or out < 0.0:
         raise InputError(field, f"expected a finite number >= 0; got {value!r}")
-    return out
-
-
-def _readonly(arr: FloatArray) -> FloatArray:
-    out = np.array(arr, dtype=np.float64)
-    out.setflags(write=False)
     return out
 
 
@@ -139,8 +133,8 @@ class Plane:
         length = float(np.linalg.norm(n))
         if length <= 1e-12:
             raise InputError("plane.normal", f"expected a non-zero vector; got {n.tolist()}")
-        object.__setattr__(self, "point", _readonly(p))
-        object.__setattr__(self, "normal", _readonly(n / length))
+        object.__setattr__(self, "point", readonly(p))
+        object.__setattr__(self, "normal", readonly(n / length))
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -163,8 +157,8 @@ class Box:
         e = as_vector(extents, "box.extents", max_abs=MAX_COORDINATE)
         if not np.all(e > 0.0):
             raise InputError("box.extents", f"expected side lengths > 0; got {e.tolist()}")
-        object.__setattr__(self, "center", _readonly(c))
-        object.__setattr__(self, "extents", _readonly(e))
+        object.__setattr__(self, "center", readonly(c))
+        object.__setattr__(self, "extents", readonly(e))
 
 
 @dataclass(frozen=True, eq=False)
@@ -389,7 +383,7 @@ def _mesh_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
 
     Building costs about 3 us per face (0.3 s for 100,000 faces), far more than checking a
     thousand fingers, so the model is kept for as long as the mesh object lives
-    (:func:`planner._meshcache.derived`; a mesh edited in place gets a new model).
+    (:func:`planner.geometry._meshcache.derived`; a mesh edited in place gets a new model).
     """
     return derived(mesh, "fcl_bvh", _build_mesh_object)
 

@@ -27,8 +27,8 @@ Processing, in order (the same for both entry points):
    area-weighted surface centroid (with a warning), and the torque scale.
 
 Warnings (``MeshInfo.warnings``) also say how many bodies and file objects were merged, which
-bodies overlap or touch (:mod:`planner.bodies`), and when the largest extent is implausible for
-a grasp (outside :data:`PLAUSIBLE_EXTENT`: "are the units right?").
+bodies overlap or touch (:mod:`planner.geometry.bodies`), and when the largest extent is
+implausible for a grasp (outside :data:`PLAUSIBLE_EXTENT`: "are the units right?").
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _components
 
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.bodies import mesh_bodies
 from planner.errors import InputError, LimitError
+from planner.geometry.bodies import mesh_bodies
 from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
 
 logger = logging.getLogger(__name__)
@@ -752,3 +752,13 @@ def _fix_winding(mesh: trimesh.Trimesh) -> int:
         faces[flip] = faces[flip][:, ::-1]
         mesh.faces = faces
     return count
+
+
+def as_mesh_info(mesh: Any) -> MeshInfo:
+    """``mesh`` as a MeshInfo: a MeshInfo as is, a trimesh.Trimesh cleaned by
+    :func:`mesh_from_arrays` (metres)."""
+    if isinstance(mesh, MeshInfo):
+        return mesh
+    if isinstance(mesh, trimesh.Trimesh):
+        return mesh_from_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64))
+    raise InputError("mesh", f"expected a MeshInfo or a trimesh.Trimesh; got {type(mesh).__name__}")
