@@ -47,7 +47,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _components
 
-from planner._types import BoolArray, FloatArray, IntArray
+from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError, LimitError
 from planner.geometry.bodies import mesh_bodies
 from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
@@ -490,13 +490,43 @@ def _build(
     notes: list[str] | None = None,
     objects: list[str] | None = None,
 ) -> MeshInfo:
+    """Validate, clean, check, orient and measure a mesh (vertices in ``units``)."""
     verts = as_rows(vertices, "mesh.vertices", 3, max_abs=MAX_COORDINATE / UNIT_SCALES[units])
     if verts.shape[0] == 0:
         raise InputError("mesh.vertices", "expected a non-empty mesh; got 0 vertices")
     tris = _validate_faces(faces, verts.shape[0], max_faces)
     verts = verts * UNIT_SCALES[units]
     notes = list(notes or [])
+    mesh = _clean(verts, tris, notes)
+    points = np.asarray(mesh.vertices, dtype=np.float64)
+    extents = points.max(axis=0) - points.min(axis=0)
+    largest = float(extents.max())
+    _check_size_and_shape(points, extents, units, min_extent, max_extent)
+    normals_fixed = _orient(mesh, notes)
+    notes.extend(_body_notes(mesh, objects or []))
+    size_note = _size_note(largest, units)
+    if size_note:
+        notes.append(size_note)
+    volume, center = _mass_properties(mesh, notes)
+    torque_scale = float(np.max(np.linalg.norm(points - center, axis=1)))
+    for note in notes:
+        logger.info("%s", note)
+    return MeshInfo(
+        mesh=mesh,
+        watertight=bool(mesh.is_watertight),
+        winding_consistent=bool(mesh.is_winding_consistent),
+        normals_fixed=normals_fixed,
+        volume=volume,
+        center_of_mass=readonly(center),
+        torque_scale=torque_scale,
+        extents=readonly(extents),
+        warnings=tuple(notes),
+    )
 
+
+def _clean(verts: FloatArray, tris: IntArray, notes: list[str]) -> trimesh.Trimesh:
+    """Merge duplicate vertices, drop degenerate and duplicate faces and unused vertices
+    (noting what was dropped); at least 4 faces must remain."""
     mesh = trimesh.Trimesh(vertices=verts, faces=tris, process=False, validate=False)
     n_vertices_raw = len(mesh.vertices)
     mesh.merge_vertices()
@@ -517,7 +547,6 @@ def _build(
         notes.append(f"dropped {n_degenerate} degenerate (zero-area) faces")
     if n_duplicate:
         notes.append(f"dropped {n_duplicate} duplicate faces")
-
     if len(mesh.faces) < 4:
         raise InputError(
             "mesh.faces",
@@ -525,9 +554,13 @@ def _build(
             f"{len(mesh.faces)} after dropping {n_degenerate} degenerate and {n_duplicate} "
             "duplicate faces",
         )
+    return mesh
 
-    points = np.asarray(mesh.vertices, dtype=np.float64)
-    extents = points.max(axis=0) - points.min(axis=0)
+
+def _check_size_and_shape(
+    points: FloatArray, extents: FloatArray, units: str, min_extent: float, max_extent: float
+) -> None:
+    """The largest extent within [min_extent, max_extent] metres, and not flat."""
     largest = float(extents.max())
     if largest > max_extent:
         raise InputError(
@@ -549,6 +582,10 @@ def _build(
             f"{np.array2string(extents, precision=4)} m)",
         )
 
+
+def _orient(mesh: trimesh.Trimesh, notes: list[str]) -> bool:
+    """Make the winding consistent and watertight bodies face outward; True if any face was
+    turned."""
     flipped = _fix_winding(mesh)
     if flipped:
         notes.append(f"made the winding consistent by flipping {flipped} faces")
@@ -558,55 +595,33 @@ def _build(
     inverted = int(np.count_nonzero(np.any(before != mesh.faces, axis=1)))
     if inverted:
         notes.append(f"turned {inverted} inside-out faces (watertight bodies) the right way out")
-    normals_fixed = bool(flipped or inverted)
+    return bool(flipped or inverted)
 
-    notes.extend(_body_notes(mesh, objects or []))
-    size_note = _size_note(largest, units)
-    if size_note:
-        notes.append(size_note)
 
+def _mass_properties(mesh: trimesh.Trimesh, notes: list[str]) -> tuple[float | None, FloatArray]:
+    """Volume (m^3, None when undefined) and centre of mass (3,) metres: volumetric for a
+    closed, consistently wound, positive-volume mesh, else the area-weighted surface centroid
+    (noting why)."""
     watertight = bool(mesh.is_watertight)
     winding = bool(mesh.is_winding_consistent)
-    volume: float | None = None
-    center: FloatArray
     if watertight and winding and float(mesh.volume) > 0.0:
-        volume = float(mesh.volume)
-        center = np.asarray(mesh.center_mass, dtype=np.float64)
+        return float(mesh.volume), np.asarray(mesh.center_mass, dtype=np.float64)
+    areas = np.asarray(mesh.area_faces, dtype=np.float64)
+    center = (areas[:, None] * np.asarray(mesh.triangles_center)).sum(axis=0) / areas.sum()
+    if not watertight:
+        boundary = _boundary_edge_count(mesh)
+        reason = f"the mesh is not watertight ({boundary} boundary or non-manifold edges)"
+    elif not winding:
+        reason = "the mesh's winding could not be made consistent (non-orientable surface)"
     else:
-        areas = np.asarray(mesh.area_faces, dtype=np.float64)
-        center = (areas[:, None] * np.asarray(mesh.triangles_center)).sum(axis=0) / areas.sum()
-        if not watertight:
-            boundary = _boundary_edge_count(mesh)
-            reason = f"the mesh is not watertight ({boundary} boundary or non-manifold edges)"
-        elif not winding:
-            reason = "the mesh's winding could not be made consistent (non-orientable surface)"
-        else:
-            reason = f"the mesh encloses a non-positive volume ({float(mesh.volume):.3g} m^3)"
-        notes.append(
-            f"{reason}: volume is undefined and the centre of mass is the area-weighted surface "
-            "centroid, not the volumetric one"
-        )
-        if not watertight:
-            notes.append("the outward orientation of the normals of an open mesh is not verified")
-
-    torque_scale = float(np.max(np.linalg.norm(points - center, axis=1)))
-    center = np.array(center, dtype=np.float64)
-    center.setflags(write=False)
-    extents = np.array(extents, dtype=np.float64)
-    extents.setflags(write=False)
-    for note in notes:
-        logger.info("%s", note)
-    return MeshInfo(
-        mesh=mesh,
-        watertight=watertight,
-        winding_consistent=winding,
-        normals_fixed=normals_fixed,
-        volume=volume,
-        center_of_mass=center,
-        torque_scale=torque_scale,
-        extents=extents,
-        warnings=tuple(notes),
+        reason = f"the mesh encloses a non-positive volume ({float(mesh.volume):.3g} m^3)"
+    notes.append(
+        f"{reason}: volume is undefined and the centre of mass is the area-weighted surface "
+        "centroid, not the volumetric one"
     )
+    if not watertight:
+        notes.append("the outward orientation of the normals of an open mesh is not verified")
+    return None, np.asarray(center, dtype=np.float64)
 
 
 def _length(metres: float) -> str:
