@@ -16,13 +16,13 @@ from scipy.optimize import nnls
 
 from planner._types import FloatArray, IntArray
 from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
 from planner.validation import (
     MAX_COORDINATE,
-    MIN_TORQUE_SCALE,
     as_rows,
     as_vector,
-    int_at_least,
-    positive_float,
+    bounded_float,
+    bounded_int,
     unit_normals,
 )
 from planner.wrenches import friction_cone_edges, primitive_wrenches
@@ -111,10 +111,10 @@ def verify_certificate(
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     p = as_vector(point, "point", max_abs=MAX_COORDINATE)
     n = unit_normals(as_vector(normal, "normal").reshape(1, 3), "normal", 1)
-    mu = positive_float(friction, "friction", maximum=100.0)
-    m = int_at_least(cone_edges, "cone_edges", 3)
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    rho = positive_float(torque_scale, "torque_scale", MIN_TORQUE_SCALE, MAX_COORDINATE)
+    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
     reasons: list[str] = []
     basis = np.asarray(certificate.basis)
     g = np.asarray(certificate.wrench, dtype=np.float64)

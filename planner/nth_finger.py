@@ -26,15 +26,15 @@ from planner.cone import FixedCone, fixed_cone
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
+from planner.limits import BASES, CONE_EDGES, FRICTION, SEED, TORQUE_SCALE
 from planner.sufficient import candidate_wrenches, sufficient_test
 from planner.validation import (
     MAX_COORDINATE,
-    MIN_TORQUE_SCALE,
     as_rows,
     as_vector,
+    bounded_float,
+    bounded_int,
     choice,
-    int_at_least,
-    positive_float,
     unit_normals,
 )
 from planner.wrenches import primitive_wrenches
@@ -352,23 +352,21 @@ def nth_finger(
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     cp = as_rows(points, "points", max_abs=MAX_COORDINATE)
     cn = unit_normals(normals, "normals", len(cp))
-    mu = positive_float(friction, "friction")
-    if mu > 100.0:
-        raise InputError("friction", f"expected a friction coefficient <= 100; got {mu!r}")
-    m = int_at_least(cone_edges, "cone_edges", 3, 64)
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    n_bases = int_at_least(bases, "bases", 1, 1_000_000)
+    n_bases = bounded_int(bases, "bases", BASES)
     method = choice(method, "method", ("exact", "sufficient"))  # type: ignore[assignment]
     selection = choice(selection, "selection", ("lp_margin", "random", "all"))  # type: ignore[assignment]
     test_wrenches = choice(test_wrenches, "test_wrenches", ("cone", "normal"))  # type: ignore[assignment]
-    seed = int_at_least(seed, "seed", 0)
+    seed = bounded_int(seed, "seed", SEED)
     if torque_scale is None:
         dist = np.linalg.norm(np.vstack([fp, cp]) - c, axis=1)
         rho = float(dist.max())
         if not rho > 0:
             raise InputError("torque_scale", "cannot default it: every point is at the centre")
     else:
-        rho = positive_float(torque_scale, "torque_scale", MIN_TORQUE_SCALE, MAX_COORDINATE)
+        rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
     rng = np.random.default_rng(seed)
 
     fixed = primitive_wrenches(fp, fn, mu, m, c, rho)

@@ -57,11 +57,12 @@ from planner.geometry.contacts import (
     snap_contacts,
 )
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.limits import SAMPLES, SEED, THREADS, TOP_K
 from planner.nth_finger import nth_finger
 from planner.quality import grasp_epsilons
 from planner.validation import (
+    bounded_int,
     choice,
-    int_at_least,
 )
 from planner.wrenches import primitive_wrenches
 
@@ -404,9 +405,9 @@ def plan(
     contacts : sequence of Contact, or (k, 3) / (k, 6) float
         The n-1 fixed fingertips (k >= 3), metres, object frame, optionally with normals.
     friction : float
-        Coulomb coefficient, 0 < mu <= 100.
+        Coulomb coefficient, 0 < mu <= 100 (:data:`planner.limits.FRICTION`).
     cone_edges : int
-        Edges of each linearised friction cone, 3..64.
+        Edges of each linearised friction cone, 3..64 (:data:`planner.limits.CONE_EDGES`).
     method : "exact" or "sufficient"
     bases, selection
         Bases of the sufficient method.
@@ -457,12 +458,12 @@ def plan(
     tri = info.mesh
     stage("mesh")
     source = choice(candidates, "candidates", ("vertices", "surface"))
-    n_samples = int_at_least(samples, "samples", 1, 1_000_000)
-    k = int_at_least(top_k, "top_k", 1, 10_000)
+    n_samples = bounded_int(samples, "samples", SAMPLES)
+    k = bounded_int(top_k, "top_k", TOP_K)
     rank_by = choice(rank_by, "rank_by", ("epsilon", "margin"))  # type: ignore[assignment]
-    seed = int_at_least(seed, "seed", 0)
+    seed = bounded_int(seed, "seed", SEED)
     n_threads = (
-        min(4, os.cpu_count() or 1) if threads is None else int_at_least(threads, "threads", 1, 64)
+        min(4, os.cpu_count() or 1) if threads is None else bounded_int(threads, "threads", THREADS)
     )
     if finger is not None and not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")

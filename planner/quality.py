@@ -26,13 +26,13 @@ from scipy.spatial import ConvexHull, QhullError
 from planner._types import FloatArray, Wrenches
 from planner.classic import HullStatus, HullTest, hull_force_closure
 from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
 from planner.validation import (
     MAX_COORDINATE,
-    MIN_TORQUE_SCALE,
     as_rows,
     as_vector,
-    int_at_least,
-    positive_float,
+    bounded_float,
+    bounded_int,
     unit_normals,
 )
 from planner.wrenches import primitive_wrenches
@@ -182,10 +182,10 @@ def ferrari_canny(
     """
     pts = as_rows(points, "points", width=3, min_rows=2, max_abs=MAX_COORDINATE)
     nrm = unit_normals(normals, "normals", pts.shape[0])
-    mu = positive_float(friction, "friction", maximum=100.0)
-    m = int_at_least(cone_edges, "cone_edges", 3)
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    rho = positive_float(torque_scale, "torque_scale", MIN_TORQUE_SCALE, MAX_COORDINATE)
+    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
     wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho).reshape(-1, 6)
     return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)
 

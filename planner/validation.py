@@ -10,12 +10,12 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.errors import InputError
+from planner.limits import COORDINATE_MAX, TORQUE_SCALE, Bound
 
-#: largest coordinate accepted, metres (a kilometre-scale object is already not a grasp problem;
-#: far beyond, products of coordinates overflow)
-MAX_COORDINATE = 1e6
-#: smallest torque scale accepted, metres
-MIN_TORQUE_SCALE = 1e-9
+#: largest coordinate accepted, metres (:data:`planner.limits.COORDINATE_MAX`)
+MAX_COORDINATE = COORDINATE_MAX
+#: smallest torque scale accepted, metres (:data:`planner.limits.TORQUE_SCALE`)
+MIN_TORQUE_SCALE = TORQUE_SCALE.lo
 
 
 def as_rows(
@@ -96,6 +96,17 @@ def positive_float(
     if out < minimum or out > maximum:
         raise InputError(field, f"expected a number in [{minimum:g}, {maximum:g}]; got {value!r}")
     return out
+
+
+def bounded_int(value: Any, field: str, bound: Bound) -> int:
+    """An integer within ``bound`` (:mod:`planner.limits`; closed at both ends)."""
+    hi = None if math.isinf(bound.hi) else int(bound.hi)
+    return int_at_least(value, field, int(bound.lo), hi)
+
+
+def bounded_float(value: Any, field: str, bound: Bound) -> float:
+    """A finite float ``> 0`` within ``bound`` (:mod:`planner.limits`; ``bound.lo >= 0``)."""
+    return positive_float(value, field, bound.lo, bound.hi)
 
 
 def int_at_least(value: Any, field: str, minimum: int, maximum: int | None = None) -> int:

@@ -8,16 +8,32 @@ them); numbers must be finite.
 from __future__ import annotations
 
 import base64
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
+from planner import limits
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
+from planner.limits import Bound
 
-#: largest cone_edges over HTTP: the demo plan takes 0.13 s at 8 edges, 1 s at 16, 6 s at 32 and
-#: 31 s at 53 (the fixed cone's facets grow fast), so beyond 32 a request cannot meet the deadline
-MAX_CONE_EDGES = 32
+
+def _within(bound: Bound) -> dict[str, Any]:
+    """pydantic ``Field`` bounds of a number from :mod:`planner.limits` (the HTTP maximum)."""
+    out: dict[str, Any] = {"gt" if bound.lo_open else "ge": bound.lo}
+    if not math.isinf(bound.http_max):
+        out["le"] = bound.http_max
+    return out
+
+
+def _items(bound: Bound) -> dict[str, Any]:
+    """pydantic ``Field`` bounds of a list's length from :mod:`planner.limits`."""
+    out: dict[str, Any] = {"min_length": int(bound.lo)} if bound.lo > 0 else {}
+    if not math.isinf(bound.http_max):
+        out["max_length"] = int(bound.http_max)
+    return out
+
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
@@ -172,14 +188,14 @@ class ContactIn(Strict):
 
 
 class BasesIn(Strict):
-    count: Annotated[int, Field(ge=1, le=100_000)] = 100
+    count: Annotated[int, Field(**_within(limits.BASES))] = 100
     selection: Literal["lp_margin", "random"] = "lp_margin"
 
 
 class CandidatesIn(Strict):
     source: Literal["vertices", "surface"] = "vertices"
-    count: Annotated[int, Field(ge=1, le=200_000, description="surface samples")] = 2000
-    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+    count: Annotated[int, Field(**_within(limits.SAMPLES), description="surface samples")] = 2000
+    seed: Annotated[int, Field(**_within(limits.SEED))] = 0
 
 
 class FingerIn(Strict):
@@ -260,13 +276,12 @@ class PlanRequest(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_PLAN_EXAMPLE]})
 
     mesh: MeshRef
-    contacts: Annotated[list[ContactIn], Field(min_length=3, max_length=64)]
-    friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
+    contacts: Annotated[list[ContactIn], Field(**_items(limits.PLAN_CONTACTS))]
+    friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[
         int,
         Field(
-            ge=3,
-            le=MAX_CONE_EDGES,
+            **_within(limits.CONE_EDGES),
             description="edges per linearised cone; the fixed cone's facets grow fast with it",
         ),
     ] = 8
@@ -274,8 +289,8 @@ class PlanRequest(Strict):
     bases: BasesIn = BasesIn()
     candidates: CandidatesIn = CandidatesIn()
     finger: FingerIn | None = None
-    obstacles: Annotated[list[Obstacle], Field(max_length=64)] = []
-    top_k: Annotated[int, Field(ge=1, le=1000)] = 20
+    obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
+    top_k: Annotated[int, Field(**_within(limits.TOP_K))] = 20
     rank_by: Literal["epsilon", "margin"] = "epsilon"
     return_feasible: bool = False
     return_heatmap: bool = Field(
@@ -323,9 +338,9 @@ class ForceClosureRequest(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_FC_EXAMPLE]})
 
     mesh: MeshRef
-    contacts: Annotated[list[ContactIn], Field(min_length=2, max_length=64)]
-    friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
-    cone_edges: Annotated[int, Field(ge=3, le=MAX_CONE_EDGES)] = 8
+    contacts: Annotated[list[ContactIn], Field(**_items(limits.GRASP_CONTACTS))]
+    friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
+    cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
 
 
 # --------------------------------------------------------------------------------- responses

@@ -8,6 +8,8 @@ from __future__ import annotations
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from planner.limits import MAX_FACES
+
 
 class Settings(BaseSettings):
     """Limits, pool and cache of the REST service.
@@ -47,7 +49,7 @@ class Settings(BaseSettings):
     queue_size: int = Field(16, ge=0, le=10_000)
     deadline_s: float = Field(30.0, gt=0, le=3600)
     max_body_bytes: int = Field(64 * 1024 * 1024, ge=1024)
-    max_mesh_faces: int = Field(500_000, ge=4)
+    max_mesh_faces: int = Field(MAX_FACES, ge=4)
     cache_bytes: int = Field(512 * 1024 * 1024, ge=1024 * 1024)
     worker_memory_bytes: int = Field(3 * 1024**3, ge=0)
     plan_threads: int = Field(1, ge=1, le=16)

@@ -50,6 +50,7 @@ from scipy.sparse.csgraph import connected_components as _components
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError, LimitError
 from planner.geometry.bodies import mesh_bodies
+from planner.limits import MAX_FACES
 from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
 
 logger = logging.getLogger(__name__)
@@ -119,7 +120,7 @@ def load_mesh(
     *,
     file_type: str | None = None,
     units: str = "m",
-    max_faces: int = 500_000,
+    max_faces: int = MAX_FACES,
     min_extent: float = DEFAULT_MIN_EXTENT,
     max_extent: float = DEFAULT_MAX_EXTENT,
 ) -> MeshInfo:
@@ -209,7 +210,7 @@ def mesh_from_arrays(
     faces: Any,
     *,
     units: str = "m",
-    max_faces: int = 500_000,
+    max_faces: int = MAX_FACES,
     min_extent: float = DEFAULT_MIN_EXTENT,
     max_extent: float = DEFAULT_MAX_EXTENT,
 ) -> MeshInfo:
