@@ -22,6 +22,8 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from _targets import print_targets
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -80,9 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         ("zero 5xx", five == 0),
         ("zero schema violations (every check passed)", proc.returncode == 0),
     ]
-    print("\ntargets:")
-    for label, ok in checks:
-        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    print_targets(checks)
     return 0
 
 

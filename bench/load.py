@@ -38,6 +38,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _targets import print_targets  # noqa: E402  (bench/ is sys.path[0])
+
 from planner.geometry.objects import box602  # noqa: E402
 from service.models import PlanRequest  # noqa: E402
 
@@ -294,9 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     checks.append(
         ("health checks all 200 and max < 100 ms", health_errors[0] == 0 and max(health) < 0.1)
     )
-    print("\ntargets:")
-    for label, ok in checks:
-        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    print_targets(checks)
     return 0
 
 

@@ -21,6 +21,7 @@ import argparse
 import statistics
 
 import numpy as np
+from _targets import print_targets
 
 from planner import plan
 from planner.geometry.collision import FingerModel, Plane
@@ -98,9 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         ("torus100k median total < 1000 ms", rows[1][1] < 1000.0),
     ]
     print(f"\nratio torus100k / torus1225 median total: {rows[1][1] / rows[0][1]:.1f}")
-    print("\ntargets:")
-    for label, ok in checks:
-        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    print_targets(checks)
     return 0
 
 

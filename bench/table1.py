@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 import trimesh
+from _targets import print_targets
 
 from planner import nth_finger
 from planner.classic import classic_nth_finger
@@ -183,9 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             f"over 3 runs ({feas} feasible)"
         )
         checks.append((f"{n} surface candidates exact < 2 s", med < 2.0))
-    print("\ntargets:")
-    for label, ok in checks:
-        print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    print_targets(checks)
     return 0
 
 

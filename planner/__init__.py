@@ -25,7 +25,8 @@ from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.grasp import GraspEvaluation, evaluate_grasp
 from planner.nth_finger import NthFingerResult, nth_finger
-from planner.plan import Grasp, PlanResult, plan
+from planner.params import PlanParams
+from planner.plan import Grasp, PlanResult, plan, run_plan
 from planner.quality import Epsilon, ferrari_canny
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "LimitError",
     "MeshInfo",
     "NthFingerResult",
+    "PlanParams",
     "PlanResult",
     "Plane",
     "PlannerError",
@@ -56,6 +58,7 @@ __all__ = [
     "mesh_from_arrays",
     "nth_finger",
     "plan",
+    "run_plan",
     "snap_contacts",
     "verify_certificate",
 ]

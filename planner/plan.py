@@ -59,6 +59,7 @@ from planner.geometry.contacts import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
 from planner.nth_finger import nth_finger
+from planner.params import PlanParams
 from planner.quality import grasp_epsilons
 from planner.validation import (
     bounded_int,
@@ -66,7 +67,7 @@ from planner.validation import (
 )
 from planner.wrenches import primitive_wrenches
 
-__all__ = ["Grasp", "PlanResult", "plan"]
+__all__ = ["Grasp", "PlanResult", "plan", "run_plan"]
 
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
@@ -665,4 +666,24 @@ def plan(
         collision_free=collision_free,
         timings_ms=MappingProxyType(times),
         warnings=tuple(warnings),
+    )
+
+
+def run_plan(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: PlanParams,
+    *,
+    threads: int | None = None,
+    progress: Progress | None = None,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> PlanResult:
+    """:func:`plan` of a request described as :class:`planner.params.PlanParams` (what the CLI,
+    the REST service and its workers build); same result, same errors."""
+    return plan(
+        mesh,
+        list(params.contacts),
+        **params.options(),
+        threads=threads,
+        progress=progress,
+        tol=tol,
     )

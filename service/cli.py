@@ -25,7 +25,8 @@ from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.contacts import Contact
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
-from planner.plan import PlanResult, plan
+from planner.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
+from planner.plan import PlanResult, run_plan
 
 #: options whose value may start with a minus sign (a coordinate)
 _VALUE_OPTIONS = ("--contact", "--table")
@@ -197,20 +198,22 @@ def _show(args: argparse.Namespace, mesh_id: str | None, contacts: list[Contact]
         webbrowser.open(link)
 
 
-def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name: str) -> int:
+def params_from_args(args: argparse.Namespace, contacts: list[Contact]) -> PlanParams:
+    """The plan request the command line describes (its mapping is :data:`CLI_FIELDS`; a
+    ``--table Z`` is the plane z = Z with normal +z)."""
     finger = None
     if args.finger_radius is not None:
         finger = FingerModel(
             radius=args.finger_radius, length=args.finger_length, clearance=args.clearance
         )
-    obstacles = [] if args.table is None else [Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0])]
-    result = plan(
-        mesh,
-        contacts,
+    obstacles = () if args.table is None else (Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0]),)
+    return PlanParams(
+        contacts=tuple(contacts),
         friction=args.friction,
         cone_edges=args.cone_edges,
         method=args.method,
         bases=args.bases,
+        selection=args.selection,
         candidates=args.candidates,
         samples=args.samples,
         seed=args.seed,
@@ -218,8 +221,31 @@ def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name
         obstacles=obstacles,
         top_k=args.top,
         rank_by=args.rank_by,
-        progress=_progress(args.quiet),
+        snap_tolerance=args.snap_tolerance,
     )
+
+
+#: PlanParams field <- the argparse destinations that give it
+CLI_FIELDS: dict[str, tuple[str, ...]] = {
+    "contacts": ("contact",),
+    "friction": ("friction",),
+    "cone_edges": ("cone_edges",),
+    "method": ("method",),
+    "bases": ("bases",),
+    "selection": ("selection",),
+    "candidates": ("candidates",),
+    "samples": ("samples",),
+    "seed": ("seed",),
+    "finger": ("finger_radius", "finger_length", "clearance"),
+    "obstacles": ("table",),
+    "top_k": ("top",),
+    "rank_by": ("rank_by",),
+    "snap_tolerance": ("snap_tolerance",),
+}
+
+
+def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name: str) -> int:
+    result = run_plan(mesh, params_from_args(args, contacts), progress=_progress(args.quiet))
     if args.export:
         path = export_heatmap(args.export, mesh, result)
         print(f"[plan] heatmap written to {path}", file=sys.stderr)
@@ -270,20 +296,41 @@ def _serve(args: argparse.Namespace) -> int:
     return serve(host=args.host, port=args.port, workers=args.workers)
 
 
-def _common(p: argparse.ArgumentParser, top: int) -> None:
-    p.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
-    p.add_argument("--cone-edges", type=int, default=8, help="edges per friction cone (8)")
-    p.add_argument("--method", choices=["exact", "sufficient"], default="exact")
-    p.add_argument("--bases", type=int, default=100, help="bases of the sufficient method")
-    p.add_argument("--candidates", choices=["vertices", "surface"], default="vertices")
-    p.add_argument("--samples", type=int, default=2000, help="surface samples (2000)")
-    p.add_argument("--seed", type=int, default=0)
+def _common(p: argparse.ArgumentParser) -> None:
+    """The plan options (defaults: :data:`planner.params.DEFAULTS`, as in the library and the
+    REST request)."""
+    d = DEFAULTS
+    finger_length = FINGER_DEFAULTS["length"]
+    p.add_argument("--friction", type=float, default=d["friction"], help="Coulomb coefficient")
+    p.add_argument("--cone-edges", type=int, default=d["cone_edges"], help="edges per cone")
+    p.add_argument("--method", choices=["exact", "sufficient"], default=d["method"])
+    p.add_argument("--bases", type=int, default=d["bases"], help="bases of the sufficient method")
+    p.add_argument(
+        "--selection",
+        choices=["lp_margin", "random"],
+        default=d["selection"],
+        help="how the sufficient method picks its bases",
+    )
+    p.add_argument("--candidates", choices=["vertices", "surface"], default=d["candidates"])
+    p.add_argument("--samples", type=int, default=d["samples"], help="surface samples")
+    p.add_argument("--seed", type=int, default=d["seed"])
     p.add_argument("--finger-radius", type=float, default=None, help="metres; enables collisions")
-    p.add_argument("--finger-length", type=float, default=0.03, help="link length, metres")
-    p.add_argument("--clearance", type=float, default=0.0, help="metres between fingers")
+    p.add_argument("--finger-length", type=float, default=finger_length, help="link length, metres")
+    p.add_argument(
+        "--clearance",
+        type=float,
+        default=FINGER_DEFAULTS["clearance"],
+        help="metres between fingers",
+    )
     p.add_argument("--table", type=float, default=None, help="table plane z = Z (metres)")
-    p.add_argument("--top", type=int, default=top, help=f"grasps to list ({top})")
-    p.add_argument("--rank-by", choices=["epsilon", "margin"], default="epsilon")
+    p.add_argument(
+        "--snap-tolerance",
+        type=float,
+        default=d["snap_tolerance"],
+        help="metres a contact may move onto the surface (default 1%% of the diagonal)",
+    )
+    p.add_argument("--top", type=int, default=d["top_k"], help="grasps to list")
+    p.add_argument("--rank-by", choices=["epsilon", "margin"], default=d["rank_by"])
     p.add_argument("--json", action="store_true", help="print the REST API's JSON document")
     p.add_argument("--feasible", action="store_true", help="include feasible indices in --json")
     p.add_argument(
@@ -318,10 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="a fixed fingertip (metres, object frame), at least 3",
     )
     p.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
-    _common(p, 10)
+    _common(p)
     p.set_defaults(func=_plan)
     d = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
-    _common(d, 10)
+    _common(d)
     d.set_defaults(func=_demo)
     s = sub.add_parser("serve", help="run the REST service (docs at /docs)")
     s.add_argument("--host", default=None, help="default GRASP_HOST or 127.0.0.1")

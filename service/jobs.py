@@ -26,11 +26,10 @@ from planner.errors import (
     SolverError,
 )
 from planner.export import heatmap_document
-from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.grasp import evaluate_grasp
-from planner.plan import plan
+from planner.plan import run_plan as plan_of_params
 from service.workers import JobFailed
 
 #: meshes kept per worker process
@@ -120,43 +119,13 @@ def _contacts(items: list[dict[str, Any]]) -> list[Contact]:
 
 
 def run_plan(job: dict[str, Any]) -> dict[str, Any]:
-    """``job``: ``mesh_id``, ``mesh`` (payload), ``request`` (a validated PlanRequest dict),
-    ``threads``. Returns the response document."""
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.params.PlanParams`
+    built by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``.
+    Returns the response document."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    req = job["request"]
-    finger = None
-    if req.get("finger") is not None:
-        f = req["finger"]
-        finger = FingerModel(radius=f["radius"], length=f["length"], clearance=f["clearance"])
-    obstacles: list[Plane | Box] = []
-    for i, o in enumerate(req.get("obstacles", [])):
-        try:
-            if o["type"] == "plane":
-                obstacles.append(Plane(o["point"], o["normal"]))
-            else:
-                obstacles.append(Box(o["center"], o["extents"]))
-        except InputError as exc:  # "plane.normal" -> "obstacles[1].normal"
-            attr = exc.field.split(".", 1)[-1]
-            raise InputError(f"obstacles[{i}].{attr}", exc.message) from None
-    result = plan(
-        info,
-        _contacts(req["contacts"]),
-        friction=req["friction"],
-        cone_edges=req["cone_edges"],
-        method=req["method"],
-        bases=req["bases"]["count"],
-        selection=req["bases"]["selection"],
-        candidates=req["candidates"]["source"],
-        samples=req["candidates"]["count"],
-        seed=req["candidates"]["seed"],
-        finger=finger,
-        obstacles=obstacles,
-        top_k=req["top_k"],
-        rank_by=req["rank_by"],
-        threads=job.get("threads", 1),
-    )
-    out = result.to_dict(include_feasible=bool(req.get("return_feasible")))
-    if req.get("return_heatmap"):
+    result = plan_of_params(info, job["params"], threads=job.get("threads", 1))
+    out = result.to_dict(include_feasible=bool(job.get("return_feasible")))
+    if job.get("return_heatmap"):
         out["heatmap"] = heatmap_document(info, result)
     return out
 

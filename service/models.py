@@ -15,8 +15,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
 from planner import limits
+from planner.errors import InputError
+from planner.geometry.collision import Box, FingerModel, Plane
+from planner.geometry.contacts import Contact
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 from planner.limits import Bound
+from planner.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
 
 
 def _within(bound: Bound) -> dict[str, Any]:
@@ -188,22 +192,26 @@ class ContactIn(Strict):
 
 
 class BasesIn(Strict):
-    count: Annotated[int, Field(**_within(limits.BASES))] = 100
-    selection: Literal["lp_margin", "random"] = "lp_margin"
+    count: Annotated[int, Field(**_within(limits.BASES))] = DEFAULTS["bases"]
+    selection: Literal["lp_margin", "random"] = DEFAULTS["selection"]
 
 
 class CandidatesIn(Strict):
-    source: Literal["vertices", "surface"] = "vertices"
-    count: Annotated[int, Field(**_within(limits.SAMPLES), description="surface samples")] = 2000
-    seed: Annotated[int, Field(**_within(limits.SEED))] = 0
+    source: Literal["vertices", "surface"] = DEFAULTS["candidates"]
+    count: Annotated[int, Field(**_within(limits.SAMPLES), description="surface samples")] = (
+        DEFAULTS["samples"]
+    )
+    seed: Annotated[int, Field(**_within(limits.SEED))] = DEFAULTS["seed"]
 
 
 class FingerIn(Strict):
     """Fingertip sphere and link capsule of radius ``radius``, link ``length`` (metres)."""
 
     radius: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False)]
-    length: Annotated[float, Field(ge=0, le=10.0, allow_inf_nan=False)] = 0.03
-    clearance: Annotated[float, Field(ge=0, le=1.0, allow_inf_nan=False)] = 0.0
+    length: Annotated[float, Field(ge=0, le=10.0, allow_inf_nan=False)] = FINGER_DEFAULTS["length"]
+    clearance: Annotated[float, Field(ge=0, le=1.0, allow_inf_nan=False)] = FINGER_DEFAULTS[
+        "clearance"
+    ]
 
 
 class PlaneIn(Strict):
@@ -277,21 +285,23 @@ class PlanRequest(Strict):
 
     mesh: MeshRef
     contacts: Annotated[list[ContactIn], Field(**_items(limits.PLAN_CONTACTS))]
-    friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
+    friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = DEFAULTS[
+        "friction"
+    ]
     cone_edges: Annotated[
         int,
         Field(
             **_within(limits.CONE_EDGES),
             description="edges per linearised cone; the fixed cone's facets grow fast with it",
         ),
-    ] = 8
-    method: Literal["exact", "sufficient"] = "exact"
+    ] = DEFAULTS["cone_edges"]
+    method: Literal["exact", "sufficient"] = DEFAULTS["method"]
     bases: BasesIn = BasesIn()
     candidates: CandidatesIn = CandidatesIn()
     finger: FingerIn | None = None
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
-    top_k: Annotated[int, Field(**_within(limits.TOP_K))] = 20
-    rank_by: Literal["epsilon", "margin"] = "epsilon"
+    top_k: Annotated[int, Field(**_within(limits.TOP_K))] = DEFAULTS["top_k"]
+    rank_by: Literal["epsilon", "margin"] = DEFAULTS["rank_by"]
     return_feasible: bool = False
     return_heatmap: bool = Field(
         default=False,
@@ -300,6 +310,58 @@ class PlanRequest(Strict):
             "(the colours of the PLY export, planner/export.py), for viewers"
         ),
     )
+
+    def to_params(self) -> PlanParams:
+        """The request as the planner's :class:`planner.params.PlanParams` (its mapping is
+        :data:`PLAN_FIELDS`). An obstacle the planner refuses is an InputError naming it
+        (``obstacles[1].normal``)."""
+        finger = None
+        if self.finger is not None:
+            f = self.finger
+            finger = FingerModel(radius=f.radius, length=f.length, clearance=f.clearance)
+        return PlanParams(
+            contacts=tuple(Contact(position=c.position, normal=c.normal) for c in self.contacts),
+            friction=self.friction,
+            cone_edges=self.cone_edges,
+            method=self.method,
+            bases=self.bases.count,
+            selection=self.bases.selection,
+            candidates=self.candidates.source,
+            samples=self.candidates.count,
+            seed=self.candidates.seed,
+            finger=finger,
+            obstacles=tuple(_obstacle(i, o) for i, o in enumerate(self.obstacles)),
+            top_k=self.top_k,
+            rank_by=self.rank_by,
+        )
+
+    @classmethod
+    def from_params(cls, params: PlanParams, mesh: dict[str, Any]) -> PlanRequest:
+        """The request for ``params`` on ``mesh`` (``{"id": ...}``, arrays or data); the
+        planner's ``snap_tolerance`` has no REST field (the default only)."""
+        if params.snap_tolerance is not None:
+            raise ValueError("snap_tolerance is not part of the REST request")
+        f = params.finger
+        doc: dict[str, Any] = {
+            "mesh": mesh,
+            "contacts": [_contact_doc(c) for c in params.contacts],
+            "friction": params.friction,
+            "cone_edges": params.cone_edges,
+            "method": params.method,
+            "bases": {"count": params.bases, "selection": params.selection},
+            "candidates": {
+                "source": params.candidates,
+                "count": params.samples,
+                "seed": params.seed,
+            },
+            "finger": None
+            if f is None
+            else {"radius": f.radius, "length": f.length, "clearance": f.clearance},
+            "obstacles": [_obstacle_doc(o) for o in params.obstacles],
+            "top_k": params.top_k,
+            "rank_by": params.rank_by,
+        }
+        return cls.model_validate(doc)
 
 
 _FC_EXAMPLE: Any = {
@@ -330,6 +392,44 @@ FC_EXAMPLES: dict[str, Any] = {
         "value": {**_FC_EXAMPLE, "contacts": _FC_EXAMPLE["contacts"][:2]},
     },
 }
+
+#: PlanParams field <- where the REST request holds it (the one rename: candidates.count)
+PLAN_FIELDS: dict[str, str] = {
+    "contacts": "contacts",
+    "friction": "friction",
+    "cone_edges": "cone_edges",
+    "method": "method",
+    "bases": "bases.count",
+    "selection": "bases.selection",
+    "candidates": "candidates.source",
+    "samples": "candidates.count",
+    "seed": "candidates.seed",
+    "finger": "finger",
+    "obstacles": "obstacles",
+    "top_k": "top_k",
+    "rank_by": "rank_by",
+}
+
+
+def _obstacle(i: int, o: PlaneIn | BoxIn) -> Plane | Box:
+    try:
+        if isinstance(o, PlaneIn):
+            return Plane(o.point, o.normal)
+        return Box(o.center, o.extents)
+    except InputError as exc:  # "plane.normal" -> "obstacles[1].normal"
+        attr = exc.field.split(".", 1)[-1]
+        raise InputError(f"obstacles[{i}].{attr}", exc.message) from None
+
+
+def _contact_doc(c: Contact) -> dict[str, Any]:
+    normal = None if c.normal is None else [float(x) for x in c.normal]
+    return {"position": [float(x) for x in c.position], "normal": normal}
+
+
+def _obstacle_doc(o: Plane | Box) -> dict[str, Any]:
+    if isinstance(o, Plane):
+        return {"type": "plane", "point": o.point.tolist(), "normal": o.normal.tolist()}
+    return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}
 
 
 class ForceClosureRequest(Strict):

@@ -43,8 +43,8 @@ async def _preload_demo(cache: MeshCache) -> StoredMesh:
 async def _warm_up(pool: WorkerPool, cfg: Settings, demo: StoredMesh) -> None:
     """One demo plan per worker (imports, trimesh caches, the BVH), at once so that each
     worker takes one."""
-    request = PlanRequest.model_validate(DEMO_PLAN).model_dump(exclude={"mesh"})
-    job = {"mesh_id": "demo", "mesh": demo.payload, "request": request}
+    params = PlanRequest.model_validate(DEMO_PLAN).to_params()
+    job = {"mesh_id": "demo", "mesh": demo.payload, "params": params, "threads": 1}
     await asyncio.gather(
         *(pool.run("plan", job, max(cfg.deadline_s, 60.0)) for _ in range(cfg.pool_size))
     )

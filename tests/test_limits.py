@@ -82,8 +82,7 @@ def _boundaries() -> dict[str, Callable[..., Any]]:
     v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
     fixed = [0, 300, 500]
     center = mesh.center_mass
-    res = nth_finger(v[fixed], n[fixed], v[:50], n[:50], friction=0.5, cone_edges=4,
-                     center=center)  # fmt: skip
+    res = nth_finger(v[fixed], n[fixed], v[:50], n[:50], friction=0.5, cone_edges=4, center=center)
     feasible = np.flatnonzero(res.feasible)
     cert = res.certificate(int(feasible[0])) if len(feasible) else None
 
@@ -91,13 +90,22 @@ def _boundaries() -> dict[str, Callable[..., Any]]:
         return nth_finger(v[fixed], n[fixed], v[:5], n[:5], center=center, **kw)
 
     def quality(**kw: Any) -> Any:
-        return ferrari_canny(v[[*fixed, 7]], n[[*fixed, 7]], center=center,
-                             torque_scale=res.torque_scale, **kw)  # fmt: skip
+        return ferrari_canny(
+            v[[*fixed, 7]], n[[*fixed, 7]], center=center, torque_scale=res.torque_scale, **kw
+        )
 
     def verify(**kw: Any) -> Any:
         assert cert is not None
-        return verify_certificate(cert, v[fixed], n[fixed], v[cert.candidate], n[cert.candidate],
-                                  center=center, torque_scale=res.torque_scale, **kw)  # fmt: skip
+        return verify_certificate(
+            cert,
+            v[fixed],
+            n[fixed],
+            v[cert.candidate],
+            n[cert.candidate],
+            center=center,
+            torque_scale=res.torque_scale,
+            **kw,
+        )
 
     return {"nth_finger": nth, "ferrari_canny": quality, "verify_certificate": verify}
 

@@ -87,7 +87,7 @@ class FingerModel:
         r > 0: radius of the fingertip sphere and of the link capsule.
     length : float, metres
         L >= 0: length of the link's axis, from the fingertip centre along the approach
-        direction (0: a bare sphere).
+        direction (0: a bare sphere; default 0.03, a fingertip's link).
     clearance : float, metres
         Required minimum distance (>= 0) between fingers, and between a finger and an obstacle.
     touch_tolerance : float
@@ -96,7 +96,7 @@ class FingerModel:
     """
 
     radius: float
-    length: float
+    length: float = 0.03
     clearance: float = 0.0
     touch_tolerance: float = 0.05
 

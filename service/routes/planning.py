@@ -46,16 +46,16 @@ async def plan_route(
     are ranked by Ferrari-Canny epsilon (or margin), each with a certificate,
     `min_friction` and `robustness`. No solution is a 200 with an empty `grasps` list and a
     warning. Positions are metres in the object frame; normals point outward."""
-    mesh = await meshes.resolve(body.mesh)
-    out = await run(
-        "plan",
-        {
-            "mesh_id": mesh.id,
-            "mesh": mesh.payload,
-            "request": body.model_dump(exclude={"mesh"}),
-            "threads": settings.plan_threads,
-        },
-    )
+    mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
+    job = {
+        "mesh_id": mesh.id,
+        "mesh": mesh.payload,
+        "params": body.to_params(),
+        "threads": settings.plan_threads,
+        "return_feasible": body.return_feasible,
+        "return_heatmap": body.return_heatmap,
+    }
+    out = await run("plan", job)
     metrics.stages(out.get("timings_ms", {}))
     return dict(out)
 

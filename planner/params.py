@@ -1,0 +1,80 @@
+"""One description of a plan request: :class:`PlanParams`.
+
+The library's :func:`planner.plan` takes these fields as keyword arguments, the REST model
+(``service/models.py``: ``PlanRequest.to_params`` / ``from_params``) and the CLI
+(``service/cli.py``: ``params_from_args`` / ``args_from_params``) map to and from it, and the
+worker job carries it; the defaults are written here only. ``tests/test_params.py`` fails when a
+field is added to one of them and not to the others.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, asdict, dataclass, fields
+from typing import Any, Literal
+
+from planner.geometry.collision import Box, FingerModel, Plane
+from planner.geometry.contacts import Contact
+
+
+@dataclass(frozen=True, eq=False)
+class PlanParams:
+    """What to plan: the fixed contacts and every option of :func:`planner.plan` (see there for
+    units and meaning; metres, object frame). Not here: how to run it (``threads``,
+    ``progress``, ``tol``) and what to output (the faces' options). Values are checked by the
+    plan itself, once."""
+
+    contacts: tuple[Contact, ...]
+    friction: float = 0.5
+    cone_edges: int = 8
+    method: Literal["exact", "sufficient"] = "exact"
+    bases: int = 100
+    selection: Literal["lp_margin", "random"] = "lp_margin"
+    candidates: Literal["vertices", "surface"] = "vertices"
+    samples: int = 2000
+    seed: int = 0
+    finger: FingerModel | None = None
+    obstacles: tuple[Plane | Box, ...] = ()
+    top_k: int = 20
+    rank_by: Literal["epsilon", "margin"] = "epsilon"
+    snap_tolerance: float | None = None
+
+    def options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`planner.plan` (every field but ``contacts``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "contacts"}
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able dict of every field (for equality in tests and logs)."""
+        out = asdict(self)
+        out["contacts"] = [
+            {
+                "position": [float(x) for x in c.position],
+                "normal": None if c.normal is None else [float(x) for x in c.normal],
+            }
+            for c in self.contacts
+        ]
+        out["finger"] = None if self.finger is None else _finger(self.finger)
+        out["obstacles"] = [_obstacle(o) for o in self.obstacles]
+        return out
+
+
+#: the defaults, by field (the faces read theirs from here)
+DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(PlanParams) if f.name != "contacts"}
+#: the finger model's defaults (length, clearance, touch_tolerance)
+FINGER_DEFAULTS: dict[str, Any] = {
+    f.name: f.default for f in fields(FingerModel) if f.default is not MISSING
+}
+
+
+def _finger(f: FingerModel) -> dict[str, float]:
+    return {
+        "radius": float(f.radius),
+        "length": float(f.length),
+        "clearance": float(f.clearance),
+        "touch_tolerance": float(f.touch_tolerance),
+    }
+
+
+def _obstacle(o: Plane | Box) -> dict[str, Any]:
+    if isinstance(o, Plane):
+        return {"type": "plane", "point": o.point.tolist(), "normal": o.normal.tolist()}
+    return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}
