@@ -48,7 +48,7 @@ from planner.certificate import Certificate
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import min_friction as _min_friction
-from planner.geometry.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
+from planner.geometry.collision import Box, FingerModel, Plane, check_fingers, obstacle_distances
 from planner.geometry.contacts import (
     DUPLICATE_FRACTION,
     Contact,
@@ -562,7 +562,7 @@ def plan(
         clearance[feas] = report.clearance
         warnings.extend(report.warnings)
     elif obs and len(feas):
-        d = _obstacle_distances(pts[feas], pts[feas], 0.0, obs)
+        d = obstacle_distances(pts[feas], pts[feas], 0.0, obs)
         nearest = np.min(d, axis=1, initial=np.inf)
         collision_free[feas] = nearest >= 0.0
         clearance[feas] = nearest

@@ -268,6 +268,27 @@ def check_fingers(
         if candidate_approach is None
         else _normals(candidate_approach, "candidate_approach", len(cp))
     )
+    return finger_report(tri, fp, fn, cp, cn, finger, obs, fa, ca, start)
+
+
+def finger_report(
+    tri: trimesh.Trimesh,
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    finger: FingerModel,
+    obs: tuple[Plane | Box, ...],
+    fa: FloatArray | None = None,
+    ca: FloatArray | None = None,
+    start: float | None = None,
+) -> CollisionReport:
+    """Trusted core of :func:`check_fingers`: arguments as it validates them (a non-empty
+    mesh, (k, 3) / (V, 3) float64 points with unit normals and approach directions, the
+    approach defaulting to the normals)."""
+    start = time.perf_counter() if start is None else start
+    fa = fn if fa is None else fa
+    ca = cn if ca is None else ca
     r, clear = finger.radius, finger.clearance
 
     f0, f1 = _axis(fp, fn, fa, finger)
@@ -279,8 +300,8 @@ def check_fingers(
     fixed_object_ok = ~_hits_object(mesh_object, f0 + lift * fn, fa, finger)
 
     finger_d = _segment_distance(c0[:, None], c1[:, None], f0[None], f1[None]) - 2.0 * r
-    obstacle_d = _obstacle_distances(c0, c1, r, obs)
-    fixed_obstacle_d = _obstacle_distances(f0, f1, r, obs)
+    obstacle_d = obstacle_distances(c0, c1, r, obs)
+    fixed_obstacle_d = obstacle_distances(f0, f1, r, obs)
     mutual = _segment_distance(f0[:, None], f1[:, None], f0[None], f1[None]) - 2.0 * r
     np.fill_diagonal(mutual, np.inf)
 
@@ -517,10 +538,11 @@ def _segment_box_distance(c0: FloatArray, c1: FloatArray, box: Box) -> FloatArra
     return np.asarray(np.minimum(np.minimum(f1, f2), ends), dtype=np.float64)
 
 
-def _obstacle_distances(
+def obstacle_distances(
     c0: FloatArray, c1: FloatArray, radius: float, obstacles: tuple[Plane | Box, ...]
 ) -> FloatArray:
-    """(n, m) signed distances from capsules ``[c0, c1]`` of radius r to each obstacle."""
+    """(n, m) signed distances, metres, from capsules ``[c0, c1]`` ((n, 3) each) of radius
+    ``radius`` to each obstacle (trusted: obstacles as FingerModel/Plane/Box built them)."""
     out = np.empty((len(c0), len(obstacles)))
     for j, ob in enumerate(obstacles):
         if isinstance(ob, Plane):
