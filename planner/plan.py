@@ -58,7 +58,7 @@ from planner.geometry.contacts import (
 )
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
-from planner.nth_finger import nth_finger
+from planner.nth_finger import NthFingerResult, nth_finger
 from planner.params import PlanParams
 from planner.quality import grasp_epsilons
 from planner.validation import (
@@ -444,24 +444,110 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
-    times: dict[str, float] = {}
-    t0 = time.perf_counter()
-    last = [t0]
-
-    def stage(name: str) -> None:
-        now = time.perf_counter()
-        times[name] = (now - last[0]) * 1e3
-        last[0] = now
-        if progress is not None:
-            progress(name, times[name])
-
+    clock = _Stopwatch(progress)
     info = as_mesh_info(mesh)
-    tri = info.mesh
-    stage("mesh")
+    clock.stage("mesh")
+    req = _checked_options(candidates, samples, top_k, rank_by, seed, threads, finger, obstacles)
+    warnings = list(info.warnings)
+    fixed = _snap_stage(info, contacts, snap_tolerance, warnings)
+    fp = np.array([c.position for c in fixed])
+    fn = np.array([c.normal for c in fixed])
+    clock.stage("snap")
+    cand = _candidate_stage(info, fp, req, warnings)
+    clock.stage("candidates")
+    fc, closure = _closure_stage(
+        info, fp, fn, cand, friction, cone_edges, method, bases, selection, req.seed, tol
+    )
+    warnings += closure.warnings
+    clock.stage("force_closure")
+    col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
+    clock.stage("collisions")
+    top, eps, n_hulls = _ranking_stage(fp, fn, fc, cand, col, closure.margin, req, warnings)
+    clock.stage("ranking")
+    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, tol)
+    if any(not math.isfinite(g.epsilon) for g in grasps):
+        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
+    clock.stage("details")
+    clock.times["epsilon_hulls"] = float(n_hulls)
+    clock.finish()
+    return PlanResult(
+        fixed_contacts=fixed,
+        fixed_force_closure=fc.fixed_force_closure,
+        candidates_tested=len(cand.t_idx),
+        feasible_count=len(col.feas),
+        collision_free_count=len(col.pool) if col.checked else None,
+        feasible=cand.ids[col.feas],
+        grasps=tuple(grasps),
+        center_of_mass=readonly(info.center_of_mass),
+        torque_scale=float(info.torque_scale),
+        friction=fc.friction,
+        cone_edges=fc.cone_edges,
+        method=fc.method,
+        rank_by=req.rank_by,
+        candidate_source=req.source,
+        candidate_ids=cand.ids,
+        candidate_points=cand.pts,
+        candidate_normals=cand.nrm,
+        tested=cand.tested,
+        feasible_mask=closure.feasible_mask,
+        margin=closure.margin,
+        collision_free=col.collision_free,
+        timings_ms=MappingProxyType(clock.times),
+        warnings=tuple(warnings),
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# the stages of plan()
+
+
+class _Stopwatch:
+    """Milliseconds per stage (reported to ``progress`` as each ends) and in total."""
+
+    def __init__(self, progress: Progress | None) -> None:
+        self.progress = progress
+        self.times: dict[str, float] = {}
+        self.t0 = self.last = time.perf_counter()
+
+    def stage(self, name: str) -> None:
+        now = time.perf_counter()
+        self.times[name] = (now - self.last) * 1e3
+        self.last = now
+        if self.progress is not None:
+            self.progress(name, self.times[name])
+
+    def finish(self) -> None:
+        self.times["total"] = (time.perf_counter() - self.t0) * 1e3
+
+
+@dataclass(frozen=True)
+class _Options:
+    """plan()'s options checked (candidate source, counts, ranking, execution, obstacles)."""
+
+    source: str
+    n_samples: int
+    k: int
+    rank_by: str
+    seed: int
+    n_threads: int
+    finger: FingerModel | None
+    obs: tuple[Plane | Box, ...]
+
+
+def _checked_options(
+    candidates: Any,
+    samples: Any,
+    top_k: Any,
+    rank_by: Any,
+    seed: Any,
+    threads: Any,
+    finger: Any,
+    obstacles: Any,
+) -> _Options:
     source = choice(candidates, "candidates", ("vertices", "surface"))
     n_samples = bounded_int(samples, "samples", SAMPLES)
     k = bounded_int(top_k, "top_k", TOP_K)
-    rank_by = choice(rank_by, "rank_by", ("epsilon", "margin"))  # type: ignore[assignment]
+    rank_by = choice(rank_by, "rank_by", ("epsilon", "margin"))
     seed = bounded_int(seed, "seed", SEED)
     n_threads = (
         min(4, os.cpu_count() or 1) if threads is None else bounded_int(threads, "threads", THREADS)
@@ -474,21 +560,45 @@ def plan(
             raise InputError(
                 f"obstacles[{i}]", f"expected a Plane or a Box; got {type(o).__name__}"
             )
-    warnings = list(info.warnings)
+    return _Options(source, n_samples, k, rank_by, seed, n_threads, finger, obs)
 
+
+def _snap_stage(
+    info: MeshInfo, contacts: Any, snap_tolerance: float | None, warnings: list[str]
+) -> tuple[FixedContact, ...]:
+    """The fixed contacts on the surface, with a warning for each given normal that points
+    into the object."""
     fixed = snap_contacts(info, contacts, tolerance=snap_tolerance)
-    fp = np.array([c.position for c in fixed])
-    fn = np.array([c.normal for c in fixed])
     for i, c in enumerate(fixed):
-        if c.normal_given and float(c.normal @ tri.face_normals[c.face]) < 0.0:
+        if c.normal_given and float(c.normal @ info.mesh.face_normals[c.face]) < 0.0:
             warnings.append(
                 f"contacts[{i}].normal points into the object (against the face normal); "
                 "normals must point outward"
             )
-    stage("snap")
+    return fixed
 
-    ids, pts, nrm, inside, unchecked = candidate_points(tri, source, n_samples, seed)
+
+@dataclass(frozen=True)
+class _Candidates:
+    """Every candidate (ids, (C, 3) points and normals) and which are tested (mask, indices)."""
+
+    ids: IntArray
+    pts: FloatArray
+    nrm: FloatArray
+    tested: BoolArray
+    t_idx: IntArray
+
+
+def _candidate_stage(
+    info: MeshInfo, fp: FloatArray, req: _Options, warnings: list[str]
+) -> _Candidates:
+    """The candidates, less those too near a fixed contact, without a normal or inside another
+    body (each exclusion with a warning)."""
+    ids, pts, nrm, inside, unchecked = candidate_points(
+        info.mesh, req.source, req.n_samples, req.seed
+    )
     diag = float(np.linalg.norm(info.extents))
+    finger = req.finger
     keep_out = 2.0 * finger.radius if finger is not None else DUPLICATE_FRACTION * diag
     near = cKDTree(fp).query(pts, k=1)[0] if len(pts) else np.zeros(0)
     tested = near >= keep_out
@@ -519,39 +629,90 @@ def plan(
             f"{unchecked} candidates near overlapping bodies were not checked for lying inside "
             "one (over the work budget)"
         )
-    t_idx = np.flatnonzero(tested)
-    stage("candidates")
+    return _Candidates(ids, pts, nrm, tested, np.flatnonzero(tested))
 
+
+@dataclass(frozen=True)
+class _Closure:
+    """The engine's verdicts spread over every candidate: feasible (C,) and margin (C,)."""
+
+    feasible_mask: BoolArray
+    margin: FloatArray
+    warnings: tuple[str, ...]
+
+
+def _closure_stage(
+    info: MeshInfo,
+    fp: FloatArray,
+    fn: FloatArray,
+    cand: _Candidates,
+    friction: float,
+    cone_edges: int,
+    method: str,
+    bases: int,
+    selection: str,
+    seed: int,
+    tol: Tolerances,
+) -> tuple[NthFingerResult, _Closure]:
+    """nth_finger on the tested candidates (its field ``fixed_points`` is the plan's
+    ``contacts``)."""
+    t_idx = cand.t_idx
     try:
         fc = nth_finger(
             fp,
             fn,
-            pts[t_idx],
-            nrm[t_idx],
+            cand.pts[t_idx],
+            cand.nrm[t_idx],
             friction=friction,
             cone_edges=cone_edges,
             center=info.center_of_mass,
             torque_scale=info.torque_scale,
-            method=method,
+            method=method,  # type: ignore[arg-type]
             bases=bases,
-            selection=selection,
+            selection=selection,  # type: ignore[arg-type]
             seed=seed,
             tol=tol,
         )
     except DegenerateContactsError as exc:
         raise DegenerateContactsError("contacts", exc.message, exc.rank) from exc
-    feasible_mask = np.zeros(len(pts), dtype=bool)
+    feasible_mask = np.zeros(len(cand.pts), dtype=bool)
     feasible_mask[t_idx] = fc.feasible
-    margin = np.zeros(len(pts))
+    margin = np.zeros(len(cand.pts))
     margin[t_idx] = fc.margin
+    warnings = []
     if fc.fixed_force_closure:
         warnings.append(
             "the fixed contacts are already force closure: every candidate completes it"
         )
     if fc.uncertified:
         warnings.append(f"{fc.uncertified} feasible candidates have no certificate basis")
-    stage("force_closure")
+    return fc, _Closure(feasible_mask, margin, tuple(warnings))
 
+
+@dataclass(frozen=True)
+class _Collisions:
+    """Feasible candidates ``feas``, and of them the collision-free ``pool``; per candidate
+    (C,) collision_free and clearance (metres); ``checked``: a finger or an obstacle given."""
+
+    feas: IntArray
+    pool: IntArray
+    collision_free: BoolArray
+    clearance: FloatArray
+    checked: bool
+
+
+def _collision_stage(
+    tri: trimesh.Trimesh,
+    fp: FloatArray,
+    fn: FloatArray,
+    cand: _Candidates,
+    feasible_mask: BoolArray,
+    req: _Options,
+    warnings: list[str],
+) -> _Collisions:
+    """The finger model (or, without one, the contact points) against the object, the fixed
+    fingers and the obstacles, for the feasible candidates only."""
+    pts, nrm, finger, obs = cand.pts, cand.nrm, req.finger, req.obs
     feas = np.flatnonzero(feasible_mask)
     collision_free = np.ones(len(pts), dtype=bool)
     clearance = np.full(len(pts), np.inf)
@@ -566,39 +727,64 @@ def plan(
         nearest = np.min(d, axis=1, initial=np.inf)
         collision_free[feas] = nearest >= 0.0
         clearance[feas] = nearest
-    stage("collisions")
-
     pool = feas[collision_free[feas]]
-    if len(feas) == 0:
+    return _Collisions(feas, pool, collision_free, clearance, checked)
+
+
+def _ranking_stage(
+    fp: FloatArray,
+    fn: FloatArray,
+    fc: NthFingerResult,
+    cand: _Candidates,
+    col: _Collisions,
+    margin: FloatArray,
+    req: _Options,
+    warnings: list[str],
+) -> tuple[IntArray, FloatArray, int]:
+    """The top ``k`` of the collision-free feasible candidates by epsilon (branch-and-bound)
+    or by margin: their candidate positions, epsilons and the number of hulls computed."""
+    pool, ids, k, n_threads = col.pool, cand.ids, req.k, req.n_threads
+    if len(col.feas) == 0:
         warnings.append("no candidate completes force closure with the fixed contacts")
     elif len(pool) == 0:
         warnings.append("every force-closure candidate collides")
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(req.seed)
     fixed_w = primitive_wrenches(fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale)
     fixed_w = fixed_w.reshape(-1, 6)
-    if len(pool):
-        cand_w = primitive_wrenches(
-            pts[pool], nrm[pool], fc.friction, fc.cone_edges, fc.center, fc.torque_scale
-        )
-        cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
-        # OpenBLAS worker threads spin for a while after each product and would compete with
-        # the qhull threads for the cores: keep BLAS single-threaded while ranking.
-        with threadpool_limits(limits=1, user_api="blas"):
-            if rank_by == "epsilon":
-                chosen, eps, n_hulls = _top_by_epsilon(
-                    fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads
-                )
-            else:
-                chosen = _order(margin[pool], ids[pool])[:k]
-                eps, _, _ = grasp_epsilons(
-                    fixed_w, cand_w[chosen], n_threads, executor=_executor(n_threads)
-                )
-                n_hulls = len(chosen)
-        top = pool[chosen]
-    else:
-        top, eps, n_hulls = np.zeros(0, dtype=np.intp), np.zeros(0), 0
-    stage("ranking")
+    if not len(pool):
+        return np.zeros(0, dtype=np.intp), np.zeros(0), 0
+    cand_w = primitive_wrenches(
+        cand.pts[pool], cand.nrm[pool], fc.friction, fc.cone_edges, fc.center, fc.torque_scale
+    )
+    cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
+    # OpenBLAS worker threads spin for a while after each product and would compete with
+    # the qhull threads for the cores: keep BLAS single-threaded while ranking.
+    with threadpool_limits(limits=1, user_api="blas"):
+        if req.rank_by == "epsilon":
+            chosen, eps, n_hulls = _top_by_epsilon(
+                fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads
+            )
+        else:
+            chosen = _order(margin[pool], ids[pool])[:k]
+            eps, _, _ = grasp_epsilons(
+                fixed_w, cand_w[chosen], n_threads, executor=_executor(n_threads)
+            )
+            n_hulls = len(chosen)
+    return pool[chosen], eps, n_hulls
 
+
+def _details_stage(
+    fc: NthFingerResult,
+    cand: _Candidates,
+    col: _Collisions,
+    margin: FloatArray,
+    top: IntArray,
+    eps: FloatArray,
+    tol: Tolerances,
+) -> list[Grasp]:
+    """The ranked grasps: min friction, robustness (distance to the nearest tested
+    non-feasible candidate, metres) and the certificate of each."""
+    ids, pts, nrm, t_idx = cand.ids, cand.pts, cand.nrm, cand.t_idx
     # position of each top candidate among the tested ones (the engine's arrays)
     where = np.searchsorted(t_idx, top)
     if fc.fixed_cone is not None and len(top):
@@ -619,54 +805,23 @@ def plan(
         robust = cKDTree(pts[bad]).query(pts[top], k=1)[0]
     else:
         robust = np.full(len(top), np.inf)
-    grasps = []
-    for r, (i, w) in enumerate(zip(top, where, strict=True)):
-        grasps.append(
-            Grasp(
-                rank=r + 1,
-                candidate=int(ids[i]),
-                position=readonly(pts[i]),
-                normal=readonly(nrm[i]),
-                epsilon=max(float(eps[r]), 0.0) if math.isfinite(eps[r]) else math.nan,
-                margin=float(margin[i]),
-                min_friction=float(mf[r]),
-                robustness=float(robust[r]),
-                certificate=fc.certificate(int(w)),
-                collision_free=bool(collision_free[i]) if checked else None,
-                clearance=float(clearance[i]) if checked else None,
-            )
+    checked = col.checked
+    return [
+        Grasp(
+            rank=r + 1,
+            candidate=int(ids[i]),
+            position=readonly(pts[i]),
+            normal=readonly(nrm[i]),
+            epsilon=max(float(eps[r]), 0.0) if math.isfinite(eps[r]) else math.nan,
+            margin=float(margin[i]),
+            min_friction=float(mf[r]),
+            robustness=float(robust[r]),
+            certificate=fc.certificate(int(w)),
+            collision_free=bool(col.collision_free[i]) if checked else None,
+            clearance=float(col.clearance[i]) if checked else None,
         )
-    if any(not math.isfinite(g.epsilon) for g in grasps):
-        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
-    stage("details")
-    times["epsilon_hulls"] = float(n_hulls)
-    times["total"] = (time.perf_counter() - t0) * 1e3
-
-    return PlanResult(
-        fixed_contacts=fixed,
-        fixed_force_closure=fc.fixed_force_closure,
-        candidates_tested=len(t_idx),
-        feasible_count=len(feas),
-        collision_free_count=len(pool) if checked else None,
-        feasible=ids[feas],
-        grasps=tuple(grasps),
-        center_of_mass=readonly(info.center_of_mass),
-        torque_scale=float(info.torque_scale),
-        friction=fc.friction,
-        cone_edges=fc.cone_edges,
-        method=fc.method,
-        rank_by=rank_by,
-        candidate_source=source,
-        candidate_ids=ids,
-        candidate_points=pts,
-        candidate_normals=nrm,
-        tested=tested,
-        feasible_mask=feasible_mask,
-        margin=margin,
-        collision_free=collision_free,
-        timings_ms=MappingProxyType(times),
-        warnings=tuple(warnings),
-    )
+        for r, (i, w) in enumerate(zip(top, where, strict=True))
+    ]
 
 
 def run_plan(
