@@ -28,6 +28,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -92,6 +93,8 @@ class Level:
 class Server:
     def __init__(self, port: int) -> None:
         env = {**os.environ, "GRASP_PORT": str(port), "GRASP_HOST": "127.0.0.1"}
+        # uploads go to a durable store, as with `serve`'s default, but not the user's own
+        env.setdefault("GRASP_STORE_DIR", tempfile.mkdtemp(prefix="grasp-load-store-"))
         self.port = port
         self.log = open(ROOT / "bench" / ".load-server.log", "w")
         self.proc = subprocess.Popen(

@@ -35,6 +35,7 @@ from service.metrics import Metrics
 from service.models import (
     DEMO_PLAN,
     FC_EXAMPLES,
+    MESH_LIST_EXAMPLE,
     MESH_OUT_EXAMPLE,
     PLAN_EXAMPLES,
     UPLOAD_OBJ_EXAMPLE,
@@ -44,7 +45,9 @@ from service.models import (
     MeshArrays,
     MeshById,
     MeshData,
+    MeshEntry,
     MeshGeometry,
+    MeshList,
     MeshOut,
     PlanRequest,
     PlanResponse,
@@ -53,6 +56,14 @@ from service.models import (
 from service.problems import OPERATION_PROBLEMS, TYPE_BASE, markdown_table
 from service.problems import responses as problem_responses
 from service.settings import Settings
+from service.store import (
+    Meshes,
+    MeshMissing,
+    MeshTooLarge,
+    StoreFull,
+    StoreUnavailable,
+    open_store,
+)
 from service.workers import (
     DeadlineExceeded,
     JobFailed,
@@ -372,6 +383,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     cfg = settings or Settings()
     metrics = Metrics()
     cache = MeshCache(cfg.cache_bytes)
+    mesh_store = open_store(cfg.store_dir, cfg.store_bytes)  # durable meshes (GRASP_STORE_DIR)
+    meshes = Meshes(cache, mesh_store)
     pool = WorkerPool(cfg.pool_size, cfg.queue_size, cfg.worker_memory_bytes)
 
     @asynccontextmanager
@@ -420,6 +433,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.draining = False
     app.state.settings = cfg
     app.state.cache = cache
+    app.state.store = mesh_store
+    app.state.meshes = meshes
     app.state.pool = pool
     app.state.metrics = metrics
 
@@ -561,39 +576,58 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 ) from None
             raise ProblemError(500, "Internal error", exc.message, kind="internal") from None
 
-    async def store(payload: dict[str, Any]) -> StoredMesh:
+    async def store(payload: dict[str, Any], durable: bool = False) -> StoredMesh:
+        """Keep a parsed mesh in memory; ``durable`` (an upload): on disk first, if a store is
+        configured (service/store.py)."""
         mesh = stored(payload)
-        if not cache.put(mesh):
+        try:
+            kept = await asyncio.to_thread(meshes.add, mesh, durable)
+        except MeshTooLarge as exc:
             raise ProblemError(
-                413,
-                "Mesh too large",
-                f"the cleaned mesh takes {mesh.nbytes} bytes, more than the cache's "
-                f"{cache.max_bytes} (GRASP_CACHE_BYTES)",
-                field="mesh",
-                kind="mesh-limit",
-            )
+                413, "Mesh too large", str(exc), field="mesh", kind="mesh-limit"
+            ) from None
+        except StoreFull as exc:
+            raise ProblemError(507, "Insufficient storage", str(exc), kind="store-full") from None
+        except StoreUnavailable as exc:
+            raise ProblemError(
+                503, "Store unavailable", str(exc), kind="store-unavailable"
+            ) from None
         metrics.cache(cache)
-        return cache.get(mesh.id) or mesh
+        return kept
 
-    async def parse_bytes(data: bytes, fmt: str, units: str) -> StoredMesh:
+    async def lookup(key: str, field: str, hint: str = "") -> StoredMesh:
+        """A mesh by id: from memory, else from the store (verified)."""
+        try:
+            if mesh_store is None:
+                return meshes.get(key)
+            return await asyncio.to_thread(meshes.get, key)
+        except MeshMissing as exc:
+            if exc.damaged is not None:
+                raise ProblemError(
+                    404, "Damaged mesh", str(exc.damaged), field=field, kind="mesh-damaged"
+                ) from None
+            raise ProblemError(
+                404,
+                "Unknown mesh",
+                f"no mesh with id {key!r}{hint}",
+                field=field,
+                kind="unknown-mesh",
+            ) from None
+        except StoreUnavailable as exc:
+            raise ProblemError(
+                503, "Store unavailable", str(exc), kind="store-unavailable"
+            ) from None
+
+    async def parse_bytes(data: bytes, fmt: str, units: str, durable: bool = False) -> StoredMesh:
         payload = await run(
             "parse_file",
             {"data": data, "format": fmt, "units": units, "max_faces": cfg.max_mesh_faces},
         )
-        return await store(payload)
+        return await store(payload, durable)
 
     async def resolve(ref: MeshById | MeshArrays | MeshData) -> StoredMesh:
         if isinstance(ref, MeshById):
-            mesh = cache.get(ref.id)
-            if mesh is None:
-                raise ProblemError(
-                    404,
-                    "Unknown mesh",
-                    f"no mesh with id {ref.id!r} (upload it first)",
-                    field="mesh.id",
-                    kind="unknown-mesh",
-                )
-            return mesh
+            return await lookup(ref.id, "mesh.id", " (upload it first)")
         if isinstance(ref, MeshArrays):
             if len(ref.faces) > cfg.max_mesh_faces:
                 raise ProblemError(
@@ -697,6 +731,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         waiting, replaced workers) and mesh cache gauges."""
         metrics.pool(pool)
         metrics.cache(cache)
+        if mesh_store is not None:
+            await asyncio.to_thread(metrics.store, mesh_store)
         body, content_type = metrics.render()
         return Response(body, media_type=content_type)
 
@@ -766,7 +802,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         units from `?units=` (m, cm or mm; default m). A `format` or `units` form field
         (`curl -F units=mm`) is read too; values given in two places must agree, otherwise
         422 naming both. The answer's `id` is a hash of the cleaned mesh: the same mesh
-        uploaded twice, even as another format, has one id.
+        uploaded twice, even as another format, has one id. With the durable store
+        (`GRASP_STORE_DIR`) the 201 comes only once the mesh is on disk (written, fsynced,
+        renamed): it survives a restart and every worker process serves it; a full disk is a
+        507 and nothing is acknowledged.
 
         ```
         curl -F file=@mug.stl 'http://127.0.0.1:8000/v1/meshes?units=mm'
@@ -820,8 +859,39 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 field=field,
                 kind="invalid-input",
             )
-        mesh = await parse_bytes(data, fmt, units)
+        mesh = await parse_bytes(data, fmt, units, durable=True)
         return MeshOut(**mesh.summary())
+
+    @app.get(
+        "/v1/meshes",
+        response_model=MeshList,
+        tags=["meshes"],
+        summary="List the stored meshes",
+        operation_id="listMeshes",
+        responses={
+            200: {"content": {"application/json": {"example": MESH_LIST_EXAMPLE}}},
+            **_responses("get", "/v1/meshes"),
+        },
+    )
+    async def list_meshes() -> MeshList:
+        """Every mesh this service can plan on by id: the built-in `demo`, then the meshes of
+        the durable store (`GRASP_STORE_DIR`), most recently used first, with their file sizes.
+        Without a store, the meshes in this process's memory."""
+        try:
+            entries = await asyncio.to_thread(meshes.entries)
+        except StoreUnavailable as exc:
+            raise ProblemError(
+                503, "Store unavailable", str(exc), kind="store-unavailable"
+            ) from None
+        stored_bytes = sum(e["bytes"] or 0 for e in entries)
+        bound = mesh_store.max_bytes if mesh_store is not None else cache.max_bytes
+        return MeshList(
+            meshes=[MeshEntry(**e) for e in entries],
+            count=len(entries),
+            stored_bytes=stored_bytes,
+            max_bytes=bound,
+            durable=mesh_store is not None,
+        )
 
     @app.get(
         "/v1/meshes/{mesh_id}",
@@ -836,15 +906,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     async def get_mesh(mesh_id: str) -> MeshOut:
         """The summary of a mesh uploaded before (or of `demo`), as the upload answered it."""
-        mesh = cache.get(mesh_id)
-        if mesh is None:
-            raise ProblemError(
-                404,
-                "Unknown mesh",
-                f"no mesh with id {mesh_id!r}",
-                field="mesh_id",
-                kind="unknown-mesh",
-            )
+        mesh = await lookup(mesh_id, "mesh_id")
         return MeshOut(**mesh.summary())
 
     @app.get(
@@ -857,15 +919,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     async def get_geometry(mesh_id: str) -> Response:
         """A stored mesh's cleaned vertices and faces (what the planner and the viewer use)."""
-        mesh = cache.get(mesh_id)
-        if mesh is None:
-            raise ProblemError(
-                404,
-                "Unknown mesh",
-                f"no mesh with id {mesh_id!r}",
-                field="mesh_id",
-                kind="unknown-mesh",
-            )
+        mesh = await lookup(mesh_id, "mesh_id")
         body = {
             "id": mesh.id,
             "units": "m",
@@ -883,13 +937,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         responses=_responses("delete", "/v1/meshes/{mesh_id}"),
     )
     async def delete_mesh(mesh_id: str) -> Response:
-        """Remove a mesh from the cache (the cache also forgets the least recently used meshes
-        when it is full). The built-in `demo` mesh stays."""
+        """Remove a mesh from memory and from the durable store, for every worker (the store
+        and the cache also forget the least recently used meshes when full). The built-in
+        `demo` mesh stays."""
         if mesh_id == "demo":
             raise ProblemError(
                 409, "Built in", "the demo mesh cannot be deleted", field="mesh_id", kind="built-in"
             )
-        if not cache.delete(mesh_id):
+        try:
+            found = await asyncio.to_thread(meshes.delete, mesh_id)
+        except StoreUnavailable as exc:
+            raise ProblemError(
+                503, "Store unavailable", str(exc), kind="store-unavailable"
+            ) from None
+        if not found:
             raise ProblemError(
                 404,
                 "Unknown mesh",

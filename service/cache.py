@@ -69,6 +69,17 @@ class MeshCache:
     def __len__(self) -> int:
         return len(self._items) + len(self._pinned)
 
+    @property
+    def pinned(self) -> dict[str, StoredMesh]:
+        """The pinned (built-in) meshes by id."""
+        with self._lock:
+            return dict(self._pinned)
+
+    def items(self) -> list[StoredMesh]:
+        """The cached (not pinned) meshes, least recently used first."""
+        with self._lock:
+            return list(self._items.values())
+
     def pin(self, mesh: StoredMesh) -> None:
         with self._lock:
             self._pinned[mesh.id] = mesh

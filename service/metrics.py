@@ -16,6 +16,7 @@ from prometheus_client import (
 
 if TYPE_CHECKING:
     from service.cache import MeshCache
+    from service.store import MeshStore
     from service.workers import WorkerPool
 
 _LATENCY = (0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
@@ -50,6 +51,29 @@ class Metrics:
         )
         self.cache_bytes = Gauge("grasp_mesh_cache_bytes", "Bytes in the mesh cache", registry=r)
         self.cache_items = Gauge("grasp_mesh_cache_items", "Meshes in the cache", registry=r)
+        self.store_bytes = Gauge(
+            "grasp_store_bytes", "Bytes of mesh files in the durable store", registry=r
+        )
+        self.store_meshes = Gauge("grasp_store_meshes", "Meshes in the durable store", registry=r)
+        self.store_max_bytes = Gauge(
+            "grasp_store_max_bytes", "Bound of the durable store (GRASP_STORE_BYTES)", registry=r
+        )
+        self.store_evictions = Counter(
+            "grasp_store_evictions",
+            "Meshes evicted from the store, least recently used first (this process)",
+            registry=r,
+        )
+        self.store_quarantined = Counter(
+            "grasp_store_quarantined",
+            "Damaged store files quarantined (this process)",
+            registry=r,
+        )
+        self.store_write_errors = Counter(
+            "grasp_store_write_errors",
+            "Uploads the store could not write: disk full or unavailable (this process)",
+            registry=r,
+        )
+        self._store_seen = (0, 0, 0)
 
     def request(self, method: str, route: str, status: int, seconds: float) -> None:
         self.requests.labels(method, route, str(status)).inc()
@@ -71,6 +95,27 @@ class Metrics:
     def cache(self, cache: MeshCache) -> None:
         self.cache_bytes.set(cache.nbytes)
         self.cache_items.set(len(cache))
+
+    def store(self, store: MeshStore) -> None:
+        """Gauges from the store's directory (every process sees the same), counters of this
+        process's evictions, quarantines and failed writes."""
+        try:
+            count, nbytes = store.usage()
+            self.store_meshes.set(count)
+            self.store_bytes.set(nbytes)
+        except OSError:
+            pass  # the store is unavailable: requests say so, the gauges keep their last value
+        self.store_max_bytes.set(store.max_bytes)
+        now = (store.evictions, store.quarantined, store.write_errors)
+        for counter, new, old in zip(
+            (self.store_evictions, self.store_quarantined, self.store_write_errors),
+            now,
+            self._store_seen,
+            strict=True,
+        ):
+            if new > old:
+                counter.inc(new - old)
+        self._store_seen = now
 
     def render(self) -> tuple[bytes, str]:
         return generate_latest(self.registry), CONTENT_TYPE_LATEST

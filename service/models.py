@@ -342,6 +342,28 @@ class MeshOut(BaseModel):
     warnings: list[str]
 
 
+class MeshEntry(BaseModel):
+    """One mesh of ``GET /v1/meshes``."""
+
+    id: str
+    vertices: int
+    faces: int
+    bytes: int | None = Field(description="size of its stored file (memory without a store)")
+    last_used: float | None = Field(description="Unix time (s) it was last stored or used")
+    built_in: bool = Field(description="the demo mesh: not stored, cannot be deleted")
+
+
+class MeshList(BaseModel):
+    """The meshes every worker of this service can use: built-in ones first, then the stored
+    ones, most recently used first."""
+
+    meshes: list[MeshEntry]
+    count: int = Field(description="meshes listed")
+    stored_bytes: int = Field(description="bytes of the listed meshes' files")
+    max_bytes: int = Field(description="the store's bound (GRASP_STORE_BYTES), or the cache's")
+    durable: bool = Field(description="backed by the durable store (GRASP_STORE_DIR)")
+
+
 class CertificateOut(BaseModel):
     basis: Annotated[
         list[Annotated[list[int], Field(min_length=2, max_length=2)]],
@@ -450,4 +472,30 @@ MESH_OUT_EXAMPLE: dict[str, Any] = {
     "center_of_mass": [0.0, 0.0, 0.0],
     "extents": [0.1, 0.1, 0.1],
     "warnings": [],
+}
+
+#: what ``GET /v1/meshes`` answers after the cube example was uploaded (with a store)
+MESH_LIST_EXAMPLE: dict[str, Any] = {
+    "meshes": [
+        {
+            "id": "demo",
+            "vertices": 1225,
+            "faces": 2450,
+            "bytes": None,
+            "last_used": None,
+            "built_in": True,
+        },
+        {
+            "id": "cc4765790235fa71a7311d5b0b551dfc",
+            "vertices": 8,
+            "faces": 12,
+            "bytes": 1093,
+            "last_used": 1765760400.0,
+            "built_in": False,
+        },
+    ],
+    "count": 2,
+    "stored_bytes": 1093,
+    "max_bytes": 10737418240,
+    "durable": True,
 }

@@ -69,6 +69,16 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "mesh.id",
         ),
         ProblemType(
+            "mesh-damaged",
+            404,
+            "Damaged mesh",
+            "the stored file of this mesh id failed its checksum (truncated or corrupted on "
+            "disk): it was quarantined and is never served; upload the mesh again",
+            "the stored file of mesh 'cc4765790235fa71a7311d5b0b551dfc' is damaged (body "
+            "checksum mismatch) and was quarantined; upload the mesh again",
+            "mesh.id",
+        ),
+        ProblemType(
             "not-found",
             404,
             "Not found",
@@ -105,7 +115,8 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             413,
             "Mesh too large",
             "the mesh has more faces than `GRASP_MAX_MESH_FACES`, parsing it needs more than "
-            "the worker memory limit, or the cleaned mesh is bigger than the cache",
+            "the worker memory limit, or the cleaned mesh is bigger than the cache "
+            "(`GRASP_CACHE_BYTES`) or the whole store (`GRASP_STORE_BYTES`)",
             "600000 faces; the limit is 500000 (GRASP_MAX_MESH_FACES)",
             "mesh.faces",
         ),
@@ -160,6 +171,14 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "the worker died (EOFError(), exit code -9); it was replaced, retry",
         ),
         ProblemType(
+            "store-unavailable",
+            503,
+            "Store unavailable",
+            "the mesh store (`GRASP_STORE_DIR`) cannot be read or written: a missing or "
+            "read-only directory, permissions, an I/O error; an upload is not acknowledged",
+            "the mesh store cannot be written (Not a directory); the mesh was not stored",
+        ),
+        ProblemType(
             "not-ready",
             503,
             "Not ready",
@@ -172,6 +191,15 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "Deadline exceeded",
             "the request ran longer than `GRASP_DEADLINE_S`; its worker was killed and replaced",
             "the job ran past the 30 s deadline",
+        ),
+        ProblemType(
+            "store-full",
+            507,
+            "Insufficient storage",
+            "the disk under the mesh store is full: the upload was not stored (nothing "
+            "acknowledged before is lost); free space or lower `GRASP_STORE_BYTES`",
+            "the disk of the mesh store is full (No space left on device); the mesh was not "
+            "stored: free space in GRASP_STORE_DIR or lower GRASP_STORE_BYTES",
         ),
         ProblemType(
             "http-error",
@@ -188,12 +216,14 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
 _PLANNING = (
     "malformed-body",
     "unknown-mesh",
+    "mesh-damaged",
     "payload-too-large",
     "mesh-limit",
     "validation",
     "invalid-input",
     "overloaded",
     "worker-died",
+    "store-unavailable",
     "not-ready",
     "deadline",
 )
@@ -209,20 +239,41 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = {
         "invalid-input",
         "overloaded",
         "worker-died",
+        "store-unavailable",
         "not-ready",
         "deadline",
+        "store-full",
     ),
-    ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh",),
-    ("get", "/v1/meshes/{mesh_id}/geometry"): ("unknown-mesh",),
-    ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in"),
+    ("get", "/v1/meshes"): ("store-unavailable",),
+    ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "mesh-damaged", "store-unavailable"),
+    ("get", "/v1/meshes/{mesh_id}/geometry"): (
+        "unknown-mesh",
+        "mesh-damaged",
+        "store-unavailable",
+    ),
+    ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in", "store-unavailable"),
 }
 
 #: where an operation's example differs from the type's (the mesh id is in the path there)
 _BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
+_DAMAGED_BY_PATH = {"field": "mesh_id"}
+_LISTING = {"detail": "the mesh store cannot be read (Not a directory)"}
+_DELETING = {"detail": "the mesh store cannot be written (Not a directory)"}
 EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
-    ("get", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH},
-    ("get", "/v1/meshes/{mesh_id}/geometry"): {"unknown-mesh": _BY_PATH},
-    ("delete", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH},
+    ("get", "/v1/meshes"): {"store-unavailable": _LISTING},
+    ("get", "/v1/meshes/{mesh_id}"): {
+        "unknown-mesh": _BY_PATH,
+        "mesh-damaged": _DAMAGED_BY_PATH,
+        "store-unavailable": _LISTING,
+    },
+    ("get", "/v1/meshes/{mesh_id}/geometry"): {
+        "unknown-mesh": _BY_PATH,
+        "mesh-damaged": _DAMAGED_BY_PATH,
+        "store-unavailable": _LISTING,
+    },
+    ("delete", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH, "store-unavailable": _DELETING},
+    ("post", "/v1/plan"): {"store-unavailable": _LISTING},
+    ("post", "/v1/force-closure"): {"store-unavailable": _LISTING},
     ("post", "/v1/meshes"): {
         "invalid-input": {
             "detail": "format: the query parameter format says 'stl' but the file name "
@@ -235,12 +286,14 @@ EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
 #: what each status code means, as the response description
 _STATUS_TEXT = {
     400: "Malformed body: not JSON, not UTF-8, or a broken multipart form",
-    404: "Unknown mesh id",
+    404: "Unknown mesh id, or its stored file was damaged (upload it again)",
     409: "The built-in demo mesh cannot be deleted",
     413: "Body or mesh over the configured limits",
     422: "Invalid values (the problem's `field` names the offending one)",
-    503: "Overloaded, a worker died, or shutting down (retry after `Retry-After`)",
+    503: "Overloaded, a worker died, shutting down (retry after `Retry-After`), or the mesh "
+    "store is unavailable",
     504: "Past the request deadline",
+    507: "The mesh store's disk is full: the mesh was not stored",
 }
 
 

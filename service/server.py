@@ -8,6 +8,7 @@ planning workers are stopped.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from typing import Any
 
@@ -15,6 +16,7 @@ import uvicorn
 
 from service.app import create_app
 from service.settings import Settings
+from service.store import MeshStore, StoreUnavailable, default_store_dir
 
 
 class DrainingServer(uvicorn.Server):
@@ -41,9 +43,30 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
     if workers is not None:
         overrides["workers"] = workers
     settings = Settings(**overrides)
+    if settings.store_dir is None:  # unset: the user's data directory (empty: no store)
+        settings = settings.model_copy(update={"store_dir": str(default_store_dir())})
+    if settings.workers > 1 and not settings.store_dir:
+        print(
+            f"grasp-planner: error: --workers {settings.workers} needs the durable mesh store: "
+            "each worker process has its own memory, so a mesh uploaded to one would be unknown "
+            "to the others. Set GRASP_STORE_DIR to a directory (it is empty, which turns the "
+            "store off), or run one worker.",
+            file=sys.stderr,
+        )
+        return 2
+    if settings.store_dir:
+        try:  # before any worker starts: a store that cannot be written stops the start
+            MeshStore(settings.store_dir, settings.store_bytes)
+        except StoreUnavailable as exc:
+            print(f"grasp-planner: error: {exc}", file=sys.stderr)
+            return 2
+    # uvicorn's worker processes read their settings from the environment
+    os.environ["GRASP_STORE_DIR"] = settings.store_dir or ""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     url = f"http://{settings.host}:{settings.port}"
     print(f"grasp-planner: docs at {url}/docs, demo mesh id 'demo'", file=sys.stderr, flush=True)
+    store = f"meshes stored in {settings.store_dir}" if settings.store_dir else "no mesh store"
+    print(f"grasp-planner: {store} (GRASP_STORE_DIR)", file=sys.stderr, flush=True)
     if settings.workers > 1:
         # several processes: uvicorn imports the factory in each (settings from GRASP_*)
         uvicorn.run(

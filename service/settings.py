@@ -36,6 +36,13 @@ class Settings(BaseSettings):
         Threads per plan for the epsilon hulls (the pool already runs plans in parallel).
     preload_demo : bool
         Load the built-in demo mesh as id ``demo`` at start-up.
+    store_dir : str or None
+        Directory of the durable mesh store (:mod:`service.store`): every uploaded mesh is on
+        disk there before its 201, and every worker process serves it. Unset: ``serve`` uses
+        ``~/.local/share/grasp-planner/meshes`` (``$XDG_DATA_HOME``), an app built directly
+        (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
+    store_bytes : int
+        Byte bound of the store's mesh files (least recently used meshes are evicted first).
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -52,3 +59,5 @@ class Settings(BaseSettings):
     worker_memory_bytes: int = Field(3 * 1024**3, ge=0)
     plan_threads: int = Field(1, ge=1, le=16)
     preload_demo: bool = True
+    store_dir: str | None = None
+    store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)

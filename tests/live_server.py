@@ -19,7 +19,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,10 +99,13 @@ def start_server(
     env: Mapping[str, str] | None = None,
     log_dir: Path | None = None,
     ready_timeout: float = READY_TIMEOUT_S,
+    args: Sequence[str] = (),
 ) -> LiveServer:
-    """Start ``python -m service.cli serve`` on a free port and wait until ``/readyz`` is 200.
+    """Start ``python -m service.cli serve [args]`` on a free port and wait until ``/readyz`` is
+    200.
 
-    ``env`` adds to (or overrides) ``os.environ``; ``GRASP_POOL_SIZE`` defaults to 2. Output goes
+    ``env`` adds to (or overrides) ``os.environ``; ``GRASP_POOL_SIZE`` defaults to 2 and
+    ``GRASP_STORE_DIR`` (the durable mesh store) to ``meshes`` in ``log_dir``. Output goes
     to ``stdout.log`` and ``stderr.log`` in ``log_dir`` (a fresh temporary directory unless
     given), so a chatty server can never block on a full pipe. On a start-up timeout or an early
     exit the process is stopped and ``RuntimeError`` carries its stderr.
@@ -112,11 +115,13 @@ def start_server(
     log_dir.mkdir(parents=True, exist_ok=True)
     full_env = dict(os.environ)
     full_env.setdefault("GRASP_POOL_SIZE", "2")
+    full_env.setdefault("GRASP_STORE_DIR", str(log_dir / "meshes"))
     full_env["PYTHONUNBUFFERED"] = "1"
     full_env.update(env or {})
     out = (log_dir / "stdout.log").open("wb")
     err = (log_dir / "stderr.log").open("wb")
     cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
+    cmd += list(args)
     proc = subprocess.Popen(cmd, cwd=ROOT, env=full_env, stdout=out, stderr=err)
     server = LiveServer(proc=proc, port=port, log_dir=log_dir, _files=[out, err])
     deadline = time.monotonic() + ready_timeout

@@ -339,6 +339,60 @@ def test_every_documented_problem_example_is_what_the_service_answers() -> None:
     )
 
 
+def test_every_store_problem_example_is_what_the_service_answers(tmp_path: Path) -> None:
+    """The mesh store's problems (service/store.py), provoked for real: a damaged file, a store
+    directory that became a file, and a full disk (ENOSPC raised by the write)."""
+    import errno
+
+    root = tmp_path / "meshes"
+    settings = Settings(pool_size=1, store_dir=str(root))
+    obj = {"content-type": "model/obj"}
+    with TestClient(create_app(settings)) as c:
+        assert c.post("/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers=obj).status_code == 201
+    cube = MESH_OUT_EXAMPLE["id"]
+    data = bytearray((root / f"{cube}.mesh").read_bytes())
+    data[-5] ^= 0x01
+    (root / f"{cube}.mesh").write_bytes(bytes(data))
+    with TestClient(create_app(settings)) as c:
+        plan = {**DEMO_PLAN, "mesh": {"id": cube}}
+        _same_problem(c.post("/v1/plan", json=plan), _example("mesh-damaged"))
+        for path in ("/v1/meshes/{mesh_id}", "/v1/meshes/{mesh_id}/geometry"):
+            _same_problem(c.get(path.format(mesh_id=cube)), _example("mesh-damaged", "get", path))
+        store = c.app.state.store
+
+        def full(target: Path, data: bytes) -> None:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+        store._write = full
+        _same_problem(
+            c.post("/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers=obj),
+            _example("store-full", "post", "/v1/meshes"),
+        )
+        del store._write
+        shutil.rmtree(root)
+        root.write_text("the store's directory is a file now")
+        _same_problem(
+            c.post("/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers=obj),
+            _example("store-unavailable", "post", "/v1/meshes"),
+        )
+        _same_problem(c.post("/v1/plan", json=plan), _example("store-unavailable"))
+        grasp = {**FC_EXAMPLES["demo"]["value"], "mesh": plan["mesh"]}
+        _same_problem(
+            c.post("/v1/force-closure", json=grasp),
+            _example("store-unavailable", "post", "/v1/force-closure"),
+        )
+        _same_problem(c.get("/v1/meshes"), _example("store-unavailable", "get", "/v1/meshes"))
+        for method, path in (
+            ("get", "/v1/meshes/{mesh_id}"),
+            ("get", "/v1/meshes/{mesh_id}/geometry"),
+            ("delete", "/v1/meshes/{mesh_id}"),
+        ):
+            _same_problem(
+                c.request(method.upper(), path.format(mesh_id=cube)),
+                _example("store-unavailable", method, path),
+            )
+
+
 def test_a_new_operation_documents_its_422_as_a_problem() -> None:
     """A route added without an entry in OPERATION_PROBLEMS still documents the 422 it can
     answer as problem+json (not FastAPI's plain-JSON default), and answers it so."""
