@@ -61,10 +61,14 @@ LABEL org.opencontainers.image.title="grasp-planner" \
       org.opencontainers.image.licenses="MIT" \
       org.opencontainers.image.base.name="docker.io/library/python:3.11-slim-bookworm"
 
-# Unprivileged user with no home and no login shell; the only writable place at run time is /tmp.
+# Unprivileged user with no home and no login shell. The writable places at run time are /tmp
+# and the mesh store's volume, /var/lib/grasp-planner (owned by the user here, so a new volume
+# mounted there gets that owner).
 RUN groupadd --system --gid 10001 grasp \
     && useradd --system --uid 10001 --gid grasp --no-create-home --home-dir /nonexistent \
-       --shell /usr/sbin/nologin grasp
+       --shell /usr/sbin/nologin grasp \
+    && mkdir -p /var/lib/grasp-planner \
+    && chown 10001:10001 /var/lib/grasp-planner
 
 COPY --from=builder /opt/venv /opt/venv
 
@@ -76,7 +80,12 @@ ENV PATH=/opt/venv/bin:$PATH \
     HOME=/tmp \
     TMPDIR=/tmp \
     GRASP_HOST=0.0.0.0 \
-    GRASP_PORT=8000
+    GRASP_PORT=8000 \
+    GRASP_STORE_DIR=/var/lib/grasp-planner/meshes
+
+# The durable mesh store (service/store.py): every uploaded mesh is on disk there before its
+# 201. A volume, so that meshes outlive the container (compose.yaml names it).
+VOLUME ["/var/lib/grasp-planner"]
 
 WORKDIR /tmp
 USER 10001:10001

@@ -19,10 +19,15 @@ services:
     restart: unless-stopped
     # tini as PID 1: forwards SIGTERM to the server and reaps exited planning workers
     init: true
-    # Immutable root; the service writes only to /tmp, a size-bounded tmpfs.
+    # Immutable root; the service writes only to /tmp, a size-bounded tmpfs, and to the mesh
+    # store's volume.
     read_only: true
     tmpfs:
       - /tmp:size=256m,mode=1777
+    # The durable mesh store (GRASP_STORE_DIR below): uploaded meshes survive restarts and
+    # redeploys; `docker compose down -v` deletes them.
+    volumes:
+      - grasp-meshes:/var/lib/grasp-planner
     cap_drop:
       - ALL
     security_opt:
@@ -40,6 +45,9 @@ services:
       # plan on a 100,000-face mesh with 20,000 candidates peaks at about 600 MB); a hostile
       # file that needs more fails alone with 413 instead of getting the container OOM-killed
       GRASP_WORKER_MEMORY_BYTES: "805306368"
+      # the mesh store, in the volume above, bounded (least recently used meshes evicted)
+      GRASP_STORE_DIR: "/var/lib/grasp-planner/meshes"
+      GRASP_STORE_BYTES: "4294967296"
     deploy:
       resources:
         limits:
@@ -47,3 +55,6 @@ services:
           memory: 2g
     # SIGTERM drains: /readyz turns 503, in-flight requests get GRASP_DEADLINE_S + 5 s to finish
     stop_grace_period: 40s
+
+volumes:
+  grasp-meshes: {}

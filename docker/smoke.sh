@@ -11,15 +11,20 @@
 #    fails if the virtualenv is over VENV_BUDGET_MB (default 300).
 # 2. Runs it hardened as the compose file does: an init as PID 1, read-only root, /tmp a 256 MiB
 #    tmpfs, all capabilities dropped, no-new-privileges, 2 GiB of memory, 2 CPUs (at most the
-#    machine's), the compose file's GRASP_* settings (read from it); published on 127.0.0.1
-#    only, on a free port. tests/test_docker.py checks these against the compose file.
+#    machine's), a named volume for the mesh store, the compose file's GRASP_* settings (read
+#    from it); published on 127.0.0.1 only, on a free port. tests/test_docker.py checks these
+#    against the compose file.
 # 3. Checks over HTTP (docker/smoke_http.py): readiness (and how long it took), liveness, the
 #    docs page and its assets, a plan on the demo mesh with grasps, an STL upload and a plan on
-#    it (compared with the host's CLI when .venv exists), force closure, metrics.
+#    it (compared with the host's CLI when .venv exists), the mesh listing, force closure,
+#    metrics.
 # 4. Checks in the container: every process runs as uid/gid 10001; no capability; no new
 #    privileges; the root is read-only and /tmp writable; the memory limit; the image's
 #    HEALTHCHECK is there and `podman healthcheck run` passes; SIGTERM stops it cleanly.
-# The container is removed at the end, whatever happened. Exit status 0 only if all passed.
+# 5. The mesh store: its volume belongs to uid 10001; the container started again serves and
+#    lists the mesh uploaded before the stop, and plans on it.
+# The container and its volume are removed at the end, whatever happened. Exit status 0 only
+# if all passed.
 #
 # Environment: IMAGE (tag to build), PULL (base image pull policy, default missing), CA_BUNDLE
 # (the bundle to mount; empty: none), VENV_BUDGET_MB, NO_CACHE=1 (build without the layer cache).
@@ -31,6 +36,7 @@ IMAGE=${IMAGE:-grasp-planner:$version}
 PULL=${PULL:-missing}
 VENV_BUDGET_MB=${VENV_BUDGET_MB:-300}
 NAME=grasp-smoke-$$
+STORE=grasp-smoke-store-$$
 elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
 say() { printf '\nsmoke: %s\n' "$*"; }
 # podman runs the periodic health checks from systemd timers; on a machine without systemd it
@@ -56,6 +62,7 @@ run=(run --detach --name "$NAME" --init
     --read-only --tmpfs /tmp:size=256m,mode=1777
     --cap-drop ALL --security-opt no-new-privileges:true
     --memory 2g --cpus "$cpus"
+    --volume "$STORE:/var/lib/grasp-planner"
     --publish "127.0.0.1:$port:8000" "${envs[@]}" "$IMAGE")
 if [[ ${1:-} == --print-run ]]; then
     printf '%s\n' "${run[@]}"
@@ -82,7 +89,8 @@ cleanup() {
         fi
         podman rm --force --time 0 "$NAME" >/dev/null 2>&1 || true
     fi
-    rm -f "/tmp/$NAME.build.log"
+    podman volume rm --force "$STORE" >/dev/null 2>&1 || true
+    rm -f "/tmp/$NAME.build.log" "/tmp/$NAME.id"
     if ((rc == 0)); then echo "smoke: all checks passed"; else echo "smoke: FAILED (exit $rc)" >&2; fi
 }
 trap cleanup EXIT
@@ -135,8 +143,8 @@ podman "${run[@]}" >/dev/null 2> >(quiet_timer)
 say "HTTP checks on 127.0.0.1:$port"
 py=python3
 [[ -x .venv/bin/python ]] && py=.venv/bin/python
-"$py" docker/smoke_http.py --url "http://127.0.0.1:$port" --wait 120 --started "$started" ||
-    fail "HTTP checks"
+"$py" docker/smoke_http.py --url "http://127.0.0.1:$port" --wait 120 --started "$started" \
+    --id-file "/tmp/$NAME.id" || fail "HTTP checks"
 
 # ---------------------------------------------------------------------- inside the container
 say "container checks"
@@ -177,3 +185,14 @@ podman stop --time 45 "$NAME" >/dev/null 2> >(quiet_timer)
 code=$(podman inspect --format '{{.State.ExitCode}}' "$NAME")
 echo "  SIGTERM: stopped in $(elapsed "$t" "$(date +%s.%N)") s, exit code $code"
 [[ $code == 0 ]] || fail "exit code $code after SIGTERM, expected 0 (a clean drain)"
+
+# ------------------------------------------------------------------ the store after a restart
+say "restart: the uploaded mesh is still there (volume $STORE)"
+owner=$(podman run --rm --network none --no-healthcheck --volume "$STORE:/var/lib/grasp-planner" \
+    --entrypoint stat "$IMAGE" -c %u:%g /var/lib/grasp-planner)
+[[ $owner == 10001:10001 ]] || fail "the store's volume belongs to $owner, not 10001:10001"
+started=$(date +%s.%N)
+podman start "$NAME" >/dev/null 2> >(quiet_timer)
+"$py" docker/smoke_http.py --url "http://127.0.0.1:$port" --wait 120 --started "$started" \
+    --stored-id "$(cat "/tmp/$NAME.id")" || fail "the mesh store after a restart"
+podman stop --time 45 "$NAME" >/dev/null 2> >(quiet_timer)

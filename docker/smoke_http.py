@@ -6,11 +6,14 @@
 Standard library only, so it runs with any Python 3.11. It waits for readiness, then checks:
 liveness and readiness; the docs page and every asset it references (served from the image's
 package data, nothing remote); a plan on the built-in demo mesh that returns ranked grasps;
-the upload of an STL file (201 and an id) and a plan on it; a whole-grasp force-closure check;
-the Prometheus metrics. Run with a Python that has the project installed (the repository's
-.venv), it also compares the container's plan on the uploaded STL with the host's own
-`grasp-planner plan --json` on the same file: same grasps, same epsilons. Exit status 1 on the
-first failed check, with what was expected and what came.
+the upload of an STL file (201 and an id) and a plan on it; the mesh listing (the durable
+store has it); a whole-grasp force-closure check; the Prometheus metrics. Run with a Python
+that has the project installed (the repository's .venv), it also compares the container's plan
+on the uploaded STL with the host's own `grasp-planner plan --json` on the same file: same
+grasps, same epsilons. ``--id-file`` writes the uploaded mesh's id there; ``--stored-id ID``
+instead checks a restarted container: it lists and serves mesh ID (uploaded before the
+restart) and plans on it. Exit status 1 on the first failed check, with what was expected and
+what came.
 """
 
 from __future__ import annotations
@@ -121,6 +124,8 @@ def check_page(base: str, path: str) -> None:
     check(not remote, f"{path} references remote assets (offline lab): {remote}")
     check(bool(parser.urls), f"{path} references no script or stylesheet")
     for url in parser.urls:
+        if url.startswith("data:"):  # inline (the viewer's empty icon): nothing to fetch
+            continue
         target = url if url.startswith("/") else path.rsplit("/", 1)[0] + "/" + url
         status, _, asset = request(base + target)
         check(status == 200 and len(asset) > 0, f"{path} asset {target}: {status}, {len(asset)} B")
@@ -205,7 +210,24 @@ def host_reference(stl: bytes) -> dict[str, Any] | None:
     return doc
 
 
-def run(base: str, wait_s: float, started: float) -> None:
+def check_stored(base: str, wait_s: float, started: float, mesh_id: str) -> None:
+    """After a restart: the mesh uploaded before is listed, served and planned on."""
+    wait_ready(base, wait_s, started)
+    status, doc = get_json(base + "/v1/meshes")
+    check(status == 200 and doc.get("durable") is True, f"/v1/meshes: {status} {doc}")
+    check(mesh_id in [m["id"] for m in doc["meshes"]], f"{mesh_id} not listed: {doc}")
+    status, doc = get_json(base + f"/v1/meshes/{mesh_id}")
+    check(status == 200 and doc.get("vertices") == 1225, f"GET the stored mesh: {status} {doc}")
+    status, doc = post_json(base + "/v1/plan", plan_request({"id": mesh_id}))
+    check(status == 200, f"plan on the stored mesh: {status}: {str(doc)[:500]}")
+    grasps = check_grasps(doc, "plan on the stored mesh")
+    print(
+        f"  after the restart: mesh {mesh_id[:12]}... listed and served (200), plan: 200, "
+        f"{len(grasps)} grasps"
+    )
+
+
+def run(base: str, wait_s: float, started: float, id_file: str | None = None) -> None:
     wait_ready(base, wait_s, started)
 
     status, doc = get_json(base + "/healthz")
@@ -245,6 +267,12 @@ def run(base: str, wait_s: float, started: float) -> None:
         f"  POST /v1/meshes (STL, {len(stl)} B): 201 id {up['id'][:12]}..., plan: 200, "
         f"{len(uploaded)} grasps"
     )
+    if id_file:
+        Path(id_file).write_text(up["id"] + "\n")
+    status, listing = get_json(base + "/v1/meshes")
+    check(status == 200, f"GET /v1/meshes: {status} {listing}")
+    check(up["id"] in [m["id"] for m in listing["meshes"]], f"upload not listed: {listing}")
+    print(f"  GET /v1/meshes: 200, {listing['count']} meshes, durable store: {listing['durable']}")
 
     status, fc = post_json(
         base + "/v1/force-closure",
@@ -292,9 +320,15 @@ def main() -> int:
     ap.add_argument("--url", required=True, help="base URL of the running service")
     ap.add_argument("--wait", type=float, default=120, help="seconds to wait for /readyz")
     ap.add_argument("--started", type=float, default=None, help="epoch seconds of the start")
+    ap.add_argument("--id-file", default=None, help="write the uploaded mesh's id to this file")
+    ap.add_argument("--stored-id", default=None, help="only check that this mesh is stored")
     args = ap.parse_args()
     try:
-        run(args.url.rstrip("/"), args.wait, args.started or time.time())
+        base, started = args.url.rstrip("/"), args.started or time.time()
+        if args.stored_id:
+            check_stored(base, args.wait, started, args.stored_id.strip())
+        else:
+            run(base, args.wait, started, args.id_file)
     except CheckFailed as exc:
         print(f"FAILED: {exc}", file=sys.stderr)
         return 1

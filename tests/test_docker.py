@@ -629,9 +629,28 @@ def test_compose_file() -> None:
     assert "/tmp" in mounts, tmpfs
     assert "size=" in mounts["/tmp"], "bound the tmpfs: /tmp:size=..."
 
+    # the durable mesh store is in a named volume (GRASP_STORE_DIR inside its mount)
+    store_dir = PurePosixPath(str(service["environment"]["GRASP_STORE_DIR"]))
+    mounts = {str(v).split(":")[1]: str(v).split(":")[0] for v in service["volumes"]}
+    mount = next((m for m in mounts if store_dir.is_relative_to(m)), None)
+    assert mount is not None, f"no volume holds GRASP_STORE_DIR={store_dir}: {mounts}"
+    assert mounts[mount] in (data.get("volumes") or {}), "declare the named volume at the top"
+    assert _store_volume_in_image() == mount, "the Dockerfile's VOLUME and compose must agree"
+
     assert not service.get("healthcheck", {}).get("disable", False)
     user = service.get("user")
     assert user is None or not _user_is_root(str(user)), user
+
+
+def _store_volume_in_image() -> str:
+    """The Dockerfile's VOLUME (the mesh store's) and that its ENV points the store into it."""
+    runtime = _stages()[-1]
+    volumes = [json.loads(i["value"]) for i in runtime if i["instruction"] == "VOLUME"]
+    assert len(volumes) == 1 and len(volumes[0]) == 1, volumes
+    env = " ".join(i["value"] for i in runtime if i["instruction"] == "ENV")
+    match = re.search(r"GRASP_STORE_DIR=(\S+)", env)
+    assert match and PurePosixPath(match.group(1)).is_relative_to(volumes[0][0]), env
+    return str(volumes[0][0])
 
 
 def test_compose_settings_exist() -> None:
@@ -800,6 +819,8 @@ def test_smoke_runs_the_container_as_compose_does() -> None:
     assert container_port in targets, (publish, service["ports"])
     env = dict(kv.split("=", 1) for kv in options["--env"])
     assert env == {str(k): str(v) for k, v in service["environment"].items()}, env
+    targets = sorted(v.split(":")[1] for v in options["--volume"])
+    assert targets == sorted(str(v).split(":")[1] for v in service["volumes"]), options
 
 
 def _load_smoke_http() -> Any:
@@ -834,20 +855,43 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
         server.stop()
 
 
-def test_smoke_http_checks_pass_on_a_real_server(live: LiveServer) -> None:
+def test_smoke_http_checks_pass_on_a_real_server(live: LiveServer, tmp_path: Path) -> None:
     """The HTTP half of the smoke test, run against `grasp-planner serve` on the host: the
-    checker works with this version of the service (the container run uses the same script)."""
+    checker works with this version of the service (the container run uses the same script),
+    and its after-restart check passes on a server restarted on the same mesh store."""
+    id_file = tmp_path / "id"
+    argv = [sys.executable, str(SMOKE_HTTP), "--url", live.base_url, "--id-file", str(id_file)]
     proc = subprocess.run(
-        [sys.executable, str(SMOKE_HTTP), "--url", live.base_url, "--wait", "60"],
+        argv,
         capture_output=True,
         text=True,
         timeout=600,
         check=False,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr + live.stderr()
-    for seen in ("/healthz and /readyz: 200", "GET /docs: 200", "POST /v1/plan (demo): 200"):
+    for seen in (
+        "/healthz and /readyz: 200",
+        "GET /docs: 200",
+        "POST /v1/plan (demo): 200",
+        "GET /v1/meshes: 200",
+    ):
         assert seen in proc.stdout, proc.stdout
     assert "host cross-check: the host's CLI ranks the same" in proc.stdout, proc.stdout
+    mesh_id = id_file.read_text().strip()
+    store = {"GRASP_STORE_DIR": str(live.log_dir / "meshes")}
+    restarted = start_server(env=store, log_dir=tmp_path / "restarted")
+    try:
+        after = subprocess.run(
+            [sys.executable, str(SMOKE_HTTP), "--url", restarted.base_url, "--stored-id", mesh_id],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=False,
+        )
+    finally:
+        restarted.stop()
+    assert after.returncode == 0, after.stdout + after.stderr
+    assert "after the restart: mesh" in after.stdout, after.stdout
 
 
 def test_smoke_http_fails_without_a_server() -> None:

@@ -338,6 +338,8 @@ def test_generated_requests_reached_the_planner() -> None:
         got = {status: n for (lab, status), n in OUTCOMES.items() if lab == label}
         assert got.get(ok, 0) >= 1, f"{label}: no {ok} among {got}"
         assert any(400 <= s < 500 for s in got), f"{label}: no 4xx among {got}"
+    listed = {status: n for (lab, status), n in OUTCOMES.items() if lab == "GET /v1/meshes"}
+    assert listed.get(200, 0) >= 1, f"GET /v1/meshes: no 200 among {listed}"
 
 
 # ------------------------------------------------------------------------- the document itself
@@ -358,6 +360,7 @@ def test_openapi_document_loads(api_schema: Any) -> None:
         "GET /readyz",
         "GET /metrics",
         "POST /v1/meshes",
+        "GET /v1/meshes",
         "GET /v1/meshes/{mesh_id}",
         "GET /v1/meshes/{mesh_id}/geometry",
         "DELETE /v1/meshes/{mesh_id}",
