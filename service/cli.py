@@ -320,6 +320,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--port", type=int, default=None, help="default GRASP_PORT or 8000")
     s.add_argument("--workers", type=int, default=None, help="uvicorn processes (GRASP_WORKERS)")
     s.set_defaults(func=_serve)
+    from service.batch import configure_parser
+
+    b = sub.add_parser(
+        "batch", help="run a manifest of jobs over a dataset (local processes or Ray)"
+    )
+    configure_parser(b)
     return parser
 
 

@@ -175,7 +175,15 @@ def pid(job: dict[str, Any]) -> dict[str, Any]:
     return {"pid": os.getpid()}
 
 
+def batch(job: dict[str, Any]) -> dict[str, Any]:
+    """One job of ``grasp-planner batch`` (:func:`service.batch_run.execute`)."""
+    from service.batch_run import execute
+
+    return execute(job)
+
+
 JOBS = {
+    "batch": batch,
     "parse_file": parse_file,
     "parse_arrays": parse_arrays,
     "plan": run_plan,

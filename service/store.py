@@ -206,7 +206,8 @@ class MeshStore:
     """Meshes on disk under ``root``, at most ``max_bytes`` bytes of mesh files in all.
 
     Opening creates ``root`` (and ``root/quarantine``), checks that it can be written (a probe
-    file, written and fsynced) and removes temporary files that crashed writes left.
+    file, written and fsynced) and removes temporary files that crashed writes left; with
+    ``writable=False`` (to read another process's store) it does none of that.
 
     Raises
     ------
@@ -214,14 +215,17 @@ class MeshStore:
         ``root`` cannot be created or written.
     """
 
-    def __init__(self, root: str | os.PathLike[str], max_bytes: int) -> None:
+    def __init__(self, root: str | os.PathLike[str], max_bytes: int, writable: bool = True) -> None:
         self.root = Path(root).expanduser().resolve()
         self.quarantine_dir = self.root / "quarantine"
         self.max_bytes = int(max_bytes)
         self.evictions = 0
         self.quarantined = 0
         self.write_errors = 0
+        self.removed_temporaries = 0
         self._lock = threading.Lock()
+        if not writable:  # a reader (grasp-planner batch): no directory made, nothing removed
+            return
         try:
             self.quarantine_dir.mkdir(parents=True, exist_ok=True)
             probe = self.root / f"{_TMP}probe-{os.getpid()}-{secrets.token_hex(4)}"

@@ -295,6 +295,8 @@ class WorkerPool:
         return outcome
 
     def _replace(self, old: _Worker) -> _Worker:
+        if self._closed:  # shutting down: no new process (it would outlive the pool)
+            return old
         new = _Worker(self._ctx, self.memory_bytes)
         with self._lock:
             self._workers = [new if w is old else w for w in self._workers]

@@ -401,11 +401,22 @@ def test_requirements_cover_runtime_dependencies() -> None:
         )
 
 
-def _imported_modules(package: Path) -> set[str]:
+def test_the_image_carries_neither_ray_nor_pyarrow() -> None:
+    """Ray (the optional extra of `grasp-planner batch --ray`) and pyarrow (its results.parquet)
+    are for batch runs, not for the service: the image's pins have neither."""
+    pins = _pins()
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert any(Requirement(d).name == "ray" for d in project["optional-dependencies"]["ray"])
+    assert "ray" not in pins and "pyarrow" not in pins, sorted(pins)
+
+
+def _imported_modules(package: Path, skip: tuple[str, ...] = ()) -> set[str]:
     """Top-level names of every absolute import in ``package``, and string constants (an
-    ``importlib.import_module("x")`` counts)."""
+    ``importlib.import_module("x")`` counts); files of ``skip`` (paths from the root) aside."""
     names: set[str] = set()
     for path in package.rglob("*.py"):
+        if str(path.relative_to(ROOT)) in skip:
+            continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 names.update(alias.name.split(".")[0] for alias in node.names)
@@ -427,16 +438,29 @@ def test_excluded_requirements_are_not_imported() -> None:
     declared = {normalise(Requirement(d).name) for d in project["dependencies"]}
     assert _excluded() <= declared, _excluded() - declared
     modules_of = importlib.metadata.packages_distributions()
-    imported = _imported_modules(ROOT / "planner") | _imported_modules(ROOT / "service")
+    batch = tuple(lock.BATCH_MODULES)
+    imported = _imported_modules(ROOT / "planner") | _imported_modules(ROOT / "service", batch)
     assert {"numpy", "scipy", "trimesh", "fcl", "fastapi"} <= imported, "the scan finds nothing"
+    excluded_modules: set[str] = set()
     for name in _excluded():
         modules = {m for m, dists in modules_of.items() if name in map(normalise, dists)}
         modules = modules or {name.replace("-", "_")}
+        excluded_modules |= modules
         used = modules & imported
         assert not used, (
             f"{name} is left out of the image (docker/lock.py EXCLUDED) but planner/ or "
             f"service/ imports {sorted(used)}: remove it from EXCLUDED and rerun docker/lock.py"
         )
+    # what the image runs (the app, and the CLI that starts it) imports none of them, nor Ray
+    probe = (
+        "import sys, service.app, service.cli; service.cli.build_parser(); "
+        "service.app.create_app(); print(sorted(m.split('.')[0] for m in sys.modules))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    loaded = set(ast.literal_eval(proc.stdout.strip().splitlines()[-1]))
+    assert not loaded & (excluded_modules | {"ray"}), loaded & (excluded_modules | {"ray"})
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,611 @@
+"""Batch runs over datasets: ``grasp-planner batch MANIFEST --out DIR`` and :func:`run_batch`.
+
+A manifest (JSON Lines, :mod:`service.batch_manifest`) lists jobs: ``plan`` jobs are
+``POST /v1/plan`` bodies whose mesh may be a file or a glob of files. Each job's result is
+written to ``DIR/<job hash>.json``, exactly the document the REST API answers (for a failed job,
+its problem+json document), and ``DIR/results.parquet`` gets one row per job for analysis.
+
+* Engines (:mod:`service.batch_run`): a pool of planning processes on this machine (default,
+  ``workers`` of them), or Ray tasks (``ray=True`` embedded, or the address of a cluster).
+* Resumable: a job whose result file exists (same content hash of mesh and options) is not run
+  again, unless that result is a failure that may pass on another try (a 5xx, an unknown or
+  damaged stored mesh) or ``retry_failed`` is set.
+* A failing job is recorded with its problem and the others go on; Ctrl-C stops the run,
+  leaves only whole files (results are written to a temporary name, then renamed), writes
+  ``results.parquet`` for what is done and raises :class:`BatchInterrupted`.
+* Progress (jobs done, rate, ETA) on stderr unless ``quiet``.
+
+From a notebook::
+
+    from service.batch import run_batch
+    report = run_batch("dataset.jsonl", "results/", workers=2)        # or ray=True
+    report.table().to_pandas()                                         # results.parquet
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import fcntl
+import json
+import math
+import os
+import secrets
+import sys
+import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from planner.errors import InputError
+from service.batch_manifest import Job, JobType, Manifest, job_types
+from service.batch_run import LocalEngine, Outcome, RayEngine, payload_of
+from service.settings import Settings
+
+RESULTS = "results.parquet"
+_TMP = ".tmp-"
+#: problem types a later run may get past (the store's state, a dying worker, a deadline)
+_RETRYABLE = ("unknown-mesh", "mesh-damaged", "store-unavailable")
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped the run; ``report`` says what was done (and written)."""
+
+    def __init__(self, report: BatchReport) -> None:
+        super().__init__("batch interrupted")
+        self.report = report
+
+
+@dataclass(frozen=True)
+class BatchReport:
+    """What a batch run did.
+
+    ``total`` jobs in the manifest; ``ran`` of them run now, ``skipped`` finished before (their
+    result file was there), ``failed`` recorded with a problem (now or before); ``seconds`` of
+    wall time and ``jobs_per_s`` for the jobs run now; ``out`` the result directory and
+    ``results`` its Parquet file.
+    """
+
+    out: Path
+    results: Path
+    engine: str
+    workers: int
+    total: int
+    ran: int
+    skipped: int
+    failed: int
+    seconds: float
+    interrupted: bool = False
+
+    @property
+    def jobs_per_s(self) -> float:
+        return self.ran / self.seconds if self.seconds > 0 else 0.0
+
+    def table(self) -> Any:
+        """``results.parquet`` as a ``pyarrow.Table``."""
+        import pyarrow.parquet as pq
+
+        return pq.read_table(self.results)
+
+    def summary(self) -> str:
+        done = f"{self.ran} run, {self.skipped} done before, {self.failed} failed"
+        rate = f"{self.jobs_per_s:.2f} jobs/s" if self.ran else "nothing to run"
+        return (
+            f"{self.total} jobs: {done}; {self.seconds:.1f} s, {rate} ({self.engine}, "
+            f"{self.workers} workers); results in {self.out}/ ({RESULTS})"
+        )
+
+
+# ------------------------------------------------------------------------------------ files
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary name and a rename: a reader, a crash or
+    Ctrl-C sees the old file or the new one, never half of one."""
+    tmp = path.with_name(f"{_TMP}{path.stem}-{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
+    try:
+        with tmp.open("wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def rest_bytes(doc: Mapping[str, Any]) -> bytes:
+    """JSON bytes as the REST API sends them (Starlette's ``JSONResponse.render``)."""
+    return json.dumps(
+        doc, ensure_ascii=False, allow_nan=False, indent=None, separators=(",", ":")
+    ).encode("utf-8")
+
+
+def _previous(path: Path) -> dict[str, Any] | None:
+    """A result file from an earlier run, if whole (a torn file, from a power cut, is run
+    again)."""
+    try:
+        doc = json.loads(path.read_bytes())
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _is_problem(doc: Mapping[str, Any]) -> bool:
+    return isinstance(doc.get("type"), str) and isinstance(doc.get("status"), int)
+
+
+def _retryable(doc: Mapping[str, Any]) -> bool:
+    kind = str(doc.get("type", "")).rsplit("/", 1)[-1]
+    return int(doc.get("status", 0)) >= 500 or kind in _RETRYABLE
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """One run per result directory at a time."""
+    with (out / ".lock").open("w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(
+                "out", f"another batch run is writing to {out}; wait for it or use another --out"
+            ) from None
+        yield
+
+
+def _clean(out: Path) -> None:
+    """Remove temporary files a killed run left."""
+    for p in out.glob(f"{_TMP}*"):
+        with contextlib.suppress(OSError):
+            p.unlink()
+
+
+# -------------------------------------------------------------------------------- progress
+
+
+class Progress:
+    """Jobs done, rate and ETA on ``stream``: a bar redrawn in place on a terminal, a line every
+    few seconds otherwise."""
+
+    def __init__(
+        self, total: int, skipped: int, stream: IO[str] | None, recorded: int = 0, failed: int = 0
+    ) -> None:
+        self.total = total
+        self.skipped = skipped  # finished by an earlier run
+        self.recorded = recorded  # failed before running (bad lines): finished, not timed
+        self.done = 0
+        self.failed = failed
+        self.stream = stream
+        self.tty = bool(stream is not None and stream.isatty())
+        self.start = time.perf_counter()
+        self._last = 0.0
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += int(failed)
+        self.draw()
+
+    def draw(self, final: bool = False) -> None:
+        if self.stream is None:
+            return
+        now = time.perf_counter()
+        if not final and now - self._last < (0.2 if self.tty else 5.0):
+            return
+        self._last = now
+        finished = self.skipped + self.recorded + self.done
+        elapsed = now - self.start
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - finished) / rate if rate > 0 else math.inf
+        if finished == self.total:
+            eta = 0.0
+        width = 24
+        filled = int(width * finished / max(1, self.total))
+        bar = "#" * filled + "." * (width - filled)
+        eta_text = "--:--" if not math.isfinite(eta) else _clock(eta)
+        line = (
+            f"[batch] [{bar}] {finished}/{self.total} jobs"
+            f"{f' ({self.skipped} done before)' if self.skipped else ''}, {self.failed} failed, "
+            f"{rate:.2f} jobs/s, elapsed {_clock(elapsed)}, ETA {eta_text}"
+        )
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if final else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+# ---------------------------------------------------------------------------------- results
+
+
+def _summary_of(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """The counts of a REST document (a plan's; a synthesis's has ``grasps`` too)."""
+    grasps = doc.get("grasps")
+    grasps = grasps if isinstance(grasps, list) else []
+    eps = [g["epsilon"] for g in grasps if isinstance(g, dict) and g.get("epsilon") is not None]
+    margins = [g["margin"] for g in grasps if isinstance(g, dict) and g.get("margin") is not None]
+    timings = doc.get("timings_ms") if isinstance(doc.get("timings_ms"), dict) else {}
+    assert isinstance(timings, dict)
+    return {
+        "candidates_tested": doc.get("candidates_tested"),
+        "feasible_count": doc.get("feasible_count"),
+        "collision_free_count": doc.get("collision_free_count"),
+        "grasps": len(grasps),
+        "best_epsilon": max(eps) if eps else None,
+        "best_margin": max(margins) if margins else None,
+        "planner_ms": timings.get("total"),
+        "warnings": len(doc.get("warnings") or []),
+    }
+
+
+def _row(
+    job: Job,
+    doc: Mapping[str, Any],
+    previous: bool,
+    out: Outcome | None,
+    wall_ms: float | None,
+    old: Mapping[str, Any] | None,
+) -> dict[str, Any]:
+    problem = _is_problem(doc)
+    request = job.request or {}
+    row: dict[str, Any] = {
+        "job_hash": job.hash,
+        "line": job.line,
+        "job": job.kind,
+        "mesh": job.label,
+        "mesh_key": job.mesh_key,
+        "status": "failed" if problem else "ok",
+        "http_status": int(doc["status"]) if problem else 200,
+        "problem_type": doc.get("type") if problem else None,
+        "problem_field": doc.get("field") if problem else None,
+        "problem_detail": doc.get("detail") if problem else None,
+        "from_previous_run": previous,
+        "friction": request.get("friction"),
+        "cone_edges": request.get("cone_edges"),
+        "method": request.get("method"),
+        "top_k": request.get("top_k"),
+        "options": job.options,
+        **_summary_of({} if problem else doc),
+        "mesh_ms": None if out is None else out.get("mesh_ms"),
+        "job_ms": None if out is None else out.get("job_ms"),
+        "wall_ms": wall_ms,
+        "worker": None if out is None else out.get("worker"),
+        "result_file": f"{job.hash}.json",
+        "finished_at": None,
+    }
+    if previous and old:  # keep what the earlier run measured
+        for key in ("mesh_ms", "job_ms", "wall_ms", "worker", "finished_at"):
+            row[key] = old.get(key)
+    return row
+
+
+def _schema() -> Any:
+    import pyarrow as pa
+
+    s, i, f, b = pa.string(), pa.int64(), pa.float64(), pa.bool_()
+    return pa.schema(
+        [
+            ("job_hash", s),
+            ("line", i),
+            ("job", s),
+            ("mesh", s),
+            ("mesh_key", s),
+            ("status", s),
+            ("http_status", i),
+            ("problem_type", s),
+            ("problem_field", s),
+            ("problem_detail", s),
+            ("from_previous_run", b),
+            ("friction", f),
+            ("cone_edges", i),
+            ("method", s),
+            ("top_k", i),
+            ("options", s),
+            ("candidates_tested", i),
+            ("feasible_count", i),
+            ("collision_free_count", i),
+            ("grasps", i),
+            ("best_epsilon", f),
+            ("best_margin", f),
+            ("planner_ms", f),
+            ("warnings", i),
+            ("mesh_ms", f),
+            ("job_ms", f),
+            ("wall_ms", f),
+            ("worker", s),
+            ("result_file", s),
+            ("finished_at", f),
+        ]
+    )
+
+
+def _old_rows(path: Path) -> dict[str, dict[str, Any]]:
+    try:
+        import pyarrow.parquet as pq
+
+        return {r["job_hash"]: r for r in pq.read_table(path).to_pylist()}
+    except Exception:  # no file, or one from another version: the measurements are lost only
+        return {}
+
+
+def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
+    import io
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = sorted(rows, key=lambda r: (r["line"], r["mesh"], r["job_hash"]))
+    sink = io.BytesIO()
+    pq.write_table(pa.Table.from_pylist(rows, schema=_schema()), sink)
+    write_atomic(path, sink.getvalue())
+
+
+# ------------------------------------------------------------------------------------ driver
+
+
+def read_manifest(
+    manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
+    base_dir: str | os.PathLike[str] | None = None,
+    settings: Settings | None = None,
+) -> list[Job]:
+    """The jobs of ``manifest``: a JSON Lines file, or entries (dicts, a first one may be
+    ``{"defaults": ...}``) whose relative paths are relative to ``base_dir`` (default: the
+    file's directory, or the working directory)."""
+    cfg = settings or Settings()
+    store_dir = cfg.store_dir
+    if store_dir is None:  # as `serve` does: the user's data directory, if there is one
+        from service.store import default_store_dir
+
+        store_dir = str(default_store_dir()) if default_store_dir().is_dir() else None
+    if isinstance(manifest, str | os.PathLike):
+        path = Path(manifest)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError("manifest", f"cannot read {str(path)!r}: {exc}") from None
+        reader = Manifest(Path(base_dir or path.resolve().parent), cfg.max_mesh_faces, store_dir)
+        return reader.read_lines(text.splitlines())
+    reader = Manifest(Path(base_dir or Path.cwd()), cfg.max_mesh_faces, store_dir)
+    for number, entry in enumerate(manifest, start=1):
+        reader.add(dict(entry), number, first=number == 1)
+    return reader.jobs
+
+
+def run_batch(
+    manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
+    out: str | os.PathLike[str],
+    *,
+    workers: int | None = None,
+    ray: bool | str = False,
+    deadline_s: float = 600.0,
+    retry_failed: bool = False,
+    quiet: bool = True,
+    base_dir: str | os.PathLike[str] | None = None,
+    progress_stream: IO[str] | None = None,
+    settings: Settings | None = None,
+) -> BatchReport:
+    """Run every job of ``manifest``, writing results to directory ``out``.
+
+    Parameters
+    ----------
+    manifest
+        A JSON Lines file, or its entries as dicts (see :mod:`service.batch_manifest`).
+    out
+        The result directory (created): ``<job hash>.json`` per job and ``results.parquet``.
+    workers
+        Processes (local) or CPUs of an embedded Ray; default: every CPU of this machine (local)
+        or of the cluster (Ray).
+    ray
+        False: the local process pool. True: Ray, ``ray.init()`` here (or the Ray this process
+        has initialised already). A string: the address of a Ray cluster (``"auto"``,
+        ``"ray://head:10001"``).
+    deadline_s
+        Per job (seconds): a job past it is stopped and recorded as a 504 problem.
+    retry_failed
+        Run failed jobs of an earlier run again (by default only those that may pass on
+        another try are: a 5xx problem, an unknown or damaged stored mesh).
+    quiet
+        No progress on stderr (``progress_stream`` overrides where it goes).
+    base_dir
+        What relative mesh paths are relative to (default: the manifest's directory).
+    settings
+        Limits shared with the service (``GRASP_MAX_MESH_FACES``,
+        ``GRASP_WORKER_MEMORY_BYTES``, ``GRASP_STORE_DIR`` for meshes given by id); default
+        from the environment.
+
+    Raises
+    ------
+    InputError
+        The manifest cannot be read, or ``out`` is in use by another run.
+    ImportError
+        ``ray`` without Ray installed, or no pyarrow (for ``results.parquet``).
+    BatchInterrupted
+        Ctrl-C (a ``KeyboardInterrupt``): finished results and ``results.parquet`` are written.
+    """
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        raise ImportError(
+            "grasp-planner batch writes results.parquet with pyarrow, which this installation "
+            "lacks (the service image leaves it out): pip install pyarrow"
+        ) from None
+    cfg = settings or Settings()
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stream = progress_stream if progress_stream is not None else (None if quiet else sys.stderr)
+    jobs = read_manifest(manifest, base_dir, cfg)
+    types = {name: t for name, t in job_types().items() if isinstance(t, JobType)}
+    n_workers = workers or os.cpu_count() or 1
+    engine: LocalEngine | RayEngine
+    if ray:
+        address = ray if isinstance(ray, str) else None
+        engine = RayEngine(workers, address, deadline_s)
+    else:
+        engine = LocalEngine(n_workers, cfg.worker_memory_bytes, deadline_s)
+
+    with _locked(out_dir):
+        _clean(out_dir)
+        old_rows = _old_rows(out_dir / RESULTS)
+        rows: dict[str, dict[str, Any]] = {}
+        todo: list[tuple[Job, dict[str, Any]]] = []
+        seen: dict[str, Job] = {}
+        skipped = failed = 0
+        for job in jobs:
+            if job.hash in seen:  # the same job twice: one run, one row
+                continue
+            seen[job.hash] = job
+            path = out_dir / f"{job.hash}.json"
+            doc = _previous(path)
+            if doc is not None and not (_is_problem(doc) and (retry_failed or _retryable(doc))):
+                rows[job.hash] = _row(job, doc, True, None, None, old_rows.get(job.hash))
+                skipped += 1
+                failed += int(_is_problem(doc))
+                continue
+            if job.problem is not None:  # fails before running: recorded at once
+                write_atomic(path, rest_bytes(job.problem))
+                rows[job.hash] = _row(job, job.problem, False, None, 0.0, None)
+                rows[job.hash]["finished_at"] = time.time()
+                failed += 1
+                continue
+            settings_for_job = {
+                "max_faces": cfg.max_mesh_faces,
+                "threads": 1,
+            }
+            todo.append((job, payload_of(job, types[job.kind].worker_job, settings_for_job)))
+        # all jobs of a mesh one after the other: each worker keeps the last few meshes
+        first_seen: dict[str, int] = {}
+        for job, _ in todo:
+            first_seen.setdefault(job.mesh_key, job.index)
+        todo.sort(key=lambda item: (first_seen[item[0].mesh_key], item[0].index))
+
+        progress = Progress(len(seen), skipped, stream, len(rows) - skipped, failed)
+        ran = 0
+        started = time.perf_counter()
+
+        def done(job: Job, outcome: Outcome) -> None:
+            nonlocal ran, failed
+            doc = outcome["doc"]
+            if outcome["status"] == "ok":
+                response = types[job.kind].response
+                doc = response.model_validate(doc).model_dump(mode="json", by_alias=True)
+            write_atomic(out_dir / f"{job.hash}.json", rest_bytes(doc))
+            rows[job.hash] = _row(job, doc, False, outcome, outcome.get("wall_ms"), None)
+            rows[job.hash]["finished_at"] = time.time()
+            ran += 1
+            failed += int(outcome["status"] != "ok")
+            progress.update(outcome["status"] != "ok")
+
+        interrupted = False
+        try:
+            if todo:
+                engine.run(todo, done)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            progress.draw(final=True)
+            seconds = time.perf_counter() - started
+            # one row per manifest job (a job listed twice ran once: both rows name its file)
+            table = [
+                {**rows[j.hash], "line": j.line, "mesh": j.label} for j in jobs if j.hash in rows
+            ]
+            _write_table(out_dir / RESULTS, table)
+        report = BatchReport(
+            out=out_dir,
+            results=out_dir / RESULTS,
+            engine=engine.name,
+            workers=engine.workers_used,
+            total=len(seen),
+            ran=ran,
+            skipped=skipped,
+            failed=failed,
+            seconds=seconds,
+            interrupted=interrupted,
+        )
+    if interrupted:
+        raise BatchInterrupted(report)
+    return report
+
+
+# --------------------------------------------------------------------------------------- CLI
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    """The options of ``grasp-planner batch``."""
+    p.add_argument("manifest", help="JSON Lines file: one job a line (see the README)")
+    p.add_argument("--out", required=True, metavar="DIR", help="result directory (created)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="planning processes (default: every CPU); with --ray, the CPUs of an embedded Ray",
+    )
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="ADDRESS",
+        help="run the jobs as Ray tasks: a Ray started here, or the cluster at ADDRESS "
+        "('auto', 'ray://head:10001'); needs grasp-planner[ray]",
+    )
+    p.add_argument(
+        "--deadline", type=float, default=600.0, help="seconds per job (600); then a 504 problem"
+    )
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run failed jobs of an earlier run again (by default only 5xx and unknown meshes)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=cli)
+
+
+def cli(args: argparse.Namespace) -> int:
+    """``grasp-planner batch``: 0 when every job succeeded, 1 when some failed (their problems
+    are in their result files and in results.parquet), 130 when interrupted."""
+    if args.workers is not None and args.workers < 1:
+        raise InputError("workers", f"expected a positive number; got {args.workers}")
+    if not args.deadline > 0:
+        raise InputError("deadline", f"expected seconds > 0; got {args.deadline}")
+    try:
+        report = run_batch(
+            args.manifest,
+            args.out,
+            workers=args.workers,
+            ray=args.ray,
+            deadline_s=args.deadline,
+            retry_failed=args.retry_failed,
+            quiet=args.quiet,
+        )
+    except BatchInterrupted as exc:
+        print(
+            f"[batch] interrupted: {exc.report.summary()}; run the same command again to go on",
+            file=sys.stderr,
+        )
+        return 130
+    except ImportError as exc:
+        print(f"grasp-planner: error: {exc}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        print(f"[batch] {report.summary()}", file=sys.stderr)
+    return 1 if report.failed else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m service.batch MANIFEST --out DIR ...`` (the same as ``grasp-planner batch``)."""
+    parser = argparse.ArgumentParser(prog="grasp-planner batch", description=__doc__.split("\n")[0])
+    configure_parser(parser)
+    args = parser.parse_args(argv)
+    try:
+        return cli(args)
+    except InputError as exc:
+        print(f"grasp-planner: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,479 @@
+"""The manifest of a batch run (:mod:`service.batch`): JSON Lines, one job a line.
+
+::
+
+    {"defaults": {"friction": 0.5, "finger": {"radius": 0.004}}}        optional, first line only
+    {"job": "plan", "mesh": {"path": "objects/*.stl", "units": "mm"}, "contacts": [...]}
+    {"job": "plan", "mesh": {"id": "demo"}, "contacts": [...], "friction": 0.3}
+
+A ``plan`` line is a ``POST /v1/plan`` body (:class:`service.models.PlanRequest`), a ``grasps``
+line a ``POST /v1/grasps`` body (whole-grasp synthesis, where this version has it), plus
+``"job"``. ``mesh`` may also be ``{"path": FILE or GLOB, "units": "m", "format": ...}``: a glob
+makes one job per file; relative paths are relative to the manifest's directory; the format
+comes from the extension unless given. Defaults are merged into every line, dictionaries key by
+key (``{"finger": {"radius": 0.004}}`` and a line's ``{"finger": {"length": 0.02}}`` give both).
+
+Every line becomes one or more :class:`Job`: validated as the REST API validates its body, with
+a content hash of the job type, the mesh's content (a file's bytes, an inline mesh's arrays, a
+stored mesh's content id) and the validated options with their defaults filled in, so the same
+job spelled another way has the same hash, and a changed file a new one. A line that cannot
+become a runnable job (not JSON, a schema error, no file matches) is a :class:`Job` whose
+``problem`` is the problem+json document the REST API would answer (or the nearest one).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import glob
+import hashlib
+import json
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from service.problems import PROBLEM_TYPES
+
+#: bump when the meaning of a job's options changes (it is part of every job hash)
+HASH_VERSION = 1
+FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".off": "off", ".glb": "glb"}
+_PATH_KEYS = {"path", "units", "format"}
+
+
+def problem_doc(
+    kind: str,
+    detail: str,
+    field: str | None = None,
+    errors: list[dict[str, Any]] | None = None,
+) -> dict[str, Any]:
+    """A problem+json document of a type of :data:`service.problems.PROBLEM_TYPES`, as the
+    service answers it (``service.app.problem``)."""
+    p = PROBLEM_TYPES[kind]
+    body: dict[str, Any] = {
+        "type": p.uri,
+        "title": p.title,
+        "status": p.status,
+        "detail": detail,
+        "field": field,
+    }
+    if errors is not None:
+        body["errors"] = errors
+    return body
+
+
+def validation_doc(exc: ValidationError, prefix: str = "") -> dict[str, Any]:
+    """The 422 ``validation`` document of a schema violation, field names as the REST API gives
+    them (``contacts[1].position``)."""
+    from service.app import _field_of  # the REST API's own naming of a pydantic location
+
+    errors = []
+    for e in exc.errors():
+        name = _field_of(tuple(e.get("loc", ())))
+        if prefix:
+            name = prefix if name == "body" else f"{prefix}.{name}"
+        errors.append({"field": name, "message": str(e.get("msg", "")), "type": str(e["type"])})
+    first = errors[0]
+    return problem_doc(
+        "validation", f"{first['field']}: {first['message']}", first["field"], errors
+    )
+
+
+@dataclass(frozen=True)
+class JobType:
+    """A kind of job: its request model (the REST body), response model (the REST document),
+    and the job of :data:`service.jobs.JOBS` that runs it in a worker."""
+
+    name: str
+    request: type[BaseModel]
+    response: type[BaseModel]
+    worker_job: str
+
+
+def job_types() -> dict[str, JobType | str]:
+    """The job types of this installation; a type that is not available maps to why."""
+    from service import jobs, models
+
+    types: dict[str, JobType | str] = {
+        "plan": JobType("plan", models.PlanRequest, models.PlanResponse, "plan"),
+    }
+    # Whole-grasp synthesis (POST /v1/grasps) plugs in here once its request and response
+    # models and its worker job exist (names tried in order).
+    request = _first_attr(models, ("GraspsRequest", "SynthesisRequest", "SynthesizeRequest"))
+    response = _first_attr(models, ("GraspsResponse", "SynthesisResponse", "SynthesizeResponse"))
+    worker = next((n for n in ("grasps", "synthesize", "synthesis") if n in jobs.JOBS), None)
+    if request is not None and response is not None and worker is not None:
+        types["grasps"] = JobType("grasps", request, response, worker)
+    else:
+        types["grasps"] = (
+            "job type 'grasps' (whole-grasp synthesis, POST /v1/grasps) is not available in "
+            "this version of grasp-planner; this version runs 'plan' jobs"
+        )
+    return types
+
+
+def _first_attr(module: Any, names: Iterable[str]) -> Any:
+    for name in names:
+        value = getattr(module, name, None)
+        if isinstance(value, type) and issubclass(value, BaseModel):
+            return value
+    return None
+
+
+@dataclass
+class Job:
+    """One job of a manifest.
+
+    ``mesh`` says where the worker gets the mesh (see :mod:`service.batch_run`); ``request`` is
+    the validated request without its mesh (``model_dump``); ``problem`` is set when the job
+    fails before it runs (then ``mesh`` and ``request`` may be None).
+    """
+
+    index: int
+    line: int
+    kind: str
+    label: str
+    hash: str
+    mesh_key: str
+    mesh: dict[str, Any] | None = None
+    request: dict[str, Any] | None = None
+    problem: dict[str, Any] | None = None
+    options: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _digest(*parts: Any) -> str:
+    text = json.dumps(parts, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class Manifest:
+    """Reads manifest lines into jobs.
+
+    Parameters
+    ----------
+    base_dir : Path
+        What relative mesh paths are relative to (the manifest's directory).
+    max_faces : int
+        The REST API's face limit (``GRASP_MAX_MESH_FACES``) for inline meshes.
+    store_dir : str or None
+        The service's mesh store (``GRASP_STORE_DIR``), where ``{"id": ...}`` meshes other than
+        ``demo`` are looked up.
+    """
+
+    def __init__(self, base_dir: Path, max_faces: int, store_dir: str | None) -> None:
+        self.base_dir = base_dir
+        self.max_faces = max_faces
+        self.store_dir = store_dir
+        self.types = job_types()
+        self.jobs: list[Job] = []
+        self._defaults: dict[str, Any] = {}
+        self._hashes: dict[str, str] = {}  # file path -> sha256 (a file globbed twice)
+
+    # -- reading ------------------------------------------------------------------------------
+
+    def read_lines(self, lines: Iterable[str]) -> list[Job]:
+        """Jobs from JSON Lines text (blank lines are skipped)."""
+        first = True
+        for number, text in enumerate(lines, start=1):
+            if not text.strip():
+                continue
+            try:
+                value = json.loads(text)
+            except ValueError as exc:
+                self._fail(
+                    number,
+                    {"raw": text},
+                    problem_doc(
+                        "malformed-body", f"manifest line {number}: not valid JSON ({exc})", "body"
+                    ),
+                )
+                first = False
+                continue
+            self.add(value, number, first)
+            first = False
+        return self.jobs
+
+    def add(self, value: Any, number: int, first: bool = False) -> None:
+        """One manifest entry (a parsed line) at line ``number``."""
+        if isinstance(value, dict) and set(value) == {"defaults"}:
+            if not first:
+                self._fail(
+                    number,
+                    value,
+                    problem_doc(
+                        "invalid-input",
+                        "defaults: only the first line of a manifest may give defaults",
+                        "defaults",
+                    ),
+                )
+            elif not isinstance(value["defaults"], dict):
+                self._fail(
+                    number,
+                    value,
+                    problem_doc(
+                        "invalid-input",
+                        f"defaults: expected an object; got {type(value['defaults']).__name__}",
+                        "defaults",
+                    ),
+                )
+            else:
+                self._defaults = value["defaults"]
+            return
+        if not isinstance(value, dict):
+            self._fail(
+                number,
+                {"raw": value},
+                problem_doc(
+                    "malformed-body",
+                    f"manifest line {number}: expected a JSON object; got {type(value).__name__}",
+                    "body",
+                ),
+            )
+            return
+        entry = _merge(self._defaults, value)
+        kind = entry.pop("job", "plan")
+        jt = self.types.get(kind) if isinstance(kind, str) else None
+        if not isinstance(jt, JobType):
+            why = (
+                jt if isinstance(jt, str) else f"expected one of {sorted(self.types)}; got {kind!r}"
+            )
+            self._fail(number, entry, problem_doc("invalid-input", f"job: {why}", "job"), kind)
+            return
+        mesh = entry.get("mesh")
+        if isinstance(mesh, dict) and "path" in mesh:
+            self._add_paths(jt, entry, mesh, number)
+        else:
+            self._add_one(jt, entry, number)
+
+    # -- one job ------------------------------------------------------------------------------
+
+    def _add_one(self, jt: JobType, entry: dict[str, Any], number: int) -> None:
+        try:
+            req = jt.request.model_validate(entry)
+        except ValidationError as exc:
+            self._fail(number, entry, validation_doc(exc), jt.name)
+            return
+        ref = req.mesh  # type: ignore[attr-defined]
+        request = req.model_dump(exclude={"mesh"})
+        if hasattr(ref, "id"):
+            key = f"id:{ref.id}"
+            label = f"id:{ref.id}"
+            mesh, problem = self._by_id(ref.id)
+        elif hasattr(ref, "vertices"):
+            arrays = {"vertices": ref.vertices, "faces": ref.faces, "units": ref.units}
+            key = "arrays:" + _digest(arrays)
+            label = "inline"
+            mesh, problem = {"source": "arrays", **arrays}, None
+            if len(ref.faces) > self.max_faces:
+                problem = problem_doc(
+                    "mesh-limit",
+                    f"{len(ref.faces)} faces; the limit is {self.max_faces} (GRASP_MAX_MESH_FACES)",
+                    "mesh.faces",
+                )
+        else:
+            label = "inline"
+            try:
+                data = base64.b64decode(ref.data, validate=True)
+            except (binascii.Error, ValueError) as exc:
+                key = "data:" + _digest(ref.data, ref.format, ref.units)
+                mesh = None
+                problem = problem_doc(
+                    "invalid-input", f"mesh.data: expected base64; {exc}", "mesh.data"
+                )
+            else:
+                sha = hashlib.sha256(data).hexdigest()
+                key = f"data:{sha}:{ref.format}:{ref.units}"
+                mesh = {"source": "data", "data": data, "format": ref.format, "units": ref.units}
+                problem = None
+        self._append(jt.name, number, label, key, mesh, request, problem)
+
+    def _by_id(self, key: str) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+        """Where a mesh given by id comes from: the built-in demo, or the service's store."""
+        if key == "demo":
+            return {"source": "demo"}, None
+        missing = problem_doc(
+            "unknown-mesh", f"no mesh with id {key!r} (upload it first)", "mesh.id"
+        )
+        if not self.store_dir:
+            return None, missing
+        from service.store import MeshDamaged, MeshStore
+
+        store = MeshStore(self.store_dir, 1, writable=False)
+        path = store.path(key)
+        if path is None or not path.is_file():
+            try:
+                store.raise_if_quarantined(key)
+            except MeshDamaged as exc:
+                return None, problem_doc("mesh-damaged", str(exc), "mesh.id")
+            except OSError:
+                pass
+            return None, missing
+        return {"source": "store", "path": str(path), "id": key}, None
+
+    def _add_paths(
+        self, jt: JobType, entry: dict[str, Any], mesh: dict[str, Any], number: int
+    ) -> None:
+        extra = sorted(set(mesh) - _PATH_KEYS)
+        units = mesh.get("units", "m")
+        fmt = mesh.get("format")
+        pattern = mesh.get("path")
+        bad: tuple[str, str] | None = None
+        if extra:
+            bad = (f"mesh.{extra[0]}", "unknown field; a path mesh takes path, units, format")
+        elif not isinstance(pattern, str) or not pattern:
+            bad = ("mesh.path", f"expected a file name or a glob; got {pattern!r}")
+        elif units not in ("m", "cm", "mm"):
+            bad = ("mesh.units", f"expected one of ['cm', 'm', 'mm']; got {units!r}")
+        elif fmt is not None and fmt not in FORMATS.values():
+            bad = ("mesh.format", f"expected one of {sorted(FORMATS.values())}; got {fmt!r}")
+        if bad is not None:
+            self._fail(number, entry, problem_doc("invalid-input", f"{bad[0]}: {bad[1]}", bad[0]))
+            return
+        # the rest of the line, validated as the REST API would (with a stand-in mesh)
+        try:
+            req = jt.request.model_validate({**entry, "mesh": {"id": "demo"}})
+        except ValidationError as exc:
+            self._fail(number, entry, validation_doc(exc), jt.name)
+            return
+        request = req.model_dump(exclude={"mesh"})
+        assert isinstance(pattern, str)
+        full = Path(os.path.expanduser(pattern))
+        if not full.is_absolute():
+            full = self.base_dir / full
+        if glob.has_magic(str(full)):
+            paths = sorted(Path(p) for p in glob.glob(str(full), recursive=True))
+            paths = [p for p in paths if p.is_file()]
+        else:
+            paths = [full] if full.is_file() else []
+        if not paths:
+            what = "matches no file" if glob.has_magic(str(full)) else "is not a file"
+            self._fail(
+                number,
+                entry,
+                problem_doc(
+                    "invalid-input",
+                    f"mesh.path: {pattern!r} {what} (relative to {self.base_dir})",
+                    "mesh.path",
+                ),
+                jt.name,
+            )
+            return
+        for path in paths:
+            label = _relative(path, self.base_dir)
+            file_fmt = fmt or FORMATS.get(path.suffix.lower())
+            if file_fmt is None:
+                problem = problem_doc(
+                    "invalid-input",
+                    f"mesh.path: cannot tell the format of {label!r} from its extension; give "
+                    f"mesh.format, one of {sorted(FORMATS.values())}",
+                    "mesh.format",
+                )
+                self._append(jt.name, number, label, "path:" + label, None, request, problem)
+                continue
+            resolved = str(path.resolve())
+            try:
+                sha = self._hashes.get(resolved) or file_sha256(path)
+            except OSError as exc:
+                problem = problem_doc(
+                    "invalid-input", f"mesh.path: cannot read {label!r} ({exc})", "mesh.path"
+                )
+                self._append(jt.name, number, label, "path:" + label, None, request, problem)
+                continue
+            self._hashes[resolved] = sha
+            spec = {
+                "source": "file",
+                "path": resolved,
+                "format": file_fmt,
+                "units": units,
+                "sha256": sha,
+            }
+            key = f"file:{sha}:{file_fmt}:{units}"
+            self._append(jt.name, number, label, key, spec, request, None)
+
+    # -- bookkeeping --------------------------------------------------------------------------
+
+    def _append(
+        self,
+        kind: str,
+        number: int,
+        label: str,
+        key: str,
+        mesh: dict[str, Any] | None,
+        request: dict[str, Any],
+        problem: dict[str, Any] | None,
+    ) -> None:
+        options = json.dumps(request, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        digest = _digest(HASH_VERSION, kind, key, request)[:32]
+        self.jobs.append(
+            Job(
+                index=len(self.jobs),
+                line=number,
+                kind=kind,
+                label=label,
+                hash=digest,
+                mesh_key=key,
+                mesh=mesh if problem is None else None,
+                request=request,
+                problem=problem,
+                options=options,
+            )
+        )
+
+    def _fail(self, number: int, entry: Any, problem: dict[str, Any], kind: Any = "plan") -> None:
+        """A line that cannot run: hashed on what it says (a fix changes the hash)."""
+        try:
+            said = json.dumps(entry, sort_keys=True, default=str)
+        except ValueError:
+            said = repr(entry)
+        digest = _digest(HASH_VERSION, "unrunnable", said)[:32]
+        self.jobs.append(
+            Job(
+                index=len(self.jobs),
+                line=number,
+                kind=str(kind),
+                label=_label_of(entry, self.base_dir),
+                hash=digest,
+                mesh_key="none:" + digest,
+                problem=problem,
+                options=said,
+            )
+        )
+
+
+def _relative(path: Path, base: Path) -> str:
+    """``path`` as the manifest names it: relative to its directory when under it."""
+    rel = os.path.relpath(path, base)
+    return str(path) if rel.startswith("..") else rel
+
+
+def _label_of(entry: Any, base: Path) -> str:
+    mesh = entry.get("mesh") if isinstance(entry, dict) else None
+    if isinstance(mesh, dict):
+        if isinstance(mesh.get("path"), str):
+            return str(mesh["path"])
+        if isinstance(mesh.get("id"), str):
+            return f"id:{mesh['id']}"
+        return "inline"
+    return ""

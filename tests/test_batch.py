@@ -1,0 +1,582 @@
+"""Batch runs (service/batch.py): the local process pool and Ray give the documents single REST
+calls give; resume skips finished jobs; a crashing job is recorded and the rest finish; an
+interrupted run leaves only whole files; the manifest's rules; the CLI.
+
+Ray runs in this process with ``ray.init(num_cpus=2)`` (the ``ray_session`` fixture).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from fastapi.testclient import TestClient
+
+from planner.objects import box602, icosphere642
+from service.app import create_app
+from service.batch import (
+    RESULTS,
+    BatchInterrupted,
+    read_manifest,
+    rest_bytes,
+    run_batch,
+    write_atomic,
+)
+from service.batch_manifest import job_types
+from service.cli import main as cli_main
+from service.models import DEMO_PLAN, PLAN_EXAMPLES
+from service.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[1]
+BOX_CONTACTS = [
+    {"position": [-0.05, 0.01, 0.02]},
+    {"position": [0.05, -0.02, 0.01]},
+    {"position": [0.01, 0.03, -0.05]},
+]
+SPHERE = np.asarray(icosphere642().vertices)
+SPHERE_CONTACTS = [{"position": SPHERE[i].tolist()} for i in (0, 200, 400)]
+DEMO = {k: v for k, v in DEMO_PLAN.items() if k != "mesh"}
+FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply"}
+
+
+def _without_timings(doc: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in doc.items() if k != "timings_ms"}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Mesh files in a dataset directory: two boxes (one in mm), a sphere, a corrupt file."""
+    root = tmp_path_factory.mktemp("dataset")
+    (root / "objs").mkdir()
+    box602().export(root / "objs" / "box.stl")
+    big = box602()
+    big.apply_scale(1000.0)  # the same 0.1 m box, in millimetres
+    big.export(root / "objs" / "box_mm.obj")
+    icosphere642().export(root / "objs" / "sphere.ply")
+    (root / "objs" / "broken.stl").write_bytes(b"solid broken\nfacet normal nonsense\n")
+    return root
+
+
+def _entries() -> list[dict[str, Any]]:
+    """The manifest (after its defaults line): each kind of mesh, and failures of each kind."""
+    demo = {"job": "plan", "mesh": {"id": "demo"}, **DEMO}
+    off = [dict(c) for c in DEMO["contacts"]]
+    off[1] = {"position": [0.0, 0.0, 0.5]}
+    return [
+        {**demo, "friction": 0.5},
+        {**demo, "friction": 0.8, "candidates": {"source": "surface", "count": 400}},
+        {"job": "plan", "mesh": {"path": "objs/box*.stl"}, "contacts": BOX_CONTACTS},
+        {
+            "job": "plan",
+            "mesh": {"path": "objs/box_mm.obj", "units": "mm"},
+            "contacts": BOX_CONTACTS,
+        },
+        {"job": "plan", "mesh": {"path": "objs/sphere.ply"}, "contacts": SPHERE_CONTACTS},
+        {"job": "plan", **PLAN_EXAMPLES["inline-arrays"]["value"]},
+        {"job": "plan", **PLAN_EXAMPLES["inline-file"]["value"]},
+        {"job": "plan", "mesh": {"path": "objs/broken.stl"}, "contacts": BOX_CONTACTS},
+        {**demo, "friction": -1},
+        {**demo, "contacts": off},
+        {"job": "grasps", "mesh": {"id": "demo"}, "fingers": 4, "count": 3},
+    ]
+
+
+DEFAULTS = {"defaults": {"top_k": 3, "cone_edges": 6, "obstacles": []}}
+
+
+def _write_manifest(root: Path, name: str = "manifest.jsonl") -> Path:
+    path = root / name
+    with path.open("w") as f:
+        for entry in [DEFAULTS, *_entries()]:
+            f.write(json.dumps(entry) + "\n")
+    return path
+
+
+def _rest_body(entry: dict[str, Any], root: Path) -> dict[str, Any]:
+    """The REST body of a manifest entry: defaults merged, a file mesh sent as base64 data."""
+    body = {**DEFAULTS["defaults"], **entry}
+    body.pop("job")
+    mesh = body["mesh"]
+    if "path" in mesh:
+        (path,) = sorted((root / "objs").glob(Path(mesh["path"]).name))
+        body["mesh"] = {
+            "data": base64.b64encode(path.read_bytes()).decode(),
+            "format": FORMATS[path.suffix],
+            "units": mesh.get("units", "m"),
+        }
+    return body
+
+
+@pytest.fixture(scope="module")
+def rest_docs(dataset: Path) -> dict[int, dict[str, Any]]:
+    """What single REST calls answer, by manifest line (2 is the first job line)."""
+    out = {}
+    with TestClient(create_app(Settings(pool_size=1))) as c:
+        for line, entry in enumerate(_entries(), start=2):
+            path = "/v1/grasps" if entry["job"] == "grasps" else "/v1/plan"
+            out[line] = c.post(path, json=_rest_body(entry, dataset)).json()
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_run(dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    out = tmp_path_factory.mktemp("local")
+    report = run_batch(_write_manifest(dataset), out, workers=2)
+    return report, out
+
+
+def _docs_by_line(out: Path) -> dict[int, dict[str, Any]]:
+    rows = pq.read_table(out / RESULTS).to_pylist()
+    return {r["line"]: json.loads((out / r["result_file"]).read_bytes()) for r in rows}
+
+
+def test_local_batch_gives_the_documents_of_single_rest_calls(
+    local_run: Any, rest_docs: dict[int, dict[str, Any]]
+) -> None:
+    report, out = local_run
+    assert report.total == 11 and report.ran == 9 and report.skipped == 0
+    docs = _docs_by_line(out)
+    assert set(docs) == set(rest_docs)
+    for line, expected in rest_docs.items():
+        if line == 12 and isinstance(job_types()["grasps"], str):
+            continue  # no synthesis yet: checked below
+        assert _without_timings(docs[line]) == _without_timings(expected), line
+    assert docs[2]["grasps"] and docs[5]["grasps"]  # real plans, not empty documents
+    # the result files hold the REST API's bytes, not just an equal document
+    for r in pq.read_table(out / RESULTS).to_pylist():
+        raw = (out / r["result_file"]).read_bytes()
+        assert raw == rest_bytes(json.loads(raw))
+
+
+def test_failures_are_their_problem_documents(local_run: Any) -> None:
+    report, out = local_run
+    docs = _docs_by_line(out)
+    broken, negative, off, grasps = docs[9], docs[10], docs[11], docs[12]
+    assert broken["status"] == 422 and broken["type"].endswith("/invalid-input")
+    assert negative["type"].endswith("/validation") and negative["field"] == "friction"
+    assert off["field"] == "contacts[1]"
+    if isinstance(job_types()["grasps"], str):
+        assert grasps["status"] == 422 and grasps["field"] == "job"
+        assert "'grasps'" in grasps["detail"] and "not available" in grasps["detail"]
+    assert report.failed == 4 - (0 if isinstance(job_types()["grasps"], str) else 1)
+
+
+def test_the_results_table(local_run: Any) -> None:
+    _, out = local_run
+    rows = pq.read_table(out / RESULTS).to_pylist()
+    assert [r["line"] for r in rows] == list(range(2, 13))
+    by_line = {r["line"]: r for r in rows}
+    for r in rows:
+        doc = json.loads((out / r["result_file"]).read_bytes())
+        assert r["result_file"] == f"{r['job_hash']}.json"
+        if r["status"] == "ok":
+            assert r["http_status"] == 200 and r["problem_type"] is None
+            assert r["grasps"] == len(doc["grasps"])
+            assert r["candidates_tested"] == doc["candidates_tested"]
+            assert r["feasible_count"] == doc["feasible_count"]
+            eps = [g["epsilon"] for g in doc["grasps"] if g["epsilon"] is not None]
+            assert r["best_epsilon"] == (max(eps) if eps else None)
+            assert r["planner_ms"] == doc["timings_ms"]["total"]
+            assert r["job_ms"] > 0 and r["wall_ms"] >= r["job_ms"] and r["worker"]
+        else:
+            assert r["http_status"] == doc["status"] and r["problem_type"] == doc["type"]
+            assert r["problem_detail"] == doc["detail"]
+    assert by_line[2]["mesh"] == "id:demo" and by_line[4]["mesh"] == "objs/box.stl"
+    assert by_line[5]["mesh"] == "objs/box_mm.obj" and by_line[7]["mesh"] == "inline"
+    assert by_line[2]["friction"] == 0.5 and by_line[3]["friction"] == 0.8
+    box_options = json.loads(by_line[4]["options"])  # the defaults line applied
+    assert box_options["top_k"] == 3 and box_options["cone_edges"] == 6
+    assert json.loads(by_line[2]["options"])["top_k"] == 5  # a line's own value wins
+
+
+def _loads_per_worker(out: Path) -> None:
+    """Each mesh is parsed at most once per worker process (``mesh_ms`` > 0 only there)."""
+    rows = [r for r in pq.read_table(out / RESULTS).to_pylist() if r["worker"]]
+    loads: dict[tuple[str, str], int] = {}
+    for r in rows:
+        key = (r["worker"], r["mesh_key"])
+        loads[key] = loads.get(key, 0) + int((r["mesh_ms"] or 0) > 0)
+    assert loads and max(loads.values()) == 1, loads
+
+
+def test_each_mesh_is_loaded_once_per_worker(
+    dataset: Path, tmp_path: Path, rest_docs: dict[int, dict[str, Any]]
+) -> None:
+    """Twelve jobs on two meshes, two workers: each worker parses each mesh once at most."""
+    entries = [
+        {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "friction": 0.3 + 0.05 * i, "top_k": 1}
+        for i in range(6)
+    ] + [
+        {"job": "plan", "mesh": {"path": str(dataset / "objs/box.stl")}, "top_k": 1}
+        | {"contacts": BOX_CONTACTS, "friction": 0.3 + 0.05 * i}
+        for i in range(6)
+    ]
+    report = run_batch(entries, tmp_path, workers=2)
+    assert report.ran == 12 and report.failed == 0
+    _loads_per_worker(tmp_path)
+
+
+# ----------------------------------------------------------------------------------------- Ray
+
+
+@pytest.fixture(scope="module")
+def ray_session() -> Iterator[Any]:
+    ray = pytest.importorskip("ray")  # in the dev extra: installed by `make test`
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def test_ray_gives_the_documents_of_the_local_run(
+    ray_session: Any, dataset: Path, local_run: Any, tmp_path: Path
+) -> None:
+    _, local_out = local_run
+    report = run_batch(_write_manifest(dataset), tmp_path, ray=True)
+    assert report.engine == "ray" and report.workers == 2
+    assert report.total == 11 and report.ran == 9
+    local, remote = _docs_by_line(local_out), _docs_by_line(tmp_path)
+    assert set(local) == set(remote)
+    for line in local:
+        assert _without_timings(remote[line]) == _without_timings(local[line]), line
+    rows = pq.read_table(tmp_path / RESULTS).to_pylist()
+    assert {r["worker"] for r in rows if r["worker"]} and all(
+        r["job_ms"] > 0 for r in rows if r["worker"]
+    )
+    _loads_per_worker(tmp_path)
+
+
+def test_ray_records_a_job_past_its_deadline(ray_session: Any, tmp_path: Path) -> None:
+    heavy = {
+        "job": "plan",
+        "mesh": {"id": "demo"},
+        **DEMO,
+        "candidates": {"source": "surface", "count": 200_000, "seed": 1},
+        "top_k": 1000,
+    }
+    light = {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "top_k": 1}
+    report = run_batch([heavy, light], tmp_path, ray=True, deadline_s=2.0)
+    docs = {r["line"]: r for r in pq.read_table(tmp_path / RESULTS).to_pylist()}
+    assert docs[1]["http_status"] == 504 and docs[1]["problem_type"].endswith("/deadline")
+    assert docs[2]["status"] == "ok" and report.failed == 1
+
+
+# -------------------------------------------------------------------------------------- resume
+
+
+def test_resume_skips_finished_jobs(dataset: Path, tmp_path: Path) -> None:
+    root = tmp_path / "data"
+    (root / "objs").mkdir(parents=True)
+    for name in ("box.stl", "sphere.ply"):
+        (root / "objs" / name).write_bytes((dataset / "objs" / name).read_bytes())
+    entries = [
+        {"defaults": {"top_k": 2, "obstacles": []}},
+        {"job": "plan", "mesh": {"path": "objs/box.stl"}, "contacts": BOX_CONTACTS},
+        {"job": "plan", "mesh": {"path": "objs/sphere.ply"}, "contacts": SPHERE_CONTACTS},
+        {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "top_k": 2},
+        {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "friction": -1},
+    ]
+    manifest = root / "m.jsonl"
+    manifest.write_text("".join(json.dumps(e) + "\n" for e in entries))
+    out = tmp_path / "out"
+    first = run_batch(manifest, out, workers=2)
+    assert (first.ran, first.skipped, first.failed, first.total) == (3, 0, 1, 4)
+    files = {p.name: p.stat().st_mtime_ns for p in out.glob("*.json")}
+    assert len(files) == 4
+
+    again = run_batch(manifest, out, workers=2)
+    assert (again.ran, again.skipped, again.failed) == (0, 4, 1)
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.json")} == files
+    rows = pq.read_table(out / RESULTS).to_pylist()
+    assert all(r["from_previous_run"] for r in rows) and all(
+        r["job_ms"] for r in rows if r["status"] == "ok"
+    )  # the first run's measurements are kept
+
+    # the same job written differently (a default spelled out) is the same job
+    spelled = [*entries[:3], {**entries[3], "friction": 0.5, "cone_edges": 8}, entries[4]]
+    manifest.write_text("".join(json.dumps(e) + "\n" for e in spelled))
+    assert run_batch(manifest, out, workers=2).ran == 0
+
+    # a file rewritten with the same bytes is the same job; a changed file is a new job; a
+    # deleted result is run again; a 5xx result is retried
+    box = root / "objs" / "box.stl"
+    box.write_bytes(box.read_bytes())
+    assert run_batch(manifest, out, workers=2).ran == 0
+    changed = box602()
+    changed.apply_translation([0.001, 0.0, 0.0])
+    changed.export(box)
+    by_line = {r["line"]: r for r in rows}
+    assert by_line[4]["mesh"] == "id:demo" and by_line[4]["status"] == "ok"
+    (out / by_line[4]["result_file"]).unlink()
+    sphere_file = out / by_line[3]["result_file"]
+    sphere_file.write_bytes(
+        rest_bytes(
+            {
+                "type": "https://grasp-planner.dev/problems/worker-died",
+                "title": "Worker died",
+                "status": 503,
+                "detail": "planted by the test",
+                "field": None,
+            }
+        )
+    )
+    third = run_batch(manifest, out, workers=2)
+    assert third.ran == 3 and third.skipped == 1  # box (changed), demo (deleted), sphere (503)
+    assert json.loads(sphere_file.read_bytes()).get("grasps") is not None
+    # a 4xx result stays, unless asked
+    assert run_batch(manifest, out, workers=2).ran == 0
+    invalid = out / by_line[5]["result_file"]
+    before = invalid.stat().st_mtime_ns
+    retried = run_batch(manifest, out, workers=2, retry_failed=True)
+    assert (retried.ran, retried.skipped, retried.failed) == (0, 3, 1)  # recorded again
+    assert invalid.stat().st_mtime_ns != before
+
+
+# ---------------------------------------------------------------------------- faults, Ctrl-C
+
+
+def test_a_crashing_job_is_recorded_and_the_rest_finish(dataset: Path, tmp_path: Path) -> None:
+    """A corrupt mesh file, and a job killed at its deadline (its worker replaced): both
+    recorded with their problems; every other job finishes."""
+    heavy = {
+        "job": "plan",
+        "mesh": {"id": "demo"},
+        **DEMO,
+        "candidates": {"source": "surface", "count": 200_000, "seed": 1},
+        "top_k": 1000,
+    }
+    entries = [
+        {
+            "job": "plan",
+            "mesh": {"path": str(dataset / "objs/broken.stl")},
+            "contacts": BOX_CONTACTS,
+        },
+        heavy,
+        *[{"job": "plan", "mesh": {"id": "demo"}, **DEMO, "friction": f} for f in (0.4, 0.6, 0.7)],
+        {"job": "plan", "mesh": {"path": str(dataset / "objs/box.stl")}, "contacts": BOX_CONTACTS},
+    ]
+    report = run_batch(entries, tmp_path, workers=2, deadline_s=4.0)
+    rows = {r["line"]: r for r in pq.read_table(tmp_path / RESULTS).to_pylist()}
+    assert rows[1]["http_status"] == 422 and "stl" in rows[1]["problem_detail"]
+    assert rows[2]["http_status"] == 504 and rows[2]["problem_type"].endswith("/deadline")
+    assert [rows[i]["status"] for i in range(3, 7)] == ["ok"] * 4
+    assert report.failed == 2 and report.ran == 6
+
+
+def test_write_atomic_leaves_the_old_file_or_the_new(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C when the temporary file is written but not yet renamed: the old result stays,
+    the temporary file goes."""
+    target = tmp_path / "r.json"
+    write_atomic(target, b'{"old": true}')
+
+    def interrupted(src: Any, dst: Any) -> None:
+        assert Path(src).read_bytes() == b'{"new": true}' and Path(src).name.startswith(".tmp-")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("service.batch.os.replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_atomic(target, b'{"new": true}')
+    monkeypatch.undo()
+    assert target.read_bytes() == b'{"old": true}'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+    write_atomic(target, b'{"new": true}')
+    assert target.read_bytes() == b'{"new": true}'
+
+
+def _interrupt_run(tmp_path: Path, sig: int) -> tuple[int, str, Path, Path]:
+    """``python -m service.batch`` on 30 demo jobs, stopped by ``sig`` once 3 results exist."""
+    manifest = tmp_path / "m.jsonl"
+    jobs = [
+        {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "friction": 0.3 + 0.01 * i, "top_k": 3}
+        for i in range(30)
+    ]
+    manifest.write_text("".join(json.dumps(j) + "\n" for j in jobs))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.batch", str(manifest), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while len(list(out.glob("*.json"))) < 3:
+        assert proc.poll() is None and time.monotonic() < deadline, "the batch did not start"
+        time.sleep(0.02)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err, manifest, out
+
+
+def _only_whole_files(out: Path) -> int:
+    names = [p.name for p in out.iterdir()]
+    assert not [n for n in names if n.startswith(".tmp-")], names
+    results = [p for p in out.glob("*.json")]
+    for p in results:
+        json.loads(p.read_bytes())  # every result parses
+    return len(results)
+
+
+def test_ctrl_c_leaves_only_whole_files_and_the_rerun_goes_on(tmp_path: Path) -> None:
+    code, err, manifest, out = _interrupt_run(tmp_path, signal.SIGINT)
+    assert code == 130, err
+    assert "interrupted" in err and "run the same command again" in err
+    done = _only_whole_files(out)
+    assert 3 <= done < 30
+    rows = pq.read_table(out / RESULTS).to_pylist()
+    assert len(rows) == done and {r["status"] for r in rows} == {"ok"}
+    again = run_batch(manifest, out, workers=2)
+    assert again.skipped == done and again.ran == 30 - done and again.failed == 0
+    assert _only_whole_files(out) == 30
+
+
+def test_a_killed_run_leaves_whole_results_and_the_rerun_cleans_up(tmp_path: Path) -> None:
+    code, _, manifest, out = _interrupt_run(tmp_path, signal.SIGKILL)
+    assert code == -signal.SIGKILL
+    for p in out.glob("*.json"):
+        json.loads(p.read_bytes())  # whole, even after a SIGKILL (temporaries aside)
+    again = run_batch(manifest, out, workers=2)
+    assert again.skipped + again.ran == 30
+    assert _only_whole_files(out) == 30
+
+
+# ------------------------------------------------------------------------------------ manifest
+
+
+def test_manifest_rules(tmp_path: Path, dataset: Path) -> None:
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "objs").symlink_to(dataset / "objs")
+    lines = [
+        {"defaults": {"finger": {"radius": 0.004}, "top_k": 2}},
+        {"mesh": {"path": "objs/*"}, "contacts": BOX_CONTACTS, "finger": {"length": 0.02}},
+        {"job": "plan", "mesh": {"path": "objs/missing.stl"}, "contacts": BOX_CONTACTS},
+        {"job": "plan", "mesh": {"path": "objs/*.dae"}, "contacts": BOX_CONTACTS},
+        {"job": "plan", "mesh": {"path": "objs/box.stl", "units": "km"}, "contacts": BOX_CONTACTS},
+        {"job": "plan", "mesh": {"path": "objs/box.stl", "size": 1}, "contacts": BOX_CONTACTS},
+        {"job": "nope", "mesh": {"id": "demo"}},
+        {"defaults": {"top_k": 1}},
+        [1, 2],
+        {"job": "plan", "mesh": {"id": "not-stored"}, **DEMO},
+    ]
+    manifest = sub / "m.jsonl"
+    manifest.write_text("".join(json.dumps(x) + "\n" for x in lines) + "\n{broken\n")
+    jobs = read_manifest(manifest, settings=Settings(store_dir=""))
+    by_line: dict[int, list[Any]] = {}
+    for j in jobs:
+        by_line.setdefault(j.line, []).append(j)
+    # a glob: one job per file (relative to the manifest), defaults merged key by key
+    glob_jobs = by_line[2]
+    assert [j.label for j in glob_jobs] == [
+        "objs/box.stl",
+        "objs/box_mm.obj",
+        "objs/broken.stl",
+        "objs/sphere.ply",
+    ]
+    assert all(j.problem is None for j in glob_jobs)
+    assert glob_jobs[0].request["finger"] == {"radius": 0.004, "length": 0.02, "clearance": 0.0}
+    assert glob_jobs[0].request["top_k"] == 2 and glob_jobs[0].kind == "plan"
+    problems = {line: js[0].problem for line, js in by_line.items() if line != 2}
+    assert problems[3]["field"] == "mesh.path" and "is not a file" in problems[3]["detail"]
+    assert "matches no file" in problems[4]["detail"]
+    assert problems[5]["field"] == "mesh.units"
+    assert problems[6]["field"] == "mesh.size"
+    assert problems[7]["field"] == "job" and "'plan'" in problems[7]["detail"]
+    assert problems[8]["field"] == "defaults"
+    assert problems[9]["type"].endswith("/malformed-body")
+    assert problems[10]["type"].endswith("/unknown-mesh") and problems[10]["field"] == "mesh.id"
+    assert problems[12]["type"].endswith("/malformed-body") and "line 12" in problems[12]["detail"]
+    # hashes: by content and validated options
+    hashes = {j.hash for j in jobs}
+    assert len(hashes) == len(jobs)
+
+
+def test_job_hashes_follow_content_and_options(tmp_path: Path, dataset: Path) -> None:
+    copy = tmp_path / "copy.stl"
+    copy.write_bytes((dataset / "objs" / "box.stl").read_bytes())
+    base = {"job": "plan", "contacts": BOX_CONTACTS}
+    jobs = read_manifest(
+        [
+            {**base, "mesh": {"path": str(dataset / "objs" / "box.stl")}},
+            {**base, "mesh": {"path": str(copy)}},  # the same bytes elsewhere: the same job
+            {**base, "mesh": {"path": str(copy)}, "friction": 0.5, "method": "exact"},
+            {**base, "mesh": {"path": str(copy)}, "friction": 0.6},
+            {**base, "mesh": {"path": str(copy), "units": "mm"}},
+            {**base, "mesh": {"path": str(dataset / "objs" / "box_mm.obj"), "units": "mm"}},
+        ]
+    )
+    h = [j.hash for j in jobs]
+    assert h[0] == h[1] == h[2]
+    assert len({h[0], h[3], h[4], h[5]}) == 4
+
+
+def test_meshes_by_id_come_from_the_service_store(tmp_path: Path) -> None:
+    store = tmp_path / "meshes"
+    with TestClient(create_app(Settings(pool_size=1, store_dir=str(store)))) as c:
+        r = c.post(
+            "/v1/meshes",
+            content=bytes(box602().export(file_type="stl")),
+            headers={"content-type": "model/stl"},
+        )
+        mesh_id = r.json()["id"]
+        body = {"mesh": {"id": mesh_id}, "contacts": BOX_CONTACTS, "top_k": 3}
+        expected = c.post("/v1/plan", json=body).json()
+    report = run_batch(
+        [{"job": "plan", **body}], tmp_path / "out", settings=Settings(store_dir=str(store))
+    )
+    assert report.failed == 0
+    (row,) = pq.read_table(tmp_path / "out" / RESULTS).to_pylist()
+    doc = json.loads((tmp_path / "out" / row["result_file"]).read_bytes())
+    assert _without_timings(doc) == _without_timings(expected)
+
+
+# ------------------------------------------------------------------------------------------ CLI
+
+
+def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    manifest = tmp_path / "m.jsonl"
+    demo = {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "top_k": 2}
+    manifest.write_text(json.dumps(demo) + "\n" + json.dumps({**demo, "friction": 0.7}) + "\n")
+    assert cli_main(["batch", str(manifest), "--out", str(tmp_path / "a"), "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "2/2 jobs" in err and "jobs/s" in err and "ETA" in err
+    assert "2 jobs: 2 run, 0 done before, 0 failed" in err
+    args = ["batch", str(manifest), "--out", str(tmp_path / "a"), "--quiet"]
+    assert cli_main(args) == 0
+    assert capsys.readouterr().err == ""
+    manifest.write_text(json.dumps({**demo, "friction": -1}) + "\n")
+    assert cli_main(["batch", str(manifest), "--out", str(tmp_path / "b"), "--quiet"]) == 1
+    missing = ["batch", str(tmp_path / "none.jsonl"), "--out", str(tmp_path / "c")]
+    assert cli_main(missing) == 2
+    assert "manifest: cannot read" in capsys.readouterr().err
+    assert cli_main(["batch", str(manifest), "--out", str(tmp_path / "d"), "--workers", "0"]) == 2
+
+
+def test_a_run_needs_its_directory_for_itself(tmp_path: Path) -> None:
+    import fcntl
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with (out / ".lock").open("w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        from planner.errors import InputError
+
+        with pytest.raises(InputError, match="another batch run"):
+            run_batch([{"job": "plan", "mesh": {"id": "demo"}, **DEMO}], out)
+
+
+def test_interrupted_is_a_keyboard_interrupt() -> None:
+    """A notebook's Ctrl-C handling sees a KeyboardInterrupt (with the report attached)."""
+    assert issubclass(BatchInterrupted, KeyboardInterrupt)
