@@ -266,7 +266,9 @@ class LocalEngine:
     async def _run(self, todo: list[tuple[Job, dict[str, Any]]], on_done: OnDone) -> None:
         from service.workers import DeadlineExceeded, JobFailed, PoolClosed, WorkerDied, WorkerPool
 
-        pool = WorkerPool(self.workers, queue_size=len(todo) + 1, memory_bytes=self.memory_bytes)
+        pool = WorkerPool(
+            self.workers, queue_size=len(todo) + 1, memory_bytes=self.memory_bytes, niceness=0
+        )
         await pool.start()
         queue = list(reversed(todo))
 

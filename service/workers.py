@@ -68,13 +68,14 @@ class JobFailed(PoolError):
         return f"{self.kind}: {self.message}"
 
 
-def _worker_main(conn: Connection, memory_bytes: int) -> None:
+def _worker_main(conn: Connection, memory_bytes: int, niceness: int = _WORKER_NICENESS) -> None:
     """Serve jobs from ``conn`` until it closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when workers stop
     # Lower priority than the server process: its event loop (health checks, shedding, parsing
     # requests) must answer at once even when every worker keeps a core busy.
     try:
-        os.nice(_WORKER_NICENESS)
+        if niceness:
+            os.nice(niceness)
     except OSError:
         pass
     if memory_bytes > 0:
@@ -122,10 +123,12 @@ def _worker_main(conn: Connection, memory_bytes: int) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx: Any, memory_bytes: int) -> None:
+    def __init__(self, ctx: Any, memory_bytes: int, niceness: int = _WORKER_NICENESS) -> None:
         parent, child = ctx.Pipe(duplex=True)
         self.conn: Connection = parent
-        self.process = ctx.Process(target=_worker_main, args=(child, memory_bytes), daemon=True)
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, memory_bytes, niceness), daemon=True
+        )
         self.process.start()
         child.close()
 
@@ -148,10 +151,13 @@ class WorkerPool:
     Use from one asyncio event loop: ``await pool.run(name, payload, timeout)``.
     """
 
-    def __init__(self, size: int, queue_size: int, memory_bytes: int = 0) -> None:
+    def __init__(
+        self, size: int, queue_size: int, memory_bytes: int = 0, niceness: int = _WORKER_NICENESS
+    ) -> None:
         self.size = size
         self.queue_size = queue_size
         self.memory_bytes = memory_bytes
+        self.niceness = niceness  # 0 for batch runs: no event loop to keep responsive
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         self._ctx = mp.get_context(method)
         if method == "forkserver":
@@ -180,7 +186,7 @@ class WorkerPool:
             self._idle.put_nowait(w)
 
     def _start_all(self) -> list[_Worker]:
-        workers = [_Worker(self._ctx, self.memory_bytes) for _ in range(self.size)]
+        workers = [_Worker(self._ctx, self.memory_bytes, self.niceness) for _ in range(self.size)]
         for w in workers:
             w.conn.send(("pid", {}))
         for w in workers:
@@ -297,7 +303,7 @@ class WorkerPool:
     def _replace(self, old: _Worker) -> _Worker:
         if self._closed:  # shutting down: no new process (it would outlive the pool)
             return old
-        new = _Worker(self._ctx, self.memory_bytes)
+        new = _Worker(self._ctx, self.memory_bytes, self.niceness)
         with self._lock:
             self._workers = [new if w is old else w for w in self._workers]
             self.replaced += 1
