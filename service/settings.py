@@ -17,7 +17,8 @@ class Settings(BaseSettings):
     host, port
         Where ``grasp-planner serve`` listens.
     workers : int
-        uvicorn worker processes (each has its own planning pool and mesh cache).
+        uvicorn worker processes (each has its own planning pool and mesh cache; more than
+        one needs the mesh store, ``store_dir``, so that every worker serves every mesh).
     pool_size : int
         Planning worker processes per server process.
     queue_size : int

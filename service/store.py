@@ -139,7 +139,7 @@ def encode(mesh: StoredMesh) -> bytes:
         "vertices": len(vertices),
         "faces": len(faces),
         "body_sha256": hashlib.sha256(body).hexdigest(),
-        "stored_at": time.time(),
+        "stored_at": int(time.time()),  # whole seconds: a file of fixed size
         "payload": {k: _jsonable(p[k]) for k in _PROPERTIES},
     }
     text = json.dumps(header, allow_nan=False, sort_keys=True).encode()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -580,3 +581,43 @@ def test_a_run_needs_its_directory_for_itself(tmp_path: Path) -> None:
 def test_interrupted_is_a_keyboard_interrupt() -> None:
     """A notebook's Ctrl-C handling sees a KeyboardInterrupt (with the report attached)."""
     assert issubclass(BatchInterrupted, KeyboardInterrupt)
+
+
+# -------------------------------------------------------------------------------- the README
+
+
+def _readme_block(after: str, fence: str) -> str:
+    text = (ROOT / "README.md").read_text()
+    start = text.index(fence, text.index(after)) + len(fence)
+    return text[start : text.index("```", start)]
+
+
+def test_the_readme_batch_example_runs_as_shown(tmp_path: Path) -> None:
+    script = _readme_block("<!-- batch-example", "```sh\n")
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    proc = subprocess.run(
+        ["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 1, proc.stderr  # two jobs fail, as the README says
+    shown = _readme_block("and `results/` then holds", "```\n").splitlines()
+    snippet = "\n".join(shown[:3]).removeprefix("$ python -c '").removesuffix("'")
+    printed = subprocess.run(
+        [sys.executable, "-c", snippet], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    expected = shown[3:]
+    if not isinstance(job_types()["grasps"], str):  # synthesis exists: the grasps job ran
+        expected = expected[:-1]
+        printed_rows = printed.stdout.splitlines()[:-1]
+    else:
+        printed_rows = printed.stdout.splitlines()
+        assert "5 jobs: 4 run, 0 done before, 2 failed" in proc.stderr
+    assert printed_rows == expected
+    again = subprocess.run(
+        ["grasp-planner", "batch", "dataset.jsonl", "--out", "results"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert "5 jobs: 0 run, 5 done before" in again.stderr, again.stderr

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import base64
+import json
 import os
 import re
 import shutil
@@ -31,6 +32,7 @@ from service.app import SWAGGER_DIR, create_app
 from service.models import (
     DEMO_PLAN,
     FC_EXAMPLES,
+    MESH_LIST_EXAMPLE,
     MESH_OUT_EXAMPLE,
     PLAN_EXAMPLES,
     UPLOAD_OBJ_EXAMPLE,
@@ -475,6 +477,19 @@ def test_the_upload_example_answers_what_is_documented(client: TestClient) -> No
     assert multipart.status_code == 201 and multipart.json() == MESH_OUT_EXAMPLE
     got = client.get(f"/v1/meshes/{MESH_OUT_EXAMPLE['id']}")
     assert got.json() == MESH_OUT_EXAMPLE
+
+
+def test_the_listing_example_is_what_the_service_answers(tmp_path: Path) -> None:
+    """``GET /v1/meshes``'s documented example: the cube example uploaded to a store."""
+    settings = Settings(pool_size=1, store_dir=str(tmp_path))
+    with TestClient(create_app(settings)) as c:
+        obj = {"content-type": "model/obj"}
+        assert c.post("/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers=obj).status_code == 201
+        got = c.get("/v1/meshes").json()
+    example = json.loads(json.dumps(MESH_LIST_EXAMPLE))
+    assert got["meshes"][1].pop("last_used") > 1.7e9
+    example["meshes"][1].pop("last_used")
+    assert got == example
 
 
 def test_metrics_declare_the_content_type_they_answer_with(client: TestClient) -> None:
