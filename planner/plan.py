@@ -45,6 +45,7 @@ from threadpoolctl import threadpool_limits
 
 from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.bodies import buried, mesh_bodies
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -355,7 +356,11 @@ def _landing_normal(mesh: trimesh.Trimesh, face: int, point: FloatArray) -> Floa
     bary = trimesh.triangles.points_to_barycentric(corners[None], point[None])[0]
     on = np.flatnonzero(bary > _CORNER_BARY)
     if len(on) == 1:
-        return np.asarray(mesh.vertex_normals[mesh.faces[face][on[0]]], dtype=np.float64)
+        normal = np.asarray(mesh.vertex_normals[mesh.faces[face][on[0]]], dtype=np.float64)
+        if np.all(np.isfinite(normal)) and float(np.linalg.norm(normal)) > 0.5:
+            return normal
+        # trimesh gives a zero normal where its angle weights fail (slivers): the face's
+        return np.asarray(mesh.face_normals[face], dtype=np.float64)
     small = np.flatnonzero(np.abs(bary) < _EDGE_BARY)
     if len(small) == 1:
         a, b = (int(v) for v in np.delete(mesh.faces[face], small[0]))
@@ -470,14 +475,26 @@ def _frozen(arr: FloatArray) -> FloatArray:
 
 def _candidates(
     mesh: trimesh.Trimesh, source: str, samples: int, seed: int
-) -> tuple[IntArray, FloatArray, FloatArray]:
+) -> tuple[IntArray, FloatArray, FloatArray, BoolArray, int]:
+    """ids, points, normals, and which candidates lie inside another body of the mesh (with
+    the number left unchecked)."""
+    index = mesh_bodies(mesh)
     if source == "vertices":
         pts = np.asarray(mesh.vertices, dtype=np.float64)
         nrm = np.asarray(mesh.vertex_normals, dtype=np.float64)
-        return np.arange(len(pts)), pts, nrm
+        inside, unchecked = derived(mesh, "buried_vertices", _buried_vertices)
+        return np.arange(len(pts)), pts, nrm, inside, unchecked
     pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+    pts = np.asarray(pts, dtype=np.float64)
     nrm = np.asarray(mesh.face_normals, dtype=np.float64)[face]
-    return np.arange(len(pts)), np.asarray(pts, dtype=np.float64), nrm
+    owner = index.bodies.labels[face]
+    inside, unchecked = buried(index, np.asarray(mesh.triangles), pts, owner)
+    return np.arange(len(pts)), pts, nrm, inside, unchecked
+
+
+def _buried_vertices(mesh: trimesh.Trimesh) -> tuple[BoolArray, int]:
+    index = mesh_bodies(mesh)
+    return buried(index, np.asarray(mesh.triangles), np.asarray(mesh.vertices), index.vertex_body)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -739,7 +756,7 @@ def plan(
             )
     stage("snap")
 
-    ids, pts, nrm = _candidates(tri, source, n_samples, seed)
+    ids, pts, nrm, inside, unchecked = _candidates(tri, source, n_samples, seed)
     diag = float(np.linalg.norm(info.extents))
     keep_out = 2.0 * finger.radius if finger is not None else DUPLICATE_FRACTION * diag
     near = cKDTree(fp).query(pts, k=1)[0] if len(pts) else np.zeros(0)
@@ -749,6 +766,27 @@ def plan(
         warnings.append(
             f"excluded {n_excluded} candidates closer than 2 finger radii ({keep_out:.4g} m) to a "
             "fixed contact"
+        )
+    # trimesh's normals are unit or zero (a vertex whose faces cancel, or sliver faces whose
+    # angle weights fail): a candidate without a direction cannot be tested
+    undefined = ~(np.linalg.norm(nrm, axis=1) > 0.5) if len(nrm) else np.zeros(0, dtype=bool)
+    if np.any(undefined & tested):
+        warnings.append(
+            f"excluded {int(np.count_nonzero(undefined & tested))} candidates whose surface "
+            "normal is undefined (opposite or degenerate faces meet there)"
+        )
+        tested &= ~undefined
+    # where bodies overlap, part of the merged surface is inside the object: no finger gets there
+    if np.any(inside & tested):
+        warnings.append(
+            f"excluded {int(np.count_nonzero(inside & tested))} candidates inside another body "
+            "of the mesh (where its bodies overlap or touch)"
+        )
+        tested &= ~inside
+    if unchecked:
+        warnings.append(
+            f"{unchecked} candidates near overlapping bodies were not checked for lying inside "
+            "one (over the work budget)"
         )
     t_idx = np.flatnonzero(tested)
     stage("candidates")

@@ -618,10 +618,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 503, "Store unavailable", str(exc), kind="store-unavailable"
             ) from None
 
-    async def parse_bytes(data: bytes, fmt: str, units: str, durable: bool = False) -> StoredMesh:
+    async def parse_bytes(
+        data: bytes, fmt: str, units: str, field: str = "mesh", durable: bool = False
+    ) -> StoredMesh:
         payload = await run(
             "parse_file",
-            {"data": data, "format": fmt, "units": units, "max_faces": cfg.max_mesh_faces},
+            {
+                "data": data,
+                "format": fmt,
+                "units": units,
+                "max_faces": cfg.max_mesh_faces,
+                "field": field,
+            },
         )
         return await store(payload, durable)
 
@@ -859,7 +867,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 field=field,
                 kind="invalid-input",
             )
-        mesh = await parse_bytes(data, fmt, units, durable=True)
+        field = "file" if field == "file" else "mesh"
+        mesh = await parse_bytes(data, fmt, units, field, durable=True)
         return MeshOut(**mesh.summary())
 
     @app.get(
