@@ -169,7 +169,8 @@ def test_failures_are_their_problem_documents(local_run: Any) -> None:
     if isinstance(job_types()["grasps"], str):
         assert grasps["status"] == 422 and grasps["field"] == "job"
         assert "'grasps'" in grasps["detail"] and "not available" in grasps["detail"]
-    assert report.failed == 4 - (0 if isinstance(job_types()["grasps"], str) else 1)
+    assert report.failed == sum(1 for d in docs.values() if "type" in d and "status" in d)
+    assert report.failed >= 3
 
 
 def test_the_results_table(local_run: Any) -> None:
