@@ -28,6 +28,7 @@ from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown
 from service.problems import responses as problem_responses
 from service.routes import docs, health, meshes, planning
 from service.settings import Settings
+from service.store import Meshes, open_store
 from service.workers import WorkerPool
 
 #: Swagger UI (npm swagger-ui-dist, vendored by ``vendor.sh`` there): the /docs page's assets
@@ -67,6 +68,7 @@ def create_app(
     cfg = settings or Settings()
     metrics = Metrics()
     cache = MeshCache(cfg.cache_bytes)
+    mesh_store = open_store(cfg.store_dir, cfg.store_bytes)  # durable meshes (GRASP_STORE_DIR)
     pool = WorkerPool(
         cfg.pool_size, cfg.queue_size, cfg.worker_memory_bytes, job_table, ("service.jobs",)
     )
@@ -84,6 +86,8 @@ def create_app(
     app.state.draining = False
     app.state.settings = cfg
     app.state.cache = cache
+    app.state.store = mesh_store
+    app.state.meshes = Meshes(cache, mesh_store)
     app.state.pool = pool
     app.state.metrics = metrics
     app.mount("/static/swagger", StaticFiles(directory=SWAGGER_DIR), name="swagger")

@@ -3,11 +3,13 @@
 Everything lives on ``app.state`` (set by :func:`service.app.create_app`), so each app, a test
 client's included, has its own: settings, mesh cache, metrics, the worker pool; and two small
 services over them, :class:`Runner` (a job in the pool, within the request deadline) and
-:class:`Meshes` (a request's mesh: by id, inline arrays or inline file bytes).
+:class:`MeshResolver` (a request's mesh: by id, inline arrays or inline file bytes), over the
+durable store's :class:`service.store.Meshes` (memory and disk).
 """
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import binascii
 from typing import Annotated, Any
@@ -21,6 +23,7 @@ from service.metrics import Metrics
 from service.models import MeshArrays, MeshById, MeshData
 from service.problems import ProblemError, invalid_input, unknown_mesh
 from service.settings import Settings
+from service.store import Meshes, MeshMissing, MeshStore
 from service.workers import JobFailed, QueueFull, WorkerPool
 
 
@@ -44,10 +47,23 @@ def get_pool(request: Request) -> WorkerPool:
     return pool
 
 
+def get_store(request: Request) -> MeshStore | None:
+    store: MeshStore | None = request.app.state.store
+    return store
+
+
+def get_mesh_index(request: Request) -> Meshes:
+    meshes: Meshes = request.app.state.meshes
+    return meshes
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 CacheDep = Annotated[MeshCache, Depends(get_cache)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 PoolDep = Annotated[WorkerPool, Depends(get_pool)]
+#: the durable mesh store (None: meshes in memory only) and memory + store together
+StoreDep = Annotated[MeshStore | None, Depends(get_store)]
+MeshIndexDep = Annotated[Meshes, Depends(get_mesh_index)]
 
 
 class Runner:
@@ -78,32 +94,50 @@ def get_runner(pool: PoolDep, metrics: MetricsDep, settings: SettingsDep) -> Run
 RunnerDep = Annotated[Runner, Depends(get_runner)]
 
 
-class Meshes:
-    """A request's mesh, stored in the cache: by id, or cleaned in a worker from inline arrays
-    or file bytes (and then cached under its content id)."""
+class MeshResolver:
+    """A request's mesh: by id (from memory, else from the durable store), or cleaned in a
+    worker from inline arrays or file bytes (then kept under its content id; an upload on disk
+    first). The store's own failures (full, unavailable, too large) are answered by the
+    exception table of :mod:`service.problems`."""
 
-    def __init__(self, cache: MeshCache, metrics: Metrics, run: Runner, settings: Settings) -> None:
+    def __init__(
+        self,
+        cache: MeshCache,
+        meshes: Meshes,
+        store: MeshStore | None,
+        metrics: Metrics,
+        run: Runner,
+        settings: Settings,
+    ) -> None:
         self.cache = cache
+        self.meshes = meshes
+        self.durable_store = store
         self.metrics = metrics
         self.run = run
         self.max_faces = settings.max_mesh_faces
 
-    async def store(self, payload: dict[str, Any]) -> StoredMesh:
-        mesh = stored(payload)
-        if not self.cache.put(mesh):
-            raise ProblemError(
-                413,
-                "Mesh too large",
-                f"the cleaned mesh takes {mesh.nbytes} bytes, more than the cache's "
-                f"{self.cache.max_bytes} (GRASP_CACHE_BYTES)",
-                field="mesh",
-                kind="mesh-limit",
-            )
+    async def store(self, payload: dict[str, Any], durable: bool = False) -> StoredMesh:
+        """Keep a parsed mesh in memory; ``durable`` (an upload): on disk first, if a store is
+        configured (service/store.py)."""
+        kept = await asyncio.to_thread(self.meshes.add, stored(payload), durable)
         self.metrics.cache(self.cache)
-        return self.cache.get(mesh.id) or mesh
+        return kept
+
+    async def lookup(self, key: str, field: str, hint: str = "") -> StoredMesh:
+        """A mesh by id: from memory, else from the store (verified); 404 naming ``field``."""
+        try:
+            if self.durable_store is None:
+                return self.meshes.get(key)
+            return await asyncio.to_thread(self.meshes.get, key)
+        except MeshMissing as exc:
+            if exc.damaged is not None:
+                raise ProblemError(
+                    404, "Damaged mesh", str(exc.damaged), field=field, kind="mesh-damaged"
+                ) from None
+            raise unknown_mesh(key, field, hint) from None
 
     async def parse_bytes(
-        self, data: bytes, fmt: str, units: str, field: str = "mesh"
+        self, data: bytes, fmt: str, units: str, field: str = "mesh", durable: bool = False
     ) -> StoredMesh:
         """Clean a mesh file's bytes of format ``fmt`` (errors name ``field``) and store it."""
         job = {
@@ -113,15 +147,12 @@ class Meshes:
             "max_faces": self.max_faces,
             "field": field,
         }
-        return await self.store(await self.run("parse_file", job))
+        return await self.store(await self.run("parse_file", job), durable)
 
     async def resolve(self, ref: MeshById | MeshArrays | MeshData) -> StoredMesh:
         """The stored mesh a request's ``mesh`` names (404 for an unknown id)."""
         if isinstance(ref, MeshById):
-            mesh = self.cache.get(ref.id)
-            if mesh is None:
-                raise unknown_mesh(ref.id, "mesh.id", " (upload it first)")
-            return mesh
+            return await self.lookup(ref.id, "mesh.id", " (upload it first)")
         if isinstance(ref, MeshArrays):
             if len(ref.faces) > self.max_faces:
                 raise ProblemError(
@@ -145,10 +176,15 @@ class Meshes:
         return await self.parse_bytes(data, ref.format, ref.units)
 
 
-def get_meshes(
-    cache: CacheDep, metrics: MetricsDep, run: RunnerDep, settings: SettingsDep
-) -> Meshes:
-    return Meshes(cache, metrics, run, settings)
+def get_resolver(
+    cache: CacheDep,
+    meshes: MeshIndexDep,
+    store: StoreDep,
+    metrics: MetricsDep,
+    run: RunnerDep,
+    settings: SettingsDep,
+) -> MeshResolver:
+    return MeshResolver(cache, meshes, store, metrics, run, settings)
 
 
-MeshesDep = Annotated[Meshes, Depends(get_meshes)]
+ResolverDep = Annotated[MeshResolver, Depends(get_resolver)]

@@ -30,6 +30,7 @@ from planner.geometry.contacts import Contact
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.grasp import evaluate_grasp
 from planner.plan import run_plan as plan_of_params
+from service.models import PlanRequest
 from service.workers import JobFailed
 
 #: meshes kept per worker process
@@ -190,10 +191,34 @@ def rebuild(failed: JobFailed) -> Exception:
     return JobCrashed(failed.message)
 
 
+def batch(job: dict[str, Any]) -> dict[str, Any]:
+    """One job of ``grasp-planner batch`` (:func:`service.batch_run.execute`)."""
+    from service.batch_run import execute
+
+    return execute(job)
+
+
+def plan_job(
+    request: PlanRequest, mesh_id: str, mesh: dict[str, Any], threads: int
+) -> dict[str, Any]:
+    """The ``plan`` job of a validated request on a stored mesh (its id and payload): the
+    request as :class:`planner.params.PlanParams` and its output options. An obstacle the
+    planner refuses is an InputError naming it."""
+    return {
+        "mesh_id": mesh_id,
+        "mesh": mesh,
+        "params": request.to_params(),
+        "threads": threads,
+        "return_feasible": request.return_feasible,
+        "return_heatmap": request.return_heatmap,
+    }
+
+
 #: the production job table (``service.jobs:JOBS``, the pool's default)
 JOBS: dict[str, Callable[[Any], Any]] = {
     name: _typed(job)
     for name, job in (
+        ("batch", batch),
         ("parse_file", parse_file),
         ("parse_arrays", parse_arrays),
         ("plan", run_plan),

@@ -85,13 +85,16 @@ def _job_table(spec: str) -> Mapping[str, Callable[[Any], Any]]:
     return table
 
 
-def _worker_main(conn: Connection, memory_bytes: int, job_table: str) -> None:
+def _worker_main(
+    conn: Connection, memory_bytes: int, job_table: str, niceness: int = _WORKER_NICENESS
+) -> None:
     """Serve jobs of ``job_table`` from ``conn`` until it closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when workers stop
     # Lower priority than the server process: its event loop (health checks, shedding, parsing
     # requests) must answer at once even when every worker keeps a core busy.
     try:
-        os.nice(_WORKER_NICENESS)
+        if niceness:
+            os.nice(niceness)
     except OSError:
         pass
     if memory_bytes > 0:
@@ -126,11 +129,13 @@ def _worker_main(conn: Connection, memory_bytes: int, job_table: str) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx: Any, memory_bytes: int, job_table: str) -> None:
+    def __init__(
+        self, ctx: Any, memory_bytes: int, job_table: str, niceness: int = _WORKER_NICENESS
+    ) -> None:
         parent, child = ctx.Pipe(duplex=True)
         self.conn: Connection = parent
         self.process = ctx.Process(
-            target=_worker_main, args=(child, memory_bytes, job_table), daemon=True
+            target=_worker_main, args=(child, memory_bytes, job_table, niceness), daemon=True
         )
         self.process.start()
         child.close()
@@ -165,11 +170,13 @@ class WorkerPool:
         memory_bytes: int = 0,
         job_table: str = "service.jobs:JOBS",
         preload: tuple[str, ...] | None = None,
+        niceness: int = _WORKER_NICENESS,
     ) -> None:
         self.size = size
         self.queue_size = queue_size
         self.memory_bytes = memory_bytes
         self.job_table = job_table
+        self.niceness = niceness  # 0 for batch runs: no event loop to keep responsive
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         self._ctx = mp.get_context(method)
         if method == "forkserver":
@@ -201,7 +208,10 @@ class WorkerPool:
             self._idle.put_nowait(w)
 
     def _start_all(self) -> list[_Worker]:
-        workers = [_Worker(self._ctx, self.memory_bytes, self.job_table) for _ in range(self.size)]
+        workers = [
+            _Worker(self._ctx, self.memory_bytes, self.job_table, self.niceness)
+            for _ in range(self.size)
+        ]
         for w in workers:
             w.conn.send((_PING, None))
         for w in workers:
@@ -316,7 +326,9 @@ class WorkerPool:
         return outcome
 
     def _replace(self, old: _Worker) -> _Worker:
-        new = _Worker(self._ctx, self.memory_bytes, self.job_table)
+        if self._closed:  # shutting down: no new process (it would outlive the pool)
+            return old
+        new = _Worker(self._ctx, self.memory_bytes, self.job_table, self.niceness)
         with self._lock:
             self._workers = [new if w is old else w for w in self._workers]
             self.replaced += 1

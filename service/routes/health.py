@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import asyncio
+
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from service.deps import CacheDep, MetricsDep, PoolDep
+from service.deps import CacheDep, MetricsDep, PoolDep, StoreDep
 from service.models import Health
 
 router = APIRouter(tags=["health"])
@@ -72,10 +74,14 @@ async def readyz(request: Request) -> Response:
         }
     },
 )
-async def prometheus(metrics: MetricsDep, pool: PoolDep, cache: CacheDep) -> Response:
+async def prometheus(
+    metrics: MetricsDep, pool: PoolDep, cache: CacheDep, store: StoreDep
+) -> Response:
     """Requests by route and status, latencies, planner stage histograms, pool (busy,
     waiting, replaced workers) and mesh cache gauges."""
     metrics.pool(pool)
     metrics.cache(cache)
+    if store is not None:
+        await asyncio.to_thread(metrics.store, store)
     body, content_type = metrics.render()
     return Response(body, media_type=content_type)

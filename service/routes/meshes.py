@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import asyncio
 from pathlib import PurePath
 from typing import Any
 
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from service.deps import CacheDep, MeshesDep, MetricsDep
-from service.models import MESH_OUT_EXAMPLE, UPLOAD_OBJ_EXAMPLE, MeshGeometry, MeshOut
+from service.deps import CacheDep, MeshIndexDep, MetricsDep, ResolverDep, StoreDep
+from service.models import (
+    MESH_LIST_EXAMPLE,
+    MESH_OUT_EXAMPLE,
+    UPLOAD_OBJ_EXAMPLE,
+    MeshEntry,
+    MeshGeometry,
+    MeshList,
+    MeshOut,
+)
 from service.problems import SCHEMA_REF, ProblemError, invalid_input, unknown_mesh
 from service.problems import responses as problem_responses
 
@@ -188,14 +197,17 @@ async def _read_multipart(
         },
     },
 )
-async def upload(request: Request, meshes: MeshesDep) -> MeshOut:
+async def upload(request: Request, meshes: ResolverDep) -> MeshOut:
     """A mesh file, as a multipart form (field `file`) or as the raw body. The format comes
     from the file name (multipart) or the Content-Type (`model/stl`, `model/obj`,
     `application/ply`, `model/gltf-binary`, `application/off`), else from `?format=`;
     units from `?units=` (m, cm or mm; default m). A `format` or `units` form field
     (`curl -F units=mm`) is read too; values given in two places must agree, otherwise
     422 naming both. The answer's `id` is a hash of the cleaned mesh: the same mesh
-    uploaded twice, even as another format, has one id.
+    uploaded twice, even as another format, has one id. With the durable store
+    (`GRASP_STORE_DIR`) the 201 comes only once the mesh is on disk (written, fsynced,
+    renamed): it survives a restart and every worker process serves it; a full disk is a
+    507 and nothing is acknowledged.
 
     ```
     curl -F file=@mug.stl 'http://127.0.0.1:8000/v1/meshes?units=mm'
@@ -212,8 +224,36 @@ async def upload(request: Request, meshes: MeshesDep) -> MeshOut:
     fmt, units = _upload_options(content_type, filename, query, form)
     if not data:
         raise invalid_input(field, "expected mesh bytes; got an empty body")
-    mesh = await meshes.parse_bytes(data, fmt, units, "file" if field == "file" else "mesh")
+    field = "file" if field == "file" else "mesh"
+    mesh = await meshes.parse_bytes(data, fmt, units, field, durable=True)
     return MeshOut(**mesh.summary())
+
+
+@router.get(
+    "/v1/meshes",
+    response_model=MeshList,
+    tags=["meshes"],
+    summary="List the stored meshes",
+    operation_id="listMeshes",
+    responses={
+        200: {"content": {"application/json": {"example": MESH_LIST_EXAMPLE}}},
+        **_responses("get", "/v1/meshes"),
+    },
+)
+async def list_meshes(meshes: MeshIndexDep, store: StoreDep, cache: CacheDep) -> MeshList:
+    """Every mesh this service can plan on by id: the built-in `demo`, then the meshes of
+    the durable store (`GRASP_STORE_DIR`), most recently used first, with their file sizes.
+    Without a store, the meshes in this process's memory."""
+    entries = await asyncio.to_thread(meshes.entries)
+    stored_bytes = sum(e["bytes"] or 0 for e in entries)
+    bound = store.max_bytes if store is not None else cache.max_bytes
+    return MeshList(
+        meshes=[MeshEntry(**e) for e in entries],
+        count=len(entries),
+        stored_bytes=stored_bytes,
+        max_bytes=bound,
+        durable=store is not None,
+    )
 
 
 @router.get(
@@ -227,11 +267,9 @@ async def upload(request: Request, meshes: MeshesDep) -> MeshOut:
         **_responses("get", "/v1/meshes/{mesh_id}"),
     },
 )
-async def get_mesh(mesh_id: str, cache: CacheDep) -> MeshOut:
+async def get_mesh(mesh_id: str, meshes: ResolverDep) -> MeshOut:
     """The summary of a mesh uploaded before (or of `demo`), as the upload answered it."""
-    mesh = cache.get(mesh_id)
-    if mesh is None:
-        raise unknown_mesh(mesh_id, "mesh_id")
+    mesh = await meshes.lookup(mesh_id, "mesh_id")
     return MeshOut(**mesh.summary())
 
 
@@ -243,11 +281,9 @@ async def get_mesh(mesh_id: str, cache: CacheDep) -> MeshOut:
     operation_id="getMeshGeometry",
     responses=_responses("get", "/v1/meshes/{mesh_id}/geometry"),
 )
-async def get_geometry(mesh_id: str, cache: CacheDep) -> Response:
+async def get_geometry(mesh_id: str, meshes: ResolverDep) -> Response:
     """A stored mesh's cleaned vertices and faces (what the planner and the viewer use)."""
-    mesh = cache.get(mesh_id)
-    if mesh is None:
-        raise unknown_mesh(mesh_id, "mesh_id")
+    mesh = await meshes.lookup(mesh_id, "mesh_id")
     body = {
         "id": mesh.id,
         "units": "m",
@@ -265,14 +301,17 @@ async def get_geometry(mesh_id: str, cache: CacheDep) -> Response:
     operation_id="deleteMesh",
     responses=_responses("delete", "/v1/meshes/{mesh_id}"),
 )
-async def delete_mesh(mesh_id: str, cache: CacheDep, metrics: MetricsDep) -> Response:
-    """Remove a mesh from the cache (the cache also forgets the least recently used meshes
-    when it is full). The built-in `demo` mesh stays."""
+async def delete_mesh(
+    mesh_id: str, meshes: MeshIndexDep, cache: CacheDep, metrics: MetricsDep
+) -> Response:
+    """Remove a mesh from memory and from the durable store, for every worker (the store
+    and the cache also forget the least recently used meshes when full). The built-in
+    `demo` mesh stays."""
     if mesh_id == "demo":
         raise ProblemError(
             409, "Built in", "the demo mesh cannot be deleted", field="mesh_id", kind="built-in"
         )
-    if not cache.delete(mesh_id):
+    if not await asyncio.to_thread(meshes.delete, mesh_id):
         raise unknown_mesh(mesh_id, "mesh_id")
     metrics.cache(cache)
     return Response(status_code=204)

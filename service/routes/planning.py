@@ -6,7 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
-from service.deps import MeshesDep, MetricsDep, RunnerDep, SettingsDep
+from service import jobs
+from service.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
 from service.models import (
     FC_EXAMPLES,
     PLAN_EXAMPLES,
@@ -35,7 +36,7 @@ def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
 )
 async def plan_route(
     body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)],
-    meshes: MeshesDep,
+    meshes: ResolverDep,
     run: RunnerDep,
     settings: SettingsDep,
     metrics: MetricsDep,
@@ -47,15 +48,7 @@ async def plan_route(
     `min_friction` and `robustness`. No solution is a 200 with an empty `grasps` list and a
     warning. Positions are metres in the object frame; normals point outward."""
     mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
-    job = {
-        "mesh_id": mesh.id,
-        "mesh": mesh.payload,
-        "params": body.to_params(),
-        "threads": settings.plan_threads,
-        "return_feasible": body.return_feasible,
-        "return_heatmap": body.return_heatmap,
-    }
-    out = await run("plan", job)
+    out = await run("plan", jobs.plan_job(body, mesh.id, mesh.payload, settings.plan_threads))
     metrics.stages(out.get("timings_ms", {}))
     return dict(out)
 
@@ -70,7 +63,7 @@ async def plan_route(
 )
 async def force_closure_route(
     body: Annotated[ForceClosureRequest, Body(openapi_examples=FC_EXAMPLES)],
-    meshes: MeshesDep,
+    meshes: ResolverDep,
     run: RunnerDep,
 ) -> dict[str, Any]:
     """Is this grasp force closure (exact test), and how good is it: Ferrari-Canny epsilon,
