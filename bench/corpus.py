@@ -140,7 +140,7 @@ def error_kind(exc: PlannerError) -> str:
 
 
 def plan_problem(info: MeshInfo, seed: int) -> dict[str, Any]:
-    """Keyword arguments of :func:`planner.plan.plan` for a corpus mesh (see the module doc)."""
+    """Keyword arguments of :func:`planner.plan` for a corpus mesh (see the module doc)."""
     v = np.asarray(info.mesh.vertices)
     rng = np.random.default_rng(seed)
     picks: list[int] = []

@@ -26,10 +26,10 @@ import trimesh
 from _targets import print_targets
 
 from planner import nth_finger
-from planner.classic import classic_nth_finger
-from planner.cone import fixed_cone
+from planner.closure.classic import classic_nth_finger
+from planner.closure.cone import fixed_cone
+from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.objects import benchmark_objects
-from planner.wrenches import primitive_wrenches
 
 MU, M = 0.5, 6
 METHODS = {

@@ -10,7 +10,9 @@ itself. The layout behind it (README, Layout): ``planner.closure`` is wrench-spa
 mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
-from planner.certificate import Certificate, CertificateCheck, verify_certificate
+from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
+from planner.closure.nth_finger import NthFingerResult, nth_finger
+from planner.closure.quality import Epsilon, ferrari_canny
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import (
     DegenerateContactsError,
@@ -19,15 +21,13 @@ from planner.errors import (
     PlannerError,
     SolverError,
 )
-from planner.export import export_heatmap
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.grasp import GraspEvaluation, evaluate_grasp
-from planner.nth_finger import NthFingerResult, nth_finger
-from planner.params import PlanParams
-from planner.plan import Grasp, PlanResult, plan, run_plan
-from planner.quality import Epsilon, ferrari_canny
+from planner.pipeline.export import export_heatmap
+from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp
+from planner.pipeline.params import PlanParams
+from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
 
 __all__ = [
     "DEFAULT_TOLERANCES",

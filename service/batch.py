@@ -375,6 +375,74 @@ def read_manifest(
     return reader.jobs
 
 
+def _sort_out(
+    jobs: list[Job],
+    out_dir: Path,
+    old_rows: dict[str, dict[str, Any]],
+    types: dict[str, JobType],
+    cfg: Settings,
+    retry_failed: bool,
+) -> tuple[dict[str, dict[str, Any]], list[tuple[Job, dict[str, Any]]], dict[str, Job], int, int]:
+    """Which jobs run: (rows of the jobs already done or failed before running, the jobs to run
+    with their worker payloads, every distinct job by hash, skipped count, failed count)."""
+    rows: dict[str, dict[str, Any]] = {}
+    todo: list[tuple[Job, dict[str, Any]]] = []
+    seen: dict[str, Job] = {}
+    skipped = failed = 0
+    for job in jobs:
+        if job.hash in seen:  # the same job twice: one run, one row
+            continue
+        seen[job.hash] = job
+        path = out_dir / f"{job.hash}.json"
+        doc = _previous(path)
+        if doc is not None and not (_is_problem(doc) and (retry_failed or _retryable(doc))):
+            rows[job.hash] = _row(job, doc, True, None, None, old_rows.get(job.hash))
+            skipped += 1
+            failed += int(_is_problem(doc))
+            continue
+        if job.problem is not None:  # fails before running: recorded at once
+            write_atomic(path, rest_bytes(job.problem))
+            rows[job.hash] = _row(job, job.problem, False, None, 0.0, None)
+            rows[job.hash]["finished_at"] = time.time()
+            failed += 1
+            continue
+        settings_for_job = {
+            "max_faces": cfg.max_mesh_faces,
+            "threads": 1,
+        }
+        todo.append((job, payload_of(job, types[job.kind].worker_job, settings_for_job)))
+    return rows, todo, seen, skipped, failed
+
+
+def _require_pyarrow() -> None:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        raise ImportError(
+            "grasp-planner batch writes results.parquet with pyarrow, which this installation "
+            "lacks (the service image leaves it out): pip install pyarrow"
+        ) from None
+
+
+def _engine(
+    ray: bool | str, workers: int | None, cfg: Settings, deadline_s: float
+) -> LocalEngine | RayEngine:
+    """Ray (a cluster address, or here) or the local pool (default: one worker per CPU)."""
+    if ray:
+        address = ray if isinstance(ray, str) else None
+        return RayEngine(workers, address, deadline_s)
+    return LocalEngine(workers or os.cpu_count() or 1, cfg.worker_memory_bytes, deadline_s)
+
+
+def _by_mesh(todo: list[tuple[Job, dict[str, Any]]]) -> None:
+    """All jobs of a mesh one after the other (in place): each worker keeps the last few
+    meshes."""
+    first_seen: dict[str, int] = {}
+    for job, _ in todo:
+        first_seen.setdefault(job.mesh_key, job.index)
+    todo.sort(key=lambda item: (first_seen[item[0].mesh_key], item[0].index))
+
+
 def run_batch(
     manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
     out: str | os.PathLike[str],
@@ -426,61 +494,22 @@ def run_batch(
     BatchInterrupted
         Ctrl-C (a ``KeyboardInterrupt``): finished results and ``results.parquet`` are written.
     """
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        raise ImportError(
-            "grasp-planner batch writes results.parquet with pyarrow, which this installation "
-            "lacks (the service image leaves it out): pip install pyarrow"
-        ) from None
+    _require_pyarrow()
     cfg = settings or Settings()
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stream = progress_stream if progress_stream is not None else (None if quiet else sys.stderr)
     jobs = read_manifest(manifest, base_dir, cfg)
     types = {name: t for name, t in job_types().items() if isinstance(t, JobType)}
-    n_workers = workers or os.cpu_count() or 1
-    engine: LocalEngine | RayEngine
-    if ray:
-        address = ray if isinstance(ray, str) else None
-        engine = RayEngine(workers, address, deadline_s)
-    else:
-        engine = LocalEngine(n_workers, cfg.worker_memory_bytes, deadline_s)
+    engine = _engine(ray, workers, cfg, deadline_s)
 
     with _locked(out_dir):
         _clean(out_dir)
         old_rows = _old_rows(out_dir / RESULTS)
-        rows: dict[str, dict[str, Any]] = {}
-        todo: list[tuple[Job, dict[str, Any]]] = []
-        seen: dict[str, Job] = {}
-        skipped = failed = 0
-        for job in jobs:
-            if job.hash in seen:  # the same job twice: one run, one row
-                continue
-            seen[job.hash] = job
-            path = out_dir / f"{job.hash}.json"
-            doc = _previous(path)
-            if doc is not None and not (_is_problem(doc) and (retry_failed or _retryable(doc))):
-                rows[job.hash] = _row(job, doc, True, None, None, old_rows.get(job.hash))
-                skipped += 1
-                failed += int(_is_problem(doc))
-                continue
-            if job.problem is not None:  # fails before running: recorded at once
-                write_atomic(path, rest_bytes(job.problem))
-                rows[job.hash] = _row(job, job.problem, False, None, 0.0, None)
-                rows[job.hash]["finished_at"] = time.time()
-                failed += 1
-                continue
-            settings_for_job = {
-                "max_faces": cfg.max_mesh_faces,
-                "threads": 1,
-            }
-            todo.append((job, payload_of(job, types[job.kind].worker_job, settings_for_job)))
-        # all jobs of a mesh one after the other: each worker keeps the last few meshes
-        first_seen: dict[str, int] = {}
-        for job, _ in todo:
-            first_seen.setdefault(job.mesh_key, job.index)
-        todo.sort(key=lambda item: (first_seen[item[0].mesh_key], item[0].index))
+        rows, todo, seen, skipped, failed = _sort_out(
+            jobs, out_dir, old_rows, types, cfg, retry_failed
+        )
+        _by_mesh(todo)
 
         progress = Progress(len(seen), skipped, stream, len(rows) - skipped, failed)
         ran = 0

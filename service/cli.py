@@ -1,7 +1,7 @@
 """Command-line face of the planner: ``grasp-planner plan`` and ``grasp-planner demo``.
 
 Like the HTTP layer, it only converts arguments to planner calls and results to text or JSON
-(the same document as the REST API: :meth:`planner.plan.PlanResult.to_dict`).
+(the same document as the REST API: :meth:`planner.pipeline.plan.PlanResult.to_dict`).
 """
 
 from __future__ import annotations
@@ -20,13 +20,13 @@ from typing import Any
 import numpy as np
 
 from planner.errors import InputError, PlannerError
-from planner.export import export_heatmap, heatmap_document
 from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.contacts import Contact
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
-from planner.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
-from planner.plan import PlanResult, run_plan
+from planner.pipeline.export import export_heatmap, heatmap_document
+from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
+from planner.pipeline.plan import PlanResult, run_plan
 
 #: options whose value may start with a minus sign (a coordinate)
 _VALUE_OPTIONS = ("--contact", "--table")
@@ -297,8 +297,8 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    """The plan options (defaults: :data:`planner.params.DEFAULTS`, as in the library and the
-    REST request)."""
+    """The plan options (defaults: :data:`planner.pipeline.params.DEFAULTS`, as in the library
+    and the REST request)."""
     d = DEFAULTS
     finger_length = FINGER_DEFAULTS["length"]
     p.add_argument("--friction", type=float, default=d["friction"], help="Coulomb coefficient")

@@ -25,11 +25,11 @@ from planner.errors import (
     PlannerError,
     SolverError,
 )
-from planner.export import heatmap_document
 from planner.geometry.contacts import Contact
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.grasp import evaluate_grasp
-from planner.plan import run_plan as plan_of_params
+from planner.pipeline.export import heatmap_document
+from planner.pipeline.grasp import evaluate_grasp
+from planner.pipeline.plan import run_plan as plan_of_params
 from service.models import PlanRequest
 from service.workers import JobFailed
 
@@ -120,8 +120,8 @@ def _contacts(items: list[dict[str, Any]]) -> list[Contact]:
 
 
 def run_plan(job: dict[str, Any]) -> dict[str, Any]:
-    """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.params.PlanParams`
-    built by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``.
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.PlanParams` built
+    by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``.
     Returns the response document."""
     info = _mesh(job["mesh_id"], job["mesh"])
     result = plan_of_params(info, job["params"], threads=job.get("threads", 1))
@@ -202,7 +202,7 @@ def plan_job(
     request: PlanRequest, mesh_id: str, mesh: dict[str, Any], threads: int
 ) -> dict[str, Any]:
     """The ``plan`` job of a validated request on a stored mesh (its id and payload): the
-    request as :class:`planner.params.PlanParams` and its output options. An obstacle the
+    request as :class:`planner.pipeline.params.PlanParams` and its output options. An obstacle the
     planner refuses is an InputError naming it."""
     return {
         "mesh_id": mesh_id,

@@ -20,7 +20,7 @@ from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 from planner.limits import Bound
-from planner.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
+from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
 
 
 def _within(bound: Bound) -> dict[str, Any]:
@@ -307,12 +307,12 @@ class PlanRequest(Strict):
         default=False,
         description=(
             "also return `heatmap`: the status, quality and margin of every vertex of the mesh "
-            "(the colours of the PLY export, planner/export.py), for viewers"
+            "(the colours of the PLY export, planner/pipeline/export.py), for viewers"
         ),
     )
 
     def to_params(self) -> PlanParams:
-        """The request as the planner's :class:`planner.params.PlanParams` (its mapping is
+        """The request as the planner's :class:`planner.pipeline.params.PlanParams` (its mapping is
         :data:`PLAN_FIELDS`). An obstacle the planner refuses is an InputError naming it
         (``obstacles[1].normal``)."""
         finger = None

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial import QhullError
 
-import planner.classic as classic
-from planner.classic import (
+import planner.closure.classic as classic
+from planner.closure.classic import (
     LP_TOLERANCE,
     HullStatus,
     LPStatus,
@@ -19,9 +19,9 @@ from planner.classic import (
     lp_force_closure,
     wrench_rank,
 )
+from planner.closure.wrenches import primitive_wrenches
 from planner.errors import InputError
 from planner.geometry.objects import box602, icosphere642
-from planner.wrenches import primitive_wrenches
 
 ORIGIN = np.zeros(3)
 TETRAHEDRON = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / math.sqrt(3.0)

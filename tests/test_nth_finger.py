@@ -12,10 +12,10 @@ from planner import (
     nth_finger,
     verify_certificate,
 )
-from planner.certificate import Certificate
-from planner.classic import classic_nth_finger, hull_force_closure, lp_force_closure
-from planner.cone import fixed_cone
-from planner.wrenches import primitive_wrenches
+from planner.closure.certificates import Certificate
+from planner.closure.classic import classic_nth_finger, hull_force_closure, lp_force_closure
+from planner.closure.cone import fixed_cone
+from planner.closure.wrenches import primitive_wrenches
 
 MU, M = 0.5, 6
 
@@ -260,7 +260,7 @@ def test_reject_screening_on_many_candidates_changes_nothing(torus, monkeypatch)
     the verdicts must equal the unscreened test's, and the classic test's on a subsample."""
     import trimesh
 
-    import planner.exact as exact
+    import planner.closure.exact as exact
     from planner.geometry.objects import torus1225
 
     v, n, c, rho = torus

@@ -1,4 +1,4 @@
-"""One description of a plan request (planner.params.PlanParams): the library's plan(), the REST
+"""One description of a plan request (planner.PlanParams): the library's plan(), the REST
 request and the command line map to it and from it with one set of defaults. A field added to one
 and not to the others fails here."""
 
@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from planner import Box, Contact, FingerModel, Plane, PlanParams, plan
-from planner.params import DEFAULTS
+from planner.pipeline.params import DEFAULTS
 from service.cli import CLI_FIELDS, build_parser, params_from_args
 from service.models import PLAN_FIELDS, PlanRequest
 

@@ -16,12 +16,12 @@ from planner import (
     snap_contacts,
     verify_certificate,
 )
-from planner.export import STATUS_COLOURS, export_heatmap
+from planner.closure.quality import ferrari_canny
+from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.mesh import load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, box602, icosphere642, torus1225
-from planner.quality import ferrari_canny
-from planner.wrenches import primitive_wrenches
+from planner.pipeline.export import STATUS_COLOURS, export_heatmap
 from service.cli import main
 
 FINGER = FingerModel(radius=0.004, length=0.03, clearance=0.001)
@@ -245,7 +245,7 @@ def test_rank_by_margin(torus, demo_contacts) -> None:  # type: ignore[no-untype
 
 
 def test_min_friction_is_the_threshold_of_the_hull_test(demo_plan) -> None:  # type: ignore[no-untyped-def]
-    from planner.classic import hull_force_closure
+    from planner.closure.classic import hull_force_closure
 
     r = demo_plan
     fp = np.array([c.position for c in r.fixed_contacts])

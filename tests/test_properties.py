@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from planner import PlannerError, nth_finger, plan
+from planner.closure.quality import QualityStatus, ferrari_canny
 from planner.geometry.mesh import mesh_from_arrays
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, torus1225
-from planner.quality import QualityStatus, ferrari_canny
 
 SETTINGS = settings(
     max_examples=60,

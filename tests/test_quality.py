@@ -11,12 +11,12 @@ import pytest
 from scipy.spatial import QhullError
 from scipy.spatial.transform import Rotation
 
-import planner.classic as classic
-from planner.classic import hull_force_closure
+import planner.closure.classic as classic
+from planner.closure.classic import hull_force_closure
+from planner.closure.quality import Epsilon, QualityStatus, epsilon_of_wrenches, ferrari_canny
+from planner.closure.wrenches import primitive_wrenches
 from planner.errors import InputError
 from planner.geometry.objects import icosphere642
-from planner.quality import Epsilon, QualityStatus, epsilon_of_wrenches, ferrari_canny
-from planner.wrenches import primitive_wrenches
 
 ORIGIN = np.zeros(3)
 TETRAHEDRON = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / math.sqrt(3.0)

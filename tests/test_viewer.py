@@ -22,10 +22,10 @@ from PIL import Image
 from playwright.sync_api import Browser, Page
 
 from planner import Contact, plan
-from planner.export import heatmap
 from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.mesh import load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_FINGER, box602, torus1225
+from planner.pipeline.export import heatmap
 from service.cli import main as cli_main
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z
 

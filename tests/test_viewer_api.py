@@ -18,10 +18,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from planner import Contact, plan
-from planner.export import STATUS_COLOURS, heatmap, heatmap_document, vertex_states
 from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.mesh import load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_FINGER, box602, torus1225
+from planner.pipeline.export import STATUS_COLOURS, heatmap, heatmap_document, vertex_states
 from service.app import create_app
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z, MeshGeometry, PlanResponse
 from service.settings import Settings

@@ -2,7 +2,8 @@
 
 Keyed by the mesh object (weakly) and checked against its content hash, so a mesh edited in
 place gets fresh data. Used for what costs more than the request that needs it: the fcl BVH of
-:mod:`planner.geometry.collision` and the face bounds of :func:`planner.plan.snap_contacts`.
+:mod:`planner.geometry.collision` and the face bounds of
+:func:`planner.geometry.contacts.snap_contacts`.
 """
 
 from __future__ import annotations

@@ -190,7 +190,7 @@ def snap_contacts(
         Largest distance a contact may be moved; default 1% of the bounding-box diagonal.
     min_contacts : int
         Fewest contacts accepted (3 for the n-1 fixed fingers of :func:`plan`; 2 for a whole
-        grasp, :func:`planner.grasp.evaluate_grasp`).
+        grasp, :func:`planner.evaluate_grasp`).
 
     Returns
     -------

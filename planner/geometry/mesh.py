@@ -1,8 +1,8 @@
 """Mesh intake: load a triangle mesh from a file or from arrays, clean it and measure it.
 
 Everything downstream of this module works in metres in the object frame with outward unit
-normals (see :mod:`planner.wrenches`). :func:`load_mesh` and :func:`mesh_from_arrays` are the
-only places where other units are accepted; both return a :class:`MeshInfo` whose mesh is in
+normals (see :mod:`planner.closure.wrenches`). :func:`load_mesh` and :func:`mesh_from_arrays`
+are the only places where other units are accepted; both return a :class:`MeshInfo` whose mesh is in
 metres.
 
 Processing, in order (the same for both entry points):

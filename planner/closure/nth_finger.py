@@ -8,10 +8,11 @@ from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import linprog
 
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.bases import (
+from planner.closure.bases import (
     BasisSet,
     basis_margins,
     exact_margins,
@@ -21,13 +22,14 @@ from planner.bases import (
     select_random,
     triangulation_pool,
 )
-from planner.certificate import Certificate
-from planner.cone import FixedCone, fixed_cone
+from planner.closure.certificates import Certificate
+from planner.closure.cone import FixedCone, fixed_cone
+from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
+from planner.closure.sufficient import candidate_wrenches, sufficient_test
+from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.limits import BASES, CONE_EDGES, FRICTION, SEED, TORQUE_SCALE
-from planner.sufficient import candidate_wrenches, sufficient_test
 from planner.validation import (
     MAX_COORDINATE,
     as_rows,
@@ -37,7 +39,6 @@ from planner.validation import (
     choice,
     unit_normals,
 )
-from planner.wrenches import primitive_wrenches
 
 Method = Literal["exact", "sufficient"]
 Selection = Literal["lp_margin", "random", "all"]
@@ -104,7 +105,7 @@ class NthFingerResult:
         Wall time per stage.
     fixed_cone : FixedCone
         Facets of the fixed contacts' cone, for follow-up queries on the same fixed contacts
-        (:func:`planner.exact.min_friction`).
+        (:func:`planner.closure.exact.min_friction`).
     """
 
     feasible: BoolArray
@@ -227,7 +228,7 @@ def _certify(
     coefficients : (U, 6) float
         ``B^-1 g``.
     margins : (U,) float
-        The basis margin of ``g`` (see :func:`planner.bases.basis_margins`).
+        The basis margin of ``g`` (see :func:`planner.closure.bases.basis_margins`).
     found : (U,) bool
     """
     n = len(wrenches)
@@ -317,12 +318,12 @@ def nth_finger(
     method : "exact" or "sufficient"
         ``"sufficient"``: the paper's test with ``bases`` bases (fast, incomplete, no false
         positives). ``"exact"``: the same verdict as the classic convex-hull test, decided on the
-        friction polygon against the fixed cone's facets (:mod:`planner.exact`); ``bases``,
+        friction polygon against the fixed cone's facets (:mod:`planner.closure.exact`); ``bases``,
         ``selection`` and ``test_wrenches`` do not apply to it.
     bases : int
         Number of bases for the sufficient test (>= 1).
     selection : "lp_margin", "random" or "all"
-        How bases are chosen (see :mod:`planner.bases`).
+        How bases are chosen (see :mod:`planner.closure.bases`).
     seed : int
         Seeds every random choice; the same call gives the same answer.
     test_wrenches : "cone" or "normal"
@@ -330,8 +331,9 @@ def nth_finger(
         only (the paper's protocol).
     certify : bool
         Exact method: find a certificate basis for every feasible candidate (the witness wrench
-        is stored either way; see :func:`certify_wrenches` to certify a few later). The
-        sufficient method always has its certificates.
+        is stored either way, ``certificate_wrench``; without a basis,
+        :meth:`NthFingerResult.certificate` returns None for it). The sufficient method always
+        has its certificates.
 
     Returns
     -------
@@ -348,6 +350,117 @@ def nth_finger(
     """
     times: dict[str, float] = {}
     t0 = time.perf_counter()
+    q = _checked_query(
+        fixed_points,
+        fixed_normals,
+        points,
+        normals,
+        friction,
+        cone_edges,
+        center,
+        torque_scale,
+        method,
+        bases,
+        selection,
+        test_wrenches,
+        seed,
+    )
+    rng = np.random.default_rng(q.seed)
+    flat = _fixed_wrenches(q, tol)
+    times["validate"] = (time.perf_counter() - t0) * 1e3
+
+    t = time.perf_counter()
+    cone = fixed_cone(flat, tol)
+    times["fixed_cone"] = (time.perf_counter() - t) * 1e3
+
+    v = _Verdicts.empty(len(q.cp))
+    n_uncertified = 0
+    n_used_bases = 0
+    if q.method == "sufficient":
+        n_used_bases = _sufficient_branch(q, flat, cone, rng, tol, v, times)
+    else:
+        t = time.perf_counter()
+        _exact_branch(q, cone, tol, v)
+        times["exact"] = (time.perf_counter() - t) * 1e3
+        if certify or cone.full_space:
+            t = time.perf_counter()
+            n_uncertified = _certify_feasible(q, flat, cone, rng, tol, v)
+            times["certificates"] = (time.perf_counter() - t) * 1e3
+
+    times["total"] = (time.perf_counter() - t0) * 1e3
+    return _result(q, cone, v, n_used_bases, n_uncertified, times)
+
+
+def _result(
+    q: _Query,
+    cone: FixedCone,
+    v: _Verdicts,
+    n_used_bases: int,
+    n_uncertified: int,
+    times: dict[str, float],
+) -> NthFingerResult:
+    m = q.m
+    basis_pairs = np.stack([v.cert_idx // m, v.cert_idx % m], axis=2)
+    basis_pairs[v.cert_idx < 0] = -1
+    return NthFingerResult(
+        feasible=v.feasible,
+        margin=v.margin,
+        certificate_basis=basis_pairs,
+        certificate_wrench=v.cert_wrench,
+        certificate_coefficients=v.cert_coef,
+        decided_by=v.decided,
+        fixed_force_closure=cone.full_space,
+        method=q.method,
+        selection=q.selection,
+        n_bases=n_used_bases,
+        n_facets=len(cone.facets),
+        uncertified=n_uncertified,
+        friction=q.mu,
+        cone_edges=m,
+        center=q.c,
+        torque_scale=q.rho,
+        timings_ms=MappingProxyType(times),
+        fixed_cone=cone,
+    )
+
+
+@dataclass(frozen=True)
+class _Query:
+    """nth_finger's arguments, checked: (k, 3) fixed and (V, 3) candidate points (metres) with
+    unit normals, friction, cone edges, centre (3,), torque scale (metres) and the options."""
+
+    fp: FloatArray
+    fn: FloatArray
+    cp: FloatArray
+    cn: FloatArray
+    mu: float
+    m: int
+    c: FloatArray
+    rho: float
+    n_bases: int
+    method: Method
+    selection: Selection
+    test_wrenches: str
+    seed: int
+
+
+def _checked_query(
+    fixed_points: object,
+    fixed_normals: object,
+    points: object,
+    normals: object,
+    friction: object,
+    cone_edges: object,
+    center: object,
+    torque_scale: object,
+    method: object,
+    bases: object,
+    selection: object,
+    test_wrenches: object,
+    seed: object,
+) -> _Query:
+    """The one validation of :func:`nth_finger` (the default torque scale: the farthest point
+    from the centre)."""
     fp = as_rows(fixed_points, "fixed_points", min_rows=2, max_abs=MAX_COORDINATE)
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     cp = as_rows(points, "points", max_abs=MAX_COORDINATE)
@@ -356,10 +469,10 @@ def nth_finger(
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
     n_bases = bounded_int(bases, "bases", BASES)
-    method = choice(method, "method", ("exact", "sufficient"))  # type: ignore[assignment]
-    selection = choice(selection, "selection", ("lp_margin", "random", "all"))  # type: ignore[assignment]
-    test_wrenches = choice(test_wrenches, "test_wrenches", ("cone", "normal"))  # type: ignore[assignment]
-    seed = bounded_int(seed, "seed", SEED)
+    checked_method = choice(method, "method", ("exact", "sufficient"))
+    checked_selection = choice(selection, "selection", ("lp_margin", "random", "all"))
+    checked_test = choice(test_wrenches, "test_wrenches", ("cone", "normal"))
+    checked_seed = bounded_int(seed, "seed", SEED)
     if torque_scale is None:
         dist = np.linalg.norm(np.vstack([fp, cp]) - c, axis=1)
         rho = float(dist.max())
@@ -367,10 +480,27 @@ def nth_finger(
             raise InputError("torque_scale", "cannot default it: every point is at the centre")
     else:
         rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
-    rng = np.random.default_rng(seed)
+    return _Query(
+        fp,
+        fn,
+        cp,
+        cn,
+        mu,
+        m,
+        c,
+        rho,
+        n_bases,
+        checked_method,  # type: ignore[arg-type]
+        checked_selection,  # type: ignore[arg-type]
+        checked_test,
+        checked_seed,
+    )
 
-    fixed = primitive_wrenches(fp, fn, mu, m, c, rho)
-    flat = fixed.reshape(-1, 6)
+
+def _fixed_wrenches(q: _Query, tol: Tolerances) -> FloatArray:
+    """(k m, 6) primitive wrenches of the fixed contacts; rank < 6 is an error."""
+    fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho)
+    flat: FloatArray = fixed.reshape(-1, 6)
     rank = _rank(flat, tol)
     if rank < 6:
         raise DegenerateContactsError(
@@ -379,117 +509,124 @@ def nth_finger(
             "force closure; three aligned contacts do this (their forces all meet one line)",
             rank,
         )
-    times["validate"] = (time.perf_counter() - t0) * 1e3
+    return flat
 
-    t = time.perf_counter()
-    cone = fixed_cone(flat, tol)
-    times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
-    n_cand = len(cp)
-    feasible = np.zeros(n_cand, dtype=bool)
-    decided = np.zeros(n_cand, dtype=np.int8)
-    cert_idx = np.full((n_cand, 6), -1, dtype=np.intp)
-    cert_wrench = np.zeros((n_cand, 6))
-    cert_coef = np.zeros((n_cand, 6))
-    margin = np.zeros(n_cand)
-    n_uncertified = 0
-    n_used_bases = 0
-    pools: list[BasisSet] = []
+@dataclass
+class _Verdicts:
+    """Per candidate (V rows): feasible, decided_by code, certificate basis indices (V, 6),
+    wrench (V, 6) and coefficients (V, 6), margin; filled in place by the branches."""
+
+    feasible: BoolArray
+    decided: npt.NDArray[np.int8]
+    cert_idx: IntArray
+    cert_wrench: FloatArray
+    cert_coef: FloatArray
+    margin: FloatArray
     tri_pool: BasisSet | None = None
 
-    if method == "sufficient":
-        cand = candidate_wrenches(cp, cn, mu, m, c, rho, include_edges=test_wrenches == "cone")
-        t = time.perf_counter()
-        basis_set, tri_pool = _select(selection, flat, n_bases, cand, cone, rng, tol)
-        times["select_bases"] = (time.perf_counter() - t) * 1e3
-        t = time.perf_counter()
-        suff = sufficient_test(basis_set, cand, tol)
-        times["sufficient"] = (time.perf_counter() - t) * 1e3
-        n_used_bases = len(basis_set)
-        feasible = suff.accepted.copy()
-        decided = np.where(feasible, 1, 0).astype(np.int8)
-        acc = np.flatnonzero(suff.accepted)
-        if len(acc):
-            cert_idx[acc] = basis_set.indices[suff.basis[acc]]
-            cert_wrench[acc] = cand[acc, suff.wrench[acc]]
-            cert_coef[acc] = np.einsum(
-                "uij,uj->ui", basis_set.inverse[suff.basis[acc]], cert_wrench[acc]
-            )
-        margin[acc] = suff.margin[acc]
-    else:
-        t = time.perf_counter()
-        basis3 = section_basis_wrenches(cp, cn, c, rho)
-        if cone.full_space:
-            feasible[:] = True
-            decided[:] = 4
-            cert_wrench[:] = basis3[:, 0, :]
-        else:
-            out = exact_test(cone, cp, cn, mu, m, c, rho, tol)
-            feasible = out.feasible
-            margin = out.margin
-            decided = np.select(
-                [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
-            ).astype(np.int8)
-            ok = np.flatnonzero(feasible)
-            w = out.witness[ok]
-            b3 = basis3[ok]
-            cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
-        times["exact"] = (time.perf_counter() - t) * 1e3
-        if certify or cone.full_space:
-            t = time.perf_counter()
-            newly = np.flatnonzero(feasible)
-            if len(newly):
-                if cone.full_space:
-                    # every basis's cone lies in C = R^6: random bases (the paper's pool) and
-                    # then the triangulation's
-                    pools = [select_random(flat, n_bases, rng, tol)]
-                else:
-                    pools = [pulling_pool(flat, cone.cells, tol=tol)]
-                idx, coef, cmargin, found = _certify(
-                    cert_wrench[newly], pools, flat, tri_pool, rng, tol
-                )
-                cert_idx[newly[found]] = idx[found]
-                cert_coef[newly] = coef
-                if cone.full_space:
-                    margin[newly] = cmargin
-                for _ in range(_WITNESS_RETRIES):
-                    if found.all():
-                        break
-                    # the witness lies on walls between cells (symmetry): a random one does not
-                    redo = newly[~found]
-                    g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
-                    idx2, coef2, cmargin2, found2 = _certify(g, pools, flat, tri_pool, rng, tol)
-                    hit = redo[found2]
-                    cert_idx[hit], cert_coef[hit], cert_wrench[hit] = (
-                        idx2[found2],
-                        coef2[found2],
-                        g[found2],
-                    )
-                    margin[hit] = cmargin2[found2] if cone.full_space else cone.depth(-g[found2])
-                    found[np.flatnonzero(~found)[found2]] = True
-                n_uncertified = int((~found).sum())
-            times["certificates"] = (time.perf_counter() - t) * 1e3
+    @classmethod
+    def empty(cls, n_cand: int) -> _Verdicts:
+        return cls(
+            feasible=np.zeros(n_cand, dtype=bool),
+            decided=np.zeros(n_cand, dtype=np.int8),
+            cert_idx=np.full((n_cand, 6), -1, dtype=np.intp),
+            cert_wrench=np.zeros((n_cand, 6)),
+            cert_coef=np.zeros((n_cand, 6)),
+            margin=np.zeros(n_cand),
+        )
 
-    basis_pairs = np.stack([cert_idx // m, cert_idx % m], axis=2)
-    basis_pairs[cert_idx < 0] = -1
-    times["total"] = (time.perf_counter() - t0) * 1e3
-    return NthFingerResult(
-        feasible=feasible,
-        margin=margin,
-        certificate_basis=basis_pairs,
-        certificate_wrench=cert_wrench,
-        certificate_coefficients=cert_coef,
-        decided_by=decided,
-        fixed_force_closure=cone.full_space,
-        method=method,
-        selection=selection,
-        n_bases=n_used_bases,
-        n_facets=len(cone.facets),
-        uncertified=n_uncertified,
-        friction=mu,
-        cone_edges=m,
-        center=c,
-        torque_scale=rho,
-        timings_ms=MappingProxyType(times),
-        fixed_cone=cone,
+
+def _sufficient_branch(
+    q: _Query,
+    flat: FloatArray,
+    cone: FixedCone,
+    rng: np.random.Generator,
+    tol: Tolerances,
+    v: _Verdicts,
+    times: dict[str, float],
+) -> int:
+    """The paper's sufficient test over the selected bases; returns how many were used."""
+    cand = candidate_wrenches(
+        q.cp, q.cn, q.mu, q.m, q.c, q.rho, include_edges=q.test_wrenches == "cone"
     )
+    t = time.perf_counter()
+    basis_set, v.tri_pool = _select(q.selection, flat, q.n_bases, cand, cone, rng, tol)
+    times["select_bases"] = (time.perf_counter() - t) * 1e3
+    t = time.perf_counter()
+    suff = sufficient_test(basis_set, cand, tol)
+    times["sufficient"] = (time.perf_counter() - t) * 1e3
+    v.feasible = suff.accepted.copy()
+    v.decided = np.where(v.feasible, 1, 0).astype(np.int8)
+    acc = np.flatnonzero(suff.accepted)
+    if len(acc):
+        v.cert_idx[acc] = basis_set.indices[suff.basis[acc]]
+        v.cert_wrench[acc] = cand[acc, suff.wrench[acc]]
+        v.cert_coef[acc] = np.einsum(
+            "uij,uj->ui", basis_set.inverse[suff.basis[acc]], v.cert_wrench[acc]
+        )
+    v.margin[acc] = suff.margin[acc]
+    return len(basis_set)
+
+
+def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> None:
+    """The exact test (every candidate when the fixed contacts are already force closure), with
+    each feasible candidate's witness wrench."""
+    basis3 = section_basis_wrenches(q.cp, q.cn, q.c, q.rho)
+    if cone.full_space:
+        v.feasible[:] = True
+        v.decided[:] = 4
+        v.cert_wrench[:] = basis3[:, 0, :]
+        return
+    out = exact_test(cone, q.cp, q.cn, q.mu, q.m, q.c, q.rho, tol)
+    v.feasible = out.feasible
+    v.margin = out.margin
+    v.decided = np.select(
+        [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
+    ).astype(np.int8)
+    ok = np.flatnonzero(v.feasible)
+    w = out.witness[ok]
+    b3 = basis3[ok]
+    v.cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
+
+
+def _certify_feasible(
+    q: _Query,
+    flat: FloatArray,
+    cone: FixedCone,
+    rng: np.random.Generator,
+    tol: Tolerances,
+    v: _Verdicts,
+) -> int:
+    """A certificate basis for every feasible candidate (retrying with random witnesses off
+    the cells' shared walls); returns how many stay uncertified."""
+    newly = np.flatnonzero(v.feasible)
+    if not len(newly):
+        return 0
+    if cone.full_space:
+        # every basis's cone lies in C = R^6: random bases (the paper's pool) and
+        # then the triangulation's
+        pools = [select_random(flat, q.n_bases, rng, tol)]
+    else:
+        pools = [pulling_pool(flat, cone.cells, tol=tol)]
+    idx, coef, cmargin, found = _certify(v.cert_wrench[newly], pools, flat, v.tri_pool, rng, tol)
+    v.cert_idx[newly[found]] = idx[found]
+    v.cert_coef[newly] = coef
+    if cone.full_space:
+        v.margin[newly] = cmargin
+    for _ in range(_WITNESS_RETRIES):
+        if found.all():
+            break
+        # the witness lies on walls between cells (symmetry): a random one does not
+        redo = newly[~found]
+        g = _random_witnesses(cone, q.cp[redo], q.cn[redo], q.mu, q.m, q.c, q.rho, tol, rng)
+        idx2, coef2, cmargin2, found2 = _certify(g, pools, flat, v.tri_pool, rng, tol)
+        hit = redo[found2]
+        v.cert_idx[hit], v.cert_coef[hit], v.cert_wrench[hit] = (
+            idx2[found2],
+            coef2[found2],
+            g[found2],
+        )
+        v.margin[hit] = cmargin2[found2] if cone.full_space else cone.depth(-g[found2])
+        found[np.flatnonzero(~found)[found2]] = True
+    return int((~found).sum())

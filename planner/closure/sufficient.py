@@ -5,7 +5,7 @@ of its friction cone, ``B^-1 g < 0`` strictly. Tested wrenches are normalised to
 force component (``n_in . f = 1``): the normal wrench ``(n_in; r x n_in / rho)`` and the ``m``
 edge wrenches scaled by ``sqrt(1 + mu^2)``. Margins are then comparable across wrenches and
 candidates: the distance from ``-g`` to the boundary of ``cone(B)`` (see
-:func:`planner.bases.basis_margins`).
+:func:`planner.closure.bases.basis_margins`).
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.bases import BasisSet, _stacked_rows, exact_margins, max_projection
+from planner.closure.bases import BasisSet, exact_margins, max_projection, stacked_rows
+from planner.closure.wrenches import friction_cone_edges, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.wrenches import friction_cone_edges, wrenches_of_forces
 
 #: floats of the (chunk, J, nb, 6) intermediate, bounding the memory of one chunk (~4 MB in float32)
 _CHUNK_FLOATS = 1_000_000
@@ -98,7 +98,7 @@ def sufficient_test(
     best_wrench = np.zeros(n_cand, dtype=np.intp)
     if nb == 0 or n_cand == 0:
         return SufficientOutcome(margin > tol.strict, margin, best_basis, best_wrench)
-    rows = _stacked_rows(bases)
+    rows = stacked_rows(bases)
     chunk = max(1, _CHUNK_FLOATS // (n_wr * nb * 6))
     for start in range(0, n_cand, chunk):
         stop = min(start + chunk, n_cand)

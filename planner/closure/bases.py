@@ -118,7 +118,7 @@ def make_bases(
     return BasisSet(subsets[ok], inv, rows)
 
 
-def _stacked_rows(bases: BasisSet) -> FloatArray:
+def stacked_rows(bases: BasisSet) -> FloatArray:
     """(6, 6 nb) float: ``unit_rows`` laid out so that row ``i`` of basis ``b`` is column
     ``i * nb + b`` (the max over ``i`` is then a max of 6 contiguous blocks)."""
     nb = len(bases)
@@ -126,7 +126,7 @@ def _stacked_rows(bases: BasisSet) -> FloatArray:
 
 
 def max_projection(rows: FloatArray, targets: Wrenches, nb: int) -> npt.NDArray[np.float32]:
-    """(T, nb) float32: ``max_i (unit_rows[b] @ g_t)_i`` for stacked rows (see ``_stacked_rows``).
+    """(T, nb) float32: ``max_i (unit_rows[b] @ g_t)_i`` for stacked rows (see ``stacked_rows``).
 
     Computed in float32 (a matrix product with inner dimension 6 is several times faster than in
     float64 here): a *screening* value, accurate to ~1e-6. Callers that accept a basis recompute
@@ -164,7 +164,7 @@ def basis_margins(bases: BasisSet, targets: Wrenches) -> FloatArray:
     """
     if len(bases) == 0:
         return np.zeros((0, len(targets)))
-    proj = max_projection(_stacked_rows(bases), targets, len(bases))
+    proj = max_projection(stacked_rows(bases), targets, len(bases))
     return -proj.T.astype(np.float64)
 
 
@@ -179,10 +179,10 @@ def triangulation_pool(
     """Bases that triangulate the cone ``C = cone(W)``.
 
     The Delaunay triangulation of ``{0} u W`` triangulates ``conv({0} u W)``, which coincides with
-    ``C`` near the origin (see :mod:`planner.cone`); the simplices at the origin are therefore
-    simplicial cones ``cone(B)`` whose union is ``C``. Any wrench with ``-g`` in ``int(C)``, off
-    the cells' shared walls, is certified by exactly one of them. Falls back to a seeded random
-    pool when qhull cannot triangulate (the origin is then not a vertex).
+    ``C`` near the origin (see :mod:`planner.closure.cone`); the simplices at the origin are
+    therefore simplicial cones ``cone(B)`` whose union is ``C``. Any wrench with ``-g`` in
+    ``int(C)``, off the cells' shared walls, is certified by exactly one of them. Falls back to a
+    seeded random pool when qhull cannot triangulate (the origin is then not a vertex).
     """
     from scipy.spatial import Delaunay, QhullError
 
@@ -214,7 +214,7 @@ def pulling_pool(
     For a generator ``a`` of a pointed cone ``C``, the cones ``cone(a, F)`` over the boundary
     cells ``F`` not containing ``a`` cover ``C`` (every ray of ``C`` leaves it through the
     boundary, away from ``a``). The cells come with the fixed cone's facets
-    (:attr:`planner.cone.FixedCone.cells`), so this costs no extra qhull call, unlike
+    (:attr:`planner.closure.cone.FixedCone.cells`), so this costs no extra qhull call, unlike
     :func:`triangulation_pool`. Several apexes (generators spread evenly over the wrench rows,
     row 0 first) give overlapping covers and so larger certificate margins.
 

@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 from planner._types import FloatArray, IntArray
 from planner.errors import InputError
 from planner.geometry.mesh import MeshInfo
-from planner.plan import PlanResult
+from planner.pipeline.plan import PlanResult
 
 __all__ = [
     "HIGH",

@@ -19,8 +19,9 @@ Stages (each timed in :attr:`PlanResult.timings_ms`):
    unit ``u``); hulls are computed in decreasing order of the bound, each adding its nearest
    facet's normal to the directions, until the k-th best epsilon found is at least every
    remaining bound. The top k are then exactly the top k by epsilon.
-6. ``details`` for the ranked grasps: ``min_friction`` (:func:`planner.exact.min_friction`) and
-   ``robustness`` (distance to the nearest tested candidate that is not force closure).
+6. ``details`` for the ranked grasps: ``min_friction``
+   (:func:`planner.closure.exact.min_friction`) and ``robustness`` (distance to the nearest
+   tested candidate that is not force closure).
 
 Ties break by candidate index, on values rounded to 12 significant digits, so the same request
 gives the same answer.
@@ -44,10 +45,13 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
-from planner.certificate import Certificate
+from planner.closure.certificates import Certificate
+from planner.closure.exact import min_friction as _min_friction
+from planner.closure.nth_finger import NthFingerResult, nth_finger
+from planner.closure.quality import grasp_epsilons
+from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.exact import min_friction as _min_friction
 from planner.geometry.collision import Box, FingerModel, Plane, check_fingers, obstacle_distances
 from planner.geometry.contacts import (
     DUPLICATE_FRACTION,
@@ -58,14 +62,11 @@ from planner.geometry.contacts import (
 )
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
-from planner.nth_finger import NthFingerResult, nth_finger
-from planner.params import PlanParams
-from planner.quality import grasp_epsilons
+from planner.pipeline.params import PlanParams
 from planner.validation import (
     bounded_int,
     choice,
 )
-from planner.wrenches import primitive_wrenches
 
 __all__ = ["Grasp", "PlanResult", "plan", "run_plan"]
 
@@ -832,8 +833,8 @@ def run_plan(
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> PlanResult:
-    """:func:`plan` of a request described as :class:`planner.params.PlanParams` (what the CLI,
-    the REST service and its workers build); same result, same errors."""
+    """:func:`plan` of a request described as :class:`planner.PlanParams` (what the CLI, the
+    REST service and its workers build); same result, same errors."""
     return plan(
         mesh,
         list(params.contacts),

@@ -1,7 +1,7 @@
 """The exact, complete n-th finger test for linearised friction cones.
 
 Let ``C = cone(W)`` be the cone of the fixed primitive wrenches, full-dimensional (rank 6) and
-not the whole space, with unit outward facet normals ``a_f`` (:mod:`planner.cone`).
+not the whole space, with unit outward facet normals ``a_f`` (:mod:`planner.closure.cone`).
 
 **Claim.** A candidate whose linearised cone generates the wrenches ``G`` completes force closure
 iff some ``g`` in ``cone(G)`` has ``-g`` in ``int(C)``.
@@ -43,9 +43,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.cone import FixedCone
+from planner.closure.cone import FixedCone
+from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.wrenches import cone_angles, contact_frames, wrenches_of_forces
 
 _CHUNK_FLOATS = 4_000_000
 #: reject screening (see :func:`_rejecting_facets`): used from this many candidates, with at

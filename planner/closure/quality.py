@@ -24,7 +24,8 @@ import numpy.typing as npt
 from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, Wrenches
-from planner.classic import HullStatus, HullTest, hull_force_closure
+from planner.closure.classic import HullStatus, HullTest, hull_force_closure
+from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
 from planner.validation import (
@@ -35,7 +36,6 @@ from planner.validation import (
     bounded_int,
     unit_normals,
 )
-from planner.wrenches import primitive_wrenches
 
 __all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny", "grasp_epsilons"]
 
@@ -124,8 +124,8 @@ def epsilon_of_wrenches(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES
 
     Notes
     -----
-    One call to :func:`planner.classic.hull_force_closure`: the epsilon is its ``distance`` when
-    that exceeds ``tol.strict``.
+    One call to :func:`planner.closure.classic.hull_force_closure`: the epsilon is its
+    ``distance`` when that exceeds ``tol.strict``.
     """
     return _epsilon_of_hull(hull_force_closure(wrenches, tol), None)
 
@@ -173,12 +173,13 @@ def ferrari_canny(
 
     Notes
     -----
-    The primitive wrenches are :func:`planner.wrenches.primitive_wrenches` (unit edge forces,
-    ``(p - c) x f / rho`` torques). The epsilon is invariant under permutations of the contacts.
-    It is invariant under rigid motions of the whole grasp only up to the linearisation: the cone
-    edges' angular position about each normal follows the fixed tangent convention of
-    :mod:`planner.wrenches`, which does not rotate with the grasp. (Exceptions: rotations about the
-    x axis when no normal has ``|n . x| >= 0.9``.) The difference shrinks as ``cone_edges`` grows.
+    The primitive wrenches are :func:`planner.closure.wrenches.primitive_wrenches` (unit edge
+    forces, ``(p - c) x f / rho`` torques). The epsilon is invariant under permutations of the
+    contacts. It is invariant under rigid motions of the whole grasp only up to the linearisation:
+    the cone edges' angular position about each normal follows the fixed tangent convention of
+    :mod:`planner.closure.wrenches`, which does not rotate with the grasp. (Exceptions: rotations
+    about the x axis when no normal has ``|n . x| >= 0.9``.) The difference shrinks as
+    ``cone_edges`` grows.
     """
     pts = as_rows(points, "points", width=3, min_rows=2, max_abs=MAX_COORDINATE)
     nrm = unit_normals(normals, "normals", pts.shape[0])
@@ -249,7 +250,7 @@ def grasp_epsilons(
     normals : (U, nearest, 6) float
         Unit outward normals of the facets nearest the origin, nearest first (zero rows where
         qhull failed or the hull has fewer facets): the weakest wrench directions, which also
-        bound other candidates' epsilons (see :mod:`planner.plan`).
+        bound other candidates' epsilons (see :mod:`planner.pipeline.plan`).
     facets : (U, nearest, 6) int
         Their vertices: rows of the stacked ``(fixed_wrenches, candidate's wrenches)`` (an index
         ``N + j`` is the candidate's wrench ``j``); -1 as padding.

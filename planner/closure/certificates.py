@@ -15,6 +15,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from planner._types import FloatArray, IntArray
+from planner.closure.wrenches import friction_cone_edges, primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
 from planner.validation import (
@@ -25,7 +26,6 @@ from planner.validation import (
     bounded_int,
     unit_normals,
 )
-from planner.wrenches import friction_cone_edges, primitive_wrenches
 
 
 @dataclass(frozen=True)

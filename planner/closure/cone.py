@@ -2,7 +2,7 @@
 
 The fixed wrenches ``W`` (rows) generate the polyhedral convex cone ``C = cone(W)``. The n-th
 finger completes force closure exactly when some wrench of its linearised friction cone lies in
-``-int(C)`` (see :mod:`planner.exact`), so ``C``'s facets are computed once per request.
+``-int(C)`` (see :mod:`planner.closure.exact`), so ``C``'s facets are computed once per request.
 
 How: qhull on the point set ``W`` plus the origin. Near the origin ``conv({0} u W)`` coincides with
 ``C`` (any ``x`` in ``C`` is ``B a`` for a basis ``B`` of ``W`` and ``a >= 0`` with

@@ -18,12 +18,12 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from planner.certificate import Certificate
+from planner.closure.certificates import Certificate
+from planner.closure.nth_finger import nth_finger
+from planner.closure.quality import QualityStatus, ferrari_canny
 from planner.errors import DegenerateContactsError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
-from planner.nth_finger import nth_finger
-from planner.quality import QualityStatus, ferrari_canny
 
 __all__ = ["GraspEvaluation", "evaluate_grasp"]
 
@@ -82,7 +82,7 @@ def evaluate_grasp(
     ----------
     mesh : MeshInfo or trimesh.Trimesh
     contacts : sequence of Contact, or (k, 3) / (k, 6) float
-        Metres, object frame; snapped to the surface like :func:`planner.plan.plan`'s.
+        Metres, object frame; snapped to the surface like :func:`planner.plan`'s.
     friction, cone_edges
         As for :func:`planner.nth_finger`.
     snap_tolerance : float, metres, optional
