@@ -50,13 +50,16 @@ RUN groupadd --system --gid 10001 grasp \
 
 COPY --from=builder /opt/venv /opt/venv
 
-# HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml).
+# HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml);
+# so does numba's cache of the compiled exact-test kernels (written when the planning workers
+# warm up, before the service reports ready).
 # GRASP_* are the service settings (service/settings.py); more can be set with -e at run time.
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     HOME=/tmp \
     TMPDIR=/tmp \
+    NUMBA_CACHE_DIR=/tmp/numba-cache \
     GRASP_HOST=0.0.0.0 \
     GRASP_PORT=8000
 

@@ -85,6 +85,24 @@ def _random_subsets(n: int, count: int, rng: np.random.Generator) -> IntArray:
     return unique[rng.permutation(len(unique))[:count]]
 
 
+def _invert(
+    wrenches: Wrenches, subsets: IntArray, tol: Tolerances
+) -> tuple[npt.NDArray[np.bool_], FloatArray, FloatArray]:
+    """(nb,) bool well-conditioned, (nb, 6, 6) inverses and unit-row inverses of the subsets
+    (zeros where not well-conditioned); see :func:`make_bases`."""
+    mats = wrenches[subsets].transpose(0, 2, 1)
+    det = np.linalg.det(mats)
+    ok = np.abs(det) > 1e-14
+    inv = np.zeros_like(mats)
+    inv[ok] = np.linalg.inv(mats[ok])
+    cond = np.linalg.norm(mats, axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
+    ok &= np.isfinite(cond) & (cond < tol.basis_condition)
+    inv[~ok] = 0.0
+    norms = np.linalg.norm(inv, axis=2, keepdims=True)
+    rows = np.divide(inv, norms, out=np.zeros_like(inv), where=norms > 0)
+    return ok, inv, rows
+
+
 def make_bases(
     wrenches: Wrenches, subsets: IntArray, tol: Tolerances = DEFAULT_TOLERANCES
 ) -> BasisSet:
@@ -106,16 +124,8 @@ def make_bases(
     if len(subsets) == 0:
         empty = np.zeros((0, 6, 6))
         return BasisSet(np.zeros((0, 6), dtype=np.intp), empty, empty)
-    mats = wrenches[subsets].transpose(0, 2, 1)
-    det = np.linalg.det(mats)
-    ok = np.abs(det) > 1e-14
-    inv = np.zeros_like(mats)
-    inv[ok] = np.linalg.inv(mats[ok])
-    cond = np.linalg.norm(mats, axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
-    ok &= np.isfinite(cond) & (cond < tol.basis_condition)
-    inv = inv[ok]
-    rows = inv / np.linalg.norm(inv, axis=2, keepdims=True)
-    return BasisSet(subsets[ok], inv, rows)
+    ok, inv, rows = _invert(wrenches, subsets, tol)
+    return BasisSet(subsets[ok], inv[ok], rows[ok])
 
 
 def _stacked_rows(bases: BasisSet) -> FloatArray:
@@ -234,13 +244,157 @@ def pulling_pool(
     """
     if len(cells) == 0:
         return make_bases(wrenches, np.zeros((0, 6), dtype=np.intp), tol)
-    n = len(wrenches)
-    step = max(1, n // max(apexes, 1))
     subsets = []
-    for a in range(0, n, step)[:apexes]:
+    for a in pulling_apexes(len(wrenches), apexes):
         use = cells[~(cells == a).any(axis=1)]
         subsets.append(np.sort(np.hstack([np.full((len(use), 1), a), use]), axis=1))
     return make_bases(wrenches, np.unique(np.vstack(subsets), axis=0), tol)
+
+
+@dataclass(frozen=True)
+class PullingCover:
+    """The pulling triangulation of ``C`` from one generator, grouped by facet.
+
+    Attributes
+    ----------
+    apex : int
+        Row of the fixed wrenches ``W`` pulled from.
+    bases : BasisSet
+        ``cone(apex, F)`` for the boundary cells ``F`` of :attr:`planner.cone.FixedCone.cells`
+        not containing the apex (well-conditioned ones only).
+    start : (F + 1,) int
+    members : (nb,) int
+        The bases over the cells of facet ``f`` are ``members[start[f]:start[f + 1]]``.
+    apex_dot : (F,) float
+        ``facets @ W[apex]`` (0 on the facets through the apex, negative on the others).
+    """
+
+    apex: int
+    bases: BasisSet
+    start: IntArray
+    members: IntArray
+    apex_dot: FloatArray
+
+
+def pulling_apexes(n_wrenches: int, apexes: int = 3) -> list[int]:
+    """The apex generators of :func:`pulling_pool` (evenly spread over the rows, row 0 first)."""
+    step = max(1, n_wrenches // max(apexes, 1))
+    return list(range(0, n_wrenches, step)[:apexes])
+
+
+def pulling_cover(
+    wrenches: Wrenches,
+    facets: FloatArray,
+    cells: IntArray,
+    apex: int,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> PullingCover:
+    """The :class:`PullingCover` of ``C = cone(wrenches)`` from generator ``apex``.
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+    facets : (F, 6) float
+        Unit outward facet normals of ``C`` (:class:`planner.cone.FixedCone`).
+    cells : (S, 5) int
+        Its boundary cells.
+    apex : int
+    """
+    use = cells[~(cells == apex).any(axis=1)]
+    n_fac = len(facets)
+    if len(use) == 0 or n_fac == 0:
+        empty = make_bases(wrenches, np.zeros((0, 6), dtype=np.intp), tol)
+        return PullingCover(
+            apex,
+            empty,
+            np.zeros(n_fac + 1, dtype=np.intp),
+            np.zeros(0, dtype=np.intp),
+            facets @ wrenches[apex],
+        )
+    # the facet each cell lies in: the facet hyperplane through its 5 generators
+    facet_of = np.abs(wrenches[use] @ facets.T).max(axis=1).argmin(axis=1)
+    subsets = np.sort(np.hstack([np.full((len(use), 1), apex), use]), axis=1)
+    ok, inv, rows = _invert(wrenches, subsets, tol)
+    bases = BasisSet(subsets[ok], inv[ok], rows[ok])
+    f_ok = facet_of[ok]
+    members = np.argsort(f_ok, kind="stable")
+    start = np.searchsorted(f_ok[members], np.arange(n_fac + 1))
+    return PullingCover(apex, bases, start, members, facets @ wrenches[apex])
+
+
+def pulling_certificates(
+    covers: list[PullingCover],
+    facets: FloatArray,
+    targets: Wrenches,
+    scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> tuple[IntArray, FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """Certificate bases for wrenches ``g`` with ``-g`` in ``int(C)``, by ray shooting.
+
+    With the apex ``a`` of a pulling triangulation, ``x = -g - t a`` leaves ``C`` at the least
+    ``t_f = (a_f . (-g)) / (a_f . a)`` over the facets not through ``a``, in a boundary cell
+    ``F`` of that facet; then ``-g`` lies in ``cone(a, F)``, whose basis ``B`` has
+    ``B^-1 g <= 0``. So each target costs one pass over the facets and a few 6 x 6 products (the
+    cells of one facet) instead of a search through every basis. A target on a wall between
+    cells (margin not above ``tol.strict``) tries the next apex; what is left is not found.
+
+    Parameters
+    ----------
+    covers : list of PullingCover
+        Tried in order.
+    facets : (F, 6) float
+    targets : (U, 6) float
+    scale : float
+        Largest norm of the fixed wrenches (for the test "facet through the apex").
+
+    Returns
+    -------
+    indices : (U, 6) int
+        Rows of the fixed wrenches forming each basis.
+    coefficients : (U, 6) float
+        ``B^-1 g``.
+    margins : (U,) float
+        The basis margin of ``g`` (:func:`basis_margins`).
+    found : (U,) bool
+    """
+    from planner import _kernels
+
+    n = len(targets)
+    indices = np.zeros((n, 6), dtype=np.intp)
+    coeffs = np.zeros((n, 6))
+    margins = np.zeros(n)
+    found = np.zeros(n, dtype=bool)
+    todo = np.arange(n)
+    g_all = np.require(targets, dtype=np.float64, requirements=["C", "W"])
+    fac = np.require(facets, dtype=np.float64, requirements=["C", "W"])
+    for cover in covers:
+        if len(todo) == 0:
+            break
+        if len(cover.bases) == 0:
+            continue
+        g = g_all[todo] if len(todo) < n else g_all
+        best = np.zeros(len(todo), dtype=np.int64)
+        value = np.zeros(len(todo))
+        _kernels.pulling_scan(
+            g,
+            fac,
+            np.require(cover.apex_dot, dtype=np.float64, requirements=["C", "W"]),
+            np.require(cover.start, dtype=np.int64, requirements=["C", "W"]),
+            np.require(cover.members, dtype=np.int64, requirements=["C", "W"]),
+            np.require(cover.bases.unit_rows, dtype=np.float64, requirements=["C", "W"]),
+            1e-9 * scale,
+            best,
+            value,
+        )
+        ok = (best >= 0) & (value > tol.strict)
+        hit = todo[ok]
+        b = best[ok]
+        indices[hit] = cover.bases.indices[b]
+        coeffs[hit] = np.einsum("uij,uj->ui", cover.bases.inverse[b], g[ok])
+        margins[hit] = value[ok]
+        found[hit] = True
+        todo = todo[~ok]
+    return indices, coeffs, margins, found
 
 
 def select_random(

@@ -11,18 +11,42 @@ origin are exactly ``C``'s facets. This needs no special case for a cone with a 
 pair of opposed contacts gives one: the origin is then a non-extreme boundary point of the hull)
 and none for ``C = R^6`` (no facet passes through the origin: the fixed contacts are already force
 closure).
+
+When ``C`` is pointed with room to spare (the minimum-norm point ``z`` of the hull of the unit
+generators is clearly away from the origin, so ``z . w > 0`` for every generator) the same facets
+come cheaper from a 5D hull: the section ``{x : z . x = 1}`` of ``C`` is the polytope
+``conv(w / (z . w))``, whose facets are the sections of ``C``'s facets (about a third of the 6D
+hull's time: no apex at the origin to triangulate around). Cones with a lineality space, ``R^6``
+and nearly flat sections take the 6D hull.
+
+:func:`cached_fixed_cone` keeps the cones of the last few distinct fixed wrench sets (keyed by
+their bytes), with data derived from them (:func:`cone_derived`), so repeated queries with the
+same fixed contacts do not recompute them.
 """
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
+from scipy.optimize import nnls
 from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, IntArray, Wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
+
+T = TypeVar("T")
+
+#: the section is used when every unit generator has ``z . u >= _SECTION_MIN * |z|``
+_SECTION_MIN = 1e-2
+#: distinct fixed wrench sets kept by :func:`cached_fixed_cone`
+_CACHE_SIZE = 32
 
 
 @dataclass(frozen=True)
@@ -98,6 +122,55 @@ def fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Fixe
     SolverError
         qhull failed even with joggled input (never disguised as "not force closure").
     """
+    section = _section_cone(wrenches, tol)
+    if section is not None:
+        return section
+    return _origin_hull_cone(wrenches, tol)
+
+
+def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
+    """The cone from the 5D hull of its section (module docstring); None when ``C`` is not
+    clearly pointed or qhull fails on the section (the caller then takes the 6D hull)."""
+    n = len(wrenches)
+    unit = wrenches / np.linalg.norm(wrenches, axis=1, keepdims=True)
+    # minimum-norm point of conv(unit): min |unit.T lam| with sum(lam) = 1, lam >= 0
+    weight = 1e3
+    system = np.vstack([unit.T, np.full((1, n), weight)])
+    target = np.zeros(7)
+    target[6] = weight
+    try:
+        lam, _ = nnls(system, target)
+    except (RuntimeError, ValueError):
+        return None
+    z = unit.T @ lam
+    z_norm = float(np.linalg.norm(z))
+    along = unit @ z
+    if not z_norm > 0 or float(along.min()) < _SECTION_MIN * z_norm:
+        return None
+    # orthonormal basis of the hyperplane orthogonal to z
+    q, _ = np.linalg.qr(np.column_stack([z, np.eye(6)]))
+    basis = q[:, 1:6]
+    section = (unit / along[:, None]) @ basis  # (N, 5)
+    try:
+        hull = ConvexHull(section, qhull_options="Qx")
+    except (QhullError, ValueError):
+        return None
+    eq = hull.equations
+    # a section point x = z / |z|^2 + basis @ y has
+    # eq[:5] . y + eq[5] = (basis @ eq[:5] + eq[5] z) . x
+    normals = eq[:, :5] @ basis.T + eq[:, 5:6] * z[None, :]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    # every generator must be on the inner side of every facet (a check of the construction)
+    if float((wrenches @ normals.T).max()) > 1e3 * tol.strict * float(np.abs(wrenches).max()):
+        return None
+    cells = np.sort(hull.simplices, axis=1)
+    return FixedCone(
+        facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
+    )
+
+
+def _origin_hull_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone:
+    """The cone from the facets through the origin of ``conv({0} u W)`` (module docstring)."""
     points = np.vstack([np.zeros((1, 6)), wrenches])
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     hull = None
@@ -124,3 +197,61 @@ def fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Fixe
     return FixedCone(
         facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
     )
+
+
+_CACHE: OrderedDict[bytes, tuple[FixedCone, dict[str, Any]]] = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def _key(wrenches: Wrenches, tol: Tolerances) -> bytes:
+    arr = np.ascontiguousarray(wrenches, dtype=np.float64)
+    digest = hashlib.blake2b(arr.tobytes(), digest_size=20)
+    digest.update(repr((arr.shape, tol)).encode())
+    return digest.digest()
+
+
+def cached_fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> FixedCone:
+    """:func:`fixed_cone`, computed once for the last ``_CACHE_SIZE`` distinct wrench sets.
+
+    The key is the bytes of ``wrenches`` (so the fixed contacts, friction, cone edges, centre and
+    torque scale they were made from) and ``tol``; the cone is immutable, so sharing it is safe.
+    """
+    key = _key(wrenches, tol)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            _CACHE.move_to_end(key)
+            return hit[0]
+    cone = fixed_cone(wrenches, tol)
+    with _CACHE_LOCK:
+        if key not in _CACHE:
+            _CACHE[key] = (cone, {})
+            while len(_CACHE) > _CACHE_SIZE:
+                _CACHE.popitem(last=False)
+        return _CACHE[key][0]
+
+
+def cone_derived(
+    wrenches: Wrenches, name: str, build: Callable[[], T], tol: Tolerances = DEFAULT_TOLERANCES
+) -> T:
+    """``build()``, computed once per fixed wrench set (and ``tol``) and ``name``, kept beside
+    the set's cone in the cache of :func:`cached_fixed_cone` (computed afresh when the set is not
+    cached, e.g. after :func:`clear_cache`)."""
+    key = _key(wrenches, tol)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None and name in hit[1]:
+            value: T = hit[1][name]
+            return value
+    value = build()
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            hit[1][name] = value
+    return value
+
+
+def clear_cache() -> None:
+    """Forget every cached cone and its derived data (benchmarks time cold calls with it)."""
+    with _CACHE_LOCK:
+        _CACHE.clear()

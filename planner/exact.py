@@ -39,9 +39,11 @@ settles boundary cases (flat faces, symmetric contacts: ``h_f`` exactly 0 in exa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
+from planner import _kernels
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
 from planner.cone import FixedCone
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -53,6 +55,8 @@ _CHUNK_FLOATS = 4_000_000
 _SCREEN_MIN_CANDIDATES = 2000
 _SCREEN_FACETS = 16
 _SCREEN_SAMPLE = 512
+
+Kernel = Literal["auto", "compiled", "numpy"]
 
 #: values of ``ExactOutcome.decided_by``
 VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
@@ -79,6 +83,16 @@ class ExactOutcome:
     margin: FloatArray
     witness: FloatArray
     decided_by: np.ndarray
+
+
+def warm_up() -> None:
+    """Compile the exact test's kernels now (or load them from numba's cache), once per process.
+
+    The first exact query in a process otherwise pays for it (about 2-3 s to compile, 0.3 s to
+    load from the cache). The service calls this in its planning pool's fork server, so the
+    workers inherit the compiled code and no request waits for the JIT.
+    """
+    _kernels.warm_up()
 
 
 def section_basis_wrenches(
@@ -234,6 +248,7 @@ def exact_test(
     torque_scale: float,
     tol: Tolerances = DEFAULT_TOLERANCES,
     rng: np.random.Generator | None = None,
+    kernel: Kernel = "auto",
 ) -> ExactOutcome:
     """Decide every candidate exactly (see the module docstring).
 
@@ -251,11 +266,111 @@ def exact_test(
         Pick each feasible candidate's witness at random in its feasible polygon (a random convex
         combination of the clipped polygon's vertices) instead of the first vertex or centroid
         found: a generic witness, off the walls between simplicial cones, for certificates.
+        (numpy path only.)
+    kernel : "auto", "compiled" or "numpy"
+        ``"compiled"``: one compiled loop per candidate (:mod:`planner._kernels`); ``"numpy"``:
+        vectorised passes over all candidates. Same rules, same verdicts; ``"auto"`` takes the
+        compiled one unless ``rng`` is given.
 
     Returns
     -------
     ExactOutcome
     """
+    if kernel == "compiled" or (kernel == "auto" and rng is None):
+        if rng is not None:
+            raise ValueError("the compiled exact kernel takes no rng")
+        return _exact_test_compiled(
+            cone, points, normals, friction, cone_edges, center, torque_scale, tol
+        )
+    return _exact_test_numpy(
+        cone, points, normals, friction, cone_edges, center, torque_scale, tol, rng
+    )
+
+
+def _screen_order(
+    points: Points,
+    normals: Normals,
+    center: FloatArray,
+    torque_scale: float,
+    facets: FloatArray,
+    affine: FloatArray,
+    tol: Tolerances,
+) -> IntArray:
+    """(F,) int64: the order in which the compiled kernel tries facets for a single-facet
+    rejection: from ``_SCREEN_MIN_CANDIDATES`` candidates, the facets that reject most of an
+    evenly spaced sample first (:func:`_rejecting_facets`), then the rest."""
+    n, n_fac = len(points), len(facets)
+    order = np.arange(n_fac, dtype=np.int64)
+    if n >= _SCREEN_MIN_CANDIDATES and n_fac > _SCREEN_FACETS:
+        sample = np.linspace(0, n - 1, min(n, _SCREEN_SAMPLE)).astype(np.intp)
+        basis = section_basis_wrenches(points[sample], normals[sample], center, torque_scale)
+        few = _rejecting_facets(basis, facets, affine, tol)
+        if len(few):
+            rest = np.setdiff1d(order, few)
+            order = np.concatenate([few, rest]).astype(np.int64)
+    return order
+
+
+def _plain(arr: FloatArray) -> FloatArray:
+    """``arr`` as a writable C-contiguous float64 array (a copy only when it is not one)."""
+    return np.require(arr, dtype=np.float64, requirements=["C", "W"])
+
+
+def _exact_test_compiled(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> ExactOutcome:
+    """:func:`exact_test` by :func:`planner._kernels.exact_scan`."""
+    n_cand = len(points)
+    feasible = np.zeros(n_cand, dtype=np.bool_)
+    margin = np.zeros(n_cand)
+    witness = np.zeros((n_cand, 2))
+    decided = np.zeros(n_cand, dtype=np.int8)
+    if n_cand == 0:
+        return ExactOutcome(feasible, margin, witness, decided)
+    # writable C-contiguous float64 everywhere: one compiled specialisation (numba types
+    # read-only arrays, e.g. trimesh's cached ones, separately)
+    facets = _plain(cone.facets)
+    verts = polygon_vertices(friction, cone_edges)
+    pts, nrm = _plain(points), _plain(normals)
+    affine = np.hstack([np.ones((cone_edges + 1, 1)), np.vstack([np.zeros((1, 2)), verts])])
+    order = _screen_order(pts, nrm, center, torque_scale, facets, affine, tol)
+    _kernels.exact_scan(
+        pts,
+        nrm,
+        _plain(center),
+        float(torque_scale),
+        facets,
+        order,
+        _plain(verts),
+        float(tol.strict),
+        2.0 * float(tol.strict),
+        feasible,
+        margin,
+        witness,
+        decided,
+    )
+    return ExactOutcome(feasible, margin, witness, decided)
+
+
+def _exact_test_numpy(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+    rng: np.random.Generator | None = None,
+) -> ExactOutcome:
+    """:func:`exact_test` in vectorised numpy passes (also the only path that takes ``rng``)."""
     n_cand = len(points)
     feasible = np.zeros(n_cand, dtype=bool)
     margin = np.zeros(n_cand)

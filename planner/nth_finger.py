@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
@@ -13,8 +14,12 @@ from scipy.optimize import linprog
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.bases import (
     BasisSet,
+    PullingCover,
     basis_margins,
     exact_margins,
+    pulling_apexes,
+    pulling_certificates,
+    pulling_cover,
     pulling_pool,
     select_all,
     select_lp_margin,
@@ -22,7 +27,7 @@ from planner.bases import (
     triangulation_pool,
 )
 from planner.certificate import Certificate
-from planner.cone import FixedCone, fixed_cone
+from planner.cone import FixedCone, cached_fixed_cone, cone_derived
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
@@ -273,6 +278,46 @@ def _certify(
     return indices, coeffs, found_margin, found
 
 
+def _exact_certifier(
+    flat: FloatArray,
+    cone: FixedCone,
+    pools: list[BasisSet],
+    triangulation: BasisSet | None,
+    rng: np.random.Generator,
+    tol: Tolerances,
+) -> Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]:
+    """A function finding certificate bases for wrenches ``g`` with ``-g`` in ``int(C)``: ray
+    shooting in the pulling triangulations of ``C`` (:func:`planner.bases.pulling_certificates`,
+    their bases cached per fixed wrench set), then, for what that leaves (wrenches on walls),
+    :func:`_certify` with ``pools`` (for a pointed cone: the pulling pool) and its fallbacks."""
+    covers: list[PullingCover] = []
+    if not cone.full_space and len(cone.cells):
+        for apex in pulling_apexes(len(flat)):
+            covers.append(
+                cone_derived(
+                    flat,
+                    f"pulling_cover_{apex}",
+                    lambda a=apex: pulling_cover(flat, cone.facets, cone.cells, a, tol),  # type: ignore[misc]
+                    tol,
+                )
+            )
+    scale = float(np.linalg.norm(flat, axis=1).max())
+    fallback = list(pools)
+
+    def certify(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        indices, coeffs, margins, found = pulling_certificates(covers, cone.facets, g, scale, tol)
+        rest = np.flatnonzero(~found)
+        if len(rest):
+            if not fallback and not cone.full_space:
+                fallback.append(pulling_pool(flat, cone.cells, tol=tol))
+            idx2, coef2, marg2, found2 = _certify(g[rest], fallback, flat, triangulation, rng, tol)
+            indices[rest], coeffs[rest], margins[rest] = idx2, coef2, marg2
+            found[rest] = found2
+        return indices, coeffs, margins, found
+
+    return certify
+
+
 def nth_finger(
     fixed_points: object,
     fixed_normals: object,
@@ -384,7 +429,7 @@ def nth_finger(
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
-    cone = fixed_cone(flat, tol)
+    cone = cached_fixed_cone(flat, tol)
     times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
     n_cand = len(cp)
@@ -420,11 +465,10 @@ def nth_finger(
         margin[acc] = suff.margin[acc]
     else:
         t = time.perf_counter()
-        basis3 = section_basis_wrenches(cp, cn, c, rho)
         if cone.full_space:
             feasible[:] = True
             decided[:] = 4
-            cert_wrench[:] = basis3[:, 0, :]
+            cert_wrench[:] = section_basis_wrenches(cp, cn, c, rho)[:, 0, :]
         else:
             out = exact_test(cone, cp, cn, mu, m, c, rho, tol)
             feasible = out.feasible
@@ -434,7 +478,7 @@ def nth_finger(
             ).astype(np.int8)
             ok = np.flatnonzero(feasible)
             w = out.witness[ok]
-            b3 = basis3[ok]
+            b3 = section_basis_wrenches(cp[ok], cn[ok], c, rho)
             cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
         times["exact"] = (time.perf_counter() - t) * 1e3
         if certify or cone.full_space:
@@ -445,11 +489,8 @@ def nth_finger(
                     # every basis's cone lies in C = R^6: random bases (the paper's pool) and
                     # then the triangulation's
                     pools = [select_random(flat, n_bases, rng, tol)]
-                else:
-                    pools = [pulling_pool(flat, cone.cells, tol=tol)]
-                idx, coef, cmargin, found = _certify(
-                    cert_wrench[newly], pools, flat, tri_pool, rng, tol
-                )
+                certify_wrenches = _exact_certifier(flat, cone, pools, tri_pool, rng, tol)
+                idx, coef, cmargin, found = certify_wrenches(cert_wrench[newly])
                 cert_idx[newly[found]] = idx[found]
                 cert_coef[newly] = coef
                 if cone.full_space:
@@ -460,7 +501,7 @@ def nth_finger(
                     # the witness lies on walls between cells (symmetry): a random one does not
                     redo = newly[~found]
                     g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
-                    idx2, coef2, cmargin2, found2 = _certify(g, pools, flat, tri_pool, rng, tol)
+                    idx2, coef2, cmargin2, found2 = certify_wrenches(g)
                     hit = redo[found2]
                     cert_idx[hit], cert_coef[hit], cert_wrench[hit] = (
                         idx2[found2],

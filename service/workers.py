@@ -77,6 +77,9 @@ def _worker_main(conn: Connection, memory_bytes: int) -> None:
         os.nice(_WORKER_NICENESS)
     except OSError:
         pass
+    from planner.exact import warm_up
+
+    warm_up()  # a no-op when inherited from the fork server (service.warmup)
     if memory_bytes > 0:
         import resource
 
@@ -155,7 +158,8 @@ class WorkerPool:
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         self._ctx = mp.get_context(method)
         if method == "forkserver":
-            self._ctx.set_forkserver_preload(["service.jobs"])
+            # service.warmup compiles the planner's kernels in the fork server, once
+            self._ctx.set_forkserver_preload(["service.jobs", "service.warmup"])
         self._workers: list[_Worker] = []
         self._idle: asyncio.Queue[_Worker] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None

@@ -41,7 +41,14 @@ def client():  # type: ignore[no-untyped-def]
 def test_deadline_is_504_and_frees_the_worker(client) -> None:  # type: ignore[no-untyped-def]
     pool = client.app.state.pool
     before = set(pool.pids)
-    heavy = {**PLAN, "candidates": {"source": "surface", "count": 200_000, "seed": 2}}
+    # far past the 3 s deadline however fast the planner gets: 200,000 candidates at 32 cone
+    # edges, top 1000 (1000 hulls of 128 points in 6D)
+    heavy = {
+        **PLAN,
+        "cone_edges": 32,
+        "top_k": 1000,
+        "candidates": {"source": "surface", "count": 200_000, "seed": 2},
+    }
     t = time.monotonic()
     r = client.post("/v1/plan", json=heavy)
     assert r.status_code == 504 and r.json()["type"].endswith("deadline")

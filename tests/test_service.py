@@ -326,7 +326,13 @@ def test_queue_full_is_503_and_deadline_is_504() -> None:
         assert c.post("/v1/plan", json=PLAN).status_code == 200
         # a job past the deadline: 504, and its worker is replaced
         before = set(pool.pids)
-        heavy = {**PLAN, "candidates": {"source": "surface", "count": 200_000, "seed": 1}}
+        # far past the deadline however fast the planner gets (1000 hulls of 128 points)
+        heavy = {
+            **PLAN,
+            "cone_edges": 32,
+            "top_k": 1000,
+            "candidates": {"source": "surface", "count": 200_000, "seed": 1},
+        }
         _problem(c.post("/v1/plan", json=heavy), 504)
         assert c.post("/v1/plan", json=PLAN).status_code == 200
         assert pool.replaced >= 1 and set(pool.pids) != before

@@ -1,0 +1,409 @@
+"""Compiled per-candidate kernels (numba) for the exact n-th finger test.
+
+The exact test (:mod:`planner.exact`) decides each candidate on a tiny 2D problem: the affine
+functions ``h_f(x) = a_f . g(x)`` of the fixed cone's facets over the friction polygon ``Q``.
+In numpy every step is a pass over a ``(candidates, samples, facets)`` array and the polygon
+clipping is a Python loop over rounds; here one compiled loop per candidate builds its contact
+frame, evaluates the facets in an adaptive order (the facet that rejected the previous candidate
+first: neighbouring candidates are mostly rejected by the same facet, so a rejected candidate
+usually costs one facet), and clips its polygon only when the vertex checks leave it undecided.
+The rules and the arithmetic are the numpy path's (:func:`planner.exact._exact_test_numpy`), so
+the verdicts are the same; the tests cross-check both on seeded inputs.
+
+Compilation: ``cache=True`` stores the machine code next to this file or, where that is not
+writable, in ``NUMBA_CACHE_DIR`` or the user cache directory (the container sets
+``NUMBA_CACHE_DIR`` to a directory on its tmpfs). Where no directory is writable the kernels
+compile without a cache. :func:`warm_up` compiles (or loads) them: the service calls it when its
+planning processes start, so no request pays for the JIT.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray, IntArray
+
+logger = logging.getLogger(__name__)
+
+#: values of ``ExactOutcome.decided_by`` (mirrors :mod:`planner.exact`)
+VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
+
+_LOCK = threading.Lock()
+_COMPILED: dict[str, Callable[..., Any]] = {}
+
+
+def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
+    """``numba.njit(cache=True)``, or without a cache when no cache directory is writable."""
+    import numba  # imported on first use: processes that never run a kernel do not load LLVM
+
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy")(func)
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        logger.info("numba cache unavailable (%s); compiling without a cache", exc)
+        return numba.njit(cache=False, nogil=True, error_model="numpy")(func)
+
+
+def _kernel(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The compiled version of ``func`` (a dispatcher made on first use; numba compiles or
+    loads the machine code at its first call)."""
+    name = func.__name__
+    compiled = _COMPILED.get(name)
+    if compiled is None:
+        with _LOCK:
+            compiled = _COMPILED.get(name)
+            if compiled is None:
+                compiled = _jit(func)
+                _COMPILED[name] = compiled
+    return compiled
+
+
+def _exact_scan(
+    points: FloatArray,
+    normals: FloatArray,
+    center: FloatArray,
+    rho: float,
+    facets: FloatArray,
+    order: IntArray,
+    verts: FloatArray,
+    tol: float,
+    level: float,
+    feasible: np.ndarray,
+    margin: FloatArray,
+    witness: FloatArray,
+    decided: np.ndarray,
+) -> None:
+    """The exact test of every candidate (outputs written in place; see the module docstring).
+
+    Parameters
+    ----------
+    points, normals : (V, 3) float
+        Candidates (metres) and their outward unit normals.
+    center : (3,) float, metres
+    rho : float, metres
+    facets : (F, 6) float
+        Unit outward facet normals of the fixed cone, F >= 1.
+    order : (F,) int
+        Facets to try first for a single-facet rejection, first to last (a permutation; it is
+        updated in place: the last rejecting facet moves to the front).
+    verts : (m, 2) float
+        Vertices of the friction polygon, counter-clockwise.
+    tol, level : float
+        ``tol.strict`` and the clipping level ``2 tol.strict``.
+    feasible : (V,) bool, margin : (V,) float, witness : (V, 2) float, decided : (V,) int8
+        Outputs.
+    """
+    n_cand = points.shape[0]
+    n_fac = facets.shape[0]
+    m = verts.shape[0]
+    h = np.empty((n_fac, 3))
+    vmax_ok = np.empty(n_fac, dtype=np.bool_)
+    cap = m + n_fac + 2
+    poly = np.empty((cap, 2))
+    nxt_poly = np.empty((cap, 2))
+    rows = np.empty(n_fac, dtype=np.int64)
+    row_min = np.empty(n_fac)
+    used = np.empty(n_fac, dtype=np.bool_)
+    frame = np.empty((3, 6))
+    for i in range(n_cand):
+        # contact frame (planner.wrenches.contact_frames) and the wrenches of n_in, t1, t2
+        nx, ny, nz = -normals[i, 0], -normals[i, 1], -normals[i, 2]
+        if abs(nx) >= 0.9:
+            ax, ay, az = 0.0, 1.0, 0.0
+        else:
+            ax, ay, az = 1.0, 0.0, 0.0
+        t1x = ny * az - nz * ay
+        t1y = nz * ax - nx * az
+        t1z = nx * ay - ny * ax
+        length = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+        t1x, t1y, t1z = t1x / length, t1y / length, t1z / length
+        t2x = ny * t1z - nz * t1y
+        t2y = nz * t1x - nx * t1z
+        t2z = nx * t1y - ny * t1x
+        rx = points[i, 0] - center[0]
+        ry = points[i, 1] - center[1]
+        rz = points[i, 2] - center[2]
+        for k in range(3):
+            if k == 0:
+                fx, fy, fz = nx, ny, nz
+            elif k == 1:
+                fx, fy, fz = t1x, t1y, t1z
+            else:
+                fx, fy, fz = t2x, t2y, t2z
+            frame[k, 0] = fx
+            frame[k, 1] = fy
+            frame[k, 2] = fz
+            frame[k, 3] = (ry * fz - rz * fy) / rho
+            frame[k, 4] = (rz * fx - rx * fz) / rho
+            frame[k, 5] = (rx * fy - ry * fx) / rho
+        feasible[i] = False
+        margin[i] = 0.0
+        witness[i, 0] = 0.0
+        witness[i, 1] = 0.0
+        # 1. facets in the adaptive order; stop at one that rejects the whole polygon
+        rejected = False
+        any_reject = False
+        for q in range(n_fac):
+            f = order[q]
+            for k in range(3):
+                s = 0.0
+                for d in range(6):
+                    s += frame[k, d] * facets[f, d]
+                h[f, k] = s
+            h0, h1, h2 = h[f, 0], h[f, 1], h[f, 2]
+            vmax = -np.inf
+            for j in range(m):
+                v = h0 + verts[j, 0] * h1 + verts[j, 1] * h2
+                if v > vmax:
+                    vmax = v
+            vmax_ok[f] = vmax <= tol
+            if vmax <= tol:
+                any_reject = True
+                if h0 <= tol:
+                    # h_f <= tol on all of Q and at its centre: no sample can accept either
+                    rejected = True
+                    if q > 0:
+                        order[q] = order[0]
+                        order[0] = f
+                    break
+        if rejected:
+            decided[i] = FACET_REJECT
+            continue
+        # 2. the centre and the vertices of Q: a witness with min_f h_f > tol accepts
+        best_val = -np.inf
+        best_s = 0
+        for s_idx in range(m + 1):
+            if s_idx == 0:
+                x1, x2 = 0.0, 0.0
+            else:
+                x1, x2 = verts[s_idx - 1, 0], verts[s_idx - 1, 1]
+            worst = np.inf
+            for f in range(n_fac):
+                v = h[f, 0] + x1 * h[f, 1] + x2 * h[f, 2]
+                if v < worst:
+                    worst = v
+            if worst > best_val:
+                best_val = worst
+                best_s = s_idx
+        if best_val > tol:
+            feasible[i] = True
+            margin[i] = best_val
+            if best_s > 0:
+                witness[i, 0] = verts[best_s - 1, 0]
+                witness[i, 1] = verts[best_s - 1, 1]
+            decided[i] = VERTEX_ACCEPT
+            continue
+        if any_reject:
+            decided[i] = FACET_REJECT
+            continue
+        # 3. clip Q by h_f >= level over the facets not satisfied on all of Q, most violated
+        # first (planner.exact.clip_polygons)
+        n_rows = 0
+        for f in range(n_fac):
+            low = np.inf
+            for j in range(m):
+                v = h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2]
+                if v < low:
+                    low = v
+            if low < level:
+                rows[n_rows] = f
+                row_min[n_rows] = low
+                n_rows += 1
+        # sort the rows by their minimum over Q (insertion sort: a handful of rows)
+        for a in range(1, n_rows):
+            key_r, key_v = rows[a], row_min[a]
+            b = a - 1
+            while b >= 0 and row_min[b] > key_v:
+                rows[b + 1] = rows[b]
+                row_min[b + 1] = row_min[b]
+                b -= 1
+            rows[b + 1] = key_r
+            row_min[b + 1] = key_v
+        count = m
+        for j in range(m):
+            poly[j, 0] = verts[j, 0]
+            poly[j, 1] = verts[j, 1]
+        for a in range(n_rows):
+            used[a] = False
+        for _ in range(n_rows):
+            pick = -1
+            pick_val = np.inf
+            for a in range(n_rows):
+                if used[a]:
+                    continue
+                f = rows[a]
+                low = np.inf
+                for j in range(count):
+                    v = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2]
+                    if v < low:
+                        low = v
+                if low < pick_val:
+                    pick_val = low
+                    pick = a
+            if pick < 0 or pick_val >= level:
+                break
+            used[pick] = True
+            f = rows[pick]
+            new_count = 0
+            for j in range(count):
+                jn = j + 1 if j + 1 < count else 0
+                s0 = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2] - level
+                s1 = h[f, 0] + poly[jn, 0] * h[f, 1] + poly[jn, 1] * h[f, 2] - level
+                inside = s0 >= 0.0
+                if inside:
+                    nxt_poly[new_count, 0] = poly[j, 0]
+                    nxt_poly[new_count, 1] = poly[j, 1]
+                    new_count += 1
+                if inside != (s1 >= 0.0):
+                    t = s0 / (s0 - s1)
+                    nxt_poly[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
+                    nxt_poly[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
+                    new_count += 1
+            count = new_count
+            for j in range(count):
+                poly[j, 0] = nxt_poly[j, 0]
+                poly[j, 1] = nxt_poly[j, 1]
+            if count == 0:
+                break
+        if count == 0:
+            decided[i] = CLIP_REJECT
+            continue
+        weight = 1.0 / count
+        c1, c2 = 0.0, 0.0
+        for j in range(count):
+            c1 += weight * poly[j, 0]
+            c2 += weight * poly[j, 1]
+        value = np.inf
+        for f in range(n_fac):
+            v = h[f, 0] + c1 * h[f, 1] + c2 * h[f, 2]
+            if v < value:
+                value = v
+        if value > tol:
+            feasible[i] = True
+            margin[i] = value
+            witness[i, 0] = c1
+            witness[i, 1] = c2
+            decided[i] = CLIP_ACCEPT
+        else:
+            decided[i] = CLIP_REJECT
+
+
+def exact_scan(*args: Any) -> None:
+    """Compiled :func:`_exact_scan` (same arguments)."""
+    _kernel(_exact_scan)(*args)
+
+
+def _pulling_scan(
+    targets: FloatArray,
+    facets: FloatArray,
+    apex_dot: FloatArray,
+    start: IntArray,
+    members: IntArray,
+    unit_rows: FloatArray,
+    exit_tol: float,
+    best: IntArray,
+    best_margin: FloatArray,
+) -> None:
+    """For each target ``g``, the basis of a pulling triangulation of ``C`` from one apex whose
+    cone holds ``-g`` (:func:`planner.bases.pulling_certificates`; outputs written in place).
+
+    The ray from ``x = -g`` away from the apex ``a`` leaves ``C`` through the facet ``f`` with
+    the least ``t_f = (a_f . x) / (a_f . a)`` over the facets with ``a_f . a < 0``; ``x`` lies in
+    ``cone(a, F)`` for the boundary cell ``F`` of that facet that the ray crosses, the one of the
+    facet's cells with the largest basis margin.
+
+    Parameters
+    ----------
+    targets : (U, 6) float
+        Wrenches ``g`` with ``-g`` in ``int(C)``.
+    facets : (F, 6) float
+    apex_dot : (F,) float
+        ``facets @ a``.
+    start : (F + 1,) int, members : (K,) int
+        The bases over the cells of facet ``f`` are ``members[start[f]:start[f + 1]]`` (rows of
+        ``unit_rows``).
+    unit_rows : (P, 6, 6) float
+        Unit-row inverses of the bases (:class:`planner.bases.BasisSet`).
+    exit_tol : float
+        Facets with ``a_f . a >= -exit_tol`` contain the apex (no exit through them).
+    best : (U,) int, best_margin : (U,) float
+        Outputs: the chosen basis (-1: none) and its margin ``min_i -(unit_rows @ g)_i``.
+    """
+    n_t = targets.shape[0]
+    n_fac = facets.shape[0]
+    for u in range(n_t):
+        t_best = np.inf
+        f_best = -1
+        for f in range(n_fac):
+            ad = apex_dot[f]
+            if ad >= -exit_tol:
+                continue
+            s = 0.0
+            for d in range(6):
+                s -= facets[f, d] * targets[u, d]
+            t = s / ad
+            if t < t_best:
+                t_best = t
+                f_best = f
+        best[u] = -1
+        best_margin[u] = -np.inf
+        if f_best < 0:
+            continue
+        for k in range(start[f_best], start[f_best + 1]):
+            b = members[k]
+            worst = np.inf
+            for r in range(6):
+                s = 0.0
+                for d in range(6):
+                    s += unit_rows[b, r, d] * targets[u, d]
+                if -s < worst:
+                    worst = -s
+            if worst > best_margin[u]:
+                best_margin[u] = worst
+                best[u] = b
+
+
+def pulling_scan(*args: Any) -> None:
+    """Compiled :func:`_pulling_scan` (same arguments)."""
+    _kernel(_pulling_scan)(*args)
+
+
+_WARM = [False]
+_WARM_LOCK = threading.Lock()
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel, once per process; cheap afterwards."""
+    if _WARM[0]:
+        return
+    with _WARM_LOCK:
+        if _WARM[0]:
+            return
+        theta = 2.0 * np.pi * np.arange(6) / 6
+        verts = 0.5 * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        pts = np.array([[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]])
+        facets = np.eye(6)[:2]
+        out = (
+            np.zeros(2, dtype=np.bool_),
+            np.zeros(2),
+            np.zeros((2, 2)),
+            np.zeros(2, dtype=np.int8),
+        )
+        exact_scan(pts, pts * 10, np.zeros(3), 0.1, facets, np.arange(2), verts, 1e-9, 2e-9, *out)
+        pulling_scan(
+            np.ones((2, 6)),
+            facets,
+            -np.ones(2),
+            np.array([0, 1, 1]),
+            np.zeros(1, dtype=np.int64),
+            np.eye(6)[None].copy(),
+            1e-12,
+            np.zeros(2, dtype=np.int64),
+            np.zeros(2),
+        )
+        _WARM[0] = True
