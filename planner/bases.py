@@ -27,6 +27,7 @@ Selections:
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from math import comb
 
@@ -282,6 +283,18 @@ def pulling_apexes(n_wrenches: int, apexes: int = 3) -> list[int]:
     return list(range(0, n_wrenches, step)[:apexes])
 
 
+def cover_apexes(wrenches: Wrenches, facets: FloatArray, apexes: int = 3) -> list[int]:
+    """Apexes for :func:`pulling_cover`: those of :func:`pulling_apexes` that are off some
+    facet (an apex on every facet, e.g. in the boundary hyperplane of a half-space, pulls
+    nothing), else the generator deepest inside the cone."""
+    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    off = -(wrenches @ facets.T).min(axis=1) if len(facets) else np.zeros(len(wrenches))
+    chosen = [a for a in pulling_apexes(len(wrenches), apexes) if off[a] > 1e-9 * scale]
+    if not chosen and len(wrenches):
+        chosen = [int(np.argmax(off))]
+    return chosen
+
+
 def pulling_cover(
     wrenches: Wrenches,
     facets: FloatArray,
@@ -323,7 +336,7 @@ def pulling_cover(
 
 
 def pulling_certificates(
-    covers: list[PullingCover],
+    covers: Sequence[PullingCover | Callable[[], PullingCover]],
     facets: FloatArray,
     targets: Wrenches,
     scale: float,
@@ -340,8 +353,8 @@ def pulling_certificates(
 
     Parameters
     ----------
-    covers : list of PullingCover
-        Tried in order.
+    covers : list of PullingCover, or of functions returning one
+        Tried in order (a function is called only when some target is still left).
     facets : (F, 6) float
     targets : (U, 6) float
     scale : float
@@ -367,9 +380,10 @@ def pulling_certificates(
     todo = np.arange(n)
     g_all = np.require(targets, dtype=np.float64, requirements=["C", "W"])
     fac = np.require(facets, dtype=np.float64, requirements=["C", "W"])
-    for cover in covers:
+    for item in covers:
         if len(todo) == 0:
             break
+        cover = item if isinstance(item, PullingCover) else item()
         if len(cover.bases) == 0:
             continue
         g = g_all[todo] if len(todo) < n else g_all

@@ -62,8 +62,10 @@ class FixedCone:
     cells : (S, 5) int
         Rows of ``W`` spanning, with the origin, the simplices of qhull's triangulated facets
         through the origin that have the origin as a vertex. Their cones cover the boundary of
-        ``C`` (near a vertex, a triangulation is covered by the simplices at that vertex); empty
-        when ``C = R^6`` or the origin is not a vertex (``C`` has a lineality space).
+        ``C`` (near a vertex, a triangulation is covered by the simplices at that vertex). For a
+        half-space (one facet, whose hyperplane is the lineality space) they are the cones over
+        the facets of the hull of the generators in that hyperplane, which cover it too. Empty
+        when ``C = R^6`` or ``C`` has another lineality space.
     """
 
     facets: FloatArray
@@ -193,17 +195,43 @@ def _origin_hull_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone:
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     simplices = hull.simplices[through_origin]
     at_origin = simplices[(simplices == 0).any(axis=1)]
-    cells = np.sort(at_origin, axis=1)[:, 1:] - 1
-    return FixedCone(
-        facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
-    )
+    cells = np.unique(np.sort(at_origin, axis=1)[:, 1:] - 1, axis=0)
+    facets = _dedupe(normals, tol.facet_dedupe)
+    if len(facets) == 1 and len(cells) == 0:
+        cells = _half_space_cells(wrenches, facets[0], tol)
+    return FixedCone(facets=facets, full_space=False, cells=cells)
+
+
+def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -> IntArray:
+    """(S, 5) int: cells covering the boundary hyperplane ``H`` of a half-space cone.
+
+    ``H`` is the cone's lineality space, positively spanned by the generators in it, so the
+    origin is inside their hull within ``H`` and the cones from the origin over that hull's
+    (triangulated) facets cover ``H``: the same role as a pointed cone's boundary cells (the
+    pulling bases of :mod:`planner.bases` join them to a generator off ``H``). Empty when qhull
+    fails on them.
+    """
+    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    on = np.flatnonzero(np.abs(wrenches @ normal) <= 1e3 * tol.strict * scale)
+    if len(on) < 6:
+        return np.zeros((0, 5), dtype=np.intp)
+    q, _ = np.linalg.qr(np.column_stack([normal, np.eye(6)]))
+    coords = (wrenches[on] / scale) @ q[:, 1:6]  # (k, 5) in H
+    try:
+        hull = ConvexHull(coords, qhull_options="Qx")
+    except (QhullError, ValueError):
+        return np.zeros((0, 5), dtype=np.intp)
+    if not float(hull.equations[:, 5].max()) < -tol.strict:  # the origin is inside
+        return np.zeros((0, 5), dtype=np.intp)
+    return np.unique(np.sort(on[hull.simplices], axis=1), axis=0)
 
 
 _CACHE: OrderedDict[bytes, tuple[FixedCone, dict[str, Any]]] = OrderedDict()
 _CACHE_LOCK = threading.Lock()
 
 
-def _key(wrenches: Wrenches, tol: Tolerances) -> bytes:
+def cone_key(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> bytes:
+    """The cache key of a fixed wrench set: a digest of its bytes, shape and ``tol``."""
     arr = np.ascontiguousarray(wrenches, dtype=np.float64)
     digest = hashlib.blake2b(arr.tobytes(), digest_size=20)
     digest.update(repr((arr.shape, tol)).encode())
@@ -216,7 +244,7 @@ def cached_fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) 
     The key is the bytes of ``wrenches`` (so the fixed contacts, friction, cone edges, centre and
     torque scale they were made from) and ``tol``; the cone is immutable, so sharing it is safe.
     """
-    key = _key(wrenches, tol)
+    key = cone_key(wrenches, tol)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
@@ -231,13 +259,10 @@ def cached_fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) 
         return _CACHE[key][0]
 
 
-def cone_derived(
-    wrenches: Wrenches, name: str, build: Callable[[], T], tol: Tolerances = DEFAULT_TOLERANCES
-) -> T:
-    """``build()``, computed once per fixed wrench set (and ``tol``) and ``name``, kept beside
-    the set's cone in the cache of :func:`cached_fixed_cone` (computed afresh when the set is not
-    cached, e.g. after :func:`clear_cache`)."""
-    key = _key(wrenches, tol)
+def cone_derived(key: bytes, name: str, build: Callable[[], T]) -> T:
+    """``build()``, computed once per fixed wrench set (its :func:`cone_key`) and ``name``, and
+    kept beside the set's cone in the cache of :func:`cached_fixed_cone` (computed afresh each
+    time when the set is not cached, e.g. after :func:`clear_cache`)."""
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None and name in hit[1]:

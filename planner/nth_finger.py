@@ -16,8 +16,8 @@ from planner.bases import (
     BasisSet,
     PullingCover,
     basis_margins,
+    cover_apexes,
     exact_margins,
-    pulling_apexes,
     pulling_certificates,
     pulling_cover,
     pulling_pool,
@@ -27,7 +27,7 @@ from planner.bases import (
     triangulation_pool,
 )
 from planner.certificate import Certificate
-from planner.cone import FixedCone, cached_fixed_cone, cone_derived
+from planner.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
@@ -47,6 +47,8 @@ from planner.wrenches import primitive_wrenches
 Method = Literal["exact", "sufficient"]
 Selection = Literal["lp_margin", "random", "all"]
 
+Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
+
 #: values of :attr:`NthFingerResult.decided_by`
 DECIDED_BY = {
     0: "not decided (sufficient test did not accept)",
@@ -57,6 +59,9 @@ DECIDED_BY = {
     -1: "exact: a single facet of the fixed cone separates",
     -2: "exact: clipped friction polygon is empty",
 }
+
+#: DECIDED_BY code of each planner.exact decided_by value (-2, -1, 0, 1, 2), by value + 2
+_EXACT_CODES = np.array([-2, -1, 0, 2, 3], dtype=np.int8)
 
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
@@ -285,37 +290,48 @@ def _exact_certifier(
     triangulation: BasisSet | None,
     rng: np.random.Generator,
     tol: Tolerances,
-) -> Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]:
-    """A function finding certificate bases for wrenches ``g`` with ``-g`` in ``int(C)``: ray
-    shooting in the pulling triangulations of ``C`` (:func:`planner.bases.pulling_certificates`,
-    their bases cached per fixed wrench set), then, for what that leaves (wrenches on walls),
-    :func:`_certify` with ``pools`` (for a pointed cone: the pulling pool) and its fallbacks."""
-    covers: list[PullingCover] = []
+) -> tuple[Certifier, Certifier]:
+    """Two functions finding certificate bases for wrenches ``g`` with ``-g`` in ``int(C)``.
+
+    ``quick``: ray shooting in the pulling triangulations of ``C``
+    (:func:`planner.bases.pulling_certificates`, their bases cached per fixed wrench set); for
+    ``C = R^6`` (no facets), :func:`_certify` with ``pools``. ``thorough``: ``quick``, then
+    :func:`_certify` and its fallbacks (the pulling pool, a Delaunay triangulation, random bases,
+    an LP) for what it leaves. Wrenches on the walls between cells are left by ``quick``; a
+    random witness of the same candidate usually is not on a wall, so callers retry with those
+    before paying for ``thorough``.
+    """
+    covers: list[Callable[[], PullingCover]] = []
     if not cone.full_space and len(cone.cells):
-        for apex in pulling_apexes(len(flat)):
+        key = cone_key(flat, tol)
+        for apex in cover_apexes(flat, cone.facets):
+
+            def build(a: int = apex) -> PullingCover:
+                return pulling_cover(flat, cone.facets, cone.cells, a, tol)
+
             covers.append(
-                cone_derived(
-                    flat,
-                    f"pulling_cover_{apex}",
-                    lambda a=apex: pulling_cover(flat, cone.facets, cone.cells, a, tol),  # type: ignore[misc]
-                    tol,
-                )
+                lambda a=apex, b=build: cone_derived(key, f"pulling_cover_{a}", b)  # type: ignore[misc]
             )
     scale = float(np.linalg.norm(flat, axis=1).max())
     fallback = list(pools)
 
-    def certify(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
-        indices, coeffs, margins, found = pulling_certificates(covers, cone.facets, g, scale, tol)
+    def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        if cone.full_space:
+            return _certify(g, pools, flat, triangulation, rng, tol)
+        return pulling_certificates(covers, cone.facets, g, scale, tol)
+
+    def thorough(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        indices, coeffs, margins, found = quick(g)
         rest = np.flatnonzero(~found)
-        if len(rest):
-            if not fallback and not cone.full_space:
+        if len(rest) and not cone.full_space:
+            if not fallback:
                 fallback.append(pulling_pool(flat, cone.cells, tol=tol))
             idx2, coef2, marg2, found2 = _certify(g[rest], fallback, flat, triangulation, rng, tol)
             indices[rest], coeffs[rest], margins[rest] = idx2, coef2, marg2
             found[rest] = found2
         return indices, coeffs, margins, found
 
-    return certify
+    return quick, thorough
 
 
 def nth_finger(
@@ -473,9 +489,7 @@ def nth_finger(
             out = exact_test(cone, cp, cn, mu, m, c, rho, tol)
             feasible = out.feasible
             margin = out.margin
-            decided = np.select(
-                [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
-            ).astype(np.int8)
+            decided = _EXACT_CODES[out.decided_by + 2]
             ok = np.flatnonzero(feasible)
             w = out.witness[ok]
             b3 = section_basis_wrenches(cp[ok], cn[ok], c, rho)
@@ -489,19 +503,25 @@ def nth_finger(
                     # every basis's cone lies in C = R^6: random bases (the paper's pool) and
                     # then the triangulation's
                     pools = [select_random(flat, n_bases, rng, tol)]
-                certify_wrenches = _exact_certifier(flat, cone, pools, tri_pool, rng, tol)
-                idx, coef, cmargin, found = certify_wrenches(cert_wrench[newly])
+                quick, thorough = _exact_certifier(flat, cone, pools, tri_pool, rng, tol)
+                idx, coef, cmargin, found = quick(cert_wrench[newly])
                 cert_idx[newly[found]] = idx[found]
                 cert_coef[newly] = coef
                 if cone.full_space:
                     margin[newly] = cmargin
-                for _ in range(_WITNESS_RETRIES):
+                for attempt in range(_WITNESS_RETRIES + 1):
                     if found.all():
                         break
-                    # the witness lies on walls between cells (symmetry): a random one does not
                     redo = newly[~found]
-                    g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
-                    idx2, coef2, cmargin2, found2 = certify_wrenches(g)
+                    if attempt < _WITNESS_RETRIES:
+                        # the witness lies on walls between cells (symmetry): a random one
+                        # usually does not
+                        g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
+                        idx2, coef2, cmargin2, found2 = quick(g)
+                    else:
+                        # still on walls: the thorough search, on the first witness
+                        g = cert_wrench[redo]
+                        idx2, coef2, cmargin2, found2 = thorough(g)
                     hit = redo[found2]
                     cert_idx[hit], cert_coef[hit], cert_wrench[hit] = (
                         idx2[found2],
