@@ -9,9 +9,17 @@ Methods: classic (one qhull hull per candidate), paper (100 random bases, normal
 sufficient with 100 random bases, sufficient with 100 lp_margin bases, sufficient with all bases,
 and the exact mode. "found" is the share of the classic solutions found; "FP" counts candidates
 a method accepts that the classic test rejects (must be 0), and for the exact mode "diff" counts
-any disagreement with classic at all (must be 0).
+any disagreement with classic at all (must be 0). The cache of fixed cones
+(:func:`planner.cone.cached_fixed_cone`) is cleared before every call, so each method pays for
+its fixed cone as a first query on new contacts does; the compiled kernels are loaded before the
+first run (``planner.exact.warm_up``, as the service does at start-up).
 
-Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000]``
+Then, on torus1225 (the exact runs above): the median time per call and its split by stage,
+cold (new fixed contacts) and warm (the same fixed contacts again: the fixed cone and its
+certificate bases cached), the difference being the fixed work per call; and the exact mode on
+``--large`` surface samples of the torus, for each of ``--large-seeds``.
+
+Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000] [--large-seeds 0,11]``
 """
 
 from __future__ import annotations
@@ -26,7 +34,8 @@ import trimesh
 
 from planner import nth_finger
 from planner.classic import classic_nth_finger
-from planner.cone import fixed_cone
+from planner.cone import clear_cache, fixed_cone
+from planner.exact import warm_up
 from planner.objects import benchmark_objects
 from planner.wrenches import primitive_wrenches
 
@@ -68,6 +77,7 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
         k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0} for k in ["classic", *METHODS]
     }
     cand = primitive_wrenches(vertices, normals, MU, M, center, rho)
+    calls: dict[str, list[dict[str, float]]] = {"cold": [], "warm": []}
     for run in range(runs):
         idx = pick_contacts(vertices, normals, center, rho, rng)
         fixed = cand[idx].reshape(-1, 6)
@@ -75,9 +85,9 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
         classic = classic_nth_finger(fixed, cand).feasible
         stats["classic"]["time"] += time.perf_counter() - t
         stats["classic"]["found"] += int(classic.sum())
-        for key, kwargs in METHODS.items():
-            t = time.perf_counter()
-            res = nth_finger(
+
+        def call(kwargs: dict[str, str], run: int = run, idx: np.ndarray = idx) -> object:
+            return nth_finger(
                 vertices[idx],
                 normals[idx],
                 vertices,
@@ -88,12 +98,26 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
                 torque_scale=rho,
                 bases=100,
                 seed=seed + run,
-                **kwargs,
+                **kwargs,  # type: ignore[arg-type]
             )
-            stats[key]["time"] += time.perf_counter() - t
-            stats[key]["found"] += int((res.feasible & classic).sum())
-            stats[key]["fp"] += int((res.feasible & ~classic).sum())
-            stats[key]["diff"] += int((res.feasible != classic).sum())
+
+        for key, kwargs in METHODS.items():
+            clear_cache()
+            t = time.perf_counter()
+            res = call(kwargs)
+            wall = time.perf_counter() - t
+            stats[key]["time"] += wall
+            stats[key]["found"] += int((res.feasible & classic).sum())  # type: ignore[attr-defined]
+            stats[key]["fp"] += int((res.feasible & ~classic).sum())  # type: ignore[attr-defined]
+            stats[key]["diff"] += int((res.feasible != classic).sum())  # type: ignore[attr-defined]
+            if key == "exact":
+                calls["cold"].append({**res.timings_ms, "wall": wall * 1e3})  # type: ignore[attr-defined]
+                for _ in range(3):  # the same fixed contacts again: cached cone and bases
+                    t = time.perf_counter()
+                    again = call(kwargs)
+                    wall = time.perf_counter() - t
+                    calls["warm"].append({**again.timings_ms, "wall": wall * 1e3})  # type: ignore[attr-defined]
+        stats["exact"]["calls"] = calls  # type: ignore[assignment]
         print(
             f"  {name} run {run + 1}/{runs}: classic {int(classic.sum())} solutions",
             file=sys.stderr,
@@ -101,8 +125,9 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
     return stats
 
 
-def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int]:
-    """Median seconds to decide n surface samples of the torus exactly."""
+def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int, dict[str, float]]:
+    """Median seconds to decide n surface samples of the torus exactly (cold cone cache), the
+    feasible count, n, and the median ms per stage."""
     mesh = benchmark_objects()["torus1225"]
     points, faces = trimesh.sample.sample_surface(mesh, n, seed=seed)
     normals = mesh.face_normals[faces]
@@ -113,8 +138,10 @@ def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int]:
     vn = np.asarray(mesh.vertex_normals)
     idx = pick_contacts(vertices, vn, center, rho, rng)
     times = []
+    stages: list[dict[str, float]] = []
     feasible = 0
     for _ in range(repeats):
+        clear_cache()
         t = time.perf_counter()
         res = nth_finger(
             vertices[idx],
@@ -128,8 +155,17 @@ def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int]:
             method="exact",
         )
         times.append(time.perf_counter() - t)
+        stages.append(dict(res.timings_ms))
         feasible = int(res.feasible.sum())
-    return statistics.median(times), feasible, n
+    split = {k: statistics.median(s[k] for s in stages) for k in stages[0]}
+    return statistics.median(times), feasible, n, split
+
+
+def _split(rows: list[dict[str, float]]) -> str:
+    keys = ("validate", "fixed_cone", "exact", "certificates")
+    med = {k: statistics.median(r.get(k, 0.0) for r in rows) for k in (*keys, "wall")}
+    parts = ", ".join(f"{k} {med[k]:.2f}" for k in keys)
+    return f"{med['wall']:.2f} ms ({parts})"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,8 +173,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--large", type=int, default=100_000, help="surface candidates (0: skip)")
+    parser.add_argument(
+        "--large-seeds", default="0,11", help="comma-separated seeds of the large case"
+    )
     parser.add_argument("--objects", nargs="*", default=None)
     args = parser.parse_args(argv)
+    t = time.perf_counter()
+    warm_up()
+    print(f"kernels compiled or loaded in {time.perf_counter() - t:.2f} s", file=sys.stderr)
     objects = benchmark_objects()
     names = args.objects or list(objects)
     rows = []
@@ -165,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
         ex = s["exact"]
         checks.append((f"{name}: exact identical to classic", ex["diff"] == 0))
-        checks.append((f"{name}: exact time <= 2% of classic", ex["time"] <= 0.02 * c["time"]))
+        checks.append((f"{name}: exact time <= 0.2% of classic", ex["time"] <= 0.002 * c["time"]))
         for k in ("paper", "random-100", "lp_margin-100", "all bases"):
             checks.append((f"{name}: {k} zero false positives", s[k]["fp"] == 0))
         lp, rnd, al = s["lp_margin-100"], s["random-100"], s["all bases"]
@@ -176,13 +218,33 @@ def main(argv: list[str] | None = None) -> int:
         checks.append(
             (f"{name}: lp_margin-100 time <= 1% of classic", lp["time"] <= 0.01 * c["time"])
         )
-    if args.large:
-        med, feas, n = large_surface(args.large, 3, args.seed)
+    for name, s in rows:
+        if name != "torus1225":
+            continue
+        calls = s["exact"]["calls"]  # type: ignore[index]
+        cold = [r["wall"] for r in calls["cold"]]
+        warm = [r["wall"] for r in calls["warm"]]
+        fixed_work = statistics.median(cold) - statistics.median(warm)
+        print(f"\ntorus1225, exact, one call ({len(cold)} cold, {len(warm)} warm):")
+        print(f"  cold (new fixed contacts): median {_split(calls['cold'])}")
         print(
-            f"\nexact mode, {n} surface candidates on torus1225: median {med:.3f} s "
-            f"over 3 runs ({feas} feasible)"
+            f"  warm (same fixed contacts, cone and bases cached): median {_split(calls['warm'])}"
         )
-        checks.append((f"{n} surface candidates exact < 2 s", med < 2.0))
+        print(f"  fixed work per call (cold - warm medians): {fixed_work:.2f} ms")
+        checks.append(("torus1225: exact call (cold) median <= 3 ms", statistics.median(cold) <= 3))
+        checks.append(("torus1225: fixed work per call < 1 ms", fixed_work < 1.0))
+    if args.large:
+        for seed in (int(x) for x in args.large_seeds.split(",")):
+            med, feas, n, split = large_surface(args.large, 3, seed)
+            parts = ", ".join(
+                f"{k} {split.get(k, 0.0):.1f}"
+                for k in ("validate", "fixed_cone", "exact", "certificates")
+            )
+            print(
+                f"\nexact mode, {n} surface candidates on torus1225, seed {seed}: median "
+                f"{med:.3f} s over 3 runs ({feas} feasible; ms: {parts})"
+            )
+            checks.append((f"{n} surface candidates exact <= 0.15 s (seed {seed})", med <= 0.15))
     print("\ntargets:")
     for label, ok in checks:
         print(f"  {'PASS' if ok else 'FAIL'}  {label}")

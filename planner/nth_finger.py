@@ -115,6 +115,9 @@ class NthFingerResult:
     fixed_cone : FixedCone
         Facets of the fixed contacts' cone, for follow-up queries on the same fixed contacts
         (:func:`planner.exact.min_friction`).
+    fixed_wrenches : (k m, 6) float
+        The fixed contacts' primitive wrenches (row ``contact * m + edge``), the generators of
+        ``fixed_cone`` (and the key of its cache, :func:`planner.cone.cone_key`).
     """
 
     feasible: BoolArray
@@ -135,6 +138,7 @@ class NthFingerResult:
     torque_scale: float
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     fixed_cone: FixedCone | None = field(default=None, repr=False, compare=False)
+    fixed_wrenches: FloatArray | None = field(default=None, repr=False, compare=False)
 
     def certificate(self, candidate: int) -> Certificate | None:
         """The certificate of one candidate, or None where it is not feasible."""
@@ -555,4 +559,5 @@ def nth_finger(
         torque_scale=rho,
         timings_ms=MappingProxyType(times),
         fixed_cone=cone,
+        fixed_wrenches=flat,
     )

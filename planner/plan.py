@@ -47,6 +47,7 @@ from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
+from planner.cone import cone_derived, cone_key
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import min_friction as _min_friction
@@ -567,14 +568,18 @@ def _top_by_epsilon(
     k: int,
     rng: np.random.Generator,
     threads: int,
+    tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> tuple[IntArray, FloatArray, int]:
     """Exact top-k of ``cand`` by epsilon, branch-and-bound (see the module docstring).
 
     Returns the chosen positions (best first), their epsilons, and the number of hulls computed.
+    The fixed hull's facet normals (bound directions) are kept with the fixed cone's cache
+    (:func:`planner.cone.cone_derived`): plans on the same fixed contacts compute them once.
     """
     n = len(cand)
     random_dirs = rng.standard_normal((_BOUND_DIRECTIONS, 6))
-    dirs = np.vstack([_hull_normals(fixed), extra, random_dirs])
+    hull_dirs = cone_derived(cone_key(fixed, tol), "hull_normals", lambda: _hull_normals(fixed))
+    dirs = np.vstack([hull_dirs, extra, random_dirs])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     fixed32 = fixed.astype(np.float32)
     cand32 = cand.astype(np.float32)
@@ -805,8 +810,12 @@ def plan(
     elif len(pool) == 0:
         warnings.append("every force-closure candidate collides")
     rng = np.random.default_rng(seed)
-    fixed_w = primitive_wrenches(fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale)
-    fixed_w = fixed_w.reshape(-1, 6)
+    if fc.fixed_wrenches is not None:
+        fixed_w = fc.fixed_wrenches
+    else:
+        fixed_w = primitive_wrenches(
+            fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale
+        ).reshape(-1, 6)
     if len(pool):
         cand_w = primitive_wrenches(
             pts[pool], nrm[pool], fc.friction, fc.cone_edges, fc.center, fc.torque_scale
@@ -817,7 +826,7 @@ def plan(
         with threadpool_limits(limits=1, user_api="blas"):
             if rank_by == "epsilon":
                 chosen, eps, n_hulls = _top_by_epsilon(
-                    fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads
+                    fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads, tol
                 )
             else:
                 chosen = _order(margin[pool], ids[pool])[:k]
