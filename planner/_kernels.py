@@ -49,17 +49,19 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
         return numba.njit(cache=False, nogil=True, error_model="numpy")(func)
 
 
-def _kernel(func: Callable[..., Any]) -> Callable[..., Any]:
-    """The compiled version of ``func`` (a dispatcher made on first use; numba compiles or
-    loads the machine code at its first call)."""
-    name = func.__name__
+def _kernel(name: str) -> Callable[..., Any]:
+    """The compiled kernel ``name`` (every kernel and helper is wrapped on first use: numba
+    compiles, or loads from its cache, each at its first call)."""
     compiled = _COMPILED.get(name)
     if compiled is None:
         with _LOCK:
-            compiled = _COMPILED.get(name)
-            if compiled is None:
-                compiled = _jit(func)
-                _COMPILED[name] = compiled
+            if not _COMPILED:
+                # helpers first: the kernels call them through these module globals
+                for helper in ("_frame", "_frame_h", "_clip_poly"):
+                    globals()[helper] = _jit(globals()[helper])
+                for kernel in ("_exact_scan", "_pulling_scan", "_min_friction_scan"):
+                    _COMPILED[kernel] = _jit(globals()[kernel])
+            compiled = _COMPILED[name]
     return compiled
 
 
@@ -102,7 +104,6 @@ def _exact_scan(
     n_fac = facets.shape[0]
     m = verts.shape[0]
     h = np.empty((n_fac, 3))
-    vmax_ok = np.empty(n_fac, dtype=np.bool_)
     cap = m + n_fac + 2
     poly = np.empty((cap, 2))
     nxt_poly = np.empty((cap, 2))
@@ -111,36 +112,7 @@ def _exact_scan(
     used = np.empty(n_fac, dtype=np.bool_)
     frame = np.empty((3, 6))
     for i in range(n_cand):
-        # contact frame (planner.wrenches.contact_frames) and the wrenches of n_in, t1, t2
-        nx, ny, nz = -normals[i, 0], -normals[i, 1], -normals[i, 2]
-        if abs(nx) >= 0.9:
-            ax, ay, az = 0.0, 1.0, 0.0
-        else:
-            ax, ay, az = 1.0, 0.0, 0.0
-        t1x = ny * az - nz * ay
-        t1y = nz * ax - nx * az
-        t1z = nx * ay - ny * ax
-        length = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
-        t1x, t1y, t1z = t1x / length, t1y / length, t1z / length
-        t2x = ny * t1z - nz * t1y
-        t2y = nz * t1x - nx * t1z
-        t2z = nx * t1y - ny * t1x
-        rx = points[i, 0] - center[0]
-        ry = points[i, 1] - center[1]
-        rz = points[i, 2] - center[2]
-        for k in range(3):
-            if k == 0:
-                fx, fy, fz = nx, ny, nz
-            elif k == 1:
-                fx, fy, fz = t1x, t1y, t1z
-            else:
-                fx, fy, fz = t2x, t2y, t2z
-            frame[k, 0] = fx
-            frame[k, 1] = fy
-            frame[k, 2] = fz
-            frame[k, 3] = (ry * fz - rz * fy) / rho
-            frame[k, 4] = (rz * fx - rx * fz) / rho
-            frame[k, 5] = (rx * fy - ry * fx) / rho
+        _frame(points[i], normals[i], center, rho, frame)
         feasible[i] = False
         margin[i] = 0.0
         witness[i, 0] = 0.0
@@ -161,7 +133,6 @@ def _exact_scan(
                 v = h0 + verts[j, 0] * h1 + verts[j, 1] * h2
                 if v > vmax:
                     vmax = v
-            vmax_ok[f] = vmax <= tol
             if vmax <= tol:
                 any_reject = True
                 if h0 <= tol:
@@ -203,73 +174,7 @@ def _exact_scan(
             continue
         # 3. clip Q by h_f >= level over the facets not satisfied on all of Q, most violated
         # first (planner.exact.clip_polygons)
-        n_rows = 0
-        for f in range(n_fac):
-            low = np.inf
-            for j in range(m):
-                v = h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2]
-                if v < low:
-                    low = v
-            if low < level:
-                rows[n_rows] = f
-                row_min[n_rows] = low
-                n_rows += 1
-        # sort the rows by their minimum over Q (insertion sort: a handful of rows)
-        for a in range(1, n_rows):
-            key_r, key_v = rows[a], row_min[a]
-            b = a - 1
-            while b >= 0 and row_min[b] > key_v:
-                rows[b + 1] = rows[b]
-                row_min[b + 1] = row_min[b]
-                b -= 1
-            rows[b + 1] = key_r
-            row_min[b + 1] = key_v
-        count = m
-        for j in range(m):
-            poly[j, 0] = verts[j, 0]
-            poly[j, 1] = verts[j, 1]
-        for a in range(n_rows):
-            used[a] = False
-        for _ in range(n_rows):
-            pick = -1
-            pick_val = np.inf
-            for a in range(n_rows):
-                if used[a]:
-                    continue
-                f = rows[a]
-                low = np.inf
-                for j in range(count):
-                    v = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2]
-                    if v < low:
-                        low = v
-                if low < pick_val:
-                    pick_val = low
-                    pick = a
-            if pick < 0 or pick_val >= level:
-                break
-            used[pick] = True
-            f = rows[pick]
-            new_count = 0
-            for j in range(count):
-                jn = j + 1 if j + 1 < count else 0
-                s0 = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2] - level
-                s1 = h[f, 0] + poly[jn, 0] * h[f, 1] + poly[jn, 1] * h[f, 2] - level
-                inside = s0 >= 0.0
-                if inside:
-                    nxt_poly[new_count, 0] = poly[j, 0]
-                    nxt_poly[new_count, 1] = poly[j, 1]
-                    new_count += 1
-                if inside != (s1 >= 0.0):
-                    t = s0 / (s0 - s1)
-                    nxt_poly[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
-                    nxt_poly[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
-                    new_count += 1
-            count = new_count
-            for j in range(count):
-                poly[j, 0] = nxt_poly[j, 0]
-                poly[j, 1] = nxt_poly[j, 1]
-            if count == 0:
-                break
+        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
         if count == 0:
             decided[i] = CLIP_REJECT
             continue
@@ -293,9 +198,232 @@ def _exact_scan(
             decided[i] = CLIP_REJECT
 
 
+def _clip_poly(
+    h: FloatArray,
+    verts: FloatArray,
+    level: float,
+    poly: FloatArray,
+    nxt_poly: FloatArray,
+    rows: IntArray,
+    row_min: FloatArray,
+    used: np.ndarray,
+) -> int:
+    """Clip the polygon ``verts`` by ``h[f, 0] + h[f, 1] x1 + h[f, 2] x2 >= level`` for every
+    facet ``f`` (:func:`planner.exact.clip_polygons` for one candidate): the facets not satisfied
+    at every vertex, sorted by their minimum there, then, each round, the one the current
+    polygon violates most (Sutherland-Hodgman), until every one holds or the polygon is empty.
+
+    Writes the polygon to ``poly`` (counter-clockwise) and returns its vertex count (0: empty).
+    ``nxt_poly``, ``rows``, ``row_min``, ``used`` are scratch arrays (at least ``m + F + 2``
+    rows for the polygons, ``F`` for the others).
+    """
+    n_fac = h.shape[0]
+    m = verts.shape[0]
+    n_rows = 0
+    for f in range(n_fac):
+        low = np.inf
+        for j in range(m):
+            v = h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2]
+            if v < low:
+                low = v
+        if low < level:
+            rows[n_rows] = f
+            row_min[n_rows] = low
+            n_rows += 1
+    # sort the rows by their minimum over Q (insertion sort: a handful of rows)
+    for a in range(1, n_rows):
+        key_r, key_v = rows[a], row_min[a]
+        b = a - 1
+        while b >= 0 and row_min[b] > key_v:
+            rows[b + 1] = rows[b]
+            row_min[b + 1] = row_min[b]
+            b -= 1
+        rows[b + 1] = key_r
+        row_min[b + 1] = key_v
+    count = m
+    for j in range(m):
+        poly[j, 0] = verts[j, 0]
+        poly[j, 1] = verts[j, 1]
+    for a in range(n_rows):
+        used[a] = False
+    for _ in range(n_rows):
+        pick = -1
+        pick_val = np.inf
+        for a in range(n_rows):
+            if used[a]:
+                continue
+            f = rows[a]
+            low = np.inf
+            for j in range(count):
+                v = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2]
+                if v < low:
+                    low = v
+            if low < pick_val:
+                pick_val = low
+                pick = a
+        if pick < 0 or pick_val >= level:
+            break
+        used[pick] = True
+        f = rows[pick]
+        new_count = 0
+        for j in range(count):
+            jn = j + 1 if j + 1 < count else 0
+            s0 = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2] - level
+            s1 = h[f, 0] + poly[jn, 0] * h[f, 1] + poly[jn, 1] * h[f, 2] - level
+            inside = s0 >= 0.0
+            if inside:
+                nxt_poly[new_count, 0] = poly[j, 0]
+                nxt_poly[new_count, 1] = poly[j, 1]
+                new_count += 1
+            if inside != (s1 >= 0.0):
+                t = s0 / (s0 - s1)
+                nxt_poly[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
+                nxt_poly[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
+                new_count += 1
+        count = new_count
+        for j in range(count):
+            poly[j, 0] = nxt_poly[j, 0]
+            poly[j, 1] = nxt_poly[j, 1]
+        if count == 0:
+            break
+    return count
+
+
+def _frame_h(
+    point: FloatArray,
+    normal: FloatArray,
+    center: FloatArray,
+    rho: float,
+    facets: FloatArray,
+    frame: FloatArray,
+    h: FloatArray,
+) -> None:
+    """The wrenches of ``n_in``, ``t1``, ``t2`` at one contact (``frame``, (3, 6)) and every
+    facet's affine function on the friction polygon (``h``, (F, 3))."""
+    _frame(point, normal, center, rho, frame)
+    for f in range(facets.shape[0]):
+        for k in range(3):
+            s = 0.0
+            for d in range(6):
+                s += frame[k, d] * facets[f, d]
+            h[f, k] = s
+
+
+def _frame(
+    point: FloatArray, normal: FloatArray, center: FloatArray, rho: float, frame: FloatArray
+) -> None:
+    """(3, 6) ``frame``: the wrenches of the unit forces ``n_in``, ``t1``, ``t2`` at ``point``
+    (the contact frame of :func:`planner.wrenches.contact_frames`)."""
+    nx, ny, nz = -normal[0], -normal[1], -normal[2]
+    if abs(nx) >= 0.9:
+        ax, ay, az = 0.0, 1.0, 0.0
+    else:
+        ax, ay, az = 1.0, 0.0, 0.0
+    t1x = ny * az - nz * ay
+    t1y = nz * ax - nx * az
+    t1z = nx * ay - ny * ax
+    length = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+    t1x, t1y, t1z = t1x / length, t1y / length, t1z / length
+    t2x = ny * t1z - nz * t1y
+    t2y = nz * t1x - nx * t1z
+    t2z = nx * t1y - ny * t1x
+    rx = point[0] - center[0]
+    ry = point[1] - center[1]
+    rz = point[2] - center[2]
+    for k in range(3):
+        if k == 0:
+            fx, fy, fz = nx, ny, nz
+        elif k == 1:
+            fx, fy, fz = t1x, t1y, t1z
+        else:
+            fx, fy, fz = t2x, t2y, t2z
+        frame[k, 0] = fx
+        frame[k, 1] = fy
+        frame[k, 2] = fz
+        frame[k, 3] = (ry * fz - rz * fy) / rho
+        frame[k, 4] = (rz * fx - rx * fz) / rho
+        frame[k, 5] = (rx * fy - ry * fx) / rho
+
+
+def _min_friction_scan(
+    points: FloatArray,
+    normals: FloatArray,
+    center: FloatArray,
+    rho: float,
+    facets: FloatArray,
+    verts: FloatArray,
+    rays: FloatArray,
+    sides: FloatArray,
+    friction: float,
+    level: float,
+    out: FloatArray,
+) -> None:
+    """:func:`planner.exact.min_friction` per candidate (``out`` (V,) written in place): the
+    least gauge of the unit polygon over ``R = {x in Q : h_f(x) >= level}``, at a vertex of
+    ``R`` or where an edge of ``R`` crosses a ray through a vertex of the unit polygon; 0 when
+    ``R`` holds the origin, nan when ``R`` is empty.
+
+    ``verts`` (m, 2): ``Q`` (circumradius ``friction``); ``rays`` (m, 2): the unit polygon's
+    vertices; ``sides`` (m, 2): its edge normals scaled so that the gauge is ``max x . side``.
+    """
+    n_fac = facets.shape[0]
+    m = verts.shape[0]
+    h = np.empty((n_fac, 3))
+    cap = m + n_fac + 2
+    poly = np.empty((cap, 2))
+    nxt_poly = np.empty((cap, 2))
+    rows = np.empty(n_fac, dtype=np.int64)
+    row_min = np.empty(n_fac)
+    used = np.empty(n_fac, dtype=np.bool_)
+    frame = np.empty((3, 6))
+    for i in range(points.shape[0]):
+        _frame_h(points[i], normals[i], center, rho, facets, frame, h)
+        origin = np.inf
+        for f in range(n_fac):
+            if h[f, 0] < origin:
+                origin = h[f, 0]
+        if origin >= level:
+            out[i] = 0.0
+            continue
+        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
+        if count == 0:
+            out[i] = np.nan
+            continue
+        best = np.inf
+        for j in range(count):
+            px, py = poly[j, 0], poly[j, 1]
+            gauge = -np.inf
+            for k in range(m):
+                g = px * sides[k, 0] + py * sides[k, 1]
+                if g > gauge:
+                    gauge = g
+            if gauge < best:
+                best = gauge
+            jn = j + 1 if j + 1 < count else 0
+            ex, ey = poly[jn, 0] - px, poly[jn, 1] - py
+            for r in range(m):
+                dx, dy = rays[r, 0], rays[r, 1]
+                d_x_p = dx * py - dy * px
+                d_x_e = dx * ey - dy * ex
+                if d_x_e == 0.0:
+                    continue
+                t = -d_x_p / d_x_e
+                if not (t >= 0.0 and t <= 1.0):
+                    continue
+                cx, cy = px + t * ex, py + t * ey
+                gauge = -np.inf
+                for k in range(m):
+                    g = cx * sides[k, 0] + cy * sides[k, 1]
+                    if g > gauge:
+                        gauge = g
+                if gauge < best:
+                    best = gauge
+        out[i] = min(max(best, 0.0), friction)
+
+
 def exact_scan(*args: Any) -> None:
     """Compiled :func:`_exact_scan` (same arguments)."""
-    _kernel(_exact_scan)(*args)
+    _kernel("_exact_scan")(*args)
 
 
 def _pulling_scan(
@@ -370,7 +498,12 @@ def _pulling_scan(
 
 def pulling_scan(*args: Any) -> None:
     """Compiled :func:`_pulling_scan` (same arguments)."""
-    _kernel(_pulling_scan)(*args)
+    _kernel("_pulling_scan")(*args)
+
+
+def min_friction_scan(*args: Any) -> None:
+    """Compiled :func:`_min_friction_scan` (same arguments)."""
+    _kernel("_min_friction_scan")(*args)
 
 
 _WARM = [False]
@@ -404,6 +537,19 @@ def warm_up() -> None:
             np.eye(6)[None].copy(),
             1e-12,
             np.zeros(2, dtype=np.int64),
+            np.zeros(2),
+        )
+        min_friction_scan(
+            pts,
+            pts * 10,
+            np.zeros(3),
+            0.1,
+            facets,
+            verts,
+            verts * 2,
+            verts * 2,
+            0.5,
+            2e-9,
             np.zeros(2),
         )
         _WARM[0] = True

@@ -446,6 +446,7 @@ def min_friction(
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances = DEFAULT_TOLERANCES,
+    kernel: Kernel = "auto",
 ) -> FloatArray:
     """The smallest friction coefficient at which each candidate still completes force closure.
 
@@ -469,6 +470,9 @@ def min_friction(
     center : (3,) float, metres
     torque_scale : float, metres
 
+    kernel : "auto", "compiled" or "numpy"
+        As for :func:`exact_test` (``"auto"``: compiled).
+
     Returns
     -------
     min_friction : (V,) float
@@ -488,6 +492,21 @@ def min_friction(
     rays = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (m, 2) vertices of Q1
     phi = theta + np.pi / m
     sides = np.stack([np.cos(phi), np.sin(phi)], axis=1) / np.cos(np.pi / m)  # gauge = max x.side
+    if kernel != "numpy":
+        _kernels.min_friction_scan(
+            _plain(points),
+            _plain(normals),
+            _plain(center),
+            float(torque_scale),
+            _plain(cone.facets),
+            _plain(polygon_vertices(friction, m)),
+            _plain(rays),
+            _plain(sides),
+            float(friction),
+            level,
+            out,
+        )
+        return out
     basis = section_basis_wrenches(points, normals, center, torque_scale)
     chunk = max(1, _CHUNK_FLOATS // (3 * max(len(cone.facets), 1) * (m + 2)))
     for start in range(0, n_cand, chunk):

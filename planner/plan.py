@@ -41,7 +41,7 @@ from typing import Any, Literal
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
@@ -545,8 +545,20 @@ def _transplanted_bounds(
     return out
 
 
-_EXECUTORS: dict[int, ThreadPoolExecutor] = {}
 _EXECUTORS_LOCK = threading.Lock()
+_CONTROLLER: list[ThreadpoolController] = []
+
+
+def _blas_controller() -> ThreadpoolController:
+    """One process-wide threadpoolctl controller (building one scans every loaded library,
+    about a millisecond with numba's LLVM loaded: once, not per plan)."""
+    with _EXECUTORS_LOCK:
+        if not _CONTROLLER:
+            _CONTROLLER.append(ThreadpoolController())
+        return _CONTROLLER[0]
+
+
+_EXECUTORS: dict[int, ThreadPoolExecutor] = {}
 
 
 def _executor(threads: int) -> ThreadPoolExecutor:
@@ -823,7 +835,7 @@ def plan(
         cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
         # OpenBLAS worker threads spin for a while after each product and would compete with
         # the qhull threads for the cores: keep BLAS single-threaded while ranking.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _blas_controller().limit(limits=1, user_api="blas"):
             if rank_by == "epsilon":
                 chosen, eps, n_hulls = _top_by_epsilon(
                     fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads, tol

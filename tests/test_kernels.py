@@ -326,3 +326,21 @@ def test_half_space_cones_have_cells_and_certified_candidates(box, monkeypatch) 
             torque_scale=rho,
         )
         assert check.valid, (i, check.reasons)
+
+
+@pytest.mark.parametrize("obj", ["torus", "box"])
+def test_compiled_min_friction_matches_numpy(obj, request) -> None:  # type: ignore[no-untyped-def]
+    """The least friction per candidate: compiled and numpy agree (nan where infeasible, 0
+    where the normal force alone closes), on vertex candidates at m = 4, 6, 8."""
+    v, n, c, rho = request.getfixturevalue(obj)
+    rng = np.random.default_rng(41)
+    for m in (4, 6, 8):
+        _, w = _pick(v, n, c, rho, rng, m=m)
+        cone = fixed_cone(w)
+        compiled = exact.min_friction(cone, v, n, MU, m, c, rho, kernel="compiled")
+        numpy = exact.min_friction(cone, v, n, MU, m, c, rho, kernel="numpy")
+        np.testing.assert_array_equal(np.isnan(compiled), np.isnan(numpy))
+        ok = ~np.isnan(numpy)
+        np.testing.assert_allclose(compiled[ok], numpy[ok], rtol=0, atol=1e-12)
+        feasible = exact.exact_test(cone, v, n, MU, m, c, rho).feasible
+        assert ok[feasible].all() and ok.sum() >= feasible.sum()
