@@ -59,7 +59,12 @@ def _kernel(name: str) -> Callable[..., Any]:
                 # helpers first: the kernels call them through these module globals
                 for helper in ("_frame", "_frame_h", "_clip_poly"):
                     globals()[helper] = _jit(globals()[helper])
-                for kernel in ("_exact_scan", "_pulling_scan", "_min_friction_scan"):
+                for kernel in (
+                    "_exact_scan",
+                    "_pulling_scan",
+                    "_min_friction_scan",
+                    "_transplant_scan",
+                ):
                     _COMPILED[kernel] = _jit(globals()[kernel])
             compiled = _COMPILED[name]
     return compiled
@@ -421,6 +426,93 @@ def _min_friction_scan(
         out[i] = min(max(best, 0.0), friction)
 
 
+def _transplant_scan(
+    fixed: FloatArray,
+    cand: FloatArray,
+    rows: IntArray,
+    facets: IntArray,
+    n_fixed: int,
+    ridge: float,
+    out: FloatArray,
+) -> None:
+    """Epsilon upper bounds from transplanted facets (:func:`planner.plan._transplanted_bounds`;
+    ``out`` (R,) written in place).
+
+    For candidate ``rows[r]`` and each facet (6 indices: ``< n_fixed`` a fixed wrench, else
+    the candidate's own wrench ``index - n_fixed``), the unit normal ``u`` of the hyperplane
+    ``p . x = 1`` through those 6 points (solved with ``ridge`` on the diagonal, partial
+    pivoting) gives the bound ``max(h_W(u), h_c(u))``; the least over the facets is kept (inf
+    when every system is singular). Any unit ``u`` gives a valid bound, so the solve need not be
+    exact.
+    """
+    n_w = fixed.shape[0]
+    m = cand.shape[1]
+    a = np.empty((6, 7))
+    x = np.empty(6)
+    for r_i in range(rows.shape[0]):
+        c = rows[r_i]
+        best = np.inf
+        for f in range(facets.shape[0]):
+            for i in range(6):
+                idx = facets[f, i]
+                for d in range(6):
+                    if idx < n_fixed:
+                        a[i, d] = fixed[idx, d]
+                    else:
+                        a[i, d] = cand[c, idx - n_fixed, d]
+                a[i, i] += ridge
+                a[i, 6] = 1.0
+            ok = True
+            for col in range(6):
+                piv = col
+                big = abs(a[col, col])
+                for row in range(col + 1, 6):
+                    if abs(a[row, col]) > big:
+                        big = abs(a[row, col])
+                        piv = row
+                if not big > 0.0:
+                    ok = False
+                    break
+                if piv != col:
+                    for d in range(7):
+                        a[col, d], a[piv, d] = a[piv, d], a[col, d]
+                for row in range(col + 1, 6):
+                    factor = a[row, col] / a[col, col]
+                    for d in range(col, 7):
+                        a[row, d] -= factor * a[col, d]
+            if not ok:
+                continue
+            for i in range(5, -1, -1):
+                s = a[i, 6]
+                for d in range(i + 1, 6):
+                    s -= a[i, d] * x[d]
+                x[i] = s / a[i, i]
+            length = 0.0
+            for d in range(6):
+                length += x[d] * x[d]
+            length = math.sqrt(length)
+            if not (length > 0.0 and length < np.inf):
+                continue
+            hf = -np.inf
+            for n in range(n_w):
+                s = 0.0
+                for d in range(6):
+                    s += x[d] * fixed[n, d]
+                if s > hf:
+                    hf = s
+            hc = -np.inf
+            for j in range(m):
+                s = 0.0
+                for d in range(6):
+                    s += x[d] * cand[c, j, d]
+                if s > hc:
+                    hc = s
+            value = max(hf, hc) / length
+            if value < best:
+                best = value
+        out[r_i] = best
+
+
 def exact_scan(*args: Any) -> None:
     """Compiled :func:`_exact_scan` (same arguments)."""
     _kernel("_exact_scan")(*args)
@@ -506,6 +598,11 @@ def min_friction_scan(*args: Any) -> None:
     _kernel("_min_friction_scan")(*args)
 
 
+def transplant_scan(*args: Any) -> None:
+    """Compiled :func:`_transplant_scan` (same arguments)."""
+    _kernel("_transplant_scan")(*args)
+
+
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
 
@@ -550,6 +647,15 @@ def warm_up() -> None:
             verts * 2,
             0.5,
             2e-9,
+            np.zeros(2),
+        )
+        transplant_scan(
+            np.eye(6),
+            np.ones((2, 3, 6)),
+            np.arange(2),
+            np.array([[0, 1, 2, 3, 4, 6]]),
+            6,
+            1e-12,
             np.zeros(2),
         )
         _WARM[0] = True

@@ -43,6 +43,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 from threadpoolctl import ThreadpoolController
 
+from planner import _kernels
 from planner._meshcache import derived
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.certificate import Certificate
@@ -76,9 +77,9 @@ _CORNER_BARY = 1.0 - _EDGE_BARY
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
 #: facet normals (nearest the origin) each computed hull adds to the bound directions
-_LEARNED_FACETS = 8
+_LEARNED_FACETS = 32
 #: candidates (highest bounds first) that receive transplanted facets after each batch
-_TRANSPLANT_ROWS = 24
+_TRANSPLANT_ROWS = 128
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
 
@@ -508,7 +509,12 @@ def _hull_normals(points: FloatArray) -> FloatArray:
 
 
 def _transplanted_bounds(
-    fixed: FloatArray, cand: FloatArray, rows: IntArray, facets: IntArray, n_fixed: int
+    fixed: FloatArray,
+    cand: FloatArray,
+    rows: IntArray,
+    facets: IntArray,
+    n_fixed: int,
+    compiled: bool = True,
 ) -> FloatArray:
     """Epsilon bounds for candidates ``rows`` from other candidates' nearest facets.
 
@@ -516,6 +522,8 @@ def _transplanted_bounds(
     candidate's wrenches ``j`` becomes, for candidate ``c``, the hyperplane through the same
     fixed wrenches and ``c``'s wrenches ``j``: for neighbouring candidates it is nearly the facet
     that limits ``c``, so its support value ``max(h_W(u), h_c(u))`` is a tight upper bound.
+    One 6 x 6 solve per (candidate, facet): compiled (:func:`planner._kernels.transplant_scan`),
+    or in numpy with ``compiled=False``.
     """
     f = facets.reshape(-1, 6)
     f = f[(f >= 0).all(axis=1) & (f >= n_fixed).any(axis=1)]  # facets that involve the candidate
@@ -523,6 +531,18 @@ def _transplanted_bounds(
         return np.full(len(rows), np.inf)
     f = np.unique(f, axis=0)
     out = np.full(len(rows), np.inf)
+    if compiled:
+        diagonal = 1e-12 * max(float(np.abs(fixed).max()), float(np.abs(cand[rows]).max()))
+        _kernels.transplant_scan(
+            np.require(fixed, dtype=np.float64, requirements=["C", "W"]),
+            np.require(cand, dtype=np.float64, requirements=["C", "W"]),
+            np.require(rows, dtype=np.int64, requirements=["C", "W"]),
+            np.require(f, dtype=np.int64, requirements=["C", "W"]),
+            int(n_fixed),
+            diagonal,
+            out,
+        )
+        return out
     chunk = max(1, 20_000 // len(f))
     safe = np.where(f < n_fixed, f, 0)
     fixed_part = fixed[safe]  # (F, 6, 6)
@@ -635,7 +655,9 @@ def _top_by_epsilon(
         # transplanting facets costs a 6 x 6 solve per (candidate, facet): only for the
         # candidates next in line
         nxt = rest[_order(ub[rest], ids[rest])[:_TRANSPLANT_ROWS]]
-        ub[nxt] = np.minimum(ub[nxt], _transplanted_bounds(fixed, cand, nxt, facets, n_fixed))
+        # (float64 directions; the slack covers the joggle of the hulls, about 1e-11)
+        moved = _transplanted_bounds(fixed, cand, nxt, facets, n_fixed) + 1e-4 * slack
+        ub[nxt] = np.minimum(ub[nxt], moved)
     chosen = np.flatnonzero(done)
     chosen = chosen[_order(eps[chosen], ids[chosen])][:k]
     return chosen, eps[chosen], int(done.sum())

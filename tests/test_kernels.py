@@ -344,3 +344,33 @@ def test_compiled_min_friction_matches_numpy(obj, request) -> None:  # type: ign
         np.testing.assert_allclose(compiled[ok], numpy[ok], rtol=0, atol=1e-12)
         feasible = exact.exact_test(cone, v, n, MU, m, c, rho).feasible
         assert ok[feasible].all() and ok.sum() >= feasible.sum()
+
+
+def test_compiled_transplanted_bounds_match_numpy_and_bound_epsilon() -> None:
+    """The transplanted facets' bounds: compiled and numpy agree where the facet's system is well
+    conditioned (nearly coplanar points make the direction depend on the tiny ridge and the
+    pivoting; any direction is a valid bound), and every bound of both is at least the
+    candidate's epsilon (a hull per candidate)."""
+    from planner.plan import _transplanted_bounds
+    from planner.quality import grasp_epsilons
+
+    mesh = torus1225()
+    v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+    idx = np.array([400, 10, 800])
+    fixed = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho).reshape(-1, 6)
+    res = nth_finger(v[idx], n[idx], v, n, friction=MU, cone_edges=8, center=c, torque_scale=rho)
+    feas = np.flatnonzero(res.feasible)[:60]
+    assert len(feas) >= 30
+    cand = primitive_wrenches(v[feas], n[feas], MU, 8, c, rho)
+    _, _, facets = grasp_epsilons(fixed, cand[:4], nearest=8)
+    rows = np.arange(4, len(feas))
+    compiled = _transplanted_bounds(fixed, cand, rows, facets, len(fixed))
+    numpy = _transplanted_bounds(fixed, cand, rows, facets, len(fixed), compiled=False)
+    assert np.isfinite(compiled).all()
+    assert np.isclose(compiled, numpy, rtol=1e-9, atol=1e-12).mean() >= 0.8
+    np.testing.assert_allclose(compiled, numpy, rtol=1e-2)
+    truth, _, _ = grasp_epsilons(fixed, cand[rows])
+    # (the hulls are joggled: epsilon to about 1e-11)
+    assert (compiled >= truth - 1e-9).all() and (numpy >= truth - 1e-9).all()
