@@ -8,9 +8,16 @@ once, as a lab or the service does, so ``mesh`` is not part of the plan time):
 * ``torus100k``: the same problem on a torus of 100,352 faces (``planner.objects.torus`` with a
   224 x 224 grid) with 20,000 seeded surface candidates.
 
-Prints the median of each stage (ms), the total's median and spread, the number of epsilon hulls
-computed, and PASS/FAIL against the targets: torus1225 median under 50 ms, the large mesh under
-1 s.
+The demo problem runs twice: with the caches a service has after its first request on these
+fixed contacts (the fixed cone, its certificate bases and the fixed hull's bound directions,
+kept per fixed wrench set by ``planner.cone.cached_fixed_cone``), and cold (those caches
+cleared before every plan, as for new fixed contacts). The compiled kernels are loaded first
+(``planner.exact.warm_up``, as the service does at start-up).
+
+Prints the median of each stage (ms), of the time inside the epsilon hulls (part of
+``ranking``: qhull, measured around ``planner.quality.grasp_epsilons``), the total's median and
+spread, the number of epsilon hulls computed, and PASS/FAIL against the targets: torus1225
+median under 50 ms (warm and cold), the large mesh under 1 s.
 
 Run: ``python bench/plan.py [--runs 15] [--threads N]``
 """
@@ -19,18 +26,53 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import time
+from typing import Any
 
 import numpy as np
 
+import planner.plan as plan_module
 from planner.collision import FingerModel, Plane
+from planner.cone import clear_cache
+from planner.exact import warm_up
 from planner.mesh import MeshInfo, mesh_from_arrays
 from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus, torus1225
 from planner.plan import plan
 
 STAGES = ("snap", "candidates", "force_closure", "collisions", "ranking", "details", "total")
 
+#: wall ms spent inside grasp_epsilons during the current plan
+_HULL_MS = [0.0]
+_grasp_epsilons = plan_module.grasp_epsilons
 
-def _case(mesh: MeshInfo, contacts: np.ndarray, runs: int, threads: int | None, **kw: object):  # type: ignore[no-untyped-def]
+
+def _timed_epsilons(*args: Any, **kwargs: Any) -> Any:
+    t = time.perf_counter()
+    try:
+        return _grasp_epsilons(*args, **kwargs)
+    finally:
+        _HULL_MS[0] += (time.perf_counter() - t) * 1e3
+
+
+plan_module.grasp_epsilons = _timed_epsilons  # type: ignore[assignment]
+
+
+def _plan(mesh: MeshInfo, contacts: np.ndarray, cold: bool, **args: Any) -> tuple[Any, float]:
+    if cold:
+        clear_cache()
+    _HULL_MS[0] = 0.0
+    result = plan(mesh, contacts, **args)
+    return result, _HULL_MS[0]
+
+
+def _case(  # type: ignore[no-untyped-def]
+    mesh: MeshInfo,
+    contacts: np.ndarray,
+    runs: int,
+    threads: int | None,
+    cold: bool = False,
+    **kw: object,
+):
     zmin = float(np.asarray(mesh.mesh.vertices)[:, 2].min())
     args = {
         "finger": FingerModel(*DEMO_FINGER),
@@ -39,16 +81,19 @@ def _case(mesh: MeshInfo, contacts: np.ndarray, runs: int, threads: int | None, 
         "threads": threads,
         **kw,
     }
-    plan(mesh, contacts, **args)  # warm-up
-    results = [plan(mesh, contacts, **args) for _ in range(runs)]
-    return results
+    _plan(mesh, contacts, cold, **args)  # warm-up
+    return [_plan(mesh, contacts, cold, **args) for _ in range(runs)]
 
 
-def _row(name: str, results) -> tuple[str, float]:  # type: ignore[no-untyped-def]
+def _row(name: str, runs) -> tuple[str, float]:  # type: ignore[no-untyped-def]
+    results = [r for r, _ in runs]
     med = {s: statistics.median(r.timings_ms[s] for r in results) for s in STAGES}
+    hulls = statistics.median(h for _, h in runs)
     totals = [r.timings_ms["total"] for r in results]
     r0 = results[0]
-    cells = " | ".join(f"{med[s]:.1f}" for s in STAGES)
+    cells = " | ".join(
+        f"{med[s]:.1f}" + (f" ({hulls:.1f})" if s == "ranking" else "") for s in STAGES
+    )
     line = (
         f"| {name} | {len(r0.candidate_ids)} | {r0.feasible_count} | {r0.collision_free_count} | "
         f"{int(r0.timings_ms['epsilon_hulls'])} | {cells} | {min(totals):.1f}-{max(totals):.1f} |"
@@ -61,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=15)
     parser.add_argument("--threads", type=int, default=None)
     args = parser.parse_args(argv)
+    warm_up()
 
     small = torus1225()
     small_info = mesh_from_arrays(np.asarray(small.vertices), np.asarray(small.faces))
@@ -71,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     small_runs = _case(small_info, contacts, args.runs, args.threads)
     rows.append(_row("torus1225 (vertices)", small_runs))
+    cold_runs = _case(small_info, contacts, args.runs, args.threads, cold=True)
+    rows.append(_row("torus1225 (vertices), cold caches", cold_runs))
     big_runs = _case(
         big_info,
         contacts,
@@ -87,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         "| case | candidates | feasible | collision-free | eps hulls | "
-        + " | ".join(STAGES)
+        + " | ".join(s if s != "ranking" else "ranking (in hulls)" for s in STAGES)
         + " | total range |"
     )
     print("|" + "---|" * (6 + len(STAGES)))
@@ -95,9 +143,10 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     checks = [
         ("torus1225 median total < 50 ms", rows[0][1] < 50.0),
-        ("torus100k median total < 1000 ms", rows[1][1] < 1000.0),
+        ("torus1225 cold caches median total < 50 ms", rows[1][1] < 50.0),
+        ("torus100k median total < 1000 ms", rows[2][1] < 1000.0),
     ]
-    print(f"\nratio torus100k / torus1225 median total: {rows[1][1] / rows[0][1]:.1f}")
+    print(f"\nratio torus100k / torus1225 median total: {rows[2][1] / rows[0][1]:.1f}")
     print("\ntargets:")
     for label, ok in checks:
         print(f"  {'PASS' if ok else 'FAIL'}  {label}")

@@ -80,6 +80,9 @@ _BOUND_DIRECTIONS = 256
 _LEARNED_FACETS = 32
 #: candidates (highest bounds first) that receive transplanted facets after each batch
 _TRANSPLANT_ROWS = 128
+#: hulls per round and thread (more rounds: tighter bounds before each hull; fewer: less
+#: overhead per hull)
+_BATCH_PER_THREAD = 1
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
 
@@ -627,7 +630,7 @@ def _top_by_epsilon(
     ub = bounds(dirs, np.arange(n))
     eps = np.full(n, np.nan)
     done = np.zeros(n, dtype=bool)
-    batch = 2 * threads
+    batch = _BATCH_PER_THREAD * threads
     n_fixed = len(fixed)
     executor = _executor(threads)
     while True:
