@@ -36,10 +36,11 @@ services:
       GRASP_MAX_BODY_BYTES: "67108864"
       GRASP_MAX_MESH_FACES: "500000"
       GRASP_CACHE_BYTES: "268435456"
-      # address space per planning worker: 2 x 768 MiB plus the server fit the 2 GiB limit (a
-      # plan on a 100,000-face mesh with 20,000 candidates peaks at about 600 MB); a hostile
+      # address space per planning worker (virtual, not resident): a plan on a 100,000-face
+      # mesh with 20,000 candidates peaks at about 800 MiB of it, 170 MiB of which is numba's
+      # LLVM mapped in (resident: about 320 MB per worker, so two fit the 2 GiB limit); a hostile
       # file that needs more fails alone with 413 instead of getting the container OOM-killed
-      GRASP_WORKER_MEMORY_BYTES: "805306368"
+      GRASP_WORKER_MEMORY_BYTES: "1073741824"
     deploy:
       resources:
         limits:
