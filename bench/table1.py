@@ -101,7 +101,10 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
                 **kwargs,  # type: ignore[arg-type]
             )
 
+        res = None
         for key, kwargs in METHODS.items():
+            # free the previous method's result (all bases: large arrays) before timing
+            del res
             clear_cache()
             t = time.perf_counter()
             res = call(kwargs)
@@ -113,6 +116,7 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
             if key == "exact":
                 calls["cold"].append({**res.timings_ms, "wall": wall * 1e3})  # type: ignore[attr-defined]
                 for _ in range(3):  # the same fixed contacts again: cached cone and bases
+                    again = None
                     t = time.perf_counter()
                     again = call(kwargs)
                     wall = time.perf_counter() - t

@@ -517,15 +517,11 @@ def nth_finger(
                     if found.all():
                         break
                     redo = newly[~found]
-                    if attempt < _WITNESS_RETRIES:
-                        # the witness lies on walls between cells (symmetry): a random one
-                        # usually does not
-                        g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
-                        idx2, coef2, cmargin2, found2 = quick(g)
-                    else:
-                        # still on walls: the thorough search, on the first witness
-                        g = cert_wrench[redo]
-                        idx2, coef2, cmargin2, found2 = thorough(g)
+                    # the witness lies on walls between cells (symmetry): a random one does
+                    # not; the last try takes the thorough search
+                    g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
+                    search = quick if attempt < _WITNESS_RETRIES else thorough
+                    idx2, coef2, cmargin2, found2 = search(g)
                     hit = redo[found2]
                     cert_idx[hit], cert_coef[hit], cert_wrench[hit] = (
                         idx2[found2],
