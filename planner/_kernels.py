@@ -31,6 +31,9 @@ from planner._types import FloatArray, IntArray
 
 logger = logging.getLogger(__name__)
 
+#: facets tried one by one (adaptive order) before all are evaluated together
+_PROBE = 4
+
 #: values of ``ExactOutcome.decided_by`` (mirrors :mod:`planner.exact`)
 VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
 
@@ -57,7 +60,7 @@ def _kernel(name: str) -> Callable[..., Any]:
         with _LOCK:
             if not _COMPILED:
                 # helpers first: the kernels call them through these module globals
-                for helper in ("_frame", "_frame_h", "_clip_poly"):
+                for helper in ("_frame", "_facet_values", "_frame_h", "_clip_poly"):
                     globals()[helper] = _jit(globals()[helper])
                 for kernel in (
                     "_exact_scan",
@@ -75,7 +78,7 @@ def _exact_scan(
     normals: FloatArray,
     center: FloatArray,
     rho: float,
-    facets: FloatArray,
+    facets_t: FloatArray,
     order: IntArray,
     verts: FloatArray,
     tol: float,
@@ -93,8 +96,8 @@ def _exact_scan(
         Candidates (metres) and their outward unit normals.
     center : (3,) float, metres
     rho : float, metres
-    facets : (F, 6) float
-        Unit outward facet normals of the fixed cone, F >= 1.
+    facets_t : (6, F) float
+        Unit outward facet normals of the fixed cone, one per column, F >= 1.
     order : (F,) int
         Facets to try first for a single-facet rejection, first to last (a permutation; it is
         updated in place: the last rejecting facet moves to the front).
@@ -106,9 +109,11 @@ def _exact_scan(
         Outputs.
     """
     n_cand = points.shape[0]
-    n_fac = facets.shape[0]
+    n_fac = facets_t.shape[1]
     m = verts.shape[0]
-    h = np.empty((n_fac, 3))
+    n_probe = min(_PROBE, n_fac)
+    h = np.empty((3, n_fac))
+    vmax = np.empty(n_fac)
     cap = m + n_fac + 2
     poly = np.empty((cap, 2))
     nxt_poly = np.empty((cap, 2))
@@ -122,26 +127,45 @@ def _exact_scan(
         margin[i] = 0.0
         witness[i, 0] = 0.0
         witness[i, 1] = 0.0
-        # 1. facets in the adaptive order; stop at one that rejects the whole polygon
+        # 1. a few facets in the adaptive order: most rejected candidates stop here
         rejected = False
+        for q in range(n_probe):
+            f = order[q]
+            h0, h1, h2 = 0.0, 0.0, 0.0
+            for d in range(6):
+                h0 += frame[0, d] * facets_t[d, f]
+                h1 += frame[1, d] * facets_t[d, f]
+                h2 += frame[2, d] * facets_t[d, f]
+            top = -np.inf
+            for j in range(m):
+                v = h0 + verts[j, 0] * h1 + verts[j, 1] * h2
+                if v > top:
+                    top = v
+            if top <= tol and h0 <= tol:
+                # h_f <= tol on all of Q and at its centre: no sample can accept either
+                rejected = True
+                if q > 0:
+                    order[q] = order[0]
+                    order[0] = f
+                break
+        if rejected:
+            decided[i] = FACET_REJECT
+            continue
+        # 2. every facet (loops over facets, which vectorise), then the same single-facet test
+        _facet_values(frame, facets_t, h)
+        for f in range(n_fac):
+            vmax[f] = -np.inf
+        for j in range(m):
+            vx, vy = verts[j, 0], verts[j, 1]
+            for f in range(n_fac):
+                v = h[0, f] + vx * h[1, f] + vy * h[2, f]
+                vmax[f] = max(vmax[f], v)
         any_reject = False
         for q in range(n_fac):
             f = order[q]
-            for k in range(3):
-                s = 0.0
-                for d in range(6):
-                    s += frame[k, d] * facets[f, d]
-                h[f, k] = s
-            h0, h1, h2 = h[f, 0], h[f, 1], h[f, 2]
-            vmax = -np.inf
-            for j in range(m):
-                v = h0 + verts[j, 0] * h1 + verts[j, 1] * h2
-                if v > vmax:
-                    vmax = v
-            if vmax <= tol:
+            if vmax[f] <= tol:
                 any_reject = True
-                if h0 <= tol:
-                    # h_f <= tol on all of Q and at its centre: no sample can accept either
+                if h[0, f] <= tol:
                     rejected = True
                     if q > 0:
                         order[q] = order[0]
@@ -150,7 +174,7 @@ def _exact_scan(
         if rejected:
             decided[i] = FACET_REJECT
             continue
-        # 2. the centre and the vertices of Q: a witness with min_f h_f > tol accepts
+        # 3. the centre and the vertices of Q: a witness with min_f h_f > tol accepts
         best_val = -np.inf
         best_s = 0
         for s_idx in range(m + 1):
@@ -160,9 +184,8 @@ def _exact_scan(
                 x1, x2 = verts[s_idx - 1, 0], verts[s_idx - 1, 1]
             worst = np.inf
             for f in range(n_fac):
-                v = h[f, 0] + x1 * h[f, 1] + x2 * h[f, 2]
-                if v < worst:
-                    worst = v
+                v = h[0, f] + x1 * h[1, f] + x2 * h[2, f]
+                worst = min(worst, v)
             if worst > best_val:
                 best_val = worst
                 best_s = s_idx
@@ -177,7 +200,7 @@ def _exact_scan(
         if any_reject:
             decided[i] = FACET_REJECT
             continue
-        # 3. clip Q by h_f >= level over the facets not satisfied on all of Q, most violated
+        # 4. clip Q by h_f >= level over the facets not satisfied on all of Q, most violated
         # first (planner.exact.clip_polygons)
         count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
         if count == 0:
@@ -190,7 +213,7 @@ def _exact_scan(
             c2 += weight * poly[j, 1]
         value = np.inf
         for f in range(n_fac):
-            v = h[f, 0] + c1 * h[f, 1] + c2 * h[f, 2]
+            v = h[0, f] + c1 * h[1, f] + c2 * h[2, f]
             if v < value:
                 value = v
         if value > tol:
@@ -203,6 +226,19 @@ def _exact_scan(
             decided[i] = CLIP_REJECT
 
 
+def _facet_values(frame: FloatArray, facets_t: FloatArray, h: FloatArray) -> None:
+    """(3, F) ``h``: each facet's affine function on the friction polygon, ``h[k, f] =
+    frame[k] . facets_t[:, f]`` (the facets innermost, so the loop vectorises)."""
+    n_fac = facets_t.shape[1]
+    for k in range(3):
+        for f in range(n_fac):
+            h[k, f] = 0.0
+        for d in range(6):
+            w = frame[k, d]
+            for f in range(n_fac):
+                h[k, f] += w * facets_t[d, f]
+
+
 def _clip_poly(
     h: FloatArray,
     verts: FloatArray,
@@ -213,7 +249,7 @@ def _clip_poly(
     row_min: FloatArray,
     used: np.ndarray,
 ) -> int:
-    """Clip the polygon ``verts`` by ``h[f, 0] + h[f, 1] x1 + h[f, 2] x2 >= level`` for every
+    """Clip the polygon ``verts`` by ``h[0, f] + h[1, f] x1 + h[2, f] x2 >= level`` for every
     facet ``f`` (:func:`planner.exact.clip_polygons` for one candidate): the facets not satisfied
     at every vertex, sorted by their minimum there, then, each round, the one the current
     polygon violates most (Sutherland-Hodgman), until every one holds or the polygon is empty.
@@ -222,13 +258,13 @@ def _clip_poly(
     ``nxt_poly``, ``rows``, ``row_min``, ``used`` are scratch arrays (at least ``m + F + 2``
     rows for the polygons, ``F`` for the others).
     """
-    n_fac = h.shape[0]
+    n_fac = h.shape[1]
     m = verts.shape[0]
     n_rows = 0
     for f in range(n_fac):
         low = np.inf
         for j in range(m):
-            v = h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2]
+            v = h[0, f] + verts[j, 0] * h[1, f] + verts[j, 1] * h[2, f]
             if v < low:
                 low = v
         if low < level:
@@ -260,7 +296,7 @@ def _clip_poly(
             f = rows[a]
             low = np.inf
             for j in range(count):
-                v = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2]
+                v = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f]
                 if v < low:
                     low = v
             if low < pick_val:
@@ -273,8 +309,8 @@ def _clip_poly(
         new_count = 0
         for j in range(count):
             jn = j + 1 if j + 1 < count else 0
-            s0 = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2] - level
-            s1 = h[f, 0] + poly[jn, 0] * h[f, 1] + poly[jn, 1] * h[f, 2] - level
+            s0 = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f] - level
+            s1 = h[0, f] + poly[jn, 0] * h[1, f] + poly[jn, 1] * h[2, f] - level
             inside = s0 >= 0.0
             if inside:
                 nxt_poly[new_count, 0] = poly[j, 0]
@@ -299,19 +335,14 @@ def _frame_h(
     normal: FloatArray,
     center: FloatArray,
     rho: float,
-    facets: FloatArray,
+    facets_t: FloatArray,
     frame: FloatArray,
     h: FloatArray,
 ) -> None:
     """The wrenches of ``n_in``, ``t1``, ``t2`` at one contact (``frame``, (3, 6)) and every
-    facet's affine function on the friction polygon (``h``, (F, 3))."""
+    facet's affine function on the friction polygon (``h``, (3, F))."""
     _frame(point, normal, center, rho, frame)
-    for f in range(facets.shape[0]):
-        for k in range(3):
-            s = 0.0
-            for d in range(6):
-                s += frame[k, d] * facets[f, d]
-            h[f, k] = s
+    _facet_values(frame, facets_t, h)
 
 
 def _frame(
@@ -355,7 +386,7 @@ def _min_friction_scan(
     normals: FloatArray,
     center: FloatArray,
     rho: float,
-    facets: FloatArray,
+    facets_t: FloatArray,
     verts: FloatArray,
     rays: FloatArray,
     sides: FloatArray,
@@ -368,12 +399,13 @@ def _min_friction_scan(
     ``R`` or where an edge of ``R`` crosses a ray through a vertex of the unit polygon; 0 when
     ``R`` holds the origin, nan when ``R`` is empty.
 
-    ``verts`` (m, 2): ``Q`` (circumradius ``friction``); ``rays`` (m, 2): the unit polygon's
+    ``facets_t`` (6, F): the facet normals as columns; ``verts`` (m, 2): ``Q`` (circumradius
+    ``friction``); ``rays`` (m, 2): the unit polygon's
     vertices; ``sides`` (m, 2): its edge normals scaled so that the gauge is ``max x . side``.
     """
-    n_fac = facets.shape[0]
+    n_fac = facets_t.shape[1]
     m = verts.shape[0]
-    h = np.empty((n_fac, 3))
+    h = np.empty((3, n_fac))
     cap = m + n_fac + 2
     poly = np.empty((cap, 2))
     nxt_poly = np.empty((cap, 2))
@@ -382,11 +414,11 @@ def _min_friction_scan(
     used = np.empty(n_fac, dtype=np.bool_)
     frame = np.empty((3, 6))
     for i in range(points.shape[0]):
-        _frame_h(points[i], normals[i], center, rho, facets, frame, h)
+        _frame_h(points[i], normals[i], center, rho, facets_t, frame, h)
         origin = np.inf
         for f in range(n_fac):
-            if h[f, 0] < origin:
-                origin = h[f, 0]
+            if h[0, f] < origin:
+                origin = h[0, f]
         if origin >= level:
             out[i] = 0.0
             continue
@@ -520,7 +552,7 @@ def exact_scan(*args: Any) -> None:
 
 def _pulling_scan(
     targets: FloatArray,
-    facets: FloatArray,
+    facets_t: FloatArray,
     apex_dot: FloatArray,
     start: IntArray,
     members: IntArray,
@@ -541,7 +573,8 @@ def _pulling_scan(
     ----------
     targets : (U, 6) float
         Wrenches ``g`` with ``-g`` in ``int(C)``.
-    facets : (F, 6) float
+    facets_t : (6, F) float
+        The facet normals as columns.
     apex_dot : (F,) float
         ``facets @ a``.
     start : (F + 1,) int, members : (K,) int
@@ -555,18 +588,22 @@ def _pulling_scan(
         Outputs: the chosen basis (-1: none) and its margin ``min_i -(unit_rows @ g)_i``.
     """
     n_t = targets.shape[0]
-    n_fac = facets.shape[0]
+    n_fac = facets_t.shape[1]
+    dots = np.empty(n_fac)
     for u in range(n_t):
+        for f in range(n_fac):
+            dots[f] = 0.0
+        for d in range(6):
+            w = targets[u, d]
+            for f in range(n_fac):
+                dots[f] -= w * facets_t[d, f]
         t_best = np.inf
         f_best = -1
         for f in range(n_fac):
             ad = apex_dot[f]
             if ad >= -exit_tol:
                 continue
-            s = 0.0
-            for d in range(6):
-                s -= facets[f, d] * targets[u, d]
-            t = s / ad
+            t = dots[f] / ad
             if t < t_best:
                 t_best = t
                 f_best = f
@@ -617,17 +654,17 @@ def warm_up() -> None:
         theta = 2.0 * np.pi * np.arange(6) / 6
         verts = 0.5 * np.stack([np.cos(theta), np.sin(theta)], axis=1)
         pts = np.array([[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]])
-        facets = np.eye(6)[:2]
         out = (
             np.zeros(2, dtype=np.bool_),
             np.zeros(2),
             np.zeros((2, 2)),
             np.zeros(2, dtype=np.int8),
         )
-        exact_scan(pts, pts * 10, np.zeros(3), 0.1, facets, np.arange(2), verts, 1e-9, 2e-9, *out)
+        facets_t = np.ascontiguousarray(np.eye(6)[:, :2])  # (6, F): two facets as columns
+        exact_scan(pts, pts * 10, np.zeros(3), 0.1, facets_t, np.arange(2), verts, 1e-9, 2e-9, *out)
         pulling_scan(
             np.ones((2, 6)),
-            facets,
+            facets_t,
             -np.ones(2),
             np.array([0, 1, 1]),
             np.zeros(1, dtype=np.int64),
@@ -641,7 +678,7 @@ def warm_up() -> None:
             pts * 10,
             np.zeros(3),
             0.1,
-            facets,
+            facets_t,
             verts,
             verts * 2,
             verts * 2,

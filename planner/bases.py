@@ -379,7 +379,7 @@ def pulling_certificates(
     found = np.zeros(n, dtype=bool)
     todo = np.arange(n)
     g_all = np.require(targets, dtype=np.float64, requirements=["C", "W"])
-    fac = np.require(facets, dtype=np.float64, requirements=["C", "W"])
+    fac = np.require(facets.T, dtype=np.float64, requirements=["C", "W"])  # (6, F)
     for item in covers:
         if len(todo) == 0:
             break
