@@ -533,8 +533,9 @@ def nth_finger(
                 n_uncertified = int((~found).sum())
             times["certificates"] = (time.perf_counter() - t) * 1e3
 
-    basis_pairs = np.stack([cert_idx // m, cert_idx % m], axis=2)
-    basis_pairs[cert_idx < 0] = -1
+    basis_pairs = np.full((n_cand, 6, 2), -1, dtype=np.intp)
+    has = np.flatnonzero(cert_idx[:, 0] >= 0)  # rows are set whole
+    basis_pairs[has, :, 0], basis_pairs[has, :, 1] = np.divmod(cert_idx[has], m)
     times["total"] = (time.perf_counter() - t0) * 1e3
     return NthFingerResult(
         feasible=feasible,

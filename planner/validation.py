@@ -75,11 +75,13 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
     safe = np.where(scale > 0, scale, 1.0)
     unit = arr / safe[:, None]
-    norms = np.linalg.norm(unit, axis=1) * scale
+    length = np.linalg.norm(unit, axis=1)
+    norms = length * scale
     if arr.shape[0] and not np.all(norms > 1e-12):
         bad = int(np.argmin(norms))
         raise InputError(field, f"expected non-zero normals; row {bad} has length {norms[bad]:.3g}")
-    out: FloatArray = unit / np.linalg.norm(unit, axis=1)[:, None]
+    unit /= length[:, None]
+    out: FloatArray = unit
     return out
 
 
