@@ -16,8 +16,10 @@ When ``C`` is pointed with room to spare (the minimum-norm point ``z`` of the hu
 generators is clearly away from the origin, so ``z . w > 0`` for every generator) the same facets
 come cheaper from a 5D hull: the section ``{x : z . x = 1}`` of ``C`` is the polytope
 ``conv(w / (z . w))``, whose facets are the sections of ``C``'s facets (about a third of the 6D
-hull's time: no apex at the origin to triangulate around). Cones with a lineality space, ``R^6``
-and nearly flat sections take the 6D hull.
+hull's time: no apex at the origin to triangulate around). A half-space (contacts on a box face
+or a cylinder side give them) is recognised from the same minimum-norm problem and needs no 6D
+hull either. Other cones with a lineality space, ``R^6`` and nearly flat sections take the 6D
+hull.
 
 :func:`cached_fixed_cone` keeps the cones of the last few distinct fixed wrench sets (keyed by
 their bytes), with data derived from them (:func:`cone_derived`), so repeated queries with the
@@ -148,7 +150,7 @@ def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
     z_norm = float(np.linalg.norm(z))
     along = unit @ z
     if not z_norm > 0 or float(along.min()) < _SECTION_MIN * z_norm:
-        return None
+        return _half_space_cone(wrenches, unit, lam, tol)
     # orthonormal basis of the hyperplane orthogonal to z
     q, _ = np.linalg.qr(np.column_stack([z, np.eye(6)]))
     basis = q[:, 1:6]
@@ -168,6 +170,37 @@ def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
     cells = np.sort(hull.simplices, axis=1)
     return FixedCone(
         facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
+    )
+
+
+def _half_space_cone(
+    wrenches: Wrenches, unit: FloatArray, lam: FloatArray, tol: Tolerances
+) -> FixedCone | None:
+    """The cone when it is a half-space, recognised without a 6D hull; None otherwise.
+
+    ``lam`` is the minimum-norm combination of the unit generators ``unit`` (about 0 here: the
+    cone is not pointed), so its support ``S`` positively spans a subspace of the lineality
+    space. When ``S`` spans a hyperplane ``H`` (5 dimensions) and every generator lies on one
+    side of it, the cone is that closed half-space: ``H`` is inside it, and so is every
+    generator off ``H``. Those are the half-spaces of contacts on a box face or a cylinder side.
+    """
+    support = np.flatnonzero(lam > 1e-9 * float(lam.max()))
+    if len(support) < 6:
+        return None
+    _, sv, vt = np.linalg.svd(unit[support])
+    if len(sv) < 6 or not (sv[5] <= 1e-9 * sv[0] and sv[4] > 1e-6 * sv[0]):
+        return None
+    normal = vt[5]
+    side = unit @ normal
+    lim = 1e3 * tol.strict
+    if float(side.max()) > lim:
+        normal, side = -normal, -side
+    if float(side.max()) > lim or not float(side.min()) < -lim:
+        return None
+    return FixedCone(
+        facets=normal[None, :].copy(),
+        full_space=False,
+        cells=_half_space_cells(wrenches, normal, tol),
     )
 
 
@@ -217,13 +250,18 @@ def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -
         return np.zeros((0, 5), dtype=np.intp)
     q, _ = np.linalg.qr(np.column_stack([normal, np.eye(6)]))
     coords = (wrenches[on] / scale) @ q[:, 1:6]  # (k, 5) in H
-    try:
-        hull = ConvexHull(coords, qhull_options="Qx")
-    except (QhullError, ValueError):
-        return np.zeros((0, 5), dtype=np.intp)
-    if not float(hull.equations[:, 5].max()) < -tol.strict:  # the origin is inside
-        return np.zeros((0, 5), dtype=np.intp)
-    return np.unique(np.sort(on[hull.simplices], axis=1), axis=0)
+    # Joggled first: these points are very degenerate (each contact's edges in a plane), the
+    # exact hull merges for milliseconds. The cells only need to cover H: a certificate built
+    # on one is checked on the real wrenches, and a wrench in a sliver of a gap takes the
+    # fallbacks.
+    for options in ("QJ", "Qx"):
+        try:
+            hull = ConvexHull(coords, qhull_options=options)
+        except (QhullError, ValueError):
+            continue
+        if float(hull.equations[:, 5].max()) < -tol.strict:  # the origin is inside
+            return np.unique(np.sort(on[hull.simplices], axis=1), axis=0)
+    return np.zeros((0, 5), dtype=np.intp)
 
 
 _CACHE: OrderedDict[bytes, tuple[FixedCone, dict[str, Any]]] = OrderedDict()

@@ -67,6 +67,8 @@ _EXACT_CODES = np.array([-2, -1, 0, 2, 3], dtype=np.int8)
 _TARGET_SAMPLE = 1024
 #: fresh random witnesses tried for a candidate no basis certifies
 _WITNESS_RETRIES = 3
+#: up to this many wrenches left after the first pools go to the LP before the other pools
+_LP_FIRST = 16
 #: random bases tried for wrenches that no triangulation cell certifies
 _FALLBACK_BASES = 4000
 #: at most this many of their wrenches are scored (a seeded subsample beyond it)
@@ -265,25 +267,31 @@ def _certify(
             coeffs[hit] = np.einsum("uij,uj->ui", pool.inverse[best[ok]], wrenches[hit])
             found[hit] = True
 
+    def lp() -> None:
+        for i in np.flatnonzero(~found):
+            support = _lp_basis(flat, wrenches[i], tol)
+            if support is None:
+                continue
+            try:
+                beta = np.linalg.solve(flat[support].T, wrenches[i])
+            except np.linalg.LinAlgError:
+                continue
+            inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
+            value = float(np.min(-beta / inv_rows))
+            if value > tol.strict:
+                indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+
     for pool in pools:
         use(pool)
+    if 0 < (~found).sum() <= _LP_FIRST:
+        # a few left: one LP each costs less than building the pools below
+        lp()
     if not found.all():
         use(triangulation if triangulation is not None else triangulation_pool(flat, rng, tol))
     if not found.all():
         # wrenches on the walls of every cell so far: a large random pool is off those walls
         use(select_random(flat, _FALLBACK_BASES, rng, tol))
-    for i in np.flatnonzero(~found):
-        support = _lp_basis(flat, wrenches[i], tol)
-        if support is None:
-            continue
-        try:
-            beta = np.linalg.solve(flat[support].T, wrenches[i])
-        except np.linalg.LinAlgError:
-            continue
-        inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
-        value = float(np.min(-beta / inv_rows))
-        if value > tol.strict:
-            indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+    lp()
     return indices, coeffs, found_margin, found
 
 

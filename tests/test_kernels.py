@@ -242,6 +242,36 @@ def test_section_cone_equals_the_origin_hull() -> None:
     assert used >= 30
 
 
+def test_cones_without_the_6d_hull_equal_it() -> None:
+    """fixed_cone (section hull, half-space recognition, else the 6D hull) against the 6D hull
+    through the origin on seeded contact sets of every benchmark object: the same facets, and
+    the same verdict on "already force closure"; half-spaces occur and are recognised."""
+    rng = np.random.default_rng(5)
+    half = 0
+    for mesh in benchmark_objects().values():
+        v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+        c = np.asarray(mesh.center_mass)
+        rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+        for trial in range(60):
+            k, m = (4, 3, 3)[trial % 3], (6, 8, 4)[trial % 3]
+            idx = rng.choice(len(v), k, replace=False)
+            w = primitive_wrenches(v[idx], n[idx], MU, m, c, rho).reshape(-1, 6)
+            sv = np.linalg.svd(w, compute_uv=False)
+            if sv[-1] <= 1e-9 * sv[0]:
+                continue
+            ref = _origin_hull_cone(w, TOL)
+            got = fixed_cone(w, TOL)
+            assert got.full_space == ref.full_space
+            if ref.full_space:
+                continue
+            close = np.abs(ref.facets @ got.facets.T - 1.0) < 1e-9
+            assert close.any(axis=1).all() and close.any(axis=0).all()
+            if len(ref.facets) == 1 and _section_cone(w, TOL) is not None:
+                half += 1
+                assert len(got.cells) > 0
+    assert half >= 2
+
+
 def test_cached_fixed_cone_keys_by_the_wrenches(torus) -> None:  # type: ignore[no-untyped-def]
     v, n, c, rho = torus
     clear_cache()
