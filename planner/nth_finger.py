@@ -11,6 +11,7 @@ from typing import Literal
 import numpy as np
 from scipy.optimize import linprog
 
+from planner._threads import blas_single_unless
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.bases import (
     BasisSet,
@@ -346,6 +347,7 @@ def _exact_certifier(
     return quick, thorough
 
 
+@blas_single_unless("method", "sufficient")  # the sufficient test's large products may thread
 def nth_finger(
     fixed_points: object,
     fixed_normals: object,

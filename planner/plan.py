@@ -41,10 +41,10 @@ from typing import Any, Literal
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
-from threadpoolctl import ThreadpoolController
 
 from planner import _kernels
 from planner._meshcache import derived
+from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
@@ -569,18 +569,6 @@ def _transplanted_bounds(
 
 
 _EXECUTORS_LOCK = threading.Lock()
-_CONTROLLER: list[ThreadpoolController] = []
-
-
-def _blas_controller() -> ThreadpoolController:
-    """One process-wide threadpoolctl controller (building one scans every loaded library,
-    about a millisecond with numba's LLVM loaded: once, not per plan)."""
-    with _EXECUTORS_LOCK:
-        if not _CONTROLLER:
-            _CONTROLLER.append(ThreadpoolController())
-        return _CONTROLLER[0]
-
-
 _EXECUTORS: dict[int, ThreadPoolExecutor] = {}
 
 
@@ -860,7 +848,7 @@ def plan(
         cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
         # OpenBLAS worker threads spin for a while after each product and would compete with
         # the qhull threads for the cores: keep BLAS single-threaded while ranking.
-        with _blas_controller().limit(limits=1, user_api="blas"):
+        with single_threaded_blas():
             if rank_by == "epsilon":
                 chosen, eps, n_hulls = _top_by_epsilon(
                     fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads, tol
