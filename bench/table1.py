@@ -19,15 +19,24 @@ cold (new fixed contacts) and warm (the same fixed contacts again: the fixed con
 certificate bases cached), the difference being the fixed work per call; and the exact mode on
 ``--large`` surface samples of the torus, for each of ``--large-seeds``.
 
+BLAS runs on one thread (``BENCH_BLAS_THREADS`` changes it), like every other method here.
+
 Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000] [--large-seeds 0,11]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
+
+# Every method on one core, BLAS included (classic's qhull is single-threaded anyway): OpenBLAS's
+# worker threads spin after each threaded product and, on a shared 2-core machine, turned the
+# millisecond calls that follow one into tens of milliseconds. Set before numpy loads OpenBLAS;
+# ``BENCH_BLAS_THREADS`` overrides it.
+os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("BENCH_BLAS_THREADS", "1")
 
 import numpy as np
 import trimesh
