@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test run lint typecheck bench clean
+.PHONY: test run lint typecheck browser bench clean container-test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,11 +22,28 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-test: lint typecheck
+# The browser tests drive Debian's Chromium (Playwright cannot download its own browser here).
+# As root this installs it when missing; otherwise it says what to install.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	  else echo "the browser tests need Chromium: sudo apt-get install chromium" >&2; exit 1; fi; }
+
+test: lint typecheck browser
 	$(BIN)/pytest -q
 
 run: $(STAMP)
 	$(BIN)/grasp-planner serve --host 127.0.0.1 --port 8000
+
+# The lab container, built and run for real with podman (docker/README.md). As root: apt-get
+# installs podman and what it needs where missing and sets up containers.conf
+# (docker/podman-host.sh), pulls the base image or makes a stand-in where no registry answers
+# (docker/base-image.sh), then builds the image and checks a hardened container of it
+# (docker/smoke.sh). $(STAMP): the smoke test compares the container's plan with this venv's CLI.
+container-test: $(STAMP)
+	bash docker/podman-host.sh
+	bash docker/base-image.sh
+	bash docker/smoke.sh
 
 bench: $(STAMP)
 	$(BIN)/python bench/table1.py

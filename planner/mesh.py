@@ -7,6 +7,10 @@ metres.
 
 Processing, in order (the same for both entry points):
 
+0. (files) parse the geometry only: no materials, textures or colours are read, each scene
+   node's transform is applied to its vertices, OBJ relative indices count back from the
+   vertices defined so far, and anything the parser raises is an :class:`InputError` on
+   ``source``;
 1. validate the raw arrays (shape, finite vertices, integer in-range face indices, face count
    at most ``max_faces``);
 2. scale the vertices to metres (``units``);
@@ -21,6 +25,10 @@ Processing, in order (the same for both entry points):
    watertight bodies the right way out (``trimesh.repair.fix_inversion``);
 6. measure: watertightness, volume and volumetric centre of mass when watertight, otherwise the
    area-weighted surface centroid (with a warning), and the torque scale.
+
+Warnings (``MeshInfo.warnings``) also say how many bodies and file objects were merged, which
+bodies overlap or touch (:mod:`planner.bodies`), and when the largest extent is implausible for
+a grasp (outside :data:`PLAUSIBLE_EXTENT`: "are the units right?").
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from __future__ import annotations
 import io
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +48,7 @@ from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _components
 
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.bodies import mesh_bodies
 from planner.errors import InputError, LimitError
 from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
 
@@ -53,6 +63,10 @@ UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 #: Default bounds on the largest extent of a mesh, metres (after unit conversion).
 DEFAULT_MIN_EXTENT = 1e-6
 DEFAULT_MAX_EXTENT = 100.0
+
+#: A largest extent outside this range (metres) is implausible for a grasp: a warning asks
+#: whether the units are right.
+PLAUSIBLE_EXTENT = (0.005, 5.0)
 
 #: A mesh whose smallest principal spread is below this fraction of its largest is flat.
 _FLAT_RATIO = 1e-9
@@ -183,9 +197,11 @@ def load_mesh(
 
     if kind == "stl":
         _check_stl(data, limit)
-    vertices, faces, notes = _parse(data, kind)
+    if kind == "obj":
+        data = _absolute_obj_indices(_normal_obj_text(data))
+    vertices, faces, notes, objects = _parse(data, kind)
     logger.debug("parsed %s: %d vertices, %d faces", origin, len(vertices), len(faces))
-    return _build(vertices, faces, unit, limit, lo, hi, notes)
+    return _build(vertices, faces, unit, limit, lo, hi, notes, objects)
 
 
 def mesh_from_arrays(
@@ -287,45 +303,153 @@ def _looks_like_ascii_stl(data: bytes) -> bool:
     return all(byte in text for byte in head)
 
 
-def _parse(data: bytes, kind: str) -> tuple[FloatArray, IntArray, list[str]]:
-    """Parse with trimesh and flatten whatever it returns into one (vertices, faces) pair.
+#: Keyword arguments of trimesh's loaders: geometry only. Materials, textures and colours are
+#: never read (they are not needed to plan, and reading them could fail on a missing ``.mtl``,
+#: a broken image or an optional image library); OBJ objects stay separate so they can be
+#: counted.
+_LOAD_OPTIONS: dict[str, dict[str, Any]] = {
+    "obj": {"skip_materials": True, "split_objects": True, "group_material": False},
+    "ply": {"skip_materials": True},
+    "glb": {"skip_materials": True},
+}
 
-    Returns the vertices, the faces and notes on geometry that was ignored (points, lines).
+
+def _normal_obj_text(data: bytes) -> bytes:
+    """OBJ bytes without what trimesh's reader trips on: a UTF-8 byte order mark (it breaks
+    the first line), carriage returns alone as line ends (classic Mac), tabs as separators."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    if b"\t" in data:
+        data = data.replace(b"\t", b" ")
+    return data
+
+
+#: a face or line element with a minus sign (after :func:`_normal_obj_text`: no tabs, no CR)
+_NEGATIVE_INDEX = re.compile(rb"\n[ ]*[fl] [^\n-]*-")
+_OBJ_COUNTED = {b"v": 0, b"vt": 1, b"vn": 2}
+
+
+def _absolute_obj_indices(data: bytes) -> bytes:
+    """OBJ text with negative (relative) face and line indices made absolute.
+
+    A negative index counts back from the last vertex (texture coordinate, normal) defined
+    before the line that uses it, so ``f -3 -2 -1`` is the last three vertices so far. trimesh
+    counts back from the end of the whole file instead, which is the same only when every
+    vertex comes before every face; with several objects each using ``-1``.. it turns every
+    object into the last one. Text without negative indices is returned as is.
+    """
+    if _NEGATIVE_INDEX.search(b"\n" + data) is None:
+        return data
+    lines = data.replace(b"\r\n", b"\n").replace(b"\\\n", b"").split(b"\n")
+    counts = [0, 0, 0]
+    out = []
+    for number, line in enumerate(lines, start=1):
+        words = line.split()
+        if not words:
+            out.append(line)
+            continue
+        head = words[0]
+        slot = _OBJ_COUNTED.get(head)
+        if slot is not None:
+            counts[slot] += 1
+        elif head in (b"f", b"l") and b"-" in line:
+            tokens = []
+            for word in words[1:]:
+                parts = word.split(b"/")
+                for k, part in enumerate(parts[:3]):
+                    if part.startswith(b"-") and part[1:].isdigit():
+                        index = counts[k] + 1 + int(part)
+                        if index < 1:
+                            what = ("vertices", "texture coordinates", "normals")[k]
+                            raise InputError(
+                                "mesh",
+                                f"OBJ line {number}: relative index {part.decode()} refers "
+                                f"before the first of the {counts[k]} {what} defined so far",
+                            )
+                        parts[k] = str(index).encode()
+                tokens.append(b"/".join(parts))
+            line = b" ".join([head, *tokens])
+        out.append(line)
+    return b"\n".join(out)
+
+
+def _parse(data: bytes, kind: str) -> tuple[FloatArray, IntArray, list[str], list[str]]:
+    """Parse with trimesh and flatten its scene into one (vertices, faces) pair.
+
+    Only geometry is taken: every geometry instance of the scene graph (an OBJ object, a glTF
+    mesh node, an STL solid) has its node transform applied to its vertices; visuals are never
+    touched (``Scene.dump`` would copy them, and copying a texture needs Pillow). Anything the
+    parser raises on the bytes is an :class:`InputError` on ``source``.
+
+    Returns the vertices, the faces, notes on geometry that was ignored (points, lines) and the
+    names of the file's objects (scene nodes) that were merged.
     """
     try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=kind, process=False)
+        scene = trimesh.load(
+            io.BytesIO(data),
+            file_type=kind,
+            force="scene",
+            process=False,
+            **_LOAD_OPTIONS.get(kind, {}),
+        )
+        if not isinstance(scene, trimesh.Scene):
+            scene = trimesh.Scene(scene)
+        instances = [(node, scene.graph[node]) for node in scene.graph.nodes_geometry]
+        parts = [
+            (node, name, np.asarray(transform, dtype=np.float64), scene.geometry[name])
+            for node, (transform, name) in instances
+        ]
+    except MemoryError:
+        raise  # over the memory limit: not the bytes' fault alone (the service says 413)
     except Exception as exc:  # trimesh raises many types on malformed input
         raise InputError(
             "source", f"could not parse the data as {kind}: {type(exc).__name__}: {exc}"
         ) from exc
+    if kind == "obj":
+        parts.reverse()  # trimesh's OBJ reader emits the objects last first
 
-    if isinstance(loaded, trimesh.Scene):
-        parts = loaded.dump()
-    else:
-        parts = [loaded]
-    meshes = [p for p in parts if isinstance(p, trimesh.Trimesh) and len(p.faces) > 0]
+    meshes = []
+    ignored: list[str] = []
+    for node, _name, transform, geometry in parts:
+        if isinstance(geometry, trimesh.Trimesh) and len(geometry.faces) > 0:
+            meshes.append((str(node), transform, geometry))
+        else:
+            ignored.append(type(geometry).__name__)
     if not meshes:
-        found = sorted({type(p).__name__ for p in parts})
+        found = sorted(set(ignored))
         what = f"only {', '.join(found)} without faces" if found else "no geometry"
         raise InputError(
             "mesh.faces",
             f"expected a triangle mesh with at least one face in the {kind} data; found {what} "
             "(empty, a point cloud or unparsable)",
         )
-    ignored = [p for p in parts if not any(p is m for m in meshes)]
     notes = []
     if ignored:
-        names = ", ".join(sorted({type(p).__name__ for p in ignored}))
+        names = ", ".join(sorted(set(ignored)))
         notes.append(f"ignored {len(ignored)} geometries without triangles ({names})")
     vertices = []
     faces = []
     offset = 0
-    for part in meshes:
-        v = np.asarray(part.vertices, dtype=np.float64)
+    for _node, transform, geometry in meshes:
+        v = _transformed(np.asarray(geometry.vertices, dtype=np.float64), transform)
+        f = np.asarray(geometry.faces)
         vertices.append(v)
-        faces.append(np.asarray(part.faces, dtype=np.intp) + offset)
+        faces.append(f.astype(np.intp) + offset if f.dtype.kind in "iu" else f)
         offset += len(v)
-    return np.concatenate(vertices, axis=0), np.concatenate(faces, axis=0), notes
+    objects = [node for node, _, _ in meshes]
+    return np.concatenate(vertices, axis=0), np.concatenate(faces, axis=0), notes, objects
+
+
+def _transformed(points: FloatArray, transform: FloatArray) -> FloatArray:
+    """``points`` (n, 3) moved by the homogeneous ``transform`` (4, 4); the identity is exact."""
+    if transform.shape != (4, 4):
+        raise InputError("mesh", f"expected 4 x 4 node transforms; got shape {transform.shape}")
+    if np.array_equal(transform, np.eye(4)):
+        return points
+    with np.errstate(all="ignore"):  # non-finite results are refused by validation
+        return points @ transform[:3, :3].T + transform[:3, 3]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -364,6 +488,7 @@ def _build(
     min_extent: float,
     max_extent: float,
     notes: list[str] | None = None,
+    objects: list[str] | None = None,
 ) -> MeshInfo:
     verts = as_rows(vertices, "mesh.vertices", 3, max_abs=MAX_COORDINATE / UNIT_SCALES[units])
     if verts.shape[0] == 0:
@@ -408,13 +533,13 @@ def _build(
         raise InputError(
             "mesh",
             f"expected a largest extent <= max_extent = {max_extent:g} m; got {largest:.6g} m "
-            f"with units={units!r} (wrong units?)",
+            f"with units={units!r} (wrong units?{_unit_hint(largest, units, ' ')})",
         )
     if largest < min_extent:
         raise InputError(
             "mesh",
             f"expected a largest extent >= min_extent = {min_extent:g} m; got {largest:.6g} m "
-            f"with units={units!r} (wrong units?)",
+            f"with units={units!r} (wrong units?{_unit_hint(largest, units, ' ')})",
         )
     spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
     if spread[-1] <= _FLAT_RATIO * spread[0]:
@@ -428,11 +553,17 @@ def _build(
     if flipped:
         notes.append(f"made the winding consistent by flipping {flipped} faces")
     before = mesh.faces.copy()
-    trimesh.repair.fix_inversion(mesh, multibody=True)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a flat body: 0 / 0 centre, kept
+        trimesh.repair.fix_inversion(mesh, multibody=True)
     inverted = int(np.count_nonzero(np.any(before != mesh.faces, axis=1)))
     if inverted:
         notes.append(f"turned {inverted} inside-out faces (watertight bodies) the right way out")
     normals_fixed = bool(flipped or inverted)
+
+    notes.extend(_body_notes(mesh, objects or []))
+    size_note = _size_note(largest, units)
+    if size_note:
+        notes.append(size_note)
 
     watertight = bool(mesh.is_watertight)
     winding = bool(mesh.is_winding_consistent)
@@ -476,6 +607,77 @@ def _build(
         extents=extents,
         warnings=tuple(notes),
     )
+
+
+def _length(metres: float) -> str:
+    """A length for a person: millimetres under a metre, metres above."""
+    return f"{metres * 1e3:.3g} mm" if metres < 1.0 else f"{metres:.3g} m"
+
+
+def _size_note(largest: float, units: str) -> str | None:
+    """A warning when the largest extent (metres) is implausible for a grasp, else None."""
+    lo, hi = PLAUSIBLE_EXTENT
+    if lo <= largest <= hi:
+        return None
+    given = largest / UNIT_SCALES[units]
+    hint = _unit_hint(largest, units, " (")
+    return (
+        f"implausible size for a grasp (largest extent {_length(largest)}, expected "
+        f"{_length(lo)} to {_length(hi)}): are the units right? got {given:.3g} {units}; "
+        f"units={units} was given{hint}{')' if hint else ''}"
+    )
+
+
+def _unit_hint(largest: float, units: str, lead: str) -> str:
+    """``lead`` and the other units that would make the size plausible, or ``""``."""
+    lo, hi = PLAUSIBLE_EXTENT
+    given = largest / UNIT_SCALES[units]
+    plausible = [
+        f"units={u} would make it {_length(given * UNIT_SCALES[u])}"
+        for u in UNIT_SCALES
+        if u != units and lo <= given * UNIT_SCALES[u] <= hi
+    ]
+    return lead + "; ".join(plausible) if plausible else ""
+
+
+def _names(names: list[str], show: int = 5) -> str:
+    cut = [repr(n if len(n) <= 40 else n[:37] + "...") for n in names[:show]]
+    return ", ".join(cut) + (f", ... ({len(names) - show} more)" if len(names) > show else "")
+
+
+def _body_notes(mesh: trimesh.Trimesh, objects: list[str]) -> list[str]:
+    """Warnings on a mesh of several bodies or objects: how many were merged, which overlap.
+
+    ``objects`` are the names of the file's objects (scene nodes), empty for arrays.
+    """
+    index = mesh_bodies(mesh)
+    parts = index.bodies
+    source = f" (the file's {len(objects)} objects: {_names(objects)})" if len(objects) > 1 else ""
+    if parts.count < 2:
+        if len(objects) < 2:
+            return []
+        return [f"merged the file's {len(objects)} objects ({_names(objects)}) into one mesh"]
+    notes = [
+        f"merged {parts.count} bodies (disconnected parts) into one object, planned as one "
+        f"rigid body{source}"
+    ]
+    pairs, untested = index.pairs, index.untested
+    if pairs:
+        shown = ", ".join(f"{i} and {j}" for i, j in pairs[:5]) + (
+            ", ..." if len(pairs) > 5 else ""
+        )
+        notes.append(
+            f"{len(pairs)} {'pair' if len(pairs) == 1 else 'pairs'} of bodies overlap or touch "
+            f"(bodies {shown}, numbered in file order): part of the surface lies inside the "
+            "object (plans exclude candidates there), and the volume and centre of mass count "
+            "the overlap twice"
+        )
+    if untested:
+        notes.append(
+            f"{untested} pairs of bodies with intersecting bounding boxes were not "
+            "checked for overlap"
+        )
+    return notes
 
 
 def _boundary_edge_count(mesh: trimesh.Trimesh) -> int:
