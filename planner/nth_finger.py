@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
@@ -10,11 +11,16 @@ from typing import Literal
 import numpy as np
 from scipy.optimize import linprog
 
+from planner._threads import blas_single_unless
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.bases import (
     BasisSet,
+    PullingCover,
     basis_margins,
+    cover_apexes,
     exact_margins,
+    pulling_certificates,
+    pulling_cover,
     pulling_pool,
     select_all,
     select_lp_margin,
@@ -22,7 +28,7 @@ from planner.bases import (
     triangulation_pool,
 )
 from planner.certificate import Certificate
-from planner.cone import FixedCone, fixed_cone
+from planner.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import exact_test, polygon_vertices, section_basis_wrenches
@@ -42,6 +48,8 @@ from planner.wrenches import primitive_wrenches
 Method = Literal["exact", "sufficient"]
 Selection = Literal["lp_margin", "random", "all"]
 
+Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
+
 #: values of :attr:`NthFingerResult.decided_by`
 DECIDED_BY = {
     0: "not decided (sufficient test did not accept)",
@@ -53,10 +61,15 @@ DECIDED_BY = {
     -2: "exact: clipped friction polygon is empty",
 }
 
+#: DECIDED_BY code of each planner.exact decided_by value (-2, -1, 0, 1, 2), by value + 2
+_EXACT_CODES = np.array([-2, -1, 0, 2, 3], dtype=np.int8)
+
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
 #: fresh random witnesses tried for a candidate no basis certifies
 _WITNESS_RETRIES = 3
+#: up to this many wrenches left after the first pools go to the LP before the other pools
+_LP_FIRST = 16
 #: random bases tried for wrenches that no triangulation cell certifies
 _FALLBACK_BASES = 4000
 #: at most this many of their wrenches are scored (a seeded subsample beyond it)
@@ -105,6 +118,9 @@ class NthFingerResult:
     fixed_cone : FixedCone
         Facets of the fixed contacts' cone, for follow-up queries on the same fixed contacts
         (:func:`planner.exact.min_friction`).
+    fixed_wrenches : (k m, 6) float
+        The fixed contacts' primitive wrenches (row ``contact * m + edge``), the generators of
+        ``fixed_cone`` (and the key of its cache, :func:`planner.cone.cone_key`).
     """
 
     feasible: BoolArray
@@ -125,6 +141,7 @@ class NthFingerResult:
     torque_scale: float
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     fixed_cone: FixedCone | None = field(default=None, repr=False, compare=False)
+    fixed_wrenches: FloatArray | None = field(default=None, repr=False, compare=False)
 
     def certificate(self, candidate: int) -> Certificate | None:
         """The certificate of one candidate, or None where it is not feasible."""
@@ -251,28 +268,86 @@ def _certify(
             coeffs[hit] = np.einsum("uij,uj->ui", pool.inverse[best[ok]], wrenches[hit])
             found[hit] = True
 
+    def lp() -> None:
+        for i in np.flatnonzero(~found):
+            support = _lp_basis(flat, wrenches[i], tol)
+            if support is None:
+                continue
+            try:
+                beta = np.linalg.solve(flat[support].T, wrenches[i])
+            except np.linalg.LinAlgError:
+                continue
+            inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
+            value = float(np.min(-beta / inv_rows))
+            if value > tol.strict:
+                indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+
     for pool in pools:
         use(pool)
+    if 0 < (~found).sum() <= _LP_FIRST:
+        # a few left: one LP each costs less than building the pools below
+        lp()
     if not found.all():
         use(triangulation if triangulation is not None else triangulation_pool(flat, rng, tol))
     if not found.all():
         # wrenches on the walls of every cell so far: a large random pool is off those walls
         use(select_random(flat, _FALLBACK_BASES, rng, tol))
-    for i in np.flatnonzero(~found):
-        support = _lp_basis(flat, wrenches[i], tol)
-        if support is None:
-            continue
-        try:
-            beta = np.linalg.solve(flat[support].T, wrenches[i])
-        except np.linalg.LinAlgError:
-            continue
-        inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
-        value = float(np.min(-beta / inv_rows))
-        if value > tol.strict:
-            indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+    lp()
     return indices, coeffs, found_margin, found
 
 
+def _exact_certifier(
+    flat: FloatArray,
+    cone: FixedCone,
+    pools: list[BasisSet],
+    triangulation: BasisSet | None,
+    rng: np.random.Generator,
+    tol: Tolerances,
+) -> tuple[Certifier, Certifier]:
+    """Two functions finding certificate bases for wrenches ``g`` with ``-g`` in ``int(C)``.
+
+    ``quick``: ray shooting in the pulling triangulations of ``C``
+    (:func:`planner.bases.pulling_certificates`, their bases cached per fixed wrench set); for
+    ``C = R^6`` (no facets), :func:`_certify` with ``pools``. ``thorough``: ``quick``, then
+    :func:`_certify` and its fallbacks (the pulling pool, a Delaunay triangulation, random bases,
+    an LP) for what it leaves. Wrenches on the walls between cells are left by ``quick``; a
+    random witness of the same candidate usually is not on a wall, so callers retry with those
+    before paying for ``thorough``.
+    """
+    covers: list[Callable[[], PullingCover]] = []
+    if not cone.full_space and len(cone.cells):
+        key = cone_key(flat, tol)
+        for apex in cover_apexes(flat, cone.facets):
+
+            def build(a: int = apex) -> PullingCover:
+                return pulling_cover(flat, cone.facets, cone.cells, a, tol)
+
+            covers.append(
+                lambda a=apex, b=build: cone_derived(key, f"pulling_cover_{a}", b)  # type: ignore[misc]
+            )
+    scale = float(np.linalg.norm(flat, axis=1).max())
+    fallback = list(pools)
+
+    def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        if cone.full_space:
+            return _certify(g, pools, flat, triangulation, rng, tol)
+        return pulling_certificates(covers, cone.facets, g, scale, tol)
+
+    def thorough(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        indices, coeffs, margins, found = quick(g)
+        rest = np.flatnonzero(~found)
+        if len(rest) and not cone.full_space:
+            if not fallback:
+                fallback.append(pulling_pool(flat, cone.cells, tol=tol))
+            idx2, coef2, marg2, found2 = _certify(g[rest], fallback, flat, triangulation, rng, tol)
+            indices[rest], coeffs[rest], margins[rest] = idx2, coef2, marg2
+            found[rest] = found2
+        return indices, coeffs, margins, found
+
+    return quick, thorough
+
+
+@blas_single_unless("method", "sufficient")  # the sufficient test's large products may thread
 def nth_finger(
     fixed_points: object,
     fixed_normals: object,
@@ -384,7 +459,7 @@ def nth_finger(
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
-    cone = fixed_cone(flat, tol)
+    cone = cached_fixed_cone(flat, tol)
     times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
     n_cand = len(cp)
@@ -420,21 +495,18 @@ def nth_finger(
         margin[acc] = suff.margin[acc]
     else:
         t = time.perf_counter()
-        basis3 = section_basis_wrenches(cp, cn, c, rho)
         if cone.full_space:
             feasible[:] = True
             decided[:] = 4
-            cert_wrench[:] = basis3[:, 0, :]
+            cert_wrench[:] = section_basis_wrenches(cp, cn, c, rho)[:, 0, :]
         else:
             out = exact_test(cone, cp, cn, mu, m, c, rho, tol)
             feasible = out.feasible
             margin = out.margin
-            decided = np.select(
-                [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
-            ).astype(np.int8)
+            decided = _EXACT_CODES[out.decided_by + 2]
             ok = np.flatnonzero(feasible)
             w = out.witness[ok]
-            b3 = basis3[ok]
+            b3 = section_basis_wrenches(cp[ok], cn[ok], c, rho)
             cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
         times["exact"] = (time.perf_counter() - t) * 1e3
         if certify or cone.full_space:
@@ -445,22 +517,21 @@ def nth_finger(
                     # every basis's cone lies in C = R^6: random bases (the paper's pool) and
                     # then the triangulation's
                     pools = [select_random(flat, n_bases, rng, tol)]
-                else:
-                    pools = [pulling_pool(flat, cone.cells, tol=tol)]
-                idx, coef, cmargin, found = _certify(
-                    cert_wrench[newly], pools, flat, tri_pool, rng, tol
-                )
+                quick, thorough = _exact_certifier(flat, cone, pools, tri_pool, rng, tol)
+                idx, coef, cmargin, found = quick(cert_wrench[newly])
                 cert_idx[newly[found]] = idx[found]
                 cert_coef[newly] = coef
                 if cone.full_space:
                     margin[newly] = cmargin
-                for _ in range(_WITNESS_RETRIES):
+                for attempt in range(_WITNESS_RETRIES + 1):
                     if found.all():
                         break
-                    # the witness lies on walls between cells (symmetry): a random one does not
                     redo = newly[~found]
+                    # the witness lies on walls between cells (symmetry): a random one does
+                    # not; the last try takes the thorough search
                     g = _random_witnesses(cone, cp[redo], cn[redo], mu, m, c, rho, tol, rng)
-                    idx2, coef2, cmargin2, found2 = _certify(g, pools, flat, tri_pool, rng, tol)
+                    search = quick if attempt < _WITNESS_RETRIES else thorough
+                    idx2, coef2, cmargin2, found2 = search(g)
                     hit = redo[found2]
                     cert_idx[hit], cert_coef[hit], cert_wrench[hit] = (
                         idx2[found2],
@@ -472,8 +543,9 @@ def nth_finger(
                 n_uncertified = int((~found).sum())
             times["certificates"] = (time.perf_counter() - t) * 1e3
 
-    basis_pairs = np.stack([cert_idx // m, cert_idx % m], axis=2)
-    basis_pairs[cert_idx < 0] = -1
+    basis_pairs = np.full((n_cand, 6, 2), -1, dtype=np.intp)
+    has = np.flatnonzero(cert_idx[:, 0] >= 0)  # rows are set whole
+    basis_pairs[has, :, 0], basis_pairs[has, :, 1] = np.divmod(cert_idx[has], m)
     times["total"] = (time.perf_counter() - t0) * 1e3
     return NthFingerResult(
         feasible=feasible,
@@ -494,4 +566,5 @@ def nth_finger(
         torque_scale=rho,
         timings_ms=MappingProxyType(times),
         fixed_cone=cone,
+        fixed_wrenches=flat,
     )

@@ -41,13 +41,15 @@ from typing import Any, Literal
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
-from threadpoolctl import threadpool_limits
 
+from planner import _kernels
 from planner._meshcache import derived
+from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.bodies import buried, mesh_bodies
 from planner.certificate import Certificate
 from planner.collision import Box, FingerModel, Plane, _obstacle_distances, check_fingers
+from planner.cone import cone_derived, cone_key
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.exact import min_friction as _min_friction
@@ -76,9 +78,12 @@ _CORNER_BARY = 1.0 - _EDGE_BARY
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
 #: facet normals (nearest the origin) each computed hull adds to the bound directions
-_LEARNED_FACETS = 8
+_LEARNED_FACETS = 32
 #: candidates (highest bounds first) that receive transplanted facets after each batch
-_TRANSPLANT_ROWS = 24
+_TRANSPLANT_ROWS = 128
+#: hulls per round and thread (more rounds: tighter bounds before each hull; fewer: less
+#: overhead per hull)
+_BATCH_PER_THREAD = 1
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
 
@@ -524,7 +529,12 @@ def _hull_normals(points: FloatArray) -> FloatArray:
 
 
 def _transplanted_bounds(
-    fixed: FloatArray, cand: FloatArray, rows: IntArray, facets: IntArray, n_fixed: int
+    fixed: FloatArray,
+    cand: FloatArray,
+    rows: IntArray,
+    facets: IntArray,
+    n_fixed: int,
+    compiled: bool = True,
 ) -> FloatArray:
     """Epsilon bounds for candidates ``rows`` from other candidates' nearest facets.
 
@@ -532,6 +542,8 @@ def _transplanted_bounds(
     candidate's wrenches ``j`` becomes, for candidate ``c``, the hyperplane through the same
     fixed wrenches and ``c``'s wrenches ``j``: for neighbouring candidates it is nearly the facet
     that limits ``c``, so its support value ``max(h_W(u), h_c(u))`` is a tight upper bound.
+    One 6 x 6 solve per (candidate, facet): compiled (:func:`planner._kernels.transplant_scan`),
+    or in numpy with ``compiled=False``.
     """
     f = facets.reshape(-1, 6)
     f = f[(f >= 0).all(axis=1) & (f >= n_fixed).any(axis=1)]  # facets that involve the candidate
@@ -539,6 +551,18 @@ def _transplanted_bounds(
         return np.full(len(rows), np.inf)
     f = np.unique(f, axis=0)
     out = np.full(len(rows), np.inf)
+    if compiled:
+        diagonal = 1e-12 * max(float(np.abs(fixed).max()), float(np.abs(cand[rows]).max()))
+        _kernels.transplant_scan(
+            np.require(fixed, dtype=np.float64, requirements=["C", "W"]),
+            np.require(cand, dtype=np.float64, requirements=["C", "W"]),
+            np.require(rows, dtype=np.int64, requirements=["C", "W"]),
+            np.require(f, dtype=np.int64, requirements=["C", "W"]),
+            int(n_fixed),
+            diagonal,
+            out,
+        )
+        return out
     chunk = max(1, 20_000 // len(f))
     safe = np.where(f < n_fixed, f, 0)
     fixed_part = fixed[safe]  # (F, 6, 6)
@@ -561,8 +585,8 @@ def _transplanted_bounds(
     return out
 
 
-_EXECUTORS: dict[int, ThreadPoolExecutor] = {}
 _EXECUTORS_LOCK = threading.Lock()
+_EXECUTORS: dict[int, ThreadPoolExecutor] = {}
 
 
 def _executor(threads: int) -> ThreadPoolExecutor:
@@ -584,14 +608,18 @@ def _top_by_epsilon(
     k: int,
     rng: np.random.Generator,
     threads: int,
+    tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> tuple[IntArray, FloatArray, int]:
     """Exact top-k of ``cand`` by epsilon, branch-and-bound (see the module docstring).
 
     Returns the chosen positions (best first), their epsilons, and the number of hulls computed.
+    The fixed hull's facet normals (bound directions) are kept with the fixed cone's cache
+    (:func:`planner.cone.cone_derived`): plans on the same fixed contacts compute them once.
     """
     n = len(cand)
     random_dirs = rng.standard_normal((_BOUND_DIRECTIONS, 6))
-    dirs = np.vstack([_hull_normals(fixed), extra, random_dirs])
+    hull_dirs = cone_derived(cone_key(fixed, tol), "hull_normals", lambda: _hull_normals(fixed))
+    dirs = np.vstack([hull_dirs, extra, random_dirs])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     fixed32 = fixed.astype(np.float32)
     cand32 = cand.astype(np.float32)
@@ -607,7 +635,7 @@ def _top_by_epsilon(
     ub = bounds(dirs, np.arange(n))
     eps = np.full(n, np.nan)
     done = np.zeros(n, dtype=bool)
-    batch = 2 * threads
+    batch = _BATCH_PER_THREAD * threads
     n_fixed = len(fixed)
     executor = _executor(threads)
     while True:
@@ -635,7 +663,9 @@ def _top_by_epsilon(
         # transplanting facets costs a 6 x 6 solve per (candidate, facet): only for the
         # candidates next in line
         nxt = rest[_order(ub[rest], ids[rest])[:_TRANSPLANT_ROWS]]
-        ub[nxt] = np.minimum(ub[nxt], _transplanted_bounds(fixed, cand, nxt, facets, n_fixed))
+        # (float64 directions; the slack covers the joggle of the hulls, about 1e-11)
+        moved = _transplanted_bounds(fixed, cand, nxt, facets, n_fixed) + 1e-4 * slack
+        ub[nxt] = np.minimum(ub[nxt], moved)
     chosen = np.flatnonzero(done)
     chosen = chosen[_order(eps[chosen], ids[chosen])][:k]
     return chosen, eps[chosen], int(done.sum())
@@ -843,8 +873,12 @@ def plan(
     elif len(pool) == 0:
         warnings.append("every force-closure candidate collides")
     rng = np.random.default_rng(seed)
-    fixed_w = primitive_wrenches(fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale)
-    fixed_w = fixed_w.reshape(-1, 6)
+    if fc.fixed_wrenches is not None:
+        fixed_w = fc.fixed_wrenches
+    else:
+        fixed_w = primitive_wrenches(
+            fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale
+        ).reshape(-1, 6)
     if len(pool):
         cand_w = primitive_wrenches(
             pts[pool], nrm[pool], fc.friction, fc.cone_edges, fc.center, fc.torque_scale
@@ -852,10 +886,10 @@ def plan(
         cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
         # OpenBLAS worker threads spin for a while after each product and would compete with
         # the qhull threads for the cores: keep BLAS single-threaded while ranking.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with single_threaded_blas():
             if rank_by == "epsilon":
                 chosen, eps, n_hulls = _top_by_epsilon(
-                    fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads
+                    fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads, tol
                 )
             else:
                 chosen = _order(margin[pool], ids[pool])[:k]

@@ -78,6 +78,9 @@ def _worker_main(conn: Connection, memory_bytes: int, niceness: int = _WORKER_NI
             os.nice(niceness)
     except OSError:
         pass
+    from planner.exact import warm_up
+
+    warm_up()  # a no-op when inherited from the fork server (service.warmup)
     if memory_bytes > 0:
         import resource
 
@@ -161,7 +164,8 @@ class WorkerPool:
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         self._ctx = mp.get_context(method)
         if method == "forkserver":
-            self._ctx.set_forkserver_preload(["service.jobs"])
+            # service.warmup compiles the planner's kernels in the fork server, once
+            self._ctx.set_forkserver_preload(["service.jobs", "service.warmup"])
         self._workers: list[_Worker] = []
         self._idle: asyncio.Queue[_Worker] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None

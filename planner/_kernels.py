@@ -1,0 +1,698 @@
+"""Compiled per-candidate kernels (numba) for the exact n-th finger test.
+
+The exact test (:mod:`planner.exact`) decides each candidate on a tiny 2D problem: the affine
+functions ``h_f(x) = a_f . g(x)`` of the fixed cone's facets over the friction polygon ``Q``.
+In numpy every step is a pass over a ``(candidates, samples, facets)`` array and the polygon
+clipping is a Python loop over rounds; here one compiled loop per candidate builds its contact
+frame, evaluates the facets in an adaptive order (the facet that rejected the previous candidate
+first: neighbouring candidates are mostly rejected by the same facet, so a rejected candidate
+usually costs one facet), and clips its polygon only when the vertex checks leave it undecided.
+The rules and the arithmetic are the numpy path's (:func:`planner.exact._exact_test_numpy`), so
+the verdicts are the same; the tests cross-check both on seeded inputs.
+
+Compilation: ``cache=True`` stores the machine code next to this file or, where that is not
+writable, in ``NUMBA_CACHE_DIR`` or the user cache directory (the container sets
+``NUMBA_CACHE_DIR`` to a directory on its tmpfs). Where no directory is writable the kernels
+compile without a cache. :func:`warm_up` compiles (or loads) them: the service calls it when its
+planning processes start, so no request pays for the JIT.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray, IntArray
+
+logger = logging.getLogger(__name__)
+
+#: facets tried one by one (adaptive order) before all are evaluated together
+_PROBE = 4
+
+#: values of ``ExactOutcome.decided_by`` (mirrors :mod:`planner.exact`)
+VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
+
+_LOCK = threading.Lock()
+_COMPILED: dict[str, Callable[..., Any]] = {}
+
+
+def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
+    """``numba.njit(cache=True)``, or without a cache when no cache directory is writable."""
+    import numba  # imported on first use: processes that never run a kernel do not load LLVM
+
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy")(func)
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        logger.info("numba cache unavailable (%s); compiling without a cache", exc)
+        return numba.njit(cache=False, nogil=True, error_model="numpy")(func)
+
+
+def _kernel(name: str) -> Callable[..., Any]:
+    """The compiled kernel ``name`` (every kernel and helper is wrapped on first use: numba
+    compiles, or loads from its cache, each at its first call)."""
+    compiled = _COMPILED.get(name)
+    if compiled is None:
+        with _LOCK:
+            if not _COMPILED:
+                # helpers first: the kernels call them through these module globals
+                for helper in ("_frame", "_facet_values", "_frame_h", "_clip_poly"):
+                    globals()[helper] = _jit(globals()[helper])
+                for kernel in (
+                    "_exact_scan",
+                    "_pulling_scan",
+                    "_min_friction_scan",
+                    "_transplant_scan",
+                ):
+                    _COMPILED[kernel] = _jit(globals()[kernel])
+            compiled = _COMPILED[name]
+    return compiled
+
+
+def _exact_scan(
+    points: FloatArray,
+    normals: FloatArray,
+    center: FloatArray,
+    rho: float,
+    facets_t: FloatArray,
+    order: IntArray,
+    verts: FloatArray,
+    tol: float,
+    level: float,
+    feasible: np.ndarray,
+    margin: FloatArray,
+    witness: FloatArray,
+    decided: np.ndarray,
+) -> None:
+    """The exact test of every candidate (outputs written in place; see the module docstring).
+
+    Parameters
+    ----------
+    points, normals : (V, 3) float
+        Candidates (metres) and their outward unit normals.
+    center : (3,) float, metres
+    rho : float, metres
+    facets_t : (6, F) float
+        Unit outward facet normals of the fixed cone, one per column, F >= 1.
+    order : (F,) int
+        Facets to try first for a single-facet rejection, first to last (a permutation; it is
+        updated in place: the last rejecting facet moves to the front).
+    verts : (m, 2) float
+        Vertices of the friction polygon, counter-clockwise.
+    tol, level : float
+        ``tol.strict`` and the clipping level ``2 tol.strict``.
+    feasible : (V,) bool, margin : (V,) float, witness : (V, 2) float, decided : (V,) int8
+        Outputs.
+    """
+    n_cand = points.shape[0]
+    n_fac = facets_t.shape[1]
+    m = verts.shape[0]
+    n_probe = min(_PROBE, n_fac)
+    h = np.empty((3, n_fac))
+    vmax = np.empty(n_fac)
+    cap = m + n_fac + 2
+    poly = np.empty((cap, 2))
+    nxt_poly = np.empty((cap, 2))
+    rows = np.empty(n_fac, dtype=np.int64)
+    row_min = np.empty(n_fac)
+    used = np.empty(n_fac, dtype=np.bool_)
+    frame = np.empty((3, 6))
+    for i in range(n_cand):
+        _frame(points[i], normals[i], center, rho, frame)
+        feasible[i] = False
+        margin[i] = 0.0
+        witness[i, 0] = 0.0
+        witness[i, 1] = 0.0
+        # 1. a few facets in the adaptive order: most rejected candidates stop here
+        rejected = False
+        for q in range(n_probe):
+            f = order[q]
+            h0, h1, h2 = 0.0, 0.0, 0.0
+            for d in range(6):
+                h0 += frame[0, d] * facets_t[d, f]
+                h1 += frame[1, d] * facets_t[d, f]
+                h2 += frame[2, d] * facets_t[d, f]
+            top = -np.inf
+            for j in range(m):
+                v = h0 + verts[j, 0] * h1 + verts[j, 1] * h2
+                if v > top:
+                    top = v
+            if top <= tol and h0 <= tol:
+                # h_f <= tol on all of Q and at its centre: no sample can accept either
+                rejected = True
+                if q > 0:
+                    order[q] = order[0]
+                    order[0] = f
+                break
+        if rejected:
+            decided[i] = FACET_REJECT
+            continue
+        # 2. every facet (loops over facets, which vectorise), then the same single-facet test
+        _facet_values(frame, facets_t, h)
+        for f in range(n_fac):
+            vmax[f] = -np.inf
+        for j in range(m):
+            vx, vy = verts[j, 0], verts[j, 1]
+            for f in range(n_fac):
+                v = h[0, f] + vx * h[1, f] + vy * h[2, f]
+                vmax[f] = max(vmax[f], v)
+        any_reject = False
+        for q in range(n_fac):
+            f = order[q]
+            if vmax[f] <= tol:
+                any_reject = True
+                if h[0, f] <= tol:
+                    rejected = True
+                    if q > 0:
+                        order[q] = order[0]
+                        order[0] = f
+                    break
+        if rejected:
+            decided[i] = FACET_REJECT
+            continue
+        # 3. the centre and the vertices of Q: a witness with min_f h_f > tol accepts
+        best_val = -np.inf
+        best_s = 0
+        for s_idx in range(m + 1):
+            if s_idx == 0:
+                x1, x2 = 0.0, 0.0
+            else:
+                x1, x2 = verts[s_idx - 1, 0], verts[s_idx - 1, 1]
+            worst = np.inf
+            for f in range(n_fac):
+                v = h[0, f] + x1 * h[1, f] + x2 * h[2, f]
+                worst = min(worst, v)
+            if worst > best_val:
+                best_val = worst
+                best_s = s_idx
+        if best_val > tol:
+            feasible[i] = True
+            margin[i] = best_val
+            if best_s > 0:
+                witness[i, 0] = verts[best_s - 1, 0]
+                witness[i, 1] = verts[best_s - 1, 1]
+            decided[i] = VERTEX_ACCEPT
+            continue
+        if any_reject:
+            decided[i] = FACET_REJECT
+            continue
+        # 4. clip Q by h_f >= level over the facets not satisfied on all of Q, most violated
+        # first (planner.exact.clip_polygons)
+        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
+        if count == 0:
+            decided[i] = CLIP_REJECT
+            continue
+        weight = 1.0 / count
+        c1, c2 = 0.0, 0.0
+        for j in range(count):
+            c1 += weight * poly[j, 0]
+            c2 += weight * poly[j, 1]
+        value = np.inf
+        for f in range(n_fac):
+            v = h[0, f] + c1 * h[1, f] + c2 * h[2, f]
+            if v < value:
+                value = v
+        if value > tol:
+            feasible[i] = True
+            margin[i] = value
+            witness[i, 0] = c1
+            witness[i, 1] = c2
+            decided[i] = CLIP_ACCEPT
+        else:
+            decided[i] = CLIP_REJECT
+
+
+def _facet_values(frame: FloatArray, facets_t: FloatArray, h: FloatArray) -> None:
+    """(3, F) ``h``: each facet's affine function on the friction polygon, ``h[k, f] =
+    frame[k] . facets_t[:, f]`` (the facets innermost, so the loop vectorises)."""
+    n_fac = facets_t.shape[1]
+    for k in range(3):
+        for f in range(n_fac):
+            h[k, f] = 0.0
+        for d in range(6):
+            w = frame[k, d]
+            for f in range(n_fac):
+                h[k, f] += w * facets_t[d, f]
+
+
+def _clip_poly(
+    h: FloatArray,
+    verts: FloatArray,
+    level: float,
+    poly: FloatArray,
+    nxt_poly: FloatArray,
+    rows: IntArray,
+    row_min: FloatArray,
+    used: np.ndarray,
+) -> int:
+    """Clip the polygon ``verts`` by ``h[0, f] + h[1, f] x1 + h[2, f] x2 >= level`` for every
+    facet ``f`` (:func:`planner.exact.clip_polygons` for one candidate): the facets not satisfied
+    at every vertex, sorted by their minimum there, then, each round, the one the current
+    polygon violates most (Sutherland-Hodgman), until every one holds or the polygon is empty.
+
+    Writes the polygon to ``poly`` (counter-clockwise) and returns its vertex count (0: empty).
+    ``nxt_poly``, ``rows``, ``row_min``, ``used`` are scratch arrays (at least ``m + F + 2``
+    rows for the polygons, ``F`` for the others).
+    """
+    n_fac = h.shape[1]
+    m = verts.shape[0]
+    n_rows = 0
+    for f in range(n_fac):
+        low = np.inf
+        for j in range(m):
+            v = h[0, f] + verts[j, 0] * h[1, f] + verts[j, 1] * h[2, f]
+            if v < low:
+                low = v
+        if low < level:
+            rows[n_rows] = f
+            row_min[n_rows] = low
+            n_rows += 1
+    # sort the rows by their minimum over Q (insertion sort: a handful of rows)
+    for a in range(1, n_rows):
+        key_r, key_v = rows[a], row_min[a]
+        b = a - 1
+        while b >= 0 and row_min[b] > key_v:
+            rows[b + 1] = rows[b]
+            row_min[b + 1] = row_min[b]
+            b -= 1
+        rows[b + 1] = key_r
+        row_min[b + 1] = key_v
+    count = m
+    for j in range(m):
+        poly[j, 0] = verts[j, 0]
+        poly[j, 1] = verts[j, 1]
+    for a in range(n_rows):
+        used[a] = False
+    for _ in range(n_rows):
+        pick = -1
+        pick_val = np.inf
+        for a in range(n_rows):
+            if used[a]:
+                continue
+            f = rows[a]
+            low = np.inf
+            for j in range(count):
+                v = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f]
+                if v < low:
+                    low = v
+            if low < pick_val:
+                pick_val = low
+                pick = a
+        if pick < 0 or pick_val >= level:
+            break
+        used[pick] = True
+        f = rows[pick]
+        new_count = 0
+        for j in range(count):
+            jn = j + 1 if j + 1 < count else 0
+            s0 = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f] - level
+            s1 = h[0, f] + poly[jn, 0] * h[1, f] + poly[jn, 1] * h[2, f] - level
+            inside = s0 >= 0.0
+            if inside:
+                nxt_poly[new_count, 0] = poly[j, 0]
+                nxt_poly[new_count, 1] = poly[j, 1]
+                new_count += 1
+            if inside != (s1 >= 0.0):
+                t = s0 / (s0 - s1)
+                nxt_poly[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
+                nxt_poly[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
+                new_count += 1
+        count = new_count
+        for j in range(count):
+            poly[j, 0] = nxt_poly[j, 0]
+            poly[j, 1] = nxt_poly[j, 1]
+        if count == 0:
+            break
+    return count
+
+
+def _frame_h(
+    point: FloatArray,
+    normal: FloatArray,
+    center: FloatArray,
+    rho: float,
+    facets_t: FloatArray,
+    frame: FloatArray,
+    h: FloatArray,
+) -> None:
+    """The wrenches of ``n_in``, ``t1``, ``t2`` at one contact (``frame``, (3, 6)) and every
+    facet's affine function on the friction polygon (``h``, (3, F))."""
+    _frame(point, normal, center, rho, frame)
+    _facet_values(frame, facets_t, h)
+
+
+def _frame(
+    point: FloatArray, normal: FloatArray, center: FloatArray, rho: float, frame: FloatArray
+) -> None:
+    """(3, 6) ``frame``: the wrenches of the unit forces ``n_in``, ``t1``, ``t2`` at ``point``
+    (the contact frame of :func:`planner.wrenches.contact_frames`)."""
+    nx, ny, nz = -normal[0], -normal[1], -normal[2]
+    if abs(nx) >= 0.9:
+        ax, ay, az = 0.0, 1.0, 0.0
+    else:
+        ax, ay, az = 1.0, 0.0, 0.0
+    t1x = ny * az - nz * ay
+    t1y = nz * ax - nx * az
+    t1z = nx * ay - ny * ax
+    length = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+    t1x, t1y, t1z = t1x / length, t1y / length, t1z / length
+    t2x = ny * t1z - nz * t1y
+    t2y = nz * t1x - nx * t1z
+    t2z = nx * t1y - ny * t1x
+    rx = point[0] - center[0]
+    ry = point[1] - center[1]
+    rz = point[2] - center[2]
+    for k in range(3):
+        if k == 0:
+            fx, fy, fz = nx, ny, nz
+        elif k == 1:
+            fx, fy, fz = t1x, t1y, t1z
+        else:
+            fx, fy, fz = t2x, t2y, t2z
+        frame[k, 0] = fx
+        frame[k, 1] = fy
+        frame[k, 2] = fz
+        frame[k, 3] = (ry * fz - rz * fy) / rho
+        frame[k, 4] = (rz * fx - rx * fz) / rho
+        frame[k, 5] = (rx * fy - ry * fx) / rho
+
+
+def _min_friction_scan(
+    points: FloatArray,
+    normals: FloatArray,
+    center: FloatArray,
+    rho: float,
+    facets_t: FloatArray,
+    verts: FloatArray,
+    rays: FloatArray,
+    sides: FloatArray,
+    friction: float,
+    level: float,
+    out: FloatArray,
+) -> None:
+    """:func:`planner.exact.min_friction` per candidate (``out`` (V,) written in place): the
+    least gauge of the unit polygon over ``R = {x in Q : h_f(x) >= level}``, at a vertex of
+    ``R`` or where an edge of ``R`` crosses a ray through a vertex of the unit polygon; 0 when
+    ``R`` holds the origin, nan when ``R`` is empty.
+
+    ``facets_t`` (6, F): the facet normals as columns; ``verts`` (m, 2): ``Q`` (circumradius
+    ``friction``); ``rays`` (m, 2): the unit polygon's
+    vertices; ``sides`` (m, 2): its edge normals scaled so that the gauge is ``max x . side``.
+    """
+    n_fac = facets_t.shape[1]
+    m = verts.shape[0]
+    h = np.empty((3, n_fac))
+    cap = m + n_fac + 2
+    poly = np.empty((cap, 2))
+    nxt_poly = np.empty((cap, 2))
+    rows = np.empty(n_fac, dtype=np.int64)
+    row_min = np.empty(n_fac)
+    used = np.empty(n_fac, dtype=np.bool_)
+    frame = np.empty((3, 6))
+    for i in range(points.shape[0]):
+        _frame_h(points[i], normals[i], center, rho, facets_t, frame, h)
+        origin = np.inf
+        for f in range(n_fac):
+            if h[0, f] < origin:
+                origin = h[0, f]
+        if origin >= level:
+            out[i] = 0.0
+            continue
+        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
+        if count == 0:
+            out[i] = np.nan
+            continue
+        best = np.inf
+        for j in range(count):
+            px, py = poly[j, 0], poly[j, 1]
+            gauge = -np.inf
+            for k in range(m):
+                g = px * sides[k, 0] + py * sides[k, 1]
+                if g > gauge:
+                    gauge = g
+            if gauge < best:
+                best = gauge
+            jn = j + 1 if j + 1 < count else 0
+            ex, ey = poly[jn, 0] - px, poly[jn, 1] - py
+            for r in range(m):
+                dx, dy = rays[r, 0], rays[r, 1]
+                d_x_p = dx * py - dy * px
+                d_x_e = dx * ey - dy * ex
+                if d_x_e == 0.0:
+                    continue
+                t = -d_x_p / d_x_e
+                if not (t >= 0.0 and t <= 1.0):
+                    continue
+                cx, cy = px + t * ex, py + t * ey
+                gauge = -np.inf
+                for k in range(m):
+                    g = cx * sides[k, 0] + cy * sides[k, 1]
+                    if g > gauge:
+                        gauge = g
+                if gauge < best:
+                    best = gauge
+        out[i] = min(max(best, 0.0), friction)
+
+
+def _transplant_scan(
+    fixed: FloatArray,
+    cand: FloatArray,
+    rows: IntArray,
+    facets: IntArray,
+    n_fixed: int,
+    ridge: float,
+    out: FloatArray,
+) -> None:
+    """Epsilon upper bounds from transplanted facets (:func:`planner.plan._transplanted_bounds`;
+    ``out`` (R,) written in place).
+
+    For candidate ``rows[r]`` and each facet (6 indices: ``< n_fixed`` a fixed wrench, else
+    the candidate's own wrench ``index - n_fixed``), the unit normal ``u`` of the hyperplane
+    ``p . x = 1`` through those 6 points (solved with ``ridge`` on the diagonal, partial
+    pivoting) gives the bound ``max(h_W(u), h_c(u))``; the least over the facets is kept (inf
+    when every system is singular). Any unit ``u`` gives a valid bound, so the solve need not be
+    exact.
+    """
+    n_w = fixed.shape[0]
+    m = cand.shape[1]
+    a = np.empty((6, 7))
+    x = np.empty(6)
+    for r_i in range(rows.shape[0]):
+        c = rows[r_i]
+        best = np.inf
+        for f in range(facets.shape[0]):
+            for i in range(6):
+                idx = facets[f, i]
+                for d in range(6):
+                    if idx < n_fixed:
+                        a[i, d] = fixed[idx, d]
+                    else:
+                        a[i, d] = cand[c, idx - n_fixed, d]
+                a[i, i] += ridge
+                a[i, 6] = 1.0
+            ok = True
+            for col in range(6):
+                piv = col
+                big = abs(a[col, col])
+                for row in range(col + 1, 6):
+                    if abs(a[row, col]) > big:
+                        big = abs(a[row, col])
+                        piv = row
+                if not big > 0.0:
+                    ok = False
+                    break
+                if piv != col:
+                    for d in range(7):
+                        a[col, d], a[piv, d] = a[piv, d], a[col, d]
+                for row in range(col + 1, 6):
+                    factor = a[row, col] / a[col, col]
+                    for d in range(col, 7):
+                        a[row, d] -= factor * a[col, d]
+            if not ok:
+                continue
+            for i in range(5, -1, -1):
+                s = a[i, 6]
+                for d in range(i + 1, 6):
+                    s -= a[i, d] * x[d]
+                x[i] = s / a[i, i]
+            length = 0.0
+            for d in range(6):
+                length += x[d] * x[d]
+            length = math.sqrt(length)
+            if not (length > 0.0 and length < np.inf):
+                continue
+            hf = -np.inf
+            for n in range(n_w):
+                s = 0.0
+                for d in range(6):
+                    s += x[d] * fixed[n, d]
+                if s > hf:
+                    hf = s
+            hc = -np.inf
+            for j in range(m):
+                s = 0.0
+                for d in range(6):
+                    s += x[d] * cand[c, j, d]
+                if s > hc:
+                    hc = s
+            value = max(hf, hc) / length
+            if value < best:
+                best = value
+        out[r_i] = best
+
+
+def exact_scan(*args: Any) -> None:
+    """Compiled :func:`_exact_scan` (same arguments)."""
+    _kernel("_exact_scan")(*args)
+
+
+def _pulling_scan(
+    targets: FloatArray,
+    facets_t: FloatArray,
+    apex_dot: FloatArray,
+    start: IntArray,
+    members: IntArray,
+    unit_rows: FloatArray,
+    exit_tol: float,
+    best: IntArray,
+    best_margin: FloatArray,
+) -> None:
+    """For each target ``g``, the basis of a pulling triangulation of ``C`` from one apex whose
+    cone holds ``-g`` (:func:`planner.bases.pulling_certificates`; outputs written in place).
+
+    The ray from ``x = -g`` away from the apex ``a`` leaves ``C`` through the facet ``f`` with
+    the least ``t_f = (a_f . x) / (a_f . a)`` over the facets with ``a_f . a < 0``; ``x`` lies in
+    ``cone(a, F)`` for the boundary cell ``F`` of that facet that the ray crosses, the one of the
+    facet's cells with the largest basis margin.
+
+    Parameters
+    ----------
+    targets : (U, 6) float
+        Wrenches ``g`` with ``-g`` in ``int(C)``.
+    facets_t : (6, F) float
+        The facet normals as columns.
+    apex_dot : (F,) float
+        ``facets @ a``.
+    start : (F + 1,) int, members : (K,) int
+        The bases over the cells of facet ``f`` are ``members[start[f]:start[f + 1]]`` (rows of
+        ``unit_rows``).
+    unit_rows : (P, 6, 6) float
+        Unit-row inverses of the bases (:class:`planner.bases.BasisSet`).
+    exit_tol : float
+        Facets with ``a_f . a >= -exit_tol`` contain the apex (no exit through them).
+    best : (U,) int, best_margin : (U,) float
+        Outputs: the chosen basis (-1: none) and its margin ``min_i -(unit_rows @ g)_i``.
+    """
+    n_t = targets.shape[0]
+    n_fac = facets_t.shape[1]
+    dots = np.empty(n_fac)
+    for u in range(n_t):
+        for f in range(n_fac):
+            dots[f] = 0.0
+        for d in range(6):
+            w = targets[u, d]
+            for f in range(n_fac):
+                dots[f] -= w * facets_t[d, f]
+        t_best = np.inf
+        f_best = -1
+        for f in range(n_fac):
+            ad = apex_dot[f]
+            if ad >= -exit_tol:
+                continue
+            t = dots[f] / ad
+            if t < t_best:
+                t_best = t
+                f_best = f
+        best[u] = -1
+        best_margin[u] = -np.inf
+        if f_best < 0:
+            continue
+        for k in range(start[f_best], start[f_best + 1]):
+            b = members[k]
+            worst = np.inf
+            for r in range(6):
+                s = 0.0
+                for d in range(6):
+                    s += unit_rows[b, r, d] * targets[u, d]
+                if -s < worst:
+                    worst = -s
+            if worst > best_margin[u]:
+                best_margin[u] = worst
+                best[u] = b
+
+
+def pulling_scan(*args: Any) -> None:
+    """Compiled :func:`_pulling_scan` (same arguments)."""
+    _kernel("_pulling_scan")(*args)
+
+
+def min_friction_scan(*args: Any) -> None:
+    """Compiled :func:`_min_friction_scan` (same arguments)."""
+    _kernel("_min_friction_scan")(*args)
+
+
+def transplant_scan(*args: Any) -> None:
+    """Compiled :func:`_transplant_scan` (same arguments)."""
+    _kernel("_transplant_scan")(*args)
+
+
+_WARM = [False]
+_WARM_LOCK = threading.Lock()
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel, once per process; cheap afterwards."""
+    if _WARM[0]:
+        return
+    with _WARM_LOCK:
+        if _WARM[0]:
+            return
+        theta = 2.0 * np.pi * np.arange(6) / 6
+        verts = 0.5 * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        pts = np.array([[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]])
+        out = (
+            np.zeros(2, dtype=np.bool_),
+            np.zeros(2),
+            np.zeros((2, 2)),
+            np.zeros(2, dtype=np.int8),
+        )
+        facets_t = np.ascontiguousarray(np.eye(6)[:, :2])  # (6, F): two facets as columns
+        exact_scan(pts, pts * 10, np.zeros(3), 0.1, facets_t, np.arange(2), verts, 1e-9, 2e-9, *out)
+        pulling_scan(
+            np.ones((2, 6)),
+            facets_t,
+            -np.ones(2),
+            np.array([0, 1, 1]),
+            np.zeros(1, dtype=np.int64),
+            np.eye(6)[None].copy(),
+            1e-12,
+            np.zeros(2, dtype=np.int64),
+            np.zeros(2),
+        )
+        min_friction_scan(
+            pts,
+            pts * 10,
+            np.zeros(3),
+            0.1,
+            facets_t,
+            verts,
+            verts * 2,
+            verts * 2,
+            0.5,
+            2e-9,
+            np.zeros(2),
+        )
+        transplant_scan(
+            np.eye(6),
+            np.ones((2, 3, 6)),
+            np.arange(2),
+            np.array([[0, 1, 2, 3, 4, 6]]),
+            6,
+            1e-12,
+            np.zeros(2),
+        )
+        _WARM[0] = True
