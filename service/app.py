@@ -70,7 +70,11 @@ def create_app(
     cache = MeshCache(cfg.cache_bytes)
     mesh_store = open_store(cfg.store_dir, cfg.store_bytes)  # durable meshes (GRASP_STORE_DIR)
     pool = WorkerPool(
-        cfg.pool_size, cfg.queue_size, cfg.worker_memory_bytes, job_table, ("service.jobs",)
+        cfg.pool_size,
+        cfg.queue_size,
+        cfg.worker_memory_bytes,
+        job_table,
+        ("service.jobs", "service.warmup"),  # warmup compiles the planner's kernels, once
     )
     app = FastAPI(
         title="grasp-planner",

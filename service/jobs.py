@@ -214,14 +214,25 @@ def plan_job(
     }
 
 
+def _start(_: Any) -> None:
+    """The workers' start hook: the planner's compiled kernels (a no-op when inherited from
+    the fork server, which imported :mod:`service.warmup`)."""
+    from planner.closure.exact import warm_up
+
+    warm_up()
+
+
 #: the production job table (``service.jobs:JOBS``, the pool's default)
 JOBS: dict[str, Callable[[Any], Any]] = {
-    name: _typed(job)
-    for name, job in (
-        ("batch", batch),
-        ("parse_file", parse_file),
-        ("parse_arrays", parse_arrays),
-        ("plan", run_plan),
-        ("force_closure", run_force_closure),
-    )
+    "__start__": _start,
+    **{
+        name: _typed(job)
+        for name, job in (
+            ("batch", batch),
+            ("parse_file", parse_file),
+            ("parse_arrays", parse_arrays),
+            ("plan", run_plan),
+            ("force_closure", run_force_closure),
+        )
+    },
 }

@@ -75,6 +75,8 @@ class JobFailed(PoolError):
 
 #: the start handshake's job, built in (every table answers it with the worker's pid)
 _PING = "__ping__"
+#: a table's optional start hook, called once in each worker before its first job
+_START = "__start__"
 
 
 def _job_table(spec: str) -> Mapping[str, Callable[[Any], Any]]:
@@ -97,11 +99,14 @@ def _worker_main(
             os.nice(niceness)
     except OSError:
         pass
+    table = _job_table(job_table)
+    start = table.get(_START)
+    if start is not None:
+        start(None)  # the table's start hook, before the memory limit
     if memory_bytes > 0:
         import resource
 
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-    table = _job_table(job_table)
     while True:
         try:
             message = conn.recv()

@@ -11,18 +11,44 @@ origin are exactly ``C``'s facets. This needs no special case for a cone with a 
 pair of opposed contacts gives one: the origin is then a non-extreme boundary point of the hull)
 and none for ``C = R^6`` (no facet passes through the origin: the fixed contacts are already force
 closure).
+
+When ``C`` is pointed with room to spare (the minimum-norm point ``z`` of the hull of the unit
+generators is clearly away from the origin, so ``z . w > 0`` for every generator) the same facets
+come cheaper from a 5D hull: the section ``{x : z . x = 1}`` of ``C`` is the polytope
+``conv(w / (z . w))``, whose facets are the sections of ``C``'s facets (about a third of the 6D
+hull's time: no apex at the origin to triangulate around). A half-space (contacts on a box face
+or a cylinder side give them) is recognised from the same minimum-norm problem and needs no 6D
+hull either. Other cones with a lineality space, ``R^6`` and nearly flat sections take the 6D
+hull.
+
+:func:`cached_fixed_cone` keeps the cones of the last few distinct fixed wrench sets (keyed by
+their bytes), with data derived from them (:func:`cone_derived`), so repeated queries with the
+same fixed contacts do not recompute them.
 """
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
+from scipy.optimize import nnls
 from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, IntArray, Wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
+
+T = TypeVar("T")
+
+#: the section is used when every unit generator has ``z . u >= _SECTION_MIN * |z|``
+_SECTION_MIN = 1e-2
+#: distinct fixed wrench sets kept by :func:`cached_fixed_cone`
+_CACHE_SIZE = 32
 
 
 @dataclass(frozen=True)
@@ -38,8 +64,10 @@ class FixedCone:
     cells : (S, 5) int
         Rows of ``W`` spanning, with the origin, the simplices of qhull's triangulated facets
         through the origin that have the origin as a vertex. Their cones cover the boundary of
-        ``C`` (near a vertex, a triangulation is covered by the simplices at that vertex); empty
-        when ``C = R^6`` or the origin is not a vertex (``C`` has a lineality space).
+        ``C`` (near a vertex, a triangulation is covered by the simplices at that vertex). For a
+        half-space (one facet, whose hyperplane is the lineality space) they are the cones over
+        the facets of the hull of the generators in that hyperplane, which cover it too. Empty
+        when ``C = R^6`` or ``C`` has another lineality space.
     """
 
     facets: FloatArray
@@ -98,6 +126,86 @@ def fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Fixe
     SolverError
         qhull failed even with joggled input (never disguised as "not force closure").
     """
+    section = _section_cone(wrenches, tol)
+    if section is not None:
+        return section
+    return _origin_hull_cone(wrenches, tol)
+
+
+def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
+    """The cone from the 5D hull of its section (module docstring); None when ``C`` is not
+    clearly pointed or qhull fails on the section (the caller then takes the 6D hull)."""
+    n = len(wrenches)
+    unit = wrenches / np.linalg.norm(wrenches, axis=1, keepdims=True)
+    # minimum-norm point of conv(unit): min |unit.T lam| with sum(lam) = 1, lam >= 0
+    weight = 1e3
+    system = np.vstack([unit.T, np.full((1, n), weight)])
+    target = np.zeros(7)
+    target[6] = weight
+    try:
+        lam, _ = nnls(system, target)
+    except (RuntimeError, ValueError):
+        return None
+    z = unit.T @ lam
+    z_norm = float(np.linalg.norm(z))
+    along = unit @ z
+    if not z_norm > 0 or float(along.min()) < _SECTION_MIN * z_norm:
+        return _half_space_cone(wrenches, unit, lam, tol)
+    # orthonormal basis of the hyperplane orthogonal to z
+    q, _ = np.linalg.qr(np.column_stack([z, np.eye(6)]))
+    basis = q[:, 1:6]
+    section = (unit / along[:, None]) @ basis  # (N, 5)
+    try:
+        hull = ConvexHull(section, qhull_options="Qx")
+    except (QhullError, ValueError):
+        return None
+    eq = hull.equations
+    # a section point x = z / |z|^2 + basis @ y has
+    # eq[:5] . y + eq[5] = (basis @ eq[:5] + eq[5] z) . x
+    normals = eq[:, :5] @ basis.T + eq[:, 5:6] * z[None, :]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    # every generator must be on the inner side of every facet (a check of the construction)
+    if float((wrenches @ normals.T).max()) > 1e3 * tol.strict * float(np.abs(wrenches).max()):
+        return None
+    cells = np.sort(hull.simplices, axis=1)
+    return FixedCone(
+        facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
+    )
+
+
+def _half_space_cone(
+    wrenches: Wrenches, unit: FloatArray, lam: FloatArray, tol: Tolerances
+) -> FixedCone | None:
+    """The cone when it is a half-space, recognised without a 6D hull; None otherwise.
+
+    ``lam`` is the minimum-norm combination of the unit generators ``unit`` (about 0 here: the
+    cone is not pointed), so its support ``S`` positively spans a subspace of the lineality
+    space. When ``S`` spans a hyperplane ``H`` (5 dimensions) and every generator lies on one
+    side of it, the cone is that closed half-space: ``H`` is inside it, and so is every
+    generator off ``H``. Those are the half-spaces of contacts on a box face or a cylinder side.
+    """
+    support = np.flatnonzero(lam > 1e-9 * float(lam.max()))
+    if len(support) < 6:
+        return None
+    _, sv, vt = np.linalg.svd(unit[support])
+    if len(sv) < 6 or not (sv[5] <= 1e-9 * sv[0] and sv[4] > 1e-6 * sv[0]):
+        return None
+    normal = vt[5]
+    side = unit @ normal
+    lim = 1e3 * tol.strict
+    if float(side.max()) > lim:
+        normal, side = -normal, -side
+    if float(side.max()) > lim or not float(side.min()) < -lim:
+        return None
+    return FixedCone(
+        facets=normal[None, :].copy(),
+        full_space=False,
+        cells=_half_space_cells(wrenches, normal, tol),
+    )
+
+
+def _origin_hull_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone:
+    """The cone from the facets through the origin of ``conv({0} u W)`` (module docstring)."""
     points = np.vstack([np.zeros((1, 6)), wrenches])
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     hull = None
@@ -120,7 +228,94 @@ def fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Fixe
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     simplices = hull.simplices[through_origin]
     at_origin = simplices[(simplices == 0).any(axis=1)]
-    cells = np.sort(at_origin, axis=1)[:, 1:] - 1
-    return FixedCone(
-        facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
-    )
+    cells = np.unique(np.sort(at_origin, axis=1)[:, 1:] - 1, axis=0)
+    facets = _dedupe(normals, tol.facet_dedupe)
+    if len(facets) == 1 and len(cells) == 0:
+        cells = _half_space_cells(wrenches, facets[0], tol)
+    return FixedCone(facets=facets, full_space=False, cells=cells)
+
+
+def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -> IntArray:
+    """(S, 5) int: cells covering the boundary hyperplane ``H`` of a half-space cone.
+
+    ``H`` is the cone's lineality space, positively spanned by the generators in it, so the
+    origin is inside their hull within ``H`` and the cones from the origin over that hull's
+    (triangulated) facets cover ``H``: the same role as a pointed cone's boundary cells (the
+    pulling bases of :mod:`planner.closure.bases` join them to a generator off ``H``). Empty when
+    qhull
+    fails on them.
+    """
+    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    on = np.flatnonzero(np.abs(wrenches @ normal) <= 1e3 * tol.strict * scale)
+    if len(on) < 6:
+        return np.zeros((0, 5), dtype=np.intp)
+    q, _ = np.linalg.qr(np.column_stack([normal, np.eye(6)]))
+    coords = (wrenches[on] / scale) @ q[:, 1:6]  # (k, 5) in H
+    # Joggled first: these points are very degenerate (each contact's edges in a plane), the
+    # exact hull merges for milliseconds. The cells only need to cover H: a certificate built
+    # on one is checked on the real wrenches, and a wrench in a sliver of a gap takes the
+    # fallbacks.
+    for options in ("QJ", "Qx"):
+        try:
+            hull = ConvexHull(coords, qhull_options=options)
+        except (QhullError, ValueError):
+            continue
+        if float(hull.equations[:, 5].max()) < -tol.strict:  # the origin is inside
+            return np.unique(np.sort(on[hull.simplices], axis=1), axis=0)
+    return np.zeros((0, 5), dtype=np.intp)
+
+
+_CACHE: OrderedDict[bytes, tuple[FixedCone, dict[str, Any]]] = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def cone_key(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> bytes:
+    """The cache key of a fixed wrench set: a digest of its bytes, shape and ``tol``."""
+    arr = np.ascontiguousarray(wrenches, dtype=np.float64)
+    digest = hashlib.blake2b(arr.tobytes(), digest_size=20)
+    digest.update(repr((arr.shape, tol)).encode())
+    return digest.digest()
+
+
+def cached_fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> FixedCone:
+    """:func:`fixed_cone`, computed once for the last ``_CACHE_SIZE`` distinct wrench sets.
+
+    The key is the bytes of ``wrenches`` (so the fixed contacts, friction, cone edges, centre and
+    torque scale they were made from) and ``tol``; the cone is immutable, so sharing it is safe.
+    """
+    key = cone_key(wrenches, tol)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            _CACHE.move_to_end(key)
+            return hit[0]
+    cone = fixed_cone(wrenches, tol)
+    with _CACHE_LOCK:
+        if key not in _CACHE:
+            _CACHE[key] = (cone, {})
+            while len(_CACHE) > _CACHE_SIZE:
+                _CACHE.popitem(last=False)
+        return _CACHE[key][0]
+
+
+def cone_derived(key: bytes, name: str, build: Callable[[], T]) -> T:
+    """``build()``, computed once per fixed wrench set (its :func:`cone_key`) and ``name``, and
+    kept beside the set's cone in the cache of :func:`cached_fixed_cone` (computed afresh each
+    time when the set is not cached, e.g. after :func:`clear_cache`)."""
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None and name in hit[1]:
+            value: T = hit[1][name]
+            return value
+    value = build()
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            hit[1][name] = value
+    return value
+
+
+def clear_cache() -> None:
+    """Forget every cached cone and its derived data (benchmarks time cold calls with it)."""
+    with _CACHE_LOCK:
+        _CACHE.clear()

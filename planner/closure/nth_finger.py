@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
@@ -11,11 +12,16 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linprog
 
+from planner._threads import blas_single_unless
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.bases import (
     BasisSet,
+    PullingCover,
     basis_margins,
+    cover_apexes,
     exact_margins,
+    pulling_certificates,
+    pulling_cover,
     pulling_pool,
     select_all,
     select_lp_margin,
@@ -23,7 +29,7 @@ from planner.closure.bases import (
     triangulation_pool,
 )
 from planner.closure.certificates import Certificate
-from planner.closure.cone import FixedCone, fixed_cone
+from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.wrenches import primitive_wrenches
@@ -43,6 +49,8 @@ from planner.validation import (
 Method = Literal["exact", "sufficient"]
 Selection = Literal["lp_margin", "random", "all"]
 
+Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
+
 #: values of :attr:`NthFingerResult.decided_by`
 DECIDED_BY = {
     0: "not decided (sufficient test did not accept)",
@@ -54,10 +62,15 @@ DECIDED_BY = {
     -2: "exact: clipped friction polygon is empty",
 }
 
+#: DECIDED_BY code of each planner.closure.exact decided_by value (-2, -1, 0, 1, 2), by value + 2
+_EXACT_CODES = np.array([-2, -1, 0, 2, 3], dtype=np.int8)
+
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
 #: fresh random witnesses tried for a candidate no basis certifies
 _WITNESS_RETRIES = 3
+#: up to this many wrenches left after the first pools go to the LP before the other pools
+_LP_FIRST = 16
 #: random bases tried for wrenches that no triangulation cell certifies
 _FALLBACK_BASES = 4000
 #: at most this many of their wrenches are scored (a seeded subsample beyond it)
@@ -106,6 +119,9 @@ class NthFingerResult:
     fixed_cone : FixedCone
         Facets of the fixed contacts' cone, for follow-up queries on the same fixed contacts
         (:func:`planner.closure.exact.min_friction`).
+    fixed_wrenches : (k m, 6) float
+        The fixed contacts' primitive wrenches (row ``contact * m + edge``), the generators of
+        ``fixed_cone`` (and the key of its cache, :func:`planner.closure.cone.cone_key`).
     """
 
     feasible: BoolArray
@@ -126,6 +142,7 @@ class NthFingerResult:
     torque_scale: float
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     fixed_cone: FixedCone | None = field(default=None, repr=False, compare=False)
+    fixed_wrenches: FloatArray | None = field(default=None, repr=False, compare=False)
 
     def certificate(self, candidate: int) -> Certificate | None:
         """The certificate of one candidate, or None where it is not feasible."""
@@ -252,28 +269,87 @@ def _certify(
             coeffs[hit] = np.einsum("uij,uj->ui", pool.inverse[best[ok]], wrenches[hit])
             found[hit] = True
 
+    def lp() -> None:
+        for i in np.flatnonzero(~found):
+            support = _lp_basis(flat, wrenches[i], tol)
+            if support is None:
+                continue
+            try:
+                beta = np.linalg.solve(flat[support].T, wrenches[i])
+            except np.linalg.LinAlgError:
+                continue
+            inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
+            value = float(np.min(-beta / inv_rows))
+            if value > tol.strict:
+                indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+
     for pool in pools:
         use(pool)
+    if 0 < (~found).sum() <= _LP_FIRST:
+        # a few left: one LP each costs less than building the pools below
+        lp()
     if not found.all():
         use(triangulation if triangulation is not None else triangulation_pool(flat, rng, tol))
     if not found.all():
         # wrenches on the walls of every cell so far: a large random pool is off those walls
         use(select_random(flat, _FALLBACK_BASES, rng, tol))
-    for i in np.flatnonzero(~found):
-        support = _lp_basis(flat, wrenches[i], tol)
-        if support is None:
-            continue
-        try:
-            beta = np.linalg.solve(flat[support].T, wrenches[i])
-        except np.linalg.LinAlgError:
-            continue
-        inv_rows = np.linalg.norm(np.linalg.inv(flat[support].T), axis=1)
-        value = float(np.min(-beta / inv_rows))
-        if value > tol.strict:
-            indices[i], coeffs[i], found_margin[i], found[i] = support, beta, value, True
+    lp()
     return indices, coeffs, found_margin, found
 
 
+def _exact_certifier(
+    flat: FloatArray,
+    cone: FixedCone,
+    pools: list[BasisSet],
+    triangulation: BasisSet | None,
+    rng: np.random.Generator,
+    tol: Tolerances,
+) -> tuple[Certifier, Certifier]:
+    """Two functions finding certificate bases for wrenches ``g`` with ``-g`` in ``int(C)``.
+
+    ``quick``: ray shooting in the pulling triangulations of ``C``
+    (:func:`planner.closure.bases.pulling_certificates`, their bases cached per fixed wrench set);
+    for
+    ``C = R^6`` (no facets), :func:`_certify` with ``pools``. ``thorough``: ``quick``, then
+    :func:`_certify` and its fallbacks (the pulling pool, a Delaunay triangulation, random bases,
+    an LP) for what it leaves. Wrenches on the walls between cells are left by ``quick``; a
+    random witness of the same candidate usually is not on a wall, so callers retry with those
+    before paying for ``thorough``.
+    """
+    covers: list[Callable[[], PullingCover]] = []
+    if not cone.full_space and len(cone.cells):
+        key = cone_key(flat, tol)
+        for apex in cover_apexes(flat, cone.facets):
+
+            def build(a: int = apex) -> PullingCover:
+                return pulling_cover(flat, cone.facets, cone.cells, a, tol)
+
+            covers.append(
+                lambda a=apex, b=build: cone_derived(key, f"pulling_cover_{a}", b)  # type: ignore[misc]
+            )
+    scale = float(np.linalg.norm(flat, axis=1).max())
+    fallback = list(pools)
+
+    def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        if cone.full_space:
+            return _certify(g, pools, flat, triangulation, rng, tol)
+        return pulling_certificates(covers, cone.facets, g, scale, tol)
+
+    def thorough(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        indices, coeffs, margins, found = quick(g)
+        rest = np.flatnonzero(~found)
+        if len(rest) and not cone.full_space:
+            if not fallback:
+                fallback.append(pulling_pool(flat, cone.cells, tol=tol))
+            idx2, coef2, marg2, found2 = _certify(g[rest], fallback, flat, triangulation, rng, tol)
+            indices[rest], coeffs[rest], margins[rest] = idx2, coef2, marg2
+            found[rest] = found2
+        return indices, coeffs, margins, found
+
+    return quick, thorough
+
+
+@blas_single_unless("method", "sufficient")  # the sufficient test's large products may thread
 def nth_finger(
     fixed_points: object,
     fixed_normals: object,
@@ -370,7 +446,7 @@ def nth_finger(
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
-    cone = fixed_cone(flat, tol)
+    cone = cached_fixed_cone(flat, tol)
     times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
     v = _Verdicts.empty(len(q.cp))
@@ -388,11 +464,12 @@ def nth_finger(
             times["certificates"] = (time.perf_counter() - t) * 1e3
 
     times["total"] = (time.perf_counter() - t0) * 1e3
-    return _result(q, cone, v, n_used_bases, n_uncertified, times)
+    return _result(q, flat, cone, v, n_used_bases, n_uncertified, times)
 
 
 def _result(
     q: _Query,
+    flat: FloatArray,
     cone: FixedCone,
     v: _Verdicts,
     n_used_bases: int,
@@ -400,8 +477,9 @@ def _result(
     times: dict[str, float],
 ) -> NthFingerResult:
     m = q.m
-    basis_pairs = np.stack([v.cert_idx // m, v.cert_idx % m], axis=2)
-    basis_pairs[v.cert_idx < 0] = -1
+    basis_pairs = np.full((len(q.cp), 6, 2), -1, dtype=np.intp)
+    has = np.flatnonzero(v.cert_idx[:, 0] >= 0)  # rows are set whole
+    basis_pairs[has, :, 0], basis_pairs[has, :, 1] = np.divmod(v.cert_idx[has], m)
     return NthFingerResult(
         feasible=v.feasible,
         margin=v.margin,
@@ -421,6 +499,7 @@ def _result(
         torque_scale=q.rho,
         timings_ms=MappingProxyType(times),
         fixed_cone=cone,
+        fixed_wrenches=flat,
     )
 
 
@@ -572,21 +651,18 @@ def _sufficient_branch(
 def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> None:
     """The exact test (every candidate when the fixed contacts are already force closure), with
     each feasible candidate's witness wrench."""
-    basis3 = section_basis_wrenches(q.cp, q.cn, q.c, q.rho)
     if cone.full_space:
         v.feasible[:] = True
         v.decided[:] = 4
-        v.cert_wrench[:] = basis3[:, 0, :]
+        v.cert_wrench[:] = section_basis_wrenches(q.cp, q.cn, q.c, q.rho)[:, 0, :]
         return
     out = exact_test(cone, q.cp, q.cn, q.mu, q.m, q.c, q.rho, tol)
     v.feasible = out.feasible
     v.margin = out.margin
-    v.decided = np.select(
-        [out.decided_by == 1, out.decided_by == 2], [2, 3], default=out.decided_by
-    ).astype(np.int8)
+    v.decided = _EXACT_CODES[out.decided_by + 2]
     ok = np.flatnonzero(v.feasible)
     w = out.witness[ok]
-    b3 = basis3[ok]
+    b3 = section_basis_wrenches(q.cp[ok], q.cn[ok], q.c, q.rho)
     v.cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
 
 
@@ -603,24 +679,26 @@ def _certify_feasible(
     newly = np.flatnonzero(v.feasible)
     if not len(newly):
         return 0
+    pools: list[BasisSet] = []
     if cone.full_space:
         # every basis's cone lies in C = R^6: random bases (the paper's pool) and
         # then the triangulation's
         pools = [select_random(flat, q.n_bases, rng, tol)]
-    else:
-        pools = [pulling_pool(flat, cone.cells, tol=tol)]
-    idx, coef, cmargin, found = _certify(v.cert_wrench[newly], pools, flat, v.tri_pool, rng, tol)
+    quick, thorough = _exact_certifier(flat, cone, pools, v.tri_pool, rng, tol)
+    idx, coef, cmargin, found = quick(v.cert_wrench[newly])
     v.cert_idx[newly[found]] = idx[found]
     v.cert_coef[newly] = coef
     if cone.full_space:
         v.margin[newly] = cmargin
-    for _ in range(_WITNESS_RETRIES):
+    for attempt in range(_WITNESS_RETRIES + 1):
         if found.all():
             break
-        # the witness lies on walls between cells (symmetry): a random one does not
         redo = newly[~found]
+        # the witness lies on walls between cells (symmetry): a random one does
+        # not; the last try takes the thorough search
         g = _random_witnesses(cone, q.cp[redo], q.cn[redo], q.mu, q.m, q.c, q.rho, tol, rng)
-        idx2, coef2, cmargin2, found2 = _certify(g, pools, flat, v.tri_pool, rng, tol)
+        search = quick if attempt < _WITNESS_RETRIES else thorough
+        idx2, coef2, cmargin2, found2 = search(g)
         hit = redo[found2]
         v.cert_idx[hit], v.cert_coef[hit], v.cert_wrench[hit] = (
             idx2[found2],

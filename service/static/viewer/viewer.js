@@ -6,7 +6,7 @@
 //   POST v1/plan (return_heatmap: true)                 grasps and the per-vertex states
 //   POST v1/force-closure                               epsilon of an inspected vertex
 // The heatmap colours are the server's (the legend of the plan's `heatmap`, the same rules as
-// the PLY export of planner/export.py); nothing numerical is re-derived here.
+// the PLY export of planner/pipeline/export.py); nothing numerical is re-derived here.
 // Units: metres in the object frame (z up); lengths are shown in millimetres.
 
 import * as THREE from "three";
@@ -277,7 +277,7 @@ function paint(heatmap) {
 }
 
 // A finger: fingertip sphere centred at p + r n and a link capsule of radius r, length L along
-// n (planner/collision.py). Without a finger model: a small marker sphere at p.
+// n (planner/geometry/collision.py). Without a finger model: a small marker sphere at p.
 function fingerMesh(position, normal, finger, rgb, opacity) {
   const p = new THREE.Vector3(...position);
   const n = new THREE.Vector3(...normal).normalize();
