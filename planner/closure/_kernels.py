@@ -54,6 +54,10 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
         return numba.njit(cache=False, nogil=True, error_model="numpy")(func)
 
 
+#: the compiler of every kernel module of the planner (public for :mod:`._incremental_hull`)
+jit = _jit
+
+
 def _kernel(name: str) -> Callable[..., Any]:
     """The compiled kernel ``name`` (every kernel and helper is wrapped on first use: numba
     compiles, or loads from its cache, each at its first call)."""

@@ -44,7 +44,7 @@ from typing import Literal
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.closure import _kernels
+from planner.closure import _incremental_hull, _kernels
 from planner.closure.cone import FixedCone
 from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -93,6 +93,7 @@ def warm_up() -> None:
     workers inherit the compiled code and no request waits for the JIT.
     """
     _kernels.warm_up()
+    _incremental_hull.warm_up()
 
 
 def section_basis_wrenches(

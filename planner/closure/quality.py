@@ -24,6 +24,8 @@ import numpy.typing as npt
 from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, Wrenches
+from planner.closure import _incremental_hull as incremental
+from planner.closure._incremental_hull import FixedHull
 from planner.closure.classic import HullStatus, HullTest, hull_force_closure
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -37,7 +39,14 @@ from planner.validation import (
     unit_normals,
 )
 
-__all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny", "grasp_epsilons"]
+__all__ = [
+    "Epsilon",
+    "QualityStatus",
+    "epsilon_fixed_hull",
+    "epsilon_of_wrenches",
+    "ferrari_canny",
+    "grasp_epsilons",
+]
 
 
 class QualityStatus(enum.Enum):
@@ -253,8 +262,9 @@ def grasp_epsilons(
     nearest: int = 1,
     *,
     executor: Executor | None = None,
+    fixed_hull: FixedHull | None = None,
 ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
-    """L1 epsilon of each grasp "fixed contacts + one candidate", computed in parallel.
+    """L1 epsilon of each grasp "fixed contacts + one candidate".
 
     Parameters
     ----------
@@ -263,11 +273,14 @@ def grasp_epsilons(
     candidate_wrenches : (U, m, 6) float
         The m primitive wrenches of each candidate.
     threads : int
-        Worker threads (qhull releases the GIL).
+        Worker threads (the compiled kernel and qhull release the GIL).
     nearest : int
         Number of facet normals returned per grasp.
     executor : concurrent.futures.Executor, optional
-        Runs the hulls (instead of a pool of ``threads`` made for this call).
+        Runs the work (instead of a pool of ``threads`` made for this call).
+    fixed_hull : FixedHull, optional
+        :func:`epsilon_fixed_hull` of ``fixed_wrenches`` (a caller that scores many candidates
+        against the same fixed contacts keeps it); made here when not given.
 
     Returns
     -------
@@ -282,7 +295,58 @@ def grasp_epsilons(
     facets : (U, nearest, 6) int
         Their vertices: rows of the stacked ``(fixed_wrenches, candidate's wrenches)`` (an index
         ``N + j`` is the candidate's wrench ``j``); -1 as padding.
+
+    Notes
+    -----
+    Each candidate's wrenches are inserted into the fixed wrenches' hull (built once:
+    :mod:`planner.closure._incremental_hull`), which is exact to rounding (it agrees with
+    qhull's exact hull to about 1e-15 of the wrench scale; the joggled hull qhull needs
+    otherwise moves epsilon by about 1e-9). Where the insertion's checks fail (degenerate input)
+    or the fixed wrenches span less than 6D, the candidate's hull comes from qhull, joggled.
     """
+    cand = np.asarray(candidate_wrenches, dtype=np.float64)
+    fixed = np.asarray(fixed_wrenches, dtype=np.float64)
+    u = len(cand)
+    if fixed_hull is None and u:
+        fixed_hull = epsilon_fixed_hull(fixed)
+    values = np.full(u, np.nan)
+    normals = np.zeros((u, nearest, 6))
+    facets = np.full((u, nearest, 6), -1, dtype=np.intp)
+    todo = np.arange(u)
+    if u and fixed_hull is not None and fixed_hull.status == incremental.OK:
+        parts = np.array_split(np.arange(u), max(1, min(threads, u)))
+
+        def inserted(rows: npt.NDArray[np.intp]) -> tuple[Any, ...]:
+            return incremental.insert_candidates(fixed_hull, fixed, cand[rows], nearest)
+
+        if executor is not None and len(parts) > 1:
+            done = list(executor.map(inserted, parts))
+        else:
+            done = [inserted(rows) for rows in parts]
+        for rows, (_st, v, nrm, fac) in zip(parts, done, strict=True):
+            values[rows], normals[rows], facets[rows] = v, nrm, fac
+        status = np.concatenate([d[0] for d in done])
+        todo = np.flatnonzero(status != incremental.OK)
+    if len(todo):
+        v, nrm, fac = _qhull_epsilons(fixed, cand[todo], threads, nearest, executor)
+        values[todo], normals[todo], facets[todo] = v, nrm, fac
+    return values, normals, facets
+
+
+def epsilon_fixed_hull(fixed_wrenches: Wrenches) -> FixedHull:
+    """The hull of the ``(N, 6)`` fixed wrenches that :func:`grasp_epsilons` inserts each
+    candidate into (status RANK_DEFICIENT when they span less than 6D: qhull then)."""
+    return incremental.fixed_hull(np.asarray(fixed_wrenches, dtype=np.float64))
+
+
+def _qhull_epsilons(
+    fixed_wrenches: Wrenches,
+    candidate_wrenches: FloatArray,
+    threads: int,
+    nearest: int,
+    executor: Executor | None,
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
+    """:func:`grasp_epsilons` with one joggled qhull hull per candidate."""
     sets = [np.vstack([fixed_wrenches, c]) for c in candidate_wrenches]
 
     def one(w: FloatArray) -> tuple[float, FloatArray, npt.NDArray[np.intp]]:

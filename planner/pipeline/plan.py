@@ -50,7 +50,7 @@ from planner.closure.certificates import Certificate
 from planner.closure.cone import cone_derived, cone_key
 from planner.closure.exact import min_friction as _min_friction
 from planner.closure.nth_finger import NthFingerResult, nth_finger
-from planner.closure.quality import grasp_epsilons
+from planner.closure.quality import epsilon_fixed_hull, grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
@@ -350,7 +350,9 @@ def _top_by_epsilon(
     """
     n = len(cand)
     random_dirs = rng.standard_normal((_BOUND_DIRECTIONS, 6))
-    hull_dirs = cone_derived(cone_key(fixed, tol), "hull_normals", lambda: _hull_normals(fixed))
+    key = cone_key(fixed, tol)
+    hull_dirs = cone_derived(key, "hull_normals", lambda: _hull_normals(fixed))
+    fixed_hull = cone_derived(key, "epsilon_hull", lambda: epsilon_fixed_hull(fixed))
     dirs = np.vstack([hull_dirs, extra, random_dirs])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     fixed32 = fixed.astype(np.float32)
@@ -382,7 +384,7 @@ def _top_by_epsilon(
                 break
         pick = todo[_order(ub[todo], ids[todo])[:batch]]
         values, normals, facets = grasp_epsilons(
-            fixed, cand[pick], threads, _LEARNED_FACETS, executor=executor
+            fixed, cand[pick], threads, _LEARNED_FACETS, executor=executor, fixed_hull=fixed_hull
         )
         eps[pick] = values
         done[pick] = True
