@@ -315,7 +315,7 @@ def _insert(
     matched = np.zeros(n_keys, dtype=np.bool_)
     for i in range(n_keys):
         key = keys[i]
-        slot = ((key % 2147483647) * 2654435761) % size
+        slot = ((key * 2654435761) >> 11) & (size - 1)  # (wraps for huge keys: still a hash)
         while True:
             j = table[slot]
             if j < 0:
@@ -419,6 +419,7 @@ def _grasp_scan(
     nbr = np.empty((cap, 6), dtype=np.int64)
     alive = np.zeros(cap, dtype=np.bool_)
     solved = np.zeros(1, dtype=np.int64)
+    best = np.zeros(max(nearest, 1), dtype=np.int64)
     r = 0
     while r < rows.shape[0]:
         pts[nf:] = cand[rows[r]]
@@ -463,15 +464,27 @@ def _grasp_scan(
             r += 1
             continue
         work[r] = count - nfac
-        live = np.flatnonzero(alive[:count])
-        order = np.argsort(off[live], kind="mergesort")
-        k = min(nearest, live.shape[0])
+        # the k facets nearest the origin, nearest first (insertion into a sorted short list)
+        k = 0
+        for f in range(count):
+            if not alive[f]:
+                continue
+            if k == nearest and off[f] >= off[best[k - 1]]:
+                continue
+            q = k if k < nearest else nearest - 1
+            while q > 0 and off[best[q - 1]] > off[f]:
+                best[q] = best[q - 1]
+                q -= 1
+            best[q] = f
+            if k < nearest:
+                k += 1
         # A facet from the pencil of f and g is below every point below both (a positive
         # combination), and every later point was tested against it: only facets solved from
         # their vertices, and the nearest ones (the answer), are checked against every point.
-        for q in range(live.shape[0]):
-            f = live[order[q]]
-            if q >= k and (solved[0] == 0 or f < nfac):
+        for f in range(count):
+            if not alive[f]:
+                continue
+            if solved[0] == 0 or f < nfac:
                 continue
             for i in range(nf + m):
                 d = -off[f]
@@ -481,13 +494,21 @@ def _grasp_scan(
                     st = NOT_SUPPORTING
             if st != OK:
                 break
+        for q in range(k):
+            f = best[q]
+            for i in range(nf + m):
+                d = -off[f]
+                for c in range(6):
+                    d += nrm[f, c] * pts[i, c]
+                if d > t:
+                    st = NOT_SUPPORTING
         status[r] = st
         if st != OK:
             r += 1
             continue
-        values[r] = off[live[order[0]]]
+        values[r] = off[best[0]]
         for q in range(k):
-            f = live[order[q]]
+            f = best[q]
             normals[r, q] = nrm[f]
             facets[r, q] = verts[f]
         r += 1
@@ -591,12 +612,13 @@ def insert_candidates(
         Their vertices (rows of ``(fixed, candidate's wrenches)``), -1 as padding.
     """
     u = len(cand)
+    near = max(1, int(nearest))
     status = np.full(u, OK, dtype=np.int64)
     values = np.full(u, np.nan)
-    normals = np.zeros((u, nearest, 6))
-    facets = np.full((u, nearest, 6), -1, dtype=np.int64)
+    normals = np.zeros((u, near, 6))
+    facets = np.full((u, near, 6), -1, dtype=np.int64)
     if u == 0:
-        return status, values, normals, facets
+        return status, values, normals[:, :nearest], facets[:, :nearest]
     c = np.ascontiguousarray(cand, dtype=np.float64)
     tol = TOLERANCE * np.maximum(np.abs(c).max(axis=(1, 2)), hull.scale)
     work = np.zeros(u, dtype=np.int64)
@@ -610,7 +632,7 @@ def insert_candidates(
         hull.neighbours,
         hull.interior,
         tol,
-        int(nearest),
+        near,
         status,
         values,
         normals,
@@ -618,7 +640,7 @@ def insert_candidates(
         work,
         np.arange(c.shape[1], dtype=np.int64),
     )
-    return status, values, normals, facets
+    return status, values, normals[:, :nearest], facets[:, :nearest]
 
 
 _WARM = [False]

@@ -65,6 +65,9 @@ try:  # the class ConvexHull wraps (see _hull_facets)
 except ImportError:  # pragma: no cover - scipy without it: ConvexHull
     _QHULL = None
 
+#: fewest candidates per thread in grasp_epsilons' compiled path
+_ROWS_PER_THREAD = 4
+
 _FROM_HULL = {
     HullStatus.OK: QualityStatus.OK,
     HullStatus.RANK_DEFICIENT: QualityStatus.RANK_DEFICIENT,
@@ -314,7 +317,9 @@ def grasp_epsilons(
     facets = np.full((u, nearest, 6), -1, dtype=np.intp)
     todo = np.arange(u)
     if u and fixed_hull is not None and fixed_hull.status == incremental.OK:
-        parts = np.array_split(np.arange(u), max(1, min(threads, u)))
+        # a thread per _ROWS_PER_THREAD candidates at least (a hull takes about 0.25 ms:
+        # handing fewer to a thread costs more than it saves)
+        parts = np.array_split(np.arange(u), max(1, min(threads, u // _ROWS_PER_THREAD)))
 
         def inserted(rows: npt.NDArray[np.intp]) -> tuple[Any, ...]:
             return incremental.insert_candidates(fixed_hull, fixed, cand[rows], nearest)

@@ -75,12 +75,13 @@ __all__ = ["Grasp", "PlanResult", "plan", "run_plan"]
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
 #: facet normals (nearest the origin) each computed hull adds to the bound directions
-_LEARNED_FACETS = 32
+_LEARNED_FACETS = 8
 #: candidates (highest bounds first) that receive transplanted facets after each batch
-_TRANSPLANT_ROWS = 128
+_TRANSPLANT_ROWS = 32
 #: hulls per round and thread (more rounds: tighter bounds before each hull; fewer: less
-#: overhead per hull)
-_BATCH_PER_THREAD = 1
+#: overhead per hull). With the hulls inserted into the fixed hull (about 0.25 ms for 32 points
+#: in 6D) a round's bookkeeping (bounds, transplanted facets) costs about as much as a hull.
+_BATCH_PER_THREAD = 2
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
 
@@ -281,7 +282,6 @@ def _transplanted_bounds(
     f = f[(f >= 0).all(axis=1) & (f >= n_fixed).any(axis=1)]  # facets that involve the candidate
     if len(f) == 0 or len(rows) == 0:
         return np.full(len(rows), np.inf)
-    f = np.unique(f, axis=0)
     out = np.full(len(rows), np.inf)
     if compiled:
         diagonal = 1e-12 * max(float(np.abs(fixed).max()), float(np.abs(cand[rows]).max()))
