@@ -326,7 +326,8 @@ def pulling_cover(
             facets @ wrenches[apex],
         )
     # the facet each cell lies in: the facet hyperplane through its 5 generators
-    facet_of = np.abs(wrenches[use] @ facets.T).max(axis=1).argmin(axis=1)
+    # (from the (N, F) products, not the (S, 5, F) ones: far fewer)
+    facet_of = np.abs((wrenches @ facets.T)[use]).max(axis=1).argmin(axis=1)
     subsets = np.sort(np.hstack([np.full((len(use), 1), apex), use]), axis=1)
     ok, inv, rows = _invert(wrenches, subsets, tol)
     bases = BasisSet(subsets[ok], inv[ok], rows[ok])

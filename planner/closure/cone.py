@@ -43,6 +43,11 @@ from planner._types import FloatArray, IntArray, Wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
 
+try:  # the class ConvexHull wraps (see _qhull_facets)
+    from scipy.spatial._qhull import _Qhull as _QHULL
+except ImportError:  # pragma: no cover - scipy without it: ConvexHull
+    _QHULL = None
+
 T = TypeVar("T")
 
 #: the section is used when every unit generator has ``z . u >= _SECTION_MIN * |z|``
@@ -156,10 +161,9 @@ def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
     basis = q[:, 1:6]
     section = (unit / along[:, None]) @ basis  # (N, 5)
     try:
-        hull = ConvexHull(section, qhull_options="Qx")
+        eq, simplices = _qhull_facets(section, b"Qx")
     except (QhullError, ValueError):
         return None
-    eq = hull.equations
     # a section point x = z / |z|^2 + basis @ y has
     # eq[:5] . y + eq[5] = (basis @ eq[:5] + eq[5] z) . x
     normals = eq[:, :5] @ basis.T + eq[:, 5:6] * z[None, :]
@@ -167,10 +171,43 @@ def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
     # every generator must be on the inner side of every facet (a check of the construction)
     if float((wrenches @ normals.T).max()) > 1e3 * tol.strict * float(np.abs(wrenches).max()):
         return None
-    cells = np.sort(hull.simplices, axis=1)
     return FixedCone(
-        facets=_dedupe(normals, tol.facet_dedupe), full_space=False, cells=np.unique(cells, axis=0)
+        facets=_dedupe(normals, tol.facet_dedupe),
+        full_space=False,
+        cells=_unique_cells(simplices, len(wrenches)),
     )
+
+
+def _unique_cells(simplices: IntArray, n: int) -> IntArray:
+    """``np.unique(np.sort(simplices, axis=1), axis=0)`` (rows sorted, lexicographic order),
+    through one integer key per row (entries are below ``n``): a tenth of the time."""
+    cells = np.sort(simplices, axis=1)
+    if len(cells) == 0 or float(n) ** cells.shape[1] >= 2.0**62:
+        return np.unique(cells, axis=0)
+    keys = np.zeros(len(cells), dtype=np.int64)
+    for col in range(cells.shape[1]):
+        keys = keys * n + cells[:, col]
+    _, first = np.unique(keys, return_index=True)
+    return cells[first]
+
+
+def _qhull_facets(points: FloatArray, options: bytes) -> tuple[FloatArray, IntArray]:
+    """Facet equations ``(F, d + 1)`` and vertex indices ``(F, d)`` of the triangulated hull:
+    the qhull run of :class:`scipy.spatial.ConvexHull` (same options, same output), through
+    the class it wraps, without the facet areas, the volume and the vertex lists it adds (for
+    the 5D section of 18 wrenches: 0.4 ms instead of 2 ms)."""
+    if _QHULL is None:  # pragma: no cover - scipy without it
+        hull = ConvexHull(points, qhull_options=options.decode())
+        return hull.equations, hull.simplices
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[0] < pts.shape[1] + 1:
+        raise ValueError(f"a hull in {pts.shape[1]}D needs at least {pts.shape[1] + 1} points")
+    qhull = _QHULL(b"i", pts, options, b"Qt")
+    try:
+        simplices, _neighbors, equations, _coplanar, _good = qhull.get_simplex_facet_array()
+    finally:
+        qhull.close()
+    return equations, simplices
 
 
 def _half_space_cone(
