@@ -15,10 +15,11 @@ cleared before every plan, as for new fixed contacts). The compiled kernels are 
 (``planner.closure.exact.warm_up``, as the service does at start-up).
 
 Prints the median of each stage (ms), of the time inside the epsilon hulls (part of
-``ranking``: qhull, measured around ``planner.closure.quality.grasp_epsilons``), the total's median
-and
-spread, the number of epsilon hulls computed, and PASS/FAIL against the targets: torus1225
-median under 50 ms (warm and cold), the large mesh under 1 s.
+``ranking``: measured around ``planner.closure.quality.grasp_epsilons``), the total's median
+and spread, the median CPU time of the process per plan (``time.process_time``: all threads;
+less sensitive than wall time to other load on a shared machine), the number of epsilon hulls
+computed, the ``uptime`` load averages before and after, and PASS/FAIL against the targets:
+torus1225 median under 50 ms (warm and cold), the large mesh under 1 s.
 
 Run: ``python bench/plan.py [--runs 15] [--threads N]``
 """
@@ -26,6 +27,7 @@ Run: ``python bench/plan.py [--runs 15] [--threads N]``
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from typing import Any
@@ -59,12 +61,15 @@ def _timed_epsilons(*args: Any, **kwargs: Any) -> Any:
 plan_module.grasp_epsilons = _timed_epsilons  # type: ignore[assignment]
 
 
-def _plan(mesh: MeshInfo, contacts: np.ndarray, cold: bool, **args: Any) -> tuple[Any, float]:
+def _plan(
+    mesh: MeshInfo, contacts: np.ndarray, cold: bool, **args: Any
+) -> tuple[Any, float, float]:
     if cold:
         clear_cache()
     _HULL_MS[0] = 0.0
+    cpu = time.process_time()
     result = plan(mesh, contacts, **args)
-    return result, _HULL_MS[0]
+    return result, _HULL_MS[0], (time.process_time() - cpu) * 1e3
 
 
 def _case(  # type: ignore[no-untyped-def]
@@ -88,9 +93,10 @@ def _case(  # type: ignore[no-untyped-def]
 
 
 def _row(name: str, runs) -> tuple[str, float]:  # type: ignore[no-untyped-def]
-    results = [r for r, _ in runs]
+    results = [r for r, _, _ in runs]
     med = {s: statistics.median(r.timings_ms[s] for r in results) for s in STAGES}
-    hulls = statistics.median(h for _, h in runs)
+    hulls = statistics.median(h for _, h, _ in runs)
+    cpu = statistics.median(c for _, _, c in runs)
     totals = [r.timings_ms["total"] for r in results]
     r0 = results[0]
     cells = " | ".join(
@@ -98,9 +104,15 @@ def _row(name: str, runs) -> tuple[str, float]:  # type: ignore[no-untyped-def]
     )
     line = (
         f"| {name} | {len(r0.candidate_ids)} | {r0.feasible_count} | {r0.collision_free_count} | "
-        f"{int(r0.timings_ms['epsilon_hulls'])} | {cells} | {min(totals):.1f}-{max(totals):.1f} |"
+        f"{int(r0.timings_ms['epsilon_hulls'])} | {cells} | {min(totals):.1f}-{max(totals):.1f} | "
+        f"{cpu:.1f} |"
     )
     return line, med["total"]
+
+
+def _load() -> str:
+    """The 1, 5 and 15 minute load averages (what ``uptime`` shows)."""
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=15)
     parser.add_argument("--threads", type=int, default=None)
     args = parser.parse_args(argv)
+    load_before = _load()
     warm_up()
 
     small = torus1225()
@@ -138,9 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     print(
         "| case | candidates | feasible | collision-free | eps hulls | "
         + " | ".join(s if s != "ranking" else "ranking (in hulls)" for s in STAGES)
-        + " | total range |"
+        + " | total range | CPU ms |"
     )
-    print("|" + "---|" * (6 + len(STAGES)))
+    print("|" + "---|" * (7 + len(STAGES)))
     for line, _ in rows:
         print(line)
     checks = [
@@ -149,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         ("torus100k median total < 1000 ms", rows[2][1] < 1000.0),
     ]
     print(f"\nratio torus100k / torus1225 median total: {rows[2][1] / rows[0][1]:.1f}")
+    print(f"load averages (1, 5, 15 min): before {load_before}, after {_load()}")
     print_targets(checks)
     return 0
 
