@@ -21,6 +21,9 @@ certificate bases cached), the difference being the fixed work per call; and the
 ``--large`` surface samples of the torus, for each of ``--large-seeds``.
 
 BLAS runs on one thread (``BENCH_BLAS_THREADS`` changes it), like every other method here.
+Beside the wall-clock shares, the same shares in CPU time of this process
+(``time.process_time``), which other load on a shared machine moves far less, and the load
+averages before and after.
 
 Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000] [--large-seeds 0,11]``
 """
@@ -85,16 +88,17 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
     rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
     rng = np.random.default_rng(seed)
     stats: dict[str, dict[str, float]] = {
-        k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0} for k in ["classic", *METHODS]
+        k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0, "cpu": 0.0} for k in ["classic", *METHODS]
     }
     cand = primitive_wrenches(vertices, normals, MU, M, center, rho)
     calls: dict[str, list[dict[str, float]]] = {"cold": [], "warm": []}
     for run in range(runs):
         idx = pick_contacts(vertices, normals, center, rho, rng)
         fixed = cand[idx].reshape(-1, 6)
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         classic = classic_nth_finger(fixed, cand).feasible
         stats["classic"]["time"] += time.perf_counter() - t
+        stats["classic"]["cpu"] += time.process_time() - cpu
         stats["classic"]["found"] += int(classic.sum())
 
         def call(kwargs: dict[str, str], run: int = run, idx: np.ndarray = idx) -> object:
@@ -117,21 +121,24 @@ def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[s
             # free the previous method's result (all bases: large arrays) before timing
             del res
             clear_cache()
-            t = time.perf_counter()
+            t, cpu = time.perf_counter(), time.process_time()
             res = call(kwargs)
             wall = time.perf_counter() - t
             stats[key]["time"] += wall
+            stats[key]["cpu"] += time.process_time() - cpu
             stats[key]["found"] += int((res.feasible & classic).sum())  # type: ignore[attr-defined]
             stats[key]["fp"] += int((res.feasible & ~classic).sum())  # type: ignore[attr-defined]
             stats[key]["diff"] += int((res.feasible != classic).sum())  # type: ignore[attr-defined]
             if key == "exact":
-                calls["cold"].append({**res.timings_ms, "wall": wall * 1e3})  # type: ignore[attr-defined]
+                cpu_ms = (time.process_time() - cpu) * 1e3
+                calls["cold"].append({**res.timings_ms, "wall": wall * 1e3, "cpu": cpu_ms})  # type: ignore[attr-defined]
                 for _ in range(3):  # the same fixed contacts again: cached cone and bases
                     again = None
-                    t = time.perf_counter()
+                    t, cpu = time.perf_counter(), time.process_time()
                     again = call(kwargs)
                     wall = time.perf_counter() - t
-                    calls["warm"].append({**again.timings_ms, "wall": wall * 1e3})  # type: ignore[attr-defined]
+                    cpu_ms = (time.process_time() - cpu) * 1e3
+                    calls["warm"].append({**again.timings_ms, "wall": wall * 1e3, "cpu": cpu_ms})  # type: ignore[attr-defined]
         stats["exact"]["calls"] = calls  # type: ignore[assignment]
         print(
             f"  {name} run {run + 1}/{runs}: classic {int(classic.sum())} solutions",
@@ -193,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--objects", nargs="*", default=None)
     args = parser.parse_args(argv)
+    load_before = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     t = time.perf_counter()
     warm_up()
     print(f"kernels compiled or loaded in {time.perf_counter() - t:.2f} s", file=sys.stderr)
@@ -220,6 +228,16 @@ def main(argv: list[str] | None = None) -> int:
             fp = s[k]["diff"] if k == "exact" else s[k]["fp"]
             line += f" {share:.1%} | {int(fp)} | {s[k]['time'] / c['time']:.2%} |"
         print(line)
+    print(
+        "\nCPU time (time.process_time: this process only, so less moved by other load on a "
+        "shared machine) as a share of classic's, same runs:"
+    )
+    for name, s in rows:
+        c = s["classic"]
+        shares = ", ".join(f"{k} {s[k]['cpu'] / c['cpu']:.2%}" for k in METHODS)
+        print(f"  {name}: classic {c['cpu']:.2f} s; {shares}")
+    for name, s in rows:
+        c = s["classic"]
         ex = s["exact"]
         checks.append((f"{name}: exact identical to classic", ex["diff"] == 0))
         checks.append((f"{name}: exact time <= 0.2% of classic", ex["time"] <= 0.002 * c["time"]))
@@ -240,12 +258,21 @@ def main(argv: list[str] | None = None) -> int:
         cold = [r["wall"] for r in calls["cold"]]
         warm = [r["wall"] for r in calls["warm"]]
         fixed_work = statistics.median(cold) - statistics.median(warm)
+        fixed_cpu = statistics.median(r["cpu"] for r in calls["cold"]) - statistics.median(
+            r["cpu"] for r in calls["warm"]
+        )
         print(f"\ntorus1225, exact, one call ({len(cold)} cold, {len(warm)} warm):")
         print(f"  cold (new fixed contacts): median {_split(calls['cold'])}")
         print(
             f"  warm (same fixed contacts, cone and bases cached): median {_split(calls['warm'])}"
         )
         print(f"  fixed work per call (cold - warm medians): {fixed_work:.2f} ms")
+        print(
+            "  CPU time per call, medians: cold "
+            f"{statistics.median(r['cpu'] for r in calls['cold']):.2f} ms, warm "
+            f"{statistics.median(r['cpu'] for r in calls['warm']):.2f} ms, fixed work "
+            f"{fixed_cpu:.2f} ms"
+        )
         checks.append(("torus1225: exact call (cold) median <= 3 ms", statistics.median(cold) <= 3))
         checks.append(("torus1225: fixed work per call < 1 ms", fixed_work < 1.0))
     if args.large:
@@ -260,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{med:.3f} s over 3 runs ({feas} feasible; ms: {parts})"
             )
             checks.append((f"{n} surface candidates exact <= 0.15 s (seed {seed})", med <= 0.15))
+    load_after = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"\nload averages (1, 5, 15 min): before {load_before}, after {load_after}")
     print_targets(checks)
     return 0
 
