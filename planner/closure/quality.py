@@ -14,7 +14,10 @@ comes with ``value = nan``.
 from __future__ import annotations
 
 import enum
+import hashlib
 import math
+import threading
+from collections import OrderedDict
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -283,7 +286,8 @@ def grasp_epsilons(
         Runs the work (instead of a pool of ``threads`` made for this call).
     fixed_hull : FixedHull, optional
         :func:`epsilon_fixed_hull` of ``fixed_wrenches`` (a caller that scores many candidates
-        against the same fixed contacts keeps it); made here when not given.
+        against the same fixed contacts keeps it); when not given, the one kept for the last
+        16 fixed sets (by their bytes), made here the first time.
 
     Returns
     -------
@@ -311,7 +315,7 @@ def grasp_epsilons(
     fixed = np.asarray(fixed_wrenches, dtype=np.float64)
     u = len(cand)
     if fixed_hull is None and u:
-        fixed_hull = epsilon_fixed_hull(fixed)
+        fixed_hull = _recent_fixed_hull(fixed)
     values = np.full(u, np.nan)
     normals = np.zeros((u, nearest, 6))
     facets = np.full((u, nearest, 6), -1, dtype=np.intp)
@@ -342,6 +346,32 @@ def epsilon_fixed_hull(fixed_wrenches: Wrenches) -> FixedHull:
     """The hull of the ``(N, 6)`` fixed wrenches that :func:`grasp_epsilons` inserts each
     candidate into (status RANK_DEFICIENT when they span less than 6D: qhull then)."""
     return incremental.fixed_hull(np.asarray(fixed_wrenches, dtype=np.float64))
+
+
+_RECENT: OrderedDict[bytes, FixedHull] = OrderedDict()
+_RECENT_LOCK = threading.Lock()
+#: fixed hulls kept for callers that pass none (whole-grasp synthesis scores one fixed set's
+#: completions over many calls)
+_RECENT_SIZE = 16
+
+
+def _recent_fixed_hull(fixed: FloatArray) -> FixedHull:
+    """:func:`epsilon_fixed_hull`, kept for the last ``_RECENT_SIZE`` fixed sets (by bytes)."""
+    arr = np.ascontiguousarray(fixed, dtype=np.float64)
+    key = hashlib.blake2b(arr.tobytes(), digest_size=20)
+    key.update(repr(arr.shape).encode())
+    digest = key.digest()
+    with _RECENT_LOCK:
+        hit = _RECENT.get(digest)
+        if hit is not None:
+            _RECENT.move_to_end(digest)
+            return hit
+    hull = epsilon_fixed_hull(arr)
+    with _RECENT_LOCK:
+        _RECENT[digest] = hull
+        while len(_RECENT) > _RECENT_SIZE:
+            _RECENT.popitem(last=False)
+    return hull
 
 
 def _qhull_epsilons(
