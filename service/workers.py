@@ -9,6 +9,14 @@ a helper thread until the deadline. Past the deadline the worker is killed and r
 helper thread, not the request's coroutine, hands the worker back, so a client that disconnects
 (its coroutine cancelled) leaks nothing.
 
+Waiting requests are served fairly between clients: each job has an owner (:data:`JOB_OWNER`,
+set per request by :mod:`service.access`: a token's name, or the client's address), and a freed
+worker goes to the waiting job whose owner has the fewest jobs running; among equals, to the
+owner served least recently (one with nothing waiting or running counts as never served), and
+within an owner, first come first served. So one client that keeps many requests waiting
+delays another client's request by at most the rest of one running job, not by its whole
+queue, and clients that all keep requests waiting take turns.
+
 Workers start from a fork server that has imported the planner already, so a replacement is
 ready in well under a second. Each worker may get an address-space limit, so one hostile mesh
 fails alone (``MemoryError`` in that worker, reported as :class:`JobFailed` kind ``memory``).
@@ -24,6 +32,7 @@ import signal
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextvars import ContextVar
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
@@ -33,6 +42,10 @@ logger = logging.getLogger(__name__)
 
 #: niceness added to worker processes
 _WORKER_NICENESS = 10
+
+#: who the jobs started in this context are for (None: nobody in particular); the pool shares
+#: its workers fairly between owners
+JOB_OWNER: ContextVar[str | None] = ContextVar("grasp_job_owner", default=None)
 
 
 class PoolError(Exception):
@@ -121,6 +134,14 @@ def _worker_main(conn: Connection, memory_bytes: int) -> None:
             return
 
 
+@dataclass(eq=False)
+class _Waiter:
+    """A job waiting for a worker: its owner, and the future the worker is handed over in."""
+
+    owner: str | None
+    future: asyncio.Future[_Worker]
+
+
 class _Worker:
     def __init__(self, ctx: Any, memory_bytes: int) -> None:
         parent, child = ctx.Pipe(duplex=True)
@@ -165,6 +186,10 @@ class WorkerPool:
         self._closed = False
         self._lock = threading.Lock()
         self.replaced = 0
+        self._waiters: list[_Waiter] = []  # oldest first
+        self._running: dict[str | None, int] = {}  # jobs running (or handed a worker) by owner
+        self._served: dict[str | None, int] = {}  # by owner, the number of the last job it started
+        self._starts = 0
 
     # -- life cycle ---------------------------------------------------------------------------
 
@@ -194,6 +219,10 @@ class WorkerPool:
     async def close(self) -> None:
         """Stop every worker (in-flight jobs are abandoned; drain requests first)."""
         self._closed = True
+        for waiter in self._waiters:
+            if not waiter.future.done():
+                waiter.future.set_exception(PoolClosed("the planning pool is shutting down"))
+        self._waiters.clear()
         with self._lock:
             workers, self._workers = list(self._workers), []
         for w in workers:
@@ -242,17 +271,12 @@ class WorkerPool:
         deadline = time.monotonic() + timeout
         if self._idle.empty() and self._waiting >= self.queue_size:
             raise QueueFull(f"{self._waiting} requests are already waiting for a worker")
-        self._waiting += 1
-        try:
-            worker = await asyncio.wait_for(self._idle.get(), timeout=timeout)
-        except TimeoutError:
-            raise DeadlineExceeded(f"no worker became free within {timeout:g} s") from None
-        finally:
-            self._waiting -= 1
+        owner = JOB_OWNER.get()
+        worker = await self._acquire(owner, timeout)
         self._busy += 1
         remaining = max(0.0, deadline - time.monotonic())
         future = self._loop.run_in_executor(
-            self._threads, self._exchange, worker, name, payload, remaining
+            self._threads, self._exchange, worker, name, payload, remaining, owner
         )
         status, value = await asyncio.shield(future)
         if status == "ok":
@@ -264,8 +288,75 @@ class WorkerPool:
             raise DeadlineExceeded(f"the job ran past the {timeout:g} s deadline")
         raise WorkerDied(str(value))
 
+    async def _acquire(self, owner: str | None, timeout: float) -> _Worker:
+        """An idle worker for a job of ``owner``: at once if one is idle and nobody waits,
+        otherwise when :meth:`_dispatch` hands one over (fairly between owners)."""
+        assert self._idle is not None and self._loop is not None
+        if not self._waiters and not self._idle.empty():
+            self._started(owner)
+            return self._idle.get_nowait()
+        waiter = _Waiter(owner, self._loop.create_future())
+        self._waiters.append(waiter)
+        self._waiting += 1
+        try:
+            done, _ = await asyncio.wait({waiter.future}, timeout=timeout)
+        except BaseException:  # cancelled (the client went away): hand on what it was given
+            self._abandon(waiter)
+            raise
+        finally:
+            self._waiting -= 1
+        if not done:
+            self._abandon(waiter)
+            raise DeadlineExceeded(f"no worker became free within {timeout:g} s")
+        return waiter.future.result()
+
+    def _abandon(self, waiter: _Waiter) -> None:
+        """``waiter`` stops waiting: off the list, or, if a worker reached it meanwhile, that
+        worker goes to the next one."""
+        if waiter in self._waiters:
+            self._waiters.remove(waiter)
+        future = waiter.future
+        if not future.done():
+            future.cancel()
+        elif not future.cancelled() and future.exception() is None:
+            self._finished(waiter.owner)
+            self._dispatch(future.result())
+
+    def _started(self, owner: str | None) -> None:
+        self._running[owner] = self._running.get(owner, 0) + 1
+        self._starts += 1
+        self._served[owner] = self._starts
+
+    def _finished(self, owner: str | None) -> None:
+        left = self._running.get(owner, 0) - 1
+        if left > 0:
+            self._running[owner] = left
+            return
+        self._running.pop(owner, None)
+        if not any(w.owner == owner for w in self._waiters):
+            self._served.pop(owner, None)  # nothing left: forgotten (the table stays small)
+
+    def _dispatch(self, worker: _Worker) -> None:
+        """Hand an idle ``worker`` to the waiting job whose owner has the fewest jobs running,
+        then was served least recently, then waits longest; or keep it idle."""
+        assert self._idle is not None
+        best: _Waiter | None = None
+        best_key = (0, 0)
+        for waiter in self._waiters:  # oldest first: ties keep the first
+            if waiter.future.done():
+                continue
+            key = (self._running.get(waiter.owner, 0), self._served.get(waiter.owner, 0))
+            if best is None or key < best_key:
+                best, best_key = waiter, key
+        if best is None:
+            self._idle.put_nowait(worker)
+            return
+        self._waiters.remove(best)
+        self._started(best.owner)
+        best.future.set_result(worker)
+
     def _exchange(
-        self, worker: _Worker, name: str, payload: Any, timeout: float
+        self, worker: _Worker, name: str, payload: Any, timeout: float, owner: str | None = None
     ) -> tuple[str, Any]:
         """In a helper thread: send, wait, hand the worker (or its replacement) back."""
         outcome: tuple[str, Any]
@@ -291,7 +382,7 @@ class WorkerPool:
             logger.warning("replacing worker %s: %s", worker.pid, outcome[0])
             worker.kill()
             worker = self._replace(worker)
-        self._give_back(worker)
+        self._give_back(worker, owner)
         return outcome
 
     def _replace(self, old: _Worker) -> _Worker:
@@ -301,13 +392,13 @@ class WorkerPool:
             self.replaced += 1
         return new
 
-    def _give_back(self, worker: _Worker) -> None:
+    def _give_back(self, worker: _Worker, owner: str | None = None) -> None:
         def put() -> None:
             self._busy -= 1
+            self._finished(owner)
             if self._closed:
                 return
-            assert self._idle is not None
-            self._idle.put_nowait(worker)
+            self._dispatch(worker)
 
         assert self._loop is not None
         try:
