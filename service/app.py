@@ -29,7 +29,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from planner.objects import torus1225
-from service import jobs, viewer
+from service import access, jobs, viewer
 from service.cache import MeshCache, StoredMesh, stored
 from service.metrics import Metrics
 from service.models import (
@@ -430,6 +430,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         overloaded=lambda: pool.saturated,
         on_shed=metrics.shed,
     )
+    access.install(app, cfg, metrics)  # who may call: wraps Intake, inside the request counter
 
     @app.middleware("http")
     async def count(request: Request, call_next: Any) -> Response:
@@ -989,6 +990,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             schemas["Problem"] = Problem.model_json_schema(
                 ref_template="#/components/schemas/{model}"
             )
+            access.document(doc, cfg, app.state.access_tokens)
             app.openapi_schema = doc
         return app.openapi_schema
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import urllib.error
 import urllib.parse
@@ -128,15 +129,17 @@ DEFAULT_SERVICE = "http://127.0.0.1:8000"
 
 
 def _upload(base: str, path: str, units: str) -> str:
-    """Upload a mesh file to the service at ``base``; its id."""
+    """Upload a mesh file to the service at ``base``; its id. A service with tokens takes the
+    read-write token in ``GRASP_TOKEN``."""
     data = Path(path).read_bytes()
     fmt = Path(path).suffix.lstrip(".").lower()
     query = urllib.parse.urlencode({"format": fmt, "units": units})
+    headers = {"content-type": "application/octet-stream"}
+    token = os.environ.get("GRASP_TOKEN", "").strip()
+    if token:
+        headers["authorization"] = f"Bearer {token}"
     request = urllib.request.Request(
-        f"{base}/v1/meshes?{query}",
-        data=data,
-        headers={"content-type": "application/octet-stream"},
-        method="POST",
+        f"{base}/v1/meshes?{query}", data=data, headers=headers, method="POST"
     )
     try:
         with urllib.request.urlopen(request, timeout=120) as response:
@@ -146,6 +149,8 @@ def _upload(base: str, path: str, units: str) -> str:
             detail = json.loads(exc.read()).get("detail", exc.reason)
         except ValueError:
             detail = exc.reason
+        if exc.code == 401:
+            detail += " (put a read-write token in GRASP_TOKEN)"
         raise InputError("viewer", f"the service at {base} refused the mesh: {detail}") from None
     except (urllib.error.URLError, OSError) as exc:
         raise InputError("viewer", f"cannot reach the service at {base}: {exc}") from None

@@ -61,6 +61,35 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "body",
         ),
         ProblemType(
+            "unauthorized",
+            401,
+            "Unauthorized",
+            "the service has `GRASP_API_TOKENS` set and the request under `/v1` has no "
+            "`Authorization: Bearer` token, or one that is not listed; comes with "
+            "`WWW-Authenticate: Bearer`",
+            "this service needs a token: send the header `Authorization: Bearer <token>`",
+            "authorization",
+        ),
+        ProblemType(
+            "read-only-token",
+            403,
+            "Read-only token",
+            "a read-only token on an operation that changes the mesh store (uploading or "
+            "deleting a mesh): it needs a read-write token",
+            "POST /v1/meshes changes the mesh store and needs a read-write token; the token "
+            "'viewer' is read-only",
+            "authorization",
+        ),
+        ProblemType(
+            "cors-refused",
+            403,
+            "Cross-origin request refused",
+            "a browser's preflight (`OPTIONS` with `Origin`) from an origin that is not in "
+            "`GRASP_CORS_ORIGINS`, or asking for a method or header the API does not take",
+            "the origin 'http://elsewhere.example:8888' is not allowed (GRASP_CORS_ORIGINS)",
+            "origin",
+        ),
+        ProblemType(
             "unknown-mesh",
             404,
             "Unknown mesh",
@@ -137,6 +166,15 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "contacts[1]",
         ),
         ProblemType(
+            "client-limit",
+            429,
+            "Too many requests",
+            "this client (its token, or its address when the service is open) already has "
+            "`GRASP_CLIENT_CONCURRENCY` requests waiting or running; comes with `Retry-After`",
+            "the token 'robot-1' already has 4 requests waiting or running, the limit per "
+            "client (GRASP_CLIENT_CONCURRENCY); retry when one has finished",
+        ),
+        ProblemType(
             "internal",
             500,
             "Internal error",
@@ -198,24 +236,56 @@ _PLANNING = (
     "deadline",
 )
 
+
+def requires_write(method: str, path: str) -> bool:
+    """Whether the request ``method path`` changes the mesh store, so that a read-only token
+    may not make it (403 ``read-only-token``; enforced by :mod:`service.access`, documented
+    here per operation): ``DELETE`` of anything under ``/v1``, and ``POST``, ``PUT`` or
+    ``PATCH`` on ``/v1/meshes`` or below. Every other ``/v1`` request (a plan, a whole grasp,
+    a force-closure check, every ``GET``) is a read. ``path`` is a request path or a path
+    template (``/v1/meshes/{mesh_id}``)."""
+    m = method.upper()
+    if m == "DELETE":
+        return True
+    return m in ("POST", "PUT", "PATCH") and (
+        path == "/v1/meshes" or path.startswith("/v1/meshes/")
+    )
+
+
+def _with_access(
+    table: dict[tuple[str, str], tuple[str, ...]],
+) -> dict[tuple[str, str], tuple[str, ...]]:
+    """Every ``/v1`` operation can also answer 401 (no or a wrong token, when the service has
+    tokens) and 429 (the client's cap); one that changes the mesh store also 403."""
+    out = {}
+    for (method, path), kinds in table.items():
+        if path.startswith("/v1/"):
+            write = ("read-only-token",) if requires_write(method, path) else ()
+            kinds = (*kinds, "unauthorized", *write, "client-limit")
+        out[(method, path)] = kinds
+    return out
+
+
 #: per operation (method, path), the problem types it can return
-OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = {
-    ("post", "/v1/plan"): _PLANNING,
-    ("post", "/v1/force-closure"): _PLANNING,
-    ("post", "/v1/meshes"): (
-        "malformed-body",
-        "payload-too-large",
-        "mesh-limit",
-        "invalid-input",
-        "overloaded",
-        "worker-died",
-        "not-ready",
-        "deadline",
-    ),
-    ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh",),
-    ("get", "/v1/meshes/{mesh_id}/geometry"): ("unknown-mesh",),
-    ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in"),
-}
+OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
+    {
+        ("post", "/v1/plan"): _PLANNING,
+        ("post", "/v1/force-closure"): _PLANNING,
+        ("post", "/v1/meshes"): (
+            "malformed-body",
+            "payload-too-large",
+            "mesh-limit",
+            "invalid-input",
+            "overloaded",
+            "worker-died",
+            "not-ready",
+            "deadline",
+        ),
+        ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh",),
+        ("get", "/v1/meshes/{mesh_id}/geometry"): ("unknown-mesh",),
+        ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in"),
+    }
+)
 
 #: where an operation's example differs from the type's (the mesh id is in the path there)
 _BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
@@ -235,10 +305,14 @@ EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
 #: what each status code means, as the response description
 _STATUS_TEXT = {
     400: "Malformed body: not JSON, not UTF-8, or a broken multipart form",
+    401: "No token, or not one of this service's (only when `GRASP_API_TOKENS` is set)",
+    403: "A read-only token on an operation that needs a read-write one",
     404: "Unknown mesh id",
     409: "The built-in demo mesh cannot be deleted",
     413: "Body or mesh over the configured limits",
     422: "Invalid values (the problem's `field` names the offending one)",
+    429: "This client already has `GRASP_CLIENT_CONCURRENCY` requests waiting or running "
+    "(retry after `Retry-After`)",
     503: "Overloaded, a worker died, or shutting down (retry after `Retry-After`)",
     504: "Past the request deadline",
 }

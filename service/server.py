@@ -13,6 +13,7 @@ from typing import Any
 
 import uvicorn
 
+from service.access import AccessConfigError, settings_tokens
 from service.app import create_app
 from service.settings import Settings
 
@@ -41,6 +42,11 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
     if workers is not None:
         overrides["workers"] = workers
     settings = Settings(**overrides)
+    try:
+        settings_tokens(settings)  # before any process starts: a clear message, not a traceback
+    except AccessConfigError as exc:
+        print(f"grasp-planner: error: {exc}", file=sys.stderr, flush=True)
+        return 2
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     url = f"http://{settings.host}:{settings.port}"
     print(f"grasp-planner: docs at {url}/docs, demo mesh id 'demo'", file=sys.stderr, flush=True)

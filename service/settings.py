@@ -5,8 +5,11 @@
 
 from __future__ import annotations
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from typing import Annotated, Any
+from urllib.parse import urlsplit
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 class Settings(BaseSettings):
@@ -36,6 +39,19 @@ class Settings(BaseSettings):
         Threads per plan for the epsilon hulls (the pool already runs plans in parallel).
     preload_demo : bool
         Load the built-in demo mesh as id ``demo`` at start-up.
+    api_tokens : SecretStr or None
+        Who may call ``/v1`` (:mod:`service.access`): a token file's path (starting with ``/``,
+        ``.`` or ``~``) or a comma-separated list of entries ``TOKEN [ro|rw] [NAME]``. Not set:
+        the service is open (and its start-up log says so).
+    metrics_public : bool
+        ``/metrics`` answers without a token even when ``api_tokens`` is set (``false``: it
+        needs one, read-only is enough).
+    cors_origins : tuple of str
+        Origins (``scheme://host[:port]``) whose pages may call the API from a browser, or
+        ``*`` for any; comma-separated; empty (the default): no cross-origin calls.
+    client_concurrency : int
+        Requests one client (a token, or an address when the service is open) may have waiting
+        or running at once; beyond it: 429. 0: no cap.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -52,3 +68,36 @@ class Settings(BaseSettings):
     worker_memory_bytes: int = Field(3 * 1024**3, ge=0)
     plan_threads: int = Field(1, ge=1, le=16)
     preload_demo: bool = True
+    api_tokens: SecretStr | None = None
+    metrics_public: bool = True
+    cors_origins: Annotated[tuple[str, ...], NoDecode] = ()
+    client_concurrency: int = Field(4, ge=0, le=10_000)
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _origins(cls, value: Any) -> tuple[str, ...]:
+        """``GRASP_CORS_ORIGINS="http://lab-pc:8888, https://notebooks.lab"``: each an origin
+        as a browser sends it (scheme, host, optional port; no path), or ``*`` alone."""
+        items = value.split(",") if isinstance(value, str) else list(value or ())
+        origins = [str(item).strip() for item in items if str(item).strip()]
+        if "*" in origins:
+            if len(origins) > 1:
+                raise ValueError("cors_origins: '*' allows every origin; give it alone")
+            return ("*",)
+        out = []
+        for origin in origins:
+            parts = urlsplit(origin)
+            if (
+                parts.scheme.lower() not in ("http", "https")
+                or not parts.hostname
+                or parts.path not in ("", "/")
+                or parts.query
+                or parts.fragment
+                or parts.username is not None
+            ):
+                raise ValueError(
+                    "cors_origins: expected origins like 'http://lab-pc:8888' (http or https, "
+                    f"a host, an optional port, no path) or '*'; got {origin!r}"
+                )
+            out.append(origin.rstrip("/").lower())
+        return tuple(dict.fromkeys(out))

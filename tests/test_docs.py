@@ -163,10 +163,17 @@ def test_an_installed_wheel_serves_the_docs_assets(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------ problem types
 
 
-def _problem_sites() -> list[tuple[int, int | None, str, str]]:
-    """Every problem the service's code can build: (line, status or None when computed,
-    title, kind), from the calls of ``ProblemError`` and ``problem`` in service/app.py."""
-    tree = ast.parse((ROOT / "service" / "app.py").read_text())
+def _problem_sites() -> list[tuple[str, int | None, str, str]]:
+    """Every problem the service's code can build: (file:line, status or None when computed,
+    title, kind), from the calls of ``ProblemError`` and ``problem`` in service/*.py."""
+    sites = []
+    for path in sorted((ROOT / "service").glob("*.py")):
+        sites += _sites_in(path)
+    return sites
+
+
+def _sites_in(path: Path) -> list[tuple[str, int | None, str, str]]:
+    tree = ast.parse(path.read_text())
     sites = []
     for node in ast.walk(tree):
         if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)):
@@ -182,19 +189,19 @@ def _problem_sites() -> list[tuple[int, int | None, str, str]]:
             if kw.arg == "kind" and isinstance(kw.value, ast.Constant):
                 kind = str(kw.value.value)
         status = status_node.value if isinstance(status_node, ast.Constant) else None
-        sites.append((node.lineno, status, title, kind))
+        sites.append((f"service/{path.name}:{node.lineno}", status, title, kind))
     return sites
 
 
 def test_every_problem_the_code_raises_is_documented() -> None:
     sites = _problem_sites()
     assert len(sites) > 20
-    for line, status, title, kind in sites:
-        assert kind in PROBLEM_TYPES, f"service/app.py:{line}: {kind!r} is not in the table"
+    for where, status, title, kind in sites:
+        assert kind in PROBLEM_TYPES, f"{where}: {kind!r} is not in the table"
         documented = PROBLEM_TYPES[kind]
-        assert title == documented.title, f"service/app.py:{line}: {title!r} vs {documented}"
+        assert title == documented.title, f"{where}: {title!r} vs {documented}"
         if status is not None:
-            assert status == documented.status, f"service/app.py:{line}: {status} vs {documented}"
+            assert status == documented.status, f"{where}: {status} vs {documented}"
     assert {kind for *_, kind in sites} == set(PROBLEM_TYPES), "a documented type is never used"
 
 

@@ -34,7 +34,9 @@ def _settle(pool, timeout: float = 10.0) -> None:  # type: ignore[no-untyped-def
 
 @pytest.fixture
 def client():  # type: ignore[no-untyped-def]
-    with TestClient(create_app(Settings(pool_size=2, queue_size=8, deadline_s=3.0))) as c:
+    # one TestClient plays many clients here: no per-client cap (tests/test_access.py tests it)
+    settings = Settings(pool_size=2, queue_size=8, deadline_s=3.0, client_concurrency=0)
+    with TestClient(create_app(settings)) as c:
         yield c
 
 
