@@ -5,6 +5,8 @@
 //   POST v1/meshes?format=..&units=..                  a dropped or chosen file
 //   POST v1/plan (return_heatmap: true)                 grasps and the per-vertex states
 //   POST v1/force-closure                               epsilon of an inspected vertex
+// A service with tokens (GRASP_API_TOKENS) answers 401: the page then asks for a token, keeps it
+// in sessionStorage (this tab only, gone when it closes) and sends it as `Authorization: Bearer`.
 // The heatmap colours are the server's (the legend of the plan's `heatmap`, the same rules as
 // the PLY export of planner/export.py); nothing numerical is re-derived here.
 // Units: metres in the object frame (z up); lengths are shown in millimetres.
@@ -55,24 +57,103 @@ class ApiError extends Error {
   }
 }
 
-async function api(path, options = {}) {
-  let response;
+// The token of a service that needs one: this tab's only (sessionStorage), never in the address.
+const TOKEN_KEY = "grasp-planner.token";
+
+function storedToken() {
   try {
-    response = await fetch(path, options);
+    return sessionStorage.getItem(TOKEN_KEY);
   } catch (exc) {
-    throw new ApiError({ title: "The service did not answer", detail: String(exc), status: 0 });
+    return null; // storage disabled: the token lives as long as the page
   }
+}
+
+let pageToken = null;
+function currentToken() {
+  return storedToken() || pageToken;
+}
+
+function keepToken(token) {
+  pageToken = token;
+  try {
+    if (token) sessionStorage.setItem(TOKEN_KEY, token);
+    else sessionStorage.removeItem(TOKEN_KEY);
+  } catch (exc) {
+    // storage disabled: pageToken holds it
+  }
+  $("#access").hidden = !token;
+}
+
+// One prompt at a time: requests that meet a 401 meanwhile wait for the same answer.
+let asking = null;
+function askToken(problem, refused) {
+  if (asking) return asking;
+  const dialog = $("#auth");
+  const input = $("#auth-token");
+  $("#auth-detail").textContent = refused
+    ? `That token was refused: ${problem.detail || problem.title}`
+    : problem.detail || "This service needs a token.";
+  input.value = "";
+  asking = new Promise((resolve) => {
+    const done = (value) => {
+      $("#auth-form").onsubmit = null;
+      $("#auth-cancel").onclick = null;
+      dialog.oncancel = null;
+      dialog.close();
+      resolve(value);
+    };
+    $("#auth-form").onsubmit = (e) => {
+      e.preventDefault();
+      const value = input.value.trim();
+      if (value) done(value);
+    };
+    $("#auth-cancel").onclick = () => done(null);
+    dialog.oncancel = (e) => {
+      e.preventDefault();
+      done(null);
+    };
+    dialog.showModal();
+    input.focus();
+  }).finally(() => {
+    asking = null;
+  });
+  return asking;
+}
+
+async function readBody(response) {
   const type = response.headers.get("content-type") || "";
-  let body = null;
   if (type.includes("json")) {
     try {
-      body = await response.json();
+      return await response.json();
     } catch (exc) {
-      body = null;
+      return null;
     }
-  } else {
-    body = await response.text();
   }
+  return response.text();
+}
+
+async function api(path, options = {}) {
+  let response;
+  for (;;) {
+    const token = currentToken();
+    const headers = new Headers(options.headers || {});
+    if (token) headers.set("authorization", `Bearer ${token}`);
+    try {
+      response = await fetch(path, { ...options, headers });
+    } catch (exc) {
+      throw new ApiError({ title: "The service did not answer", detail: String(exc), status: 0 });
+    }
+    if (response.status !== 401) break;
+    const problem = (await readBody(response)) || { title: "Unauthorized", status: 401 };
+    if (currentToken() && currentToken() !== token) continue; // another request got a new one
+    const fresh = await askToken(problem, Boolean(token));
+    if (!fresh) {
+      if (token) keepToken(null); // refused, and no other one given
+      throw new ApiError(typeof problem === "object" ? problem : { title: "Unauthorized", detail: String(problem), status: 401 });
+    }
+    keepToken(fresh);
+  }
+  const body = await readBody(response);
   if (!response.ok) {
     if (body && typeof body === "object" && body.detail) throw new ApiError(body);
     const text = typeof body === "string" ? body.slice(0, 300) : "";
@@ -893,6 +974,8 @@ function wire() {
     $("#file").value = "";
   });
   $("#error .close").addEventListener("click", () => { $("#error").hidden = true; });
+  $("#forget-token").addEventListener("click", () => keepToken(null));
+  $("#access").hidden = !currentToken();
   const stage = $("#stage");
   let depth = 0;
   stage.addEventListener("dragenter", (e) => { e.preventDefault(); depth++; $("#drop").hidden = false; });
@@ -962,6 +1045,7 @@ window.viewer = {
   openMesh,
   selectGrasp,
   inspectVertex,
+  forgetToken: () => keepToken(null),
   THREE_REVISION: THREE.REVISION,
 };
 start();
