@@ -7,6 +7,9 @@ per 20 plans, from that many client threads (keep-alive connections). A separate
 ``/healthz`` every 50 ms throughout. Finally an overload level (concurrency 64 by default) checks
 that the service sheds with 503 quickly instead of queueing without bound.
 
+Each client thread is its own client for the per-client cap (``GRASP_CLIENT_CONCURRENCY``): it
+sends its own ``X-Forwarded-For`` address, which uvicorn takes from a proxy on 127.0.0.1.
+
 Prints per level: requests, throughput, p50/p95/p99 latency of the plans, errors (non-2xx), 5xx,
 503s and their p99, the health-check p99 and max, and the server's RSS (main process plus
 workers) before and after. Then PASS/FAIL against the targets: zero errors and zero 5xx at
@@ -14,8 +17,18 @@ every level; p99 under 200 ms at concurrency 4; RSS growth under 10% over the ru
 2,000 requests); at overload, 503s answered quickly (p99 under 100 ms) and every health check
 under 100 ms.
 
-Run: ``python bench/load.py [--requests 700] [--levels 1,4,16] [--overload 64]``
-(bounded: each level stops after its request count or ``--max-seconds``).
+Then the fair-sharing scenario: a polite client (one request at a time) plans alone, then
+again while a flooding client keeps 16 requests going from another process and sends each
+refused one again at once (it ignores ``Retry-After``), in turns (``--rounds``). Three servers
+side by side: open and without a cap, where both clients come from one address and so are one
+client to the pool (first come, first served: the service before fair sharing); with two
+tokens (``GRASP_API_TOKENS``) and no cap (``GRASP_CLIENT_CONCURRENCY=0``: the pool's fair
+sharing alone); with two tokens and the default cap of 4. Targets for the last: the polite
+client's p99 within 2x of its p99 alone, and not one 503 (nor any other error) for it.
+
+Run: ``python bench/load.py [--requests 700] [--levels 1,4,16] [--overload 64]
+[--polite-requests 300] [--only levels|fairness]`` (bounded: each level stops after its request
+count or ``--max-seconds``).
 """
 
 from __future__ import annotations
@@ -24,6 +37,7 @@ import argparse
 import http.client
 import json
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -90,10 +104,10 @@ class Level:
 
 
 class Server:
-    def __init__(self, port: int) -> None:
-        env = {**os.environ, "GRASP_PORT": str(port), "GRASP_HOST": "127.0.0.1"}
+    def __init__(self, port: int, env: dict[str, str] | None = None, log: str = "server") -> None:
+        env = {**os.environ, "GRASP_PORT": str(port), "GRASP_HOST": "127.0.0.1", **(env or {})}
         self.port = port
-        self.log = open(ROOT / "bench" / ".load-server.log", "w")
+        self.log = open(ROOT / "bench" / f".load-{log}.log", "w")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service.cli", "serve"],
             cwd=ROOT,
@@ -145,8 +159,9 @@ def run_level(
     lock = threading.Lock()
     stop_at = time.monotonic() + max_seconds
 
-    def client() -> None:
+    def client(k: int) -> None:
         conn = server.connection()
+        address = {"x-forwarded-for": f"10.0.{k // 250}.{k % 250 + 1}"}  # one client per thread
         while time.monotonic() < stop_at:
             with lock:
                 i = next(counter, None)
@@ -158,10 +173,14 @@ def run_level(
                 if upload:
                     with lock:
                         seq[0] += 1
-                        k = seq[0]
-                    conn.request("POST", "/v1/meshes", _mesh(k), {"content-type": "model/stl"})
+                        n = seq[0]
+                    conn.request(
+                        "POST", "/v1/meshes", _mesh(n), {"content-type": "model/stl", **address}
+                    )
                 else:
-                    conn.request("POST", "/v1/plan", body, {"content-type": "application/json"})
+                    conn.request(
+                        "POST", "/v1/plan", body, {"content-type": "application/json", **address}
+                    )
                 r = conn.getresponse()
                 r.read()
                 status = r.status
@@ -182,7 +201,7 @@ def run_level(
 
     level.rss_before = _rss_bytes(server.proc.pid)
     t0 = time.perf_counter()
-    threads = [threading.Thread(target=client) for _ in range(level.concurrency)]
+    threads = [threading.Thread(target=client, args=(k,)) for k in range(level.concurrency)]
     for th in threads:
         th.start()
     for th in threads:
@@ -197,14 +216,8 @@ def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values) * 1e3, q))
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--requests", type=int, default=700, help="requests per level")
-    parser.add_argument("--levels", default="1,4,16")
-    parser.add_argument("--overload", type=int, default=64)
-    parser.add_argument("--overload-requests", type=int, default=640)
-    parser.add_argument("--max-seconds", type=float, default=300.0, help="per level")
-    args = parser.parse_args(argv)
+def run_levels(args: argparse.Namespace) -> list[tuple[str, bool]]:
+    """The concurrency levels and the overload level (one client per thread); the checks."""
 
     server = Server(_free_port())
     health: list[float] = []
@@ -294,6 +307,211 @@ def main(argv: list[str] | None = None) -> int:
     checks.append(
         ("health checks all 200 and max < 100 ms", health_errors[0] == 0 and max(health) < 0.1)
     )
+    return checks
+
+
+# ------------------------------------------------------------------------------ fair sharing
+
+
+def _flood_main(port: int, token: str, threads: int) -> int:
+    """The flooding client (its own process, so that its threads do not share the polite
+    client's interpreter): ``threads`` keep-alive connections each send the demo plan in a
+    loop, a refused one again at once, until SIGTERM; prints its counts as JSON."""
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    body = json.dumps(PLAN).encode()
+    headers = {"content-type": "application/json"}
+    if token:
+        headers["authorization"] = f"Bearer {token}"
+    statuses: dict[int, int] = {}
+    lock = threading.Lock()
+
+    def client() -> None:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+        while not stop.is_set():
+            try:
+                conn.request("POST", "/v1/plan", body, headers)
+                r = conn.getresponse()
+                r.read()
+                status = r.status
+            except (OSError, http.client.HTTPException):
+                status = 599
+                conn.close()
+                conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+            with lock:
+                statuses[status] = statuses.get(status, 0) + 1
+        conn.close()
+
+    pool = [threading.Thread(target=client) for _ in range(threads)]
+    t0 = time.perf_counter()
+    for th in pool:
+        th.start()
+    for th in pool:
+        th.join()
+    seconds = time.perf_counter() - t0
+    print(json.dumps({"statuses": statuses, "seconds": seconds}), flush=True)
+    return 0
+
+
+@dataclass
+class Fair:
+    name: str
+    solo: list[float] = field(default_factory=list)
+    solo_statuses: dict[int, int] = field(default_factory=dict)
+    shared: list[float] = field(default_factory=list)
+    shared_statuses: dict[int, int] = field(default_factory=dict)
+    flood: dict[int, int] = field(default_factory=dict)
+    flood_seconds: float = 0.0
+
+
+def _polite(
+    server: Server,
+    token: str,
+    n: int,
+    into: list[float],
+    statuses: dict[int, int],
+    max_seconds: float = float("inf"),
+) -> None:
+    """``n`` demo plans one after the other on one keep-alive connection (fewer if
+    ``max_seconds`` run out first)."""
+    body = json.dumps(PLAN).encode()
+    headers = {"content-type": "application/json"}
+    if token:
+        headers["authorization"] = f"Bearer {token}"
+    conn = server.connection()
+    stop_at = time.monotonic() + max_seconds
+    for _ in range(n):
+        if time.monotonic() > stop_at:
+            break
+        t = time.perf_counter()
+        try:
+            conn.request("POST", "/v1/plan", body, headers)
+            r = conn.getresponse()
+            r.read()
+            status = r.status
+        except (OSError, http.client.HTTPException):
+            status = 599
+            conn.close()
+            conn = server.connection()
+        statuses[status] = statuses.get(status, 0) + 1
+        if status == 200:
+            into.append(time.perf_counter() - t)
+    conn.close()
+
+
+def run_fairness(args: argparse.Namespace) -> list[tuple[str, bool]]:
+    """The polite client alone and beside the flooding one, for each server setting."""
+    polite_token, flood_token = secrets.token_urlsafe(24), secrets.token_urlsafe(24)
+    tokens = f"{polite_token} ro polite, {flood_token} ro flooder"
+    setups = [
+        # (name, server environment, tokens the clients send)
+        (
+            "no tokens, no cap: one client to the pool (as before)",
+            {"GRASP_CLIENT_CONCURRENCY": "0"},
+            ("", ""),
+        ),
+        (
+            "tokens, no cap (GRASP_CLIENT_CONCURRENCY=0)",
+            {"GRASP_API_TOKENS": tokens, "GRASP_CLIENT_CONCURRENCY": "0"},
+            (polite_token, flood_token),
+        ),
+        ("tokens, cap 4 (the default)", {"GRASP_API_TOKENS": tokens}, (polite_token, flood_token)),
+    ]
+    rows = []
+    for i, (name, env, (polite, flood)) in enumerate(setups):
+        row = Fair(name)
+        server = Server(_free_port(), env, log=f"fair-{i}")
+        try:
+            _polite(server, polite, 10, [], {})  # warm-up
+            n = args.polite_requests // args.rounds
+            for _ in range(args.rounds):  # alone and beside the flood in turns: the same drift
+                _polite(server, polite, n, row.solo, row.solo_statuses)
+                flooder = subprocess.Popen(
+                    [
+                        sys.executable,
+                        __file__,
+                        "--flood",
+                        str(server.port),
+                        flood or "-",
+                        str(args.flood_threads),
+                    ],
+                    stdout=subprocess.PIPE,
+                    text=True,
+                )
+                time.sleep(3.0)  # every flooding thread has its requests going
+                _polite(server, polite, n, row.shared, row.shared_statuses, args.phase_seconds)
+                flooder.send_signal(signal.SIGTERM)
+                out, _ = flooder.communicate(timeout=180)
+                report = json.loads(out.strip().splitlines()[-1])
+                for k, v in report["statuses"].items():
+                    row.flood[int(k)] = row.flood.get(int(k), 0) + v
+                row.flood_seconds += report["seconds"]
+        finally:
+            server.stop()
+        rows.append(row)
+
+    print(
+        f"\nbench/load.py fair sharing: the demo plan; a polite client (1 at a time, "
+        f"{args.polite_requests} plans each way, in {args.rounds} rounds) alone and beside a "
+        "flooding client ("
+        f"{args.flood_threads} at a time from another process, refused requests sent again at "
+        f"once); GRASP_POOL_SIZE={os.environ.get('GRASP_POOL_SIZE', '2')}, GRASP_QUEUE_SIZE="
+        f"{os.environ.get('GRASP_QUEUE_SIZE', '16')}, {os.cpu_count()} cores\n"
+    )
+    print(
+        "| server | polite plans alone | alone p50 ms | alone p99 ms | plans beside the flood "
+        "| beside p50 ms | beside p99 ms | p99 ratio | polite errors | polite 503 "
+        "| flood plans/s | flood 429 | flood 503 |"
+    )
+    print("|" + "---|" * 13)
+    checks = []
+    for row in rows:
+        solo99, shared99 = _pct(row.solo, 99), _pct(row.shared, 99)
+        errors = sum(v for k, v in row.shared_statuses.items() if k != 200)
+        errors += sum(v for k, v in row.solo_statuses.items() if k != 200)
+        five03 = row.shared_statuses.get(503, 0)
+        rate = row.flood.get(200, 0) / row.flood_seconds if row.flood_seconds else float("nan")
+        print(
+            f"| {row.name} | {len(row.solo)} | {_pct(row.solo, 50):.0f} | {solo99:.0f} | "
+            f"{len(row.shared)} | {_pct(row.shared, 50):.0f} | {shared99:.0f} | "
+            f"{shared99 / solo99:.2f} | {errors} | "
+            f"{five03} | {rate:.1f} | {row.flood.get(429, 0)} | {row.flood.get(503, 0)} |"
+        )
+    capped = rows[-1]
+    ratio = _pct(capped.shared, 99) / _pct(capped.solo, 99)
+    bad = sum(v for k, v in capped.shared_statuses.items() if k != 200)
+    checks.append((f"{capped.name}: polite p99 within 2x of alone ({ratio:.2f}x)", ratio <= 2.0))
+    checks.append((f"{capped.name}: the polite client never got a 503 nor another error", bad == 0))
+    checks.append((f"{capped.name}: the flood was capped (429s)", capped.flood.get(429, 0) > 0))
+    return checks
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--requests", type=int, default=700, help="requests per level")
+    parser.add_argument("--levels", default="1,4,16")
+    parser.add_argument("--overload", type=int, default=64)
+    parser.add_argument("--overload-requests", type=int, default=640)
+    parser.add_argument("--max-seconds", type=float, default=300.0, help="per level")
+    parser.add_argument("--polite-requests", type=int, default=300, help="alone, and beside")
+    parser.add_argument("--rounds", type=int, default=3, help="turns of alone and beside")
+    parser.add_argument(
+        "--phase-seconds", type=float, default=60.0, help="bound of each polite phase beside"
+    )
+    parser.add_argument("--flood-threads", type=int, default=16)
+    parser.add_argument("--only", choices=["levels", "fairness"], default=None)
+    parser.add_argument(
+        "--flood", nargs=3, metavar=("PORT", "TOKEN", "THREADS"), help=argparse.SUPPRESS
+    )
+    args = parser.parse_args(argv)
+    if args.flood:
+        port, token, threads = args.flood
+        return _flood_main(int(port), "" if token == "-" else token, int(threads))
+    checks: list[tuple[str, bool]] = []
+    if args.only in (None, "levels"):
+        checks += run_levels(args)
+    if args.only in (None, "fairness"):
+        checks += run_fairness(args)
     print("\ntargets:")
     for label, ok in checks:
         print(f"  {'PASS' if ok else 'FAIL'}  {label}")

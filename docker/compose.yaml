@@ -40,6 +40,14 @@ services:
       # plan on a 100,000-face mesh with 20,000 candidates peaks at about 600 MB); a hostile
       # file that needs more fails alone with 413 instead of getting the container OOM-killed
       GRASP_WORKER_MEMORY_BYTES: "805306368"
+      # Who may call (README "Who may call"): uncomment for bearer tokens from a file that is
+      # mounted read-only as a secret (one "TOKEN [ro|rw] [NAME]" per line), pages of other
+      # origins, and the per-client cap.
+      # GRASP_API_TOKENS: /run/secrets/grasp_tokens
+      # GRASP_CORS_ORIGINS: "http://lab-pc:8888"
+      # GRASP_CLIENT_CONCURRENCY: "4"
+    # secrets:
+    #   - grasp_tokens
     deploy:
       resources:
         limits:
@@ -47,3 +55,6 @@ services:
           memory: 2g
     # SIGTERM drains: /readyz turns 503, in-flight requests get GRASP_DEADLINE_S + 5 s to finish
     stop_grace_period: 40s
+# secrets:
+#   grasp_tokens:
+#     file: ./tokens   # the image's user reads it: chown 10001 tokens && chmod 600 tokens

@@ -1,6 +1,8 @@
 """Tokens in the browser, against a real ``grasp-planner serve`` with ``GRASP_API_TOKENS``: the
 docs page's Authorize button (headless Chromium, tests/browser.py) and the viewer's token
-prompt (with software WebGL), used the way a person uses them."""
+prompt (with software WebGL), used the way a person uses them. The server lets each client
+have one request going (``GRASP_CLIENT_CONCURRENCY=1``), so the viewer, which opens a mesh
+with two requests at once, also meets a 429 and must wait and retry as it is told."""
 
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ TIMEOUT_MS = 60_000
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     live = start_server(
-        env={"GRASP_API_TOKENS": f"{RW} rw alice, {RO} ro viewer"},
+        env={"GRASP_API_TOKENS": f"{RW} rw alice, {RO} ro viewer", "GRASP_CLIENT_CONCURRENCY": "1"},
         log_dir=tmp_path_factory.mktemp("server"),
     )
     try:
@@ -167,6 +169,8 @@ def test_the_viewer_asks_for_a_token_and_keeps_it_for_the_session(
         "request",
         lambda r: sent.append(r.headers.get("authorization")) if "/v1/" in r.url else None,
     )
+    statuses: list[int] = []
+    page.on("response", lambda r: statuses.append(r.status) if "/v1/" in r.url else None)
     page.goto(_demo(server))
     # the service answers 401: one prompt (for the two requests that opened the mesh)
     page.locator("#auth").wait_for(state="visible", timeout=TIMEOUT_MS)
@@ -189,6 +193,7 @@ def test_the_viewer_asks_for_a_token_and_keeps_it_for_the_session(
     assert RO not in page.url and WRONG not in page.url
     assert page.locator("#access").is_visible()
     assert f"Bearer {RO}" in sent and f"Bearer {WRONG}" in sent
+    assert 429 in statuses  # the two requests that open a mesh, one at a time: waited, retried
     # a reload keeps it (same tab): no prompt
     page.reload()
     assert _wait_state(page, "planned", "error") == "planned"

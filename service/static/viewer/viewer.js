@@ -132,9 +132,11 @@ async function readBody(response) {
   return response.text();
 }
 
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
 async function api(path, options = {}) {
   let response;
-  for (;;) {
+  for (let limited = 0; ; ) {
     const token = currentToken();
     const headers = new Headers(options.headers || {});
     if (token) headers.set("authorization", `Bearer ${token}`);
@@ -142,6 +144,12 @@ async function api(path, options = {}) {
       response = await fetch(path, { ...options, headers });
     } catch (exc) {
       throw new ApiError({ title: "The service did not answer", detail: String(exc), status: 0 });
+    }
+    if (response.status === 429 && limited < 5) {
+      // this client (the token, or this machine) has too many requests going: wait as told
+      limited++;
+      await sleep(1000 * (Number(response.headers.get("retry-after")) || 1));
+      continue;
     }
     if (response.status !== 401) break;
     const problem = (await readBody(response)) || { title: "Unauthorized", status: 401 };
