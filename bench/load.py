@@ -42,6 +42,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -106,6 +107,8 @@ class Level:
 class Server:
     def __init__(self, port: int, env: dict[str, str] | None = None, log: str = "server") -> None:
         env = {**os.environ, "GRASP_PORT": str(port), "GRASP_HOST": "127.0.0.1", **(env or {})}
+        # uploads go to a durable store, as with `serve`'s default, but not the user's own
+        env.setdefault("GRASP_STORE_DIR", tempfile.mkdtemp(prefix="grasp-load-store-"))
         self.port = port
         self.log = open(ROOT / "bench" / f".load-{log}.log", "w")
         self.proc = subprocess.Popen(

@@ -20,7 +20,8 @@ class Settings(BaseSettings):
     host, port
         Where ``grasp-planner serve`` listens.
     workers : int
-        uvicorn worker processes (each has its own planning pool and mesh cache).
+        uvicorn worker processes (each has its own planning pool and mesh cache; more than
+        one needs the mesh store, ``store_dir``, so that every worker serves every mesh).
     pool_size : int
         Planning worker processes per server process.
     queue_size : int
@@ -52,6 +53,13 @@ class Settings(BaseSettings):
     client_concurrency : int
         Requests one client (a token, or an address when the service is open) may have waiting
         or running at once; beyond it: 429. 0: no cap.
+    store_dir : str or None
+        Directory of the durable mesh store (:mod:`service.store`): every uploaded mesh is on
+        disk there before its 201, and every worker process serves it. Unset: ``serve`` uses
+        ``~/.local/share/grasp-planner/meshes`` (``$XDG_DATA_HOME``), an app built directly
+        (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
+    store_bytes : int
+        Byte bound of the store's mesh files (least recently used meshes are evicted first).
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -101,3 +109,6 @@ class Settings(BaseSettings):
                 )
             out.append(origin.rstrip("/").lower())
         return tuple(dict.fromkeys(out))
+
+    store_dir: str | None = None
+    store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)

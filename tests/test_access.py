@@ -90,6 +90,7 @@ SUCCESS = {
     ("post", "/v1/plan"): 200,
     ("post", "/v1/force-closure"): 200,
     ("post", "/v1/meshes"): 201,
+    ("get", "/v1/meshes"): 200,
     ("get", "/v1/meshes/{mesh_id}"): 200,
     ("get", "/v1/meshes/{mesh_id}/geometry"): 200,
     ("delete", "/v1/meshes/{mesh_id}"): 204,
