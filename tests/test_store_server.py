@@ -60,7 +60,9 @@ def _temporaries(root: Path) -> list[str]:
 @pytest.fixture(scope="module")
 def two_workers(tmp_path_factory: pytest.TempPathFactory) -> Any:
     log_dir = tmp_path_factory.mktemp("two-workers")
-    server = start_server(env={"GRASP_POOL_SIZE": "1"}, log_dir=log_dir, args=["--workers", "2"])
+    # the concurrent uploads below play many clients: no per-client cap (test_access tests it)
+    env = {"GRASP_POOL_SIZE": "1", "GRASP_CLIENT_CONCURRENCY": "0"}
+    server = start_server(env=env, log_dir=log_dir, args=["--workers", "2"])
     try:
         yield server, log_dir / "meshes"
     finally:
