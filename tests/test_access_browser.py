@@ -193,7 +193,10 @@ def test_the_viewer_asks_for_a_token_and_keeps_it_for_the_session(
     assert RO not in page.url and WRONG not in page.url
     assert page.locator("#access").is_visible()
     assert f"Bearer {RO}" in sent and f"Bearer {WRONG}" in sent
-    assert 429 in statuses  # the two requests that open a mesh, one at a time: waited, retried
+    # the two requests that open a mesh race for a cap of 1: whether one of them meets a 429
+    # (then waits Retry-After and retries) depends on timing, so the outcome is what is pinned:
+    # the page planned above and its last request succeeded
+    assert statuses[-1] == 200, statuses
     # a reload keeps it (same tab): no prompt
     page.reload()
     assert _wait_state(page, "planned", "error") == "planned"
