@@ -321,6 +321,63 @@ def check_fingers(
     )
 
 
+def finger_distances(
+    points_a: Any, normals_a: Any, points_b: Any, normals_b: Any, finger: FingerModel
+) -> FloatArray:
+    """Signed distances between fingers of the same model, each approaching along its normal.
+
+    The finger-to-finger part of :func:`check_fingers` on its own (no object, no obstacles),
+    for callers that place several fingers at once (:mod:`planner.synthesis`).
+
+    Parameters
+    ----------
+    points_a, normals_a : (A, 3) float, metres / outward normals
+    points_b, normals_b : (B, 3) float, metres / outward normals
+    finger : FingerModel
+
+    Returns
+    -------
+    (A, B) float, metres
+        Distance between the capsules of finger ``a`` and finger ``b``; negative is an overlap.
+    """
+    if not isinstance(finger, FingerModel):
+        raise InputError("finger", f"expected a FingerModel; got {type(finger).__name__}")
+    pa = _rows(points_a, "points_a")
+    na = _normals(normals_a, "normals_a", len(pa))
+    pb = _rows(points_b, "points_b")
+    nb = _normals(normals_b, "normals_b", len(pb))
+    a0, a1 = _axis(pa, na, na, finger)
+    b0, b1 = _axis(pb, nb, nb, finger)
+    return _segment_distance(a0[:, None], a1[:, None], b0[None], b1[None]) - 2.0 * finger.radius
+
+
+def obstacle_distances(
+    points: Any, normals: Any, finger: FingerModel | None, obstacles: Sequence[Plane | Box]
+) -> FloatArray:
+    """Signed distances from fingers (or, without a finger model, from bare contact points) to
+    each obstacle: the obstacle part of :func:`check_fingers` on its own.
+
+    Parameters
+    ----------
+    points, normals : (V, 3) float, metres / outward normals
+    finger : FingerModel or None
+        None: the contact points themselves (radius 0, no link).
+    obstacles : sequence of Plane or Box
+
+    Returns
+    -------
+    (V, m) float, metres
+        Negative is an overlap (a point inside the obstacle).
+    """
+    obs = _as_obstacles(obstacles)
+    p = _rows(points, "points")
+    n = _normals(normals, "normals", len(p))
+    if finger is None:
+        return _obstacle_distances(p, p, 0.0, obs)
+    c0, c1 = _axis(p, n, n, finger)
+    return _obstacle_distances(c0, c1, finger.radius, obs)
+
+
 # ----------------------------------------------------------------------------------------------
 # validation
 

@@ -1,0 +1,1402 @@
+"""Whole grasps from nothing: n-finger force-closure synthesis on the exact n-th finger query.
+
+The paper's algorithm places n-1 fingers at random and then finds every location of the n-th;
+:func:`planner.nth_finger` answers the second half exactly. :func:`synthesize` builds whole
+grasps on it. Every contact stands on a *candidate* (a mesh vertex, or a seeded surface sample)
+that is collision-free on its own (the finger model against the object and the obstacles);
+fingers of one grasp keep clear of each other.
+
+Strategies
+----------
+``"random"``, the paper's protocol and our baseline: draw n-1 random fingers (collision-free,
+clear of each other, not aligned), ask the exact n-th finger query where the last one can go,
+and keep the best of its answers by Ferrari-Canny epsilon (one grasp per draw, none when no
+location completes force closure).
+
+``"guided"`` (default), ours:
+
+1. *Promising starts.* Each candidate's friction cone has a support function ``h_c(u) = max_j
+   u . w_cj`` over its primitive wrenches; the epsilon of a grasp ``S`` is ``min_u max_{c in S}
+   h_c(u)`` over unit directions ``u`` (the distance from the origin to the boundary of the hull),
+   so the same minimum over a fixed set of directions is an upper bound that costs a table
+   look-up: a ``(candidates, directions)`` table of ``h`` makes thousands of random n-sets cheap
+   to score. It rewards what the issue asked for by hand (spread torque arms, opposing normals,
+   rank 6 with room to spare) without weighting them. The best-scoring sets of each batch are
+   the starts; a start that is not force closure is repaired by one exact n-th finger query.
+2. *Improvement moves, each an exact n-th finger query:* take finger ``i`` off and put it back at
+   the best location the other n-1 allow (the exact query decides which candidates complete
+   force closure, a branch-and-bound over the same support-function bounds finds the best of
+   them by epsilon), moving only when epsilon rises. Fingers are visited in turn until none can
+   improve: a local optimum in which every finger is where the others want it. Only candidates
+   whose bound exceeds the current epsilon are queried, so late moves are cheap.
+3. *Diversity:* grasps are kept pairwise more than ``min_separation`` apart (finger by finger,
+   under the best matching of their contacts, :func:`grasp_distance`); when a grasp climbs to
+   within that distance of a better one it is dropped and a new start takes its place.
+
+Both strategies end after ``attempts`` draws or starts, or when ``time_budget_s`` runs out
+(then with a warning: the answer depends on the machine's speed, not only on the seed).
+
+Each returned grasp carries its Ferrari-Canny L1 epsilon, the exact-test margin and a
+certificate (:func:`planner.verify_certificate`) with one finger playing the n-th (any finger
+of a force-closure grasp can, when the other n-1 reach rank 6), the smallest friction
+coefficient at which the grasp still holds (the same at every finger), and its clearance.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import OrderedDict, deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Literal
+
+import numpy as np
+import trimesh
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import ConvexHull, QhullError
+from threadpoolctl import threadpool_limits
+
+from planner._types import BoolArray, FloatArray, IntArray
+from planner.certificate import Certificate
+from planner.collision import (
+    Box,
+    FingerModel,
+    Plane,
+    check_fingers,
+    finger_distances,
+    obstacle_distances,
+)
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.errors import DegenerateContactsError, InputError
+from planner.mesh import MeshInfo
+from planner.nth_finger import nth_finger
+from planner.plan import _as_mesh
+from planner.quality import grasp_epsilons
+from planner.validation import choice, int_at_least, positive_float
+from planner.wrenches import primitive_wrenches
+
+__all__ = [
+    "FRICTION_MODELS",
+    "GraspContact",
+    "SynthesisResult",
+    "SynthesizedGrasp",
+    "grasp_distance",
+    "synthesize",
+]
+
+Strategy = Literal["guided", "random"]
+
+#: fingers accepted (with hard fingers and friction, 3 can be force closure; 2 never are)
+MIN_FINGERS, MAX_FINGERS = 3, 10
+MAX_COUNT = 1000
+#: friction models :func:`synthesize` accepts today (the Coulomb cone comes with issue 12)
+FRICTION_MODELS = ("linearized",)
+#: default ``min_separation`` as a fraction of the bounding-box diagonal
+SEPARATION_FRACTION = 0.05
+#: contacts of one grasp closer than this fraction of the diagonal are the same contact
+#: (without a finger model; with one, two finger radii)
+DUPLICATE_FRACTION = 1e-6
+#: default attempts per requested grasp
+ATTEMPTS_PER_GRASP = 3
+#: random unit directions of the support-function table
+_BASE_DIRECTIONS = 256
+#: learned directions kept (facet normals of computed hulls), a ring buffer
+_LEARNED_DIRECTIONS = 768
+#: the table holds at most this many floats (it is (candidates, directions) float32)
+_TABLE_FLOATS = 24_000_000
+#: facet normals (nearest the origin) each hull teaches the search
+_NEAREST_FACETS = 8
+#: candidates next in line that receive carried-over facets after each hull
+_TRANSPLANT_ROWS = 24
+#: facets kept for carrying over within one branch-and-bound
+_FACET_POOL = 64
+#: random sets scored per start
+_SETS_PER_START = 32
+#: starts made per batch
+_START_BATCH = 16
+#: significant digits kept when comparing epsilons (ties then break by candidate index)
+_RANK_DIGITS = 12
+#: relative rise of epsilon that counts as an improvement
+_RISE = 1e-8
+#: bisection steps of the minimum friction (precision friction / 2**steps)
+_FRICTION_STEPS = 12
+#: consecutive random sets whose fingers collide before the search gives up
+_MAX_REJECTED = 20_000
+#: seconds kept back from the budget per requested grasp for its details
+_DETAIL_RESERVE_S = 0.02
+
+Progress = Callable[[str, float], None]
+
+
+@dataclass(frozen=True)
+class GraspContact:
+    """One fingertip of a synthesised grasp.
+
+    Attributes
+    ----------
+    position : (3,) float, metres, object frame
+    normal : (3,) float, outward unit normal
+    candidate : int
+        The candidate it stands on: the vertex index (``candidates="vertices"``) or the sample
+        index (``"surface"``).
+    """
+
+    position: FloatArray
+    normal: FloatArray
+    candidate: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "position": self.position.tolist(),
+            "normal": self.normal.tolist(),
+            "candidate": int(self.candidate),
+        }
+
+
+@dataclass(frozen=True)
+class SynthesizedGrasp:
+    """A whole force-closure grasp.
+
+    Attributes
+    ----------
+    rank : int
+        1 is best (highest epsilon).
+    contacts : tuple of GraspContact
+        The n fingertips.
+    epsilon : float
+        Ferrari-Canny L1 epsilon of all n contacts (normalised wrench units, > 0).
+    margin : float
+        Exact-test margin of ``contacts[certificate_finger]`` as the n-th finger given the
+        others (see :class:`planner.NthFingerResult`); for a certificate whose basis needs all
+        the contacts (3 fingers), that basis's margin.
+    min_friction : float
+        The smallest friction coefficient, the same at every finger, at which the grasp is still
+        force closure, to within ``friction / 4096`` (a value that small: it holds with almost
+        no friction).
+    clearance : float or None, metres
+        Smallest distance between two fingers or between a finger and an obstacle; None when
+        nothing was checked (no finger model and no obstacles).
+    collision_free : bool or None
+        True when checked (every returned grasp is collision-free against the object, each
+        other and the obstacles); None when nothing was checked.
+    certificate : Certificate
+        Its ``basis`` names ``(contact, edge)`` pairs of this grasp's ``contacts`` and its
+        ``wrench`` lies in the cone of ``contacts[certificate_finger]``: check it with
+        :func:`planner.verify_certificate` (``fixed_points`` = all the contacts, ``point`` = that
+        one). In the paper's form, the basis leaves that finger out (the other n-1 reach rank 6
+        and it completes them); with 3 fingers no two contacts reach rank 6 (nothing they push
+        makes a torque about the line through them), so the basis comes from all three.
+    certificate_finger : int
+        Which contact the certificate treats as the n-th finger.
+    """
+
+    rank: int
+    contacts: tuple[GraspContact, ...]
+    epsilon: float
+    margin: float
+    min_friction: float
+    clearance: float | None
+    collision_free: bool | None
+    certificate: Certificate
+    certificate_finger: int
+
+    @property
+    def points(self) -> FloatArray:
+        """(n, 3) float, metres: the contact positions."""
+        return np.array([c.position for c in self.contacts])
+
+    @property
+    def normals(self) -> FloatArray:
+        """(n, 3) float: the outward normals."""
+        return np.array([c.normal for c in self.contacts])
+
+    @property
+    def candidates(self) -> IntArray:
+        """(n,) int: the candidate indices."""
+        return np.array([c.candidate for c in self.contacts], dtype=np.intp)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "rank": self.rank,
+            "contacts": [c.to_dict() for c in self.contacts],
+            "epsilon": float(self.epsilon),
+            "margin": float(self.margin),
+            "min_friction": float(self.min_friction),
+            "clearance": _finite_or_none(self.clearance),
+            "collision_free": self.collision_free,
+            "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisResult:
+    """What :func:`synthesize` found.
+
+    Attributes
+    ----------
+    grasps : tuple of SynthesizedGrasp
+        Up to ``count`` grasps, best first, pairwise more than ``min_separation`` apart.
+    center_of_mass : (3,) float, metres
+    torque_scale : float, metres
+    strategy : str
+    fingers, friction, cone_edges
+        The request's settings.
+    min_separation : float, metres
+        The separation used (the default, when none was given).
+    candidate_source : str
+        ``"vertices"`` or ``"surface"``.
+    candidates_total, candidates_clear : int
+        Candidates generated, and those on which a finger is clear of the obstacles (the finger
+        against the object is checked for the candidates the search considers).
+    attempts, attempts_made : int
+        Draws or starts allowed, and made.
+    budget_exhausted : bool
+        The time budget ended the search (the answer then depends on the machine's speed).
+    timings_ms : mapping str -> float
+        ``setup``, ``search``, ``details``, ``total``; ``to_count``: when ``count`` diverse
+        grasps were first held (absent if never); and two counters, ``exact_queries`` (n-th
+        finger queries) and ``epsilon_hulls``.
+    warnings : tuple of str
+    """
+
+    grasps: tuple[SynthesizedGrasp, ...]
+    center_of_mass: FloatArray
+    torque_scale: float
+    strategy: str
+    fingers: int
+    friction: float
+    cone_edges: int
+    min_separation: float
+    candidate_source: str
+    candidates_total: int
+    candidates_clear: int
+    attempts: int
+    attempts_made: int
+    budget_exhausted: bool
+    timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    warnings: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document the CLI prints (``--json``) and ``POST /v1/grasps`` returns."""
+        return {
+            "grasps": [g.to_dict() for g in self.grasps],
+            "center_of_mass": self.center_of_mass.tolist(),
+            "torque_scale": float(self.torque_scale),
+            "strategy": self.strategy,
+            "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
+            "warnings": list(self.warnings),
+        }
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None
+
+
+def _frozen(arr: FloatArray) -> FloatArray:
+    out = np.array(arr, dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# distances between grasps
+
+
+def _bottleneck_within(a: FloatArray, b: FloatArray, distance: float) -> bool:
+    """Whether some matching of the contacts ``a`` (n, 3) to ``b`` (n, 3) moves every contact by
+    at most ``distance`` metres (a perfect matching in the graph of pairs within it)."""
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    far = (d > distance).astype(np.float64)
+    rows, cols = linear_sum_assignment(far)
+    return bool(far[rows, cols].sum() == 0.0)
+
+
+def grasp_distance(a: Any, b: Any) -> float:
+    """Distance between two grasps of n contacts: the smallest, over the matchings of their
+    contacts, of the largest distance between matched contacts (a bottleneck matching).
+
+    Parameters
+    ----------
+    a, b : (n, 3) float, metres
+        Contact positions (their order does not matter).
+
+    Returns
+    -------
+    float, metres
+        ``grasp_distance(a, b) <= d`` iff every contact of ``a`` can be paired with its own
+        contact of ``b`` at most ``d`` away.
+    """
+    pa = np.asarray(a, dtype=np.float64)
+    pb = np.asarray(b, dtype=np.float64)
+    if pa.ndim != 2 or pa.shape[1] != 3 or pa.shape != pb.shape:
+        raise InputError("grasps", f"expected two (n, 3) arrays; got {pa.shape} and {pb.shape}")
+    d = np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)
+    values = np.unique(d)
+    lo, hi = 0, len(values) - 1  # the answer is one of the pairwise distances
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if _bottleneck_within(pa, pb, float(values[mid])):
+            hi = mid
+        else:
+            lo = mid + 1
+    return float(values[lo])
+
+
+# ----------------------------------------------------------------------------------------------
+# the search
+
+
+def _hull(points: FloatArray) -> FloatArray | None:
+    """(F, 7) float: the facets ``(unit normal, offset)`` of the hull of ``points`` (6D, joggled),
+    ``normal . x + offset <= 0`` inside; None when qhull fails."""
+    try:
+        return np.asarray(ConvexHull(points, qhull_options="QJ").equations)
+    except (QhullError, ValueError):
+        return None
+
+
+def _moving_only(facets: IntArray | None) -> IntArray:
+    """The facets (f, 6) with at least one vertex of the finger being placed (id < 0)."""
+    if facets is None or len(facets) == 0:
+        return np.zeros((0, 6), dtype=np.intp)
+    facets = np.asarray(facets, dtype=np.intp).reshape(-1, 6)
+    return facets[(facets < 0).any(axis=1)]
+
+
+def _stacked_ids(facets: IntArray, others: IntArray, cand: int, m: int) -> IntArray:
+    """Facets (k, 6) of a hull of ``(others' wrenches, cand's wrenches)`` as flat wrench ids
+    (``row * m + edge``); padding rows dropped."""
+    f = facets[(facets >= 0).all(axis=1)]
+    n_fixed = len(others) * m
+    rows = np.where(f < n_fixed, others[np.minimum(f, n_fixed - 1) // m], cand)
+    edges = np.where(f < n_fixed, f % m, f - n_fixed)
+    return np.asarray(rows * m + edges, dtype=np.intp)
+
+
+def _row_ids(sets: IntArray, facets: IntArray, m: int) -> IntArray:
+    """Facets (U, k, 6) of hulls of whole sets (U, n) as flat wrench ids (``row * m + edge``)."""
+    safe = np.maximum(facets, 0)
+    rows = np.take_along_axis(sets[:, None, :], (safe // m).reshape(len(sets), 1, -1), axis=2)
+    return np.asarray(rows.reshape(facets.shape) * m + safe % m, dtype=np.intp)
+
+
+def _rank_key(value: float) -> float:
+    """``value`` rounded to ``_RANK_DIGITS`` significant digits."""
+    if not math.isfinite(value) or value == 0.0:
+        return value
+    mag = math.floor(math.log10(abs(value)))
+    scale = 10.0 ** (_RANK_DIGITS - 1 - mag)
+    return round(value * scale) / scale
+
+
+@dataclass(eq=False)
+class _Grasp:
+    """A force-closure grasp held by the search (mutable: moves change it)."""
+
+    idx: IntArray  # (n,) candidate positions (rows of the search's arrays)
+    eps: float
+    stable: set[int] = field(default_factory=set)  # fingers no move can improve
+    turn: int = 0  # the next finger to try
+    last: int = -1  # the finger placed last
+    alive: bool = True
+    facets: IntArray = field(default_factory=lambda: np.zeros((0, 6), dtype=np.intp))
+
+
+class _OutOfTime(Exception):
+    pass
+
+
+class _Search:
+    """State shared by the strategies: candidates, their wrenches, the support-function table
+    of the bounds, collision data, the clock and the counters."""
+
+    def __init__(
+        self,
+        pts: FloatArray,
+        nrm: FloatArray,
+        ids: IntArray,
+        clear_of_obstacles: BoolArray,
+        mesh: trimesh.Trimesh,
+        *,
+        fingers: int,
+        friction: float,
+        cone_edges: int,
+        center: FloatArray,
+        torque_scale: float,
+        finger: FingerModel | None,
+        keep_out: float,
+        separation: float,
+        rng: np.random.Generator,
+        threads: int,
+        executor: ThreadPoolExecutor | None,
+        deadline: float,
+        tol: Tolerances,
+        model: dict[str, Any],
+    ) -> None:
+        self.pts, self.nrm, self.ids = pts, nrm, ids
+        self.mesh = mesh
+        self.clear_of_obstacles = clear_of_obstacles
+        # the finger against the object, checked when first needed (fcl, ~20 us a candidate):
+        # 1 free, 0 collides, -1 not checked yet
+        self.object_state = np.full(len(pts), 1 if finger is None else -1, dtype=np.int8)
+        self.n = fingers
+        self.mu, self.m = friction, cone_edges
+        self.center, self.rho = center, torque_scale
+        self.finger, self.keep_out, self.sep = finger, keep_out, separation
+        self.rng, self.threads, self.executor = rng, threads, executor
+        self.deadline, self.tol, self.model = deadline, tol, model
+        self.out_of_time = False
+        self.queries = 0
+        self.hulls = 0
+        self.wrenches = primitive_wrenches(pts, nrm, friction, cone_edges, center, torque_scale)
+        scale = max(1.0, float(np.abs(self.wrenches).max(initial=0.0)))
+        # bounds from the float32 table are padded by far more than its rounding; bounds in
+        # float64 by more than qhull's joggle (~1e-11) but less than an improvement (_RISE)
+        self.slack32, self.slack64 = 1e-5 * scale, 1e-10 * scale
+        n_cand = len(pts)
+        width = _BASE_DIRECTIONS + _LEARNED_DIRECTIONS
+        width = max(_BASE_DIRECTIONS, min(width, _TABLE_FLOATS // max(n_cand, 1)))
+        self.dirs = np.zeros((width, 6))
+        base = rng.standard_normal((_BASE_DIRECTIONS, 6))
+        self.dirs[:_BASE_DIRECTIONS] = base / np.linalg.norm(base, axis=1, keepdims=True)
+        self.table = np.zeros((n_cand, width), dtype=np.float32)
+        self.table[:, :_BASE_DIRECTIONS] = self._support(self.dirs[:_BASE_DIRECTIONS])
+        self.n_dirs = _BASE_DIRECTIONS
+        self.next_slot = _BASE_DIRECTIONS
+        self.rows: OrderedDict[int, FloatArray] = OrderedDict()
+        self.max_rows = max(64, _TABLE_FLOATS // 4 // max(n_cand, 1))
+        self.held: list[_Grasp] = []
+        self.made = 0
+        self.t0 = time.perf_counter()
+        self.to_count: float | None = None
+
+    # -- clock ----------------------------------------------------------------------------------
+
+    def tick(self) -> None:
+        if time.perf_counter() > self.deadline:
+            self.out_of_time = True
+            raise _OutOfTime
+
+    # -- bounds ---------------------------------------------------------------------------------
+
+    def _support(self, dirs: FloatArray) -> FloatArray:
+        """(C, len(dirs)) float: ``max_j w_cj . u`` per candidate and direction."""
+        n_cand = len(self.wrenches)
+        out = np.empty((n_cand, len(dirs)))
+        step = max(1, 2_000_000 // max(1, self.m * len(dirs)))
+        for s in range(0, n_cand, step):
+            part = self.wrenches[s : s + step]
+            prod = part.reshape(-1, 6) @ dirs.T  # one 2D product: (rows * m, d)
+            out[s : s + len(part)] = prod.reshape(len(part), self.m, -1).max(axis=1)
+        return out
+
+    def learn(self, normals: FloatArray) -> None:
+        """Add unit directions (facet normals of computed hulls) to the table (a ring buffer
+        after the random base directions)."""
+        width = len(self.dirs)
+        if width <= _BASE_DIRECTIONS or len(normals) == 0:
+            return
+        cols = []
+        for u in normals:
+            slot = self.next_slot
+            self.dirs[slot] = u
+            cols.append(slot)
+            self.next_slot = slot + 1 if slot + 1 < width else _BASE_DIRECTIONS
+            self.n_dirs = max(self.n_dirs, slot + 1)
+        cols_arr = np.array(cols)
+        self.table[:, cols_arr] = self._support(self.dirs[cols_arr])
+
+    def set_bounds(self, sets: IntArray, base_only: bool = False) -> FloatArray:
+        """(U,) float: upper bounds of the epsilon of whole sets of candidates (U, n)."""
+        nd = _BASE_DIRECTIONS if base_only else self.n_dirs
+        out = np.empty(len(sets))
+        step = max(1, 4_000_000 // max(1, sets.shape[1] * nd))
+        for s in range(0, len(sets), step):
+            part = sets[s : s + step]
+            out[s : s + len(part)] = self.table[part, :nd].max(axis=1).min(axis=1)
+        return out + self.slack32
+
+    def completion_bounds(self, others: IntArray, cands: IntArray) -> FloatArray:
+        """(len(cands),) float: upper bounds of the epsilon of ``others`` plus each candidate."""
+        nd = self.n_dirs
+        h_others = self.table[others, :nd].max(axis=0)
+        out = np.empty(len(cands))
+        step = max(1, 4_000_000 // max(1, nd))
+        for s in range(0, len(cands), step):
+            part = cands[s : s + step]
+            out[s : s + len(part)] = np.maximum(self.table[part, :nd], h_others).min(axis=1)
+        return out + self.slack32
+
+    # -- collisions -----------------------------------------------------------------------------
+
+    def finger_row(self, c: int) -> FloatArray:
+        """(C,) float: distance from the finger on candidate ``c`` to a finger on each one."""
+        row = self.rows.get(c)
+        if row is None:
+            assert self.finger is not None
+            row = finger_distances(
+                self.pts[c : c + 1], self.nrm[c : c + 1], self.pts, self.nrm, self.finger
+            )[0]
+            self.rows[c] = row
+            while len(self.rows) > self.max_rows:
+                self.rows.popitem(last=False)
+        else:
+            self.rows.move_to_end(c)
+        return row
+
+    @property
+    def free(self) -> BoolArray:
+        """(C,) bool: candidates where a finger may be free on its own (clear of the obstacles,
+        and not known to collide with the object)."""
+        return np.asarray(self.clear_of_obstacles & (self.object_state != 0))
+
+    @property
+    def pool(self) -> IntArray:
+        return np.flatnonzero(self.free)
+
+    def object_free(self, rows: IntArray) -> BoolArray:
+        """(len(rows),) bool: the finger on each candidate is clear of the object (apart from its
+        contact); checked once per candidate."""
+        rows = np.asarray(rows, dtype=np.intp)
+        todo = np.unique(rows[self.object_state[rows] < 0])
+        if len(todo):
+            assert self.finger is not None
+            report = check_fingers(
+                self.mesh,
+                np.zeros((0, 3)),
+                np.zeros((0, 3)),
+                self.pts[todo],
+                self.nrm[todo],
+                self.finger,
+            )
+            self.object_state[todo] = report.object_ok.astype(np.int8)
+        return np.asarray(self.object_state[rows] == 1)
+
+    def allowed(self, others: IntArray) -> BoolArray:
+        """(C,) bool: candidates where a finger may be free on its own, far enough from
+        ``others``' contacts and clear of their fingers."""
+        mask = self.free.copy()
+        for o in others:
+            mask &= np.linalg.norm(self.pts - self.pts[o], axis=1) >= self.keep_out
+            if self.finger is not None:
+                mask &= self.finger_row(int(o)) >= self.finger.clearance
+        return mask
+
+    def set_clear(self, idx: IntArray) -> bool:
+        """The fingers of one set are each free on their own, their contacts far enough apart
+        and the fingers clear of each other."""
+        if not self.object_free(idx).all():
+            return False
+        for a in range(len(idx)):
+            for b in range(a + 1, len(idx)):
+                i, j = int(idx[a]), int(idx[b])
+                if np.linalg.norm(self.pts[i] - self.pts[j]) < self.keep_out:
+                    return False
+                if self.finger is not None and self.finger_row(i)[j] < self.finger.clearance:
+                    return False
+        return True
+
+    # -- exact pieces ---------------------------------------------------------------------------
+
+    def epsilons(self, sets: IntArray) -> tuple[FloatArray, IntArray]:
+        """Epsilon of whole sets (U, n) of candidates (one hull each; learns directions).
+
+        Returns the (U,) epsilons and the (U, k, 6) flat wrench ids (``row * m + edge``) of each
+        hull's facets nearest the origin (-1 as padding)."""
+        self.tick()
+        w = self.wrenches[sets].reshape(len(sets), -1, 6)
+        eps, normals, facets = grasp_epsilons(
+            np.zeros((0, 6)), w, self.threads, _NEAREST_FACETS, executor=self.executor
+        )
+        self.hulls += len(sets)
+        self._learn_from(normals)
+        return eps, np.where(facets >= 0, _row_ids(sets, facets, self.m), -1)
+
+    def _learn_from(self, normals: FloatArray) -> FloatArray:
+        """The valid facet normals among ``normals`` (U, k, 6); the two nearest of each hull go
+        into the shared table."""
+        flat = normals.reshape(-1, 6)
+        flat = flat[np.linalg.norm(flat, axis=1) > 0.5]
+        nearest = normals[:, :2].reshape(-1, 6)
+        self.learn(nearest[np.linalg.norm(nearest, axis=1) > 0.5])
+        return flat
+
+    def best_completion(
+        self, others: IntArray, incumbent: float, seed_facets: IntArray | None = None
+    ) -> tuple[int, float, IntArray] | None:
+        """The best location, by epsilon, of one more finger given ``others`` (k,): an exact
+        n-th finger query over the allowed candidates that could beat ``incumbent``, then a
+        branch-and-bound over the feasible ones. ``seed_facets`` (f, 6): facets of a known hull
+        (flat wrench ids, ``-1 - edge`` for the finger being placed) that tighten the bounds of
+        its neighbours. Returns the candidate, its epsilon and its hull's nearest facets (flat
+        ids), or None when no candidate beats ``incumbent``."""
+        self.tick()
+        mask = self.allowed(others)
+        cands = np.flatnonzero(mask)
+        if len(cands) == 0:
+            return None
+        threshold = incumbent + max(_RISE * abs(incumbent), self.tol.strict)
+        ub = self.completion_bounds(others, cands)
+        keep = ub > threshold
+        cands, ub = cands[keep], ub[keep]
+        if len(cands) == 0:
+            return None
+        self.queries += 1
+        fixed_w = self.wrenches[others].reshape(-1, 6)
+        hull = _hull(fixed_w)
+        own = np.zeros((0, 6)) if hull is None else hull[:, :-1]
+        if hull is not None and float(hull[:, -1].max()) < -self.tol.strict:
+            # the others are force closure already: every candidate completes it (the exact
+            # query would say so after certifying every one of them)
+            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own))
+            return self._top1(others, cands, ub, threshold, seed_facets)
+        try:
+            res = nth_finger(
+                self.pts[others],
+                self.nrm[others],
+                self.pts[cands],
+                self.nrm[cands],
+                friction=self.mu,
+                cone_edges=self.m,
+                center=self.center,
+                torque_scale=self.rho,
+                certify=False,
+                tol=self.tol,
+                **self.model,
+            )
+        except DegenerateContactsError:
+            # the others do not reach rank 6 (always so for two contacts: nothing they push
+            # makes a torque about the line through them), so the engine cannot answer; the
+            # branch-and-bound over hulls alone (the classic test) still finds the best exactly
+            self.queries -= 1
+            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own))
+            return self._top1(others, cands, ub, threshold, seed_facets)
+        feas = cands[res.feasible]
+        ub = ub[res.feasible]
+        if len(feas) == 0:
+            return None
+        extra = [own]
+        if res.fixed_cone is not None and len(res.fixed_cone.facets):
+            extra.append(res.fixed_cone.facets)
+        ub = np.minimum(ub, self._bounds_along(fixed_w, feas, np.vstack(extra)))
+        return self._top1(others, feas, ub, threshold, seed_facets)
+
+    def _bounds_along(self, fixed_w: FloatArray, cands: IntArray, dirs: FloatArray) -> FloatArray:
+        """Bounds of ``fixed + c`` along extra unit directions ``dirs`` (d, 6)."""
+        dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+        h_fixed = (fixed_w @ dirs.T).max(axis=0)
+        out = np.empty(len(cands))
+        step = max(1, 2_000_000 // max(1, self.m * len(dirs)))
+        for s in range(0, len(cands), step):
+            part = cands[s : s + step]
+            prod = self.wrenches[part].reshape(-1, 6) @ dirs.T
+            h = prod.reshape(len(part), self.m, -1).max(axis=1)
+            out[s : s + len(part)] = np.maximum(h, h_fixed).min(axis=1)
+        return out + self.slack64
+
+    def _transplanted(self, fixed_w: FloatArray, cands: IntArray, facets: IntArray) -> FloatArray:
+        """Bounds of ``fixed + c`` from known facets (f, 6) carried over to each candidate.
+
+        A facet of another hull through some fixed wrenches and the placed finger's edge
+        wrenches ``j`` (ids ``-1 - j``) becomes, for candidate ``c``, the hyperplane through the
+        same fixed wrenches and ``c``'s edge wrenches ``j``: for neighbouring candidates nearly
+        the facet that limits them, so its support value is a tight bound (any unit direction
+        gives a valid one)."""
+        out = np.full(len(cands), np.inf)
+        if len(facets) == 0 or len(cands) == 0:
+            return out
+        flat_w = self.wrenches.reshape(-1, 6)
+        moving = facets < 0
+        fixed_part = flat_w[np.where(moving, 0, facets)]  # (f, 6, 6)
+        edge = np.where(moving, -facets - 1, 0)
+        own = self.wrenches[cands][:, edge]  # (r, f, 6, 6)
+        pts = np.where(moving[None, :, :, None], own, fixed_part[None])
+        ridge = 1e-12 * max(1.0, float(np.abs(pts).max())) * np.eye(6)
+        with np.errstate(all="ignore"):
+            normal = np.linalg.solve(pts + ridge, np.ones((*pts.shape[:3], 1)))[..., 0]
+        length = np.linalg.norm(normal, axis=2, keepdims=True)
+        ok = np.isfinite(length[..., 0]) & (length[..., 0] > 0)
+        u = np.where(ok[..., None], normal / np.where(ok[..., None], length, 1.0), 0.0)
+        h_fixed = np.einsum("rfd,nd->rfn", u, fixed_w).max(axis=2)
+        h_cand = np.einsum("rfd,rjd->rfj", u, self.wrenches[cands]).max(axis=2)
+        value = np.where(ok, np.maximum(h_fixed, h_cand), np.inf).min(axis=1)
+        return np.asarray(value + self.slack64, dtype=np.float64)
+
+    def _top1(
+        self,
+        others: IntArray,
+        cands: IntArray,
+        ub: FloatArray,
+        threshold: float,
+        seed_facets: IntArray | None,
+    ) -> tuple[int, float, IntArray] | None:
+        """The candidate of highest epsilon above ``threshold`` (ties: lowest id), exactly:
+        hulls in decreasing order of the bound, each teaching its facets to the bounds (as
+        directions, and carried over to the candidates next in line), until the best found is
+        at least every remaining bound."""
+        fixed_w = self.wrenches[others].reshape(-1, 6)
+        n_fixed = len(fixed_w)
+        ids = self.ids[cands]
+        best_eps, best_key, best = -math.inf, -math.inf, -1
+        best_facets = np.zeros((0, 6), dtype=np.intp)
+        pool = _moving_only(seed_facets)
+        given = np.zeros(len(cands), dtype=np.intp)  # facets of the pool each row has had
+        alive = ub > threshold
+        batch = max(1, 2 * self.threads) if self.executor is not None else 1
+        while alive.any():
+            self.tick()
+            live = np.flatnonzero(alive)
+            order = live[np.lexsort((ids[live], -ub[live]))]
+            # the rows next in line: their fingers checked against the object (once per
+            # candidate, only for those that come this far), and the facets they have not had
+            rows = order[:_TRANSPLANT_ROWS]
+            hit = ~self.object_free(cands[rows])
+            if hit.any():
+                alive[rows[hit]] = False
+                continue
+            for start in np.unique(given[rows]):
+                if start >= len(pool):
+                    continue
+                part = rows[given[rows] == start]
+                ub[part] = np.minimum(
+                    ub[part], self._transplanted(fixed_w, cands[part], pool[start:])
+                )
+                given[part] = len(pool)
+            alive &= ub > max(threshold, best_eps)
+            live = np.flatnonzero(alive)
+            if len(live) == 0:
+                break
+            pick = live[np.lexsort((ids[live], -ub[live]))[:batch]]
+            if given[pick].min() < len(pool):
+                continue  # a row moved up without its facets: give them first
+            eps, normals, facets = grasp_epsilons(
+                fixed_w,
+                self.wrenches[cands[pick]],
+                self.threads,
+                _NEAREST_FACETS,
+                executor=self.executor,
+            )
+            self.hulls += len(pick)
+            alive[pick] = False
+            for p, e, f in zip(pick, eps, facets, strict=True):
+                if not (math.isfinite(e) and e > threshold):
+                    continue
+                key = _rank_key(float(e))
+                if key > best_key or (key == best_key and ids[p] < ids[best]):
+                    best_eps, best_key, best = float(e), key, int(p)
+                    best_facets = _stacked_ids(f, others, int(cands[p]), self.m)
+            learned = self._learn_from(normals)
+            live = np.flatnonzero(alive)
+            if len(live) and len(learned):
+                ub[live] = np.minimum(ub[live], self._bounds_along(fixed_w, cands[live], learned))
+            f = facets.reshape(-1, 6)
+            f = f[(f >= 0).all(axis=1)]
+            safe = np.minimum(f, n_fixed - 1)
+            new = np.where(
+                f < n_fixed, others[safe // self.m] * self.m + safe % self.m, -1 - (f - n_fixed)
+            )
+            pool = np.vstack([pool, _moving_only(new)])[-_FACET_POOL:]
+            given = np.minimum(given, len(pool))
+            alive &= ub > max(threshold, best_eps)
+        if best < 0:
+            return None
+        return int(cands[best]), best_eps, best_facets
+
+    # -- held grasps ----------------------------------------------------------------------------
+
+    def close(self, a: IntArray, b: IntArray) -> bool:
+        pa, pb = self.pts[a], self.pts[b]
+        if np.linalg.norm(pa.mean(axis=0) - pb.mean(axis=0)) > self.sep:
+            return False  # matched contacts within sep have centroids within sep
+        return _bottleneck_within(pa, pb, self.sep)
+
+    def hold(self, g: _Grasp) -> bool:
+        """Keep ``g`` unless a better held grasp is within the separation; drop the worse ones
+        within it. Held grasps stay pairwise more than the separation apart."""
+        key = _rank_key(g.eps)
+        near = [h for h in self.held if h is not g and self.close(g.idx, h.idx)]
+        for h in near:
+            if _rank_key(h.eps) >= key:
+                g.alive = False
+                if g in self.held:
+                    self.held.remove(g)
+                return False
+        for h in near:
+            h.alive = False
+            self.held.remove(h)
+        if g not in self.held:
+            self.held.append(g)
+        g.alive = True
+        return True
+
+    def note_count(self, count: int) -> None:
+        if self.to_count is None and len(self.held) >= count:
+            self.to_count = (time.perf_counter() - self.t0) * 1e3
+
+    # -- sampling -------------------------------------------------------------------------------
+
+    def random_sets(self, size: int, k: int) -> IntArray:
+        """Up to ``size`` random sets of ``k`` distinct free candidates whose contacts are at
+        least the keep-out apart (finger clearance is checked later, per set)."""
+        pool = self.pool
+        if len(pool) < k:
+            return np.zeros((0, k), dtype=np.intp)
+        draw = pool[
+            np.argsort(self.rng.random((size, len(pool))), axis=1)[:, :k]
+            if len(pool) <= 4 * k
+            else self.rng.integers(0, len(pool), (size, k))
+        ]
+        ok = np.ones(len(draw), dtype=bool)
+        for a in range(k):
+            for b in range(a + 1, k):
+                gap = np.linalg.norm(self.pts[draw[:, a]] - self.pts[draw[:, b]], axis=1)
+                ok &= (draw[:, a] != draw[:, b]) & (gap >= self.keep_out)
+        return np.asarray(draw[ok], dtype=np.intp)
+
+
+# ----------------------------------------------------------------------------------------------
+# strategies
+
+
+def _run_random(s: _Search, count: int, attempts: int) -> list[str]:
+    """The paper's protocol: random non-aligned n-1 fingers, then the exact n-th."""
+    buffer = np.zeros((0, s.n - 1), dtype=np.intp)
+    rejected = 0
+    while s.made < attempts:
+        s.tick()
+        if len(buffer) == 0:
+            buffer = s.random_sets(64, s.n - 1)
+        if len(buffer) and s.set_clear(buffer[0]):
+            others, buffer = buffer[0], buffer[1:]
+            rejected = 0
+        else:
+            buffer = buffer[1:]
+            rejected += 1
+            if rejected >= _MAX_REJECTED:
+                return [_crowded(s, s.n - 1)]
+            continue
+        s.made += 1
+        found = s.best_completion(others, 0.0)
+        if found is None:
+            continue
+        c, eps, facets = found
+        s.hold(_Grasp(idx=np.append(others, c), eps=eps, last=s.n - 1, facets=facets))
+        s.note_count(count)
+    return []
+
+
+def _crowded(s: _Search, k: int) -> str:
+    return (
+        f"could not find {k} fingers clear of each other in {_MAX_REJECTED} random draws "
+        f"({len(s.pool)} collision-free candidates): the fingers may be too large for the object"
+    )
+
+
+def _starts(s: _Search, batch: int) -> IntArray:
+    """Up to ``batch`` starts: the best-bounded clear sets among ``_SETS_PER_START`` random
+    n-sets each (bounds on the random base directions only, so the starts do not depend on what
+    the search has learned)."""
+    sets = s.random_sets(batch * _SETS_PER_START, s.n)
+    if len(sets) == 0:
+        return sets
+    sets = np.unique(np.sort(sets, axis=1), axis=0)
+    score = s.set_bounds(sets, base_only=True)
+    order = np.lexsort((s.ids[sets].min(axis=1), -score))
+    out = []
+    for row in order:
+        if s.set_clear(sets[row]):
+            out.append(sets[row])
+            if len(out) == batch:
+                break
+    return np.asarray(out, dtype=np.intp).reshape(-1, s.n)
+
+
+def _realize(s: _Search, idx: IntArray) -> _Grasp | None:
+    """A force-closure grasp from a start: the start itself when it is force closure, otherwise
+    the best repair of one finger by an exact n-th finger query (fingers tried in turn)."""
+    if not s.set_clear(idx):
+        return None
+    values, facets = s.epsilons(idx[None])
+    eps = float(values[0])
+    if math.isfinite(eps) and eps > s.tol.strict:
+        return _Grasp(idx=idx.copy(), eps=eps, facets=facets[0][(facets[0] >= 0).all(axis=1)])
+    for i in range(s.n):
+        others = np.delete(idx, i)
+        found = s.best_completion(others, 0.0)
+        if found is not None:
+            c, e, f = found
+            out = idx.copy()
+            out[i] = c
+            return _Grasp(idx=out, eps=e, stable={i}, turn=(i + 1) % s.n, last=i, facets=f)
+    return None
+
+
+def _improve(s: _Search, g: _Grasp) -> None:
+    """One move: the next finger not known to be stable is taken off and put back where the
+    others allow the highest epsilon (a new location only when epsilon rises)."""
+    while g.turn in g.stable:
+        g.turn = (g.turn + 1) % s.n
+    i = g.turn
+    g.turn = (i + 1) % s.n
+    others = np.delete(g.idx, i)
+    f = g.facets
+    seed = np.where(f // s.m == g.idx[i], -1 - f % s.m, f)
+    found = s.best_completion(others, g.eps, seed)
+    if found is None:
+        g.stable.add(i)
+        return
+    c, eps, facets = found
+    g.idx = g.idx.copy()
+    g.idx[i] = c
+    g.eps = eps
+    g.facets = facets
+    g.stable = {i}
+    g.last = i
+    s.hold(g)
+
+
+def _run_guided(s: _Search, count: int, attempts: int) -> list[str]:
+    """Promising starts, each climbed by exact n-th finger moves until no finger can improve
+    (see the module docstring); ``count`` grasps are in flight at a time."""
+    active: deque[_Grasp] = deque()
+    starts = np.zeros((0, s.n), dtype=np.intp)
+    empty = 0
+    while True:
+        if len(active) < count and s.made < attempts:
+            if len(starts) == 0:
+                starts = _starts(s, _START_BATCH)
+                if len(starts) == 0:
+                    empty += 1
+                    if empty * _START_BATCH * _SETS_PER_START >= _MAX_REJECTED:
+                        return [_crowded(s, s.n)]
+                    continue
+            start, starts = starts[0], starts[1:]
+            s.made += 1
+            g = _realize(s, start)
+            if g is not None and s.hold(g):
+                active.append(g)
+                s.note_count(count)
+            continue
+        if not active:
+            return []
+        g = active.popleft()
+        if not g.alive:
+            continue
+        _improve(s, g)
+        s.note_count(count)
+        if g.alive and len(g.stable) < s.n:
+            active.append(g)
+
+
+# ----------------------------------------------------------------------------------------------
+# details of the returned grasps
+
+
+def _min_friction(
+    pts: FloatArray, nrm: FloatArray, mu: float, m: int, c: FloatArray, rho: float, tol: Tolerances
+) -> float:
+    """Smallest friction coefficient (the same at every contact) at which the grasp is force
+    closure, to within ``mu / 2**_FRICTION_STEPS``.
+
+    Force closure is monotone in it (the linearised cones grow with it and hold their
+    normals), and so is the signed distance ``d(s)`` from the origin to the boundary of the
+    wrenches' hull, so its root is bracketed and found by regula falsi with the Illinois
+    correction (steps kept at least half the precision inside the bracket, so each one
+    shrinks it; about 6 hulls instead of 12 for bisection).
+    """
+    zero = np.zeros((0, 6))
+
+    def distance(s: float) -> float:
+        w = primitive_wrenches(pts, nrm, s, m, c, rho).reshape(1, -1, 6)
+        return float(grasp_epsilons(zero, w)[0][0])
+
+    width = mu / 2.0**_FRICTION_STEPS
+    lo, hi = 0.0, mu
+    d_lo, d_hi = math.nan, distance(mu)
+    side = 0
+    for _ in range(4 * _FRICTION_STEPS):
+        if hi - lo <= width:
+            break
+        if math.isfinite(d_lo) and math.isfinite(d_hi) and d_hi > d_lo:
+            s = hi - d_hi * (hi - lo) / (d_hi - d_lo)
+        else:
+            s = 0.5 * (lo + hi)
+        s = min(max(s, lo + 0.5 * width), hi - 0.5 * width)
+        d = distance(s)
+        if math.isfinite(d) and d > tol.strict:
+            hi, d_hi = s, d
+            if side > 0:
+                d_lo *= 0.5
+            side = 1
+        else:
+            lo, d_lo = s, d
+            if side < 0:
+                d_hi *= 0.5
+            side = -1
+    return hi
+
+
+def _certify(s: _Search, idx: IntArray, prefer: int) -> tuple[int, Certificate, float] | None:
+    """A certificate of the grasp on candidates ``idx`` (n,), its basis numbered over the
+    grasp's contacts, and the margin.
+
+    The paper's form first: one contact ``j`` (``prefer`` first) as the n-th finger, the basis
+    from the other n-1 (which must reach rank 6), and the exact-test margin of ``j``. When no
+    contact's others reach rank 6 (always so with 3 fingers), the basis is taken from all the
+    contacts' wrenches and ``g`` from ``j``'s cone (the 7 still positively span R^6), with the
+    certificate basis's margin.
+    """
+    n = len(idx)
+    order = [prefer, *[k for k in range(n) if k != prefer]]
+    for j in [*order, -1]:
+        fixed = np.delete(np.arange(n), j) if j >= 0 else np.arange(n)
+        finger = j if j >= 0 else prefer
+        try:
+            res = nth_finger(
+                s.pts[idx[fixed]],
+                s.nrm[idx[fixed]],
+                s.pts[idx[finger] : idx[finger] + 1],
+                s.nrm[idx[finger] : idx[finger] + 1],
+                friction=s.mu,
+                cone_edges=s.m,
+                center=s.center,
+                torque_scale=s.rho,
+                tol=s.tol,
+                **s.model,
+            )
+        except DegenerateContactsError:
+            continue
+        cert = res.certificate(0)
+        if cert is None:
+            continue
+        basis = cert.basis.copy()
+        basis[:, 0] = fixed[basis[:, 0]]
+        out = Certificate(
+            candidate=int(s.ids[idx[finger]]),
+            basis=basis,
+            wrench=cert.wrench,
+            coefficients=cert.coefficients,
+        )
+        return finger, out, float(res.margin[0])
+    return None
+
+
+def _clearance(s: _Search, idx: IntArray, obstacles: tuple[Plane | Box, ...]) -> float:
+    pts, nrm = s.pts[idx], s.nrm[idx]
+    values = [math.inf]
+    if s.finger is not None:
+        d = finger_distances(pts, nrm, pts, nrm, s.finger)
+        np.fill_diagonal(d, np.inf)
+        values.append(float(d.min()))
+    if obstacles:
+        values.append(float(obstacle_distances(pts, nrm, s.finger, obstacles).min()))
+    return min(values)
+
+
+# ----------------------------------------------------------------------------------------------
+# the entry point
+
+
+def _models(friction_model: Any, torsional_friction: Any) -> dict[str, Any]:
+    """The contact-model options for :func:`planner.nth_finger`. Only the linearised Coulomb
+    cone without torsional friction exists today; the others come with issue 12 (then this
+    returns them as keyword arguments and everything else passes them through)."""
+    if friction_model not in FRICTION_MODELS:
+        raise InputError(
+            "friction_model",
+            f"expected one of {list(FRICTION_MODELS)} (the 'coulomb' cone is not supported "
+            f"yet); got {friction_model!r}",
+        )
+    try:
+        torsion = float(torsional_friction)
+    except (TypeError, ValueError):
+        raise InputError(
+            "torsional_friction", f"expected 0.0; got {torsional_friction!r}"
+        ) from None
+    if torsion != 0.0:
+        raise InputError(
+            "torsional_friction",
+            f"expected 0.0 (hard fingers: soft-finger torsion is not supported yet); got "
+            f"{torsional_friction!r}",
+        )
+    return {}
+
+
+def _candidates(
+    mesh: trimesh.Trimesh, source: str, samples: int, seed: int
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    if source == "vertices":
+        pts = np.asarray(mesh.vertices, dtype=np.float64)
+        nrm = np.asarray(mesh.vertex_normals, dtype=np.float64)
+        return np.arange(len(pts)), pts, nrm
+    pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+    nrm = np.asarray(mesh.face_normals, dtype=np.float64)[face]
+    return np.arange(len(pts)), np.asarray(pts, dtype=np.float64), nrm
+
+
+def synthesize(
+    mesh: MeshInfo | trimesh.Trimesh,
+    *,
+    fingers: int = 4,
+    count: int = 10,
+    friction: float = 0.5,
+    cone_edges: int = 8,
+    friction_model: str = "linearized",
+    torsional_friction: float = 0.0,
+    finger: FingerModel | None = None,
+    obstacles: Sequence[Plane | Box] = (),
+    candidates: Literal["vertices", "surface"] = "vertices",
+    samples: int = 2000,
+    min_separation: float | None = None,
+    strategy: Strategy = "guided",
+    attempts: int | None = None,
+    seed: int = 0,
+    time_budget_s: float = 10.0,
+    threads: int | None = None,
+    progress: Progress | None = None,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> SynthesisResult:
+    """Synthesise up to ``count`` whole n-finger force-closure grasps, best first.
+
+    See the module docstring for the strategies.
+
+    Parameters
+    ----------
+    mesh : MeshInfo or trimesh.Trimesh
+        The object, metres (a Trimesh is cleaned with :func:`planner.mesh.mesh_from_arrays`).
+    fingers : int
+        n, 3..10.
+    count : int
+        Grasps wanted, 1..1000.
+    friction : float
+        Coulomb coefficient of every finger, 0 < mu <= 100.
+    cone_edges : int
+        Edges of each linearised friction cone, 3..64.
+    friction_model : "linearized"
+        The contact model (only the linearised cone exists today).
+    torsional_friction : float
+        0.0 (hard fingers; soft fingers come later).
+    finger : FingerModel, optional
+        Finger geometry for the collision checks; None: contacts are points (only distinct
+        contacts are required, and with obstacles the points must lie outside them).
+    obstacles : sequence of Plane or Box
+        A table, walls, bins.
+    candidates : "vertices" or "surface"
+        Where fingers may stand: the mesh vertices (with trimesh's vertex normals) or
+        ``samples`` seeded area-weighted surface samples (with their face normals).
+    samples : int
+        Surface samples, 1..1,000,000.
+    min_separation : float, metres, optional
+        Returned grasps are pairwise more than this apart (:func:`grasp_distance`); default
+        5% of the bounding-box diagonal; 0 allows any two grasps that differ.
+    strategy : "guided" or "random"
+    attempts : int, optional
+        Starts (guided) or draws of n-1 fingers (random) before the search ends; default
+        ``3 * count``.
+    seed : int
+        Seeds the samples, the draws and the bound directions: the same call gives the same
+        answer (unless the time budget cuts it short).
+    time_budget_s : float
+        Seconds for the whole call, > 0. When it runs out the search stops, what was found is
+        returned, and a warning says so.
+    threads : int, optional
+        Threads for the epsilon hulls; default ``min(4, os.cpu_count())``.
+    progress : callable (stage: str, elapsed_ms: float) -> None, optional
+        Called after ``setup``, ``search`` and ``details``.
+
+    Returns
+    -------
+    SynthesisResult
+
+    Raises
+    ------
+    InputError
+        A malformed argument, naming it (``fingers``, ``count``, ``friction``, ``mesh``, ...).
+    """
+    t0 = time.perf_counter()
+    times: dict[str, float] = {}
+    last = [t0]
+
+    def stage(name: str) -> None:
+        now = time.perf_counter()
+        times[name] = (now - last[0]) * 1e3
+        last[0] = now
+        if progress is not None:
+            progress(name, times[name])
+
+    n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
+    k = int_at_least(count, "count", 1, MAX_COUNT)
+    mu = positive_float(friction, "friction", maximum=100.0)
+    m = int_at_least(cone_edges, "cone_edges", 3, 64)
+    model = _models(friction_model, torsional_friction)
+    source = choice(candidates, "candidates", ("vertices", "surface"))
+    n_samples = int_at_least(samples, "samples", 1, 1_000_000)
+    strategy = choice(strategy, "strategy", ("guided", "random"))  # type: ignore[assignment]
+    n_attempts = (
+        ATTEMPTS_PER_GRASP * k
+        if attempts is None
+        else int_at_least(attempts, "attempts", 1, 100_000_000)
+    )
+    seed = int_at_least(seed, "seed", 0)
+    budget = positive_float(time_budget_s, "time_budget_s", maximum=86_400.0)
+    n_threads = (
+        min(4, os.cpu_count() or 1) if threads is None else int_at_least(threads, "threads", 1, 64)
+    )
+    if finger is not None and not isinstance(finger, FingerModel):
+        raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
+    obs = tuple(obstacles)
+    for i, o in enumerate(obs):
+        if not isinstance(o, (Plane, Box)):
+            raise InputError(
+                f"obstacles[{i}]", f"expected a Plane or a Box; got {type(o).__name__}"
+            )
+    info = _as_mesh(mesh)
+    tri = info.mesh
+    diag = float(np.linalg.norm(info.extents))
+    if min_separation is None:
+        sep = SEPARATION_FRACTION * diag
+    else:
+        try:
+            sep = float(min_separation)
+        except (TypeError, ValueError):
+            raise InputError(
+                "min_separation", f"expected a number >= 0 (metres); got {min_separation!r}"
+            ) from None
+        if not (math.isfinite(sep) and sep >= 0.0):
+            raise InputError(
+                "min_separation", f"expected a finite number >= 0 (metres); got {min_separation!r}"
+            )
+    warnings = list(info.warnings)
+
+    ids, pts, nrm = _candidates(tri, source, n_samples, seed)
+    if obs:
+        least = obstacle_distances(pts, nrm, finger, obs).min(axis=1)
+        clear_of_obstacles = least >= (finger.clearance if finger is not None else 0.0)
+    else:
+        clear_of_obstacles = np.ones(len(pts), dtype=bool)
+    keep_out = 2.0 * finger.radius if finger is not None else DUPLICATE_FRACTION * diag
+    n_clear = int(clear_of_obstacles.sum())
+    reserve = min(0.25 * budget, _DETAIL_RESERVE_S * k)
+    deadline = t0 + budget - reserve
+    rng = np.random.default_rng(seed)
+    executor = ThreadPoolExecutor(n_threads, "synthesis") if n_threads > 1 else None
+    # OpenBLAS worker threads spin after each product and fight the qhull threads (and each
+    # other) for the cores: small products run ten times slower on a busy machine
+    blas = threadpool_limits(limits=1, user_api="blas")
+    try:
+        search = _Search(
+            pts,
+            nrm,
+            ids,
+            clear_of_obstacles,
+            tri,
+            fingers=n,
+            friction=mu,
+            cone_edges=m,
+            center=np.asarray(info.center_of_mass, dtype=np.float64),
+            torque_scale=float(info.torque_scale),
+            finger=finger,
+            keep_out=keep_out,
+            separation=sep,
+            rng=rng,
+            threads=n_threads,
+            executor=executor,
+            deadline=deadline,
+            tol=tol,
+            model=model,
+        )
+        search.t0 = t0
+        stage("setup")
+        if n_clear < n:
+            warnings.append(
+                f"only {n_clear} of {len(pts)} candidates are clear of the obstacles; {n} "
+                f"fingers need at least {n}"
+            )
+        else:
+            run = _run_guided if strategy == "guided" else _run_random
+            try:
+                warnings.extend(run(search, k, n_attempts))
+            except _OutOfTime:
+                pass
+        stage("search")
+
+        chosen = sorted(search.held, key=lambda g: (-_rank_key(g.eps), sorted(ids[g.idx])))
+        grasps: list[SynthesizedGrasp] = []
+        checked = finger is not None or bool(obs)
+        for g in chosen:
+            if len(grasps) == k:
+                break
+            cert = _certify(search, g.idx, g.last if g.last >= 0 else n - 1)
+            if cert is None:
+                warnings.append(
+                    f"a grasp of epsilon {g.eps:.3g} has no certificate (the exact test puts it "
+                    "on the force-closure boundary): left out"
+                )
+                continue
+            j, certificate, margin = cert
+            p, q = pts[g.idx], nrm[g.idx]
+            mf = _min_friction(p, q, mu, m, search.center, search.rho, tol)
+            clear = _clearance(search, g.idx, obs) if checked else None
+            grasps.append(
+                SynthesizedGrasp(
+                    rank=len(grasps) + 1,
+                    contacts=tuple(
+                        GraspContact(_frozen(p[i]), _frozen(q[i]), int(ids[g.idx[i]]))
+                        for i in range(n)
+                    ),
+                    epsilon=max(float(g.eps), 0.0),
+                    margin=margin,
+                    min_friction=mf,
+                    clearance=clear,
+                    collision_free=True if checked else None,
+                    certificate=certificate,
+                    certificate_finger=j,
+                )
+            )
+        stage("details")
+    finally:
+        blas.restore_original_limits()
+        if executor is not None:
+            executor.shutdown(wait=True)
+
+    if search.out_of_time:
+        warnings.append(
+            f"the time budget of {budget:g} s ran out after {search.made} of {n_attempts} "
+            f"attempts: returning the "
+            f"{len(grasps)} grasps found so far (the answer now depends on the machine's speed)"
+        )
+    if len(grasps) < k and n_clear >= n:
+        if not grasps:
+            warnings.append(f"no force-closure grasp of {n} collision-free fingers was found")
+        else:
+            warnings.append(
+                f"found {len(grasps)} of the {k} grasps asked for, pairwise more than "
+                f"{sep:.4g} m apart"
+            )
+    times["total"] = (time.perf_counter() - t0) * 1e3
+    if search.to_count is not None:
+        times["to_count"] = search.to_count
+    times["exact_queries"] = float(search.queries)
+    times["epsilon_hulls"] = float(search.hulls)
+    return SynthesisResult(
+        grasps=tuple(grasps),
+        center_of_mass=_frozen(info.center_of_mass),
+        torque_scale=float(info.torque_scale),
+        strategy=strategy,
+        fingers=n,
+        friction=mu,
+        cone_edges=m,
+        min_separation=sep,
+        candidate_source=source,
+        candidates_total=len(pts),
+        candidates_clear=n_clear,
+        attempts=n_attempts,
+        attempts_made=search.made,
+        budget_exhausted=search.out_of_time,
+        timings_ms=MappingProxyType(times),
+        warnings=tuple(warnings),
+    )
