@@ -45,7 +45,6 @@ coefficient at which the grasp still holds (the same at every finger), and its c
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Sequence
@@ -101,7 +100,7 @@ SEPARATION_FRACTION = 0.05
 #: (without a finger model; with one, two finger radii)
 DUPLICATE_FRACTION = 1e-6
 #: default attempts per requested grasp
-ATTEMPTS_PER_GRASP = 3
+ATTEMPTS_PER_GRASP = 2
 #: random unit directions of the support-function table
 _BASE_DIRECTIONS = 256
 #: learned directions kept (facet normals of computed hulls), a ring buffer
@@ -746,7 +745,7 @@ class _Search:
         pool = _moving_only(seed_facets)
         given = np.zeros(len(cands), dtype=np.intp)  # facets of the pool each row has had
         alive = ub > threshold
-        batch = max(1, 2 * self.threads) if self.executor is not None else 1
+        batch = self.threads if self.executor is not None else 1
         while alive.any():
             self.tick()
             live = np.flatnonzero(alive)
@@ -1156,7 +1155,7 @@ def synthesize(
     attempts: int | None = None,
     seed: int = 0,
     time_budget_s: float = 10.0,
-    threads: int | None = None,
+    threads: int = 1,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> SynthesisResult:
@@ -1196,15 +1195,16 @@ def synthesize(
     strategy : "guided" or "random"
     attempts : int, optional
         Starts (guided) or draws of n-1 fingers (random) before the search ends; default
-        ``3 * count``.
+        ``2 * count``.
     seed : int
         Seeds the samples, the draws and the bound directions: the same call gives the same
         answer (unless the time budget cuts it short).
     time_budget_s : float
         Seconds for the whole call, > 0. When it runs out the search stops, what was found is
         returned, and a warning says so.
-    threads : int, optional
-        Threads for the epsilon hulls; default ``min(4, os.cpu_count())``.
+    threads : int
+        Threads for the epsilon hulls, 1..64 (the branch-and-bound of a move rarely needs more
+        than two hulls, so more threads mostly compute hulls it would have pruned).
     progress : callable (stage: str, elapsed_ms: float) -> None, optional
         Called after ``setup``, ``search`` and ``details``.
 
@@ -1243,9 +1243,7 @@ def synthesize(
     )
     seed = int_at_least(seed, "seed", 0)
     budget = positive_float(time_budget_s, "time_budget_s", maximum=86_400.0)
-    n_threads = (
-        min(4, os.cpu_count() or 1) if threads is None else int_at_least(threads, "threads", 1, 64)
-    )
+    n_threads = int_at_least(threads, "threads", 1, 64)
     if finger is not None and not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
     obs = tuple(obstacles)

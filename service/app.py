@@ -31,6 +31,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from planner.objects import torus1225
 from service import jobs
 from service.cache import MeshCache, StoredMesh, stored
+from service.grasps_route import add_routes as add_grasps_route
 from service.metrics import Metrics
 from service.models import (
     DEMO_PLAN,
@@ -926,6 +927,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             },
         )
         return dict(out)
+
+    add_grasps_route(
+        app, resolve=resolve, run=run, deadline_s=cfg.deadline_s, threads=cfg.plan_threads
+    )
 
     def openapi() -> dict[str, Any]:
         """The generated document, with the Problem schema the error responses refer to."""

@@ -1,7 +1,8 @@
-"""Command-line face of the planner: ``grasp-planner plan`` and ``grasp-planner demo``.
+"""Command-line face of the planner: ``grasp-planner plan``, ``demo``, ``synthesize``, ``serve``.
 
 Like the HTTP layer, it only converts arguments to planner calls and results to text or JSON
-(the same document as the REST API: :meth:`planner.plan.PlanResult.to_dict`).
+(the same documents as the REST API: :meth:`planner.plan.PlanResult.to_dict`,
+:meth:`planner.synthesis.SynthesisResult.to_dict`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from planner.export import export_heatmap
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 from planner.plan import Contact, PlanResult, plan
+from planner.synthesis import SynthesisResult, synthesize
 
 #: options whose value may start with a minus sign (a coordinate)
 _VALUE_OPTIONS = ("--contact", "--table")
@@ -172,6 +174,69 @@ def _demo(args: argparse.Namespace) -> int:
     return _run(args, mesh, contacts, "torus1225 (demo)")
 
 
+def _synthesize(args: argparse.Namespace) -> int:
+    mesh = load_mesh(args.mesh, units=args.units)
+    finger = None
+    if args.finger_radius is not None:
+        finger = FingerModel(
+            radius=args.finger_radius, length=args.finger_length, clearance=args.clearance
+        )
+    obstacles = [] if args.table is None else [Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0])]
+    progress = None
+    if not args.quiet:
+
+        def progress(stage: str, elapsed_ms: float) -> None:
+            print(f"[synthesize] {stage:<8} {elapsed_ms:9.1f} ms", file=sys.stderr, flush=True)
+
+    result = synthesize(
+        mesh,
+        fingers=args.fingers,
+        count=args.count,
+        friction=args.friction,
+        cone_edges=args.cone_edges,
+        finger=finger,
+        obstacles=obstacles,
+        candidates=args.candidates,
+        samples=args.samples,
+        min_separation=args.min_separation,
+        strategy=args.strategy,
+        attempts=args.attempts,
+        seed=args.seed,
+        time_budget_s=args.time_budget,
+        progress=progress,
+    )
+    if args.json:
+        print(json.dumps(result.to_dict(), allow_nan=False))
+    else:
+        _print_grasps(result, str(args.mesh))
+    return 0
+
+
+def _print_grasps(result: SynthesisResult, name: str) -> None:
+    kind = "vertex" if result.candidate_source == "vertices" else "surface"
+    print(
+        f"{name}: {len(result.grasps)} grasps of {result.fingers} fingers ({result.strategy}, "
+        f"friction {result.friction:g}, {result.cone_edges} cone edges, "
+        f"{result.candidates_total} {kind} candidates, {result.attempts_made} attempts, "
+        f"{result.timings_ms['total'] / 1e3:.2f} s)"
+    )
+    print(
+        f"pairwise more than {result.min_separation * 1e3:.1f} mm apart; torque scale "
+        f"{result.torque_scale:.4f} m"
+    )
+    for w in result.warnings:
+        print(f"warning: {w}")
+    if not result.grasps:
+        return
+    print(f"{'rank':>4} {'epsilon':>8} {'margin':>8} {'min_mu':>7} {'clear_mm':>8}  candidates")
+    for g in result.grasps:
+        clear = "-" if g.clearance is None else f"{g.clearance * 1e3:.2f}"
+        print(
+            f"{g.rank:>4} {g.epsilon:8.5f} {g.margin:8.5f} {g.min_friction:7.4f} {clear:>8}  "
+            + " ".join(str(c) for c in g.candidates)
+        )
+
+
 def _serve(args: argparse.Namespace) -> int:
     from service.server import serve
 
@@ -219,6 +284,33 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
     _common(d, 10)
     d.set_defaults(func=_demo)
+    g = sub.add_parser("synthesize", help="synthesise whole n-finger grasps of a mesh file")
+    g.add_argument("mesh", help="mesh file: .stl .obj .ply .off .glb")
+    g.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
+    g.add_argument("--fingers", type=int, default=4, help="fingers per grasp, 3..10 (4)")
+    g.add_argument("--count", type=int, default=10, help="grasps wanted (10)")
+    g.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
+    g.add_argument("--cone-edges", type=int, default=8, help="edges per friction cone (8)")
+    g.add_argument("--finger-radius", type=float, default=None, help="metres; enables collisions")
+    g.add_argument("--finger-length", type=float, default=0.03, help="link length, metres")
+    g.add_argument("--clearance", type=float, default=0.0, help="metres between fingers")
+    g.add_argument("--table", type=float, default=None, help="table plane z = Z (metres)")
+    g.add_argument(
+        "--min-separation",
+        type=float,
+        default=None,
+        metavar="D",
+        help="metres between grasps (default 5%% of the bounding-box diagonal)",
+    )
+    g.add_argument("--strategy", choices=["guided", "random"], default="guided")
+    g.add_argument("--attempts", type=int, default=None, help="starts or draws (2 x count)")
+    g.add_argument("--candidates", choices=["vertices", "surface"], default="vertices")
+    g.add_argument("--samples", type=int, default=2000, help="surface samples (2000)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--time-budget", type=float, default=10.0, help="seconds (10)")
+    g.add_argument("--json", action="store_true", help="print the REST API's JSON document")
+    g.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    g.set_defaults(func=_synthesize)
     s = sub.add_parser("serve", help="run the REST service (docs at /docs)")
     s.add_argument("--host", default=None, help="default GRASP_HOST or 127.0.0.1")
     s.add_argument("--port", type=int, default=None, help="default GRASP_PORT or 8000")

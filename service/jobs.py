@@ -1,4 +1,5 @@
-"""Work done in the planning worker processes: mesh parsing, planning, grasp evaluation.
+"""Work done in the planning worker processes: mesh parsing, planning, grasp evaluation and
+synthesis.
 
 Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). A
 planner error is raised as is and reported by :mod:`service.workers` as a typed error dict.
@@ -19,6 +20,7 @@ from planner.errors import InputError
 from planner.grasp import evaluate_grasp
 from planner.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.plan import Contact, plan
+from planner.synthesis import synthesize
 
 #: meshes kept per worker process
 _KEEP = 8
@@ -150,6 +152,48 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
     return out.to_dict()
 
 
+def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``request`` (a validated GraspsRequest dict,
+    its ``time_budget_s`` already capped by the service), ``threads``. Returns the document of
+    :meth:`planner.synthesis.SynthesisResult.to_dict`."""
+    info = _mesh(job["mesh_id"], job["mesh"])
+    req = job["request"]
+    finger = None
+    if req.get("finger") is not None:
+        f = req["finger"]
+        finger = FingerModel(radius=f["radius"], length=f["length"], clearance=f["clearance"])
+    obstacles: list[Plane | Box] = []
+    for i, o in enumerate(req.get("obstacles", [])):
+        try:
+            if o["type"] == "plane":
+                obstacles.append(Plane(o["point"], o["normal"]))
+            else:
+                obstacles.append(Box(o["center"], o["extents"]))
+        except InputError as exc:  # "plane.normal" -> "obstacles[1].normal"
+            attr = exc.field.split(".", 1)[-1]
+            raise InputError(f"obstacles[{i}].{attr}", exc.message) from None
+    result = synthesize(
+        info,
+        fingers=req["fingers"],
+        count=req["count"],
+        friction=req["friction"],
+        cone_edges=req["cone_edges"],
+        friction_model=req["friction_model"],
+        torsional_friction=req["torsional_friction"],
+        finger=finger,
+        obstacles=obstacles,
+        candidates=req["candidates"]["source"],
+        samples=req["candidates"]["count"],
+        min_separation=req["min_separation"],
+        strategy=req["strategy"],
+        attempts=req["attempts"],
+        seed=req["seed"],
+        time_budget_s=req["time_budget_s"],
+        threads=job.get("threads", 1),
+    )
+    return result.to_dict()
+
+
 def sleep(job: dict[str, Any]) -> dict[str, Any]:
     """Sleep ``seconds`` (for tests of deadlines and worker replacement)."""
     import time
@@ -176,6 +220,7 @@ JOBS = {
     "parse_arrays": parse_arrays,
     "plan": run_plan,
     "force_closure": run_force_closure,
+    "grasps": run_grasps,
     "sleep": sleep,
     "pid": pid,
     "allocate": allocate,

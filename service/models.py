@@ -321,6 +321,99 @@ class ForceClosureRequest(Strict):
     cone_edges: Annotated[int, Field(ge=3, le=MAX_CONE_EDGES)] = 8
 
 
+class GraspCandidatesIn(Strict):
+    """Where fingers may stand: the mesh's vertices, or ``count`` seeded surface samples."""
+
+    source: Literal["vertices", "surface"] = "vertices"
+    count: Annotated[int, Field(ge=1, le=200_000, description="surface samples")] = 2000
+
+
+_GRASPS_EXAMPLE: Any = {
+    "mesh": {"id": "demo"},
+    "fingers": 4,
+    "count": 5,
+    "friction": 0.5,
+    "cone_edges": 8,
+    "finger": {"radius": DEMO_FINGER[0], "length": DEMO_FINGER[1], "clearance": DEMO_FINGER[2]},
+    "obstacles": [{"type": "plane", "point": [0.0, 0.0, DEMO_TABLE_Z], "normal": [0.0, 0.0, 1.0]}],
+    "strategy": "guided",
+    "seed": 0,
+    "time_budget_s": 10.0,
+}
+
+#: the request examples of ``POST /v1/grasps`` (the first is what "Try it out" fills in)
+GRASPS_EXAMPLES: dict[str, Any] = {
+    "demo": {
+        "summary": "Five 4-finger grasps of the demo torus, a finger model and a table",
+        "value": _GRASPS_EXAMPLE,
+    },
+    "three-fingers-cube": {
+        "summary": "Three fingers on a 0.1 m cube given inline, resting on a table",
+        "description": "300 seeded surface samples as candidates (a cube has only 8 vertices).",
+        "value": {
+            "mesh": _CUBE_ARRAYS,
+            "fingers": 3,
+            "count": 3,
+            "finger": {"radius": 0.005, "length": 0.03, "clearance": 0.001},
+            "obstacles": [{"type": "plane", "point": [0.0, 0.0, -0.05], "normal": [0.0, 0.0, 1.0]}],
+            "candidates": {"source": "surface", "count": 300},
+        },
+    },
+    "random": {
+        "summary": "The paper's protocol (random n-1 fingers, the exact n-th) as a baseline",
+        "value": {**_GRASPS_EXAMPLE, "strategy": "random"},
+    },
+}
+
+
+class GraspsRequest(Strict):
+    """Whole n-finger force-closure grasps of an object, from nothing."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_GRASPS_EXAMPLE]})
+
+    mesh: MeshRef
+    fingers: Annotated[int, Field(ge=3, le=10, description="n fingers per grasp")] = 4
+    count: Annotated[int, Field(ge=1, le=100, description="grasps wanted")] = 10
+    friction: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = 0.5
+    cone_edges: Annotated[int, Field(ge=3, le=MAX_CONE_EDGES)] = 8
+    friction_model: Annotated[
+        Literal["linearized", "coulomb"],
+        Field(description="only 'linearized' is supported yet (422 otherwise)"),
+    ] = "linearized"
+    torsional_friction: Annotated[
+        float,
+        Field(ge=0, le=100, allow_inf_nan=False, description="only 0 (hard fingers) yet"),
+    ] = 0.0
+    finger: FingerIn | None = None
+    obstacles: Annotated[list[Obstacle], Field(max_length=64)] = []
+    candidates: GraspCandidatesIn = GraspCandidatesIn()
+    min_separation: Annotated[
+        float | None,
+        Field(
+            ge=0,
+            le=100,
+            allow_inf_nan=False,
+            description="metres between any two grasps, finger by finger under the best "
+            "matching of their contacts; default 5% of the bounding-box diagonal",
+        ),
+    ] = None
+    strategy: Literal["guided", "random"] = "guided"
+    attempts: Annotated[
+        int | None,
+        Field(ge=1, le=100_000, description="starts (guided) or draws (random); default 2 x count"),
+    ] = None
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+    time_budget_s: Annotated[
+        float,
+        Field(
+            gt=0,
+            le=3600,
+            allow_inf_nan=False,
+            description="seconds; capped at 80% of the request deadline (GRASP_DEADLINE_S)",
+        ),
+    ] = 10.0
+
+
 # --------------------------------------------------------------------------------- responses
 
 
@@ -362,6 +455,39 @@ class GraspOut(BaseModel):
     certificate: CertificateOut | None
     collision_free: bool | None
     clearance: float | None
+
+
+class GraspContactOut(BaseModel):
+    position: list[float]
+    normal: list[float]
+    candidate: int = Field(description="the vertex (or surface sample) the finger stands on")
+
+
+class GraspCertificateOut(CertificateOut):
+    finger: int = Field(
+        description="the contact whose cone holds `wrench`; `basis` names (contact, edge) "
+        "pairs of this grasp's contacts"
+    )
+
+
+class SynthesizedGraspOut(BaseModel):
+    rank: int
+    contacts: list[GraspContactOut]
+    epsilon: float
+    margin: float
+    min_friction: float
+    clearance: float | None = Field(description="metres; null when nothing was checked")
+    collision_free: bool | None
+    certificate: GraspCertificateOut
+
+
+class GraspsResponse(BaseModel):
+    grasps: list[SynthesizedGraspOut]
+    center_of_mass: list[float]
+    torque_scale: float
+    strategy: Literal["guided", "random"]
+    timings_ms: dict[str, float]
+    warnings: list[str]
 
 
 class PlanResponse(BaseModel):

@@ -202,6 +202,7 @@ _PLANNING = (
 OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = {
     ("post", "/v1/plan"): _PLANNING,
     ("post", "/v1/force-closure"): _PLANNING,
+    ("post", "/v1/grasps"): _PLANNING,
     ("post", "/v1/meshes"): (
         "malformed-body",
         "payload-too-large",
