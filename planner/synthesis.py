@@ -714,9 +714,20 @@ class _Search:
         edge = np.where(moving, -facets - 1, 0)
         own = self.wrenches[cands][:, edge]  # (r, f, 6, 6)
         pts = np.where(moving[None, :, :, None], own, fixed_part[None])
+        # the hyperplane through the 6 points: pts . x = 1 (a tiny ridge for the systems of
+        # coplanar points, 4 edges of one cone; a system still singular gives no bound)
         ridge = 1e-12 * max(1.0, float(np.abs(pts).max())) * np.eye(6)
+        ones = np.ones(6)
         with np.errstate(all="ignore"):
-            normal = np.linalg.solve(pts + ridge, np.ones((*pts.shape[:3], 1)))[..., 0]
+            try:
+                normal = np.linalg.solve(pts + ridge, ones[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                normal = np.full(pts.shape[:3], np.nan)
+                for r, f in np.ndindex(*pts.shape[:2]):
+                    try:
+                        normal[r, f] = np.linalg.solve(pts[r, f] + ridge, ones)
+                    except np.linalg.LinAlgError:
+                        continue
         length = np.linalg.norm(normal, axis=2, keepdims=True)
         ok = np.isfinite(length[..., 0]) & (length[..., 0] > 0)
         u = np.where(ok[..., None], normal / np.where(ok[..., None], length, 1.0), 0.0)
@@ -1228,6 +1239,12 @@ def synthesize(
         if progress is not None:
             progress(name, times[name])
 
+    if isinstance(fingers, (int, np.integer)) and not isinstance(fingers, bool) and fingers == 2:
+        raise InputError(
+            "fingers",
+            "expected 3 to 10; got 2 (two hard fingers are never force closure: nothing they "
+            "push makes a torque about the line through them)",
+        )
     n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
     k = int_at_least(count, "count", 1, MAX_COUNT)
     mu = positive_float(friction, "friction", maximum=100.0)
