@@ -519,15 +519,23 @@ class _Search:
             out[s : s + len(part)] = self.table[part, :nd].max(axis=1).min(axis=1)
         return out + self.slack32
 
-    def completion_bounds(self, others: IntArray, cands: IntArray) -> FloatArray:
-        """(len(cands),) float: upper bounds of the epsilon of ``others`` plus each candidate."""
+    def completion_bounds(self, others: IntArray, cands: IntArray, ceiling: float) -> FloatArray:
+        """(len(cands),) float: upper bounds of the epsilon of ``others`` plus each candidate,
+        from the table's directions along which ``others`` reach at most ``ceiling`` (``inf``
+        where no direction is left)."""
         nd = self.n_dirs
         h_others = self.table[others, :nd].max(axis=0)
+        low = h_others <= ceiling
+        if not low.any():
+            return np.full(len(cands), np.inf)
         out = np.empty(len(cands))
-        step = max(1, 4_000_000 // max(1, nd))
+        step = max(1, 4_000_000 // nd)
         for s in range(0, len(cands), step):
             part = cands[s : s + step]
-            out[s : s + len(part)] = np.maximum(self.table[part, :nd], h_others).min(axis=1)
+            rows = self.table[part, :nd]
+            if not low.all():
+                rows = rows[:, low]
+            out[s : s + len(part)] = np.maximum(rows, h_others[low]).min(axis=1)
         return out + self.slack32
 
     # -- collisions -----------------------------------------------------------------------------
@@ -639,7 +647,7 @@ class _Search:
         if len(cands) == 0:
             return None
         threshold = incumbent + max(_RISE * abs(incumbent), self.tol.strict)
-        ub = self.completion_bounds(others, cands)
+        ub = self.completion_bounds(others, cands, math.inf)
         keep = ub > threshold
         cands, ub = cands[keep], ub[keep]
         if len(cands) == 0:
@@ -651,7 +659,7 @@ class _Search:
         if hull is not None and float(hull[:, -1].max()) < -self.tol.strict:
             # the others are force closure already: every candidate completes it (the exact
             # query would say so after certifying every one of them)
-            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own))
+            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own, float(ub.max())))
             return self._top1(others, cands, ub, threshold, seed_facets)
         try:
             res = nth_finger(
@@ -672,7 +680,7 @@ class _Search:
             # makes a torque about the line through them), so the engine cannot answer; the
             # branch-and-bound over hulls alone (the classic test) still finds the best exactly
             self.queries -= 1
-            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own))
+            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own, float(ub.max())))
             return self._top1(others, cands, ub, threshold, seed_facets)
         feas = cands[res.feasible]
         ub = ub[res.feasible]
@@ -681,13 +689,22 @@ class _Search:
         extra = [own]
         if res.fixed_cone is not None and len(res.fixed_cone.facets):
             extra.append(res.fixed_cone.facets)
-        ub = np.minimum(ub, self._bounds_along(fixed_w, feas, np.vstack(extra)))
+        extra_bounds = self._bounds_along(fixed_w, feas, np.vstack(extra), float(ub.max()))
+        ub = np.minimum(ub, extra_bounds)
         return self._top1(others, feas, ub, threshold, seed_facets)
 
-    def _bounds_along(self, fixed_w: FloatArray, cands: IntArray, dirs: FloatArray) -> FloatArray:
-        """Bounds of ``fixed + c`` along extra unit directions ``dirs`` (d, 6)."""
+    def _bounds_along(
+        self, fixed_w: FloatArray, cands: IntArray, dirs: FloatArray, ceiling: float
+    ) -> FloatArray:
+        """Bounds of ``fixed + c`` along extra unit directions ``dirs`` (d, 6), those along which
+        the fixed wrenches reach at most ``ceiling`` (the others cannot lower a bound that is
+        already below it; ``inf`` where none is left)."""
         dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
         h_fixed = (fixed_w @ dirs.T).max(axis=0)
+        low = h_fixed <= ceiling
+        dirs, h_fixed = dirs[low], h_fixed[low]
+        if len(dirs) == 0:
+            return np.full(len(cands), np.inf)
         out = np.empty(len(cands))
         step = max(1, 2_000_000 // max(1, self.m * len(dirs)))
         for s in range(0, len(cands), step):
@@ -802,7 +819,8 @@ class _Search:
             learned = self._learn_from(normals)
             live = np.flatnonzero(alive)
             if len(live) and len(learned):
-                ub[live] = np.minimum(ub[live], self._bounds_along(fixed_w, cands[live], learned))
+                bound = self._bounds_along(fixed_w, cands[live], learned, float(ub[live].max()))
+                ub[live] = np.minimum(ub[live], bound)
             f = facets.reshape(-1, 6)
             f = f[(f >= 0).all(axis=1)]
             safe = np.minimum(f, n_fixed - 1)
