@@ -31,6 +31,7 @@ from service.app import SWAGGER_DIR, create_app
 from service.models import (
     DEMO_PLAN,
     FC_EXAMPLES,
+    GRASPS_EXAMPLES,
     MESH_OUT_EXAMPLE,
     PLAN_EXAMPLES,
     UPLOAD_OBJ_EXAMPLE,
@@ -377,10 +378,15 @@ def test_internal_and_other_framework_errors_are_typed() -> None:
 
 
 def test_every_request_example_runs(client: TestClient) -> None:
-    """Every example of the plan and force-closure bodies runs as documented: plans find
-    grasps, whole grasps get the verdict their summary states."""
+    """Every example of the plan, force-closure and grasps bodies runs as documented: plans
+    find grasps, whole grasps get the verdict their summary states, syntheses return as many
+    grasps as they ask for (within their time budget)."""
     doc = client.app.openapi()  # type: ignore[attr-defined]
-    for path, examples in [("/v1/plan", PLAN_EXAMPLES), ("/v1/force-closure", FC_EXAMPLES)]:
+    for path, examples in [
+        ("/v1/plan", PLAN_EXAMPLES),
+        ("/v1/force-closure", FC_EXAMPLES),
+        ("/v1/grasps", GRASPS_EXAMPLES),
+    ]:
         documented = doc["paths"][path]["post"]["requestBody"]["content"]["application/json"]
         assert documented["examples"] == examples
         for name, example in examples.items():
@@ -388,6 +394,9 @@ def test_every_request_example_runs(client: TestClient) -> None:
             assert r.status_code == 200, (path, name, r.text)
             if path == "/v1/plan":
                 assert r.json()["grasps"], (name, r.json()["warnings"])
+            elif path == "/v1/grasps":
+                assert len(r.json()["grasps"]) == example["value"]["count"], (name, r.json())
+                assert not any("time budget" in w for w in r.json()["warnings"]), r.json()
             else:
                 expected = "not force closure" not in example["summary"]
                 assert r.json()["force_closure"] is expected, (name, r.json())

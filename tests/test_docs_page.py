@@ -23,7 +23,7 @@ from live_server import LiveServer, shared_server
 from playwright.sync_api import Browser, Locator, Page
 
 from planner.objects import box602
-from service.models import FC_EXAMPLES, PLAN_EXAMPLES
+from service.models import FC_EXAMPLES, GRASPS_EXAMPLES, PLAN_EXAMPLES
 
 TIMEOUT_MS = 30_000
 
@@ -199,6 +199,19 @@ def test_try_it_out_force_closure(docs: DocsPage) -> None:
     assert body["force_closure"] is True and body["epsilon"] > 0 and body["margin"] > 0
     assert len(body["certificate"]["basis"]) == 6
     assert len(FC_EXAMPLES["demo"]["value"]["contacts"]) == 4
+
+
+def test_try_it_out_grasps(docs: DocsPage, server: LiveServer) -> None:
+    """The synthesis example runs from the page: whole grasps of the demo torus, the same as
+    curl gets (the example ends on its own, well within its time budget: deterministic)."""
+    op = docs.operation("planning", "grasps")
+    status, body = docs.execute(op, "/v1/grasps")
+    example = GRASPS_EXAMPLES["demo"]["value"]
+    assert status == 200, body
+    assert len(body["grasps"]) == example["count"], body["warnings"]
+    assert all(len(g["contacts"]) == example["fingers"] for g in body["grasps"])
+    direct = httpx2.post(server.base_url + "/v1/grasps", json=example, timeout=120.0).json()
+    assert body == {**direct, "timings_ms": body["timings_ms"]}
 
 
 def _upload(docs: DocsPage, path: Path, **query: str) -> tuple[int, Any]:

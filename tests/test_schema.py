@@ -11,8 +11,9 @@ uploaded beforehand, or a 0.1 m box given inline as arrays or as base64 STL -- w
 that mesh: those requests reach the planner and must come back 200 or a documented 4xx. Uploads
 get a valid box (binary STL raw, multipart or octet-stream with ``?format=stl``, OBJ, PLY, or an
 STL mislabelled as OBJ) in a share of the cases, next to schemathesis's garbage bytes. The
-planner's cost knobs (surface samples, bases, cone edges, top-k, contacts, obstacles) are capped
-at small values inside their valid range, so the module runs in about 20 s on two cores.
+planner's cost knobs (surface samples, bases, cone edges, top-k, contacts, obstacles, and the
+synthesis's count, attempts and time budget) are capped at small values inside their valid
+range, so the module runs in about 20 s on two cores.
 
 The service bugs this run found (plain-JSON framework errors, a DELETE 409 documented without
 problem+json, error bodies validated against no schema) are fixed and pinned by tests with the
@@ -105,7 +106,14 @@ OUTCOMES: Counter[tuple[str, int]] = Counter()
 FIRST_REQUEST: dict[tuple[str, int], str] = {}
 
 #: cheap upper bounds for the planner's cost knobs (each value stays inside its valid range)
-_COST_CAPS = {"top_k": (1000, 10), "cone_edges": (64, 12)}
+_COST_CAPS = {
+    "top_k": (1000, 10),
+    "cone_edges": (64, 12),
+    "count": (100, 2),
+    "attempts": (100_000, 2),
+}
+#: knobs that take any number, capped whether integral or not
+_FLOAT_CAPS = {"time_budget_s": (3600.0, 0.1)}
 _NESTED_CAPS = {"candidates": ("count", 200_000, 300), "bases": ("count", 100_000, 40)}
 
 
@@ -119,16 +127,30 @@ def _capped(value: object, limit: int, cap: int) -> object:
     return value
 
 
-def bounded_cost(body: Any) -> Any:
+#: what a generated synthesis body gets when it leaves these out (their defaults take seconds)
+_GRASPS_DEFAULTS = {"count": 2, "attempts": 2, "time_budget_s": 0.1}
+
+
+def bounded_cost(body: Any, path: str = "") -> Any:
     """``body`` with the planner's cost knobs capped, leaving invalid values (the negative
     cases) untouched so they stay invalid. (``cone_edges`` 53 alone takes 31 s on the demo
     mesh: past the default 30 s deadline.)"""
     if not isinstance(body, dict):
         return body
     out = dict(body)
+    if path == "/v1/grasps":
+        out = {**_GRASPS_DEFAULTS, **out}
     for key, (limit, cap) in _COST_CAPS.items():
         if key in out:
             out[key] = _capped(out[key], limit, cap)
+    for key, (flimit, fcap) in _FLOAT_CAPS.items():
+        value = out.get(key)
+        if (
+            isinstance(value, int | float)
+            and not isinstance(value, bool)
+            and fcap < value <= flimit
+        ):
+            out[key] = fcap
     for key, (inner, limit, cap) in _NESTED_CAPS.items():
         sub = out.get(key)
         if isinstance(sub, dict) and inner in sub:
@@ -148,6 +170,14 @@ def with_valid_mesh(body: Any, variant: str, path: str, uploaded_id: str) -> Any
         return body
     out = copy.deepcopy(body)
     fourth = path == "/v1/force-closure"
+    if path == "/v1/grasps":  # no contacts: the mesh alone
+        out["mesh"] = {
+            "demo": {"id": "demo"},
+            "uploaded": {"id": uploaded_id},
+            "arrays": {"vertices": BOX_VERTICES, "faces": BOX_FACES, "units": "m"},
+            "data": {"data": base64.b64encode(BOX_STL).decode(), "format": "stl"},
+        }[variant]
+        return out
     if variant == "demo":
         out["mesh"] = {"id": "demo"}
         positions = [*DEMO_POSITIONS, DEMO_FOURTH] if fourth else list(DEMO_POSITIONS)
@@ -204,7 +234,7 @@ def register_hooks(schema: Any) -> None:
         path = op.path if op is not None else ""
         method = op.method.upper() if op is not None else ""
         uploaded_id = STATE["uploaded_id"]
-        if path in ("/v1/plan", "/v1/force-closure"):
+        if path in ("/v1/plan", "/v1/force-closure", "/v1/grasps"):
 
             def body_variant(variant: str) -> schemathesis.Case:
                 case.body = with_valid_mesh(case.body, variant, path, uploaded_id)
@@ -311,7 +341,7 @@ def openapi(server: LiveServer) -> dict[str, Any]:
 def test_api_conforms_to_its_schema(
     case: schemathesis.Case, server: LiveServer, uploaded_id: str
 ) -> None:
-    case.body = bounded_cost(case.body)
+    case.body = bounded_cost(case.body, case.operation.path)
     response = case.call_and_validate(base_url=server.base_url, checks=CHECKS)
     key = (case.operation.label, response.status_code)
     OUTCOMES[key] += 1
@@ -331,6 +361,7 @@ def test_generated_requests_reached_the_planner() -> None:
     for label, ok in [
         ("POST /v1/plan", 200),
         ("POST /v1/force-closure", 200),
+        ("POST /v1/grasps", 200),
         ("POST /v1/meshes", 201),
         ("GET /v1/meshes/{mesh_id}", 200),
     ]:
@@ -361,6 +392,7 @@ def test_openapi_document_loads(api_schema: Any) -> None:
         "DELETE /v1/meshes/{mesh_id}",
         "POST /v1/plan",
         "POST /v1/force-closure",
+        "POST /v1/grasps",
     }, labels
 
 
@@ -371,6 +403,7 @@ EXPECTED_4XX: dict[tuple[str, str], set[int]] = {
     ("delete", "/v1/meshes/{mesh_id}"): {404, 409},
     ("post", "/v1/plan"): {400, 404, 413, 422},
     ("post", "/v1/force-closure"): {400, 404, 413, 422},
+    ("post", "/v1/grasps"): {400, 404, 413, 422},
 }
 
 
@@ -441,7 +474,7 @@ def test_live_document_is_the_one_tested(openapi: dict[str, Any]) -> None:
     assert openapi == DOCUMENT
 
 
-@pytest.mark.parametrize("path", ["/v1/plan", "/v1/force-closure"])
+@pytest.mark.parametrize("path", ["/v1/plan", "/v1/force-closure", "/v1/grasps"])
 def test_undecodable_json_body_is_a_documented_problem(server: LiveServer, path: str) -> None:
     """The exact request schemathesis found: ``curl -X POST -H 'Content-Type: application/json'
     --data-binary $'\\xa0v' {base}/v1/plan`` answers 400 {"detail": "There was an error parsing
