@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict, deque
+from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -111,6 +111,8 @@ _TABLE_FLOATS = 24_000_000
 _NEAREST_FACETS = 8
 #: candidates next in line that receive carried-over facets after each hull
 _TRANSPLANT_ROWS = 24
+#: candidates next in line whose bounds along the others' facets are computed at once
+_TIGHTEN_ROWS = 256
 #: facets kept for carrying over within one branch-and-bound
 _FACET_POOL = 64
 #: random sets scored per start
@@ -358,6 +360,16 @@ def _hull(points: FloatArray) -> FloatArray | None:
         return None
 
 
+def _front(alive: BoolArray, ub: FloatArray, ids: IntArray, k: int) -> IntArray:
+    """The first ``k`` alive rows by bound (descending), ties by id: the same rows as a full
+    sort gives (every row tied with the k-th is sorted too), without sorting the rest."""
+    live = np.flatnonzero(alive)
+    if len(live) > k:
+        kth = np.partition(-ub[live], k - 1)[k - 1]
+        live = live[-ub[live] <= kth]
+    return np.asarray(live[np.lexsort((ids[live], -ub[live]))][:k], dtype=np.intp)
+
+
 def _moving_only(facets: IntArray | None) -> IntArray:
     """The facets (f, 6) with at least one vertex of the finger being placed (id < 0)."""
     if facets is None or len(facets) == 0:
@@ -466,8 +478,7 @@ class _Search:
         self.table[:, :_BASE_DIRECTIONS] = self._support(self.dirs[:_BASE_DIRECTIONS])
         self.n_dirs = _BASE_DIRECTIONS
         self.next_slot = _BASE_DIRECTIONS
-        self.rows: OrderedDict[int, FloatArray] = OrderedDict()
-        self.max_rows = max(64, _TABLE_FLOATS // 4 // max(n_cand, 1))
+        self.pending: list[FloatArray] = []
         self.held: list[_Grasp] = []
         self.made = 0
         self.t0 = time.perf_counter()
@@ -494,13 +505,22 @@ class _Search:
         return out
 
     def learn(self, normals: FloatArray) -> None:
-        """Add unit directions (facet normals of computed hulls) to the table (a ring buffer
-        after the random base directions)."""
+        """Queue unit directions (facet normals of computed hulls) for the table; they enter it
+        (a ring buffer after the random base directions) at the next :meth:`flush`."""
+        if len(self.dirs) > _BASE_DIRECTIONS and len(normals):
+            self.pending.extend(np.asarray(normals, dtype=np.float64))
+
+    def flush(self) -> None:
+        """Put the queued directions into the table: one pass over every candidate's wrenches
+        for all of them (a pass per hull costs ~10 ms with 50,000 candidates)."""
         width = len(self.dirs)
-        if width <= _BASE_DIRECTIONS or len(normals) == 0:
+        room = width - _BASE_DIRECTIONS
+        queued = self.pending[-room:] if room > 0 else []
+        self.pending = []
+        if not queued:
             return
         cols = []
-        for u in normals:
+        for u in queued:
             slot = self.next_slot
             self.dirs[slot] = u
             cols.append(slot)
@@ -511,6 +531,8 @@ class _Search:
 
     def set_bounds(self, sets: IntArray, base_only: bool = False) -> FloatArray:
         """(U,) float: upper bounds of the epsilon of whole sets of candidates (U, n)."""
+        if not base_only:
+            self.flush()
         nd = _BASE_DIRECTIONS if base_only else self.n_dirs
         out = np.empty(len(sets))
         step = max(1, 4_000_000 // max(1, sets.shape[1] * nd))
@@ -523,6 +545,7 @@ class _Search:
         """(len(cands),) float: upper bounds of the epsilon of ``others`` plus each candidate,
         from the table's directions along which ``others`` reach at most ``ceiling`` (``inf``
         where no direction is left)."""
+        self.flush()
         nd = self.n_dirs
         h_others = self.table[others, :nd].max(axis=0)
         low = h_others <= ceiling
@@ -539,21 +562,6 @@ class _Search:
         return out + self.slack32
 
     # -- collisions -----------------------------------------------------------------------------
-
-    def finger_row(self, c: int) -> FloatArray:
-        """(C,) float: distance from the finger on candidate ``c`` to a finger on each one."""
-        row = self.rows.get(c)
-        if row is None:
-            assert self.finger is not None
-            row = finger_distances(
-                self.pts[c : c + 1], self.nrm[c : c + 1], self.pts, self.nrm, self.finger
-            )[0]
-            self.rows[c] = row
-            while len(self.rows) > self.max_rows:
-                self.rows.popitem(last=False)
-        else:
-            self.rows.move_to_end(c)
-        return row
 
     @property
     def free(self) -> BoolArray:
@@ -584,27 +592,36 @@ class _Search:
         return np.asarray(self.object_state[rows] == 1)
 
     def allowed(self, others: IntArray) -> BoolArray:
-        """(C,) bool: candidates where a finger may be free on its own, far enough from
-        ``others``' contacts and clear of their fingers."""
+        """(C,) bool: candidates where a finger may be free on its own and whose contact is far
+        enough from ``others``' contacts (see :meth:`clear_of` for their fingers)."""
         mask = self.free.copy()
         for o in others:
             mask &= np.linalg.norm(self.pts - self.pts[o], axis=1) >= self.keep_out
-            if self.finger is not None:
-                mask &= self.finger_row(int(o)) >= self.finger.clearance
         return mask
+
+    def clear_of(self, others: IntArray, cands: IntArray) -> BoolArray:
+        """(len(cands),) bool: the finger on each candidate is clear of ``others``' fingers."""
+        if self.finger is None or len(cands) == 0:
+            return np.ones(len(cands), dtype=bool)
+        d = finger_distances(
+            self.pts[cands], self.nrm[cands], self.pts[others], self.nrm[others], self.finger
+        )
+        return np.asarray(d.min(axis=1) >= self.finger.clearance)
 
     def set_clear(self, idx: IntArray) -> bool:
         """The fingers of one set are each free on their own, their contacts far enough apart
         and the fingers clear of each other."""
         if not self.object_free(idx).all():
             return False
-        for a in range(len(idx)):
-            for b in range(a + 1, len(idx)):
-                i, j = int(idx[a]), int(idx[b])
-                if np.linalg.norm(self.pts[i] - self.pts[j]) < self.keep_out:
-                    return False
-                if self.finger is not None and self.finger_row(i)[j] < self.finger.clearance:
-                    return False
+        p = self.pts[idx]
+        gap = np.linalg.norm(p[:, None] - p[None], axis=2)
+        np.fill_diagonal(gap, np.inf)
+        if gap.min() < self.keep_out:
+            return False
+        if self.finger is not None:
+            d = finger_distances(p, self.nrm[idx], p, self.nrm[idx], self.finger)
+            np.fill_diagonal(d, np.inf)
+            return bool(d.min() >= self.finger.clearance)
         return True
 
     # -- exact pieces ---------------------------------------------------------------------------
@@ -650,6 +667,8 @@ class _Search:
         ub = self.completion_bounds(others, cands, math.inf)
         keep = ub > threshold
         cands, ub = cands[keep], ub[keep]
+        keep = self.clear_of(others, cands)
+        cands, ub = cands[keep], ub[keep]
         if len(cands) == 0:
             return None
         self.queries += 1
@@ -659,8 +678,7 @@ class _Search:
         if hull is not None and float(hull[:, -1].max()) < -self.tol.strict:
             # the others are force closure already: every candidate completes it (the exact
             # query would say so after certifying every one of them)
-            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own, float(ub.max())))
-            return self._top1(others, cands, ub, threshold, seed_facets)
+            return self._top1(others, cands, ub, threshold, seed_facets, own)
         try:
             res = nth_finger(
                 self.pts[others],
@@ -680,8 +698,7 @@ class _Search:
             # makes a torque about the line through them), so the engine cannot answer; the
             # branch-and-bound over hulls alone (the classic test) still finds the best exactly
             self.queries -= 1
-            ub = np.minimum(ub, self._bounds_along(fixed_w, cands, own, float(ub.max())))
-            return self._top1(others, cands, ub, threshold, seed_facets)
+            return self._top1(others, cands, ub, threshold, seed_facets, own)
         feas = cands[res.feasible]
         ub = ub[res.feasible]
         if len(feas) == 0:
@@ -689,9 +706,7 @@ class _Search:
         extra = [own]
         if res.fixed_cone is not None and len(res.fixed_cone.facets):
             extra.append(res.fixed_cone.facets)
-        extra_bounds = self._bounds_along(fixed_w, feas, np.vstack(extra), float(ub.max()))
-        ub = np.minimum(ub, extra_bounds)
-        return self._top1(others, feas, ub, threshold, seed_facets)
+        return self._top1(others, feas, ub, threshold, seed_facets, np.vstack(extra))
 
     def _bounds_along(
         self, fixed_w: FloatArray, cands: IntArray, dirs: FloatArray, ceiling: float
@@ -760,11 +775,14 @@ class _Search:
         ub: FloatArray,
         threshold: float,
         seed_facets: IntArray | None,
+        extra: FloatArray,
     ) -> tuple[int, float, IntArray] | None:
         """The candidate of highest epsilon above ``threshold`` (ties: lowest id), exactly:
         hulls in decreasing order of the bound, each teaching its facets to the bounds (as
         directions, and carried over to the candidates next in line), until the best found is
-        at least every remaining bound."""
+        at least every remaining bound. The bounds along ``extra`` directions (the facets of
+        the others' hull and cone) are applied to the candidates as they come near the front
+        (with many candidates most never do)."""
         fixed_w = self.wrenches[others].reshape(-1, 6)
         n_fixed = len(fixed_w)
         ids = self.ids[cands]
@@ -772,18 +790,30 @@ class _Search:
         best_facets = np.zeros((0, 6), dtype=np.intp)
         pool = _moving_only(seed_facets)
         given = np.zeros(len(cands), dtype=np.intp)  # facets of the pool each row has had
+        tight = np.zeros(len(cands), dtype=bool)  # bounded along ``extra`` already
         alive = ub > threshold
         batch = self.threads if self.executor is not None else 1
         while alive.any():
             self.tick()
-            live = np.flatnonzero(alive)
-            order = live[np.lexsort((ids[live], -ub[live]))]
+            order = _front(alive, ub, ids, _TIGHTEN_ROWS)
             # the rows next in line: their fingers checked against the object (once per
             # candidate, only for those that come this far), and the facets they have not had
             rows = order[:_TRANSPLANT_ROWS]
-            hit = ~self.object_free(cands[rows])
+            if (self.object_state[cands[rows]] < 0).any():
+                near = order[:_TIGHTEN_ROWS]  # one fcl batch for the front
+                alive[near[~self.object_free(cands[near])]] = False
+                continue
+            hit = self.object_state[cands[rows]] == 0
             if hit.any():
                 alive[rows[hit]] = False
+                continue
+            if not tight[rows].all():
+                near = order[:_TIGHTEN_ROWS]
+                near = near[~tight[near]]
+                bound = self._bounds_along(fixed_w, cands[near], extra, float(ub[near].max()))
+                ub[near] = np.minimum(ub[near], bound)
+                tight[near] = True
+                alive &= ub > max(threshold, best_eps)
                 continue
             for start in np.unique(given[rows]):
                 if start >= len(pool):
@@ -794,12 +824,11 @@ class _Search:
                 )
                 given[part] = len(pool)
             alive &= ub > max(threshold, best_eps)
-            live = np.flatnonzero(alive)
-            if len(live) == 0:
+            pick = _front(alive, ub, ids, batch)
+            if len(pick) == 0:
                 break
-            pick = live[np.lexsort((ids[live], -ub[live]))[:batch]]
-            if given[pick].min() < len(pool):
-                continue  # a row moved up without its facets: give them first
+            if given[pick].min() < len(pool) or not tight[pick].all():
+                continue  # a row moved up without its bounds: give them first
             eps, normals, facets = grasp_epsilons(
                 fixed_w,
                 self.wrenches[cands[pick]],
