@@ -19,19 +19,27 @@ location completes force closure).
    u . w_cj`` over its primitive wrenches; the epsilon of a grasp ``S`` is ``min_u max_{c in S}
    h_c(u)`` over unit directions ``u`` (the distance from the origin to the boundary of the hull),
    so the same minimum over a fixed set of directions is an upper bound that costs a table
-   look-up: a ``(candidates, directions)`` table of ``h`` makes thousands of random n-sets cheap
-   to score. It rewards what the issue asked for by hand (spread torque arms, opposing normals,
-   rank 6 with room to spare) without weighting them. The best-scoring sets of each batch are
-   the starts; a start that is not force closure is repaired by one exact n-th finger query.
+   look-up: a ``(candidates, directions)`` table of ``h`` (random directions, then facet
+   normals of the hulls computed so far) makes thousands of random n-sets cheap to score. It
+   rewards what one would ask for by hand (spread torque arms, opposing normals, rank 6 with
+   room to spare) without weighting them. The best-scoring of 32 random sets is a start; it is
+   then climbed on the bounds alone (each finger in turn to the candidate of the highest bound
+   given the others, three rounds, no hull); a start that is not force closure then is
+   repaired by one exact n-th finger query.
 2. *Improvement moves, each an exact n-th finger query:* take finger ``i`` off and put it back at
    the best location the other n-1 allow (the exact query decides which candidates complete
    force closure, a branch-and-bound over the same support-function bounds finds the best of
-   them by epsilon), moving only when epsilon rises. Fingers are visited in turn until none can
-   improve: a local optimum in which every finger is where the others want it. Only candidates
-   whose bound exceeds the current epsilon are queried, so late moves are cheap.
+   them by epsilon, exactly), moving only when epsilon rises. Fingers are visited in turn until
+   none can improve: a local optimum in which every finger is where the others want it. Only
+   candidates whose bound exceeds the current epsilon are asked, in decreasing order of the
+   bound, so late moves are cheap. (With 3 fingers the other two never reach rank 6: the
+   branch-and-bound over hulls alone, the classic test, answers instead.)
 3. *Diversity:* grasps are kept pairwise more than ``min_separation`` apart (finger by finger,
    under the best matching of their contacts, :func:`grasp_distance`); when a grasp climbs to
-   within that distance of a better one it is dropped and a new start takes its place.
+   within that distance of a better one it is dropped. ``count`` grasps climb at a time, one
+   move each in turn; a finished or dropped one makes room for the next start.
+
+What each part is worth is measured by ``bench/synthesis.py`` (README).
 
 Both strategies end after ``attempts`` draws or starts, or when ``time_budget_s`` runs out
 (then with a warning: the answer depends on the machine's speed, not only on the seed).
@@ -111,10 +119,14 @@ _TABLE_FLOATS = 24_000_000
 _NEAREST_FACETS = 8
 #: candidates next in line that receive carried-over facets after each hull
 _TRANSPLANT_ROWS = 24
+#: candidates per exact n-th finger query (a move asks them in decreasing order of the bound)
+_QUERY_CHUNK = 4096
 #: candidates next in line whose bounds along the others' facets are computed at once
 _TIGHTEN_ROWS = 256
 #: facets kept for carrying over within one branch-and-bound
 _FACET_POOL = 64
+#: rounds of climbing a start on the bounds alone
+_PROXY_ROUNDS = 3
 #: random sets scored per start
 _SETS_PER_START = 32
 #: starts made per batch
@@ -679,34 +691,51 @@ class _Search:
             # the others are force closure already: every candidate completes it (the exact
             # query would say so after certifying every one of them)
             return self._top1(others, cands, ub, threshold, seed_facets, own)
-        try:
-            res = nth_finger(
-                self.pts[others],
-                self.nrm[others],
-                self.pts[cands],
-                self.nrm[cands],
-                friction=self.mu,
-                cone_edges=self.m,
-                center=self.center,
-                torque_scale=self.rho,
-                certify=False,
-                tol=self.tol,
-                **self.model,
-            )
-        except DegenerateContactsError:
-            # the others do not reach rank 6 (always so for two contacts: nothing they push
-            # makes a torque about the line through them), so the engine cannot answer; the
-            # branch-and-bound over hulls alone (the classic test) still finds the best exactly
-            self.queries -= 1
-            return self._top1(others, cands, ub, threshold, seed_facets, own)
-        feas = cands[res.feasible]
-        ub = ub[res.feasible]
-        if len(feas) == 0:
-            return None
-        extra = [own]
-        if res.fixed_cone is not None and len(res.fixed_cone.facets):
-            extra.append(res.fixed_cone.facets)
-        return self._top1(others, feas, ub, threshold, seed_facets, np.vstack(extra))
+        # the exact query in chunks, in decreasing order of the bound: a chunk whose bounds
+        # cannot beat the best found so far ends it (with many candidates, most are never
+        # asked); each chunk's feasible candidates go through the branch-and-bound
+        order = np.lexsort((self.ids[cands], -ub))
+        cands, ub = cands[order], ub[order]
+        best: tuple[int, float, IntArray] | None = None
+        floor = threshold
+        extra: FloatArray | None = None
+        for start in range(0, len(cands), _QUERY_CHUNK):
+            if ub[start] <= floor:
+                break
+            self.tick()
+            part = cands[start : start + _QUERY_CHUNK]
+            try:
+                res = nth_finger(
+                    self.pts[others],
+                    self.nrm[others],
+                    self.pts[part],
+                    self.nrm[part],
+                    friction=self.mu,
+                    cone_edges=self.m,
+                    center=self.center,
+                    torque_scale=self.rho,
+                    certify=False,
+                    tol=self.tol,
+                    **self.model,
+                )
+            except DegenerateContactsError:
+                # the others do not reach rank 6 (always so for two contacts: nothing they
+                # push makes a torque about the line through them), so the engine cannot
+                # answer; the branch-and-bound over hulls alone (the classic test) still finds
+                # the best exactly
+                self.queries -= 1
+                return self._top1(others, cands, ub, threshold, seed_facets, own)
+            if extra is None:
+                cone = res.fixed_cone
+                extra = own if cone is None else np.vstack([own, cone.facets])
+            feas = res.feasible
+            if not feas.any():
+                continue
+            part_ub = ub[start : start + _QUERY_CHUNK][feas]
+            found = self._top1(others, part[feas], part_ub, floor, seed_facets, extra)
+            if found is not None:
+                best, floor = found, found[1]
+        return best
 
     def _bounds_along(
         self, fixed_w: FloatArray, cands: IntArray, dirs: FloatArray, ceiling: float
@@ -799,11 +828,7 @@ class _Search:
             # the rows next in line: their fingers checked against the object (once per
             # candidate, only for those that come this far), and the facets they have not had
             rows = order[:_TRANSPLANT_ROWS]
-            if (self.object_state[cands[rows]] < 0).any():
-                near = order[:_TIGHTEN_ROWS]  # one fcl batch for the front
-                alive[near[~self.object_free(cands[near])]] = False
-                continue
-            hit = self.object_state[cands[rows]] == 0
+            hit = ~self.object_free(cands[rows])
             if hit.any():
                 alive[rows[hit]] = False
                 continue
@@ -972,11 +997,38 @@ def _starts(s: _Search, batch: int) -> IntArray:
     return np.asarray(out, dtype=np.intp).reshape(-1, s.n)
 
 
+def _proxy_climb(s: _Search, idx: IntArray) -> IntArray:
+    """The start climbed on the bounds alone: each finger in turn moved to the candidate of the
+    highest bound given the others (table look-ups, no hull), while the bound rises."""
+    idx = idx.copy()
+    current = float(s.set_bounds(idx[None])[0])
+    for _ in range(_PROXY_ROUNDS):
+        moved = False
+        for i in range(s.n):
+            others = np.delete(idx, i)
+            cands = np.flatnonzero(s.allowed(others))
+            if len(cands) == 0:
+                continue
+            ub = s.completion_bounds(others, cands, math.inf)
+            for j in np.argsort(-ub, kind="stable")[:8]:
+                if ub[j] <= current * (1.0 + 1e-6):
+                    break
+                c = cands[j : j + 1]
+                if s.object_free(c)[0] and s.clear_of(others, c)[0]:
+                    idx[i], current, moved = int(c[0]), float(ub[j]), True
+                    break
+        if not moved:
+            break
+    return idx
+
+
 def _realize(s: _Search, idx: IntArray) -> _Grasp | None:
     """A force-closure grasp from a start: the start itself when it is force closure, otherwise
     the best repair of one finger by an exact n-th finger query (fingers tried in turn)."""
     if not s.set_clear(idx):
         return None
+    if _PROXY_ROUNDS:
+        idx = _proxy_climb(s, idx)
     values, facets = s.epsilons(idx[None])
     eps = float(values[0])
     if math.isfinite(eps) and eps > s.tol.strict:
