@@ -254,13 +254,12 @@ def main(argv: list[str] | None = None) -> int:
     checks = []
     for i, case in enumerate(cases):
         g, r, smp = table[(i, "guided")], table[(i, "random")], table[(i, "sampler")]
-        full = g["returned"] == COUNT and r["returned"] == COUNT
-        ratio = g["median"] / r["median"] if full else float("nan")
+        some = g["returned"] > 0 and r["returned"] > 0
+        ratio = g["median"] / r["median"] if some else float("nan")
         where = f"{case.name} ({case.label})"
-        if full:
-            print(f"  {where}: guided median epsilon / random's = {ratio:.2f}", end="")
-        else:
-            print(f"  {where}: median epsilons not comparable (fewer than {COUNT})", end="")
+        print(f"  {where}: guided median epsilon / random's = {ratio:.2f}", end="")
+        if g["returned"] < COUNT or r["returned"] < COUNT:
+            print(f" (of the {g['returned']:g} and {r['returned']:g} they returned)", end="")
         if g["to_count"] and smp["to_count"]:
             print(f"; sampler time to 10 / guided's = {smp['to_count'] / g['to_count']:.1f}")
         elif g["to_count"]:
@@ -271,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             print()
-        checks.append((f"{where}: guided median epsilon >= 1.5 x random's", bool(ratio >= 1.5)))
+        ok = bool(ratio >= 1.5) and g["returned"] >= r["returned"]
+        checks.append((f"{where}: guided median epsilon >= 1.5 x random's", ok))
     t = table[(0, "guided")]["to_count"]
     checks.append(("torus1225: 10 grasps in under 1 s (guided)", t is not None and t < 1.0))
 

@@ -37,7 +37,8 @@ location completes force closure).
 3. *Diversity:* grasps are kept pairwise more than ``min_separation`` apart (finger by finger,
    under the best matching of their contacts, :func:`grasp_distance`); when a grasp climbs to
    within that distance of a better one it is dropped. ``count`` grasps climb at a time, one
-   move each in turn; a finished or dropped one makes room for the next start.
+   move each in turn (once more than ``count`` are held, only those among the best ``count``
+   keep climbing); a finished, dropped or outranked one makes room for the next start.
 
 What each part is worth is measured by ``bench/synthesis.py`` (README).
 
@@ -125,6 +126,8 @@ _QUERY_CHUNK = 4096
 _TIGHTEN_ROWS = 256
 #: facets kept for carrying over within one branch-and-bound
 _FACET_POOL = 64
+#: climb only the grasps among the best ``count`` held
+_FOCUS = True
 #: rounds of climbing a start on the bounds alone
 _PROXY_ROUNDS = 3
 #: random sets scored per start
@@ -1070,7 +1073,8 @@ def _improve(s: _Search, g: _Grasp) -> None:
 
 def _run_guided(s: _Search, count: int, attempts: int) -> list[str]:
     """Promising starts, each climbed by exact n-th finger moves until no finger can improve
-    (see the module docstring); ``count`` grasps are in flight at a time."""
+    or it falls out of the best ``count`` (see the module docstring); ``count`` grasps are in
+    flight at a time."""
     active: deque[_Grasp] = deque()
     starts = np.zeros((0, s.n), dtype=np.intp)
     empty = 0
@@ -1095,6 +1099,10 @@ def _run_guided(s: _Search, count: int, attempts: int) -> list[str]:
         g = active.popleft()
         if not g.alive:
             continue
+        if _FOCUS and len(s.held) > count:
+            kth = sorted((h.eps for h in s.held), reverse=True)[count - 1]
+            if g.eps < kth:
+                continue  # not among the best `count`: it stays held, it stops climbing
         _improve(s, g)
         s.note_count(count)
         if g.alive and len(g.stable) < s.n:
