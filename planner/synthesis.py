@@ -130,6 +130,8 @@ _FACET_POOL = 64
 _FOCUS = True
 #: rounds of climbing a start on the bounds alone
 _PROXY_ROUNDS = 3
+#: candidates a finger of a start may move to in one climbing step (a seeded sample beyond)
+_PROXY_CANDIDATES = 2048
 #: random sets scored per start
 _SETS_PER_START = 32
 #: starts made per batch
@@ -1012,6 +1014,8 @@ def _proxy_climb(s: _Search, idx: IntArray) -> IntArray:
             cands = np.flatnonzero(s.allowed(others))
             if len(cands) == 0:
                 continue
+            if len(cands) > _PROXY_CANDIDATES:  # a seeded sample: each look-up is O(C x D)
+                cands = np.sort(s.rng.choice(cands, _PROXY_CANDIDATES, replace=False))
             ub = s.completion_bounds(others, cands, math.inf)
             for j in np.argsort(-ub, kind="stable")[:8]:
                 if ub[j] <= current * (1.0 + 1e-6):
