@@ -301,6 +301,7 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
     {
         ("post", "/v1/plan"): _PLANNING,
         ("post", "/v1/force-closure"): _PLANNING,
+        ("post", "/v1/grasps"): _PLANNING,
         ("post", "/v1/meshes"): (
             "malformed-body",
             "payload-too-large",
