@@ -101,7 +101,7 @@ Strategy = Literal["guided", "random"]
 #: fingers accepted (with hard fingers and friction, 3 can be force closure; 2 never are)
 MIN_FINGERS, MAX_FINGERS = 3, 10
 MAX_COUNT = 1000
-#: friction models :func:`synthesize` accepts today (the Coulomb cone comes with issue 12)
+#: friction models :func:`synthesize` accepts today (not yet the Coulomb cone)
 FRICTION_MODELS = ("linearized",)
 #: default ``min_separation`` as a fraction of the bounding-box diagonal
 SEPARATION_FRACTION = 0.05
@@ -275,9 +275,10 @@ class SynthesisResult:
     budget_exhausted : bool
         The time budget ended the search (the answer then depends on the machine's speed).
     timings_ms : mapping str -> float
-        ``setup``, ``search``, ``details``, ``total``; ``to_count``: when ``count`` diverse
-        grasps were first held (absent if never); and two counters, ``exact_queries`` (n-th
-        finger queries) and ``epsilon_hulls``.
+        ``prepare`` (validation, candidates, obstacles, the bound table), ``search``,
+        ``details``, ``total``; ``to_count``: when ``count`` diverse grasps were first held
+        (absent if never); and two counters, ``exact_queries`` (n-th finger queries) and
+        ``epsilon_hulls``.
     warnings : tuple of str
     """
 
@@ -1224,8 +1225,9 @@ def _clearance(s: _Search, idx: IntArray, obstacles: tuple[Plane | Box, ...]) ->
 
 def _models(friction_model: Any, torsional_friction: Any) -> dict[str, Any]:
     """The contact-model options for :func:`planner.nth_finger`. Only the linearised Coulomb
-    cone without torsional friction exists today; the others come with issue 12 (then this
-    returns them as keyword arguments and everything else passes them through)."""
+    cone without torsional friction exists today; when the engine gains the Coulomb cone and
+    soft fingers, this returns them as keyword arguments, and the search passes them through
+    to every exact query and certificate (``**self.model``)."""
     if friction_model not in FRICTION_MODELS:
         raise InputError(
             "friction_model",
@@ -1328,7 +1330,7 @@ def synthesize(
         Threads for the epsilon hulls, 1..64 (the branch-and-bound of a move rarely needs more
         than two hulls, so more threads mostly compute hulls it would have pruned).
     progress : callable (stage: str, elapsed_ms: float) -> None, optional
-        Called after ``setup``, ``search`` and ``details``.
+        Called after ``prepare``, ``search`` and ``details``.
 
     Returns
     -------
@@ -1436,7 +1438,7 @@ def synthesize(
             model=model,
         )
         search.t0 = t0
-        stage("setup")
+        stage("prepare")
         if n_clear < n:
             warnings.append(
                 f"only {n_clear} of {len(pts)} candidates are clear of the obstacles; {n} "

@@ -289,7 +289,7 @@ def test_the_json_document(results: dict[str, SynthesisResult]) -> None:
     assert set(g["contacts"][0]) == {"position", "normal", "candidate"}
     assert set(g["certificate"]) == {"finger", "basis", "wrench", "coefficients"}
     assert doc["strategy"] == "guided"
-    assert {"setup", "search", "details", "total", "to_count"} <= set(doc["timings_ms"])
+    assert {"prepare", "search", "details", "total", "to_count"} <= set(doc["timings_ms"])
 
 
 # ------------------------------------------------------------------------- distances, seeds
