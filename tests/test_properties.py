@@ -160,7 +160,7 @@ def torus_info():  # type: ignore[no-untyped-def]
     return mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(data=st.data())
 def test_plan_typed_error_or_json_without_nan(torus_info, data) -> None:  # type: ignore[no-untyped-def]
     v = np.asarray(torus_info.mesh.vertices)
