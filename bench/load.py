@@ -264,7 +264,8 @@ def run_levels(args: argparse.Namespace) -> list[tuple[str, bool]]:
         f"\nbench/load.py: demo plan (torus1225, exact, finger + table, top 20), one distinct mesh "
         f"upload per 20 requests, server: grasp-planner serve (GRASP_POOL_SIZE="
         f"{os.environ.get('GRASP_POOL_SIZE', '2')}, GRASP_QUEUE_SIZE="
-        f"{os.environ.get('GRASP_QUEUE_SIZE', '16')}), {os.cpu_count()} cores\n"
+        f"{os.environ.get('GRASP_QUEUE_SIZE', '16')}), {os.cpu_count()} cores, load average "
+        f"{os.getloadavg()[0]:.1f} at the end\n"
     )
     print(
         "| level | requests | plans/s | p50 ms | p95 ms | p99 ms | errors | 5xx | 503 | 503 p99 ms "
@@ -365,6 +366,8 @@ class Fair:
     shared_statuses: dict[int, int] = field(default_factory=dict)
     flood: dict[int, int] = field(default_factory=dict)
     flood_seconds: float = 0.0
+    #: the machine's 1-minute load average, sampled every phase (other work on it shows here)
+    load: list[float] = field(default_factory=list)
 
 
 def _polite(
@@ -429,6 +432,7 @@ def run_fairness(args: argparse.Namespace) -> list[tuple[str, bool]]:
             n = args.polite_requests // args.rounds
             for _ in range(args.rounds):  # alone and beside the flood in turns: the same drift
                 _polite(server, polite, n, row.solo, row.solo_statuses)
+                row.load.append(os.getloadavg()[0])
                 flooder = subprocess.Popen(
                     [
                         sys.executable,
@@ -443,6 +447,7 @@ def run_fairness(args: argparse.Namespace) -> list[tuple[str, bool]]:
                 )
                 time.sleep(3.0)  # every flooding thread has its requests going
                 _polite(server, polite, n, row.shared, row.shared_statuses, args.phase_seconds)
+                row.load.append(os.getloadavg()[0])
                 flooder.send_signal(signal.SIGTERM)
                 out, _ = flooder.communicate(timeout=180)
                 report = json.loads(out.strip().splitlines()[-1])
@@ -464,9 +469,9 @@ def run_fairness(args: argparse.Namespace) -> list[tuple[str, bool]]:
     print(
         "| server | polite plans alone | alone p50 ms | alone p99 ms | plans beside the flood "
         "| beside p50 ms | beside p99 ms | p99 ratio | polite errors | polite 503 "
-        "| flood plans/s | flood 429 | flood 503 |"
+        "| flood plans/s | flood 429 | flood 503 | load avg |"
     )
-    print("|" + "---|" * 13)
+    print("|" + "---|" * 14)
     checks = []
     for row in rows:
         solo99, shared99 = _pct(row.solo, 99), _pct(row.shared, 99)
@@ -478,7 +483,8 @@ def run_fairness(args: argparse.Namespace) -> list[tuple[str, bool]]:
             f"| {row.name} | {len(row.solo)} | {_pct(row.solo, 50):.0f} | {solo99:.0f} | "
             f"{len(row.shared)} | {_pct(row.shared, 50):.0f} | {shared99:.0f} | "
             f"{shared99 / solo99:.2f} | {errors} | "
-            f"{five03} | {rate:.1f} | {row.flood.get(429, 0)} | {row.flood.get(503, 0)} |"
+            f"{five03} | {rate:.1f} | {row.flood.get(429, 0)} | {row.flood.get(503, 0)} | "
+            f"{min(row.load):.1f}-{max(row.load):.1f} |"
         )
     capped = rows[-1]
     ratio = _pct(capped.shared, 99) / _pct(capped.solo, 99)
