@@ -15,7 +15,11 @@ worker goes to the waiting job whose owner has the fewest jobs running; among eq
 owner served least recently (one with nothing waiting or running counts as never served), and
 within an owner, first come first served. So one client that keeps many requests waiting
 delays another client's request by at most the rest of one running job, not by its whole
-queue, and clients that all keep requests waiting take turns.
+queue, and clients that all keep requests waiting take turns. And when a job ends whose owner
+fairness would serve before the jobs that wait (it has fewer jobs running than their owner),
+its worker is kept for that owner for :data:`ANTICIPATE_S`: a client that sends its next
+request at once (a robot's loop, one request at a time) finds its worker free instead of
+waiting for the rest of another client's job; past that, the worker goes to the next job.
 
 Workers start from a fork server that has imported the planner already, so a replacement is
 ready in well under a second. Each worker may get an address-space limit, so one hostile mesh
@@ -42,6 +46,10 @@ logger = logging.getLogger(__name__)
 
 #: niceness added to worker processes
 _WORKER_NICENESS = 10
+
+#: how long a freed worker is kept for the owner whose job just ended, when that owner would
+#: be served before the jobs that wait (seconds)
+ANTICIPATE_S = 0.05
 
 #: who the jobs started in this context are for (None: nobody in particular); the pool shares
 #: its workers fairly between owners
@@ -173,9 +181,15 @@ class WorkerPool:
     """
 
     def __init__(
-        self, size: int, queue_size: int, memory_bytes: int = 0, niceness: int = _WORKER_NICENESS
+        self,
+        size: int,
+        queue_size: int,
+        memory_bytes: int = 0,
+        niceness: int = _WORKER_NICENESS,
+        anticipate_s: float = ANTICIPATE_S,
     ) -> None:
         self.size = size
+        self.anticipate_s = anticipate_s
         self.queue_size = queue_size
         self.memory_bytes = memory_bytes
         self.niceness = niceness  # 0 for batch runs: no event loop to keep responsive
@@ -196,6 +210,7 @@ class WorkerPool:
         self._running: dict[str | None, int] = {}  # jobs running (or handed a worker) by owner
         self._served: dict[str | None, int] = {}  # by owner, the number of the last job it started
         self._starts = 0
+        self._held: tuple[_Worker, str | None, asyncio.TimerHandle] | None = None
 
     # -- life cycle ---------------------------------------------------------------------------
 
@@ -225,6 +240,9 @@ class WorkerPool:
     async def close(self) -> None:
         """Stop every worker (in-flight jobs are abandoned; drain requests first)."""
         self._closed = True
+        if self._held is not None:
+            self._held[2].cancel()
+            self._held = None
         for waiter in self._waiters:
             if not waiter.future.done():
                 waiter.future.set_exception(PoolClosed("the planning pool is shutting down"))
@@ -298,6 +316,12 @@ class WorkerPool:
         """An idle worker for a job of ``owner``: at once if one is idle and nobody waits,
         otherwise when :meth:`_dispatch` hands one over (fairly between owners)."""
         assert self._idle is not None and self._loop is not None
+        if self._held is not None and self._held[1] == owner:  # kept for this owner
+            worker, _, timer = self._held
+            timer.cancel()
+            self._held = None
+            self._started(owner)
+            return worker
         if not self._waiters and not self._idle.empty():
             self._started(owner)
             return self._idle.get_nowait()
@@ -342,10 +366,13 @@ class WorkerPool:
         if not any(w.owner == owner for w in self._waiters):
             self._served.pop(owner, None)  # nothing left: forgotten (the table stays small)
 
-    def _dispatch(self, worker: _Worker) -> None:
+    def _dispatch(self, worker: _Worker, after: tuple[str | None, ...] = ()) -> None:
         """Hand an idle ``worker`` to the waiting job whose owner has the fewest jobs running,
-        then was served least recently, then waits longest; or keep it idle."""
-        assert self._idle is not None
+        then was served least recently, then waits longest; or keep it idle. ``after``: the
+        owner whose job just ended on it, for whom it is kept a moment if that owner has fewer
+        jobs running than the chosen one's (see the module's docstring); ``()`` when no job just
+        ended on it."""
+        assert self._idle is not None and self._loop is not None
         best: _Waiter | None = None
         best_key = (0, 0)
         for waiter in self._waiters:  # oldest first: ties keep the first
@@ -357,9 +384,27 @@ class WorkerPool:
         if best is None:
             self._idle.put_nowait(worker)
             return
+        if (
+            after
+            and self.anticipate_s > 0
+            and self._held is None
+            and self._running.get(best.owner, 0) > self._running.get(after[0], 0)
+        ):
+            timer = self._loop.call_later(self.anticipate_s, self._release_held)
+            self._held = (worker, after[0], timer)
+            return
         self._waiters.remove(best)
         self._started(best.owner)
         best.future.set_result(worker)
+
+    def _release_held(self) -> None:
+        """The owner a worker was kept for did not come back in time: the next job gets it."""
+        if self._held is None:
+            return
+        worker = self._held[0]
+        self._held = None
+        if not self._closed:
+            self._dispatch(worker)
 
     def _exchange(
         self, worker: _Worker, name: str, payload: Any, timeout: float, owner: str | None = None
@@ -406,7 +451,7 @@ class WorkerPool:
             self._finished(owner)
             if self._closed:
                 return
-            self._dispatch(worker)
+            self._dispatch(worker, after=(owner,))
 
         assert self._loop is not None
         try:

@@ -898,6 +898,49 @@ def test_the_pool_alternates_between_busy_clients() -> None:
     assert order == ["A0", "B0", "A1", "B1", "A2", "B2"], order
 
 
+def test_a_freed_worker_is_kept_a_moment_for_a_client_that_comes_back() -> None:
+    """Two workers. F keeps one busy and more jobs waiting; P runs one job at a time. When P's
+    job ends, its worker is kept for P's next job (sent at once) instead of going to F's next
+    one, which would make P wait for F's long job. If P does not come back, F gets the worker
+    once the moment is over and nothing is lost."""
+
+    async def scenario(p_returns: bool) -> list[str]:
+        pool = WorkerPool(2, 16)
+        await pool.start()
+        order: list[str] = []
+        try:
+
+            async def job(owner: str, tag: str, seconds: float) -> None:
+                JOB_OWNER.set(owner)
+                await pool.run("sleep", {"seconds": seconds}, 30.0)
+                order.append(tag)
+
+            async def polite() -> None:
+                await job("P", "p1", 0.1)
+                if p_returns:
+                    await job("P", "p2", 0.1)
+
+            f1 = asyncio.create_task(job("F", "f1", 1.0))
+            while pool.busy < 1:
+                await asyncio.sleep(0.005)
+            p = asyncio.create_task(polite())
+            while pool.busy < 2:
+                await asyncio.sleep(0.005)
+            rest = [asyncio.create_task(job("F", f"f{i}", 0.3)) for i in (2, 3)]
+            while pool.waiting < 2:
+                await asyncio.sleep(0.005)
+            await asyncio.wait_for(asyncio.gather(f1, p, *rest), 20.0)
+            assert pool.busy == 0 and pool.waiting == 0 and pool._held is None
+        finally:
+            await pool.close()
+        return order
+
+    # P came back: its second job ran at once (without the moment: p1, f2, p2, f3, f1)
+    assert asyncio.run(scenario(True)) == ["p1", "p2", "f2", "f3", "f1"]
+    # P did not: F's next jobs took the worker after the moment, long before f1 ended
+    assert asyncio.run(scenario(False)) == ["p1", "f2", "f3", "f1"]
+
+
 def test_a_waiter_that_gives_up_hands_its_worker_on() -> None:
     """A waiting job whose request is cancelled, or whose deadline passes, leaves the queue;
     the worker goes to the next one and the pool's counts return to zero."""
