@@ -32,8 +32,7 @@ from __future__ import annotations
 import math
 import os
 import threading
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -54,7 +53,13 @@ from planner.closure.quality import grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.geometry.collision import Box, FingerModel, Plane, check_fingers, obstacle_distances
+from planner.geometry.collision import (
+    Box,
+    FingerModel,
+    Plane,
+    capsule_obstacle_distances,
+    check_fingers,
+)
 from planner.geometry.contacts import (
     DUPLICATE_FRACTION,
     Contact,
@@ -65,6 +70,7 @@ from planner.geometry.contacts import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
 from planner.pipeline.params import PlanParams
+from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.validation import (
     bounded_int,
     choice,
@@ -83,8 +89,6 @@ _TRANSPLANT_ROWS = 128
 _BATCH_PER_THREAD = 1
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
-
-Progress = Callable[[str, float], None]
 
 
 @dataclass(frozen=True)
@@ -476,7 +480,7 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
-    clock = _Stopwatch(progress)
+    clock = Stopwatch(progress)
     info = as_mesh_info(mesh)
     clock.stage("mesh")
     req = _checked_options(candidates, samples, top_k, rank_by, seed, threads, finger, obstacles)
@@ -531,25 +535,6 @@ def plan(
 
 # ----------------------------------------------------------------------------------------------
 # the stages of plan()
-
-
-class _Stopwatch:
-    """Milliseconds per stage (reported to ``progress`` as each ends) and in total."""
-
-    def __init__(self, progress: Progress | None) -> None:
-        self.progress = progress
-        self.times: dict[str, float] = {}
-        self.t0 = self.last = time.perf_counter()
-
-    def stage(self, name: str) -> None:
-        now = time.perf_counter()
-        self.times[name] = (now - self.last) * 1e3
-        self.last = now
-        if self.progress is not None:
-            self.progress(name, self.times[name])
-
-    def finish(self) -> None:
-        self.times["total"] = (time.perf_counter() - self.t0) * 1e3
 
 
 @dataclass(frozen=True)
@@ -755,7 +740,7 @@ def _collision_stage(
         clearance[feas] = report.clearance
         warnings.extend(report.warnings)
     elif obs and len(feas):
-        d = obstacle_distances(pts[feas], pts[feas], 0.0, obs)
+        d = capsule_obstacle_distances(pts[feas], pts[feas], 0.0, obs)
         nearest = np.min(d, axis=1, initial=np.inf)
         collision_free[feas] = nearest >= 0.0
         clearance[feas] = nearest

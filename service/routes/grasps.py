@@ -1,0 +1,71 @@
+"""``POST /v1/grasps``: whole n-finger force-closure grasps synthesised from nothing.
+
+The route validates the request (:class:`service.models.GraspsRequest`), resolves the mesh as
+``/v1/plan`` does, caps the time budget to fit the request deadline and runs
+:func:`planner.synthesize` in the worker pool (:func:`service.jobs.run_grasps`); errors are the
+service's problem+json answers (the exception table of :mod:`service.problems`).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body
+
+from service import jobs
+from service.deps import ResolverDep, RunnerDep, SettingsDep
+from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
+from service.problems import SCHEMA_REF
+from service.problems import responses as problem_responses
+
+#: share of the request deadline (GRASP_DEADLINE_S) a synthesis may spend
+BUDGET_SHARE = 0.8
+
+router = APIRouter()
+
+
+@router.post(
+    "/v1/grasps",
+    response_model=GraspsResponse,
+    tags=["planning"],
+    summary="Synthesise whole grasps",
+    operation_id="grasps",
+    responses=problem_responses("post", "/v1/grasps", SCHEMA_REF),
+)
+async def grasps_route(
+    body: Annotated[GraspsRequest, Body(openapi_examples=GRASPS_EXAMPLES)],
+    meshes: ResolverDep,
+    run: RunnerDep,
+    settings: SettingsDep,
+) -> dict[str, Any]:
+    """Up to `count` whole grasps of `fingers` fingertips, best first, from nothing but the
+    mesh: each force closure, collision-free (the finger model against the object, the
+    other fingers and the obstacles), with its Ferrari-Canny `epsilon`, the exact-test
+    `margin`, the smallest friction at which it still holds, its `clearance` and a
+    certificate anyone can re-check (`certificate.finger` plays the n-th finger). The
+    grasps are pairwise more than `min_separation` apart, finger by finger under the best
+    matching of their contacts. `strategy` `guided` (default) climbs promising starts by
+    exact n-th finger moves; `random` is the paper's protocol (random n-1 fingers, the
+    exact n-th). The search ends after `attempts` starts or draws, or when `time_budget_s`
+    runs out (capped at 80% of the request deadline; then with a warning). No grasp found
+    is a 200 with an empty list and a warning."""
+    mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
+    job = jobs.grasps_job(body, mesh.id, mesh.payload, settings.plan_threads)
+    notes = _cap_budget(job["synthesis"], settings.deadline_s)
+    out = dict(await run("grasps", job))
+    out["warnings"] = notes + list(out.get("warnings", []))
+    return out
+
+
+def _cap_budget(synthesis: dict[str, Any], deadline_s: float) -> list[str]:
+    """Cap ``synthesis["time_budget_s"]`` at :data:`BUDGET_SHARE` of the deadline (in place);
+    the warning that says so, if it was capped."""
+    cap = BUDGET_SHARE * deadline_s
+    if synthesis["time_budget_s"] <= cap:
+        return []
+    note = (
+        f"time_budget_s {synthesis['time_budget_s']:g} s is capped at {cap:g} s "
+        f"({BUDGET_SHARE:.0%} of the request deadline GRASP_DEADLINE_S = {deadline_s:g} s)"
+    )
+    synthesis["time_budget_s"] = cap
+    return [note]
