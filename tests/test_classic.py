@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial import QhullError
 
-import planner.closure.classic as classic
+import planner.closure.hull as hull
 from planner.closure.classic import (
     LP_TOLERANCE,
     HullStatus,
@@ -182,7 +182,7 @@ def test_qhull_failing_twice_gives_qhull_error(monkeypatch: pytest.MonkeyPatch) 
         calls.append(qhull_options)
         raise QhullError("QH6271 qhull topology error (simulated dupridge)")
 
-    monkeypatch.setattr(classic, "ConvexHull", broken)
+    monkeypatch.setattr(hull, "ConvexHull", broken)
     test = hull_force_closure(hypercube())
     assert calls == [None, "QJ"]
     assert test.status is HullStatus.QHULL_ERROR
@@ -192,14 +192,14 @@ def test_qhull_failing_twice_gives_qhull_error(monkeypatch: pytest.MonkeyPatch) 
 
 
 def test_qhull_failing_once_is_retried_with_joggle(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = classic.ConvexHull
+    real = hull.ConvexHull
 
     def flaky(points: np.ndarray, qhull_options: str | None = None) -> object:
         if qhull_options is None:
             raise QhullError("QH6154 simulated flat simplex")
         return real(points, qhull_options=qhull_options)
 
-    monkeypatch.setattr(classic, "ConvexHull", flaky)
+    monkeypatch.setattr(hull, "ConvexHull", flaky)
     test = hull_force_closure(hypercube())
     assert test.status is HullStatus.OK and test.force_closure
     assert test.distance == pytest.approx(1.0, abs=1e-6)

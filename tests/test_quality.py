@@ -11,7 +11,7 @@ import pytest
 from scipy.spatial import QhullError
 from scipy.spatial.transform import Rotation
 
-import planner.closure.classic as classic
+import planner.closure.hull as hull
 from planner.closure.classic import hull_force_closure
 from planner.closure.quality import Epsilon, QualityStatus, epsilon_of_wrenches, ferrari_canny
 from planner.closure.wrenches import primitive_wrenches
@@ -104,7 +104,7 @@ def test_qhull_failure_is_not_a_zero(monkeypatch: pytest.MonkeyPatch) -> None:
     def broken(points: np.ndarray, qhull_options: str | None = None) -> None:
         raise QhullError("QH6271 simulated")
 
-    monkeypatch.setattr(classic, "ConvexHull", broken)
+    monkeypatch.setattr(hull, "ConvexHull", broken)
     eps = ferrari_canny(**tetra_kwargs())
     assert eps.status is QualityStatus.QHULL_ERROR
     assert math.isnan(eps.value)

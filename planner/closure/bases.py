@@ -35,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner._types import FloatArray, IntArray, Wrenches
+from planner.closure.hull import EXACT_FIRST, delaunay
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 
 ALL_BASES_LIMIT = 200_000
@@ -195,21 +196,14 @@ def triangulation_pool(
     ``int(C)``, off the cells' shared walls, is certified by exactly one of them. Falls back to a
     seeded random pool when qhull cannot triangulate (the origin is then not a vertex).
     """
-    from scipy.spatial import Delaunay, QhullError
-
     points = np.vstack([np.zeros((1, 6)), wrenches])
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
-    star = np.zeros((0, 6), dtype=np.intp)
-    for options in (None, "QJ"):
-        try:
-            tri = Delaunay(points / scale, qhull_options=options)
-        except (QhullError, ValueError):
-            continue
-        cells = tri.simplices[(tri.simplices == 0).any(axis=1)]
-        if len(cells):
-            star = np.sort(cells, axis=1)[:, 1:] - 1
-            break
-    if len(star) == 0:
+    # an attempt whose triangulation has no simplex at the origin is refused: the next one runs
+    tri = delaunay(points / scale, EXACT_FIRST, accept=lambda t: bool((t.simplices == 0).any()))
+    if tri.result is not None:
+        cells = tri.result.simplices[(tri.result.simplices == 0).any(axis=1)]
+        star = np.sort(cells, axis=1)[:, 1:] - 1
+    else:
         star = _random_subsets(len(wrenches), 400, rng)
     return make_bases(wrenches, np.unique(star, axis=0), tol)
 

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linprog
-from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import BoolArray, FloatArray, Wrenches
+from planner.closure.hull import EXACT_FIRST, convex_hull
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import InputError
 from planner.validation import as_rows
@@ -177,17 +177,14 @@ def _hull_distance(w: FloatArray) -> tuple[float | None, str]:
 
     Returns ``(None, message)`` when qhull fails both times.
     """
-    try:
-        hull = ConvexHull(w)
-        return -float(np.max(hull.equations[:, -1])), ""
-    except QhullError as first:
-        first_line = str(first).strip().splitlines()[0] if str(first).strip() else "QhullError"
-    try:
-        hull = ConvexHull(w, qhull_options="QJ")
-    except QhullError as second:
-        second_line = str(second).strip().splitlines()[0] if str(second).strip() else "QhullError"
-        return None, f"qhull failed ({first_line}), and again with QJ ({second_line})"
-    return -float(np.max(hull.equations[:, -1])), f"qhull needed joggled input (QJ): {first_line}"
+    run = convex_hull(w, EXACT_FIRST)
+    if run.result is None:
+        (_, first), (_, second) = run.failures
+        return None, f"qhull failed ({first}), and again with QJ ({second})"
+    distance = -float(np.max(run.result.equations[:, -1]))
+    if run.failures:
+        return distance, f"qhull needed joggled input (QJ): {run.failures[0][1]}"
+    return distance, ""
 
 
 def hull_force_closure(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> HullTest:

@@ -37,9 +37,9 @@ from typing import Any, TypeVar
 
 import numpy as np
 from scipy.optimize import nnls
-from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, IntArray, Wrenches
+from planner.closure.hull import EXACT_FIRST, EXACT_ONLY, JOGGLE_FIRST, convex_hull
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
 
@@ -155,9 +155,8 @@ def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
     q, _ = np.linalg.qr(np.column_stack([z, np.eye(6)]))
     basis = q[:, 1:6]
     section = (unit / along[:, None]) @ basis  # (N, 5)
-    try:
-        hull = ConvexHull(section, qhull_options="Qx")
-    except (QhullError, ValueError):
+    hull = convex_hull(section, EXACT_ONLY).result
+    if hull is None:
         return None
     eq = hull.equations
     # a section point x = z / |z|^2 + basis @ y has
@@ -208,18 +207,11 @@ def _origin_hull_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone:
     """The cone from the facets through the origin of ``conv({0} u W)`` (module docstring)."""
     points = np.vstack([np.zeros((1, 6)), wrenches])
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
-    hull = None
-    errors: list[str] = []
-    # No "Qbb"/"QbB": with them qhull reports the equations of the *rescaled* points, whose offsets
-    # no longer say which facets pass through the origin (seen with scipy 1.17).
-    for options in ("Qx", "QJ"):
-        try:
-            hull = ConvexHull(points / scale, qhull_options=options)
-            break
-        except (QhullError, ValueError) as exc:
-            errors.append(f"{options}: {str(exc).splitlines()[0] if str(exc) else exc!r}")
+    run = convex_hull(points / scale, EXACT_FIRST)  # scaled here, never by qhull (hull.py)
+    hull = run.result
     if hull is None:
-        raise SolverError("qhull failed on the fixed cone: " + "; ".join(errors))
+        failed = "; ".join(f"{options}: {message}" for options, message in run.failures)
+        raise SolverError("qhull failed on the fixed cone: " + failed)
     eq = hull.equations
     through_origin = np.abs(eq[:, 6]) <= 1e3 * tol.strict
     normals = eq[through_origin, :6]
@@ -255,14 +247,14 @@ def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -
     # exact hull merges for milliseconds. The cells only need to cover H: a certificate built
     # on one is checked on the real wrenches, and a wrench in a sliver of a gap takes the
     # fallbacks.
-    for options in ("QJ", "Qx"):
-        try:
-            hull = ConvexHull(coords, qhull_options=options)
-        except (QhullError, ValueError):
-            continue
-        if float(hull.equations[:, 5].max()) < -tol.strict:  # the origin is inside
-            return np.unique(np.sort(on[hull.simplices], axis=1), axis=0)
-    return np.zeros((0, 5), dtype=np.intp)
+    run = convex_hull(
+        coords,
+        JOGGLE_FIRST,
+        accept=lambda hull: float(hull.equations[:, 5].max()) < -tol.strict,  # origin inside
+    )
+    if run.result is None:
+        return np.zeros((0, 5), dtype=np.intp)
+    return np.unique(np.sort(on[run.result.simplices], axis=1), axis=0)
 
 
 _CACHE: OrderedDict[bytes, tuple[FixedCone, dict[str, Any]]] = OrderedDict()

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, Wrenches
 from planner.closure.classic import HullStatus, HullTest, hull_force_closure
+from planner.closure.hull import JOGGLE_FIRST, hull_facets
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
@@ -50,11 +50,6 @@ class QualityStatus(enum.Enum):
     #: qhull failed even with joggled input: the epsilon is unknown, ``value`` is ``nan``.
     QHULL_ERROR = "qhull_error"
 
-
-try:  # the class ConvexHull wraps (see _hull_facets)
-    from scipy.spatial._qhull import _Qhull as _QHULL
-except ImportError:  # pragma: no cover - scipy without it: ConvexHull
-    _QHULL = None
 
 _FROM_HULL = {
     HullStatus.OK: QualityStatus.OK,
@@ -210,40 +205,14 @@ def _hull_epsilon(
     """
     normals = np.zeros((nearest, wrenches.shape[1]))
     vertices = np.full((nearest, wrenches.shape[1]), -1, dtype=np.intp)
-    for options in ("QJ", None):
-        try:
-            eq, simplices = _hull_facets(wrenches, options)
-        except (QhullError, ValueError):
-            continue
-        order = np.argsort(-eq[:, -1], kind="stable")[:nearest]
-        normals[: len(order)] = eq[order, :-1]
-        vertices[: len(order)] = simplices[order]
-        return -float(eq[order[0], -1]), normals, vertices
-    return math.nan, normals, vertices
-
-
-def _hull_facets(
-    points: FloatArray, options: str | None
-) -> tuple[FloatArray, npt.NDArray[np.intp]]:
-    """Facet equations ``(F, d + 1)`` and vertex indices ``(F, d)`` of the (triangulated) hull.
-
-    The same qhull call as :class:`scipy.spatial.ConvexHull`, made through the class it wraps
-    so as to skip what the epsilon does not use (facet areas and the volume, computed for every
-    facet: about a quarter of the time for 32 points in 6D); ``ConvexHull`` itself where that
-    class is not available.
-    """
-    if _QHULL is None:
-        hull = ConvexHull(points, qhull_options=options)
-        return hull.equations, hull.simplices
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[0] < pts.shape[1] + 1:
-        raise ValueError(f"a hull in {pts.shape[1]}D needs at least {pts.shape[1] + 1} points")
-    qhull = _QHULL(b"i", pts, None if options is None else options.encode(), b"Qt")
-    try:
-        simplices, _neighbors, equations, _coplanar, _good = qhull.get_simplex_facet_array()
-    finally:
-        qhull.close()
-    return equations, simplices
+    run = hull_facets(wrenches, JOGGLE_FIRST)
+    if run.result is None:
+        return math.nan, normals, vertices
+    eq, simplices = run.result
+    order = np.argsort(-eq[:, -1], kind="stable")[:nearest]
+    normals[: len(order)] = eq[order, :-1]
+    vertices[: len(order)] = simplices[order]
+    return -float(eq[order[0], -1]), normals, vertices
 
 
 def grasp_epsilons(

@@ -242,6 +242,9 @@ def body_index(vertices: FloatArray, faces: IntArray) -> BodyIndex:
     convex = set()
     for k in sorted({b for pair in pairs for b in pair}):
         tri = f[parts.labels == k]
+        # the one qhull call outside wrench space (geometry may not import planner.closure,
+        # where the wrapper of every wrench hull lives): the exact 3D hull of a body's vertices;
+        # a body qhull cannot hull is left out of the convexity test
         try:
             hull = ConvexHull(v[np.unique(tri)])
         except (QhullError, ValueError):

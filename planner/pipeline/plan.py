@@ -40,7 +40,7 @@ from typing import Any, Literal
 
 import numpy as np
 import trimesh
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
 from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
@@ -48,6 +48,7 @@ from planner.closure import _kernels
 from planner.closure.certificates import Certificate
 from planner.closure.cone import cone_derived, cone_key
 from planner.closure.exact import min_friction as _min_friction
+from planner.closure.hull import JOGGLE_FIRST, convex_hull
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
@@ -257,10 +258,10 @@ def _order(values: FloatArray, ids: IntArray) -> IntArray:
 
 def _hull_normals(points: FloatArray) -> FloatArray:
     """(F, 6) float: facet normals of the hull of ``points`` (none when qhull fails)."""
-    try:
-        return np.asarray(ConvexHull(points, qhull_options="QJ").equations[:, :-1])
-    except (QhullError, ValueError):
+    hull = convex_hull(points, JOGGLE_FIRST).result
+    if hull is None:
         return np.zeros((0, points.shape[1]))
+    return np.asarray(hull.equations[:, :-1])
 
 
 def _transplanted_bounds(

@@ -65,11 +65,11 @@ from typing import Any, Literal
 import numpy as np
 import trimesh
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial import ConvexHull, QhullError
 from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.closure.certificates import Certificate
+from planner.closure.hull import JOGGLE_FIRST, convex_hull
 from planner.closure.nth_finger import nth_finger
 from planner.closure.quality import grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
@@ -362,10 +362,8 @@ def grasp_distance(a: Any, b: Any) -> float:
 def _hull(points: FloatArray) -> FloatArray | None:
     """(F, 7) float: the facets ``(unit normal, offset)`` of the hull of ``points`` (6D, joggled),
     ``normal . x + offset <= 0`` inside; None when qhull fails."""
-    try:
-        return np.asarray(ConvexHull(points, qhull_options="QJ").equations)
-    except (QhullError, ValueError):
-        return None
+    hull = convex_hull(points, JOGGLE_FIRST).result
+    return None if hull is None else np.asarray(hull.equations)
 
 
 def _front(alive: BoolArray, ub: FloatArray, ids: IntArray, k: int) -> IntArray:
