@@ -29,6 +29,7 @@ from planner.closure.bases import (
     triangulation_pool,
 )
 from planner.closure.certificates import Certificate
+from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
@@ -164,11 +165,6 @@ class NthFingerResult:
             if cert is not None:
                 out[int(i)] = cert
         return out
-
-
-def _rank(wrenches: FloatArray, tol: Tolerances) -> int:
-    sv = np.linalg.svd(wrenches, compute_uv=False)
-    return int((sv > tol.rank * sv[0]).sum()) if sv.size and sv[0] > 0 else 0
 
 
 def _select(
@@ -580,7 +576,7 @@ def _fixed_wrenches(q: _Query, tol: Tolerances) -> FloatArray:
     """(k m, 6) primitive wrenches of the fixed contacts; rank < 6 is an error."""
     fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho)
     flat: FloatArray = fixed.reshape(-1, 6)
-    rank = _rank(flat, tol)
+    rank = wrench_rank(flat, tol)
     if rank < 6:
         raise DegenerateContactsError(
             "fixed_points",

@@ -13,7 +13,6 @@ comes with ``value = nan``.
 
 from __future__ import annotations
 
-import enum
 import math
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -40,22 +39,11 @@ from planner.validation import (
 __all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny", "grasp_epsilons"]
 
 
-class QualityStatus(enum.Enum):
-    """How an :class:`Epsilon` was obtained."""
-
-    #: The hull was computed; ``value`` is the epsilon (0.0 when not force closure).
-    OK = "ok"
-    #: The wrenches have rank < 6: certainly not force closure, ``value`` is 0.0.
-    RANK_DEFICIENT = "rank_deficient"
-    #: qhull failed even with joggled input: the epsilon is unknown, ``value`` is ``nan``.
-    QHULL_ERROR = "qhull_error"
-
-
-_FROM_HULL = {
-    HullStatus.OK: QualityStatus.OK,
-    HullStatus.RANK_DEFICIENT: QualityStatus.RANK_DEFICIENT,
-    HullStatus.QHULL_ERROR: QualityStatus.QHULL_ERROR,
-}
+#: How an :class:`Epsilon` was obtained: the status of the hull it was read from (one enum, the
+#: same three cases): ``OK``, the hull was computed and ``value`` is the epsilon (0.0 when not
+#: force closure); ``RANK_DEFICIENT``, rank < 6, certainly not force closure, ``value`` 0.0;
+#: ``QHULL_ERROR``, qhull failed even with joggled input, ``value`` is ``nan``.
+QualityStatus = HullStatus
 
 
 @dataclass(frozen=True)
@@ -96,7 +84,7 @@ def _epsilon_of_hull(test: HullTest, torque_scale: float | None) -> Epsilon:
     return Epsilon(
         value=value,
         force_closure=test.force_closure,
-        status=_FROM_HULL[test.status],
+        status=test.status,
         torque_scale=torque_scale,
         message=test.message,
     )
