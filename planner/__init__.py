@@ -13,6 +13,7 @@ mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
+from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import (
     DegenerateContactsError,
@@ -36,6 +37,7 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "DecidedBy",
     "DegenerateContactsError",
     "Epsilon",
     "FingerModel",

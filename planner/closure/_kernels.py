@@ -30,14 +30,25 @@ from typing import Any
 import numpy as np
 
 from planner._types import FloatArray, IntArray
+from planner.closure.verdict import DecidedBy
 
 logger = logging.getLogger(__name__)
 
 #: facets tried one by one (adaptive order) before all are evaluated together
 _PROBE = 4
 
-#: values of ``ExactOutcome.decided_by`` (mirrors :mod:`planner.closure.exact`)
-VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
+#: values of ``ExactOutcome.decided_by`` (plain ints for the compiled kernel), which
+#: :mod:`planner.closure.exact` uses too
+DECISIONS = tuple(
+    int(d)
+    for d in (
+        DecidedBy.EXACT_VERTEX,
+        DecidedBy.EXACT_CLIP,
+        DecidedBy.FACET_REJECT,
+        DecidedBy.CLIP_REJECT,
+    )
+)
+VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = DECISIONS
 
 _LOCK = threading.Lock()
 _COMPILED: dict[str, Callable[..., Any]] = {}

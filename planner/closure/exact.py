@@ -58,8 +58,8 @@ _SCREEN_SAMPLE = 512
 
 Kernel = Literal["auto", "compiled", "numpy"]
 
-#: values of ``ExactOutcome.decided_by``
-VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = 1, 2, -1, -2
+#: values of ``ExactOutcome.decided_by``: the :class:`DecidedBy` codes of the exact test
+VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = _kernels.DECISIONS
 
 
 @dataclass(frozen=True)

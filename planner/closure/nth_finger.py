@@ -33,6 +33,7 @@ from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
+from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
@@ -52,19 +53,6 @@ Selection = Literal["lp_margin", "random", "all"]
 
 Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
 
-#: values of :attr:`NthFingerResult.decided_by`
-DECIDED_BY = {
-    0: "not decided (sufficient test did not accept)",
-    1: "sufficient test: basis",
-    2: "exact: vertex or normal of the friction polygon",
-    3: "exact: clipped friction polygon",
-    4: "fixed contacts already force closure",
-    -1: "exact: a single facet of the fixed cone separates",
-    -2: "exact: clipped friction polygon is empty",
-}
-
-#: DECIDED_BY code of each planner.closure.exact decided_by value (-2, -1, 0, 1, 2), by value + 2
-_EXACT_CODES = np.array([-2, -1, 0, 2, 3], dtype=np.int8)
 
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
@@ -102,7 +90,7 @@ class NthFingerResult:
     certificate_coefficients : (V, 6) float
         ``B^-1 g`` (all negative where feasible); 0 elsewhere.
     decided_by : (V,) int8
-        How each verdict was reached (see ``DECIDED_BY``).
+        How each verdict was reached: a :class:`DecidedBy` code (``DECIDED_BY`` says each).
     fixed_force_closure : bool
         The fixed contacts alone are force closure (then every candidate is feasible).
     method, selection : str
@@ -632,7 +620,8 @@ def _sufficient_branch(
     suff = sufficient_test(basis_set, cand, tol)
     times["sufficient"] = (time.perf_counter() - t) * 1e3
     v.feasible = suff.accepted.copy()
-    v.decided = np.where(v.feasible, 1, 0).astype(np.int8)
+    accepted, undecided = DecidedBy.SUFFICIENT_BASIS, DecidedBy.NOT_DECIDED
+    v.decided = np.where(v.feasible, accepted, undecided).astype(np.int8)
     acc = np.flatnonzero(suff.accepted)
     if len(acc):
         v.cert_idx[acc] = basis_set.indices[suff.basis[acc]]
@@ -649,13 +638,13 @@ def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> 
     each feasible candidate's witness wrench."""
     if cone.full_space:
         v.feasible[:] = True
-        v.decided[:] = 4
+        v.decided[:] = DecidedBy.FIXED_FORCE_CLOSURE
         v.cert_wrench[:] = section_basis_wrenches(q.cp, q.cn, q.c, q.rho)[:, 0, :]
         return
     out = exact_test(cone, q.cp, q.cn, q.mu, q.m, q.c, q.rho, tol)
     v.feasible = out.feasible
     v.margin = out.margin
-    v.decided = _EXACT_CODES[out.decided_by + 2]
+    v.decided = out.decided_by.astype(np.int8)  # the exact test writes DecidedBy codes
     ok = np.flatnonzero(v.feasible)
     w = out.witness[ok]
     b3 = section_basis_wrenches(q.cp[ok], q.cn[ok], q.c, q.rho)

@@ -21,6 +21,7 @@ import trimesh
 from planner.closure.certificates import Certificate
 from planner.closure.nth_finger import nth_finger
 from planner.closure.quality import QualityStatus, ferrari_canny
+from planner.closure.verdict import DecidedBy
 from planner.errors import DegenerateContactsError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
@@ -45,8 +46,9 @@ class GraspEvaluation:
     torque_scale : float, metres
     contacts : tuple of FixedContact
         The contacts after snapping.
-    decided_by : str
-        ``"exact"`` or ``"hull"``.
+    decided_by : DecidedBy
+        The exact test's code for the last contact as the n-th finger, or ``DecidedBy.HULL``
+        when the hull test alone decided (the first k-1 contacts do not reach rank 6).
     """
 
     force_closure: bool
@@ -55,7 +57,7 @@ class GraspEvaluation:
     certificate: Certificate | None
     torque_scale: float
     contacts: tuple[FixedContact, ...]
-    decided_by: str
+    decided_by: DecidedBy
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
@@ -130,7 +132,7 @@ def evaluate_grasp(
                 certificate=res.certificate(0),
                 torque_scale=rho,
                 contacts=snapped,
-                decided_by="exact",
+                decided_by=DecidedBy(int(res.decided_by[0])),
             )
     return GraspEvaluation(
         force_closure=eps.force_closure,
@@ -139,5 +141,5 @@ def evaluate_grasp(
         certificate=None,
         torque_scale=rho,
         contacts=snapped,
-        decided_by="hull",
+        decided_by=DecidedBy.HULL,
     )
