@@ -49,6 +49,14 @@ services:
       # the mesh store, in the volume above, bounded (least recently used meshes evicted)
       GRASP_STORE_DIR: "/var/lib/grasp-planner/meshes"
       GRASP_STORE_BYTES: "4294967296"
+      # Who may call (README "Who may call"): uncomment for bearer tokens from a file that is
+      # mounted read-only as a secret (one "TOKEN [ro|rw] [NAME]" per line), pages of other
+      # origins, and the per-client cap.
+      # GRASP_API_TOKENS: /run/secrets/grasp_tokens
+      # GRASP_CORS_ORIGINS: "http://lab-pc:8888"
+      # GRASP_CLIENT_CONCURRENCY: "4"
+    # secrets:
+    #   - grasp_tokens
     deploy:
       resources:
         limits:
@@ -59,3 +67,6 @@ services:
 
 volumes:
   grasp-meshes: {}
+# secrets:
+#   grasp_tokens:
+#     file: ./tokens   # the image's user reads it: chown 10001 tokens && chmod 600 tokens

@@ -2,8 +2,8 @@
 
 Given n-1 fixed fingertip contacts on an object, decide where the n-th finger can go so that the
 grasp is force closure: the paper's fast sufficient test, an exact complete mode, checkable
-certificates and the Ferrari-Canny quality. Units are metres in the object frame, normals point
-outward.
+certificates and the Ferrari-Canny quality; and whole n-finger grasps synthesised from nothing
+(:func:`synthesize`). Units are metres in the object frame, normals point outward.
 
 This module is the public API: everything a caller needs is importable from ``planner``
 itself. The layout behind it (README, Layout): ``planner.closure`` is wrench-space
@@ -13,6 +13,7 @@ mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
+from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import (
     DegenerateContactsError,
@@ -28,6 +29,7 @@ from planner.pipeline.export import export_heatmap
 from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp
 from planner.pipeline.params import PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
+from planner.pipeline.synthesis import SynthesisResult, SynthesizedGrasp, synthesize
 
 __all__ = [
     "DEFAULT_TOLERANCES",
@@ -35,6 +37,7 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "DecidedBy",
     "DegenerateContactsError",
     "Epsilon",
     "FingerModel",
@@ -50,6 +53,8 @@ __all__ = [
     "Plane",
     "PlannerError",
     "SolverError",
+    "SynthesisResult",
+    "SynthesizedGrasp",
     "Tolerances",
     "evaluate_grasp",
     "export_heatmap",
@@ -60,5 +65,6 @@ __all__ = [
     "plan",
     "run_plan",
     "snap_contacts",
+    "synthesize",
     "verify_certificate",
 ]

@@ -20,13 +20,13 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from service import middleware, problems, startup, viewer
+from service import access, middleware, problems, startup, viewer
 from service.cache import MeshCache
 from service.metrics import Metrics
 from service.models import DEMO_PLAN, Problem
 from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown_table
 from service.problems import responses as problem_responses
-from service.routes import docs, health, meshes, planning
+from service.routes import docs, grasps, health, meshes, planning
 from service.settings import Settings
 from service.store import Meshes, open_store
 from service.workers import WorkerPool
@@ -101,9 +101,10 @@ def create_app(
         overloaded=lambda: pool.saturated,
         on_shed=metrics.shed,
     )
+    access.install(app, cfg, metrics)  # who may call: wraps Intake, inside the request counter
     app.middleware("http")(middleware.count)
     problems.install(app)
-    for module in (docs, health, meshes, planning):
+    for module in (docs, health, meshes, planning, grasps):
         app.include_router(module.router)
     app.openapi = functools.partial(_openapi, app)  # type: ignore[method-assign]
     viewer.install(app, DEMO_PLAN)
@@ -142,5 +143,6 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             schemas.pop("HTTPValidationError", None)
             schemas.pop("ValidationError", None)
         schemas["Problem"] = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+        access.document(doc, app.state.settings, app.state.access_tokens)
         app.openapi_schema = doc
     return app.openapi_schema

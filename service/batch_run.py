@@ -214,14 +214,17 @@ def execute(job: dict[str, Any], data: bytes | None = None) -> Outcome:
 
 
 def _worker_payload(job: dict[str, Any], mesh_id: str, payload: dict[str, Any]) -> dict[str, Any]:
-    """The worker job's payload, as the REST API builds it (a plan carries PlanParams)."""
+    """The worker job's payload, as the REST API builds it (a plan carries PlanParams, a
+    synthesis the keyword arguments of planner.synthesize)."""
     from service import jobs
-    from service.models import PlanRequest
+    from service.models import GraspsRequest, PlanRequest
 
     threads = job.get("threads", 1)
+    body = {**job["request"], "mesh": {"id": mesh_id}}
     if job["worker_job"] == "plan":
-        request = PlanRequest.model_validate({**job["request"], "mesh": {"id": mesh_id}})
-        return jobs.plan_job(request, mesh_id, payload, threads)
+        return jobs.plan_job(PlanRequest.model_validate(body), mesh_id, payload, threads)
+    if job["worker_job"] == "grasps":
+        return jobs.grasps_job(GraspsRequest.model_validate(body), mesh_id, payload, threads)
     return {"mesh_id": mesh_id, "mesh": payload, "request": job["request"], "threads": threads}
 
 

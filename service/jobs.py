@@ -1,4 +1,5 @@
-"""Work done in the planning worker processes: mesh parsing, planning, grasp evaluation.
+"""Work done in the planning worker processes: mesh parsing, planning, grasp evaluation and
+synthesis.
 
 Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). The
 planner-error mapping lives here, both ways: in the worker a planner error becomes a
@@ -30,7 +31,8 @@ from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.pipeline.export import heatmap_document
 from planner.pipeline.grasp import evaluate_grasp
 from planner.pipeline.plan import run_plan as plan_of_params
-from service.models import PlanRequest
+from planner.pipeline.synthesis import synthesize
+from service.models import GraspsRequest, PlanRequest
 from service.workers import JobFailed
 
 #: meshes kept per worker process
@@ -141,6 +143,16 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
     return out.to_dict()
 
 
+def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``synthesis`` (the keyword arguments of
+    :func:`planner.pipeline.synthesis.synthesize` the server built from a GraspsRequest, its
+    ``time_budget_s`` already capped), ``threads``. Returns the document of
+    :meth:`planner.pipeline.synthesis.SynthesisResult.to_dict`."""
+    info = _mesh(job["mesh_id"], job["mesh"])
+    result = synthesize(info, **job["synthesis"], threads=job.get("threads", 1))
+    return result.to_dict()
+
+
 class JobCrashed(Exception):
     """A job failed on a bug or a planner error that names no input (kind ``internal``)."""
 
@@ -214,6 +226,15 @@ def plan_job(
     }
 
 
+def grasps_job(
+    request: GraspsRequest, mesh_id: str, mesh: dict[str, Any], threads: int
+) -> dict[str, Any]:
+    """The ``grasps`` job of a validated request on a stored mesh (its id and payload): the
+    request as the keyword arguments of :func:`planner.synthesize`. An obstacle the planner
+    refuses is an InputError naming it."""
+    return {"mesh_id": mesh_id, "mesh": mesh, "synthesis": request.to_kwargs(), "threads": threads}
+
+
 def _start(_: Any) -> None:
     """The workers' start hook: the planner's compiled kernels (a no-op when inherited from
     the fork server, which imported :mod:`service.warmup`)."""
@@ -233,6 +254,7 @@ JOBS: dict[str, Callable[[Any], Any]] = {
             ("parse_arrays", parse_arrays),
             ("plan", run_plan),
             ("force_closure", run_force_closure),
+            ("grasps", run_grasps),
         )
     },
 }

@@ -14,6 +14,7 @@ from typing import Any
 
 import uvicorn
 
+from service.access import AccessConfigError, settings_tokens
 from service.app import create_app
 from service.settings import Settings
 from service.store import MeshStore, StoreUnavailable, default_store_dir
@@ -43,6 +44,11 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
     if workers is not None:
         overrides["workers"] = workers
     settings = Settings(**overrides)
+    try:
+        settings_tokens(settings)  # before any process starts: a clear message, not a traceback
+    except AccessConfigError as exc:
+        print(f"grasp-planner: error: {exc}", file=sys.stderr, flush=True)
+        return 2
     if settings.store_dir is None:  # unset: the user's data directory (empty: no store)
         settings = settings.model_copy(update={"store_dir": str(default_store_dir())})
     if settings.workers > 1 and not settings.store_dir:

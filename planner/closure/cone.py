@@ -37,16 +37,11 @@ from typing import Any, TypeVar
 
 import numpy as np
 from scipy.optimize import nnls
-from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, IntArray, Wrenches
+from planner.closure.hull import EXACT_FIRST, EXACT_ONLY, JOGGLE_FIRST, convex_hull
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
-
-try:  # the class ConvexHull wraps (see _qhull_facets)
-    from scipy.spatial._qhull import _Qhull as _QHULL
-except ImportError:  # pragma: no cover - scipy without it: ConvexHull
-    _QHULL = None
 
 T = TypeVar("T")
 
@@ -160,10 +155,10 @@ def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
     q, _ = np.linalg.qr(np.column_stack([z, np.eye(6)]))
     basis = q[:, 1:6]
     section = (unit / along[:, None]) @ basis  # (N, 5)
-    try:
-        eq, simplices = _qhull_facets(section, b"Qx")
-    except (QhullError, ValueError):
+    hull = convex_hull(section, EXACT_ONLY).result
+    if hull is None:
         return None
+    eq, simplices = hull.equations, hull.simplices
     # a section point x = z / |z|^2 + basis @ y has
     # eq[:5] . y + eq[5] = (basis @ eq[:5] + eq[5] z) . x
     normals = eq[:, :5] @ basis.T + eq[:, 5:6] * z[None, :]
@@ -189,25 +184,6 @@ def _unique_cells(simplices: IntArray, n: int) -> IntArray:
         keys = keys * n + cells[:, col]
     _, first = np.unique(keys, return_index=True)
     return cells[first]
-
-
-def _qhull_facets(points: FloatArray, options: bytes) -> tuple[FloatArray, IntArray]:
-    """Facet equations ``(F, d + 1)`` and vertex indices ``(F, d)`` of the triangulated hull:
-    the qhull run of :class:`scipy.spatial.ConvexHull` (same options, same output), through
-    the class it wraps, without the facet areas, the volume and the vertex lists it adds (for
-    the 5D section of 18 wrenches: 0.4 ms instead of 2 ms)."""
-    if _QHULL is None:  # pragma: no cover - scipy without it
-        hull = ConvexHull(points, qhull_options=options.decode())
-        return hull.equations, hull.simplices
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[0] < pts.shape[1] + 1:
-        raise ValueError(f"a hull in {pts.shape[1]}D needs at least {pts.shape[1] + 1} points")
-    qhull = _QHULL(b"i", pts, options, b"Qt")
-    try:
-        simplices, _neighbors, equations, _coplanar, _good = qhull.get_simplex_facet_array()
-    finally:
-        qhull.close()
-    return equations, simplices
 
 
 def _half_space_cone(
@@ -245,18 +221,11 @@ def _origin_hull_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone:
     """The cone from the facets through the origin of ``conv({0} u W)`` (module docstring)."""
     points = np.vstack([np.zeros((1, 6)), wrenches])
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
-    hull = None
-    errors: list[str] = []
-    # No "Qbb"/"QbB": with them qhull reports the equations of the *rescaled* points, whose offsets
-    # no longer say which facets pass through the origin (seen with scipy 1.17).
-    for options in ("Qx", "QJ"):
-        try:
-            hull = ConvexHull(points / scale, qhull_options=options)
-            break
-        except (QhullError, ValueError) as exc:
-            errors.append(f"{options}: {str(exc).splitlines()[0] if str(exc) else exc!r}")
+    run = convex_hull(points / scale, EXACT_FIRST)  # scaled here, never by qhull (hull.py)
+    hull = run.result
     if hull is None:
-        raise SolverError("qhull failed on the fixed cone: " + "; ".join(errors))
+        failed = "; ".join(f"{options}: {message}" for options, message in run.failures)
+        raise SolverError("qhull failed on the fixed cone: " + failed)
     eq = hull.equations
     through_origin = np.abs(eq[:, 6]) <= 1e3 * tol.strict
     normals = eq[through_origin, :6]
@@ -292,14 +261,14 @@ def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -
     # exact hull merges for milliseconds. The cells only need to cover H: a certificate built
     # on one is checked on the real wrenches, and a wrench in a sliver of a gap takes the
     # fallbacks.
-    for options in ("QJ", "Qx"):
-        try:
-            hull = ConvexHull(coords, qhull_options=options)
-        except (QhullError, ValueError):
-            continue
-        if float(hull.equations[:, 5].max()) < -tol.strict:  # the origin is inside
-            return np.unique(np.sort(on[hull.simplices], axis=1), axis=0)
-    return np.zeros((0, 5), dtype=np.intp)
+    run = convex_hull(
+        coords,
+        JOGGLE_FIRST,
+        accept=lambda hull: float(hull.equations[:, 5].max()) < -tol.strict,  # origin inside
+    )
+    if run.result is None:
+        return np.zeros((0, 5), dtype=np.intp)
+    return np.unique(np.sort(on[run.result.simplices], axis=1), axis=0)
 
 
 _CACHE: OrderedDict[bytes, tuple[FixedCone, dict[str, Any]]] = OrderedDict()
