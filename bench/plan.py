@@ -98,7 +98,7 @@ def _row(name: str, runs) -> tuple[str, float]:  # type: ignore[no-untyped-def]
     )
     line = (
         f"| {name} | {len(r0.candidate_ids)} | {r0.feasible_count} | {r0.collision_free_count} | "
-        f"{int(r0.timings_ms['epsilon_hulls'])} | {cells} | {min(totals):.1f}-{max(totals):.1f} |"
+        f"{r0.epsilon_hulls} | {cells} | {min(totals):.1f}-{max(totals):.1f} |"
     )
     return line, med["total"]
 

@@ -81,8 +81,7 @@ class Metrics:
 
     def stages(self, timings_ms: Mapping[str, float]) -> None:
         for stage, ms in timings_ms.items():
-            if stage != "epsilon_hulls":
-                self.stage.labels(stage).observe(float(ms) / 1e3)
+            self.stage.labels(stage).observe(float(ms) / 1e3)
 
     def shed(self) -> None:
         self.shed_total.inc()

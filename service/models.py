@@ -688,6 +688,7 @@ class PlanResponse(BaseModel):
     collision_free_count: int | None
     feasible: list[int] | None
     grasps: list[GraspOut]
+    epsilon_hulls: int = Field(description="6D hulls the epsilon ranking computed")
     timings_ms: dict[str, float]
     warnings: list[str]
     heatmap: HeatmapOut | None = Field(default=None, description="with `return_heatmap`")

@@ -186,6 +186,8 @@ class PlanResult:
     margin : (C,) float
     collision_free : (C,) bool
         True where collision-free or not checked (checked only for feasible candidates).
+    epsilon_hulls : int
+        6D hulls the epsilon ranking computed (the branch-and-bound prunes the rest).
     timings_ms : mapping str -> float
     warnings : tuple of str
     """
@@ -211,6 +213,7 @@ class PlanResult:
     feasible_mask: BoolArray
     margin: FloatArray
     collision_free: BoolArray
+    epsilon_hulls: int = 0
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     warnings: tuple[str, ...] = ()
 
@@ -229,6 +232,7 @@ class PlanResult:
             "collision_free_count": self.collision_free_count,
             "feasible": self.feasible.tolist() if include_feasible else None,
             "grasps": [g.to_dict() for g in self.grasps],
+            "epsilon_hulls": int(self.epsilon_hulls),
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
@@ -505,7 +509,6 @@ def plan(
     if any(not math.isfinite(g.epsilon) for g in grasps):
         warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
     clock.stage("details")
-    clock.times["epsilon_hulls"] = float(n_hulls)
     clock.finish()
     return PlanResult(
         fixed_contacts=fixed,
@@ -529,6 +532,7 @@ def plan(
         feasible_mask=closure.feasible_mask,
         margin=closure.margin,
         collision_free=col.collision_free,
+        epsilon_hulls=n_hulls,
         timings_ms=MappingProxyType(clock.times),
         warnings=tuple(warnings),
     )
