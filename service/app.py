@@ -31,6 +31,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from planner.objects import torus1225
 from service import access, jobs, viewer
 from service.cache import MeshCache, StoredMesh, stored
+from service.disconnect import CLIENT_CLOSED, CancelOnDisconnect
 from service.grasps_route import add_routes as add_grasps_route
 from service.metrics import Metrics
 from service.models import (
@@ -456,10 +457,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             response = await call_next(request)
             status = response.status_code
             return response
+        except asyncio.CancelledError:  # the client hung up first (service.disconnect)
+            status = CLIENT_CLOSED
+            raise
         finally:
             route = request.scope.get("route")
             path = getattr(route, "path", None) or "unmatched"
             metrics.request(request.method, path, status, time.perf_counter() - start)
+
+    # outermost: a client that hangs up before its answer starts cancels the request's work
+    app.add_middleware(CancelOnDisconnect)
 
     # -- errors -------------------------------------------------------------------------------
 

@@ -46,6 +46,10 @@ class Metrics:
         self.shed_total = Counter("grasp_shed", "Requests refused: queue full", registry=r)
         self.busy = Gauge("grasp_pool_busy", "Planning workers busy", registry=r)
         self.waiting = Gauge("grasp_pool_waiting", "Requests waiting for a worker", registry=r)
+        self.workers = Gauge("grasp_pool_workers", "Planning worker processes", registry=r)
+        self.started = Gauge(
+            "grasp_pool_jobs_started", "Jobs sent to a planning worker", registry=r
+        )
         self.replaced = Gauge(
             "grasp_pool_workers_replaced", "Workers replaced (deadline or death)", registry=r
         )
@@ -91,6 +95,8 @@ class Metrics:
         self.busy.set(pool.busy)
         self.waiting.set(pool.waiting)
         self.replaced.set(pool.replaced)
+        self.started.set(pool.started)
+        self.workers.set(pool.size)
 
     def cache(self, cache: MeshCache) -> None:
         self.cache_bytes.set(cache.nbytes)

@@ -210,6 +210,7 @@ class WorkerPool:
         self._closed = False
         self._lock = threading.Lock()
         self.replaced = 0
+        self.started = 0  # jobs sent to a worker
         self._waiters: list[_Waiter] = []  # oldest first
         self._running: dict[str | None, int] = {}  # jobs running (or handed a worker) by owner
         self._served: dict[str | None, int] = {}  # by owner, the number of the last job it started
@@ -302,6 +303,7 @@ class WorkerPool:
         owner = JOB_OWNER.get()
         worker = await self._acquire(owner, timeout)
         self._busy += 1
+        self.started += 1
         remaining = max(0.0, deadline - time.monotonic())
         future = self._loop.run_in_executor(
             self._threads, self._exchange, worker, name, payload, remaining, owner

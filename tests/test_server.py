@@ -84,26 +84,57 @@ def _gauge(client: httpx2.Client, name: str) -> float:
     raise AssertionError(f"{name} not in /metrics")
 
 
+def _hung_up(client: httpx2.Client) -> float:
+    """Requests whose client hung up before the answer started (status 499)."""
+    return sum(
+        float(line.split()[-1])
+        for line in client.get("/metrics").text.splitlines()
+        if line.startswith("grasp_requests_total{") and 'status="499"' in line
+    )
+
+
 def test_clients_that_disconnect_mid_request_leak_nothing(
     server: LiveServer, client: httpx2.Client
 ) -> None:
-    """Eight clients send a plan and hang up at once; the workers finish, are handed back, and
-    the service answers everyone after them."""
-    heavy = {**PLAN_EXAMPLE, "candidates": {"source": "surface", "count": 20000, "seed": 3}}
-    body = json.dumps(heavy).encode()
+    """Four clients send a slow plan (one per worker runs, the rest wait for a worker) and hang
+    up: the plans still waiting leave the queue unrun (service.disconnect), the ones running
+    finish, their workers are handed back, and the service answers everyone after them."""
+    workers = int(_gauge(client, "grasp_pool_workers"))
+    clients = workers + 2  # within the per-client cap (4 by default): nobody is refused
+    started, hung_up = _gauge(client, "grasp_pool_jobs_started"), _hung_up(client)
+    body = json.dumps(SLOW_PLAN).encode()
     head = (
         "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
         f"Content-Length: {len(body)}\r\n\r\n"
     ).encode()
-    for _ in range(8):
-        with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
+    socks = [
+        socket.create_connection(("127.0.0.1", server.port), timeout=10) for _ in range(clients)
+    ]
+    try:
+        for sock in socks:
             sock.sendall(head + body)
-    deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 60  # until every plan is running or waiting
+        while time.monotonic() < deadline:
+            if (_gauge(client, "grasp_pool_busy"), _gauge(client, "grasp_pool_waiting")) == (
+                workers,
+                clients - workers,
+            ):
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail(f"the plans never all reached the pool\n{server.stderr(3000)}")
+    finally:
+        for sock in socks:
+            sock.close()
+    deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if _gauge(client, "grasp_pool_busy") == 0 and _gauge(client, "grasp_pool_waiting") == 0:
             break
         time.sleep(0.2)
     assert _gauge(client, "grasp_pool_busy") == 0 and _gauge(client, "grasp_pool_waiting") == 0
+    # the plans that had a worker ran to their end; the ones still waiting never started
+    assert _gauge(client, "grasp_pool_jobs_started") - started == workers
+    assert _hung_up(client) - hung_up == clients
     codes = [client.post("/v1/plan", json=PLAN_EXAMPLE).status_code for _ in range(3)]
     assert codes == [200, 200, 200]
 
