@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 
 from service import access, middleware, problems, startup, viewer
 from service.cache import MeshCache
+from service.disconnect import CancelOnDisconnect
 from service.metrics import Metrics
 from service.models import DEMO_PLAN, Problem
 from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown_table
@@ -103,6 +104,8 @@ def create_app(
     )
     access.install(app, cfg, metrics)  # who may call: wraps Intake, inside the request counter
     app.middleware("http")(middleware.count)
+    # outermost: a client that hangs up before its answer starts cancels the request's work
+    app.add_middleware(CancelOnDisconnect)
     problems.install(app)
     for module in (docs, health, meshes, planning, grasps):
         app.include_router(module.router)
