@@ -22,12 +22,18 @@ class Tolerances:
         A 6-subset of fixed wrenches is used as a basis only if its condition number is below this.
     facet_dedupe : float
         Two facet normals closer than this (Euclidean, unit normals) are the same facet.
+    conic : float
+        Under the Coulomb law (:mod:`planner.closure.coulomb`), a conic margin ``t*`` (the
+        smallest contact slack of a unit total normal force) must exceed this to count as force
+        closure: the interior-point solver's accuracy (about 1e-8) is coarser than ``strict``,
+        so its boundary band is wider.
     """
 
     strict: float = 1e-9
     rank: float = 1e-9
     basis_condition: float = 1e6
     facet_dedupe: float = 1e-7
+    conic: float = 1e-7
 
 
 DEFAULT_TOLERANCES = Tolerances()

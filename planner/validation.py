@@ -111,6 +111,19 @@ def bounded_float(value: Any, field: str, bound: Bound) -> float:
     return positive_float(value, field, bound.lo, bound.hi)
 
 
+def nonnegative_float(value: Any, field: str, bound: Bound) -> float:
+    """A finite float ``>= 0`` within ``bound`` (``bound.lo == 0``, closed)."""
+    if isinstance(value, bool):
+        raise InputError(field, f"expected a number >= 0; got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(field, f"expected a number >= 0; got {value!r}") from exc
+    if not math.isfinite(out) or out < 0.0 or out > bound.hi:
+        raise InputError(field, f"expected a number in [0, {bound.hi:g}]; got {value!r}")
+    return out
+
+
 def int_at_least(value: Any, field: str, minimum: int, maximum: int | None = None) -> int:
     """An integer in ``[minimum, maximum]`` (bools are refused)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):

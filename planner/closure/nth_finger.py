@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Literal
 
@@ -28,14 +28,25 @@ from planner.closure.bases import (
     select_random,
     triangulation_pool,
 )
+from planner.closure.bracket import coulomb_test
 from planner.closure.certificates import Certificate
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
+from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
+from planner.closure.prism import prism_exact_test
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.limits import BASES, CONE_EDGES, FRICTION, SEED, TORQUE_SCALE
+from planner.limits import (
+    BASES,
+    CONE_EDGES,
+    FRICTION,
+    FRICTION_MODELS,
+    SEED,
+    TORQUE_SCALE,
+    TORSIONAL_FRICTION,
+)
 from planner.validation import (
     MAX_COORDINATE,
     as_rows,
@@ -43,10 +54,12 @@ from planner.validation import (
     bounded_float,
     bounded_int,
     choice,
+    nonnegative_float,
     unit_normals,
 )
 
 Method = Literal["exact", "sufficient"]
+FrictionModel = Literal["linearized", "coulomb"]
 Selection = Literal["lp_margin", "random", "all"]
 
 Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
@@ -58,8 +71,12 @@ DECIDED_BY = {
     2: "exact: vertex or normal of the friction polygon",
     3: "exact: clipped friction polygon",
     4: "fixed contacts already force closure",
+    5: "coulomb: the inscribed linearisation accepts",
+    6: "coulomb: the conic program accepts",
     -1: "exact: a single facet of the fixed cone separates",
     -2: "exact: clipped friction polygon is empty",
+    -3: "coulomb: the circumscribed linearisation rejects",
+    -4: "coulomb: the conic program rejects",
 }
 
 #: DECIDED_BY code of each planner.closure.exact decided_by value (-2, -1, 0, 1, 2), by value + 2
@@ -120,8 +137,24 @@ class NthFingerResult:
         Facets of the fixed contacts' cone, for follow-up queries on the same fixed contacts
         (:func:`planner.closure.exact.min_friction`).
     fixed_wrenches : (k m, 6) float
-        The fixed contacts' primitive wrenches (row ``contact * m + edge``), the generators of
-        ``fixed_cone`` (and the key of its cache, :func:`planner.closure.cone.cone_key`).
+        The fixed contacts' primitive wrenches (row ``contact * m + edge``; soft fingers
+        linearised: ``contact * 2 m + edge``), the generators of ``fixed_cone`` (and the key of
+        its cache, :func:`planner.closure.cone.cone_key`). Under Coulomb: the inscribed ones.
+    friction_model : str
+        ``"linearized"`` or ``"coulomb"`` (then ``certificate_*`` stay empty and
+        :meth:`coulomb_certificate` holds the certificates; ``margin`` is the certificate's
+        smallest contact slack, see :class:`planner.closure.bracket.CoulombOutcome`).
+    torsional_friction : float, metres
+        gamma (0: hard fingers).
+    n_conic : int
+        Candidates the Coulomb mode decided by a conic program (the rest: its two bracketing
+        linearisations); 0 when linearised.
+    conic_margin : (V,) float or None
+        Coulomb: the conic optimum ``t*`` where the program ran, ``nan`` elsewhere.
+    coulomb_forces : (V, k + 1, d) float or None
+        Coulomb: each feasible candidate's certificate forces (fixed contacts first).
+    fixed_points, fixed_normals : (k, 3) float or None
+        The fixed contacts as checked (for certificates).
     """
 
     feasible: BoolArray
@@ -143,6 +176,38 @@ class NthFingerResult:
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     fixed_cone: FixedCone | None = field(default=None, repr=False, compare=False)
     fixed_wrenches: FloatArray | None = field(default=None, repr=False, compare=False)
+    friction_model: str = "linearized"
+    torsional_friction: float = 0.0
+    n_conic: int = 0
+    conic_margin: FloatArray | None = field(default=None, repr=False, compare=False)
+    coulomb_forces: FloatArray | None = field(default=None, repr=False, compare=False)
+    fixed_points: FloatArray | None = field(default=None, repr=False, compare=False)
+    fixed_normals: FloatArray | None = field(default=None, repr=False, compare=False)
+    points: FloatArray | None = field(default=None, repr=False, compare=False)
+    normals: FloatArray | None = field(default=None, repr=False, compare=False)
+
+    def coulomb_certificate(self, candidate: int) -> CoulombCertificate | None:
+        """The Coulomb certificate of one candidate (``friction_model="coulomb"``), or None
+        where it is not feasible or the model is linearised."""
+        if self.coulomb_forces is None or not self.feasible[candidate]:
+            return None
+        assert self.fixed_points is not None and self.fixed_normals is not None
+        assert self.points is not None and self.normals is not None
+        soft = self.torsional_friction > 0
+        basis = contact_basis(
+            np.vstack([self.fixed_points, self.points[candidate : candidate + 1]]),
+            np.vstack([self.fixed_normals, self.normals[candidate : candidate + 1]]),
+            self.center,
+            self.torque_scale,
+            soft,
+        )
+        return make_certificate(
+            candidate,
+            basis,
+            self.coulomb_forces[candidate],
+            self.friction,
+            self.torsional_friction / self.torque_scale,
+        )
 
     def certificate(self, candidate: int) -> Certificate | None:
         """The certificate of one candidate, or None where it is not feasible."""
@@ -366,6 +431,8 @@ def nth_finger(
     seed: int = 0,
     test_wrenches: Literal["cone", "normal"] = "cone",
     certify: bool = True,
+    friction_model: FrictionModel = "linearized",
+    torsional_friction: float = 0.0,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> NthFingerResult:
     """Decide, for every candidate location of the n-th finger, whether the grasp is force closure.
@@ -410,6 +477,18 @@ def nth_finger(
         is stored either way, ``certificate_wrench``; without a basis,
         :meth:`NthFingerResult.certificate` returns None for it). The sufficient method always
         has its certificates.
+    friction_model : "linearized" or "coulomb"
+        ``"linearized"``: every finger's cone is the ``cone_edges``-edge polygon inscribed in
+        the Coulomb cone (the paper's model). ``"coulomb"``: the true cones
+        ``||f_t|| <= mu f_n``, decided exactly by two bracketing linearisations and a conic
+        program for the candidates between them (:mod:`planner.closure.bracket`); the verdict
+        does not depend on ``cone_edges`` (which only sets the brackets' resolution) nor on
+        any tangent convention. Needs ``method="exact"``.
+    torsional_friction : float, metres
+        gamma >= 0: soft fingers resisting a torsion ``|tau_n| <= gamma f_n`` about their normal
+        (every finger, fixed ones included); 0 is the hard finger. Linearised: each edge gains
+        a ``+-gamma`` torsion generator (a prism, :mod:`planner.closure.prism`); Coulomb: the
+        elliptic contact ``||(f_t / mu, tau_n / gamma)|| <= f_n``.
 
     Returns
     -------
@@ -440,6 +519,8 @@ def nth_finger(
         selection,
         test_wrenches,
         seed,
+        friction_model,
+        torsional_friction,
     )
     rng = np.random.default_rng(q.seed)
     flat = _fixed_wrenches(q, tol)
@@ -452,6 +533,23 @@ def nth_finger(
     v = _Verdicts.empty(len(q.cp))
     n_uncertified = 0
     n_used_bases = 0
+    if q.model == "coulomb":
+        t = time.perf_counter()
+        pools = [select_random(flat, q.n_bases, rng, tol)] if cone.full_space else []
+        quick, _ = _exact_certifier(flat, cone, pools, None, rng, tol)
+        out = coulomb_test(
+            q.fp, q.fn, q.cp, q.cn, q.mu, q.m, q.gamma, q.c, q.rho, tol, quick if certify else None
+        )
+        times["coulomb"] = (time.perf_counter() - t) * 1e3
+        times["total"] = (time.perf_counter() - t0) * 1e3
+        v.feasible, v.margin, v.decided = out.feasible, out.margin, out.decided_by
+        res = _result(q, flat, cone, v, 0, out.uncertified, times)
+        return replace(
+            res,
+            n_conic=out.n_conic,
+            conic_margin=out.conic,
+            coulomb_forces=out.forces,
+        )
     if q.method == "sufficient":
         n_used_bases = _sufficient_branch(q, flat, cone, rng, tol, v, times)
     else:
@@ -476,7 +574,7 @@ def _result(
     n_uncertified: int,
     times: dict[str, float],
 ) -> NthFingerResult:
-    m = q.m
+    m = q.m * (2 if q.gamma > 0 else 1)
     basis_pairs = np.full((len(q.cp), 6, 2), -1, dtype=np.intp)
     has = np.flatnonzero(v.cert_idx[:, 0] >= 0)  # rows are set whole
     basis_pairs[has, :, 0], basis_pairs[has, :, 1] = np.divmod(v.cert_idx[has], m)
@@ -494,12 +592,18 @@ def _result(
         n_facets=len(cone.facets),
         uncertified=n_uncertified,
         friction=q.mu,
-        cone_edges=m,
+        cone_edges=q.m,
         center=q.c,
         torque_scale=q.rho,
         timings_ms=MappingProxyType(times),
         fixed_cone=cone,
         fixed_wrenches=flat,
+        friction_model=q.model,
+        torsional_friction=q.gamma,
+        fixed_points=q.fp,
+        fixed_normals=q.fn,
+        points=q.cp,
+        normals=q.cn,
     )
 
 
@@ -521,6 +625,8 @@ class _Query:
     selection: Selection
     test_wrenches: str
     seed: int
+    model: FrictionModel = "linearized"
+    gamma: float = 0.0
 
 
 def _checked_query(
@@ -537,6 +643,8 @@ def _checked_query(
     selection: object,
     test_wrenches: object,
     seed: object,
+    friction_model: object = "linearized",
+    torsional_friction: object = 0.0,
 ) -> _Query:
     """The one validation of :func:`nth_finger` (the default torque scale: the farthest point
     from the centre)."""
@@ -552,6 +660,14 @@ def _checked_query(
     checked_selection = choice(selection, "selection", ("lp_margin", "random", "all"))
     checked_test = choice(test_wrenches, "test_wrenches", ("cone", "normal"))
     checked_seed = bounded_int(seed, "seed", SEED)
+    model = choice(friction_model, "friction_model", FRICTION_MODELS)
+    gamma = nonnegative_float(torsional_friction, "torsional_friction", TORSIONAL_FRICTION)
+    if model == "coulomb" and checked_method != "exact":
+        raise InputError(
+            "friction_model",
+            f"'coulomb' needs method='exact' (the sufficient test is linearised); got method "
+            f"{checked_method!r}",
+        )
     if torque_scale is None:
         dist = np.linalg.norm(np.vstack([fp, cp]) - c, axis=1)
         rho = float(dist.max())
@@ -573,12 +689,15 @@ def _checked_query(
         checked_selection,  # type: ignore[arg-type]
         checked_test,
         checked_seed,
+        model,  # type: ignore[arg-type]
+        gamma,
     )
 
 
 def _fixed_wrenches(q: _Query, tol: Tolerances) -> FloatArray:
     """(k m, 6) primitive wrenches of the fixed contacts; rank < 6 is an error."""
-    fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho)
+    gamma = q.gamma if q.model == "linearized" else 0.0  # Coulomb: the inscribed hard cone
+    fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho, gamma)
     flat: FloatArray = fixed.reshape(-1, 6)
     rank = _rank(flat, tol)
     if rank < 6:
@@ -656,6 +775,14 @@ def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> 
         v.decided[:] = 4
         v.cert_wrench[:] = section_basis_wrenches(q.cp, q.cn, q.c, q.rho)[:, 0, :]
         return
+    if q.gamma > 0:
+        out = prism_exact_test(cone, q.cp, q.cn, q.mu, q.m, q.gamma / q.rho, q.c, q.rho, tol)
+        v.feasible, v.margin = out.feasible, out.margin
+        v.decided = _EXACT_CODES[out.decided_by + 2]
+        ok = np.flatnonzero(v.feasible)
+        b4 = contact_basis(q.cp[ok], q.cn[ok], q.c, q.rho, soft=True)
+        v.cert_wrench[ok] = b4[:, 0] + np.einsum("uk,uki->ui", out.witness[ok], b4[:, 1:])
+        return
     out = exact_test(cone, q.cp, q.cn, q.mu, q.m, q.c, q.rho, tol)
     v.feasible = out.feasible
     v.margin = out.margin
@@ -693,10 +820,15 @@ def _certify_feasible(
     for attempt in range(_WITNESS_RETRIES + 1):
         if found.all():
             break
+        if q.gamma > 0 and attempt < _WITNESS_RETRIES:
+            continue  # the random witnesses are the polygon's: soft fingers go to thorough
         redo = newly[~found]
         # the witness lies on walls between cells (symmetry): a random one does
         # not; the last try takes the thorough search
-        g = _random_witnesses(cone, q.cp[redo], q.cn[redo], q.mu, q.m, q.c, q.rho, tol, rng)
+        if q.gamma > 0:
+            g = v.cert_wrench[redo]
+        else:
+            g = _random_witnesses(cone, q.cp[redo], q.cn[redo], q.mu, q.m, q.c, q.rho, tol, rng)
         search = quick if attempt < _WITNESS_RETRIES else thorough
         idx2, coef2, cmargin2, found2 = search(g)
         hit = redo[found2]

@@ -10,6 +10,10 @@ Conventions (shared by every layer and test):
   and ``t2 = n_in x t1``.
 * The primitive wrench of a unit force direction ``l`` at contact point ``p`` is
   ``(l, (p - c) x l / rho)``, with ``c`` the centre of mass and ``rho`` the torque scale.
+* A soft finger (torsional friction ``gamma`` > 0, metres: ``|tau_n| <= gamma f_n``) adds a
+  torsion ``+-gamma f_n`` about the inward normal to every edge: ``2 m`` primitive wrenches
+  ``(l, ((p - c) x l +- gamma (n_in . l) n_in) / rho)``, the ``+`` ones first (edge ``j`` and
+  ``m + j``). The linearised soft contact is the prism "friction polygon x torsion interval".
 """
 
 from __future__ import annotations
@@ -107,16 +111,32 @@ def primitive_wrenches(
     cone_edges: int,
     center: FloatArray,
     torque_scale: float,
+    torsional_friction: float = 0.0,
 ) -> FloatArray:
     """Primitive wrenches of the linearised friction cones.
 
+    Parameters
+    ----------
+    torsional_friction : float, metres
+        gamma >= 0; 0 (hard fingers) gives exactly the ``m`` edge wrenches.
+
     Returns
     -------
-    wrenches : (n, m, 6) float
-        ``wrenches[i, j]`` is the wrench of edge ``j`` at contact ``i``.
+    wrenches : (n, m, 6) float, or (n, 2 m, 6) for soft fingers
+        ``wrenches[i, j]`` is the wrench of edge ``j`` at contact ``i`` (soft: with torsion
+        ``+gamma f_n``, and ``wrenches[i, m + j]`` with ``-gamma f_n``).
     """
     edges = friction_cone_edges(normals, friction, cone_edges)
-    return wrenches_of_forces(points, edges, center, torque_scale)
+    out = wrenches_of_forces(points, edges, center, torque_scale)
+    if torsional_friction > 0:
+        n_in = -np.asarray(normals, dtype=np.float64)
+        f_n = 1.0 / np.sqrt(1.0 + friction * friction)  # n_in . l of every unit edge
+        twist = (torsional_friction * f_n / torque_scale) * n_in[:, None, :]
+        plus, minus = out.copy(), out.copy()
+        plus[..., 3:] += twist
+        minus[..., 3:] -= twist
+        out = np.concatenate([plus, minus], axis=1)
+    return out
 
 
 def normal_wrenches(

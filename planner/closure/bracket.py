@@ -1,0 +1,314 @@
+"""The n-th finger test under the true friction law, bracketed by two exact polyhedral tests.
+
+With ``m`` edges, the linearised cone of friction ``mu`` is *inscribed* in the Coulomb cone and
+the one of friction ``mu / cos(pi / m)`` is *circumscribed* about it (its polygon's edges touch
+the circle). Cones are monotone in force closure, so
+
+* a candidate the inscribed test accepts (every finger inscribed) is a Coulomb solution;
+* a candidate the circumscribed test rejects (every finger circumscribed) is none;
+
+and only the candidates between the two need the second-order cone program of
+:mod:`planner.closure.coulomb`. For soft fingers (the elliptic contact) the inscribed bracket is
+the hard-finger polygon (torsion 0 lies inside the ellipse) and the circumscribed one the prism
+"circumscribed polygon x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the
+ellipse. The verdict does not depend on ``m``: ``m`` only moves candidates between the
+bracket and the conic program.
+
+Every accepted candidate gets a :class:`planner.closure.coulomb.CoulombCertificate`: from the
+conic solution, or for an inscribed acceptance from its linearised witness made strictly interior
+(:func:`planner.closure.coulomb.interior_forces`); each is checked
+(:func:`planner.closure.coulomb.check_forces`) before it is kept, and a candidate whose
+construction does not verify is decided by the conic program instead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import nnls
+
+from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure.cone import FixedCone, cached_fixed_cone
+from planner.closure.coulomb import (
+    check_forces_batch,
+    contact_basis,
+    coulomb_margins,
+    coulomb_min_friction,
+)
+from planner.closure.exact import exact_test
+from planner.closure.prism import prism_exact_test
+from planner.closure.wrenches import cone_angles, primitive_wrenches
+from planner.config import Tolerances
+
+#: values of ``CoulombOutcome.decided_by``
+INSCRIBED_ACCEPT, CONIC_ACCEPT, CIRCUMSCRIBED_REJECT, CONIC_REJECT, FIXED_CLOSURE = 5, 6, -3, -4, 4
+
+
+def circumscribed_friction(friction: float, cone_edges: int) -> float:
+    """The friction of the ``m``-edge polygon circumscribed about the circle of radius mu."""
+    return friction / math.cos(math.pi / cone_edges)
+
+
+@dataclass(frozen=True)
+class CoulombOutcome:
+    """Per candidate (V rows) under the true friction law.
+
+    Attributes
+    ----------
+    feasible : (V,) bool
+    margin : (V,) float
+        The certificate's smallest slack (a lower bound of the conic margin ``t*``, equal to it
+        where the conic program decided); 0 where not feasible.
+    conic : (V,) float
+        ``t*`` where the conic program ran, ``nan`` elsewhere.
+    forces : (V, k + 1, d) float
+        The certificate's local forces where feasible (fixed contacts first), 0 elsewhere.
+    decided_by : (V,) int8
+        ``INSCRIBED_ACCEPT``, ``CONIC_ACCEPT``, ``CIRCUMSCRIBED_REJECT``, ``CONIC_REJECT`` or
+        ``FIXED_CLOSURE``.
+    n_conic : int
+        Candidates decided by the conic program.
+    uncertified : int
+        Candidates whose conic optimum exceeded ``tol.conic`` but whose solution did not pass
+        the certificate check (counted as not force closure; expected 0, reported so that it
+        never passes unseen).
+    fixed_cone : FixedCone
+        The inscribed fixed cone.
+    fixed_wrenches : (k m, 6) float
+        Its generators.
+    """
+
+    feasible: BoolArray
+    margin: FloatArray
+    conic: FloatArray
+    forces: FloatArray
+    decided_by: npt.NDArray[np.int8]
+    n_conic: int
+    uncertified: int
+    fixed_cone: FixedCone
+    fixed_wrenches: FloatArray
+
+
+def coulomb_test(
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+    certifier: Certifier | None = None,
+) -> CoulombOutcome:
+    """Decide every candidate under Coulomb friction (module docstring).
+
+    Parameters
+    ----------
+    fp, fn : (k, 3) float
+        Fixed contacts (metres) and outward unit normals; their wrenches have rank 6.
+    cp, cn : (V, 3) float
+        Candidates.
+    friction : float
+    cone_edges : int
+        Edges of the bracketing linearisations.
+    gamma : float, metres
+        Torsional friction (0: hard fingers).
+    center : (3,) float, metres
+    torque_scale : float, metres
+    certifier : callable, optional
+        Finds, for wrenches ``g`` (U, 6) with ``-g`` inside the inscribed fixed cone, bases of
+        fixed generators (the exact mode's ray shooting); returns (indices (U, 6), ``B^-1 g``
+        (U, 6), margins, found (U,)). Without it (or where it finds none) a non-negative least
+        squares per candidate.
+
+    Returns
+    -------
+    CoulombOutcome
+    """
+    n_cand = len(cp)
+    soft = gamma > 0
+    gp = gamma / torque_scale
+    d = 4 if soft else 3
+    k = len(fp)
+    flat_in = primitive_wrenches(fp, fn, friction, cone_edges, center, torque_scale).reshape(-1, 6)
+    cone_in = cached_fixed_cone(flat_in, tol)
+    feasible = np.zeros(n_cand, dtype=bool)
+    decided = np.zeros(n_cand, dtype=np.int8)
+    margin = np.zeros(n_cand)
+    conic = np.full(n_cand, np.nan)
+    forces = np.zeros((n_cand, k + 1, d))
+    fixed_basis = contact_basis(fp, fn, center, torque_scale, soft)
+    cand_basis = contact_basis(cp, cn, center, torque_scale, soft)
+
+    # 1. inscribed: a solution there is a Coulomb solution
+    if cone_in.full_space:
+        inside = np.ones(n_cand, dtype=bool)
+        witness = np.zeros((n_cand, 2))
+        depth = np.full(n_cand, np.inf)
+    else:
+        out_in = exact_test(cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol)
+        inside, witness, depth = out_in.feasible, out_in.witness, out_in.margin
+    # 2. circumscribed: no solution there means none under Coulomb
+    mu_out = circumscribed_friction(friction, cone_edges)
+    flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale, gamma).reshape(
+        -1, 6
+    )
+    cone_out = cached_fixed_cone(flat_out, tol)
+    maybe = ~inside
+    if not cone_out.full_space and maybe.any():
+        todo = np.flatnonzero(maybe)
+        if soft:
+            out_out = prism_exact_test(
+                cone_out, cp[todo], cn[todo], mu_out, cone_edges, gp, center, torque_scale, tol
+            )
+        else:
+            out_out = exact_test(
+                cone_out, cp[todo], cn[todo], mu_out, cone_edges, center, torque_scale, tol
+            )
+        maybe[todo[~out_out.feasible]] = False
+        decided[todo[~out_out.feasible]] = CIRCUMSCRIBED_REJECT
+
+    # certificates of the inscribed acceptances (strictly interior linearised witnesses)
+    acc = np.flatnonzero(inside)
+    if len(acc):
+        f_acc = _interior_certificates(
+            flat_in,
+            cand_basis[acc],
+            witness[acc],
+            depth[acc],
+            k,
+            cone_edges,
+            friction,
+            d,
+            certifier,
+        )
+        basis = np.concatenate(
+            [np.broadcast_to(fixed_basis, (len(acc), *fixed_basis.shape)), cand_basis[acc, None]],
+            axis=1,
+        )
+        valid, slack = check_forces_batch(basis, f_acc, friction, gp, tol)
+        ok = acc[valid]
+        feasible[ok] = True
+        forces[ok] = f_acc[valid]
+        margin[ok] = slack[valid]
+        decided[ok] = FIXED_CLOSURE if cone_in.full_space else INSCRIBED_ACCEPT
+        maybe[acc[~valid]] = True
+
+    # 3. the conic program for the rest
+    gap = np.flatnonzero(maybe)
+    uncertified = 0
+    if len(gap):
+        t, sol = coulomb_margins(fixed_basis, cand_basis[gap], friction, gp)
+        conic[gap] = t
+        basis = np.concatenate(
+            [np.broadcast_to(fixed_basis, (len(gap), *fixed_basis.shape)), cand_basis[gap, None]],
+            axis=1,
+        )
+        valid, slack = check_forces_batch(basis, sol, friction, gp, tol)
+        above = t > tol.conic
+        good = above & valid
+        feasible[gap[good]] = True
+        forces[gap[good]] = sol[good]
+        margin[gap[good]] = slack[good]
+        decided[gap] = np.where(good, CONIC_ACCEPT, CONIC_REJECT)
+        uncertified = int((above & ~valid).sum())
+    return CoulombOutcome(
+        feasible=feasible,
+        margin=margin,
+        conic=conic,
+        forces=forces,
+        decided_by=decided,
+        n_conic=len(gap),
+        uncertified=uncertified,
+        fixed_cone=cone_in,
+        fixed_wrenches=flat_in,
+    )
+
+
+Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
+
+
+def _interior_certificates(
+    flat: FloatArray,
+    cand_basis: FloatArray,
+    witness: FloatArray,
+    depth: FloatArray,
+    k: int,
+    m: int,
+    friction: float,
+    d: int,
+    certifier: Certifier | None,
+) -> FloatArray:
+    """(U, k + 1, d) local forces strictly inside the inscribed cones balancing each accepted
+    candidate's witness (:func:`planner.closure.coulomb.interior_forces`, vectorised: the
+    shifted targets go to ``certifier`` first); rows left at 0 where none was found (they
+    then fail the check)."""
+    n = len(cand_basis)
+    g = cand_basis[:, 0] + witness[:, 0:1] * cand_basis[:, 1] + witness[:, 1:2] * cand_basis[:, 2]
+    total = flat.sum(axis=0)[None, :] + cand_basis[:, 0]  # (U, 6): S + g_n
+    norm = np.maximum(np.linalg.norm(total, axis=1), 1e-300)
+    dep = np.where(np.isfinite(depth), depth, 2.0 * norm)
+    e = 0.25 * dep / norm
+    target = g + e[:, None] * total  # -target is inside the fixed cone
+    weights = np.zeros((n, len(flat)))
+    found = np.zeros(n, dtype=bool)
+    if certifier is not None:
+        idx, coef, _, found = certifier(target)
+        rows = np.flatnonzero(found)
+        weights[rows] = _scatter(n_gen=len(flat), idx=idx[rows], values=-coef[rows])
+    for i in np.flatnonzero(~found):
+        a, residual = nnls(flat.T, -target[i])
+        if residual <= 1e-9 * max(float(np.linalg.norm(target[i])), 1e-300):
+            weights[i] = a
+            found[i] = True
+    weights += e[:, None]
+    theta = cone_angles(m)
+    local_edges = np.stack(
+        [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
+    ) / math.sqrt(1.0 + friction * friction)  # (m, 3): (f_n, f_t1, f_t2) of each unit edge
+    f = np.zeros((n, k + 1, d))
+    f[:, :k, :3] = weights.reshape(n, k, m) @ local_edges
+    f[:, k, 0] = 1.0 + e
+    f[:, k, 1:3] = witness
+    f /= f[:, :, 0].sum(axis=1)[:, None, None]
+    f[~found] = 0.0
+    return f
+
+
+def _scatter(n_gen: int, idx: IntArray, values: FloatArray) -> FloatArray:
+    """(U, n_gen) float: ``values`` (U, 6) at columns ``idx`` (U, 6), 0 elsewhere."""
+    out = np.zeros((len(idx), n_gen))
+    np.put_along_axis(out, idx, values, axis=1)
+    return out
+
+
+def coulomb_min_friction_of(
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    feasible: BoolArray,
+) -> FloatArray:
+    """(V,) float: :func:`planner.closure.coulomb.coulomb_min_friction` of the feasible
+    candidates, ``nan`` for the others."""
+    soft = gamma > 0
+    out = np.full(len(cp), np.nan)
+    ok = np.flatnonzero(feasible)
+    if len(ok):
+        out[ok] = coulomb_min_friction(
+            contact_basis(fp, fn, center, torque_scale, soft),
+            contact_basis(cp[ok], cn[ok], center, torque_scale, soft),
+            friction,
+            gamma / torque_scale,
+        )
+    return out

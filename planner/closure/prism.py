@@ -1,0 +1,192 @@
+"""The exact n-th finger test for linearised soft fingers: a prism instead of a polygon.
+
+A soft finger (torsional friction ``gamma``, metres) linearised as in
+:mod:`planner.closure.wrenches` pushes, per unit normal force, with the wrenches
+
+    g(y) = E0 + x1 E1 + x2 E2 + s E3,   y = (x1, x2, s) in P = Q x [-gamma', gamma'],
+
+``Q`` the friction polygon (:func:`planner.closure.exact.polygon_vertices`), ``E0..E2`` the wrenches
+of the unit forces ``n_in, t1, t2`` and ``E3 = (0, n_in)`` the unit normalised torsion,
+``gamma' = gamma / rho``. As for the polygon (:mod:`planner.closure.exact`), the candidate
+completes force closure iff ``max_{y in P} min_f h_f(y) > 0`` with ``h_f(y) = a_f . g(y)``
+affine over the fixed cone's facets ``a_f``. The rules, with the same tolerances:
+
+1. accept when the centre or one of the ``2 m`` vertices of ``P`` has ``min_f h_f > tol``;
+   reject when one facet has ``h_f <= tol`` at every vertex (hence on all of ``P``);
+2. the rest: the linear program ``max t : h_f(y) >= t, y in P`` (HiGHS); feasible iff its
+   optimum exceeds ``2 tol`` and ``min_f h_f`` at the optimal point, recomputed, exceeds ``tol``
+   (the point is then the witness). A solver failure is a :class:`planner.errors.SolverError`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linprog
+
+from planner._types import FloatArray, Normals, Points
+from planner.closure.cone import FixedCone
+from planner.closure.coulomb import contact_basis
+from planner.closure.exact import (
+    CLIP_ACCEPT,
+    CLIP_REJECT,
+    FACET_REJECT,
+    VERTEX_ACCEPT,
+    ExactOutcome,
+    polygon_vertices,
+)
+from planner.closure.wrenches import cone_angles
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.errors import SolverError
+
+_CHUNK_FLOATS = 4_000_000
+
+
+def prism_vertices(friction: float, cone_edges: int, gamma: float) -> FloatArray:
+    """(2 m, 3) float: the vertices ``(x1, x2, s)`` of ``P``, ``s = +gamma'`` ones first."""
+    verts = polygon_vertices(friction, cone_edges)
+    up = np.hstack([verts, np.full((cone_edges, 1), gamma)])
+    down = np.hstack([verts, np.full((cone_edges, 1), -gamma)])
+    return np.vstack([up, down])
+
+
+def _polygon_halfplanes(cone_edges: int) -> tuple[FloatArray, float]:
+    """Outward unit normals (m, 2) of ``Q1``'s edges and their distance from the centre
+    (``Q1`` the polygon for friction 1): ``x in mu Q1 <=> dirs @ x <= mu * dist``."""
+    phi = cone_angles(cone_edges) + np.pi / cone_edges
+    return np.stack([np.cos(phi), np.sin(phi)], axis=1), float(np.cos(np.pi / cone_edges))
+
+
+def prism_exact_test(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> ExactOutcome:
+    """Decide every candidate on its prism (module docstring).
+
+    Parameters
+    ----------
+    cone : FixedCone
+        The fixed contacts' cone; not the full space.
+    points : (V, 3) float, metres
+    normals : (V, 3) float, outward unit normals
+    friction, cone_edges
+    gamma : float
+        ``gamma' = gamma / rho`` (normalised torsion per unit normal force).
+    center : (3,) float, metres
+    torque_scale : float, metres
+
+    Returns
+    -------
+    ExactOutcome
+        With ``witness`` of shape (V, 3): ``(x1, x2, s)``.
+    """
+    n_cand = len(points)
+    feasible = np.zeros(n_cand, dtype=bool)
+    margin = np.zeros(n_cand)
+    witness = np.zeros((n_cand, 3))
+    decided = np.zeros(n_cand, dtype=np.int8)
+    if n_cand == 0:
+        return ExactOutcome(feasible, margin, witness, decided)
+    facets = cone.facets
+    verts = prism_vertices(friction, cone_edges, gamma)
+    samples = np.vstack([np.zeros((1, 3)), verts])
+    affine = np.hstack([np.ones((len(samples), 1)), samples])  # (1 + 2m, 4)
+    basis = contact_basis(points, normals, center, torque_scale, soft=True)  # (V, 4, 6)
+    chunk = max(1, _CHUNK_FLOATS // (len(facets) * len(samples)))
+    dirs, dist = _polygon_halfplanes(cone_edges)
+    for start in range(0, n_cand, chunk):
+        idx = np.arange(start, min(start + chunk, n_cand))
+        h = basis[idx] @ facets.T  # (c, 4, F)
+        vals = affine @ h  # (c, 1 + 2m, F)
+        worst = vals.min(axis=2)
+        best = worst.argmax(axis=1)
+        best_val = worst[np.arange(len(idx)), best]
+        accept = best_val > tol.strict
+        reject = ~accept & (vals[:, 1:, :].max(axis=1) <= tol.strict).any(axis=1)
+        feasible[idx[accept]] = True
+        witness[idx[accept]] = samples[best[accept]]
+        margin[idx[accept]] = best_val[accept]
+        decided[idx[accept]] = VERTEX_ACCEPT
+        decided[idx[reject]] = FACET_REJECT
+        for j in np.flatnonzero(~accept & ~reject):
+            i = int(idx[j])
+            hf = h[j]  # (4, F)
+            # variables (x1, x2, s, t): max t, t - h_f(y) <= 0, dirs @ x <= mu dist, |s| <= g
+            a_ub = np.vstack(
+                [
+                    np.column_stack([-hf[1:].T, np.ones(hf.shape[1])]),
+                    np.column_stack([dirs, np.zeros((len(dirs), 2))]),
+                ]
+            )
+            b_ub = np.concatenate([hf[0], np.full(len(dirs), friction * dist)])
+            res = linprog(
+                np.array([0.0, 0.0, 0.0, -1.0]),
+                A_ub=a_ub,
+                b_ub=b_ub,
+                bounds=[(None, None), (None, None), (-gamma, gamma), (None, None)],
+                method="highs",
+            )
+            if res.status != 0 or res.x is None:
+                raise SolverError(f"HiGHS: the prism program ended with status {res.status}")
+            y = res.x[:3]
+            value = float((hf[0] + y @ hf[1:]).min())
+            if -res.fun > 2.0 * tol.strict and value > tol.strict:
+                feasible[i] = True
+                witness[i] = y
+                margin[i] = value
+                decided[i] = CLIP_ACCEPT
+            else:
+                decided[i] = CLIP_REJECT
+    return ExactOutcome(feasible, margin, witness, decided)
+
+
+def prism_min_friction(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> FloatArray:
+    """(V,) float: the least friction of each candidate's polygon (its torsion interval and the
+    fixed contacts unchanged) at which it completes force closure, in ``[0, friction]``: one LP
+    ``min z : dirs @ x <= z dist, |s| <= gamma', h_f(y) >= 2 tol``; ``nan`` where infeasible at
+    ``friction``; 0 everywhere when ``C = R^6``."""
+    n_cand = len(points)
+    if cone.full_space:
+        return np.zeros(n_cand)
+    out = np.full(n_cand, np.nan)
+    dirs, dist = _polygon_halfplanes(cone_edges)
+    basis = contact_basis(points, normals, center, torque_scale, soft=True)
+    level = 2.0 * tol.strict
+    for i in range(n_cand):
+        hf = basis[i] @ cone.facets.T  # (4, F)
+        a_ub = np.vstack(
+            [
+                np.column_stack([-hf[1:].T, np.zeros(hf.shape[1])]),
+                np.column_stack([dirs, np.zeros(len(dirs)), np.full(len(dirs), -dist)]),
+            ]
+        )
+        b_ub = np.concatenate([hf[0] - level, np.zeros(len(dirs))])
+        res = linprog(
+            np.array([0.0, 0.0, 0.0, 1.0]),
+            A_ub=a_ub,
+            b_ub=b_ub,
+            bounds=[(None, None), (None, None), (-gamma, gamma), (0.0, friction)],
+            method="highs",
+        )
+        if res.status == 2:  # infeasible: not force closure at ``friction``
+            continue
+        if res.status != 0 or res.x is None:
+            raise SolverError(f"HiGHS: the prism min-friction program ended with {res.status}")
+        out[i] = float(np.clip(res.x[3], 0.0, friction))
+    return out
