@@ -32,8 +32,11 @@ class Bound:
 #: Coulomb friction coefficient (no material comes near 100: a larger value is a unit error)
 FRICTION = Bound(0, 100, lo_open=True)
 #: torsional friction gamma of a soft finger, metres (|tau_n| <= gamma f_n; 0: hard finger). A
-#: fingertip's contact patch is millimetres to centimetres: a metre is already a unit error
+#: fingertip's contact patch is millimetres to centimetres: a metre is already a unit error, and
+#: a positive value below a micrometre (TORSIONAL_FRICTION_MIN) is refused: its torsion is below
+#: the wrenches' rounding, and the elliptic cone's axis ratio mu / gamma would overflow
 TORSIONAL_FRICTION = Bound(0, 1.0)
+TORSIONAL_FRICTION_MIN = 1e-6
 #: the friction models
 FRICTION_MODELS = ("linearized", "coulomb")
 #: edges of each linearised friction cone

@@ -10,7 +10,13 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.errors import InputError
-from planner.limits import COORDINATE_MAX, TORQUE_SCALE, Bound
+from planner.limits import (
+    COORDINATE_MAX,
+    TORQUE_SCALE,
+    TORSIONAL_FRICTION,
+    TORSIONAL_FRICTION_MIN,
+    Bound,
+)
 
 #: largest coordinate accepted, metres (:data:`planner.limits.COORDINATE_MAX`)
 MAX_COORDINATE = COORDINATE_MAX
@@ -111,8 +117,9 @@ def bounded_float(value: Any, field: str, bound: Bound) -> float:
     return positive_float(value, field, bound.lo, bound.hi)
 
 
-def nonnegative_float(value: Any, field: str, bound: Bound) -> float:
-    """A finite float ``>= 0`` within ``bound`` (``bound.lo == 0``, closed)."""
+def nonnegative_float(value: Any, field: str, bound: Bound, min_positive: float = 0.0) -> float:
+    """A finite float ``>= 0`` within ``bound`` (``bound.lo == 0``, closed): 0, or at least
+    ``min_positive``."""
     if isinstance(value, bool):
         raise InputError(field, f"expected a number >= 0; got {value!r}")
     try:
@@ -121,6 +128,8 @@ def nonnegative_float(value: Any, field: str, bound: Bound) -> float:
         raise InputError(field, f"expected a number >= 0; got {value!r}") from exc
     if not math.isfinite(out) or out < 0.0 or out > bound.hi:
         raise InputError(field, f"expected a number in [0, {bound.hi:g}]; got {value!r}")
+    if 0.0 < out < min_positive:
+        raise InputError(field, f"expected 0 or a number >= {min_positive:g}; got {value!r}")
     return out
 
 
@@ -140,3 +149,9 @@ def choice(value: Any, field: str, options: tuple[str, ...]) -> str:
     if value not in options:
         raise InputError(field, f"expected one of {list(options)}; got {value!r}")
     return str(value)
+
+
+def checked_torsional_friction(value: Any, field: str = "torsional_friction") -> float:
+    """gamma, metres: 0 (hard fingers) or in ``[TORSIONAL_FRICTION_MIN, TORSIONAL_FRICTION.hi]``
+    (:mod:`planner.limits`)."""
+    return nonnegative_float(value, field, TORSIONAL_FRICTION, TORSIONAL_FRICTION_MIN)

@@ -98,8 +98,11 @@ def _print_table(result: PlanResult, name: str) -> None:
         if result.collision_free_count is None
         else f", {result.collision_free_count} collision-free"
     )
+    model = result.friction_model
+    if result.torsional_friction > 0:
+        model += f", soft fingers gamma {result.torsional_friction:g} m"
     print(
-        f"force closure: {result.feasible_count}{free} ({result.method}, friction "
+        f"force closure: {result.feasible_count}{free} ({result.method}, {model}, friction "
         f"{result.friction:g}, {result.cone_edges} cone edges, torque scale "
         f"{result.torque_scale:.4f} m, {result.timings_ms['total']:.1f} ms)"
     )
@@ -168,6 +171,8 @@ def _viewer_link(args: argparse.Namespace, mesh_id: str, contacts: list[Contact]
         ],
         "friction": args.friction,
         "cone_edges": args.cone_edges,
+        "friction_model": args.friction_model,
+        "torsional_friction": args.torsional_friction,
         "top_k": args.top,
         "method": args.method,
         "rank_by": args.rank_by,
@@ -222,6 +227,8 @@ def params_from_args(args: argparse.Namespace, contacts: list[Contact]) -> PlanP
         top_k=args.top,
         rank_by=args.rank_by,
         snap_tolerance=args.snap_tolerance,
+        friction_model=args.friction_model,
+        torsional_friction=args.torsional_friction,
     )
 
 
@@ -241,6 +248,8 @@ CLI_FIELDS: dict[str, tuple[str, ...]] = {
     "top_k": ("top",),
     "rank_by": ("rank_by",),
     "snap_tolerance": ("snap_tolerance",),
+    "friction_model": ("friction_model",),
+    "torsional_friction": ("torsional_friction",),
 }
 
 
@@ -303,6 +312,18 @@ def _common(p: argparse.ArgumentParser) -> None:
     finger_length = FINGER_DEFAULTS["length"]
     p.add_argument("--friction", type=float, default=d["friction"], help="Coulomb coefficient")
     p.add_argument("--cone-edges", type=int, default=d["cone_edges"], help="edges per cone")
+    p.add_argument(
+        "--friction-model",
+        choices=["linearized", "coulomb"],
+        default=d["friction_model"],
+        help="linearized: the inscribed cone_edges-edge polygon; coulomb: the true cones",
+    )
+    p.add_argument(
+        "--torsional-friction",
+        type=float,
+        default=d["torsional_friction"],
+        help="metres: soft fingers, |tau_n| <= gamma f_n (0: hard fingers)",
+    )
     p.add_argument("--method", choices=["exact", "sufficient"], default=d["method"])
     p.add_argument("--bases", type=int, default=d["bases"], help="bases of the sufficient method")
     p.add_argument(

@@ -136,7 +136,12 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
     info = _mesh(job["mesh_id"], job["mesh"])
     req = job["request"]
     out = evaluate_grasp(
-        info, _contacts(req["contacts"]), friction=req["friction"], cone_edges=req["cone_edges"]
+        info,
+        _contacts(req["contacts"]),
+        friction=req["friction"],
+        cone_edges=req["cone_edges"],
+        friction_model=req.get("friction_model", "linearized"),
+        torsional_friction=req.get("torsional_friction", 0.0),
     )
     return out.to_dict()
 

@@ -278,6 +278,26 @@ PLAN_EXAMPLES: dict[str, Any] = {
 }
 
 
+FrictionModelField = Annotated[
+    Literal["linearized", "coulomb"],
+    Field(
+        description="`linearized`: every cone is the `cone_edges`-edge polygon inscribed in the "
+        "Coulomb cone (the paper's model); `coulomb`: the true cones, decided exactly (the "
+        "verdict does not depend on `cone_edges`), certificates are contact forces"
+    ),
+]
+TorsionalFrictionField = Annotated[
+    float,
+    Field(
+        ge=limits.TORSIONAL_FRICTION.lo,
+        le=limits.TORSIONAL_FRICTION.http_max,
+        allow_inf_nan=False,
+        description="metres: soft fingers resist a torsion |tau_n| <= gamma f_n about their "
+        "normal; 0 is the hard finger",
+    ),
+]
+
+
 class PlanRequest(Strict):
     """Where can the n-th finger go, given n-1 fixed fingertips?"""
 
@@ -302,6 +322,8 @@ class PlanRequest(Strict):
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
     top_k: Annotated[int, Field(**_within(limits.TOP_K))] = DEFAULTS["top_k"]
     rank_by: Literal["epsilon", "margin"] = DEFAULTS["rank_by"]
+    friction_model: FrictionModelField = DEFAULTS["friction_model"]
+    torsional_friction: TorsionalFrictionField = DEFAULTS["torsional_friction"]
     return_feasible: bool = False
     return_heatmap: bool = Field(
         default=False,
@@ -333,6 +355,8 @@ class PlanRequest(Strict):
             obstacles=tuple(_obstacle(i, o) for i, o in enumerate(self.obstacles)),
             top_k=self.top_k,
             rank_by=self.rank_by,
+            friction_model=self.friction_model,
+            torsional_friction=self.torsional_friction,
         )
 
     @classmethod
@@ -360,6 +384,8 @@ class PlanRequest(Strict):
             "obstacles": [_obstacle_doc(o) for o in params.obstacles],
             "top_k": params.top_k,
             "rank_by": params.rank_by,
+            "friction_model": params.friction_model,
+            "torsional_friction": params.torsional_friction,
         }
         return cls.model_validate(doc)
 
@@ -408,6 +434,8 @@ PLAN_FIELDS: dict[str, str] = {
     "obstacles": "obstacles",
     "top_k": "top_k",
     "rank_by": "rank_by",
+    "friction_model": "friction_model",
+    "torsional_friction": "torsional_friction",
 }
 
 
@@ -441,6 +469,8 @@ class ForceClosureRequest(Strict):
     contacts: Annotated[list[ContactIn], Field(**_items(limits.GRASP_CONTACTS))]
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
+    friction_model: FrictionModelField = "linearized"
+    torsional_friction: TorsionalFrictionField = 0.0
 
 
 # --------------------------------------------------------------------------------- responses
@@ -488,6 +518,18 @@ class CertificateOut(BaseModel):
     coefficients: Vec6
 
 
+class CoulombCertificateOut(BaseModel):
+    """Force closure under the true friction law (``friction_model="coulomb"``)."""
+
+    forces: list[list[float]] = Field(
+        description="(n, 3) or soft (n, 4): each contact's (f_n, f_t1, f_t2[, tau / rho]) in its "
+        "frame, the total normal force 1"
+    )
+    slack: list[float] = Field(description="(n,) > 0: each force strictly inside its cone")
+    residual: float = Field(description="||G f||")
+    sigma_min: float = Field(description="smallest singular value of the grasp map G")
+
+
 class FixedContactOut(BaseModel):
     position: list[float]
     normal: list[float]
@@ -503,9 +545,12 @@ class GraspOut(BaseModel):
     margin: float
     min_friction: float
     robustness: float | None = Field(description="metres; null when no candidate is infeasible")
-    certificate: CertificateOut | None
+    certificate: CertificateOut | CoulombCertificateOut | None
     collision_free: bool | None
     clearance: float | None
+    epsilon_upper: float | None = Field(
+        default=None, description="coulomb: an upper bound of the epsilon (epsilon: a lower one)"
+    )
 
 
 class LegendEntry(BaseModel):
@@ -539,6 +584,8 @@ class MeshGeometry(BaseModel):
 class PlanResponse(BaseModel):
     frame_id: Literal["object"]
     units: Literal["m"]
+    friction_model: Literal["linearized", "coulomb"]
+    torsional_friction: float
     fingers: int
     center_of_mass: list[float]
     torque_scale: float
@@ -555,10 +602,13 @@ class PlanResponse(BaseModel):
 
 
 class ForceClosureResponse(BaseModel):
+    friction_model: Literal["linearized", "coulomb"]
+    torsional_friction: float
     force_closure: bool
     epsilon: float | None
+    epsilon_upper: float | None
     margin: float
-    certificate: CertificateOut | None
+    certificate: CertificateOut | CoulombCertificateOut | None
     torque_scale: float
 
 

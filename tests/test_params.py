@@ -40,6 +40,8 @@ NON_DEFAULT: dict[str, Any] = {
     "top_k": 7,
     "rank_by": "margin",
     "snap_tolerance": 0.003,
+    "friction_model": "coulomb",
+    "torsional_friction": 0.004,
 }
 #: what the faces hold beside the request (output and execution options)
 REST_EXTRA = {"mesh", "return_feasible", "return_heatmap"}
@@ -108,6 +110,8 @@ def _argv(p: PlanParams) -> list[str]:
         "seed",
         "rank_by",
         "snap_tolerance",
+        "friction_model",
+        "torsional_friction",
     ):
         value = getattr(p, name)
         if value is not None:

@@ -131,48 +131,26 @@ def coulomb_test(
     -------
     CoulombOutcome
     """
-    n_cand = len(cp)
     soft = gamma > 0
     gp = gamma / torque_scale
-    d = 4 if soft else 3
     k = len(fp)
     flat_in = primitive_wrenches(fp, fn, friction, cone_edges, center, torque_scale).reshape(-1, 6)
     cone_in = cached_fixed_cone(flat_in, tol)
-    feasible = np.zeros(n_cand, dtype=bool)
-    decided = np.zeros(n_cand, dtype=np.int8)
-    margin = np.zeros(n_cand)
-    conic = np.full(n_cand, np.nan)
-    forces = np.zeros((n_cand, k + 1, d))
     fixed_basis = contact_basis(fp, fn, center, torque_scale, soft)
     cand_basis = contact_basis(cp, cn, center, torque_scale, soft)
+    out = _Work(fixed_basis, cand_basis, friction, gp, tol)
 
     # 1. inscribed: a solution there is a Coulomb solution
-    if cone_in.full_space:
-        inside = np.ones(n_cand, dtype=bool)
-        witness = np.zeros((n_cand, 2))
-        depth = np.full(n_cand, np.inf)
-    else:
-        out_in = exact_test(cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol)
-        inside, witness, depth = out_in.feasible, out_in.witness, out_in.margin
-    # 2. circumscribed: no solution there means none under Coulomb
-    mu_out = circumscribed_friction(friction, cone_edges)
-    flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale, gamma).reshape(
-        -1, 6
+    inside, witness, depth = _inscribed(
+        cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
     )
-    cone_out = cached_fixed_cone(flat_out, tol)
+    # 2. circumscribed: no solution there means none under Coulomb
     maybe = ~inside
-    if not cone_out.full_space and maybe.any():
-        todo = np.flatnonzero(maybe)
-        if soft:
-            out_out = prism_exact_test(
-                cone_out, cp[todo], cn[todo], mu_out, cone_edges, gp, center, torque_scale, tol
-            )
-        else:
-            out_out = exact_test(
-                cone_out, cp[todo], cn[todo], mu_out, cone_edges, center, torque_scale, tol
-            )
-        maybe[todo[~out_out.feasible]] = False
-        decided[todo[~out_out.feasible]] = CIRCUMSCRIBED_REJECT
+    rejected = _circumscribed_rejects(
+        fp, fn, cp[maybe], cn[maybe], friction, cone_edges, gamma, center, torque_scale, tol
+    )
+    out.decided[np.flatnonzero(maybe)[rejected]] = CIRCUMSCRIBED_REJECT
+    maybe[np.flatnonzero(maybe)[rejected]] = False
 
     # certificates of the inscribed acceptances (strictly interior linearised witnesses)
     acc = np.flatnonzero(inside)
@@ -185,19 +163,10 @@ def coulomb_test(
             k,
             cone_edges,
             friction,
-            d,
+            out.d,
             certifier,
         )
-        basis = np.concatenate(
-            [np.broadcast_to(fixed_basis, (len(acc), *fixed_basis.shape)), cand_basis[acc, None]],
-            axis=1,
-        )
-        valid, slack = check_forces_batch(basis, f_acc, friction, gp, tol)
-        ok = acc[valid]
-        feasible[ok] = True
-        forces[ok] = f_acc[valid]
-        margin[ok] = slack[valid]
-        decided[ok] = FIXED_CLOSURE if cone_in.full_space else INSCRIBED_ACCEPT
+        valid = out.accept(acc, f_acc, FIXED_CLOSURE if cone_in.full_space else INSCRIBED_ACCEPT)
         maybe[acc[~valid]] = True
 
     # 3. the conic program for the rest
@@ -205,30 +174,108 @@ def coulomb_test(
     uncertified = 0
     if len(gap):
         t, sol = coulomb_margins(fixed_basis, cand_basis[gap], friction, gp)
-        conic[gap] = t
-        basis = np.concatenate(
-            [np.broadcast_to(fixed_basis, (len(gap), *fixed_basis.shape)), cand_basis[gap, None]],
-            axis=1,
-        )
-        valid, slack = check_forces_batch(basis, sol, friction, gp, tol)
+        out.conic[gap] = t
         above = t > tol.conic
-        good = above & valid
-        feasible[gap[good]] = True
-        forces[gap[good]] = sol[good]
-        margin[gap[good]] = slack[good]
-        decided[gap] = np.where(good, CONIC_ACCEPT, CONIC_REJECT)
-        uncertified = int((above & ~valid).sum())
+        valid = out.accept(gap[above], sol[above], CONIC_ACCEPT)
+        out.decided[gap[~above]] = CONIC_REJECT
+        out.decided[gap[above][~valid]] = CONIC_REJECT
+        uncertified = int((~valid).sum())
     return CoulombOutcome(
-        feasible=feasible,
-        margin=margin,
-        conic=conic,
-        forces=forces,
-        decided_by=decided,
-        n_conic=len(gap),
-        uncertified=uncertified,
-        fixed_cone=cone_in,
-        fixed_wrenches=flat_in,
+        out.feasible,
+        out.margin,
+        out.conic,
+        out.forces,
+        out.decided,
+        len(gap),
+        uncertified,
+        cone_in,
+        flat_in,
     )
+
+
+def _inscribed(
+    cone: FixedCone,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> tuple[BoolArray, FloatArray, FloatArray]:
+    """The inscribed exact test: accepted (V,), witness (V, 2), margin (V,; inf when the fixed
+    contacts are already force closure)."""
+    if cone.full_space:
+        return np.ones(len(cp), dtype=bool), np.zeros((len(cp), 2)), np.full(len(cp), np.inf)
+    res = exact_test(cone, cp, cn, friction, cone_edges, center, torque_scale, tol)
+    return res.feasible, res.witness, res.margin
+
+
+class _Work:
+    """The per-candidate arrays of :func:`coulomb_test`, filled as candidates are decided."""
+
+    def __init__(
+        self,
+        fixed_basis: FloatArray,
+        cand_basis: FloatArray,
+        friction: float,
+        gp: float,
+        tol: Tolerances,
+    ) -> None:
+        n_cand, k, d = len(cand_basis), len(fixed_basis), fixed_basis.shape[1]
+        self.fixed_basis, self.cand_basis = fixed_basis, cand_basis
+        self.friction, self.gp, self.tol = friction, gp, tol
+        self.d = d
+        self.feasible = np.zeros(n_cand, dtype=bool)
+        self.decided = np.zeros(n_cand, dtype=np.int8)
+        self.margin = np.zeros(n_cand)
+        self.conic = np.full(n_cand, np.nan)
+        self.forces = np.zeros((n_cand, k + 1, d))
+
+    def accept(self, rows: IntArray, forces: FloatArray, code: int) -> BoolArray:
+        """Check the certificates ``forces`` (U, k + 1, d) of candidates ``rows`` and accept
+        those that pass (with ``code``); returns which passed."""
+        if len(rows) == 0:
+            return np.zeros(0, dtype=bool)
+        fixed = np.broadcast_to(self.fixed_basis, (len(rows), *self.fixed_basis.shape))
+        basis = np.concatenate([fixed, self.cand_basis[rows, None]], axis=1)
+        valid, slack = check_forces_batch(basis, forces, self.friction, self.gp, self.tol)
+        ok = rows[valid]
+        self.feasible[ok] = True
+        self.forces[ok] = forces[valid]
+        self.margin[ok] = slack[valid]
+        self.decided[ok] = code
+        return valid
+
+
+def _circumscribed_rejects(
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> BoolArray:
+    """(U,) bool: the candidates the circumscribed linearisation rejects (the polygon of
+    friction ``mu / cos(pi / m)``; soft fingers: its prism with ``+-gamma'``)."""
+    mu_out = circumscribed_friction(friction, cone_edges)
+    flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale, gamma).reshape(
+        -1, 6
+    )
+    cone_out = cached_fixed_cone(flat_out, tol)
+    if cone_out.full_space or len(cp) == 0:
+        return np.zeros(len(cp), dtype=bool)
+    if gamma > 0:
+        res = prism_exact_test(
+            cone_out, cp, cn, mu_out, cone_edges, gamma / torque_scale, center, torque_scale, tol
+        )
+    else:
+        res = exact_test(cone_out, cp, cn, mu_out, cone_edges, center, torque_scale, tol)
+    return ~res.feasible
 
 
 Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]

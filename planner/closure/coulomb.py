@@ -207,12 +207,26 @@ def coulomb_margins(
     forces = np.zeros((n, k + 1, d))
     if n == 0:
         return t, forces
-    prog = _Program(fixed, friction, gamma, "margin")
+    fixed, candidates = _scaled(fixed, gamma), _scaled(candidates, gamma)
+    prog = _Program(fixed, friction, 1.0, "margin")
     for i in range(n):
         status, t[i], forces[i] = prog.solve(candidates[i])
         if status not in _OK:
             raise SolverError(f"clarabel: the Coulomb margin program ended with {status}")
+    if d == 4:
+        forces[..., 3] *= gamma
     return t, forces
+
+
+def _scaled(columns: FloatArray, gamma: float) -> FloatArray:
+    """Soft fingers: the torsion column times ``gamma'``, so that the programs' variable is
+    ``tau' / gamma'`` and their cones are ``||(f_t, mu tau' / gamma')|| <= mu f_n`` with
+    coefficients of order 1 for any ``gamma'`` (the results are scaled back)."""
+    if columns.shape[1] != 4:
+        return columns
+    out = columns.copy()
+    out[:, 3] *= gamma
+    return out
 
 
 def coulomb_min_friction(
@@ -231,7 +245,8 @@ def coulomb_min_friction(
     out = np.zeros(n)
     if n == 0:
         return out
-    prog = _Program(fixed, friction, gamma, "min_friction")
+    prog = _Program(_scaled(fixed, gamma), friction, 1.0, "min_friction")
+    candidates = _scaled(candidates, gamma)
     for i in range(n):
         status, out[i], _ = prog.solve(candidates[i])
         if status not in _OK:
@@ -401,20 +416,23 @@ def verify_coulomb_certificate(
     -------
     CoulombCheck
     """
-    from planner.limits import FRICTION, TORQUE_SCALE, TORSIONAL_FRICTION
+    from planner.limits import (
+        FRICTION,
+        TORQUE_SCALE,
+    )
     from planner.validation import (
         MAX_COORDINATE,
         as_rows,
         as_vector,
         bounded_float,
-        nonnegative_float,
+        checked_torsional_friction,
         unit_normals,
     )
 
     pts = as_rows(points, "points", min_rows=2, max_abs=MAX_COORDINATE)
     nrm = unit_normals(normals, "normals", len(pts))
     mu = bounded_float(friction, "friction", FRICTION)
-    gamma = nonnegative_float(torsional_friction, "torsional_friction", TORSIONAL_FRICTION)
+    gamma = checked_torsional_friction(torsional_friction)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
     rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
     basis = contact_basis(pts, nrm, c, rho, gamma > 0)

@@ -45,7 +45,6 @@ from planner.limits import (
     FRICTION_MODELS,
     SEED,
     TORQUE_SCALE,
-    TORSIONAL_FRICTION,
 )
 from planner.validation import (
     MAX_COORDINATE,
@@ -53,8 +52,8 @@ from planner.validation import (
     as_vector,
     bounded_float,
     bounded_int,
+    checked_torsional_friction,
     choice,
-    nonnegative_float,
     unit_normals,
 )
 
@@ -661,7 +660,7 @@ def _checked_query(
     checked_test = choice(test_wrenches, "test_wrenches", ("cone", "normal"))
     checked_seed = bounded_int(seed, "seed", SEED)
     model = choice(friction_model, "friction_model", FRICTION_MODELS)
-    gamma = nonnegative_float(torsional_friction, "torsional_friction", TORSIONAL_FRICTION)
+    gamma = checked_torsional_friction(torsional_friction)
     if model == "coulomb" and checked_method != "exact":
         raise InputError(
             "friction_model",

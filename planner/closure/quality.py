@@ -27,17 +27,33 @@ from planner._types import FloatArray, Wrenches
 from planner.closure.classic import HullStatus, HullTest, hull_force_closure
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
+from planner.limits import (
+    CONE_EDGES,
+    FRICTION,
+    TORQUE_SCALE,
+)
 from planner.validation import (
     MAX_COORDINATE,
     as_rows,
     as_vector,
     bounded_float,
     bounded_int,
+    checked_torsional_friction,
     unit_normals,
 )
 
-__all__ = ["Epsilon", "QualityStatus", "epsilon_of_wrenches", "ferrari_canny", "grasp_epsilons"]
+__all__ = [
+    "Epsilon",
+    "QualityStatus",
+    "coulomb_wrench_sets",
+    "epsilon_of_wrenches",
+    "ferrari_canny",
+    "grasp_epsilons",
+]
+
+#: edges of the inscribed and circumscribed linearisations that bound the Coulomb epsilon
+#: (at least; more when the request's ``cone_edges`` is larger)
+COULOMB_QUALITY_EDGES = 16
 
 
 class QualityStatus(enum.Enum):
@@ -143,6 +159,7 @@ def ferrari_canny(
     cone_edges: int,
     center: Any,
     torque_scale: float,
+    torsional_friction: float = 0.0,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> Epsilon:
     """Ferrari-Canny L1 epsilon of a grasp of point contacts with linearised Coulomb friction.
@@ -162,6 +179,9 @@ def ferrari_canny(
     torque_scale : float, metres
         rho > 0: torques are divided by it. Scaling the object and ``torque_scale`` by the same
         factor leaves the epsilon unchanged.
+    torsional_friction : float, metres
+        gamma >= 0: soft fingers, each edge with torsions ``+-gamma f_n``
+        (:func:`planner.closure.wrenches.primitive_wrenches`); 0: hard fingers.
     tol : Tolerances
         ``tol.rank`` for the rank check and ``tol.strict`` for the force-closure margin.
 
@@ -192,8 +212,69 @@ def ferrari_canny(
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
     rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
-    wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho).reshape(-1, 6)
+    gamma = checked_torsional_friction(torsional_friction)
+    wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho, gamma).reshape(-1, 6)
     return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)
+
+
+def coulomb_wrench_sets(
+    points: FloatArray,
+    normals: FloatArray,
+    friction: float,
+    cone_edges: int,
+    torsional_friction: float,
+    center: FloatArray,
+    torque_scale: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Wrench sets whose L1 epsilons bound the epsilon of the true friction law.
+
+    The Coulomb L1 epsilon is that of the wrenches of every unit force (and torsion) each
+    contact can apply. ``m = max(cone_edges, COULOMB_QUALITY_EDGES)``.
+
+    * inner (a lower bound): unit forces on the boundary of the Coulomb cone at ``m`` angles
+      (the inscribed linearisation); soft fingers: points of the elliptic contact's boundary
+      ``||(x / mu, s / gamma')|| = 1`` at ``m`` angles and the elevations 0 and +-60 degrees,
+      plus the pure torsions ``(0, +-gamma')``, each scaled to a unit force. Every one is a
+      unit-force wrench of the law, so their hull lies inside the law's.
+    * outer (an upper bound): the circumscribed cone's edges with a unit *normal* component
+      (``n_in + mu / cos(pi / m) (cos, sin)``; soft: with torsions ``+-gamma'``, the prism's
+      vertices). A unit force of the law has a normal component <= 1, so it lies in the pyramid
+      of these points and the origin; when the grasp is force closure the origin is inside
+      their hull, so that hull holds every unit-force wrench of the law.
+
+    Returns
+    -------
+    inner, outer : (n, M, 6) float each
+    """
+    from planner.closure.coulomb import contact_basis
+
+    m = max(int(cone_edges), COULOMB_QUALITY_EDGES)
+    theta = 2.0 * np.pi * np.arange(m) / m
+    ring = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    soft = torsional_friction > 0
+    gp = torsional_friction / torque_scale
+    basis = contact_basis(points, normals, center, torque_scale, soft)  # (n, d, 6)
+    if soft:
+        rows = []
+        for elev in (0.0, np.pi / 3, -np.pi / 3):
+            rows.append(
+                np.column_stack(
+                    [np.ones(m), friction * np.cos(elev) * ring, np.full(m, gp * np.sin(elev))]
+                )
+            )
+        rows.append(np.array([[1.0, 0.0, 0.0, gp], [1.0, 0.0, 0.0, -gp]]))
+        inner_y = np.vstack(rows)  # (M, 4): (f_n, x1, x2, tau')
+        mu_out = friction / np.cos(np.pi / m)
+        up = np.column_stack([np.ones(m), mu_out * ring, np.full(m, gp)])
+        down = np.column_stack([np.ones(m), mu_out * ring, np.full(m, -gp)])
+        outer_y = np.vstack([up, down])
+    else:
+        inner_y = np.column_stack([np.ones(m), friction * ring])
+        outer_y = np.column_stack([np.ones(m), friction / np.cos(np.pi / m) * ring])
+    unit = 1.0 / np.linalg.norm(inner_y[:, :3], axis=1)
+    inner = np.einsum("vd,ndk->nvk", inner_y * unit[:, None], basis)
+    outer = np.einsum("vd,ndk->nvk", outer_y, basis)
+    return inner, outer
 
 
 def _hull_epsilon(

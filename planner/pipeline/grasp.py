@@ -6,6 +6,11 @@ contacts' wrenches); the quality is the Ferrari-Canny L1 epsilon of all contacts
 contacts, or when the first k-1 contacts' wrenches have rank < 6, the hull test decides alone
 (no certificate; two hard-finger contacts are never force closure: nothing resists a torque
 about the line through them).
+
+Under ``friction_model="coulomb"`` the verdict is the conic program of
+:mod:`planner.closure.coulomb` on the whole grasp (any k >= 2: two soft fingers can be force
+closure), its certificate the contact forces; the epsilon is an interval (``epsilon`` a lower
+bound, ``epsilon_upper`` an upper bound, :func:`planner.closure.quality.coulomb_wrench_sets`).
 """
 
 from __future__ import annotations
@@ -18,12 +23,32 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from planner._types import FloatArray
 from planner.closure.certificates import Certificate
+from planner.closure.coulomb import (
+    CoulombCertificate,
+    check_forces,
+    contact_basis,
+    coulomb_margins,
+    make_certificate,
+)
 from planner.closure.nth_finger import nth_finger
-from planner.closure.quality import QualityStatus, ferrari_canny
+from planner.closure.quality import (
+    QualityStatus,
+    coulomb_wrench_sets,
+    epsilon_of_wrenches,
+    ferrari_canny,
+)
+from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.limits import (
+    CONE_EDGES,
+    FRICTION,
+    FRICTION_MODELS,
+)
+from planner.validation import bounded_float, bounded_int, checked_torsional_friction, choice
 
 __all__ = ["GraspEvaluation", "evaluate_grasp"]
 
@@ -46,21 +71,34 @@ class GraspEvaluation:
     contacts : tuple of FixedContact
         The contacts after snapping.
     decided_by : str
-        ``"exact"`` or ``"hull"``.
+        ``"exact"``, ``"hull"`` or ``"conic"`` (Coulomb).
+    friction_model : str
+        ``"linearized"`` or ``"coulomb"``.
+    torsional_friction : float, metres
+    epsilon_upper : float or None
+        Coulomb: the upper bound of the epsilon (``epsilon`` is the lower one); None when
+        linearised.
     """
 
     force_closure: bool
     epsilon: float
     margin: float
-    certificate: Certificate | None
+    certificate: Certificate | CoulombCertificate | None
     torque_scale: float
     contacts: tuple[FixedContact, ...]
     decided_by: str
+    friction_model: str = "linearized"
+    torsional_friction: float = 0.0
+    epsilon_upper: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
+        up = self.epsilon_upper
         return {
+            "friction_model": self.friction_model,
+            "torsional_friction": float(self.torsional_friction),
             "force_closure": bool(self.force_closure),
+            "epsilon_upper": None if up is None or not math.isfinite(up) else float(up),
             "epsilon": float(self.epsilon) if math.isfinite(self.epsilon) else None,
             "margin": float(self.margin),
             "certificate": cert,
@@ -75,6 +113,9 @@ def evaluate_grasp(
     friction: float = 0.5,
     cone_edges: int = 8,
     snap_tolerance: float | None = None,
+    friction_model: str = "linearized",
+    torsional_friction: float = 0.0,
+    tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> GraspEvaluation:
     """Evaluate a grasp of k >= 2 contacts on ``mesh`` (see the module docstring).
 
@@ -86,6 +127,9 @@ def evaluate_grasp(
     friction, cone_edges
         As for :func:`planner.nth_finger`.
     snap_tolerance : float, metres, optional
+    friction_model : "linearized" or "coulomb"
+    torsional_friction : float, metres
+        As for :func:`planner.nth_finger` (soft fingers).
 
     Returns
     -------
@@ -97,12 +141,22 @@ def evaluate_grasp(
         Naming the field (``contacts``, ``contacts[i]``, ``friction``, ``cone_edges``, ...).
     """
     info = as_mesh_info(mesh)
+    model = choice(friction_model, "friction_model", FRICTION_MODELS)
+    gamma = checked_torsional_friction(torsional_friction)
     snapped = snap_contacts(info, contacts, tolerance=snap_tolerance, min_contacts=2)
     pts = np.array([c.position for c in snapped])
     nrm = np.array([c.normal for c in snapped])
     center, rho = info.center_of_mass, info.torque_scale
+    if model == "coulomb":
+        return _coulomb(snapped, pts, nrm, friction, cone_edges, gamma, center, rho, tol)
     eps = ferrari_canny(
-        pts, nrm, friction=friction, cone_edges=cone_edges, center=center, torque_scale=rho
+        pts,
+        nrm,
+        friction=friction,
+        cone_edges=cone_edges,
+        center=center,
+        torque_scale=rho,
+        torsional_friction=gamma,
     )
     value = eps.value
     if len(pts) >= 3:
@@ -116,6 +170,7 @@ def evaluate_grasp(
                 cone_edges=cone_edges,
                 center=center,
                 torque_scale=rho,
+                torsional_friction=gamma,
             )
         except DegenerateContactsError:
             pass
@@ -131,6 +186,7 @@ def evaluate_grasp(
                 torque_scale=rho,
                 contacts=snapped,
                 decided_by="exact",
+                torsional_friction=gamma,
             )
     return GraspEvaluation(
         force_closure=eps.force_closure,
@@ -140,4 +196,45 @@ def evaluate_grasp(
         torque_scale=rho,
         contacts=snapped,
         decided_by="hull",
+        torsional_friction=gamma,
+    )
+
+
+def _coulomb(
+    snapped: tuple[FixedContact, ...],
+    pts: FloatArray,
+    nrm: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    rho: float,
+    tol: Tolerances,
+) -> GraspEvaluation:
+    """The whole grasp under the true friction law: one conic program, its certificate checked,
+    and the epsilon interval."""
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    soft = gamma > 0
+    basis = contact_basis(pts, nrm, center, rho, soft)
+    t, forces = coulomb_margins(basis[:-1], basis[-1:], mu, gamma / rho)
+    cert = make_certificate(-1, basis, forces[0], mu, gamma / rho)
+    check = check_forces(basis, cert.forces, mu, gamma / rho, tol)
+    fc = bool(t[0] > tol.conic and check.valid)
+    inner, outer = coulomb_wrench_sets(pts, nrm, mu, m, gamma, center, rho)
+    low = epsilon_of_wrenches(inner.reshape(-1, 6), tol)
+    high = epsilon_of_wrenches(outer.reshape(-1, 6), tol)
+    value = low.value if fc else (0.0 if math.isfinite(low.value) else math.nan)
+    upper = high.value if fc else (0.0 if math.isfinite(high.value) else math.nan)
+    return GraspEvaluation(
+        force_closure=fc,
+        epsilon=value,
+        margin=float(t[0]) if fc else 0.0,
+        certificate=cert if fc else None,
+        torque_scale=rho,
+        contacts=snapped,
+        decided_by="conic",
+        friction_model="coulomb",
+        torsional_friction=gamma,
+        epsilon_upper=upper,
     )

@@ -37,6 +37,8 @@ class PlanParams:
     top_k: int = 20
     rank_by: Literal["epsilon", "margin"] = "epsilon"
     snap_tolerance: float | None = None
+    friction_model: Literal["linearized", "coulomb"] = "linearized"
+    torsional_friction: float = 0.0
 
     def options(self) -> dict[str, Any]:
         """The keyword arguments of :func:`planner.plan` (every field but ``contacts``)."""

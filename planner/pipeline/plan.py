@@ -46,11 +46,14 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.closure import _kernels
+from planner.closure.bracket import coulomb_min_friction_of
 from planner.closure.certificates import Certificate
 from planner.closure.cone import cone_derived, cone_key
+from planner.closure.coulomb import CoulombCertificate
 from planner.closure.exact import min_friction as _min_friction
 from planner.closure.nth_finger import NthFingerResult, nth_finger
-from planner.closure.quality import grasp_epsilons
+from planner.closure.prism import prism_min_friction
+from planner.closure.quality import coulomb_wrench_sets, grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
@@ -108,12 +111,18 @@ class Grasp:
     min_friction : float
         The smallest friction coefficient of this finger (the fixed contacts keeping the
         request's) at which it still completes force closure; 0 when a frictionless push does.
+        Under Coulomb exact (a second-order cone program per grasp).
     robustness : float, metres
         Distance to the nearest tested candidate that does not complete force closure: how far
         the finger can be misplaced and stay force closure, at the candidates' resolution
         (``inf`` when every tested candidate is force closure).
-    certificate : Certificate or None
-        A basis with ``B^-1 g < 0`` (see :func:`planner.verify_certificate`).
+    certificate : Certificate, CoulombCertificate or None
+        Linearised: a basis with ``B^-1 g < 0`` (see :func:`planner.verify_certificate`).
+        Coulomb: contact forces strictly inside their cones with ``G f = 0``
+        (:func:`planner.verify_coulomb_certificate`).
+    epsilon_upper : float or None
+        Coulomb: an upper bound of the true epsilon (``epsilon`` is then a lower bound, see
+        :func:`planner.closure.quality.coulomb_wrench_sets`); None when linearised.
     collision_free : bool or None
         None when no finger model was given (no collision check).
     clearance : float or None, metres
@@ -128,9 +137,10 @@ class Grasp:
     margin: float
     min_friction: float
     robustness: float
-    certificate: Certificate | None
+    certificate: Certificate | CoulombCertificate | None
     collision_free: bool | None
     clearance: float | None
+    epsilon_upper: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
@@ -146,6 +156,9 @@ class Grasp:
             "certificate": cert,
             "collision_free": self.collision_free,
             "clearance": None if self.clearance is None else _finite_or_none(self.clearance),
+            "epsilon_upper": None
+            if self.epsilon_upper is None
+            else _finite_or_none(self.epsilon_upper),
         }
 
 
@@ -172,6 +185,12 @@ class PlanResult:
     torque_scale : float, metres
     friction, cone_edges, method, rank_by, candidate_source
         The request's settings.
+    friction_model : str
+        ``"linearized"`` or ``"coulomb"``: the friction law that produced the verdicts.
+    torsional_friction : float, metres
+        gamma (0: hard fingers).
+    n_conic : int
+        Candidates decided by a conic program (Coulomb).
     candidate_ids : (C,) int
         Index of every candidate generated (vertex or sample index).
     candidate_points, candidate_normals : (C, 3) float
@@ -208,12 +227,17 @@ class PlanResult:
     collision_free: BoolArray
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     warnings: tuple[str, ...] = ()
+    friction_model: str = "linearized"
+    torsional_friction: float = 0.0
+    n_conic: int = 0
 
     def to_dict(self, include_feasible: bool = False) -> dict[str, Any]:
         """The JSON document the CLI prints and the REST API returns (one schema)."""
         return {
             "frame_id": "object",
             "units": "m",
+            "friction_model": self.friction_model,
+            "torsional_friction": float(self.torsional_friction),
             "fingers": len(self.fixed_contacts) + 1,
             "center_of_mass": self.center_of_mass.tolist(),
             "torque_scale": float(self.torque_scale),
@@ -424,6 +448,8 @@ def plan(
     top_k: int = 20,
     rank_by: Literal["epsilon", "margin"] = "epsilon",
     snap_tolerance: float | None = None,
+    friction_model: Literal["linearized", "coulomb"] = "linearized",
+    torsional_friction: float = 0.0,
     threads: int | None = None,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
@@ -460,6 +486,12 @@ def plan(
     rank_by : "epsilon" or "margin"
     snap_tolerance : float, metres, optional
         Default 1% of the bounding-box diagonal.
+    friction_model : "linearized" or "coulomb"
+        As for :func:`planner.nth_finger`. Under ``"coulomb"`` the ranking epsilon is the
+        lower bound of an interval (``Grasp.epsilon`` .. ``Grasp.epsilon_upper``) and
+        ``min_friction`` is exact.
+    torsional_friction : float, metres
+        gamma >= 0, soft fingers (:func:`planner.nth_finger`).
     threads : int, optional
         Threads for the epsilon hulls; default ``min(4, os.cpu_count())``.
     progress : callable (stage: str, elapsed_ms: float) -> None, optional
@@ -487,16 +519,17 @@ def plan(
     clock.stage("snap")
     cand = _candidate_stage(info, fp, req, warnings)
     clock.stage("candidates")
-    fc, closure = _closure_stage(
-        info, fp, fn, cand, friction, cone_edges, method, bases, selection, req.seed, tol
-    )
+    engine = (friction, cone_edges, method, bases, selection, friction_model, torsional_friction)
+    fc, closure = _closure_stage(info, fp, fn, cand, engine, req.seed, tol)
     warnings += closure.warnings
     clock.stage("force_closure")
     col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
     clock.stage("collisions")
-    top, eps, n_hulls = _ranking_stage(fp, fn, fc, cand, col, closure.margin, req, warnings, tol)
+    top, eps, eps_up, n_hulls = _ranking_stage(
+        fp, fn, fc, cand, col, closure.margin, req, warnings, tol
+    )
     clock.stage("ranking")
-    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, tol)
+    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol)
     if any(not math.isfinite(g.epsilon) for g in grasps):
         warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
     clock.stage("details")
@@ -526,6 +559,9 @@ def plan(
         collision_free=col.collision_free,
         timings_ms=MappingProxyType(clock.times),
         warnings=tuple(warnings),
+        friction_model=fc.friction_model,
+        torsional_friction=fc.torsional_friction,
+        n_conic=fc.n_conic,
     )
 
 
@@ -678,16 +714,14 @@ def _closure_stage(
     fp: FloatArray,
     fn: FloatArray,
     cand: _Candidates,
-    friction: float,
-    cone_edges: int,
-    method: str,
-    bases: int,
-    selection: str,
+    engine: tuple[Any, ...],
     seed: int,
     tol: Tolerances,
 ) -> tuple[NthFingerResult, _Closure]:
     """nth_finger on the tested candidates (its field ``fixed_points`` is the plan's
-    ``contacts``)."""
+    ``contacts``); ``engine``: friction, cone_edges, method, bases, selection, friction_model,
+    torsional_friction, unchecked (nth_finger checks them)."""
+    friction, cone_edges, method, bases, selection, friction_model, torsional_friction = engine
     t_idx = cand.t_idx
     try:
         fc = nth_finger(
@@ -699,10 +733,12 @@ def _closure_stage(
             cone_edges=cone_edges,
             center=info.center_of_mass,
             torque_scale=info.torque_scale,
-            method=method,  # type: ignore[arg-type]
+            method=method,
             bases=bases,
-            selection=selection,  # type: ignore[arg-type]
+            selection=selection,
             seed=seed,
+            friction_model=friction_model,
+            torsional_friction=torsional_friction,
             tol=tol,
         )
     except DegenerateContactsError as exc:
@@ -716,7 +752,12 @@ def _closure_stage(
         warnings.append(
             "the fixed contacts are already force closure: every candidate completes it"
         )
-    if fc.uncertified:
+    if fc.uncertified and fc.friction_model == "coulomb":
+        warnings.append(
+            f"{fc.uncertified} candidates with a positive conic margin failed the certificate "
+            "check and count as not force closure"
+        )
+    elif fc.uncertified:
         warnings.append(f"{fc.uncertified} feasible candidates have no certificate basis")
     return fc, _Closure(feasible_mask, margin, tuple(warnings))
 
@@ -773,27 +814,55 @@ def _ranking_stage(
     req: _Options,
     warnings: list[str],
     tol: Tolerances,
-) -> tuple[IntArray, FloatArray, int]:
+) -> tuple[IntArray, FloatArray, FloatArray | None, int]:
     """The top ``k`` of the collision-free feasible candidates by epsilon (branch-and-bound)
-    or by margin: their candidate positions, epsilons and the number of hulls computed."""
+    or by margin: their candidate positions, epsilons (Coulomb: the lower bounds, and the upper
+    bounds; None when linearised) and the number of hulls computed."""
     pool, ids, k, n_threads = col.pool, cand.ids, req.k, req.n_threads
     if len(col.feas) == 0:
         warnings.append("no candidate completes force closure with the fixed contacts")
     elif len(pool) == 0:
         warnings.append("every force-closure candidate collides")
     rng = np.random.default_rng(req.seed)
-    if fc.fixed_wrenches is not None:
+    coulomb = fc.friction_model == "coulomb"
+    gamma = fc.torsional_friction
+    outer_fixed = outer_cand = None
+    if coulomb:
+        fixed_w, outer_fixed = coulomb_wrench_sets(
+            fp, fn, fc.friction, fc.cone_edges, gamma, fc.center, fc.torque_scale
+        )
+        fixed_w, outer_fixed = fixed_w.reshape(-1, 6), outer_fixed.reshape(-1, 6)
+    elif fc.fixed_wrenches is not None:
         fixed_w = fc.fixed_wrenches
     else:
         fixed_w = primitive_wrenches(
-            fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale
+            fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale, gamma
         ).reshape(-1, 6)
     if not len(pool):
-        return np.zeros(0, dtype=np.intp), np.zeros(0), 0
-    cand_w = primitive_wrenches(
-        cand.pts[pool], cand.nrm[pool], fc.friction, fc.cone_edges, fc.center, fc.torque_scale
+        return np.zeros(0, dtype=np.intp), np.zeros(0), None, 0
+    if coulomb:
+        cand_w, outer_cand = coulomb_wrench_sets(
+            cand.pts[pool],
+            cand.nrm[pool],
+            fc.friction,
+            fc.cone_edges,
+            gamma,
+            fc.center,
+            fc.torque_scale,
+        )
+    else:
+        cand_w = primitive_wrenches(
+            cand.pts[pool],
+            cand.nrm[pool],
+            fc.friction,
+            fc.cone_edges,
+            fc.center,
+            fc.torque_scale,
+            gamma,
+        )
+    cone_facets = (
+        fc.fixed_cone.facets if fc.fixed_cone is not None and not coulomb else np.zeros((0, 6))
     )
-    cone_facets = fc.fixed_cone.facets if fc.fixed_cone is not None else np.zeros((0, 6))
     # OpenBLAS worker threads spin for a while after each product and would compete with
     # the qhull threads for the cores: keep BLAS single-threaded while ranking.
     with single_threaded_blas():
@@ -807,7 +876,13 @@ def _ranking_stage(
                 fixed_w, cand_w[chosen], n_threads, executor=_executor(n_threads)
             )
             n_hulls = len(chosen)
-    return pool[chosen], eps, n_hulls
+        eps_up = None
+        if outer_fixed is not None and outer_cand is not None:
+            eps_up, _, _ = grasp_epsilons(
+                outer_fixed, outer_cand[chosen], n_threads, executor=_executor(n_threads)
+            )
+            n_hulls += len(chosen)
+    return pool[chosen], eps, eps_up, n_hulls
 
 
 def _details_stage(
@@ -817,6 +892,7 @@ def _details_stage(
     margin: FloatArray,
     top: IntArray,
     eps: FloatArray,
+    eps_up: FloatArray | None,
     tol: Tolerances,
 ) -> list[Grasp]:
     """The ranked grasps: min friction, robustness (distance to the nearest tested
@@ -824,7 +900,33 @@ def _details_stage(
     ids, pts, nrm, t_idx = cand.ids, cand.pts, cand.nrm, cand.t_idx
     # position of each top candidate among the tested ones (the engine's arrays)
     where = np.searchsorted(t_idx, top)
-    if fc.fixed_cone is not None and len(top):
+    gamma = fc.torsional_friction
+    if fc.friction_model == "coulomb" and len(top):
+        assert fc.fixed_points is not None and fc.fixed_normals is not None
+        mf = coulomb_min_friction_of(
+            fc.fixed_points,
+            fc.fixed_normals,
+            pts[top],
+            nrm[top],
+            fc.friction,
+            gamma,
+            fc.center,
+            fc.torque_scale,
+            np.ones(len(top), dtype=bool),
+        )
+    elif fc.fixed_cone is not None and gamma > 0 and len(top):
+        mf = prism_min_friction(
+            fc.fixed_cone,
+            pts[top],
+            nrm[top],
+            fc.friction,
+            fc.cone_edges,
+            gamma / fc.torque_scale,
+            fc.center,
+            fc.torque_scale,
+            tol,
+        )
+    elif fc.fixed_cone is not None and len(top):
         mf = _min_friction(
             fc.fixed_cone,
             pts[top],
@@ -853,9 +955,14 @@ def _details_stage(
             margin=float(margin[i]),
             min_friction=float(mf[r]),
             robustness=float(robust[r]),
-            certificate=fc.certificate(int(w)),
+            certificate=fc.coulomb_certificate(int(w))
+            if fc.friction_model == "coulomb"
+            else fc.certificate(int(w)),
             collision_free=bool(col.collision_free[i]) if checked else None,
             clearance=float(col.clearance[i]) if checked else None,
+            epsilon_upper=None
+            if eps_up is None
+            else (max(float(eps_up[r]), 0.0) if math.isfinite(eps_up[r]) else math.nan),
         )
         for r, (i, w) in enumerate(zip(top, where, strict=True))
     ]
