@@ -11,6 +11,7 @@ mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
+from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -35,6 +36,8 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "CoulombCertificate",
+    "CoulombCheck",
     "DegenerateContactsError",
     "Epsilon",
     "FingerModel",
@@ -61,4 +64,5 @@ __all__ = [
     "run_plan",
     "snap_contacts",
     "verify_certificate",
+    "verify_coulomb_certificate",
 ]

@@ -24,6 +24,7 @@ from planner.validation import (
     as_vector,
     bounded_float,
     bounded_int,
+    checked_torsional_friction,
     unit_normals,
 )
 
@@ -89,6 +90,7 @@ def verify_certificate(
     cone_edges: int,
     center: object,
     torque_scale: float,
+    torsional_friction: float = 0.0,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> CertificateCheck:
     """Re-check a certificate from scratch.
@@ -102,6 +104,9 @@ def verify_certificate(
     normal : (3,) float -- its outward normal
     friction, cone_edges, center, torque_scale
         As given to :func:`planner.nth_finger`.
+    torsional_friction : float, metres
+        Soft fingers linearised (edge indices then run to ``2 m``, the ``-gamma`` ones from
+        ``m``; the wrench may add a torsion ``s n_in / rho`` with ``|s| <= gamma n_in . f``).
 
     Returns
     -------
@@ -115,6 +120,8 @@ def verify_certificate(
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
     rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+    gamma = checked_torsional_friction(torsional_friction)
+    n_gen = 2 * m if gamma > 0 else m
     reasons: list[str] = []
     basis = np.asarray(certificate.basis)
     g = np.asarray(certificate.wrench, dtype=np.float64)
@@ -127,11 +134,11 @@ def verify_certificate(
         return CertificateCheck(False, ("wrench and coefficients must be finite",), np.nan)
     if basis[:, 0].min() < 0 or basis[:, 0].max() >= len(fp) or basis[:, 1].min() < 0:
         return CertificateCheck(False, ("basis names a contact or edge out of range",), np.nan)
-    if basis[:, 1].max() >= m:
+    if basis[:, 1].max() >= n_gen:
         return CertificateCheck(False, ("basis names a contact or edge out of range",), np.nan)
     if len({(int(a), int(b)) for a, b in basis}) != 6:
         return CertificateCheck(False, ("basis repeats a wrench",), np.nan)
-    wrenches = primitive_wrenches(fp, fn, mu, m, c, rho)
+    wrenches = primitive_wrenches(fp, fn, mu, m, c, rho, gamma)
     mat = wrenches[basis[:, 0], basis[:, 1]].T
     try:
         inv = np.linalg.inv(mat)
@@ -144,8 +151,15 @@ def verify_certificate(
     force = g[:3]
     scale = max(float(np.linalg.norm(g)), 1e-300)
     torque = np.cross(p - c, force) / rho
-    if np.linalg.norm(torque - g[3:]) > 1e-9 * scale:
+    extra = g[3:] - torque
+    n_in = -n[0]
+    twist = float(extra @ n_in)  # soft fingers: the torsion s / rho about the inward normal
+    if gamma == 0:
+        twist = 0.0
+    if np.linalg.norm(extra - twist * n_in) > 1e-9 * scale:
         reasons.append("the wrench's torque is not (p - c) x f / rho for its force f")
+    if abs(twist) * rho > gamma * float(force @ n_in) + 1e-9 * scale * rho:
+        reasons.append("the wrench's torsion exceeds gamma times its normal force")
     edges = friction_cone_edges(n, mu, m)[0]
     _, residual = nnls(edges.T, force)
     if residual > 1e-9 * max(float(np.linalg.norm(force)), 1e-300):
