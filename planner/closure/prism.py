@@ -21,6 +21,7 @@ affine over the fixed cone's facets ``a_f``. The rules, with the same tolerances
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from planner._types import FloatArray, Normals, Points
@@ -39,6 +40,8 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
 
 _CHUNK_FLOATS = 4_000_000
+#: undecided candidates per block-diagonal LP
+_LP_BATCH = 128
 
 
 def prism_vertices(friction: float, cone_edges: int, gamma: float) -> FloatArray:
@@ -114,36 +117,71 @@ def prism_exact_test(
         margin[idx[accept]] = best_val[accept]
         decided[idx[accept]] = VERTEX_ACCEPT
         decided[idx[reject]] = FACET_REJECT
-        for j in np.flatnonzero(~accept & ~reject):
-            i = int(idx[j])
-            hf = h[j]  # (4, F)
-            # variables (x1, x2, s, t): max t, t - h_f(y) <= 0, dirs @ x <= mu dist, |s| <= g
-            a_ub = np.vstack(
+        amb = np.flatnonzero(~accept & ~reject)
+        for start_lp in range(0, len(amb), _LP_BATCH):
+            part = amb[start_lp : start_lp + _LP_BATCH]
+            t_opt, y = _prism_lps(h[part], dirs, friction * dist, gamma)
+            hv = h[part]
+            value = (hv[:, 0, :] + np.einsum("ck,ckf->cf", y, hv[:, 1:, :])).min(axis=1)
+            ok = (t_opt > 2.0 * tol.strict) & (value > tol.strict)
+            rows = idx[part]
+            feasible[rows[ok]] = True
+            witness[rows[ok]] = y[ok]
+            margin[rows[ok]] = value[ok]
+            decided[rows] = np.where(ok, CLIP_ACCEPT, CLIP_REJECT)
+    return ExactOutcome(feasible, margin, witness, decided)
+
+
+def _prism_lps(
+    h: FloatArray, dirs: FloatArray, radius: float, gamma: float
+) -> tuple[FloatArray, FloatArray]:
+    """``max t : h_f(y) >= t, dirs @ x <= radius, |s| <= gamma`` for c candidates at once.
+
+    Parameters
+    ----------
+    h : (c, 4, F) float
+        ``h_f(y) = h[0] + y . h[1:]`` per candidate.
+
+    Returns
+    -------
+    t : (c,) float
+    y : (c, 3) float
+        Optima and optimal points. The candidates' programs are independent, so they are solved
+        as one block-diagonal LP (one HiGHS call: its per-call overhead exceeds a small LP's
+        solve): the optimum of the sum is every block's optimum. (Cutting planes, starting
+        from the facets lowest on the prism's vertices, took more rounds than they saved.)
+    """
+    every = list(range(h.shape[2]))
+    return _block_lp(h, [every] * len(h), dirs, radius, gamma)
+
+
+def _block_lp(
+    h: FloatArray, active: list[list[int]], dirs: FloatArray, radius: float, gamma: float
+) -> tuple[FloatArray, FloatArray]:
+    """One block-diagonal HiGHS LP over each candidate's ``active`` facets (see
+    :func:`_prism_lps`); optima (c,) and points (c, 3)."""
+    c = len(h)
+    n_dir = len(dirs)
+    blocks, rhs = [], []
+    for k in range(c):
+        hk = h[k][:, active[k]]  # (4, a)
+        blocks.append(
+            np.vstack(
                 [
-                    np.column_stack([-hf[1:].T, np.ones(hf.shape[1])]),
-                    np.column_stack([dirs, np.zeros((len(dirs), 2))]),
+                    np.column_stack([-hk[1:].T, np.ones(hk.shape[1])]),
+                    np.column_stack([dirs, np.zeros((n_dir, 2))]),
                 ]
             )
-            b_ub = np.concatenate([hf[0], np.full(len(dirs), friction * dist)])
-            res = linprog(
-                np.array([0.0, 0.0, 0.0, -1.0]),
-                A_ub=a_ub,
-                b_ub=b_ub,
-                bounds=[(None, None), (None, None), (-gamma, gamma), (None, None)],
-                method="highs",
-            )
-            if res.status != 0 or res.x is None:
-                raise SolverError(f"HiGHS: the prism program ended with status {res.status}")
-            y = res.x[:3]
-            value = float((hf[0] + y @ hf[1:]).min())
-            if -res.fun > 2.0 * tol.strict and value > tol.strict:
-                feasible[i] = True
-                witness[i] = y
-                margin[i] = value
-                decided[i] = CLIP_ACCEPT
-            else:
-                decided[i] = CLIP_REJECT
-    return ExactOutcome(feasible, margin, witness, decided)
+        )
+        rhs.append(np.concatenate([hk[0], np.full(n_dir, radius)]))
+    a_ub = sp.block_diag(blocks, format="csc")
+    cost = np.tile([0.0, 0.0, 0.0, -1.0], c)
+    bounds = [(None, None), (None, None), (-gamma, gamma), (None, None)] * c
+    res = linprog(cost, A_ub=a_ub, b_ub=np.concatenate(rhs), bounds=bounds, method="highs")
+    if res.status != 0 or res.x is None:
+        raise SolverError(f"HiGHS: the prism program ended with status {res.status}")
+    x = res.x.reshape(c, 4)
+    return x[:, 3].copy(), x[:, :3].copy()
 
 
 def prism_min_friction(
