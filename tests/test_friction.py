@@ -457,3 +457,49 @@ def test_the_readme_friction_example() -> None:
     last = ast.parse(code).body[-1]
     assert isinstance(last, ast.Expr)
     assert eval(compile(ast.Expression(last.value), "README.md", "eval"), ns) is True
+
+
+def test_coulomb_min_friction_is_the_threshold(sphere) -> None:  # type: ignore[no-untyped-def]
+    """A candidate of friction mu_c under friction mu is one whose tangent columns are scaled by
+    mu_c / mu (f_t -> f_t mu / mu_c maps one cone onto the other): the margin program is
+    positive just above the minimum and negative just below (hard and soft)."""
+    v, n, c, rho = sphere
+    idx = _pick(v, n, c, rho, np.random.default_rng(12))
+    for gamma in (0.0, 0.004):
+        soft = gamma > 0
+        res = nth_finger(
+            v[idx],
+            n[idx],
+            v,
+            n,
+            friction=MU,
+            center=c,
+            torque_scale=rho,
+            friction_model="coulomb",
+            torsional_friction=gamma,
+        )
+        ok = np.flatnonzero(res.feasible)[:8]
+        fixed = contact_basis(v[idx], n[idx], c, rho, soft)
+        cand = contact_basis(v[ok], n[ok], c, rho, soft)
+        mf = coulomb_min_friction(fixed, cand, MU, gamma / rho)
+        for j, mu_c in enumerate(mf):
+            if mu_c < 1e-3:
+                continue
+            for factor, sign in ((1.02, 1.0), (0.98, -1.0)):
+                scaled = cand[j : j + 1].copy()
+                scaled[:, 1:] *= mu_c * factor / MU  # the tangents and (soft) the torsion
+                t, _ = coulomb_margins(fixed, scaled, MU, gamma / rho)
+                assert sign * t[0] > 0, (gamma, mu_c, factor, t[0])
+
+
+def test_soft_linearised_min_friction_is_below_the_hard_one(box) -> None:  # type: ignore[no-untyped-def]
+    mesh = OBJECTS["box602"]
+    v, n, c, rho = box
+    idx = _pick(v, n, c, rho, np.random.default_rng(13))
+    contacts = [[*v[i], *n[i]] for i in idx]
+    hard = {g.candidate: g.min_friction for g in plan(mesh, contacts, top_k=50).grasps}
+    soft = plan(mesh, contacts, top_k=50, torsional_friction=0.003)
+    both = [g for g in soft.grasps if g.candidate in hard]
+    assert both
+    for g in both:
+        assert 0.0 <= g.min_friction <= hard[g.candidate] + 1e-9
