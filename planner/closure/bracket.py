@@ -48,6 +48,11 @@ from planner.config import Tolerances
 INSCRIBED_ACCEPT, CONIC_ACCEPT, CIRCUMSCRIBED_REJECT, CONIC_REJECT, FIXED_CLOSURE = 5, 6, -3, -4, 4
 
 
+#: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
+#: ``cone_edges``: refining only the candidate costs no new fixed cone)
+REFINED_EDGES = 64
+
+
 def circumscribed_friction(friction: float, cone_edges: int) -> float:
     """The friction of the ``m``-edge polygon circumscribed about the circle of radius mu."""
     return friction / math.cos(math.pi / cone_edges)
@@ -144,13 +149,38 @@ def coulomb_test(
     inside, witness, depth = _inscribed(
         cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
     )
-    # 2. circumscribed: no solution there means none under Coulomb
+    # 2. circumscribed: no solution there means none under Coulomb; then both again with the
+    # candidate's polygon refined (the fixed cones unchanged) for the candidates still open
     maybe = ~inside
-    rejected = _circumscribed_rejects(
-        fp, fn, cp[maybe], cn[maybe], friction, cone_edges, gamma, center, torque_scale, tol
-    )
-    out.decided[np.flatnonzero(maybe)[rejected]] = CIRCUMSCRIBED_REJECT
-    maybe[np.flatnonzero(maybe)[rejected]] = False
+    for cand_edges in (cone_edges, REFINED_EDGES):
+        if cand_edges > cone_edges and not cone_in.full_space and maybe.any():
+            sub = np.flatnonzero(maybe)
+            res = exact_test(
+                cone_in, cp[sub], cn[sub], friction, cand_edges, center, torque_scale, tol
+            )
+            hit = sub[res.feasible]
+            inside[hit], witness[hit], depth[hit] = (
+                True,
+                res.witness[res.feasible],
+                res.margin[res.feasible],
+            )
+            maybe[hit] = False
+        sub = np.flatnonzero(maybe)
+        rejected = _circumscribed_rejects(
+            fp,
+            fn,
+            cp[sub],
+            cn[sub],
+            friction,
+            cone_edges,
+            cand_edges,
+            gamma,
+            center,
+            torque_scale,
+            tol,
+        )
+        out.decided[sub[rejected]] = CIRCUMSCRIBED_REJECT
+        maybe[sub[rejected]] = False
 
     # certificates of the inscribed acceptances (strictly interior linearised witnesses)
     acc = np.flatnonzero(inside)
@@ -255,14 +285,17 @@ def _circumscribed_rejects(
     cn: FloatArray,
     friction: float,
     cone_edges: int,
+    cand_edges: int,
     gamma: float,
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances,
 ) -> BoolArray:
-    """(U,) bool: the candidates the circumscribed linearisation rejects (the polygon of
-    friction ``mu / cos(pi / m)``; soft fingers: its prism with ``+-gamma'``)."""
+    """(U,) bool: the candidates the circumscribed linearisation rejects (the fixed contacts'
+    polygons of friction ``mu / cos(pi / m)``, the candidate's of ``cand_edges`` edges
+    circumscribed too; soft fingers: their prisms with ``+-gamma'``)."""
     mu_out = circumscribed_friction(friction, cone_edges)
+    mu_cand = circumscribed_friction(friction, cand_edges)
     flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale, gamma).reshape(
         -1, 6
     )
@@ -271,10 +304,10 @@ def _circumscribed_rejects(
         return np.zeros(len(cp), dtype=bool)
     if gamma > 0:
         res = prism_exact_test(
-            cone_out, cp, cn, mu_out, cone_edges, gamma / torque_scale, center, torque_scale, tol
+            cone_out, cp, cn, mu_cand, cand_edges, gamma / torque_scale, center, torque_scale, tol
         )
     else:
-        res = exact_test(cone_out, cp, cn, mu_out, cone_edges, center, torque_scale, tol)
+        res = exact_test(cone_out, cp, cn, mu_cand, cand_edges, center, torque_scale, tol)
     return ~res.feasible
 
 
