@@ -275,6 +275,12 @@ PLAN_EXAMPLES: dict[str, Any] = {
         "summary": "The same cube as a base64 binary STL file",
         "value": {"mesh": {"data": CUBE_STL_BASE64, "format": "stl"}, **_CUBE_PLAN},
     },
+    "coulomb-soft": {
+        "summary": "The demo plan under the true friction law, with soft fingertips",
+        "description": "Coulomb cones (verdicts exact for them, certificates are contact "
+        "forces) and a torsional friction of 5 mm.",
+        "value": {**_PLAN_EXAMPLE, "friction_model": "coulomb", "torsional_friction": 0.005},
+    },
 }
 
 
@@ -416,6 +422,12 @@ FC_EXAMPLES: dict[str, Any] = {
     "two-fingers": {
         "summary": "Two fingertips on the demo torus (not force closure: 200, false)",
         "value": {**_FC_EXAMPLE, "contacts": _FC_EXAMPLE["contacts"][:2]},
+    },
+    "coulomb": {
+        "summary": "The four demo fingertips under the true friction law (force closure)",
+        "description": "The epsilon comes as an interval (`epsilon`, `epsilon_upper`) and "
+        "the certificate as contact forces.",
+        "value": {**_FC_EXAMPLE, "friction_model": "coulomb"},
     },
 }
 
