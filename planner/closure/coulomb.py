@@ -147,25 +147,41 @@ class _Program:
             row += d
         self.a = sp.csc_matrix((vals, (rows, cols)), shape=(row, n_var))
         self.a.sort_indices()
+        self.b = np.array(b)
+        self.cones = cones
         # where the candidate's G entries sit in a.data (column-major, rows 0..5 first)
         self.slots = np.array(
             [self.a.indptr[j] + np.arange(6) for j in range(k * d, n_c * d)], dtype=np.intp
         )
-        q = np.zeros(n_var)
+        self.q = q = np.zeros(n_var)
         q[t_col] = -1.0 if objective == "margin" else 1.0
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False
         self.solver = clarabel.DefaultSolver(
-            sp.csc_matrix((n_var, n_var)), q, self.a, np.array(b), cones, settings
+            sp.csc_matrix((n_var, n_var)), q, self.a, self.b, cones, settings
         )
 
     def solve(self, cand: FloatArray) -> tuple[str, float, FloatArray]:
         """Status, optimum ``t*`` and local forces (k + 1, d) for a candidate's columns (d, 6)."""
         data = self.a.data.copy()
         data[self.slots] = cand
-        self.solver.update(A=sp.csc_matrix((data, self.a.indices, self.a.indptr), self.a.shape))
+        a = sp.csc_matrix((data, self.a.indices, self.a.indptr), self.a.shape)
+        self.solver.update(A=a)
         sol = self.solver.solve()
+        if str(sol.status) not in _OK:
+            # once more from scratch, more regularised and patient (a hard instance, not a
+            # verdict: the caller raises if this fails too)
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            settings.presolve_enable = False
+            settings.max_iter = 500
+            settings.static_regularization_constant = 1e-7
+            settings.iterative_refinement_max_iter = 50
+            n_var = a.shape[1]
+            sol = clarabel.DefaultSolver(
+                sp.csc_matrix((n_var, n_var)), self.q, a, self.b, self.cones, settings
+            ).solve()
         x = np.array(sol.x)
         return str(sol.status), float(x[-1]), x[:-1].reshape(self.k + 1, self.d)
 
