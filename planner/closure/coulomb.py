@@ -59,6 +59,7 @@ __all__ = [
 ]
 
 _OK = ("Solved", "AlmostSolved")
+_INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
 
 
 def contact_basis(
@@ -208,7 +209,9 @@ def coulomb_margins(
     Returns
     -------
     t : (V,) float
-        The optimum ``t*`` (dimensionless: slack of a unit total normal force).
+        The optimum ``t*`` (dimensionless: slack of a unit total normal force); ``-inf`` where
+        no balanced forces have a positive total normal force (the program is infeasible:
+        certainly not force closure).
     forces : (V, k + 1, d) float
         The optimal local forces, fixed contacts first.
 
@@ -227,7 +230,11 @@ def coulomb_margins(
     prog = _Program(fixed, friction, 1.0, "margin")
     for i in range(n):
         status, t[i], forces[i] = prog.solve(candidates[i])
-        if status not in _OK:
+        if status in _INFEASIBLE:
+            # no balanced forces with a positive total normal force at all (clarabel's Farkas
+            # certificate): certainly not force closure
+            t[i], forces[i] = -np.inf, 0.0
+        elif status not in _OK:
             raise SolverError(f"clarabel: the Coulomb margin program ended with {status}")
     if d == 4:
         forces[..., 3] *= gamma
