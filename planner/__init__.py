@@ -2,8 +2,8 @@
 
 Given n-1 fixed fingertip contacts on an object, decide where the n-th finger can go so that the
 grasp is force closure: the paper's fast sufficient test, an exact complete mode, checkable
-certificates and the Ferrari-Canny quality. Units are metres in the object frame, normals point
-outward.
+certificates and the Ferrari-Canny quality; and whole n-finger grasps synthesised from nothing
+(:func:`synthesize`). Units are metres in the object frame, normals point outward.
 
 This module is the public API: everything a caller needs is importable from ``planner``
 itself. The layout behind it (README, Layout): ``planner.closure`` is wrench-space
@@ -29,6 +29,7 @@ from planner.pipeline.export import export_heatmap
 from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp
 from planner.pipeline.params import PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
+from planner.pipeline.synthesis import SynthesisResult, SynthesizedGrasp, synthesize
 
 __all__ = [
     "DEFAULT_TOLERANCES",
@@ -53,6 +54,8 @@ __all__ = [
     "Plane",
     "PlannerError",
     "SolverError",
+    "SynthesisResult",
+    "SynthesizedGrasp",
     "Tolerances",
     "evaluate_grasp",
     "export_heatmap",
@@ -63,6 +66,7 @@ __all__ = [
     "plan",
     "run_plan",
     "snap_contacts",
+    "synthesize",
     "verify_certificate",
     "verify_coulomb_certificate",
 ]

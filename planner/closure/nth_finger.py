@@ -30,6 +30,7 @@ from planner.closure.bases import (
 )
 from planner.closure.bracket import coulomb_test
 from planner.closure.certificates import Certificate
+from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
@@ -228,11 +229,6 @@ class NthFingerResult:
             if cert is not None:
                 out[int(i)] = cert
         return out
-
-
-def _rank(wrenches: FloatArray, tol: Tolerances) -> int:
-    sv = np.linalg.svd(wrenches, compute_uv=False)
-    return int((sv > tol.rank * sv[0]).sum()) if sv.size and sv[0] > 0 else 0
 
 
 def _select(
@@ -698,7 +694,7 @@ def _fixed_wrenches(q: _Query, tol: Tolerances) -> FloatArray:
     gamma = q.gamma if q.model == "linearized" else 0.0  # Coulomb: the inscribed hard cone
     fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho, gamma)
     flat: FloatArray = fixed.reshape(-1, 6)
-    rank = _rank(flat, tol)
+    rank = wrench_rank(flat, tol)
     if rank < 6:
         raise DegenerateContactsError(
             "fixed_points",

@@ -13,7 +13,6 @@ comes with ``value = nan``.
 
 from __future__ import annotations
 
-import enum
 import math
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -21,10 +20,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import ConvexHull, QhullError
 
 from planner._types import FloatArray, Wrenches
 from planner.closure.classic import HullStatus, HullTest, hull_force_closure
+from planner.closure.hull import JOGGLE_FIRST, hull_facets
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.limits import (
@@ -56,27 +55,11 @@ __all__ = [
 COULOMB_QUALITY_EDGES = 16
 
 
-class QualityStatus(enum.Enum):
-    """How an :class:`Epsilon` was obtained."""
-
-    #: The hull was computed; ``value`` is the epsilon (0.0 when not force closure).
-    OK = "ok"
-    #: The wrenches have rank < 6: certainly not force closure, ``value`` is 0.0.
-    RANK_DEFICIENT = "rank_deficient"
-    #: qhull failed even with joggled input: the epsilon is unknown, ``value`` is ``nan``.
-    QHULL_ERROR = "qhull_error"
-
-
-try:  # the class ConvexHull wraps (see _hull_facets)
-    from scipy.spatial._qhull import _Qhull as _QHULL
-except ImportError:  # pragma: no cover - scipy without it: ConvexHull
-    _QHULL = None
-
-_FROM_HULL = {
-    HullStatus.OK: QualityStatus.OK,
-    HullStatus.RANK_DEFICIENT: QualityStatus.RANK_DEFICIENT,
-    HullStatus.QHULL_ERROR: QualityStatus.QHULL_ERROR,
-}
+#: How an :class:`Epsilon` was obtained: the status of the hull it was read from (one enum, the
+#: same three cases): ``OK``, the hull was computed and ``value`` is the epsilon (0.0 when not
+#: force closure); ``RANK_DEFICIENT``, rank < 6, certainly not force closure, ``value`` 0.0;
+#: ``QHULL_ERROR``, qhull failed even with joggled input, ``value`` is ``nan``.
+QualityStatus = HullStatus
 
 
 @dataclass(frozen=True)
@@ -117,7 +100,7 @@ def _epsilon_of_hull(test: HullTest, torque_scale: float | None) -> Epsilon:
     return Epsilon(
         value=value,
         force_closure=test.force_closure,
-        status=_FROM_HULL[test.status],
+        status=test.status,
         torque_scale=torque_scale,
         message=test.message,
     )
@@ -291,40 +274,14 @@ def _hull_epsilon(
     """
     normals = np.zeros((nearest, wrenches.shape[1]))
     vertices = np.full((nearest, wrenches.shape[1]), -1, dtype=np.intp)
-    for options in ("QJ", None):
-        try:
-            eq, simplices = _hull_facets(wrenches, options)
-        except (QhullError, ValueError):
-            continue
-        order = np.argsort(-eq[:, -1], kind="stable")[:nearest]
-        normals[: len(order)] = eq[order, :-1]
-        vertices[: len(order)] = simplices[order]
-        return -float(eq[order[0], -1]), normals, vertices
-    return math.nan, normals, vertices
-
-
-def _hull_facets(
-    points: FloatArray, options: str | None
-) -> tuple[FloatArray, npt.NDArray[np.intp]]:
-    """Facet equations ``(F, d + 1)`` and vertex indices ``(F, d)`` of the (triangulated) hull.
-
-    The same qhull call as :class:`scipy.spatial.ConvexHull`, made through the class it wraps
-    so as to skip what the epsilon does not use (facet areas and the volume, computed for every
-    facet: about a quarter of the time for 32 points in 6D); ``ConvexHull`` itself where that
-    class is not available.
-    """
-    if _QHULL is None:
-        hull = ConvexHull(points, qhull_options=options)
-        return hull.equations, hull.simplices
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[0] < pts.shape[1] + 1:
-        raise ValueError(f"a hull in {pts.shape[1]}D needs at least {pts.shape[1] + 1} points")
-    qhull = _QHULL(b"i", pts, None if options is None else options.encode(), b"Qt")
-    try:
-        simplices, _neighbors, equations, _coplanar, _good = qhull.get_simplex_facet_array()
-    finally:
-        qhull.close()
-    return equations, simplices
+    run = hull_facets(wrenches, JOGGLE_FIRST)
+    if run.result is None:
+        return math.nan, normals, vertices
+    eq, simplices = run.result
+    order = np.argsort(-eq[:, -1], kind="stable")[:nearest]
+    normals[: len(order)] = eq[order, :-1]
+    vertices[: len(order)] = simplices[order]
+    return -float(eq[order[0], -1]), normals, vertices
 
 
 def grasp_epsilons(

@@ -300,8 +300,8 @@ def finger_report(
     fixed_object_ok = ~_hits_object(mesh_object, f0 + lift * fn, fa, finger)
 
     finger_d = _segment_distance(c0[:, None], c1[:, None], f0[None], f1[None]) - 2.0 * r
-    obstacle_d = obstacle_distances(c0, c1, r, obs)
-    fixed_obstacle_d = obstacle_distances(f0, f1, r, obs)
+    obstacle_d = capsule_obstacle_distances(c0, c1, r, obs)
+    fixed_obstacle_d = capsule_obstacle_distances(f0, f1, r, obs)
     mutual = _segment_distance(f0[:, None], f1[:, None], f0[None], f1[None]) - 2.0 * r
     np.fill_diagonal(mutual, np.inf)
 
@@ -334,6 +334,63 @@ def finger_report(
         fixed_clearance=np.minimum(fixed_obstacle_min, fixed_mutual_min),
         warnings=tuple(notes),
     )
+
+
+def finger_distances(
+    points_a: Any, normals_a: Any, points_b: Any, normals_b: Any, finger: FingerModel
+) -> FloatArray:
+    """Signed distances between fingers of the same model, each approaching along its normal.
+
+    The finger-to-finger part of :func:`check_fingers` on its own (no object, no obstacles),
+    for callers that place several fingers at once (:mod:`planner.pipeline.synthesis`).
+
+    Parameters
+    ----------
+    points_a, normals_a : (A, 3) float, metres / outward normals
+    points_b, normals_b : (B, 3) float, metres / outward normals
+    finger : FingerModel
+
+    Returns
+    -------
+    (A, B) float, metres
+        Distance between the capsules of finger ``a`` and finger ``b``; negative is an overlap.
+    """
+    if not isinstance(finger, FingerModel):
+        raise InputError("finger", f"expected a FingerModel; got {type(finger).__name__}")
+    pa = _rows(points_a, "points_a")
+    na = _normals(normals_a, "normals_a", len(pa))
+    pb = _rows(points_b, "points_b")
+    nb = _normals(normals_b, "normals_b", len(pb))
+    a0, a1 = _axis(pa, na, na, finger)
+    b0, b1 = _axis(pb, nb, nb, finger)
+    return _segment_distance(a0[:, None], a1[:, None], b0[None], b1[None]) - 2.0 * finger.radius
+
+
+def obstacle_distances(
+    points: Any, normals: Any, finger: FingerModel | None, obstacles: Sequence[Plane | Box]
+) -> FloatArray:
+    """Signed distances from fingers (or, without a finger model, from bare contact points) to
+    each obstacle: the obstacle part of :func:`check_fingers` on its own.
+
+    Parameters
+    ----------
+    points, normals : (V, 3) float, metres / outward normals
+    finger : FingerModel or None
+        None: the contact points themselves (radius 0, no link).
+    obstacles : sequence of Plane or Box
+
+    Returns
+    -------
+    (V, m) float, metres
+        Negative is an overlap (a point inside the obstacle).
+    """
+    obs = _as_obstacles(obstacles)
+    p = _rows(points, "points")
+    n = _normals(normals, "normals", len(p))
+    if finger is None:
+        return capsule_obstacle_distances(p, p, 0.0, obs)
+    c0, c1 = _axis(p, n, n, finger)
+    return capsule_obstacle_distances(c0, c1, finger.radius, obs)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -538,7 +595,7 @@ def _segment_box_distance(c0: FloatArray, c1: FloatArray, box: Box) -> FloatArra
     return np.asarray(np.minimum(np.minimum(f1, f2), ends), dtype=np.float64)
 
 
-def obstacle_distances(
+def capsule_obstacle_distances(
     c0: FloatArray, c1: FloatArray, radius: float, obstacles: tuple[Plane | Box, ...]
 ) -> FloatArray:
     """(n, m) signed distances, metres, from capsules ``[c0, c1]`` ((n, 3) each) of radius

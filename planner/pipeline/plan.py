@@ -32,8 +32,7 @@ from __future__ import annotations
 import math
 import os
 import threading
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -41,7 +40,7 @@ from typing import Any, Literal
 
 import numpy as np
 import trimesh
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
 from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
@@ -51,13 +50,20 @@ from planner.closure.certificates import Certificate
 from planner.closure.cone import cone_derived, cone_key
 from planner.closure.coulomb import CoulombCertificate
 from planner.closure.exact import min_friction as _min_friction
+from planner.closure.hull import JOGGLE_FIRST, convex_hull
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.prism import prism_min_friction
 from planner.closure.quality import coulomb_wrench_sets, grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.geometry.collision import Box, FingerModel, Plane, check_fingers, obstacle_distances
+from planner.geometry.collision import (
+    Box,
+    FingerModel,
+    Plane,
+    capsule_obstacle_distances,
+    check_fingers,
+)
 from planner.geometry.contacts import (
     DUPLICATE_FRACTION,
     Contact,
@@ -68,6 +74,7 @@ from planner.geometry.contacts import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
 from planner.pipeline.params import PlanParams
+from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.validation import (
     bounded_int,
     choice,
@@ -86,8 +93,6 @@ _TRANSPLANT_ROWS = 128
 _BATCH_PER_THREAD = 1
 #: significant digits kept for ranking (ties then break by candidate index)
 _RANK_DIGITS = 12
-
-Progress = Callable[[str, float], None]
 
 
 @dataclass(frozen=True)
@@ -277,10 +282,10 @@ def _order(values: FloatArray, ids: IntArray) -> IntArray:
 
 def _hull_normals(points: FloatArray) -> FloatArray:
     """(F, 6) float: facet normals of the hull of ``points`` (none when qhull fails)."""
-    try:
-        return np.asarray(ConvexHull(points, qhull_options="QJ").equations[:, :-1])
-    except (QhullError, ValueError):
+    hull = convex_hull(points, JOGGLE_FIRST).result
+    if hull is None:
         return np.zeros((0, points.shape[1]))
+    return np.asarray(hull.equations[:, :-1])
 
 
 def _transplanted_bounds(
@@ -508,7 +513,7 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
-    clock = _Stopwatch(progress)
+    clock = Stopwatch(progress)
     info = as_mesh_info(mesh)
     clock.stage("mesh")
     req = _checked_options(candidates, samples, top_k, rank_by, seed, threads, finger, obstacles)
@@ -567,25 +572,6 @@ def plan(
 
 # ----------------------------------------------------------------------------------------------
 # the stages of plan()
-
-
-class _Stopwatch:
-    """Milliseconds per stage (reported to ``progress`` as each ends) and in total."""
-
-    def __init__(self, progress: Progress | None) -> None:
-        self.progress = progress
-        self.times: dict[str, float] = {}
-        self.t0 = self.last = time.perf_counter()
-
-    def stage(self, name: str) -> None:
-        now = time.perf_counter()
-        self.times[name] = (now - self.last) * 1e3
-        self.last = now
-        if self.progress is not None:
-            self.progress(name, self.times[name])
-
-    def finish(self) -> None:
-        self.times["total"] = (time.perf_counter() - self.t0) * 1e3
 
 
 @dataclass(frozen=True)
@@ -796,7 +782,7 @@ def _collision_stage(
         clearance[feas] = report.clearance
         warnings.extend(report.warnings)
     elif obs and len(feas):
-        d = obstacle_distances(pts[feas], pts[feas], 0.0, obs)
+        d = capsule_obstacle_distances(pts[feas], pts[feas], 0.0, obs)
         nearest = np.min(d, axis=1, initial=np.inf)
         collision_free[feas] = nearest >= 0.0
         clearance[feas] = nearest
