@@ -145,42 +145,13 @@ def coulomb_test(
     cand_basis = contact_basis(cp, cn, center, torque_scale, soft)
     out = _Work(fixed_basis, cand_basis, friction, gp, tol)
 
-    # 1. inscribed: a solution there is a Coulomb solution
-    inside, witness, depth = _inscribed(
-        cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
+    # 1. inscribed: a solution there is a Coulomb solution; 2. circumscribed: no solution
+    # there means none under Coulomb
+    inside, witness, depth, rejected = _brackets(
+        cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol
     )
-    # 2. circumscribed: no solution there means none under Coulomb; then both again with the
-    # candidate's polygon refined (the fixed cones unchanged) for the candidates still open
-    maybe = ~inside
-    for cand_edges in (cone_edges, REFINED_EDGES):
-        if cand_edges > cone_edges and not cone_in.full_space and maybe.any():
-            sub = np.flatnonzero(maybe)
-            res = exact_test(
-                cone_in, cp[sub], cn[sub], friction, cand_edges, center, torque_scale, tol
-            )
-            hit = sub[res.feasible]
-            inside[hit], witness[hit], depth[hit] = (
-                True,
-                res.witness[res.feasible],
-                res.margin[res.feasible],
-            )
-            maybe[hit] = False
-        sub = np.flatnonzero(maybe)
-        rejected = _circumscribed_rejects(
-            fp,
-            fn,
-            cp[sub],
-            cn[sub],
-            friction,
-            cone_edges,
-            cand_edges,
-            gamma,
-            center,
-            torque_scale,
-            tol,
-        )
-        out.decided[sub[rejected]] = CIRCUMSCRIBED_REJECT
-        maybe[sub[rejected]] = False
+    out.decided[rejected] = CIRCUMSCRIBED_REJECT
+    maybe = ~inside & ~rejected
 
     # certificates of the inscribed acceptances (strictly interior linearised witnesses)
     acc = np.flatnonzero(inside)
@@ -221,6 +192,56 @@ def coulomb_test(
         cone_in,
         flat_in,
     )
+
+
+def _brackets(
+    cone_in: FixedCone,
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
+    """The inscribed and circumscribed tests, then both again with only the candidate's
+    polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the candidates still
+    open: accepted (V,), witness (V, 2), margin (V,), rejected (V,)."""
+    inside, witness, depth = _inscribed(
+        cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
+    )
+    rejected = np.zeros(len(cp), dtype=bool)
+    for cand_edges in (cone_edges, REFINED_EDGES):
+        if cand_edges > cone_edges and not cone_in.full_space:
+            sub = np.flatnonzero(~inside & ~rejected)
+            res = exact_test(
+                cone_in, cp[sub], cn[sub], friction, cand_edges, center, torque_scale, tol
+            )
+            ok = res.feasible
+            inside[sub[ok]], witness[sub[ok]], depth[sub[ok]] = (
+                True,
+                res.witness[ok],
+                res.margin[ok],
+            )
+        sub = np.flatnonzero(~inside & ~rejected)
+        out = _circumscribed_rejects(
+            fp,
+            fn,
+            cp[sub],
+            cn[sub],
+            friction,
+            cone_edges,
+            cand_edges,
+            gamma,
+            center,
+            torque_scale,
+            tol,
+        )
+        rejected[sub[out]] = True
+    return inside, witness, depth, rejected
 
 
 def _inscribed(
