@@ -542,12 +542,12 @@ class GraspsRequest(Strict):
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
     friction_model: Annotated[
         Literal["linearized", "coulomb"],
-        Field(description="only 'linearized' is supported yet (422 otherwise)"),
+        Field(
+            description="only 'linearized': the search ranks by the linearised epsilon "
+            "(422 otherwise)"
+        ),
     ] = "linearized"
-    torsional_friction: Annotated[
-        float,
-        Field(ge=0, le=100, allow_inf_nan=False, description="only 0 (hard fingers) yet"),
-    ] = 0.0
+    torsional_friction: TorsionalFrictionField = 0.0
     finger: FingerIn | None = None
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
     candidates: GraspCandidatesIn = GraspCandidatesIn()

@@ -167,7 +167,7 @@ def test_the_cli_reports_bad_input(
         ({"candidates": {"source": "faces"}}, 422, "candidates.source", "validation"),
         ({"contacts": []}, 422, "contacts", "validation"),
         ({"friction_model": "coulomb"}, 422, "friction_model", "invalid-input"),
-        ({"torsional_friction": 0.01}, 422, "torsional_friction", "invalid-input"),
+        ({"torsional_friction": 1e-9}, 422, "torsional_friction", "invalid-input"),
         ({"mesh": {"id": "0123abcd"}}, 404, "mesh.id", "unknown-mesh"),
     ],
 )

@@ -407,7 +407,8 @@ def test_strategies_are_named(results: dict[str, SynthesisResult]) -> None:
         ({"cone_edges": 2}, "cone_edges"),
         ({"friction_model": "coulomb"}, "friction_model"),
         ({"friction_model": "elliptic"}, "friction_model"),
-        ({"torsional_friction": 0.01}, "torsional_friction"),
+        ({"torsional_friction": -0.01}, "torsional_friction"),
+        ({"torsional_friction": 1e-9}, "torsional_friction"),
         ({"torsional_friction": "x"}, "torsional_friction"),
         ({"strategy": "annealing"}, "strategy"),
         ({"candidates": "faces"}, "candidates"),
@@ -526,3 +527,47 @@ def test_the_readme_example_runs() -> None:
     exec(compile(source, "README.md", "exec"), scope)
     assert len(scope["result"].grasps) == 10
     assert scope["_valid"] is True
+
+
+def test_soft_fingers_synthesize_and_certify() -> None:
+    """Soft fingers (linearised): the synthesised grasps are force closure with the soft
+    wrenches, their certificates verify with the torsional friction, and the epsilon is that
+    of the larger wrench set (at least the hard one's on the same contacts)."""
+    from planner import synthesize, verify_certificate
+    from planner.closure.quality import ferrari_canny
+    from planner.geometry.objects import torus1225
+
+    mesh = torus1225()
+    res = synthesize(mesh, fingers=4, count=2, seed=0, torsional_friction=0.004, attempts=40)
+    assert res.grasps
+    c = np.asarray(mesh.center_mass)
+    for g in res.grasps:
+        pts, nrm = g.points, g.normals
+        j = g.certificate_finger
+        check = verify_certificate(
+            g.certificate,
+            pts,
+            nrm,
+            pts[j],
+            nrm[j],
+            friction=0.5,
+            cone_edges=8,
+            center=c,
+            torque_scale=res.torque_scale,
+            torsional_friction=0.004,
+        )
+        assert check.valid, check.reasons
+        soft = ferrari_canny(
+            pts,
+            nrm,
+            friction=0.5,
+            cone_edges=8,
+            center=c,
+            torque_scale=res.torque_scale,
+            torsional_friction=0.004,
+        )
+        hard = ferrari_canny(
+            pts, nrm, friction=0.5, cone_edges=8, center=c, torque_scale=res.torque_scale
+        )
+        assert soft.force_closure and soft.value >= hard.value
+        assert abs(g.epsilon - soft.value) < 1e-9

@@ -86,7 +86,7 @@ from planner.geometry.collision import (
 from planner.geometry.contacts import DUPLICATE_FRACTION
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.pipeline.stopwatch import Progress, Stopwatch
-from planner.validation import choice, int_at_least, positive_float
+from planner.validation import checked_torsional_friction, choice, int_at_least, positive_float
 
 __all__ = [
     "FRICTION_MODELS",
@@ -469,7 +469,11 @@ class _Search:
         self.out_of_time = False
         self.queries = 0
         self.hulls = 0
-        self.wrenches = primitive_wrenches(pts, nrm, friction, cone_edges, center, torque_scale)
+        self.wrenches = primitive_wrenches(
+            pts, nrm, friction, cone_edges, center, torque_scale, model["torsional_friction"]
+        )
+        # generators per candidate: m, or 2 m for soft fingers (the wrenches' rows)
+        self.g = self.wrenches.shape[1]
         scale = max(1.0, float(np.abs(self.wrenches).max(initial=0.0)))
         # bounds from the float32 table are padded by far more than its rounding; bounds in
         # float64 by more than qhull's joggle (~1e-11) but less than an improvement (_RISE)
@@ -503,11 +507,11 @@ class _Search:
         """(C, len(dirs)) float: ``max_j w_cj . u`` per candidate and direction."""
         n_cand = len(self.wrenches)
         out = np.empty((n_cand, len(dirs)))
-        step = max(1, 2_000_000 // max(1, self.m * len(dirs)))
+        step = max(1, 2_000_000 // max(1, self.g * len(dirs)))
         for s in range(0, n_cand, step):
             part = self.wrenches[s : s + step]
             prod = part.reshape(-1, 6) @ dirs.T  # one 2D product: (rows * m, d)
-            out[s : s + len(part)] = prod.reshape(len(part), self.m, -1).max(axis=1)
+            out[s : s + len(part)] = prod.reshape(len(part), self.g, -1).max(axis=1)
         return out
 
     def learn(self, normals: FloatArray) -> None:
@@ -644,7 +648,7 @@ class _Search:
         )
         self.hulls += len(sets)
         self._learn_from(normals)
-        return eps, np.where(facets >= 0, _row_ids(sets, facets, self.m), -1)
+        return eps, np.where(facets >= 0, _row_ids(sets, facets, self.g), -1)
 
     def _learn_from(self, normals: FloatArray) -> FloatArray:
         """The valid facet normals among ``normals`` (U, k, 6); the two nearest of each hull go
@@ -744,11 +748,11 @@ class _Search:
         if len(dirs) == 0:
             return np.full(len(cands), np.inf)
         out = np.empty(len(cands))
-        step = max(1, 2_000_000 // max(1, self.m * len(dirs)))
+        step = max(1, 2_000_000 // max(1, self.g * len(dirs)))
         for s in range(0, len(cands), step):
             part = cands[s : s + step]
             prod = self.wrenches[part].reshape(-1, 6) @ dirs.T
-            h = prod.reshape(len(part), self.m, -1).max(axis=1)
+            h = prod.reshape(len(part), self.g, -1).max(axis=1)
             out[s : s + len(part)] = np.maximum(h, h_fixed).min(axis=1)
         return out + self.slack64
 
@@ -863,7 +867,7 @@ class _Search:
                 key = _rank_key(float(e))
                 if key > best_key or (key == best_key and ids[p] < ids[best]):
                     best_eps, best_key, best = float(e), key, int(p)
-                    best_facets = _stacked_ids(f, others, int(cands[p]), self.m)
+                    best_facets = _stacked_ids(f, others, int(cands[p]), self.g)
             learned = self._learn_from(normals)
             live = np.flatnonzero(alive)
             if len(live) and len(learned):
@@ -886,7 +890,7 @@ class _Search:
         safe = np.minimum(f, n_fixed - 1)
         return np.asarray(
             np.where(
-                f < n_fixed, others[safe // self.m] * self.m + safe % self.m, -1 - (f - n_fixed)
+                f < n_fixed, others[safe // self.g] * self.g + safe % self.g, -1 - (f - n_fixed)
             ),
             dtype=np.intp,
         )
@@ -1058,7 +1062,7 @@ def _improve(s: _Search, g: _Grasp) -> None:
     g.turn = (i + 1) % s.n
     others = np.delete(g.idx, i)
     f = g.facets
-    seed = np.where(f // s.m == g.idx[i], -1 - f % s.m, f)
+    seed = np.where(f // s.g == g.idx[i], -1 - f % s.g, f)
     found = s.best_completion(others, g.eps, seed)
     if found is None:
         g.stable.add(i)
@@ -1116,7 +1120,14 @@ def _run_guided(s: _Search, count: int, attempts: int) -> list[str]:
 
 
 def _min_friction(
-    pts: FloatArray, nrm: FloatArray, mu: float, m: int, c: FloatArray, rho: float, tol: Tolerances
+    pts: FloatArray,
+    nrm: FloatArray,
+    mu: float,
+    m: int,
+    c: FloatArray,
+    rho: float,
+    tol: Tolerances,
+    gamma: float = 0.0,
 ) -> float:
     """Smallest friction coefficient (the same at every contact) at which the grasp is force
     closure, to within ``mu / 2**_FRICTION_STEPS``.
@@ -1130,7 +1141,7 @@ def _min_friction(
     zero = np.zeros((0, 6))
 
     def distance(s: float) -> float:
-        w = primitive_wrenches(pts, nrm, s, m, c, rho).reshape(1, -1, 6)
+        w = primitive_wrenches(pts, nrm, s, m, c, rho, gamma).reshape(1, -1, 6)
         return float(grasp_epsilons(zero, w)[0][0])
 
     width = mu / 2.0**_FRICTION_STEPS
@@ -1221,29 +1232,19 @@ def _clearance(s: _Search, idx: IntArray, obstacles: tuple[Plane | Box, ...]) ->
 
 
 def _models(friction_model: Any, torsional_friction: Any) -> dict[str, Any]:
-    """The contact-model options for :func:`planner.nth_finger`. Only the linearised Coulomb
-    cone without torsional friction exists today; when the engine gains the Coulomb cone and
-    soft fingers, this returns them as keyword arguments, and the search passes them through
-    to every exact query and certificate (``**self.model``)."""
+    """The contact-model options for :func:`planner.nth_finger`, passed through to every exact
+    query and certificate (``**self.model``) and to the search's wrenches: the linearised cone,
+    hard or soft fingers (``torsional_friction``, linearised as in
+    :func:`planner.closure.wrenches.primitive_wrenches`). The Coulomb cone is refused here: the
+    search's bounds and epsilons are those of the linearised wrenches."""
     if friction_model not in FRICTION_MODELS:
         raise InputError(
             "friction_model",
-            f"expected one of {list(FRICTION_MODELS)} (the 'coulomb' cone is not supported "
-            f"yet); got {friction_model!r}",
+            f"expected one of {list(FRICTION_MODELS)} (the search ranks by the linearised "
+            f"wrenches' epsilon: 'coulomb' is for nth_finger, plan and evaluate_grasp); got "
+            f"{friction_model!r}",
         )
-    try:
-        torsion = float(torsional_friction)
-    except (TypeError, ValueError):
-        raise InputError(
-            "torsional_friction", f"expected 0.0; got {torsional_friction!r}"
-        ) from None
-    if torsion != 0.0:
-        raise InputError(
-            "torsional_friction",
-            f"expected 0.0 (hard fingers: soft-finger torsion is not supported yet); got "
-            f"{torsional_friction!r}",
-        )
-    return {}
+    return {"torsional_friction": checked_torsional_friction(torsional_friction)}
 
 
 def _candidates(
@@ -1298,9 +1299,12 @@ def synthesize(
     cone_edges : int
         Edges of each linearised friction cone, 3..64.
     friction_model : "linearized"
-        The contact model (only the linearised cone exists today).
-    torsional_friction : float
-        0.0 (hard fingers; soft fingers come later).
+        The contact model (the search ranks by the linearised wrenches' epsilon; the Coulomb
+        cone is for :func:`planner.nth_finger`, :func:`planner.plan` and
+        :func:`planner.evaluate_grasp`).
+    torsional_friction : float, metres
+        gamma: 0.0 (hard fingers) or soft fingers (>= 1e-6 m), linearised: each edge with
+        ``+-gamma`` torsions (:func:`planner.closure.wrenches.primitive_wrenches`).
     finger : FingerModel, optional
         Finger geometry for the collision checks; None: contacts are points (only distinct
         contacts are required, and with obstacles the points must lie outside them).
@@ -1563,7 +1567,9 @@ def _details(s: _Search, a: _Args, warnings: list[str]) -> list[SynthesizedGrasp
             continue
         j, certificate, margin = cert
         p, q = pts[g.idx], nrm[g.idx]
-        mf = _min_friction(p, q, a.friction, a.cone_edges, s.center, s.rho, s.tol)
+        mf = _min_friction(
+            p, q, a.friction, a.cone_edges, s.center, s.rho, s.tol, s.model["torsional_friction"]
+        )
         clear = _clearance(s, g.idx, a.obstacles) if checked else None
         grasps.append(
             SynthesizedGrasp(
