@@ -14,6 +14,7 @@ from planner.closure.certificates import Certificate, CertificateCheck, verify_c
 from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
+from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import (
     DegenerateContactsError,
@@ -39,6 +40,7 @@ __all__ = [
     "Contact",
     "CoulombCertificate",
     "CoulombCheck",
+    "DecidedBy",
     "DegenerateContactsError",
     "Epsilon",
     "FingerModel",

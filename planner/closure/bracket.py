@@ -41,11 +41,16 @@ from planner.closure.coulomb import (
 )
 from planner.closure.exact import exact_test
 from planner.closure.prism import prism_exact_test
+from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import cone_angles, primitive_wrenches
 from planner.config import Tolerances
 
 #: values of ``CoulombOutcome.decided_by``
-INSCRIBED_ACCEPT, CONIC_ACCEPT, CIRCUMSCRIBED_REJECT, CONIC_REJECT, FIXED_CLOSURE = 5, 6, -3, -4, 4
+INSCRIBED_ACCEPT = int(DecidedBy.COULOMB_INSCRIBED)
+CONIC_ACCEPT = int(DecidedBy.COULOMB_CONIC)
+CIRCUMSCRIBED_REJECT = int(DecidedBy.COULOMB_CIRCUMSCRIBED_REJECT)
+CONIC_REJECT = int(DecidedBy.COULOMB_CONIC_REJECT)
+FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
 
 
 #: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep

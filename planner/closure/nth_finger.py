@@ -36,6 +36,7 @@ from planner.closure.coulomb import CoulombCertificate, contact_basis, make_cert
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.prism import prism_exact_test
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
+from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
@@ -64,23 +65,6 @@ Selection = Literal["lp_margin", "random", "all"]
 
 Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
 
-#: values of :attr:`NthFingerResult.decided_by`
-DECIDED_BY = {
-    0: "not decided (sufficient test did not accept)",
-    1: "sufficient test: basis",
-    2: "exact: vertex or normal of the friction polygon",
-    3: "exact: clipped friction polygon",
-    4: "fixed contacts already force closure",
-    5: "coulomb: the inscribed linearisation accepts",
-    6: "coulomb: the conic program accepts",
-    -1: "exact: a single facet of the fixed cone separates",
-    -2: "exact: clipped friction polygon is empty",
-    -3: "coulomb: the circumscribed linearisation rejects",
-    -4: "coulomb: the conic program rejects",
-}
-
-#: DECIDED_BY code of each planner.closure.exact decided_by value (-2, -1, 0, 1, 2), by value + 2
-_EXACT_CODES = np.array([-2, -1, 0, 2, 3], dtype=np.int8)
 
 #: candidates sampled as targets by the lp_margin selection
 _TARGET_SAMPLE = 1024
@@ -118,7 +102,7 @@ class NthFingerResult:
     certificate_coefficients : (V, 6) float
         ``B^-1 g`` (all negative where feasible); 0 elsewhere.
     decided_by : (V,) int8
-        How each verdict was reached (see ``DECIDED_BY``).
+        How each verdict was reached: a :class:`DecidedBy` code (``DECIDED_BY`` says each).
     fixed_force_closure : bool
         The fixed contacts alone are force closure (then every candidate is feasible).
     method, selection : str
@@ -750,7 +734,8 @@ def _sufficient_branch(
     suff = sufficient_test(basis_set, cand, tol)
     times["sufficient"] = (time.perf_counter() - t) * 1e3
     v.feasible = suff.accepted.copy()
-    v.decided = np.where(v.feasible, 1, 0).astype(np.int8)
+    accepted, undecided = DecidedBy.SUFFICIENT_BASIS, DecidedBy.NOT_DECIDED
+    v.decided = np.where(v.feasible, accepted, undecided).astype(np.int8)
     acc = np.flatnonzero(suff.accepted)
     if len(acc):
         v.cert_idx[acc] = basis_set.indices[suff.basis[acc]]
@@ -767,13 +752,13 @@ def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> 
     each feasible candidate's witness wrench."""
     if cone.full_space:
         v.feasible[:] = True
-        v.decided[:] = 4
+        v.decided[:] = DecidedBy.FIXED_FORCE_CLOSURE
         v.cert_wrench[:] = section_basis_wrenches(q.cp, q.cn, q.c, q.rho)[:, 0, :]
         return
     if q.gamma > 0:
         out = prism_exact_test(cone, q.cp, q.cn, q.mu, q.m, q.gamma / q.rho, q.c, q.rho, tol)
         v.feasible, v.margin = out.feasible, out.margin
-        v.decided = _EXACT_CODES[out.decided_by + 2]
+        v.decided = out.decided_by.astype(np.int8)
         ok = np.flatnonzero(v.feasible)
         b4 = contact_basis(q.cp[ok], q.cn[ok], q.c, q.rho, soft=True)
         v.cert_wrench[ok] = b4[:, 0] + np.einsum("uk,uki->ui", out.witness[ok], b4[:, 1:])
@@ -781,7 +766,7 @@ def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> 
     out = exact_test(cone, q.cp, q.cn, q.mu, q.m, q.c, q.rho, tol)
     v.feasible = out.feasible
     v.margin = out.margin
-    v.decided = _EXACT_CODES[out.decided_by + 2]
+    v.decided = out.decided_by.astype(np.int8)  # the exact test writes DecidedBy codes
     ok = np.flatnonzero(v.feasible)
     w = out.witness[ok]
     b3 = section_basis_wrenches(q.cp[ok], q.cn[ok], q.c, q.rho)

@@ -39,6 +39,7 @@ from planner.closure.quality import (
     epsilon_of_wrenches,
     ferrari_canny,
 )
+from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
@@ -70,8 +71,11 @@ class GraspEvaluation:
     torque_scale : float, metres
     contacts : tuple of FixedContact
         The contacts after snapping.
-    decided_by : str
-        ``"exact"``, ``"hull"`` or ``"conic"`` (Coulomb).
+    decided_by : DecidedBy
+        The exact test's code for the last contact as the n-th finger, or ``DecidedBy.HULL``
+        when the hull test alone decided (the first k-1 contacts do not reach rank 6), or
+        under Coulomb ``DecidedBy.COULOMB_CONIC`` / ``COULOMB_CONIC_REJECT`` (one conic
+        program for the whole grasp).
     friction_model : str
         ``"linearized"`` or ``"coulomb"``.
     torsional_friction : float, metres
@@ -86,7 +90,7 @@ class GraspEvaluation:
     certificate: Certificate | CoulombCertificate | None
     torque_scale: float
     contacts: tuple[FixedContact, ...]
-    decided_by: str
+    decided_by: DecidedBy
     friction_model: str = "linearized"
     torsional_friction: float = 0.0
     epsilon_upper: float | None = None
@@ -185,7 +189,7 @@ def evaluate_grasp(
                 certificate=res.certificate(0),
                 torque_scale=rho,
                 contacts=snapped,
-                decided_by="exact",
+                decided_by=DecidedBy(int(res.decided_by[0])),
                 torsional_friction=gamma,
             )
     return GraspEvaluation(
@@ -195,7 +199,7 @@ def evaluate_grasp(
         certificate=None,
         torque_scale=rho,
         contacts=snapped,
-        decided_by="hull",
+        decided_by=DecidedBy.HULL,
         torsional_friction=gamma,
     )
 
@@ -233,7 +237,7 @@ def _coulomb(
         certificate=cert if fc else None,
         torque_scale=rho,
         contacts=snapped,
-        decided_by="conic",
+        decided_by=DecidedBy.COULOMB_CONIC if fc else DecidedBy.COULOMB_CONIC_REJECT,
         friction_model="coulomb",
         torsional_friction=gamma,
         epsilon_upper=upper,
