@@ -326,6 +326,7 @@ def _synthesize(args: argparse.Namespace) -> int:
         count=args.count,
         friction=args.friction,
         cone_edges=args.cone_edges,
+        torsional_friction=args.torsional_friction,
         finger=finger,
         obstacles=obstacles,
         candidates=args.candidates,
@@ -449,6 +450,12 @@ def _synthesize_parser(sub: Any) -> None:
     g.add_argument("--count", type=int, default=10, help="grasps wanted (10)")
     g.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
     g.add_argument("--cone-edges", type=int, default=8, help="edges per friction cone (8)")
+    g.add_argument(
+        "--torsional-friction",
+        type=float,
+        default=0.0,
+        help="metres: soft fingers, linearised |tau_n| <= gamma f_n (0: hard fingers)",
+    )
     g.add_argument("--finger-radius", type=float, default=None, help="metres; enables collisions")
     g.add_argument("--finger-length", type=float, default=0.03, help="link length, metres")
     g.add_argument("--clearance", type=float, default=0.0, help="metres between fingers")

@@ -724,6 +724,8 @@ class SynthesizedGraspOut(BaseModel):
 
 
 class GraspsResponse(BaseModel):
+    friction_model: Literal["linearized"]
+    torsional_friction: float
     grasps: list[SynthesizedGraspOut]
     center_of_mass: list[float]
     torque_scale: float

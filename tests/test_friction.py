@@ -503,3 +503,24 @@ def test_soft_linearised_min_friction_is_below_the_hard_one(box) -> None:  # typ
     assert both
     for g in both:
         assert 0.0 <= g.min_friction <= hard[g.candidate] + 1e-9
+
+
+def test_synthesize_cli_and_rest_with_soft_fingers(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from service.cli import main as cli_main
+
+    path = tmp_path / "t.stl"
+    OBJECTS["torus1225"].export(path)
+    argv = ["synthesize", str(path), "--count", "1", "--attempts", "4", "--json", "--quiet"]
+    assert cli_main([*argv, "--torsional-friction", "0.003"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["friction_model"] == "linearized" and doc["torsional_friction"] == 0.003
+    assert doc["grasps"]
+    with TestClient(create_app(Settings(pool_size=1), job_table=TABLE)) as client:  # type: ignore[arg-type]
+        body = {"mesh": {"id": "demo"}, "count": 1, "attempts": 4, "torsional_friction": 0.003}
+        r = client.post("/v1/grasps", json=body)
+        assert r.status_code == 200, r.text
+        assert r.json()["torsional_friction"] == 0.003
+        r = client.post("/v1/grasps", json={**body, "friction_model": "coulomb"})
+        assert r.status_code == 422 and r.json()["field"] == "friction_model"

@@ -276,6 +276,9 @@ class SynthesisResult:
         (absent if never); and two counters, ``exact_queries`` (n-th finger queries) and
         ``epsilon_hulls``.
     warnings : tuple of str
+    torsional_friction : float, metres
+        gamma of the (linearised) soft fingers; 0 for hard ones. The model is always
+        ``"linearized"`` here (``to_dict`` says so).
     """
 
     grasps: tuple[SynthesizedGrasp, ...]
@@ -294,10 +297,13 @@ class SynthesisResult:
     budget_exhausted: bool
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     warnings: tuple[str, ...] = ()
+    torsional_friction: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document the CLI prints (``--json``) and ``POST /v1/grasps`` returns."""
         return {
+            "friction_model": "linearized",
+            "torsional_friction": float(self.torsional_friction),
             "grasps": [g.to_dict() for g in self.grasps],
             "center_of_mass": self.center_of_mass.tolist(),
             "torque_scale": float(self.torque_scale),
@@ -1642,4 +1648,5 @@ def _result(
         budget_exhausted=s.out_of_time,
         timings_ms=MappingProxyType(times),
         warnings=tuple(warnings),
+        torsional_friction=float(s.model["torsional_friction"]),
     )
