@@ -268,6 +268,8 @@ def test_min_friction_is_where_force_closure_starts(
 def test_the_json_document(results: dict[str, SynthesisResult]) -> None:
     doc = results["torus-4-guided"].to_dict()
     assert set(doc) == {
+        "friction_model",
+        "torsional_friction",
         "grasps",
         "center_of_mass",
         "torque_scale",
@@ -289,6 +291,7 @@ def test_the_json_document(results: dict[str, SynthesisResult]) -> None:
     assert set(g["contacts"][0]) == {"position", "normal", "candidate"}
     assert set(g["certificate"]) == {"finger", "basis", "wrench", "coefficients"}
     assert doc["strategy"] == "guided"
+    assert doc["friction_model"] == "linearized" and doc["torsional_friction"] == 0.0
     assert {"prepare", "search", "details", "total", "to_count"} <= set(doc["timings_ms"])
 
 
