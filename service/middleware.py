@@ -3,12 +3,14 @@
 
 from __future__ import annotations
 
+import asyncio
 import time
 from typing import Any
 
 from fastapi import Request, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.disconnect import CLIENT_CLOSED
 from service.metrics import Metrics
 from service.problems import ProblemError
 
@@ -97,6 +99,9 @@ async def count(request: Request, call_next: Any) -> Response:
         response = await call_next(request)
         status = response.status_code
         return response
+    except asyncio.CancelledError:  # the client hung up first (service.disconnect)
+        status = CLIENT_CLOSED
+        raise
     finally:
         route = request.scope.get("route")
         path = getattr(route, "path", None) or "unmatched"
