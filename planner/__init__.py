@@ -11,6 +11,7 @@ mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
+from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
 from planner.closure.verdict import DecidedBy
@@ -37,6 +38,8 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "CoulombCertificate",
+    "CoulombCheck",
     "DecidedBy",
     "DegenerateContactsError",
     "Epsilon",
@@ -67,4 +70,5 @@ __all__ = [
     "snap_contacts",
     "synthesize",
     "verify_certificate",
+    "verify_coulomb_certificate",
 ]

@@ -275,7 +275,33 @@ PLAN_EXAMPLES: dict[str, Any] = {
         "summary": "The same cube as a base64 binary STL file",
         "value": {"mesh": {"data": CUBE_STL_BASE64, "format": "stl"}, **_CUBE_PLAN},
     },
+    "coulomb-soft": {
+        "summary": "The demo plan under the true friction law, with soft fingertips",
+        "description": "Coulomb cones (verdicts exact for them, certificates are contact "
+        "forces) and a torsional friction of 5 mm.",
+        "value": {**_PLAN_EXAMPLE, "friction_model": "coulomb", "torsional_friction": 0.005},
+    },
 }
+
+
+FrictionModelField = Annotated[
+    Literal["linearized", "coulomb"],
+    Field(
+        description="`linearized`: every cone is the `cone_edges`-edge polygon inscribed in the "
+        "Coulomb cone (the paper's model); `coulomb`: the true cones, decided exactly (the "
+        "verdict does not depend on `cone_edges`), certificates are contact forces"
+    ),
+]
+TorsionalFrictionField = Annotated[
+    float,
+    Field(
+        ge=limits.TORSIONAL_FRICTION.lo,
+        le=limits.TORSIONAL_FRICTION.http_max,
+        allow_inf_nan=False,
+        description="metres: soft fingers resist a torsion |tau_n| <= gamma f_n about their "
+        "normal; 0 is the hard finger",
+    ),
+]
 
 
 class PlanRequest(Strict):
@@ -302,6 +328,8 @@ class PlanRequest(Strict):
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
     top_k: Annotated[int, Field(**_within(limits.TOP_K))] = DEFAULTS["top_k"]
     rank_by: Literal["epsilon", "margin"] = DEFAULTS["rank_by"]
+    friction_model: FrictionModelField = DEFAULTS["friction_model"]
+    torsional_friction: TorsionalFrictionField = DEFAULTS["torsional_friction"]
     return_feasible: bool = False
     return_heatmap: bool = Field(
         default=False,
@@ -333,6 +361,8 @@ class PlanRequest(Strict):
             obstacles=tuple(_obstacle(i, o) for i, o in enumerate(self.obstacles)),
             top_k=self.top_k,
             rank_by=self.rank_by,
+            friction_model=self.friction_model,
+            torsional_friction=self.torsional_friction,
         )
 
     @classmethod
@@ -360,6 +390,8 @@ class PlanRequest(Strict):
             "obstacles": [_obstacle_doc(o) for o in params.obstacles],
             "top_k": params.top_k,
             "rank_by": params.rank_by,
+            "friction_model": params.friction_model,
+            "torsional_friction": params.torsional_friction,
         }
         return cls.model_validate(doc)
 
@@ -391,6 +423,12 @@ FC_EXAMPLES: dict[str, Any] = {
         "summary": "Two fingertips on the demo torus (not force closure: 200, false)",
         "value": {**_FC_EXAMPLE, "contacts": _FC_EXAMPLE["contacts"][:2]},
     },
+    "coulomb": {
+        "summary": "The four demo fingertips under the true friction law (force closure)",
+        "description": "The epsilon comes as an interval (`epsilon`, `epsilon_upper`) and "
+        "the certificate as contact forces.",
+        "value": {**_FC_EXAMPLE, "friction_model": "coulomb"},
+    },
 }
 
 #: PlanParams field <- where the REST request holds it (the one rename: candidates.count)
@@ -408,6 +446,8 @@ PLAN_FIELDS: dict[str, str] = {
     "obstacles": "obstacles",
     "top_k": "top_k",
     "rank_by": "rank_by",
+    "friction_model": "friction_model",
+    "torsional_friction": "torsional_friction",
 }
 
 
@@ -441,6 +481,8 @@ class ForceClosureRequest(Strict):
     contacts: Annotated[list[ContactIn], Field(**_items(limits.GRASP_CONTACTS))]
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
+    friction_model: FrictionModelField = "linearized"
+    torsional_friction: TorsionalFrictionField = 0.0
 
 
 class GraspCandidatesIn(Strict):
@@ -500,12 +542,12 @@ class GraspsRequest(Strict):
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
     friction_model: Annotated[
         Literal["linearized", "coulomb"],
-        Field(description="only 'linearized' is supported yet (422 otherwise)"),
+        Field(
+            description="only 'linearized': the search ranks by the linearised epsilon "
+            "(422 otherwise)"
+        ),
     ] = "linearized"
-    torsional_friction: Annotated[
-        float,
-        Field(ge=0, le=100, allow_inf_nan=False, description="only 0 (hard fingers) yet"),
-    ] = 0.0
+    torsional_friction: TorsionalFrictionField = 0.0
     finger: FingerIn | None = None
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
     candidates: GraspCandidatesIn = GraspCandidatesIn()
@@ -594,6 +636,18 @@ class CertificateOut(BaseModel):
     coefficients: Vec6
 
 
+class CoulombCertificateOut(BaseModel):
+    """Force closure under the true friction law (``friction_model="coulomb"``)."""
+
+    forces: list[list[float]] = Field(
+        description="(n, 3) or soft (n, 4): each contact's (f_n, f_t1, f_t2[, tau / rho]) in its "
+        "frame, the total normal force 1"
+    )
+    slack: list[float] = Field(description="(n,) > 0: each force strictly inside its cone")
+    residual: float = Field(description="||G f||")
+    sigma_min: float = Field(description="smallest singular value of the grasp map G")
+
+
 class FixedContactOut(BaseModel):
     position: list[float]
     normal: list[float]
@@ -609,9 +663,12 @@ class GraspOut(BaseModel):
     margin: float
     min_friction: float
     robustness: float | None = Field(description="metres; null when no candidate is infeasible")
-    certificate: CertificateOut | None
+    certificate: CertificateOut | CoulombCertificateOut | None
     collision_free: bool | None
     clearance: float | None
+    epsilon_upper: float | None = Field(
+        default=None, description="coulomb: an upper bound of the epsilon (epsilon: a lower one)"
+    )
 
 
 class LegendEntry(BaseModel):
@@ -667,6 +724,8 @@ class SynthesizedGraspOut(BaseModel):
 
 
 class GraspsResponse(BaseModel):
+    friction_model: Literal["linearized"]
+    torsional_friction: float
     grasps: list[SynthesizedGraspOut]
     center_of_mass: list[float]
     torque_scale: float
@@ -678,6 +737,8 @@ class GraspsResponse(BaseModel):
 class PlanResponse(BaseModel):
     frame_id: Literal["object"]
     units: Literal["m"]
+    friction_model: Literal["linearized", "coulomb"]
+    torsional_friction: float
     fingers: int
     center_of_mass: list[float]
     torque_scale: float
@@ -695,10 +756,13 @@ class PlanResponse(BaseModel):
 
 
 class ForceClosureResponse(BaseModel):
+    friction_model: Literal["linearized", "coulomb"]
+    torsional_friction: float
     force_closure: bool
     epsilon: float | None
+    epsilon_upper: float | None
     margin: float
-    certificate: CertificateOut | None
+    certificate: CertificateOut | CoulombCertificateOut | None
     torque_scale: float
 
 

@@ -22,6 +22,13 @@ class DecidedBy(enum.IntEnum):
     FACET_REJECT = -1
     CLIP_REJECT = -2
     HULL = 5
+    #: friction_model="coulomb" (planner.closure.bracket): the inscribed linearisation
+    #: accepts, the conic program accepts, the circumscribed linearisation rejects, the conic
+    #: program rejects
+    COULOMB_INSCRIBED = 6
+    COULOMB_CONIC = 7
+    COULOMB_CIRCUMSCRIBED_REJECT = -3
+    COULOMB_CONIC_REJECT = -4
 
 
 #: what each code of :attr:`planner.NthFingerResult.decided_by` means
@@ -33,4 +40,9 @@ DECIDED_BY = {
     DecidedBy.FIXED_FORCE_CLOSURE.value: "fixed contacts already force closure",
     DecidedBy.FACET_REJECT.value: "exact: a single facet of the fixed cone separates",
     DecidedBy.CLIP_REJECT.value: "exact: clipped friction polygon is empty",
+    DecidedBy.COULOMB_INSCRIBED.value: "coulomb: the inscribed linearisation accepts",
+    DecidedBy.COULOMB_CONIC.value: "coulomb: the conic program accepts",
+    DecidedBy.COULOMB_CIRCUMSCRIBED_REJECT.value: "coulomb: the circumscribed linearisation "
+    "rejects",
+    DecidedBy.COULOMB_CONIC_REJECT.value: "coulomb: the conic program rejects",
 }

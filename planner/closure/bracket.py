@@ -1,0 +1,420 @@
+"""The n-th finger test under the true friction law, bracketed by two exact polyhedral tests.
+
+With ``m`` edges, the linearised cone of friction ``mu`` is *inscribed* in the Coulomb cone and
+the one of friction ``mu / cos(pi / m)`` is *circumscribed* about it (its polygon's edges touch
+the circle). Cones are monotone in force closure, so
+
+* a candidate the inscribed test accepts (every finger inscribed) is a Coulomb solution;
+* a candidate the circumscribed test rejects (every finger circumscribed) is none;
+
+and only the candidates between the two need the second-order cone program of
+:mod:`planner.closure.coulomb`. For soft fingers (the elliptic contact) the inscribed bracket is
+the hard-finger polygon (torsion 0 lies inside the ellipse) and the circumscribed one the prism
+"circumscribed polygon x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the
+ellipse. The verdict does not depend on ``m``: ``m`` only moves candidates between the
+bracket and the conic program.
+
+Every accepted candidate gets a :class:`planner.closure.coulomb.CoulombCertificate`: from the
+conic solution, or for an inscribed acceptance from its linearised witness made strictly interior
+(:func:`planner.closure.coulomb.interior_forces`); each is checked
+(:func:`planner.closure.coulomb.check_forces`) before it is kept, and a candidate whose
+construction does not verify is decided by the conic program instead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import nnls
+
+from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure.cone import FixedCone, cached_fixed_cone
+from planner.closure.coulomb import (
+    check_forces_batch,
+    contact_basis,
+    coulomb_margins,
+    coulomb_min_friction,
+)
+from planner.closure.exact import exact_test
+from planner.closure.prism import prism_exact_test
+from planner.closure.verdict import DecidedBy
+from planner.closure.wrenches import cone_angles, primitive_wrenches
+from planner.config import Tolerances
+
+#: values of ``CoulombOutcome.decided_by``
+INSCRIBED_ACCEPT = int(DecidedBy.COULOMB_INSCRIBED)
+CONIC_ACCEPT = int(DecidedBy.COULOMB_CONIC)
+CIRCUMSCRIBED_REJECT = int(DecidedBy.COULOMB_CIRCUMSCRIBED_REJECT)
+CONIC_REJECT = int(DecidedBy.COULOMB_CONIC_REJECT)
+FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
+
+
+#: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
+#: ``cone_edges``: refining only the candidate costs no new fixed cone)
+REFINED_EDGES = 64
+
+
+def circumscribed_friction(friction: float, cone_edges: int) -> float:
+    """The friction of the ``m``-edge polygon circumscribed about the circle of radius mu."""
+    return friction / math.cos(math.pi / cone_edges)
+
+
+@dataclass(frozen=True)
+class CoulombOutcome:
+    """Per candidate (V rows) under the true friction law.
+
+    Attributes
+    ----------
+    feasible : (V,) bool
+    margin : (V,) float
+        The certificate's smallest slack (a lower bound of the conic margin ``t*``, equal to it
+        where the conic program decided); 0 where not feasible.
+    conic : (V,) float
+        ``t*`` where the conic program ran, ``nan`` elsewhere.
+    forces : (V, k + 1, d) float
+        The certificate's local forces where feasible (fixed contacts first), 0 elsewhere.
+    decided_by : (V,) int8
+        ``INSCRIBED_ACCEPT``, ``CONIC_ACCEPT``, ``CIRCUMSCRIBED_REJECT``, ``CONIC_REJECT`` or
+        ``FIXED_CLOSURE``.
+    n_conic : int
+        Candidates decided by the conic program.
+    uncertified : int
+        Candidates whose conic optimum exceeded ``tol.conic`` but whose solution did not pass
+        the certificate check (counted as not force closure; expected 0, reported so that it
+        never passes unseen).
+    fixed_cone : FixedCone
+        The inscribed fixed cone.
+    fixed_wrenches : (k m, 6) float
+        Its generators.
+    """
+
+    feasible: BoolArray
+    margin: FloatArray
+    conic: FloatArray
+    forces: FloatArray
+    decided_by: npt.NDArray[np.int8]
+    n_conic: int
+    uncertified: int
+    fixed_cone: FixedCone
+    fixed_wrenches: FloatArray
+
+
+def coulomb_test(
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+    certifier: Certifier | None = None,
+) -> CoulombOutcome:
+    """Decide every candidate under Coulomb friction (module docstring).
+
+    Parameters
+    ----------
+    fp, fn : (k, 3) float
+        Fixed contacts (metres) and outward unit normals; their wrenches have rank 6.
+    cp, cn : (V, 3) float
+        Candidates.
+    friction : float
+    cone_edges : int
+        Edges of the bracketing linearisations.
+    gamma : float, metres
+        Torsional friction (0: hard fingers).
+    center : (3,) float, metres
+    torque_scale : float, metres
+    certifier : callable, optional
+        Finds, for wrenches ``g`` (U, 6) with ``-g`` inside the inscribed fixed cone, bases of
+        fixed generators (the exact mode's ray shooting); returns (indices (U, 6), ``B^-1 g``
+        (U, 6), margins, found (U,)). Without it (or where it finds none) a non-negative least
+        squares per candidate.
+
+    Returns
+    -------
+    CoulombOutcome
+    """
+    soft = gamma > 0
+    gp = gamma / torque_scale
+    k = len(fp)
+    flat_in = primitive_wrenches(fp, fn, friction, cone_edges, center, torque_scale).reshape(-1, 6)
+    cone_in = cached_fixed_cone(flat_in, tol)
+    fixed_basis = contact_basis(fp, fn, center, torque_scale, soft)
+    cand_basis = contact_basis(cp, cn, center, torque_scale, soft)
+    out = _Work(fixed_basis, cand_basis, friction, gp, tol)
+
+    # 1. inscribed: a solution there is a Coulomb solution; 2. circumscribed: no solution
+    # there means none under Coulomb
+    inside, witness, depth, rejected = _brackets(
+        cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol
+    )
+    out.decided[rejected] = CIRCUMSCRIBED_REJECT
+    maybe = ~inside & ~rejected
+
+    # certificates of the inscribed acceptances (strictly interior linearised witnesses)
+    acc = np.flatnonzero(inside)
+    if len(acc):
+        f_acc = _interior_certificates(
+            flat_in,
+            cand_basis[acc],
+            witness[acc],
+            depth[acc],
+            k,
+            cone_edges,
+            friction,
+            out.d,
+            certifier,
+        )
+        valid = out.accept(acc, f_acc, FIXED_CLOSURE if cone_in.full_space else INSCRIBED_ACCEPT)
+        maybe[acc[~valid]] = True
+
+    # 3. the conic program for the rest
+    gap = np.flatnonzero(maybe)
+    uncertified = 0
+    if len(gap):
+        t, sol = coulomb_margins(fixed_basis, cand_basis[gap], friction, gp)
+        out.conic[gap] = t
+        above = t > tol.conic
+        valid = out.accept(gap[above], sol[above], CONIC_ACCEPT)
+        out.decided[gap[~above]] = CONIC_REJECT
+        out.decided[gap[above][~valid]] = CONIC_REJECT
+        uncertified = int((~valid).sum())
+    return CoulombOutcome(
+        out.feasible,
+        out.margin,
+        out.conic,
+        out.forces,
+        out.decided,
+        len(gap),
+        uncertified,
+        cone_in,
+        flat_in,
+    )
+
+
+def _brackets(
+    cone_in: FixedCone,
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
+    """The inscribed and circumscribed tests, then both again with only the candidate's
+    polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the candidates still
+    open: accepted (V,), witness (V, 2), margin (V,), rejected (V,)."""
+    inside, witness, depth = _inscribed(
+        cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
+    )
+    rejected = np.zeros(len(cp), dtype=bool)
+    for cand_edges in (cone_edges, REFINED_EDGES):
+        if cand_edges > cone_edges and not cone_in.full_space:
+            sub = np.flatnonzero(~inside & ~rejected)
+            res = exact_test(
+                cone_in, cp[sub], cn[sub], friction, cand_edges, center, torque_scale, tol
+            )
+            ok = res.feasible
+            inside[sub[ok]], witness[sub[ok]], depth[sub[ok]] = (
+                True,
+                res.witness[ok],
+                res.margin[ok],
+            )
+        sub = np.flatnonzero(~inside & ~rejected)
+        out = _circumscribed_rejects(
+            fp,
+            fn,
+            cp[sub],
+            cn[sub],
+            friction,
+            cone_edges,
+            cand_edges,
+            gamma,
+            center,
+            torque_scale,
+            tol,
+        )
+        rejected[sub[out]] = True
+    return inside, witness, depth, rejected
+
+
+def _inscribed(
+    cone: FixedCone,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> tuple[BoolArray, FloatArray, FloatArray]:
+    """The inscribed exact test: accepted (V,), witness (V, 2), margin (V,; inf when the fixed
+    contacts are already force closure)."""
+    if cone.full_space:
+        return np.ones(len(cp), dtype=bool), np.zeros((len(cp), 2)), np.full(len(cp), np.inf)
+    res = exact_test(cone, cp, cn, friction, cone_edges, center, torque_scale, tol)
+    return res.feasible, res.witness, res.margin
+
+
+class _Work:
+    """The per-candidate arrays of :func:`coulomb_test`, filled as candidates are decided."""
+
+    def __init__(
+        self,
+        fixed_basis: FloatArray,
+        cand_basis: FloatArray,
+        friction: float,
+        gp: float,
+        tol: Tolerances,
+    ) -> None:
+        n_cand, k, d = len(cand_basis), len(fixed_basis), fixed_basis.shape[1]
+        self.fixed_basis, self.cand_basis = fixed_basis, cand_basis
+        self.friction, self.gp, self.tol = friction, gp, tol
+        self.d = d
+        self.feasible = np.zeros(n_cand, dtype=bool)
+        self.decided = np.zeros(n_cand, dtype=np.int8)
+        self.margin = np.zeros(n_cand)
+        self.conic = np.full(n_cand, np.nan)
+        self.forces = np.zeros((n_cand, k + 1, d))
+
+    def accept(self, rows: IntArray, forces: FloatArray, code: int) -> BoolArray:
+        """Check the certificates ``forces`` (U, k + 1, d) of candidates ``rows`` and accept
+        those that pass (with ``code``); returns which passed."""
+        if len(rows) == 0:
+            return np.zeros(0, dtype=bool)
+        fixed = np.broadcast_to(self.fixed_basis, (len(rows), *self.fixed_basis.shape))
+        basis = np.concatenate([fixed, self.cand_basis[rows, None]], axis=1)
+        valid, slack = check_forces_batch(basis, forces, self.friction, self.gp, self.tol)
+        ok = rows[valid]
+        self.feasible[ok] = True
+        self.forces[ok] = forces[valid]
+        self.margin[ok] = slack[valid]
+        self.decided[ok] = code
+        return valid
+
+
+def _circumscribed_rejects(
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    cand_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> BoolArray:
+    """(U,) bool: the candidates the circumscribed linearisation rejects (the fixed contacts'
+    polygons of friction ``mu / cos(pi / m)``, the candidate's of ``cand_edges`` edges
+    circumscribed too; soft fingers: their prisms with ``+-gamma'``)."""
+    mu_out = circumscribed_friction(friction, cone_edges)
+    mu_cand = circumscribed_friction(friction, cand_edges)
+    flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale, gamma).reshape(
+        -1, 6
+    )
+    cone_out = cached_fixed_cone(flat_out, tol)
+    if cone_out.full_space or len(cp) == 0:
+        return np.zeros(len(cp), dtype=bool)
+    if gamma > 0:
+        res = prism_exact_test(
+            cone_out, cp, cn, mu_cand, cand_edges, gamma / torque_scale, center, torque_scale, tol
+        )
+    else:
+        res = exact_test(cone_out, cp, cn, mu_cand, cand_edges, center, torque_scale, tol)
+    return ~res.feasible
+
+
+Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
+
+
+def _interior_certificates(
+    flat: FloatArray,
+    cand_basis: FloatArray,
+    witness: FloatArray,
+    depth: FloatArray,
+    k: int,
+    m: int,
+    friction: float,
+    d: int,
+    certifier: Certifier | None,
+) -> FloatArray:
+    """(U, k + 1, d) local forces strictly inside the inscribed cones balancing each accepted
+    candidate's witness (:func:`planner.closure.coulomb.interior_forces`, vectorised: the
+    shifted targets go to ``certifier`` first); rows left at 0 where none was found (they
+    then fail the check)."""
+    n = len(cand_basis)
+    g = cand_basis[:, 0] + witness[:, 0:1] * cand_basis[:, 1] + witness[:, 1:2] * cand_basis[:, 2]
+    total = flat.sum(axis=0)[None, :] + cand_basis[:, 0]  # (U, 6): S + g_n
+    norm = np.maximum(np.linalg.norm(total, axis=1), 1e-300)
+    dep = np.where(np.isfinite(depth), depth, 2.0 * norm)
+    e = 0.25 * dep / norm
+    target = g + e[:, None] * total  # -target is inside the fixed cone
+    weights = np.zeros((n, len(flat)))
+    found = np.zeros(n, dtype=bool)
+    if certifier is not None:
+        idx, coef, _, found = certifier(target)
+        rows = np.flatnonzero(found)
+        weights[rows] = _scatter(n_gen=len(flat), idx=idx[rows], values=-coef[rows])
+    for i in np.flatnonzero(~found):
+        a, residual = nnls(flat.T, -target[i])
+        if residual <= 1e-9 * max(float(np.linalg.norm(target[i])), 1e-300):
+            weights[i] = a
+            found[i] = True
+    weights += e[:, None]
+    theta = cone_angles(m)
+    local_edges = np.stack(
+        [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
+    ) / math.sqrt(1.0 + friction * friction)  # (m, 3): (f_n, f_t1, f_t2) of each unit edge
+    f = np.zeros((n, k + 1, d))
+    f[:, :k, :3] = weights.reshape(n, k, m) @ local_edges
+    f[:, k, 0] = 1.0 + e
+    f[:, k, 1:3] = witness
+    f /= f[:, :, 0].sum(axis=1)[:, None, None]
+    f[~found] = 0.0
+    return f
+
+
+def _scatter(n_gen: int, idx: IntArray, values: FloatArray) -> FloatArray:
+    """(U, n_gen) float: ``values`` (U, 6) at columns ``idx`` (U, 6), 0 elsewhere."""
+    out = np.zeros((len(idx), n_gen))
+    np.put_along_axis(out, idx, values, axis=1)
+    return out
+
+
+def coulomb_min_friction_of(
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    feasible: BoolArray,
+) -> FloatArray:
+    """(V,) float: :func:`planner.closure.coulomb.coulomb_min_friction` of the feasible
+    candidates, ``nan`` for the others."""
+    soft = gamma > 0
+    out = np.full(len(cp), np.nan)
+    ok = np.flatnonzero(feasible)
+    if len(ok):
+        out[ok] = coulomb_min_friction(
+            contact_basis(fp, fn, center, torque_scale, soft),
+            contact_basis(cp[ok], cn[ok], center, torque_scale, soft),
+            friction,
+            gamma / torque_scale,
+        )
+    return out
