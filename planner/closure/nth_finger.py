@@ -482,9 +482,8 @@ def nth_finger(
     SolverError
         qhull failed on the fixed cone even with joggled input.
     """
-    times: dict[str, float] = {}
     t0 = time.perf_counter()
-    q = _checked_query(
+    q = checked_query(
         fixed_points,
         fixed_normals,
         points,
@@ -501,6 +500,23 @@ def nth_finger(
         friction_model,
         torsional_friction,
     )
+    return decide(q, certify=certify, tol=tol, started=t0)
+
+
+def decide(
+    q: NthFingerQuery,
+    *,
+    certify: bool = True,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+    started: float | None = None,
+) -> NthFingerResult:
+    """Trusted: arguments as returned by :func:`checked_query` (or built by a caller that
+    checked every field itself, :meth:`NthFingerQuery.of`). The decision of :func:`nth_finger`,
+    whose docstring gives the meaning of ``certify``, the result and the errors raised
+    (``DegenerateContactsError``, ``SolverError``; never ``InputError``). ``started``: the
+    ``perf_counter`` time the caller's validation began (counted in ``timings_ms``)."""
+    times: dict[str, float] = {}
+    t0 = time.perf_counter() if started is None else started
     rng = np.random.default_rng(q.seed)
     flat = _fixed_wrenches(q, tol)
     times["validate"] = (time.perf_counter() - t0) * 1e3
@@ -545,7 +561,7 @@ def nth_finger(
 
 
 def _result(
-    q: _Query,
+    q: NthFingerQuery,
     flat: FloatArray,
     cone: FixedCone,
     v: _Verdicts,
@@ -587,7 +603,61 @@ def _result(
 
 
 @dataclass(frozen=True)
-class _Query:
+class NthFingerOptions:
+    """nth_finger's contact model and method, checked (by :func:`checked_options`): friction
+    ``mu`` > 0, cone edges ``m``, the number of bases, method, selection, test wrenches, friction
+    model and torsional friction ``gamma`` (metres)."""
+
+    mu: float
+    m: int
+    n_bases: int = 100
+    method: Method = "exact"
+    selection: Selection = "lp_margin"
+    test_wrenches: str = "cone"
+    model: FrictionModel = "linearized"
+    gamma: float = 0.0
+
+
+def checked_options(
+    friction: object,
+    cone_edges: object,
+    method: object = "exact",
+    bases: object = 100,
+    selection: object = "lp_margin",
+    test_wrenches: object = "cone",
+    friction_model: object = "linearized",
+    torsional_friction: object = 0.0,
+) -> NthFingerOptions:
+    """The checks of :func:`nth_finger`'s scalar options (each :class:`InputError` names its
+    argument), in the order nth_finger has always made them."""
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    n_bases = bounded_int(bases, "bases", BASES)
+    checked_method = choice(method, "method", ("exact", "sufficient"))
+    checked_selection = choice(selection, "selection", ("lp_margin", "random", "all"))
+    checked_test = choice(test_wrenches, "test_wrenches", ("cone", "normal"))
+    model = choice(friction_model, "friction_model", FRICTION_MODELS)
+    gamma = checked_torsional_friction(torsional_friction)
+    if model == "coulomb" and checked_method != "exact":
+        raise InputError(
+            "friction_model",
+            f"'coulomb' needs method='exact' (the sufficient test is linearised); got method "
+            f"{checked_method!r}",
+        )
+    return NthFingerOptions(
+        mu,
+        m,
+        n_bases,
+        checked_method,  # type: ignore[arg-type]
+        checked_selection,  # type: ignore[arg-type]
+        checked_test,
+        model,  # type: ignore[arg-type]
+        gamma,
+    )
+
+
+@dataclass(frozen=True)
+class NthFingerQuery:
     """nth_finger's arguments, checked: (k, 3) fixed and (V, 3) candidate points (metres) with
     unit normals, friction, cone edges, centre (3,), torque scale (metres) and the options."""
 
@@ -607,8 +677,42 @@ class _Query:
     model: FrictionModel = "linearized"
     gamma: float = 0.0
 
+    @classmethod
+    def of(
+        cls,
+        fixed_points: FloatArray,
+        fixed_normals: FloatArray,
+        points: FloatArray,
+        normals: FloatArray,
+        center: FloatArray,
+        torque_scale: float,
+        seed: int,
+        opts: NthFingerOptions,
+    ) -> NthFingerQuery:
+        """Trusted: (k, 3) fixed points (k >= 2) and unit normals, (V, 3) candidate points and
+        unit normals (finite, metres, ``|x| <= MAX_COORDINATE``), the centre (3,), the torque
+        scale (metres, in ``TORQUE_SCALE``), a seed in ``SEED`` and checked options; nothing is
+        checked here."""
+        return cls(
+            fixed_points,
+            fixed_normals,
+            points,
+            normals,
+            opts.mu,
+            opts.m,
+            center,
+            torque_scale,
+            opts.n_bases,
+            opts.method,
+            opts.selection,
+            opts.test_wrenches,
+            seed,
+            opts.model,
+            opts.gamma,
+        )
 
-def _checked_query(
+
+def checked_query(
     fixed_points: object,
     fixed_normals: object,
     points: object,
@@ -624,29 +728,25 @@ def _checked_query(
     seed: object,
     friction_model: object = "linearized",
     torsional_friction: object = 0.0,
-) -> _Query:
+) -> NthFingerQuery:
     """The one validation of :func:`nth_finger` (the default torque scale: the farthest point
     from the centre)."""
     fp = as_rows(fixed_points, "fixed_points", min_rows=2, max_abs=MAX_COORDINATE)
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     cp = as_rows(points, "points", max_abs=MAX_COORDINATE)
     cn = unit_normals(normals, "normals", len(cp))
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    opts = checked_options(
+        friction,
+        cone_edges,
+        method,
+        bases,
+        selection,
+        test_wrenches,
+        friction_model,
+        torsional_friction,
+    )
     c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    n_bases = bounded_int(bases, "bases", BASES)
-    checked_method = choice(method, "method", ("exact", "sufficient"))
-    checked_selection = choice(selection, "selection", ("lp_margin", "random", "all"))
-    checked_test = choice(test_wrenches, "test_wrenches", ("cone", "normal"))
     checked_seed = bounded_int(seed, "seed", SEED)
-    model = choice(friction_model, "friction_model", FRICTION_MODELS)
-    gamma = checked_torsional_friction(torsional_friction)
-    if model == "coulomb" and checked_method != "exact":
-        raise InputError(
-            "friction_model",
-            f"'coulomb' needs method='exact' (the sufficient test is linearised); got method "
-            f"{checked_method!r}",
-        )
     if torque_scale is None:
         dist = np.linalg.norm(np.vstack([fp, cp]) - c, axis=1)
         rho = float(dist.max())
@@ -654,26 +754,10 @@ def _checked_query(
             raise InputError("torque_scale", "cannot default it: every point is at the centre")
     else:
         rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
-    return _Query(
-        fp,
-        fn,
-        cp,
-        cn,
-        mu,
-        m,
-        c,
-        rho,
-        n_bases,
-        checked_method,  # type: ignore[arg-type]
-        checked_selection,  # type: ignore[arg-type]
-        checked_test,
-        checked_seed,
-        model,  # type: ignore[arg-type]
-        gamma,
-    )
+    return NthFingerQuery.of(fp, fn, cp, cn, c, rho, checked_seed, opts)
 
 
-def _fixed_wrenches(q: _Query, tol: Tolerances) -> FloatArray:
+def _fixed_wrenches(q: NthFingerQuery, tol: Tolerances) -> FloatArray:
     """(k m, 6) primitive wrenches of the fixed contacts; rank < 6 is an error."""
     gamma = q.gamma if q.model == "linearized" else 0.0  # Coulomb: the inscribed hard cone
     fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho, gamma)
@@ -715,7 +799,7 @@ class _Verdicts:
 
 
 def _sufficient_branch(
-    q: _Query,
+    q: NthFingerQuery,
     flat: FloatArray,
     cone: FixedCone,
     rng: np.random.Generator,
@@ -747,7 +831,7 @@ def _sufficient_branch(
     return len(basis_set)
 
 
-def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> None:
+def _exact_branch(q: NthFingerQuery, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> None:
     """The exact test (every candidate when the fixed contacts are already force closure), with
     each feasible candidate's witness wrench."""
     if cone.full_space:
@@ -774,7 +858,7 @@ def _exact_branch(q: _Query, cone: FixedCone, tol: Tolerances, v: _Verdicts) -> 
 
 
 def _certify_feasible(
-    q: _Query,
+    q: NthFingerQuery,
     flat: FloatArray,
     cone: FixedCone,
     rng: np.random.Generator,
