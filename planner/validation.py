@@ -77,11 +77,7 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     arr = as_rows(value, field)
     if arr.shape[0] != n_rows:
         raise InputError(field, f"expected {n_rows} rows to match the points; got {arr.shape[0]}")
-    # scale each row by its largest entry first: the norm of (1e300, 1e300, 0) overflows
-    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
-    safe = np.where(scale > 0, scale, 1.0)
-    unit = arr / safe[:, None]
-    length = np.linalg.norm(unit, axis=1)
+    unit, length, scale = _scaled_rows(arr)
     norms = length * scale
     if arr.shape[0] and not np.all(norms > 1e-12):
         bad = int(np.argmin(norms))
@@ -89,6 +85,24 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     unit /= length[:, None]
     out: FloatArray = unit
     return out
+
+
+def normalised_rows(arr: FloatArray) -> FloatArray:
+    """Trusted: (n, 3) finite rows, none zero (as :func:`unit_normals` checks them); each row
+    divided by its length, with the same arithmetic (so the same bits) as :func:`unit_normals`."""
+    unit, length, _ = _scaled_rows(arr)
+    unit /= length[:, None]
+    return unit
+
+
+def _scaled_rows(arr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(n, 3) rows divided by their largest |entry| (zero rows kept), their lengths after that,
+    and those largest entries: the norm of (1e300, 1e300, 0) would overflow unscaled."""
+    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
+    safe = np.where(scale > 0, scale, 1.0)
+    unit: FloatArray = arr / safe[:, None]
+    length: FloatArray = np.linalg.norm(unit, axis=1)
+    return unit, length, scale
 
 
 def positive_float(

@@ -51,7 +51,12 @@ from planner.closure.cone import cone_derived, cone_key
 from planner.closure.coulomb import CoulombCertificate
 from planner.closure.exact import min_friction as _min_friction
 from planner.closure.hull import JOGGLE_FIRST, convex_hull
-from planner.closure.nth_finger import NthFingerResult, nth_finger
+from planner.closure.nth_finger import (
+    NthFingerQuery,
+    NthFingerResult,
+    checked_options,
+    decide,
+)
 from planner.closure.prism import prism_min_friction
 from planner.closure.quality import coulomb_wrench_sets, epsilon_fixed_hull, grasp_epsilons
 from planner.closure.wrenches import primitive_wrenches
@@ -75,10 +80,7 @@ from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
 from planner.pipeline.params import PlanParams
 from planner.pipeline.stopwatch import Progress, Stopwatch
-from planner.validation import (
-    bounded_int,
-    choice,
-)
+from planner.validation import bounded_int, choice, normalised_rows
 
 __all__ = ["Grasp", "PlanResult", "plan", "run_plan"]
 
@@ -712,27 +714,32 @@ def _closure_stage(
 ) -> tuple[NthFingerResult, _Closure]:
     """nth_finger on the tested candidates (its field ``fixed_points`` is the plan's
     ``contacts``); ``engine``: friction, cone_edges, method, bases, selection, friction_model,
-    torsional_friction, unchecked (nth_finger checks them)."""
+    torsional_friction, unchecked: checked here, once (:func:`checked_options`, nth_finger's own
+    checks), and the arrays, already checked (snapped contacts, the mesh's candidates, centre
+    and torque scale), go to nth_finger's trusted core."""
     friction, cone_edges, method, bases, selection, friction_model, torsional_friction = engine
+    opts = checked_options(
+        friction,
+        cone_edges,
+        method,
+        bases,
+        selection,
+        friction_model=friction_model,
+        torsional_friction=torsional_friction,
+    )
     t_idx = cand.t_idx
+    query = NthFingerQuery.of(
+        fp,
+        normalised_rows(fn),
+        cand.pts[t_idx],
+        normalised_rows(cand.nrm[t_idx]),
+        info.center_of_mass,
+        info.torque_scale,
+        seed,
+        opts,
+    )
     try:
-        fc = nth_finger(
-            fp,
-            fn,
-            cand.pts[t_idx],
-            cand.nrm[t_idx],
-            friction=friction,
-            cone_edges=cone_edges,
-            center=info.center_of_mass,
-            torque_scale=info.torque_scale,
-            method=method,
-            bases=bases,
-            selection=selection,
-            seed=seed,
-            friction_model=friction_model,
-            torsional_friction=torsional_friction,
-            tol=tol,
-        )
+        fc = decide(query, tol=tol)
     except DegenerateContactsError as exc:
         raise DegenerateContactsError("contacts", exc.message, exc.rank) from exc
     feasible_mask = np.zeros(len(cand.pts), dtype=bool)
