@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -11,7 +12,9 @@ import numpy as np
 from planner._types import FloatArray
 from planner.errors import InputError
 from planner.limits import (
+    CONE_EDGES,
     COORDINATE_MAX,
+    FRICTION,
     TORQUE_SCALE,
     TORSIONAL_FRICTION,
     TORSIONAL_FRICTION_MIN,
@@ -169,3 +172,29 @@ def checked_torsional_friction(value: Any, field: str = "torsional_friction") ->
     """gamma, metres: 0 (hard fingers) or in ``[TORSIONAL_FRICTION_MIN, TORSIONAL_FRICTION.hi]``
     (:mod:`planner.limits`)."""
     return nonnegative_float(value, field, TORSIONAL_FRICTION, TORSIONAL_FRICTION_MIN)
+
+
+@dataclass(frozen=True)
+class Physics:
+    """The contact physics, checked: friction ``mu`` > 0, cone edges ``m``, the centre ``c``
+    (3,) (metres), the torque scale ``rho`` (metres) and torsional friction ``gamma``
+    (metres, 0: hard fingers)."""
+
+    mu: float
+    m: int
+    c: FloatArray
+    rho: float
+    gamma: float
+
+
+def checked_physics(
+    friction: Any, cone_edges: Any, center: Any, torque_scale: Any, torsional_friction: Any
+) -> Physics:
+    """friction, cone_edges, center, torque_scale and torsional_friction checked in that order
+    (:mod:`planner.limits`; each :class:`InputError` names its argument)."""
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
+    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+    gamma = checked_torsional_friction(torsional_friction)
+    return Physics(mu, m, c, rho, gamma)

@@ -17,16 +17,7 @@ from scipy.optimize import nnls
 from planner._types import FloatArray, IntArray
 from planner.closure.wrenches import friction_cone_edges, primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.limits import CONE_EDGES, FRICTION, TORQUE_SCALE
-from planner.validation import (
-    MAX_COORDINATE,
-    as_rows,
-    as_vector,
-    bounded_float,
-    bounded_int,
-    checked_torsional_friction,
-    unit_normals,
-)
+from planner.validation import MAX_COORDINATE, as_rows, as_vector, checked_physics, unit_normals
 
 
 @dataclass(frozen=True)
@@ -116,11 +107,8 @@ def verify_certificate(
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     p = as_vector(point, "point", max_abs=MAX_COORDINATE)
     n = unit_normals(as_vector(normal, "normal").reshape(1, 3), "normal", 1)
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
-    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
-    gamma = checked_torsional_friction(torsional_friction)
+    phys = checked_physics(friction, cone_edges, center, torque_scale, torsional_friction)
+    mu, m, c, rho, gamma = phys.mu, phys.m, phys.c, phys.rho, phys.gamma
     n_gen = 2 * m if gamma > 0 else m
     reasons: list[str] = []
     basis = np.asarray(certificate.basis)

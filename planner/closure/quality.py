@@ -31,26 +31,14 @@ from planner.closure.classic import HullStatus, HullTest, hull_force_closure
 from planner.closure.hull import JOGGLE_FIRST, hull_facets
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.limits import (
-    CONE_EDGES,
-    FRICTION,
-    TORQUE_SCALE,
-)
-from planner.validation import (
-    MAX_COORDINATE,
-    as_rows,
-    as_vector,
-    bounded_float,
-    bounded_int,
-    checked_torsional_friction,
-    unit_normals,
-)
+from planner.validation import MAX_COORDINATE, Physics, as_rows, checked_physics, unit_normals
 
 __all__ = [
     "Epsilon",
     "QualityStatus",
     "coulomb_wrench_sets",
     "epsilon_fixed_hull",
+    "epsilon_of_contacts",
     "epsilon_of_wrenches",
     "ferrari_canny",
     "grasp_epsilons",
@@ -200,13 +188,19 @@ def ferrari_canny(
     """
     pts = as_rows(points, "points", width=3, min_rows=2, max_abs=MAX_COORDINATE)
     nrm = unit_normals(normals, "normals", pts.shape[0])
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
-    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
-    gamma = checked_torsional_friction(torsional_friction)
-    wrenches: FloatArray = primitive_wrenches(pts, nrm, mu, m, c, rho, gamma).reshape(-1, 6)
-    return _epsilon_of_hull(hull_force_closure(wrenches, tol), rho)
+    phys = checked_physics(friction, cone_edges, center, torque_scale, torsional_friction)
+    return epsilon_of_contacts(pts, nrm, phys, tol)
+
+
+def epsilon_of_contacts(
+    points: FloatArray, normals: FloatArray, phys: Physics, tol: Tolerances = DEFAULT_TOLERANCES
+) -> Epsilon:
+    """Trusted: (n, 3) points (metres, n >= 2) and unit normals as :func:`ferrari_canny` checks
+    them, and checked physics. The epsilon of :func:`ferrari_canny`."""
+    wrenches: FloatArray = primitive_wrenches(
+        points, normals, phys.mu, phys.m, phys.c, phys.rho, phys.gamma
+    ).reshape(-1, 6)
+    return _epsilon_of_hull(hull_force_closure(wrenches, tol), phys.rho)
 
 
 def coulomb_wrench_sets(

@@ -32,12 +32,12 @@ from planner.closure.coulomb import (
     coulomb_margins,
     make_certificate,
 )
-from planner.closure.nth_finger import nth_finger
+from planner.closure.nth_finger import NthFingerOptions, NthFingerQuery, decide
 from planner.closure.quality import (
     QualityStatus,
     coulomb_wrench_sets,
+    epsilon_of_contacts,
     epsilon_of_wrenches,
-    ferrari_canny,
 )
 from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -49,7 +49,14 @@ from planner.limits import (
     FRICTION,
     FRICTION_MODELS,
 )
-from planner.validation import bounded_float, bounded_int, checked_torsional_friction, choice
+from planner.validation import (
+    Physics,
+    bounded_float,
+    bounded_int,
+    checked_torsional_friction,
+    choice,
+    normalised_rows,
+)
 
 __all__ = ["GraspEvaluation", "evaluate_grasp"]
 
@@ -150,32 +157,29 @@ def evaluate_grasp(
     snapped = snap_contacts(info, contacts, tolerance=snap_tolerance, min_contacts=2)
     pts = np.array([c.position for c in snapped])
     nrm = np.array([c.normal for c in snapped])
+    # the physics checked once here (in ferrari_canny's order; the centre and the torque scale
+    # are the mesh's, checked when it was made), then the trusted cores
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     center, rho = info.center_of_mass, info.torque_scale
     if model == "coulomb":
-        return _coulomb(snapped, pts, nrm, friction, cone_edges, gamma, center, rho, tol)
-    eps = ferrari_canny(
-        pts,
-        nrm,
-        friction=friction,
-        cone_edges=cone_edges,
-        center=center,
-        torque_scale=rho,
-        torsional_friction=gamma,
-    )
+        return _coulomb(snapped, pts, nrm, mu, m, gamma, center, rho, tol)
+    unit = normalised_rows(nrm)
+    eps = epsilon_of_contacts(pts, unit, Physics(mu, m, center, rho, gamma))
     value = eps.value
     if len(pts) >= 3:
+        query = NthFingerQuery.of(
+            pts[:-1],
+            unit[:-1],
+            pts[-1:],
+            unit[-1:],
+            center,
+            rho,
+            0,
+            NthFingerOptions(mu, m, gamma=gamma),
+        )
         try:
-            res = nth_finger(
-                pts[:-1],
-                nrm[:-1],
-                pts[-1:],
-                nrm[-1:],
-                friction=friction,
-                cone_edges=cone_edges,
-                center=center,
-                torque_scale=rho,
-                torsional_friction=gamma,
-            )
+            res = decide(query)
         except DegenerateContactsError:
             pass
         else:
@@ -208,17 +212,15 @@ def _coulomb(
     snapped: tuple[FixedContact, ...],
     pts: FloatArray,
     nrm: FloatArray,
-    friction: float,
-    cone_edges: int,
+    mu: float,
+    m: int,
     gamma: float,
     center: FloatArray,
     rho: float,
     tol: Tolerances,
 ) -> GraspEvaluation:
     """The whole grasp under the true friction law: one conic program, its certificate checked,
-    and the epsilon interval."""
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    and the epsilon interval (arguments checked by :func:`evaluate_grasp`)."""
     soft = gamma > 0
     basis = contact_basis(pts, nrm, center, rho, soft)
     t, forces = coulomb_margins(basis[:-1], basis[-1:], mu, gamma / rho)
