@@ -85,8 +85,16 @@ from planner.geometry.collision import (
 )
 from planner.geometry.contacts import DUPLICATE_FRACTION
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.limits import CONE_EDGES, FRICTION
 from planner.pipeline.stopwatch import Progress, Stopwatch
-from planner.validation import checked_torsional_friction, choice, int_at_least, positive_float
+from planner.validation import (
+    bounded_float,
+    bounded_int,
+    checked_torsional_friction,
+    choice,
+    int_at_least,
+    positive_float,
+)
 
 __all__ = [
     "FRICTION_MODELS",
@@ -1442,8 +1450,8 @@ def _checked_args(
         )
     n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
     k = int_at_least(count, "count", 1, MAX_COUNT)
-    mu = positive_float(friction, "friction", maximum=100.0)
-    m = int_at_least(cone_edges, "cone_edges", 3, 64)
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     model = _models(friction_model, torsional_friction)
     source = choice(candidates, "candidates", ("vertices", "surface"))
     n_samples = int_at_least(samples, "samples", 1, 1_000_000)
