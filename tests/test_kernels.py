@@ -385,7 +385,7 @@ def test_compiled_transplanted_bounds_match_numpy_and_bound_epsilon() -> None:
     pivoting; any direction is a valid bound), and every bound of both is at least the
     candidate's epsilon (a hull per candidate)."""
     from planner.closure.quality import grasp_epsilons
-    from planner.pipeline.plan import _transplanted_bounds
+    from planner.pipeline.ranking import _transplanted_bounds
 
     mesh = torus1225()
     v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)

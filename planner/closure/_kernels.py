@@ -489,7 +489,7 @@ def _transplant_scan(
     out: FloatArray,
 ) -> None:
     """Epsilon upper bounds from transplanted facets
-    (:func:`planner.pipeline.plan._transplanted_bounds`;
+    (:func:`planner.pipeline.ranking._transplanted_bounds`;
     ``out`` (R,) written in place).
 
     For candidate ``rows[r]`` and each facet (6 indices: ``< n_fixed`` a fixed wrench, else
