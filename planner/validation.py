@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -11,7 +12,9 @@ import numpy as np
 from planner._types import FloatArray
 from planner.errors import InputError
 from planner.limits import (
+    CONE_EDGES,
     COORDINATE_MAX,
+    FRICTION,
     TORQUE_SCALE,
     TORSIONAL_FRICTION,
     TORSIONAL_FRICTION_MIN,
@@ -77,11 +80,7 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     arr = as_rows(value, field)
     if arr.shape[0] != n_rows:
         raise InputError(field, f"expected {n_rows} rows to match the points; got {arr.shape[0]}")
-    # scale each row by its largest entry first: the norm of (1e300, 1e300, 0) overflows
-    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
-    safe = np.where(scale > 0, scale, 1.0)
-    unit = arr / safe[:, None]
-    length = np.linalg.norm(unit, axis=1)
+    unit, length, scale = _scaled_rows(arr)
     norms = length * scale
     if arr.shape[0] and not np.all(norms > 1e-12):
         bad = int(np.argmin(norms))
@@ -89,6 +88,24 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     unit /= length[:, None]
     out: FloatArray = unit
     return out
+
+
+def normalised_rows(arr: FloatArray) -> FloatArray:
+    """Trusted: (n, 3) finite rows, none zero (as :func:`unit_normals` checks them); each row
+    divided by its length, with the same arithmetic (so the same bits) as :func:`unit_normals`."""
+    unit, length, _ = _scaled_rows(arr)
+    unit /= length[:, None]
+    return unit
+
+
+def _scaled_rows(arr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(n, 3) rows divided by their largest |entry| (zero rows kept), their lengths after that,
+    and those largest entries: the norm of (1e300, 1e300, 0) would overflow unscaled."""
+    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
+    safe = np.where(scale > 0, scale, 1.0)
+    unit: FloatArray = arr / safe[:, None]
+    length: FloatArray = np.linalg.norm(unit, axis=1)
+    return unit, length, scale
 
 
 def positive_float(
@@ -155,3 +172,29 @@ def checked_torsional_friction(value: Any, field: str = "torsional_friction") ->
     """gamma, metres: 0 (hard fingers) or in ``[TORSIONAL_FRICTION_MIN, TORSIONAL_FRICTION.hi]``
     (:mod:`planner.limits`)."""
     return nonnegative_float(value, field, TORSIONAL_FRICTION, TORSIONAL_FRICTION_MIN)
+
+
+@dataclass(frozen=True)
+class Physics:
+    """The contact physics, checked: friction ``mu`` > 0, cone edges ``m``, the centre ``c``
+    (3,) (metres), the torque scale ``rho`` (metres) and torsional friction ``gamma``
+    (metres, 0: hard fingers)."""
+
+    mu: float
+    m: int
+    c: FloatArray
+    rho: float
+    gamma: float
+
+
+def checked_physics(
+    friction: Any, cone_edges: Any, center: Any, torque_scale: Any, torsional_friction: Any
+) -> Physics:
+    """friction, cone_edges, center, torque_scale and torsional_friction checked in that order
+    (:mod:`planner.limits`; each :class:`InputError` names its argument)."""
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
+    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+    gamma = checked_torsional_friction(torsional_friction)
+    return Physics(mu, m, c, rho, gamma)
