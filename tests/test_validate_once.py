@@ -120,3 +120,31 @@ def test_normalised_rows_is_unit_normals_arithmetic() -> None:
     out = validation.normalised_rows(rows)
     assert out.tobytes() == validation.unit_normals(rows, "n", len(rows)).tobytes()
     assert np.allclose(np.linalg.norm(out, axis=1), 1.0)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("center_of_mass", np.array([np.nan, 0.0, 0.0])),
+        ("center_of_mass", np.array([0.0, 0.0])),
+        ("torque_scale", float("inf")),
+        ("torque_scale", 0.0),
+    ],
+)
+def test_a_hand_built_mesh_info_is_checked_at_the_boundary(
+    torus: MeshInfo, field: str, value: Any
+) -> None:
+    """plan and evaluate_grasp trust a MeshInfo's centre and torque scale inside: a MeshInfo
+    built by hand with bad ones is refused at the door, naming the field, never a silent NaN."""
+    import dataclasses
+
+    bad = dataclasses.replace(torus, **{field: value})
+    name = "center" if field == "center_of_mass" else "torque_scale"
+    v = np.asarray(torus.mesh.vertices)
+    contacts = v[list(DEMO_CONTACT_VERTICES)]
+    with pytest.raises(InputError) as plan_error:
+        plan(bad, contacts, friction=0.5, top_k=3)
+    assert plan_error.value.field == name
+    with pytest.raises(InputError) as grasp_error:
+        evaluate_grasp(bad, np.vstack([contacts, v[:1]]), friction=0.5)
+    assert grasp_error.value.field == name

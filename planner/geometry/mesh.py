@@ -50,8 +50,16 @@ from scipy.sparse.csgraph import connected_components as _components
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError, LimitError
 from planner.geometry.bodies import mesh_bodies
-from planner.limits import MAX_FACES
-from planner.validation import MAX_COORDINATE, as_rows, choice, int_at_least, positive_float
+from planner.limits import MAX_FACES, TORQUE_SCALE
+from planner.validation import (
+    MAX_COORDINATE,
+    as_rows,
+    as_vector,
+    bounded_float,
+    choice,
+    int_at_least,
+    positive_float,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -774,6 +782,10 @@ def as_mesh_info(mesh: Any) -> MeshInfo:
     """``mesh`` as a MeshInfo: a MeshInfo as is, a trimesh.Trimesh cleaned by
     :func:`mesh_from_arrays` (metres)."""
     if isinstance(mesh, MeshInfo):
+        # the two numbers the planner's trusted cores take from it unchecked (a MeshInfo made
+        # by hand, not by load_mesh or mesh_from_arrays, may hold anything)
+        as_vector(mesh.center_of_mass, "center", max_abs=MAX_COORDINATE)
+        bounded_float(mesh.torque_scale, "torque_scale", TORQUE_SCALE)
         return mesh
     if isinstance(mesh, trimesh.Trimesh):
         return mesh_from_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64))
