@@ -62,6 +62,30 @@ SAMPLES = Bound(
     http_hi=200_000,
     why="200,000 samples on the demo mesh run past the 30 s deadline already",
 )
+#: fingers of a synthesised grasp (two hard fingers are never force closure)
+SYNTH_FINGERS = Bound(3, 10)
+#: grasps a synthesis returns
+SYNTH_COUNT = Bound(
+    1,
+    1000,
+    http_hi=100,
+    why="every grasp needs a search of its own, and the request must end within its deadline",
+)
+#: starts (guided) or draws (random) of a synthesis
+SYNTH_ATTEMPTS = Bound(
+    1,
+    100_000_000,
+    http_hi=100_000,
+    why="each attempt is at least one exact n-th finger query; the request has a deadline",
+)
+#: seconds a synthesis may search
+SYNTH_TIME_BUDGET_S = Bound(
+    0,
+    86_400,
+    lo_open=True,
+    http_hi=3600,
+    why="the service caps the budget at 80% of GRASP_DEADLINE_S anyway",
+)
 #: grasps reported (one ~2 ms 6D hull per reported epsilon)
 TOP_K = Bound(1, 10_000, http_hi=1000, why="1000 epsilons take about 2 s of the 30 s deadline")
 #: random seed

@@ -536,8 +536,10 @@ class GraspsRequest(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_GRASPS_EXAMPLE]})
 
     mesh: MeshRef
-    fingers: Annotated[int, Field(ge=3, le=10, description="n fingers per grasp")] = 4
-    count: Annotated[int, Field(ge=1, le=100, description="grasps wanted")] = 10
+    fingers: Annotated[
+        int, Field(**_within(limits.SYNTH_FINGERS), description="n fingers per grasp")
+    ] = 4
+    count: Annotated[int, Field(**_within(limits.SYNTH_COUNT), description="grasps wanted")] = 10
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
     friction_model: Annotated[
@@ -564,14 +566,16 @@ class GraspsRequest(Strict):
     strategy: Literal["guided", "random"] = "guided"
     attempts: Annotated[
         int | None,
-        Field(ge=1, le=100_000, description="starts (guided) or draws (random); default 2 x count"),
+        Field(
+            **_within(limits.SYNTH_ATTEMPTS),
+            description="starts (guided) or draws (random); default 2 x count",
+        ),
     ] = None
     seed: Annotated[int, Field(**_within(limits.SEED))] = 0
     time_budget_s: Annotated[
         float,
         Field(
-            gt=0,
-            le=3600,
+            **_within(limits.SYNTH_TIME_BUDGET_S),
             allow_inf_nan=False,
             description="seconds; capped at 80% of the request deadline (GRASP_DEADLINE_S)",
         ),

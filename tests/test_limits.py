@@ -13,7 +13,7 @@ import pytest
 
 from planner import InputError, ferrari_canny, limits, nth_finger, verify_certificate
 from planner.geometry.objects import box602
-from service.models import ForceClosureRequest, PlanRequest
+from service.models import ForceClosureRequest, GraspsRequest, PlanRequest
 
 BOUNDS = {name: value for name, value in vars(limits).items() if isinstance(value, limits.Bound)}
 
@@ -58,6 +58,12 @@ def test_http_never_accepts_more_than_the_library() -> None:
         (PlanRequest, ("candidates", "seed"), limits.SEED),
         (ForceClosureRequest, ("friction",), limits.FRICTION),
         (ForceClosureRequest, ("cone_edges",), limits.CONE_EDGES),
+        (GraspsRequest, ("fingers",), limits.SYNTH_FINGERS),
+        (GraspsRequest, ("count",), limits.SYNTH_COUNT),
+        (GraspsRequest, ("friction",), limits.FRICTION),
+        (GraspsRequest, ("cone_edges",), limits.CONE_EDGES),
+        (GraspsRequest, ("time_budget_s",), limits.SYNTH_TIME_BUDGET_S),
+        (GraspsRequest, ("candidates", "count"), limits.SAMPLES),
     ],
 )
 def test_the_schema_bounds_are_the_limits(model: Any, path: tuple[str, ...], bound: Any) -> None:

@@ -85,7 +85,16 @@ from planner.geometry.collision import (
 )
 from planner.geometry.contacts import DUPLICATE_FRACTION
 from planner.geometry.mesh import MeshInfo, as_mesh_info
-from planner.limits import CONE_EDGES, FRICTION
+from planner.limits import (
+    CONE_EDGES,
+    FRICTION,
+    SAMPLES,
+    SYNTH_ATTEMPTS,
+    SYNTH_COUNT,
+    SYNTH_FINGERS,
+    SYNTH_TIME_BUDGET_S,
+    THREADS,
+)
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.validation import (
     bounded_float,
@@ -108,8 +117,8 @@ __all__ = [
 Strategy = Literal["guided", "random"]
 
 #: fingers accepted (with hard fingers and friction, 3 can be force closure; 2 never are)
-MIN_FINGERS, MAX_FINGERS = 3, 10
-MAX_COUNT = 1000
+MIN_FINGERS, MAX_FINGERS = int(SYNTH_FINGERS.lo), int(SYNTH_FINGERS.hi)
+MAX_COUNT = int(SYNTH_COUNT.hi)
 #: friction models :func:`synthesize` accepts today (not yet the Coulomb cone)
 FRICTION_MODELS = ("linearized",)
 #: default ``min_separation`` as a fraction of the bounding-box diagonal
@@ -1445,25 +1454,25 @@ def _checked_args(
     if isinstance(fingers, (int, np.integer)) and not isinstance(fingers, bool) and fingers == 2:
         raise InputError(
             "fingers",
-            "expected 3 to 10; got 2 (two hard fingers are never force closure: nothing they "
-            "push makes a torque about the line through them)",
+            f"expected {MIN_FINGERS} to {MAX_FINGERS}; got 2 (two hard fingers are never force "
+            "closure: nothing they push makes a torque about the line through them)",
         )
     n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
-    k = int_at_least(count, "count", 1, MAX_COUNT)
+    k = int_at_least(count, "count", int(SYNTH_COUNT.lo), MAX_COUNT)
     mu = bounded_float(friction, "friction", FRICTION)
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     model = _models(friction_model, torsional_friction)
     source = choice(candidates, "candidates", ("vertices", "surface"))
-    n_samples = int_at_least(samples, "samples", 1, 1_000_000)
+    n_samples = int_at_least(samples, "samples", int(SAMPLES.lo), int(SAMPLES.hi))
     strategy = choice(strategy, "strategy", ("guided", "random"))
     n_attempts = (
         ATTEMPTS_PER_GRASP * k
         if attempts is None
-        else int_at_least(attempts, "attempts", 1, 100_000_000)
+        else int_at_least(attempts, "attempts", int(SYNTH_ATTEMPTS.lo), int(SYNTH_ATTEMPTS.hi))
     )
     seed = int_at_least(seed, "seed", 0)
-    budget = positive_float(time_budget_s, "time_budget_s", maximum=86_400.0)
-    n_threads = int_at_least(threads, "threads", 1, 64)
+    budget = positive_float(time_budget_s, "time_budget_s", maximum=float(SYNTH_TIME_BUDGET_S.hi))
+    n_threads = int_at_least(threads, "threads", int(THREADS.lo), int(THREADS.hi))
     if finger is not None and not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
     obs = tuple(obstacles)
