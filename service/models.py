@@ -734,6 +734,8 @@ class GraspsResponse(BaseModel):
     center_of_mass: list[float]
     torque_scale: float
     strategy: Literal["guided", "random"]
+    exact_queries: int = Field(description="n-th finger queries the search made")
+    epsilon_hulls: int = Field(description="6D hulls the search's epsilons computed")
     timings_ms: dict[str, float]
     warnings: list[str]
 

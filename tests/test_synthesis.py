@@ -274,6 +274,8 @@ def test_the_json_document(results: dict[str, SynthesisResult]) -> None:
         "center_of_mass",
         "torque_scale",
         "strategy",
+        "exact_queries",
+        "epsilon_hulls",
         "timings_ms",
         "warnings",
     }
@@ -293,6 +295,9 @@ def test_the_json_document(results: dict[str, SynthesisResult]) -> None:
     assert doc["strategy"] == "guided"
     assert doc["friction_model"] == "linearized" and doc["torsional_friction"] == 0.0
     assert {"prepare", "search", "details", "total", "to_count"} <= set(doc["timings_ms"])
+    # times only: the counts are top-level keys
+    assert not {"exact_queries", "epsilon_hulls"} & set(doc["timings_ms"])
+    assert doc["exact_queries"] > 0 and doc["epsilon_hulls"] >= 0
 
 
 # ------------------------------------------------------------------------- distances, seeds

@@ -290,12 +290,13 @@ class SynthesisResult:
     timings_ms : mapping str -> float
         ``prepare`` (validation, candidates, obstacles, the bound table), ``search``,
         ``details``, ``total``; ``to_count``: when ``count`` diverse grasps were first held
-        (absent if never); and two counters, ``exact_queries`` (n-th finger queries) and
-        ``epsilon_hulls``.
+        (absent if never). Times only: the counts are the two fields below.
     warnings : tuple of str
     torsional_friction : float, metres
         gamma of the (linearised) soft fingers; 0 for hard ones. The model is always
         ``"linearized"`` here (``to_dict`` says so).
+    exact_queries, epsilon_hulls : int
+        n-th finger queries the search made, and 6D hulls its epsilons computed.
     """
 
     grasps: tuple[SynthesizedGrasp, ...]
@@ -315,6 +316,8 @@ class SynthesisResult:
     timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
     warnings: tuple[str, ...] = ()
     torsional_friction: float = 0.0
+    exact_queries: int = 0
+    epsilon_hulls: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document the CLI prints (``--json``) and ``POST /v1/grasps`` returns."""
@@ -325,6 +328,8 @@ class SynthesisResult:
             "center_of_mass": self.center_of_mass.tolist(),
             "torque_scale": float(self.torque_scale),
             "strategy": self.strategy,
+            "exact_queries": int(self.exact_queries),
+            "epsilon_hulls": int(self.epsilon_hulls),
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
@@ -1643,11 +1648,9 @@ def _result(
     n_clear: int,
     sep: float,
 ) -> SynthesisResult:
-    """The frozen result; ``times`` gets the search's counters after the stages."""
+    """The frozen result (``times``: the stages' times, and when ``count`` was reached)."""
     if s.to_count is not None:
         times["to_count"] = s.to_count
-    times["exact_queries"] = float(s.queries)
-    times["epsilon_hulls"] = float(s.hulls)
     return SynthesisResult(
         grasps=tuple(grasps),
         center_of_mass=readonly(info.center_of_mass),
@@ -1666,4 +1669,6 @@ def _result(
         timings_ms=MappingProxyType(times),
         warnings=tuple(warnings),
         torsional_friction=float(s.model["torsional_friction"]),
+        exact_queries=int(s.queries),
+        epsilon_hulls=int(s.hulls),
     )
