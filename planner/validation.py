@@ -187,6 +187,13 @@ class Physics:
     gamma: float
 
 
+def checked_frame(center: Any, torque_scale: Any) -> tuple[FloatArray, float]:
+    """The torque frame: ``center`` (3,) metres and ``torque_scale`` metres, checked in that
+    order (each :class:`InputError` names its argument)."""
+    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
+    return c, bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+
+
 def checked_physics(
     friction: Any, cone_edges: Any, center: Any, torque_scale: Any, torsional_friction: Any
 ) -> Physics:
@@ -194,7 +201,6 @@ def checked_physics(
     (:mod:`planner.limits`; each :class:`InputError` names its argument)."""
     mu = bounded_float(friction, "friction", FRICTION)
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
-    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+    c, rho = checked_frame(center, torque_scale)
     gamma = checked_torsional_friction(torsional_friction)
     return Physics(mu, m, c, rho, gamma)

@@ -439,15 +439,12 @@ def verify_coulomb_certificate(
     -------
     CoulombCheck
     """
-    from planner.limits import (
-        FRICTION,
-        TORQUE_SCALE,
-    )
+    from planner.limits import FRICTION
     from planner.validation import (
         MAX_COORDINATE,
         as_rows,
-        as_vector,
         bounded_float,
+        checked_frame,
         checked_torsional_friction,
         unit_normals,
     )
@@ -456,8 +453,7 @@ def verify_coulomb_certificate(
     nrm = unit_normals(normals, "normals", len(pts))
     mu = bounded_float(friction, "friction", FRICTION)
     gamma = checked_torsional_friction(torsional_friction)
-    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
-    rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+    c, rho = checked_frame(center, torque_scale)
     basis = contact_basis(pts, nrm, c, rho, gamma > 0)
     forces = np.asarray(certificate.forces, dtype=np.float64)
     return check_forces(basis, forces, mu, gamma / rho, tol)

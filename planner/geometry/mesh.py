@@ -50,12 +50,11 @@ from scipy.sparse.csgraph import connected_components as _components
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError, LimitError
 from planner.geometry.bodies import mesh_bodies
-from planner.limits import MAX_FACES, TORQUE_SCALE
+from planner.limits import MAX_FACES
 from planner.validation import (
     MAX_COORDINATE,
     as_rows,
-    as_vector,
-    bounded_float,
+    checked_frame,
     choice,
     int_at_least,
     positive_float,
@@ -784,8 +783,7 @@ def as_mesh_info(mesh: Any) -> MeshInfo:
     if isinstance(mesh, MeshInfo):
         # the two numbers the planner's trusted cores take from it unchecked (a MeshInfo made
         # by hand, not by load_mesh or mesh_from_arrays, may hold anything)
-        as_vector(mesh.center_of_mass, "center", max_abs=MAX_COORDINATE)
-        bounded_float(mesh.torque_scale, "torque_scale", TORQUE_SCALE)
+        checked_frame(mesh.center_of_mass, mesh.torque_scale)
         return mesh
     if isinstance(mesh, trimesh.Trimesh):
         return mesh_from_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64))
