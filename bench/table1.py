@@ -81,70 +81,110 @@ def pick_contacts(
             return idx
 
 
-def run_object(name: str, mesh: trimesh.Trimesh, runs: int, seed: int) -> dict[str, object]:
+def run_object(
+    name: str, mesh: trimesh.Trimesh, runs: int, seed: int
+) -> dict[str, dict[str, float]]:
     vertices = np.asarray(mesh.vertices)
     normals = np.asarray(mesh.vertex_normals)
     center = np.asarray(mesh.center_mass)
     rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
     rng = np.random.default_rng(seed)
     stats: dict[str, dict[str, float]] = {
-        k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0, "cpu": 0.0} for k in ["classic", *METHODS]
+        k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0, "cpu": 0.0}
+        for k in ["classic", *METHODS, "exact after classic"]
     }
     cand = primitive_wrenches(vertices, normals, MU, M, center, rho)
-    calls: dict[str, list[dict[str, float]]] = {"cold": [], "warm": []}
-    for run in range(runs):
-        idx = pick_contacts(vertices, normals, center, rho, rng)
-        fixed = cand[idx].reshape(-1, 6)
+    sets = [pick_contacts(vertices, normals, center, rho, rng) for _ in range(runs)]
+
+    def call(kwargs: dict[str, str], run: int) -> object:
+        idx = sets[run]
+        return nth_finger(
+            vertices[idx],
+            normals[idx],
+            vertices,
+            normals,
+            friction=MU,
+            cone_edges=M,
+            center=center,
+            torque_scale=rho,
+            bases=100,
+            seed=seed + run,
+            **kwargs,  # type: ignore[arg-type]
+        )
+
+    def timed(key: str, kwargs: dict[str, str], run: int) -> object:
+        clear_cache()
         t, cpu = time.perf_counter(), time.process_time()
-        classic = classic_nth_finger(fixed, cand).feasible
+        res = call(kwargs, run)
+        stats[key]["time"] += time.perf_counter() - t
+        stats[key]["cpu"] += time.process_time() - cpu
+        return res
+
+    classic: list[np.ndarray] = []
+    for run, idx in enumerate(sets):
+        t, cpu = time.perf_counter(), time.process_time()
+        classic.append(classic_nth_finger(cand[idx].reshape(-1, 6), cand).feasible)
         stats["classic"]["time"] += time.perf_counter() - t
         stats["classic"]["cpu"] += time.process_time() - cpu
-        stats["classic"]["found"] += int(classic.sum())
-
-        def call(kwargs: dict[str, str], run: int = run, idx: np.ndarray = idx) -> object:
-            return nth_finger(
-                vertices[idx],
-                normals[idx],
-                vertices,
-                normals,
-                friction=MU,
-                cone_edges=M,
-                center=center,
-                torque_scale=rho,
-                bases=100,
-                seed=seed + run,
-                **kwargs,  # type: ignore[arg-type]
-            )
-
-        res = None
-        for key, kwargs in METHODS.items():
-            # free the previous method's result (all bases: large arrays) before timing
-            del res
-            clear_cache()
-            t, cpu = time.perf_counter(), time.process_time()
-            res = call(kwargs)
-            wall = time.perf_counter() - t
-            stats[key]["time"] += wall
-            stats[key]["cpu"] += time.process_time() - cpu
-            stats[key]["found"] += int((res.feasible & classic).sum())  # type: ignore[attr-defined]
-            stats[key]["fp"] += int((res.feasible & ~classic).sum())  # type: ignore[attr-defined]
-            stats[key]["diff"] += int((res.feasible != classic).sum())  # type: ignore[attr-defined]
-            if key == "exact":
-                cpu_ms = (time.process_time() - cpu) * 1e3
-                calls["cold"].append({**res.timings_ms, "wall": wall * 1e3, "cpu": cpu_ms})  # type: ignore[attr-defined]
-                for _ in range(3):  # the same fixed contacts again: cached cone and bases
-                    again = None
-                    t, cpu = time.perf_counter(), time.process_time()
-                    again = call(kwargs)
-                    wall = time.perf_counter() - t
-                    cpu_ms = (time.process_time() - cpu) * 1e3
-                    calls["warm"].append({**again.timings_ms, "wall": wall * 1e3, "cpu": cpu_ms})  # type: ignore[attr-defined]
-        stats["exact"]["calls"] = calls  # type: ignore[assignment]
+        stats["classic"]["found"] += int(classic[-1].sum())
+        # the exact call in the CPU caches classic's seconds of qhull left: timed, not scored
+        timed("exact after classic", METHODS["exact"], run)
         print(
-            f"  {name} run {run + 1}/{runs}: classic {int(classic.sum())} solutions",
+            f"  {name} run {run + 1}/{runs}: classic {int(classic[-1].sum())} solutions",
             file=sys.stderr,
         )
+    for key, kwargs in METHODS.items():
+        for run in range(runs):
+            res = timed(key, kwargs, run)
+            ok = classic[run]
+            stats[key]["found"] += int((res.feasible & ok).sum())  # type: ignore[attr-defined]
+            stats[key]["fp"] += int((res.feasible & ~ok).sum())  # type: ignore[attr-defined]
+            stats[key]["diff"] += int((res.feasible != ok).sum())  # type: ignore[attr-defined]
+            del res  # all bases: large arrays, freed before the next call
     return stats
+
+
+def call_split(n_sets: int, seed: int, pause: float) -> dict[str, list[dict[str, float]]]:
+    """Per-call stage times of the exact mode on torus1225 for ``n_sets`` seeded fixed-contact
+    sets: each set cold (cone cache cleared), then warm (the same contacts 3 times: cone and
+    certificate bases cached), back to back; then each set cold again after ``pause`` seconds
+    idle (the CPU caches other processes refilled meanwhile). Rows: ``timings_ms`` plus wall and
+    CPU ms."""
+    mesh = benchmark_objects()["torus1225"]
+    vertices = np.asarray(mesh.vertices)
+    normals = np.asarray(mesh.vertex_normals)
+    center = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    rng = np.random.default_rng(seed + 1000)
+    sets = [pick_contacts(vertices, normals, center, rho, rng) for _ in range(n_sets)]
+    calls: dict[str, list[dict[str, float]]] = {"cold": [], "warm": [], "idle": []}
+
+    def one(idx: np.ndarray, kind: str) -> None:
+        t, cpu = time.perf_counter(), time.process_time()
+        res = nth_finger(
+            vertices[idx],
+            normals[idx],
+            vertices,
+            normals,
+            friction=MU,
+            cone_edges=M,
+            center=center,
+            torque_scale=rho,
+            method="exact",
+        )
+        wall, cpu_ms = (time.perf_counter() - t) * 1e3, (time.process_time() - cpu) * 1e3
+        calls[kind].append({**res.timings_ms, "wall": wall, "cpu": cpu_ms})
+
+    for idx in sets:
+        clear_cache()
+        one(idx, "cold")
+        for _ in range(3):
+            one(idx, "warm")
+    for idx in sets:
+        clear_cache()
+        time.sleep(pause)
+        one(idx, "idle")
+    return calls
 
 
 def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int, dict[str, float]]:
@@ -199,6 +239,12 @@ def main(argv: list[str] | None = None) -> int:
         "--large-seeds", default="0,11", help="comma-separated seeds of the large case"
     )
     parser.add_argument("--objects", nargs="*", default=None)
+    parser.add_argument(
+        "--calls", type=int, default=30, help="fixed sets for the torus1225 call split (0: skip)"
+    )
+    parser.add_argument(
+        "--pause", type=float, default=0.2, help="idle seconds before each call of the idle split"
+    )
     args = parser.parse_args(argv)
     load_before = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     t = time.perf_counter()
@@ -251,17 +297,28 @@ def main(argv: list[str] | None = None) -> int:
         checks.append(
             (f"{name}: lp_margin-100 time <= 1% of classic", lp["time"] <= 0.01 * c["time"])
         )
+    print(
+        "\nexact timed right after classic's call on the same contacts (the CPU caches as "
+        "seconds of qhull left them), as a share of classic:"
+    )
     for name, s in rows:
-        if name != "torus1225":
-            continue
-        calls = s["exact"]["calls"]  # type: ignore[index]
+        c, late = s["classic"], s["exact after classic"]
+        print(
+            f"  {name}: {late['time'] / c['time']:.2%} (CPU {late['cpu'] / c['cpu']:.2%}), "
+            f"back to back {s['exact']['time'] / c['time']:.2%}"
+        )
+    if args.calls:
+        calls = call_split(args.calls, args.seed, args.pause)
         cold = [r["wall"] for r in calls["cold"]]
         warm = [r["wall"] for r in calls["warm"]]
         fixed_work = statistics.median(cold) - statistics.median(warm)
         fixed_cpu = statistics.median(r["cpu"] for r in calls["cold"]) - statistics.median(
             r["cpu"] for r in calls["warm"]
         )
-        print(f"\ntorus1225, exact, one call ({len(cold)} cold, {len(warm)} warm):")
+        print(
+            f"\ntorus1225, exact, one call ({len(cold)} fixed sets cold, {len(warm)} warm, back to "
+            f"back; then each set cold after {args.pause:g} s idle):"
+        )
         print(f"  cold (new fixed contacts): median {_split(calls['cold'])}")
         print(
             f"  warm (same fixed contacts, cone and bases cached): median {_split(calls['warm'])}"
@@ -273,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{statistics.median(r['cpu'] for r in calls['warm']):.2f} ms, fixed work "
             f"{fixed_cpu:.2f} ms"
         )
+        print(f"  cold after {args.pause:g} s idle: median {_split(calls['idle'])}")
         checks.append(("torus1225: exact call (cold) median <= 3 ms", statistics.median(cold) <= 3))
         checks.append(("torus1225: fixed work per call < 1 ms", fixed_work < 1.0))
     if args.large:

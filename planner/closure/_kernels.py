@@ -134,6 +134,7 @@ def _exact_scan(
     n_probe = min(_PROBE, n_fac)
     h = np.empty((3, n_fac))
     vmax = np.empty(n_fac)
+    vals = np.empty((m, n_fac))
     cap = m + n_fac + 2
     poly = np.empty((cap, 2))
     nxt_poly = np.empty((cap, 2))
@@ -179,6 +180,7 @@ def _exact_scan(
             vx, vy = verts[j, 0], verts[j, 1]
             for f in range(n_fac):
                 v = h[0, f] + vx * h[1, f] + vy * h[2, f]
+                vals[j, f] = v
                 vmax[f] = max(vmax[f], v)
         any_reject = False
         for q in range(n_fac):
@@ -198,14 +200,14 @@ def _exact_scan(
         best_val = -np.inf
         best_s = 0
         for s_idx in range(m + 1):
-            if s_idx == 0:
-                x1, x2 = 0.0, 0.0
-            else:
-                x1, x2 = verts[s_idx - 1, 0], verts[s_idx - 1, 1]
+            # the vertices' values were kept from step 2 (the same sums, so the same floats)
             worst = np.inf
-            for f in range(n_fac):
-                v = h[0, f] + x1 * h[1, f] + x2 * h[2, f]
-                worst = min(worst, v)
+            if s_idx == 0:
+                for f in range(n_fac):
+                    worst = min(worst, h[0, f])
+            else:
+                for f in range(n_fac):
+                    worst = min(worst, vals[s_idx - 1, f])
             if worst > best_val:
                 best_val = worst
                 best_s = s_idx
