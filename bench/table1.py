@@ -11,21 +11,28 @@ and the exact mode. "found" is the share of the classic solutions found; "FP" co
 a method accepts that the classic test rejects (must be 0), and for the exact mode "diff" counts
 any disagreement with classic at all (must be 0). The cache of fixed cones
 (:func:`planner.closure.cone.cached_fixed_cone`) is cleared before every call, so each method pays
-for
-its fixed cone as a first query on new contacts does; the compiled kernels are loaded before the
-first run (``planner.closure.exact.warm_up``, as the service does at start-up).
+for its fixed cone as a first query on new contacts does; the compiled kernels are loaded before
+the first run (``planner.closure.exact.warm_up``, as the service does at start-up).
 
-Then, on torus1225 (the exact runs above): the median time per call and its split by stage,
-cold (new fixed contacts) and warm (the same fixed contacts again: the fixed cone and its
-certificate bases cached), the difference being the fixed work per call; and the exact mode on
-``--large`` surface samples of the torus, for each of ``--large-seeds``.
+Order: classic over all runs, then each method over all runs, back to back (each call follows
+one of its own kind, as in a service under load). On this machine a millisecond call that follows
+seconds of other work runs 2-3 times slower (its CPU caches were refilled meanwhile: thread CPU
+time grows, with no page faults or context switches), so the exact call is also timed right
+after classic's call on the same contacts and that share is printed beside the table.
+
+Then, on torus1225: the median time per call and its split by stage over ``--calls`` seeded
+fixed-contact sets, cold (new fixed contacts) and warm (the same fixed contacts again: the fixed
+cone and its certificate bases cached), the difference being the fixed work per call, and the
+same cold calls after ``--pause`` seconds idle; and the exact mode on ``--large`` surface samples
+of the torus, for each of ``--large-seeds``.
 
 BLAS runs on one thread (``BENCH_BLAS_THREADS`` changes it), like every other method here.
 Beside the wall-clock shares, the same shares in CPU time of this process
 (``time.process_time``), which other load on a shared machine moves far less, and the load
 averages before and after.
 
-Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000] [--large-seeds 0,11]``
+Run: ``python bench/table1.py [--runs 10] [--seed 0] [--large 100000] [--large-seeds 0,11]
+[--calls 30] [--pause 0.2]``
 """
 
 from __future__ import annotations
