@@ -77,7 +77,15 @@ def _kernel(name: str) -> Callable[..., Any]:
         with _LOCK:
             if not _COMPILED:
                 # helpers first: the kernels call them through these module globals
-                for helper in ("_frame", "_facet_values", "_frame_h", "_clip_poly"):
+                for helper in (
+                    "_frame",
+                    "_facet_values",
+                    "_frame_h",
+                    "_clip_poly",
+                    "_pick_row",
+                    "_cut",
+                    "_vertex_min",
+                ):
                     globals()[helper] = _jit(globals()[helper])
                 for kernel in (
                     "_exact_scan",
@@ -134,13 +142,13 @@ def _exact_scan(
     n_probe = min(_PROBE, n_fac)
     h = np.empty((3, n_fac))
     vmax = np.empty(n_fac)
+    vmin = np.empty(n_fac)
     vals = np.empty((m, n_fac))
     cap = m + n_fac + 2
     poly = np.empty((cap, 2))
     nxt_poly = np.empty((cap, 2))
     rows = np.empty(n_fac, dtype=np.int64)
     row_min = np.empty(n_fac)
-    used = np.empty(n_fac, dtype=np.bool_)
     frame = np.empty((3, 6))
     for i in range(n_cand):
         _frame(points[i], normals[i], center, rho, frame)
@@ -176,12 +184,14 @@ def _exact_scan(
         _facet_values(frame, facets_t, h)
         for f in range(n_fac):
             vmax[f] = -np.inf
+            vmin[f] = np.inf
         for j in range(m):
             vx, vy = verts[j, 0], verts[j, 1]
             for f in range(n_fac):
                 v = h[0, f] + vx * h[1, f] + vy * h[2, f]
                 vals[j, f] = v
                 vmax[f] = max(vmax[f], v)
+                vmin[f] = min(vmin[f], v)
         any_reject = False
         for q in range(n_fac):
             f = order[q]
@@ -224,7 +234,7 @@ def _exact_scan(
             continue
         # 4. clip Q by h_f >= level over the facets not satisfied on all of Q, most violated
         # first (planner.closure.exact.clip_polygons)
-        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
+        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, vmin)
         if count == 0:
             decided[i] = CLIP_REJECT
             continue
@@ -269,88 +279,140 @@ def _clip_poly(
     nxt_poly: FloatArray,
     rows: IntArray,
     row_min: FloatArray,
-    used: np.ndarray,
+    vmin: FloatArray,
 ) -> int:
     """Clip the polygon ``verts`` by ``h[0, f] + h[1, f] x1 + h[2, f] x2 >= level`` for every
     facet ``f`` (:func:`planner.closure.exact.clip_polygons` for one candidate): the facets not
-    satisfied
-    at every vertex, sorted by their minimum there, then, each round, the one the current
-    polygon violates most (Sutherland-Hodgman), until every one holds or the polygon is empty.
+    satisfied at every vertex (``vmin`` (F,): each facet's minimum over the vertices, from
+    :func:`_vertex_min`), each round the one the current polygon violates most (ties to the
+    least ``vmin``, then to the first facet: the order of a stable sort by ``vmin``), by
+    Sutherland-Hodgman, until every one holds or the polygon is empty. The first round needs no
+    evaluation (the polygon is still ``Q``: the values are ``vmin``).
+
+    A facet that holds on the current polygon with room to spare (by more than a guard of
+    ``1e-9`` of its values' scale, far above the rounding of the cuts) holds on every later,
+    smaller polygon, so it could never be the one picked: it is dropped from the scan (the
+    picks, and so the polygon, are the same as with every facet scanned each round).
 
     Writes the polygon to ``poly`` (counter-clockwise) and returns its vertex count (0: empty).
-    ``nxt_poly``, ``rows``, ``row_min``, ``used`` are scratch arrays (at least ``m + F + 2``
-    rows for the polygons, ``F`` for the others).
+    ``nxt_poly``, ``rows``, ``row_min`` are scratch arrays (at least ``m + F + 2`` rows for the
+    polygons, ``F`` for the others).
     """
     n_fac = h.shape[1]
     m = verts.shape[0]
+    radius = 0.0
+    for j in range(m):
+        radius = max(radius, abs(verts[j, 0]) + abs(verts[j, 1]))
     n_rows = 0
     for f in range(n_fac):
-        low = np.inf
-        for j in range(m):
-            v = h[0, f] + verts[j, 0] * h[1, f] + verts[j, 1] * h[2, f]
-            if v < low:
-                low = v
-        if low < level:
+        if vmin[f] < level:
             rows[n_rows] = f
-            row_min[n_rows] = low
+            row_min[n_rows] = vmin[f]
             n_rows += 1
-    # sort the rows by their minimum over Q (insertion sort: a handful of rows)
-    for a in range(1, n_rows):
-        key_r, key_v = rows[a], row_min[a]
-        b = a - 1
-        while b >= 0 and row_min[b] > key_v:
-            rows[b + 1] = rows[b]
-            row_min[b + 1] = row_min[b]
-            b -= 1
-        rows[b + 1] = key_r
-        row_min[b + 1] = key_v
+    # The old order (rows sorted by their minimum over Q, stably, and the first of the most
+    # violated picked each round) without the sort: a pick is the least current value, ties
+    # to the least minimum over Q, then to the first facet (the rows stay in facet order).
     count = m
     for j in range(m):
         poly[j, 0] = verts[j, 0]
         poly[j, 1] = verts[j, 1]
-    for a in range(n_rows):
-        used[a] = False
-    for _ in range(n_rows):
-        pick = -1
-        pick_val = np.inf
-        for a in range(n_rows):
-            if used[a]:
-                continue
-            f = rows[a]
-            low = np.inf
-            for j in range(count):
-                v = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f]
-                if v < low:
-                    low = v
-            if low < pick_val:
-                pick_val = low
-                pick = a
+    first = True
+    while n_rows > 0:
+        if first:
+            # the polygon is still Q: each row's least value is its row_min
+            first = False
+            pick, pick_val = 0, np.inf
+            for a in range(n_rows):
+                if row_min[a] < pick_val:
+                    pick, pick_val = a, row_min[a]
+        else:
+            pick, pick_val, n_rows = _pick_row(h, poly, count, level, radius, rows, row_min, n_rows)
         if pick < 0 or pick_val >= level:
             break
-        used[pick] = True
         f = rows[pick]
-        new_count = 0
-        for j in range(count):
-            jn = j + 1 if j + 1 < count else 0
-            s0 = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f] - level
-            s1 = h[0, f] + poly[jn, 0] * h[1, f] + poly[jn, 1] * h[2, f] - level
-            inside = s0 >= 0.0
-            if inside:
-                nxt_poly[new_count, 0] = poly[j, 0]
-                nxt_poly[new_count, 1] = poly[j, 1]
-                new_count += 1
-            if inside != (s1 >= 0.0):
-                t = s0 / (s0 - s1)
-                nxt_poly[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
-                nxt_poly[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
-                new_count += 1
-        count = new_count
-        for j in range(count):
-            poly[j, 0] = nxt_poly[j, 0]
-            poly[j, 1] = nxt_poly[j, 1]
+        for a in range(pick, n_rows - 1):  # used once: out of the scan, the order kept
+            rows[a] = rows[a + 1]
+            row_min[a] = row_min[a + 1]
+        n_rows -= 1
+        count = _cut(h, f, level, poly, nxt_poly, count)
         if count == 0:
             break
     return count
+
+
+def _pick_row(
+    h: FloatArray,
+    poly: FloatArray,
+    count: int,
+    level: float,
+    radius: float,
+    rows: IntArray,
+    row_min: FloatArray,
+    n_rows: int,
+) -> tuple[int, float, int]:
+    """One round of :func:`_clip_poly`: the row the polygon ``poly[:count]`` violates most
+    (ties to the least ``row_min``, then to the first), as ``(index, value, rows left)``; the
+    rows that hold with room to spare are dropped (``rows``, ``row_min`` compacted in order; the
+    index is -1 when the least value is such a row's, which is then >= ``level``)."""
+    pick = -1
+    pick_val = np.inf
+    pick_min = np.inf
+    keep = 0
+    for a in range(n_rows):
+        f = rows[a]
+        low = np.inf
+        for j in range(count):
+            v = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f]
+            if v < low:
+                low = v
+        guard = 1e-9 * (abs(h[0, f]) + radius * (abs(h[1, f]) + abs(h[2, f])))
+        kept = low < level + guard
+        if low < pick_val or (low == pick_val and row_min[a] < pick_min):
+            pick_val, pick_min = low, row_min[a]
+            pick = keep if kept else -1
+        if kept:
+            rows[keep] = f
+            row_min[keep] = row_min[a]
+            keep += 1
+    return pick, pick_val, keep
+
+
+def _cut(
+    h: FloatArray, f: int, level: float, poly: FloatArray, nxt_poly: FloatArray, count: int
+) -> int:
+    """Clip ``poly[:count]`` (counter-clockwise) by ``h[0, f] + h[1, f] x1 + h[2, f] x2 >=
+    level`` in place (Sutherland-Hodgman, ``nxt_poly`` scratch); returns the new count."""
+    new_count = 0
+    for j in range(count):
+        jn = j + 1 if j + 1 < count else 0
+        s0 = h[0, f] + poly[j, 0] * h[1, f] + poly[j, 1] * h[2, f] - level
+        s1 = h[0, f] + poly[jn, 0] * h[1, f] + poly[jn, 1] * h[2, f] - level
+        inside = s0 >= 0.0
+        if inside:
+            nxt_poly[new_count, 0] = poly[j, 0]
+            nxt_poly[new_count, 1] = poly[j, 1]
+            new_count += 1
+        if inside != (s1 >= 0.0):
+            t = s0 / (s0 - s1)
+            nxt_poly[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
+            nxt_poly[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
+            new_count += 1
+    for j in range(new_count):
+        poly[j, 0] = nxt_poly[j, 0]
+        poly[j, 1] = nxt_poly[j, 1]
+    return new_count
+
+
+def _vertex_min(h: FloatArray, verts: FloatArray, vmin: FloatArray) -> None:
+    """(F,) ``vmin``: each facet's affine function ``h[0, f] + h[1, f] x1 + h[2, f] x2`` at its
+    least over the vertices ``verts`` (m, 2) of the polygon."""
+    for f in range(h.shape[1]):
+        low = np.inf
+        for j in range(verts.shape[0]):
+            v = h[0, f] + verts[j, 0] * h[1, f] + verts[j, 1] * h[2, f]
+            if v < low:
+                low = v
+        vmin[f] = low
 
 
 def _frame_h(
@@ -434,7 +496,7 @@ def _min_friction_scan(
     nxt_poly = np.empty((cap, 2))
     rows = np.empty(n_fac, dtype=np.int64)
     row_min = np.empty(n_fac)
-    used = np.empty(n_fac, dtype=np.bool_)
+    vmin = np.empty(n_fac)
     frame = np.empty((3, 6))
     for i in range(points.shape[0]):
         _frame_h(points[i], normals[i], center, rho, facets_t, frame, h)
@@ -445,7 +507,8 @@ def _min_friction_scan(
         if origin >= level:
             out[i] = 0.0
             continue
-        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, used)
+        _vertex_min(h, verts, vmin)
+        count = _clip_poly(h, verts, level, poly, nxt_poly, rows, row_min, vmin)
         if count == 0:
             out[i] = np.nan
             continue
