@@ -156,6 +156,72 @@ def test_compiled_exact_matches_numpy_on_random_facets(seed) -> None:
         _assert_same(compiled, numpy, cone, pts, nrm, m, c, 0.07, mu=mu)
 
 
+def _clip_by_full_rescans(h: np.ndarray, verts: np.ndarray, level: float) -> np.ndarray:
+    """The clip as it was specified: the rows not satisfied at every vertex of Q, sorted stably
+    by their minimum there; each round every unused row evaluated on the current polygon and
+    the first of the least picked (Sutherland-Hodgman), until every row holds."""
+    low_q = np.array(
+        [min(h[0, f] + x * h[1, f] + y * h[2, f] for x, y in verts) for f in range(h.shape[1])]
+    )
+    rows = [int(f) for f in np.argsort(low_q, kind="stable") if low_q[f] < level]
+    poly = [tuple(p) for p in verts]
+    used: set[int] = set()
+    for _ in range(len(rows)):
+        pick, pick_val = -1, np.inf
+        for f in rows:
+            if f in used:
+                continue
+            low = min(h[0, f] + x * h[1, f] + y * h[2, f] for x, y in poly)
+            if low < pick_val:
+                pick, pick_val = f, low
+        if pick < 0 or pick_val >= level:
+            break
+        used.add(pick)
+        out = []
+        for j, (x0, y0) in enumerate(poly):
+            x1, y1 = poly[(j + 1) % len(poly)]
+            s0 = h[0, pick] + x0 * h[1, pick] + y0 * h[2, pick] - level
+            s1 = h[0, pick] + x1 * h[1, pick] + y1 * h[2, pick] - level
+            if s0 >= 0.0:
+                out.append((x0, y0))
+            if (s0 >= 0.0) != (s1 >= 0.0):
+                t = s0 / (s0 - s1)
+                out.append((x0 + t * (x1 - x0), y0 + t * (y1 - y0)))
+        poly = out
+        if not poly:
+            break
+    return np.array(poly, dtype=float).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_clip_equals_the_sorted_full_rescan(seed) -> None:
+    """The compiled clip skips the sort, the first round's evaluations and the rows that hold
+    with room to spare: the polygon must be the one of the full rescans, bit for bit, also with
+    exact ties (repeated rows, integer-valued rows, rows that tie at Q's vertices)."""
+    kernels._kernel("_exact_scan")  # wraps the helpers
+    rng = np.random.default_rng(seed)
+    for trial in range(600):
+        # m = 4: the square's vertices are exact binary fractions, so grid-valued rows tie
+        verts = exact.polygon_vertices(0.5, 4 if trial % 2 else 6)
+        verts[np.abs(verts) < 1e-12] = 0.0
+        n_fac = int(rng.integers(1, 40))
+        h = rng.normal(size=(3, n_fac))
+        h[0] += 0.3
+        if trial % 3 == 1:
+            h = np.round(h * 2) / 4  # exact ties between rows, at Q's vertices and after cuts
+        if trial % 3 == 2:
+            h = np.concatenate([h, h[:, : n_fac // 2]], axis=1)  # repeated rows
+        h = np.ascontiguousarray(h)
+        n = h.shape[1]
+        vmin = np.empty(n)
+        kernels._vertex_min(h, verts, vmin)
+        poly, nxt = np.empty((6 + n + 2, 2)), np.empty((6 + n + 2, 2))
+        rows, row_min = np.empty(n, dtype=np.int64), np.empty(n)
+        count = kernels._clip_poly(h, verts, 1e-9, poly, nxt, rows, row_min, vmin)
+        want = _clip_by_full_rescans(h, verts, 1e-9)
+        np.testing.assert_array_equal(poly[:count], want)
+
+
 def test_compiled_exact_takes_read_only_and_strided_input(torus) -> None:  # type: ignore[no-untyped-def]
     v, n, c, rho = torus
     _, w = _pick(v, n, c, rho, np.random.default_rng(2))
