@@ -39,6 +39,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from planner._types import FloatArray, IntArray, Wrenches
+from planner.closure._cone_hull import OK, cone_facets
 from planner.closure.hull import EXACT_FIRST, EXACT_ONLY, JOGGLE_FIRST, convex_hull
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
@@ -126,10 +127,31 @@ def fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> Fixe
     SolverError
         qhull failed even with joggled input (never disguised as "not force closure").
     """
+    compiled = _compiled_cone(wrenches, tol)
+    if compiled is not None:
+        return compiled
     section = _section_cone(wrenches, tol)
     if section is not None:
         return section
     return _origin_hull_cone(wrenches, tol)
+
+
+def _compiled_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
+    """The cone from the compiled, checked hull of ``{0} u W`` (:mod:`._cone_hull`); None when
+    one of its checks failed, or when ``C`` is neither pointed, nor a half-space, nor ``R^6``
+    (another lineality space: the qhull paths then run, as they do after a failed check)."""
+    status, facets, cells, consistent, pointed = cone_facets(wrenches, tol.strict, tol.facet_dedupe)
+    if status != OK:
+        return None
+    if len(facets) == 0:  # no facet through the origin: it is inside the hull
+        return FixedCone(facets=facets, full_space=True)
+    if pointed:  # the origin is a vertex: its simplices are the cells, one on every facet
+        return FixedCone(facets=facets, full_space=False, cells=cells) if consistent else None
+    if len(facets) == 1:
+        if not consistent:  # the origin is not a vertex of this triangulation
+            cells = _half_space_cells(wrenches, facets[0], tol)
+        return FixedCone(facets=facets, full_space=False, cells=cells)
+    return None
 
 
 def _section_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:

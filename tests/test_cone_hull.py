@@ -1,0 +1,145 @@
+"""The fixed cone from the compiled hull of ``{0} u W`` (planner.closure._cone_hull) against
+scipy's qhull paths, an LP membership test and the certificates built on its cells."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog, nnls
+
+import planner.closure.cone as cone_module
+from planner.closure import _cone_hull
+from planner.closure.cone import _compiled_cone, _origin_hull_cone, fixed_cone
+from planner.closure.wrenches import primitive_wrenches
+from planner.config import DEFAULT_TOLERANCES
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.cone import fixed_sets, lp_disagreements, same_facets  # noqa: E402
+
+TOL = DEFAULT_TOLERANCES
+
+
+@pytest.fixture(scope="module")
+def sets() -> list[tuple[str, str, np.ndarray]]:
+    return list(fixed_sets(3, 240))
+
+
+def test_facets_equal_the_6d_qhull_on_every_kind(sets) -> None:  # type: ignore[no-untyped-def]
+    """Same facet sets (each facet of one matched by one of the other) and the same
+    ``full_space`` as qhull's hull of ``{0} u W``, on seeded sets of every kind; the compiled
+    hull answers the pointed cones, the half-spaces and ``R^6`` (each kind occurs), the qhull
+    paths the other cones with a lineality space (and the rare sets whose checks fail)."""
+    answered: dict[str, int] = {"fallback": 0}
+    for kind, name, w in sets:
+        ref = _origin_hull_cone(w, TOL)
+        got = fixed_cone(w, TOL)
+        assert got.full_space == ref.full_space, (kind, name)
+        assert same_facets(got.facets, ref.facets), (kind, name)
+        compiled = _compiled_cone(w, TOL)
+        if compiled is None:
+            # a lineality space, or a refused check (e.g. a hull facet nearly through the
+            # origin without a simplex at it): rare outside the synthetic lineality sets
+            answered["fallback"] += int(kind != "lineality")
+            continue
+        assert same_facets(compiled.facets, ref.facets)
+        what = "R^6" if compiled.full_space else "half" if len(compiled.facets) == 1 else "pointed"
+        answered[what] = answered.get(what, 0) + 1
+        assert compiled.cells.shape[1] == 5 and compiled.cells.dtype == np.intp
+    assert answered["R^6"] >= 20 and answered["half"] >= 5 and answered["pointed"] >= 80
+    assert answered["fallback"] <= 3
+
+
+def test_directions_agree_with_an_lp(sets) -> None:  # type: ignore[no-untyped-def]
+    """Directions on both sides of the boundary classified by the facets and by an LP agree
+    (a dropped facet would make the cone look larger)."""
+    rng = np.random.default_rng(4)
+    tested = 0
+    for _, _, w in sets[::4]:
+        n, bad = lp_disagreements(fixed_cone(w, TOL), w, rng, 6)
+        tested += n
+        assert bad == 0
+    assert tested >= 250
+
+
+def test_cells_lie_on_facets_and_cover_the_boundary(sets) -> None:  # type: ignore[no-untyped-def]
+    """Pointed cones: each cell's 5 generators on one facet, its wrenches independent, and
+    points of every facet (positive combinations of the generators on it) in some cell's
+    cone."""
+    rng = np.random.default_rng(8)
+    checked = 0
+    for kind, _, w in sets:
+        cone = _compiled_cone(w, TOL)
+        if cone is None or cone.full_space or len(cone.facets) < 2 or kind == "lineality":
+            continue
+        scale = float(np.linalg.norm(w, axis=1).max())
+        on = np.abs(w @ cone.facets.T) <= 1e-9 * scale  # (N, F)
+        cell_facet = on[cone.cells].all(axis=1)  # (S, F)
+        assert cell_facet.any(axis=1).all()
+        for f in range(len(cone.facets)):
+            gens = np.flatnonzero(on[:, f])
+            point = rng.random(len(gens)) @ w[gens]
+            res = [nnls(w[c].T, point)[1] for c in cone.cells[cell_facet[:, f]]]
+            assert min(res) <= 1e-9 * np.linalg.norm(point)
+        checked += 1
+        if checked == 25:
+            break
+    assert checked == 25
+
+
+def test_soft_finger_and_large_sets_match_qhull() -> None:
+    """Soft fingers (2 m wrenches per contact) and 4 contacts at m = 8 (32 generators): the
+    same facets as qhull, from the compiled hull."""
+    rng = np.random.default_rng(2)
+    from planner.geometry.objects import torus1225
+
+    mesh = torus1225()
+    v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+    done = 0
+    while done < 8:
+        idx = rng.choice(len(v), 4 if done % 2 else 3, replace=False)
+        gamma = 0.005 if done % 2 == 0 else 0.0
+        w = primitive_wrenches(v[idx], n[idx], 0.4, 8, c, rho, gamma).reshape(-1, 6)
+        compiled = _compiled_cone(w, TOL)
+        assert compiled is not None
+        ref = _origin_hull_cone(w, TOL)
+        assert compiled.full_space == ref.full_space
+        assert same_facets(compiled.facets, ref.facets)
+        done += 1
+
+
+def test_failed_checks_fall_back_on_qhull(monkeypatch, sets) -> None:  # type: ignore[no-untyped-def]
+    """Any status but OK (a failed check) gives the qhull paths' cone, unchanged."""
+    w = next(w for kind, _, w in sets if kind == "vertex")
+    ref = fixed_cone(w, TOL)
+    for status in (_cone_hull.OPEN_SURFACE, _cone_hull.NOT_SUPPORTING, _cone_hull.OVERFLOW):
+        monkeypatch.setattr(
+            cone_module,
+            "cone_facets",
+            lambda *_a, s=status: (s, np.zeros((0, 6)), np.zeros((0, 5), np.int64), True, True),
+        )
+        assert _compiled_cone(w, TOL) is None
+        got = fixed_cone(w, TOL)
+        assert same_facets(got.facets, ref.facets) and got.full_space == ref.full_space
+
+
+def test_kernel_statuses_on_bad_hulls() -> None:
+    """Points spanning less than 6D are RANK_DEFICIENT; an inconsistent or non-pointed answer
+    is refused by the caller (a pointed cone needs its cells on every facet)."""
+    rng = np.random.default_rng(0)
+    flat = np.hstack([np.abs(rng.normal(size=(12, 5))), np.zeros((12, 1))])
+    assert _cone_hull.cone_facets(flat, 1e-9, 1e-7)[0] == _cone_hull.RANK_DEFICIENT
+    w = np.abs(rng.normal(size=(12, 6))) + 0.1  # inside the positive orthant: pointed
+    status, facets, cells, consistent, pointed = _cone_hull.cone_facets(w, 1e-9, 1e-7)
+    assert status == _cone_hull.OK and consistent and pointed
+    # every generator below every facet, and each facet through 5 of them
+    assert (w @ facets.T).max() <= 1e-12
+    assert ((np.abs(w @ facets.T) <= 1e-12).sum(axis=0) >= 5).all()
+    for x in rng.normal(size=(40, 6)):
+        lp = linprog(np.zeros(len(w)), A_eq=w.T, b_eq=x, bounds=(0, None), method="highs")
+        assert (lp.status == 0) == bool((facets @ x).max() < 0)
