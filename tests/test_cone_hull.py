@@ -18,7 +18,7 @@ from planner.config import DEFAULT_TOLERANCES
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.cone import fixed_sets, lp_disagreements, same_facets  # noqa: E402
+from bench.cone import fixed_sets, lp_disagreements, same_facets
 
 TOL = DEFAULT_TOLERANCES
 
@@ -135,7 +135,7 @@ def test_kernel_statuses_on_bad_hulls() -> None:
     flat = np.hstack([np.abs(rng.normal(size=(12, 5))), np.zeros((12, 1))])
     assert _cone_hull.cone_facets(flat, 1e-9, 1e-7)[0] == _cone_hull.RANK_DEFICIENT
     w = np.abs(rng.normal(size=(12, 6))) + 0.1  # inside the positive orthant: pointed
-    status, facets, cells, consistent, pointed = _cone_hull.cone_facets(w, 1e-9, 1e-7)
+    status, facets, _, consistent, pointed = _cone_hull.cone_facets(w, 1e-9, 1e-7)
     assert status == _cone_hull.OK and consistent and pointed
     # every generator below every facet, and each facet through 5 of them
     assert (w @ facets.T).max() <= 1e-12
@@ -143,3 +143,21 @@ def test_kernel_statuses_on_bad_hulls() -> None:
     for x in rng.normal(size=(40, 6)):
         lp = linprog(np.zeros(len(w)), A_eq=w.T, b_eq=x, bounds=(0, None), method="highs")
         assert (lp.status == 0) == bool((facets @ x).max() < 0)
+
+
+def test_star_of_the_origin_equals_the_whole_hull(sets) -> None:  # type: ignore[no-untyped-def]
+    """The star of the origin (tried first) and the whole hull of ``{0} u W`` give the same
+    facets and pointedness on every set, and qhull's facets. The whole hull may be
+    inconsistent where the star is not (a far facet passing within ``1e3 * strict`` of the
+    origin counts as one through it, without a simplex at the origin: seen once here)."""
+    star_kept = only_star = 0
+    for _, _, w in sets:
+        a = _cone_hull.cone_facets(w, TOL.strict, TOL.facet_dedupe, star=True)
+        b = _cone_hull.cone_facets(w, TOL.strict, TOL.facet_dedupe, star=False)
+        assert a[0] == b[0] == _cone_hull.OK
+        assert same_facets(a[1], b[1]) and a[4] == b[4] and a[3] >= b[3]
+        only_star += int(a[3] and not b[3])
+        if a[4] and a[3]:  # pointed, consistent: answered by the compiled hull
+            assert same_facets(a[1], _origin_hull_cone(w, TOL).facets)
+            star_kept += 1
+    assert star_kept >= 80 and only_star <= 2

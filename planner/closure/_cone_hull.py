@@ -34,6 +34,8 @@ from planner.closure._kernels import jit
 
 #: status codes of the kernels (the same meanings as in :mod:`._incremental_hull`)
 OK, RANK_DEFICIENT, OPEN_SURFACE, ILL_CONDITIONED, NOT_SUPPORTING, OVERFLOW = 0, 1, 2, 3, 4, 5
+#: the star of the origin found the cone not pointed (a point saw every facet)
+NOT_POINTED = 6
 
 #: coplanarity tolerance of the hull, relative to the largest coordinate of the scaled points
 TOLERANCE = 1e-11
@@ -141,9 +143,10 @@ def _start(pts: Any, tol: float, chosen: Any) -> bool:
     return True
 
 
-def _initial(pts: Any, tol: float, hull: Any, interior: Any) -> int:
-    """The starting simplex's 7 facets into ``hull`` = (verts, nrm, off, nbr, alive); the
-    centroid into ``interior``; returns a status."""
+def _initial(pts: Any, tol: float, hull: Any, interior: Any, star: bool) -> int:
+    """The starting simplex's 7 facets into ``hull`` = (verts, nrm, off, nbr, alive), without
+    the one opposite the origin when ``star``; the centroid into ``interior``; returns a
+    status."""
     verts, nrm, off, nbr, alive = hull
     chosen = np.zeros(7, dtype=np.int64)
     if not _start(pts, tol, chosen):
@@ -166,18 +169,27 @@ def _initial(pts: Any, tol: float, hull: Any, interior: Any) -> int:
             return ILL_CONDITIONED
         off[f] = o
         alive[f] = True
+    alive[0] = not star  # facet 0 is the one opposite chosen[0], the origin
     return OK
 
 
 def _horizon(
-    pts: Any, p: int, tol: float, hull: Any, count: int, interior: Any, vis: Any, dist: Any
+    pts: Any,
+    p: int,
+    tol: float,
+    hull: Any,
+    count: int,
+    interior: Any,
+    vis: Any,
+    dist: Any,
+    star: bool,
 ) -> Any:
     """The cone from point ``p`` over the horizon of the facets it sees (``vis``, distances
     ``dist``) appended to ``hull``: (status, new count). Each new facet's hyperplane comes from
     the pencil of the seen and the unseen facet of its ridge when they are well separated at
-    ``p``, else it is solved from its vertices. (One loop, no calls in it but the rare solve:
-    numba counts references of every array passed to a call, which here cost more than the
-    arithmetic.)"""
+    ``p``, else it is solved from its vertices. With ``star``, only the ridges through the
+    origin count (the cone's). (One loop, no calls in it but the rare solve: numba counts
+    references of every array passed to a call, which here cost more than the arithmetic.)"""
     verts, nrm, off, nbr, alive = hull
     cap = verts.shape[0]
     start = count
@@ -188,6 +200,8 @@ def _horizon(
         if not vis[f]:
             continue
         for j in range(6):
+            if star and verts[f, j] == 0:
+                continue  # the ridge opposite the origin: not one of the cone's
             g = nbr[f, j]
             if vis[g]:
                 continue
@@ -232,15 +246,20 @@ def _horizon(
             for s in range(6):
                 if nbr[g, s] == f:
                     nbr[g, s] = h
+    if star and count == start:
+        return NOT_POINTED, count
     return OK, count
 
 
-def _pair(hull: Any, start: int, count: int, npts: int) -> bool:
+def _pair(hull: Any, start: int, count: int, npts: int, star: bool) -> bool:
     """Pair the new facets ``start:count`` along their new ridges (open addressing on the
-    sub-ridge keys); False when a ridge has one new facet or more than two (the surface would
-    be open)."""
+    sub-ridge keys; with ``star`` only those through the origin, vertex 0, first in each sorted
+    ridge); False when a ridge has one new facet or more than two (the surface would be
+    open)."""
     verts, nbr = hull[0], hull[3]
-    n_keys = 5 * (count - start)
+    first = 1 if star else 0
+    per = 5 - first
+    n_keys = per * (count - start)
     size = 16
     while size < 2 * n_keys:
         size *= 2
@@ -248,10 +267,13 @@ def _pair(hull: Any, start: int, count: int, npts: int) -> bool:
     keys = np.empty(n_keys, dtype=np.int64)
     matched = np.zeros(n_keys, dtype=np.bool_)
     for i in range(n_keys):
-        h = start + i // 5
+        h = start + i // per
+        k = first + i % per
+        if star:
+            nbr[h, 0] = -1  # across the ridge opposite the origin: no facet of the cone
         key = 0
-        for q in range(5):  # the new facet's ridge without vertex i % 5, and its apex
-            if q != i % 5:
+        for q in range(5):  # the new facet's ridge without vertex k, and its apex
+            if q != k:
                 key = key * npts + verts[h, q]
         keys[i] = key
         slot = ((key * 2654435761) >> 11) & (size - 1)  # (wraps for huge keys: still a hash)
@@ -265,8 +287,8 @@ def _pair(hull: Any, start: int, count: int, npts: int) -> bool:
                     return False
                 matched[j] = True
                 matched[i] = True
-                nbr[start + j // 5, j % 5] = h
-                nbr[h, i % 5] = start + j // 5
+                nbr[start + j // per, first + j % per] = h
+                nbr[h, k] = start + j // per
                 break
             slot = (slot + 1) & (size - 1)
     for i in range(n_keys):
@@ -275,11 +297,12 @@ def _pair(hull: Any, start: int, count: int, npts: int) -> bool:
     return True
 
 
-def _build(pts: Any, tol: float, hull: Any, interior: Any, vis: Any, dist: Any) -> Any:
-    """The hull of ``pts`` (row 0 the origin) into ``hull``: (status, facet count)."""
+def _build(pts: Any, tol: float, hull: Any, interior: Any, vis: Any, dist: Any, star: bool) -> Any:
+    """The hull of ``pts`` (row 0 the origin) into ``hull``, or with ``star`` only the star of
+    the origin (the facets through it: the cone's, for a pointed cone): (status, count)."""
     nrm, off, alive = hull[1], hull[2], hull[4]
     alive[:] = False
-    status = _initial(pts, tol, hull, interior)
+    status = _initial(pts, tol, hull, interior, star)
     if status != OK:
         return status, 0
     count = 7
@@ -299,10 +322,10 @@ def _build(pts: Any, tol: float, hull: Any, interior: Any, vis: Any, dist: Any) 
         if not beyond:
             continue
         start = count
-        status, count = _horizon(pts, p, tol, hull, count, interior, vis, dist)
+        status, count = _horizon(pts, p, tol, hull, count, interior, vis, dist, star)
         if status != OK:
             return status, count
-        if not _pair(hull, start, count, pts.shape[0]):
+        if not _pair(hull, start, count, pts.shape[0], star):
             return OPEN_SURFACE, count
         for f in range(start):
             if vis[f]:
@@ -411,11 +434,11 @@ def _pointed(pts: Any, reps: Any) -> bool:
     return True
 
 
-def _cone_facets(pts: Any, tol: float, near: float, dedupe: float) -> Any:
-    """The kernel: (status, facets (F, 6), cells (S, 5), consistent, pointed) for the points
-    ``pts`` (N + 1, 6), row 0 the origin (see :func:`cone_facets`)."""
+def _hull(pts: Any, tol: float, star: bool) -> Any:
+    """:func:`_build` with room for the facets (retried with more on OVERFLOW), then the
+    support check: (status, hull, count)."""
     n = pts.shape[0]
-    cap = 32 * n + 256
+    cap = (8 if star else 32) * n + 256
     while True:
         hull = (
             np.empty((cap, 6), dtype=np.int64),
@@ -424,25 +447,41 @@ def _cone_facets(pts: Any, tol: float, near: float, dedupe: float) -> Any:
             np.empty((cap, 6), dtype=np.int64),
             np.zeros(cap, dtype=np.bool_),
         )
-        interior = np.empty(6)
-        status, count = _build(pts, tol, hull, interior, np.empty(cap, np.bool_), np.empty(cap))
+        vis = np.empty(cap, dtype=np.bool_)
+        status, count = _build(pts, tol, hull, np.empty(6), vis, np.empty(cap), star)
         if status != OVERFLOW or cap > 4096 * n:
             break
         cap *= 4
     if status == OK:
         status = _supports(pts, tol, hull, count)
-    if status != OK:
-        return status, np.zeros((0, 6)), np.zeros((0, 5), dtype=np.int64), False, False
-    reps, has_cell, at_origin = _groups(hull, count, near, dedupe)
-    consistent = at_origin.shape[0] > 0 and bool(has_cell.all())
-    cells = _cells(hull[0], at_origin, n - 1)
-    return OK, reps, cells, consistent, _pointed(pts, reps)
+    return status, hull, count
+
+
+def _cone_facets(pts: Any, tol: float, near: float, dedupe: float, star: bool) -> Any:
+    """The kernel: (status, facets (F, 6), cells (S, 5), consistent, pointed) for the points
+    ``pts`` (N + 1, 6), row 0 the origin (see :func:`cone_facets`): from the star of the
+    origin when ``star`` and the cone is pointed, else from the whole hull."""
+    status = OK
+    for attempt in range(2):
+        use_star = star and attempt == 0
+        status, hull, count = _hull(pts, tol, use_star)
+        if status != OK and use_star:
+            continue
+        if status != OK:
+            break
+        reps, has_cell, at_origin = _groups(hull, count, near, dedupe)
+        consistent = at_origin.shape[0] > 0 and bool(has_cell.all())
+        pointed = _pointed(pts, reps)
+        if use_star and not (pointed and consistent):
+            continue
+        return OK, reps, _cells(hull[0], at_origin, pts.shape[0] - 1), consistent, pointed
+    return status, np.zeros((0, 6)), np.zeros((0, 5), dtype=np.int64), False, False
 
 
 _LOCK = threading.Lock()
 _COMPILED: dict[str, Callable[..., Any]] = {}
 _HELPERS = ("_plane", "_start", "_initial", "_horizon", "_pair", "_build")
-_HELPERS_2 = ("_supports", "_groups", "_cells", "_pointed")
+_HELPERS_2 = ("_supports", "_hull", "_groups", "_cells", "_pointed")
 
 
 def _kernel() -> Callable[..., Any]:
@@ -459,7 +498,7 @@ def _kernel() -> Callable[..., Any]:
 
 
 def cone_facets(
-    wrenches: FloatArray, strict: float, dedupe: float
+    wrenches: FloatArray, strict: float, dedupe: float, star: bool = True
 ) -> tuple[int, FloatArray, IntArray, bool, bool]:
     """Facets and boundary cells of ``C = cone(wrenches)`` from the hull of ``{0} u W``.
 
@@ -472,6 +511,9 @@ def cone_facets(
         units), as in :func:`planner.closure.cone._origin_hull_cone`.
     dedupe : float
         Unit normals closer than this (Euclidean) are one facet.
+    star : bool
+        Try the star of the origin first (the facets through it only: a third of the work),
+        kept when it passes the checks and the cone is pointed; else the whole hull.
 
     Returns
     -------
@@ -495,7 +537,7 @@ def cone_facets(
     pts[0] = 0.0
     np.divide(w, scale, out=pts[1:])
     tol = TOLERANCE * float(np.abs(pts).max())
-    status, facets, cells, consistent, pointed = _kernel()(pts, tol, 1e3 * strict, dedupe)
+    status, facets, cells, consistent, pointed = _kernel()(pts, tol, 1e3 * strict, dedupe, star)
     return int(status), facets, cells, bool(consistent), bool(pointed)
 
 
