@@ -438,7 +438,7 @@ def _hull(pts: Any, tol: float, star: bool) -> Any:
     """:func:`_build` with room for the facets (retried with more on OVERFLOW), then the
     support check: (status, hull, count)."""
     n = pts.shape[0]
-    cap = (8 if star else 32) * n + 256
+    cap = (24 if star else 48) * n + 256
     while True:
         hull = (
             np.empty((cap, 6), dtype=np.int64),
