@@ -4,17 +4,23 @@ The fixed wrenches ``W`` (rows) generate the polyhedral convex cone ``C = cone(W
 finger completes force closure exactly when some wrench of its linearised friction cone lies in
 ``-int(C)`` (see :mod:`planner.closure.exact`), so ``C``'s facets are computed once per request.
 
-How: qhull on the point set ``W`` plus the origin. Near the origin ``conv({0} u W)`` coincides with
-``C`` (any ``x`` in ``C`` is ``B a`` for a basis ``B`` of ``W`` and ``a >= 0`` with
+How: the hull of the point set ``W`` plus the origin. Near the origin ``conv({0} u W)`` coincides
+with ``C`` (any ``x`` in ``C`` is ``B a`` for a basis ``B`` of ``W`` and ``a >= 0`` with
 ``sum(a) <= ||B^-1|| ||x||``, so small ``x`` lie in the hull), hence the hull's facets through the
 origin are exactly ``C``'s facets. This needs no special case for a cone with a lineality space (a
 pair of opposed contacts gives one: the origin is then a non-extreme boundary point of the hull)
 and none for ``C = R^6`` (no facet passes through the origin: the fixed contacts are already force
 closure).
 
+First a compiled, checked beneath-beyond hull (:mod:`planner.closure._cone_hull`: the star of the
+origin for a pointed cone, else the whole hull of ``{0} u W``; a few tens of microseconds where
+qhull through scipy takes about a millisecond). It answers pointed cones, half-spaces and
+``R^6``; a failed check, or a cone with another lineality space, takes the qhull paths below,
+which are what the compiled hull is tested against.
+
 When ``C`` is pointed with room to spare (the minimum-norm point ``z`` of the hull of the unit
 generators is clearly away from the origin, so ``z . w > 0`` for every generator) the same facets
-come cheaper from a 5D hull: the section ``{x : z . x = 1}`` of ``C`` is the polytope
+come cheaper from a 5D qhull hull: the section ``{x : z . x = 1}`` of ``C`` is the polytope
 ``conv(w / (z . w))``, whose facets are the sections of ``C``'s facets (about a third of the 6D
 hull's time: no apex at the origin to triangulate around). A half-space (contacts on a box face
 or a cylinder side give them) is recognised from the same minimum-norm problem and needs no 6D
@@ -63,12 +69,14 @@ class FixedCone:
     full_space : bool
         ``C`` is the whole wrench space: the fixed contacts alone are force closure.
     cells : (S, 5) int
-        Rows of ``W`` spanning, with the origin, the simplices of qhull's triangulated facets
-        through the origin that have the origin as a vertex. Their cones cover the boundary of
+        Rows of ``W`` spanning, with the origin, the simplices of the hull's triangulated facets
+        through the origin that have the origin as a vertex (each row sorted, rows in
+        lexicographic order). Their cones cover the boundary of
         ``C`` (near a vertex, a triangulation is covered by the simplices at that vertex). For a
         half-space (one facet, whose hyperplane is the lineality space) they are the cones over
         the facets of the hull of the generators in that hyperplane, which cover it too. Empty
-        when ``C = R^6`` or ``C`` has another lineality space.
+        when ``C = R^6``, and (from qhull, whose origin is then not a vertex) when ``C`` has
+        another lineality space.
     """
 
     facets: FloatArray
