@@ -394,7 +394,6 @@ def _cells(verts: Any, ids: Any, n: int) -> Any:
     """(S, 5) int: the generators (rows of ``W``: point index - 1) of the simplices ``ids`` at
     the origin, each row sorted, rows in lexicographic order."""
     cells = np.empty((ids.shape[0], 5), dtype=np.int64)
-    keys = np.zeros(ids.shape[0], dtype=np.int64)
     for s in range(ids.shape[0]):
         r = 0
         for k in range(6):
@@ -406,10 +405,58 @@ def _cells(verts: Any, ids: Any, n: int) -> Any:
                     q -= 1
                 cells[s, q + 1] = v - 1
                 r += 1
+    return _lexsorted(cells, n)
+
+
+def _rim(hull: Any, count: int, near: float, n: int) -> Any:
+    """(S, 5) int: the boundary cells of a half-space cone whose origin is not a vertex, or an
+    empty array when the hull does not give them.
+
+    The facets through the origin (offset <= ``near``) triangulate ``Q``, the hull of the
+    generators in the cone's boundary hyperplane ``H``; the ridges between one of them and a
+    facet off ``H`` triangulate ``Q``'s boundary (the hull's surface is closed), and the cones
+    from the origin over them cover ``H`` when the origin is strictly inside ``Q``: every facet
+    across such a ridge has the origin strictly below it (offset > ``near``), and no ridge has
+    the origin (vertex 0) as a vertex. Rows of ``W`` (point index - 1), each row sorted, rows
+    in lexicographic order. (Only for one facet through the origin: with more, facets off
+    ``H`` would pass through it.)"""
+    verts, off, nbr, alive = hull[0], hull[2], hull[3], hull[4]
+    cells = np.empty((6 * count, 5), dtype=np.int64)
+    m = 0
+    for f in range(count):
+        if not alive[f] or off[f] > near:
+            continue
+        for j in range(6):
+            g = nbr[f, j]
+            if g < 0 or not alive[g]:
+                return cells[:0]
+            if off[g] <= near:
+                continue  # another simplex of Q
+            r = 0
+            for k in range(6):
+                if k != j:
+                    v = verts[f, k] - 1
+                    if v < 0:  # the origin on Q's boundary: not strictly inside
+                        return cells[:0]
+                    q = r - 1
+                    while q >= 0 and cells[m, q] > v:
+                        cells[m, q + 1] = cells[m, q]
+                        q -= 1
+                    cells[m, q + 1] = v
+                    r += 1
+            m += 1
+    return _lexsorted(cells[:m], n)
+
+
+def _lexsorted(cells: Any, n: int) -> Any:
+    """The rows of ``cells`` (S, 5) (entries below ``n``) in lexicographic order, through one
+    integer key per row (in the given order when the keys would overflow)."""
+    if float(n) ** 5 >= 2.0**62:
+        return cells
+    keys = np.zeros(cells.shape[0], dtype=np.int64)
+    for s in range(cells.shape[0]):
         for k in range(5):
             keys[s] = keys[s] * n + cells[s, k]
-    if float(n) ** 5 >= 2.0**62:  # keys would overflow: keep the hull's order
-        return cells
     return cells[np.argsort(keys)]
 
 
@@ -474,6 +521,9 @@ def _cone_facets(pts: Any, tol: float, near: float, dedupe: float, star: bool) -
         pointed = _pointed(pts, reps)
         if use_star and not (pointed and consistent):
             continue
+        if reps.shape[0] == 1 and at_origin.shape[0] == 0:  # a half-space (or nothing found)
+            cells = _rim(hull, count, near, pts.shape[0] - 1)
+            return OK, reps, cells, cells.shape[0] > 0, pointed
         return OK, reps, _cells(hull[0], at_origin, pts.shape[0] - 1), consistent, pointed
     return status, np.zeros((0, 6)), np.zeros((0, 5), dtype=np.int64), False, False
 
@@ -481,7 +531,7 @@ def _cone_facets(pts: Any, tol: float, near: float, dedupe: float, star: bool) -
 _LOCK = threading.Lock()
 _COMPILED: dict[str, Callable[..., Any]] = {}
 _HELPERS = ("_plane", "_start", "_initial", "_horizon", "_pair", "_build")
-_HELPERS_2 = ("_supports", "_hull", "_groups", "_cells", "_pointed")
+_HELPERS_2 = ("_supports", "_hull", "_groups", "_lexsorted", "_cells", "_rim", "_pointed")
 
 
 def _kernel() -> Callable[..., Any]:
