@@ -10,14 +10,20 @@ Two parts, on the same seeded fixed sets in one run:
   :func:`planner.closure.cone.fixed_cone` against those of the 6D qhull path
   (``_origin_hull_cone``) as sets (each facet of one matched by a facet of the other,
   ``1 - cos < 1e-9``), the same ``full_space``, and ``--directions`` directions per set classified
-  by the facets against an LP membership test (scipy's HiGHS). Prints the counts per kind, and
-  how often each path answered.
+  by the facets against an LP membership test (scipy's HiGHS). For half-spaces also how often
+  the compiled hull gave their cells (else the joggled qhull did) and ``--directions`` random
+  directions in the boundary hyperplane, each of which must lie in some cell's cone (NNLS).
+  Prints the counts per kind, and how often each path answered.
 * ``time``: ``fixed_cone`` (compiled first) against the qhull paths alone (the section hull,
-  the half-space, else the 6D hull: ``fixed_cone`` before the compiled hull) on 30 fixed sets per
-  Table I object (bench/table1.py's pick_contacts: 3 vertex contacts, mu 0.5, m 6), both on
-  the same sets in turn; medians, and the load averages before and after.
+  the half-space, else the 6D hull: ``fixed_cone`` before the compiled hull) on
+  ``--timing-sets`` fixed sets per Table I object (bench/table1.py's pick_contacts: 3 vertex
+  contacts, mu 0.5, m 6), on the same sets in turn; medians over all sets and per kind
+  (pointed, half-space), for half-spaces also the compiled facets with the joggled qhull's
+  cells (how ``fixed_cone`` answered them before its compiled hull gave their cells), and the
+  load averages before and after.
 
-Run: ``python bench/cone.py [--sets 3000] [--directions 8] [--seed 0] [--part check,time]``
+Run: ``python bench/cone.py [--sets 3000] [--directions 8] [--seed 0] [--part check,time]
+[--timing-sets 30]``
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from collections.abc import Iterator
 os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("BENCH_BLAS_THREADS", "1")
 
 import numpy as np
-from scipy.optimize import linprog
+from scipy.optimize import linprog, nnls
 
 from planner.closure import cone as cone_module
 from planner.closure.cone import FixedCone, fixed_cone
@@ -149,6 +155,20 @@ def lp_disagreements(cone: FixedCone, w: np.ndarray, rng, count: int) -> tuple[i
     return tested, bad
 
 
+def h_gaps(cone: FixedCone, w: np.ndarray, rng, count: int) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    """(directions tested, gaps) for a half-space cone: ``count`` random directions in its
+    boundary hyperplane ``H``, a gap where none lies in a cell's cone (relative NNLS residual
+    above 1e-9): the cells must cover ``H``."""
+    if cone.full_space or len(cone.facets) != 1 or count == 0:
+        return 0, 0
+    q, _ = np.linalg.qr(np.column_stack([cone.facets[0], np.eye(6)]))
+    gaps = 0
+    for x in rng.normal(size=(count, 5)) @ q[:, 1:6].T:
+        residual = min(nnls(w[c].T, x)[1] for c in cone.cells) if len(cone.cells) else 1.0
+        gaps += int(residual > 1e-9 * float(np.linalg.norm(x)))
+    return count, gaps
+
+
 def check(seed: int, count: int, directions: int) -> None:
     """The ``check`` part (module docstring)."""
     tol = DEFAULT_TOLERANCES
@@ -161,6 +181,12 @@ def check(seed: int, count: int, directions: int) -> None:
         row["compiled"] += int(cone_module._compiled_cone(w, tol) is not None)
         row["full_space"] += int(got.full_space)
         row["half_space"] += int(len(got.facets) == 1)
+        if len(got.facets) == 1:
+            kernel = cone_module.cone_facets(w, tol.strict, tol.facet_dedupe)
+            row["compiled cells"] += int(kernel[0] == 0 and kernel[3])
+            tested, gaps = h_gaps(got, w, rng, directions)
+            row["H directions"] += tested
+            row["H gaps"] += gaps
         try:
             ref = cone_module._origin_hull_cone(w, tol)
         except SolverError:
@@ -171,11 +197,11 @@ def check(seed: int, count: int, directions: int) -> None:
         tested, bad = lp_disagreements(got, w, rng, directions)
         row["directions"] += tested
         row["LP disagreements"] += bad
-    keys = ["sets", "compiled", "full_space", "half_space", "qhull failed", "facet sets differ"]
-    keys += ["directions", "LP disagreements"]
-    print("kind".ljust(9) + "".join(k.rjust(18) for k in keys))
+    keys = ["sets", "compiled", "full_space", "half_space", "compiled cells", "H directions"]
+    keys += ["H gaps", "qhull failed", "facet sets differ", "directions", "LP disagreements"]
+    print("kind".ljust(9) + "".join(k.rjust(max(len(k) + 2, 7)) for k in keys))
     for kind in KINDS:
-        print(kind.ljust(9) + "".join(str(rows[kind][k]).rjust(18) for k in keys))
+        print(kind.ljust(9) + "".join(str(rows[kind][k]).rjust(max(len(k) + 2, 7)) for k in keys))
 
 
 def _qhull_cone(w: np.ndarray) -> FixedCone:
@@ -185,30 +211,60 @@ def _qhull_cone(w: np.ndarray) -> FixedCone:
     return section if section is not None else cone_module._origin_hull_cone(w, tol)
 
 
-def timing(seed: int) -> None:
-    """The ``time`` part (module docstring)."""
+def _joggled_cells_cone(w: np.ndarray) -> FixedCone:
+    """A half-space's cone as ``fixed_cone`` gave it before the compiled hull's own cells: the
+    compiled facets, the joggled qhull's cells (``_half_space_cells``)."""
+    tol = DEFAULT_TOLERANCES
+    _, facets, _, _, _ = cone_module.cone_facets(w, tol.strict, tol.facet_dedupe)
+    cells = cone_module._half_space_cells(w, facets[0], tol)
+    return FixedCone(facets=facets, full_space=False, cells=cells)
+
+
+def _time_object(ws: list[np.ndarray]) -> dict[tuple[str, str], list[float]]:
+    """Times (ms) per (kind, variant) of the sets ``ws``: kind ``pointed`` or ``half-space``;
+    variants ``compiled`` (``fixed_cone``), ``qhull`` (``_qhull_cone``) and, for half-spaces,
+    ``joggled cells`` (:func:`_joggled_cells_cone`); 3 rounds, the variants in turn per set."""
+    variants = {"compiled": fixed_cone, "qhull": _qhull_cone, "joggled cells": _joggled_cells_cone}
+    kinds = ["half-space" if len(fixed_cone(w).facets) == 1 else "pointed" for w in ws]
+    times: dict[tuple[str, str], list[float]] = {}
+    for _ in range(3):
+        for w, kind in zip(ws, kinds, strict=True):
+            for label, fn in variants.items():
+                if label == "joggled cells" and kind != "half-space":
+                    continue
+                t = time.perf_counter()
+                fn(w)
+                times.setdefault((kind, label), []).append((time.perf_counter() - t) * 1e3)
+    return times
+
+
+def timing(seed: int, count: int) -> None:
+    """The ``time`` part (module docstring), on ``count`` sets per object."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from table1 import MU, M, pick_contacts
 
     print(f"load average before: {os.getloadavg()}")
-    print(f"{'object':14}{'compiled ms':>14}{'qhull ms':>12}{'ratio':>8}{'compiled used':>15}")
+    head = f"{'object':14}{'kind':12}{'sets':>6}{'compiled ms':>13}{'qhull ms':>10}{'ratio':>7}"
+    print(head + f"{'joggled cells ms':>18}{'compiled used':>15}")
     for name, mesh in benchmark_objects().items():
         v, n, c, rho = _arrays(mesh)
         rng = np.random.default_rng(seed)
-        sets = [pick_contacts(v, n, c, rho, rng) for _ in range(30)]
+        sets = [pick_contacts(v, n, c, rho, rng) for _ in range(count)]
         ws = [primitive_wrenches(v[i], n[i], MU, M, c, rho).reshape(-1, 6) for i in sets]
-        times: dict[str, list[float]] = {"compiled": [], "qhull": []}
-        used = 0
-        for _ in range(3):
-            for w in ws:
-                for label, fn in (("compiled", fixed_cone), ("qhull", _qhull_cone)):
-                    t = time.perf_counter()
-                    fn(w)
-                    times[label].append((time.perf_counter() - t) * 1e3)
-        for w in ws:
-            used += int(cone_module._compiled_cone(w, DEFAULT_TOLERANCES) is not None)
-        a, b = statistics.median(times["compiled"]), statistics.median(times["qhull"])
-        print(f"{name:14}{a:14.3f}{b:12.3f}{a / b:8.3f}{used:>12}/30")
+        times = _time_object(ws)
+        used = sum(cone_module._compiled_cone(w, DEFAULT_TOLERANCES) is not None for w in ws)
+        for kind in ("all", "pointed", "half-space"):
+            rows: dict[str, list[float]] = {}
+            for (k, lab), t in times.items():
+                if kind in ("all", k):
+                    rows.setdefault(lab, []).extend(t)
+            if not rows:
+                continue
+            a, b = statistics.median(rows["compiled"]), statistics.median(rows["qhull"])
+            jog = rows.get("joggled cells") if kind == "half-space" else None
+            line = f"{name:14}{kind:12}{len(rows['compiled']) // 3:6d}{a:13.3f}{b:10.3f}"
+            line += f"{a / b:7.3f}" + (f"{statistics.median(jog):18.3f}" if jog else " " * 18)
+            print(line + (f"{used:>12}/{count}" if kind == "all" else ""))
     print(f"load average after: {os.getloadavg()}")
 
 
@@ -218,13 +274,14 @@ def main() -> None:
     parser.add_argument("--directions", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--part", default="check,time")
+    parser.add_argument("--timing-sets", type=int, default=30, help="sets per object (time)")
     args = parser.parse_args()
     warm_up()
     parts = args.part.split(",")
     if "check" in parts:
         check(args.seed, args.sets, args.directions)
     if "time" in parts:
-        timing(args.seed)
+        timing(args.seed, args.timing_sets)
 
 
 if __name__ == "__main__":

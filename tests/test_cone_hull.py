@@ -161,3 +161,75 @@ def test_star_of_the_origin_equals_the_whole_hull(sets) -> None:  # type: ignore
             assert same_facets(a[1], _origin_hull_cone(w, TOL).facets)
             star_kept += 1
     assert star_kept >= 80 and only_star <= 2
+
+
+def _h_coverage(w: np.ndarray, normal: np.ndarray, cells: np.ndarray, rng) -> float:  # type: ignore[no-untyped-def]
+    """Worst relative NNLS residual, over 60 random directions in the hyperplane ``normal . x =
+    0``, of the direction in its best cell's cone (0 when every direction is in some cell)."""
+    q, _ = np.linalg.qr(np.column_stack([normal, np.eye(6)]))
+    worst = 0.0
+    for x in rng.normal(size=(60, 5)) @ q[:, 1:6].T:
+        worst = max(worst, min(nnls(w[c].T, x)[1] for c in cells) / float(np.linalg.norm(x)))
+    return worst
+
+
+def test_half_space_cells_come_from_the_compiled_hull_and_cover_h(monkeypatch, sets) -> None:  # type: ignore[no-untyped-def]
+    """Half-spaces get their cells from the compiled hull (qhull's joggled cells are not asked
+    for): each cell's 5 generators lie in the boundary hyperplane ``H`` and are independent,
+    the cells form a closed surface (each 4 of their generators in exactly two cells, the
+    boundary of the hull of the generators in ``H``) and random directions in ``H`` each lie
+    in some cell's cone."""
+
+    def no_qhull(*_args):  # type: ignore[no-untyped-def]
+        raise AssertionError("qhull's half-space cells were asked for")
+
+    monkeypatch.setattr(cone_module, "_half_space_cells", no_qhull)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _, _, w in sets:
+        cone = _compiled_cone(w, TOL)
+        if cone is None or cone.full_space or len(cone.facets) != 1:
+            continue
+        normal = cone.facets[0]
+        scale = float(np.linalg.norm(w, axis=1).max())
+        assert np.abs(w[cone.cells] @ normal).max() <= 1e-9 * scale
+        assert (np.linalg.svd(w[cone.cells], compute_uv=False)[:, 4] > 1e-6 * scale).all()
+        assert len(np.unique(cone.cells, axis=0)) == len(cone.cells)
+        assert (np.diff(cone.cells, axis=1) > 0).all()
+        faces = np.vstack([np.delete(cone.cells, k, axis=1) for k in range(5)])
+        _, counts = np.unique(faces, axis=0, return_counts=True)
+        assert (counts == 2).all()
+        assert _h_coverage(w, normal, cone.cells, rng) <= 1e-9
+        checked += 1
+    assert checked >= 5
+
+
+def test_half_space_cells_known_answer() -> None:
+    """``H = span(e1..e5)`` positively spanned by ``+-e_i``, the generators off it below:
+    the hull of those in ``H`` is the cross-polytope, whose 32 facets each take one of
+    ``+e_i, -e_i`` for every ``i``; the cone is the half-space ``x_6 <= 0``; rotated at
+    random."""
+    rng = np.random.default_rng(0)
+    rot, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    below = -np.eye(6)[5] + 0.3 * np.hstack([rng.normal(size=(4, 5)), np.zeros((4, 1))])
+    w = np.vstack([np.eye(6)[:5], -np.eye(6)[:5], below]) @ rot.T
+    cone = _compiled_cone(w, TOL)
+    assert cone is not None and not cone.full_space
+    assert np.allclose(cone.facets, rot[:, 5][None, :], atol=1e-12)
+    expected = [sorted(i + 5 * s for i, s in enumerate(signs)) for signs in np.ndindex(*[2] * 5)]
+    assert cone.cells.tolist() == sorted(expected)
+
+
+def test_half_space_falls_back_on_qhull_cells(monkeypatch, sets) -> None:  # type: ignore[no-untyped-def]
+    """When the compiled hull's half-space cells fail their checks (no cells, not consistent),
+    the joggled qhull's cells are taken; they cover ``H`` too."""
+    w = next(w for _, _, w in sets if len(fixed_cone(w, TOL).facets) == 1)
+    status, facets, _, _, pointed = _cone_hull.cone_facets(w, TOL.strict, TOL.facet_dedupe)
+    monkeypatch.setattr(
+        cone_module,
+        "cone_facets",
+        lambda *_a: (status, facets, np.zeros((0, 5), np.int64), False, pointed),
+    )
+    cone = _compiled_cone(w, TOL)
+    assert cone is not None and len(cone.cells) > 0
+    assert _h_coverage(w, facets[0], cone.cells, np.random.default_rng(6)) <= 1e-9

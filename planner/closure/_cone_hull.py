@@ -19,6 +19,15 @@ facet's hyperplane is well conditioned, every point lies below every facet withi
 (a closed surface of supporting facets is the hull's boundary: no facet is missing), and every
 facet of ``C`` found has a simplex at the origin when the origin is a vertex (a facet through
 the origin without one means the origin was dropped or the facet is not one of ``C``'s).
+
+A half-space (two opposed contacts and a third: the pinch's wrenches span a hyperplane ``H``)
+has no simplex at the origin, which lies inside the hull ``Q`` of the generators in ``H``. Its
+cells are then the ridges between the hull's simplices in ``H`` and those off it, which
+triangulate ``Q``'s boundary: the cones from the origin over them cover ``H``, checked by the
+origin lying strictly below every facet across them and on none of them (:func:`_rim`). For
+three contacts at m = 6, ``Q`` is the join of two hexagons (the pinch's cone sections) and the
+rim has 48 cells; scipy's joggled qhull, which the caller keeps as the fallback, took about
+0.5 ms for them.
 """
 
 from __future__ import annotations
@@ -575,9 +584,13 @@ def cone_facets(
         facets. Empty when the origin is inside the hull (``C = R^6``).
     cells : (S, 5) int
         Rows of ``wrenches`` of each hull simplex at the origin (the origin dropped), each row
-        sorted, rows in lexicographic order.
+        sorted, rows in lexicographic order. For a half-space whose origin is not a vertex
+        (one facet, no simplex at the origin), the ridges between its facet's simplices and the
+        others instead (:func:`_rim`): the triangulated boundary of the hull of the generators
+        in its hyperplane, around the origin.
     consistent : bool
-        There are cells, and every facet has one (always so when the origin is a vertex).
+        There are cells, and every facet has one (always so when the origin is a vertex; for a
+        half-space, the ridges passed :func:`_rim`'s checks).
     pointed : bool
         ``C`` is pointed with room to spare (every generator clearly inside ``{z . x > 0}``).
     """

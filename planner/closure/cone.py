@@ -14,9 +14,11 @@ closure).
 
 First a compiled, checked beneath-beyond hull (:mod:`planner.closure._cone_hull`: the star of the
 origin for a pointed cone, else the whole hull of ``{0} u W``; a few tens of microseconds where
-qhull through scipy takes about a millisecond). It answers pointed cones, half-spaces and
-``R^6``; a failed check, or a cone with another lineality space, takes the qhull paths below,
-which are what the compiled hull is tested against.
+qhull through scipy takes about a millisecond). It answers pointed cones, half-spaces (their
+cells too: the triangulated boundary, around the origin, of the hull of the generators in the
+boundary hyperplane, from the same hull) and ``R^6``; a failed check, or a cone with another
+lineality space, takes the qhull paths below, which are what the compiled hull is tested
+against.
 
 When ``C`` is pointed with room to spare (the minimum-norm point ``z`` of the hull of the unit
 generators is clearly away from the origin, so ``z . w > 0`` for every generator) the same facets
@@ -155,8 +157,8 @@ def _compiled_cone(wrenches: Wrenches, tol: Tolerances) -> FixedCone | None:
         return FixedCone(facets=facets, full_space=True)
     if pointed:  # the origin is a vertex: its simplices are the cells, one on every facet
         return FixedCone(facets=facets, full_space=False, cells=cells) if consistent else None
-    if len(facets) == 1:
-        if not consistent:  # the origin is not a vertex of this triangulation
+    if len(facets) == 1:  # a half-space: cells around the origin in its hyperplane
+        if not consistent:  # the compiled hull's failed their checks: qhull's
             cells = _half_space_cells(wrenches, facets[0], tol)
         return FixedCone(facets=facets, full_space=False, cells=cells)
     return None
@@ -278,8 +280,7 @@ def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -
     origin is inside their hull within ``H`` and the cones from the origin over that hull's
     (triangulated) facets cover ``H``: the same role as a pointed cone's boundary cells (the
     pulling bases of :mod:`planner.closure.bases` join them to a generator off ``H``). Empty when
-    qhull
-    fails on them.
+    qhull fails on them. (The fallback of the compiled hull's cells, :func:`._cone_hull._rim`.)
     """
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     on = np.flatnonzero(np.abs(wrenches @ normal) <= 1e3 * tol.strict * scale)
