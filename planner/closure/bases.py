@@ -281,10 +281,31 @@ def pulling_apexes(n_wrenches: int, apexes: int = 3) -> list[int]:
 def cover_apexes(wrenches: Wrenches, facets: FloatArray, apexes: int = 3) -> list[int]:
     """Apexes for :func:`pulling_cover`: those of :func:`pulling_apexes` that are off some
     facet (an apex on every facet, e.g. in the boundary hyperplane of a half-space, pulls
-    nothing), else the generator deepest inside the cone."""
+    nothing), topped up to ``apexes`` with other generators off some facet, evenly spread
+    (a half-space's pinch puts two of the three default apexes in its hyperplane, and a
+    witness on a wall of the one left then took the slow searches); else the generator
+    deepest inside the cone.
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+    facets : (F, 6) float
+        Unit outward facet normals of ``C``.
+    apexes : int
+
+    Returns
+    -------
+    list of int
+        Rows of ``wrenches``, the default ones (row 0 first) before the others.
+    """
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     off = -(wrenches @ facets.T).min(axis=1) if len(facets) else np.zeros(len(wrenches))
-    chosen = [a for a in pulling_apexes(len(wrenches), apexes) if off[a] > 1e-9 * scale]
+    usable = off > 1e-9 * scale
+    chosen = [a for a in pulling_apexes(len(wrenches), apexes) if usable[a]]
+    if len(chosen) < apexes:
+        usable[chosen] = False
+        rest = np.flatnonzero(usable)
+        chosen += [int(rest[i]) for i in pulling_apexes(len(rest), apexes - len(chosen))]
     if not chosen and len(wrenches):
         chosen = [int(np.argmax(off))]
     return chosen
