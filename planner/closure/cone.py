@@ -36,6 +36,7 @@ same fixed contacts do not recompute them.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import threading
 from collections import OrderedDict
@@ -310,8 +311,15 @@ def cone_key(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> bytes:
     """The cache key of a fixed wrench set: a digest of its bytes, shape and ``tol``."""
     arr = np.ascontiguousarray(wrenches, dtype=np.float64)
     digest = hashlib.blake2b(arr.tobytes(), digest_size=20)
-    digest.update(repr((arr.shape, tol)).encode())
+    digest.update(_key_suffix(arr.shape, tol))
     return digest.digest()
+
+
+@functools.lru_cache(maxsize=64)
+def _key_suffix(shape: tuple[int, ...], tol: Tolerances) -> bytes:
+    """``repr((shape, tol))`` as bytes, kept (the dataclass's repr took half of
+    :func:`cone_key`'s time; called twice per query)."""
+    return repr((shape, tol)).encode()
 
 
 def cached_fixed_cone(wrenches: Wrenches, tol: Tolerances = DEFAULT_TOLERANCES) -> FixedCone:
