@@ -39,6 +39,8 @@ from planner.closure.hull import EXACT_FIRST, delaunay
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 
 ALL_BASES_LIMIT = 200_000
+#: a basis whose determinant is not above this in magnitude is singular
+_DET_TOL = 1e-14
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,7 @@ def _invert(
     (zeros where not well-conditioned); see :func:`make_bases`."""
     mats = wrenches[subsets].transpose(0, 2, 1)
     det = np.linalg.det(mats)
-    ok = np.abs(det) > 1e-14
+    ok = np.abs(det) > _DET_TOL
     inv = np.zeros_like(mats)
     inv[ok] = np.linalg.inv(mats[ok])
     cond = np.linalg.norm(mats, axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
@@ -299,6 +301,57 @@ def pulling_cover(
 ) -> PullingCover:
     """The :class:`PullingCover` of ``C = cone(wrenches)`` from generator ``apex``.
 
+    One compiled pass (:func:`planner.closure._basis_kernels._pulling_cover`); the same bases,
+    groups and order as :func:`pulling_cover_numpy`, the inverses equal to rounding.
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+    facets : (F, 6) float
+        Unit outward facet normals of ``C`` (:class:`planner.closure.cone.FixedCone`).
+    cells : (S, 5) int
+        Its boundary cells.
+    apex : int
+    """
+    from planner.closure import _basis_kernels
+
+    w = np.require(wrenches, dtype=np.float64, requirements=["C"])
+    fac = np.require(facets, dtype=np.float64, requirements=["C"])
+    n_cells, n_fac = len(cells), len(fac)
+    subsets = np.zeros((n_cells, 6), dtype=np.intp)
+    inverse = np.zeros((n_cells, 6, 6))
+    unit_rows = np.zeros((n_cells, 6, 6))
+    members = np.zeros(n_cells, dtype=np.intp)
+    start = np.zeros(n_fac + 1, dtype=np.intp)
+    count = 0
+    if n_cells and n_fac:
+        count = _basis_kernels.pulling_cover_kernel(
+            w,
+            fac,
+            np.require(cells, dtype=np.intp, requirements=["C"]),
+            int(apex),
+            _DET_TOL,
+            float(tol.basis_condition),
+            subsets,
+            inverse,
+            unit_rows,
+            members,
+            start,
+        )
+    bases = BasisSet(subsets[:count], inverse[:count], unit_rows[:count])
+    return PullingCover(int(apex), bases, start, members[:count], fac @ w[apex])
+
+
+def pulling_cover_numpy(
+    wrenches: Wrenches,
+    facets: FloatArray,
+    cells: IntArray,
+    apex: int,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> PullingCover:
+    """The :class:`PullingCover` of ``C = cone(wrenches)`` from generator ``apex``, in numpy
+    (the reference for :func:`pulling_cover`, which the tests compare with it).
+
     Parameters
     ----------
     wrenches : (N, 6) float
@@ -366,44 +419,37 @@ def pulling_certificates(
         The basis margin of ``g`` (:func:`basis_margins`).
     found : (U,) bool
     """
-    from planner.closure import _kernels
+    from planner.closure import _basis_kernels
 
     n = len(targets)
     indices = np.zeros((n, 6), dtype=np.intp)
     coeffs = np.zeros((n, 6))
     margins = np.zeros(n)
     found = np.zeros(n, dtype=bool)
-    todo = np.arange(n)
-    g_all = np.require(targets, dtype=np.float64, requirements=["C", "W"])
-    fac = np.require(facets.T, dtype=np.float64, requirements=["C", "W"])  # (6, F)
+    g = np.require(targets, dtype=np.float64, requirements=["C"])
+    fac = np.ascontiguousarray(facets.T, dtype=np.float64)  # (6, F)
     for item in covers:
-        if len(todo) == 0:
+        if n == 0 or found.all():
             break
         cover = item if isinstance(item, PullingCover) else item()
         if len(cover.bases) == 0:
             continue
-        g = g_all[todo] if len(todo) < n else g_all
-        best = np.zeros(len(todo), dtype=np.int64)
-        value = np.zeros(len(todo))
-        _kernels.pulling_scan(
+        _basis_kernels.ray_certificates(
             g,
             fac,
-            np.require(cover.apex_dot, dtype=np.float64, requirements=["C", "W"]),
-            np.require(cover.start, dtype=np.int64, requirements=["C", "W"]),
-            np.require(cover.members, dtype=np.int64, requirements=["C", "W"]),
-            np.require(cover.bases.unit_rows, dtype=np.float64, requirements=["C", "W"]),
+            np.require(cover.apex_dot, dtype=np.float64, requirements=["C"]),
+            np.require(cover.start, dtype=np.intp, requirements=["C"]),
+            np.require(cover.members, dtype=np.intp, requirements=["C"]),
+            np.require(cover.bases.indices, dtype=np.intp, requirements=["C"]),
+            np.require(cover.bases.inverse, dtype=np.float64, requirements=["C"]),
+            np.require(cover.bases.unit_rows, dtype=np.float64, requirements=["C"]),
             1e-9 * scale,
-            best,
-            value,
+            float(tol.strict),
+            indices,
+            coeffs,
+            margins,
+            found,
         )
-        ok = (best >= 0) & (value > tol.strict)
-        hit = todo[ok]
-        b = best[ok]
-        indices[hit] = cover.bases.indices[b]
-        coeffs[hit] = np.einsum("uij,uj->ui", cover.bases.inverse[b], g[ok])
-        margins[hit] = value[ok]
-        found[hit] = True
-        todo = todo[~ok]
     return indices, coeffs, margins, found
 
 

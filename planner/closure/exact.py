@@ -44,7 +44,7 @@ from typing import Literal
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.closure import _incremental_hull, _kernels
+from planner.closure import _basis_kernels, _incremental_hull, _kernels
 from planner.closure.cone import FixedCone
 from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -94,6 +94,7 @@ def warm_up() -> None:
     """
     _kernels.warm_up()
     _incremental_hull.warm_up()
+    _basis_kernels.warm_up()
 
 
 def section_basis_wrenches(
