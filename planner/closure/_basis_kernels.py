@@ -70,6 +70,35 @@ def _invert6(mat: FloatArray, inv: FloatArray, work: FloatArray) -> float:
     return det
 
 
+def _cell_facet(dots: FloatArray, cell: IntArray) -> int:
+    """The facet a boundary cell lies in: the least largest ``|facet . w|`` over its generators
+    (``dots`` (N, F) holds ``|facet . w|``; the first facet on a tie)."""
+    best_f, best_v = 0, np.inf
+    for f in range(dots.shape[1]):
+        v_max = 0.0
+        for j in range(cell.shape[0]):
+            v_max = max(v_max, dots[cell[j], f])
+        if v_max < best_v:
+            best_v, best_f = v_max, f
+    return best_f
+
+
+def _group_by_facet(facet_of: IntArray, count: int, start: IntArray, members: IntArray) -> None:
+    """A stable counting sort of the first ``count`` entries of ``facet_of`` (F + 1 = len(start)
+    groups): ``members[start[f]:start[f + 1]]`` are those with facet ``f``, in order."""
+    n_f = start.shape[0] - 1
+    for f in range(n_f + 1):
+        start[f] = 0
+    for k in range(count):
+        start[facet_of[k] + 1] += 1
+    for f in range(n_f):
+        start[f + 1] += start[f]
+    fill = start[:n_f].copy()
+    for k in range(count):
+        members[fill[facet_of[k]]] = k
+        fill[facet_of[k]] += 1
+
+
 def _pulling_cover(
     wrenches: FloatArray,
     facets: FloatArray,
@@ -150,14 +179,7 @@ def _pulling_cover(
         cond = np.sqrt(norm_b) * np.sqrt(norm_inv)
         if not (np.isfinite(cond) and cond < cond_limit):
             continue
-        best_f, best_v = 0, np.inf
-        for f in range(n_f):
-            v_max = 0.0
-            for j in range(5):
-                v_max = max(v_max, dots[cells[s, j], f])
-            if v_max < best_v:
-                best_v, best_f = v_max, f
-        facet_of[count] = best_f
+        facet_of[count] = _cell_facet(dots, cells[s])
         for r in range(6):
             subsets[count, r] = sub[r]
             length = 0.0
@@ -168,16 +190,7 @@ def _pulling_cover(
             for c in range(6):
                 unit_rows[count, r, c] = inv[r, c] / length if length > 0 else 0.0
         count += 1
-    for f in range(n_f + 1):
-        start[f] = 0
-    for k in range(count):
-        start[facet_of[k] + 1] += 1
-    for f in range(n_f):
-        start[f + 1] += start[f]
-    fill = start[:n_f].copy()
-    for k in range(count):
-        members[fill[facet_of[k]]] = k
-        fill[facet_of[k]] += 1
+    _group_by_facet(facet_of, count, start, members)
     return count
 
 
@@ -266,12 +279,13 @@ def _ray_certificates(
 
 
 def _kernel(name: str) -> Callable[..., Any]:
-    """The compiled kernel ``name`` (the helper wrapped first, as in :mod:`._kernels`)."""
+    """The compiled kernel ``name`` (the helpers wrapped first, as in :mod:`._kernels`)."""
     compiled = _COMPILED.get(name)
     if compiled is None:
         with _LOCK:
             if not _COMPILED:
-                globals()["_invert6"] = jit(globals()["_invert6"])
+                for helper in ("_invert6", "_cell_facet", "_group_by_facet"):
+                    globals()[helper] = jit(globals()[helper])
                 for kernel in ("_pulling_cover", "_ray_certificates"):
                     _COMPILED[kernel] = jit(globals()[kernel])
             compiled = _COMPILED[name]

@@ -22,6 +22,26 @@ import numpy as np
 
 from planner._types import FloatArray, Normals, Points
 
+#: ``x[..., _NEXT]`` and ``x[..., _AFTER]``: the components ``(i + 1) % 3`` and ``(i + 2) % 3``
+_NEXT = np.array([1, 2, 0])
+_AFTER = np.array([2, 0, 1])
+
+
+def cross_rows(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a x b`` over the last axis (length 3; leading axes broadcast), with the products and
+    differences of ``numpy.cross`` (``c_i = a_(i+1) b_(i+2) - a_(i+2) b_(i+1)``), so the same bits,
+    in four gathers and three ufunc calls instead of its dozen Python-level steps."""
+    out: FloatArray = a[..., _NEXT] * b[..., _AFTER] - a[..., _AFTER] * b[..., _NEXT]
+    return out
+
+
+def row_norms(x: FloatArray) -> FloatArray:
+    """(n,) float: the length of each row of a C-contiguous (n, 3) array, with the additions of
+    ``numpy.linalg.norm(x, axis=1)`` on it (``(x0^2 + x1^2) + x2^2``), so the same bits."""
+    sq = x * x
+    out: FloatArray = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])
+    return out
+
 
 def contact_frames(normals: Normals) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Inward normal and tangents of each contact.
@@ -39,11 +59,11 @@ def contact_frames(normals: Normals) -> tuple[FloatArray, FloatArray, FloatArray
     n_in = -np.asarray(normals, dtype=np.float64)
     axis = np.zeros_like(n_in)
     use_y = np.abs(n_in[:, 0]) >= 0.9
-    axis[~use_y, 0] = 1.0
-    axis[use_y, 1] = 1.0
-    t1 = np.cross(n_in, axis)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(n_in, t1)
+    axis[:, 0] = ~use_y
+    axis[:, 1] = use_y
+    t1 = cross_rows(n_in, axis)
+    t1 /= row_norms(t1)[:, None]
+    t2 = cross_rows(n_in, t1)
     return n_in, t1, t2
 
 
@@ -100,7 +120,7 @@ def wrenches_of_forces(
     """
     arm = np.asarray(points, dtype=np.float64) - center
     shape = (arm.shape[0],) + (1,) * (forces.ndim - 2) + (3,)
-    torques = np.cross(arm.reshape(shape), forces) / torque_scale
+    torques = cross_rows(arm.reshape(shape), forces) / torque_scale
     return np.concatenate([forces, torques], axis=-1)
 
 

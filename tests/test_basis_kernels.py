@@ -1,0 +1,305 @@
+"""The compiled certificate bases and the component-formula frames, against their references.
+
+* ``planner.closure._basis_kernels``: the 6 x 6 Gauss-Jordan inverse against ``numpy.linalg``
+  (known answers, singular and ill-conditioned matrices); ``pulling_cover`` against
+  ``pulling_cover_numpy`` (the same bases, groups and order, inverses to rounding) on seeded
+  contacts of every benchmark object, on a half-space cone and on synthetic cells with singular
+  and ill-conditioned bases; ``pulling_certificates`` against the previous path
+  (``planner.closure._kernels.pulling_scan`` then ``B^-1 g`` by einsum).
+* ``planner.closure.wrenches``: ``cross_rows`` and ``row_norms`` bit for bit against
+  ``numpy.cross`` and ``numpy.linalg.norm``, and the frames, edges and wrenches against the
+  previous formulas, on seeded normals and on normals along the axes (where the frames switch
+  their reference vector).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planner.closure._basis_kernels as bk
+import planner.closure._kernels as kernels
+from planner.closure.bases import (
+    PullingCover,
+    cover_apexes,
+    pulling_certificates,
+    pulling_cover,
+    pulling_cover_numpy,
+)
+from planner.closure.cone import fixed_cone
+from planner.closure.exact import section_basis_wrenches
+from planner.closure.wrenches import (
+    contact_frames,
+    cross_rows,
+    friction_cone_edges,
+    normal_wrenches,
+    primitive_wrenches,
+    row_norms,
+)
+from planner.config import DEFAULT_TOLERANCES
+from planner.geometry.objects import benchmark_objects
+
+MU = 0.5
+TOL = DEFAULT_TOLERANCES
+
+
+@pytest.fixture(scope="module")
+def objects():  # type: ignore[no-untyped-def]
+    out = {}
+    for name, mesh in benchmark_objects().items():
+        v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+        c = np.asarray(mesh.center_mass)
+        out[name] = (v, n, c, float(np.max(np.linalg.norm(v - c, axis=1))))
+    return out
+
+
+def _pick(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
+    """3 random vertex contacts, rank 6, not force closure, and their (18, 6) wrenches."""
+    while True:
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 6, c, rho).reshape(-1, 6)
+        sv = np.linalg.svd(w, compute_uv=False)
+        if sv[-1] > 1e-6 * sv[0] and not fixed_cone(w).full_space:
+            return idx, w
+
+
+def _assert_same_cover(new: PullingCover, ref: PullingCover) -> None:
+    assert new.apex == ref.apex
+    np.testing.assert_array_equal(new.bases.indices, ref.bases.indices)
+    np.testing.assert_array_equal(new.start, ref.start)
+    np.testing.assert_array_equal(new.members, ref.members)
+    np.testing.assert_array_equal(new.apex_dot, ref.apex_dot)
+    scale = np.abs(ref.bases.inverse).max(axis=(1, 2), keepdims=True)
+    np.testing.assert_allclose(new.bases.inverse / scale, ref.bases.inverse / scale, atol=1e-10)
+    np.testing.assert_allclose(new.bases.unit_rows, ref.bases.unit_rows, atol=1e-10)
+
+
+# ----------------------------------------------------------------------------------------------
+# the 6 x 6 inverse
+
+
+def _invert(mat):  # type: ignore[no-untyped-def]
+    bk.warm_up()  # the helper is compiled with the kernels
+    inv, work = np.zeros((6, 6)), np.zeros((6, 6))
+    det = bk._invert6(np.ascontiguousarray(mat), inv, work)
+    return det, inv
+
+
+def test_invert6_known_answers() -> None:
+    det, inv = _invert(np.eye(6))
+    assert det == 1.0
+    np.testing.assert_array_equal(inv, np.eye(6))
+    perm = np.eye(6)[[1, 0, 2, 3, 4, 5]]  # one swap: det -1, its own inverse
+    det, inv = _invert(perm)
+    assert det == -1.0
+    np.testing.assert_array_equal(inv, perm)
+    diag = np.diag([2.0, 4.0, 0.5, 1.0, 8.0, 0.25])
+    det, inv = _invert(diag)
+    assert det == 8.0
+    np.testing.assert_array_equal(inv, np.diag(1 / np.diag(diag)))
+
+
+def test_invert6_matches_numpy_on_random_matrices() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        mat = rng.normal(size=(6, 6)) * rng.uniform(0.01, 100)
+        mat_before = mat.copy()
+        det, inv = _invert(mat)
+        np.testing.assert_array_equal(mat, mat_before)  # the input is left alone
+        assert det == pytest.approx(np.linalg.det(mat), rel=1e-9)
+        ref = np.linalg.inv(mat)
+        cond = np.linalg.cond(mat)
+        np.testing.assert_allclose(inv, ref, rtol=0, atol=1e-13 * cond * np.abs(ref).max())
+
+
+def test_invert6_singular_gives_zero_determinant() -> None:
+    rng = np.random.default_rng(6)
+    mat = rng.normal(size=(6, 6))
+    mat[:, 3] = 0.0
+    assert _invert(mat)[0] == 0.0
+    mat[:, 3] = 2.0 * mat[:, 1]  # dependent columns: a pivot of (near) zero
+    assert abs(_invert(mat)[0]) <= 1e-12
+
+
+# ----------------------------------------------------------------------------------------------
+# pulling covers
+
+
+def test_pulling_cover_matches_numpy_on_every_object(objects) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(41)
+    for v, n, c, rho in objects.values():
+        for _ in range(8):
+            _, w = _pick(v, n, c, rho, rng)
+            cone = fixed_cone(w)
+            for apex in cover_apexes(w, cone.facets):
+                new = pulling_cover(w, cone.facets, cone.cells, apex, TOL)
+                ref = pulling_cover_numpy(w, cone.facets, cone.cells, apex, TOL)
+                assert len(new.bases) > 0
+                _assert_same_cover(new, ref)
+
+
+def test_pulling_cover_of_a_half_space_cone(objects) -> None:  # type: ignore[no-untyped-def]
+    v, n, c, rho = objects["box602"]
+    idx = np.array([382, 307, 510])  # a face: one facet, a 5-dimensional lineality space
+    w = primitive_wrenches(v[idx], n[idx], MU, 6, c, rho).reshape(-1, 6)
+    cone = fixed_cone(w)
+    assert len(cone.facets) == 1
+    for apex in cover_apexes(w, cone.facets):
+        _assert_same_cover(
+            pulling_cover(w, cone.facets, cone.cells, apex),
+            pulling_cover_numpy(w, cone.facets, cone.cells, apex),
+        )
+
+
+def test_pulling_cover_rejects_the_same_singular_and_ill_conditioned_bases() -> None:
+    """Synthetic generators with an exact duplicate (singular bases) and a near duplicate
+    (condition ~ 1e13): both paths drop exactly those, keep the rest, and group them alike
+    under random facets (any unit vectors: the grouping is by the least |facet . w|)."""
+    rng = np.random.default_rng(7)
+    w = rng.normal(size=(10, 6))
+    w[8] = w[0]  # exact duplicate
+    w[9] = w[1] + 1e-13 * rng.normal(size=6)  # near duplicate
+    facets = rng.normal(size=(5, 6))
+    facets /= np.linalg.norm(facets, axis=1, keepdims=True)
+    cells = np.array([np.sort(rng.choice(np.arange(1, 10), 5, replace=False)) for _ in range(60)])
+    cells = np.unique(cells, axis=0)
+    new = pulling_cover(w, facets, cells, 0)
+    ref = pulling_cover_numpy(w, facets, cells, 0)
+    _assert_same_cover(new, ref)
+    kept = {tuple(r) for r in new.bases.indices}
+    dropped = [
+        tuple(np.sort(np.r_[0, c])) for c in cells if tuple(np.sort(np.r_[0, c])) not in kept
+    ]
+    assert all(8 in d or (1 in d and 9 in d) for d in dropped)  # exactly the degenerate ones
+    assert any(8 in d for d in dropped) and any(1 in d and 9 in d and 8 not in d for d in dropped)
+    assert len(kept) > 0
+    # every cell holding the apex is skipped; no cells or no facets: an empty cover
+    assert len(pulling_cover(w, facets, np.r_[cells, [[0, 2, 3, 4, 5]]], 0).bases) == len(kept)
+    empty = pulling_cover(w, facets, np.zeros((0, 5), dtype=np.intp), 0)
+    assert len(empty.bases) == 0 and (empty.start == 0).all() and len(empty.start) == 6
+
+
+# ----------------------------------------------------------------------------------------------
+# ray shooting
+
+
+def _previous_certificates(covers, facets, targets, scale):  # type: ignore[no-untyped-def]
+    """The path before the fused kernel: pulling_scan per cover, then B^-1 g by einsum."""
+    n = len(targets)
+    indices, coeffs = np.zeros((n, 6), dtype=np.intp), np.zeros((n, 6))
+    margins, found = np.zeros(n), np.zeros(n, dtype=bool)
+    todo = np.arange(n)
+    fac = np.ascontiguousarray(facets.T)
+    for cover in covers:
+        g = np.ascontiguousarray(targets[todo])
+        best, value = np.zeros(len(todo), dtype=np.int64), np.zeros(len(todo))
+        kernels.pulling_scan(
+            g,
+            fac,
+            cover.apex_dot,
+            cover.start.astype(np.int64),
+            cover.members.astype(np.int64),
+            np.ascontiguousarray(cover.bases.unit_rows),
+            1e-9 * scale,
+            best,
+            value,
+        )
+        ok = (best >= 0) & (value > TOL.strict)
+        hit = todo[ok]
+        indices[hit] = cover.bases.indices[best[ok]]
+        coeffs[hit] = np.einsum("uij,uj->ui", cover.bases.inverse[best[ok]], g[ok])
+        margins[hit], found[hit] = value[ok], True
+        todo = todo[~ok]
+    return indices, coeffs, margins, found
+
+
+def test_ray_certificates_match_the_previous_path(objects) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(43)
+    for v, n, c, rho in objects.values():
+        for _ in range(4):
+            _, w = _pick(v, n, c, rho, rng)
+            cone = fixed_cone(w)
+            covers = [
+                pulling_cover(w, cone.facets, cone.cells, a) for a in cover_apexes(w, cone.facets)
+            ]
+            g = -(rng.random((300, len(w))) ** 4) @ w
+            g = g[cone.depth(-g) > 1e-6]
+            scale = float(np.linalg.norm(w, axis=1).max())
+            new = pulling_certificates(covers, cone.facets, g, scale)
+            ref = _previous_certificates(covers, cone.facets, g, scale)
+            np.testing.assert_array_equal(new[3], ref[3])
+            np.testing.assert_array_equal(new[0], ref[0])
+            np.testing.assert_allclose(new[1], ref[1], rtol=0, atol=1e-12 * np.abs(ref[1]).max())
+            np.testing.assert_array_equal(new[2], ref[2])
+            ok = np.flatnonzero(new[3])
+            assert len(ok) >= 0.99 * len(g)
+            basis = w[new[0][ok]].transpose(0, 2, 1)
+            np.testing.assert_allclose(np.einsum("uij,uj->ui", basis, new[1][ok]), g[ok], atol=1e-9)
+            assert (new[1][ok] < 0).all()
+
+
+def test_ray_certificates_with_nothing_to_do() -> None:
+    cover = pulling_cover(np.eye(6), np.zeros((0, 6)), np.zeros((0, 5), dtype=np.intp), 0)
+    out = pulling_certificates([cover], np.zeros((0, 6)), np.zeros((0, 6)), 1.0)
+    assert [len(x) for x in out] == [0, 0, 0, 0]
+    out = pulling_certificates([cover], np.zeros((0, 6)), -np.ones((3, 6)), 1.0)
+    assert not out[3].any() and (out[1] == 0).all()
+
+
+# ----------------------------------------------------------------------------------------------
+# frames and wrenches by component formulas
+
+
+def _old_frames(normals):  # type: ignore[no-untyped-def]
+    n_in = -np.asarray(normals, dtype=np.float64)
+    axis = np.zeros_like(n_in)
+    use_y = np.abs(n_in[:, 0]) >= 0.9
+    axis[~use_y, 0] = 1.0
+    axis[use_y, 1] = 1.0
+    t1 = np.cross(n_in, axis)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    return n_in, t1, np.cross(n_in, t1)
+
+
+def _normals(rng, count):  # type: ignore[no-untyped-def]
+    """Seeded unit normals, with the axes, their negatives and the 0.9 switch of the frames."""
+    n = rng.normal(size=(count, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    special = np.vstack([np.eye(3), -np.eye(3)])
+    switch = np.array([[0.9, np.sqrt(1 - 0.81), 0.0], [-0.9, 0.0, np.sqrt(1 - 0.81)]])
+    below = np.array([[np.nextafter(0.9, 0), np.sqrt(1 - 0.81), 0.0]])
+    return np.vstack([special, switch, below, n])
+
+
+def test_cross_and_norm_are_numpys_bits() -> None:
+    rng = np.random.default_rng(8)
+    a = rng.normal(size=(5000, 3)) * rng.uniform(1e-6, 1e6, size=(5000, 1))
+    b = rng.normal(size=(5000, 3))
+    np.testing.assert_array_equal(cross_rows(a, b), np.cross(a, b))
+    arm, forces = a[:50, None, :], rng.normal(size=(50, 7, 3))
+    np.testing.assert_array_equal(cross_rows(arm, forces), np.cross(arm, forces))
+    np.testing.assert_array_equal(row_norms(a), np.linalg.norm(a, axis=1))
+    np.testing.assert_array_equal(cross_rows(np.eye(3), np.eye(3)[[1, 2, 0]]), np.eye(3)[[2, 0, 1]])
+    assert row_norms(np.array([[3.0, 4.0, 12.0]]))[0] == 13.0
+
+
+def test_frames_and_wrenches_are_the_previous_bits() -> None:
+    rng = np.random.default_rng(9)
+    normals = _normals(rng, 500)
+    points = rng.normal(size=(len(normals), 3))
+    center, rho = np.array([0.01, -0.02, 0.03]), 0.7
+    for new, old in zip(contact_frames(normals), _old_frames(normals), strict=True):
+        np.testing.assert_array_equal(new, old)
+    n_in, t1, t2 = contact_frames(normals)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", t1, n_in), 0, atol=1e-15)
+    np.testing.assert_allclose(cross_rows(t1, t2), n_in, atol=1e-15)  # right-handed (t1, t2, n_in)
+    for mu, m in ((0.5, 6), (0.3, 8), (1.2, 3)):
+        edges = friction_cone_edges(normals, mu, m)
+        arm = points - center
+        old = np.concatenate([edges, np.cross(arm[:, None, :], edges) / rho], axis=-1)
+        np.testing.assert_array_equal(primitive_wrenches(points, normals, mu, m, center, rho), old)
+    forces = np.stack([n_in, t1, t2], axis=1)
+    old_e = np.concatenate([forces, np.cross((points - center)[:, None, :], forces) / rho], axis=-1)
+    np.testing.assert_array_equal(section_basis_wrenches(points, normals, center, rho), old_e)
+    old_n = np.concatenate([n_in, np.cross(points - center, n_in) / rho], axis=-1)
+    np.testing.assert_array_equal(normal_wrenches(points, normals, center, rho), old_n)
