@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from planner._rows import row_norms
 from planner._types import FloatArray
 from planner.errors import InputError
 from planner.limits import (
@@ -49,6 +50,8 @@ def as_rows(
         raise InputError(
             field, f"expected shape (n, {width}) with n >= {min_rows}; got {arr.shape}"
         )
+    if max_abs is not None and arr.size and float(np.abs(arr).max()) <= max_abs:
+        return arr  # every value finite and in bounds (a nan or inf fails the comparison)
     if not np.all(np.isfinite(arr)):
         bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
         raise InputError(field, f"expected finite values; row {bad} is {arr[bad].tolist()}")
@@ -101,10 +104,13 @@ def normalised_rows(arr: FloatArray) -> FloatArray:
 def _scaled_rows(arr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(n, 3) rows divided by their largest |entry| (zero rows kept), their lengths after that,
     and those largest entries: the norm of (1e300, 1e300, 0) would overflow unscaled."""
-    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
+    mag = np.abs(arr)
+    # the row maxima and lengths by columns: the same values (and bits) as ``max(axis=1)`` and
+    # ``numpy.linalg.norm(axis=1)``, without numpy's slow reductions over a length-3 axis
+    scale = np.maximum(np.maximum(mag[:, 0], mag[:, 1]), mag[:, 2])
     safe = np.where(scale > 0, scale, 1.0)
     unit: FloatArray = arr / safe[:, None]
-    length: FloatArray = np.linalg.norm(unit, axis=1)
+    length = row_norms(unit)
     return unit, length, scale
 
 

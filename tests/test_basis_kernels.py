@@ -6,10 +6,10 @@
   contacts of every benchmark object, on a half-space cone and on synthetic cells with singular
   and ill-conditioned bases; ``pulling_certificates`` against the previous path
   (``planner.closure._kernels.pulling_scan`` then ``B^-1 g`` by einsum).
-* ``planner.closure.wrenches``: ``cross_rows`` and ``row_norms`` bit for bit against
-  ``numpy.cross`` and ``numpy.linalg.norm``, and the frames, edges and wrenches against the
+* ``planner._rows``: ``cross_rows`` and ``row_norms`` bit for bit against ``numpy.cross`` and
+  ``numpy.linalg.norm``; ``planner.closure.wrenches``: the frames, edges and wrenches against the
   previous formulas, on seeded normals and on normals along the axes (where the frames switch
-  their reference vector).
+  their reference vector); ``planner.validation.unit_normals`` against the previous formulas.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import pytest
 
 import planner.closure._basis_kernels as bk
 import planner.closure._kernels as kernels
+from planner._rows import cross_rows, row_norms
 from planner.closure.bases import (
     PullingCover,
     cover_apexes,
@@ -30,14 +31,14 @@ from planner.closure.cone import fixed_cone
 from planner.closure.exact import section_basis_wrenches
 from planner.closure.wrenches import (
     contact_frames,
-    cross_rows,
     friction_cone_edges,
     normal_wrenches,
     primitive_wrenches,
-    row_norms,
 )
 from planner.config import DEFAULT_TOLERANCES
+from planner.errors import InputError
 from planner.geometry.objects import benchmark_objects
+from planner.validation import as_rows, normalised_rows, unit_normals
 
 MU = 0.5
 TOL = DEFAULT_TOLERANCES
@@ -303,3 +304,44 @@ def test_frames_and_wrenches_are_the_previous_bits() -> None:
     np.testing.assert_array_equal(section_basis_wrenches(points, normals, center, rho), old_e)
     old_n = np.concatenate([n_in, np.cross(points - center, n_in) / rho], axis=-1)
     np.testing.assert_array_equal(normal_wrenches(points, normals, center, rho), old_n)
+
+
+def _old_unit_normals(arr):  # type: ignore[no-untyped-def]
+    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
+    safe = np.where(scale > 0, scale, 1.0)
+    unit = arr / safe[:, None]
+    length = np.linalg.norm(unit, axis=1)
+    return unit / length[:, None], length * scale
+
+
+def test_unit_normals_are_the_previous_bits() -> None:
+    rng = np.random.default_rng(10)
+    rows = rng.normal(size=(300, 3)) * np.exp(rng.uniform(-20, 20, size=(300, 1)))
+    rows[:6] = np.vstack([np.eye(3), -np.eye(3)]) * 1e300
+    rows[6] = [1e-11, 0.0, -3e-12]  # tiny but above the zero-length threshold
+    for arr in (rows, np.asfortranarray(rows), rows[::2], rows[:1], rows[:0]):
+        ref, _ = _old_unit_normals(np.asarray(arr))
+        np.testing.assert_array_equal(unit_normals(arr, "normals", len(arr)), ref)
+        np.testing.assert_array_equal(normalised_rows(np.asarray(arr)), ref)
+
+
+def test_as_rows_checks_in_the_same_order() -> None:
+    """The in-bounds shortcut changes nothing: a nan or inf is reported as not finite even
+    beside an out-of-bounds value, and an out-of-bounds value names its row."""
+    pts = np.zeros((4, 3))
+    np.testing.assert_array_equal(as_rows(pts, "points", max_abs=10.0), pts)
+    for bad in (np.nan, np.inf, -np.inf):
+        arr = pts.copy()
+        arr[1, 0] = 1e9
+        arr[2, 2] = bad
+        with pytest.raises(InputError, match=r"expected finite values; row 2 is"):
+            as_rows(arr, "points", max_abs=10.0)
+    arr = pts.copy()
+    arr[3, 1] = -11.0
+    with pytest.raises(
+        InputError, match=r"expected \|values\| <= 10; row 3 is \[0.0, -11.0, 0.0\]"
+    ):
+        as_rows(arr, "points", max_abs=10.0)
+    assert as_rows(np.zeros((0, 3)), "points", max_abs=10.0).shape == (0, 3)
+    with pytest.raises(InputError, match="non-zero normals; row 1"):
+        unit_normals(np.array([[1.0, 0, 0], [0, 0, 0]]), "normals", 2)
