@@ -9,7 +9,8 @@
 * ``planner._rows``: ``cross_rows`` and ``row_norms`` bit for bit against ``numpy.cross`` and
   ``numpy.linalg.norm``; ``planner.closure.wrenches``: the frames, edges and wrenches against the
   previous formulas, on seeded normals and on normals along the axes (where the frames switch
-  their reference vector); ``planner.validation.unit_normals`` against the previous formulas.
+  their reference vector), and the compiled ones (``planner.closure._frame_kernels``) against
+  them; ``planner.validation.unit_normals`` against the previous formulas.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 import pytest
 
 import planner.closure._basis_kernels as bk
+import planner.closure._frame_kernels as fk
 import planner.closure._kernels as kernels
 from planner._rows import cross_rows, row_norms
 from planner.closure.bases import (
@@ -30,10 +32,12 @@ from planner.closure.bases import (
 from planner.closure.cone import fixed_cone
 from planner.closure.exact import section_basis_wrenches
 from planner.closure.wrenches import (
+    cone_angles,
     contact_frames,
     friction_cone_edges,
     normal_wrenches,
     primitive_wrenches,
+    wrenches_of_forces,
 )
 from planner.config import DEFAULT_TOLERANCES
 from planner.errors import InputError
@@ -284,7 +288,8 @@ def test_cross_and_norm_are_numpys_bits() -> None:
     assert row_norms(np.array([[3.0, 4.0, 12.0]]))[0] == 13.0
 
 
-def test_frames_and_wrenches_are_the_previous_bits() -> None:
+def test_frames_and_wrenches_are_the_previous_bits(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(fk, "_WARM", [False])  # the numpy path, warm kernels or not
     rng = np.random.default_rng(9)
     normals = _normals(rng, 500)
     points = rng.normal(size=(len(normals), 3))
@@ -345,3 +350,37 @@ def test_as_rows_checks_in_the_same_order() -> None:
     assert as_rows(np.zeros((0, 3)), "points", max_abs=10.0).shape == (0, 3)
     with pytest.raises(InputError, match="non-zero normals; row 1"):
         unit_normals(np.array([[1.0, 0, 0], [0, 0, 0]]), "normals", 2)
+
+
+def test_compiled_frames_are_the_numpy_bits() -> None:
+    """The compiled edge and section wrenches (used once warm) against the numpy formulas, on
+    seeded contacts with normals along the axes and at the frames' 0.9 switch, and odd layouts
+    (a Fortran-ordered and a strided input)."""
+    fk.warm_up()
+    assert fk.ready()
+    rng = np.random.default_rng(11)
+    normals = _normals(rng, 700)
+    points = rng.normal(size=(len(normals), 3)) * 0.1
+    center, rho = np.array([0.003, -0.02, 0.01]), 0.13
+    for pts, nrm in (
+        (points, normals),
+        (np.asfortranarray(points), np.hstack([normals, normals])[:, :3]),
+    ):
+        for mu, m in ((0.5, 6), (0.25, 8), (1.3, 3), (0.7, 17)):
+            theta = cone_angles(m)
+            new = fk.edge_wrenches(
+                pts, nrm, np.cos(theta), np.sin(theta), mu, np.sqrt(1 + mu * mu), center, rho
+            )
+            old = wrenches_of_forces(pts, friction_cone_edges(nrm, mu, m), center, rho)
+            np.testing.assert_array_equal(new, old)
+            np.testing.assert_array_equal(primitive_wrenches(pts, nrm, mu, m, center, rho), old)
+        n_in, t1, t2 = contact_frames(nrm)
+        old_s = wrenches_of_forces(pts, np.stack([n_in, t1, t2], axis=1), center, rho)
+        np.testing.assert_array_equal(fk.section_wrenches(pts, nrm, center, rho), old_s)
+        np.testing.assert_array_equal(section_basis_wrenches(pts, nrm, center, rho), old_s)
+    soft = primitive_wrenches(points, normals, 0.5, 6, center, rho, 0.01)
+    hard = wrenches_of_forces(points, friction_cone_edges(normals, 0.5, 6), center, rho)
+    np.testing.assert_array_equal(soft[:, :6, :3], hard[..., :3])
+    assert fk.edge_wrenches(
+        points[:0], normals[:0], np.ones(3), np.ones(3), 0.5, 1.1, center, rho
+    ).shape == (0, 3, 6)

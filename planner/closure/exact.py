@@ -44,7 +44,7 @@ from typing import Literal
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.closure import _basis_kernels, _incremental_hull, _kernels
+from planner.closure import _basis_kernels, _frame_kernels, _incremental_hull, _kernels
 from planner.closure.cone import FixedCone
 from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -95,6 +95,7 @@ def warm_up() -> None:
     _kernels.warm_up()
     _incremental_hull.warm_up()
     _basis_kernels.warm_up()
+    _frame_kernels.warm_up()
 
 
 def section_basis_wrenches(
@@ -102,8 +103,11 @@ def section_basis_wrenches(
 ) -> FloatArray:
     """(V, 3, 6) float: the wrenches of the unit forces ``n_in``, ``t1``, ``t2`` at each point.
 
-    The wrench of ``f(x) = n_in + x1 t1 + x2 t2`` is ``E[0] + x1 E[1] + x2 E[2]``.
+    The wrench of ``f(x) = n_in + x1 t1 + x2 t2`` is ``E[0] + x1 E[1] + x2 E[2]``. Compiled
+    once the kernels are warm (:mod:`planner.closure._frame_kernels`: the same bits).
     """
+    if _frame_kernels.ready():
+        return _frame_kernels.section_wrenches(points, normals, center, torque_scale)
     n_in, t1, t2 = contact_frames(normals)
     forces = np.stack([n_in, t1, t2], axis=1)
     return wrenches_of_forces(points, forces, center, torque_scale)

@@ -22,6 +22,7 @@ import numpy as np
 
 from planner._rows import cross_rows, row_norms
 from planner._types import FloatArray, Normals, Points
+from planner.closure import _frame_kernels
 
 
 def contact_frames(normals: Normals) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -127,8 +128,16 @@ def primitive_wrenches(
         ``wrenches[i, j]`` is the wrench of edge ``j`` at contact ``i`` (soft: with torsion
         ``+gamma f_n``, and ``wrenches[i, m + j]`` with ``-gamma f_n``).
     """
-    edges = friction_cone_edges(normals, friction, cone_edges)
-    out = wrenches_of_forces(points, edges, center, torque_scale)
+    if _frame_kernels.ready():  # the same bits in one compiled pass
+        theta = cone_angles(cone_edges)
+        denom = np.sqrt(1.0 + friction * friction)
+        cos, sin = np.cos(theta), np.sin(theta)
+        out = _frame_kernels.edge_wrenches(
+            points, normals, cos, sin, friction, denom, center, torque_scale
+        )
+    else:
+        edges = friction_cone_edges(normals, friction, cone_edges)
+        out = wrenches_of_forces(points, edges, center, torque_scale)
     if torsional_friction > 0:
         n_in = -np.asarray(normals, dtype=np.float64)
         f_n = 1.0 / np.sqrt(1.0 + friction * friction)  # n_in . l of every unit edge

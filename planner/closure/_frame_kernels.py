@@ -1,0 +1,195 @@
+"""Compiled contact frames and wrenches (numba), bit for bit those of :mod:`.wrenches`.
+
+:func:`planner.closure.wrenches.primitive_wrenches` and
+:func:`planner.closure.exact.section_basis_wrenches` run on every n-th finger call (the fixed
+contacts' edge wrenches; the feasible candidates' section bases). In numpy each is some thirty
+ufunc calls on a few rows; here it is one loop per contact with the same floating-point
+operations in the same order (negation, the cross products ``c_i = a_(i+1) b_(i+2) -
+a_(i+2) b_(i+1)``, the length ``sqrt((x0^2 + x1^2) + x2^2)``, the edge
+``(n_in + mu (cos t1 + sin t2)) / sqrt(1 + mu^2)`` and the torque ``(p - c) x f / rho``; the
+cosines, sines and ``sqrt(1 + mu^2)`` come from numpy), and no contraction into fused
+multiply-adds (numba does not allow it without ``fastmath``), so the results are the same bits;
+the tests compare them on seeded input.
+
+The numpy functions use these kernels only once :func:`warm_up` has compiled them (it runs in
+:func:`planner.closure.exact.warm_up`), so a process that never warms the kernels up never loads
+numba for them.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.closure._kernels import jit
+
+_LOCK = threading.Lock()
+_COMPILED: dict[str, Callable[..., Any]] = {}
+_WARM = [False]
+
+
+def _frame(normals: FloatArray, i: int, frame: FloatArray) -> None:
+    """Row ``i``'s frame into ``frame`` (3, 3): ``n_in``, ``t1``, ``t2`` (the convention of
+    :func:`planner.closure.wrenches.contact_frames`)."""
+    n0, n1, n2 = -normals[i, 0], -normals[i, 1], -normals[i, 2]
+    use_y = abs(n0) >= 0.9
+    a0 = 0.0 if use_y else 1.0
+    a1 = 1.0 if use_y else 0.0
+    a2 = 0.0
+    c0 = n1 * a2 - n2 * a1
+    c1 = n2 * a0 - n0 * a2
+    c2 = n0 * a1 - n1 * a0
+    length = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    c0, c1, c2 = c0 / length, c1 / length, c2 / length
+    frame[0, 0], frame[0, 1], frame[0, 2] = n0, n1, n2
+    frame[1, 0], frame[1, 1], frame[1, 2] = c0, c1, c2
+    frame[2, 0] = n1 * c2 - n2 * c1
+    frame[2, 1] = n2 * c0 - n0 * c2
+    frame[2, 2] = n0 * c1 - n1 * c0
+
+
+def _put_wrench(
+    out: FloatArray, i: int, j: int, f0: float, f1: float, f2: float, arm: FloatArray, rho: float
+) -> None:
+    """``out[i, j] = (f, (arm x f) / rho)``."""
+    out[i, j, 0], out[i, j, 1], out[i, j, 2] = f0, f1, f2
+    out[i, j, 3] = (arm[1] * f2 - arm[2] * f1) / rho
+    out[i, j, 4] = (arm[2] * f0 - arm[0] * f2) / rho
+    out[i, j, 5] = (arm[0] * f1 - arm[1] * f0) / rho
+
+
+def _edge_wrenches(
+    points: FloatArray,
+    normals: FloatArray,
+    cos: FloatArray,
+    sin: FloatArray,
+    mu: float,
+    denom: float,
+    center: FloatArray,
+    rho: float,
+    out: FloatArray,
+) -> None:
+    """The hard-finger primitive wrenches into ``out`` (n, m, 6).
+
+    Parameters
+    ----------
+    points : (n, 3) float, metres
+    normals : (n, 3) float, outward unit normals
+    cos, sin : (m,) float
+        Of the edge angles (:func:`planner.closure.wrenches.cone_angles`).
+    mu : float
+    denom : float
+        ``sqrt(1 + mu^2)``.
+    center : (3,) float, metres
+    rho : float, metres
+    """
+    frame = np.empty((3, 3))
+    arm = np.empty(3)
+    for i in range(points.shape[0]):
+        _frame(normals, i, frame)
+        for d in range(3):
+            arm[d] = points[i, d] - center[d]
+        for j in range(cos.shape[0]):
+            e0 = (frame[0, 0] + mu * (cos[j] * frame[1, 0] + sin[j] * frame[2, 0])) / denom
+            e1 = (frame[0, 1] + mu * (cos[j] * frame[1, 1] + sin[j] * frame[2, 1])) / denom
+            e2 = (frame[0, 2] + mu * (cos[j] * frame[1, 2] + sin[j] * frame[2, 2])) / denom
+            _put_wrench(out, i, j, e0, e1, e2, arm, rho)
+
+
+def _section_wrenches(
+    points: FloatArray, normals: FloatArray, center: FloatArray, rho: float, out: FloatArray
+) -> None:
+    """The wrenches of the unit forces ``n_in``, ``t1``, ``t2`` into ``out`` (n, 3, 6) (points
+    (n, 3) metres, outward unit normals (n, 3), centre (3,) metres, ``rho`` metres)."""
+    frame = np.empty((3, 3))
+    arm = np.empty(3)
+    for i in range(points.shape[0]):
+        _frame(normals, i, frame)
+        for d in range(3):
+            arm[d] = points[i, d] - center[d]
+        for k in range(3):
+            _put_wrench(out, i, k, frame[k, 0], frame[k, 1], frame[k, 2], arm, rho)
+
+
+def _kernel(name: str) -> Callable[..., Any]:
+    """The compiled kernel ``name`` (the helpers wrapped first, as in :mod:`._kernels`)."""
+    compiled = _COMPILED.get(name)
+    if compiled is None:
+        with _LOCK:
+            if not _COMPILED:
+                for helper in ("_frame", "_put_wrench"):
+                    globals()[helper] = jit(globals()[helper])
+                for kernel in ("_edge_wrenches", "_section_wrenches"):
+                    _COMPILED[kernel] = jit(globals()[kernel])
+            compiled = _COMPILED[name]
+    return compiled
+
+
+def ready() -> bool:
+    """The kernels are compiled (:func:`warm_up` has run in this process)."""
+    return _WARM[0]
+
+
+def edge_wrenches(
+    points: FloatArray,
+    normals: FloatArray,
+    cos: FloatArray,
+    sin: FloatArray,
+    mu: float,
+    denom: float,
+    center: FloatArray,
+    rho: float,
+) -> FloatArray:
+    """(n, m, 6) float: compiled :func:`_edge_wrenches` (float64 copies made where needed)."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty((pts.shape[0], cos.shape[0], 6))
+    _kernel("_edge_wrenches")(
+        pts,
+        np.ascontiguousarray(normals, dtype=np.float64),
+        np.ascontiguousarray(cos, dtype=np.float64),
+        np.ascontiguousarray(sin, dtype=np.float64),
+        float(mu),
+        float(denom),
+        np.ascontiguousarray(center, dtype=np.float64),
+        float(rho),
+        out,
+    )
+    return out
+
+
+def section_wrenches(
+    points: FloatArray, normals: FloatArray, center: FloatArray, rho: float
+) -> FloatArray:
+    """(n, 3, 6) float: compiled :func:`_section_wrenches`."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty((pts.shape[0], 3, 6))
+    _kernel("_section_wrenches")(
+        pts,
+        np.ascontiguousarray(normals, dtype=np.float64),
+        np.ascontiguousarray(center, dtype=np.float64),
+        float(rho),
+        out,
+    )
+    return out
+
+
+_WARM_LOCK = threading.Lock()
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) both kernels, once per process; then
+    :func:`ready` is True."""
+    if _WARM[0]:
+        return
+    with _WARM_LOCK:
+        if _WARM[0]:
+            return
+        pts = np.array([[0.1, 0.0, 0.0], [0.0, -0.1, 0.0]])
+        theta = 2.0 * np.pi * np.arange(3) / 3
+        edge_wrenches(pts, pts * 10, np.cos(theta), np.sin(theta), 0.5, 1.25**0.5, pts[0], 0.1)
+        section_wrenches(pts, pts * 10, pts[0], 0.1)
+        _WARM[0] = True
