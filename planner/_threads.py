@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any, ParamSpec, TypeVar
 
 from threadpoolctl import ThreadpoolController
@@ -33,8 +33,13 @@ def _controller() -> ThreadpoolController:
 
 
 def single_threaded_blas() -> AbstractContextManager[Any]:
-    """A context in which BLAS uses one thread (restored on exit)."""
-    return _controller().limit(limits=1, user_api="blas")
+    """A context in which BLAS uses one thread (restored on exit). Where every BLAS library
+    already runs one thread (``OPENBLAS_NUM_THREADS=1``, as the service and the benchmarks set
+    it), nothing is changed: asking costs about 1 us, a limit about 10."""
+    controller = _controller()
+    if all(lib.num_threads == 1 for lib in controller.lib_controllers if lib.user_api == "blas"):
+        return nullcontext()
+    return controller.limit(limits=1, user_api="blas")
 
 
 def blas_single_unless(keyword: str, value: object) -> Callable[[Callable[P, R]], Callable[P, R]]:

@@ -384,3 +384,14 @@ def test_compiled_frames_are_the_numpy_bits() -> None:
     assert fk.edge_wrenches(
         points[:0], normals[:0], np.ones(3), np.ones(3), 0.5, 1.1, center, rho
     ).shape == (0, 3, 6)
+
+
+def test_lazy_generator_is_the_seeded_stream() -> None:
+    from planner.closure.nth_finger import _LazyGenerator
+
+    lazy, eager = _LazyGenerator(17), np.random.default_rng(17)
+    np.testing.assert_array_equal(lazy.random(5), eager.random(5))
+    np.testing.assert_array_equal(lazy.permutation(40), eager.permutation(40))
+    np.testing.assert_array_equal(
+        lazy.choice(100, 7, replace=False), eager.choice(100, 7, replace=False)
+    )

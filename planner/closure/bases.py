@@ -280,11 +280,15 @@ def pulling_apexes(n_wrenches: int, apexes: int = 3) -> list[int]:
     return list(range(0, n_wrenches, step)[:apexes])
 
 
-def cover_apexes(wrenches: Wrenches, facets: FloatArray, apexes: int = 3) -> list[int]:
+def cover_apexes(
+    wrenches: Wrenches, facets: FloatArray, apexes: int = 3, scale: float | None = None
+) -> list[int]:
     """Apexes for :func:`pulling_cover`: those of :func:`pulling_apexes` that are off some
     facet (an apex on every facet, e.g. in the boundary hyperplane of a half-space, pulls
-    nothing), else the generator deepest inside the cone."""
-    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    nothing), else the generator deepest inside the cone. ``scale``: the largest row norm of
+    ``wrenches`` when the caller has it (computed otherwise)."""
+    if scale is None:
+        scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     off = -(wrenches @ facets.T).min(axis=1) if len(facets) else np.zeros(len(wrenches))
     chosen = [a for a in pulling_apexes(len(wrenches), apexes) if off[a] > 1e-9 * scale]
     if not chosen and len(wrenches):

@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -361,9 +361,13 @@ def _exact_certifier(
     before paying for ``thorough``.
     """
     covers: list[Callable[[], PullingCover]] = []
+    scale = float(np.linalg.norm(flat, axis=1).max())
     if not cone.full_space and len(cone.cells):
         key = cone_key(flat, tol)
-        for apex in cover_apexes(flat, cone.facets):
+        apexes = cone_derived(
+            key, "pulling_apexes", lambda: cover_apexes(flat, cone.facets, scale=scale)
+        )
+        for apex in apexes:
 
             def build(a: int = apex) -> PullingCover:
                 return pulling_cover(flat, cone.facets, cone.cells, a, tol)
@@ -371,7 +375,6 @@ def _exact_certifier(
             covers.append(
                 lambda a=apex, b=build: cone_derived(key, f"pulling_cover_{a}", b)  # type: ignore[misc]
             )
-    scale = float(np.linalg.norm(flat, axis=1).max())
     fallback = list(pools)
 
     def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
@@ -517,7 +520,7 @@ def decide(
     ``perf_counter`` time the caller's validation began (counted in ``timings_ms``)."""
     times: dict[str, float] = {}
     t0 = time.perf_counter() if started is None else started
-    rng = np.random.default_rng(q.seed)
+    rng = cast(np.random.Generator, _LazyGenerator(q.seed))
     flat = _fixed_wrenches(q, tol)
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
@@ -558,6 +561,23 @@ def decide(
 
     times["total"] = (time.perf_counter() - t0) * 1e3
     return _result(q, flat, cone, v, n_used_bases, n_uncertified, times)
+
+
+class _LazyGenerator:
+    """``numpy.random.default_rng(seed)``, made at the first use of one of its methods: most
+    exact calls draw nothing, and making a generator costs about 10 us. The same stream as a
+    generator made at once (nothing is drawn before the first use)."""
+
+    __slots__ = ("_generator", "_seed")
+
+    def __init__(self, seed: int) -> None:
+        self._seed = seed
+        self._generator: np.random.Generator | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        if self._generator is None:
+            self._generator = np.random.default_rng(self._seed)
+        return getattr(self._generator, name)
 
 
 def _result(
