@@ -232,27 +232,38 @@ def _ray_certificates(
     indices : (U, 6) int, coefficients : (U, 6) float, margins : (U,) float, found : (U,) bool
         In and out: a target found here gets its basis rows, ``B^-1 g``, margin and True.
     """
+    # only the facets not through the apex can be exits: their normals and apex dots, packed
     n_fac = facets_t.shape[1]
-    dots = np.empty(n_fac)
+    exits = np.empty(n_fac, dtype=np.int64)
+    n_exit = 0
+    for f in range(n_fac):
+        if not apex_dot[f] >= -exit_tol:
+            exits[n_exit] = f
+            n_exit += 1
+    packed = np.empty((6, n_exit))
+    packed_dot = np.empty(n_exit)
+    for k in range(n_exit):
+        packed_dot[k] = apex_dot[exits[k]]
+        for d in range(6):
+            packed[d, k] = facets_t[d, exits[k]]
+    dots = np.empty(n_exit)
     for u in range(targets.shape[0]):
         if found[u]:
             continue
-        for f in range(n_fac):
-            dots[f] = 0.0
+        for k in range(n_exit):
+            dots[k] = 0.0
         for d in range(6):
             w = targets[u, d]
-            for f in range(n_fac):
-                dots[f] -= w * facets_t[d, f]
+            for k in range(n_exit):
+                dots[k] -= w * packed[d, k]
+        for k in range(n_exit):
+            dots[k] /= packed_dot[k]  # the exit parameter t_f (a separate pass: it vectorises)
         t_best = np.inf
         f_best = -1
-        for f in range(n_fac):
-            ad = apex_dot[f]
-            if ad >= -exit_tol:
-                continue
-            t = dots[f] / ad
-            if t < t_best:
-                t_best = t
-                f_best = f
+        for k in range(n_exit):
+            if dots[k] < t_best:
+                t_best = dots[k]
+                f_best = exits[k]
         if f_best < 0:
             continue
         best, best_margin = -1, -np.inf
