@@ -11,6 +11,7 @@ import numpy as np
 
 from planner._rows import row_norms
 from planner._types import FloatArray
+from planner.closure import _frame_kernels
 from planner.errors import InputError
 from planner.limits import (
     CONE_EDGES,
@@ -83,6 +84,10 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     arr = as_rows(value, field)
     if arr.shape[0] != n_rows:
         raise InputError(field, f"expected {n_rows} rows to match the points; got {arr.shape[0]}")
+    if arr.shape[0] and _frame_kernels.ready():
+        fast = _frame_kernels.unit_rows(arr)  # the same bits in one compiled pass
+        if fast is not None:
+            return fast
     unit, length, scale = _scaled_rows(arr)
     norms = length * scale
     if arr.shape[0] and not np.all(norms > 1e-12):
@@ -96,6 +101,10 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
 def normalised_rows(arr: FloatArray) -> FloatArray:
     """Trusted: (n, 3) finite rows, none zero (as :func:`unit_normals` checks them); each row
     divided by its length, with the same arithmetic (so the same bits) as :func:`unit_normals`."""
+    if arr.shape[0] and _frame_kernels.ready():
+        fast = _frame_kernels.unit_rows(arr)
+        if fast is not None:
+            return fast
     unit, length, _ = _scaled_rows(arr)
     unit /= length[:, None]
     return unit

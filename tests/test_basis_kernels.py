@@ -319,7 +319,12 @@ def _old_unit_normals(arr):  # type: ignore[no-untyped-def]
     return unit / length[:, None], length * scale
 
 
-def test_unit_normals_are_the_previous_bits() -> None:
+@pytest.mark.parametrize("compiled", [False, True])
+def test_unit_normals_are_the_previous_bits(compiled, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    if compiled:
+        fk.warm_up()
+    else:
+        monkeypatch.setattr(fk, "_WARM", [False])
     rng = np.random.default_rng(10)
     rows = rng.normal(size=(300, 3)) * np.exp(rng.uniform(-20, 20, size=(300, 1)))
     rows[:6] = np.vstack([np.eye(3), -np.eye(3)]) * 1e300
@@ -328,6 +333,21 @@ def test_unit_normals_are_the_previous_bits() -> None:
         ref, _ = _old_unit_normals(np.asarray(arr))
         np.testing.assert_array_equal(unit_normals(arr, "normals", len(arr)), ref)
         np.testing.assert_array_equal(normalised_rows(np.asarray(arr)), ref)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_zero_normals_are_reported_alike(compiled, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A (near) zero normal is the same error, naming the same row, on either path."""
+    if compiled:
+        fk.warm_up()
+    else:
+        monkeypatch.setattr(fk, "_WARM", [False])
+    rows = np.array([[0.0, 1.0, 0.0], [1e-13, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
+    with pytest.raises(InputError, match=r"normals: expected non-zero normals; row 2 has length 0"):
+        unit_normals(rows, "normals", 4)
+    with pytest.raises(InputError, match=r"row 1 has length 1e-13"):
+        unit_normals(rows[:2], "normals", 2)
+    np.testing.assert_array_equal(unit_normals(rows[[0, 3]], "normals", 2)[0], [0.0, 1.0, 0.0])
 
 
 def test_as_rows_checks_in_the_same_order() -> None:

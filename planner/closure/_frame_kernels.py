@@ -11,6 +11,8 @@ cosines, sines and ``sqrt(1 + mu^2)`` come from numpy), and no contraction into 
 multiply-adds (numba does not allow it without ``fastmath``), so the results are the same bits;
 the tests compare them on seeded input.
 
+:func:`planner.validation.unit_normals` normalises the candidates' normals the same way.
+
 The numpy functions use these kernels only once :func:`warm_up` has compiled them (it runs in
 :func:`planner.closure.exact.warm_up`), so a process that never warms the kernels up never loads
 numba for them.
@@ -115,6 +117,23 @@ def _section_wrenches(
             _put_wrench(out, i, k, frame[k, 0], frame[k, 1], frame[k, 2], arm, rho)
 
 
+def _unit_rows(rows: FloatArray, out: FloatArray) -> bool:
+    """Each (n, 3) row divided by its largest ``|entry|`` (if not 0), then by its length, into
+    ``out`` (the arithmetic of :func:`planner.validation.unit_normals`); False when some row's
+    length ``|row|`` is not above 1e-12 (the caller then reports it, ``out`` undefined)."""
+    ok = True
+    for i in range(rows.shape[0]):
+        a0, a1, a2 = rows[i, 0], rows[i, 1], rows[i, 2]
+        scale = max(max(abs(a0), abs(a1)), abs(a2))
+        safe = scale if scale > 0 else 1.0
+        u0, u1, u2 = a0 / safe, a1 / safe, a2 / safe
+        length = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        if not length * scale > 1e-12:
+            ok = False
+        out[i, 0], out[i, 1], out[i, 2] = u0 / length, u1 / length, u2 / length
+    return ok
+
+
 def _kernel(name: str) -> Callable[..., Any]:
     """The compiled kernel ``name`` (the helpers wrapped first, as in :mod:`._kernels`)."""
     compiled = _COMPILED.get(name)
@@ -123,7 +142,7 @@ def _kernel(name: str) -> Callable[..., Any]:
             if not _COMPILED:
                 for helper in ("_frame", "_put_wrench"):
                     globals()[helper] = jit(globals()[helper])
-                for kernel in ("_edge_wrenches", "_section_wrenches"):
+                for kernel in ("_edge_wrenches", "_section_wrenches", "_unit_rows"):
                     _COMPILED[kernel] = jit(globals()[kernel])
             compiled = _COMPILED[name]
     return compiled
@@ -177,6 +196,14 @@ def section_wrenches(
     return out
 
 
+def unit_rows(rows: FloatArray) -> FloatArray | None:
+    """(n, 3) float: compiled :func:`_unit_rows` of finite rows, or None when a row is (near)
+    zero."""
+    src = np.ascontiguousarray(rows, dtype=np.float64)
+    out = np.empty_like(src)
+    return out if _kernel("_unit_rows")(src, out) else None
+
+
 _WARM_LOCK = threading.Lock()
 
 
@@ -192,4 +219,5 @@ def warm_up() -> None:
         theta = 2.0 * np.pi * np.arange(3) / 3
         edge_wrenches(pts, pts * 10, np.cos(theta), np.sin(theta), 0.5, 1.25**0.5, pts[0], 0.1)
         section_wrenches(pts, pts * 10, pts[0], 0.1)
+        unit_rows(pts)
         _WARM[0] = True
