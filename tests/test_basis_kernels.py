@@ -415,3 +415,41 @@ def test_lazy_generator_is_the_seeded_stream() -> None:
     np.testing.assert_array_equal(
         lazy.choice(100, 7, replace=False), eager.choice(100, 7, replace=False)
     )
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.01])
+def test_result_basis_pairs_are_the_divmod_of_the_rows(objects, gamma) -> None:  # type: ignore[no-untyped-def]
+    """(contact, edge) pairs by table lookup: the divmod of each basis row by the generators
+    per contact (2 m for soft fingers), -1 on rows without a basis."""
+    import planner.closure.nth_finger as nf
+
+    v, n, c, rho = objects["torus1225"]
+    rng = np.random.default_rng(12)
+    idx, _ = _pick(v, n, c, rho, rng)
+    q = nf.checked_query(
+        v[idx],
+        n[idx],
+        v[:50],
+        n[:50],
+        MU,
+        6,
+        c,
+        rho,
+        "exact",
+        100,
+        "lp_margin",
+        "cone",
+        0,
+        torsional_friction=gamma,
+    )
+    flat = nf._fixed_wrenches(q, TOL)
+    cone = fixed_cone(flat)
+    verdicts = nf._Verdicts.empty(50)
+    rows = rng.integers(0, len(flat), size=(50, 6))
+    has = rng.random(50) < 0.5
+    verdicts.cert_idx[has] = rows[has]
+    out = nf._result(q, flat, cone, verdicts, 0, 0, {}).certificate_basis
+    per = 12 if gamma else 6
+    np.testing.assert_array_equal(out[has, :, 0], rows[has] // per)
+    np.testing.assert_array_equal(out[has, :, 1], rows[has] % per)
+    assert (out[~has] == -1).all() and out.dtype == np.intp and out.shape == (50, 6, 2)

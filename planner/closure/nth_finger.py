@@ -590,9 +590,11 @@ def _result(
     times: dict[str, float],
 ) -> NthFingerResult:
     m = q.m * (2 if q.gamma > 0 else 1)
-    basis_pairs = np.full((len(q.cp), 6, 2), -1, dtype=np.intp)
-    has = np.flatnonzero(v.cert_idx[:, 0] >= 0)  # rows are set whole
-    basis_pairs[has, :, 0], basis_pairs[has, :, 1] = np.divmod(v.cert_idx[has], m)
+    # (contact, edge) of every fixed wrench row, and (-1, -1) last for the -1 of no basis
+    n_rows = max(len(flat), int(v.cert_idx.max(initial=-1)) + 1)
+    pair_of = np.full((n_rows + 1, 2), -1, dtype=np.intp)
+    pair_of[:n_rows, 0], pair_of[:n_rows, 1] = np.divmod(np.arange(n_rows), m)
+    basis_pairs = np.take(pair_of, v.cert_idx, axis=0)  # (V, 6, 2); rows are set whole
     return NthFingerResult(
         feasible=v.feasible,
         margin=v.margin,
