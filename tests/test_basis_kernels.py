@@ -453,3 +453,20 @@ def test_result_basis_pairs_are_the_divmod_of_the_rows(objects, gamma) -> None: 
     np.testing.assert_array_equal(out[has, :, 0], rows[has] // per)
     np.testing.assert_array_equal(out[has, :, 1], rows[has] % per)
     assert (out[~has] == -1).all() and out.dtype == np.intp and out.shape == (50, 6, 2)
+
+
+def test_compiled_witness_wrenches_are_the_numpy_bits() -> None:
+    fk.warm_up()
+    rng = np.random.default_rng(13)
+    normals = _normals(rng, 400)
+    points = rng.normal(size=(len(normals), 3)) * 0.05
+    center, rho = np.array([0.001, 0.002, -0.004]), 0.09
+    witness = rng.normal(size=(len(normals), 2)) * 0.3
+    rows = np.sort(rng.choice(len(normals), 150, replace=False))
+    out = np.zeros((len(normals), 6))
+    fk.witness_wrenches(points, normals, rows, witness, center, rho, out)
+    b3 = section_basis_wrenches(points[rows], normals[rows], center, rho)
+    w = witness[rows]
+    np.testing.assert_array_equal(out[rows], b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2])
+    rest = np.setdiff1d(np.arange(len(normals)), rows)
+    assert (out[rest] == 0).all()  # only the given rows are written

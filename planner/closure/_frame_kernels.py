@@ -11,7 +11,9 @@ cosines, sines and ``sqrt(1 + mu^2)`` come from numpy), and no contraction into 
 multiply-adds (numba does not allow it without ``fastmath``), so the results are the same bits;
 the tests compare them on seeded input.
 
-:func:`planner.validation.unit_normals` normalises the candidates' normals the same way.
+:func:`planner.validation.unit_normals` normalises the candidates' normals the same way, and
+the exact n-th finger branch builds its feasible candidates' witness wrenches
+``E0 + x1 E1 + x2 E2`` in place (:func:`_witness_wrenches`).
 
 The numpy functions use these kernels only once :func:`warm_up` has compiled them (it runs in
 :func:`planner.closure.exact.warm_up`), so a process that never warms the kernels up never loads
@@ -26,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from planner._types import FloatArray
+from planner._types import FloatArray, IntArray
 from planner.closure._kernels import jit
 
 _LOCK = threading.Lock()
@@ -117,6 +119,46 @@ def _section_wrenches(
             _put_wrench(out, i, k, frame[k, 0], frame[k, 1], frame[k, 2], arm, rho)
 
 
+def _witness_wrenches(
+    points: FloatArray,
+    normals: FloatArray,
+    rows: IntArray,
+    witness: FloatArray,
+    center: FloatArray,
+    rho: float,
+    out: FloatArray,
+) -> None:
+    """``out[i] = E0 + x1 E1 + x2 E2`` for each ``i`` in ``rows``: the wrench of the force
+    ``n_in + x1 t1 + x2 t2`` at candidate ``i`` (``E`` its section wrenches, ``x = witness[i]``),
+    added as numpy adds ``E[:, 0] + x[:, 0:1] * E[:, 1] + x[:, 1:2] * E[:, 2]``.
+
+    Parameters
+    ----------
+    points : (V, 3) float, metres
+    normals : (V, 3) float, outward unit normals
+    rows : (U,) int
+    witness : (V, 2) float
+        Section coordinates of each candidate's witness force.
+    center : (3,) float, metres
+    rho : float, metres
+    out : (V, 6) float
+        Written at ``rows`` only.
+    """
+    frame = np.empty((3, 3))
+    arm = np.empty(3)
+    basis = np.empty((1, 3, 6))
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        _frame(normals, i, frame)
+        for d in range(3):
+            arm[d] = points[i, d] - center[d]
+        for j in range(3):
+            _put_wrench(basis, 0, j, frame[j, 0], frame[j, 1], frame[j, 2], arm, rho)
+        x1, x2 = witness[i, 0], witness[i, 1]
+        for d in range(6):
+            out[i, d] = basis[0, 0, d] + x1 * basis[0, 1, d] + x2 * basis[0, 2, d]
+
+
 def _unit_rows(rows: FloatArray, out: FloatArray) -> bool:
     """Each (n, 3) row divided by its largest ``|entry|`` (if not 0), then by its length, into
     ``out`` (the arithmetic of :func:`planner.validation.unit_normals`); False when some row's
@@ -142,7 +184,12 @@ def _kernel(name: str) -> Callable[..., Any]:
             if not _COMPILED:
                 for helper in ("_frame", "_put_wrench"):
                     globals()[helper] = jit(globals()[helper])
-                for kernel in ("_edge_wrenches", "_section_wrenches", "_unit_rows"):
+                for kernel in (
+                    "_edge_wrenches",
+                    "_section_wrenches",
+                    "_unit_rows",
+                    "_witness_wrenches",
+                ):
                     _COMPILED[kernel] = jit(globals()[kernel])
             compiled = _COMPILED[name]
     return compiled
@@ -196,6 +243,28 @@ def section_wrenches(
     return out
 
 
+def witness_wrenches(
+    points: FloatArray,
+    normals: FloatArray,
+    rows: IntArray,
+    witness: FloatArray,
+    center: FloatArray,
+    rho: float,
+    out: FloatArray,
+) -> None:
+    """Compiled :func:`_witness_wrenches` (``out`` (V, 6) float64 C-contiguous, written in
+    place)."""
+    _kernel("_witness_wrenches")(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(normals, dtype=np.float64),
+        np.ascontiguousarray(rows, dtype=np.intp),
+        np.ascontiguousarray(witness, dtype=np.float64),
+        np.ascontiguousarray(center, dtype=np.float64),
+        float(rho),
+        out,
+    )
+
+
 def unit_rows(rows: FloatArray) -> FloatArray | None:
     """(n, 3) float: compiled :func:`_unit_rows` of finite rows, or None when a row is (near)
     zero."""
@@ -220,4 +289,5 @@ def warm_up() -> None:
         edge_wrenches(pts, pts * 10, np.cos(theta), np.sin(theta), 0.5, 1.25**0.5, pts[0], 0.1)
         section_wrenches(pts, pts * 10, pts[0], 0.1)
         unit_rows(pts)
+        witness_wrenches(pts, pts * 10, np.arange(2), pts[:, :2], pts[0], 0.1, np.zeros((2, 6)))
         _WARM[0] = True

@@ -14,6 +14,7 @@ from scipy.optimize import linprog
 
 from planner._threads import blas_single_unless
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure import _frame_kernels
 from planner.closure.bases import (
     BasisSet,
     PullingCover,
@@ -874,6 +875,9 @@ def _exact_branch(q: NthFingerQuery, cone: FixedCone, tol: Tolerances, v: _Verdi
     v.margin = out.margin
     v.decided = out.decided_by.astype(np.int8)  # the exact test writes DecidedBy codes
     ok = np.flatnonzero(v.feasible)
+    if _frame_kernels.ready():  # the same bits, without the gathers and temporaries
+        _frame_kernels.witness_wrenches(q.cp, q.cn, ok, out.witness, q.c, q.rho, v.cert_wrench)
+        return
     w = out.witness[ok]
     b3 = section_basis_wrenches(q.cp[ok], q.cn[ok], q.c, q.rho)
     v.cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]
