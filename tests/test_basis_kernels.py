@@ -372,7 +372,7 @@ def test_as_rows_checks_in_the_same_order() -> None:
         unit_normals(np.array([[1.0, 0, 0], [0, 0, 0]]), "normals", 2)
 
 
-def test_compiled_frames_are_the_numpy_bits() -> None:
+def test_compiled_frames_are_the_numpy_bits(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """The compiled edge and section wrenches (used once warm) against the numpy formulas, on
     seeded contacts with normals along the axes and at the frames' 0.9 switch, and odd layouts
     (a Fortran-ordered and a strided input)."""
@@ -401,6 +401,11 @@ def test_compiled_frames_are_the_numpy_bits() -> None:
     soft = primitive_wrenches(points, normals, 0.5, 6, center, rho, 0.01)
     hard = wrenches_of_forces(points, friction_cone_edges(normals, 0.5, 6), center, rho)
     np.testing.assert_array_equal(soft[:, :6, :3], hard[..., :3])
+    with monkeypatch.context() as patch:
+        patch.setattr(fk, "_WARM", [False])
+        assert not fk.ready()
+        numpy_soft = primitive_wrenches(points, normals, 0.5, 6, center, rho, 0.01)
+    np.testing.assert_array_equal(soft, numpy_soft)
     assert fk.edge_wrenches(
         points[:0], normals[:0], np.ones(3), np.ones(3), 0.5, 1.1, center, rho
     ).shape == (0, 3, 6)
