@@ -475,3 +475,36 @@ def test_compiled_witness_wrenches_are_the_numpy_bits() -> None:
     np.testing.assert_array_equal(out[rows], b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2])
     rest = np.setdiff1d(np.arange(len(normals)), rows)
     assert (out[rest] == 0).all()  # only the given rows are written
+
+
+def test_read_only_and_strided_input_needs_no_new_compilation(objects) -> None:  # type: ignore[no-untyped-def]
+    """Inputs are made C-contiguous and writeable before the kernels see them, so read-only or
+    strided arrays (frozen results, views of a mesh) reuse the warmed-up signatures instead of
+    compiling anew in a request."""
+    from planner.closure.exact import warm_up
+
+    warm_up()
+    before = {k: len(d.signatures) for k, d in (*bk._COMPILED.items(), *fk._COMPILED.items())}
+
+    def frozen(x):  # type: ignore[no-untyped-def]
+        out = np.array(x)
+        out.setflags(write=False)
+        return out
+
+    v, n, c, rho = objects["torus1225"]
+    rng = np.random.default_rng(14)
+    idx, w = _pick(v, n, c, rho, rng)
+    cone = fixed_cone(w)
+    pts, nrm = frozen(v[idx]), np.hstack([n[idx], n[idx]])[:, :3]
+    wrenches = primitive_wrenches(pts, nrm, MU, 6, frozen(c), rho).reshape(-1, 6)
+    np.testing.assert_array_equal(wrenches, w)
+    cover = pulling_cover(frozen(w), frozen(cone.facets), frozen(cone.cells), 0)
+    g = -(rng.random((50, len(w))) ** 4) @ w
+    pulling_certificates([cover], frozen(cone.facets), frozen(g), 1.0)
+    section_basis_wrenches(frozen(v[:20]), frozen(n[:20]), c, rho)
+    unit_normals(frozen(n[:20]), "normals", 20)
+    fk.witness_wrenches(
+        frozen(v), frozen(n), frozen(np.arange(5)), frozen(v[:, :2]), c, rho, np.zeros((len(v), 6))
+    )
+    after = {k: len(d.signatures) for k, d in (*bk._COMPILED.items(), *fk._COMPILED.items())}
+    assert after == before

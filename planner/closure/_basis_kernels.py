@@ -31,6 +31,12 @@ _LOCK = threading.Lock()
 _COMPILED: dict[str, Callable[..., Any]] = {}
 
 
+def kernel_input(value: Any, dtype: Any = np.float64) -> Any:
+    """``value`` as a C-contiguous, writeable array of ``dtype`` (copied only when it is not
+    one): the signature the kernels were warmed up with (a read-only array would compile anew)."""
+    return np.require(value, dtype=dtype, requirements=["C", "W"])
+
+
 def _invert6(mat: FloatArray, inv: FloatArray, work: FloatArray) -> float:
     """Invert the 6 x 6 ``mat`` into ``inv`` (Gauss-Jordan, partial pivoting); returns
     ``det(mat)`` (0 when a pivot is exactly 0, ``inv`` then undefined). ``work`` (6, 6) is

@@ -36,6 +36,12 @@ _COMPILED: dict[str, Callable[..., Any]] = {}
 _WARM = [False]
 
 
+def _arg(value: Any, dtype: Any) -> Any:
+    """``value`` as a C-contiguous, writeable array of ``dtype`` (copied only when it is not
+    one): the signature the kernels were warmed up with (a read-only array would compile anew)."""
+    return np.require(value, dtype=dtype, requirements=["C", "W"])
+
+
 def _frame(normals: FloatArray, i: int, frame: FloatArray) -> None:
     """Row ``i``'s frame into ``frame`` (3, 3): ``n_in``, ``t1``, ``t2`` (the convention of
     :func:`planner.closure.wrenches.contact_frames`)."""
@@ -211,16 +217,16 @@ def edge_wrenches(
     rho: float,
 ) -> FloatArray:
     """(n, m, 6) float: compiled :func:`_edge_wrenches` (float64 copies made where needed)."""
-    pts = np.ascontiguousarray(points, dtype=np.float64)
+    pts = _arg(points, np.float64)
     out = np.empty((pts.shape[0], cos.shape[0], 6))
     _kernel("_edge_wrenches")(
         pts,
-        np.ascontiguousarray(normals, dtype=np.float64),
-        np.ascontiguousarray(cos, dtype=np.float64),
-        np.ascontiguousarray(sin, dtype=np.float64),
+        _arg(normals, np.float64),
+        _arg(cos, np.float64),
+        _arg(sin, np.float64),
         float(mu),
         float(denom),
-        np.ascontiguousarray(center, dtype=np.float64),
+        _arg(center, np.float64),
         float(rho),
         out,
     )
@@ -231,12 +237,12 @@ def section_wrenches(
     points: FloatArray, normals: FloatArray, center: FloatArray, rho: float
 ) -> FloatArray:
     """(n, 3, 6) float: compiled :func:`_section_wrenches`."""
-    pts = np.ascontiguousarray(points, dtype=np.float64)
+    pts = _arg(points, np.float64)
     out = np.empty((pts.shape[0], 3, 6))
     _kernel("_section_wrenches")(
         pts,
-        np.ascontiguousarray(normals, dtype=np.float64),
-        np.ascontiguousarray(center, dtype=np.float64),
+        _arg(normals, np.float64),
+        _arg(center, np.float64),
         float(rho),
         out,
     )
@@ -255,11 +261,11 @@ def witness_wrenches(
     """Compiled :func:`_witness_wrenches` (``out`` (V, 6) float64 C-contiguous, written in
     place)."""
     _kernel("_witness_wrenches")(
-        np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(normals, dtype=np.float64),
-        np.ascontiguousarray(rows, dtype=np.intp),
-        np.ascontiguousarray(witness, dtype=np.float64),
-        np.ascontiguousarray(center, dtype=np.float64),
+        _arg(points, np.float64),
+        _arg(normals, np.float64),
+        _arg(rows, np.intp),
+        _arg(witness, np.float64),
+        _arg(center, np.float64),
         float(rho),
         out,
     )
@@ -268,7 +274,7 @@ def witness_wrenches(
 def unit_rows(rows: FloatArray) -> FloatArray | None:
     """(n, 3) float: compiled :func:`_unit_rows` of finite rows, or None when a row is (near)
     zero."""
-    src = np.ascontiguousarray(rows, dtype=np.float64)
+    src = _arg(rows, np.float64)
     out = np.empty_like(src)
     return out if _kernel("_unit_rows")(src, out) else None
 

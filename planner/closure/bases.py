@@ -319,8 +319,8 @@ def pulling_cover(
     """
     from planner.closure import _basis_kernels
 
-    w = np.require(wrenches, dtype=np.float64, requirements=["C"])
-    fac = np.require(facets, dtype=np.float64, requirements=["C"])
+    w = _basis_kernels.kernel_input(wrenches)
+    fac = _basis_kernels.kernel_input(facets)
     n_cells, n_fac = len(cells), len(fac)
     subsets = np.zeros((n_cells, 6), dtype=np.intp)
     inverse = np.zeros((n_cells, 6, 6))
@@ -332,7 +332,7 @@ def pulling_cover(
         count = _basis_kernels.pulling_cover_kernel(
             w,
             fac,
-            np.require(cells, dtype=np.intp, requirements=["C"]),
+            _basis_kernels.kernel_input(cells, np.intp),
             int(apex),
             _DET_TOL,
             float(tol.basis_condition),
@@ -430,8 +430,8 @@ def pulling_certificates(
     coeffs = np.zeros((n, 6))
     margins = np.zeros(n)
     found = np.zeros(n, dtype=bool)
-    g = np.require(targets, dtype=np.float64, requirements=["C"])
-    fac = np.ascontiguousarray(facets.T, dtype=np.float64)  # (6, F)
+    g = _basis_kernels.kernel_input(targets)
+    fac = _basis_kernels.kernel_input(facets.T)  # (6, F)
     for item in covers:
         if n == 0 or found.all():
             break
@@ -441,12 +441,12 @@ def pulling_certificates(
         _basis_kernels.ray_certificates(
             g,
             fac,
-            np.require(cover.apex_dot, dtype=np.float64, requirements=["C"]),
-            np.require(cover.start, dtype=np.intp, requirements=["C"]),
-            np.require(cover.members, dtype=np.intp, requirements=["C"]),
-            np.require(cover.bases.indices, dtype=np.intp, requirements=["C"]),
-            np.require(cover.bases.inverse, dtype=np.float64, requirements=["C"]),
-            np.require(cover.bases.unit_rows, dtype=np.float64, requirements=["C"]),
+            _basis_kernels.kernel_input(cover.apex_dot),
+            _basis_kernels.kernel_input(cover.start, np.intp),
+            _basis_kernels.kernel_input(cover.members, np.intp),
+            _basis_kernels.kernel_input(cover.bases.indices, np.intp),
+            _basis_kernels.kernel_input(cover.bases.inverse),
+            _basis_kernels.kernel_input(cover.bases.unit_rows),
             1e-9 * scale,
             float(tol.strict),
             indices,
