@@ -508,3 +508,41 @@ def test_read_only_and_strided_input_needs_no_new_compilation(objects) -> None: 
     )
     after = {k: len(d.signatures) for k, d in (*bk._COMPILED.items(), *fk._COMPILED.items())}
     assert after == before
+
+
+def test_shapes_the_kernels_cannot_take_go_to_numpy(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The kernels index without bounds checks, so shapes other than (n, 3) points with (n, 3)
+    normals run the numpy formulas (with their broadcasting), and the in-place witness kernel
+    refuses rows out of range."""
+    fk.warm_up()
+    rng = np.random.default_rng(15)
+    normals = _normals(rng, 10)
+    point = rng.normal(size=(1, 3))  # one point for every normal: numpy broadcasts it
+    center = np.zeros(3)
+    assert fk.edge_wrenches(point, normals, np.ones(3), np.ones(3), 0.5, 1.1, center, 1.0) is None
+    assert fk.section_wrenches(point, normals, center, 1.0) is None
+    assert fk.unit_rows(np.ones((4, 2))) is None
+    warm = primitive_wrenches(point, normals, MU, 6, center, 0.5)
+    warm_s = section_basis_wrenches(point, normals, center, 0.5)
+    with monkeypatch.context() as patch:
+        patch.setattr(fk, "_WARM", [False])
+        np.testing.assert_array_equal(warm, primitive_wrenches(point, normals, MU, 6, center, 0.5))
+        np.testing.assert_array_equal(warm_s, section_basis_wrenches(point, normals, center, 0.5))
+    pts = rng.normal(size=(len(normals), 3))
+    out = np.zeros((len(normals), 6))
+    for rows in (np.array([0, len(normals)]), np.array([-1])):
+        with pytest.raises(ValueError, match="witness_wrenches"):
+            fk.witness_wrenches(pts, normals, rows, np.zeros((len(normals), 2)), center, 1.0, out)
+    with pytest.raises(ValueError, match="witness_wrenches"):
+        fk.witness_wrenches(pts, normals, np.array([0]), np.zeros((3, 2)), center, 1.0, out)
+
+
+def test_pulling_cover_refuses_rows_out_of_range() -> None:
+    w = np.random.default_rng(16).normal(size=(8, 6))
+    facets = np.eye(6)[:2]
+    with pytest.raises(ValueError, match="cells must be"):
+        pulling_cover(w, facets, np.array([[1, 2, 3, 4, 8]]), 0)
+    with pytest.raises(ValueError, match="cells must be"):
+        pulling_cover(w, facets, np.array([[1, 2, 3, 4]]), 0)
+    with pytest.raises(ValueError, match="apex"):
+        pulling_cover(w, facets, np.array([[1, 2, 3, 4, 5]]), 8)

@@ -206,6 +206,16 @@ def ready() -> bool:
     return _WARM[0]
 
 
+def _contacts(points: Any, normals: Any, center: Any) -> tuple[Any, Any, Any] | None:
+    """The kernels' view of (n, 3) points, (n, 3) normals and a (3,) centre, or None when the
+    shapes do not fit those (the kernels index without bounds checks; the numpy formulas then
+    run, with their broadcasting and errors)."""
+    pts, nrm, c = _arg(points, np.float64), _arg(normals, np.float64), _arg(center, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or nrm.shape != pts.shape or c.shape != (3,):
+        return None
+    return pts, nrm, c
+
+
 def edge_wrenches(
     points: FloatArray,
     normals: FloatArray,
@@ -215,37 +225,30 @@ def edge_wrenches(
     denom: float,
     center: FloatArray,
     rho: float,
-) -> FloatArray:
-    """(n, m, 6) float: compiled :func:`_edge_wrenches` (float64 copies made where needed)."""
-    pts = _arg(points, np.float64)
-    out = np.empty((pts.shape[0], cos.shape[0], 6))
-    _kernel("_edge_wrenches")(
-        pts,
-        _arg(normals, np.float64),
-        _arg(cos, np.float64),
-        _arg(sin, np.float64),
-        float(mu),
-        float(denom),
-        _arg(center, np.float64),
-        float(rho),
-        out,
-    )
+) -> FloatArray | None:
+    """(n, m, 6) float: compiled :func:`_edge_wrenches` (float64 copies made where needed), or
+    None when the shapes do not fit (see :func:`_contacts`)."""
+    args = _contacts(points, normals, center)
+    cos_, sin_ = _arg(cos, np.float64), _arg(sin, np.float64)
+    if args is None or cos_.ndim != 1 or sin_.shape != cos_.shape:
+        return None
+    pts, nrm, c = args
+    out = np.empty((pts.shape[0], cos_.shape[0], 6))
+    _kernel("_edge_wrenches")(pts, nrm, cos_, sin_, float(mu), float(denom), c, float(rho), out)
     return out
 
 
 def section_wrenches(
     points: FloatArray, normals: FloatArray, center: FloatArray, rho: float
-) -> FloatArray:
-    """(n, 3, 6) float: compiled :func:`_section_wrenches`."""
-    pts = _arg(points, np.float64)
+) -> FloatArray | None:
+    """(n, 3, 6) float: compiled :func:`_section_wrenches`, or None when the shapes do not
+    fit."""
+    args = _contacts(points, normals, center)
+    if args is None:
+        return None
+    pts, nrm, c = args
     out = np.empty((pts.shape[0], 3, 6))
-    _kernel("_section_wrenches")(
-        pts,
-        _arg(normals, np.float64),
-        _arg(center, np.float64),
-        float(rho),
-        out,
-    )
+    _kernel("_section_wrenches")(pts, nrm, c, float(rho), out)
     return out
 
 
@@ -259,22 +262,30 @@ def witness_wrenches(
     out: FloatArray,
 ) -> None:
     """Compiled :func:`_witness_wrenches` (``out`` (V, 6) float64 C-contiguous, written in
-    place)."""
-    _kernel("_witness_wrenches")(
-        _arg(points, np.float64),
-        _arg(normals, np.float64),
-        _arg(rows, np.intp),
-        _arg(witness, np.float64),
-        _arg(center, np.float64),
-        float(rho),
-        out,
-    )
+    place). Raises ValueError where the shapes or ``rows`` do not fit."""
+    args = _contacts(points, normals, center)
+    idx, x = _arg(rows, np.intp), _arg(witness, np.float64)
+    n = -1 if args is None else args[0].shape[0]
+    if (
+        args is None
+        or x.shape != (n, 2)
+        or out.shape != (n, 6)
+        or out.dtype != np.float64
+        or not out.flags.c_contiguous
+        or not out.flags.writeable
+        or idx.ndim != 1
+        or (idx.size and (idx.min() < 0 or idx.max() >= n))
+    ):
+        raise ValueError("witness_wrenches: (V, 3) points and normals, (V, 2) witness, (V, 6) out")
+    _kernel("_witness_wrenches")(args[0], args[1], idx, x, args[2], float(rho), out)
 
 
 def unit_rows(rows: FloatArray) -> FloatArray | None:
-    """(n, 3) float: compiled :func:`_unit_rows` of finite rows, or None when a row is (near)
-    zero."""
+    """(n, 3) float: compiled :func:`_unit_rows` of finite (n, 3) rows, or None when a row is
+    (near) zero or the shape is not (n, 3)."""
     src = _arg(rows, np.float64)
+    if src.ndim != 2 or src.shape[1] != 3:
+        return None
     out = np.empty_like(src)
     return out if _kernel("_unit_rows")(src, out) else None
 

@@ -306,7 +306,9 @@ def pulling_cover(
     """The :class:`PullingCover` of ``C = cone(wrenches)`` from generator ``apex``.
 
     One compiled pass (:func:`planner.closure._basis_kernels._pulling_cover`); the same bases,
-    groups and order as :func:`pulling_cover_numpy`, the inverses equal to rounding.
+    groups and order as :func:`pulling_cover_numpy`, the inverses equal to rounding. Raises
+    ValueError for cells or an apex that are not rows of ``wrenches`` (the kernel does not
+    check its indices).
 
     Parameters
     ----------
@@ -321,7 +323,16 @@ def pulling_cover(
 
     w = _basis_kernels.kernel_input(wrenches)
     fac = _basis_kernels.kernel_input(facets)
-    n_cells, n_fac = len(cells), len(fac)
+    cell_rows = _basis_kernels.kernel_input(cells, np.intp)
+    n_cells, n_fac = len(cell_rows), len(fac)
+    if w.shape[1:] != (6,) or fac.shape[1:] != (6,) or not 0 <= apex < len(w):
+        raise ValueError(
+            f"pulling_cover: (N, 6) wrenches, (F, 6) facets, apex in [0, N); got {apex}"
+        )
+    if n_cells and (
+        cell_rows.shape[1:] != (5,) or cell_rows.min() < 0 or cell_rows.max() >= len(w)
+    ):
+        raise ValueError("pulling_cover: cells must be (S, 5) rows of the wrenches")
     subsets = np.zeros((n_cells, 6), dtype=np.intp)
     inverse = np.zeros((n_cells, 6, 6))
     unit_rows = np.zeros((n_cells, 6, 6))
@@ -332,7 +343,7 @@ def pulling_cover(
         count = _basis_kernels.pulling_cover_kernel(
             w,
             fac,
-            _basis_kernels.kernel_input(cells, np.intp),
+            cell_rows,
             int(apex),
             _DET_TOL,
             float(tol.basis_condition),

@@ -107,7 +107,9 @@ def section_basis_wrenches(
     once the kernels are warm (:mod:`planner.closure._frame_kernels`: the same bits).
     """
     if _frame_kernels.ready():
-        return _frame_kernels.section_wrenches(points, normals, center, torque_scale)
+        fast = _frame_kernels.section_wrenches(points, normals, center, torque_scale)
+        if fast is not None:
+            return fast
     n_in, t1, t2 = contact_frames(normals)
     forces = np.stack([n_in, t1, t2], axis=1)
     return wrenches_of_forces(points, forces, center, torque_scale)

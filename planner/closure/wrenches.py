@@ -128,6 +128,7 @@ def primitive_wrenches(
         ``wrenches[i, j]`` is the wrench of edge ``j`` at contact ``i`` (soft: with torsion
         ``+gamma f_n``, and ``wrenches[i, m + j]`` with ``-gamma f_n``).
     """
+    out = None
     if _frame_kernels.ready():  # the same bits in one compiled pass
         theta = cone_angles(cone_edges)
         denom = np.sqrt(1.0 + friction * friction)
@@ -135,7 +136,7 @@ def primitive_wrenches(
         out = _frame_kernels.edge_wrenches(
             points, normals, cos, sin, friction, denom, center, torque_scale
         )
-    else:
+    if out is None:
         edges = friction_cone_edges(normals, friction, cone_edges)
         out = wrenches_of_forces(points, edges, center, torque_scale)
     if torsional_friction > 0:
