@@ -546,3 +546,54 @@ def test_pulling_cover_refuses_rows_out_of_range() -> None:
         pulling_cover(w, facets, np.array([[1, 2, 3, 4]]), 0)
     with pytest.raises(ValueError, match="apex"):
         pulling_cover(w, facets, np.array([[1, 2, 3, 4, 5]]), 8)
+
+
+def test_rank_bound_is_a_lower_bound_of_the_singular_value_ratio() -> None:
+    """On seeded matrices from well conditioned to singular: never above ``s_min / s_max``, and
+    within a modest factor of it where the conditioning allows a bound at all."""
+    bk.warm_up()
+    rng = np.random.default_rng(17)
+    for trial in range(300):
+        n = int(rng.integers(6, 40))
+        w = (
+            rng.normal(size=(n, 6))
+            @ np.diag(np.exp(rng.uniform(-8, 0, 6)))
+            * rng.uniform(1e-3, 1e3)
+        )
+        if trial % 5 == 0:
+            w[:, 5] = w[:, :5] @ rng.normal(size=5)  # exactly rank 5
+        s = np.linalg.svd(w, compute_uv=False)
+        bound = bk.rank_bound(w)
+        assert 0.0 <= bound <= s[-1] / s[0] * (1 + 1e-9)
+        if trial % 5 == 0:
+            assert bound < 1e-6  # below any threshold the caller trusts
+    assert bk.rank_bound(np.zeros((18, 6))) == 0.0
+    assert bk.rank_bound(np.ones((5, 6))) == 0.0  # fewer than 6 rows
+    assert bk.rank_bound(np.full((8, 6), np.nan)) == 0.0
+
+
+def test_rank_shortcut_never_disagrees_with_wrench_rank(objects) -> None:  # type: ignore[no-untyped-def]
+    """The SVD is skipped only where wrench_rank says 6 too: on seeded vertex contacts of every
+    object (3 and 4 contacts: all take the shortcut; 2 contacts: rank 5, none), and three
+    aligned contacts (rank 5, never)."""
+    import planner.closure.nth_finger as nf
+    from planner.closure.classic import wrench_rank
+
+    bk.warm_up()
+    limit = nf._RANK_MARGIN * TOL.rank
+    rng = np.random.default_rng(18)
+    for v, n, c, rho in objects.values():
+        for k in (2, 3, 4):
+            taken = 0
+            for _ in range(40):
+                idx = rng.choice(len(v), k, replace=False)
+                w = primitive_wrenches(v[idx], n[idx], MU, 6, c, rho).reshape(-1, 6)
+                if bk.rank_bound(w) > limit:
+                    taken += 1
+                    assert wrench_rank(w, TOL) == 6
+            assert taken == (0 if k == 2 else 40)
+    # three contacts on one line (forces meeting one line): rank 5, no shortcut
+    pts = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    nrm = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
+    w = primitive_wrenches(pts, nrm, MU, 6, np.array([0.05, 0.02, 0.0]), 0.1).reshape(-1, 6)
+    assert wrench_rank(w, TOL) < 6 and bk.rank_bound(w) <= limit

@@ -7,7 +7,8 @@ boundary cell lies in. In numpy that is a dozen passes over ``(nb, 6, 6)`` array
 ``det``, ``inv``, three norms, a divide, a sort); here it is one loop over the cells with a 6 x 6
 Gauss-Jordan inverse each. :func:`planner.closure.bases.pulling_certificates` then shoots one ray
 per target through a cover (:func:`_ray_certificates`), writing the basis, its coefficients
-``B^-1 g`` and its margin at once.
+``B^-1 g`` and its margin at once. :func:`_rank_bound` certifies, for most fixed contacts, that
+their wrenches have full rank without an SVD.
 
 The inverse is Gauss-Jordan elimination with partial pivoting, not LAPACK's, so it agrees with
 ``numpy.linalg.inv`` to rounding (the tests bound the difference), not bit for bit; the bases
@@ -295,6 +296,64 @@ def _ray_certificates(
         found[u] = True
 
 
+def _rank_bound(wrenches: FloatArray) -> float:
+    """A lower bound of ``s_min / s_max`` of the (N, 6) ``wrenches`` (singular values), or 0
+    where none is found (fewer than 6 independent rows, or a badly conditioned choice).
+
+    Six rows ``B`` are chosen by pivoted Gram-Schmidt (the largest residual next); then
+    ``s_min(W) >= s_min(B) = 1 / |B^-1|_2 >= 1 / |B^-1|_F`` (rows added to ``B`` never shrink
+    ``|W x|``) and ``s_max(W) <= |W|_F``, so ``1 / (|B^-1|_F |W|_F)`` bounds the ratio from below.
+    ``B^-1`` is computed, so the bound is only returned where ``|B|_F |B^-1|_F < 1e6``: the
+    inverse is then accurate to far better than the factor the caller keeps in hand
+    (:func:`planner.closure.nth_finger._fixed_wrenches` takes the bound only above
+    1000 times the rank threshold).
+    """
+    n = wrenches.shape[0]
+    res = wrenches.copy()
+    used = np.zeros(n, dtype=np.bool_)
+    mat = np.empty((6, 6))
+    for k in range(6):
+        pick, big = -1, 0.0
+        for r in range(n):
+            if used[r]:
+                continue
+            s = 0.0
+            for d in range(6):
+                s += res[r, d] * res[r, d]
+            if s > big:
+                pick, big = r, s
+        if pick < 0:
+            return 0.0
+        used[pick] = True
+        length = np.sqrt(big)
+        for d in range(6):
+            mat[k, d] = wrenches[pick, d]
+        for r in range(n):
+            if used[r]:
+                continue
+            s = 0.0
+            for d in range(6):
+                s += res[r, d] * res[pick, d]
+            s /= length * length
+            for d in range(6):
+                res[r, d] -= s * res[pick, d]
+    inv, work = np.empty((6, 6)), np.empty((6, 6))
+    if _invert6(mat, inv, work) == 0.0:
+        return 0.0
+    norm_b, norm_inv, norm_w = 0.0, 0.0, 0.0
+    for r in range(6):
+        for c in range(6):
+            norm_b += mat[r, c] * mat[r, c]
+            norm_inv += inv[r, c] * inv[r, c]
+    for r in range(n):
+        for d in range(6):
+            norm_w += wrenches[r, d] * wrenches[r, d]
+    cond = np.sqrt(norm_b) * np.sqrt(norm_inv)
+    if not (np.isfinite(cond) and cond < 1e6 and norm_w > 0):
+        return 0.0
+    return 1.0 / (np.sqrt(norm_inv) * np.sqrt(norm_w))
+
+
 def _kernel(name: str) -> Callable[..., Any]:
     """The compiled kernel ``name`` (the helpers wrapped first, as in :mod:`._kernels`)."""
     compiled = _COMPILED.get(name)
@@ -303,7 +362,7 @@ def _kernel(name: str) -> Callable[..., Any]:
             if not _COMPILED:
                 for helper in ("_invert6", "_cell_facet", "_group_by_facet"):
                     globals()[helper] = jit(globals()[helper])
-                for kernel in ("_pulling_cover", "_ray_certificates"):
+                for kernel in ("_pulling_cover", "_ray_certificates", "_rank_bound"):
                     _COMPILED[kernel] = jit(globals()[kernel])
             compiled = _COMPILED[name]
     return compiled
@@ -317,6 +376,19 @@ def pulling_cover_kernel(*args: Any) -> int:
 def ray_certificates(*args: Any) -> None:
     """Compiled :func:`_ray_certificates` (same arguments)."""
     _kernel("_ray_certificates")(*args)
+
+
+def rank_bound(wrenches: FloatArray) -> float:
+    """Compiled :func:`_rank_bound` of (N, 6) wrenches (0 for any other shape)."""
+    w = kernel_input(wrenches)
+    if w.ndim != 2 or w.shape[1] != 6 or not np.isfinite(w).all():
+        return 0.0
+    return float(_kernel("_rank_bound")(w))
+
+
+def ready() -> bool:
+    """The kernels are compiled (:func:`warm_up` has run in this process)."""
+    return _WARM[0]
 
 
 _WARM = [False]
@@ -344,6 +416,7 @@ def _warm_calls() -> None:
     count = pulling_cover_kernel(
         wrenches, facets, cells, 6, 1e-14, 1e12, subsets, inverse, unit_rows, members, start
     )
+    rank_bound(wrenches)
     targets = -np.ones((2, 6))
     ray_certificates(
         targets,

@@ -14,7 +14,7 @@ from scipy.optimize import linprog
 
 from planner._threads import blas_single_unless
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.closure import _frame_kernels
+from planner.closure import _basis_kernels, _frame_kernels
 from planner.closure.bases import (
     BasisSet,
     PullingCover,
@@ -77,6 +77,10 @@ _LP_FIRST = 16
 _FALLBACK_BASES = 4000
 #: at most this many of their wrenches are scored (a seeded subsample beyond it)
 _TARGET_WRENCHES = 2048
+#: the fixed wrenches skip the SVD of wrench_rank when a lower bound of their singular value
+#: ratio exceeds the rank threshold this many times (the SVD's own error, a few ulps of s_max,
+#: and the bound's, are far smaller)
+_RANK_MARGIN = 1000.0
 
 
 @dataclass(frozen=True)
@@ -785,6 +789,8 @@ def _fixed_wrenches(q: NthFingerQuery, tol: Tolerances) -> FloatArray:
     gamma = q.gamma if q.model == "linearized" else 0.0  # Coulomb: the inscribed hard cone
     fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho, gamma)
     flat: FloatArray = fixed.reshape(-1, 6)
+    if _basis_kernels.ready() and _basis_kernels.rank_bound(flat) > _RANK_MARGIN * tol.rank:
+        return flat  # certainly rank 6 by wrench_rank's definition, without its SVD
     rank = wrench_rank(flat, tol)
     if rank < 6:
         raise DegenerateContactsError(
