@@ -9,7 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from planner._rows import row_norms
 from planner._types import FloatArray
+from planner.closure import _frame_kernels
 from planner.errors import InputError
 from planner.limits import (
     CONE_EDGES,
@@ -49,6 +51,8 @@ def as_rows(
         raise InputError(
             field, f"expected shape (n, {width}) with n >= {min_rows}; got {arr.shape}"
         )
+    if max_abs is not None and arr.size and float(np.abs(arr).max()) <= max_abs:
+        return arr  # every value finite and in bounds (a nan or inf fails the comparison)
     if not np.all(np.isfinite(arr)):
         bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
         raise InputError(field, f"expected finite values; row {bad} is {arr[bad].tolist()}")
@@ -80,6 +84,10 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
     arr = as_rows(value, field)
     if arr.shape[0] != n_rows:
         raise InputError(field, f"expected {n_rows} rows to match the points; got {arr.shape[0]}")
+    if arr.shape[0] and _frame_kernels.ready():
+        fast = _frame_kernels.unit_rows(arr)  # the same bits in one compiled pass
+        if fast is not None:
+            return fast
     unit, length, scale = _scaled_rows(arr)
     norms = length * scale
     if arr.shape[0] and not np.all(norms > 1e-12):
@@ -93,6 +101,10 @@ def unit_normals(value: Any, field: str, n_rows: int) -> FloatArray:
 def normalised_rows(arr: FloatArray) -> FloatArray:
     """Trusted: (n, 3) finite rows, none zero (as :func:`unit_normals` checks them); each row
     divided by its length, with the same arithmetic (so the same bits) as :func:`unit_normals`."""
+    if arr.shape[0] and _frame_kernels.ready():
+        fast = _frame_kernels.unit_rows(arr)
+        if fast is not None:
+            return fast
     unit, length, _ = _scaled_rows(arr)
     unit /= length[:, None]
     return unit
@@ -101,10 +113,13 @@ def normalised_rows(arr: FloatArray) -> FloatArray:
 def _scaled_rows(arr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(n, 3) rows divided by their largest |entry| (zero rows kept), their lengths after that,
     and those largest entries: the norm of (1e300, 1e300, 0) would overflow unscaled."""
-    scale = np.abs(arr).max(axis=1) if arr.shape[0] else np.zeros(0)
+    mag = np.abs(arr)
+    # the row maxima and lengths by columns: the same values (and bits) as ``max(axis=1)`` and
+    # ``numpy.linalg.norm(axis=1)``, without numpy's slow reductions over a length-3 axis
+    scale = np.maximum(np.maximum(mag[:, 0], mag[:, 1]), mag[:, 2])
     safe = np.where(scale > 0, scale, 1.0)
     unit: FloatArray = arr / safe[:, None]
-    length: FloatArray = np.linalg.norm(unit, axis=1)
+    length = row_norms(unit)
     return unit, length, scale
 
 

@@ -39,6 +39,8 @@ from planner.closure.hull import EXACT_FIRST, delaunay
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 
 ALL_BASES_LIMIT = 200_000
+#: a basis whose determinant is not above this in magnitude is singular
+_DET_TOL = 1e-14
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,7 @@ def _invert(
     (zeros where not well-conditioned); see :func:`make_bases`."""
     mats = wrenches[subsets].transpose(0, 2, 1)
     det = np.linalg.det(mats)
-    ok = np.abs(det) > 1e-14
+    ok = np.abs(det) > _DET_TOL
     inv = np.zeros_like(mats)
     inv[ok] = np.linalg.inv(mats[ok])
     cond = np.linalg.norm(mats, axis=(1, 2)) * np.linalg.norm(inv, axis=(1, 2))
@@ -278,7 +280,9 @@ def pulling_apexes(n_wrenches: int, apexes: int = 3) -> list[int]:
     return list(range(0, n_wrenches, step)[:apexes])
 
 
-def cover_apexes(wrenches: Wrenches, facets: FloatArray, apexes: int = 3) -> list[int]:
+def cover_apexes(
+    wrenches: Wrenches, facets: FloatArray, apexes: int = 3, scale: float | None = None
+) -> list[int]:
     """Apexes for :func:`pulling_cover`: those of :func:`pulling_apexes` that are off some
     facet (an apex on every facet, e.g. in the boundary hyperplane of a half-space, pulls
     nothing), topped up to ``apexes`` with other generators off some facet, evenly spread
@@ -292,13 +296,16 @@ def cover_apexes(wrenches: Wrenches, facets: FloatArray, apexes: int = 3) -> lis
     facets : (F, 6) float
         Unit outward facet normals of ``C``.
     apexes : int
+    scale : float, optional
+        The largest row norm of ``wrenches`` when the caller has it (computed otherwise).
 
     Returns
     -------
     list of int
         Rows of ``wrenches``, the default ones (row 0 first) before the others.
     """
-    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    if scale is None:
+        scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     off = -(wrenches @ facets.T).min(axis=1) if len(facets) else np.zeros(len(wrenches))
     usable = off > 1e-9 * scale
     chosen = [a for a in pulling_apexes(len(wrenches), apexes) if usable[a]]
@@ -319,6 +326,68 @@ def pulling_cover(
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> PullingCover:
     """The :class:`PullingCover` of ``C = cone(wrenches)`` from generator ``apex``.
+
+    One compiled pass (:func:`planner.closure._basis_kernels._pulling_cover`); the same bases,
+    groups and order as :func:`pulling_cover_numpy`, the inverses equal to rounding. Raises
+    ValueError for cells or an apex that are not rows of ``wrenches`` (the kernel does not
+    check its indices).
+
+    Parameters
+    ----------
+    wrenches : (N, 6) float
+    facets : (F, 6) float
+        Unit outward facet normals of ``C`` (:class:`planner.closure.cone.FixedCone`).
+    cells : (S, 5) int
+        Its boundary cells.
+    apex : int
+    """
+    from planner.closure import _basis_kernels
+
+    w = _basis_kernels.kernel_input(wrenches)
+    fac = _basis_kernels.kernel_input(facets)
+    cell_rows = _basis_kernels.kernel_input(cells, np.intp)
+    n_cells, n_fac = len(cell_rows), len(fac)
+    if w.shape[1:] != (6,) or fac.shape[1:] != (6,) or not 0 <= apex < len(w):
+        raise ValueError(
+            f"pulling_cover: (N, 6) wrenches, (F, 6) facets, apex in [0, N); got {apex}"
+        )
+    if n_cells and (
+        cell_rows.shape[1:] != (5,) or cell_rows.min() < 0 or cell_rows.max() >= len(w)
+    ):
+        raise ValueError("pulling_cover: cells must be (S, 5) rows of the wrenches")
+    subsets = np.zeros((n_cells, 6), dtype=np.intp)
+    inverse = np.zeros((n_cells, 6, 6))
+    unit_rows = np.zeros((n_cells, 6, 6))
+    members = np.zeros(n_cells, dtype=np.intp)
+    start = np.zeros(n_fac + 1, dtype=np.intp)
+    count = 0
+    if n_cells and n_fac:
+        count = _basis_kernels.pulling_cover_kernel(
+            w,
+            fac,
+            cell_rows,
+            int(apex),
+            _DET_TOL,
+            float(tol.basis_condition),
+            subsets,
+            inverse,
+            unit_rows,
+            members,
+            start,
+        )
+    bases = BasisSet(subsets[:count], inverse[:count], unit_rows[:count])
+    return PullingCover(int(apex), bases, start, members[:count], fac @ w[apex])
+
+
+def pulling_cover_numpy(
+    wrenches: Wrenches,
+    facets: FloatArray,
+    cells: IntArray,
+    apex: int,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> PullingCover:
+    """The :class:`PullingCover` of ``C = cone(wrenches)`` from generator ``apex``, in numpy
+    (the reference for :func:`pulling_cover`, which the tests compare with it).
 
     Parameters
     ----------
@@ -387,44 +456,37 @@ def pulling_certificates(
         The basis margin of ``g`` (:func:`basis_margins`).
     found : (U,) bool
     """
-    from planner.closure import _kernels
+    from planner.closure import _basis_kernels
 
     n = len(targets)
     indices = np.zeros((n, 6), dtype=np.intp)
     coeffs = np.zeros((n, 6))
     margins = np.zeros(n)
     found = np.zeros(n, dtype=bool)
-    todo = np.arange(n)
-    g_all = np.require(targets, dtype=np.float64, requirements=["C", "W"])
-    fac = np.require(facets.T, dtype=np.float64, requirements=["C", "W"])  # (6, F)
+    g = _basis_kernels.kernel_input(targets)
+    fac = _basis_kernels.kernel_input(facets.T)  # (6, F)
     for item in covers:
-        if len(todo) == 0:
+        if n == 0 or found.all():
             break
         cover = item if isinstance(item, PullingCover) else item()
         if len(cover.bases) == 0:
             continue
-        g = g_all[todo] if len(todo) < n else g_all
-        best = np.zeros(len(todo), dtype=np.int64)
-        value = np.zeros(len(todo))
-        _kernels.pulling_scan(
+        _basis_kernels.ray_certificates(
             g,
             fac,
-            np.require(cover.apex_dot, dtype=np.float64, requirements=["C", "W"]),
-            np.require(cover.start, dtype=np.int64, requirements=["C", "W"]),
-            np.require(cover.members, dtype=np.int64, requirements=["C", "W"]),
-            np.require(cover.bases.unit_rows, dtype=np.float64, requirements=["C", "W"]),
+            _basis_kernels.kernel_input(cover.apex_dot),
+            _basis_kernels.kernel_input(cover.start, np.intp),
+            _basis_kernels.kernel_input(cover.members, np.intp),
+            _basis_kernels.kernel_input(cover.bases.indices, np.intp),
+            _basis_kernels.kernel_input(cover.bases.inverse),
+            _basis_kernels.kernel_input(cover.bases.unit_rows),
             1e-9 * scale,
-            best,
-            value,
+            float(tol.strict),
+            indices,
+            coeffs,
+            margins,
+            found,
         )
-        ok = (best >= 0) & (value > tol.strict)
-        hit = todo[ok]
-        b = best[ok]
-        indices[hit] = cover.bases.indices[b]
-        coeffs[hit] = np.einsum("uij,uj->ui", cover.bases.inverse[b], g[ok])
-        margins[hit] = value[ok]
-        found[hit] = True
-        todo = todo[~ok]
     return indices, coeffs, margins, found
 
 

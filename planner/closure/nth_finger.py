@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -14,6 +14,7 @@ from scipy.optimize import linprog
 
 from planner._threads import blas_single_unless
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure import _basis_kernels, _frame_kernels
 from planner.closure.bases import (
     BasisSet,
     PullingCover,
@@ -76,6 +77,10 @@ _LP_FIRST = 16
 _FALLBACK_BASES = 4000
 #: at most this many of their wrenches are scored (a seeded subsample beyond it)
 _TARGET_WRENCHES = 2048
+#: the fixed wrenches skip the SVD of wrench_rank when a lower bound of their singular value
+#: ratio exceeds the rank threshold this many times (the SVD's own error, a few ulps of s_max,
+#: and the bound's, are far smaller)
+_RANK_MARGIN = 1000.0
 
 
 @dataclass(frozen=True)
@@ -361,9 +366,13 @@ def _exact_certifier(
     before paying for ``thorough``.
     """
     covers: list[Callable[[], PullingCover]] = []
+    scale = float(np.linalg.norm(flat, axis=1).max())
     if not cone.full_space and len(cone.cells):
         key = cone_key(flat, tol)
-        for apex in cover_apexes(flat, cone.facets):
+        apexes = cone_derived(
+            key, "pulling_apexes", lambda: cover_apexes(flat, cone.facets, scale=scale)
+        )
+        for apex in apexes:
 
             def build(a: int = apex) -> PullingCover:
                 return pulling_cover(flat, cone.facets, cone.cells, a, tol)
@@ -371,7 +380,6 @@ def _exact_certifier(
             covers.append(
                 lambda a=apex, b=build: cone_derived(key, f"pulling_cover_{a}", b)  # type: ignore[misc]
             )
-    scale = float(np.linalg.norm(flat, axis=1).max())
     fallback = list(pools)
 
     def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
@@ -517,7 +525,7 @@ def decide(
     ``perf_counter`` time the caller's validation began (counted in ``timings_ms``)."""
     times: dict[str, float] = {}
     t0 = time.perf_counter() if started is None else started
-    rng = np.random.default_rng(q.seed)
+    rng = cast(np.random.Generator, _LazyGenerator(q.seed))
     flat = _fixed_wrenches(q, tol)
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
@@ -560,6 +568,23 @@ def decide(
     return _result(q, flat, cone, v, n_used_bases, n_uncertified, times)
 
 
+class _LazyGenerator:
+    """``numpy.random.default_rng(seed)``, made at the first use of one of its methods: most
+    exact calls draw nothing, and making a generator costs about 10 us. The same stream as a
+    generator made at once (nothing is drawn before the first use)."""
+
+    __slots__ = ("_generator", "_seed")
+
+    def __init__(self, seed: int) -> None:
+        self._seed = seed
+        self._generator: np.random.Generator | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        if self._generator is None:
+            self._generator = np.random.default_rng(self._seed)
+        return getattr(self._generator, name)
+
+
 def _result(
     q: NthFingerQuery,
     flat: FloatArray,
@@ -570,9 +595,11 @@ def _result(
     times: dict[str, float],
 ) -> NthFingerResult:
     m = q.m * (2 if q.gamma > 0 else 1)
-    basis_pairs = np.full((len(q.cp), 6, 2), -1, dtype=np.intp)
-    has = np.flatnonzero(v.cert_idx[:, 0] >= 0)  # rows are set whole
-    basis_pairs[has, :, 0], basis_pairs[has, :, 1] = np.divmod(v.cert_idx[has], m)
+    # (contact, edge) of every fixed wrench row, and (-1, -1) last for the -1 of no basis
+    n_rows = max(len(flat), int(v.cert_idx.max(initial=-1)) + 1)
+    pair_of = np.full((n_rows + 1, 2), -1, dtype=np.intp)
+    pair_of[:n_rows, 0], pair_of[:n_rows, 1] = np.divmod(np.arange(n_rows), m)
+    basis_pairs = np.take(pair_of, v.cert_idx, axis=0)  # (V, 6, 2); rows are set whole
     return NthFingerResult(
         feasible=v.feasible,
         margin=v.margin,
@@ -762,6 +789,8 @@ def _fixed_wrenches(q: NthFingerQuery, tol: Tolerances) -> FloatArray:
     gamma = q.gamma if q.model == "linearized" else 0.0  # Coulomb: the inscribed hard cone
     fixed = primitive_wrenches(q.fp, q.fn, q.mu, q.m, q.c, q.rho, gamma)
     flat: FloatArray = fixed.reshape(-1, 6)
+    if _basis_kernels.ready() and _basis_kernels.rank_bound(flat) > _RANK_MARGIN * tol.rank:
+        return flat  # certainly rank 6 by wrench_rank's definition, without its SVD
     rank = wrench_rank(flat, tol)
     if rank < 6:
         raise DegenerateContactsError(
@@ -852,6 +881,9 @@ def _exact_branch(q: NthFingerQuery, cone: FixedCone, tol: Tolerances, v: _Verdi
     v.margin = out.margin
     v.decided = out.decided_by.astype(np.int8)  # the exact test writes DecidedBy codes
     ok = np.flatnonzero(v.feasible)
+    if _frame_kernels.ready():  # the same bits, without the gathers and temporaries
+        _frame_kernels.witness_wrenches(q.cp, q.cn, ok, out.witness, q.c, q.rho, v.cert_wrench)
+        return
     w = out.witness[ok]
     b3 = section_basis_wrenches(q.cp[ok], q.cn[ok], q.c, q.rho)
     v.cert_wrench[ok] = b3[:, 0] + w[:, 0:1] * b3[:, 1] + w[:, 1:2] * b3[:, 2]

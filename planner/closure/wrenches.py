@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner._rows import cross_rows, row_norms
 from planner._types import FloatArray, Normals, Points
+from planner.closure import _frame_kernels
 
 
 def contact_frames(normals: Normals) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -39,11 +41,11 @@ def contact_frames(normals: Normals) -> tuple[FloatArray, FloatArray, FloatArray
     n_in = -np.asarray(normals, dtype=np.float64)
     axis = np.zeros_like(n_in)
     use_y = np.abs(n_in[:, 0]) >= 0.9
-    axis[~use_y, 0] = 1.0
-    axis[use_y, 1] = 1.0
-    t1 = np.cross(n_in, axis)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(n_in, t1)
+    axis[:, 0] = ~use_y
+    axis[:, 1] = use_y
+    t1 = cross_rows(n_in, axis)
+    t1 /= row_norms(t1)[:, None]
+    t2 = cross_rows(n_in, t1)
     return n_in, t1, t2
 
 
@@ -100,7 +102,7 @@ def wrenches_of_forces(
     """
     arm = np.asarray(points, dtype=np.float64) - center
     shape = (arm.shape[0],) + (1,) * (forces.ndim - 2) + (3,)
-    torques = np.cross(arm.reshape(shape), forces) / torque_scale
+    torques = cross_rows(arm.reshape(shape), forces) / torque_scale
     return np.concatenate([forces, torques], axis=-1)
 
 
@@ -126,8 +128,17 @@ def primitive_wrenches(
         ``wrenches[i, j]`` is the wrench of edge ``j`` at contact ``i`` (soft: with torsion
         ``+gamma f_n``, and ``wrenches[i, m + j]`` with ``-gamma f_n``).
     """
-    edges = friction_cone_edges(normals, friction, cone_edges)
-    out = wrenches_of_forces(points, edges, center, torque_scale)
+    out = None
+    if _frame_kernels.ready():  # the same bits in one compiled pass
+        theta = cone_angles(cone_edges)
+        denom = np.sqrt(1.0 + friction * friction)
+        cos, sin = np.cos(theta), np.sin(theta)
+        out = _frame_kernels.edge_wrenches(
+            points, normals, cos, sin, friction, denom, center, torque_scale
+        )
+    if out is None:
+        edges = friction_cone_edges(normals, friction, cone_edges)
+        out = wrenches_of_forces(points, edges, center, torque_scale)
     if torsional_friction > 0:
         n_in = -np.asarray(normals, dtype=np.float64)
         f_n = 1.0 / np.sqrt(1.0 + friction * friction)  # n_in . l of every unit edge
