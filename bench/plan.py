@@ -36,6 +36,7 @@ import numpy as np
 from _targets import print_targets
 
 import planner.pipeline.plan as plan_module
+import planner.pipeline.ranking as ranking_module
 from planner.closure.cone import clear_cache
 from planner.closure.exact import warm_up
 from planner.geometry.collision import FingerModel, Plane
@@ -58,7 +59,10 @@ def _timed_epsilons(*args: Any, **kwargs: Any) -> Any:
         _HULL_MS[0] += (time.perf_counter() - t) * 1e3
 
 
+# the top-k ranking's hulls (planner.pipeline.ranking) and the Coulomb plans' upper bounds
+# (planner.pipeline.plan) each call it through their own module's name
 plan_module.grasp_epsilons = _timed_epsilons  # type: ignore[assignment]
+ranking_module.grasp_epsilons = _timed_epsilons  # type: ignore[assignment]
 
 
 def _plan(
