@@ -253,7 +253,9 @@ def test_jit_falls_back_to_no_cache(monkeypatch) -> None:  # type: ignore[no-unt
     seen: list[bool] = []
     real = numba.njit
 
-    def njit(**kw):  # type: ignore[no-untyped-def]
+    def njit(*args, **kw):  # type: ignore[no-untyped-def]
+        if args:  # numba's own lazily imported modules decorate with @njit (run alone)
+            return real(*args, **kw)
         seen.append(kw["cache"])
         if kw["cache"]:
             raise RuntimeError("cannot cache function 'f': no locator available for file 'x'")
