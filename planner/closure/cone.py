@@ -281,7 +281,7 @@ def _half_space_cells(wrenches: Wrenches, normal: FloatArray, tol: Tolerances) -
     origin is inside their hull within ``H`` and the cones from the origin over that hull's
     (triangulated) facets cover ``H``: the same role as a pointed cone's boundary cells (the
     pulling bases of :mod:`planner.closure.bases` join them to a generator off ``H``). Empty when
-    qhull fails on them. (The fallback of the compiled hull's cells, :func:`._cone_hull._rim`.)
+    qhull fails on them. (The fallback of the compiled hull's cells, :func:`._hull_kernels._rim`.)
     """
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     on = np.flatnonzero(np.abs(wrenches @ normal) <= 1e3 * tol.strict * scale)
