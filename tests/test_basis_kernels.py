@@ -4,8 +4,8 @@
   (known answers, singular and ill-conditioned matrices); ``pulling_cover`` against
   ``pulling_cover_numpy`` (the same bases, groups and order, inverses to rounding) on seeded
   contacts of every benchmark object, on a half-space cone and on synthetic cells with singular
-  and ill-conditioned bases; ``pulling_certificates`` against the previous path
-  (``planner.closure._kernels.pulling_scan`` then ``B^-1 g`` by einsum).
+  and ill-conditioned bases; ``pulling_certificates`` against ray shooting in numpy
+  (vectorised over the targets, its sums in the kernels' order: the same bits).
 * ``planner._rows``: ``cross_rows`` and ``row_norms`` bit for bit against ``numpy.cross`` and
   ``numpy.linalg.norm``; ``planner.closure.wrenches``: the frames, edges and wrenches against the
   previous formulas, on seeded normals and on normals along the axes (where the frames switch
@@ -20,7 +20,6 @@ import pytest
 
 import planner.closure._basis_kernels as bk
 import planner.closure._frame_kernels as fk
-import planner.closure._kernels as kernels
 from planner._rows import cross_rows, row_norms
 from planner.closure.bases import (
     PullingCover,
@@ -188,37 +187,51 @@ def test_pulling_cover_rejects_the_same_singular_and_ill_conditioned_bases() -> 
 # ray shooting
 
 
-def _previous_certificates(covers, facets, targets, scale):  # type: ignore[no-untyped-def]
-    """The path before the fused kernel: pulling_scan per cover, then B^-1 g by einsum."""
+def _ordered_dot(a, b):  # type: ignore[no-untyped-def]
+    """``sum_d a[..., d] b[..., d]`` (broadcast), added from 0.0 in the order d = 0, 1, ...: the
+    kernels' order, so the sums are theirs to the bit."""
+    total = np.zeros(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]))
+    for d in range(a.shape[-1]):
+        total = total + a[..., d] * b[..., d]
+    return total
+
+
+def _numpy_certificates(covers, facets, targets, scale):  # type: ignore[no-untyped-def]
+    """Ray shooting in numpy, vectorised over the targets: per cover, the exit facet is the least
+    ``t_f = (a_f . -g) / (a_f . a)`` over the facets with ``a_f . a < -1e-9 scale``, then the
+    basis of that facet's cells with the largest margin ``min_i -(unit_rows @ g)_i`` (the first
+    on a tie), taken when the margin is above ``tol.strict``; ``B^-1 g`` of the bases taken."""
     n = len(targets)
     indices, coeffs = np.zeros((n, 6), dtype=np.intp), np.zeros((n, 6))
     margins, found = np.zeros(n), np.zeros(n, dtype=bool)
     todo = np.arange(n)
-    fac = np.ascontiguousarray(facets.T)
     for cover in covers:
-        g = np.ascontiguousarray(targets[todo])
-        best, value = np.zeros(len(todo), dtype=np.int64), np.zeros(len(todo))
-        kernels.pulling_scan(
-            g,
-            fac,
-            cover.apex_dot,
-            cover.start.astype(np.int64),
-            cover.members.astype(np.int64),
-            np.ascontiguousarray(cover.bases.unit_rows),
-            1e-9 * scale,
-            best,
-            value,
-        )
+        exits = np.flatnonzero(cover.apex_dot < -1e-9 * scale)
+        if len(todo) == 0 or len(exits) == 0:
+            continue
+        g = targets[todo]
+        t = -_ordered_dot(g[:, None, :], facets[exits][None]) / cover.apex_dot[exits]
+        exit_facet = exits[np.argmin(t, axis=1)]
+        best, value = np.full(len(todo), -1), np.full(len(todo), -np.inf)
+        for f in np.unique(exit_facet):
+            rows = np.flatnonzero(exit_facet == f)
+            members = cover.members[cover.start[f] : cover.start[f + 1]]
+            if len(members) == 0:
+                continue
+            s = _ordered_dot(cover.bases.unit_rows[members][None], g[rows][:, None, None, :])
+            margin = (-s).min(axis=2)  # (rows, bases)
+            k = np.argmax(margin, axis=1)
+            best[rows], value[rows] = members[k], margin[np.arange(len(rows)), k]
         ok = (best >= 0) & (value > TOL.strict)
         hit = todo[ok]
         indices[hit] = cover.bases.indices[best[ok]]
-        coeffs[hit] = np.einsum("uij,uj->ui", cover.bases.inverse[best[ok]], g[ok])
+        coeffs[hit] = _ordered_dot(cover.bases.inverse[best[ok]], g[ok][:, None, :])
         margins[hit], found[hit] = value[ok], True
         todo = todo[~ok]
     return indices, coeffs, margins, found
 
 
-def test_ray_certificates_match_the_previous_path(objects) -> None:  # type: ignore[no-untyped-def]
+def test_ray_certificates_match_numpy(objects) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(43)
     for v, n, c, rho in objects.values():
         for _ in range(4):
@@ -231,10 +244,10 @@ def test_ray_certificates_match_the_previous_path(objects) -> None:  # type: ign
             g = g[cone.depth(-g) > 1e-6]
             scale = float(np.linalg.norm(w, axis=1).max())
             new = pulling_certificates(covers, cone.facets, g, scale)
-            ref = _previous_certificates(covers, cone.facets, g, scale)
+            ref = _numpy_certificates(covers, cone.facets, g, scale)
             np.testing.assert_array_equal(new[3], ref[3])
             np.testing.assert_array_equal(new[0], ref[0])
-            np.testing.assert_allclose(new[1], ref[1], rtol=0, atol=1e-12 * np.abs(ref[1]).max())
+            np.testing.assert_array_equal(new[1], ref[1])
             np.testing.assert_array_equal(new[2], ref[2])
             ok = np.flatnonzero(new[3])
             assert len(ok) >= 0.99 * len(g)

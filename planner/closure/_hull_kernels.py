@@ -154,7 +154,7 @@ def _start(pts: Any, origin: bool, tol: float, chosen: Any) -> bool:
                     for c in range(6):
                         s += v[c] * basis[j, c]
                 else:
-                    s = v @ basis[j]
+                    s = float(v @ basis[j])
                 for c in range(6):
                     v[c] -= s * basis[j, c]
             d = 0.0
@@ -162,7 +162,7 @@ def _start(pts: Any, origin: bool, tol: float, chosen: Any) -> bool:
                 for c in range(6):
                     d += v[c] * v[c]
             else:
-                d = v @ v
+                d = float(v @ v)
             d = np.sqrt(d)
             if d > best:
                 best = d

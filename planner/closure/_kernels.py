@@ -89,7 +89,6 @@ def _kernel(name: str) -> Callable[..., Any]:
                     globals()[helper] = _jit(globals()[helper])
                 for kernel in (
                     "_exact_scan",
-                    "_pulling_scan",
                     "_min_friction_scan",
                     "_transplant_scan",
                 ):
@@ -637,87 +636,6 @@ def exact_scan(*args: Any) -> None:
     _kernel("_exact_scan")(*args)
 
 
-def _pulling_scan(
-    targets: FloatArray,
-    facets_t: FloatArray,
-    apex_dot: FloatArray,
-    start: IntArray,
-    members: IntArray,
-    unit_rows: FloatArray,
-    exit_tol: float,
-    best: IntArray,
-    best_margin: FloatArray,
-) -> None:
-    """For each target ``g``, the basis of a pulling triangulation of ``C`` from one apex whose
-    cone holds ``-g`` (:func:`planner.closure.bases.pulling_certificates`; outputs written in
-    place).
-
-    The ray from ``x = -g`` away from the apex ``a`` leaves ``C`` through the facet ``f`` with
-    the least ``t_f = (a_f . x) / (a_f . a)`` over the facets with ``a_f . a < 0``; ``x`` lies in
-    ``cone(a, F)`` for the boundary cell ``F`` of that facet that the ray crosses, the one of the
-    facet's cells with the largest basis margin.
-
-    Parameters
-    ----------
-    targets : (U, 6) float
-        Wrenches ``g`` with ``-g`` in ``int(C)``.
-    facets_t : (6, F) float
-        The facet normals as columns.
-    apex_dot : (F,) float
-        ``facets @ a``.
-    start : (F + 1,) int, members : (K,) int
-        The bases over the cells of facet ``f`` are ``members[start[f]:start[f + 1]]`` (rows of
-        ``unit_rows``).
-    unit_rows : (P, 6, 6) float
-        Unit-row inverses of the bases (:class:`planner.closure.bases.BasisSet`).
-    exit_tol : float
-        Facets with ``a_f . a >= -exit_tol`` contain the apex (no exit through them).
-    best : (U,) int, best_margin : (U,) float
-        Outputs: the chosen basis (-1: none) and its margin ``min_i -(unit_rows @ g)_i``.
-    """
-    n_t = targets.shape[0]
-    n_fac = facets_t.shape[1]
-    dots = np.empty(n_fac)
-    for u in range(n_t):
-        for f in range(n_fac):
-            dots[f] = 0.0
-        for d in range(6):
-            w = targets[u, d]
-            for f in range(n_fac):
-                dots[f] -= w * facets_t[d, f]
-        t_best = np.inf
-        f_best = -1
-        for f in range(n_fac):
-            ad = apex_dot[f]
-            if ad >= -exit_tol:
-                continue
-            t = dots[f] / ad
-            if t < t_best:
-                t_best = t
-                f_best = f
-        best[u] = -1
-        best_margin[u] = -np.inf
-        if f_best < 0:
-            continue
-        for k in range(start[f_best], start[f_best + 1]):
-            b = members[k]
-            worst = np.inf
-            for r in range(6):
-                s = 0.0
-                for d in range(6):
-                    s += unit_rows[b, r, d] * targets[u, d]
-                if -s < worst:
-                    worst = -s
-            if worst > best_margin[u]:
-                best_margin[u] = worst
-                best[u] = b
-
-
-def pulling_scan(*args: Any) -> None:
-    """Compiled :func:`_pulling_scan` (same arguments)."""
-    _kernel("_pulling_scan")(*args)
-
-
 def min_friction_scan(*args: Any) -> None:
     """Compiled :func:`_min_friction_scan` (same arguments)."""
     _kernel("_min_friction_scan")(*args)
@@ -750,17 +668,6 @@ def warm_up() -> None:
         )
         facets_t = np.ascontiguousarray(np.eye(6)[:, :2])  # (6, F): two facets as columns
         exact_scan(pts, pts * 10, np.zeros(3), 0.1, facets_t, np.arange(2), verts, 1e-9, 2e-9, *out)
-        pulling_scan(
-            np.ones((2, 6)),
-            facets_t,
-            -np.ones(2),
-            np.array([0, 1, 1]),
-            np.zeros(1, dtype=np.int64),
-            np.eye(6)[None].copy(),
-            1e-12,
-            np.zeros(2, dtype=np.int64),
-            np.zeros(2),
-        )
         min_friction_scan(
             pts,
             pts * 10,
