@@ -497,7 +497,10 @@ def test_read_only_and_strided_input_needs_no_new_compilation(objects) -> None: 
     from planner.closure.exact import warm_up
 
     warm_up()
-    before = {k: len(d.signatures) for k, d in (*bk._COMPILED.items(), *fk._COMPILED.items())}
+    before = {
+        k: len(d.signatures)
+        for k, d in (*bk._kernel.compiled.items(), *fk._kernel.compiled.items())
+    }
 
     def frozen(x):  # type: ignore[no-untyped-def]
         out = np.array(x)
@@ -519,7 +522,10 @@ def test_read_only_and_strided_input_needs_no_new_compilation(objects) -> None: 
     fk.witness_wrenches(
         frozen(v), frozen(n), frozen(np.arange(5)), frozen(v[:, :2]), c, rho, np.zeros((len(v), 6))
     )
-    after = {k: len(d.signatures) for k, d in (*bk._COMPILED.items(), *fk._COMPILED.items())}
+    after = {
+        k: len(d.signatures)
+        for k, d in (*bk._kernel.compiled.items(), *fk._kernel.compiled.items())
+    }
     assert after == before
 
 

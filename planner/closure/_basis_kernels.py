@@ -13,29 +13,19 @@ their wrenches have full rank without an SVD.
 The inverse is Gauss-Jordan elimination with partial pivoting, not LAPACK's, so it agrees with
 ``numpy.linalg.inv`` to rounding (the tests bound the difference), not bit for bit; the bases
 are certificates, re-checked by whoever uses them (``B^-1 g < 0``), and no verdict depends on
-them. Compilation and caching as in :mod:`planner.closure._kernels` (whose ``jit`` this uses);
+them. Compilation and caching as in :mod:`planner.closure._kernels` (whose ``KernelSet`` this uses);
 :func:`warm_up` compiles or loads them, and :func:`planner.closure.exact.warm_up` calls it.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.closure._kernels import jit
-
-_LOCK = threading.Lock()
-_COMPILED: dict[str, Callable[..., Any]] = {}
-
-
-def kernel_input(value: Any, dtype: Any = np.float64) -> Any:
-    """``value`` as a C-contiguous, writeable array of ``dtype`` (copied only when it is not
-    one): the signature the kernels were warmed up with (a read-only array would compile anew)."""
-    return np.require(value, dtype=dtype, requirements=["C", "W"])
+from planner.closure._kernels import KernelSet, kernel_input
 
 
 def _invert6(mat: FloatArray, inv: FloatArray, work: FloatArray) -> float:
@@ -354,18 +344,11 @@ def _rank_bound(wrenches: FloatArray) -> float:
     return 1.0 / (np.sqrt(norm_inv) * np.sqrt(norm_w))
 
 
-def _kernel(name: str) -> Callable[..., Any]:
-    """The compiled kernel ``name`` (the helpers wrapped first, as in :mod:`._kernels`)."""
-    compiled = _COMPILED.get(name)
-    if compiled is None:
-        with _LOCK:
-            if not _COMPILED:
-                for helper in ("_invert6", "_cell_facet", "_group_by_facet"):
-                    globals()[helper] = jit(globals()[helper])
-                for kernel in ("_pulling_cover", "_ray_certificates", "_rank_bound"):
-                    _COMPILED[kernel] = jit(globals()[kernel])
-            compiled = _COMPILED[name]
-    return compiled
+_kernel = KernelSet(
+    globals(),
+    ("_invert6", "_cell_facet", "_group_by_facet"),
+    ("_pulling_cover", "_ray_certificates", "_rank_bound"),
+)
 
 
 def pulling_cover_kernel(*args: Any) -> int:

@@ -23,23 +23,14 @@ numba for them.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from planner._types import FloatArray, IntArray
-from planner.closure._kernels import jit
+from planner.closure._kernels import KernelSet, kernel_input
 
-_LOCK = threading.Lock()
-_COMPILED: dict[str, Callable[..., Any]] = {}
 _WARM = [False]
-
-
-def _arg(value: Any, dtype: Any) -> Any:
-    """``value`` as a C-contiguous, writeable array of ``dtype`` (copied only when it is not
-    one): the signature the kernels were warmed up with (a read-only array would compile anew)."""
-    return np.require(value, dtype=dtype, requirements=["C", "W"])
 
 
 def _frame(normals: FloatArray, i: int, frame: FloatArray) -> None:
@@ -182,23 +173,11 @@ def _unit_rows(rows: FloatArray, out: FloatArray) -> bool:
     return ok
 
 
-def _kernel(name: str) -> Callable[..., Any]:
-    """The compiled kernel ``name`` (the helpers wrapped first, as in :mod:`._kernels`)."""
-    compiled = _COMPILED.get(name)
-    if compiled is None:
-        with _LOCK:
-            if not _COMPILED:
-                for helper in ("_frame", "_put_wrench"):
-                    globals()[helper] = jit(globals()[helper])
-                for kernel in (
-                    "_edge_wrenches",
-                    "_section_wrenches",
-                    "_unit_rows",
-                    "_witness_wrenches",
-                ):
-                    _COMPILED[kernel] = jit(globals()[kernel])
-            compiled = _COMPILED[name]
-    return compiled
+_kernel = KernelSet(
+    globals(),
+    ("_frame", "_put_wrench"),
+    ("_edge_wrenches", "_section_wrenches", "_unit_rows", "_witness_wrenches"),
+)
 
 
 def ready() -> bool:
@@ -210,7 +189,11 @@ def _contacts(points: Any, normals: Any, center: Any) -> tuple[Any, Any, Any] | 
     """The kernels' view of (n, 3) points, (n, 3) normals and a (3,) centre, or None when the
     shapes do not fit those (the kernels index without bounds checks; the numpy formulas then
     run, with their broadcasting and errors)."""
-    pts, nrm, c = _arg(points, np.float64), _arg(normals, np.float64), _arg(center, np.float64)
+    pts, nrm, c = (
+        kernel_input(points, np.float64),
+        kernel_input(normals, np.float64),
+        kernel_input(center, np.float64),
+    )
     if pts.ndim != 2 or pts.shape[1] != 3 or nrm.shape != pts.shape or c.shape != (3,):
         return None
     return pts, nrm, c
@@ -229,7 +212,7 @@ def edge_wrenches(
     """(n, m, 6) float: compiled :func:`_edge_wrenches` (float64 copies made where needed), or
     None when the shapes do not fit (see :func:`_contacts`)."""
     args = _contacts(points, normals, center)
-    cos_, sin_ = _arg(cos, np.float64), _arg(sin, np.float64)
+    cos_, sin_ = kernel_input(cos, np.float64), kernel_input(sin, np.float64)
     if args is None or cos_.ndim != 1 or sin_.shape != cos_.shape:
         return None
     pts, nrm, c = args
@@ -264,7 +247,7 @@ def witness_wrenches(
     """Compiled :func:`_witness_wrenches` (``out`` (V, 6) float64 C-contiguous, written in
     place). Raises ValueError where the shapes or ``rows`` do not fit."""
     args = _contacts(points, normals, center)
-    idx, x = _arg(rows, np.intp), _arg(witness, np.float64)
+    idx, x = kernel_input(rows, np.intp), kernel_input(witness, np.float64)
     n = -1 if args is None else args[0].shape[0]
     if (
         args is None
@@ -283,7 +266,7 @@ def witness_wrenches(
 def unit_rows(rows: FloatArray) -> FloatArray | None:
     """(n, 3) float: compiled :func:`_unit_rows` of finite (n, 3) rows, or None when a row is
     (near) zero or the shape is not (n, 3)."""
-    src = _arg(rows, np.float64)
+    src = kernel_input(rows, np.float64)
     if src.ndim != 2 or src.shape[1] != 3:
         return None
     out = np.empty_like(src)

@@ -27,13 +27,11 @@ boundary). Any failed check returns a status, and the callers fall back on qhull
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from planner.closure._kernels import jit
+from planner.closure._kernels import KernelSet
 
 #: status codes of the kernels
 OK, RANK_DEFICIENT, OPEN_SURFACE, ILL_CONDITIONED, NOT_SUPPORTING, OVERFLOW = 0, 1, 2, 3, 4, 5
@@ -780,39 +778,26 @@ def _cone_facets(pts: Any, tol: float, near: float, dedupe: float, star: bool) -
     return status, np.zeros((0, 6)), np.zeros((0, 5), dtype=np.int64), False, False
 
 
-_LOCK = threading.Lock()
-_COMPILED: dict[str, Callable[..., Any]] = {}
-_HELPERS = (
-    "_hyperplane",
-    "_farthest_from_centroid",
-    "_start",
-    "_initial",
-    "_horizon",
-    "_pair",
-    "_insert",
-    "_build",
-    "_supports",
-    "_compact",
-    "_groups",
-    "_lexsorted",
-    "_cells",
-    "_rim",
-    "_pointed",
-    "_hull",
+#: the compiled kernels: kernel("_fixed_hull"), kernel("_grasp_scan"), kernel("_cone_facets")
+kernel = KernelSet(
+    globals(),
+    (
+        "_hyperplane",
+        "_farthest_from_centroid",
+        "_start",
+        "_initial",
+        "_horizon",
+        "_pair",
+        "_insert",
+        "_build",
+        "_supports",
+        "_compact",
+        "_groups",
+        "_lexsorted",
+        "_cells",
+        "_rim",
+        "_pointed",
+        "_hull",
+    ),
+    ("_fixed_hull", "_grasp_scan", "_cone_facets"),
 )
-_KERNELS = ("_fixed_hull", "_grasp_scan", "_cone_facets")
-
-
-def kernel(name: str) -> Callable[..., Any]:
-    """The compiled kernel ``name`` (one of ``_KERNELS``; the helpers wrapped first, as in
-    :mod:`._kernels`)."""
-    compiled = _COMPILED.get(name)
-    if compiled is None:
-        with _LOCK:
-            if not _COMPILED:
-                for helper in _HELPERS:
-                    globals()[helper] = jit(globals()[helper])
-                for name_ in _KERNELS:
-                    _COMPILED[name_] = jit(globals()[name_])
-            compiled = _COMPILED[name]
-    return compiled

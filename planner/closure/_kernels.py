@@ -50,9 +50,6 @@ DECISIONS = tuple(
 )
 VERTEX_ACCEPT, CLIP_ACCEPT, FACET_REJECT, CLIP_REJECT = DECISIONS
 
-_LOCK = threading.Lock()
-_COMPILED: dict[str, Callable[..., Any]] = {}
-
 
 def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
     """``numba.njit(cache=True)``, or without a cache when no cache directory is writable."""
@@ -65,36 +62,56 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
         return numba.njit(cache=False, nogil=True, error_model="numpy")(func)
 
 
-#: the compiler of every kernel module of the planner (public for :mod:`._incremental_hull`)
-jit = _jit
+def kernel_input(value: Any, dtype: Any = np.float64) -> Any:
+    """``value`` as a C-contiguous, writeable array of ``dtype`` (copied only when it is not
+    one): the signature the kernels were warmed up with (a read-only array would compile anew)."""
+    return np.require(value, dtype=dtype, requirements=["C", "W"])
 
 
-def _kernel(name: str) -> Callable[..., Any]:
-    """The compiled kernel ``name`` (every kernel and helper is wrapped on first use: numba
-    compiles, or loads from its cache, each at its first call)."""
-    compiled = _COMPILED.get(name)
-    if compiled is None:
-        with _LOCK:
-            if not _COMPILED:
-                # helpers first: the kernels call them through these module globals
-                for helper in (
-                    "_frame",
-                    "_facet_values",
-                    "_frame_h",
-                    "_clip_poly",
-                    "_pick_row",
-                    "_cut",
-                    "_vertex_min",
-                ):
-                    globals()[helper] = _jit(globals()[helper])
-                for kernel in (
-                    "_exact_scan",
-                    "_min_friction_scan",
-                    "_transplant_scan",
-                ):
-                    _COMPILED[kernel] = _jit(globals()[kernel])
-            compiled = _COMPILED[name]
-    return compiled
+class KernelSet:
+    """The compiled kernels of one kernel module, wrapped on first use: the module's helpers
+    first (its kernels call them through the module's globals, which then hold the compiled
+    helpers), then its kernels; numba compiles each, or loads it from its cache, at its first
+    call. Thread-safe. A kernel may call only helpers of its own file: numba's cache of a
+    kernel notices edits of that file only.
+
+    Parameters
+    ----------
+    namespace : dict
+        The module's ``globals()``.
+    helpers, kernels : tuple of str
+        The names of its helpers and of its kernels.
+    """
+
+    def __init__(
+        self, namespace: dict[str, Any], helpers: tuple[str, ...], kernels: tuple[str, ...]
+    ) -> None:
+        self._namespace = namespace
+        self._helpers = helpers
+        self._kernels = kernels
+        self._lock = threading.Lock()
+        #: the compiled kernels by name (empty before the first call)
+        self.compiled: dict[str, Callable[..., Any]] = {}
+
+    def __call__(self, name: str) -> Callable[..., Any]:
+        """The compiled kernel ``name``."""
+        compiled = self.compiled.get(name)
+        if compiled is None:
+            with self._lock:
+                if not self.compiled:
+                    for helper in self._helpers:
+                        self._namespace[helper] = _jit(self._namespace[helper])
+                    for kernel in self._kernels:
+                        self.compiled[kernel] = _jit(self._namespace[kernel])
+                compiled = self.compiled[name]
+        return compiled
+
+
+_kernel = KernelSet(
+    globals(),
+    ("_frame", "_facet_values", "_frame_h", "_clip_poly", "_pick_row", "_cut", "_vertex_min"),
+    ("_exact_scan", "_min_friction_scan", "_transplant_scan"),
+)
 
 
 def _exact_scan(
