@@ -53,7 +53,7 @@ import numpy as np
 import trimesh
 from _targets import print_targets
 
-from planner import nth_finger
+from planner import NthFingerResult, nth_finger
 from planner.closure.classic import classic_nth_finger
 from planner.closure.cone import clear_cache, fixed_cone
 from planner.closure.exact import warm_up
@@ -68,6 +68,39 @@ METHODS = {
     "all bases": {"method": "sufficient", "selection": "all"},
     "exact": {"method": "exact", "selection": "lp_margin"},
 }
+
+
+def object_frame(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The (V, 3) vertices (metres), their (V, 3) outward normals, the (3,) centre of mass
+    (metres) and the torque scale rho (metres: the largest distance of a vertex from it)."""
+    vertices = np.asarray(mesh.vertices)
+    center = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    return vertices, np.asarray(mesh.vertex_normals), center, rho
+
+
+def nth_call(
+    frame: tuple[np.ndarray, np.ndarray, np.ndarray, float],
+    idx: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    **kwargs: object,
+) -> NthFingerResult:
+    """:func:`planner.nth_finger` with the fixed contacts at vertices ``idx`` of ``frame``
+    (:func:`object_frame`) and the (V, 3) candidates ``points`` and ``normals``, at mu = 0.5,
+    m = 6; ``kwargs`` as nth_finger's."""
+    vertices, vertex_normals, center, rho = frame
+    return nth_finger(
+        vertices[idx],
+        vertex_normals[idx],
+        points,
+        normals,
+        friction=MU,
+        cone_edges=M,
+        center=center,
+        torque_scale=rho,
+        **kwargs,  # type: ignore[arg-type]
+    )
 
 
 def pick_contacts(
@@ -91,10 +124,8 @@ def pick_contacts(
 def run_object(
     name: str, mesh: trimesh.Trimesh, runs: int, seed: int
 ) -> dict[str, dict[str, float]]:
-    vertices = np.asarray(mesh.vertices)
-    normals = np.asarray(mesh.vertex_normals)
-    center = np.asarray(mesh.center_mass)
-    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    frame = object_frame(mesh)
+    vertices, normals, center, rho = frame
     rng = np.random.default_rng(seed)
     stats: dict[str, dict[str, float]] = {
         k: {"found": 0, "fp": 0, "diff": 0, "time": 0.0, "cpu": 0.0}
@@ -103,21 +134,8 @@ def run_object(
     cand = primitive_wrenches(vertices, normals, MU, M, center, rho)
     sets = [pick_contacts(vertices, normals, center, rho, rng) for _ in range(runs)]
 
-    def call(kwargs: dict[str, str], run: int) -> object:
-        idx = sets[run]
-        return nth_finger(
-            vertices[idx],
-            normals[idx],
-            vertices,
-            normals,
-            friction=MU,
-            cone_edges=M,
-            center=center,
-            torque_scale=rho,
-            bases=100,
-            seed=seed + run,
-            **kwargs,  # type: ignore[arg-type]
-        )
+    def call(kwargs: dict[str, str], run: int) -> NthFingerResult:
+        return nth_call(frame, sets[run], vertices, normals, bases=100, seed=seed + run, **kwargs)
 
     def timed(key: str, kwargs: dict[str, str], run: int) -> object:
         clear_cache()
@@ -157,28 +175,15 @@ def call_split(n_sets: int, seed: int, pause: float) -> dict[str, list[dict[str,
     certificate bases cached), back to back; then each set cold again after ``pause`` seconds
     idle (the CPU caches other processes refilled meanwhile). Rows: ``timings_ms`` plus wall and
     CPU ms."""
-    mesh = benchmark_objects()["torus1225"]
-    vertices = np.asarray(mesh.vertices)
-    normals = np.asarray(mesh.vertex_normals)
-    center = np.asarray(mesh.center_mass)
-    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    frame = object_frame(benchmark_objects()["torus1225"])
+    vertices, normals, center, rho = frame
     rng = np.random.default_rng(seed + 1000)
     sets = [pick_contacts(vertices, normals, center, rho, rng) for _ in range(n_sets)]
     calls: dict[str, list[dict[str, float]]] = {"cold": [], "warm": [], "idle": []}
 
     def one(idx: np.ndarray, kind: str) -> None:
         t, cpu = time.perf_counter(), time.process_time()
-        res = nth_finger(
-            vertices[idx],
-            normals[idx],
-            vertices,
-            normals,
-            friction=MU,
-            cone_edges=M,
-            center=center,
-            torque_scale=rho,
-            method="exact",
-        )
+        res = nth_call(frame, idx, vertices, normals, method="exact")
         wall, cpu_ms = (time.perf_counter() - t) * 1e3, (time.process_time() - cpu) * 1e3
         calls[kind].append({**res.timings_ms, "wall": wall, "cpu": cpu_ms})
 
@@ -200,11 +205,9 @@ def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int, dic
     mesh = benchmark_objects()["torus1225"]
     points, faces = trimesh.sample.sample_surface(mesh, n, seed=seed)
     normals = mesh.face_normals[faces]
-    vertices = np.asarray(mesh.vertices)
-    center = np.asarray(mesh.center_mass)
-    rho = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    frame = object_frame(mesh)
+    vertices, vn, center, rho = frame
     rng = np.random.default_rng(seed)
-    vn = np.asarray(mesh.vertex_normals)
     idx = pick_contacts(vertices, vn, center, rho, rng)
     times = []
     stages: list[dict[str, float]] = []
@@ -212,17 +215,7 @@ def large_surface(n: int, repeats: int, seed: int) -> tuple[float, int, int, dic
     for _ in range(repeats):
         clear_cache()
         t = time.perf_counter()
-        res = nth_finger(
-            vertices[idx],
-            vn[idx],
-            points,
-            normals,
-            friction=MU,
-            cone_edges=M,
-            center=center,
-            torque_scale=rho,
-            method="exact",
-        )
+        res = nth_call(frame, idx, points, normals, method="exact")
         times.append(time.perf_counter() - t)
         stages.append(dict(res.timings_ms))
         feasible = int(res.feasible.sum())
