@@ -1,6 +1,11 @@
-"""Shared fixtures: the benchmark objects, built once per session."""
+"""Shared fixtures: the benchmark objects, built once per session; a check that an n-th finger
+query is certified by ray shooting alone."""
 
 from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,3 +34,35 @@ def box():  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="session")
 def torus():  # type: ignore[no-untyped-def]
     return _arrays(torus1225())
+
+
+@pytest.fixture
+def ray_shooting_only(monkeypatch) -> Callable[..., Any]:  # type: ignore[no-untyped-def]
+    """``check(obj, idx, friction, step=1)``: nth_finger with the fixed contacts at vertices
+    ``idx`` of ``obj`` (a fixture's ``(v, n, c, rho)``), every vertex a candidate, m = 6; asserts
+    that no feasible candidate needed the fallback of ray shooting (``nth_finger._certify``) and
+    that every ``step``-th certificate passes :func:`planner.verify_certificate`; returns the
+    result."""
+    from planner import nth_finger, verify_certificate
+
+    nf_module = importlib.import_module("planner.closure.nth_finger")  # (the package's function)
+    calls: list[int] = []
+    original = nf_module._certify
+
+    def spy(g, *args):  # type: ignore[no-untyped-def]
+        calls.append(len(g))
+        return original(g, *args)
+
+    monkeypatch.setattr(nf_module, "_certify", spy)
+
+    def check(obj, idx, friction: float, step: int = 1):  # type: ignore[no-untyped-def]
+        v, n, c, rho = obj
+        args = {"friction": friction, "cone_edges": 6, "center": c, "torque_scale": rho}
+        res = nth_finger(v[idx], n[idx], v, n, **args)
+        assert res.uncertified == 0 and calls == []
+        for i in list(res.certificates)[::step]:
+            verdict = verify_certificate(res.certificates[i], v[idx], n[idx], v[i], n[i], **args)
+            assert verdict.valid, (i, verdict.reasons)
+        return res
+
+    return check

@@ -3,7 +3,6 @@ scipy's qhull paths, an LP membership test and the certificates built on its cel
 
 from __future__ import annotations
 
-import importlib
 import sys
 from pathlib import Path
 
@@ -236,15 +235,13 @@ def test_half_space_falls_back_on_qhull_cells(monkeypatch, sets) -> None:  # typ
     assert _h_coverage(w, facets[0], cone.cells, np.random.default_rng(6)) <= 1e-9
 
 
-def test_half_space_apexes_off_h_certify_by_ray_shooting(box, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_half_space_apexes_off_h_certify_by_ray_shooting(box, ray_shooting_only) -> None:  # type: ignore[no-untyped-def]
     """box602 contacts 17, 3, 241: the pinch of 3 and 241 spans the half-space's hyperplane
     ``H`` and holds two of the default apexes (rows 6 and 12); the apexes are topped up with
     generators off ``H``, and every feasible candidate is certified by ray shooting alone (with
     row 0 alone, one candidate's witnesses stayed on its cells' walls and took the LP)."""
-    from planner import nth_finger, verify_certificate
     from planner.closure.bases import cover_apexes
 
-    nf_module = importlib.import_module("planner.closure.nth_finger")
     v, n, c, rho = box
     idx = np.array([17, 3, 241])
     w = primitive_wrenches(v[idx], n[idx], 0.5, 6, c, rho).reshape(-1, 6)
@@ -253,26 +250,5 @@ def test_half_space_apexes_off_h_certify_by_ray_shooting(box, monkeypatch) -> No
     apexes = cover_apexes(w, cone.facets)
     assert apexes[0] == 0 and len(set(apexes)) == 3
     assert (-(w[apexes] @ cone.facets[0]) > 1e-3 * np.linalg.norm(w, axis=1).max()).all()
-    calls: list[int] = []
-    original = nf_module._certify
-
-    def spy(g, *args):  # type: ignore[no-untyped-def]
-        calls.append(len(g))
-        return original(g, *args)
-
-    monkeypatch.setattr(nf_module, "_certify", spy)
-    res = nth_finger(v[idx], n[idx], v, n, friction=0.5, cone_edges=6, center=c, torque_scale=rho)
-    assert res.feasible.sum() > 400 and res.uncertified == 0 and calls == []
-    for i in list(res.certificates)[::7]:
-        check = verify_certificate(
-            res.certificates[i],
-            v[idx],
-            n[idx],
-            v[i],
-            n[i],
-            friction=0.5,
-            cone_edges=6,
-            center=c,
-            torque_scale=rho,
-        )
-        assert check.valid, (i, check.reasons)
+    res = ray_shooting_only(box, idx, 0.5, step=7)
+    assert res.feasible.sum() > 400

@@ -13,15 +13,13 @@ half-space
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 import pytest
 import trimesh
 
 import planner.closure._kernels as kernels
 import planner.closure.exact as exact
-from planner import nth_finger, verify_certificate
+from planner import nth_finger
 from planner.closure.bases import cover_apexes, pulling_certificates, pulling_cover
 from planner.closure.classic import classic_nth_finger
 from planner.closure.cone import (
@@ -391,42 +389,17 @@ def test_pulling_certificates_are_valid(obj, request) -> None:  # type: ignore[n
             assert (coef[i] < 0).all() and margin[i] > 1e-9
 
 
-def test_half_space_cones_have_cells_and_certified_candidates(box, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_half_space_cones_have_cells_and_certified_candidates(box, ray_shooting_only) -> None:  # type: ignore[no-untyped-def]
     """Contacts on faces of box602 whose cone is a half-space (one facet, a 5-dimensional
     lineality space): boundary cells come from the generators in its hyperplane, and every
     feasible candidate gets a certificate from the ray shooting alone (no fallback)."""
-    nf_module = importlib.import_module(
-        "planner.closure.nth_finger"
-    )  # the package exports the function
-
     v, n, c, rho = box
     idx = np.array([382, 307, 510])
     w = primitive_wrenches(v[idx], n[idx], MU, 6, c, rho).reshape(-1, 6)
     cone = fixed_cone(w)
     assert len(cone.facets) == 1 and len(cone.cells) > 0
-    calls: list[int] = []
-    original = nf_module._certify
-
-    def spy(g, *args):  # type: ignore[no-untyped-def]
-        calls.append(len(g))
-        return original(g, *args)
-
-    monkeypatch.setattr(nf_module, "_certify", spy)
-    res = nth_finger(v[idx], n[idx], v, n, friction=MU, cone_edges=6, center=c, torque_scale=rho)
-    assert res.feasible.sum() > 100 and res.uncertified == 0 and calls == []
-    for i, cert in res.certificates.items():
-        check = verify_certificate(
-            cert,
-            v[idx],
-            n[idx],
-            v[i],
-            n[i],
-            friction=MU,
-            cone_edges=6,
-            center=c,
-            torque_scale=rho,
-        )
-        assert check.valid, (i, check.reasons)
+    res = ray_shooting_only(box, idx, MU)
+    assert res.feasible.sum() > 100
 
 
 @pytest.mark.parametrize("obj", ["torus", "box"])
