@@ -67,6 +67,15 @@ def _pick(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
             return idx, w
 
 
+def _cones(objects, rng, per_object: int):  # type: ignore[no-untyped-def]
+    """``per_object`` seeded fixed sets (:func:`_pick`) on each object: their (18, 6) wrenches
+    and fixed cones, drawn lazily (the caller's own draws from ``rng`` come between)."""
+    for v, n, c, rho in objects.values():
+        for _ in range(per_object):
+            _, w = _pick(v, n, c, rho, rng)
+            yield w, fixed_cone(w)
+
+
 def _assert_same_cover(new: PullingCover, ref: PullingCover) -> None:
     assert new.apex == ref.apex
     np.testing.assert_array_equal(new.bases.indices, ref.bases.indices)
@@ -130,16 +139,12 @@ def test_invert6_singular_gives_zero_determinant() -> None:
 
 
 def test_pulling_cover_matches_numpy_on_every_object(objects) -> None:  # type: ignore[no-untyped-def]
-    rng = np.random.default_rng(41)
-    for v, n, c, rho in objects.values():
-        for _ in range(8):
-            _, w = _pick(v, n, c, rho, rng)
-            cone = fixed_cone(w)
-            for apex in cover_apexes(w, cone.facets):
-                new = pulling_cover(w, cone.facets, cone.cells, apex, TOL)
-                ref = pulling_cover_numpy(w, cone.facets, cone.cells, apex, TOL)
-                assert len(new.bases) > 0
-                _assert_same_cover(new, ref)
+    for w, cone in _cones(objects, np.random.default_rng(41), 8):
+        for apex in cover_apexes(w, cone.facets):
+            new = pulling_cover(w, cone.facets, cone.cells, apex, TOL)
+            ref = pulling_cover_numpy(w, cone.facets, cone.cells, apex, TOL)
+            assert len(new.bases) > 0
+            _assert_same_cover(new, ref)
 
 
 def test_pulling_cover_of_a_half_space_cone(objects) -> None:  # type: ignore[no-untyped-def]
@@ -233,27 +238,24 @@ def _numpy_certificates(covers, facets, targets, scale):  # type: ignore[no-unty
 
 def test_ray_certificates_match_numpy(objects) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(43)
-    for v, n, c, rho in objects.values():
-        for _ in range(4):
-            _, w = _pick(v, n, c, rho, rng)
-            cone = fixed_cone(w)
-            covers = [
-                pulling_cover(w, cone.facets, cone.cells, a) for a in cover_apexes(w, cone.facets)
-            ]
-            g = -(rng.random((300, len(w))) ** 4) @ w
-            g = g[cone.depth(-g) > 1e-6]
-            scale = float(np.linalg.norm(w, axis=1).max())
-            new = pulling_certificates(covers, cone.facets, g, scale)
-            ref = _numpy_certificates(covers, cone.facets, g, scale)
-            np.testing.assert_array_equal(new[3], ref[3])
-            np.testing.assert_array_equal(new[0], ref[0])
-            np.testing.assert_array_equal(new[1], ref[1])
-            np.testing.assert_array_equal(new[2], ref[2])
-            ok = np.flatnonzero(new[3])
-            assert len(ok) >= 0.99 * len(g)
-            basis = w[new[0][ok]].transpose(0, 2, 1)
-            np.testing.assert_allclose(np.einsum("uij,uj->ui", basis, new[1][ok]), g[ok], atol=1e-9)
-            assert (new[1][ok] < 0).all()
+    for w, cone in _cones(objects, rng, 4):
+        covers = [
+            pulling_cover(w, cone.facets, cone.cells, a) for a in cover_apexes(w, cone.facets)
+        ]
+        g = -(rng.random((300, len(w))) ** 4) @ w
+        g = g[cone.depth(-g) > 1e-6]
+        scale = float(np.linalg.norm(w, axis=1).max())
+        new = pulling_certificates(covers, cone.facets, g, scale)
+        ref = _numpy_certificates(covers, cone.facets, g, scale)
+        np.testing.assert_array_equal(new[3], ref[3])
+        np.testing.assert_array_equal(new[0], ref[0])
+        np.testing.assert_array_equal(new[1], ref[1])
+        np.testing.assert_array_equal(new[2], ref[2])
+        ok = np.flatnonzero(new[3])
+        assert len(ok) >= 0.99 * len(g)
+        basis = w[new[0][ok]].transpose(0, 2, 1)
+        np.testing.assert_allclose(np.einsum("uij,uj->ui", basis, new[1][ok]), g[ok], atol=1e-9)
+        assert (new[1][ok] < 0).all()
 
 
 def test_ray_certificates_with_nothing_to_do() -> None:
