@@ -51,12 +51,12 @@ RUN python -m pip uninstall --yes --quiet pip setuptools \
        -depth -type d -name tests -exec rm -rf {} + \
     && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.app"
 
-# The planner's compiled kernels, built here into a cache the runtime copies to its writable
-# NUMBA_CACHE_DIR at start (service/warmup.py, GRASP_NUMBA_CACHE_SEED): the workers then load
-# them in a fraction of a second instead of compiling for half a minute. The source files keep
-# their paths and times in the runtime stage, so the entries stay valid; on another CPU numba
-# finds no matching entry and compiles as without them.
-RUN NUMBA_CACHE_DIR=/opt/numba-cache python -I -c "from planner.closure.exact import warm_up; warm_up()"
+# The planner's compiled kernels, built here into a cache inside the virtualenv that the runtime
+# copies to its writable NUMBA_CACHE_DIR at start (service/warmup.py, PLANNER_KERNEL_CACHE_SEED):
+# the workers then load them in a fraction of a second instead of compiling for half a minute.
+# The source files keep their paths and times in the runtime stage, so the entries stay valid;
+# on another CPU numba finds no matching entry and compiles as without them.
+RUN NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I -m service.warmup
 
 # ---------------------------------------------------------------------------------------------
 FROM python:3.11-slim-bookworm AS runtime
@@ -78,7 +78,6 @@ RUN groupadd --system --gid 10001 grasp \
     && chown 10001:10001 /var/lib/grasp-planner
 
 COPY --from=builder /opt/venv /opt/venv
-COPY --from=builder /opt/numba-cache /opt/numba-cache
 
 # HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml);
 # so does numba's cache of the compiled exact-test kernels (written when the planning workers
@@ -90,7 +89,7 @@ ENV PATH=/opt/venv/bin:$PATH \
     HOME=/tmp \
     TMPDIR=/tmp \
     NUMBA_CACHE_DIR=/tmp/numba-cache \
-    GRASP_NUMBA_CACHE_SEED=/opt/numba-cache \
+    PLANNER_KERNEL_CACHE_SEED=/opt/venv/numba-cache \
     GRASP_HOST=0.0.0.0 \
     GRASP_PORT=8000 \
     GRASP_STORE_DIR=/var/lib/grasp-planner/meshes

@@ -4,7 +4,7 @@ every worker inherits the machine code and no request pays for the JIT.
 
 In the container the cache directory (``NUMBA_CACHE_DIR``, on the ``/tmp`` tmpfs) starts empty
 at every start; the image carries the kernels compiled at build time in a read-only directory
-named by ``GRASP_NUMBA_CACHE_SEED`` (numba only uses a cache directory it can write), which
+named by ``PLANNER_KERNEL_CACHE_SEED`` (numba only uses a cache directory it can write), which
 :func:`seed_numba_cache` copies in first. Where the running CPU differs from the build
 machine's, numba finds no matching entry and compiles as before.
 """
@@ -41,7 +41,7 @@ def seed_numba_cache(seed: str | None, cache: str | None) -> int:
     return copied
 
 
-seed_numba_cache(os.environ.get("GRASP_NUMBA_CACHE_SEED"), os.environ.get("NUMBA_CACHE_DIR"))
+seed_numba_cache(os.environ.get("PLANNER_KERNEL_CACHE_SEED"), os.environ.get("NUMBA_CACHE_DIR"))
 try:
     warm_up()
 except Exception:  # the workers retry (and report a real failure on their first job)
