@@ -332,19 +332,13 @@ def _clip_poly(
     for j in range(m):
         poly[j, 0] = verts[j, 0]
         poly[j, 1] = verts[j, 1]
-    first = True
-    while n_rows > 0:
-        if first:
-            # the polygon is still Q: each row's least value is its row_min
-            first = False
-            pick, pick_val = 0, np.inf
-            for a in range(n_rows):
-                if row_min[a] < pick_val:
-                    pick, pick_val = a, row_min[a]
-        else:
-            pick, pick_val, n_rows = _pick_row(h, poly, count, level, radius, rows, row_min, n_rows)
-        if pick < 0 or pick_val >= level:
-            break
+    # the first pick needs no evaluation: the polygon is still Q, each row's least value its
+    # row_min (no rows: pick -1)
+    pick, pick_val = -1, np.inf
+    for a in range(n_rows):
+        if row_min[a] < pick_val:
+            pick, pick_val = a, row_min[a]
+    while pick >= 0 and pick_val < level:
         f = rows[pick]
         for a in range(pick, n_rows - 1):  # used once: out of the scan, the order kept
             rows[a] = rows[a + 1]
@@ -353,6 +347,7 @@ def _clip_poly(
         count = _cut(h, f, level, poly, nxt_poly, count)
         if count == 0:
             break
+        pick, pick_val, n_rows = _pick_row(h, poly, count, level, radius, rows, row_min, n_rows)
     return count
 
 
