@@ -34,7 +34,8 @@ optional trailing ``=``); ``rw`` (the default) may do everything, ``ro`` every r
 (letters, digits, ``- _ . @``, default ``token-<entry number>``) names the token in logs,
 error details and ``/metrics``. A ``GRASP_API_TOKENS`` value that starts with ``/``, ``.`` or
 ``~`` is a file's path (the file must exist); any other is the list. Errors name the entry by
-its number, never by its token.
+its number and never show a field's text (a space instead of a comma turns the next token into
+the scope or the name field: ``'SECRET1 SECRET2'``), only its length.
 """
 
 from __future__ import annotations
@@ -127,7 +128,7 @@ def parse_tokens(entries: Iterable[tuple[int, str]], where: str, source: str) ->
     """The table of ``entries`` (entry number, text ``TOKEN [ro|rw] [NAME]``); ``where`` names
     the place in errors (``line``, ``entry``)."""
     tokens: list[Token] = []
-    names: set[str] = set()
+    names: dict[str, int] = {}  # name: its entry number
     digests: set[bytes] = set()
     hint = "" if where == "line" else " (a value starting with / . or ~ is read as a file's path)"
     for number, text in entries:
@@ -146,18 +147,21 @@ def parse_tokens(entries: Iterable[tuple[int, str]], where: str, source: str) ->
             )
         scope = fields[1] if len(fields) > 1 else "rw"
         if scope not in ("ro", "rw"):
-            raise AccessConfigError(f"{at}: expected the scope 'ro' or 'rw'; got {scope!r}")
+            raise AccessConfigError(
+                f"{at}: expected the scope 'ro' or 'rw' as the second field; got "
+                f"{_described(scope)}{hint}"
+            )
         name = fields[2] if len(fields) > 2 else f"token-{number}"
         if not _NAME.fullmatch(name):
             raise AccessConfigError(
-                f"{at}: a name is 1 to 64 letters, digits or - _ . @; got {name!r}"
+                f"{at}: a name is 1 to 64 letters, digits or - _ . @; got {_described(name)}"
             )
         if name in names:
-            raise AccessConfigError(f"{at}: the name {name!r} is taken by an earlier entry")
+            raise AccessConfigError(f"{at}: the name is taken by entry {names[name]}")
         digest = hashlib.sha256(secret.encode("ascii")).digest()
         if digest in digests:
             raise AccessConfigError(f"{at}: the same token as an earlier entry")
-        names.add(name)
+        names[name] = number
         digests.add(digest)
         tokens.append(Token(name, scope == "rw", digest))
     if not tokens:
@@ -165,6 +169,13 @@ def parse_tokens(entries: Iterable[tuple[int, str]], where: str, source: str) ->
             f"GRASP_API_TOKENS is set but {source} lists no token (unset it to run an open service)"
         )
     return TokenTable(tuple(tokens), source)
+
+
+def _described(value: str) -> str:
+    """A field of a token entry, described without its text (it may be a token: a space
+    where a comma belongs makes the next token the scope or the name)."""
+    kind = "a token-like value" if len(value) >= MIN_TOKEN_CHARS else "a value"
+    return f"{kind} of {len(value)} characters (not shown: it may be a secret)"
 
 
 def read_tokens(value: str | None) -> TokenTable | None:

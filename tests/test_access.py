@@ -389,9 +389,9 @@ def test_token_list_and_file(tmp_path: Path) -> None:
     [
         ("short", r"entry 1: a token must be at least 16 characters .* this one has 5"),
         (f"{RW}, x{RW[1:]}!", r"entry 2: a token must be .* and others"),
-        (f"{RW} admin", r"entry 1: expected the scope 'ro' or 'rw'; got 'admin'"),
+        (f"{RW} admin", r"entry 1: expected the scope 'ro' or 'rw' .*; got a value of 5 "),
         (f"{RW} ro a b", r"entry 1: expected 'TOKEN \[ro\|rw\] \[NAME\]'; got 4 fields"),
-        (f"{RW} rw a, {RO} ro a", r"entry 2: the name 'a' is taken"),
+        (f"{RW} rw a, {RO} ro a", r"entry 2: the name is taken by entry 1"),
         (f"{RW} rw a, {RW} ro b", r"entry 2: the same token as an earlier entry"),
         (f"{RW} rw na/me", r"entry 1: a name is 1 to 64 letters"),
         (" , ,", r"lists no token \(unset it to run an open service\)"),
@@ -410,7 +410,7 @@ def test_bad_token_settings_name_the_entry_and_never_the_token(value: str, messa
 def test_a_bad_token_file_line_is_named(tmp_path: Path) -> None:
     f = tmp_path / "tokens"
     f.write_text(f"{RW}\n# comment\n{RO} r0\n")
-    with pytest.raises(AccessConfigError, match=r"GRASP_API_TOKENS line 3: .* got 'r0'$"):
+    with pytest.raises(AccessConfigError, match=r"GRASP_API_TOKENS line 3: .* got a value of 2 "):
         read_tokens(str(f))
     f.write_text("# nothing yet\n")
     with pytest.raises(AccessConfigError, match=rf"the file {f} lists no token"):
