@@ -19,6 +19,10 @@ if TYPE_CHECKING:
     from service.store import MeshStore
     from service.workers import WorkerPool
 
+#: the methods the request counter names; any other is counted as ``other`` (a label per method
+#: a client invents would grow /metrics without bound)
+METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
+
 _LATENCY = (0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 
 
@@ -80,6 +84,10 @@ class Metrics:
         self._store_seen = (0, 0, 0)
 
     def request(self, method: str, route: str, status: int, seconds: float) -> None:
+        """Count a request. ``route`` is a route's path template or ``unmatched`` (never the
+        request's path), ``method`` is filed as ``other`` unless it is one of
+        :data:`METHODS`: every label takes a bounded set of values."""
+        method = method if method in METHODS else "other"
         self.requests.labels(method, route, str(status)).inc()
         self.latency.labels(route).observe(seconds)
 
