@@ -8,7 +8,8 @@ per 20 plans, from that many client threads (keep-alive connections). A separate
 that the service sheds with 503 quickly instead of queueing without bound.
 
 Each client thread is its own client for the per-client cap (``GRASP_CLIENT_CONCURRENCY``): it
-sends its own ``X-Forwarded-For`` address, which uvicorn takes from a proxy on 127.0.0.1.
+sends its own ``X-Forwarded-For`` address, which uvicorn believes because the server is started
+with ``GRASP_TRUSTED_PROXIES=127.0.0.1`` (the benchmark plays a reverse proxy on loopback).
 
 Prints per level: requests, throughput, p50/p95/p99 latency of the plans, errors (non-2xx), 5xx,
 503s and their p99, the health-check p99 and max, and the server's RSS (main process plus
@@ -108,7 +109,13 @@ class Level:
 
 class Server:
     def __init__(self, port: int, env: dict[str, str] | None = None, log: str = "server") -> None:
-        env = {**os.environ, "GRASP_PORT": str(port), "GRASP_HOST": "127.0.0.1", **(env or {})}
+        env = {
+            **os.environ,
+            "GRASP_PORT": str(port),
+            "GRASP_HOST": "127.0.0.1",
+            "GRASP_TRUSTED_PROXIES": "127.0.0.1",  # the clients' X-Forwarded-For (see above)
+            **(env or {}),
+        }
         # uploads go to a durable store, as with `serve`'s default, but not the user's own
         env.setdefault("GRASP_STORE_DIR", tempfile.mkdtemp(prefix="grasp-load-store-"))
         self.port = port

@@ -101,6 +101,7 @@ def create_app(
         max_bytes=cfg.max_body_bytes,
         overloaded=lambda: pool.saturated,
         on_shed=metrics.shed,
+        body_timeout_s=cfg.body_timeout_s,
     )
     access.install(app, cfg, metrics)  # who may call: wraps Intake, inside the request counter
     app.middleware("http")(middleware.count)

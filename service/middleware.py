@@ -17,17 +17,25 @@ from service.problems import ProblemError
 
 class Intake:
     """Refuse bodies over ``max_bytes``, counted on the bytes actually received (a lying or
-    absent Content-Length, chunked transfer) as well as on the declared length. Also sheds
+    absent Content-Length, chunked transfer) as well as on the declared length, and bodies
+    that do not arrive within ``body_timeout_s`` of the headers (408: a slow body would hold
+    its client's slots, ``GRASP_CLIENT_CONCURRENCY``, for as long as it trickles). Also sheds
     work requests with 503 before reading their bodies when the planning pool is saturated
     (``overloaded()``), so overload is answered in constant time."""
 
     def __init__(
-        self, app: ASGIApp, max_bytes: int, overloaded: Any = None, on_shed: Any = None
+        self,
+        app: ASGIApp,
+        max_bytes: int,
+        overloaded: Any = None,
+        on_shed: Any = None,
+        body_timeout_s: float = 60.0,
     ) -> None:
         self.app = app
         self.max_bytes = max_bytes
         self.overloaded = overloaded
         self.on_shed = on_shed
+        self.body_timeout_s = body_timeout_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -67,10 +75,20 @@ class Intake:
                 return
         received = 0
         limit = self.max_bytes
+        complete = False
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self.body_timeout_s
 
         async def counted() -> Message:
-            nonlocal received
-            message = await receive()
+            nonlocal received, complete
+            if complete:  # after the body: the wait for a disconnect has no deadline
+                return await receive()
+            try:
+                message = await asyncio.wait_for(receive(), deadline - loop.time())
+            except TimeoutError:
+                raise self._too_slow(received, declared) from None
+            if message["type"] != "http.request" or not message.get("more_body", False):
+                complete = True
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > limit:
@@ -83,6 +101,20 @@ class Intake:
             return message
 
         await self.app(scope, counted, send)
+
+    def _too_slow(self, received: int, declared: bytes | None) -> ProblemError:
+        """The 408 for a body that did not arrive within ``body_timeout_s`` of the headers;
+        the connection is closed after it (the rest of the body is not waited for)."""
+        of = f" of {int(declared)}" if declared is not None and declared.isdigit() else ""
+        return ProblemError(
+            408,
+            "Request timeout",
+            f"the request body did not arrive within {self.body_timeout_s:g} s "
+            f"(GRASP_BODY_TIMEOUT_S): {received}{of} bytes received",
+            field="body",
+            kind="request-timeout",
+            headers={"Connection": "close"},
+        )
 
     def _detail(self, what: str) -> str:
         return (

@@ -15,11 +15,14 @@ from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 
 from planner.errors import InputError, LimitError, PlannerError, SolverError
+from service.disconnect import CLIENT_CLOSED
 from service.jobs import JobCrashed, JobOutOfMemory
+from service.metrics import METHODS
 from service.store import MeshTooLarge, StoreFull, StoreUnavailable
 from service.workers import DeadlineExceeded, PoolClosed, QueueFull, WorkerDied
 
@@ -136,6 +139,17 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "Method not allowed",
             "the path exists, the method does not (e.g. `PUT /v1/plan`)",
             "Method Not Allowed",
+        ),
+        ProblemType(
+            "request-timeout",
+            408,
+            "Request timeout",
+            "the request's headers did not arrive within `GRASP_HEADER_TIMEOUT_S` of its first "
+            "byte, or its body within `GRASP_BODY_TIMEOUT_S` of the headers; the connection is "
+            "closed",
+            "the request body did not arrive within 60 s (GRASP_BODY_TIMEOUT_S): 10 of 1000 "
+            "bytes received",
+            "body",
         ),
         ProblemType(
             "built-in",
@@ -271,6 +285,7 @@ _PLANNING = (
     "malformed-body",
     "unknown-mesh",
     "mesh-damaged",
+    "request-timeout",
     "payload-too-large",
     "mesh-limit",
     "validation",
@@ -320,6 +335,7 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
         ("post", "/v1/grasps"): _PLANNING,
         ("post", "/v1/meshes"): (
             "malformed-body",
+            "request-timeout",
             "payload-too-large",
             "mesh-limit",
             "invalid-input",
@@ -376,6 +392,7 @@ _STATUS_TEXT = {
     401: "No token, or not one of this service's (only when `GRASP_API_TOKENS` is set)",
     403: "A read-only token on an operation that needs a read-write one",
     404: "Unknown mesh id, or its stored file was damaged (upload it again)",
+    408: "The body did not arrive within `GRASP_BODY_TIMEOUT_S` (the connection is closed)",
     409: "The built-in demo mesh cannot be deleted",
     413: "Body or mesh over the configured limits",
     422: "Invalid values (the problem's `field` names the offending one)",
@@ -592,10 +609,12 @@ async def _validation(request: Request, exc: Exception) -> JSONResponse:
     ).response()
 
 
-async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+async def _http_error(request: Request, exc: Exception) -> Response:
     assert isinstance(exc, StarletteHTTPException)
     if isinstance(exc, ProblemError):
         return exc.response()
+    if isinstance(exc.__cause__, ClientDisconnect):  # FastAPI's 400 for a JSON body cut short
+        return await _client_closed(request, exc.__cause__)
     headers = getattr(exc, "headers", None)
     if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
         cause = exc.__cause__
@@ -621,6 +640,19 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     ).response()
 
 
+async def _client_closed(request: Request, exc: Exception) -> Response:
+    """A client that hung up before its body was complete: one log line, status 499
+    (:data:`service.disconnect.CLIENT_CLOSED`; not a 500 with a traceback: nothing failed but
+    the client's connection). The answer goes nowhere; the request counter records it."""
+    logger.info(
+        "%s %s: the client closed the connection before its body was complete (status %d)",
+        request.method if request.method in METHODS else "other",
+        request.url.path,
+        CLIENT_CLOSED,
+    )
+    return Response(status_code=CLIENT_CLOSED)
+
+
 async def _mapped(request: Request, exc: Exception) -> JSONResponse:
     found = problem_of(exc)
     assert found is not None  # registered only for the types of EXCEPTION_PROBLEMS
@@ -637,8 +669,9 @@ async def _crashed(request: Request, exc: Exception) -> JSONResponse:
 def install(app: FastAPI) -> None:
     """Answer every error of ``app`` as problem+json: request validation, HTTP errors (and
     :class:`ProblemError`), the exceptions of :data:`EXCEPTION_PROBLEMS`, and any other
-    exception as a logged 500."""
+    exception as a logged 500; a client that hung up mid-body is a 499 (one log line)."""
     app.add_exception_handler(RequestValidationError, _validation)
+    app.add_exception_handler(ClientDisconnect, _client_closed)
     app.add_exception_handler(StarletteHTTPException, _http_error)
     for cls, _ in EXCEPTION_PROBLEMS:
         app.add_exception_handler(cls, _mapped)

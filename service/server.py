@@ -14,6 +14,7 @@ from typing import Any
 
 import uvicorn
 
+from service import connections
 from service.access import AccessConfigError, settings_tokens
 from service.app import create_app
 from service.settings import Settings
@@ -75,6 +76,7 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
     print(f"grasp-planner: {store} (GRASP_STORE_DIR)", file=sys.stderr, flush=True)
     if settings.workers > 1:
         # several processes: uvicorn imports the factory in each (settings from GRASP_*)
+        # (and the header timeout from GRASP_HEADER_TIMEOUT_S: service.connections)
         uvicorn.run(
             "service.app:create_app",
             factory=True,
@@ -82,6 +84,9 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
             port=settings.port,
             workers=settings.workers,
             timeout_graceful_shutdown=int(settings.deadline_s) + 5,
+            http="service.connections:TimedH11Protocol",
+            log_config=connections.log_config(),
+            **connections.proxy_options(settings),
         )
         return 0
     app = create_app(settings)
@@ -91,6 +96,9 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
         port=settings.port,
         timeout_graceful_shutdown=int(settings.deadline_s) + 5,
         log_level="info",
+        http=connections.timed_protocol(settings.header_timeout_s),
+        log_config=connections.log_config(),
+        **connections.proxy_options(settings),
     )
     DrainingServer(config, app).run()
     return 0

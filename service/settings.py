@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 from typing import Annotated, Any
 from urllib.parse import urlsplit
 
@@ -62,6 +63,15 @@ class Settings(BaseSettings):
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
     store_bytes : int
         Byte bound of the store's mesh files (least recently used meshes are evicted first).
+    header_timeout_s : float
+        Seconds a request's headers may take to arrive (from the connection's opening, or from
+        the first byte of a further request on it); beyond it: 408 and the connection is closed.
+    body_timeout_s : float
+        Seconds a request's body may take to arrive, from its first read; beyond it: 408.
+    trusted_proxies : tuple of str
+        Addresses or networks (``10.0.0.0/8``) of reverse proxies whose ``X-Forwarded-For``
+        and ``X-Forwarded-Proto`` headers are believed, comma-separated, or ``*``; empty (the
+        default): none, the client is the peer of the connection.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -114,3 +124,26 @@ class Settings(BaseSettings):
 
     store_dir: str | None = None
     store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)
+    header_timeout_s: float = Field(10.0, gt=0, le=3600)
+    body_timeout_s: float = Field(60.0, gt=0, le=24 * 3600)
+    trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()
+
+    @field_validator("trusted_proxies", mode="before")
+    @classmethod
+    def _proxies(cls, value: Any) -> tuple[str, ...]:
+        """``GRASP_TRUSTED_PROXIES="127.0.0.1, 10.0.0.0/8"``: addresses or networks, or ``*``."""
+        items = value.split(",") if isinstance(value, str) else list(value or ())
+        proxies = [str(item).strip() for item in items if str(item).strip()]
+        if "*" in proxies:
+            if len(proxies) > 1:
+                raise ValueError("trusted_proxies: '*' trusts every peer; give it alone")
+            return ("*",)
+        for proxy in proxies:
+            try:
+                ipaddress.ip_network(proxy, strict=False)
+            except ValueError:
+                raise ValueError(
+                    "trusted_proxies: expected IP addresses or networks like '127.0.0.1' or "
+                    f"'10.0.0.0/8', or '*'; got {proxy!r}"
+                ) from None
+        return tuple(dict.fromkeys(proxies))

@@ -4,23 +4,33 @@ socket it writes by hand), never with a body big enough or a machine slow enough
 
 from __future__ import annotations
 
+import json
 import random
 import re
+import socket
 import string
 import subprocess
 import sys
-from collections.abc import Iterator
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 
 from service.access import AccessConfigError, read_tokens
 from service.app import create_app
+from service.connections import proxy_options
+from service.problems import PROBLEM_TYPES
 from service.settings import Settings
-from tests.live_server import ROOT
+from tests.live_server import ROOT, LiveServer, start_server
 
 SECRET1 = "pB3x0l0XnmQ2rJzOqfK1s7c3n7PjY3hWm2v3cq9Jb0U"
 SECRET2 = "Qm1hV2t0cXc5Tm5Yd2RkZ1lKc2VhQ1dqR0tOZ3ZqUlE"
+#: how long a test waits for something that should happen (a bound, not a measurement)
+WAIT_S = 30.0
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +99,184 @@ def test_random_methods_and_paths_do_not_grow_the_metrics(client: TestClient) ->
     assert methods <= {"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS", "other"}
     assert 'method="other",route="/healthz",status="405"} 201.0' in text
     assert 'route="unmatched",status="404"} 201.0' in text
+
+
+# -- live servers: timeouts (6), the access log (9), hang-ups (10), forwarded headers (11) ------
+
+
+@pytest.fixture(scope="module")
+def quick() -> Iterator[LiveServer]:
+    """A real server with short timeouts: headers 1 s, bodies 1 s."""
+    server = start_server(
+        env={
+            "GRASP_HEADER_TIMEOUT_S": "1",
+            "GRASP_BODY_TIMEOUT_S": "1",
+            "GRASP_POOL_SIZE": "1",
+            "GRASP_PRELOAD_DEMO": "false",
+        }
+    )
+    yield server
+    server.stop()
+
+
+def _connect(server: LiveServer) -> socket.socket:
+    sock = socket.create_connection(("127.0.0.1", server.port), timeout=WAIT_S)
+    sock.settimeout(WAIT_S)
+    return sock
+
+
+def _read_all(sock: socket.socket) -> bytes:
+    """Everything the server sends until it closes the connection (``WAIT_S`` at most: a
+    connection still open then raises TimeoutError)."""
+    chunks = []
+    while chunk := sock.recv(65536):
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _metric(server: LiveServer, line_start: str) -> float | None:
+    with urllib.request.urlopen(server.base_url + "/metrics", timeout=WAIT_S) as r:
+        for line in r.read().decode().splitlines():
+            if line.startswith(line_start):
+                return float(line.rsplit(" ", 1)[1])
+    return None
+
+
+def _eventually(predicate: Callable[[], Any], what: str) -> Any:
+    end = time.monotonic() + WAIT_S
+    while not (value := predicate()):
+        assert time.monotonic() < end, f"not within {WAIT_S} s: {what}"
+        time.sleep(0.05)
+    return value
+
+
+def test_half_sent_headers_are_answered_408_and_closed(quick: LiveServer) -> None:
+    """60 connections that send half a request line and headers, and one that sends nothing:
+    each is closed by the server (408 problem for the ones that started a request)."""
+    half = [_connect(quick) for _ in range(60)]
+    for sock in half:
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ")
+    silent = _connect(quick)
+    answers = [_read_all(sock) for sock in half]
+    assert _read_all(silent) == b""
+    for answer in answers:
+        head, _, body = answer.partition(b"\r\n\r\n")
+        assert head.startswith(b"HTTP/1.1 408 "), answer
+        assert b"content-type: application/problem+json" in head.lower()
+        problem = json.loads(body)
+        assert problem["type"].endswith("/request-timeout") and problem["status"] == 408
+        assert "GRASP_HEADER_TIMEOUT_S" in problem["detail"]
+    for sock in [*half, silent]:
+        sock.close()
+    # a keep-alive connection: the second request's half header is timed too
+    sock = _connect(quick)
+    sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+    first = b""
+    while b'{"status":"ok"}' not in first:
+        first += sock.recv(65536)
+    assert first.startswith(b"HTTP/1.1 200 ")
+    sock.sendall(b"GET /healthz HTTP/1.1\r\nHo")
+    assert _read_all(sock).startswith(b"HTTP/1.1 408 ")
+    sock.close()
+
+
+def test_a_slow_body_is_answered_408_and_frees_its_slot(quick: LiveServer) -> None:
+    sock = _connect(quick)
+    sock.sendall(
+        b"POST /v1/meshes HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: model/stl\r\n"
+        b"Content-Length: 1000\r\n\r\n" + b"x" * 10
+    )
+    answer = _read_all(sock)  # the server closes the connection after its answer
+    sock.close()
+    head, _, body = answer.partition(b"\r\n\r\n")
+    assert head.startswith(b"HTTP/1.1 408 "), answer
+    problem = json.loads(body)
+    assert problem == {
+        **PROBLEM_TYPES["request-timeout"].example(),
+        "detail": "the request body did not arrive within 1 s (GRASP_BODY_TIMEOUT_S): 10 of "
+        "1000 bytes received",
+    }
+    assert _metric(quick, "grasp_client_requests_in_flight ") == 0
+
+
+def test_a_token_in_the_query_string_is_not_logged(quick: LiveServer) -> None:
+    secret = "qs" + SECRET1
+    url = f"{quick.base_url}/v1/meshes/nothing-here?access_token={secret}&x=1"
+    with pytest.raises(urllib.error.HTTPError) as info:
+        urllib.request.urlopen(url, timeout=WAIT_S)
+    assert info.value.code == 404
+    info.value.close()
+    line = _eventually(
+        lambda: [ln for ln in quick.stdout_path.read_text().splitlines() if "nothing-here" in ln],
+        "the access log line",
+    )
+    assert '"GET /v1/meshes/nothing-here?... HTTP/1.1" 404' in line[0], line
+    assert secret not in quick.stdout_path.read_text() + quick.stderr(10**7)
+
+
+@pytest.mark.parametrize(
+    ("path", "content_type"),
+    [("/v1/meshes", "model/stl"), ("/v1/plan", "application/json")],
+)
+def test_a_client_that_hangs_up_mid_body_is_a_499_and_one_line(
+    quick: LiveServer, path: str, content_type: str
+) -> None:
+    counted = f'grasp_requests_total{{method="POST",route="{path}",status="499"}}'
+    before = _metric(quick, counted) or 0.0
+    sock = _connect(quick)
+    sock.sendall(
+        f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: {content_type}\r\n"
+        "Content-Length: 100000\r\n\r\n".encode()
+        + b"{" * 1000
+    )
+    time.sleep(0.2)  # (not needed for the outcome: the body is incomplete either way)
+    sock.close()
+    _eventually(lambda: (_metric(quick, counted) or 0.0) > before, f"{counted} counted")
+    log = quick.stderr(10**7)
+    assert "Traceback" not in log and "unhandled error" not in log, log
+    lines = [ln for ln in log.splitlines() if f"POST {path}: the client closed" in ln]
+    assert len(lines) == 1, log
+    for status in ("500", "400"):
+        assert _metric(quick, counted.replace("499", status)) is None
+
+
+@pytest.fixture(scope="module")
+def capped() -> Iterator[LiveServer]:
+    """A real open server with a cap of one request per client."""
+    server = start_server(
+        env={"GRASP_CLIENT_CONCURRENCY": "1", "GRASP_POOL_SIZE": "1", "GRASP_PRELOAD_DEMO": "0"}
+    )
+    yield server
+    server.stop()
+
+
+def test_a_made_up_forwarded_for_does_not_make_a_new_client(capped: LiveServer) -> None:
+    """A local client holds its one slot (a body it does not finish); a second request with
+    ``X-Forwarded-For`` naming another address is the same client: 429."""
+    hold = _connect(capped)
+    hold.sendall(
+        b"POST /v1/meshes HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: model/stl\r\n"
+        b"Content-Length: 1000\r\n\r\n"
+    )
+    _eventually(lambda: _metric(capped, "grasp_client_requests_in_flight ") == 1, "the hold")
+    request = urllib.request.Request(
+        capped.base_url + "/v1/meshes", headers={"X-Forwarded-For": "203.0.113.9"}
+    )
+    with pytest.raises(urllib.error.HTTPError) as info:
+        urllib.request.urlopen(request, timeout=WAIT_S)
+    hold.close()
+    with info.value as refused:
+        assert refused.code == 429
+        detail = json.loads(refused.read())["detail"]
+    assert "the address 127.0.0.1 already has 1 request" in detail
+
+
+def test_forwarded_headers_are_read_only_from_the_trusted_proxies() -> None:
+    assert proxy_options(Settings()) == {"proxy_headers": False, "forwarded_allow_ips": ""}
+    trusted = Settings(trusted_proxies=" 127.0.0.1, 10.0.0.0/8 ")
+    assert proxy_options(trusted) == {
+        "proxy_headers": True,
+        "forwarded_allow_ips": "127.0.0.1,10.0.0.0/8",
+    }
+    with pytest.raises(ValueError, match="trusted_proxies: expected IP addresses"):
+        Settings(trusted_proxies="proxy.lan")
