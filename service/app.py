@@ -99,6 +99,7 @@ def create_app(
     app.add_middleware(
         middleware.Intake,
         max_bytes=cfg.max_body_bytes,
+        max_json_bytes=cfg.max_json_bytes,
         overloaded=lambda: pool.saturated,
         on_shed=metrics.shed,
         body_timeout_s=cfg.body_timeout_s,

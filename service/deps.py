@@ -162,18 +162,23 @@ class MeshResolver:
                     field="mesh.faces",
                     kind="mesh-limit",
                 )
-            job = {
-                "vertices": np.asarray(ref.vertices, dtype=np.float64),
-                "faces": np.asarray(ref.faces, dtype=np.int64),
-                "units": ref.units,
-                "max_faces": self.max_faces,
-            }
+            job = await asyncio.to_thread(_arrays_job, ref, self.max_faces)  # off the loop
             return await self.store(await self.run("parse_arrays", job))
         try:
-            data = base64.b64decode(ref.data, validate=True)
+            data = await asyncio.to_thread(base64.b64decode, ref.data, validate=True)
         except (binascii.Error, ValueError) as exc:
             raise invalid_input("mesh.data", f"expected base64; {exc}") from None
         return await self.parse_bytes(data, ref.format, ref.units)
+
+
+def _arrays_job(ref: MeshArrays, max_faces: int) -> dict[str, Any]:
+    """The ``parse_arrays`` job of an inline mesh (its lists as arrays)."""
+    return {
+        "vertices": np.asarray(ref.vertices, dtype=np.float64),
+        "faces": np.asarray(ref.faces, dtype=np.int64),
+        "units": ref.units,
+        "max_faces": max_faces,
+    }
 
 
 def get_resolver(

@@ -16,8 +16,9 @@ from service.problems import ProblemError
 
 
 class Intake:
-    """Refuse bodies over ``max_bytes``, counted on the bytes actually received (a lying or
-    absent Content-Length, chunked transfer) as well as on the declared length, and bodies
+    """Refuse bodies over ``max_bytes`` (JSON bodies: over ``max_json_bytes``), counted on the
+    bytes actually received (a lying or absent Content-Length, chunked transfer) as well as on
+    the declared length, and bodies
     that do not arrive within ``body_timeout_s`` of the headers (408: a slow body would hold
     its client's slots, ``GRASP_CLIENT_CONCURRENCY``, for as long as it trickles). Also sheds
     work requests with 503 before reading their bodies when the planning pool is saturated
@@ -30,9 +31,11 @@ class Intake:
         overloaded: Any = None,
         on_shed: Any = None,
         body_timeout_s: float = 60.0,
+        max_json_bytes: int | None = None,
     ) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.max_json_bytes = max_bytes if max_json_bytes is None else max_json_bytes
         self.overloaded = overloaded
         self.on_shed = on_shed
         self.body_timeout_s = body_timeout_s
@@ -58,23 +61,26 @@ class Intake:
             ).response()
             await response(scope, receive, send)
             return
-        declared = dict(scope.get("headers") or []).get(b"content-length")
+        headers = dict(scope.get("headers") or [])
+        declared = headers.get(b"content-length")
+        limit, setting = self.max_bytes, "GRASP_MAX_BODY_BYTES"
+        if _is_json(headers.get(b"content-type", b"")) and self.max_json_bytes < limit:
+            limit, setting = self.max_json_bytes, "GRASP_MAX_JSON_BYTES"
         if declared is not None:
             try:
                 size = int(declared)
             except ValueError:
                 size = -1
-            if size > self.max_bytes:
+            if size > limit:
                 too_large = ProblemError(
                     413,
                     "Payload too large",
-                    self._detail(f"declares {size} bytes"),
+                    _detail(f"declares {size} bytes", limit, setting),
                     field="body",
                 )
                 await too_large.response()(scope, receive, send)
                 return
         received = 0
-        limit = self.max_bytes
         complete = False
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self.body_timeout_s
@@ -95,7 +101,7 @@ class Intake:
                     raise ProblemError(
                         413,
                         "Payload too large",
-                        self._detail(f"sent more than {limit} bytes"),
+                        _detail(f"sent more than {limit} bytes", limit, setting),
                         field="body",
                     )
             return message
@@ -116,10 +122,18 @@ class Intake:
             headers={"Connection": "close"},
         )
 
-    def _detail(self, what: str) -> str:
-        return (
-            f"the request body {what}; the limit is {self.max_bytes} bytes (GRASP_MAX_BODY_BYTES)"
-        )
+
+def _detail(what: str, limit: int, setting: str) -> str:
+    kind = "JSON body" if setting == "GRASP_MAX_JSON_BYTES" else "request body"
+    return f"the {kind} {what}; the limit is {limit} bytes ({setting})"
+
+
+def _is_json(content_type: bytes) -> bool:
+    """Whether FastAPI reads a body of this Content-Type as JSON (``application/json`` or
+    ``application/*+json``)."""
+    media = content_type.split(b";", 1)[0].strip().lower()
+    main, _, sub = media.partition(b"/")
+    return main == b"application" and (sub == b"json" or sub.endswith(b"+json"))
 
 
 async def count(request: Request, call_next: Any) -> Response:

@@ -126,20 +126,29 @@ class MeshById(Strict):
     id: Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
 
 
+#: the most faces and vertices of an inline mesh (the schema's bounds, checked before any
+#: element: a body of 4.4 million vertices and 4 faces is refused at once). Every face with its
+#: own three vertices (a triangle soup) fits; GRASP_MAX_MESH_FACES may lower the faces (413),
+#: and a larger mesh goes by upload (POST /v1/meshes), then by id.
+INLINE_FACES = limits.MAX_FACES
+INLINE_VERTICES = 3 * limits.MAX_FACES
+
+
 class MeshArrays(Strict):
     """A mesh given inline as vertex and face arrays (rows are items: vertices (V, 3) in
-    ``units``, faces (F, 3) vertex indices, counter-clockwise seen from outside)."""
+    ``units``, faces (F, 3) vertex indices, counter-clockwise seen from outside; at most
+    :data:`INLINE_VERTICES` and :data:`INLINE_FACES`)."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_CUBE_ARRAYS]})
 
-    vertices: Annotated[list[Vec3], Field(min_length=3)]
+    vertices: Annotated[list[Vec3], Field(min_length=3, max_length=INLINE_VERTICES)]
     faces: Annotated[
         list[
             Annotated[
                 list[Annotated[int, Field(ge=0, lt=2**31)]], Field(min_length=3, max_length=3)
             ]
         ],
-        Field(min_length=1),
+        Field(min_length=1, max_length=INLINE_FACES),
     ]
     units: Units = "m"
 

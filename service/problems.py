@@ -9,7 +9,7 @@ these statuses and titles, and that each example is what the service really answ
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -163,8 +163,8 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "payload-too-large",
             413,
             "Payload too large",
-            "the body is over `GRASP_MAX_BODY_BYTES`, counted on the bytes received (chunked "
-            "uploads included)",
+            "the body is over `GRASP_MAX_BODY_BYTES` (a JSON body: over `GRASP_MAX_JSON_BYTES`), "
+            "counted on the bytes received (chunked uploads included)",
             "the request body declares 70000000 bytes; the limit is 67108864 bytes "
             "(GRASP_MAX_BODY_BYTES)",
             "body",
@@ -590,13 +590,19 @@ async def _validation(request: Request, exc: Exception) -> JSONResponse:
                 field="body",
                 kind="malformed-body",
             ).response()
+    return validation_problem(exc.errors()).response()
+
+
+def validation_problem(pydantic_errors: Sequence[Any]) -> ProblemError:
+    """The 422 ``validation`` problem of a request's pydantic errors (their locations start
+    with ``body``, ``query`` or ``path``, as FastAPI gives them)."""
     errors = [
         {
             "field": field_of(tuple(e.get("loc", ()))),
             "message": str(e.get("msg", "")),
             "type": str(e.get("type", "")),
         }
-        for e in exc.errors()
+        for e in pydantic_errors
     ]
     first = errors[0] if errors else {"field": "body", "message": "invalid request"}
     return ProblemError(
@@ -606,7 +612,7 @@ async def _validation(request: Request, exc: Exception) -> JSONResponse:
         field=first["field"],
         kind="validation",
         errors=errors,
-    ).response()
+    )
 
 
 async def _http_error(request: Request, exc: Exception) -> Response:

@@ -33,6 +33,10 @@ class Settings(BaseSettings):
         Per-request deadline (queueing plus work); beyond it: 504 and the worker is replaced.
     max_body_bytes : int
         Largest request body accepted (counted on the bytes received); beyond it: 413.
+    max_json_bytes : int
+        Largest JSON body accepted (plans, whole grasps, force closure; inline meshes ride in
+        it): decoding JSON takes far more memory than the bytes, so this is smaller than
+        ``max_body_bytes``, which bounds uploaded mesh files; beyond it: 413.
     max_mesh_faces : int
         Largest mesh accepted; beyond it: 413.
     cache_bytes : int
@@ -83,6 +87,7 @@ class Settings(BaseSettings):
     queue_size: int = Field(16, ge=0, le=10_000)
     deadline_s: float = Field(30.0, gt=0, le=3600)
     max_body_bytes: int = Field(64 * 1024 * 1024, ge=1024)
+    max_json_bytes: int = Field(16 * 1024 * 1024, ge=1024)
     max_mesh_faces: int = Field(MAX_FACES, ge=4)
     cache_bytes: int = Field(512 * 1024 * 1024, ge=1024 * 1024)
     worker_memory_bytes: int = Field(3 * 1024**3, ge=0)

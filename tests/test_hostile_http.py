@@ -11,6 +11,7 @@ import socket
 import string
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -20,9 +21,12 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from planner.limits import MAX_FACES
+from service import bodies
 from service.access import AccessConfigError, read_tokens
 from service.app import create_app
 from service.connections import proxy_options
+from service.models import DEMO_PLAN, INLINE_FACES, INLINE_VERTICES
 from service.problems import PROBLEM_TYPES
 from service.settings import Settings
 from tests.live_server import ROOT, LiveServer, start_server
@@ -280,3 +284,83 @@ def test_forwarded_headers_are_read_only_from_the_trusted_proxies() -> None:
     }
     with pytest.raises(ValueError, match="trusted_proxies: expected IP addresses"):
         Settings(trusted_proxies="proxy.lan")
+
+
+# -- 1: large JSON bodies: bounded, and never decoded or validated on the event loop -----------
+
+
+def test_inline_arrays_have_length_bounds_in_the_schema(client: TestClient) -> None:
+    schema = client.get("/openapi.json").json()["components"]["schemas"]["MeshArrays"]
+    assert schema["properties"]["vertices"]["maxItems"] == INLINE_VERTICES == 3 * MAX_FACES
+    assert schema["properties"]["faces"]["maxItems"] == INLINE_FACES == MAX_FACES
+
+
+def test_too_many_inline_vertices_are_refused_by_the_schema() -> None:
+    """One vertex over the bound and 4 faces (the issue's body, within the JSON limit)."""
+    vertices = b",".join([b"[0,0,0]"] * (INLINE_VERTICES + 1))
+    body = (
+        b'{"mesh": {"vertices": [' + vertices + b'], "faces": [[0,1,2],[0,2,3],[0,3,1],[1,3,2]]},'
+        b' "contacts": [{"position": [0,0,0]}, {"position": [1,0,0]}, {"position": [0,1,0]}]}'
+    )
+    assert len(body) < Settings().max_json_bytes
+    with TestClient(create_app(Settings(pool_size=1, preload_demo=False))) as c:
+        r = c.post("/v1/plan", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    problem = r.json()
+    assert problem["field"] == "mesh.vertices" and problem["errors"][0]["type"] == "too_long"
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+def test_json_bodies_have_their_own_size_limit(chunked: bool) -> None:
+    settings = Settings(pool_size=1, preload_demo=False, max_json_bytes=64 * 1024)
+    assert settings.max_json_bytes < settings.max_body_bytes
+    body = json.dumps({**DEMO_PLAN, "padding": "x" * 100_000}).encode()
+    content: Any = iter([body[:50_000], body[50_000:]]) if chunked else body
+    with TestClient(create_app(settings)) as c:
+        r = c.post("/v1/plan", content=content, headers={"content-type": "application/json"})
+        # a mesh file of the same size is an upload: the body limit, not the JSON one
+        stl = c.post("/v1/meshes", content=b"\0" * 100_000, headers={"content-type": "model/stl"})
+    assert r.status_code == 413, r.text
+    what = "sent more than 65536 bytes" if chunked else f"declares {len(body)} bytes"
+    assert r.json() == {
+        **PROBLEM_TYPES["payload-too-large"].example(),
+        "detail": f"the JSON body {what}; the limit is 65536 bytes (GRASP_MAX_JSON_BYTES)",
+    }
+    assert stl.status_code == 422, stl.text  # parsed (and refused) as an STL file
+
+
+def test_health_answers_while_a_json_body_is_being_parsed(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The body's decoding and validation is held on an event the test controls: /healthz is
+    answered meanwhile, so it does not run on the event loop; released, the body gets its
+    answer (a 422: the friction is negative)."""
+    entered, release = threading.Event(), threading.Event()
+    threads: list[threading.Thread] = []
+    original = bodies.parse_and_validate
+
+    def held(body: bytes, field: Any) -> Any:
+        threads.append(threading.current_thread())
+        entered.set()
+        assert release.wait(WAIT_S), "never released"
+        return original(body, field)
+
+    monkeypatch.setattr(bodies, "parse_and_validate", held)
+    plan = {**DEMO_PLAN, "friction": -1}
+    answers: list[Any] = []
+    post = threading.Thread(target=lambda: answers.append(client.post("/v1/plan", json=plan)))
+    post.start()
+    try:
+        assert entered.wait(WAIT_S), "the body was never parsed"
+        health: list[int] = []
+        probe = threading.Thread(target=lambda: health.append(client.get("/healthz").status_code))
+        probe.start()
+        probe.join(WAIT_S)
+        assert health == [200], "/healthz was not answered while the body was being parsed"
+        assert not answers and post.is_alive()  # the body is still held
+    finally:
+        release.set()
+        post.join(WAIT_S)
+    assert threads and threads[0] is not threading.main_thread()
+    (answer,) = answers
+    assert answer.status_code == 422 and answer.json()["field"] == "friction"

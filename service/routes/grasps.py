@@ -13,6 +13,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body
 
 from service import jobs
+from service.bodies import ThreadedBodyRoute
 from service.deps import ResolverDep, RunnerDep, SettingsDep
 from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
 from service.problems import SCHEMA_REF
@@ -21,7 +22,7 @@ from service.problems import responses as problem_responses
 #: share of the request deadline (GRASP_DEADLINE_S) a synthesis may spend
 BUDGET_SHARE = 0.8
 
-router = APIRouter()
+router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the event loop
 
 
 @router.post(

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body
 
 from service import jobs
+from service.bodies import ThreadedBodyRoute
 from service.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
 from service.models import (
     FC_EXAMPLES,
@@ -19,7 +20,7 @@ from service.models import (
 from service.problems import SCHEMA_REF
 from service.problems import responses as problem_responses
 
-router = APIRouter()
+router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the event loop
 
 
 def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
