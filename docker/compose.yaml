@@ -49,6 +49,18 @@ services:
       # the mesh store, in the volume above, bounded (least recently used meshes evicted)
       GRASP_STORE_DIR: "/var/lib/grasp-planner/meshes"
       GRASP_STORE_BYTES: "4294967296"
+      # The names clients may use in the Host header (service/guard.py: a DNS-rebinding page
+      # is refused with 421). The container listens on 0.0.0.0, which is no name: add the
+      # machine's name and address as the lab's clients type them, e.g.
+      # "localhost,127.0.0.1,::1,lab-pc,lab-pc.example.org,192.168.1.20". The health checks
+      # (/healthz, /readyz) answer whatever the Host.
+      GRASP_ALLOWED_HOSTS: "localhost,127.0.0.1,::1"
+      # Slow clients: a request's headers must arrive within 10 s, its body within 60 s
+      # (408 and the connection closed); a reverse proxy in front (nginx, Caddy) may enforce
+      # its own and then list itself here to pass on the clients' addresses:
+      # GRASP_TRUSTED_PROXIES: "10.88.0.1"
+      GRASP_HEADER_TIMEOUT_S: "10"
+      GRASP_BODY_TIMEOUT_S: "60"
       # Who may call (README "Who may call"): uncomment for bearer tokens from a file that is
       # mounted read-only as a secret (one "TOKEN [ro|rw] [NAME]" per line), pages of other
       # origins, and the per-client cap.

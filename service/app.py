@@ -23,6 +23,7 @@ from fastapi.staticfiles import StaticFiles
 from service import access, middleware, problems, startup, viewer
 from service.cache import MeshCache
 from service.disconnect import CancelOnDisconnect
+from service.guard import BrowserGuard, allowed_hosts
 from service.metrics import Metrics
 from service.models import DEMO_PLAN, Problem
 from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown_table
@@ -105,6 +106,12 @@ def create_app(
         body_timeout_s=cfg.body_timeout_s,
     )
     access.install(app, cfg, metrics)  # who may call: wraps Intake, inside the request counter
+    # outside CORS and access: the Host check (DNS rebinding) and other sites' writes
+    app.add_middleware(
+        BrowserGuard,
+        hosts=allowed_hosts(cfg.allowed_hosts, cfg.host),
+        cors_origins=cfg.cors_origins,
+    )
     app.middleware("http")(middleware.count)
     # outermost: a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)

@@ -104,7 +104,10 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             403,
             "Cross-origin request refused",
             "a browser's preflight (`OPTIONS` with `Origin`) from an origin that is not in "
-            "`GRASP_CORS_ORIGINS`, or asking for a method or header the API does not take",
+            "`GRASP_CORS_ORIGINS`, or asking for a method or header the API does not take; a "
+            "`POST`, `PUT`, `PATCH` or `DELETE` whose `Origin` is another origin and not in "
+            "`GRASP_CORS_ORIGINS`, or without `Origin` but with `Sec-Fetch-Site: cross-site` "
+            "(or `same-site`): another site's page (a form post) cannot change anything",
             "the origin 'http://elsewhere.example:8888' is not allowed (GRASP_CORS_ORIGINS)",
             "origin",
         ),
@@ -178,6 +181,29 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "(`GRASP_CACHE_BYTES`) or the whole store (`GRASP_STORE_BYTES`)",
             "600000 faces; the limit is 500000 (GRASP_MAX_MESH_FACES)",
             "mesh.faces",
+        ),
+        ProblemType(
+            "unsupported-media-type",
+            415,
+            "Unsupported media type",
+            "an upload (`POST /v1/meshes`) whose `Content-Type` is none of the documented ones "
+            "(`multipart/form-data`, or a mesh file's type, or `application/octet-stream`)",
+            "the Content-Type 'text/plain' is not one of an upload's: send multipart/form-data "
+            "(the file in a field named 'file') or the file's bytes as model/stl, "
+            "application/sla, application/vnd.ms-pki.stl, model/obj, application/ply, "
+            "model/ply, model/gltf-binary, application/off or application/octet-stream",
+            "content-type",
+        ),
+        ProblemType(
+            "host-not-allowed",
+            421,
+            "Misdirected request",
+            "the `Host` header names none of `GRASP_ALLOWED_HOSTS` (default: the loopback "
+            "names and the bind address): a DNS-rebinding page, or a name the operator has not "
+            "listed; `/healthz` and `/readyz` answer whatever the `Host`",
+            "the Host header 'evil.example:8000' is not a name of this service "
+            "(GRASP_ALLOWED_HOSTS: localhost, 127.0.0.1, ::1)",
+            "host",
         ),
         ProblemType(
             "validation",
@@ -317,12 +343,16 @@ def _with_access(
     table: dict[tuple[str, str], tuple[str, ...]],
 ) -> dict[tuple[str, str], tuple[str, ...]]:
     """Every ``/v1`` operation can also answer 401 (no or a wrong token, when the service has
-    tokens) and 429 (the client's cap); one that changes the mesh store also 403."""
+    tokens), 421 (a Host header that is not the service's) and 429 (the client's cap); one
+    that changes the mesh store also 403 (read-only token), and one with a state-changing
+    method 403 for another site's Origin (:mod:`service.guard`)."""
     out = {}
     for (method, path), kinds in table.items():
         if path.startswith("/v1/"):
             write = ("read-only-token",) if requires_write(method, path) else ()
-            kinds = (*kinds, "unauthorized", *write, "client-limit")
+            writes = ("POST", "PUT", "PATCH", "DELETE")
+            cross = ("cors-refused",) if method.upper() in writes else ()
+            kinds = (*kinds, "unauthorized", *write, *cross, "host-not-allowed", "client-limit")
         out[(method, path)] = kinds
     return out
 
@@ -338,6 +368,7 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
             "request-timeout",
             "payload-too-large",
             "mesh-limit",
+            "unsupported-media-type",
             "invalid-input",
             "overloaded",
             "worker-died",
@@ -390,11 +421,14 @@ EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
 _STATUS_TEXT = {
     400: "Malformed body: not JSON, not UTF-8, or a broken multipart form",
     401: "No token, or not one of this service's (only when `GRASP_API_TOKENS` is set)",
-    403: "A read-only token on an operation that needs a read-write one",
+    403: "A read-only token on an operation that needs a read-write one, or another site's "
+    "page (its `Origin` is not allowed)",
     404: "Unknown mesh id, or its stored file was damaged (upload it again)",
     408: "The body did not arrive within `GRASP_BODY_TIMEOUT_S` (the connection is closed)",
     409: "The built-in demo mesh cannot be deleted",
     413: "Body or mesh over the configured limits",
+    415: "An upload's Content-Type is none of the documented ones",
+    421: "The Host header is not a name of this service (`GRASP_ALLOWED_HOSTS`)",
     422: "Invalid values (the problem's `field` names the offending one)",
     429: "This client already has `GRASP_CLIENT_CONCURRENCY` requests waiting or running "
     "(retry after `Retry-After`)",

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import ipaddress
+import re
 from typing import Annotated, Any
 from urllib.parse import urlsplit
 
@@ -72,6 +73,10 @@ class Settings(BaseSettings):
         the first byte of a further request on it); beyond it: 408 and the connection is closed.
     body_timeout_s : float
         Seconds a request's body may take to arrive, from its first read; beyond it: 408.
+    allowed_hosts : tuple of str
+        Host names (the ``Host`` header, without its port) requests may use, comma-separated,
+        or ``*`` for any; empty (the default): ``localhost``, ``127.0.0.1``, ``::1`` and
+        ``host`` unless it is 0.0.0.0 or :: (:mod:`service.guard`). Other names: 421.
     trusted_proxies : tuple of str
         Addresses or networks (``10.0.0.0/8``) of reverse proxies whose ``X-Forwarded-For``
         and ``X-Forwarded-Proto`` headers are believed, comma-separated, or ``*``; empty (the
@@ -132,6 +137,30 @@ class Settings(BaseSettings):
     header_timeout_s: float = Field(10.0, gt=0, le=3600)
     body_timeout_s: float = Field(60.0, gt=0, le=24 * 3600)
     trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()
+    allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _hosts(cls, value: Any) -> tuple[str, ...]:
+        """``GRASP_ALLOWED_HOSTS="lab-pc, lab-pc.example.org, 192.168.1.20"``: names or
+        addresses (IPv6 with or without brackets), or ``*``."""
+        items = value.split(",") if isinstance(value, str) else list(value or ())
+        hosts = [str(item).strip().lower() for item in items if str(item).strip()]
+        if "*" in hosts:
+            if len(hosts) > 1:
+                raise ValueError("allowed_hosts: '*' allows every name; give it alone")
+            return ("*",)
+        out = []
+        for host in hosts:
+            name = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+            is_name = re.fullmatch(r"[a-z0-9]([a-z0-9.-]*[a-z0-9])?\.?", name) is not None
+            if not (is_name or _is_ip(name)):
+                raise ValueError(
+                    "allowed_hosts: expected host names or addresses without a port or scheme "
+                    f"(like 'lab-pc' or '192.168.1.20'), or '*'; got {host!r}"
+                )
+            out.append(name.rstrip("."))
+        return tuple(dict.fromkeys(out))
 
     @field_validator("trusted_proxies", mode="before")
     @classmethod
@@ -152,3 +181,11 @@ class Settings(BaseSettings):
                     f"'10.0.0.0/8', or '*'; got {proxy!r}"
                 ) from None
         return tuple(dict.fromkeys(proxies))
+
+
+def _is_ip(text: str) -> bool:
+    try:
+        ipaddress.ip_address(text)
+    except ValueError:
+        return False
+    return True

@@ -4,6 +4,7 @@ query is certified by ray shooting alone."""
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -11,6 +12,12 @@ import numpy as np
 import pytest
 
 from planner.geometry.objects import box602, icosphere642, torus1225
+
+#: the in-process apps are called through Starlette's TestClient, whose requests say
+#: ``Host: testserver``: a name the service allows only when told (GRASP_ALLOWED_HOSTS,
+#: service/guard.py). tests/live_server.py starts real servers without it (their default).
+TEST_CLIENT_HOSTS = "testserver,localhost,127.0.0.1,::1"
+os.environ.setdefault("GRASP_ALLOWED_HOSTS", TEST_CLIENT_HOSTS)
 
 
 def _arrays(mesh):  # type: ignore[no-untyped-def]

@@ -114,6 +114,7 @@ def start_server(
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="grasp-server-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     full_env = dict(os.environ)
+    full_env.pop("GRASP_ALLOWED_HOSTS", None)  # conftest's TestClient name: a real default here
     full_env.setdefault("GRASP_POOL_SIZE", "2")
     full_env.setdefault("GRASP_STORE_DIR", str(log_dir / "meshes"))
     full_env["PYTHONUNBUFFERED"] = "1"

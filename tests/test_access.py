@@ -314,7 +314,9 @@ def test_the_document_declares_the_bearer_scheme(client: TestClient) -> None:
                 )
                 statuses = set(op["responses"])
                 assert {"401", "429"} <= statuses, (method, path)
-                assert ("403" in statuses) == requires_write(method, path)
+                forbidden = op["responses"].get("403", {}).get("content", {})
+                examples = next(iter(forbidden.values()), {}).get("examples", {})
+                assert ("read-only-token" in examples) == requires_write(method, path)
             else:
                 assert "security" not in op, (method, path)
     assert "### Access" in doc["info"]["description"]
@@ -790,7 +792,7 @@ def _half_sent(port: int, token: str) -> socket.socket:
     """A connection whose upload is in flight: headers and part of the body sent."""
     s = socket.create_connection(("127.0.0.1", port), timeout=30)
     s.sendall(
-        b"POST /v1/meshes HTTP/1.1\r\nhost: x\r\ncontent-type: model/obj\r\n"
+        b"POST /v1/meshes HTTP/1.1\r\nhost: 127.0.0.1\r\ncontent-type: model/obj\r\n"
         + f"authorization: Bearer {token}\r\ncontent-length: 100000\r\n\r\nv 0 0 0\n".encode()
     )
     return s

@@ -26,7 +26,8 @@ from service import bodies
 from service.access import AccessConfigError, read_tokens
 from service.app import create_app
 from service.connections import proxy_options
-from service.models import DEMO_PLAN, INLINE_FACES, INLINE_VERTICES
+from service.guard import allowed_hosts
+from service.models import DEMO_PLAN, INLINE_FACES, INLINE_VERTICES, UPLOAD_OBJ_EXAMPLE
 from service.problems import PROBLEM_TYPES
 from service.settings import Settings
 from tests.live_server import ROOT, LiveServer, start_server
@@ -364,3 +365,100 @@ def test_health_answers_while_a_json_body_is_being_parsed(
     assert threads and threads[0] is not threading.main_thread()
     (answer,) = answers
     assert answer.status_code == 422 and answer.json()["field"] == "friction"
+
+
+# -- 3: other sites' pages: cross-site writes, DNS rebinding, content types --------------------
+
+EVIL = "http://evil.example"
+
+
+@pytest.fixture(scope="module")
+def default_hosts() -> Iterator[TestClient]:
+    """The app with the default GRASP_ALLOWED_HOSTS (not the suite's TestClient name), called
+    as http://127.0.0.1:8000."""
+    app = create_app(Settings(pool_size=1, allowed_hosts=()))
+    with TestClient(app, base_url="http://127.0.0.1:8000") as c:
+        yield c
+
+
+def _upload(c: TestClient, **headers: str) -> Any:
+    return c.post(
+        "/v1/meshes", files={"file": ("cube.obj", UPLOAD_OBJ_EXAMPLE.encode())}, headers=headers
+    )
+
+
+def test_a_host_that_is_not_the_services_is_refused(default_hosts: TestClient) -> None:
+    c = default_hosts
+    r = c.get("/v1/meshes/demo", headers={"host": "evil.example:8000"})
+    assert r.status_code == 421 and r.json() == PROBLEM_TYPES["host-not-allowed"].example()
+    for path in ("/docs", "/openapi.json", "/viewer", "/metrics", "/v1/meshes"):
+        assert c.get(path, headers={"host": "evil.example"}).status_code == 421, path
+    assert _upload(c, host="evil.example:8000").status_code == 421
+    for path in ("/healthz", "/readyz"):  # probes may use any name
+        assert c.get(path, headers={"host": "10.1.2.3:8000"}).status_code == 200
+    for host in ("127.0.0.1:8000", "localhost:8000", "LOCALHOST", "[::1]:8000", "localhost."):
+        assert c.get("/v1/meshes/demo", headers={"host": host}).status_code == 200, host
+
+
+def test_the_allowed_hosts_default_and_setting() -> None:
+    assert allowed_hosts((), "127.0.0.1") == ("localhost", "127.0.0.1", "::1")
+    assert allowed_hosts((), "192.168.1.20") == ("localhost", "127.0.0.1", "::1", "192.168.1.20")
+    assert allowed_hosts((), "0.0.0.0") == ("localhost", "127.0.0.1", "::1")
+    assert Settings(allowed_hosts="Lab-PC, [::1]").allowed_hosts == ("lab-pc", "::1")
+    for bad in ("http://lab-pc", "lab-pc:8000", "a b"):
+        with pytest.raises(ValueError, match="allowed_hosts: expected host names"):
+            Settings(allowed_hosts=bad)
+    app = create_app(Settings(pool_size=1, preload_demo=False, allowed_hosts="lab-pc"))
+    with TestClient(app, base_url="http://lab-pc:8000") as c:
+        assert c.get("/v1/meshes").status_code == 200
+        assert c.get("/v1/meshes", headers={"host": "127.0.0.1"}).status_code == 421
+    with TestClient(create_app(Settings(pool_size=1, preload_demo=False, allowed_hosts="*"))) as c:
+        assert c.get("/v1/meshes", headers={"host": "anything.example"}).status_code == 200
+
+
+def test_another_sites_page_cannot_write(default_hosts: TestClient) -> None:
+    """A form post from another site (multipart needs no preflight) is refused, whether the
+    browser says so by ``Origin`` or only by ``Sec-Fetch-Site``; the service's own pages
+    (same origin) and programs (no such header) may write."""
+    c = default_hosts
+    refused = _upload(c, origin=EVIL)
+    assert refused.status_code == 403, refused.text
+    assert refused.json() == {
+        **PROBLEM_TYPES["cors-refused"].example(),
+        "detail": f"the origin {EVIL!r} is not allowed (GRASP_CORS_ORIGINS)",
+    }
+    site = _upload(c, **{"sec-fetch-site": "cross-site"})
+    assert site.status_code == 403 and site.json()["field"] == "sec-fetch-site", site.text
+    assert _upload(c, **{"sec-fetch-site": "same-site"}).status_code == 403
+    assert _upload(c, origin="null").status_code == 403
+    assert _upload(c, origin="http://127.0.0.1:8001").status_code == 403  # another port
+    assert c.delete("/v1/meshes/demo", headers={"origin": EVIL}).status_code == 403
+    assert c.post("/v1/plan", json=DEMO_PLAN, headers={"origin": EVIL}).status_code == 403
+    # reads stay readable (the browser hides the answer from the page unless CORS allows it)
+    assert c.get("/v1/meshes/demo", headers={"origin": EVIL}).status_code == 200
+    own = {"origin": "http://127.0.0.1:8000", "sec-fetch-site": "same-origin"}
+    assert _upload(c, **own).status_code == 201
+    assert _upload(c, **{"sec-fetch-site": "none"}).status_code == 201  # typed into the bar
+    assert _upload(c).status_code == 201  # curl, Python, the CLI
+    allowed = Settings(pool_size=1, preload_demo=False, allowed_hosts=(), cors_origins=EVIL)
+    with TestClient(create_app(allowed), base_url="http://127.0.0.1:8000") as lab:
+        assert _upload(lab, origin=EVIL).status_code == 201
+
+
+@pytest.mark.parametrize(
+    "content_type", ["text/plain", "application/x-www-form-urlencoded", "text/html"]
+)
+def test_an_upload_takes_only_the_documented_content_types(
+    default_hosts: TestClient, content_type: str
+) -> None:
+    r = default_hosts.post(
+        "/v1/meshes", content=UPLOAD_OBJ_EXAMPLE, headers={"content-type": content_type}
+    )
+    assert r.status_code == 415, r.text
+    example = PROBLEM_TYPES["unsupported-media-type"].example()
+    assert r.json() == {**example, "detail": example["detail"].replace("text/plain", content_type)}
+    for ok in ("model/obj", "application/octet-stream"):
+        r = default_hosts.post(
+            "/v1/meshes?format=obj", content=UPLOAD_OBJ_EXAMPLE, headers={"content-type": ok}
+        )
+        assert r.status_code == 201, r.text

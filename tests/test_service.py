@@ -225,7 +225,7 @@ def test_delete_mesh(client, box_stl) -> None:  # type: ignore[no-untyped-def]
         ({"content": b"", "headers": {"content-type": "model/stl"}}, "body"),
         ({"content": b"solid x\nnot numbers\n", "headers": {"content-type": "model/stl"}}, "mesh"),
         ({"content": b"\x00" * 300, "headers": {"content-type": "model/stl"}}, "mesh"),
-        ({"content": b"abc", "headers": {"content-type": "image/png"}}, "format"),
+        ({"content": b"abc", "headers": {"content-type": "application/octet-stream"}}, "format"),
         (
             {
                 "content": b"abc",

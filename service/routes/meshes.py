@@ -30,7 +30,6 @@ RAW_TYPES = {
     "application/sla": "stl",
     "application/vnd.ms-pki.stl": "stl",
     "model/obj": "obj",
-    "text/plain": None,
     "application/ply": "ply",
     "model/ply": "ply",
     "model/gltf-binary": "glb",
@@ -214,6 +213,19 @@ async def upload(request: Request, meshes: ResolverDep) -> MeshOut:
     curl --data-binary @mug.stl -H 'content-type: model/stl' http://127.0.0.1:8000/v1/meshes
     ```"""
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if content_type and content_type != "multipart/form-data" and content_type not in RAW_TYPES:
+        # not a mesh's type; text/plain and form-urlencoded are what other sites' pages can
+        # send without asking (service.guard refuses those pages' writes too)
+        raise ProblemError(
+            415,
+            "Unsupported media type",
+            f"the Content-Type {content_type!r} is not one of an upload's: send "
+            "multipart/form-data (the file in a field named 'file') or the file's bytes as "
+            + ", ".join(list(RAW_TYPES)[:-1])
+            + f" or {list(RAW_TYPES)[-1]}",
+            field="content-type",
+            kind="unsupported-media-type",
+        )
     query = (request.query_params.get("format"), request.query_params.get("units"))
     if content_type == "multipart/form-data":
         data, filename, form = await _read_multipart(request)
