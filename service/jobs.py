@@ -12,12 +12,14 @@ caches and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them
 from __future__ import annotations
 
 import functools
+import json
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import trimesh
+from pydantic import BaseModel, ValidationError
 
 from planner.errors import (
     DegenerateContactsError,
@@ -32,7 +34,7 @@ from planner.pipeline.export import heatmap_document
 from planner.pipeline.grasp import evaluate_grasp
 from planner.pipeline.plan import run_plan as plan_of_params
 from planner.pipeline.synthesis import synthesize
-from service.models import GraspsRequest, PlanRequest
+from service.models import ForceClosureRequest, GraspsRequest, MeshArrays, PlanRequest
 from service.workers import JobFailed
 
 #: meshes kept per worker process
@@ -240,6 +242,44 @@ def grasps_job(
     return {"mesh_id": mesh_id, "mesh": mesh, "synthesis": request.to_kwargs(), "threads": threads}
 
 
+#: the request models whose large JSON bodies a worker may decode (service/bodies.py), by name
+BODY_MODELS: dict[str, type[BaseModel]] = {
+    m.__name__: m for m in (PlanRequest, ForceClosureRequest, GraspsRequest)
+}
+
+
+def decode_body(job: dict[str, Any]) -> dict[str, Any]:
+    """Decode and validate a large JSON body (``body``, bytes) as the request model named
+    ``model`` (a key of :data:`BODY_MODELS`), here rather than in the server, where decoding
+    a million inline vertices would hold the GIL, and so the event loop, for seconds. Returns
+    ``request`` (the model, its inline mesh arrays as numpy arrays: they travel back as one
+    buffer each), or ``json_error`` (``msg``, ``pos``), or ``errors`` (pydantic's ``loc``,
+    ``msg``, ``type``)."""
+    model = BODY_MODELS[job["model"]]
+    try:
+        value = json.loads(job["body"])
+    except json.JSONDecodeError as exc:
+        return {"json_error": {"msg": exc.msg, "pos": exc.pos}}
+    except UnicodeDecodeError as exc:
+        return {"json_error": {"msg": str(exc), "pos": 0}}
+    try:
+        request = model.model_validate(value)
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False, include_input=False, include_context=False)
+        return {"errors": [{"loc": e["loc"], "msg": e["msg"], "type": e["type"]} for e in errors]}
+    mesh = getattr(request, "mesh", None)
+    if isinstance(mesh, MeshArrays):  # (checked above: the arrays are the validated lists)
+        # numpy arrays in place of the validated lists (the resolver takes either)
+        fields: dict[str, Any] = {
+            "vertices": np.asarray(mesh.vertices, dtype=np.float64),
+            "faces": np.asarray(mesh.faces, dtype=np.int64),
+            "units": mesh.units,
+        }
+        arrays = MeshArrays.model_construct(**fields)
+        request = request.model_copy(update={"mesh": arrays})
+    return {"request": request}
+
+
 def _start(_: Any) -> None:
     """The workers' start hook: the planner's compiled kernels (a no-op when inherited from
     the fork server, which imported :mod:`service.warmup`)."""
@@ -255,6 +295,7 @@ JOBS: dict[str, Callable[[Any], Any]] = {
         name: _typed(job)
         for name, job in (
             ("batch", batch),
+            ("decode_body", decode_body),
             ("parse_file", parse_file),
             ("parse_arrays", parse_arrays),
             ("plan", run_plan),

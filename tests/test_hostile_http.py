@@ -27,7 +27,13 @@ from service.access import AccessConfigError, read_tokens
 from service.app import create_app
 from service.connections import proxy_options
 from service.guard import allowed_hosts
-from service.models import DEMO_PLAN, INLINE_FACES, INLINE_VERTICES, UPLOAD_OBJ_EXAMPLE
+from service.models import (
+    DEMO_PLAN,
+    INLINE_FACES,
+    INLINE_VERTICES,
+    PLAN_EXAMPLES,
+    UPLOAD_OBJ_EXAMPLE,
+)
 from service.problems import PROBLEM_TYPES
 from service.settings import Settings
 from tests.live_server import ROOT, LiveServer, start_server
@@ -462,3 +468,35 @@ def test_an_upload_takes_only_the_documented_content_types(
             "/v1/meshes?format=obj", content=UPLOAD_OBJ_EXAMPLE, headers={"content-type": ok}
         )
         assert r.status_code == 201, r.text
+
+
+def test_a_large_body_decoded_by_a_worker_gets_the_same_answers(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Bodies over WORKER_BODY_BYTES are decoded and validated in a planning worker: with the
+    threshold at 0 every body goes there, and each answer is the one the thread gives."""
+    cube = PLAN_EXAMPLES["inline-arrays"]["value"]
+    cases = [
+        ("application/json", json.dumps(cube).encode()),
+        ("application/json", json.dumps({**cube, "friction": -1}).encode()),
+        ("application/json", json.dumps({**DEMO_PLAN, "contacts": [], "extra": 1}).encode()),
+        ("application/json", b'{"mesh": {"id": "demo"}, "contacts": [1, 2'),
+        ("application/json", b"\xff\xfe not utf-8"),
+    ]
+
+    def answers() -> list[tuple[int, Any]]:
+        out = []
+        for content_type, body in cases:
+            r = client.post("/v1/plan", content=body, headers={"content-type": content_type})
+            doc = r.json()
+            doc.pop("timings_ms", None)
+            out.append((r.status_code, doc))
+        return out
+
+    in_thread = answers()
+    started = client.app.state.pool.started  # type: ignore[attr-defined]
+    monkeypatch.setattr(bodies, "WORKER_BODY_BYTES", 0)
+    in_worker = answers()
+    assert client.app.state.pool.started - started >= len(cases)  # type: ignore[attr-defined]
+    assert [s for s, _ in in_thread] == [200, 422, 422, 400, 400]
+    assert in_worker == in_thread
