@@ -64,7 +64,8 @@ class BatchReport:
     ``total`` jobs in the manifest; ``ran`` of them run now, ``skipped`` finished before (their
     result file was there), ``failed`` recorded with a problem (now or before); ``seconds`` of
     wall time and ``jobs_per_s`` for the jobs run now; ``out`` the result directory and
-    ``results`` its Parquet file.
+    ``results`` its Parquet file; ``warnings`` what the run says once (defaults that no job
+    of the manifest takes, :attr:`service.batch_manifest.Manifest.warnings`).
     """
 
     out: Path
@@ -77,6 +78,7 @@ class BatchReport:
     failed: int
     seconds: float
     interrupted: bool = False
+    warnings: tuple[str, ...] = ()
 
     @property
     def jobs_per_s(self) -> float:
@@ -355,6 +357,15 @@ def read_manifest(
     """The jobs of ``manifest``: a JSON Lines file, or entries (dicts, a first one may be
     ``{"defaults": ...}``) whose relative paths are relative to ``base_dir`` (default: the
     file's directory, or the working directory)."""
+    return _reader(manifest, base_dir, settings).jobs
+
+
+def _reader(
+    manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
+    base_dir: str | os.PathLike[str] | None,
+    settings: Settings | None,
+) -> Manifest:
+    """The manifest read (its jobs and its warnings); see :func:`read_manifest`."""
     cfg = settings or Settings()
     store_dir = cfg.store_dir
     if store_dir is None:  # as `serve` does: the user's data directory, if there is one
@@ -368,11 +379,12 @@ def read_manifest(
         except (OSError, UnicodeDecodeError) as exc:
             raise InputError("manifest", f"cannot read {str(path)!r}: {exc}") from None
         reader = Manifest(Path(base_dir or path.resolve().parent), cfg.max_mesh_faces, store_dir)
-        return reader.read_lines(text.splitlines())
+        reader.read_lines(text.splitlines())
+        return reader
     reader = Manifest(Path(base_dir or Path.cwd()), cfg.max_mesh_faces, store_dir)
     for number, entry in enumerate(manifest, start=1):
         reader.add(dict(entry), number, first=number == 1)
-    return reader.jobs
+    return reader
 
 
 def _sort_out(
@@ -499,7 +511,12 @@ def run_batch(
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stream = progress_stream if progress_stream is not None else (None if quiet else sys.stderr)
-    jobs = read_manifest(manifest, base_dir, cfg)
+    reader = _reader(manifest, base_dir, cfg)
+    jobs = reader.jobs
+    warnings = tuple(reader.warnings)
+    if stream is not None:
+        for w in warnings:
+            print(f"[batch] warning: {w}", file=stream, flush=True)
     types = {name: t for name, t in job_types().items() if isinstance(t, JobType)}
     engine = _engine(ray, workers, cfg, deadline_s)
 
@@ -553,6 +570,7 @@ def run_batch(
             failed=failed,
             seconds=seconds,
             interrupted=interrupted,
+            warnings=warnings,
         )
     if interrupted:
         raise BatchInterrupted(report)

@@ -10,8 +10,11 @@ A ``plan`` line is a ``POST /v1/plan`` body (:class:`service.models.PlanRequest`
 line a ``POST /v1/grasps`` body (whole-grasp synthesis, where this version has it), plus
 ``"job"``. ``mesh`` may also be ``{"path": FILE or GLOB, "units": "m", "format": ...}``: a glob
 makes one job per file; relative paths are relative to the manifest's directory; the format
-comes from the extension unless given. Defaults are merged into every line, dictionaries key by
-key (``{"finger": {"radius": 0.004}}`` and a line's ``{"finger": {"length": 0.02}}`` give both).
+comes from the extension unless given. Defaults are merged into every line whose job type
+takes them (a key of its request model: ``top_k`` into ``plan`` lines, not into ``grasps``
+lines), dictionaries key by key (``{"finger": {"radius": 0.004}}`` and a line's ``{"finger":
+{"length": 0.02}}`` give both); a default that no job of the manifest takes is one warning for
+the run (:attr:`Manifest.warnings`), not a failure of every job.
 
 Every line becomes one or more :class:`Job`: validated as the REST API validates its body, with
 a content hash of the job type, the mesh's content (a file's bytes, an inline mesh's arrays, a
@@ -180,6 +183,8 @@ class Manifest:
         self.types = job_types()
         self.jobs: list[Job] = []
         self._defaults: dict[str, Any] = {}
+        self._defaults_line = 0
+        self._taken: set[str] = set()  # default keys some job took
         self._hashes: dict[str, str] = {}  # file path -> sha256 (a file globbed twice)
 
     # -- reading ------------------------------------------------------------------------------
@@ -231,6 +236,7 @@ class Manifest:
                 )
             else:
                 self._defaults = value["defaults"]
+                self._defaults_line = number
             return
         if not isinstance(value, dict):
             self._fail(
@@ -243,20 +249,45 @@ class Manifest:
                 ),
             )
             return
-        entry = _merge(self._defaults, value)
-        kind = entry.pop("job", "plan")
+        kind = value.get("job", self._defaults.get("job", "plan"))
         jt = self.types.get(kind) if isinstance(kind, str) else None
         if not isinstance(jt, JobType):
             why = (
                 jt if isinstance(jt, str) else f"expected one of {sorted(self.types)}; got {kind!r}"
             )
+            entry = {k: v for k, v in value.items() if k != "job"}
             self._fail(number, entry, problem_doc("invalid-input", f"job: {why}", "job"), kind)
             return
+        entry = _merge(self._defaults_for(jt), value)
+        entry.pop("job", None)
         mesh = entry.get("mesh")
         if isinstance(mesh, dict) and "path" in mesh:
             self._add_paths(jt, entry, mesh, number)
         else:
             self._add_one(jt, entry, number)
+
+    def _defaults_for(self, jt: JobType) -> dict[str, Any]:
+        """The defaults that ``jt`` takes (the keys of its request model), noted as taken."""
+        fields = set(jt.request.model_fields)
+        mine = {k: v for k, v in self._defaults.items() if k in fields}
+        self._taken.update(mine)
+        return mine
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the run should say once: the defaults that no job of the manifest took."""
+        unused = sorted(set(self._defaults) - self._taken - {"job"})
+        if not unused:
+            return []
+        takes = "; ".join(
+            f"{name} takes {', '.join(sorted(t.request.model_fields))}"
+            for name, t in sorted(self.types.items())
+            if isinstance(t, JobType)
+        )
+        return [
+            f"defaults (line {self._defaults_line}): {', '.join(unused)} taken by no job of "
+            f"this manifest, ignored ({takes})"
+        ]
 
     # -- one job ------------------------------------------------------------------------------
 

@@ -8,6 +8,7 @@ Ray runs in this process with ``ray.init(num_cpus=2)`` (the ``ray_session`` fixt
 from __future__ import annotations
 
 import base64
+import io
 import json
 import os
 import signal
@@ -622,3 +623,32 @@ def test_the_readme_batch_example_runs_as_shown(tmp_path: Path) -> None:
         timeout=600,
     )
     assert "5 jobs: 0 run, 5 done before" in again.stderr, again.stderr
+
+
+def test_defaults_go_to_the_jobs_that_take_them(tmp_path: Path) -> None:
+    """A defaults line with a plan option (``top_k``) and one both take (``cone_edges``): the
+    plan job gets both, the grasps job only what it takes and runs; a default that no job
+    takes is one warning for the run, not a failure per job."""
+    lines = [
+        {"defaults": {"top_k": 2, "cone_edges": 6, "frobnicate": 1}},
+        {"job": "plan", "mesh": {"id": "demo"}, "contacts": DEMO["contacts"]},
+        {"job": "grasps", "mesh": {"id": "demo"}, "fingers": 4, "count": 2, "attempts": 2},
+        {"job": "grasps", "mesh": {"id": "demo"}, "fingers": 3, "count": 1, "attempts": 1},
+    ]
+    manifest = tmp_path / "m.jsonl"
+    manifest.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    plan, *grasps = read_manifest(manifest, settings=Settings(store_dir=""))
+    assert plan.problem is None and plan.request is not None
+    assert plan.request["top_k"] == 2 and plan.request["cone_edges"] == 6
+    for job in grasps:
+        assert job.kind == "grasps" and job.problem is None, job.problem
+        assert job.request is not None and job.request["cone_edges"] == 6
+        assert "top_k" not in job.request
+    stream = io.StringIO()
+    report = run_batch(
+        manifest, tmp_path / "out", workers=1, progress_stream=stream, settings=Settings()
+    )
+    assert report.failed == 0 and report.ran == 3
+    assert len(report.warnings) == 1
+    assert "frobnicate" in report.warnings[0] and "top_k" not in report.warnings[0].split("(")[0]
+    assert stream.getvalue().count("[batch] warning: defaults (line 1): frobnicate") == 1
