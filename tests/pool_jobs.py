@@ -35,9 +35,39 @@ def pid(job: dict[str, Any]) -> dict[str, Any]:
     return {"pid": os.getpid()}
 
 
+class StepClock:
+    """A clock that advances ``step`` seconds at each reading (see
+    :func:`planner.synthesize`'s ``clock``): a time budget runs out after the same work on any
+    machine."""
+
+    def __init__(self, step: float) -> None:
+        self.step, self.now = step, 0.0
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
+def grasps_on_a_step_clock(job: dict[str, Any]) -> dict[str, Any]:
+    """The ``grasps`` job of :mod:`service.jobs`, its time budget read from a clock that
+    advances 0.5 s a reading."""
+    from service.jobs import _mesh
+    from service.jobs import synthesize as synthesize_
+
+    info = _mesh(job["mesh_id"], job["mesh"])
+    result = synthesize_(
+        info, **job["synthesis"], threads=job.get("threads", 1), clock=StepClock(0.5)
+    )
+    return result.to_dict()
+
+
 JOBS: dict[str, Callable[[Any], Any]] = {
     **SERVICE_JOBS,
     "sleep": sleep,
     "allocate": allocate,
     "pid": pid,
 }
+
+#: the production table with ``grasps`` on a step clock
+STEPPED_TABLE = "pool_jobs:STEPPED_JOBS"
+STEPPED_JOBS: dict[str, Callable[[Any], Any]] = {**JOBS, "grasps": grasps_on_a_step_clock}

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import trimesh
 from fastapi.testclient import TestClient
+from pool_jobs import STEPPED_TABLE
 
 from planner.closure.classic import hull_force_closure
 from planner.closure.wrenches import primitive_wrenches
@@ -198,14 +199,17 @@ def test_an_impossible_table_is_200_with_no_grasp_and_a_warning(client: TestClie
 
 def test_the_budget_is_capped_to_fit_the_request_deadline() -> None:
     """A budget longer than the deadline would end in a 504 with nothing: it is cut to 80% of
-    the deadline and the grasps found by then are answered, with warnings saying both."""
-    with TestClient(create_app(Settings(pool_size=1, deadline_s=3.0))) as c:
+    the deadline and the grasps found by then are answered, with warnings saying both. The
+    worker's search reads a clock that advances 0.5 s a reading (pool_jobs.STEPPED_TABLE), so
+    the 24 s run out after the same ~48 readings on any machine, long before the real 30 s."""
+    app = create_app(Settings(pool_size=1, deadline_s=30.0), job_table=STEPPED_TABLE)
+    with TestClient(app) as c:
         body = {**QUICK, "time_budget_s": 100.0, "attempts": 100_000, "count": 5}
         r = c.post("/v1/grasps", json=body)
     assert r.status_code == 200, r.text
     warnings = r.json()["warnings"]
-    assert warnings[0].startswith("time_budget_s 100 s is capped at 2.4 s"), warnings
-    assert any("time budget of 2.4 s ran out" in w for w in warnings), warnings
+    assert warnings[0].startswith("time_budget_s 100 s is capped at 24 s"), warnings
+    assert any("time budget of 24 s ran out" in w for w in warnings), warnings
     assert r.json()["grasps"]
 
 

@@ -30,6 +30,23 @@ MU, M = 0.5, 6
 FINGER = FingerModel(radius=0.004, length=0.03, clearance=0.001)
 
 
+def frozen() -> float:
+    """A clock that never moves: the time budget never runs out (the run ends on its own)."""
+    return 0.0
+
+
+class StepClock:
+    """A clock that advances ``step`` seconds at each reading: the budget runs out after the
+    same work on any machine, however fast or loaded."""
+
+    def __init__(self, step: float) -> None:
+        self.step, self.now = step, 0.0
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
 def _info(mesh: trimesh.Trimesh) -> MeshInfo:
     return mesh_from_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces))
 
@@ -59,6 +76,8 @@ def _run(info: MeshInfo, **kw: Any) -> SynthesisResult:
         "obstacles": [_table(info)],
         "seed": 7,
         "time_budget_s": 120.0,
+        # 1 us a reading: 120 s would take 10^8 readings, so these runs end on their own
+        "clock": StepClock(1e-6),
         **kw,
     }
     return synthesize(info, **args)
@@ -345,6 +364,7 @@ def test_translation_and_scale_leave_the_grasps_unchanged(torus: MeshInfo) -> No
         seed=7,
         attempts=3,
         time_budget_s=120.0,
+        clock=frozen,
     )
     assert [g.candidates.tolist() for g in r.grasps] == [g.candidates.tolist() for g in base.grasps]
     for a, b in zip(r.grasps, base.grasps, strict=True):
@@ -363,6 +383,7 @@ def test_translation_and_scale_leave_the_grasps_unchanged(torus: MeshInfo) -> No
         seed=7,
         attempts=3,
         time_budget_s=120.0,
+        clock=frozen,
     )
     assert [g.candidates.tolist() for g in r.grasps] == [g.candidates.tolist() for g in base.grasps]
     for a, b in zip(r.grasps, base.grasps, strict=True):
@@ -378,12 +399,19 @@ def test_guided_never_fewer_or_worse_than_random_on_one_budget(
     mesh: str, torus: MeshInfo, box: MeshInfo
 ) -> None:
     """Seeded, the same time budget, both searching until it runs out: guided returns at least
-    as many grasps as random, and at every rank one at least as good."""
+    as many grasps as random, and at every rank one at least as good. The budget is read from
+    a clock that advances 4 ms per reading (about 500 readings), the same on any machine."""
     info = torus if mesh == "torus" else box
     out = {}
     for strategy in ("random", "guided"):
         out[strategy] = _run(
-            info, count=5, strategy=strategy, attempts=100_000, time_budget_s=2.0, seed=3
+            info,
+            count=5,
+            strategy=strategy,
+            attempts=100_000,
+            time_budget_s=2.0,
+            seed=3,
+            clock=StepClock(0.004),
         )
         assert out[strategy].budget_exhausted
         assert any("time budget" in w for w in out[strategy].warnings)
@@ -428,6 +456,7 @@ def test_strategies_are_named(results: dict[str, SynthesisResult]) -> None:
         ({"time_budget_s": 0.0}, "time_budget_s"),
         ({"time_budget_s": math.nan}, "time_budget_s"),
         ({"threads": 0}, "threads"),
+        ({"clock": "now"}, "clock"),
         ({"finger": "thick"}, "finger"),
         ({"obstacles": ["table"]}, "obstacles[0]"),
         ({"mesh": "torus.stl"}, "mesh"),
@@ -490,7 +519,8 @@ def test_a_box_obstacle_is_respected(box: MeshInfo) -> None:
 
 
 def test_a_tiny_budget_returns_at_once_with_a_warning(torus: MeshInfo) -> None:
-    r = _run(torus, count=5, attempts=100_000, time_budget_s=0.05)
+    """0.05 s on a clock that moves 10 ms a reading: out of time after a few readings."""
+    r = _run(torus, count=5, attempts=100_000, time_budget_s=0.05, clock=StepClock(0.01))
     assert r.budget_exhausted
     assert any("time budget of 0.05 s ran out" in w for w in r.warnings), r.warnings
     for g in r.grasps:
@@ -579,3 +609,116 @@ def test_soft_fingers_synthesize_and_certify() -> None:
         )
         assert soft.force_closure and soft.value >= hard.value
         assert abs(g.epsilon - soft.value) < 1e-9
+
+
+# ------------------------------------------------------------- a search that keeps looking
+
+
+def _loaf() -> MeshInfo:
+    """A bread roll 18 x 12 x 9 mm of 54 vertices: two poles and 4 rings of 13 points on
+    superellipse sections (exponent 3), the bottom flattened and the top domed."""
+    rings, seg, ext, p = 6, 13, np.array([0.075, 0.048, 0.04]) * 0.25, 3.0
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.asarray(np.sign(x) * np.abs(x) ** (2 / p))
+
+    th = np.linspace(0, np.pi, rings)[1:-1]
+    ph = np.linspace(0, 2 * np.pi, seg, endpoint=False)
+    t, q = np.repeat(th, seg), np.tile(ph, len(th))
+    ring = np.column_stack([f(np.sin(t)) * f(np.cos(q)), f(np.sin(t)) * f(np.sin(q)), f(np.cos(t))])
+    v = np.vstack([[0.0, 0.0, 1.0], ring, [0.0, 0.0, -1.0]])
+    v[:, 2] = np.where(v[:, 2] > 0, 1.1 * v[:, 2], np.maximum(v[:, 2], -0.7))
+    faces = [[0, 1 + j, 1 + (j + 1) % seg] for j in range(seg)]
+    for r in range(rings - 3):
+        a, b = 1 + r * seg, 1 + (r + 1) * seg
+        for j in range(seg):
+            faces += [
+                [a + j, b + j, b + (j + 1) % seg],
+                [a + j, b + (j + 1) % seg, a + (j + 1) % seg],
+            ]
+    last, a = len(v) - 1, 1 + (rings - 3) * seg
+    faces += [[last, a + (j + 1) % seg, a + j] for j in range(seg)]
+    mesh = trimesh.Trimesh(v * ext / 2, np.array(faces), process=False)
+    trimesh.repair.fix_normals(mesh)
+    return _info(mesh)
+
+
+@pytest.fixture(scope="module")
+def loaf() -> MeshInfo:
+    info = _loaf()
+    assert len(info.mesh.vertices) == 54 and info.mesh.is_watertight
+    return info
+
+
+LOAF = {"fingers": 4, "count": 10, "friction": 0.6, "cone_edges": 6, "seed": 0}
+LOAF_FINGER = FingerModel(radius=0.004, length=0.03)
+
+
+def test_the_search_goes_on_until_it_holds_count(loaf: MeshInfo) -> None:
+    """Issue 21: the 20 planned starts give 9 distinct grasps of the 10 asked for (what the
+    search returned before, with most of its budget left: the same run with ``attempts=20``
+    shows it); without ``attempts`` it goes on with new starts until it holds 10."""
+    kw = {**LOAF, "finger": LOAF_FINGER, "min_separation": 0.00487, "clock": frozen}
+    planned = synthesize(loaf, **kw, attempts=20)
+    assert len(planned.grasps) == 9 and planned.ended_by == "attempts"
+    assert planned.warnings == (
+        "found 9 of the 10 grasps asked for, pairwise more than 0.00487 m apart: the 20 "
+        "attempts asked for were made (more may find more)",
+    )
+    r = synthesize(loaf, **kw)
+    assert len(r.grasps) == 10 and r.ended_by == "count" and r.warnings == ()
+    assert r.attempts == 20 and r.attempts_made > 20
+    for a, b in itertools.combinations(r.grasps, 2):
+        assert grasp_distance(a.points, b.points) > 0.00487
+    for g in r.grasps:
+        w = primitive_wrenches(g.points, g.normals, 0.6, 6, loaf.center_of_mass, loaf.torque_scale)
+        assert hull_force_closure(w.reshape(-1, 6)).force_closure
+    # seeded: the same call gives the same grasps
+    again = synthesize(loaf, **kw)
+    assert [g.candidates.tolist() for g in again.grasps] == [
+        g.candidates.tolist() for g in r.grasps
+    ]
+
+
+@pytest.mark.parametrize("strategy", ["guided", "random"])
+def test_a_search_with_nothing_left_says_so(loaf: MeshInfo, strategy: str) -> None:
+    """Fingers 5.5 mm thick on the roll: contacts must be 11 mm apart, so few sets of
+    candidates can start a search; the search tries every one and says that none is left.
+    A brute force over all 316,251 sets of 4 vertices (the contacts apart, the fingers clear
+    of each other and of the object, the hull test) finds exactly the grasps returned."""
+    finger = FingerModel(radius=0.0055, length=0.03)
+    r = synthesize(loaf, **{**LOAF, "count": 100}, finger=finger, strategy=strategy, clock=frozen)
+    assert r.ended_by == "exhausted" and not r.budget_exhausted
+    k = 4 if strategy == "guided" else 3
+    v = np.asarray(loaf.mesh.vertices)
+    vn = np.asarray(loaf.mesh.vertex_normals)
+
+    def apart(k: int) -> list[tuple[int, ...]]:
+        return [
+            c
+            for c in itertools.combinations(range(len(v)), k)
+            if all(np.linalg.norm(v[i] - v[j]) >= 0.011 for i, j in itertools.combinations(c, 2))
+        ]
+
+    assert len(r.warnings) == 1, r.warnings
+    assert r.warnings[0].endswith(
+        f"all {len(apart(k))} sets of {k} candidates with contacts at least 0.011 m apart were "
+        "tried: none is left"
+    )
+    truth = set()
+    for c in apart(4):
+        idx = list(c)
+        w = primitive_wrenches(v[idx], vn[idx], 0.6, 6, loaf.center_of_mass, loaf.torque_scale)
+        if not hull_force_closure(w.reshape(-1, 6)).force_closure:
+            continue
+        free = all(
+            check_fingers(
+                loaf, v[[j for j in idx if j != i]], vn[[j for j in idx if j != i]],
+                v[i : i + 1], vn[i : i + 1], finger,
+            ).collision_free[0]
+            for i in idx
+        )  # fmt: skip
+        if free:
+            truth.add(tuple(sorted(idx)))
+    assert 0 < len(truth) < 100
+    assert {tuple(sorted(g.candidates.tolist())) for g in r.grasps} == truth

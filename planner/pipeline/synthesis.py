@@ -42,8 +42,20 @@ location completes force closure).
 
 What each part is worth is measured by ``bench/synthesis.py`` (README).
 
-Both strategies end after ``attempts`` draws or starts, or when ``time_budget_s`` runs out
-(then with a warning: the answer depends on the machine's speed, not only on the seed).
+What ends a search
+------------------
+Both strategies plan ``attempts`` draws or starts (default ``2 * count``). Given explicitly,
+that is also the most they make. Not given, a search that holds fewer than ``count`` grasps
+after them goes on with draws or starts never tried before (the guided ones taken as they are,
+not climbed on the bounds, and climbed by exact moves only while they stay more than
+``min_separation`` from every other held grasp, so each one that is force closure adds a grasp)
+until it holds ``count``. When the free candidates make at most ``_ENUMERABLE`` sets of n (n-1
+for random), those sets are listed (in a seeded order) and taken in turn, so a search can also
+end because every set that could start it was tried: none is left (the same list is used when
+random draws find no fingers clear of each other). Whatever the attempts, the search stops when
+``time_budget_s`` runs out, read from ``clock`` (then with a warning: the answer depends on the
+machine's speed, not only on the seed). :attr:`SynthesisResult.ended_by` says which of these
+ended it, and a search that returns fewer than ``count`` grasps says why in a warning.
 
 Each returned grasp carries its Ferrari-Canny L1 epsilon, the exact-test margin and a
 certificate (:func:`planner.verify_certificate`) with one finger playing the n-th (any finger
@@ -53,10 +65,11 @@ coefficient at which the grasp still holds (the same at every finger), and its c
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -161,6 +174,11 @@ _FRICTION_STEPS = 12
 _MAX_REJECTED = 20_000
 #: seconds kept back from the budget per requested grasp for its details
 _DETAIL_RESERVE_S = 0.02
+#: the search beyond the planned attempts lists every set of free candidates (and can then say
+#: when none is left) when there are at most this many
+_ENUMERABLE = 400_000
+#: how a search ended (:attr:`SynthesisResult.ended_by`)
+ENDINGS = ("attempts", "count", "budget", "exhausted", "crowded", "no_candidates")
 
 
 @dataclass(frozen=True)
@@ -284,9 +302,18 @@ class SynthesisResult:
         Candidates generated, and those on which a finger is clear of the obstacles (the finger
         against the object is checked for the candidates the search considers).
     attempts, attempts_made : int
-        Draws or starts allowed, and made.
+        Draws or starts planned (``attempts``, or ``2 * count`` by default), and made: more
+        than planned when ``attempts`` was not given and fewer than ``count`` grasps were held
+        after them (the search goes on).
     budget_exhausted : bool
         The time budget ended the search (the answer then depends on the machine's speed).
+    ended_by : str
+        What ended the search, one of :data:`ENDINGS`: ``"attempts"`` (the planned attempts
+        were made and, unless ``attempts`` was given, ``count`` grasps were held), ``"count"``
+        (``count`` grasps held after going on beyond the planned attempts), ``"budget"``,
+        ``"exhausted"`` (every set of candidates that could start the search was tried: none
+        is left), ``"crowded"`` (no fingers clear of each other could be drawn),
+        ``"no_candidates"`` (fewer candidates clear of the obstacles than fingers).
     timings_ms : mapping str -> float
         ``prepare`` (validation, candidates, obstacles, the bound table), ``search``,
         ``details``, ``total``; ``to_count``: when ``count`` diverse grasps were first held
@@ -318,6 +345,7 @@ class SynthesisResult:
     torsional_friction: float = 0.0
     exact_queries: int = 0
     epsilon_hulls: int = 0
+    ended_by: str = "attempts"
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document the CLI prints (``--json``) and ``POST /v1/grasps`` returns."""
@@ -449,6 +477,9 @@ class _Grasp:
     last: int = -1  # the finger placed last
     alive: bool = True
     facets: IntArray = field(default_factory=lambda: np.zeros((0, 6), dtype=np.intp))
+    # a move that would bring it within the separation of another held grasp is not made (the
+    # grasps started beyond the planned attempts: each stays a grasp of its own)
+    keep_apart: bool = False
 
 
 class _OutOfTime(Exception):
@@ -481,6 +512,7 @@ class _Search:
         deadline: float,
         tol: Tolerances,
         model: dict[str, Any],
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.pts, self.nrm, self.ids = pts, nrm, ids
         self.mesh = mesh
@@ -494,6 +526,7 @@ class _Search:
         self.finger, self.keep_out, self.sep = finger, keep_out, separation
         self.rng, self.threads, self.executor = rng, threads, executor
         self.deadline, self.tol, self.model = deadline, tol, model
+        self.clock = clock
         self.out_of_time = False
         self.queries = 0
         self.hulls = 0
@@ -519,13 +552,20 @@ class _Search:
         self.pending: list[FloatArray] = []
         self.held: list[_Grasp] = []
         self.made = 0
-        self.t0 = time.perf_counter()
+        # the start sets (sorted rows) tried so far, so that the search beyond the planned
+        # attempts never repeats one
+        self.tried: set[tuple[int, ...]] = set()
+        # set by the search when it can say why it ended early ("crowded", "exhausted"), and
+        # then how many sets it listed (for "exhausted")
+        self.ended = ""
+        self.listed = 0
+        self.t0 = clock()
         self.to_count: float | None = None
 
     # -- clock ----------------------------------------------------------------------------------
 
     def tick(self) -> None:
-        if time.perf_counter() > self.deadline:
+        if self.clock() > self.deadline:
             self.out_of_time = True
             raise _OutOfTime
 
@@ -952,7 +992,7 @@ class _Search:
 
     def note_count(self, count: int) -> None:
         if self.to_count is None and len(self.held) >= count:
-            self.to_count = (time.perf_counter() - self.t0) * 1e3
+            self.to_count = (self.clock() - self.t0) * 1e3
 
     # -- sampling -------------------------------------------------------------------------------
 
@@ -979,14 +1019,27 @@ class _Search:
 # strategies
 
 
-def _run_random(s: _Search, count: int, attempts: int) -> list[str]:
-    """The paper's protocol: random non-aligned n-1 fingers, then the exact n-th."""
+def _run_random(s: _Search, count: int, attempts: int, keep_going: bool) -> list[str]:
+    """The paper's protocol: random non-aligned n-1 fingers, then the exact n-th; beyond the
+    ``attempts`` draws (``keep_going``) new sets of n-1 while fewer than ``count`` are held."""
     buffer = np.zeros((0, s.n - 1), dtype=np.intp)
     rejected = 0
-    while s.made < attempts:
+    more: _MoreStarts | None = None
+    listed_only = False  # random draws found nothing clear: the sets come from the list
+    while True:
+        planned = s.made < attempts
+        if not planned and not (keep_going and len(s.held) < count):
+            return []
         s.tick()
         if len(buffer) == 0:
-            buffer = s.random_sets(64, s.n - 1)
+            if planned and not listed_only:
+                buffer = s.random_sets(64, s.n - 1)
+            else:
+                more = more or _MoreStarts(s, s.n - 1)
+                buffer = more.take(64)
+                if len(buffer) == 0 and more.exhaustive:
+                    s.ended, s.listed = "exhausted", more.total
+                    return []
         if len(buffer) and s.set_clear(buffer[0]):
             others, buffer = buffer[0], buffer[1:]
             rejected = 0
@@ -994,16 +1047,83 @@ def _run_random(s: _Search, count: int, attempts: int) -> list[str]:
             buffer = buffer[1:]
             rejected += 1
             if rejected >= _MAX_REJECTED:
-                return [_crowded(s, s.n - 1)]
+                more = more or _MoreStarts(s, s.n - 1)
+                if not more.exhaustive:
+                    s.ended = "crowded"
+                    return [_crowded(s, s.n - 1)]
+                listed_only, rejected = True, 0
             continue
         s.made += 1
+        s.tried.add(_key(others))
         found = s.best_completion(others, 0.0)
         if found is None:
             continue
         c, eps, facets = found
         s.hold(_Grasp(idx=np.append(others, c), eps=eps, last=s.n - 1, facets=facets))
         s.note_count(count)
-    return []
+
+
+def _key(idx: IntArray) -> tuple[int, ...]:
+    """A set of candidate rows as the key of :attr:`_Search.tried` (sorted)."""
+    return tuple(sorted(int(i) for i in idx))
+
+
+def _clear_sets(s: _Search, pool: IntArray, k: int) -> IntArray:
+    """(U, k) int: every set of ``k`` rows of ``pool`` (ascending) whose contacts are pairwise
+    at least the keep-out apart, each row sorted, in lexicographic order."""
+    total = math.comb(len(pool), k)
+    flat = itertools.chain.from_iterable(itertools.combinations(range(len(pool)), k))
+    sets = pool[np.fromiter(flat, dtype=np.intp, count=total * k).reshape(total, k)]
+    ok = np.ones(total, dtype=bool)
+    for a in range(k):
+        for b in range(a + 1, k):
+            gap = np.linalg.norm(s.pts[sets[:, a]] - s.pts[sets[:, b]], axis=1)
+            ok &= gap >= s.keep_out
+    return np.asarray(sets[ok], dtype=np.intp)
+
+
+class _MoreStarts:
+    """Sets of ``k`` candidates for the search beyond the planned attempts, none tried before.
+
+    When the free candidates make at most :data:`_ENUMERABLE` sets of ``k``, every set whose
+    contacts keep the keep-out apart is listed once (in a seeded order) and taken in turn: when
+    the list is used up, every set that could start the search has been tried (the others have
+    a finger that collides or contacts too close) and :attr:`exhaustive` lets the search say
+    that none is left. With more, seeded random draws skip the sets already tried."""
+
+    def __init__(self, s: _Search, k: int) -> None:
+        self.s, self.k = s, k
+        self.listed: IntArray | None = None
+        self.next = 0
+        self.total = 0
+        pool = np.sort(s.pool)
+        if math.comb(len(pool), k) <= _ENUMERABLE:
+            sets = _clear_sets(s, pool, k)
+            self.listed = sets[s.rng.permutation(len(sets))]
+            self.total = len(sets)
+
+    @property
+    def exhaustive(self) -> bool:
+        """Every set is listed (then an empty :meth:`take` means none is left)."""
+        return self.listed is not None
+
+    def take(self, size: int) -> IntArray:
+        """Up to ``size`` sets (size, k) not tried yet."""
+        s, k = self.s, self.k
+        out: list[IntArray] = []
+        if self.listed is not None:
+            while self.next < len(self.listed) and len(out) < size:
+                row = self.listed[self.next]
+                self.next += 1
+                if _key(row) not in s.tried:
+                    out.append(row)
+        else:
+            sets = s.random_sets(size * _SETS_PER_START, k)
+            if len(sets):
+                sets = np.unique(np.sort(sets, axis=1), axis=0)
+                sets = sets[s.rng.permutation(len(sets))]
+                out = [row for row in sets if _key(row) not in s.tried][:size]
+        return np.asarray(out, dtype=np.intp).reshape(-1, k)
 
 
 def _crowded(s: _Search, k: int) -> str:
@@ -1059,12 +1179,13 @@ def _proxy_climb(s: _Search, idx: IntArray) -> IntArray:
     return idx
 
 
-def _realize(s: _Search, idx: IntArray) -> _Grasp | None:
-    """A force-closure grasp from a start: the start itself when it is force closure, otherwise
-    the best repair of one finger by an exact n-th finger query (fingers tried in turn)."""
+def _realize(s: _Search, idx: IntArray, climb: bool = True) -> _Grasp | None:
+    """A force-closure grasp from a start (climbed on the bounds first when ``climb``): the
+    start itself when it is force closure, otherwise the best repair of one finger by an exact
+    n-th finger query (fingers tried in turn)."""
     if not s.set_clear(idx):
         return None
-    if _PROXY_ROUNDS:
+    if _PROXY_ROUNDS and climb:
         idx = _proxy_climb(s, idx)
     values, facets = s.epsilons(idx[None])
     eps = float(values[0])
@@ -1083,7 +1204,8 @@ def _realize(s: _Search, idx: IntArray) -> _Grasp | None:
 
 def _improve(s: _Search, g: _Grasp) -> None:
     """One move: the next finger not known to be stable is taken off and put back where the
-    others allow the highest epsilon (a new location only when epsilon rises)."""
+    others allow the highest epsilon (a new location only when epsilon rises; for a grasp that
+    keeps apart, only when it stays more than the separation from every other held grasp)."""
     while g.turn in g.stable:
         g.turn = (g.turn + 1) % s.n
     i = g.turn
@@ -1096,8 +1218,12 @@ def _improve(s: _Search, g: _Grasp) -> None:
         g.stable.add(i)
         return
     c, eps, facets = found
-    g.idx = g.idx.copy()
-    g.idx[i] = c
+    idx = g.idx.copy()
+    idx[i] = c
+    if g.keep_apart and any(h is not g and s.close(idx, h.idx) for h in s.held):
+        g.stable.add(i)
+        return
+    g.idx = idx
     g.eps = eps
     g.facets = facets
     g.stable = {i}
@@ -1105,30 +1231,59 @@ def _improve(s: _Search, g: _Grasp) -> None:
     s.hold(g)
 
 
-def _run_guided(s: _Search, count: int, attempts: int) -> list[str]:
+def _run_guided(s: _Search, count: int, attempts: int, keep_going: bool) -> list[str]:
     """Promising starts, each climbed by exact n-th finger moves until no finger can improve
     or it falls out of the best ``count`` (see the module docstring); ``count`` grasps are in
-    flight at a time."""
+    flight at a time. Beyond the ``attempts`` starts (``keep_going``), while fewer than
+    ``count`` are held: starts never tried before (:class:`_MoreStarts`), taken as they are
+    and climbed only where they stay apart from the held grasps, until ``count`` are held or
+    none is left. When random draws find no set of fingers clear of each other and the sets
+    can be listed, the starts come from the list from then on (planned or not)."""
     active: deque[_Grasp] = deque()
     starts = np.zeros((0, s.n), dtype=np.intp)
     empty = 0
+    more: _MoreStarts | None = None
+    none_left = False
+    listed_only = False  # random draws found nothing clear: the starts come from the list
     while True:
-        if len(active) < count and s.made < attempts:
+        planned = s.made < attempts
+        beyond = keep_going and not planned and len(s.held) < count
+        if len(active) < count and (planned or beyond) and not none_left:
             if len(starts) == 0:
-                starts = _starts(s, _START_BATCH)
+                if planned and not listed_only:
+                    starts = _starts(s, _START_BATCH)
+                else:
+                    more = more or _MoreStarts(s, s.n)
+                    starts = more.take(_START_BATCH)
+                    if len(starts) == 0 and more.exhaustive:
+                        none_left = True
+                        s.listed = more.total
+                        continue
                 if len(starts) == 0:
                     empty += 1
                     if empty * _START_BATCH * _SETS_PER_START >= _MAX_REJECTED:
-                        return [_crowded(s, s.n)]
+                        more = more or _MoreStarts(s, s.n)
+                        if not more.exhaustive:
+                            s.ended = "crowded"
+                            return [_crowded(s, s.n)]
+                        listed_only, empty = True, 0
                     continue
             start, starts = starts[0], starts[1:]
+            if (listed_only or not planned) and _key(start) in s.tried:
+                continue
             s.made += 1
-            g = _realize(s, start)
-            if g is not None and s.hold(g):
-                active.append(g)
-                s.note_count(count)
+            s.tried.add(_key(start))
+            listing = listed_only or not planned
+            g = _realize(s, start, climb=not listing)
+            if g is not None:
+                g.keep_apart = listing
+                if s.hold(g):
+                    active.append(g)
+                    s.note_count(count)
             continue
         if not active:
+            if none_left and len(s.held) < count:
+                s.ended = "exhausted"
             return []
         g = active.popleft()
         if not g.alive:
@@ -1308,6 +1463,7 @@ def synthesize(
     threads: int = 1,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> SynthesisResult:
     """Synthesise up to ``count`` whole n-finger force-closure grasps, best first.
 
@@ -1348,19 +1504,28 @@ def synthesize(
         5% of the bounding-box diagonal; 0 allows any two grasps that differ.
     strategy : "guided" or "random"
     attempts : int, optional
-        Starts (guided) or draws of n-1 fingers (random) before the search ends; default
-        ``2 * count``.
+        Starts (guided) or draws of n-1 fingers (random). Given, the search makes at most that
+        many (it bounds the work). Not given, ``2 * count`` are planned, and while fewer than
+        ``count`` grasps are held after them the search goes on with starts or draws never
+        tried before, until ``count`` are held, the time budget runs out, or every set of
+        candidates that could start it has been tried (with few candidates it lists them all).
+        A warning says which of these ended a search that returns fewer than ``count``.
     seed : int
         Seeds the samples, the draws and the bound directions: the same call gives the same
         answer (unless the time budget cuts it short).
     time_budget_s : float
-        Seconds for the whole call, > 0. When it runs out the search stops, what was found is
-        returned, and a warning says so.
+        Seconds for the whole call, > 0, read from ``clock``. When it runs out the search
+        stops, what was found is returned, and a warning says so.
     threads : int
         Threads for the epsilon hulls, 1..64 (the branch-and-bound of a move rarely needs more
         than two hulls, so more threads mostly compute hulls it would have pruned).
     progress : callable (stage: str, elapsed_ms: float) -> None, optional
         Called after ``prepare``, ``search`` and ``details``.
+    clock : callable () -> float, seconds
+        The clock the time budget and the timings are read from (default
+        :func:`time.perf_counter`). A seam for tests: a fake clock that advances a fixed step
+        per reading makes the budget run out after the same work on any machine (and a
+        frozen one never), so a run that hits the budget is reproducible too.
 
     Returns
     -------
@@ -1371,7 +1536,6 @@ def synthesize(
     InputError
         A malformed argument, naming it (``fingers``, ``count``, ``friction``, ``mesh``, ...).
     """
-    clock = Stopwatch(progress)
     a = _checked_args(
         fingers=fingers,
         count=count,
@@ -1388,7 +1552,9 @@ def synthesize(
         seed=seed,
         time_budget_s=time_budget_s,
         threads=threads,
+        clock=clock,
     )
+    watch = Stopwatch(progress, a.clock)
     info = as_mesh_info(mesh)
     sep = _separation(min_separation, float(np.linalg.norm(info.extents)))
     warnings = list(info.warnings)
@@ -1400,20 +1566,20 @@ def synthesize(
     # other) for the cores: small products run ten times slower on a busy machine
     blas = threadpool_limits(limits=1, user_api="blas")
     try:
-        search = _new_search(info, a, rows, sep, clock.t0, executor, tol)
-        clock.stage("prepare")
+        search = _new_search(info, a, rows, sep, watch.t0, executor, tol)
+        watch.stage("prepare")
         warnings += _search(search, a, n_clear)
-        clock.stage("search")
+        watch.stage("search")
         grasps = _details(search, a, warnings)
-        clock.stage("details")
+        watch.stage("details")
     finally:
         blas.restore_original_limits()
         if executor is not None:
             executor.shutdown(wait=True)
 
-    warnings += _closing_warnings(search, a, len(grasps), n_clear, sep)
-    clock.finish()
-    return _result(search, a, info, grasps, warnings, clock.times, n_clear, sep)
+    warnings += _closing_warnings(search, a, len(grasps), sep)
+    watch.finish()
+    return _result(search, a, info, grasps, warnings, watch.times, n_clear, sep)
 
 
 @dataclass(frozen=True)
@@ -1429,11 +1595,13 @@ class _Args:
     samples: int
     strategy: Strategy
     attempts: int
+    keep_going: bool  # attempts not given: go on while fewer than count are held
     seed: int
     budget: float
     threads: int
     finger: FingerModel | None
     obstacles: tuple[Plane | Box, ...]
+    clock: Callable[[], float]
 
 
 def _checked_args(
@@ -1453,6 +1621,7 @@ def _checked_args(
     seed: Any,
     time_budget_s: Any,
     threads: Any,
+    clock: Any,
 ) -> _Args:
     """The one validation of :func:`synthesize`'s arguments (the mesh and ``min_separation``
     aside), in the order the fields are named in errors."""
@@ -1486,9 +1655,11 @@ def _checked_args(
             raise InputError(
                 f"obstacles[{i}]", f"expected a Plane or a Box; got {type(o).__name__}"
             )
+    if not callable(clock):
+        raise InputError("clock", f"expected a callable returning seconds; got {clock!r}")
     return _Args(
-        n, k, mu, m, model, source, n_samples, strategy, n_attempts, seed, budget, n_threads,
-        finger, obs,
+        n, k, mu, m, model, source, n_samples, strategy, n_attempts, attempts is None, seed,
+        budget, n_threads, finger, obs, clock,
     )  # fmt: skip
 
 
@@ -1554,15 +1725,17 @@ def _new_search(
         deadline=t0 + a.budget - reserve,
         tol=tol,
         model=a.model,
+        clock=a.clock,
     )
     search.t0 = t0
     return search
 
 
 def _search(s: _Search, a: _Args, n_clear: int) -> list[str]:
-    """Run the strategy (unless too few candidates are clear of the obstacles) until its
-    attempts or the time budget run out; its warnings."""
+    """Run the strategy (unless too few candidates are clear of the obstacles) until it ends
+    (``s.ended`` says how: one of :data:`ENDINGS`); its warnings."""
     if n_clear < a.fingers:
+        s.ended = "no_candidates"
         return [
             f"only {n_clear} of {len(s.pts)} candidates are clear of the obstacles; "
             f"{a.fingers} fingers need at least {a.fingers}"
@@ -1570,9 +1743,11 @@ def _search(s: _Search, a: _Args, n_clear: int) -> list[str]:
     run = _run_guided if a.strategy == "guided" else _run_random
     out: list[str] = []
     try:
-        out.extend(run(s, a.count, a.attempts))
+        out.extend(run(s, a.count, a.attempts, a.keep_going))
     except _OutOfTime:
-        pass
+        s.ended = "budget"
+    if not s.ended:
+        s.ended = "count" if s.made > a.attempts else "attempts"
     return out
 
 
@@ -1618,23 +1793,44 @@ def _details(s: _Search, a: _Args, warnings: list[str]) -> list[SynthesizedGrasp
     return grasps
 
 
-def _closing_warnings(s: _Search, a: _Args, found: int, n_clear: int, sep: float) -> list[str]:
-    """What the caller should know about how the search ended."""
+def _closing_warnings(s: _Search, a: _Args, found: int, sep: float) -> list[str]:
+    """What the caller should know about how the search ended (``s.ended``)."""
     out = []
     if s.out_of_time:
+        made = (
+            f"{s.made} of {a.attempts} attempts"
+            if s.made <= a.attempts
+            else f"{s.made} attempts ({a.attempts} planned, then more while fewer than "
+            f"{a.count} grasps were held)"
+        )
         out.append(
-            f"the time budget of {a.budget:g} s ran out after {s.made} of {a.attempts} "
-            f"attempts: returning the "
+            f"the time budget of {a.budget:g} s ran out after {made}: returning the "
             f"{found} grasps found so far (the answer now depends on the machine's speed)"
         )
-    if found < a.count and n_clear >= a.fingers:
-        if not found:
-            out.append(f"no force-closure grasp of {a.fingers} collision-free fingers was found")
-        else:
-            out.append(
-                f"found {found} of the {a.count} grasps asked for, pairwise more than "
-                f"{sep:.4g} m apart"
-            )
+    if found >= a.count or s.ended in ("no_candidates", "crowded"):
+        return out  # those two have said why already
+    ended = "count" if a.keep_going and s.ended == "attempts" else s.ended
+    k = a.fingers if a.strategy == "guided" else a.fingers - 1
+    listed = (
+        f"all {s.listed} sets of {k} candidates with contacts at least {s.keep_out:.3g} m apart "
+        "were tried: none is left"
+        if s.listed
+        else f"no {k} candidates have contacts at least {s.keep_out:.3g} m apart: none is left"
+    )
+    why = {
+        "budget": "the time budget ran out first",
+        "attempts": f"the {a.attempts} attempts asked for were made (more may find more)",
+        "exhausted": listed,
+        "count": f"{a.count} were held, but not all of them could be certified",
+    }[ended]
+    if not found:
+        what = f"no force-closure grasp of {a.fingers} collision-free fingers was found"
+        out.append(f"{what}: {why}")
+    else:
+        out.append(
+            f"found {found} of the {a.count} grasps asked for, pairwise more than "
+            f"{sep:.4g} m apart: {why}"
+        )
     return out
 
 
@@ -1671,4 +1867,5 @@ def _result(
         torsional_friction=float(s.model["torsional_friction"]),
         exact_queries=int(s.queries),
         epsilon_hulls=int(s.hulls),
+        ended_by=s.ended,
     )
