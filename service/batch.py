@@ -387,6 +387,20 @@ def _reader(
     return reader
 
 
+def _jobs_and_warnings(
+    manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
+    base_dir: str | os.PathLike[str] | None,
+    settings: Settings,
+    stream: IO[str] | None,
+) -> tuple[list[Job], tuple[str, ...]]:
+    """The jobs of ``manifest`` and what the run says once about it (printed on ``stream``)."""
+    reader = _reader(manifest, base_dir, settings)
+    for w in reader.warnings:
+        if stream is not None:
+            print(f"[batch] warning: {w}", file=stream, flush=True)
+    return reader.jobs, tuple(reader.warnings)
+
+
 def _sort_out(
     jobs: list[Job],
     out_dir: Path,
@@ -511,12 +525,7 @@ def run_batch(
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stream = progress_stream if progress_stream is not None else (None if quiet else sys.stderr)
-    reader = _reader(manifest, base_dir, cfg)
-    jobs = reader.jobs
-    warnings = tuple(reader.warnings)
-    if stream is not None:
-        for w in warnings:
-            print(f"[batch] warning: {w}", file=stream, flush=True)
+    jobs, warnings = _jobs_and_warnings(manifest, base_dir, cfg, stream)
     types = {name: t for name, t in job_types().items() if isinstance(t, JobType)}
     engine = _engine(ray, workers, cfg, deadline_s)
 

@@ -468,7 +468,12 @@ def _synthesize_parser(sub: Any) -> None:
         help="metres between grasps (default 5%% of the bounding-box diagonal)",
     )
     g.add_argument("--strategy", choices=["guided", "random"], default="guided")
-    g.add_argument("--attempts", type=int, default=None, help="starts or draws (2 x count)")
+    g.add_argument(
+        "--attempts",
+        type=int,
+        default=None,
+        help="starts or draws, at most (default: 2 x count, more while fewer than count are held)",
+    )
     g.add_argument("--candidates", choices=["vertices", "surface"], default="vertices")
     g.add_argument("--samples", type=int, default=2000, help="surface samples (2000)")
     g.add_argument("--seed", type=int, default=0)

@@ -568,7 +568,8 @@ class GraspsRequest(Strict):
         int | None,
         Field(
             **_within(limits.SYNTH_ATTEMPTS),
-            description="starts (guided) or draws (random); default 2 x count",
+            description="starts (guided) or draws (random), at most this many; default 2 x count, "
+            "and more while fewer than count grasps are held",
         ),
     ] = None
     seed: Annotated[int, Field(**_within(limits.SEED))] = 0

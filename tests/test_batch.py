@@ -105,8 +105,12 @@ def _write_manifest(root: Path, name: str = "manifest.jsonl") -> Path:
 
 
 def _rest_body(entry: dict[str, Any], root: Path) -> dict[str, Any]:
-    """The REST body of a manifest entry: defaults merged, a file mesh sent as base64 data."""
-    body = {**DEFAULTS["defaults"], **entry}
+    """The REST body of a manifest entry: the defaults its job type takes merged (``top_k``
+    into a plan, not into grasps), a file mesh sent as base64 data."""
+    jt = job_types()[entry["job"]]
+    assert not isinstance(jt, str)
+    taken = {k: v for k, v in DEFAULTS["defaults"].items() if k in jt.request.model_fields}
+    body = {**taken, **entry}
     body.pop("job")
     mesh = body["mesh"]
     if "path" in mesh:
@@ -146,7 +150,9 @@ def test_local_batch_gives_the_documents_of_single_rest_calls(
     local_run: Any, rest_docs: dict[int, dict[str, Any]]
 ) -> None:
     report, out = local_run
-    assert report.total == 11 and report.ran == 9 and report.skipped == 0
+    # every job runs but the three that fail validation (the grasps job too: before, the plan
+    # option top_k of the defaults line failed it)
+    assert report.total == 11 and report.ran == 10 and report.skipped == 0
     docs = _docs_by_line(out)
     assert set(docs) == set(rest_docs)
     for line, expected in rest_docs.items():
@@ -170,6 +176,8 @@ def test_failures_are_their_problem_documents(local_run: Any) -> None:
     if isinstance(job_types()["grasps"], str):
         assert grasps["status"] == 422 and grasps["field"] == "job"
         assert "'grasps'" in grasps["detail"] and "not available" in grasps["detail"]
+    else:  # the defaults' top_k is a plan option: the grasps job runs without it
+        assert "type" not in grasps and len(grasps["grasps"]) == 3, grasps
     assert report.failed == sum(1 for d in docs.values() if "type" in d and "status" in d)
     assert report.failed >= 3
 
@@ -185,8 +193,8 @@ def test_the_results_table(local_run: Any) -> None:
         if r["status"] == "ok":
             assert r["http_status"] == 200 and r["problem_type"] is None
             assert r["grasps"] == len(doc["grasps"])
-            assert r["candidates_tested"] == doc["candidates_tested"]
-            assert r["feasible_count"] == doc["feasible_count"]
+            assert r["candidates_tested"] == doc.get("candidates_tested")  # None: synthesis
+            assert r["feasible_count"] == doc.get("feasible_count")
             eps = [g["epsilon"] for g in doc["grasps"] if g["epsilon"] is not None]
             assert r["best_epsilon"] == (max(eps) if eps else None)
             assert r["planner_ms"] == doc["timings_ms"]["total"]
@@ -248,7 +256,7 @@ def test_ray_gives_the_documents_of_the_local_run(
     _, local_out = local_run
     report = run_batch(_write_manifest(dataset), tmp_path, ray=True)
     assert report.engine == "ray" and report.workers == 2
-    assert report.total == 11 and report.ran == 9
+    assert report.total == 11 and report.ran == 10
     local, remote = _docs_by_line(local_out), _docs_by_line(tmp_path)
     assert set(local) == set(remote)
     for line in local:
@@ -600,20 +608,20 @@ def test_the_readme_batch_example_runs_as_shown(tmp_path: Path) -> None:
     proc = subprocess.run(
         ["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
     )
-    assert proc.returncode == 1, proc.stderr  # two jobs fail, as the README says
+    assert proc.returncode == 1, proc.stderr  # a job fails, as the README says
     shown = _readme_block("and `results/` then holds", "```\n").splitlines()
     snippet = "\n".join(shown[:3]).removeprefix("$ python -c '").removesuffix("'")
     printed = subprocess.run(
         [sys.executable, "-c", snippet], cwd=tmp_path, capture_output=True, text=True, check=True
     )
     expected = shown[3:]
-    if not isinstance(job_types()["grasps"], str):  # synthesis exists: the grasps job ran
-        expected = expected[:-1]
-        printed_rows = printed.stdout.splitlines()[:-1]
-    else:
-        printed_rows = printed.stdout.splitlines()
-        assert "5 jobs: 4 run, 0 done before, 2 failed" in proc.stderr
-    assert printed_rows == expected
+    printed_rows = printed.stdout.splitlines()
+    assert not isinstance(job_types()["grasps"], str)  # synthesis exists
+    # the grasps job ran with the defaults it takes (its best epsilon is the search's, which a
+    # time budget could cut on a slow machine: only the columns before it are compared)
+    assert "5 jobs: 5 run, 0 done before, 1 failed" in proc.stderr
+    assert printed_rows[:-1] == expected[:-1]
+    assert printed_rows[-1].split()[:6] == expected[-1].split()[:6]
     again = subprocess.run(
         ["grasp-planner", "batch", "dataset.jsonl", "--out", "results"],
         cwd=tmp_path,

@@ -46,9 +46,12 @@ async def grasps_route(
     grasps are pairwise more than `min_separation` apart, finger by finger under the best
     matching of their contacts. `strategy` `guided` (default) climbs promising starts by
     exact n-th finger moves; `random` is the paper's protocol (random n-1 fingers, the
-    exact n-th). The search ends after `attempts` starts or draws, or when `time_budget_s`
-    runs out (capped at 80% of the request deadline; then with a warning). No grasp found
-    is a 200 with an empty list and a warning."""
+    exact n-th). The search makes at most `attempts` starts or draws; without `attempts` it
+    makes 2 x count and goes on while fewer than `count` grasps are held, until it holds
+    `count` or every set of candidates that could start it was tried. It stops when
+    `time_budget_s` runs out (capped at 80% of the request deadline). Fewer than `count`
+    grasps come with a warning saying what ended the search; no grasp found is a 200 with an
+    empty list and a warning."""
     mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
     job = jobs.grasps_job(body, mesh.id, mesh.payload, settings.plan_threads)
     notes = _cap_budget(job["synthesis"], settings.deadline_s)
