@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import fnmatch
 import glob
 import hashlib
 import json
@@ -42,6 +43,8 @@ from service.problems import PROBLEM_TYPES, ProblemError
 HASH_VERSION = 1
 FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".off": "off", ".glb": "glb"}
 _PATH_KEYS = {"path", "units", "format"}
+#: the most files one glob of a manifest may match: beyond it, the line is an error naming it
+MAX_GLOB_MATCHES = 100_000
 
 
 def problem_doc(
@@ -354,8 +357,22 @@ class Manifest:
         if not full.is_absolute():
             full = self.base_dir / full
         if glob.has_magic(str(full)):
-            paths = sorted(Path(p) for p in glob.glob(str(full), recursive=True))
-            paths = [p for p in paths if p.is_file()]
+            try:
+                paths = expand_glob(full, MAX_GLOB_MATCHES)
+            except GlobTooBroad as exc:
+                self._fail(
+                    number,
+                    entry,
+                    problem_doc(
+                        "invalid-input",
+                        f"mesh.path: {pattern!r} matches more than {exc.bound} files (the "
+                        "bound of one glob, MAX_GLOB_MATCHES in service/batch_manifest.py); "
+                        "narrow it or split it over several lines",
+                        "mesh.path",
+                    ),
+                    jt.name,
+                )
+                return
         else:
             paths = [full] if full.is_file() else []
         if not paths:
@@ -451,6 +468,97 @@ class Manifest:
                 options=said,
             )
         )
+
+
+class GlobTooBroad(Exception):
+    """A glob matched more than ``bound`` files."""
+
+    def __init__(self, bound: int) -> None:
+        super().__init__(f"more than {bound} files match")
+        self.bound = bound
+
+
+def expand_glob(pattern: Path, bound: int) -> list[Path]:
+    """The files ``pattern`` matches (``*``, ``?``, ``[...]`` within a name, ``**`` for any
+    depth; names starting with a dot only where the pattern's part does), sorted, one path per
+    file: matches that resolve to the same file count once (the first name kept).
+
+    Unlike :func:`glob.glob`, a wildcard never descends into a symlinked directory (a
+    ``loop -> .`` link would otherwise make ``**`` walk ``loop/loop/...`` 40 deep, or forever
+    with two), so the walk is finite; a literal directory of the pattern may be a symlink.
+
+    Raises
+    ------
+    GlobTooBroad
+        More than ``bound`` distinct files match (the walk stops there).
+    """
+    parts = pattern.parts
+    first_magic = next(i for i, part in enumerate(parts) if glob.has_magic(part))
+    root = Path(*parts[:first_magic]) if first_magic else Path(".")
+    found: dict[str, Path] = {}
+
+    def add(path: Path) -> None:
+        try:
+            if not path.is_file():
+                return
+            key = str(path.resolve())
+        except OSError:
+            return
+        if key not in found:
+            if len(found) >= bound:
+                raise GlobTooBroad(bound)
+            found[key] = path
+
+    def real_dirs(directory: Path) -> list[os.DirEntry[str]]:
+        try:
+            with os.scandir(directory) as it:
+                return sorted(
+                    (e for e in it if e.is_dir(follow_symlinks=False)), key=lambda e: e.name
+                )
+        except OSError:
+            return []
+
+    def walk(directory: Path, rest: tuple[str, ...]) -> None:
+        head, tail = rest[0], rest[1:]
+        if head == "**":
+            if tail:
+                walk(directory, tail)
+            else:  # a trailing ** matches the files below, at every depth
+                for name in _names(directory, "*"):
+                    add(directory / name)
+            for sub in real_dirs(directory):
+                if not sub.name.startswith("."):
+                    walk(directory / sub.name, rest)
+        elif glob.has_magic(head):
+            if not tail:
+                for name in _names(directory, head):
+                    add(directory / name)
+                return
+            for sub in real_dirs(directory):
+                if fnmatch.fnmatchcase(sub.name, head) and _visible(sub.name, head):
+                    walk(directory / sub.name, tail)
+        elif not tail:
+            add(directory / head)
+        elif (directory / head).is_dir():  # named in the pattern: followed even if a link
+            walk(directory / head, tail)
+
+    walk(root, parts[first_magic:])
+    return sorted(found.values())
+
+
+def _visible(name: str, part: str) -> bool:
+    """Hidden names match only a pattern part that starts with a dot (as :mod:`glob`)."""
+    return not name.startswith(".") or part.startswith(".")
+
+
+def _names(directory: Path, part: str) -> list[str]:
+    """The names in ``directory`` matching the one-name pattern ``part``."""
+    try:
+        with os.scandir(directory) as it:
+            names = [e.name for e in it]
+    except OSError:
+        return []
+    return sorted(n for n in names if fnmatch.fnmatchcase(n, part) and _visible(n, part))
 
 
 def _relative(path: Path, base: Path) -> str:
