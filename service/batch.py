@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from planner.errors import InputError
-from service.batch_manifest import Job, JobType, Manifest, job_types
+from service.batch_manifest import Job, JobType, Manifest, job_types, manifest_lines
 from service.batch_run import LocalEngine, Outcome, RayEngine, payload_of
 from service.settings import Settings
 
@@ -363,12 +363,16 @@ def read_manifest(
         store_dir = str(default_store_dir()) if default_store_dir().is_dir() else None
     if isinstance(manifest, str | os.PathLike):
         path = Path(manifest)
+        # line by line, each bounded as a REST body: a huge line is a failed job, never in memory
+        limit = cfg.max_body_bytes
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
+            with path.open("rb") as f:
+                reader = Manifest(
+                    Path(base_dir or path.resolve().parent), cfg.max_mesh_faces, store_dir
+                )
+                return reader.read_lines(manifest_lines(f, limit), limit)
+        except OSError as exc:
             raise InputError("manifest", f"cannot read {str(path)!r}: {exc}") from None
-        reader = Manifest(Path(base_dir or path.resolve().parent), cfg.max_mesh_faces, store_dir)
-        return reader.read_lines(text.splitlines())
     reader = Manifest(Path(base_dir or Path.cwd()), cfg.max_mesh_faces, store_dir)
     for number, entry in enumerate(manifest, start=1):
         reader.add(dict(entry), number, first=number == 1)

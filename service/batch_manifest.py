@@ -19,6 +19,11 @@ stored mesh's content id) and the validated options with their defaults filled i
 job spelled another way has the same hash, and a changed file a new one. A line that cannot
 become a runnable job (not JSON, a schema error, no file matches) is a :class:`Job` whose
 ``problem`` is the problem+json document the REST API would answer (or the nearest one).
+
+Hostile manifests are bounded: a line is read with a bound (:func:`manifest_lines`; a longer
+one is a 413 job, never held whole), a failed line's text is kept as an excerpt
+(:data:`EXCERPT_CHARS`), and a glob never follows a symlinked directory, counts a file once and
+matches at most :data:`MAX_GLOB_MATCHES` files (:func:`expand_glob`).
 """
 
 from __future__ import annotations
@@ -30,10 +35,10 @@ import glob
 import hashlib
 import json
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from pydantic import BaseModel, ValidationError
 
@@ -43,8 +48,50 @@ from service.problems import PROBLEM_TYPES, ProblemError
 HASH_VERSION = 1
 FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".off": "off", ".glb": "glb"}
 _PATH_KEYS = {"path", "units", "format"}
+#: a failed line's text kept in its job (``options``, the table's column), in characters
+EXCERPT_CHARS = 1000
 #: the most files one glob of a manifest may match: beyond it, the line is an error naming it
 MAX_GLOB_MATCHES = 100_000
+#: the longest ``mesh.path`` (characters): Linux's PATH_MAX
+_PATH_MAX = 4096
+
+
+@dataclass(frozen=True)
+class LongLine:
+    """A manifest line longer than the bound: skipped without being held, its ``length`` in
+    bytes (without the newline) and the SHA-256 of its bytes (a changed line, a new hash)."""
+
+    length: int
+    sha256: str
+
+
+def manifest_lines(
+    f: BinaryIO, max_bytes: int, chunk: int = 1 << 20
+) -> Iterator[str | LongLine | UnicodeDecodeError]:
+    """The lines of JSON Lines file ``f`` (binary), without their newline: text, or a
+    :class:`LongLine` for one over ``max_bytes`` bytes, read past in ``chunk``-byte pieces
+    (never more than ``max_bytes + 1`` bytes of one line in memory), or the
+    ``UnicodeDecodeError`` of a line that is not UTF-8."""
+    while True:
+        line = f.readline(max_bytes + 1)
+        if not line:
+            return
+        if line.endswith(b"\n") or len(line) <= max_bytes:
+            try:
+                yield line.rstrip(b"\r\n").decode("utf-8")
+            except UnicodeDecodeError as exc:
+                yield exc
+            continue
+        h = hashlib.sha256(line)
+        length = len(line)
+        while not line.endswith(b"\n"):
+            line = f.readline(chunk)
+            piece = line[:-1] if line.endswith(b"\n") else line
+            h.update(piece)
+            length += len(piece)
+            if not line:
+                break
+        yield LongLine(length, h.hexdigest())
 
 
 def problem_doc(
@@ -187,10 +234,18 @@ class Manifest:
 
     # -- reading ------------------------------------------------------------------------------
 
-    def read_lines(self, lines: Iterable[str]) -> list[Job]:
-        """Jobs from JSON Lines text (blank lines are skipped)."""
+    def read_lines(
+        self, lines: Iterable[str | LongLine | UnicodeDecodeError], max_bytes: int = 0
+    ) -> list[Job]:
+        """Jobs from JSON Lines text (blank lines are skipped), as :func:`manifest_lines`
+        gives it: a :class:`LongLine` (over ``max_bytes``) or a line that is not UTF-8 is a
+        failed job."""
         first = True
         for number, text in enumerate(lines, start=1):
+            if isinstance(text, LongLine | UnicodeDecodeError):
+                self._unreadable(number, text, max_bytes)
+                first = False
+                continue
             if not text.strip():
                 continue
             try:
@@ -338,6 +393,12 @@ class Manifest:
             bad = (f"mesh.{extra[0]}", "unknown field; a path mesh takes path, units, format")
         elif not isinstance(pattern, str) or not pattern:
             bad = ("mesh.path", f"expected a file name or a glob; got {pattern!r}")
+        elif len(pattern) > _PATH_MAX:
+            bad = (
+                "mesh.path",
+                f"expected a file name or a glob of at most {_PATH_MAX} characters; got "
+                f"{len(pattern)} characters",
+            )
         elif units not in ("m", "cm", "mm"):
             bad = ("mesh.units", f"expected one of ['cm', 'm', 'mm']; got {units!r}")
         elif fmt is not None and fmt not in FORMATS.values():
@@ -374,7 +435,7 @@ class Manifest:
                 )
                 return
         else:
-            paths = [full] if full.is_file() else []
+            paths = [full] if _is_file(full) else []
         if not paths:
             what = "matches no file" if glob.has_magic(str(full)) else "is not a file"
             self._fail(
@@ -420,6 +481,25 @@ class Manifest:
             key = f"file:{sha}:{file_fmt}:{units}"
             self._append(jt.name, number, label, key, spec, request, None)
 
+    def _unreadable(self, number: int, line: LongLine | UnicodeDecodeError, max_bytes: int) -> None:
+        """A line too long to read, or not UTF-8: a failed job that says so."""
+        if isinstance(line, LongLine):
+            said = f"line {number}: {line.length} bytes, sha256 {line.sha256}"
+            problem = problem_doc(
+                "payload-too-large",
+                f"manifest line {number}: {line.length} bytes; the limit of a line is "
+                f"{max_bytes} bytes (GRASP_MAX_BODY_BYTES, as for a REST body)",
+                "body",
+            )
+        else:
+            said = f"line {number}: not UTF-8 at byte {line.start}"
+            problem = problem_doc(
+                "malformed-body",
+                f"manifest line {number}: not UTF-8 ({line.reason} at byte {line.start})",
+                "body",
+            )
+        self._fail(number, {"raw": said}, problem)
+
     # -- bookkeeping --------------------------------------------------------------------------
 
     def _append(
@@ -456,6 +536,7 @@ class Manifest:
         except ValueError:
             said = repr(entry)
         digest = _digest(HASH_VERSION, "unrunnable", said)[:32]
+        said = _excerpt(said)  # what the table keeps of a failed line
         self.jobs.append(
             Job(
                 index=len(self.jobs),
@@ -499,7 +580,7 @@ def expand_glob(pattern: Path, bound: int) -> list[Path]:
 
     def add(path: Path) -> None:
         try:
-            if not path.is_file():
+            if not _is_file(path):
                 return
             key = str(path.resolve())
         except OSError:
@@ -539,11 +620,27 @@ def expand_glob(pattern: Path, bound: int) -> list[Path]:
                     walk(directory / sub.name, tail)
         elif not tail:
             add(directory / head)
-        elif (directory / head).is_dir():  # named in the pattern: followed even if a link
+        elif _is_dir(directory / head):  # named in the pattern: followed even if a link
             walk(directory / head, tail)
 
     walk(root, parts[first_magic:])
     return sorted(found.values())
+
+
+def _is_file(path: Path) -> bool:
+    """Whether ``path`` is a regular file (False when it cannot be looked at: a name too
+    long, a component that is not a directory, no permission)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:
+        return False
 
 
 def _visible(name: str, part: str) -> bool:
@@ -561,6 +658,13 @@ def _names(directory: Path, part: str) -> list[str]:
     return sorted(n for n in names if fnmatch.fnmatchcase(n, part) and _visible(n, part))
 
 
+def _excerpt(text: str) -> str:
+    """``text``, or its first :data:`EXCERPT_CHARS` characters and its length."""
+    if len(text) <= EXCERPT_CHARS:
+        return text
+    return f"{text[:EXCERPT_CHARS]}... ({len(text)} characters in all)"
+
+
 def _relative(path: Path, base: Path) -> str:
     """``path`` as the manifest names it: relative to its directory when under it."""
     rel = os.path.relpath(path, base)
@@ -571,7 +675,7 @@ def _label_of(entry: Any, base: Path) -> str:
     mesh = entry.get("mesh") if isinstance(entry, dict) else None
     if isinstance(mesh, dict):
         if isinstance(mesh.get("path"), str):
-            return str(mesh["path"])
+            return _excerpt(mesh["path"])
         if isinstance(mesh.get("id"), str):
             return f"id:{mesh['id']}"
         return "inline"

@@ -7,6 +7,8 @@ timeout: a hang fails the test instead of stopping CI.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import os
 import subprocess
@@ -17,7 +19,9 @@ from typing import Any
 import pytest
 
 from service import batch_manifest
-from service.batch import read_manifest
+from service.batch import read_manifest, run_batch
+from service.batch_manifest import LongLine, manifest_lines
+from service.models import DEMO_PLAN
 from service.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,3 +120,82 @@ def test_a_glob_over_the_bound_is_an_error_naming_it(
     assert [(j.line, j.label, j.problem) for j in rest] == [
         (2, f"objs/{i}.obj", None) for i in range(3)
     ]
+
+
+def test_a_pattern_longer_than_a_path_is_an_error(tmp_path: Path) -> None:
+    """A literal path past NAME_MAX/PATH_MAX raised ENAMETOOLONG out of read_manifest."""
+    lines = [
+        {"mesh": {"path": "a" * 300 + ".obj"}, "contacts": CONTACTS},
+        {"mesh": {"path": "a/" * 2100 + "b.obj"}, "contacts": CONTACTS},
+    ]
+    jobs = read_manifest(lines, tmp_path, Settings(store_dir=""))
+    assert [(j.problem or {}).get("field") for j in jobs] == ["mesh.path", "mesh.path"]
+    assert "is not a file" in jobs[0].problem["detail"]  # type: ignore[index]
+    assert jobs[1].problem["detail"] == (  # type: ignore[index]
+        "mesh.path: expected a file name or a glob of at most 4096 characters; got 4205 characters"
+    )
+    assert len(jobs[1].label) < 1100
+
+
+# ------------------------------------------------------------------------------ long lines
+
+
+class _Spy(io.BytesIO):
+    """A file that records the longest piece handed out."""
+
+    longest = 0
+
+    def readline(self, size: int | None = -1) -> bytes:
+        line = super().readline(size)
+        self.longest = max(self.longest, len(line))
+        return line
+
+
+def test_manifest_lines_never_hold_a_long_line() -> None:
+    body = b"a" * 1000 + b"\n" + b"b" * 10_000_000 + b"\r\n" + b"c" * 1001 + b"\n" + b"d" * 999
+    spy = _Spy(body)
+    lines = list(manifest_lines(spy, 1000, chunk=4096))
+    assert lines[0] == "a" * 1000 and lines[3] == "d" * 999
+    assert lines[1] == LongLine(10_000_001, hashlib.sha256(b"b" * 10_000_000 + b"\r").hexdigest())
+    assert lines[2] == LongLine(1001, hashlib.sha256(b"c" * 1001).hexdigest())
+    assert spy.longest <= 4096
+    bad = list(manifest_lines(io.BytesIO(b'{"a": 1}\n\xff\xfe\n'), 100))
+    assert bad[0] == '{"a": 1}' and isinstance(bad[1], UnicodeDecodeError)
+
+
+def _padded(entry: dict[str, Any], size: int) -> bytes:
+    """``entry`` as one JSON line of exactly ``size`` bytes (spaces before the brace)."""
+    text = json.dumps(entry).encode()
+    return text[:-1] + b" " * (size - len(text)) + b"}"
+
+
+def test_a_line_over_the_bound_is_a_failed_row_and_the_table_is_written(tmp_path: Path) -> None:
+    """Lines are bounded as REST bodies (GRASP_MAX_BODY_BYTES, here 4096): one byte over is a
+    413 row naming the line and its length; neither it nor a long broken line is copied into
+    the table; the jobs around them run and results.parquet has every row."""
+    limit = 4096
+    demo = {"job": "plan", **DEMO_PLAN, "top_k": 2}
+    lines = [
+        _padded(demo, limit),  # exactly at the bound: runs
+        _padded({**demo, "friction": 0.6}, limit + 1),
+        b"not json " + b"x" * 3000,
+        json.dumps({**demo, "friction": 0.7}).encode(),
+    ]
+    (tmp_path / "m.jsonl").write_bytes(b"\n".join(lines) + b"\n")
+    cfg = Settings(store_dir="", max_body_bytes=limit)
+    report = run_batch(tmp_path / "m.jsonl", tmp_path / "out", workers=1, settings=cfg)
+    rows = {r["line"]: r for r in report.table().to_pylist()}
+    assert sorted(rows) == [1, 2, 3, 4]
+    assert [rows[n]["status"] for n in (1, 2, 3, 4)] == ["ok", "failed", "failed", "ok"]
+    assert rows[2]["http_status"] == 413 and rows[2]["problem_type"].endswith("/payload-too-large")
+    assert rows[2]["problem_detail"] == (
+        "manifest line 2: 4097 bytes; the limit of a line is 4096 bytes (GRASP_MAX_BODY_BYTES, "
+        "as for a REST body)"
+    )
+    assert rows[2]["problem_field"] == "body" and "friction" not in rows[2]["options"]
+    assert rows[3]["problem_type"].endswith("/malformed-body")
+    assert len(rows[3]["options"]) < 1100 and rows[3]["options"].endswith(" characters in all)")
+    assert all(len(json.dumps(r)) < 6000 for r in rows.values())
+    # the same manifest again: nothing new runs, the failed lines keep their hashes
+    again = run_batch(tmp_path / "m.jsonl", tmp_path / "out", workers=1, settings=cfg)
+    assert (again.ran, again.skipped) == (0, 4)
