@@ -115,11 +115,15 @@ class MeshResolver:
         self.metrics = metrics
         self.run = run
         self.max_faces = settings.max_mesh_faces
+        #: how long a request waits for the store's disk (a hung one: 503 store-unavailable)
+        self.store_deadline_s = settings.deadline_s
 
     async def store(self, payload: dict[str, Any], durable: bool = False) -> StoredMesh:
         """Keep a parsed mesh in memory; ``durable`` (an upload): on disk first, if a store is
         configured (service/store.py)."""
-        kept = await asyncio.to_thread(self.meshes.add, stored(payload), durable)
+        kept = await asyncio.to_thread(
+            self.meshes.add, stored(payload), durable, self.store_deadline_s
+        )
         self.metrics.cache(self.cache)
         return kept
 
@@ -128,7 +132,7 @@ class MeshResolver:
         try:
             if self.durable_store is None:
                 return self.meshes.get(key)
-            return await asyncio.to_thread(self.meshes.get, key)
+            return await asyncio.to_thread(self.meshes.get, key, self.store_deadline_s)
         except MeshMissing as exc:
             if exc.damaged is not None:
                 raise ProblemError(

@@ -229,7 +229,9 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             503,
             "Store unavailable",
             "the mesh store (`GRASP_STORE_DIR`) cannot be read or written: a missing or "
-            "read-only directory, permissions, an I/O error; an upload is not acknowledged",
+            "read-only directory, permissions, an I/O error, a file under a mesh's name that is "
+            "not a regular file (a FIFO), a disk that does not answer within "
+            "`GRASP_DEADLINE_S` (a hung network file system); an upload is not acknowledged",
             "the mesh store cannot be written (Not a directory); the mesh was not stored",
         ),
         ProblemType(
@@ -345,13 +347,16 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
 _BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
 _DAMAGED_BY_PATH = {"field": "mesh_id"}
 _LISTING = {"detail": "the mesh store cannot be read (Not a directory)"}
+_NOT_REGULAR = {
+    "detail": "the mesh store cannot be read (the file of this mesh is a FIFO, not a regular file)"
+}
 _DELETING = {"detail": "the mesh store cannot be written (Not a directory)"}
 EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
     ("get", "/v1/meshes"): {"store-unavailable": _LISTING},
     ("get", "/v1/meshes/{mesh_id}"): {
         "unknown-mesh": _BY_PATH,
         "mesh-damaged": _DAMAGED_BY_PATH,
-        "store-unavailable": _LISTING,
+        "store-unavailable": _NOT_REGULAR,
     },
     ("get", "/v1/meshes/{mesh_id}/geometry"): {
         "unknown-mesh": _BY_PATH,

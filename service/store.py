@@ -39,18 +39,23 @@ import logging
 import os
 import re
 import secrets
+import stat
 import struct
 import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, TypeVar
 
 import numpy as np
 
 from service.cache import MeshCache, StoredMesh, mesh_id, stored
 
 logger = logging.getLogger(__name__)
+_T = TypeVar("_T")
 
 MAGIC = b"GRASPMSH"
 VERSION = 1
@@ -89,6 +94,11 @@ class StoreFull(StoreError):
 class StoreUnavailable(StoreError):
     """The store cannot be read or written (permissions, a read-only or missing directory, an
     I/O error)."""
+
+
+class NotRegular(StoreUnavailable):
+    """A name in the store is not a regular file (a FIFO, a socket, a device, a directory):
+    never read, so it cannot block a reader."""
 
 
 class MeshTooLarge(StoreError):
@@ -190,6 +200,48 @@ def decode(data: bytes, key: str) -> StoredMesh:
     payload["extents"] = np.asarray(props["extents"], dtype=np.float64)
     payload["warnings"] = list(props["warnings"])
     return stored(payload, key)
+
+
+_KINDS = (
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISDIR, "a directory"),
+)
+
+
+def open_regular(path: Path) -> BinaryIO:
+    """``path`` opened for reading if it is a regular file. It is opened with ``O_NONBLOCK``
+    (opening a FIFO with no writer would block forever) and checked with ``fstat`` on the
+    opened descriptor (no race with a rename).
+
+    Raises
+    ------
+    NotRegular
+        It is something else.
+    OSError
+        It cannot be opened (FileNotFoundError when it is not there).
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = next((name for test, name in _KINDS if test(mode)), "not a regular file")
+            raise NotRegular(
+                f"the mesh store cannot be read (the file of this mesh is {kind}, not a "
+                "regular file)"
+            )
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+#: store calls from the service that may wait for the disk at once (more would each hold a
+#: thread on a hung file system); :meth:`Meshes.call` answers StoreUnavailable beyond them
+STORE_CALLS = 8
 
 
 def _pid_alive(pid: int) -> bool:
@@ -399,7 +451,7 @@ class MeshStore:
         return mesh
 
     def _read(self, key: str, path: Path) -> StoredMesh:
-        with path.open("rb") as f:
+        with open_regular(path) as f:
             before = os.fstat(f.fileno())
             data = f.read()
         try:
@@ -440,8 +492,9 @@ class MeshStore:
         why = "it failed its checks earlier"
         for name in reversed(names):  # the latest reason
             if name.endswith(".why"):
-                with contextlib.suppress(OSError):
-                    why = (self.quarantine_dir / name).read_text().strip() or why
+                with contextlib.suppress(OSError, UnicodeDecodeError, NotRegular):
+                    with open_regular(self.quarantine_dir / name) as f:
+                        why = f.read(4096).decode().strip() or why
                 break
         raise MeshDamaged(key, why)
 
@@ -507,6 +560,8 @@ class MeshStore:
                 st = entry.stat()
             except FileNotFoundError:
                 continue
+            if not stat.S_ISREG(st.st_mode):  # a FIFO or a directory is no mesh: left alone
+                continue
             out.append((name[:-5], st.st_size, st.st_mtime))
         return out
 
@@ -534,12 +589,12 @@ class MeshStore:
             path = self.path(key)
             assert path is not None
             try:
-                with path.open("rb") as f:
+                with open_regular(path) as f:
                     seen = os.fstat(f.fileno())
                     head = f.read(_PREFIX.size)
                     n = _PREFIX.unpack(head)[2] if len(head) == _PREFIX.size else 0
                     data = head + f.read(min(n, 1 << 20) + _DIGEST)
-            except FileNotFoundError:
+            except (FileNotFoundError, NotRegular):  # gone, or replaced by a FIFO since listed
                 continue
             try:
                 header, _ = _header(data)
@@ -561,7 +616,14 @@ class MeshMissing(Exception):
 
 class Meshes:
     """The meshes a service process can use: the in-memory LRU ``cache`` in front of the
-    durable ``store`` (None: memory only, as without ``GRASP_STORE_DIR``)."""
+    durable ``store`` (None: memory only, as without ``GRASP_STORE_DIR``).
+
+    Each method takes a ``deadline_s``: the store's part of the call (disk I/O) runs in a
+    thread of its own and is waited for at most that long; past it, or when
+    :data:`STORE_CALLS` earlier calls are still stuck on the disk, StoreUnavailable. A hung
+    disk or network file system then costs a request its deadline, not the thread that
+    serves it (the stuck call finishes, or not, on its own). None: called directly.
+    """
 
     def __init__(self, cache: MeshCache, store: MeshStore | None) -> None:
         self.cache = cache
@@ -569,8 +631,38 @@ class Meshes:
         #: ids held in memory that were never meant for the store (inline meshes of a request)
         self._memory_only: set[str] = set()
         self._lock = threading.Lock()
+        self._slots = threading.BoundedSemaphore(STORE_CALLS)
 
-    def get(self, key: str) -> StoredMesh:
+    def call(self, deadline_s: float | None, fn: Callable[..., _T], *args: Any) -> _T:
+        """``fn(*args)`` (a store method), within ``deadline_s`` (see the class)."""
+        if deadline_s is None:
+            return fn(*args)
+        start = time.monotonic()
+        if not self._slots.acquire(timeout=deadline_s):
+            raise StoreUnavailable(
+                f"the mesh store did not answer within {deadline_s:g} s ({STORE_CALLS} calls "
+                "to it are still waiting: a hung disk or network file system?)"
+            )
+        result: Future[_T] = Future()
+
+        def run() -> None:
+            try:
+                result.set_result(fn(*args))
+            except BaseException as exc:
+                result.set_exception(exc)
+            finally:
+                self._slots.release()
+
+        threading.Thread(target=run, name="mesh-store", daemon=True).start()
+        try:
+            return result.result(timeout=max(0.0, deadline_s - (time.monotonic() - start)))
+        except FutureTimeout:
+            raise StoreUnavailable(
+                f"the mesh store did not answer within {deadline_s:g} s (a hung disk or "
+                "network file system?)"
+            ) from None
+
+    def get(self, key: str, deadline_s: float | None = None) -> StoredMesh:
         """The mesh ``key`` from memory, else from the store (then kept in memory too).
 
         Raises
@@ -582,13 +674,15 @@ class Meshes:
             pinned = key in self.cache.pinned
             with self._lock:
                 memory_only = key in self._memory_only
-            if self.store is None or pinned or memory_only or self.store.contains(key):
+            if self.store is None or pinned or memory_only:
+                return mesh
+            if self.call(deadline_s, self.store.contains, key):
                 return mesh
             self.cache.delete(key)  # deleted, evicted or quarantined by another process
         if self.store is None:
             raise MeshMissing(key)
         try:
-            mesh = self.store.get(key)
+            mesh = self.call(deadline_s, self.store.get, key)
         except MeshDamaged as exc:
             raise MeshMissing(key, exc) from None
         if mesh is None:
@@ -596,7 +690,7 @@ class Meshes:
         self.cache.put(mesh)
         return self.cache.get(key) or mesh
 
-    def add(self, mesh: StoredMesh, durable: bool) -> StoredMesh:
+    def add(self, mesh: StoredMesh, durable: bool, deadline_s: float | None = None) -> StoredMesh:
         """Keep ``mesh``: in memory, and with ``durable`` (an upload) in the store first, so
         that it survives a restart. Returns the mesh as kept.
 
@@ -613,9 +707,13 @@ class Meshes:
                 f"{self.cache.max_bytes} (GRASP_CACHE_BYTES)"
             )
         if durable and self.store is not None:
-            self.store.put(mesh)
+            self.call(deadline_s, self.store.put, mesh)
             self.cache.delete(mesh.id)  # a memory-only copy becomes the stored one
-        memory_only = not durable and self.store is not None and not self.store.contains(mesh.id)
+        memory_only = (
+            not durable
+            and self.store is not None
+            and not self.call(deadline_s, self.store.contains, mesh.id)
+        )
         if not self.cache.put(mesh):
             raise MeshTooLarge(
                 f"the cleaned mesh takes {mesh.nbytes} bytes, more than the cache's "
@@ -630,15 +728,15 @@ class Meshes:
                 self._memory_only.discard(mesh.id)
         return self.cache.get(mesh.id) or mesh
 
-    def delete(self, key: str) -> bool:
+    def delete(self, key: str, deadline_s: float | None = None) -> bool:
         """Forget ``key`` in memory and in the store; whether either had it."""
         in_memory = self.cache.delete(key)
         with self._lock:
             self._memory_only.discard(key)
-        on_disk = self.store.delete(key) if self.store is not None else False
+        on_disk = self.store is not None and self.call(deadline_s, self.store.delete, key)
         return in_memory or on_disk
 
-    def entries(self) -> list[dict[str, Any]]:
+    def entries(self, deadline_s: float | None = None) -> list[dict[str, Any]]:
         """Every mesh the process can serve: the built-in ones, then the stored ones (most
         recently used first; without a store, the meshes in memory)."""
         out: list[dict[str, Any]] = []
@@ -655,7 +753,7 @@ class Meshes:
                 }
             )
         if self.store is not None:
-            for e in self.store.entries():
+            for e in self.call(deadline_s, self.store.entries):
                 out.append(
                     {
                         "id": e.id,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import base64
+import contextlib
 import json
 import os
 import re
@@ -396,7 +397,6 @@ def test_every_store_problem_example_is_what_the_service_answers(tmp_path: Path)
         )
         _same_problem(c.get("/v1/meshes"), _example("store-unavailable", "get", "/v1/meshes"))
         for method, path in (
-            ("get", "/v1/meshes/{mesh_id}"),
             ("get", "/v1/meshes/{mesh_id}/geometry"),
             ("delete", "/v1/meshes/{mesh_id}"),
         ):
@@ -404,6 +404,30 @@ def test_every_store_problem_example_is_what_the_service_answers(tmp_path: Path)
                 c.request(method.upper(), path.format(mesh_id=cube)),
                 _example("store-unavailable", method, path),
             )
+        # a FIFO under the mesh's name (its open would block until a writer came): refused
+        root.unlink()
+    with TestClient(create_app(settings)) as c:
+        os.mkfifo(root / f"{cube}.mesh")
+        path = "/v1/meshes/{mesh_id}"
+        _same_problem(
+            _unblocked(root / f"{cube}.mesh", lambda: c.get(path.format(mesh_id=cube))),
+            _example("store-unavailable", "get", path),
+        )
+
+
+def _unblocked(fifo: Path, fn: Any) -> Any:
+    """``fn()`` in a thread; if it still runs after 30 s (blocked opening ``fifo``), the FIFO
+    is opened for writing to release it and the test fails instead of hanging."""
+    out: list[Any] = []
+    t = threading.Thread(target=lambda: out.append(fn()), daemon=True)
+    t.start()
+    t.join(30.0)
+    if t.is_alive():
+        with contextlib.suppress(OSError):
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        t.join(10.0)
+        pytest.fail(f"blocked on the FIFO {fifo.name} for 30 s")
+    return out[0]
 
 
 def test_a_new_operation_documents_its_422_as_a_problem() -> None:

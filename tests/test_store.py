@@ -532,3 +532,118 @@ def test_serve_refuses_a_store_it_cannot_write(
     monkeypatch.setenv("GRASP_STORE_DIR", str(blocker / "meshes"))
     assert serve(port=1) == 2
     assert "cannot be written" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ hostile files, a hung disk
+
+#: a reader blocked on a FIFO is released (and the test failed) after this long
+_HANG_GUARD_S = 30.0
+
+
+def _unblocked(fifos: list[Path], fn: Any) -> Any:
+    """``fn()`` in a thread; if it is still running after :data:`_HANG_GUARD_S` (blocked
+    opening one of ``fifos``), the FIFOs are opened for writing to release it and the test
+    fails instead of hanging."""
+    import threading
+
+    out: list[Any] = []
+
+    def run() -> None:
+        try:
+            out.append(fn())
+        except BaseException as exc:
+            out.append(exc)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(_HANG_GUARD_S)
+    if t.is_alive():
+        for fifo in fifos:
+            with contextlib.suppress(OSError):
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        t.join(10)
+        pytest.fail(f"the store blocked on a FIFO for {_HANG_GUARD_S:.0f} s")
+    return out[0]
+
+
+def test_non_regular_files_in_the_store_are_refused_not_read(tmp_path: Path) -> None:
+    """A FIFO (whose open blocks until a writer comes) or a directory under a mesh's name is
+    answered StoreUnavailable at once and left out of the listing; a FIFO as a quarantine
+    note does not block either."""
+    store = MeshStore(tmp_path, 10**8)
+    good = _mesh(box602())
+    store.put(good)
+    fifo, folder, noted = "a" * 32, "b" * 32, "c" * 32
+    os.mkfifo(tmp_path / f"{fifo}.mesh")
+    (tmp_path / f"{folder}.mesh").mkdir()
+    note = store.quarantine_dir / f"{noted}.20260101T000000.1.why"
+    os.mkfifo(note)
+    (store.quarantine_dir / f"{noted}.20260101T000000.1.mesh").write_bytes(b"damaged")
+    fifos = [tmp_path / f"{fifo}.mesh", note]
+    got = _unblocked(fifos, lambda: store.get(fifo))
+    assert isinstance(got, StoreUnavailable), got
+    assert str(got) == (
+        "the mesh store cannot be read (the file of this mesh is a FIFO, not a regular file)"
+    )
+    got = _unblocked(fifos, lambda: store.get(folder))
+    assert isinstance(got, StoreUnavailable) and "is a directory, not a regular file" in str(got)
+    got = _unblocked(fifos, lambda: store.get(noted))
+    assert isinstance(got, MeshDamaged) and got.why == "it failed its checks earlier"
+    listed = _unblocked(fifos, store.entries)
+    assert [e.id for e in listed] == [good.id]
+    assert store.usage() == (1, (tmp_path / f"{good.id}.mesh").stat().st_size)
+    assert (tmp_path / f"{fifo}.mesh").exists()  # left for a person to look at
+
+
+def test_store_calls_have_a_deadline_and_a_bound() -> None:
+    """A store call stuck on the disk (here: on an event the test holds) answers
+    StoreUnavailable at the deadline; once STORE_CALLS of them are stuck, the next waits its
+    deadline for a free slot and says so; when the disk comes back, calls succeed."""
+    import threading
+
+    from service.cache import MeshCache
+    from service.store import STORE_CALLS, Meshes
+
+    meshes = Meshes(MeshCache(10**8), None)
+    disk = threading.Event()
+    try:
+        for _ in range(STORE_CALLS):
+            with pytest.raises(StoreUnavailable, match=r"did not answer within 0\.2 s \(a hung"):
+                meshes.call(0.2, disk.wait)
+        with pytest.raises(StoreUnavailable, match=f"{STORE_CALLS} calls to it are still waiting"):
+            meshes.call(0.2, lambda: 42)
+    finally:
+        disk.set()
+    assert meshes.call(10.0, lambda: 42) == 42
+    assert meshes.call(None, lambda: 43) == 43
+
+
+def test_a_hung_store_read_is_503_at_the_request_deadline(tmp_path: Path) -> None:
+    """GET /v1/meshes/{id} whose store read blocks (on an event, released by a guard after
+    30 s) answers 503 store-unavailable at GRASP_DEADLINE_S (1 s here); the service keeps
+    answering, and once the read is released the mesh is served."""
+    import threading
+
+    root = tmp_path / "meshes"
+    with _app(root, deadline_s=1.0) as c:
+        mesh_id = _upload(c, box602())
+        c.app.state.cache.delete(mesh_id)  # not in memory: the store must be read
+        store = c.app.state.store
+        disk = threading.Event()
+        guard = threading.Timer(_HANG_GUARD_S, disk.set)
+        guard.start()
+        read = store._read
+        store._read = lambda key, path: (disk.wait(), read(key, path))[1]
+        try:
+            r = c.get(f"/v1/meshes/{mesh_id}")
+            assert r.status_code == 503, r.text
+            assert r.json()["type"].endswith("/store-unavailable")
+            assert r.json()["detail"] == (
+                "the mesh store did not answer within 1 s (a hung disk or network file system?)"
+            )
+            assert c.get("/healthz").status_code == 200
+            assert c.post("/v1/plan", json=PLAN).status_code == 200  # the demo needs no store
+        finally:
+            disk.set()
+            guard.cancel()
+        assert c.get(f"/v1/meshes/{mesh_id}").status_code == 200

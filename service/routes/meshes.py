@@ -9,7 +9,14 @@ from typing import Any
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from service.deps import CacheDep, MeshIndexDep, MetricsDep, ResolverDep, StoreDep
+from service.deps import (
+    CacheDep,
+    MeshIndexDep,
+    MetricsDep,
+    ResolverDep,
+    SettingsDep,
+    StoreDep,
+)
 from service.models import (
     MESH_LIST_EXAMPLE,
     MESH_OUT_EXAMPLE,
@@ -240,11 +247,13 @@ async def upload(request: Request, meshes: ResolverDep) -> MeshOut:
         **_responses("get", "/v1/meshes"),
     },
 )
-async def list_meshes(meshes: MeshIndexDep, store: StoreDep, cache: CacheDep) -> MeshList:
+async def list_meshes(
+    meshes: MeshIndexDep, store: StoreDep, cache: CacheDep, settings: SettingsDep
+) -> MeshList:
     """Every mesh this service can plan on by id: the built-in `demo`, then the meshes of
     the durable store (`GRASP_STORE_DIR`), most recently used first, with their file sizes.
     Without a store, the meshes in this process's memory."""
-    entries = await asyncio.to_thread(meshes.entries)
+    entries = await asyncio.to_thread(meshes.entries, settings.deadline_s)
     stored_bytes = sum(e["bytes"] or 0 for e in entries)
     bound = store.max_bytes if store is not None else cache.max_bytes
     return MeshList(
@@ -302,7 +311,11 @@ async def get_geometry(mesh_id: str, meshes: ResolverDep) -> Response:
     responses=_responses("delete", "/v1/meshes/{mesh_id}"),
 )
 async def delete_mesh(
-    mesh_id: str, meshes: MeshIndexDep, cache: CacheDep, metrics: MetricsDep
+    mesh_id: str,
+    meshes: MeshIndexDep,
+    cache: CacheDep,
+    metrics: MetricsDep,
+    settings: SettingsDep,
 ) -> Response:
     """Remove a mesh from memory and from the durable store, for every worker (the store
     and the cache also forget the least recently used meshes when full). The built-in
@@ -311,7 +324,7 @@ async def delete_mesh(
         raise ProblemError(
             409, "Built in", "the demo mesh cannot be deleted", field="mesh_id", kind="built-in"
         )
-    if not await asyncio.to_thread(meshes.delete, mesh_id):
+    if not await asyncio.to_thread(meshes.delete, mesh_id, settings.deadline_s):
         raise unknown_mesh(mesh_id, "mesh_id")
     metrics.cache(cache)
     return Response(status_code=204)
