@@ -285,8 +285,114 @@ def test_not_json_at_all(client) -> None:  # type: ignore[no-untyped-def]
     assert client.get("/healthz").status_code == 200
 
 
+# ---------------------------------------------------------------- the mesh and grasps routes
+
+#: hostile mesh ids in the path (percent-encoded as sent): every one is a 404, never a file
+MESH_IDS = [
+    ("nul", "%00", "mesh_id"),
+    ("10k-chars", "a" * 10_000, "mesh_id"),
+    ("right-to-left-override", "%E2%80%AE", "mesh_id"),
+    ("not-utf-8", "%ff%fe", "mesh_id"),
+    ("upper-case-demo", "DEMO", "mesh_id"),
+    ("file-name", "demo.mesh", "mesh_id"),
+    ("content-id-not-stored", "0" * 32, "mesh_id"),
+    ("encoded-slash", "f" * 32 + "%2F", None),  # a route of its own, or none
+    ("encoded-traversal", "..%2F..%2Fetc%2Fpasswd", None),
+    ("dot-dot", "..", None),
+]
+
+
+@pytest.mark.parametrize(
+    ("mesh_id", "field"), [m[1:] for m in MESH_IDS], ids=[m[0] for m in MESH_IDS]
+)
+@pytest.mark.parametrize("suffix", ["", "/geometry"])
+def test_hostile_mesh_ids(client, mesh_id, field, suffix) -> None:  # type: ignore[no-untyped-def]
+    _check(client.get(f"/v1/meshes/{mesh_id}{suffix}"), 404, field)
+    assert client.get("/healthz").status_code == 200
+
+
+@pytest.mark.parametrize("query", ["?limit=-1", "?x=" + "a" * 5000, "?%ff=1", "?meshes=1&meshes=2"])
+def test_the_listing_ignores_any_query(client, query) -> None:  # type: ignore[no-untyped-def]
+    r = client.get("/v1/meshes" + query)
+    assert r.status_code == 200 and r.json()["meshes"][0]["id"] == "demo", r.text
+
+
+GRASPS = {"mesh": {"id": "demo"}, "fingers": 4, "count": 2, "time_budget_s": 0.2}
+GRASPS_BAD = [
+    ("fingers-two", {"fingers": 2}, 422, "fingers"),
+    ("fingers-absurd", {"fingers": 10**9}, 422, "fingers"),
+    ("fingers-string", {"fingers": "four"}, 422, "fingers"),
+    ("count-zero", {"count": 0}, 422, "count"),
+    ("time-budget-nan", {"time_budget_s": float("nan")}, 422, "time_budget_s"),
+    ("seed-negative", {"seed": -1}, 422, "seed"),
+    ("seed-overflows", {"seed": 2**80}, 422, "seed"),
+    ("strategy-unknown", {"strategy": "magic"}, 422, "strategy"),
+    ("attempts-zero", {"attempts": 0}, 422, "attempts"),
+    ("min-separation-negative", {"min_separation": -1}, 422, "min_separation"),
+    ("friction-model-unknown", {"friction_model": "exact"}, 422, "friction_model"),
+    ("torsional-friction-inf", {"torsional_friction": float("inf")}, 422, "torsional_friction"),
+    (
+        "candidates-absurd",
+        {"candidates": {"source": "surface", "count": 10**9}},
+        422,
+        "candidates.count",
+    ),
+    ("mesh-null", {"mesh": None}, 422, "mesh"),
+    ("mesh-unknown-id", {"mesh": {"id": "nope"}}, 404, "mesh.id"),
+    ("mesh-invalid-base64", {"mesh": {"data": "not base64!", "format": "stl"}}, 422, "mesh.data"),
+    ("unknown-field", {"colour": 1}, 422, "colour"),
+]
+
+
+@pytest.mark.parametrize(
+    ("change", "status", "field"), [g[1:] for g in GRASPS_BAD], ids=[g[0] for g in GRASPS_BAD]
+)
+def test_bad_grasps_requests(client, change, status, field) -> None:  # type: ignore[no-untyped-def]
+    body = json.dumps({**GRASPS, **change})
+    r = client.post("/v1/grasps", content=body, headers={"content-type": "application/json"})
+    _check(r, status, field)
+    assert client.get("/healthz").status_code == 200
+
+
+def test_hostile_files_in_the_store(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Names in the store that are not mesh files: a FIFO, a directory, a link to /dev/null, a
+    garbage file. Each is answered at once (503, or 404 damaged for the garbage), never read
+    forever; the listing leaves them out."""
+    import os
+    import threading
+
+    root = tmp_path / "meshes"
+    with TestClient(create_app(Settings(pool_size=1, store_dir=str(root)))) as c:
+        ids = {kind: f"{i:x}" * 32 for i, kind in enumerate(["fifo", "dir", "null", "junk"], 1)}
+        os.mkfifo(root / f"{ids['fifo']}.mesh")
+        (root / f"{ids['dir']}.mesh").mkdir()
+        (root / f"{ids['null']}.mesh").symlink_to("/dev/null")
+        (root / f"{ids['junk']}.mesh").write_bytes(b"GRASPMSH" + b"\xff" * 100)
+        answers: dict[str, object] = {}
+
+        def ask() -> None:
+            for kind, mesh_id in ids.items():
+                answers[kind] = c.get(f"/v1/meshes/{mesh_id}")
+            answers["list"] = c.get("/v1/meshes")
+
+        t = threading.Thread(target=ask, daemon=True)
+        t.start()
+        t.join(30.0)
+        if t.is_alive():  # release a reader blocked on the FIFO, then fail
+            os.close(os.open(root / f"{ids['fifo']}.mesh", os.O_WRONLY | os.O_NONBLOCK))
+            t.join(10.0)
+            pytest.fail("a store read blocked for 30 s")
+        for kind in ("fifo", "dir", "null"):
+            _check(answers[kind], 503, None)
+            assert "not a regular file" in answers[kind].json()["detail"]  # type: ignore[attr-defined]
+        _check(answers["junk"], 404, "mesh_id")
+        listed = answers["list"]
+        assert listed.status_code == 200 and listed.json()["count"] == 1, listed.text  # type: ignore[attr-defined]
+        assert c.get("/healthz").status_code == 200
+
+
 def test_catalogue_size() -> None:
-    assert len(UPLOADS) + len(PLANS) + 2 >= 40
+    assert len(UPLOADS) + len(PLANS) + len(MESH_IDS) + len(GRASPS_BAD) + 2 >= 60
 
 
 def _check(r, status: int, field: str | None) -> None:  # type: ignore[no-untyped-def]
