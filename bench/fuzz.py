@@ -4,8 +4,10 @@ Runs the suite's property test (``tests/test_schema.py::test_api_conforms_to_its
 uvicorn, every operation, generated valid and invalid requests, valid meshes mixed in by hooks;
 checks: no 5xx, status codes, content types and bodies conform to the OpenAPI document) with
 ``--examples`` examples per operation instead of the suite's 40, then prints the generated cases
-per operation and status and PASS/FAIL against the target: at least 1,000 cases, zero 5xx and
-zero schema violations (pytest exits 0 only when every check passed).
+per operation and status and PASS/FAIL against the targets: every operation of the OpenAPI
+document fuzzed (the list comes from the app, so a new route is covered or the run says which
+is not), at least 1,000 cases, zero 5xx and zero schema violations (pytest exits 0 only when
+every check passed).
 
 Run: ``python bench/fuzz.py [--examples 200]``
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -25,6 +28,22 @@ from pathlib import Path
 from _targets import print_targets
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def documented_operations() -> list[str]:
+    """Every operation of the service's OpenAPI document, labelled as schemathesis labels them
+    (``GET /v1/meshes``, ``POST /v1/grasps``): what the run must have covered."""
+    from service.app import create_app
+
+    quiet = logging.getLogger("service")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # building the app warns that access is open: not news here
+    try:
+        paths = create_app().openapi()["paths"]
+    finally:
+        quiet.setLevel(level)
+    methods = ("get", "put", "post", "delete", "patch")
+    return sorted(f"{m.upper()} {p}" for p, item in paths.items() for m in item if m in methods)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,7 +96,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\ntotal {total} cases, {five} with a 5xx; pytest exit code {proc.returncode}")
     if proc.returncode != 0:
         print(proc.stdout[-4000:])
+    missing = [op for op in documented_operations() if op not in per_op]
+    if missing:
+        print(f"operations of the OpenAPI document that got no case: {', '.join(missing)}")
     checks = [
+        (f"every operation of the OpenAPI document fuzzed ({len(per_op)})", not missing),
         ("at least 1,000 generated cases", total >= 1000),
         ("zero 5xx", five == 0),
         ("zero schema violations (every check passed)", proc.returncode == 0),
