@@ -414,40 +414,9 @@ class Manifest:
             return
         request = req.model_dump(exclude={"mesh"})
         assert isinstance(pattern, str)
-        full = Path(os.path.expanduser(pattern))
-        if not full.is_absolute():
-            full = self.base_dir / full
-        if glob.has_magic(str(full)):
-            try:
-                paths = expand_glob(full, MAX_GLOB_MATCHES)
-            except GlobTooBroad as exc:
-                self._fail(
-                    number,
-                    entry,
-                    problem_doc(
-                        "invalid-input",
-                        f"mesh.path: {pattern!r} matches more than {exc.bound} files (the "
-                        "bound of one glob, MAX_GLOB_MATCHES in service/batch_manifest.py); "
-                        "narrow it or split it over several lines",
-                        "mesh.path",
-                    ),
-                    jt.name,
-                )
-                return
-        else:
-            paths = [full] if _is_file(full) else []
-        if not paths:
-            what = "matches no file" if glob.has_magic(str(full)) else "is not a file"
-            self._fail(
-                number,
-                entry,
-                problem_doc(
-                    "invalid-input",
-                    f"mesh.path: {pattern!r} {what} (relative to {self.base_dir})",
-                    "mesh.path",
-                ),
-                jt.name,
-            )
+        paths = self._matches(pattern)
+        if isinstance(paths, str):
+            self._fail(number, entry, problem_doc("invalid-input", paths, "mesh.path"), jt.name)
             return
         for path in paths:
             label = _relative(path, self.base_dir)
@@ -499,6 +468,24 @@ class Manifest:
                 "body",
             )
         self._fail(number, {"raw": said}, problem)
+
+    def _matches(self, pattern: str) -> list[Path] | str:
+        """The files ``mesh.path`` (a file name or a glob) names, or why there are none."""
+        full = Path(os.path.expanduser(pattern))
+        if not full.is_absolute():
+            full = self.base_dir / full
+        where = f"(relative to {self.base_dir})"
+        if not glob.has_magic(str(full)):
+            return [full] if _is_file(full) else f"mesh.path: {pattern!r} is not a file {where}"
+        try:
+            paths = expand_glob(full, MAX_GLOB_MATCHES)
+        except GlobTooBroad as exc:
+            return (
+                f"mesh.path: {pattern!r} matches more than {exc.bound} files (the bound of one "
+                "glob, MAX_GLOB_MATCHES in service/batch_manifest.py); narrow it or split it "
+                "over several lines"
+            )
+        return paths or f"mesh.path: {pattern!r} matches no file {where}"
 
     # -- bookkeeping --------------------------------------------------------------------------
 
