@@ -9,7 +9,9 @@ the planner.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import nnls
@@ -49,6 +51,17 @@ class Certificate:
             "wrench": self.wrench.tolist(),
             "coefficients": self.coefficients.tolist(),
         }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any], candidate: int = -1) -> Certificate:
+        """The certificate of its :meth:`to_dict` document (``to_dict`` of the result gives the
+        document back). The document does not carry ``candidate``: -1 unless given."""
+        return cls(
+            candidate=int(candidate),
+            basis=np.array(doc["basis"], dtype=np.intp).reshape(6, 2),
+            wrench=np.array(doc["wrench"], dtype=np.float64).reshape(6),
+            coefficients=np.array(doc["coefficients"], dtype=np.float64).reshape(6),
+        )
 
 
 @dataclass(frozen=True)

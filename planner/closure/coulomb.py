@@ -35,7 +35,9 @@ inside its cone. No solver is trusted.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -43,6 +45,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from planner._types import BoolArray, FloatArray, Normals, Points
+from planner.closure.certificates import Certificate
 from planner.closure.wrenches import contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import SolverError
@@ -311,6 +314,32 @@ class CoulombCertificate:
             "residual": float(self.residual),
             "sigma_min": float(self.sigma_min),
         }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any], candidate: int = -1) -> CoulombCertificate:
+        """The certificate of its :meth:`to_dict` document (``to_dict`` of the result gives the
+        document back). The document does not carry ``candidate``: -1 unless given."""
+        forces = np.array(doc["forces"], dtype=np.float64)
+        return cls(
+            candidate=int(candidate),
+            forces=forces.reshape(len(forces), -1),
+            slack=np.array(doc["slack"], dtype=np.float64).reshape(-1),
+            residual=float(doc["residual"]),
+            sigma_min=float(doc["sigma_min"]),
+        )
+
+
+def certificate_from_dict(
+    doc: Mapping[str, Any] | None, candidate: int = -1
+) -> Certificate | CoulombCertificate | None:
+    """A linearised :class:`~planner.closure.certificates.Certificate` (a document with
+    ``basis``) or a :class:`CoulombCertificate` (with ``forces``) from its ``to_dict``
+    document; None for None."""
+    if doc is None:
+        return None
+    if "forces" in doc:
+        return CoulombCertificate.from_dict(doc, candidate)
+    return Certificate.from_dict(doc, candidate)
 
 
 def make_certificate(

@@ -9,7 +9,7 @@ Positions are metres in the object frame; normals are unit and point outward.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -85,6 +85,19 @@ class FixedContact:
             "normal": self.normal.tolist(),
             "distance_moved": float(self.distance_moved),
         }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any], normal_given: bool = False) -> FixedContact:
+        """The contact of its :meth:`to_dict` document. The document carries neither the face
+        (``face`` is -1) nor whether the normal was given (``normal_given``, False unless
+        told)."""
+        return cls(
+            position=readonly(np.reshape(doc["position"], 3)),
+            normal=readonly(np.reshape(doc["normal"], 3)),
+            distance_moved=float(doc["distance_moved"]),
+            face=-1,
+            normal_given=bool(normal_given),
+        )
 
 
 def _as_contacts(contacts: Any) -> tuple[FloatArray, list[FloatArray | None]]:

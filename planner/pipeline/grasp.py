@@ -16,7 +16,7 @@ bound, ``epsilon_upper`` an upper bound, :func:`planner.closure.quality.coulomb_
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +27,7 @@ from planner._types import FloatArray
 from planner.closure.certificates import Certificate
 from planner.closure.coulomb import (
     CoulombCertificate,
+    certificate_from_dict,
     check_forces,
     contact_basis,
     coulomb_margins,
@@ -89,6 +90,11 @@ class GraspEvaluation:
     epsilon_upper : float or None
         Coulomb: the upper bound of the epsilon (``epsilon`` is the lower one); None when
         linearised.
+    from_json : bool
+        True for an evaluation rebuilt by :meth:`from_dict` from its JSON document (what the
+        Python client, :mod:`service.client`, returns); the document does not carry the
+        snapped ``contacts`` (then empty) nor, when linearised, ``decided_by`` (then
+        ``DecidedBy.NOT_DECIDED``; under Coulomb it follows from the verdict).
     """
 
     force_closure: bool
@@ -101,6 +107,7 @@ class GraspEvaluation:
     friction_model: str = "linearized"
     torsional_friction: float = 0.0
     epsilon_upper: float | None = None
+    from_json: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
@@ -115,6 +122,34 @@ class GraspEvaluation:
             "certificate": cert,
             "torque_scale": float(self.torque_scale),
         }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> GraspEvaluation:
+        """The evaluation of its :meth:`to_dict` document, whose ``to_dict`` is that document
+        again (``from_json`` True: see there). A null ``epsilon`` is ``nan`` (qhull failed), a
+        null ``epsilon_upper`` ``nan`` under Coulomb and None when linearised."""
+        model = str(doc["friction_model"])
+        coulomb = model == "coulomb"
+        fc = bool(doc["force_closure"])
+        if coulomb:
+            decided = DecidedBy.COULOMB_CONIC if fc else DecidedBy.COULOMB_CONIC_REJECT
+        else:
+            decided = DecidedBy.NOT_DECIDED
+        up = doc["epsilon_upper"]
+        return cls(
+            force_closure=fc,
+            epsilon=math.nan if doc["epsilon"] is None else float(doc["epsilon"]),
+            margin=float(doc["margin"]),
+            # the last contact is the one candidate of the linearised test; -1: a whole grasp
+            certificate=certificate_from_dict(doc["certificate"], -1 if coulomb else 0),
+            torque_scale=float(doc["torque_scale"]),
+            contacts=(),
+            decided_by=decided,
+            friction_model=model,
+            torsional_friction=float(doc["torsional_friction"]),
+            epsilon_upper=float(up) if up is not None else (math.nan if coulomb else None),
+            from_json=True,
+        )
 
 
 def evaluate_grasp(

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal
@@ -44,7 +44,7 @@ from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.closure.bracket import coulomb_min_friction_of
 from planner.closure.certificates import Certificate
-from planner.closure.coulomb import CoulombCertificate
+from planner.closure.coulomb import CoulombCertificate, certificate_from_dict
 from planner.closure.exact import min_friction as _min_friction
 from planner.closure.nth_finger import (
     NthFingerQuery,
@@ -152,6 +152,34 @@ class Grasp:
             else _finite_or_none(self.epsilon_upper),
         }
 
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any], friction_model: str = "linearized") -> Grasp:
+        """The grasp of its :meth:`to_dict` document, whose ``to_dict`` is that document again.
+        JSON has no ``nan`` or ``inf``: a null ``epsilon`` is ``nan`` (qhull failed), a null
+        ``robustness`` ``inf``, a null ``clearance`` ``inf`` when checked (``collision_free``
+        not null) and None otherwise, a null ``epsilon_upper`` ``nan`` under
+        ``friction_model="coulomb"`` and None otherwise. The certificate's ``candidate`` (an
+        index among the plan's tested candidates) is not in the document: -1."""
+        checked = doc["collision_free"] is not None
+        clearance = doc["clearance"]
+        upper = doc.get("epsilon_upper")
+        return cls(
+            rank=int(doc["rank"]),
+            candidate=int(doc["candidate"]),
+            position=readonly(np.reshape(doc["position"], 3)),
+            normal=readonly(np.reshape(doc["normal"], 3)),
+            epsilon=math.nan if doc["epsilon"] is None else float(doc["epsilon"]),
+            margin=float(doc["margin"]),
+            min_friction=float(doc["min_friction"]),
+            robustness=math.inf if doc["robustness"] is None else float(doc["robustness"]),
+            certificate=certificate_from_dict(doc["certificate"]),
+            collision_free=None if not checked else bool(doc["collision_free"]),
+            clearance=(math.inf if clearance is None else float(clearance)) if checked else None,
+            epsilon_upper=float(upper)
+            if upper is not None
+            else (math.nan if friction_model == "coulomb" else None),
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
@@ -195,6 +223,13 @@ class PlanResult:
         6D hulls the epsilon ranking computed (the branch-and-bound prunes the rest).
     timings_ms : mapping str -> float
     warnings : tuple of str
+    from_json : bool
+        True for a result rebuilt by :meth:`from_dict` from its JSON document (what the Python
+        client, :mod:`service.client`, returns): ``to_dict()`` gives that document back, but the
+        document carries none of the per-candidate arrays, so ``candidate_ids``,
+        ``candidate_points``, ``candidate_normals``, ``tested``, ``feasible_mask``, ``margin``
+        and ``collision_free`` are empty (length 0), ``n_conic`` is 0, and ``feasible`` is
+        empty unless the document lists it (``include_feasible``; REST ``return_feasible``).
     """
 
     fixed_contacts: tuple[FixedContact, ...]
@@ -224,6 +259,7 @@ class PlanResult:
     friction_model: str = "linearized"
     torsional_friction: float = 0.0
     n_conic: int = 0
+    from_json: bool = False
 
     def to_dict(self, include_feasible: bool = False) -> dict[str, Any]:
         """The JSON document the CLI prints and the REST API returns (one schema)."""
@@ -246,6 +282,50 @@ class PlanResult:
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any], params: PlanParams) -> PlanResult:
+        """The result of its :meth:`to_dict` document (``from_json`` True: see there for what
+        it does not hold), for the request ``params`` that produced it: the settings
+        (``friction``, ``cone_edges``, ``method``, ``rank_by``, ``candidate_source``) and which
+        contacts had a normal (``FixedContact.normal_given``) come from ``params``, the rest
+        from the document. ``to_dict(include_feasible=...)`` gives the document back, with
+        ``include_feasible`` True when it listed ``feasible``."""
+        model = str(doc["friction_model"])
+        fixed = tuple(
+            FixedContact.from_dict(c, normal_given=given.normal is not None)
+            for c, given in zip(doc["fixed_contacts"], params.contacts, strict=True)
+        )
+        empty3 = np.zeros((0, 3))
+        return cls(
+            fixed_contacts=fixed,
+            fixed_force_closure=bool(doc["fixed_force_closure"]),
+            candidates_tested=int(doc["candidates_tested"]),
+            feasible_count=int(doc["feasible_count"]),
+            collision_free_count=doc["collision_free_count"],
+            feasible=np.array(doc.get("feasible") or [], dtype=np.intp),
+            grasps=tuple(Grasp.from_dict(g, model) for g in doc["grasps"]),
+            center_of_mass=readonly(np.reshape(doc["center_of_mass"], 3)),
+            torque_scale=float(doc["torque_scale"]),
+            friction=float(params.friction),
+            cone_edges=int(params.cone_edges),
+            method=str(params.method),
+            rank_by=str(params.rank_by),
+            candidate_source=str(params.candidates),
+            candidate_ids=np.zeros(0, dtype=np.intp),
+            candidate_points=empty3,
+            candidate_normals=empty3,
+            tested=np.zeros(0, dtype=bool),
+            feasible_mask=np.zeros(0, dtype=bool),
+            margin=np.zeros(0),
+            collision_free=np.zeros(0, dtype=bool),
+            epsilon_hulls=int(doc["epsilon_hulls"]),
+            timings_ms=MappingProxyType({str(k): float(v) for k, v in doc["timings_ms"].items()}),
+            warnings=tuple(str(w) for w in doc["warnings"]),
+            friction_model=model,
+            torsional_friction=float(doc["torsional_friction"]),
+            from_json=True,
+        )
 
 
 def _finite_or_none(value: float) -> float | None:

@@ -187,6 +187,15 @@ class GraspContact:
             "candidate": int(self.candidate),
         }
 
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> GraspContact:
+        """The contact of its :meth:`to_dict` document."""
+        return cls(
+            position=readonly(np.reshape(doc["position"], 3)),
+            normal=readonly(np.reshape(doc["normal"], 3)),
+            candidate=int(doc["candidate"]),
+        )
+
 
 @dataclass(frozen=True)
 class SynthesizedGrasp:
@@ -262,6 +271,28 @@ class SynthesizedGrasp:
             "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
         }
 
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> SynthesizedGrasp:
+        """The grasp of its :meth:`to_dict` document, whose ``to_dict`` is that document again
+        (a null ``clearance`` is ``inf`` when checked, ``collision_free`` not null, and None
+        otherwise; the certificate's ``candidate`` is its finger's candidate)."""
+        contacts = tuple(GraspContact.from_dict(c) for c in doc["contacts"])
+        cert = dict(doc["certificate"])
+        finger = int(cert.pop("finger"))
+        checked = doc["collision_free"] is not None
+        clearance = doc["clearance"]
+        return cls(
+            rank=int(doc["rank"]),
+            contacts=contacts,
+            epsilon=float(doc["epsilon"]),
+            margin=float(doc["margin"]),
+            min_friction=float(doc["min_friction"]),
+            clearance=(math.inf if clearance is None else float(clearance)) if checked else None,
+            collision_free=bool(doc["collision_free"]) if checked else None,
+            certificate=Certificate.from_dict(cert, contacts[finger].candidate),
+            certificate_finger=finger,
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class SynthesisResult:
@@ -297,6 +328,12 @@ class SynthesisResult:
         ``"linearized"`` here (``to_dict`` says so).
     exact_queries, epsilon_hulls : int
         n-th finger queries the search made, and 6D hulls its epsilons computed.
+    from_json : bool
+        True for a result rebuilt by :meth:`from_dict` from its JSON document (what the Python
+        client, :mod:`service.client`, returns): ``to_dict()`` gives that document back; the
+        request's settings come from the caller, and what neither carries is
+        ``candidates_total`` = ``candidates_clear`` = ``attempts_made`` = 0 and
+        ``budget_exhausted`` False (a search cut short says so in ``warnings``).
     """
 
     grasps: tuple[SynthesizedGrasp, ...]
@@ -318,6 +355,7 @@ class SynthesisResult:
     torsional_friction: float = 0.0
     exact_queries: int = 0
     epsilon_hulls: int = 0
+    from_json: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document the CLI prints (``--json``) and ``POST /v1/grasps`` returns."""
@@ -333,6 +371,46 @@ class SynthesisResult:
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
+
+    @classmethod
+    def from_dict(
+        cls,
+        doc: dict[str, Any],
+        *,
+        fingers: int,
+        friction: float,
+        cone_edges: int,
+        candidate_source: str = "vertices",
+        min_separation: float = math.nan,
+        attempts: int = 0,
+    ) -> SynthesisResult:
+        """The result of its :meth:`to_dict` document (``from_json`` True: see there), with the
+        request's settings the document does not carry: ``fingers``, ``friction``,
+        ``cone_edges``, ``candidate_source``, ``min_separation`` (metres; ``nan`` when the
+        request left the default, which depends on the mesh) and ``attempts`` (0 when not
+        known)."""
+        return cls(
+            grasps=tuple(SynthesizedGrasp.from_dict(g) for g in doc["grasps"]),
+            center_of_mass=readonly(np.reshape(doc["center_of_mass"], 3)),
+            torque_scale=float(doc["torque_scale"]),
+            strategy=str(doc["strategy"]),
+            fingers=int(fingers),
+            friction=float(friction),
+            cone_edges=int(cone_edges),
+            min_separation=float(min_separation),
+            candidate_source=str(candidate_source),
+            candidates_total=0,
+            candidates_clear=0,
+            attempts=int(attempts),
+            attempts_made=0,
+            budget_exhausted=False,
+            timings_ms=MappingProxyType({str(k): float(v) for k, v in doc["timings_ms"].items()}),
+            warnings=tuple(str(w) for w in doc["warnings"]),
+            torsional_friction=float(doc["torsional_friction"]),
+            exact_queries=int(doc["exact_queries"]),
+            epsilon_hulls=int(doc["epsilon_hulls"]),
+            from_json=True,
+        )
 
 
 def _finite_or_none(value: float | None) -> float | None:
