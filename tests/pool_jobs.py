@@ -1,7 +1,7 @@
-"""Test-only jobs for the worker pool: the production table plus ``sleep``, ``allocate`` and
-``pid``. Apps that run them are built with ``create_app(settings, job_table=TABLE)``; the
-workers import this module by name (pytest puts tests/ on sys.path, the fork server inherits
-it)."""
+"""Test-only jobs for the worker pool: the production table plus ``sleep``,
+``wait_for_file``, ``allocate`` and ``pid``. Apps that run them are built with
+``create_app(settings, job_table=TABLE)``; the workers import this module by name (pytest puts
+tests/ on sys.path, the fork server inherits it)."""
 
 from __future__ import annotations
 
@@ -24,6 +24,17 @@ def sleep(job: dict[str, Any]) -> dict[str, Any]:
     return {"slept": float(job["seconds"])}
 
 
+def wait_for_file(job: dict[str, Any]) -> dict[str, Any]:
+    """Block until the file ``path`` exists (for tests that hold a worker busy exactly as long
+    as they need), at most ``timeout`` seconds."""
+    end = time.monotonic() + float(job.get("timeout", 60.0))
+    while not os.path.exists(job["path"]):
+        if time.monotonic() > end:
+            raise TimeoutError(f"{job['path']} did not appear")
+        time.sleep(0.01)
+    return {"waited": True}
+
+
 def allocate(job: dict[str, Any]) -> dict[str, Any]:
     """Allocate and touch ``bytes`` bytes (for tests of the workers' memory limit)."""
     block = np.ones(int(job["bytes"]), dtype=np.uint8)
@@ -38,6 +49,7 @@ def pid(job: dict[str, Any]) -> dict[str, Any]:
 JOBS: dict[str, Callable[[Any], Any]] = {
     **SERVICE_JOBS,
     "sleep": sleep,
+    "wait_for_file": wait_for_file,
     "allocate": allocate,
     "pid": pid,
 }
