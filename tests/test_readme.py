@@ -1,4 +1,5 @@
-"""The README's Python examples run as written (in a temp dir, with a small ``mug.stl``)."""
+"""The README's Python examples run as written (in a temp dir, with a small ``mug.stl``; the
+client's against a real server, on its address)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 import trimesh
+from live_server import shared_server
+
+from planner import load_mesh, plan
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 BLOCKS = re.findall(r"^```python\n(.*?)^```", README.read_text(), flags=re.S | re.M)
@@ -56,3 +60,29 @@ def test_the_engine_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     last = ast.parse(code).body[-1]
     assert isinstance(last, ast.Expr)
     assert eval(compile(ast.Expression(last.value), "README.md", "eval"), ns) is True
+
+
+def test_the_client_example(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (code,) = [b for b in BLOCKS if "service.client" in b]
+    url = "http://127.0.0.1:8000"
+    assert code.count(url) == 1
+    _mug(tmp_path / "mug.stl")
+    with shared_server() as server:
+        ns = _run(code.replace(url, server.base_url), tmp_path, monkeypatch)
+    result, mug = ns["result"], ns["mug"]
+    assert result.from_json and len(result.grasps) == 5
+    local = plan(
+        load_mesh(tmp_path / "mug.stl", units="mm"),
+        ns["contacts"],
+        finger=ns["FingerModel"](radius=0.004, length=0.03, clearance=0.001),
+        obstacles=[ns["Plane"](point=[0, 0, 0], normal=[0, 0, 1])],
+        top_k=5,
+    )
+    remote, here = result.to_dict(), local.to_dict()
+    for doc in (remote, here):
+        doc.pop("timings_ms"), doc.pop("epsilon_hulls")
+    assert remote == here
+    out = capsys.readouterr().out
+    assert "422 friction friction:" in out and mug.id in out
