@@ -84,6 +84,7 @@ __all__ = [
     "EvaluateOptions",
     "Forbidden",
     "InternalError",
+    "Mesh",
     "MeshEntry",
     "MeshListing",
     "NotFound",
@@ -430,6 +431,10 @@ class MeshListing:
             max_bytes=int(doc["max_bytes"]),
             durable=bool(doc["durable"]),
         )
+
+
+#: what names a mesh: its id, an uploaded or listed mesh, or a MeshInfo (sent inline)
+Mesh = str | StoredMesh | MeshEntry | MeshInfo
 
 
 # ------------------------------------------------------------------ the options, by library
@@ -818,7 +823,7 @@ class Client:
 
     def plan(
         self,
-        mesh: Any,
+        mesh: Mesh,
         contacts: Any,
         *,
         include_feasible: bool = False,
@@ -829,12 +834,12 @@ class Client:
         return self.send(plan_call(mesh, contacts, include_feasible, options))
 
     def force_closure(
-        self, mesh: Any, contacts: Any, **options: Unpack[EvaluateOptions]
+        self, mesh: Mesh, contacts: Any, **options: Unpack[EvaluateOptions]
     ) -> GraspEvaluation:
         """:func:`planner.evaluate_grasp` on the service."""
         return self.send(force_closure_call(mesh, contacts, options))
 
-    def grasps(self, mesh: Any, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
+    def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
         """:func:`planner.synthesize` on the service."""
         return self.send(grasps_call(mesh, options))
 
@@ -842,7 +847,7 @@ class Client:
         """The meshes the service holds."""
         return self.send(meshes_call())
 
-    def delete(self, mesh: Any) -> None:
+    def delete(self, mesh: str | StoredMesh | MeshEntry) -> None:
         """Delete a stored mesh (an id or an uploaded mesh)."""
         self.send(delete_call(mesh))
 
@@ -903,7 +908,7 @@ class AsyncClient:
 
     async def plan(
         self,
-        mesh: Any,
+        mesh: Mesh,
         contacts: Any,
         *,
         include_feasible: bool = False,
@@ -912,17 +917,17 @@ class AsyncClient:
         return await self.send(plan_call(mesh, contacts, include_feasible, options))
 
     async def force_closure(
-        self, mesh: Any, contacts: Any, **options: Unpack[EvaluateOptions]
+        self, mesh: Mesh, contacts: Any, **options: Unpack[EvaluateOptions]
     ) -> GraspEvaluation:
         return await self.send(force_closure_call(mesh, contacts, options))
 
-    async def grasps(self, mesh: Any, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
+    async def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
         return await self.send(grasps_call(mesh, options))
 
     async def meshes(self) -> MeshListing:
         return await self.send(meshes_call())
 
-    async def delete(self, mesh: Any) -> None:
+    async def delete(self, mesh: str | StoredMesh | MeshEntry) -> None:
         await self.send(delete_call(mesh))
 
     async def aclose(self) -> None:

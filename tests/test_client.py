@@ -122,6 +122,15 @@ def test_upload_an_stl_then_plan_on_it(api: Client, tmp_path: Path) -> None:
     assert api.plan(mesh.id, BOX_CONTACTS, top_k=3).feasible.shape == (0,)  # not asked for
 
 
+def test_a_mesh_info_goes_inline(api: Client) -> None:
+    """A MeshInfo is sent as its cleaned vertices and faces (POST /v1/plan's inline arrays)."""
+    info = load_mesh(bytes(box602().export(file_type="stl")), file_type="stl")
+    remote = api.plan(info, BOX_CONTACTS, top_k=2)
+    _same(remote.to_dict(), plan(info, BOX_CONTACTS, top_k=2, threads=THREADS).to_dict())
+    with pytest.raises(planner.InputError, match="mesh"):
+        api.delete(info)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(
     "options",
     [
