@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from planner.errors import InputError
-from service.batch_manifest import Job, JobType, Manifest, job_types
+from service.batch_manifest import Job, JobType, Manifest, job_types, manifest_lines
 from service.batch_run import LocalEngine, Outcome, RayEngine, payload_of
 from service.settings import Settings
 
@@ -64,7 +64,8 @@ class BatchReport:
     ``total`` jobs in the manifest; ``ran`` of them run now, ``skipped`` finished before (their
     result file was there), ``failed`` recorded with a problem (now or before); ``seconds`` of
     wall time and ``jobs_per_s`` for the jobs run now; ``out`` the result directory and
-    ``results`` its Parquet file.
+    ``results`` its Parquet file; ``warnings`` what the run says once (defaults that no job
+    of the manifest takes, :attr:`service.batch_manifest.Manifest.warnings`).
     """
 
     out: Path
@@ -77,6 +78,7 @@ class BatchReport:
     failed: int
     seconds: float
     interrupted: bool = False
+    warnings: tuple[str, ...] = ()
 
     @property
     def jobs_per_s(self) -> float:
@@ -355,6 +357,15 @@ def read_manifest(
     """The jobs of ``manifest``: a JSON Lines file, or entries (dicts, a first one may be
     ``{"defaults": ...}``) whose relative paths are relative to ``base_dir`` (default: the
     file's directory, or the working directory)."""
+    return _reader(manifest, base_dir, settings).jobs
+
+
+def _reader(
+    manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
+    base_dir: str | os.PathLike[str] | None,
+    settings: Settings | None,
+) -> Manifest:
+    """The manifest read (its jobs and its warnings); see :func:`read_manifest`."""
     cfg = settings or Settings()
     store_dir = cfg.store_dir
     if store_dir is None:  # as `serve` does: the user's data directory, if there is one
@@ -363,16 +374,35 @@ def read_manifest(
         store_dir = str(default_store_dir()) if default_store_dir().is_dir() else None
     if isinstance(manifest, str | os.PathLike):
         path = Path(manifest)
+        # line by line, each bounded as a REST body: a huge line is a failed job, never in memory
+        limit = cfg.max_body_bytes
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
+            with path.open("rb") as f:
+                reader = Manifest(
+                    Path(base_dir or path.resolve().parent), cfg.max_mesh_faces, store_dir
+                )
+                reader.read_lines(manifest_lines(f, limit), limit)
+                return reader
+        except OSError as exc:
             raise InputError("manifest", f"cannot read {str(path)!r}: {exc}") from None
-        reader = Manifest(Path(base_dir or path.resolve().parent), cfg.max_mesh_faces, store_dir)
-        return reader.read_lines(text.splitlines())
     reader = Manifest(Path(base_dir or Path.cwd()), cfg.max_mesh_faces, store_dir)
     for number, entry in enumerate(manifest, start=1):
         reader.add(dict(entry), number, first=number == 1)
-    return reader.jobs
+    return reader
+
+
+def _jobs_and_warnings(
+    manifest: str | os.PathLike[str] | Iterable[Mapping[str, Any]],
+    base_dir: str | os.PathLike[str] | None,
+    settings: Settings,
+    stream: IO[str] | None,
+) -> tuple[list[Job], tuple[str, ...]]:
+    """The jobs of ``manifest`` and what the run says once about it (printed on ``stream``)."""
+    reader = _reader(manifest, base_dir, settings)
+    for w in reader.warnings:
+        if stream is not None:
+            print(f"[batch] warning: {w}", file=stream, flush=True)
+    return reader.jobs, tuple(reader.warnings)
 
 
 def _sort_out(
@@ -499,7 +529,7 @@ def run_batch(
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     stream = progress_stream if progress_stream is not None else (None if quiet else sys.stderr)
-    jobs = read_manifest(manifest, base_dir, cfg)
+    jobs, warnings = _jobs_and_warnings(manifest, base_dir, cfg, stream)
     types = {name: t for name, t in job_types().items() if isinstance(t, JobType)}
     engine = _engine(ray, workers, cfg, deadline_s)
 
@@ -553,6 +583,7 @@ def run_batch(
             failed=failed,
             seconds=seconds,
             interrupted=interrupted,
+            warnings=warnings,
         )
     if interrupted:
         raise BatchInterrupted(report)
