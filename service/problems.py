@@ -9,17 +9,20 @@ these statuses and titles, and that each example is what the service really answ
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 
 from planner.errors import InputError, LimitError, PlannerError, SolverError
+from service.disconnect import CLIENT_CLOSED
 from service.jobs import JobCrashed, JobOutOfMemory
+from service.metrics import METHODS
 from service.store import MeshTooLarge, StoreFull, StoreUnavailable
 from service.workers import DeadlineExceeded, PoolClosed, QueueFull, WorkerDied
 
@@ -101,7 +104,10 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             403,
             "Cross-origin request refused",
             "a browser's preflight (`OPTIONS` with `Origin`) from an origin that is not in "
-            "`GRASP_CORS_ORIGINS`, or asking for a method or header the API does not take",
+            "`GRASP_CORS_ORIGINS`, or asking for a method or header the API does not take; a "
+            "`POST`, `PUT`, `PATCH` or `DELETE` whose `Origin` is another origin and not in "
+            "`GRASP_CORS_ORIGINS`, or without `Origin` but with `Sec-Fetch-Site: cross-site` "
+            "(or `same-site`): another site's page (a form post) cannot change anything",
             "the origin 'http://elsewhere.example:8888' is not allowed (GRASP_CORS_ORIGINS)",
             "origin",
         ),
@@ -138,6 +144,17 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "Method Not Allowed",
         ),
         ProblemType(
+            "request-timeout",
+            408,
+            "Request timeout",
+            "the request's headers did not arrive within `GRASP_HEADER_TIMEOUT_S` of its first "
+            "byte, or its body within `GRASP_BODY_TIMEOUT_S` of the headers; the connection is "
+            "closed",
+            "the request body did not arrive within 60 s (GRASP_BODY_TIMEOUT_S): 10 of 1000 "
+            "bytes received",
+            "body",
+        ),
+        ProblemType(
             "built-in",
             409,
             "Built in",
@@ -149,8 +166,8 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "payload-too-large",
             413,
             "Payload too large",
-            "the body is over `GRASP_MAX_BODY_BYTES`, counted on the bytes received (chunked "
-            "uploads included)",
+            "the body is over `GRASP_MAX_BODY_BYTES` (a JSON body: over `GRASP_MAX_JSON_BYTES`), "
+            "counted on the bytes received (chunked uploads included)",
             "the request body declares 70000000 bytes; the limit is 67108864 bytes "
             "(GRASP_MAX_BODY_BYTES)",
             "body",
@@ -164,6 +181,29 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "(`GRASP_CACHE_BYTES`) or the whole store (`GRASP_STORE_BYTES`)",
             "600000 faces; the limit is 500000 (GRASP_MAX_MESH_FACES)",
             "mesh.faces",
+        ),
+        ProblemType(
+            "unsupported-media-type",
+            415,
+            "Unsupported media type",
+            "an upload (`POST /v1/meshes`) whose `Content-Type` is none of the documented ones "
+            "(`multipart/form-data`, or a mesh file's type, or `application/octet-stream`)",
+            "the Content-Type 'text/plain' is not one of an upload's: send multipart/form-data "
+            "(the file in a field named 'file') or the file's bytes as model/stl, "
+            "application/sla, application/vnd.ms-pki.stl, model/obj, application/ply, "
+            "model/ply, model/gltf-binary, application/off or application/octet-stream",
+            "content-type",
+        ),
+        ProblemType(
+            "host-not-allowed",
+            421,
+            "Misdirected request",
+            "the `Host` header names none of `GRASP_ALLOWED_HOSTS` (default: the loopback "
+            "names and the bind address): a DNS-rebinding page, or a name the operator has not "
+            "listed; `/healthz` and `/readyz` answer whatever the `Host`",
+            "the Host header 'evil.example:8000' is not a name of this service "
+            "(GRASP_ALLOWED_HOSTS: localhost, 127.0.0.1, ::1)",
+            "host",
         ),
         ProblemType(
             "validation",
@@ -273,6 +313,7 @@ _PLANNING = (
     "malformed-body",
     "unknown-mesh",
     "mesh-damaged",
+    "request-timeout",
     "payload-too-large",
     "mesh-limit",
     "validation",
@@ -304,12 +345,16 @@ def _with_access(
     table: dict[tuple[str, str], tuple[str, ...]],
 ) -> dict[tuple[str, str], tuple[str, ...]]:
     """Every ``/v1`` operation can also answer 401 (no or a wrong token, when the service has
-    tokens) and 429 (the client's cap); one that changes the mesh store also 403."""
+    tokens), 421 (a Host header that is not the service's) and 429 (the client's cap); one
+    that changes the mesh store also 403 (read-only token), and one with a state-changing
+    method 403 for another site's Origin (:mod:`service.guard`)."""
     out = {}
     for (method, path), kinds in table.items():
         if path.startswith("/v1/"):
             write = ("read-only-token",) if requires_write(method, path) else ()
-            kinds = (*kinds, "unauthorized", *write, "client-limit")
+            writes = ("POST", "PUT", "PATCH", "DELETE")
+            cross = ("cors-refused",) if method.upper() in writes else ()
+            kinds = (*kinds, "unauthorized", *write, *cross, "host-not-allowed", "client-limit")
         out[(method, path)] = kinds
     return out
 
@@ -322,8 +367,10 @@ OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
         ("post", "/v1/grasps"): _PLANNING,
         ("post", "/v1/meshes"): (
             "malformed-body",
+            "request-timeout",
             "payload-too-large",
             "mesh-limit",
+            "unsupported-media-type",
             "invalid-input",
             "overloaded",
             "worker-died",
@@ -379,10 +426,14 @@ EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
 _STATUS_TEXT = {
     400: "Malformed body: not JSON, not UTF-8, or a broken multipart form",
     401: "No token, or not one of this service's (only when `GRASP_API_TOKENS` is set)",
-    403: "A read-only token on an operation that needs a read-write one",
+    403: "A read-only token on an operation that needs a read-write one, or another site's "
+    "page (its `Origin` is not allowed)",
     404: "Unknown mesh id, or its stored file was damaged (upload it again)",
+    408: "The body did not arrive within `GRASP_BODY_TIMEOUT_S` (the connection is closed)",
     409: "The built-in demo mesh cannot be deleted",
     413: "Body or mesh over the configured limits",
+    415: "An upload's Content-Type is none of the documented ones",
+    421: "The Host header is not a name of this service (`GRASP_ALLOWED_HOSTS`)",
     422: "Invalid values (the problem's `field` names the offending one)",
     429: "This client already has `GRASP_CLIENT_CONCURRENCY` requests waiting or running "
     "(retry after `Retry-After`)",
@@ -578,13 +629,19 @@ async def _validation(request: Request, exc: Exception) -> JSONResponse:
                 field="body",
                 kind="malformed-body",
             ).response()
+    return validation_problem(exc.errors()).response()
+
+
+def validation_problem(pydantic_errors: Sequence[Any]) -> ProblemError:
+    """The 422 ``validation`` problem of a request's pydantic errors (their locations start
+    with ``body``, ``query`` or ``path``, as FastAPI gives them)."""
     errors = [
         {
             "field": field_of(tuple(e.get("loc", ()))),
             "message": str(e.get("msg", "")),
             "type": str(e.get("type", "")),
         }
-        for e in exc.errors()
+        for e in pydantic_errors
     ]
     first = errors[0] if errors else {"field": "body", "message": "invalid request"}
     return ProblemError(
@@ -594,13 +651,15 @@ async def _validation(request: Request, exc: Exception) -> JSONResponse:
         field=first["field"],
         kind="validation",
         errors=errors,
-    ).response()
+    )
 
 
-async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+async def _http_error(request: Request, exc: Exception) -> Response:
     assert isinstance(exc, StarletteHTTPException)
     if isinstance(exc, ProblemError):
         return exc.response()
+    if isinstance(exc.__cause__, ClientDisconnect):  # FastAPI's 400 for a JSON body cut short
+        return await _client_closed(request, exc.__cause__)
     headers = getattr(exc, "headers", None)
     if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
         cause = exc.__cause__
@@ -626,6 +685,19 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     ).response()
 
 
+async def _client_closed(request: Request, exc: Exception) -> Response:
+    """A client that hung up before its body was complete: one log line, status 499
+    (:data:`service.disconnect.CLIENT_CLOSED`; not a 500 with a traceback: nothing failed but
+    the client's connection). The answer goes nowhere; the request counter records it."""
+    logger.info(
+        "%s %s: the client closed the connection before its body was complete (status %d)",
+        request.method if request.method in METHODS else "other",
+        request.url.path,
+        CLIENT_CLOSED,
+    )
+    return Response(status_code=CLIENT_CLOSED)
+
+
 async def _mapped(request: Request, exc: Exception) -> JSONResponse:
     found = problem_of(exc)
     assert found is not None  # registered only for the types of EXCEPTION_PROBLEMS
@@ -642,8 +714,9 @@ async def _crashed(request: Request, exc: Exception) -> JSONResponse:
 def install(app: FastAPI) -> None:
     """Answer every error of ``app`` as problem+json: request validation, HTTP errors (and
     :class:`ProblemError`), the exceptions of :data:`EXCEPTION_PROBLEMS`, and any other
-    exception as a logged 500."""
+    exception as a logged 500; a client that hung up mid-body is a 499 (one log line)."""
     app.add_exception_handler(RequestValidationError, _validation)
+    app.add_exception_handler(ClientDisconnect, _client_closed)
     app.add_exception_handler(StarletteHTTPException, _http_error)
     for cls, _ in EXCEPTION_PROBLEMS:
         app.add_exception_handler(cls, _mapped)
