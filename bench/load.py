@@ -47,13 +47,14 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _targets import print_targets  # noqa: E402  (bench/ is sys.path[0])
+from _targets import print_targets, write_json  # noqa: E402  (bench/ is sys.path[0])
 
 from planner.geometry.objects import box602  # noqa: E402
 from service.models import PlanRequest  # noqa: E402
@@ -221,8 +222,36 @@ def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values) * 1e3, q))
 
 
-def run_levels(args: argparse.Namespace) -> list[tuple[str, bool]]:
-    """The concurrency levels and the overload level (one client per thread); the checks."""
+def _ms(x: float) -> float | None:
+    """A time in ms for JSON: None for "not measured" (NaN), rounded to 0.1 ms."""
+    return None if x != x else round(x, 1)
+
+
+def _level_doc(lv: Level) -> dict[str, Any]:
+    """One level's row as JSON, with its plans' latencies (ms, sorted) for the curves."""
+    return {
+        "level": lv.name,
+        "concurrency": lv.concurrency,
+        "requests": sum(lv.statuses.values()),
+        "plans_per_s": len(lv.latencies) / lv.seconds,
+        "p50_ms": _ms(_pct(lv.latencies, 50)),
+        "p95_ms": _ms(_pct(lv.latencies, 95)),
+        "p99_ms": _ms(_pct(lv.latencies, 99)),
+        "statuses": {str(k): v for k, v in sorted(lv.statuses.items())},
+        "shed_p99_ms": _ms(_pct(lv.shed, 99)),
+        "health_p99_ms": _ms(_pct(lv.health, 99)),
+        "health_max_ms": _ms(max(lv.health, default=0) * 1e3),
+        "rss_before_mb": lv.rss_before / 2**20,
+        "rss_after_mb": lv.rss_after / 2**20,
+        "latencies_ms": sorted(round(x * 1e3, 1) for x in lv.latencies),
+    }
+
+
+def run_levels(
+    args: argparse.Namespace, doc: dict[str, Any] | None = None
+) -> list[tuple[str, bool]]:
+    """The concurrency levels and the overload level (one client per thread); the checks;
+    with ``doc``, the table goes into ``doc["levels"]`` too."""
 
     server = Server(_free_port())
     health: list[float] = []
@@ -289,6 +318,9 @@ def run_levels(args: argparse.Namespace) -> list[tuple[str, bool]]:
             f"{lv.rss_after / 2**20:.0f} |"
         )
     growth = (rss_end - rss_start) / rss_start
+    if doc is not None:
+        doc["levels"] = [_level_doc(lv) for lv in levels]
+        doc["pool_size"] = int(os.environ.get("GRASP_POOL_SIZE", "2"))
     print(
         f"\nRSS (server + workers) {rss_start / 2**20:.0f} MB -> {rss_end / 2**20:.0f} MB over "
         f"{total} requests ({growth:+.1%}); health checks: {len(health)}, failed {health_errors[0]}"
@@ -512,6 +544,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--flood-threads", type=int, default=16)
     parser.add_argument("--only", choices=["levels", "fairness"], default=None)
     parser.add_argument(
+        "--json", metavar="PATH", help="also write the levels' table (and latencies) as JSON"
+    )
+    parser.add_argument(
         "--flood", nargs=3, metavar=("PORT", "TOKEN", "THREADS"), help=argparse.SUPPRESS
     )
     args = parser.parse_args(argv)
@@ -519,11 +554,15 @@ def main(argv: list[str] | None = None) -> int:
         port, token, threads = args.flood
         return _flood_main(int(port), "" if token == "-" else token, int(threads))
     checks: list[tuple[str, bool]] = []
+    doc: dict[str, Any] = {}
     if args.only in (None, "levels"):
-        checks += run_levels(args)
+        checks += run_levels(args, doc)
     if args.only in (None, "fairness"):
         checks += run_fairness(args)
     print_targets(checks)
+    if args.json:
+        doc["targets"] = [{"target": label, "met": ok} for label, ok in checks]
+        write_json(args.json, "load.py", sys.argv[1:] if argv is None else argv, doc)
     return 0
 
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import statistics
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -45,6 +46,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from _targets import write_json
 
 import planner.pipeline.synthesis as synthesis
 from planner.closure.classic import hull_force_closure
@@ -197,6 +199,11 @@ def _summary(runs: list[Outcome]) -> dict[str, Any]:
     }
 
 
+def _run_doc(r: Outcome) -> dict[str, Any]:
+    """One seed's run as JSON: the time to COUNT (s, None: never), the epsilons returned."""
+    return {"to_count": r.to_count, "epsilons": r.eps, "tried": r.tried}
+
+
 def _fmt_time(s: dict[str, Any], runs: int) -> str:
     if s["to_count"] is None:
         return f"not in {s['never']} of {runs}"
@@ -207,6 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=float, default=2.0, help="seconds per run (2)")
     parser.add_argument("--seeds", type=int, default=3, help="seeds per method (3)")
+    parser.add_argument("--json", metavar="PATH", help="also write the tables as JSON to PATH")
     args = parser.parse_args(argv)
     seeds = list(range(args.seeds))
     b = args.budget
@@ -235,6 +243,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|")
     table: dict[tuple[int, str], dict[str, Any]] = {}
+    doc_cases: list[dict[str, Any]] = [
+        {"object": c.name, "candidates": c.label, "budget_s": c.budget, "methods": {}}
+        for c in cases
+    ]
     for i, case in enumerate(cases):
         for method in ("guided", "random", "sampler"):
             runs = [
@@ -245,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
             ]
             s = _summary(runs)
             table[(i, method)] = s
+            doc_cases[i]["methods"][method] = {**s, "runs": [_run_doc(r) for r in runs]}
             print(
                 f"| {case.name} | {case.label} | {case.budget:g} | {method} | "
                 f"{_fmt_time(s, len(runs))} | {s['returned']:g} | {s['best']:.4f} | "
@@ -286,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         ("guided, no moves (ranked starts only)", lambda: _patched(_improve=_no_moves)),
         ("random (the paper's protocol)", None),
     ]
+    doc_variants: list[dict[str, Any]] = []
     for label, patch in variants:
         if patch is None:
             s = table[(0, "random")]
@@ -296,10 +310,12 @@ def main(argv: list[str] | None = None) -> int:
             f"| {label} | {_fmt_time(s, len(seeds))} | {s['best']:.4f} | {s['median']:.4f} | "
             f"{s['tried']:g} |"
         )
+        doc_variants.append({"variant": label, **s})
 
     print("\nthe default call (attempts 2 x count, seed 0; time budget 60 s, not reached):\n")
     print("| object | strategy | total s | returned | best epsilon | median epsilon |")
     print("|---|---|---|---|---|---|")
+    doc_default: list[dict[str, Any]] = []
     for name, info in (("torus1225", small), ("box602", box)):
         for strategy in ("guided", "random"):
             t0 = time.perf_counter()
@@ -315,6 +331,10 @@ def main(argv: list[str] | None = None) -> int:
                 time_budget_s=60.0,
             )
             eps = [g.epsilon for g in res.grasps]
+            doc_default.append(
+                {"object": name, "strategy": strategy, "total_s": time.perf_counter() - t0}
+                | {"epsilons": eps}
+            )
             print(
                 f"| {name} | {strategy} | {time.perf_counter() - t0:.2f} | {len(eps)} | "
                 f"{max(eps, default=0):.4f} | {statistics.median(eps) if eps else 0:.4f} |"
@@ -323,6 +343,20 @@ def main(argv: list[str] | None = None) -> int:
     print("\ntargets:")
     for label, ok in checks:
         print(f"  {'PASS' if ok else 'FAIL'}  {label}")
+    if args.json:
+        doc = {
+            "fingers": FINGERS,
+            "count": COUNT,
+            "friction": MU,
+            "cone_edges": M,
+            "budget_s": b,
+            "seeds": seeds,
+            "cases": doc_cases,
+            "variants": doc_variants,
+            "default_call": doc_default,
+            "targets": [{"target": label, "met": ok} for label, ok in checks],
+        }
+        write_json(args.json, "synthesis.py", sys.argv[1:] if argv is None else argv, doc)
     return 0
 
 

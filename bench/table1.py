@@ -42,6 +42,7 @@ import os
 import statistics
 import sys
 import time
+from typing import Any
 
 # Every method on one core, BLAS included (classic's qhull is single-threaded anyway): OpenBLAS's
 # worker threads spin after each threaded product and, on a shared 2-core machine, turned the
@@ -51,7 +52,7 @@ os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("BENCH_BLAS_THREADS", "1")
 
 import numpy as np
 import trimesh
-from _targets import print_targets
+from _targets import print_targets, write_json
 
 from planner import NthFingerResult, nth_finger
 from planner.closure.classic import classic_nth_finger
@@ -230,6 +231,32 @@ def _split(rows: list[dict[str, float]]) -> str:
     return f"{med['wall']:.2f} ms ({parts})"
 
 
+def _doc(rows: list[tuple[str, dict[str, Any]]], args: argparse.Namespace) -> dict[str, Any]:
+    """The table as JSON: per object, classic's solutions (mean per run) and seconds, and per
+    method the share of classic's solutions found, the false positives (for exact: any
+    disagreement) and the time as a share of classic's."""
+    objects = []
+    for name, s in rows:
+        c = s["classic"]
+        methods = {
+            k: {
+                "found_share": s[k]["found"] / c["found"] if c["found"] else None,
+                "false_positives": int(s[k]["diff"] if k == "exact" else s[k]["fp"]),
+                "time_share": s[k]["time"] / c["time"],
+            }
+            for k in METHODS
+        }
+        objects.append(
+            {
+                "object": name,
+                "classic_solutions": c["found"] / args.runs,
+                "classic_s": c["time"],
+                "methods": methods,
+            }
+        )
+    return {"mu": MU, "cone_edges": M, "runs": args.runs, "seed": args.seed, "objects": objects}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=10)
@@ -245,6 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--pause", type=float, default=0.2, help="idle seconds before each call of the idle split"
     )
+    parser.add_argument("--json", metavar="PATH", help="also write the table as JSON to PATH")
     args = parser.parse_args(argv)
     load_before = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     t = time.perf_counter()
@@ -348,6 +376,8 @@ def main(argv: list[str] | None = None) -> int:
     load_after = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"\nload averages (1, 5, 15 min): before {load_before}, after {load_after}")
     print_targets(checks)
+    if args.json:
+        write_json(args.json, "table1.py", sys.argv[1:] if argv is None else argv, _doc(rows, args))
     return 0
 
 
