@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test run lint typecheck browser bench clean container-test
+.PHONY: test run lint typecheck browser bench clean container-test docs docs-serve
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -16,8 +16,8 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check planner service tests bench
-	$(BIN)/ruff format --check planner service tests bench
+	$(BIN)/ruff check planner service tests bench docs/plots.py
+	$(BIN)/ruff format --check planner service tests bench docs/plots.py
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
@@ -45,8 +45,17 @@ container-test: $(STAMP)
 	bash docker/base-image.sh
 	bash docker/smoke.sh
 
+# The documentation site (mkdocs.yml): the figures from docs/data/*.json (docs/plots.py, a hook
+# of the build), then the pages, strictly (a broken link, anchor or API reference fails), into
+# site/. `make test` builds it too (tests/test_site.py), and opens it in a browser.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
+docs-serve: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:8001
+
 bench: $(STAMP)
 	$(BIN)/python bench/table1.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache site docs/img

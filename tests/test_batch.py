@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from doc_pages import block_after, page
 from fastapi.testclient import TestClient
 
 from planner.geometry.objects import box602, icosphere642
@@ -584,22 +585,21 @@ def test_interrupted_is_a_keyboard_interrupt() -> None:
     assert issubclass(BatchInterrupted, KeyboardInterrupt)
 
 
-# -------------------------------------------------------------------------------- the README
+# --------------------------------------------------------------------- the docs' batch page
 
 
 def _readme_block(after: str, fence: str) -> str:
-    text = (ROOT / "README.md").read_text()
-    start = text.index(fence, text.index(after)) + len(fence)
-    return text[start : text.index("```", start)]
+    """A block of the batch page (docs/batch.md)."""
+    return block_after(page("batch.md"), after, fence)
 
 
-def test_the_readme_batch_example_runs_as_shown(tmp_path: Path) -> None:
+def test_the_docs_batch_example_runs_as_shown(tmp_path: Path) -> None:
     script = _readme_block("<!-- batch-example", "```sh\n")
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     proc = subprocess.run(
         ["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
     )
-    assert proc.returncode == 1, proc.stderr  # two jobs fail, as the README says
+    assert proc.returncode == 1, proc.stderr  # two jobs fail, as the page says
     shown = _readme_block("and `results/` then holds", "```\n").splitlines()
     snippet = "\n".join(shown[:3]).removeprefix("$ python -c '").removesuffix("'")
     printed = subprocess.run(

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from doc_pages import page
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from pool_jobs import TABLE
@@ -209,11 +210,11 @@ def test_every_problem_the_code_raises_is_documented() -> None:
     assert {kind for *_, kind in sites} == set(PROBLEM_TYPES), "a documented type is never used"
 
 
-def test_the_readme_lists_every_problem_type() -> None:
-    readme = (ROOT / "README.md").read_text()
+def test_the_service_page_lists_every_problem_type() -> None:
+    text = page("service/index.md")
     for p in PROBLEM_TYPES.values():
         row = f"| `{p.uri}` | {p.status or 'any'} | {p.when} |"
-        assert row in readme, f"README.md lacks the row\n{row}"
+        assert row in text, f"docs/service/index.md lacks the row\n{row}"
 
 
 def test_the_api_description_lists_every_problem_type(app: FastAPI) -> None:

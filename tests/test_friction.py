@@ -441,22 +441,21 @@ def test_rest_and_cli_carry_the_model(capsys) -> None:  # type: ignore[no-untype
     assert doc["friction_model"] == "coulomb" and doc["torsional_friction"] == 0.002
 
 
-def test_the_readme_friction_example() -> None:
+def test_the_docs_friction_example() -> None:
+    """The friction models page's example (docs/library/friction.md) does what it says."""
     import ast
-    import re
-    from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    blocks = re.findall(r"^```python\n(.*?)^```", readme, flags=re.S | re.M)
-    (code,) = [b for b in blocks if "torsional_friction=" in b]
+    from doc_pages import DOCS, python_block
+
+    code = python_block(DOCS / "library" / "friction.md", "torsional_friction=")
     ns: dict[str, object] = {"__name__": "__readme__"}
-    exec(compile(code, "README.md", "exec"), ns)
+    exec(compile(code, "friction.md", "exec"), ns)
     hard, soft = ns["hard"], ns["soft"]
     assert not hard.force_closure and soft.force_closure  # type: ignore[attr-defined]
     assert 0 < soft.epsilon <= soft.epsilon_upper  # type: ignore[attr-defined]
     last = ast.parse(code).body[-1]
     assert isinstance(last, ast.Expr)
-    assert eval(compile(ast.Expression(last.value), "README.md", "eval"), ns) is True
+    assert eval(compile(ast.Expression(last.value), "friction.md", "eval"), ns) is True
 
 
 def test_coulomb_min_friction_is_the_threshold(sphere) -> None:  # type: ignore[no-untyped-def]

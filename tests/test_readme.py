@@ -1,18 +1,23 @@
-"""The README's Python examples run as written (in a temp dir, with a small ``mug.stl``)."""
+"""Every Python example of the documentation runs as written: the README's and those of every
+page of the site (docs/**/*.md), each in a temp dir with a small ``mug.stl`` (and, for the
+batch examples, the dataset the batch page makes). A few are also checked for what their
+comments say."""
 
 from __future__ import annotations
 
 import ast
-import re
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import trimesh
+from doc_pages import DOCS, README, ROOT, block_after, page, pages, python_block, python_blocks
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-BLOCKS = re.findall(r"^```python\n(.*?)^```", README.read_text(), flags=re.S | re.M)
+BLOCKS = [(path, line, code) for path in pages() for line, code in python_blocks(path)]
 
 
 def _mug(path: Path) -> None:
@@ -23,23 +28,53 @@ def _mug(path: Path) -> None:
     mug.export(path)
 
 
-def _run(code: str, where: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
+def _dataset(where: Path) -> None:
+    """The batch page's example dataset (objs/ and dataset.jsonl), made by its own shell lines
+    up to the manifest (not the batch run itself)."""
+    script = block_after(page("batch.md"), "<!-- batch-example", "```sh\n")
+    setup = script[: script.index("EOF\n", script.index("<<'EOF'")) + len("EOF\n")]
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    subprocess.run(["bash", "-c", setup], cwd=where, env=env, check=True, timeout=120)
+
+
+def _run(code: str, where: Path, monkeypatch: pytest.MonkeyPatch, name: str) -> dict[str, Any]:
     monkeypatch.chdir(where)
+    _mug(where / "mug.stl")
+    if "dataset.jsonl" in code:
+        _dataset(where)
     namespace: dict[str, Any] = {"__name__": "__readme__"}
-    exec(compile(code, "README.md", "exec"), namespace)
+    exec(compile(code, name, "exec"), namespace)
     return namespace
 
 
-def test_the_readme_has_its_examples() -> None:
-    assert len(BLOCKS) >= 2
-    for code in BLOCKS:
-        ast.parse(code)  # each block is valid Python on its own
+def test_the_docs_have_their_examples() -> None:
+    assert len(python_blocks(README)) >= 1
+    assert len(BLOCKS) >= 6
+    for path, line, code in BLOCKS:
+        ast.parse(code, filename=f"{path}:{line}")  # each block is valid Python on its own
 
 
-def test_the_planning_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    (code,) = [b for b in BLOCKS if "load_mesh(" in b and "plan(" in b]
-    _mug(tmp_path / "mug.stl")
-    ns = _run(code, tmp_path, monkeypatch)
+@pytest.mark.parametrize(
+    "path, code",
+    [(path, code) for path, _, code in BLOCKS],
+    ids=[f"{path.relative_to(ROOT)}:{line}" for path, line, _ in BLOCKS],
+)
+def test_every_python_example_runs(
+    path: Path, code: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    ns = _run(code, tmp_path, monkeypatch, str(path.relative_to(ROOT)))
+    # an example whose last line is an expression marked "# True" states what it gives
+    last = ast.parse(code).body[-1]
+    marked = code.rstrip().splitlines()[-1].rstrip().endswith("# True")
+    if marked:
+        assert isinstance(last, ast.Expr)
+        assert eval(compile(ast.Expression(last.value), str(path), "eval"), ns) is True
+
+
+@pytest.mark.parametrize("path", [README, DOCS / "library" / "planning.md"], ids=lambda p: p.name)
+def test_the_planning_example(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    code = python_block(path, "export_heatmap(")
+    ns = _run(code, tmp_path, monkeypatch, path.name)
     result = ns["result"]
     assert len(result.grasps) == 20  # top_k=20: the mug has more feasible, collision-free spots
     assert [g.rank for g in result.grasps] == list(range(1, len(result.grasps) + 1))
@@ -48,11 +83,19 @@ def test_the_planning_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_the_engine_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    (code,) = [b for b in BLOCKS if "nth_finger(" in b]
-    ns = _run(code, tmp_path, monkeypatch)
+    code = python_block(DOCS / "library" / "engine.md", "nth_finger(")
+    ns = _run(code, tmp_path, monkeypatch, "engine.md")
     res = ns["res"]
     assert res.feasible.any() and np.array_equal(res.margin > 0, res.feasible)
-    # the block's last line, marked "# True", is an expression: evaluate it
     last = ast.parse(code).body[-1]
     assert isinstance(last, ast.Expr)
-    assert eval(compile(ast.Expression(last.value), "README.md", "eval"), ns) is True
+    assert eval(compile(ast.Expression(last.value), "engine.md", "eval"), ns) is True
+
+
+def test_the_batch_example_from_python(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    code = python_block(DOCS / "batch.md", "run_batch(")
+    ns = _run(code, tmp_path, monkeypatch, "batch.md")
+    report = ns["report"]
+    assert report.total == 5 and report.failed >= 1  # the 120 mm box fails
+    assert ns["table"].num_rows == 5
+    assert (tmp_path / "results" / "results.parquet").stat().st_size > 0

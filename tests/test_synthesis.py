@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -516,13 +514,12 @@ def test_surface_candidates(torus: MeshInfo) -> None:
         np.testing.assert_allclose(g.normals, torus.mesh.face_normals[faces[g.candidates]])
 
 
-def test_the_readme_example_runs() -> None:
-    """The README's synthesis example, run as it is written, does what its comments say."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme[readme.index("## Synthesising whole grasps") :]
-    code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code is not None
-    lines = code.group(1).splitlines()
+def test_the_docs_example_runs() -> None:
+    """The synthesis page's example (docs/synthesis.md), run as it is written, does what its
+    comments say."""
+    from doc_pages import DOCS, python_block
+
+    lines = python_block(DOCS / "synthesis.md", "synthesize(").splitlines()
     # the expression statements whose value the comments state become assertions
     source = "\n".join(lines).replace(
         "torque_scale=result.torque_scale).valid     # True",
@@ -532,7 +529,7 @@ def test_the_readme_example_runs() -> None:
         "verify_certificate(g.certificate", "_valid = verify_certificate(g.certificate"
     )
     scope: dict[str, Any] = {}
-    exec(compile(source, "README.md", "exec"), scope)
+    exec(compile(source, "synthesis.md", "exec"), scope)
     assert len(scope["result"].grasps) == 10
     assert scope["_valid"] is True
 
