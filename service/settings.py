@@ -62,6 +62,10 @@ class Settings(BaseSettings):
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
     store_bytes : int
         Byte bound of the store's mesh files (least recently used meshes are evicted first).
+    docs_url : str
+        The documentation site that the ``/docs`` page links to (``make docs-serve`` serves it
+        at the default, ``http://127.0.0.1:8001/``): an ``http`` or ``https`` URL; empty: no
+        link.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -114,3 +118,17 @@ class Settings(BaseSettings):
 
     store_dir: str | None = None
     store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)
+    docs_url: str = "http://127.0.0.1:8001/"
+
+    @field_validator("docs_url")
+    @classmethod
+    def _docs_url(cls, value: str) -> str:
+        """An absolute http(s) URL, or empty for no link."""
+        value = value.strip()
+        parts = urlsplit(value)
+        if value and (parts.scheme.lower() not in ("http", "https") or not parts.hostname):
+            raise ValueError(
+                "docs_url: expected an http or https URL like 'http://127.0.0.1:8001/' or "
+                f"empty (no link); got {value!r}"
+            )
+        return value

@@ -90,6 +90,10 @@ def test_docs_page_is_local_and_declares_its_charset(app: FastAPI) -> None:
     r = client.get("/docs")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
     html = r.text
+    # the one absolute URL: the link to the documentation site (not loaded by the page)
+    link = re.search(r'<p id="grasp-docs-link".*?</p>\n', html, re.S)
+    assert link and '<a href="http://127.0.0.1:8001/">' in link.group(0), html
+    html = html.replace(link.group(0), "")
     head = html[html.index("<head>") : html.index("</head>")]
     assert head[len("<head>") :].lstrip().startswith('<meta charset="utf-8">'), head
     assert "http://" not in html and "https://" not in html and "//cdn" not in html
@@ -102,6 +106,27 @@ def test_docs_page_is_local_and_declares_its_charset(app: FastAPI) -> None:
         assert types[Path(ref).suffix] in asset.headers["content-type"], asset.headers
         assert asset.content == (SWAGGER_DIR / Path(ref).name).read_bytes()
     assert '"url": "/openapi.json"' in html
+
+
+def test_docs_page_links_to_the_documentation_site(monkeypatch: pytest.MonkeyPatch) -> None:
+    """GRASP_DOCS_URL is the link above Swagger UI (escaped); empty: no link; anything but an
+    http(s) URL stops the settings with a message naming it."""
+    monkeypatch.setenv("GRASP_DOCS_URL", "http://lab-pc:8001/grasp/?v=1&x=<b>")
+    html = TestClient(create_app(Settings(preload_demo=False))).get("/docs").text
+    assert '<a href="http://lab-pc:8001/grasp/?v=1&amp;x=&lt;b&gt;">' in html, html
+    assert "x=<b>" not in html
+    html = TestClient(create_app(Settings(preload_demo=False, docs_url=""))).get("/docs").text
+    assert "grasp-docs-link" not in html and "http://" not in html
+    for bad in ("ftp://lab-pc/docs", "127.0.0.1:8001", "docs/"):
+        with pytest.raises(ValueError, match=r"docs_url: expected an http or https URL"):
+            Settings(docs_url=bad)
+
+
+def test_every_setting_is_in_the_settings_page() -> None:
+    """docs/service/settings.md has a row for every field of service.settings.Settings."""
+    table = page("service/settings.md")
+    for name in Settings.model_fields:
+        assert f"`GRASP_{name.upper()}`" in table, f"docs/service/settings.md lacks GRASP_{name}"
 
 
 def test_docs_page_follows_the_root_path(app: FastAPI) -> None:

@@ -2,16 +2,32 @@
 
 from __future__ import annotations
 
+import html
 import json
 
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 
+from service.deps import SettingsDep
+
 router = APIRouter()
 
 
-def _swagger_page(root: str, openapi_url: str) -> str:
-    """The /docs page: Swagger UI 5 from this service's own static files (no CDN)."""
+def _docs_link(docs_url: str) -> str:
+    """A line above Swagger UI that links to the documentation site (none without a URL)."""
+    if not docs_url:
+        return ""
+    url = html.escape(docs_url, quote=True)
+    return (
+        '<p id="grasp-docs-link" style="font-family: sans-serif; margin: 1em 20px 0">'
+        f'The manual (library, CLI, service, benchmarks): <a href="{url}">{url}</a>'
+        " (<code>make docs-serve</code> serves it locally)</p>\n"
+    )
+
+
+def _swagger_page(root: str, openapi_url: str, docs_url: str = "") -> str:
+    """The /docs page: Swagger UI 5 from this service's own static files (no CDN), with a link
+    to the documentation site at ``docs_url`` (none when empty)."""
     assets = f"{root}/static/swagger"
     config = {
         "url": openapi_url,
@@ -37,7 +53,7 @@ def _swagger_page(root: str, openapi_url: str) -> str:
 <style>.swagger-ui .renderedMarkdown th {{ padding-right: 1em; }}</style>
 </head>
 <body>
-<div id="swagger-ui"></div>
+{_docs_link(docs_url)}<div id="swagger-ui"></div>
 <script src="{assets}/swagger-ui-bundle.js" charset="utf-8"></script>
 <script>
 window.ui = SwaggerUIBundle(Object.assign({settings},
@@ -49,6 +65,7 @@ window.ui = SwaggerUIBundle(Object.assign({settings},
 
 
 @router.get("/docs", include_in_schema=False)
-async def docs(request: Request) -> HTMLResponse:
+async def docs(request: Request, settings: SettingsDep) -> HTMLResponse:
     root = str(request.scope.get("root_path", "")).rstrip("/")
-    return HTMLResponse(_swagger_page(root, root + (request.app.openapi_url or "/openapi.json")))
+    openapi_url = root + (request.app.openapi_url or "/openapi.json")
+    return HTMLResponse(_swagger_page(root, openapi_url, settings.docs_url))
