@@ -49,7 +49,7 @@ services:
       # the mesh store, in the volume above, bounded (least recently used meshes evicted)
       GRASP_STORE_DIR: "/var/lib/grasp-planner/meshes"
       GRASP_STORE_BYTES: "4294967296"
-      # Who may call (README "Who may call"): uncomment for bearer tokens from a file that is
+      # Who may call (docs/service/access.md): uncomment for bearer tokens from a file that is
       # mounted read-only as a secret (one "TOKEN [ro|rw] [NAME]" per line), pages of other
       # origins, and the per-client cap.
       # GRASP_API_TOKENS: /run/secrets/grasp_tokens

@@ -6,7 +6,7 @@ certificates and the Ferrari-Canny quality; and whole n-finger grasps synthesise
 (:func:`synthesize`). Units are metres in the object frame, normals point outward.
 
 This module is the public API: everything a caller needs is importable from ``planner``
-itself. The layout behind it (README, Layout): ``planner.closure`` is wrench-space
+itself. The layout behind it (docs/layout.md): ``planner.closure`` is wrench-space
 mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 

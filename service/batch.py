@@ -564,7 +564,7 @@ def run_batch(
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
     """The options of ``grasp-planner batch``."""
-    p.add_argument("manifest", help="JSON Lines file: one job a line (see the README)")
+    p.add_argument("manifest", help="JSON Lines file: one job a line (see docs/batch.md)")
     p.add_argument("--out", required=True, metavar="DIR", help="result directory (created)")
     p.add_argument(
         "--workers",

@@ -414,8 +414,9 @@ def responses(
 
 
 def markdown_table(full_uris: bool = True) -> str:
-    """The problem types as a Markdown table: the README's (full ``type`` URIs), the API
-    description's (``full_uris=False``: the last segment, after a sentence naming the base)."""
+    """The problem types as a Markdown table: the service page's (docs/service/index.md, full
+    ``type`` URIs), the API description's (``full_uris=False``: the last segment, after a
+    sentence naming the base)."""
     rows = ["| type | status | when |", "|---|---|---|"]
     rows += [
         f"| `{p.uri if full_uris else p.kind}` | {p.status or 'any'} | {p.when} |"

@@ -1,4 +1,4 @@
-"""The layout shows the architecture (README, Layout): one-way doors between the rooms of
+"""The layout shows the architecture (docs/layout.md): one-way doors between the rooms of
 planner/, no private name crossing a module, and no function over 80 lines (docstring aside)
 unless a ``# one piece:`` comment in it says why."""
 

@@ -40,7 +40,7 @@ location completes force closure).
    move each in turn (once more than ``count`` are held, only those among the best ``count``
    keep climbing); a finished, dropped or outranked one makes room for the next start.
 
-What each part is worth is measured by ``bench/synthesis.py`` (README).
+What each part is worth is measured by ``bench/synthesis.py`` (docs/benchmarks/synthesis.md).
 
 Both strategies end after ``attempts`` draws or starts, or when ``time_budget_s`` runs out
 (then with a warning: the answer depends on the machine's speed, not only on the seed).
