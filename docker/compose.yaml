@@ -61,7 +61,7 @@ services:
       # GRASP_TRUSTED_PROXIES: "10.88.0.1"
       GRASP_HEADER_TIMEOUT_S: "10"
       GRASP_BODY_TIMEOUT_S: "60"
-      # Who may call (README "Who may call"): uncomment for bearer tokens from a file that is
+      # Who may call (docs/service/access.md): uncomment for bearer tokens from a file that is
       # mounted read-only as a secret (one "TOKEN [ro|rw] [NAME]" per line), pages of other
       # origins, and the per-client cap.
       # GRASP_API_TOKENS: /run/secrets/grasp_tokens

@@ -81,6 +81,10 @@ class Settings(BaseSettings):
         Addresses or networks (``10.0.0.0/8``) of reverse proxies whose ``X-Forwarded-For``
         and ``X-Forwarded-Proto`` headers are believed, comma-separated, or ``*``; empty (the
         default): none, the client is the peer of the connection.
+    docs_url : str
+        The documentation site that the ``/docs`` page links to (``make docs-serve`` serves it
+        at the default, ``http://127.0.0.1:8001/``): an ``http`` or ``https`` URL; empty: no
+        link.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -138,6 +142,7 @@ class Settings(BaseSettings):
     body_timeout_s: float = Field(60.0, gt=0, le=24 * 3600)
     trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()
     allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()
+    docs_url: str = "http://127.0.0.1:8001/"
 
     @field_validator("allowed_hosts", mode="before")
     @classmethod
@@ -181,6 +186,19 @@ class Settings(BaseSettings):
                     f"'10.0.0.0/8', or '*'; got {proxy!r}"
                 ) from None
         return tuple(dict.fromkeys(proxies))
+
+    @field_validator("docs_url")
+    @classmethod
+    def _docs_url(cls, value: str) -> str:
+        """An absolute http(s) URL, or empty for no link."""
+        value = value.strip()
+        parts = urlsplit(value)
+        if value and (parts.scheme.lower() not in ("http", "https") or not parts.hostname):
+            raise ValueError(
+                "docs_url: expected an http or https URL like 'http://127.0.0.1:8001/' or "
+                f"empty (no link); got {value!r}"
+            )
+        return value
 
 
 def _is_ip(text: str) -> bool:
