@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 from prometheus_client import (
@@ -13,6 +13,8 @@ from prometheus_client import (
     Histogram,
     generate_latest,
 )
+
+from service.store import StoreError
 
 if TYPE_CHECKING:
     from service.cache import MeshCache
@@ -109,14 +111,15 @@ class Metrics:
         self.cache_bytes.set(cache.nbytes)
         self.cache_items.set(len(cache))
 
-    def store(self, store: MeshStore) -> None:
-        """Gauges from the store's directory (every process sees the same), counters of this
-        process's evictions, quarantines and failed writes."""
+    def store(self, store: MeshStore, usage: Callable[[], tuple[int, int]] | None = None) -> None:
+        """Gauges from the store's directory (every process sees the same; read by ``usage``,
+        default ``store.usage``), counters of this process's evictions, quarantines and failed
+        writes."""
         try:
-            count, nbytes = store.usage()
+            count, nbytes = (usage or store.usage)()
             self.store_meshes.set(count)
             self.store_bytes.set(nbytes)
-        except OSError:
+        except (OSError, StoreError):
             pass  # the store is unavailable: requests say so, the gauges keep their last value
         self.store_max_bytes.set(store.max_bytes)
         now = (store.evictions, store.quarantined, store.write_errors)

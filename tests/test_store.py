@@ -647,3 +647,31 @@ def test_a_hung_store_read_is_503_at_the_request_deadline(tmp_path: Path) -> Non
             disk.set()
             guard.cancel()
         assert c.get(f"/v1/meshes/{mesh_id}").status_code == 200
+
+
+def test_metrics_answer_while_the_store_hangs(tmp_path: Path) -> None:
+    """/metrics reads the store's gauges within GRASP_DEADLINE_S (1 s here): with the store's
+    listing blocked on an event, it still answers 200 (the gauges keep their last values), and
+    once the disk is back the gauges are read again."""
+    import threading
+
+    root = tmp_path / "meshes"
+    with _app(root, deadline_s=1.0) as c:
+        _upload(c, box602())
+        store = c.app.state.store
+        assert "grasp_store_meshes 1.0" in c.get("/metrics").text
+        disk = threading.Event()
+        guard = threading.Timer(_HANG_GUARD_S, disk.set)
+        guard.start()
+        usage = store.usage
+        store.usage = lambda: (disk.wait(), usage())[1]
+        try:
+            r = c.get("/metrics")
+            assert r.status_code == 200 and "grasp_store_meshes 1.0" in r.text
+            assert not disk.is_set()  # answered while the listing still hangs
+        finally:
+            disk.set()
+            guard.cancel()
+        store.usage = usage
+        _upload(c, torus1225())
+        assert "grasp_store_meshes 2.0" in c.get("/metrics").text

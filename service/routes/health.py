@@ -7,7 +7,7 @@ import asyncio
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from service.deps import CacheDep, MetricsDep, PoolDep, StoreDep
+from service.deps import CacheDep, MeshIndexDep, MetricsDep, PoolDep, SettingsDep, StoreDep
 from service.models import Health
 
 router = APIRouter(tags=["health"])
@@ -75,13 +75,20 @@ async def readyz(request: Request) -> Response:
     },
 )
 async def prometheus(
-    metrics: MetricsDep, pool: PoolDep, cache: CacheDep, store: StoreDep
+    metrics: MetricsDep,
+    pool: PoolDep,
+    cache: CacheDep,
+    store: StoreDep,
+    meshes: MeshIndexDep,
+    settings: SettingsDep,
 ) -> Response:
     """Requests by route and status, latencies, planner stage histograms, pool (busy,
-    waiting, replaced workers) and mesh cache gauges."""
+    waiting, replaced workers) and mesh cache gauges (the store's gauges read within the
+    request deadline: a hung store keeps their last values)."""
     metrics.pool(pool)
     metrics.cache(cache)
     if store is not None:
-        await asyncio.to_thread(metrics.store, store)
+        deadline_s = settings.deadline_s
+        await asyncio.to_thread(metrics.store, store, lambda: meshes.call(deadline_s, store.usage))
     body, content_type = metrics.render()
     return Response(body, media_type=content_type)
