@@ -1,9 +1,12 @@
 """Shared fixtures: the benchmark objects, built once per session; a check that an n-th finger
-query is certified by ray shooting alone."""
+query is certified by ray shooting alone. The session's gate directory (``tests/pool_jobs.py``)."""
 
 from __future__ import annotations
 
 import importlib
+import os
+import shutil
+import tempfile
 from collections.abc import Callable
 from typing import Any
 
@@ -11,6 +14,20 @@ import numpy as np
 import pytest
 
 from planner.geometry.objects import box602, icosphere642, torus1225
+
+_GATES = "GRASP_TEST_GATES"  # pool_jobs.GATES_ENV (not imported here: it imports the service)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """A fresh gate directory for this session, in the environment before any worker, fork
+    server, Ray or subprocess starts, so that all of them see it (and no other session's)."""
+    os.environ[_GATES] = tempfile.mkdtemp(prefix="grasp-gates-")
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    root = os.environ.pop(_GATES, None)
+    if root:
+        shutil.rmtree(root, ignore_errors=True)
 
 
 def _arrays(mesh):  # type: ignore[no-untyped-def]

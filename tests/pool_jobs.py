@@ -1,21 +1,134 @@
-"""Test-only jobs for the worker pool: the production table plus ``sleep``, ``allocate`` and
-``pid``. Apps that run them are built with ``create_app(settings, job_table=TABLE)``; the
+"""Test-only jobs for the worker pool: the production table plus ``sleep``, ``block``,
+``allocate`` and ``pid``, and a ``plan`` that waits at a :class:`Gate` first. Apps that run them
+are built with ``create_app(settings, job_table=TABLE)``, batch runs with
+``Settings(job_table=TABLE)``, and processes the tests start (``serve``, ``batch``) get
+``GRASP_JOB_TABLE=pool_jobs:JOBS`` and this directory on ``PYTHONPATH`` (:data:`ENV`); the
 workers import this module by name (pytest puts tests/ on sys.path, the fork server inherits
-it)."""
+it).
+
+Gates are how a test makes a job last exactly as long as it wants, on any machine: a job that
+reaches a closed gate waits there (in its worker process) until the test opens it, so a
+deadline, a worker's death or a signal lands while the job is running however fast the planner
+is. A gate is a file in the session's gate directory (``GRASP_TEST_GATES``, set by
+``tests/conftest.py`` for every process the session starts); a job that arrives leaves a mark,
+so the test knows the job has reached its worker. Nothing here runs in production: the service's
+table (:data:`service.jobs.JOBS`) has no gates.
+"""
 
 from __future__ import annotations
 
 import os
+import secrets
+import shutil
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from service.jobs import JOBS as SERVICE_JOBS
 
-#: the job table spec for create_app / WorkerPool
+#: the job table spec for create_app / WorkerPool / Settings(job_table=...)
 TABLE = "pool_jobs:JOBS"
+#: the environment variable that names the session's gate directory
+GATES_ENV = "GRASP_TEST_GATES"
+#: what a process started by a test needs to run this table (``serve``, ``batch``)
+ENV = {
+    "GRASP_JOB_TABLE": TABLE,
+    "PYTHONPATH": os.pathsep.join(
+        [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
+    ),
+}
+#: how long a job waits at a closed gate at most (then it goes on: a test that forgot to open
+#: a gate, or whose check failed, ends instead of hanging)
+HOLD_S = 120.0
+
+
+def _root() -> Path:
+    root = os.environ.get(GATES_ENV)
+    if not root:
+        raise RuntimeError(f"{GATES_ENV} is not set (tests/conftest.py sets it for the session)")
+    return Path(root)
+
+
+class Gate:
+    """A gate named ``name``: closed, jobs that reach it wait (at most ``hold_s`` seconds);
+    open, they pass. ``with Gate(name) as gate:`` closes it and opens it on the way out.
+
+    The plans of ``plan_gate(seed)`` wait at it (the test's ``candidates.seed`` picks which
+    plans); the ``block`` job takes a gate's name.
+    """
+
+    def __init__(self, name: str, hold_s: float = HOLD_S) -> None:
+        self.name = name
+        self.hold_s = hold_s
+
+    @property
+    def path(self) -> Path:
+        return _root() / self.name
+
+    @property
+    def _marks(self) -> Path:
+        return _root() / f"{self.name}.arrived"
+
+    def close(self) -> Gate:
+        """Close the gate (written whole, then renamed: a job never reads half of it); the
+        count of arrivals starts again from 0."""
+        shutil.rmtree(self._marks, ignore_errors=True)
+        tmp = self.path.with_name(f".{self.name}.{secrets.token_hex(4)}")
+        tmp.write_text(repr(float(self.hold_s)))
+        os.replace(tmp, self.path)
+        return self
+
+    def open(self) -> None:
+        """Open the gate: the jobs waiting at it go on."""
+        self.path.unlink(missing_ok=True)
+
+    @property
+    def arrived(self) -> int:
+        """How many jobs have reached the gate since it was last closed."""
+        try:
+            return sum(1 for _ in self._marks.iterdir())
+        except FileNotFoundError:
+            return 0
+
+    def wait_arrived(self, n: int = 1, timeout: float = 120.0) -> None:
+        """Wait until ``n`` jobs have reached the closed gate (they run in their workers)."""
+        end = time.monotonic() + timeout
+        while self.arrived < n:
+            assert time.monotonic() < end, f"{self.arrived} of {n} jobs reached gate {self.name}"
+            time.sleep(0.005)
+
+    def __enter__(self) -> Gate:
+        return self.close()
+
+    def __exit__(self, *exc: object) -> None:
+        self.open()
+
+
+def plan_gate(seed: int, hold_s: float = HOLD_S) -> Gate:
+    """The gate where every ``plan`` job whose ``candidates.seed`` is ``seed`` waits."""
+    return Gate(f"plan-seed-{seed}", hold_s)
+
+
+def wait_at(name: str) -> None:
+    """In a worker: if gate ``name`` is closed, leave a mark and wait until it opens (or its
+    hold time passes)."""
+    root = os.environ.get(GATES_ENV)
+    if not root:
+        return
+    gate = Path(root) / name
+    try:
+        hold = float(gate.read_text())
+    except FileNotFoundError:
+        return
+    marks = gate.with_name(f"{name}.arrived")
+    marks.mkdir(exist_ok=True)
+    (marks / f"{os.getpid()}-{secrets.token_hex(4)}").touch()
+    end = time.monotonic() + hold
+    while gate.exists() and time.monotonic() < end:
+        time.sleep(0.005)
 
 
 def sleep(job: dict[str, Any]) -> dict[str, Any]:
@@ -24,10 +137,22 @@ def sleep(job: dict[str, Any]) -> dict[str, Any]:
     return {"slept": float(job["seconds"])}
 
 
+def block(job: dict[str, Any]) -> dict[str, Any]:
+    """Wait at the gate named ``gate`` (a job that lasts as long as the test wants)."""
+    wait_at(str(job["gate"]))
+    return {"gate": str(job["gate"])}
+
+
+def plan(job: dict[str, Any]) -> Any:
+    """The service's ``plan``, after waiting at ``plan_gate(seed)`` if it is closed."""
+    wait_at(plan_gate(int(job["params"].seed)).name)
+    return SERVICE_JOBS["plan"](job)
+
+
 def allocate(job: dict[str, Any]) -> dict[str, Any]:
     """Allocate and touch ``bytes`` bytes (for tests of the workers' memory limit)."""
-    block = np.ones(int(job["bytes"]), dtype=np.uint8)
-    return {"allocated": int(block.sum())}
+    data = np.ones(int(job["bytes"]), dtype=np.uint8)
+    return {"allocated": int(data.sum())}
 
 
 def pid(job: dict[str, Any]) -> dict[str, Any]:
@@ -37,7 +162,9 @@ def pid(job: dict[str, Any]) -> dict[str, Any]:
 
 JOBS: dict[str, Callable[[Any], Any]] = {
     **SERVICE_JOBS,
+    "plan": plan,
     "sleep": sleep,
+    "block": block,
     "allocate": allocate,
     "pid": pid,
 }

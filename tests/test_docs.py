@@ -26,7 +26,7 @@ from typing import Any
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from pool_jobs import TABLE
+from pool_jobs import TABLE, Gate, plan_gate
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.app import SWAGGER_DIR, create_app
@@ -316,24 +316,31 @@ def test_every_documented_problem_example_is_what_the_service_answers() -> None:
             _example("invalid-input", "post", "/v1/meshes"),
         )
         pool = c.app.state.pool
-        # overloaded: the only worker busy, no room to wait
-        busy = c.portal.start_task_soon(pool.run, "sleep", {"seconds": 1.0}, 10.0)
-        _wait(lambda: pool.busy == 1)
-        _same_problem(c.post("/v1/plan", json=DEMO_PLAN), _example("overloaded"))
-        busy.result(timeout=10)
-        # deadline: a plan longer than 1.5 s
-        heavy = {**DEMO_PLAN, "candidates": {"source": "surface", "count": 200_000, "seed": 3}}
-        _same_problem(c.post("/v1/plan", json=heavy), _example("deadline"), exact=False)
-        _wait(lambda: pool.busy == 0)
-        # worker-died: the worker is killed during the request
+        # overloaded: the only worker busy (on a job that waits until the gate opens), no room
+        # to wait
+        with Gate("docs-busy") as gate:
+            busy = c.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+            gate.wait_arrived()
+            _same_problem(c.post("/v1/plan", json=DEMO_PLAN), _example("overloaded"))
+        busy.result(timeout=60)
+        # deadline: a plan held at its gate far beyond the 1.5 s deadline
+        held = {**DEMO_PLAN, "candidates": {**DEMO_PLAN["candidates"], "seed": 3}}
+        with plan_gate(3, hold_s=60.0) as gate:
+            _same_problem(c.post("/v1/plan", json=held), _example("deadline"), exact=False)
+            assert gate.arrived == 1  # it was running (not refused before it started)
+    # worker-died: the worker is killed while it runs the (held) plan; a deadline that cannot
+    # come first, however long the replacement worker above takes to start
+    patient = limits.model_copy(update={"deadline_s": 120.0})
+    with TestClient(create_app(patient, job_table=TABLE)) as c:
+        pool = c.app.state.pool
         answers: list[Any] = []
-        request = threading.Thread(target=lambda: answers.append(c.post("/v1/plan", json=heavy)))
-        request.start()
-        _wait(lambda: pool.busy == 1)
-        time.sleep(0.2)  # the job has reached the worker
-        for pid in pool.pids:
-            os.kill(pid, signal.SIGKILL)
-        request.join(timeout=30)
+        with plan_gate(3) as gate:
+            request = threading.Thread(target=lambda: answers.append(c.post("/v1/plan", json=held)))
+            request.start()
+            gate.wait_arrived()  # the job has reached the worker
+            for pid in pool.pids:
+                os.kill(pid, signal.SIGKILL)
+            request.join(timeout=60)
         (died,) = answers
         assert died.status_code == 503 and died.headers["retry-after"] == "1", died.text
         assert died.json()["detail"].startswith("the worker died (")
