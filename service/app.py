@@ -60,13 +60,13 @@ TAGS = [
 ]
 
 
-def create_app(
-    settings: Settings | None = None, *, job_table: str = "service.jobs:JOBS"
-) -> FastAPI:
+def create_app(settings: Settings | None = None, *, job_table: str | None = None) -> FastAPI:
     """The service as an ASGI app (a factory: settings from ``GRASP_*`` environment variables
-    unless given). ``job_table`` (``"module:attr"``) is what the worker pool runs; tests give
-    one with test-only jobs."""
+    unless given). ``job_table`` (``"module:attr"``) is what the worker pool runs (default:
+    the settings' ``job_table``, ``GRASP_JOB_TABLE``); tests give one with test-only jobs."""
     cfg = settings or Settings()
+    if job_table is not None:
+        cfg = cfg.model_copy(update={"job_table": job_table})
     metrics = Metrics()
     cache = MeshCache(cfg.cache_bytes)
     mesh_store = open_store(cfg.store_dir, cfg.store_bytes)  # durable meshes (GRASP_STORE_DIR)
@@ -74,7 +74,7 @@ def create_app(
         cfg.pool_size,
         cfg.queue_size,
         cfg.worker_memory_bytes,
-        job_table,
+        cfg.job_table,
         ("service.jobs", "service.warmup"),  # warmup compiles the planner's kernels, once
     )
     app = FastAPI(

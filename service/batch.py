@@ -409,6 +409,7 @@ def _sort_out(
         settings_for_job = {
             "max_faces": cfg.max_mesh_faces,
             "threads": 1,
+            "job_table": cfg.job_table,
         }
         todo.append((job, payload_of(job, types[job.kind].worker_job, settings_for_job)))
     return rows, todo, seen, skipped, failed
@@ -431,7 +432,8 @@ def _engine(
     if ray:
         address = ray if isinstance(ray, str) else None
         return RayEngine(workers, address, deadline_s)
-    return LocalEngine(workers or os.cpu_count() or 1, cfg.worker_memory_bytes, deadline_s)
+    count = workers or os.cpu_count() or 1
+    return LocalEngine(count, cfg.worker_memory_bytes, deadline_s, cfg.job_table)
 
 
 def _by_mesh(todo: list[tuple[Job, dict[str, Any]]]) -> None:
@@ -482,8 +484,8 @@ def run_batch(
         What relative mesh paths are relative to (default: the manifest's directory).
     settings
         Limits shared with the service (``GRASP_MAX_MESH_FACES``,
-        ``GRASP_WORKER_MEMORY_BYTES``, ``GRASP_STORE_DIR`` for meshes given by id); default
-        from the environment.
+        ``GRASP_WORKER_MEMORY_BYTES``, ``GRASP_STORE_DIR`` for meshes given by id) and what
+        the workers run (``GRASP_JOB_TABLE``); default from the environment.
 
     Raises
     ------

@@ -4,9 +4,10 @@ engines that hand jobs to workers.
 :func:`execute` runs one job in a worker: it gets the mesh (a file, bytes shipped by the driver,
 the service's store, the demo, inline arrays), keeps the last few meshes of the process by
 content (so each mesh is parsed and its collision structures built once per worker, not once
-per job), runs the job as the REST API's worker does (:data:`service.jobs.JOBS`) and returns its
-document or, for a failure, the problem+json document the REST API would answer. It never
-raises for a job's failure.
+per job), runs the job as the REST API's worker does (from the job table the job names:
+:data:`service.jobs.JOBS` unless ``GRASP_JOB_TABLE`` names another) and returns its document
+or, for a failure, the problem+json document the REST API would answer. It never raises for a
+job's failure.
 
 Engines:
 
@@ -43,6 +44,8 @@ logger = logging.getLogger(__name__)
 _KEEP = 8
 _LOADED: OrderedDict[str, tuple[str, dict[str, Any]] | dict[str, Any]] = OrderedDict()
 
+#: the job table a job runs from unless it names one (``job_table``)
+DEFAULT_TABLE = "service.jobs:JOBS"
 #: what a finished job hands back to the driver
 Outcome = dict[str, Any]
 #: called by an engine for each finished job
@@ -179,14 +182,15 @@ def execute(job: dict[str, Any], data: bytes | None = None) -> Outcome:
     """Run one job in this process: ``{"status": "ok" | "failed", "doc", "mesh_ms", "job_ms",
     "worker"}``.
 
-    ``job``: ``kind``, ``worker_job`` (a name of :data:`service.jobs.JOBS`), ``request`` (the
-    validated request without its mesh), ``mesh`` (where the mesh comes from), ``mesh_key``
-    (its content key), ``max_faces``, ``threads``, ``deadline_s`` (enforced here only when
-    given: the Ray engine; the local pool enforces its own). ``data``: the mesh's bytes when
-    the driver shipped them (Ray's object store).
+    ``job``: ``kind``, ``worker_job`` (a name of the job table ``job_table``, by default
+    :data:`service.jobs.JOBS`), ``request`` (the validated request without its mesh), ``mesh``
+    (where the mesh comes from), ``mesh_key`` (its content key), ``max_faces``, ``threads``,
+    ``deadline_s`` (enforced here only when given: the Ray engine; the local pool enforces its
+    own). ``data``: the mesh's bytes when the driver shipped them (Ray's object store).
     """
-    from service import jobs
+    from service.workers import load_job_table
 
+    table = load_job_table(job.get("job_table", DEFAULT_TABLE))
     worker = f"{os.uname().nodename}:{os.getpid()}"
     t = time.perf_counter()
     try:
@@ -196,7 +200,7 @@ def execute(job: dict[str, Any], data: bytes | None = None) -> Outcome:
                 return _outcome("failed", problem, mesh_ms, t, worker)
             assert mesh is not None
             mesh_id, payload = mesh
-            doc = jobs.JOBS[job["worker_job"]](_worker_payload(job, mesh_id, payload))
+            doc = table[job["worker_job"]](_worker_payload(job, mesh_id, payload))
     except JobDeadline:
         limit = float(job["deadline_s"])
         return _outcome(
@@ -254,15 +258,19 @@ def payload_of(job: Job, worker_job: str, settings: dict[str, Any]) -> dict[str,
 
 
 class LocalEngine:
-    """Jobs in ``workers`` planning processes on this machine (the service's pool)."""
+    """Jobs in ``workers`` planning processes on this machine (the service's pool, running
+    ``job_table``'s ``batch`` job)."""
 
     name = "local"
 
-    def __init__(self, workers: int, memory_bytes: int, deadline_s: float) -> None:
+    def __init__(
+        self, workers: int, memory_bytes: int, deadline_s: float, job_table: str = DEFAULT_TABLE
+    ) -> None:
         self.workers = workers
         self.workers_used = workers
         self.memory_bytes = memory_bytes
         self.deadline_s = deadline_s
+        self.job_table = job_table
 
     def run(self, todo: list[tuple[Job, dict[str, Any]]], on_done: OnDone) -> None:
         asyncio.run(self._run(todo, on_done))
@@ -270,8 +278,14 @@ class LocalEngine:
     async def _run(self, todo: list[tuple[Job, dict[str, Any]]], on_done: OnDone) -> None:
         from service.workers import DeadlineExceeded, JobFailed, PoolClosed, WorkerDied, WorkerPool
 
+        module = self.job_table.partition(":")[0]
         pool = WorkerPool(
-            self.workers, queue_size=len(todo) + 1, memory_bytes=self.memory_bytes, niceness=0
+            self.workers,
+            queue_size=len(todo) + 1,
+            memory_bytes=self.memory_bytes,
+            job_table=self.job_table,
+            preload=tuple(dict.fromkeys(("service.jobs", module))),
+            niceness=0,
         )
         await pool.start()
         queue = list(reversed(todo))

@@ -62,6 +62,11 @@ class Settings(BaseSettings):
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
     store_bytes : int
         Byte bound of the store's mesh files (least recently used meshes are evicted first).
+    job_table : str
+        What the planning workers run (``module:attr``, a mapping from job name to function,
+        see :class:`service.workers.WorkerPool`), for ``serve`` and ``batch`` alike: the
+        service's own :data:`service.jobs.JOBS` (the default), or a table that extends it.
+        The test suite's ``tests/pool_jobs.py`` adds jobs whose duration the test controls.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -114,3 +119,4 @@ class Settings(BaseSettings):
 
     store_dir: str | None = None
     store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)
+    job_table: str = Field("service.jobs:JOBS", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")

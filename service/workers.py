@@ -100,7 +100,7 @@ _PING = "__ping__"
 _START = "__start__"
 
 
-def _job_table(spec: str) -> Mapping[str, Callable[[Any], Any]]:
+def load_job_table(spec: str) -> Mapping[str, Callable[[Any], Any]]:
     """The job table named ``"module:attr"`` (imported in the worker: the fork server is shared
     by every pool of a process, so its preload may be another table's module)."""
     module, _, attr = spec.partition(":")
@@ -120,7 +120,7 @@ def _worker_main(
             os.nice(niceness)
     except OSError:
         pass
-    table = _job_table(job_table)
+    table = load_job_table(job_table)
     start = table.get(_START)
     if start is not None:
         start(None)  # the table's start hook, before the memory limit

@@ -2,7 +2,7 @@
 ``allocate`` and ``pid``, and a ``plan`` that waits at a :class:`Gate` first. Apps that run them
 are built with ``create_app(settings, job_table=TABLE)``, batch runs with
 ``Settings(job_table=TABLE)``, and processes the tests start (``serve``, ``batch``) get
-``GRASP_JOB_TABLE=pool_jobs:JOBS`` and this directory on ``PYTHONPATH`` (:data:`ENV`); the
+``GRASP_JOB_TABLE=pool_jobs:JOBS`` and this directory on ``PYTHONPATH`` (:func:`environ`); the
 workers import this module by name (pytest puts tests/ on sys.path, the fork server inherits
 it).
 
@@ -33,16 +33,17 @@ from service.jobs import JOBS as SERVICE_JOBS
 TABLE = "pool_jobs:JOBS"
 #: the environment variable that names the session's gate directory
 GATES_ENV = "GRASP_TEST_GATES"
-#: what a process started by a test needs to run this table (``serve``, ``batch``)
-ENV = {
-    "GRASP_JOB_TABLE": TABLE,
-    "PYTHONPATH": os.pathsep.join(
-        [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
-    ),
-}
 #: how long a job waits at a closed gate at most (then it goes on: a test that forgot to open
 #: a gate, or whose check failed, ends instead of hanging)
 HOLD_S = 120.0
+
+
+def environ() -> dict[str, str]:
+    """The environment of a process a test starts (``serve``, ``batch``) that runs this table:
+    this one (with the gate directory) plus ``GRASP_JOB_TABLE`` and tests/ on ``PYTHONPATH``."""
+    here = Path(__file__).resolve().parent
+    paths = [str(here), str(here.parent), *filter(None, [os.environ.get("PYTHONPATH")])]
+    return {**os.environ, "GRASP_JOB_TABLE": TABLE, "PYTHONPATH": os.pathsep.join(paths)}
 
 
 def _root() -> Path:
@@ -68,14 +69,14 @@ class Gate:
     def path(self) -> Path:
         return _root() / self.name
 
-    @property
-    def _marks(self) -> Path:
-        return _root() / f"{self.name}.arrived"
+    def _marks(self, what: str = "arrived") -> Path:
+        return _root() / f"{self.name}.{what}"
 
     def close(self) -> Gate:
         """Close the gate (written whole, then renamed: a job never reads half of it); the
-        count of arrivals starts again from 0."""
-        shutil.rmtree(self._marks, ignore_errors=True)
+        counts of arrivals and passages start again from 0."""
+        for what in ("arrived", "passed"):
+            shutil.rmtree(self._marks(what), ignore_errors=True)
         tmp = self.path.with_name(f".{self.name}.{secrets.token_hex(4)}")
         tmp.write_text(repr(float(self.hold_s)))
         os.replace(tmp, self.path)
@@ -85,13 +86,22 @@ class Gate:
         """Open the gate: the jobs waiting at it go on."""
         self.path.unlink(missing_ok=True)
 
+    def _count(self, what: str) -> int:
+        try:
+            return sum(1 for _ in self._marks(what).iterdir())
+        except FileNotFoundError:
+            return 0
+
     @property
     def arrived(self) -> int:
         """How many jobs have reached the gate since it was last closed."""
-        try:
-            return sum(1 for _ in self._marks.iterdir())
-        except FileNotFoundError:
-            return 0
+        return self._count("arrived")
+
+    @property
+    def passed(self) -> int:
+        """How many of them have gone on (the gate opened, or their hold time passed); a job
+        killed while it waits never passes."""
+        return self._count("passed")
 
     def wait_arrived(self, n: int = 1, timeout: float = 120.0) -> None:
         """Wait until ``n`` jobs have reached the closed gate (they run in their workers)."""
@@ -123,12 +133,17 @@ def wait_at(name: str) -> None:
         hold = float(gate.read_text())
     except FileNotFoundError:
         return
-    marks = gate.with_name(f"{name}.arrived")
-    marks.mkdir(exist_ok=True)
-    (marks / f"{os.getpid()}-{secrets.token_hex(4)}").touch()
+    me = f"{os.getpid()}-{secrets.token_hex(4)}"
+    _mark(gate.with_name(f"{name}.arrived"), me)
     end = time.monotonic() + hold
     while gate.exists() and time.monotonic() < end:
         time.sleep(0.005)
+    _mark(gate.with_name(f"{name}.passed"), me)
+
+
+def _mark(folder: Path, name: str) -> None:
+    folder.mkdir(exist_ok=True)
+    (folder / name).touch()
 
 
 def sleep(job: dict[str, Any]) -> dict[str, Any]:

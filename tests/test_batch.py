@@ -22,6 +22,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from fastapi.testclient import TestClient
+from pool_jobs import TABLE, environ, plan_gate
 
 from planner.geometry.objects import box602, icosphere642
 from service.app import create_app
@@ -37,6 +38,9 @@ from service.batch_manifest import job_types
 from service.cli import main as cli_main
 from service.models import DEMO_PLAN, PLAN_EXAMPLES
 from service.settings import Settings
+
+#: the settings of batch runs with the test job table (tests/pool_jobs.py: plans held at gates)
+TESTS = Settings(job_table=TABLE)
 
 ROOT = Path(__file__).resolve().parents[1]
 BOX_CONTACTS = [
@@ -234,7 +238,9 @@ def test_each_mesh_is_loaded_once_per_worker(
 @pytest.fixture(scope="module")
 def ray_session() -> Iterator[Any]:
     ray = pytest.importorskip("ray")  # in the dev extra: installed by `make test`
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    with pytest.MonkeyPatch.context() as mp:  # Ray's workers import the test job table
+        mp.setenv("PYTHONPATH", environ()["PYTHONPATH"])
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         yield ray
     finally:
@@ -259,19 +265,26 @@ def test_ray_gives_the_documents_of_the_local_run(
     _loads_per_worker(tmp_path)
 
 
-def test_ray_records_a_job_past_its_deadline(ray_session: Any, tmp_path: Path) -> None:
-    heavy = {
+def _held(seed: int) -> dict[str, Any]:
+    """A demo plan job that waits at ``plan_gate(seed)`` (with the test job table)."""
+    return {
         "job": "plan",
         "mesh": {"id": "demo"},
         **DEMO,
-        "candidates": {"source": "surface", "count": 200_000, "seed": 1},
-        "top_k": 1000,
+        "candidates": {**DEMO["candidates"], "seed": seed},
     }
+
+
+def test_ray_records_a_job_past_its_deadline(ray_session: Any, tmp_path: Path) -> None:
     light = {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "top_k": 1}
-    report = run_batch([heavy, light], tmp_path, ray=True, deadline_s=2.0)
+    # a deadline the light job meets even in a cold Ray worker on a loaded machine (it took
+    # 1.8 s there once: imports, the demo mesh, the kernels), and a held job far past it
+    with plan_gate(11, hold_s=120.0) as gate:
+        report = run_batch([_held(11), light], tmp_path, ray=True, deadline_s=10.0, settings=TESTS)
+        assert gate.arrived == 1
     docs = {r["line"]: r for r in pq.read_table(tmp_path / RESULTS).to_pylist()}
     assert docs[1]["http_status"] == 504 and docs[1]["problem_type"].endswith("/deadline")
-    assert docs[2]["status"] == "ok" and report.failed == 1
+    assert docs[2]["status"] == "ok" and report.failed == 1, docs[2]
 
 
 # -------------------------------------------------------------------------------------- resume
@@ -351,24 +364,19 @@ def test_resume_skips_finished_jobs(dataset: Path, tmp_path: Path) -> None:
 def test_a_crashing_job_is_recorded_and_the_rest_finish(dataset: Path, tmp_path: Path) -> None:
     """A corrupt mesh file, and a job killed at its deadline (its worker replaced): both
     recorded with their problems; every other job finishes."""
-    heavy = {
-        "job": "plan",
-        "mesh": {"id": "demo"},
-        **DEMO,
-        "candidates": {"source": "surface", "count": 200_000, "seed": 1},
-        "top_k": 1000,
-    }
     entries = [
         {
             "job": "plan",
             "mesh": {"path": str(dataset / "objs/broken.stl")},
             "contacts": BOX_CONTACTS,
         },
-        heavy,
+        _held(12),
         *[{"job": "plan", "mesh": {"id": "demo"}, **DEMO, "friction": f} for f in (0.4, 0.6, 0.7)],
         {"job": "plan", "mesh": {"path": str(dataset / "objs/box.stl")}, "contacts": BOX_CONTACTS},
     ]
-    report = run_batch(entries, tmp_path, workers=2, deadline_s=4.0)
+    with plan_gate(12, hold_s=60.0) as gate:  # held far beyond the 4 s deadline
+        report = run_batch(entries, tmp_path, workers=2, deadline_s=4.0, settings=TESTS)
+        assert gate.arrived == 1
     rows = {r["line"]: r for r in pq.read_table(tmp_path / RESULTS).to_pylist()}
     assert rows[1]["http_status"] == 422 and "stl" in rows[1]["problem_detail"]
     assert rows[2]["http_status"] == 504 and rows[2]["problem_type"].endswith("/deadline")
@@ -399,25 +407,38 @@ def test_write_atomic_leaves_the_old_file_or_the_new(
 
 
 def _interrupt_run(tmp_path: Path, sig: int) -> tuple[int, str, Path, Path]:
-    """``python -m service.batch`` on 30 demo jobs, stopped by ``sig`` once 3 results exist."""
+    """``python -m service.batch`` on 30 demo jobs, stopped by ``sig`` once 3 results exist and
+    other jobs are running: the first 3 run freely, the other 27 wait at a gate that opens only
+    once the run has ended (the rerun does not wait)."""
     manifest = tmp_path / "m.jsonl"
     jobs = [
-        {"job": "plan", "mesh": {"id": "demo"}, **DEMO, "friction": 0.3 + 0.01 * i, "top_k": 3}
+        {
+            "job": "plan",
+            "mesh": {"id": "demo"},
+            **DEMO,
+            "friction": 0.3 + 0.01 * i,
+            "top_k": 3,
+            "candidates": {**DEMO["candidates"], "seed": 0 if i < 3 else 13},
+        }
         for i in range(30)
     ]
     manifest.write_text("".join(json.dumps(j) + "\n" for j in jobs))
     out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service.batch", str(manifest), "--out", str(out), "--quiet"],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while len(list(out.glob("*.json"))) < 3:
-        assert proc.poll() is None and time.monotonic() < deadline, "the batch did not start"
-        time.sleep(0.02)
-    proc.send_signal(sig)
+    with plan_gate(13) as gate:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "service.batch", str(manifest), "--out", str(out), "--quiet"],
+            cwd=ROOT,
+            env=environ(),
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 120
+        while len(list(out.glob("*.json"))) < 3 or gate.arrived < 1:
+            assert proc.poll() is None and time.monotonic() < deadline, "the batch did not start"
+            time.sleep(0.02)
+        proc.send_signal(sig)
+        proc.wait(timeout=60)  # with the gate closed: the held jobs cannot finish meanwhile
+    # (after a SIGKILL the orphaned workers hold the stderr pipe until their jobs pass the gate)
     _, err = proc.communicate(timeout=60)
     return proc.returncode, err, manifest, out
 
