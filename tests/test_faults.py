@@ -9,7 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from fastapi.testclient import TestClient
-from pool_jobs import TABLE
+from pool_jobs import TABLE, Gate, plan_gate
 
 from planner.geometry.objects import box602
 from service.app import create_app
@@ -33,6 +33,15 @@ def _settle(pool, timeout: float = 10.0) -> None:  # type: ignore[no-untyped-def
     assert pool.busy == 0
 
 
+def _wait_dead(pool, pids: set[int], timeout: float = 30.0) -> None:  # type: ignore[no-untyped-def]
+    """Until the pool's workers among ``pids`` are seen dead (as the pool will see them), so
+    that a request sent next finds them dead, not dying."""
+    end = time.monotonic() + timeout
+    while any(w.process.is_alive() for w in list(pool._workers) if w.pid in pids):
+        assert time.monotonic() < end, "a killed worker is still alive"
+        time.sleep(0.01)
+
+
 @pytest.fixture
 def client():  # type: ignore[no-untyped-def]
     # one TestClient plays many clients here: no per-client cap (tests/test_access.py tests it)
@@ -44,18 +53,14 @@ def client():  # type: ignore[no-untyped-def]
 def test_deadline_is_504_and_frees_the_worker(client) -> None:  # type: ignore[no-untyped-def]
     pool = client.app.state.pool
     before = set(pool.pids)
-    # far past the 3 s deadline however fast the planner gets: 200,000 candidates at 32 cone
-    # edges, top 1000 (1000 hulls of 128 points in 6D)
-    heavy = {
-        **PLAN,
-        "cone_edges": 32,
-        "top_k": 1000,
-        "candidates": {"source": "surface", "count": 200_000, "seed": 2},
-    }
-    t = time.monotonic()
-    r = client.post("/v1/plan", json=heavy)
-    assert r.status_code == 504 and r.json()["type"].endswith("deadline")
-    assert time.monotonic() - t < 3.0 + 2.0  # answered at the deadline, not when the work ends
+    # a plan held at its gate far past the 3 s deadline
+    held = {**PLAN, "candidates": {**PLAN["candidates"], "seed": 2}}
+    with plan_gate(2, hold_s=60.0) as gate:
+        r = client.post("/v1/plan", json=held)
+        assert r.status_code == 504 and r.json()["type"].endswith("deadline")
+        # answered at the deadline, not when the work ends: the job had started and never
+        # got past its gate (only the test opens it; the worker was killed waiting there)
+        assert (gate.arrived, gate.passed) == (1, 0)
     _settle(pool)
     assert pool.replaced == 1 and len(set(pool.pids) - before) == 1
     with ThreadPoolExecutor(2) as ex:  # both workers serve again
@@ -67,12 +72,16 @@ def test_a_cancelled_request_leaks_no_worker(client) -> None:  # type: ignore[no
     """A client that disconnects cancels its request's coroutine; the worker is handed back
     when its job ends (by the pool's helper thread, not by the cancelled coroutine)."""
     pool = client.app.state.pool
-    futures = [
-        client.portal.start_task_soon(pool.run, "sleep", {"seconds": 0.5}, 5.0) for _ in range(2)
-    ]
-    _wait_busy(pool, 2)
-    for f in futures:
-        f.cancel()
+    with Gate("cancelled") as gate:
+        futures = [
+            client.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+            for _ in range(2)
+        ]
+        gate.wait_arrived(2)
+        _wait_busy(pool, 2)
+        for f in futures:
+            f.cancel()
+    # the gate is open: the jobs end, and their workers are handed back
     _settle(pool)
     with ThreadPoolExecutor(2) as ex:
         codes = list(ex.map(lambda _: client.post("/v1/plan", json=PLAN).status_code, range(2)))
@@ -83,7 +92,7 @@ def test_a_killed_idle_worker_is_replaced_and_the_next_request_succeeds(client) 
     pool = client.app.state.pool
     victim = pool.pids[0]
     os.kill(victim, signal.SIGKILL)
-    time.sleep(0.2)
+    _wait_dead(pool, {victim})
     with ThreadPoolExecutor(2) as ex:
         codes = list(ex.map(lambda _: client.post("/v1/plan", json=PLAN).status_code, range(4)))
     assert codes == [200] * 4
@@ -94,17 +103,17 @@ def test_a_worker_killed_mid_job_fails_that_request_only(client) -> None:  # typ
     pool = client.app.state.pool
     job = client.portal.start_task_soon(pool.run, "pid", {}, 5.0)
     job.result(timeout=5)
-    slow = client.portal.start_task_soon(pool.run, "sleep", {"seconds": 2.0}, 10.0)
-    _wait_busy(pool, 1)
-    time.sleep(0.1)  # the job has reached the worker
-    busy_pids = set(pool.pids)
-    # kill every worker: the sleeping one's request fails, the pool heals
-    for pid in busy_pids:
-        os.kill(pid, signal.SIGKILL)
-    with pytest.raises(Exception) as info:
-        slow.result(timeout=10)
+    with Gate("mid-job") as gate:
+        slow = client.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+        gate.wait_arrived()  # the job has reached the worker
+        busy_pids = set(pool.pids)
+        # kill every worker: the waiting one's request fails, the pool heals
+        for pid in busy_pids:
+            os.kill(pid, signal.SIGKILL)
+        with pytest.raises(Exception) as info:
+            slow.result(timeout=30)
     assert type(info.value).__name__ == "WorkerDied"
-    time.sleep(0.2)
+    _wait_dead(pool, busy_pids)  # the idle one too, before the next requests
     assert client.post("/v1/plan", json=PLAN).status_code == 200
     assert client.post("/v1/plan", json=PLAN).status_code == 200
     assert not busy_pids & set(pool.pids)

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import base64
 import json
-import time
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from pool_jobs import TABLE
+from pool_jobs import TABLE, Gate, plan_gate
 
 from planner.geometry.objects import box602, torus1225
 from service.app import create_app
@@ -411,25 +410,19 @@ def test_limits_are_413() -> None:
 def test_queue_full_is_503_and_deadline_is_504() -> None:
     with _client(pool_size=1, queue_size=0, deadline_s=1.5) as c:
         pool = c.app.state.pool
-        # occupy the only worker for a while, from the app's own event loop
-        busy = c.portal.start_task_soon(pool.run, "sleep", {"seconds": 1.0}, 10.0)
-        end = time.monotonic() + 10
-        while pool.busy < 1 and time.monotonic() < end:
-            time.sleep(0.01)
-        body = _problem(c.post("/v1/plan", json=PLAN), 503)
-        assert body["type"].endswith("overloaded")
-        assert busy.result(timeout=10)["slept"] == 1.0
+        # occupy the only worker until the gate opens, from the app's own event loop
+        with Gate("busy") as gate:
+            busy = c.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+            gate.wait_arrived()
+            body = _problem(c.post("/v1/plan", json=PLAN), 503)
+            assert body["type"].endswith("overloaded")
+        assert busy.result(timeout=60) == {"gate": "busy"}
         assert c.post("/v1/plan", json=PLAN).status_code == 200
         # a job past the deadline: 504, and its worker is replaced
         before = set(pool.pids)
-        # far past the deadline however fast the planner gets (1000 hulls of 128 points)
-        heavy = {
-            **PLAN,
-            "cone_edges": 32,
-            "top_k": 1000,
-            "candidates": {"source": "surface", "count": 200_000, "seed": 1},
-        }
-        _problem(c.post("/v1/plan", json=heavy), 504)
+        held = {**PLAN, "candidates": {**PLAN["candidates"], "seed": 1}}
+        with plan_gate(1, hold_s=60.0):  # held far past the deadline
+            _problem(c.post("/v1/plan", json=held), 504)
         assert c.post("/v1/plan", json=PLAN).status_code == 200
         assert pool.replaced >= 1 and set(pool.pids) != before
         assert c.get("/healthz").status_code == 200
