@@ -3,13 +3,14 @@
 A plain helper module (not a conftest): ``tests/test_server.py`` and ``tests/test_schema.py``
 import it. :func:`shared_server` hands every caller of one pytest session the same server (it is
 started on first use and stopped when the last user releases it); :func:`start_server` starts a
-private one (for tests that stop it, e.g. the SIGTERM drain test).
+private one (for tests that stop it, e.g. the SIGTERM drain test). Both run the test job table
+(``tests/pool_jobs.py``: the service's jobs, and plans that wait at a gate the test closes), so
+a test can keep a plan running for as long as it needs.
 """
 
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import socket
 import subprocess
@@ -22,6 +23,8 @@ import urllib.request
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from pool_jobs import environ
 
 #: the repository root (``python -m service.cli`` runs from here)
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,8 +107,9 @@ def start_server(
     """Start ``python -m service.cli serve [args]`` on a free port and wait until ``/readyz`` is
     200.
 
-    ``env`` adds to (or overrides) ``os.environ``; ``GRASP_POOL_SIZE`` defaults to 2 and
-    ``GRASP_STORE_DIR`` (the durable mesh store) to ``meshes`` in ``log_dir``. Output goes
+    ``env`` adds to (or overrides) ``os.environ`` and the test job table's settings
+    (:func:`pool_jobs.environ`); ``GRASP_POOL_SIZE`` defaults to 2 and ``GRASP_STORE_DIR``
+    (the durable mesh store) to ``meshes`` in ``log_dir``. Output goes
     to ``stdout.log`` and ``stderr.log`` in ``log_dir`` (a fresh temporary directory unless
     given), so a chatty server can never block on a full pipe. On a start-up timeout or an early
     exit the process is stopped and ``RuntimeError`` carries its stderr.
@@ -113,7 +117,7 @@ def start_server(
     port = free_port()
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="grasp-server-"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    full_env = dict(os.environ)
+    full_env = environ()
     full_env.setdefault("GRASP_POOL_SIZE", "2")
     full_env.setdefault("GRASP_STORE_DIR", str(log_dir / "meshes"))
     full_env["PYTHONUNBUFFERED"] = "1"

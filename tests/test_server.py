@@ -23,6 +23,7 @@ from typing import Any
 import httpx2
 import pytest
 from live_server import LiveServer, http_status, shared_server, start_server
+from pool_jobs import plan_gate
 
 from planner.geometry.objects import box602
 from service.models import MeshOut, PlanRequest, PlanResponse
@@ -30,12 +31,13 @@ from service.models import MeshOut, PlanRequest, PlanResponse
 _EXTRA: Any = PlanRequest.model_config["json_schema_extra"]
 PLAN_EXAMPLE: dict[str, Any] = _EXTRA["examples"][0]
 
-#: a plan on the demo mesh that keeps a worker busy for seconds (50 000 surface samples, all
-#: feasible ones ranked by epsilon), long enough to land a SIGTERM in the middle of it
-SLOW_PLAN: dict[str, Any] = {
+#: the plan example with its own seed: it waits at ``plan_gate(HELD_SEED)`` while the test keeps
+#: that gate closed (the servers run the test job table), so a hang-up or a SIGTERM lands while
+#: it runs on any machine
+HELD_SEED = 21
+HELD_PLAN: dict[str, Any] = {
     **PLAN_EXAMPLE,
-    "candidates": {"source": "surface", "count": 50_000, "seed": 0},
-    "top_k": 1000,
+    "candidates": {**PLAN_EXAMPLE["candidates"], "seed": HELD_SEED},
 }
 
 #: points on three different faces of the 0.1 m cube centred at the origin (x = -0.05,
@@ -96,36 +98,47 @@ def _hung_up(client: httpx2.Client) -> float:
 def test_clients_that_disconnect_mid_request_leak_nothing(
     server: LiveServer, client: httpx2.Client
 ) -> None:
-    """Four clients send a slow plan (one per worker runs, the rest wait for a worker) and hang
+    """Four clients send a held plan (one per worker runs, the rest wait for a worker) and hang
     up: the plans still waiting leave the queue unrun (service.disconnect), the ones running
-    finish, their workers are handed back, and the service answers everyone after them."""
+    finish once the gate opens, their workers are handed back, and the service answers
+    everyone after them."""
     workers = int(_gauge(client, "grasp_pool_workers"))
     clients = workers + 2  # within the per-client cap (4 by default): nobody is refused
     started, hung_up = _gauge(client, "grasp_pool_jobs_started"), _hung_up(client)
-    body = json.dumps(SLOW_PLAN).encode()
+    body = json.dumps(HELD_PLAN).encode()
     head = (
         "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
         f"Content-Length: {len(body)}\r\n\r\n"
     ).encode()
-    socks = [
-        socket.create_connection(("127.0.0.1", server.port), timeout=10) for _ in range(clients)
-    ]
+    gate = plan_gate(HELD_SEED).close()
     try:
-        for sock in socks:
-            sock.sendall(head + body)
-        deadline = time.monotonic() + 60  # until every plan is running or waiting
-        while time.monotonic() < deadline:
-            if (_gauge(client, "grasp_pool_busy"), _gauge(client, "grasp_pool_waiting")) == (
-                workers,
-                clients - workers,
-            ):
-                break
+        socks = [
+            socket.create_connection(("127.0.0.1", server.port), timeout=10) for _ in range(clients)
+        ]
+        try:
+            for sock in socks:
+                sock.sendall(head + body)
+            deadline = time.monotonic() + 60  # until every plan is running or waiting
+            while time.monotonic() < deadline:
+                if (_gauge(client, "grasp_pool_busy"), _gauge(client, "grasp_pool_waiting")) == (
+                    workers,
+                    clients - workers,
+                ) and gate.arrived == workers:
+                    break
+                time.sleep(0.05)
+            else:
+                pytest.fail(f"the plans never all reached the pool\n{server.stderr(3000)}")
+        finally:
+            for sock in socks:
+                sock.close()
+        # the waiting plans leave the queue while the running ones are still held
+        deadline = time.monotonic() + 60
+        while _gauge(client, "grasp_pool_waiting") != 0:
+            assert time.monotonic() < deadline, server.stderr(3000)
             time.sleep(0.05)
-        else:
-            pytest.fail(f"the plans never all reached the pool\n{server.stderr(3000)}")
+        assert _gauge(client, "grasp_pool_busy") == workers and gate.passed == 0
     finally:
-        for sock in socks:
-            sock.close()
+        gate.open()
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if _gauge(client, "grasp_pool_busy") == 0 and _gauge(client, "grasp_pool_waiting") == 0:
@@ -181,7 +194,7 @@ def test_upload_get_and_plan_on_box(server: LiveServer, client: httpx2.Client) -
 
 @dataclass
 class DrainRun:
-    """What happened when a server got SIGTERM during a slow plan."""
+    """What happened when a server got SIGTERM during a (held) plan."""
 
     plan_status: int | None = None
     plan_body: Any = None
@@ -206,39 +219,43 @@ def _pool_busy(base_url: str) -> float:
 
 @pytest.fixture(scope="module")
 def drain_run(tmp_path_factory: pytest.TempPathFactory) -> DrainRun:
-    """A private server: a slow plan in a thread, SIGTERM once a worker runs it, then watch."""
+    """A private server: a held plan in a thread, SIGTERM once a worker runs it, then watch;
+    the plan's gate opens only after the probes, so the plan is in flight throughout."""
     live = start_server(log_dir=tmp_path_factory.mktemp("drain-server"))
     run = DrainRun()
+    gate = plan_gate(HELD_SEED).close()
     try:
 
         def post() -> None:
             try:
-                r = httpx2.post(live.base_url + "/v1/plan", json=SLOW_PLAN, timeout=60.0)
+                r = httpx2.post(live.base_url + "/v1/plan", json=HELD_PLAN, timeout=120.0)
                 run.plan_status, run.plan_body = r.status_code, r.json()
             except BaseException as exc:  # reported by the test
                 run.plan_error = exc
 
         thread = threading.Thread(target=post, daemon=True)
         thread.start()
-        # the request is in flight once a planning worker is busy with it
-        deadline = time.monotonic() + 20
+        # the request is in flight once a planning worker runs it (it waits at the gate)
+        deadline = time.monotonic() + 60
         while time.monotonic() < deadline and thread.is_alive():
-            if _pool_busy(live.base_url) >= 1:
+            if gate.arrived >= 1 and _pool_busy(live.base_url) >= 1:
                 run.busy_before_sigterm = True
                 break
             time.sleep(0.02)
         sent = time.monotonic()
         live.proc.send_signal(signal.SIGTERM)
         # stop accepting: /readyz answers 503 (draining) or the connection is refused, once the
-        # signal has been handled (uvicorn's main loop notices it within ~0.1 s)
-        deadline = time.monotonic() + 5
+        # signal has been handled (the bound only keeps a broken server from hanging the test)
+        deadline = time.monotonic() + 30
         while time.monotonic() < deadline and http_status(live.base_url + "/readyz", 1.0) == 200:
             time.sleep(0.02)
-        run.stopped_accepting_s = time.monotonic() - sent
+        if http_status(live.base_url + "/readyz", 1.0) != 200:
+            run.stopped_accepting_s = time.monotonic() - sent
         for _ in range(3):
             run.readyz_after_sigterm.append(http_status(live.base_url + "/readyz", timeout=2.0))
             time.sleep(0.05)
-        run.plan_running_after_probes = thread.is_alive()
+        run.plan_running_after_probes = thread.is_alive() and gate.passed == 0
+        gate.open()  # now the plan may finish: the drain must wait for it
         thread.join(timeout=60)
         try:
             run.exit_code = live.proc.wait(timeout=30)
@@ -246,6 +263,7 @@ def drain_run(tmp_path_factory: pytest.TempPathFactory) -> DrainRun:
         except subprocess.TimeoutExpired:
             run.exit_code = None
     finally:
+        gate.open()
         live.stop(timeout=10)
         run.stderr = live.stderr()
     return run
@@ -261,11 +279,11 @@ def test_sigterm_drains_in_flight_request(drain_run: DrainRun) -> None:
 
 
 def test_sigterm_stops_accepting(drain_run: DrainRun) -> None:
-    """Soon after SIGTERM (while the in-flight plan still runs) /readyz answers 503 (draining)
-    or the connection is refused."""
+    """After SIGTERM, while the in-flight plan still runs, /readyz answers 503 (draining) or the
+    connection is refused."""
     run = drain_run
     stopped = run.stopped_accepting_s
-    assert stopped is not None and stopped < 5, f"/readyz still 200 {stopped} s after SIGTERM"
+    assert stopped is not None, "/readyz still 200 30 s after SIGTERM"
     statuses = run.readyz_after_sigterm
     assert statuses and all(s in (503, None) for s in statuses), statuses
     assert run.plan_running_after_probes, "the plan ended before the probes: nothing was drained"
