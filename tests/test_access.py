@@ -25,7 +25,7 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from live_server import ROOT, LiveServer, start_server
-from pool_jobs import TABLE
+from pool_jobs import TABLE, Gate
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from planner.geometry.objects import box602
@@ -842,25 +842,30 @@ def test_a_live_server_caps_a_client_and_counts_it(tmp_path: Path) -> None:
 
 def test_the_pool_serves_waiting_clients_fairly() -> None:
     """One worker; client A queues four jobs, then client B one: B's job runs second (after
-    the job of A's that was running), not fifth as first come, first served would have it."""
+    the job of A's that was running), not fifth as first come, first served would have it.
+    A's first job holds the worker until everybody waits (its gate opens then)."""
 
     async def scenario() -> list[str]:
         pool = WorkerPool(1, 16, job_table=TABLE)
         await pool.start()
         order: list[str] = []
         try:
+            with Gate("fair-first") as first:
 
-            async def job(owner: str, tag: str) -> None:
-                JOB_OWNER.set(owner)
-                await pool.run("sleep", {"seconds": 0.15}, 30.0)
-                order.append(tag)
+                async def job(owner: str, tag: str) -> None:
+                    JOB_OWNER.set(owner)
+                    if tag == "A0":
+                        await pool.run("block", {"gate": first.name}, 60.0)
+                    else:
+                        await pool.run("sleep", {"seconds": 0.15}, 30.0)
+                    order.append(tag)
 
-            tasks = [asyncio.create_task(job("A", f"A{i}")) for i in range(4)]
-            while pool.waiting < 3:
-                await asyncio.sleep(0.005)
-            tasks.append(asyncio.create_task(job("B", "B0")))
-            while pool.waiting < 4:
-                await asyncio.sleep(0.005)
+                tasks = [asyncio.create_task(job("A", f"A{i}")) for i in range(4)]
+                while pool.waiting < 3:
+                    await asyncio.sleep(0.005)
+                tasks.append(asyncio.create_task(job("B", "B0")))
+                while pool.waiting < 4:
+                    await asyncio.sleep(0.005)
             await asyncio.gather(*tasks)
         finally:
             await pool.close()
@@ -871,25 +876,30 @@ def test_the_pool_serves_waiting_clients_fairly() -> None:
 
 
 def test_the_pool_alternates_between_busy_clients() -> None:
-    """Two clients that each keep three jobs waiting share one worker turn by turn."""
+    """Two clients that each keep three jobs waiting share one worker turn by turn (A's first
+    job holds the worker until all the others wait)."""
 
     async def scenario() -> list[str]:
         pool = WorkerPool(1, 16, job_table=TABLE)
         await pool.start()
         order: list[str] = []
         try:
+            with Gate("alternate-first") as first:
 
-            async def job(owner: str, tag: str) -> None:
-                JOB_OWNER.set(owner)
-                await pool.run("sleep", {"seconds": 0.1}, 30.0)
-                order.append(tag)
+                async def job(owner: str, tag: str) -> None:
+                    JOB_OWNER.set(owner)
+                    if tag == "A0":
+                        await pool.run("block", {"gate": first.name}, 60.0)
+                    else:
+                        await pool.run("sleep", {"seconds": 0.1}, 30.0)
+                    order.append(tag)
 
-            tasks = [asyncio.create_task(job("A", f"A{i}")) for i in range(3)]
-            while pool.waiting < 2:
-                await asyncio.sleep(0.005)
-            tasks += [asyncio.create_task(job("B", f"B{i}")) for i in range(3)]
-            while pool.waiting < 5:
-                await asyncio.sleep(0.005)
+                tasks = [asyncio.create_task(job("A", f"A{i}")) for i in range(3)]
+                while pool.waiting < 2:
+                    await asyncio.sleep(0.005)
+                tasks += [asyncio.create_task(job("B", f"B{i}")) for i in range(3)]
+                while pool.waiting < 5:
+                    await asyncio.sleep(0.005)
             await asyncio.gather(*tasks)
         finally:
             await pool.close()
@@ -903,34 +913,48 @@ def test_a_freed_worker_is_kept_a_moment_for_a_client_that_comes_back() -> None:
     """Two workers. F keeps one busy and more jobs waiting; P runs one job at a time. When P's
     job ends, its worker is kept for P's next job (sent at once) instead of going to F's next
     one, which would make P wait for F's long job. If P does not come back, F gets the worker
-    once the moment is over and nothing is lost."""
+    once the moment is over and nothing is lost.
+
+    F's long job and P's first one wait at gates: P's opens once F's jobs wait, F's once F's
+    other jobs are done. P comes back at once, within a moment of 2 s (40 times the default
+    50 ms, which a loaded machine's event loop could overrun; after p2 the worker is kept
+    for P once more, so F waits that long); when P does not, the default moment passes."""
 
     async def scenario(p_returns: bool) -> list[str]:
-        pool = WorkerPool(2, 16, job_table=TABLE)
+        pool = WorkerPool(2, 16, job_table=TABLE, anticipate_s=2.0 if p_returns else 0.05)
         await pool.start()
         order: list[str] = []
         try:
+            with Gate("long-f1") as long, Gate("polite-p1") as polite_first:
 
-            async def job(owner: str, tag: str, seconds: float) -> None:
-                JOB_OWNER.set(owner)
-                await pool.run("sleep", {"seconds": seconds}, 30.0)
-                order.append(tag)
+                async def job(
+                    owner: str, tag: str, seconds: float, gate: Gate | None = None
+                ) -> None:
+                    JOB_OWNER.set(owner)
+                    if gate is not None:
+                        await pool.run("block", {"gate": gate.name}, 60.0)
+                    else:
+                        await pool.run("sleep", {"seconds": seconds}, 30.0)
+                    order.append(tag)
 
-            async def polite() -> None:
-                await job("P", "p1", 0.1)
-                if p_returns:
-                    await job("P", "p2", 0.1)
+                async def polite() -> None:
+                    await job("P", "p1", 0.0, polite_first)
+                    if p_returns:
+                        await job("P", "p2", 0.1)
 
-            f1 = asyncio.create_task(job("F", "f1", 1.0))
-            while pool.busy < 1:
-                await asyncio.sleep(0.005)
-            p = asyncio.create_task(polite())
-            while pool.busy < 2:
-                await asyncio.sleep(0.005)
-            rest = [asyncio.create_task(job("F", f"f{i}", 0.3)) for i in (2, 3)]
-            while pool.waiting < 2:
-                await asyncio.sleep(0.005)
-            await asyncio.wait_for(asyncio.gather(f1, p, *rest), 20.0)
+                f1 = asyncio.create_task(job("F", "f1", 0.0, long))
+                while pool.busy < 1:
+                    await asyncio.sleep(0.005)
+                p = asyncio.create_task(polite())
+                while pool.busy < 2:
+                    await asyncio.sleep(0.005)
+                rest = [asyncio.create_task(job("F", f"f{i}", 0.3)) for i in (2, 3)]
+                while pool.waiting < 2:
+                    await asyncio.sleep(0.005)
+                polite_first.open()
+                await asyncio.wait_for(asyncio.gather(*rest), 30.0)
+                long.open()  # f1 ends last, whatever the machine's speed
+                await asyncio.wait_for(asyncio.gather(f1, p), 30.0)
             assert pool.busy == 0 and pool.waiting == 0 and pool._held is None
         finally:
             await pool.close()
@@ -950,15 +974,17 @@ def test_a_waiter_that_gives_up_hands_its_worker_on() -> None:
         pool = WorkerPool(1, 16, job_table=TABLE)
         await pool.start()
         try:
-            busy = asyncio.create_task(pool.run("sleep", {"seconds": 0.3}, 30.0))
-            while pool.busy < 1:
-                await asyncio.sleep(0.005)
-            cancelled = asyncio.create_task(pool.run("pid", {}, 30.0))
-            timed_out = asyncio.create_task(pool.run("pid", {}, 0.05))
-            last = asyncio.create_task(pool.run("pid", {}, 30.0))
-            while pool.waiting < 3:
-                await asyncio.sleep(0.005)
-            cancelled.cancel()
+            with Gate("give-up-busy") as gate:  # the worker is busy until both have given up
+                busy = asyncio.create_task(pool.run("block", {"gate": gate.name}, 60.0))
+                while pool.busy < 1:
+                    await asyncio.sleep(0.005)
+                cancelled = asyncio.create_task(pool.run("pid", {}, 30.0))
+                timed_out = asyncio.create_task(pool.run("pid", {}, 0.05))
+                last = asyncio.create_task(pool.run("pid", {}, 30.0))
+                while pool.waiting < 3:
+                    await asyncio.sleep(0.005)
+                cancelled.cancel()
+                await asyncio.wait({cancelled, timed_out}, timeout=30.0)
             results = await asyncio.gather(busy, cancelled, timed_out, last, return_exceptions=True)
             assert isinstance(results[1], asyncio.CancelledError)
             assert type(results[2]).__name__ == "DeadlineExceeded"
