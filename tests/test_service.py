@@ -437,3 +437,15 @@ def test_cli_json_is_the_api_response_model(capsys) -> None:  # type: ignore[no-
     model = PlanResponse.model_validate(doc)
     assert len(model.grasps) == 4
     assert set(doc) == set(PlanResponse.model_fields)
+
+
+def test_the_job_table_setting_names_a_module_and_an_attribute() -> None:
+    """GRASP_JOB_TABLE (what the workers run) is ``module:attr``; anything else is refused at
+    start-up, naming the setting (pydantic-settings would drop an unknown one silently)."""
+    from pydantic import ValidationError
+
+    assert Settings().job_table == "service.jobs:JOBS"
+    assert Settings(job_table=TABLE).job_table == "pool_jobs:JOBS"
+    for bad in ("service.jobs.JOBS", "service.jobs:", ":JOBS", "service jobs:JOBS"):
+        with pytest.raises(ValidationError, match="job_table"):
+            Settings(job_table=bad)
