@@ -85,6 +85,11 @@ class Settings(BaseSettings):
         The documentation site that the ``/docs`` page links to (``make docs-serve`` serves it
         at the default, ``http://127.0.0.1:8001/``): an ``http`` or ``https`` URL; empty: no
         link.
+    job_table : str
+        What the planning workers run (``module:attr``, a mapping from job name to function,
+        see :class:`service.workers.WorkerPool`), for ``serve`` and ``batch`` alike: the
+        service's own :data:`service.jobs.JOBS` (the default), or a table that extends it.
+        The test suite's ``tests/pool_jobs.py`` adds jobs whose duration the test controls.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -143,6 +148,7 @@ class Settings(BaseSettings):
     trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()
     allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()
     docs_url: str = "http://127.0.0.1:8001/"
+    job_table: str = Field("service.jobs:JOBS", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
     @field_validator("allowed_hosts", mode="before")
     @classmethod

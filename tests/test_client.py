@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import uvicorn
 from live_server import LiveServer, free_port, shared_server
-from pool_jobs import TABLE
+from pool_jobs import TABLE, Gate
 
 import planner
 from planner import (
@@ -396,27 +396,22 @@ def _threaded_server(settings: Settings) -> Iterator[tuple[str, Any, asyncio.Abs
 
 
 def test_a_full_pool_is_retried_until_it_has_room(tmp_path: Path, demo) -> None:  # type: ignore[no-untyped-def]
-    """The live 503: one worker, no queue, held busy by a job that waits for a file; the
-    client's first plan is a 503 ``overloaded`` with Retry-After, its injected sleep releases
-    the worker (and waits until it is free), and the retry plans."""
+    """The live 503: one worker, no queue, held busy by a job that waits at a gate; the
+    client's first plan is a 503 ``overloaded`` with Retry-After, its injected sleep opens the
+    gate (and waits until the worker is free), and the retry plans."""
     info, contacts, extra = demo
-    release = tmp_path / "release"
     settings = Settings(pool_size=1, queue_size=0, client_concurrency=0, store_dir=None)
+    gate = Gate("client-retry").close()
     with _threaded_server(settings) as (url, app, loop):
         pool = app.state.pool
-        busy = asyncio.run_coroutine_threadsafe(
-            pool.run("wait_for_file", {"path": str(release)}, 60.0), loop
-        )
-        end = time.monotonic() + 30
-        while pool.busy < 1:
-            assert time.monotonic() < end, "the job did not start"
-            time.sleep(0.01)
+        busy = asyncio.run_coroutine_threadsafe(pool.run("block", {"gate": gate.name}, 60.0), loop)
+        gate.wait_arrived()
         waits: list[float] = []
 
         def sleep(seconds: float) -> None:
             waits.append(seconds)
-            release.touch()
-            assert busy.result(timeout=60) == {"waited": True}
+            gate.open()
+            assert busy.result(timeout=60) == {"gate": gate.name}
 
         with Client(url, sleep=sleep) as c:
             result = c.plan("demo", contacts, top_k=3, **extra)
