@@ -168,6 +168,10 @@ class _Worker:
     ) -> None:
         parent, child = ctx.Pipe(duplex=True)
         self.conn: Connection = parent
+        # kill() may run in two threads at once (the pool's close() and a job's helper thread
+        # that sees the worker die): the pipe is closed once, never a second time (a second
+        # os.close of its number fails, or closes a file opened since under that number)
+        self._closing = threading.Lock()
         self.process = ctx.Process(
             target=_worker_main, args=(child, memory_bytes, job_table, niceness), daemon=True
         )
@@ -184,7 +188,9 @@ class _Worker:
         except (OSError, ValueError):
             pass
         self.process.join(timeout=5)
-        self.conn.close()
+        with self._closing:
+            if not self.conn.closed:
+                self.conn.close()
 
 
 class WorkerPool:

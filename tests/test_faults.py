@@ -180,3 +180,39 @@ def test_a_job_over_the_memory_limit_fails_alone() -> None:
         assert small.result(timeout=30)["allocated"] == 10**7
         assert c.post("/v1/plan", json=PLAN).status_code == 200
         assert pool.pids == pids and pool.replaced == 0
+
+
+def test_a_worker_killed_by_two_threads_at_once_closes_its_pipe_once() -> None:
+    """The pool's close() and a job's helper thread that sees the worker die may kill it at
+    the same moment (seen as ``OSError: [Errno 9] Bad file descriptor`` ending a Ctrl-C'd batch
+    run): the pipe is closed once. The pipe here is a stand-in whose close() takes 0.2 s, so
+    that two unguarded closes would overlap."""
+    import multiprocessing as mp
+    import threading
+
+    from service.workers import _Worker
+
+    class SlowPipe:
+        def __init__(self, real: object) -> None:
+            self.real, self.closes, self._closed = real, 0, False
+
+        @property
+        def closed(self) -> bool:
+            return self._closed
+
+        def close(self) -> None:
+            self.closes += 1
+            time.sleep(0.2)
+            self.real.close()  # type: ignore[attr-defined]
+            self._closed = True
+
+    worker = _Worker(mp.get_context("spawn"), 0, "service.jobs:JOBS")
+    pipe = SlowPipe(worker.conn)
+    worker.conn = pipe  # type: ignore[assignment]
+    threads = [threading.Thread(target=worker.kill) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30)
+    assert pipe.closes == 1 and pipe.closed
+    assert not worker.process.is_alive()
