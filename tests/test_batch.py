@@ -416,6 +416,12 @@ def test_write_atomic_leaves_the_old_file_or_the_new(
     assert target.read_bytes() == b'{"new": true}'
 
 
+def _results(out: Path) -> list[Path]:
+    """The job documents in ``out`` (pathlib's ``*`` also matches the writer's temporaries,
+    ``.tmp-*.json``, which a SIGKILL may leave half written)."""
+    return [p for p in out.glob("*.json") if not p.name.startswith(".")]
+
+
 def _interrupt_run(tmp_path: Path, sig: int) -> tuple[int, str, Path, Path]:
     """``python -m service.batch`` on 30 demo jobs, stopped by ``sig`` once 3 results exist and
     other jobs are running: the first 3 run freely, the other 27 wait at a gate that opens only
@@ -443,7 +449,7 @@ def _interrupt_run(tmp_path: Path, sig: int) -> tuple[int, str, Path, Path]:
             text=True,
         )
         deadline = time.monotonic() + 120
-        while len(list(out.glob("*.json"))) < 3 or gate.arrived < 1:
+        while len(_results(out)) < 3 or gate.arrived < 1:
             assert proc.poll() is None and time.monotonic() < deadline, "the batch did not start"
             time.sleep(0.02)
         proc.send_signal(sig)
@@ -456,7 +462,7 @@ def _interrupt_run(tmp_path: Path, sig: int) -> tuple[int, str, Path, Path]:
 def _only_whole_files(out: Path) -> int:
     names = [p.name for p in out.iterdir()]
     assert not [n for n in names if n.startswith(".tmp-")], names
-    results = [p for p in out.glob("*.json")]
+    results = _results(out)
     for p in results:
         json.loads(p.read_bytes())  # every result parses
     return len(results)
@@ -478,7 +484,7 @@ def test_ctrl_c_leaves_only_whole_files_and_the_rerun_goes_on(tmp_path: Path) ->
 def test_a_killed_run_leaves_whole_results_and_the_rerun_cleans_up(tmp_path: Path) -> None:
     code, _, manifest, out = _interrupt_run(tmp_path, signal.SIGKILL)
     assert code == -signal.SIGKILL
-    for p in out.glob("*.json"):
+    for p in _results(out):
         json.loads(p.read_bytes())  # whole, even after a SIGKILL (temporaries aside)
     again = run_batch(manifest, out, workers=2)
     assert again.skipped + again.ran == 30
