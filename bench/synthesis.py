@@ -7,7 +7,7 @@ exact query then decides tens of thousands of candidates: three times the budget
 seeded surface samples. Every run: 4 fingers, friction 0.5, 6 cone edges, a finger of radius
 4 mm, link 30 mm, clearance 1 mm, a table at the object's lowest point, grasps pairwise more
 than 5% of the bounding-box diagonal apart (finger by finger under the best matching of their
-contacts: ``planner.pipeline.synthesis``'s default).
+contacts: ``planner.synthesis``'s default).
 
 Three methods, each given the case's wall-clock budget (``--budget`` seconds) in this process:
 
@@ -36,23 +36,20 @@ Run: ``python bench/synthesis.py [--budget 2] [--seeds 3]``
 from __future__ import annotations
 
 import argparse
-import contextlib
 import statistics
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import trimesh
 
-import planner.pipeline.synthesis as synthesis
 from planner.closure.classic import hull_force_closure
 from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.collision import FingerModel, Plane, check_fingers, finger_distances
 from planner.geometry.mesh import MeshInfo, mesh_from_arrays
 from planner.geometry.objects import DEMO_FINGER, box602, torus, torus1225
-from planner.pipeline.synthesis import grasp_distance, synthesize
+from planner.synthesis import SEPARATION_FRACTION, SearchTuning, grasp_distance, synthesize
 
 FINGERS, COUNT, MU, M = 4, 10, 0.5, 6
 FINGER = FingerModel(*DEMO_FINGER)
@@ -124,7 +121,7 @@ def _sampler(case: Case, seed: int) -> Outcome:
     t0 = time.perf_counter()
     v, vn = case.candidates(seed)
     c, rho = np.asarray(info.center_of_mass), float(info.torque_scale)
-    sep = synthesis.SEPARATION_FRACTION * float(np.linalg.norm(info.extents))
+    sep = SEPARATION_FRACTION * float(np.linalg.norm(info.extents))
     table = _table(info)
     rng = np.random.default_rng(seed)
     state = np.full(len(v), -1, dtype=np.int8)  # finger vs object and table: 1 free, 0 not
@@ -162,23 +159,6 @@ def _sampler(case: Case, seed: int) -> Outcome:
             to_count = time.perf_counter() - t0
     eps = sorted((e for _, e in held), reverse=True)[:COUNT]
     return Outcome(to_count, eps, samples)
-
-
-@contextlib.contextmanager
-def _patched(**attrs: Any) -> Iterator[None]:
-    """Replace module attributes of planner.pipeline.synthesis for an ablation, and restore them."""
-    saved = {k: getattr(synthesis, k) for k in attrs}
-    for k, val in attrs.items():
-        setattr(synthesis, k, val)
-    try:
-        yield
-    finally:
-        for k, val in saved.items():
-            setattr(synthesis, k, val)
-
-
-def _no_moves(s: Any, g: Any) -> None:
-    g.stable.update(range(s.n))  # every finger declared where the others want it
 
 
 def _median(values: list[float | None]) -> float | None:
@@ -279,19 +259,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nwhat guided's parts are worth (torus1225, {b:g} s, medians over the seeds):\n")
     print("| variant | time to 10 (s) | best epsilon | median epsilon | starts or draws |")
     print("|---|---|---|---|---|")
-    variants: list[tuple[str, Any]] = [
-        ("guided", contextlib.nullcontext),
-        ("guided, starts not climbed on the bounds", lambda: _patched(_PROXY_ROUNDS=0)),
-        ("guided, random starts", lambda: _patched(_SETS_PER_START=1, _PROXY_ROUNDS=0)),
-        ("guided, no moves (ranked starts only)", lambda: _patched(_improve=_no_moves)),
+    variants: list[tuple[str, SearchTuning | None]] = [
+        ("guided", SearchTuning()),
+        ("guided, starts not climbed on the bounds", SearchTuning(proxy_rounds=0)),
+        ("guided, random starts", SearchTuning(sets_per_start=1, proxy_rounds=0)),
+        ("guided, no moves (ranked starts only)", SearchTuning(moves=False)),
         ("random (the paper's protocol)", None),
     ]
-    for label, patch in variants:
-        if patch is None:
+    for label, tuning in variants:
+        if tuning is None:
             s = table[(0, "random")]
         else:
-            with patch():
-                s = _summary([_synthesis(small, "guided", b, x) for x in seeds])
+            runs = [_synthesis(small, "guided", b, x, tuning=tuning) for x in seeds]
+            s = _summary(runs)
         print(
             f"| {label} | {_fmt_time(s, len(seeds))} | {s['best']:.4f} | {s['median']:.4f} | "
             f"{s['tried']:g} |"

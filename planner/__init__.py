@@ -30,7 +30,7 @@ from planner.pipeline.export import export_heatmap
 from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp
 from planner.pipeline.params import PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
-from planner.pipeline.synthesis import SynthesisResult, SynthesizedGrasp, synthesize
+from planner.synthesis import SynthesisResult, SynthesizedGrasp, synthesize
 
 __all__ = [
     "DEFAULT_TOLERANCES",

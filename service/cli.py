@@ -2,7 +2,7 @@
 
 Like the HTTP layer, it only converts arguments to planner calls and results to text or JSON
 (the same documents as the REST API: :meth:`planner.pipeline.plan.PlanResult.to_dict`,
-:meth:`planner.pipeline.synthesis.SynthesisResult.to_dict`).
+:meth:`planner.synthesis.SynthesisResult.to_dict`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus12
 from planner.pipeline.export import export_heatmap, heatmap_document
 from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
 from planner.pipeline.plan import PlanResult, run_plan
-from planner.pipeline.synthesis import SynthesisResult, synthesize
+from planner.synthesis import SynthesisResult, synthesize
 
 #: options whose value may start with a minus sign (a coordinate)
 _VALUE_OPTIONS = ("--contact", "--table")

@@ -31,7 +31,7 @@ from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.pipeline.export import heatmap_document
 from planner.pipeline.grasp import evaluate_grasp
 from planner.pipeline.plan import run_plan as plan_of_params
-from planner.pipeline.synthesis import synthesize
+from planner.synthesis import synthesize
 from service.models import GraspsRequest, PlanRequest
 from service.workers import JobFailed
 
@@ -150,9 +150,9 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
 
 def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``synthesis`` (the keyword arguments of
-    :func:`planner.pipeline.synthesis.synthesize` the server built from a GraspsRequest, its
+    :func:`planner.synthesis.synthesize` the server built from a GraspsRequest, its
     ``time_budget_s`` already capped), ``threads``. Returns the document of
-    :meth:`planner.pipeline.synthesis.SynthesisResult.to_dict`."""
+    :meth:`planner.synthesis.SynthesisResult.to_dict`."""
     info = _mesh(job["mesh_id"], job["mesh"])
     result = synthesize(info, **job["synthesis"], threads=job.get("threads", 1))
     return result.to_dict()

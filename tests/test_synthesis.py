@@ -1,4 +1,4 @@
-"""Whole-grasp synthesis (planner.pipeline.synthesis): every returned grasp re-checked by
+"""Whole-grasp synthesis (planner.synthesis): every returned grasp re-checked by
 methods that share nothing with the search (the classic hull test, the LP oracle, a fresh hull, the
 certificate checker, the collision checker), diversity, determinism, invariance, the seeded
 comparison of the two strategies on one budget, and the bad-input catalogue."""
@@ -24,7 +24,7 @@ from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.collision import Box, FingerModel, Plane, check_fingers
 from planner.geometry.mesh import MeshInfo, mesh_from_arrays
 from planner.geometry.objects import box602, torus1225
-from planner.pipeline.synthesis import SynthesisResult, grasp_distance, synthesize
+from planner.synthesis import SynthesisResult, grasp_distance, synthesize
 
 MU, M = 0.5, 6
 FINGER = FingerModel(radius=0.004, length=0.03, clearance=0.001)

@@ -342,7 +342,7 @@ def finger_distances(
     """Signed distances between fingers of the same model, each approaching along its normal.
 
     The finger-to-finger part of :func:`check_fingers` on its own (no object, no obstacles),
-    for callers that place several fingers at once (:mod:`planner.pipeline.synthesis`).
+    for callers that place several fingers at once (:mod:`planner.synthesis`).
 
     Parameters
     ----------

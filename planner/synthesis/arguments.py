@@ -1,0 +1,157 @@
+"""The one check of :func:`planner.synthesize`'s arguments, into :class:`Args`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from planner.errors import InputError
+from planner.geometry.collision import Box, FingerModel, Plane
+from planner.limits import (
+    CONE_EDGES,
+    FRICTION,
+    SAMPLES,
+    SYNTH_ATTEMPTS,
+    SYNTH_COUNT,
+    SYNTH_FINGERS,
+    SYNTH_TIME_BUDGET_S,
+    THREADS,
+)
+from planner.validation import (
+    bounded_float,
+    bounded_int,
+    checked_torsional_friction,
+    choice,
+    int_at_least,
+    positive_float,
+)
+
+Strategy = Literal["guided", "random"]
+
+#: fingers accepted (with hard fingers and friction, 3 can be force closure; 2 never are)
+MIN_FINGERS, MAX_FINGERS = int(SYNTH_FINGERS.lo), int(SYNTH_FINGERS.hi)
+MAX_COUNT = int(SYNTH_COUNT.hi)
+#: friction models :func:`synthesize` accepts today (not yet the Coulomb cone)
+FRICTION_MODELS = ("linearized",)
+#: default ``min_separation`` as a fraction of the bounding-box diagonal
+SEPARATION_FRACTION = 0.05
+#: default attempts per requested grasp
+ATTEMPTS_PER_GRASP = 2
+
+
+def contact_options(friction_model: Any, torsional_friction: Any) -> dict[str, Any]:
+    """The contact-model options for :func:`planner.nth_finger`, passed through to every exact
+    query and certificate (``**self.model``) and to the search's wrenches: the linearised cone,
+    hard or soft fingers (``torsional_friction``, linearised as in
+    :func:`planner.closure.wrenches.primitive_wrenches`). The Coulomb cone is refused here: the
+    search's bounds and epsilons are those of the linearised wrenches."""
+    if friction_model not in FRICTION_MODELS:
+        raise InputError(
+            "friction_model",
+            f"expected one of {list(FRICTION_MODELS)} (the search ranks by the linearised "
+            f"wrenches' epsilon: 'coulomb' is for nth_finger, plan and evaluate_grasp); got "
+            f"{friction_model!r}",
+        )
+    return {"torsional_friction": checked_torsional_friction(torsional_friction)}
+
+
+@dataclass(frozen=True)
+class Args:
+    """The checked scalar arguments of :func:`synthesize` (see there)."""
+
+    fingers: int
+    count: int
+    friction: float
+    cone_edges: int
+    model: dict[str, Any]
+    source: str
+    samples: int
+    strategy: Strategy
+    attempts: int
+    keep_going: bool  # attempts not given: go on while fewer than count are held
+    seed: int
+    budget: float
+    threads: int
+    finger: FingerModel | None
+    obstacles: tuple[Plane | Box, ...]
+    clock: Callable[[], float]
+
+
+def checked_args(
+    *,
+    fingers: Any,
+    count: Any,
+    friction: Any,
+    cone_edges: Any,
+    friction_model: Any,
+    torsional_friction: Any,
+    finger: Any,
+    obstacles: Any,
+    candidates: Any,
+    samples: Any,
+    strategy: Any,
+    attempts: Any,
+    seed: Any,
+    time_budget_s: Any,
+    threads: Any,
+    clock: Any,
+) -> Args:
+    """The one validation of :func:`synthesize`'s arguments (the mesh and ``min_separation``
+    aside), in the order the fields are named in errors."""
+    if isinstance(fingers, (int, np.integer)) and not isinstance(fingers, bool) and fingers == 2:
+        raise InputError(
+            "fingers",
+            f"expected {MIN_FINGERS} to {MAX_FINGERS}; got 2 (two hard fingers are never force "
+            "closure: nothing they push makes a torque about the line through them)",
+        )
+    n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
+    k = int_at_least(count, "count", int(SYNTH_COUNT.lo), MAX_COUNT)
+    mu = bounded_float(friction, "friction", FRICTION)
+    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    model = contact_options(friction_model, torsional_friction)
+    source = choice(candidates, "candidates", ("vertices", "surface"))
+    n_samples = int_at_least(samples, "samples", int(SAMPLES.lo), int(SAMPLES.hi))
+    strategy = choice(strategy, "strategy", ("guided", "random"))
+    n_attempts = (
+        ATTEMPTS_PER_GRASP * k
+        if attempts is None
+        else int_at_least(attempts, "attempts", int(SYNTH_ATTEMPTS.lo), int(SYNTH_ATTEMPTS.hi))
+    )
+    seed = int_at_least(seed, "seed", 0)
+    budget = positive_float(time_budget_s, "time_budget_s", maximum=float(SYNTH_TIME_BUDGET_S.hi))
+    n_threads = int_at_least(threads, "threads", int(THREADS.lo), int(THREADS.hi))
+    if finger is not None and not isinstance(finger, FingerModel):
+        raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
+    obs = tuple(obstacles)
+    for i, o in enumerate(obs):
+        if not isinstance(o, (Plane, Box)):
+            raise InputError(
+                f"obstacles[{i}]", f"expected a Plane or a Box; got {type(o).__name__}"
+            )
+    if not callable(clock):
+        raise InputError("clock", f"expected a callable returning seconds; got {clock!r}")
+    return Args(
+        n, k, mu, m, model, source, n_samples, strategy, n_attempts, attempts is None, seed,
+        budget, n_threads, finger, obs, clock,
+    )  # fmt: skip
+
+
+def separation(min_separation: Any, diag: float) -> float:
+    """``min_separation`` checked, metres; None: :data:`SEPARATION_FRACTION` of ``diag``."""
+    if min_separation is None:
+        return SEPARATION_FRACTION * diag
+    try:
+        sep = float(min_separation)
+    except (TypeError, ValueError):
+        raise InputError(
+            "min_separation", f"expected a number >= 0 (metres); got {min_separation!r}"
+        ) from None
+    if not (math.isfinite(sep) and sep >= 0.0):
+        raise InputError(
+            "min_separation", f"expected a finite number >= 0 (metres); got {min_separation!r}"
+        )
+    return sep

@@ -1,0 +1,202 @@
+"""What :func:`planner.synthesize` returns: the grasps, their contacts, and how the search went."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray, IntArray
+from planner.closure.certificates import Certificate
+
+#: how a search ended (:attr:`SynthesisResult.ended_by`)
+ENDINGS = ("attempts", "count", "budget", "exhausted", "crowded", "no_candidates")
+
+
+@dataclass(frozen=True)
+class GraspContact:
+    """One fingertip of a synthesised grasp.
+
+    Attributes
+    ----------
+    position : (3,) float, metres, object frame
+    normal : (3,) float, outward unit normal
+    candidate : int
+        The candidate it stands on: the vertex index (``candidates="vertices"``) or the sample
+        index (``"surface"``).
+    """
+
+    position: FloatArray
+    normal: FloatArray
+    candidate: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "position": self.position.tolist(),
+            "normal": self.normal.tolist(),
+            "candidate": int(self.candidate),
+        }
+
+
+@dataclass(frozen=True)
+class SynthesizedGrasp:
+    """A whole force-closure grasp.
+
+    Attributes
+    ----------
+    rank : int
+        1 is best (highest epsilon).
+    contacts : tuple of GraspContact
+        The n fingertips.
+    epsilon : float
+        Ferrari-Canny L1 epsilon of all n contacts (normalised wrench units, > 0).
+    margin : float
+        Exact-test margin of ``contacts[certificate_finger]`` as the n-th finger given the
+        others (see :class:`planner.NthFingerResult`); for a certificate whose basis needs all
+        the contacts (3 fingers), that basis's margin.
+    min_friction : float
+        The smallest friction coefficient, the same at every finger, at which the grasp is still
+        force closure, to within ``friction / 4096`` (a value that small: it holds with almost
+        no friction).
+    clearance : float or None, metres
+        Smallest distance between two fingers or between a finger and an obstacle; None when
+        nothing was checked (no finger model and no obstacles).
+    collision_free : bool or None
+        True when checked (every returned grasp is collision-free against the object, each
+        other and the obstacles); None when nothing was checked.
+    certificate : Certificate
+        Its ``basis`` names ``(contact, edge)`` pairs of this grasp's ``contacts`` and its
+        ``wrench`` lies in the cone of ``contacts[certificate_finger]``: check it with
+        :func:`planner.verify_certificate` (``fixed_points`` = all the contacts, ``point`` = that
+        one). In the paper's form, the basis leaves that finger out (the other n-1 reach rank 6
+        and it completes them); with 3 fingers no two contacts reach rank 6 (nothing they push
+        makes a torque about the line through them), so the basis comes from all three.
+    certificate_finger : int
+        Which contact the certificate treats as the n-th finger.
+    """
+
+    rank: int
+    contacts: tuple[GraspContact, ...]
+    epsilon: float
+    margin: float
+    min_friction: float
+    clearance: float | None
+    collision_free: bool | None
+    certificate: Certificate
+    certificate_finger: int
+
+    @property
+    def points(self) -> FloatArray:
+        """(n, 3) float, metres: the contact positions."""
+        return np.array([c.position for c in self.contacts])
+
+    @property
+    def normals(self) -> FloatArray:
+        """(n, 3) float: the outward normals."""
+        return np.array([c.normal for c in self.contacts])
+
+    @property
+    def candidates(self) -> IntArray:
+        """(n,) int: the candidate indices."""
+        return np.array([c.candidate for c in self.contacts], dtype=np.intp)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "rank": self.rank,
+            "contacts": [c.to_dict() for c in self.contacts],
+            "epsilon": float(self.epsilon),
+            "margin": float(self.margin),
+            "min_friction": float(self.min_friction),
+            "clearance": _finite_or_none(self.clearance),
+            "collision_free": self.collision_free,
+            "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisResult:
+    """What :func:`synthesize` found.
+
+    Attributes
+    ----------
+    grasps : tuple of SynthesizedGrasp
+        Up to ``count`` grasps, best first, pairwise more than ``min_separation`` apart.
+    center_of_mass : (3,) float, metres
+    torque_scale : float, metres
+    strategy : str
+    fingers, friction, cone_edges
+        The request's settings.
+    min_separation : float, metres
+        The separation used (the default, when none was given).
+    candidate_source : str
+        ``"vertices"`` or ``"surface"``.
+    candidates_total, candidates_clear : int
+        Candidates generated, and those on which a finger is clear of the obstacles (the finger
+        against the object is checked for the candidates the search considers).
+    attempts, attempts_made : int
+        Draws or starts planned (``attempts``, or ``2 * count`` by default), and made: more
+        than planned when ``attempts`` was not given and fewer than ``count`` grasps were held
+        after them (the search goes on).
+    budget_exhausted : bool
+        The time budget ended the search (the answer then depends on the machine's speed).
+    ended_by : str
+        What ended the search, one of :data:`ENDINGS`: ``"attempts"`` (the planned attempts
+        were made and, unless ``attempts`` was given, ``count`` grasps were held), ``"count"``
+        (``count`` grasps held after going on beyond the planned attempts), ``"budget"``,
+        ``"exhausted"`` (every set of candidates that could start the search was tried: none
+        is left), ``"crowded"`` (no fingers clear of each other could be drawn),
+        ``"no_candidates"`` (fewer candidates clear of the obstacles than fingers).
+    timings_ms : mapping str -> float
+        ``prepare`` (validation, candidates, obstacles, the bound table), ``search``,
+        ``details``, ``total``; ``to_count``: when ``count`` diverse grasps were first held
+        (absent if never). Times only: the counts are the two fields below.
+    warnings : tuple of str
+    torsional_friction : float, metres
+        gamma of the (linearised) soft fingers; 0 for hard ones. The model is always
+        ``"linearized"`` here (``to_dict`` says so).
+    exact_queries, epsilon_hulls : int
+        n-th finger queries the search made, and 6D hulls its epsilons computed.
+    """
+
+    grasps: tuple[SynthesizedGrasp, ...]
+    center_of_mass: FloatArray
+    torque_scale: float
+    strategy: str
+    fingers: int
+    friction: float
+    cone_edges: int
+    min_separation: float
+    candidate_source: str
+    candidates_total: int
+    candidates_clear: int
+    attempts: int
+    attempts_made: int
+    budget_exhausted: bool
+    timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    warnings: tuple[str, ...] = ()
+    torsional_friction: float = 0.0
+    exact_queries: int = 0
+    epsilon_hulls: int = 0
+    ended_by: str = "attempts"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document the CLI prints (``--json``) and ``POST /v1/grasps`` returns."""
+        return {
+            "friction_model": "linearized",
+            "torsional_friction": float(self.torsional_friction),
+            "grasps": [g.to_dict() for g in self.grasps],
+            "center_of_mass": self.center_of_mass.tolist(),
+            "torque_scale": float(self.torque_scale),
+            "strategy": self.strategy,
+            "exact_queries": int(self.exact_queries),
+            "epsilon_hulls": int(self.epsilon_hulls),
+            "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
+            "warnings": list(self.warnings),
+        }
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None

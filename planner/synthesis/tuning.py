@@ -1,0 +1,88 @@
+"""The search's tuning: sizes, rounds and thresholds, in one frozen object passed explicitly.
+
+None of these changes what a grasp is (force closure, its epsilon, its certificate are exact):
+they set how much work the search spends where, and so which grasps it finds within a budget.
+``bench/synthesis.py`` measures the parts they switch (``proxy_rounds=0``,
+``sets_per_start=1``, ``moves=False``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class SearchTuning:
+    """How :func:`planner.synthesize` spends its work (defaults: the measured ones).
+
+    Attributes
+    ----------
+    base_directions : int
+        Random unit directions of the support-function table.
+    learned_directions : int
+        Learned directions kept (facet normals of computed hulls), a ring buffer.
+    table_floats : int
+        The table holds at most this many floats (it is (candidates, directions) float32).
+    nearest_facets : int
+        Facet normals (nearest the origin) each hull teaches the search.
+    transplant_rows : int
+        Candidates next in line that receive carried-over facets after each hull.
+    query_chunk : int
+        Candidates per exact n-th finger query (a move asks them in decreasing order of the
+        bound).
+    tighten_rows : int
+        Candidates next in line whose bounds along the others' facets are computed at once.
+    facet_pool : int
+        Facets kept for carrying over within one branch-and-bound.
+    focus : bool
+        Climb only the grasps among the best ``count`` held.
+    proxy_rounds : int
+        Rounds of climbing a start on the bounds alone (0: starts are not climbed).
+    proxy_candidates : int
+        Candidates a finger of a start may move to in one climbing step (a seeded sample
+        beyond).
+    sets_per_start : int
+        Random sets scored per start (1: random starts).
+    start_batch : int
+        Starts made per batch.
+    moves : bool
+        Improvement moves (False: the ranked starts only, an ablation).
+    rank_digits : int
+        Significant digits kept when comparing epsilons (ties then break by candidate index).
+    rise : float
+        Relative rise of epsilon that counts as an improvement.
+    friction_steps : int
+        Bisection steps of the minimum friction (precision ``friction / 2**steps``).
+    max_rejected : int
+        Consecutive random sets whose fingers collide before the search gives up.
+    detail_reserve_s : float, seconds
+        Kept back from the budget per requested grasp for its details.
+    enumerable : int
+        The search beyond the planned attempts lists every set of free candidates (and can
+        then say when none is left) when there are at most this many.
+    """
+
+    base_directions: int = 256
+    learned_directions: int = 768
+    table_floats: int = 24_000_000
+    nearest_facets: int = 8
+    transplant_rows: int = 24
+    query_chunk: int = 4096
+    tighten_rows: int = 256
+    facet_pool: int = 64
+    focus: bool = True
+    proxy_rounds: int = 3
+    proxy_candidates: int = 2048
+    sets_per_start: int = 32
+    start_batch: int = 16
+    moves: bool = True
+    rank_digits: int = 12
+    rise: float = 1e-8
+    friction_steps: int = 12
+    max_rejected: int = 20_000
+    detail_reserve_s: float = 0.02
+    enumerable: int = 400_000
+
+
+#: the measured defaults
+DEFAULT_TUNING = SearchTuning()
