@@ -11,6 +11,7 @@ mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
+from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
@@ -38,6 +39,7 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "ContactModel",
     "CoulombCertificate",
     "CoulombCheck",
     "DecidedBy",

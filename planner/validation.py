@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -12,11 +11,13 @@ import numpy as np
 from planner._rows import row_norms
 from planner._types import FloatArray
 from planner.closure import _frame_kernels
+from planner.closure.contact_model import ContactModel
 from planner.errors import InputError
 from planner.limits import (
     CONE_EDGES,
     COORDINATE_MAX,
     FRICTION,
+    FRICTION_MODELS,
     TORQUE_SCALE,
     TORSIONAL_FRICTION,
     TORSIONAL_FRICTION_MIN,
@@ -189,19 +190,6 @@ def checked_torsional_friction(value: Any, field: str = "torsional_friction") ->
     return nonnegative_float(value, field, TORSIONAL_FRICTION, TORSIONAL_FRICTION_MIN)
 
 
-@dataclass(frozen=True)
-class Physics:
-    """The contact physics, checked: friction ``mu`` > 0, cone edges ``m``, the centre ``c``
-    (3,) (metres), the torque scale ``rho`` (metres) and torsional friction ``gamma``
-    (metres, 0: hard fingers)."""
-
-    mu: float
-    m: int
-    c: FloatArray
-    rho: float
-    gamma: float
-
-
 def checked_frame(center: Any, torque_scale: Any) -> tuple[FloatArray, float]:
     """The torque frame: ``center`` (3,) metres and ``torque_scale`` metres, checked in that
     order (each :class:`InputError` names its argument)."""
@@ -211,11 +199,37 @@ def checked_frame(center: Any, torque_scale: Any) -> tuple[FloatArray, float]:
 
 def checked_physics(
     friction: Any, cone_edges: Any, center: Any, torque_scale: Any, torsional_friction: Any
-) -> Physics:
+) -> ContactModel:
     """friction, cone_edges, center, torque_scale and torsional_friction checked in that order
-    (:mod:`planner.limits`; each :class:`InputError` names its argument)."""
+    (:mod:`planner.limits`; each :class:`InputError` names its argument): a linearised
+    :class:`ContactModel` in its frame."""
     mu = bounded_float(friction, "friction", FRICTION)
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     c, rho = checked_frame(center, torque_scale)
     gamma = checked_torsional_friction(torsional_friction)
-    return Physics(mu, m, c, rho, gamma)
+    return ContactModel(mu, m, "linearized", gamma, c, rho)
+
+
+def checked_contact_model(
+    model: Any, friction_models: tuple[str, ...] = FRICTION_MODELS, why: str = ""
+) -> ContactModel:
+    """``model`` checked: a :class:`ContactModel` whose friction, cone edges, friction model
+    (one of ``friction_models``; ``why`` is added to the error when it is not) and torsional
+    friction are in :mod:`planner.limits`, in that order (each :class:`InputError` names its
+    field); its frame, when set, checked too (``center``, ``torque_scale``). The check of the
+    public boundaries, once."""
+    if not isinstance(model, ContactModel):
+        raise InputError("contact", f"expected a planner.ContactModel; got {type(model).__name__}")
+    mu = bounded_float(model.friction, "friction", FRICTION)
+    m = bounded_int(model.cone_edges, "cone_edges", CONE_EDGES)
+    if model.friction_model not in friction_models:
+        raise InputError(
+            "friction_model",
+            f"expected one of {list(friction_models)}{why}; got {model.friction_model!r}",
+        )
+    law = str(model.friction_model)
+    gamma = checked_torsional_friction(model.torsional_friction)
+    out = ContactModel(mu, m, law, gamma)  # type: ignore[arg-type]
+    if model.center is None and model.torque_scale is None:
+        return out
+    return out.framed(*checked_frame(model.center, model.torque_scale))

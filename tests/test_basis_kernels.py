@@ -442,6 +442,7 @@ def test_result_basis_pairs_are_the_divmod_of_the_rows(objects, gamma) -> None: 
     """(contact, edge) pairs by table lookup: the divmod of each basis row by the generators
     per contact (2 m for soft fingers), -1 on rows without a basis."""
     import planner.closure.nth_finger as nf
+    from planner.closure.contact_model import ContactModel
 
     v, n, c, rho = objects["torus1225"]
     rng = np.random.default_rng(12)
@@ -451,16 +452,12 @@ def test_result_basis_pairs_are_the_divmod_of_the_rows(objects, gamma) -> None: 
         n[idx],
         v[:50],
         n[:50],
-        MU,
-        6,
-        c,
-        rho,
+        ContactModel(MU, 6, torsional_friction=gamma, center=c, torque_scale=rho),
         "exact",
         100,
         "lp_margin",
         "cone",
         0,
-        torsional_friction=gamma,
     )
     flat = nf._fixed_wrenches(q, TOL)
     cone = fixed_cone(flat)

@@ -32,7 +32,7 @@ from planner.closure.coulomb import (
 from planner.closure.exact import min_friction
 from planner.closure.quality import coulomb_wrench_sets, epsilon_of_wrenches
 from planner.closure.wrenches import primitive_wrenches
-from planner.geometry.objects import benchmark_objects, icosphere642
+from planner.geometry.objects import benchmark_objects, icosphere642, torus1225
 from service.app import create_app
 from service.models import ForceClosureRequest, PlanRequest
 from service.settings import Settings
@@ -524,3 +524,52 @@ def test_synthesize_cli_and_rest_with_soft_fingers(tmp_path, capsys) -> None:  #
         assert r.json()["torsional_friction"] == 0.003
         r = client.post("/v1/grasps", json={**body, "friction_model": "coulomb"})
         assert r.status_code == 422 and r.json()["field"] == "friction_model"
+
+
+# ----------------------------------------------------------------------------------------------
+# the contact model as one object
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"friction": 0.0}, "friction"),
+        ({"cone_edges": 2}, "cone_edges"),
+        ({"friction_model": "elliptic"}, "friction_model"),
+        ({"torsional_friction": -1.0}, "torsional_friction"),
+        ({"center": [0.0, float("nan"), 0.0]}, "center"),
+        ({"torque_scale": -1.0}, "torque_scale"),
+    ],
+)
+def test_a_contact_model_is_checked_field_by_field(change: dict[str, object], field: str) -> None:
+    from planner import ContactModel
+    from planner.validation import checked_contact_model
+
+    base = {"center": [0.0, 0.0, 0.0], "torque_scale": 0.1}
+    with pytest.raises(InputError) as err:
+        checked_contact_model(ContactModel(**{**base, **change}))
+    assert err.value.field == field
+
+
+def test_a_contact_model_must_be_one() -> None:
+    from planner.validation import checked_contact_model
+
+    with pytest.raises(InputError, match=r"expected a planner\.ContactModel; got dict"):
+        checked_contact_model({"friction": 0.5})
+
+
+def test_nth_finger_of_a_contact_model_is_nth_finger() -> None:
+    """The object form and the keyword form give the same answer, soft fingers included."""
+    from planner import ContactModel
+    from planner.closure.nth_finger import nth_finger_of
+
+    mesh = torus1225()
+    v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+    fixed = [0, 400, 800]
+    c = np.asarray(mesh.center_mass)
+    kw = nth_finger(
+        v[fixed], n[fixed], v, n, friction=0.4, cone_edges=6, center=c, torsional_friction=0.003
+    )
+    model = ContactModel(0.4, 6, torsional_friction=0.003, center=c)
+    obj = nth_finger_of(model, v[fixed], n[fixed], v, n)
+    assert np.array_equal(kw.feasible, obj.feasible) and np.array_equal(kw.margin, obj.margin)

@@ -56,3 +56,14 @@ def test_the_engine_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     last = ast.parse(code).body[-1]
     assert isinstance(last, ast.Expr)
     assert eval(compile(ast.Expression(last.value), "README.md", "eval"), ns) is True
+
+
+def test_the_contact_model_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ContactModel block continues the engine example: the same verdicts."""
+    (engine,) = [b for b in BLOCKS if "nth_finger(" in b]
+    (code,) = [b for b in BLOCKS if "nth_finger_of(" in b]
+    ns = _run(engine + code, tmp_path, monkeypatch)
+    assert np.array_equal(ns["same"].margin, ns["res"].margin)
+    last = ast.parse(code).body[-1]
+    assert isinstance(last, ast.Expr)
+    assert eval(compile(ast.Expression(last.value), "README.md", "eval"), ns) is True

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from planner._types import FloatArray, IntArray
-from planner.closure.wrenches import friction_cone_edges, primitive_wrenches
+from planner.closure.wrenches import friction_cone_edges
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.validation import MAX_COORDINATE, as_rows, as_vector, checked_physics, unit_normals
 
@@ -107,8 +107,9 @@ def verify_certificate(
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     p = as_vector(point, "point", max_abs=MAX_COORDINATE)
     n = unit_normals(as_vector(normal, "normal").reshape(1, 3), "normal", 1)
-    phys = checked_physics(friction, cone_edges, center, torque_scale, torsional_friction)
-    mu, m, c, rho, gamma = phys.mu, phys.m, phys.c, phys.rho, phys.gamma
+    contact = checked_physics(friction, cone_edges, center, torque_scale, torsional_friction)
+    mu, m, gamma = contact.friction, contact.cone_edges, contact.torsional_friction
+    c, rho = contact.frame
     n_gen = 2 * m if gamma > 0 else m
     reasons: list[str] = []
     basis = np.asarray(certificate.basis)
@@ -126,7 +127,7 @@ def verify_certificate(
         return CertificateCheck(False, ("basis names a contact or edge out of range",), np.nan)
     if len({(int(a), int(b)) for a, b in basis}) != 6:
         return CertificateCheck(False, ("basis repeats a wrench",), np.nan)
-    wrenches = primitive_wrenches(fp, fn, mu, m, c, rho, gamma)
+    wrenches = contact.wrenches(fp, fn)
     mat = wrenches[basis[:, 0], basis[:, 1]].T
     try:
         inv = np.linalg.inv(mat)

@@ -33,6 +33,7 @@ from planner.closure.bracket import coulomb_test
 from planner.closure.certificates import Certificate
 from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
+from planner.closure.contact_model import ContactModel, FrictionModel
 from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.prism import prism_exact_test
@@ -61,7 +62,6 @@ from planner.validation import (
 )
 
 Method = Literal["exact", "sufficient"]
-FrictionModel = Literal["linearized", "coulomb"]
 Selection = Literal["lp_margin", "random", "all"]
 
 Certifier = Callable[[FloatArray], tuple[IntArray, FloatArray, FloatArray, BoolArray]]
@@ -174,6 +174,18 @@ class NthFingerResult:
     fixed_normals: FloatArray | None = field(default=None, repr=False, compare=False)
     points: FloatArray | None = field(default=None, repr=False, compare=False)
     normals: FloatArray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def contact(self) -> ContactModel:
+        """The contact model used, in its frame (``center``, ``torque_scale``)."""
+        return ContactModel(
+            self.friction,
+            self.cone_edges,
+            self.friction_model,  # type: ignore[arg-type]
+            self.torsional_friction,
+            self.center,
+            self.torque_scale,
+        )
 
     def coulomb_certificate(self, candidate: int) -> CoulombCertificate | None:
         """The Coulomb certificate of one candidate (``friction_model="coulomb"``), or None
@@ -490,23 +502,60 @@ def nth_finger(
     SolverError
         qhull failed on the fixed cone even with joggled input.
     """
+    contact = ContactModel(
+        friction,
+        cone_edges,
+        friction_model,
+        torsional_friction,
+        center,  # type: ignore[arg-type]
+        torque_scale,
+    )
+    return nth_finger_of(
+        contact,
+        fixed_points,
+        fixed_normals,
+        points,
+        normals,
+        method=method,
+        bases=bases,
+        selection=selection,
+        seed=seed,
+        test_wrenches=test_wrenches,
+        certify=certify,
+        tol=tol,
+    )
+
+
+def nth_finger_of(
+    contact: ContactModel,
+    fixed_points: object,
+    fixed_normals: object,
+    points: object,
+    normals: object,
+    *,
+    method: Method = "exact",
+    bases: int = 100,
+    selection: Selection = "lp_margin",
+    seed: int = 0,
+    test_wrenches: Literal["cone", "normal"] = "cone",
+    certify: bool = True,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> NthFingerResult:
+    """:func:`nth_finger` with its contact model as one object: ``contact`` (a
+    :class:`ContactModel` whose ``center`` must be set; ``torque_scale`` None: the default of
+    :func:`nth_finger`), checked here like nth_finger's arguments; the rest as there."""
     t0 = time.perf_counter()
     q = checked_query(
         fixed_points,
         fixed_normals,
         points,
         normals,
-        friction,
-        cone_edges,
-        center,
-        torque_scale,
+        contact,
         method,
         bases,
         selection,
         test_wrenches,
         seed,
-        friction_model,
-        torsional_friction,
     )
     return decide(q, certify=certify, tol=tol, started=t0)
 
@@ -631,40 +680,36 @@ def _result(
 
 @dataclass(frozen=True)
 class NthFingerOptions:
-    """nth_finger's contact model and method, checked (by :func:`checked_options`): friction
-    ``mu`` > 0, cone edges ``m``, the number of bases, method, selection, test wrenches, friction
-    model and torsional friction ``gamma`` (metres)."""
+    """nth_finger's contact model and method, checked (by :func:`checked_options`): the
+    contact model (friction, cone edges, friction law, torsional friction; no frame yet), the
+    number of bases, method, selection and test wrenches."""
 
-    mu: float
-    m: int
+    contact: ContactModel
     n_bases: int = 100
     method: Method = "exact"
     selection: Selection = "lp_margin"
     test_wrenches: str = "cone"
-    model: FrictionModel = "linearized"
-    gamma: float = 0.0
 
 
 def checked_options(
-    friction: object,
-    cone_edges: object,
+    contact: ContactModel,
     method: object = "exact",
     bases: object = 100,
     selection: object = "lp_margin",
     test_wrenches: object = "cone",
-    friction_model: object = "linearized",
-    torsional_friction: object = 0.0,
 ) -> NthFingerOptions:
     """The checks of :func:`nth_finger`'s scalar options (each :class:`InputError` names its
-    argument), in the order nth_finger has always made them."""
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    argument), in the order nth_finger has always made them: friction, cone edges, bases,
+    method, selection, test wrenches, friction model, torsional friction. ``contact``'s frame
+    is not looked at (:func:`checked_query` checks the centre and the torque scale)."""
+    mu = bounded_float(contact.friction, "friction", FRICTION)
+    m = bounded_int(contact.cone_edges, "cone_edges", CONE_EDGES)
     n_bases = bounded_int(bases, "bases", BASES)
     checked_method = choice(method, "method", ("exact", "sufficient"))
     checked_selection = choice(selection, "selection", ("lp_margin", "random", "all"))
     checked_test = choice(test_wrenches, "test_wrenches", ("cone", "normal"))
-    model = choice(friction_model, "friction_model", FRICTION_MODELS)
-    gamma = checked_torsional_friction(torsional_friction)
+    model = choice(contact.friction_model, "friction_model", FRICTION_MODELS)
+    gamma = checked_torsional_friction(contact.torsional_friction)
     if model == "coulomb" and checked_method != "exact":
         raise InputError(
             "friction_model",
@@ -672,37 +717,55 @@ def checked_options(
             f"{checked_method!r}",
         )
     return NthFingerOptions(
-        mu,
-        m,
+        ContactModel(mu, m, model, gamma),  # type: ignore[arg-type]
         n_bases,
         checked_method,  # type: ignore[arg-type]
         checked_selection,  # type: ignore[arg-type]
         checked_test,
-        model,  # type: ignore[arg-type]
-        gamma,
     )
 
 
 @dataclass(frozen=True)
 class NthFingerQuery:
     """nth_finger's arguments, checked: (k, 3) fixed and (V, 3) candidate points (metres) with
-    unit normals, friction, cone edges, centre (3,), torque scale (metres) and the options."""
+    unit normals, the contact model in its frame (centre (3,), torque scale, metres), the
+    method's options and the seed. ``mu``, ``m``, ``c``, ``rho``, ``model`` and ``gamma`` read
+    the contact model (the engine's shorthand)."""
 
     fp: FloatArray
     fn: FloatArray
     cp: FloatArray
     cn: FloatArray
-    mu: float
-    m: int
-    c: FloatArray
-    rho: float
+    contact: ContactModel
     n_bases: int
     method: Method
     selection: Selection
     test_wrenches: str
     seed: int
-    model: FrictionModel = "linearized"
-    gamma: float = 0.0
+
+    @property
+    def mu(self) -> float:
+        return self.contact.friction
+
+    @property
+    def m(self) -> int:
+        return self.contact.cone_edges
+
+    @property
+    def c(self) -> FloatArray:
+        return self.contact.frame[0]
+
+    @property
+    def rho(self) -> float:
+        return self.contact.frame[1]
+
+    @property
+    def model(self) -> FrictionModel:
+        return self.contact.friction_model
+
+    @property
+    def gamma(self) -> float:
+        return self.contact.torsional_friction
 
     @classmethod
     def of(
@@ -725,17 +788,12 @@ class NthFingerQuery:
             fixed_normals,
             points,
             normals,
-            opts.mu,
-            opts.m,
-            center,
-            torque_scale,
+            opts.contact.framed(center, torque_scale),
             opts.n_bases,
             opts.method,
             opts.selection,
             opts.test_wrenches,
             seed,
-            opts.model,
-            opts.gamma,
         )
 
 
@@ -744,43 +802,31 @@ def checked_query(
     fixed_normals: object,
     points: object,
     normals: object,
-    friction: object,
-    cone_edges: object,
-    center: object,
-    torque_scale: object,
+    contact: ContactModel,
     method: object,
     bases: object,
     selection: object,
     test_wrenches: object,
     seed: object,
-    friction_model: object = "linearized",
-    torsional_friction: object = 0.0,
 ) -> NthFingerQuery:
     """The one validation of :func:`nth_finger` (the default torque scale: the farthest point
-    from the centre)."""
+    from the centre); ``contact``'s fields as given by the caller, unchecked."""
     fp = as_rows(fixed_points, "fixed_points", min_rows=2, max_abs=MAX_COORDINATE)
     fn = unit_normals(fixed_normals, "fixed_normals", len(fp))
     cp = as_rows(points, "points", max_abs=MAX_COORDINATE)
     cn = unit_normals(normals, "normals", len(cp))
     opts = checked_options(
-        friction,
-        cone_edges,
-        method,
-        bases,
-        selection,
-        test_wrenches,
-        friction_model,
-        torsional_friction,
+        contact, method=method, bases=bases, selection=selection, test_wrenches=test_wrenches
     )
-    c = as_vector(center, "center", max_abs=MAX_COORDINATE)
+    c = as_vector(contact.center, "center", max_abs=MAX_COORDINATE)
     checked_seed = bounded_int(seed, "seed", SEED)
-    if torque_scale is None:
+    if contact.torque_scale is None:
         dist = np.linalg.norm(np.vstack([fp, cp]) - c, axis=1)
         rho = float(dist.max())
         if not rho > 0:
             raise InputError("torque_scale", "cannot default it: every point is at the centre")
     else:
-        rho = bounded_float(torque_scale, "torque_scale", TORQUE_SCALE)
+        rho = bounded_float(contact.torque_scale, "torque_scale", TORQUE_SCALE)
     return NthFingerQuery.of(fp, fn, cp, cn, c, rho, checked_seed, opts)
 
 

@@ -28,10 +28,10 @@ from planner._types import FloatArray, Wrenches
 from planner.closure import _incremental_hull as incremental
 from planner.closure._incremental_hull import FixedHull
 from planner.closure.classic import HullStatus, HullTest, hull_force_closure
+from planner.closure.contact_model import ContactModel
 from planner.closure.hull import JOGGLE_FIRST, hull_facets
-from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.validation import MAX_COORDINATE, Physics, as_rows, checked_physics, unit_normals
+from planner.validation import MAX_COORDINATE, as_rows, checked_physics, unit_normals
 
 __all__ = [
     "Epsilon",
@@ -188,19 +188,20 @@ def ferrari_canny(
     """
     pts = as_rows(points, "points", width=3, min_rows=2, max_abs=MAX_COORDINATE)
     nrm = unit_normals(normals, "normals", pts.shape[0])
-    phys = checked_physics(friction, cone_edges, center, torque_scale, torsional_friction)
-    return epsilon_of_contacts(pts, nrm, phys, tol)
+    contact = checked_physics(friction, cone_edges, center, torque_scale, torsional_friction)
+    return epsilon_of_contacts(pts, nrm, contact, tol)
 
 
 def epsilon_of_contacts(
-    points: FloatArray, normals: FloatArray, phys: Physics, tol: Tolerances = DEFAULT_TOLERANCES
+    points: FloatArray,
+    normals: FloatArray,
+    contact: ContactModel,
+    tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> Epsilon:
     """Trusted: (n, 3) points (metres, n >= 2) and unit normals as :func:`ferrari_canny` checks
-    them, and checked physics. The epsilon of :func:`ferrari_canny`."""
-    wrenches: FloatArray = primitive_wrenches(
-        points, normals, phys.mu, phys.m, phys.c, phys.rho, phys.gamma
-    ).reshape(-1, 6)
-    return _epsilon_of_hull(hull_force_closure(wrenches, tol), phys.rho)
+    them, and a checked contact model in its frame. The epsilon of :func:`ferrari_canny`."""
+    wrenches: FloatArray = contact.wrenches(points, normals).reshape(-1, 6)
+    return _epsilon_of_hull(hull_force_closure(wrenches, tol), contact.frame[1])
 
 
 def coulomb_wrench_sets(

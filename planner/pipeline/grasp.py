@@ -25,6 +25,7 @@ import trimesh
 
 from planner._types import FloatArray
 from planner.closure.certificates import Certificate
+from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import (
     CoulombCertificate,
     check_forces,
@@ -50,7 +51,6 @@ from planner.limits import (
     FRICTION_MODELS,
 )
 from planner.validation import (
-    Physics,
     bounded_float,
     bounded_int,
     checked_torsional_friction,
@@ -162,10 +162,11 @@ def evaluate_grasp(
     mu = bounded_float(friction, "friction", FRICTION)
     m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
     center, rho = info.center_of_mass, info.torque_scale
+    contact = ContactModel(mu, m, model, gamma, center, rho)  # type: ignore[arg-type]
     if model == "coulomb":
-        return _coulomb(snapped, pts, nrm, mu, m, gamma, center, rho, tol)
+        return _coulomb(snapped, pts, nrm, contact, tol)
     unit = normalised_rows(nrm)
-    eps = epsilon_of_contacts(pts, unit, Physics(mu, m, center, rho, gamma))
+    eps = epsilon_of_contacts(pts, unit, contact)
     value = eps.value
     if len(pts) >= 3:
         query = NthFingerQuery.of(
@@ -176,7 +177,7 @@ def evaluate_grasp(
             center,
             rho,
             0,
-            NthFingerOptions(mu, m, gamma=gamma),
+            NthFingerOptions(ContactModel(mu, m, torsional_friction=gamma)),
         )
         try:
             res = decide(query)
@@ -212,15 +213,13 @@ def _coulomb(
     snapped: tuple[FixedContact, ...],
     pts: FloatArray,
     nrm: FloatArray,
-    mu: float,
-    m: int,
-    gamma: float,
-    center: FloatArray,
-    rho: float,
+    contact: ContactModel,
     tol: Tolerances,
 ) -> GraspEvaluation:
     """The whole grasp under the true friction law: one conic program, its certificate checked,
-    and the epsilon interval (arguments checked by :func:`evaluate_grasp`)."""
+    and the epsilon interval (``contact`` checked by :func:`evaluate_grasp`, in its frame)."""
+    mu, m, gamma = contact.friction, contact.cone_edges, contact.torsional_friction
+    center, rho = contact.frame
     soft = gamma > 0
     basis = contact_basis(pts, nrm, center, rho, soft)
     t, forces = coulomb_margins(basis[:-1], basis[-1:], mu, gamma / rho)

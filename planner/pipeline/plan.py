@@ -44,6 +44,7 @@ from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.closure.bracket import coulomb_min_friction_of
 from planner.closure.certificates import Certificate
+from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import CoulombCertificate
 from planner.closure.exact import min_friction as _min_friction
 from planner.closure.nth_finger import (
@@ -54,7 +55,6 @@ from planner.closure.nth_finger import (
 )
 from planner.closure.prism import prism_min_friction
 from planner.closure.quality import coulomb_wrench_sets, grasp_epsilons
-from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.geometry.collision import (
@@ -344,8 +344,9 @@ def plan(
     clock.stage("snap")
     cand = _candidate_stage(info, fp, req, warnings)
     clock.stage("candidates")
-    engine = (friction, cone_edges, method, bases, selection, friction_model, torsional_friction)
-    fc, closure = _closure_stage(info, fp, fn, cand, engine, req.seed, tol)
+    contact = ContactModel(friction, cone_edges, friction_model, torsional_friction)
+    engine = (method, bases, selection)
+    fc, closure = _closure_stage(info, fp, fn, cand, contact, engine, req.seed, tol)
     warnings += closure.warnings
     clock.stage("force_closure")
     col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
@@ -520,25 +521,18 @@ def _closure_stage(
     fp: FloatArray,
     fn: FloatArray,
     cand: _Candidates,
+    contact: ContactModel,
     engine: tuple[Any, ...],
     seed: int,
     tol: Tolerances,
 ) -> tuple[NthFingerResult, _Closure]:
     """nth_finger on the tested candidates (its field ``fixed_points`` is the plan's
-    ``contacts``); ``engine``: friction, cone_edges, method, bases, selection, friction_model,
-    torsional_friction, unchecked: checked here, once (:func:`checked_options`, nth_finger's own
+    ``contacts``); ``contact`` (the contact model, no frame) and ``engine`` (method, bases,
+    selection), unchecked: checked here, once (:func:`checked_options`, nth_finger's own
     checks), and the arrays, already checked (snapped contacts, the mesh's candidates, centre
     and torque scale), go to nth_finger's trusted core."""
-    friction, cone_edges, method, bases, selection, friction_model, torsional_friction = engine
-    opts = checked_options(
-        friction,
-        cone_edges,
-        method,
-        bases,
-        selection,
-        friction_model=friction_model,
-        torsional_friction=torsional_friction,
-    )
+    method, bases, selection = engine
+    opts = checked_options(contact, method=method, bases=bases, selection=selection)
     t_idx = cand.t_idx
     query = NthFingerQuery.of(
         fp,
@@ -646,9 +640,7 @@ def _ranking_stage(
     elif fc.fixed_wrenches is not None:
         fixed_w = fc.fixed_wrenches
     else:
-        fixed_w = primitive_wrenches(
-            fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale, gamma
-        ).reshape(-1, 6)
+        fixed_w = fc.contact.wrenches(fp, fn).reshape(-1, 6)
     if not len(pool):
         return np.zeros(0, dtype=np.intp), np.zeros(0), None, 0
     if coulomb:
@@ -662,15 +654,7 @@ def _ranking_stage(
             fc.torque_scale,
         )
     else:
-        cand_w = primitive_wrenches(
-            cand.pts[pool],
-            cand.nrm[pool],
-            fc.friction,
-            fc.cone_edges,
-            fc.center,
-            fc.torque_scale,
-            gamma,
-        )
+        cand_w = fc.contact.wrenches(cand.pts[pool], cand.nrm[pool])
     cone_facets = (
         fc.fixed_cone.facets if fc.fixed_cone is not None and not coulomb else np.zeros((0, 6))
     )

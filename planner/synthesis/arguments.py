@@ -9,11 +9,10 @@ from typing import Any, Literal
 
 import numpy as np
 
+from planner.closure.contact_model import ContactModel
 from planner.errors import InputError
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.limits import (
-    CONE_EDGES,
-    FRICTION,
     SAMPLES,
     SYNTH_ATTEMPTS,
     SYNTH_COUNT,
@@ -22,9 +21,7 @@ from planner.limits import (
     THREADS,
 )
 from planner.validation import (
-    bounded_float,
-    bounded_int,
-    checked_torsional_friction,
+    checked_contact_model,
     choice,
     int_at_least,
     positive_float,
@@ -43,20 +40,16 @@ SEPARATION_FRACTION = 0.05
 ATTEMPTS_PER_GRASP = 2
 
 
-def contact_options(friction_model: Any, torsional_friction: Any) -> dict[str, Any]:
-    """The contact-model options for :func:`planner.nth_finger`, passed through to every exact
-    query and certificate (``**self.model``) and to the search's wrenches: the linearised cone,
-    hard or soft fingers (``torsional_friction``, linearised as in
+def checked_contact(contact: Any) -> ContactModel:
+    """The contact model of a synthesis, checked (:func:`planner.validation.checked_contact_model`):
+    the linearised cone, hard or soft fingers (``torsional_friction``, linearised as in
     :func:`planner.closure.wrenches.primitive_wrenches`). The Coulomb cone is refused here: the
     search's bounds and epsilons are those of the linearised wrenches."""
-    if friction_model not in FRICTION_MODELS:
-        raise InputError(
-            "friction_model",
-            f"expected one of {list(FRICTION_MODELS)} (the search ranks by the linearised "
-            f"wrenches' epsilon: 'coulomb' is for nth_finger, plan and evaluate_grasp); got "
-            f"{friction_model!r}",
-        )
-    return {"torsional_friction": checked_torsional_friction(torsional_friction)}
+    why = (
+        " (the search ranks by the linearised wrenches' epsilon: 'coulomb' is for nth_finger, "
+        "plan and evaluate_grasp)"
+    )
+    return checked_contact_model(contact, FRICTION_MODELS, why)
 
 
 @dataclass(frozen=True)
@@ -65,9 +58,7 @@ class Args:
 
     fingers: int
     count: int
-    friction: float
-    cone_edges: int
-    model: dict[str, Any]
+    contact: ContactModel  # no frame: the mesh sets it
     source: str
     samples: int
     strategy: Strategy
@@ -85,10 +76,7 @@ def checked_args(
     *,
     fingers: Any,
     count: Any,
-    friction: Any,
-    cone_edges: Any,
-    friction_model: Any,
-    torsional_friction: Any,
+    contact: Any,
     finger: Any,
     obstacles: Any,
     candidates: Any,
@@ -110,9 +98,7 @@ def checked_args(
         )
     n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
     k = int_at_least(count, "count", int(SYNTH_COUNT.lo), MAX_COUNT)
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
-    model = contact_options(friction_model, torsional_friction)
+    model = checked_contact(contact)
     source = choice(candidates, "candidates", ("vertices", "surface"))
     n_samples = int_at_least(samples, "samples", int(SAMPLES.lo), int(SAMPLES.hi))
     strategy = choice(strategy, "strategy", ("guided", "random"))
@@ -135,7 +121,7 @@ def checked_args(
     if not callable(clock):
         raise InputError("clock", f"expected a callable returning seconds; got {clock!r}")
     return Args(
-        n, k, mu, m, model, source, n_samples, strategy, n_attempts, attempts is None, seed,
+        n, k, model, source, n_samples, strategy, n_attempts, attempts is None, seed,
         budget, n_threads, finger, obs, clock,
     )  # fmt: skip
 

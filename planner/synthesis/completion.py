@@ -14,7 +14,7 @@ import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.hull import JOGGLE_FIRST, convex_hull
-from planner.closure.nth_finger import nth_finger
+from planner.closure.nth_finger import nth_finger_of
 from planner.closure.quality import grasp_epsilons
 from planner.errors import DegenerateContactsError
 from planner.synthesis.search import Search
@@ -99,18 +99,14 @@ def best_completion(
         s.tick()
         part = cands[start : start + s.tuning.query_chunk]
         try:
-            res = nth_finger(
+            res = nth_finger_of(
+                s.contact,
                 s.pts[others],
                 s.nrm[others],
                 s.pts[part],
                 s.nrm[part],
-                friction=s.mu,
-                cone_edges=s.m,
-                center=s.center,
-                torque_scale=s.rho,
                 certify=False,
                 tol=s.tol,
-                **s.model,
             )
         except DegenerateContactsError:
             # the others do not reach rank 6 (always so for two contacts: nothing they

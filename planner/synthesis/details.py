@@ -4,14 +4,15 @@ which it still holds, and its clearance."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from planner._types import FloatArray, IntArray, readonly
 from planner.closure.certificates import Certificate
-from planner.closure.nth_finger import nth_finger
+from planner.closure.contact_model import ContactModel
+from planner.closure.nth_finger import nth_finger_of
 from planner.closure.quality import grasp_epsilons
-from planner.closure.wrenches import primitive_wrenches
 from planner.config import Tolerances
 from planner.errors import DegenerateContactsError
 from planner.geometry.collision import Box, Plane, finger_distances, obstacle_distances
@@ -39,17 +40,7 @@ def details(s: Search, a: Args, warnings: list[str]) -> list[SynthesizedGrasp]:
             continue
         j, certificate, margin = cert
         p, q = pts[g.idx], nrm[g.idx]
-        mf = min_friction(
-            p,
-            q,
-            a.friction,
-            a.cone_edges,
-            s.center,
-            s.rho,
-            s.tol,
-            s.model["torsional_friction"],
-            s.tuning.friction_steps,
-        )
+        mf = min_friction(p, q, s.contact, s.tol, s.tuning.friction_steps)
         clear = clearance(s, g.idx, a.obstacles) if checked else None
         grasps.append(
             SynthesizedGrasp(
@@ -73,16 +64,14 @@ def details(s: Search, a: Args, warnings: list[str]) -> list[SynthesizedGrasp]:
 def min_friction(
     pts: FloatArray,
     nrm: FloatArray,
-    mu: float,
-    m: int,
-    c: FloatArray,
-    rho: float,
+    contact: ContactModel,
     tol: Tolerances,
-    gamma: float = 0.0,
     steps: int = 12,
 ) -> float:
-    """Smallest friction coefficient (the same at every contact) at which the grasp is force
-    closure, to within ``mu / 2**steps``.
+    """Smallest friction coefficient (the same at every contact) at which the grasp of
+    contacts ``pts`` (n, 3) metres with unit normals ``nrm`` (n, 3) is force closure under
+    ``contact`` (linearised, in its frame; its friction the upper end), to within
+    ``friction / 2**steps``.
 
     Force closure is monotone in it (the linearised cones grow with it and hold their
     normals), and so is the signed distance ``d(s)`` from the origin to the boundary of the
@@ -90,10 +79,11 @@ def min_friction(
     correction (steps kept at least half the precision inside the bracket, so each one
     shrinks it; about 6 hulls instead of 12 for bisection).
     """
+    mu = contact.friction
     zero = np.zeros((0, 6))
 
     def distance(s: float) -> float:
-        w = primitive_wrenches(pts, nrm, s, m, c, rho, gamma).reshape(1, -1, 6)
+        w = replace(contact, friction=s).wrenches(pts, nrm).reshape(1, -1, 6)
         return float(grasp_epsilons(zero, w)[0][0])
 
     width = mu / 2.0**steps
@@ -138,17 +128,13 @@ def certify(s: Search, idx: IntArray, prefer: int) -> tuple[int, Certificate, fl
         fixed = np.delete(np.arange(n), j) if j >= 0 else np.arange(n)
         finger = j if j >= 0 else prefer
         try:
-            res = nth_finger(
+            res = nth_finger_of(
+                s.contact,
                 s.pts[idx[fixed]],
                 s.nrm[idx[fixed]],
                 s.pts[idx[finger] : idx[finger] + 1],
                 s.nrm[idx[finger] : idx[finger] + 1],
-                friction=s.mu,
-                cone_edges=s.m,
-                center=s.center,
-                torque_scale=s.rho,
                 tol=s.tol,
-                **s.model,
             )
         except DegenerateContactsError:
             continue

@@ -14,6 +14,7 @@ import trimesh
 from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
+from planner.closure.contact_model import ContactModel
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.geometry.collision import Box, FingerModel, Plane, obstacle_distances
 from planner.geometry.contacts import DUPLICATE_FRACTION
@@ -140,10 +141,7 @@ def synthesize(
     a = checked_args(
         fingers=fingers,
         count=count,
-        friction=friction,
-        cone_edges=cone_edges,
-        friction_model=friction_model,
-        torsional_friction=torsional_friction,
+        contact=ContactModel(friction, cone_edges, friction_model, torsional_friction),  # type: ignore[arg-type]
         finger=finger,
         obstacles=obstacles,
         candidates=candidates,
@@ -216,10 +214,9 @@ def _new_search(
         clear_of_obstacles,
         info.mesh,
         fingers=a.fingers,
-        friction=a.friction,
-        cone_edges=a.cone_edges,
-        center=np.asarray(info.center_of_mass, dtype=np.float64),
-        torque_scale=float(info.torque_scale),
+        contact=a.contact.framed(
+            np.asarray(info.center_of_mass, dtype=np.float64), float(info.torque_scale)
+        ),
         finger=a.finger,
         keep_out=2.0 * a.finger.radius if a.finger is not None else DUPLICATE_FRACTION * diag,
         separation=sep,
@@ -228,7 +225,6 @@ def _new_search(
         executor=executor,
         deadline=t0 + a.budget - reserve,
         tol=tol,
-        model=a.model,
         tuning=tuning,
         clock=a.clock,
     )
@@ -316,8 +312,8 @@ def _result(
         torque_scale=float(info.torque_scale),
         strategy=a.strategy,
         fingers=a.fingers,
-        friction=a.friction,
-        cone_edges=a.cone_edges,
+        friction=a.contact.friction,
+        cone_edges=a.contact.cone_edges,
         min_separation=sep,
         candidate_source=a.source,
         candidates_total=len(s.pts),
@@ -327,7 +323,7 @@ def _result(
         budget_exhausted=s.out_of_time,
         timings_ms=MappingProxyType(times),
         warnings=tuple(warnings),
-        torsional_friction=float(s.model["torsional_friction"]),
+        torsional_friction=float(a.contact.torsional_friction),
         exact_queries=int(s.queries),
         epsilon_hulls=int(s.hulls),
         ended_by=s.ended,

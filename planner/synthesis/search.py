@@ -11,14 +11,13 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import trimesh
 
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure.contact_model import ContactModel
 from planner.closure.quality import grasp_epsilons
-from planner.closure.wrenches import primitive_wrenches
 from planner.config import Tolerances
 from planner.geometry.collision import FingerModel, check_fingers, finger_distances
 from planner.synthesis.bounds import BoundTable
@@ -63,8 +62,10 @@ class OutOfTime(Exception):
 
 
 class Search:
-    """State shared by the strategies: candidates, their wrenches, the support-function table
-    of the bounds (:attr:`bounds`), collision data, the clock and the counters."""
+    """State shared by the strategies: candidates (rows: ``pts`` (C, 3) metres, unit ``nrm``
+    (C, 3), ``ids`` (C,)), their wrenches under ``contact`` (the contact model in the object's
+    frame), the support-function table of the bounds (:attr:`bounds`), collision data, the
+    clock and the counters."""
 
     def __init__(
         self,
@@ -75,10 +76,7 @@ class Search:
         mesh: trimesh.Trimesh,
         *,
         fingers: int,
-        friction: float,
-        cone_edges: int,
-        center: FloatArray,
-        torque_scale: float,
+        contact: ContactModel,
         finger: FingerModel | None,
         keep_out: float,
         separation: float,
@@ -87,7 +85,6 @@ class Search:
         executor: ThreadPoolExecutor | None,
         deadline: float,
         tol: Tolerances,
-        model: dict[str, Any],
         tuning: SearchTuning,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
@@ -98,19 +95,16 @@ class Search:
         # 1 free, 0 collides, -1 not checked yet
         self.object_state = np.full(len(pts), 1 if finger is None else -1, dtype=np.int8)
         self.n = fingers
-        self.mu, self.m = friction, cone_edges
-        self.center, self.rho = center, torque_scale
+        self.contact = contact  # in the object's frame
         self.finger, self.keep_out, self.sep = finger, keep_out, separation
         self.rng, self.threads, self.executor = rng, threads, executor
-        self.deadline, self.tol, self.model = deadline, tol, model
+        self.deadline, self.tol = deadline, tol
         self.tuning = tuning
         self.clock = clock
         self.out_of_time = False
         self.queries = 0
         self.hulls = 0
-        self.wrenches = primitive_wrenches(
-            pts, nrm, friction, cone_edges, center, torque_scale, model["torsional_friction"]
-        )
+        self.wrenches = contact.wrenches(pts, nrm)
         self.bounds = BoundTable(self.wrenches, rng, tuning)
         # generators per candidate: m, or 2 m for soft fingers (the wrenches' rows)
         self.g = self.bounds.g
