@@ -28,10 +28,17 @@ from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.pipeline.export import export_heatmap
-from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp
-from planner.pipeline.params import PlanParams
+from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluation
+from planner.pipeline.params import EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
-from planner.synthesis import SynthesisResult, SynthesizedGrasp, synthesize
+from planner.synthesis import (
+    SearchTuning,
+    SynthesisParams,
+    SynthesisResult,
+    SynthesizedGrasp,
+    run_synthesis,
+    synthesize,
+)
 
 __all__ = [
     "DEFAULT_TOLERANCES",
@@ -45,6 +52,7 @@ __all__ = [
     "DecidedBy",
     "DegenerateContactsError",
     "Epsilon",
+    "EvaluationParams",
     "FingerModel",
     "FixedContact",
     "Grasp",
@@ -57,7 +65,9 @@ __all__ = [
     "PlanResult",
     "Plane",
     "PlannerError",
+    "SearchTuning",
     "SolverError",
+    "SynthesisParams",
     "SynthesisResult",
     "SynthesizedGrasp",
     "Tolerances",
@@ -68,7 +78,9 @@ __all__ = [
     "mesh_from_arrays",
     "nth_finger",
     "plan",
+    "run_evaluation",
     "run_plan",
+    "run_synthesis",
     "snap_contacts",
     "synthesize",
     "verify_certificate",

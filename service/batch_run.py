@@ -215,9 +215,9 @@ def execute(job: dict[str, Any], data: bytes | None = None) -> Outcome:
 
 def _worker_payload(job: dict[str, Any], mesh_id: str, payload: dict[str, Any]) -> dict[str, Any]:
     """The worker job's payload, as the REST API builds it (a plan carries PlanParams, a
-    synthesis the keyword arguments of planner.synthesize)."""
+    synthesis SynthesisParams, an evaluation EvaluationParams)."""
     from service import jobs
-    from service.models import GraspsRequest, PlanRequest
+    from service.models import ForceClosureRequest, GraspsRequest, PlanRequest
 
     threads = job.get("threads", 1)
     body = {**job["request"], "mesh": {"id": mesh_id}}
@@ -225,6 +225,8 @@ def _worker_payload(job: dict[str, Any], mesh_id: str, payload: dict[str, Any]) 
         return jobs.plan_job(PlanRequest.model_validate(body), mesh_id, payload, threads)
     if job["worker_job"] == "grasps":
         return jobs.grasps_job(GraspsRequest.model_validate(body), mesh_id, payload, threads)
+    if job["worker_job"] == "force_closure":
+        return jobs.force_closure_job(ForceClosureRequest.model_validate(body), mesh_id, payload)
     return {"mesh_id": mesh_id, "mesh": payload, "request": job["request"], "threads": threads}
 
 

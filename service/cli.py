@@ -29,7 +29,12 @@ from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus12
 from planner.pipeline.export import export_heatmap, heatmap_document
 from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
 from planner.pipeline.plan import PlanResult, run_plan
-from planner.synthesis import SynthesisResult, synthesize
+from planner.synthesis import (
+    SYNTHESIS_DEFAULTS,
+    SynthesisParams,
+    SynthesisResult,
+    run_synthesis,
+)
 
 #: options whose value may start with a minus sign (a coordinate)
 _VALUE_OPTIONS = ("--contact", "--table")
@@ -306,26 +311,21 @@ def _demo(args: argparse.Namespace) -> int:
     return code
 
 
-def _synthesize(args: argparse.Namespace) -> int:
-    mesh = load_mesh(args.mesh, units=args.units)
+def synthesis_params_from_args(args: argparse.Namespace) -> SynthesisParams:
+    """The synthesis request the command line describes (its mapping is
+    :data:`SYNTHESIS_CLI_FIELDS`; a ``--table Z`` is the plane z = Z with normal +z)."""
     finger = None
     if args.finger_radius is not None:
         finger = FingerModel(
             radius=args.finger_radius, length=args.finger_length, clearance=args.clearance
         )
-    obstacles = [] if args.table is None else [Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0])]
-    progress = None
-    if not args.quiet:
-
-        def progress(stage: str, elapsed_ms: float) -> None:
-            print(f"[synthesize] {stage:<8} {elapsed_ms:9.1f} ms", file=sys.stderr, flush=True)
-
-    result = synthesize(
-        mesh,
+    obstacles = () if args.table is None else (Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0]),)
+    return SynthesisParams(
         fingers=args.fingers,
         count=args.count,
         friction=args.friction,
         cone_edges=args.cone_edges,
+        friction_model=args.friction_model,
         torsional_friction=args.torsional_friction,
         finger=finger,
         obstacles=obstacles,
@@ -336,8 +336,39 @@ def _synthesize(args: argparse.Namespace) -> int:
         attempts=args.attempts,
         seed=args.seed,
         time_budget_s=args.time_budget,
-        progress=progress,
     )
+
+
+#: SynthesisParams field <- the argparse destinations of ``synthesize`` that give it
+SYNTHESIS_CLI_FIELDS: dict[str, tuple[str, ...]] = {
+    "fingers": ("fingers",),
+    "count": ("count",),
+    "friction": ("friction",),
+    "cone_edges": ("cone_edges",),
+    "friction_model": ("friction_model",),
+    "torsional_friction": ("torsional_friction",),
+    "finger": ("finger_radius", "finger_length", "clearance"),
+    "obstacles": ("table",),
+    "candidates": ("candidates",),
+    "samples": ("samples",),
+    "min_separation": ("min_separation",),
+    "strategy": ("strategy",),
+    "attempts": ("attempts",),
+    "seed": ("seed",),
+    "time_budget_s": ("time_budget",),
+}
+
+
+def _synthesize(args: argparse.Namespace) -> int:
+    mesh = load_mesh(args.mesh, units=args.units)
+    params = synthesis_params_from_args(args)
+    progress = None
+    if not args.quiet:
+
+        def progress(stage: str, elapsed_ms: float) -> None:
+            print(f"[synthesize] {stage:<8} {elapsed_ms:9.1f} ms", file=sys.stderr, flush=True)
+
+    result = run_synthesis(mesh, params, progress=progress)
     if args.json:
         print(json.dumps(result.to_dict(), allow_nan=False))
     else:
@@ -442,18 +473,32 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _synthesize_parser(sub: Any) -> None:
-    """``grasp-planner synthesize``: its arguments (those of :func:`planner.synthesize`)."""
+    """``grasp-planner synthesize``: its arguments (those of :class:`planner.SynthesisParams`,
+    their defaults read from there)."""
+    SD = SYNTHESIS_DEFAULTS
     g = sub.add_parser("synthesize", help="synthesise whole n-finger grasps of a mesh file")
     g.add_argument("mesh", help="mesh file: .stl .obj .ply .off .glb")
     g.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
-    g.add_argument("--fingers", type=int, default=4, help="fingers per grasp, 3..10 (4)")
-    g.add_argument("--count", type=int, default=10, help="grasps wanted (10)")
-    g.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
-    g.add_argument("--cone-edges", type=int, default=8, help="edges per friction cone (8)")
+    g.add_argument(
+        "--fingers", type=int, default=SD["fingers"], help="fingers per grasp, 3..10 (4)"
+    )
+    g.add_argument("--count", type=int, default=SD["count"], help="grasps wanted (10)")
+    g.add_argument(
+        "--friction", type=float, default=SD["friction"], help="Coulomb coefficient (0.5)"
+    )
+    g.add_argument(
+        "--cone-edges", type=int, default=SD["cone_edges"], help="edges per friction cone (8)"
+    )
+    g.add_argument(
+        "--friction-model",
+        choices=["linearized", "coulomb"],
+        default=SD["friction_model"],
+        help="only linearized: the search ranks by the linearised epsilon",
+    )
     g.add_argument(
         "--torsional-friction",
         type=float,
-        default=0.0,
+        default=SD["torsional_friction"],
         help="metres: soft fingers, linearised |tau_n| <= gamma f_n (0: hard fingers)",
     )
     g.add_argument("--finger-radius", type=float, default=None, help="metres; enables collisions")
@@ -467,17 +512,17 @@ def _synthesize_parser(sub: Any) -> None:
         metavar="D",
         help="metres between grasps (default 5%% of the bounding-box diagonal)",
     )
-    g.add_argument("--strategy", choices=["guided", "random"], default="guided")
+    g.add_argument("--strategy", choices=["guided", "random"], default=SD["strategy"])
     g.add_argument(
         "--attempts",
         type=int,
         default=None,
         help="starts or draws, at most (default: 2 x count, more while fewer than count are held)",
     )
-    g.add_argument("--candidates", choices=["vertices", "surface"], default="vertices")
-    g.add_argument("--samples", type=int, default=2000, help="surface samples (2000)")
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--time-budget", type=float, default=10.0, help="seconds (10)")
+    g.add_argument("--candidates", choices=["vertices", "surface"], default=SD["candidates"])
+    g.add_argument("--samples", type=int, default=SD["samples"], help="surface samples (2000)")
+    g.add_argument("--seed", type=int, default=SD["seed"])
+    g.add_argument("--time-budget", type=float, default=SD["time_budget_s"], help="seconds (10)")
     g.add_argument("--json", action="store_true", help="print the REST API's JSON document")
     g.add_argument("--quiet", action="store_true", help="no progress on stderr")
     g.set_defaults(func=_synthesize)

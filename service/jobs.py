@@ -26,13 +26,12 @@ from planner.errors import (
     PlannerError,
     SolverError,
 )
-from planner.geometry.contacts import Contact
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.pipeline.export import heatmap_document
-from planner.pipeline.grasp import evaluate_grasp
+from planner.pipeline.grasp import run_evaluation
 from planner.pipeline.plan import run_plan as plan_of_params
-from planner.synthesis import synthesize
-from service.models import GraspsRequest, PlanRequest
+from planner.synthesis import run_synthesis
+from service.models import ForceClosureRequest, GraspsRequest, PlanRequest
 from service.workers import JobFailed
 
 #: meshes kept per worker process
@@ -117,10 +116,6 @@ def parse_arrays(job: dict[str, Any]) -> dict[str, Any]:
     return _payload(info)
 
 
-def _contacts(items: list[dict[str, Any]]) -> list[Contact]:
-    return [Contact(position=c["position"], normal=c.get("normal")) for c in items]
-
-
 def run_plan(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.PlanParams` built
     by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``.
@@ -134,27 +129,19 @@ def run_plan(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
-    """``job``: ``mesh_id``, ``mesh`` (payload), ``request`` (a ForceClosureRequest dict)."""
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.EvaluationParams`
+    built by the server from a ForceClosureRequest)."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    req = job["request"]
-    out = evaluate_grasp(
-        info,
-        _contacts(req["contacts"]),
-        friction=req["friction"],
-        cone_edges=req["cone_edges"],
-        friction_model=req.get("friction_model", "linearized"),
-        torsional_friction=req.get("torsional_friction", 0.0),
-    )
-    return out.to_dict()
+    return run_evaluation(info, job["params"]).to_dict()
 
 
 def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
-    """``job``: ``mesh_id``, ``mesh`` (payload), ``synthesis`` (the keyword arguments of
-    :func:`planner.synthesis.synthesize` the server built from a GraspsRequest, its
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (the
+    :class:`planner.SynthesisParams` the server built from a GraspsRequest, its
     ``time_budget_s`` already capped), ``threads``. Returns the document of
     :meth:`planner.synthesis.SynthesisResult.to_dict`."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    result = synthesize(info, **job["synthesis"], threads=job.get("threads", 1))
+    result = run_synthesis(info, job["params"], threads=job.get("threads", 1))
     return result.to_dict()
 
 
@@ -235,9 +222,17 @@ def grasps_job(
     request: GraspsRequest, mesh_id: str, mesh: dict[str, Any], threads: int
 ) -> dict[str, Any]:
     """The ``grasps`` job of a validated request on a stored mesh (its id and payload): the
-    request as the keyword arguments of :func:`planner.synthesize`. An obstacle the planner
-    refuses is an InputError naming it."""
-    return {"mesh_id": mesh_id, "mesh": mesh, "synthesis": request.to_kwargs(), "threads": threads}
+    request as a :class:`planner.SynthesisParams`. An obstacle the planner refuses is an
+    InputError naming it."""
+    return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params(), "threads": threads}
+
+
+def force_closure_job(
+    request: ForceClosureRequest, mesh_id: str, mesh: dict[str, Any]
+) -> dict[str, Any]:
+    """The ``force_closure`` job of a validated request on a stored mesh (its id and payload):
+    the request as a :class:`planner.EvaluationParams`."""
+    return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params()}
 
 
 def _start(_: Any) -> None:

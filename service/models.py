@@ -20,7 +20,8 @@ from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 from planner.limits import Bound
-from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
+from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, EvaluationParams, PlanParams
+from planner.synthesis import SynthesisParams
 
 
 def _within(bound: Bound) -> dict[str, Any]:
@@ -484,6 +485,37 @@ class ForceClosureRequest(Strict):
     friction_model: FrictionModelField = "linearized"
     torsional_friction: TorsionalFrictionField = 0.0
 
+    def to_params(self) -> EvaluationParams:
+        """The request as the planner's :class:`planner.EvaluationParams` (its mapping is
+        :data:`EVALUATION_FIELDS`)."""
+        return EvaluationParams(
+            contacts=tuple(Contact(position=c.position, normal=c.normal) for c in self.contacts),
+            friction=self.friction,
+            cone_edges=self.cone_edges,
+            friction_model=self.friction_model,
+            torsional_friction=self.torsional_friction,
+        )
+
+    @classmethod
+    def from_params(cls, params: EvaluationParams, mesh: dict[str, Any]) -> ForceClosureRequest:
+        """The request for ``params`` on ``mesh``; the planner's ``snap_tolerance`` has no REST
+        field (the default only)."""
+        if params.snap_tolerance is not None:
+            raise ValueError("snap_tolerance is not part of the REST request")
+        doc = {k: getattr(params, k) for k in EVALUATION_FIELDS if k != "contacts"}
+        contacts = [_contact_doc(c) for c in params.contacts]
+        return cls.model_validate(doc | {"mesh": mesh, "contacts": contacts})
+
+
+#: EvaluationParams field <- where the REST request holds it (snap_tolerance: none)
+EVALUATION_FIELDS: dict[str, str] = {
+    "contacts": "contacts",
+    "friction": "friction",
+    "cone_edges": "cone_edges",
+    "friction_model": "friction_model",
+    "torsional_friction": "torsional_friction",
+}
+
 
 class GraspCandidatesIn(Strict):
     """Where fingers may stand: the mesh's vertices, or ``count`` seeded surface samples."""
@@ -582,18 +614,63 @@ class GraspsRequest(Strict):
         ),
     ] = 10.0
 
-    def to_kwargs(self) -> dict[str, Any]:
-        """The keyword arguments of :func:`planner.synthesize` (all but the mesh): the finger
-        as a FingerModel, the obstacles as Plane/Box (an obstacle the planner refuses is an
-        InputError naming it: ``obstacles[1].normal``)."""
-        out = self.model_dump(exclude={"mesh", "finger", "obstacles", "candidates"})
+    def to_params(self) -> SynthesisParams:
+        """The request as the planner's :class:`planner.SynthesisParams` (its mapping is
+        :data:`SYNTHESIS_FIELDS`): the finger as a FingerModel, the obstacles as Plane/Box (an
+        obstacle the planner refuses is an InputError naming it: ``obstacles[1].normal``)."""
         finger = None if self.finger is None else FingerModel(**self.finger.model_dump())
-        return out | {
-            "finger": finger,
-            "obstacles": [_obstacle(i, o) for i, o in enumerate(self.obstacles)],
-            "candidates": self.candidates.source,
-            "samples": self.candidates.count,
+        return SynthesisParams(
+            fingers=self.fingers,
+            count=self.count,
+            friction=self.friction,
+            cone_edges=self.cone_edges,
+            friction_model=self.friction_model,
+            torsional_friction=self.torsional_friction,
+            finger=finger,
+            obstacles=tuple(_obstacle(i, o) for i, o in enumerate(self.obstacles)),
+            candidates=self.candidates.source,
+            samples=self.candidates.count,
+            min_separation=self.min_separation,
+            strategy=self.strategy,
+            attempts=self.attempts,
+            seed=self.seed,
+            time_budget_s=self.time_budget_s,
+        )
+
+    @classmethod
+    def from_params(cls, params: SynthesisParams, mesh: dict[str, Any]) -> GraspsRequest:
+        """The request for ``params`` on ``mesh`` (``{"id": ...}``, arrays or data)."""
+        f = params.finger
+        doc = {k: getattr(params, k) for k, where in SYNTHESIS_FIELDS.items() if "." not in where}
+        doc |= {
+            "mesh": mesh,
+            "finger": None
+            if f is None
+            else {"radius": f.radius, "length": f.length, "clearance": f.clearance},
+            "obstacles": [_obstacle_doc(o) for o in params.obstacles],
+            "candidates": {"source": params.candidates, "count": params.samples},
         }
+        return cls.model_validate(doc)
+
+
+#: SynthesisParams field <- where the REST request holds it (candidates.source and .count)
+SYNTHESIS_FIELDS: dict[str, str] = {
+    "fingers": "fingers",
+    "count": "count",
+    "friction": "friction",
+    "cone_edges": "cone_edges",
+    "friction_model": "friction_model",
+    "torsional_friction": "torsional_friction",
+    "finger": "finger",
+    "obstacles": "obstacles",
+    "candidates": "candidates.source",
+    "samples": "candidates.count",
+    "min_separation": "min_separation",
+    "strategy": "strategy",
+    "attempts": "attempts",
+    "seed": "seed",
+    "time_budget_s": "time_budget_s",
+}
 
 
 # --------------------------------------------------------------------------------- responses

@@ -52,11 +52,11 @@ def grasps_on_a_step_clock(job: dict[str, Any]) -> dict[str, Any]:
     """The ``grasps`` job of :mod:`service.jobs`, its time budget read from a clock that
     advances 0.5 s a reading."""
     from service.jobs import _mesh
-    from service.jobs import synthesize as synthesize_
+    from service.jobs import run_synthesis as run_synthesis_
 
     info = _mesh(job["mesh_id"], job["mesh"])
-    result = synthesize_(
-        info, **job["synthesis"], threads=job.get("threads", 1), clock=StepClock(0.5)
+    result = run_synthesis_(
+        info, job["params"], threads=job.get("threads", 1), clock=StepClock(0.5)
     )
     return result.to_dict()
 

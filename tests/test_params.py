@@ -1,6 +1,7 @@
-"""One description of a plan request (planner.PlanParams): the library's plan(), the REST
-request and the command line map to it and from it with one set of defaults. A field added to one
-and not to the others fails here."""
+"""One description of a request (planner.PlanParams, SynthesisParams, EvaluationParams): the
+library's plan(), synthesize() and evaluate_grasp(), the REST requests and the command line map
+to it and from it with one set of defaults. A field added to one and not to the others fails
+here."""
 
 from __future__ import annotations
 
@@ -10,12 +11,42 @@ import pickle
 from dataclasses import fields
 from typing import Any
 
+import numpy as np
 import pytest
 
-from planner import Box, Contact, FingerModel, Plane, PlanParams, plan
-from planner.pipeline.params import DEFAULTS
-from service.cli import CLI_FIELDS, build_parser, params_from_args
-from service.models import PLAN_FIELDS, PlanRequest
+from planner import (
+    Box,
+    Contact,
+    EvaluationParams,
+    FingerModel,
+    InputError,
+    Plane,
+    PlanParams,
+    SynthesisParams,
+    evaluate_grasp,
+    plan,
+    run_evaluation,
+    run_plan,
+    run_synthesis,
+    synthesize,
+)
+from planner.pipeline.params import DEFAULTS, EVALUATION_DEFAULTS
+from planner.synthesis import SYNTHESIS_DEFAULTS
+from service.cli import (
+    CLI_FIELDS,
+    SYNTHESIS_CLI_FIELDS,
+    build_parser,
+    params_from_args,
+    synthesis_params_from_args,
+)
+from service.models import (
+    EVALUATION_FIELDS,
+    PLAN_FIELDS,
+    SYNTHESIS_FIELDS,
+    ForceClosureRequest,
+    GraspsRequest,
+    PlanRequest,
+)
 
 FIELDS = {f.name for f in fields(PlanParams)}
 CONTACTS = (
@@ -162,3 +193,152 @@ def test_one_set_of_defaults() -> None:
 def test_a_pickled_request_is_the_same_request() -> None:
     given = PlanParams(**NON_DEFAULT)
     assert pickle.loads(pickle.dumps(given)).describe() == given.describe()
+
+
+# ----------------------------------------------------------------------------------------------
+# synthesis (planner.SynthesisParams) and evaluation (planner.EvaluationParams)
+
+SYNTH_FIELDS = {f.name for f in fields(SynthesisParams)}
+EVAL_FIELDS = {f.name for f in fields(EvaluationParams)}
+
+#: a value other than the default for every synthesis field
+SYNTH_NON_DEFAULT: dict[str, Any] = {
+    "fingers": 3,
+    "count": 4,
+    "friction": 0.7,
+    "cone_edges": 6,
+    "friction_model": "coulomb",
+    "torsional_friction": 0.004,
+    "finger": FingerModel(radius=0.005, length=0.02, clearance=0.002),
+    "obstacles": (Plane([0.0, 0.0, -0.04], [0.0, 0.0, 1.0]),),
+    "candidates": "surface",
+    "samples": 300,
+    "min_separation": 0.01,
+    "strategy": "random",
+    "attempts": 12,
+    "seed": 7,
+    "time_budget_s": 3.5,
+}
+EVAL_NON_DEFAULT: dict[str, Any] = {
+    "contacts": CONTACTS,
+    "friction": 0.7,
+    "cone_edges": 6,
+    "snap_tolerance": 0.003,
+    "friction_model": "coulomb",
+    "torsional_friction": 0.004,
+}
+SYNTH_CLI_EXTRA = {"mesh", "units", "json", "quiet"}
+
+
+def test_every_synthesis_and_evaluation_field_has_a_non_default_value() -> None:
+    assert set(SYNTH_NON_DEFAULT) == SYNTH_FIELDS
+    assert set(EVAL_NON_DEFAULT) == EVAL_FIELDS
+    for name, value in SYNTH_NON_DEFAULT.items():
+        assert value != SYNTHESIS_DEFAULTS[name], name
+    for name, value in EVAL_NON_DEFAULT.items():
+        if name != "contacts":
+            assert value != EVALUATION_DEFAULTS[name], name
+
+
+def test_synthesize_takes_exactly_the_fields_with_the_same_defaults() -> None:
+    sig = inspect.signature(synthesize).parameters
+    assert set(sig) - {"mesh", "threads", "progress", "tol", "clock", "tuning"} == SYNTH_FIELDS
+    for name in SYNTH_FIELDS:
+        assert sig[name].default == SYNTHESIS_DEFAULTS[name] or (
+            name == "obstacles" and tuple(sig[name].default) == SYNTHESIS_DEFAULTS[name]
+        ), name
+    run = inspect.signature(run_synthesis).parameters
+    assert set(run) == {"mesh", "params"} | (set(sig) - SYNTH_FIELDS - {"mesh"})
+
+
+def test_evaluate_grasp_takes_exactly_the_fields_with_the_same_defaults() -> None:
+    sig = inspect.signature(evaluate_grasp).parameters
+    assert set(sig) - {"mesh", "tol"} == EVAL_FIELDS
+    for name in EVAL_FIELDS - {"contacts"}:
+        assert sig[name].default == EVALUATION_DEFAULTS[name], name
+    assert set(inspect.signature(run_evaluation).parameters) == {"mesh", "params", "tol"}
+
+
+def test_the_grasps_request_maps_every_synthesis_field_with_its_defaults() -> None:
+    assert set(SYNTHESIS_FIELDS) == SYNTH_FIELDS
+    top = {where.split(".")[0] for where in SYNTHESIS_FIELDS.values()}
+    assert set(GraspsRequest.model_fields) == top | {"mesh"}
+    rest = GraspsRequest.model_validate({"mesh": {"id": "demo"}}).to_params()
+    assert rest.describe() == SynthesisParams().describe()
+
+
+def test_the_force_closure_request_maps_every_evaluation_field_with_its_defaults() -> None:
+    # snap_tolerance has no REST field, as for plans
+    assert set(EVALUATION_FIELDS) | {"snap_tolerance"} == EVAL_FIELDS
+    assert set(ForceClosureRequest.model_fields) == set(EVALUATION_FIELDS) | {"mesh"}
+    doc = {"mesh": {"id": "demo"}, "contacts": [{"position": list(c.position)} for c in CONTACTS]}
+    rest = ForceClosureRequest.model_validate(doc).to_params()
+    assert (
+        rest.describe() == EvaluationParams(tuple(Contact(c.position) for c in CONTACTS)).describe()
+    )
+
+
+def test_synthesis_and_evaluation_rest_round_trips() -> None:
+    given = SynthesisParams(**SYNTH_NON_DEFAULT)
+    back = GraspsRequest.from_params(given, {"id": "demo"}).to_params()
+    assert back.describe() == given.describe()
+    boxed = SynthesisParams(obstacles=(Box([0.0, 0.0, -1.0], [1.0, 1.0, 0.5]),), attempts=None)
+    assert GraspsRequest.from_params(boxed, {"id": "x"}).to_params().describe() == boxed.describe()
+    evaluation = EvaluationParams(**{**EVAL_NON_DEFAULT, "snap_tolerance": None})
+    back_e = ForceClosureRequest.from_params(evaluation, {"id": "demo"}).to_params()
+    assert back_e.describe() == evaluation.describe()
+    with pytest.raises(ValueError, match="snap_tolerance"):
+        ForceClosureRequest.from_params(EvaluationParams(**EVAL_NON_DEFAULT), {"id": "demo"})
+
+
+def _synth_argv(p: SynthesisParams) -> list[str]:
+    """The ``synthesize`` command line of ``p`` (a horizontal +z plane is a --table)."""
+    argv = ["synthesize", "mesh.stl"]
+    for name, dests in SYNTHESIS_CLI_FIELDS.items():
+        value = getattr(p, name)
+        if name in ("finger", "obstacles") or value is None:
+            continue
+        argv += ["--" + dests[0].replace("_", "-"), str(value)]
+    if p.finger is not None:
+        argv += ["--finger-radius", str(p.finger.radius), "--finger-length", str(p.finger.length)]
+        argv += ["--clearance", str(p.finger.clearance)]
+    for o in p.obstacles:
+        assert isinstance(o, Plane) and list(o.normal) == [0.0, 0.0, 1.0]
+        argv.append(f"--table={float(o.point[2])}")
+    return argv
+
+
+def test_the_synthesize_command_maps_every_field_with_its_defaults() -> None:
+    assert set(SYNTHESIS_CLI_FIELDS) == SYNTH_FIELDS
+    mapped = {d for dests in SYNTHESIS_CLI_FIELDS.values() for d in dests}
+    assert _dests(build_parser(), "synthesize") == mapped | SYNTH_CLI_EXTRA
+    args = build_parser().parse_args(["synthesize", "mesh.stl"])
+    assert synthesis_params_from_args(args).describe() == SynthesisParams().describe()
+
+
+def test_synthesize_cli_round_trip() -> None:
+    given = SynthesisParams(**SYNTH_NON_DEFAULT)
+    args = build_parser().parse_args(_synth_argv(given))
+    assert synthesis_params_from_args(args).describe() == given.describe()
+
+
+def test_the_keyword_forms_are_the_object_forms() -> None:
+    """synthesize / evaluate_grasp are built on run_synthesis / run_evaluation: the same
+    documents (timings aside), and a wrong object is an InputError naming ``params``."""
+    from planner.geometry.mesh import mesh_from_arrays
+    from planner.geometry.objects import DEMO_CONTACT_VERTICES, torus1225
+
+    t = torus1225()
+    info = mesh_from_arrays(t.vertices, t.faces)
+    options = {"fingers": 3, "count": 2, "attempts": 2, "friction": 0.6, "seed": 3}
+    kw = synthesize(info, **options, clock=lambda: 0.0).to_dict()
+    obj = run_synthesis(info, SynthesisParams(**options), clock=lambda: 0.0).to_dict()
+    assert {**kw, "timings_ms": {}} == {**obj, "timings_ms": {}}
+    contacts = [Contact(p) for p in np.asarray(t.vertices)[list(DEMO_CONTACT_VERTICES)]]
+    e_kw = evaluate_grasp(info, contacts, friction=0.6).to_dict()
+    e_obj = run_evaluation(info, EvaluationParams(tuple(contacts), friction=0.6)).to_dict()
+    assert e_kw == e_obj
+    for run, wrong in ((run_synthesis, PlanParams(CONTACTS)), (run_evaluation, {}), (run_plan, {})):
+        with pytest.raises(InputError) as err:
+            run(info, wrong)  # type: ignore[operator]
+        assert err.value.field == "params"

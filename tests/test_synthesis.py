@@ -722,3 +722,18 @@ def test_a_search_with_nothing_left_says_so(loaf: MeshInfo, strategy: str) -> No
             truth.add(tuple(sorted(idx)))
     assert 0 < len(truth) < 100
     assert {tuple(sorted(g.candidates.tolist())) for g in r.grasps} == truth
+
+
+def test_the_readme_params_example_runs() -> None:
+    """The README's SynthesisParams example, after the synthesis example it continues: the
+    object form and the keyword form find the same grasps."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("## Synthesising whole grasps") :]
+    first, second = re.findall(r"```python\n(.*?)```", section, re.S)[:2]
+    assert "run_synthesis(" in second
+    scope: dict[str, Any] = {}
+    exec(compile(first, "README.md", "exec"), scope)
+    *body, last = second.rstrip().splitlines()
+    exec(compile("\n".join(body), "README.md", "exec"), scope)
+    assert eval(last.split("#")[0], scope) is True
+    assert len(scope["same"].grasps) > 0

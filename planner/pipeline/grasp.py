@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import trimesh
@@ -42,7 +42,7 @@ from planner.closure.quality import (
 )
 from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.errors import DegenerateContactsError
+from planner.errors import DegenerateContactsError, InputError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import (
@@ -50,6 +50,7 @@ from planner.limits import (
     FRICTION,
     FRICTION_MODELS,
 )
+from planner.pipeline.params import EvaluationParams
 from planner.validation import (
     bounded_float,
     bounded_int,
@@ -128,7 +129,9 @@ def evaluate_grasp(
     torsional_friction: float = 0.0,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> GraspEvaluation:
-    """Evaluate a grasp of k >= 2 contacts on ``mesh`` (see the module docstring).
+    """Evaluate a grasp of k >= 2 contacts on ``mesh`` (see the module docstring). The keyword
+    form of :func:`run_evaluation`: the options are the fields of
+    :class:`planner.EvaluationParams`.
 
     Parameters
     ----------
@@ -151,16 +154,39 @@ def evaluate_grasp(
     InputError
         Naming the field (``contacts``, ``contacts[i]``, ``friction``, ``cone_edges``, ...).
     """
+    params = EvaluationParams(
+        contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
+        friction=friction,
+        cone_edges=cone_edges,
+        snap_tolerance=snap_tolerance,
+        friction_model=friction_model,  # type: ignore[arg-type]
+        torsional_friction=torsional_friction,
+    )
+    return run_evaluation(mesh, params, tol=tol)
+
+
+def run_evaluation(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: EvaluationParams,
+    *,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> GraspEvaluation:
+    """:func:`evaluate_grasp` of a request described as :class:`planner.EvaluationParams`
+    (what the REST service and its workers build); same result, same errors."""
+    if not isinstance(params, EvaluationParams):
+        raise InputError(
+            "params", f"expected a planner.EvaluationParams; got {type(params).__name__}"
+        )
     info = as_mesh_info(mesh)
-    model = choice(friction_model, "friction_model", FRICTION_MODELS)
-    gamma = checked_torsional_friction(torsional_friction)
-    snapped = snap_contacts(info, contacts, tolerance=snap_tolerance, min_contacts=2)
+    model = choice(params.friction_model, "friction_model", FRICTION_MODELS)
+    gamma = checked_torsional_friction(params.torsional_friction)
+    snapped = snap_contacts(info, params.contacts, tolerance=params.snap_tolerance, min_contacts=2)
     pts = np.array([c.position for c in snapped])
     nrm = np.array([c.normal for c in snapped])
     # the physics checked once here (in ferrari_canny's order; the centre and the torque scale
     # are the mesh's, checked when it was made), then the trusted cores
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    mu = bounded_float(params.friction, "friction", FRICTION)
+    m = bounded_int(params.cone_edges, "cone_edges", CONE_EDGES)
     center, rho = info.center_of_mass, info.torque_scale
     contact = ContactModel(mu, m, model, gamma, center, rho)  # type: ignore[arg-type]
     if model == "coulomb":

@@ -1,6 +1,9 @@
-"""One description of a plan request: :class:`PlanParams`.
+"""One description of a plan request (:class:`PlanParams`) and of an evaluation
+(:class:`EvaluationParams`; :func:`planner.run_evaluation`, the REST model's
+``ForceClosureRequest.to_params`` / ``from_params``).
 
-The library's :func:`planner.plan` takes these fields as keyword arguments, the REST model
+:func:`planner.run_plan` takes a :class:`PlanParams` (and :func:`planner.plan` its fields as
+keyword arguments, built on it), the REST model
 (``service/models.py``: ``PlanRequest.to_params`` / ``from_params``) and the CLI
 (``service/cli.py``: ``params_from_args`` / ``args_from_params``) map to and from it, and the
 worker job carries it; the defaults are written here only. ``tests/test_params.py`` fails when a
@@ -12,6 +15,7 @@ from __future__ import annotations
 from dataclasses import MISSING, asdict, dataclass, fields
 from typing import Any, Literal
 
+from planner.closure.contact_model import ContactModel
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact
 
@@ -40,6 +44,13 @@ class PlanParams:
     friction_model: Literal["linearized", "coulomb"] = "linearized"
     torsional_friction: float = 0.0
 
+    @property
+    def contact(self) -> ContactModel:
+        """The contact model (unchecked; no frame: the mesh sets it)."""
+        return ContactModel(
+            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
+        )
+
     def options(self) -> dict[str, Any]:
         """The keyword arguments of :func:`planner.plan` (every field but ``contacts``)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "contacts"}
@@ -47,15 +58,40 @@ class PlanParams:
     def describe(self) -> dict[str, Any]:
         """A JSON-able dict of every field (for equality in tests and logs)."""
         out = asdict(self)
-        out["contacts"] = [
-            {
-                "position": [float(x) for x in c.position],
-                "normal": None if c.normal is None else [float(x) for x in c.normal],
-            }
-            for c in self.contacts
-        ]
-        out["finger"] = None if self.finger is None else _finger(self.finger)
-        out["obstacles"] = [_obstacle(o) for o in self.obstacles]
+        out["contacts"] = [describe_contact(c) for c in self.contacts]
+        out["finger"] = None if self.finger is None else describe_finger(self.finger)
+        out["obstacles"] = [describe_obstacle(o) for o in self.obstacles]
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class EvaluationParams:
+    """What to evaluate: the whole grasp's contacts and every option of
+    :func:`planner.evaluate_grasp` (see there; metres, object frame). Not here: ``tol``.
+    Values are checked by the evaluation itself, once."""
+
+    contacts: tuple[Contact, ...]
+    friction: float = 0.5
+    cone_edges: int = 8
+    snap_tolerance: float | None = None
+    friction_model: Literal["linearized", "coulomb"] = "linearized"
+    torsional_friction: float = 0.0
+
+    @property
+    def contact(self) -> ContactModel:
+        """The contact model (unchecked; no frame: the mesh sets it)."""
+        return ContactModel(
+            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
+        )
+
+    def options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`planner.evaluate_grasp` (all but ``contacts``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "contacts"}
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able dict of every field (for equality in tests and logs)."""
+        out = asdict(self)
+        out["contacts"] = [describe_contact(c) for c in self.contacts]
         return out
 
 
@@ -67,7 +103,22 @@ FINGER_DEFAULTS: dict[str, Any] = {
 }
 
 
-def _finger(f: FingerModel) -> dict[str, float]:
+#: :class:`EvaluationParams`' defaults, by field
+EVALUATION_DEFAULTS: dict[str, Any] = {
+    f.name: f.default for f in fields(EvaluationParams) if f.name != "contacts"
+}
+
+
+def describe_contact(c: Contact) -> dict[str, Any]:
+    """A contact as a JSON-able dict (metres; the normal None when not given)."""
+    return {
+        "position": [float(x) for x in c.position],
+        "normal": None if c.normal is None else [float(x) for x in c.normal],
+    }
+
+
+def describe_finger(f: FingerModel) -> dict[str, float]:
+    """The finger model as a JSON-able dict (metres)."""
     return {
         "radius": float(f.radius),
         "length": float(f.length),
@@ -76,7 +127,8 @@ def _finger(f: FingerModel) -> dict[str, float]:
     }
 
 
-def _obstacle(o: Plane | Box) -> dict[str, Any]:
+def describe_obstacle(o: Plane | Box) -> dict[str, Any]:
+    """An obstacle as a JSON-able dict (metres)."""
     if isinstance(o, Plane):
         return {"type": "plane", "point": o.point.tolist(), "normal": o.normal.tolist()}
     return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}

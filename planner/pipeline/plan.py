@@ -34,7 +34,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import trimesh
@@ -281,6 +281,9 @@ def plan(
 ) -> PlanResult:
     """Where can the n-th finger go? Ranked, collision-checked locations (see the module doc).
 
+    The keyword form of :func:`run_plan`: ``contacts`` and the options are the fields of
+    :class:`planner.PlanParams`.
+
     Parameters
     ----------
     mesh : MeshInfo or trimesh.Trimesh
@@ -333,62 +336,25 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
-    clock = Stopwatch(progress)
-    info = as_mesh_info(mesh)
-    clock.stage("mesh")
-    req = _checked_options(candidates, samples, top_k, rank_by, seed, threads, finger, obstacles)
-    warnings = list(info.warnings)
-    fixed = _snap_stage(info, contacts, snap_tolerance, warnings)
-    fp = np.array([c.position for c in fixed])
-    fn = np.array([c.normal for c in fixed])
-    clock.stage("snap")
-    cand = _candidate_stage(info, fp, req, warnings)
-    clock.stage("candidates")
-    contact = ContactModel(friction, cone_edges, friction_model, torsional_friction)
-    engine = (method, bases, selection)
-    fc, closure = _closure_stage(info, fp, fn, cand, contact, engine, req.seed, tol)
-    warnings += closure.warnings
-    clock.stage("force_closure")
-    col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
-    clock.stage("collisions")
-    top, eps, eps_up, n_hulls = _ranking_stage(
-        fp, fn, fc, cand, col, closure.margin, req, warnings, tol
+    params = PlanParams(
+        contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
+        friction=friction,
+        cone_edges=cone_edges,
+        method=method,
+        bases=bases,
+        selection=selection,
+        candidates=candidates,
+        samples=samples,
+        seed=seed,
+        finger=finger,
+        obstacles=cast(tuple[Plane | Box, ...], obstacles),  # checked as given
+        top_k=top_k,
+        rank_by=rank_by,
+        snap_tolerance=snap_tolerance,
+        friction_model=friction_model,
+        torsional_friction=torsional_friction,
     )
-    clock.stage("ranking")
-    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol)
-    if any(not math.isfinite(g.epsilon) for g in grasps):
-        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
-    clock.stage("details")
-    clock.finish()
-    return PlanResult(
-        fixed_contacts=fixed,
-        fixed_force_closure=fc.fixed_force_closure,
-        candidates_tested=len(cand.t_idx),
-        feasible_count=len(col.feas),
-        collision_free_count=len(col.pool) if col.checked else None,
-        feasible=cand.ids[col.feas],
-        grasps=tuple(grasps),
-        center_of_mass=readonly(info.center_of_mass),
-        torque_scale=float(info.torque_scale),
-        friction=fc.friction,
-        cone_edges=fc.cone_edges,
-        method=fc.method,
-        rank_by=req.rank_by,
-        candidate_source=req.source,
-        candidate_ids=cand.ids,
-        candidate_points=cand.pts,
-        candidate_normals=cand.nrm,
-        tested=cand.tested,
-        feasible_mask=closure.feasible_mask,
-        margin=closure.margin,
-        collision_free=col.collision_free,
-        epsilon_hulls=n_hulls,
-        timings_ms=MappingProxyType(clock.times),
-        warnings=tuple(warnings),
-        friction_model=fc.friction_model,
-        torsional_friction=fc.torsional_friction,
-        n_conic=fc.n_conic,
-    )
+    return run_plan(mesh, params, threads=threads, progress=progress, tol=tol)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -773,11 +739,63 @@ def run_plan(
 ) -> PlanResult:
     """:func:`plan` of a request described as :class:`planner.PlanParams` (what the CLI, the
     REST service and its workers build); same result, same errors."""
-    return plan(
-        mesh,
-        list(params.contacts),
-        **params.options(),
-        threads=threads,
-        progress=progress,
-        tol=tol,
+    if not isinstance(params, PlanParams):
+        raise InputError("params", f"expected a planner.PlanParams; got {type(params).__name__}")
+    clock = Stopwatch(progress)
+    info = as_mesh_info(mesh)
+    clock.stage("mesh")
+    p = params
+    req = _checked_options(
+        p.candidates, p.samples, p.top_k, p.rank_by, p.seed, threads, p.finger, p.obstacles
+    )
+    warnings = list(info.warnings)
+    fixed = _snap_stage(info, p.contacts, p.snap_tolerance, warnings)
+    fp = np.array([c.position for c in fixed])
+    fn = np.array([c.normal for c in fixed])
+    clock.stage("snap")
+    cand = _candidate_stage(info, fp, req, warnings)
+    clock.stage("candidates")
+    engine = (p.method, p.bases, p.selection)
+    fc, closure = _closure_stage(info, fp, fn, cand, p.contact, engine, req.seed, tol)
+    warnings += closure.warnings
+    clock.stage("force_closure")
+    col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
+    clock.stage("collisions")
+    top, eps, eps_up, n_hulls = _ranking_stage(
+        fp, fn, fc, cand, col, closure.margin, req, warnings, tol
+    )
+    clock.stage("ranking")
+    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol)
+    if any(not math.isfinite(g.epsilon) for g in grasps):
+        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
+    clock.stage("details")
+    clock.finish()
+    return PlanResult(
+        fixed_contacts=fixed,
+        fixed_force_closure=fc.fixed_force_closure,
+        candidates_tested=len(cand.t_idx),
+        feasible_count=len(col.feas),
+        collision_free_count=len(col.pool) if col.checked else None,
+        feasible=cand.ids[col.feas],
+        grasps=tuple(grasps),
+        center_of_mass=readonly(info.center_of_mass),
+        torque_scale=float(info.torque_scale),
+        friction=fc.friction,
+        cone_edges=fc.cone_edges,
+        method=fc.method,
+        rank_by=req.rank_by,
+        candidate_source=req.source,
+        candidate_ids=cand.ids,
+        candidate_points=cand.pts,
+        candidate_normals=cand.nrm,
+        tested=cand.tested,
+        feasible_mask=closure.feasible_mask,
+        margin=closure.margin,
+        collision_free=col.collision_free,
+        epsilon_hulls=n_hulls,
+        timings_ms=MappingProxyType(clock.times),
+        warnings=tuple(warnings),
+        friction_model=fc.friction_model,
+        torsional_friction=fc.torsional_friction,
+        n_conic=fc.n_conic,
     )

@@ -62,7 +62,8 @@ certificate (:func:`planner.verify_certificate`) with one finger playing the n-t
 of a force-closure grasp can, when the other n-1 reach rank 6), the smallest friction
 coefficient at which the grasp still holds (the same at every finger), and its clearance.
 
-The package, by what the code is: :mod:`~planner.synthesis.results` (what it returns),
+The package, by what the code is: :mod:`~planner.synthesis.params` (:class:`SynthesisParams`,
+the one description of a request), :mod:`~planner.synthesis.results` (what it returns),
 :mod:`~planner.synthesis.arguments` (their one check), :mod:`~planner.synthesis.tuning` (how
 the search spends its work), :mod:`~planner.synthesis.bounds` (the support-function table),
 :mod:`~planner.synthesis.search` (the state), :mod:`~planner.synthesis.completion` (the exact
@@ -73,7 +74,8 @@ minimum friction, clearance), :mod:`~planner.synthesis.distance` and
 
 from planner.synthesis.arguments import FRICTION_MODELS, SEPARATION_FRACTION
 from planner.synthesis.distance import grasp_distance
-from planner.synthesis.entry import synthesize
+from planner.synthesis.entry import run_synthesis, synthesize
+from planner.synthesis.params import SYNTHESIS_DEFAULTS, SynthesisParams
 from planner.synthesis.results import ENDINGS, GraspContact, SynthesisResult, SynthesizedGrasp
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
 
@@ -82,10 +84,13 @@ __all__ = [
     "ENDINGS",
     "FRICTION_MODELS",
     "SEPARATION_FRACTION",
+    "SYNTHESIS_DEFAULTS",
     "GraspContact",
     "SearchTuning",
+    "SynthesisParams",
     "SynthesisResult",
     "SynthesizedGrasp",
     "grasp_distance",
+    "run_synthesis",
     "synthesize",
 ]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from planner.limits import (
     SYNTH_TIME_BUDGET_S,
     THREADS,
 )
+from planner.synthesis.params import SynthesisParams
 from planner.validation import (
     checked_contact_model,
     choice,
@@ -72,24 +73,15 @@ class Args:
     clock: Callable[[], float]
 
 
-def checked_args(
-    *,
-    fingers: Any,
-    count: Any,
-    contact: Any,
-    finger: Any,
-    obstacles: Any,
-    candidates: Any,
-    samples: Any,
-    strategy: Any,
-    attempts: Any,
-    seed: Any,
-    time_budget_s: Any,
-    threads: Any,
-    clock: Any,
-) -> Args:
+def checked_args(params: SynthesisParams, *, threads: Any, clock: Any) -> Args:
     """The one validation of :func:`synthesize`'s arguments (the mesh and ``min_separation``
     aside), in the order the fields are named in errors."""
+    if not isinstance(params, SynthesisParams):
+        raise InputError(
+            "params", f"expected a planner.SynthesisParams; got {type(params).__name__}"
+        )
+    p = params
+    fingers, count, attempts, obstacles = p.fingers, p.count, p.attempts, p.obstacles
     if isinstance(fingers, (int, np.integer)) and not isinstance(fingers, bool) and fingers == 2:
         raise InputError(
             "fingers",
@@ -98,18 +90,19 @@ def checked_args(
         )
     n = int_at_least(fingers, "fingers", MIN_FINGERS, MAX_FINGERS)
     k = int_at_least(count, "count", int(SYNTH_COUNT.lo), MAX_COUNT)
-    model = checked_contact(contact)
-    source = choice(candidates, "candidates", ("vertices", "surface"))
-    n_samples = int_at_least(samples, "samples", int(SAMPLES.lo), int(SAMPLES.hi))
-    strategy = choice(strategy, "strategy", ("guided", "random"))
+    model = checked_contact(p.contact)
+    source = choice(p.candidates, "candidates", ("vertices", "surface"))
+    n_samples = int_at_least(p.samples, "samples", int(SAMPLES.lo), int(SAMPLES.hi))
+    strategy = cast(Strategy, choice(p.strategy, "strategy", ("guided", "random")))
     n_attempts = (
         ATTEMPTS_PER_GRASP * k
         if attempts is None
         else int_at_least(attempts, "attempts", int(SYNTH_ATTEMPTS.lo), int(SYNTH_ATTEMPTS.hi))
     )
-    seed = int_at_least(seed, "seed", 0)
-    budget = positive_float(time_budget_s, "time_budget_s", maximum=float(SYNTH_TIME_BUDGET_S.hi))
+    seed = int_at_least(p.seed, "seed", 0)
+    budget = positive_float(p.time_budget_s, "time_budget_s", maximum=float(SYNTH_TIME_BUDGET_S.hi))
     n_threads = int_at_least(threads, "threads", int(THREADS.lo), int(THREADS.hi))
+    finger = p.finger
     if finger is not None and not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
     obs = tuple(obstacles)

@@ -7,14 +7,13 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from types import MappingProxyType
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 import trimesh
 from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
-from planner.closure.contact_model import ContactModel
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.geometry.collision import Box, FingerModel, Plane, obstacle_distances
 from planner.geometry.contacts import DUPLICATE_FRACTION
@@ -22,6 +21,7 @@ from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.synthesis.arguments import Args, Strategy, checked_args, separation
 from planner.synthesis.details import details
+from planner.synthesis.params import SynthesisParams
 from planner.synthesis.results import SynthesisResult, SynthesizedGrasp
 from planner.synthesis.search import OutOfTime, Search
 from planner.synthesis.strategies import run_guided, run_random
@@ -66,7 +66,8 @@ def synthesize(
 ) -> SynthesisResult:
     """Synthesise up to ``count`` whole n-finger force-closure grasps, best first.
 
-    See the module docstring for the strategies.
+    See the module docstring for the strategies. The keyword form of
+    :func:`run_synthesis`: the options are the fields of :class:`planner.SynthesisParams`.
 
     Parameters
     ----------
@@ -138,24 +139,45 @@ def synthesize(
     InputError
         A malformed argument, naming it (``fingers``, ``count``, ``friction``, ``mesh``, ...).
     """
-    a = checked_args(
+    params = SynthesisParams(
         fingers=fingers,
         count=count,
-        contact=ContactModel(friction, cone_edges, friction_model, torsional_friction),  # type: ignore[arg-type]
+        friction=friction,
+        cone_edges=cone_edges,
+        friction_model=friction_model,  # type: ignore[arg-type]
+        torsional_friction=torsional_friction,
         finger=finger,
-        obstacles=obstacles,
+        obstacles=cast(tuple[Plane | Box, ...], obstacles),  # checked as given
         candidates=candidates,
         samples=samples,
+        min_separation=min_separation,
         strategy=strategy,
         attempts=attempts,
         seed=seed,
         time_budget_s=time_budget_s,
-        threads=threads,
-        clock=clock,
     )
+    return run_synthesis(
+        mesh, params, threads=threads, progress=progress, tol=tol, clock=clock, tuning=tuning
+    )
+
+
+def run_synthesis(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: SynthesisParams,
+    *,
+    threads: int = 1,
+    progress: Progress | None = None,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+    clock: Callable[[], float] = time.perf_counter,
+    tuning: SearchTuning = DEFAULT_TUNING,
+) -> SynthesisResult:
+    """:func:`synthesize` of a request described as :class:`planner.SynthesisParams` (what
+    the CLI, the REST service and its workers build); ``threads``, ``progress``, ``tol``,
+    ``clock`` and ``tuning`` as there. Same result, same errors."""
+    a = checked_args(params, threads=threads, clock=clock)
     watch = Stopwatch(progress, a.clock)
     info = as_mesh_info(mesh)
-    sep = separation(min_separation, float(np.linalg.norm(info.extents)))
+    sep = separation(params.min_separation, float(np.linalg.norm(info.extents)))
     warnings = list(info.warnings)
 
     rows = _candidate_rows(info, a)

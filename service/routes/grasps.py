@@ -8,10 +8,12 @@ service's problem+json answers (the exception table of :mod:`service.problems`).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
+from planner import SynthesisParams
 from service import jobs
 from service.deps import ResolverDep, RunnerDep, SettingsDep
 from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
@@ -54,21 +56,20 @@ async def grasps_route(
     empty list and a warning."""
     mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
     job = jobs.grasps_job(body, mesh.id, mesh.payload, settings.plan_threads)
-    notes = _cap_budget(job["synthesis"], settings.deadline_s)
+    job["params"], notes = _cap_budget(job["params"], settings.deadline_s)
     out = dict(await run("grasps", job))
     out["warnings"] = notes + list(out.get("warnings", []))
     return out
 
 
-def _cap_budget(synthesis: dict[str, Any], deadline_s: float) -> list[str]:
-    """Cap ``synthesis["time_budget_s"]`` at :data:`BUDGET_SHARE` of the deadline (in place);
+def _cap_budget(params: SynthesisParams, deadline_s: float) -> tuple[SynthesisParams, list[str]]:
+    """``params`` with ``time_budget_s`` capped at :data:`BUDGET_SHARE` of the deadline, and
     the warning that says so, if it was capped."""
     cap = BUDGET_SHARE * deadline_s
-    if synthesis["time_budget_s"] <= cap:
-        return []
+    if params.time_budget_s <= cap:
+        return params, []
     note = (
-        f"time_budget_s {synthesis['time_budget_s']:g} s is capped at {cap:g} s "
+        f"time_budget_s {params.time_budget_s:g} s is capped at {cap:g} s "
         f"({BUDGET_SHARE:.0%} of the request deadline GRASP_DEADLINE_S = {deadline_s:g} s)"
     )
-    synthesis["time_budget_s"] = cap
-    return [note]
+    return replace(params, time_budget_s=cap), [note]

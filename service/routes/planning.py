@@ -70,12 +70,5 @@ async def force_closure_route(
     margin and a certificate anyone can re-check. The last contact plays the n-th finger
     for the margin and the certificate."""
     mesh = await meshes.resolve(body.mesh)
-    out = await run(
-        "force_closure",
-        {
-            "mesh_id": mesh.id,
-            "mesh": mesh.payload,
-            "request": body.model_dump(exclude={"mesh"}),
-        },
-    )
+    out = await run("force_closure", jobs.force_closure_job(body, mesh.id, mesh.payload))
     return dict(out)

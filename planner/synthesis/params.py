@@ -1,0 +1,63 @@
+"""One description of a synthesis request: :class:`SynthesisParams`.
+
+:func:`planner.synthesis.run_synthesis` takes it (and :func:`planner.synthesize` its fields as
+keyword arguments, built on it); the REST model (``service/models.py``:
+``GraspsRequest.to_params`` / ``from_params``) and the CLI (``service/cli.py``:
+``synthesis_params_from_args``) map to it; the defaults are written here only.
+``tests/test_params.py`` fails when a field is added to one of them and not to the others.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Literal
+
+from planner.closure.contact_model import ContactModel
+from planner.geometry.collision import Box, FingerModel, Plane
+from planner.pipeline.params import describe_finger, describe_obstacle
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisParams:
+    """What to synthesise: every option of :func:`planner.synthesize` (see there for units and
+    meaning; metres, seconds, object frame). Not here: how to run it (``threads``,
+    ``progress``, ``tol``, ``clock``, ``tuning``). Values are checked by the synthesis itself,
+    once."""
+
+    fingers: int = 4
+    count: int = 10
+    friction: float = 0.5
+    cone_edges: int = 8
+    friction_model: Literal["linearized", "coulomb"] = "linearized"  # only linearized is accepted
+    torsional_friction: float = 0.0
+    finger: FingerModel | None = None
+    obstacles: tuple[Plane | Box, ...] = ()
+    candidates: Literal["vertices", "surface"] = "vertices"
+    samples: int = 2000
+    min_separation: float | None = None
+    strategy: Literal["guided", "random"] = "guided"
+    attempts: int | None = None
+    seed: int = 0
+    time_budget_s: float = 10.0
+
+    @property
+    def contact(self) -> ContactModel:
+        """The contact model (unchecked; no frame: the mesh sets it)."""
+        return ContactModel(
+            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
+        )
+
+    def options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`planner.synthesize` (every field)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able dict of every field (for equality in tests and logs)."""
+        out = asdict(self)
+        out["finger"] = None if self.finger is None else describe_finger(self.finger)
+        out["obstacles"] = [describe_obstacle(o) for o in self.obstacles]
+        return out
+
+
+#: the defaults, by field (the faces read theirs from here)
+SYNTHESIS_DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(SynthesisParams)}
