@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 from prometheus_client import (
@@ -14,10 +14,16 @@ from prometheus_client import (
     generate_latest,
 )
 
+from service.store import StoreError
+
 if TYPE_CHECKING:
     from service.cache import MeshCache
     from service.store import MeshStore
     from service.workers import WorkerPool
+
+#: the methods the request counter names; any other is counted as ``other`` (a label per method
+#: a client invents would grow /metrics without bound)
+METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
 
 _LATENCY = (0.005, 0.01, 0.025, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 
@@ -80,6 +86,10 @@ class Metrics:
         self._store_seen = (0, 0, 0)
 
     def request(self, method: str, route: str, status: int, seconds: float) -> None:
+        """Count a request. ``route`` is a route's path template or ``unmatched`` (never the
+        request's path), ``method`` is filed as ``other`` unless it is one of
+        :data:`METHODS`: every label takes a bounded set of values."""
+        method = method if method in METHODS else "other"
         self.requests.labels(method, route, str(status)).inc()
         self.latency.labels(route).observe(seconds)
 
@@ -101,14 +111,15 @@ class Metrics:
         self.cache_bytes.set(cache.nbytes)
         self.cache_items.set(len(cache))
 
-    def store(self, store: MeshStore) -> None:
-        """Gauges from the store's directory (every process sees the same), counters of this
-        process's evictions, quarantines and failed writes."""
+    def store(self, store: MeshStore, usage: Callable[[], tuple[int, int]] | None = None) -> None:
+        """Gauges from the store's directory (every process sees the same; read by ``usage``,
+        default ``store.usage``), counters of this process's evictions, quarantines and failed
+        writes."""
         try:
-            count, nbytes = store.usage()
+            count, nbytes = (usage or store.usage)()
             self.store_meshes.set(count)
             self.store_bytes.set(nbytes)
-        except OSError:
+        except (OSError, StoreError):
             pass  # the store is unavailable: requests say so, the gauges keep their last value
         self.store_max_bytes.set(store.max_bytes)
         now = (store.evictions, store.quarantined, store.write_errors)

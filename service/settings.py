@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+import ipaddress
+import re
 from typing import Annotated, Any
 from urllib.parse import urlsplit
 
@@ -32,6 +34,10 @@ class Settings(BaseSettings):
         Per-request deadline (queueing plus work); beyond it: 504 and the worker is replaced.
     max_body_bytes : int
         Largest request body accepted (counted on the bytes received); beyond it: 413.
+    max_json_bytes : int
+        Largest JSON body accepted (plans, whole grasps, force closure; inline meshes ride in
+        it): decoding JSON takes far more memory than the bytes, so this is smaller than
+        ``max_body_bytes``, which bounds uploaded mesh files; beyond it: 413.
     max_mesh_faces : int
         Largest mesh accepted; beyond it: 413.
     cache_bytes : int
@@ -62,6 +68,23 @@ class Settings(BaseSettings):
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
     store_bytes : int
         Byte bound of the store's mesh files (least recently used meshes are evicted first).
+    header_timeout_s : float
+        Seconds a request's headers may take to arrive (from the connection's opening, or from
+        the first byte of a further request on it); beyond it: 408 and the connection is closed.
+    body_timeout_s : float
+        Seconds a request's body may take to arrive, from its first read; beyond it: 408.
+    allowed_hosts : tuple of str
+        Host names (the ``Host`` header, without its port) requests may use, comma-separated,
+        or ``*`` for any; empty (the default): ``localhost``, ``127.0.0.1``, ``::1`` and
+        ``host`` unless it is 0.0.0.0 or :: (:mod:`service.guard`). Other names: 421.
+    trusted_proxies : tuple of str
+        Addresses or networks (``10.0.0.0/8``) of reverse proxies whose ``X-Forwarded-For``
+        and ``X-Forwarded-Proto`` headers are believed, comma-separated, or ``*``; empty (the
+        default): none, the client is the peer of the connection.
+    docs_url : str
+        The documentation site that the ``/docs`` page links to (``make docs-serve`` serves it
+        at the default, ``http://127.0.0.1:8001/``): an ``http`` or ``https`` URL; empty: no
+        link.
     """
 
     model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore")
@@ -73,6 +96,7 @@ class Settings(BaseSettings):
     queue_size: int = Field(16, ge=0, le=10_000)
     deadline_s: float = Field(30.0, gt=0, le=3600)
     max_body_bytes: int = Field(64 * 1024 * 1024, ge=1024)
+    max_json_bytes: int = Field(16 * 1024 * 1024, ge=1024)
     max_mesh_faces: int = Field(MAX_FACES, ge=4)
     cache_bytes: int = Field(512 * 1024 * 1024, ge=1024 * 1024)
     worker_memory_bytes: int = Field(3 * 1024**3, ge=0)
@@ -114,3 +138,72 @@ class Settings(BaseSettings):
 
     store_dir: str | None = None
     store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)
+    header_timeout_s: float = Field(10.0, gt=0, le=3600)
+    body_timeout_s: float = Field(60.0, gt=0, le=24 * 3600)
+    trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()
+    allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()
+    docs_url: str = "http://127.0.0.1:8001/"
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _hosts(cls, value: Any) -> tuple[str, ...]:
+        """``GRASP_ALLOWED_HOSTS="lab-pc, lab-pc.example.org, 192.168.1.20"``: names or
+        addresses (IPv6 with or without brackets), or ``*``."""
+        items = value.split(",") if isinstance(value, str) else list(value or ())
+        hosts = [str(item).strip().lower() for item in items if str(item).strip()]
+        if "*" in hosts:
+            if len(hosts) > 1:
+                raise ValueError("allowed_hosts: '*' allows every name; give it alone")
+            return ("*",)
+        out = []
+        for host in hosts:
+            name = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+            is_name = re.fullmatch(r"[a-z0-9]([a-z0-9.-]*[a-z0-9])?\.?", name) is not None
+            if not (is_name or _is_ip(name)):
+                raise ValueError(
+                    "allowed_hosts: expected host names or addresses without a port or scheme "
+                    f"(like 'lab-pc' or '192.168.1.20'), or '*'; got {host!r}"
+                )
+            out.append(name.rstrip("."))
+        return tuple(dict.fromkeys(out))
+
+    @field_validator("trusted_proxies", mode="before")
+    @classmethod
+    def _proxies(cls, value: Any) -> tuple[str, ...]:
+        """``GRASP_TRUSTED_PROXIES="127.0.0.1, 10.0.0.0/8"``: addresses or networks, or ``*``."""
+        items = value.split(",") if isinstance(value, str) else list(value or ())
+        proxies = [str(item).strip() for item in items if str(item).strip()]
+        if "*" in proxies:
+            if len(proxies) > 1:
+                raise ValueError("trusted_proxies: '*' trusts every peer; give it alone")
+            return ("*",)
+        for proxy in proxies:
+            try:
+                ipaddress.ip_network(proxy, strict=False)
+            except ValueError:
+                raise ValueError(
+                    "trusted_proxies: expected IP addresses or networks like '127.0.0.1' or "
+                    f"'10.0.0.0/8', or '*'; got {proxy!r}"
+                ) from None
+        return tuple(dict.fromkeys(proxies))
+
+    @field_validator("docs_url")
+    @classmethod
+    def _docs_url(cls, value: str) -> str:
+        """An absolute http(s) URL, or empty for no link."""
+        value = value.strip()
+        parts = urlsplit(value)
+        if value and (parts.scheme.lower() not in ("http", "https") or not parts.hostname):
+            raise ValueError(
+                "docs_url: expected an http or https URL like 'http://127.0.0.1:8001/' or "
+                f"empty (no link); got {value!r}"
+            )
+        return value
+
+
+def _is_ip(text: str) -> bool:
+    try:
+        ipaddress.ip_address(text)
+    except ValueError:
+        return False
+    return True

@@ -314,7 +314,9 @@ def test_the_document_declares_the_bearer_scheme(client: TestClient) -> None:
                 )
                 statuses = set(op["responses"])
                 assert {"401", "429"} <= statuses, (method, path)
-                assert ("403" in statuses) == requires_write(method, path)
+                forbidden = op["responses"].get("403", {}).get("content", {})
+                examples = next(iter(forbidden.values()), {}).get("examples", {})
+                assert ("read-only-token" in examples) == requires_write(method, path)
             else:
                 assert "security" not in op, (method, path)
     assert "### Access" in doc["info"]["description"]
@@ -389,9 +391,9 @@ def test_token_list_and_file(tmp_path: Path) -> None:
     [
         ("short", r"entry 1: a token must be at least 16 characters .* this one has 5"),
         (f"{RW}, x{RW[1:]}!", r"entry 2: a token must be .* and others"),
-        (f"{RW} admin", r"entry 1: expected the scope 'ro' or 'rw'; got 'admin'"),
+        (f"{RW} admin", r"entry 1: expected the scope 'ro' or 'rw' .*; got a value of 5 "),
         (f"{RW} ro a b", r"entry 1: expected 'TOKEN \[ro\|rw\] \[NAME\]'; got 4 fields"),
-        (f"{RW} rw a, {RO} ro a", r"entry 2: the name 'a' is taken"),
+        (f"{RW} rw a, {RO} ro a", r"entry 2: the name is taken by entry 1"),
         (f"{RW} rw a, {RW} ro b", r"entry 2: the same token as an earlier entry"),
         (f"{RW} rw na/me", r"entry 1: a name is 1 to 64 letters"),
         (" , ,", r"lists no token \(unset it to run an open service\)"),
@@ -410,7 +412,7 @@ def test_bad_token_settings_name_the_entry_and_never_the_token(value: str, messa
 def test_a_bad_token_file_line_is_named(tmp_path: Path) -> None:
     f = tmp_path / "tokens"
     f.write_text(f"{RW}\n# comment\n{RO} r0\n")
-    with pytest.raises(AccessConfigError, match=r"GRASP_API_TOKENS line 3: .* got 'r0'$"):
+    with pytest.raises(AccessConfigError, match=r"GRASP_API_TOKENS line 3: .* got a value of 2 "):
         read_tokens(str(f))
     f.write_text("# nothing yet\n")
     with pytest.raises(AccessConfigError, match=rf"the file {f} lists no token"):
@@ -790,7 +792,7 @@ def _half_sent(port: int, token: str) -> socket.socket:
     """A connection whose upload is in flight: headers and part of the body sent."""
     s = socket.create_connection(("127.0.0.1", port), timeout=30)
     s.sendall(
-        b"POST /v1/meshes HTTP/1.1\r\nhost: x\r\ncontent-type: model/obj\r\n"
+        b"POST /v1/meshes HTTP/1.1\r\nhost: 127.0.0.1\r\ncontent-type: model/obj\r\n"
         + f"authorization: Bearer {token}\r\ncontent-length: 100000\r\n\r\nv 0 0 0\n".encode()
     )
     return s

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -546,13 +544,12 @@ def test_surface_candidates(torus: MeshInfo) -> None:
         np.testing.assert_allclose(g.normals, torus.mesh.face_normals[faces[g.candidates]])
 
 
-def test_the_readme_example_runs() -> None:
-    """The README's synthesis example, run as it is written, does what its comments say."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme[readme.index("## Synthesising whole grasps") :]
-    code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code is not None
-    lines = code.group(1).splitlines()
+def test_the_docs_example_runs() -> None:
+    """The synthesis page's example (docs/synthesis.md), run as it is written, does what its
+    comments say."""
+    from doc_pages import DOCS, python_block
+
+    lines = python_block(DOCS / "synthesis.md", "synthesize(").splitlines()
     # the expression statements whose value the comments state become assertions
     source = "\n".join(lines).replace(
         "torque_scale=result.torque_scale).valid     # True",
@@ -562,7 +559,7 @@ def test_the_readme_example_runs() -> None:
         "verify_certificate(g.certificate", "_valid = verify_certificate(g.certificate"
     )
     scope: dict[str, Any] = {}
-    exec(compile(source, "README.md", "exec"), scope)
+    exec(compile(source, "synthesis.md", "exec"), scope)
     assert len(scope["result"].grasps) == 10
     assert scope["_valid"] is True
 
@@ -724,16 +721,14 @@ def test_a_search_with_nothing_left_says_so(loaf: MeshInfo, strategy: str) -> No
     assert {tuple(sorted(g.candidates.tolist())) for g in r.grasps} == truth
 
 
-def test_the_readme_params_example_runs() -> None:
-    """The README's SynthesisParams example, after the synthesis example it continues: the
-    object form and the keyword form find the same grasps."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme[readme.index("## Synthesising whole grasps") :]
-    first, second = re.findall(r"```python\n(.*?)```", section, re.S)[:2]
-    assert "run_synthesis(" in second
+def test_the_docs_params_example_runs() -> None:
+    """The synthesis page's SynthesisParams example finds what the keyword call with the same
+    fields finds."""
+    from doc_pages import DOCS, python_block
+
+    code = python_block(DOCS / "synthesis.md", "run_synthesis(")
     scope: dict[str, Any] = {}
-    exec(compile(first, "README.md", "exec"), scope)
-    *body, last = second.rstrip().splitlines()
-    exec(compile("\n".join(body), "README.md", "exec"), scope)
-    assert eval(last.split("#")[0], scope) is True
-    assert len(scope["same"].grasps) > 0
+    exec(compile(code, "synthesis.md", "exec"), scope)
+    keywords = synthesize(scope["mesh"], **scope["params"].options())
+    assert [g.epsilon for g in scope["same"].grasps] == [g.epsilon for g in keywords.grasps]
+    assert scope["same"].grasps

@@ -40,7 +40,7 @@ location completes force closure).
    move each in turn (once more than ``count`` are held, only those among the best ``count``
    keep climbing); a finished, dropped or outranked one makes room for the next start.
 
-What each part is worth is measured by ``bench/synthesis.py`` (README).
+What each part is worth is measured by ``bench/synthesis.py`` (docs/benchmarks/synthesis.md).
 
 What ends a search
 ------------------
