@@ -11,6 +11,7 @@ mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
+from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
@@ -27,10 +28,17 @@ from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.pipeline.export import export_heatmap
-from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp
-from planner.pipeline.params import PlanParams
+from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluation
+from planner.pipeline.params import EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
-from planner.pipeline.synthesis import SynthesisResult, SynthesizedGrasp, synthesize
+from planner.synthesis import (
+    SearchTuning,
+    SynthesisParams,
+    SynthesisResult,
+    SynthesizedGrasp,
+    run_synthesis,
+    synthesize,
+)
 
 __all__ = [
     "DEFAULT_TOLERANCES",
@@ -38,11 +46,13 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "ContactModel",
     "CoulombCertificate",
     "CoulombCheck",
     "DecidedBy",
     "DegenerateContactsError",
     "Epsilon",
+    "EvaluationParams",
     "FingerModel",
     "FixedContact",
     "Grasp",
@@ -55,7 +65,9 @@ __all__ = [
     "PlanResult",
     "Plane",
     "PlannerError",
+    "SearchTuning",
     "SolverError",
+    "SynthesisParams",
     "SynthesisResult",
     "SynthesizedGrasp",
     "Tolerances",
@@ -66,7 +78,9 @@ __all__ = [
     "mesh_from_arrays",
     "nth_finger",
     "plan",
+    "run_evaluation",
     "run_plan",
+    "run_synthesis",
     "snap_contacts",
     "synthesize",
     "verify_certificate",

@@ -474,7 +474,7 @@ def test_the_grasps_document_is_synthesize_s_arguments(demo) -> None:  # type: i
     _, _, extra = demo
     options: dict[str, Any] = {"fingers": 3, "count": 2, "seed": 4, "samples": 50, **extra}
     call = grasps_call("demo", options)  # type: ignore[arg-type]
-    kwargs = GraspsRequest.model_validate(call.json).to_kwargs()
+    kwargs = GraspsRequest.model_validate(call.json).to_params().options()
     expected = {**client_module.SYNTHESIS_DEFAULTS, **options}
     assert kwargs.keys() == expected.keys()
     for name, value in expected.items():

@@ -101,6 +101,16 @@ def test_the_engine_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     assert eval(compile(ast.Expression(last.value), "engine.md", "eval"), ns) is True
 
 
+def test_the_contact_model_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ContactModel example gives the engine example's verdicts and margins."""
+    engine = python_block(DOCS / "library" / "engine.md", "nth_finger(")
+    code = python_block(DOCS / "library" / "engine.md", "nth_finger_of(")
+    by_keywords = _run(engine, tmp_path, monkeypatch, "engine.md")["res"]
+    by_model = _run(code, tmp_path, monkeypatch, "engine.md")["res"]
+    assert np.array_equal(by_model.feasible, by_keywords.feasible)
+    assert np.array_equal(by_model.margin, by_keywords.margin)
+
+
 def test_the_batch_example_from_python(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     code = python_block(DOCS / "batch.md", "run_batch(")
     ns = _run(code, tmp_path, monkeypatch, "batch.md")

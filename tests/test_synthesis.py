@@ -1,4 +1,4 @@
-"""Whole-grasp synthesis (planner.pipeline.synthesis): every returned grasp re-checked by
+"""Whole-grasp synthesis (planner.synthesis): every returned grasp re-checked by
 methods that share nothing with the search (the classic hull test, the LP oracle, a fresh hull, the
 certificate checker, the collision checker), diversity, determinism, invariance, the seeded
 comparison of the two strategies on one budget, and the bad-input catalogue."""
@@ -22,7 +22,7 @@ from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.collision import Box, FingerModel, Plane, check_fingers
 from planner.geometry.mesh import MeshInfo, mesh_from_arrays
 from planner.geometry.objects import box602, torus1225
-from planner.pipeline.synthesis import SynthesisResult, grasp_distance, synthesize
+from planner.synthesis import SynthesisResult, grasp_distance, synthesize
 
 MU, M = 0.5, 6
 FINGER = FingerModel(radius=0.004, length=0.03, clearance=0.001)
@@ -719,3 +719,16 @@ def test_a_search_with_nothing_left_says_so(loaf: MeshInfo, strategy: str) -> No
             truth.add(tuple(sorted(idx)))
     assert 0 < len(truth) < 100
     assert {tuple(sorted(g.candidates.tolist())) for g in r.grasps} == truth
+
+
+def test_the_docs_params_example_runs() -> None:
+    """The synthesis page's SynthesisParams example finds what the keyword call with the same
+    fields finds."""
+    from doc_pages import DOCS, python_block
+
+    code = python_block(DOCS / "synthesis.md", "run_synthesis(")
+    scope: dict[str, Any] = {}
+    exec(compile(code, "synthesis.md", "exec"), scope)
+    keywords = synthesize(scope["mesh"], **scope["params"].options())
+    assert [g.epsilon for g in scope["same"].grasps] == [g.epsilon for g in keywords.grasps]
+    assert scope["same"].grasps

@@ -18,13 +18,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import trimesh
 
 from planner._types import FloatArray
 from planner.closure.certificates import Certificate
+from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import (
     CoulombCertificate,
     certificate_from_dict,
@@ -42,7 +43,7 @@ from planner.closure.quality import (
 )
 from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
-from planner.errors import DegenerateContactsError
+from planner.errors import DegenerateContactsError, InputError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.limits import (
@@ -50,8 +51,8 @@ from planner.limits import (
     FRICTION,
     FRICTION_MODELS,
 )
+from planner.pipeline.params import EvaluationParams
 from planner.validation import (
-    Physics,
     bounded_float,
     bounded_int,
     checked_torsional_friction,
@@ -163,7 +164,9 @@ def evaluate_grasp(
     torsional_friction: float = 0.0,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> GraspEvaluation:
-    """Evaluate a grasp of k >= 2 contacts on ``mesh`` (see the module docstring).
+    """Evaluate a grasp of k >= 2 contacts on ``mesh`` (see the module docstring). The keyword
+    form of :func:`run_evaluation`: the options are the fields of
+    :class:`planner.EvaluationParams`.
 
     Parameters
     ----------
@@ -186,21 +189,45 @@ def evaluate_grasp(
     InputError
         Naming the field (``contacts``, ``contacts[i]``, ``friction``, ``cone_edges``, ...).
     """
+    params = EvaluationParams(
+        contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
+        friction=friction,
+        cone_edges=cone_edges,
+        snap_tolerance=snap_tolerance,
+        friction_model=friction_model,  # type: ignore[arg-type]
+        torsional_friction=torsional_friction,
+    )
+    return run_evaluation(mesh, params, tol=tol)
+
+
+def run_evaluation(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: EvaluationParams,
+    *,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> GraspEvaluation:
+    """:func:`evaluate_grasp` of a request described as :class:`planner.EvaluationParams`
+    (what the REST service and its workers build); same result, same errors."""
+    if not isinstance(params, EvaluationParams):
+        raise InputError(
+            "params", f"expected a planner.EvaluationParams; got {type(params).__name__}"
+        )
     info = as_mesh_info(mesh)
-    model = choice(friction_model, "friction_model", FRICTION_MODELS)
-    gamma = checked_torsional_friction(torsional_friction)
-    snapped = snap_contacts(info, contacts, tolerance=snap_tolerance, min_contacts=2)
+    model = choice(params.friction_model, "friction_model", FRICTION_MODELS)
+    gamma = checked_torsional_friction(params.torsional_friction)
+    snapped = snap_contacts(info, params.contacts, tolerance=params.snap_tolerance, min_contacts=2)
     pts = np.array([c.position for c in snapped])
     nrm = np.array([c.normal for c in snapped])
     # the physics checked once here (in ferrari_canny's order; the centre and the torque scale
     # are the mesh's, checked when it was made), then the trusted cores
-    mu = bounded_float(friction, "friction", FRICTION)
-    m = bounded_int(cone_edges, "cone_edges", CONE_EDGES)
+    mu = bounded_float(params.friction, "friction", FRICTION)
+    m = bounded_int(params.cone_edges, "cone_edges", CONE_EDGES)
     center, rho = info.center_of_mass, info.torque_scale
+    contact = ContactModel(mu, m, model, gamma, center, rho)  # type: ignore[arg-type]
     if model == "coulomb":
-        return _coulomb(snapped, pts, nrm, mu, m, gamma, center, rho, tol)
+        return _coulomb(snapped, pts, nrm, contact, tol)
     unit = normalised_rows(nrm)
-    eps = epsilon_of_contacts(pts, unit, Physics(mu, m, center, rho, gamma))
+    eps = epsilon_of_contacts(pts, unit, contact)
     value = eps.value
     if len(pts) >= 3:
         query = NthFingerQuery.of(
@@ -211,7 +238,7 @@ def evaluate_grasp(
             center,
             rho,
             0,
-            NthFingerOptions(mu, m, gamma=gamma),
+            NthFingerOptions(ContactModel(mu, m, torsional_friction=gamma)),
         )
         try:
             res = decide(query)
@@ -247,15 +274,13 @@ def _coulomb(
     snapped: tuple[FixedContact, ...],
     pts: FloatArray,
     nrm: FloatArray,
-    mu: float,
-    m: int,
-    gamma: float,
-    center: FloatArray,
-    rho: float,
+    contact: ContactModel,
     tol: Tolerances,
 ) -> GraspEvaluation:
     """The whole grasp under the true friction law: one conic program, its certificate checked,
-    and the epsilon interval (arguments checked by :func:`evaluate_grasp`)."""
+    and the epsilon interval (``contact`` checked by :func:`evaluate_grasp`, in its frame)."""
+    mu, m, gamma = contact.friction, contact.cone_edges, contact.torsional_friction
+    center, rho = contact.frame
     soft = gamma > 0
     basis = contact_basis(pts, nrm, center, rho, soft)
     t, forces = coulomb_margins(basis[:-1], basis[-1:], mu, gamma / rho)

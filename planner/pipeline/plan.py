@@ -34,7 +34,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import trimesh
@@ -44,6 +44,7 @@ from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.closure.bracket import coulomb_min_friction_of
 from planner.closure.certificates import Certificate
+from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import CoulombCertificate, certificate_from_dict
 from planner.closure.exact import min_friction as _min_friction
 from planner.closure.nth_finger import (
@@ -54,7 +55,6 @@ from planner.closure.nth_finger import (
 )
 from planner.closure.prism import prism_min_friction
 from planner.closure.quality import coulomb_wrench_sets, grasp_epsilons
-from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.geometry.collision import (
@@ -361,6 +361,9 @@ def plan(
 ) -> PlanResult:
     """Where can the n-th finger go? Ranked, collision-checked locations (see the module doc).
 
+    The keyword form of :func:`run_plan`: ``contacts`` and the options are the fields of
+    :class:`planner.PlanParams`.
+
     Parameters
     ----------
     mesh : MeshInfo or trimesh.Trimesh
@@ -413,61 +416,25 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
-    clock = Stopwatch(progress)
-    info = as_mesh_info(mesh)
-    clock.stage("mesh")
-    req = _checked_options(candidates, samples, top_k, rank_by, seed, threads, finger, obstacles)
-    warnings = list(info.warnings)
-    fixed = _snap_stage(info, contacts, snap_tolerance, warnings)
-    fp = np.array([c.position for c in fixed])
-    fn = np.array([c.normal for c in fixed])
-    clock.stage("snap")
-    cand = _candidate_stage(info, fp, req, warnings)
-    clock.stage("candidates")
-    engine = (friction, cone_edges, method, bases, selection, friction_model, torsional_friction)
-    fc, closure = _closure_stage(info, fp, fn, cand, engine, req.seed, tol)
-    warnings += closure.warnings
-    clock.stage("force_closure")
-    col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
-    clock.stage("collisions")
-    top, eps, eps_up, n_hulls = _ranking_stage(
-        fp, fn, fc, cand, col, closure.margin, req, warnings, tol
+    params = PlanParams(
+        contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
+        friction=friction,
+        cone_edges=cone_edges,
+        method=method,
+        bases=bases,
+        selection=selection,
+        candidates=candidates,
+        samples=samples,
+        seed=seed,
+        finger=finger,
+        obstacles=cast(tuple[Plane | Box, ...], obstacles),  # checked as given
+        top_k=top_k,
+        rank_by=rank_by,
+        snap_tolerance=snap_tolerance,
+        friction_model=friction_model,
+        torsional_friction=torsional_friction,
     )
-    clock.stage("ranking")
-    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol)
-    if any(not math.isfinite(g.epsilon) for g in grasps):
-        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
-    clock.stage("details")
-    clock.finish()
-    return PlanResult(
-        fixed_contacts=fixed,
-        fixed_force_closure=fc.fixed_force_closure,
-        candidates_tested=len(cand.t_idx),
-        feasible_count=len(col.feas),
-        collision_free_count=len(col.pool) if col.checked else None,
-        feasible=cand.ids[col.feas],
-        grasps=tuple(grasps),
-        center_of_mass=readonly(info.center_of_mass),
-        torque_scale=float(info.torque_scale),
-        friction=fc.friction,
-        cone_edges=fc.cone_edges,
-        method=fc.method,
-        rank_by=req.rank_by,
-        candidate_source=req.source,
-        candidate_ids=cand.ids,
-        candidate_points=cand.pts,
-        candidate_normals=cand.nrm,
-        tested=cand.tested,
-        feasible_mask=closure.feasible_mask,
-        margin=closure.margin,
-        collision_free=col.collision_free,
-        epsilon_hulls=n_hulls,
-        timings_ms=MappingProxyType(clock.times),
-        warnings=tuple(warnings),
-        friction_model=fc.friction_model,
-        torsional_friction=fc.torsional_friction,
-        n_conic=fc.n_conic,
-    )
+    return run_plan(mesh, params, threads=threads, progress=progress, tol=tol)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -600,25 +567,18 @@ def _closure_stage(
     fp: FloatArray,
     fn: FloatArray,
     cand: _Candidates,
+    contact: ContactModel,
     engine: tuple[Any, ...],
     seed: int,
     tol: Tolerances,
 ) -> tuple[NthFingerResult, _Closure]:
     """nth_finger on the tested candidates (its field ``fixed_points`` is the plan's
-    ``contacts``); ``engine``: friction, cone_edges, method, bases, selection, friction_model,
-    torsional_friction, unchecked: checked here, once (:func:`checked_options`, nth_finger's own
+    ``contacts``); ``contact`` (the contact model, no frame) and ``engine`` (method, bases,
+    selection), unchecked: checked here, once (:func:`checked_options`, nth_finger's own
     checks), and the arrays, already checked (snapped contacts, the mesh's candidates, centre
     and torque scale), go to nth_finger's trusted core."""
-    friction, cone_edges, method, bases, selection, friction_model, torsional_friction = engine
-    opts = checked_options(
-        friction,
-        cone_edges,
-        method,
-        bases,
-        selection,
-        friction_model=friction_model,
-        torsional_friction=torsional_friction,
-    )
+    method, bases, selection = engine
+    opts = checked_options(contact, method=method, bases=bases, selection=selection)
     t_idx = cand.t_idx
     query = NthFingerQuery.of(
         fp,
@@ -726,9 +686,7 @@ def _ranking_stage(
     elif fc.fixed_wrenches is not None:
         fixed_w = fc.fixed_wrenches
     else:
-        fixed_w = primitive_wrenches(
-            fp, fn, fc.friction, fc.cone_edges, fc.center, fc.torque_scale, gamma
-        ).reshape(-1, 6)
+        fixed_w = fc.contact.wrenches(fp, fn).reshape(-1, 6)
     if not len(pool):
         return np.zeros(0, dtype=np.intp), np.zeros(0), None, 0
     if coulomb:
@@ -742,15 +700,7 @@ def _ranking_stage(
             fc.torque_scale,
         )
     else:
-        cand_w = primitive_wrenches(
-            cand.pts[pool],
-            cand.nrm[pool],
-            fc.friction,
-            fc.cone_edges,
-            fc.center,
-            fc.torque_scale,
-            gamma,
-        )
+        cand_w = fc.contact.wrenches(cand.pts[pool], cand.nrm[pool])
     cone_facets = (
         fc.fixed_cone.facets if fc.fixed_cone is not None and not coulomb else np.zeros((0, 6))
     )
@@ -869,11 +819,63 @@ def run_plan(
 ) -> PlanResult:
     """:func:`plan` of a request described as :class:`planner.PlanParams` (what the CLI, the
     REST service and its workers build); same result, same errors."""
-    return plan(
-        mesh,
-        list(params.contacts),
-        **params.options(),
-        threads=threads,
-        progress=progress,
-        tol=tol,
+    if not isinstance(params, PlanParams):
+        raise InputError("params", f"expected a planner.PlanParams; got {type(params).__name__}")
+    clock = Stopwatch(progress)
+    info = as_mesh_info(mesh)
+    clock.stage("mesh")
+    p = params
+    req = _checked_options(
+        p.candidates, p.samples, p.top_k, p.rank_by, p.seed, threads, p.finger, p.obstacles
+    )
+    warnings = list(info.warnings)
+    fixed = _snap_stage(info, p.contacts, p.snap_tolerance, warnings)
+    fp = np.array([c.position for c in fixed])
+    fn = np.array([c.normal for c in fixed])
+    clock.stage("snap")
+    cand = _candidate_stage(info, fp, req, warnings)
+    clock.stage("candidates")
+    engine = (p.method, p.bases, p.selection)
+    fc, closure = _closure_stage(info, fp, fn, cand, p.contact, engine, req.seed, tol)
+    warnings += closure.warnings
+    clock.stage("force_closure")
+    col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
+    clock.stage("collisions")
+    top, eps, eps_up, n_hulls = _ranking_stage(
+        fp, fn, fc, cand, col, closure.margin, req, warnings, tol
+    )
+    clock.stage("ranking")
+    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol)
+    if any(not math.isfinite(g.epsilon) for g in grasps):
+        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
+    clock.stage("details")
+    clock.finish()
+    return PlanResult(
+        fixed_contacts=fixed,
+        fixed_force_closure=fc.fixed_force_closure,
+        candidates_tested=len(cand.t_idx),
+        feasible_count=len(col.feas),
+        collision_free_count=len(col.pool) if col.checked else None,
+        feasible=cand.ids[col.feas],
+        grasps=tuple(grasps),
+        center_of_mass=readonly(info.center_of_mass),
+        torque_scale=float(info.torque_scale),
+        friction=fc.friction,
+        cone_edges=fc.cone_edges,
+        method=fc.method,
+        rank_by=req.rank_by,
+        candidate_source=req.source,
+        candidate_ids=cand.ids,
+        candidate_points=cand.pts,
+        candidate_normals=cand.nrm,
+        tested=cand.tested,
+        feasible_mask=closure.feasible_mask,
+        margin=closure.margin,
+        collision_free=col.collision_free,
+        epsilon_hulls=n_hulls,
+        timings_ms=MappingProxyType(clock.times),
+        warnings=tuple(warnings),
+        friction_model=fc.friction_model,
+        torsional_friction=fc.torsional_friction,
+        n_conic=fc.n_conic,
     )
