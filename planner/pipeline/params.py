@@ -12,7 +12,8 @@ field is added to one of them and not to the others.
 
 from __future__ import annotations
 
-from dataclasses import MISSING, asdict, dataclass, fields
+from collections.abc import Callable
+from dataclasses import MISSING, Field, asdict, dataclass, fields
 from typing import Any, Literal
 
 from planner.closure.contact_model import ContactModel
@@ -20,8 +21,43 @@ from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact
 
 
+class RequestParams:
+    """What :class:`PlanParams`, :class:`EvaluationParams` and
+    :class:`planner.synthesis.SynthesisParams` share (each a frozen dataclass with the four
+    friction fields): their contact model, the keyword arguments of their function and a
+    JSON-able description."""
+
+    friction: float
+    cone_edges: int
+    friction_model: Literal["linearized", "coulomb"]
+    torsional_friction: float
+
+    @property
+    def contact(self) -> ContactModel:
+        """The contact model (unchecked; no frame: the mesh sets it)."""
+        return ContactModel(
+            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
+        )
+
+    def options(self) -> dict[str, Any]:
+        """The keyword arguments of the request's function (every field but ``contacts``)."""
+        return {f.name: getattr(self, f.name) for f in _fields(self) if f.name != "contacts"}
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able dict of every field (for equality in tests and logs)."""
+        out = asdict(self)  # type: ignore[call-overload]
+        for f in _fields(self):
+            if f.name in _DESCRIBE:
+                out[f.name] = _DESCRIBE[f.name](getattr(self, f.name))
+        return out
+
+
+def _fields(params: RequestParams) -> tuple[Field[Any], ...]:
+    return fields(params)  # type: ignore[arg-type]
+
+
 @dataclass(frozen=True, eq=False)
-class PlanParams:
+class PlanParams(RequestParams):
     """What to plan: the fixed contacts and every option of :func:`planner.plan` (see there for
     units and meaning; metres, object frame). Not here: how to run it (``threads``,
     ``progress``, ``tol``) and what to output (the faces' options). Values are checked by the
@@ -44,28 +80,9 @@ class PlanParams:
     friction_model: Literal["linearized", "coulomb"] = "linearized"
     torsional_friction: float = 0.0
 
-    @property
-    def contact(self) -> ContactModel:
-        """The contact model (unchecked; no frame: the mesh sets it)."""
-        return ContactModel(
-            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
-        )
-
-    def options(self) -> dict[str, Any]:
-        """The keyword arguments of :func:`planner.plan` (every field but ``contacts``)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "contacts"}
-
-    def describe(self) -> dict[str, Any]:
-        """A JSON-able dict of every field (for equality in tests and logs)."""
-        out = asdict(self)
-        out["contacts"] = [describe_contact(c) for c in self.contacts]
-        out["finger"] = None if self.finger is None else describe_finger(self.finger)
-        out["obstacles"] = [describe_obstacle(o) for o in self.obstacles]
-        return out
-
 
 @dataclass(frozen=True, eq=False)
-class EvaluationParams:
+class EvaluationParams(RequestParams):
     """What to evaluate: the whole grasp's contacts and every option of
     :func:`planner.evaluate_grasp` (see there; metres, object frame). Not here: ``tol``.
     Values are checked by the evaluation itself, once."""
@@ -76,23 +93,6 @@ class EvaluationParams:
     snap_tolerance: float | None = None
     friction_model: Literal["linearized", "coulomb"] = "linearized"
     torsional_friction: float = 0.0
-
-    @property
-    def contact(self) -> ContactModel:
-        """The contact model (unchecked; no frame: the mesh sets it)."""
-        return ContactModel(
-            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
-        )
-
-    def options(self) -> dict[str, Any]:
-        """The keyword arguments of :func:`planner.evaluate_grasp` (all but ``contacts``)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "contacts"}
-
-    def describe(self) -> dict[str, Any]:
-        """A JSON-able dict of every field (for equality in tests and logs)."""
-        out = asdict(self)
-        out["contacts"] = [describe_contact(c) for c in self.contacts]
-        return out
 
 
 #: the defaults, by field (the faces read theirs from here)
@@ -132,3 +132,11 @@ def describe_obstacle(o: Plane | Box) -> dict[str, Any]:
     if isinstance(o, Plane):
         return {"type": "plane", "point": o.point.tolist(), "normal": o.normal.tolist()}
     return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}
+
+
+#: how :meth:`RequestParams.describe` turns the fields that are objects into JSON
+_DESCRIBE: dict[str, Callable[[Any], Any]] = {
+    "contacts": lambda contacts: [describe_contact(c) for c in contacts],
+    "finger": lambda finger: None if finger is None else describe_finger(finger),
+    "obstacles": lambda obstacles: [describe_obstacle(o) for o in obstacles],
+}

@@ -9,16 +9,15 @@ keyword arguments, built on it); the REST model (``service/models.py``:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
-from planner.closure.contact_model import ContactModel
 from planner.geometry.collision import Box, FingerModel, Plane
-from planner.pipeline.params import describe_finger, describe_obstacle
+from planner.pipeline.params import RequestParams
 
 
 @dataclass(frozen=True, eq=False)
-class SynthesisParams:
+class SynthesisParams(RequestParams):
     """What to synthesise: every option of :func:`planner.synthesize` (see there for units and
     meaning; metres, seconds, object frame). Not here: how to run it (``threads``,
     ``progress``, ``tol``, ``clock``, ``tuning``). Values are checked by the synthesis itself,
@@ -39,24 +38,6 @@ class SynthesisParams:
     attempts: int | None = None
     seed: int = 0
     time_budget_s: float = 10.0
-
-    @property
-    def contact(self) -> ContactModel:
-        """The contact model (unchecked; no frame: the mesh sets it)."""
-        return ContactModel(
-            self.friction, self.cone_edges, self.friction_model, self.torsional_friction
-        )
-
-    def options(self) -> dict[str, Any]:
-        """The keyword arguments of :func:`planner.synthesize` (every field)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    def describe(self) -> dict[str, Any]:
-        """A JSON-able dict of every field (for equality in tests and logs)."""
-        out = asdict(self)
-        out["finger"] = None if self.finger is None else describe_finger(self.finger)
-        out["obstacles"] = [describe_obstacle(o) for o in self.obstacles]
-        return out
 
 
 #: the defaults, by field (the faces read theirs from here)
