@@ -474,10 +474,15 @@ class WorkerPool:
         if self._closed:  # shutting down: no new process (it would outlive the pool)
             return old
         new = _Worker(self._ctx, self.memory_bytes, self.job_table, self.niceness)
-        with self._lock:
-            self._workers = [new if w is old else w for w in self._workers]
-            self.replaced += 1
-        return new
+        with self._lock:  # close() sets _closed, then takes the workers under this lock
+            if not self._closed:
+                self._workers = [new if w is old else w for w in self._workers]
+                self.replaced += 1
+                return new
+        # close() ran while the new process started: it did not see it, so it goes here (left
+        # alive, it would take the job being retried and hold the exit of the process)
+        new.kill()
+        return old
 
     def _give_back(self, worker: _Worker, owner: str | None = None) -> None:
         def put() -> None:

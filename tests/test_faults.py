@@ -216,3 +216,46 @@ def test_a_worker_killed_by_two_threads_at_once_closes_its_pipe_once() -> None:
         t.join(timeout=30)
     assert pipe.closes == 1 and pipe.closed
     assert not worker.process.is_alive()
+
+
+def test_a_worker_started_while_the_pool_closes_is_not_left_running(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A replacement that starts while close() runs (a worker died just before a Ctrl-C) is
+    killed, not left alive outside the pool (where it took the retried job and held the
+    batch process's exit, 60 s past its SIGINT under load). The replacement's start is held
+    on an event until close() has returned."""
+    import asyncio
+    import threading
+
+    import service.workers as workers
+
+    started = threading.Event()
+    go = threading.Event()
+    made: list[workers._Worker] = []
+
+    class HeldWorker(workers._Worker):
+        def __init__(self, *args: object) -> None:
+            super().__init__(*args)  # type: ignore[arg-type]
+            made.append(self)
+            started.set()
+            assert go.wait(30)
+
+    async def scenario() -> tuple[object, object]:
+        pool = workers.WorkerPool(1, queue_size=0, memory_bytes=0)
+        await pool.start()
+        (old,) = pool._workers
+        monkeypatch.setattr(workers, "_Worker", HeldWorker)
+        got: list[object] = []
+        t = threading.Thread(target=lambda: got.append(pool._replace(old)))
+        t.start()
+        assert await asyncio.to_thread(started.wait, 30)
+        await pool.close()
+        go.set()
+        await asyncio.to_thread(t.join, 30)
+        return old, got[0]
+
+    old, got = asyncio.run(scenario())
+    assert got is old  # no new worker handed out by a closed pool
+    (new,) = made
+    assert not new.process.is_alive()
