@@ -182,15 +182,18 @@ class _Worker:
     def pid(self) -> int | None:
         return self.process.pid
 
-    def kill(self) -> None:
+    def kill(self, close_pipe: bool = True) -> None:
+        """Kill the process; close the pipe too unless a job's thread may be polling it (that
+        thread sees the process die, and closes the pipe itself)."""
         try:
             self.process.kill()
         except (OSError, ValueError):
             pass
         self.process.join(timeout=5)
-        with self._closing:
-            if not self.conn.closed:
-                self.conn.close()
+        if close_pipe:
+            with self._closing:
+                if not self.conn.closed:
+                    self.conn.close()
 
 
 class WorkerPool:
@@ -273,8 +276,12 @@ class WorkerPool:
     async def close(self) -> None:
         """Stop every worker (in-flight jobs are abandoned; drain requests first)."""
         self._closed = True
+        idle: list[_Worker] = []
+        while self._idle is not None and not self._idle.empty():
+            idle.append(self._idle.get_nowait())
         if self._held is not None:
             self._held[2].cancel()
+            idle.append(self._held[0])
             self._held = None
         for waiter in self._waiters:
             if not waiter.future.done():
@@ -289,8 +296,11 @@ class WorkerPool:
                 pass
         for w in workers:
             w.process.join(timeout=2)
-            if w.process.is_alive():
-                w.kill()
+            # a busy worker's pipe is its job thread's: closed here, under that thread's poll,
+            # its number could be taken by the next file opened and the poll never wake (a
+            # Ctrl-C'd batch then waited at exit for the thread); the thread sees the process
+            # die and closes the pipe itself
+            w.kill(close_pipe=any(w is i for i in idle))
         self._threads.shutdown(wait=False, cancel_futures=True)
 
     # -- state --------------------------------------------------------------------------------

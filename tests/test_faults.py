@@ -259,3 +259,42 @@ def test_a_worker_started_while_the_pool_closes_is_not_left_running(
     assert got is old  # no new worker handed out by a closed pool
     (new,) = made
     assert not new.process.is_alive()
+
+
+def test_close_leaves_a_busy_workers_pipe_to_its_job_thread() -> None:
+    """close() kills a worker in the middle of a job (held at a gate) but does not close its
+    pipe under the job's thread, which is polling it: closed there, the pipe's number could be
+    taken by the next file opened and the poll never wake (a Ctrl-C'd batch run then waited at
+    exit). The job's thread sees the worker die, closes the pipe itself, and the job ends
+    WorkerDied."""
+    import asyncio
+    import threading
+
+    from service.workers import WorkerDied, WorkerPool
+
+    closed_by: list[str] = []
+
+    async def scenario() -> BaseException | None:
+        pool = WorkerPool(1, queue_size=0, memory_bytes=0, job_table=TABLE)
+        await pool.start()
+        (worker,) = pool._workers
+        real_close = worker.conn.close
+
+        def close() -> None:
+            closed_by.append(threading.current_thread().name)
+            real_close()
+
+        worker.conn.close = close  # type: ignore[method-assign]
+        with Gate("close-busy") as gate:
+            job = asyncio.ensure_future(pool.run("block", {"gate": gate.name}, 60.0))
+            await asyncio.to_thread(gate.wait_arrived)
+            await pool.close()
+            try:
+                await asyncio.wait_for(job, 30)
+            except BaseException as exc:
+                return exc
+        return None
+
+    outcome = asyncio.run(scenario())
+    assert isinstance(outcome, WorkerDied), outcome
+    assert len(closed_by) == 1 and closed_by[0].startswith("pool-io"), closed_by
