@@ -10,7 +10,8 @@ its problem+json document), and ``DIR/results.parquet`` gets one row per job for
 * Resumable: a job whose result file exists (same content hash of mesh and options) is not run
   again, unless that result is a failure that may pass on another try (a 5xx, an unknown or
   damaged stored mesh) or ``retry_failed`` is set.
-* A failing job is recorded with its problem and the others go on; Ctrl-C stops the run,
+* A failing job is recorded with its problem and the others go on; Ctrl-C (or SIGTERM, from
+  the command) stops the run,
   leaves only whole files (results are written to a temporary name, then renamed), writes
   ``results.parquet`` for what is done and raises :class:`BatchInterrupted`.
 * Progress (jobs done, rate, ETA) on stderr unless ``quiet``.
@@ -31,11 +32,14 @@ import json
 import math
 import os
 import secrets
+import signal
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
 from typing import IO, Any
 
 from planner.errors import InputError
@@ -626,29 +630,63 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=cli)
 
 
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c() -> Iterator[list[int]]:
+    """SIGTERM (a scheduler's time limit, ``kill``, ``docker stop``) stops the run the way Ctrl-C
+    does: results so far and ``results.parquet`` written, only whole files left. Yields a list
+    that holds the signal once it came.
+
+    The handler hands the signal to the current SIGINT handler: inside the local engine's event
+    loop that is asyncio's, which cancels the run's task at the next turn of the loop (not in
+    the middle of a result being recorded); elsewhere Python's, which raises
+    ``KeyboardInterrupt``. Where SIGINT is ignored (a background job of a shell without job
+    control) it raises ``KeyboardInterrupt`` itself."""
+    came: list[int] = []
+
+    def terminate(signum: int, frame: FrameType | None) -> None:
+        came.append(signum)
+        handler = signal.getsignal(signal.SIGINT)
+        if callable(handler):
+            handler(signal.SIGINT, frame)  # (asyncio's returns; Python's raises)
+            return
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield came  # (signals reach the main thread only)
+        return
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield came
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def cli(args: argparse.Namespace) -> int:
     """``grasp-planner batch``: 0 when every job succeeded, 1 when some failed (their problems
-    are in their result files and in results.parquet), 130 when interrupted."""
+    are in their result files and in results.parquet), 130 after Ctrl-C (SIGINT), 143 after
+    SIGTERM."""
     if args.workers is not None and args.workers < 1:
         raise InputError("workers", f"expected a positive number; got {args.workers}")
     if not args.deadline > 0:
         raise InputError("deadline", f"expected seconds > 0; got {args.deadline}")
     try:
-        report = run_batch(
-            args.manifest,
-            args.out,
-            workers=args.workers,
-            ray=args.ray,
-            deadline_s=args.deadline,
-            retry_failed=args.retry_failed,
-            quiet=args.quiet,
-        )
+        with _sigterm_as_ctrl_c() as terminated:
+            report = run_batch(
+                args.manifest,
+                args.out,
+                workers=args.workers,
+                ray=args.ray,
+                deadline_s=args.deadline,
+                retry_failed=args.retry_failed,
+                quiet=args.quiet,
+            )
     except BatchInterrupted as exc:
+        how = "stopped by SIGTERM" if terminated else "interrupted"
         print(
-            f"[batch] interrupted: {exc.report.summary()}; run the same command again to go on",
+            f"[batch] {how}: {exc.report.summary()}; run the same command again to go on",
             file=sys.stderr,
         )
-        return 130
+        return 128 + signal.SIGTERM if terminated else 130
     except ImportError as exc:
         print(f"grasp-planner: error: {exc}", file=sys.stderr)
         return 2

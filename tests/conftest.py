@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
+import signal
 import tempfile
 from collections.abc import Callable
 from typing import Any
@@ -25,8 +26,17 @@ _GATES = "GRASP_TEST_GATES"  # pool_jobs.GATES_ENV (not imported here: it import
 
 def pytest_configure(config: pytest.Config) -> None:
     """A fresh gate directory for this session, in the environment before any worker, fork
-    server, Ray or subprocess starts, so that all of them see it (and no other session's)."""
+    server, Ray or subprocess starts, so that all of them see it (and no other session's).
+
+    And Ctrl-C as a terminal delivers it: a shell without job control starts a background
+    command (``make test &``, ``nohup pytest &``, some CI runners) with SIGINT ignored, and
+    every process started from it inherits that, so a test that sends SIGINT to a batch run
+    would wait for an exit that never comes. Python's own handler here makes the children
+    start with SIGINT at its default again (an exec keeps an ignored signal ignored, not a
+    handler)."""
     os.environ[_GATES] = tempfile.mkdtemp(prefix="grasp-gates-")
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

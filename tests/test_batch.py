@@ -464,6 +464,16 @@ def _interrupt_run(tmp_path: Path, sig: int) -> tuple[int, str, Path, Path]:
     return proc.returncode, err, manifest, out
 
 
+def test_the_suite_s_children_take_ctrl_c_however_the_suite_was_started() -> None:
+    """A shell without job control starts a background command (``make test &``) with SIGINT
+    ignored, and its children inherit that: a batch run would then never see the Ctrl-C the
+    tests send. tests/conftest.py puts Python's handler back, so children start with the
+    default (run this file as ``bash -c 'pytest tests/test_batch.py & wait'`` to see it)."""
+    probe = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert got.stdout.strip() == "True"
+
+
 def _only_whole_files(out: Path) -> int:
     names = [p.name for p in out.iterdir()]
     assert not [n for n in names if n.startswith(".tmp-")], names
@@ -473,16 +483,16 @@ def _only_whole_files(out: Path) -> int:
     return len(results)
 
 
-@pytest.mark.xfail(
-    raises=subprocess.TimeoutExpired,
-    strict=False,
-    reason="known defect (session 6 closing note): in full runs of the suite, not alone, the "
-    "Ctrl-C'd batch process sometimes does not exit within 60 s; any other failure still fails",
-)
-def test_ctrl_c_leaves_only_whole_files_and_the_rerun_goes_on(tmp_path: Path) -> None:
-    code, err, manifest, out = _interrupt_run(tmp_path, signal.SIGINT)
-    assert code == 130, err
-    assert "interrupted" in err and "run the same command again" in err
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_leaves_only_whole_files_and_the_rerun_goes_on(
+    tmp_path: Path, sig: int, code: int
+) -> None:
+    """Ctrl-C (SIGINT) and a scheduler's SIGTERM both stop the run with whole files only, the
+    table written, and the next run goes on."""
+    got, err, manifest, out = _interrupt_run(tmp_path, sig)
+    assert got == code, err
+    assert ("interrupted" if sig == signal.SIGINT else "stopped by SIGTERM") in err, err
+    assert "run the same command again" in err
     done = _only_whole_files(out)
     assert 3 <= done < 30
     rows = pq.read_table(out / RESULTS).to_pylist()
