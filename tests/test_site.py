@@ -218,7 +218,15 @@ def test_search_works_offline(page: Page, served: str) -> None:
     page.goto(served + "/")
     query = page.locator("input.md-search__input")
     query.click()
-    query.fill("certificate")
+    # as a person does: wait for the box to say it is ready ("Initializing search" until the
+    # search worker has read its index), then type key by key (a value set at once, as
+    # fill() does, is searched only if it is there before the index is read)
+    page.wait_for_function(
+        "() => { const m = document.querySelector('.md-search-result__meta');"
+        " return m !== null && m.textContent.trim() === 'Type to start searching'; }",
+        timeout=TIMEOUT_MS,
+    )
+    query.press_sequentially("certificate")
     first = page.locator(".md-search-result__item").first
     first.wait_for(timeout=TIMEOUT_MS)
     assert "ertificate" in page.locator(".md-search-result").inner_text()
