@@ -39,6 +39,44 @@ def pytest_configure(config: pytest.Config) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+#: tests slower than about 5 s on the 2-core machine (``--durations``), marked by name so that
+#: ``-m "not slow"`` gives a quick loop; ``make test`` runs them all
+SLOW = {
+    "test_friction.py::test_epsilon_interval_brackets_a_finer_linearisation",
+    "test_docker.py::test_fresh_venv_install",
+    "test_schema.py::test_api_conforms_to_its_schema",
+    "test_batch.py::test_ctrl_c_leaves_only_whole_files_and_the_rerun_goes_on",
+    "test_batch.py::test_a_killed_run_leaves_whole_results_and_the_rerun_cleans_up",
+    "test_batch.py::test_the_docs_batch_example_runs_as_shown",
+    "test_store_server.py::test_sigkill_during_an_upload_loses_nothing_acknowledged",
+    "test_access.py::test_a_live_server_logs_no_token",
+    "test_friction.py::test_rest_and_cli_carry_the_model",
+    "test_corpus.py::test_service_answers_every_upload_with_201_or_422",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The markers (pyproject.toml lists them), given by what a test uses, so that none is
+    forgotten: ``browser`` for a module that drives Chromium (tests/browser.py), ``ray`` for a
+    test on the ``ray_session`` fixture (and one pytest-xdist group for all of them: one Ray
+    at a time on the machine), ``container`` for the lab container's files (test_docker.py),
+    ``slow`` for the tests in :data:`SLOW`."""
+    from browser import chromium
+
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and getattr(module, "chromium", None) is chromium:
+            item.add_marker(pytest.mark.browser)
+        if "ray_session" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ray)
+            item.add_marker(pytest.mark.xdist_group("ray"))
+        if item.path.name == "test_docker.py":
+            item.add_marker(pytest.mark.container)
+        name = f"{item.path.name}::{getattr(item, 'originalname', item.name)}"
+        if name in SLOW:
+            item.add_marker(pytest.mark.slow)
+
+
 def pytest_unconfigure(config: pytest.Config) -> None:
     root = os.environ.pop(_GATES, None)
     if root:
