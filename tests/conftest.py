@@ -60,10 +60,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     forgotten: ``browser`` for a module that drives Chromium (tests/browser.py), ``ray`` for a
     test on the ``ray_session`` fixture (and one pytest-xdist group for all of them: one Ray
     at a time on the machine), ``container`` for the lab container's files (test_docker.py),
-    ``slow`` for the tests in :data:`SLOW`."""
+    ``slow`` for the tests in :data:`SLOW`. Tests that share a node id are refused unless
+    marked ``serial`` (``make test`` runs those outside pytest-xdist, which would run one)."""
     from browser import chromium
 
+    seen: dict[str, int] = {}
     for item in items:
+        if not item.get_closest_marker("serial"):
+            seen[item.nodeid] = seen.get(item.nodeid, 0) + 1
         module = getattr(item, "module", None)
         if module is not None and getattr(module, "chromium", None) is chromium:
             item.add_marker(pytest.mark.browser)
@@ -75,6 +79,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         name = f"{item.path.name}::{getattr(item, 'originalname', item.name)}"
         if name in SLOW:
             item.add_marker(pytest.mark.slow)
+    twice = sorted(nodeid for nodeid, n in seen.items() if n > 1)
+    if twice:  # pytest-xdist runs one test of a node id (schemathesis gives one id to many)
+        raise pytest.UsageError(f"tests sharing a node id must be marked serial: {twice}")
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

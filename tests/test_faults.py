@@ -42,30 +42,37 @@ def _wait_dead(pool, pids: set[int], timeout: float = 30.0) -> None:  # type: ig
         time.sleep(0.01)
 
 
+def _client(deadline_s: float):  # type: ignore[no-untyped-def]
+    # one TestClient plays many clients here: no per-client cap (tests/test_access.py tests it)
+    settings = Settings(pool_size=2, queue_size=8, deadline_s=deadline_s, client_concurrency=0)
+    return TestClient(create_app(settings, job_table=TABLE))
+
+
 @pytest.fixture
 def client():  # type: ignore[no-untyped-def]
-    # one TestClient plays many clients here: no per-client cap (tests/test_access.py tests it)
-    settings = Settings(pool_size=2, queue_size=8, deadline_s=3.0, client_concurrency=0)
-    with TestClient(create_app(settings, job_table=TABLE)) as c:
+    """A service whose real plans never meet their deadline, even on a loaded machine (its
+    replacement workers may take seconds to start there): only held jobs do."""
+    with _client(deadline_s=60.0) as c:
         yield c
 
 
-def test_deadline_is_504_and_frees_the_worker(client) -> None:  # type: ignore[no-untyped-def]
-    pool = client.app.state.pool
-    before = set(pool.pids)
-    # a plan held at its gate far past the 3 s deadline
-    held = {**PLAN, "candidates": {**PLAN["candidates"], "seed": 2}}
-    with plan_gate(2, hold_s=60.0) as gate:
-        r = client.post("/v1/plan", json=held)
-        assert r.status_code == 504 and r.json()["type"].endswith("deadline")
-        # answered at the deadline, not when the work ends: the job had started and never
-        # got past its gate (only the test opens it; the worker was killed waiting there)
-        assert (gate.arrived, gate.passed) == (1, 0)
-    _settle(pool)
-    assert pool.replaced == 1 and len(set(pool.pids) - before) == 1
-    with ThreadPoolExecutor(2) as ex:  # both workers serve again
-        codes = list(ex.map(lambda _: client.post("/v1/plan", json=PLAN).status_code, range(4)))
-    assert codes == [200] * 4
+def test_deadline_is_504_and_frees_the_worker() -> None:
+    with _client(deadline_s=3.0) as client:
+        pool = client.app.state.pool
+        before = set(pool.pids)
+        # a plan held at its gate far past the 3 s deadline
+        held = {**PLAN, "candidates": {**PLAN["candidates"], "seed": 2}}
+        with plan_gate(2, hold_s=60.0) as gate:
+            r = client.post("/v1/plan", json=held)
+            assert r.status_code == 504 and r.json()["type"].endswith("deadline")
+            # answered at the deadline, not when the work ends: the job had started and never
+            # got past its gate (only the test opens it; the worker was killed waiting there)
+            assert (gate.arrived, gate.passed) == (1, 0)
+        _settle(pool)
+        assert pool.replaced == 1 and len(set(pool.pids) - before) == 1
+        # both workers serve again (jobs with a deadline no machine misses: not the 3 s one)
+        runs = [client.portal.start_task_soon(pool.run, "pid", {}, 60.0) for _ in range(4)]
+        assert all(isinstance(job.result(timeout=120)["pid"], int) for job in runs)
 
 
 def test_a_cancelled_request_leaks_no_worker(client) -> None:  # type: ignore[no-untyped-def]

@@ -17,6 +17,9 @@ from planner.closure.quality import QualityStatus, ferrari_canny
 from planner.geometry.mesh import mesh_from_arrays
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, torus1225
 
+# one pytest-xdist process, in file order: the last test reads what the properties above saw
+pytestmark = pytest.mark.xdist_group("test_properties")
+
 SETTINGS = settings(
     max_examples=60,
     deadline=None,

@@ -50,6 +50,11 @@ from planner.geometry.objects import box602
 from service.app import create_app
 from service.models import DEMO_FOURTH, DEMO_POSITIONS
 
+# outside pytest-xdist (make test runs it after): schemathesis gives its tests of every
+# operation one node id, of which pytest-xdist would run one; and the last test reads what
+# the fuzzing above it saw
+pytestmark = pytest.mark.serial
+
 PROBLEM = "application/problem+json"
 CHECKS = [
     not_a_server_error,
