@@ -6,13 +6,16 @@ certificates and the Ferrari-Canny quality; and whole n-finger grasps synthesise
 (:func:`synthesize`). Units are metres in the object frame, normals point outward.
 
 This module is the public API: everything a caller needs is importable from ``planner``
-itself. The layout behind it (docs/layout.md): ``planner.closure`` is wrench-space
+itself (and :mod:`planner.limits`, the bounds on every input, for the faces' schemas). The
+layout behind it (docs/layout.md): ``planner.closure`` is wrench-space
 mathematics, ``planner.geometry`` meshes and space, the pipeline composes both.
 """
 
+from planner import limits as limits  # the bounds on every input, for the faces
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
 from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
+from planner.closure.exact import warm_up
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
 from planner.closure.verdict import DecidedBy
@@ -27,11 +30,14 @@ from planner.errors import (
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.pipeline.export import export_heatmap
+from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
+from planner.pipeline.export import export_heatmap, heatmap_document
 from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluation
-from planner.pipeline.params import EvaluationParams, PlanParams
+from planner.pipeline.params import DEFAULTS as PLAN_DEFAULTS
+from planner.pipeline.params import FINGER_DEFAULTS, EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
 from planner.synthesis import (
+    SYNTHESIS_DEFAULTS,
     SearchTuning,
     SynthesisParams,
     SynthesisResult,
@@ -42,6 +48,11 @@ from planner.synthesis import (
 
 __all__ = [
     "DEFAULT_TOLERANCES",
+    "DEMO_CONTACT_VERTICES",
+    "DEMO_FINGER",
+    "FINGER_DEFAULTS",
+    "PLAN_DEFAULTS",
+    "SYNTHESIS_DEFAULTS",
     "Box",
     "Certificate",
     "CertificateCheck",
@@ -74,6 +85,7 @@ __all__ = [
     "evaluate_grasp",
     "export_heatmap",
     "ferrari_canny",
+    "heatmap_document",
     "load_mesh",
     "mesh_from_arrays",
     "nth_finger",
@@ -83,6 +95,8 @@ __all__ = [
     "run_synthesis",
     "snap_contacts",
     "synthesize",
+    "torus1225",
     "verify_certificate",
     "verify_coulomb_certificate",
+    "warm_up",
 ]

@@ -170,7 +170,7 @@ def _upload(base: str, path: str, units: str) -> str:
 
 def _viewer_link(args: argparse.Namespace, mesh_id: str, contacts: list[Contact]) -> str:
     """The viewer's address that replans this plan on the service (``/viewer?mesh=...``)."""
-    from service.viewer import viewer_query
+    from service.http.viewer import viewer_query
 
     doc: dict[str, Any] = {
         "mesh": {"id": mesh_id},

@@ -3,7 +3,7 @@ synthesis.
 
 Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). The
 planner-error mapping lives here, both ways: in the worker a planner error becomes a
-:class:`service.workers.JobFailed` (kind, message, field), and in the server :func:`rebuild`
+:class:`service.runtime.workers.JobFailed` (kind, message, field), and in the server :func:`rebuild`
 turns it back into the planner's exception, which :mod:`service.problems` answers.
 Each process keeps its last few meshes (as :class:`planner.geometry.mesh.MeshInfo`, with trimesh's
 caches and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them.
@@ -11,7 +11,6 @@ caches and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them
 
 from __future__ import annotations
 
-import functools
 import json
 from collections import OrderedDict
 from collections.abc import Callable
@@ -21,20 +20,13 @@ import numpy as np
 import trimesh
 from pydantic import BaseModel, ValidationError
 
-from planner.errors import (
-    DegenerateContactsError,
-    InputError,
-    LimitError,
-    PlannerError,
-    SolverError,
-)
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.pipeline.export import heatmap_document
 from planner.pipeline.grasp import run_evaluation
 from planner.pipeline.plan import run_plan as plan_of_params
 from planner.synthesis import run_synthesis
 from service.models import ForceClosureRequest, GraspsRequest, MeshArrays, PlanRequest
-from service.workers import JobFailed
+from service.runtime.failures import typed
 
 #: meshes kept per worker process
 _KEEP = 8
@@ -147,63 +139,6 @@ def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
     return result.to_dict()
 
 
-class JobCrashed(Exception):
-    """A job failed on a bug or a planner error that names no input (kind ``internal``)."""
-
-
-class JobOutOfMemory(Exception):
-    """A job ran out of its worker's memory limit (kind ``memory``)."""
-
-
-#: the planner's errors as job-failure kinds, most derived first (both directions)
-_KINDS: tuple[tuple[type[PlannerError], str], ...] = (
-    (LimitError, "limit"),
-    (DegenerateContactsError, "degenerate"),
-    (InputError, "input"),
-    (SolverError, "solver"),
-    (PlannerError, "internal"),
-)
-
-
-def _typed(job: Callable[[Any], Any]) -> Callable[[Any], Any]:
-    """``job``, with a planner error raised as :class:`JobFailed` (its kind, message, field):
-    the pool carries it back without knowing the planner."""
-
-    @functools.wraps(job)
-    def run(payload: Any) -> Any:
-        try:
-            return job(payload)
-        except PlannerError as exc:
-            kind = next(k for t, k in _KINDS if isinstance(exc, t))
-            if isinstance(exc, InputError):
-                raise JobFailed(kind, exc.message, exc.field) from None
-            raise JobFailed(kind, str(exc), None) from None
-
-    return run
-
-
-def rebuild(failed: JobFailed) -> Exception:
-    """The exception a failed job stands for, in the server: the planner's own InputError,
-    LimitError or SolverError (with the field and message it had in the worker), or
-    :class:`JobCrashed` / :class:`JobOutOfMemory`."""
-    if failed.kind == "memory":
-        return JobOutOfMemory(failed.message)
-    if failed.kind == "limit":
-        return LimitError(failed.field or "mesh", failed.message)
-    if failed.kind in ("input", "degenerate"):
-        return InputError(failed.field or "body", failed.message)
-    if failed.kind == "solver":
-        return SolverError(failed.message)
-    return JobCrashed(failed.message)
-
-
-def batch(job: dict[str, Any]) -> dict[str, Any]:
-    """One job of ``grasp-planner batch`` (:func:`service.batch_run.execute`)."""
-    from service.batch_run import execute
-
-    return execute(job)
-
-
 def plan_job(
     request: PlanRequest, mesh_id: str, mesh: dict[str, Any], threads: int
 ) -> dict[str, Any]:
@@ -237,7 +172,7 @@ def force_closure_job(
     return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params()}
 
 
-#: the request models whose large JSON bodies a worker may decode (service/bodies.py), by name
+#: the request models whose large JSON bodies a worker may decode (service/http/bodies.py), by name
 BODY_MODELS: dict[str, type[BaseModel]] = {
     m.__name__: m for m in (PlanRequest, ForceClosureRequest, GraspsRequest)
 }
@@ -277,7 +212,7 @@ def decode_body(job: dict[str, Any]) -> dict[str, Any]:
 
 def _start(_: Any) -> None:
     """The workers' start hook: the planner's compiled kernels (a no-op when inherited from
-    the fork server, which imported :mod:`service.warmup`)."""
+    the fork server, which imported :mod:`service.runtime.warmup`)."""
     from planner.closure.exact import warm_up
 
     warm_up()
@@ -287,9 +222,8 @@ def _start(_: Any) -> None:
 JOBS: dict[str, Callable[[Any], Any]] = {
     "__start__": _start,
     **{
-        name: _typed(job)
+        name: typed(job)
         for name, job in (
-            ("batch", batch),
             ("decode_body", decode_body),
             ("parse_file", parse_file),
             ("parse_arrays", parse_arrays),

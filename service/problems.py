@@ -4,29 +4,23 @@ One table, used three ways: the OpenAPI document lists, per operation and status
 example body of each problem that operation can return; the API description on ``/docs``
 shows the table; the tests check that the service's error sites use only these types, with
 these statuses and titles, and that each example is what the service really answers.
+
+Plain data, below every face: :class:`ProblemError` is an ordinary exception, and the table of
+:data:`EXCEPTION_PROBLEMS` maps the planner's, the worker pool's and the store's exceptions to
+problems. No web framework here: the HTTP layer (:mod:`service.http.handlers`) turns a problem
+into a response, and a batch run (:mod:`service.batch`) writes its document.
 """
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from fastapi import FastAPI, HTTPException, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response
-from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.requests import ClientDisconnect
-
-from planner.errors import InputError, LimitError, PlannerError, SolverError
-from service.disconnect import CLIENT_CLOSED
-from service.jobs import JobCrashed, JobOutOfMemory
-from service.metrics import METHODS
-from service.store import MeshTooLarge, StoreFull, StoreUnavailable
-from service.workers import DeadlineExceeded, PoolClosed, QueueFull, WorkerDied
-
-logger = logging.getLogger(__name__)
+from planner import InputError, LimitError, PlannerError, SolverError
+from service.runtime.failures import JobCrashed, JobOutOfMemory
+from service.runtime.workers import DeadlineExceeded, PoolClosed, QueueFull, WorkerDied
+from service.store.durable import MeshTooLarge, StoreFull, StoreUnavailable
 
 #: the base of every problem ``type`` URI
 TYPE_BASE = "https://grasp-planner.dev/problems/"
@@ -308,167 +302,6 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
     )
 }
 
-#: the problems a JSON request that names a mesh and runs the planner can answer with
-_PLANNING = (
-    "malformed-body",
-    "unknown-mesh",
-    "mesh-damaged",
-    "request-timeout",
-    "payload-too-large",
-    "mesh-limit",
-    "validation",
-    "invalid-input",
-    "overloaded",
-    "worker-died",
-    "store-unavailable",
-    "not-ready",
-    "deadline",
-)
-
-
-def requires_write(method: str, path: str) -> bool:
-    """Whether the request ``method path`` changes the mesh store, so that a read-only token
-    may not make it (403 ``read-only-token``; enforced by :mod:`service.access`, documented
-    here per operation): ``DELETE`` of anything under ``/v1``, and ``POST``, ``PUT`` or
-    ``PATCH`` on ``/v1/meshes`` or below. Every other ``/v1`` request (a plan, a whole grasp,
-    a force-closure check, every ``GET``) is a read. ``path`` is a request path or a path
-    template (``/v1/meshes/{mesh_id}``)."""
-    m = method.upper()
-    if m == "DELETE":
-        return True
-    return m in ("POST", "PUT", "PATCH") and (
-        path == "/v1/meshes" or path.startswith("/v1/meshes/")
-    )
-
-
-def _with_access(
-    table: dict[tuple[str, str], tuple[str, ...]],
-) -> dict[tuple[str, str], tuple[str, ...]]:
-    """Every ``/v1`` operation can also answer 401 (no or a wrong token, when the service has
-    tokens), 421 (a Host header that is not the service's) and 429 (the client's cap); one
-    that changes the mesh store also 403 (read-only token), and one with a state-changing
-    method 403 for another site's Origin (:mod:`service.guard`)."""
-    out = {}
-    for (method, path), kinds in table.items():
-        if path.startswith("/v1/"):
-            write = ("read-only-token",) if requires_write(method, path) else ()
-            writes = ("POST", "PUT", "PATCH", "DELETE")
-            cross = ("cors-refused",) if method.upper() in writes else ()
-            kinds = (*kinds, "unauthorized", *write, *cross, "host-not-allowed", "client-limit")
-        out[(method, path)] = kinds
-    return out
-
-
-#: per operation (method, path), the problem types it can return
-OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
-    {
-        ("post", "/v1/plan"): _PLANNING,
-        ("post", "/v1/force-closure"): _PLANNING,
-        ("post", "/v1/grasps"): _PLANNING,
-        ("post", "/v1/meshes"): (
-            "malformed-body",
-            "request-timeout",
-            "payload-too-large",
-            "mesh-limit",
-            "unsupported-media-type",
-            "invalid-input",
-            "overloaded",
-            "worker-died",
-            "store-unavailable",
-            "not-ready",
-            "deadline",
-            "store-full",
-        ),
-        ("get", "/v1/meshes"): ("store-unavailable",),
-        ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "mesh-damaged", "store-unavailable"),
-        ("get", "/v1/meshes/{mesh_id}/geometry"): (
-            "unknown-mesh",
-            "mesh-damaged",
-            "store-unavailable",
-        ),
-        ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in", "store-unavailable"),
-    }
-)
-
-#: where an operation's example differs from the type's (the mesh id is in the path there)
-_BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
-_DAMAGED_BY_PATH = {"field": "mesh_id"}
-_LISTING = {"detail": "the mesh store cannot be read (Not a directory)"}
-_NOT_REGULAR = {
-    "detail": "the mesh store cannot be read (the file of this mesh is a FIFO, not a regular file)"
-}
-_DELETING = {"detail": "the mesh store cannot be written (Not a directory)"}
-EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
-    ("get", "/v1/meshes"): {"store-unavailable": _LISTING},
-    ("get", "/v1/meshes/{mesh_id}"): {
-        "unknown-mesh": _BY_PATH,
-        "mesh-damaged": _DAMAGED_BY_PATH,
-        "store-unavailable": _NOT_REGULAR,
-    },
-    ("get", "/v1/meshes/{mesh_id}/geometry"): {
-        "unknown-mesh": _BY_PATH,
-        "mesh-damaged": _DAMAGED_BY_PATH,
-        "store-unavailable": _LISTING,
-    },
-    ("delete", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH, "store-unavailable": _DELETING},
-    ("post", "/v1/plan"): {"store-unavailable": _LISTING},
-    ("post", "/v1/force-closure"): {"store-unavailable": _LISTING},
-    ("post", "/v1/meshes"): {
-        "invalid-input": {
-            "detail": "format: the query parameter format says 'stl' but the file name "
-            "'box.obj' says 'obj'; give one, or make them agree",
-            "field": "format",
-        }
-    },
-}
-
-#: what each status code means, as the response description
-_STATUS_TEXT = {
-    400: "Malformed body: not JSON, not UTF-8, or a broken multipart form",
-    401: "No token, or not one of this service's (only when `GRASP_API_TOKENS` is set)",
-    403: "A read-only token on an operation that needs a read-write one, or another site's "
-    "page (its `Origin` is not allowed)",
-    404: "Unknown mesh id, or its stored file was damaged (upload it again)",
-    408: "The body did not arrive within `GRASP_BODY_TIMEOUT_S` (the connection is closed)",
-    409: "The built-in demo mesh cannot be deleted",
-    413: "Body or mesh over the configured limits",
-    415: "An upload's Content-Type is none of the documented ones",
-    421: "The Host header is not a name of this service (`GRASP_ALLOWED_HOSTS`)",
-    422: "Invalid values (the problem's `field` names the offending one)",
-    429: "This client already has `GRASP_CLIENT_CONCURRENCY` requests waiting or running "
-    "(retry after `Retry-After`)",
-    503: "Overloaded, a worker died, shutting down (retry after `Retry-After`), or the mesh "
-    "store is unavailable",
-    504: "Past the request deadline",
-    507: "The mesh store's disk is full: the mesh was not stored",
-}
-
-
-def responses(
-    method: str, path: str, schema_ref: str, kinds: tuple[str, ...] | None = None
-) -> dict[int | str, dict[str, Any]]:
-    """OpenAPI responses of the problems operation ``method path`` can return (``kinds``, by
-    default its entry in ``OPERATION_PROBLEMS``): one entry per status code, whose problem+json
-    content refers to ``schema_ref`` and carries one named example per problem type."""
-    out: dict[int | str, dict[str, Any]] = {}
-    overrides = EXAMPLE_OVERRIDES.get((method, path), {})
-    for kind in OPERATION_PROBLEMS[(method, path)] if kinds is None else kinds:
-        p = PROBLEM_TYPES[kind]
-        entry = out.setdefault(
-            p.status,
-            {
-                "description": _STATUS_TEXT.get(p.status, p.title),
-                "content": {PROBLEM: {"schema": {"$ref": schema_ref}, "examples": {}}},
-            },
-        )
-        entry["content"][PROBLEM]["examples"][kind] = {
-            "summary": p.title,
-            "description": p.when,
-            "value": p.example(**overrides.get(kind, {})),
-        }
-    return out
-
-
 def markdown_table(full_uris: bool = True) -> str:
     """The problem types as a Markdown table: the service page's (docs/service/index.md, full
     ``type`` URIs), the API description's (``full_uris=False``: the last segment, after a
@@ -481,10 +314,12 @@ def markdown_table(full_uris: bool = True) -> str:
     return "\n".join(rows)
 
 
-class ProblemError(HTTPException):
+class ProblemError(Exception):
     """An error answered as problem+json: ``status``, ``title``, ``detail``, the offending
-    ``field`` and the problem ``kind`` (a key of :data:`PROBLEM_TYPES`; by default the title in
-    lower case with dashes)."""
+    ``field``, the problem ``kind`` (a key of :data:`PROBLEM_TYPES`; by default the title in
+    lower case with dashes), pydantic's ``errors`` for a ``validation`` problem and the
+    ``headers`` of its answer (``Retry-After``, ``WWW-Authenticate``). Plain data: the HTTP layer
+    (:mod:`service.http.handlers`) turns it into a response, a batch run into its document."""
 
     def __init__(
         self,
@@ -496,33 +331,27 @@ class ProblemError(HTTPException):
         errors: list[dict[str, Any]] | None = None,
         headers: Mapping[str, str] | None = None,
     ) -> None:
-        super().__init__(
-            status_code=status, detail=detail, headers=dict(headers) if headers else None
-        )
+        super().__init__(detail)
+        self.status = status
         self.title = title
+        self.detail = detail
         self.field = field
         self.kind = kind or title.lower().replace(" ", "-")
         self.errors = errors
-
-    def response(self) -> JSONResponse:
-        """The problem+json answer (also an ASGI app: middleware can ``await`` it)."""
-        return JSONResponse(
-            self.document(), status_code=self.status_code, media_type=PROBLEM, headers=self.headers
-        )
+        self.headers = dict(headers) if headers else None
 
     def document(self) -> dict[str, Any]:
         """The problem+json body."""
         body: dict[str, Any] = {
             "type": TYPE_BASE + self.kind,
             "title": self.title,
-            "status": self.status_code,
+            "status": self.status,
             "detail": str(self.detail),
             "field": self.field,
         }
         if self.errors is not None:
             body["errors"] = self.errors
         return body
-
 
 def invalid_input(field: str, detail: str) -> ProblemError:
     """422 ``invalid-input`` naming ``field``; the detail reads ``"field: detail"``."""
@@ -543,8 +372,8 @@ def unknown_mesh(mesh_id: str, field: str, hint: str = "") -> ProblemError:
 _RETRY = {"Retry-After": "1"}
 
 #: The one table from an exception raised while answering a request to its problem. Job errors
-#: come back from the worker pool rebuilt as the planner's own exceptions (service.jobs.rebuild),
-#: so a planner error maps to the same problem whether it was raised here or in a worker. Each
+#: come back from the worker pool rebuilt as the planner's own exceptions
+#: (service.runtime.failures.rebuild), so a planner error maps to the same problem whether it was raised here or in a worker. Each
 #: type gets its own handler, so Starlette picks the most derived one (LimitError before
 #: InputError); no bare ValueError here (pydantic and Starlette raise it).
 EXCEPTION_PROBLEMS: tuple[tuple[type[Exception], Any], ...] = (
@@ -616,23 +445,6 @@ def field_of(loc: tuple[Any, ...]) -> str:
     return out or "body"
 
 
-async def _validation(request: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, RequestValidationError)
-    for e in exc.errors():
-        if e.get("type") == "json_invalid":  # not a value problem: the body is unreadable
-            ctx = e.get("ctx") or {}
-            loc = tuple(e.get("loc", ()))
-            where = f" at character {loc[1]}" if len(loc) == 2 else ""
-            return ProblemError(
-                400,
-                "Malformed body",
-                f"body: not valid JSON ({ctx.get('error', 'JSON decode error')}{where})",
-                field="body",
-                kind="malformed-body",
-            ).response()
-    return validation_problem(exc.errors()).response()
-
-
 def validation_problem(pydantic_errors: Sequence[Any]) -> ProblemError:
     """The 422 ``validation`` problem of a request's pydantic errors (their locations start
     with ``body``, ``query`` or ``path``, as FastAPI gives them)."""
@@ -655,70 +467,3 @@ def validation_problem(pydantic_errors: Sequence[Any]) -> ProblemError:
     )
 
 
-async def _http_error(request: Request, exc: Exception) -> Response:
-    assert isinstance(exc, StarletteHTTPException)
-    if isinstance(exc, ProblemError):
-        return exc.response()
-    if isinstance(exc.__cause__, ClientDisconnect):  # FastAPI's 400 for a JSON body cut short
-        return await _client_closed(request, exc.__cause__)
-    headers = getattr(exc, "headers", None)
-    if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
-        cause = exc.__cause__
-        why = f"{type(cause).__name__}: {cause}" if cause is not None else str(exc.detail)
-        return ProblemError(
-            400,
-            "Malformed body",
-            f"body: cannot be read ({why})",
-            field="body",
-            kind="malformed-body",
-            headers=headers,
-        ).response()
-    if exc.status_code == 404:
-        return ProblemError(
-            404, "Not found", str(exc.detail), kind="not-found", headers=headers
-        ).response()
-    if exc.status_code == 405:
-        return ProblemError(
-            405, "Method not allowed", str(exc.detail), kind="method-not-allowed", headers=headers
-        ).response()
-    return ProblemError(
-        exc.status_code, "Error", str(exc.detail), kind="http-error", headers=headers
-    ).response()
-
-
-async def _client_closed(request: Request, exc: Exception) -> Response:
-    """A client that hung up before its body was complete: one log line, status 499
-    (:data:`service.disconnect.CLIENT_CLOSED`; not a 500 with a traceback: nothing failed but
-    the client's connection). The answer goes nowhere; the request counter records it."""
-    logger.info(
-        "%s %s: the client closed the connection before its body was complete (status %d)",
-        request.method if request.method in METHODS else "other",
-        request.url.path,
-        CLIENT_CLOSED,
-    )
-    return Response(status_code=CLIENT_CLOSED)
-
-
-async def _mapped(request: Request, exc: Exception) -> JSONResponse:
-    found = problem_of(exc)
-    assert found is not None  # registered only for the types of EXCEPTION_PROBLEMS
-    return found.response()
-
-
-async def _crashed(request: Request, exc: Exception) -> JSONResponse:
-    logger.exception("unhandled error on %s", request.url.path)
-    return ProblemError(
-        500, "Internal error", f"{type(exc).__name__}: the service failed", kind="internal"
-    ).response()
-
-
-def install(app: FastAPI) -> None:
-    """Answer every error of ``app`` as problem+json: request validation, HTTP errors (and
-    :class:`ProblemError`), the exceptions of :data:`EXCEPTION_PROBLEMS`, and any other
-    exception as a logged 500; a client that hung up mid-body is a 499 (one log line)."""
-    app.add_exception_handler(RequestValidationError, _validation)
-    app.add_exception_handler(ClientDisconnect, _client_closed)
-    app.add_exception_handler(StarletteHTTPException, _http_error)
-    for cls, _ in EXCEPTION_PROBLEMS:
-        app.add_exception_handler(cls, _mapped)
-    app.add_exception_handler(Exception, _crashed)

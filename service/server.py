@@ -14,11 +14,11 @@ from typing import Any
 
 import uvicorn
 
-from service import connections
-from service.access import AccessConfigError, settings_tokens
-from service.app import create_app
+from service.http import connections
+from service.http.access import AccessConfigError, settings_tokens
+from service.http.app import create_app
 from service.settings import Settings
-from service.store import MeshStore, StoreUnavailable, default_store_dir
+from service.store.durable import MeshStore, StoreUnavailable, default_store_dir
 
 
 class DrainingServer(uvicorn.Server):
@@ -76,15 +76,15 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
     print(f"grasp-planner: {store} (GRASP_STORE_DIR)", file=sys.stderr, flush=True)
     if settings.workers > 1:
         # several processes: uvicorn imports the factory in each (settings from GRASP_*)
-        # (and the header timeout from GRASP_HEADER_TIMEOUT_S: service.connections)
+        # (and the header timeout from GRASP_HEADER_TIMEOUT_S: service.http.connections)
         uvicorn.run(
-            "service.app:create_app",
+            "service.http.app:create_app",
             factory=True,
             host=settings.host,
             port=settings.port,
             workers=settings.workers,
             timeout_graceful_shutdown=int(settings.deadline_s) + 5,
-            http="service.connections:TimedH11Protocol",
+            http="service.http.connections:TimedH11Protocol",
             log_config=connections.log_config(),
             **connections.proxy_options(settings),
         )

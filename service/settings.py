@@ -49,7 +49,7 @@ class Settings(BaseSettings):
     preload_demo : bool
         Load the built-in demo mesh as id ``demo`` at start-up.
     api_tokens : SecretStr or None
-        Who may call ``/v1`` (:mod:`service.access`): a token file's path (starting with ``/``,
+        Who may call ``/v1`` (:mod:`service.http.access`): a token file's path (starting with ``/``,
         ``.`` or ``~``) or a comma-separated list of entries ``TOKEN [ro|rw] [NAME]``. Not set:
         the service is open (and its start-up log says so).
     metrics_public : bool
@@ -62,7 +62,7 @@ class Settings(BaseSettings):
         Requests one client (a token, or an address when the service is open) may have waiting
         or running at once; beyond it: 429. 0: no cap.
     store_dir : str or None
-        Directory of the durable mesh store (:mod:`service.store`): every uploaded mesh is on
+        Directory of the durable mesh store (:mod:`service.store.durable`): every uploaded mesh is on
         disk there before its 201, and every worker process serves it. Unset: ``serve`` uses
         ``~/.local/share/grasp-planner/meshes`` (``$XDG_DATA_HOME``), an app built directly
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
@@ -76,7 +76,7 @@ class Settings(BaseSettings):
     allowed_hosts : tuple of str
         Host names (the ``Host`` header, without its port) requests may use, comma-separated,
         or ``*`` for any; empty (the default): ``localhost``, ``127.0.0.1``, ``::1`` and
-        ``host`` unless it is 0.0.0.0 or :: (:mod:`service.guard`). Other names: 421.
+        ``host`` unless it is 0.0.0.0 or :: (:mod:`service.http.guard`). Other names: 421.
     trusted_proxies : tuple of str
         Addresses or networks (``10.0.0.0/8``) of reverse proxies whose ``X-Forwarded-For``
         and ``X-Forwarded-Proto`` headers are believed, comma-separated, or ``*``; empty (the
@@ -87,7 +87,7 @@ class Settings(BaseSettings):
         link.
     job_table : str
         What the planning workers run (``module:attr``, a mapping from job name to function,
-        see :class:`service.workers.WorkerPool`), for ``serve`` and ``batch`` alike: the
+        see :class:`service.runtime.workers.WorkerPool`), for ``serve`` and ``batch`` alike: the
         service's own :data:`service.jobs.JOBS` (the default), or a table that extends it.
         The test suite's ``tests/pool_jobs.py`` adds jobs whose duration the test controls.
     """

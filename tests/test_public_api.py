@@ -48,8 +48,16 @@ def test_the_entry_points_are_exported() -> None:
 def test_every_export_is_the_planner_s_own() -> None:
     for name in planner.__all__:
         obj = getattr(planner, name)
-        module = getattr(obj, "__module__", None) or type(obj).__module__
+        module = getattr(obj, "__module__", None)
+        if module is None:  # a constant (a dict, a tuple): defined in a module of the planner
+            module = next(m.__name__ for m in _modules() if any(v is obj for v in vars(m).values()))
         assert module.startswith("planner."), (name, module)
+
+
+def _modules() -> list[ModuleType]:
+    import sys
+
+    return [m for n, m in sorted(sys.modules.items()) if n.startswith("planner.")]
 
 
 def test_star_import_gives_the_api() -> None:

@@ -233,11 +233,11 @@ def cylinder(
     return _mesh(np.concatenate(vertices), np.concatenate(faces))
 
 
-#: the demo problem: three fixed fingertips at these torus1225 vertices (not force closure,
-#: above a table at the torus's lowest point), ...
 DEMO_CONTACT_VERTICES = (464, 562, 924)
-#: ... and a finger of radius 4 mm, link 30 mm, clearance 1 mm (metres)
+"""The demo problem: three fixed fingertips at these vertices of :func:`torus1225` (not force
+closure, above a table at the torus's lowest point), and a finger :data:`DEMO_FINGER`."""
 DEMO_FINGER = (0.004, 0.03, 0.001)
+"""The demo's finger: radius 4 mm, link 30 mm, clearance 1 mm (metres)."""
 
 
 def benchmark_objects() -> dict[str, trimesh.Trimesh]:

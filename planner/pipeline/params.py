@@ -95,12 +95,13 @@ class EvaluationParams(RequestParams):
     torsional_friction: float = 0.0
 
 
-#: the defaults, by field (the faces read theirs from here)
 DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(PlanParams) if f.name != "contacts"}
-#: the finger model's defaults (length, clearance, touch_tolerance)
+"""The defaults of :class:`PlanParams`, by field (``planner.PLAN_DEFAULTS``; the faces, CLI and
+REST, read theirs from here)."""
 FINGER_DEFAULTS: dict[str, Any] = {
     f.name: f.default for f in fields(FingerModel) if f.default is not MISSING
 }
+"""The finger model's defaults, by field: ``length``, ``clearance``, ``touch_tolerance``."""
 
 
 #: :class:`EvaluationParams`' defaults, by field

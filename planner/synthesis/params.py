@@ -40,5 +40,5 @@ class SynthesisParams(RequestParams):
     time_budget_s: float = 10.0
 
 
-#: the defaults, by field (the faces read theirs from here)
 SYNTHESIS_DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(SynthesisParams)}
+"""The defaults of :class:`SynthesisParams`, by field (the faces read theirs from here)."""

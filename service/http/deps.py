@@ -1,10 +1,10 @@
 """The service's shared state as typed FastAPI dependencies.
 
-Everything lives on ``app.state`` (set by :func:`service.app.create_app`), so each app, a test
+Everything lives on ``app.state`` (set by :func:`service.http.app.create_app`), so each app, a test
 client's included, has its own: settings, mesh cache, metrics, the worker pool; and two small
 services over them, :class:`Runner` (a job in the pool, within the request deadline) and
 :class:`MeshResolver` (a request's mesh: by id, inline arrays or inline file bytes), over the
-durable store's :class:`service.store.Meshes` (memory and disk).
+durable store's :class:`service.store.durable.Meshes` (memory and disk).
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ import numpy as np
 from fastapi import Depends, Request
 
 from service import jobs
-from service.cache import MeshCache, StoredMesh, stored
-from service.metrics import Metrics
+from service.store.cache import MeshCache, StoredMesh, stored
+from service.http.metrics import Metrics
 from service.models import MeshArrays, MeshById, MeshData
 from service.problems import ProblemError, invalid_input, unknown_mesh
 from service.settings import Settings
-from service.store import Meshes, MeshMissing, MeshStore
-from service.workers import JobFailed, QueueFull, WorkerPool
+from service.store.durable import Meshes, MeshMissing, MeshStore
+from service.runtime.workers import JobFailed, QueueFull, WorkerPool
 
 
 def get_settings(request: Request) -> Settings:
@@ -120,7 +120,7 @@ class MeshResolver:
 
     async def store(self, payload: dict[str, Any], durable: bool = False) -> StoredMesh:
         """Keep a parsed mesh in memory; ``durable`` (an upload): on disk first, if a store is
-        configured (service/store.py)."""
+        configured (service/store/durable.py)."""
         kept = await asyncio.to_thread(
             self.meshes.add, stored(payload), durable, self.store_deadline_s
         )

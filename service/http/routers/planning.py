@@ -7,8 +7,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body
 
 from service import jobs
-from service.bodies import ThreadedBodyRoute
-from service.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
+from service.http.bodies import ThreadedBodyRoute
+from service.http.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
 from service.models import (
     FC_EXAMPLES,
     PLAN_EXAMPLES,

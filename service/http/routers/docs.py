@@ -8,7 +8,7 @@ import json
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 
-from service.deps import SettingsDep
+from service.http.deps import SettingsDep
 
 router = APIRouter()
 

@@ -10,7 +10,7 @@ helper thread, not the request's coroutine, hands the worker back, so a client t
 (its coroutine cancelled) leaks nothing.
 
 Waiting requests are served fairly between clients: each job has an owner (:data:`JOB_OWNER`,
-set per request by :mod:`service.access`: a token's name, or the client's address), and a freed
+set per request by :mod:`service.http.access`: a token's name, or the client's address), and a freed
 worker goes to the waiting job whose owner has the fewest jobs running; among equals, to the
 owner served least recently (one with nothing waiting or running counts as never served), and
 within an owner, first come first served. So one client that keeps many requests waiting

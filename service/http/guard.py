@@ -30,6 +30,7 @@ from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from service.problems import ProblemError
+from service.http.handlers import response as problem_response
 
 #: names of this machine that no other site can make a browser use for itself
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
@@ -92,7 +93,7 @@ class BrowserGuard:
         elif scope["type"] == "websocket":
             await send({"type": "websocket.close", "code": 1008})
         else:
-            await refusal.response()(scope, receive, send)
+            await problem_response(refusal)(scope, receive, send)
 
     def _refusal(self, scope: Scope, headers: Headers) -> ProblemError | None:
         path = str(scope.get("path", ""))

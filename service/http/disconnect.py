@@ -9,7 +9,7 @@ the requests behind them wait (or, with a full queue, get 503) for answers nobod
 them (the body is never read ahead, so the intake's size limit still stops an oversized upload
 early). Once the body is complete it listens for ``http.disconnect``; if that comes before the
 response has started, it cancels the application's task. A request still waiting for a worker
-leaves the queue (:meth:`service.workers.WorkerPool.run` hands on a worker that reached it
+leaves the queue (:meth:`service.runtime.workers.WorkerPool.run` hands on a worker that reached it
 meanwhile); a job already in a worker runs to its end, and the pool's helper thread hands the
 worker back. The request counter records such a request with status 499 (nginx's "client
 closed request").

@@ -1,11 +1,11 @@
 """Batch runs over datasets: ``grasp-planner batch MANIFEST --out DIR`` and :func:`run_batch`.
 
-A manifest (JSON Lines, :mod:`service.batch_manifest`) lists jobs: ``plan`` jobs are
+A manifest (JSON Lines, :mod:`service.batch.manifest`) lists jobs: ``plan`` jobs are
 ``POST /v1/plan`` bodies whose mesh may be a file or a glob of files. Each job's result is
 written to ``DIR/<job hash>.json``, exactly the document the REST API answers (for a failed job,
 its problem+json document), and ``DIR/results.parquet`` gets one row per job for analysis.
 
-* Engines (:mod:`service.batch_run`): a pool of planning processes on this machine (default,
+* Engines (:mod:`service.batch.worker`): a pool of planning processes on this machine (default,
   ``workers`` of them), or Ray tasks (``ray=True`` embedded, or the address of a cluster).
 * Resumable: a job whose result file exists (same content hash of mesh and options) is not run
   again, unless that result is a failure that may pass on another try (a 5xx, an unknown or
@@ -39,8 +39,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from planner.errors import InputError
-from service.batch_manifest import Job, JobType, Manifest, job_types, manifest_lines
-from service.batch_run import LocalEngine, Outcome, RayEngine, payload_of
+from service.batch.manifest import Job, JobType, Manifest, job_types, manifest_lines
+from service.batch.worker import LocalEngine, Outcome, RayEngine, payload_of
 from service.settings import Settings
 
 RESULTS = "results.parquet"
@@ -65,7 +65,7 @@ class BatchReport:
     result file was there), ``failed`` recorded with a problem (now or before); ``seconds`` of
     wall time and ``jobs_per_s`` for the jobs run now; ``out`` the result directory and
     ``results`` its Parquet file; ``warnings`` what the run says once (defaults that no job
-    of the manifest takes, :attr:`service.batch_manifest.Manifest.warnings`).
+    of the manifest takes, :attr:`service.batch.manifest.Manifest.warnings`).
     """
 
     out: Path
@@ -369,7 +369,7 @@ def _reader(
     cfg = settings or Settings()
     store_dir = cfg.store_dir
     if store_dir is None:  # as `serve` does: the user's data directory, if there is one
-        from service.store import default_store_dir
+        from service.store.durable import default_store_dir
 
         store_dir = str(default_store_dir()) if default_store_dir().is_dir() else None
     if isinstance(manifest, str | os.PathLike):
@@ -493,7 +493,7 @@ def run_batch(
     Parameters
     ----------
     manifest
-        A JSON Lines file, or its entries as dicts (see :mod:`service.batch_manifest`).
+        A JSON Lines file, or its entries as dicts (see :mod:`service.batch.manifest`).
     out
         The result directory (created): ``<job hash>.json`` per job and ``results.parquet``.
     workers

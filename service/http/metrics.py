@@ -14,12 +14,12 @@ from prometheus_client import (
     generate_latest,
 )
 
-from service.store import StoreError
+from service.store.durable import StoreError
 
 if TYPE_CHECKING:
-    from service.cache import MeshCache
-    from service.store import MeshStore
-    from service.workers import WorkerPool
+    from service.store.cache import MeshCache
+    from service.store.durable import MeshStore
+    from service.runtime.workers import WorkerPool
 
 #: the methods the request counter names; any other is counted as ``other`` (a label per method
 #: a client invents would grow /metrics without bound)

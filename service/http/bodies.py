@@ -29,7 +29,7 @@ from fastapi import Request, Response
 from fastapi.routing import APIRoute
 from starlette.types import Receive, Scope
 
-from service.deps import Runner
+from service.http.deps import Runner
 from service.jobs import BODY_MODELS
 from service.problems import validation_problem
 

@@ -1,4 +1,4 @@
-"""Imported by the planning pool's fork server (:mod:`service.workers`) before it forks any
+"""Imported by the planning pool's fork server (:mod:`service.runtime.workers`) before it forks any
 worker: compiles the planner's numba kernels there once (or loads them from numba's cache), so
 every worker inherits the machine code and no request pays for the JIT.
 

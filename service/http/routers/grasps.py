@@ -15,8 +15,8 @@ from fastapi import APIRouter, Body
 
 from planner import SynthesisParams
 from service import jobs
-from service.bodies import ThreadedBodyRoute
-from service.deps import ResolverDep, RunnerDep, SettingsDep
+from service.http.bodies import ThreadedBodyRoute
+from service.http.deps import ResolverDep, RunnerDep, SettingsDep
 from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
 from service.problems import SCHEMA_REF
 from service.problems import responses as problem_responses

@@ -7,7 +7,7 @@ may speak for a client (``X-Forwarded-For``), and an access log without query st
   :class:`TimedH11Protocol` arms a timer when a connection opens and when the first byte of
   a further request arrives; if the request's headers are not complete when it fires, the
   client gets a 408 ``request-timeout`` problem and the connection is closed. (The body's
-  timeout, ``GRASP_BODY_TIMEOUT_S``, is the ASGI intake's: :class:`service.middleware.Intake`.)
+  timeout, ``GRASP_BODY_TIMEOUT_S``, is the ASGI intake's: :class:`service.http.middleware.Intake`.)
 * **Trusted proxies** (``GRASP_TRUSTED_PROXIES``, default none): uvicorn reads
   ``X-Forwarded-For`` and ``X-Forwarded-Proto`` only from these peers (its
   ``forwarded_allow_ips``); uvicorn's own default trusts 127.0.0.1, so any local client
@@ -29,6 +29,7 @@ from uvicorn.config import LOGGING_CONFIG
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from service.problems import PROBLEM, ProblemError
+from service.http.handlers import response as problem_response
 from service.settings import Settings
 
 logger = logging.getLogger(__name__)
@@ -97,7 +98,7 @@ class TimedH11Protocol(H11Protocol):
             return
         problem = header_timeout_problem(seconds)
         logger.info("closing a connection from %s: %s", _peer(self.client), problem.detail)
-        body = bytes(problem.response().body)
+        body = bytes(problem_response(problem).body)
         try:
             for event in (
                 h11.Response(

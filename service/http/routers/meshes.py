@@ -9,7 +9,7 @@ from typing import Any
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from service.deps import (
+from service.http.deps import (
     CacheDep,
     MeshIndexDep,
     MetricsDep,
@@ -222,7 +222,7 @@ async def upload(request: Request, meshes: ResolverDep) -> MeshOut:
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if content_type and content_type != "multipart/form-data" and content_type not in RAW_TYPES:
         # not a mesh's type; text/plain and form-urlencoded are what other sites' pages can
-        # send without asking (service.guard refuses those pages' writes too)
+        # send without asking (service.http.guard refuses those pages' writes too)
         raise ProblemError(
             415,
             "Unsupported media type",

@@ -12,7 +12,7 @@ job's failure.
 Engines:
 
 * :class:`LocalEngine`: the service's own pool of planning processes
-  (:class:`service.workers.WorkerPool`) on this machine: a job past its deadline is killed and
+  (:class:`service.runtime.workers.WorkerPool`) on this machine: a job past its deadline is killed and
   recorded (504), a worker that dies is replaced and its job recorded (503), a job over the
   memory limit fails alone (413).
 * :class:`RayEngine`: Ray tasks (``ray.init()`` embedded, or ``address=`` an existing cluster).
@@ -36,7 +36,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from service.batch_manifest import Job, problem_doc
+from service.batch.manifest import Job, problem_doc
 
 logger = logging.getLogger(__name__)
 
@@ -62,7 +62,7 @@ def classify(exc: BaseException) -> dict[str, Any]:
     exception, as the REST API does; running out of memory is the pool's ``mesh-limit``)."""
     from service import jobs
     from service.problems import problem_of
-    from service.workers import JobFailed
+    from service.runtime.workers import JobFailed
 
     if isinstance(exc, JobFailed):
         exc = jobs.rebuild(exc)
@@ -96,7 +96,7 @@ def _load(job: dict[str, Any], data: bytes | None) -> tuple[str, dict[str, Any]]
         )
         return "demo", payload
     if source == "store":
-        from service.store import decode
+        from service.store.durable import decode
 
         raw = data if data is not None else Path(spec["path"]).read_bytes()
         try:
@@ -117,7 +117,7 @@ def _load(job: dict[str, Any], data: bytes | None) -> tuple[str, dict[str, Any]]
         payload = jobs.parse_file(
             {"data": raw, "format": spec["format"], "units": spec["units"], "max_faces": max_faces}
         )
-    from service.cache import mesh_id
+    from service.store.cache import mesh_id
 
     return mesh_id(payload["vertices"], payload["faces"]), payload
 
@@ -143,7 +143,7 @@ def _mesh(
     try:
         loaded: tuple[str, dict[str, Any]] | dict[str, Any] = _load(job, data)
     except _Damaged as exc:
-        from service.store import MeshDamaged
+        from service.store.durable import MeshDamaged
 
         loaded = problem_doc("mesh-damaged", str(MeshDamaged(exc.key, exc.why)), "mesh.id")
     except OSError as exc:
@@ -188,7 +188,7 @@ def execute(job: dict[str, Any], data: bytes | None = None) -> Outcome:
     ``deadline_s`` (enforced here only when given: the Ray engine; the local pool enforces its
     own). ``data``: the mesh's bytes when the driver shipped them (Ray's object store).
     """
-    from service.workers import load_job_table
+    from service.runtime.workers import load_job_table
 
     table = load_job_table(job.get("job_table", DEFAULT_TABLE))
     worker = f"{os.uname().nodename}:{os.getpid()}"
@@ -278,7 +278,7 @@ class LocalEngine:
         asyncio.run(self._run(todo, on_done))
 
     async def _run(self, todo: list[tuple[Job, dict[str, Any]]], on_done: OnDone) -> None:
-        from service.workers import DeadlineExceeded, JobFailed, PoolClosed, WorkerDied, WorkerPool
+        from service.runtime.workers import DeadlineExceeded, JobFailed, PoolClosed, WorkerDied, WorkerPool
 
         module = self.job_table.partition(":")[0]
         pool = WorkerPool(

@@ -24,7 +24,7 @@
     ``GRASP_CLIENT_CONCURRENCY`` requests waiting or running at once; one more is a 429
     problem with ``Retry-After``, answered after a short pause (:data:`REFUSE_PAUSE_S`) so a
     client that retries at once cannot turn refusals into a busy loop. The request's client
-    is also the owner of its planning jobs (:data:`service.workers.JOB_OWNER`): the pool
+    is also the owner of its planning jobs (:data:`service.runtime.workers.JOB_OWNER`): the pool
     serves waiting jobs fairly between clients.
 
 Token syntax, the same in a file and in the list: one entry ``TOKEN [ro|rw] [NAME]`` per line
@@ -60,12 +60,13 @@ from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from service.problems import ProblemError, requires_write
-from service.workers import JOB_OWNER
+from service.http.handlers import response as problem_response
+from service.runtime.workers import JOB_OWNER
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
 
-    from service.metrics import Metrics
+    from service.http.metrics import Metrics
     from service.settings import Settings
 
 logger = logging.getLogger(__name__)
@@ -310,7 +311,7 @@ class Access:
                 return
             if api and requires_write(method, path) and not token.write:
                 self.counters.refused.labels("read-only").inc()
-                answer = ProblemError(
+                answer = problem_response(ProblemError(
                     403,
                     "Read-only token",
                     f"{method} {path} changes the mesh store and needs a read-write token; "
@@ -318,7 +319,7 @@ class Access:
                     field="authorization",
                     kind="read-only-token",
                     headers={"WWW-Authenticate": _challenge("insufficient_scope", scope="rw")},
-                ).response()
+                ))
                 await self._refuse(scope, receive, send, answer)
                 return
             key, label, who = f"token:{token.name}", token.name, f"the token {token.name!r}"
@@ -362,14 +363,14 @@ class Access:
                 self.cap,
             )
         await asyncio.sleep(self.refuse_pause_s)
-        return ProblemError(
+        return problem_response(ProblemError(
             429,
             "Too many requests",
             f"{who} already has {held} requests waiting or running, the limit per client "
             "(GRASP_CLIENT_CONCURRENCY); retry when one has finished",
             kind="client-limit",
             headers={"Retry-After": "1"},
-        ).response()
+        ))
 
     def _gauges(self) -> None:
         self.counters.active.set(len(self.in_flight))
@@ -412,14 +413,14 @@ class Access:
 
     def _unauthorized(self, reason: str, detail: str, challenge: str) -> Response:
         self.counters.refused.labels(reason).inc()
-        return ProblemError(
+        return problem_response(ProblemError(
             401,
             "Unauthorized",
             detail,
             field="authorization",
             kind="unauthorized",
             headers={"WWW-Authenticate": challenge},
-        ).response()
+        ))
 
     async def _refuse(self, scope: Scope, receive: Receive, send: Send, answer: Response) -> None:
         """Send a refusal; the route it was for (if any) goes into the scope, so the request
@@ -473,14 +474,14 @@ class Cors(CORSMiddleware):
                 f"{', '.join(CORS_HEADERS)} (and the CORS-safelisted ones)"
             )
             field = "access-control-request-headers"
-        return ProblemError(
+        return problem_response(ProblemError(
             403,
             "Cross-origin request refused",
             detail,
             field=field,
             kind="cors-refused",
             headers={"Vary": "Origin"},
-        ).response()
+        ))
 
 
 def _router_match(app: FastAPI) -> Callable[[Scope], Any]:
@@ -488,7 +489,7 @@ def _router_match(app: FastAPI) -> Callable[[Scope], Any]:
         for route in routes:
             match, _ = route.matches(scope)
             if match == Match.FULL:
-                # an included APIRouter (service/routes/) matches as a whole: its own route
+                # an included APIRouter (service/http/routers/) matches as a whole: its own route
                 inner = getattr(route, "original_router", None)
                 return route if inner is None else first(inner.routes, scope)
         return None

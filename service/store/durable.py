@@ -14,7 +14,7 @@ answers 404 ``mesh-damaged`` (upload the mesh again) until a good copy is upload
 The store is bounded in bytes (``GRASP_STORE_BYTES``): after a write, the least recently used
 meshes (file modification time, refreshed when a mesh is used) are deleted until the total fits.
 
-:class:`Meshes` puts the in-memory LRU (:class:`service.cache.MeshCache`) in front of the store.
+:class:`Meshes` puts the in-memory LRU (:class:`service.store.cache.MeshCache`) in front of the store.
 Every process (uvicorn worker) that opens the same directory serves every stored mesh: a miss in
 memory falls through to the disk, and a hit in memory is checked against the disk, so a mesh
 deleted or evicted by another process is gone everywhere. All methods block (disk I/O): the
@@ -52,7 +52,7 @@ from typing import Any, BinaryIO, TypeVar
 
 import numpy as np
 
-from service.cache import MeshCache, StoredMesh, mesh_id, stored
+from service.store.cache import MeshCache, StoredMesh, mesh_id, stored
 
 logger = logging.getLogger(__name__)
 _T = TypeVar("_T")
@@ -61,7 +61,7 @@ MAGIC = b"GRASPMSH"
 VERSION = 1
 _PREFIX = struct.Struct("<8sII")
 _DIGEST = 32
-#: stored mesh ids are content ids (:func:`service.cache.mesh_id`); nothing else names a file
+#: stored mesh ids are content ids (:func:`service.store.cache.mesh_id`); nothing else names a file
 _ID = re.compile(r"^[0-9a-f]{32}$")
 _TMP = ".tmp-"
 #: a temporary file this old is a leftover even if its process id is alive again (seconds)

@@ -10,9 +10,10 @@ from typing import Any
 from fastapi import Request, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.disconnect import CLIENT_CLOSED
-from service.metrics import Metrics
+from service.http.disconnect import CLIENT_CLOSED
+from service.http.metrics import Metrics
 from service.problems import ProblemError
+from service.http.handlers import response as problem_response
 
 
 class Intake:
@@ -52,13 +53,13 @@ class Intake:
         ):
             if self.on_shed is not None:
                 self.on_shed()
-            response = ProblemError(
+            response = problem_response(ProblemError(
                 503,
                 "Overloaded",
                 "every planning worker is busy and the queue is full; retry later",
                 kind="overloaded",
                 headers={"Retry-After": "1"},
-            ).response()
+            ))
             await response(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])
@@ -78,7 +79,7 @@ class Intake:
                     _detail(f"declares {size} bytes", limit, setting),
                     field="body",
                 )
-                await too_large.response()(scope, receive, send)
+                await problem_response(too_large)(scope, receive, send)
                 return
         received = 0
         complete = False
@@ -145,7 +146,7 @@ async def count(request: Request, call_next: Any) -> Response:
         response = await call_next(request)
         status = response.status_code
         return response
-    except asyncio.CancelledError:  # the client hung up first (service.disconnect)
+    except asyncio.CancelledError:  # the client hung up first (service.http.disconnect)
         status = CLIENT_CLOSED
         raise
     finally:

@@ -7,7 +7,7 @@ import asyncio
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from service.deps import CacheDep, MeshIndexDep, MetricsDep, PoolDep, SettingsDep, StoreDep
+from service.http.deps import CacheDep, MeshIndexDep, MetricsDep, PoolDep, SettingsDep, StoreDep
 from service.models import Health
 
 router = APIRouter(tags=["health"])

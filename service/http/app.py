@@ -1,13 +1,13 @@
 """The REST service: FastAPI app factory, routes, errors as RFC 9457 problem+json.
 
-This module only builds the app. The HTTP layer holds no numerics: routes (:mod:`service.routes`)
+This module only builds the app. The HTTP layer holds no numerics: routes (:mod:`service.http.routers`)
 validate requests (:mod:`service.models`), get the shared state as typed dependencies
-(:mod:`service.deps`: settings, mesh cache, metrics, the worker pool of :mod:`service.workers`
+(:mod:`service.http.deps`: settings, mesh cache, metrics, the worker pool of :mod:`service.runtime.workers`
 running :mod:`service.jobs`) and convert the answers back; every error becomes problem+json
 through one table (:mod:`service.problems`); body limits, shedding and request metrics are
-middleware (:mod:`service.middleware`); start-up and shutdown are :mod:`service.startup`.
+middleware (:mod:`service.http.middleware`); start-up and shutdown are :mod:`service.http.startup`.
 
-Run it with ``grasp-planner serve`` (or ``uvicorn --factory service.app:create_app``).
+Run it with ``grasp-planner serve`` (or ``uvicorn --factory service.http.app:create_app``).
 """
 
 from __future__ import annotations
@@ -20,18 +20,19 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from service import access, middleware, problems, startup, viewer
-from service.cache import MeshCache
-from service.disconnect import CancelOnDisconnect
-from service.guard import BrowserGuard, allowed_hosts
-from service.metrics import Metrics
+from service import problems
+from service.http import access, middleware, startup, viewer
+from service.store.cache import MeshCache
+from service.http.disconnect import CancelOnDisconnect
+from service.http.guard import BrowserGuard, allowed_hosts
+from service.http.metrics import Metrics
 from service.models import DEMO_PLAN, Problem
 from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown_table
 from service.problems import responses as problem_responses
-from service.routes import docs, grasps, health, meshes, planning
+from service.http.routers import docs, grasps, health, meshes, planning
 from service.settings import Settings
-from service.store import Meshes, open_store
-from service.workers import WorkerPool
+from service.store.durable import Meshes, open_store
+from service.runtime.workers import WorkerPool
 
 #: Swagger UI (npm swagger-ui-dist, vendored by ``vendor.sh`` there): the /docs page's assets
 SWAGGER_DIR = Path(__file__).resolve().parent / "static" / "swagger"
@@ -76,7 +77,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
         cfg.queue_size,
         cfg.worker_memory_bytes,
         cfg.job_table,
-        ("service.jobs", "service.warmup"),  # warmup compiles the planner's kernels, once
+        ("service.jobs", "service.runtime.warmup"),  # warmup compiles the planner's kernels, once
     )
     app = FastAPI(
         title="grasp-planner",

@@ -171,7 +171,7 @@ def _first_attr(module: Any, names: Iterable[str]) -> Any:
 class Job:
     """One job of a manifest.
 
-    ``mesh`` says where the worker gets the mesh (see :mod:`service.batch_run`); ``request`` is
+    ``mesh`` says where the worker gets the mesh (see :mod:`service.batch.worker`); ``request`` is
     the validated request without its mesh (``model_dump``); ``problem`` is set when the job
     fails before it runs (then ``mesh`` and ``request`` may be None).
     """
@@ -398,7 +398,7 @@ class Manifest:
         )
         if not self.store_dir:
             return None, missing
-        from service.store import MeshDamaged, MeshStore
+        from service.store.durable import MeshDamaged, MeshStore
 
         store = MeshStore(self.store_dir, 1, writable=False)
         path = store.path(key)
@@ -513,7 +513,7 @@ class Manifest:
         except GlobTooBroad as exc:
             return (
                 f"mesh.path: {pattern!r} matches more than {exc.bound} files (the bound of one "
-                "glob, MAX_GLOB_MATCHES in service/batch_manifest.py); narrow it or split it "
+                "glob, MAX_GLOB_MATCHES in service/batch/manifest.py); narrow it or split it "
                 "over several lines"
             )
         return paths or f"mesh.path: {pattern!r} matches no file {where}"

@@ -13,10 +13,10 @@ from fastapi import FastAPI
 
 from planner.geometry.objects import torus1225
 from service import jobs
-from service.cache import MeshCache, StoredMesh, stored
+from service.store.cache import MeshCache, StoredMesh, stored
 from service.models import DEMO_PLAN, PlanRequest
 from service.settings import Settings
-from service.workers import WorkerPool
+from service.runtime.workers import WorkerPool
 
 logger = logging.getLogger(__name__)
 
