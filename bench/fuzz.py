@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def documented_operations() -> list[str]:
     """Every operation of the service's OpenAPI document, labelled as schemathesis labels them
     (``GET /v1/meshes``, ``POST /v1/grasps``): what the run must have covered."""
-    from service.app import create_app
+    from service.http.app import create_app
 
     quiet = logging.getLogger("service")
     level = quiet.level

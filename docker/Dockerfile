@@ -49,14 +49,14 @@ RUN pip install --no-cache-dir --no-deps . \
 RUN python -m pip uninstall --yes --quiet pip setuptools \
     && find /opt/venv/lib/python3.11/site-packages/numpy /opt/venv/lib/python3.11/site-packages/scipy \
        -depth -type d -name tests -exec rm -rf {} + \
-    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.app"
+    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.http.app"
 
 # The planner's compiled kernels, built here into a cache inside the virtualenv that the runtime
-# copies to its writable NUMBA_CACHE_DIR at start (service/warmup.py, PLANNER_KERNEL_CACHE_SEED):
+# copies to its writable NUMBA_CACHE_DIR at start (service/runtime/warmup.py, PLANNER_KERNEL_CACHE_SEED):
 # the workers then load them in a fraction of a second instead of compiling for half a minute.
 # The source files keep their paths and times in the runtime stage, so the entries stay valid;
 # on another CPU numba finds no matching entry and compiles as without them.
-RUN NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I -m service.warmup
+RUN NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I -m service.runtime.warmup
 
 # ---------------------------------------------------------------------------------------------
 FROM python:3.11-slim-bookworm AS runtime
@@ -94,7 +94,7 @@ ENV PATH=/opt/venv/bin:$PATH \
     GRASP_PORT=8000 \
     GRASP_STORE_DIR=/var/lib/grasp-planner/meshes
 
-# The durable mesh store (service/store.py): every uploaded mesh is on disk there before its
+# The durable mesh store (service/store/durable.py): every uploaded mesh is on disk there before its
 # 201. A volume, so that meshes outlive the container (compose.yaml names it).
 VOLUME ["/var/lib/grasp-planner"]
 

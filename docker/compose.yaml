@@ -49,7 +49,7 @@ services:
       # the mesh store, in the volume above, bounded (least recently used meshes evicted)
       GRASP_STORE_DIR: "/var/lib/grasp-planner/meshes"
       GRASP_STORE_BYTES: "4294967296"
-      # The names clients may use in the Host header (service/guard.py: a DNS-rebinding page
+      # The names clients may use in the Host header (service/http/guard.py: a DNS-rebinding page
       # is refused with 421). The container listens on 0.0.0.0, which is no name: add the
       # machine's name and address as the lab's clients type them, e.g.
       # "localhost,127.0.0.1,::1,lab-pc,lab-pc.example.org,192.168.1.20". The health checks

@@ -30,14 +30,14 @@ REQUIREMENTS = ROOT / "docker" / "requirements.txt"
 #: declared in pyproject.toml, imported by nothing in planner/ or service/: left out of the image
 EXCLUDED = {
     "cvxpy": "no module imports it; with its solvers (scs, osqp, highspy...) about 235 MB",
-    "pyarrow": "only `grasp-planner batch` (service/batch.py) imports it, for results.parquet; "
+    "pyarrow": "only `grasp-planner batch` (service/batch/) imports it, for results.parquet; "
     "about 150 MB",
 }
 
 #: modules of ``grasp-planner batch``, which the image does not run: only they may import a
 #: package of EXCLUDED, and only inside functions (``serve`` never imports it; the batch
 #: command says what to install)
-BATCH_MODULES = ("service/batch.py",)
+BATCH_MODULES = ("service/batch/run.py",)
 
 HEADER = """\
 # Pinned runtime requirements of grasp-planner for the container image (docker/Dockerfile).

@@ -21,19 +21,29 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import InputError, PlannerError
-from planner.geometry.collision import FingerModel, Plane
-from planner.geometry.contacts import Contact
-from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
-from planner.pipeline.export import export_heatmap, heatmap_document
-from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, PlanParams
-from planner.pipeline.plan import PlanResult, run_plan
-from planner.synthesis import (
+from planner import (
+    DEMO_CONTACT_VERTICES,
+    DEMO_FINGER,
+    FINGER_DEFAULTS,
+    PLAN_DEFAULTS,
     SYNTHESIS_DEFAULTS,
+    Contact,
+    FingerModel,
+    InputError,
+    MeshInfo,
+    Plane,
+    PlannerError,
+    PlanParams,
+    PlanResult,
     SynthesisParams,
     SynthesisResult,
+    export_heatmap,
+    heatmap_document,
+    load_mesh,
+    mesh_from_arrays,
+    run_plan,
     run_synthesis,
+    torus1225,
 )
 
 #: options whose value may start with a minus sign (a coordinate)
@@ -408,9 +418,9 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    """The plan options (defaults: :data:`planner.pipeline.params.DEFAULTS`, as in the library
+    """The plan options (defaults: :data:`planner.pipeline.params.PLAN_DEFAULTS`, as in the library
     and the REST request)."""
-    d = DEFAULTS
+    d = PLAN_DEFAULTS
     finger_length = FINGER_DEFAULTS["length"]
     p.add_argument("--friction", type=float, default=d["friction"], help="Coulomb coefficient")
     p.add_argument("--cone-edges", type=int, default=d["cone_edges"], help="edges per cone")

@@ -20,11 +20,18 @@ import numpy as np
 import trimesh
 from pydantic import BaseModel, ValidationError
 
-from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
-from planner.pipeline.export import heatmap_document
-from planner.pipeline.grasp import run_evaluation
-from planner.pipeline.plan import run_plan as plan_of_params
-from planner.synthesis import run_synthesis
+from planner import (
+    InputError,
+    LimitError,
+    MeshInfo,
+    heatmap_document,
+    load_mesh,
+    mesh_from_arrays,
+    run_evaluation,
+    run_synthesis,
+    warm_up,
+)
+from planner import run_plan as plan_of_params
 from service.models import ForceClosureRequest, GraspsRequest, MeshArrays, PlanRequest
 from service.runtime.failures import typed
 
@@ -213,8 +220,6 @@ def decode_body(job: dict[str, Any]) -> dict[str, Any]:
 def _start(_: Any) -> None:
     """The workers' start hook: the planner's compiled kernels (a no-op when inherited from
     the fork server, which imported :mod:`service.runtime.warmup`)."""
-    from planner.closure.exact import warm_up
-
     warm_up()
 
 

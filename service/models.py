@@ -14,17 +14,25 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
-from planner import limits
-from planner.errors import InputError
-from planner.geometry.collision import Box, FingerModel, Plane
-from planner.geometry.contacts import Contact
-from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
-from planner.limits import Bound
-from planner.pipeline.params import DEFAULTS, FINGER_DEFAULTS, EvaluationParams, PlanParams
-from planner.synthesis import SynthesisParams
+from planner import (
+    DEMO_CONTACT_VERTICES,
+    DEMO_FINGER,
+    FINGER_DEFAULTS,
+    PLAN_DEFAULTS,
+    Box,
+    Contact,
+    EvaluationParams,
+    FingerModel,
+    InputError,
+    Plane,
+    PlanParams,
+    SynthesisParams,
+    limits,
+    torus1225,
+)
 
 
-def _within(bound: Bound) -> dict[str, Any]:
+def _within(bound: limits.Bound) -> dict[str, Any]:
     """pydantic ``Field`` bounds of a number from :mod:`planner.limits` (the HTTP maximum)."""
     out: dict[str, Any] = {"gt" if bound.lo_open else "ge": bound.lo}
     if not math.isinf(bound.http_max):
@@ -32,7 +40,7 @@ def _within(bound: Bound) -> dict[str, Any]:
     return out
 
 
-def _items(bound: Bound) -> dict[str, Any]:
+def _items(bound: limits.Bound) -> dict[str, Any]:
     """pydantic ``Field`` bounds of a list's length from :mod:`planner.limits`."""
     out: dict[str, Any] = {"min_length": int(bound.lo)} if bound.lo > 0 else {}
     if not math.isinf(bound.http_max):
@@ -202,16 +210,16 @@ class ContactIn(Strict):
 
 
 class BasesIn(Strict):
-    count: Annotated[int, Field(**_within(limits.BASES))] = DEFAULTS["bases"]
-    selection: Literal["lp_margin", "random"] = DEFAULTS["selection"]
+    count: Annotated[int, Field(**_within(limits.BASES))] = PLAN_DEFAULTS["bases"]
+    selection: Literal["lp_margin", "random"] = PLAN_DEFAULTS["selection"]
 
 
 class CandidatesIn(Strict):
-    source: Literal["vertices", "surface"] = DEFAULTS["candidates"]
+    source: Literal["vertices", "surface"] = PLAN_DEFAULTS["candidates"]
     count: Annotated[int, Field(**_within(limits.SAMPLES), description="surface samples")] = (
-        DEFAULTS["samples"]
+        PLAN_DEFAULTS["samples"]
     )
-    seed: Annotated[int, Field(**_within(limits.SEED))] = DEFAULTS["seed"]
+    seed: Annotated[int, Field(**_within(limits.SEED))] = PLAN_DEFAULTS["seed"]
 
 
 class FingerIn(Strict):
@@ -321,25 +329,25 @@ class PlanRequest(Strict):
 
     mesh: MeshRef
     contacts: Annotated[list[ContactIn], Field(**_items(limits.PLAN_CONTACTS))]
-    friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = DEFAULTS[
-        "friction"
-    ]
+    friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = (
+        PLAN_DEFAULTS["friction"]
+    )
     cone_edges: Annotated[
         int,
         Field(
             **_within(limits.CONE_EDGES),
             description="edges per linearised cone; the fixed cone's facets grow fast with it",
         ),
-    ] = DEFAULTS["cone_edges"]
-    method: Literal["exact", "sufficient"] = DEFAULTS["method"]
+    ] = PLAN_DEFAULTS["cone_edges"]
+    method: Literal["exact", "sufficient"] = PLAN_DEFAULTS["method"]
     bases: BasesIn = BasesIn()
     candidates: CandidatesIn = CandidatesIn()
     finger: FingerIn | None = None
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
-    top_k: Annotated[int, Field(**_within(limits.TOP_K))] = DEFAULTS["top_k"]
-    rank_by: Literal["epsilon", "margin"] = DEFAULTS["rank_by"]
-    friction_model: FrictionModelField = DEFAULTS["friction_model"]
-    torsional_friction: TorsionalFrictionField = DEFAULTS["torsional_friction"]
+    top_k: Annotated[int, Field(**_within(limits.TOP_K))] = PLAN_DEFAULTS["top_k"]
+    rank_by: Literal["epsilon", "margin"] = PLAN_DEFAULTS["rank_by"]
+    friction_model: FrictionModelField = PLAN_DEFAULTS["friction_model"]
+    torsional_friction: TorsionalFrictionField = PLAN_DEFAULTS["torsional_friction"]
     return_feasible: bool = False
     return_heatmap: bool = Field(
         default=False,

@@ -302,6 +302,7 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
     )
 }
 
+
 def markdown_table(full_uris: bool = True) -> str:
     """The problem types as a Markdown table: the service page's (docs/service/index.md, full
     ``type`` URIs), the API description's (``full_uris=False``: the last segment, after a
@@ -353,6 +354,7 @@ class ProblemError(Exception):
             body["errors"] = self.errors
         return body
 
+
 def invalid_input(field: str, detail: str) -> ProblemError:
     """422 ``invalid-input`` naming ``field``; the detail reads ``"field: detail"``."""
     return ProblemError(
@@ -373,9 +375,10 @@ _RETRY = {"Retry-After": "1"}
 
 #: The one table from an exception raised while answering a request to its problem. Job errors
 #: come back from the worker pool rebuilt as the planner's own exceptions
-#: (service.runtime.failures.rebuild), so a planner error maps to the same problem whether it was raised here or in a worker. Each
-#: type gets its own handler, so Starlette picks the most derived one (LimitError before
-#: InputError); no bare ValueError here (pydantic and Starlette raise it).
+#: (service.runtime.failures.rebuild), so a planner error maps to the same problem whether it
+#: was raised here or in a worker. The HTTP layer gives each type its own handler, so Starlette
+#: picks the most derived one (LimitError before InputError); no bare ValueError here (pydantic
+#: and Starlette raise it).
 EXCEPTION_PROBLEMS: tuple[tuple[type[Exception], Any], ...] = (
     (
         LimitError,
@@ -465,5 +468,3 @@ def validation_problem(pydantic_errors: Sequence[Any]) -> ProblemError:
         kind="validation",
         errors=errors,
     )
-
-

@@ -13,7 +13,7 @@ from urllib.parse import urlsplit
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-from planner.limits import MAX_FACES
+from planner import limits
 
 
 class Settings(BaseSettings):
@@ -62,8 +62,8 @@ class Settings(BaseSettings):
         Requests one client (a token, or an address when the service is open) may have waiting
         or running at once; beyond it: 429. 0: no cap.
     store_dir : str or None
-        Directory of the durable mesh store (:mod:`service.store.durable`): every uploaded mesh is on
-        disk there before its 201, and every worker process serves it. Unset: ``serve`` uses
+        Directory of the durable mesh store (:mod:`service.store.durable`): every uploaded mesh
+        is on disk there before its 201, and every worker process serves it. Unset: ``serve`` uses
         ``~/.local/share/grasp-planner/meshes`` (``$XDG_DATA_HOME``), an app built directly
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
     store_bytes : int
@@ -102,7 +102,7 @@ class Settings(BaseSettings):
     deadline_s: float = Field(30.0, gt=0, le=3600)
     max_body_bytes: int = Field(64 * 1024 * 1024, ge=1024)
     max_json_bytes: int = Field(16 * 1024 * 1024, ge=1024)
-    max_mesh_faces: int = Field(MAX_FACES, ge=4)
+    max_mesh_faces: int = Field(limits.MAX_FACES, ge=4)
     cache_bytes: int = Field(512 * 1024 * 1024, ge=1024 * 1024)
     worker_memory_bytes: int = Field(3 * 1024**3, ge=0)
     plan_threads: int = Field(1, ge=1, le=16)

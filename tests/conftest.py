@@ -17,7 +17,7 @@ from planner.geometry.objects import box602, icosphere642, torus1225
 
 #: the in-process apps are called through Starlette's TestClient, whose requests say
 #: ``Host: testserver``: a name the service allows only when told (GRASP_ALLOWED_HOSTS,
-#: service/guard.py). tests/live_server.py starts real servers without it (their default).
+#: service/http/guard.py). tests/live_server.py starts real servers without it (their default).
 TEST_CLIENT_HOSTS = "testserver,localhost,127.0.0.1,::1"
 os.environ.setdefault("GRASP_ALLOWED_HOSTS", TEST_CLIENT_HOSTS)
 _GATES = "GRASP_TEST_GATES"  # pool_jobs.GATES_ENV (not imported here: it imports the service)

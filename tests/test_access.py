@@ -1,4 +1,4 @@
-"""Who may call (service/access.py): bearer tokens on every /v1 route, read-only and read-write
+"""Who may call (service/http/access.py): bearer tokens on every /v1 route, read-only and read-write
 tokens, open paths, the token file syntax, tokens kept out of logs and answers, CORS, the
 per-client cap and the pool's fair sharing between clients.
 
@@ -29,13 +29,14 @@ from pool_jobs import TABLE, Gate
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from planner.geometry.objects import box602
-from service.access import Access, AccessConfigError, AccessMetrics, read_tokens
-from service.app import create_app
-from service.metrics import Metrics
+from service.http.access import Access, AccessConfigError, AccessMetrics, read_tokens
+from service.http.app import create_app
+from service.http.metrics import Metrics
+from service.http.openapi import OPERATION_PROBLEMS, requires_write
 from service.models import DEMO_PLAN, FC_EXAMPLES, MESH_OUT_EXAMPLE, UPLOAD_OBJ_EXAMPLE
-from service.problems import OPERATION_PROBLEMS, PROBLEM, PROBLEM_TYPES, requires_write
+from service.problems import PROBLEM, PROBLEM_TYPES
+from service.runtime.workers import JOB_OWNER, WorkerPool
 from service.settings import Settings
-from service.workers import JOB_OWNER, WorkerPool
 
 RW = "rw-token-0123456789abcdef"
 RO = "ro-token-fedcba9876543210"
@@ -342,9 +343,9 @@ def test_access_problems_are_documented_for_every_v1_operation() -> None:
 
 
 def test_an_open_service_says_so_and_ignores_tokens(caplog: pytest.LogCaptureFixture) -> None:
-    with caplog.at_level(logging.INFO, logger="service.access"):
+    with caplog.at_level(logging.INFO, logger="service.http.access"):
         app = create_app(Settings(pool_size=1))
-    (record,) = [r for r in caplog.records if r.name == "service.access"]
+    (record,) = [r for r in caplog.records if r.name == "service.http.access"]
     assert record.levelno == logging.WARNING
     assert "access: open: GRASP_API_TOKENS is not set" in record.getMessage()
     with TestClient(app) as c:

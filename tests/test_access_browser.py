@@ -148,7 +148,7 @@ def _wait_state(page: Page, *states: str) -> str:
 
 
 def _demo(server: LiveServer) -> str:
-    from service.viewer import viewer_query
+    from service.http.viewer import viewer_query
 
     return f"{server.base_url}/viewer?{viewer_query(DEMO_PLAN)}"
 

@@ -12,7 +12,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from planner.geometry.objects import box602
-from service.app import create_app
+from service.http.app import create_app
 from service.models import PlanRequest
 from service.settings import Settings
 

@@ -1,4 +1,4 @@
-"""Batch runs (service/batch.py): the local process pool and Ray give the documents single REST
+"""Batch runs (service/batch/): the local process pool and Ray give the documents single REST
 calls give; resume skips finished jobs; a crashing job is recorded and the rest finish; an
 interrupted run leaves only whole files; the manifest's rules; the CLI.
 
@@ -27,7 +27,6 @@ from fastapi.testclient import TestClient
 from pool_jobs import HOLD_S, TABLE, environ, plan_gate
 
 from planner.geometry.objects import box602, icosphere642
-from service.app import create_app
 from service.batch import (
     RESULTS,
     BatchInterrupted,
@@ -36,8 +35,9 @@ from service.batch import (
     run_batch,
     write_atomic,
 )
-from service.batch_manifest import job_types
+from service.batch.manifest import job_types
 from service.cli import main as cli_main
+from service.http.app import create_app
 from service.models import DEMO_PLAN, PLAN_EXAMPLES
 from service.settings import Settings
 
@@ -406,7 +406,7 @@ def test_write_atomic_leaves_the_old_file_or_the_new(
         assert Path(src).read_bytes() == b'{"new": true}' and Path(src).name.startswith(".tmp-")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("service.batch.os.replace", interrupted)
+    monkeypatch.setattr("service.batch.run.os.replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_atomic(target, b'{"new": true}')
     monkeypatch.undo()

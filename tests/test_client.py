@@ -41,7 +41,6 @@ from planner import (
 )
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, box602, torus1225
 from service import client as client_module
-from service.app import create_app
 from service.client import (
     PROBLEM_CLASSES,
     AsyncClient,
@@ -59,6 +58,7 @@ from service.client import (
     plan_document,
     retry_after_seconds,
 )
+from service.http.app import create_app
 from service.models import GraspsRequest, PlanRequest
 from service.problems import PROBLEM_TYPES, TYPE_BASE
 from service.settings import Settings

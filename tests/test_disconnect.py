@@ -1,4 +1,4 @@
-"""service.disconnect at the ASGI level: a client that hangs up before its answer starts
+"""service.http.disconnect at the ASGI level: a client that hangs up before its answer starts
 cancels the request's work; one that hangs up after does not; the body is never read ahead."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from typing import Any
 
 from starlette.types import Message, Receive, Scope, Send
 
-from service.disconnect import CancelOnDisconnect
+from service.http.disconnect import CancelOnDisconnect
 
 SCOPE: Scope = {"type": "http", "method": "POST", "path": "/v1/plan", "headers": []}
 

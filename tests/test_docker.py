@@ -453,8 +453,8 @@ def test_excluded_requirements_are_not_imported() -> None:
         )
     # what the image runs (the app, and the CLI that starts it) imports none of them, nor Ray
     probe = (
-        "import sys, service.app, service.cli; service.cli.build_parser(); "
-        "service.app.create_app(); print(sorted(m.split('.')[0] for m in sys.modules))"
+        "import sys, service.http.app, service.cli; service.cli.build_parser(); "
+        "service.http.app.create_app(); print(sorted(m.split('.')[0] for m in sys.modules))"
     )
     proc = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT

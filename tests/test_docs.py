@@ -31,7 +31,8 @@ from fastapi.testclient import TestClient
 from pool_jobs import TABLE, Gate, plan_gate
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.app import SWAGGER_DIR, create_app
+from service.http.app import SWAGGER_DIR, create_app
+from service.http.openapi import EXAMPLE_OVERRIDES, OPERATION_PROBLEMS
 from service.models import (
     DEMO_PLAN,
     FC_EXAMPLES,
@@ -41,7 +42,7 @@ from service.models import (
     PLAN_EXAMPLES,
     UPLOAD_OBJ_EXAMPLE,
 )
-from service.problems import EXAMPLE_OVERRIDES, OPERATION_PROBLEMS, PROBLEM, PROBLEM_TYPES
+from service.problems import PROBLEM, PROBLEM_TYPES
 from service.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,7 +168,7 @@ def test_an_installed_wheel_serves_the_docs_assets(tmp_path: Path) -> None:
         [*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True, timeout=300
     )
     check = (
-        "import service.app as a, sys\n"
+        "import service.http.app as a, sys\n"
         f"assert a.__file__.startswith({str(site)!r}), a.__file__\n"
         "from fastapi.testclient import TestClient\n"
         "from service.settings import Settings\n"
@@ -387,8 +388,8 @@ def test_every_documented_problem_example_is_what_the_service_answers() -> None:
 
 
 def test_every_store_problem_example_is_what_the_service_answers(tmp_path: Path) -> None:
-    """The mesh store's problems (service/store.py), provoked for real: a damaged file, a store
-    directory that became a file, and a full disk (ENOSPC raised by the write)."""
+    """The mesh store's problems (service/store/durable.py), provoked for real: a damaged file, a
+    store directory that became a file, and a full disk (ENOSPC raised by the write)."""
     import errno
 
     root = tmp_path / "meshes"

@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from pool_jobs import TABLE, Gate, plan_gate
 
 from planner.geometry.objects import box602
-from service.app import create_app
+from service.http.app import create_app
 from service.models import PlanRequest
 from service.settings import Settings
 
@@ -190,7 +190,7 @@ def test_a_worker_killed_by_two_threads_at_once_closes_its_pipe_once() -> None:
     import multiprocessing as mp
     import threading
 
-    from service.workers import _Worker
+    from service.runtime.workers import _Worker
 
     class SlowPipe:
         def __init__(self, real: object) -> None:
@@ -228,7 +228,7 @@ def test_a_worker_started_while_the_pool_closes_is_not_left_running(
     import asyncio
     import threading
 
-    import service.workers as workers
+    import service.runtime.workers as workers
 
     started = threading.Event()
     go = threading.Event()
@@ -270,7 +270,7 @@ def test_close_leaves_a_busy_workers_pipe_to_its_job_thread() -> None:
     import asyncio
     import threading
 
-    from service.workers import WorkerDied, WorkerPool
+    from service.runtime.workers import WorkerDied, WorkerPool
 
     closed_by: list[str] = []
 

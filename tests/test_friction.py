@@ -33,7 +33,7 @@ from planner.closure.exact import min_friction
 from planner.closure.quality import coulomb_wrench_sets, epsilon_of_wrenches
 from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.objects import benchmark_objects, icosphere642, torus1225
-from service.app import create_app
+from service.http.app import create_app
 from service.models import ForceClosureRequest, PlanRequest
 from service.settings import Settings
 

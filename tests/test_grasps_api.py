@@ -18,8 +18,8 @@ from planner.closure.classic import hull_force_closure
 from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.mesh import load_mesh
 from planner.geometry.objects import DEMO_FINGER, torus1225
-from service.app import create_app
 from service.cli import main as cli_main
+from service.http.app import create_app
 from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
 from service.settings import Settings
 

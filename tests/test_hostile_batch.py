@@ -1,4 +1,4 @@
-"""Hostile input to ``grasp-planner batch`` (service/batch_manifest.py, service/batch.py): globs
+"""Hostile input to ``grasp-planner batch`` (service/batch/manifest.py, service/batch/): globs
 over symlink loops, globs that match too much, manifest lines too long to hold.
 
 A regression here would hang rather than fail, so what could hang runs in a subprocess with a
@@ -18,9 +18,9 @@ from typing import Any
 
 import pytest
 
-from service import batch_manifest
+from service.batch import manifest as batch_manifest
 from service.batch import read_manifest, run_batch
-from service.batch_manifest import LongLine, manifest_lines
+from service.batch.manifest import LongLine, manifest_lines
 from service.models import DEMO_PLAN
 from service.settings import Settings
 
@@ -114,7 +114,7 @@ def test_a_glob_over_the_bound_is_an_error_naming_it(
     assert first.problem["status"] == 422 and first.problem["field"] == "mesh.path"
     assert first.problem["detail"] == (
         "mesh.path: 'objs/*.obj' matches more than 3 files (the bound of one glob, "
-        "MAX_GLOB_MATCHES in service/batch_manifest.py); narrow it or split it over several "
+        "MAX_GLOB_MATCHES in service/batch/manifest.py); narrow it or split it over several "
         "lines"
     )
     assert [(j.line, j.label, j.problem) for j in rest] == [

@@ -22,11 +22,11 @@ import pytest
 from fastapi.testclient import TestClient
 
 from planner.limits import MAX_FACES
-from service import bodies
-from service.access import AccessConfigError, read_tokens
-from service.app import create_app
-from service.connections import proxy_options
-from service.guard import allowed_hosts
+from service.http import bodies
+from service.http.access import AccessConfigError, read_tokens
+from service.http.app import create_app
+from service.http.connections import proxy_options
+from service.http.guard import allowed_hosts
 from service.models import (
     DEMO_PLAN,
     INLINE_FACES,

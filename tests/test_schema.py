@@ -47,7 +47,7 @@ from schemathesis.specs.openapi.checks import (
 from schemathesis.transport.serialization import Binary
 
 from planner.geometry.objects import box602
-from service.app import create_app
+from service.http.app import create_app
 from service.models import DEMO_FOURTH, DEMO_POSITIONS
 
 PROBLEM = "application/problem+json"
@@ -401,7 +401,7 @@ def test_openapi_document_loads(api_schema: Any) -> None:
     }, labels
 
 
-#: the 4xx answers each operation that takes input can give (service/app.py)
+#: the 4xx answers each operation that takes input can give (service/http/app.py)
 EXPECTED_4XX: dict[tuple[str, str], set[int]] = {
     ("post", "/v1/meshes"): {400, 413, 422},
     ("get", "/v1/meshes/{mesh_id}"): {404},

@@ -99,7 +99,7 @@ def test_clients_that_disconnect_mid_request_leak_nothing(
     server: LiveServer, client: httpx2.Client
 ) -> None:
     """Four clients send a held plan (one per worker runs, the rest wait for a worker) and hang
-    up: the plans still waiting leave the queue unrun (service.disconnect), the ones running
+    up: the plans still waiting leave the queue unrun (service.http.disconnect), the ones running
     finish once the gate opens, their workers are handed back, and the service answers
     everyone after them."""
     workers = int(_gauge(client, "grasp_pool_workers"))

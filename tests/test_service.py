@@ -11,8 +11,8 @@ from fastapi.testclient import TestClient
 from pool_jobs import TABLE, Gate, plan_gate
 
 from planner.geometry.objects import box602, torus1225
-from service.app import create_app
 from service.cli import main as cli_main
+from service.http.app import create_app
 from service.models import ForceClosureRequest, MeshOut, PlanRequest, PlanResponse
 from service.settings import Settings
 

@@ -1,4 +1,4 @@
-"""The durable mesh store (service/store.py): the file format and its checks, atomic writes,
+"""The durable mesh store (service/store/durable.py): the file format and its checks, atomic writes,
 quarantine, the size bound, a full disk, and the service on top of it (TestClient).
 
 The fault tests against a real server (SIGKILL, several uvicorn workers) are in
@@ -23,11 +23,11 @@ from fastapi.testclient import TestClient
 
 from planner.geometry.objects import box602, icosphere642, torus1225
 from service import jobs
-from service.app import create_app
-from service.cache import StoredMesh, stored
+from service.http.app import create_app
 from service.models import PlanRequest
 from service.settings import Settings
-from service.store import (
+from service.store.cache import StoredMesh, stored
+from service.store.durable import (
     MeshDamaged,
     MeshStore,
     MeshTooLarge,
@@ -265,7 +265,7 @@ def test_a_failed_write_leaves_nothing(tmp_path: Path, monkeypatch: pytest.Monke
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real_write(fd, bytes(data)[:4096])  # a short write first, then the disk fills
 
-    monkeypatch.setattr("service.store.os.write", full_after_a_while)
+    monkeypatch.setattr("service.store.durable.os.write", full_after_a_while)
     big = _mesh(torus1225())
     with pytest.raises(StoreFull, match="full"):
         store.put(big)
@@ -601,8 +601,8 @@ def test_store_calls_have_a_deadline_and_a_bound() -> None:
     deadline for a free slot and says so; when the disk comes back, calls succeed."""
     import threading
 
-    from service.cache import MeshCache
-    from service.store import STORE_CALLS, Meshes
+    from service.store.cache import MeshCache
+    from service.store.durable import STORE_CALLS, Meshes
 
     meshes = Meshes(MeshCache(10**8), None)
     disk = threading.Event()

@@ -22,7 +22,7 @@ from live_server import ROOT, LiveServer, free_port, start_server
 
 from planner.geometry.objects import box602, torus
 from service.models import PlanRequest
-from service.store import MeshStore
+from service.store.durable import MeshStore
 
 PLAN = PlanRequest.model_config["json_schema_extra"]["examples"][0]  # type: ignore[index]
 BOX_CONTACTS = [

@@ -22,10 +22,10 @@ from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.mesh import load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_FINGER, box602, torus1225
 from planner.pipeline.export import STATUS_COLOURS, heatmap, heatmap_document, vertex_states
-from service.app import create_app
+from service.http.app import create_app
+from service.http.viewer import STATIC, THREE_DIR, VIEWER_DIR, viewer_query
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z, MeshGeometry, PlanResponse
 from service.settings import Settings
-from service.viewer import STATIC, THREE_DIR, VIEWER_DIR, viewer_query
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,10 +1,11 @@
-"""service.warmup's seeding of numba's cache (the container's kernels compiled at build time)."""
+"""service.runtime.warmup's seeding of numba's cache (the container's kernels compiled at build
+time)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from service.warmup import seed_numba_cache
+from service.runtime.warmup import seed_numba_cache
 
 
 def _tree(root: Path) -> dict[str, bytes]:

@@ -22,10 +22,10 @@ from planner.geometry.bodies import (
     winding_numbers,
 )
 from planner.geometry.mesh import load_mesh, mesh_from_arrays
-from service.app import create_app
 from service.cli import main as cli_main
+from service.http.app import create_app
+from service.runtime.workers import JobFailed
 from service.settings import Settings
-from service.workers import JobFailed
 
 # A unit cube as 8 corners and 12 triangles (outward), the OBJ way: 1-based.
 CUBE_V = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)]

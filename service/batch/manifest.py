@@ -45,7 +45,9 @@ from typing import Any, BinaryIO
 
 from pydantic import BaseModel, ValidationError
 
-from service.problems import PROBLEM_TYPES, ProblemError
+from service import jobs, models
+from service.problems import PROBLEM_TYPES, ProblemError, field_of
+from service.store.durable import MeshDamaged, MeshStore
 
 #: bump when the meaning of a job's options changes (it is part of every job hash)
 HASH_VERSION = 1
@@ -112,8 +114,6 @@ def problem_doc(
 def validation_doc(exc: ValidationError, prefix: str = "") -> dict[str, Any]:
     """The 422 ``validation`` document of a schema violation, field names as the REST API gives
     them (``contacts[1].position``)."""
-    from service.problems import field_of  # the REST API's own naming of a pydantic location
-
     errors = []
     for e in exc.errors():
         name = field_of(tuple(e.get("loc", ())))
@@ -139,8 +139,6 @@ class JobType:
 
 def job_types() -> dict[str, JobType | str]:
     """The job types of this installation; a type that is not available maps to why."""
-    from service import jobs, models
-
     types: dict[str, JobType | str] = {
         "plan": JobType("plan", models.PlanRequest, models.PlanResponse, "plan"),
     }
@@ -398,8 +396,6 @@ class Manifest:
         )
         if not self.store_dir:
             return None, missing
-        from service.store.durable import MeshDamaged, MeshStore
-
         store = MeshStore(self.store_dir, 1, writable=False)
         path = store.path(key)
         if path is None or not path.is_file():

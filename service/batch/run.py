@@ -1,25 +1,6 @@
-"""Batch runs over datasets: ``grasp-planner batch MANIFEST --out DIR`` and :func:`run_batch`.
-
-A manifest (JSON Lines, :mod:`service.batch.manifest`) lists jobs: ``plan`` jobs are
-``POST /v1/plan`` bodies whose mesh may be a file or a glob of files. Each job's result is
-written to ``DIR/<job hash>.json``, exactly the document the REST API answers (for a failed job,
-its problem+json document), and ``DIR/results.parquet`` gets one row per job for analysis.
-
-* Engines (:mod:`service.batch.worker`): a pool of planning processes on this machine (default,
-  ``workers`` of them), or Ray tasks (``ray=True`` embedded, or the address of a cluster).
-* Resumable: a job whose result file exists (same content hash of mesh and options) is not run
-  again, unless that result is a failure that may pass on another try (a 5xx, an unknown or
-  damaged stored mesh) or ``retry_failed`` is set.
-* A failing job is recorded with its problem and the others go on; Ctrl-C stops the run,
-  leaves only whole files (results are written to a temporary name, then renamed), writes
-  ``results.parquet`` for what is done and raises :class:`BatchInterrupted`.
-* Progress (jobs done, rate, ETA) on stderr unless ``quiet``.
-
-From a notebook::
-
-    from service.batch import run_batch
-    report = run_batch("dataset.jsonl", "results/", workers=2)        # or ray=True
-    report.table().to_pandas()                                         # results.parquet
+"""The run of a batch: the manifest read into jobs, the jobs not done yet handed to an engine,
+each result written as it comes, the table of results (:func:`run_batch`), and the command
+line (``grasp-planner batch``, ``python -m service.batch``).
 """
 
 from __future__ import annotations
@@ -38,12 +19,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from planner.errors import InputError
+from planner import InputError
+from service.batch.engines import LocalEngine, RayEngine, payload_of
 from service.batch.manifest import Job, JobType, Manifest, job_types, manifest_lines
-from service.batch.worker import LocalEngine, Outcome, RayEngine, payload_of
+from service.batch.worker import Outcome
 from service.settings import Settings
+from service.store.durable import default_store_dir
 
 RESULTS = "results.parquet"
+#: the command line's description (the first line of :mod:`service.batch`'s docstring)
+_DESCRIPTION = (
+    "Batch runs over datasets: ``grasp-planner batch MANIFEST --out DIR`` and :func:`run_batch`."
+)
 _TMP = ".tmp-"
 #: problem types a later run may get past (the store's state, a dying worker, a deadline)
 _RETRYABLE = ("unknown-mesh", "mesh-damaged", "store-unavailable")
@@ -369,8 +356,6 @@ def _reader(
     cfg = settings or Settings()
     store_dir = cfg.store_dir
     if store_dir is None:  # as `serve` does: the user's data directory, if there is one
-        from service.store.durable import default_store_dir
-
         store_dir = str(default_store_dir()) if default_store_dir().is_dir() else None
     if isinstance(manifest, str | os.PathLike):
         path = Path(manifest)
@@ -659,7 +644,7 @@ def cli(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m service.batch MANIFEST --out DIR ...`` (the same as ``grasp-planner batch``)."""
-    parser = argparse.ArgumentParser(prog="grasp-planner batch", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="grasp-planner batch", description=_DESCRIPTION)
     configure_parser(parser)
     args = parser.parse_args(argv)
     try:
@@ -667,7 +652,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"grasp-planner: error: {exc}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -59,8 +59,9 @@ from starlette.responses import Response
 from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from service.problems import ProblemError, requires_write
 from service.http.handlers import response as problem_response
+from service.http.openapi import requires_write
+from service.problems import ProblemError
 from service.runtime.workers import JOB_OWNER
 
 if TYPE_CHECKING:
@@ -311,15 +312,17 @@ class Access:
                 return
             if api and requires_write(method, path) and not token.write:
                 self.counters.refused.labels("read-only").inc()
-                answer = problem_response(ProblemError(
-                    403,
-                    "Read-only token",
-                    f"{method} {path} changes the mesh store and needs a read-write token; "
-                    f"the token {token.name!r} is read-only",
-                    field="authorization",
-                    kind="read-only-token",
-                    headers={"WWW-Authenticate": _challenge("insufficient_scope", scope="rw")},
-                ))
+                answer = problem_response(
+                    ProblemError(
+                        403,
+                        "Read-only token",
+                        f"{method} {path} changes the mesh store and needs a read-write token; "
+                        f"the token {token.name!r} is read-only",
+                        field="authorization",
+                        kind="read-only-token",
+                        headers={"WWW-Authenticate": _challenge("insufficient_scope", scope="rw")},
+                    )
+                )
                 await self._refuse(scope, receive, send, answer)
                 return
             key, label, who = f"token:{token.name}", token.name, f"the token {token.name!r}"
@@ -363,14 +366,16 @@ class Access:
                 self.cap,
             )
         await asyncio.sleep(self.refuse_pause_s)
-        return problem_response(ProblemError(
-            429,
-            "Too many requests",
-            f"{who} already has {held} requests waiting or running, the limit per client "
-            "(GRASP_CLIENT_CONCURRENCY); retry when one has finished",
-            kind="client-limit",
-            headers={"Retry-After": "1"},
-        ))
+        return problem_response(
+            ProblemError(
+                429,
+                "Too many requests",
+                f"{who} already has {held} requests waiting or running, the limit per client "
+                "(GRASP_CLIENT_CONCURRENCY); retry when one has finished",
+                kind="client-limit",
+                headers={"Retry-After": "1"},
+            )
+        )
 
     def _gauges(self) -> None:
         self.counters.active.set(len(self.in_flight))
@@ -413,14 +418,16 @@ class Access:
 
     def _unauthorized(self, reason: str, detail: str, challenge: str) -> Response:
         self.counters.refused.labels(reason).inc()
-        return problem_response(ProblemError(
-            401,
-            "Unauthorized",
-            detail,
-            field="authorization",
-            kind="unauthorized",
-            headers={"WWW-Authenticate": challenge},
-        ))
+        return problem_response(
+            ProblemError(
+                401,
+                "Unauthorized",
+                detail,
+                field="authorization",
+                kind="unauthorized",
+                headers={"WWW-Authenticate": challenge},
+            )
+        )
 
     async def _refuse(self, scope: Scope, receive: Receive, send: Send, answer: Response) -> None:
         """Send a refusal; the route it was for (if any) goes into the scope, so the request
@@ -474,14 +481,16 @@ class Cors(CORSMiddleware):
                 f"{', '.join(CORS_HEADERS)} (and the CORS-safelisted ones)"
             )
             field = "access-control-request-headers"
-        return problem_response(ProblemError(
-            403,
-            "Cross-origin request refused",
-            detail,
-            field=field,
-            kind="cors-refused",
-            headers={"Vary": "Origin"},
-        ))
+        return problem_response(
+            ProblemError(
+                403,
+                "Cross-origin request refused",
+                detail,
+                field=field,
+                kind="cors-refused",
+                headers={"Vary": "Origin"},
+            )
+        )
 
 
 def _router_match(app: FastAPI) -> Callable[[Scope], Any]:

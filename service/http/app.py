@@ -1,11 +1,12 @@
 """The REST service: FastAPI app factory, routes, errors as RFC 9457 problem+json.
 
-This module only builds the app. The HTTP layer holds no numerics: routes (:mod:`service.http.routers`)
-validate requests (:mod:`service.models`), get the shared state as typed dependencies
-(:mod:`service.http.deps`: settings, mesh cache, metrics, the worker pool of :mod:`service.runtime.workers`
-running :mod:`service.jobs`) and convert the answers back; every error becomes problem+json
-through one table (:mod:`service.problems`); body limits, shedding and request metrics are
-middleware (:mod:`service.http.middleware`); start-up and shutdown are :mod:`service.http.startup`.
+This module only builds the app. The HTTP layer holds no numerics: routes
+(:mod:`service.http.routers`) validate requests (:mod:`service.models`), get the shared state as
+typed dependencies (:mod:`service.http.deps`: settings, mesh cache, metrics, the worker pool of
+:mod:`service.runtime.workers` running :mod:`service.jobs`) and convert the answers back; every
+error becomes problem+json through one table (:mod:`service.problems`, answered by
+:mod:`service.http.handlers`); body limits, shedding and request metrics are middleware
+(:mod:`service.http.middleware`); start-up and shutdown are :mod:`service.http.startup`.
 
 Run it with ``grasp-planner serve`` (or ``uvicorn --factory service.http.app:create_app``).
 """
@@ -20,22 +21,22 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from service import problems
-from service.http import access, middleware, startup, viewer
-from service.store.cache import MeshCache
+from service.http import access, handlers, middleware, startup, viewer
 from service.http.disconnect import CancelOnDisconnect
 from service.http.guard import BrowserGuard, allowed_hosts
 from service.http.metrics import Metrics
-from service.models import DEMO_PLAN, Problem
-from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown_table
-from service.problems import responses as problem_responses
+from service.http.openapi import OPERATION_PROBLEMS
+from service.http.openapi import responses as problem_responses
 from service.http.routers import docs, grasps, health, meshes, planning
-from service.settings import Settings
-from service.store.durable import Meshes, open_store
+from service.models import DEMO_PLAN, Problem
+from service.problems import SCHEMA_REF, TYPE_BASE, markdown_table
 from service.runtime.workers import WorkerPool
+from service.settings import Settings
+from service.store.cache import MeshCache
+from service.store.durable import Meshes, open_store
 
 #: Swagger UI (npm swagger-ui-dist, vendored by ``vendor.sh`` there): the /docs page's assets
-SWAGGER_DIR = Path(__file__).resolve().parent / "static" / "swagger"
+SWAGGER_DIR = Path(__file__).resolve().parent.parent / "static" / "swagger"
 
 DESCRIPTION = f"""POST a mesh and n-1 fingertip contacts, get ranked, collision-checked \
 locations for the n-th finger, each with a certificate that anyone can re-check.
@@ -116,7 +117,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     app.middleware("http")(middleware.count)
     # outermost: a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
-    problems.install(app)
+    handlers.install(app)
     for module in (docs, health, meshes, planning, grasps):
         app.include_router(module.router)
     app.openapi = functools.partial(_openapi, app)  # type: ignore[method-assign]

@@ -28,8 +28,8 @@ import h11
 from uvicorn.config import LOGGING_CONFIG
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from service.problems import PROBLEM, ProblemError
 from service.http.handlers import response as problem_response
+from service.problems import PROBLEM, ProblemError
 from service.settings import Settings
 
 logger = logging.getLogger(__name__)

@@ -17,14 +17,14 @@ from typing import Annotated, Any
 import numpy as np
 from fastapi import Depends, Request
 
-from service import jobs
-from service.store.cache import MeshCache, StoredMesh, stored
 from service.http.metrics import Metrics
 from service.models import MeshArrays, MeshById, MeshData
 from service.problems import ProblemError, invalid_input, unknown_mesh
-from service.settings import Settings
-from service.store.durable import Meshes, MeshMissing, MeshStore
+from service.runtime.failures import rebuild
 from service.runtime.workers import JobFailed, QueueFull, WorkerPool
+from service.settings import Settings
+from service.store.cache import MeshCache, StoredMesh, stored
+from service.store.durable import Meshes, MeshMissing, MeshStore
 
 
 def get_settings(request: Request) -> Settings:
@@ -84,7 +84,7 @@ class Runner:
             self.metrics.shed()
             raise
         except JobFailed as exc:
-            raise jobs.rebuild(exc) from None
+            raise rebuild(exc) from None
 
 
 def get_runner(pool: PoolDep, metrics: MetricsDep, settings: SettingsDep) -> Runner:

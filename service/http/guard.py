@@ -29,8 +29,8 @@ from urllib.parse import urlsplit
 from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from service.problems import ProblemError
 from service.http.handlers import response as problem_response
+from service.problems import ProblemError
 
 #: names of this machine that no other site can make a browser use for itself
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")

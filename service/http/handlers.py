@@ -47,14 +47,16 @@ async def _validation(request: Request, exc: Exception) -> JSONResponse:
             ctx = e.get("ctx") or {}
             loc = tuple(e.get("loc", ()))
             where = f" at character {loc[1]}" if len(loc) == 2 else ""
-            return response(ProblemError(
-                400,
-                "Malformed body",
-                f"body: not valid JSON ({ctx.get('error', 'JSON decode error')}{where})",
-                field="body",
-                kind="malformed-body",
-            ))
-    return validation_problem(exc.errors()).response()
+            return response(
+                ProblemError(
+                    400,
+                    "Malformed body",
+                    f"body: not valid JSON ({ctx.get('error', 'JSON decode error')}{where})",
+                    field="body",
+                    kind="malformed-body",
+                )
+            )
+    return response(validation_problem(exc.errors()))
 
 
 async def _http_error(request: Request, exc: Exception) -> Response:
@@ -67,25 +69,33 @@ async def _http_error(request: Request, exc: Exception) -> Response:
     if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
         cause = exc.__cause__
         why = f"{type(cause).__name__}: {cause}" if cause is not None else str(exc.detail)
-        return response(ProblemError(
-            400,
-            "Malformed body",
-            f"body: cannot be read ({why})",
-            field="body",
-            kind="malformed-body",
-            headers=headers,
-        ))
+        return response(
+            ProblemError(
+                400,
+                "Malformed body",
+                f"body: cannot be read ({why})",
+                field="body",
+                kind="malformed-body",
+                headers=headers,
+            )
+        )
     if exc.status_code == 404:
-        return response(ProblemError(
-            404, "Not found", str(exc.detail), kind="not-found", headers=headers
-        ))
+        return response(
+            ProblemError(404, "Not found", str(exc.detail), kind="not-found", headers=headers)
+        )
     if exc.status_code == 405:
-        return response(ProblemError(
-            405, "Method not allowed", str(exc.detail), kind="method-not-allowed", headers=headers
-        ))
-    return response(ProblemError(
-        exc.status_code, "Error", str(exc.detail), kind="http-error", headers=headers
-    ))
+        return response(
+            ProblemError(
+                405,
+                "Method not allowed",
+                str(exc.detail),
+                kind="method-not-allowed",
+                headers=headers,
+            )
+        )
+    return response(
+        ProblemError(exc.status_code, "Error", str(exc.detail), kind="http-error", headers=headers)
+    )
 
 
 async def _client_closed(request: Request, exc: Exception) -> Response:
@@ -109,9 +119,11 @@ async def _mapped(request: Request, exc: Exception) -> JSONResponse:
 
 async def _crashed(request: Request, exc: Exception) -> JSONResponse:
     logger.exception("unhandled error on %s", request.url.path)
-    return response(ProblemError(
-        500, "Internal error", f"{type(exc).__name__}: the service failed", kind="internal"
-    ))
+    return response(
+        ProblemError(
+            500, "Internal error", f"{type(exc).__name__}: the service failed", kind="internal"
+        )
+    )
 
 
 def install(app: FastAPI) -> None:

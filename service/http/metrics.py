@@ -17,9 +17,9 @@ from prometheus_client import (
 from service.store.durable import StoreError
 
 if TYPE_CHECKING:
+    from service.runtime.workers import WorkerPool
     from service.store.cache import MeshCache
     from service.store.durable import MeshStore
-    from service.runtime.workers import WorkerPool
 
 #: the methods the request counter names; any other is counted as ``other`` (a label per method
 #: a client invents would grow /metrics without bound)

@@ -11,9 +11,9 @@ from fastapi import Request, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.http.disconnect import CLIENT_CLOSED
+from service.http.handlers import response as problem_response
 from service.http.metrics import Metrics
 from service.problems import ProblemError
-from service.http.handlers import response as problem_response
 
 
 class Intake:
@@ -53,13 +53,15 @@ class Intake:
         ):
             if self.on_shed is not None:
                 self.on_shed()
-            response = problem_response(ProblemError(
-                503,
-                "Overloaded",
-                "every planning worker is busy and the queue is full; retry later",
-                kind="overloaded",
-                headers={"Retry-After": "1"},
-            ))
+            response = problem_response(
+                ProblemError(
+                    503,
+                    "Overloaded",
+                    "every planning worker is busy and the queue is full; retry later",
+                    kind="overloaded",
+                    headers={"Retry-After": "1"},
+                )
+            )
             await response(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])

@@ -168,5 +168,3 @@ def responses(
             "value": p.example(**overrides.get(kind, {})),
         }
     return out
-
-

@@ -11,12 +11,12 @@ from contextlib import asynccontextmanager
 import numpy as np
 from fastapi import FastAPI
 
-from planner.geometry.objects import torus1225
+from planner import torus1225
 from service import jobs
-from service.store.cache import MeshCache, StoredMesh, stored
 from service.models import DEMO_PLAN, PlanRequest
-from service.settings import Settings
 from service.runtime.workers import WorkerPool
+from service.settings import Settings
+from service.store.cache import MeshCache, StoredMesh, stored
 
 logger = logging.getLogger(__name__)
 

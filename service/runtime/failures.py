@@ -63,5 +63,3 @@ def rebuild(failed: JobFailed) -> Exception:
     if failed.kind == "solver":
         return SolverError(failed.message)
     return JobCrashed(failed.message)
-
-

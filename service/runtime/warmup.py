@@ -14,7 +14,7 @@ import os
 import shutil
 from pathlib import Path
 
-from planner.closure.exact import warm_up
+from planner import warm_up
 
 logger = logging.getLogger(__name__)
 

@@ -14,7 +14,8 @@ answers 404 ``mesh-damaged`` (upload the mesh again) until a good copy is upload
 The store is bounded in bytes (``GRASP_STORE_BYTES``): after a write, the least recently used
 meshes (file modification time, refreshed when a mesh is used) are deleted until the total fits.
 
-:class:`Meshes` puts the in-memory LRU (:class:`service.store.cache.MeshCache`) in front of the store.
+:class:`Meshes` puts the in-memory LRU (:class:`service.store.cache.MeshCache`) in front of the
+store.
 Every process (uvicorn worker) that opens the same directory serves every stored mesh: a miss in
 memory falls through to the disk, and a hit in memory is checked against the disk, so a mesh
 deleted or evicted by another process is gone everywhere. All methods block (disk I/O): the

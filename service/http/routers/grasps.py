@@ -17,9 +17,9 @@ from planner import SynthesisParams
 from service import jobs
 from service.http.bodies import ThreadedBodyRoute
 from service.http.deps import ResolverDep, RunnerDep, SettingsDep
+from service.http.openapi import responses as problem_responses
 from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
 from service.problems import SCHEMA_REF
-from service.problems import responses as problem_responses
 
 #: share of the request deadline (GRASP_DEADLINE_S) a synthesis may spend
 BUDGET_SHARE = 0.8

@@ -17,6 +17,7 @@ from service.http.deps import (
     SettingsDep,
     StoreDep,
 )
+from service.http.openapi import responses as problem_responses
 from service.models import (
     MESH_LIST_EXAMPLE,
     MESH_OUT_EXAMPLE,
@@ -27,7 +28,6 @@ from service.models import (
     MeshOut,
 )
 from service.problems import SCHEMA_REF, ProblemError, invalid_input, unknown_mesh
-from service.problems import responses as problem_responses
 
 router = APIRouter()
 

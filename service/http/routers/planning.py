@@ -9,6 +9,7 @@ from fastapi import APIRouter, Body
 from service import jobs
 from service.http.bodies import ThreadedBodyRoute
 from service.http.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
+from service.http.openapi import responses as problem_responses
 from service.models import (
     FC_EXAMPLES,
     PLAN_EXAMPLES,
@@ -18,7 +19,6 @@ from service.models import (
     PlanResponse,
 )
 from service.problems import SCHEMA_REF
-from service.problems import responses as problem_responses
 
 router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the event loop
 
