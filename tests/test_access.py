@@ -9,6 +9,7 @@ The browser flows (the docs page's Authorize button, the viewer's token prompt) 
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 import logging
 import os
@@ -29,10 +30,16 @@ from pool_jobs import TABLE, Gate
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from planner.geometry.objects import box602
-from service.http.access import Access, AccessConfigError, AccessMetrics, read_tokens
+from service.http.access import (
+    Access,
+    AccessConfigError,
+    AccessMetrics,
+    read_tokens,
+    write_operations,
+)
 from service.http.app import create_app
 from service.http.metrics import Metrics
-from service.http.openapi import OPERATION_PROBLEMS, requires_write
+from service.http.openapi import operation_problems
 from service.models import DEMO_PLAN, FC_EXAMPLES, MESH_OUT_EXAMPLE, UPLOAD_OBJ_EXAMPLE
 from service.problems import PROBLEM, PROBLEM_TYPES
 from service.runtime.workers import JOB_OWNER, WorkerPool
@@ -44,6 +51,17 @@ WRONG = "not-a-token-of-this-service-42"
 TOKENS = f"{RW} rw alice, {RO} ro viewer"
 #: every secret a test sends; none may show up in a log or an answer
 SECRETS = (RW, RO, WRONG)
+
+
+@functools.cache
+def _routes() -> tuple[Any, ...]:
+    return tuple(create_app(Settings(preload_demo=False)).routes)
+
+
+def requires_write(method: str, path: str) -> bool:
+    """Whether the route of ``method path`` declares ``Depends(require_write)``."""
+    return (method, path) in write_operations(_routes())
+
 
 #: the operations that change the mesh store (an independent list, not requires_write)
 WRITES = {("post", "/v1/meshes"), ("delete", "/v1/meshes/{mesh_id}")}
@@ -332,7 +350,7 @@ def test_an_open_service_declares_no_scheme() -> None:
 
 
 def test_access_problems_are_documented_for_every_v1_operation() -> None:
-    for (method, path), kinds in OPERATION_PROBLEMS.items():
+    for (method, path), kinds in operation_problems(_routes(), write_operations(_routes())).items():
         if not path.startswith("/v1/"):
             continue
         assert "unauthorized" in kinds and "client-limit" in kinds, (method, path)

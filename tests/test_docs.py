@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import base64
 import contextlib
+import functools
 import json
 import os
 import re
@@ -31,8 +32,9 @@ from fastapi.testclient import TestClient
 from pool_jobs import TABLE, Gate, plan_gate
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from service.http.access import write_operations
 from service.http.app import SWAGGER_DIR, create_app
-from service.http.openapi import EXAMPLE_OVERRIDES, OPERATION_PROBLEMS
+from service.http.openapi import operation_problems, operations
 from service.models import (
     DEMO_PLAN,
     FC_EXAMPLES,
@@ -252,7 +254,8 @@ def test_the_api_description_lists_every_problem_type(app: FastAPI) -> None:
 
 def test_every_operation_documents_an_example_of_each_of_its_problems(app: FastAPI) -> None:
     doc = app.openapi()
-    for (method, path), kinds in OPERATION_PROBLEMS.items():
+    writes = write_operations(app.routes)
+    for (method, path), kinds in operation_problems(app.routes, writes).items():
         responses = doc["paths"][path][method]["responses"]
         for kind in kinds:
             p = PROBLEM_TYPES[kind]
@@ -283,8 +286,19 @@ def _same_problem(got: Any, example: dict[str, Any], exact: bool = True) -> None
     assert re.fullmatch(pattern, body["detail"]), (body["detail"], example["detail"])
 
 
+@functools.cache
+def _routes() -> tuple[Any, ...]:
+    return tuple(create_app(Settings(preload_demo=False)).routes)
+
+
 def _example(kind: str, method: str = "post", path: str = "/v1/plan") -> dict[str, Any]:
-    return PROBLEM_TYPES[kind].example(**EXAMPLE_OVERRIDES.get((method, path), {}).get(kind, {}))
+    """The example of ``kind`` the route of ``method path`` declares (those of access: the
+    type's own)."""
+    for entry in operations(_routes())[(method, path)].responses.values():
+        examples = entry.get("content", {}).get(PROBLEM, {}).get("examples", {})
+        if kind in examples:
+            return dict(examples[kind]["value"])
+    return PROBLEM_TYPES[kind].example()
 
 
 def _wait(predicate: Any, timeout: float = 10.0) -> None:
@@ -465,7 +479,7 @@ def _unblocked(fifo: Path, fn: Any) -> Any:
 
 
 def test_a_new_operation_documents_its_422_as_a_problem() -> None:
-    """A route added without an entry in OPERATION_PROBLEMS still documents the 422 it can
+    """A route added without problems of its own declared still documents the 422 it can
     answer as problem+json (not FastAPI's plain-JSON default), and answers it so."""
     app = create_app(Settings(preload_demo=False))
 

@@ -14,18 +14,30 @@
 
   - With ``GRASP_API_TOKENS`` set, a request needs ``Authorization: Bearer <token>`` with one
     of the listed tokens: no token, a wrong one, or another scheme is a 401 problem with
-    ``WWW-Authenticate: Bearer``; a read-only token on a request that changes the mesh store
-    (:func:`service.problems.requires_write`) is a 403. The presented token is compared with
-    every listed one in constant time (SHA-256 digests through :func:`hmac.compare_digest`,
-    all of them, no early exit); only digests are kept in memory, and no token is ever
-    logged or put in an answer (a token is named by its ``NAME``). Not set: the service is
-    open, as it was, and its start-up log says so.
+    ``WWW-Authenticate: Bearer``; a read-only token on a route that changes the mesh store is
+    a 403. Which routes do is declared where they are declared, as a dependency:
+    ``dependencies=[Depends(require_write)]`` (:func:`require_write`). The presented token is
+    compared with every listed one in constant time (SHA-256 digests through
+    :func:`hmac.compare_digest`, all of them, no early exit); only digests are kept in memory,
+    and no token is ever logged or put in an answer (a token is named by its ``NAME``). Not
+    set: the service is open, as it was, and its start-up log says so.
   - Each client (its token's name; its address when the service is open) may have
     ``GRASP_CLIENT_CONCURRENCY`` requests waiting or running at once; one more is a 429
     problem with ``Retry-After``, answered after a short pause (:data:`REFUSE_PAUSE_S`) so a
     client that retries at once cannot turn refusals into a busy loop. The request's client
     is also the owner of its planning jobs (:data:`service.runtime.workers.JOB_OWNER`): the pool
     serves waiting jobs fairly between clients.
+
+Why a middleware and not only dependencies: a dependency runs once FastAPI has matched the route
+and read its body, inside the body limits of :mod:`service.http.middleware`. The token check
+must answer before all of that, on any path under ``/v1`` (an unknown one too: no route is
+left open by forgetting a dependency, and nothing about the routes shows without a token), and
+the per-client cap must count a request for as long as it holds its connection, body included.
+So :class:`Access` authenticates and caps; for the scope it looks up the route the request
+matches and enforces what that route declares (:func:`require_write`) right there, in the
+order the service always had: token (401), scope (403), cap (429), then the body's limits. The
+dependency itself applies the same rule to a route reached without :class:`Access`. The token
+the request presented is in its scope (:data:`TOKEN_KEY`) for the routes.
 
 Token syntax, the same in a file and in the list: one entry ``TOKEN [ro|rw] [NAME]`` per line
 of the file (``#`` starts a comment, blank lines are skipped) or per comma of the list.
@@ -52,6 +64,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fastapi import Request
 from prometheus_client import Counter, Gauge
 from starlette.datastructures import Headers
 from starlette.middleware.cors import CORSMiddleware
@@ -60,7 +73,7 @@ from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from service.http.handlers import response as problem_response
-from service.http.openapi import requires_write
+from service.http.openapi import operations
 from service.problems import ProblemError
 from service.runtime.workers import JOB_OWNER
 
@@ -81,6 +94,8 @@ _NAME = re.compile(r"[A-Za-z0-9._@-]{1,64}")
 REFUSE_PAUSE_S = 0.25
 #: how often a client over its cap is logged, at most (seconds)
 _LOG_EVERY_S = 60.0
+#: where :class:`Access` leaves the request's :class:`Token` in its scope (absent: open)
+TOKEN_KEY = "grasp.token"
 #: what a cross-origin page may send and read
 CORS_METHODS = ("GET", "POST", "DELETE")
 CORS_HEADERS = ("authorization", "content-type")
@@ -230,6 +245,42 @@ def _challenge(error: str | None = None, **params: str) -> str:
     return "Bearer " + ", ".join(parts)
 
 
+def read_only(method: str, path: str, token: Token) -> ProblemError:
+    """The 403 ``read-only-token`` of ``token`` on ``method path``, a write."""
+    return ProblemError(
+        403,
+        "Read-only token",
+        f"{method} {path} changes the mesh store and needs a read-write token; "
+        f"the token {token.name!r} is read-only",
+        field="authorization",
+        kind="read-only-token",
+        headers={"WWW-Authenticate": _challenge("insufficient_scope", scope="rw")},
+    )
+
+
+def require_write(request: Request) -> None:
+    """The dependency of a route that changes the mesh store (uploading, deleting a mesh): a
+    read-only token may not call it (403 ``read-only-token``). Declared on the route,
+    ``dependencies=[Depends(require_write)]``; :class:`Access` enforces it first (see the
+    module's docstring), this is the same rule where the request's token is known."""
+    token = request.scope.get(TOKEN_KEY)
+    if isinstance(token, Token) and not token.write:
+        raise read_only(request.method, request.url.path, token)
+
+
+def declares_write(route: Any) -> bool:
+    """Whether ``route`` (or its router) declares :func:`require_write` in its
+    ``dependencies``."""
+    declared = getattr(route, "dependencies", None) or ()
+    return any(getattr(d, "dependency", None) is require_write for d in declared)
+
+
+def write_operations(routes: Iterable[Any]) -> set[tuple[str, str]]:
+    """The operations (lower-case method, path template) of ``routes`` that need a read-write
+    token: their route declares :func:`require_write`."""
+    return {op for op, route in operations(routes).items() if declares_write(route)}
+
+
 class AccessMetrics:
     """What access control counts, in the app's registry (``/metrics``)."""
 
@@ -310,21 +361,12 @@ class Access:
                 assert refusal is not None
                 await self._refuse(scope, receive, send, refusal)
                 return
-            if api and requires_write(method, path) and not token.write:
+            if api and not token.write and self._needs_write(scope):
                 self.counters.refused.labels("read-only").inc()
-                answer = problem_response(
-                    ProblemError(
-                        403,
-                        "Read-only token",
-                        f"{method} {path} changes the mesh store and needs a read-write token; "
-                        f"the token {token.name!r} is read-only",
-                        field="authorization",
-                        kind="read-only-token",
-                        headers={"WWW-Authenticate": _challenge("insufficient_scope", scope="rw")},
-                    )
-                )
+                answer = problem_response(read_only(method, path, token))
                 await self._refuse(scope, receive, send, answer)
                 return
+            scope[TOKEN_KEY] = token
             key, label, who = f"token:{token.name}", token.name, f"the token {token.name!r}"
         else:
             host = (scope.get("client") or ("unknown", 0))[0]
@@ -376,6 +418,11 @@ class Access:
                 headers={"Retry-After": "1"},
             )
         )
+
+    def _needs_write(self, scope: Scope) -> bool:
+        """Whether the route ``scope`` matches declares :func:`require_write`."""
+        route = self.route_of(scope) if self.route_of is not None else None
+        return route is not None and declares_write(route)
 
     def _gauges(self) -> None:
         self.counters.active.set(len(self.in_flight))
@@ -559,10 +606,16 @@ def install(app: FastAPI, settings: Settings, metrics: Metrics) -> TokenTable | 
     return tokens
 
 
-def document(doc: dict[str, Any], settings: Settings, tokens: TokenTable | None) -> None:
+def document(
+    doc: dict[str, Any],
+    settings: Settings,
+    tokens: TokenTable | None,
+    writes: set[tuple[str, str]],
+) -> None:
     """Declare access in the OpenAPI document ``doc``: with tokens, the bearer scheme (the
     docs page's Authorize button) on every ``/v1`` operation (and ``/metrics`` unless public),
-    and which operations need a read-write token; in any case a section of the description."""
+    and which operations need a read-write token (``writes``, from :func:`write_operations`);
+    in any case a section of the description."""
     cap = settings.client_concurrency
     limit = (
         f"Each client (its token, or its address when the service is open) may have {cap} "
@@ -596,7 +649,7 @@ def document(doc: dict[str, Any], settings: Settings, tokens: TokenTable | None)
                 continue
             for method, op in item.items():
                 op["security"] = [{"bearer": []}]
-                if path.startswith("/v1/") and requires_write(method, path):
+                if path.startswith("/v1/") and (method, path) in writes:
                     op["description"] = (
                         op.get("description", "") + "\n\nNeeds a read-write token."
                     ).lstrip()

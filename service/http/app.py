@@ -21,15 +21,13 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from service.http import access, handlers, middleware, startup, viewer
+from service.http import access, handlers, middleware, openapi, startup, viewer
 from service.http.disconnect import CancelOnDisconnect
 from service.http.guard import BrowserGuard, allowed_hosts
 from service.http.metrics import Metrics
-from service.http.openapi import OPERATION_PROBLEMS
-from service.http.openapi import responses as problem_responses
 from service.http.routers import docs, grasps, health, meshes, planning
 from service.models import DEMO_PLAN, Problem
-from service.problems import SCHEMA_REF, TYPE_BASE, markdown_table
+from service.problems import TYPE_BASE, markdown_table
 from service.runtime.workers import WorkerPool
 from service.settings import Settings
 from service.store.cache import MeshCache
@@ -138,25 +136,13 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             routes=app.routes,
             tags=app.openapi_tags,
         )
-        # FastAPI documents a plain-JSON 422 on every operation with parameters. The
-        # operations of OPERATION_PROBLEMS declare what they can answer (the mesh routes'
-        # string ids cannot fail validation); any other answers its 422 as problem+json.
-        for path, item in doc["paths"].items():
-            for method, op in item.items():
-                default = op.get("responses", {}).get("422", {})
-                if default.get("description") != "Validation Error":
-                    continue
-                if (method, path) in OPERATION_PROBLEMS:
-                    del op["responses"]["422"]
-                else:
-                    op["responses"]["422"] = problem_responses(
-                        method, path, SCHEMA_REF, ("validation",)
-                    )[422]
+        writes = access.write_operations(app.routes)
+        openapi.document(doc, app.routes, writes)  # problem+json 422s, the problems of access
         schemas = doc.setdefault("components", {}).setdefault("schemas", {})
         if "HTTPValidationError" not in json.dumps(doc["paths"]):
             schemas.pop("HTTPValidationError", None)
             schemas.pop("ValidationError", None)
         schemas["Problem"] = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
-        access.document(doc, app.state.settings, app.state.access_tokens)
+        access.document(doc, app.state.settings, app.state.access_tokens, writes)
         app.openapi_schema = doc
     return app.openapi_schema

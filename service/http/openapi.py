@@ -1,16 +1,25 @@
 """The OpenAPI ``responses`` of the problems each operation can answer, built from the problem
 catalogue's data (:data:`service.problems.PROBLEM_TYPES`): one entry per status code, with a
 real example body of each problem type.
+
+Each route declares its own problems where it is declared (``responses=responses(kinds,
+overrides)``); the problems of access control (a token, the Host header, the client's cap, a
+read-only token on a route that declares :func:`service.http.access.require_write`) are added
+to every ``/v1`` operation by :func:`document`, so no path is written twice.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
-from service.problems import PROBLEM, PROBLEM_TYPES
+from fastapi.encoders import jsonable_encoder
+from fastapi.routing import APIRoute
+
+from service.problems import PROBLEM, PROBLEM_TYPES, SCHEMA_REF
 
 #: the problems a JSON request that names a mesh and runs the planner can answer with
-_PLANNING = (
+PLANNING = (
     "malformed-body",
     "unknown-mesh",
     "mesh-damaged",
@@ -25,103 +34,17 @@ _PLANNING = (
     "not-ready",
     "deadline",
 )
-
-
-def requires_write(method: str, path: str) -> bool:
-    """Whether the request ``method path`` changes the mesh store, so that a read-only token
-    may not make it (403 ``read-only-token``; enforced by :mod:`service.http.access`, documented
-    here per operation): ``DELETE`` of anything under ``/v1``, and ``POST``, ``PUT`` or
-    ``PATCH`` on ``/v1/meshes`` or below. Every other ``/v1`` request (a plan, a whole grasp,
-    a force-closure check, every ``GET``) is a read. ``path`` is a request path or a path
-    template (``/v1/meshes/{mesh_id}``)."""
-    m = method.upper()
-    if m == "DELETE":
-        return True
-    return m in ("POST", "PUT", "PATCH") and (
-        path == "/v1/meshes" or path.startswith("/v1/meshes/")
-    )
-
-
-def _with_access(
-    table: dict[tuple[str, str], tuple[str, ...]],
-) -> dict[tuple[str, str], tuple[str, ...]]:
-    """Every ``/v1`` operation can also answer 401 (no or a wrong token, when the service has
-    tokens), 421 (a Host header that is not the service's) and 429 (the client's cap); one
-    that changes the mesh store also 403 (read-only token), and one with a state-changing
-    method 403 for another site's Origin (:mod:`service.http.guard`)."""
-    out = {}
-    for (method, path), kinds in table.items():
-        if path.startswith("/v1/"):
-            write = ("read-only-token",) if requires_write(method, path) else ()
-            writes = ("POST", "PUT", "PATCH", "DELETE")
-            cross = ("cors-refused",) if method.upper() in writes else ()
-            kinds = (*kinds, "unauthorized", *write, *cross, "host-not-allowed", "client-limit")
-        out[(method, path)] = kinds
-    return out
-
-
-#: per operation (method, path), the problem types it can return
-OPERATION_PROBLEMS: dict[tuple[str, str], tuple[str, ...]] = _with_access(
-    {
-        ("post", "/v1/plan"): _PLANNING,
-        ("post", "/v1/force-closure"): _PLANNING,
-        ("post", "/v1/grasps"): _PLANNING,
-        ("post", "/v1/meshes"): (
-            "malformed-body",
-            "request-timeout",
-            "payload-too-large",
-            "mesh-limit",
-            "unsupported-media-type",
-            "invalid-input",
-            "overloaded",
-            "worker-died",
-            "store-unavailable",
-            "not-ready",
-            "deadline",
-            "store-full",
-        ),
-        ("get", "/v1/meshes"): ("store-unavailable",),
-        ("get", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "mesh-damaged", "store-unavailable"),
-        ("get", "/v1/meshes/{mesh_id}/geometry"): (
-            "unknown-mesh",
-            "mesh-damaged",
-            "store-unavailable",
-        ),
-        ("delete", "/v1/meshes/{mesh_id}"): ("unknown-mesh", "built-in", "store-unavailable"),
-    }
-)
+#: methods that may change something: another site's page may not send them (service.http.guard)
+UNSAFE_METHODS = ("POST", "PUT", "PATCH", "DELETE")
 
 #: where an operation's example differs from the type's (the mesh id is in the path there)
-_BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
-_DAMAGED_BY_PATH = {"field": "mesh_id"}
-_LISTING = {"detail": "the mesh store cannot be read (Not a directory)"}
-_NOT_REGULAR = {
+BY_PATH = {"detail": "no mesh with id '0123abcd'", "field": "mesh_id"}
+DAMAGED_BY_PATH = {"field": "mesh_id"}
+LISTING = {"detail": "the mesh store cannot be read (Not a directory)"}
+NOT_REGULAR = {
     "detail": "the mesh store cannot be read (the file of this mesh is a FIFO, not a regular file)"
 }
-_DELETING = {"detail": "the mesh store cannot be written (Not a directory)"}
-EXAMPLE_OVERRIDES: dict[tuple[str, str], dict[str, dict[str, Any]]] = {
-    ("get", "/v1/meshes"): {"store-unavailable": _LISTING},
-    ("get", "/v1/meshes/{mesh_id}"): {
-        "unknown-mesh": _BY_PATH,
-        "mesh-damaged": _DAMAGED_BY_PATH,
-        "store-unavailable": _NOT_REGULAR,
-    },
-    ("get", "/v1/meshes/{mesh_id}/geometry"): {
-        "unknown-mesh": _BY_PATH,
-        "mesh-damaged": _DAMAGED_BY_PATH,
-        "store-unavailable": _LISTING,
-    },
-    ("delete", "/v1/meshes/{mesh_id}"): {"unknown-mesh": _BY_PATH, "store-unavailable": _DELETING},
-    ("post", "/v1/plan"): {"store-unavailable": _LISTING},
-    ("post", "/v1/force-closure"): {"store-unavailable": _LISTING},
-    ("post", "/v1/meshes"): {
-        "invalid-input": {
-            "detail": "format: the query parameter format says 'stl' but the file name "
-            "'box.obj' says 'obj'; give one, or make them agree",
-            "field": "format",
-        }
-    },
-}
+DELETING = {"detail": "the mesh store cannot be written (Not a directory)"}
 
 #: what each status code means, as the response description
 _STATUS_TEXT = {
@@ -146,14 +69,15 @@ _STATUS_TEXT = {
 
 
 def responses(
-    method: str, path: str, schema_ref: str, kinds: tuple[str, ...] | None = None
+    kinds: Iterable[str],
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    schema_ref: str = SCHEMA_REF,
 ) -> dict[int | str, dict[str, Any]]:
-    """OpenAPI responses of the problems operation ``method path`` can return (``kinds``, by
-    default its entry in ``OPERATION_PROBLEMS``): one entry per status code, whose problem+json
-    content refers to ``schema_ref`` and carries one named example per problem type."""
+    """OpenAPI responses of the problem types ``kinds``: one entry per status code, whose
+    problem+json content refers to ``schema_ref`` and carries one named example per problem
+    type (the type's own, updated by ``overrides[kind]`` where the operation's differs)."""
     out: dict[int | str, dict[str, Any]] = {}
-    overrides = EXAMPLE_OVERRIDES.get((method, path), {})
-    for kind in OPERATION_PROBLEMS[(method, path)] if kinds is None else kinds:
+    for kind in kinds:
         p = PROBLEM_TYPES[kind]
         entry = out.setdefault(
             p.status,
@@ -165,6 +89,85 @@ def responses(
         entry["content"][PROBLEM]["examples"][kind] = {
             "summary": p.title,
             "description": p.when,
-            "value": p.example(**overrides.get(kind, {})),
+            "value": p.example(**(overrides or {}).get(kind, {})),
         }
     return out
+
+
+def declared_kinds(route: APIRoute) -> tuple[str, ...]:
+    """The problem types ``route`` declares in its ``responses`` (by :func:`responses`)."""
+    out: list[str] = []
+    for entry in route.responses.values():
+        out += entry.get("content", {}).get(PROBLEM, {}).get("examples", {})
+    return tuple(out)
+
+
+def access_kinds(method: str, path: str, write: bool) -> tuple[str, ...]:
+    """The problems of access control an operation can answer: every ``/v1`` operation 401 (no
+    or a wrong token, when the service has tokens), 421 (a Host header that is not the
+    service's) and 429 (the client's cap); one that changes the mesh store (``write``) also 403
+    (read-only token), and one with a state-changing method 403 for another site's Origin
+    (:mod:`service.http.guard`)."""
+    if not path.startswith("/v1/"):
+        return ()
+    read_only = ("read-only-token",) if write else ()
+    cross = ("cors-refused",) if method.upper() in UNSAFE_METHODS else ()
+    return ("unauthorized", *read_only, *cross, "host-not-allowed", "client-limit")
+
+
+def api_routes(routes: Iterable[Any]) -> Iterator[APIRoute]:
+    """The API routes of ``routes``, those of included routers too (the app includes its
+    routers as they are, without a prefix or dependencies of its own)."""
+    for route in routes:
+        inner = getattr(route, "original_router", None)  # an included APIRouter
+        if inner is not None:
+            yield from api_routes(inner.routes)
+        elif isinstance(route, APIRoute):
+            yield route
+
+
+def operations(routes: Iterable[Any]) -> dict[tuple[str, str], APIRoute]:
+    """Every documented operation of ``routes`` (lower-case method, path template): its
+    route."""
+    return {
+        (method.lower(), route.path): route
+        for route in api_routes(routes)
+        if route.include_in_schema
+        for method in sorted(route.methods or ())
+    }
+
+
+def document(doc: dict[str, Any], routes: Iterable[Any], writes: set[tuple[str, str]]) -> None:
+    """Complete the generated document ``doc`` of ``routes``: FastAPI's plain-JSON 422 becomes
+    the ``validation`` problem on an operation that declares no problems of its own (one that
+    does lists what it can answer: the mesh routes' string ids cannot fail validation), and
+    every ``/v1`` operation gets the problems of access (:func:`access_kinds`; ``writes``: the
+    operations that need a read-write token)."""
+    for (method, path), route in operations(routes).items():
+        op = doc["paths"][path][method]
+        default = op.get("responses", {}).get("422", {})
+        if default.get("description") == "Validation Error":
+            if declared_kinds(route):
+                del op["responses"]["422"]
+            else:
+                op["responses"]["422"] = responses(("validation",))[422]
+        # as FastAPI writes a route's own responses into the document: without None values
+        extra = jsonable_encoder(
+            responses(access_kinds(method, path, (method, path) in writes)), exclude_none=True
+        )
+        for status, entry in extra.items():
+            known = op["responses"].setdefault(str(status), entry)
+            if known is not entry:  # the operation's own problems of that status, and these
+                known["content"][PROBLEM]["examples"].update(entry["content"][PROBLEM]["examples"])
+
+
+def operation_problems(
+    routes: Iterable[Any], writes: set[tuple[str, str]]
+) -> dict[tuple[str, str], tuple[str, ...]]:
+    """Per operation of ``routes`` that declares problems, every problem type it documents:
+    its own, then those of access."""
+    return {
+        (method, path): (*kinds, *access_kinds(method, path, (method, path) in writes))
+        for (method, path), route in operations(routes).items()
+        if (kinds := declared_kinds(route))
+    }

@@ -17,9 +17,9 @@ from planner import SynthesisParams
 from service import jobs
 from service.http.bodies import ThreadedBodyRoute
 from service.http.deps import ResolverDep, RunnerDep, SettingsDep
+from service.http.openapi import PLANNING
 from service.http.openapi import responses as problem_responses
 from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
-from service.problems import SCHEMA_REF
 
 #: share of the request deadline (GRASP_DEADLINE_S) a synthesis may spend
 BUDGET_SHARE = 0.8
@@ -33,7 +33,7 @@ router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the ev
     tags=["planning"],
     summary="Synthesise whole grasps",
     operation_id="grasps",
-    responses=problem_responses("post", "/v1/grasps", SCHEMA_REF),
+    responses=problem_responses(PLANNING),
 )
 async def grasps_route(
     body: Annotated[GraspsRequest, Body(openapi_examples=GRASPS_EXAMPLES)],

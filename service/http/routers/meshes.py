@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import asyncio
 from pathlib import PurePath
-from typing import Any
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import JSONResponse
 
+from service.http.access import require_write
 from service.http.deps import (
     CacheDep,
     MeshIndexDep,
@@ -16,6 +16,13 @@ from service.http.deps import (
     ResolverDep,
     SettingsDep,
     StoreDep,
+)
+from service.http.openapi import (
+    BY_PATH,
+    DAMAGED_BY_PATH,
+    DELETING,
+    LISTING,
+    NOT_REGULAR,
 )
 from service.http.openapi import responses as problem_responses
 from service.models import (
@@ -27,7 +34,7 @@ from service.models import (
     MeshList,
     MeshOut,
 )
-from service.problems import SCHEMA_REF, ProblemError, invalid_input, unknown_mesh
+from service.problems import ProblemError, invalid_input, unknown_mesh
 
 router = APIRouter()
 
@@ -45,10 +52,29 @@ RAW_TYPES = {
 }
 FORMATS = ("stl", "obj", "ply", "off", "glb")
 UNITS = ("m", "cm", "mm")
-
-
-def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
-    return problem_responses(method, path, SCHEMA_REF)
+#: the problems of reading one stored mesh (its id in the path)
+_ONE_MESH = ("unknown-mesh", "mesh-damaged", "store-unavailable")
+#: the problems of an upload
+_UPLOAD = (
+    "malformed-body",
+    "request-timeout",
+    "payload-too-large",
+    "mesh-limit",
+    "unsupported-media-type",
+    "invalid-input",
+    "overloaded",
+    "worker-died",
+    "store-unavailable",
+    "not-ready",
+    "deadline",
+    "store-full",
+)
+#: the upload's example of a query parameter and a file name that disagree
+_FORMAT_CLASH = {
+    "detail": "format: the query parameter format says 'stl' but the file name "
+    "'box.obj' says 'obj'; give one, or make them agree",
+    "field": "format",
+}
 
 
 def _agreed(name: str, sources: list[tuple[str, str | None]]) -> str | None:
@@ -151,9 +177,10 @@ async def _read_multipart(
     tags=["meshes"],
     summary="Upload a mesh",
     operation_id="uploadMesh",
+    dependencies=[Depends(require_write)],
     responses={
         201: {"content": {"application/json": {"example": MESH_OUT_EXAMPLE}}},
-        **_responses("post", "/v1/meshes"),
+        **problem_responses(_UPLOAD, {"invalid-input": _FORMAT_CLASH}),
     },
     openapi_extra={
         "parameters": [
@@ -256,7 +283,7 @@ async def upload(request: Request, meshes: ResolverDep) -> MeshOut:
     operation_id="listMeshes",
     responses={
         200: {"content": {"application/json": {"example": MESH_LIST_EXAMPLE}}},
-        **_responses("get", "/v1/meshes"),
+        **problem_responses(("store-unavailable",), {"store-unavailable": LISTING}),
     },
 )
 async def list_meshes(
@@ -285,7 +312,14 @@ async def list_meshes(
     operation_id="getMesh",
     responses={
         200: {"content": {"application/json": {"example": MESH_OUT_EXAMPLE}}},
-        **_responses("get", "/v1/meshes/{mesh_id}"),
+        **problem_responses(
+            _ONE_MESH,
+            {
+                "unknown-mesh": BY_PATH,
+                "mesh-damaged": DAMAGED_BY_PATH,
+                "store-unavailable": NOT_REGULAR,
+            },
+        ),
     },
 )
 async def get_mesh(mesh_id: str, meshes: ResolverDep) -> MeshOut:
@@ -300,7 +334,10 @@ async def get_mesh(mesh_id: str, meshes: ResolverDep) -> MeshOut:
     tags=["meshes"],
     summary="A stored mesh's vertices and faces",
     operation_id="getMeshGeometry",
-    responses=_responses("get", "/v1/meshes/{mesh_id}/geometry"),
+    responses=problem_responses(
+        _ONE_MESH,
+        {"unknown-mesh": BY_PATH, "mesh-damaged": DAMAGED_BY_PATH, "store-unavailable": LISTING},
+    ),
 )
 async def get_geometry(mesh_id: str, meshes: ResolverDep) -> Response:
     """A stored mesh's cleaned vertices and faces (what the planner and the viewer use)."""
@@ -320,7 +357,11 @@ async def get_geometry(mesh_id: str, meshes: ResolverDep) -> Response:
     tags=["meshes"],
     summary="Forget a stored mesh",
     operation_id="deleteMesh",
-    responses=_responses("delete", "/v1/meshes/{mesh_id}"),
+    responses=problem_responses(
+        ("unknown-mesh", "built-in", "store-unavailable"),
+        {"unknown-mesh": BY_PATH, "store-unavailable": DELETING},
+    ),
+    dependencies=[Depends(require_write)],
 )
 async def delete_mesh(
     mesh_id: str,

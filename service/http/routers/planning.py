@@ -9,6 +9,7 @@ from fastapi import APIRouter, Body
 from service import jobs
 from service.http.bodies import ThreadedBodyRoute
 from service.http.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
+from service.http.openapi import LISTING, PLANNING
 from service.http.openapi import responses as problem_responses
 from service.models import (
     FC_EXAMPLES,
@@ -18,13 +19,11 @@ from service.models import (
     PlanRequest,
     PlanResponse,
 )
-from service.problems import SCHEMA_REF
 
 router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the event loop
 
-
-def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
-    return problem_responses(method, path, SCHEMA_REF)
+#: what a plan or an evaluation can answer (a mesh by id reads the store)
+_RESPONSES = problem_responses(PLANNING, {"store-unavailable": LISTING})
 
 
 @router.post(
@@ -33,7 +32,7 @@ def _responses(method: str, path: str) -> dict[int | str, dict[str, Any]]:
     tags=["planning"],
     summary="Plan the n-th finger",
     operation_id="plan",
-    responses=_responses("post", "/v1/plan"),
+    responses=_RESPONSES,
 )
 async def plan_route(
     body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)],
@@ -60,7 +59,7 @@ async def plan_route(
     tags=["planning"],
     summary="Evaluate a whole grasp",
     operation_id="forceClosure",
-    responses=_responses("post", "/v1/force-closure"),
+    responses=_RESPONSES,
 )
 async def force_closure_route(
     body: Annotated[ForceClosureRequest, Body(openapi_examples=FC_EXAMPLES)],
