@@ -37,7 +37,7 @@ EXCLUDED = {
 #: modules of ``grasp-planner batch``, which the image does not run: only they may import a
 #: package of EXCLUDED, and only inside functions (``serve`` never imports it; the batch
 #: command says what to install)
-BATCH_MODULES = ("service/batch/run.py",)
+BATCH_MODULES = ("service/batch/report.py", "service/batch/run.py")
 
 HEADER = """\
 # Pinned runtime requirements of grasp-planner for the container image (docker/Dockerfile).

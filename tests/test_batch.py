@@ -406,7 +406,7 @@ def test_write_atomic_leaves_the_old_file_or_the_new(
         assert Path(src).read_bytes() == b'{"new": true}' and Path(src).name.startswith(".tmp-")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("service.batch.run.os.replace", interrupted)
+    monkeypatch.setattr("service.batch.report.os.replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_atomic(target, b'{"new": true}')
     monkeypatch.undo()

@@ -23,22 +23,20 @@ From a notebook::
 
 The rooms: :mod:`~service.batch.manifest` (the manifest's lines into jobs),
 :mod:`~service.batch.worker` (one job in a worker process, and the batch's job table),
-:mod:`~service.batch.engines` (the local pool, Ray), :mod:`~service.batch.run` (the run, its
-report and results table, the command line). Plain Python: nothing here imports a web
+:mod:`~service.batch.engines` (the local pool, Ray), :mod:`~service.batch.report` (the files
+a run writes, its results table and report), :mod:`~service.batch.run` (the run, the command
+line). Plain Python: nothing here imports a web
 framework.
 """
 
+from service.batch.report import RESULTS, BatchReport, rest_bytes, write_atomic
 from service.batch.run import (
-    RESULTS,
     BatchInterrupted,
-    BatchReport,
     cli,
     configure_parser,
     main,
     read_manifest,
-    rest_bytes,
     run_batch,
-    write_atomic,
 )
 
 __all__ = [
