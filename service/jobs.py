@@ -1,12 +1,15 @@
-"""Work done in the planning worker processes: mesh parsing, planning, grasp evaluation and
-synthesis.
+"""The service's job table (:data:`JOBS`): the work done in the planning worker processes,
+mesh parsing, planning, grasp evaluation and synthesis, and decoding large JSON bodies with the
+request models.
 
-Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). The
-planner-error mapping lives here, both ways: in the worker a planner error becomes a
-:class:`service.runtime.workers.JobFailed` (kind, message, field), and in the server :func:`rebuild`
-turns it back into the planner's exception, which :mod:`service.problems` answers.
-Each process keeps its last few meshes (as :class:`planner.geometry.mesh.MeshInfo`, with trimesh's
-caches and the fcl BVH) by id, so repeated plans on one mesh do not rebuild them.
+Each job takes and returns plain picklable data (dicts of numbers, lists and numpy arrays). A
+planner error raised in a job travels back as a :class:`service.runtime.workers.JobFailed`
+(:func:`service.runtime.failures.typed`), and the caller rebuilds it as the planner's exception
+(:func:`service.runtime.failures.rebuild`), which :mod:`service.problems` maps to its problem.
+Each process keeps its last few meshes (as :class:`planner.MeshInfo`, with trimesh's caches and
+the fcl BVH) by id, so repeated plans on one mesh do not rebuild them. Above the runtime, below
+the faces: the HTTP layer and batch runs (which have their own table,
+:data:`service.batch.worker.JOBS`) run these jobs.
 """
 
 from __future__ import annotations
