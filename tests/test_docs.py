@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import base64
 import contextlib
+import functools
 import json
 import os
 import re
@@ -31,7 +32,9 @@ from fastapi.testclient import TestClient
 from pool_jobs import TABLE, Gate, plan_gate
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.app import SWAGGER_DIR, create_app
+from service.http.access import write_operations
+from service.http.app import SWAGGER_DIR, create_app
+from service.http.openapi import operation_problems, operations
 from service.models import (
     DEMO_PLAN,
     FC_EXAMPLES,
@@ -41,7 +44,7 @@ from service.models import (
     PLAN_EXAMPLES,
     UPLOAD_OBJ_EXAMPLE,
 )
-from service.problems import EXAMPLE_OVERRIDES, OPERATION_PROBLEMS, PROBLEM, PROBLEM_TYPES
+from service.problems import PROBLEM, PROBLEM_TYPES
 from service.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,7 +170,7 @@ def test_an_installed_wheel_serves_the_docs_assets(tmp_path: Path) -> None:
         [*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True, timeout=300
     )
     check = (
-        "import service.app as a, sys\n"
+        "import service.http.app as a, sys\n"
         f"assert a.__file__.startswith({str(site)!r}), a.__file__\n"
         "from fastapi.testclient import TestClient\n"
         "from service.settings import Settings\n"
@@ -251,7 +254,8 @@ def test_the_api_description_lists_every_problem_type(app: FastAPI) -> None:
 
 def test_every_operation_documents_an_example_of_each_of_its_problems(app: FastAPI) -> None:
     doc = app.openapi()
-    for (method, path), kinds in OPERATION_PROBLEMS.items():
+    writes = write_operations(app.routes)
+    for (method, path), kinds in operation_problems(app.routes, writes).items():
         responses = doc["paths"][path][method]["responses"]
         for kind in kinds:
             p = PROBLEM_TYPES[kind]
@@ -282,8 +286,19 @@ def _same_problem(got: Any, example: dict[str, Any], exact: bool = True) -> None
     assert re.fullmatch(pattern, body["detail"]), (body["detail"], example["detail"])
 
 
+@functools.cache
+def _routes() -> tuple[Any, ...]:
+    return tuple(create_app(Settings(preload_demo=False)).routes)
+
+
 def _example(kind: str, method: str = "post", path: str = "/v1/plan") -> dict[str, Any]:
-    return PROBLEM_TYPES[kind].example(**EXAMPLE_OVERRIDES.get((method, path), {}).get(kind, {}))
+    """The example of ``kind`` the route of ``method path`` declares (those of access: the
+    type's own)."""
+    for entry in operations(_routes())[(method, path)].responses.values():
+        examples = entry.get("content", {}).get(PROBLEM, {}).get("examples", {})
+        if kind in examples:
+            return dict(examples[kind]["value"])
+    return PROBLEM_TYPES[kind].example()
 
 
 def _wait(predicate: Any, timeout: float = 10.0) -> None:
@@ -387,8 +402,8 @@ def test_every_documented_problem_example_is_what_the_service_answers() -> None:
 
 
 def test_every_store_problem_example_is_what_the_service_answers(tmp_path: Path) -> None:
-    """The mesh store's problems (service/store.py), provoked for real: a damaged file, a store
-    directory that became a file, and a full disk (ENOSPC raised by the write)."""
+    """The mesh store's problems (service/store/durable.py), provoked for real: a damaged file, a
+    store directory that became a file, and a full disk (ENOSPC raised by the write)."""
     import errno
 
     root = tmp_path / "meshes"
@@ -464,7 +479,7 @@ def _unblocked(fifo: Path, fn: Any) -> Any:
 
 
 def test_a_new_operation_documents_its_422_as_a_problem() -> None:
-    """A route added without an entry in OPERATION_PROBLEMS still documents the 422 it can
+    """A route added without problems of its own declared still documents the 422 it can
     answer as problem+json (not FastAPI's plain-JSON default), and answers it so."""
     app = create_app(Settings(preload_demo=False))
 

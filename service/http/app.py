@@ -1,13 +1,14 @@
 """The REST service: FastAPI app factory, routes, errors as RFC 9457 problem+json.
 
-This module only builds the app. The HTTP layer holds no numerics: routes (:mod:`service.routes`)
-validate requests (:mod:`service.models`), get the shared state as typed dependencies
-(:mod:`service.deps`: settings, mesh cache, metrics, the worker pool of :mod:`service.workers`
-running :mod:`service.jobs`) and convert the answers back; every error becomes problem+json
-through one table (:mod:`service.problems`); body limits, shedding and request metrics are
-middleware (:mod:`service.middleware`); start-up and shutdown are :mod:`service.startup`.
+This module only builds the app. The HTTP layer holds no numerics: routes
+(:mod:`service.http.routers`) validate requests (:mod:`service.models`), get the shared state as
+typed dependencies (:mod:`service.http.deps`: settings, mesh cache, metrics, the worker pool of
+:mod:`service.runtime.workers` running :mod:`service.jobs`) and convert the answers back; every
+error becomes problem+json through one table (:mod:`service.problems`, answered by
+:mod:`service.http.handlers`); body limits, shedding and request metrics are middleware
+(:mod:`service.http.middleware`); start-up and shutdown are :mod:`service.http.startup`.
 
-Run it with ``grasp-planner serve`` (or ``uvicorn --factory service.app:create_app``).
+Run it with ``grasp-planner serve`` (or ``uvicorn --factory service.http.app:create_app``).
 """
 
 from __future__ import annotations
@@ -20,21 +21,20 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from service import access, middleware, problems, startup, viewer
-from service.cache import MeshCache
-from service.disconnect import CancelOnDisconnect
-from service.guard import BrowserGuard, allowed_hosts
-from service.metrics import Metrics
+from service.http import access, handlers, middleware, openapi, startup, viewer
+from service.http.disconnect import CancelOnDisconnect
+from service.http.guard import BrowserGuard, allowed_hosts
+from service.http.metrics import Metrics
+from service.http.routers import docs, grasps, health, meshes, planning
 from service.models import DEMO_PLAN, Problem
-from service.problems import OPERATION_PROBLEMS, SCHEMA_REF, TYPE_BASE, markdown_table
-from service.problems import responses as problem_responses
-from service.routes import docs, grasps, health, meshes, planning
+from service.problems import TYPE_BASE, markdown_table
+from service.runtime.workers import WorkerPool
 from service.settings import Settings
-from service.store import Meshes, open_store
-from service.workers import WorkerPool
+from service.store.cache import MeshCache
+from service.store.durable import Meshes, open_store
 
 #: Swagger UI (npm swagger-ui-dist, vendored by ``vendor.sh`` there): the /docs page's assets
-SWAGGER_DIR = Path(__file__).resolve().parent / "static" / "swagger"
+SWAGGER_DIR = Path(__file__).resolve().parent.parent / "static" / "swagger"
 
 DESCRIPTION = f"""POST a mesh and n-1 fingertip contacts, get ranked, collision-checked \
 locations for the n-th finger, each with a certificate that anyone can re-check.
@@ -76,7 +76,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
         cfg.queue_size,
         cfg.worker_memory_bytes,
         cfg.job_table,
-        ("service.jobs", "service.warmup"),  # warmup compiles the planner's kernels, once
+        ("service.jobs", "service.runtime.warmup"),  # warmup compiles the planner's kernels, once
     )
     app = FastAPI(
         title="grasp-planner",
@@ -115,7 +115,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     app.middleware("http")(middleware.count)
     # outermost: a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
-    problems.install(app)
+    handlers.install(app)
     for module in (docs, health, meshes, planning, grasps):
         app.include_router(module.router)
     app.openapi = functools.partial(_openapi, app)  # type: ignore[method-assign]
@@ -136,25 +136,13 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             routes=app.routes,
             tags=app.openapi_tags,
         )
-        # FastAPI documents a plain-JSON 422 on every operation with parameters. The
-        # operations of OPERATION_PROBLEMS declare what they can answer (the mesh routes'
-        # string ids cannot fail validation); any other answers its 422 as problem+json.
-        for path, item in doc["paths"].items():
-            for method, op in item.items():
-                default = op.get("responses", {}).get("422", {})
-                if default.get("description") != "Validation Error":
-                    continue
-                if (method, path) in OPERATION_PROBLEMS:
-                    del op["responses"]["422"]
-                else:
-                    op["responses"]["422"] = problem_responses(
-                        method, path, SCHEMA_REF, ("validation",)
-                    )[422]
+        writes = access.write_operations(app.routes)
+        openapi.document(doc, app.routes, writes)  # problem+json 422s, the problems of access
         schemas = doc.setdefault("components", {}).setdefault("schemas", {})
         if "HTTPValidationError" not in json.dumps(doc["paths"]):
             schemas.pop("HTTPValidationError", None)
             schemas.pop("ValidationError", None)
         schemas["Problem"] = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
-        access.document(doc, app.state.settings, app.state.access_tokens)
+        access.document(doc, app.state.settings, app.state.access_tokens, writes)
         app.openapi_schema = doc
     return app.openapi_schema

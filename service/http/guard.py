@@ -29,6 +29,7 @@ from urllib.parse import urlsplit
 from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from service.http.handlers import response as problem_response
 from service.problems import ProblemError
 
 #: names of this machine that no other site can make a browser use for itself
@@ -92,7 +93,7 @@ class BrowserGuard:
         elif scope["type"] == "websocket":
             await send({"type": "websocket.close", "code": 1008})
         else:
-            await refusal.response()(scope, receive, send)
+            await problem_response(refusal)(scope, receive, send)
 
     def _refusal(self, scope: Scope, headers: Headers) -> ProblemError | None:
         path = str(scope.get("path", ""))

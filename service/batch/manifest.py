@@ -45,7 +45,9 @@ from typing import Any, BinaryIO
 
 from pydantic import BaseModel, ValidationError
 
-from service.problems import PROBLEM_TYPES, ProblemError
+from service import jobs, models
+from service.problems import PROBLEM_TYPES, ProblemError, field_of
+from service.store.durable import MeshDamaged, MeshStore
 
 #: bump when the meaning of a job's options changes (it is part of every job hash)
 HASH_VERSION = 1
@@ -112,8 +114,6 @@ def problem_doc(
 def validation_doc(exc: ValidationError, prefix: str = "") -> dict[str, Any]:
     """The 422 ``validation`` document of a schema violation, field names as the REST API gives
     them (``contacts[1].position``)."""
-    from service.problems import field_of  # the REST API's own naming of a pydantic location
-
     errors = []
     for e in exc.errors():
         name = field_of(tuple(e.get("loc", ())))
@@ -139,8 +139,6 @@ class JobType:
 
 def job_types() -> dict[str, JobType | str]:
     """The job types of this installation; a type that is not available maps to why."""
-    from service import jobs, models
-
     types: dict[str, JobType | str] = {
         "plan": JobType("plan", models.PlanRequest, models.PlanResponse, "plan"),
     }
@@ -171,7 +169,7 @@ def _first_attr(module: Any, names: Iterable[str]) -> Any:
 class Job:
     """One job of a manifest.
 
-    ``mesh`` says where the worker gets the mesh (see :mod:`service.batch_run`); ``request`` is
+    ``mesh`` says where the worker gets the mesh (see :mod:`service.batch.worker`); ``request`` is
     the validated request without its mesh (``model_dump``); ``problem`` is set when the job
     fails before it runs (then ``mesh`` and ``request`` may be None).
     """
@@ -398,8 +396,6 @@ class Manifest:
         )
         if not self.store_dir:
             return None, missing
-        from service.store import MeshDamaged, MeshStore
-
         store = MeshStore(self.store_dir, 1, writable=False)
         path = store.path(key)
         if path is None or not path.is_file():
@@ -513,7 +509,7 @@ class Manifest:
         except GlobTooBroad as exc:
             return (
                 f"mesh.path: {pattern!r} matches more than {exc.bound} files (the bound of one "
-                "glob, MAX_GLOB_MATCHES in service/batch_manifest.py); narrow it or split it "
+                "glob, MAX_GLOB_MATCHES in service/batch/manifest.py); narrow it or split it "
                 "over several lines"
             )
         return paths or f"mesh.path: {pattern!r} matches no file {where}"
