@@ -152,11 +152,10 @@ def test_every_module_is_in_a_room() -> None:
     assert not homeless, f"modules in no room of ROOMS: {homeless}"
 
 
-@pytest.mark.parametrize("module", sorted(MODULES))
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if m != "service"))
 def test_imports_go_only_downwards(module: str) -> None:
     room = _room(module)
-    if room is None:
-        pytest.skip("the package itself")
+    assert room is not None, f"{module} is in no room of ROOMS"
     wrong = []
     for line, target in _edges(module):
         other = _room(target)
