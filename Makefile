@@ -50,7 +50,7 @@ container-test: $(STAMP)
 
 # The documentation site (mkdocs.yml): the figures from docs/data/*.json (docs/plots.py, a hook
 # of the build), then the pages, strictly (a broken link, anchor or API reference fails), into
-# site/. `make test` builds it too (tests/test_site.py), and opens it in a browser.
+# site/. `make test` builds it too (tests/docs_site/test_site.py), and opens it in a browser.
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 

@@ -1,6 +1,6 @@
 # The documentation site: `make docs` builds it into site/ (mkdocs build --strict), `make
 # docs-serve` serves it on http://127.0.0.1:8001/. It works offline: no web fonts
-# (theme.font: false), no CDN; tests/test_site.py builds it, checks that, and opens it in a
+# (theme.font: false), no CDN; tests/docs_site/test_site.py builds it, checks that, and opens it in a
 # browser. The figures are made from docs/data/*.json by docs/plots.py (a hook of the build).
 site_name: grasp-planner
 site_description: Force-closure planning of the n-th finger of a grasp, whole-grasp synthesis, a REST service.

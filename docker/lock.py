@@ -7,11 +7,11 @@ What it does: takes ``[project] dependencies`` from pyproject.toml, leaves out t
 ``EXCLUDED`` below, installs the rest (wheels only, as the Dockerfile does) into a new
 virtualenv in a temporary directory, and writes the result of ``pip freeze`` there, every
 transitive dependency pinned with ``==``, below a generated header. After a change of the
-dependencies (say numba for a compiled kernel), run it and commit the file; tests/test_docker.py
-fails until the file covers pyproject.toml.
+dependencies (say numba for a compiled kernel), run it and commit the file;
+tests/docker/test_docker.py fails until the file covers pyproject.toml.
 
 ``EXCLUDED`` are dependencies that pyproject.toml declares but nothing in planner/ or service/
-imports, so the image, which only serves, does not carry them. tests/test_docker.py checks
+imports, so the image, which only serves, does not carry them. tests/docker/test_docker.py checks
 that they are still not imported; the day one is, remove it from ``EXCLUDED`` and rerun.
 """
 
@@ -48,7 +48,7 @@ HEADER = """\
 # `pip freeze` lists there: every transitive dependency, with ==.
 #
 # Declared in pyproject.toml but not in the image (nothing in planner/ or service/ imports
-# them; tests/test_docker.py checks it):
+# them; tests/docker/test_docker.py checks it):
 {excluded}
 """
 

@@ -150,8 +150,9 @@ def _exact_scan(
         Outputs.
     """
     # one piece: the compiled numba loop over candidates (frame, facet order, vertex checks,
-    # clip), whose decision path tests/test_kernels.py compares step by step with the numpy
-    # path; splitting a JIT kernel changes what numba compiles, so it waits for a measured change
+    # clip), whose decision path tests/planner/closure/test_kernels.py compares step by step
+    # with the numpy path; splitting a JIT kernel changes what numba compiles, so it waits for
+    # a measured change
     n_cand = points.shape[0]
     n_fac = facets_t.shape[1]
     m = verts.shape[0]

@@ -35,7 +35,7 @@ from live_server import LiveServer, free_port, start_server
 from packaging.requirements import Requirement
 from packaging.version import Version
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DOCKER = ROOT / "docker"
 DOCKERFILE = DOCKER / "Dockerfile"
 REQUIREMENTS = DOCKER / "requirements.txt"

@@ -17,7 +17,7 @@ from planner import plan
 from planner.errors import InputError, PlannerError
 from planner.geometry.mesh import MeshInfo, load_mesh
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT))
 
 from live_server import LiveServer, shared_server  # noqa: E402

@@ -19,7 +19,7 @@ import pytest
 
 import planner
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SERVICE = ROOT / "service"
 
 #: each room of service/, by module name prefix (the longest match wins)

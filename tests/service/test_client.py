@@ -63,7 +63,7 @@ from service.models import GraspsRequest, PlanRequest
 from service.problems import PROBLEM_TYPES, TYPE_BASE
 from service.settings import Settings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FOURTH = 1224  # a torus vertex that completes the demo contacts to force closure
 #: the service's threads per plan: the epsilon ranking's work (``epsilon_hulls``) depends on it,
 #: the grasps do not

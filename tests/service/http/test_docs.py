@@ -2,7 +2,7 @@
 the assets in an installed wheel, every problem type (its table, its examples, the code that
 raises it) and every request example of the OpenAPI document, run against the service.
 
-What the page looks like in a browser is tested in ``tests/test_docs_page.py``.
+What the page looks like in a browser is tested in ``tests/service/http/test_docs_page.py``.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from service.models import (
 from service.problems import PROBLEM, PROBLEM_TYPES
 from service.settings import Settings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 #: the files the /docs page loads, and the licences that come with them
 ASSETS = ["swagger-ui-bundle.js", "swagger-ui.css", "favicon-32x32.png"]
 LICENCES = ["LICENSE", "NOTICE", "swagger-ui-bundle.js.LICENSE.txt"]

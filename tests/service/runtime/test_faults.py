@@ -43,7 +43,7 @@ def _wait_dead(pool, pids: set[int], timeout: float = 30.0) -> None:  # type: ig
 
 
 def _client(deadline_s: float):  # type: ignore[no-untyped-def]
-    # one TestClient plays many clients here: no per-client cap (tests/test_access.py tests it)
+    # one TestClient plays many clients here: no per-client cap (test_access.py tests it)
     settings = Settings(pool_size=2, queue_size=8, deadline_s=deadline_s, client_concurrency=0)
     return TestClient(create_app(settings, job_table=TABLE))
 

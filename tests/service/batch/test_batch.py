@@ -44,7 +44,7 @@ from service.settings import Settings
 #: the settings of batch runs with the test job table (tests/pool_jobs.py: plans held at gates)
 TESTS = Settings(job_table=TABLE)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 BOX_CONTACTS = [
     {"position": [-0.05, 0.01, 0.02]},
     {"position": [0.05, -0.02, 0.01]},
@@ -468,7 +468,8 @@ def test_the_suite_s_children_take_ctrl_c_however_the_suite_was_started() -> Non
     """A shell without job control starts a background command (``make test &``) with SIGINT
     ignored, and its children inherit that: a batch run would then never see the Ctrl-C the
     tests send. tests/conftest.py puts Python's handler back, so children start with the
-    default (run this file as ``bash -c 'pytest tests/test_batch.py & wait'`` to see it)."""
+    default (run this file as ``bash -c 'pytest tests/service/batch/test_batch.py & wait'``
+    to see it)."""
     probe = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
     got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert got.stdout.strip() == "True"

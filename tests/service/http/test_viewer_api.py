@@ -1,6 +1,6 @@
 """What the viewer needs from the service, without a browser: the page and its vendored files,
 a stored mesh's geometry, the plan's per-vertex heatmap (the PLY export's colours), the demo link.
-The page itself is tested in Chromium in ``tests/test_viewer.py``."""
+The page itself is tested in Chromium in ``tests/service/http/test_viewer.py``."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from service.http.viewer import STATIC, THREE_DIR, VIEWER_DIR, viewer_query
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z, MeshGeometry, PlanResponse
 from service.settings import Settings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from service.batch.manifest import LongLine, manifest_lines
 from service.models import DEMO_PLAN
 from service.settings import Settings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 CONTACTS = [
     {"position": [0.05, 0.0, 0.0]},
     {"position": [-0.05, 0.0, 0.0]},

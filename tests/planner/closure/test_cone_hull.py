@@ -16,7 +16,7 @@ from planner.closure.cone import _compiled_cone, _origin_hull_cone, fixed_cone
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
 
 from bench.cone import fixed_sets, lp_disagreements, same_facets
 

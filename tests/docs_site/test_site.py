@@ -5,7 +5,7 @@ covers ``planner.__all__``, and in a browser (headless Chromium, tests/browser.p
 local static server the pages show their content, the API signature of ``plan`` and the
 figures, and search works offline.
 
-The Python examples of the pages are run by ``tests/test_readme.py``.
+The Python examples of the pages are run by ``tests/docs_site/test_readme.py``.
 """
 
 from __future__ import annotations
