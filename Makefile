@@ -29,11 +29,9 @@ browser:
 	  if [ "$$(id -u)" = 0 ]; then apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
 	  else echo "the browser tests need Chromium: sudo apt-get install chromium" >&2; exit 1; fi; }
 
-# pytest-xdist: one process per core (at most 4: each starts pools, servers and browsers);
-# then the tests marked serial, in one process (pyproject.toml says why)
+# pytest-xdist: one process per core (at most 4: each starts pools, servers and browsers)
 test: lint typecheck browser
-	$(BIN)/pytest -q -n auto --maxprocesses 4 --dist loadgroup -m "not serial"
-	$(BIN)/pytest -q -m serial
+	$(BIN)/pytest -q -n auto --maxprocesses 4 --dist loadgroup
 
 run: $(STAMP)
 	$(BIN)/grasp-planner serve --host 127.0.0.1 --port 8000

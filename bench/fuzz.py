@@ -1,7 +1,7 @@
 """Schema fuzzing of the live service with schemathesis, at benchmark size.
 
 Runs the suite's property test
-(``tests/service/http/test_schema.py::test_api_conforms_to_its_schema``: a real uvicorn,
+(``tests/test_service/http/test_schema.py::test_api_conforms_to_its_schema``: a real uvicorn,
 every operation, generated valid and invalid requests, valid meshes mixed in by hooks;
 checks: no 5xx, status codes, content types and bodies conform to the OpenAPI document) with
 ``--examples`` examples per operation instead of the suite's 40, then prints the generated cases
@@ -67,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
                 "-q",
                 "-p",
                 "no:cacheprovider",
-                "tests/service/http/test_schema.py::test_api_conforms_to_its_schema",
-                "tests/service/http/test_schema.py::test_generated_requests_reached_the_planner",
+                "tests/test_service/http/test_schema.py::test_api_conforms_to_its_schema",
+                "tests/test_service/http/test_schema.py::test_generated_requests_reached_the_planner",
             ],
             cwd=ROOT,
             env=env,

@@ -4,7 +4,8 @@ The library's validation (:mod:`planner.validation`) checks ``lo`` and ``hi``; t
 (``service/models.py``) derive their pydantic ``Field`` bounds from the same objects. Where HTTP
 accepts less than the library (``http_hi``), ``why`` says why: the service must answer within its
 deadline, and a single request must not take the worker's memory. ``http_hi`` is never above
-``hi`` (tests/planner/test_limits.py), so the library never refuses what the REST schema accepted.
+``hi`` (tests/test_planner/test_limits.py), so the library never refuses what the REST schema
+accepted.
 """
 
 from __future__ import annotations

@@ -60,14 +60,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     forgotten: ``browser`` for a module that drives Chromium (tests/browser.py), ``ray`` for a
     test on the ``ray_session`` fixture (and one pytest-xdist group for all of them: one Ray
     at a time on the machine), ``container`` for the lab container's files (test_docker.py),
-    ``slow`` for the tests in :data:`SLOW`. Tests that share a node id are refused unless
-    marked ``serial`` (``make test`` runs those outside pytest-xdist, which would run one)."""
+    ``slow`` for the tests in :data:`SLOW`. Tests that share a node id are refused (pytest-xdist
+    would run one of them)."""
     from browser import chromium
 
     seen: dict[str, int] = {}
     for item in items:
-        if not item.get_closest_marker("serial"):
-            seen[item.nodeid] = seen.get(item.nodeid, 0) + 1
+        _one_id_per_operation(item)
+        seen[item.nodeid] = seen.get(item.nodeid, 0) + 1
         module = getattr(item, "module", None)
         if module is not None and getattr(module, "chromium", None) is chromium:
             item.add_marker(pytest.mark.browser)
@@ -80,8 +80,18 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if name in SLOW:
             item.add_marker(pytest.mark.slow)
     twice = sorted(nodeid for nodeid, n in seen.items() if n > 1)
-    if twice:  # pytest-xdist runs one test of a node id (schemathesis gives one id to many)
-        raise pytest.UsageError(f"tests sharing a node id must be marked serial: {twice}")
+    if twice:  # pytest-xdist would run one test of each such id, quietly
+        raise pytest.UsageError(f"tests share a node id: {twice}")
+
+
+def _one_id_per_operation(item: pytest.Item) -> None:
+    """Schemathesis names its test of each API operation ``test[POST /v1/plan]``, but under
+    pytest 9 all of them get the one node id ``test`` (built from the function's name), and
+    pytest-xdist then runs one operation of the API. The operation goes into the id."""
+    label = getattr(item, "operation_label", None)
+    node_id = getattr(item, "_id", None)
+    if label and node_id is not None and getattr(node_id, "params", "") is None:
+        item._id = node_id.with_params(label)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

@@ -1,10 +1,10 @@
 """A real ``grasp-planner serve`` (uvicorn) on a free loopback port, for the HTTP-level tests.
 
-A plain helper module (not a conftest): ``tests/service/http/test_server.py`` and
-``tests/service/http/test_schema.py`` import it. :func:`shared_server` hands every caller of one
-pytest session the same server (it is
-started on first use and stopped when the last user releases it); :func:`start_server` starts a
-private one (for tests that stop it, e.g. the SIGTERM drain test). Both run the test job table
+A plain helper module (not a conftest): ``tests/test_service/http/test_server.py`` and
+``tests/test_service/http/test_schema.py`` import it. :func:`shared_server` hands every caller
+of one pytest session the same server (it is started on first use and stopped when the last
+user releases it); :func:`start_server` starts a private one (for tests that stop it, e.g. the
+SIGTERM drain test). Both run the test job table
 (``tests/pool_jobs.py``: the service's jobs, and plans that wait at a gate the test closes), so
 a test can keep a plan running for as long as it needs.
 """

@@ -99,3 +99,13 @@ def test_every_module_has_a_docstring(name: str) -> None:
         if path.name == "__init__.py" and not path.read_text().strip():
             continue
         assert ast.get_docstring(ast.parse(path.read_text())), path.relative_to(ROOT)
+
+
+def test_no_test_folder_hides_a_package() -> None:
+    """pytest puts tests/ (and each test file's folder) on sys.path; a folder there named like
+    a package that an editable install provides (through a finder after the path's, not a
+    folder on the path) is imported as an empty namespace package in its place:
+    ``No module named 'planner.geometry'`` in every test."""
+    hidden = {"planner", "service"}
+    found = [p for p in (ROOT / "tests").rglob("*") if p.is_dir() and p.name in hidden]
+    assert not found, found

@@ -150,7 +150,7 @@ def _exact_scan(
         Outputs.
     """
     # one piece: the compiled numba loop over candidates (frame, facet order, vertex checks,
-    # clip), whose decision path tests/planner/closure/test_kernels.py compares step by step
+    # clip), whose decision path tests/test_planner/closure/test_kernels.py compares step by step
     # with the numpy path; splitting a JIT kernel changes what numba compiles, so it waits for
     # a measured change
     n_cand = points.shape[0]

@@ -4,7 +4,8 @@
 keyword arguments, built on it); the REST model (``service/models.py``:
 ``GraspsRequest.to_params`` / ``from_params``) and the CLI (``service/cli.py``:
 ``synthesis_params_from_args``) map to it; the defaults are written here only.
-``tests/service/test_params.py`` fails when a field is added to one of them and not to the others.
+``tests/test_service/test_params.py`` fails when a field is added to one of them and not to
+the others.
 """
 
 from __future__ import annotations

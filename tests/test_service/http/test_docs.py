@@ -2,7 +2,7 @@
 the assets in an installed wheel, every problem type (its table, its examples, the code that
 raises it) and every request example of the OpenAPI document, run against the service.
 
-What the page looks like in a browser is tested in ``tests/service/http/test_docs_page.py``.
+What the page looks like in a browser is tested in ``tests/test_service/http/test_docs_page.py``.
 """
 
 from __future__ import annotations

@@ -50,10 +50,8 @@ from planner.geometry.objects import box602
 from service.http.app import create_app
 from service.models import DEMO_FOURTH, DEMO_POSITIONS
 
-# outside pytest-xdist (make test runs it after): schemathesis gives its tests of every
-# operation one node id, of which pytest-xdist would run one; and the last test reads what
-# the fuzzing above it saw
-pytestmark = pytest.mark.serial
+# one pytest-xdist process, in file order: the last test reads what the fuzzing above saw
+pytestmark = pytest.mark.xdist_group("test_schema")
 
 PROBLEM = "application/problem+json"
 CHECKS = [

@@ -3,7 +3,7 @@ tokens, open paths, the token file syntax, tokens kept out of logs and answers, 
 per-client cap and the pool's fair sharing between clients.
 
 The browser flows (the docs page's Authorize button, the viewer's token prompt) are in
-``tests/service/http/test_access_browser.py``.
+``tests/test_service/http/test_access_browser.py``.
 """
 
 from __future__ import annotations

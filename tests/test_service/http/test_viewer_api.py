@@ -1,6 +1,6 @@
 """What the viewer needs from the service, without a browser: the page and its vendored files,
 a stored mesh's geometry, the plan's per-vertex heatmap (the PLY export's colours), the demo link.
-The page itself is tested in Chromium in ``tests/service/http/test_viewer.py``."""
+The page itself is tested in Chromium in ``tests/test_service/http/test_viewer.py``."""
 
 from __future__ import annotations
 

@@ -468,7 +468,7 @@ def test_the_suite_s_children_take_ctrl_c_however_the_suite_was_started() -> Non
     """A shell without job control starts a background command (``make test &``) with SIGINT
     ignored, and its children inherit that: a batch run would then never see the Ctrl-C the
     tests send. tests/conftest.py puts Python's handler back, so children start with the
-    default (run this file as ``bash -c 'pytest tests/service/batch/test_batch.py & wait'``
+    default (run this file as ``bash -c 'pytest tests/test_service/batch/test_batch.py & wait'``
     to see it)."""
     probe = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
     got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)

@@ -2,7 +2,7 @@
 quarantine, the size bound, a full disk, and the service on top of it (TestClient).
 
 The fault tests against a real server (SIGKILL, several uvicorn workers) are in
-tests/service/store/test_store_server.py.
+tests/test_service/store/test_store_server.py.
 """
 
 from __future__ import annotations

@@ -84,7 +84,7 @@ def test_readyz_is_503_while_draining(client) -> None:  # type: ignore[no-untype
 
 def test_docs_are_served_locally_and_examples_are_in_the_schema(client) -> None:  # type: ignore[no-untyped-def]
     """The page's assets answer here; that the page renders is tested in a browser
-    (tests/service/http/test_docs_page.py)."""
+    (tests/test_service/http/test_docs_page.py)."""
     html = client.get("/docs").text
     assert "/static/swagger/swagger-ui-bundle.js" in html and "cdn" not in html
     assert client.get("/static/swagger/swagger-ui-bundle.js").status_code == 200
