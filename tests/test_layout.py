@@ -14,8 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 80
 #: planner/<room>/ may not import these rooms
 DOORS = {
-    "closure": ("geometry", "pipeline", "synthesis"),
-    "geometry": ("closure", "pipeline", "synthesis"),
+    "closure": ("geometry", "hands", "pipeline", "synthesis"),
+    "geometry": ("closure", "hands", "pipeline", "synthesis"),
+    "hands": ("closure", "pipeline", "synthesis"),
     "pipeline": ("synthesis",),
 }
 
