@@ -55,7 +55,7 @@ import numpy as np
 import numpy.typing as npt
 import trimesh
 
-from planner._types import BoolArray, FloatArray, readonly
+from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError
 from planner.geometry._meshcache import derived
 from planner.geometry.mesh import MeshInfo
@@ -254,10 +254,10 @@ def check_fingers(
         ``candidate_approach`` is invalid.
     """
     start = time.perf_counter()
-    tri = _as_trimesh(mesh)
+    tri = checked_mesh(mesh)
     if not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel; got {type(finger).__name__}")
-    obs = _as_obstacles(obstacles)
+    obs = checked_obstacles(obstacles)
     fp = _rows(fixed_points, "fixed_points")
     fn = _normals(fixed_normals, "fixed_normals", len(fp))
     cp = _rows(candidate_points, "candidate_points")
@@ -294,15 +294,15 @@ def finger_report(
     f0, f1 = _axis(fp, fn, fa, finger)
     c0, c1 = _axis(cp, cn, ca, finger)
 
-    mesh_object = _mesh_object(tri)
+    mesh_object = mesh_collision_object(tri)
     lift = finger.touch_tolerance * r
     object_ok = ~_hits_object(mesh_object, c0 + lift * cn, ca, finger)
     fixed_object_ok = ~_hits_object(mesh_object, f0 + lift * fn, fa, finger)
 
-    finger_d = _segment_distance(c0[:, None], c1[:, None], f0[None], f1[None]) - 2.0 * r
+    finger_d = segment_distances(c0[:, None], c1[:, None], f0[None], f1[None]) - 2.0 * r
     obstacle_d = capsule_obstacle_distances(c0, c1, r, obs)
     fixed_obstacle_d = capsule_obstacle_distances(f0, f1, r, obs)
-    mutual = _segment_distance(f0[:, None], f1[:, None], f0[None], f1[None]) - 2.0 * r
+    mutual = segment_distances(f0[:, None], f1[:, None], f0[None], f1[None]) - 2.0 * r
     np.fill_diagonal(mutual, np.inf)
 
     nearest_finger = np.min(finger_d, axis=1, initial=np.inf)
@@ -363,7 +363,7 @@ def finger_distances(
     nb = _normals(normals_b, "normals_b", len(pb))
     a0, a1 = _axis(pa, na, na, finger)
     b0, b1 = _axis(pb, nb, nb, finger)
-    return _segment_distance(a0[:, None], a1[:, None], b0[None], b1[None]) - 2.0 * finger.radius
+    return segment_distances(a0[:, None], a1[:, None], b0[None], b1[None]) - 2.0 * finger.radius
 
 
 def obstacle_distances(
@@ -384,7 +384,7 @@ def obstacle_distances(
     (V, m) float, metres
         Negative is an overlap (a point inside the obstacle).
     """
-    obs = _as_obstacles(obstacles)
+    obs = checked_obstacles(obstacles)
     p = _rows(points, "points")
     n = _normals(normals, "normals", len(p))
     if finger is None:
@@ -397,7 +397,9 @@ def obstacle_distances(
 # validation
 
 
-def _as_trimesh(mesh: Any) -> trimesh.Trimesh:
+def checked_mesh(mesh: Any) -> trimesh.Trimesh:
+    """``mesh`` as a non-empty trimesh (a :class:`MeshInfo` gives its mesh); else an
+    :class:`InputError` naming ``mesh``."""
     if isinstance(mesh, MeshInfo):
         mesh = mesh.mesh
     if not isinstance(mesh, trimesh.Trimesh):
@@ -409,7 +411,9 @@ def _as_trimesh(mesh: Any) -> trimesh.Trimesh:
     return mesh
 
 
-def _as_obstacles(obstacles: Any) -> tuple[Plane | Box, ...]:
+def checked_obstacles(obstacles: Any) -> tuple[Plane | Box, ...]:
+    """``obstacles`` (one Plane or Box, or a sequence of them) as a tuple; else an
+    :class:`InputError` naming ``obstacles``."""
     if isinstance(obstacles, (Plane, Box)):
         return (obstacles,)
     if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Sequence):
@@ -456,7 +460,7 @@ def _axis(
     return c0, c0 + finger.length * approach
 
 
-def _mesh_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
+def mesh_collision_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
     """The mesh's fcl BVH (OBBRSS) as a collision object, built once per mesh.
 
     Building costs about 3 us per face (0.3 s for 100,000 faces), far more than checking a
@@ -464,6 +468,73 @@ def _mesh_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
     (:func:`planner.geometry._meshcache.derived`; a mesh edited in place gets a new model).
     """
     return derived(mesh, "fcl_bvh", _build_mesh_object)
+
+
+def inside_from_nearest(
+    mesh: trimesh.Trimesh, points: FloatArray, nearest: FloatArray, faces: IntArray
+) -> BoolArray:
+    """Whether each point lies inside the solid that ``mesh`` bounds, from its nearest surface
+    point and that point's face.
+
+    The angle-weighted pseudonormal test (Baerentzen and Aanaes, 2005): the point is inside
+    when ``point - nearest`` points against the pseudonormal of the feature ``nearest`` lies
+    on (the face's normal inside a face; the sum of the two faces' normals on an edge; the
+    angle-weighted vertex normal at a corner). Exact for a closed, consistently wound mesh
+    when ``nearest`` is the point's true nearest surface point; a point on the surface is not
+    inside. Without a closed surface "inside" has no meaning and the answer is only local.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    points, nearest : (n, 3) float, metres
+        Query points and their nearest surface points.
+    faces : (n,) int
+        The face each nearest point lies on.
+
+    Returns
+    -------
+    (n,) bool
+    """
+    face_n, edge_n, vertex_n = derived(mesh, "pseudonormals", _pseudonormals)
+    faces = np.asarray(faces, dtype=np.intp)
+    corners = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[faces]]
+    bary = trimesh.triangles.points_to_barycentric(corners, nearest)
+    normal = face_n[faces].copy()
+    small = bary < 1e-7  # on the edge opposite that corner
+    n_small = small.sum(axis=1)
+    edge = n_small == 1
+    normal[edge] = edge_n[faces[edge], np.argmax(small[edge], axis=1)]
+    corner = n_small >= 2
+    at = np.asarray(mesh.faces)[faces[corner], np.argmax(bary[corner], axis=1)]
+    normal[corner] = vertex_n[at]
+    side = np.einsum("ij,ij->i", np.asarray(points) - nearest, normal)
+    return np.asarray(side < 0.0, dtype=bool)
+
+
+def _unit(rows: FloatArray, fallback: FloatArray) -> FloatArray:
+    length = np.linalg.norm(rows, axis=-1, keepdims=True)
+    ok = length > 1e-12
+    return np.where(ok, rows / np.where(ok, length, 1.0), fallback)
+
+
+def _pseudonormals(mesh: trimesh.Trimesh) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(F, 3) face normals, (F, 3, 3) normals of the edge opposite each corner, (V, 3)
+    angle-weighted vertex normals; unit length."""
+    faces = np.asarray(mesh.faces, dtype=np.intp)
+    fn = np.asarray(mesh.face_normals, dtype=np.float64)
+    ends = np.stack([faces[:, [1, 2, 0]], faces[:, [2, 0, 1]]], axis=-1).reshape(-1, 2)
+    _, inverse = np.unique(np.sort(ends, axis=1), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    sums = np.zeros((int(inverse.max()) + 1, 3))
+    np.add.at(sums, inverse, np.repeat(fn, 3, axis=0))
+    edge = _unit(sums[inverse], np.repeat(fn, 3, axis=0)).reshape(-1, 3, 3)
+    angles = np.asarray(mesh.face_angles, dtype=np.float64)
+    vertex = np.zeros((len(mesh.vertices), 3))
+    for j in range(3):
+        np.add.at(vertex, faces[:, j], fn * angles[:, j : j + 1])
+    fallback = np.zeros_like(vertex)
+    fallback[faces[:, 0]] = fn  # a vertex whose weights cancel: one of its faces' normals
+    return fn, edge, _unit(vertex, fallback)
 
 
 def _build_mesh_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
@@ -513,7 +584,7 @@ def _hits_object(
     return hits
 
 
-def _segment_distance(p1: FloatArray, q1: FloatArray, p2: FloatArray, q2: FloatArray) -> FloatArray:
+def segment_distances(p1: FloatArray, q1: FloatArray, p2: FloatArray, q2: FloatArray) -> FloatArray:
     """Distance between segments ``[p1, q1]`` and ``[p2, q2]``, broadcast over leading axes.
 
     Parameters
