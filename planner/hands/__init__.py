@@ -9,3 +9,12 @@ composes it with the force-closure engine.
 from planner.hands.shapes import Shape
 
 __all__ = ["Shape"]
+
+from planner.hands.collision import (
+    HandCollisionOptions,
+    HandCollisionReport,
+    adjacent_pairs,
+    check_hand,
+)
+
+__all__ += ["HandCollisionOptions", "HandCollisionReport", "adjacent_pairs", "check_hand"]

@@ -1,0 +1,793 @@
+"""Whole-hand collision checks: every link's shapes against the object, obstacles and each other.
+
+The input is arrays, whatever loaded the hand: the links' collision shapes (link index,
+:class:`~planner.hands.shapes.Shape`), the links' poses in the object frame for ``k`` hand
+configurations (one row per candidate), the object mesh, obstacles (a table is a
+:class:`~planner.geometry.collision.Plane`, a wall or bin a
+:class:`~planner.geometry.collision.Box`), the fingertip spheres allowed to touch the object and
+the link pairs excluded from self-collision. Units are metres in the object frame.
+
+The rules (docs/library/hand-collisions.md)
+-------------------------------------------
+* **Object.** A shape collides with the object when it crosses the mesh surface (python-fcl,
+  the shape against the object's BVH) or lies inside the solid (its nearest surface point seen
+  from the inside, by the pseudonormal test; only for a watertight mesh).
+* **Touching fingertips.** A link in ``touching`` has a fingertip sphere (centre ``c`` in the
+  link frame, radius ``r``). Let ``d`` be the sphere's signed distance to the object (centre to
+  surface minus ``r``; negative inside). The fingertip is *pushed in*, a collision, when
+  ``d < -touch_tolerance * r``. Otherwise the whole link (its shapes and the fingertip sphere)
+  is lifted along the contact normal (from the nearest surface point to ``c``) until the sphere
+  is ``touch_tolerance * r`` clear of that point, and checked like any link: what is forgiven
+  is only the object within the tolerance beneath the fingertip, as for
+  :class:`~planner.geometry.collision.FingerModel`; a wall beside the tip, or the distal
+  phalanx's capsule across an edge, still collides. A fingertip farther than the tolerance
+  from the surface is not lifted (the gap is in ``tip_distances``).
+* **Clearance.** The smallest signed distance from a shape of a link *not* in ``touching`` to
+  the object: fcl's distance when apart. When a shape crosses the surface fcl gives no depth
+  (its mesh distance returns -1 as a flag, and its contacts' depths are per triangle and not
+  consistent between kinds), so: for a sphere, its signed distance (the object's signed
+  distance at the centre, less the radius: exact); for a capsule, the smallest over 9 points
+  along its axis (exact when the deepest point is one of them, else a little shallower); 0 for
+  the other kinds. For a shape wholly inside the object, minus its distance to the surface (it
+  is at least that deep). ``inf`` without such links.
+* **Obstacles.** Signed distances to a plane from each shape's support function (exact, every
+  kind); against a box, spheres and capsules by the exact capsule distances of
+  :mod:`planner.geometry.collision`, the other kinds by fcl. Touching (distance 0) is free.
+* **Self.** Every pair of shapes on different links, except the pairs in ``skip_pairs``
+  (adjacent links, :func:`adjacent_pairs`, and the pairs the model excludes): spheres and
+  capsules by exact segment distances (overlap when the distance is below zero), the other
+  kinds by fcl. The fingertip spheres take part, as shapes of their links.
+
+Cost: python-fcl is called per (configuration, shape) for the shapes near the object and per
+(configuration, pair) for the pairs of non-capsule shapes near each other. With
+``prefilter=True`` a bounding sphere per shape skips what cannot touch: shapes whose sphere
+misses the object's bounding box (then the clearance is found by branch and bound: shapes in
+order of that lower bound, stopping when it exceeds the best distance), boxes and pairs whose
+spheres do not meet. Without it every shape goes to fcl (the verdicts are the same).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import fcl
+import numpy as np
+import trimesh
+
+from planner._types import BoolArray, FloatArray, IntArray, readonly
+from planner.errors import InputError
+from planner.geometry.collision import (
+    Box,
+    Plane,
+    capsule_obstacle_distances,
+    checked_mesh,
+    checked_obstacles,
+    inside_from_nearest,
+    mesh_collision_object,
+    segment_distances,
+)
+from planner.hands.shapes import Shape
+from planner.validation import MAX_COORDINATE, as_vector, positive_float
+
+logger = logging.getLogger(__name__)
+
+#: rotations of link poses must be orthonormal to this (max |R^T R - I|)
+ROTATION_TOLERANCE = 1e-6
+#: radius, metres, of the sphere that stands for a point in fcl distance queries
+_POINT = 1e-9
+
+
+@dataclass(frozen=True)
+class HandCollisionOptions:
+    """How :func:`check_hand` checks.
+
+    Attributes
+    ----------
+    touch_tolerance : float
+        Fraction of a fingertip's radius in ``[0, 1)``: how far it may be pushed into the
+        object at its contact, and how far its link is lifted for the check (module docstring).
+    prefilter : bool
+        Skip by bounding spheres what cannot touch (the verdicts and the clearance do not
+        change; only the time).
+    """
+
+    touch_tolerance: float = 0.05
+    prefilter: bool = True
+
+    def __post_init__(self) -> None:
+        tol = self.touch_tolerance
+        if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0 <= tol < 1:
+            raise InputError(
+                "options.touch_tolerance", f"expected a fraction in [0, 1); got {tol!r}"
+            )
+        object.__setattr__(self, "touch_tolerance", float(tol))
+        if not isinstance(self.prefilter, bool):
+            raise InputError("options.prefilter", f"expected a bool; got {self.prefilter!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class HandCollisionReport:
+    """Result of :func:`check_hand` for k configurations of a hand of L links.
+
+    Attributes
+    ----------
+    free : (k,) bool
+        No link hits the object (beyond its fingertip's contact), an obstacle or another link.
+    object_hits : (k, L) bool
+        The link crosses into the object (for a touching link: is pushed in, or collides once
+        lifted).
+    obstacle_hits : (k, L) bool
+        The link overlaps an obstacle.
+    self_hits : (k, L, L) bool
+        Symmetric: links ``a`` and ``b`` overlap (skipped pairs and the diagonal are False).
+    clearance : (k,) float, metres
+        Smallest signed distance from a link not in ``touching`` to the object (module
+        docstring: what a negative number means); ``inf`` when every link touches or has no
+        shape.
+    touching_links : (T,) int
+        The links of ``touching``, in increasing order.
+    tip_distances : (k, T) float, metres
+        Signed distance from each touching fingertip sphere to the object (negative: pushed
+        in by that much).
+    """
+
+    free: BoolArray
+    object_hits: BoolArray
+    obstacle_hits: BoolArray
+    self_hits: BoolArray
+    clearance: FloatArray
+    touching_links: IntArray
+    tip_distances: FloatArray
+
+    def self_pairs(self, row: int) -> list[tuple[int, int]]:
+        """The colliding link pairs ``(a, b)``, ``a < b``, of configuration ``row``."""
+        a, b = np.nonzero(np.triu(self.self_hits[row], 1))
+        return [(int(i), int(j)) for i, j in zip(a, b, strict=True)]
+
+
+def adjacent_pairs(parents: Any) -> tuple[tuple[int, int], ...]:
+    """The (parent, child) link pairs of a kinematic tree, each as ``(min, max)``.
+
+    Parameters
+    ----------
+    parents : (L,) int
+        Parent link of each link, ``-1`` for a root.
+
+    Returns
+    -------
+    tuple of (int, int)
+        Sorted pairs, for ``skip_pairs`` of :func:`check_hand`.
+    """
+    arr = np.asarray(parents)
+    if arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+        raise InputError("parents", f"expected (L,) integers; got {arr.dtype} {arr.shape}")
+    n = len(arr)
+    bad = np.flatnonzero((arr < -1) | (arr >= n) | (arr == np.arange(n)))
+    if len(bad):
+        i = int(bad[0])
+        raise InputError("parents", f"link {i} has parent {int(arr[i])}; expected -1..{n - 1}")
+    return tuple(sorted((min(int(p), c), max(int(p), c)) for c, p in enumerate(arr) if p >= 0))
+
+
+def check_hand(
+    shapes: Sequence[tuple[int, Shape]],
+    link_poses: Any,
+    mesh: Any,
+    obstacles: Sequence[Plane | Box] | Plane | Box = (),
+    touching: Mapping[int, tuple[Any, float]] | None = None,
+    skip_pairs: Iterable[tuple[int, int]] = (),
+    options: HandCollisionOptions | None = None,
+) -> HandCollisionReport:
+    """Check k configurations of a hand against the object, obstacles and itself.
+
+    The rules are in the module docstring.
+
+    Parameters
+    ----------
+    shapes : sequence of (int, Shape)
+        Each collision shape with the index of its link.
+    link_poses : (k, L, 4, 4) float
+        Every link's pose in the object frame (metres), per configuration; rigid transforms.
+    mesh : trimesh.Trimesh or MeshInfo
+        The object (metres, object frame).
+    obstacles : Plane, Box or a sequence of them
+    touching : mapping int -> ((3,) float, float) or None
+        Link index -> its fingertip sphere: centre in the link frame and radius, metres.
+    skip_pairs : iterable of (int, int)
+        Link pairs never checked against each other (adjacent links: :func:`adjacent_pairs`).
+    options : HandCollisionOptions or None
+
+    Returns
+    -------
+    HandCollisionReport
+
+    Raises
+    ------
+    InputError
+        ``shapes``, ``link_poses``, ``mesh``, ``obstacles``, ``touching``, ``skip_pairs`` or
+        ``options`` is invalid (the error names it).
+    """
+    start = time.perf_counter()
+    poses = _checked_poses(link_poses)
+    k, n_links = poses.shape[:2]
+    pairs = _checked_shapes(shapes, n_links)
+    tri = checked_mesh(mesh)
+    obs = checked_obstacles(obstacles)
+    tips = _checked_touching(touching, n_links)
+    skip = _checked_skip(skip_pairs, n_links)
+    if options is None:
+        options = HandCollisionOptions()
+    if not isinstance(options, HandCollisionOptions):
+        raise InputError(
+            "options", f"expected a HandCollisionOptions; got {type(options).__name__}"
+        )
+    pieces = _Pieces.build(pairs, tips)
+    world = _world(poses, pieces)
+    tip_d, object_shape, clearance = _against_object(tri, world, pieces, tips, options)
+    obstacle_shape = _against_obstacles(world, pieces, obs, options.prefilter)
+    self_hits = _against_self(world, pieces, skip, n_links, options.prefilter)
+    object_hits = _by_link(object_shape, pieces.links, n_links)
+    obstacle_hits = _by_link(obstacle_shape, pieces.links, n_links)
+    free = np.asarray(
+        ~object_hits.any(axis=1) & ~obstacle_hits.any(axis=1) & ~self_hits.any(axis=(1, 2)),
+        dtype=bool,
+    )
+    logger.debug(
+        "checked %d configurations of %d shapes against %d faces in %.3f s",
+        k,
+        len(pieces.links),
+        len(tri.faces),
+        time.perf_counter() - start,
+    )
+    return HandCollisionReport(
+        free=free,
+        object_hits=object_hits,
+        obstacle_hits=obstacle_hits,
+        self_hits=self_hits,
+        clearance=readonly(clearance),
+        touching_links=np.array(sorted(tips), dtype=np.intp),
+        tip_distances=readonly(tip_d),
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# validation
+
+
+def _checked_poses(value: Any) -> FloatArray:
+    try:
+        poses = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError("link_poses", f"expected a (k, L, 4, 4) array of numbers; {exc}") from exc
+    if poses.ndim != 4 or poses.shape[2:] != (4, 4):
+        raise InputError("link_poses", f"expected shape (k, L, 4, 4); got {poses.shape}")
+    if not np.all(np.isfinite(poses)):
+        i, j = (int(x) for x in np.argwhere(~np.isfinite(poses))[0, :2])
+        raise InputError("link_poses", f"expected finite values; configuration {i} link {j}")
+    if poses.size and float(np.abs(poses[..., :3, 3]).max()) > MAX_COORDINATE:
+        raise InputError("link_poses", f"expected translations within {MAX_COORDINATE:g} m")
+    rot = poses[..., :3, :3]
+    gram = np.einsum("...ji,...jk->...ik", rot, rot) - np.eye(3)
+    bottom = np.abs(poses[..., 3, :] - (0.0, 0.0, 0.0, 1.0)).max(axis=-1, initial=0.0)
+    bad = (np.abs(gram).max(axis=(-2, -1), initial=0.0) > ROTATION_TOLERANCE) | (bottom > 0.0)
+    bad |= np.linalg.det(rot) < 0.0
+    if bad.any():
+        i, j = (int(x) for x in np.argwhere(bad)[0])
+        raise InputError(
+            "link_poses",
+            f"expected rigid transforms (orthonormal rotation within {ROTATION_TOLERANCE:g}, "
+            f"last row 0 0 0 1); configuration {i} link {j} is {poses[i, j].tolist()}",
+        )
+    return poses
+
+
+def _checked_shapes(shapes: Any, n_links: int) -> list[tuple[int, Shape]]:
+    if isinstance(shapes, (str, bytes)) or not isinstance(shapes, Sequence):
+        raise InputError(
+            "shapes", f"expected a sequence of (link, Shape); got {type(shapes).__name__}"
+        )
+    out = []
+    for i, item in enumerate(shapes):
+        if not (isinstance(item, Sequence) and len(item) == 2 and isinstance(item[1], Shape)):
+            raise InputError("shapes", f"expected (link index, Shape) items; item {i} is {item!r}")
+        link = item[0]
+        if isinstance(link, bool) or not isinstance(link, int | np.integer):
+            raise InputError("shapes", f"item {i}: expected an integer link; got {link!r}")
+        if not 0 <= int(link) < n_links:
+            raise InputError(
+                "shapes", f"item {i}: link {int(link)} out of range for {n_links} links"
+            )
+        out.append((int(link), item[1]))
+    return out
+
+
+def _checked_touching(touching: Any, n_links: int) -> dict[int, tuple[FloatArray, float]]:
+    if touching is None:
+        return {}
+    if not isinstance(touching, Mapping):
+        raise InputError(
+            "touching",
+            f"expected a mapping link -> (centre, radius); got {type(touching).__name__}",
+        )
+    out = {}
+    for link, sphere in touching.items():
+        if isinstance(link, bool) or not isinstance(link, int | np.integer):
+            raise InputError("touching", f"expected integer links; got {link!r}")
+        if not 0 <= int(link) < n_links:
+            raise InputError("touching", f"link {int(link)} out of range for {n_links} links")
+        if not (isinstance(sphere, Sequence) and len(sphere) == 2):
+            raise InputError(
+                "touching", f"link {int(link)}: expected (centre, radius); got {sphere!r}"
+            )
+        centre = as_vector(sphere[0], "touching", max_abs=MAX_COORDINATE)
+        out[int(link)] = (centre, positive_float(sphere[1], "touching"))
+    return out
+
+
+def _checked_skip(skip_pairs: Any, n_links: int) -> set[tuple[int, int]]:
+    try:
+        items = list(skip_pairs)
+    except TypeError as exc:
+        raise InputError("skip_pairs", f"expected link index pairs; got {skip_pairs!r}") from exc
+    out = set()
+    for item in items:
+        pair = tuple(item) if isinstance(item, Iterable) else ()
+        ok = len(pair) == 2 and all(
+            isinstance(x, int | np.integer) and not isinstance(x, bool) for x in pair
+        )
+        if not ok or not all(0 <= int(x) < n_links for x in pair):
+            raise InputError(
+                "skip_pairs", f"expected pairs of link indices below {n_links}; got {item!r}"
+            )
+        a, b = int(pair[0]), int(pair[1])
+        out.add((min(a, b), max(a, b)))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the shapes as fcl geometries with bounding spheres
+
+
+def _geometry(shape: Shape) -> Any:
+    size = shape.size
+    if shape.kind == "box":
+        return fcl.Box(*(2.0 * s for s in size))
+    if shape.kind == "sphere":
+        return fcl.Sphere(size[0])
+    if shape.kind == "cylinder":
+        return fcl.Cylinder(size[0], size[1])
+    if shape.kind == "capsule":
+        return fcl.Capsule(size[0], size[1])
+    assert shape.vertices is not None and shape.faces is not None
+    bvh = fcl.BVHModel()
+    bvh.beginModel(len(shape.vertices), len(shape.faces))
+    bvh.addSubModel(
+        np.ascontiguousarray(shape.vertices), np.ascontiguousarray(shape.faces, dtype=np.int64)
+    )
+    bvh.endModel()
+    return bvh
+
+
+def _bounds(shape: Shape) -> tuple[FloatArray, float]:
+    """Bounding sphere in the shape's frame: centre (3,), radius."""
+    size = shape.size
+    if shape.kind == "mesh":
+        assert shape.vertices is not None
+        lo, hi = shape.vertices.min(axis=0), shape.vertices.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        return centre, float(np.linalg.norm(shape.vertices - centre, axis=1).max())
+    if shape.kind == "box":
+        radius = math.hypot(*size)
+    elif shape.kind == "sphere":
+        radius = size[0]
+    elif shape.kind == "cylinder":
+        radius = math.hypot(size[0], 0.5 * size[1])
+    else:
+        radius = size[0] + 0.5 * size[1]
+    return np.zeros(3), float(radius)
+
+
+@dataclass(frozen=True, eq=False)
+class _Pieces:
+    """The S shapes of a call (the caller's, then one sphere per touching fingertip), as
+    parallel arrays; fcl geometries built once per call."""
+
+    shapes: tuple[Shape, ...]
+    links: IntArray  # (S,)
+    local: FloatArray  # (S, 4, 4) shape frame in the link frame
+    centre: FloatArray  # (S, 3) bounding sphere centre, shape frame
+    radius: FloatArray  # (S,) bounding sphere radius
+    tip: BoolArray  # (S,) a touching fingertip sphere
+    geometries: tuple[Any, ...]
+
+    @classmethod
+    def build(
+        cls, pairs: list[tuple[int, Shape]], tips: dict[int, tuple[FloatArray, float]]
+    ) -> _Pieces:
+        items = list(pairs)
+        for link in sorted(tips):
+            pose = np.eye(4)
+            pose[:3, 3] = tips[link][0]
+            items.append((link, Shape("sphere", (tips[link][1],), pose)))
+        bounds = [_bounds(s) for _, s in items]
+        return cls(
+            shapes=tuple(s for _, s in items),
+            links=np.array([link for link, _ in items], dtype=np.intp),
+            local=np.array([s.pose for _, s in items]).reshape(-1, 4, 4),
+            centre=np.array([c for c, _ in bounds]).reshape(-1, 3),
+            radius=np.array([r for _, r in bounds]),
+            tip=np.arange(len(items)) >= len(pairs),
+            geometries=tuple(_geometry(s) for _, s in items),
+        )
+
+    def segment(self, s: int) -> tuple[FloatArray, FloatArray, float] | None:
+        """A sphere's or capsule's axis ends (shape frame) and radius; None for other kinds."""
+        shape = self.shapes[s]
+        if shape.kind == "sphere":
+            return np.zeros(3), np.zeros(3), shape.size[0]
+        if shape.kind == "capsule":
+            half = np.array([0.0, 0.0, 0.5 * shape.size[1]])
+            return -half, half, shape.size[0]
+        return None
+
+
+def _world(poses: FloatArray, pieces: _Pieces) -> FloatArray:
+    """(k, S, 4, 4) each shape's frame in the object frame."""
+    return np.einsum("ksij,sjl->ksil", poses[:, pieces.links], pieces.local)
+
+
+def _placed(obj: Any, frame: FloatArray) -> Any:
+    obj.setTransform(fcl.Transform(frame[:3, :3], frame[:3, 3]))
+    return obj
+
+
+def _by_link(hits: BoolArray, links: IntArray, n_links: int) -> BoolArray:
+    out = np.zeros((hits.shape[0], n_links), dtype=bool)
+    for s, link in enumerate(links):
+        out[:, link] |= hits[:, s]
+    return out
+
+
+def _points(frames: FloatArray, local: FloatArray) -> FloatArray:
+    """One point (3,) of a shape's frame -> (k, 3) object frame, for frames (k, 4, 4)."""
+    return np.asarray(frames[:, :3, :3] @ local + frames[:, :3, 3], dtype=np.float64)
+
+
+# ----------------------------------------------------------------------------------------------
+# against the object
+
+
+def _against_object(
+    tri: trimesh.Trimesh,
+    world: FloatArray,
+    pieces: _Pieces,
+    tips: dict[int, tuple[FloatArray, float]],
+    options: HandCollisionOptions,
+) -> tuple[FloatArray, BoolArray, FloatArray]:
+    """Fingertip distances (k, T), shape hits (k, S) and the clearance (k,)."""
+    mesh_object = mesh_collision_object(tri)
+    tip_rows = np.flatnonzero(pieces.tip)
+    tip_d, lift, pushed = _tip_lifts(tri, mesh_object, world, pieces, tip_rows, options)
+    moved = world.copy()
+    touching = np.zeros(len(pieces.links), dtype=bool)
+    for t, s in enumerate(tip_rows):
+        same = pieces.links == pieces.links[s]
+        for column in np.flatnonzero(same):
+            moved[:, column, :3, 3] += lift[:, t]
+        touching |= same
+    lower = _lower_bounds(tri, moved, pieces)
+    near = lower <= 0.0 if options.prefilter else np.ones(lower.shape, dtype=bool)
+    hits, signed = _near_shapes(tri, mesh_object, moved, pieces, near, ~touching)
+    hits[:, tip_rows] |= pushed
+    clearance = np.min(np.where(touching, np.inf, signed), axis=1, initial=np.inf)
+    if options.prefilter:
+        _bound_clearance(mesh_object, moved, pieces, near | touching, lower, clearance)
+    return tip_d, hits, clearance
+
+
+def _tip_lifts(
+    tri: trimesh.Trimesh,
+    mesh_object: Any,
+    world: FloatArray,
+    pieces: _Pieces,
+    tip_rows: IntArray,
+    options: HandCollisionOptions,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Each fingertip's signed distance (k, T), the lift of its link (k, T, 3) and whether it
+    is pushed in beyond the tolerance (k, T)."""
+    k, n_tips = world.shape[0], len(tip_rows)
+    centres = world[:, tip_rows, :3, 3].reshape(-1, 3)
+    radius = np.tile(pieces.radius[tip_rows], k)
+    signed, nearest = _signed_distances(tri, mesh_object, centres)
+    d = signed - radius
+    allowed = d >= -options.touch_tolerance * radius  # then the centre is outside, apart
+    u = np.abs(signed)
+    normal = (centres - nearest) / np.where(u > 0.0, u, 1.0)[:, None]
+    height = np.where(allowed, np.maximum(0.0, options.touch_tolerance * radius - d), 0.0)
+    lift = height[:, None] * normal
+    return d.reshape(k, n_tips), lift.reshape(k, n_tips, 3), ~allowed.reshape(k, n_tips)
+
+
+def _signed_distances(
+    tri: trimesh.Trimesh, mesh_object: Any, points: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Signed distance (n,) from each point to the object (negative inside; the sign only for
+    a watertight mesh) and its nearest surface point (n, 3): fcl's distance from a sphere of
+    radius 1 nm to the mesh, the side by :func:`inside_from_nearest`."""
+    probe = fcl.CollisionObject(fcl.Sphere(_POINT), fcl.Transform())
+    request = fcl.DistanceRequest(enable_nearest_points=True)
+    dist = np.zeros(len(points))
+    nearest = points.copy()
+    faces = np.zeros(len(points), dtype=np.intp)
+    for i, p in enumerate(points):
+        probe.setTransform(fcl.Transform(p))
+        result = fcl.DistanceResult()
+        d = fcl.distance(mesh_object, probe, request, result)
+        if d > 0.0:  # python-fcl gives the mesh's point first (world frame), its face as b1
+            dist[i] = d + _POINT
+            nearest[i] = result.nearest_points[0]
+            faces[i] = max(int(result.b1), 0)
+    if tri.is_watertight and len(points):
+        inside = inside_from_nearest(tri, points, nearest, faces)
+        dist = np.where(inside, -dist, dist)
+    return dist, nearest
+
+
+def _lower_bounds(tri: trimesh.Trimesh, world: FloatArray, pieces: _Pieces) -> FloatArray:
+    """(k, S) a lower bound of each shape's distance to the object: its bounding sphere to the
+    object's bounding box (0 when they meet)."""
+    lo, hi = np.asarray(tri.bounds, dtype=np.float64)
+    centres = np.einsum("ksij,sj->ksi", world[..., :3, :3], pieces.centre) + world[..., :3, 3]
+    gap = np.linalg.norm(np.maximum(np.maximum(lo - centres, centres - hi), 0.0), axis=-1)
+    return np.asarray(np.maximum(gap - pieces.radius, 0.0), dtype=np.float64)
+
+
+def _near_shapes(
+    tri: trimesh.Trimesh,
+    mesh_object: Any,
+    world: FloatArray,
+    pieces: _Pieces,
+    near: BoolArray,
+    deep: BoolArray,
+) -> tuple[BoolArray, FloatArray]:
+    """For the (configuration, shape) entries in ``near``: whether the shape crosses the
+    surface or lies inside (k, S), and its signed distance (k, S; ``inf`` elsewhere; for a
+    crossing shape :func:`_depths` when ``deep[s]``, else 0)."""
+    k, n_shapes = near.shape
+    hits = np.zeros((k, n_shapes), dtype=bool)
+    signed = np.full((k, n_shapes), np.inf)
+    plain = fcl.CollisionRequest()
+    request = fcl.DistanceRequest()
+    crossing: list[tuple[int, int]] = []
+    apart: list[tuple[int, int]] = []
+    for s in range(n_shapes):
+        rows = np.flatnonzero(near[:, s])
+        obj = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
+        for i in rows:
+            _placed(obj, world[i, s])
+            if fcl.collide(obj, mesh_object, plain) > 0:
+                hits[i, s] = True
+                signed[i, s] = 0.0
+                if deep[s]:
+                    crossing.append((int(i), s))
+                continue
+            signed[i, s] = max(fcl.distance(obj, mesh_object, request, fcl.DistanceResult()), 0.0)
+            apart.append((int(i), s))
+    if crossing:
+        at = np.array(crossing)
+        signed[at[:, 0], at[:, 1]] = _depths(tri, mesh_object, world, pieces, at)
+    if apart and tri.is_watertight:
+        # apart from the surface, a shape is wholly inside or wholly outside: one point of it
+        # (its origin; a mesh's first vertex) decides, if it is in the object's bounding box
+        at = np.array(apart)
+        anchors = np.array([_anchor(world[i, s], pieces.shapes[s]) for i, s in at]).reshape(-1, 3)
+        lo, hi = np.asarray(tri.bounds, dtype=np.float64)
+        boxed = np.all((anchors >= lo) & (anchors <= hi), axis=1)
+        inside = np.zeros(len(at), dtype=bool)
+        if boxed.any():
+            inside[boxed] = _signed_distances(tri, mesh_object, anchors[boxed])[0] < 0.0
+        rows, cols = at[inside, 0], at[inside, 1]
+        hits[rows, cols] = True
+        signed[rows, cols] = -signed[rows, cols]
+    return hits, signed
+
+
+def _anchor(frame: FloatArray, shape: Shape) -> FloatArray:
+    """A point of the shape, object frame: its origin, or a mesh's first vertex."""
+    local = np.zeros(3) if shape.vertices is None else shape.vertices[0]
+    return np.asarray(frame[:3, :3] @ local + frame[:3, 3], dtype=np.float64)
+
+
+def _depths(
+    tri: trimesh.Trimesh, mesh_object: Any, world: FloatArray, pieces: _Pieces, at: IntArray
+) -> FloatArray:
+    """Minus the penetration depth of each crossing (configuration, shape) in ``at`` (n, 2): a
+    sphere's or capsule's radius less the object's signed distance at its centre, or the
+    smallest at 9 points along its axis; 0 for the other kinds (python-fcl's mesh distance
+    gives no depth: it returns -1, and its contacts' depths are per triangle)."""
+    out = np.zeros(len(at))
+    axis = np.linspace(0.0, 1.0, 9)
+    for n, (i, s) in enumerate(at):
+        segment = pieces.segment(int(s))
+        if segment is None:
+            continue
+        a, b, r = segment
+        frame = world[i, s]
+        ts = axis if pieces.shapes[s].kind == "capsule" else axis[:1]
+        points = (a + ts[:, None] * (b - a)) @ frame[:3, :3].T + frame[:3, 3]
+        out[n] = min(float(_signed_distances(tri, mesh_object, points)[0].min()) - r, 0.0)
+    return out
+
+
+def _bound_clearance(
+    mesh_object: Any,
+    world: FloatArray,
+    pieces: _Pieces,
+    done: BoolArray,
+    lower: FloatArray,
+    clearance: FloatArray,
+) -> None:
+    """Lower ``clearance`` (k,) in place to the distances of the shapes not yet measured (not
+    ``done``, (S,) or (k, S)), in order of their lower bound, while that bound is below it."""
+    todo = ~np.broadcast_to(done, lower.shape)
+    request = fcl.DistanceRequest()
+    objects: dict[int, Any] = {}
+    for i in np.flatnonzero(todo.any(axis=1)):
+        cols = np.flatnonzero(todo[i])
+        for s in cols[np.argsort(lower[i, cols], kind="stable")]:
+            if lower[i, s] >= clearance[i]:
+                break
+            if s not in objects:
+                objects[s] = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
+            obj = _placed(objects[s], world[i, s])
+            d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+            clearance[i] = min(clearance[i], d)
+
+
+# ----------------------------------------------------------------------------------------------
+# against obstacles
+
+
+def _against_obstacles(
+    world: FloatArray, pieces: _Pieces, obstacles: tuple[Plane | Box, ...], prefilter: bool
+) -> BoolArray:
+    """(k, S) whether each shape overlaps an obstacle (distance below 0)."""
+    hits = np.zeros(world.shape[:2], dtype=bool)
+    for ob in obstacles:
+        if isinstance(ob, Plane):
+            hits |= _plane_heights(world, pieces, ob) < 0.0
+        else:
+            hits |= _box_hits(world, pieces, ob, prefilter)
+    return hits
+
+
+def _plane_heights(world: FloatArray, pieces: _Pieces, plane: Plane) -> FloatArray:
+    """(k, S) signed distance of each shape to the half-space below ``plane``: the height of
+    its lowest point (its support function along ``-normal``)."""
+    out = np.empty(world.shape[:2])
+    for s, shape in enumerate(pieces.shapes):
+        rot, origin = world[:, s, :3, :3], world[:, s, :3, 3]
+        h0 = (origin - plane.point) @ plane.normal
+        m = np.einsum("kji,j->ki", rot, plane.normal)  # the normal in the shape's frame
+        size = shape.size
+        if shape.kind == "sphere":
+            out[:, s] = h0 - size[0]
+        elif shape.kind == "capsule":
+            out[:, s] = h0 - 0.5 * size[1] * np.abs(m[:, 2]) - size[0]
+        elif shape.kind == "box":
+            out[:, s] = h0 - np.abs(m) @ np.asarray(size)
+        elif shape.kind == "cylinder":
+            side = np.sqrt(np.maximum(0.0, 1.0 - m[:, 2] ** 2))
+            out[:, s] = h0 - 0.5 * size[1] * np.abs(m[:, 2]) - size[0] * side
+        else:
+            assert shape.vertices is not None
+            out[:, s] = h0 + (m @ shape.vertices.T).min(axis=1)
+    return out
+
+
+def _box_hits(world: FloatArray, pieces: _Pieces, box: Box, prefilter: bool) -> BoolArray:
+    """(k, S) whether each shape overlaps ``box``."""
+    k, n_shapes = world.shape[:2]
+    hits = np.zeros((k, n_shapes), dtype=bool)
+    solid = fcl.CollisionObject(fcl.Box(*box.extents), fcl.Transform(box.center))
+    request = fcl.CollisionRequest()
+    half = 0.5 * box.extents
+    for s in range(n_shapes):
+        segment = pieces.segment(s)
+        frames = world[:, s]
+        if segment is not None:
+            a, b, r = segment
+            d = capsule_obstacle_distances(_points(frames, a), _points(frames, b), r, (box,))
+            hits[:, s] = d[:, 0] < 0.0
+            continue
+        rows = np.arange(k)
+        if prefilter:
+            centre = _points(frames, pieces.centre[s])
+            gap = np.linalg.norm(np.maximum(np.abs(centre - box.center) - half, 0.0), axis=1)
+            rows = np.flatnonzero(gap <= pieces.radius[s])
+        obj = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
+        for i in rows:
+            hits[i, s] = fcl.collide(_placed(obj, frames[i]), solid, request) > 0
+    return hits
+
+
+# ----------------------------------------------------------------------------------------------
+# against itself
+
+
+def _against_self(
+    world: FloatArray,
+    pieces: _Pieces,
+    skip: set[tuple[int, int]],
+    n_links: int,
+    prefilter: bool,
+) -> BoolArray:
+    """(k, L, L) symmetric: whether links overlap (a shape of one with a shape of the other)."""
+    k = world.shape[0]
+    out = np.zeros((k, n_links, n_links), dtype=bool)
+    links = pieces.links
+    pairs = [
+        (a, b)
+        for a in range(len(links))
+        for b in range(a + 1, len(links))
+        if links[a] != links[b] and (min(links[a], links[b]), max(links[a], links[b])) not in skip
+    ]
+    segments = [pieces.segment(s) for s in range(len(links))]
+    analytic = [(a, b) for a, b in pairs if segments[a] is not None and segments[b] is not None]
+    general = [(a, b) for a, b in pairs if segments[a] is None or segments[b] is None]
+    hits = np.zeros((k, len(pairs)), dtype=bool)
+    if analytic:
+        hits[:, : len(analytic)] = _segment_hits(world, segments, analytic)
+    if general:
+        hits[:, len(analytic) :] = _fcl_pair_hits(world, pieces, general, prefilter)
+    for p, (a, b) in enumerate(analytic + general):
+        out[:, links[a], links[b]] |= hits[:, p]
+        out[:, links[b], links[a]] |= hits[:, p]
+    return out
+
+
+def _segment_hits(
+    world: FloatArray,
+    segments: list[tuple[FloatArray, FloatArray, float] | None],
+    pairs: list[tuple[int, int]],
+) -> BoolArray:
+    """(k, P) whether the spheres and capsules of each pair overlap (exact segment distance
+    below the sum of the radii)."""
+    ends0 = np.empty((*world.shape[:2], 3))
+    ends1 = np.empty((*world.shape[:2], 3))
+    radius = np.zeros(world.shape[1])
+    for s, segment in enumerate(segments):
+        if segment is not None:
+            ends0[:, s] = _points(world[:, s], segment[0])
+            ends1[:, s] = _points(world[:, s], segment[1])
+            radius[s] = segment[2]
+    a = np.array([p[0] for p in pairs])
+    b = np.array([p[1] for p in pairs])
+    d = segment_distances(ends0[:, a], ends1[:, a], ends0[:, b], ends1[:, b])
+    return np.asarray(d - radius[a] - radius[b] < 0.0, dtype=bool)
+
+
+def _fcl_pair_hits(
+    world: FloatArray, pieces: _Pieces, pairs: list[tuple[int, int]], prefilter: bool
+) -> BoolArray:
+    """(k, P) whether the shapes of each pair overlap, by fcl (bounding spheres first)."""
+    k = world.shape[0]
+    hits = np.zeros((k, len(pairs)), dtype=bool)
+    centres = np.einsum("ksij,sj->ksi", world[..., :3, :3], pieces.centre) + world[..., :3, 3]
+    objects = [fcl.CollisionObject(g, fcl.Transform()) for g in pieces.geometries]
+    request = fcl.CollisionRequest()
+    for p, (a, b) in enumerate(pairs):
+        rows = np.arange(k)
+        if prefilter:
+            gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=1)
+            rows = np.flatnonzero(gap <= pieces.radius[a] + pieces.radius[b])
+        for i in rows:
+            oa = _placed(objects[a], world[i, a])
+            ob = _placed(objects[b], world[i, b])
+            hits[i, p] = fcl.collide(oa, ob, request) > 0
+    return hits
