@@ -13,7 +13,7 @@ import pytest
 import trimesh
 
 from planner.errors import InputError
-from planner.geometry.collision import Box, Plane
+from planner.geometry.collision import Box, Plane, inside_from_nearest
 from planner.geometry.objects import box602, torus1225
 from planner.hands import (
     HandCollisionOptions,
@@ -111,6 +111,49 @@ def test_a_shape_wholly_inside_the_object_collides() -> None:
     # it is 0.05 - 0.01 - 0.005 = 35 mm from the top face, so at least 35 mm deep
     assert report.clearance[0] == pytest.approx(-0.035, abs=1e-7)
     assert _one(CUBELET, _pose((0.01, 0.0, -0.02))).object_hits.tolist() == [[True]]
+
+
+def _wedge(angle_deg: float = 30.0) -> trimesh.Trimesh:
+    """A prism along y (|y| <= 0.05) whose cross-section is a triangle with a sharp apex of
+    ``angle_deg`` at the origin, opening towards +x (6 cm long)."""
+    half = math.radians(angle_deg) / 2
+    section = [(0.0, 0.0), (0.06 * math.cos(half), 0.06 * math.sin(half))]
+    section.append((section[1][0], -section[1][1]))
+    vertices = [(x, y, z) for y in (-0.05, 0.05) for x, z in section]
+    faces = [[0, 1, 2], [3, 5, 4], [0, 3, 4], [0, 4, 1], [0, 2, 5], [0, 5, 3], [1, 4, 5], [1, 5, 2]]
+    wedge = trimesh.Trimesh(vertices, faces, process=True)
+    trimesh.repair.fix_normals(wedge)
+    assert wedge.is_watertight and wedge.volume > 0
+    return wedge
+
+
+def test_outside_a_sharp_edge_is_outside() -> None:
+    """Beyond a 30 degree edge, the nearest point is on the edge and the normal of either face
+    there may point away from the query: the edge's pseudonormal decides."""
+    wedge = _wedge()
+    ball = Shape("sphere", (0.001,))
+    poses = []
+    for y in np.linspace(-0.04, 0.04, 9):
+        for deg in (110.0, 130.0, 150.0, 170.0, 190.0, 210.0, 230.0, 250.0):  # around the apex
+            a = math.radians(deg)
+            poses.append(_pose((0.004 * math.cos(a), y, 0.004 * math.sin(a))))
+    report = check_hand([(0, ball)], np.array(poses)[:, None], wedge)
+    assert report.free.all()
+    np.testing.assert_allclose(report.clearance, 0.003, atol=1e-9)
+    inside = check_hand([(0, ball)], _pose((0.02, 0.0, 0.0))[None, None], wedge)
+    assert inside.object_hits.tolist() == [[True]]
+    # the side test itself, given either face at the edge (check_hand skips points outside
+    # the object's bounding box, as these are)
+    points = np.array([p[:3, 3] for p in poses])
+    on_edge = points * np.array([0.0, 1.0, 0.0])  # the apex line, x = z = 0
+    for face in np.flatnonzero(np.abs(wedge.face_normals[:, 1]) < 0.5):
+        corners = wedge.vertices[wedge.faces[face]]
+        if np.sum(np.abs(corners[:, [0, 2]]).sum(axis=1) < 1e-12) == 2:  # on the apex
+            faces = np.full(len(points), face)
+            assert not inside_from_nearest(wedge, points, on_edge, faces).any()
+            assert inside_from_nearest(
+                wedge, on_edge + np.array([0.01, 0.0, 0.0]), on_edge, faces
+            ).all()
 
 
 def _plate_on_a_base() -> trimesh.Trimesh:
