@@ -67,6 +67,7 @@ nav:
       - Friction models: library/friction.md
       - Conventions: library/conventions.md
       - How it works: library/how-it-works.md
+      - Whole-hand collisions: library/hand-collisions.md
   - Synthesis: synthesis.md
   - Command line: cli.md
   - REST service:

@@ -23,13 +23,14 @@ The rules (docs/library/hand-collisions.md)
   phalanx's capsule across an edge, still collides. A fingertip farther than the tolerance
   from the surface is not lifted (the gap is in ``tip_distances``).
 * **Clearance.** The smallest signed distance from a shape of a link *not* in ``touching`` to
-  the object: fcl's distance when apart. When a shape crosses the surface fcl gives no depth
-  (its mesh distance returns -1 as a flag, and its contacts' depths are per triangle and not
-  consistent between kinds), so: for a sphere, its signed distance (the object's signed
-  distance at the centre, less the radius: exact); for a capsule, the smallest over 9 points
-  along its axis (exact when the deepest point is one of them, else a little shallower); 0 for
-  the other kinds. For a shape wholly inside the object, minus its distance to the surface (it
-  is at least that deep). ``inf`` without such links.
+  the object: fcl's distance when apart (exact to rounding for spheres and boxes, to a few
+  micrometres for capsules and cylinders: fcl's GJK). When a shape crosses the surface fcl
+  gives no depth (its mesh distance returns -1 as a flag, and its contacts' depths are per
+  triangle and not consistent between kinds), so: for a sphere, its signed distance (the
+  object's signed distance at the centre, less the radius: exact); for a capsule, the smallest
+  over 9 points along its axis (exact when the deepest point is one of them, else a little
+  shallower); 0 for the other kinds. For a shape wholly inside the object, minus its
+  distance to the surface (it is at least that deep). ``inf`` without such links.
 * **Obstacles.** Signed distances to a plane from each shape's support function (exact, every
   kind); against a box, spheres and capsules by the exact capsule distances of
   :mod:`planner.geometry.collision`, the other kinds by fcl. Touching (distance 0) is free.
