@@ -245,13 +245,16 @@ def check_hand(
         len(tri.faces),
         time.perf_counter() - start,
     )
+    touching_links = np.array(sorted(tips), dtype=np.intp)
+    for arr in (free, object_hits, obstacle_hits, self_hits, touching_links):
+        arr.setflags(write=False)
     return HandCollisionReport(
         free=free,
         object_hits=object_hits,
         obstacle_hits=obstacle_hits,
         self_hits=self_hits,
         clearance=readonly(clearance),
-        touching_links=np.array(sorted(tips), dtype=np.intp),
+        touching_links=touching_links,
         tip_distances=readonly(tip_d),
     )
 

@@ -14,6 +14,7 @@ import trimesh
 
 from planner.errors import InputError
 from planner.geometry.collision import Box, Plane, inside_from_nearest
+from planner.geometry.mesh import mesh_from_arrays
 from planner.geometry.objects import box602, torus1225
 from planner.hands import (
     HandCollisionOptions,
@@ -583,6 +584,26 @@ def test_bad_options(kw: dict, match: str) -> None:
 def test_bad_parents(parents) -> None:
     with pytest.raises(InputError, match="parents"):
         adjacent_pairs(parents)
+
+
+def test_a_mesh_info_is_its_mesh_and_the_report_is_read_only() -> None:
+    info = mesh_from_arrays(np.asarray(CUBE.vertices), np.asarray(CUBE.faces))
+    pose = _pose((0.0, 0.0, TOP + 0.01 + 0.002))
+    report = _one(SPHERE, pose, info)
+    assert report.clearance[0] == pytest.approx(0.002, abs=1e-7)
+    for name in ("free", "object_hits", "obstacle_hits", "self_hits", "clearance"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(report, name)[0] = 0
+
+
+def test_an_open_mesh_detects_crossings_only() -> None:
+    """Without a closed surface there is no inside: a shape crossing the surface collides, one
+    wholly within the cube's five remaining faces does not (documented)."""
+    top = np.flatnonzero(CUBE.face_normals[:, 2] > 0.9)
+    open_box = trimesh.Trimesh(CUBE.vertices, np.delete(CUBE.faces, top, axis=0), process=False)
+    assert not open_box.is_watertight
+    assert _one(SPHERE, _pose((0.0, 0.0, -TOP)), open_box).object_hits.tolist() == [[True]]
+    assert _one(SPHERE, _pose((0.0, 0.0, 0.0)), open_box).object_hits.tolist() == [[False]]
 
 
 def test_no_configuration_gives_empty_answers() -> None:
