@@ -11,7 +11,14 @@ and without the bounding-sphere prefilter: the median time over ``--repeats`` ru
 configurations per second, and the share of free configurations (the same with and without
 the prefilter: checked).
 
-Run: ``python bench/hand_collision.py [--repeats 5] [--seed 0]``
+``--broadphase``: the object part alone (which shapes cross the object's surface, k = 1,000,
+no fingertips) by python-fcl's DynamicAABBTreeCollisionManager over the hand's shapes against
+the object's BVH, per configuration (transforms set, ``update()``, ``collide`` with contacts
+to learn which shapes), against a bounding sphere per shape tested against the object's
+bounding box in numpy and one ``fcl.collide`` per near shape (check_hand's way); the same hits
+from both are checked.
+
+Run: ``python bench/hand_collision.py [--repeats 5] [--seed 0] [--broadphase]``
 """
 
 from __future__ import annotations
@@ -23,9 +30,10 @@ import time
 
 os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("BENCH_BLAS_THREADS", "1")
 
+import fcl
 import numpy as np
 
-from planner.geometry.collision import Plane
+from planner.geometry.collision import Plane, mesh_collision_object
 from planner.geometry.objects import box602, torus1225
 from planner.hands import HandCollisionOptions, Shape, adjacent_pairs, check_hand
 
@@ -106,11 +114,98 @@ def poses(rng: np.random.Generator, k: int, reach: float) -> np.ndarray:
     return out
 
 
+def _geometry(shape: Shape):  # type: ignore[no-untyped-def]
+    size = shape.size
+    if shape.kind == "box":
+        return fcl.Box(*(2 * x for x in size))
+    if shape.kind == "sphere":
+        return fcl.Sphere(size[0])
+    return {"cylinder": fcl.Cylinder, "capsule": fcl.Capsule}[shape.kind](*size)
+
+
+def _radius(shape: Shape) -> float:
+    size = shape.size
+    if shape.kind == "box":
+        return float(np.linalg.norm(size))
+    if shape.kind == "cylinder":
+        return float(np.hypot(size[0], size[1] / 2))
+    return float(size[0] + (size[1] / 2 if shape.kind == "capsule" else 0.0))
+
+
+def _by_manager(world: np.ndarray, target, geometries: list) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """(k, S) shapes crossing the object: fcl's broad-phase manager per configuration."""
+    which = {id(g): n for n, g in enumerate(geometries)}
+    objects = [fcl.CollisionObject(g, fcl.Transform()) for g in geometries]
+    tree = fcl.DynamicAABBTreeCollisionManager()
+    tree.registerObjects(objects)
+    tree.setup()
+    hits = np.zeros(world.shape[:2], dtype=bool)
+    request = fcl.CollisionRequest(num_max_contacts=100, enable_contact=True)
+    for i in range(len(world)):
+        for n, obj in enumerate(objects):
+            obj.setTransform(fcl.Transform(world[i, n, :3, :3], world[i, n, :3, 3]))
+        tree.update()
+        data = fcl.CollisionData(request=request)
+        tree.collide(target, data, fcl.defaultCollisionCallback)
+        for contact in data.result.contacts:
+            for g in (contact.o1, contact.o2):
+                if id(g) in which:
+                    hits[i, which[id(g)]] = True
+    return hits
+
+
+def _by_prefilter(world, target, geometries, radius, bounds):  # type: ignore[no-untyped-def]
+    """(k, S) shapes crossing the object: bounding spheres against its bounding box, then one
+    fcl collide per near shape."""
+    lo, hi = bounds
+    centres = world[..., :3, 3]
+    gap = np.linalg.norm(np.maximum(np.maximum(lo - centres, centres - hi), 0), axis=-1)
+    hits = np.zeros(world.shape[:2], dtype=bool)
+    request = fcl.CollisionRequest()
+    for n, g in enumerate(geometries):
+        obj = fcl.CollisionObject(g, fcl.Transform())
+        for i in np.flatnonzero(gap[:, n] <= radius[n]):
+            obj.setTransform(fcl.Transform(world[i, n, :3, :3], world[i, n, :3, 3]))
+            hits[i, n] = fcl.collide(obj, target, request) > 0
+    return hits
+
+
+def broadphase(repeats: int, seed: int) -> None:
+    """The object part by fcl's broad-phase manager against the numpy prefilter."""
+    shapes, _, _ = hand()
+    geometries = [_geometry(s) for _, s in shapes]
+    radius = np.array([_radius(s) for _, s in shapes])
+    k = 1000
+    print(f"{'object':<10} {'k':>5} {'method':>10} {'median s':>9} {'hit configs':>11}")
+    for name, mesh in (("box602", box602()), ("torus1225", torus1225())):
+        bounds = np.asarray(mesh.bounds)
+        links = poses(np.random.default_rng(seed), k, float(np.linalg.norm(np.ptp(bounds, 0)) / 2))
+        world = np.stack([links[:, link] @ s.pose for link, s in shapes], axis=1)  # (k, S, 4, 4)
+        target = mesh_collision_object(mesh)
+        answers = []
+        for label in ("manager", "prefilter"):
+            times = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                if label == "manager":
+                    answers.append(_by_manager(world, target, geometries))
+                else:
+                    answers.append(_by_prefilter(world, target, geometries, radius, bounds))
+                times.append(time.perf_counter() - start)
+            median = statistics.median(times)
+            print(f"{name:<10} {k:>5} {label:>10} {median:>9.3f} {answers[-1].any(1).sum():>11}")
+        assert np.array_equal(answers[0], answers[-1]), "the two ways found different hits"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--broadphase", action="store_true")
     args = parser.parse_args()
+    if args.broadphase:
+        broadphase(args.repeats, args.seed)
+        return
     shapes, parents, touching = hand()
     skip = adjacent_pairs(parents)
     print(f"load average before: {os.getloadavg()[0]:.2f}")
