@@ -3,9 +3,46 @@ found in its kinematic tree; their kinematics; whole-hand collision checks.
 
 A room of the library (docs/layout.md): it may use ``planner.geometry`` (meshes, the object's
 collision structures) but not ``closure``, ``pipeline`` or ``synthesis``; the pipeline
-composes it with the force-closure engine.
+composes it with the force-closure engine. docs/library/hands.md has the rules (finger names,
+fingertips, IK seeds and tolerance).
 """
 
+from planner.hands.demo import (
+    DemoHandSizes,
+    demo_hand,
+    demo_hand_mjcf,
+    demo_hand_path,
+    demo_hand_urdf,
+)
+from planner.hands.kinematics import (
+    IK_SEEDS,
+    IK_TOLERANCE,
+    IKResult,
+    fingertip_centres,
+    forward_kinematics,
+    solve_ik,
+)
+from planner.hands.load import load_hand
+from planner.hands.model import Finger, Fingertip, Hand, Joint, Link
 from planner.hands.shapes import Shape
 
-__all__ = ["Shape"]
+__all__ = [
+    "IK_SEEDS",
+    "IK_TOLERANCE",
+    "DemoHandSizes",
+    "Finger",
+    "Fingertip",
+    "Hand",
+    "IKResult",
+    "Joint",
+    "Link",
+    "Shape",
+    "demo_hand",
+    "demo_hand_mjcf",
+    "demo_hand_path",
+    "demo_hand_urdf",
+    "fingertip_centres",
+    "forward_kinematics",
+    "load_hand",
+    "solve_ik",
+]

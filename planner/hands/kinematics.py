@@ -1,0 +1,357 @@
+"""Forward and inverse kinematics of a :class:`~planner.hands.model.Hand`, numpy only.
+
+Forward kinematics is vectorised over ``k`` configurations: every link's pose at once. Inverse
+kinematics places one finger's fingertip centre (position only: the tip is a sphere, so the
+contact normal follows from where it touches) at ``m`` targets at once, with damped least
+squares on the analytic Jacobian, the joint limits enforced at every step, and several seeds
+per target (docs/library/hands.md).
+
+Frames: a configuration ``q`` has one entry per :attr:`Hand.joints` (radians or metres). Poses
+are in the hand's root frame, or in the object frame when a ``wrist`` is given: the pose of the
+root frame in the object frame, ``(position (3,) metres, quaternion (4,) w x y z)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from planner._types import BoolArray, FloatArray, IntArray, Points, readonly
+from planner.errors import InputError
+from planner.hands.model import Finger, Hand
+
+IK_TOLERANCE = 1e-4
+"""Metres: a fingertip centre within this distance of its target is placed (0.1 mm)."""
+IK_SEEDS = 8
+"""Seeds tried per target, at most: the configurations whose fingertips are the target's
+nearest in a seeded sample of the finger's workspace (``IK_SAMPLES`` configurations uniform
+within the limits, drawn once per call from ``rng_seed``), nearest first; the next seed is
+tried only for the targets not yet placed."""
+#: how many configurations of the finger are sampled to seed the search
+IK_SAMPLES = 4096
+#: damped least-squares iterations per seed
+IK_ITERATIONS = 40
+#: the damping (metres): the step is ``J^T (J J^T + damping^2 I)^-1 e``
+IK_DAMPING = 2e-3
+#: the largest change of one joint in one step (radians or metres)
+IK_MAX_STEP = 0.4
+
+Wrist = tuple[Sequence[float], Sequence[float]]
+
+
+@dataclass(frozen=True, eq=False)
+class IKResult:
+    """Inverse kinematics of one finger over ``m`` targets.
+
+    Attributes
+    ----------
+    finger
+        The finger's name.
+    q
+        (m, dof) float: the whole hand's configuration for each target, the finger's joints
+        solved (within their limits always), the others as given in ``base``. Where a target
+        was not reached, the best configuration found.
+    converged
+        (m,) bool: the fingertip centre is within ``tolerance`` of the target.
+    error
+        (m,) float, metres: the distance from the fingertip centre to the target.
+    tolerance
+        Metres, the tolerance used.
+    """
+
+    finger: str
+    q: FloatArray
+    converged: BoolArray
+    error: FloatArray
+    tolerance: float
+
+
+def wrist_matrix(wrist: Wrist | None) -> FloatArray:
+    """(4, 4) the root frame's pose in the object frame from ``(position, quaternion wxyz)``;
+    the identity for ``None``. The quaternion is normalised; a zero one is an InputError."""
+    if wrist is None:
+        return np.eye(4)
+    try:
+        position, quaternion = wrist
+        t = np.asarray(position, dtype=float)
+        quat = np.asarray(quaternion, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError("wrist", f"expected (position, quaternion wxyz); got {wrist!r}") from exc
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise InputError("wrist.position", f"expected 3 finite numbers; got {t.tolist()}")
+    norm = float(np.linalg.norm(quat)) if quat.shape == (4,) else 0.0
+    if not np.isfinite(norm) or norm < 1e-9:
+        raise InputError("wrist.quaternion", f"expected a non-zero w x y z; got {quat.tolist()}")
+    w, x, y, z = quat / norm
+    out = np.eye(4)
+    out[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    out[:3, 3] = t
+    return out
+
+
+def _configurations(hand: Hand, q: object, field: str = "q") -> FloatArray:
+    arr = np.asarray(q, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != hand.dof or not np.all(np.isfinite(arr)):
+        raise InputError(field, f"expected finite (k, {hand.dof}) joint values; got {arr.shape}")
+    return arr
+
+
+def _rotations(axis: FloatArray, angle: FloatArray) -> FloatArray:
+    """(k, 3, 3) rotations about the unit ``axis`` (3,) by ``angle`` (k,) (Rodrigues)."""
+    x, y, z = axis
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    s = np.sin(angle)[:, None, None]
+    c = (1.0 - np.cos(angle))[:, None, None]
+    return np.eye(3) + s * skew + c * (skew @ skew)
+
+
+def _motion(hand: Hand, index: int, value: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(k, 3, 3), (k, 3): joint ``index``'s placement times its motion by ``value`` (k,)."""
+    joint = hand.joints[index]
+    rot0 = joint.placement[:3, :3]
+    t0 = joint.placement[:3, 3]
+    if joint.kind == "revolute":
+        return rot0 @ _rotations(joint.axis, value), np.broadcast_to(t0, (len(value), 3))
+    moved = t0 + value[:, None] * (rot0 @ joint.axis)
+    return np.broadcast_to(rot0, (len(value), 3, 3)), moved
+
+
+def joint_frames(hand: Hand, q: object) -> tuple[FloatArray, FloatArray]:
+    """Every joint's frame in the root frame.
+
+    Parameters
+    ----------
+    q : (k, dof) or (dof,) float
+        Configurations, radians or metres.
+
+    Returns
+    -------
+    rotations : (k, dof, 3, 3) float
+    translations : (k, dof, 3) float, metres
+    """
+    qs = _configurations(hand, q)
+    k = len(qs)
+    rot = np.empty((k, hand.dof, 3, 3))
+    trans = np.empty((k, hand.dof, 3))
+    for i, joint in enumerate(hand.joints):
+        r, t = _motion(hand, i, qs[:, i])
+        if joint.parent < 0:
+            rot[:, i], trans[:, i] = r, t
+        else:
+            pr, pt = rot[:, joint.parent], trans[:, joint.parent]
+            rot[:, i] = pr @ r
+            trans[:, i] = np.einsum("kab,kb->ka", pr, t) + pt
+    return rot, trans
+
+
+def forward_kinematics(hand: Hand, q: object, wrist: Wrist | None = None) -> FloatArray:
+    """Every link's pose for ``k`` configurations.
+
+    Parameters
+    ----------
+    hand : Hand
+    q : (k, dof) or (dof,) float
+        Configurations (radians or metres), one entry per :attr:`Hand.joints`.
+    wrist : (position (3,), quaternion (4,) w x y z), optional
+        The root frame's pose in the object frame; poses are in the root frame without it.
+
+    Returns
+    -------
+    (k, L, 4, 4) float
+        ``out[c, l]`` is link ``hand.links[l]``'s frame for configuration ``c``.
+    """
+    rot, trans = joint_frames(hand, q)
+    k = rot.shape[0]
+    out = np.zeros((k, len(hand.links), 4, 4))
+    out[:, :, 3, 3] = 1.0
+    for n, link in enumerate(hand.links):
+        r0, t0 = link.placement[:3, :3], link.placement[:3, 3]
+        if link.joint < 0:
+            out[:, n, :3, :3], out[:, n, :3, 3] = r0, t0
+        else:
+            jr, jt = rot[:, link.joint], trans[:, link.joint]
+            out[:, n, :3, :3] = jr @ r0
+            out[:, n, :3, 3] = jr @ t0 + jt
+    return np.einsum("ab,klbc->klac", wrist_matrix(wrist), out)
+
+
+def fingertip_centres(hand: Hand, finger: str, q: object, wrist: Wrist | None = None) -> FloatArray:
+    """(k, 3) float, metres: ``finger``'s fingertip centre for each configuration ``q``
+    ((k, dof) or (dof,)), in the root frame or, with ``wrist``, the object frame."""
+    tip = hand.finger(finger).tip
+    link = hand.links[hand.link_index(tip.link)]
+    local = link.placement[:3, :3] @ np.asarray(tip.offset) + link.placement[:3, 3]
+    qs = _configurations(hand, q)
+    if link.joint < 0:
+        points = np.broadcast_to(local, (len(qs), 3))
+    else:
+        rot, trans = joint_frames(hand, qs)
+        points = rot[:, link.joint] @ local + trans[:, link.joint]
+    w = wrist_matrix(wrist)
+    return np.asarray(points @ w[:3, :3].T + w[:3, 3])
+
+
+@dataclass(frozen=True)
+class _Chain:
+    """A finger's moving chain: the fixed frame it hangs from, its joints, the tip point."""
+
+    columns: IntArray  # (n,) the chain's joints' indices in the configuration
+    base_rot: FloatArray  # (3, 3) the first joint's parent frame in the root frame
+    base_trans: FloatArray  # (3,)
+    local: FloatArray  # (3,) the fingertip centre in the last chain joint's frame
+    lower: FloatArray  # (n,)
+    upper: FloatArray  # (n,)
+
+
+def _chain(hand: Hand, finger: Finger, base: FloatArray) -> _Chain:
+    """The joints that move ``finger``'s tip (its own joints up to the tip's link)."""
+    link = hand.links[hand.link_index(finger.tip.link)]
+    local = link.placement[:3, :3] @ np.asarray(finger.tip.offset) + link.placement[:3, 3]
+    own = {hand.joint_index(name) for name in finger.joints}
+    path: list[int] = []
+    j = link.joint
+    while j >= 0 and j in own:
+        path.append(j)
+        j = hand.joints[j].parent
+    path.reverse()
+    if not path:
+        raise InputError("finger", f"finger {finger.name!r}: no joint of it moves its tip")
+    if j < 0:
+        base_rot, base_trans = np.eye(3), np.zeros(3)
+    else:
+        rot, trans = joint_frames(hand, base)
+        base_rot, base_trans = rot[0, j], trans[0, j]
+    cols = np.array(path, dtype=np.intp)
+    return _Chain(cols, base_rot, base_trans, local, hand.lower[cols], hand.upper[cols])
+
+
+def _chain_jacobian(hand: Hand, chain: _Chain, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Tip centres (m, 3) and position Jacobians (m, 3, n) of the chain at ``q`` (m, n)."""
+    m = len(q)
+    rot = np.broadcast_to(chain.base_rot, (m, 3, 3))
+    trans = np.broadcast_to(chain.base_trans, (m, 3))
+    axes, origins = [], []
+    for c, col in enumerate(chain.columns):
+        r, t = _motion(hand, int(col), q[:, c])
+        trans = np.einsum("kab,kb->ka", rot, t) + trans
+        rot = rot @ r
+        axes.append(rot @ hand.joints[col].axis)
+        origins.append(trans)
+    tip = rot @ chain.local + trans
+    jac = np.empty((m, 3, len(chain.columns)))
+    for c, col in enumerate(chain.columns):
+        if hand.joints[col].kind == "revolute":
+            jac[:, :, c] = np.cross(axes[c], tip - origins[c])
+        else:
+            jac[:, :, c] = axes[c]
+    return tip, jac
+
+
+def _descend(
+    hand: Hand, chain: _Chain, q: FloatArray, targets: Points, tolerance: float
+) -> tuple[FloatArray, FloatArray]:
+    """Damped least squares from ``q`` (m, n) towards ``targets`` (m, 3), limits projected
+    every step; stops per target once within ``tolerance``. Returns (q, error)."""
+    q = q.copy()
+    error = np.full(len(q), np.inf)
+    active = np.arange(len(q))
+    eye = np.eye(3) * IK_DAMPING**2
+    for _ in range(IK_ITERATIONS + 1):
+        tip, jac = _chain_jacobian(hand, chain, q[active])
+        e = targets[active] - tip
+        error[active] = np.linalg.norm(e, axis=1)
+        moving = error[active] > tolerance
+        active, e, jac = active[moving], e[moving], jac[moving]
+        if len(active) == 0:
+            break
+        jjt = jac @ jac.transpose(0, 2, 1) + eye
+        step = np.einsum("kab,ka->kb", jac, np.linalg.solve(jjt, e[:, :, None])[:, :, 0])
+        step = np.clip(step, -IK_MAX_STEP, IK_MAX_STEP)
+        q[active] = np.clip(q[active] + step, chain.lower, chain.upper)
+    return q, error
+
+
+def _targets(targets: object, wrist: Wrist | None) -> Points:
+    pts = np.asarray(targets, dtype=float)
+    if pts.ndim == 1:
+        pts = pts[None, :]
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        raise InputError("targets", f"expected finite (m, 3) points; got {pts.shape}")
+    w = wrist_matrix(wrist)
+    return np.asarray((pts - w[:3, 3]) @ w[:3, :3])  # into the root frame
+
+
+def solve_ik(
+    hand: Hand,
+    finger: str,
+    targets: object,
+    *,
+    base: object = None,
+    wrist: Wrist | None = None,
+    seeds: int = IK_SEEDS,
+    rng_seed: int = 0,
+    tolerance: float = IK_TOLERANCE,
+) -> IKResult:
+    """Joint angles that put ``finger``'s fingertip centre at each target.
+
+    Parameters
+    ----------
+    hand : Hand
+    finger : str
+        The finger's name (:attr:`Hand.finger_names`).
+    targets : (m, 3) float, metres
+        Fingertip centres wanted, in the object frame with ``wrist``, else the root frame.
+    base : (dof,) float, optional
+        The configuration of every other joint (held fixed); :meth:`Hand.neutral` by default.
+    wrist : (position (3,), quaternion (4,) w x y z), optional
+        The root frame's pose in the object frame.
+    seeds : int
+        Seeds tried per target at most (:data:`IK_SEEDS`); a target is unreachable only when
+        none converges.
+    rng_seed : int
+        Seed of the workspace sample the seeds come from.
+    tolerance : float, metres
+        Converged when the centre is within it (:data:`IK_TOLERANCE`, 0.1 mm).
+
+    Returns
+    -------
+    IKResult
+    """
+    f = hand.finger(finger)
+    q0 = hand.neutral() if base is None else _configurations(hand, base, "base")[0]
+    if np.any(q0 < hand.lower) or np.any(q0 > hand.upper):
+        raise InputError("base", "expected joint values within the hand's limits")
+    if not isinstance(seeds, int) or seeds < 1:
+        raise InputError("seeds", f"expected an integer >= 1; got {seeds!r}")
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise InputError("tolerance", f"expected a positive number of metres; got {tolerance!r}")
+    pts = _targets(targets, wrist)
+    chain = _chain(hand, f, q0[None, :])
+    rng = np.random.default_rng(rng_seed)
+    sample = rng.uniform(chain.lower, chain.upper, (IK_SAMPLES, len(chain.columns)))
+    tips, _ = _chain_jacobian(hand, chain, sample)
+    n_seeds = min(seeds, IK_SAMPLES)
+    _, nearest = cKDTree(tips).query(pts, k=n_seeds)
+    nearest = np.asarray(nearest).reshape(len(pts), n_seeds)
+    best_q = sample[nearest[:, 0]]
+    best_err = np.full(len(pts), np.inf)
+    todo = np.arange(len(pts))
+    for s in range(n_seeds):
+        q, err = _descend(hand, chain, sample[nearest[todo, s]], pts[todo], tolerance)
+        better = err < best_err[todo]
+        best_q[todo[better]], best_err[todo[better]] = q[better], err[better]
+        todo = todo[best_err[todo] > tolerance]
+        if len(todo) == 0:
+            break
+    full = np.repeat(q0[None, :], len(pts), axis=0)
+    full[:, chain.columns] = best_q
+    return IKResult(f.name, readonly(full), best_err <= tolerance, readonly(best_err), tolerance)
