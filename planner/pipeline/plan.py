@@ -72,7 +72,9 @@ from planner.geometry.contacts import (
     snap_contacts,
 )
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.hands.pose import HandPose
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
+from planner.pipeline.hand import hand_contacts, hand_reach
 from planner.pipeline.params import PlanParams
 from planner.pipeline.ranking import epsilon_executor, rank_order, top_by_epsilon
 from planner.pipeline.stopwatch import Progress, Stopwatch
@@ -117,7 +119,11 @@ class Grasp:
     collision_free : bool or None
         None when no finger model was given (no collision check).
     clearance : float or None, metres
-        Smallest distance to a fixed finger or an obstacle (``inf`` when there are none).
+        Smallest distance to a fixed finger or an obstacle (``inf`` when there are none); with
+        a hand, the smallest distance from a link that does not touch to the object.
+    joints : mapping str -> float, or None
+        With a hand (``plan(..., hand=...)``): the n-th finger's joint values that reach this
+        contact, by joint name (radians, metres for a prismatic joint); None without one.
     """
 
     rank: int
@@ -132,10 +138,11 @@ class Grasp:
     collision_free: bool | None
     clearance: float | None
     epsilon_upper: float | None = None
+    joints: Mapping[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
-        return {
+        doc = {
             "rank": self.rank,
             "candidate": self.candidate,
             "position": self.position.tolist(),
@@ -151,6 +158,9 @@ class Grasp:
             if self.epsilon_upper is None
             else _finite_or_none(self.epsilon_upper),
         }
+        if self.joints is not None:  # (a hand's plan only: other documents stay as they were)
+            doc["joints"] = {name: float(v) for name, v in self.joints.items()}
+        return doc
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any], friction_model: str = "linearized") -> Grasp:
@@ -178,6 +188,9 @@ class Grasp:
             epsilon_upper=float(upper)
             if upper is not None
             else (math.nan if friction_model == "coulomb" else None),
+            joints=None
+            if doc.get("joints") is None
+            else MappingProxyType({str(k): float(v) for k, v in doc["joints"].items()}),
         )
 
 
@@ -338,7 +351,7 @@ def _finite_or_none(value: float) -> float | None:
 
 def plan(
     mesh: MeshInfo | trimesh.Trimesh,
-    contacts: Sequence[Contact] | Any,
+    contacts: Sequence[Contact] | Any = None,
     *,
     friction: float = 0.5,
     cone_edges: int = 8,
@@ -348,8 +361,9 @@ def plan(
     candidates: Literal["vertices", "surface"] = "vertices",
     samples: int = 2000,
     seed: int = 0,
-    finger: FingerModel | None = None,
+    finger: FingerModel | str | None = None,
     obstacles: Sequence[Plane | Box] = (),
+    hand: HandPose | None = None,
     top_k: int = 20,
     rank_by: Literal["epsilon", "margin"] = "epsilon",
     snap_tolerance: float | None = None,
@@ -371,6 +385,7 @@ def plan(
         :func:`planner.geometry.mesh.mesh_from_arrays`).
     contacts : sequence of Contact, or (k, 3) / (k, 6) float
         The n-1 fixed fingertips (k >= 3), metres, object frame, optionally with normals.
+        Not given with ``hand``: the placed fingertips are the fixed contacts.
     friction : float
         Coulomb coefficient, 0 < mu <= 100 (:data:`planner.limits.FRICTION`).
     cone_edges : int
@@ -383,12 +398,18 @@ def plan(
         Number of surface samples (``candidates="surface"``), 1..1,000,000.
     seed : int
         Seeds the surface samples, the bases and the bound directions.
-    finger : FingerModel, optional
+    finger : FingerModel or str, optional
         Finger geometry; None: no collision check (and only exact duplicates of a fixed contact
-        are excluded from the candidates).
+        are excluded from the candidates). With ``hand``: the name of the hand's n-th finger
+        (:attr:`planner.Hand.finger_names`).
     obstacles : sequence of Plane or Box
         A table, walls, bins. Without ``finger`` the candidate contact points themselves must
         lie outside them.
+    hand : HandPose, optional
+        A real hand (docs/library/hands.md): the fixed contacts are its placed fingertips
+        (each must touch the surface within the snap tolerance), and a candidate is kept only
+        where the n-th finger reaches it within its joint limits with no link of the hand in
+        the object, an obstacle or another link; each grasp then carries ``joints``.
     top_k : int
         Number of grasps returned, 1..10,000.
     rank_by : "epsilon" or "margin"
@@ -416,6 +437,34 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
+    if hand is not None:
+        return _hand_plan(
+            mesh,
+            contacts,
+            hand,
+            finger,
+            dict(
+                friction=friction,
+                cone_edges=cone_edges,
+                method=method,
+                bases=bases,
+                selection=selection,
+                candidates=candidates,
+                samples=samples,
+                seed=seed,
+                obstacles=cast(tuple[Plane | Box, ...], obstacles),
+                top_k=top_k,
+                rank_by=rank_by,
+                snap_tolerance=snap_tolerance,
+                friction_model=friction_model,
+                torsional_friction=torsional_friction,
+            ),
+            (threads, progress, tol),
+        )
+    if isinstance(finger, str):
+        raise InputError("finger", f"a finger's name needs a hand (hand=...); got {finger!r}")
+    if contacts is None:
+        raise InputError("contacts", "expected the n-1 fixed contacts (or a hand=...)")
     params = PlanParams(
         contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
         friction=friction,
@@ -435,6 +484,31 @@ def plan(
         torsional_friction=torsional_friction,
     )
     return run_plan(mesh, params, threads=threads, progress=progress, tol=tol)
+
+
+def _hand_plan(
+    mesh: MeshInfo | trimesh.Trimesh,
+    contacts: Any,
+    hand: HandPose,
+    finger: Any,
+    options: dict[str, Any],
+    run: tuple[int | None, Progress | None, Tolerances],
+) -> PlanResult:
+    """:func:`plan` with a hand: the checks of the arguments that change meaning with it."""
+    if not isinstance(hand, HandPose):
+        raise InputError("hand", f"expected a planner.HandPose; got {type(hand).__name__}")
+    if not isinstance(finger, str):
+        raise InputError(
+            "finger", f"expected the name of the hand's n-th finger with a hand; got {finger!r}"
+        )
+    hand.hand.finger(finger)
+    if contacts is not None:
+        raise InputError("contacts", "with a hand the placed fingertips are the fixed contacts")
+    params = PlanParams(contacts=(), **options)
+    threads, progress, tol = run
+    return run_plan(
+        mesh, params, hand=hand, hand_finger=finger, threads=threads, progress=progress, tol=tol
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -655,6 +729,30 @@ def _collision_stage(
     return _Collisions(feas, pool, collision_free, clearance, checked)
 
 
+def _hand_stage(
+    info: MeshInfo,
+    cand: _Candidates,
+    feasible_mask: BoolArray,
+    hand: HandPose,
+    nth: str,
+    req: _Options,
+    warnings: list[str],
+) -> tuple[_Collisions, dict[int, dict[str, float]]]:
+    """The hand's n-th finger at the feasible candidates (:func:`planner.pipeline.hand.
+    hand_reach`): collision free where reached and clear; the joints of each."""
+    feas = np.flatnonzero(feasible_mask)
+    reach = hand_reach(info, hand, nth, cand.pts[feas], cand.nrm[feas], req.obs, req.seed, warnings)
+    collision_free = np.zeros(len(cand.pts), dtype=bool)
+    clearance = np.full(len(cand.pts), np.inf)
+    collision_free[feas] = reach.free
+    clearance[feas] = reach.clearance
+    joints = {
+        int(i): reach.finger_joints(row, hand) for row, i in enumerate(feas) if reach.free[row]
+    }
+    pool = feas[reach.free]
+    return _Collisions(feas, pool, collision_free, clearance, True), joints
+
+
 def _ranking_stage(
     fp: FloatArray,
     fn: FloatArray,
@@ -735,6 +833,7 @@ def _details_stage(
     eps: FloatArray,
     eps_up: FloatArray | None,
     tol: Tolerances,
+    joints: Mapping[int, Mapping[str, float]] | None = None,
 ) -> list[Grasp]:
     """The ranked grasps: min friction, robustness (distance to the nearest tested
     non-feasible candidate, metres) and the certificate of each."""
@@ -804,6 +903,7 @@ def _details_stage(
             epsilon_upper=None
             if eps_up is None
             else (max(float(eps_up[r]), 0.0) if math.isfinite(eps_up[r]) else math.nan),
+            joints=None if not joints else MappingProxyType(dict(joints[int(i)])),
         )
         for r, (i, w) in enumerate(zip(top, where, strict=True))
     ]
@@ -813,12 +913,16 @@ def run_plan(
     mesh: MeshInfo | trimesh.Trimesh,
     params: PlanParams,
     *,
+    hand: HandPose | None = None,
+    hand_finger: str | None = None,
     threads: int | None = None,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> PlanResult:
     """:func:`plan` of a request described as :class:`planner.PlanParams` (what the CLI, the
-    REST service and its workers build); same result, same errors."""
+    REST service and its workers build); same result, same errors. With ``hand`` and
+    ``hand_finger`` (the n-th finger's name) the params' contacts are not used: the hand's
+    placed fingertips are the fixed contacts (``plan(..., hand=...)``)."""
     if not isinstance(params, PlanParams):
         raise InputError("params", f"expected a planner.PlanParams; got {type(params).__name__}")
     clock = Stopwatch(progress)
@@ -829,7 +933,11 @@ def run_plan(
         p.candidates, p.samples, p.top_k, p.rank_by, p.seed, threads, p.finger, p.obstacles
     )
     warnings = list(info.warnings)
-    fixed = _snap_stage(info, p.contacts, p.snap_tolerance, warnings)
+    given: Any = p.contacts
+    if hand is not None:
+        assert hand_finger is not None
+        given = hand_contacts(info, hand, hand_finger, p.snap_tolerance)
+    fixed = _snap_stage(info, given, p.snap_tolerance, warnings)
     fp = np.array([c.position for c in fixed])
     fn = np.array([c.normal for c in fixed])
     clock.stage("snap")
@@ -839,13 +947,20 @@ def run_plan(
     fc, closure = _closure_stage(info, fp, fn, cand, p.contact, engine, req.seed, tol)
     warnings += closure.warnings
     clock.stage("force_closure")
-    col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
+    joints: dict[int, dict[str, float]] = {}
+    if hand is None:
+        col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
+    else:
+        assert hand_finger is not None
+        col, joints = _hand_stage(
+            info, cand, closure.feasible_mask, hand, hand_finger, req, warnings
+        )
     clock.stage("collisions")
     top, eps, eps_up, n_hulls = _ranking_stage(
         fp, fn, fc, cand, col, closure.margin, req, warnings, tol
     )
     clock.stage("ranking")
-    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol)
+    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol, joints)
     if any(not math.isfinite(g.epsilon) for g in grasps):
         warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
     clock.stage("details")
