@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from planner._types import BoolArray, FloatArray, IntArray, Points, readonly
 from planner.errors import InputError
+from planner.hands._ik_kernel import descend
 from planner.hands.model import Finger, Hand
 
 IK_TOLERANCE = 1e-4
@@ -28,11 +29,12 @@ IK_TOLERANCE = 1e-4
 IK_SEEDS = 8
 """Seeds tried per target, at most: the configurations whose fingertips are the target's
 nearest in a seeded sample of the finger's workspace (``IK_SAMPLES`` configurations uniform
-within the limits, drawn once per call from ``rng_seed``), nearest first; the next seed is
-tried only for the targets not yet placed."""
+within the limits, drawn once per call from ``rng_seed``), nearest first, each for at most
+``IK_ITERATIONS`` steps; the next seed of a target is tried only when the previous one did not
+place it."""
 #: how many configurations of the finger are sampled to seed the search
 IK_SAMPLES = 4096
-#: damped least-squares iterations per seed
+#: damped least-squares steps from each seed at most
 IK_ITERATIONS = 40
 #: the damping (metres): the step is ``J^T (J J^T + damping^2 I)^-1 e``
 IK_DAMPING = 2e-3
@@ -105,24 +107,30 @@ def _configurations(hand: Hand, q: object, field: str = "q") -> FloatArray:
     return arr
 
 
-def _rotations(axis: FloatArray, angle: FloatArray) -> FloatArray:
-    """(k, 3, 3) rotations about the unit ``axis`` (3,) by ``angle`` (k,) (Rodrigues)."""
-    x, y, z = axis
-    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    s = np.sin(angle)[:, None, None]
-    c = (1.0 - np.cos(angle))[:, None, None]
-    return np.eye(3) + s * skew + c * (skew @ skew)
-
-
 def _motion(hand: Hand, index: int, value: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(k, 3, 3), (k, 3): joint ``index``'s placement times its motion by ``value`` (k,)."""
+    """(k, 3, 3), (k, 3): joint ``index``'s placement times its motion by ``value`` (k,).
+
+    A revolute joint's rotation is Rodrigues' ``I + sin(q) K + (1 - cos(q)) K^2`` (``K`` the
+    axis's cross-product matrix), premultiplied by the placement's rotation term by term."""
     joint = hand.joints[index]
     rot0 = joint.placement[:3, :3]
     t0 = joint.placement[:3, 3]
     if joint.kind == "revolute":
-        return rot0 @ _rotations(joint.axis, value), np.broadcast_to(t0, (len(value), 3))
+        x, y, z = joint.axis
+        skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        a, b = rot0 @ skew, rot0 @ skew @ skew
+        s = np.sin(value)[:, None, None]
+        c = (1.0 - np.cos(value))[:, None, None]
+        return rot0 + s * a + c * b, np.broadcast_to(t0, (len(value), 3))
     moved = t0 + value[:, None] * (rot0 @ joint.axis)
     return np.broadcast_to(rot0, (len(value), 3, 3)), moved
+
+
+def _apply(rot: FloatArray, vec: FloatArray) -> FloatArray:
+    """(k, 3): ``rot`` (k, 3, 3) times ``vec`` (k, 3) or (3,)."""
+    if vec.ndim == 1:
+        return np.asarray(rot @ vec)
+    return np.asarray((rot @ vec[:, :, None])[:, :, 0])
 
 
 def joint_frames(hand: Hand, q: object) -> tuple[FloatArray, FloatArray]:
@@ -149,7 +157,7 @@ def joint_frames(hand: Hand, q: object) -> tuple[FloatArray, FloatArray]:
         else:
             pr, pt = rot[:, joint.parent], trans[:, joint.parent]
             rot[:, i] = pr @ r
-            trans[:, i] = np.einsum("kab,kb->ka", pr, t) + pt
+            trans[:, i] = _apply(pr, t if joint.kind == "prismatic" else t[0]) + pt
     return rot, trans
 
 
@@ -181,7 +189,7 @@ def forward_kinematics(hand: Hand, q: object, wrist: Wrist | None = None) -> Flo
             jr, jt = rot[:, link.joint], trans[:, link.joint]
             out[:, n, :3, :3] = jr @ r0
             out[:, n, :3, 3] = jr @ t0 + jt
-    return np.einsum("ab,klbc->klac", wrist_matrix(wrist), out)
+    return out if wrist is None else np.asarray(wrist_matrix(wrist) @ out)
 
 
 def fingertip_centres(hand: Hand, finger: str, q: object, wrist: Wrist | None = None) -> FloatArray:
@@ -237,47 +245,27 @@ def _chain(hand: Hand, finger: Finger, base: FloatArray) -> _Chain:
 def _chain_jacobian(hand: Hand, chain: _Chain, q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Tip centres (m, 3) and position Jacobians (m, 3, n) of the chain at ``q`` (m, n)."""
     m = len(q)
-    rot = np.broadcast_to(chain.base_rot, (m, 3, 3))
-    trans = np.broadcast_to(chain.base_trans, (m, 3))
-    axes, origins = [], []
+    rot: FloatArray = np.broadcast_to(chain.base_rot, (m, 3, 3))
+    trans: FloatArray = np.broadcast_to(chain.base_trans, (m, 3))
+    frames = []
     for c, col in enumerate(chain.columns):
+        joint = hand.joints[col]
         r, t = _motion(hand, int(col), q[:, c])
-        trans = np.einsum("kab,kb->ka", rot, t) + trans
+        trans = _apply(rot, t if joint.kind == "prismatic" else t[0]) + trans
         rot = rot @ r
-        axes.append(rot @ hand.joints[col].axis)
-        origins.append(trans)
+        frames.append((rot @ joint.axis, trans))
     tip = rot @ chain.local + trans
     jac = np.empty((m, 3, len(chain.columns)))
     for c, col in enumerate(chain.columns):
+        axis, origin = frames[c]
         if hand.joints[col].kind == "revolute":
-            jac[:, :, c] = np.cross(axes[c], tip - origins[c])
+            d = tip - origin  # the axis crossed with the lever arm
+            jac[:, 0, c] = axis[:, 1] * d[:, 2] - axis[:, 2] * d[:, 1]
+            jac[:, 1, c] = axis[:, 2] * d[:, 0] - axis[:, 0] * d[:, 2]
+            jac[:, 2, c] = axis[:, 0] * d[:, 1] - axis[:, 1] * d[:, 0]
         else:
-            jac[:, :, c] = axes[c]
+            jac[:, :, c] = axis
     return tip, jac
-
-
-def _descend(
-    hand: Hand, chain: _Chain, q: FloatArray, targets: Points, tolerance: float
-) -> tuple[FloatArray, FloatArray]:
-    """Damped least squares from ``q`` (m, n) towards ``targets`` (m, 3), limits projected
-    every step; stops per target once within ``tolerance``. Returns (q, error)."""
-    q = q.copy()
-    error = np.full(len(q), np.inf)
-    active = np.arange(len(q))
-    eye = np.eye(3) * IK_DAMPING**2
-    for _ in range(IK_ITERATIONS + 1):
-        tip, jac = _chain_jacobian(hand, chain, q[active])
-        e = targets[active] - tip
-        error[active] = np.linalg.norm(e, axis=1)
-        moving = error[active] > tolerance
-        active, e, jac = active[moving], e[moving], jac[moving]
-        if len(active) == 0:
-            break
-        jjt = jac @ jac.transpose(0, 2, 1) + eye
-        step = np.einsum("kab,ka->kb", jac, np.linalg.solve(jjt, e[:, :, None])[:, :, 0])
-        step = np.clip(step, -IK_MAX_STEP, IK_MAX_STEP)
-        q[active] = np.clip(q[active] + step, chain.lower, chain.upper)
-    return q, error
 
 
 def _targets(targets: object, wrist: Wrist | None) -> Points:
@@ -341,17 +329,22 @@ def solve_ik(
     tips, _ = _chain_jacobian(hand, chain, sample)
     n_seeds = min(seeds, IK_SAMPLES)
     _, nearest = cKDTree(tips).query(pts, k=n_seeds)
-    nearest = np.asarray(nearest).reshape(len(pts), n_seeds)
-    best_q = sample[nearest[:, 0]]
-    best_err = np.full(len(pts), np.inf)
-    todo = np.arange(len(pts))
-    for s in range(n_seeds):
-        q, err = _descend(hand, chain, sample[nearest[todo, s]], pts[todo], tolerance)
-        better = err < best_err[todo]
-        best_q[todo[better]], best_err[todo[better]] = q[better], err[better]
-        todo = todo[best_err[todo] > tolerance]
-        if len(todo) == 0:
-            break
+    starts = sample[np.asarray(nearest).reshape(len(pts), n_seeds)]  # (m, seeds, n)
+    joints = [hand.joints[c] for c in chain.columns]
+    arrays = (
+        chain.base_rot,
+        chain.base_trans,
+        np.array([j.placement[:3, :3] for j in joints]),
+        np.array([j.placement[:3, 3] for j in joints]),
+        np.array([j.axis for j in joints]),
+        np.array([j.kind == "revolute" for j in joints]),
+        chain.local,
+        chain.lower,
+        chain.upper,
+    )
+    best_q, best_err = descend(
+        pts, starts, arrays, float(tolerance), IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP
+    )
     full = np.repeat(q0[None, :], len(pts), axis=0)
     full[:, chain.columns] = best_q
     return IKResult(f.name, readonly(full), best_err <= tolerance, readonly(best_err), tolerance)

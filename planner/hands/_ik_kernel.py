@@ -1,0 +1,218 @@
+"""The compiled (numba) inner loop of the fingertip IK: damped least squares per target, its
+seeds in turn, in plain scalar arithmetic (a 4-joint chain is a few hundred flops per step,
+which numpy's per-array overhead would dominate).
+
+The arithmetic is :mod:`planner.hands.kinematics`' (placements times Rodrigues rotations, the
+analytic Jacobian ``a x (p - o)`` of a revolute joint and ``a`` of a prismatic one, the step
+``J^T (J J^T + d^2 I)^-1 e`` clipped per joint and the joints clipped to their limits); the
+tests re-check every result with the numpy forward kinematics.
+
+Compilation: ``cache=True`` (machine code next to this file, or in ``NUMBA_CACHE_DIR``), or
+without a cache where no directory is writable; numba is imported on the first solve only.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray
+
+logger = logging.getLogger(__name__)
+
+_COMPILED: dict[str, Callable[..., Any]] = {}
+
+
+def _descend_all(
+    targets: Any,
+    starts: Any,
+    base_rot: Any,
+    base_trans: Any,
+    rot0: Any,
+    t0: Any,
+    axis: Any,
+    revolute: Any,
+    local: Any,
+    lower: Any,
+    upper: Any,
+    tolerance: float,
+    iterations: int,
+    damping2: float,
+    max_step: float,
+    q_out: Any,
+    err_out: Any,
+) -> None:
+    # one piece: numba compiles this loop as a whole; splitting it costs calls in the hot path
+    m, n_seeds, n = starts.shape
+    q = np.empty(n)
+    best = np.empty(n)
+    axes = np.empty((n, 3))
+    origins = np.empty((n, 3))
+    jac = np.empty((3, n))
+    rot = np.empty((3, 3))
+    new = np.empty((3, 3))
+    motion = np.empty((3, 3))
+    for i in range(m):
+        best_err = np.inf
+        for s in range(n_seeds):
+            for c in range(n):
+                q[c] = starts[i, s, c]
+            err = np.inf
+            for _ in range(iterations + 1):
+                # the chain's frames
+                for a in range(3):
+                    for b in range(3):
+                        rot[a, b] = base_rot[a, b]
+                tx, ty, tz = base_trans[0], base_trans[1], base_trans[2]
+                for c in range(n):
+                    x, y, z = axis[c, 0], axis[c, 1], axis[c, 2]
+                    if revolute[c]:
+                        sn, cs = math.sin(q[c]), 1.0 - math.cos(q[c])
+                        # Rodrigues: I + sin K + (1 - cos) K^2
+                        r00 = 1.0 - cs * (y * y + z * z)
+                        r11 = 1.0 - cs * (x * x + z * z)
+                        r22 = 1.0 - cs * (x * x + y * y)
+                        r01, r10 = cs * x * y - sn * z, cs * x * y + sn * z
+                        r02, r20 = cs * x * z + sn * y, cs * x * z - sn * y
+                        r12, r21 = cs * y * z - sn * x, cs * y * z + sn * x
+                        for a in range(3):
+                            p0, p1, p2 = rot0[c, a, 0], rot0[c, a, 1], rot0[c, a, 2]
+                            motion[a, 0] = p0 * r00 + p1 * r10 + p2 * r20
+                            motion[a, 1] = p0 * r01 + p1 * r11 + p2 * r21
+                            motion[a, 2] = p0 * r02 + p1 * r12 + p2 * r22
+                        mx, my, mz = t0[c, 0], t0[c, 1], t0[c, 2]
+                    else:
+                        for a in range(3):
+                            for b in range(3):
+                                motion[a, b] = rot0[c, a, b]
+                        mx = t0[c, 0] + q[c] * (
+                            rot0[c, 0, 0] * x + rot0[c, 0, 1] * y + rot0[c, 0, 2] * z
+                        )
+                        my = t0[c, 1] + q[c] * (
+                            rot0[c, 1, 0] * x + rot0[c, 1, 1] * y + rot0[c, 1, 2] * z
+                        )
+                        mz = t0[c, 2] + q[c] * (
+                            rot0[c, 2, 0] * x + rot0[c, 2, 1] * y + rot0[c, 2, 2] * z
+                        )
+                    nx = rot[0, 0] * mx + rot[0, 1] * my + rot[0, 2] * mz + tx
+                    ny = rot[1, 0] * mx + rot[1, 1] * my + rot[1, 2] * mz + ty
+                    nz = rot[2, 0] * mx + rot[2, 1] * my + rot[2, 2] * mz + tz
+                    tx, ty, tz = nx, ny, nz
+                    for a in range(3):
+                        for b in range(3):
+                            new[a, b] = (
+                                rot[a, 0] * motion[0, b]
+                                + rot[a, 1] * motion[1, b]
+                                + rot[a, 2] * motion[2, b]
+                            )
+                    for a in range(3):
+                        for b in range(3):
+                            rot[a, b] = new[a, b]
+                        axes[c, a] = rot[a, 0] * x + rot[a, 1] * y + rot[a, 2] * z
+                    origins[c, 0], origins[c, 1], origins[c, 2] = tx, ty, tz
+                px = rot[0, 0] * local[0] + rot[0, 1] * local[1] + rot[0, 2] * local[2] + tx
+                py = rot[1, 0] * local[0] + rot[1, 1] * local[1] + rot[1, 2] * local[2] + ty
+                pz = rot[2, 0] * local[0] + rot[2, 1] * local[1] + rot[2, 2] * local[2] + tz
+                ex, ey, ez = targets[i, 0] - px, targets[i, 1] - py, targets[i, 2] - pz
+                err = math.sqrt(ex * ex + ey * ey + ez * ez)
+                if err < best_err:
+                    best_err = err
+                    for c in range(n):
+                        best[c] = q[c]
+                if err <= tolerance:
+                    break
+                # the Jacobian and the damped step
+                for c in range(n):
+                    ax, ay, az = axes[c, 0], axes[c, 1], axes[c, 2]
+                    if revolute[c]:
+                        dx, dy, dz = px - origins[c, 0], py - origins[c, 1], pz - origins[c, 2]
+                        jac[0, c] = ay * dz - az * dy
+                        jac[1, c] = az * dx - ax * dz
+                        jac[2, c] = ax * dy - ay * dx
+                    else:
+                        jac[0, c], jac[1, c], jac[2, c] = ax, ay, az
+                a00 = damping2
+                a11 = damping2
+                a22 = damping2
+                a01 = 0.0
+                a02 = 0.0
+                a12 = 0.0
+                for c in range(n):
+                    a00 += jac[0, c] * jac[0, c]
+                    a11 += jac[1, c] * jac[1, c]
+                    a22 += jac[2, c] * jac[2, c]
+                    a01 += jac[0, c] * jac[1, c]
+                    a02 += jac[0, c] * jac[2, c]
+                    a12 += jac[1, c] * jac[2, c]
+                # the symmetric 3 x 3 system by its adjugate (positive definite: damping > 0)
+                c00 = a11 * a22 - a12 * a12
+                c01 = a02 * a12 - a01 * a22
+                c02 = a01 * a12 - a02 * a11
+                c11 = a00 * a22 - a02 * a02
+                c12 = a01 * a02 - a00 * a12
+                c22 = a00 * a11 - a01 * a01
+                det = a00 * c00 + a01 * c01 + a02 * c02
+                wx = (c00 * ex + c01 * ey + c02 * ez) / det
+                wy = (c01 * ex + c11 * ey + c12 * ez) / det
+                wz = (c02 * ex + c12 * ey + c22 * ez) / det
+                for c in range(n):
+                    step = jac[0, c] * wx + jac[1, c] * wy + jac[2, c] * wz
+                    step = min(max(step, -max_step), max_step)
+                    q[c] = min(max(q[c] + step, lower[c]), upper[c])
+            if best_err <= tolerance:
+                break
+        for c in range(n):
+            q_out[i, c] = best[c]
+        err_out[i] = best_err
+
+
+def _kernel() -> Callable[..., Any]:
+    if "descend" not in _COMPILED:
+        import numba  # imported on first use: a process that never solves IK loads no LLVM
+
+        try:
+            compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(_descend_all)
+        except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+            logger.info("numba cache unavailable (%s); compiling without a cache", exc)
+            compiled = numba.njit(cache=False, nogil=True, error_model="numpy")(_descend_all)
+        _COMPILED["descend"] = compiled
+    return _COMPILED["descend"]
+
+
+def descend(
+    targets: FloatArray,
+    starts: FloatArray,
+    chain: tuple[FloatArray, ...],
+    tolerance: float,
+    iterations: int,
+    damping: float,
+    max_step: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Per target, damped least squares from each of its starts in turn until one is within
+    ``tolerance``.
+
+    Parameters
+    ----------
+    targets : (m, 3) float, metres, in the chain's root frame
+    starts : (m, s, n) float, the seeds of each target, in order
+    chain : (base_rot (3, 3), base_trans (3,), rot0 (n, 3, 3), t0 (n, 3), axis (n, 3),
+        revolute (n,) bool, local (3,), lower (n,), upper (n,))
+    tolerance, iterations, damping, max_step
+        The convergence distance (metres), steps per start, damping (metres), the largest
+        step of one joint.
+
+    Returns
+    -------
+    q : (m, n) float, the best configuration of each target (within the limits)
+    error : (m,) float, metres, its distance to the target
+    """
+    m, _, n = starts.shape
+    q_out = np.empty((m, n))
+    err_out = np.empty(m)
+    args = [np.require(a, requirements=["C", "W"]) for a in (targets, starts, *chain)]
+    _kernel()(*args, tolerance, iterations, damping * damping, max_step, q_out, err_out)
+    return q_out, err_out
