@@ -32,6 +32,10 @@ from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, torus1225
 from planner.hands import (
+    DEMO_HAND_FINGERS,
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
     IK_SEEDS,
     IK_TOLERANCE,
     Finger,
@@ -65,6 +69,10 @@ __all__ = [
     "DEFAULT_TOLERANCES",
     "DEMO_CONTACT_VERTICES",
     "DEMO_FINGER",
+    "DEMO_HAND_FINGERS",
+    "DEMO_HAND_FREE",
+    "DEMO_HAND_JOINTS",
+    "DEMO_HAND_WRIST",
     "FINGER_DEFAULTS",
     "IK_SEEDS",
     "IK_TOLERANCE",

@@ -8,6 +8,10 @@ fingertips, IK seeds and tolerance).
 """
 
 from planner.hands.demo import (
+    DEMO_HAND_FINGERS,
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
     DemoHandSizes,
     demo_hand,
     demo_hand_mjcf,
@@ -27,6 +31,10 @@ from planner.hands.model import Finger, Fingertip, Hand, Joint, Link
 from planner.hands.shapes import Shape
 
 __all__ = [
+    "DEMO_HAND_FINGERS",
+    "DEMO_HAND_FREE",
+    "DEMO_HAND_JOINTS",
+    "DEMO_HAND_WRIST",
     "IK_SEEDS",
     "IK_TOLERANCE",
     "DemoHandSizes",

@@ -70,6 +70,45 @@ _LINKS = ("base", "proximal", "middle", "distal")
 _THUMB_TILT = math.pi / 4
 
 
+DEMO_HAND_WRIST = (
+    (-0.0414, -0.145998, 0.058993),
+    (0.562536, -0.491102, 0.457055, 0.483189),
+)
+"""The demo hand's wrist on the demo object (:func:`planner.torus1225`): the palm frame's
+position (metres) and quaternion (w x y z) in the object frame. Found by
+``python bench/demo_hand_pose.py`` with the planner's IK: of 20,000 seeded wrist samples and
+every assignment of three fingers to the demo contacts, the pose whose other parts stay
+farthest (9.97 mm) from the torus, the table under it and each other."""
+
+DEMO_HAND_JOINTS = {
+    "ff_0": -0.0328,
+    "ff_1": 0.451174,
+    "ff_2": 1.533779,
+    "ff_3": 1.298371,
+    "mf_0": -0.056535,
+    "mf_1": -0.2,
+    "mf_2": 1.076038,
+    "mf_3": 1.289146,
+    "rf_0": -0.308877,
+    "rf_1": -0.172058,
+    "rf_2": 1.650436,
+    "rf_3": 0.42473,
+    "th_0": 0.0,
+    "th_1": 0.0,
+    "th_2": 0.0,
+    "th_3": 0.0,
+}
+"""The demo hand's joint angles (radians) in :data:`DEMO_HAND_WRIST`: ``mf``, ``rf`` and ``ff``
+touch the demo contacts (:data:`planner.DEMO_CONTACT_VERTICES`, in that order), the thumb is
+free (straight): it is the n-th finger."""
+
+DEMO_HAND_FINGERS = ("mf", "rf", "ff")
+"""The demo hand's fingers on :data:`planner.DEMO_CONTACT_VERTICES`, in order."""
+
+DEMO_HAND_FREE = "th"
+"""The demo hand's free finger (the n-th)."""
+
+
 def _chains(s: DemoHandSizes) -> list[tuple[str, tuple[float, float, float], float, tuple]]:
     """(finger, base position, base roll about x, joints) and per-link lengths."""
     x, _, z = s.palm
