@@ -65,6 +65,7 @@ nav:
       - Planning the n-th finger: library/planning.md
       - Using the engine directly: library/engine.md
       - Friction models: library/friction.md
+      - Hands: library/hands.md
       - Conventions: library/conventions.md
       - How it works: library/how-it-works.md
   - Synthesis: synthesis.md
@@ -90,4 +91,5 @@ nav:
       - Planning: reference/planning.md
       - Synthesis and whole grasps: reference/synthesis.md
       - The engine: reference/engine.md
+      - Hands: reference/hands.md
       - Errors: reference/errors.md

@@ -185,6 +185,8 @@ def forward_kinematics(hand: Hand, q: object, wrist: Wrist | None = None) -> Flo
         r0, t0 = link.placement[:3, :3], link.placement[:3, 3]
         if link.joint < 0:
             out[:, n, :3, :3], out[:, n, :3, 3] = r0, t0
+        elif np.array_equal(link.placement, np.eye(4)):  # a URDF link is its joint's frame
+            out[:, n, :3, :3], out[:, n, :3, 3] = rot[:, link.joint], trans[:, link.joint]
         else:
             jr, jt = rot[:, link.joint], trans[:, link.joint]
             out[:, n, :3, :3] = jr @ r0
