@@ -349,4 +349,6 @@ def solve_ik(
     )
     full = np.repeat(q0[None, :], len(pts), axis=0)
     full[:, chain.columns] = best_q
-    return IKResult(f.name, readonly(full), best_err <= tolerance, readonly(best_err), tolerance)
+    converged = best_err <= tolerance
+    converged.setflags(write=False)
+    return IKResult(f.name, readonly(full), converged, readonly(best_err), float(tolerance))

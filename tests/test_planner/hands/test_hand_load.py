@@ -187,13 +187,25 @@ BAD_MODELS = [
     (_planar(), "path", "degrees of freedom"),
     (_floating(), "path", "degrees of freedom"),
     (two_finger_urdf(tip=""), "fingertips", "has no collision geometry"),
+    # urdfdom skips a collision element it cannot read, saying so on stderr only
+    (two_finger_urdf(mesh='<cone radius="0.01" length="0.02"/>'), "path", "could be read"),
 ]
 
 
 @pytest.mark.parametrize(
     "text, field, message",
     BAD_MODELS,
-    ids=["text", "svg", "broken", "no joints", "one chain", "planar", "floating", "no tip"],
+    ids=[
+        "text",
+        "svg",
+        "broken",
+        "no joints",
+        "one chain",
+        "planar",
+        "floating",
+        "no tip",
+        "unreadable geometry",
+    ],
 )
 def test_bad_models_are_refused_with_their_field(
     tmp_path: Path, text: str, field: str, message: str
@@ -288,3 +300,40 @@ def test_the_naming_rule(names: list[list[str]], expected: list[str]) -> None:
     fingers, palm = find_fingers(joints, links)
     assert [f.name for f in fingers] == expected
     assert palm == "palm"
+
+
+def _mjcf_with_mesh(folder: Path, reference: str) -> Path:
+    """The demo MJCF with a mesh asset (under ``compiler meshdir="meshes"``) on its palm."""
+    text = demo_hand_mjcf().replace(
+        '<compiler angle="radian" autolimits="true"/>',
+        '<compiler angle="radian" autolimits="true" meshdir="meshes"/>\n'
+        f'  <asset><mesh name="cube" file="{reference}" scale="0.01 0.02 0.03"/></asset>',
+    )
+    text = text.replace('pos="0 0 0.05"/>', 'pos="0 0 0.05"/><geom type="mesh" mesh="cube"/>', 1)
+    return write(folder, text, "hand.xml")
+
+
+def test_an_mjcf_mesh_is_read_from_its_meshdir_and_scaled(tmp_path: Path) -> None:
+    (tmp_path / "meshes").mkdir()
+    _stl(tmp_path / "meshes" / "cube.stl")
+    hand = load_hand(_mjcf_with_mesh(tmp_path, "cube.stl"))
+    shape = next(s for s in hand.links[hand.link_index("palm")].shapes if s.kind == "mesh")
+    assert shape.vertices is not None
+    extent = shape.vertices.max(axis=0) - shape.vertices.min(axis=0)
+    assert extent == pytest.approx((0.01, 0.04, 0.09))
+
+
+@pytest.mark.parametrize(
+    "reference, message",
+    [("../../outside.stl", "outside the model's folder"), ("missing.stl", "not found")],
+)
+def test_an_mjcf_mesh_outside_its_folder_or_missing_is_refused(
+    tmp_path: Path, reference: str, message: str
+) -> None:
+    folder = tmp_path / "model"
+    (folder / "meshes").mkdir(parents=True)
+    _stl(tmp_path / "outside.stl")
+    with pytest.raises(InputError, match=message) as info:
+        load_hand(_mjcf_with_mesh(folder, reference))
+    assert info.value.field == "mesh"
+    assert "link 'palm'" in str(info.value) and reference in str(info.value)
