@@ -192,3 +192,15 @@ def test_fk_refuses_bad_configurations() -> None:
     for q in (np.zeros(3), np.full((2, 16), np.inf)):
         with pytest.raises(InputError, match="q: expected finite"):
             forward_kinematics(hand, q)
+
+
+def test_ik_of_a_fingertip_given_on_an_inner_link_moves_only_the_joints_before_it() -> None:
+    spec = {"th": {"link": "th_middle", "offset": [0.0, 0.01, 0.02], "radius": 0.009}}
+    hand = load_hand(demo_hand_path("urdf"), fingertips=spec)
+    q = random_configurations(hand, 300, seed=13)
+    targets = fingertip_centres(hand, "th", q)
+    result = solve_ik(hand, "th", targets)
+    assert result.converged.mean() >= COMPLETENESS
+    assert np.all(result.q[:, hand.joint_index("th_3")] == 0.0)  # beyond the tip: held
+    reached = fingertip_centres(hand, "th", result.q)
+    assert np.all(np.linalg.norm(reached - targets, axis=1)[result.converged] <= IK_TOLERANCE)
