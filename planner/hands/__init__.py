@@ -14,6 +14,10 @@ from planner.hands.collision import (
     check_hand,
 )
 from planner.hands.demo import (
+    DEMO_HAND_FINGERS,
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
     DemoHandSizes,
     demo_hand,
     demo_hand_mjcf,
@@ -30,23 +34,29 @@ from planner.hands.kinematics import (
 )
 from planner.hands.load import load_hand
 from planner.hands.model import Finger, Fingertip, Hand, Joint, Link
+from planner.hands.pose import HandPose
 from planner.hands.shapes import Shape
 
 __all__ = [
-    "HandCollisionOptions",
-    "HandCollisionReport",
-    "adjacent_pairs",
-    "check_hand",
+    "DEMO_HAND_FINGERS",
+    "DEMO_HAND_FREE",
+    "DEMO_HAND_JOINTS",
+    "DEMO_HAND_WRIST",
     "IK_SEEDS",
     "IK_TOLERANCE",
     "DemoHandSizes",
     "Finger",
     "Fingertip",
     "Hand",
+    "HandCollisionOptions",
+    "HandCollisionReport",
+    "HandPose",
     "IKResult",
     "Joint",
     "Link",
     "Shape",
+    "adjacent_pairs",
+    "check_hand",
     "demo_hand",
     "demo_hand_mjcf",
     "demo_hand_path",
