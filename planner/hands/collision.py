@@ -505,7 +505,7 @@ def _tip_lifts(
     """Each fingertip's signed distance (k, T), the lift of its link (k, T, 3) and whether it
     is pushed in beyond the tolerance (k, T)."""
     k, n_tips = world.shape[0], len(tip_rows)
-    centres = world[:, tip_rows, :3, 3].reshape(-1, 3)
+    centres = world[:, tip_rows][:, :, :3, 3].reshape(-1, 3)  # (k, T, 3) row by row
     radius = np.tile(pieces.radius[tip_rows], k)
     signed, nearest = _signed_distances(tri, mesh_object, centres)
     d = signed - radius

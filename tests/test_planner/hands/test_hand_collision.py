@@ -430,6 +430,25 @@ def test_a_rigid_motion_of_object_and_hand_changes_nothing() -> None:
     _same(before, after, atol=1e-5)  # GJK (capsules, cylinders): micrometres
 
 
+def test_each_configuration_of_a_batch_is_checked_as_if_alone() -> None:
+    """k configurations with several touching fingertips: row i of the batch is what row i
+    alone gives (a fingertip's centres once came out in (fingertip, configuration) order, so
+    a batch checked each configuration's tips at another configuration's places)."""
+    rng = np.random.default_rng(3)
+    shapes = _random_hand(rng)
+    poses = _random_poses(rng, 12, 8, 0.08)
+    touching = {3: ((0.0, 0.0, 0.0), 0.006), 5: ((0.0, 0.0, 0.01), 0.008)}
+    skip = adjacent_pairs([-1, 0, 1, 2, 0, 4, 5, 6])
+    batch = check_hand(shapes, poses, CUBE, (), touching, skip)
+    assert 0 < batch.free.sum() < 12
+    for i in range(len(poses)):
+        alone = check_hand(shapes, poses[i : i + 1], CUBE, (), touching, skip)
+        assert alone.free[0] == batch.free[i], i
+        assert np.array_equal(alone.object_hits[0], batch.object_hits[i]), i
+        np.testing.assert_allclose(alone.tip_distances[0], batch.tip_distances[i], atol=1e-9)
+        np.testing.assert_allclose(alone.clearance[0], batch.clearance[i], atol=1e-9)
+
+
 def test_the_prefilter_changes_no_verdict_and_no_clearance() -> None:
     rng = np.random.default_rng(5)
     shapes = _random_hand(rng)
