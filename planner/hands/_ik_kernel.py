@@ -1,6 +1,7 @@
-"""The compiled (numba) inner loop of the fingertip IK: damped least squares per target, its
-seeds in turn, in plain scalar arithmetic (a 4-joint chain is a few hundred flops per step,
-which numpy's per-array overhead would dominate).
+"""The compiled (numba) loops of the hand's kinematics: every joint's frame for many
+configurations, and the fingertip IK's damped least squares per target, its seeds in turn, in
+plain scalar arithmetic (a 4-joint chain is a few hundred flops per step, which numpy's
+per-array overhead would dominate).
 
 The arithmetic is :mod:`planner.hands.kinematics`' (placements times Rodrigues rotations, the
 analytic Jacobian ``a x (p - o)`` of a revolute joint and ``a`` of a prismatic one, the step
@@ -170,17 +171,86 @@ def _descend_all(
         err_out[i] = best_err
 
 
-def _kernel() -> Callable[..., Any]:
-    if "descend" not in _COMPILED:
-        import numba  # imported on first use: a process that never solves IK loads no LLVM
+def _frames_all(
+    q: Any, parent: Any, rot0: Any, t0: Any, axis: Any, revolute: Any, rot: Any, trans: Any
+) -> None:
+    k, dof = q.shape
+    motion = np.empty((3, 3))
+    for i in range(k):
+        for j in range(dof):
+            x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
+            if revolute[j]:
+                sn, cs = math.sin(q[i, j]), 1.0 - math.cos(q[i, j])
+                r00 = 1.0 - cs * (y * y + z * z)
+                r11 = 1.0 - cs * (x * x + z * z)
+                r22 = 1.0 - cs * (x * x + y * y)
+                r01, r10 = cs * x * y - sn * z, cs * x * y + sn * z
+                r02, r20 = cs * x * z + sn * y, cs * x * z - sn * y
+                r12, r21 = cs * y * z - sn * x, cs * y * z + sn * x
+                for a in range(3):
+                    p0, p1, p2 = rot0[j, a, 0], rot0[j, a, 1], rot0[j, a, 2]
+                    motion[a, 0] = p0 * r00 + p1 * r10 + p2 * r20
+                    motion[a, 1] = p0 * r01 + p1 * r11 + p2 * r21
+                    motion[a, 2] = p0 * r02 + p1 * r12 + p2 * r22
+                mx, my, mz = t0[j, 0], t0[j, 1], t0[j, 2]
+            else:
+                for a in range(3):
+                    for b in range(3):
+                        motion[a, b] = rot0[j, a, b]
+                mx = t0[j, 0] + q[i, j] * (motion[0, 0] * x + motion[0, 1] * y + motion[0, 2] * z)
+                my = t0[j, 1] + q[i, j] * (motion[1, 0] * x + motion[1, 1] * y + motion[1, 2] * z)
+                mz = t0[j, 2] + q[i, j] * (motion[2, 0] * x + motion[2, 1] * y + motion[2, 2] * z)
+            p = parent[j]
+            if p < 0:
+                for a in range(3):
+                    for b in range(3):
+                        rot[i, j, a, b] = motion[a, b]
+                trans[i, j, 0], trans[i, j, 1], trans[i, j, 2] = mx, my, mz
+                continue
+            for a in range(3):
+                trans[i, j, a] = (
+                    rot[i, p, a, 0] * mx + rot[i, p, a, 1] * my + rot[i, p, a, 2] * mz
+                ) + trans[i, p, a]
+                for b in range(3):
+                    rot[i, j, a, b] = (
+                        rot[i, p, a, 0] * motion[0, b]
+                        + rot[i, p, a, 1] * motion[1, b]
+                        + rot[i, p, a, 2] * motion[2, b]
+                    )
 
+
+def _kernel(name: str = "descend") -> Callable[..., Any]:
+    if name not in _COMPILED:
+        import numba  # imported on first use: a process that never moves a hand loads no LLVM
+
+        func = _descend_all if name == "descend" else _frames_all
         try:
-            compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(_descend_all)
+            compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(func)
         except RuntimeError as exc:  # "cannot cache function ...: no locator available"
             logger.info("numba cache unavailable (%s); compiling without a cache", exc)
-            compiled = numba.njit(cache=False, nogil=True, error_model="numpy")(_descend_all)
-        _COMPILED["descend"] = compiled
-    return _COMPILED["descend"]
+            compiled = numba.njit(cache=False, nogil=True, error_model="numpy")(func)
+        _COMPILED[name] = compiled
+    return _COMPILED[name]
+
+
+def frames(q: FloatArray, chain: tuple[Any, ...]) -> tuple[FloatArray, FloatArray]:
+    """Every joint's frame in the root frame for each configuration.
+
+    Parameters
+    ----------
+    q : (k, dof) float
+    chain : (parent (dof,) int, rot0 (dof, 3, 3), t0 (dof, 3), axis (dof, 3), revolute (dof,))
+
+    Returns
+    -------
+    rotations (k, dof, 3, 3), translations (k, dof, 3)
+    """
+    k, dof = q.shape
+    rot = np.empty((k, dof, 3, 3))
+    trans = np.empty((k, dof, 3))
+    args = [np.require(a, requirements=["C", "W"]) for a in (q, *chain)]
+    _kernel("frames")(*args, rot, trans)
+    return rot, trans
 
 
 def descend(

@@ -1,4 +1,5 @@
-"""Forward and inverse kinematics of a :class:`~planner.hands.model.Hand`, numpy only.
+"""Forward and inverse kinematics of a :class:`~planner.hands.model.Hand`: numpy, with the
+loops compiled by numba (:mod:`planner.hands._ik_kernel`); no Pinocchio.
 
 Forward kinematics is vectorised over ``k`` configurations: every link's pose at once. Inverse
 kinematics places one finger's fingertip centre (position only: the tip is a sphere, so the
@@ -21,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from planner._types import BoolArray, FloatArray, IntArray, Points, readonly
 from planner.errors import InputError
-from planner.hands._ik_kernel import descend
+from planner.hands._ik_kernel import descend, frames
 from planner.hands.model import Finger, Hand
 
 IK_TOLERANCE = 1e-4
@@ -147,18 +148,14 @@ def joint_frames(hand: Hand, q: object) -> tuple[FloatArray, FloatArray]:
     translations : (k, dof, 3) float, metres
     """
     qs = _configurations(hand, q)
-    k = len(qs)
-    rot = np.empty((k, hand.dof, 3, 3))
-    trans = np.empty((k, hand.dof, 3))
-    for i, joint in enumerate(hand.joints):
-        r, t = _motion(hand, i, qs[:, i])
-        if joint.parent < 0:
-            rot[:, i], trans[:, i] = r, t
-        else:
-            pr, pt = rot[:, joint.parent], trans[:, joint.parent]
-            rot[:, i] = pr @ r
-            trans[:, i] = _apply(pr, t if joint.kind == "prismatic" else t[0]) + pt
-    return rot, trans
+    arrays = (
+        np.array([j.parent for j in hand.joints], dtype=np.intp),
+        np.array([j.placement[:3, :3] for j in hand.joints]).reshape(-1, 3, 3),
+        np.array([j.placement[:3, 3] for j in hand.joints]).reshape(-1, 3),
+        np.array([j.axis for j in hand.joints]).reshape(-1, 3),
+        np.array([j.kind == "revolute" for j in hand.joints], dtype=bool),
+    )
+    return frames(qs, arrays)
 
 
 def forward_kinematics(hand: Hand, q: object, wrist: Wrist | None = None) -> FloatArray:
