@@ -437,36 +437,7 @@ def plan(
     DegenerateContactsError
         The fixed contacts' wrenches have rank < 6 (field ``contacts``).
     """
-    if hand is not None:
-        return _hand_plan(
-            mesh,
-            contacts,
-            hand,
-            finger,
-            dict(
-                friction=friction,
-                cone_edges=cone_edges,
-                method=method,
-                bases=bases,
-                selection=selection,
-                candidates=candidates,
-                samples=samples,
-                seed=seed,
-                obstacles=cast(tuple[Plane | Box, ...], obstacles),
-                top_k=top_k,
-                rank_by=rank_by,
-                snap_tolerance=snap_tolerance,
-                friction_model=friction_model,
-                torsional_friction=torsional_friction,
-            ),
-            (threads, progress, tol),
-        )
-    if isinstance(finger, str):
-        raise InputError("finger", f"a finger's name needs a hand (hand=...); got {finger!r}")
-    if contacts is None:
-        raise InputError("contacts", "expected the n-1 fixed contacts (or a hand=...)")
-    params = PlanParams(
-        contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
+    options: dict[str, Any] = dict(
         friction=friction,
         cone_edges=cone_edges,
         method=method,
@@ -475,7 +446,6 @@ def plan(
         candidates=candidates,
         samples=samples,
         seed=seed,
-        finger=finger,
         obstacles=cast(tuple[Plane | Box, ...], obstacles),  # checked as given
         top_k=top_k,
         rank_by=rank_by,
@@ -483,6 +453,14 @@ def plan(
         friction_model=friction_model,
         torsional_friction=torsional_friction,
     )
+    if hand is not None:
+        return _hand_plan(mesh, contacts, hand, finger, options, (threads, progress, tol))
+    if isinstance(finger, str):
+        raise InputError("finger", f"a finger's name needs a hand (hand=...); got {finger!r}")
+    if contacts is None:
+        raise InputError("contacts", "expected the n-1 fixed contacts (or a hand=...)")
+    contacts = cast(tuple[Contact, ...], contacts)  # snapped as given
+    params = PlanParams(contacts=contacts, finger=finger, **options)
     return run_plan(mesh, params, threads=threads, progress=progress, tol=tol)
 
 
@@ -824,22 +802,11 @@ def _ranking_stage(
     return pool[chosen], eps, eps_up, n_hulls
 
 
-def _details_stage(
-    fc: NthFingerResult,
-    cand: _Candidates,
-    col: _Collisions,
-    margin: FloatArray,
-    top: IntArray,
-    eps: FloatArray,
-    eps_up: FloatArray | None,
-    tol: Tolerances,
-    joints: Mapping[int, Mapping[str, float]] | None = None,
-) -> list[Grasp]:
-    """The ranked grasps: min friction, robustness (distance to the nearest tested
-    non-feasible candidate, metres) and the certificate of each."""
-    ids, pts, nrm, t_idx = cand.ids, cand.pts, cand.nrm, cand.t_idx
-    # position of each top candidate among the tested ones (the engine's arrays)
-    where = np.searchsorted(t_idx, top)
+def _min_frictions(
+    fc: NthFingerResult, pts: FloatArray, nrm: FloatArray, top: IntArray, tol: Tolerances
+) -> FloatArray:
+    """(len(top),) the smallest friction at which each ranked candidate completes force
+    closure, under the request's friction law."""
     gamma = fc.torsional_friction
     if fc.friction_model == "coulomb" and len(top):
         assert fc.fixed_points is not None and fc.fixed_normals is not None
@@ -879,12 +846,32 @@ def _details_stage(
         )
     else:
         mf = np.zeros(len(top))
+    return np.asarray(mf, dtype=np.float64)
+
+
+def _details_stage(
+    fc: NthFingerResult,
+    cand: _Candidates,
+    col: _Collisions,
+    margin: FloatArray,
+    top: IntArray,
+    eps: FloatArray,
+    eps_up: FloatArray | None,
+    tol: Tolerances,
+    joints: Mapping[int, Mapping[str, float]] | None = None,
+) -> list[Grasp]:
+    """The ranked grasps: min friction, robustness (distance to the nearest tested
+    non-feasible candidate, metres) and the certificate of each."""
+    ids, pts, nrm, t_idx = cand.ids, cand.pts, cand.nrm, cand.t_idx
+    # position of each top candidate among the tested ones (the engine's arrays)
+    where = np.searchsorted(t_idx, top)
+    mf = _min_frictions(fc, pts, nrm, top, tol)
     bad = t_idx[~fc.feasible]
     if len(bad) and len(top):
         robust = cKDTree(pts[bad]).query(pts[top], k=1)[0]
     else:
         robust = np.full(len(top), np.inf)
-    checked = col.checked
+    checked, joints = col.checked, joints or {}
     return [
         Grasp(
             rank=r + 1,
@@ -903,7 +890,7 @@ def _details_stage(
             epsilon_upper=None
             if eps_up is None
             else (max(float(eps_up[r]), 0.0) if math.isfinite(eps_up[r]) else math.nan),
-            joints=None if not joints else MappingProxyType(dict(joints[int(i)])),
+            joints=MappingProxyType(dict(joints[int(i)])) if joints else None,
         )
         for r, (i, w) in enumerate(zip(top, where, strict=True))
     ]
@@ -925,6 +912,8 @@ def run_plan(
     placed fingertips are the fixed contacts (``plan(..., hand=...)``)."""
     if not isinstance(params, PlanParams):
         raise InputError("params", f"expected a planner.PlanParams; got {type(params).__name__}")
+    if (hand is None) != (hand_finger is None):
+        raise InputError("hand_finger", "expected the n-th finger's name with a hand, only then")
     clock = Stopwatch(progress)
     info = as_mesh_info(mesh)
     clock.stage("mesh")
@@ -933,10 +922,8 @@ def run_plan(
         p.candidates, p.samples, p.top_k, p.rank_by, p.seed, threads, p.finger, p.obstacles
     )
     warnings = list(info.warnings)
-    given: Any = p.contacts
-    if hand is not None:
-        assert hand_finger is not None
-        given = hand_contacts(info, hand, hand_finger, p.snap_tolerance)
+    nth = str(hand_finger)
+    given = p.contacts if hand is None else hand_contacts(info, hand, nth, p.snap_tolerance)
     fixed = _snap_stage(info, given, p.snap_tolerance, warnings)
     fp = np.array([c.position for c in fixed])
     fn = np.array([c.normal for c in fixed])
@@ -947,14 +934,11 @@ def run_plan(
     fc, closure = _closure_stage(info, fp, fn, cand, p.contact, engine, req.seed, tol)
     warnings += closure.warnings
     clock.stage("force_closure")
-    joints: dict[int, dict[str, float]] = {}
+    feasible, joints = closure.feasible_mask, dict[int, dict[str, float]]()
     if hand is None:
-        col = _collision_stage(info.mesh, fp, fn, cand, closure.feasible_mask, req, warnings)
+        col = _collision_stage(info.mesh, fp, fn, cand, feasible, req, warnings)
     else:
-        assert hand_finger is not None
-        col, joints = _hand_stage(
-            info, cand, closure.feasible_mask, hand, hand_finger, req, warnings
-        )
+        col, joints = _hand_stage(info, cand, feasible, hand, nth, req, warnings)
     clock.stage("collisions")
     top, eps, eps_up, n_hulls = _ranking_stage(
         fp, fn, fc, cand, col, closure.margin, req, warnings, tol

@@ -100,16 +100,18 @@ def test_a_table_through_the_palm_leaves_nothing(pose, mesh) -> None:  # type: i
     assert any("collides" in w for w in r.warnings)
 
 
-def test_a_rigid_motion_of_object_and_wrist_changes_nothing(result, pose, mesh) -> None:  # type: ignore[no-untyped-def]
+def test_a_rigid_motion_of_object_and_wrist_changes_nothing(pose, mesh) -> None:  # type: ignore[no-untyped-def]
+    """Under Coulomb's law (the linearised cones turn with the frame, not with the object):
+    the same candidates are force closure, reached and free, with the same joints."""
+    options = {**OPTIONS, "friction_model": "coulomb", "rank_by": "margin"}
+    before = plan(mesh, hand=pose, finger=DEMO_HAND_FREE, obstacles=[TABLE], **options)
     rng = np.random.default_rng(7)
     quat = rng.normal(size=4)
-    quat /= np.linalg.norm(quat)
-    motion = trimesh.transformations.quaternion_matrix(quat)
+    motion = trimesh.transformations.quaternion_matrix(quat / np.linalg.norm(quat))
     motion[:3, 3] = [0.3, -0.1, 0.2]
     moved = mesh.copy()
     moved.apply_transform(motion)
-    wrist = np.eye(4)
-    wrist[:3, :3] = trimesh.transformations.quaternion_matrix(DEMO_HAND_WRIST[1])[:3, :3]
+    wrist = trimesh.transformations.quaternion_matrix(DEMO_HAND_WRIST[1])
     wrist[:3, 3] = DEMO_HAND_WRIST[0]
     new = motion @ wrist
     new_pose = HandPose(
@@ -121,12 +123,16 @@ def test_a_rigid_motion_of_object_and_wrist_changes_nothing(result, pose, mesh) 
         point=tuple(motion[:3, :3] @ np.array(TABLE.point) + motion[:3, 3]),
         normal=tuple(motion[:3, :3] @ np.array(TABLE.normal)),
     )
-    r = plan(moved, hand=new_pose, finger=DEMO_HAND_FREE, obstacles=[table], **OPTIONS)
-    assert [g.candidate for g in r.grasps] == [g.candidate for g in result.grasps]
-    for a, b in zip(r.grasps, result.grasps, strict=True):
-        assert math.isclose(a.epsilon, b.epsilon, rel_tol=1e-6, abs_tol=1e-9)
-        assert a.joints is not None and b.joints is not None
-        assert np.allclose(list(a.joints.values()), list(b.joints.values()), atol=1e-3)
+    after = plan(moved, hand=new_pose, finger=DEMO_HAND_FREE, obstacles=[table], **options)
+    assert np.array_equal(after.feasible_mask, before.feasible_mask)
+    assert np.array_equal(after.collision_free, before.collision_free)
+    assert before.grasps and {g.candidate for g in after.grasps} == {
+        g.candidate for g in before.grasps
+    }
+    joints = {g.candidate: g.joints for g in before.grasps}
+    for g in after.grasps:
+        assert g.joints is not None and joints[g.candidate] is not None
+        assert np.allclose(list(g.joints.values()), list(joints[g.candidate].values()), atol=1e-3)
 
 
 def test_a_fingertip_off_the_surface_names_its_finger(pose, mesh) -> None:  # type: ignore[no-untyped-def]
