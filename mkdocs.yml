@@ -69,6 +69,7 @@ nav:
       - Conventions: library/conventions.md
       - How it works: library/how-it-works.md
       - Whole-hand collisions: library/hand-collisions.md
+      - Planning with a hand: library/hand-plan.md
   - Synthesis: synthesis.md
   - Command line: cli.md
   - REST service:

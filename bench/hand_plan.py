@@ -1,0 +1,68 @@
+"""The hand-aware plan beside the fingertip plan on the same fixed contacts (issue 23).
+
+On the demo (``torus1225``, the demo hand at ``DEMO_HAND_WRIST`` / ``DEMO_HAND_JOINTS``, a
+table under the torus, the thumb planned): how many force-closure candidates the finger
+reaches and takes without a collision, and the median wall time of ``plan(hand=...)`` beside
+``plan`` on the hand's fixed contacts without a finger model, warm, in one run.
+
+    python bench/hand_plan.py [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from planner import (
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
+    HandPose,
+    Plane,
+    demo_hand,
+    plan,
+    torus1225,
+)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--runs", type=int, default=5)
+    args = parser.parse_args()
+    pose = HandPose(demo_hand(), DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
+    mesh = torus1225()
+    table = Plane((0.0, 0.0, -0.02), (0.0, 0.0, 1.0))
+    hand = plan(mesh, hand=pose, finger=DEMO_HAND_FREE, obstacles=[table])  # warm
+    contacts = np.array([np.r_[c.position, c.normal] for c in hand.fixed_contacts])
+    plan(mesh, contacts, obstacles=[table])
+    with_hand, fingertips, stage = [], [], []
+    for _ in range(args.runs):
+        t = time.perf_counter()
+        hand = plan(mesh, hand=pose, finger=DEMO_HAND_FREE, obstacles=[table])
+        with_hand.append(time.perf_counter() - t)
+        stage.append(hand.timings_ms["collisions"] / 1e3)
+        t = time.perf_counter()
+        plan(mesh, contacts, obstacles=[table])
+        fingertips.append(time.perf_counter() - t)
+    reached = next(
+        (int(w.split(" reaches ")[1].split(" of ")[0]) for w in hand.warnings if " reaches " in w),
+        hand.feasible_count,
+    )
+    rows = [
+        ("force-closure candidates", f"{hand.feasible_count}"),
+        (f"reached by {DEMO_HAND_FREE!r}", f"{reached}"),
+        ("reached and collision free", f"{hand.collision_free_count}"),
+        ("plan(hand=...) median s", f"{np.median(with_hand):.3f}"),
+        ("  of which reach + collisions s", f"{np.median(stage):.3f}"),
+        ("plan(contacts) median s", f"{np.median(fingertips):.3f}"),
+        ("ratio", f"{np.median(with_hand) / np.median(fingertips):.2f}x"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    for name, value in rows:
+        print(f"{name:<{width}}  {value}")
+
+
+if __name__ == "__main__":
+    main()
