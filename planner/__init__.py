@@ -36,6 +36,7 @@ from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluati
 from planner.pipeline.params import DEFAULTS as PLAN_DEFAULTS
 from planner.pipeline.params import FINGER_DEFAULTS, EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
+from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
 from planner.synthesis import (
     SYNTHESIS_DEFAULTS,
     SearchTuning,
@@ -53,6 +54,7 @@ __all__ = [
     "FINGER_DEFAULTS",
     "PLAN_DEFAULTS",
     "SYNTHESIS_DEFAULTS",
+    "SYNTHESIS_ENDINGS",
     "Box",
     "Certificate",
     "CertificateCheck",

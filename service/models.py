@@ -19,6 +19,7 @@ from planner import (
     DEMO_FINGER,
     FINGER_DEFAULTS,
     PLAN_DEFAULTS,
+    SYNTHESIS_ENDINGS,
     Box,
     Contact,
     EvaluationParams,
@@ -831,6 +832,11 @@ class GraspsResponse(BaseModel):
     strategy: Literal["guided", "random"]
     exact_queries: int = Field(description="n-th finger queries the search made")
     epsilon_hulls: int = Field(description="6D hulls the search's epsilons computed")
+    ended_by: Literal[SYNTHESIS_ENDINGS] = Field(  # type: ignore[valid-type]
+        description="what ended the search: the planned attempts, `count` grasps held after "
+        "going on, the time budget, no start left (`exhausted`), no fingers clear of each "
+        "other (`crowded`), too few candidates (`no_candidates`)"
+    )
     timings_ms: dict[str, float]
     warnings: list[str]
 

@@ -231,6 +231,7 @@ class SynthesisResult:
             "strategy": self.strategy,
             "exact_queries": int(self.exact_queries),
             "epsilon_hulls": int(self.epsilon_hulls),
+            "ended_by": self.ended_by,
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
@@ -272,6 +273,7 @@ class SynthesisResult:
             torsional_friction=float(doc["torsional_friction"]),
             exact_queries=int(doc["exact_queries"]),
             epsilon_hulls=int(doc["epsilon_hulls"]),
+            ended_by=str(doc["ended_by"]),
             from_json=True,
         )
 

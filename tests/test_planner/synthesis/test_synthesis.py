@@ -293,9 +293,11 @@ def test_the_json_document(results: dict[str, SynthesisResult]) -> None:
         "strategy",
         "exact_queries",
         "epsilon_hulls",
+        "ended_by",
         "timings_ms",
         "warnings",
     }
+    assert doc["ended_by"] == results["torus-4-guided"].ended_by
     g = doc["grasps"][0]
     assert set(g) == {
         "rank",

@@ -195,6 +195,7 @@ def test_an_impossible_table_is_200_with_no_grasp_and_a_warning(client: TestClie
     assert r.status_code == 200, r.text
     assert r.json()["grasps"] == []
     assert any("clear of the obstacles" in w for w in r.json()["warnings"])
+    assert r.json()["ended_by"] == "no_candidates"  # why, for a program as for a person
 
 
 def test_the_budget_is_capped_to_fit_the_request_deadline() -> None:
