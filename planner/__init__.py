@@ -60,6 +60,7 @@ from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluati
 from planner.pipeline.params import DEFAULTS as PLAN_DEFAULTS
 from planner.pipeline.params import FINGER_DEFAULTS, EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
+from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
 from planner.synthesis import (
     SYNTHESIS_DEFAULTS,
     SearchTuning,
@@ -83,6 +84,7 @@ __all__ = [
     "IK_TOLERANCE",
     "PLAN_DEFAULTS",
     "SYNTHESIS_DEFAULTS",
+    "SYNTHESIS_ENDINGS",
     "Box",
     "Certificate",
     "CertificateCheck",
