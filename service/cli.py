@@ -29,6 +29,8 @@ from planner import (
     SYNTHESIS_DEFAULTS,
     Contact,
     FingerModel,
+    Hand,
+    HandPose,
     InputError,
     MeshInfo,
     Plane,
@@ -39,6 +41,7 @@ from planner import (
     SynthesisResult,
     export_heatmap,
     heatmap_document,
+    load_hand,
     load_mesh,
     mesh_from_arrays,
     run_plan,
@@ -47,7 +50,7 @@ from planner import (
 )
 
 #: options whose value may start with a minus sign (a coordinate)
-_VALUE_OPTIONS = ("--contact", "--table")
+_VALUE_OPTIONS = ("--contact", "--table", "--wrist")
 
 
 def _join_values(argv: Sequence[str]) -> list[str]:
@@ -86,6 +89,33 @@ def _contact(text: str) -> Contact:
     if not all(np.isfinite(values)):
         raise argparse.ArgumentTypeError(f"expected finite numbers; got {text!r}")
     return Contact(position=values[:3], normal=values[3:] if len(values) == 6 else None)
+
+
+def _wrist(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    try:
+        values = [float(p) for p in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 7 or not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(
+            f"expected X,Y,Z,QW,QX,QY,QZ (metres; a quaternion w x y z); got {text!r}"
+        )
+    return tuple(values[:3]), tuple(values[3:])
+
+
+def _joint_values(text: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        name, eq, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            eq = ""
+        if not eq or not name.strip():
+            raise argparse.ArgumentTypeError(
+                f"expected NAME=VALUE[,NAME=VALUE...] (radians); got {item!r}"
+            )
+    return out
 
 
 def _progress(quiet: bool) -> Any:
@@ -144,6 +174,8 @@ def _print_table(result: PlanResult, name: str) -> None:
             f"{g.rank:>4} {g.candidate:>7} {x:8.4f} {y:8.4f} {z:8.4f} {g.epsilon:8.5f} "
             f"{g.margin:8.5f} {g.min_friction:7.4f} {robust:>9} {clear:>8}"
         )
+        if g.joints is not None:
+            print("     joints " + ", ".join(f"{k}={v:.4f}" for k, v in g.joints.items()))
 
 
 #: where ``--viewer`` and ``--open`` look without a URL (``make run``'s address)
@@ -277,6 +309,10 @@ CLI_FIELDS: dict[str, tuple[str, ...]] = {
 
 def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name: str) -> int:
     result = run_plan(mesh, params_from_args(args, contacts), progress=_progress(args.quiet))
+    return _output(args, mesh, result, name)
+
+
+def _output(args: argparse.Namespace, mesh: MeshInfo, result: PlanResult, name: str) -> int:
     if args.export:
         path = export_heatmap(args.export, mesh, result)
         print(f"[plan] heatmap written to {path}", file=sys.stderr)
@@ -289,8 +325,36 @@ def _run(args: argparse.Namespace, mesh: MeshInfo, contacts: list[Contact], name
     return 0
 
 
+def _hand_pose(args: argparse.Namespace) -> HandPose:
+    """The hand of ``--hand``, ``--wrist``, ``--joints`` and ``--touching``."""
+    if args.contact:
+        raise InputError("contact", "with --hand the placed fingertips are the fixed contacts")
+    hand = load_hand(args.hand)
+    if args.finger is None:
+        raise InputError("finger", f"expected --finger NAME with --hand: {list(hand.finger_names)}")
+    if args.wrist is None:
+        raise InputError("wrist", "expected --wrist X,Y,Z,QW,QX,QY,QZ with --hand")
+    joints = {k: v for group in args.joints for k, v in group.items()}
+    touching = None if args.touching is None else tuple(args.touching.split(","))
+    return HandPose(hand, args.wrist, joints, touching=touching)
+
+
+def _hand_plan(args: argparse.Namespace, mesh: MeshInfo) -> int:
+    if args.viewer is not None:
+        raise InputError("viewer", "the viewer does not show a hand yet: drop --viewer")
+    pose = _hand_pose(args)
+    params = params_from_args(args, [])
+    progress = _progress(args.quiet)
+    result = run_plan(mesh, params, hand=pose, hand_finger=args.finger, progress=progress)
+    return _output(args, mesh, result, str(args.mesh))
+
+
 def _plan(args: argparse.Namespace) -> int:
     mesh = load_mesh(args.mesh, units=args.units)
+    if args.hand is not None:
+        return _hand_plan(args, mesh)
+    if args.finger is not None:
+        raise InputError("finger", "--finger names a finger of --hand; give --hand too")
     try:
         if len(args.contact) < 3:
             raise InputError(
@@ -538,6 +602,62 @@ def _synthesize_parser(sub: Any) -> None:
     g.set_defaults(func=_synthesize)
 
 
+def _hand_options(p: argparse.ArgumentParser) -> None:
+    """``plan --hand``: the hand's own n-th finger (docs/library/hand-plan.md)."""
+    p.add_argument("--hand", metavar="MODEL", help="a URDF or MJCF hand: plan its --finger")
+    p.add_argument(
+        "--wrist",
+        type=_wrist,
+        metavar="X,Y,Z,QW,QX,QY,QZ",
+        help="the hand's root frame in the object frame (metres, quaternion w x y z)",
+    )
+    p.add_argument(
+        "--joints",
+        type=_joint_values,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE,...",
+        help="joint values of the placed fingers, radians (others at 0 or their nearer limit)",
+    )
+    p.add_argument("--finger", metavar="NAME", help="the hand's finger to plan (see: hand MODEL)")
+    p.add_argument(
+        "--touching",
+        metavar="NAME,...",
+        help="the fingers placed on the object (default: every finger but --finger)",
+    )
+
+
+def _hand(args: argparse.Namespace) -> int:
+    """``grasp-planner hand MODEL``: its fingers (joints, fingertip) and joints (limits)."""
+    hand: Hand = load_hand(args.model)
+    doc = {
+        "name": hand.name,
+        "palm": hand.palm,
+        "fingers": [
+            {
+                "name": f.name,
+                "joints": list(f.joints),
+                "tip": {"link": f.tip.link, "offset": list(f.tip.offset), "radius": f.tip.radius},
+            }
+            for f in hand.fingers
+        ],
+        "joints": [
+            {"name": j.name, "kind": j.kind, "lower": j.lower, "upper": j.upper}
+            for j in hand.joints
+        ],
+    }
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+        return 0
+    print(f"{hand.name}: {len(hand.fingers)} fingers from {hand.palm!r}, {hand.dof} joints")
+    for f in hand.fingers:
+        tip = f.tip
+        print(f"  finger {f.name}: {', '.join(f.joints)}; tip on {tip.link}, r {tip.radius:g} m")
+    for j in hand.joints:
+        print(f"  joint {j.name}: {j.kind} [{j.lower:.4f}, {j.upper:.4f}]")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="grasp-planner", description="Force-closure planning of the n-th finger."
@@ -554,8 +674,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="a fixed fingertip (metres, object frame), at least 3",
     )
     p.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
+    _hand_options(p)
     _common(p)
     p.set_defaults(func=_plan)
+    h = sub.add_parser("hand", help="list a hand model's fingers and joints (URDF or MJCF)")
+    h.add_argument("model", help="a URDF or MJCF file")
+    h.add_argument("--json", action="store_true", help="print them as JSON")
+    h.set_defaults(func=_hand)
     d = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
     _common(d)
     d.set_defaults(func=_demo)

@@ -77,6 +77,10 @@ NON_DEFAULT: dict[str, Any] = {
 #: what the faces hold beside the request (output and execution options)
 REST_EXTRA = {"mesh", "return_feasible", "return_heatmap"}
 CLI_EXTRA = {"mesh", "units", "json", "feasible", "export", "quiet", "heatmap", "viewer", "open"}
+#: a hand is an input beside the request's options, as the contacts are (it replaces them):
+#: plan()'s ``hand`` and the command line's hand group (docs/library/hand-plan.md)
+PLAN_INPUTS = {"hand"}
+CLI_HAND = {"hand", "wrist", "joints", "finger", "touching"}
 
 
 def test_every_field_has_a_non_default_value() -> None:
@@ -88,7 +92,7 @@ def test_every_field_has_a_non_default_value() -> None:
 
 def test_plan_takes_exactly_the_fields_with_the_same_defaults() -> None:
     sig = inspect.signature(plan).parameters
-    assert set(sig) - {"mesh", "threads", "progress", "tol"} == FIELDS
+    assert set(sig) - {"mesh", "threads", "progress", "tol"} == FIELDS | PLAN_INPUTS
     for name in FIELDS - {"contacts"}:
         assert sig[name].default == DEFAULTS[name] or (
             name == "obstacles" and tuple(sig[name].default) == DEFAULTS[name]
@@ -121,6 +125,7 @@ def test_the_command_line_maps_every_field(command: str) -> None:
     mapped = {d for dests in CLI_FIELDS.values() for d in dests}
     # demo has no mesh file and its own contacts
     extra = CLI_EXTRA - ({"mesh", "units"} if command == "demo" else set())
+    extra |= CLI_HAND if command == "plan" else set()
     assert _dests(build_parser(), command) | {"contact"} == mapped | extra
 
 

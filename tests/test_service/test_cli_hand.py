@@ -1,0 +1,133 @@
+"""``grasp-planner hand MODEL`` and ``grasp-planner plan MESH --hand MODEL ...``: the command
+line gives the library's answer (docs/library/hand-plan.md) and names what is wrong."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from planner import (
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
+    HandPose,
+    demo_hand,
+    load_mesh,
+    plan,
+    torus1225,
+)
+from planner.hands import demo_hand_path
+from service.cli import main
+
+
+@pytest.fixture(scope="module")
+def torus_stl(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("hand") / "torus.stl"
+    torus1225().export(path)
+    return path
+
+
+def _wrist() -> str:
+    position, quaternion = DEMO_HAND_WRIST
+    return ",".join(repr(float(v)) for v in (*position, *quaternion))
+
+
+def _joints() -> str:
+    return ",".join(f"{k}={v!r}" for k, v in DEMO_HAND_JOINTS.items())
+
+
+def _hand_args(torus_stl: Path) -> list[str]:
+    return [
+        "plan",
+        str(torus_stl),
+        "--hand",
+        str(demo_hand_path()),
+        "--wrist",
+        _wrist(),
+        "--joints",
+        _joints(),
+        "--finger",
+        DEMO_HAND_FREE,
+        "--table",
+        "-0.02",
+        "--quiet",
+    ]
+
+
+def _without(argv: list[str], option: str) -> list[str]:
+    i = argv.index(option)
+    return argv[:i] + argv[i + 2 :]
+
+
+def test_hand_lists_the_fingers_and_joints(capsys: Any) -> None:
+    assert main(["hand", str(demo_hand_path()), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    hand = demo_hand()
+    assert [f["name"] for f in doc["fingers"]] == list(hand.finger_names)
+    assert [j["name"] for j in doc["joints"]] == list(hand.joint_names)
+    assert all(j["lower"] <= j["upper"] for j in doc["joints"])
+    assert main(["hand", str(demo_hand_path())]) == 0
+    text = capsys.readouterr().out
+    assert f"{len(hand.fingers)} fingers" in text and "joint ff_0: revolute" in text
+
+
+def test_plan_with_a_hand_is_the_library_s_document(torus_stl: Path, capsys: Any) -> None:
+    assert main([*_hand_args(torus_stl), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    from planner import Plane
+
+    pose = HandPose(demo_hand(), DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
+    table = Plane([0.0, 0.0, -0.02], [0.0, 0.0, 1.0])
+    ref = plan(load_mesh(torus_stl), hand=pose, finger=DEMO_HAND_FREE, obstacles=[table])
+    expected = ref.to_dict()
+    assert doc["grasps"] == expected["grasps"] and doc["grasps"]
+    assert all(
+        set(g["joints"]) == set(demo_hand().finger(DEMO_HAND_FREE).joints) for g in doc["grasps"]
+    )
+
+
+def test_the_table_shows_each_grasp_s_joints(torus_stl: Path, capsys: Any) -> None:
+    assert main(_hand_args(torus_stl)) == 0
+    out = capsys.readouterr().out
+    assert "     joints th_0=" in out
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (lambda a: [*a, "--contact", "0.07,0,0"], "contact"),
+        (
+            lambda a: [x for i, x in enumerate(a) if x != "--finger" and a[i - 1] != "--finger"],
+            "finger",
+        ),
+        (lambda a: [*a[:-1], "--finger", "pinky", "--quiet"], "finger"),
+        (
+            lambda a: [x for i, x in enumerate(a) if x != "--wrist" and a[i - 1] != "--wrist"],
+            "wrist",
+        ),
+        (lambda a: [*a, "--joints", "th_9=0.1"], "joints"),
+        (lambda a: [*a, "--joints", "ff_0=3.0"], "joints.ff_0"),
+        (lambda a: [*a, "--viewer"], "viewer"),
+    ],
+)
+def test_bad_hand_options_name_their_field(
+    torus_stl: Path, capsys: Any, change: Any, field: str
+) -> None:
+    assert main(change(_hand_args(torus_stl))) == 2
+    assert f"error: {field}:" in capsys.readouterr().err
+
+
+def test_a_finger_name_without_a_hand(torus_stl: Path, capsys: Any) -> None:
+    assert main(["plan", str(torus_stl), "--finger", "th", "--contact", "0,0,0"]) == 2
+    assert "error: finger:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", ["1,2,3", "a,b,c,d,e,f,g", "0,0,0,nan,0,0,1"])
+def test_a_malformed_wrist_is_an_argparse_error(torus_stl: Path, capsys: Any, bad: str) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["plan", str(torus_stl), "--hand", "h.urdf", "--wrist", bad])
+    assert info.value.code == 2
+    assert "X,Y,Z,QW,QX,QY,QZ" in capsys.readouterr().err
