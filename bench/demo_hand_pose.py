@@ -40,6 +40,11 @@ def torus_normals(index: np.ndarray) -> np.ndarray:
 def random_rotations(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
     quat = rng.normal(size=(n, 4))
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return quat, rotation_matrices(quat)
+
+
+def rotation_matrices(quat: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations of unit quaternions (n, 4) w x y z."""
     w, x, y, z = quat.T
     rot = np.stack(
         [
@@ -49,7 +54,7 @@ def random_rotations(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.n
         ],
         1,
     )
-    return quat, rot
+    return rot
 
 
 def _samples(hand: Hand, link_index: int, skip_tip: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -146,10 +151,21 @@ def main() -> None:
             best = (float(m[k]), (chosen, quat[where[k]], pos[where[k]], q[where[k]]))
     assert best[1] is not None, "no pose found"
     chosen, qw, p, q = best[1]
+    # the fingertips onto the contacts to 0.1 micrometre (the search used IK_TOLERANCE)
+    p, qw = np.round(p, 6), np.round(qw, 6)  # the constants as printed
+    qw = qw / np.linalg.norm(qw)
+    wrist = (tuple(float(x) for x in p), tuple(float(x) for x in qw))
+    for finger, centre in zip(chosen, centres, strict=True):
+        res = solve_ik(hand, finger, [centre], base=q, wrist=wrist, tolerance=1e-7)
+        assert res.converged[0], finger
+        cols = [hand.joint_index(j) for j in hand.finger(finger).joints]
+        q[cols] = res.q[0, cols]
+    refined = margins(hand, q[None], rotation_matrices(qw[None]), p[None], chosen)
+    best = (float(refined[0]), best[1])
     print(f"\nplaced fingers (contacts {DEMO_CONTACT_VERTICES}): {chosen}")
     print(f"DEMO_HAND_WRIST = ({tuple(round(float(x), 6) for x in p)},")
     print(f"    {tuple(round(float(x), 6) for x in qw)})")
-    joints = {n: round(float(v), 6) for n, v in zip(hand.joint_names, q, strict=True)}
+    joints = {n: round(float(v), 9) for n, v in zip(hand.joint_names, q, strict=True)}
     print(f"DEMO_HAND_JOINTS = {joints}")
     print(f"clearance {best[0] * 1000:.2f} mm")
 

@@ -78,21 +78,22 @@ DEMO_HAND_WRIST = (
 position (metres) and quaternion (w x y z) in the object frame. Found by
 ``python bench/demo_hand_pose.py`` with the planner's IK: of 20,000 seeded wrist samples and
 every assignment of three fingers to the demo contacts, the pose whose other parts stay
-farthest (9.97 mm) from the torus, the table under it and each other."""
+farthest (9.97 mm) from the torus, the table under it and each other; the fingertips then
+refined onto the contacts to 0.1 micrometre."""
 
 DEMO_HAND_JOINTS = {
-    "ff_0": -0.0328,
-    "ff_1": 0.451174,
-    "ff_2": 1.533779,
-    "ff_3": 1.298371,
-    "mf_0": -0.056535,
-    "mf_1": -0.2,
-    "mf_2": 1.076038,
-    "mf_3": 1.289146,
-    "rf_0": -0.308877,
-    "rf_1": -0.172058,
-    "rf_2": 1.650436,
-    "rf_3": 0.42473,
+    "ff_0": -0.03278379,
+    "ff_1": 0.451165189,
+    "ff_2": 1.53376709,
+    "ff_3": 1.298368034,
+    "mf_0": -0.05653416,
+    "mf_1": -0.039159002,
+    "mf_2": 0.765657197,
+    "mf_3": 1.67093798,
+    "rf_0": -0.308873636,
+    "rf_1": -0.172047828,
+    "rf_2": 1.650422882,
+    "rf_3": 0.424721938,
     "th_0": 0.0,
     "th_1": 0.0,
     "th_2": 0.0,

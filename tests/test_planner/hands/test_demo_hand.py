@@ -20,8 +20,8 @@ from planner import (
 )
 
 MAJOR, MINOR = 0.05, 0.02  # torus1225's radii
-#: a placed fingertip sphere's distance from the surface (IK tolerance and rounding inside)
-TOUCH = 2e-4
+#: a placed fingertip sphere's distance from the surface (refined to 0.1 um, then rounded)
+TOUCH = 1e-6
 
 
 def _torus_distance(points: np.ndarray) -> np.ndarray:
