@@ -3,7 +3,9 @@ configurations (the planner's numpy code, vectorised), beside Pinocchio's own fo
 kinematics called once per configuration.
 
 Targets are fingertip centres of seeded random configurations within the limits (so every one
-is reachable and the rate placed is the IK's completeness). Times are medians of ``--runs``.
+is reachable and the rate placed is the IK's completeness), and, for the thumb, points uniform
+in a box of 30 x 30 x 30 cm around the hand (most out of reach: what a plan's candidates on an
+object are). Times are medians of ``--runs``.
 
     python bench/hand_ik.py [--targets 10000] [--runs 5] [--json PATH]
 """
@@ -77,6 +79,14 @@ def main(argv: list[str]) -> None:
                 "placed": round(float(result.converged.mean()), 5),
             }
         )
+    # the planner's case: candidates on an object, most out of the finger's reach
+    box = rng.uniform([-0.1, -0.15, 0.0], [0.2, 0.15, 0.3], (args.targets, 3))
+    result = solve_ik(hand, "th", box)
+    ms = _median_ms(lambda: solve_ik(hand, "th", box), args.runs)
+    placed = round(float(result.converged.mean()), 5)
+    rows.append(
+        {"stage": "IK th, box", "count": args.targets, "ms": round(ms, 2), "placed": placed}
+    )
     fk_ms = _median_ms(lambda: forward_kinematics(hand, q), args.runs)
     rows.append({"stage": "FK all links", "count": args.targets, "ms": round(fk_ms, 2)})
     pin_ms = _median_ms(_pinocchio_fk(q), args.runs)
@@ -89,7 +99,7 @@ def main(argv: list[str]) -> None:
     for row in rows:
         placed = f"{row['placed']:.2%}" if "placed" in row else ""
         print(f"{row['stage']:<20} {row['count']:>7} {row['ms']:>9.2f} {placed:>8}")
-    worst = max(r["ms"] for r in rows if r["stage"].startswith("IK"))
+    worst = max(r["ms"] for r in rows if r["stage"].startswith("IK") and "box" not in r["stage"])
     print_targets(
         [
             (

@@ -27,6 +27,11 @@ logger = logging.getLogger(__name__)
 
 _COMPILED: dict[str, Callable[..., Any]] = {}
 
+#: a start is abandoned after this many steps in a row that each shrank the error by less than
+#: ``STALL_GAIN`` (relative)
+STALL_STEPS = 5
+STALL_GAIN = 1e-3
+
 
 def _descend_all(
     targets: Any,
@@ -63,6 +68,8 @@ def _descend_all(
             for c in range(n):
                 q[c] = starts[i, s, c]
             err = np.inf
+            previous = np.inf
+            stalled = 0
             for _ in range(iterations + 1):
                 # the chain's frames
                 for a in range(3):
@@ -126,6 +133,11 @@ def _descend_all(
                         best[c] = q[c]
                 if err <= tolerance:
                     break
+                # a start that stopped closing in (a limit, a local minimum) gives way to the next
+                stalled = stalled + 1 if err > previous * (1.0 - STALL_GAIN) else 0
+                if stalled >= STALL_STEPS:
+                    break
+                previous = err
                 # the Jacobian and the damped step
                 for c in range(n):
                     ax, ay, az = axes[c, 0], axes[c, 1], axes[c, 2]

@@ -31,8 +31,9 @@ IK_SEEDS = 8
 """Seeds tried per target, at most: the configurations whose fingertips are the target's
 nearest in a seeded sample of the finger's workspace (``IK_SAMPLES`` configurations uniform
 within the limits, drawn once per call from ``rng_seed``), nearest first, each for at most
-``IK_ITERATIONS`` steps; the next seed of a target is tried only when the previous one did not
-place it."""
+``IK_ITERATIONS`` steps (fewer once its error stops shrinking); the next seed of a target is
+tried only when the previous one did not place it. A target beyond the chain's reach from its
+first joint is not searched."""
 #: how many configurations of the finger are sampled to seed the search
 IK_SAMPLES = 4096
 #: damped least-squares steps from each seed at most
@@ -267,6 +268,17 @@ def _chain_jacobian(hand: Hand, chain: _Chain, q: FloatArray) -> tuple[FloatArra
     return tip, jac
 
 
+def _within_reach(arrays: tuple[FloatArray, ...], pts: Points, tolerance: float) -> BoolArray:
+    """(m,) whether each target is within the chain's reach: the distance from its first
+    joint's origin to the tip is at most the lengths of the later placements and of the tip's
+    offset, plus every prismatic joint's largest travel (rotations keep lengths)."""
+    base_rot, base_trans, _, t0, _, revolute, local, lower, upper = arrays
+    origin = base_rot @ t0[0] + base_trans
+    travel = np.where(revolute, 0.0, np.maximum(np.abs(lower), np.abs(upper)))
+    reach = np.linalg.norm(t0[1:], axis=1).sum() + np.linalg.norm(local) + travel.sum()
+    return np.asarray(np.linalg.norm(pts - origin, axis=1) <= reach + tolerance)
+
+
 def _targets(targets: object, wrist: Wrist | None) -> Points:
     pts = np.asarray(targets, dtype=float)
     if pts.ndim == 1:
@@ -328,7 +340,8 @@ def solve_ik(
     tips, _ = _chain_jacobian(hand, chain, sample)
     n_seeds = min(seeds, IK_SAMPLES)
     _, nearest = cKDTree(tips).query(pts, k=n_seeds)
-    starts = sample[np.asarray(nearest).reshape(len(pts), n_seeds)]  # (m, seeds, n)
+    nearest = np.asarray(nearest).reshape(len(pts), n_seeds)
+    starts = sample[nearest]  # (m, seeds, n)
     joints = [hand.joints[c] for c in chain.columns]
     arrays = (
         chain.base_rot,
@@ -341,8 +354,12 @@ def solve_ik(
         chain.lower,
         chain.upper,
     )
-    best_q, best_err = descend(
-        pts, starts, arrays, float(tolerance), IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP
+    # a target beyond the chain's reach from its first joint needs no search
+    best_q = starts[:, 0].copy()
+    best_err = np.linalg.norm(tips[nearest[:, 0]] - pts, axis=1)
+    near = np.flatnonzero(_within_reach(arrays, pts, tolerance))
+    best_q[near], best_err[near] = descend(
+        pts[near], starts[near], arrays, float(tolerance), IK_ITERATIONS, IK_DAMPING, IK_MAX_STEP
     )
     full = np.repeat(q0[None, :], len(pts), axis=0)
     full[:, chain.columns] = best_q

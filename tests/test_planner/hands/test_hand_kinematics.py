@@ -140,6 +140,9 @@ def test_ik_holds_the_other_joints_and_never_leaves_the_limits() -> None:
     assert np.array_equal(result.q[:, others], np.repeat(base[None, others], 500, 0))
     assert np.all(result.q >= hand.lower) and np.all(result.q <= hand.upper)
     assert result.converged.mean() < 0.5
+    # the errors are true distances, also for the targets beyond reach (no search for them)
+    placed = fingertip_centres(hand, "ff", result.q)
+    assert np.allclose(np.linalg.norm(placed - targets, axis=1), result.error, atol=1e-12)
     far = solve_ik(hand, "ff", [[1.0, 0.0, 0.0]])
     assert not far.converged[0] and far.error[0] > 0.7
 
