@@ -65,8 +65,11 @@ nav:
       - Planning the n-th finger: library/planning.md
       - Using the engine directly: library/engine.md
       - Friction models: library/friction.md
+      - Hands: library/hands.md
       - Conventions: library/conventions.md
       - How it works: library/how-it-works.md
+      - Whole-hand collisions: library/hand-collisions.md
+      - Planning with a hand: library/hand-plan.md
   - Synthesis: synthesis.md
   - Command line: cli.md
   - REST service:
@@ -90,4 +93,5 @@ nav:
       - Planning: reference/planning.md
       - Synthesis and whole grasps: reference/synthesis.md
       - The engine: reference/engine.md
+      - Hands: reference/hands.md
       - Errors: reference/errors.md
