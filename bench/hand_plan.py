@@ -3,7 +3,9 @@
 On the demo (``torus1225``, the demo hand at ``DEMO_HAND_WRIST`` / ``DEMO_HAND_JOINTS``, a
 table under the torus, the thumb planned): how many force-closure candidates the finger
 reaches and takes without a collision, and the median wall time of ``plan(hand=...)`` beside
-``plan`` on the hand's fixed contacts without a finger model, warm, in one run.
+``plan`` on the hand's fixed contacts without a finger model, warm, in one run, on a mesh
+loaded once (a ``MeshInfo``: its collision structures are built once, as in a lab's loop or a
+service worker).
 
     python bench/hand_plan.py [--runs 5]
 """
@@ -22,6 +24,7 @@ from planner import (
     HandPose,
     Plane,
     demo_hand,
+    mesh_from_arrays,
     plan,
     torus1225,
 )
@@ -32,7 +35,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5)
     args = parser.parse_args()
     pose = HandPose(demo_hand(), DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
-    mesh = torus1225()
+    mesh = mesh_from_arrays(torus1225().vertices, torus1225().faces)  # loaded once, as a lab does
     table = Plane((0.0, 0.0, -0.02), (0.0, 0.0, 1.0))
     hand = plan(mesh, hand=pose, finger=DEMO_HAND_FREE, obstacles=[table])  # warm
     contacts = np.array([np.r_[c.position, c.normal] for c in hand.fixed_contacts])
