@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
@@ -46,11 +46,13 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.hands.pose import HandPose
 from planner.limits import (
     CONE_EDGES,
     FRICTION,
     FRICTION_MODELS,
 )
+from planner.pipeline.hand import fingertip_contacts, hand_clear
 from planner.pipeline.params import EvaluationParams
 from planner.validation import (
     bounded_float,
@@ -91,6 +93,11 @@ class GraspEvaluation:
     epsilon_upper : float or None
         Coulomb: the upper bound of the epsilon (``epsilon`` is the lower one); None when
         linearised.
+    collision_free : bool or None
+        With a hand (``evaluate_grasp(mesh, hand=...)``): no link of the hand is in the object
+        or in another link (the touching fingertips at their contacts aside); None without.
+    clearance : float or None, metres
+        With a hand: the smallest distance from a link that does not touch to the object.
     from_json : bool
         True for an evaluation rebuilt by :meth:`from_dict` from its JSON document (what the
         Python client, :mod:`service.client`, returns); the document does not carry the
@@ -109,11 +116,13 @@ class GraspEvaluation:
     torsional_friction: float = 0.0
     epsilon_upper: float | None = None
     from_json: bool = False
+    collision_free: bool | None = None
+    clearance: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
         up = self.epsilon_upper
-        return {
+        doc: dict[str, Any] = {
             "friction_model": self.friction_model,
             "torsional_friction": float(self.torsional_friction),
             "force_closure": bool(self.force_closure),
@@ -123,6 +132,11 @@ class GraspEvaluation:
             "certificate": cert,
             "torque_scale": float(self.torque_scale),
         }
+        if self.collision_free is not None:  # (with a hand only: other documents as before)
+            doc["collision_free"] = bool(self.collision_free)
+            clear = self.clearance
+            doc["clearance"] = None if clear is None or not math.isfinite(clear) else float(clear)
+        return doc
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> GraspEvaluation:
@@ -150,13 +164,20 @@ class GraspEvaluation:
             torsional_friction=float(doc["torsional_friction"]),
             epsilon_upper=float(up) if up is not None else (math.nan if coulomb else None),
             from_json=True,
+            collision_free=None
+            if doc.get("collision_free") is None
+            else bool(doc["collision_free"]),
+            clearance=None
+            if doc.get("collision_free") is None
+            else (math.inf if doc.get("clearance") is None else float(doc["clearance"])),
         )
 
 
 def evaluate_grasp(
     mesh: MeshInfo | trimesh.Trimesh,
-    contacts: Sequence[Contact] | Any,
+    contacts: Sequence[Contact] | Any = None,
     *,
+    hand: HandPose | None = None,
     friction: float = 0.5,
     cone_edges: int = 8,
     snap_tolerance: float | None = None,
@@ -172,7 +193,13 @@ def evaluate_grasp(
     ----------
     mesh : MeshInfo or trimesh.Trimesh
     contacts : sequence of Contact, or (k, 3) / (k, 6) float
-        Metres, object frame; snapped to the surface like :func:`planner.plan`'s.
+        Metres, object frame; snapped to the surface like :func:`planner.plan`'s. Not given
+        with ``hand``.
+    hand : HandPose, optional
+        A real hand on the object: the contacts are its fingertips (``hand.touching``, or
+        every finger), each of which must touch the surface within the snap tolerance; the
+        evaluation then also says whether the hand is free of the object and of itself
+        (``collision_free``, ``clearance``).
     friction, cone_edges
         As for :func:`planner.nth_finger`.
     snap_tolerance : float, metres, optional
@@ -189,6 +216,16 @@ def evaluate_grasp(
     InputError
         Naming the field (``contacts``, ``contacts[i]``, ``friction``, ``cone_edges``, ...).
     """
+    if hand is not None:
+        if not isinstance(hand, HandPose):
+            raise InputError("hand", f"expected a planner.HandPose; got {type(hand).__name__}")
+        if contacts is not None:
+            raise InputError("contacts", "with a hand the fingertips are the contacts")
+        mesh = as_mesh_info(mesh)  # (once, for the contacts, the verdict and the hand)
+        names = hand.touching or hand.hand.finger_names
+        contacts = fingertip_contacts(mesh, hand, names, snap_tolerance)
+    elif contacts is None:
+        raise InputError("contacts", "expected the grasp's contacts (or a hand=...)")
     params = EvaluationParams(
         contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
         friction=friction,
@@ -197,7 +234,11 @@ def evaluate_grasp(
         friction_model=friction_model,  # type: ignore[arg-type]
         torsional_friction=torsional_friction,
     )
-    return run_evaluation(mesh, params, tol=tol)
+    result = run_evaluation(mesh, params, tol=tol)
+    if hand is None:
+        return result
+    free, clearance = hand_clear(as_mesh_info(mesh), hand, names)  # (the same MeshInfo)
+    return replace(result, collision_free=free, clearance=clearance)
 
 
 def run_evaluation(

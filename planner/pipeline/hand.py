@@ -29,20 +29,28 @@ from planner.hands.pose import HandPose, link_shapes, skipped_pairs, touching_sp
 def hand_contacts(
     info: MeshInfo, pose: HandPose, nth: str, snap_tolerance: float | None
 ) -> FloatArray:
-    """(k, 6) the fixed contacts (position; outward normal) under the placed fingertips: each
-    fingertip sphere's nearest surface point, which must lie a radius from its centre within
-    the snap tolerance (an InputError on field ``hand.<finger>`` otherwise)."""
+    """(k, 6) the fixed contacts (position; outward normal) under the fingertips placed when
+    ``nth`` is planned (at least 3): :func:`fingertip_contacts`."""
     names = pose.placed(nth)
     if len(names) < 3:
         raise InputError(
             "hand.touching",
             f"expected at least 3 placed fingers besides {nth!r}; got {list(names)}",
         )
+    return fingertip_contacts(info, pose, names, snap_tolerance)
+
+
+def fingertip_contacts(
+    info: MeshInfo, pose: HandPose, names: Sequence[str], snap_tolerance: float | None
+) -> FloatArray:
+    """(k, 6) the contacts (position; outward normal) under the named fingertips: each
+    fingertip sphere's nearest surface point, which must lie a radius from its centre within
+    the snap tolerance (an InputError on field ``hand.<finger>`` otherwise)."""
     centres, radii = pose.fingertips(names)
     diag = float(np.linalg.norm(info.extents))
     tol = SNAP_FRACTION * diag if snap_tolerance is None else float(snap_tolerance)
     reach = float(np.max(radii)) + tol
-    snapped = snap_contacts(info, centres, tolerance=reach * 4.0)
+    snapped = snap_contacts(info, centres, tolerance=reach * 4.0, min_contacts=2)
     rows = []
     for name, c, r, fixed in zip(names, centres, radii, snapped, strict=True):
         gap = fixed.distance_moved - r
@@ -57,6 +65,21 @@ def hand_contacts(
             )
         rows.append(np.concatenate([fixed.position, fixed.normal]))
     return np.array(rows)
+
+
+def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bool, float]:
+    """Whether the hand as ``pose`` places it is free (the named fingertips may touch the object
+    at their contacts, nothing else may touch it or another link) and its clearance, metres
+    (the smallest distance from a link not touching to the object)."""
+    hand = pose.hand
+    report = check_hand(
+        link_shapes(hand),
+        forward_kinematics(hand, pose.q[None, :], pose.wrist),
+        info,
+        touching=touching_spheres(hand, names),
+        skip_pairs=skipped_pairs(hand),
+    )
+    return bool(report.free[0]), float(report.clearance[0])
 
 
 @dataclass(frozen=True, eq=False)

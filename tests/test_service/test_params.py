@@ -258,7 +258,7 @@ def test_synthesize_takes_exactly_the_fields_with_the_same_defaults() -> None:
 
 def test_evaluate_grasp_takes_exactly_the_fields_with_the_same_defaults() -> None:
     sig = inspect.signature(evaluate_grasp).parameters
-    assert set(sig) - {"mesh", "tol"} == EVAL_FIELDS
+    assert set(sig) - {"mesh", "tol"} == EVAL_FIELDS | PLAN_INPUTS  # a hand, as for plan
     for name in EVAL_FIELDS - {"contacts"}:
         assert sig[name].default == EVALUATION_DEFAULTS[name], name
     assert set(inspect.signature(run_evaluation).parameters) == {"mesh", "params", "tol"}

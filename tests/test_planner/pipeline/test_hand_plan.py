@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner import InputError, Plane, plan, torus1225
+from planner import GraspEvaluation, InputError, Plane, evaluate_grasp, plan, torus1225
 from planner.hands import (
+    DEMO_HAND_FINGERS,
     DEMO_HAND_FREE,
     DEMO_HAND_JOINTS,
     DEMO_HAND_WRIST,
@@ -189,3 +190,54 @@ def test_the_document_carries_joints_only_with_a_hand(result, mesh) -> None:  # 
     contacts = np.array([np.r_[c.position, c.normal] for c in result.fixed_contacts])
     plain = plan(mesh, contacts, **OPTIONS).grasps[0]
     assert plain.joints is None and "joints" not in plain.to_dict()
+
+
+# ------------------------------------------------------------------------- evaluate_grasp
+
+
+def test_evaluating_a_planned_grasp_with_the_hand_gives_the_plan_s_numbers(
+    result, pose, mesh
+) -> None:  # type: ignore[no-untyped-def]
+    """The hand closed on each of the plan's grasps (the n-th finger at its joints): the whole
+    grasp is force closure with the plan's epsilon, and the hand is free with the plan's
+    clearance (two routes to one answer: the n-th finger query and the whole-grasp test)."""
+    for g in result.grasps[:5]:
+        assert g.joints is not None
+        closed = HandPose(pose.hand, DEMO_HAND_WRIST, {**DEMO_HAND_JOINTS, **g.joints})
+        e = evaluate_grasp(mesh, hand=closed, friction=OPTIONS["friction"])
+        assert e.force_closure and e.collision_free is True
+        assert math.isclose(e.epsilon, g.epsilon, rel_tol=1e-9, abs_tol=1e-12)
+        assert g.clearance is not None and e.clearance is not None
+        assert math.isclose(e.clearance, g.clearance, rel_tol=1e-9, abs_tol=1e-12)
+        doc = e.to_dict()
+        assert doc["collision_free"] is True and doc["clearance"] == e.clearance
+        assert GraspEvaluation.from_dict(doc).to_dict() == doc
+
+
+def test_evaluating_the_three_placed_fingers(pose, mesh) -> None:  # type: ignore[no-untyped-def]
+    names = pose.placed(DEMO_HAND_FREE)  # the plan's order of them
+    assert set(names) == set(DEMO_HAND_FINGERS)
+    placed = HandPose(pose.hand, DEMO_HAND_WRIST, DEMO_HAND_JOINTS, touching=names)
+    e = evaluate_grasp(mesh, hand=placed)
+    assert [c.position.tolist() for c in e.contacts] == [
+        c.position.tolist() for c in plan(mesh, hand=pose, finger=DEMO_HAND_FREE).fixed_contacts
+    ]
+    assert e.collision_free is True
+    plain = evaluate_grasp(mesh, [np.r_[c.position, c.normal] for c in e.contacts])
+    assert plain.force_closure == e.force_closure and plain.epsilon == e.epsilon
+    assert plain.collision_free is None and "collision_free" not in plain.to_dict()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"hand": "pose", "contacts": [[0, 0, 0]] * 3}, "contacts"),
+        ({}, "contacts"),
+        ({"hand": 1}, "hand"),
+    ],
+)
+def test_evaluate_grasp_s_bad_arguments(pose, mesh, kwargs, field) -> None:  # type: ignore[no-untyped-def]
+    args = {k: pose if v == "pose" else v for k, v in kwargs.items()}
+    with pytest.raises(InputError) as info:
+        evaluate_grasp(mesh, **args)
+    assert info.value.field == field
