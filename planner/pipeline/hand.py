@@ -21,7 +21,7 @@ from planner.errors import InputError
 from planner.geometry.collision import Box, Plane
 from planner.geometry.contacts import SNAP_FRACTION, snap_contacts
 from planner.geometry.mesh import MeshInfo
-from planner.hands.collision import check_hand
+from planner.hands.collision import HandCollisionReport, check_hand
 from planner.hands.kinematics import forward_kinematics, solve_ik
 from planner.hands.pose import HandPose, link_shapes, skipped_pairs, touching_spheres
 
@@ -67,32 +67,44 @@ def fingertip_contacts(
     return np.array(rows)
 
 
+def check_pose(
+    info: MeshInfo,
+    pose: HandPose,
+    q: FloatArray,
+    touching: Sequence[str],
+    obstacles: Sequence[Plane | Box] = (),
+) -> HandCollisionReport:
+    """The whole hand at the wrist of ``pose`` in each configuration ``q`` (k, dof), the
+    fingertips of the ``touching`` fingers allowed at their contacts
+    (:func:`planner.hands.check_hand`, the link pairs of :func:`skipped_pairs` skipped)."""
+    hand = pose.hand
+    return check_hand(
+        link_shapes(hand),
+        forward_kinematics(hand, q, pose.wrist),
+        info,
+        obstacles,
+        touching=touching_spheres(hand, touching),
+        skip_pairs=skipped_pairs(hand),
+    )
+
+
 def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bool, float]:
     """Whether the hand as ``pose`` places it is free (the named fingertips may touch the object
     at their contacts, nothing else may touch it or another link) and its clearance, metres
     (the smallest distance from a link not touching to the object)."""
-    hand = pose.hand
-    report = check_hand(
-        link_shapes(hand),
-        forward_kinematics(hand, pose.q[None, :], pose.wrist),
-        info,
-        touching=touching_spheres(hand, names),
-        skip_pairs=skipped_pairs(hand),
-    )
+    report = check_pose(info, pose, pose.q[None, :], names)
     return bool(report.free[0]), float(report.clearance[0])
 
 
 @dataclass(frozen=True, eq=False)
 class HandReach:
-    """The n-th finger over the feasible candidates ``feas`` (indices into the plan's
-    candidates): ``reached`` (f,) by inverse kinematics, ``free`` (f,) reached and no link in
-    collision, ``clearance`` (f,) metres (the smallest distance of a link that does not touch
-    to the object; ``inf`` where not reached), ``q`` (f, dof) the hand's configuration (the
-    best found where not reached)."""
+    """The n-th finger over the feasible candidates (f of them): ``free`` (f,) reached by
+    inverse kinematics with no link in collision, ``clearance`` (f,) metres (the smallest
+    distance of a link that does not touch to the object; ``inf`` where not reached), ``q``
+    (f, dof) the hand's configuration (the best found where not reached), ``joints`` the
+    n-th finger's joint names."""
 
-    finger: str
     joints: tuple[str, ...]
-    reached: BoolArray
     free: BoolArray
     clearance: FloatArray
     q: FloatArray
@@ -117,27 +129,18 @@ def hand_reach(
     unit ``normals`` (the feasible candidates), the other fingers as ``pose`` places them."""
     hand = pose.hand
     finger = hand.finger(nth)
-    radius = finger.tip.radius
     n = len(points)
     q = np.tile(pose.q, (n, 1))
     reached = np.zeros(n, dtype=bool)
     free = np.zeros(n, dtype=bool)
     clearance = np.full(n, np.inf)
     if n:
-        ik = solve_ik(
-            hand, nth, points + radius * normals, base=pose.q, wrist=pose.wrist, rng_seed=seed
-        )
+        targets = points + finger.tip.radius * normals
+        ik = solve_ik(hand, nth, targets, base=pose.q, wrist=pose.wrist, rng_seed=seed)
         q, reached = np.array(ik.q), np.array(ik.converged)
     rows = np.flatnonzero(reached)
     if len(rows):
-        report = check_hand(
-            link_shapes(hand),
-            forward_kinematics(hand, q[rows], pose.wrist),
-            info,
-            obstacles,
-            touching=touching_spheres(hand, (*pose.placed(nth), nth)),
-            skip_pairs=skipped_pairs(hand),
-        )
+        report = check_pose(info, pose, q[rows], (*pose.placed(nth), nth), obstacles)
         free[rows] = report.free
         clearance[rows] = report.clearance
     if n and not len(rows):
@@ -146,4 +149,4 @@ def hand_reach(
         warnings.append(f"finger {nth!r} reaches {len(rows)} of the {n} force-closure candidates")
     if len(rows) and not free.any():
         warnings.append(f"the hand collides at every candidate finger {nth!r} reaches")
-    return HandReach(nth, finger.joints, reached, free, clearance, q)
+    return HandReach(finger.joints, free, clearance, q)
