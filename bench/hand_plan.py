@@ -26,6 +26,7 @@ from planner import (
     demo_hand,
     mesh_from_arrays,
     plan,
+    solve_ik,
     torus1225,
 )
 
@@ -49,10 +50,13 @@ def main() -> None:
         t = time.perf_counter()
         plan(mesh, contacts, obstacles=[table])
         fingertips.append(time.perf_counter() - t)
-    reached = next(
-        (int(w.split(" reaches ")[1].split(" of ")[0]) for w in hand.warnings if " reaches " in w),
-        hand.feasible_count,
-    )
+    # the finger's reach over the force-closure candidates, by IK (the plan keeps only its
+    # count of the reached and free ones)
+    feasible = hand.feasible_mask
+    radius = pose.hand.finger(DEMO_HAND_FREE).tip.radius
+    targets = hand.candidate_points[feasible] + radius * hand.candidate_normals[feasible]
+    ik = solve_ik(pose.hand, DEMO_HAND_FREE, targets, base=pose.q, wrist=pose.wrist)
+    reached = int(ik.converged.sum())
     rows = [
         ("force-closure candidates", f"{hand.feasible_count}"),
         (f"reached by {DEMO_HAND_FREE!r}", f"{reached}"),

@@ -14,6 +14,7 @@ from planner import (
     DEMO_HAND_JOINTS,
     DEMO_HAND_WRIST,
     HandPose,
+    Plane,
     demo_hand,
     load_mesh,
     plan,
@@ -77,8 +78,6 @@ def test_hand_lists_the_fingers_and_joints(capsys: Any) -> None:
 def test_plan_with_a_hand_is_the_library_s_document(torus_stl: Path, capsys: Any) -> None:
     assert main([*_hand_args(torus_stl), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    from planner import Plane
-
     pose = HandPose(demo_hand(), DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
     table = Plane([0.0, 0.0, -0.02], [0.0, 0.0, 1.0])
     ref = plan(load_mesh(torus_stl), hand=pose, finger=DEMO_HAND_FREE, obstacles=[table])
