@@ -33,6 +33,38 @@ STALL_STEPS = 5
 STALL_GAIN = 1e-3
 
 
+def _joint_motion(
+    rot0: Any, t0: Any, axis: Any, revolute: Any, j: int, value: float, motion: Any
+) -> tuple[float, float, float]:
+    """Joint ``j`` at ``value``, in its parent's frame: writes the rotation into ``motion``
+    (3, 3) and returns the translation. Revolute: ``rot0[j]`` times the turn about ``axis[j]``
+    (Rodrigues: I + sin K + (1 - cos) K^2) at ``t0[j]``; prismatic: ``rot0[j]`` at ``t0[j]``
+    moved along its rotated axis."""
+    x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
+    if revolute[j]:
+        sn, cs = math.sin(value), 1.0 - math.cos(value)
+        r00 = 1.0 - cs * (y * y + z * z)
+        r11 = 1.0 - cs * (x * x + z * z)
+        r22 = 1.0 - cs * (x * x + y * y)
+        r01, r10 = cs * x * y - sn * z, cs * x * y + sn * z
+        r02, r20 = cs * x * z + sn * y, cs * x * z - sn * y
+        r12, r21 = cs * y * z - sn * x, cs * y * z + sn * x
+        for a in range(3):
+            p0, p1, p2 = rot0[j, a, 0], rot0[j, a, 1], rot0[j, a, 2]
+            motion[a, 0] = p0 * r00 + p1 * r10 + p2 * r20
+            motion[a, 1] = p0 * r01 + p1 * r11 + p2 * r21
+            motion[a, 2] = p0 * r02 + p1 * r12 + p2 * r22
+        return t0[j, 0], t0[j, 1], t0[j, 2]
+    for a in range(3):
+        for b in range(3):
+            motion[a, b] = rot0[j, a, b]
+    return (
+        t0[j, 0] + value * (motion[0, 0] * x + motion[0, 1] * y + motion[0, 2] * z),
+        t0[j, 1] + value * (motion[1, 0] * x + motion[1, 1] * y + motion[1, 2] * z),
+        t0[j, 2] + value * (motion[2, 0] * x + motion[2, 1] * y + motion[2, 2] * z),
+    )
+
+
 def _descend_all(
     targets: Any,
     starts: Any,
@@ -78,34 +110,7 @@ def _descend_all(
                 tx, ty, tz = base_trans[0], base_trans[1], base_trans[2]
                 for c in range(n):
                     x, y, z = axis[c, 0], axis[c, 1], axis[c, 2]
-                    if revolute[c]:
-                        sn, cs = math.sin(q[c]), 1.0 - math.cos(q[c])
-                        # Rodrigues: I + sin K + (1 - cos) K^2
-                        r00 = 1.0 - cs * (y * y + z * z)
-                        r11 = 1.0 - cs * (x * x + z * z)
-                        r22 = 1.0 - cs * (x * x + y * y)
-                        r01, r10 = cs * x * y - sn * z, cs * x * y + sn * z
-                        r02, r20 = cs * x * z + sn * y, cs * x * z - sn * y
-                        r12, r21 = cs * y * z - sn * x, cs * y * z + sn * x
-                        for a in range(3):
-                            p0, p1, p2 = rot0[c, a, 0], rot0[c, a, 1], rot0[c, a, 2]
-                            motion[a, 0] = p0 * r00 + p1 * r10 + p2 * r20
-                            motion[a, 1] = p0 * r01 + p1 * r11 + p2 * r21
-                            motion[a, 2] = p0 * r02 + p1 * r12 + p2 * r22
-                        mx, my, mz = t0[c, 0], t0[c, 1], t0[c, 2]
-                    else:
-                        for a in range(3):
-                            for b in range(3):
-                                motion[a, b] = rot0[c, a, b]
-                        mx = t0[c, 0] + q[c] * (
-                            rot0[c, 0, 0] * x + rot0[c, 0, 1] * y + rot0[c, 0, 2] * z
-                        )
-                        my = t0[c, 1] + q[c] * (
-                            rot0[c, 1, 0] * x + rot0[c, 1, 1] * y + rot0[c, 1, 2] * z
-                        )
-                        mz = t0[c, 2] + q[c] * (
-                            rot0[c, 2, 0] * x + rot0[c, 2, 1] * y + rot0[c, 2, 2] * z
-                        )
+                    mx, my, mz = _joint_motion(rot0, t0, axis, revolute, c, q[c], motion)
                     nx = rot[0, 0] * mx + rot[0, 1] * my + rot[0, 2] * mz + tx
                     ny = rot[1, 0] * mx + rot[1, 1] * my + rot[1, 2] * mz + ty
                     nz = rot[2, 0] * mx + rot[2, 1] * my + rot[2, 2] * mz + tz
@@ -190,28 +195,7 @@ def _frames_all(
     motion = np.empty((3, 3))
     for i in range(k):
         for j in range(dof):
-            x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
-            if revolute[j]:
-                sn, cs = math.sin(q[i, j]), 1.0 - math.cos(q[i, j])
-                r00 = 1.0 - cs * (y * y + z * z)
-                r11 = 1.0 - cs * (x * x + z * z)
-                r22 = 1.0 - cs * (x * x + y * y)
-                r01, r10 = cs * x * y - sn * z, cs * x * y + sn * z
-                r02, r20 = cs * x * z + sn * y, cs * x * z - sn * y
-                r12, r21 = cs * y * z - sn * x, cs * y * z + sn * x
-                for a in range(3):
-                    p0, p1, p2 = rot0[j, a, 0], rot0[j, a, 1], rot0[j, a, 2]
-                    motion[a, 0] = p0 * r00 + p1 * r10 + p2 * r20
-                    motion[a, 1] = p0 * r01 + p1 * r11 + p2 * r21
-                    motion[a, 2] = p0 * r02 + p1 * r12 + p2 * r22
-                mx, my, mz = t0[j, 0], t0[j, 1], t0[j, 2]
-            else:
-                for a in range(3):
-                    for b in range(3):
-                        motion[a, b] = rot0[j, a, b]
-                mx = t0[j, 0] + q[i, j] * (motion[0, 0] * x + motion[0, 1] * y + motion[0, 2] * z)
-                my = t0[j, 1] + q[i, j] * (motion[1, 0] * x + motion[1, 1] * y + motion[1, 2] * z)
-                mz = t0[j, 2] + q[i, j] * (motion[2, 0] * x + motion[2, 1] * y + motion[2, 2] * z)
+            mx, my, mz = _joint_motion(rot0, t0, axis, revolute, j, q[i, j], motion)
             p = parent[j]
             if p < 0:
                 for a in range(3):
@@ -231,17 +215,24 @@ def _frames_all(
                     )
 
 
+def _jit(func: Callable[..., Any], **options: Any) -> Callable[..., Any]:
+    import numba  # imported on first use: a process that never moves a hand loads no LLVM
+
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(func)
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        logger.info("numba cache unavailable (%s); compiling without a cache", exc)
+        return numba.njit(cache=False, nogil=True, error_model="numpy", **options)(func)
+
+
 def _kernel(name: str = "descend") -> Callable[..., Any]:
     if name not in _COMPILED:
-        import numba  # imported on first use: a process that never moves a hand loads no LLVM
-
-        func = _descend_all if name == "descend" else _frames_all
-        try:
-            compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(func)
-        except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-            logger.info("numba cache unavailable (%s); compiling without a cache", exc)
-            compiled = numba.njit(cache=False, nogil=True, error_model="numpy")(func)
-        _COMPILED[name] = compiled
+        if "motion" not in _COMPILED:
+            # both kernels call it: compiled first and put in its name's place (numba types a
+            # kernel's globals when it compiles it), inlined into each (no call in the loop)
+            global _joint_motion
+            _joint_motion = _COMPILED["motion"] = _jit(_joint_motion, inline="always")
+        _COMPILED[name] = _jit(_descend_all if name == "descend" else _frames_all)
     return _COMPILED[name]
 
 
