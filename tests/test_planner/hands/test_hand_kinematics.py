@@ -1,5 +1,6 @@
-"""The hand's kinematics against an independent computation: Pinocchio's own forward kinematics
-on the same file (URDF and MJCF), the URDF and the MJCF of the demo hand against each other,
+"""The hand's kinematics against independent computations: Pinocchio's own forward kinematics
+on the same file (URDF and MJCF), MuJoCo's (its own parser and kinematics, on the MJCF and on
+the URDF, which MuJoCo reads too), the URDF and the MJCF of the demo hand against each other,
 inverse kinematics re-checked by forward kinematics, its completeness on reachable targets
 (stated as a rate), the joint limits, and a rigid motion of the wrist."""
 
@@ -7,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -51,6 +53,36 @@ def test_fk_matches_pinocchio_on_the_demo_hand(kind: str) -> None:
     ours = forward_kinematics(hand, q)
     theirs = _pinocchio_link_poses(path, hand, q)
     assert np.abs(ours - theirs).max() < 1e-12
+
+
+def _mujoco_link_poses(path: Path, hand, q: np.ndarray) -> np.ndarray:
+    """(k, L, 4, 4) every link's frame from MuJoCo's mj_kinematics, one q at a time (joints and
+    bodies matched by name; MuJoCo's world is the hand's root frame)."""
+    model = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(model)
+    addr = [model.jnt_qposadr[model.joint(j.name).id] for j in hand.joints]
+    bodies = [model.body(link.name).id if link.parent is not None else 0 for link in hand.links]
+    out = np.tile(np.eye(4), (len(q), len(hand.links), 1, 1))
+    for c, qc in enumerate(q):
+        data.qpos[:] = 0.0
+        data.qpos[addr] = qc
+        mujoco.mj_kinematics(model, data)
+        out[c, :, :3, :3] = data.xmat[bodies].reshape(-1, 3, 3)
+        out[c, :, :3, 3] = data.xpos[bodies]
+    return out
+
+
+@pytest.mark.parametrize("kind", ["mjcf", "urdf"])
+def test_fk_matches_mujoco_on_the_demo_hand(kind: str) -> None:
+    """MuJoCo reads the file with its own parser and moves it with its own kinematics: nothing
+    is shared with Pinocchio or with our kernels. The MJCF's root body is the palm (the world
+    body carries nothing); MuJoCo reads a URDF with its root link as the world body."""
+    path = demo_hand_path(kind)
+    hand = load_hand(path)
+    q = random_configurations(hand, 64, seed=3)
+    ours = forward_kinematics(hand, q)
+    theirs = _mujoco_link_poses(path, hand, q)
+    assert np.abs(ours - theirs).max() < 1e-9
 
 
 def test_fk_matches_pinocchio_with_unaligned_continuous_and_prismatic_joints(
