@@ -329,7 +329,7 @@ def _hand_pose(args: argparse.Namespace) -> HandPose:
     """The hand of ``--hand``, ``--wrist``, ``--joints`` and ``--touching``."""
     if args.contact:
         raise InputError("contact", "with --hand the placed fingertips are the fixed contacts")
-    hand = load_hand(args.hand)
+    hand = load_hand(args.hand, srdf=args.srdf)
     if args.finger is None:
         raise InputError("finger", f"expected --finger NAME with --hand: {list(hand.finger_names)}")
     if args.wrist is None:
@@ -620,6 +620,7 @@ def _hand_options(p: argparse.ArgumentParser) -> None:
         help="joint values of the placed fingers, radians (others at 0 or their nearer limit)",
     )
     p.add_argument("--finger", metavar="NAME", help="the hand's finger to plan (see: hand MODEL)")
+    _srdf_option(p)
     p.add_argument(
         "--touching",
         metavar="NAME,...",
@@ -627,9 +628,18 @@ def _hand_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _srdf_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--srdf",
+        metavar="FILE",
+        help="an SRDF whose <disable_collisions> link pairs the self-collision check skips",
+    )
+
+
 def _hand(args: argparse.Namespace) -> int:
-    """``grasp-planner hand MODEL``: its fingers (joints, fingertip) and joints (limits)."""
-    hand: Hand = load_hand(args.model)
+    """``grasp-planner hand MODEL``: its fingers (joints, fingertip), joints (limits) and the
+    link pairs excluded from self-collision."""
+    hand: Hand = load_hand(args.model, srdf=args.srdf)
     doc = {
         "name": hand.name,
         "palm": hand.palm,
@@ -645,6 +655,7 @@ def _hand(args: argparse.Namespace) -> int:
             {"name": j.name, "kind": j.kind, "lower": j.lower, "upper": j.upper}
             for j in hand.joints
         ],
+        "excluded": [list(pair) for pair in hand.excluded],
     }
     if args.json:
         print(json.dumps(doc, allow_nan=False))
@@ -655,6 +666,8 @@ def _hand(args: argparse.Namespace) -> int:
         print(f"  finger {f.name}: {', '.join(f.joints)}; tip on {tip.link}, r {tip.radius:g} m")
     for j in hand.joints:
         print(f"  joint {j.name}: {j.kind} [{j.lower:.4f}, {j.upper:.4f}]")
+    for a, b in hand.excluded:
+        print(f"  excluded from self-collision: {a} - {b}")
     return 0
 
 
@@ -680,6 +693,7 @@ def build_parser() -> argparse.ArgumentParser:
     h = sub.add_parser("hand", help="list a hand model's fingers and joints (URDF or MJCF)")
     h.add_argument("model", help="a URDF or MJCF file")
     h.add_argument("--json", action="store_true", help="print them as JSON")
+    _srdf_option(h)
     h.set_defaults(func=_hand)
     d = sub.add_parser("demo", help="run on the built-in torus with built-in contacts")
     _common(d)

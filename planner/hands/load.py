@@ -17,6 +17,7 @@ import math
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -188,7 +189,57 @@ def _links(pin: Any, model: Any, geometry: Any, kinds: dict[str, list[str]]) -> 
     return tuple(out)
 
 
-def load_hand(path: str | Path, fingertips: Mapping[str, object] | None = None) -> Hand:
+def _mjcf_excluded(root: ET.Element) -> list[tuple[str, str]]:
+    """The body pairs of an MJCF file's ``<contact><exclude body1= body2=/>``."""
+    out = []
+    for ex in root.iter("exclude"):
+        a, b = ex.get("body1"), ex.get("body2")
+        if not a or not b:
+            raise InputError("path", "an MJCF <exclude> needs body1 and body2")
+        out.append((a, b))
+    return out
+
+
+def _srdf_excluded(srdf: str | Path) -> list[tuple[str, str]]:
+    """The link pairs of an SRDF file's ``<disable_collisions link1= link2=/>`` (MoveIt's
+    setup assistant writes them: adjacent links, pairs never or always in collision)."""
+    file = Path(srdf)
+    if not file.is_file():
+        raise InputError("srdf", f"expected an SRDF file; {str(file)!r} is not a file")
+    try:
+        root = ET.fromstring(file.read_bytes())
+    except ET.ParseError as exc:
+        raise InputError("srdf", f"{file.name} is not an SRDF file: {exc}") from exc
+    if root.tag != "robot":
+        raise InputError("srdf", f"expected an SRDF (<robot>) file; {file.name} has <{root.tag}>")
+    out = []
+    for dc in root.iter("disable_collisions"):
+        a, b = dc.get("link1"), dc.get("link2")
+        if not a or not b:
+            raise InputError("srdf", f"{file.name}: a <disable_collisions> needs link1 and link2")
+        out.append((a, b))
+    return out
+
+
+def _excluded(
+    hand: Hand, pairs: list[tuple[str, str]], field: str, where: str
+) -> tuple[tuple[str, str], ...]:
+    names = {link.name for link in hand.links}
+    for a, b in pairs:
+        for n in (a, b):
+            if n not in names:
+                raise InputError(
+                    field, f"{where} excludes {(a, b)} but the model has no link {n!r}"
+                )
+    return tuple(pairs)
+
+
+def load_hand(
+    path: str | Path,
+    fingertips: Mapping[str, object] | None = None,
+    *,
+    srdf: str | Path | None = None,
+) -> Hand:
     """Read a hand model: a URDF or MJCF file, with its meshes in its folder.
 
     Parameters
@@ -199,6 +250,11 @@ def load_hand(path: str | Path, fingertips: Mapping[str, object] | None = None) 
         Contact spheres given instead of derived, by finger name:
         ``{"th": {"link": "th_distal", "offset": [0, 0, 0.03], "radius": 0.012}}`` (``link``
         defaults to the finger's tip link; ``offset`` in metres in that link's frame).
+    srdf
+        An SRDF file (MoveIt's semantic description) whose ``<disable_collisions>`` pairs the
+        self-collision check skips, beside the pairs an MJCF file's ``<contact><exclude>``
+        names (read from the model itself) and the links near each other in the tree
+        (:func:`planner.hands.pose.skipped_pairs`).
 
     Returns
     -------
@@ -210,7 +266,8 @@ def load_hand(path: str | Path, fingertips: Mapping[str, object] | None = None) 
     ------
     InputError
         Field ``path`` (not a URDF/MJCF file, does not parse, unsupported joints, no fingers),
-        ``mesh`` (a mesh file missing or outside the model's folder), ``fingertips...``.
+        ``mesh`` (a mesh file missing or outside the model's folder), ``fingertips...``,
+        ``srdf`` (not a file, or naming a link the model does not have).
     ImportError
         Pinocchio is not installed (``pip install 'grasp-planner[hands]'``).
     """
@@ -224,4 +281,8 @@ def load_hand(path: str | Path, fingertips: Mapping[str, object] | None = None) 
     links = _links(pin, model, geometry, kinds)
     fingers, palm = find_fingers(joints, links, fingertips)
     name = root.get("name") if kind == "urdf" else root.get("model")
-    return Hand(name or file.stem, str(file), joints, links, fingers, palm)
+    hand = Hand(name or file.stem, str(file), joints, links, fingers, palm)
+    pairs = _excluded(hand, _mjcf_excluded(root) if kind == "mjcf" else [], "path", file.name)
+    if srdf is not None:
+        pairs += _excluded(hand, _srdf_excluded(srdf), "srdf", Path(srdf).name)
+    return replace(hand, excluded=pairs)

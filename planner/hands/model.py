@@ -167,6 +167,10 @@ class Hand:
         The fingers, in the order of their first joint.
     palm
         The link the fingers branch from (the last link that several chains share).
+    excluded
+        The link pairs the model excludes from self-collision, by name: an MJCF file's
+        ``<contact><exclude body1= body2=/>``, an SRDF's ``<disable_collisions link1= link2=/>``
+        (:func:`planner.load_hand`'s ``srdf``). Each pair sorted, the pairs sorted.
     """
 
     name: str
@@ -175,6 +179,21 @@ class Hand:
     links: tuple[Link, ...]
     fingers: tuple[Finger, ...]
     palm: str
+    excluded: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        names = {link.name for link in self.links}
+        pairs = set()
+        for pair in self.excluded:
+            a, b = (str(n) for n in pair)
+            for n in (a, b):
+                if n not in names:
+                    raise InputError(
+                        "excluded", f"no link {n!r} in hand {self.name!r} (excluded pair {pair})"
+                    )
+            if a != b:
+                pairs.add((min(a, b), max(a, b)))
+        object.__setattr__(self, "excluded", tuple(sorted(pairs)))
 
     @property
     def dof(self) -> int:

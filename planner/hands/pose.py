@@ -96,10 +96,11 @@ def link_shapes(hand: Hand) -> list[tuple[int, Shape]]:
 
 
 def skipped_pairs(hand: Hand) -> tuple[tuple[int, int], ...]:
-    """The link pairs a self-collision check skips: a link and the link it hangs from, and a
-    link and that link's parent (two apart in the tree). Models overlap the shapes of links
-    joined by a short one (a thumb's base between the palm and its proximal phalanx, the
-    knuckle links of most research hands) by design; MoveIt's setup disables such pairs too."""
+    """The link pairs a self-collision check skips: a link and the link it hangs from, a
+    link and that link's parent (two apart in the tree), and the pairs the model excludes
+    (:attr:`Hand.excluded`). Models overlap the shapes of links joined by a short one (a
+    thumb's base between the palm and its proximal phalanx, the knuckle links of most research
+    hands) by design; MoveIt's setup disables such pairs too."""
     index = {link.name: i for i, link in enumerate(hand.links)}
     parents = np.array(
         [index[link.parent] if link.parent is not None else -1 for link in hand.links],
@@ -107,7 +108,8 @@ def skipped_pairs(hand: Hand) -> tuple[tuple[int, int], ...]:
     )
     grand = np.where(parents >= 0, parents[np.maximum(parents, 0)], -1)
     two_apart = {(int(min(c, g)), int(max(c, g))) for c, g in enumerate(grand) if g >= 0}
-    return tuple(sorted(set(adjacent_pairs(parents)) | two_apart))
+    ex = {tuple(sorted((index[a], index[b]))) for a, b in hand.excluded}
+    return tuple(sorted(set(adjacent_pairs(parents)) | two_apart | ex))  # type: ignore[arg-type]
 
 
 def touching_spheres(hand: Hand, names: Sequence[str]) -> dict[int, tuple[FloatArray, float]]:

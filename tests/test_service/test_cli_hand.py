@@ -16,6 +16,7 @@ from planner import (
     HandPose,
     Plane,
     demo_hand,
+    load_hand,
     load_mesh,
     plan,
     torus1225,
@@ -130,3 +131,26 @@ def test_a_malformed_wrist_is_an_argparse_error(torus_stl: Path, capsys: Any, ba
         main(["plan", str(torus_stl), "--hand", "h.urdf", "--wrist", bad])
     assert info.value.code == 2
     assert "X,Y,Z,QW,QX,QY,QZ" in capsys.readouterr().err
+
+
+def test_an_srdf_s_pairs_are_listed_and_used(torus_stl: Path, tmp_path: Path, capsys: Any) -> None:
+    """``--srdf`` is load_hand's ``srdf``: ``hand`` lists the pairs, ``plan`` skips them (the
+    library's document with the same exclusions)."""
+    srdf = tmp_path / "demo.srdf"
+    pairs = [("th_distal", "ff_distal"), ("th_middle", "ff_middle")]
+    body = "".join(f'<disable_collisions link1="{a}" link2="{b}"/>' for a, b in pairs)
+    srdf.write_text(f'<robot name="demo_hand">{body}</robot>')
+    assert main(["hand", str(demo_hand_path()), "--srdf", str(srdf), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["excluded"] == sorted([sorted(p) for p in pairs])
+    assert main(["hand", str(demo_hand_path()), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["excluded"] == []
+    assert main([*_hand_args(torus_stl), "--srdf", str(srdf), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    hand = load_hand(demo_hand_path(), srdf=srdf)
+    pose = HandPose(hand, DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
+    table = Plane([0.0, 0.0, -0.02], [0.0, 0.0, 1.0])
+    ref = plan(load_mesh(torus_stl), hand=pose, finger=DEMO_HAND_FREE, obstacles=[table])
+    assert doc["grasps"] == ref.to_dict()["grasps"]
+    assert main(["hand", str(demo_hand_path()), "--srdf", str(tmp_path / "no.srdf")]) != 0
+    assert "srdf" in capsys.readouterr().err

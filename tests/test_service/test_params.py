@@ -80,7 +80,7 @@ CLI_EXTRA = {"mesh", "units", "json", "feasible", "export", "quiet", "heatmap", 
 #: a hand is an input beside the request's options, as the contacts are (it replaces them):
 #: plan()'s ``hand`` and the command line's hand group (docs/library/hand-plan.md)
 PLAN_INPUTS = {"hand"}
-CLI_HAND = {"hand", "wrist", "joints", "finger", "touching"}
+CLI_HAND = {"hand", "wrist", "joints", "finger", "touching", "srdf"}
 
 
 def test_every_field_has_a_non_default_value() -> None:

@@ -7,11 +7,13 @@ out by hand; invariance under a rigid motion; the clearance against independent 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
+from planner import demo_hand, forward_kinematics, load_hand
 from planner.errors import InputError
 from planner.geometry.collision import Box, Plane, inside_from_nearest
 from planner.geometry.mesh import mesh_from_arrays
@@ -23,6 +25,8 @@ from planner.hands import (
     adjacent_pairs,
     check_hand,
 )
+from planner.hands.demo import demo_hand_path
+from planner.hands.pose import link_shapes, skipped_pairs
 
 CUBE = box602()
 TOP = 0.05  # the cube's top face, z = 0.05
@@ -629,3 +633,69 @@ def test_no_configuration_gives_empty_answers() -> None:
     report = check_hand([(0, SPHERE)], np.zeros((0, 1, 4, 4)), CUBE, touching={0: ((0, 0, 0), R)})
     assert report.free.shape == (0,) and report.self_hits.shape == (0, 1, 1)
     assert report.tip_distances.shape == (0, 1)
+
+
+def _self_hits_of_the_demo_hand(hand, q: np.ndarray) -> np.ndarray:
+    """(k, L, L) the link pairs in collision with each other in each configuration (the object
+    far away)."""
+    far = trimesh.creation.box((0.01, 0.01, 0.01))
+    far.apply_translation((5.0, 5.0, 5.0))
+    report = check_hand(
+        link_shapes(hand), forward_kinematics(hand, q), far, skip_pairs=skipped_pairs(hand)
+    )
+    return np.array(report.self_hits)
+
+
+@pytest.mark.parametrize("how", ["mjcf", "srdf"])
+def test_the_pairs_a_model_excludes_are_not_checked(tmp_path: Path, how: str) -> None:
+    """The demo hand pressed into itself at random configurations collides with itself; its
+    colliding link pairs excluded (an MJCF ``<contact><exclude>``, or an SRDF
+    ``<disable_collisions>`` beside the URDF) are no longer checked, the others still are."""
+    hand = demo_hand()
+    q = np.random.default_rng(0).uniform(hand.lower, hand.upper, (200, hand.dof))
+    hits = _self_hits_of_the_demo_hand(hand, q)
+    row = int(np.flatnonzero(hits.any(axis=(1, 2)))[0])
+    names = [link.name for link in hand.links]
+    pairs = sorted(
+        {(names[a], names[b]) for a, b in zip(*np.nonzero(hits[row]), strict=True) if a < b}
+    )
+    assert pairs
+    if how == "mjcf":
+        text = demo_hand_path("mjcf").read_text()
+        ex = "".join(f'<exclude body1="{a}" body2="{b}"/>' for a, b in pairs)
+        path = tmp_path / "hand.xml"
+        path.write_text(text.replace("</mujoco>", f"<contact>{ex}</contact></mujoco>"))
+        excluding = load_hand(path)
+    else:
+        srdf = tmp_path / "hand.srdf"
+        body = "".join(
+            f'<disable_collisions link1="{b}" link2="{a}" reason="Test"/>' for a, b in pairs
+        )
+        srdf.write_text(f'<robot name="demo_hand">{body}</robot>')
+        excluding = load_hand(demo_hand_path("urdf"), srdf=srdf)
+    assert excluding.excluded == tuple(pairs)
+    after = _self_hits_of_the_demo_hand(excluding, q)
+    assert not after[row].any()
+    for a, b in pairs:  # those pairs only: every other pair is as before
+        i, j = names.index(a), names.index(b)
+        hits[:, i, j] = hits[:, j, i] = False
+    assert np.array_equal(after, hits)
+
+
+def test_exclusions_naming_no_link_are_refused(tmp_path: Path) -> None:
+    srdf = tmp_path / "hand.srdf"
+    srdf.write_text('<robot name="x"><disable_collisions link1="palm" link2="nope"/></robot>')
+    with pytest.raises(InputError, match="no link 'nope'") as info:
+        load_hand(demo_hand_path("urdf"), srdf=srdf)
+    assert info.value.field == "srdf"
+    with pytest.raises(InputError) as info:
+        load_hand(demo_hand_path("urdf"), srdf=tmp_path / "missing.srdf")
+    assert info.value.field == "srdf"
+    path = tmp_path / "hand.xml"
+    text = demo_hand_path("mjcf").read_text()
+    path.write_text(
+        text.replace("</mujoco>", '<contact><exclude body1="palm"/></contact></mujoco>')
+    )
+    with pytest.raises(InputError, match="body1 and body2") as info:
+        load_hand(path)
+    assert info.value.field == "path"
