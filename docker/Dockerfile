@@ -6,7 +6,7 @@
 # or: docker compose -f docker/compose.yaml up -d   (see docker/README.md)
 #
 # Two stages on the same slim Debian Python: the builder fills a virtualenv at /opt/venv from the
-# pinned docker/requirements.txt (manylinux wheels only, so no compiler and no apt packages) and
+# pinned docker/requirements.txt (manylinux wheels only, so no compiler; one apt package, libgomp1) and
 # then installs the project itself without dependencies; the runtime stage copies only that
 # virtualenv and runs it as an unprivileged user.
 #
@@ -25,6 +25,15 @@ ARG PIP_CERT
 
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PIP_NO_INPUT=1
+
+# Pinocchio's extension (the `hands` extra) links GCC's OpenMP runtime, libgomp1, which the slim
+# image lacks: the one system package of the image (about 0.3 MB), in both stages; the builder
+# also takes binutils, to strip the wheels' shared objects below (it stays in this stage). Not
+# pinned to versions: Debian's point releases replace them, and the suite fixes their series.
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install --yes --no-install-recommends libgomp1 binutils \
+    && rm -rf /var/lib/apt/lists/*
 
 RUN python -m venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH
@@ -45,11 +54,24 @@ RUN pip install --no-cache-dir --no-deps . \
     && grasp-planner --help > /dev/null
 
 # What the service never runs: pip and setuptools (nothing installs at run time, the root is
-# read-only) and the test suites numpy and scipy ship (about 40 MB).
-RUN python -m pip uninstall --yes --quiet pip setuptools \
+# read-only), Cython (17 MB: python-fcl declares it, its compiled module never imports it), the
+# test suites numpy and scipy ship (about 40 MB), and the C++ build prefix of the
+# Pinocchio wheels less the libraries its Python modules load (docker/slim.py: about 230 MB of
+# headers, static libraries, tools and duplicate copies) and the symbol tables of its shared
+# objects (strip --strip-unneeded keeps what the loader needs: 118 -> 80 MB). Only there: the
+# other wheels' libraries were patched by auditwheel, and a stripped one no longer loads. Then
+# the hand models load as the service loads them, URDF and MJCF: a library slim.py removed that
+# is needed fails here.
+COPY docker/slim.py docker/slim.py
+RUN python -m pip uninstall --yes --quiet pip setuptools Cython \
     && find /opt/venv/lib/python3.11/site-packages/numpy /opt/venv/lib/python3.11/site-packages/scipy \
        -depth -type d -name tests -exec rm -rf {} + \
-    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.http.app"
+    && python -I docker/slim.py /opt/venv/lib/python3.11/site-packages \
+    && find /opt/venv/lib/python3.11/site-packages/cmeel.prefix -type f -name '*.so*' \
+       -exec strip --strip-unneeded {} + \
+    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.http.app" \
+    && python -I -c "from planner import load_hand; from planner.hands.demo import demo_hand_path as p; \
+[load_hand(p(kind)) for kind in ('urdf', 'mjcf')]"
 
 # The planner's compiled kernels, built here into a cache inside the virtualenv that the runtime
 # copies to its writable NUMBA_CACHE_DIR at start (service/runtime/warmup.py, PLANNER_KERNEL_CACHE_SEED):
@@ -71,6 +93,12 @@ LABEL org.opencontainers.image.title="grasp-planner" \
 # Unprivileged user with no home and no login shell. The writable places at run time are /tmp
 # and the mesh store's volume, /var/lib/grasp-planner (owned by the user here, so a new volume
 # mounted there gets that owner).
+# libgomp1 for Pinocchio, as in the builder.
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install --yes --no-install-recommends libgomp1 \
+    && rm -rf /var/lib/apt/lists/*
+
 RUN groupadd --system --gid 10001 grasp \
     && useradd --system --uid 10001 --gid grasp --no-create-home --home-dir /nonexistent \
        --shell /usr/sbin/nologin grasp \

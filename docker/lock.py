@@ -2,13 +2,18 @@
 """Regenerate docker/requirements.txt, the image's pinned runtime requirements.
 
     python3 docker/lock.py            # from anywhere; needs Python 3.11 (the image's) and PyPI
+    python3 docker/lock.py --upgrade  # the same, letting every pin move to the newest release
 
 What it does: takes ``[project] dependencies`` from pyproject.toml, leaves out the packages in
 ``EXCLUDED`` below, installs the rest (wheels only, as the Dockerfile does) into a new
 virtualenv in a temporary directory, and writes the result of ``pip freeze`` there, every
-transitive dependency pinned with ``==``, below a generated header. After a change of the
-dependencies (say numba for a compiled kernel), run it and commit the file;
+transitive dependency pinned with ``==``, below a generated header. The pins already in the
+file are kept as constraints (adding a dependency moves nothing else) unless ``--upgrade``.
+After a change of the dependencies (say numba for a compiled kernel), run it and commit the file;
 tests/docker/test_docker.py fails until the file covers pyproject.toml.
+
+``IMAGE_EXTRAS`` are optional extras the image serves: their requirements are installed and
+pinned too.
 
 ``EXCLUDED`` are dependencies that pyproject.toml declares but nothing in planner/ or service/
 imports, so the image, which only serves, does not carry them. tests/docker/test_docker.py checks
@@ -39,6 +44,11 @@ EXCLUDED = {
 #: command says what to install)
 BATCH_MODULES = ("service/batch/report.py", "service/batch/run.py")
 
+#: optional extras of pyproject.toml that the image serves: installed and pinned with the
+#: dependencies (``hands``: ``POST /v1/hands`` and plans with a hand read the model with
+#: Pinocchio; docker/slim.py removes the build-only parts of its wheels in the image)
+IMAGE_EXTRAS = {"hands": "URDF and MJCF hand models (Pinocchio)"}
+
 HEADER = """\
 # Pinned runtime requirements of grasp-planner for the container image (docker/Dockerfile).
 #
@@ -46,6 +56,9 @@ HEADER = """\
 # change of [project] dependencies in pyproject.toml (see docker/README.md). It installs those
 # dependencies, less the excluded ones, into a fresh venv (pip, wheels only) and pins what
 # `pip freeze` lists there: every transitive dependency, with ==.
+#
+# Optional extras the image serves, pinned with the dependencies:
+{extras}
 #
 # Declared in pyproject.toml but not in the image (nothing in planner/ or service/ imports
 # them; tests/docker/test_docker.py checks it):
@@ -65,7 +78,16 @@ def requirement_name(spec: str) -> str:
     return normalise(match.group(1))
 
 
-def main() -> int:
+def current_pins() -> list[str]:
+    """The ``name==version`` lines of the requirements file as it is (none if there is none)."""
+    if not REQUIREMENTS.exists():
+        return []
+    lines = REQUIREMENTS.read_text().splitlines()
+    return [line.strip() for line in lines if "==" in line and not line.startswith("#")]
+
+
+def main(argv: list[str]) -> int:
+    upgrade = "--upgrade" in argv
     if sys.version_info[:2] != (3, 11):
         print(
             f"lock.py: run it with Python 3.11, the image's (this is {sys.version.split()[0]})",
@@ -81,13 +103,22 @@ def main() -> int:
         )
         return 2
     wanted = [spec for name, spec in declared.items() if name not in EXCLUDED]
+    extras = project.get("optional-dependencies", {})
+    missing = set(IMAGE_EXTRAS) - set(extras)
+    if missing:
+        print(f"lock.py: IMAGE_EXTRAS names no extra of pyproject.toml: {missing}", file=sys.stderr)
+        return 2
+    wanted += [spec for extra in IMAGE_EXTRAS for spec in extras[extra]]
 
     with tempfile.TemporaryDirectory(prefix="grasp-lock-") as tmp:
         venv = Path(tmp) / "venv"
         subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
         pip = [str(venv / "bin" / "python"), "-m", "pip"]
         quiet = ["--disable-pip-version-check", "--no-input", "-q"]
-        subprocess.run([*pip, "install", *quiet, "--only-binary=:all:", *wanted], check=True)
+        constraints = Path(tmp) / "constraints.txt"
+        constraints.write_text("" if upgrade else "\n".join(current_pins()) + "\n")
+        install = [*pip, "install", *quiet, "--only-binary=:all:", "-c", str(constraints)]
+        subprocess.run([*install, *wanted], check=True)
         subprocess.run([*pip, "check"], check=True)
         frozen = subprocess.run(
             [*pip, "freeze"], check=True, capture_output=True, text=True
@@ -99,11 +130,12 @@ def main() -> int:
         print(f"lock.py: pip freeze gave unpinned lines: {bad}", file=sys.stderr)
         return 1
     excluded = "\n".join(f"#   excluded: {name}  ({why})" for name, why in sorted(EXCLUDED.items()))
-    header = HEADER.format(python=sys.version.split()[0], excluded=excluded)
+    served = "\n".join(f"#   extra: {name}  ({why})" for name, why in sorted(IMAGE_EXTRAS.items()))
+    header = HEADER.format(python=sys.version.split()[0], extras=served, excluded=excluded)
     REQUIREMENTS.write_text(header + "\n".join(pins) + "\n")
     print(f"lock.py: wrote {REQUIREMENTS.relative_to(ROOT)} ({len(pins)} pins)", file=sys.stderr)
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(sys.argv[1:]))

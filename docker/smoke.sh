@@ -8,7 +8,7 @@
 #    docker format (the OCI format drops HEALTHCHECK). If the machine's CA bundle exists it is
 #    mounted read-only into the build and pip is pointed at it (a TLS-intercepting proxy); it
 #    does not enter the image. Prints the build time and the image and virtualenv sizes, and
-#    fails if the virtualenv is over VENV_BUDGET_MB (default 480).
+#    fails if the virtualenv is over VENV_BUDGET_MB (default 560).
 # 2. Runs it hardened as the compose file does: an init as PID 1, read-only root, /tmp a 256 MiB
 #    tmpfs, all capabilities dropped, no-new-privileges, 2 GiB of memory, 2 CPUs (at most the
 #    machine's), a named volume for the mesh store, the compose file's GRASP_* settings (read
@@ -34,7 +34,7 @@ cd "$(dirname "$0")/.."
 version=$(sed -nE 's/^version = "([^"]+)"/\1/p' pyproject.toml | head -n1)
 IMAGE=${IMAGE:-grasp-planner:$version}
 PULL=${PULL:-missing}
-VENV_BUDGET_MB=${VENV_BUDGET_MB:-480}
+VENV_BUDGET_MB=${VENV_BUDGET_MB:-560}
 NAME=grasp-smoke-$$
 STORE=grasp-smoke-store-$$
 elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }

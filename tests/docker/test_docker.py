@@ -401,6 +401,26 @@ def test_requirements_cover_runtime_dependencies() -> None:
         )
 
 
+def test_requirements_cover_the_extras_the_image_serves() -> None:
+    """The extras docker/lock.py puts in the image (``hands``: Pinocchio for ``POST /v1/hands``)
+    are pinned at versions their specifiers accept, and named in the file's header."""
+    pins = _pins()
+    lock = _lock_module()
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"
+    ]
+    assert "hands" in lock.IMAGE_EXTRAS
+    for extra in lock.IMAGE_EXTRAS:
+        assert f"#   extra: {extra}" in REQUIREMENTS.read_text()
+        for spec in extras[extra]:
+            req = Requirement(spec)
+            name = normalise(req.name)
+            assert name in pins, (
+                f"{name} (extra {extra}) is not pinned: run `python3 docker/lock.py`"
+            )
+            assert req.specifier.contains(Version(pins[name]), prereleases=True), (name, spec)
+
+
 def test_the_image_carries_neither_ray_nor_pyarrow() -> None:
     """Ray (the optional extra of `grasp-planner batch --ray`) and pyarrow (its results.parquet)
     are for batch runs, not for the service: the image's pins have neither."""
