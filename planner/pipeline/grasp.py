@@ -44,6 +44,7 @@ from planner.closure.quality import (
 from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
+from planner.geometry.collision import Box, Plane, checked_obstacles
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.pose import HandPose
@@ -178,6 +179,7 @@ def evaluate_grasp(
     contacts: Sequence[Contact] | Any = None,
     *,
     hand: HandPose | None = None,
+    obstacles: Sequence[Plane | Box] = (),
     friction: float = 0.5,
     cone_edges: int = 8,
     snap_tolerance: float | None = None,
@@ -200,6 +202,9 @@ def evaluate_grasp(
         every finger), each of which must touch the surface within the snap tolerance; the
         evaluation then also says whether the hand is free of the object and of itself
         (``collision_free``, ``clearance``).
+    obstacles : sequence of Plane or Box, optional
+        With ``hand`` only: what no link may enter (a table, walls), as for
+        :func:`planner.plan`.
     friction, cone_edges
         As for :func:`planner.nth_finger`.
     snap_tolerance : float, metres, optional
@@ -216,6 +221,7 @@ def evaluate_grasp(
     InputError
         Naming the field (``contacts``, ``contacts[i]``, ``friction``, ``cone_edges``, ...).
     """
+    obstacles = checked_obstacles(obstacles)
     if hand is not None:
         if not isinstance(hand, HandPose):
             raise InputError("hand", f"expected a planner.HandPose; got {type(hand).__name__}")
@@ -226,6 +232,8 @@ def evaluate_grasp(
         contacts = fingertip_contacts(mesh, hand, names, snap_tolerance)
     elif contacts is None:
         raise InputError("contacts", "expected the grasp's contacts (or a hand=...)")
+    elif obstacles:
+        raise InputError("obstacles", "obstacles are checked against a hand: give hand=... too")
     params = EvaluationParams(
         contacts=cast(tuple[Contact, ...], contacts),  # snapped as given
         friction=friction,
@@ -237,7 +245,7 @@ def evaluate_grasp(
     result = run_evaluation(mesh, params, tol=tol)
     if hand is None:
         return result
-    free, clearance = hand_clear(as_mesh_info(mesh), hand, names)  # (the same MeshInfo)
+    free, clearance = hand_clear(as_mesh_info(mesh), hand, names, obstacles)  # (one MeshInfo)
     return replace(result, collision_free=free, clearance=clearance)
 
 

@@ -88,11 +88,13 @@ def check_pose(
     )
 
 
-def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bool, float]:
+def hand_clear(
+    info: MeshInfo, pose: HandPose, names: Sequence[str], obstacles: Sequence[Plane | Box] = ()
+) -> tuple[bool, float]:
     """Whether the hand as ``pose`` places it is free (the named fingertips may touch the object
-    at their contacts, nothing else may touch it or another link) and its clearance, metres
-    (the smallest distance from a link not touching to the object)."""
-    report = check_pose(info, pose, pose.q[None, :], names)
+    at their contacts, nothing else may touch it, an obstacle or another link) and its
+    clearance, metres (the smallest distance from a link not touching to the object)."""
+    report = check_pose(info, pose, pose.q[None, :], names, obstacles)
     return bool(report.free[0]), float(report.clearance[0])
 
 

@@ -258,7 +258,8 @@ def test_synthesize_takes_exactly_the_fields_with_the_same_defaults() -> None:
 
 def test_evaluate_grasp_takes_exactly_the_fields_with_the_same_defaults() -> None:
     sig = inspect.signature(evaluate_grasp).parameters
-    assert set(sig) - {"mesh", "tol"} == EVAL_FIELDS | PLAN_INPUTS  # a hand, as for plan
+    # a hand, as for plan, and the obstacles its links must stay out of (only with a hand)
+    assert set(sig) - {"mesh", "tol"} == EVAL_FIELDS | PLAN_INPUTS | {"obstacles"}
     for name in EVAL_FIELDS - {"contacts"}:
         assert sig[name].default == EVALUATION_DEFAULTS[name], name
     assert set(inspect.signature(run_evaluation).parameters) == {"mesh", "params", "tol"}

@@ -11,7 +11,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner import GraspEvaluation, InputError, Plane, evaluate_grasp, plan, torus1225
+from planner import (
+    GraspEvaluation,
+    InputError,
+    Plane,
+    evaluate_grasp,
+    plan,
+    torus1225,
+)
 from planner.hands import (
     DEMO_HAND_FINGERS,
     DEMO_HAND_FREE,
@@ -228,12 +235,28 @@ def test_evaluating_the_three_placed_fingers(pose, mesh) -> None:  # type: ignor
     assert plain.collision_free is None and "collision_free" not in plain.to_dict()
 
 
+def test_an_obstacle_through_the_hand_is_a_collision_of_the_whole_grasp(pose, mesh) -> None:  # type: ignore[no-untyped-def]
+    """The placed grasp with a table far below is free; with a table's surface through the
+    palm's frame (solid below it) the hand is not, and the grasp's verdict and epsilon stay."""
+    placed = HandPose(pose.hand, DEMO_HAND_WRIST, DEMO_HAND_JOINTS, touching=DEMO_HAND_FINGERS)
+    palm = forward_kinematics(pose.hand, pose.q, pose.wrist)[0, pose.hand.link_index("palm")]
+    far = Plane((0.0, 0.0, -1.0), (0.0, 0.0, 1.0))
+    through = Plane(palm[:3, 3], (0.0, 0.0, 1.0))
+    free = evaluate_grasp(mesh, hand=placed, obstacles=[far])
+    hit = evaluate_grasp(mesh, hand=placed, obstacles=[through])
+    assert free.collision_free is True and hit.collision_free is False
+    assert hit.force_closure == free.force_closure and hit.epsilon == free.epsilon
+    assert evaluate_grasp(mesh, hand=placed).clearance == free.clearance
+
+
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [
         ({"hand": "pose", "contacts": [[0, 0, 0]] * 3}, "contacts"),
         ({}, "contacts"),
         ({"hand": 1}, "hand"),
+        ({"contacts": [[0, 0, 0]] * 3, "obstacles": [Plane((0, 0, -1), (0, 0, 1))]}, "obstacles"),
+        ({"hand": "pose", "obstacles": ["table"]}, "obstacles"),
     ],
 )
 def test_evaluate_grasp_s_bad_arguments(pose, mesh, kwargs, field) -> None:  # type: ignore[no-untyped-def]
