@@ -53,6 +53,7 @@ from planner.hands import (
     fingertip_centres,
     forward_kinematics,
     load_hand,
+    posed_shapes,
     solve_ik,
 )
 from planner.pipeline.export import export_heatmap, heatmap_document
@@ -137,6 +138,7 @@ __all__ = [
     "mesh_from_arrays",
     "nth_finger",
     "plan",
+    "posed_shapes",
     "run_evaluation",
     "run_plan",
     "run_synthesis",

@@ -24,12 +24,17 @@ import trimesh
 from pydantic import BaseModel, ValidationError
 
 from planner import (
+    Hand,
+    HandPose,
     InputError,
     LimitError,
     MeshInfo,
+    demo_hand,
     heatmap_document,
+    load_hand,
     load_mesh,
     mesh_from_arrays,
+    posed_shapes,
     run_evaluation,
     run_synthesis,
     warm_up,
@@ -41,6 +46,11 @@ from service.runtime.failures import typed
 #: meshes kept per worker process
 _KEEP = 8
 _MESHES: OrderedDict[str, MeshInfo] = OrderedDict()
+#: hands kept per worker process (reading a model with Pinocchio takes a while)
+_KEEP_HANDS = 4
+_HANDS: OrderedDict[str, Hand] = OrderedDict()
+#: the id of the built-in demo hand (service.store.hands.DEMO_HAND_ID)
+DEMO_HAND_ID = "demo-hand"
 
 
 def _payload(info: MeshInfo) -> dict[str, Any]:
@@ -107,6 +117,148 @@ def parse_file(job: dict[str, Any]) -> dict[str, Any]:
             raise
         raise InputError(job.get("field", "mesh"), exc.message) from None
     return _payload(info)
+
+
+# -- hands -----------------------------------------------------------------------------------
+
+
+def describe_hand(hand: Hand, hand_id: str) -> dict[str, Any]:
+    """What ``GET /v1/hands/{id}`` answers (service.models.HandOut)."""
+    names = hand.joint_names
+
+    def joint(i: int) -> dict[str, Any]:
+        j = hand.joints[i]
+        return {
+            "name": j.name,
+            "kind": j.kind,
+            "lower": float(j.lower),
+            "upper": float(j.upper),
+            "effort": None if j.effort is None else float(j.effort),
+            "continuous": bool(j.continuous),
+            "parent": None if j.parent < 0 else names[j.parent],
+        }
+
+    return {
+        "id": hand_id,
+        "name": hand.name,
+        "built_in": hand_id == DEMO_HAND_ID,
+        "dof": hand.dof,
+        "palm": hand.palm,
+        "fingers": [
+            {
+                "name": f.name,
+                "joints": [joint(hand.joint_index(n)) for n in f.joints],
+                "tip": {
+                    "link": f.tip.link,
+                    "offset": [float(x) for x in f.tip.offset],
+                    "radius": float(f.tip.radius),
+                },
+            }
+            for f in hand.fingers
+        ],
+        "joints": [joint(i) for i in range(hand.dof)],
+        "links": [
+            {
+                "name": link.name,
+                "parent": link.parent,
+                "joint": None if link.joint < 0 else names[link.joint],
+                "shapes": [s.kind for s in link.shapes],
+            }
+            for link in hand.links
+        ],
+    }
+
+
+def _keep_hand(hand_id: str, hand: Hand) -> Hand:
+    _HANDS[hand_id] = hand
+    _HANDS.move_to_end(hand_id)
+    while len(_HANDS) > _KEEP_HANDS:
+        _HANDS.popitem(last=False)
+    return hand
+
+
+def hand_of(ref: dict[str, Any]) -> Hand:
+    """The hand a job names (``id``, ``model``: its file in the hand store, None for the
+    demo hand), from this process's cache or read again."""
+    hand = _HANDS.get(ref["id"])
+    if hand is not None:
+        _HANDS.move_to_end(ref["id"])
+        return hand
+    loaded = demo_hand() if ref["model"] is None else load_hand(ref["model"])
+    return _keep_hand(ref["id"], loaded)
+
+
+def load_hand_model(job: dict[str, Any]) -> dict[str, Any]:
+    """Read an uploaded model (``id``, ``model``: its path, ``folder``: the upload's folder)
+    with Pinocchio; its description. The planner's errors keep their field, ``path`` (the
+    file as a whole) becomes ``model``; the folder's absolute path is left out of messages."""
+    try:
+        hand = load_hand(job["model"])
+    except InputError as exc:
+        message = exc.message.replace(str(job["folder"]).rstrip("/") + "/", "")
+        field = "model" if exc.field == "path" else exc.field
+        raise InputError(field, message) from None
+    _keep_hand(job["id"], hand)
+    return describe_hand(hand, job["id"])
+
+
+def describe_demo_hand(_: Any) -> dict[str, Any]:
+    """The built-in demo hand's description."""
+    return describe_hand(hand_of({"id": DEMO_HAND_ID, "model": None}), DEMO_HAND_ID)
+
+
+def hand_pose(job: dict[str, Any], prefix: str = "") -> HandPose:
+    """The :class:`planner.HandPose` of a job's ``hand`` (ref), ``wrist``, ``joints`` and
+    ``touching``; the planner's fields get ``prefix`` (``hand.``) unless they have it."""
+    hand = hand_of(job["hand"])
+    wrist = (tuple(job["wrist"]["position"]), tuple(job["wrist"]["quaternion"]))
+    touching = job.get("touching")
+    try:
+        return HandPose(
+            hand,
+            wrist,
+            dict(job.get("joints") or {}),
+            None if touching is None else tuple(touching),
+        )
+    except InputError as exc:
+        raise _prefixed(exc, prefix) from None
+
+
+def _prefixed(exc: InputError, prefix: str) -> InputError:
+    field = exc.field or ""
+    if not prefix or field.startswith(prefix):
+        return exc
+    return InputError(prefix + (field or "hand").removeprefix("hand."), exc.message)
+
+
+def _shape_doc(shape: Any, transform: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = {"kind": shape.kind, "transform": np.asarray(transform).tolist()}
+    size = [float(x) for x in shape.size]
+    if shape.kind == "box":
+        doc["half_extents"] = size
+    elif shape.kind == "sphere":
+        doc["radius"] = size[0]
+    elif shape.kind in ("cylinder", "capsule"):
+        doc["radius"], doc["length"] = size
+    else:
+        doc["vertices"] = np.asarray(shape.vertices, dtype=float).tolist()
+        doc["faces"] = np.asarray(shape.faces, dtype=np.int64).tolist()
+    return doc
+
+
+def hand_shapes(job: dict[str, Any]) -> dict[str, Any]:
+    """``POST /v1/hands/{id}/shapes``: every link's collision shapes in the object frame
+    (``hand``, ``wrist``, ``joints``; :func:`planner.posed_shapes`)."""
+    pose = hand_pose(job)
+    return {
+        "id": job["hand"]["id"],
+        "frame_id": "object",
+        "units": "m",
+        "links": [
+            {"link": name, "shapes": [_shape_doc(s, m) for s, m in shapes]}
+            for name, shapes in posed_shapes(pose)
+        ],
+    }
 
 
 def parse_arrays(job: dict[str, Any]) -> dict[str, Any]:
@@ -238,6 +390,9 @@ JOBS: dict[str, Callable[[Any], Any]] = {
             ("plan", run_plan),
             ("force_closure", run_force_closure),
             ("grasps", run_grasps),
+            ("load_hand", load_hand_model),
+            ("demo_hand", describe_demo_hand),
+            ("hand_shapes", hand_shapes),
         )
     },
 }

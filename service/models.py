@@ -12,11 +12,14 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
 
 from planner import (
     DEMO_CONTACT_VERTICES,
     DEMO_FINGER,
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
     FINGER_DEFAULTS,
     PLAN_DEFAULTS,
     SYNTHESIS_ENDINGS,
@@ -250,6 +253,99 @@ class BoxIn(Strict):
 
 
 Obstacle = Annotated[PlaneIn | BoxIn, Field(discriminator="type")]
+
+#: how far from 1 a wrist quaternion's norm may be (the planner normalises it)
+QUATERNION_TOLERANCE = 1e-3
+#: the id of the built-in demo hand (service/store/hands.py)
+DEMO_HAND = "demo-hand"
+JointName = Annotated[str, Field(min_length=1, max_length=256)]
+FingerName = Annotated[str, Field(min_length=1, max_length=256)]
+
+
+class WristIn(Strict):
+    """The pose of the hand model's root frame (URDF root link, MJCF world body) in the object
+    frame: ``position`` metres, ``quaternion`` w x y z (a unit quaternion)."""
+
+    position: Vec3
+    quaternion: Annotated[list[Finite], Field(min_length=4, max_length=4)]
+
+    @field_validator("quaternion")
+    @classmethod
+    def _unit(cls, value: list[float]) -> list[float]:
+        norm = math.sqrt(sum(v * v for v in value))
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            raise ValueError(
+                f"expected a unit quaternion w x y z (norm within {QUATERNION_TOLERANCE:g} of "
+                f"1); got norm {norm:.6g}"
+            )
+        return value
+
+
+_DEMO_WRIST: Any = {
+    "position": list(DEMO_HAND_WRIST[0]),
+    "quaternion": list(DEMO_HAND_WRIST[1]),
+}
+_HAND_JOINTS = Annotated[
+    dict[JointName, Finite],
+    Field(
+        max_length=1024,
+        description="joint values by the model's joint names (radians; metres for a prismatic "
+        "joint); a joint not given is at 0, or at its nearer limit",
+    ),
+]
+
+
+class HandIn(Strict):
+    """A stored hand (``POST /v1/hands``, or ``demo-hand``) placed on the object: the wrist
+    pose, the joints of the fingers already placed, and (plans) the finger to plan."""
+
+    id: Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
+    wrist: WristIn
+    joints: _HAND_JOINTS = {}
+    finger: FingerName | None = Field(
+        default=None,
+        description="plans: the n-th finger's name (as GET /v1/hands/{id} lists them); "
+        "required there, not used for force closure",
+    )
+    touching: Annotated[list[FingerName], Field(min_length=1, max_length=64)] | None = Field(
+        default=None,
+        description="the fingers whose tips touch the object (the fixed contacts of a plan, the "
+        "contacts of a whole grasp); default: every finger (but the planned one)",
+    )
+
+
+_DEMO_HAND_IN: Any = {
+    "id": DEMO_HAND,
+    "wrist": _DEMO_WRIST,
+    "joints": dict(DEMO_HAND_JOINTS),
+    "finger": DEMO_HAND_FREE,
+}
+
+
+class HandShapesRequest(Strict):
+    """A hand's pose: where to put every link's collision shapes."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"wrist": _DEMO_WRIST, "joints": dict(DEMO_HAND_JOINTS)}]},
+    )
+
+    wrist: WristIn
+    joints: _HAND_JOINTS = {}
+
+
+#: the request examples of ``POST /v1/hands/{hand_id}/shapes``
+HAND_SHAPES_EXAMPLES: dict[str, Any] = {
+    "demo": {
+        "summary": "The demo hand on the demo torus (its demo wrist and joints)",
+        "value": {"wrist": _DEMO_WRIST, "joints": dict(DEMO_HAND_JOINTS)},
+    },
+    "neutral": {
+        "summary": "The hand at the object's origin, every joint at 0",
+        "value": {"wrist": {"position": [0.0, 0.0, 0.0], "quaternion": [1.0, 0.0, 0.0, 0.0]}},
+    },
+}
+
 
 _PLAN_EXAMPLE: Any = {
     "mesh": {"id": "demo"},
@@ -871,6 +967,99 @@ class ForceClosureResponse(BaseModel):
     margin: float
     certificate: CertificateOut | CoulombCertificateOut | None
     torque_scale: float
+
+
+class HandJointOut(BaseModel):
+    name: str
+    kind: Literal["revolute", "prismatic"]
+    lower: float = Field(description="radians (metres for a prismatic joint)")
+    upper: float = Field(description="radians (metres for a prismatic joint)")
+    effort: float | None = Field(description="the model's effort limit (N m or N), if any")
+    continuous: bool = Field(description="no limits in the file: [-pi, pi] is used")
+    parent: str | None = Field(description="the joint it hangs from; null on the root")
+
+
+class FingertipOut(BaseModel):
+    link: str
+    offset: list[float] = Field(description="(3,) the sphere's centre in the link's frame, m")
+    radius: float = Field(description="metres")
+
+
+class HandFingerOut(BaseModel):
+    name: str = Field(description="what `hand.finger` and `hand.touching` take")
+    joints: list[HandJointOut] = Field(description="its joints, from the palm out")
+    tip: FingertipOut = Field(description="its fingertip contact sphere")
+
+
+class HandLinkOut(BaseModel):
+    name: str
+    parent: str | None = Field(description="the link it hangs from; null for the root")
+    joint: str | None = Field(description="the movable joint that carries it")
+    shapes: list[Literal["box", "sphere", "cylinder", "capsule", "mesh"]]
+
+
+class HandOut(BaseModel):
+    """A hand model as the planner reads it (``planner.load_hand``)."""
+
+    id: str
+    name: str = Field(description="the model's name (URDF robot, MJCF model)")
+    built_in: bool = Field(description="the demo hand: not stored, cannot be deleted")
+    dof: int = Field(description="movable joints")
+    palm: str = Field(description="the link the fingers branch from")
+    fingers: list[HandFingerOut]
+    joints: list[HandJointOut] = Field(description="every movable joint, parents first")
+    links: list[HandLinkOut]
+
+
+class HandEntry(BaseModel):
+    """One hand of ``GET /v1/hands``."""
+
+    id: str
+    name: str
+    dof: int
+    fingers: list[str]
+    built_in: bool
+
+
+class HandList(BaseModel):
+    hands: list[HandEntry]
+    count: int
+    durable: bool = Field(description="backed by the durable store (GRASP_STORE_DIR)")
+
+
+class HandShapeOut(BaseModel):
+    """One collision shape in the object frame: ``transform`` places the shape's own frame
+    (cylinders and capsules along its z axis, centred at its origin)."""
+
+    kind: Literal["box", "sphere", "cylinder", "capsule", "mesh"]
+    transform: Annotated[
+        list[Annotated[list[float], Field(min_length=4, max_length=4)]],
+        Field(min_length=4, max_length=4, description="4 x 4, row-major, metres"),
+    ]
+    half_extents: list[float] | None = Field(default=None, description="box: (3,) metres")
+    radius: float | None = Field(default=None, description="sphere, cylinder, capsule: metres")
+    length: float | None = Field(
+        default=None,
+        description="cylinder: its height; capsule: its axis segment, caps excluded; metres",
+    )
+    vertices: list[list[float]] | None = Field(
+        default=None, description="mesh: (V, 3) metres in the shape's frame"
+    )
+    faces: list[list[int]] | None = Field(default=None, description="mesh: (F, 3) indices")
+
+
+class HandLinkShapesOut(BaseModel):
+    link: str
+    shapes: list[HandShapeOut]
+
+
+class HandShapesOut(BaseModel):
+    """Every link's collision shapes with the hand in the given pose, in the object frame."""
+
+    id: str
+    frame_id: Literal["object"]
+    units: Literal["m"]
+    links: list[HandLinkShapesOut]
 
 
 class Problem(BaseModel):

@@ -21,6 +21,7 @@ from planner import InputError, LimitError, PlannerError, SolverError
 from service.runtime.failures import JobCrashed, JobOutOfMemory
 from service.runtime.workers import DeadlineExceeded, PoolClosed, QueueFull, WorkerDied
 from service.store.durable import MeshTooLarge, StoreFull, StoreUnavailable
+from service.store.hands import MAX_BYTES, MAX_FILES, MAX_RATIO
 
 #: the base of every problem ``type`` URI
 TYPE_BASE = "https://grasp-planner.dev/problems/"
@@ -124,6 +125,15 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "mesh.id",
         ),
         ProblemType(
+            "unknown-hand",
+            404,
+            "Unknown hand",
+            "`hand.id` (or the path's `hand_id`) names no stored hand: upload it first "
+            "(`POST /v1/hands`); the built-in demo hand is `demo-hand`",
+            "no hand with id '0123abcd' (upload it first)",
+            "hand.id",
+        ),
+        ProblemType(
             "not-found",
             404,
             "Not found",
@@ -152,7 +162,8 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "built-in",
             409,
             "Built in",
-            "`DELETE /v1/meshes/demo`: the demo mesh cannot be deleted",
+            "`DELETE /v1/meshes/demo` or `DELETE /v1/hands/demo-hand`: the built-in demo mesh "
+            "and demo hand cannot be deleted",
             "the demo mesh cannot be deleted",
             "mesh_id",
         ),
@@ -175,6 +186,17 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "(`GRASP_CACHE_BYTES`) or the whole store (`GRASP_STORE_BYTES`)",
             "600000 faces; the limit is 500000 (GRASP_MAX_MESH_FACES)",
             "mesh.faces",
+        ),
+        ProblemType(
+            "archive-limit",
+            413,
+            "Archive too large",
+            f"a hand's zip (`POST /v1/hands`) has more than {MAX_FILES} members, its members "
+            f"expand to more than {MAX_BYTES} bytes in all (declared, or counted while they "
+            f"are written), or one expands more than {MAX_RATIO} times: a zip bomb",
+            "member 'meshes/palm.stl' expands 1073741824 bytes from 1042069: more than 200 "
+            "times (a zip bomb?)",
+            "body",
         ),
         ProblemType(
             "unsupported-media-type",
@@ -225,6 +247,17 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
             "contacts[1]: expected a point on the surface (within 0.002017 m); got one 0.4825 m "
             "from it (position [0.  0.  0.5])",
             "contacts[1]",
+        ),
+        ProblemType(
+            "unsafe-archive",
+            422,
+            "Unsafe archive",
+            "a hand's zip (`POST /v1/hands`) has a member that would be written outside the "
+            "model's folder (a `..` component, an absolute path), a symbolic link or another "
+            "special file, an encrypted member, or two members of one name: nothing of it is "
+            "written",
+            "member '../../etc/cron.d/x': '..' would leave the model's folder",
+            "body",
         ),
         ProblemType(
             "client-limit",
@@ -359,6 +392,13 @@ def invalid_input(field: str, detail: str) -> ProblemError:
     """422 ``invalid-input`` naming ``field``; the detail reads ``"field: detail"``."""
     return ProblemError(
         422, "Invalid input", f"{field}: {detail}", field=field, kind="invalid-input"
+    )
+
+
+def unknown_hand(hand_id: str, field: str, hint: str = "") -> ProblemError:
+    """404 ``unknown-hand``: no stored hand has id ``hand_id`` (given as ``field``)."""
+    return ProblemError(
+        404, "Unknown hand", f"no hand with id {hand_id!r}{hint}", field=field, kind="unknown-hand"
     )
 
 

@@ -34,7 +34,7 @@ from planner.hands.kinematics import (
 )
 from planner.hands.load import load_hand
 from planner.hands.model import Finger, Fingertip, Hand, Joint, Link
-from planner.hands.pose import HandPose
+from planner.hands.pose import HandPose, posed_shapes
 from planner.hands.shapes import Shape
 
 __all__ = [
@@ -64,5 +64,6 @@ __all__ = [
     "fingertip_centres",
     "forward_kinematics",
     "load_hand",
+    "posed_shapes",
     "solve_ik",
 ]

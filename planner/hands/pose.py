@@ -19,7 +19,7 @@ import numpy as np
 from planner._types import FloatArray, readonly
 from planner.errors import InputError
 from planner.hands.collision import adjacent_pairs
-from planner.hands.kinematics import fingertip_centres, wrist_matrix
+from planner.hands.kinematics import fingertip_centres, forward_kinematics, wrist_matrix
 from planner.hands.model import Hand
 from planner.hands.shapes import Shape
 
@@ -87,6 +87,32 @@ class HandPose:
         centres = [fingertip_centres(self.hand, n, q, self.wrist)[0] for n in names]
         radii = [self.hand.finger(n).tip.radius for n in names]
         return readonly(np.reshape(centres, (-1, 3))), readonly(radii)
+
+
+def posed_shapes(pose: HandPose) -> tuple[tuple[str, tuple[tuple[Shape, FloatArray], ...]], ...]:
+    """Every link's collision shapes with the hand as ``pose`` places it, in the object frame
+    (what a viewer draws).
+
+    Parameters
+    ----------
+    pose : HandPose
+        The model, its wrist pose and its joint values (the others at :meth:`Hand.neutral`).
+
+    Returns
+    -------
+    tuple of (link name, tuple of (Shape, (4, 4) float))
+        One entry per :attr:`Hand.links`, in that order (a link without shapes has none):
+        each shape with its frame in the object frame, metres (the link's frame from
+        :func:`planner.forward_kinematics` times the shape's pose in the link). A mesh's
+        vertices and a primitive's axis (cylinders and capsules along z) are in that frame.
+    """
+    if not isinstance(pose, HandPose):
+        raise InputError("hand", f"expected a planner.HandPose; got {type(pose).__name__}")
+    frames = forward_kinematics(pose.hand, pose.q[None, :], pose.wrist)[0]
+    return tuple(
+        (link.name, tuple((s, readonly(frames[i] @ s.pose)) for s in link.shapes))
+        for i, link in enumerate(pose.hand.links)
+    )
 
 
 def link_shapes(hand: Hand) -> list[tuple[int, Shape]]:

@@ -25,13 +25,14 @@ from service.http import access, handlers, middleware, openapi, startup, viewer
 from service.http.disconnect import CancelOnDisconnect
 from service.http.guard import BrowserGuard, allowed_hosts
 from service.http.metrics import Metrics
-from service.http.routers import docs, grasps, health, meshes, planning
+from service.http.routers import docs, grasps, hands, health, meshes, planning
 from service.models import DEMO_PLAN, Problem
 from service.problems import TYPE_BASE, markdown_table
 from service.runtime.workers import WorkerPool
 from service.settings import Settings
 from service.store.cache import MeshCache
 from service.store.durable import Meshes, open_store
+from service.store.hands import Hands
 
 #: Swagger UI (npm swagger-ui-dist, vendored by ``vendor.sh`` there): the /docs page's assets
 SWAGGER_DIR = Path(__file__).resolve().parent.parent / "static" / "swagger"
@@ -57,6 +58,7 @@ Each `type` is `{TYPE_BASE}` followed by one of these names:
 TAGS = [
     {"name": "planning", "description": "Where can the n-th finger go; is a grasp force closure"},
     {"name": "meshes", "description": "Upload meshes once, refer to them by id"},
+    {"name": "hands", "description": "Upload a hand model (URDF, MJCF), pose it, plan with it"},
     {"name": "health", "description": "Liveness, readiness and Prometheus metrics"},
 ]
 
@@ -94,6 +96,8 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     app.state.cache = cache
     app.state.store = mesh_store
     app.state.meshes = Meshes(cache, mesh_store)
+    # hands beside the meshes in the store, else in a temporary directory of this process
+    app.state.hands = Hands(None if mesh_store is None else mesh_store.root / "hands")
     app.state.pool = pool
     app.state.metrics = metrics
     app.mount("/static/swagger", StaticFiles(directory=SWAGGER_DIR), name="swagger")
@@ -116,7 +120,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     # outermost: a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
     handlers.install(app)
-    for module in (docs, health, meshes, planning, grasps):
+    for module in (docs, health, meshes, hands, planning, grasps):
         app.include_router(module.router)
     app.openapi = functools.partial(_openapi, app)  # type: ignore[method-assign]
     viewer.install(app, DEMO_PLAN)

@@ -19,12 +19,13 @@ from fastapi import Depends, Request
 
 from service.http.metrics import Metrics
 from service.models import MeshArrays, MeshById, MeshData
-from service.problems import ProblemError, invalid_input, unknown_mesh
+from service.problems import ProblemError, invalid_input, unknown_hand, unknown_mesh
 from service.runtime.failures import rebuild
 from service.runtime.workers import JobFailed, QueueFull, WorkerPool
 from service.settings import Settings
 from service.store.cache import MeshCache, StoredMesh, stored
 from service.store.durable import Meshes, MeshMissing, MeshStore
+from service.store.hands import DEMO_HAND_ID, HandMissing, Hands, StoredHand
 
 
 def get_settings(request: Request) -> Settings:
@@ -57,6 +58,11 @@ def get_mesh_index(request: Request) -> Meshes:
     return meshes
 
 
+def get_hands(request: Request) -> Hands:
+    hands: Hands = request.app.state.hands
+    return hands
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 CacheDep = Annotated[MeshCache, Depends(get_cache)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
@@ -64,6 +70,7 @@ PoolDep = Annotated[WorkerPool, Depends(get_pool)]
 #: the durable mesh store (None: meshes in memory only) and memory + store together
 StoreDep = Annotated[MeshStore | None, Depends(get_store)]
 MeshIndexDep = Annotated[Meshes, Depends(get_mesh_index)]
+HandsDep = Annotated[Hands, Depends(get_hands)]
 
 
 class Runner:
@@ -197,3 +204,36 @@ def get_resolver(
 
 
 ResolverDep = Annotated[MeshResolver, Depends(get_resolver)]
+
+
+class HandResolver:
+    """A request's hand by id: the built-in demo hand (``demo-hand``, described by a worker once)
+    or one of the hand store (service/store/hands.py); 404 ``unknown-hand`` naming the field."""
+
+    def __init__(self, hands: Hands, run: Runner) -> None:
+        self.hands = hands
+        self.run = run
+
+    async def lookup(self, key: str, field: str, hint: str = "") -> StoredHand:
+        """The hand ``key`` with its description."""
+        if key == DEMO_HAND_ID:
+            if self.hands.demo is None:
+                self.hands.demo = dict(await self.run("demo_hand", None))
+            return StoredHand(DEMO_HAND_ID, None, self.hands.demo)
+        try:
+            return await asyncio.to_thread(self.hands.get, key)
+        except HandMissing:
+            raise unknown_hand(key, field, hint) from None
+
+    async def ref(self, key: str, field: str, hint: str = "") -> dict[str, Any]:
+        """What a worker job needs to find hand ``key`` (no description needed for the demo)."""
+        if key == DEMO_HAND_ID:
+            return {"id": DEMO_HAND_ID, "model": None}
+        return (await self.lookup(key, field, hint)).ref()
+
+
+def get_hand_resolver(hands: HandsDep, run: RunnerDep) -> HandResolver:
+    return HandResolver(hands, run)
+
+
+HandResolverDep = Annotated[HandResolver, Depends(get_hand_resolver)]

@@ -52,10 +52,10 @@ _STATUS_TEXT = {
     401: "No token, or not one of this service's (only when `GRASP_API_TOKENS` is set)",
     403: "A read-only token on an operation that needs a read-write one, or another site's "
     "page (its `Origin` is not allowed)",
-    404: "Unknown mesh id, or its stored file was damaged (upload it again)",
+    404: "Unknown mesh or hand id, or a mesh's stored file was damaged (upload it again)",
     408: "The body did not arrive within `GRASP_BODY_TIMEOUT_S` (the connection is closed)",
-    409: "The built-in demo mesh cannot be deleted",
-    413: "Body or mesh over the configured limits",
+    409: "The built-in demo mesh or demo hand cannot be deleted",
+    413: "Body, mesh or hand archive over the configured limits",
     415: "An upload's Content-Type is none of the documented ones",
     421: "The Host header is not a name of this service (`GRASP_ALLOWED_HOSTS`)",
     422: "Invalid values (the problem's `field` names the offending one)",

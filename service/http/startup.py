@@ -57,6 +57,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     cfg: Settings = app.state.settings
     pool: WorkerPool = app.state.pool
     await pool.start()
+    await asyncio.to_thread(app.state.hands.open)  # what crashed uploads left, removed
     if cfg.preload_demo:
         demo = await _preload_demo(app.state.cache)
         await _warm_up(pool, cfg, demo)
@@ -67,3 +68,4 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     finally:
         app.state.ready = False
         await pool.close()
+        app.state.hands.close()  # the temporary directory without a store
