@@ -195,7 +195,8 @@ def load_hand_model(job: dict[str, Any]) -> dict[str, Any]:
     try:
         hand = load_hand(job["model"])
     except InputError as exc:
-        message = exc.message.replace(str(job["folder"]).rstrip("/") + "/", "")
+        folder = str(job["folder"]).rstrip("/")
+        message = exc.message.replace(folder + "/", "").replace(folder, "the model's folder")
         field = "model" if exc.field == "path" else exc.field
         raise InputError(field, message) from None
     _keep_hand(job["id"], hand)

@@ -287,7 +287,7 @@ class Hands:
         """The directory (made when first needed)."""
         with self._lock:
             if self._root is None:
-                self._root = Path(tempfile.mkdtemp(prefix="grasp-hands-"))
+                self._root = Path(tempfile.mkdtemp(prefix="grasp-hands-")).resolve()
             root = self._root
         root.mkdir(parents=True, exist_ok=True)
         return root
@@ -317,7 +317,8 @@ class Hands:
 
     def stage(self, data: bytes, kind: str, model: str | None = None) -> Staged:
         """Write an upload to a fresh staging directory: ``kind`` ``"zip"`` (its members, the
-        model named by ``model`` or found at the top) or ``"urdf"`` / ``"mjcf"`` (the file).
+        model named by ``model`` or found at the top) or ``"model"`` (the file itself, kept as
+        ``model.xml`` when it looks like MJCF, else ``model.urdf``).
 
         Raises
         ------
@@ -341,7 +342,8 @@ class Hands:
                     raise HandUploadError(
                         "invalid-input", "model", "?model= names a file inside a zip upload"
                     )
-                chosen = "model.urdf" if kind == "urdf" else "model.xml"
+                mjcf = b"<mujoco" in data[:65536]  # (the planner tells them apart for real)
+                chosen = "model.xml" if mjcf else "model.urdf"
                 fd = _write_new(files, PurePosixPath(chosen))
                 try:
                     os.write(fd, data)
