@@ -30,6 +30,7 @@ from planner import (
     LimitError,
     MeshInfo,
     demo_hand,
+    evaluate_grasp,
     heatmap_document,
     load_hand,
     load_mesh,
@@ -209,18 +210,21 @@ def describe_demo_hand(_: Any) -> dict[str, Any]:
 
 
 def hand_pose(job: dict[str, Any], prefix: str = "") -> HandPose:
-    """The :class:`planner.HandPose` of a job's ``hand`` (ref), ``wrist``, ``joints`` and
-    ``touching``; the planner's fields get ``prefix`` (``hand.``) unless they have it."""
+    """The :class:`planner.HandPose` of a job's ``hand`` (its ref: ``id``, ``model``),
+    ``wrist``, ``joints`` and ``touching``; the planner's fields get ``prefix`` (``hand.``)
+    unless they have it."""
     hand = hand_of(job["hand"])
     wrist = (tuple(job["wrist"]["position"]), tuple(job["wrist"]["quaternion"]))
-    touching = job.get("touching")
-    try:
-        return HandPose(
-            hand,
-            wrist,
-            dict(job.get("joints") or {}),
-            None if touching is None else tuple(touching),
+    joints = dict(job.get("joints") or {})
+    touching = None if job.get("touching") is None else tuple(job["touching"])
+    unknown = [n for n in touching or () if n not in hand.finger_names]
+    if unknown:
+        raise InputError(
+            prefix + "touching",
+            f"expected fingers of {list(hand.finger_names)}; got {unknown[0]!r}",
         )
+    try:
+        return HandPose(hand, wrist, joints, touching)
     except InputError as exc:
         raise _prefixed(exc, prefix) from None
 
@@ -275,10 +279,24 @@ def parse_arrays(job: dict[str, Any]) -> dict[str, Any]:
 
 def run_plan(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.PlanParams` built
-    by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``.
-    Returns the response document."""
+    by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``, and
+    with a hand ``hand`` (:func:`hand_pose`'s ``hand``, ``wrist``, ``joints``, ``touching``, and
+    ``finger``). Returns the response document."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    result = plan_of_params(info, job["params"], threads=job.get("threads", 1))
+    threads = job.get("threads", 1)
+    hand = job.get("hand")
+    if hand is None:
+        result = plan_of_params(info, job["params"], threads=threads)
+    else:
+        pose = hand_pose(hand, "hand.")
+        try:
+            result = plan_of_params(
+                info, job["params"], hand=pose, hand_finger=hand["finger"], threads=threads
+            )
+        except InputError as exc:
+            if exc.field in ("finger", "touching"):  # the hand's fields, as the request has them
+                raise InputError("hand." + exc.field, exc.message) from None
+            raise
     out = result.to_dict(include_feasible=bool(job.get("return_feasible")))
     if job.get("return_heatmap"):
         out["heatmap"] = heatmap_document(info, result)
@@ -289,7 +307,20 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.EvaluationParams`
     built by the server from a ForceClosureRequest)."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    return run_evaluation(info, job["params"]).to_dict()
+    hand = job.get("hand")
+    if hand is None:
+        return run_evaluation(info, job["params"]).to_dict()
+    p = job["params"]
+    evaluation = evaluate_grasp(
+        info,
+        hand=hand_pose(hand, "hand."),
+        friction=p.friction,
+        cone_edges=p.cone_edges,
+        snap_tolerance=p.snap_tolerance,
+        friction_model=p.friction_model,
+        torsional_friction=p.torsional_friction,
+    )
+    return evaluation.to_dict()
 
 
 def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
@@ -302,12 +333,31 @@ def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
     return result.to_dict()
 
 
+def _hand_job(request: PlanRequest | ForceClosureRequest, ref: dict[str, Any] | None) -> Any:
+    """A request's ``hand`` for a job (:func:`hand_pose`), with the stored hand's ``ref``."""
+    hand = request.hand
+    if hand is None or ref is None:
+        return None
+    return {
+        "hand": ref,
+        "wrist": hand.wrist.model_dump(),
+        "joints": dict(hand.joints),
+        "touching": hand.touching,
+        "finger": hand.finger,
+    }
+
+
 def plan_job(
-    request: PlanRequest, mesh_id: str, mesh: dict[str, Any], threads: int
+    request: PlanRequest,
+    mesh_id: str,
+    mesh: dict[str, Any],
+    threads: int,
+    hand: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``plan`` job of a validated request on a stored mesh (its id and payload): the
-    request as :class:`planner.pipeline.params.PlanParams` and its output options. An obstacle the
-    planner refuses is an InputError naming it."""
+    request as :class:`planner.pipeline.params.PlanParams` and its output options; with a
+    hand, ``hand`` is the stored hand's ref (``id``, ``model``). An obstacle the planner
+    refuses is an InputError naming it."""
     return {
         "mesh_id": mesh_id,
         "mesh": mesh,
@@ -315,6 +365,7 @@ def plan_job(
         "threads": threads,
         "return_feasible": request.return_feasible,
         "return_heatmap": request.return_heatmap,
+        "hand": _hand_job(request, hand),
     }
 
 
@@ -328,11 +379,20 @@ def grasps_job(
 
 
 def force_closure_job(
-    request: ForceClosureRequest, mesh_id: str, mesh: dict[str, Any]
+    request: ForceClosureRequest,
+    mesh_id: str,
+    mesh: dict[str, Any],
+    hand: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``force_closure`` job of a validated request on a stored mesh (its id and payload):
-    the request as a :class:`planner.EvaluationParams`."""
-    return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params()}
+    the request as a :class:`planner.EvaluationParams`; with a hand, ``hand`` is the stored
+    hand's ref."""
+    return {
+        "mesh_id": mesh_id,
+        "mesh": mesh,
+        "params": request.to_params(),
+        "hand": _hand_job(request, hand),
+    }
 
 
 #: the request models whose large JSON bodies a worker may decode (service/http/bodies.py), by name

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_val
 from planner import (
     DEMO_CONTACT_VERTICES,
     DEMO_FINGER,
+    DEMO_HAND_FINGERS,
     DEMO_HAND_FREE,
     DEMO_HAND_JOINTS,
     DEMO_HAND_WRIST,
@@ -390,6 +391,17 @@ PLAN_EXAMPLES: dict[str, Any] = {
         "summary": "The same cube as a base64 binary STL file",
         "value": {"mesh": {"data": CUBE_STL_BASE64, "format": "stl"}, **_CUBE_PLAN},
     },
+    "demo-hand": {
+        "summary": "The demo hand on the demo torus: where can its thumb go?",
+        "description": "The fixed contacts are the placed fingertips of ff, mf and rf; each "
+        "grasp carries the thumb's joints.",
+        "value": {
+            "mesh": {"id": "demo"},
+            "hand": _DEMO_HAND_IN,
+            "obstacles": _PLAN_EXAMPLE["obstacles"],
+            "top_k": 5,
+        },
+    },
     "coulomb-soft": {
         "summary": "The demo plan under the true friction law, with soft fingertips",
         "description": "Coulomb cones (verdicts exact for them, certificates are contact "
@@ -419,13 +431,41 @@ TorsionalFrictionField = Annotated[
 ]
 
 
-class PlanRequest(Strict):
+def _contacts_of(contacts: list[ContactIn] | None) -> tuple[Contact, ...]:
+    return tuple(Contact(position=c.position, normal=c.normal) for c in contacts or ())
+
+
+class _ContactsOrHand(Strict):
+    contacts: list[ContactIn] | None
+    hand: HandIn | None
+
+    def check_contacts_or_hand(self) -> None:
+        """Exactly one of ``contacts`` and ``hand`` (an InputError naming ``contacts``)."""
+        if self.contacts is not None and self.hand is not None:
+            raise InputError("contacts", "with a hand the fingertips are the contacts: send one")
+        if self.contacts is None and self.hand is None:
+            raise InputError("contacts", "expected the contacts, or a hand")
+
+
+class PlanRequest(_ContactsOrHand):
     """Where can the n-th finger go, given n-1 fixed fingertips?"""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_PLAN_EXAMPLE]})
 
     mesh: MeshRef
-    contacts: Annotated[list[ContactIn], Field(**_items(limits.PLAN_CONTACTS))]
+    contacts: Annotated[
+        list[ContactIn] | None,
+        Field(
+            **_items(limits.PLAN_CONTACTS),
+            description="the n-1 fixed fingertips; not with `hand` (its placed fingertips are)",
+        ),
+    ] = None
+    hand: HandIn | None = Field(
+        default=None,
+        description="a real hand (POST /v1/hands, or demo-hand): the fixed contacts are its "
+        "placed fingertips and `hand.finger` is planned (docs/library/hand-plan.md); each "
+        "grasp then carries the finger's `joints`",
+    )
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = (
         PLAN_DEFAULTS["friction"]
     )
@@ -462,8 +502,15 @@ class PlanRequest(Strict):
         if self.finger is not None:
             f = self.finger
             finger = FingerModel(radius=f.radius, length=f.length, clearance=f.clearance)
+        self.check_contacts_or_hand()
+        if self.hand is not None and self.hand.finger is None:
+            raise InputError("hand.finger", "expected the name of the hand's finger to plan")
+        if self.hand is not None and self.finger is not None:
+            raise InputError(
+                "finger", "a finger model is for free fingertips; with a hand its links are checked"
+            )
         return PlanParams(
-            contacts=tuple(Contact(position=c.position, normal=c.normal) for c in self.contacts),
+            contacts=_contacts_of(self.contacts),
             friction=self.friction,
             cone_edges=self.cone_edges,
             method=self.method,
@@ -538,6 +585,23 @@ FC_EXAMPLES: dict[str, Any] = {
         "summary": "Two fingertips on the demo torus (not force closure: 200, false)",
         "value": {**_FC_EXAMPLE, "contacts": _FC_EXAMPLE["contacts"][:2]},
     },
+    "demo-hand": {
+        "summary": "The demo hand's three placed fingertips as a whole grasp (not force "
+        "closure: 200, false)",
+        "description": "The contacts are the fingertips of `touching`; the answer adds the "
+        "hand's `collision_free` and `clearance`. Close the thumb on a grasp of the "
+        "`demo-hand` plan example (its `joints`) and leave out `touching` for a force-closure "
+        "grasp of all four.",
+        "value": {
+            "mesh": {"id": "demo"},
+            "hand": {
+                "id": DEMO_HAND,
+                "wrist": _DEMO_WRIST,
+                "joints": dict(DEMO_HAND_JOINTS),
+                "touching": list(DEMO_HAND_FINGERS),
+            },
+        },
+    },
     "coulomb": {
         "summary": "The four demo fingertips under the true friction law (force closure)",
         "description": "The epsilon comes as an interval (`epsilon`, `epsilon_upper`) and "
@@ -587,13 +651,25 @@ def _obstacle_doc(o: Plane | Box) -> dict[str, Any]:
     return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}
 
 
-class ForceClosureRequest(Strict):
+class ForceClosureRequest(_ContactsOrHand):
     """Is this whole grasp force closure, and how good is it?"""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_FC_EXAMPLE]})
 
     mesh: MeshRef
-    contacts: Annotated[list[ContactIn], Field(**_items(limits.GRASP_CONTACTS))]
+    contacts: Annotated[
+        list[ContactIn] | None,
+        Field(
+            **_items(limits.GRASP_CONTACTS),
+            description="the grasp's contacts; not with `hand` (its fingertips are)",
+        ),
+    ] = None
+    hand: HandIn | None = Field(
+        default=None,
+        description="a real hand: the contacts are the fingertips of `hand.touching` (default: "
+        "every finger), each touching the surface; the answer adds `collision_free` and "
+        "`clearance` of the whole hand",
+    )
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
     friction_model: FrictionModelField = "linearized"
@@ -602,8 +678,14 @@ class ForceClosureRequest(Strict):
     def to_params(self) -> EvaluationParams:
         """The request as the planner's :class:`planner.EvaluationParams` (its mapping is
         :data:`EVALUATION_FIELDS`)."""
+        self.check_contacts_or_hand()
+        if self.hand is not None and self.hand.finger is not None:
+            raise InputError(
+                "hand.finger",
+                "a whole grasp plans no finger: name the fingers that touch in hand.touching",
+            )
         return EvaluationParams(
-            contacts=tuple(Contact(position=c.position, normal=c.normal) for c in self.contacts),
+            contacts=_contacts_of(self.contacts),
             friction=self.friction,
             cone_edges=self.cone_edges,
             friction_model=self.friction_model,
@@ -865,6 +947,11 @@ class GraspOut(BaseModel):
     epsilon_upper: float | None = Field(
         default=None, description="coulomb: an upper bound of the epsilon (epsilon: a lower one)"
     )
+    joints: dict[str, float] | None = Field(
+        default=None,
+        description="with a hand: the planned finger's joint values that reach this contact "
+        "(radians, metres for a prismatic joint), by name; null without",
+    )
 
 
 class LegendEntry(BaseModel):
@@ -967,6 +1054,16 @@ class ForceClosureResponse(BaseModel):
     margin: float
     certificate: CertificateOut | CoulombCertificateOut | None
     torque_scale: float
+    collision_free: bool | None = Field(
+        default=None,
+        description="with a hand: no link but the touching fingertips is in the object or in "
+        "another link; null without",
+    )
+    clearance: float | None = Field(
+        default=None,
+        description="with a hand: metres from the nearest link that does not touch to the "
+        "object; null without",
+    )
 
 
 class HandJointOut(BaseModel):

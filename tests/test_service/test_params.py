@@ -19,6 +19,7 @@ from planner import (
     Contact,
     EvaluationParams,
     FingerModel,
+    HandPose,
     InputError,
     Plane,
     PlanParams,
@@ -45,6 +46,7 @@ from service.models import (
     SYNTHESIS_FIELDS,
     ForceClosureRequest,
     GraspsRequest,
+    HandIn,
     PlanRequest,
 )
 
@@ -78,7 +80,8 @@ NON_DEFAULT: dict[str, Any] = {
 REST_EXTRA = {"mesh", "return_feasible", "return_heatmap"}
 CLI_EXTRA = {"mesh", "units", "json", "feasible", "export", "quiet", "heatmap", "viewer", "open"}
 #: a hand is an input beside the request's options, as the contacts are (it replaces them):
-#: plan()'s ``hand`` and the command line's hand group (docs/library/hand-plan.md)
+#: plan()'s ``hand``, the REST requests' ``hand`` and the command line's hand group
+#: (docs/library/hand-plan.md)
 PLAN_INPUTS = {"hand"}
 CLI_HAND = {"hand", "wrist", "joints", "finger", "touching"}
 
@@ -103,7 +106,17 @@ def test_the_rest_request_maps_every_field() -> None:
     # snap_tolerance has no REST field: exposing it over HTTP changes the public contract
     assert set(PLAN_FIELDS) | {"snap_tolerance"} == FIELDS
     top = {where.split(".")[0] for where in PLAN_FIELDS.values()}
-    assert set(PlanRequest.model_fields) == top | REST_EXTRA
+    assert set(PlanRequest.model_fields) == top | REST_EXTRA | PLAN_INPUTS
+
+
+def test_the_rest_hand_is_the_libraries_and_the_command_lines() -> None:
+    """REST ``hand``: a HandPose's fields (the model by its id), and the finger to plan; the
+    same names as the command line's hand group (``--hand`` takes the model's file)."""
+    pose = {f.name for f in fields(HandPose)}
+    assert set(HandIn.model_fields) == (pose - {"hand"}) | {"id", "finger"}
+    assert {"hand" if n == "id" else n for n in HandIn.model_fields} == CLI_HAND
+    assert "hand" in inspect.signature(run_plan).parameters  # what the worker calls
+    assert "hand_finger" in inspect.signature(run_plan).parameters
 
 
 def test_rest_round_trip() -> None:
@@ -275,7 +288,7 @@ def test_the_grasps_request_maps_every_synthesis_field_with_its_defaults() -> No
 def test_the_force_closure_request_maps_every_evaluation_field_with_its_defaults() -> None:
     # snap_tolerance has no REST field, as for plans
     assert set(EVALUATION_FIELDS) | {"snap_tolerance"} == EVAL_FIELDS
-    assert set(ForceClosureRequest.model_fields) == set(EVALUATION_FIELDS) | {"mesh"}
+    assert set(ForceClosureRequest.model_fields) == set(EVALUATION_FIELDS) | {"mesh"} | PLAN_INPUTS
     doc = {"mesh": {"id": "demo"}, "contacts": [{"position": list(c.position)} for c in CONTACTS]}
     rest = ForceClosureRequest.model_validate(doc).to_params()
     assert (

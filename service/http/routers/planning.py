@@ -8,7 +8,14 @@ from fastapi import APIRouter, Body
 
 from service import jobs
 from service.http.bodies import ThreadedBodyRoute
-from service.http.deps import MetricsDep, ResolverDep, RunnerDep, SettingsDep
+from service.http.deps import (
+    HandResolver,
+    HandResolverDep,
+    MetricsDep,
+    ResolverDep,
+    RunnerDep,
+    SettingsDep,
+)
 from service.http.openapi import LISTING, PLANNING
 from service.http.openapi import responses as problem_responses
 from service.models import (
@@ -22,8 +29,16 @@ from service.models import (
 
 router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the event loop
 
+
+async def _hand_ref(body: PlanRequest | ForceClosureRequest, hands: HandResolver) -> Any:
+    """The stored hand a request names (404 ``unknown-hand`` naming ``hand.id``), or None."""
+    if body.hand is None:
+        return None
+    return await hands.ref(body.hand.id, "hand.id", " (upload it first)")
+
+
 #: what a plan or an evaluation can answer (a mesh by id reads the store)
-_RESPONSES = problem_responses(PLANNING, {"store-unavailable": LISTING})
+_RESPONSES = problem_responses((*PLANNING, "unknown-hand"), {"store-unavailable": LISTING})
 
 
 @router.post(
@@ -37,6 +52,7 @@ _RESPONSES = problem_responses(PLANNING, {"store-unavailable": LISTING})
 async def plan_route(
     body: Annotated[PlanRequest, Body(openapi_examples=PLAN_EXAMPLES)],
     meshes: ResolverDep,
+    hands: HandResolverDep,
     run: RunnerDep,
     settings: SettingsDep,
     metrics: MetricsDep,
@@ -46,9 +62,17 @@ async def plan_route(
     finger model with the object, the other fingers and the obstacles, and the best `top_k`
     are ranked by Ferrari-Canny epsilon (or margin), each with a certificate,
     `min_friction` and `robustness`. No solution is a 200 with an empty `grasps` list and a
-    warning. Positions are metres in the object frame; normals point outward."""
+    warning. Positions are metres in the object frame; normals point outward.
+
+    With `hand` (a hand of `POST /v1/hands`, or `demo-hand`, at its `wrist` pose with the
+    `joints` of the fingers already placed) instead of `contacts`: the fixed contacts are the
+    placed fingertips, and `hand.finger` is planned: a candidate must be reached by that
+    finger within its joint limits with no link of the hand in the object, an obstacle or
+    another link; each grasp carries the finger's `joints`. Errors name `hand.<field>`."""
     mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
-    out = await run("plan", jobs.plan_job(body, mesh.id, mesh.payload, settings.plan_threads))
+    hand = await _hand_ref(body, hands)
+    job = jobs.plan_job(body, mesh.id, mesh.payload, settings.plan_threads, hand)
+    out = await run("plan", job)
     metrics.stages(out.get("timings_ms", {}))
     return dict(out)
 
@@ -64,11 +88,15 @@ async def plan_route(
 async def force_closure_route(
     body: Annotated[ForceClosureRequest, Body(openapi_examples=FC_EXAMPLES)],
     meshes: ResolverDep,
+    hands: HandResolverDep,
     run: RunnerDep,
 ) -> dict[str, Any]:
     """Is this grasp force closure (exact test), and how good is it: Ferrari-Canny epsilon,
     margin and a certificate anyone can re-check. The last contact plays the n-th finger
-    for the margin and the certificate."""
+    for the margin and the certificate. With `hand` instead of `contacts`: the contacts are
+    the fingertips of `hand.touching` (default: every finger), and the answer adds the
+    whole hand's `collision_free` and `clearance`."""
     mesh = await meshes.resolve(body.mesh)
-    out = await run("force_closure", jobs.force_closure_job(body, mesh.id, mesh.payload))
+    hand = await _hand_ref(body, hands)
+    out = await run("force_closure", jobs.force_closure_job(body, mesh.id, mesh.payload, hand))
     return dict(out)

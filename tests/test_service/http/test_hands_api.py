@@ -6,6 +6,7 @@ that survives a restart, and a plan over REST equal to ``planner.plan(hand=...)`
 from __future__ import annotations
 
 import io
+import json
 import stat
 import zipfile
 from collections.abc import Iterator
@@ -18,14 +19,20 @@ import trimesh
 from fastapi.testclient import TestClient
 
 from planner import (
+    DEMO_HAND_FREE,
     DEMO_HAND_JOINTS,
     DEMO_HAND_WRIST,
     HandPose,
+    Plane,
     demo_hand,
+    evaluate_grasp,
+    plan,
     posed_shapes,
+    torus1225,
 )
 from planner.hands import demo_hand_path
 from service.http.app import create_app
+from service.models import FC_EXAMPLES, PLAN_EXAMPLES
 from service.settings import Settings
 
 WRIST = {"position": list(DEMO_HAND_WRIST[0]), "quaternion": list(DEMO_HAND_WRIST[1])}
@@ -46,8 +53,8 @@ def _problem(r: Any, status: int | None, field: str | None = None, kind: str | N
     assert status is None or r.status_code == status, r.text
     assert r.headers["content-type"].startswith("application/problem+json"), r.text
     body = r.json()
-    if field is not None:
-        assert body["field"] == field, body
+    if field is not None:  # "x" also matches a finer "x[3]" (pydantic's item)
+        assert body["field"] == field or body["field"].startswith(field + "["), body
     if kind is not None:
         assert body["type"].endswith("/" + kind), body
     return dict(body)
@@ -417,3 +424,128 @@ def test_a_hand_survives_a_restart_and_delete_forgets_it(tmp_path: Path) -> None
         _problem(restarted.get(f"/v1/hands/{doc['id']}"), 404, "hand_id", "unknown-hand")
         _problem(restarted.delete(f"/v1/hands/{doc['id']}"), 404, "hand_id", "unknown-hand")
         assert _files(root / "hands") == set()
+
+
+# ------------------------------------------------------------------ plans and whole grasps
+
+TABLE = Plane((0.0, 0.0, -0.02), (0.0, 0.0, 1.0))
+#: the demo wrist 1 cm higher: the placed fingertips lift off the torus
+LIFTED = [DEMO_HAND_WRIST[0][0], DEMO_HAND_WRIST[0][1], DEMO_HAND_WRIST[0][2] + 0.01]
+HAND = {"id": "demo-hand", "wrist": WRIST, "joints": DEMO_HAND_JOINTS, "finger": DEMO_HAND_FREE}
+
+
+def _plan_body(**hand: Any) -> dict[str, Any]:
+    return {
+        "mesh": {"id": "demo"},
+        "hand": {**HAND, **hand},
+        "obstacles": [{"type": "plane", "point": [0.0, 0.0, -0.02], "normal": [0.0, 0.0, 1.0]}],
+        "top_k": 5,
+    }
+
+
+@pytest.fixture(scope="module")
+def planning() -> Iterator[TestClient]:
+    """A client with the demo mesh (``preload_demo``)."""
+    with TestClient(create_app(Settings(pool_size=1))) as c:
+        yield c
+
+
+def test_a_plan_with_the_demo_hand_is_the_libraries(planning: TestClient) -> None:
+    r = planning.post("/v1/plan", json=_plan_body())
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    pose = HandPose(demo_hand(), DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
+    local = plan(torus1225(), hand=pose, finger=DEMO_HAND_FREE, obstacles=[TABLE], top_k=5)
+    expected = json.loads(json.dumps(local.to_dict()))
+    assert doc["grasps"], doc["warnings"]
+    assert [g["candidate"] for g in doc["grasps"]] == [g["candidate"] for g in expected["grasps"]]
+    for got, want in zip(doc["grasps"], expected["grasps"], strict=True):
+        assert got["epsilon"] == pytest.approx(want["epsilon"], rel=1e-9)
+        assert got["joints"] == pytest.approx(want["joints"], abs=1e-12)
+        assert set(got["joints"]) == set(demo_hand().finger(DEMO_HAND_FREE).joints)
+    assert doc["fixed_contacts"] == expected["fixed_contacts"]
+    assert doc["collision_free_count"] == expected["collision_free_count"]
+    assert doc["warnings"] == expected["warnings"]
+
+
+def test_a_whole_grasp_with_the_demo_hand(planning: TestClient) -> None:
+    best = planning.post("/v1/plan", json=_plan_body()).json()["grasps"][0]
+    joints = {**DEMO_HAND_JOINTS, **best["joints"]}
+    body = {"mesh": {"id": "demo"}, "hand": {"id": "demo-hand", "wrist": WRIST, "joints": joints}}
+    r = planning.post("/v1/force-closure", json=body)
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    closed = HandPose(demo_hand(), DEMO_HAND_WRIST, joints)
+    local = json.loads(json.dumps(evaluate_grasp(torus1225(), hand=closed).to_dict()))
+    assert doc == local
+    assert doc["force_closure"] and doc["collision_free"] is True
+    assert doc["epsilon"] == pytest.approx(best["epsilon"], rel=1e-6)
+    # without a hand the answers keep their fields, null
+    plain = planning.post("/v1/force-closure", json=FC_EXAMPLES["demo"]["value"]).json()
+    assert plain["collision_free"] is None and plain["clearance"] is None
+
+
+def test_the_documented_hand_examples_run(planning: TestClient) -> None:
+    r = planning.post("/v1/plan", json=PLAN_EXAMPLES["demo-hand"]["value"])
+    assert r.status_code == 200 and r.json()["grasps"], r.text
+    r = planning.post("/v1/force-closure", json=FC_EXAMPLES["demo-hand"]["value"])
+    assert r.status_code == 200, r.text
+    assert r.json()["collision_free"] is not None
+
+
+def test_an_unknown_hand_is_404(planning: TestClient) -> None:
+    r = planning.post("/v1/plan", json=_plan_body(id="0123abcd"))
+    _problem(r, 404, "hand.id", "unknown-hand")
+    body = {"mesh": {"id": "demo"}, "hand": {**HAND, "id": "0123abcd", "finger": None}}
+    _problem(planning.post("/v1/force-closure", json=body), 404, "hand.id", "unknown-hand")
+
+
+@pytest.mark.parametrize(
+    ("hand", "field", "kind"),
+    [
+        ({"wrist": {**WRIST, "quaternion": [1.0, 0.0, 0.0, 0.5]}}, "hand.wrist.quaternion", None),
+        ({"wrist": {**WRIST, "quaternion": [1.0, 0.0, 0.0]}}, "hand.wrist.quaternion", None),
+        ({"wrist": {**WRIST, "quaternion": [1.0, 0.0, 0.0, "NaN"]}}, "hand.wrist.quaternion", None),
+        ({"wrist": {**WRIST, "position": LIFTED}}, "hand.ff", "invalid-input"),
+        ({"joints": {**DEMO_HAND_JOINTS, "ff_1": 9.0}}, "hand.joints.ff_1", "invalid-input"),
+        ({"joints": {"nope": 0.0}}, "hand.joints", "invalid-input"),
+        ({"finger": "pinky"}, "hand.finger", "invalid-input"),
+        ({"finger": None}, "hand.finger", "invalid-input"),
+        ({"touching": ["ff", "mf"]}, "hand.touching", "invalid-input"),
+        ({"touching": ["ff", "mf", "zz"]}, "hand.touching", "invalid-input"),
+        ({"id": "bad id!"}, "hand.id", "validation"),
+    ],
+    ids=[
+        "not-unit",
+        "three",
+        "nan",
+        "lifted",
+        "limit",
+        "unknown-joint",
+        "unknown-finger",
+        "no-finger",
+        "two-touching",
+        "unknown-touching",
+        "id",
+    ],
+)
+def test_a_bad_hand_field_is_422_naming_it(
+    planning: TestClient, hand: dict[str, Any], field: str, kind: str | None
+) -> None:
+    r = planning.post(
+        "/v1/plan",
+        content=json.dumps(_plan_body(**hand)).replace('"NaN"', "NaN"),
+        headers={"content-type": "application/json"},
+    )
+    _problem(r, 422, field, kind or "validation")
+
+
+def test_contacts_and_a_hand_are_one_or_the_other(planning: TestClient) -> None:
+    both = {**_plan_body(), "contacts": PLAN_EXAMPLES["demo"]["value"]["contacts"]}
+    _problem(planning.post("/v1/plan", json=both), 422, "contacts", "invalid-input")
+    neither = {"mesh": {"id": "demo"}}
+    _problem(planning.post("/v1/plan", json=neither), 422, "contacts", "invalid-input")
+    finger = {**_plan_body(), "finger": {"radius": 0.01}}
+    _problem(planning.post("/v1/plan", json=finger), 422, "finger", "invalid-input")
+    fc = {"mesh": {"id": "demo"}, "hand": HAND}  # a whole grasp plans no finger
+    _problem(planning.post("/v1/force-closure", json=fc), 422, "hand.finger", "invalid-input")
