@@ -47,7 +47,7 @@ import os
 import time
 import urllib.parse
 from collections.abc import Awaitable, Callable, Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, replace
 from datetime import UTC
 from pathlib import Path
 from typing import Any, Generic, Literal, TypedDict, TypeVar, Unpack
@@ -90,10 +90,12 @@ __all__ = [
     "NotFound",
     "Overloaded",
     "PlanOptions",
+    "RemoteHandPose",
     "ResponseError",
     "Retry",
     "ServiceError",
     "StorageFull",
+    "StoredHand",
     "StoredMesh",
     "SynthesisOptions",
     "TooLarge",
@@ -231,6 +233,7 @@ PROBLEM_CLASSES: dict[str, type[ServiceError]] = {
     "read-only-token": Forbidden,
     "cors-refused": Forbidden,
     "unknown-mesh": NotFound,
+    "unknown-hand": NotFound,
     "mesh-damaged": NotFound,
     "not-found": NotFound,
     "method-not-allowed": ServiceError,
@@ -238,10 +241,12 @@ PROBLEM_CLASSES: dict[str, type[ServiceError]] = {
     "built-in": Conflict,
     "payload-too-large": TooLarge,
     "mesh-limit": TooLarge,
+    "archive-limit": TooLarge,
     "unsupported-media-type": ServiceError,
     "host-not-allowed": ServiceError,
     "validation": ValidationProblem,
     "invalid-input": ValidationProblem,
+    "unsafe-archive": ValidationProblem,
     "client-limit": TooManyRequests,
     "internal": InternalError,
     "overloaded": Overloaded,
@@ -434,6 +439,69 @@ class MeshListing:
             max_bytes=int(doc["max_bytes"]),
             durable=bool(doc["durable"]),
         )
+
+
+@dataclass(frozen=True)
+class StoredHand:
+    """A hand model as the service describes it (``POST /v1/hands``, ``GET /v1/hands/{id}``):
+    its ``id`` (a hash of the uploaded files; ``demo-hand`` for the built-in one), its name,
+    its finger names and the whole ``description`` (fingers with their joints, limits and
+    fingertips, joints, links: the JSON document)."""
+
+    id: str
+    name: str
+    built_in: bool
+    finger_names: tuple[str, ...]
+    description: Mapping[str, Any]
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> StoredHand:
+        return cls(
+            id=str(doc["id"]),
+            name=str(doc["name"]),
+            built_in=bool(doc["built_in"]),
+            finger_names=tuple(str(f["name"]) for f in doc["fingers"]),
+            description=dict(doc),
+        )
+
+
+@dataclass(frozen=True)
+class RemoteHandPose:
+    """A stored hand placed on the object, as :class:`planner.HandPose` places a loaded one:
+    ``hand`` (its id, or a :class:`StoredHand`), ``wrist`` ``(position (3,) m, quaternion (4,)
+    w x y z)`` of its root frame in the object frame, ``joints`` by name (radians) and the
+    ``touching`` fingers (default: every finger but the planned one)."""
+
+    hand: str | StoredHand
+    wrist: tuple[Sequence[float], Sequence[float]]
+    joints: Mapping[str, float] = field(default_factory=dict)
+    touching: Sequence[str] | None = None
+
+    def document(self, finger: str | None = None) -> dict[str, Any]:
+        """The REST ``hand`` of this pose (``finger``: the finger a plan plans)."""
+        hand_id = self.hand.id if isinstance(self.hand, StoredHand) else self.hand
+        if not isinstance(hand_id, str):
+            raise InputError("hand", f"expected a hand id or a StoredHand; got {self.hand!r}")
+        try:
+            position, quaternion = self.wrist
+            wrist = {
+                "position": [float(_number(v)) for v in position],
+                "quaternion": [float(_number(v)) for v in quaternion],
+            }
+        except (TypeError, ValueError):
+            raise InputError(
+                "hand.wrist", f"expected (position, quaternion wxyz); got {self.wrist!r}"
+            ) from None
+        doc: dict[str, Any] = {
+            "id": hand_id,
+            "wrist": wrist,
+            "joints": {str(k): float(_number(v)) for k, v in self.joints.items()},
+        }
+        if finger is not None:
+            doc["finger"] = finger
+        if self.touching is not None:
+            doc["touching"] = [str(n) for n in self.touching]
+        return doc
 
 
 #: what names a mesh: its id, an uploaded or listed mesh, or a MeshInfo (sent inline)
@@ -666,30 +734,95 @@ def plan_document(mesh: Any, params: PlanParams, include_feasible: bool = False)
     }
 
 
+def _checked_hand(hand: Any, contacts: Any) -> RemoteHandPose:
+    if not isinstance(hand, RemoteHandPose):
+        raise InputError("hand", f"expected a RemoteHandPose; got {type(hand).__name__}")
+    if contacts is not None:
+        raise InputError("contacts", "with a hand the fingertips are the contacts")
+    return hand
+
+
 def plan_call(
-    mesh: Any, contacts: Any, include_feasible: bool, options: PlanOptions
+    mesh: Any,
+    contacts: Any,
+    include_feasible: bool,
+    options: PlanOptions,
+    hand: RemoteHandPose | None = None,
 ) -> Call[PlanResult]:
-    """``POST /v1/plan``: :func:`planner.plan` of ``contacts`` and ``options`` on ``mesh``."""
+    """``POST /v1/plan``: :func:`planner.plan` of ``contacts`` and ``options`` on ``mesh``; with
+    ``hand``, of its placed fingertips and the finger named by ``options["finger"]`` (a str,
+    as :func:`planner.plan` takes it with a hand)."""
     opts: dict[str, Any] = dict(options)
     opts["obstacles"] = tuple(opts.get("obstacles", ()))
-    params = PlanParams(contacts=_contacts(contacts), **opts)
+    if hand is None:
+        params = PlanParams(contacts=_contacts(contacts), **opts)
+        body = plan_document(mesh, params, include_feasible)
+    else:
+        pose = _checked_hand(hand, contacts)
+        finger = opts.pop("finger", None)
+        if not isinstance(finger, str):
+            raise InputError("finger", f"expected the name of the finger to plan; got {finger!r}")
+        params = PlanParams(contacts=(), **opts)
+        body = plan_document(mesh, params, include_feasible)
+        del body["contacts"]
+        body["hand"] = pose.document(finger)
+
+        def read(doc: Any) -> PlanResult:
+            # the fixed contacts are the placed fingertips' (normals given by the surface)
+            placed = tuple(Contact(c["position"], c["normal"]) for c in doc["fixed_contacts"])
+            return PlanResult.from_dict(doc, replace(params, contacts=placed))
+
+        return Call("POST", "/v1/plan", read, json=body)
+    return Call("POST", "/v1/plan", lambda doc: PlanResult.from_dict(doc, params), json=body)
+
+
+def force_closure_call(
+    mesh: Any, contacts: Any, options: EvaluateOptions, hand: RemoteHandPose | None = None
+) -> Call[GraspEvaluation]:
+    """``POST /v1/force-closure``: :func:`planner.evaluate_grasp` of ``contacts`` (or of the
+    ``hand``'s fingertips) on ``mesh``."""
+    opts = {**EVALUATE_DEFAULTS, **options}
+    body: dict[str, Any] = {"mesh": _mesh_ref(mesh)}
+    if hand is None:
+        body["contacts"] = [_contact_doc(c) for c in _contacts(contacts)]
+    else:
+        body["hand"] = _checked_hand(hand, contacts).document()
+    body.update({name: _number(value) for name, value in opts.items()})
+    return Call("POST", "/v1/force-closure", GraspEvaluation.from_dict, json=body)
+
+
+def upload_hand_call(
+    source: bytes | str | os.PathLike[str], model: str | None = None
+) -> Call[StoredHand]:
+    """``POST /v1/hands``: a URDF or MJCF file, or a zip of the model's folder (bytes, or the
+    file at a path; a zip by its ``.zip`` name or its first bytes), ``model`` the model file's
+    path in a zip."""
+    if isinstance(source, bytes | bytearray | memoryview):
+        data, name = bytes(source), ""
+    elif isinstance(source, str | os.PathLike):
+        path = Path(source)
+        data, name = path.read_bytes(), path.name.lower()
+    else:
+        raise InputError(
+            "source", f"expected the file's bytes or a path; got {type(source).__name__}"
+        )
+    is_zip = name.endswith(".zip") or data[:4] in (b"PK\x03\x04", b"PK\x05\x06")
     return Call(
         "POST",
-        "/v1/plan",
-        lambda doc: PlanResult.from_dict(doc, params),
-        json=plan_document(mesh, params, include_feasible),
+        "/v1/hands",
+        StoredHand.from_dict,
+        content=data,
+        params=None if model is None else {"model": model},
+        headers={"content-type": "application/zip" if is_zip else "application/xml"},
     )
 
 
-def force_closure_call(mesh: Any, contacts: Any, options: EvaluateOptions) -> Call[GraspEvaluation]:
-    """``POST /v1/force-closure``: :func:`planner.evaluate_grasp` of ``contacts`` on ``mesh``."""
-    opts = {**EVALUATE_DEFAULTS, **options}
-    body = {
-        "mesh": _mesh_ref(mesh),
-        "contacts": [_contact_doc(c) for c in _contacts(contacts)],
-        **{name: _number(value) for name, value in opts.items()},
-    }
-    return Call("POST", "/v1/force-closure", GraspEvaluation.from_dict, json=body)
+def hand_call(hand: str | StoredHand) -> Call[StoredHand]:
+    """``GET /v1/hands/{id}``."""
+    hand_id = hand.id if isinstance(hand, StoredHand) else hand
+    return Call(
+        "GET", "/v1/hands/" + urllib.parse.quote(str(hand_id), safe=""), StoredHand.from_dict
+    )
 
 
 def grasps_call(mesh: Any, options: SynthesisOptions) -> Call[SynthesisResult]:
@@ -824,23 +957,43 @@ class Client:
         """Upload a mesh file (bytes, or a path); its id and description."""
         return self.send(upload_call(source, units, format))
 
+    def upload_hand(
+        self, source: bytes | str | os.PathLike[str], model: str | None = None
+    ) -> StoredHand:
+        """Upload a hand model (a URDF or MJCF file, or a zip of its folder with its meshes;
+        bytes or a path; ``model``: the model file's path in a zip); its id and description."""
+        return self.send(upload_hand_call(source, model))
+
+    def hand(self, hand: str | StoredHand) -> StoredHand:
+        """A stored hand's description (``demo-hand``: the built-in one)."""
+        return self.send(hand_call(hand))
+
     def plan(
         self,
         mesh: Mesh,
-        contacts: Any,
+        contacts: Any = None,
         *,
+        hand: RemoteHandPose | None = None,
         include_feasible: bool = False,
         **options: Unpack[PlanOptions],
     ) -> PlanResult:
         """:func:`planner.plan` on the service (``mesh``: an id, an uploaded mesh or a
-        MeshInfo); ``include_feasible`` also fetches ``feasible``."""
-        return self.send(plan_call(mesh, contacts, include_feasible, options))
+        MeshInfo); ``include_feasible`` also fetches ``feasible``. With ``hand`` (a stored
+        hand placed) instead of ``contacts``, ``finger=`` names the finger to plan, as
+        :func:`planner.plan` takes it."""
+        return self.send(plan_call(mesh, contacts, include_feasible, options, hand))
 
     def force_closure(
-        self, mesh: Mesh, contacts: Any, **options: Unpack[EvaluateOptions]
+        self,
+        mesh: Mesh,
+        contacts: Any = None,
+        *,
+        hand: RemoteHandPose | None = None,
+        **options: Unpack[EvaluateOptions],
     ) -> GraspEvaluation:
-        """:func:`planner.evaluate_grasp` on the service."""
-        return self.send(force_closure_call(mesh, contacts, options))
+        """:func:`planner.evaluate_grasp` on the service (``hand``: a stored hand placed,
+        instead of ``contacts``)."""
+        return self.send(force_closure_call(mesh, contacts, options, hand))
 
     def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
         """:func:`planner.synthesize` on the service."""
@@ -909,20 +1062,34 @@ class AsyncClient:
     ) -> StoredMesh:
         return await self.send(upload_call(source, units, format))
 
+    async def upload_hand(
+        self, source: bytes | str | os.PathLike[str], model: str | None = None
+    ) -> StoredHand:
+        return await self.send(upload_hand_call(source, model))
+
+    async def hand(self, hand: str | StoredHand) -> StoredHand:
+        return await self.send(hand_call(hand))
+
     async def plan(
         self,
         mesh: Mesh,
-        contacts: Any,
+        contacts: Any = None,
         *,
+        hand: RemoteHandPose | None = None,
         include_feasible: bool = False,
         **options: Unpack[PlanOptions],
     ) -> PlanResult:
-        return await self.send(plan_call(mesh, contacts, include_feasible, options))
+        return await self.send(plan_call(mesh, contacts, include_feasible, options, hand))
 
     async def force_closure(
-        self, mesh: Mesh, contacts: Any, **options: Unpack[EvaluateOptions]
+        self,
+        mesh: Mesh,
+        contacts: Any = None,
+        *,
+        hand: RemoteHandPose | None = None,
+        **options: Unpack[EvaluateOptions],
     ) -> GraspEvaluation:
-        return await self.send(force_closure_call(mesh, contacts, options))
+        return await self.send(force_closure_call(mesh, contacts, options, hand))
 
     async def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
         return await self.send(grasps_call(mesh, options))

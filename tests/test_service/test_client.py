@@ -25,14 +25,19 @@ from pool_jobs import TABLE, Gate
 
 import planner
 from planner import (
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
     Contact,
     FingerModel,
     GraspEvaluation,
+    HandPose,
     MeshInfo,
     Plane,
     PlanParams,
     PlanResult,
     SynthesisResult,
+    demo_hand,
     evaluate_grasp,
     load_mesh,
     mesh_from_arrays,
@@ -40,6 +45,7 @@ from planner import (
     synthesize,
 )
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, box602, torus1225
+from planner.hands import demo_hand_path
 from service import client as client_module
 from service.client import (
     PROBLEM_CLASSES,
@@ -48,8 +54,10 @@ from service.client import (
     Conflict,
     NotFound,
     Overloaded,
+    RemoteHandPose,
     Retry,
     ServiceError,
+    StoredHand,
     StoredMesh,
     TooManyRequests,
     TransportError,
@@ -170,6 +178,35 @@ def test_grasps_equal_synthesize(api: Client, demo) -> None:  # type: ignore[no-
     assert isinstance(remote, SynthesisResult) and remote.grasps and not local.budget_exhausted
     _same(remote.to_dict(), local.to_dict())
     assert (remote.fingers, remote.attempts, remote.friction) == (3, 4, 0.5)
+
+
+def test_a_hand_uploaded_then_planned_and_closed_equals_the_library(api: Client, demo) -> None:  # type: ignore[no-untyped-def]
+    """upload_hand, hand, plan(hand=...) and force_closure(hand=...) against a live server: the
+    library's answers on the same hand (the demo hand's URDF, uploaded as a file)."""
+    info, _, extra = demo
+    stored = api.upload_hand(demo_hand_path("urdf"))
+    assert isinstance(stored, StoredHand) and not stored.built_in
+    assert stored.finger_names == demo_hand().finger_names
+    assert api.hand(stored.id) == stored
+    assert api.hand("demo-hand").built_in
+    pose = RemoteHandPose(stored, DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
+    table = extra["obstacles"]
+    remote = api.plan("demo", hand=pose, finger=DEMO_HAND_FREE, obstacles=table, top_k=3)
+    local_pose = HandPose(demo_hand(), DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
+    local = plan(
+        info, hand=local_pose, finger=DEMO_HAND_FREE, obstacles=table, top_k=3, threads=THREADS
+    )
+    assert remote.grasps and remote.grasps[0].joints is not None
+    _same(remote.to_dict(), local.to_dict())
+    closed = {**DEMO_HAND_JOINTS, **dict(local.grasps[0].joints or {})}
+    whole = api.force_closure("demo", hand=RemoteHandPose("demo-hand", DEMO_HAND_WRIST, closed))
+    expected = evaluate_grasp(info, hand=HandPose(demo_hand(), DEMO_HAND_WRIST, closed))
+    assert whole.to_dict() == expected.to_dict() and whole.collision_free is True
+    with pytest.raises(NotFound) as err:
+        api.hand("0123abcd")
+    assert err.value.kind == "unknown-hand"
+    with pytest.raises(planner.InputError, match="finger"):
+        api.plan("demo", hand=pose, obstacles=table)  # no finger named
 
 
 def test_meshes_lists_and_delete_removes(api: Client) -> None:
