@@ -76,6 +76,7 @@ nav:
       - The service and its docs page: service/index.md
       - "Who may call: tokens, CORS, fair sharing": service/access.md
       - The mesh store: service/store.md
+      - Hands over REST: service/hands.md
       - Settings: service/settings.md
       - Python client: service/client.md
   - Batch runs: batch.md

@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import base64
 import copy
+import io
 import json
 import os
+import zipfile
 from collections import Counter
 from collections.abc import Iterator
 from typing import Any
@@ -46,7 +48,9 @@ from schemathesis.specs.openapi.checks import (
 )
 from schemathesis.transport.serialization import Binary
 
+from planner import DEMO_HAND_FINGERS, DEMO_HAND_FREE, DEMO_HAND_JOINTS, DEMO_HAND_WRIST
 from planner.geometry.objects import box602
+from planner.hands import demo_hand_path
 from service.http.app import create_app
 from service.models import DEMO_FOURTH, DEMO_POSITIONS
 
@@ -68,6 +72,14 @@ SEED = 20240611
 #: body whose media type has a serializer, so these get the binary (octet-stream) one
 MESH_MEDIA_TYPES = ["model/stl", "model/obj", "application/ply"]
 schemathesis.serializer.alias(MESH_MEDIA_TYPES, "application/octet-stream")
+#: and the raw types of a hand upload (POST /v1/hands): a zip, or the URDF / MJCF file
+HAND_MEDIA_TYPES = [
+    "application/zip",
+    "application/x-zip-compressed",
+    "application/xml",
+    "text/xml",
+]
+schemathesis.serializer.alias(HAND_MEDIA_TYPES, "application/octet-stream")
 
 _BOX = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
 BOX_VERTICES: list[list[float]] = [[float(x) for x in v] for v in _BOX.vertices]
@@ -89,8 +101,13 @@ BOX602_STL = _export(box602(), "stl")
 BOX_CONTACTS = [[-0.05, 0.01, 0.02], [0.05, -0.02, 0.01], [0.01, 0.03, -0.05], [-0.01, -0.05, 0.02]]
 
 #: how each generated plan / force-closure body is used: as generated, or with a valid mesh and
-#: contacts on it (the other fields stay as generated)
-BODY_VARIANTS = ["generated", "generated", "demo", "demo", "uploaded", "arrays", "data"]
+#: contacts on it, or the demo hand placed on the demo mesh (the other fields stay as generated)
+BODY_VARIANTS = ["generated", "generated", "demo", "demo", "uploaded", "arrays", "data", "hand"]
+#: the demo hand's pose on the demo mesh (POST /v1/hands/{id}/shapes, ``hand`` of a plan)
+DEMO_WRIST = {"position": list(DEMO_HAND_WRIST[0]), "quaternion": list(DEMO_HAND_WRIST[1])}
+DEMO_URDF = demo_hand_path("urdf").read_bytes()
+#: uploads of POST /v1/hands: as generated, the demo hand's URDF raw or multipart, or zipped
+HAND_UPLOAD_VARIANTS = ["generated", "generated", "urdf-raw", "urdf-multipart", "zip"]
 UPLOAD_VARIANTS = [
     "generated",
     "generated",
@@ -173,13 +190,25 @@ def with_valid_mesh(body: Any, variant: str, path: str, uploaded_id: str) -> Any
         return body
     out = copy.deepcopy(body)
     fourth = path == "/v1/force-closure"
-    if path == "/v1/grasps":  # no contacts: the mesh alone
+    if path == "/v1/grasps":  # no contacts, no hand: the mesh alone
+        variant = "demo" if variant == "hand" else variant
         out["mesh"] = {
             "demo": {"id": "demo"},
             "uploaded": {"id": uploaded_id},
             "arrays": {"vertices": BOX_VERTICES, "faces": BOX_FACES, "units": "m"},
             "data": {"data": base64.b64encode(BOX_STL).decode(), "format": "stl"},
         }[variant]
+        return out
+    if variant == "hand":
+        out["mesh"] = {"id": "demo"}
+        out.pop("contacts", None)
+        out.pop("finger", None)
+        hand: dict[str, Any] = {"id": "demo-hand", "wrist": DEMO_WRIST, "joints": DEMO_HAND_JOINTS}
+        if fourth:
+            hand["touching"] = list(DEMO_HAND_FINGERS)
+        else:
+            hand["finger"] = DEMO_HAND_FREE
+        out["hand"] = hand
         return out
     if variant == "demo":
         out["mesh"] = {"id": "demo"}
@@ -194,6 +223,28 @@ def with_valid_mesh(body: Any, variant: str, path: str, uploaded_id: str) -> Any
         positions = BOX_CONTACTS if fourth else BOX_CONTACTS[:3]
     out["contacts"] = [{"position": list(p)} for p in positions]
     return out
+
+
+def _demo_zip() -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("hand/demo_hand.urdf", DEMO_URDF)
+    return buf.getvalue()
+
+
+def with_hand_upload(case: schemathesis.Case, variant: str) -> schemathesis.Case:
+    """The demo hand's URDF (raw, multipart) or a zip of it, or the generated case as is."""
+    if variant == "generated":
+        return case
+    case.query = {}
+    if variant == "urdf-raw":
+        case.media_type, case.body = "application/xml", Binary(DEMO_URDF)
+    elif variant == "zip":
+        case.media_type, case.body = "application/zip", Binary(_demo_zip())
+    else:
+        case.media_type = "multipart/form-data"
+        case.body = {"file": Binary(DEMO_URDF)}
+    return case
 
 
 def with_upload(case: schemathesis.Case, variant: str) -> schemathesis.Case:
@@ -225,7 +276,11 @@ def with_upload(case: schemathesis.Case, variant: str) -> schemathesis.Case:
 
 #: set by the ``uploaded_id`` fixture before any case is drawn (the hooks read it): the box602
 #: mesh the plans use, and a small box that DELETE may remove
-STATE: dict[str, str] = {"uploaded_id": "not-uploaded", "scratch_id": "not-uploaded"}
+STATE: dict[str, str] = {
+    "uploaded_id": "not-uploaded",
+    "scratch_id": "not-uploaded",
+    "hand_id": "not-uploaded",
+}
 
 
 def register_hooks(schema: Any) -> None:
@@ -246,6 +301,19 @@ def register_hooks(schema: Any) -> None:
             return st.sampled_from(BODY_VARIANTS).map(body_variant)
         if path == "/v1/meshes" and method == "POST":
             return st.sampled_from(UPLOAD_VARIANTS).map(lambda v: with_upload(case, v))
+        if path == "/v1/hands" and method == "POST":
+            return st.sampled_from(HAND_UPLOAD_VARIANTS).map(lambda v: with_hand_upload(case, v))
+        if path in ("/v1/hands/{hand_id}", "/v1/hands/{hand_id}/shapes"):
+            hand_ids = ["generated", "demo-hand", "demo-hand", STATE["hand_id"]]
+
+            def hand_variant(choice: str) -> schemathesis.Case:
+                if choice != "generated":
+                    case.path_parameters = {**(case.path_parameters or {}), "hand_id": choice}
+                    if path.endswith("/shapes") and isinstance(case.body, dict):
+                        case.body = {**case.body, "wrist": DEMO_WRIST}
+                return case
+
+            return st.sampled_from(hand_ids).map(hand_variant)
         if path in ("/v1/meshes/{mesh_id}", "/v1/meshes/{mesh_id}/geometry"):
             # an existing mesh now and then (DELETE removes the scratch mesh, not the planned one)
             ids = ["generated", "generated", "demo", STATE["scratch_id"]]
@@ -313,6 +381,14 @@ def _upload(server: LiveServer, stl: bytes) -> str:
 def uploaded_id(server: LiveServer) -> str:
     STATE["scratch_id"] = _upload(server, BOX_STL)
     STATE["uploaded_id"] = _upload(server, BOX602_STL)
+    r = httpx2.post(
+        server.base_url + "/v1/hands",
+        content=DEMO_URDF,
+        headers={"content-type": "application/xml"},
+        timeout=60.0,
+    )
+    assert r.status_code == 201, r.text
+    STATE["hand_id"] = str(r.json()["id"])
     return STATE["uploaded_id"]
 
 
@@ -368,6 +444,9 @@ def test_generated_requests_reached_the_planner() -> None:
         ("POST /v1/meshes", 201),
         ("GET /v1/meshes/{mesh_id}", 200),
         ("GET /v1/meshes/{mesh_id}/geometry", 200),
+        ("POST /v1/hands", 201),
+        ("GET /v1/hands/{hand_id}", 200),
+        ("POST /v1/hands/{hand_id}/shapes", 200),
     ]:
         got = {status: n for (lab, status), n in OUTCOMES.items() if lab == label}
         assert got.get(ok, 0) >= 1, f"{label}: no {ok} among {got}"
@@ -401,6 +480,11 @@ def test_openapi_document_loads(api_schema: Any) -> None:
         "POST /v1/plan",
         "POST /v1/force-closure",
         "POST /v1/grasps",
+        "POST /v1/hands",
+        "GET /v1/hands",
+        "GET /v1/hands/{hand_id}",
+        "DELETE /v1/hands/{hand_id}",
+        "POST /v1/hands/{hand_id}/shapes",
     }, labels
 
 
@@ -413,6 +497,10 @@ EXPECTED_4XX: dict[tuple[str, str], set[int]] = {
     ("post", "/v1/plan"): {400, 404, 413, 422},
     ("post", "/v1/force-closure"): {400, 404, 413, 422},
     ("post", "/v1/grasps"): {400, 404, 413, 422},
+    ("post", "/v1/hands"): {400, 413, 415, 422},
+    ("get", "/v1/hands/{hand_id}"): {404},
+    ("delete", "/v1/hands/{hand_id}"): {404, 409},
+    ("post", "/v1/hands/{hand_id}/shapes"): {400, 404, 413, 422},
 }
 
 
