@@ -501,6 +501,7 @@ def test_the_plan_document_is_the_rest_request_of_the_same_params(demo) -> None:
     assert request.to_params().describe() == params.describe() and request.return_feasible
     expected = PlanRequest.from_params(params, {"id": "demo"}).model_dump(mode="json")
     assert expected.pop("return_heatmap") is False  # the client has no heatmap (a viewer's)
+    assert expected.pop("hand") is None  # contacts: no hand (sent only with hand=...)
     assert doc == expected | {"return_feasible": True}
     assert set(client_module.PlanOptions.__annotations__) == set(params.options()) - {
         "snap_tolerance"

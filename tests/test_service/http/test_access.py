@@ -65,10 +65,13 @@ def requires_write(method: str, path: str) -> bool:
 
 #: the operations that change the mesh store (an independent list, not requires_write)
 WRITES = {("post", "/v1/meshes"), ("delete", "/v1/meshes/{mesh_id}")}
+WRITES |= {("post", "/v1/hands"), ("delete", "/v1/hands/{hand_id}")}
 #: operations known to be reads even before their routes exist here (synthesis, the store)
 READS = {("post", "/v1/plan"), ("post", "/v1/force-closure"), ("post", "/v1/grasps")}
 READS |= {("get", "/v1/meshes"), ("get", "/v1/meshes/{mesh_id}")}
 READS |= {("get", "/v1/meshes/{mesh_id}/geometry")}
+READS |= {("get", "/v1/hands"), ("get", "/v1/hands/{hand_id}")}
+READS |= {("post", "/v1/hands/{hand_id}/shapes")}  # posing a hand changes nothing
 
 
 def bearer(token: str) -> dict[str, str]:
@@ -193,10 +196,9 @@ def test_every_operation_is_classified_as_expected(operations: list[tuple[str, s
     for method, path in operations:
         if (method, path) in WRITES | READS:
             assert requires_write(method, path) == ((method, path) in WRITES), (method, path)
-        # a new route under /v1 is a read unless it touches the mesh store
-        assert requires_write(method, path) == (
-            method == "delete" or (path.startswith("/v1/meshes") and method != "get")
-        )
+        # a new route under /v1 is a read unless it touches the store (meshes, hands)
+        upload = path in ("/v1/meshes", "/v1/hands") and method == "post"
+        assert requires_write(method, path) == (method == "delete" or upload)
 
 
 def test_a_read_only_token_on_a_write_route_is_403(
