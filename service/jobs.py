@@ -24,12 +24,18 @@ import trimesh
 from pydantic import BaseModel, ValidationError
 
 from planner import (
+    Hand,
+    HandPose,
     InputError,
     LimitError,
     MeshInfo,
+    demo_hand,
+    evaluate_grasp,
     heatmap_document,
+    load_hand,
     load_mesh,
     mesh_from_arrays,
+    posed_shapes,
     run_evaluation,
     run_synthesis,
     warm_up,
@@ -41,6 +47,11 @@ from service.runtime.failures import typed
 #: meshes kept per worker process
 _KEEP = 8
 _MESHES: OrderedDict[str, MeshInfo] = OrderedDict()
+#: hands kept per worker process (reading a model with Pinocchio takes a while)
+_KEEP_HANDS = 4
+_HANDS: OrderedDict[str, Hand] = OrderedDict()
+#: the id of the built-in demo hand (service.store.hands.DEMO_HAND_ID)
+DEMO_HAND_ID = "demo-hand"
 
 
 def _payload(info: MeshInfo) -> dict[str, Any]:
@@ -109,6 +120,152 @@ def parse_file(job: dict[str, Any]) -> dict[str, Any]:
     return _payload(info)
 
 
+# -- hands -----------------------------------------------------------------------------------
+
+
+def describe_hand(hand: Hand, hand_id: str) -> dict[str, Any]:
+    """What ``GET /v1/hands/{id}`` answers (service.models.HandOut)."""
+    names = hand.joint_names
+
+    def joint(i: int) -> dict[str, Any]:
+        j = hand.joints[i]
+        return {
+            "name": j.name,
+            "kind": j.kind,
+            "lower": float(j.lower),
+            "upper": float(j.upper),
+            "effort": None if j.effort is None else float(j.effort),
+            "continuous": bool(j.continuous),
+            "parent": None if j.parent < 0 else names[j.parent],
+        }
+
+    return {
+        "id": hand_id,
+        "name": hand.name,
+        "built_in": hand_id == DEMO_HAND_ID,
+        "dof": hand.dof,
+        "palm": hand.palm,
+        "fingers": [
+            {
+                "name": f.name,
+                "joints": [joint(hand.joint_index(n)) for n in f.joints],
+                "tip": {
+                    "link": f.tip.link,
+                    "offset": [float(x) for x in f.tip.offset],
+                    "radius": float(f.tip.radius),
+                },
+            }
+            for f in hand.fingers
+        ],
+        "joints": [joint(i) for i in range(hand.dof)],
+        "links": [
+            {
+                "name": link.name,
+                "parent": link.parent,
+                "joint": None if link.joint < 0 else names[link.joint],
+                "shapes": [s.kind for s in link.shapes],
+            }
+            for link in hand.links
+        ],
+    }
+
+
+def _keep_hand(hand_id: str, hand: Hand) -> Hand:
+    _HANDS[hand_id] = hand
+    _HANDS.move_to_end(hand_id)
+    while len(_HANDS) > _KEEP_HANDS:
+        _HANDS.popitem(last=False)
+    return hand
+
+
+def hand_of(ref: dict[str, Any]) -> Hand:
+    """The hand a job names (``id``, ``model``: its file in the hand store, None for the
+    demo hand), from this process's cache or read again."""
+    hand = _HANDS.get(ref["id"])
+    if hand is not None:
+        _HANDS.move_to_end(ref["id"])
+        return hand
+    loaded = demo_hand() if ref["model"] is None else load_hand(ref["model"])
+    return _keep_hand(ref["id"], loaded)
+
+
+def load_hand_model(job: dict[str, Any]) -> dict[str, Any]:
+    """Read an uploaded model (``id``, ``model``: its path, ``folder``: the upload's folder)
+    with Pinocchio; its description. The planner's errors keep their field, ``path`` (the
+    file as a whole) becomes ``model``; the folder's absolute path is left out of messages."""
+    try:
+        hand = load_hand(job["model"])
+    except InputError as exc:
+        folder = str(job["folder"]).rstrip("/")
+        message = exc.message.replace(folder + "/", "").replace(folder, "the model's folder")
+        field = "model" if exc.field == "path" else exc.field
+        raise InputError(field, message) from None
+    _keep_hand(job["id"], hand)
+    return describe_hand(hand, job["id"])
+
+
+def describe_demo_hand(_: Any) -> dict[str, Any]:
+    """The built-in demo hand's description."""
+    return describe_hand(hand_of({"id": DEMO_HAND_ID, "model": None}), DEMO_HAND_ID)
+
+
+def hand_pose(job: dict[str, Any], prefix: str = "") -> HandPose:
+    """The :class:`planner.HandPose` of a job's ``hand`` (its ref: ``id``, ``model``),
+    ``wrist``, ``joints`` and ``touching``; the planner's fields get ``prefix`` (``hand.``)
+    unless they have it."""
+    hand = hand_of(job["hand"])
+    wrist = (tuple(job["wrist"]["position"]), tuple(job["wrist"]["quaternion"]))
+    joints = dict(job.get("joints") or {})
+    touching = None if job.get("touching") is None else tuple(job["touching"])
+    unknown = [n for n in touching or () if n not in hand.finger_names]
+    if unknown:
+        raise InputError(
+            prefix + "touching",
+            f"expected fingers of {list(hand.finger_names)}; got {unknown[0]!r}",
+        )
+    try:
+        return HandPose(hand, wrist, joints, touching)
+    except InputError as exc:
+        raise _prefixed(exc, prefix) from None
+
+
+def _prefixed(exc: InputError, prefix: str) -> InputError:
+    field = exc.field or ""
+    if not prefix or field.startswith(prefix):
+        return exc
+    return InputError(prefix + (field or "hand").removeprefix("hand."), exc.message)
+
+
+def _shape_doc(shape: Any, transform: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = {"kind": shape.kind, "transform": np.asarray(transform).tolist()}
+    size = [float(x) for x in shape.size]
+    if shape.kind == "box":
+        doc["half_extents"] = size
+    elif shape.kind == "sphere":
+        doc["radius"] = size[0]
+    elif shape.kind in ("cylinder", "capsule"):
+        doc["radius"], doc["length"] = size
+    else:
+        doc["vertices"] = np.asarray(shape.vertices, dtype=float).tolist()
+        doc["faces"] = np.asarray(shape.faces, dtype=np.int64).tolist()
+    return doc
+
+
+def hand_shapes(job: dict[str, Any]) -> dict[str, Any]:
+    """``POST /v1/hands/{id}/shapes``: every link's collision shapes in the object frame
+    (``hand``, ``wrist``, ``joints``; :func:`planner.posed_shapes`)."""
+    pose = hand_pose(job)
+    return {
+        "id": job["hand"]["id"],
+        "frame_id": "object",
+        "units": "m",
+        "links": [
+            {"link": name, "shapes": [_shape_doc(s, m) for s, m in shapes]}
+            for name, shapes in posed_shapes(pose)
+        ],
+    }
+
+
 def parse_arrays(job: dict[str, Any]) -> dict[str, Any]:
     """Clean vertex and face arrays (``vertices``, ``faces``, ``units``, ``max_faces``)."""
     info = mesh_from_arrays(
@@ -122,10 +279,24 @@ def parse_arrays(job: dict[str, Any]) -> dict[str, Any]:
 
 def run_plan(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.PlanParams` built
-    by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``.
-    Returns the response document."""
+    by the server from the request), ``threads``, ``return_feasible``, ``return_heatmap``, and
+    with a hand ``hand`` (:func:`hand_pose`'s ``hand``, ``wrist``, ``joints``, ``touching``, and
+    ``finger``). Returns the response document."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    result = plan_of_params(info, job["params"], threads=job.get("threads", 1))
+    threads = job.get("threads", 1)
+    hand = job.get("hand")
+    if hand is None:
+        result = plan_of_params(info, job["params"], threads=threads)
+    else:
+        pose = hand_pose(hand, "hand.")
+        try:
+            result = plan_of_params(
+                info, job["params"], hand=pose, hand_finger=hand["finger"], threads=threads
+            )
+        except InputError as exc:
+            if exc.field in ("finger", "touching"):  # the hand's fields, as the request has them
+                raise InputError("hand." + exc.field, exc.message) from None
+            raise
     out = result.to_dict(include_feasible=bool(job.get("return_feasible")))
     if job.get("return_heatmap"):
         out["heatmap"] = heatmap_document(info, result)
@@ -136,7 +307,20 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`planner.EvaluationParams`
     built by the server from a ForceClosureRequest)."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    return run_evaluation(info, job["params"]).to_dict()
+    hand = job.get("hand")
+    if hand is None:
+        return run_evaluation(info, job["params"]).to_dict()
+    p = job["params"]
+    evaluation = evaluate_grasp(
+        info,
+        hand=hand_pose(hand, "hand."),
+        friction=p.friction,
+        cone_edges=p.cone_edges,
+        snap_tolerance=p.snap_tolerance,
+        friction_model=p.friction_model,
+        torsional_friction=p.torsional_friction,
+    )
+    return evaluation.to_dict()
 
 
 def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
@@ -149,12 +333,31 @@ def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
     return result.to_dict()
 
 
+def _hand_job(request: PlanRequest | ForceClosureRequest, ref: dict[str, Any] | None) -> Any:
+    """A request's ``hand`` for a job (:func:`hand_pose`), with the stored hand's ``ref``."""
+    hand = request.hand
+    if hand is None or ref is None:
+        return None
+    return {
+        "hand": ref,
+        "wrist": hand.wrist.model_dump(),
+        "joints": dict(hand.joints),
+        "touching": hand.touching,
+        "finger": hand.finger,
+    }
+
+
 def plan_job(
-    request: PlanRequest, mesh_id: str, mesh: dict[str, Any], threads: int
+    request: PlanRequest,
+    mesh_id: str,
+    mesh: dict[str, Any],
+    threads: int,
+    hand: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``plan`` job of a validated request on a stored mesh (its id and payload): the
-    request as :class:`planner.pipeline.params.PlanParams` and its output options. An obstacle the
-    planner refuses is an InputError naming it."""
+    request as :class:`planner.pipeline.params.PlanParams` and its output options; with a
+    hand, ``hand`` is the stored hand's ref (``id``, ``model``). An obstacle the planner
+    refuses is an InputError naming it."""
     return {
         "mesh_id": mesh_id,
         "mesh": mesh,
@@ -162,6 +365,7 @@ def plan_job(
         "threads": threads,
         "return_feasible": request.return_feasible,
         "return_heatmap": request.return_heatmap,
+        "hand": _hand_job(request, hand),
     }
 
 
@@ -175,11 +379,20 @@ def grasps_job(
 
 
 def force_closure_job(
-    request: ForceClosureRequest, mesh_id: str, mesh: dict[str, Any]
+    request: ForceClosureRequest,
+    mesh_id: str,
+    mesh: dict[str, Any],
+    hand: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``force_closure`` job of a validated request on a stored mesh (its id and payload):
-    the request as a :class:`planner.EvaluationParams`."""
-    return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params()}
+    the request as a :class:`planner.EvaluationParams`; with a hand, ``hand`` is the stored
+    hand's ref."""
+    return {
+        "mesh_id": mesh_id,
+        "mesh": mesh,
+        "params": request.to_params(),
+        "hand": _hand_job(request, hand),
+    }
 
 
 #: the request models whose large JSON bodies a worker may decode (service/http/bodies.py), by name
@@ -238,6 +451,9 @@ JOBS: dict[str, Callable[[Any], Any]] = {
             ("plan", run_plan),
             ("force_closure", run_force_closure),
             ("grasps", run_grasps),
+            ("load_hand", load_hand_model),
+            ("demo_hand", describe_demo_hand),
+            ("hand_shapes", hand_shapes),
         )
     },
 }

@@ -12,11 +12,15 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
 
 from planner import (
     DEMO_CONTACT_VERTICES,
     DEMO_FINGER,
+    DEMO_HAND_FINGERS,
+    DEMO_HAND_FREE,
+    DEMO_HAND_JOINTS,
+    DEMO_HAND_WRIST,
     FINGER_DEFAULTS,
     PLAN_DEFAULTS,
     SYNTHESIS_ENDINGS,
@@ -251,6 +255,99 @@ class BoxIn(Strict):
 
 Obstacle = Annotated[PlaneIn | BoxIn, Field(discriminator="type")]
 
+#: how far from 1 a wrist quaternion's norm may be (the planner normalises it)
+QUATERNION_TOLERANCE = 1e-3
+#: the id of the built-in demo hand (service/store/hands.py)
+DEMO_HAND = "demo-hand"
+JointName = Annotated[str, Field(min_length=1, max_length=256)]
+FingerName = Annotated[str, Field(min_length=1, max_length=256)]
+
+
+class WristIn(Strict):
+    """The pose of the hand model's root frame (URDF root link, MJCF world body) in the object
+    frame: ``position`` metres, ``quaternion`` w x y z (a unit quaternion)."""
+
+    position: Vec3
+    quaternion: Annotated[list[Finite], Field(min_length=4, max_length=4)]
+
+    @field_validator("quaternion")
+    @classmethod
+    def _unit(cls, value: list[float]) -> list[float]:
+        norm = math.sqrt(sum(v * v for v in value))
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            raise ValueError(
+                f"expected a unit quaternion w x y z (norm within {QUATERNION_TOLERANCE:g} of "
+                f"1); got norm {norm:.6g}"
+            )
+        return value
+
+
+_DEMO_WRIST: Any = {
+    "position": list(DEMO_HAND_WRIST[0]),
+    "quaternion": list(DEMO_HAND_WRIST[1]),
+}
+_HAND_JOINTS = Annotated[
+    dict[JointName, Finite],
+    Field(
+        max_length=1024,
+        description="joint values by the model's joint names (radians; metres for a prismatic "
+        "joint); a joint not given is at 0, or at its nearer limit",
+    ),
+]
+
+
+class HandIn(Strict):
+    """A stored hand (``POST /v1/hands``, or ``demo-hand``) placed on the object: the wrist
+    pose, the joints of the fingers already placed, and (plans) the finger to plan."""
+
+    id: Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
+    wrist: WristIn
+    joints: _HAND_JOINTS = {}
+    finger: FingerName | None = Field(
+        default=None,
+        description="plans: the n-th finger's name (as GET /v1/hands/{id} lists them); "
+        "required there, not used for force closure",
+    )
+    touching: Annotated[list[FingerName], Field(min_length=1, max_length=64)] | None = Field(
+        default=None,
+        description="the fingers whose tips touch the object (the fixed contacts of a plan, the "
+        "contacts of a whole grasp); default: every finger (but the planned one)",
+    )
+
+
+_DEMO_HAND_IN: Any = {
+    "id": DEMO_HAND,
+    "wrist": _DEMO_WRIST,
+    "joints": dict(DEMO_HAND_JOINTS),
+    "finger": DEMO_HAND_FREE,
+}
+
+
+class HandShapesRequest(Strict):
+    """A hand's pose: where to put every link's collision shapes."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"wrist": _DEMO_WRIST, "joints": dict(DEMO_HAND_JOINTS)}]},
+    )
+
+    wrist: WristIn
+    joints: _HAND_JOINTS = {}
+
+
+#: the request examples of ``POST /v1/hands/{hand_id}/shapes``
+HAND_SHAPES_EXAMPLES: dict[str, Any] = {
+    "demo": {
+        "summary": "The demo hand on the demo torus (its demo wrist and joints)",
+        "value": {"wrist": _DEMO_WRIST, "joints": dict(DEMO_HAND_JOINTS)},
+    },
+    "neutral": {
+        "summary": "The hand at the object's origin, every joint at 0",
+        "value": {"wrist": {"position": [0.0, 0.0, 0.0], "quaternion": [1.0, 0.0, 0.0, 0.0]}},
+    },
+}
+
+
 _PLAN_EXAMPLE: Any = {
     "mesh": {"id": "demo"},
     "contacts": [{"position": p} for p in DEMO_POSITIONS],
@@ -294,6 +391,17 @@ PLAN_EXAMPLES: dict[str, Any] = {
         "summary": "The same cube as a base64 binary STL file",
         "value": {"mesh": {"data": CUBE_STL_BASE64, "format": "stl"}, **_CUBE_PLAN},
     },
+    "demo-hand": {
+        "summary": "The demo hand on the demo torus: where can its thumb go?",
+        "description": "The fixed contacts are the placed fingertips of ff, mf and rf; each "
+        "grasp carries the thumb's joints.",
+        "value": {
+            "mesh": {"id": "demo"},
+            "hand": _DEMO_HAND_IN,
+            "obstacles": _PLAN_EXAMPLE["obstacles"],
+            "top_k": 5,
+        },
+    },
     "coulomb-soft": {
         "summary": "The demo plan under the true friction law, with soft fingertips",
         "description": "Coulomb cones (verdicts exact for them, certificates are contact "
@@ -323,13 +431,41 @@ TorsionalFrictionField = Annotated[
 ]
 
 
-class PlanRequest(Strict):
+def _contacts_of(contacts: list[ContactIn] | None) -> tuple[Contact, ...]:
+    return tuple(Contact(position=c.position, normal=c.normal) for c in contacts or ())
+
+
+class _ContactsOrHand(Strict):
+    contacts: list[ContactIn] | None
+    hand: HandIn | None
+
+    def check_contacts_or_hand(self) -> None:
+        """Exactly one of ``contacts`` and ``hand`` (an InputError naming ``contacts``)."""
+        if self.contacts is not None and self.hand is not None:
+            raise InputError("contacts", "with a hand the fingertips are the contacts: send one")
+        if self.contacts is None and self.hand is None:
+            raise InputError("contacts", "expected the contacts, or a hand")
+
+
+class PlanRequest(_ContactsOrHand):
     """Where can the n-th finger go, given n-1 fixed fingertips?"""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_PLAN_EXAMPLE]})
 
     mesh: MeshRef
-    contacts: Annotated[list[ContactIn], Field(**_items(limits.PLAN_CONTACTS))]
+    contacts: Annotated[
+        list[ContactIn] | None,
+        Field(
+            **_items(limits.PLAN_CONTACTS),
+            description="the n-1 fixed fingertips; not with `hand` (its placed fingertips are)",
+        ),
+    ] = None
+    hand: HandIn | None = Field(
+        default=None,
+        description="a real hand (POST /v1/hands, or demo-hand): the fixed contacts are its "
+        "placed fingertips and `hand.finger` is planned (docs/library/hand-plan.md); each "
+        "grasp then carries the finger's `joints`",
+    )
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = (
         PLAN_DEFAULTS["friction"]
     )
@@ -366,8 +502,15 @@ class PlanRequest(Strict):
         if self.finger is not None:
             f = self.finger
             finger = FingerModel(radius=f.radius, length=f.length, clearance=f.clearance)
+        self.check_contacts_or_hand()
+        if self.hand is not None and self.hand.finger is None:
+            raise InputError("hand.finger", "expected the name of the hand's finger to plan")
+        if self.hand is not None and self.finger is not None:
+            raise InputError(
+                "finger", "a finger model is for free fingertips; with a hand its links are checked"
+            )
         return PlanParams(
-            contacts=tuple(Contact(position=c.position, normal=c.normal) for c in self.contacts),
+            contacts=_contacts_of(self.contacts),
             friction=self.friction,
             cone_edges=self.cone_edges,
             method=self.method,
@@ -442,6 +585,23 @@ FC_EXAMPLES: dict[str, Any] = {
         "summary": "Two fingertips on the demo torus (not force closure: 200, false)",
         "value": {**_FC_EXAMPLE, "contacts": _FC_EXAMPLE["contacts"][:2]},
     },
+    "demo-hand": {
+        "summary": "The demo hand's three placed fingertips as a whole grasp (not force "
+        "closure: 200, false)",
+        "description": "The contacts are the fingertips of `touching`; the answer adds the "
+        "hand's `collision_free` and `clearance`. Close the thumb on a grasp of the "
+        "`demo-hand` plan example (its `joints`) and leave out `touching` for a force-closure "
+        "grasp of all four.",
+        "value": {
+            "mesh": {"id": "demo"},
+            "hand": {
+                "id": DEMO_HAND,
+                "wrist": _DEMO_WRIST,
+                "joints": dict(DEMO_HAND_JOINTS),
+                "touching": list(DEMO_HAND_FINGERS),
+            },
+        },
+    },
     "coulomb": {
         "summary": "The four demo fingertips under the true friction law (force closure)",
         "description": "The epsilon comes as an interval (`epsilon`, `epsilon_upper`) and "
@@ -491,13 +651,25 @@ def _obstacle_doc(o: Plane | Box) -> dict[str, Any]:
     return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}
 
 
-class ForceClosureRequest(Strict):
+class ForceClosureRequest(_ContactsOrHand):
     """Is this whole grasp force closure, and how good is it?"""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_FC_EXAMPLE]})
 
     mesh: MeshRef
-    contacts: Annotated[list[ContactIn], Field(**_items(limits.GRASP_CONTACTS))]
+    contacts: Annotated[
+        list[ContactIn] | None,
+        Field(
+            **_items(limits.GRASP_CONTACTS),
+            description="the grasp's contacts; not with `hand` (its fingertips are)",
+        ),
+    ] = None
+    hand: HandIn | None = Field(
+        default=None,
+        description="a real hand: the contacts are the fingertips of `hand.touching` (default: "
+        "every finger), each touching the surface; the answer adds `collision_free` and "
+        "`clearance` of the whole hand",
+    )
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
     friction_model: FrictionModelField = "linearized"
@@ -506,8 +678,14 @@ class ForceClosureRequest(Strict):
     def to_params(self) -> EvaluationParams:
         """The request as the planner's :class:`planner.EvaluationParams` (its mapping is
         :data:`EVALUATION_FIELDS`)."""
+        self.check_contacts_or_hand()
+        if self.hand is not None and self.hand.finger is not None:
+            raise InputError(
+                "hand.finger",
+                "a whole grasp plans no finger: name the fingers that touch in hand.touching",
+            )
         return EvaluationParams(
-            contacts=tuple(Contact(position=c.position, normal=c.normal) for c in self.contacts),
+            contacts=_contacts_of(self.contacts),
             friction=self.friction,
             cone_edges=self.cone_edges,
             friction_model=self.friction_model,
@@ -769,6 +947,11 @@ class GraspOut(BaseModel):
     epsilon_upper: float | None = Field(
         default=None, description="coulomb: an upper bound of the epsilon (epsilon: a lower one)"
     )
+    joints: dict[str, float] | None = Field(
+        default=None,
+        description="with a hand: the planned finger's joint values that reach this contact "
+        "(radians, metres for a prismatic joint), by name; null without",
+    )
 
 
 class LegendEntry(BaseModel):
@@ -871,6 +1054,109 @@ class ForceClosureResponse(BaseModel):
     margin: float
     certificate: CertificateOut | CoulombCertificateOut | None
     torque_scale: float
+    collision_free: bool | None = Field(
+        default=None,
+        description="with a hand: no link but the touching fingertips is in the object or in "
+        "another link; null without",
+    )
+    clearance: float | None = Field(
+        default=None,
+        description="with a hand: metres from the nearest link that does not touch to the "
+        "object; null without",
+    )
+
+
+class HandJointOut(BaseModel):
+    name: str
+    kind: Literal["revolute", "prismatic"]
+    lower: float = Field(description="radians (metres for a prismatic joint)")
+    upper: float = Field(description="radians (metres for a prismatic joint)")
+    effort: float | None = Field(description="the model's effort limit (N m or N), if any")
+    continuous: bool = Field(description="no limits in the file: [-pi, pi] is used")
+    parent: str | None = Field(description="the joint it hangs from; null on the root")
+
+
+class FingertipOut(BaseModel):
+    link: str
+    offset: list[float] = Field(description="(3,) the sphere's centre in the link's frame, m")
+    radius: float = Field(description="metres")
+
+
+class HandFingerOut(BaseModel):
+    name: str = Field(description="what `hand.finger` and `hand.touching` take")
+    joints: list[HandJointOut] = Field(description="its joints, from the palm out")
+    tip: FingertipOut = Field(description="its fingertip contact sphere")
+
+
+class HandLinkOut(BaseModel):
+    name: str
+    parent: str | None = Field(description="the link it hangs from; null for the root")
+    joint: str | None = Field(description="the movable joint that carries it")
+    shapes: list[Literal["box", "sphere", "cylinder", "capsule", "mesh"]]
+
+
+class HandOut(BaseModel):
+    """A hand model as the planner reads it (``planner.load_hand``)."""
+
+    id: str
+    name: str = Field(description="the model's name (URDF robot, MJCF model)")
+    built_in: bool = Field(description="the demo hand: not stored, cannot be deleted")
+    dof: int = Field(description="movable joints")
+    palm: str = Field(description="the link the fingers branch from")
+    fingers: list[HandFingerOut]
+    joints: list[HandJointOut] = Field(description="every movable joint, parents first")
+    links: list[HandLinkOut]
+
+
+class HandEntry(BaseModel):
+    """One hand of ``GET /v1/hands``."""
+
+    id: str
+    name: str
+    dof: int
+    fingers: list[str]
+    built_in: bool
+
+
+class HandList(BaseModel):
+    hands: list[HandEntry]
+    count: int
+    durable: bool = Field(description="backed by the durable store (GRASP_STORE_DIR)")
+
+
+class HandShapeOut(BaseModel):
+    """One collision shape in the object frame: ``transform`` places the shape's own frame
+    (cylinders and capsules along its z axis, centred at its origin)."""
+
+    kind: Literal["box", "sphere", "cylinder", "capsule", "mesh"]
+    transform: Annotated[
+        list[Annotated[list[float], Field(min_length=4, max_length=4)]],
+        Field(min_length=4, max_length=4, description="4 x 4, row-major, metres"),
+    ]
+    half_extents: list[float] | None = Field(default=None, description="box: (3,) metres")
+    radius: float | None = Field(default=None, description="sphere, cylinder, capsule: metres")
+    length: float | None = Field(
+        default=None,
+        description="cylinder: its height; capsule: its axis segment, caps excluded; metres",
+    )
+    vertices: list[list[float]] | None = Field(
+        default=None, description="mesh: (V, 3) metres in the shape's frame"
+    )
+    faces: list[list[int]] | None = Field(default=None, description="mesh: (F, 3) indices")
+
+
+class HandLinkShapesOut(BaseModel):
+    link: str
+    shapes: list[HandShapeOut]
+
+
+class HandShapesOut(BaseModel):
+    """Every link's collision shapes with the hand in the given pose, in the object frame."""
+
+    id: str
+    frame_id: Literal["object"]
+    units: Literal["m"]
+    links: list[HandLinkShapesOut]
 
 
 class Problem(BaseModel):
