@@ -12,7 +12,13 @@ excluded near a fixed finger  0                dark grey (70, 70, 70)
 not force closure             1                light grey (180, 180, 180)
 force closure, collides       2                red (220, 50, 30)
 force closure, free           3                yellow (low margin) to green (high margin)
+force closure, out of reach   6                teal (0, 170, 180)
 ============================  ===============  ==========================================
+
+Status 6 is a hand's plan's only (``plan(..., hand=...)``, :attr:`PlanResult.reached`): a
+force-closure candidate the hand's n-th finger cannot reach within its joint limits. There,
+status 2 means reached but the hand collides. Without a hand, status 6 never occurs and the
+legend of :func:`heatmap_document` does not list it.
 
 The PLY also carries per-vertex scalar properties ``quality`` (the margin divided by the largest
 feasible margin, in [0, 1]; 0 where not feasible) and ``status`` (the table above), which
@@ -36,6 +42,7 @@ from planner.geometry.mesh import MeshInfo
 from planner.pipeline.plan import PlanResult
 
 __all__ = [
+    "HAND_STATUSES",
     "HIGH",
     "LOW",
     "STATUS_COLOURS",
@@ -55,6 +62,7 @@ STATUS_COLOURS = {
     2: (220, 50, 30),
     4: (0, 90, 255),
     5: (255, 0, 200),
+    6: (0, 170, 180),
 }
 #: RGB of status 3 at quality 0 (yellow) and quality 1 (green), interpolated linearly between
 LOW, HIGH = np.array([255, 220, 0]), np.array([0, 150, 60])
@@ -66,7 +74,10 @@ STATUS_LABELS = {
     3: "force closure, free (low to high margin)",
     4: "fixed contact",
     5: "ranked grasp",
+    6: "force closure, out of the finger's reach",
 }
+#: the statuses only a hand's plan has (:attr:`PlanResult.reached`)
+HAND_STATUSES = frozenset({6})
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +108,9 @@ def vertex_states(
 
     Each vertex takes the state of its candidate (vertex candidates) or of the nearest
     candidate (surface samples); the vertex nearest each ranked grasp is status 5, and the
-    vertices within ``mark_radius`` of a fixed contact (at least the nearest) status 4.
+    vertices within ``mark_radius`` of a fixed contact (at least the nearest) status 4. With a
+    hand, a force-closure candidate out of the n-th finger's reach is status 6 and one reached
+    where the hand collides status 2.
 
     Parameters
     ----------
@@ -140,7 +153,8 @@ def vertex_states(
 
     feasible = result.feasible_mask[which]
     free = result.collision_free[which]
-    status = np.where(~result.tested[which], 0, np.where(~feasible, 1, np.where(free, 3, 2)))
+    collides = 2 if result.reached is None else np.where(result.reached[which], 2, 6)
+    status = np.where(~result.tested[which], 0, np.where(~feasible, 1, np.where(free, 3, collides)))
     margins = result.margin[result.feasible_mask]
     top = float(margins.max()) if margins.size else 0.0
     margin: FloatArray = np.where(feasible, result.margin[which], 0.0)
@@ -225,11 +239,14 @@ def heatmap_document(
     dict
         ``status`` (V,) int, ``quality`` (V,) float, ``margin`` (V,) float as lists, and
         ``legend``: per status its ``label`` and ``colours`` (sRGB 0-255; two for status 3,
-        at quality 0 and 1). The REST API's ``heatmap`` (``return_heatmap``).
+        at quality 0 and 1); the statuses of :data:`HAND_STATUSES` only for a hand's plan.
+        The REST API's ``heatmap`` (``return_heatmap``).
     """
     states = vertex_states(mesh, result, mark_radius=mark_radius)
     legend = []
     for code, label in STATUS_LABELS.items():
+        if code in HAND_STATUSES and result.reached is None:
+            continue
         colours = [LOW, HIGH] if code == 3 else [STATUS_COLOURS[code]]
         legend.append(
             {"status": code, "label": label, "colours": [[int(x) for x in c] for c in colours]}

@@ -98,13 +98,15 @@ def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bo
 
 @dataclass(frozen=True, eq=False)
 class HandReach:
-    """The n-th finger over the feasible candidates (f of them): ``free`` (f,) reached by
-    inverse kinematics with no link in collision, ``clearance`` (f,) metres (the smallest
-    distance of a link that does not touch to the object; ``inf`` where not reached), ``q``
-    (f, dof) the hand's configuration (the best found where not reached), ``joints`` the
-    n-th finger's joint names."""
+    """The n-th finger over the feasible candidates (f of them): ``reached`` (f,) bool, its
+    fingertip put there by inverse kinematics within the joint limits; ``free`` (f,) bool,
+    reached with no link in collision; ``clearance`` (f,) metres (the smallest distance of a
+    link that does not touch to the object; ``inf`` where not reached); ``q`` (f, dof) the
+    hand's configuration (the best found where not reached); ``joints`` the n-th finger's
+    joint names."""
 
     joints: tuple[str, ...]
+    reached: BoolArray
     free: BoolArray
     clearance: FloatArray
     q: FloatArray
@@ -149,4 +151,4 @@ def hand_reach(
         warnings.append(f"finger {nth!r} reaches {len(rows)} of the {n} force-closure candidates")
     if len(rows) and not free.any():
         warnings.append(f"the hand collides at every candidate finger {nth!r} reaches")
-    return HandReach(finger.joints, free, clearance, q)
+    return HandReach(finger.joints, reached, free, clearance, q)

@@ -232,6 +232,11 @@ class PlanResult:
     margin : (C,) float
     collision_free : (C,) bool
         True where collision-free or not checked (checked only for feasible candidates).
+    reached : (C,) bool or None
+        With a hand (``plan(..., hand=...)``): the force-closure candidates the n-th finger
+        reaches by inverse kinematics within its joint limits, colliding or not (False
+        elsewhere, so ``feasible_mask & ~reached`` are out of the finger's reach and
+        ``reached & ~collision_free`` reached but colliding); None without a hand.
     epsilon_hulls : int
         6D hulls the epsilon ranking computed (the branch-and-bound prunes the rest).
     timings_ms : mapping str -> float
@@ -241,7 +246,8 @@ class PlanResult:
         client, :mod:`service.client`, returns): ``to_dict()`` gives that document back, but the
         document carries none of the per-candidate arrays, so ``candidate_ids``,
         ``candidate_points``, ``candidate_normals``, ``tested``, ``feasible_mask``, ``margin``
-        and ``collision_free`` are empty (length 0), ``n_conic`` is 0, and ``feasible`` is
+        and ``collision_free`` are empty (length 0), ``reached`` is None, ``n_conic`` is 0,
+        and ``feasible`` is
         empty unless the document lists it (``include_feasible``; REST ``return_feasible``).
     """
 
@@ -272,6 +278,7 @@ class PlanResult:
     friction_model: str = "linearized"
     torsional_friction: float = 0.0
     n_conic: int = 0
+    reached: BoolArray | None = None
     from_json: bool = False
 
     def to_dict(self, include_feasible: bool = False) -> dict[str, Any]:
@@ -668,13 +675,15 @@ def _closure_stage(
 @dataclass(frozen=True)
 class _Collisions:
     """Feasible candidates ``feas``, and of them the collision-free ``pool``; per candidate
-    (C,) collision_free and clearance (metres); ``checked``: a finger or an obstacle given."""
+    (C,) collision_free and clearance (metres); ``checked``: a finger or an obstacle given;
+    with a hand, ``reached`` (C,): the feasible candidates the n-th finger reaches."""
 
     feas: IntArray
     pool: IntArray
     collision_free: BoolArray
     clearance: FloatArray
     checked: bool
+    reached: BoolArray | None = None
 
 
 def _collision_stage(
@@ -721,14 +730,16 @@ def _hand_stage(
     feas = np.flatnonzero(feasible_mask)
     reach = hand_reach(info, hand, nth, cand.pts[feas], cand.nrm[feas], req.obs, req.seed, warnings)
     collision_free = np.zeros(len(cand.pts), dtype=bool)
+    reached = np.zeros(len(cand.pts), dtype=bool)
     clearance = np.full(len(cand.pts), np.inf)
     collision_free[feas] = reach.free
+    reached[feas] = reach.reached
     clearance[feas] = reach.clearance
     joints = {
         int(i): reach.finger_joints(row, hand) for row, i in enumerate(feas) if reach.free[row]
     }
     pool = feas[reach.free]
-    return _Collisions(feas, pool, collision_free, clearance, True), joints
+    return _Collisions(feas, pool, collision_free, clearance, True, reached), joints
 
 
 def _ranking_stage(
@@ -977,4 +988,5 @@ def run_plan(
         friction_model=fc.friction_model,
         torsional_friction=fc.torsional_friction,
         n_conic=fc.n_conic,
+        reached=col.reached,
     )

@@ -23,8 +23,18 @@ from planner.hands import (
     demo_hand,
     fingertip_centres,
     forward_kinematics,
+    solve_ik,
 )
+from planner.hands.kinematics import joint_frames, wrist_matrix
 from planner.hands.pose import link_shapes, skipped_pairs, touching_spheres
+from planner.pipeline.export import (
+    HAND_STATUSES,
+    STATUS_COLOURS,
+    STATUS_LABELS,
+    heatmap_document,
+    vertex_colours,
+    vertex_states,
+)
 from planner.pipeline.plan import Grasp
 
 TABLE = Plane(point=(0.0, 0.0, -0.02), normal=(0.0, 0.0, 1.0))  # under the torus
@@ -190,6 +200,94 @@ def test_the_document_carries_joints_only_with_a_hand(result, mesh) -> None:  # 
     contacts = np.array([np.r_[c.position, c.normal] for c in result.fixed_contacts])
     plain = plan(mesh, contacts, **OPTIONS).grasps[0]
     assert plain.joints is None and "joints" not in plain.to_dict()
+
+
+# ------------------------------------------------------------------------- out of reach
+
+
+def _targets(result, pose):  # type: ignore[no-untyped-def]
+    """The feasible candidates' indices and their fingertip-centre targets p + r n."""
+    rows = np.flatnonzero(result.feasible_mask)
+    r = pose.hand.finger(DEMO_HAND_FREE).tip.radius
+    return rows, result.candidate_points[rows] + r * result.candidate_normals[rows]
+
+
+def test_the_reach_mask_is_the_ik_s_verdict_on_the_force_closure_candidates(result, pose) -> None:  # type: ignore[no-untyped-def]
+    reached = result.reached
+    assert reached is not None and reached.shape == result.feasible_mask.shape
+    assert reached.dtype == bool
+    assert not np.any(reached & ~result.feasible_mask)  # only force-closure candidates
+    free = result.feasible_mask & result.collision_free
+    assert not np.any(free & ~reached)  # free means reached and clear
+    rows, targets = _targets(result, pose)
+    ik = solve_ik(pose.hand, DEMO_HAND_FREE, targets, base=pose.q, wrist=pose.wrist, rng_seed=0)
+    assert np.array_equal(reached[rows], ik.converged)
+    n, k = len(rows), int(np.count_nonzero(reached))
+    assert 0 < k < n
+    assert f"finger {DEMO_HAND_FREE!r} reaches {k} of the {n} force-closure candidates" in (
+        result.warnings
+    )
+    # reached but not free: the whole hand there collides (checked again, independently)
+    colliding = np.flatnonzero(reached[rows] & ~result.collision_free[rows])
+    assert len(colliding)
+    touching = touching_spheres(pose.hand, (*pose.placed(DEMO_HAND_FREE), DEMO_HAND_FREE))
+    report = check_hand(
+        link_shapes(pose.hand),
+        forward_kinematics(pose.hand, np.asarray(ik.q)[colliding], pose.wrist),
+        torus1225(),
+        [TABLE],
+        touching=touching,
+        skip_pairs=skipped_pairs(pose.hand),
+    )
+    assert not report.free.any()
+
+
+def test_a_target_beyond_the_finger_s_length_is_out_of_reach(result, pose) -> None:  # type: ignore[no-untyped-def]
+    """The thumb's tip is at most the sum of its links' lengths from its first joint (a
+    revolute joint's origin lies on its axis): a target farther away cannot be reached."""
+    hand = pose.hand
+    cols = [hand.joint_index(n) for n in hand.finger(DEMO_HAND_FREE).joints]
+    _, trans = joint_frames(hand, pose.q[None])
+    origins = trans[0, cols]
+    tip = fingertip_centres(hand, DEMO_HAND_FREE, pose.q[None])[0]
+    length = np.sum(np.linalg.norm(np.diff(origins, axis=0), axis=1))
+    length += np.linalg.norm(tip - origins[-1])
+    w = wrist_matrix(pose.wrist)
+    base = w[:3, :3] @ origins[0] + w[:3, 3]  # the first joint's origin, object frame
+    rows, targets = _targets(result, pose)
+    far = np.linalg.norm(targets - base, axis=1) > length + 1e-9
+    assert far.any() and not far.all()
+    assert not np.any(result.reached[rows[far]])
+    # and reached ones are within it
+    assert np.all(np.linalg.norm(targets[result.reached[rows]] - base, axis=1) <= length + 1e-6)
+
+
+def test_the_heatmap_tells_out_of_reach_apart_from_colliding(result, pose, mesh) -> None:  # type: ignore[no-untyped-def]
+    states = vertex_states(mesh, result)
+    ids = result.candidate_ids
+    status = states.status[ids]  # vertex candidates: the candidate's own vertex
+    marked = np.isin(status, (4, 5))  # fixed contacts and ranked grasps are marked over
+    reached, feasible = result.reached, result.feasible_mask
+    assert np.all((status == 6) == (feasible & ~reached & ~marked))
+    assert np.all((status == 2) == (feasible & reached & ~result.collision_free & ~marked))
+    assert np.count_nonzero(status == 6) and np.count_nonzero(status == 2)
+    colours = vertex_colours(states.status, states.quality)
+    assert np.all(colours[states.status == 6, :3] == STATUS_COLOURS[6])
+    assert len(set(STATUS_COLOURS.values())) == len(STATUS_COLOURS)  # its own colour
+    doc = heatmap_document(mesh, result)
+    legend = {e["status"]: e for e in doc["legend"]}
+    assert legend[6]["label"] == STATUS_LABELS[6] == "force closure, out of the finger's reach"
+    assert legend[6]["colours"] == [list(STATUS_COLOURS[6])]
+    assert legend[2]["label"] == "force closure, collides"
+
+
+def test_a_plan_without_a_hand_has_no_reach_status(result, mesh) -> None:  # type: ignore[no-untyped-def]
+    contacts = np.array([np.r_[c.position, c.normal] for c in result.fixed_contacts])
+    plain = plan(mesh, contacts, obstacles=[TABLE], **OPTIONS)
+    assert plain.reached is None
+    doc = heatmap_document(mesh, plain)
+    assert [e["status"] for e in doc["legend"]] == [0, 1, 2, 3, 4, 5]
+    assert not HAND_STATUSES & set(doc["status"])
 
 
 # ------------------------------------------------------------------------- evaluate_grasp
