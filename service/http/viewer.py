@@ -3,6 +3,10 @@
 The page (``service/static/viewer/``) talks to the REST API only: it fetches a stored mesh's
 arrays from ``GET /v1/meshes/{id}/geometry``, uploads dropped files to ``POST /v1/meshes`` and
 plans with ``POST /v1/plan`` (``return_heatmap``), so it shows exactly what the API returns.
+With a hand it reads the hand's fingers from ``GET /v1/hands/{id}`` and draws its collision
+shapes from ``POST /v1/hands/{id}/shapes``; ``GET /viewer/demo-hand`` gives the demo hand's
+pose on the demo mesh (:data:`planner.DEMO_HAND_WRIST`, ``DEMO_HAND_JOINTS``,
+``DEMO_HAND_FREE``) that its hand panel starts from.
 three.js is vendored from the npm registry under ``service/static/vendor/three/`` (version in
 its ``VERSION`` file; ``service/static/vendor/revendor-three.sh`` refreshes it).
 """
@@ -16,6 +20,8 @@ from urllib.parse import urlencode
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import FileResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
+
+from planner import DEMO_HAND_FREE, DEMO_HAND_JOINTS, DEMO_HAND_WRIST
 
 STATIC = Path(__file__).resolve().parent.parent / "static"
 VIEWER_DIR = STATIC / "viewer"
@@ -55,6 +61,22 @@ def viewer_query(plan: dict[str, Any]) -> str:
     return urlencode(params, safe=",")
 
 
+#: the id under which the service offers the demo hand (``planner.demo_hand()``)
+DEMO_HAND_ID = "demo-hand"
+
+
+def demo_hand_request() -> dict[str, Any]:
+    """The ``hand`` of a ``POST /v1/plan`` request with the demo hand as its documented pose
+    places it on the demo mesh (wrist quaternion w x y z, joints in radians)."""
+    position, quaternion = DEMO_HAND_WRIST
+    return {
+        "id": DEMO_HAND_ID,
+        "wrist": {"position": list(position), "quaternion": list(quaternion)},
+        "joints": dict(DEMO_HAND_JOINTS),
+        "finger": DEMO_HAND_FREE,
+    }
+
+
 def install(app: FastAPI, demo_plan: dict[str, Any]) -> None:
     """Add ``/viewer``, ``/viewer/demo`` and the page's static files to ``app``."""
     router = APIRouter(include_in_schema=False)
@@ -69,6 +91,11 @@ def install(app: FastAPI, demo_plan: dict[str, Any]) -> None:
         return RedirectResponse(
             f"{request.url_for('viewer_page')}?{viewer_query(demo_plan)}", status_code=307
         )
+
+    @router.get("/viewer/demo-hand")
+    async def viewer_demo_hand() -> dict[str, Any]:
+        """The demo hand's pose on the demo mesh: what the hand panel starts from."""
+        return demo_hand_request()
 
     app.include_router(router)
     app.mount("/static/viewer", StaticFiles(directory=VIEWER_DIR), name="viewer")

@@ -5,6 +5,9 @@
 //   POST v1/meshes?format=..&units=..                  a dropped or chosen file
 //   POST v1/plan (return_heatmap: true)                 grasps and the per-vertex states
 //   POST v1/force-closure                               epsilon of an inspected vertex
+//   GET  v1/hands/{id}, POST v1/hands/{id}/shapes       a hand's fingers; its collision shapes
+//                                                       posed (the server's FK, object frame)
+//   GET  viewer/demo-hand                               the demo hand's pose on the demo mesh
 // A service with tokens (GRASP_API_TOKENS) answers 401: the page then asks for a token, keeps it
 // in sessionStorage (this tab only, gone when it closes) and sends it as `Authorization: Bearer`.
 // The heatmap colours are the server's (the legend of the plan's `heatmap`, the same rules as
@@ -18,6 +21,8 @@ const $ = (sel) => document.querySelector(sel);
 const NEUTRAL = [205, 208, 214]; // the mesh before a plan
 const FIXED_RGB = [0, 90, 255];
 const GRASP_RGB = [255, 0, 200];
+const HAND_RGB = [236, 150, 60]; // the hand's links
+const HAND_NTH_RGB = [200, 60, 190]; // the n-th finger's links
 const MAX_LABELS = 20;
 const PARAMS = [
   "friction", "cone_edges", "finger_radius", "finger_length", "clearance", "table", "top_k",
@@ -41,6 +46,9 @@ const state = {
   error: null,
   busy: 0,
   requestSeq: 0,
+  // the hand panel: `info` is GET v1/hands/{id}; `posed` what is drawn: {key, id, joints,
+  // grasp (rank or null), doc (the shapes document)}; `drawn()` on window.viewer reads the scene
+  hand: { on: false, info: null, posed: null, seq: 0 },
 };
 
 function setStatus(s) {
@@ -201,6 +209,14 @@ function markField(field) {
     if (li) li.classList.add("bad");
     return;
   }
+  if (field.startsWith("hand")) {
+    const sub = field.split(/[.[]/)[1] || "";
+    const id = { wrist: sub === "wrist" && /quaternion/.test(field) ? "hand-quaternion" : "hand-position",
+      joints: "hand-joints", finger: "hand-finger", id: "hand-id" }[sub] || "hand-joints";
+    const el = $(`#${id}`);
+    if (el) el.closest("label").classList.add("bad");
+    return;
+  }
   const aliases = { obstacles: "table", "candidates.count": "samples", "candidates.seed": "seed" };
   const name = field.startsWith("finger.")
     ? `finger_${field.slice(7)}`
@@ -245,6 +261,7 @@ const groups = {
   fingers: new THREE.Group(),
   markers: new THREE.Group(),
   table: new THREE.Group(),
+  hand: new THREE.Group(),
 };
 for (const g of Object.values(groups)) scene.add(g);
 let objectMesh = null;
@@ -394,10 +411,11 @@ function drawScene() {
   clearGroup(groups.table);
   const req = state.plan ? state.request : requestBody(false);
   const f = req && req.finger ? req.finger : null;
-  const finger = f && typeof f.radius === "number" && f.radius > 0 && typeof f.length === "number" && f.length >= 0 ? f : null;
+  const withHand = state.plan ? Boolean(state.request.hand) : state.hand.on;
+  const finger = !withHand && f && typeof f.radius === "number" && f.radius > 0 && typeof f.length === "number" && f.length >= 0 ? f : null;
   const contacts = state.plan
     ? state.plan.fixed_contacts.map((c) => ({ position: c.position, shown: c.normal }))
-    : state.contacts;
+    : withHand ? [] : state.contacts;
   for (const c of contacts) {
     groups.fingers.add(fingerMesh(c.position, c.shown || [0, 0, 1], finger, FIXED_RGB, 0.55));
   }
@@ -410,7 +428,7 @@ function drawScene() {
       groups.markers.add(m);
     });
     const gi = selectedGrasp();
-    if (gi !== null) {
+    if (gi !== null && !withHand) {
       const g = state.plan.grasps[gi];
       groups.fingers.add(fingerMesh(g.position, g.normal, finger, GRASP_RGB, 0.6));
     }
@@ -442,6 +460,7 @@ function drawScene() {
   }
   buildLabels();
   requestRender();
+  return poseHand();
 }
 
 function selectedGrasp() {
@@ -497,6 +516,239 @@ function occludeLabels() {
     l.el.classList.toggle("hidden-behind", raycaster.intersectObject(objectMesh, false).length > 0);
   }
   raycaster.far = Infinity;
+}
+
+// ------------------------------------------------------------------------------- the hand
+
+// The hand's collision shapes as the server posed them (POST v1/hands/{id}/shapes: each
+// shape's 4 x 4 row-major transform in the object frame; cylinders and capsules along their
+// own z axis, three.js builds them along y). Nothing kinematic is computed here.
+function shapeGeometry(s) {
+  switch (s.kind) {
+    case "box": {
+      const h = s.half_extents;
+      return new THREE.BoxGeometry(2 * h[0], 2 * h[1], 2 * h[2]);
+    }
+    case "sphere":
+      return new THREE.SphereGeometry(s.radius, 24, 16);
+    case "cylinder":
+      return new THREE.CylinderGeometry(s.radius, s.radius, s.length, 24).rotateX(Math.PI / 2);
+    case "capsule":
+      return new THREE.CapsuleGeometry(s.radius, s.length, 6, 20).rotateX(Math.PI / 2);
+    case "mesh": {
+      const g = new THREE.BufferGeometry();
+      g.setAttribute("position", new THREE.BufferAttribute(new Float32Array(s.vertices.flat()), 3));
+      g.setIndex(new THREE.BufferAttribute(Uint32Array.from(s.faces.flat()), 1));
+      g.computeVertexNormals();
+      return g;
+    }
+    default:
+      throw new ApiError({ title: "Unknown shape", detail: `a link's shape of kind ${JSON.stringify(s.kind)}` });
+  }
+}
+
+// The links of the n-th finger: those its joints carry (GET v1/hands/{id}: links with their joint).
+function nthLinks(info, finger) {
+  const f = info && (info.fingers || []).find((x) => x.name === finger);
+  if (!f) return new Set();
+  const joints = new Set(f.joints.map((j) => (typeof j === "string" ? j : j.name)));
+  return new Set((info.links || []).filter((l) => joints.has(l.joint)).map((l) => l.name));
+}
+
+function buildHand(doc, finger) {
+  clearGroup(groups.hand);
+  const nth = nthLinks(state.hand.info, finger);
+  for (const link of doc.links) {
+    if (!link.shapes.length) continue;
+    const g = new THREE.Group();
+    g.name = link.link;
+    const rgb = nth.has(link.link) ? HAND_NTH_RGB : HAND_RGB;
+    for (const s of link.shapes) {
+      const m = new THREE.Mesh(shapeGeometry(s), material(rgb, 0.85, { depthWrite: true }));
+      m.matrixAutoUpdate = false;
+      m.matrix.set(...s.transform.flat());
+      m.userData.kind = s.kind;
+      g.add(m);
+    }
+    groups.hand.add(g);
+  }
+  groups.hand.updateMatrixWorld(true);
+  requestRender();
+}
+
+// Once per hand: the camera takes in the object and the hand, looking across the palm-object
+// line (from the side, a little from above) so that neither hides the other.
+function frameHand() {
+  const box = new THREE.Box3().setFromObject(groups.hand);
+  const handCentre = box.getCenter(new THREE.Vector3());
+  box.union(objectMesh.geometry.boundingBox);
+  const centre = box.getCenter(new THREE.Vector3());
+  const diag = box.getSize(new THREE.Vector3()).length();
+  const d = handCentre.clone().sub(frame.center).normalize();
+  const up = new THREE.Vector3(0, 0, 1);
+  const side = new THREE.Vector3().crossVectors(up, d);
+  if (side.lengthSq() < 1e-6) side.set(1, 0, 0);
+  const dir = side.normalize().addScaledVector(up, 0.7).addScaledVector(d, -0.25).normalize();
+  camera.position.copy(centre).addScaledVector(dir, diag * 1.7);
+  camera.near = diag / 200;
+  camera.far = diag * 200;
+  camera.updateProjectionMatrix();
+  controls.target.copy(centre);
+  controls.update();
+  requestRender();
+}
+
+// The panel's hand: {id, wrist: {position, quaternion}, joints, finger}, as typed (numbers where
+// they parse; the service names what is wrong).
+function handValues() {
+  const id = $("#hand-id").value || $("#hand-other").value.trim();
+  const triple = (text) => text.split(",").map((x) => num(x.trim()));
+  const joints = {};
+  for (const line of $("#hand-joints").value.split(/[\n;]+/)) {
+    const t = line.trim();
+    if (!t) continue;
+    const k = t.indexOf("=");
+    if (k < 0) joints[t] = t; // no value: the service says which joint
+    else joints[t.slice(0, k).trim()] = num(t.slice(k + 1).trim());
+  }
+  return {
+    id,
+    wrist: { position: triple($("#hand-position").value), quaternion: triple($("#hand-quaternion").value) },
+    joints,
+    finger: $("#hand-finger").value,
+  };
+}
+
+function fillHand(h) {
+  $("#hand-position").value = h.wrist.position.join(", ");
+  $("#hand-quaternion").value = h.wrist.quaternion.join(", ");
+  $("#hand-joints").value = Object.entries(h.joints).map(([k, v]) => `${k}=${v}`).join("\n");
+  if (h.finger) {
+    const sel = $("#hand-finger");
+    if (![...sel.options].some((o) => o.value === h.finger)) sel.append(new Option(h.finger, h.finger));
+    sel.value = h.finger;
+  }
+}
+
+// GET v1/hands/{id}: its fingers go into the finger select (the current choice kept if it has it).
+async function loadHand(id) {
+  const info = await api(`v1/hands/${encodeURIComponent(id)}`);
+  state.hand.info = info;
+  const sel = $("#hand-finger");
+  const keep = sel.value;
+  sel.replaceChildren(...info.fingers.map((f) => new Option(f.name, f.name)));
+  if (info.fingers.some((f) => f.name === keep)) sel.value = keep;
+  return info;
+}
+
+async function demoHand() {
+  const h = await api("viewer/demo-hand");
+  $("#hand-id").value = h.id;
+  $("#hand-other-label").hidden = true;
+  await loadHand(h.id);
+  fillHand(h);
+  return h;
+}
+
+// Draw the hand in the selected grasp's configuration (the placed joints plus the grasp's
+// `joints`), or as placed when no grasp is selected. Resolves true once drawn (or nothing to do).
+async function poseHand() {
+  const seq = ++state.hand.seq;
+  const planned = state.plan && state.request.hand ? state.request.hand : null;
+  if (!planned && !state.hand.on) {
+    clearGroup(groups.hand);
+    state.hand.posed = null;
+    requestRender();
+    return true;
+  }
+  const base = planned || handValues();
+  if (!base.id) return true;
+  const gi = selectedGrasp();
+  const g = planned && gi !== null ? state.plan.grasps[gi] : null;
+  const joints = { ...base.joints, ...(g && g.joints ? g.joints : {}) };
+  const key = JSON.stringify([base.id, base.wrist, joints, base.finger]);
+  if (state.hand.posed && state.hand.posed.key === key) return true;
+  busy(true, "posing the hand…");
+  try {
+    if (!state.hand.info || state.hand.info.id !== base.id) await loadHand(base.id);
+    const doc = await api(`v1/hands/${encodeURIComponent(base.id)}/shapes`, {
+      method: "POST", headers: { "content-type": "application/json" },
+      body: JSON.stringify({ wrist: base.wrist, joints }),
+    });
+    if (seq !== state.hand.seq) return true; // a newer pose superseded this one
+    buildHand(doc, base.finger);
+    if (state.hand.framed !== base.id) {
+      frameHand();
+      state.hand.framed = base.id;
+    }
+    state.hand.posed = { key, id: base.id, joints, finger: base.finger, grasp: g ? g.rank : null, doc };
+    return true;
+  } catch (exc) {
+    if (seq !== state.hand.seq) return true;
+    clearGroup(groups.hand);
+    state.hand.posed = null;
+    requestRender();
+    showError(exc, "Hand");
+    return false;
+  } finally {
+    busy(false);
+  }
+}
+
+// What the scene shows of the hand: per drawn link its shapes' kinds and centres (object frame,
+// read from the drawn meshes' world matrices), for tests and the console.
+function handDrawn() {
+  return groups.hand.children.map((g) => ({
+    link: g.name,
+    shapes: g.children.map((m) => ({
+      kind: m.userData.kind,
+      centre: new THREE.Vector3().setFromMatrixPosition(m.matrixWorld).toArray(),
+    })),
+  }));
+}
+
+// The hand's box on the canvas (pixels), for tests: null when nothing is drawn.
+function handScreenBox() {
+  if (!groups.hand.children.length) return null;
+  const box = new THREE.Box3().setFromObject(groups.hand);
+  const xs = [], ys = [];
+  for (const x of [box.min.x, box.max.x]) for (const y of [box.min.y, box.max.y]) for (const z of [box.min.z, box.max.z]) {
+    const s = toScreen([x, y, z]);
+    xs.push(s.x);
+    ys.push(s.y);
+  }
+  return { x0: Math.min(...xs), y0: Math.min(...ys), x1: Math.max(...xs), y1: Math.max(...ys) };
+}
+
+async function setHandOn(on) {
+  state.hand.on = on;
+  if (!on && state.hand.framed) {
+    state.hand.framed = null;
+    frameCamera();
+  }
+  $("#hand-on").checked = on;
+  $("#hand-form").hidden = !on;
+  clearError();
+  if (on && !$("#hand-position").value) {
+    try {
+      await demoHand();
+    } catch (exc) {
+      showError(exc, "Hand");
+      return;
+    }
+  }
+  handChanged();
+}
+
+function handChanged() {
+  state.plan = null;
+  state.selected = null;
+  paint(null);
+  renderResult();
+  drawScene();
+  updateAddress();
+  if ($("#auto").checked && (state.hand.on || state.contacts.length >= 3)) runPlan();
+  else setStatus("ready");
 }
 
 // ------------------------------------------------------------------------ picking (clicks)
@@ -667,7 +919,7 @@ function renderLegend(heatmap) {
   const root = $("#legend");
   root.replaceChildren();
   if (!heatmap) return;
-  const order = [4, 5, 3, 2, 1, 0];
+  const order = [4, 5, 3, 2, 6, 1, 0];
   const entries = [...heatmap.legend].sort((a, b) => order.indexOf(a.status) - order.indexOf(b.status));
   for (const e of entries) {
     const row = document.createElement("div");
@@ -701,12 +953,16 @@ function renderDetails() {
     rows.push(
       ["epsilon", fmt(g.epsilon, 5)], ["margin", fmt(g.margin, 5)],
       ["min_friction", fmt(g.min_friction, 4)], ["robustness", g.robustness === null ? "∞" : mm(g.robustness)],
-      ["clearance", g.clearance === null ? "— (no finger model)" : mm(g.clearance)],
+      [g.joints ? "hand clearance" : "clearance", g.clearance === null ? "— (no finger model)" : mm(g.clearance)],
       ["collision free", g.collision_free === null ? "not checked" : String(g.collision_free)],
       [state.request.candidates && state.request.candidates.source === "surface" ? "sample" : "vertex", String(g.candidate)],
       ["position", vec(g.position)], ["normal", vec(g.normal, 3)],
       ["certificate", g.certificate ? `B⁻¹g < 0, max ${fmt(Math.max(...g.certificate.coefficients), 4)}` : "—"],
     );
+    if (g.joints) {
+      rows.push(["finger", state.request.hand.finger],
+        ...Object.entries(g.joints).map(([k, v]) => [k, `${fmt(v, 4)} rad`]));
+    }
   } else {
     const i = sel.index;
     const h = state.plan.heatmap;
@@ -730,7 +986,7 @@ function renderDetails() {
 function selectGrasp(i) {
   state.selected = { kind: "grasp", index: i };
   renderResult();
-  drawScene();
+  return drawScene();
 }
 
 async function inspectVertex(i) {
@@ -807,6 +1063,11 @@ function requestBody(heatmap = true) {
     body.finger = { radius: num(f.finger_radius), length: num(f.finger_length || "0.03"), clearance: num(f.clearance || "0") };
   }
   if (f.table !== "") body.obstacles.push({ type: "plane", point: [0, 0, num(f.table)], normal: [0, 0, 1] });
+  if (state.hand.on) { // the placed fingertips are the fixed contacts; the hand is the finger model
+    body.hand = handValues();
+    delete body.contacts;
+    delete body.finger;
+  }
   return body;
 }
 
@@ -825,7 +1086,15 @@ function addressQuery() {
     if ((name === "samples" || name === "seed") && f.candidates !== "surface") continue;
     q.set(name, f[name]);
   }
-  return q.toString().replace(/%2C/g, ",");
+  if (state.hand.on) {
+    const h = handValues();
+    q.delete("contact");
+    q.set("hand", h.id);
+    q.set("wrist", [...h.wrist.position, ...h.wrist.quaternion].map(String).join(","));
+    q.set("joints", Object.entries(h.joints).map(([k, v]) => `${k}:${v}`).join(","));
+    q.set("nth", h.finger);
+  }
+  return q.toString().replace(/%2C/g, ",").replace(/%3A/g, ":");
 }
 
 function updateAddress() {
@@ -838,7 +1107,7 @@ function updateAddress() {
 async function runPlan() {
   const body = requestBody(true);
   if (!body) return;
-  if (state.contacts.length < 3) {
+  if (!body.hand && state.contacts.length < 3) {
     showError(new ApiError({ title: "Too few fingertips", detail: `place at least 3 fixed fingertips; ${state.contacts.length} so far`, field: "contacts" }), "Plan");
     return;
   }
@@ -855,8 +1124,7 @@ async function runPlan() {
     state.selected = doc.grasps.length ? { kind: "grasp", index: 0 } : null;
     paint(doc.heatmap);
     renderResult();
-    drawScene();
-    setStatus("planned");
+    if (await drawScene()) setStatus("planned");
   } catch (exc) {
     if (seq !== state.requestSeq) return;
     state.plan = null;
@@ -967,6 +1235,31 @@ function wire() {
     if ($("#auto").checked && state.contacts.length >= 3) runPlan();
     else if (!state.plan) drawScene();
   });
+  $("#hand-on").addEventListener("change", () => setHandOn($("#hand-on").checked));
+  $("#hand-form").addEventListener("submit", (e) => e.preventDefault());
+  $("#hand-form").addEventListener("change", async (e) => {
+    if (e.target.id === "hand-id" || e.target.id === "hand-other") {
+      const id = $("#hand-id").value || $("#hand-other").value.trim();
+      $("#hand-other-label").hidden = Boolean($("#hand-id").value);
+      if (!id) return;
+      try {
+        await loadHand(id);
+      } catch (exc) {
+        showError(exc, `Hand ${id}`);
+        return;
+      }
+    }
+    handChanged();
+  });
+  $("#hand-demo").addEventListener("click", async () => {
+    try {
+      await demoHand();
+    } catch (exc) {
+      showError(exc, "Hand");
+      return;
+    }
+    handChanged();
+  });
   $("#clear").addEventListener("click", () => {
     state.contacts = [];
     contactsChanged();
@@ -1011,9 +1304,10 @@ async function start() {
   } catch (exc) {
     addressError = exc;
   }
-  setMode(contacts.length ? "inspect" : "place");
+  setMode(contacts.length || q.has("hand") ? "inspect" : "place");
   const ok = await openMesh(q.get("mesh") || "demo");
   if (!ok) return;
+  if (q.has("hand") && !(await handFromAddress(q))) return;
   state.contacts = contacts;
   for (const c of contacts) if (!c.shown) c.shown = nearestVertexNormal(c.position);
   renderContacts();
@@ -1023,7 +1317,37 @@ async function start() {
     return;
   }
   updateAddress();
-  if (contacts.length >= 3) await runPlan();
+  if (contacts.length >= 3 || state.hand.on) await runPlan();
+}
+
+// `hand=ID` (with `wrist=X,Y,Z,QW,QX,QY,QZ`, `joints=NAME:VALUE,...`, `nth=FINGER`; the demo
+// hand's pose where not given) turns the hand panel on.
+async function handFromAddress(q) {
+  const id = q.get("hand");
+  state.hand.on = true;
+  $("#hand-on").checked = true;
+  $("#hand-form").hidden = false;
+  try {
+    if (id === "demo-hand") await demoHand();
+    else {
+      $("#hand-id").value = "";
+      $("#hand-other-label").hidden = false;
+      $("#hand-other").value = id;
+      await loadHand(id);
+    }
+    const given = { wrist: { position: [], quaternion: [] }, joints: {}, finger: q.get("nth") };
+    if (q.has("wrist")) {
+      const w = q.get("wrist").split(",");
+      $("#hand-position").value = w.slice(0, 3).join(", ");
+      $("#hand-quaternion").value = w.slice(3).join(", ");
+    }
+    if (q.has("joints")) $("#hand-joints").value = q.get("joints").split(",").map((t) => t.replace(":", "=")).join("\n");
+    if (given.finger) fillHand({ ...handValues(), finger: given.finger });
+  } catch (exc) {
+    showError(exc, `Hand ${id}`);
+    return false;
+  }
+  return true;
 }
 
 // The (three.js, smooth) normal of the vertex nearest a point: only for drawing a finger that
@@ -1052,6 +1376,8 @@ window.viewer = {
   runPlan,
   openMesh,
   selectGrasp,
+  handDrawn,
+  handScreenBox,
   inspectVertex,
   forgetToken: () => keepToken(null),
   THREE_REVISION: THREE.REVISION,
