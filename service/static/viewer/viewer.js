@@ -688,6 +688,9 @@ async function poseHand() {
     clearGroup(groups.hand);
     state.hand.posed = null;
     requestRender();
+    // the shapes' fields (wrist, joints.X) are the hand panel's
+    const field = exc instanceof ApiError && exc.problem.field;
+    if (field && !field.startsWith("hand")) exc.problem = { ...exc.problem, field: `hand.${field}` };
     showError(exc, "Hand");
     return false;
   } finally {
@@ -1335,14 +1338,13 @@ async function handFromAddress(q) {
       $("#hand-other").value = id;
       await loadHand(id);
     }
-    const given = { wrist: { position: [], quaternion: [] }, joints: {}, finger: q.get("nth") };
     if (q.has("wrist")) {
       const w = q.get("wrist").split(",");
       $("#hand-position").value = w.slice(0, 3).join(", ");
       $("#hand-quaternion").value = w.slice(3).join(", ");
     }
     if (q.has("joints")) $("#hand-joints").value = q.get("joints").split(",").map((t) => t.replace(":", "=")).join("\n");
-    if (given.finger) fillHand({ ...handValues(), finger: given.finger });
+    if (q.get("nth")) fillHand({ ...handValues(), finger: q.get("nth") });
   } catch (exc) {
     showError(exc, `Hand ${id}`);
     return false;
