@@ -17,11 +17,17 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from planner import Contact, plan
+from planner import DEMO_HAND_FREE, DEMO_HAND_JOINTS, DEMO_HAND_WRIST, Contact, plan
 from planner.geometry.collision import FingerModel, Plane
 from planner.geometry.mesh import load_mesh, mesh_from_arrays
 from planner.geometry.objects import DEMO_FINGER, box602, torus1225
-from planner.pipeline.export import STATUS_COLOURS, heatmap, heatmap_document, vertex_states
+from planner.pipeline.export import (
+    HAND_STATUSES,
+    STATUS_COLOURS,
+    heatmap,
+    heatmap_document,
+    vertex_states,
+)
 from service.http.app import create_app
 from service.http.viewer import STATIC, THREE_DIR, VIEWER_DIR, viewer_query
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z, MeshGeometry, PlanResponse
@@ -218,7 +224,9 @@ def test_plan_heatmap_is_the_ply_exports(client, demo_mesh, demo_result) -> None
     assert np.allclose(h.quality, ply.vertex_attributes["quality"], atol=1e-6)
     # the legend rebuilds the export's colours exactly
     legend = {e.status: np.array(e.colours) for e in h.legend}
-    assert {s: tuple(c[0]) for s, c in legend.items() if s != 3} == STATUS_COLOURS
+    # (a plan without a hand: the hand-only statuses are not listed)
+    plain = {s: c for s, c in STATUS_COLOURS.items() if s not in HAND_STATUSES}
+    assert {s: tuple(c[0]) for s, c in legend.items() if s != 3} == plain
     status, quality = np.array(h.status), np.array(h.quality)
     rgb = np.zeros((len(status), 3))
     for s, colours in legend.items():
@@ -276,3 +284,28 @@ def test_inspecting_a_vertex_agrees_with_its_heatmap_margin(client) -> None:  # 
         fc = client.post("/v1/force-closure", json=body).json()
         assert fc["force_closure"] == (status[i] in (2, 3)), i
         assert fc["margin"] == pytest.approx(h["margin"][i], rel=1e-9, abs=1e-12), i
+
+
+# ---------------------------------------------------------------- the hand panel
+
+
+def test_the_demo_hand_s_pose_comes_from_the_library(client) -> None:  # type: ignore[no-untyped-def]
+    """The hand panel starts from GET /viewer/demo-hand: the library's demo pose, in the
+    shape of a plan's ``hand``, for a hand the service knows."""
+    doc = client.get("/viewer/demo-hand").json()
+    assert doc == {
+        "id": "demo-hand",
+        "wrist": {
+            "position": list(DEMO_HAND_WRIST[0]),
+            "quaternion": list(DEMO_HAND_WRIST[1]),
+        },
+        "joints": DEMO_HAND_JOINTS,
+        "finger": DEMO_HAND_FREE,
+    }
+    hand = client.get(f"/v1/hands/{doc['id']}").json()
+    assert doc["finger"] in [f["name"] for f in hand["fingers"]]
+    shapes = client.post(
+        f"/v1/hands/{doc['id']}/shapes", json={"wrist": doc["wrist"], "joints": doc["joints"]}
+    )
+    assert shapes.status_code == 200, shapes.text
+    assert len(shapes.json()["links"]) == len(hand["links"])
