@@ -1,10 +1,14 @@
-"""Make docs/screenshots/viewer.png: the viewer showing the demo plan (the README's figure).
+"""Make docs/screenshots/viewer.png: the viewer showing the demo plan (the README's figure),
+or with ``--hand`` docs/screenshots/viewer-hand.png: the demo hand's plan.
 
     python docs/screenshots/viewer.py [--out docs/screenshots/viewer.png]
+    python docs/screenshots/viewer.py --hand [--select 3]
 
 Starts ``grasp-planner serve`` on a free port (tests/live_server.py), opens ``/viewer/demo`` in
 headless Chromium with software WebGL (tests/browser.py), waits for the plan, selects grasp 4
-(its finger is in sight from the default camera) and saves a 1280 x 800 screenshot.
+(its finger is in sight from the default camera) and saves a 1280 x 800 screenshot. With
+``--hand``: the demo hand on the demo torus (``hand=demo-hand``, a table at z = -0.02 m), the
+hand drawn in the selected grasp's configuration.
 """
 
 from __future__ import annotations
@@ -24,27 +28,37 @@ from PIL import Image  # noqa: E402
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", default=str(ROOT / "docs/screenshots/viewer.png"))
-    parser.add_argument("--select", type=int, default=4, help="rank of the grasp to select")
+    parser.add_argument("--out", help="default docs/screenshots/viewer[-hand].png")
+    parser.add_argument("--select", type=int, help="rank of the grasp to select (4; hand: 3)")
+    parser.add_argument("--hand", action="store_true", help="the demo hand's plan")
     args = parser.parse_args()
+    name = "viewer-hand.png" if args.hand else "viewer.png"
+    out = args.out or str(ROOT / "docs/screenshots" / name)
+    select = args.select or (3 if args.hand else 4)
+    path = "/viewer?mesh=demo&table=-0.02&hand=demo-hand" if args.hand else "/viewer/demo"
     server = start_server()
     try:
         with chromium(webgl=True) as browser:
             page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(server.base_url + "/viewer/demo")
+            page.goto(server.base_url + path)
             page.wait_for_function(
                 "['planned', 'error'].includes(document.body.dataset.state)", timeout=60_000
             )
             if page.evaluate("document.body.dataset.state") != "planned":
                 print(page.text_content("#error"), file=sys.stderr)
                 return 1
-            page.locator(f"#grasps tbody tr[data-rank='{args.select}']").click()
+            page.locator(f"#grasps tbody tr[data-rank='{select}']").click()
+            if args.hand:
+                page.wait_for_function(
+                    f"viewer.state.hand.posed && viewer.state.hand.posed.grasp === {select}",
+                    timeout=60_000,
+                )
             page.wait_for_timeout(500)
             png = page.screenshot()
     finally:
         server.stop()
-    Image.open(io.BytesIO(png)).convert("RGB").save(args.out, optimize=True)
-    print(f"{args.out}: {Path(args.out).stat().st_size // 1024} KB")
+    Image.open(io.BytesIO(png)).convert("RGB").save(out, optimize=True)
+    print(f"{out}: {Path(out).stat().st_size // 1024} KB")
     return 0
 
 
