@@ -7,13 +7,15 @@ Standard library only, so it runs with any Python 3.11. It waits for readiness, 
 liveness and readiness; the docs page and every asset it references (served from the image's
 package data, nothing remote); a plan on the built-in demo mesh that returns ranked grasps;
 the upload of an STL file (201 and an id) and a plan on it; the mesh listing (the durable
-store has it); a whole-grasp force-closure check; the Prometheus metrics. Run with a Python
+store has it); a whole-grasp force-closure check; the hands: the built-in demo hand described,
+a plan of its thumb, the upload of the demo hand's URDF (201 and an id) planning the same
+grasps; the Prometheus metrics. Run with a Python
 that has the project installed (the repository's .venv), it also compares the container's plan
 on the uploaded STL with the host's own `grasp-planner plan --json` on the same file: same
-grasps, same epsilons. ``--id-file`` writes the uploaded mesh's id there; ``--stored-id ID``
-instead checks a restarted container: it lists and serves mesh ID (uploaded before the
-restart) and plans on it. Exit status 1 on the first failed check, with what was expected and
-what came.
+grasps, same epsilons. ``--id-file`` writes the uploaded mesh's and hand's ids there (one line,
+a space between); ``--stored-id "MESH HAND"`` instead checks a restarted container: it lists
+and serves mesh MESH and hand HAND (uploaded before the restart) and plans on them. Exit status
+1 on the first failed check, with what was expected and what came.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ CONTACTS = [
 FINGER = {"radius": 0.004, "length": 0.03, "clearance": 0.001}
 TABLE_Z = -0.02
 TOP_K = 10
+#: the demo hand's URDF in the repository (the image has the same file as package data)
+DEMO_HAND_URDF = Path(__file__).resolve().parent.parent / "planner/hands/data/demo_hand.urdf"
 
 
 class CheckFailed(Exception):
@@ -210,8 +214,50 @@ def host_reference(stl: bytes) -> dict[str, Any] | None:
     return doc
 
 
-def check_stored(base: str, wait_s: float, started: float, mesh_id: str) -> None:
-    """After a restart: the mesh uploaded before is listed, served and planned on."""
+def hand_plan(base: str, hand: dict[str, Any], what: str) -> list[dict[str, Any]]:
+    """The plan of ``hand`` (a plan request's ``hand``) on the demo mesh: grasps with joints."""
+    table = {"type": "plane", "point": [0, 0, TABLE_Z], "normal": [0, 0, 1]}
+    doc = {"mesh": {"id": "demo"}, "hand": hand, "top_k": TOP_K, "obstacles": [table]}
+    status, out = post_json(base + "/v1/plan", doc)
+    check(status == 200, f"{what}: expected 200, got {status}: {str(out)[:500]}")
+    grasps = check_grasps(out, what)
+    check(all(g.get("joints") for g in grasps), f"{what}: grasps without joints: {grasps[:1]}")
+    return grasps
+
+
+def check_hands(base: str) -> str:
+    """The demo hand described and planned with, the demo URDF uploaded and planned with (the
+    same grasps); the uploaded hand's id."""
+    status, doc = get_json(base + "/v1/hands/demo-hand")
+    check(status == 200 and len(doc.get("fingers", [])) == 4, f"GET demo-hand: {status} {doc}")
+    status, pose = get_json(base + "/viewer/demo-hand")
+    check(status == 200 and pose.get("id") == "demo-hand", f"/viewer/demo-hand: {status} {pose}")
+    t = time.perf_counter()
+    demo = hand_plan(base, pose, "plan with the demo hand")
+    ms = 1000 * (time.perf_counter() - t)
+    status, _, body = request(
+        base + "/v1/hands", DEMO_HAND_URDF.read_bytes(), {"content-type": "application/xml"}
+    )
+    up = json.loads(body)
+    check(status == 201 and up.get("id"), f"upload the demo URDF: {status}: {str(up)[:500]}")
+    again = hand_plan(base, {**pose, "id": up["id"]}, "plan with the uploaded hand")
+    check(
+        [(g["candidate"], g["joints"]) for g in again]
+        == [(g["candidate"], g["joints"]) for g in demo],
+        "the uploaded demo URDF plans other grasps than the built-in demo hand",
+    )
+    print(
+        f"  hands: demo-hand described, plan of {pose['finger']!r}: 200 in {ms:.0f} ms, "
+        f"{len(demo)} grasps with joints; POST /v1/hands (URDF): 201 id {up['id'][:12]}..., "
+        "the same grasps"
+    )
+    return str(up["id"])
+
+
+def check_stored(base: str, wait_s: float, started: float, ids: str) -> None:
+    """After a restart: the mesh and the hand uploaded before are listed, served and planned
+    on."""
+    mesh_id, hand_id = ids.split()
     wait_ready(base, wait_s, started)
     status, doc = get_json(base + "/v1/meshes")
     check(status == 200 and doc.get("durable") is True, f"/v1/meshes: {status} {doc}")
@@ -225,6 +271,13 @@ def check_stored(base: str, wait_s: float, started: float, mesh_id: str) -> None
         f"  after the restart: mesh {mesh_id[:12]}... listed and served (200), plan: 200, "
         f"{len(grasps)} grasps"
     )
+    status, doc = get_json(base + "/v1/hands")
+    check(status == 200, f"GET /v1/hands: {status} {doc}")
+    check(hand_id in json.dumps(doc), f"hand {hand_id} not listed after the restart: {doc}")
+    status, pose = get_json(base + "/viewer/demo-hand")
+    check(status == 200, f"/viewer/demo-hand: {status} {pose}")
+    grasps = hand_plan(base, {**pose, "id": hand_id}, "plan with the stored hand")
+    print(f"  after the restart: hand {hand_id[:12]}... listed, plan: 200, {len(grasps)} grasps")
 
 
 def run(base: str, wait_s: float, started: float, id_file: str | None = None) -> None:
@@ -267,8 +320,9 @@ def run(base: str, wait_s: float, started: float, id_file: str | None = None) ->
         f"  POST /v1/meshes (STL, {len(stl)} B): 201 id {up['id'][:12]}..., plan: 200, "
         f"{len(uploaded)} grasps"
     )
+    hand_id = check_hands(base)
     if id_file:
-        Path(id_file).write_text(up["id"] + "\n")
+        Path(id_file).write_text(f"{up['id']} {hand_id}\n")
     status, listing = get_json(base + "/v1/meshes")
     check(status == 200, f"GET /v1/meshes: {status} {listing}")
     check(up["id"] in [m["id"] for m in listing["meshes"]], f"upload not listed: {listing}")
@@ -320,13 +374,13 @@ def main() -> int:
     ap.add_argument("--url", required=True, help="base URL of the running service")
     ap.add_argument("--wait", type=float, default=120, help="seconds to wait for /readyz")
     ap.add_argument("--started", type=float, default=None, help="epoch seconds of the start")
-    ap.add_argument("--id-file", default=None, help="write the uploaded mesh's id to this file")
-    ap.add_argument("--stored-id", default=None, help="only check that this mesh is stored")
+    ap.add_argument("--id-file", default=None, help="write the uploaded mesh and hand ids here")
+    ap.add_argument("--stored-id", default=None, help='only check "MESH HAND" are stored')
     args = ap.parse_args()
     try:
         base, started = args.url.rstrip("/"), args.started or time.time()
         if args.stored_id:
-            check_stored(base, args.wait, started, args.stored_id.strip())
+            check_stored(base, args.wait, started, args.stored_id)
         else:
             run(base, args.wait, started, args.id_file)
     except CheckFailed as exc:

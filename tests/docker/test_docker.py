@@ -930,15 +930,17 @@ def test_smoke_http_checks_pass_on_a_real_server(live: LiveServer, tmp_path: Pat
         "GET /docs: 200",
         "POST /v1/plan (demo): 200",
         "GET /v1/meshes: 200",
+        "hands: demo-hand described",
+        "POST /v1/hands (URDF): 201",
     ):
         assert seen in proc.stdout, proc.stdout
     assert "host cross-check: the host's CLI ranks the same" in proc.stdout, proc.stdout
-    mesh_id = id_file.read_text().strip()
+    ids = id_file.read_text().strip()
     store = {"GRASP_STORE_DIR": str(live.log_dir / "meshes")}
     restarted = start_server(env=store, log_dir=tmp_path / "restarted")
     try:
         after = subprocess.run(
-            [sys.executable, str(SMOKE_HTTP), "--url", restarted.base_url, "--stored-id", mesh_id],
+            [sys.executable, str(SMOKE_HTTP), "--url", restarted.base_url, "--stored-id", ids],
             capture_output=True,
             text=True,
             timeout=600,
@@ -948,6 +950,7 @@ def test_smoke_http_checks_pass_on_a_real_server(live: LiveServer, tmp_path: Pat
         restarted.stop()
     assert after.returncode == 0, after.stdout + after.stderr
     assert "after the restart: mesh" in after.stdout, after.stdout
+    assert "after the restart: hand" in after.stdout, after.stdout
 
 
 def test_smoke_http_fails_without_a_server() -> None:
