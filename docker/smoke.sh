@@ -17,7 +17,7 @@
 # 3. Checks over HTTP (docker/smoke_http.py): readiness (and how long it took), liveness, the
 #    docs page and its assets, a plan on the demo mesh with grasps, an STL upload and a plan on
 #    it (compared with the host's CLI when .venv exists), the mesh listing, force closure,
-#    metrics.
+#    the demo hand and an uploaded URDF planning the same grasps, metrics.
 # 4. Checks in the container: every process runs as uid/gid 10001; no capability; no new
 #    privileges; the root is read-only and /tmp writable; the memory limit; the image's
 #    HEALTHCHECK is there and `podman healthcheck run` passes; SIGTERM stops it cleanly.
