@@ -70,8 +70,8 @@ RUN python -m pip uninstall --yes --quiet pip setuptools Cython \
     && find /opt/venv/lib/python3.11/site-packages/cmeel.prefix -type f -name '*.so*' \
        -exec strip --strip-unneeded {} + \
     && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.http.app" \
-    && python -I -c "from planner import load_hand; from planner.hands.demo import demo_hand_path as p; \
-[load_hand(p(kind)) for kind in ('urdf', 'mjcf')]"
+    && grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.urdf \
+    && grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.xml
 
 # The planner's compiled kernels, built here into a cache inside the virtualenv that the runtime
 # copies to its writable NUMBA_CACHE_DIR at start (service/runtime/warmup.py, PLANNER_KERNEL_CACHE_SEED):

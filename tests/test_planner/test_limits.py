@@ -79,7 +79,10 @@ def test_the_schema_bounds_are_the_limits(model: Any, path: tuple[str, ...], bou
 )
 def test_the_contact_counts_are_the_limits(model: Any, bound: Any) -> None:
     field = _schema(model)["properties"]["contacts"]
-    assert (field["minItems"], field["maxItems"]) == (bound.lo, bound.http_max)
+    # optional since a hand's fingertips may be the contacts: the array among anyOf's schemas
+    arrays = [s for s in field.get("anyOf", [field]) if s.get("type") == "array"]
+    assert len(arrays) == 1, field
+    assert (arrays[0]["minItems"], arrays[0]["maxItems"]) == (bound.lo, bound.http_max)
     assert _schema(PlanRequest)["properties"]["obstacles"]["maxItems"] == limits.OBSTACLES.http_max
 
 

@@ -114,7 +114,8 @@ def test_the_rest_hand_is_the_libraries_and_the_command_lines() -> None:
     same names as the command line's hand group (``--hand`` takes the model's file)."""
     pose = {f.name for f in fields(HandPose)}
     assert set(HandIn.model_fields) == (pose - {"hand"}) | {"id", "finger"}
-    assert {"hand" if n == "id" else n for n in HandIn.model_fields} == CLI_HAND
+    # --srdf: the command line reads an SRDF beside the model; the service has none (yet)
+    assert {"hand" if n == "id" else n for n in HandIn.model_fields} == CLI_HAND - {"srdf"}
     assert "hand" in inspect.signature(run_plan).parameters  # what the worker calls
     assert "hand_finger" in inspect.signature(run_plan).parameters
 
