@@ -8,6 +8,7 @@ Like the HTTP layer, it only converts arguments to planner calls and results to 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import sys
@@ -15,6 +16,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import webbrowser
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -188,16 +190,42 @@ def _upload(base: str, path: str, units: str) -> str:
     data = Path(path).read_bytes()
     fmt = Path(path).suffix.lstrip(".").lower()
     query = urllib.parse.urlencode({"format": fmt, "units": units})
-    headers = {"content-type": "application/octet-stream"}
+    doc = _post(f"{base}/v1/meshes?{query}", data, "application/octet-stream", "mesh")
+    return str(doc["id"])
+
+
+def _upload_hand(base: str, pose: HandPose) -> str:
+    """Upload ``pose``'s hand model to the service at ``base``; its id. A model with mesh
+    files goes as a zip of its folder (``?model=`` names the file in it), one without as the
+    file itself."""
+    model = Path(pose.hand.source)
+    meshes = any(s.kind == "mesh" for link in pose.hand.links for s in link.shapes)
+    query, data, kind = "", model.read_bytes(), "application/xml"
+    if meshes:
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+            for file in sorted(model.parent.rglob("*")):
+                if file.is_file() and not file.is_symlink():
+                    zf.write(file, file.relative_to(model.parent).as_posix())
+        query = "?" + urllib.parse.urlencode({"model": model.name})
+        data, kind = buffer.getvalue(), "application/zip"
+    doc = _post(f"{base}/v1/hands{query}", data, kind, "hand")
+    return str(doc["id"])
+
+
+def _post(url: str, data: bytes, content_type: str, what: str) -> dict[str, Any]:
+    """POST ``data`` to the service; its JSON answer. A service with tokens takes the
+    read-write token in ``GRASP_TOKEN``; a refusal is an InputError on ``viewer``."""
+    headers = {"content-type": content_type}
     token = os.environ.get("GRASP_TOKEN", "").strip()
     if token:
         headers["authorization"] = f"Bearer {token}"
-    request = urllib.request.Request(
-        f"{base}/v1/meshes?{query}", data=data, headers=headers, method="POST"
-    )
+    request = urllib.request.Request(url, data=data, headers=headers, method="POST")
+    base = url.split("/v1/")[0]
     try:
         with urllib.request.urlopen(request, timeout=120) as response:
-            return str(json.loads(response.read())["id"])
+            out: dict[str, Any] = json.loads(response.read())
+            return out
     except urllib.error.HTTPError as exc:
         try:
             detail = json.loads(exc.read()).get("detail", exc.reason)
@@ -205,13 +233,19 @@ def _upload(base: str, path: str, units: str) -> str:
             detail = exc.reason
         if exc.code == 401:
             detail += " (put a read-write token in GRASP_TOKEN)"
-        raise InputError("viewer", f"the service at {base} refused the mesh: {detail}") from None
+        raise InputError("viewer", f"the service at {base} refused the {what}: {detail}") from None
     except (urllib.error.URLError, OSError) as exc:
         raise InputError("viewer", f"cannot reach the service at {base}: {exc}") from None
 
 
-def _viewer_link(args: argparse.Namespace, mesh_id: str, contacts: list[Contact]) -> str:
-    """The viewer's address that replans this plan on the service (``/viewer?mesh=...``)."""
+def _viewer_link(
+    args: argparse.Namespace,
+    mesh_id: str,
+    contacts: list[Contact],
+    hand: tuple[str, HandPose] | None = None,
+) -> str:
+    """The viewer's address that replans this plan on the service (``/viewer?mesh=...``;
+    ``hand``: the service's id of the hand and its pose, ``&hand=...``)."""
     from service.http.viewer import viewer_query
 
     doc: dict[str, Any] = {
@@ -241,17 +275,32 @@ def _viewer_link(args: argparse.Namespace, mesh_id: str, contacts: list[Contact]
             "length": args.finger_length,
             "clearance": args.clearance,
         }
+    if hand is not None:
+        position, quaternion = hand[1].wrist
+        doc["hand"] = {
+            "id": hand[0],
+            "wrist": {"position": position, "quaternion": quaternion},
+            "joints": dict(hand[1].joints),
+            "finger": args.finger,
+        }
     return f"{args.viewer.rstrip('/')}/viewer?{viewer_query(doc)}"
 
 
-def _show(args: argparse.Namespace, mesh_id: str | None, contacts: list[Contact]) -> None:
-    """``--viewer`` / ``--open``: print (and open) the viewer link of this plan."""
+def _show(
+    args: argparse.Namespace,
+    mesh_id: str | None,
+    contacts: list[Contact],
+    pose: HandPose | None = None,
+) -> None:
+    """``--viewer`` / ``--open``: print (and open) the viewer link of this plan (with ``pose``,
+    of the hand's plan: the hand is uploaded too)."""
     if args.viewer is None and not args.open:
         return
     args.viewer = (args.viewer or DEFAULT_SERVICE).rstrip("/")
     if mesh_id is None:
         mesh_id = _upload(args.viewer, args.mesh, args.units)
-    link = _viewer_link(args, mesh_id, contacts)
+    hand = None if pose is None else (_upload_hand(args.viewer, pose), pose)
+    link = _viewer_link(args, mesh_id, contacts, hand)
     print(f"[plan] viewer: {link}", file=sys.stderr, flush=True)
     if args.open:
         webbrowser.open(link)
@@ -340,13 +389,18 @@ def _hand_pose(args: argparse.Namespace) -> HandPose:
 
 
 def _hand_plan(args: argparse.Namespace, mesh: MeshInfo) -> int:
-    if args.viewer is not None:
-        raise InputError("viewer", "the viewer does not show a hand yet: drop --viewer")
     pose = _hand_pose(args)
+    if (args.viewer is not None or args.open) and (args.srdf or pose.touching):
+        option = "--srdf" if args.srdf else "--touching"
+        raise InputError(
+            "viewer", f"the viewer's hand panel takes no {option}: drop it or --viewer/--open"
+        )
     params = params_from_args(args, [])
     progress = _progress(args.quiet)
     result = run_plan(mesh, params, hand=pose, hand_finger=args.finger, progress=progress)
-    return _output(args, mesh, result, str(args.mesh))
+    code = _output(args, mesh, result, str(args.mesh))
+    _show(args, None, [], pose)
+    return code
 
 
 def _plan(args: argparse.Namespace) -> int:

@@ -35,9 +35,10 @@ def _fmt(x: float) -> str:
 def viewer_query(plan: dict[str, Any]) -> str:
     """The viewer's address parameters (``mesh=...&contact=...``) for a plan request document
     (the JSON of ``POST /v1/plan`` with ``mesh`` given by id; a table is its first plane
-    obstacle with normal +z)."""
+    obstacle with normal +z; a ``hand`` opens the hand panel with its id, wrist, joints and
+    finger)."""
     params: list[tuple[str, str]] = [("mesh", str(plan["mesh"]["id"]))]
-    for c in plan["contacts"]:
+    for c in plan.get("contacts", []):
         values = list(c["position"]) + list(c.get("normal") or [])
         params.append(("contact", ",".join(_fmt(v) for v in values)))
     for key in ("friction", "cone_edges", "top_k", "method", "rank_by"):
@@ -58,7 +59,15 @@ def viewer_query(plan: dict[str, Any]) -> str:
         if o.get("type") == "plane" and list(o["normal"]) == [0.0, 0.0, 1.0]:
             params.append(("table", _fmt(o["point"][2])))
             break
-    return urlencode(params, safe=",")
+    hand = plan.get("hand")
+    if hand:  # the hand panel's fields (the page's own address carries the same)
+        wrist = [*hand["wrist"]["position"], *hand["wrist"]["quaternion"]]
+        params.append(("hand", str(hand["id"])))
+        params.append(("wrist", ",".join(_fmt(v) for v in wrist)))
+        joints = ",".join(f"{k}:{_fmt(v)}" for k, v in hand.get("joints", {}).items())
+        params.append(("joints", joints))
+        params.append(("nth", str(hand["finger"])))
+    return urlencode(params, safe=",:")
 
 
 #: the id under which the service offers the demo hand (``planner.demo_hand()``)

@@ -110,7 +110,8 @@ def test_the_table_shows_each_grasp_s_joints(torus_stl: Path, capsys: Any) -> No
         ),
         (lambda a: [*a, "--joints", "th_9=0.1"], "joints"),
         (lambda a: [*a, "--joints", "ff_0=3.0"], "joints.ff_0"),
-        (lambda a: [*a, "--viewer"], "viewer"),
+        # the viewer's hand panel has no --touching: refused before reaching any service
+        (lambda a: [*a, "--touching", "ff,mf,rf", "--viewer", "http://127.0.0.1:9"], "viewer"),
     ],
 )
 def test_bad_hand_options_name_their_field(

@@ -197,3 +197,37 @@ def test_a_bad_joint_value_names_the_joint(page: Page, server: LiveServer) -> No
     error = str(page.text_content("#error"))
     assert "ff_1" in error and "422" in error
     assert "bad" in (page.locator("#hand-joints").locator("..").get_attribute("class") or "")
+
+
+def test_the_cli_s_viewer_link_of_a_hand_plan_shows_the_same_plan(  # type: ignore[no-untyped-def]
+    page: Page, server: LiveServer, tmp_path, capsys
+) -> None:
+    """``plan --hand ... --viewer URL`` uploads the mesh and the hand model and prints a link
+    that opens the hand panel on the same plan: the same grasps, the same joints."""
+    import json
+    import re
+
+    from planner.hands import demo_hand_path
+    from service.cli import main as cli_main
+
+    path = tmp_path / "torus.stl"
+    torus1225().export(path)
+    position, quaternion = DEMO_HAND_WRIST
+    argv = ["plan", str(path), "--hand", str(demo_hand_path()), "--finger", DEMO_HAND_FREE]
+    argv += ["--wrist", ",".join(repr(float(v)) for v in (*position, *quaternion))]
+    argv += ["--joints", ",".join(f"{k}={v!r}" for k, v in DEMO_HAND_JOINTS.items())]
+    argv += ["--table", str(TABLE_Z), "--top", str(TOP_K), "--json", "--quiet"]
+    assert cli_main([*argv, "--viewer", server.base_url]) == 0
+    out = capsys.readouterr()
+    doc = json.loads(out.out)
+    link = re.search(r"viewer: (\S+)", out.err)
+    assert link is not None, out.err
+    assert "hand=" in link.group(1) and "contact=" not in link.group(1)
+    page.goto(link.group(1))
+    assert wait_state(page, "planned", "error") == "planned", page.text_content("#error")
+    assert page.is_checked("#hand-on")
+    shown = page.evaluate("viewer.state.plan")
+    assert [g["candidate"] for g in shown["grasps"]] == [g["candidate"] for g in doc["grasps"]]
+    for mine, theirs in zip(shown["grasps"], doc["grasps"], strict=True):
+        assert mine["joints"] == pytest.approx(theirs["joints"], abs=1e-12)
+        assert mine["epsilon"] == pytest.approx(theirs["epsilon"], rel=1e-9)
