@@ -227,7 +227,7 @@ def check_hand(
         raise InputError(
             "options", f"expected a HandCollisionOptions; got {type(options).__name__}"
         )
-    pieces = _Pieces.build(pairs, tips)
+    pieces = _Pieces.build(pairs, tips, twins=options.prefilter)
     world = _world(poses, pieces)
     tip_d, object_shape, clearance = _against_object(tri, world, pieces, tips, options)
     obstacle_shape = _against_obstacles(world, pieces, obs, options.prefilter)
@@ -408,10 +408,14 @@ class _Pieces:
     radius: FloatArray  # (S,) bounding sphere radius
     tip: BoolArray  # (S,) a touching fingertip sphere
     geometries: tuple[Any, ...]
+    twin: IntArray  # (S,) an earlier shape the same in every way (link, kind, size, pose), or -1
 
     @classmethod
     def build(
-        cls, pairs: list[tuple[int, Shape]], tips: dict[int, tuple[FloatArray, float]]
+        cls,
+        pairs: list[tuple[int, Shape]],
+        tips: dict[int, tuple[FloatArray, float]],
+        twins: bool = True,
     ) -> _Pieces:
         items = list(pairs)
         for link in sorted(tips):
@@ -427,6 +431,7 @@ class _Pieces:
             radius=np.array([r for _, r in bounds]),
             tip=np.arange(len(items)) >= len(pairs),
             geometries=tuple(_geometry(s) for _, s in items),
+            twin=_twins(items) if twins else np.full(len(items), -1, dtype=np.intp),
         )
 
     def segment(self, s: int) -> tuple[FloatArray, FloatArray, float] | None:
@@ -438,6 +443,22 @@ class _Pieces:
             half = np.array([0.0, 0.0, 0.5 * shape.size[1]])
             return -half, half, shape.size[0]
         return None
+
+
+def _twins(items: list[tuple[int, Shape]]) -> IntArray:
+    """(S,) for each shape an earlier one on the same link of the same kind, size and pose
+    (a fingertip sphere that is also the link's collision shape), else -1: its answers are
+    the earlier one's."""
+    seen: dict[tuple[Any, ...], int] = {}
+    out = np.full(len(items), -1, dtype=np.intp)
+    for s, (link, shape) in enumerate(items):
+        if shape.vertices is not None:
+            continue
+        key = (link, shape.kind, tuple(shape.size), np.asarray(shape.pose).tobytes())
+        out[s] = seen.setdefault(key, s)
+        if out[s] == s:
+            out[s] = -1
+    return out
 
 
 def _world(poses: FloatArray, pieces: _Pieces) -> FloatArray:
@@ -486,12 +507,31 @@ def _against_object(
         touching |= same
     lower = _lower_bounds(tri, moved, pieces)
     near = lower <= 0.0 if options.prefilter else np.ones(lower.shape, dtype=bool)
-    hits, signed = _near_shapes(tri, mesh_object, moved, pieces, near, ~touching)
+    still = _constant(moved) if options.prefilter else np.zeros(len(pieces.links), dtype=bool)
+    hits, signed = _near_shapes(tri, mesh_object, moved, pieces, near, ~touching, still)
     hits[:, tip_rows] |= pushed
     clearance = np.min(np.where(touching, np.inf, signed), axis=1, initial=np.inf)
     if options.prefilter:
-        _bound_clearance(mesh_object, moved, pieces, near | touching, lower, clearance)
+        _bound_clearance(mesh_object, moved, pieces, near | touching, lower, clearance, still)
     return tip_d, hits, clearance
+
+
+def _constant(world: FloatArray) -> BoolArray:
+    """(S,) whether each shape has the same pose (bit for bit) in every configuration: the
+    links of the fingers a plan holds still. Such a shape is checked once and its answers
+    copied to every configuration (fcl gives the same answer for the same input)."""
+    if not len(world):
+        return np.zeros(world.shape[1], dtype=bool)
+    return np.asarray(np.all(world == world[:1], axis=(0, 2, 3)), dtype=bool)
+
+
+def _distinct(points: FloatArray) -> tuple[IntArray, IntArray]:
+    """The rows of ``points`` (n, m) that differ bit for bit: the index (u,) of the first of
+    each and, for every row, which of them it equals (n,)."""
+    rows = np.ascontiguousarray(points)
+    keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    return np.asarray(first, dtype=np.intp), np.asarray(inverse, dtype=np.intp).ravel()
 
 
 def _tip_lifts(
@@ -522,7 +562,13 @@ def _signed_distances(
 ) -> tuple[FloatArray, FloatArray]:
     """Signed distance (n,) from each point to the object (negative inside; the sign only for
     a watertight mesh) and its nearest surface point (n, 3): fcl's distance from a sphere of
-    radius 1 nm to the mesh, the side by :func:`inside_from_nearest`."""
+    radius 1 nm to the mesh, the side by :func:`inside_from_nearest`; each distinct point
+    once."""
+    if len(points) > 1:
+        first, inverse = _distinct(points)
+        if len(first) < len(points):
+            dist, nearest = _signed_distances(tri, mesh_object, points[first])
+            return dist[inverse], nearest[inverse]
     probe = fcl.CollisionObject(fcl.Sphere(_POINT), fcl.Transform())
     request = fcl.DistanceRequest(enable_nearest_points=True)
     dist = np.zeros(len(points))
@@ -558,10 +604,12 @@ def _near_shapes(
     pieces: _Pieces,
     near: BoolArray,
     deep: BoolArray,
+    still: BoolArray,
 ) -> tuple[BoolArray, FloatArray]:
     """For the (configuration, shape) entries in ``near``: whether the shape crosses the
-    surface or lies inside (k, S), and its signed distance (k, S; ``inf`` elsewhere; for a
-    crossing shape :func:`_depths` when ``deep[s]``, else 0)."""
+    surface or lies inside (k, S), and, where ``deep[s]`` (the shapes of the clearance), its
+    signed distance (k, S; ``inf`` elsewhere; for a crossing shape :func:`_depths`). A shape
+    ``still`` (S,) is checked in its first near configuration only, the answer copied."""
     k, n_shapes = near.shape
     hits = np.zeros((k, n_shapes), dtype=bool)
     signed = np.full((k, n_shapes), np.inf)
@@ -569,8 +617,14 @@ def _near_shapes(
     request = fcl.DistanceRequest()
     crossing: list[tuple[int, int]] = []
     apart: list[tuple[int, int]] = []
+    copies: list[tuple[int, IntArray]] = []
     for s in range(n_shapes):
         rows = np.flatnonzero(near[:, s])
+        if pieces.twin[s] >= 0:
+            continue
+        if still[s] and len(rows) > 1:
+            copies.append((s, rows))
+            rows = rows[:1]
         obj = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
         for i in rows:
             _placed(obj, world[i, s])
@@ -580,7 +634,9 @@ def _near_shapes(
                 if deep[s]:
                     crossing.append((int(i), s))
                 continue
-            signed[i, s] = max(fcl.distance(obj, mesh_object, request, fcl.DistanceResult()), 0.0)
+            if deep[s]:  # a touching link's distance is not the clearance's
+                d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+                signed[i, s] = max(d, 0.0)
             apart.append((int(i), s))
     if crossing:
         at = np.array(crossing)
@@ -598,6 +654,12 @@ def _near_shapes(
         rows, cols = at[inside, 0], at[inside, 1]
         hits[rows, cols] = True
         signed[rows, cols] = -signed[rows, cols]
+    for s, rows in copies:
+        hits[rows, s] = hits[rows[0], s]
+        signed[rows, s] = signed[rows[0], s]
+    for t in np.flatnonzero(pieces.twin >= 0):
+        hits[:, t] = hits[:, pieces.twin[t]]
+        signed[:, t] = signed[:, pieces.twin[t]]
     return hits, signed
 
 
@@ -614,8 +676,8 @@ def _depths(
     sphere's or capsule's radius less the object's signed distance at its centre, or the
     smallest at 9 points along its axis; 0 for the other kinds (python-fcl's mesh distance
     gives no depth: it returns -1, and its contacts' depths are per triangle)."""
-    out = np.zeros(len(at))
     axis = np.linspace(0.0, 1.0, 9)
+    points, owner, radii = [], [], []
     for n, (i, s) in enumerate(at):
         segment = pieces.segment(int(s))
         if segment is None:
@@ -623,8 +685,17 @@ def _depths(
         a, b, r = segment
         frame = world[i, s]
         ts = axis if pieces.shapes[s].kind == "capsule" else axis[:1]
-        points = (a + ts[:, None] * (b - a)) @ frame[:3, :3].T + frame[:3, 3]
-        out[n] = min(float(_signed_distances(tri, mesh_object, points)[0].min()) - r, 0.0)
+        points.append((a + ts[:, None] * (b - a)) @ frame[:3, :3].T + frame[:3, 3])
+        owner.append(np.full(len(ts), n))
+        radii.append(r)
+    out = np.zeros(len(at))
+    if points:  # all the points in one query
+        signed = _signed_distances(tri, mesh_object, np.concatenate(points))[0]
+        rows = np.concatenate(owner)
+        depth = np.full(len(at), np.inf)
+        np.minimum.at(depth, rows, signed)
+        used = np.unique(rows)
+        out[used] = np.minimum(depth[used] - np.asarray(radii), 0.0)
     return out
 
 
@@ -635,21 +706,29 @@ def _bound_clearance(
     done: BoolArray,
     lower: FloatArray,
     clearance: FloatArray,
+    still: BoolArray,
 ) -> None:
     """Lower ``clearance`` (k,) in place to the distances of the shapes not yet measured (not
-    ``done``, (S,) or (k, S)), in order of their lower bound, while that bound is below it."""
+    ``done``, (S,) or (k, S)), in order of their lower bound, while that bound is below it;
+    a shape ``still`` (S,) measured once."""
     todo = ~np.broadcast_to(done, lower.shape)
     request = fcl.DistanceRequest()
     objects: dict[int, Any] = {}
+    known: dict[int, float] = {}
     for i in np.flatnonzero(todo.any(axis=1)):
         cols = np.flatnonzero(todo[i])
         for s in cols[np.argsort(lower[i, cols], kind="stable")]:
             if lower[i, s] >= clearance[i]:
                 break
+            if s in known:
+                clearance[i] = min(clearance[i], known[s])
+                continue
             if s not in objects:
                 objects[s] = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
             obj = _placed(objects[s], world[i, s])
             d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+            if still[s]:
+                known[int(s)] = d
             clearance[i] = min(clearance[i], d)
 
 
@@ -731,25 +810,35 @@ def _against_self(
     n_links: int,
     prefilter: bool,
 ) -> BoolArray:
-    """(k, L, L) symmetric: whether links overlap (a shape of one with a shape of the other)."""
+    """(k, L, L) symmetric: whether links overlap (a shape of one with a shape of the other).
+    With ``prefilter`` a pair of shapes that both keep their pose in every configuration is
+    checked in the first only."""
     k = world.shape[0]
+    still = _constant(world) if prefilter else np.zeros(world.shape[1], dtype=bool)
     out = np.zeros((k, n_links, n_links), dtype=bool)
     links = pieces.links
     pairs = [
         (a, b)
         for a in range(len(links))
         for b in range(a + 1, len(links))
-        if links[a] != links[b] and (min(links[a], links[b]), max(links[a], links[b])) not in skip
+        if links[a] != links[b]
+        and (min(links[a], links[b]), max(links[a], links[b])) not in skip
+        and pieces.twin[a] < 0
+        and pieces.twin[b] < 0  # a twin's pairs are its original's
     ]
     segments = [pieces.segment(s) for s in range(len(links))]
     analytic = [(a, b) for a, b in pairs if segments[a] is not None and segments[b] is not None]
     general = [(a, b) for a, b in pairs if segments[a] is None or segments[b] is None]
+    fixed = [(a, b) for a, b in analytic if still[a] and still[b]]
+    moving = [(a, b) for a, b in analytic if not (still[a] and still[b])]
     hits = np.zeros((k, len(pairs)), dtype=bool)
-    if analytic:
-        hits[:, : len(analytic)] = _segment_hits(world, segments, analytic)
+    if fixed and k:
+        hits[:, : len(fixed)] = _segment_hits(world[:1], segments, fixed)
+    if moving:
+        hits[:, len(fixed) : len(analytic)] = _segment_hits(world, segments, moving)
     if general:
-        hits[:, len(analytic) :] = _fcl_pair_hits(world, pieces, general, prefilter)
-    for p, (a, b) in enumerate(analytic + general):
+        hits[:, len(analytic) :] = _fcl_pair_hits(world, pieces, general, prefilter, still)
+    for p, (a, b) in enumerate(fixed + moving + general):
         out[:, links[a], links[b]] |= hits[:, p]
         out[:, links[b], links[a]] |= hits[:, p]
     return out
@@ -777,9 +866,14 @@ def _segment_hits(
 
 
 def _fcl_pair_hits(
-    world: FloatArray, pieces: _Pieces, pairs: list[tuple[int, int]], prefilter: bool
+    world: FloatArray,
+    pieces: _Pieces,
+    pairs: list[tuple[int, int]],
+    prefilter: bool,
+    still: BoolArray,
 ) -> BoolArray:
-    """(k, P) whether the shapes of each pair overlap, by fcl (bounding spheres first)."""
+    """(k, P) whether the shapes of each pair overlap, by fcl (bounding spheres first; a pair
+    of shapes ``still`` (S,) in its first configuration only, the answer copied)."""
     k = world.shape[0]
     hits = np.zeros((k, len(pairs)), dtype=bool)
     centres = np.einsum("ksij,sj->ksi", world[..., :3, :3], pieces.centre) + world[..., :3, 3]
@@ -790,8 +884,10 @@ def _fcl_pair_hits(
         if prefilter:
             gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=1)
             rows = np.flatnonzero(gap <= pieces.radius[a] + pieces.radius[b])
-        for i in rows:
+        for i in rows[:1] if still[a] and still[b] else rows:
             oa = _placed(objects[a], world[i, a])
             ob = _placed(objects[b], world[i, b])
             hits[i, p] = fcl.collide(oa, ob, request) > 0
+        if still[a] and still[b] and len(rows):
+            hits[rows, p] = hits[rows[0], p]
     return hits
