@@ -59,9 +59,11 @@ from typing import Any
 import fcl
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError
+from planner.geometry._meshcache import derived
 from planner.geometry.collision import (
     Box,
     Plane,
@@ -81,6 +83,8 @@ logger = logging.getLogger(__name__)
 ROTATION_TOLERANCE = 1e-6
 #: radius, metres, of the sphere that stands for a point in fcl distance queries
 _POINT = 1e-9
+#: a point farther than this (metres) outside a facet of the object's convex hull is outside
+_HULL_MARGIN = 1e-9
 
 
 @dataclass(frozen=True)
@@ -93,12 +97,18 @@ class HandCollisionOptions:
         Fraction of a fingertip's radius in ``[0, 1)``: how far it may be pushed into the
         object at its contact, and how far its link is lifted for the check (module docstring).
     prefilter : bool
-        Skip by bounding spheres what cannot touch (the verdicts and the clearance do not
-        change; only the time).
+        Skip by bounds what cannot touch and check the shapes that keep their pose in every
+        configuration once (the verdicts and the clearance do not change; only the time).
+    depths : bool
+        Measure how deep a crossing sphere or capsule goes (module docstring). False: it
+        counts 0, as a crossing box does (a collision of unknown depth); only the clearance
+        of configurations that collide can change, never a verdict (a plan, which keeps the
+        free ones, asks for no depths).
     """
 
     touch_tolerance: float = 0.05
     prefilter: bool = True
+    depths: bool = True
 
     def __post_init__(self) -> None:
         tol = self.touch_tolerance
@@ -107,8 +117,10 @@ class HandCollisionOptions:
                 "options.touch_tolerance", f"expected a fraction in [0, 1); got {tol!r}"
             )
         object.__setattr__(self, "touch_tolerance", float(tol))
-        if not isinstance(self.prefilter, bool):
-            raise InputError("options.prefilter", f"expected a bool; got {self.prefilter!r}")
+        for name in ("prefilter", "depths"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise InputError(f"options.{name}", f"expected a bool; got {value!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -409,6 +421,7 @@ class _Pieces:
     tip: BoolArray  # (S,) a touching fingertip sphere
     geometries: tuple[Any, ...]
     twin: IntArray  # (S,) an earlier shape the same in every way (link, kind, size, pose), or -1
+    cover: tuple[tuple[FloatArray, FloatArray], ...]  # spheres (m, 3) centres, (m,) radii
 
     @classmethod
     def build(
@@ -432,6 +445,7 @@ class _Pieces:
             tip=np.arange(len(items)) >= len(pairs),
             geometries=tuple(_geometry(s) for _, s in items),
             twin=_twins(items) if twins else np.full(len(items), -1, dtype=np.intp),
+            cover=tuple(_cover(s, c, r) for (_, s), (c, r) in zip(items, bounds, strict=True)),
         )
 
     def segment(self, s: int) -> tuple[FloatArray, FloatArray, float] | None:
@@ -443,6 +457,22 @@ class _Pieces:
             half = np.array([0.0, 0.0, 0.5 * shape.size[1]])
             return -half, half, shape.size[0]
         return None
+
+
+def _cover(shape: Shape, centre: FloatArray, radius: float) -> tuple[FloatArray, FloatArray]:
+    """Spheres whose union holds the shape (centres (m, 3) in its frame, radii (m,)): a
+    capsule's axis sampled at most its radius ``r`` apart (spacing ``h``), each sphere of
+    radius ``sqrt(r^2 + (h/2)^2)`` (a point of the capsule is within ``r`` of an axis point,
+    which is within ``h/2`` of a sample, at right angles); any other shape its bounding
+    sphere."""
+    if shape.kind != "capsule":
+        return centre.reshape(1, 3), np.array([radius])
+    r, length = shape.size
+    n = max(2, math.ceil(length / r) + 1)
+    z = np.linspace(-0.5 * length, 0.5 * length, n)
+    spacing = length / (n - 1)
+    centres = np.stack([np.zeros(n), np.zeros(n), z], axis=1)
+    return centres, np.full(n, math.hypot(r, 0.5 * spacing))
 
 
 def _twins(items: list[tuple[int, Shape]]) -> IntArray:
@@ -506,14 +536,93 @@ def _against_object(
             moved[:, column, :3, 3] += lift[:, t]
         touching |= same
     lower = _lower_bounds(tri, moved, pieces)
-    near = lower <= 0.0 if options.prefilter else np.ones(lower.shape, dtype=bool)
-    still = _constant(moved) if options.prefilter else np.zeros(len(pieces.links), dtype=bool)
-    hits, signed = _near_shapes(tri, mesh_object, moved, pieces, near, ~touching, still)
+    if options.prefilter:
+        near = lower <= 0.0
+        still = _constant(moved)
+        lower = np.maximum(lower, _surface_bounds(tri, moved, pieces, near, still))
+        cross = lower <= 0.0
+    else:
+        near = cross = np.ones(lower.shape, dtype=bool)
+        still = np.zeros(len(pieces.links), dtype=bool)
+    hits, signed = _near_shapes(
+        tri,
+        mesh_object,
+        moved,
+        pieces,
+        near,
+        cross,
+        ~touching,
+        still,
+        options.prefilter,
+        options.depths,
+    )
     hits[:, tip_rows] |= pushed
     clearance = np.min(np.where(touching, np.inf, signed), axis=1, initial=np.inf)
     if options.prefilter:
-        _bound_clearance(mesh_object, moved, pieces, near | touching, lower, clearance, still)
+        done = np.isfinite(signed) | touching
+        _bound_clearance(mesh_object, moved, pieces, done, lower, clearance, still)
     return tip_d, hits, clearance
+
+
+def _face_tree(tri: trimesh.Trimesh) -> tuple[cKDTree, float]:
+    """A k-d tree of the faces' centroids and the largest distance from a face's centroid to
+    its corners, metres (per mesh)."""
+    corners = np.asarray(tri.triangles, dtype=np.float64)
+    centroid = corners.mean(axis=1)
+    spread = float(np.linalg.norm(corners - centroid[:, None], axis=2).max(initial=0.0))
+    return cKDTree(centroid), spread
+
+
+def _hull_planes(tri: trimesh.Trimesh) -> FloatArray | None:
+    """(H, 4) the convex hull's facets ``n . x + d <= 0`` inside (per mesh), or None for a
+    flat or degenerate mesh."""
+    try:
+        return np.asarray(ConvexHull(np.asarray(tri.vertices)).equations, dtype=np.float64)
+    except (QhullError, ValueError):
+        return None
+
+
+def _surface_bounds(
+    tri: trimesh.Trimesh, world: FloatArray, pieces: _Pieces, near: BoolArray, still: BoolArray
+) -> FloatArray:
+    """(k, S) a lower bound of each shape's distance to the surface where ``near`` (0
+    elsewhere): over the spheres covering the shape (:attr:`_Pieces.cover`), the distance from
+    a sphere's centre to the nearest face centroid, less the largest centroid-to-corner
+    distance (a face's points are that close to its centroid) and the sphere's radius. A shape
+    ``still`` (S,) is bounded once."""
+    out = np.zeros(near.shape)
+    if not len(tri.faces):
+        return out
+    tree, spread = derived(tri, "hand_face_tree", _face_tree)
+    chunks, where = [], []
+    for s in range(near.shape[1]):
+        rows = np.flatnonzero(near[:, s])
+        if not len(rows) or pieces.twin[s] >= 0:
+            continue
+        if still[s]:
+            rows = rows[:1]
+        centres, _ = pieces.cover[s]
+        frames = world[rows, s]
+        chunks.append(np.einsum("kij,mj->kmi", frames[:, :3, :3], centres) + frames[:, None, :3, 3])
+        where.append((s, rows))
+    if not chunks:
+        return out
+    points = np.concatenate([c.reshape(-1, 3) for c in chunks])
+    dist = tree.query(points)[0]
+    at = 0
+    for (s, rows), chunk in zip(where, chunks, strict=True):
+        n = chunk.shape[0] * chunk.shape[1]
+        radii = pieces.cover[s][1]
+        bound = (dist[at : at + n].reshape(chunk.shape[:2]) - spread - radii).min(axis=1)
+        at += n
+        bound = np.maximum(bound, 0.0)
+        if still[s]:
+            out[np.flatnonzero(near[:, s]), s] = bound[0]
+        else:
+            out[rows, s] = bound
+    for t in np.flatnonzero(pieces.twin >= 0):
+        out[:, t] = out[:, pieces.twin[t]]
+    return out
 
 
 def _constant(world: FloatArray) -> BoolArray:
@@ -603,13 +712,20 @@ def _near_shapes(
     world: FloatArray,
     pieces: _Pieces,
     near: BoolArray,
+    cross: BoolArray,
     deep: BoolArray,
     still: BoolArray,
+    certify: bool,
+    depths: bool,
 ) -> tuple[BoolArray, FloatArray]:
-    """For the (configuration, shape) entries in ``near``: whether the shape crosses the
-    surface or lies inside (k, S), and, where ``deep[s]`` (the shapes of the clearance), its
-    signed distance (k, S; ``inf`` elsewhere; for a crossing shape :func:`_depths`). A shape
-    ``still`` (S,) is checked in its first near configuration only, the answer copied."""
+    """For the (configuration, shape) entries in ``near`` (in the object's bounding box):
+    whether the shape crosses the surface or lies inside (k, S), and, where ``deep[s]`` (the
+    shapes of the clearance), its signed distance (k, S; for a crossing shape
+    :func:`_depths` with ``depths``, else 0; ``inf`` where not measured: outside ``near``,
+    and in ``near`` but not in ``cross``, the entries that cannot cross the surface, unless
+    inside). Only the entries in ``cross`` go to fcl's collision test; a shape ``still``
+    (S,) is checked in its first configuration only, the answer copied. ``certify``: a point
+    outside the object's convex hull is outside without a query."""
     k, n_shapes = near.shape
     hits = np.zeros((k, n_shapes), dtype=bool)
     signed = np.full((k, n_shapes), np.inf)
@@ -627,6 +743,9 @@ def _near_shapes(
             rows = rows[:1]
         obj = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
         for i in rows:
+            if not cross[i, s]:  # cannot cross the surface: apart, not measured yet
+                apart.append((int(i), s))
+                continue
             _placed(obj, world[i, s])
             if fcl.collide(obj, mesh_object, plain) > 0:
                 hits[i, s] = True
@@ -638,7 +757,7 @@ def _near_shapes(
                 d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
                 signed[i, s] = max(d, 0.0)
             apart.append((int(i), s))
-    if crossing:
+    if crossing and depths:
         at = np.array(crossing)
         signed[at[:, 0], at[:, 1]] = _depths(tri, mesh_object, world, pieces, at)
     if apart and tri.is_watertight:
@@ -648,11 +767,20 @@ def _near_shapes(
         anchors = np.array([_anchor(world[i, s], pieces.shapes[s]) for i, s in at]).reshape(-1, 3)
         lo, hi = np.asarray(tri.bounds, dtype=np.float64)
         boxed = np.all((anchors >= lo) & (anchors <= hi), axis=1)
+        planes = derived(tri, "hand_hull_planes", _hull_planes) if certify else None
+        if planes is not None and boxed.any():  # outside the hull: outside the object
+            height = anchors[boxed] @ planes[:, :3].T + planes[:, 3]
+            boxed[boxed] = height.max(axis=1) <= _HULL_MARGIN
         inside = np.zeros(len(at), dtype=bool)
         if boxed.any():
             inside[boxed] = _signed_distances(tri, mesh_object, anchors[boxed])[0] < 0.0
         rows, cols = at[inside, 0], at[inside, 1]
         hits[rows, cols] = True
+        for i, s in zip(rows, cols, strict=True):
+            if deep[s] and not np.isfinite(signed[i, s]):  # not measured: cannot cross
+                obj = _placed(fcl.CollisionObject(pieces.geometries[s]), world[i, s])
+                d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+                signed[i, s] = max(d, 0.0)
         signed[rows, cols] = -signed[rows, cols]
     for s, rows in copies:
         hits[rows, s] = hits[rows[0], s]

@@ -21,7 +21,7 @@ from planner.errors import InputError
 from planner.geometry.collision import Box, Plane
 from planner.geometry.contacts import SNAP_FRACTION, snap_contacts
 from planner.geometry.mesh import MeshInfo
-from planner.hands.collision import HandCollisionReport, check_hand
+from planner.hands.collision import HandCollisionOptions, HandCollisionReport, check_hand
 from planner.hands.kinematics import forward_kinematics, solve_ik
 from planner.hands.pose import HandPose, link_shapes, skipped_pairs, touching_spheres
 
@@ -73,10 +73,12 @@ def check_pose(
     q: FloatArray,
     touching: Sequence[str],
     obstacles: Sequence[Plane | Box] = (),
+    depths: bool = True,
 ) -> HandCollisionReport:
     """The whole hand at the wrist of ``pose`` in each configuration ``q`` (k, dof), the
     fingertips of the ``touching`` fingers allowed at their contacts
-    (:func:`planner.hands.check_hand`, the link pairs of :func:`skipped_pairs` skipped)."""
+    (:func:`planner.hands.check_hand`, the link pairs of :func:`skipped_pairs` skipped;
+    ``depths`` as in :class:`planner.hands.HandCollisionOptions`)."""
     hand = pose.hand
     return check_hand(
         link_shapes(hand),
@@ -85,6 +87,7 @@ def check_pose(
         obstacles,
         touching=touching_spheres(hand, touching),
         skip_pairs=skipped_pairs(hand),
+        options=HandCollisionOptions(depths=depths),
     )
 
 
@@ -100,7 +103,8 @@ def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bo
 class HandReach:
     """The n-th finger over the feasible candidates (f of them): ``free`` (f,) reached by
     inverse kinematics with no link in collision, ``clearance`` (f,) metres (the smallest
-    distance of a link that does not touch to the object; ``inf`` where not reached), ``q``
+    distance of a link that does not touch to the object where free; 0 or below where a
+    link collides, without depths; ``inf`` where not reached), ``q``
     (f, dof) the hand's configuration (the best found where not reached), ``joints`` the
     n-th finger's joint names."""
 
@@ -140,7 +144,8 @@ def hand_reach(
         q, reached = np.array(ik.q), np.array(ik.converged)
     rows = np.flatnonzero(reached)
     if len(rows):
-        report = check_pose(info, pose, q[rows], (*pose.placed(nth), nth), obstacles)
+        # the clearance of a configuration that collides is not kept: no depths
+        report = check_pose(info, pose, q[rows], (*pose.placed(nth), nth), obstacles, False)
         free[rows] = report.free
         clearance[rows] = report.clearance
     if n and not len(rows):

@@ -8,11 +8,13 @@ into the surface."""
 
 from __future__ import annotations
 
+import fcl
 import numpy as np
 import pytest
 import trimesh
 
 from planner import Box, Plane
+from planner.geometry.collision import mesh_collision_object
 from planner.geometry.objects import torus1225
 from planner.hands import (
     DEMO_HAND_JOINTS,
@@ -20,11 +22,13 @@ from planner.hands import (
     HandCollisionOptions,
     HandCollisionReport,
     HandPose,
+    Shape,
     check_hand,
     demo_hand,
     forward_kinematics,
     solve_ik,
 )
+from planner.hands.collision import _face_tree, _Pieces, _surface_bounds
 from planner.hands.pose import link_shapes, skipped_pairs, touching_spheres
 
 HAND = demo_hand()
@@ -119,3 +123,72 @@ def test_the_fast_path_is_the_plain_path_with_every_finger_moving() -> None:
     plain = _report(mesh, q, [TABLE], prefilter=False)
     _identical(fast, plain)
     assert 0 < fast.free.sum() < len(q) and fast.self_hits.any()
+
+
+def test_the_surface_bound_is_below_the_distance_and_near_it() -> None:
+    """The bound that keeps a shape from fcl's collision test: never above fcl's distance from
+    the shape to the surface, and, on a fine mesh, within the bound's own slack of it (so a
+    bound that is too loose or too tight fails here)."""
+    mesh = trimesh.creation.icosphere(subdivisions=5, radius=0.05)  # faces about 1.2 mm
+    rng = np.random.default_rng(4)
+    shapes = [
+        (0, Shape("sphere", (0.008,))),
+        (0, Shape("capsule", (0.006, 0.04))),
+        (0, Shape("box", (0.01, 0.004, 0.02))),
+        (0, Shape("sphere", (0.0002,))),
+    ]
+    pieces = _Pieces.build(shapes, {})
+    k = 300
+    world = np.tile(np.eye(4), (k, len(shapes), 1, 1))
+    for i in range(k):
+        for s in range(3):
+            direction = rng.normal(size=3)
+            q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+            world[i, s, :3, :3] = q * np.sign(np.linalg.det(q))
+            world[i, s, :3, 3] = direction / np.linalg.norm(direction) * rng.uniform(0.055, 0.1)
+    # small spheres touching a vertex (or nearly), where the nearest centroid is farthest
+    # from the nearest surface point: the bound's worst case
+    vertices = np.asarray(mesh.vertices)[rng.integers(0, len(mesh.vertices), k)]
+    lift = 0.0002 + rng.uniform(0.0, 0.00005, k)
+    world[:, 3, :3, 3] = vertices * (1.0 + lift / 0.05)[:, None]
+    near = np.ones((k, len(shapes)), dtype=bool)
+    bound = _surface_bounds(mesh, world, pieces, near, np.zeros(len(shapes), dtype=bool))
+    target = mesh_collision_object(mesh)
+    request = fcl.DistanceRequest()
+    dist = np.empty((k, len(shapes)))
+    for i in range(k):
+        for s in range(len(shapes)):
+            rot, t = world[i, s, :3, :3], world[i, s, :3, 3]
+            obj = fcl.CollisionObject(pieces.geometries[s], fcl.Transform(rot, t))
+            dist[i, s] = max(fcl.distance(obj, target, request, fcl.DistanceResult()), 0.0)
+    assert np.all(bound <= dist + 1e-9)
+    _, spread = _face_tree(mesh)
+    assert spread < 1.5e-3
+    # a sphere's bound is its centre's distance to the nearest centroid less the spread:
+    # within twice the spread of the true distance
+    assert np.all(bound[:, [0, 3]] >= dist[:, [0, 3]] - 2 * spread)
+    assert np.all(dist[:, 3] < 1e-4)
+    # a capsule's covering spheres add at most an eighth of its radius
+    assert np.all(bound[:, 1] >= dist[:, 1] - 2 * spread - 0.006 / 8 - 1e-9)
+    assert (bound > 0).mean() > 0.5
+
+
+def test_without_depths_only_the_clearance_of_colliding_rows_changes() -> None:
+    mesh = torus1225()
+    q = _thumbs(mesh, np.random.default_rng(9), 200, {})
+    args = (
+        link_shapes(HAND),
+        forward_kinematics(HAND, q, POSE.wrist),
+        mesh,
+        [TABLE],
+        touching_spheres(HAND, ("ff", "mf", "rf", "th")),
+        skipped_pairs(HAND),
+    )
+    deep = check_hand(*args)
+    flat = check_hand(*args, options=HandCollisionOptions(depths=False))
+    for name in ("free", "object_hits", "obstacle_hits", "self_hits", "tip_distances"):
+        assert np.array_equal(getattr(deep, name), getattr(flat, name)), name
+    assert np.array_equal(deep.clearance[deep.free], flat.clearance[deep.free])
+    changed = deep.clearance != flat.clearance
+    assert changed.any()  # capsules of the thumb crossing the torus, their depth not measured
+    assert np.all(deep.clearance[changed] < 0.0) and np.all(flat.clearance[changed] == 0.0)
