@@ -15,7 +15,6 @@ from planner import limits as limits  # the bounds on every input, for the faces
 from planner.closure.certificates import Certificate, CertificateCheck, verify_certificate
 from planner.closure.contact_model import ContactModel
 from planner.closure.coulomb import CoulombCertificate, CoulombCheck, verify_coulomb_certificate
-from planner.closure.exact import warm_up
 from planner.closure.nth_finger import NthFingerResult, nth_finger
 from planner.closure.quality import Epsilon, ferrari_canny
 from planner.closure.verdict import DecidedBy
@@ -60,6 +59,7 @@ from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluati
 from planner.pipeline.params import DEFAULTS as PLAN_DEFAULTS
 from planner.pipeline.params import FINGER_DEFAULTS, EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
+from planner.pipeline.warm import warm_up
 from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
 from planner.synthesis import (
     SYNTHESIS_DEFAULTS,

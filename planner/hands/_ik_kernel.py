@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -26,6 +27,8 @@ from planner._types import FloatArray
 logger = logging.getLogger(__name__)
 
 _COMPILED: dict[str, Callable[..., Any]] = {}
+_WARM = [False]
+_WARM_LOCK = threading.Lock()
 
 #: a start is abandoned after this many steps in a row that each shrank the error by less than
 #: ``STALL_GAIN`` (relative)
@@ -289,3 +292,26 @@ def descend(
     args = [np.require(a, requirements=["C", "W"]) for a in (targets, starts, *chain)]
     _kernel()(*args, tolerance, iterations, damping * damping, max_step, q_out, err_out)
     return q_out, err_out
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) both kernels for the argument types
+    :mod:`planner.hands.kinematics` passes, once per process: a one-joint chain moved and
+    solved. Then :func:`ready` is True."""
+    if _WARM[0]:
+        return
+    with _WARM_LOCK:
+        if _WARM[0]:
+            return
+        rot0, t0 = np.eye(3)[None], np.zeros((1, 3))
+        axis, revolute = np.array([[0.0, 0.0, 1.0]]), np.ones(1, dtype=bool)
+        frames(np.zeros((1, 1)), (np.array([-1], dtype=np.intp), rot0, t0, axis, revolute))
+        arm = np.array([0.1, 0.0, 0.0])
+        chain = (np.eye(3), np.zeros(3), rot0, t0, axis, revolute, arm, -np.ones(1), np.ones(1))
+        descend(arm[None], np.zeros((1, 1, 1)), chain, 1e-4, 2, 2e-3, 0.4)
+        _WARM[0] = True
+
+
+def ready() -> bool:
+    """Both kernels are compiled (:func:`warm_up` has run in this process)."""
+    return _WARM[0]
