@@ -99,16 +99,16 @@ class HandCollisionOptions:
     prefilter : bool
         Skip by bounds what cannot touch and check the shapes that keep their pose in every
         configuration once (the verdicts and the clearance do not change; only the time).
-    depths : bool
-        Measure how deep a crossing sphere or capsule goes (module docstring). False: it
-        counts 0, as a crossing box does (a collision of unknown depth); only the clearance
-        of configurations that collide can change, never a verdict (a plan, which keeps the
-        free ones, asks for no depths).
+    colliding_clearance : bool
+        Measure the clearance of configurations that collide too (how deep a crossing sphere
+        or capsule goes: module docstring). False: a configuration that collides has
+        clearance 0, not measured; the verdicts, the fingertips' distances and the clearance
+        of the free configurations do not change (a plan keeps only the free ones).
     """
 
     touch_tolerance: float = 0.05
     prefilter: bool = True
-    depths: bool = True
+    colliding_clearance: bool = True
 
     def __post_init__(self) -> None:
         tol = self.touch_tolerance
@@ -117,7 +117,7 @@ class HandCollisionOptions:
                 "options.touch_tolerance", f"expected a fraction in [0, 1); got {tol!r}"
             )
         object.__setattr__(self, "touch_tolerance", float(tol))
-        for name in ("prefilter", "depths"):
+        for name in ("prefilter", "colliding_clearance"):
             value = getattr(self, name)
             if not isinstance(value, bool):
                 raise InputError(f"options.{name}", f"expected a bool; got {value!r}")
@@ -241,15 +241,15 @@ def check_hand(
         )
     pieces = _Pieces.build(pairs, tips, twins=options.prefilter)
     world = _world(poses, pieces)
-    tip_d, object_shape, clearance = _against_object(tri, world, pieces, tips, options)
     obstacle_shape = _against_obstacles(world, pieces, obs, options.prefilter)
     self_hits = _against_self(world, pieces, skip, n_links, options.prefilter)
-    object_hits = _by_link(object_shape, pieces.links, n_links)
     obstacle_hits = _by_link(obstacle_shape, pieces.links, n_links)
-    free = np.asarray(
-        ~object_hits.any(axis=1) & ~obstacle_hits.any(axis=1) & ~self_hits.any(axis=(1, 2)),
-        dtype=bool,
-    )
+    colliding = np.asarray(obstacle_hits.any(axis=1) | self_hits.any(axis=(1, 2)), dtype=bool)
+    tip_d, object_shape, clearance = _against_object(tri, world, pieces, tips, options, colliding)
+    object_hits = _by_link(object_shape, pieces.links, n_links)
+    free = np.asarray(~object_hits.any(axis=1) & ~colliding, dtype=bool)
+    if not options.colliding_clearance:
+        clearance[~free] = 0.0
     logger.debug(
         "checked %d configurations of %d shapes against %d faces in %.3f s",
         k,
@@ -523,8 +523,11 @@ def _against_object(
     pieces: _Pieces,
     tips: dict[int, tuple[FloatArray, float]],
     options: HandCollisionOptions,
+    colliding: BoolArray,
 ) -> tuple[FloatArray, BoolArray, FloatArray]:
-    """Fingertip distances (k, T), shape hits (k, S) and the clearance (k,)."""
+    """Fingertip distances (k, T), shape hits (k, S) and the clearance (k,). Without
+    ``options.colliding_clearance`` the clearance of a configuration that collides (with the
+    object, or ``colliding`` (k,) already) is not measured to the end."""
     mesh_object = mesh_collision_object(tri)
     tip_rows = np.flatnonzero(pieces.tip)
     tip_d, lift, pushed = _tip_lifts(tri, mesh_object, world, pieces, tip_rows, options)
@@ -554,12 +557,14 @@ def _against_object(
         ~touching,
         still,
         options.prefilter,
-        options.depths,
+        options.colliding_clearance,
     )
     hits[:, tip_rows] |= pushed
     clearance = np.min(np.where(touching, np.inf, signed), axis=1, initial=np.inf)
     if options.prefilter:
         done = np.isfinite(signed) | touching
+        if not options.colliding_clearance:
+            done = done | (colliding | hits.any(axis=1))[:, None]
         _bound_clearance(mesh_object, moved, pieces, done, lower, clearance, still)
     return tip_d, hits, clearance
 
@@ -716,16 +721,17 @@ def _near_shapes(
     deep: BoolArray,
     still: BoolArray,
     certify: bool,
-    depths: bool,
+    measure: bool,
 ) -> tuple[BoolArray, FloatArray]:
     """For the (configuration, shape) entries in ``near`` (in the object's bounding box):
     whether the shape crosses the surface or lies inside (k, S), and, where ``deep[s]`` (the
     shapes of the clearance), its signed distance (k, S; for a crossing shape
-    :func:`_depths` with ``depths``, else 0; ``inf`` where not measured: outside ``near``,
-    and in ``near`` but not in ``cross``, the entries that cannot cross the surface, unless
-    inside). Only the entries in ``cross`` go to fcl's collision test; a shape ``still``
-    (S,) is checked in its first configuration only, the answer copied. ``certify``: a point
-    outside the object's convex hull is outside without a query."""
+    :func:`_depths`; ``inf`` where not measured: outside ``near``, and in ``near`` but not
+    in ``cross``, the entries that cannot cross the surface, unless inside; without
+    ``measure`` no depth and no distance of a shape inside, 0 and ``-inf``). Only the
+    entries in ``cross`` go to fcl's collision test; a shape ``still`` (S,) is checked in
+    its first configuration only, the answer copied. ``certify``: a point outside the
+    object's convex hull is outside without a query."""
     k, n_shapes = near.shape
     hits = np.zeros((k, n_shapes), dtype=bool)
     signed = np.full((k, n_shapes), np.inf)
@@ -757,7 +763,7 @@ def _near_shapes(
                 d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
                 signed[i, s] = max(d, 0.0)
             apart.append((int(i), s))
-    if crossing and depths:
+    if crossing and measure:
         at = np.array(crossing)
         signed[at[:, 0], at[:, 1]] = _depths(tri, mesh_object, world, pieces, at)
     if apart and tri.is_watertight:
@@ -777,7 +783,7 @@ def _near_shapes(
         rows, cols = at[inside, 0], at[inside, 1]
         hits[rows, cols] = True
         for i, s in zip(rows, cols, strict=True):
-            if deep[s] and not np.isfinite(signed[i, s]):  # not measured: cannot cross
+            if measure and deep[s] and not np.isfinite(signed[i, s]):  # cannot cross
                 obj = _placed(fcl.CollisionObject(pieces.geometries[s]), world[i, s])
                 d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
                 signed[i, s] = max(d, 0.0)

@@ -73,12 +73,12 @@ def check_pose(
     q: FloatArray,
     touching: Sequence[str],
     obstacles: Sequence[Plane | Box] = (),
-    depths: bool = True,
+    colliding_clearance: bool = True,
 ) -> HandCollisionReport:
     """The whole hand at the wrist of ``pose`` in each configuration ``q`` (k, dof), the
     fingertips of the ``touching`` fingers allowed at their contacts
     (:func:`planner.hands.check_hand`, the link pairs of :func:`skipped_pairs` skipped;
-    ``depths`` as in :class:`planner.hands.HandCollisionOptions`)."""
+    ``colliding_clearance`` as in :class:`planner.hands.HandCollisionOptions`)."""
     hand = pose.hand
     return check_hand(
         link_shapes(hand),
@@ -87,7 +87,7 @@ def check_pose(
         obstacles,
         touching=touching_spheres(hand, touching),
         skip_pairs=skipped_pairs(hand),
-        options=HandCollisionOptions(depths=depths),
+        options=HandCollisionOptions(colliding_clearance=colliding_clearance),
     )
 
 
@@ -103,8 +103,8 @@ def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bo
 class HandReach:
     """The n-th finger over the feasible candidates (f of them): ``free`` (f,) reached by
     inverse kinematics with no link in collision, ``clearance`` (f,) metres (the smallest
-    distance of a link that does not touch to the object where free; 0 or below where a
-    link collides, without depths; ``inf`` where not reached), ``q``
+    distance of a link that does not touch to the object where free; 0 where the hand
+    collides, not measured; ``inf`` where not reached), ``q``
     (f, dof) the hand's configuration (the best found where not reached), ``joints`` the
     n-th finger's joint names."""
 
@@ -144,7 +144,7 @@ def hand_reach(
         q, reached = np.array(ik.q), np.array(ik.converged)
     rows = np.flatnonzero(reached)
     if len(rows):
-        # the clearance of a configuration that collides is not kept: no depths
+        # the clearance of a configuration that collides is not kept: not measured
         report = check_pose(info, pose, q[rows], (*pose.placed(nth), nth), obstacles, False)
         free[rows] = report.free
         clearance[rows] = report.clearance

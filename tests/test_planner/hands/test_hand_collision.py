@@ -592,7 +592,7 @@ def test_bad_input_names_its_field(field: str, value, match: str) -> None:
         ({"touch_tolerance": -0.1}, "options.touch_tolerance"),
         ({"touch_tolerance": math.nan}, "options.touch_tolerance"),
         ({"prefilter": 1}, "options.prefilter"),
-        ({"depths": "no"}, "options.depths"),
+        ({"colliding_clearance": "no"}, "options.colliding_clearance"),
     ],
 )
 def test_bad_options(kw: dict, match: str) -> None:

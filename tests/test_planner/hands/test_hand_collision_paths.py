@@ -173,22 +173,24 @@ def test_the_surface_bound_is_below_the_distance_and_near_it() -> None:
     assert (bound > 0).mean() > 0.5
 
 
-def test_without_depths_only_the_clearance_of_colliding_rows_changes() -> None:
+@pytest.mark.parametrize("prefilter", [True, False])
+def test_without_the_colliding_clearance_only_colliding_rows_change(prefilter: bool) -> None:
     mesh = torus1225()
     q = _thumbs(mesh, np.random.default_rng(9), 200, {})
     args = (
         link_shapes(HAND),
         forward_kinematics(HAND, q, POSE.wrist),
         mesh,
-        [TABLE],
+        [TABLE, WALL],
         touching_spheres(HAND, ("ff", "mf", "rf", "th")),
         skipped_pairs(HAND),
     )
-    deep = check_hand(*args)
-    flat = check_hand(*args, options=HandCollisionOptions(depths=False))
+    full = check_hand(*args, options=HandCollisionOptions(prefilter=prefilter))
+    options = HandCollisionOptions(prefilter=prefilter, colliding_clearance=False)
+    cheap = check_hand(*args, options=options)
     for name in ("free", "object_hits", "obstacle_hits", "self_hits", "tip_distances"):
-        assert np.array_equal(getattr(deep, name), getattr(flat, name)), name
-    assert np.array_equal(deep.clearance[deep.free], flat.clearance[deep.free])
-    changed = deep.clearance != flat.clearance
-    assert changed.any()  # capsules of the thumb crossing the torus, their depth not measured
-    assert np.all(deep.clearance[changed] < 0.0) and np.all(flat.clearance[changed] == 0.0)
+        assert np.array_equal(getattr(full, name), getattr(cheap, name)), name
+    assert np.array_equal(full.clearance[full.free], cheap.clearance[full.free])
+    assert 0 < full.free.sum() < len(q)
+    assert np.all(cheap.clearance[~full.free] == 0.0)
+    assert (full.clearance[~full.free] < 0.0).any()  # thumbs crossing the torus: depths
