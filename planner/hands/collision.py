@@ -41,10 +41,16 @@ The rules (docs/library/hand-collisions.md)
 
 Cost: python-fcl is called per (configuration, shape) for the shapes near the object and per
 (configuration, pair) for the pairs of non-capsule shapes near each other. With
-``prefilter=True`` a bounding sphere per shape skips what cannot touch: shapes whose sphere
-misses the object's bounding box (then the clearance is found by branch and bound: shapes in
-order of that lower bound, stopping when it exceeds the best distance), boxes and pairs whose
-spheres do not meet. Without it every shape goes to fcl (the verdicts are the same).
+``prefilter=True`` what cannot touch is skipped: shapes whose bounding sphere misses the
+object's bounding box, boxes and pairs whose spheres do not meet, and shapes that a lower
+bound of their distance to the surface (:func:`_surface_bounds`) keeps from it; such a shape
+is outside when its anchor is outside the object's convex hull, else the pseudonormal test
+decides. The clearance is then found by branch and bound (shapes in order of the lower
+bound, stopping when it exceeds the best distance). A shape with the same pose in every
+configuration (the fingers a plan holds still) is checked once and the answers copied.
+Without the prefilter every shape goes to fcl; the verdicts and the clearance are the same,
+bit for bit. ``colliding_clearance=False`` leaves the clearance of colliding configurations
+unmeasured (0).
 """
 
 from __future__ import annotations
