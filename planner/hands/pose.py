@@ -19,7 +19,7 @@ import numpy as np
 from planner._types import FloatArray, readonly
 from planner.errors import InputError
 from planner.hands.collision import adjacent_pairs
-from planner.hands.kinematics import fingertip_centres, wrist_matrix
+from planner.hands.kinematics import fingertip_centres, forward_kinematics, wrist_matrix
 from planner.hands.model import Hand
 from planner.hands.shapes import Shape
 
@@ -89,6 +89,32 @@ class HandPose:
         return readonly(np.reshape(centres, (-1, 3))), readonly(radii)
 
 
+def posed_shapes(pose: HandPose) -> tuple[tuple[str, tuple[tuple[Shape, FloatArray], ...]], ...]:
+    """Every link's collision shapes with the hand as ``pose`` places it, in the object frame
+    (what a viewer draws).
+
+    Parameters
+    ----------
+    pose : HandPose
+        The model, its wrist pose and its joint values (the others at :meth:`Hand.neutral`).
+
+    Returns
+    -------
+    tuple of (link name, tuple of (Shape, (4, 4) float))
+        One entry per :attr:`Hand.links`, in that order (a link without shapes has none):
+        each shape with its frame in the object frame, metres (the link's frame from
+        :func:`planner.forward_kinematics` times the shape's pose in the link). A mesh's
+        vertices and a primitive's axis (cylinders and capsules along z) are in that frame.
+    """
+    if not isinstance(pose, HandPose):
+        raise InputError("hand", f"expected a planner.HandPose; got {type(pose).__name__}")
+    frames = forward_kinematics(pose.hand, pose.q[None, :], pose.wrist)[0]
+    return tuple(
+        (link.name, tuple((s, readonly(frames[i] @ s.pose)) for s in link.shapes))
+        for i, link in enumerate(pose.hand.links)
+    )
+
+
 def link_shapes(hand: Hand) -> list[tuple[int, Shape]]:
     """Every collision shape of the hand with the index of its link (for
     :func:`planner.hands.check_hand`)."""
@@ -96,10 +122,11 @@ def link_shapes(hand: Hand) -> list[tuple[int, Shape]]:
 
 
 def skipped_pairs(hand: Hand) -> tuple[tuple[int, int], ...]:
-    """The link pairs a self-collision check skips: a link and the link it hangs from, and a
-    link and that link's parent (two apart in the tree). Models overlap the shapes of links
-    joined by a short one (a thumb's base between the palm and its proximal phalanx, the
-    knuckle links of most research hands) by design; MoveIt's setup disables such pairs too."""
+    """The link pairs a self-collision check skips: a link and the link it hangs from, a
+    link and that link's parent (two apart in the tree), and the pairs the model excludes
+    (:attr:`Hand.excluded`). Models overlap the shapes of links joined by a short one (a
+    thumb's base between the palm and its proximal phalanx, the knuckle links of most research
+    hands) by design; MoveIt's setup disables such pairs too."""
     index = {link.name: i for i, link in enumerate(hand.links)}
     parents = np.array(
         [index[link.parent] if link.parent is not None else -1 for link in hand.links],
@@ -107,7 +134,8 @@ def skipped_pairs(hand: Hand) -> tuple[tuple[int, int], ...]:
     )
     grand = np.where(parents >= 0, parents[np.maximum(parents, 0)], -1)
     two_apart = {(int(min(c, g)), int(max(c, g))) for c, g in enumerate(grand) if g >= 0}
-    return tuple(sorted(set(adjacent_pairs(parents)) | two_apart))
+    ex = {tuple(sorted((index[a], index[b]))) for a, b in hand.excluded}
+    return tuple(sorted(set(adjacent_pairs(parents)) | two_apart | ex))  # type: ignore[arg-type]
 
 
 def touching_spheres(hand: Hand, names: Sequence[str]) -> dict[int, tuple[FloatArray, float]]:

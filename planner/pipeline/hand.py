@@ -91,24 +91,27 @@ def check_pose(
     )
 
 
-def hand_clear(info: MeshInfo, pose: HandPose, names: Sequence[str]) -> tuple[bool, float]:
+def hand_clear(
+    info: MeshInfo, pose: HandPose, names: Sequence[str], obstacles: Sequence[Plane | Box] = ()
+) -> tuple[bool, float]:
     """Whether the hand as ``pose`` places it is free (the named fingertips may touch the object
-    at their contacts, nothing else may touch it or another link) and its clearance, metres
-    (the smallest distance from a link not touching to the object)."""
-    report = check_pose(info, pose, pose.q[None, :], names)
+    at their contacts, nothing else may touch it, an obstacle or another link) and its
+    clearance, metres (the smallest distance from a link not touching to the object)."""
+    report = check_pose(info, pose, pose.q[None, :], names, obstacles)
     return bool(report.free[0]), float(report.clearance[0])
 
 
 @dataclass(frozen=True, eq=False)
 class HandReach:
-    """The n-th finger over the feasible candidates (f of them): ``free`` (f,) reached by
-    inverse kinematics with no link in collision, ``clearance`` (f,) metres (the smallest
-    distance of a link that does not touch to the object where free; 0 where the hand
-    collides, not measured; ``inf`` where not reached), ``q``
-    (f, dof) the hand's configuration (the best found where not reached), ``joints`` the
-    n-th finger's joint names."""
+    """The n-th finger over the feasible candidates (f of them): ``reached`` (f,) bool, its
+    fingertip put there by inverse kinematics within the joint limits; ``free`` (f,) bool,
+    reached with no link in collision; ``clearance`` (f,) metres (the smallest distance of a
+    link that does not touch to the object where free; 0 where reached but colliding, not
+    measured; ``inf`` where not reached); ``q`` (f, dof) the hand's configuration (the best
+    found where not reached); ``joints`` the n-th finger's joint names."""
 
     joints: tuple[str, ...]
+    reached: BoolArray
     free: BoolArray
     clearance: FloatArray
     q: FloatArray
@@ -154,4 +157,4 @@ def hand_reach(
         warnings.append(f"finger {nth!r} reaches {len(rows)} of the {n} force-closure candidates")
     if len(rows) and not free.any():
         warnings.append(f"the hand collides at every candidate finger {nth!r} reaches")
-    return HandReach(finger.joints, free, clearance, q)
+    return HandReach(finger.joints, reached, free, clearance, q)
