@@ -41,10 +41,16 @@ The rules (docs/library/hand-collisions.md)
 
 Cost: python-fcl is called per (configuration, shape) for the shapes near the object and per
 (configuration, pair) for the pairs of non-capsule shapes near each other. With
-``prefilter=True`` a bounding sphere per shape skips what cannot touch: shapes whose sphere
-misses the object's bounding box (then the clearance is found by branch and bound: shapes in
-order of that lower bound, stopping when it exceeds the best distance), boxes and pairs whose
-spheres do not meet. Without it every shape goes to fcl (the verdicts are the same).
+``prefilter=True`` what cannot touch is skipped: shapes whose bounding sphere misses the
+object's bounding box, boxes and pairs whose spheres do not meet, and shapes that a lower
+bound of their distance to the surface (:func:`_surface_bounds`) keeps from it; such a shape
+is outside when its anchor is outside the object's convex hull, else the pseudonormal test
+decides. The clearance is then found by branch and bound (shapes in order of the lower
+bound, stopping when it exceeds the best distance). A shape with the same pose in every
+configuration (the fingers a plan holds still) is checked once and the answers copied.
+Without the prefilter every shape goes to fcl; the verdicts and the clearance are the same,
+bit for bit. ``colliding_clearance=False`` leaves the clearance of colliding configurations
+unmeasured (0).
 """
 
 from __future__ import annotations
@@ -59,9 +65,11 @@ from typing import Any
 import fcl
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.errors import InputError
+from planner.geometry._meshcache import derived
 from planner.geometry.collision import (
     Box,
     Plane,
@@ -81,6 +89,8 @@ logger = logging.getLogger(__name__)
 ROTATION_TOLERANCE = 1e-6
 #: radius, metres, of the sphere that stands for a point in fcl distance queries
 _POINT = 1e-9
+#: a point farther than this (metres) outside a facet of the object's convex hull is outside
+_HULL_MARGIN = 1e-9
 
 
 @dataclass(frozen=True)
@@ -93,12 +103,18 @@ class HandCollisionOptions:
         Fraction of a fingertip's radius in ``[0, 1)``: how far it may be pushed into the
         object at its contact, and how far its link is lifted for the check (module docstring).
     prefilter : bool
-        Skip by bounding spheres what cannot touch (the verdicts and the clearance do not
-        change; only the time).
+        Skip by bounds what cannot touch and check the shapes that keep their pose in every
+        configuration once (the verdicts and the clearance do not change; only the time).
+    colliding_clearance : bool
+        Measure the clearance of configurations that collide too (how deep a crossing sphere
+        or capsule goes: module docstring). False: a configuration that collides has
+        clearance 0, not measured; the verdicts, the fingertips' distances and the clearance
+        of the free configurations do not change (a plan keeps only the free ones).
     """
 
     touch_tolerance: float = 0.05
     prefilter: bool = True
+    colliding_clearance: bool = True
 
     def __post_init__(self) -> None:
         tol = self.touch_tolerance
@@ -107,8 +123,10 @@ class HandCollisionOptions:
                 "options.touch_tolerance", f"expected a fraction in [0, 1); got {tol!r}"
             )
         object.__setattr__(self, "touch_tolerance", float(tol))
-        if not isinstance(self.prefilter, bool):
-            raise InputError("options.prefilter", f"expected a bool; got {self.prefilter!r}")
+        for name in ("prefilter", "colliding_clearance"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise InputError(f"options.{name}", f"expected a bool; got {value!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,17 +245,17 @@ def check_hand(
         raise InputError(
             "options", f"expected a HandCollisionOptions; got {type(options).__name__}"
         )
-    pieces = _Pieces.build(pairs, tips)
+    pieces = _Pieces.build(pairs, tips, twins=options.prefilter)
     world = _world(poses, pieces)
-    tip_d, object_shape, clearance = _against_object(tri, world, pieces, tips, options)
     obstacle_shape = _against_obstacles(world, pieces, obs, options.prefilter)
     self_hits = _against_self(world, pieces, skip, n_links, options.prefilter)
-    object_hits = _by_link(object_shape, pieces.links, n_links)
     obstacle_hits = _by_link(obstacle_shape, pieces.links, n_links)
-    free = np.asarray(
-        ~object_hits.any(axis=1) & ~obstacle_hits.any(axis=1) & ~self_hits.any(axis=(1, 2)),
-        dtype=bool,
-    )
+    colliding = np.asarray(obstacle_hits.any(axis=1) | self_hits.any(axis=(1, 2)), dtype=bool)
+    tip_d, object_shape, clearance = _against_object(tri, world, pieces, tips, options, colliding)
+    object_hits = _by_link(object_shape, pieces.links, n_links)
+    free = np.asarray(~object_hits.any(axis=1) & ~colliding, dtype=bool)
+    if not options.colliding_clearance:
+        clearance[~free] = 0.0
     logger.debug(
         "checked %d configurations of %d shapes against %d faces in %.3f s",
         k,
@@ -408,10 +426,15 @@ class _Pieces:
     radius: FloatArray  # (S,) bounding sphere radius
     tip: BoolArray  # (S,) a touching fingertip sphere
     geometries: tuple[Any, ...]
+    twin: IntArray  # (S,) an earlier shape the same in every way (link, kind, size, pose), or -1
+    cover: tuple[tuple[FloatArray, FloatArray], ...]  # spheres (m, 3) centres, (m,) radii
 
     @classmethod
     def build(
-        cls, pairs: list[tuple[int, Shape]], tips: dict[int, tuple[FloatArray, float]]
+        cls,
+        pairs: list[tuple[int, Shape]],
+        tips: dict[int, tuple[FloatArray, float]],
+        twins: bool = True,
     ) -> _Pieces:
         items = list(pairs)
         for link in sorted(tips):
@@ -427,6 +450,8 @@ class _Pieces:
             radius=np.array([r for _, r in bounds]),
             tip=np.arange(len(items)) >= len(pairs),
             geometries=tuple(_geometry(s) for _, s in items),
+            twin=_twins(items) if twins else np.full(len(items), -1, dtype=np.intp),
+            cover=tuple(_cover(s, c, r) for (_, s), (c, r) in zip(items, bounds, strict=True)),
         )
 
     def segment(self, s: int) -> tuple[FloatArray, FloatArray, float] | None:
@@ -438,6 +463,38 @@ class _Pieces:
             half = np.array([0.0, 0.0, 0.5 * shape.size[1]])
             return -half, half, shape.size[0]
         return None
+
+
+def _cover(shape: Shape, centre: FloatArray, radius: float) -> tuple[FloatArray, FloatArray]:
+    """Spheres whose union holds the shape (centres (m, 3) in its frame, radii (m,)): a
+    capsule's axis sampled at most its radius ``r`` apart (spacing ``h``), each sphere of
+    radius ``sqrt(r^2 + (h/2)^2)`` (a point of the capsule is within ``r`` of an axis point,
+    which is within ``h/2`` of a sample, at right angles); any other shape its bounding
+    sphere."""
+    if shape.kind != "capsule":
+        return centre.reshape(1, 3), np.array([radius])
+    r, length = shape.size
+    n = max(2, math.ceil(length / r) + 1)
+    z = np.linspace(-0.5 * length, 0.5 * length, n)
+    spacing = length / (n - 1)
+    centres = np.stack([np.zeros(n), np.zeros(n), z], axis=1)
+    return centres, np.full(n, math.hypot(r, 0.5 * spacing))
+
+
+def _twins(items: list[tuple[int, Shape]]) -> IntArray:
+    """(S,) for each shape an earlier one on the same link of the same kind, size and pose
+    (a fingertip sphere that is also the link's collision shape), else -1: its answers are
+    the earlier one's."""
+    seen: dict[tuple[Any, ...], int] = {}
+    out = np.full(len(items), -1, dtype=np.intp)
+    for s, (link, shape) in enumerate(items):
+        if shape.vertices is not None:
+            continue
+        key = (link, shape.kind, tuple(shape.size), np.asarray(shape.pose).tobytes())
+        out[s] = seen.setdefault(key, s)
+        if out[s] == s:
+            out[s] = -1
+    return out
 
 
 def _world(poses: FloatArray, pieces: _Pieces) -> FloatArray:
@@ -472,8 +529,11 @@ def _against_object(
     pieces: _Pieces,
     tips: dict[int, tuple[FloatArray, float]],
     options: HandCollisionOptions,
+    colliding: BoolArray,
 ) -> tuple[FloatArray, BoolArray, FloatArray]:
-    """Fingertip distances (k, T), shape hits (k, S) and the clearance (k,)."""
+    """Fingertip distances (k, T), shape hits (k, S) and the clearance (k,). Without
+    ``options.colliding_clearance`` the clearance of a configuration that collides (with the
+    object, or ``colliding`` (k,) already) is not measured to the end."""
     mesh_object = mesh_collision_object(tri)
     tip_rows = np.flatnonzero(pieces.tip)
     tip_d, lift, pushed = _tip_lifts(tri, mesh_object, world, pieces, tip_rows, options)
@@ -485,13 +545,113 @@ def _against_object(
             moved[:, column, :3, 3] += lift[:, t]
         touching |= same
     lower = _lower_bounds(tri, moved, pieces)
-    near = lower <= 0.0 if options.prefilter else np.ones(lower.shape, dtype=bool)
-    hits, signed = _near_shapes(tri, mesh_object, moved, pieces, near, ~touching)
+    if options.prefilter:
+        near = lower <= 0.0
+        still = _constant(moved)
+        lower = np.maximum(lower, _surface_bounds(tri, moved, pieces, near, still))
+        cross = lower <= 0.0
+    else:
+        near = cross = np.ones(lower.shape, dtype=bool)
+        still = np.zeros(len(pieces.links), dtype=bool)
+    hits, signed = _near_shapes(
+        tri,
+        mesh_object,
+        moved,
+        pieces,
+        near,
+        cross,
+        ~touching,
+        still,
+        options.prefilter,
+        options.colliding_clearance,
+    )
     hits[:, tip_rows] |= pushed
     clearance = np.min(np.where(touching, np.inf, signed), axis=1, initial=np.inf)
     if options.prefilter:
-        _bound_clearance(mesh_object, moved, pieces, near | touching, lower, clearance)
+        done = np.isfinite(signed) | touching
+        if not options.colliding_clearance:
+            done = done | (colliding | hits.any(axis=1))[:, None]
+        _bound_clearance(mesh_object, moved, pieces, done, lower, clearance, still)
     return tip_d, hits, clearance
+
+
+def _face_tree(tri: trimesh.Trimesh) -> tuple[cKDTree, float]:
+    """A k-d tree of the faces' centroids and the largest distance from a face's centroid to
+    its corners, metres (per mesh)."""
+    corners = np.asarray(tri.triangles, dtype=np.float64)
+    centroid = corners.mean(axis=1)
+    spread = float(np.linalg.norm(corners - centroid[:, None], axis=2).max(initial=0.0))
+    return cKDTree(centroid), spread
+
+
+def _hull_planes(tri: trimesh.Trimesh) -> FloatArray | None:
+    """(H, 4) the convex hull's facets ``n . x + d <= 0`` inside (per mesh), or None for a
+    flat or degenerate mesh."""
+    try:
+        return np.asarray(ConvexHull(np.asarray(tri.vertices)).equations, dtype=np.float64)
+    except (QhullError, ValueError):
+        return None
+
+
+def _surface_bounds(
+    tri: trimesh.Trimesh, world: FloatArray, pieces: _Pieces, near: BoolArray, still: BoolArray
+) -> FloatArray:
+    """(k, S) a lower bound of each shape's distance to the surface where ``near`` (0
+    elsewhere): over the spheres covering the shape (:attr:`_Pieces.cover`), the distance from
+    a sphere's centre to the nearest face centroid, less the largest centroid-to-corner
+    distance (a face's points are that close to its centroid) and the sphere's radius. A shape
+    ``still`` (S,) is bounded once."""
+    out = np.zeros(near.shape)
+    if not len(tri.faces):
+        return out
+    tree, spread = derived(tri, "hand_face_tree", _face_tree)
+    chunks, where = [], []
+    for s in range(near.shape[1]):
+        rows = np.flatnonzero(near[:, s])
+        if not len(rows) or pieces.twin[s] >= 0:
+            continue
+        if still[s]:
+            rows = rows[:1]
+        centres, _ = pieces.cover[s]
+        frames = world[rows, s]
+        chunks.append(np.einsum("kij,mj->kmi", frames[:, :3, :3], centres) + frames[:, None, :3, 3])
+        where.append((s, rows))
+    if not chunks:
+        return out
+    points = np.concatenate([c.reshape(-1, 3) for c in chunks])
+    dist = tree.query(points)[0]
+    at = 0
+    for (s, rows), chunk in zip(where, chunks, strict=True):
+        n = chunk.shape[0] * chunk.shape[1]
+        radii = pieces.cover[s][1]
+        bound = (dist[at : at + n].reshape(chunk.shape[:2]) - spread - radii).min(axis=1)
+        at += n
+        bound = np.maximum(bound, 0.0)
+        if still[s]:
+            out[np.flatnonzero(near[:, s]), s] = bound[0]
+        else:
+            out[rows, s] = bound
+    for t in np.flatnonzero(pieces.twin >= 0):
+        out[:, t] = out[:, pieces.twin[t]]
+    return out
+
+
+def _constant(world: FloatArray) -> BoolArray:
+    """(S,) whether each shape has the same pose (bit for bit) in every configuration: the
+    links of the fingers a plan holds still. Such a shape is checked once and its answers
+    copied to every configuration (fcl gives the same answer for the same input)."""
+    if not len(world):
+        return np.zeros(world.shape[1], dtype=bool)
+    return np.asarray(np.all(world == world[:1], axis=(0, 2, 3)), dtype=bool)
+
+
+def _distinct(points: FloatArray) -> tuple[IntArray, IntArray]:
+    """The rows of ``points`` (n, m) that differ bit for bit: the index (u,) of the first of
+    each and, for every row, which of them it equals (n,)."""
+    rows = np.ascontiguousarray(points)
+    keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    return np.asarray(first, dtype=np.intp), np.asarray(inverse, dtype=np.intp).ravel()
 
 
 def _tip_lifts(
@@ -522,7 +682,13 @@ def _signed_distances(
 ) -> tuple[FloatArray, FloatArray]:
     """Signed distance (n,) from each point to the object (negative inside; the sign only for
     a watertight mesh) and its nearest surface point (n, 3): fcl's distance from a sphere of
-    radius 1 nm to the mesh, the side by :func:`inside_from_nearest`."""
+    radius 1 nm to the mesh, the side by :func:`inside_from_nearest`; each distinct point
+    once."""
+    if len(points) > 1:
+        first, inverse = _distinct(points)
+        if len(first) < len(points):
+            dist, nearest = _signed_distances(tri, mesh_object, points[first])
+            return dist[inverse], nearest[inverse]
     probe = fcl.CollisionObject(fcl.Sphere(_POINT), fcl.Transform())
     request = fcl.DistanceRequest(enable_nearest_points=True)
     dist = np.zeros(len(points))
@@ -557,11 +723,21 @@ def _near_shapes(
     world: FloatArray,
     pieces: _Pieces,
     near: BoolArray,
+    cross: BoolArray,
     deep: BoolArray,
+    still: BoolArray,
+    certify: bool,
+    measure: bool,
 ) -> tuple[BoolArray, FloatArray]:
-    """For the (configuration, shape) entries in ``near``: whether the shape crosses the
-    surface or lies inside (k, S), and its signed distance (k, S; ``inf`` elsewhere; for a
-    crossing shape :func:`_depths` when ``deep[s]``, else 0)."""
+    """For the (configuration, shape) entries in ``near`` (in the object's bounding box):
+    whether the shape crosses the surface or lies inside (k, S), and, where ``deep[s]`` (the
+    shapes of the clearance), its signed distance (k, S; for a crossing shape
+    :func:`_depths`; ``inf`` where not measured: outside ``near``, and in ``near`` but not
+    in ``cross``, the entries that cannot cross the surface, unless inside; without
+    ``measure`` no depth and no distance of a shape inside, 0 and ``-inf``). Only the
+    entries in ``cross`` go to fcl's collision test; a shape ``still`` (S,) is checked in
+    its first configuration only, the answer copied. ``certify``: a point outside the
+    object's convex hull is outside without a query."""
     k, n_shapes = near.shape
     hits = np.zeros((k, n_shapes), dtype=bool)
     signed = np.full((k, n_shapes), np.inf)
@@ -569,10 +745,19 @@ def _near_shapes(
     request = fcl.DistanceRequest()
     crossing: list[tuple[int, int]] = []
     apart: list[tuple[int, int]] = []
+    copies: list[tuple[int, IntArray]] = []
     for s in range(n_shapes):
         rows = np.flatnonzero(near[:, s])
+        if pieces.twin[s] >= 0:
+            continue
+        if still[s] and len(rows) > 1:
+            copies.append((s, rows))
+            rows = rows[:1]
         obj = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
         for i in rows:
+            if not cross[i, s]:  # cannot cross the surface: apart, not measured yet
+                apart.append((int(i), s))
+                continue
             _placed(obj, world[i, s])
             if fcl.collide(obj, mesh_object, plain) > 0:
                 hits[i, s] = True
@@ -580,9 +765,11 @@ def _near_shapes(
                 if deep[s]:
                     crossing.append((int(i), s))
                 continue
-            signed[i, s] = max(fcl.distance(obj, mesh_object, request, fcl.DistanceResult()), 0.0)
+            if deep[s]:  # a touching link's distance is not the clearance's
+                d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+                signed[i, s] = max(d, 0.0)
             apart.append((int(i), s))
-    if crossing:
+    if crossing and measure:
         at = np.array(crossing)
         signed[at[:, 0], at[:, 1]] = _depths(tri, mesh_object, world, pieces, at)
     if apart and tri.is_watertight:
@@ -592,12 +779,27 @@ def _near_shapes(
         anchors = np.array([_anchor(world[i, s], pieces.shapes[s]) for i, s in at]).reshape(-1, 3)
         lo, hi = np.asarray(tri.bounds, dtype=np.float64)
         boxed = np.all((anchors >= lo) & (anchors <= hi), axis=1)
+        planes = derived(tri, "hand_hull_planes", _hull_planes) if certify else None
+        if planes is not None and boxed.any():  # outside the hull: outside the object
+            height = anchors[boxed] @ planes[:, :3].T + planes[:, 3]
+            boxed[boxed] = height.max(axis=1) <= _HULL_MARGIN
         inside = np.zeros(len(at), dtype=bool)
         if boxed.any():
             inside[boxed] = _signed_distances(tri, mesh_object, anchors[boxed])[0] < 0.0
         rows, cols = at[inside, 0], at[inside, 1]
         hits[rows, cols] = True
+        for i, s in zip(rows, cols, strict=True):
+            if measure and deep[s] and not np.isfinite(signed[i, s]):  # cannot cross
+                obj = _placed(fcl.CollisionObject(pieces.geometries[s]), world[i, s])
+                d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+                signed[i, s] = max(d, 0.0)
         signed[rows, cols] = -signed[rows, cols]
+    for s, rows in copies:
+        hits[rows, s] = hits[rows[0], s]
+        signed[rows, s] = signed[rows[0], s]
+    for t in np.flatnonzero(pieces.twin >= 0):
+        hits[:, t] = hits[:, pieces.twin[t]]
+        signed[:, t] = signed[:, pieces.twin[t]]
     return hits, signed
 
 
@@ -614,8 +816,8 @@ def _depths(
     sphere's or capsule's radius less the object's signed distance at its centre, or the
     smallest at 9 points along its axis; 0 for the other kinds (python-fcl's mesh distance
     gives no depth: it returns -1, and its contacts' depths are per triangle)."""
-    out = np.zeros(len(at))
     axis = np.linspace(0.0, 1.0, 9)
+    points, owner, radii = [], [], []
     for n, (i, s) in enumerate(at):
         segment = pieces.segment(int(s))
         if segment is None:
@@ -623,8 +825,17 @@ def _depths(
         a, b, r = segment
         frame = world[i, s]
         ts = axis if pieces.shapes[s].kind == "capsule" else axis[:1]
-        points = (a + ts[:, None] * (b - a)) @ frame[:3, :3].T + frame[:3, 3]
-        out[n] = min(float(_signed_distances(tri, mesh_object, points)[0].min()) - r, 0.0)
+        points.append((a + ts[:, None] * (b - a)) @ frame[:3, :3].T + frame[:3, 3])
+        owner.append(np.full(len(ts), n))
+        radii.append(r)
+    out = np.zeros(len(at))
+    if points:  # all the points in one query
+        signed = _signed_distances(tri, mesh_object, np.concatenate(points))[0]
+        rows = np.concatenate(owner)
+        depth = np.full(len(at), np.inf)
+        np.minimum.at(depth, rows, signed)
+        used = np.unique(rows)
+        out[used] = np.minimum(depth[used] - np.asarray(radii), 0.0)
     return out
 
 
@@ -635,21 +846,29 @@ def _bound_clearance(
     done: BoolArray,
     lower: FloatArray,
     clearance: FloatArray,
+    still: BoolArray,
 ) -> None:
     """Lower ``clearance`` (k,) in place to the distances of the shapes not yet measured (not
-    ``done``, (S,) or (k, S)), in order of their lower bound, while that bound is below it."""
+    ``done``, (S,) or (k, S)), in order of their lower bound, while that bound is below it;
+    a shape ``still`` (S,) measured once."""
     todo = ~np.broadcast_to(done, lower.shape)
     request = fcl.DistanceRequest()
     objects: dict[int, Any] = {}
+    known: dict[int, float] = {}
     for i in np.flatnonzero(todo.any(axis=1)):
         cols = np.flatnonzero(todo[i])
         for s in cols[np.argsort(lower[i, cols], kind="stable")]:
             if lower[i, s] >= clearance[i]:
                 break
+            if s in known:
+                clearance[i] = min(clearance[i], known[s])
+                continue
             if s not in objects:
                 objects[s] = fcl.CollisionObject(pieces.geometries[s], fcl.Transform())
             obj = _placed(objects[s], world[i, s])
             d = fcl.distance(obj, mesh_object, request, fcl.DistanceResult())
+            if still[s]:
+                known[int(s)] = d
             clearance[i] = min(clearance[i], d)
 
 
@@ -731,25 +950,35 @@ def _against_self(
     n_links: int,
     prefilter: bool,
 ) -> BoolArray:
-    """(k, L, L) symmetric: whether links overlap (a shape of one with a shape of the other)."""
+    """(k, L, L) symmetric: whether links overlap (a shape of one with a shape of the other).
+    With ``prefilter`` a pair of shapes that both keep their pose in every configuration is
+    checked in the first only."""
     k = world.shape[0]
+    still = _constant(world) if prefilter else np.zeros(world.shape[1], dtype=bool)
     out = np.zeros((k, n_links, n_links), dtype=bool)
     links = pieces.links
     pairs = [
         (a, b)
         for a in range(len(links))
         for b in range(a + 1, len(links))
-        if links[a] != links[b] and (min(links[a], links[b]), max(links[a], links[b])) not in skip
+        if links[a] != links[b]
+        and (min(links[a], links[b]), max(links[a], links[b])) not in skip
+        and pieces.twin[a] < 0
+        and pieces.twin[b] < 0  # a twin's pairs are its original's
     ]
     segments = [pieces.segment(s) for s in range(len(links))]
     analytic = [(a, b) for a, b in pairs if segments[a] is not None and segments[b] is not None]
     general = [(a, b) for a, b in pairs if segments[a] is None or segments[b] is None]
+    fixed = [(a, b) for a, b in analytic if still[a] and still[b]]
+    moving = [(a, b) for a, b in analytic if not (still[a] and still[b])]
     hits = np.zeros((k, len(pairs)), dtype=bool)
-    if analytic:
-        hits[:, : len(analytic)] = _segment_hits(world, segments, analytic)
+    if fixed and k:
+        hits[:, : len(fixed)] = _segment_hits(world[:1], segments, fixed)
+    if moving:
+        hits[:, len(fixed) : len(analytic)] = _segment_hits(world, segments, moving)
     if general:
-        hits[:, len(analytic) :] = _fcl_pair_hits(world, pieces, general, prefilter)
-    for p, (a, b) in enumerate(analytic + general):
+        hits[:, len(analytic) :] = _fcl_pair_hits(world, pieces, general, prefilter, still)
+    for p, (a, b) in enumerate(fixed + moving + general):
         out[:, links[a], links[b]] |= hits[:, p]
         out[:, links[b], links[a]] |= hits[:, p]
     return out
@@ -777,9 +1006,14 @@ def _segment_hits(
 
 
 def _fcl_pair_hits(
-    world: FloatArray, pieces: _Pieces, pairs: list[tuple[int, int]], prefilter: bool
+    world: FloatArray,
+    pieces: _Pieces,
+    pairs: list[tuple[int, int]],
+    prefilter: bool,
+    still: BoolArray,
 ) -> BoolArray:
-    """(k, P) whether the shapes of each pair overlap, by fcl (bounding spheres first)."""
+    """(k, P) whether the shapes of each pair overlap, by fcl (bounding spheres first; a pair
+    of shapes ``still`` (S,) in its first configuration only, the answer copied)."""
     k = world.shape[0]
     hits = np.zeros((k, len(pairs)), dtype=bool)
     centres = np.einsum("ksij,sj->ksi", world[..., :3, :3], pieces.centre) + world[..., :3, 3]
@@ -790,8 +1024,10 @@ def _fcl_pair_hits(
         if prefilter:
             gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=1)
             rows = np.flatnonzero(gap <= pieces.radius[a] + pieces.radius[b])
-        for i in rows:
+        for i in rows[:1] if still[a] and still[b] else rows:
             oa = _placed(objects[a], world[i, a])
             ob = _placed(objects[b], world[i, b])
             hits[i, p] = fcl.collide(oa, ob, request) > 0
+        if still[a] and still[b] and len(rows):
+            hits[rows, p] = hits[rows[0], p]
     return hits

@@ -21,7 +21,7 @@ from planner.errors import InputError
 from planner.geometry.collision import Box, Plane
 from planner.geometry.contacts import SNAP_FRACTION, snap_contacts
 from planner.geometry.mesh import MeshInfo
-from planner.hands.collision import HandCollisionReport, check_hand
+from planner.hands.collision import HandCollisionOptions, HandCollisionReport, check_hand
 from planner.hands.kinematics import forward_kinematics, solve_ik
 from planner.hands.pose import HandPose, link_shapes, skipped_pairs, touching_spheres
 
@@ -73,10 +73,12 @@ def check_pose(
     q: FloatArray,
     touching: Sequence[str],
     obstacles: Sequence[Plane | Box] = (),
+    colliding_clearance: bool = True,
 ) -> HandCollisionReport:
     """The whole hand at the wrist of ``pose`` in each configuration ``q`` (k, dof), the
     fingertips of the ``touching`` fingers allowed at their contacts
-    (:func:`planner.hands.check_hand`, the link pairs of :func:`skipped_pairs` skipped)."""
+    (:func:`planner.hands.check_hand`, the link pairs of :func:`skipped_pairs` skipped;
+    ``colliding_clearance`` as in :class:`planner.hands.HandCollisionOptions`)."""
     hand = pose.hand
     return check_hand(
         link_shapes(hand),
@@ -85,6 +87,7 @@ def check_pose(
         obstacles,
         touching=touching_spheres(hand, touching),
         skip_pairs=skipped_pairs(hand),
+        options=HandCollisionOptions(colliding_clearance=colliding_clearance),
     )
 
 
@@ -103,9 +106,9 @@ class HandReach:
     """The n-th finger over the feasible candidates (f of them): ``reached`` (f,) bool, its
     fingertip put there by inverse kinematics within the joint limits; ``free`` (f,) bool,
     reached with no link in collision; ``clearance`` (f,) metres (the smallest distance of a
-    link that does not touch to the object; ``inf`` where not reached); ``q`` (f, dof) the
-    hand's configuration (the best found where not reached); ``joints`` the n-th finger's
-    joint names."""
+    link that does not touch to the object where free; 0 where reached but colliding, not
+    measured; ``inf`` where not reached); ``q`` (f, dof) the hand's configuration (the best
+    found where not reached); ``joints`` the n-th finger's joint names."""
 
     joints: tuple[str, ...]
     reached: BoolArray
@@ -144,7 +147,8 @@ def hand_reach(
         q, reached = np.array(ik.q), np.array(ik.converged)
     rows = np.flatnonzero(reached)
     if len(rows):
-        report = check_pose(info, pose, q[rows], (*pose.placed(nth), nth), obstacles)
+        # the clearance of a configuration that collides is not kept: not measured
+        report = check_pose(info, pose, q[rows], (*pose.placed(nth), nth), obstacles, False)
         free[rows] = report.free
         clearance[rows] = report.clearance
     if n and not len(rows):
