@@ -3,7 +3,9 @@
 Given n-1 fixed fingertip contacts on an object, decide where the n-th finger can go so that the
 grasp is force closure: the paper's fast sufficient test, an exact complete mode, checkable
 certificates and the Ferrari-Canny quality; and whole n-finger grasps synthesised from nothing
-(:func:`synthesize`). Units are metres in the object frame, normals point outward.
+(:func:`synthesize`); the contact forces that hold a load, the payload and the grip force of a
+grasp (:func:`contact_forces`, :func:`payload`, :func:`grip_force`). Units are metres in the
+object frame, normals point outward.
 
 This module is the public API: everything a caller needs is importable from ``planner``
 itself (and :mod:`planner.limits`, the bounds on every input, for the faces' schemas). The
@@ -26,6 +28,20 @@ from planner.errors import (
     LimitError,
     PlannerError,
     SolverError,
+)
+from planner.forces import (
+    ContactForces,
+    ForceCertificate,
+    ForceCheck,
+    ForceOptions,
+    ForceStatus,
+    GripForce,
+    Load,
+    Payload,
+    contact_forces,
+    grip_force,
+    payload,
+    verify_forces,
 )
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
@@ -89,6 +105,7 @@ __all__ = [
     "Certificate",
     "CertificateCheck",
     "Contact",
+    "ContactForces",
     "ContactModel",
     "CoulombCertificate",
     "CoulombCheck",
@@ -100,8 +117,13 @@ __all__ = [
     "FingerModel",
     "Fingertip",
     "FixedContact",
+    "ForceCertificate",
+    "ForceCheck",
+    "ForceOptions",
+    "ForceStatus",
     "Grasp",
     "GraspEvaluation",
+    "GripForce",
     "Hand",
     "HandCollisionOptions",
     "HandCollisionReport",
@@ -111,8 +133,10 @@ __all__ = [
     "Joint",
     "LimitError",
     "Link",
+    "Load",
     "MeshInfo",
     "NthFingerResult",
+    "Payload",
     "PlanParams",
     "PlanResult",
     "Plane",
@@ -125,17 +149,20 @@ __all__ = [
     "SynthesizedGrasp",
     "Tolerances",
     "check_hand",
+    "contact_forces",
     "demo_hand",
     "evaluate_grasp",
     "export_heatmap",
     "ferrari_canny",
     "fingertip_centres",
     "forward_kinematics",
+    "grip_force",
     "heatmap_document",
     "load_hand",
     "load_mesh",
     "mesh_from_arrays",
     "nth_finger",
+    "payload",
     "plan",
     "run_evaluation",
     "run_plan",
@@ -146,5 +173,6 @@ __all__ = [
     "torus1225",
     "verify_certificate",
     "verify_coulomb_certificate",
+    "verify_forces",
     "warm_up",
 ]

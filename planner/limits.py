@@ -115,3 +115,21 @@ COORDINATE_MAX = 1e6
 TORQUE_SCALE = Bound(1e-9, COORDINATE_MAX)
 #: faces of a mesh (load_mesh / mesh_from_arrays default; GRASP_MAX_MESH_FACES default)
 MAX_FACES = 500_000
+#: contacts of a contact-force problem (planner.contact_forces, payload, grip_force)
+FORCE_CONTACTS = Bound(
+    1, math.inf, http_hi=64, why="each contact adds a cone to the program; a hand has 5 fingers"
+)
+#: the friction coefficient of a contact-force problem: 0 (frictionless fingers) allowed
+FORCE_FRICTION = Bound(0, 100)
+#: a load's mass, kilograms
+MASS_KG = Bound(0, 1e6, lo_open=True)
+#: a finger's largest normal force, newtons
+MAX_FORCE = Bound(0, 1e9, lo_open=True)
+#: gravity directions of a payload or grip-force query
+FORCE_DIRECTIONS = Bound(
+    1, 10_000, http_hi=1000, why="each direction is a block of the program, solved at once"
+)
+#: interior-point iterations of a contact-force program
+FORCE_MAX_ITER = Bound(1, 10_000)
+#: relative tolerance of the numpy re-check of a contact-force answer
+FORCE_TOLERANCE = Bound(0, 1e-2, lo_open=True)

@@ -18,6 +18,7 @@ DOORS = {
     "geometry": ("closure", "hands", "pipeline", "synthesis"),
     "hands": ("closure", "pipeline", "synthesis"),
     "pipeline": ("synthesis",),
+    "forces": ("geometry", "hands", "pipeline", "synthesis"),
 }
 
 
