@@ -17,11 +17,16 @@ def wrench_scale(wrench: FloatArray, torque_scale: float) -> float:
 
 
 def check_answer(
-    contacts: Contacts, wrench: FloatArray, forces: FloatArray, torsion: FloatArray
+    contacts: Contacts,
+    wrench: FloatArray,
+    forces: FloatArray,
+    torsion: FloatArray,
+    floor: float = 0.0,
 ) -> ForceCheck:
     """Forces (n, 3) N and torsions (n,) N m: they balance ``wrench`` (residual over the
-    scale ``max(wrench scale, largest force)`` at most the tolerance), each lies in its cone
-    (margin >= -tol scale), hard fingers have no torsion, normal forces <= ``max_force``."""
+    scale ``max(wrench scale, largest force, floor)`` at most the tolerance), each lies in its
+    cone (margin >= -tol scale), hard fingers have no torsion, normal forces <= ``max_force``.
+    ``floor`` (N): the problem's force unit where the wrench may be ~0 (a payload's max_force)."""
     tol = contacts.options.tolerance
     rho = contacts.torque_scale
     n = len(contacts.points)
@@ -29,7 +34,7 @@ def check_answer(
         return ForceCheck(False, (f"forces must be ({n}, 3) and torsion ({n},)",), np.inf, -np.inf)
     if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
         return ForceCheck(False, ("forces and torsion must be finite",), np.inf, -np.inf)
-    scale = max(wrench_scale(wrench, rho), float(np.abs(forces).max(initial=0.0)), 1e-300)
+    scale = max(wrench_scale(wrench, rho), float(np.abs(forces).max(initial=0.0)), floor, 1e-300)
     total = wrenches(contacts.points, contacts.normals, forces, torsion, contacts.center).sum(0)
     r = total + wrench
     residual = float(np.linalg.norm(np.concatenate([r[:3], r[3:] / rho]))) / scale

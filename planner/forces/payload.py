@@ -96,18 +96,19 @@ def payload(
     u_hat = contacts.max_force / scale
     k = len(dirs)
     status, m_hat, x, message = _payload_program(contacts, cols, dirs, g_hat, u_hat)
-    masses = np.maximum(m_hat, 0.0) * scale / g
+    masses = m_hat * scale / g
     x = x * scale
     forces = np.einsum("kid,idc->kic", x, cols.force)
     torsion = np.einsum("kid,id->ki", x, cols.torsion)
     if status == "optimal":
         for j in range(k):
             w = np.concatenate([masses[j] * g * dirs[j], np.zeros(3)])
-            check = check_answer(contacts, w, forces[j], torsion[j])
+            check = check_answer(contacts, w, forces[j], torsion[j], floor=scale)
             if not check.valid:
                 status = "error"
                 message = f"direction {j} failed the re-check: " + "; ".join(check.reasons)
                 break
+    masses = np.maximum(masses, 0.0)  # (an optimum of 0 comes back as -1e-10 or so)
     worst = int(np.argmin(masses))
     return Payload(
         status=ForceStatus.OPTIMAL if status == "optimal" else ForceStatus.SOLVER_ERROR,
@@ -238,7 +239,7 @@ def _grip_blocks(contacts: Contacts, dirs: FloatArray, wrenches: FloatArray) -> 
     forces = np.einsum("kid,idc->kic", x, cols.force)
     torsion = np.einsum("kid,id->ki", x, cols.torsion)
     for j in range(k):
-        if not check_answer(contacts, wrenches[j], forces[j], torsion[j]).valid:
+        if not check_answer(contacts, wrenches[j], forces[j], torsion[j], floor=scale).valid:
             return None
     needed = (-np.einsum("kic,ic->ki", forces, contacts.normals)).max(axis=1)
     worst = int(np.argmax(needed))

@@ -10,6 +10,7 @@ with every ``W_i^T c + z_i normal_i`` in the dual cone and ``c . (-w) + z . u = 
 from __future__ import annotations
 
 import threading
+import warnings
 from functools import lru_cache
 from typing import Any
 
@@ -21,6 +22,16 @@ from planner.forces.cones import Columns
 from planner.forces.results import Objective
 
 _LOCK = threading.Lock()  # cvxpy's compiled problems are not shared between threads
+
+
+def _solve(prob: cp.Problem, max_iter: int) -> None:
+    """Solve by clarabel; cvxpy's "may be inaccurate" warning is dropped: the status says it,
+    and every answer is re-checked in numpy anyway."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="Solution may be inaccurate", category=UserWarning
+        )
+        prob.solve(solver=cp.CLARABEL, max_iter=max_iter)
 
 
 @lru_cache(maxsize=32)
@@ -75,7 +86,7 @@ def solve(
         p["mu"].value = float(cols.sigma[0])
         p["u"].value = np.zeros(n) if u_hat is None else u_hat
         try:
-            prob.solve(solver=cp.CLARABEL, max_iter=max_iter)
+            _solve(prob, max_iter)
         except cp.error.SolverError as exc:
             return "error", np.zeros((n, d)), None, f"cvxpy: {exc}"
         status = prob.status
@@ -111,7 +122,7 @@ def _alternative(
         cons.append(z == 0)
     prob = cp.Problem(cp.Minimize(cp.norm(c, 2) + cp.sum(z)), cons)
     try:
-        prob.solve(solver=cp.CLARABEL)
+        _solve(prob, 200)
     except cp.error.SolverError:
         return None
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or c.value is None:
@@ -159,7 +170,7 @@ def payload(
         for j in range(k):
             p["a"].value = np.concatenate([directions[j], np.zeros(3)])
             try:
-                prob.solve(solver=cp.CLARABEL, max_iter=max_iter)
+                _solve(prob, max_iter)
             except cp.error.SolverError as exc:
                 return "error", masses, xs, f"cvxpy: {exc}"
             if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
