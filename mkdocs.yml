@@ -70,6 +70,7 @@ nav:
       - How it works: library/how-it-works.md
       - Whole-hand collisions: library/hand-collisions.md
       - Planning with a hand: library/hand-plan.md
+      - Contact forces and payload: library/forces.md
   - Synthesis: synthesis.md
   - Command line: cli.md
   - REST service:
@@ -94,4 +95,5 @@ nav:
       - Synthesis and whole grasps: reference/synthesis.md
       - The engine: reference/engine.md
       - Hands: reference/hands.md
+      - Contact forces: reference/forces.md
       - Errors: reference/errors.md

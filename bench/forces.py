@@ -1,0 +1,127 @@
+"""Contact forces, payload and grip force (issue 24): milliseconds, fast path vs reference.
+
+Protocol: ``--grasps`` seeded random 4-finger grasps on a 5 cm sphere (centre off the
+origin), a 300 g load; every call through the public API (``planner.contact_forces``,
+``planner.payload`` over the 26 default directions, ``planner.grip_force``), each grasp once
+untimed first (warm: the clarabel solver of that shape is built, cvxpy has compiled its DPP
+model), then timed; medians over the grasps. Rows: the fast path (clarabel's API, the
+program built once per shape and updated in place), the same with the solver rebuilt on every
+call (bench-only switch, to show what the update buys), and the cvxpy reference (DPP
+parameters; payload and grip one direction at a time). BLAS on one thread.
+
+Run: ``python bench/forces.py [--grasps 50] [--seed 0] [--json PATH]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("BENCH_BLAS_THREADS", "1")
+
+import numpy as np
+from _targets import print_targets, write_json
+
+import planner.forces.conic as conic
+from planner import ForceOptions, Load, contact_forces, grip_force, payload
+
+LOAD = Load(0.3)
+
+
+def grasps(count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        u = rng.normal(size=(4, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        c = rng.normal(scale=0.01, size=3)
+        out.append((c + 0.05 * u, u, c))
+    return out
+
+
+def median_ms(fn: Callable[[Any], object], items: list[Any], repeat: int = 1) -> float:
+    times = []
+    for item in items:
+        fn(item)  # warm
+        t = time.perf_counter()
+        for _ in range(repeat):
+            fn(item)
+        times.append((time.perf_counter() - t) / repeat * 1e3)
+    return statistics.median(times)
+
+
+def rebuilt(shape: Any, data: Any, reuse: bool = True) -> Any:
+    return _SOLVE(shape, data, reuse=False)
+
+
+_SOLVE = conic.solve
+
+
+def main(argv: list[str]) -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--grasps", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    items = grasps(args.grasps, args.seed)
+    ref = ForceOptions(backend="cvxpy")
+    rows: dict[str, dict[str, float]] = {}
+
+    def table(options: ForceOptions | None) -> dict[str, float]:
+        return {
+            "forces_ms": median_ms(
+                lambda g: contact_forces(g[0], g[1], load=LOAD, center=g[2], options=options),
+                items,
+                repeat=5,
+            ),
+            "forces_soft_ms": median_ms(
+                lambda g: contact_forces(
+                    g[0], g[1], load=LOAD, center=g[2], torsional_friction=0.005, options=options
+                ),
+                items,
+                repeat=5,
+            ),
+            "payload26_ms": median_ms(
+                lambda g: payload(g[0], g[1], max_force=10.0, center=g[2], options=options), items
+            ),
+            "grip26_ms": median_ms(
+                lambda g: grip_force(g[0], g[1], load=LOAD, center=g[2], options=options), items
+            ),
+        }
+
+    rows["clarabel, built once"] = table(None)
+    conic.solve = rebuilt  # type: ignore[assignment]  # the bench-only switch
+    try:
+        rows["clarabel, rebuilt"] = table(None)
+    finally:
+        conic.solve = _SOLVE
+    rows["cvxpy reference"] = table(ref)
+    cols = ["forces_ms", "forces_soft_ms", "payload26_ms", "grip26_ms"]
+    print(f"{args.grasps} random 4-finger grasps, 300 g, Coulomb; median ms per call\n")
+    print(f"{'path':24s}" + "".join(f"{c:>16s}" for c in cols))
+    for name, row in rows.items():
+        print(f"{name:24s}" + "".join(f"{row[c]:16.3f}" for c in cols))
+    fast = rows["clarabel, built once"]
+    print_targets(
+        [
+            (
+                f"4-finger force problem <= 2 ms warm ({fast['forces_ms']:.3f} ms)",
+                fast["forces_ms"] <= 2,
+            ),
+            (
+                f"payload over 26 directions <= 30 ms ({fast['payload26_ms']:.2f} ms)",
+                fast["payload26_ms"] <= 30,
+            ),
+        ]
+    )
+    if args.json:
+        write_json(args.json, "forces.py", argv, {"grasps": args.grasps, "rows": rows})
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
