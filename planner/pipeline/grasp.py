@@ -44,6 +44,7 @@ from planner.closure.quality import (
 from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
+from planner.forces.results import Load
 from planner.geometry.collision import Box, Plane, checked_obstacles
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
@@ -54,6 +55,13 @@ from planner.limits import (
     FRICTION_MODELS,
 )
 from planner.pipeline.hand import fingertip_contacts, hand_clear
+from planner.pipeline.holding import (
+    checked_load_option,
+    checked_max_force_option,
+    holding,
+    holding_doc,
+    holding_of_doc,
+)
 from planner.pipeline.params import EvaluationParams
 from planner.validation import (
     bounded_float,
@@ -99,6 +107,9 @@ class GraspEvaluation:
         or in another link (the touching fingertips at their contacts aside); None without.
     clearance : float or None, metres
         With a hand: the smallest distance from a link that does not touch to the object.
+    grip_force, payload, payload_direction
+        With ``load`` / ``max_force``: as :class:`planner.Grasp`'s, for all the contacts
+        (None when not asked).
     from_json : bool
         True for an evaluation rebuilt by :meth:`from_dict` from its JSON document (what the
         Python client, :mod:`service.client`, returns); the document does not carry the
@@ -119,6 +130,9 @@ class GraspEvaluation:
     from_json: bool = False
     collision_free: bool | None = None
     clearance: float | None = None
+    grip_force: float | None = None
+    payload: float | None = None
+    payload_direction: FloatArray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
@@ -137,13 +151,16 @@ class GraspEvaluation:
             doc["collision_free"] = bool(self.collision_free)
             clear = self.clearance
             doc["clearance"] = None if clear is None or not math.isfinite(clear) else float(clear)
+        holding_doc(doc, self.grip_force, self.payload, self.payload_direction)  # (when asked)
         return doc
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> GraspEvaluation:
         """The evaluation of its :meth:`to_dict` document, whose ``to_dict`` is that document
         again (``from_json`` True: see there). A null ``epsilon`` is ``nan`` (qhull failed), a
-        null ``epsilon_upper`` ``nan`` under Coulomb and None when linearised."""
+        null ``epsilon_upper`` ``nan`` under Coulomb and None when linearised, a null
+        ``grip_force`` ``inf``, a null ``payload`` ``nan``."""
+        held = holding_of_doc(doc)
         model = str(doc["friction_model"])
         coulomb = model == "coulomb"
         fc = bool(doc["force_closure"])
@@ -171,6 +188,9 @@ class GraspEvaluation:
             clearance=None
             if doc.get("collision_free") is None
             else (math.inf if doc.get("clearance") is None else float(doc["clearance"])),
+            grip_force=held.grip_force,
+            payload=held.payload,
+            payload_direction=held.payload_direction,
         )
 
 
@@ -185,6 +205,8 @@ def evaluate_grasp(
     snap_tolerance: float | None = None,
     friction_model: str = "linearized",
     torsional_friction: float = 0.0,
+    load: Load | float | None = None,
+    max_force: float | Sequence[float] | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> GraspEvaluation:
     """Evaluate a grasp of k >= 2 contacts on ``mesh`` (see the module docstring). The keyword
@@ -211,6 +233,12 @@ def evaluate_grasp(
     friction_model : "linearized" or "coulomb"
     torsional_friction : float, metres
         As for :func:`planner.nth_finger` (soft fingers).
+    load : Load or float, optional
+        A load (a number: a mass in kg): the evaluation reports the grasp's ``grip_force``
+        (:func:`planner.grip_force` over the 26 default directions, about the centre of mass).
+    max_force : float or (k,) float, newtons, optional
+        The fingers' largest normal forces: the evaluation reports ``payload`` and
+        ``payload_direction`` (:func:`planner.payload`).
 
     Returns
     -------
@@ -241,6 +269,8 @@ def evaluate_grasp(
         snap_tolerance=snap_tolerance,
         friction_model=friction_model,  # type: ignore[arg-type]
         torsional_friction=torsional_friction,
+        load=load,
+        max_force=cast(Any, max_force),  # checked by the evaluation
     )
     result = run_evaluation(mesh, params, tol=tol)
     if hand is None:
@@ -262,6 +292,27 @@ def run_evaluation(
             "params", f"expected a planner.EvaluationParams; got {type(params).__name__}"
         )
     info = as_mesh_info(mesh)
+    load = checked_load_option(params.load)
+    max_force = checked_max_force_option(params.max_force, len(params.contacts))
+    result = _evaluation(info, params, tol)
+    if load is None and max_force is None:
+        return result
+    pts = np.array([c.position for c in result.contacts])
+    nrm = normalised_rows(np.array([c.normal for c in result.contacts]))
+    contact = ContactModel(
+        params.friction,
+        params.cone_edges,
+        result.friction_model,  # type: ignore[arg-type]
+        result.torsional_friction,
+    )
+    h = holding(pts, nrm, contact, info.center_of_mass, load, max_force)
+    return replace(
+        result, grip_force=h.grip_force, payload=h.payload, payload_direction=h.payload_direction
+    )
+
+
+def _evaluation(info: MeshInfo, params: EvaluationParams, tol: Tolerances) -> GraspEvaluation:
+    """The verdict and the quality (:func:`run_evaluation` without the forces)."""
     model = choice(params.friction_model, "friction_model", FRICTION_MODELS)
     gamma = checked_torsional_friction(params.torsional_friction)
     snapped = snap_contacts(info, params.contacts, tolerance=params.snap_tolerance, min_contacts=2)

@@ -17,7 +17,10 @@ from collections.abc import Callable
 from dataclasses import MISSING, Field, asdict, dataclass, fields
 from typing import Any, Literal
 
+import numpy as np
+
 from planner.closure.contact_model import ContactModel
+from planner.forces.results import Load
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.geometry.contacts import Contact
 
@@ -76,10 +79,12 @@ class PlanParams(RequestParams):
     finger: FingerModel | None = None
     obstacles: tuple[Plane | Box, ...] = ()
     top_k: int = 20
-    rank_by: Literal["epsilon", "margin"] = "epsilon"
+    rank_by: Literal["epsilon", "margin", "payload"] = "epsilon"
     snap_tolerance: float | None = None
     friction_model: Literal["linearized", "coulomb"] = "linearized"
     torsional_friction: float = 0.0
+    load: Load | float | None = None
+    max_force: float | tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,6 +99,8 @@ class EvaluationParams(RequestParams):
     snap_tolerance: float | None = None
     friction_model: Literal["linearized", "coulomb"] = "linearized"
     torsional_friction: float = 0.0
+    load: Load | float | None = None
+    max_force: float | tuple[float, ...] | None = None
 
 
 DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(PlanParams) if f.name != "contacts"}
@@ -136,9 +143,31 @@ def describe_obstacle(o: Plane | Box) -> dict[str, Any]:
     return {"type": "box", "center": o.center.tolist(), "extents": o.extents.tolist()}
 
 
+def describe_load(load: Any) -> dict[str, Any] | None:
+    """A load as a JSON-able dict (kg, m/s^2; a bare mass is ``Load(mass)``); None as None."""
+    if load is None:
+        return None
+    if not isinstance(load, Load):
+        load = Load(load)
+    return {
+        "mass_kg": load.mass_kg,
+        "gravity": list(load.gravity),
+        "acceleration": list(load.acceleration),
+    }
+
+
+def describe_max_force(value: Any) -> Any:
+    """``max_force`` as JSON: None, a number or a list (newtons)."""
+    if value is None or np.ndim(value) == 0:
+        return value if value is None else float(value)
+    return [float(v) for v in value]
+
+
 #: how :meth:`RequestParams.describe` turns the fields that are objects into JSON
 _DESCRIBE: dict[str, Callable[[Any], Any]] = {
     "contacts": lambda contacts: [describe_contact(c) for c in contacts],
     "finger": lambda finger: None if finger is None else describe_finger(finger),
     "obstacles": lambda obstacles: [describe_obstacle(o) for o in obstacles],
+    "load": describe_load,
+    "max_force": describe_max_force,
 }

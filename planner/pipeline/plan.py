@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any, Literal, cast
 
@@ -57,6 +57,7 @@ from planner.closure.prism import prism_min_friction
 from planner.closure.quality import coulomb_wrench_sets, grasp_epsilons
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
+from planner.forces.results import Load
 from planner.geometry.collision import (
     Box,
     FingerModel,
@@ -75,8 +76,19 @@ from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.pose import HandPose
 from planner.limits import SAMPLES, SEED, THREADS, TOP_K
 from planner.pipeline.hand import hand_contacts, hand_reach
+from planner.pipeline.holding import (
+    Holding,
+    checked_load_option,
+    checked_max_force_option,
+    checked_rank_by_payload,
+    holding,
+    holding_doc,
+    holding_of_doc,
+    holding_warnings,
+    payload_pool,
+)
 from planner.pipeline.params import PlanParams
-from planner.pipeline.ranking import epsilon_executor, rank_order, top_by_epsilon
+from planner.pipeline.ranking import epsilon_executor, rank_order, rank_order_by, top_by_epsilon
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.validation import bounded_int, choice, normalised_rows
 
@@ -124,6 +136,19 @@ class Grasp:
     joints : mapping str -> float, or None
         With a hand (``plan(..., hand=...)``): the n-th finger's joint values that reach this
         contact, by joint name (radians, metres for a prismatic joint); None without one.
+    grip_force : float or None, newtons
+        With ``plan(..., load=...)``: the smallest normal-force limit, the same at every
+        finger, that holds the load whichever of the 26 directions gravity points in
+        (:func:`planner.grip_force` on the fixed contacts and this one, about the centre of
+        mass); ``inf`` when no force does, ``nan`` when the program failed (both null in JSON,
+        with a warning); None without a load.
+    payload : float or None, kilograms
+        With ``plan(..., max_force=...)``: the heaviest mass held with every normal force
+        within ``max_force``, gravity in any of the 26 directions (:func:`planner.payload`;
+        0.0 when some direction cannot be held, ``nan`` when the program failed); None
+        without ``max_force``.
+    payload_direction : (3,) float or None
+        The worst gravity direction of ``payload`` (unit).
     """
 
     rank: int
@@ -139,10 +164,13 @@ class Grasp:
     clearance: float | None
     epsilon_upper: float | None = None
     joints: Mapping[str, float] | None = None
+    grip_force: float | None = None
+    payload: float | None = None
+    payload_direction: FloatArray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
-        doc = {
+        doc: dict[str, Any] = {
             "rank": self.rank,
             "candidate": self.candidate,
             "position": self.position.tolist(),
@@ -160,6 +188,7 @@ class Grasp:
         }
         if self.joints is not None:  # (a hand's plan only: other documents stay as they were)
             doc["joints"] = {name: float(v) for name, v in self.joints.items()}
+        holding_doc(doc, self.grip_force, self.payload, self.payload_direction)  # (when asked)
         return doc
 
     @classmethod
@@ -168,8 +197,11 @@ class Grasp:
         JSON has no ``nan`` or ``inf``: a null ``epsilon`` is ``nan`` (qhull failed), a null
         ``robustness`` ``inf``, a null ``clearance`` ``inf`` when checked (``collision_free``
         not null) and None otherwise, a null ``epsilon_upper`` ``nan`` under
-        ``friction_model="coulomb"`` and None otherwise. The certificate's ``candidate`` (an
-        index among the plan's tested candidates) is not in the document: -1."""
+        ``friction_model="coulomb"`` and None otherwise, a null ``grip_force`` ``inf`` and a
+        null ``payload`` ``nan`` (a warning of the plan says which). The certificate's
+        ``candidate`` (an index among the plan's tested candidates) is not in the document:
+        -1."""
+        held = holding_of_doc(doc)
         checked = doc["collision_free"] is not None
         clearance = doc["clearance"]
         upper = doc.get("epsilon_upper")
@@ -191,6 +223,9 @@ class Grasp:
             joints=None
             if doc.get("joints") is None
             else MappingProxyType({str(k): float(v) for k, v in doc["joints"].items()}),
+            grip_force=held.grip_force,
+            payload=held.payload,
+            payload_direction=held.payload_direction,
         )
 
 
@@ -372,10 +407,12 @@ def plan(
     obstacles: Sequence[Plane | Box] = (),
     hand: HandPose | None = None,
     top_k: int = 20,
-    rank_by: Literal["epsilon", "margin"] = "epsilon",
+    rank_by: Literal["epsilon", "margin", "payload"] = "epsilon",
     snap_tolerance: float | None = None,
     friction_model: Literal["linearized", "coulomb"] = "linearized",
     torsional_friction: float = 0.0,
+    load: Load | float | None = None,
+    max_force: float | Sequence[float] | None = None,
     threads: int | None = None,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
@@ -419,7 +456,10 @@ def plan(
         the object, an obstacle or another link; each grasp then carries ``joints``.
     top_k : int
         Number of grasps returned, 1..10,000.
-    rank_by : "epsilon" or "margin"
+    rank_by : "epsilon", "margin" or "payload"
+        ``"payload"`` (needs ``max_force``): the best ``max(4 top_k, 20)`` collision-free
+        force-closure candidates by epsilon, ranked by their payload (ties by epsilon, then
+        candidate index).
     snap_tolerance : float, metres, optional
         Default 1% of the bounding-box diagonal.
     friction_model : "linearized" or "coulomb"
@@ -428,6 +468,12 @@ def plan(
         ``min_friction`` is exact.
     torsional_friction : float, metres
         gamma >= 0, soft fingers (:func:`planner.nth_finger`).
+    load : Load or float, optional
+        A load (a bare number is a mass in kg, ``Load(mass)``): each grasp reports its
+        ``grip_force`` (docs/library/forces.md, "In a plan").
+    max_force : float or (n,) float, newtons, optional
+        Each finger's largest normal force (one number, or one per contact: the fixed ones,
+        then the n-th): each grasp reports its ``payload`` and ``payload_direction``.
     threads : int, optional
         Threads for the epsilon hulls; default ``min(4, os.cpu_count())``.
     progress : callable (stage: str, elapsed_ms: float) -> None, optional
@@ -459,6 +505,8 @@ def plan(
         snap_tolerance=snap_tolerance,
         friction_model=friction_model,
         torsional_friction=torsional_friction,
+        load=load,
+        max_force=cast(Any, max_force),  # checked by the plan
     )
     if hand is not None:
         return _hand_plan(mesh, contacts, hand, finger, options, (threads, progress, tol))
@@ -527,7 +575,7 @@ def _checked_options(
     source = choice(candidates, "candidates", ("vertices", "surface"))
     n_samples = bounded_int(samples, "samples", SAMPLES)
     k = bounded_int(top_k, "top_k", TOP_K)
-    rank_by = choice(rank_by, "rank_by", ("epsilon", "margin"))
+    rank_by = choice(rank_by, "rank_by", ("epsilon", "margin", "payload"))
     seed = bounded_int(seed, "seed", SEED)
     n_threads = (
         min(4, os.cpu_count() or 1) if threads is None else bounded_int(threads, "threads", THREADS)
@@ -742,6 +790,40 @@ def _hand_stage(
     return _Collisions(feas, pool, collision_free, clearance, True, reached), joints
 
 
+@dataclass(frozen=True)
+class _Hold:
+    """What the grasps must report they hold: the checked ``load`` and ``max_force`` (n,) N,
+    the load acting at ``center`` (the mesh's centre of mass)."""
+
+    load: Load | None
+    max_force: FloatArray | None
+    center: FloatArray
+
+    @property
+    def asked(self) -> bool:
+        return self.load is not None or self.max_force is not None
+
+    def of(
+        self, fc: NthFingerResult, pts: FloatArray, nrm: FloatArray, load: bool, payload: bool
+    ) -> Holding:
+        """The grip force (``load``) and payload (``payload``) of the grasp of contacts
+        ``pts`` (n, 3) with normals ``nrm``, under the plan's contact model."""
+        contact = ContactModel(
+            fc.friction,
+            fc.cone_edges,
+            fc.friction_model,  # type: ignore[arg-type]
+            fc.torsional_friction,
+        )
+        return holding(
+            pts,
+            normalised_rows(nrm),
+            contact,
+            self.center,
+            self.load if load else None,
+            self.max_force if payload else None,
+        )
+
+
 def _ranking_stage(
     fp: FloatArray,
     fn: FloatArray,
@@ -752,10 +834,12 @@ def _ranking_stage(
     req: _Options,
     warnings: list[str],
     tol: Tolerances,
-) -> tuple[IntArray, FloatArray, FloatArray | None, int]:
-    """The top ``k`` of the collision-free feasible candidates by epsilon (branch-and-bound)
-    or by margin: their candidate positions, epsilons (Coulomb: the lower bounds, and the upper
-    bounds; None when linearised) and the number of hulls computed."""
+    hold: _Hold,
+) -> tuple[IntArray, FloatArray, FloatArray | None, int, list[Holding] | None]:
+    """The top ``k`` of the collision-free feasible candidates by epsilon (branch-and-bound),
+    by margin, or by payload (of the best :func:`payload_pool` by epsilon): their candidate
+    positions, epsilons (Coulomb: the lower bounds, and the upper bounds; None when
+    linearised), the number of hulls computed and, by payload, each one's payload."""
     pool, ids, k, n_threads = col.pool, cand.ids, req.k, req.n_threads
     if len(col.feas) == 0:
         warnings.append("no candidate completes force closure with the fixed contacts")
@@ -775,7 +859,7 @@ def _ranking_stage(
     else:
         fixed_w = fc.contact.wrenches(fp, fn).reshape(-1, 6)
     if not len(pool):
-        return np.zeros(0, dtype=np.intp), np.zeros(0), None, 0
+        return np.zeros(0, dtype=np.intp), np.zeros(0), None, 0, None
     if coulomb:
         cand_w, outer_cand = coulomb_wrench_sets(
             cand.pts[pool],
@@ -793,11 +877,24 @@ def _ranking_stage(
     )
     # OpenBLAS worker threads spin for a while after each product and would compete with
     # the qhull threads for the cores: keep BLAS single-threaded while ranking.
+    held: list[Holding] | None = None
     with single_threaded_blas():
-        if req.rank_by == "epsilon":
+        if req.rank_by in ("epsilon", "payload"):
+            depth = k if req.rank_by == "epsilon" else payload_pool(k)
             chosen, eps, n_hulls = top_by_epsilon(
-                fixed_w, cone_facets, cand_w, ids[pool], k, rng, n_threads, tol
+                fixed_w, cone_facets, cand_w, ids[pool], depth, rng, n_threads, tol
             )
+            if req.rank_by == "payload":
+                at = pool[chosen]
+                held = [
+                    hold.of(
+                        fc, np.vstack([fp, cand.pts[i]]), np.vstack([fn, cand.nrm[i]]), False, True
+                    )
+                    for i in at
+                ]
+                mass = np.array([h.payload for h in held], dtype=np.float64)
+                order = rank_order_by(mass, eps, ids[at])[:k]
+                chosen, eps, held = chosen[order], eps[order], [held[i] for i in order]
         else:
             chosen = rank_order(margin[pool], ids[pool])[:k]
             eps, _, _ = grasp_epsilons(
@@ -810,7 +907,33 @@ def _ranking_stage(
                 outer_fixed, outer_cand[chosen], n_threads, executor=epsilon_executor(n_threads)
             )
             n_hulls += len(chosen)
-    return pool[chosen], eps, eps_up, n_hulls
+    return pool[chosen], eps, eps_up, n_hulls, held
+
+
+def _forces_stage(
+    fp: FloatArray,
+    fn: FloatArray,
+    fc: NthFingerResult,
+    grasps: list[Grasp],
+    hold: _Hold,
+    held: list[Holding] | None,
+    warnings: list[str],
+) -> list[Grasp]:
+    """Each ranked grasp with its grip force (with a load) and payload (with ``max_force``;
+    already computed when ranked by it), the fixed contacts and the grasp's own together."""
+    out: list[Grasp] = []
+    for r, g in enumerate(grasps):
+        pts, nrm = np.vstack([fp, g.position]), np.vstack([fn, g.normal])
+        h = hold.of(fc, pts, nrm, True, held is None)
+        if held is not None:
+            h = replace(h, payload=held[r].payload, payload_direction=held[r].payload_direction)
+        out.append(
+            replace(
+                g, grip_force=h.grip_force, payload=h.payload, payload_direction=h.payload_direction
+            )
+        )
+    warnings += holding_warnings("the grasps of", [g.rank for g in out], out)
+    return out
 
 
 def _min_frictions(
@@ -932,12 +1055,15 @@ def run_plan(
     req = _checked_options(
         p.candidates, p.samples, p.top_k, p.rank_by, p.seed, threads, p.finger, p.obstacles
     )
+    load = checked_load_option(p.load)
+    checked_rank_by_payload(req.rank_by, p.max_force)
     warnings = list(info.warnings)
     nth = str(hand_finger)
     given = p.contacts if hand is None else hand_contacts(info, hand, nth, p.snap_tolerance)
     fixed = _snap_stage(info, given, p.snap_tolerance, warnings)
     fp = np.array([c.position for c in fixed])
     fn = np.array([c.normal for c in fixed])
+    hold = _Hold(load, checked_max_force_option(p.max_force, len(fixed) + 1), info.center_of_mass)
     clock.stage("snap")
     cand = _candidate_stage(info, fp, req, warnings)
     clock.stage("candidates")
@@ -951,14 +1077,17 @@ def run_plan(
     else:
         col, joints = _hand_stage(info, cand, feasible, hand, nth, req, warnings)
     clock.stage("collisions")
-    top, eps, eps_up, n_hulls = _ranking_stage(
-        fp, fn, fc, cand, col, closure.margin, req, warnings, tol
+    top, eps, eps_up, n_hulls, held = _ranking_stage(
+        fp, fn, fc, cand, col, closure.margin, req, warnings, tol, hold
     )
     clock.stage("ranking")
     grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol, joints)
     if any(not math.isfinite(g.epsilon) for g in grasps):
         warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
     clock.stage("details")
+    if hold.asked:
+        grasps = _forces_stage(fp, fn, fc, grasps, hold, held, warnings)
+        clock.stage("forces")
     clock.finish()
     return PlanResult(
         fixed_contacts=fixed,

@@ -17,7 +17,7 @@ from planner.closure.hull import JOGGLE_FIRST, convex_hull
 from planner.closure.quality import epsilon_fixed_hull, grasp_epsilons
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 
-__all__ = ["epsilon_executor", "rank_order", "top_by_epsilon"]
+__all__ = ["epsilon_executor", "rank_order", "rank_order_by", "top_by_epsilon"]
 
 #: random unit directions seeding the epsilon upper bounds
 _BOUND_DIRECTIONS = 256
@@ -45,6 +45,12 @@ def _rank_key(values: FloatArray) -> FloatArray:
 def rank_order(values: FloatArray, ids: IntArray) -> IntArray:
     """Positions sorted by value descending, ties by id ascending."""
     return np.lexsort((ids, -_rank_key(values)))
+
+
+def rank_order_by(primary: FloatArray, secondary: FloatArray, ids: IntArray) -> IntArray:
+    """Positions sorted by ``primary`` descending, ties by ``secondary`` descending, then by id
+    ascending (nan ranks last in both)."""
+    return np.lexsort((ids, -_rank_key(secondary), -_rank_key(primary)))
 
 
 def _hull_normals(points: FloatArray) -> FloatArray:
