@@ -9,8 +9,10 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
+from planner._types import FloatArray
 from planner.closure.contact_model import ContactModel
 from planner.errors import InputError
+from planner.forces.results import Load
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.limits import (
     SAMPLES,
@@ -19,6 +21,11 @@ from planner.limits import (
     SYNTH_FINGERS,
     SYNTH_TIME_BUDGET_S,
     THREADS,
+)
+from planner.pipeline.holding import (
+    checked_load_option,
+    checked_max_force_option,
+    checked_rank_by_payload,
 )
 from planner.synthesis.params import SynthesisParams
 from planner.validation import (
@@ -71,6 +78,9 @@ class Args:
     finger: FingerModel | None
     obstacles: tuple[Plane | Box, ...]
     clock: Callable[[], float]
+    rank_by: str = "epsilon"
+    load: Load | None = None
+    max_force: FloatArray | None = None  # (fingers,) newtons
 
 
 def checked_args(params: SynthesisParams, *, threads: Any, clock: Any) -> Args:
@@ -113,9 +123,13 @@ def checked_args(params: SynthesisParams, *, threads: Any, clock: Any) -> Args:
             )
     if not callable(clock):
         raise InputError("clock", f"expected a callable returning seconds; got {clock!r}")
+    rank_by = choice(p.rank_by, "rank_by", ("epsilon", "payload"))
+    checked_rank_by_payload(rank_by, p.max_force)
+    load = checked_load_option(p.load)
+    max_force = checked_max_force_option(p.max_force, n)
     return Args(
         n, k, model, source, n_samples, strategy, n_attempts, attempts is None, seed,
-        budget, n_threads, finger, obs, clock,
+        budget, n_threads, finger, obs, clock, rank_by, load, max_force,
     )  # fmt: skip
 
 

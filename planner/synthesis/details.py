@@ -16,16 +16,31 @@ from planner.closure.quality import grasp_epsilons
 from planner.config import Tolerances
 from planner.errors import DegenerateContactsError
 from planner.geometry.collision import Box, Plane, finger_distances, obstacle_distances
+from planner.pipeline.holding import Holding, holding, holding_warnings, payload_pool
+from planner.pipeline.ranking import rank_order_by
 from planner.synthesis.arguments import Args
 from planner.synthesis.results import GraspContact, SynthesizedGrasp
 from planner.synthesis.search import Search
 
 
 def details(s: Search, a: Args, warnings: list[str]) -> list[SynthesizedGrasp]:
-    """The best ``a.count`` held grasps, ranked, each with its certificate, margin, min
-    friction and clearance; one held without a certificate is left out (a warning)."""
+    """The best ``a.count`` held grasps, ranked (by epsilon, or by the payload of the best
+    :func:`planner.pipeline.holding.payload_pool` by epsilon), each with its certificate,
+    margin, min friction and clearance, and its grip force and payload when asked; one held
+    without a certificate is left out (a warning)."""
     n, ids, pts, nrm = a.fingers, s.ids, s.pts, s.nrm
     chosen = sorted(s.held, key=lambda g: (-s.rank_key(g.eps), sorted(ids[g.idx])))
+    center = np.asarray(s.contact.frame[0], dtype=np.float64)
+    held: dict[int, Holding] = {}
+    if a.rank_by == "payload":
+        chosen = chosen[: payload_pool(a.count)]
+        for g in chosen:
+            held[id(g)] = holding(pts[g.idx], nrm[g.idx], s.contact, center, None, a.max_force)
+        mass = np.array([held[id(g)].payload for g in chosen], dtype=np.float64)
+        order = rank_order_by(
+            mass, np.array([g.eps for g in chosen]), np.arange(len(chosen), dtype=np.intp)
+        )
+        chosen = [chosen[i] for i in order]
     grasps: list[SynthesizedGrasp] = []
     checked = a.finger is not None or bool(a.obstacles)
     for g in chosen:
@@ -42,6 +57,12 @@ def details(s: Search, a: Args, warnings: list[str]) -> list[SynthesizedGrasp]:
         p, q = pts[g.idx], nrm[g.idx]
         mf = min_friction(p, q, s.contact, s.tol, s.tuning.friction_steps)
         clear = clearance(s, g.idx, a.obstacles) if checked else None
+        h = Holding()
+        if a.load is not None or a.max_force is not None:
+            before = held.get(id(g))
+            h = holding(p, q, s.contact, center, a.load, None if before else a.max_force)
+            if before is not None:
+                h = replace(h, payload=before.payload, payload_direction=before.payload_direction)
         grasps.append(
             SynthesizedGrasp(
                 rank=len(grasps) + 1,
@@ -56,8 +77,12 @@ def details(s: Search, a: Args, warnings: list[str]) -> list[SynthesizedGrasp]:
                 collision_free=True if checked else None,
                 certificate=certificate,
                 certificate_finger=j,
+                grip_force=h.grip_force,
+                payload=h.payload,
+                payload_direction=h.payload_direction,
             )
         )
+    warnings += holding_warnings("the grasps of", [g.rank for g in grasps], grasps)
     return grasps
 
 

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from types import MappingProxyType
-from typing import Literal, cast
+from typing import Any, Literal, cast
 
 import numpy as np
 import trimesh
@@ -15,6 +15,7 @@ from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.forces.results import Load
 from planner.geometry.collision import Box, FingerModel, Plane, obstacle_distances
 from planner.geometry.contacts import DUPLICATE_FRACTION
 from planner.geometry.mesh import MeshInfo, as_mesh_info
@@ -58,6 +59,9 @@ def synthesize(
     attempts: int | None = None,
     seed: int = 0,
     time_budget_s: float = 10.0,
+    rank_by: Literal["epsilon", "payload"] = "epsilon",
+    load: Load | float | None = None,
+    max_force: float | Sequence[float] | None = None,
     threads: int = 1,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
@@ -116,6 +120,16 @@ def synthesize(
     time_budget_s : float
         Seconds for the whole call, > 0, read from ``clock``. When it runs out the search
         stops, what was found is returned, and a warning says so.
+    rank_by : "epsilon" or "payload"
+        ``"payload"`` (needs ``max_force``): the best ``max(4 count, 20)`` held grasps by
+        epsilon are ranked by their payload (ties by epsilon); the search itself still climbs
+        by epsilon.
+    load : Load or float, optional
+        A load (a number: a mass in kg): each grasp reports its ``grip_force``
+        (docs/library/forces.md, "In a plan").
+    max_force : float or (fingers,) float, newtons, optional
+        The fingers' largest normal forces: each grasp reports ``payload`` and
+        ``payload_direction``.
     threads : int
         Threads for the epsilon hulls, 1..64 (the branch-and-bound of a move rarely needs more
         than two hulls, so more threads mostly compute hulls it would have pruned).
@@ -155,6 +169,9 @@ def synthesize(
         attempts=attempts,
         seed=seed,
         time_budget_s=time_budget_s,
+        rank_by=rank_by,
+        load=load,
+        max_force=cast(Any, max_force),  # checked by the synthesis
     )
     return run_synthesis(
         mesh, params, threads=threads, progress=progress, tol=tol, clock=clock, tuning=tuning

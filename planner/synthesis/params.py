@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any, Literal
 
+from planner.forces.results import Load
 from planner.geometry.collision import Box, FingerModel, Plane
 from planner.pipeline.params import RequestParams
 
@@ -39,6 +40,9 @@ class SynthesisParams(RequestParams):
     attempts: int | None = None
     seed: int = 0
     time_budget_s: float = 10.0
+    rank_by: Literal["epsilon", "payload"] = "epsilon"
+    load: Load | float | None = None
+    max_force: float | tuple[float, ...] | None = None
 
 
 SYNTHESIS_DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(SynthesisParams)}

@@ -11,6 +11,7 @@ import numpy as np
 
 from planner._types import FloatArray, IntArray, readonly
 from planner.closure.certificates import Certificate
+from planner.pipeline.holding import holding_doc, holding_of_doc
 
 #: how a search ended (:attr:`SynthesisResult.ended_by`)
 ENDINGS = ("attempts", "count", "budget", "exhausted", "crowded", "no_candidates")
@@ -85,6 +86,9 @@ class SynthesizedGrasp:
         makes a torque about the line through them), so the basis comes from all three.
     certificate_finger : int
         Which contact the certificate treats as the n-th finger.
+    grip_force, payload, payload_direction
+        With ``load`` / ``max_force``: as :class:`planner.Grasp`'s, for the n contacts (None
+        when not asked).
     """
 
     rank: int
@@ -96,6 +100,9 @@ class SynthesizedGrasp:
     collision_free: bool | None
     certificate: Certificate
     certificate_finger: int
+    grip_force: float | None = None
+    payload: float | None = None
+    payload_direction: FloatArray | None = None
 
     @property
     def points(self) -> FloatArray:
@@ -113,7 +120,7 @@ class SynthesizedGrasp:
         return np.array([c.candidate for c in self.contacts], dtype=np.intp)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        doc: dict[str, Any] = {
             "rank": self.rank,
             "contacts": [c.to_dict() for c in self.contacts],
             "epsilon": float(self.epsilon),
@@ -123,12 +130,16 @@ class SynthesizedGrasp:
             "collision_free": self.collision_free,
             "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
         }
+        holding_doc(doc, self.grip_force, self.payload, self.payload_direction)  # (when asked)
+        return doc
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any]) -> SynthesizedGrasp:
         """The grasp of its :meth:`to_dict` document, whose ``to_dict`` is that document again
         (a null ``clearance`` is ``inf`` when checked, ``collision_free`` not null, and None
-        otherwise; the certificate's ``candidate`` is its finger's candidate)."""
+        otherwise; the certificate's ``candidate`` is its finger's candidate; a null
+        ``grip_force`` is ``inf``, a null ``payload`` ``nan``)."""
+        held = holding_of_doc(doc)
         contacts = tuple(GraspContact.from_dict(c) for c in doc["contacts"])
         cert = dict(doc["certificate"])
         finger = int(cert.pop("finger"))
@@ -144,6 +155,9 @@ class SynthesizedGrasp:
             collision_free=bool(doc["collision_free"]) if checked else None,
             certificate=Certificate.from_dict(cert, contacts[finger].candidate),
             certificate_finger=finger,
+            grip_force=held.grip_force,
+            payload=held.payload,
+            payload_direction=held.payload_direction,
         )
 
 
