@@ -34,6 +34,7 @@ from planner import (
     Hand,
     HandPose,
     InputError,
+    Load,
     MeshInfo,
     Plane,
     PlannerError,
@@ -103,6 +104,43 @@ def _wrist(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
             f"expected X,Y,Z,QW,QX,QY,QZ (metres; a quaternion w x y z); got {text!r}"
         )
     return tuple(values[:3]), tuple(values[3:])
+
+
+def _max_force(text: str) -> float | tuple[float, ...]:
+    """``--max-force N`` or ``N1,N2,...`` (newtons, one per contact)."""
+    try:
+        values = [float(p) for p in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(
+            f"expected N or N1,N2,... (newtons, one per contact); got {text!r}"
+        )
+    return values[0] if len(values) == 1 else tuple(values)
+
+
+def _load(mass: float | None) -> Load | None:
+    """``--mass KG``: a load under the default gravity (-z), at the centre of mass."""
+    return None if mass is None else Load(mass)
+
+
+def _force_options(p: argparse.ArgumentParser, ranked: str) -> None:
+    """``--mass`` and ``--max-force`` (grip force and payload per grasp)."""
+    p.add_argument(
+        "--mass",
+        type=float,
+        default=None,
+        metavar="KG",
+        help="a load under gravity -z: each grasp reports its grip force (N)",
+    )
+    p.add_argument(
+        "--max-force",
+        type=_max_force,
+        default=None,
+        metavar="N[,N...]",
+        help="each finger's largest normal force (newtons; one, or one per contact): each "
+        f"grasp reports its payload (kg); needed by --rank-by payload ({ranked})",
+    )
 
 
 def _joint_values(text: str) -> dict[str, float]:
@@ -178,6 +216,21 @@ def _print_table(result: PlanResult, name: str) -> None:
         )
         if g.joints is not None:
             print("     joints " + ", ".join(f"{k}={v:.4f}" for k, v in g.joints.items()))
+        _print_holding(g)
+
+
+def _print_holding(g: Any) -> None:
+    """A grasp's grip force and payload, when asked (``--mass``, ``--max-force``)."""
+    parts = []
+    if g.grip_force is not None:
+        grip = g.grip_force
+        parts.append(f"grip force {grip:.3f} N" if np.isfinite(grip) else "grip force -")
+    if g.payload is not None:
+        mass, d = g.payload, g.payload_direction
+        worst = "" if d is None else f" (worst gravity {d[0]:.3f},{d[1]:.3f},{d[2]:.3f})"
+        parts.append(f"payload {mass:.4f} kg{worst}" if np.isfinite(mass) else "payload -")
+    if parts:
+        print("     " + ", ".join(parts))
 
 
 #: where ``--viewer`` and ``--open`` look without a URL (``make run``'s address)
@@ -332,6 +385,8 @@ def params_from_args(args: argparse.Namespace, contacts: list[Contact]) -> PlanP
         snap_tolerance=args.snap_tolerance,
         friction_model=args.friction_model,
         torsional_friction=args.torsional_friction,
+        load=_load(args.mass),
+        max_force=args.max_force,
     )
 
 
@@ -353,6 +408,8 @@ CLI_FIELDS: dict[str, tuple[str, ...]] = {
     "snap_tolerance": ("snap_tolerance",),
     "friction_model": ("friction_model",),
     "torsional_friction": ("torsional_friction",),
+    "load": ("mass",),
+    "max_force": ("max_force",),
 }
 
 
@@ -464,6 +521,9 @@ def synthesis_params_from_args(args: argparse.Namespace) -> SynthesisParams:
         attempts=args.attempts,
         seed=args.seed,
         time_budget_s=args.time_budget,
+        rank_by=args.rank_by,
+        load=_load(args.mass),
+        max_force=args.max_force,
     )
 
 
@@ -484,6 +544,9 @@ SYNTHESIS_CLI_FIELDS: dict[str, tuple[str, ...]] = {
     "attempts": ("attempts",),
     "seed": ("seed",),
     "time_budget_s": ("time_budget",),
+    "rank_by": ("rank_by",),
+    "load": ("mass",),
+    "max_force": ("max_force",),
 }
 
 
@@ -527,6 +590,7 @@ def _print_grasps(result: SynthesisResult, name: str) -> None:
             f"{g.rank:>4} {g.epsilon:8.5f} {g.margin:8.5f} {g.min_friction:7.4f} {clear:>8}  "
             + " ".join(str(c) for c in g.candidates)
         )
+        _print_holding(g)
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -581,7 +645,13 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="metres a contact may move onto the surface (default 1%% of the diagonal)",
     )
     p.add_argument("--top", type=int, default=d["top_k"], help="grasps to list")
-    p.add_argument("--rank-by", choices=["epsilon", "margin"], default=d["rank_by"])
+    p.add_argument(
+        "--rank-by",
+        choices=["epsilon", "margin", "payload"],
+        default=d["rank_by"],
+        help="payload: the best max(4 top, 20) by epsilon, ranked by payload",
+    )
+    _force_options(p, "the best max(4 top, 20) by epsilon")
     p.add_argument("--json", action="store_true", help="print the REST API's JSON document")
     p.add_argument("--feasible", action="store_true", help="include feasible indices in --json")
     p.add_argument(
@@ -651,6 +721,13 @@ def _synthesize_parser(sub: Any) -> None:
     g.add_argument("--samples", type=int, default=SD["samples"], help="surface samples (2000)")
     g.add_argument("--seed", type=int, default=SD["seed"])
     g.add_argument("--time-budget", type=float, default=SD["time_budget_s"], help="seconds (10)")
+    g.add_argument(
+        "--rank-by",
+        choices=["epsilon", "payload"],
+        default=SD["rank_by"],
+        help="payload: the best max(4 count, 20) held grasps by epsilon, ranked by payload",
+    )
+    _force_options(g, "the best max(4 count, 20) by epsilon")
     g.add_argument("--json", action="store_true", help="print the REST API's JSON document")
     g.add_argument("--quiet", action="store_true", help="no progress on stderr")
     g.set_defaults(func=_synthesize)

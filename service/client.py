@@ -61,6 +61,7 @@ from planner import (
     FingerModel,
     GraspEvaluation,
     InputError,
+    Load,
     MeshInfo,
     Plane,
     PlanParams,
@@ -527,9 +528,11 @@ class PlanOptions(TypedDict, total=False):
     finger: FingerModel | None
     obstacles: Sequence[Plane | Box]
     top_k: int
-    rank_by: Literal["epsilon", "margin"]
+    rank_by: Literal["epsilon", "margin", "payload"]
     friction_model: Literal["linearized", "coulomb"]
     torsional_friction: float
+    load: Load | float | None
+    max_force: float | Sequence[float] | None
 
 
 class EvaluateOptions(TypedDict, total=False):
@@ -540,6 +543,8 @@ class EvaluateOptions(TypedDict, total=False):
     cone_edges: int
     friction_model: Literal["linearized", "coulomb"]
     torsional_friction: float
+    load: Load | float | None
+    max_force: float | Sequence[float] | None
 
 
 class SynthesisOptions(TypedDict, total=False):
@@ -561,6 +566,9 @@ class SynthesisOptions(TypedDict, total=False):
     attempts: int | None
     seed: int
     time_budget_s: float
+    rank_by: Literal["epsilon", "payload"]
+    load: Load | float | None
+    max_force: float | Sequence[float] | None
 
 
 def _defaults(function: Callable[..., Any], names: Any) -> dict[str, Any]:
@@ -708,6 +716,38 @@ def _number(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
+def _load_doc(load: Any) -> dict[str, Any] | None:
+    """The REST ``load`` of a :class:`planner.Load` or a mass in kg (None: none)."""
+    if load is None:
+        return None
+    if not isinstance(load, Load):
+        if isinstance(load, bool) or not isinstance(load, (int, float, np.integer, np.floating)):
+            raise InputError(
+                "load", f"expected a planner.Load or a mass in kg; got {type(load).__name__}"
+            )
+        load = Load(float(load))
+    return {
+        "mass_kg": _number(load.mass_kg),
+        "gravity": [_number(x) for x in load.gravity],
+        "acceleration": [_number(x) for x in load.acceleration],
+    }
+
+
+def _max_force_doc(value: Any) -> Any:
+    """The REST ``max_force``: None, a number or a list (newtons; the service checks them)."""
+    if value is None or np.ndim(value) == 0:
+        return _number(value)
+    return [_number(v) for v in np.asarray(value).ravel()]
+
+
+def _forces_docs(opts: dict[str, Any]) -> dict[str, Any]:
+    """``load`` and ``max_force`` of ``opts`` as the REST request holds them."""
+    return {
+        "load": _load_doc(opts.get("load")),
+        "max_force": _max_force_doc(opts.get("max_force")),
+    }
+
+
 def plan_document(mesh: Any, params: PlanParams, include_feasible: bool = False) -> dict[str, Any]:
     """The ``POST /v1/plan`` body of ``params`` on ``mesh`` (see :func:`_mesh_ref`)."""
     if params.snap_tolerance is not None:
@@ -730,6 +770,7 @@ def plan_document(mesh: Any, params: PlanParams, include_feasible: bool = False)
         "rank_by": params.rank_by,
         "friction_model": params.friction_model,
         "torsional_friction": _number(params.torsional_friction),
+        **_forces_docs({"load": params.load, "max_force": params.max_force}),
         "return_feasible": bool(include_feasible),
     }
 
@@ -788,6 +829,7 @@ def force_closure_call(
     else:
         body["hand"] = _checked_hand(hand, contacts).document()
     body.update({name: _number(value) for name, value in opts.items()})
+    body.update(_forces_docs(dict(opts)))
     return Call("POST", "/v1/force-closure", GraspEvaluation.from_dict, json=body)
 
 
@@ -833,8 +875,9 @@ def grasps_call(mesh: Any, options: SynthesisOptions) -> Call[SynthesisResult]:
         **{
             name: _number(value)
             for name, value in opts.items()
-            if name not in ("finger", "obstacles", "candidates", "samples")
+            if name not in ("finger", "obstacles", "candidates", "samples", "load", "max_force")
         },
+        **_forces_docs(opts),
         "finger": _finger_doc(opts["finger"]),
         "obstacles": _obstacle_docs(opts["obstacles"]),
         "candidates": {"source": opts["candidates"], "count": _number(opts["samples"])},

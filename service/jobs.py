@@ -319,6 +319,8 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
         snap_tolerance=p.snap_tolerance,
         friction_model=p.friction_model,
         torsional_friction=p.torsional_friction,
+        load=p.load,
+        max_force=p.max_force,
     )
     return evaluation.to_dict()
 

@@ -12,7 +12,15 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    field_validator,
+    model_serializer,
+)
 
 from planner import (
     DEMO_CONTACT_VERTICES,
@@ -29,6 +37,7 @@ from planner import (
     EvaluationParams,
     FingerModel,
     InputError,
+    Load,
     Plane,
     PlanParams,
     SynthesisParams,
@@ -431,6 +440,68 @@ TorsionalFrictionField = Annotated[
 ]
 
 
+class LoadIn(Strict):
+    """A rigid load at the mesh's centre of mass: its mass, gravity and acceleration (the
+    object frame)."""
+
+    mass_kg: Annotated[float, Field(**_within(limits.MASS_KG), allow_inf_nan=False)]
+    gravity: Vec3 = Field(default=[0.0, 0.0, -9.81], description="m/s^2, object frame")
+    acceleration: Vec3 = Field(
+        default=[0.0, 0.0, 0.0], description="m/s^2: the object's own (a hand lifting it)"
+    )
+
+    def to_load(self) -> Load:
+        g, a = self.gravity, self.acceleration
+        return Load(self.mass_kg, (g[0], g[1], g[2]), (a[0], a[1], a[2]))
+
+
+PositiveForce = Annotated[float, Field(**_within(limits.MAX_FORCE), allow_inf_nan=False)]
+LoadField = Annotated[
+    LoadIn | None,
+    Field(
+        description="a load: each grasp reports `grip_force`, the smallest normal-force limit "
+        "(N, the same at every finger) that holds it whichever of 26 directions gravity points "
+        "in (null when none does, with a warning)"
+    ),
+]
+MaxForceField = Annotated[
+    PositiveForce | Annotated[list[PositiveForce], Field(min_length=1)] | None,
+    Field(
+        description="newtons: each finger's largest normal force (one number, or one per "
+        "contact, the n-th last): each grasp reports `payload` (kg, the heaviest mass held "
+        "whichever of 26 directions gravity points in) and `payload_direction` (the worst)"
+    ),
+]
+
+
+def _load_of(load: LoadIn | None) -> Load | None:
+    return None if load is None else load.to_load()
+
+
+def _max_force_of(value: float | list[float] | None) -> float | tuple[float, ...] | None:
+    return tuple(value) if isinstance(value, list) else value
+
+
+def load_doc(load: Any) -> dict[str, Any] | None:
+    """The REST ``load`` of a :class:`planner.Load` (or a mass in kg), None as None."""
+    if load is None:
+        return None
+    if not isinstance(load, Load):
+        load = Load(load)
+    return {
+        "mass_kg": load.mass_kg,
+        "gravity": list(load.gravity),
+        "acceleration": list(load.acceleration),
+    }
+
+
+def max_force_doc(value: Any) -> Any:
+    """The REST ``max_force``: None, a number or a list (newtons)."""
+    if value is None or np.ndim(value) == 0:
+        return value
+    return [float(v) for v in value]
+
+
 def _contacts_of(contacts: list[ContactIn] | None) -> tuple[Contact, ...]:
     return tuple(Contact(position=c.position, normal=c.normal) for c in contacts or ())
 
@@ -482,9 +553,17 @@ class PlanRequest(_ContactsOrHand):
     finger: FingerIn | None = None
     obstacles: Annotated[list[Obstacle], Field(**_items(limits.OBSTACLES))] = []
     top_k: Annotated[int, Field(**_within(limits.TOP_K))] = PLAN_DEFAULTS["top_k"]
-    rank_by: Literal["epsilon", "margin"] = PLAN_DEFAULTS["rank_by"]
+    rank_by: Annotated[
+        Literal["epsilon", "margin", "payload"],
+        Field(
+            description="`payload` (needs `max_force`): the best max(4 top_k, 20) by epsilon, "
+            "ranked by their payload"
+        ),
+    ] = PLAN_DEFAULTS["rank_by"]
     friction_model: FrictionModelField = PLAN_DEFAULTS["friction_model"]
     torsional_friction: TorsionalFrictionField = PLAN_DEFAULTS["torsional_friction"]
+    load: LoadField = None
+    max_force: MaxForceField = None
     return_feasible: bool = False
     return_heatmap: bool = Field(
         default=False,
@@ -525,6 +604,8 @@ class PlanRequest(_ContactsOrHand):
             rank_by=self.rank_by,
             friction_model=self.friction_model,
             torsional_friction=self.torsional_friction,
+            load=_load_of(self.load),
+            max_force=_max_force_of(self.max_force),
         )
 
     @classmethod
@@ -554,6 +635,8 @@ class PlanRequest(_ContactsOrHand):
             "rank_by": params.rank_by,
             "friction_model": params.friction_model,
             "torsional_friction": params.torsional_friction,
+            "load": load_doc(params.load),
+            "max_force": max_force_doc(params.max_force),
         }
         return cls.model_validate(doc)
 
@@ -627,6 +710,8 @@ PLAN_FIELDS: dict[str, str] = {
     "rank_by": "rank_by",
     "friction_model": "friction_model",
     "torsional_friction": "torsional_friction",
+    "load": "load",
+    "max_force": "max_force",
 }
 
 
@@ -674,6 +759,8 @@ class ForceClosureRequest(_ContactsOrHand):
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
     friction_model: FrictionModelField = "linearized"
     torsional_friction: TorsionalFrictionField = 0.0
+    load: LoadField = None
+    max_force: MaxForceField = None
 
     def to_params(self) -> EvaluationParams:
         """The request as the planner's :class:`planner.EvaluationParams` (its mapping is
@@ -690,6 +777,8 @@ class ForceClosureRequest(_ContactsOrHand):
             cone_edges=self.cone_edges,
             friction_model=self.friction_model,
             torsional_friction=self.torsional_friction,
+            load=_load_of(self.load),
+            max_force=_max_force_of(self.max_force),
         )
 
     @classmethod
@@ -699,6 +788,7 @@ class ForceClosureRequest(_ContactsOrHand):
         if params.snap_tolerance is not None:
             raise ValueError("snap_tolerance is not part of the REST request")
         doc = {k: getattr(params, k) for k in EVALUATION_FIELDS if k != "contacts"}
+        doc |= {"load": load_doc(params.load), "max_force": max_force_doc(params.max_force)}
         contacts = [_contact_doc(c) for c in params.contacts]
         return cls.model_validate(doc | {"mesh": mesh, "contacts": contacts})
 
@@ -710,6 +800,8 @@ EVALUATION_FIELDS: dict[str, str] = {
     "cone_edges": "cone_edges",
     "friction_model": "friction_model",
     "torsional_friction": "torsional_friction",
+    "load": "load",
+    "max_force": "max_force",
 }
 
 
@@ -809,6 +901,15 @@ class GraspsRequest(Strict):
             description="seconds; capped at 80% of the request deadline (GRASP_DEADLINE_S)",
         ),
     ] = 10.0
+    rank_by: Annotated[
+        Literal["epsilon", "payload"],
+        Field(
+            description="`payload` (needs `max_force`): the best max(4 count, 20) grasps held "
+            "by epsilon, ranked by their payload"
+        ),
+    ] = "epsilon"
+    load: LoadField = None
+    max_force: MaxForceField = None
 
     def to_params(self) -> SynthesisParams:
         """The request as the planner's :class:`planner.SynthesisParams` (its mapping is
@@ -831,6 +932,9 @@ class GraspsRequest(Strict):
             attempts=self.attempts,
             seed=self.seed,
             time_budget_s=self.time_budget_s,
+            rank_by=self.rank_by,
+            load=_load_of(self.load),
+            max_force=_max_force_of(self.max_force),
         )
 
     @classmethod
@@ -845,6 +949,8 @@ class GraspsRequest(Strict):
             else {"radius": f.radius, "length": f.length, "clearance": f.clearance},
             "obstacles": [_obstacle_doc(o) for o in params.obstacles],
             "candidates": {"source": params.candidates, "count": params.samples},
+            "load": load_doc(params.load),
+            "max_force": max_force_doc(params.max_force),
         }
         return cls.model_validate(doc)
 
@@ -866,6 +972,9 @@ SYNTHESIS_FIELDS: dict[str, str] = {
     "attempts": "attempts",
     "seed": "seed",
     "time_budget_s": "time_budget_s",
+    "rank_by": "rank_by",
+    "load": "load",
+    "max_force": "max_force",
 }
 
 
@@ -932,7 +1041,42 @@ class FixedContactOut(BaseModel):
     distance_moved: float
 
 
-class GraspOut(BaseModel):
+GRIP_FORCE_OUT = Field(
+    default=None,
+    description="with `load`: newtons, the smallest normal-force limit (the same at every "
+    "finger) that holds it whichever of 26 directions gravity points in; null without a load, "
+    "or when no force holds it or the program failed (a warning says which)",
+)
+PAYLOAD_OUT = Field(
+    default=None,
+    description="with `max_force`: kg, the heaviest mass held with every normal force within "
+    "it, gravity in any of 26 directions (0.0 when some direction cannot be held); null "
+    "without, or when the program failed (a warning says so)",
+)
+PAYLOAD_DIRECTION_OUT = Field(
+    default=None, description="with `max_force`: the worst gravity direction (unit)"
+)
+
+
+class HoldingOut(BaseModel):
+    """``grip_force``, ``payload`` and ``payload_direction`` of a grasp, each in the answer only
+    when asked for (``load``, ``max_force``): a null is then an answer (no force holds the
+    load, or the program failed; a warning says which), never "not asked"."""
+
+    grip_force: float | None = GRIP_FORCE_OUT
+    payload: float | None = PAYLOAD_OUT
+    payload_direction: list[float] | None = PAYLOAD_DIRECTION_OUT
+
+    @model_serializer(mode="wrap")
+    def _when_asked(self, handler):  # (no return type: the schema stays the model's)
+        doc = handler(self)
+        for name in ("grip_force", "payload", "payload_direction"):
+            if name not in self.model_fields_set:
+                doc.pop(name, None)
+        return doc
+
+
+class GraspOut(HoldingOut):
     rank: int
     candidate: int
     position: list[float]
@@ -995,7 +1139,7 @@ class GraspCertificateOut(CertificateOut):
     )
 
 
-class SynthesizedGraspOut(BaseModel):
+class SynthesizedGraspOut(HoldingOut):
     rank: int
     contacts: list[GraspContactOut]
     epsilon: float
@@ -1045,7 +1189,7 @@ class PlanResponse(BaseModel):
     heatmap: HeatmapOut | None = Field(default=None, description="with `return_heatmap`")
 
 
-class ForceClosureResponse(BaseModel):
+class ForceClosureResponse(HoldingOut):
     friction_model: Literal["linearized", "coulomb"]
     torsional_friction: float
     force_closure: bool

@@ -799,6 +799,13 @@ class _Hold:
     max_force: FloatArray | None
     center: FloatArray
 
+    @classmethod
+    def checked(cls, load: Any, max_force: Any, rank_by: str, n: int, center: FloatArray) -> _Hold:
+        """The plan's ``load`` and ``max_force`` for ``n`` contacts checked, and that
+        ``rank_by="payload"`` has a ``max_force``."""
+        checked_rank_by_payload(rank_by, max_force)
+        return cls(checked_load_option(load), checked_max_force_option(max_force, n), center)
+
     @property
     def asked(self) -> bool:
         return self.load is not None or self.max_force is not None
@@ -918,9 +925,13 @@ def _forces_stage(
     hold: _Hold,
     held: list[Holding] | None,
     warnings: list[str],
+    clock: Stopwatch,
 ) -> list[Grasp]:
     """Each ranked grasp with its grip force (with a load) and payload (with ``max_force``;
-    already computed when ranked by it), the fixed contacts and the grasp's own together."""
+    already computed when ranked by it), the fixed contacts and the grasp's own together
+    (the stage ``forces``, only when asked: other plans' timings keep their stages)."""
+    if not hold.asked:
+        return grasps
     out: list[Grasp] = []
     for r, g in enumerate(grasps):
         pts, nrm = np.vstack([fp, g.position]), np.vstack([fn, g.normal])
@@ -933,6 +944,7 @@ def _forces_stage(
             )
         )
     warnings += holding_warnings("the grasps of", [g.rank for g in out], out)
+    clock.stage("forces")
     return out
 
 
@@ -992,10 +1004,12 @@ def _details_stage(
     eps: FloatArray,
     eps_up: FloatArray | None,
     tol: Tolerances,
-    joints: Mapping[int, Mapping[str, float]] | None = None,
+    joints: Mapping[int, Mapping[str, float]] | None,
+    warnings: list[str],
 ) -> list[Grasp]:
     """The ranked grasps: min friction, robustness (distance to the nearest tested
-    non-feasible candidate, metres) and the certificate of each."""
+    non-feasible candidate, metres) and the certificate of each (a warning when the epsilon
+    of some is null)."""
     ids, pts, nrm, t_idx = cand.ids, cand.pts, cand.nrm, cand.t_idx
     # position of each top candidate among the tested ones (the engine's arrays)
     where = np.searchsorted(t_idx, top)
@@ -1006,7 +1020,7 @@ def _details_stage(
     else:
         robust = np.full(len(top), np.inf)
     checked, joints = col.checked, joints or {}
-    return [
+    grasps = [
         Grasp(
             rank=r + 1,
             candidate=int(ids[i]),
@@ -1028,6 +1042,9 @@ def _details_stage(
         )
         for r, (i, w) in enumerate(zip(top, where, strict=True))
     ]
+    if any(not math.isfinite(g.epsilon) for g in grasps):
+        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
+    return grasps
 
 
 def run_plan(
@@ -1055,15 +1072,13 @@ def run_plan(
     req = _checked_options(
         p.candidates, p.samples, p.top_k, p.rank_by, p.seed, threads, p.finger, p.obstacles
     )
-    load = checked_load_option(p.load)
-    checked_rank_by_payload(req.rank_by, p.max_force)
     warnings = list(info.warnings)
     nth = str(hand_finger)
     given = p.contacts if hand is None else hand_contacts(info, hand, nth, p.snap_tolerance)
     fixed = _snap_stage(info, given, p.snap_tolerance, warnings)
     fp = np.array([c.position for c in fixed])
     fn = np.array([c.normal for c in fixed])
-    hold = _Hold(load, checked_max_force_option(p.max_force, len(fixed) + 1), info.center_of_mass)
+    hold = _Hold.checked(p.load, p.max_force, req.rank_by, len(fixed) + 1, info.center_of_mass)
     clock.stage("snap")
     cand = _candidate_stage(info, fp, req, warnings)
     clock.stage("candidates")
@@ -1081,13 +1096,9 @@ def run_plan(
         fp, fn, fc, cand, col, closure.margin, req, warnings, tol, hold
     )
     clock.stage("ranking")
-    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol, joints)
-    if any(not math.isfinite(g.epsilon) for g in grasps):
-        warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
+    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol, joints, warnings)
     clock.stage("details")
-    if hold.asked:
-        grasps = _forces_stage(fp, fn, fc, grasps, hold, held, warnings)
-        clock.stage("forces")
+    grasps = _forces_stage(fp, fn, fc, grasps, hold, held, warnings, clock)
     clock.finish()
     return PlanResult(
         fixed_contacts=fixed,

@@ -21,6 +21,7 @@ from planner import (
     FingerModel,
     HandPose,
     InputError,
+    Load,
     Plane,
     PlanParams,
     SynthesisParams,
@@ -75,7 +76,11 @@ NON_DEFAULT: dict[str, Any] = {
     "snap_tolerance": 0.003,
     "friction_model": "coulomb",
     "torsional_friction": 0.004,
+    "load": Load(0.3),
+    "max_force": 12.5,
 }
+#: a load the command line cannot say (--mass is under the default gravity): REST and library
+HEAVY_LOAD = Load(0.4, gravity=(0.0, -9.81, 0.0), acceleration=(0.5, 0.0, 1.0))
 #: what the faces hold beside the request (output and execution options)
 REST_EXTRA = {"mesh", "return_feasible", "return_heatmap"}
 CLI_EXTRA = {"mesh", "units", "json", "feasible", "export", "quiet", "heatmap", "viewer", "open"}
@@ -126,6 +131,14 @@ def test_rest_round_trip() -> None:
     assert back.describe() == given.describe()
     boxed = PlanParams(CONTACTS, obstacles=(Box([0.0, 0.0, -1.0], [1.0, 1.0, 0.5]),))
     assert PlanRequest.from_params(boxed, {"id": "x"}).to_params().describe() == boxed.describe()
+    # a load with its own gravity and acceleration, one limit per contact (4: the n-th last)
+    forces = PlanParams(CONTACTS, load=HEAVY_LOAD, max_force=(5.0, 6.0, 7.0, 8.0))
+    back = PlanRequest.from_params(forces, {"id": "x"}).to_params()
+    assert back.describe() == forces.describe() and back.load == HEAVY_LOAD
+    # a bare mass is Load(mass)
+    assert (
+        PlanParams(CONTACTS, load=0.3).describe() == PlanParams(CONTACTS, load=Load(0.3)).describe()
+    )
 
 
 def _dests(parser: argparse.ArgumentParser, command: str) -> set[str]:
@@ -162,11 +175,15 @@ def _argv(p: PlanParams) -> list[str]:
         "snap_tolerance",
         "friction_model",
         "torsional_friction",
+        "max_force",
     ):
         value = getattr(p, name)
         if value is not None:
             argv += ["--" + name.replace("_", "-"), str(value)]
     argv += ["--top", str(p.top_k)]
+    if p.load is not None:
+        assert isinstance(p.load, Load) and p.load == Load(p.load.mass_kg)  # --mass: gravity -z
+        argv += ["--mass", str(p.load.mass_kg)]
     if p.finger is not None:
         argv += ["--finger-radius", str(p.finger.radius), "--finger-length", str(p.finger.length)]
         argv += ["--clearance", str(p.finger.clearance)]
@@ -237,6 +254,9 @@ SYNTH_NON_DEFAULT: dict[str, Any] = {
     "attempts": 12,
     "seed": 7,
     "time_budget_s": 3.5,
+    "rank_by": "payload",
+    "load": Load(0.3),
+    "max_force": 12.5,
 }
 EVAL_NON_DEFAULT: dict[str, Any] = {
     "contacts": CONTACTS,
@@ -245,6 +265,8 @@ EVAL_NON_DEFAULT: dict[str, Any] = {
     "snap_tolerance": 0.003,
     "friction_model": "coulomb",
     "torsional_friction": 0.004,
+    "load": Load(0.3),
+    "max_force": 12.5,
 }
 SYNTH_CLI_EXTRA = {"mesh", "units", "json", "quiet"}
 
@@ -307,6 +329,11 @@ def test_synthesis_and_evaluation_rest_round_trips() -> None:
     evaluation = EvaluationParams(**{**EVAL_NON_DEFAULT, "snap_tolerance": None})
     back_e = ForceClosureRequest.from_params(evaluation, {"id": "demo"}).to_params()
     assert back_e.describe() == evaluation.describe()
+    heavy = SynthesisParams(load=HEAVY_LOAD, max_force=(1.0, 2.0, 3.0, 4.0))
+    assert GraspsRequest.from_params(heavy, {"id": "x"}).to_params().describe() == heavy.describe()
+    heavy_e = EvaluationParams(CONTACTS, load=HEAVY_LOAD, max_force=(1.0, 2.0, 3.0))
+    back_h = ForceClosureRequest.from_params(heavy_e, {"id": "x"}).to_params()
+    assert back_h.describe() == heavy_e.describe()
     with pytest.raises(ValueError, match="snap_tolerance"):
         ForceClosureRequest.from_params(EvaluationParams(**EVAL_NON_DEFAULT), {"id": "demo"})
 
@@ -318,6 +345,9 @@ def _synth_argv(p: SynthesisParams) -> list[str]:
         value = getattr(p, name)
         if name in ("finger", "obstacles") or value is None:
             continue
+        if name == "load":  # --mass: a load under the default gravity
+            assert isinstance(value, Load) and value == Load(value.mass_kg)
+            value = value.mass_kg
         argv += ["--" + dests[0].replace("_", "-"), str(value)]
     if p.finger is not None:
         argv += ["--finger-radius", str(p.finger.radius), "--finger-length", str(p.finger.length)]
