@@ -313,6 +313,13 @@ def test_plan_no_solution_is_200_with_a_warning(client) -> None:  # type: ignore
         ({"obstacles": [{"type": "cone"}]}, "obstacles[0]"),
         ({"mesh": {"data": "!!!", "format": "stl"}}, "mesh.data"),
         ({"mesh": {"vertices": [[0, 0, 0]] * 3, "faces": [[0, 1, 2]]}}, "mesh.faces"),
+        ({"load": {"mass_kg": -0.3}}, "load.mass_kg"),
+        ({"load": {"mass_kg": 0.3, "gravity": [0, 0]}}, "load.gravity"),
+        ({"load": 0.3}, "load"),
+        ({"max_force": 0}, "max_force"),
+        ({"max_force": -1.0}, "max_force"),
+        ({"max_force": [10.0, 10.0]}, "max_force"),
+        ({"rank_by": "payload"}, "rank_by"),
     ],
 )
 def test_plan_invalid_values_are_422_naming_the_field(client, change, field) -> None:  # type: ignore[no-untyped-def]
@@ -368,6 +375,49 @@ def test_obstacle_errors_name_the_obstacle(client) -> None:  # type: ignore[no-u
 
 
 # ---------------------------------------------------------------- force closure
+
+
+def _without_timings(doc: dict) -> dict:  # type: ignore[type-arg]
+    return {k: v for k, v in doc.items() if k != "timings_ms"}
+
+
+def test_plan_with_a_load_and_max_force_over_http_is_the_librarys(client) -> None:  # type: ignore[no-untyped-def]
+    from planner import mesh_from_arrays, run_plan
+
+    body = {**PLAN, "load": {"mass_kg": 0.3}, "max_force": 10.0, "rank_by": "payload"}
+    r = client.post("/v1/plan", json=body)
+    assert r.status_code == 200, r.text
+    t = torus1225()
+    info = mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
+    local = run_plan(info, PlanRequest.model_validate(body).to_params()).to_dict()
+    remote = r.json()
+    assert remote["timings_ms"].keys() == local["timings_ms"].keys()
+    for g in remote["grasps"]:  # the response model's null joints (no hand)
+        assert g.pop("joints") is None
+    assert remote.pop("heatmap") is None
+    # (the hulls the ranking computed depend on the threads: the service's are its own)
+    remote.pop("epsilon_hulls"), local.pop("epsilon_hulls")
+    assert _without_timings(remote) == _without_timings(local)
+    assert all(g["payload"] > 0 and g["grip_force"] > 0 for g in remote["grasps"])
+    plain = client.post("/v1/plan", json=PLAN).json()
+    assert not {"grip_force", "payload", "payload_direction"} & set(plain["grasps"][0])
+
+
+def test_force_closure_and_grasps_with_a_load(client) -> None:  # type: ignore[no-untyped-def]
+    r = client.post("/v1/force-closure", json={**FC, "load": {"mass_kg": 0.3}, "max_force": 10})
+    assert r.status_code == 200, r.text
+    assert r.json()["grip_force"] > 0 and r.json()["payload"] > 0
+    assert "grip_force" not in client.post("/v1/force-closure", json=FC).json()
+    two = {**FC, "contacts": FC["contacts"][:2], "load": {"mass_kg": 0.3}, "max_force": 10}
+    held = client.post("/v1/force-closure", json=two).json()
+    assert held["grip_force"] is None and held["payload"] == 0.0  # no force holds it
+    body = {"mesh": {"id": "demo"}, "fingers": 4, "count": 2, "attempts": 4}
+    g = client.post("/v1/grasps", json={**body, "rank_by": "payload", "max_force": 10.0})
+    assert g.status_code == 200, g.text
+    masses = [x["payload"] for x in g.json()["grasps"]]
+    assert masses and masses == sorted(masses, reverse=True)
+    _problem(client.post("/v1/grasps", json={**body, "rank_by": "payload"}), 422, "rank_by")
+    _problem(client.post("/v1/grasps", json={**body, "load": {"mass_kg": 0}}), 422, "load.mass_kg")
 
 
 def test_force_closure(client) -> None:  # type: ignore[no-untyped-def]
@@ -437,6 +487,40 @@ def test_cli_json_is_the_api_response_model(capsys) -> None:  # type: ignore[no-
     model = PlanResponse.model_validate(doc)
     assert len(model.grasps) == 4
     assert set(doc) == set(PlanResponse.model_fields)
+
+
+def test_cli_json_with_mass_and_max_force_is_the_librarys(capsys) -> None:  # type: ignore[no-untyped-def]
+    from planner import (
+        DEMO_CONTACT_VERTICES,
+        DEMO_FINGER,
+        Contact,
+        FingerModel,
+        Load,
+        Plane,
+        mesh_from_arrays,
+        plan,
+    )
+
+    argv = ["demo", "--json", "--quiet", "--top", "3", "--mass", "0.25", "--max-force", "9"]
+    assert cli_main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    t = torus1225()
+    info = mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
+    v = np.asarray(info.mesh.vertices)
+    table = Plane([0.0, 0.0, float(v[:, 2].min())], [0.0, 0.0, 1.0])
+    local = plan(
+        info,
+        [Contact(v[i]) for i in DEMO_CONTACT_VERTICES],
+        finger=FingerModel(*DEMO_FINGER),
+        obstacles=(table,),
+        top_k=3,
+        load=Load(0.25),
+        max_force=9.0,
+    ).to_dict()
+    assert doc.pop("heatmap") is None
+    assert _without_timings(doc) == _without_timings(local)
+    assert all("grip_force" in g and "payload" in g for g in doc["grasps"])
+    PlanResponse.model_validate(doc)
 
 
 def test_the_job_table_setting_names_a_module_and_an_attribute() -> None:
