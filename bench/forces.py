@@ -9,7 +9,13 @@ program built once per shape and updated in place), the same with the solver reb
 call (bench-only switch, to show what the update buys), and the cvxpy reference (DPP
 parameters; payload and grip one direction at a time). BLAS on one thread.
 
-Run: ``python bench/forces.py [--grasps 50] [--seed 0] [--json PATH]``
+The payload ranking of a plan (issue 24, item 5): ``plan(demo, top_k=20)`` against
+``plan(demo, top_k=20, max_force=10)`` (the demo torus, its 3 fixed contacts, finger model and
+table, as ``grasp-planner demo``), alternated in one run after a warm-up, ``--plans`` times
+each; medians, the difference (the 20 grasps' payloads, 26 directions each) and its ratio to
+the plan's own time (goal <= 10%).
+
+Run: ``python bench/forces.py [--grasps 50] [--plans 15] [--seed 0] [--json PATH]``
 """
 
 from __future__ import annotations
@@ -28,7 +34,21 @@ import numpy as np
 from _targets import print_targets, write_json
 
 import planner.forces.conic as conic
-from planner import ForceOptions, Load, contact_forces, grip_force, payload
+from planner import (
+    DEMO_CONTACT_VERTICES,
+    DEMO_FINGER,
+    Contact,
+    FingerModel,
+    ForceOptions,
+    Load,
+    Plane,
+    contact_forces,
+    grip_force,
+    mesh_from_arrays,
+    payload,
+    plan,
+    torus1225,
+)
 
 LOAD = Load(0.3)
 
@@ -62,9 +82,36 @@ def rebuilt(shape: Any, data: Any, reuse: bool = True) -> Any:
 _SOLVE = conic.solve
 
 
+def plan_ranking(plans: int) -> dict[str, float]:
+    """Median ms of the demo plan (top 20) without and with ``max_force=10`` (alternated)."""
+    t = torus1225()
+    info = mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
+    v = np.asarray(info.mesh.vertices)
+    contacts = [Contact(v[i]) for i in DEMO_CONTACT_VERTICES]
+    table = Plane([0.0, 0.0, float(v[:, 2].min())], [0.0, 0.0, 1.0])
+    demo: dict[str, Any] = {"finger": FingerModel(*DEMO_FINGER), "obstacles": (table,), "top_k": 20}
+    plain: list[float] = []
+    held: list[float] = []
+    for i in range(plans + 1):
+        for out, extra in ((plain, {}), (held, {"max_force": 10.0})):
+            t0 = time.perf_counter()
+            result = plan(info, contacts, **demo, **extra)
+            if i:  # (the first round warms up)
+                out.append((time.perf_counter() - t0) * 1e3)
+            assert len(result.grasps) == 20
+    base, with_payload = statistics.median(plain), statistics.median(held)
+    return {
+        "plan_ms": base,
+        "plan_max_force_ms": with_payload,
+        "payload_ranking_ms": with_payload - base,
+        "ratio": (with_payload - base) / base,
+    }
+
+
 def main(argv: list[str]) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--grasps", type=int, default=50)
+    ap.add_argument("--plans", type=int, default=15)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -107,6 +154,13 @@ def main(argv: list[str]) -> None:
     for name, row in rows.items():
         print(f"{name:24s}" + "".join(f"{row[c]:16.3f}" for c in cols))
     fast = rows["clarabel, built once"]
+    ranking = plan_ranking(args.plans)
+    print(
+        f"\npayload ranking of the demo plan's top 20 ({args.plans} plans each, medians): "
+        f"plan {ranking['plan_ms']:.1f} ms, with max_force {ranking['plan_max_force_ms']:.1f} "
+        f"ms, payloads {ranking['payload_ranking_ms']:.1f} ms = "
+        f"{100 * ranking['ratio']:.0f}% of the plan"
+    )
     print_targets(
         [
             (
@@ -117,10 +171,16 @@ def main(argv: list[str]) -> None:
                 f"payload over 26 directions <= 30 ms ({fast['payload26_ms']:.2f} ms)",
                 fast["payload26_ms"] <= 30,
             ),
+            (
+                "payload ranking of the demo plan's top 20 <= 10% of the plan's time "
+                f"({100 * ranking['ratio']:.0f}%)",
+                ranking["ratio"] <= 0.10,
+            ),
         ]
     )
     if args.json:
-        write_json(args.json, "forces.py", argv, {"grasps": args.grasps, "rows": rows})
+        doc = {"grasps": args.grasps, "rows": rows, "plan_ranking": ranking}
+        write_json(args.json, "forces.py", argv, doc)
 
 
 if __name__ == "__main__":
