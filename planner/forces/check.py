@@ -99,3 +99,52 @@ def check_certificate(
     if not gap < -tol:
         reasons.append(f"the certificate does not separate the wrench (gap {gap:.3g})")
     return ForceCheck(not reasons, tuple(reasons), 0.0, gap)
+
+
+def check_answers(
+    contacts: Contacts,
+    wrench: FloatArray,
+    forces: FloatArray,
+    torsion: FloatArray,
+    floor: float = 0.0,
+) -> tuple[int, tuple[str, ...]]:
+    """:func:`check_answer` of ``k`` answers at once (wrenches (k, 6), forces (k, n, 3) N,
+    torsions (k, n) N m; the same contacts): the first answer that fails and why, or
+    ``(-1, ())`` when all pass. The same tests and tolerances, each answer on its own scale."""
+    tol = contacts.options.tolerance
+    rho = contacts.torque_scale
+    k, n = len(wrench), len(contacts.points)
+    if forces.shape != (k, n, 3) or torsion.shape != (k, n):
+        return 0, (f"forces must be ({k}, {n}, 3) and torsion ({k}, {n})",)
+    if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
+        bad = ~(np.isfinite(forces).all(axis=(1, 2)) & np.isfinite(torsion).all(axis=1))
+        return int(np.argmax(bad)), ("forces and torsion must be finite",)
+    w_scale = np.linalg.norm(wrench[:, :3], axis=1) + np.linalg.norm(wrench[:, 3:], axis=1) / rho
+    scale = np.maximum.reduce(
+        [w_scale, np.abs(forces).reshape(k, -1).max(axis=1), np.full(k, floor), np.full(k, 1e-300)]
+    )
+    pts = np.tile(contacts.points, (k, 1))
+    nrm = np.tile(contacts.normals, (k, 1))
+    total = wrenches(pts, nrm, forces.reshape(-1, 3), torsion.reshape(-1), contacts.center)
+    r = total.reshape(k, n, 6).sum(axis=1) + wrench
+    residual = np.linalg.norm(np.concatenate([r[:, :3], r[:, 3:] / rho], axis=1), axis=1) / scale
+    m = margins(nrm, forces.reshape(-1, 3), torsion.reshape(-1), contacts.model).reshape(k, n)
+    fails = [
+        (~(residual <= tol), "the forces do not balance the wrench"),
+        (~(m.min(axis=1) >= -tol * scale), "a contact is outside its cone"),
+    ]
+    if contacts.model.torsional_friction == 0:
+        fails.append(
+            (~(np.abs(torsion).max(axis=1) <= tol * scale * rho), "a hard finger has a torsion")
+        )
+    if contacts.max_force is not None:
+        f_n = -np.einsum("kij,ij->ki", forces, contacts.normals)
+        over = (f_n - contacts.max_force).max(axis=1)
+        fails.append((~(over <= tol * scale), "a contact pushes more than max_force"))
+    bad = np.zeros(k, dtype=bool)
+    for mask, _ in fails:
+        bad |= mask
+    if not bad.any():
+        return -1, ()
+    j = int(np.argmax(bad))
+    return j, tuple(why for mask, why in fails if mask[j])

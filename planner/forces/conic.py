@@ -54,7 +54,7 @@ class Shape:
 class Data:
     """The values of a program of some :class:`Shape`."""
 
-    wrench: FloatArray  # (n, d, 6): G's columns
+    wrench: FloatArray  # (n, d, 6): G's columns, or (K, n, d, 6): each block's own
     sigma: FloatArray  # (d,)
     normal: FloatArray  # (n, d)
     force: FloatArray  # (n, d, 3): F's columns (norm2)
@@ -96,7 +96,7 @@ def _block(
     e_col = vo + nd
     rows.append(ro + np.tile(np.arange(6), nd))
     cols.append(vo + np.repeat(np.arange(nd), 6))
-    vals.append(data.wrench.reshape(nd * 6))
+    vals.append((data.wrench if data.wrench.ndim == 3 else data.wrench[k]).reshape(nd * 6))
     if shape.eq_extra:
         rows.append(ro + np.arange(6))
         cols.append(np.full(6, e_col))
@@ -149,25 +149,30 @@ def _cones(shape: Shape) -> list[object]:
 def _assemble(
     shape: Shape, data: Data
 ) -> tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]:
-    """rows, cols, vals of ``A`` (COO, fixed order for the shape), ``b`` and ``q``."""
+    """rows, cols, vals of ``A`` (COO, fixed order for the shape: block by block, each as
+    :func:`_block` lays it out), ``b`` and ``q``. The blocks differ only in their offsets, their
+    wrench columns (when ``data.wrench`` has one per block) and their ``eq_col``: block 0 is
+    laid out once and repeated."""
     lay = layout(shape)
-    pieces: tuple[list[Any], list[Any], list[Any]] = ([], [], [])
-    b = np.zeros(lay.row_stride * shape.blocks)
-    q = np.zeros(lay.var_stride * shape.blocks)
-    nd = shape.n * shape.d
-    for k in range(shape.blocks):
-        vo, ro = k * lay.var_stride, k * lay.row_stride
-        for acc, part in zip(pieces, _block(shape, data, k, vo, ro), strict=True):
-            acc.extend(part)
-        b[ro : ro + 6] = data.eq_rhs[k]
-        for start, with_e in zip(lay.bound_rows, shape.bounds, strict=True):
-            if not with_e:
-                b[ro + start : ro + start + shape.n] = data.upper
-        q[vo : vo + nd] = data.q_x.reshape(nd)
-        if shape.extra:
-            q[vo + nd] = data.q_e
-    rows, cols = np.concatenate(pieces[0]), np.concatenate(pieces[1])
-    return rows.astype(np.intp), cols.astype(np.intp), np.concatenate(pieces[2]), b, q
+    k_all, nd = shape.blocks, shape.n * shape.d
+    r0, c0, v0 = (np.concatenate(part) for part in _block(shape, data, 0, 0, 0))
+    rows = (r0[None, :] + lay.row_stride * np.arange(k_all)[:, None]).ravel()
+    cols = (c0[None, :] + lay.var_stride * np.arange(k_all)[:, None]).ravel()
+    vals = np.tile(v0, (k_all, 1))
+    if data.wrench.ndim == 4:
+        vals[:, : nd * 6] = data.wrench.reshape(k_all, nd * 6)
+    if shape.eq_extra:
+        vals[:, nd * 6 : nd * 6 + 6] = data.eq_col
+    b = np.zeros((k_all, lay.row_stride))
+    b[:, :6] = data.eq_rhs
+    for start, with_e in zip(lay.bound_rows, shape.bounds, strict=True):
+        if not with_e:
+            b[:, start : start + shape.n] = data.upper
+    q = np.zeros((k_all, lay.var_stride))
+    q[:, :nd] = data.q_x.reshape(nd)
+    if shape.extra:
+        q[:, nd] = data.q_e
+    return rows.astype(np.intp), cols.astype(np.intp), vals.ravel(), b.ravel(), q.ravel()
 
 
 class _Cached:

@@ -30,7 +30,7 @@ from planner.forces.arguments import (
     checked_load,
     checked_max_force,
 )
-from planner.forces.check import check_answer
+from planner.forces.check import check_answer, check_answers
 from planner.forces.cones import Columns, columns
 from planner.forces.results import (
     ForceCertificate,
@@ -101,13 +101,26 @@ def payload(
     forces = np.einsum("kid,idc->kic", x, cols.force)
     torsion = np.einsum("kid,id->ki", x, cols.torsion)
     if status == "optimal":
-        for j in range(k):
-            w = np.concatenate([masses[j] * g * dirs[j], np.zeros(3)])
-            check = check_answer(contacts, w, forces[j], torsion[j], floor=scale)
-            if not check.valid:
-                status = "error"
-                message = f"direction {j} failed the re-check: " + "; ".join(check.reasons)
-                break
+        w = np.concatenate([masses[:, None] * g * dirs, np.zeros((k, 3))], axis=1)
+        j, reasons = check_answers(contacts, w, forces, torsion, floor=scale)
+        if j >= 0:
+            status = "error"
+            message = f"direction {j} failed the re-check: " + "; ".join(reasons)
+    return _payload_of(contacts, dirs, g, status, masses, forces, torsion, message)
+
+
+def _payload_of(
+    contacts: Contacts,
+    dirs: FloatArray,
+    g: float,
+    status: str,
+    masses: FloatArray,
+    forces: FloatArray,
+    torsion: FloatArray,
+    message: str,
+) -> Payload:
+    """The :class:`Payload` of a solved (and re-checked) program's masses (k,) kg."""
+    assert contacts.max_force is not None
     masses = np.maximum(masses, 0.0)  # (an optimum of 0 comes back as -1e-10 or so)
     worst = int(np.argmin(masses))
     return Payload(

@@ -137,3 +137,54 @@ def test_bad_grip_input_names_the_field() -> None:
         grip_force(PAIR, PAIR_N, load=3.0)  # type: ignore[arg-type]
     with pytest.raises(InputError, match=r"^directions: expected"):
         grip_force(PAIR, PAIR_N, load=Load(1.0), directions=[[np.nan, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    "physics",
+    [
+        {"friction_model": "coulomb"},
+        {"friction_model": "linearized", "torsional_friction": 0.003},
+        {"friction_model": "coulomb", "torsional_friction": 0.003},
+    ],
+)
+def test_the_re_check_of_all_directions_at_once_is_the_one_by_one_check(physics: Any) -> None:
+    """``check_answers`` (every direction of a payload in one pass) flags exactly the answers
+    ``check_answer`` flags, on seeded corruptions of a solved payload's forces."""
+    from planner.forces.arguments import checked_contacts
+    from planner.forces.check import check_answer, check_answers
+
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(4, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    pts, nrm = 0.05 * u, u
+    p = payload(pts, nrm, max_force=U, **physics)
+    assert p.status is ForceStatus.OPTIMAL
+    contacts = checked_contacts(
+        pts,
+        nrm,
+        friction=0.5,
+        friction_model=physics["friction_model"],
+        cone_edges=8,
+        torsional_friction=physics.get("torsional_friction", 0.0),
+        center=None,
+        max_force=U,
+        options=None,
+    )
+    w = np.concatenate([p.masses_kg[:, None] * G * p.directions, np.zeros((26, 3))], axis=1)
+    assert check_answers(contacts, w, p.forces, p.torsion, floor=U) == (-1, ())
+    for trial in range(12):
+        forces, torsion = p.forces.copy(), p.torsion.copy()
+        j = int(rng.integers(26))
+        kind = trial % 4
+        if kind == 0:
+            forces[j, 0] += 0.5  # out of balance
+        elif kind == 1:
+            forces[j] *= 1.5  # over max_force, and out of balance
+        elif kind == 2:
+            torsion[j] += 1e-3  # a torsion (hard) or out of balance (soft)
+        else:
+            forces[j, 1] -= 3.0 * forces[j, 1] + 2.0 * nrm[1]  # outside its cone
+        first, reasons = check_answers(contacts, w, forces, torsion, floor=U)
+        one = [check_answer(contacts, w[i], forces[i], torsion[i], floor=U) for i in range(26)]
+        flagged = [i for i, c in enumerate(one) if not c.valid]
+        assert flagged == [j] and first == j and reasons, (trial, flagged, first)
