@@ -51,6 +51,12 @@ from service.store.durable import MeshDamaged, MeshStore
 
 #: bump when the meaning of a job's options changes (it is part of every job hash)
 HASH_VERSION = 1
+#: options added since, by job type, with their defaults: left out of a job's hash while at
+#: the default, so a job that does not use them keeps its hash (and a run its result files)
+LATER_OPTIONS: dict[str, dict[str, Any]] = {
+    "plan": {"load": None, "max_force": None},
+    "grasps": {"rank_by": "epsilon", "load": None, "max_force": None},
+}
 FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".off": "off", ".glb": "glb"}
 _PATH_KEYS = {"path", "units", "format"}
 #: a failed line's text kept in its job (``options``, the table's column), in characters
@@ -527,7 +533,9 @@ class Manifest:
         problem: dict[str, Any] | None,
     ) -> None:
         options = json.dumps(request, sort_keys=True, separators=(",", ":"), allow_nan=False)
-        digest = _digest(HASH_VERSION, kind, key, request)[:32]
+        later = LATER_OPTIONS.get(kind, {})
+        hashed = {k: v for k, v in request.items() if k not in later or v != later[k]}
+        digest = _digest(HASH_VERSION, kind, key, hashed)[:32]
         self.jobs.append(
             Job(
                 index=len(self.jobs),

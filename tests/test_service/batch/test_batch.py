@@ -583,6 +583,23 @@ def test_job_hashes_follow_content_and_options(tmp_path: Path, dataset: Path) ->
     assert len({h[0], h[3], h[4], h[5]}) == 4
 
 
+def test_options_added_later_keep_the_hash_of_a_job_that_does_not_use_them() -> None:
+    """A job's hash (and so its result file, which a resumed run skips) is that of the version
+    before load / max_force / the synthesis' rank_by while it leaves them at their defaults
+    (the hashes below are main's before they were added); using them changes it."""
+    plan = {"job": "plan", "mesh": {"id": "demo"}, "contacts": BOX_CONTACTS, "top_k": 3}
+    grasps = {"job": "grasps", "mesh": {"id": "demo"}, "fingers": 3, "count": 2}
+    lines = [plan, grasps, {**plan, "load": None}, {**plan, "max_force": 10.0}]
+    lines += [{**grasps, "rank_by": "payload", "max_force": 10.0}, {**plan, "load": {"mass_kg": 1}}]
+    h = [j.hash for j in read_manifest(lines, settings=Settings(store_dir=""))]
+    assert h[:3] == [
+        "8fb7e7a74b675fb9208ddff9757a712c",
+        "7cc2b0aadb625c5281488b1288b3c310",
+        "8fb7e7a74b675fb9208ddff9757a712c",
+    ]
+    assert len(set(h[2:])) == 4
+
+
 def test_meshes_by_id_come_from_the_service_store(tmp_path: Path) -> None:
     store = tmp_path / "meshes"
     with TestClient(create_app(Settings(pool_size=1, store_dir=str(store)))) as c:
