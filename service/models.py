@@ -417,6 +417,18 @@ PLAN_EXAMPLES: dict[str, Any] = {
         "forces) and a torsional friction of 5 mm.",
         "value": {**_PLAN_EXAMPLE, "friction_model": "coulomb", "torsional_friction": 0.005},
     },
+    "hold-a-load": {
+        "summary": "The demo plan ranked by payload, with the grip force for 300 g",
+        "description": "10 N fingers: each grasp reports its `payload` (kg, whichever way "
+        "gravity points) and `payload_direction`; the 300 g load adds `grip_force` (N). "
+        "`rank_by: payload` ranks the best max(4 top_k, 20) by epsilon by their payload.",
+        "value": {
+            **_PLAN_EXAMPLE,
+            "rank_by": "payload",
+            "load": {"mass_kg": 0.3},
+            "max_force": 10.0,
+        },
+    },
 }
 
 
