@@ -67,7 +67,8 @@ class Settings(BaseSettings):
         ``~/.local/share/grasp-planner/meshes`` (``$XDG_DATA_HOME``), an app built directly
         (tests) none; empty: none (meshes live in memory only, ``workers`` must be 1).
     store_bytes : int
-        Byte bound of the store's mesh files (least recently used meshes are evicted first).
+        Byte bound of the store's mesh files (least recently used meshes are evicted first),
+        and separately of the stored hands' files (the hands stored longest ago go first).
     header_timeout_s : float
         Seconds a request's headers may take to arrive (from the connection's opening, or from
         the first byte of a further request on it); beyond it: 408 and the connection is closed.

@@ -96,8 +96,10 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     app.state.cache = cache
     app.state.store = mesh_store
     app.state.meshes = Meshes(cache, mesh_store)
-    # hands beside the meshes in the store, else in a temporary directory of this process
-    app.state.hands = Hands(None if mesh_store is None else mesh_store.root / "hands")
+    # hands beside the meshes in the store, else in a temporary directory of this process;
+    # their files bounded like the meshes' (GRASP_STORE_BYTES, a bound of their own)
+    hands_dir = None if mesh_store is None else mesh_store.root / "hands"
+    app.state.hands = Hands(hands_dir, cfg.store_bytes)
     app.state.pool = pool
     app.state.metrics = metrics
     app.mount("/static/swagger", StaticFiles(directory=SWAGGER_DIR), name="swagger")

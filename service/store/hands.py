@@ -270,14 +270,29 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _folder_bytes(folder: Path) -> int:
+    """The bytes of the regular files under ``folder`` (links not followed)."""
+    total = 0
+    for dirpath, _, files in os.walk(folder):
+        for name in files:
+            with contextlib.suppress(OSError):
+                st = os.lstat(os.path.join(dirpath, name))
+                if stat.S_ISREG(st.st_mode):
+                    total += st.st_size
+    return total
+
+
 class Hands:
     """The hands of a service process: the directory ``root`` (``GRASP_STORE_DIR/hands``),
     or, with ``root=None``, a temporary directory made at the first upload and removed by
     :meth:`close`. Every process that opens the same directory serves every stored hand."""
 
-    def __init__(self, root: str | os.PathLike[str] | None) -> None:
+    def __init__(self, root: str | os.PathLike[str] | None, max_bytes: int | None = None) -> None:
         self.durable = root is not None
         self._root = None if root is None else Path(root).expanduser().resolve()
+        #: at most this many bytes of stored hand files in all (None: no bound); the hands
+        #: stored longest ago go first (:meth:`evict`)
+        self.max_bytes = None if max_bytes is None else int(max_bytes)
         self._lock = threading.Lock()
         #: the built-in demo hand's description, once a worker gave it
         self.demo: dict[str, Any] | None = None
@@ -323,6 +338,7 @@ class Hands:
         Raises
         ------
         HandUploadError
+            Also ``archive-limit`` when the files alone are larger than :attr:`max_bytes`.
         """
         folder = self.root / f"{_TMP}{os.getpid()}-{secrets.token_hex(8)}"
         files = folder / "files"
@@ -350,6 +366,14 @@ class Hands:
                 finally:
                     os.close(fd)
                 digests = [(chosen, hashlib.sha256(data).hexdigest())]
+            size = _folder_bytes(files)
+            if self.max_bytes is not None and size > self.max_bytes:
+                raise HandUploadError(
+                    "archive-limit",
+                    "body",
+                    f"the hand's files take {size} bytes, more than the whole store's "
+                    f"{self.max_bytes} (GRASP_STORE_BYTES)",
+                )
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
@@ -360,11 +384,14 @@ class Hands:
 
     def commit(self, staged: Staged, description: dict[str, Any]) -> StoredHand:
         """Keep a staged upload whose model the worker read: its description written and
-        fsynced, the directory renamed to the id (a hand stored before is kept as it was)."""
+        fsynced, the directory renamed to the id (a hand stored before is kept as it was);
+        then the hands stored longest ago are removed while the store is over its bound."""
         final = self.root / staged.id
         if (final / "hand.json").is_file():
             self.discard(staged)
+            os.utime(final)  # stored again: the newest
             return self.get(staged.id)
+
         record = {"id": staged.id, "model": staged.model, "description": description}
         path = staged.folder / "hand.json"
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
@@ -384,7 +411,26 @@ class Hands:
                 os.fsync(dir_fd)
             finally:
                 os.close(dir_fd)
+        self.evict(keep=staged.id)
         return self.get(staged.id)
+
+    def evict(self, keep: str | None = None) -> list[str]:
+        """Remove the hands stored longest ago (never ``keep``) until the stored files fit
+        :attr:`max_bytes`; the ids removed."""
+        if self.max_bytes is None:
+            return []
+        with os.scandir(self.root) as it:
+            found = [(e.name, e.stat().st_mtime) for e in it if _ID.fullmatch(e.name)]
+        sizes = {name: _folder_bytes(self.root / name) for name, _ in found}
+        total = sum(sizes.values())
+        gone = []
+        for name, _ in sorted(found, key=lambda item: item[1]):
+            if total <= self.max_bytes:
+                break
+            if name != keep and self.delete(name):
+                gone.append(name)
+                total -= sizes[name]
+        return gone
 
     # -- reading ------------------------------------------------------------------------------
 

@@ -549,3 +549,28 @@ def test_contacts_and_a_hand_are_one_or_the_other(planning: TestClient) -> None:
     _problem(planning.post("/v1/plan", json=finger), 422, "finger", "invalid-input")
     fc = {"mesh": {"id": "demo"}, "hand": HAND}  # a whole grasp plans no finger
     _problem(planning.post("/v1/force-closure", json=fc), 422, "hand.finger", "invalid-input")
+
+
+def test_the_hands_are_bounded_like_the_meshes(tmp_path: Path) -> None:
+    """Hand files in all stay within GRASP_STORE_BYTES: storing one more removes the hands
+    stored longest ago; a hand larger than the whole bound is refused (413), naming it."""
+    pad = np.random.default_rng(0).bytes(600_000)  # incompressible: no ratio limit
+    first = _zip({"hand/demo.urdf": DEMO_URDF, "hand/notes.bin": pad})
+    second = _zip({"hand/demo.urdf": DEMO_URDF, "hand/notes.bin": pad[::-1]})
+    root = tmp_path / "store"
+    with _client(store_dir=str(root), store_bytes=1024 * 1024) as c:
+        a = c.post("/v1/hands", content=first, headers={"content-type": "application/zip"})
+        assert a.status_code == 201, a.text
+        b = c.post("/v1/hands", content=second, headers={"content-type": "application/zip"})
+        assert b.status_code == 201, b.text
+        assert a.json()["id"] != b.json()["id"]
+        _problem(c.get(f"/v1/hands/{a.json()['id']}"), 404, "hand_id", "unknown-hand")
+        assert c.get(f"/v1/hands/{b.json()['id']}").status_code == 200
+        listed = [h["id"] for h in c.get("/v1/hands").json()["hands"]]
+        assert a.json()["id"] not in listed and b.json()["id"] in listed
+        big = _zip({"hand/demo.urdf": DEMO_URDF, "hand/notes.bin": pad + pad})
+        r = c.post("/v1/hands", content=big, headers={"content-type": "application/zip"})
+        body = _problem(r, 413, "body", "archive-limit")
+        assert "GRASP_STORE_BYTES" in body["detail"]
+        assert c.get(f"/v1/hands/{b.json()['id']}").status_code == 200  # nothing else went
+        assert {p.name for p in (root / "hands").iterdir()} == {b.json()["id"]}
