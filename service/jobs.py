@@ -29,19 +29,30 @@ from planner import (
     InputError,
     LimitError,
     MeshInfo,
+    contact_forces,
     demo_hand,
     evaluate_grasp,
+    grip_force,
     heatmap_document,
     load_hand,
     load_mesh,
     mesh_from_arrays,
+    payload,
     posed_shapes,
     run_evaluation,
     run_synthesis,
+    snap_contacts,
     warm_up,
 )
 from planner import run_plan as plan_of_params
-from service.models import ForceClosureRequest, GraspsRequest, MeshArrays, PlanRequest
+from service.models import (
+    ForceClosureRequest,
+    ForcesParams,
+    ForcesRequest,
+    GraspsRequest,
+    MeshArrays,
+    PlanRequest,
+)
 from service.runtime.failures import typed
 
 #: meshes kept per worker process
@@ -333,6 +344,79 @@ def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
     return result.to_dict()
 
 
+def forces_document(info: MeshInfo, params: ForcesParams) -> dict[str, Any]:
+    """The document of ``POST /v1/forces`` (and of ``grasp-planner forces --json``): the
+    contacts snapped to ``info``'s surface, :func:`planner.contact_forces` there about the
+    mesh's centre of mass (its ``to_dict``), the snapped ``contacts``, and ``payload`` /
+    ``grip`` (:func:`planner.payload`, :func:`planner.grip_force`, their ``to_dict``) when
+    asked, else None. Errors are the planner's InputErrors, named as the request names them
+    (``contacts[1]``, ``load.mass_kg``, ``max_force[0]``, ``grip``)."""
+    snapped = snap_contacts(info, params.contacts, min_contacts=1)
+    points = np.array([c.position for c in snapped])
+    normals = np.array([c.normal for c in snapped])
+    physics: dict[str, Any] = {
+        "friction": params.friction,
+        "friction_model": params.friction_model,
+        "cone_edges": params.cone_edges,
+        "torsional_friction": params.torsional_friction,
+        "center": info.center_of_mass,
+    }
+    held = contact_forces(
+        points,
+        normals,
+        wrench=params.wrench,
+        load=params.load,
+        max_force=params.max_force,
+        objective=params.objective,
+        **physics,
+    )
+    doc = held.to_dict()
+    doc["contacts"] = [
+        {
+            "position": c.position.tolist(),
+            "normal": c.normal.tolist(),
+            "distance_moved": c.distance_moved,
+        }
+        for c in snapped
+    ]
+    doc["payload"] = doc["grip"] = None
+    if params.payload:
+        g = 9.81 if params.load is None else float(np.linalg.norm(params.load.gravity))
+        try:
+            most = payload(
+                points,
+                normals,
+                max_force=params.max_force,
+                directions=params.directions,
+                gravity=g,
+                **physics,
+            )
+        except InputError as exc:
+            if exc.field == "gravity":  # (the load's, as the request has it)
+                raise InputError("load.gravity", exc.message) from None
+            raise
+        doc["payload"] = most.to_dict()
+    if params.grip:
+        if params.load is None:
+            raise InputError("grip", "expected a load to hold (the grip force holds a mass)")
+        grip = grip_force(
+            points, normals, load=params.load, directions=params.directions, **physics
+        )
+        doc["grip"] = grip.to_dict()
+    return doc
+
+
+def run_forces(job: dict[str, Any]) -> dict[str, Any]:
+    """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (a :class:`ForcesParams` built by
+    the server from a ForcesRequest). Returns :func:`forces_document`."""
+    return forces_document(_mesh(job["mesh_id"], job["mesh"]), job["params"])
+
+
+def forces_job(request: ForcesRequest, mesh_id: str, mesh: dict[str, Any]) -> dict[str, Any]:
+    """The ``forces`` job of a validated request on a stored mesh (its id and payload)."""
+    return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params()}
+
+
 def _hand_job(request: PlanRequest | ForceClosureRequest, ref: dict[str, Any] | None) -> Any:
     """A request's ``hand`` for a job (:func:`hand_pose`), with the stored hand's ``ref``."""
     hand = request.hand
@@ -397,7 +481,7 @@ def force_closure_job(
 
 #: the request models whose large JSON bodies a worker may decode (service/http/bodies.py), by name
 BODY_MODELS: dict[str, type[BaseModel]] = {
-    m.__name__: m for m in (PlanRequest, ForceClosureRequest, GraspsRequest)
+    m.__name__: m for m in (PlanRequest, ForceClosureRequest, GraspsRequest, ForcesRequest)
 }
 
 
@@ -451,6 +535,7 @@ JOBS: dict[str, Callable[[Any], Any]] = {
             ("plan", run_plan),
             ("force_closure", run_force_closure),
             ("grasps", run_grasps),
+            ("forces", run_forces),
             ("load_hand", load_hand_model),
             ("demo_hand", describe_demo_hand),
             ("hand_shapes", hand_shapes),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import math
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -29,6 +30,7 @@ from planner import (
     EvaluationParams,
     FingerModel,
     InputError,
+    Load,
     Plane,
     PlanParams,
     SynthesisParams,
@@ -869,6 +871,179 @@ SYNTHESIS_FIELDS: dict[str, str] = {
 }
 
 
+class LoadIn(Strict):
+    """A rigid load at the mesh's centre of mass: its weight and inertia (planner.Load)."""
+
+    mass_kg: Annotated[float, Field(**_within(limits.MASS_KG), allow_inf_nan=False)]
+    gravity: Vec3 = Field(default=[0.0, 0.0, -9.81], description="m/s^2, object frame")
+    acceleration: Vec3 = Field(
+        default=[0.0, 0.0, 0.0], description="m/s^2, object frame: the object's own"
+    )
+
+    def to_load(self) -> Load:
+        g, a = self.gravity, self.acceleration
+        return Load(self.mass_kg, (g[0], g[1], g[2]), (a[0], a[1], a[2]))
+
+
+class WrenchIn(Strict):
+    """An external wrench on the object about its centre of mass."""
+
+    force: Vec3 = Field(description="newtons, object frame")
+    torque: Vec3 = Field(description="newton metres, about the centre of mass")
+
+
+MaxForce = Annotated[float, Field(**_within(limits.MAX_FORCE), allow_inf_nan=False)]
+
+
+@dataclass(frozen=True)
+class ForcesParams:
+    """A contact-force request as plain data (what ``POST /v1/forces`` and ``grasp-planner
+    forces`` ask :func:`service.jobs.forces_document`): the keywords of
+    :func:`planner.contact_forces`, the contacts to snap, and whether to add
+    :func:`planner.payload` and :func:`planner.grip_force` (over ``directions``)."""
+
+    contacts: tuple[Contact, ...]
+    load: Load | None = None
+    wrench: tuple[float, ...] | None = None  # (6,) newtons then newton metres
+    friction: float = 0.5
+    friction_model: str = "coulomb"
+    cone_edges: int = 8
+    torsional_friction: float = 0.0
+    max_force: float | tuple[float, ...] | None = None
+    objective: str = "max_normal"
+    directions: tuple[tuple[float, float, float], ...] | None = None
+    payload: bool = False
+    grip: bool = False
+
+
+#: the two-finger box of docs/library/forces.md: a 0.1 m cube pinched along x, 300 g
+_FORCES_BOX: Any = {
+    "mesh": _CUBE_ARRAYS,
+    "contacts": [{"position": [0.05, 0.0, 0.0]}, {"position": [-0.05, 0.0, 0.0]}],
+    "load": {"mass_kg": 0.3},
+    "friction": 0.5,
+}
+
+#: the request examples of ``POST /v1/forces``
+FORCES_EXAMPLES: dict[str, Any] = {
+    "two-fingers": {
+        "summary": "Two fingers pinch a 0.1 m cube holding 300 g: each presses m g / (2 mu)",
+        "value": _FORCES_BOX,
+    },
+    "demo-payload": {
+        "summary": "Four fingertips on the demo torus, 10 N fingers: forces, payload, grip",
+        "description": "The payload is the largest mass held with gravity along each of 26 "
+        "directions; the grip force the smallest finger force holding 300 g in all of them.",
+        "value": {
+            "mesh": {"id": "demo"},
+            "contacts": _FC_EXAMPLE["contacts"],
+            "load": {"mass_kg": 0.3},
+            "max_force": 10.0,
+            "payload": True,
+            "grip": True,
+        },
+    },
+    "frictionless": {
+        "summary": "The same pinch without friction: infeasible, with a Farkas certificate",
+        "value": {**_FORCES_BOX, "friction": 0.0},
+    },
+    "wrench": {
+        "summary": "A given wrench instead of a load, linearised cones, the least sum of forces",
+        "value": {
+            **{k: v for k, v in _FORCES_BOX.items() if k != "load"},
+            "wrench": {"force": [0.0, 0.0, -2.0], "torque": [0.0, 0.01, 0.0]},
+            "friction_model": "linearized",
+            "objective": "sum",
+        },
+    },
+}
+
+
+class ForcesRequest(Strict):
+    """The contact forces that hold a load (or a wrench) at the given contacts."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_FORCES_BOX]})
+
+    mesh: MeshRef
+    contacts: Annotated[
+        list[ContactIn],
+        Field(
+            **_items(limits.FORCE_CONTACTS),
+            description="the fingertips, snapped to the surface (normal: the surface's unless "
+            "given)",
+        ),
+    ]
+    load: LoadIn | None = Field(
+        default=None, description="a mass at the mesh's centre of mass; or `wrench`"
+    )
+    wrench: WrenchIn | None = Field(default=None, description="or a wrench instead of `load`")
+    friction: Annotated[float, Field(**_within(limits.FORCE_FRICTION), allow_inf_nan=False)] = 0.5
+    friction_model: Annotated[
+        Literal["coulomb", "linearized"],
+        Field(
+            description="`coulomb`: the exact cones ||f_t|| <= mu f_n; `linearized`: the "
+            "`cone_edges`-edge pyramid inscribed in them"
+        ),
+    ] = "coulomb"
+    cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
+    torsional_friction: TorsionalFrictionField = 0.0
+    max_force: Annotated[
+        MaxForce | Annotated[list[Finite], Field(**_items(limits.FORCE_CONTACTS))] | None,
+        Field(
+            description="newtons: each finger's largest normal force, > 0 (one number, or one "
+            "per contact: a bad one is named `max_force[i]`)"
+        ),
+    ] = None
+    objective: Annotated[
+        Literal["max_normal", "sum", "norm2"],
+        Field(
+            description="minimise the largest normal force, their sum, or the 2-norm of the "
+            "stacked forces"
+        ),
+    ] = "max_normal"
+    directions: Annotated[
+        list[Vec3] | None,
+        Field(
+            **_items(limits.FORCE_DIRECTIONS),
+            description="gravity directions of `payload` and `grip` (default: the 26 to the "
+            "faces, edges and corners of a cube)",
+        ),
+    ] = None
+    payload: bool = Field(
+        default=False,
+        description="also return `payload`: the largest mass held along each direction "
+        "(needs `max_force`)",
+    )
+    grip: bool = Field(
+        default=False,
+        description="also return `grip`: the smallest finger force that holds `load` whichever "
+        "way gravity points (needs `load`)",
+    )
+
+    def to_params(self) -> ForcesParams:
+        """The request as :class:`ForcesParams`."""
+        wrench = None
+        if self.wrench is not None:
+            wrench = (*self.wrench.force, *self.wrench.torque)
+        max_force = self.max_force
+        return ForcesParams(
+            contacts=_contacts_of(self.contacts),
+            load=None if self.load is None else self.load.to_load(),
+            wrench=wrench,
+            friction=self.friction,
+            friction_model=self.friction_model,
+            cone_edges=self.cone_edges,
+            torsional_friction=self.torsional_friction,
+            max_force=tuple(max_force) if isinstance(max_force, list) else max_force,
+            objective=self.objective,
+            directions=None
+            if self.directions is None
+            else tuple((d[0], d[1], d[2]) for d in self.directions),
+            payload=self.payload,
+            grip=self.grip,
+        )
+
+
 # --------------------------------------------------------------------------------- responses
 
 
@@ -1022,6 +1197,79 @@ class GraspsResponse(BaseModel):
     )
     timings_ms: dict[str, float]
     warnings: list[str]
+
+
+class ForceCertificateOut(BaseModel):
+    """A Farkas certificate that no forces hold the load (docs/library/forces.md)."""
+
+    direction: Vec6 = Field(description="c: a wrench direction (force part, torque part 1/m)")
+    bound_multipliers: list[float] = Field(description="(n,) z >= 0 of the max_force bounds")
+    gap: float = Field(description="newtons: c . (-w) + z . max_force < 0")
+
+
+class SnappedContactOut(BaseModel):
+    position: list[float] = Field(description="metres: the closest surface point")
+    normal: list[float] = Field(description="unit, outward")
+    distance_moved: float = Field(description="metres snapping moved it")
+
+
+class PayloadOut(BaseModel):
+    """planner.Payload: the largest mass held with gravity along each direction."""
+
+    status: Literal["optimal", "infeasible", "solver_error"]
+    mass_kg: float = Field(description="the smallest over the directions")
+    worst: int
+    worst_direction: list[float]
+    masses_kg: list[float] = Field(description="(k,) per direction")
+    directions: list[list[float]] = Field(description="(k, 3) unit gravity directions")
+    forces: list[list[list[float]]] = Field(description="(k, n, 3) newtons")
+    torsion: list[list[float]] = Field(description="(k, n) newton metres")
+    max_force: list[float] = Field(description="(n,) newtons")
+    gravity: float = Field(description="m/s^2")
+    message: str
+
+
+class GripOut(BaseModel):
+    """planner.GripForce: the smallest finger force holding the load in every direction."""
+
+    feasible: bool
+    status: Literal["optimal", "infeasible", "solver_error"]
+    force: float | None = Field(description="newtons; null when some direction cannot hold")
+    worst: int
+    worst_direction: list[float]
+    needed: list[float] = Field(description="(k,) newtons per direction")
+    holds: list[bool] = Field(description="(k,) whether each direction can be held at all")
+    directions: list[list[float]]
+    forces: list[list[list[float]]] = Field(description="(k, n, 3) newtons")
+    torsion: list[list[float]] = Field(description="(k, n) newton metres")
+    message: str
+
+
+class ForcesResponse(BaseModel):
+    """planner.ContactForces (its ``to_dict``), the snapped contacts, and payload/grip when
+    asked. Newtons, newton metres, the object frame; rows are the contacts."""
+
+    feasible: bool
+    status: Literal["optimal", "infeasible", "solver_error"] = Field(
+        description="`solver_error`: the solver stopped or its answer failed the re-check "
+        "(never reported as infeasible)"
+    )
+    forces: list[list[float]] = Field(description="(n, 3) newtons: each contact's force")
+    normal_forces: list[float] = Field(description="(n,) newtons, along the inward normal")
+    torsion: list[float] = Field(description="(n,) newton metres: soft fingers' moments")
+    objective: float | None
+    objective_kind: Literal["max_normal", "sum", "norm2"]
+    residual: Vec6 = Field(description="the equilibrium's error (the wrench when infeasible)")
+    cone_margins: list[float] = Field(description="(n,) newtons: >= 0 inside the cone")
+    wrench: Vec6 = Field(description="the external wrench about `center`")
+    center: list[float] = Field(description="metres: the mesh's centre of mass")
+    friction_model: Literal["coulomb", "linearized"]
+    certificate: ForceCertificateOut | None = Field(description="when infeasible")
+    backend: Literal["clarabel", "cvxpy"]
+    message: str
+    contacts: list[SnappedContactOut]
+    payload: PayloadOut | None = Field(default=None, description="with `payload`")
+    grip: GripOut | None = Field(default=None, description="with `grip`")
 
 
 class PlanResponse(BaseModel):

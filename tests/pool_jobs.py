@@ -213,3 +213,23 @@ JOBS: dict[str, Callable[[Any], Any]] = {
 #: the production table with ``grasps`` on a step clock
 STEPPED_TABLE = "pool_jobs:STEPPED_JOBS"
 STEPPED_JOBS: dict[str, Callable[[Any], Any]] = {**JOBS, "grasps": grasps_on_a_step_clock}
+
+
+def forces_in_one_iteration(job: dict[str, Any]) -> dict[str, Any]:
+    """The ``forces`` job of :mod:`service.jobs` with the solver allowed one interior-point
+    iteration (the default :class:`planner.ForceOptions` swapped for the call): it stops
+    before it converges, real solver trouble on any machine."""
+    import planner.forces.arguments as arguments
+    from planner import ForceOptions
+
+    saved = arguments.DEFAULT_FORCE_OPTIONS
+    arguments.DEFAULT_FORCE_OPTIONS = ForceOptions(max_iter=1)
+    try:
+        return SERVICE_JOBS["forces"](job)  # type: ignore[no-any-return]
+    finally:
+        arguments.DEFAULT_FORCE_OPTIONS = saved
+
+
+#: the production table with ``forces`` starved of solver iterations
+STARVED_TABLE = "pool_jobs:STARVED_JOBS"
+STARVED_JOBS: dict[str, Callable[[Any], Any]] = {**JOBS, "forces": forces_in_one_iteration}

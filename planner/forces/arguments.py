@@ -108,7 +108,9 @@ def checked_max_force(value: Any, n: int, required: bool = False) -> FloatArray 
         raise InputError("max_force", f"expected a number or {n} numbers; {exc}") from exc
     if arr.shape != (n,):
         raise InputError("max_force", f"expected a number or shape ({n},); got {arr.shape}")
-    return np.array([bounded_float(v, f"max_force[{i}]", MAX_FORCE) for i, v in enumerate(arr)])
+    return np.array(
+        [bounded_float(v, f"max_force[{i}]", MAX_FORCE) for i, v in enumerate(arr.tolist())]
+    )
 
 
 def checked_options(value: Any) -> ForceOptions:

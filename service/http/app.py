@@ -25,7 +25,7 @@ from service.http import access, handlers, middleware, openapi, startup, viewer
 from service.http.disconnect import CancelOnDisconnect
 from service.http.guard import BrowserGuard, allowed_hosts
 from service.http.metrics import Metrics
-from service.http.routers import docs, grasps, hands, health, meshes, planning
+from service.http.routers import docs, forces, grasps, hands, health, meshes, planning
 from service.models import DEMO_PLAN, Problem
 from service.problems import TYPE_BASE, markdown_table
 from service.runtime.workers import WorkerPool
@@ -56,7 +56,10 @@ Each `type` is `{TYPE_BASE}` followed by one of these names:
 """
 
 TAGS = [
-    {"name": "planning", "description": "Where can the n-th finger go; is a grasp force closure"},
+    {
+        "name": "planning",
+        "description": "The n-th finger; is a grasp force closure; which forces hold a load",
+    },
     {"name": "meshes", "description": "Upload meshes once, refer to them by id"},
     {"name": "hands", "description": "Upload a hand model (URDF, MJCF), pose it, plan with it"},
     {"name": "health", "description": "Liveness, readiness and Prometheus metrics"},
@@ -120,7 +123,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     # outermost: a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
     handlers.install(app)
-    for module in (docs, health, meshes, hands, planning, grasps):
+    for module in (docs, health, meshes, hands, planning, grasps, forces):
         app.include_router(module.router)
     app.openapi = functools.partial(_openapi, app)  # type: ignore[method-assign]
     viewer.install(app, DEMO_PLAN)

@@ -40,7 +40,13 @@ from service.http.access import (
 from service.http.app import create_app
 from service.http.metrics import Metrics
 from service.http.openapi import operation_problems
-from service.models import DEMO_PLAN, FC_EXAMPLES, MESH_OUT_EXAMPLE, UPLOAD_OBJ_EXAMPLE
+from service.models import (
+    DEMO_PLAN,
+    FC_EXAMPLES,
+    FORCES_EXAMPLES,
+    MESH_OUT_EXAMPLE,
+    UPLOAD_OBJ_EXAMPLE,
+)
 from service.problems import PROBLEM, PROBLEM_TYPES
 from service.runtime.workers import JOB_OWNER, WorkerPool
 from service.settings import Settings
@@ -72,6 +78,7 @@ READS |= {("get", "/v1/meshes"), ("get", "/v1/meshes/{mesh_id}")}
 READS |= {("get", "/v1/meshes/{mesh_id}/geometry")}
 READS |= {("get", "/v1/hands"), ("get", "/v1/hands/{hand_id}")}
 READS |= {("post", "/v1/hands/{hand_id}/shapes")}  # posing a hand changes nothing
+READS |= {("post", "/v1/forces")}  # the forces that hold a load change nothing
 
 
 def bearer(token: str) -> dict[str, str]:
@@ -101,6 +108,8 @@ def _request(c: TestClient, method: str, path: str, headers: dict[str, Any]) -> 
         return c.post(url, json=DEMO_PLAN, headers=headers)
     if (method, path) == ("post", "/v1/force-closure"):
         return c.post(url, json=FC_EXAMPLES["demo"]["value"], headers=headers)
+    if (method, path) == ("post", "/v1/forces"):
+        return c.post(url, json=FORCES_EXAMPLES["two-fingers"]["value"], headers=headers)
     if (method, path) == ("post", "/v1/meshes"):
         return c.post(
             url, content=UPLOAD_OBJ_EXAMPLE, headers={"content-type": "model/obj", **headers}
@@ -112,6 +121,7 @@ def _request(c: TestClient, method: str, path: str, headers: dict[str, Any]) -> 
 SUCCESS = {
     ("post", "/v1/plan"): 200,
     ("post", "/v1/force-closure"): 200,
+    ("post", "/v1/forces"): 200,
     ("post", "/v1/meshes"): 201,
     ("get", "/v1/meshes"): 200,
     ("get", "/v1/meshes/{mesh_id}"): 200,

@@ -181,6 +181,9 @@ def bounded_cost(body: Any, path: str = "") -> Any:
     obstacles = out.get("obstacles")
     if isinstance(obstacles, list) and 4 < len(obstacles) <= 64:
         out["obstacles"] = obstacles[:4]
+    directions = out.get("directions")  # (POST /v1/forces: a payload block each)
+    if isinstance(directions, list) and 26 < len(directions) <= 1000:
+        out["directions"] = directions[:26]
     return out
 
 
@@ -189,7 +192,9 @@ def with_valid_mesh(body: Any, variant: str, path: str, uploaded_id: str) -> Any
     if variant == "generated" or not isinstance(body, dict):
         return body
     out = copy.deepcopy(body)
-    fourth = path == "/v1/force-closure"
+    fourth = path in ("/v1/force-closure", "/v1/forces")
+    if path == "/v1/forces" and variant == "hand":  # (contacts only: the demo mesh's)
+        variant = "demo"
     if path == "/v1/grasps":  # no contacts, no hand: the mesh alone
         variant = "demo" if variant == "hand" else variant
         out["mesh"] = {
@@ -222,6 +227,8 @@ def with_valid_mesh(body: Any, variant: str, path: str, uploaded_id: str) -> Any
             out["mesh"] = {"data": base64.b64encode(BOX_STL).decode(), "format": "stl"}
         positions = BOX_CONTACTS if fourth else BOX_CONTACTS[:3]
     out["contacts"] = [{"position": list(p)} for p in positions]
+    if path == "/v1/forces" and out.get("load") is None and out.get("wrench") is None:
+        out["load"] = {"mass_kg": 0.3}  # (exactly one of them: without, only 422s)
     return out
 
 
@@ -292,7 +299,7 @@ def register_hooks(schema: Any) -> None:
         path = op.path if op is not None else ""
         method = op.method.upper() if op is not None else ""
         uploaded_id = STATE["uploaded_id"]
-        if path in ("/v1/plan", "/v1/force-closure", "/v1/grasps"):
+        if path in ("/v1/plan", "/v1/force-closure", "/v1/grasps", "/v1/forces"):
 
             def body_variant(variant: str) -> schemathesis.Case:
                 case.body = with_valid_mesh(case.body, variant, path, uploaded_id)
@@ -441,6 +448,7 @@ def test_generated_requests_reached_the_planner() -> None:
         ("POST /v1/plan", 200),
         ("POST /v1/force-closure", 200),
         ("POST /v1/grasps", 200),
+        ("POST /v1/forces", 200),
         ("POST /v1/meshes", 201),
         ("GET /v1/meshes/{mesh_id}", 200),
         ("GET /v1/meshes/{mesh_id}/geometry", 200),
@@ -480,6 +488,7 @@ def test_openapi_document_loads(api_schema: Any) -> None:
         "POST /v1/plan",
         "POST /v1/force-closure",
         "POST /v1/grasps",
+        "POST /v1/forces",
         "POST /v1/hands",
         "GET /v1/hands",
         "GET /v1/hands/{hand_id}",
@@ -497,6 +506,7 @@ EXPECTED_4XX: dict[tuple[str, str], set[int]] = {
     ("post", "/v1/plan"): {400, 404, 413, 422},
     ("post", "/v1/force-closure"): {400, 404, 413, 422},
     ("post", "/v1/grasps"): {400, 404, 413, 422},
+    ("post", "/v1/forces"): {400, 404, 413, 422},
     ("post", "/v1/hands"): {400, 413, 415, 422},
     ("get", "/v1/hands/{hand_id}"): {404},
     ("delete", "/v1/hands/{hand_id}"): {404, 409},
@@ -571,7 +581,7 @@ def test_live_document_is_the_one_tested(openapi: dict[str, Any]) -> None:
     assert openapi == DOCUMENT
 
 
-@pytest.mark.parametrize("path", ["/v1/plan", "/v1/force-closure", "/v1/grasps"])
+@pytest.mark.parametrize("path", ["/v1/plan", "/v1/force-closure", "/v1/grasps", "/v1/forces"])
 def test_undecodable_json_body_is_a_documented_problem(server: LiveServer, path: str) -> None:
     """The exact request schemathesis found: ``curl -X POST -H 'Content-Type: application/json'
     --data-binary $'\\xa0v' {base}/v1/plan`` answers 400 {"detail": "There was an error parsing
