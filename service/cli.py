@@ -1,8 +1,9 @@
-"""Command-line face of the planner: ``grasp-planner plan``, ``demo``, ``synthesize``, ``serve``.
+"""Command-line face of the planner: ``grasp-planner plan``, ``demo``, ``synthesize``, ``forces``,
+``serve``.
 
 Like the HTTP layer, it only converts arguments to planner calls and results to text or JSON
 (the same documents as the REST API: :meth:`planner.pipeline.plan.PlanResult.to_dict`,
-:meth:`planner.synthesis.SynthesisResult.to_dict`).
+:meth:`planner.synthesis.SynthesisResult.to_dict`, :func:`service.jobs.forces_document`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from planner import (
     Hand,
     HandPose,
     InputError,
+    Load,
     MeshInfo,
     Plane,
     PlannerError,
@@ -50,9 +52,11 @@ from planner import (
     run_synthesis,
     torus1225,
 )
+from service.jobs import forces_document
+from service.models import ForcesParams
 
 #: options whose value may start with a minus sign (a coordinate)
-_VALUE_OPTIONS = ("--contact", "--table", "--wrist")
+_VALUE_OPTIONS = ("--contact", "--table", "--wrist", "--gravity", "--wrench")
 
 
 def _join_values(argv: Sequence[str]) -> list[str]:
@@ -529,6 +533,165 @@ def _print_grasps(result: SynthesisResult, name: str) -> None:
         )
 
 
+def _numbers(count: int, what: str) -> Any:
+    """An argparse type: ``count`` comma-separated finite numbers (``what`` names them)."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(p) for p in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != count or not all(np.isfinite(values)):
+            raise argparse.ArgumentTypeError(f"expected {what}; got {text!r}")
+        return values
+
+    return parse
+
+
+def _max_force(text: str) -> float | tuple[float, ...]:
+    try:
+        values = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected N or N1,N2,... (newtons, one per contact); got {text!r}"
+        ) from None
+    return values[0] if len(values) == 1 else values
+
+
+def forces_params_from_args(args: argparse.Namespace) -> ForcesParams:
+    """The contact-force request the command line describes (``--mass`` with ``--gravity``
+    is the REST ``load``; ``--wrench`` its ``wrench``)."""
+    load = None
+    if args.mass is not None:
+        gravity = args.gravity if args.gravity is not None else Load(args.mass).gravity
+        load = Load(args.mass, gravity)
+    elif args.gravity is not None:
+        raise InputError("gravity", "--gravity is the load's: give --mass too")
+    return ForcesParams(
+        contacts=tuple(args.contact),
+        load=load,
+        wrench=args.wrench,
+        friction=args.friction,
+        friction_model=args.friction_model,
+        cone_edges=args.cone_edges,
+        torsional_friction=args.torsional_friction,
+        max_force=args.max_force,
+        objective=args.objective,
+        payload=args.payload,
+        grip=args.grip,
+    )
+
+
+def _forces(args: argparse.Namespace) -> int:
+    mesh = load_mesh(args.mesh, units=args.units)
+    if not args.contact:
+        raise InputError("contacts", "expected at least one --contact X,Y,Z")
+    doc = forces_document(mesh, forces_params_from_args(args))
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        _print_forces(doc, str(args.mesh))
+    return 0
+
+
+def _print_forces(doc: dict[str, Any], name: str) -> None:
+    """A table per contact: normal and tangential force, torsion and cone margin."""
+    held = "" if doc["objective"] is None else f", {doc['objective_kind']} {doc['objective']:.4g}"
+    w = doc["wrench"]
+    print(
+        f"{name}: {len(doc['contacts'])} contacts, {doc['friction_model']} friction, wrench "
+        f"({w[0]:.4g}, {w[1]:.4g}, {w[2]:.4g}) N, ({w[3]:.4g}, {w[4]:.4g}, {w[5]:.4g}) N m "
+        f"about the centre of mass: {doc['status']}{held}"
+    )
+    if doc["message"]:
+        print(f"solver: {doc['message']}")
+    if doc["feasible"]:
+        print(f"{'contact':>7} {'normal_N':>9} {'tangent_N':>9} {'torsion_Nm':>10} {'margin_N':>9}")
+        for i, c in enumerate(doc["contacts"]):
+            f = np.asarray(doc["forces"][i])
+            n = np.asarray(c["normal"])
+            tangent = float(np.linalg.norm(f - (f @ n) * n))
+            print(
+                f"{i:>7} {doc['normal_forces'][i]:9.4f} {tangent:9.4f} "
+                f"{doc['torsion'][i]:10.5f} {doc['cone_margins'][i]:9.4f}"
+            )
+    elif doc["certificate"] is not None:
+        c = doc["certificate"]["direction"]
+        print(
+            "no forces hold it: certificate direction ("
+            + ", ".join(f"{x:.4g}" for x in c)
+            + f"), gap {doc['certificate']['gap']:.4g} N"
+        )
+    most = doc["payload"]
+    if most is not None:
+        d = most["worst_direction"]
+        print(
+            f"payload: {most['mass_kg']:.4g} kg ({most['status']}; worst gravity direction "
+            f"({d[0]:.3f}, {d[1]:.3f}, {d[2]:.3f}) of {len(most['directions'])})"
+        )
+    grip = doc["grip"]
+    if grip is not None:
+        if grip["force"] is None:
+            lost = sum(1 for h in grip["holds"] if not h)
+            print(f"grip force: none ({grip['status']}; {lost} directions cannot be held)")
+        else:
+            d = grip["worst_direction"]
+            print(
+                f"grip force: {grip['force']:.4g} N per finger ({grip['status']}; worst "
+                f"direction ({d[0]:.3f}, {d[1]:.3f}, {d[2]:.3f}) of {len(grip['directions'])})"
+            )
+
+
+def _forces_parser(sub: Any) -> None:
+    """``grasp-planner forces``: the options of ``POST /v1/forces`` (its defaults)."""
+    f = sub.add_parser("forces", help="the contact forces that hold a load at given contacts")
+    f.add_argument("mesh", help="mesh file: .stl .obj .ply .off .glb")
+    f.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
+    f.add_argument(
+        "--contact",
+        type=_contact,
+        action="append",
+        default=[],
+        metavar="X,Y,Z[,NX,NY,NZ]",
+        help="a fingertip (metres, object frame), snapped to the surface; one or more",
+    )
+    f.add_argument("--mass", type=float, default=None, help="kg held at the centre of mass")
+    f.add_argument(
+        "--gravity",
+        type=_numbers(3, "GX,GY,GZ (m/s^2)"),
+        default=None,
+        metavar="GX,GY,GZ",
+        help="m/s^2, object frame (default 0,0,-9.81)",
+    )
+    f.add_argument(
+        "--wrench",
+        type=_numbers(6, "FX,FY,FZ,TX,TY,TZ (N, N m)"),
+        default=None,
+        metavar="FX,FY,FZ,TX,TY,TZ",
+        help="an external wrench about the centre of mass instead of --mass",
+    )
+    f.add_argument(
+        "--max-force",
+        type=_max_force,
+        default=None,
+        metavar="N[,N...]",
+        help="newtons: each finger's largest normal force (one, or one per contact)",
+    )
+    f.add_argument("--friction", type=float, default=0.5, help="Coulomb coefficient (0.5)")
+    f.add_argument("--friction-model", choices=["coulomb", "linearized"], default="coulomb")
+    f.add_argument("--cone-edges", type=int, default=8, help="pyramid edges (linearized)")
+    f.add_argument(
+        "--torsional-friction", type=float, default=0.0, help="metres: soft fingers (0: hard)"
+    )
+    f.add_argument("--objective", choices=["max_normal", "sum", "norm2"], default="max_normal")
+    f.add_argument(
+        "--payload", action="store_true", help="also the payload over 26 gravity directions"
+    )
+    f.add_argument("--grip", action="store_true", help="also the grip force (needs --mass)")
+    f.add_argument("--json", action="store_true", help="print the REST API's JSON document")
+    f.set_defaults(func=_forces)
+
+
 def _serve(args: argparse.Namespace) -> int:
     from service.server import serve
 
@@ -753,6 +916,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(d)
     d.set_defaults(func=_demo)
     _synthesize_parser(sub)
+    _forces_parser(sub)
     s = sub.add_parser("serve", help="run the REST service (docs at /docs)")
     s.add_argument("--host", default=None, help="default GRASP_HOST or 127.0.0.1")
     s.add_argument("--port", type=int, default=None, help="default GRASP_PORT or 8000")

@@ -5,6 +5,8 @@ checks; solver trouble is a 200; bad values are 422s naming the field."""
 from __future__ import annotations
 
 import copy
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,7 @@ from planner import (
     verify_forces,
 )
 from planner.geometry.mesh import mesh_from_arrays
+from service.cli import main as cli_main
 from service.http.app import create_app
 from service.models import (
     CUBE_FACES,
@@ -206,3 +209,62 @@ def test_an_unknown_mesh_is_a_404(client: TestClient) -> None:
         "mesh.id",
         "unknown-mesh",
     )
+
+
+# ------------------------------------------------------------------------------------ the CLI
+
+CLI_ARGS = ["--contact", "0.05,0,0", "--contact", "-0.05,0.0,0.0", "--mass", "0.3"]
+CLI_ARGS += ["--max-force", "10", "--payload", "--grip"]
+
+
+@pytest.fixture(scope="module")
+def cube_stl(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("mesh") / "cube.stl"
+    path.write_bytes(bytes(_cube().mesh.export(file_type="stl")))
+    return path
+
+
+def test_cli_json_is_the_rest_document(
+    client: TestClient, cube_stl: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    up = client.post(
+        "/v1/meshes", content=cube_stl.read_bytes(), headers={"content-type": "model/stl"}
+    )
+    assert up.status_code == 201, up.text
+    body = {
+        "mesh": {"id": up.json()["id"]},
+        "contacts": [{"position": [0.05, 0, 0]}, {"position": [-0.05, 0, 0]}],
+        "load": {"mass_kg": 0.3},
+        "max_force": 10.0,
+        "payload": True,
+        "grip": True,
+    }
+    rest = client.post("/v1/forces", json=body).json()
+    assert cli_main(["forces", str(cube_stl), *CLI_ARGS, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == rest
+
+
+def test_cli_table_lists_each_contact(cube_stl: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli_main(["forces", str(cube_stl), *CLI_ARGS]) == 0
+    out = capsys.readouterr().out
+    assert ": optimal, max_normal 2.943" in out, out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
+    assert [r[:3] for r in rows] == [["0", "2.9430", "1.4715"], ["1", "2.9430", "1.4715"]], out
+    assert "payload: 0.7208 kg" in out and "grip force: 4.162 N per finger" in out, out
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--mass", "-1"], "load.mass_kg"),
+        (["--mass", "0.3", "--max-force", "1,2,3"], "max_force"),
+        (["--gravity", "0,0,-9.81"], "gravity"),
+        (["--mass", "0.3", "--grip", "--wrench", "0,0,-1,0,0,0"], "wrench"),
+    ],
+)
+def test_cli_bad_input_names_the_field(
+    cube_stl: Path, capsys: pytest.CaptureFixture[str], args: list[str], field: str
+) -> None:
+    contacts = ["--contact", "0.05,0,0", "--contact", "-0.05,0,0"]
+    assert cli_main(["forces", str(cube_stl), *contacts, *args]) == 2
+    assert f"error: {field}:" in capsys.readouterr().err
