@@ -2,7 +2,8 @@
 
 Both talk to a running ``grasp-planner serve`` over httpx (the ``client`` extra) and return the
 library's own result types rebuilt from the JSON answers (:meth:`planner.PlanResult.from_dict`,
-:meth:`planner.GraspEvaluation.from_dict`, :meth:`planner.SynthesisResult.from_dict`), with
+:meth:`planner.GraspEvaluation.from_dict`, :meth:`planner.SynthesisResult.from_dict`,
+:meth:`planner.ContactForces.from_dict`), with
 the library's parameter names and defaults::
 
     with Client("http://127.0.0.1:8000", token=None) as api:
@@ -58,14 +59,17 @@ import numpy as np
 from planner import (
     Box,
     Contact,
+    ContactForces,
     FingerModel,
     GraspEvaluation,
     InputError,
+    Load,
     MeshInfo,
     Plane,
     PlanParams,
     PlanResult,
     SynthesisResult,
+    contact_forces,
     evaluate_grasp,
     synthesize,
 )
@@ -83,6 +87,8 @@ __all__ = [
     "DeadlineExceeded",
     "EvaluateOptions",
     "Forbidden",
+    "ForcesAnswer",
+    "ForcesOptions",
     "InternalError",
     "Mesh",
     "MeshEntry",
@@ -563,6 +569,24 @@ class SynthesisOptions(TypedDict, total=False):
     time_budget_s: float
 
 
+class ForcesOptions(TypedDict, total=False):
+    """The keyword options of :meth:`Client.forces`: :func:`planner.contact_forces`'s (with its
+    defaults; ``center`` is the mesh's centre of mass), ``load`` also a mass in kg, and
+    ``directions``, ``payload`` and ``grip`` of ``POST /v1/forces``."""
+
+    load: Load | float | None
+    wrench: Any
+    friction: float
+    friction_model: Literal["coulomb", "linearized"]
+    cone_edges: int
+    torsional_friction: float
+    max_force: float | Sequence[float] | None
+    objective: Literal["max_normal", "sum", "norm2"]
+    directions: Any
+    payload: bool
+    grip: bool
+
+
 def _defaults(function: Callable[..., Any], names: Any) -> dict[str, Any]:
     """The library's default of each of ``names`` (its keyword parameters)."""
     params = inspect.signature(function).parameters
@@ -572,6 +596,11 @@ def _defaults(function: Callable[..., Any], names: Any) -> dict[str, Any]:
 #: the library's defaults, read from its signatures (the client repeats none)
 EVALUATE_DEFAULTS = _defaults(evaluate_grasp, EvaluateOptions.__annotations__)
 SYNTHESIS_DEFAULTS = _defaults(synthesize, SynthesisOptions.__annotations__)
+#: contact_forces' defaults of the options ``POST /v1/forces`` shares with it
+FORCES_DEFAULTS = _defaults(
+    contact_forces,
+    ("friction", "friction_model", "cone_edges", "torsional_friction", "max_force", "objective"),
+)
 #: FingerModel fields the REST ``finger`` has (the touch tolerance keeps its default)
 _FINGER_FIELDS = ("radius", "length", "clearance")
 _TOUCH_TOLERANCE = next(f.default for f in fields(FingerModel) if f.name == "touch_tolerance")
@@ -791,6 +820,96 @@ def force_closure_call(
     return Call("POST", "/v1/force-closure", GraspEvaluation.from_dict, json=body)
 
 
+@dataclass(frozen=True)
+class ForcesAnswer:
+    """The answer of :meth:`Client.forces`.
+
+    Attributes
+    ----------
+    forces : planner.ContactForces
+        Rebuilt from the document (:meth:`planner.ContactForces.from_dict`).
+    points, normals : (n, 3) float
+        The contacts as the service snapped them (metres; unit outward normals): where
+        :func:`planner.contact_forces` was asked, about the mesh's centre of mass.
+    payload, grip : dict or None
+        The documents of :meth:`planner.Payload.to_dict` and :meth:`planner.GripForce.to_dict`
+        when asked.
+    document : dict
+        The whole answer (``POST /v1/forces``'s JSON).
+    """
+
+    forces: ContactForces
+    points: Any
+    normals: Any
+    payload: dict[str, Any] | None
+    grip: dict[str, Any] | None
+    document: dict[str, Any]
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> ForcesAnswer:
+        contacts = doc["contacts"]
+        return cls(
+            forces=ContactForces.from_dict(doc),
+            points=np.array([c["position"] for c in contacts], dtype=np.float64).reshape(-1, 3),
+            normals=np.array([c["normal"] for c in contacts], dtype=np.float64).reshape(-1, 3),
+            payload=doc.get("payload"),
+            grip=doc.get("grip"),
+            document=dict(doc),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The service's document (``POST /v1/forces``'s JSON)."""
+        return dict(self.document)
+
+
+def _floats(value: Any, field: str) -> list[float] | None:
+    if value is None:
+        return None
+    try:
+        return [float(x) for x in np.ravel(np.asarray(value, dtype=np.float64))]
+    except (TypeError, ValueError):
+        raise InputError(field, f"expected numbers; got {value!r}") from None
+
+
+def forces_document(mesh: Any, contacts: Any, options: ForcesOptions) -> dict[str, Any]:
+    """The ``POST /v1/forces`` body of ``contacts`` and ``options`` on ``mesh``."""
+    opts: dict[str, Any] = {**FORCES_DEFAULTS, **options}
+    body: dict[str, Any] = {
+        "mesh": _mesh_ref(mesh),
+        "contacts": [_contact_doc(c) for c in _contacts(contacts)],
+    }
+    load = opts.pop("load", None)
+    if load is not None:
+        if not isinstance(load, Load):
+            load = Load(float(load))
+        body["load"] = {
+            "mass_kg": _number(load.mass_kg),
+            "gravity": _floats(load.gravity, "load.gravity"),
+            "acceleration": _floats(load.acceleration, "load.acceleration"),
+        }
+    wrench = _floats(opts.pop("wrench", None), "wrench")
+    if wrench is not None:
+        if len(wrench) != 6:
+            raise InputError("wrench", f"expected 6 numbers (force, torque); got {len(wrench)}")
+        body["wrench"] = {"force": wrench[:3], "torque": wrench[3:]}
+    max_force = opts.pop("max_force", None)
+    if max_force is not None and np.ndim(max_force) > 0:
+        max_force = _floats(max_force, "max_force")
+    body["max_force"] = _number(max_force)
+    directions = opts.pop("directions", None)
+    if directions is not None:
+        body["directions"] = np.asarray(directions, dtype=np.float64).reshape(-1, 3).tolist()
+    body.update({name: _number(value) for name, value in opts.items()})
+    return body
+
+
+def forces_call(mesh: Any, contacts: Any, options: ForcesOptions) -> Call[ForcesAnswer]:
+    """``POST /v1/forces``: :func:`planner.contact_forces` of ``contacts`` (snapped to
+    ``mesh``) about the mesh's centre of mass, and payload / grip force when asked."""
+    body = forces_document(mesh, contacts, options)
+    return Call("POST", "/v1/forces", ForcesAnswer.from_dict, json=body)
+
+
 def upload_hand_call(
     source: bytes | str | os.PathLike[str], model: str | None = None
 ) -> Call[StoredHand]:
@@ -999,6 +1118,12 @@ class Client:
         """:func:`planner.synthesize` on the service."""
         return self.send(grasps_call(mesh, options))
 
+    def forces(self, mesh: Mesh, contacts: Any, **options: Unpack[ForcesOptions]) -> ForcesAnswer:
+        """:func:`planner.contact_forces` on the service: the contacts snapped to ``mesh``, the
+        load at its centre of mass (``load=``: a :class:`planner.Load` or a mass in kg; or
+        ``wrench=``), and ``payload=True`` / ``grip=True`` for those documents."""
+        return self.send(forces_call(mesh, contacts, options))
+
     def meshes(self) -> MeshListing:
         """The meshes the service holds."""
         return self.send(meshes_call())
@@ -1093,6 +1218,11 @@ class AsyncClient:
 
     async def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
         return await self.send(grasps_call(mesh, options))
+
+    async def forces(
+        self, mesh: Mesh, contacts: Any, **options: Unpack[ForcesOptions]
+    ) -> ForcesAnswer:
+        return await self.send(forces_call(mesh, contacts, options))
 
     async def meshes(self) -> MeshListing:
         return await self.send(meshes_call())

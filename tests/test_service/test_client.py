@@ -29,19 +29,25 @@ from planner import (
     DEMO_HAND_JOINTS,
     DEMO_HAND_WRIST,
     Contact,
+    ContactForces,
     FingerModel,
     GraspEvaluation,
     HandPose,
+    Load,
     MeshInfo,
     Plane,
     PlanParams,
     PlanResult,
     SynthesisResult,
+    contact_forces,
     demo_hand,
     evaluate_grasp,
+    grip_force,
     load_mesh,
     mesh_from_arrays,
+    payload,
     plan,
+    snap_contacts,
     synthesize,
 )
 from planner.geometry.objects import DEMO_CONTACT_VERTICES, DEMO_FINGER, box602, torus1225
@@ -52,6 +58,7 @@ from service.client import (
     AsyncClient,
     Client,
     Conflict,
+    ForcesAnswer,
     NotFound,
     Overloaded,
     RemoteHandPose,
@@ -67,7 +74,7 @@ from service.client import (
     retry_after_seconds,
 )
 from service.http.app import create_app
-from service.models import GraspsRequest, PlanRequest
+from service.models import CUBE_FACES, CUBE_VERTICES, GraspsRequest, PlanRequest
 from service.problems import PROBLEM_TYPES, TYPE_BASE
 from service.settings import Settings
 
@@ -167,6 +174,45 @@ def test_force_closure_equals_evaluate_grasp(api: Client, demo) -> None:  # type
     # rows instead of Contact objects, as the library takes them
     rows = np.array([c.position for c in grasp])
     assert api.force_closure("demo", rows).to_dict() == evaluate_grasp(info, rows).to_dict()
+
+
+def test_forces_equal_contact_forces(api: Client, demo) -> None:  # type: ignore[no-untyped-def]
+    """POST /v1/forces through the client: contact_forces, payload and grip_force of the
+    library on the snapped contacts about the mesh's centre of mass."""
+    info, contacts, _ = demo
+    grasp = [*contacts, Contact(np.asarray(info.mesh.vertices)[FOURTH])]
+    remote = api.forces("demo", grasp, load=0.3, max_force=10.0, payload=True, grip=True)
+    snapped = snap_contacts(info, grasp, min_contacts=1)
+    pts = np.array([c.position for c in snapped])
+    nrm = np.array([c.normal for c in snapped])
+    center = info.center_of_mass
+    local = contact_forces(pts, nrm, load=Load(0.3), max_force=10.0, center=center)
+    assert isinstance(remote, ForcesAnswer) and isinstance(remote.forces, ContactForces)
+    assert remote.forces.to_dict() == local.to_dict()
+    np.testing.assert_array_equal(remote.points, pts)
+    np.testing.assert_array_equal(remote.normals, nrm)
+    assert remote.payload == payload(pts, nrm, max_force=10.0, center=center).to_dict()
+    assert remote.grip == grip_force(pts, nrm, load=Load(0.3), center=center).to_dict()
+    # a wrench, other cones and a list of bounds; payload and grip not asked for
+    options: dict[str, Any] = {"friction_model": "linearized", "cone_edges": 6, "objective": "sum"}
+    wrench = [0.0, 0.0, -2.0, 0.0, 0.01, 0.0]
+    other = api.forces("demo", grasp, wrench=wrench, max_force=[9.0] * 4, **options)
+    mine = contact_forces(pts, nrm, wrench=wrench, max_force=[9.0] * 4, center=center, **options)
+    assert other.forces.to_dict() == mine.to_dict() and other.payload is other.grip is None
+
+
+def test_two_fingers_on_an_inline_cube_press_m_g_over_2_mu(api: Client) -> None:
+    cube = mesh_from_arrays(*_cube_arrays())
+    rows = [[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]]
+    answer = api.forces(cube, rows, load=Load(0.3), friction=0.5)
+    np.testing.assert_allclose(answer.forces.normal_forces, [0.3 * 9.81 / 1.0] * 2, rtol=1e-6)
+    with pytest.raises(ValidationProblem) as caught:
+        api.forces(cube, rows, load=0.3, max_force=[5.0, -1.0])
+    assert caught.value.field == "max_force[1]"
+
+
+def _cube_arrays() -> tuple[np.ndarray, np.ndarray]:
+    return np.array(CUBE_VERTICES, dtype=np.float64), np.array(CUBE_FACES)
 
 
 def test_grasps_equal_synthesize(api: Client, demo) -> None:  # type: ignore[no-untyped-def]
@@ -280,6 +326,8 @@ def test_the_async_twin_gives_the_same_answers(server: LiveServer, api: Client, 
             with pytest.raises(ValidationProblem) as caught:
                 await aapi.plan("demo", contacts, friction=-1.0)
             assert caught.value.field == "friction"
+            held = await aapi.forces("demo", grasp, load=0.3)
+            assert held.to_dict() == api.forces("demo", grasp, load=0.3).to_dict()
             return planned, evaluated, (await aapi.meshes()).ids
 
     planned, evaluated, ids = asyncio.run(calls())
