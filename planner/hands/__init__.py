@@ -24,6 +24,7 @@ from planner.hands.demo import (
     demo_hand_path,
     demo_hand_urdf,
 )
+from planner.hands.jacobians import contact_jacobians
 from planner.hands.kinematics import (
     IK_SEEDS,
     IK_TOLERANCE,
@@ -57,6 +58,7 @@ __all__ = [
     "Shape",
     "adjacent_pairs",
     "check_hand",
+    "contact_jacobians",
     "demo_hand",
     "demo_hand_mjcf",
     "demo_hand_path",
