@@ -125,6 +125,12 @@ FORCE_FRICTION = Bound(0, 100)
 MASS_KG = Bound(0, 1e6, lo_open=True)
 #: a finger's largest normal force, newtons
 MAX_FORCE = Bound(0, 1e9, lo_open=True)
+#: a joint's effort limit in a contact-force problem, N m (revolute) or N (prismatic)
+EFFORT = Bound(0, 1e9)
+#: joints (columns of the contact Jacobians) of a contact-force problem with a hand
+FORCE_JOINTS = Bound(
+    1, math.inf, http_hi=64, why="each limited joint adds two rows per block of the program"
+)
 #: gravity directions of a payload or grip-force query
 FORCE_DIRECTIONS = Bound(
     1, 10_000, http_hi=1000, why="each direction is a block of the program, solved at once"

@@ -10,15 +10,17 @@ from typing import Any
 
 import numpy as np
 
-from planner._types import FloatArray
+from planner._types import FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
 from planner.errors import InputError
 from planner.forces.results import DEFAULT_FORCE_OPTIONS, ForceOptions, Load, Objective
 from planner.limits import (
     CONE_EDGES,
+    EFFORT,
     FORCE_CONTACTS,
     FORCE_DIRECTIONS,
     FORCE_FRICTION,
+    FORCE_JOINTS,
     FORCE_MAX_ITER,
     FORCE_TOLERANCE,
     FRICTION_MODELS,
@@ -44,6 +46,28 @@ MAX_ACCELERATION = 1e4
 
 
 @dataclass(frozen=True)
+class Torques:
+    """Checked contact Jacobians and effort limits: ``tau = sum_i J_i^T f_i``."""
+
+    jacobians: FloatArray  # (n, 3, dof) metres (per radian, or per metre)
+    effort: FloatArray  # (dof,) N m or N; inf for a joint without a limit
+
+    @property
+    def limited(self) -> IntArray:
+        """The joints with a finite effort limit."""
+        return np.flatnonzero(np.isfinite(self.effort))
+
+    def of(self, forces: FloatArray) -> FloatArray:
+        """(..., dof) the joint torques of forces (..., n, 3) N on the object."""
+        return np.asarray(np.einsum("...ic,icj->...j", forces, self.jacobians))
+
+    @property
+    def lever(self) -> float:
+        """Metres: the longest Jacobian column (the torque a 1 N force can make)."""
+        return max(float(np.linalg.norm(self.jacobians, axis=1).max(initial=0.0)), 1e-300)
+
+
+@dataclass(frozen=True)
 class Contacts:
     """Checked contacts and their physics: ``model`` carries the centre and torque scale."""
 
@@ -52,6 +76,7 @@ class Contacts:
     model: ContactModel
     max_force: FloatArray | None  # (n,) newtons
     options: ForceOptions
+    torques: Torques | None = None
 
     @property
     def center(self) -> FloatArray:
@@ -73,6 +98,8 @@ def checked_contacts(
     center: Any,
     max_force: Any,
     options: Any,
+    jacobians: Any = None,
+    effort: Any = None,
 ) -> Contacts:
     """Every argument but the load, checked in signature order."""
     pts = as_rows(points, "points", min_rows=1, max_abs=MAX_COORDINATE)
@@ -90,8 +117,55 @@ def checked_contacts(
     rho = max(float(np.max(np.linalg.norm(pts - c, axis=1))), 1e-9)
     model = ContactModel(mu, m, law, gamma).framed(c, rho)  # type: ignore[arg-type]
     return Contacts(
-        pts, nrm, model, checked_max_force(max_force, len(pts)), checked_options(options)
+        pts,
+        nrm,
+        model,
+        checked_max_force(max_force, len(pts)),
+        checked_options(options),
+        checked_torques(jacobians, effort, len(pts)),
     )
+
+
+def checked_torques(jacobians: Any, effort: Any, n: int) -> Torques | None:
+    """None without ``jacobians``; else the (n, 3, dof) Jacobians and the (dof,) efforts, each
+    a number in :data:`planner.limits.EFFORT` or None (or inf) for a joint without a limit
+    (``effort=None``: no joint limited)."""
+    if jacobians is None:
+        if effort is not None:
+            raise InputError("effort", "expected jacobians with it (the torques are J^T f)")
+        return None
+    try:
+        jac = np.asarray(jacobians, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError("jacobians", f"expected ({n}, 3, dof) numbers; {exc}") from exc
+    if jac.ndim != 3 or jac.shape[:2] != (n, 3) or jac.shape[2] < FORCE_JOINTS.lo:
+        raise InputError(
+            "jacobians", f"expected shape ({n}, 3, dof), one per contact; got {jac.shape}"
+        )
+    if jac.shape[2] > FORCE_JOINTS.hi:
+        raise InputError("jacobians", f"expected at most {FORCE_JOINTS.hi:g} joints")
+    if not (np.isfinite(jac).all() and float(np.abs(jac).max()) <= MAX_COORDINATE):
+        raise InputError("jacobians", f"expected finite values, |values| <= {MAX_COORDINATE:g}")
+    dof = jac.shape[2]
+    if effort is None:
+        return Torques(jac, np.full(dof, np.inf))
+    values = list(effort) if np.ndim(effort) == 1 else None
+    if values is None or len(values) != dof:
+        got = np.shape(effort) if values is None else (len(values),)
+        raise InputError("effort", f"expected ({dof},) values, one per joint; got shape {got}")
+    out = np.full(dof, np.inf)
+    for j, v in enumerate(values):
+        if v is None or (isinstance(v, float | int | np.number) and v == math.inf):
+            continue
+        try:
+            out[j] = nonnegative_float(v, f"effort[{j}]", EFFORT)
+        except InputError as exc:
+            raise InputError(
+                f"effort[{j}]",
+                f"expected a number in [0, {EFFORT.hi:g}] (N m or N), or None for a joint "
+                f"without a limit; got {v!r}",
+            ) from exc
+    return Torques(jac, out)
 
 
 def checked_max_force(value: Any, n: int, required: bool = False) -> FloatArray | None:

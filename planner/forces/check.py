@@ -7,7 +7,7 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.forces.arguments import Contacts
-from planner.forces.cones import Columns, dual_margins, margins, wrenches
+from planner.forces.cones import Columns, dual_margins, margins, torque_columns, wrenches
 from planner.forces.results import ForceCertificate, ForceCheck
 
 
@@ -25,7 +25,8 @@ def check_answer(
 ) -> ForceCheck:
     """Forces (n, 3) N and torsions (n,) N m: they balance ``wrench`` (residual over the
     scale ``max(wrench scale, largest force, floor)`` at most the tolerance), each lies in its
-    cone (margin >= -tol scale), hard fingers have no torsion, normal forces <= ``max_force``.
+    cone (margin >= -tol scale), hard fingers have no torsion, normal forces <= ``max_force``,
+    joint torques ``|J^T f| <= effort`` (within tol scale times the longest lever).
     ``floor`` (N): the problem's force unit where the wrench may be ~0 (a payload's max_force)."""
     tol = contacts.options.tolerance
     rho = contacts.torque_scale
@@ -52,6 +53,16 @@ def check_answer(
         over = f_n - contacts.max_force
         if not over.max() <= tol * scale:
             reasons.append(f"contact {int(np.argmax(over))} pushes more than max_force")
+    torques = contacts.torques
+    if torques is not None and len(torques.limited):
+        tau = torques.of(forces)[torques.limited]
+        excess = np.abs(tau) - torques.effort[torques.limited]
+        if not excess.max() <= tol * scale * torques.lever:
+            j = int(torques.limited[int(np.argmax(excess))])
+            reasons.append(
+                f"joint {j}'s torque exceeds its effort ({abs(float(torques.of(forces)[j])):.6g}"
+                f" > {float(torques.effort[j]):.6g})"
+            )
     return ForceCheck(not reasons, tuple(reasons), residual, margin)
 
 
@@ -63,7 +74,9 @@ def check_certificate(
     generator's wrench; second-order: a cone condition on it) to the tolerance, ``z >= 0``
     (0 without ``max_force``) and ``c . (-w) + z . max_force < -tol scale``, in the units where
     ``max(||(c_f, rho c_t)||, max z) = 1`` and ``scale`` is the wrench scale (or the largest
-    ``max_force``)."""
+    ``max_force``). With Jacobians, the joints' multipliers ``v`` (0 for a joint without a
+    limit) add ``T_i^T v`` to each dual vector and ``|v| . effort`` to the gap (and
+    ``rho max |v|`` to the normalisation)."""
     tol = contacts.options.tolerance
     rho = contacts.torque_scale
     n = len(contacts.points)
@@ -76,13 +89,15 @@ def check_certificate(
             0.0,
             0.0,
         )
+    v, reasons = _joint_multipliers(contacts, certificate)
     norm = max(
-        float(np.linalg.norm(np.concatenate([c[:3], c[3:] * rho]))), float(z.max(initial=0.0))
+        float(np.linalg.norm(np.concatenate([c[:3], c[3:] * rho]))),
+        float(z.max(initial=0.0)),
+        rho * float(np.abs(v).max(initial=0.0)),
     )
     if not norm > 0:
         return ForceCheck(False, ("the certificate is zero",), 0.0, 0.0)
-    c, z = c / norm, z / norm
-    reasons: list[str] = []
+    c, z, v = c / norm, z / norm, v / norm
     if not z.min(initial=0.0) >= 0.0:
         reasons.append("a bound multiplier is negative")
     upper = contacts.max_force
@@ -91,11 +106,38 @@ def check_certificate(
             reasons.append("bound multipliers without max_force")
         upper = np.zeros(n)
     scale = max(wrench_scale(wrench, rho), float(upper.max(initial=0.0)), 1e-300)
-    dual = dual_margins(cols, c, np.maximum(z, 0.0))
+    torque = None
+    effort_gap = 0.0
+    if contacts.torques is not None:
+        torque = torque_columns(cols, contacts.torques.jacobians)
+        limited = contacts.torques.limited
+        effort_gap = float(np.abs(v[limited]) @ contacts.torques.effort[limited])
+    dual = dual_margins(cols, c, np.maximum(z, 0.0), torque, v)
     if not dual.min() >= -tol:
         i = int(np.argmin(dual))
         reasons.append(f"the direction is not in contact {i}'s dual cone ({dual[i]:.3g})")
-    gap = (float(c @ -wrench) + float(z @ upper)) / scale
+    gap = (float(c @ -wrench) + float(z @ upper) + effort_gap) / scale
     if not gap < -tol:
         reasons.append(f"the certificate does not separate the wrench (gap {gap:.3g})")
     return ForceCheck(not reasons, tuple(reasons), 0.0, gap)
+
+
+def _joint_multipliers(
+    contacts: Contacts, certificate: ForceCertificate
+) -> tuple[FloatArray, list[str]]:
+    """(dof,) the certificate's joint multipliers (zeros without Jacobians) and what is wrong
+    with them: multipliers without Jacobians, a wrong shape, a non-finite value, a non-zero
+    one on a joint without a limit (those joints have no constraint to weigh)."""
+    given = certificate.torque_multipliers
+    if contacts.torques is None:
+        if given is not None and np.any(np.asarray(given) != 0):
+            return np.zeros(0), ["joint multipliers without jacobians"]
+        return np.zeros(0), []
+    dof = len(contacts.torques.effort)
+    v = np.zeros(dof) if given is None else np.asarray(given, dtype=np.float64)
+    if v.shape != (dof,) or not np.isfinite(v).all():
+        return np.zeros(dof), [f"a certificate needs finite ({dof},) joint multipliers"]
+    free = ~np.isfinite(contacts.torques.effort)
+    if np.any(v[free] != 0):
+        return v, ["a joint without an effort limit has a multiplier"]
+    return v, []

@@ -137,11 +137,27 @@ def margins(
     return np.asarray(out)
 
 
-def dual_margins(cols: Columns, direction: FloatArray, bound: FloatArray) -> FloatArray:
-    """(n,) float: how far each contact's ``y_i = W_i^T c + z_i normal_i`` is inside the dual
-    of its cone (>= 0: ``c . W_i x + z_i f_n(x) >= 0`` for every ``x`` of the cone). Rays: the
-    smallest ``y_ij``; second-order: ``y_0 / sigma_0 - ||y' / sigma'||``."""
+def torque_columns(cols: Columns, jacobians: FloatArray) -> FloatArray:
+    """(n, d, dof) float, N m per N: each variable's joint torques ``J_i^T force_ik``
+    (``jacobians`` (n, 3, dof))."""
+    return np.asarray(np.einsum("ikc,icj->ikj", cols.force, jacobians))
+
+
+def dual_margins(
+    cols: Columns,
+    direction: FloatArray,
+    bound: FloatArray,
+    torque: FloatArray | None = None,
+    joint: FloatArray | None = None,
+) -> FloatArray:
+    """(n,) float: how far each contact's ``y_i = W_i^T c + z_i normal_i (+ T_i^T v)`` is
+    inside the dual of its cone (>= 0: ``c . W_i x + z_i f_n(x) + v . T_i x >= 0`` for every
+    ``x`` of the cone), with ``torque`` (n, d, dof) the variables' joint torques
+    (:func:`torque_columns`) and ``joint`` (dof,) their multipliers ``v``. Rays: the smallest
+    ``y_ij``; second-order: ``y_0 / sigma_0 - ||y' / sigma'||``."""
     y = cols.wrench @ direction + bound[:, None] * cols.normal
+    if torque is not None and joint is not None:
+        y = y + torque @ joint
     if cols.kind == "rays":
         return np.asarray(y.min(axis=1))
     s = y / cols.sigma

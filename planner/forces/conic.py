@@ -10,13 +10,16 @@ form ``min q . v  s.t.  A v + s = b,  s in K``, each block's rows are
 * its cones: ``-sigma x + s = 0`` (a second-order cone per contact, or ``x >= 0``);
 * bound sets (non-negative, n each): ``N x - e <= 0`` (the largest normal force) or
   ``N x <= u`` (``max_force``);
+* joint torques (non-negative, 2 m): ``T x <= e`` and ``-T x <= e`` (``T`` the ``m`` limited
+  joints' torques per variable, ``e`` their effort limits);
 * the 2-norm (one second-order cone): ``(r, F x)``.
 
 The sparsity depends only on the :class:`Shape`; the values are recomputed per call and put
 into a cached solver with ``update`` (one per shape and thread), so that the KKT system's
 symbolic analysis is done once. A primal infeasible answer comes with clarabel's certificate
-``z in K*``, ``A^T z = 0``, ``b . z < 0`` (its equilibrium and ``max_force`` rows are the
-:class:`planner.forces.results.ForceCertificate`, re-checked by the caller).
+``z in K*``, ``A^T z = 0``, ``b . z < 0`` (its equilibrium, ``max_force`` and torque rows are
+the :class:`planner.forces.results.ForceCertificate`, re-checked by the caller: a joint's
+multiplier is its two rows' difference, ``z_+ - z_-``).
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ class Shape:
     bounds: tuple[bool, ...]  # the bound sets: True "N x - e <= 0", False "N x <= u"
     norm2: bool  # the 2-norm cone (r, F x)
     max_iter: int
+    torques: int = 0  # m: the limited joints (2 m rows "+-T x <= e")
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,8 @@ class Data:
     upper: FloatArray  # (n,): u
     q_x: FloatArray  # (n, d): the objective's weights of x in every block
     q_e: float  # the objective's weight of e in every block
+    torque: FloatArray | None = None  # (m, n, d): T's rows (torques)
+    effort: FloatArray | None = None  # (m,): e
 
 
 @dataclass(frozen=True)
@@ -72,6 +78,7 @@ class Rows:
     var_stride: int
     row_stride: int
     bound_rows: tuple[int, ...]  # each bound set's first row within a block
+    torque_row: int  # the torque rows' first row within a block
 
 
 @dataclass(frozen=True)
@@ -82,6 +89,7 @@ class Solution:
     z_eq: FloatArray  # (K, 6)
     z_bounds: FloatArray  # (K, number of bound sets, n)
     iterations: int
+    z_torque: FloatArray  # (K, m): each limited joint's multiplier z_+ - z_-
 
 
 def _block(
@@ -115,6 +123,14 @@ def _block(
             cols.append(np.full(n, e_col))
             vals.append(-np.ones(n))
         r += n
+    if shape.torques:
+        assert data.torque is not None
+        m = shape.torques
+        for sign in (1.0, -1.0):
+            rows.append(r + np.repeat(np.arange(m), nd))
+            cols.append(vo + np.tile(np.arange(nd), m))
+            vals.append(sign * data.torque.reshape(m * nd))
+            r += m
     if shape.norm2:
         rows.append(np.array([r]))
         cols.append(np.array([e_col]))
@@ -130,8 +146,9 @@ def layout(shape: Shape) -> Rows:
     nd = shape.n * shape.d
     first = 6 + nd
     bound_rows = tuple(first + j * shape.n for j in range(len(shape.bounds)))
-    row_stride = first + len(shape.bounds) * shape.n + (1 + 3 * shape.n if shape.norm2 else 0)
-    return Rows(nd + int(shape.extra), row_stride, bound_rows)
+    torque_row = first + len(shape.bounds) * shape.n
+    row_stride = torque_row + 2 * shape.torques + (1 + 3 * shape.n if shape.norm2 else 0)
+    return Rows(nd + int(shape.extra), row_stride, bound_rows, torque_row)
 
 
 def _cones(shape: Shape) -> list[object]:
@@ -141,6 +158,8 @@ def _cones(shape: Shape) -> list[object]:
     else:
         one.append(clarabel.NonnegativeConeT(shape.n * shape.d))
     one += [clarabel.NonnegativeConeT(shape.n) for _ in shape.bounds]
+    if shape.torques:
+        one.append(clarabel.NonnegativeConeT(2 * shape.torques))
     if shape.norm2:
         one.append(clarabel.SecondOrderConeT(1 + 3 * shape.n))
     return one * shape.blocks
@@ -163,6 +182,10 @@ def _assemble(
         for start, with_e in zip(lay.bound_rows, shape.bounds, strict=True):
             if not with_e:
                 b[ro + start : ro + start + shape.n] = data.upper
+        if shape.torques:
+            assert data.effort is not None
+            t = ro + lay.torque_row
+            b[t : t + 2 * shape.torques] = np.tile(data.effort, 2)
         q[vo : vo + nd] = data.q_x.reshape(nd)
         if shape.extra:
             q[vo + nd] = data.q_e
@@ -240,6 +263,8 @@ def solve(shape: Shape, data: Data, reuse: bool = True) -> Solution:
         if shape.bounds
         else np.zeros((shape.blocks, 0, shape.n))
     )
+    t, m = lay.torque_row, shape.torques
+    z_t = z[:, t : t + m] - z[:, t + m : t + 2 * m]
     return Solution(
         status=str(sol.status),
         x=x[:, :nd].reshape(shape.blocks, shape.n, shape.d),
@@ -247,4 +272,5 @@ def solve(shape: Shape, data: Data, reuse: bool = True) -> Solution:
         z_eq=z[:, :6],
         z_bounds=z_b,
         iterations=int(sol.iterations),
+        z_torque=z_t,
     )

@@ -40,7 +40,7 @@ from planner.forces.results import (
     Load,
     Payload,
 )
-from planner.forces.solve import normalised, solve_contacts
+from planner.forces.solve import normalised, solve_contacts, torque_rows
 
 
 def payload(
@@ -56,6 +56,8 @@ def payload(
     torsional_friction: float = 0.0,
     center: Any = None,
     options: ForceOptions | None = None,
+    jacobians: Any = None,
+    effort: Any = None,
 ) -> Payload:
     """The largest mass a grasp holds with gravity along each direction, and the smallest.
 
@@ -69,6 +71,9 @@ def payload(
         Gravity directions (normalised here); default the 26 unit vectors to the cube's
         faces, edges and corners.
     gravity : float, m/s^2
+    jacobians, effort
+        As :func:`planner.contact_forces`: every direction's joint torques within the
+        efforts (and reported in ``torques``).
 
     Returns
     -------
@@ -84,6 +89,8 @@ def payload(
         center=center,
         max_force=max_force,
         options=options,
+        jacobians=jacobians,
+        effort=effort,
     )
     if contacts.max_force is None:  # without a bound any mass is held
         checked_max_force(None, len(contacts.points), required=True)
@@ -110,6 +117,7 @@ def payload(
                 break
     masses = np.maximum(masses, 0.0)  # (an optimum of 0 comes back as -1e-10 or so)
     worst = int(np.argmin(masses))
+    torques = None if contacts.torques is None else readonly(contacts.torques.of(forces))
     return Payload(
         status=ForceStatus.OPTIMAL if status == "optimal" else ForceStatus.SOLVER_ERROR,
         mass_kg=float(masses[worst]),
@@ -122,6 +130,7 @@ def payload(
         max_force=readonly(contacts.max_force),
         gravity=g,
         message=message,
+        torques=torques,
     )
 
 
@@ -131,13 +140,16 @@ def _payload_program(
     """Status, the held masses times g over the force scale (k,), x (k, n, d), message."""
     n, d = cols.shape
     k = len(dirs)
+    assert contacts.max_force is not None
+    t_hat = torque_rows(contacts, cols, float(contacts.max_force.max()))  # payload's scale
     if contacts.options.backend == "cvxpy":
         status, m_hat, x, message = reference.payload(
-            cols, g_hat, dirs, u_hat, contacts.options.max_iter
+            cols, g_hat, dirs, u_hat, contacts.options.max_iter, t_hat
         )
     else:
+        m = 0 if t_hat is None else len(t_hat[1])
         shape = conic.Shape(
-            n, d, cols.kind == "soc", k, True, True, (False,), False, contacts.options.max_iter
+            n, d, cols.kind == "soc", k, True, True, (False,), False, contacts.options.max_iter, m
         )
         data = conic.Data(
             wrench=g_hat,
@@ -149,6 +161,8 @@ def _payload_program(
             upper=u_hat,
             q_x=np.zeros((n, d)),
             q_e=-1.0,
+            torque=None if t_hat is None else t_hat[0],
+            effort=None if t_hat is None else t_hat[1],
         )
         sol = conic.solve(shape, data)
         status = "optimal" if sol.status in conic.OK else "error"

@@ -84,6 +84,11 @@ class ForceCertificate:
     and ``c . (-w) + z . max_force < 0``. Any balancing forces would give
     ``c . (-w) = c . sum_i W_i x_i >= -z . f_n >= -z . max_force``, a contradiction.
 
+    With a hand's Jacobians, multipliers ``v`` of the joints' limits ``|tau_j| <= effort_j``
+    (``tau = sum_i J_i^T f_i``) join in: ``c . W_i x + z_i f_n(x) + v . J_i^T f(x) >= 0`` for
+    each force of each cone and ``c . (-w) + z . max_force + |v| . effort < 0`` (then
+    ``c . (-w) >= -z . max_force - v . tau >= -z . max_force - |v| . effort``).
+
     Attributes
     ----------
     direction : (6,) float
@@ -91,28 +96,35 @@ class ForceCertificate:
     bound_multipliers : (n,) float
         ``z`` (zeros without ``max_force``).
     gap : float, newtons
-        ``c . (-w) + z . max_force`` (< 0).
+        ``c . (-w) + z . max_force (+ |v| . effort)`` (< 0).
+    torque_multipliers : (dof,) float or None, 1/m (1 for a prismatic joint)
+        ``v``, with Jacobians (0 for a joint without a limit); None without.
     """
 
     direction: FloatArray
     bound_multipliers: FloatArray
     gap: float
+    torque_multipliers: FloatArray | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-Python form (lists), the shape the JSON API uses."""
+        v = self.torque_multipliers
         return {
             "direction": self.direction.tolist(),
             "bound_multipliers": self.bound_multipliers.tolist(),
             "gap": float(self.gap),
+            "torque_multipliers": None if v is None else v.tolist(),
         }
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> ForceCertificate:
         """The certificate of its :meth:`to_dict` document."""
+        v = doc.get("torque_multipliers")
         return cls(
             direction=readonly(np.reshape(doc["direction"], 6)),
             bound_multipliers=readonly(np.reshape(doc["bound_multipliers"], -1)),
             gap=float(doc["gap"]),
+            torque_multipliers=None if v is None else readonly(np.reshape(v, -1)),
         )
 
 
@@ -149,6 +161,9 @@ class ContactForces:
     backend : "clarabel" or "cvxpy"
     message : str
         What went wrong, for ``SOLVER_ERROR`` ("" otherwise).
+    torques : (dof,) float or None, N m (N for a prismatic joint)
+        With a hand's ``jacobians``: the joint torques ``sum_i J_i^T f_i`` that press with
+        ``forces`` (zeros when not feasible); None without.
     """
 
     feasible: bool
@@ -166,6 +181,7 @@ class ContactForces:
     certificate: ForceCertificate | None = None
     backend: Backend = "clarabel"
     message: str = ""
+    torques: FloatArray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-Python form (lists; enums as their values), the shape the JSON API uses."""
@@ -185,12 +201,14 @@ class ContactForces:
             "certificate": None if self.certificate is None else self.certificate.to_dict(),
             "backend": self.backend,
             "message": self.message,
+            "torques": None if self.torques is None else self.torques.tolist(),
         }
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> ContactForces:
         """The result of its :meth:`to_dict` document (whose ``to_dict`` is that document)."""
         cert = doc.get("certificate")
+        torques = doc.get("torques")
         forces = np.array(doc["forces"], dtype=np.float64).reshape(-1, 3)
         return cls(
             feasible=bool(doc["feasible"]),
@@ -208,6 +226,7 @@ class ContactForces:
             certificate=None if cert is None else ForceCertificate.from_dict(cert),
             backend=doc.get("backend", "clarabel"),
             message=str(doc.get("message", "")),
+            torques=None if torques is None else readonly(np.reshape(torques, -1)),
         )
 
 
@@ -257,6 +276,9 @@ class Payload:
     max_force : (n,) float, newtons
     gravity : float, m/s^2
     message : str
+    torques : (k, dof) float or None, N m (N for a prismatic joint)
+        With a hand's ``jacobians``: each direction's joint torques ``sum_i J_i^T f_i``;
+        None without.
     """
 
     status: ForceStatus
@@ -270,6 +292,7 @@ class Payload:
     max_force: FloatArray
     gravity: float
     message: str = ""
+    torques: FloatArray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-Python form (lists), the shape the JSON API uses."""
@@ -285,6 +308,7 @@ class Payload:
             "max_force": self.max_force.tolist(),
             "gravity": float(self.gravity),
             "message": self.message,
+            "torques": None if self.torques is None else self.torques.tolist(),
         }
 
 

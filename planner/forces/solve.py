@@ -4,7 +4,8 @@ The program (newtons; torques about ``center``), with ``W_i`` the wrench columns
 ``i``'s variables ``x_i`` (:mod:`planner.forces.cones`) and ``w`` the external wrench::
 
     minimise  max_i f_n,i  (or sum_i f_n,i, or ||(f_1, ..., f_n)||_2)
-    subject to  sum_i W_i x_i + w = 0,  x_i in its cone,  f_n,i <= max_force_i.
+    subject to  sum_i W_i x_i + w = 0,  x_i in its cone,  f_n,i <= max_force_i,
+                |tau_j| <= effort_j  with  tau = sum_i J_i^T f_i  (with a hand's Jacobians).
 
 It is solved in units where the wrench has size 1 (forces over ``||w_f|| + ||w_t|| / rho``,
 torques also over the torque scale ``rho``, the largest distance from the centre to a
@@ -28,7 +29,8 @@ from planner.forces.arguments import (
     external_wrench,
 )
 from planner.forces.check import check_answer, check_certificate, wrench_scale
-from planner.forces.cones import Columns, columns, margins, wrenches
+from planner.forces.cones import Columns, columns, margins, torque_columns, wrenches
+from planner.forces.reference import Cert
 from planner.forces.results import (
     ContactForces,
     ForceCertificate,
@@ -54,6 +56,8 @@ def contact_forces(
     max_force: Any = None,
     objective: str = "max_normal",
     options: ForceOptions | None = None,
+    jacobians: Any = None,
+    effort: Any = None,
 ) -> ContactForces:
     """The contact forces that hold a wrench or a load, optimal and checked.
 
@@ -87,12 +91,21 @@ def contact_forces(
         Minimise the largest normal force, their sum, or the 2-norm of the stacked forces.
     options : ForceOptions, optional
         The backend, iterations and the re-check's tolerance.
+    jacobians : (n, 3, dof) float, metres, optional
+        A hand's contact Jacobians (:func:`planner.contact_jacobians`): the joint torques
+        that press with the forces ``f_i`` (on the object; the object pushes back with
+        ``-f_i``) are ``tau = sum_i J_i^T f_i``, N m (N for a prismatic joint). Soft
+        fingers' torsional moments are not part of ``tau``.
+    effort : (dof,) float or None, N m or N, optional
+        Each joint's effort limit, ``|tau_j| <= effort_j`` (>= 0); None (or inf) for a joint
+        without a limit. With ``jacobians`` only; None: no joint limited (the torques are
+        still reported).
 
     Returns
     -------
     ContactForces
         ``OPTIMAL`` (re-checked forces), ``INFEASIBLE`` (with a re-checked Farkas
-        certificate) or ``SOLVER_ERROR``.
+        certificate) or ``SOLVER_ERROR``; ``torques`` (dof,) with ``jacobians``.
 
     Raises
     ------
@@ -109,6 +122,8 @@ def contact_forces(
         center=center,
         max_force=max_force,
         options=options,
+        jacobians=jacobians,
+        effort=effort,
     )
     kind = checked_objective(objective)
     return solve_contacts(contacts, external_wrench(wrench, load), kind)
@@ -129,6 +144,28 @@ def force_scale(contacts: Contacts, wrench: FloatArray) -> float:
     return 1.0 if contacts.max_force is None else float(contacts.max_force.max())
 
 
+def torque_rows(
+    contacts: Contacts, cols: Columns, scale: float
+) -> tuple[FloatArray, FloatArray] | None:
+    """The limited joints' torque rows in the program's units: ``T`` (m, n, d) over ``rho``
+    and their efforts (m,) over ``scale rho`` (None: no joint limited)."""
+    torques = contacts.torques
+    if torques is None or not len(torques.limited):
+        return None
+    rho = contacts.torque_scale
+    t = torque_columns(cols, torques.jacobians)[:, :, torques.limited]
+    return np.moveaxis(t, 2, 0) / rho, torques.effort[torques.limited] / (scale * rho)
+
+
+def joint_multipliers(contacts: Contacts, v_hat: FloatArray) -> FloatArray:
+    """(dof,) the limited joints' multipliers (m,) of the program's torque rows, 0 elsewhere
+    (still over ``rho``: :func:`finish` divides)."""
+    assert contacts.torques is not None
+    out = np.zeros(len(contacts.torques.effort))
+    out[contacts.torques.limited] = v_hat
+    return out
+
+
 def solve_contacts(contacts: Contacts, wrench: FloatArray, objective: Objective) -> ContactForces:
     """:func:`contact_forces` on checked arguments."""
     cols = columns(contacts.points, contacts.normals, contacts.model, contacts.center)
@@ -137,14 +174,21 @@ def solve_contacts(contacts: Contacts, wrench: FloatArray, objective: Objective)
     g_hat = normalised(cols, rho)
     w_hat = np.concatenate([wrench[:3], wrench[3:] / rho]) / scale
     u_hat = None if contacts.max_force is None else contacts.max_force / scale
+    t_hat = torque_rows(contacts, cols, scale)
     options = contacts.options
     if options.backend == "cvxpy":
         status, x, cert, message = reference.solve(
-            cols, g_hat, w_hat, u_hat, objective, options.max_iter
+            cols, g_hat, w_hat, u_hat, objective, options.max_iter, t_hat
         )
     else:
-        status, x, cert, message = _fast(cols, g_hat, w_hat, u_hat, objective, options.max_iter)
-    return finish(contacts, cols, wrench, objective, status, x * scale, cert, message, scale)
+        status, x, cert, message = _fast(
+            cols, g_hat, w_hat, u_hat, objective, options.max_iter, t_hat
+        )
+    full = None
+    if cert is not None:
+        v = joint_multipliers(contacts, cert[2]) if contacts.torques is not None else None
+        full = (cert[0], cert[1], v)
+    return finish(contacts, cols, wrench, objective, status, x * scale, full, message, scale)
 
 
 def _fast(
@@ -154,9 +198,11 @@ def _fast(
     u_hat: FloatArray | None,
     objective: Objective,
     max_iter: int,
-) -> tuple[str, FloatArray, tuple[FloatArray, FloatArray] | None, str]:
+    t_hat: tuple[FloatArray, FloatArray] | None = None,
+) -> tuple[str, FloatArray, Cert | None, str]:
     """The clarabel path: status ("optimal", "infeasible", "error"), x (n, d) in the
-    program's units, the certificate (c_hat, z) and a message."""
+    program's units, the certificate (c_hat, z, the limited joints' multipliers) and a
+    message."""
     n, d = cols.shape
     bounds: tuple[bool, ...] = () if u_hat is None else (False,)
     if objective == "max_normal":
@@ -171,6 +217,7 @@ def _fast(
         bounds,
         objective == "norm2",
         max_iter,
+        0 if t_hat is None else len(t_hat[1]),
     )
     data = conic.Data(
         wrench=g_hat,
@@ -182,14 +229,44 @@ def _fast(
         upper=np.zeros(n) if u_hat is None else u_hat,
         q_x=cols.normal if objective == "sum" else np.zeros((n, d)),
         q_e=1.0,
+        torque=None if t_hat is None else t_hat[0],
+        effort=None if t_hat is None else t_hat[1],
     )
     sol = conic.solve(shape, data)
     if sol.status in conic.OK:
         return "optimal", sol.x[0], None, ""
     if sol.status in conic.INFEASIBLE:
         z = sol.z_bounds[0, 0] if u_hat is not None else np.zeros(n)
-        return "infeasible", np.zeros((n, d)), (sol.z_eq[0], z), ""
+        return "infeasible", np.zeros((n, d)), (sol.z_eq[0], z, sol.z_torque[0]), ""
     return "error", np.zeros((n, d)), None, f"clarabel ended with {sol.status}"
+
+
+def _certificate(
+    contacts: Contacts, wrench: FloatArray, cert: tuple[FloatArray, FloatArray, FloatArray | None]
+) -> ForceCertificate:
+    """The :class:`ForceCertificate` of a program's ``(c_hat, z, v_hat)`` (not yet checked),
+    scaled so that its largest part is 1."""
+    n = len(contacts.points)
+    c_hat, z, v_hat = cert
+    if contacts.max_force is None:
+        z = np.zeros(n)  # no bounds: no multipliers (the reference's are ~0, not 0)
+    rho = contacts.torque_scale
+    direction = np.concatenate([c_hat[:3], c_hat[3:] / rho])
+    norm = max(
+        float(np.linalg.norm(c_hat)),
+        float(np.max(z, initial=0.0)),
+        0.0 if v_hat is None else float(np.abs(v_hat).max(initial=0.0)),
+        1e-300,
+    )
+    direction, z = direction / norm, np.maximum(z, 0.0) / norm
+    upper = np.zeros(n) if contacts.max_force is None else contacts.max_force
+    gap = float(direction @ -wrench + z @ upper)
+    joint = None
+    if v_hat is not None and contacts.torques is not None:
+        joint = readonly(v_hat / (norm * rho))
+        limited = contacts.torques.limited
+        gap += float(np.abs(joint[limited]) @ contacts.torques.effort[limited])
+    return ForceCertificate(readonly(direction), readonly(z), gap, joint)
 
 
 def finish(
@@ -199,11 +276,13 @@ def finish(
     objective: Objective,
     status: str,
     x: FloatArray,
-    cert: tuple[FloatArray, FloatArray] | None,
+    cert: tuple[FloatArray, FloatArray, FloatArray | None] | None,
     message: str,
     scale: float,
 ) -> ContactForces:
-    """The result of a solve (x (n, d) newtons), re-checked: a failed check is SOLVER_ERROR."""
+    """The result of a solve (x (n, d) newtons), re-checked: a failed check is SOLVER_ERROR.
+    ``cert``: ``(c_hat, z, v_hat)``, the joints' multipliers ``v_hat`` (dof,) of the torque
+    rows over ``rho`` (None without Jacobians)."""
     n = len(contacts.points)
     options = contacts.options
     forces = np.einsum("id,idk->ik", x, cols.force)
@@ -217,16 +296,7 @@ def finish(
                 "the solver's answer failed the re-check: " + "; ".join(check.reasons),
             )
     elif status == "infeasible" and cert is not None:
-        c_hat, z = cert
-        if contacts.max_force is None:
-            z = np.zeros(n)  # no bounds: no multipliers (the reference's are ~0, not 0)
-        direction = np.concatenate([c_hat[:3], c_hat[3:] / contacts.torque_scale])
-        norm = max(float(np.linalg.norm(c_hat)), float(np.max(z, initial=0.0)), 1e-300)
-        direction, z = direction / norm, np.maximum(z, 0.0) / norm
-        upper = np.zeros(n) if contacts.max_force is None else contacts.max_force
-        certificate = ForceCertificate(
-            readonly(direction), readonly(z), float(direction @ -wrench + z @ upper)
-        )
+        certificate = _certificate(contacts, wrench, cert)
         check = check_certificate(contacts, cols, wrench, certificate)
         if not check.valid:
             status, certificate = "error", None
@@ -244,6 +314,7 @@ def finish(
             "norm2": float(np.linalg.norm(forces)),
         }[objective]
     total = wrenches(contacts.points, contacts.normals, forces, torsion, contacts.center).sum(0)
+    torques = None if contacts.torques is None else readonly(contacts.torques.of(forces))
     return ContactForces(
         feasible=status == "optimal",
         status={"optimal": ForceStatus.OPTIMAL, "infeasible": ForceStatus.INFEASIBLE}.get(
@@ -262,6 +333,7 @@ def finish(
         certificate=certificate,
         backend=options.backend,
         message=message,
+        torques=torques,
     )
 
 
@@ -279,16 +351,20 @@ def verify_forces(
     center: Any = None,
     max_force: Any = None,
     options: ForceOptions | None = None,
+    jacobians: Any = None,
+    effort: Any = None,
 ) -> ForceCheck:
     """Re-check a :class:`ContactForces` from the raw problem, without a solver.
 
     The keywords are those given to :func:`contact_forces`. A feasible answer: its forces
     balance the wrench (equilibrium residual over the wrench scale within
     ``options.tolerance``, default 1e-6), each lies in its cone (margin >= -tol scale, N),
-    hard fingers have no torsion, every normal force is at most ``max_force``, and its
-    ``normal_forces`` are its forces' normal components. An infeasible one: its Farkas
-    certificate, against the pyramid's generator wrenches or the dual second-order cones, with
-    a negative gap. A solver error has nothing to check (invalid).
+    hard fingers have no torsion, every normal force is at most ``max_force``, every joint
+    torque ``|J^T f|`` at most its ``effort``, and its ``normal_forces`` (and ``torques``)
+    are its forces' normal components (and ``J^T f``). An infeasible one: its Farkas
+    certificate, against the pyramid's generator wrenches or the dual second-order cones
+    (with the joints' multipliers), with a negative gap. A solver error has nothing to check
+    (invalid).
 
     Returns
     -------
@@ -304,6 +380,8 @@ def verify_forces(
         center=center,
         max_force=max_force,
         options=options,
+        jacobians=jacobians,
+        effort=effort,
     )
     w = external_wrench(wrench, load)
     if result.status is ForceStatus.OPTIMAL:
@@ -319,6 +397,9 @@ def verify_forces(
                 check.residual,
                 check.margin,
             )
+        if f_n is not None and not _same_torques(contacts, result, forces, tol):
+            reason = "torques are not J^T f of the forces (or given without jacobians)"
+            return ForceCheck(False, (reason,), check.residual, check.margin)
         return check
     if result.status is ForceStatus.INFEASIBLE:
         if result.certificate is None:
@@ -326,3 +407,16 @@ def verify_forces(
         cols = columns(contacts.points, contacts.normals, contacts.model, contacts.center)
         return check_certificate(contacts, cols, w, result.certificate)
     return ForceCheck(False, (f"a solver error has nothing to check ({result.message})",), 0.0, 0.0)
+
+
+def _same_torques(
+    contacts: Contacts, result: ContactForces, forces: FloatArray, tol: float
+) -> bool:
+    """Whether ``result.torques`` is ``J^T f`` (within ``tol`` times the longest lever), or
+    None without Jacobians."""
+    if contacts.torques is None or result.torques is None:
+        return contacts.torques is None and result.torques is None
+    want = contacts.torques.of(forces)
+    got = np.asarray(result.torques, dtype=np.float64)
+    atol = tol * contacts.torques.lever
+    return got.shape == want.shape and bool(np.allclose(got, want, rtol=0.0, atol=atol))

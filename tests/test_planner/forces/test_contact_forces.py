@@ -296,9 +296,10 @@ def test_a_certificate_that_fails_its_check_is_a_solver_error(
 ) -> None:
     """A solver that calls a feasible grasp infeasible, with a made-up certificate."""
 
-    def lying(cols: Any, g_hat: Any, w_hat: Any, u_hat: Any, objective: Any, max_iter: Any) -> Any:
+    def lying(cols: Any, *args: Any) -> Any:
         n, d = cols.shape
-        return "infeasible", np.zeros((n, d)), (np.array([0.0, 0.0, 1.0, 0, 0, 0]), np.zeros(n)), ""
+        cert = (np.array([0.0, 0.0, 1.0, 0, 0, 0]), np.zeros(n), np.zeros(0))
+        return "infeasible", np.zeros((n, d)), cert, ""
 
     monkeypatch.setattr(solve_module, "_fast", lying)
     r = contact_forces(PAIR, PAIR_N, load=Load(MASS))
@@ -309,7 +310,7 @@ def test_a_certificate_that_fails_its_check_is_a_solver_error(
 def test_forces_that_fail_their_check_are_a_solver_error(monkeypatch: pytest.MonkeyPatch) -> None:
     """A solver that answers "optimal" with forces that do not balance the load."""
 
-    def wrong(cols: Any, g_hat: Any, w_hat: Any, u_hat: Any, objective: Any, max_iter: Any) -> Any:
+    def wrong(cols: Any, *args: Any) -> Any:
         n, d = cols.shape
         return "optimal", np.ones((n, d)), None, ""
 
