@@ -74,6 +74,7 @@ from planner.hands import (
 )
 from planner.pipeline.export import export_heatmap, heatmap_document
 from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluation
+from planner.pipeline.hand_forces import hand_forces
 from planner.pipeline.params import DEFAULTS as PLAN_DEFAULTS
 from planner.pipeline.params import FINGER_DEFAULTS, EvaluationParams, PlanParams
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
@@ -160,6 +161,7 @@ __all__ = [
     "fingertip_centres",
     "forward_kinematics",
     "grip_force",
+    "hand_forces",
     "heatmap_document",
     "load_hand",
     "load_mesh",
