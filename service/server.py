@@ -20,6 +20,10 @@ from service.http.app import create_app
 from service.settings import Settings
 from service.store.durable import MeshStore, StoreUnavailable, default_store_dir
 
+#: seconds uvicorn's supervisor waits for a worker process's answer to its health ping before
+#: it kills the process (``timeout_worker_healthcheck``; uvicorn's default is 5 s)
+WORKER_HEALTHCHECK_S = 30
+
 
 class DrainingServer(uvicorn.Server):
     """uvicorn.Server that marks the app as draining before it shuts down."""
@@ -83,6 +87,10 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
             host=settings.host,
             port=settings.port,
             workers=settings.workers,
+            # uvicorn kills a process that does not answer its ping within this (5 s by
+            # default): a process still importing the planner on a loaded machine missed it and
+            # was killed and restarted over and over (seen in a full test run)
+            timeout_worker_healthcheck=WORKER_HEALTHCHECK_S,
             timeout_graceful_shutdown=int(settings.deadline_s) + 5,
             http="service.http.connections:TimedH11Protocol",
             log_config=connections.log_config(),

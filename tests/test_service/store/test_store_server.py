@@ -19,6 +19,7 @@ from typing import Any
 import httpx2
 import pytest
 from live_server import ROOT, LiveServer, free_port, start_server
+from pool_jobs import environ
 
 from planner.geometry.objects import box602, torus
 from service.models import PlanRequest
@@ -114,6 +115,47 @@ def test_several_workers_without_a_store_are_refused_at_start() -> None:
     assert proc.returncode == 2, proc.stderr
     assert "--workers 2 needs the durable mesh store" in proc.stderr
     assert "GRASP_STORE_DIR" in proc.stderr
+
+
+#: run in every Python process that starts with it on PYTHONPATH: a child of ``serve`` (one of
+#: uvicorn's worker processes) first sleeps, as a worker importing the planner on a loaded
+#: machine or from a slow disk does, before it can answer the supervisor's health ping
+SLOW_CHILD = """
+import os, time
+try:
+    with open(f"/proc/{os.getppid()}/cmdline", "rb") as f:
+        parent = f.read()
+except OSError:
+    parent = b""
+if b"service.cli\\x00serve" in parent:
+    time.sleep(float(os.environ.get("GRASP_TEST_WORKER_DELAY_S", "0")))
+"""
+
+
+def test_workers_slow_to_start_are_not_killed_as_hung(tmp_path: Path) -> None:
+    """uvicorn kills a worker process that does not answer its health ping in time (5 s by
+    default) and starts another, which is as slow: a loaded machine never got a ready service
+    (seen in a full test run). The service gives its workers WORKER_HEALTHCHECK_S; workers
+    delayed 8 s before they can answer start, and none is killed."""
+    from service.server import WORKER_HEALTHCHECK_S
+
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(SLOW_CHILD)
+    delay = 8.0
+    assert delay < WORKER_HEALTHCHECK_S
+    env = {
+        "PYTHONPATH": os.pathsep.join([str(site), environ()["PYTHONPATH"]]),
+        "GRASP_TEST_WORKER_DELAY_S": str(delay),
+        "GRASP_POOL_SIZE": "1",
+    }
+    server = start_server(env=env, log_dir=tmp_path / "log", args=["--workers", "2"])
+    try:
+        assert _fresh(server, "GET", "/healthz").status_code == 200
+    finally:
+        server.stop()
+    log = server.stderr()
+    assert "died" not in log and log.count("Application startup complete") == 2, log
 
 
 def _big_stls(n: int) -> list[bytes]:
