@@ -34,7 +34,9 @@ REQUIREMENTS = ROOT / "docker" / "requirements.txt"
 
 #: declared in pyproject.toml, imported by nothing in planner/ or service/: left out of the image
 EXCLUDED = {
-    "cvxpy": "no module imports it; with its solvers (scs, osqp, highspy...) about 235 MB",
+    "cvxpy": "only planner/forces/reference.py, the forces' cvxpy reference backend, imports it "
+    "(ForceOptions(backend='cvxpy'); no module imports that one at import time); with its "
+    "solvers (scs, osqp, highspy...) about 235 MB",
     "pyarrow": "only `grasp-planner batch` (service/batch/) imports it, for results.parquet; "
     "about 150 MB",
 }
@@ -43,6 +45,11 @@ EXCLUDED = {
 #: package of EXCLUDED, and only inside functions (``serve`` never imports it; the batch
 #: command says what to install)
 BATCH_MODULES = ("service/batch/report.py", "service/batch/run.py")
+
+#: modules loaded only when asked for (imported inside functions, never at a module's import
+#: time): they may import a package of EXCLUDED at their top (the cvxpy reference backend of
+#: planner.forces, which ForceOptions(backend="cvxpy") loads; the service uses clarabel)
+ON_REQUEST_MODULES = ("planner/forces/reference.py",)
 
 #: optional extras of pyproject.toml that the image serves: installed and pinned with the
 #: dependencies (``hands``: ``POST /v1/hands`` and plans with a hand read the model with

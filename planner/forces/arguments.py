@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -251,3 +252,18 @@ def checked_gravity(value: Any) -> float:
             "gravity", f"expected a number in (0, {MAX_ACCELERATION:g}]; got {value!r}"
         )
     return out
+
+
+def reference_backend() -> ModuleType:
+    """:mod:`planner.forces.reference`, imported when first asked for: cvxpy is loaded only for
+    ``ForceOptions(backend="cvxpy")`` (the service's container carries no cvxpy); without it an
+    :class:`InputError` on ``options.backend``."""
+    try:
+        from planner.forces import reference
+    except ImportError as exc:
+        raise InputError(
+            "options.backend",
+            f"the cvxpy reference needs cvxpy (pip install cvxpy): {exc}; "
+            "backend='clarabel' needs nothing more",
+        ) from None
+    return reference

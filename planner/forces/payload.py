@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from planner._types import FloatArray, readonly
-from planner.forces import conic, reference
+from planner.forces import conic
 from planner.forces.arguments import (
     Contacts,
     checked_contacts,
@@ -29,6 +29,7 @@ from planner.forces.arguments import (
     checked_gravity,
     checked_load,
     checked_max_force,
+    reference_backend,
 )
 from planner.forces.check import check_answer
 from planner.forces.cones import Columns, columns
@@ -143,7 +144,7 @@ def _payload_program(
     assert contacts.max_force is not None
     t_hat = torque_rows(contacts, cols, float(contacts.max_force.max()))  # payload's scale
     if contacts.options.backend == "cvxpy":
-        status, m_hat, x, message = reference.payload(
+        status, m_hat, x, message = reference_backend().payload(
             cols, g_hat, dirs, u_hat, contacts.options.max_iter, t_hat
         )
     else:

@@ -16,21 +16,24 @@ contact), by clarabel (:mod:`planner.forces.conic`) or the cvxpy reference
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planner._types import FloatArray, readonly
-from planner.forces import conic, reference
+from planner.forces import conic
 from planner.forces.arguments import (
     Contacts,
     checked_contacts,
     checked_objective,
     external_wrench,
+    reference_backend,
 )
 from planner.forces.check import check_answer, check_certificate, wrench_scale
 from planner.forces.cones import Columns, columns, margins, torque_columns, wrenches
-from planner.forces.reference import Cert
+
+if TYPE_CHECKING:
+    from planner.forces.reference import Cert
 from planner.forces.results import (
     ContactForces,
     ForceCertificate,
@@ -177,7 +180,7 @@ def solve_contacts(contacts: Contacts, wrench: FloatArray, objective: Objective)
     t_hat = torque_rows(contacts, cols, scale)
     options = contacts.options
     if options.backend == "cvxpy":
-        status, x, cert, message = reference.solve(
+        status, x, cert, message = reference_backend().solve(
             cols, g_hat, w_hat, u_hat, objective, options.max_iter, t_hat
         )
     else:

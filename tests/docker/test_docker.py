@@ -431,8 +431,10 @@ def test_the_image_carries_neither_ray_nor_pyarrow() -> None:
 
 
 def _imported_modules(package: Path, skip: tuple[str, ...] = ()) -> set[str]:
-    """Top-level names of every absolute import in ``package``, and string constants (an
-    ``importlib.import_module("x")`` counts); files of ``skip`` (paths from the root) aside."""
+    """Top-level names of every absolute import in ``package``, and of the string given to
+    ``importlib.import_module("x")``, ``__import__("x")`` or ``find_spec("x")``; files of
+    ``skip`` (paths from the root) aside. (A string that only names a thing, say the forces'
+    backend ``"cvxpy"``, imports nothing.)"""
     names: set[str] = set()
     for path in package.rglob("*.py"):
         if str(path.relative_to(ROOT)) in skip:
@@ -442,10 +444,30 @@ def _imported_modules(package: Path, skip: tuple[str, ...] = ()) -> set[str]:
                 names.update(alias.name.split(".")[0] for alias in node.names)
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 names.add(node.module.split(".")[0])
-            elif isinstance(node, ast.Constant) and isinstance(node.value, str):
-                if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", node.value):
-                    names.add(node.value.split(".")[0])
+            elif isinstance(node, ast.Call) and node.args:
+                func = node.func
+                called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
+                first = node.args[0]
+                if (
+                    called in {"import_module", "__import__", "find_spec"}
+                    and isinstance(first, ast.Constant)
+                    and isinstance(first.value, str)
+                ):
+                    names.add(first.value.split(".")[0])
     return names
+
+
+def _top_level_imports(path: Path) -> set[str]:
+    """The dotted modules ``path`` imports when it is imported (module level, not under
+    ``if TYPE_CHECKING:``), ``from a.b import c`` counted as ``a.b`` and ``a.b.c``."""
+    out: set[str] = set()
+    for node in ast.parse(path.read_text(), str(path)).body:
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            out.add(node.module)
+            out.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return out
 
 
 def test_excluded_requirements_are_not_imported() -> None:
@@ -459,7 +481,16 @@ def test_excluded_requirements_are_not_imported() -> None:
     assert _excluded() <= declared, _excluded() - declared
     modules_of = importlib.metadata.packages_distributions()
     batch = tuple(lock.BATCH_MODULES)
-    imported = _imported_modules(ROOT / "planner") | _imported_modules(ROOT / "service", batch)
+    on_request = tuple(lock.ON_REQUEST_MODULES)
+    imported = _imported_modules(ROOT / "planner", on_request) | _imported_modules(
+        ROOT / "service", batch
+    )
+    # a module loaded on request is imported by no module at its import time (only inside
+    # functions, or for the type checker)
+    for path in [*ROOT.joinpath("planner").rglob("*.py"), *ROOT.joinpath("service").rglob("*.py")]:
+        for module in on_request:
+            dotted = module.removesuffix(".py").replace("/", ".")
+            assert dotted not in _top_level_imports(path), f"{path} imports {dotted} at its top"
     assert {"numpy", "scipy", "trimesh", "fcl", "fastapi"} <= imported, "the scan finds nothing"
     excluded_modules: set[str] = set()
     for name in _excluded():

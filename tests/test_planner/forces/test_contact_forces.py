@@ -317,3 +317,24 @@ def test_forces_that_fail_their_check_are_a_solver_error(monkeypatch: pytest.Mon
     monkeypatch.setattr(solve_module, "_fast", wrong)
     r = contact_forces(PAIR, PAIR_N, load=Load(MASS))
     assert r.status is ForceStatus.SOLVER_ERROR and "do not balance" in r.message
+
+
+def test_the_fast_path_needs_no_cvxpy_and_the_reference_says_what_it_needs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The container has no cvxpy: the clarabel path answers without it, and the cvxpy
+    reference is an InputError on options.backend naming the package, not an ImportError
+    from deep inside."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "cvxpy", None)  # `import cvxpy` raises ImportError
+    import planner.forces
+
+    monkeypatch.delitem(sys.modules, "planner.forces.reference", raising=False)
+    monkeypatch.delattr(planner.forces, "reference", raising=False)
+    points, normals = [[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]], [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]
+    held = contact_forces(points, normals, load=Load(0.3), center=[0.0, 0.0, 0.0])
+    assert held.feasible
+    with pytest.raises(InputError, match="pip install cvxpy") as info:
+        contact_forces(points, normals, load=Load(0.3), center=[0, 0, 0], options=CVXPY)
+    assert info.value.field == "options.backend"
