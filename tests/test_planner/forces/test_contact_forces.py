@@ -296,9 +296,10 @@ def test_a_certificate_that_fails_its_check_is_a_solver_error(
 ) -> None:
     """A solver that calls a feasible grasp infeasible, with a made-up certificate."""
 
-    def lying(cols: Any, g_hat: Any, w_hat: Any, u_hat: Any, objective: Any, max_iter: Any) -> Any:
+    def lying(cols: Any, *args: Any) -> Any:
         n, d = cols.shape
-        return "infeasible", np.zeros((n, d)), (np.array([0.0, 0.0, 1.0, 0, 0, 0]), np.zeros(n)), ""
+        cert = (np.array([0.0, 0.0, 1.0, 0, 0, 0]), np.zeros(n), np.zeros(0))
+        return "infeasible", np.zeros((n, d)), cert, ""
 
     monkeypatch.setattr(solve_module, "_fast", lying)
     r = contact_forces(PAIR, PAIR_N, load=Load(MASS))
@@ -309,10 +310,31 @@ def test_a_certificate_that_fails_its_check_is_a_solver_error(
 def test_forces_that_fail_their_check_are_a_solver_error(monkeypatch: pytest.MonkeyPatch) -> None:
     """A solver that answers "optimal" with forces that do not balance the load."""
 
-    def wrong(cols: Any, g_hat: Any, w_hat: Any, u_hat: Any, objective: Any, max_iter: Any) -> Any:
+    def wrong(cols: Any, *args: Any) -> Any:
         n, d = cols.shape
         return "optimal", np.ones((n, d)), None, ""
 
     monkeypatch.setattr(solve_module, "_fast", wrong)
     r = contact_forces(PAIR, PAIR_N, load=Load(MASS))
     assert r.status is ForceStatus.SOLVER_ERROR and "do not balance" in r.message
+
+
+def test_the_fast_path_needs_no_cvxpy_and_the_reference_says_what_it_needs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The container has no cvxpy: the clarabel path answers without it, and the cvxpy
+    reference is an InputError on options.backend naming the package, not an ImportError
+    from deep inside."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "cvxpy", None)  # `import cvxpy` raises ImportError
+    import planner.forces
+
+    monkeypatch.delitem(sys.modules, "planner.forces.reference", raising=False)
+    monkeypatch.delattr(planner.forces, "reference", raising=False)
+    points, normals = [[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]], [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]
+    held = contact_forces(points, normals, load=Load(0.3), center=[0.0, 0.0, 0.0])
+    assert held.feasible
+    with pytest.raises(InputError, match="pip install cvxpy") as info:
+        contact_forces(points, normals, load=Load(0.3), center=[0, 0, 0], options=CVXPY)
+    assert info.value.field == "options.backend"
