@@ -232,3 +232,37 @@ def test_bad_input_names_the_field(jacobians: Any, effort: Any, field: str, matc
         with pytest.raises(InputError, match=match) as info:
             call(POINT, NORMAL, jacobians=jacobians, effort=effort, **kw)  # type: ignore[operator]
         assert info.value.field == field
+
+
+def test_the_all_directions_re_check_holds_the_joint_torques() -> None:
+    """``check_answers`` (a payload's directions in one pass) flags a joint torque over its
+    effort as ``check_answer`` does: the payload's answer scaled by 1.2 still balances its
+    (1.2 times heavier) load, but its joint pushes 1.2 times the effort."""
+    from planner.forces.arguments import checked_contacts
+    from planner.forces.check import check_answer, check_answers
+
+    effort = 0.5
+    jac = _one_joint_jacobian()
+    kw: dict[str, Any] = {
+        "max_force": 100.0,
+        "center": CENTER,
+        "jacobians": jac,
+        "effort": [effort],
+    }
+    p = payload(POINT, NORMAL, directions=[[0.0, 0.0, -1.0]], **kw)
+    contacts = checked_contacts(
+        POINT,
+        NORMAL,
+        friction=0.5,
+        friction_model="coulomb",
+        cone_edges=8,
+        torsional_friction=0.0,
+        options=None,
+        **kw,
+    )
+    w = np.concatenate([p.masses_kg[:, None] * G * p.directions, np.zeros((1, 3))], axis=1)
+    assert check_answers(contacts, w, p.forces, p.torsion, floor=100.0) == (-1, ())
+    first, reasons = check_answers(contacts, 1.2 * w, 1.2 * p.forces, p.torsion, floor=100.0)
+    one = check_answer(contacts, 1.2 * w[0], 1.2 * p.forces[0], p.torsion[0], floor=100.0)
+    assert first == 0 and reasons == ("a joint's torque exceeds its effort",)
+    assert not one.valid and "effort" in one.reasons[0]
