@@ -218,6 +218,12 @@ class _Cached:
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False
+        # equilibration scales are computed from the data a solver is built with and kept by
+        # ``update``: an updated solver then rounds differently from a fresh one (1e-12 N), so
+        # an answer would depend on what the process solved before. The programs are already
+        # in units of size 1 (planner.forces.solve), so they are solved unscaled: the same data
+        # gives the same answer, bit for bit, in any process.
+        settings.equilibrate_enable = False
         settings.input_sparse_dropzeros = False
         settings.max_iter = self.max_iter
         return settings

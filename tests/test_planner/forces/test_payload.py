@@ -188,3 +188,20 @@ def test_the_re_check_of_all_directions_at_once_is_the_one_by_one_check(physics:
         one = [check_answer(contacts, w[i], forces[i], torsion[i], floor=U) for i in range(26)]
         flagged = [i for i, c in enumerate(one) if not c.valid]
         assert flagged == [j] and first == j and reasons, (trial, flagged, first)
+
+
+def test_an_answer_does_not_depend_on_what_was_solved_before() -> None:
+    """The solvers are cached per shape and updated in place: the same data must give the
+    same answer, bit for bit, fresh or after other problems of that shape (a plan's grasps
+    over HTTP equal the library's only so)."""
+    rng = np.random.default_rng(11)
+    grasps = []
+    for _ in range(3):
+        u = rng.normal(size=(4, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        grasps.append((0.05 * u, u))
+    first = [payload(p, n, max_force=U).to_dict() for p, n in grasps]
+    again = [payload(p, n, max_force=U).to_dict() for p, n in reversed(grasps)][::-1]
+    assert first == again
+    held = [grip_force(p, n, load=Load(0.3)).to_dict() for p, n in grasps]
+    assert held == [grip_force(p, n, load=Load(0.3)).to_dict() for p, n in reversed(grasps)][::-1]
