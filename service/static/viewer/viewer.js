@@ -5,6 +5,8 @@
 //   POST v1/meshes?format=..&units=..                  a dropped or chosen file
 //   POST v1/plan (return_heatmap: true)                 grasps and the per-vertex states
 //   POST v1/force-closure                               epsilon of an inspected vertex
+//   POST v1/forces                                      the selected grasp's contact forces
+//                                                       holding the Load panel's mass
 //   GET  v1/hands/{id}, POST v1/hands/{id}/shapes       a hand's fingers; its collision shapes
 //                                                       posed (the server's FK, object frame)
 //   GET  viewer/demo-hand                               the demo hand's pose on the demo mesh
@@ -23,11 +25,15 @@ const FIXED_RGB = [0, 90, 255];
 const GRASP_RGB = [255, 0, 200];
 const HAND_RGB = [236, 150, 60]; // the hand's links
 const HAND_NTH_RGB = [200, 60, 190]; // the n-th finger's links
+const FORCE_RGB = [110, 40, 220]; // the contact-force arrows (unlit, drawn over the object)
+const FORCE_SHARE = 0.3; // the largest arrow's length over the object's bounding-box diagonal
 const MAX_LABELS = 20;
 const PARAMS = [
   "friction", "cone_edges", "finger_radius", "finger_length", "clearance", "table", "top_k",
   "method", "rank_by", "candidates", "samples", "seed",
 ];
+
+const LOAD_PARAMS = ["mass", "max_force"]; // the Load panel (address: the same names)
 
 // ------------------------------------------------------------------------------------ state
 
@@ -49,6 +55,10 @@ const state = {
   // the hand panel: `info` is GET v1/hands/{id}; `posed` what is drawn: {key, id, joints,
   // grasp (rank or null), doc (the shapes document)}; `drawn()` on window.viewer reads the scene
   hand: { on: false, info: null, posed: null, seq: 0 },
+  // the Load panel's answer for the selected grasp: {key, body, grasp (rank), pending | doc |
+  // error, scale (m per N, with doc)}; null without a mass or a selected grasp
+  forces: null,
+  forcesSeq: 0,
 };
 
 function setStatus(s) {
@@ -203,6 +213,14 @@ function clearError() {
 function markField(field) {
   for (const el of document.querySelectorAll(".bad")) el.classList.remove("bad");
   if (!field) return;
+  if (field.startsWith("forces.")) { // POST v1/forces: the load panel's fields, else the plan's
+    field = field.slice(7);
+    const name = field.startsWith("load") ? "mass" : field.startsWith("max_force") ? "max_force" : null;
+    if (name) {
+      $(`#load [name="${name}"]`).closest("label").classList.add("bad");
+      return;
+    }
+  }
   const m = /^contacts\[(\d+)\]/.exec(field);
   if (m) {
     const li = $("#contacts").children[Number(m[1])];
@@ -262,6 +280,7 @@ const groups = {
   markers: new THREE.Group(),
   table: new THREE.Group(),
   hand: new THREE.Group(),
+  forces: new THREE.Group(),
 };
 for (const g of Object.values(groups)) scene.add(g);
 let objectMesh = null;
@@ -459,6 +478,8 @@ function drawScene() {
     groups.table.add(grid);
   }
   buildLabels();
+  drawForces();
+  refreshForces();
   requestRender();
   return poseHand();
 }
@@ -516,6 +537,227 @@ function occludeLabels() {
     l.el.classList.toggle("hidden-behind", raycaster.intersectObject(objectMesh, false).length > 0);
   }
   raycaster.far = Infinity;
+}
+
+// ------------------------------------------------------------------------------ the forces
+
+// The Load panel, as typed (numbers where they parse; the service names what is wrong).
+function loadValues() {
+  const f = {};
+  for (const name of LOAD_PARAMS) f[name] = $(`#load [name="${name}"]`).value.trim();
+  return f;
+}
+
+// POST v1/forces for the selected grasp: the plan's fixed contacts (snapped) and the grasp's
+// contact, the plan's friction law, the Load panel's mass under gravity -z (object frame) at
+// the mesh's centre of mass. null without a mass or a selected grasp.
+function forcesRequest() {
+  const gi = selectedGrasp();
+  const load = loadValues();
+  if (!state.plan || gi === null || load.mass === "") return null;
+  const g = state.plan.grasps[gi];
+  const body = {
+    mesh: { id: state.meshId },
+    contacts: [...state.plan.fixed_contacts, g].map((c) => ({ position: c.position, normal: c.normal })),
+    load: { mass_kg: num(load.mass) },
+    friction: state.request.friction,
+    friction_model: state.plan.friction_model,
+    cone_edges: state.request.cone_edges,
+    torsional_friction: state.plan.torsional_friction,
+    objective: "max_normal",
+    grip: true,
+    payload: load.max_force !== "",
+  };
+  if (load.max_force !== "") body.max_force = num(load.max_force);
+  return body;
+}
+
+function setForcesState(s) {
+  document.body.dataset.forces = s;
+}
+
+// Solve again when the grasp, the plan or the load changed (a newer answer supersedes an older).
+async function refreshForces() {
+  const body = forcesRequest();
+  if (!body) {
+    if (state.forces) {
+      state.forcesSeq++;
+      state.forces = null;
+      drawForces();
+      renderDetails();
+    }
+    setForcesState("off");
+    return;
+  }
+  const key = JSON.stringify(body);
+  if (state.forces && state.forces.key === key) return;
+  const seq = ++state.forcesSeq;
+  const grasp = state.plan.grasps[selectedGrasp()].rank;
+  state.forces = { key, body, grasp, pending: true };
+  setForcesState("solving");
+  drawForces();
+  renderDetails();
+  busy(true, "solving the contact forces…");
+  try {
+    const doc = await api("v1/forces", { method: "POST", headers: { "content-type": "application/json" }, body: key });
+    if (seq !== state.forcesSeq) return;
+    state.forces = { key, body, grasp, doc, scale: forceScale(doc) };
+    setForcesState(doc.feasible ? "drawn" : "infeasible");
+  } catch (exc) {
+    if (seq !== state.forcesSeq) return;
+    state.forces = { key, body, grasp, error: exc };
+    if (exc instanceof ApiError && exc.problem.field) exc.problem = { ...exc.problem, field: `forces.${exc.problem.field}` };
+    showError(exc, "Forces");
+    setForcesState("error");
+  } finally {
+    busy(false);
+    if (seq === state.forcesSeq) {
+      drawForces();
+      renderDetails();
+    }
+  }
+}
+
+// Metres of arrow per newton: the largest force's arrow is FORCE_SHARE of the object's
+// bounding-box diagonal (null when every force is zero).
+function forceScale(doc) {
+  if (!doc.feasible) return null;
+  const largest = Math.max(...doc.forces.map((f) => Math.hypot(...f)));
+  return largest > 0 ? (FORCE_SHARE * frame.diag) / largest : null;
+}
+
+// One arrow: its origin at the contact, along the force the finger applies on the object,
+// `length` metres (a shaft and a cone whose apex is the child named "tip"). Drawn over the
+// object (the forces point into it).
+function forceArrow(origin, force, length) {
+  const group = new THREE.Group();
+  group.position.set(...origin);
+  const tip = new THREE.Object3D();
+  tip.name = "tip";
+  tip.position.set(0, length, 0);
+  group.add(tip);
+  const norm = Math.hypot(...force);
+  if (!(length > 0) || !(norm > 0)) return group;
+  group.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), new THREE.Vector3(...force).divideScalar(norm));
+  const head = Math.min(0.35 * length, 0.04 * frame.diag);
+  const radius = Math.min(0.4 * head, 0.012 * frame.diag);
+  const mat = new THREE.MeshBasicMaterial({
+    color: new THREE.Color().setRGB(FORCE_RGB[0] / 255, FORCE_RGB[1] / 255, FORCE_RGB[2] / 255, THREE.SRGBColorSpace),
+    depthTest: false, depthWrite: false, transparent: true, opacity: 0.95,
+  });
+  const shaft = new THREE.Mesh(new THREE.CylinderGeometry(radius * 0.38, radius * 0.38, length - head, 12), mat);
+  shaft.position.y = (length - head) / 2;
+  const cone = new THREE.Mesh(new THREE.ConeGeometry(radius, head, 20), mat);
+  cone.position.y = length - head / 2;
+  for (const m of [shaft, cone]) {
+    m.renderOrder = 10;
+    group.add(m);
+  }
+  return group;
+}
+
+function drawForces() {
+  clearGroup(groups.forces);
+  const f = state.forces;
+  if (f && f.doc && f.doc.feasible && f.scale) {
+    const snapped = f.doc.contacts || f.body.contacts;
+    f.doc.forces.forEach((force, i) => {
+      groups.forces.add(forceArrow(snapped[i].position, force, Math.hypot(...force) * f.scale));
+    });
+  }
+  groups.forces.updateMatrixWorld(true);
+  renderForceLegend();
+  requestRender();
+}
+
+// What the scene shows of the forces: per arrow its origin and tip (object frame, metres, read
+// from the drawn objects' world matrices), for tests and the console.
+function forcesDrawn() {
+  return groups.forces.children.map((g) => ({
+    origin: new THREE.Vector3().setFromMatrixPosition(g.matrixWorld).toArray(),
+    tip: new THREE.Vector3().setFromMatrixPosition(g.getObjectByName("tip").matrixWorld).toArray(),
+    meshes: g.children.filter((m) => m.isMesh).length,
+  }));
+}
+
+// A force's digits, rounding noise around zero shown as 0 (never "-0.000").
+const fixed = (x, digits = 3) => (Math.abs(x) < 0.5 * 10 ** -digits ? 0 : Number(x)).toFixed(digits);
+const newtons = (x, digits = 3) => `${fixed(x, digits)} N`;
+
+// Why no forces are drawn, from the server's answer: the certificate says whether the finger
+// limit is what fails (its bound multipliers) or the friction cones themselves.
+function forcesMessage(f) {
+  const doc = f.doc;
+  const mass = `${Number(f.body.load.mass_kg).toFixed(3)} kg`;
+  if (doc.status === "infeasible") {
+    const z = doc.certificate ? doc.certificate.bound_multipliers : [];
+    const limited = f.body.max_force !== undefined && z.some((x) => x > 0);
+    const why = limited
+      ? `not with at most ${newtons(f.body.max_force, 2)} per finger`
+      : f.body.friction === 0
+        ? "frictionless fingers cannot balance its weight"
+        : "no forces inside the friction cones balance its weight, however hard the fingers press";
+    return `Grasp ${f.grasp} cannot hold ${mass}: ${why} (a checked Farkas certificate)`;
+  }
+  return `Grasp ${f.grasp}: the force solver failed (${doc.status}) ${doc.message || ""}`.trim();
+}
+
+// The legend's row: the arrows' scale and the largest force, or why there are none.
+function renderForceLegend() {
+  const root = $("#legend");
+  let row = $("#forces-legend");
+  const f = state.forces;
+  if (!f || (!f.doc && !f.pending)) {
+    if (row) row.remove();
+    return;
+  }
+  if (!row) {
+    row = document.createElement("div");
+    row.id = "forces-legend";
+    row.className = "entry forces";
+  }
+  root.appendChild(row);
+  const sw = document.createElement("span");
+  sw.className = "swatch arrow";
+  sw.style.background = `rgb(${FORCE_RGB.join(",")})`;
+  const text = document.createElement("span");
+  text.className = "text";
+  if (f.pending) text.textContent = `forces of grasp ${f.grasp}: solving…`;
+  else if (!f.doc.feasible) {
+    row.classList.add("infeasible");
+    text.textContent = forcesMessage(f);
+  } else {
+    const largest = Math.max(...f.doc.forces.map((v) => Math.hypot(...v)));
+    text.textContent = f.scale
+      ? `forces of grasp ${f.grasp} · 1 N = ${(f.scale * 1e3).toPrecision(3)} mm · largest ${newtons(largest)}`
+      : `forces of grasp ${f.grasp}: none needed`;
+  }
+  row.classList.toggle("infeasible", Boolean(f.doc && !f.doc.feasible));
+  row.replaceChildren(sw, text);
+}
+
+// The grasp details' rows of the forces (the server's numbers).
+function forceRows() {
+  const f = state.forces;
+  if (!f) return [];
+  const rows = [["load", `${fmt(f.body.load.mass_kg, 3)} kg, gravity −z` +
+    (f.body.max_force === undefined ? "" : `, ≤ ${newtons(f.body.max_force, 2)} per finger`)]];
+  if (f.pending) return [...rows, ["forces", "solving…"]];
+  if (f.error) return [...rows, ["forces", f.error.message]];
+  const doc = f.doc;
+  if (!doc.feasible) return [...rows, ["forces", forcesMessage(f)]];
+  const n = doc.forces.length;
+  rows.push(["normal forces", doc.normal_forces.map((x) => fixed(x)).join(", ") + " N"]);
+  doc.forces.forEach((v, i) => {
+    rows.push([`force ${i + 1}${i === n - 1 ? " (this grasp)" : ""}`, `(${v.map((x) => fixed(x)).join(", ")}) N`]);
+  });
+  rows.push(["largest normal force", newtons(doc.objective)]);
+  if (f.scale) rows.push(["arrows", `1 N = ${(f.scale * 1e3).toPrecision(3)} mm`]);
+  if (doc.grip) {
+    rows.push(["grip force", doc.grip.feasible ? `${newtons(doc.grip.force)} (every direction)` : "not every direction holds"]);
+  }
+  if (doc.payload) rows.push(["payload", `${fmt(doc.payload.mass_kg, 3)} kg (worst direction ${vec(doc.payload.worst_direction, 2)})`]);
+  return rows;
 }
 
 // ------------------------------------------------------------------------------- the hand
@@ -861,6 +1103,7 @@ function renderMeshInfo() {
     clearGroup(groups.fingers);
     clearGroup(groups.markers);
     clearGroup(groups.table);
+    clearGroup(groups.forces);
     objectMesh = null;
     buildLabels();
     requestRender();
@@ -938,6 +1181,7 @@ function renderLegend(heatmap) {
     row.append(sw, label);
     root.appendChild(row);
   }
+  renderForceLegend();
 }
 
 function renderDetails() {
@@ -966,6 +1210,7 @@ function renderDetails() {
       rows.push(["finger", state.request.hand.finger],
         ...Object.entries(g.joints).map(([k, v]) => [k, `${fmt(v, 4)} rad`]));
     }
+    if (state.forces && state.forces.key && state.forces.grasp === g.rank) rows.push(...forceRows());
   } else {
     const i = sel.index;
     const h = state.plan.heatmap;
@@ -1089,6 +1334,8 @@ function addressQuery() {
     if ((name === "samples" || name === "seed") && f.candidates !== "surface") continue;
     q.set(name, f[name]);
   }
+  const load = loadValues();
+  for (const name of LOAD_PARAMS) if (load[name] !== "") q.set(name, load[name]);
   if (state.hand.on) {
     const h = handValues();
     q.delete("contact");
@@ -1238,6 +1485,12 @@ function wire() {
     if ($("#auto").checked && state.contacts.length >= 3) runPlan();
     else if (!state.plan) drawScene();
   });
+  $("#load").addEventListener("submit", (e) => e.preventDefault());
+  $("#load").addEventListener("change", () => {
+    clearError();
+    updateAddress();
+    refreshForces();
+  });
   $("#hand-on").addEventListener("change", () => setHandOn($("#hand-on").checked));
   $("#hand-form").addEventListener("submit", (e) => e.preventDefault());
   $("#hand-form").addEventListener("change", async (e) => {
@@ -1299,6 +1552,9 @@ async function start() {
   const q = new URLSearchParams(location.search);
   for (const name of PARAMS) {
     if (q.has(name)) $(`#params [name="${name}"]`).value = q.get(name);
+  }
+  for (const name of LOAD_PARAMS) {
+    if (q.has(name)) $(`#load [name="${name}"]`).value = q.get(name);
   }
   let contacts = [];
   let addressError = null;
@@ -1380,6 +1636,8 @@ window.viewer = {
   selectGrasp,
   handDrawn,
   handScreenBox,
+  forcesDrawn, // the drawn force arrows: [{origin, tip, meshes}], metres
+  refreshForces,
   inspectVertex,
   forgetToken: () => keepToken(null),
   THREE_REVISION: THREE.REVISION,
