@@ -979,20 +979,6 @@ SYNTHESIS_FIELDS: dict[str, str] = {
 }
 
 
-class LoadIn(Strict):
-    """A rigid load at the mesh's centre of mass: its weight and inertia (planner.Load)."""
-
-    mass_kg: Annotated[float, Field(**_within(limits.MASS_KG), allow_inf_nan=False)]
-    gravity: Vec3 = Field(default=[0.0, 0.0, -9.81], description="m/s^2, object frame")
-    acceleration: Vec3 = Field(
-        default=[0.0, 0.0, 0.0], description="m/s^2, object frame: the object's own"
-    )
-
-    def to_load(self) -> Load:
-        g, a = self.gravity, self.acceleration
-        return Load(self.mass_kg, (g[0], g[1], g[2]), (a[0], a[1], a[2]))
-
-
 class WrenchIn(Strict):
     """An external wrench on the object about its centre of mass."""
 
@@ -1000,7 +986,7 @@ class WrenchIn(Strict):
     torque: Vec3 = Field(description="newton metres, about the centre of mass")
 
 
-MaxForce = Annotated[float, Field(**_within(limits.MAX_FORCE), allow_inf_nan=False)]
+MaxForce = PositiveForce  # (the plan's; one definition for both branches' fields)
 
 
 @dataclass(frozen=True)
