@@ -322,6 +322,10 @@ def _viewer_link(
         if args.table is None
         else [{"type": "plane", "point": [0.0, 0.0, args.table], "normal": [0.0, 0.0, 1.0]}],
     }
+    if args.mass is not None:
+        doc["load"] = {"mass_kg": args.mass}
+    if args.max_force is not None:
+        doc["max_force"] = args.max_force
     if args.finger_radius is not None:
         doc["finger"] = {
             "radius": args.finger_radius,

@@ -28,6 +28,10 @@ VIEWER_DIR = STATIC / "viewer"
 THREE_DIR = STATIC / "vendor" / "three"
 
 
+#: the gravity of the viewer's Load panel (m/s^2, object frame)
+DEFAULT_GRAVITY = [0.0, 0.0, -9.81]
+
+
 def _fmt(x: float) -> str:
     return repr(float(x))  # round-trips: a link reproduces the plan bit for bit
 
@@ -36,7 +40,7 @@ def viewer_query(plan: dict[str, Any]) -> str:
     """The viewer's address parameters (``mesh=...&contact=...``) for a plan request document
     (the JSON of ``POST /v1/plan`` with ``mesh`` given by id; a table is its first plane
     obstacle with normal +z; a ``hand`` opens the hand panel with its id, wrist, joints and
-    finger)."""
+    finger; a ``load`` under the default gravity is ``mass``, ``max_force`` its own)."""
     params: list[tuple[str, str]] = [("mesh", str(plan["mesh"]["id"]))]
     for c in plan.get("contacts", []):
         values = list(c["position"]) + list(c.get("normal") or [])
@@ -59,6 +63,14 @@ def viewer_query(plan: dict[str, Any]) -> str:
         if o.get("type") == "plane" and list(o["normal"]) == [0.0, 0.0, 1.0]:
             params.append(("table", _fmt(o["point"][2])))
             break
+    load = plan.get("load")
+    if load and list(load.get("gravity", DEFAULT_GRAVITY)) == DEFAULT_GRAVITY:
+        if not any(load.get("acceleration") or ()):  # the Load panel's: a mass under -z
+            params.append(("mass", _fmt(load["mass_kg"])))
+    limit = plan.get("max_force")
+    if limit is not None:
+        values = list(limit) if isinstance(limit, list | tuple) else [limit]
+        params.append(("max_force", ",".join(_fmt(v) for v in values)))
     hand = plan.get("hand")
     if hand:  # the hand panel's fields (the page's own address carries the same)
         wrist = [*hand["wrist"]["position"], *hand["wrist"]["quaternion"]]

@@ -213,13 +213,11 @@ function clearError() {
 function markField(field) {
   for (const el of document.querySelectorAll(".bad")) el.classList.remove("bad");
   if (!field) return;
-  if (field.startsWith("forces.")) { // POST v1/forces: the load panel's fields, else the plan's
-    field = field.slice(7);
-    const name = field.startsWith("load") ? "mass" : field.startsWith("max_force") ? "max_force" : null;
-    if (name) {
-      $(`#load [name="${name}"]`).closest("label").classList.add("bad");
-      return;
-    }
+  if (field.startsWith("forces.")) field = field.slice(7); // POST v1/forces: as the plan's
+  const loadName = field.startsWith("load") ? "mass" : field.startsWith("max_force") ? "max_force" : null;
+  if (loadName) {
+    $(`#load [name="${loadName}"]`).closest("label").classList.add("bad");
+    return;
   }
   const m = /^contacts\[(\d+)\]/.exec(field);
   if (m) {
@@ -548,28 +546,40 @@ function loadValues() {
   return f;
 }
 
+// The load's fields of a request: {load: {mass_kg}, max_force: N or [N per contact]}, those given.
+function loadFields() {
+  const f = loadValues();
+  const out = {};
+  if (f.mass !== "") out.load = { mass_kg: num(f.mass) };
+  if (f.max_force !== "") {
+    out.max_force = f.max_force.includes(",") ? f.max_force.split(",").map((x) => num(x.trim())) : num(f.max_force);
+  }
+  return out;
+}
+
 // POST v1/forces for the selected grasp: the plan's fixed contacts (snapped) and the grasp's
 // contact, the plan's friction law, the Load panel's mass under gravity -z (object frame) at
 // the mesh's centre of mass. null without a mass or a selected grasp.
+// The grip force and the payload are asked only when the plan's grasp does not carry them
+// (a plan sent with the same load does).
 function forcesRequest() {
   const gi = selectedGrasp();
-  const load = loadValues();
-  if (!state.plan || gi === null || load.mass === "") return null;
+  const load = loadFields();
+  if (!state.plan || gi === null || !load.load) return null;
   const g = state.plan.grasps[gi];
-  const body = {
+  const held = JSON.stringify([state.request.load, state.request.max_force]) === JSON.stringify([load.load, load.max_force]);
+  return {
     mesh: { id: state.meshId },
     contacts: [...state.plan.fixed_contacts, g].map((c) => ({ position: c.position, normal: c.normal })),
-    load: { mass_kg: num(load.mass) },
+    ...load,
     friction: state.request.friction,
     friction_model: state.plan.friction_model,
     cone_edges: state.request.cone_edges,
     torsional_friction: state.plan.torsional_friction,
     objective: "max_normal",
-    grip: true,
-    payload: load.max_force !== "",
+    grip: !(held && "grip_force" in g),
+    payload: load.max_force !== undefined && !(held && "payload" in g),
   };
-  if (load.max_force !== "") body.max_force = num(load.max_force);
-  return body;
 }
 
 function setForcesState(s) {
@@ -683,6 +693,7 @@ function forcesDrawn() {
 // A force's digits, rounding noise around zero shown as 0 (never "-0.000").
 const fixed = (x, digits = 3) => (Math.abs(x) < 0.5 * 10 ** -digits ? 0 : Number(x)).toFixed(digits);
 const newtons = (x, digits = 3) => `${fixed(x, digits)} N`;
+const limitText = (m) => (Array.isArray(m) ? `(${m.map((x) => fixed(x, 2)).join(", ")}) N` : newtons(m, 2));
 
 // Why no forces are drawn, from the server's answer: the certificate says whether the finger
 // limit is what fails (its bound multipliers) or the friction cones themselves.
@@ -693,7 +704,7 @@ function forcesMessage(f) {
     const z = doc.certificate ? doc.certificate.bound_multipliers : [];
     const limited = f.body.max_force !== undefined && z.some((x) => x > 0);
     const why = limited
-      ? `not with at most ${newtons(f.body.max_force, 2)} per finger`
+      ? `not with at most ${limitText(f.body.max_force)} per finger`
       : f.body.friction === 0
         ? "frictionless fingers cannot balance its weight"
         : "no forces inside the friction cones balance its weight, however hard the fingers press";
@@ -741,7 +752,7 @@ function forceRows() {
   const f = state.forces;
   if (!f) return [];
   const rows = [["load", `${fmt(f.body.load.mass_kg, 3)} kg, gravity −z` +
-    (f.body.max_force === undefined ? "" : `, ≤ ${newtons(f.body.max_force, 2)} per finger`)]];
+    (f.body.max_force === undefined ? "" : `, ≤ ${limitText(f.body.max_force)} per finger`)]];
   if (f.pending) return [...rows, ["forces", "solving…"]];
   if (f.error) return [...rows, ["forces", f.error.message]];
   const doc = f.doc;
@@ -757,6 +768,19 @@ function forceRows() {
     rows.push(["grip force", doc.grip.feasible ? `${newtons(doc.grip.force)} (every direction)` : "not every direction holds"]);
   }
   if (doc.payload) rows.push(["payload", `${fmt(doc.payload.mass_kg, 3)} kg (worst direction ${vec(doc.payload.worst_direction, 2)})`]);
+  return rows;
+}
+
+// The plan's own grip force and payload of a grasp (a plan sent with a load or a finger limit).
+function holdingRows(g) {
+  const rows = [];
+  if ("grip_force" in g) {
+    rows.push(["grip force", g.grip_force === null ? "no force holds the load" : `${newtons(g.grip_force)} (every direction)`]);
+  }
+  if ("payload" in g) {
+    rows.push(["payload", g.payload === null ? "—" : `${fmt(g.payload, 3)} kg` +
+      (g.payload_direction ? ` (worst direction ${vec(g.payload_direction, 2)})` : "")]);
+  }
   return rows;
 }
 
@@ -1210,6 +1234,7 @@ function renderDetails() {
       rows.push(["finger", state.request.hand.finger],
         ...Object.entries(g.joints).map(([k, v]) => [k, `${fmt(v, 4)} rad`]));
     }
+    rows.push(...holdingRows(g));
     if (state.forces && state.forces.key && state.forces.grasp === g.rank) rows.push(...forceRows());
   } else {
     const i = sel.index;
@@ -1311,6 +1336,7 @@ function requestBody(heatmap = true) {
     body.finger = { radius: num(f.finger_radius), length: num(f.finger_length || "0.03"), clearance: num(f.clearance || "0") };
   }
   if (f.table !== "") body.obstacles.push({ type: "plane", point: [0, 0, num(f.table)], normal: [0, 0, 1] });
+  Object.assign(body, loadFields()); // each grasp then reports its grip force and payload
   if (state.hand.on) { // the placed fingertips are the fixed contacts; the hand is the finger model
     body.hand = handValues();
     delete body.contacts;
@@ -1354,7 +1380,8 @@ function updateAddress() {
   $("#permalink").href = url;
 }
 
-async function runPlan() {
+// `keep`: select the same grasp (candidate) again if the new plan has it (a changed load).
+async function runPlan({ keep = false } = {}) {
   const body = requestBody(true);
   if (!body) return;
   if (!body.hand && state.contacts.length < 3) {
@@ -1369,9 +1396,11 @@ async function runPlan() {
   try {
     const doc = await api("v1/plan", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
     if (seq !== state.requestSeq) return; // a newer request superseded this one
+    const before = keep && state.plan && selectedGrasp() !== null ? state.plan.grasps[selectedGrasp()].candidate : null;
+    const again = doc.grasps.findIndex((g) => g.candidate === before);
     state.plan = doc;
     state.request = body;
-    state.selected = doc.grasps.length ? { kind: "grasp", index: 0 } : null;
+    state.selected = doc.grasps.length ? { kind: "grasp", index: Math.max(again, 0) } : null;
     paint(doc.heatmap);
     renderResult();
     if (await drawScene()) setStatus("planned");
@@ -1489,7 +1518,8 @@ function wire() {
   $("#load").addEventListener("change", () => {
     clearError();
     updateAddress();
-    refreshForces();
+    if (state.plan && $("#auto").checked) runPlan({ keep: true }); // its grip forces and payloads
+    else refreshForces();
   });
   $("#hand-on").addEventListener("change", () => setHandOn($("#hand-on").checked));
   $("#hand-form").addEventListener("submit", (e) => e.preventDefault());

@@ -141,6 +141,18 @@ def test_viewer_query_of_normals_and_no_finger() -> None:
     assert query == "mesh=abc&contact=0.1,0.0,0.0,1.0,0.0,0.0&friction=0.3"
 
 
+def test_viewer_query_of_a_load() -> None:
+    """A load under the default gravity is the Load panel's ``mass``; ``max_force`` one number or
+    one per contact; a load the panel cannot show (another gravity) is left out."""
+    plan = {"mesh": {"id": "abc"}, "load": {"mass_kg": 0.3, "gravity": [0.0, 0.0, -9.81]}}
+    assert viewer_query({**plan, "max_force": 10.0}) == "mesh=abc&mass=0.3&max_force=10.0"
+    assert viewer_query({**plan, "max_force": [5, 6.5]}).endswith("&max_force=5.0,6.5")
+    sideways = {"mass_kg": 0.3, "gravity": [9.81, 0.0, 0.0]}
+    assert viewer_query({**plan, "load": sideways}) == "mesh=abc"
+    lifted = {"mass_kg": 0.3, "acceleration": [0.0, 0.0, 2.0]}
+    assert viewer_query({**plan, "load": lifted}) == "mesh=abc"
+
+
 def test_viewer_files_ship_in_the_wheel(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Built from the committed files (as CI's clean clone is), the wheel has every file the page
     loads."""

@@ -5,6 +5,8 @@ to the legend's scale, re-solved for another grasp, and an impossible load named
 from __future__ import annotations
 
 import colorsys
+import json
+import re
 from collections.abc import Iterator
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
@@ -17,6 +19,7 @@ from playwright.sync_api import Browser, Page
 from test_viewer import TIMEOUT_MS, VIEWPORT, api, demo_link, stage_pixels
 
 from planner.geometry.objects import torus1225
+from service.cli import main as cli_main
 
 MASS = 0.3  # kg, the mug
 SHARE = 0.3  # the largest arrow over the object's bounding-box diagonal (viewer.js FORCE_SHARE)
@@ -95,10 +98,14 @@ def check_arrows(page: Page, server: LiveServer, rank: int) -> dict[str, Any]:
     asked = [{"position": c["position"], "normal": c["normal"]} for c in contacts]
     assert body["contacts"] == asked
     assert body["load"] == {"mass_kg": MASS}
+    # the plan went with the same load: its grasp carries the grip force, not asked again
+    assert page.evaluate("viewer.state.request.load") == {"mass_kg": MASS}
+    assert body["grip"] is False and "grip_force" in g
     assert (body["friction"], body["cone_edges"]) == (0.5, 8)
     assert body["friction_model"] == plan["friction_model"]
     assert body["torsional_friction"] == plan["torsional_friction"]
-    doc = api(server, "/v1/forces", body)  # the same question, asked by the test
+    doc = api(server, "/v1/forces", {**body, "grip": True})  # the same question, by the test
+    assert g["grip_force"] == pytest.approx(doc["grip"]["force"], rel=1e-4)  # two server paths
     assert doc["feasible"] and doc["status"] == "optimal"
     forces = np.array(doc["forces"])
     scale = page.evaluate("viewer.state.forces.scale")  # metres per newton
@@ -121,7 +128,7 @@ def check_arrows(page: Page, server: LiveServer, rank: int) -> dict[str, Any]:
     assert shown == pytest.approx(doc["normal_forces"], abs=5e-4)
     assert values["largest normal force"] == f"{doc['objective']:.3f} N"
     assert values["arrows"] == f"1 N = {scale * 1e3:.3g} mm"
-    assert values["grip force"] == f"{doc['grip']['force']:.3f} N (every direction)"
+    assert values["grip force"] == f"{g['grip_force']:.3f} N (every direction)"
     return doc
 
 
@@ -159,14 +166,45 @@ def test_the_address_reproduces_the_load(page: Page, server: LiveServer) -> None
     assert page.input_value("#load [name=mass]") == str(MASS)
     assert page.input_value("#load [name=max_force]") == "20"
     body = page.evaluate("viewer.state.forces.body")
-    assert body["max_force"] == 20 and body["payload"] is True
-    doc = api(server, "/v1/forces", body)
+    assert body["max_force"] == 20 and body["payload"] is False  # the plan has it
+    assert page.evaluate("viewer.state.request.max_force") == 20
+    g = page.evaluate("viewer.state.plan.grasps[0]")
+    doc = api(server, "/v1/forces", {**body, "payload": True})
     assert page.evaluate("viewer.forcesDrawn().length") == len(doc["forces"])
+    assert g["payload"] == pytest.approx(doc["payload"]["mass_kg"], rel=1e-4)
     values = details(page)
     assert values["load"] == f"{MASS:.3f} kg, gravity \N{MINUS SIGN}z, ≤ 20.00 N per finger"
-    payload = doc["payload"]
-    worst = ", ".join(f"{x:.2f}" for x in payload["worst_direction"])
-    assert values["payload"] == f"{payload['mass_kg']:.3f} kg (worst direction ({worst}))"
+    worst = ", ".join(f"{x:.2f}" for x in g["payload_direction"])
+    assert values["payload"] == f"{g['payload']:.3f} kg (worst direction ({worst}))"
+    # ranked by payload: the plan's order
+    page.select_option("#params [name=rank_by]", "payload")
+    page.wait_for_function(
+        "viewer.state.request.rank_by === 'payload' && document.body.dataset.state === 'planned'",
+        timeout=TIMEOUT_MS,
+    )
+    payloads = page.evaluate("viewer.state.plan.grasps.map(g => g.payload)")
+    assert payloads == sorted(payloads, reverse=True)
+    assert "rank_by=payload" in page.url
+
+
+def test_the_cli_s_viewer_link_carries_the_load(  # type: ignore[no-untyped-def]
+    page: Page, server: LiveServer, capsys
+) -> None:
+    argv = ["demo", "--mass", str(MASS), "--max-force", "20", "--json", "--quiet"]
+    assert cli_main([*argv, "--viewer", server.base_url]) == 0
+    out = capsys.readouterr()
+    doc = json.loads(out.out)
+    link = re.search(r"viewer: (\S+)", out.err)
+    assert link is not None, out.err
+    query = parse_qs(urlsplit(link.group(1)).query)
+    assert (query["mass"], query["max_force"]) == ([str(MASS)], ["20.0"])
+    page.goto(link.group(1))
+    assert forces_state(page, 1) == "drawn", page.text_content("#error")
+    shown = page.evaluate("viewer.state.plan.grasps")
+    assert [g["grip_force"] for g in shown] == pytest.approx(
+        [g["grip_force"] for g in doc["grasps"]]
+    )
+    assert [g["payload"] for g in shown] == pytest.approx([g["payload"] for g in doc["grasps"]])
 
 
 def test_an_impossible_load_is_named_and_not_drawn(page: Page, server: LiveServer) -> None:
@@ -191,9 +229,9 @@ def test_an_impossible_load_is_named_and_not_drawn(page: Page, server: LiveServe
 def test_a_bad_mass_is_the_service_s_problem(page: Page, server: LiveServer) -> None:
     page.goto(demo_link(server))
     page.wait_for_function("document.body.dataset.state === 'planned'", timeout=TIMEOUT_MS)
-    set_load(page, "-1")
-    assert forces_state(page, 1) == "error"
+    set_load(page, "-1")  # the plan goes with the load: its 422 names the field
+    page.wait_for_function("document.body.dataset.state === 'error'", timeout=TIMEOUT_MS)
     error = str(page.text_content("#error"))
-    assert "Forces" in error and "422" in error and "mass_kg" in error
+    assert "422" in error and "load.mass_kg" in error
     assert "bad" in (page.locator("#load [name=mass]").locator("..").get_attribute("class") or "")
     assert page.evaluate("viewer.forcesDrawn()") == []
