@@ -1343,6 +1343,9 @@ class ForceCertificateOut(BaseModel):
     direction: Vec6 = Field(description="c: a wrench direction (force part, torque part 1/m)")
     bound_multipliers: list[float] = Field(description="(n,) z >= 0 of the max_force bounds")
     gap: float = Field(description="newtons: c . (-w) + z . max_force < 0")
+    torque_multipliers: list[float] | None = Field(
+        default=None, description="(dof,) v >= 0 of the joint-torque limits (with a hand only)"
+    )
 
 
 class SnappedContactOut(BaseModel):
@@ -1365,6 +1368,9 @@ class PayloadOut(BaseModel):
     max_force: list[float] = Field(description="(n,) newtons")
     gravity: float = Field(description="m/s^2")
     message: str
+    torques: list[list[float]] | None = Field(
+        default=None, description="(k, dof) newton metres: the joint torques (with a hand only)"
+    )
 
 
 class GripOut(BaseModel):
@@ -1405,6 +1411,11 @@ class ForcesResponse(BaseModel):
     certificate: ForceCertificateOut | None = Field(description="when infeasible")
     backend: Literal["clarabel", "cvxpy"]
     message: str
+    torques: list[float] | None = Field(
+        default=None,
+        description="(dof,) newton metres: the joint torques J^T f (with a hand only; the "
+        "REST route takes no hand, so null)",
+    )
     contacts: list[SnappedContactOut]
     payload: PayloadOut | None = Field(default=None, description="with `payload`")
     grip: GripOut | None = Field(default=None, description="with `grip`")
