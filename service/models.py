@@ -10,7 +10,7 @@ from __future__ import annotations
 import base64
 import math
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import (
@@ -1232,6 +1232,9 @@ class HoldingOut(BaseModel):
     when asked for (``load``, ``max_force``): a null is then an answer (no force holds the
     load, or the program failed; a warning says which), never "not asked"."""
 
+    #: the fields in the answer only when the planner gave them
+    WHEN_ASKED: ClassVar[tuple[str, ...]] = ("grip_force", "payload", "payload_direction")
+
     grip_force: float | None = GRIP_FORCE_OUT
     payload: float | None = PAYLOAD_OUT
     payload_direction: list[float] | None = PAYLOAD_DIRECTION_OUT
@@ -1239,7 +1242,7 @@ class HoldingOut(BaseModel):
     @model_serializer(mode="wrap")
     def _when_asked(self, handler):  # (no return type: the schema stays the model's)
         doc = handler(self)
-        for name in ("grip_force", "payload", "payload_direction"):
+        for name in self.WHEN_ASKED:
             if name not in self.model_fields_set:
                 doc.pop(name, None)
         return doc
@@ -1443,6 +1446,8 @@ class PlanResponse(BaseModel):
 
 
 class ForceClosureResponse(HoldingOut):
+    WHEN_ASKED: ClassVar[tuple[str, ...]] = (*HoldingOut.WHEN_ASKED, "motors_hold", "torques")
+
     friction_model: Literal["linearized", "coulomb"]
     torsional_friction: float
     force_closure: bool
@@ -1460,6 +1465,16 @@ class ForceClosureResponse(HoldingOut):
         default=None,
         description="with a hand: metres from the nearest link that does not touch to the "
         "object; null without",
+    )
+    motors_hold: bool | None = Field(
+        default=None,
+        description="with a hand and a load only: forces within the cones (and `max_force`) "
+        "whose joint torques stay within the model's effort limits hold it; null when the "
+        "program failed",
+    )
+    torques: dict[str, float] | None = Field(
+        default=None,
+        description="with a hand and a load held: the joint torques J^T f, N m, by joint name",
     )
 
 

@@ -44,7 +44,7 @@ from planner.closure.quality import (
 from planner.closure.verdict import DecidedBy
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import DegenerateContactsError, InputError
-from planner.forces.results import Load
+from planner.forces.results import ForceStatus, Load
 from planner.geometry.collision import Box, Plane, checked_obstacles
 from planner.geometry.contacts import Contact, FixedContact, snap_contacts
 from planner.geometry.mesh import MeshInfo, as_mesh_info
@@ -55,6 +55,7 @@ from planner.limits import (
     FRICTION_MODELS,
 )
 from planner.pipeline.hand import fingertip_contacts, hand_clear
+from planner.pipeline.hand_forces import hand_forces
 from planner.pipeline.holding import (
     checked_load_option,
     checked_max_force_option,
@@ -110,6 +111,14 @@ class GraspEvaluation:
     grip_force, payload, payload_direction
         With ``load`` / ``max_force``: as :class:`planner.Grasp`'s, for all the contacts
         (None when not asked).
+    motors_hold : bool or None
+        With a hand and a load: whether the hand's motors hold it, i.e. forces exist that
+        balance the load inside the friction cones, within ``max_force`` if given, whose joint
+        torques ``J^T f`` stay within the model's effort limits (:func:`planner.hand_forces`);
+        None otherwise (and when the program failed).
+    torques : mapping str -> float or None, newton metres
+        Those torques by joint name (the forces minimising the largest normal force); None
+        unless ``motors_hold`` is True.
     from_json : bool
         True for an evaluation rebuilt by :meth:`from_dict` from its JSON document (what the
         Python client, :mod:`service.client`, returns); the document does not carry the
@@ -133,6 +142,8 @@ class GraspEvaluation:
     grip_force: float | None = None
     payload: float | None = None
     payload_direction: FloatArray | None = None
+    motors_hold: bool | None = None
+    torques: Mapping[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = None if self.certificate is None else self.certificate.to_dict()
@@ -152,6 +163,9 @@ class GraspEvaluation:
             clear = self.clearance
             doc["clearance"] = None if clear is None or not math.isfinite(clear) else float(clear)
         holding_doc(doc, self.grip_force, self.payload, self.payload_direction)  # (when asked)
+        if self.motors_hold is not None or self.torques is not None:  # (a hand and a load)
+            doc["motors_hold"] = self.motors_hold
+            doc["torques"] = None if self.torques is None else dict(self.torques)
         return doc
 
     @classmethod
@@ -191,6 +205,8 @@ class GraspEvaluation:
             grip_force=held.grip_force,
             payload=held.payload,
             payload_direction=held.payload_direction,
+            motors_hold=doc.get("motors_hold"),
+            torques=None if doc.get("torques") is None else dict(doc["torques"]),
         )
 
 
@@ -223,7 +239,8 @@ def evaluate_grasp(
         A real hand on the object: the contacts are its fingertips (``hand.touching``, or
         every finger), each of which must touch the surface within the snap tolerance; the
         evaluation then also says whether the hand is free of the object and of itself
-        (``collision_free``, ``clearance``).
+        (``collision_free``, ``clearance``) and, with a ``load``, whether its motors hold it
+        (``motors_hold``, ``torques``).
     obstacles : sequence of Plane or Box, optional
         With ``hand`` only: what no link may enter (a table, walls), as for
         :func:`planner.plan`.
@@ -276,7 +293,26 @@ def evaluate_grasp(
     if hand is None:
         return result
     free, clearance = hand_clear(as_mesh_info(mesh), hand, names, obstacles)  # (one MeshInfo)
-    return replace(result, collision_free=free, clearance=clearance)
+    result = replace(result, collision_free=free, clearance=clearance)
+    if params.load is None:
+        return result
+    motors = hand_forces(
+        mesh,
+        hand,
+        names,
+        load=checked_load_option(params.load),
+        friction=friction,
+        friction_model=result.friction_model,
+        cone_edges=cone_edges,
+        torsional_friction=torsional_friction,
+        max_force=max_force,
+        snap_tolerance=snap_tolerance,
+    )
+    hold = {ForceStatus.OPTIMAL: True, ForceStatus.INFEASIBLE: False}.get(motors.status)
+    torques = None
+    if hold and motors.torques is not None:
+        torques = {j: float(t) for j, t in zip(hand.hand.joint_names, motors.torques, strict=True)}
+    return replace(result, motors_hold=hold, torques=torques)
 
 
 def run_evaluation(

@@ -14,6 +14,7 @@ import trimesh
 from planner import (
     GraspEvaluation,
     InputError,
+    Load,
     Plane,
     evaluate_grasp,
     plan,
@@ -362,3 +363,30 @@ def test_evaluate_grasp_s_bad_arguments(pose, mesh, kwargs, field) -> None:  # t
     with pytest.raises(InputError) as info:
         evaluate_grasp(mesh, **args)
     assert info.value.field == field
+
+
+def test_with_a_load_the_evaluation_says_whether_the_motors_hold_it(result, pose, mesh) -> None:  # type: ignore[no-untyped-def]
+    """The hand closed on the plan's best grasp: 50 g is held within the demo's 0.7 N m motors,
+    with the torques hand_forces gives; 1 kg is not, though fingers without motor limits would
+    hold it (a finite grip force): the motors are what fails."""
+    from planner import hand_forces
+
+    g = result.grasps[0]
+    assert g.joints is not None
+    closed = HandPose(pose.hand, DEMO_HAND_WRIST, {**DEMO_HAND_JOINTS, **g.joints})
+    light = evaluate_grasp(mesh, hand=closed, load=0.05, friction=OPTIONS["friction"])
+    ref = hand_forces(
+        mesh, closed, load=Load(0.05), friction=OPTIONS["friction"], friction_model="linearized"
+    )
+    assert light.motors_hold is True and light.torques is not None and ref.torques is not None
+    assert list(light.torques) == list(pose.hand.joint_names)
+    assert list(light.torques.values()) == pytest.approx(list(ref.torques), abs=1e-9)
+    effort = [j.effort for j in pose.hand.joints]
+    assert all(abs(t) <= e + 1e-9 for t, e in zip(light.torques.values(), effort, strict=True))
+    doc = light.to_dict()
+    assert doc["motors_hold"] is True and GraspEvaluation.from_dict(doc).to_dict() == doc
+    heavy = evaluate_grasp(mesh, hand=closed, load=1.0, friction=OPTIONS["friction"])
+    assert heavy.motors_hold is False and heavy.torques is None
+    assert heavy.grip_force is not None and math.isfinite(heavy.grip_force)
+    plain = evaluate_grasp(mesh, hand=closed, friction=OPTIONS["friction"])
+    assert plain.motors_hold is None and "motors_hold" not in plain.to_dict()

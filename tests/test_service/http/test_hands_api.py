@@ -574,3 +574,21 @@ def test_the_hands_are_bounded_like_the_meshes(tmp_path: Path) -> None:
         assert "GRASP_STORE_BYTES" in body["detail"]
         assert c.get(f"/v1/hands/{b.json()['id']}").status_code == 200  # nothing else went
         assert {p.name for p in (root / "hands").iterdir()} == {b.json()["id"]}
+
+
+def test_a_whole_grasp_with_a_load_says_whether_the_motors_hold_it(planning: TestClient) -> None:
+    best = planning.post("/v1/plan", json=_plan_body()).json()["grasps"][0]
+    joints = {**DEMO_HAND_JOINTS, **best["joints"]}
+    hand = {"id": "demo-hand", "wrist": WRIST, "joints": joints}
+    closed = HandPose(demo_hand(), DEMO_HAND_WRIST, joints)
+    for mass, held in ((0.05, True), (1.0, False)):
+        body = {"mesh": {"id": "demo"}, "hand": hand, "load": {"mass_kg": mass}}
+        r = planning.post("/v1/force-closure", json=body)
+        assert r.status_code == 200, r.text
+        doc = r.json()
+        local = evaluate_grasp(torus1225(), hand=closed, load=mass).to_dict()
+        assert doc["motors_hold"] is held and local["motors_hold"] is held
+        if held:
+            assert doc["torques"] == pytest.approx(local["torques"], abs=1e-9)
+        else:
+            assert doc["torques"] is None
