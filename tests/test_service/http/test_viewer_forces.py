@@ -233,5 +233,9 @@ def test_a_bad_mass_is_the_service_s_problem(page: Page, server: LiveServer) -> 
     page.wait_for_function("document.body.dataset.state === 'error'", timeout=TIMEOUT_MS)
     error = str(page.text_content("#error"))
     assert "422" in error and "load.mass_kg" in error
-    assert "bad" in (page.locator("#load [name=mass]").locator("..").get_attribute("class") or "")
+    # (a second change event of the same edit may replan: its answer marks the field again)
+    page.wait_for_function(
+        "document.querySelector('#load [name=mass]').closest('label').classList.contains('bad')",
+        timeout=TIMEOUT_MS,
+    )
     assert page.evaluate("viewer.forcesDrawn()") == []
