@@ -1518,7 +1518,10 @@ function wire() {
   $("#load").addEventListener("change", () => {
     clearError();
     updateAddress();
-    if (state.plan && $("#auto").checked) runPlan({ keep: true }); // its grip forces and payloads
+    // its grip forces and payloads; after a failed plan (a bad mass) there is no plan to
+    // replan from, but the corrected load must plan again
+    const plannable = state.plan || state.hand.on || state.contacts.length >= 3;
+    if (plannable && $("#auto").checked) runPlan({ keep: true });
     else refreshForces();
   });
   $("#hand-on").addEventListener("change", () => setHandOn($("#hand-on").checked));

@@ -233,9 +233,12 @@ def test_a_bad_mass_is_the_service_s_problem(page: Page, server: LiveServer) -> 
     page.wait_for_function("document.body.dataset.state === 'error'", timeout=TIMEOUT_MS)
     error = str(page.text_content("#error"))
     assert "422" in error and "load.mass_kg" in error
-    # (a second change event of the same edit may replan: its answer marks the field again)
     page.wait_for_function(
         "document.querySelector('#load [name=mass]').closest('label').classList.contains('bad')",
         timeout=TIMEOUT_MS,
     )
     assert page.evaluate("viewer.forcesDrawn()") == []
+    # corrected, it plans again (the failed plan left none to replan from)
+    set_load(page, str(MASS))
+    page.wait_for_function("document.body.dataset.state === 'planned'", timeout=TIMEOUT_MS)
+    assert page.locator("#load .bad").count() == 0
