@@ -5,9 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner._types import FloatArray
+from planner._rows import cross_rows
+from planner._types import BoolArray, FloatArray
+from planner.closure.contact_model import ContactModel
+from planner.closure.wrenches import contact_frames
 from planner.forces.arguments import Contacts
-from planner.forces.cones import Columns, dual_margins, margins, torque_columns, wrenches
+from planner.forces.cones import (
+    Columns,
+    dual_margins,
+    margins,
+    margins_in_frames,
+    torque_columns,
+    wrenches,
+)
 from planner.forces.results import ForceCertificate, ForceCheck
 
 
@@ -153,40 +163,32 @@ def check_answers(
     """:func:`check_answer` of ``k`` answers at once (wrenches (k, 6), forces (k, n, 3) N,
     torsions (k, n) N m; the same contacts): the first answer that fails and why, or
     ``(-1, ())`` when all pass. The same tests and tolerances, each answer on its own scale."""
-    tol = contacts.options.tolerance
-    rho = contacts.torque_scale
     k, n = len(wrench), len(contacts.points)
     if forces.shape != (k, n, 3) or torsion.shape != (k, n):
         return 0, (f"forces must be ({k}, {n}, 3) and torsion ({k}, {n})",)
-    if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
-        bad = ~(np.isfinite(forces).all(axis=(1, 2)) & np.isfinite(torsion).all(axis=1))
-        return int(np.argmax(bad)), ("forces and torsion must be finite",)
-    w_scale = np.linalg.norm(wrench[:, :3], axis=1) + np.linalg.norm(wrench[:, 3:], axis=1) / rho
-    scale = np.maximum.reduce(
-        [w_scale, np.abs(forces).reshape(k, -1).max(axis=1), np.full(k, floor), np.full(k, 1e-300)]
-    )
-    pts = np.tile(contacts.points, (k, 1))
-    nrm = np.tile(contacts.normals, (k, 1))
-    total = wrenches(pts, nrm, forces.reshape(-1, 3), torsion.reshape(-1), contacts.center)
-    r = total.reshape(k, n, 6).sum(axis=1) + wrench
-    residual = np.linalg.norm(np.concatenate([r[:, :3], r[:, 3:] / rho], axis=1), axis=1) / scale
-    m = margins(nrm, forces.reshape(-1, 3), torsion.reshape(-1), contacts.model).reshape(k, n)
+    rho = np.full(1, contacts.torque_scale)
     fails = [
-        (~(residual <= tol), "the forces do not balance the wrench"),
-        (~(m.min(axis=1) >= -tol * scale), "a contact is outside its cone"),
-    ]
-    if contacts.model.torsional_friction == 0:
-        fails.append(
-            (~(np.abs(torsion).max(axis=1) <= tol * scale * rho), "a hard finger has a torsion")
+        (mask[0], why)
+        for mask, why in answer_failures(
+            contacts.points[None],
+            contacts.normals[None],
+            contacts.model,
+            contacts.center,
+            rho,
+            contacts.max_force,
+            contacts.options.tolerance,
+            wrench[None],
+            forces[None],
+            torsion[None],
+            floor,
         )
-    if contacts.max_force is not None:
-        f_n = -np.einsum("kij,ij->ki", forces, contacts.normals)
-        over = (f_n - contacts.max_force).max(axis=1)
-        fails.append((~(over <= tol * scale), "a contact pushes more than max_force"))
+    ]
     torques = contacts.torques
     if torques is not None and len(torques.limited):
+        scale = _answer_scales(wrench[None], forces[None], rho, floor)[0]
         tau = torques.of(forces)[:, torques.limited]
         excess = (np.abs(tau) - torques.effort[torques.limited]).max(axis=1)
+        tol = contacts.options.tolerance
         fails.append(
             (~(excess <= tol * scale * torques.lever), "a joint's torque exceeds its effort")
         )
@@ -197,3 +199,62 @@ def check_answers(
         return -1, ()
     j = int(np.argmax(bad))
     return j, tuple(why for mask, why in fails if mask[j])
+
+
+def _answer_scales(
+    wrench: FloatArray, forces: FloatArray, rho: FloatArray, floor: float
+) -> FloatArray:
+    """(g, k) each answer's force scale: its wrench's, its largest force, ``floor``."""
+    w_scale = (
+        np.linalg.norm(wrench[..., :3], axis=-1)
+        + np.linalg.norm(wrench[..., 3:], axis=-1) / rho[:, None]
+    )
+    biggest = np.abs(forces).max(axis=(2, 3))
+    return np.asarray(np.maximum(np.maximum(w_scale, biggest), max(floor, 1e-300)))
+
+
+def answer_failures(
+    points: FloatArray,
+    normals: FloatArray,
+    model: ContactModel,
+    center: FloatArray,
+    rho: FloatArray,
+    max_force: FloatArray | None,
+    tol: float,
+    wrench: FloatArray,
+    forces: FloatArray,
+    torsion: FloatArray,
+    floor: float = 0.0,
+) -> list[tuple[BoolArray, str]]:
+    """:func:`check_answer`'s tests (joint torques apart) of ``k`` answers on each of ``g``
+    grasps: points and normals (g, n, 3), torque scales ``rho`` (g,) metres, wrenches
+    (g, k, 6), forces (g, k, n, 3) N, torsions (g, k, n) N m. Each test's failures (g, k)
+    bool and its reason."""
+    g, n = points.shape[:2]
+    if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
+        bad = np.asarray(~(np.isfinite(forces).all(axis=(2, 3)) & np.isfinite(torsion).all(axis=2)))
+        return [(bad, "forces and torsion must be finite")]
+    scale = _answer_scales(wrench, forces, rho, floor)
+    n_in, t1, t2 = (f.reshape(g, 1, n, 3) for f in contact_frames(normals.reshape(-1, 3)))
+    arm = (points - center)[:, None]
+    moments = cross_rows(arm, forces) + torsion[..., None] * n_in
+    r_f = forces.sum(axis=2) + wrench[..., :3]
+    r_t = moments.sum(axis=2) + wrench[..., 3:]
+    residual = np.sqrt((r_f * r_f).sum(axis=-1) + (r_t * r_t).sum(axis=-1) / (rho * rho)[:, None])
+    m = margins_in_frames((n_in, t1, t2), forces, torsion, model)
+    fails = [
+        (~(residual / scale <= tol), "the forces do not balance the wrench"),
+        (~(m.min(axis=2) >= -tol * scale), "a contact is outside its cone"),
+    ]
+    if model.torsional_friction == 0:
+        fails.append(
+            (
+                ~(np.abs(torsion).max(axis=2) <= tol * scale * rho[:, None]),
+                "a hard finger has a torsion",
+            )
+        )
+    if max_force is not None:
+        f_n = (forces * n_in).sum(axis=-1)
+        over = (f_n - max_force).max(axis=2)
+        fails.append((~(over <= tol * scale), "a contact pushes more than max_force"))
+    return fails

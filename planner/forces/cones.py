@@ -106,14 +106,26 @@ def margins(
     distance to its facets' planes (soft: and ``gamma f_n - |tau|`` over ``gamma``).
     Frictionless: ``min(f_n, -||f_t||)`` (the cone is a ray: at most 0). A hard finger's
     torsion is not part of the margin (:func:`planner.verify_forces` checks it is 0)."""
-    n_in, t1, t2 = contact_frames(normals)
+    return margins_in_frames(contact_frames(normals), forces, torsion, model)
+
+
+def margins_in_frames(
+    frames: tuple[FloatArray, FloatArray, FloatArray],
+    forces: FloatArray,
+    torsion: FloatArray,
+    model: ContactModel,
+) -> FloatArray:
+    """:func:`margins` (..., ) of forces (..., 3) N and torsions (...,) N m in the contact
+    frames ``(n_in, t1, t2)`` of :func:`planner.closure.wrenches.contact_frames`, each
+    (..., 3) and broadcast against the forces (many answers on the same contacts)."""
+    n_in, t1, t2 = frames
     mu, gamma = model.friction, model.torsional_friction
-    f_n = np.einsum("ij,ij->i", forces, n_in)
-    tang = forces - f_n[:, None] * n_in
+    f_n = (forces * n_in).sum(axis=-1)
+    tang = forces - f_n[..., None] * n_in
     if mu == 0:
-        out = np.minimum(f_n, -np.linalg.norm(tang, axis=1))
+        out = np.minimum(f_n, -np.linalg.norm(tang, axis=-1))
     elif model.friction_model == "coulomb":
-        t = np.linalg.norm(tang, axis=1)
+        t = np.linalg.norm(tang, axis=-1)
         if gamma > 0:
             t = np.hypot(t, mu * torsion / gamma)
         return np.asarray((mu * f_n - t) / math.sqrt(1.0 + mu * mu))
@@ -124,14 +136,12 @@ def margins(
         mid = theta + half
         a_n = mu * math.cos(half)
         norm = math.hypot(a_n, 1.0)
-        u1 = np.einsum("ij,ij->i", forces, t1)
-        u2 = np.einsum("ij,ij->i", forces, t2)
+        u1 = (forces * t1).sum(axis=-1)
+        u2 = (forces * t2).sum(axis=-1)
         dist = (
-            a_n * f_n[:, None]
-            - np.cos(mid)[None, :] * u1[:, None]
-            - np.sin(mid)[None, :] * u2[:, None]
+            a_n * f_n[..., None] - np.cos(mid) * u1[..., None] - np.sin(mid) * u2[..., None]
         ) / norm
-        out = dist.min(axis=1)
+        out = dist.min(axis=-1)
     if gamma > 0:
         out = np.minimum(out, (gamma * f_n - np.abs(torsion)) / gamma)
     return np.asarray(out)

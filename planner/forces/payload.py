@@ -11,7 +11,10 @@ Both are one program of ``k`` independent blocks, one per gravity direction ``d_
   ``f_n,ij <= t_j``: each ``t_j`` is the smallest largest normal force along ``d_j``, and the
   grip force ``max_j t_j`` is the optimum of "minimise t with every f_n,ij <= t".
 
-Every direction's forces are re-checked in numpy (:mod:`planner.forces.check`).
+The payload's fast path (without joint limits) is the compiled simplex of
+:mod:`planner.forces.simplex`, its forces and its dual bound re-checked; a grasp it does not
+answer, and the grip force, go to clarabel. Every direction's forces are re-checked in numpy
+(:mod:`planner.forces.check`).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from planner.forces.results import (
     Load,
     Payload,
 )
+from planner.forces.simplex import simplex_payloads
 from planner.forces.solve import normalised, solve_contacts, torque_rows
 
 
@@ -100,6 +104,22 @@ def payload(
     g = checked_gravity(gravity)
     cols = columns(contacts.points, contacts.normals, contacts.model, contacts.center)
     scale = float(contacts.max_force.max())
+    if contacts.options.backend == "clarabel" and torque_rows(contacts, cols, scale) is None:
+        fast = simplex_payloads(
+            contacts.points[None],
+            contacts.normals[None],
+            contacts.model,
+            contacts.center,
+            contacts.max_force,
+            dirs,
+            g,
+            contacts.options.tolerance,
+            contacts.options.max_iter,
+        )
+        if fast.ok[0]:
+            return _payload_of(
+                contacts, dirs, g, "optimal", fast.masses[0], fast.forces[0], fast.torsion[0], ""
+            )
     g_hat = normalised(cols, contacts.torque_scale)
     u_hat = contacts.max_force / scale
     k = len(dirs)

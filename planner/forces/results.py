@@ -60,7 +60,8 @@ class ForceOptions:
         clarabel's own API on a program built once per shape and updated in place (the fast
         path), or the cvxpy model with DPP parameters (the reference the tests compare with).
     max_iter : int
-        Interior-point iterations, 1..10000.
+        Interior-point iterations, 1..10000 (the payload's simplex may take five times as
+        many steps per direction).
     tolerance : float
         Relative tolerance of the numpy re-check (equilibrium residual over the wrench scale,
         cone margins and bounds over the force scale, the certificate's dual cones and gap).

@@ -21,12 +21,17 @@ from planner._types import FloatArray, readonly
 from planner.closure.contact_model import ContactModel
 from planner.errors import InputError
 from planner.forces import ForceStatus, Load, grip_force, payload
-from planner.forces.arguments import checked_load, checked_max_force
+from planner.forces.arguments import checked_load, checked_max_force, default_directions
+from planner.forces.results import DEFAULT_FORCE_OPTIONS
+from planner.forces.simplex import SimplexPayloads, simplex_payloads
 from planner.limits import MASS_KG
+from planner.pipeline.ranking import epsilon_executor
 from planner.validation import bounded_float
 
 #: the rank_by values that need ``max_force``
 PAYLOAD = "payload"
+#: m/s^2, the gravity of the payloads a plan reports (planner.payload's default)
+DEFAULT_GRAVITY = 9.81
 #: grasps whose payload ``rank_by="payload"`` computes: the best ``max(4 top_k, 20)`` by epsilon
 POOL_FACTOR, POOL_MIN = 4, 20
 
@@ -121,6 +126,53 @@ def holding(
         else:
             mass = math.nan
     return Holding(grip, mass, worst)
+
+
+_DIRECTIONS = readonly(default_directions())
+_UNIT_DIRECTIONS = tuple(readonly(d) for d in _DIRECTIONS)
+
+
+def holdings(
+    points: FloatArray,
+    normals: FloatArray,
+    contact: ContactModel,
+    center: FloatArray,
+    load: Load | None,
+    max_force: FloatArray | None,
+    threads: int = 1,
+) -> list[Holding]:
+    """:func:`holding` of ``g`` grasps (contacts ``points`` (g, n, 3) metres, outward unit
+    ``normals`` (g, n, 3)): the payloads of all of them in one compiled pass
+    (:func:`planner.forces.simplex.simplex_payloads`, re-checked), a grasp it does not answer
+    one at a time by :func:`planner.payload`; the grip forces one grasp at a time. The
+    payloads' kernel shares the grasps among ``threads`` threads."""
+    g = len(points)
+    fast: SimplexPayloads | None = None
+    if max_force is not None and g:
+        fast = simplex_payloads(
+            points,
+            normals,
+            contact,
+            center,
+            max_force,
+            _DIRECTIONS,
+            DEFAULT_GRAVITY,
+            DEFAULT_FORCE_OPTIONS.tolerance,
+            DEFAULT_FORCE_OPTIONS.max_iter,
+            epsilon_executor(threads) if threads > 1 else None,
+            threads,
+        )
+    out = []
+    for j in range(g):
+        if fast is not None and fast.ok[j]:
+            h = holding(points[j], normals[j], contact, center, load, None)
+            worst = int(np.argmin(fast.masses[j]))
+            mass = max(float(fast.masses[j, worst]), 0.0)
+            h = Holding(h.grip_force, mass, _UNIT_DIRECTIONS[worst])
+        else:
+            h = holding(points[j], normals[j], contact, center, load, max_force)
+        out.append(h)
+    return out
 
 
 def holding_warnings(what: str, ranks: Sequence[int], held: Sequence[Any]) -> list[str]:

@@ -81,10 +81,10 @@ from planner.pipeline.holding import (
     checked_load_option,
     checked_max_force_option,
     checked_rank_by_payload,
-    holding,
     holding_doc,
     holding_of_doc,
     holding_warnings,
+    holdings,
     payload_pool,
 )
 from planner.pipeline.params import PlanParams
@@ -811,24 +811,39 @@ class _Hold:
         return self.load is not None or self.max_force is not None
 
     def of(
-        self, fc: NthFingerResult, pts: FloatArray, nrm: FloatArray, load: bool, payload: bool
-    ) -> Holding:
-        """The grip force (``load``) and payload (``payload``) of the grasp of contacts
-        ``pts`` (n, 3) with normals ``nrm``, under the plan's contact model."""
+        self,
+        fc: NthFingerResult,
+        pts: FloatArray,
+        nrm: FloatArray,
+        load: bool,
+        payload: bool,
+        threads: int = 1,
+    ) -> list[Holding]:
+        """The grip force (``load``) and payload (``payload``) of each grasp of contacts
+        ``pts`` (g, n, 3) with normals ``nrm`` (g, n, 3), under the plan's contact model (the
+        payloads of all of them in one pass: :func:`planner.pipeline.holding.holdings`)."""
         contact = ContactModel(
             fc.friction,
             fc.cone_edges,
             fc.friction_model,  # type: ignore[arg-type]
             fc.torsional_friction,
         )
-        return holding(
+        unit = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+        return holdings(
             pts,
-            normalised_rows(nrm),
+            unit,
             contact,
             self.center,
             self.load if load else None,
             self.max_force if payload else None,
+            threads,
         )
+
+
+def _grasps_of(fixed: FloatArray, nth: FloatArray) -> FloatArray:
+    """(g, n, 3): the fixed contacts' rows (n - 1, 3) and each grasp's own (g, 3) after them."""
+    g = len(nth)
+    return np.concatenate([np.broadcast_to(fixed, (g, *fixed.shape)), nth[:, None, :]], axis=1)
 
 
 def _ranking_stage(
@@ -893,12 +908,9 @@ def _ranking_stage(
             )
             if req.rank_by == "payload":
                 at = pool[chosen]
-                held = [
-                    hold.of(
-                        fc, np.vstack([fp, cand.pts[i]]), np.vstack([fn, cand.nrm[i]]), False, True
-                    )
-                    for i in at
-                ]
+                held = hold.of(
+                    fc, _grasps_of(fp, cand.pts[at]), _grasps_of(fn, cand.nrm[at]), False, True
+                )
                 mass = np.array([h.payload for h in held], dtype=np.float64)
                 order = rank_order_by(mass, eps, ids[at])[:k]
                 chosen, eps, held = chosen[order], eps[order], [held[i] for i in order]
@@ -926,6 +938,7 @@ def _forces_stage(
     held: list[Holding] | None,
     warnings: list[str],
     clock: Stopwatch,
+    threads: int = 1,
 ) -> list[Grasp]:
     """Each ranked grasp with its grip force (with a load) and payload (with ``max_force``;
     already computed when ranked by it), the fixed contacts and the grasp's own together
@@ -933,9 +946,10 @@ def _forces_stage(
     if not hold.asked:
         return grasps
     out: list[Grasp] = []
-    for r, g in enumerate(grasps):
-        pts, nrm = np.vstack([fp, g.position]), np.vstack([fn, g.normal])
-        h = hold.of(fc, pts, nrm, True, held is None)
+    pts = _grasps_of(fp, np.array([g.position for g in grasps]).reshape(-1, 3))
+    nrm = _grasps_of(fn, np.array([g.normal for g in grasps]).reshape(-1, 3))
+    hs = hold.of(fc, pts, nrm, True, held is None, threads)
+    for r, (g, h) in enumerate(zip(grasps, hs, strict=True)):
         if held is not None:
             h = replace(h, payload=held[r].payload, payload_direction=held[r].payload_direction)
         out.append(
@@ -1098,7 +1112,7 @@ def run_plan(
     clock.stage("ranking")
     grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol, joints, warnings)
     clock.stage("details")
-    grasps = _forces_stage(fp, fn, fc, grasps, hold, held, warnings, clock)
+    grasps = _forces_stage(fp, fn, fc, grasps, hold, held, warnings, clock, req.n_threads)
     clock.finish()
     return PlanResult(
         fixed_contacts=fixed,

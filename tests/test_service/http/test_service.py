@@ -460,6 +460,10 @@ def test_limits_are_413() -> None:
 def test_queue_full_is_503_and_deadline_is_504() -> None:
     with _client(pool_size=1, queue_size=0, deadline_s=1.5) as c:
         pool = c.app.state.pool
+        short = c.app.state.settings
+        # the plans that must pass get a deadline no machine misses (a fresh worker on a
+        # loaded machine can take over 1.5 s); the held job meets the short one
+        c.app.state.settings = short.model_copy(update={"deadline_s": 120.0})
         # occupy the only worker until the gate opens, from the app's own event loop
         with Gate("busy") as gate:
             busy = c.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
@@ -471,8 +475,10 @@ def test_queue_full_is_503_and_deadline_is_504() -> None:
         # a job past the deadline: 504, and its worker is replaced
         before = set(pool.pids)
         held = {**PLAN, "candidates": {**PLAN["candidates"], "seed": 1}}
+        c.app.state.settings = short
         with plan_gate(1, hold_s=60.0):  # held far past the deadline
             _problem(c.post("/v1/plan", json=held), 504)
+        c.app.state.settings = short.model_copy(update={"deadline_s": 120.0})
         assert c.post("/v1/plan", json=PLAN).status_code == 200
         assert pool.replaced >= 1 and set(pool.pids) != before
         assert c.get("/healthz").status_code == 200

@@ -1,0 +1,187 @@
+"""The payload's fast path: the compiled simplex of :mod:`planner.forces._simplex` over many
+grasps and directions at once, its answers re-checked in numpy.
+
+For each grasp and gravity direction ``e`` the kernel finds the smallest force scale ``s``
+that holds a unit weight along ``e`` (``sum_i W_i x_i = -(e, 0)``, ``f_n,i <= u_i s``); the
+largest mass held is ``1 / s`` in those units. Two checks that trust no solver follow:
+
+* the forces: :func:`planner.forces.check.answer_failures` (balance, cones, bounds) of the
+  forces scaled to the payload;
+* the bound: the kernel's row duals ``c`` (the first six) bound every answer from above,
+  ``t <= sum_i u_i max(0, h_i(c)) / (-c . e)`` with ``h_i(c)`` the largest ``c . W_i x`` over
+  contact ``i``'s unit-normal forces (a pyramid: its generators; a quadratic cone: in closed
+  form); the answer stands when the bound is within the tolerance of it (an infeasible
+  direction: a bound of 0, a Farkas certificate).
+
+A grasp any of whose directions fails either check (or the kernel) is not answered here: the
+caller solves it with clarabel.
+"""
+
+from __future__ import annotations
+
+import itertools
+from concurrent.futures import Executor
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure.contact_model import ContactModel
+from planner.forces import _simplex
+from planner.forces.check import answer_failures
+from planner.forces.cones import columns
+
+#: simplex steps per direction allowed per interior-point iteration of ForceOptions.max_iter
+STEPS_PER_ITERATION = 5
+
+
+@dataclass(frozen=True)
+class SimplexPayloads:
+    """The payload programs of ``g`` grasps along ``k`` directions.
+
+    Attributes
+    ----------
+    masses : (g, k) float, kg
+    forces : (g, k, n, 3) float, N: forces holding each mass
+    torsion : (g, k, n) float, N m
+    ok : (g,) bool
+        Every direction of the grasp solved and both checks passed (else its rows are
+        meaningless).
+    steps : (g, k) int
+        Simplex steps (for the benchmarks).
+    """
+
+    masses: FloatArray
+    forces: FloatArray
+    torsion: FloatArray
+    ok: BoolArray
+    steps: IntArray
+
+
+def simplex_payloads(
+    points: FloatArray,
+    normals: FloatArray,
+    model: ContactModel,
+    center: FloatArray,
+    max_force: FloatArray,
+    directions: FloatArray,
+    gravity: float,
+    tolerance: float,
+    max_iter: int = 200,
+    executor: Executor | None = None,
+    threads: int = 1,
+) -> SimplexPayloads:
+    """The payloads of ``g`` grasps of ``n`` contacts each.
+
+    Parameters
+    ----------
+    points, normals : (g, n, 3) float
+        The contacts (metres, object frame) and their outward unit normals.
+    model : ContactModel
+        The friction law, friction, cone edges, torsional friction (its frame is not used).
+    center : (3,) float, metres
+        Where the mass acts.
+    max_force : (n,) float, N
+        Each finger's largest normal force (> 0).
+    directions : (k, 3) float
+        Unit gravity directions.
+    gravity : float, m/s^2
+    tolerance, max_iter : float, int
+        :class:`planner.ForceOptions`' re-check tolerance and iterations: each direction may
+        take ``STEPS_PER_ITERATION max_iter`` simplex steps.
+    executor, threads : optional
+        Threads to share the grasps among (the compiled kernel runs without the GIL).
+    """
+    g, n = points.shape[:2]
+    k = len(directions)
+    cols = columns(points.reshape(-1, 3), normals.reshape(-1, 3), model, center)
+    d = cols.shape[1]
+    rho = np.maximum(np.linalg.norm(points - center, axis=2).max(axis=1), 1e-9)  # (g,)
+    wh = cols.wrench.reshape(g, n, d, 6).copy()
+    wh[..., 3:] /= rho[:, None, None, None]
+    normal = cols.normal.reshape(g, n, d)
+    scale = float(max_force.max())
+    bound = np.broadcast_to(max_force / scale, (g, n))
+    soc = cols.kind == "soc"
+    order = _path(directions)
+
+    def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
+        return _simplex.solve(
+            wh[part],
+            normal[part],
+            bound[part],
+            directions[order],
+            soc,
+            model.friction,
+            max_iter=STEPS_PER_ITERATION * max_iter,
+            warm=not soc,
+        )
+
+    parts = min(threads, g) if executor is not None else 1
+    if parts > 1 and executor is not None:  # (the kernel releases the GIL)
+        cuts = [g * j // parts for j in range(parts + 1)]
+        answers = list(executor.map(solve, [slice(a, b) for a, b in itertools.pairwise(cuts)]))
+        s, x, y, status, steps = (np.concatenate(a) for a in zip(*answers, strict=True))
+    else:
+        s, x, y, status, steps = solve(slice(0, g))
+    back = np.argsort(order)
+    s, x, y, status, steps = s[:, back], x[:, back], y[:, back], status[:, back], steps[:, back]
+    held = status == _simplex.OPTIMAL
+    ok = (held | (status == _simplex.INFEASIBLE)).all(axis=1)
+    ok &= ~(held & ~(s > 0)).any(axis=1)
+    t = np.where(held & (s > 0), 1.0 / np.where(s > 0, s, 1.0), 0.0)  # (g, k), normalised
+    x = np.where(held[..., None, None], x * t[..., None, None], 0.0)
+    # the bound of the duals
+    c = y[..., :6]
+    h = np.einsum("gkc,gidc->gkid", c, wh)
+    if soc:
+        top = h[..., 0] + model.friction * np.linalg.norm(h[..., 1:], axis=-1)
+    else:
+        top = h.max(axis=-1)
+    lift = -np.einsum("gkc,kc->gk", c[..., :3], directions)
+    reach = np.einsum("gki,gi->gk", np.maximum(top, 0.0), bound)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        upper = np.where(lift > 0, reach / lift, np.inf)
+    ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
+    # the forces, in newtons, re-checked
+    masses = t * scale / gravity
+    forces = np.einsum("gkid,gidc->gkic", x, cols.force.reshape(g, n, d, 3)) * scale
+    torsion = np.einsum("gkid,gid->gki", x, cols.torsion.reshape(g, n, d)) * scale
+    wrench = np.zeros((g, k, 6))
+    wrench[..., :3] = masses[..., None] * gravity * directions
+    fails = answer_failures(
+        points, normals, model, center, rho, max_force, tolerance, wrench, forces, torsion, scale
+    )
+    for mask, _ in fails:
+        ok &= ~mask.any(axis=1)
+    return SimplexPayloads(masses, forces, torsion, ok, steps)
+
+
+def _path(directions: FloatArray) -> IntArray:
+    """An order of the directions in which each is near the last (greedy nearest neighbour
+    from the first): the kernel starts each from the last one's basis."""
+    key = directions.tobytes()
+    if key not in _PATHS:
+        if len(_PATHS) > 64:
+            _PATHS.clear()
+        _PATHS[key] = _nearest_path(directions)
+    return _PATHS[key]
+
+
+_PATHS: dict[bytes, IntArray] = {}
+
+
+def _nearest_path(directions: FloatArray) -> IntArray:
+    k = len(directions)
+    order = [0]
+    left = np.ones(k, dtype=bool)
+    left[0] = False
+    near = directions @ directions.T
+    for _ in range(k - 1):
+        cand = np.where(left, near[order[-1]], -np.inf)
+        j = int(np.argmax(cand))
+        order.append(j)
+        left[j] = False
+    out = np.array(order, dtype=np.intp)
+    out.setflags(write=False)
+    return out

@@ -1,0 +1,142 @@
+"""The payload's compiled simplex (planner.forces.simplex): its answers against the cvxpy
+reference under every contact model, warm starts against cold ones, a batch against one grasp
+at a time, the frictionless pair by hand, and its two re-checks catching a wrong kernel (the
+payload then comes from clarabel, still right)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner import ForceOptions, ForceStatus, payload
+from planner.closure.contact_model import ContactModel
+from planner.forces import _simplex
+from planner.forces import simplex as fast
+from planner.forces.arguments import default_directions
+
+G = 9.81
+CVXPY = ForceOptions(backend="cvxpy")
+MODELS = [
+    {"friction_model": "linearized"},
+    {"friction_model": "linearized", "torsional_friction": 0.004, "cone_edges": 6},
+    {"friction_model": "coulomb"},
+    {"friction_model": "coulomb", "torsional_friction": 0.004},
+    {"friction_model": "coulomb", "friction": 0.0},
+]
+IDS = ["pyramid", "pyramid-soft", "coulomb", "coulomb-soft", "frictionless"]
+
+
+def grasps(count: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``count`` seeded grasps of ``n`` fingers on a 5 cm sphere about a centre off the
+    origin: points and normals (count, n, 3), the centre (3,)."""
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=(count, n, 3))
+    u /= np.linalg.norm(u, axis=2, keepdims=True)
+    c = np.array([0.01, -0.02, 0.005])
+    return c + 0.05 * u, u, c
+
+
+def model_of(physics: dict[str, Any]) -> ContactModel:
+    return ContactModel(
+        physics.get("friction", 0.5),
+        physics.get("cone_edges", 8),
+        physics["friction_model"],
+        physics.get("torsional_friction", 0.0),
+    )
+
+
+@pytest.mark.parametrize("physics", MODELS, ids=IDS)
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_the_simplex_payloads_are_the_reference_s(physics: dict[str, Any], n: int) -> None:
+    pts, nrm, c = grasps(4, n, seed=n)
+    limits = np.linspace(8.0, 12.0, n)
+    out = fast.simplex_payloads(
+        pts, nrm, model_of(physics), c, limits, default_directions(), G, 1e-6
+    )
+    assert out.ok.all()
+    for j in range(len(pts)):
+        ref = payload(pts[j], nrm[j], max_force=limits, center=c, options=CVXPY, **physics)
+        assert ref.status is ForceStatus.OPTIMAL
+        top = max(float(ref.masses_kg.max()), 1e-3)
+        np.testing.assert_allclose(out.masses[j], ref.masses_kg, rtol=1e-4, atol=1e-4 * top)
+
+
+def test_the_frictionless_pair_holds_along_its_axis_only() -> None:
+    pts = np.array([[[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]]])
+    nrm = np.array([[[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]])
+    dirs = default_directions()
+    model = ContactModel(0.0, 8, "coulomb", 0.0)
+    out = fast.simplex_payloads(pts, nrm, model, np.zeros(3), np.full(2, 10.0), dirs, G, 1e-6)
+    assert out.ok.all()
+    along = np.abs(dirs[:, 0]) == 1.0
+    np.testing.assert_allclose(out.masses[0][along], 10.0 / G, rtol=1e-9)
+    np.testing.assert_array_equal(out.masses[0][~along], 0.0)
+
+
+@pytest.mark.parametrize("physics", MODELS[:2], ids=IDS[:2])
+def test_a_warm_start_gives_each_direction_s_cold_answer(physics: dict[str, Any]) -> None:
+    """The dual simplex from the last direction's basis ends where a fresh start ends."""
+    pts, nrm, c = grasps(6, 4, seed=1)
+    model = model_of(physics)
+    from planner.forces.cones import columns
+
+    cols = columns(pts.reshape(-1, 3), nrm.reshape(-1, 3), model, c)
+    d = cols.shape[1]
+    wh = cols.wrench.reshape(6, 4, d, 6).copy()
+    wh[..., 3:] /= 0.07
+    args = (wh, cols.normal.reshape(6, 4, d), np.ones((6, 4)), default_directions(), False, 0.5)
+    s_warm, _, _, st_warm, _ = _simplex.solve(*args, warm=True)
+    s_cold, _, _, st_cold, _ = _simplex.solve(*args, warm=False)
+    np.testing.assert_array_equal(st_warm, st_cold)
+    held = st_cold == _simplex.OPTIMAL
+    assert held.any() and (~held).any()  # (random grasps: some directions are not held)
+    np.testing.assert_allclose(s_warm[held], s_cold[held], rtol=1e-9)
+
+
+def test_a_batch_is_each_grasp_alone_and_threads_change_nothing() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    pts, nrm, c = grasps(7, 4, seed=5)
+    model = ContactModel(0.5, 8, "linearized", 0.0)
+    limits = np.full(4, 10.0)
+    dirs = default_directions()
+    batch = fast.simplex_payloads(pts, nrm, model, c, limits, dirs, G, 1e-6)
+    with ThreadPoolExecutor(2) as pool:
+        shared = fast.simplex_payloads(
+            pts, nrm, model, c, limits, dirs, G, 1e-6, executor=pool, threads=2
+        )
+    np.testing.assert_array_equal(batch.masses, shared.masses)
+    for j in range(len(pts)):
+        one = fast.simplex_payloads(pts[j : j + 1], nrm[j : j + 1], model, c, limits, dirs, G, 1e-6)
+        np.testing.assert_array_equal(one.masses[0], batch.masses[j])
+        np.testing.assert_array_equal(one.forces[0], batch.forces[j])
+
+
+@pytest.mark.parametrize("corrupt", ["scale", "duals"])
+def test_a_wrong_kernel_is_caught_and_clarabel_answers(
+    corrupt: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A kernel that claims 10% more (its forces then break the bounds) or returns useless
+    duals (no bound on the answer) fails the re-checks; planner.payload then solves the grasp
+    with clarabel and is right."""
+    pts, nrm, c = grasps(1, 4, seed=2)
+    honest = payload(pts[0], nrm[0], max_force=10.0, center=c)
+    solve = _simplex.solve
+
+    def wrong(*args: Any, **kwargs: Any) -> Any:
+        s, x, y, status, steps = solve(*args, **kwargs)
+        if corrupt == "scale":
+            s = s / 1.1
+        else:
+            y = np.zeros_like(y)
+        return s, x, y, status, steps
+
+    monkeypatch.setattr(_simplex, "solve", wrong)
+    model = ContactModel(0.5, 8, "coulomb", 0.0)
+    out = fast.simplex_payloads(pts, nrm, model, c, np.full(4, 10.0), default_directions(), G, 1e-6)
+    assert not out.ok.any()
+    again = payload(pts[0], nrm[0], max_force=10.0, center=c)
+    assert again.status is ForceStatus.OPTIMAL
+    np.testing.assert_allclose(again.masses_kg, honest.masses_kg, rtol=1e-5, atol=1e-6)
