@@ -120,6 +120,23 @@ def _column(
         col[6 + i] = f_n
 
 
+def _cold_start(
+    rhs: Any, binv: Any, xb: Any, kind: Any, con: Any, cost: Any, m: int
+) -> None:  # pragma: no cover - compiled
+    """The starting basis: the six rows' artificials (signed to the right-hand side, phase 1's
+    costs) and the bound rows' slacks."""
+    for r in range(m):
+        for c in range(m):
+            binv[r, c] = 0.0
+        if r < 6:
+            sign = 1.0 if rhs[r] >= 0.0 else -1.0
+            kind[r], con[r], xb[r], cost[r] = _ART, r, abs(rhs[r]), 1.0
+        else:
+            sign = 1.0
+            kind[r], con[r], xb[r], cost[r] = _SLACK, r - 6, 0.0, 0.0
+        binv[r, r] = sign
+
+
 def _pivot(binv: Any, xb: Any, dv: Any, leave: int, m: int) -> None:  # pragma: no cover
     """Bring the column with ``dv = B^-1 A_q`` into the basis at row ``leave``."""
     theta = xb[leave] / dv[leave]
@@ -153,6 +170,8 @@ def _solve_all(
     status_out: Any,
     iters_out: Any,
 ) -> None:  # pragma: no cover - compiled (its Python twin is not run)
+    # one piece: numba compiles the loop over grasps, directions and steps as a whole (the
+    # basis' state lives in its local arrays); the dual and the primal steps share that state
     g_count, n, d, _ = wh.shape
     k_count = dirs.shape[0]
     m = 6 + n
@@ -192,17 +211,7 @@ def _solve_all(
                         ready = False
             if not ready:
                 phase = 1
-                for r in range(m):
-                    for c in range(m):
-                        binv[r, c] = 0.0
-                    if r < 6:
-                        sign = 1.0 if rhs[r] >= 0.0 else -1.0
-                        kind[r], con[r], xb[r], cost[r] = _ART, r, abs(rhs[r]), 1.0
-                        bx[r, 0] = sign
-                    else:
-                        sign = 1.0
-                        kind[r], con[r], xb[r], cost[r] = _SLACK, r - 6, 0.0, 0.0
-                    binv[r, r] = sign
+                _cold_start(rhs, binv, xb, kind, con, cost, m)
             for i in range(n):
                 basic_slack[i] = False
             s_row = -1
@@ -300,17 +309,7 @@ def _solve_all(
                         ready = False
             if not ready and phase == 2:  # the dual simplex gave up: start afresh
                 phase = 1
-                for r in range(m):
-                    for c in range(m):
-                        binv[r, c] = 0.0
-                    if r < 6:
-                        sign = 1.0 if rhs[r] >= 0.0 else -1.0
-                        kind[r], con[r], xb[r], cost[r] = _ART, r, abs(rhs[r]), 1.0
-                        bx[r, 0] = sign
-                    else:
-                        sign = 1.0
-                        kind[r], con[r], xb[r], cost[r] = _SLACK, r - 6, 0.0, 0.0
-                    binv[r, r] = sign
+                _cold_start(rhs, binv, xb, kind, con, cost, m)
                 s_row = -1
                 for i in range(n):
                     basic_slack[i] = True
@@ -478,8 +477,9 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
 
 def _kernel() -> Callable[..., Any]:
     if "solve" not in _COMPILED:
-        global _column, _pivot
+        global _column, _pivot, _cold_start
         _column = _COMPILED["column"] = _jit(_column)
+        _cold_start = _COMPILED["cold"] = _jit(_cold_start)
         _pivot = _COMPILED["pivot"] = _jit(_pivot)
         _COMPILED["solve"] = _jit(_solve_all)
     return _COMPILED["solve"]
