@@ -5,7 +5,9 @@ The tree::
     PlannerError                    base of everything the planner raises on purpose
     ├── InputError (ValueError)     an argument is invalid: names the field, what was expected
     │   └── DegenerateContactsError the fixed contacts do not span the wrench space (aligned)
-    └── SolverError (RuntimeError)  a numerical back end (qhull, an LP) failed on valid input
+    ├── SolverError (RuntimeError)  a numerical back end (qhull, an LP) failed on valid input
+    └── MissingDependencyError      an optional extra is not installed (``pip install .[sim]``)
+        (ImportError)
 """
 
 from __future__ import annotations
@@ -45,3 +47,18 @@ class DegenerateContactsError(InputError):
 
 class SolverError(PlannerError, RuntimeError):
     """A numerical back end failed on valid input (never a disguised "not force closure")."""
+
+
+class MissingDependencyError(PlannerError, ImportError):
+    """A feature needs a package of an optional extra that is not installed (the simulator's
+    ``mujoco``: ``pip install 'grasp-planner[sim]'``).
+
+    Attributes
+    ----------
+    package : str
+        The missing package's import name (``"mujoco"``, ``"coacd"``).
+    """
+
+    def __init__(self, package: str, message: str) -> None:
+        super().__init__(message, name=package)
+        self.package = package

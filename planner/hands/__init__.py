@@ -37,6 +37,8 @@ from planner.hands.load import load_hand
 from planner.hands.model import Finger, Fingertip, Hand, Joint, Link
 from planner.hands.pose import HandPose, posed_shapes
 from planner.hands.shapes import Shape
+from planner.hands.sim_scene import ConvexPieces, convex_pieces
+from planner.hands.simulate import SimulationOptions, SimulationResult, simulate_grasp
 
 __all__ = [
     "DEMO_HAND_FINGERS",
@@ -45,6 +47,7 @@ __all__ = [
     "DEMO_HAND_WRIST",
     "IK_SEEDS",
     "IK_TOLERANCE",
+    "ConvexPieces",
     "DemoHandSizes",
     "Finger",
     "Fingertip",
@@ -56,9 +59,12 @@ __all__ = [
     "Joint",
     "Link",
     "Shape",
+    "SimulationOptions",
+    "SimulationResult",
     "adjacent_pairs",
     "check_hand",
     "contact_jacobians",
+    "convex_pieces",
     "demo_hand",
     "demo_hand_mjcf",
     "demo_hand_path",
@@ -67,5 +73,6 @@ __all__ = [
     "forward_kinematics",
     "load_hand",
     "posed_shapes",
+    "simulate_grasp",
     "solve_ik",
 ]
