@@ -158,6 +158,15 @@ def _closest_points(
     return points, dist, faces
 
 
+def closest_points(
+    mesh: trimesh.Trimesh, queries: FloatArray
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Each query point's closest surface point (q, 3) metres, its distance (q,) metres and
+    its face (q,) on ``mesh`` (the snap's search, brute force pruned by face bounds; trimesh's
+    own needs rtree)."""
+    return _closest_points(mesh, np.asarray(queries, dtype=float).reshape(-1, 3))
+
+
 def _landing_normal(mesh: trimesh.Trimesh, face: int, point: FloatArray) -> FloatArray:
     """The outward normal where ``point`` lands on ``face``: the face normal inside the face;
     on an edge, the mean of the normals of the faces sharing it; on a vertex, trimesh's vertex

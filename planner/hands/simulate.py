@@ -32,7 +32,7 @@ import trimesh
 
 from planner._types import BoolArray, FloatArray, readonly
 from planner.errors import InputError, MissingDependencyError, SolverError
-from planner.geometry.contacts import _closest_points as closest_points
+from planner.geometry.contacts import closest_points
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.jacobians import contact_jacobians
 from planner.hands.kinematics import fingertip_centres, wrist_matrix
