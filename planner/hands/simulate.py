@@ -55,6 +55,9 @@ SIX_DIRECTIONS = ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0
 DEFAULT_MASS = 0.1
 #: metres: the touching fingertips start this far off their contacts and close on the object
 _APPROACH = 0.003
+#: the balanced squeeze's friction cones, as shares of the friction: the narrowest that
+#: balances is taken, so the squeeze leans on friction no more than it must
+_FRICTION_SHARES = (0.1, 0.25, 0.5, 0.75, 0.9)
 #: steps between two looks at the object's pose (the run stops once it has moved too far)
 _CHECK_EVERY = 10
 
@@ -90,13 +93,15 @@ class SimulationOptions:
     squeeze : "balanced" or "normal"
         How the touching fingers press. ``"balanced"``: each joint's target is offset from
         the grasp's configuration by ``J^T f / stiffness``, where ``f`` are contact forces with
-        zero net force and torque inside the friction cones (8-sided, at 90 % of
-        ``friction``), each with a normal part of at least ``grip`` newtons, the least in
-        total (a linear program): at the grasp's configuration the motors press exactly
-        with ``f``. Where no such forces exist (not force closure under that friction), the
-        ``"normal"`` squeeze, with a warning. ``"normal"``: each touching fingertip's target
-        is ``depth`` past its contact along the inward normal (the issue's literal squeeze:
-        equal pushes, balanced only for opposed fingers).
+        zero net force and torque inside the friction cones, each with a normal part of at
+        least ``grip`` newtons, the least in total (a linear program over 8-sided cones of
+        10, 25, 50, 75 or 90 % of ``friction``: the narrowest that admits such forces, so the
+        squeeze leans on friction no more than it must): at the grasp's configuration the
+        motors press exactly with ``f``. Where no such forces exist (not force closure
+        under 90 % of the friction), the ``"normal"`` squeeze, with a warning.
+        ``"normal"``: each touching fingertip's target is ``depth`` past its contact along
+        the inward normal (the issue's literal squeeze: equal pushes, balanced only for
+        opposed fingers).
     grip : float, newtons
         The smallest normal force of the balanced squeeze (scaled down, with a warning,
         where a joint would need more than 80 % of its effort limit).
@@ -562,6 +567,32 @@ def balanced_forces(
     return np.asarray(np.einsum("nm,nmk->nk", np.reshape(res.x, (n, m)), edges))
 
 
+def _balanced(
+    pose: HandPose, names: tuple[str, ...], normals: FloatArray, opts: SimulationOptions
+) -> tuple[FloatArray, FloatArray, float] | None:
+    """The balanced squeeze in the narrowest cone share that admits one
+    (:data:`_FRICTION_SHARES`: forces as near the normals as balance allows, which holds
+    better in MuJoCo than forces on the cones' rims, even where the motors then give less of
+    them): its joint torques ``J^T f`` (dof,), each finger's normal force (n,) newtons, and
+    the scale (<= 1) that keeps every torque within 80 % of its effort limit; None when no
+    share balances."""
+    hand = pose.hand
+    radii = np.array([hand.finger(n).tip.radius for n in names])
+    centres = np.array([fingertip_centres(hand, n, pose.q, pose.wrist)[0] for n in names])
+    points = centres - radii[:, None] * normals
+    jacobians = contact_jacobians(pose, names, points)
+    effort = np.array([np.inf if j.effort is None else j.effort for j in hand.joints])
+    for share in _FRICTION_SHARES:
+        forces = balanced_forces(points, normals, share * opts.friction, opts.grip)
+        if forces is None:
+            continue
+        tau = np.einsum("nkd,nk->d", jacobians, forces)
+        worst = float(np.max(np.abs(tau) / effort))
+        scale = min(1.0, 0.8 / worst) if worst > 0 else 1.0
+        return tau, -np.einsum("nk,nk->n", forces, normals), scale
+    return None
+
+
 def _goal(
     pose: HandPose, names: tuple[str, ...], normals: FloatArray, opts: SimulationOptions
 ) -> tuple[str, FloatArray, dict[str, float], list[str]]:
@@ -569,15 +600,9 @@ def _goal(
     what each touching finger is commanded, notes."""
     hand, notes = pose.hand, []
     if opts.squeeze == "balanced" and names:
-        radii = np.array([hand.finger(n).tip.radius for n in names])
-        centres = np.array([fingertip_centres(hand, n, pose.q, pose.wrist)[0] for n in names])
-        points = centres - radii[:, None] * normals
-        forces = balanced_forces(points, normals, 0.9 * opts.friction, opts.grip)
-        if forces is not None:
-            tau = np.einsum("nkd,nk->d", contact_jacobians(pose, names, points), forces)
-            effort = np.array([np.inf if j.effort is None else j.effort for j in hand.joints])
-            worst = float(np.max(np.abs(tau) / effort))
-            scale = min(1.0, 0.8 / worst) if worst > 0 else 1.0
+        found = _balanced(pose, names, normals, opts)
+        if found is not None:
+            tau, normal_forces, scale = found
             if scale < 1.0:
                 notes.append(
                     f"the balanced squeeze scaled by {scale:.2f} to stay within 80 % of the "
@@ -588,10 +613,7 @@ def _goal(
                  for j in hand.joints]
             )  # fmt: skip
             q = np.clip(np.array(pose.q) + scale * tau / gains, hand.lower, hand.upper)
-            pressing = {
-                n: float(scale * -np.dot(f, nrm))
-                for n, f, nrm in zip(names, forces, normals, strict=True)
-            }
+            pressing = {n: float(scale * f) for n, f in zip(names, normal_forces, strict=True)}
             return "balanced", q, pressing, notes
         notes.append(
             "no balanced squeeze within the friction cones (not force closure at 90 % of the "
