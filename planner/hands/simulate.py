@@ -53,8 +53,6 @@ SIX_DIRECTIONS = ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0
                   (0.0, 0.0, 1.0), (0.0, 0.0, -1.0))  # fmt: skip
 #: kg: the object's mass when neither a mass nor a density is given (DexGraspBench's 100 g)
 DEFAULT_MASS = 0.1
-#: metres: the touching fingertips start this far off their contacts and close on the object
-_APPROACH = 0.003
 #: the balanced squeeze's friction cones, as shares of the friction: the narrowest that
 #: balances is taken, so the squeeze leans on friction no more than it must
 _FRICTION_SHARES = (0.1, 0.25, 0.5, 0.75, 0.9)
@@ -85,9 +83,9 @@ class SimulationOptions:
     max_rotation : float, radians
         The largest turn of the object that still holds (10 degrees).
     settle_time : float, s
-        How long the grip settles without gravity: in its first half the touching fingers
-        close (from 3 mm off their contacts to the squeeze) on the object held in place, in
-        its second half the object is let go.
+        How long the grip settles without gravity: in its first half the touching fingers,
+        starting at their contacts, squeeze the object held in place (the targets ramp from
+        the grasp's configuration to the squeeze), in its second half the object is let go.
     duration : float, s
         How long gravity acts in each direction.
     squeeze : "balanced" or "normal"
@@ -346,17 +344,19 @@ def _build(pose: HandPose, pieces: ConvexPieces, params: SceneParams, q_start: F
     return _Sim(mj, model, data, body, _CHECK_EVERY)
 
 
-def _settle(sim: _Sim, q_open: FloatArray, q_goal: FloatArray, options: SimulationOptions) -> None:
-    """Close the fingers on the object held in place, then let it go, without gravity: over
-    the first half of the settling time the object is welded to the world and the actuators'
-    targets ramp from the open to the squeezed configuration (in that half's first 60 %);
-    over the second half the weld is off and the object finds its place in the grip."""
+def _settle(sim: _Sim, q_start: FloatArray, q_goal: FloatArray, options: SimulationOptions) -> None:
+    """Squeeze the object held in place, then let it go, without gravity: over the first half
+    of the settling time the object is welded to the world and the actuators' targets ramp
+    from the grasp's configuration to the squeeze (in that half's first 60 %); over the
+    second half the weld is off and the object finds its place in the grip. (Fingers that
+    start a few millimetres off and close touch down unevenly and slide: the grip is then
+    not the planned one, and the planned demo grasps slipped out of it.)"""
     steps = max(2, round(options.settle_time / options.timestep))
     close = steps // 2
     ramp = max(1, round(0.6 * close))
     for k in range(close):
         s = min(1.0, (k + 1) / ramp)
-        sim.data.ctrl[:] = q_open + s * (q_goal - q_open)
+        sim.data.ctrl[:] = q_start + s * (q_goal - q_start)
         sim.mj.mj_step(sim.model, sim.data)
     sim.data.ctrl[:] = q_goal
     sim.data.eq_active[:] = 0
@@ -486,13 +486,13 @@ def simulate_grasp(
         opts.linear_stiffness, opts.timestep,
     )  # fmt: skip
     normals, target_notes = _normals(pose, obj, names)
-    q_open, _ = _moved(pose, names, normals, -_APPROACH)
+    q_start = np.array(pose.q)
     mode, q_goal, pressing, notes_goal = _goal(pose, names, normals, opts)
     target_notes += notes_goal
-    sim = _build(pose, pieces, params, q_open)
+    sim = _build(pose, pieces, params, q_start)
     c_start = np.array(sim.data.xipos[sim.body])
     quat_start = np.array(sim.data.xquat[sim.body])
-    _settle(sim, q_open, q_goal, opts)
+    _settle(sim, q_start, q_goal, opts)
     _finite(sim)
     settle_move = float(np.linalg.norm(sim.data.xipos[sim.body] - c_start))
     settle_turn = _turn(quat_start, np.array(sim.data.xquat[sim.body]))
