@@ -1,5 +1,6 @@
 """Real hands: a URDF or MJCF model's links, joints, limits and collision shapes; the fingers
-found in its kinematic tree; their kinematics; whole-hand collision checks.
+found in its kinematic tree; their kinematics; whole-hand collision checks; a grasp simulated
+in MuJoCo (:func:`simulate_grasp`, the optional ``sim`` extra, imported only when it runs).
 
 A room of the library (docs/layout.md): it may use ``planner.geometry`` (meshes, the object's
 collision structures) but not ``closure``, ``pipeline`` or ``synthesis``; the pipeline

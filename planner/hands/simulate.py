@@ -25,6 +25,7 @@ import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
@@ -60,7 +61,7 @@ _FRICTION_SHARES = (0.1, 0.25, 0.5, 0.75, 0.9)
 _CHECK_EVERY = 10
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SimulationOptions:
     """How a grasp is simulated (:func:`simulate_grasp`; docs/library/hands.md).
 
@@ -504,7 +505,7 @@ def simulate_grasp(
     return SimulationResult(
         holds=bool(held.all()),
         directions=readonly(opts.directions),
-        held=np.asarray(held, dtype=bool),
+        held=_frozen_mask(held),
         translation=readonly(moved),
         rotation=readonly(turned),
         settle_translation=settle_move,
@@ -514,9 +515,15 @@ def simulate_grasp(
         collision_model=pieces.method,
         pieces=len(pieces.vertices),
         squeeze=mode,
-        pressing=pressing,
+        pressing=MappingProxyType(dict(pressing)),
         warnings=tuple(pieces.warnings) + tuple(notes) + tuple(target_notes),
     )
+
+
+def _frozen_mask(mask: Any) -> BoolArray:
+    out = np.array(mask, dtype=bool)
+    out.setflags(write=False)
+    return out
 
 
 def _finite(sim: _Sim) -> None:

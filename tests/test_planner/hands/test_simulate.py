@@ -108,6 +108,8 @@ def test_a_box_pinched_by_two_fingertips_holds_with_friction_and_not_without() -
     assert rough.squeeze == "balanced" and set(rough.in_contact) == {"left_tip", "right_tip"}
     assert np.all(rough.translation < 0.01) and np.all(rough.rotation < np.radians(2))
     assert rough.mass == pytest.approx(simulate.DEFAULT_MASS)
+    for array in (rough.held, rough.translation, rough.rotation, rough.directions):
+        assert not array.flags.writeable
     smooth = simulate_grasp(
         _box(), hand, IDENTITY, PINCH, ("left", "right"), SimulationOptions(friction=0.0)
     )
