@@ -4,9 +4,9 @@ directions take, and the share of the hand-aware plan's top grasps that hold.
 The plan: the thumb (DEMO_HAND_FREE) on the demo torus, the demo hand at DEMO_HAND_WRIST with
 DEMO_HAND_JOINTS, a table 2 cm under the torus' centre (as bench/hand.py). Each grasp is the
 placed joints merged with the thumb's, all four fingertips touching. The torus is decomposed
-once with CoACD (timed apart); each grasp is simulated ``--runs`` times (the median time is
-reported; the verdicts are the same every run). Verdicts under the project's rule (2 cm, 10
-degrees) and DexGraspBench's (5 cm, 15 degrees).
+once with CoACD (timed apart); after one untimed warm-up call, each grasp is simulated
+``--runs`` times (the median time is reported; the verdicts are the same every run).
+Verdicts under the project's rule (2 cm, 10 degrees) and DexGraspBench's (5 cm, 15 degrees).
 
     python bench/simulate.py [--top 10] [--runs 3] [--json PATH]
 """
@@ -66,6 +66,8 @@ def main(argv: list[str]) -> None:
     touching = (*DEMO_HAND_FINGERS, DEMO_HAND_FREE)
     strict = SimulationOptions(**common)
     loose = SimulationOptions(max_translation=0.05, max_rotation=math.radians(15.0), **common)
+    first = {**DEMO_HAND_JOINTS, **grasps.grasps[0].joints}
+    simulate_grasp(info, hand, DEMO_HAND_WRIST, first, touching, strict, pieces=pieces)  # warm
     rows = []
     print("rank  epsilon  held (+x -x +y -y +z -z)  max move mm  max turn deg  DGB rule  ms")
     for g in grasps.grasps:
