@@ -33,6 +33,7 @@ import trimesh
 
 from planner._types import BoolArray, FloatArray, readonly
 from planner.errors import InputError, MissingDependencyError, SolverError
+from planner.geometry.collision import inside_from_nearest
 from planner.geometry.contacts import closest_points
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.jacobians import contact_jacobians
@@ -271,18 +272,23 @@ def _mass_properties(
 def _normals(
     pose: HandPose, mesh: trimesh.Trimesh, touching: Sequence[str]
 ) -> tuple[FloatArray, list[str]]:
-    """(n, 3) each touching fingertip's contact normal (outward, from the nearest surface
-    point to the tip's centre, object frame) and notes on tips away from the surface."""
+    """(n, 3) each touching fingertip's contact normal (outward, object frame: from the
+    nearest surface point to the tip's centre; the nearest face's normal where the centre is
+    on the surface or inside the object) and notes on tips away from the surface."""
     hand, notes, normals = pose.hand, [], []
     for name in touching:
         centre = fingertip_centres(hand, name, pose.q, pose.wrist)[0]
-        point, distance, _ = closest_points(mesh, centre[None, :])
+        point, distance, face = closest_points(mesh, centre[None, :])
+        inside = bool(inside_from_nearest(mesh, centre[None, :], point, face)[0])
         radius = hand.finger(name).tip.radius
-        gap = float(distance[0]) - radius
+        gap = -float(distance[0]) - radius if inside else float(distance[0]) - radius
         if abs(gap) > max(1e-3, 0.1 * radius):
             notes.append(f"finger {name!r}'s fingertip is {gap * 1e3:.1f} mm from the surface")
         normal = centre - point[0]
-        normals.append(normal / max(float(np.linalg.norm(normal)), 1e-12))
+        length = float(np.linalg.norm(normal))
+        if inside or length < 1e-9:
+            normal, length = np.asarray(mesh.face_normals[face[0]], dtype=float), 1.0
+        normals.append(normal / length)
     return np.reshape(normals, (-1, 3)), notes
 
 

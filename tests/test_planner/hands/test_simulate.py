@@ -275,6 +275,28 @@ def test_a_convex_object_is_its_own_hull_and_a_nonconvex_one_is_decomposed() -> 
     assert [v.tolist() for v in again.vertices] == [v.tolist() for v in ell.vertices]
 
 
+def test_an_l_pinched_off_its_centre_of_mass_swings_unless_the_fingers_are_soft() -> None:
+    """The L prism (CoACD: two or more pieces) pinched at the ends of its long arm, its centre
+    of mass 12 mm off the pinch axis (x): gravity along -z turns it about that axis with
+    0.1 kg * 9.81 * 0.012 m = 0.012 N m, which two hard point contacts cannot resist (it
+    swings past 10 degrees); gravity along +y pulls through the axis (it holds). Soft fingers
+    (torsional friction 0.02 m, at 2 N each up to 0.08 N m) hold both."""
+    pytest.importorskip("coacd")
+    ell = _l_prism()
+    ell.apply_translation((-0.03, -0.01, -0.01))  # the long arm centred at the origin
+    assert np.allclose(ell.center_mass, (-0.008, 0.012, 0.0))
+    pinch = {"left": 0.01, "right": 0.01}
+    down_and_across = [[0, 0, -1], [0, 1, 0]]
+    hard = SimulationOptions(duration=0.5, directions=down_and_across)
+    r = simulate_grasp(ell, gripper(), IDENTITY, pinch, ("left", "right"), hard)
+    assert r.collision_model == "coacd" and r.pieces >= 2 and r.warnings == ()
+    assert set(r.in_contact) == {"left_tip", "right_tip"}
+    assert r.held.tolist() == [False, True] and r.rotation[0] >= np.radians(10)
+    soft = SimulationOptions(duration=0.5, directions=down_and_across, torsional_friction=0.02)
+    r = simulate_grasp(ell, gripper(), IDENTITY, pinch, ("left", "right"), soft)
+    assert r.held.all() and np.all(r.rotation < np.radians(2))
+
+
 def test_without_coacd_a_nonconvex_object_is_its_hull_and_says_so(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setattr(sim_scene, "_coacd", lambda: None)
     hull = convex_pieces(_l_prism())
