@@ -254,6 +254,36 @@ def test_a_rigid_motion_of_object_wrist_and_gravity_keeps_the_verdicts(friction:
     assert np.allclose(a.rotation[held], b.rotation[held], atol=np.radians(1))
 
 
+def test_a_rigid_motion_of_the_demo_keeps_what_holds_with_margin(demo) -> None:  # type: ignore[no-untyped-def]
+    """The torus (and its pieces), the demo hand's wrist and the six directions moved by one
+    seeded rigid motion, on the plan's top five: every direction that held with margin
+    (under 5 mm and 5 degrees) still holds, and at least 90 % of the 30 verdicts agree. (A
+    direction on the edge of slipping may flip: the floating-point differs in another frame;
+    measured, 29 of 30 agree, the flip a direction that had slid 20 mm.)"""
+    hand, mesh, grasps, pieces = demo
+    rng = np.random.default_rng(7)
+    rot = _rotation(rng.normal(size=3), float(rng.uniform(0.3, 2.5)))
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = rot, rng.uniform(-0.2, 0.2, size=3)
+    moved = mesh.copy()
+    moved.apply_transform(m)
+    moved_pieces = ConvexPieces(tuple(v @ rot.T + m[:3, 3] for v in pieces.vertices), "coacd")
+    w = m @ wrist_matrix(DEMO_HAND_WRIST)
+    wrist = (w[:3, 3], _quat(w[:3, :3]))
+    options = SimulationOptions()
+    turned = SimulationOptions(directions=options.directions @ rot.T)
+    touching = (*DEMO_HAND_FINGERS, DEMO_HAND_FREE)
+    agree = 0
+    for g in grasps:
+        joints = {**DEMO_HAND_JOINTS, **g.joints}
+        a = simulate_grasp(mesh, hand, DEMO_HAND_WRIST, joints, touching, options, pieces=pieces)
+        b = simulate_grasp(moved, hand, wrist, joints, touching, turned, pieces=moved_pieces)
+        margin = (a.translation < 0.005) & (a.rotation < np.radians(5))
+        assert b.held[margin].all(), (a, b)
+        agree += int((a.held == b.held).sum())
+    assert agree >= 0.9 * 6 * len(grasps), agree
+
+
 # ------------------------------------------------------------------ the collision model
 
 
