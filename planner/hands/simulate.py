@@ -5,8 +5,9 @@ MuJoCo (the optional ``sim`` extra: ``pip install 'grasp-planner[sim]'``).
 the hand fixed at its wrist pose, each joint driven by a position actuator within the model's
 effort limits, the object a free body (its convex hull, or a CoACD decomposition when it is
 not convex) with the mass of the request and the Coulomb friction of the request. The
-touching fingers' targets are closed a little further (``squeeze``, metres) along their
-contact normals, so they press. The grip settles first without gravity; then, from that
+touching fingers' targets are offset so that they press: by default with balanced contact
+forces inside the friction cones (``squeeze="balanced"``), or each a little further along
+its contact normal (``squeeze="normal"``). The grip settles first without gravity; then, from that
 settled state, one fresh simulation per direction applies gravity along it. In a direction the
 grasp **holds** when, throughout the run, the object's centre of mass stays within
 ``max_translation`` (2 cm) and its orientation within ``max_rotation`` (10 degrees) of its
@@ -384,6 +385,9 @@ def _run(sim: _Sim, direction: FloatArray, options: SimulationOptions) -> tuple[
         n = min(sim.steps_check, steps - done)
         sim.mj.mj_step(sim.model, data, nstep=n)
         done += n
+        if _diverged(sim, data):  # never a reset or a NaN that looks like a verdict
+            sim.model.opt.gravity[:] = 0.0
+            raise SolverError(f"the simulation diverged with gravity along {direction.tolist()}")
         moved = max(moved, float(np.linalg.norm(data.xipos[sim.body] - c0)))
         turned = max(turned, _turn(q0, np.array(data.xquat[sim.body])))
         if moved >= options.max_translation or turned >= options.max_rotation:
@@ -532,8 +536,18 @@ def _frozen_mask(mask: Any) -> BoolArray:
     return out
 
 
+def _diverged(sim: _Sim, data: Any) -> bool:
+    """MuJoCo met a non-finite or huge acceleration, position or velocity (it then resets the
+    state by itself and warns: counted in ``data.warning``), or the state is not finite."""
+    bad = (sim.mj.mjtWarning.mjWARN_BADQACC, sim.mj.mjtWarning.mjWARN_BADQPOS,
+           sim.mj.mjtWarning.mjWARN_BADQVEL)  # fmt: skip
+    if any(int(data.warning[int(w)].number) > 0 for w in bad):
+        return True
+    return not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+
+
 def _finite(sim: _Sim) -> None:
-    if not (np.all(np.isfinite(sim.data.qpos)) and np.all(np.isfinite(sim.data.qvel))):
+    if _diverged(sim, sim.data):
         raise SolverError("the simulation diverged while the grip settled (non-finite state)")
 
 

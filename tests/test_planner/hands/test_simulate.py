@@ -33,6 +33,7 @@ from planner import (
     Plane,
     Shape,
     SimulationOptions,
+    SolverError,
     convex_pieces,
     demo_hand,
     fingertip_centres,
@@ -425,3 +426,19 @@ def test_the_mass_follows_a_density() -> None:
     )  # fmt: skip
     assert r.mass == pytest.approx(500.0 * BOX**3)
     assert r.directions.shape == (1, 3) and r.held.shape == (1,)
+
+
+def test_a_diverged_simulation_is_an_error_not_a_verdict(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """MuJoCo resets a state gone bad by itself (and counts a warning): the simulator raises
+    SolverError then, rather than judge the reset object. Provoked by a settle that flings
+    the box at 1e12 m/s, whatever the machine."""
+    settle = simulate._settle
+
+    def flung(sim, *args):  # type: ignore[no-untyped-def]
+        settle(sim, *args)
+        sim.data.qvel[:] = 1e12
+        mujoco.mj_step(sim.model, sim.data)
+
+    monkeypatch.setattr(simulate, "_settle", flung)
+    with pytest.raises(SolverError, match="diverged"):
+        simulate_grasp(_box(), gripper(), IDENTITY, PINCH, ("left", "right"))
