@@ -82,10 +82,14 @@ from planner.pipeline.warm import warm_up
 from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
 from planner.synthesis import (
     SYNTHESIS_DEFAULTS,
+    HandContact,
+    HandGrasp,
+    HandSynthesisResult,
     SearchTuning,
     SynthesisParams,
     SynthesisResult,
     SynthesizedGrasp,
+    run_hand_synthesis,
     run_synthesis,
     synthesize,
 )
@@ -130,7 +134,10 @@ __all__ = [
     "Hand",
     "HandCollisionOptions",
     "HandCollisionReport",
+    "HandContact",
+    "HandGrasp",
     "HandPose",
+    "HandSynthesisResult",
     "IKResult",
     "InputError",
     "Joint",
@@ -171,6 +178,7 @@ __all__ = [
     "plan",
     "posed_shapes",
     "run_evaluation",
+    "run_hand_synthesis",
     "run_plan",
     "run_synthesis",
     "snap_contacts",

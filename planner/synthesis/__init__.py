@@ -75,6 +75,8 @@ minimum friction, clearance), :mod:`~planner.synthesis.distance` and
 from planner.synthesis.arguments import FRICTION_MODELS, SEPARATION_FRACTION
 from planner.synthesis.distance import grasp_distance
 from planner.synthesis.entry import run_synthesis, synthesize
+from planner.synthesis.hand_entry import run_hand_synthesis
+from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
 from planner.synthesis.params import SYNTHESIS_DEFAULTS, SynthesisParams
 from planner.synthesis.results import ENDINGS, GraspContact, SynthesisResult, SynthesizedGrasp
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
@@ -86,11 +88,15 @@ __all__ = [
     "SEPARATION_FRACTION",
     "SYNTHESIS_DEFAULTS",
     "GraspContact",
+    "HandContact",
+    "HandGrasp",
+    "HandSynthesisResult",
     "SearchTuning",
     "SynthesisParams",
     "SynthesisResult",
     "SynthesizedGrasp",
     "grasp_distance",
+    "run_hand_synthesis",
     "run_synthesis",
     "synthesize",
 ]

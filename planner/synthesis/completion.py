@@ -56,16 +56,23 @@ def _stacked_ids(facets: IntArray, others: IntArray, cand: int, m: int) -> IntAr
 
 
 def best_completion(
-    s: Search, others: IntArray, incumbent: float, seed_facets: IntArray | None = None
+    s: Search,
+    others: IntArray,
+    incumbent: float,
+    seed_facets: IntArray | None = None,
+    allowed: BoolArray | None = None,
 ) -> tuple[int, float, IntArray] | None:
     """The best location, by epsilon, of one more finger given ``others`` (k,): an exact
     n-th finger query over the allowed candidates that could beat ``incumbent``, then a
     branch-and-bound over the feasible ones. ``seed_facets`` (f, 6): facets of a known hull
     (flat wrench ids, ``-1 - edge`` for the finger being placed) that tighten the bounds of
-    its neighbours. Returns the candidate, its epsilon and its hull's nearest facets (flat
-    ids), or None when no candidate beats ``incumbent``."""
+    its neighbours. ``allowed`` (C,) bool: only these candidates may take the finger (a hand's
+    finger: where it reaches). Returns the candidate, its epsilon and its hull's nearest facets
+    (flat ids), or None when no candidate beats ``incumbent``."""
     s.tick()
     mask = s.allowed(others)
+    if allowed is not None:
+        mask &= allowed
     cands = np.flatnonzero(mask)
     if len(cands) == 0:
         return None

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from types import MappingProxyType
-from typing import Any, Literal, cast
+from typing import Any, Literal, cast, overload
 
 import numpy as np
 import trimesh
@@ -19,32 +19,86 @@ from planner.forces.results import Load
 from planner.geometry.collision import Box, FingerModel, Plane, obstacle_distances
 from planner.geometry.contacts import DUPLICATE_FRACTION
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.hands.model import Hand
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.synthesis.arguments import Args, Strategy, checked_args, separation
 from planner.synthesis.details import details
+from planner.synthesis.hand_entry import run_hand_synthesis
+from planner.synthesis.hand_results import HandSynthesisResult
 from planner.synthesis.params import SynthesisParams
 from planner.synthesis.results import SynthesisResult, SynthesizedGrasp
-from planner.synthesis.search import OutOfTime, Search
+from planner.synthesis.search import OutOfTime, Search, synthesis_candidates
 from planner.synthesis.strategies import run_guided, run_random
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
 
 
-def _candidates(
-    mesh: trimesh.Trimesh, source: str, samples: int, seed: int
-) -> tuple[IntArray, FloatArray, FloatArray]:
-    if source == "vertices":
-        pts = np.asarray(mesh.vertices, dtype=np.float64)
-        nrm = np.asarray(mesh.vertex_normals, dtype=np.float64)
-        return np.arange(len(pts)), pts, nrm
-    pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
-    nrm = np.asarray(mesh.face_normals, dtype=np.float64)[face]
-    return np.arange(len(pts)), np.asarray(pts, dtype=np.float64), nrm
+@overload
+def synthesize(
+    mesh: MeshInfo | trimesh.Trimesh,
+    *,
+    hand: None = None,
+    fingers: int | None = None,
+    count: int = 10,
+    friction: float = 0.5,
+    cone_edges: int = 8,
+    friction_model: str = "linearized",
+    torsional_friction: float = 0.0,
+    finger: FingerModel | None = None,
+    obstacles: Sequence[Plane | Box] = (),
+    candidates: Literal["vertices", "surface"] = "vertices",
+    samples: int = 2000,
+    min_separation: float | None = None,
+    strategy: Strategy = "guided",
+    attempts: int | None = None,
+    seed: int = 0,
+    time_budget_s: float = 10.0,
+    rank_by: Literal["epsilon", "payload"] = "epsilon",
+    load: Load | float | None = None,
+    max_force: float | Sequence[float] | None = None,
+    threads: int = 1,
+    progress: Progress | None = None,
+    tol: Tolerances = ...,
+    clock: Callable[[], float] = ...,
+    tuning: SearchTuning = ...,
+) -> SynthesisResult: ...
+
+
+@overload
+def synthesize(
+    mesh: MeshInfo | trimesh.Trimesh,
+    *,
+    hand: Hand,
+    fingers: int | None = None,
+    count: int = 10,
+    friction: float = 0.5,
+    cone_edges: int = 8,
+    friction_model: str = "linearized",
+    torsional_friction: float = 0.0,
+    finger: FingerModel | None = None,
+    obstacles: Sequence[Plane | Box] = (),
+    candidates: Literal["vertices", "surface"] = "vertices",
+    samples: int = 2000,
+    min_separation: float | None = None,
+    strategy: Strategy = "guided",
+    attempts: int | None = None,
+    seed: int = 0,
+    time_budget_s: float = 10.0,
+    rank_by: Literal["epsilon", "payload"] = "epsilon",
+    load: Load | float | None = None,
+    max_force: float | Sequence[float] | None = None,
+    threads: int = 1,
+    progress: Progress | None = None,
+    tol: Tolerances = ...,
+    clock: Callable[[], float] = ...,
+    tuning: SearchTuning = ...,
+) -> HandSynthesisResult: ...
 
 
 def synthesize(
     mesh: MeshInfo | trimesh.Trimesh,
     *,
-    fingers: int = 4,
+    hand: Hand | None = None,
+    fingers: int | None = None,
     count: int = 10,
     friction: float = 0.5,
     cone_edges: int = 8,
@@ -67,7 +121,7 @@ def synthesize(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
-) -> SynthesisResult:
+) -> SynthesisResult | HandSynthesisResult:
     """Synthesise up to ``count`` whole n-finger force-closure grasps, best first.
 
     See the module docstring for the strategies. The keyword form of
@@ -78,8 +132,16 @@ def synthesize(
     mesh : MeshInfo or trimesh.Trimesh
         The object, metres (a Trimesh is cleaned with
         :func:`planner.geometry.mesh.mesh_from_arrays`).
-    fingers : int
-        n, 3..10.
+    hand : Hand, optional
+        A real hand (:func:`planner.load_hand`, :func:`planner.demo_hand`): the grasps are the
+        hand's own, each a wrist pose and every joint angle with every fingertip touching
+        (:mod:`planner.synthesis.hand_search`; the result is a
+        :class:`planner.synthesis.HandSynthesisResult`). ``finger`` must then be left out;
+        ``strategy="random"`` is the paper-style protocol (wrists sampled, fingers closed, no
+        moves).
+    fingers : int, optional
+        n, 3..10; default 4, and with a hand the number of its fingers (which is then the
+        only value accepted: every finger touches).
     count : int
         Grasps wanted, 1..1000.
     friction : float
@@ -146,13 +208,15 @@ def synthesize(
 
     Returns
     -------
-    SynthesisResult
+    SynthesisResult, or HandSynthesisResult with a hand
 
     Raises
     ------
     InputError
         A malformed argument, naming it (``fingers``, ``count``, ``friction``, ``mesh``, ...).
     """
+    if fingers is None:
+        fingers = len(hand.fingers) if isinstance(hand, Hand) else 4
     params = SynthesisParams(
         fingers=fingers,
         count=count,
@@ -174,23 +238,59 @@ def synthesize(
         max_force=cast(Any, max_force),  # checked by the synthesis
     )
     return run_synthesis(
-        mesh, params, threads=threads, progress=progress, tol=tol, clock=clock, tuning=tuning
-    )
+        mesh, params, hand=hand, threads=threads, progress=progress, tol=tol, clock=clock,
+        tuning=tuning,
+    )  # fmt: skip
+
+
+@overload
+def run_synthesis(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: SynthesisParams,
+    *,
+    hand: None = None,
+    threads: int = 1,
+    progress: Progress | None = None,
+    tol: Tolerances = ...,
+    clock: Callable[[], float] = ...,
+    tuning: SearchTuning = ...,
+) -> SynthesisResult: ...
+
+
+@overload
+def run_synthesis(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: SynthesisParams,
+    *,
+    hand: Hand,
+    threads: int = 1,
+    progress: Progress | None = None,
+    tol: Tolerances = ...,
+    clock: Callable[[], float] = ...,
+    tuning: SearchTuning = ...,
+) -> HandSynthesisResult: ...
 
 
 def run_synthesis(
     mesh: MeshInfo | trimesh.Trimesh,
     params: SynthesisParams,
     *,
+    hand: Hand | None = None,
     threads: int = 1,
     progress: Progress | None = None,
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
-) -> SynthesisResult:
+) -> SynthesisResult | HandSynthesisResult:
     """:func:`synthesize` of a request described as :class:`planner.SynthesisParams` (what
-    the CLI, the REST service and its workers build); ``threads``, ``progress``, ``tol``,
-    ``clock`` and ``tuning`` as there. Same result, same errors."""
+    the CLI, the REST service and its workers build); ``hand``, ``threads``, ``progress``,
+    ``tol``, ``clock`` and ``tuning`` as there. Same result, same errors. With ``hand``,
+    ``params.fingers`` must be the number of its fingers."""
+    if hand is not None:
+        return run_hand_synthesis(
+            mesh, params, hand, threads=threads, progress=progress, tol=tol, clock=clock,
+            tuning=tuning,
+        )  # fmt: skip
     a = checked_args(params, threads=threads, clock=clock)
     watch = Stopwatch(progress, a.clock)
     info = as_mesh_info(mesh)
@@ -223,7 +323,7 @@ def run_synthesis(
 def _candidate_rows(info: MeshInfo, a: Args) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
     """The candidates' ids, points (C, 3) and normals (C, 3), metres, and which of them are
     clear of the obstacles (the finger model's clearance, or the bare point outside)."""
-    ids, pts, nrm = _candidates(info.mesh, a.source, a.samples, a.seed)
+    ids, pts, nrm = synthesis_candidates(info.mesh, a.source, a.samples, a.seed)
     if not a.obstacles:
         return ids, pts, nrm, np.ones(len(pts), dtype=bool)
     least = obstacle_distances(pts, nrm, a.finger, a.obstacles).min(axis=1)

@@ -25,6 +25,21 @@ from planner.synthesis.distance import bottleneck_within
 from planner.synthesis.tuning import SearchTuning
 
 
+def synthesis_candidates(
+    mesh: trimesh.Trimesh, source: str, samples: int, seed: int
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """The candidates of a synthesis: ids (C,), points (C, 3) metres and outward normals
+    (C, 3): the mesh's vertices with trimesh's vertex normals (``source="vertices"``), or
+    ``samples`` seeded area-weighted surface samples with their face normals."""
+    if source == "vertices":
+        pts = np.asarray(mesh.vertices, dtype=np.float64)
+        nrm = np.asarray(mesh.vertex_normals, dtype=np.float64)
+        return np.arange(len(pts)), pts, nrm
+    pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+    nrm = np.asarray(mesh.face_normals, dtype=np.float64)[face]
+    return np.arange(len(pts)), np.asarray(pts, dtype=np.float64), nrm
+
+
 def row_ids(sets: IntArray, facets: IntArray, m: int) -> IntArray:
     """Facets (U, k, 6) of hulls of whole sets (U, n) as flat wrench ids (``row * m + edge``)."""
     safe = np.maximum(facets, 0)

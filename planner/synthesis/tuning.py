@@ -60,6 +60,35 @@ class SearchTuning:
     enumerable : int
         The search beyond the planned attempts lists every set of free candidates (and can
         then say when none is left) when there are at most this many.
+
+    With a hand (``synthesize(mesh, hand=...)``, :mod:`planner.synthesis.hand_search`):
+
+    wrist_batch : int
+        Wrist poses sampled, pre-shaped and closed at once.
+    closing_steps : int
+        Positions along each finger's closing path where its tip is tested for touching.
+    max_depth : float, metres
+        The grasp centre of a wrist sample lies at most this deep inside the surface.
+    reach_samples : int
+        Configurations of each finger (uniform within its limits) whose fingertip centres
+        pre-select the candidates its inverse kinematics is asked for.
+    reach_radius : float, metres
+        A candidate's tip centre farther than this from every such fingertip centre is taken
+        as out of the finger's reach without asking the inverse kinematics.
+    ik_seeds : int
+        Seeds per target of the search's inverse kinematics (:func:`planner.solve_ik`).
+    move_tries : int
+        Best locations one move tries (each whole-hand check that fails excludes one).
+    wrist_rounds : int
+        Wrist refinements per grasp, each once no finger can improve.
+    wrist_perturbations : int
+        Wrist poses tried per refinement.
+    wrist_shift, wrist_turn : float, metres and radians
+        Standard deviations of a refinement's translation and rotation about the contacts'
+        centroid.
+    max_empty_batches : int
+        Consecutive wrist batches without a usable start before the search gives up
+        (``"crowded"``).
     """
 
     base_directions: int = 256
@@ -82,6 +111,18 @@ class SearchTuning:
     max_rejected: int = 20_000
     detail_reserve_s: float = 0.02
     enumerable: int = 400_000
+    wrist_batch: int = 64
+    closing_steps: int = 24
+    max_depth: float = 0.025
+    reach_samples: int = 8192
+    reach_radius: float = 0.015
+    ik_seeds: int = 3
+    move_tries: int = 4
+    wrist_rounds: int = 1
+    wrist_perturbations: int = 16
+    wrist_shift: float = 0.003
+    wrist_turn: float = 0.06
+    max_empty_batches: int = 50
 
 
 #: the measured defaults

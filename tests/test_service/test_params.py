@@ -283,8 +283,11 @@ def test_every_synthesis_and_evaluation_field_has_a_non_default_value() -> None:
 
 def test_synthesize_takes_exactly_the_fields_with_the_same_defaults() -> None:
     sig = inspect.signature(synthesize).parameters
-    assert set(sig) - {"mesh", "threads", "progress", "tol", "clock", "tuning"} == SYNTH_FIELDS
-    for name in SYNTH_FIELDS:
+    # a hand, as for plan (then fingers defaults to its number of fingers, else to 4)
+    runs = {"mesh", "threads", "progress", "tol", "clock", "tuning"}
+    assert set(sig) - runs == SYNTH_FIELDS | PLAN_INPUTS
+    assert sig["fingers"].default is None and SYNTHESIS_DEFAULTS["fingers"] == 4
+    for name in SYNTH_FIELDS - {"fingers"}:
         assert sig[name].default == SYNTHESIS_DEFAULTS[name] or (
             name == "obstacles" and tuple(sig[name].default) == SYNTHESIS_DEFAULTS[name]
         ), name

@@ -1,0 +1,264 @@
+""":func:`planner.synthesize` with a hand: check the arguments, build the search
+(:mod:`planner.synthesis.hand_search`), run a strategy, detail the grasps it holds."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from types import MappingProxyType
+
+import numpy as np
+import trimesh
+from threadpoolctl import threadpool_limits
+
+from planner._types import FloatArray, readonly
+from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.errors import InputError
+from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.hands.model import Hand
+from planner.pipeline.holding import Holding, holding, holding_warnings
+from planner.pipeline.stopwatch import Progress, Stopwatch
+from planner.synthesis.arguments import Args, checked_args, separation
+from planner.synthesis.details import certify, min_friction
+from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
+from planner.synthesis.hand_search import HandHeld, HandSearch, run_hand_guided, run_hand_random
+from planner.synthesis.params import SynthesisParams
+from planner.synthesis.search import OutOfTime, Search, synthesis_candidates
+from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
+
+
+def quaternion(rot: FloatArray) -> tuple[float, float, float, float]:
+    """The unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), ``w >= 0``."""
+    m = np.asarray(rot, dtype=np.float64)
+    tr = float(np.trace(m))
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = np.array(
+            [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+        )
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 1e-300))
+        q = np.zeros(4)
+        q[0] = (m[k, j] - m[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j, i] + m[i, j]) / s
+        q[1 + k] = (m[k, i] + m[i, k]) / s
+    q /= np.linalg.norm(q)
+    if q[0] < 0.0:
+        q = -q
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+def checked_hand(params: SynthesisParams, hand: object) -> Hand:
+    """The hand of a synthesis, and the arguments that change meaning with it, checked."""
+    if not isinstance(hand, Hand):
+        raise InputError("hand", f"expected a planner.Hand; got {type(hand).__name__}")
+    n = len(hand.fingers)
+    if n < 3:
+        raise InputError("hand", f"expected a hand of at least 3 fingers; {hand.name!r} has {n}")
+    if params.fingers != n:
+        raise InputError(
+            "fingers",
+            f"with a hand every finger touches: expected {n} (the fingers of {hand.name!r}); "
+            f"got {params.fingers!r}",
+        )
+    if params.finger is not None:
+        raise InputError(
+            "finger", "with a hand the fingers are the hand's own links: leave the finger model out"
+        )
+    return hand
+
+
+def run_hand_synthesis(
+    mesh: MeshInfo | trimesh.Trimesh,
+    params: SynthesisParams,
+    hand: Hand,
+    *,
+    threads: int = 1,
+    progress: Progress | None = None,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+    clock: Callable[[], float] = time.perf_counter,
+    tuning: SearchTuning = DEFAULT_TUNING,
+) -> HandSynthesisResult:
+    """:func:`planner.synthesize` with ``hand`` (see there): whole grasps of the hand."""
+    a = checked_args(params, threads=threads, clock=clock)
+    checked_hand(params, hand)
+    watch = Stopwatch(progress, a.clock)
+    info = as_mesh_info(mesh)
+    sep = separation(params.min_separation, float(np.linalg.norm(info.extents)))
+    warnings = list(info.warnings)
+    blas = threadpool_limits(limits=1, user_api="blas")
+    try:
+        h = _new_hand_search(info, a, hand, sep, watch.t0, tol, tuning)
+        s = h.s
+        watch.stage("prepare")
+        run = run_hand_guided if a.strategy == "guided" else run_hand_random
+        try:
+            warnings += run(h, a.count, a.attempts, a.keep_going)
+        except OutOfTime:
+            s.ended = "budget"
+        if not s.ended:
+            s.ended = "count" if s.made > a.attempts else "attempts"
+        watch.stage("search")
+        grasps = _details(h, a, warnings)
+        watch.stage("details")
+    finally:
+        blas.restore_original_limits()
+    warnings += _closing_warnings(h, a, len(grasps), sep)
+    watch.finish()
+    times = watch.times
+    if s.to_count is not None:
+        times["to_count"] = s.to_count
+    return HandSynthesisResult(
+        grasps=tuple(grasps),
+        hand=hand.name,
+        fingers=hand.finger_names,
+        center_of_mass=readonly(info.center_of_mass),
+        torque_scale=float(info.torque_scale),
+        strategy=a.strategy,
+        friction=a.contact.friction,
+        cone_edges=a.contact.cone_edges,
+        torsional_friction=float(a.contact.torsional_friction),
+        min_separation=sep,
+        candidate_source=a.source,
+        candidates_total=len(s.pts),
+        attempts=a.attempts,
+        attempts_made=s.made,
+        wrist_samples=h.samples,
+        budget_exhausted=s.out_of_time,
+        ended_by=s.ended,
+        timings_ms=MappingProxyType(times),
+        warnings=tuple(warnings),
+        exact_queries=int(s.queries),
+        epsilon_hulls=int(s.hulls),
+        hand_checks=h.checks,
+    )
+
+
+def _new_hand_search(
+    info: MeshInfo,
+    a: Args,
+    hand: Hand,
+    sep: float,
+    t0: float,
+    tol: Tolerances,
+    tuning: SearchTuning,
+) -> HandSearch:
+    """The search state over the candidates (those with a normal), its deadline the budget
+    from ``t0`` less the reserve for the details."""
+    ids, pts, nrm = synthesis_candidates(info.mesh, a.source, a.samples, a.seed)
+    good = np.linalg.norm(nrm, axis=1) > 0.5  # a candidate without a normal cannot be touched
+    reserve = min(0.25 * a.budget, tuning.detail_reserve_s * a.count)
+    s = Search(
+        pts,
+        nrm,
+        ids,
+        good,
+        info.mesh,
+        fingers=a.fingers,
+        contact=a.contact.framed(
+            np.asarray(info.center_of_mass, dtype=np.float64), float(info.torque_scale)
+        ),
+        finger=None,
+        keep_out=float(max(f.tip.radius for f in hand.fingers)),
+        separation=sep,
+        rng=np.random.default_rng(a.seed),
+        threads=a.threads,
+        executor=None,
+        deadline=t0 + a.budget - reserve,
+        tol=tol,
+        tuning=tuning,
+        clock=a.clock,
+    )
+    s.t0 = t0
+    return HandSearch(s, hand, info, a.obstacles, a.seed)
+
+
+def _details(h: HandSearch, a: Args, warnings: list[str]) -> list[HandGrasp]:
+    """The best ``a.count`` held grasps by epsilon, each with its certificate, margin, minimum
+    friction, and grip force and payload when asked; one without a certificate is left out."""
+    s, hand = h.s, h.hand
+    held = [g for g in s.held if isinstance(g, HandHeld)]
+    chosen = sorted(held, key=lambda g: (-s.rank_key(g.eps), sorted(s.ids[g.idx])))
+    center = np.asarray(s.contact.frame[0], dtype=np.float64)
+    out: list[HandGrasp] = []
+    for g in chosen:
+        if len(out) == a.count:
+            break
+        cert = certify(s, g.idx, g.last if g.last >= 0 else h.n - 1)
+        if cert is None:
+            warnings.append(
+                f"a grasp of epsilon {g.eps:.3g} has no certificate (the exact test puts it "
+                "on the force-closure boundary): left out"
+            )
+            continue
+        j, certificate, margin = cert
+        p, q = s.pts[g.idx], s.nrm[g.idx]
+        hold = Holding()
+        if a.load is not None or a.max_force is not None:
+            hold = holding(p, q, s.contact, center, a.load, a.max_force)
+        contacts = tuple(
+            HandContact(
+                finger=f.name,
+                link=f.tip.link,
+                position=readonly(p[i]),
+                normal=readonly(q[i]),
+                candidate=int(s.ids[g.idx[i]]),
+            )
+            for i, f in enumerate(hand.fingers)
+        )
+        joints = MappingProxyType({name: float(g.q[i]) for i, name in enumerate(hand.joint_names)})
+        wrist = (
+            (float(g.wrist[0, 3]), float(g.wrist[1, 3]), float(g.wrist[2, 3])),
+            quaternion(g.wrist[:3, :3]),
+        )
+        out.append(
+            HandGrasp(
+                rank=len(out) + 1,
+                wrist=wrist,
+                joints=joints,
+                contacts=contacts,
+                epsilon=max(float(g.eps), 0.0),
+                margin=margin,
+                min_friction=min_friction(p, q, s.contact, s.tol, s.tuning.friction_steps),
+                clearance=float(g.clearance),
+                certificate=certificate,
+                certificate_finger=j,
+                grip_force=hold.grip_force,
+                payload=hold.payload,
+                payload_direction=hold.payload_direction,
+            )
+        )
+    if a.load is not None or a.max_force is not None:
+        warnings += holding_warnings("the grasps of", [g.rank for g in out], out)
+    return out
+
+
+def _closing_warnings(h: HandSearch, a: Args, found: int, sep: float) -> list[str]:
+    """What the caller should know about how the search ended."""
+    s = h.s
+    out = []
+    if s.out_of_time:
+        out.append(
+            f"the time budget of {a.budget:g} s ran out after {s.made} attempts "
+            f"({h.samples} wrist samples): returning the {found} grasps found so far (the "
+            "answer now depends on the machine's speed)"
+        )
+    if found >= a.count or s.ended == "crowded":
+        return out
+    why = {
+        "budget": "the time budget ran out first",
+        "attempts": f"the {a.attempts} attempts asked for were made (more may find more)",
+        "count": f"{a.count} were held, but not all of them could be certified",
+    }.get(s.ended, s.ended)
+    if not found:
+        out.append(f"no force-closure grasp of hand {h.hand.name!r} was found: {why}")
+    else:
+        out.append(
+            f"found {found} of the {a.count} grasps asked for, pairwise more than "
+            f"{sep:.4g} m apart: {why}"
+        )
+    return out

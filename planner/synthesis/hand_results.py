@@ -1,0 +1,207 @@
+"""What :func:`planner.synthesize` returns with a hand: each grasp's wrist, joints and
+touching fingertips, and how the search went."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from planner._types import FloatArray, IntArray
+from planner.closure.certificates import Certificate
+from planner.pipeline.holding import holding_doc
+
+
+@dataclass(frozen=True)
+class HandContact:
+    """One touching fingertip of a hand's grasp.
+
+    Attributes
+    ----------
+    finger : str
+        The finger's name (:attr:`planner.Hand.finger_names`).
+    link : str
+        The link that carries its fingertip sphere.
+    position : (3,) float, metres, object frame
+        The contact: the candidate the fingertip stands on (its centre is ``position +
+        radius * normal`` within :data:`planner.hands.IK_TOLERANCE`).
+    normal : (3,) float
+        Outward unit normal there.
+    candidate : int
+        The candidate's index (vertex, or surface sample).
+    """
+
+    finger: str
+    link: str
+    position: FloatArray
+    normal: FloatArray
+    candidate: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "finger": self.finger,
+            "link": self.link,
+            "position": self.position.tolist(),
+            "normal": self.normal.tolist(),
+            "candidate": int(self.candidate),
+        }
+
+
+@dataclass(frozen=True)
+class HandGrasp:
+    """A whole grasp of the hand: force closure, collision free, within the joint limits.
+
+    Attributes
+    ----------
+    rank : int
+        1 is best (highest epsilon).
+    wrist : (position (3,) metres, quaternion (4,) w x y z)
+        The model's root frame in the object frame (as :class:`planner.HandPose` takes it).
+    joints : mapping str -> float
+        Every joint of the model, radians (metres for a prismatic joint), within its limits.
+    contacts : tuple of HandContact
+        The touching fingertips, one per finger, in the hand's finger order.
+    epsilon, margin, min_friction, certificate, certificate_finger
+        As :class:`planner.SynthesizedGrasp`'s, for the contacts (the certificate's basis
+        numbers them).
+    clearance : float, metres
+        The smallest distance from a link that does not touch the object to the object
+        (``inf`` when every link touches).
+    grip_force, payload, payload_direction
+        With ``load`` / ``max_force``, as :class:`planner.SynthesizedGrasp`'s (None when not
+        asked).
+    """
+
+    rank: int
+    wrist: tuple[tuple[float, float, float], tuple[float, float, float, float]]
+    joints: Mapping[str, float]
+    contacts: tuple[HandContact, ...]
+    epsilon: float
+    margin: float
+    min_friction: float
+    clearance: float
+    certificate: Certificate
+    certificate_finger: int
+    grip_force: float | None = None
+    payload: float | None = None
+    payload_direction: FloatArray | None = None
+
+    @property
+    def points(self) -> FloatArray:
+        """(n, 3) float, metres: the contact positions."""
+        return np.array([c.position for c in self.contacts])
+
+    @property
+    def normals(self) -> FloatArray:
+        """(n, 3) float: the outward normals."""
+        return np.array([c.normal for c in self.contacts])
+
+    @property
+    def candidates(self) -> IntArray:
+        """(n,) int: the candidate indices."""
+        return np.array([c.candidate for c in self.contacts], dtype=np.intp)
+
+    def to_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = {
+            "rank": self.rank,
+            "wrist": {"position": list(self.wrist[0]), "quaternion": list(self.wrist[1])},
+            "joints": {k: float(v) for k, v in self.joints.items()},
+            "contacts": [c.to_dict() for c in self.contacts],
+            "epsilon": float(self.epsilon),
+            "margin": float(self.margin),
+            "min_friction": float(self.min_friction),
+            "clearance": float(self.clearance) if math.isfinite(self.clearance) else None,
+            "collision_free": True,
+            "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
+        }
+        holding_doc(doc, self.grip_force, self.payload, self.payload_direction)
+        return doc
+
+
+@dataclass(frozen=True, eq=False)
+class HandSynthesisResult:
+    """What :func:`planner.synthesize` found with a hand.
+
+    Attributes
+    ----------
+    grasps : tuple of HandGrasp
+        Up to ``count`` grasps, best first, pairwise more than ``min_separation`` apart
+        (:func:`planner.synthesis.grasp_distance` of their contacts).
+    hand : str
+        The model's name.
+    fingers : tuple of str
+        The touching fingers, in order (every finger of the hand).
+    center_of_mass : (3,) float, metres
+    torque_scale : float, metres
+    strategy : str
+        ``"guided"`` or ``"random"`` (the paper-style protocol: wrists sampled, fingers
+        closed, no moves).
+    friction, cone_edges, torsional_friction
+        The request's contact model.
+    min_separation : float, metres
+    candidate_source : str
+    candidates_total : int
+    attempts, attempts_made : int
+        Starts planned and made (guided: closed samples that start a grasp; random: wrist
+        samples).
+    wrist_samples : int
+        Wrist poses sampled and closed.
+    budget_exhausted : bool
+    ended_by : str
+        One of :data:`planner.synthesis.ENDINGS` (``"crowded"``: no wrist sample closed the
+        hand on the object free of collisions for ``tuning.max_empty_batches`` batches).
+    timings_ms : mapping str -> float
+        ``prepare``, ``search``, ``details``, ``total``; ``to_count`` when ``count`` diverse
+        grasps were first held.
+    warnings : tuple of str
+    exact_queries, epsilon_hulls : int
+    hand_checks : int
+        Configurations checked whole against the object, the obstacles and themselves.
+    """
+
+    grasps: tuple[HandGrasp, ...]
+    hand: str
+    fingers: tuple[str, ...]
+    center_of_mass: FloatArray
+    torque_scale: float
+    strategy: str
+    friction: float
+    cone_edges: int
+    torsional_friction: float
+    min_separation: float
+    candidate_source: str
+    candidates_total: int
+    attempts: int
+    attempts_made: int
+    wrist_samples: int
+    budget_exhausted: bool
+    ended_by: str
+    timings_ms: MappingProxyType[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    warnings: tuple[str, ...] = ()
+    exact_queries: int = 0
+    epsilon_hulls: int = 0
+    hand_checks: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document (what the faces pass through)."""
+        return {
+            "friction_model": "linearized",
+            "torsional_friction": float(self.torsional_friction),
+            "hand": self.hand,
+            "fingers": list(self.fingers),
+            "grasps": [g.to_dict() for g in self.grasps],
+            "center_of_mass": self.center_of_mass.tolist(),
+            "torque_scale": float(self.torque_scale),
+            "strategy": self.strategy,
+            "exact_queries": int(self.exact_queries),
+            "epsilon_hulls": int(self.epsilon_hulls),
+            "hand_checks": int(self.hand_checks),
+            "wrist_samples": int(self.wrist_samples),
+            "ended_by": self.ended_by,
+            "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
+            "warnings": list(self.warnings),
+        }

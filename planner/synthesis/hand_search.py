@@ -1,0 +1,477 @@
+"""The search for whole grasps of a real hand: wrist poses, fingers closed onto the object,
+then each finger moved by the reachable exact n-th finger query, and the wrist refined.
+
+It runs on the fingertip search's state (:class:`planner.synthesis.search.Search`: the
+candidates, their wrenches and bounds, the held grasps and their diversity) and adds what a
+hand needs: where each finger reaches from a wrist pose (inverse kinematics,
+:func:`planner.solve_ik`), and whether the whole hand is free (:func:`planner.hands.check_hand`,
+with the link pairs and touching fingertips of the hand-aware plan).
+
+``"guided"``:
+
+1. *Starts.* Batches of seeded wrist poses (:mod:`planner.synthesis.approach`), pre-shaped and
+   closed until the fingertips touch; each touching tip is put exactly on its candidate
+   (centre at ``p + r n``) by inverse kinematics. A start has every finger touching, or all
+   but one (that one is then placed by the query of step 2), with the whole hand free. The
+   starts of a batch are taken in decreasing order of the support-function bound of their
+   contacts (:class:`planner.synthesis.bounds.BoundTable`).
+2. *Moves.* Finger ``i`` of a held grasp is taken off and put back at the best location the
+   other fingers allow *among those it reaches from this wrist* (the reachable exact n-th
+   finger query: :func:`planner.synthesis.completion.best_completion` restricted to the
+   candidates the finger's inverse kinematics places within the joint limits), moving only
+   when epsilon rises and the whole hand there is free (else the next best, up to
+   ``tuning.move_tries``). Fingers in turn until none improves.
+3. *Wrist refinement.* Then the wrist is perturbed about the contacts' centroid (seeded); where
+   every finger still reaches its contact and the whole hand is free with more clearance, the
+   grasp moves there, and the moves start again from the new wrist (``tuning.wrist_rounds``).
+4. *Diversity* as without a hand: grasps pairwise more than ``min_separation`` apart by the
+   bottleneck distance of their contacts; ``count`` grasps climb at a time.
+
+``"random"``, the paper-style protocol and the baseline: seeded wrist poses, the fingers closed,
+no moves: a sample is kept when every finger touches, the whole hand is free and the contacts
+are force closure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from planner._types import BoolArray, FloatArray, IntArray
+from planner.geometry.collision import Box, Plane
+from planner.geometry.mesh import MeshInfo
+from planner.hands.collision import HandCollisionOptions, check_hand
+from planner.hands.kinematics import fingertip_centres, forward_kinematics, solve_ik
+from planner.hands.model import Hand
+from planner.hands.pose import link_shapes, skipped_pairs, touching_spheres
+from planner.synthesis.approach import (
+    Closing,
+    clear_wrists,
+    close_fingers,
+    hand_closing,
+    preshapes,
+    rotations_about,
+    wrist_samples,
+)
+from planner.synthesis.completion import best_completion
+from planner.synthesis.search import HeldGrasp, Search
+
+
+@dataclass(eq=False)
+class HandHeld(HeldGrasp):
+    """A held grasp of the hand: ``idx`` (n,) the candidate of each finger, in the hand's
+    finger order; the wrist (4, 4) in the object frame; the whole configuration ``q`` (dof,)."""
+
+    wrist: FloatArray = field(default_factory=lambda: np.eye(4))
+    q: FloatArray = field(default_factory=lambda: np.zeros(0))
+    clearance: float = math.inf
+    refined: int = 0
+    # finger -> (reach mask (C,), the finger's joint values (C, j)) from this wrist
+    reach: dict[int, tuple[BoolArray, FloatArray]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _Start:
+    """A closed sample: wrist (4, 4), configuration (dof,), candidate per finger (n,), -1 for
+    the one finger that does not touch (at most one)."""
+
+    wrist: FloatArray
+    q: FloatArray
+    rows: IntArray
+    clearance: float
+
+
+class HandSearch:
+    """The hand's part of the search state (module docstring): ``s`` the fingertip search's
+    state over the candidates, ``hand`` the model, ``info`` the object, ``obstacles``, ``seed``
+    (the inverse kinematics' workspace samples)."""
+
+    def __init__(
+        self,
+        s: Search,
+        hand: Hand,
+        info: MeshInfo,
+        obstacles: tuple[Plane | Box, ...],
+        seed: int,
+    ) -> None:
+        self.s, self.hand, self.info, self.obstacles, self.seed = s, hand, info, obstacles, seed
+        self.tuning = s.tuning
+        self.n = len(hand.fingers)
+        self.names = hand.finger_names
+        self.radii = np.array([f.tip.radius for f in hand.fingers])
+        self.cols = [np.array([hand.joint_index(j) for j in f.joints]) for f in hand.fingers]
+        self.closing: Closing = hand_closing(hand)
+        self.tree = cKDTree(s.pts)
+        # each finger's tip centre on each candidate (n, C, 3)
+        self.targets = s.pts[None] + self.radii[:, None, None] * s.nrm[None]
+        self.tip_trees = [cKDTree(t) for t in self.targets]
+        self.below = self._below_planes()
+        self.shapes = link_shapes(hand)
+        self.skip = skipped_pairs(hand)
+        self.touch = touching_spheres(hand, self.names)
+        self.clouds = self._reach_clouds()
+        self.checks = 0
+        self.samples = 0
+        self.empty_batches = 0
+
+    # -- reach and collisions ---------------------------------------------------------------
+
+    def _below_planes(self) -> BoolArray:
+        """(n, C) bool: the finger's tip centre on the candidate is less than a radius above a
+        plane obstacle (it cannot touch there)."""
+        out = np.zeros(self.targets.shape[:2], dtype=bool)
+        for o in self.obstacles:
+            if isinstance(o, Plane):
+                h = (self.targets - np.asarray(o.point)) @ np.asarray(o.normal)
+                out |= h < self.radii[:, None]
+        return out
+
+    def _reach_clouds(self) -> list[cKDTree]:
+        """Per finger, a k-d tree of its fingertip centres (root frame) over a seeded sample of
+        its configurations within the limits (the others at neutral)."""
+        rng = np.random.default_rng(self.seed)
+        hand = self.hand
+        out = []
+        for fi, f in enumerate(hand.fingers):
+            q = np.tile(hand.neutral(), (self.tuning.reach_samples, 1))
+            cols = self.cols[fi]
+            q[:, cols] = rng.uniform(hand.lower[cols], hand.upper[cols], (len(q), len(cols)))
+            out.append(cKDTree(fingertip_centres(hand, f.name, q)))
+        return out
+
+    def check(self, q: FloatArray, wrists: FloatArray, touching: tuple[str, ...] | None = None):
+        """The whole hand in configurations ``q`` (k, dof) at ``wrists`` (k, 4, 4): free (k,)
+        and clearance (k,) metres (:func:`planner.hands.check_hand`, the touching fingertips
+        allowed at their contacts: every finger's by default)."""
+        self.s.tick()
+        poses = wrists[:, None] @ forward_kinematics(self.hand, q)
+        touch = self.touch if touching is None else touching_spheres(self.hand, touching)
+        report = check_hand(
+            self.shapes,
+            poses,
+            self.info,
+            self.obstacles,
+            touching=touch,
+            skip_pairs=self.skip,
+            options=HandCollisionOptions(colliding_clearance=False),
+        )
+        self.checks += len(q)
+        return np.asarray(report.free), np.asarray(report.clearance)
+
+    def _root_targets(self, fi: int, rows: IntArray, wrist: FloatArray) -> FloatArray:
+        """(len(rows), 3) finger ``fi``'s tip centres on candidates ``rows`` in the root frame
+        of ``wrist`` (4, 4)."""
+        return np.asarray((self.targets[fi, rows] - wrist[:3, 3]) @ wrist[:3, :3])
+
+    def reach(self, g: HandHeld, fi: int) -> tuple[BoolArray, FloatArray]:
+        """Where finger ``fi`` of ``g`` reaches from its wrist: (C,) bool and its joint values
+        (C, j) (inverse kinematics on the candidates near its workspace sample), cached per
+        wrist."""
+        if fi in g.reach:
+            return g.reach[fi]
+        self.s.tick()
+        s = self.s
+        c = len(s.pts)
+        rows = np.flatnonzero(~self.below[fi])
+        local = self._root_targets(fi, rows, g.wrist)
+        d, _ = self.clouds[fi].query(local, distance_upper_bound=self.tuning.reach_radius)
+        near = np.isfinite(d)
+        rows, local = rows[near], local[near]
+        mask = np.zeros(c, dtype=bool)
+        values = np.zeros((c, len(self.cols[fi])))
+        if len(rows):
+            ik = solve_ik(
+                self.hand,
+                self.names[fi],
+                local,
+                base=g.q,
+                seeds=self.tuning.ik_seeds,
+                rng_seed=self.seed,
+            )
+            ok = np.asarray(ik.converged)
+            mask[rows[ok]] = True
+            values[rows] = np.asarray(ik.q)[:, self.cols[fi]]
+        g.reach[fi] = (mask, values)
+        return mask, values
+
+    # -- starts -----------------------------------------------------------------------------
+
+    def starts(self, full_only: bool) -> list[_Start]:
+        """One batch of ``tuning.wrist_batch`` wrist samples closed onto the object: those with
+        every finger touching (or all but one unless ``full_only``), the tips placed exactly,
+        and the whole hand free."""
+        s, hand, t = self.s, self.hand, self.tuning
+        s.tick()
+        k = t.wrist_batch
+        self.samples += k
+        pool = np.flatnonzero(~self.below.all(axis=0))
+        if len(pool) == 0:
+            return []
+        wrists, _ = wrist_samples(self.closing, s.pts, s.nrm, pool, s.rng, k, t.max_depth)
+        opened, shut = preshapes(hand, self.closing, s.rng, k)
+        keep = clear_wrists(self.closing, wrists, self.tree, s.pts, s.nrm, self.obstacles)
+        wrists, opened, shut = wrists[keep], opened[keep], shut[keep]
+        if not len(wrists):
+            return []
+        q, rows = close_fingers(
+            hand, wrists, opened, shut, self.tree, s.pts, s.nrm, self.tip_trees, t.closing_steps
+        )
+        need = self.n if full_only else self.n - 1
+        for fi in range(self.n):
+            hit = np.flatnonzero((rows[:, fi] >= 0) & ((rows >= 0).sum(axis=1) >= need))
+            if not len(hit):
+                continue
+            hit = hit[~self.below[fi, rows[hit, fi]]]
+            rows[np.flatnonzero(self.below[fi, np.maximum(rows[:, fi], 0)]), fi] = -1
+            if not len(hit):
+                continue
+            local = np.einsum(
+                "kji,kj->ki",
+                wrists[hit, :3, :3],
+                self.targets[fi, rows[hit, fi]] - wrists[hit, :3, 3],
+            )
+            ik = solve_ik(
+                hand,
+                self.names[fi],
+                local,
+                base=hand.neutral(),
+                seeds=t.ik_seeds,
+                rng_seed=self.seed,
+            )
+            ok = np.asarray(ik.converged)
+            cols = self.cols[fi]
+            q[np.ix_(hit[ok], cols)] = np.asarray(ik.q)[ok][:, cols]
+            rows[hit[~ok], fi] = -1
+        touching = (rows >= 0).sum(axis=1)
+        out: list[_Start] = []
+        # every finger touching, then each finger missing in turn (the whole hand checked
+        # with the others' fingertips allowed at their contacts)
+        groups = [(np.flatnonzero(touching == self.n), self.names)]
+        if need < self.n:
+            for fi in range(self.n):
+                sel = np.flatnonzero((touching == self.n - 1) & (rows[:, fi] < 0))
+                groups.append((sel, tuple(n for i, n in enumerate(self.names) if i != fi)))
+        for sel, names in groups:
+            if not len(sel):
+                continue
+            free, clear = self.check(q[sel], wrists[sel], names)
+            for j in np.flatnonzero(free):
+                row = sel[j]
+                out.append(_Start(wrists[row], q[row].copy(), rows[row].copy(), float(clear[j])))
+        return out
+
+    def ranked(self, starts: list[_Start]) -> list[_Start]:
+        """The starts in decreasing order of the bound of their touching contacts (those with
+        every finger first)."""
+        if not starts:
+            return starts
+        full = [st for st in starts if (st.rows >= 0).all()]
+        part = [st for st in starts if not (st.rows >= 0).all()]
+        out: list[_Start] = []
+        for group in (full, part):
+            if not group:
+                continue
+            sets = np.array([np.where(st.rows >= 0, st.rows, st.rows.max()) for st in group])
+            score = self.s.bounds.set_bounds(sets, base_only=True)
+            out += [group[i] for i in np.argsort(-score, kind="stable")]
+        return out
+
+    # -- grasps -----------------------------------------------------------------------------
+
+    def held_of(self, st: _Start, require_closure: bool) -> HandHeld | None:
+        """A held grasp from a start: as it closed when its contacts are force closure, else
+        (unless ``require_closure``) the finger missing, or each in turn, placed by a move."""
+        s = self.s
+        g = HandHeld(idx=st.rows.copy(), eps=0.0, wrist=st.wrist, q=st.q, clearance=st.clearance)
+        missing = np.flatnonzero(st.rows < 0)
+        if not len(missing):
+            values, facets = s.epsilons(st.rows[None])
+            eps = float(values[0])
+            if math.isfinite(eps) and eps > s.tol.strict:
+                g.eps = eps
+                g.facets = facets[0][(facets[0] >= 0).all(axis=1)]
+                return g
+            if require_closure:
+                return None
+            order = list(range(self.n))
+        else:
+            if require_closure:
+                return None
+            order = [int(missing[0])]
+        for fi in order:
+            if self.move(g, fi, 0.0):
+                return g
+        return None
+
+    def move(self, g: HandHeld, fi: int, incumbent: float) -> bool:
+        """Finger ``fi`` of ``g`` to the best location above ``incumbent`` the other fingers
+        allow among those it reaches, the whole hand free there (up to ``tuning.move_tries``
+        locations); ``g`` changed in place. False when none."""
+        s = self.s
+        mask, values = self.reach(g, fi)
+        mask = mask.copy()
+        others = np.delete(g.idx, fi)
+        if (others < 0).any():
+            return False
+        seed = None
+        if g.idx[fi] >= 0 and len(g.facets):
+            f = g.facets
+            seed = np.where(f // s.g == g.idx[fi], -1 - f % s.g, f)
+        for _ in range(self.tuning.move_tries):
+            found = best_completion(s, others, incumbent, seed, allowed=mask)
+            if found is None:
+                return False
+            c, eps, facets = found
+            q = g.q.copy()
+            q[self.cols[fi]] = values[c]
+            free, clear = self.check(q[None], g.wrist[None])
+            if not free[0]:
+                mask[c] = False
+                continue
+            g.idx = g.idx.copy()
+            g.idx[fi] = c
+            g.eps, g.facets, g.q, g.clearance = eps, facets, q, float(clear[0])
+            g.last = fi
+            # the other fingers' reach does not change (their chains do not carry this one)
+            return True
+        return False
+
+    def refine_wrist(self, g: HandHeld) -> bool:
+        """Seeded perturbations of ``g``'s wrist about its contacts' centroid: the one where
+        every finger still reaches its contact and the whole hand is free with the most
+        clearance, when more than now; ``g`` moved there (its reach forgotten)."""
+        s, t = self.s, self.tuning
+        m = t.wrist_perturbations
+        s.tick()
+        axes = s.rng.standard_normal((m, 3))
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        turn = rotations_about(axes, s.rng.normal(0.0, t.wrist_turn, m))
+        shift = s.rng.normal(0.0, t.wrist_shift, (m, 3))
+        pivot = s.pts[g.idx].mean(axis=0)
+        wrists = np.repeat(g.wrist[None], m, axis=0)
+        wrists[:, :3, :3] = turn @ g.wrist[:3, :3]
+        wrists[:, :3, 3] = (turn @ (g.wrist[:3, 3] - pivot)) + pivot + shift
+        q = np.repeat(g.q[None], m, axis=0)
+        ok = np.ones(m, dtype=bool)
+        for fi in range(self.n):
+            local = np.einsum(
+                "kji,kj->ki", wrists[:, :3, :3], self.targets[fi, g.idx[fi]] - wrists[:, :3, 3]
+            )
+            ik = solve_ik(
+                self.hand, self.names[fi], local, base=g.q, seeds=t.ik_seeds, rng_seed=self.seed
+            )
+            ok &= np.asarray(ik.converged)
+            q[:, self.cols[fi]] = np.asarray(ik.q)[:, self.cols[fi]]
+        rows = np.flatnonzero(ok)
+        if not len(rows):
+            return False
+        free, clear = self.check(q[rows], wrists[rows])
+        if not free.any():
+            return False
+        best = int(np.argmax(np.where(free, clear, -np.inf)))
+        if not clear[best] > g.clearance + 1e-4:
+            return False
+        r = rows[best]
+        g.wrist, g.q, g.clearance = wrists[r], q[r], float(clear[best])
+        g.reach = {}
+        return True
+
+
+def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) -> list[str]:
+    """The guided search (module docstring): ranked starts, moves, wrist refinement, ``count``
+    grasps climbing at a time; beyond the ``attempts`` starts (``keep_going``) more while fewer
+    than ``count`` are held."""
+    s = h.s
+    active: deque[HandHeld] = deque()
+    buffer: list[_Start] = []
+    while True:
+        planned = s.made < attempts
+        beyond = keep_going and not planned and len(s.held) < count
+        if len(active) < count and (planned or beyond):
+            if not buffer:
+                buffer = h.ranked(h.starts(full_only=False))
+                if not buffer:
+                    h.empty_batches += 1
+                    if h.empty_batches >= s.tuning.max_empty_batches:
+                        s.ended = "crowded"
+                        return [_crowded(h)]
+                    continue
+                h.empty_batches = 0
+            st = buffer.pop(0)
+            s.made += 1
+            g = h.held_of(st, require_closure=False)
+            if g is not None and s.hold(g):
+                active.append(g)
+                s.note_count(count)
+            continue
+        if not active:
+            return []
+        g = active.popleft()
+        if not g.alive:
+            continue
+        if s.tuning.focus and len(s.held) > count:
+            kth = sorted((x.eps for x in s.held), reverse=True)[count - 1]
+            if g.eps < kth:
+                continue
+        _climb(h, g)
+        s.note_count(count)
+        if g.alive and (len(g.stable) < h.n or g.refined < s.tuning.wrist_rounds):
+            active.append(g)
+
+
+def _climb(h: HandSearch, g: HandHeld) -> None:
+    """One step of ``g``: the next finger's move, or once none improves, a wrist refinement."""
+    s = h.s
+    if len(g.stable) >= h.n:
+        g.refined += 1
+        if h.refine_wrist(g):
+            g.stable = set()
+        return
+    while g.turn in g.stable:
+        g.turn = (g.turn + 1) % h.n
+    fi = g.turn
+    g.turn = (fi + 1) % h.n
+    if s.tuning.moves and h.move(g, fi, g.eps):
+        g.stable = {fi}
+        s.hold(g)
+    else:
+        g.stable.add(fi)
+
+
+def run_hand_random(h: HandSearch, count: int, attempts: int, keep_going: bool) -> list[str]:
+    """The paper-style protocol: wrist samples closed as they are, kept when every finger
+    touches, the hand is free and the contacts are force closure (an attempt per sample)."""
+    s = h.s
+    buffer: list[_Start] = []
+    while True:
+        planned = s.made < attempts
+        if not planned and not (keep_going and len(s.held) < count):
+            return []
+        if not buffer:
+            before = h.samples
+            buffer = h.starts(full_only=True)
+            s.made += h.samples - before - len(buffer)  # the samples that closed into nothing
+            if not buffer:
+                h.empty_batches += 1
+                if h.empty_batches >= s.tuning.max_empty_batches:
+                    s.ended = "crowded"
+                    return [_crowded(h)]
+                continue
+            h.empty_batches = 0
+        st = buffer.pop(0)
+        s.made += 1
+        g = h.held_of(st, require_closure=True)
+        if g is not None:
+            s.hold(g)
+            s.note_count(count)
+
+
+def _crowded(h: HandSearch) -> str:
+    return (
+        f"no wrist pose of the last {h.tuning.max_empty_batches * h.tuning.wrist_batch} samples "
+        "closed the hand on the object with its fingertips touching and no link in collision"
+    )
