@@ -29,8 +29,10 @@ from planner.hands.kinematics import (
     IK_SEEDS,
     IK_TOLERANCE,
     IKResult,
+    IKWorkspace,
     fingertip_centres,
     forward_kinematics,
+    ik_workspace,
     solve_ik,
 )
 from planner.hands.load import load_hand
@@ -53,6 +55,7 @@ __all__ = [
     "HandCollisionReport",
     "HandPose",
     "IKResult",
+    "IKWorkspace",
     "Joint",
     "Link",
     "Shape",
@@ -65,6 +68,7 @@ __all__ = [
     "demo_hand_urdf",
     "fingertip_centres",
     "forward_kinematics",
+    "ik_workspace",
     "load_hand",
     "posed_shapes",
     "solve_ik",

@@ -289,6 +289,34 @@ def _targets(targets: object, wrist: Wrist | None) -> Points:
     return np.asarray((pts - w[:3, 3]) @ w[:3, :3])  # into the root frame
 
 
+@dataclass(frozen=True, eq=False)
+class IKWorkspace:
+    """A finger's seeded workspace sample for :func:`solve_ik`, built once by
+    :func:`ik_workspace` and reused by calls that solve the same finger many times (a search):
+    the ``IK_SAMPLES`` configurations of the finger's chain (uniform within its limits, drawn
+    from ``rng_seed``), their fingertip centres (S, 3) in the frame the chain hangs from, and a
+    k-d tree over them. Valid whatever the other joints (``base``) are."""
+
+    hand: Hand
+    finger: str
+    rng_seed: int
+    sample: FloatArray
+    tips: FloatArray
+    tree: cKDTree
+
+
+def ik_workspace(hand: Hand, finger: str, rng_seed: int = 0) -> IKWorkspace:
+    """The workspace sample :func:`solve_ik` draws for ``finger`` from ``rng_seed``, to pass as
+    its ``workspace`` (the same seeds, without drawing and moving the sample at every call)."""
+    f = hand.finger(finger)
+    chain = _chain(hand, f, hand.neutral()[None, :])
+    local = _Chain(chain.columns, np.eye(3), np.zeros(3), chain.local, chain.lower, chain.upper)
+    rng = np.random.default_rng(rng_seed)
+    sample = rng.uniform(chain.lower, chain.upper, (IK_SAMPLES, len(chain.columns)))
+    tips, _ = _chain_jacobian(hand, local, sample)
+    return IKWorkspace(hand, f.name, int(rng_seed), sample, tips, cKDTree(tips))
+
+
 def solve_ik(
     hand: Hand,
     finger: str,
@@ -299,6 +327,7 @@ def solve_ik(
     seeds: int = IK_SEEDS,
     rng_seed: int = 0,
     tolerance: float = IK_TOLERANCE,
+    workspace: IKWorkspace | None = None,
 ) -> IKResult:
     """Joint angles that put ``finger``'s fingertip centre at each target.
 
@@ -320,6 +349,9 @@ def solve_ik(
         Seed of the workspace sample the seeds come from.
     tolerance : float, metres
         Converged when the centre is within it (:data:`IK_TOLERANCE`, 0.1 mm).
+    workspace : IKWorkspace, optional
+        The finger's workspace sample from :func:`ik_workspace` (its ``rng_seed`` then gives
+        the seeds): many calls for one finger draw and move it once.
 
     Returns
     -------
@@ -335,11 +367,21 @@ def solve_ik(
         raise InputError("tolerance", f"expected a positive number of metres; got {tolerance!r}")
     pts = _targets(targets, wrist)
     chain = _chain(hand, f, q0[None, :])
-    rng = np.random.default_rng(rng_seed)
-    sample = rng.uniform(chain.lower, chain.upper, (IK_SAMPLES, len(chain.columns)))
-    tips, _ = _chain_jacobian(hand, chain, sample)
     n_seeds = min(seeds, IK_SAMPLES)
-    _, nearest = cKDTree(tips).query(pts, k=n_seeds)
+    if workspace is None:
+        rng = np.random.default_rng(rng_seed)
+        sample = rng.uniform(chain.lower, chain.upper, (IK_SAMPLES, len(chain.columns)))
+        tips, _ = _chain_jacobian(hand, chain, sample)
+        _, nearest = cKDTree(tips).query(pts, k=n_seeds)
+    else:
+        if workspace.hand is not hand or workspace.finger != f.name:
+            raise InputError(
+                "workspace", f"expected the workspace of finger {f.name!r} of this hand"
+            )
+        sample = workspace.sample
+        # the targets in the frame the chain hangs from, where the sample's tips are
+        _, nearest = workspace.tree.query((pts - chain.base_trans) @ chain.base_rot, k=n_seeds)
+        tips = workspace.tips @ chain.base_rot.T + chain.base_trans
     nearest = np.asarray(nearest).reshape(len(pts), n_seeds)
     starts = sample[nearest]  # (m, seeds, n)
     joints = [hand.joints[c] for c in chain.columns]

@@ -45,7 +45,12 @@ from planner._types import BoolArray, FloatArray, IntArray
 from planner.geometry.collision import Box, Plane
 from planner.geometry.mesh import MeshInfo
 from planner.hands.collision import HandCollisionOptions, check_hand
-from planner.hands.kinematics import fingertip_centres, forward_kinematics, solve_ik
+from planner.hands.kinematics import (
+    fingertip_centres,
+    forward_kinematics,
+    ik_workspace,
+    solve_ik,
+)
 from planner.hands.model import Hand
 from planner.hands.pose import link_shapes, skipped_pairs, touching_spheres
 from planner.synthesis.approach import (
@@ -55,6 +60,7 @@ from planner.synthesis.approach import (
     hand_closing,
     preshapes,
     rotations_about,
+    rough_signed_distance,
     wrist_samples,
 )
 from planner.synthesis.completion import best_completion
@@ -114,6 +120,8 @@ class HandSearch:
         self.skip = skipped_pairs(hand)
         self.touch = touching_spheres(hand, self.names)
         self.clouds = self._reach_clouds()
+        self.workspaces = [ik_workspace(hand, name, seed) for name in self.names]
+        self.probes = [self._finger_probes(fi) for fi in range(self.n)]
         self.checks = 0
         self.samples = 0
         self.empty_batches = 0
@@ -142,6 +150,51 @@ class HandSearch:
             q[:, cols] = rng.uniform(hand.lower[cols], hand.upper[cols], (len(q), len(cols)))
             out.append(cKDTree(fingertip_centres(hand, f.name, q)))
         return out
+
+    def _finger_probes(self, fi: int) -> tuple[IntArray, FloatArray, FloatArray]:
+        """Points covering finger ``fi``'s links but its fingertip sphere: their links (p,),
+        positions in the link frames (p, 3) and radii (p,) (capsule and cylinder axes at five
+        points, sphere centres, box centres with their inner radius)."""
+        hand = self.hand
+        cols = set(self.cols[fi].tolist())
+        tip = hand.fingers[fi].tip
+        links, local, radii = [], [], []
+        for li, link in enumerate(hand.links):
+            if link.joint not in cols:
+                continue
+            for shape in link.shapes:
+                centre = shape.pose[:3, 3]
+                if shape.kind == "sphere":
+                    if link.name == tip.link and np.allclose(centre, tip.offset):
+                        continue  # the fingertip: it touches
+                    pts, r = centre[None], np.full(1, shape.size[0])
+                elif shape.kind in ("capsule", "cylinder"):
+                    z = np.linspace(-0.5, 0.5, 5) * shape.size[1]
+                    axis = np.stack([np.zeros(5), np.zeros(5), z], -1)
+                    pts, r = axis @ shape.pose[:3, :3].T + centre, np.full(5, shape.size[0])
+                elif shape.kind == "box":
+                    pts, r = centre[None], np.full(1, float(np.min(shape.size)))
+                else:
+                    continue
+                links += [li] * len(pts)
+                local.append(pts)
+                radii.append(r)
+        if not links:
+            return np.zeros(0, dtype=np.intp), np.zeros((0, 3)), np.zeros(0)
+        return np.array(links, dtype=np.intp), np.vstack(local), np.concatenate(radii)
+
+    def _finger_clear(self, fi: int, q: FloatArray, wrist: FloatArray) -> BoolArray:
+        """(k,) bool: finger ``fi``'s links (but its fingertip) in configurations ``q`` (k, dof)
+        at ``wrist`` (4, 4) are not clearly in the object: no probe point's rough distance
+        (:func:`planner.synthesis.approach.rough_signed_distance`, never less than the true
+        one) is below its radius. A quick filter; the whole hand is checked exactly later."""
+        links, local, radii = self.probes[fi]
+        if not len(links) or not len(q):
+            return np.ones(len(q), dtype=bool)
+        frames = wrist @ forward_kinematics(self.hand, q)[:, links]  # (k, p, 4, 4)
+        world = np.einsum("kpij,pj->kpi", frames[:, :, :3, :3], local) + frames[:, :, :3, 3]
+        sd, _ = rough_signed_distance(self.tree, self.s.pts, self.s.nrm, world.reshape(-1, 3))
+        return np.asarray((sd.reshape(len(q), -1) >= radii).all(axis=1), dtype=bool)
 
     def check(self, q: FloatArray, wrists: FloatArray, touching: tuple[str, ...] | None = None):
         """The whole hand in configurations ``q`` (k, dof) at ``wrists`` (k, 4, 4): free (k,)
@@ -191,10 +244,14 @@ class HandSearch:
                 base=g.q,
                 seeds=self.tuning.ik_seeds,
                 rng_seed=self.seed,
+                workspace=self.workspaces[fi],
             )
-            ok = np.asarray(ik.converged)
+            ok = np.array(ik.converged)
+            solved = np.asarray(ik.q)
+            good = np.flatnonzero(ok)
+            ok[good] = self._finger_clear(fi, solved[good], g.wrist)
             mask[rows[ok]] = True
-            values[rows] = np.asarray(ik.q)[:, self.cols[fi]]
+            values[rows] = solved[:, self.cols[fi]]
         g.reach[fi] = (mask, values)
         return mask, values
 
@@ -241,6 +298,7 @@ class HandSearch:
                 base=hand.neutral(),
                 seeds=t.ik_seeds,
                 rng_seed=self.seed,
+                workspace=self.workspaces[fi],
             )
             ok = np.asarray(ik.converged)
             cols = self.cols[fi]
@@ -248,17 +306,11 @@ class HandSearch:
             rows[hit[~ok], fi] = -1
         touching = (rows >= 0).sum(axis=1)
         out: list[_Start] = []
-        # every finger touching, then each finger missing in turn (the whole hand checked
-        # with the others' fingertips allowed at their contacts)
-        groups = [(np.flatnonzero(touching == self.n), self.names)]
-        if need < self.n:
-            for fi in range(self.n):
-                sel = np.flatnonzero((touching == self.n - 1) & (rows[:, fi] < 0))
-                groups.append((sel, tuple(n for i, n in enumerate(self.names) if i != fi)))
-        for sel, names in groups:
-            if not len(sel):
-                continue
-            free, clear = self.check(q[sel], wrists[sel], names)
+        # one check of every usable sample, every fingertip allowed at the surface (one that
+        # closed without touching is checked like any link: it is not near the surface)
+        sel = np.flatnonzero(touching >= need)
+        if len(sel):
+            free, clear = self.check(q[sel], wrists[sel])
             for j in np.flatnonzero(free):
                 row = sel[j]
                 out.append(_Start(wrists[row], q[row].copy(), rows[row].copy(), float(clear[j])))
@@ -362,7 +414,13 @@ class HandSearch:
                 "kji,kj->ki", wrists[:, :3, :3], self.targets[fi, g.idx[fi]] - wrists[:, :3, 3]
             )
             ik = solve_ik(
-                self.hand, self.names[fi], local, base=g.q, seeds=t.ik_seeds, rng_seed=self.seed
+                self.hand,
+                self.names[fi],
+                local,
+                base=g.q,
+                seeds=t.ik_seeds,
+                rng_seed=self.seed,
+                workspace=self.workspaces[fi],
             )
             ok &= np.asarray(ik.converged)
             q[:, self.cols[fi]] = np.asarray(ik.q)[:, self.cols[fi]]

@@ -23,6 +23,7 @@ from planner import (
     load_hand,
     solve_ik,
 )
+from planner.hands import ik_workspace
 from planner.hands.demo import demo_hand_path
 from planner.hands.kinematics import wrist_matrix
 
@@ -198,6 +199,26 @@ def test_ik_is_seeded() -> None:
     targets = fingertip_centres(hand, "mf", random_configurations(hand, 100, seed=12))
     a, b = solve_ik(hand, "mf", targets), solve_ik(hand, "mf", targets)
     assert np.array_equal(a.q, b.q)
+
+
+def test_a_reused_workspace_gives_the_same_seeds_and_answers() -> None:
+    """ik_workspace draws the sample solve_ik draws; reused with another base and a wrist
+    (its tips are kept in the frame the chain hangs from), the answers are the same."""
+    hand = demo_hand()
+    q = random_configurations(hand, 60, seed=5)
+    base = np.asarray(q[0])
+    targets = fingertip_centres(hand, "ff", q)
+    wrist = ((0.01, -0.2, 0.05), (0.8, 0.2, -0.3, 0.4))
+    moved = targets @ wrist_matrix(wrist)[:3, :3].T + wrist_matrix(wrist)[:3, 3]
+    ws = ik_workspace(hand, "ff", rng_seed=3)
+    for pts, w in ((targets, None), (moved, wrist)):
+        a = solve_ik(hand, "ff", pts, base=base, wrist=w, rng_seed=3)
+        b = solve_ik(hand, "ff", pts, base=base, wrist=w, workspace=ws)
+        assert np.array_equal(a.converged, b.converged) and a.converged.mean() > 0.9
+        np.testing.assert_allclose(a.q, b.q, atol=1e-9)
+    with pytest.raises(InputError) as info:
+        solve_ik(hand, "mf", targets, workspace=ws)
+    assert info.value.field == "workspace"
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,167 @@
+"""Whole grasps of the demo hand (issue 25): time to 10 diverse grasps, grasps per second, the
+median epsilon, beside the paper-style protocol at equal time.
+
+On each benchmark object (``torus1225``, the demo object, then ``box602``, ``icosphere642``,
+``cylinder546``) with a table at its lowest vertex, the demo hand (``planner.demo_hand()``),
+friction 0.5, 8 cone edges, grasps pairwise more than 5% of the bounding-box diagonal apart:
+
+* ``guided``: ``synthesize(mesh, hand=hand, count=10, strategy="guided")``, searching for
+  ``--budget`` seconds (``attempts`` at its maximum, so it searches until the budget);
+* ``random``: the paper-style protocol, ``strategy="random"``: seeded wrist poses from the same
+  sampler, the fingers closed until they touch, no moves; a sample is kept when every finger
+  touches, the hand is free and the contacts are force closure. The same budget;
+* ``default``: the default guided call (``attempts`` = 2 x count, a 10 s budget): it ends on
+  its own; its total time.
+
+Per method, medians over ``--seeds`` seeds: the time to 10 (when 10 pairwise-diverse grasps
+were first held; "-" if never), grasps per second (10 / time to 10), how many are returned,
+their median and best epsilon. "Survives the simulation" is not measured here: the MuJoCo
+check (issue 25 item 3) is wired in later.
+
+Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from _targets import print_targets, write_json
+
+from planner import Plane, demo_hand, synthesize, warm_up
+from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.geometry.objects import benchmark_objects
+from planner.limits import SYNTH_ATTEMPTS
+
+COUNT, MU, M = 10, 0.5, 8
+OBJECTS = ("torus1225", "box602", "icosphere642", "cylinder546")
+
+
+def _table(info: MeshInfo) -> Plane:
+    return Plane([0.0, 0.0, float(np.asarray(info.mesh.vertices)[:, 2].min())], [0.0, 0.0, 1.0])
+
+
+def _run(info: MeshInfo, strategy: str, budget: float, seed: int, search_all: bool) -> dict:
+    hand = demo_hand()
+    start = time.perf_counter()
+    r = synthesize(
+        info,
+        hand=hand,
+        count=COUNT,
+        friction=MU,
+        cone_edges=M,
+        obstacles=[_table(info)],
+        strategy=strategy,  # type: ignore[arg-type]
+        seed=seed,
+        time_budget_s=budget,
+        attempts=int(SYNTH_ATTEMPTS.hi) if search_all else None,
+    )
+    total = time.perf_counter() - start
+    eps = [g.epsilon for g in r.grasps]
+    to = r.timings_ms.get("to_count")
+    return {
+        "to_count_s": None if to is None else to / 1e3,
+        "total_s": total,
+        "returned": len(eps),
+        "median_eps": statistics.median(eps) if eps else None,
+        "best_eps": max(eps) if eps else None,
+        "samples": r.wrist_samples,
+        "checks": r.hand_checks,
+        "queries": r.exact_queries,
+    }
+
+
+def _median(values: list[Any]) -> float | None:
+    known = [v for v in values if v is not None]
+    return statistics.median(known) if len(known) * 2 > len(values) else None
+
+
+def _summary(runs: list[dict]) -> dict[str, Any]:
+    out = {k: _median([r[k] for r in runs]) for k in runs[0]}
+    to = out["to_count_s"]
+    out["grasps_per_s"] = COUNT / to if to else None
+    return out
+
+
+def _f(v: float | None, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=2.0, help="seconds per run (2)")
+    parser.add_argument("--seeds", type=int, default=3, help="seeds per method (3)")
+    parser.add_argument("--objects", default=",".join(OBJECTS))
+    parser.add_argument("--json", metavar="PATH", help="also write the tables as JSON to PATH")
+    args = parser.parse_args(argv)
+    load_before = os.getloadavg()
+    warm_up()
+    meshes = benchmark_objects()
+    rows: dict[str, dict[str, Any]] = {}
+    for name in args.objects.split(","):
+        info = as_mesh_info(meshes[name])
+        _run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
+        table: dict[str, Any] = {}
+        for method in ("guided", "random", "default"):
+            runs = []
+            for seed in range(args.seeds):
+                if method == "default":
+                    runs.append(_run(info, "guided", 10.0, seed, False))
+                else:
+                    runs.append(_run(info, method, args.budget, seed, True))
+            table[method] = _summary(runs)
+            print(f"{name} {method}: {table[method]}", file=sys.stderr)
+        rows[name] = table
+    load_after = os.getloadavg()
+    print(
+        f"\ndemo hand, {COUNT} grasps, friction {MU}, {M} cone edges, a table under each object, "
+        f"budget {args.budget:g} s, medians of {args.seeds} seeds; load average "
+        f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
+    )
+    print(
+        "| object | method | time to 10 (s) | grasps/s | returned | median epsilon | best epsilon "
+        "| wrist samples | hand checks | survives simulation |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    for name, table in rows.items():
+        for method, s in table.items():
+            label = {
+                "guided": f"guided, {args.budget:g} s",
+                "random": f"random protocol, {args.budget:g} s",
+                "default": "guided, default call",
+            }[method]
+            print(
+                f"| {name} | {label} | {_f(s['to_count_s'], '.2f')} | "
+                f"{_f(s['grasps_per_s'], '.1f')} | {_f(s['returned'], '.0f')} | "
+                f"{_f(s['median_eps'], '.4f')} | {_f(s['best_eps'], '.4f')} | "
+                f"{_f(s['samples'], '.0f')} | {_f(s['checks'], '.0f')} | not measured |"
+            )
+    checks = []
+    demo = rows.get("torus1225")
+    if demo:
+        g, r = demo["guided"], demo["random"]
+        to = g["to_count_s"]
+        checks.append((f"10 diverse grasps on the demo object within 2 s ({_f(to, '.2f')} s)",
+                       to is not None and to <= 2.0))  # fmt: skip
+        ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
+        checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
+                       ratio is not None and ratio >= 2.0))  # fmt: skip
+    print_targets(checks)
+    print("  (not measured)  at least 90% of returned grasps hold in simulation (issue 25 item 3)")
+    if args.json:
+        write_json(
+            args.json,
+            "hand_synthesis.py",
+            argv if argv is not None else sys.argv[1:],
+            {"load_average_before": [round(x, 2) for x in load_before], "objects": rows},
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
