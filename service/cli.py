@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 import os
 import sys
 import urllib.error
@@ -34,6 +35,7 @@ from planner import (
     FingerModel,
     Hand,
     HandPose,
+    HandSynthesisResult,
     InputError,
     Load,
     MeshInfo,
@@ -490,17 +492,23 @@ def _demo(args: argparse.Namespace) -> int:
     return code
 
 
-def synthesis_params_from_args(args: argparse.Namespace) -> SynthesisParams:
+def synthesis_params_from_args(
+    args: argparse.Namespace, hand: Hand | None = None
+) -> SynthesisParams:
     """The synthesis request the command line describes (its mapping is
-    :data:`SYNTHESIS_CLI_FIELDS`; a ``--table Z`` is the plane z = Z with normal +z)."""
+    :data:`SYNTHESIS_CLI_FIELDS`; a ``--table Z`` is the plane z = Z with normal +z; without
+    ``--fingers``, the fingers of ``hand`` when given, else the default)."""
     finger = None
     if args.finger_radius is not None:
         finger = FingerModel(
             radius=args.finger_radius, length=args.finger_length, clearance=args.clearance
         )
     obstacles = () if args.table is None else (Plane([0.0, 0.0, args.table], [0.0, 0.0, 1.0]),)
+    fingers = args.fingers
+    if fingers is None:
+        fingers = len(hand.fingers) if hand is not None else SYNTHESIS_DEFAULTS["fingers"]
     return SynthesisParams(
-        fingers=args.fingers,
+        fingers=fingers,
         count=args.count,
         friction=args.friction,
         cone_edges=args.cone_edges,
@@ -546,19 +554,54 @@ SYNTHESIS_CLI_FIELDS: dict[str, tuple[str, ...]] = {
 
 def _synthesize(args: argparse.Namespace) -> int:
     mesh = load_mesh(args.mesh, units=args.units)
-    params = synthesis_params_from_args(args)
+    hand = None if args.hand is None else load_hand(args.hand, srdf=args.srdf)
+    if hand is None and args.srdf is not None:
+        raise InputError("srdf", "an SRDF needs a hand model: --hand MODEL")
+    params = synthesis_params_from_args(args, hand)
     progress = None
     if not args.quiet:
 
         def progress(stage: str, elapsed_ms: float) -> None:
             print(f"[synthesize] {stage:<8} {elapsed_ms:9.1f} ms", file=sys.stderr, flush=True)
 
-    result = run_synthesis(mesh, params, progress=progress)
+    result: SynthesisResult | HandSynthesisResult
+    if hand is not None:
+        result = run_synthesis(mesh, params, hand=hand, progress=progress)
+    else:
+        result = run_synthesis(mesh, params, progress=progress)
     if args.json:
         print(json.dumps(result.to_dict(), allow_nan=False))
+    elif isinstance(result, HandSynthesisResult):
+        _print_hand_grasps(result, str(args.mesh))
     else:
         _print_grasps(result, str(args.mesh))
     return 0
+
+
+def _print_hand_grasps(result: HandSynthesisResult, name: str) -> None:
+    kind = "vertex" if result.candidate_source == "vertices" else "surface"
+    print(
+        f"{name}: {len(result.grasps)} grasps of hand {result.hand} ({', '.join(result.fingers)}; "
+        f"{result.strategy}, friction {result.friction:g}, {result.cone_edges} cone edges, "
+        f"{result.candidates_total} {kind} candidates, {result.wrist_samples} wrist samples, "
+        f"{result.timings_ms['total'] / 1e3:.2f} s)"
+    )
+    print(f"pairwise more than {result.min_separation * 1e3:.1f} mm apart")
+    for w in result.warnings:
+        print(f"warning: {w}")
+    if not result.grasps:
+        return
+    print(
+        f"{'rank':>4} {'epsilon':>8} {'margin':>8} {'min_mu':>7} {'clear_mm':>8}  wrist x,y,z (m)"
+    )
+    for g in result.grasps:
+        clear = "-" if not math.isfinite(g.clearance) else f"{g.clearance * 1e3:.2f}"
+        where = ",".join(f"{v:.4f}" for v in g.wrist[0])
+        print(
+            f"{g.rank:>4} {g.epsilon:8.5f} {g.margin:8.5f} {g.min_friction:7.4f} {clear:>8}  "
+            f"{where}"
+        )
+        _print_holding(g)
 
 
 def _print_grasps(result: SynthesisResult, name: str) -> None:
@@ -833,8 +876,17 @@ def _synthesize_parser(sub: Any) -> None:
     g.add_argument("mesh", help="mesh file: .stl .obj .ply .off .glb")
     g.add_argument("--units", choices=["m", "cm", "mm"], default="m", help="mesh file units")
     g.add_argument(
-        "--fingers", type=int, default=SD["fingers"], help="fingers per grasp, 3..10 (4)"
+        "--fingers",
+        type=int,
+        default=None,
+        help="fingers per grasp, 3..10 (4; with --hand, its fingers)",
     )
+    g.add_argument(
+        "--hand",
+        metavar="MODEL",
+        help="a URDF or MJCF hand: whole grasps of it (wrist, joints, touching fingertips)",
+    )
+    _srdf_option(g)
     g.add_argument("--count", type=int, default=SD["count"], help="grasps wanted (10)")
     g.add_argument(
         "--friction", type=float, default=SD["friction"], help="Coulomb coefficient (0.5)"

@@ -155,3 +155,38 @@ def test_an_srdf_s_pairs_are_listed_and_used(torus_stl: Path, tmp_path: Path, ca
     assert doc["grasps"] == ref.to_dict()["grasps"]
     assert main(["hand", str(demo_hand_path()), "--srdf", str(tmp_path / "no.srdf")]) != 0
     assert "srdf" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ synthesize --hand
+
+
+def test_synthesize_with_a_hand_prints_the_library_s_document(
+    torus_stl: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``synthesize MESH --hand MODEL --json``: the document of ``synthesize(mesh, hand=...)``
+    (a budget far beyond the work of 3 attempts: the search ends on its own)."""
+    argv = ["synthesize", str(torus_stl), "--hand", str(demo_hand_path()), "--count", "2"]
+    argv += ["--attempts", "3", "--table", "-0.02", "--time-budget", "600", "--quiet", "--json"]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    from planner import synthesize
+
+    lib = synthesize(
+        load_mesh(torus_stl), hand=load_hand(demo_hand_path()), count=2, attempts=3,
+        obstacles=[Plane((0.0, 0.0, -0.02), (0.0, 0.0, 1.0))], clock=lambda: 0.0,
+    ).to_dict()  # fmt: skip
+    assert doc["grasps"] and doc["hand"] == "demo_hand"
+    assert {**doc, "timings_ms": {}} == {**lib, "timings_ms": {}}
+    assert main(argv[:-1]) == 0  # the table
+    out = capsys.readouterr().out
+    assert "grasps of hand demo_hand (ff, mf, rf, th" in out and "wrist x,y,z" in out
+
+
+def test_synthesize_with_a_hand_names_what_is_wrong(
+    torus_stl: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["synthesize", str(torus_stl), "--hand", str(demo_hand_path()), "--fingers", "3"]
+    assert main([*argv, "--quiet"]) == 2
+    assert "fingers: with a hand every finger touches" in capsys.readouterr().err
+    assert main(["synthesize", str(torus_stl), "--srdf", "x.srdf", "--quiet"]) == 2
+    assert "srdf" in capsys.readouterr().err
