@@ -17,7 +17,8 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import InputError
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.model import Hand
-from planner.pipeline.holding import Holding, holding, holding_warnings
+from planner.pipeline.holding import Holding, holding, holding_warnings, payload_pool
+from planner.pipeline.ranking import rank_order_by
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.synthesis.arguments import Args, checked_args, separation
 from planner.synthesis.details import certify, min_friction
@@ -151,7 +152,7 @@ def _new_hand_search(
     from ``t0`` less the reserve for the details."""
     ids, pts, nrm = synthesis_candidates(info.mesh, a.source, a.samples, a.seed)
     good = np.linalg.norm(nrm, axis=1) > 0.5  # a candidate without a normal cannot be touched
-    reserve = min(0.25 * a.budget, tuning.detail_reserve_s * a.count)
+    reserve = min(0.25 * a.budget, tuning.hand_detail_reserve_s * a.count)
     s = Search(
         pts,
         nrm,
@@ -178,12 +179,26 @@ def _new_hand_search(
 
 
 def _details(h: HandSearch, a: Args, warnings: list[str]) -> list[HandGrasp]:
-    """The best ``a.count`` held grasps by epsilon, each with its certificate, margin, minimum
-    friction, and grip force and payload when asked; one without a certificate is left out."""
+    """The best ``a.count`` held grasps (by epsilon, or by the payload of the best
+    :func:`planner.pipeline.holding.payload_pool` by epsilon), each with its certificate,
+    margin, minimum friction, and grip force and payload when asked; one without a
+    certificate is left out."""
     s, hand = h.s, h.hand
     held = [g for g in s.held if isinstance(g, HandHeld)]
     chosen = sorted(held, key=lambda g: (-s.rank_key(g.eps), sorted(s.ids[g.idx])))
     center = np.asarray(s.contact.frame[0], dtype=np.float64)
+    if a.rank_by == "payload":
+        chosen = chosen[: payload_pool(a.count)]
+        mass = np.array(
+            [
+                holding(s.pts[g.idx], s.nrm[g.idx], s.contact, center, None, a.max_force).payload
+                for g in chosen
+            ],
+            dtype=np.float64,
+        )
+        eps = np.array([g.eps for g in chosen])
+        order = rank_order_by(mass, eps, np.arange(len(chosen), dtype=np.intp))
+        chosen = [chosen[i] for i in order]
     out: list[HandGrasp] = []
     for g in chosen:
         if len(out) == a.count:

@@ -89,6 +89,8 @@ class SearchTuning:
     max_empty_batches : int
         Consecutive wrist batches without a usable start before the search gives up
         (``"crowded"``).
+    hand_detail_reserve_s : float, seconds
+        Kept back from the budget per requested grasp of a hand for its details.
     """
 
     base_directions: int = 256
@@ -123,6 +125,7 @@ class SearchTuning:
     wrist_shift: float = 0.003
     wrist_turn: float = 0.06
     max_empty_batches: int = 50
+    hand_detail_reserve_s: float = 0.04
 
 
 #: the measured defaults

@@ -317,6 +317,24 @@ def test_the_budget_is_honoured(hand: Hand, torus: MeshInfo) -> None:
     ]
 
 
+def test_payload_ranking_and_a_table_above_the_object(hand: Hand, torus: MeshInfo) -> None:
+    """``rank_by="payload"`` ranks the grasps by the mass they hold; a table above the torus
+    leaves no wrist pose: the search gives up ("crowded") and says why."""
+    r = synthesize(
+        torus, hand=hand, count=2, attempts=3, friction=MU, cone_edges=M, seed=0,
+        rank_by="payload", max_force=10.0, load=0.1, clock=frozen,
+    )  # fmt: skip
+    assert r.grasps
+    mass = [g.payload for g in r.grasps]
+    assert all(m is not None and m > 0 for m in mass) and mass == sorted(mass, reverse=True)
+    assert all(g.grip_force is not None for g in r.grasps)
+    assert "payload" in r.to_dict()["grasps"][0]
+    lid = Plane((0.0, 0.0, 0.05), (0.0, 0.0, 1.0))
+    none = synthesize(torus, hand=hand, count=2, obstacles=[lid], seed=0, clock=frozen)
+    assert none.grasps == () and none.ended_by == "crowded"
+    assert any("no wrist pose" in w for w in none.warnings)
+
+
 # ------------------------------------------------------------------------------ bad input
 
 
