@@ -551,7 +551,7 @@ def test_the_docs_example_runs() -> None:
     comments say."""
     from doc_pages import DOCS, python_block
 
-    lines = python_block(DOCS / "synthesis.md", "synthesize(").splitlines()
+    lines = python_block(DOCS / "synthesis.md", "mesh, fingers=4, count=10").splitlines()
     # the expression statements whose value the comments state become assertions
     source = "\n".join(lines).replace(
         "torque_scale=result.torque_scale).valid     # True",
