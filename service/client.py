@@ -56,6 +56,7 @@ from typing import Any, Generic, Literal, TypedDict, TypeVar, Unpack
 import httpx
 import numpy as np
 
+from planner import SYNTHESIS_DEFAULTS as SYNTHESIS_PARAMS_DEFAULTS
 from planner import (
     Box,
     Contact,
@@ -602,7 +603,11 @@ def _defaults(function: Callable[..., Any], names: Any) -> dict[str, Any]:
 
 #: the library's defaults, read from its signatures (the client repeats none)
 EVALUATE_DEFAULTS = _defaults(evaluate_grasp, EvaluateOptions.__annotations__)
-SYNTHESIS_DEFAULTS = _defaults(synthesize, SynthesisOptions.__annotations__)
+SYNTHESIS_DEFAULTS = {
+    **_defaults(synthesize, SynthesisOptions.__annotations__),
+    # synthesize's ``fingers`` is None (4, or with a hand its fingers): the request's default
+    "fingers": SYNTHESIS_PARAMS_DEFAULTS["fingers"],
+}
 #: contact_forces' defaults of the options ``POST /v1/forces`` shares with it
 FORCES_DEFAULTS = _defaults(
     contact_forces,
