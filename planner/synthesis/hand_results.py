@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from planner._types import FloatArray, IntArray
+from planner._types import FloatArray, IntArray, readonly
 from planner.closure.certificates import Certificate
-from planner.pipeline.holding import holding_doc
+from planner.pipeline.holding import holding_doc, holding_of_doc
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,17 @@ class HandContact:
             "normal": self.normal.tolist(),
             "candidate": int(self.candidate),
         }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> HandContact:
+        """The contact of its :meth:`to_dict` document."""
+        return cls(
+            finger=str(doc["finger"]),
+            link=str(doc["link"]),
+            position=readonly(np.reshape(doc["position"], 3)),
+            normal=readonly(np.reshape(doc["normal"], 3)),
+            candidate=int(doc["candidate"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -120,6 +131,33 @@ class HandGrasp:
         }
         holding_doc(doc, self.grip_force, self.payload, self.payload_direction)
         return doc
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> HandGrasp:
+        """The grasp of its :meth:`to_dict` document, whose ``to_dict`` is that document again
+        (a null ``clearance`` is ``inf``; the certificate's ``candidate`` is its finger's)."""
+        held = holding_of_doc(doc)
+        contacts = tuple(HandContact.from_dict(c) for c in doc["contacts"])
+        cert = dict(doc["certificate"])
+        finger = int(cert.pop("finger"))
+        wrist = doc["wrist"]
+        position = tuple(float(v) for v in wrist["position"])
+        quaternion = tuple(float(v) for v in wrist["quaternion"])
+        return cls(
+            rank=int(doc["rank"]),
+            wrist=(position, quaternion),  # type: ignore[arg-type]
+            joints=MappingProxyType({str(k): float(v) for k, v in doc["joints"].items()}),
+            contacts=contacts,
+            epsilon=float(doc["epsilon"]),
+            margin=float(doc["margin"]),
+            min_friction=float(doc["min_friction"]),
+            clearance=math.inf if doc["clearance"] is None else float(doc["clearance"]),
+            certificate=Certificate.from_dict(cert, contacts[finger].candidate),
+            certificate_finger=finger,
+            grip_force=held.grip_force,
+            payload=held.payload,
+            payload_direction=held.payload_direction,
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,3 +243,43 @@ class HandSynthesisResult:
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
+
+    @classmethod
+    def from_dict(
+        cls,
+        doc: Mapping[str, Any],
+        *,
+        friction: float,
+        cone_edges: int,
+        candidate_source: str = "vertices",
+        min_separation: float = math.nan,
+        attempts: int = 0,
+    ) -> HandSynthesisResult:
+        """The result of its :meth:`to_dict` document (what a client of the faces rebuilds),
+        with the request's settings the document does not carry; ``to_dict()`` gives the
+        document back. What neither carries: ``candidates_total`` = ``attempts_made`` = 0,
+        ``budget_exhausted`` False (a search cut short says so in ``warnings``)."""
+        return cls(
+            grasps=tuple(HandGrasp.from_dict(g) for g in doc["grasps"]),
+            hand=str(doc["hand"]),
+            fingers=tuple(str(f) for f in doc["fingers"]),
+            center_of_mass=readonly(np.reshape(doc["center_of_mass"], 3)),
+            torque_scale=float(doc["torque_scale"]),
+            strategy=str(doc["strategy"]),
+            friction=float(friction),
+            cone_edges=int(cone_edges),
+            torsional_friction=float(doc["torsional_friction"]),
+            min_separation=float(min_separation),
+            candidate_source=str(candidate_source),
+            candidates_total=0,
+            attempts=int(attempts),
+            attempts_made=0,
+            wrist_samples=int(doc["wrist_samples"]),
+            budget_exhausted=False,
+            ended_by=str(doc["ended_by"]),
+            timings_ms=MappingProxyType({str(k): float(v) for k, v in doc["timings_ms"].items()}),
+            warnings=tuple(str(w) for w in doc["warnings"]),
+            exact_queries=int(doc["exact_queries"]),
+            epsilon_hulls=int(doc["epsilon_hulls"]),
+            hand_checks=int(doc["hand_checks"]),
+        )

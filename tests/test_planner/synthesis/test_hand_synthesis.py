@@ -263,6 +263,8 @@ def test_the_document(result: HandSynthesisResult, hand: Hand) -> None:
     for key in ("epsilon", "margin", "min_friction", "certificate", "clearance", "rank"):
         assert key in g
     assert "payload" not in g  # only when asked
+    back = HandSynthesisResult.from_dict(doc, friction=MU, cone_edges=M)
+    assert back.to_dict() == doc
 
 
 # ------------------------------------------------------------------------------ the protocols
@@ -328,7 +330,9 @@ def test_payload_ranking_and_a_table_above_the_object(hand: Hand, torus: MeshInf
     mass = [g.payload for g in r.grasps]
     assert all(m is not None and m > 0 for m in mass) and mass == sorted(mass, reverse=True)
     assert all(g.grip_force is not None for g in r.grasps)
-    assert "payload" in r.to_dict()["grasps"][0]
+    doc = json.loads(json.dumps(r.to_dict()))
+    assert "payload" in doc["grasps"][0]
+    assert HandSynthesisResult.from_dict(doc, friction=MU, cone_edges=M).to_dict() == doc
     lid = Plane((0.0, 0.0, 0.05), (0.0, 0.0, 1.0))
     none = synthesize(torus, hand=hand, count=2, obstacles=[lid], seed=0, clock=frozen)
     assert none.grasps == () and none.ended_by == "crowded"
