@@ -13,6 +13,10 @@ friction 0.5, 8 cone edges, grasps pairwise more than 5% of the bounding-box dia
 * ``default``: the default guided call (``attempts`` = 2 x count, a 10 s budget): it ends on
   its own; its total time.
 
+On the demo object, what the parts of ``guided`` are worth at the same budget: without the
+moves (``SearchTuning(moves=False)``: the ranked starts, a missing finger still placed by the
+query) and without the wrist refinement (``wrist_rounds=0``).
+
 Per method, medians over ``--seeds`` seeds: the time to 10 (when 10 pairwise-diverse grasps
 were first held; "-" if never), grasps per second (10 / time to 10), how many are returned,
 their median and best epsilon. "Survives the simulation" is not measured here: the MuJoCo
@@ -33,7 +37,7 @@ from typing import Any
 import numpy as np
 from _targets import print_targets, write_json
 
-from planner import Plane, demo_hand, synthesize, warm_up
+from planner import Plane, SearchTuning, demo_hand, synthesize, warm_up
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.geometry.objects import benchmark_objects
 from planner.limits import SYNTH_ATTEMPTS
@@ -46,7 +50,21 @@ def _table(info: MeshInfo) -> Plane:
     return Plane([0.0, 0.0, float(np.asarray(info.mesh.vertices)[:, 2].min())], [0.0, 0.0, 1.0])
 
 
-def _run(info: MeshInfo, strategy: str, budget: float, seed: int, search_all: bool) -> dict:
+#: the ablations on the demo object: label -> tuning
+ABLATIONS = {
+    "no_moves": SearchTuning(moves=False),
+    "no_wrist": SearchTuning(wrist_rounds=0),
+}
+
+
+def _run(
+    info: MeshInfo,
+    strategy: str,
+    budget: float,
+    seed: int,
+    search_all: bool,
+    tuning: SearchTuning | None = None,
+) -> dict:
     hand = demo_hand()
     start = time.perf_counter()
     r = synthesize(
@@ -60,6 +78,7 @@ def _run(info: MeshInfo, strategy: str, budget: float, seed: int, search_all: bo
         seed=seed,
         time_budget_s=budget,
         attempts=int(SYNTH_ATTEMPTS.hi) if search_all else None,
+        tuning=tuning or SearchTuning(),
     )
     total = time.perf_counter() - start
     eps = [g.epsilon for g in r.grasps]
@@ -107,11 +126,16 @@ def main(argv: list[str] | None = None) -> int:
         info = as_mesh_info(meshes[name])
         _run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
         table: dict[str, Any] = {}
-        for method in ("guided", "random", "default"):
+        methods = ["guided", "random", "default"]
+        if name == "torus1225":
+            methods += list(ABLATIONS)
+        for method in methods:
             runs = []
             for seed in range(args.seeds):
                 if method == "default":
                     runs.append(_run(info, "guided", 10.0, seed, False))
+                elif method in ABLATIONS:
+                    runs.append(_run(info, "guided", args.budget, seed, True, ABLATIONS[method]))
                 else:
                     runs.append(_run(info, method, args.budget, seed, True))
             table[method] = _summary(runs)
@@ -134,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
                 "guided": f"guided, {args.budget:g} s",
                 "random": f"random protocol, {args.budget:g} s",
                 "default": "guided, default call",
+                "no_moves": f"guided without the moves, {args.budget:g} s",
+                "no_wrist": f"guided without the wrist refinement, {args.budget:g} s",
             }[method]
             print(
                 f"| {name} | {label} | {_f(s['to_count_s'], '.2f')} | "

@@ -115,7 +115,8 @@ class HandSearch:
         # each finger's tip centre on each candidate (n, C, 3)
         self.targets = s.pts[None] + self.radii[:, None, None] * s.nrm[None]
         self.tip_trees = [cKDTree(t) for t in self.targets]
-        self.below = self._below_planes()
+        # where no fingertip may stand: below a plane, or a candidate without a normal
+        self.below = self._below_planes() | ~s.clear_of_obstacles[None, :]
         self.shapes = link_shapes(hand)
         self.skip = skipped_pairs(hand)
         self.touch = touching_spheres(hand, self.names)
