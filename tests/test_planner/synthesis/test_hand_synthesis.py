@@ -267,6 +267,36 @@ def test_the_document(result: HandSynthesisResult, hand: Hand) -> None:
     assert back.to_dict() == doc
 
 
+def test_another_hand_s_grasps_hold_the_same_checks(tmp_path: Any, torus: MeshInfo) -> None:
+    """A hand of other sizes (longer fingers, a wider palm: written by demo_hand_urdf and read
+    by load_hand, so nothing of the search is tuned to it): its grasps pass the same
+    independent checks (limits, FK on the surface, depths, the LP oracle)."""
+    from planner import load_hand
+    from planner.hands import DemoHandSizes, demo_hand_urdf
+
+    sizes = DemoHandSizes(palm=(0.03, 0.1, 0.09), proximal=0.065, middle=0.045, tip_radius=0.01)
+    path = tmp_path / "long.urdf"
+    path.write_text(demo_hand_urdf(sizes))
+    other = load_hand(path)
+    r = synthesize(
+        torus, hand=other, count=2, attempts=4, friction=MU, cone_edges=M, obstacles=[TABLE],
+        seed=2, clock=frozen,
+    )  # fmt: skip
+    assert r.grasps, r.warnings
+    for g in r.grasps:
+        q = _q(other, g.joints)
+        assert np.all(q >= other.lower) and np.all(q <= other.upper)
+        assert lp_force_closure(_wrenches(torus, g.points, g.normals)).force_closure
+        frames = forward_kinematics(other, q, g.wrist)[0]
+        pts, radii = _shape_points(other, frames)
+        _, signed = _closest(torus, pts)
+        assert float((radii - signed).max()) <= PENETRATION
+        for c in g.contacts:
+            centre = fingertip_centres(other, c.finger, q, g.wrist)[0]
+            _, dist = _closest(torus, centre[None])
+            assert abs(float(dist[0]) - 0.01) <= TOUCH
+
+
 # ------------------------------------------------------------------------------ the protocols
 
 
