@@ -211,7 +211,9 @@ class HandSearch:
             self.obstacles,
             touching=touch,
             skip_pairs=self.skip,
-            options=HandCollisionOptions(colliding_clearance=False),
+            options=HandCollisionOptions(
+                touch_tolerance=self.tuning.touch_tolerance, colliding_clearance=False
+            ),
         )
         self.checks += len(q)
         return np.asarray(report.free), np.asarray(report.clearance)

@@ -91,6 +91,12 @@ class SearchTuning:
         (``"crowded"``).
     hand_detail_reserve_s : float, seconds
         Kept back from the budget per requested grasp of a hand for its details.
+    touch_tolerance : float
+        The whole-hand checks' :attr:`planner.hands.HandCollisionOptions.touch_tolerance`: how
+        far (a fraction of its radius) a touching fingertip may be pushed in, and its link is
+        lifted for the check. Stricter than the check's default (5 %), so that no link of a
+        returned grasp reaches deeper into the object than a fraction of a millimetre (2 % of
+        the demo hand's 12 mm: 0.24 mm).
     """
 
     base_directions: int = 256
@@ -126,6 +132,7 @@ class SearchTuning:
     wrist_turn: float = 0.06
     max_empty_batches: int = 50
     hand_detail_reserve_s: float = 0.04
+    touch_tolerance: float = 0.02
 
 
 #: the measured defaults
