@@ -88,10 +88,14 @@ from planner.pipeline.warm import warm_up
 from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
 from planner.synthesis import (
     SYNTHESIS_DEFAULTS,
+    HandContact,
+    HandGrasp,
+    HandSynthesisResult,
     SearchTuning,
     SynthesisParams,
     SynthesisResult,
     SynthesizedGrasp,
+    run_hand_synthesis,
     run_synthesis,
     synthesize,
 )
@@ -137,7 +141,10 @@ __all__ = [
     "Hand",
     "HandCollisionOptions",
     "HandCollisionReport",
+    "HandContact",
+    "HandGrasp",
     "HandPose",
+    "HandSynthesisResult",
     "IKResult",
     "InputError",
     "Joint",
@@ -182,6 +189,7 @@ __all__ = [
     "plan",
     "posed_shapes",
     "run_evaluation",
+    "run_hand_synthesis",
     "run_plan",
     "run_synthesis",
     "simulate_grasp",
