@@ -228,8 +228,8 @@ def answer_failures(
 ) -> list[tuple[BoolArray, str]]:
     """:func:`check_answer`'s tests (joint torques apart) of ``k`` answers on each of ``g``
     grasps: points and normals (g, n, 3), torque scales ``rho`` (g,) metres, wrenches
-    (g, k, 6), forces (g, k, n, 3) N, torsions (g, k, n) N m. Each test's failures (g, k)
-    bool and its reason."""
+    (g, k, 6), forces (g, k, n, 3) N, torsions (g, k, n) N m, ``max_force`` (n,) N or one per
+    answer (broadcast against (g, k, n)). Each test's failures (g, k) bool and its reason."""
     g, n = points.shape[:2]
     if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
         bad = np.asarray(~(np.isfinite(forces).all(axis=(2, 3)) & np.isfinite(torsion).all(axis=2)))

@@ -1,8 +1,11 @@
 """How much a grasp holds: :func:`payload` (the heaviest mass, gravity in every direction)
 and :func:`grip_force` (the smallest finger force that holds a load in every direction).
 
-Both are one program of ``k`` independent blocks, one per gravity direction ``d_j``
-(:mod:`planner.forces.conic`), built and solved once:
+Without joint limits both are answered by the compiled simplex of
+:mod:`planner.forces.simplex` (every direction in one call, its forces and its dual bound
+re-checked). Otherwise, or where its answer fails a check (and for a grip force some direction
+of which no force holds: clarabel's certificates name it), each is one clarabel program of
+``k`` independent blocks, one per gravity direction ``d_j`` (:mod:`planner.forces.conic`):
 
 * payload: ``maximise sum_j m_j`` subject to, per block, ``sum_i W_i x_ij + m_j g (d_j, 0) = 0``,
   ``x_ij`` in its cone, ``f_n,ij <= max_force_i``. The blocks share nothing, so each ``m_j``
@@ -11,10 +14,7 @@ Both are one program of ``k`` independent blocks, one per gravity direction ``d_
   ``f_n,ij <= t_j``: each ``t_j`` is the smallest largest normal force along ``d_j``, and the
   grip force ``max_j t_j`` is the optimum of "minimise t with every f_n,ij <= t".
 
-The payload's fast path (without joint limits) is the compiled simplex of
-:mod:`planner.forces.simplex`, its forces and its dual bound re-checked; a grasp it does not
-answer, and the grip force, go to clarabel. Every direction's forces are re-checked in numpy
-(:mod:`planner.forces.check`).
+Every direction's forces are re-checked in numpy (:mod:`planner.forces.check`).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from planner.forces.results import (
     Load,
     Payload,
 )
-from planner.forces.simplex import simplex_payloads
+from planner.forces.simplex import simplex_grip_forces, simplex_payloads
 from planner.forces.solve import normalised, solve_contacts, torque_rows
 
 
@@ -252,6 +252,30 @@ def grip_force(
     g = float(np.linalg.norm(g_vec))
     wrenches = np.concatenate([mass * (g * dirs - acc), np.zeros((len(dirs), 3))], axis=1)
     if contacts.options.backend == "clarabel":
+        quick = simplex_grip_forces(
+            contacts.points[None],
+            contacts.normals[None],
+            contacts.model,
+            contacts.center,
+            wrenches[:, :3],
+            contacts.options.tolerance,
+            contacts.options.max_iter,
+        )
+        if quick.ok[0] and np.isfinite(quick.needed[0]).all():  # (else the certificates)
+            needed = quick.needed[0]
+            worst = int(np.argmax(needed))
+            return GripForce(
+                feasible=True,
+                status=ForceStatus.OPTIMAL,
+                force=float(needed[worst]),
+                worst=worst,
+                worst_direction=readonly(dirs[worst]),
+                needed=readonly(needed),
+                holds=np.ones(len(dirs), dtype=bool),
+                directions=readonly(dirs),
+                forces=readonly(quick.forces[0]),
+                torsion=readonly(quick.torsion[0]),
+            )
         fast = _grip_blocks(contacts, dirs, wrenches)
         if fast is not None:
             return fast

@@ -29,7 +29,7 @@ from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
 from planner.forces import _simplex
 from planner.forces.check import answer_failures
-from planner.forces.cones import columns
+from planner.forces.cones import Columns, columns
 
 #: simplex steps per direction allowed per interior-point iteration of ForceOptions.max_iter
 STEPS_PER_ITERATION = 5
@@ -56,6 +56,118 @@ class SimplexPayloads:
     torsion: FloatArray
     ok: BoolArray
     steps: IntArray
+
+
+@dataclass(frozen=True)
+class SimplexGrips:
+    """The grip forces of ``g`` grasps for a load along ``k`` directions.
+
+    Attributes
+    ----------
+    needed : (g, k) float, N
+        The smallest normal-force limit (the same at every finger) holding the load along each
+        direction; ``inf`` where no force does.
+    forces : (g, k, n, 3) float, N; torsion : (g, k, n) float, N m
+        Forces holding each direction's load within ``needed`` (zero where not held).
+    ok : (g,) bool
+        Every direction solved and re-checked (a direction not held: by its dual bound).
+    """
+
+    needed: FloatArray
+    forces: FloatArray
+    torsion: FloatArray
+    ok: BoolArray
+
+
+@dataclass(frozen=True)
+class _Unit:
+    """The kernel's answers, checked against their dual bounds: ``t`` (g, k) the heaviest
+    weight held (in the bounds' unit), ``x`` (g, k, n, d) the variables holding a unit weight,
+    ``held`` (g, k), ``ok`` (g,), the columns, the torque scales ``rho`` (g,), the steps."""
+
+    t: FloatArray
+    x: FloatArray
+    held: BoolArray
+    ok: BoolArray
+    cols: Columns
+    rho: FloatArray
+    steps: IntArray
+
+
+def _unit_weights(
+    points: FloatArray,
+    normals: FloatArray,
+    model: ContactModel,
+    center: FloatArray,
+    bound: FloatArray,
+    directions: FloatArray,
+    tolerance: float,
+    max_iter: int,
+    executor: Executor | None,
+    threads: int,
+) -> _Unit:
+    """Solve the kernel for every grasp and direction (bounds ``bound`` (n,), the largest 1)
+    and check each answer against the bound of its duals (module docstring)."""
+    g, n = points.shape[:2]
+    cols = columns(points.reshape(-1, 3), normals.reshape(-1, 3), model, center)
+    d = cols.shape[1]
+    rho = np.maximum(np.linalg.norm(points - center, axis=2).max(axis=1), 1e-9)  # (g,)
+    wh = cols.wrench.reshape(g, n, d, 6).copy()
+    wh[..., 3:] /= rho[:, None, None, None]
+    normal = cols.normal.reshape(g, n, d)
+    bounds = np.broadcast_to(bound, (g, n))
+    soc = cols.kind == "soc"
+    order = _path(directions)
+
+    def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
+        return _simplex.solve(
+            wh[part],
+            normal[part],
+            bounds[part],
+            directions[order],
+            soc,
+            model.friction,
+            max_iter=STEPS_PER_ITERATION * max_iter,
+            warm=not soc,
+        )
+
+    parts = min(threads, g) if executor is not None else 1
+    if parts > 1 and executor is not None:  # (the kernel releases the GIL)
+        cuts = [g * j // parts for j in range(parts + 1)]
+        answers = list(executor.map(solve, [slice(a, b) for a, b in itertools.pairwise(cuts)]))
+        s, x, y, status, steps = (np.concatenate(a) for a in zip(*answers, strict=True))
+    else:
+        s, x, y, status, steps = solve(slice(0, g))
+    back = np.argsort(order)
+    s, x, y, status, steps = s[:, back], x[:, back], y[:, back], status[:, back], steps[:, back]
+    held = (status == _simplex.OPTIMAL) & (s > 0)
+    ok = ((status == _simplex.OPTIMAL) | (status == _simplex.INFEASIBLE)).all(axis=1)
+    ok &= ~((status == _simplex.OPTIMAL) & ~(s > 0)).any(axis=1)
+    t = np.where(held, 1.0 / np.where(held, s, 1.0), 0.0)
+    x = np.where(held[..., None, None], x, 0.0)
+    # the bound of the duals
+    c = y[..., :6]
+    h = np.einsum("gkc,gidc->gkid", c, wh)
+    if soc:
+        top = h[..., 0] + model.friction * np.linalg.norm(h[..., 1:], axis=-1)
+    else:
+        top = h.max(axis=-1)
+    lift = -np.einsum("gkc,kc->gk", c[..., :3], directions)
+    reach = np.einsum("gki,gi->gk", np.maximum(top, 0.0), bounds)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        upper = np.where(lift > 0, reach / lift, np.inf)
+    ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
+    return _Unit(t, x, held, ok, cols, rho, steps)
+
+
+def _newtons(unit: _Unit, weights: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The forces (g, k, n, 3) N and torsions (g, k, n) N m of the unit-weight answers times
+    ``weights`` (g, k) N."""
+    g, _k, n, d = unit.x.shape
+    x = unit.x * weights[..., None, None]
+    forces = np.einsum("gkid,gidc->gkic", x, unit.cols.force.reshape(g, n, d, 3))
+    torsion = np.einsum("gkid,gid->gki", x, unit.cols.torsion.reshape(g, n, d))
+    return forces, torsion
 
 
 def simplex_payloads(
@@ -92,69 +204,81 @@ def simplex_payloads(
     executor, threads : optional
         Threads to share the grasps among (the compiled kernel runs without the GIL).
     """
-    g, n = points.shape[:2]
-    k = len(directions)
-    cols = columns(points.reshape(-1, 3), normals.reshape(-1, 3), model, center)
-    d = cols.shape[1]
-    rho = np.maximum(np.linalg.norm(points - center, axis=2).max(axis=1), 1e-9)  # (g,)
-    wh = cols.wrench.reshape(g, n, d, 6).copy()
-    wh[..., 3:] /= rho[:, None, None, None]
-    normal = cols.normal.reshape(g, n, d)
     scale = float(max_force.max())
-    bound = np.broadcast_to(max_force / scale, (g, n))
-    soc = cols.kind == "soc"
-    order = _path(directions)
-
-    def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
-        return _simplex.solve(
-            wh[part],
-            normal[part],
-            bound[part],
-            directions[order],
-            soc,
-            model.friction,
-            max_iter=STEPS_PER_ITERATION * max_iter,
-            warm=not soc,
-        )
-
-    parts = min(threads, g) if executor is not None else 1
-    if parts > 1 and executor is not None:  # (the kernel releases the GIL)
-        cuts = [g * j // parts for j in range(parts + 1)]
-        answers = list(executor.map(solve, [slice(a, b) for a, b in itertools.pairwise(cuts)]))
-        s, x, y, status, steps = (np.concatenate(a) for a in zip(*answers, strict=True))
-    else:
-        s, x, y, status, steps = solve(slice(0, g))
-    back = np.argsort(order)
-    s, x, y, status, steps = s[:, back], x[:, back], y[:, back], status[:, back], steps[:, back]
-    held = status == _simplex.OPTIMAL
-    ok = (held | (status == _simplex.INFEASIBLE)).all(axis=1)
-    ok &= ~(held & ~(s > 0)).any(axis=1)
-    t = np.where(held & (s > 0), 1.0 / np.where(s > 0, s, 1.0), 0.0)  # (g, k), normalised
-    x = np.where(held[..., None, None], x * t[..., None, None], 0.0)
-    # the bound of the duals
-    c = y[..., :6]
-    h = np.einsum("gkc,gidc->gkid", c, wh)
-    if soc:
-        top = h[..., 0] + model.friction * np.linalg.norm(h[..., 1:], axis=-1)
-    else:
-        top = h.max(axis=-1)
-    lift = -np.einsum("gkc,kc->gk", c[..., :3], directions)
-    reach = np.einsum("gki,gi->gk", np.maximum(top, 0.0), bound)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        upper = np.where(lift > 0, reach / lift, np.inf)
-    ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
-    # the forces, in newtons, re-checked
-    masses = t * scale / gravity
-    forces = np.einsum("gkid,gidc->gkic", x, cols.force.reshape(g, n, d, 3)) * scale
-    torsion = np.einsum("gkid,gid->gki", x, cols.torsion.reshape(g, n, d)) * scale
-    wrench = np.zeros((g, k, 6))
-    wrench[..., :3] = masses[..., None] * gravity * directions
-    fails = answer_failures(
-        points, normals, model, center, rho, max_force, tolerance, wrench, forces, torsion, scale
+    unit = _unit_weights(
+        points,
+        normals,
+        model,
+        center,
+        max_force / scale,
+        directions,
+        tolerance,
+        max_iter,
+        executor,
+        threads,
     )
+    weights = unit.t * scale  # N: each direction's heaviest weight
+    masses = weights / gravity
+    forces, torsion = _newtons(unit, weights)
+    wrench = np.zeros((*masses.shape, 6))
+    wrench[..., :3] = weights[..., None] * directions
+    fails = answer_failures(
+        points,
+        normals,
+        model,
+        center,
+        unit.rho,
+        max_force,
+        tolerance,
+        wrench,
+        forces,
+        torsion,
+        scale,
+    )
+    ok = unit.ok.copy()
     for mask, _ in fails:
         ok &= ~mask.any(axis=1)
-    return SimplexPayloads(masses, forces, torsion, ok, steps)
+    return SimplexPayloads(masses, forces, torsion, ok, unit.steps)
+
+
+def simplex_grip_forces(
+    points: FloatArray,
+    normals: FloatArray,
+    model: ContactModel,
+    center: FloatArray,
+    loads: FloatArray,
+    tolerance: float,
+    max_iter: int = 200,
+    executor: Executor | None = None,
+    threads: int = 1,
+) -> SimplexGrips:
+    """The grip forces of ``g`` grasps (points and normals (g, n, 3)) for a load whose force
+    on the object is ``loads`` (k, 3) N along each direction (its weight and inertia, acting at
+    ``center``): per direction the kernel's smallest force scale for a unit weight, times the
+    load's size. The other arguments as :func:`simplex_payloads`."""
+    _g, n = points.shape[:2]
+    size = np.linalg.norm(loads, axis=1)
+    some = size > 0
+    dirs = np.where(some[:, None], loads / np.where(some, size, 1.0)[:, None], [0.0, 0.0, 1.0])
+    unit = _unit_weights(
+        points, normals, model, center, np.ones(n), dirs, tolerance, max_iter, executor, threads
+    )
+    weights = np.broadcast_to(size, unit.t.shape)
+    with np.errstate(divide="ignore"):
+        needed = np.where(unit.held, weights / np.where(unit.held, unit.t, 1.0), np.inf)
+    needed = np.where(some, needed, 0.0)
+    held = unit.held | ~some
+    forces, torsion = _newtons(unit, np.where(unit.held & some, weights, 0.0))
+    wrench = np.zeros((*needed.shape, 6))
+    wrench[..., :3] = np.where(held[..., None], loads, 0.0)  # (not held: its dual bound)
+    limit = np.where(held, needed, 0.0)[..., None]
+    fails = answer_failures(
+        points, normals, model, center, unit.rho, limit, tolerance, wrench, forces, torsion
+    )
+    ok = unit.ok.copy()
+    for mask, _ in fails:
+        ok &= ~mask.any(axis=1)
+    return SimplexGrips(needed, forces, torsion, ok)
 
 
 def _path(directions: FloatArray) -> IntArray:

@@ -23,7 +23,12 @@ from planner.errors import InputError
 from planner.forces import ForceStatus, Load, grip_force, payload
 from planner.forces.arguments import checked_load, checked_max_force, default_directions
 from planner.forces.results import DEFAULT_FORCE_OPTIONS
-from planner.forces.simplex import SimplexPayloads, simplex_payloads
+from planner.forces.simplex import (
+    SimplexGrips,
+    SimplexPayloads,
+    simplex_grip_forces,
+    simplex_payloads,
+)
 from planner.limits import MASS_KG
 from planner.pipeline.ranking import epsilon_executor
 from planner.validation import bounded_float
@@ -142,11 +147,28 @@ def holdings(
     threads: int = 1,
 ) -> list[Holding]:
     """:func:`holding` of ``g`` grasps (contacts ``points`` (g, n, 3) metres, outward unit
-    ``normals`` (g, n, 3)): the payloads of all of them in one compiled pass
-    (:func:`planner.forces.simplex.simplex_payloads`, re-checked), a grasp it does not answer
-    one at a time by :func:`planner.payload`; the grip forces one grasp at a time. The
-    payloads' kernel shares the grasps among ``threads`` threads."""
+    ``normals`` (g, n, 3)): the grip forces and the payloads of all of them in one compiled
+    pass each (:mod:`planner.forces.simplex`, re-checked; the kernel shares the grasps among
+    ``threads`` threads); a grasp it does not answer one at a time by
+    :func:`planner.grip_force` / :func:`planner.payload`."""
     g = len(points)
+    executor = epsilon_executor(threads) if threads > 1 else None
+    opts = DEFAULT_FORCE_OPTIONS
+    grips: SimplexGrips | None = None
+    if load is not None and g:
+        kg, g_vec, acc = checked_load(load)
+        loads = kg * (float(np.linalg.norm(g_vec)) * _DIRECTIONS - acc)
+        grips = simplex_grip_forces(
+            points,
+            normals,
+            contact,
+            center,
+            loads,
+            opts.tolerance,
+            opts.max_iter,
+            executor,
+            threads,
+        )
     fast: SimplexPayloads | None = None
     if max_force is not None and g:
         fast = simplex_payloads(
@@ -157,21 +179,30 @@ def holdings(
             max_force,
             _DIRECTIONS,
             DEFAULT_GRAVITY,
-            DEFAULT_FORCE_OPTIONS.tolerance,
-            DEFAULT_FORCE_OPTIONS.max_iter,
-            epsilon_executor(threads) if threads > 1 else None,
+            opts.tolerance,
+            opts.max_iter,
+            executor,
             threads,
         )
     out = []
     for j in range(g):
-        if fast is not None and fast.ok[j]:
-            h = holding(points[j], normals[j], contact, center, load, None)
-            worst = int(np.argmin(fast.masses[j]))
-            mass = max(float(fast.masses[j, worst]), 0.0)
-            h = Holding(h.grip_force, mass, _UNIT_DIRECTIONS[worst])
-        else:
-            h = holding(points[j], normals[j], contact, center, load, max_force)
-        out.append(h)
+        grip_ok = grips is not None and bool(grips.ok[j])
+        mass_ok = fast is not None and bool(fast.ok[j])
+        slow = holding(
+            points[j],
+            normals[j],
+            contact,
+            center,
+            None if grip_ok else load,
+            None if mass_ok else max_force,
+        )
+        grip, mass, worst = slow.grip_force, slow.payload, slow.payload_direction
+        if grips is not None and grip_ok:
+            grip = float(grips.needed[j].max())  # (inf: some direction is not held)
+        if fast is not None and mass_ok:
+            w = int(np.argmin(fast.masses[j]))
+            mass, worst = max(float(fast.masses[j, w]), 0.0), _UNIT_DIRECTIONS[w]
+        out.append(Holding(grip, mass, worst))
     return out
 
 

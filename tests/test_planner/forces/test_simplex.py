@@ -140,3 +140,38 @@ def test_a_wrong_kernel_is_caught_and_clarabel_answers(
     again = payload(pts[0], nrm[0], max_force=10.0, center=c)
     assert again.status is ForceStatus.OPTIMAL
     np.testing.assert_allclose(again.masses_kg, honest.masses_kg, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("physics", MODELS[:4], ids=IDS[:4])
+def test_the_simplex_grip_forces_are_the_reference_s(physics: dict[str, Any]) -> None:
+    """Force-closure grasps (six fingers spread on the sphere hold every direction): the
+    simplex's grip force (planner.grip_force's default) is the cvxpy reference's."""
+    from planner import Load, grip_force
+
+    six = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    rng = np.random.default_rng(9)
+    for _ in range(2):
+        u = six + rng.normal(scale=0.15, size=(6, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        load = Load(0.3, acceleration=(0.5, 0.0, 1.0))
+        quick = grip_force(0.05 * u, u, load=load, center=[0.0, 0.0, 0.0], **physics)
+        ref = grip_force(0.05 * u, u, load=load, center=[0.0, 0.0, 0.0], options=CVXPY, **physics)
+        assert quick.feasible and ref.feasible and quick.force is not None
+        np.testing.assert_allclose(quick.needed, ref.needed, rtol=1e-4)
+        assert quick.worst == ref.worst
+
+
+def test_a_lying_kernel_s_grip_force_is_caught(monkeypatch: pytest.MonkeyPatch) -> None:
+    pts, nrm, c = grasps(1, 6, seed=4)
+    model = ContactModel(0.5, 8, "coulomb", 0.0)
+    loads = 0.3 * G * default_directions()
+    honest = fast.simplex_grip_forces(pts, nrm, model, c, loads, 1e-6)
+    assert honest.ok.all()
+    solve = _simplex.solve
+
+    def wrong(*args: Any, **kwargs: Any) -> Any:
+        s, x, y, status, steps = solve(*args, **kwargs)
+        return s * 0.9, x, y, status, steps  # claims 10% less force than its forces need
+
+    monkeypatch.setattr(_simplex, "solve", wrong)
+    assert not fast.simplex_grip_forces(pts, nrm, model, c, loads, 1e-6).ok.any()
