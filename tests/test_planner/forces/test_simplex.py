@@ -175,3 +175,32 @@ def test_a_lying_kernel_s_grip_force_is_caught(monkeypatch: pytest.MonkeyPatch) 
 
     monkeypatch.setattr(_simplex, "solve", wrong)
     assert not fast.simplex_grip_forces(pts, nrm, model, c, loads, 1e-6).ok.any()
+
+
+@pytest.mark.parametrize("law", ["linearized", "coulomb"])
+def test_a_box_s_flat_faces_the_common_case(law: str) -> None:
+    """Grasps a plan finds on box602 (coplanar contacts, antipodal pairs: degenerate programs):
+    planner.payload (the simplex, clarabel where it does not answer) is the reference's."""
+    from planner import Contact, mesh_from_arrays, plan
+    from planner.geometry.objects import box602
+
+    box = box602()
+    info = mesh_from_arrays(np.asarray(box.vertices), np.asarray(box.faces))
+    v = np.asarray(info.mesh.vertices)
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(3):
+        fixed = [Contact(v[i]) for i in rng.choice(len(v), 3, replace=False)]
+        r = plan(info, fixed, top_k=6, friction_model=law)
+        fp = np.array([c.position for c in r.fixed_contacts])
+        fn = np.array([c.normal for c in r.fixed_contacts])
+        for g in r.grasps[::3]:
+            pts, nrm = np.vstack([fp, g.position]), np.vstack([fn, g.normal])
+            kw: dict[str, Any] = {"max_force": 10.0, "center": info.center_of_mass}
+            got = payload(pts, nrm, friction_model=law, **kw)
+            ref = payload(pts, nrm, friction_model=law, options=CVXPY, **kw)
+            assert got.status is ref.status is ForceStatus.OPTIMAL
+            top = max(float(ref.masses_kg.max()), 1e-3)
+            np.testing.assert_allclose(got.masses_kg, ref.masses_kg, rtol=1e-5, atol=1e-5 * top)
+            checked += 1
+    assert checked >= 4
