@@ -50,6 +50,7 @@ logger = logging.getLogger(__name__)
 _COMPILED: dict[str, Callable[..., Any]] = {}
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
+_COMPILE_LOCK = threading.Lock()
 
 #: statuses of :func:`solve`
 OPTIMAL, ITERATIONS, UNBOUNDED, INFEASIBLE = 0, 1, 2, 3
@@ -476,13 +477,14 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def _kernel() -> Callable[..., Any]:
-    if "solve" not in _COMPILED:
-        global _column, _pivot, _cold_start
-        _column = _COMPILED["column"] = _jit(_column)
-        _cold_start = _COMPILED["cold"] = _jit(_cold_start)
-        _pivot = _COMPILED["pivot"] = _jit(_pivot)
-        _COMPILED["solve"] = _jit(_solve_all)
-    return _COMPILED["solve"]
+    with _COMPILE_LOCK:  # (a plan's threads may ask at once, the first time)
+        if "solve" not in _COMPILED:
+            global _column, _pivot, _cold_start
+            _column = _COMPILED["column"] = _jit(_column)
+            _cold_start = _COMPILED["cold"] = _jit(_cold_start)
+            _pivot = _COMPILED["pivot"] = _jit(_pivot)
+            _COMPILED["solve"] = _jit(_solve_all)
+        return _COMPILED["solve"]
 
 
 def solve(

@@ -29,6 +29,7 @@ logger = logging.getLogger(__name__)
 _COMPILED: dict[str, Callable[..., Any]] = {}
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
+_COMPILE_LOCK = threading.Lock()
 
 #: a start is abandoned after this many steps in a row that each shrank the error by less than
 #: ``STALL_GAIN`` (relative)
@@ -229,14 +230,15 @@ def _jit(func: Callable[..., Any], **options: Any) -> Callable[..., Any]:
 
 
 def _kernel(name: str = "descend") -> Callable[..., Any]:
-    if name not in _COMPILED:
-        if "motion" not in _COMPILED:
-            # both kernels call it: compiled first and put in its name's place (numba types a
-            # kernel's globals when it compiles it), inlined into each (no call in the loop)
-            global _joint_motion
-            _joint_motion = _COMPILED["motion"] = _jit(_joint_motion, inline="always")
-        _COMPILED[name] = _jit(_descend_all if name == "descend" else _frames_all)
-    return _COMPILED[name]
+    with _COMPILE_LOCK:  # (threads may ask at once, the first time)
+        if name not in _COMPILED:
+            if "motion" not in _COMPILED:
+                # both kernels call it: compiled first and put in its name's place (numba
+                # types a kernel's globals when it compiles it), inlined into each
+                global _joint_motion
+                _joint_motion = _COMPILED["motion"] = _jit(_joint_motion, inline="always")
+            _COMPILED[name] = _jit(_descend_all if name == "descend" else _frames_all)
+        return _COMPILED[name]
 
 
 def frames(q: FloatArray, chain: tuple[Any, ...]) -> tuple[FloatArray, FloatArray]:

@@ -204,3 +204,24 @@ def test_a_box_s_flat_faces_the_common_case(law: str) -> None:
             np.testing.assert_allclose(got.masses_kg, ref.masses_kg, rtol=1e-5, atol=1e-5 * top)
             checked += 1
     assert checked >= 4
+
+
+def test_threads_asking_for_the_kernel_at_once_compile_it_once() -> None:
+    """The first call from two threads at once (a plan's payload threads, no warm-up):
+    both get the one compiled kernel (a race once jitted a jitted function and raised)."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import numpy as np\n"
+        "from concurrent.futures import ThreadPoolExecutor\n"
+        "from planner.forces import _simplex\n"
+        "wh = np.zeros((1, 2, 3, 6)); wh[0, 0, :, :3] = np.eye(3); wh[0, 1, :, :3] = -np.eye(3)\n"
+        "nm = np.tile([1.0, 0.0, 0.0], (1, 2, 1))\n"
+        "go = lambda _: _simplex.solve(wh, nm, np.ones((1, 2)), np.eye(3)[:1], True, 0.5)[0]\n"
+        "with ThreadPoolExecutor(4) as pool:\n"
+        "    print(sorted(float(s[0, 0]) for s in pool.map(go, range(4))))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[1.0, 1.0, 1.0, 1.0]"
