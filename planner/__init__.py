@@ -88,6 +88,7 @@ from planner.pipeline.warm import warm_up
 from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
 from planner.synthesis import (
     SYNTHESIS_DEFAULTS,
+    GraspSimulation,
     HandContact,
     HandGrasp,
     HandSynthesisResult,
@@ -137,6 +138,7 @@ __all__ = [
     "ForceStatus",
     "Grasp",
     "GraspEvaluation",
+    "GraspSimulation",
     "GripForce",
     "Hand",
     "HandCollisionOptions",

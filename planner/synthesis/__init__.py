@@ -77,6 +77,7 @@ from planner.synthesis.distance import grasp_distance
 from planner.synthesis.entry import run_synthesis, synthesize
 from planner.synthesis.hand_entry import run_hand_synthesis
 from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
+from planner.synthesis.hand_simulation import GraspSimulation
 from planner.synthesis.params import SYNTHESIS_DEFAULTS, SynthesisParams
 from planner.synthesis.results import ENDINGS, GraspContact, SynthesisResult, SynthesizedGrasp
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
@@ -88,6 +89,7 @@ __all__ = [
     "SEPARATION_FRACTION",
     "SYNTHESIS_DEFAULTS",
     "GraspContact",
+    "GraspSimulation",
     "HandContact",
     "HandGrasp",
     "HandSynthesisResult",

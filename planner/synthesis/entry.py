@@ -15,11 +15,13 @@ from threadpoolctl import threadpool_limits
 
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.config import DEFAULT_TOLERANCES, Tolerances
+from planner.errors import InputError
 from planner.forces.results import Load
 from planner.geometry.collision import Box, FingerModel, Plane, obstacle_distances
 from planner.geometry.contacts import DUPLICATE_FRACTION
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.model import Hand
+from planner.hands.simulate import SimulationOptions
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.synthesis.arguments import Args, Strategy, checked_args, separation
 from planner.synthesis.details import details
@@ -60,6 +62,8 @@ def synthesize(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> SynthesisResult: ...
 
 
@@ -91,6 +95,8 @@ def synthesize(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> HandSynthesisResult: ...
 
 
@@ -121,6 +127,8 @@ def synthesize(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> SynthesisResult | HandSynthesisResult:
     """Synthesise up to ``count`` whole n-finger force-closure grasps, best first.
 
@@ -205,6 +213,17 @@ def synthesize(
     tuning : SearchTuning
         How the search spends its work (:class:`planner.synthesis.SearchTuning`; the defaults
         are the measured ones). It changes which grasps a budget finds, never what a grasp is.
+    simulate : bool
+        With a hand only: each returned grasp is simulated in MuJoCo, every fingertip
+        touching (:func:`planner.simulate_grasp`; the optional ``sim`` extra), and carries the
+        verdict as ``simulated`` (:class:`planner.synthesis.GraspSimulation`). The object's
+        convex pieces are made once (CoACD: seconds on a nonconvex object; kept for the
+        process). The simulations run after the search, outside ``time_budget_s``
+        (``timings_ms["simulate"]``); they do not change which grasps are returned.
+    simulation : SimulationOptions, optional
+        With ``simulate=True``: how (mass, directions, thresholds, squeeze, ...); default
+        :class:`planner.SimulationOptions` with this call's ``friction`` and
+        ``torsional_friction``.
 
     Returns
     -------
@@ -214,6 +233,8 @@ def synthesize(
     ------
     InputError
         A malformed argument, naming it (``fingers``, ``count``, ``friction``, ``mesh``, ...).
+    MissingDependencyError
+        ``simulate=True`` without MuJoCo installed (before any search).
     """
     if fingers is None:
         fingers = len(hand.fingers) if isinstance(hand, Hand) else 4
@@ -239,7 +260,7 @@ def synthesize(
     )
     return run_synthesis(
         mesh, params, hand=hand, threads=threads, progress=progress, tol=tol, clock=clock,
-        tuning=tuning,
+        tuning=tuning, simulate=simulate, simulation=simulation,
     )  # fmt: skip
 
 
@@ -254,6 +275,8 @@ def run_synthesis(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> SynthesisResult: ...
 
 
@@ -268,6 +291,8 @@ def run_synthesis(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> HandSynthesisResult: ...
 
 
@@ -281,16 +306,22 @@ def run_synthesis(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> SynthesisResult | HandSynthesisResult:
     """:func:`synthesize` of a request described as :class:`planner.SynthesisParams` (what
     the CLI, the REST service and its workers build); ``hand``, ``threads``, ``progress``,
-    ``tol``, ``clock`` and ``tuning`` as there. Same result, same errors. With ``hand``,
-    ``params.fingers`` must be the number of its fingers."""
+    ``tol``, ``clock``, ``tuning``, ``simulate`` and ``simulation`` as there. Same result,
+    same errors. With ``hand``, ``params.fingers`` must be the number of its fingers."""
     if hand is not None:
         return run_hand_synthesis(
             mesh, params, hand, threads=threads, progress=progress, tol=tol, clock=clock,
-            tuning=tuning,
+            tuning=tuning, simulate=simulate, simulation=simulation,
         )  # fmt: skip
+    if simulate is not False or simulation is not None:
+        raise InputError(
+            "simulate", "the simulation checks a hand's grasps: give hand=... (or leave it out)"
+        )
     a = checked_args(params, threads=threads, clock=clock)
     watch = Stopwatch(progress, a.clock)
     info = as_mesh_info(mesh)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from types import MappingProxyType
 
 import numpy as np
@@ -17,6 +18,7 @@ from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import InputError
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.model import Hand
+from planner.hands.simulate import SimulationOptions
 from planner.pipeline.holding import Holding, holding, holding_warnings, payload_pool
 from planner.pipeline.ranking import rank_order_by
 from planner.pipeline.stopwatch import Progress, Stopwatch
@@ -24,6 +26,7 @@ from planner.synthesis.arguments import Args, checked_args, separation
 from planner.synthesis.details import certify, min_friction
 from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
 from planner.synthesis.hand_search import HandHeld, HandSearch, run_hand_guided, run_hand_random
+from planner.synthesis.hand_simulation import checked_simulation, object_pieces, simulate_hand_grasp
 from planner.synthesis.params import SynthesisParams
 from planner.synthesis.search import OutOfTime, Search, synthesis_candidates
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
@@ -83,10 +86,15 @@ def run_hand_synthesis(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
+    simulate: bool = False,
+    simulation: SimulationOptions | None = None,
 ) -> HandSynthesisResult:
     """:func:`planner.synthesize` with ``hand`` (see there): whole grasps of the hand."""
     a = checked_args(params, threads=threads, clock=clock)
     checked_hand(params, hand)
+    sim = checked_simulation(
+        simulate, simulation, a.contact.friction, float(a.contact.torsional_friction)
+    )
     watch = Stopwatch(progress, a.clock)
     info = as_mesh_info(mesh)
     sep = separation(params.min_separation, float(np.linalg.norm(info.extents)))
@@ -106,6 +114,9 @@ def run_hand_synthesis(
         watch.stage("search")
         grasps = _details(h, a, warnings)
         watch.stage("details")
+        if sim is not None:
+            grasps = _simulated(info, hand, grasps, sim, warnings)
+            watch.stage("simulate")
     finally:
         blas.restore_original_limits()
     warnings += _closing_warnings(h, a, len(grasps), sep)
@@ -249,6 +260,31 @@ def _details(h: HandSearch, a: Args, warnings: list[str]) -> list[HandGrasp]:
         )
     if a.load is not None or a.max_force is not None:
         warnings += holding_warnings("the grasps of", [g.rank for g in out], out)
+    return out
+
+
+def _simulated(
+    info: MeshInfo,
+    hand: Hand,
+    grasps: list[HandGrasp],
+    options: SimulationOptions,
+    warnings: list[str],
+) -> list[HandGrasp]:
+    """Each grasp with its simulation attached (the object's pieces made once), and the
+    simulations' warnings (the collision model's once, each grasp's with its rank)."""
+    if not grasps:
+        return grasps
+    pieces = object_pieces(info.mesh, options.decomposition)
+    warnings += [f"simulation: {note}" for note in pieces.warnings]
+    out = []
+    for g in grasps:
+        summary, notes = simulate_hand_grasp(info, hand, g.wrist, g.joints, options, pieces)
+        out.append(replace(g, simulated=summary))
+        warnings += [
+            f"the simulation of grasp {g.rank}: {note}"
+            for note in notes
+            if note not in pieces.warnings
+        ]
     return out
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from planner._types import FloatArray, IntArray, readonly
 from planner.closure.certificates import Certificate
 from planner.pipeline.holding import holding_doc, holding_of_doc
+from planner.synthesis.hand_simulation import GraspSimulation
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,9 @@ class HandGrasp:
     grip_force, payload, payload_direction
         With ``load`` / ``max_force``, as :class:`planner.SynthesizedGrasp`'s (None when not
         asked).
+    simulated : GraspSimulation, optional
+        With ``simulate=True``: the grasp simulated in MuJoCo, every fingertip touching
+        (:func:`planner.simulate_grasp`; None when not asked).
     """
 
     rank: int
@@ -100,6 +104,7 @@ class HandGrasp:
     grip_force: float | None = None
     payload: float | None = None
     payload_direction: FloatArray | None = None
+    simulated: GraspSimulation | None = None
 
     @property
     def points(self) -> FloatArray:
@@ -130,6 +135,8 @@ class HandGrasp:
             "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
         }
         holding_doc(doc, self.grip_force, self.payload, self.payload_direction)
+        if self.simulated is not None:
+            doc["simulated"] = self.simulated.to_dict()
         return doc
 
     @classmethod
@@ -137,6 +144,7 @@ class HandGrasp:
         """The grasp of its :meth:`to_dict` document, whose ``to_dict`` is that document again
         (a null ``clearance`` is ``inf``; the certificate's ``candidate`` is its finger's)."""
         held = holding_of_doc(doc)
+        sim = doc.get("simulated")
         contacts = tuple(HandContact.from_dict(c) for c in doc["contacts"])
         cert = dict(doc["certificate"])
         finger = int(cert.pop("finger"))
@@ -157,6 +165,7 @@ class HandGrasp:
             grip_force=held.grip_force,
             payload=held.payload,
             payload_direction=held.payload_direction,
+            simulated=None if sim is None else GraspSimulation.from_dict(sim),
         )
 
 
@@ -193,8 +202,8 @@ class HandSynthesisResult:
         One of :data:`planner.synthesis.ENDINGS` (``"crowded"``: no wrist sample closed the
         hand on the object free of collisions for ``tuning.max_empty_batches`` batches).
     timings_ms : mapping str -> float
-        ``prepare``, ``search``, ``details``, ``total``; ``to_count`` when ``count`` diverse
-        grasps were first held.
+        ``prepare``, ``search``, ``details``, ``total``; ``simulate`` with ``simulate=True``;
+        ``to_count`` when ``count`` diverse grasps were first held.
     warnings : tuple of str
     exact_queries, epsilon_hulls : int
     hand_checks : int
