@@ -62,7 +62,7 @@ def synthesize(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> SynthesisResult: ...
 
@@ -95,7 +95,7 @@ def synthesize(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> HandSynthesisResult: ...
 
@@ -127,7 +127,7 @@ def synthesize(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> SynthesisResult | HandSynthesisResult:
     """Synthesise up to ``count`` whole n-finger force-closure grasps, best first.
@@ -220,6 +220,11 @@ def synthesize(
         convex pieces are made once (CoACD: seconds on a nonconvex object; kept for the
         process). The simulations run after the search, outside ``time_budget_s``
         (``timings_ms["simulate"]``); they do not change which grasps are returned.
+        ``"filter"``: only grasps that hold in simulation are returned. The held grasps are
+        simulated best first; while fewer than ``count`` hold and ``attempts`` was not given,
+        the search resumes for more within ``time_budget_s`` (simulations outside it). The
+        returned share that holds is then 1 by construction; the result's
+        ``grasps_simulated`` and ``grasps_holding`` give the share before filtering.
     simulation : SimulationOptions, optional
         With ``simulate=True``: how (mass, directions, thresholds, squeeze, ...); default
         :class:`planner.SimulationOptions` with this call's ``friction`` and
@@ -275,7 +280,7 @@ def run_synthesis(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> SynthesisResult: ...
 
@@ -291,7 +296,7 @@ def run_synthesis(
     tol: Tolerances = ...,
     clock: Callable[[], float] = ...,
     tuning: SearchTuning = ...,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> HandSynthesisResult: ...
 
@@ -306,7 +311,7 @@ def run_synthesis(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> SynthesisResult | HandSynthesisResult:
     """:func:`synthesize` of a request described as :class:`planner.SynthesisParams` (what

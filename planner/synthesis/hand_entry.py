@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from types import MappingProxyType
+from typing import Literal
 
 import numpy as np
 import trimesh
@@ -26,7 +27,12 @@ from planner.synthesis.arguments import Args, checked_args, separation
 from planner.synthesis.details import certify, min_friction
 from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
 from planner.synthesis.hand_search import HandHeld, HandSearch, run_hand_guided, run_hand_random
-from planner.synthesis.hand_simulation import checked_simulation, object_pieces, simulate_hand_grasp
+from planner.synthesis.hand_simulation import (
+    GraspSimulation,
+    checked_simulation,
+    object_pieces,
+    simulate_hand_grasp,
+)
 from planner.synthesis.params import SynthesisParams
 from planner.synthesis.search import OutOfTime, Search, synthesis_candidates
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
@@ -86,7 +92,7 @@ def run_hand_synthesis(
     tol: Tolerances = DEFAULT_TOLERANCES,
     clock: Callable[[], float] = time.perf_counter,
     tuning: SearchTuning = DEFAULT_TUNING,
-    simulate: bool = False,
+    simulate: bool | Literal["filter"] = False,
     simulation: SimulationOptions | None = None,
 ) -> HandSynthesisResult:
     """:func:`planner.synthesize` with ``hand`` (see there): whole grasps of the hand."""
@@ -100,6 +106,7 @@ def run_hand_synthesis(
     sep = separation(params.min_separation, float(np.linalg.norm(info.extents)))
     warnings = list(info.warnings)
     blas = threadpool_limits(limits=1, user_api="blas")
+    simulated = (0, 0)
     try:
         h = _new_hand_search(info, a, hand, sep, watch.t0, tol, tuning)
         s = h.s
@@ -112,11 +119,21 @@ def run_hand_synthesis(
         if not s.ended:
             s.ended = "count" if s.made > a.attempts else "attempts"
         watch.stage("search")
-        grasps = _details(h, a, warnings)
-        watch.stage("details")
-        if sim is not None:
-            grasps = _simulated(info, hand, grasps, sim, warnings)
-            watch.stage("simulate")
+        if simulate == "filter" and sim is not None:
+            sieve = _Sieve(info, hand, sim)
+            grasps = _filtered(h, a, run, sieve, warnings)
+            simulated = (sieve.tried, sieve.holding)
+            watch.stage("simulate")  # the details, the simulations and any resumed search
+        else:
+            grasps = _details(h, a, warnings)
+            watch.stage("details")
+            if sim is not None:
+                grasps = _simulated(info, hand, grasps, sim, warnings)
+                simulated = (
+                    len(grasps),
+                    sum(bool(g.simulated and g.simulated.holds) for g in grasps),
+                )
+                watch.stage("simulate")
     finally:
         blas.restore_original_limits()
     warnings += _closing_warnings(h, a, len(grasps), sep)
@@ -147,6 +164,8 @@ def run_hand_synthesis(
         exact_queries=int(s.queries),
         epsilon_hulls=int(s.hulls),
         hand_checks=h.checks,
+        grasps_simulated=simulated[0],
+        grasps_holding=simulated[1],
     )
 
 
@@ -189,11 +208,17 @@ def _new_hand_search(
     return HandSearch(s, hand, info, a.obstacles, a.seed)
 
 
-def _details(h: HandSearch, a: Args, warnings: list[str]) -> list[HandGrasp]:
+def _details(
+    h: HandSearch,
+    a: Args,
+    warnings: list[str],
+    accept: Callable[[HandHeld, HandGrasp], HandGrasp | None] | None = None,
+) -> list[HandGrasp]:
     """The best ``a.count`` held grasps (by epsilon, or by the payload of the best
     :func:`planner.pipeline.holding.payload_pool` by epsilon), each with its certificate,
     margin, minimum friction, and grip force and payload when asked; one without a
-    certificate is left out."""
+    certificate is left out, and so is one ``accept`` turns down (None; else the grasp it
+    gives is kept)."""
     s, hand = h.s, h.hand
     held = [g for g in s.held if isinstance(g, HandHeld)]
     chosen = sorted(held, key=lambda g: (-s.rank_key(g.eps), sorted(s.ids[g.idx])))
@@ -241,26 +266,92 @@ def _details(h: HandSearch, a: Args, warnings: list[str]) -> list[HandGrasp]:
             (float(g.wrist[0, 3]), float(g.wrist[1, 3]), float(g.wrist[2, 3])),
             quaternion(g.wrist[:3, :3]),
         )
-        out.append(
-            HandGrasp(
-                rank=len(out) + 1,
-                wrist=wrist,
-                joints=joints,
-                contacts=contacts,
-                epsilon=max(float(g.eps), 0.0),
-                margin=margin,
-                min_friction=min_friction(p, q, s.contact, s.tol, s.tuning.friction_steps),
-                clearance=float(g.clearance),
-                certificate=certificate,
-                certificate_finger=j,
-                grip_force=hold.grip_force,
-                payload=hold.payload,
-                payload_direction=hold.payload_direction,
-            )
+        grasp = HandGrasp(
+            rank=len(out) + 1,
+            wrist=wrist,
+            joints=joints,
+            contacts=contacts,
+            epsilon=max(float(g.eps), 0.0),
+            margin=margin,
+            min_friction=min_friction(p, q, s.contact, s.tol, s.tuning.friction_steps),
+            clearance=float(g.clearance),
+            certificate=certificate,
+            certificate_finger=j,
+            grip_force=hold.grip_force,
+            payload=hold.payload,
+            payload_direction=hold.payload_direction,
         )
+        if accept is not None:
+            kept = accept(g, grasp)
+            if kept is None:
+                continue
+            grasp = kept
+        out.append(grasp)
     if a.load is not None or a.max_force is not None:
         warnings += holding_warnings("the grasps of", [g.rank for g in out], out)
     return out
+
+
+#: with ``simulate="filter"``: how many times the search resumes for more grasps at most
+FILTER_ROUNDS = 8
+
+
+class _Sieve:
+    """``simulate="filter"``'s accept: each held grasp simulated once (its verdict kept by its
+    contacts, wrist and joints, which a resumed search may not change), kept when it holds."""
+
+    def __init__(self, info: MeshInfo, hand: Hand, options: SimulationOptions) -> None:
+        self.info, self.hand, self.options = info, hand, options
+        self.pieces = object_pieces(info.mesh, options.decomposition)
+        self.seen: dict[bytes, tuple[GraspSimulation, tuple[str, ...]]] = {}
+        self.tried = self.holding = 0
+        self.notes: list[str] = []
+
+    def __call__(self, held: HandHeld, grasp: HandGrasp) -> HandGrasp | None:
+        key = b"".join(np.ascontiguousarray(x).tobytes() for x in (held.idx, held.wrist, held.q))
+        if key not in self.seen:
+            self.seen[key] = simulate_hand_grasp(
+                self.info, self.hand, grasp.wrist, grasp.joints, self.options, self.pieces
+            )
+            self.tried += 1
+            self.holding += int(self.seen[key][0].holds)
+        summary, _ = self.seen[key]
+        return replace(grasp, simulated=summary) if summary.holds else None
+
+
+def _filtered(
+    h: HandSearch,
+    a: Args,
+    run: Callable[[HandSearch, int, int, bool], list[str]],
+    sieve: _Sieve,
+    warnings: list[str],
+) -> list[HandGrasp]:
+    """``simulate="filter"``: the held grasps, best first, each simulated, those that hold
+    kept; while fewer than ``count`` hold and the search may go on (``attempts`` not given,
+    time left, at most :data:`FILTER_ROUNDS` times), the search resumes for as many more."""
+    s = h.s
+    warnings += [f"simulation: {note}" for note in sieve.pieces.warnings]
+    for round_ in range(FILTER_ROUNDS + 1):
+        notes: list[str] = []
+        grasps = _details(h, a, notes, sieve)
+        missing = a.count - len(grasps)
+        done = missing <= 0 or round_ == FILTER_ROUNDS or not a.keep_going
+        if done or s.out_of_time or s.ended == "crowded":
+            break
+        before = (len(s.held), s.made)
+        try:
+            warnings += run(h, len(s.held) + missing, s.made + 2 * missing, True)
+        except OutOfTime:
+            s.ended = "budget"
+        if (len(s.held), s.made) == before:
+            break
+    warnings += notes
+    if sieve.tried > sieve.holding:
+        warnings.append(
+            f"{sieve.tried - sieve.holding} of the {sieve.tried} grasps simulated did not hold "
+            "in simulation: left out (simulate='filter')"
+        )
+    return grasps
 
 
 def _simulated(

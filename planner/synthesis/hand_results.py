@@ -208,6 +208,10 @@ class HandSynthesisResult:
     exact_queries, epsilon_hulls : int
     hand_checks : int
         Configurations checked whole against the object, the obstacles and themselves.
+    grasps_simulated, grasps_holding : int
+        With ``simulate``: the grasps simulated and how many of them held. With
+        ``simulate=True`` these are the returned grasps; with ``simulate="filter"`` every grasp
+        simulated before the failures were left out (the share that held before filtering).
     """
 
     grasps: tuple[HandGrasp, ...]
@@ -232,10 +236,12 @@ class HandSynthesisResult:
     exact_queries: int = 0
     epsilon_hulls: int = 0
     hand_checks: int = 0
+    grasps_simulated: int = 0
+    grasps_holding: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document (what the faces pass through)."""
-        return {
+        doc = {
             "friction_model": "linearized",
             "torsional_friction": float(self.torsional_friction),
             "hand": self.hand,
@@ -252,6 +258,9 @@ class HandSynthesisResult:
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
+        if self.grasps_simulated:
+            doc["simulated"] = {"grasps": self.grasps_simulated, "holding": self.grasps_holding}
+        return doc
 
     @classmethod
     def from_dict(
@@ -291,4 +300,6 @@ class HandSynthesisResult:
             exact_queries=int(doc["exact_queries"]),
             epsilon_hulls=int(doc["epsilon_hulls"]),
             hand_checks=int(doc["hand_checks"]),
+            grasps_simulated=int(doc.get("simulated", {}).get("grasps", 0)),
+            grasps_holding=int(doc.get("simulated", {}).get("holding", 0)),
         )

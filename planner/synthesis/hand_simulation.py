@@ -119,8 +119,8 @@ def checked_simulation(
     """The simulation of a synthesis (None: not asked), checked before any work: MuJoCo must
     import. Not given, the options are the defaults with the request's friction and
     torsional friction (the contact model the grasps were found under)."""
-    if not isinstance(simulate, bool):
-        raise InputError("simulate", f"expected True or False; got {simulate!r}")
+    if not (simulate is True or simulate is False or simulate == "filter"):
+        raise InputError("simulate", f"expected True, False or 'filter'; got {simulate!r}")
     if simulation is not None and not isinstance(simulation, SimulationOptions):
         raise InputError(
             "simulation", f"expected a planner.SimulationOptions; got {type(simulation).__name__}"
@@ -133,7 +133,7 @@ def checked_simulation(
         import mujoco  # noqa: F401
     except ImportError as exc:
         raise MissingDependencyError(
-            "mujoco", f"synthesize(simulate=True) needs MuJoCo: {SIM_INSTALL}"
+            "mujoco", f"synthesize(simulate={simulate!r}) needs MuJoCo: {SIM_INSTALL}"
         ) from exc
     if simulation is None:
         return SimulationOptions(friction=friction, torsional_friction=torsional_friction)

@@ -1,7 +1,8 @@
 """``synthesize(mesh, hand=..., simulate=True)``: every returned grasp carries its MuJoCo
 verdict, the same as :func:`planner.simulate_grasp` gives for that grasp; the documents
 round-trip (and stay as they were without the simulation); without MuJoCo the typed error,
-before any search; the object's pieces made once per object.
+before any search; the object's pieces made once per object; ``simulate="filter"`` never
+returns a grasp that failed.
 
 The torus's collision model is the simulator tests' 16 angular sectors (a stand-in for CoACD,
 seconds on the torus); the searches run on a clock that never moves (the same work on any
@@ -11,6 +12,7 @@ machine).
 from __future__ import annotations
 
 import json
+import math
 import sys
 from dataclasses import replace
 from typing import Any
@@ -166,6 +168,7 @@ def test_without_mujoco_the_typed_error_names_simulate_before_any_search(
     ("kwargs", "field"),
     [
         ({"simulate": "yes"}, "simulate"),
+        ({"simulate": 1}, "simulate"),
         ({"simulate": True, "simulation": {"mass": 0.1}}, "simulation"),
         ({"simulation": SimulationOptions()}, "simulation"),
     ],
@@ -202,3 +205,53 @@ def test_the_pieces_are_made_once_per_object(monkeypatch: pytest.MonkeyPatch) ->
     assert calls == ["auto", "auto"]
     hand_simulation.object_pieces(box, "hull")
     assert len(calls) == 3
+
+
+#: a stricter rule than the default (2 mm, 1.5 degrees), so that some of the torus's grasps
+#: fail and the filter has something to leave out
+STRICT = SimulationOptions(friction=MU, max_translation=0.002, max_rotation=math.radians(1.5))
+
+
+@pytest.fixture(scope="module")
+def filtered(hand: Hand, torus: MeshInfo, sectors: ConvexPieces) -> HandSynthesisResult:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(hand_entry, "object_pieces", lambda mesh, method: sectors)
+        return _search(hand, torus, simulate="filter", simulation=STRICT)
+
+
+def test_the_filter_never_returns_a_grasp_that_failed(
+    filtered: HandSynthesisResult, hand: Hand, torus: MeshInfo, sectors: ConvexPieces
+) -> None:
+    assert filtered.grasps
+    for g in filtered.grasps:
+        assert g.simulated is not None and g.simulated.holds
+        direct = simulate_grasp(
+            torus, hand, g.wrist, g.joints, hand.finger_names, STRICT, pieces=sectors
+        )
+        assert direct.holds
+        np.testing.assert_array_equal(g.simulated.translation, direct.translation)
+    assert [g.rank for g in filtered.grasps] == list(range(1, len(filtered.grasps) + 1))
+    # some failed and were left out, and the result says how many were tried
+    assert filtered.grasps_simulated > filtered.grasps_holding >= len(filtered.grasps)
+    assert any("did not hold in simulation" in w for w in filtered.warnings)
+    doc = filtered.to_dict()
+    assert doc["simulated"] == {
+        "grasps": filtered.grasps_simulated,
+        "holding": filtered.grasps_holding,
+    }
+    assert HandSynthesisResult.from_dict(doc, friction=MU, cone_edges=M).to_dict() == doc
+
+
+def test_the_filter_keeps_what_holds_of_what_simulate_true_returns(
+    hand: Hand, torus: MeshInfo, sectors: ConvexPieces, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With ``attempts`` given the search does not resume: the filter returns exactly the
+    grasps ``simulate=True`` marks as holding, in the same order."""
+    monkeypatch.setattr(hand_entry, "object_pieces", lambda mesh, method: sectors)
+    every = _search(hand, torus, attempts=6, simulate=True, simulation=STRICT)
+    kept = _search(hand, torus, attempts=6, simulate="filter", simulation=STRICT)
+    holding = [g for g in every.grasps if g.simulated is not None and g.simulated.holds]
+    assert len(holding) < len(every.grasps)  # the rule is strict enough to leave some out
+    assert [g.contacts[0].candidate for g in kept.grasps][: len(holding)] == [
+        g.contacts[0].candidate for g in holding
+    ]
