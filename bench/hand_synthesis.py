@@ -19,10 +19,17 @@ query) and without the wrist refinement (``wrist_rounds=0``).
 
 Per method, medians over ``--seeds`` seeds: the time to 10 (when 10 pairwise-diverse grasps
 were first held; "-" if never), grasps per second (10 / time to 10), how many are returned,
-their median and best epsilon. "Survives the simulation" is not measured here: the MuJoCo
-check (issue 25 item 3) is wired in later.
+their median and best epsilon. "Survives simulation": the share of the returned grasps, over
+the seeds, that hold in MuJoCo (``simulate=True``: ``planner.simulate_grasp`` with every
+fingertip touching, a 100 g object, the request's friction 0.5, gravity along +-x, +-y, +-z,
+holding when the object moves less than 2 cm and 10 degrees; the object's convex pieces made
+once, CoACD for the torus). The simulation runs after the search and is not in the times.
+On the demo object also ``filter``: the default call with ``simulate="filter"`` (only grasps
+that hold are returned, the search resumed for more within the budget): its column is the
+share that held before filtering (every returned grasp holds by construction).
 
-Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]``
+Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
+[--no-simulate]``
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ def _run(
     seed: int,
     search_all: bool,
     tuning: SearchTuning | None = None,
+    simulate: bool | str = False,
 ) -> dict:
     hand = demo_hand()
     start = time.perf_counter()
@@ -79,8 +87,11 @@ def _run(
         time_budget_s=budget,
         attempts=int(SYNTH_ATTEMPTS.hi) if search_all else None,
         tuning=tuning or SearchTuning(),
+        simulate=simulate,  # type: ignore[arg-type]
     )
     total = time.perf_counter() - start
+    if simulate is True:  # the simulation after the search is not the search's time
+        total -= r.timings_ms.get("simulate", 0.0) / 1e3
     eps = [g.epsilon for g in r.grasps]
     to = r.timings_ms.get("to_count")
     return {
@@ -92,6 +103,8 @@ def _run(
         "samples": r.wrist_samples,
         "checks": r.hand_checks,
         "queries": r.exact_queries,
+        "simulated": r.grasps_simulated,
+        "holding": r.grasps_holding,
     }
 
 
@@ -101,7 +114,10 @@ def _median(values: list[Any]) -> float | None:
 
 
 def _summary(runs: list[dict]) -> dict[str, Any]:
-    out = {k: _median([r[k] for r in runs]) for k in runs[0]}
+    out = {k: _median([r[k] for r in runs]) for k in runs[0] if k not in ("simulated", "holding")}
+    simulated, holding = sum(r["simulated"] for r in runs), sum(r["holding"] for r in runs)
+    out["simulated"], out["holding"] = simulated, holding
+    out["survives"] = holding / simulated if simulated else None
     to = out["to_count_s"]
     out["grasps_per_s"] = COUNT / to if to else None
     return out
@@ -117,7 +133,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=3, help="seeds per method (3)")
     parser.add_argument("--objects", default=",".join(OBJECTS))
     parser.add_argument("--json", metavar="PATH", help="also write the tables as JSON to PATH")
+    parser.add_argument(
+        "--no-simulate", action="store_true", help="leave out the MuJoCo check (no sim extra)"
+    )
     args = parser.parse_args(argv)
+    sim = not args.no_simulate
     load_before = os.getloadavg()
     warm_up()
     meshes = benchmark_objects()
@@ -128,16 +148,18 @@ def main(argv: list[str] | None = None) -> int:
         table: dict[str, Any] = {}
         methods = ["guided", "random", "default"]
         if name == "torus1225":
-            methods += list(ABLATIONS)
+            methods += list(ABLATIONS) + (["filter"] if sim else [])
         for method in methods:
             runs = []
             for seed in range(args.seeds):
                 if method == "default":
-                    runs.append(_run(info, "guided", 10.0, seed, False))
+                    runs.append(_run(info, "guided", 10.0, seed, False, simulate=sim))
+                elif method == "filter":
+                    runs.append(_run(info, "guided", 10.0, seed, False, simulate="filter"))
                 elif method in ABLATIONS:
                     runs.append(_run(info, "guided", args.budget, seed, True, ABLATIONS[method]))
                 else:
-                    runs.append(_run(info, method, args.budget, seed, True))
+                    runs.append(_run(info, method, args.budget, seed, True, simulate=sim))
             table[method] = _summary(runs)
             print(f"{name} {method}: {table[method]}", file=sys.stderr)
         rows[name] = table
@@ -160,12 +182,18 @@ def main(argv: list[str] | None = None) -> int:
                 "default": "guided, default call",
                 "no_moves": f"guided without the moves, {args.budget:g} s",
                 "no_wrist": f"guided without the wrist refinement, {args.budget:g} s",
+                "filter": "guided, default call, simulate='filter'",
             }[method]
+            survives = "not measured"
+            if s["survives"] is not None:
+                survives = f"{s['holding']}/{s['simulated']} ({s['survives']:.0%})"
+                if method == "filter":
+                    survives += " before filtering"
             print(
                 f"| {name} | {label} | {_f(s['to_count_s'], '.2f')} | "
                 f"{_f(s['grasps_per_s'], '.1f')} | {_f(s['returned'], '.0f')} | "
                 f"{_f(s['median_eps'], '.4f')} | {_f(s['best_eps'], '.4f')} | "
-                f"{_f(s['samples'], '.0f')} | {_f(s['checks'], '.0f')} | not measured |"
+                f"{_f(s['samples'], '.0f')} | {_f(s['checks'], '.0f')} | {survives} |"
             )
     checks = []
     demo = rows.get("torus1225")
@@ -177,8 +205,14 @@ def main(argv: list[str] | None = None) -> int:
         ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
         checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
                        ratio is not None and ratio >= 2.0))  # fmt: skip
+        d = demo["default"]
+        if d["survives"] is not None:  # the grasps the default call returns
+            what = f"{d['survives']:.0%} of {d['simulated']}, the default call"
+            checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
+                           d["survives"] >= 0.9))  # fmt: skip
     print_targets(checks)
-    print("  (not measured)  at least 90% of returned grasps hold in simulation (issue 25 item 3)")
+    if not sim:
+        print("  (not measured)  at least 90% of returned grasps hold in simulation")
     if args.json:
         write_json(
             args.json,
