@@ -106,7 +106,6 @@ def run_hand_synthesis(
     sep = separation(params.min_separation, float(np.linalg.norm(info.extents)))
     warnings = list(info.warnings)
     blas = threadpool_limits(limits=1, user_api="blas")
-    simulated = (0, 0)
     try:
         h = _new_hand_search(info, a, hand, sep, watch.t0, tol, tuning)
         s = h.s
@@ -119,21 +118,7 @@ def run_hand_synthesis(
         if not s.ended:
             s.ended = "count" if s.made > a.attempts else "attempts"
         watch.stage("search")
-        if simulate == "filter" and sim is not None:
-            sieve = _Sieve(info, hand, sim)
-            grasps = _filtered(h, a, run, sieve, warnings)
-            simulated = (sieve.tried, sieve.holding)
-            watch.stage("simulate")  # the details, the simulations and any resumed search
-        else:
-            grasps = _details(h, a, warnings)
-            watch.stage("details")
-            if sim is not None:
-                grasps = _simulated(info, hand, grasps, sim, warnings)
-                simulated = (
-                    len(grasps),
-                    sum(bool(g.simulated and g.simulated.holds) for g in grasps),
-                )
-                watch.stage("simulate")
+        grasps, simulated = _returned(h, a, run, sim, simulate == "filter", watch, warnings)
     finally:
         blas.restore_original_limits()
     warnings += _closing_warnings(h, a, len(grasps), sep)
@@ -167,6 +152,31 @@ def run_hand_synthesis(
         grasps_simulated=simulated[0],
         grasps_holding=simulated[1],
     )
+
+
+def _returned(
+    h: HandSearch,
+    a: Args,
+    run: Callable[[HandSearch, int, int, bool], list[str]],
+    sim: SimulationOptions | None,
+    keep_holding: bool,
+    watch: Stopwatch,
+    warnings: list[str],
+) -> tuple[list[HandGrasp], tuple[int, int]]:
+    """The grasps returned (detailed; simulated with ``sim``, only those that hold with
+    ``keep_holding``) and how many were simulated and held."""
+    if sim is not None and keep_holding:
+        sieve = _Sieve(h.info, h.hand, sim)
+        grasps = _filtered(h, a, run, sieve, warnings)
+        watch.stage("simulate")  # the details, the simulations and any resumed search
+        return grasps, (sieve.tried, sieve.holding)
+    grasps = _details(h, a, warnings)
+    watch.stage("details")
+    if sim is None:
+        return grasps, (0, 0)
+    grasps = _simulated(h.info, h.hand, grasps, sim, warnings)
+    watch.stage("simulate")
+    return grasps, (len(grasps), sum(g.simulated is not None and g.simulated.holds for g in grasps))
 
 
 def _new_hand_search(

@@ -285,6 +285,7 @@ def test_synthesize_takes_exactly_the_fields_with_the_same_defaults() -> None:
     sig = inspect.signature(synthesize).parameters
     # a hand, as for plan (then fingers defaults to its number of fingers, else to 4)
     runs = {"mesh", "threads", "progress", "tol", "clock", "tuning"}
+    runs |= {"simulate", "simulation"}  # with a hand: the MuJoCo check, a run option
     assert set(sig) - runs == SYNTH_FIELDS | PLAN_INPUTS
     assert sig["fingers"].default is None and SYNTHESIS_DEFAULTS["fingers"] == 4
     for name in SYNTH_FIELDS - {"fingers"}:
