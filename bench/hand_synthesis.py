@@ -28,13 +28,17 @@ On the demo object also ``filter``: the default call with ``simulate="filter"`` 
 that hold are returned, the search resumed for more within the budget): its column is the
 share that held before filtering (every returned grasp holds by construction).
 
+``--candidates surface``: every method on seeded surface samples (face normals) instead of the
+mesh's vertices (vertex normals, averaged over the faces at a box's edges and corners).
+
 Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
-[--no-simulate]``
+[--candidates vertices|surface] [--no-simulate]``
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import statistics
 import sys
@@ -72,6 +76,7 @@ def _run(
     search_all: bool,
     tuning: SearchTuning | None = None,
     simulate: bool | str = False,
+    candidates: str = "vertices",
 ) -> dict:
     hand = demo_hand()
     start = time.perf_counter()
@@ -88,6 +93,7 @@ def _run(
         attempts=int(SYNTH_ATTEMPTS.hi) if search_all else None,
         tuning=tuning or SearchTuning(),
         simulate=simulate,  # type: ignore[arg-type]
+        candidates=candidates,  # type: ignore[arg-type]
     )
     total = time.perf_counter() - start
     if simulate is True:  # the simulation after the search is not the search's time
@@ -136,15 +142,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-simulate", action="store_true", help="leave out the MuJoCo check (no sim extra)"
     )
+    parser.add_argument("--candidates", choices=("vertices", "surface"), default="vertices")
     args = parser.parse_args(argv)
     sim = not args.no_simulate
     load_before = os.getloadavg()
     warm_up()
     meshes = benchmark_objects()
     rows: dict[str, dict[str, Any]] = {}
+    run = functools.partial(_run, candidates=args.candidates)
     for name in args.objects.split(","):
         info = as_mesh_info(meshes[name])
-        _run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
+        run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
         table: dict[str, Any] = {}
         methods = ["guided", "random", "default"]
         if name == "torus1225":
@@ -153,19 +161,20 @@ def main(argv: list[str] | None = None) -> int:
             runs = []
             for seed in range(args.seeds):
                 if method == "default":
-                    runs.append(_run(info, "guided", 10.0, seed, False, simulate=sim))
+                    runs.append(run(info, "guided", 10.0, seed, False, simulate=sim))
                 elif method == "filter":
-                    runs.append(_run(info, "guided", 10.0, seed, False, simulate="filter"))
+                    runs.append(run(info, "guided", 10.0, seed, False, simulate="filter"))
                 elif method in ABLATIONS:
-                    runs.append(_run(info, "guided", args.budget, seed, True, ABLATIONS[method]))
+                    runs.append(run(info, "guided", args.budget, seed, True, ABLATIONS[method]))
                 else:
-                    runs.append(_run(info, method, args.budget, seed, True, simulate=sim))
+                    runs.append(run(info, method, args.budget, seed, True, simulate=sim))
             table[method] = _summary(runs)
             print(f"{name} {method}: {table[method]}", file=sys.stderr)
         rows[name] = table
     load_after = os.getloadavg()
     print(
-        f"\ndemo hand, {COUNT} grasps, friction {MU}, {M} cone edges, a table under each object, "
+        f"\ndemo hand, {COUNT} grasps, friction {MU}, {M} cone edges, {args.candidates} "
+        "candidates, a table under each object, "
         f"budget {args.budget:g} s, medians of {args.seeds} seeds; load average "
         f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
     )

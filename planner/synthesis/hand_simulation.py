@@ -1,6 +1,7 @@
 """``synthesize(mesh, hand=..., simulate=True)``: each returned grasp simulated in MuJoCo
 (:func:`planner.simulate_grasp`, the optional ``sim`` extra) and its verdict attached as a
-:class:`GraspSimulation`.
+:class:`GraspSimulation` (``simulate="filter"``: only those that hold are returned,
+:mod:`planner.synthesis.hand_entry`).
 
 The object's convex pieces (:func:`planner.hands.sim_scene.convex_pieces`; CoACD takes seconds
 on a nonconvex object) are made once per call, and kept for the process in a small cache keyed
@@ -116,9 +117,10 @@ def _mask(values: Any) -> BoolArray:
 def checked_simulation(
     simulate: object, simulation: object, friction: float, torsional_friction: float
 ) -> SimulationOptions | None:
-    """The simulation of a synthesis (None: not asked), checked before any work: MuJoCo must
-    import. Not given, the options are the defaults with the request's friction and
-    torsional friction (the contact model the grasps were found under)."""
+    """The simulation of a synthesis (None: not asked), checked before any work: ``simulate``
+    is True, False or ``"filter"``, and with it MuJoCo must import. Not given, the options are
+    the defaults with the request's friction and torsional friction (the contact model the
+    grasps were found under)."""
     if not (simulate is True or simulate is False or simulate == "filter"):
         raise InputError("simulate", f"expected True, False or 'filter'; got {simulate!r}")
     if simulation is not None and not isinstance(simulation, SimulationOptions):
