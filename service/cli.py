@@ -566,7 +566,9 @@ def _synthesize(args: argparse.Namespace) -> int:
 
     result: SynthesisResult | HandSynthesisResult
     if hand is not None:
-        result = run_synthesis(mesh, params, hand=hand, progress=progress)
+        result = run_synthesis(mesh, params, hand=hand, progress=progress, simulate=args.simulate)
+    elif args.simulate:
+        raise InputError("simulate", "--simulate checks a hand's grasps: give --hand MODEL")
     else:
         result = run_synthesis(mesh, params, progress=progress)
     if args.json:
@@ -602,6 +604,9 @@ def _print_hand_grasps(result: HandSynthesisResult, name: str) -> None:
             f"{where}"
         )
         _print_holding(g)
+        if g.simulated is not None:
+            held = "".join("1" if h else "0" for h in g.simulated.held)
+            print(f"     simulated: {'holds' if g.simulated.holds else 'fails'} ({held})")
 
 
 def _print_grasps(result: SynthesisResult, name: str) -> None:
@@ -935,6 +940,15 @@ def _synthesize_parser(sub: Any) -> None:
         help="payload: the best max(4 count, 20) held grasps by epsilon, ranked by payload",
     )
     _force_options(g, "the best max(4 count, 20) by epsilon")
+    g.add_argument(
+        "--simulate",
+        nargs="?",
+        const=True,
+        default=False,
+        choices=["filter"],
+        help="with --hand: each grasp simulated in MuJoCo (the sim extra); =filter: only those "
+        "that hold",
+    )
     g.add_argument("--json", action="store_true", help="print the REST API's JSON document")
     g.add_argument("--quiet", action="store_true", help="no progress on stderr")
     g.set_defaults(func=_synthesize)

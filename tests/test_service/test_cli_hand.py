@@ -190,3 +190,31 @@ def test_synthesize_with_a_hand_names_what_is_wrong(
     assert "fingers: with a hand every finger touches" in capsys.readouterr().err
     assert main(["synthesize", str(torus_stl), "--srdf", "x.srdf", "--quiet"]) == 2
     assert "srdf" in capsys.readouterr().err
+
+
+def test_synthesize_simulate_attaches_the_verdicts(
+    torus_stl: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``synthesize MESH --hand MODEL --simulate``: each grasp of the document carries its
+    simulation (the torus's collision model stubbed as its hull: the plumbing, not CoACD)."""
+    pytest.importorskip("mujoco")
+    import numpy as np
+
+    from planner.hands.sim_scene import ConvexPieces
+    from planner.synthesis import hand_entry
+
+    monkeypatch.setattr(
+        hand_entry,
+        "object_pieces",
+        lambda mesh, method: ConvexPieces((np.asarray(mesh.vertices),), "hull"),
+    )
+    argv = ["synthesize", str(torus_stl), "--hand", str(demo_hand_path()), "--count", "1"]
+    argv += ["--attempts", "1", "--time-budget", "600", "--quiet", "--simulate"]
+    assert main([*argv, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["grasps"] and all(isinstance(g["simulated"]["holds"], bool) for g in doc["grasps"])
+    assert doc["simulated"]["grasps"] == len(doc["grasps"])
+    assert main(argv) == 0
+    assert "simulated: " in capsys.readouterr().out
+    assert main(["synthesize", str(torus_stl), "--simulate", "--quiet"]) == 2
+    assert "simulate: --simulate checks a hand's grasps" in capsys.readouterr().err

@@ -268,7 +268,7 @@ EVAL_NON_DEFAULT: dict[str, Any] = {
     "load": Load(0.3),
     "max_force": 12.5,
 }
-SYNTH_CLI_EXTRA = {"mesh", "units", "json", "quiet", "hand", "srdf"}
+SYNTH_CLI_EXTRA = {"mesh", "units", "json", "quiet", "hand", "srdf", "simulate"}
 
 
 def test_every_synthesis_and_evaluation_field_has_a_non_default_value() -> None:
