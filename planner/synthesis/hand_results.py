@@ -14,6 +14,7 @@ import numpy as np
 from planner._types import FloatArray, IntArray, readonly
 from planner.closure.certificates import Certificate
 from planner.pipeline.holding import holding_doc, holding_of_doc
+from planner.synthesis.hand_simulation import GraspSimulation
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,9 @@ class HandGrasp:
     grip_force, payload, payload_direction
         With ``load`` / ``max_force``, as :class:`planner.SynthesizedGrasp`'s (None when not
         asked).
+    simulated : GraspSimulation, optional
+        With ``simulate=True``: the grasp simulated in MuJoCo, every fingertip touching
+        (:func:`planner.simulate_grasp`; None when not asked).
     """
 
     rank: int
@@ -100,6 +104,7 @@ class HandGrasp:
     grip_force: float | None = None
     payload: float | None = None
     payload_direction: FloatArray | None = None
+    simulated: GraspSimulation | None = None
 
     @property
     def points(self) -> FloatArray:
@@ -130,6 +135,8 @@ class HandGrasp:
             "certificate": {"finger": self.certificate_finger, **self.certificate.to_dict()},
         }
         holding_doc(doc, self.grip_force, self.payload, self.payload_direction)
+        if self.simulated is not None:
+            doc["simulated"] = self.simulated.to_dict()
         return doc
 
     @classmethod
@@ -137,6 +144,7 @@ class HandGrasp:
         """The grasp of its :meth:`to_dict` document, whose ``to_dict`` is that document again
         (a null ``clearance`` is ``inf``; the certificate's ``candidate`` is its finger's)."""
         held = holding_of_doc(doc)
+        sim = doc.get("simulated")
         contacts = tuple(HandContact.from_dict(c) for c in doc["contacts"])
         cert = dict(doc["certificate"])
         finger = int(cert.pop("finger"))
@@ -157,6 +165,7 @@ class HandGrasp:
             grip_force=held.grip_force,
             payload=held.payload,
             payload_direction=held.payload_direction,
+            simulated=None if sim is None else GraspSimulation.from_dict(sim),
         )
 
 
@@ -193,12 +202,16 @@ class HandSynthesisResult:
         One of :data:`planner.synthesis.ENDINGS` (``"crowded"``: no wrist sample closed the
         hand on the object free of collisions for ``tuning.max_empty_batches`` batches).
     timings_ms : mapping str -> float
-        ``prepare``, ``search``, ``details``, ``total``; ``to_count`` when ``count`` diverse
-        grasps were first held.
+        ``prepare``, ``search``, ``details``, ``total``; ``simulate`` with ``simulate=True``;
+        ``to_count`` when ``count`` diverse grasps were first held.
     warnings : tuple of str
     exact_queries, epsilon_hulls : int
     hand_checks : int
         Configurations checked whole against the object, the obstacles and themselves.
+    grasps_simulated, grasps_holding : int
+        With ``simulate``: the grasps simulated and how many of them held. With
+        ``simulate=True`` these are the returned grasps; with ``simulate="filter"`` every grasp
+        simulated before the failures were left out (the share that held before filtering).
     """
 
     grasps: tuple[HandGrasp, ...]
@@ -223,10 +236,12 @@ class HandSynthesisResult:
     exact_queries: int = 0
     epsilon_hulls: int = 0
     hand_checks: int = 0
+    grasps_simulated: int = 0
+    grasps_holding: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document (what the faces pass through)."""
-        return {
+        doc = {
             "friction_model": "linearized",
             "torsional_friction": float(self.torsional_friction),
             "hand": self.hand,
@@ -243,6 +258,9 @@ class HandSynthesisResult:
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
             "warnings": list(self.warnings),
         }
+        if self.grasps_simulated:
+            doc["simulated"] = {"grasps": self.grasps_simulated, "holding": self.grasps_holding}
+        return doc
 
     @classmethod
     def from_dict(
@@ -282,4 +300,6 @@ class HandSynthesisResult:
             exact_queries=int(doc["exact_queries"]),
             epsilon_hulls=int(doc["epsilon_hulls"]),
             hand_checks=int(doc["hand_checks"]),
+            grasps_simulated=int(doc.get("simulated", {}).get("grasps", 0)),
+            grasps_holding=int(doc.get("simulated", {}).get("holding", 0)),
         )
