@@ -339,10 +339,21 @@ def run_force_closure(job: dict[str, Any]) -> dict[str, Any]:
 def run_grasps(job: dict[str, Any]) -> dict[str, Any]:
     """``job``: ``mesh_id``, ``mesh`` (payload), ``params`` (the
     :class:`planner.SynthesisParams` the server built from a GraspsRequest, its
-    ``time_budget_s`` already capped), ``threads``. Returns the document of
-    :meth:`planner.synthesis.SynthesisResult.to_dict`."""
+    ``time_budget_s`` already capped), ``threads``, and with a hand ``hand`` (the stored
+    hand's ref: ``id``, ``model``). Returns the document of
+    :meth:`planner.synthesis.SynthesisResult.to_dict`, or with a hand of
+    :meth:`planner.HandSynthesisResult.to_dict`."""
     info = _mesh(job["mesh_id"], job["mesh"])
-    result = run_synthesis(info, job["params"], threads=job.get("threads", 1))
+    threads = job.get("threads", 1)
+    ref = job.get("hand")
+    if ref is None:
+        return run_synthesis(info, job["params"], threads=threads).to_dict()
+    try:
+        result = run_synthesis(info, job["params"], hand=hand_of(ref), threads=threads)
+    except InputError as exc:
+        if exc.field == "hand":  # (the model itself, as the request names it)
+            raise InputError("hand.id", exc.message) from None
+        raise
     return result.to_dict()
 
 
@@ -456,12 +467,24 @@ def plan_job(
 
 
 def grasps_job(
-    request: GraspsRequest, mesh_id: str, mesh: dict[str, Any], threads: int
+    request: GraspsRequest,
+    mesh_id: str,
+    mesh: dict[str, Any],
+    threads: int,
+    hand: dict[str, Any] | None = None,
+    hand_fingers: int | None = None,
 ) -> dict[str, Any]:
     """The ``grasps`` job of a validated request on a stored mesh (its id and payload): the
-    request as a :class:`planner.SynthesisParams`. An obstacle the planner refuses is an
-    InputError naming it."""
-    return {"mesh_id": mesh_id, "mesh": mesh, "params": request.to_params(), "threads": threads}
+    request as a :class:`planner.SynthesisParams`; with a hand, ``hand`` is the stored hand's
+    ref (``id``, ``model``) and ``hand_fingers`` its number of fingers (``fingers`` when the
+    request leaves it out). An obstacle the planner refuses is an InputError naming it."""
+    return {
+        "mesh_id": mesh_id,
+        "mesh": mesh,
+        "params": request.to_params(hand_fingers),
+        "threads": threads,
+        "hand": hand,
+    }
 
 
 def force_closure_job(

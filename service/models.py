@@ -32,6 +32,7 @@ from planner import (
     DEMO_HAND_WRIST,
     FINGER_DEFAULTS,
     PLAN_DEFAULTS,
+    SYNTHESIS_DEFAULTS,
     SYNTHESIS_ENDINGS,
     Box,
     Contact,
@@ -270,6 +271,8 @@ QUATERNION_TOLERANCE = 1e-3
 #: the id of the built-in demo hand (service/store/hands.py)
 DEMO_HAND = "demo-hand"
 JointName = Annotated[str, Field(min_length=1, max_length=256)]
+#: a stored hand's id (POST /v1/hands answers it), or demo-hand
+HandId = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
 FingerName = Annotated[str, Field(min_length=1, max_length=256)]
 
 
@@ -310,7 +313,7 @@ class HandIn(Strict):
     """A stored hand (``POST /v1/hands``, or ``demo-hand``) placed on the object: the wrist
     pose, the joints of the fingers already placed, and (plans) the finger to plan."""
 
-    id: Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9_.-]+$")]
+    id: HandId
     wrist: WristIn
     joints: _HAND_JOINTS = {}
     finger: FingerName | None = Field(
@@ -860,7 +863,26 @@ GRASPS_EXAMPLES: dict[str, Any] = {
         "summary": "The paper's protocol (random n-1 fingers, the exact n-th) as a baseline",
         "value": {**_GRASPS_EXAMPLE, "strategy": "random"},
     },
+    "demo-hand": {
+        "summary": "Three whole grasps of the demo hand on the demo torus, above a table",
+        "description": "Each grasp is a wrist pose and every joint angle, every fingertip "
+        "touching (`fingers` is the hand's, 4); no finger model: the links are the fingers.",
+        "value": {
+            "mesh": {"id": "demo"},
+            "hand": {"id": DEMO_HAND},
+            "count": 3,
+            "obstacles": _GRASPS_EXAMPLE["obstacles"],
+            "seed": 0,
+        },
+    },
 }
+
+
+class GraspsHandIn(Strict):
+    """The hand whose whole grasps to synthesise: a stored hand (``POST /v1/hands``) or
+    ``demo-hand``; the search chooses its wrist and joints."""
+
+    id: HandId
 
 
 class GraspsRequest(Strict):
@@ -869,9 +891,20 @@ class GraspsRequest(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [_GRASPS_EXAMPLE]})
 
     mesh: MeshRef
+    hand: GraspsHandIn | None = Field(
+        default=None,
+        description="a real hand (POST /v1/hands, or demo-hand): whole grasps of it, each a "
+        "wrist pose and every joint angle with every fingertip touching (docs/synthesis.md, "
+        "'With a hand'); `fingers` is then its number of fingers, and `finger` is left out",
+    )
     fingers: Annotated[
-        int, Field(**_within(limits.SYNTH_FINGERS), description="n fingers per grasp")
-    ] = 4
+        int | None,
+        Field(
+            **_within(limits.SYNTH_FINGERS),
+            description="n fingers per grasp; default 4, with a hand its number of fingers "
+            "(the only value it takes)",
+        ),
+    ] = None
     count: Annotated[int, Field(**_within(limits.SYNTH_COUNT), description="grasps wanted")] = 10
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
@@ -924,13 +957,17 @@ class GraspsRequest(Strict):
     load: LoadField = None
     max_force: MaxForceField = None
 
-    def to_params(self) -> SynthesisParams:
+    def to_params(self, hand_fingers: int | None = None) -> SynthesisParams:
         """The request as the planner's :class:`planner.SynthesisParams` (its mapping is
         :data:`SYNTHESIS_FIELDS`): the finger as a FingerModel, the obstacles as Plane/Box (an
-        obstacle the planner refuses is an InputError naming it: ``obstacles[1].normal``)."""
+        obstacle the planner refuses is an InputError naming it: ``obstacles[1].normal``);
+        ``fingers`` not given is ``hand_fingers`` (the request's hand's), else the default."""
         finger = None if self.finger is None else FingerModel(**self.finger.model_dump())
+        fingers = self.fingers
+        if fingers is None:
+            fingers = SYNTHESIS_DEFAULTS["fingers"] if hand_fingers is None else hand_fingers
         return SynthesisParams(
-            fingers=self.fingers,
+            fingers=fingers,
             count=self.count,
             friction=self.friction,
             cone_edges=self.cone_edges,
@@ -1338,6 +1375,78 @@ class GraspsResponse(BaseModel):
     )
     timings_ms: dict[str, float]
     warnings: list[str]
+
+
+class WristOut(BaseModel):
+    position: list[float] = Field(description="(3,) metres, object frame")
+    quaternion: list[float] = Field(description="(4,) w x y z, unit")
+
+
+class HandGraspContactOut(GraspContactOut):
+    finger: str = Field(description="the finger's name (GET /v1/hands/{id})")
+    link: str = Field(description="the link that carries its fingertip sphere")
+
+
+class HandGraspOut(HoldingOut):
+    rank: int
+    wrist: WristOut = Field(
+        description="the model's root frame in the object frame (what `hand.wrist` of "
+        "/v1/plan, /v1/force-closure and /v1/hands/{id}/shapes takes)"
+    )
+    joints: dict[str, float] = Field(
+        description="every joint of the model by name, radians (metres for a prismatic joint)"
+    )
+    contacts: list[HandGraspContactOut] = Field(
+        description="one touching fingertip per finger, in the hand's finger order"
+    )
+    epsilon: float
+    margin: float
+    min_friction: float
+    clearance: float | None = Field(
+        description="metres from the nearest link that does not touch to the object; null "
+        "when every link touches"
+    )
+    collision_free: bool | None
+    certificate: GraspCertificateOut
+
+
+class HandGraspsResponse(BaseModel):
+    """Whole grasps of a hand (``planner.HandSynthesisResult.to_dict()``)."""
+
+    friction_model: Literal["linearized"]
+    torsional_friction: float
+    hand: str = Field(description="the model's name")
+    fingers: list[str] = Field(description="the touching fingers, in order (all of them)")
+    grasps: list[HandGraspOut]
+    center_of_mass: list[float]
+    torque_scale: float
+    strategy: Literal["guided", "random"]
+    exact_queries: int = Field(description="n-th finger queries the search made")
+    epsilon_hulls: int = Field(description="6D hulls the search's epsilons computed")
+    hand_checks: int = Field(
+        description="configurations checked whole against the object, "
+        "the obstacles and the hand itself"
+    )
+    wrist_samples: int = Field(description="wrist poses sampled and closed")
+    ended_by: Literal[SYNTHESIS_ENDINGS] = Field(  # type: ignore[valid-type]
+        description="what ended the search: the planned attempts, `count` grasps held after "
+        "going on, the time budget, no wrist sample that closed the hand free (`crowded`)"
+    )
+    timings_ms: dict[str, float]
+    warnings: list[str]
+
+
+def _grasps_kind(value: Any) -> str:
+    """Which answer of ``POST /v1/grasps`` a document is: with a hand, or of fingertips."""
+    hand = "hand" in value if isinstance(value, dict) else isinstance(value, HandGraspsResponse)
+    return "hand" if hand else "fingertips"
+
+
+#: what ``POST /v1/grasps`` answers: fingertip grasps, or with ``hand`` the hand's grasps
+GraspsAnswer = Annotated[
+    Annotated[GraspsResponse, Tag("fingertips")] | Annotated[HandGraspsResponse, Tag("hand")],
+    Discriminator(_grasps_kind),
+]
 
 
 class ForceCertificateOut(BaseModel):

@@ -307,9 +307,12 @@ def test_evaluate_grasp_takes_exactly_the_fields_with_the_same_defaults() -> Non
 def test_the_grasps_request_maps_every_synthesis_field_with_its_defaults() -> None:
     assert set(SYNTHESIS_FIELDS) == SYNTH_FIELDS
     top = {where.split(".")[0] for where in SYNTHESIS_FIELDS.values()}
-    assert set(GraspsRequest.model_fields) == top | {"mesh"}
+    assert set(GraspsRequest.model_fields) == top | {"mesh"} | PLAN_INPUTS
     rest = GraspsRequest.model_validate({"mesh": {"id": "demo"}}).to_params()
     assert rest.describe() == SynthesisParams().describe()
+    # with a hand, fingers not given is the hand's number of fingers, as for synthesize
+    by_hand = GraspsRequest.model_validate({"mesh": {"id": "demo"}, "hand": {"id": "demo-hand"}})
+    assert by_hand.to_params(hand_fingers=5).fingers == 5
 
 
 def test_the_force_closure_request_maps_every_evaluation_field_with_its_defaults() -> None:

@@ -16,10 +16,10 @@ from fastapi import APIRouter, Body
 from planner import SynthesisParams
 from service import jobs
 from service.http.bodies import ThreadedBodyRoute
-from service.http.deps import ResolverDep, RunnerDep, SettingsDep
-from service.http.openapi import PLANNING
+from service.http.deps import HandResolverDep, ResolverDep, RunnerDep, SettingsDep
+from service.http.openapi import LISTING, PLANNING
 from service.http.openapi import responses as problem_responses
-from service.models import GRASPS_EXAMPLES, GraspsRequest, GraspsResponse
+from service.models import GRASPS_EXAMPLES, GraspsAnswer, GraspsRequest
 
 #: share of the request deadline (GRASP_DEADLINE_S) a synthesis may spend
 BUDGET_SHARE = 0.8
@@ -29,15 +29,16 @@ router = APIRouter(route_class=ThreadedBodyRoute)  # bodies validated off the ev
 
 @router.post(
     "/v1/grasps",
-    response_model=GraspsResponse,
+    response_model=GraspsAnswer,
     tags=["planning"],
     summary="Synthesise whole grasps",
     operation_id="grasps",
-    responses=problem_responses(PLANNING),
+    responses=problem_responses((*PLANNING, "unknown-hand"), {"store-unavailable": LISTING}),
 )
 async def grasps_route(
     body: Annotated[GraspsRequest, Body(openapi_examples=GRASPS_EXAMPLES)],
     meshes: ResolverDep,
+    hands: HandResolverDep,
     run: RunnerDep,
     settings: SettingsDep,
 ) -> dict[str, Any]:
@@ -54,9 +55,20 @@ async def grasps_route(
     `count` or every set of candidates that could start it was tried. It stops when
     `time_budget_s` runs out (capped at 80% of the request deadline). Fewer than `count`
     grasps come with a warning saying what ended the search; no grasp found is a 200 with an
-    empty list and a warning."""
+    empty list and a warning.
+
+    With `hand` (`{"id"}`: a hand of `POST /v1/hands`, or `demo-hand`): whole grasps of that
+    hand, each a `wrist` pose and every joint angle (`joints`) with every fingertip touching
+    the object (`contacts` name their `finger` and `link`), force closure, no link in the
+    object, an obstacle or another link, every joint within its limits; `clearance` is the
+    nearest link that does not touch. `fingers` is then the hand's number of fingers (another
+    value is a 422 naming `fingers`) and `finger` is left out (the links are the fingers)."""
     mesh = await meshes.resolve(body.mesh)  # an unknown mesh first (404), then the values
-    job = jobs.grasps_job(body, mesh.id, mesh.payload, settings.plan_threads)
+    ref, fingers = None, None
+    if body.hand is not None:
+        stored = await hands.lookup(body.hand.id, "hand.id", " (upload it first)")
+        ref, fingers = stored.ref(), len(stored.description["fingers"])
+    job = jobs.grasps_job(body, mesh.id, mesh.payload, settings.plan_threads, ref, fingers)
     job["params"], notes = _cap_budget(job["params"], settings.deadline_s)
     out = dict(await run("grasps", job))
     out["warnings"] = notes + list(out.get("warnings", []))
