@@ -2,8 +2,9 @@
 
 Both talk to a running ``grasp-planner serve`` over httpx (the ``client`` extra) and return the
 library's own result types rebuilt from the JSON answers (:meth:`planner.PlanResult.from_dict`,
-:meth:`planner.GraspEvaluation.from_dict`, :meth:`planner.SynthesisResult.from_dict`,
-:meth:`planner.ContactForces.from_dict`), with
+:meth:`planner.GraspEvaluation.from_dict`, :meth:`planner.SynthesisResult.from_dict`, with a
+hand :meth:`planner.HandSynthesisResult.from_dict`, :meth:`planner.ContactForces.from_dict`),
+with
 the library's parameter names and defaults::
 
     with Client("http://127.0.0.1:8000", token=None) as api:
@@ -51,7 +52,7 @@ from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from datetime import UTC
 from pathlib import Path
-from typing import Any, Generic, Literal, TypedDict, TypeVar, Unpack
+from typing import Any, Generic, Literal, TypedDict, TypeVar, Unpack, overload
 
 import httpx
 import numpy as np
@@ -63,6 +64,7 @@ from planner import (
     ContactForces,
     FingerModel,
     GraspEvaluation,
+    HandSynthesisResult,
     InputError,
     Load,
     MeshInfo,
@@ -984,10 +986,16 @@ def hand_call(hand: str | StoredHand) -> Call[StoredHand]:
     )
 
 
-def grasps_call(mesh: Any, options: SynthesisOptions) -> Call[SynthesisResult]:
-    """``POST /v1/grasps``: :func:`planner.synthesize` with ``options`` on ``mesh``."""
-    opts: dict[str, Any] = {**SYNTHESIS_DEFAULTS, **options}
-    body = {
+def _hand_id(hand: Any) -> str:
+    """The id of a hand given as its id or a :class:`StoredHand`."""
+    hand_id = hand.id if isinstance(hand, StoredHand) else hand
+    if not isinstance(hand_id, str):
+        raise InputError("hand", f"expected a hand id or a StoredHand; got {hand!r}")
+    return hand_id
+
+
+def _grasps_body(mesh: Any, opts: dict[str, Any]) -> dict[str, Any]:
+    return {
         "mesh": _mesh_ref(mesh),
         **{
             name: _number(value)
@@ -999,12 +1007,43 @@ def grasps_call(mesh: Any, options: SynthesisOptions) -> Call[SynthesisResult]:
         "obstacles": _obstacle_docs(opts["obstacles"]),
         "candidates": {"source": opts["candidates"], "count": _number(opts["samples"])},
     }
+
+
+def grasps_call(mesh: Any, options: SynthesisOptions) -> Call[SynthesisResult]:
+    """``POST /v1/grasps``: :func:`planner.synthesize` with ``options`` on ``mesh``."""
+    opts: dict[str, Any] = {**SYNTHESIS_DEFAULTS, **options}
+    body = _grasps_body(mesh, opts)
     sep, attempts = opts["min_separation"], opts["attempts"]
 
     def read(doc: Any) -> SynthesisResult:
         return SynthesisResult.from_dict(
             doc,
             fingers=int(opts["fingers"]),
+            friction=float(opts["friction"]),
+            cone_edges=int(opts["cone_edges"]),
+            candidate_source=str(opts["candidates"]),
+            min_separation=math.nan if sep is None else float(sep),
+            attempts=0 if attempts is None else int(attempts),
+        )
+
+    return Call("POST", "/v1/grasps", read, json=body)
+
+
+def hand_grasps_call(
+    mesh: Any, hand: str | StoredHand, options: SynthesisOptions
+) -> Call[HandSynthesisResult]:
+    """``POST /v1/grasps`` with ``hand`` (its id or a :class:`StoredHand`):
+    :func:`planner.synthesize` with ``hand=`` on ``mesh``. ``fingers`` is sent only when
+    given (the service's default is the hand's number of fingers)."""
+    opts: dict[str, Any] = {**SYNTHESIS_DEFAULTS, **options}
+    body = {**_grasps_body(mesh, opts), "hand": {"id": _hand_id(hand)}}
+    if "fingers" not in options:
+        del body["fingers"]
+    sep, attempts = opts["min_separation"], opts["attempts"]
+
+    def read(doc: Any) -> HandSynthesisResult:
+        return HandSynthesisResult.from_dict(
+            doc,
             friction=float(opts["friction"]),
             cone_edges=int(opts["cone_edges"]),
             candidate_source=str(opts["candidates"]),
@@ -1155,8 +1194,28 @@ class Client:
         instead of ``contacts``)."""
         return self.send(force_closure_call(mesh, contacts, options, hand))
 
-    def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
-        """:func:`planner.synthesize` on the service."""
+    @overload
+    def grasps(
+        self, mesh: Mesh, *, hand: None = None, **options: Unpack[SynthesisOptions]
+    ) -> SynthesisResult: ...
+
+    @overload
+    def grasps(
+        self, mesh: Mesh, *, hand: str | StoredHand, **options: Unpack[SynthesisOptions]
+    ) -> HandSynthesisResult: ...
+
+    def grasps(
+        self,
+        mesh: Mesh,
+        *,
+        hand: str | StoredHand | None = None,
+        **options: Unpack[SynthesisOptions],
+    ) -> SynthesisResult | HandSynthesisResult:
+        """:func:`planner.synthesize` on the service; with ``hand`` (a stored hand's id, or
+        the :class:`StoredHand` of :meth:`upload_hand`) whole grasps of that hand, as
+        ``synthesize(mesh, hand=...)``: a :class:`planner.HandSynthesisResult`."""
+        if hand is not None:
+            return self.send(hand_grasps_call(mesh, hand, options))
         return self.send(grasps_call(mesh, options))
 
     def forces(self, mesh: Mesh, contacts: Any, **options: Unpack[ForcesOptions]) -> ForcesAnswer:
@@ -1257,7 +1316,25 @@ class AsyncClient:
     ) -> GraspEvaluation:
         return await self.send(force_closure_call(mesh, contacts, options, hand))
 
-    async def grasps(self, mesh: Mesh, **options: Unpack[SynthesisOptions]) -> SynthesisResult:
+    @overload
+    async def grasps(
+        self, mesh: Mesh, *, hand: None = None, **options: Unpack[SynthesisOptions]
+    ) -> SynthesisResult: ...
+
+    @overload
+    async def grasps(
+        self, mesh: Mesh, *, hand: str | StoredHand, **options: Unpack[SynthesisOptions]
+    ) -> HandSynthesisResult: ...
+
+    async def grasps(
+        self,
+        mesh: Mesh,
+        *,
+        hand: str | StoredHand | None = None,
+        **options: Unpack[SynthesisOptions],
+    ) -> SynthesisResult | HandSynthesisResult:
+        if hand is not None:
+            return await self.send(hand_grasps_call(mesh, hand, options))
         return await self.send(grasps_call(mesh, options))
 
     async def forces(

@@ -33,6 +33,7 @@ from planner import (
     FingerModel,
     GraspEvaluation,
     HandPose,
+    HandSynthesisResult,
     Load,
     MeshInfo,
     Plane,
@@ -253,6 +254,32 @@ def test_a_hand_uploaded_then_planned_and_closed_equals_the_library(api: Client,
     assert err.value.kind == "unknown-hand"
     with pytest.raises(planner.InputError, match="finger"):
         api.plan("demo", hand=pose, obstacles=table)  # no finger named
+
+
+def test_hand_grasps_equal_synthesize_with_the_hand(api: Client, demo) -> None:  # type: ignore[no-untyped-def]
+    """grasps(..., hand=...) with the demo hand and with an uploaded copy of its URDF: the
+    library's HandSynthesisResult, and each grasp closes as a whole grasp."""
+    info, _, extra = demo
+    table = extra["obstacles"]
+    options: dict[str, Any] = {"count": 2, "attempts": 2, "seed": 3, "cone_edges": 6}
+    local = synthesize(info, hand=demo_hand(), obstacles=table, **options)
+    assert local.grasps and not local.budget_exhausted
+    remote = api.grasps("demo", hand="demo-hand", obstacles=table, **options)
+    assert isinstance(remote, HandSynthesisResult) and remote.grasps
+    _same(remote.to_dict(), local.to_dict())
+    assert (remote.friction, remote.cone_edges, remote.attempts) == (0.5, 6, 2)
+    stored = api.upload_hand(demo_hand_path("urdf"))
+    again = api.grasps("demo", hand=stored, obstacles=table, fingers=4, **options)
+    _same(again.to_dict(), local.to_dict())
+    g = remote.grasps[0]
+    whole = api.force_closure("demo", hand=RemoteHandPose(stored, g.wrist, g.joints))
+    assert whole.force_closure and whole.collision_free is True
+    with pytest.raises(ValidationProblem) as caught:
+        api.grasps("demo", hand="demo-hand", fingers=3, **options)
+    assert caught.value.field == "fingers"
+    with pytest.raises(NotFound) as missing:
+        api.grasps("demo", hand="0123abcd", **options)
+    assert (missing.value.kind, missing.value.field) == ("unknown-hand", "hand.id")
 
 
 def test_meshes_lists_and_delete_removes(api: Client) -> None:
