@@ -18,6 +18,7 @@ from pydantic import (
     ConfigDict,
     Discriminator,
     Field,
+    RootModel,
     Tag,
     field_validator,
     model_serializer,
@@ -1447,6 +1448,11 @@ GraspsAnswer = Annotated[
     Annotated[GraspsResponse, Tag("fingertips")] | Annotated[HandGraspsResponse, Tag("hand")],
     Discriminator(_grasps_kind),
 ]
+
+
+class GraspsAnswerDoc(RootModel[GraspsAnswer]):
+    """:data:`GraspsAnswer` as one model (what a batch run checks a grasps job's document
+    with, as the REST API checks its answer)."""
 
 
 class ForceCertificateOut(BaseModel):

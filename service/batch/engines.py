@@ -36,6 +36,7 @@ def payload_of(job: Job, worker_job: str, settings: dict[str, Any]) -> dict[str,
         "request": job.request,
         "mesh": job.mesh,
         "mesh_key": job.mesh_key,
+        "hand": job.hand,
         **settings,
     }
 

@@ -45,9 +45,11 @@ from typing import Any, BinaryIO
 
 from pydantic import BaseModel, ValidationError
 
+from planner import SYNTHESIS_DEFAULTS
 from service import jobs, models
 from service.problems import PROBLEM_TYPES, ProblemError, field_of
 from service.store.durable import MeshDamaged, MeshStore
+from service.store.hands import DEMO_HAND_ID, HandMissing, Hands
 
 #: bump when the meaning of a job's options changes (it is part of every job hash)
 HASH_VERSION = 1
@@ -55,7 +57,7 @@ HASH_VERSION = 1
 #: the default, so a job that does not use them keeps its hash (and a run its result files)
 LATER_OPTIONS: dict[str, dict[str, Any]] = {
     "plan": {"load": None, "max_force": None},
-    "grasps": {"rank_by": "epsilon", "load": None, "max_force": None},
+    "grasps": {"rank_by": "epsilon", "load": None, "max_force": None, "hand": None},
 }
 FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".off": "off", ".glb": "glb"}
 _PATH_KEYS = {"path", "units", "format"}
@@ -151,7 +153,7 @@ def job_types() -> dict[str, JobType | str]:
     # Whole-grasp synthesis (POST /v1/grasps) plugs in here once its request and response
     # models and its worker job exist (names tried in order).
     request = _first_attr(models, ("GraspsRequest", "SynthesisRequest", "SynthesizeRequest"))
-    response = _first_attr(models, ("GraspsResponse", "SynthesisResponse", "SynthesizeResponse"))
+    response = _first_attr(models, ("GraspsAnswerDoc", "GraspsResponse", "SynthesisResponse"))
     worker = next((n for n in ("grasps", "synthesize", "synthesis") if n in jobs.JOBS), None)
     if request is not None and response is not None and worker is not None:
         types["grasps"] = JobType("grasps", request, response, worker)
@@ -191,6 +193,9 @@ class Job:
     problem: dict[str, Any] | None = None
     options: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    #: a grasps job with a hand: where the worker finds it (``id``, ``model``:
+    #: :func:`service.jobs.hand_of`'s ref)
+    hand: dict[str, Any] | None = None
 
 
 def _digest(*parts: Any) -> str:
@@ -361,6 +366,7 @@ class Manifest:
             return
         ref = req.mesh  # type: ignore[attr-defined]
         request = req.model_dump(exclude={"mesh"})
+        hand, hand_problem = self._hand_of(jt, request)
         if hasattr(ref, "id"):
             key = f"id:{ref.id}"
             label = f"id:{ref.id}"
@@ -391,7 +397,39 @@ class Manifest:
                 key = f"data:{sha}:{ref.format}:{ref.units}"
                 mesh = {"source": "data", "data": data, "format": ref.format, "units": ref.units}
                 problem = None
-        self._append(jt.name, number, label, key, mesh, request, problem)
+        self._append(jt.name, number, label, key, mesh, request, problem or hand_problem, hand)
+
+    def _hand_of(
+        self, jt: JobType, request: dict[str, Any]
+    ) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+        """A grasps job's hand (its ref, or the problem of an unknown one); without a hand,
+        ``fingers`` left out is filled in (4), so the job's hash is that of before hands."""
+        if jt.name != "grasps":
+            return None, None
+        hand = request.get("hand")
+        if hand is None:
+            if request.get("fingers") is None:
+                request["fingers"] = SYNTHESIS_DEFAULTS["fingers"]
+            return None, None
+        return self._hand_by_id(str(hand["id"]))
+
+    def _hand_by_id(self, key: str) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+        """Where a hand given by id comes from (:func:`service.jobs.hand_of`'s ref): the
+        built-in demo hand, or the service's store (``GRASP_STORE_DIR/hands``)."""
+        if key == DEMO_HAND_ID:
+            return {"id": DEMO_HAND_ID, "model": None}, None
+        missing = problem_doc(
+            "unknown-hand", f"no hand with id {key!r} (upload it first)", "hand.id"
+        )
+        if not self.store_dir:
+            return None, missing
+        root = MeshStore(self.store_dir, 1, writable=False).root / "hands"
+        if not root.is_dir():
+            return None, missing
+        try:
+            return Hands(root).get(key).ref(), None
+        except HandMissing:
+            return None, missing
 
     def _by_id(self, key: str) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
         """Where a mesh given by id comes from: the built-in demo, or the service's store."""
@@ -446,6 +484,10 @@ class Manifest:
             self._fail(number, entry, validation_doc(exc), jt.name)
             return
         request = req.model_dump(exclude={"mesh"})
+        hand, hand_problem = self._hand_of(jt, request)
+        if hand_problem is not None:
+            self._fail(number, entry, hand_problem, jt.name)
+            return
         assert isinstance(pattern, str)
         paths = self._matches(pattern)
         if isinstance(paths, str):
@@ -481,7 +523,7 @@ class Manifest:
                 "sha256": sha,
             }
             key = f"file:{sha}:{file_fmt}:{units}"
-            self._append(jt.name, number, label, key, spec, request, None)
+            self._append(jt.name, number, label, key, spec, request, None, hand)
 
     def _unreadable(self, number: int, line: LongLine | UnicodeDecodeError, max_bytes: int) -> None:
         """A line too long to read, or not UTF-8: a failed job that says so."""
@@ -531,6 +573,7 @@ class Manifest:
         mesh: dict[str, Any] | None,
         request: dict[str, Any],
         problem: dict[str, Any] | None,
+        hand: dict[str, Any] | None = None,
     ) -> None:
         options = json.dumps(request, sort_keys=True, separators=(",", ":"), allow_nan=False)
         later = LATER_OPTIONS.get(kind, {})
@@ -548,6 +591,7 @@ class Manifest:
                 request=request,
                 problem=problem,
                 options=options,
+                hand=hand if problem is None else None,
             )
         )
 

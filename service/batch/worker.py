@@ -207,7 +207,10 @@ def _worker_payload(job: dict[str, Any], mesh_id: str, payload: dict[str, Any]) 
     if job["worker_job"] == "plan":
         return jobs.plan_job(PlanRequest.model_validate(body), mesh_id, payload, threads)
     if job["worker_job"] == "grasps":
-        return jobs.grasps_job(GraspsRequest.model_validate(body), mesh_id, payload, threads)
+        ref = job.get("hand")  # a hand's synthesis: its fingers unless the job gives them
+        fingers = None if ref is None else len(jobs.hand_of(ref).fingers)
+        request = GraspsRequest.model_validate(body)
+        return jobs.grasps_job(request, mesh_id, payload, threads, ref, fingers)
     if job["worker_job"] == "force_closure":
         return jobs.force_closure_job(ForceClosureRequest.model_validate(body), mesh_id, payload)
     return {"mesh_id": mesh_id, "mesh": payload, "request": job["request"], "threads": threads}

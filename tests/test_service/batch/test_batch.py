@@ -27,6 +27,7 @@ from fastapi.testclient import TestClient
 from pool_jobs import HOLD_S, TABLE, environ, plan_gate
 
 from planner.geometry.objects import box602, icosphere642
+from planner.hands import demo_hand_path
 from service.batch import (
     RESULTS,
     BatchInterrupted,
@@ -38,7 +39,7 @@ from service.batch import (
 from service.batch.manifest import job_types
 from service.cli import main as cli_main
 from service.http.app import create_app
-from service.models import DEMO_PLAN, PLAN_EXAMPLES
+from service.models import DEMO_PLAN, GRASPS_EXAMPLES, PLAN_EXAMPLES
 from service.settings import Settings
 
 #: the settings of batch runs with the test job table (tests/pool_jobs.py: plans held at gates)
@@ -618,6 +619,42 @@ def test_meshes_by_id_come_from_the_service_store(tmp_path: Path) -> None:
     (row,) = pq.read_table(tmp_path / "out" / RESULTS).to_pylist()
     doc = json.loads((tmp_path / "out" / row["result_file"]).read_bytes())
     assert _without_timings(doc) == _without_timings(expected)
+
+
+def test_grasps_jobs_with_a_hand_give_the_rest_documents(tmp_path: Path) -> None:
+    """A grasps job with ``hand`` (the demo hand, a hand uploaded to the service's store, on
+    the demo mesh and on a mesh file): the document of the same ``POST /v1/grasps``; an
+    unknown hand is the REST API's 404 naming ``hand.id``, and the other jobs still run."""
+    store = tmp_path / "store"
+    (tmp_path / "objs").mkdir()
+    (tmp_path / "objs" / "box.stl").write_bytes(bytes(box602().export(file_type="stl")))
+    body = {**GRASPS_EXAMPLES["demo-hand"]["value"], "count": 1}
+    with TestClient(create_app(Settings(pool_size=1, store_dir=str(store)))) as c:
+        up = c.post(
+            "/v1/hands",
+            content=demo_hand_path("urdf").read_bytes(),
+            headers={"content-type": "application/xml"},
+        )
+        assert up.status_code == 201, up.text
+        stored = {**body, "hand": {"id": up.json()["id"]}}
+        expected = [c.post("/v1/grasps", json=b).json() for b in (body, stored)]
+    assert expected[0]["grasps"] and expected[0]["hand"] == "demo_hand"
+    lines = [
+        {"job": "grasps", **body},
+        {"job": "grasps", **stored},
+        {"job": "grasps", **body, "hand": {"id": "0123abcd"}},
+        {"job": "grasps", **body, "mesh": {"path": "objs/*.stl"}},
+    ]
+    manifest = tmp_path / "m.jsonl"
+    manifest.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    report = run_batch(manifest, tmp_path / "out", settings=Settings(store_dir=str(store)))
+    assert report.total == 4 and report.failed == 1, report
+    docs = _docs_by_line(tmp_path / "out")
+    assert _without_timings(docs[1]) == _without_timings(expected[0])
+    assert _without_timings(docs[2]) == _without_timings(expected[1])
+    assert docs[3]["status"] == 404 and docs[3]["field"] == "hand.id", docs[3]
+    assert docs[3]["type"].endswith("/unknown-hand")
+    assert docs[4]["hand"] == "demo_hand" and "grasps" in docs[4], docs[4]
 
 
 # ------------------------------------------------------------------------------------------ CLI

@@ -101,9 +101,10 @@ def test_an_uploaded_urdf_gives_the_grasps_of_the_same_model(
 
 
 def test_a_load_adds_the_payload(client: TestClient) -> None:
-    body = {**QUICK, "load": {"mass_kg": 0.1}, "max_force": 10.0}
+    body = {**EXAMPLE, "count": 1, "load": {"mass_kg": 0.1}, "max_force": 10.0}
     r = client.post("/v1/grasps", json=body)
     assert r.status_code == 200, r.text
+    assert r.json()["grasps"], r.json()["warnings"]
     for g in r.json()["grasps"]:
         assert {"grip_force", "payload", "payload_direction"} <= set(g)
 
