@@ -55,6 +55,10 @@ const state = {
   // the hand panel: `info` is GET v1/hands/{id}; `posed` what is drawn: {key, id, joints,
   // grasp (rank or null), doc (the shapes document)}; `drawn()` on window.viewer reads the scene
   hand: { on: false, info: null, posed: null, seq: 0 },
+  // whole grasps of the hand (POST /v1/grasps with `hand`): {doc, request}; `synthMode` while
+  // the hand panel synthesises instead of planning (the Synthesise button, `synthesize=N`)
+  synth: null,
+  synthMode: false,
   // the Load panel's answer for the selected grasp: {key, body, grasp (rank), pending | doc |
   // error, scale (m per N, with doc)}; null without a mass or a selected grasp
   forces: null,
@@ -426,13 +430,13 @@ function drawScene() {
   clearGroup(groups.fingers);
   clearGroup(groups.markers);
   clearGroup(groups.table);
-  const req = state.plan ? state.request : requestBody(false);
+  const req = state.plan ? state.request : state.synth ? state.synth.request : requestBody(false);
   const f = req && req.finger ? req.finger : null;
   const withHand = state.plan ? Boolean(state.request.hand) : state.hand.on;
   const finger = !withHand && f && typeof f.radius === "number" && f.radius > 0 && typeof f.length === "number" && f.length >= 0 ? f : null;
   const contacts = state.plan
     ? state.plan.fixed_contacts.map((c) => ({ position: c.position, shown: c.normal }))
-    : withHand ? [] : state.contacts;
+    : withHand || state.synth ? [] : state.contacts;
   for (const c of contacts) {
     groups.fingers.add(fingerMesh(c.position, c.shown || [0, 0, 1], finger, FIXED_RGB, 0.55));
   }
@@ -448,6 +452,16 @@ function drawScene() {
     if (gi !== null && !withHand) {
       const g = state.plan.grasps[gi];
       groups.fingers.add(fingerMesh(g.position, g.normal, finger, GRASP_RGB, 0.6));
+    }
+  }
+  const sg = selectedSynth();
+  if (sg) { // the selected whole grasp's contacts, where its fingertips touch
+    const dot = new THREE.SphereGeometry(frame.diag * 0.0085, 20, 14);
+    const mat = material(GRASP_RGB, 1, { emissive: new THREE.Color(0x40002f) });
+    for (const c of sg.contacts) {
+      const m = new THREE.Mesh(dot, mat);
+      m.position.set(...c.position).addScaledVector(new THREE.Vector3(...c.normal), frame.diag * 0.004);
+      groups.markers.add(m);
     }
   }
   if (state.selected && state.selected.kind === "vertex") {
@@ -484,6 +498,12 @@ function drawScene() {
 
 function selectedGrasp() {
   return state.selected && state.selected.kind === "grasp" ? state.selected.index : null;
+}
+
+// The selected grasp of a synthesis (its document's), or null.
+function selectedSynth() {
+  if (!state.synth || !state.selected || state.selected.kind !== "synth") return null;
+  return state.synth.doc.grasps[state.selected.index] || null;
 }
 
 function vertex(i) {
@@ -917,10 +937,23 @@ async function demoHand() {
 }
 
 // Draw the hand in the selected grasp's configuration (the placed joints plus the grasp's
-// `joints`), or as placed when no grasp is selected. Resolves true once drawn (or nothing to do).
+// `joints`; of a synthesis, the grasp's wrist and every joint), or as placed when no grasp is
+// selected. Resolves true once drawn (or nothing to do).
 async function poseHand() {
-  const seq = ++state.hand.seq;
+  state.hand.seq++; // a pose still in flight is superseded
   const planned = state.plan && state.request.hand ? state.request.hand : null;
+  const sg = selectedSynth();
+  if (state.synth) { // a whole grasp of the synthesis: its wrist and every joint
+    if (!sg) {
+      clearGroup(groups.hand);
+      state.hand.posed = null;
+      requestRender();
+      return true;
+    }
+    // each whole grasp puts the hand elsewhere: the camera takes in each one
+    const base = { id: state.synth.request.hand.id, wrist: sg.wrist, finger: null };
+    return drawHand(base, sg.joints, sg.rank, `${base.id}#${sg.rank}`);
+  }
   if (!planned && !state.hand.on) {
     clearGroup(groups.hand);
     state.hand.posed = null;
@@ -932,6 +965,13 @@ async function poseHand() {
   const gi = selectedGrasp();
   const g = planned && gi !== null ? state.plan.grasps[gi] : null;
   const joints = { ...base.joints, ...(g && g.joints ? g.joints : {}) };
+  return drawHand(base, joints, g ? g.rank : null);
+}
+
+// The hand `base` ({id, wrist, finger}) with `joints`, posed by the service and drawn; `grasp`
+// the rank it shows (null: as placed); the camera frames it once per `frameKey`.
+async function drawHand(base, joints, grasp, frameKey = base.id) {
+  const seq = ++state.hand.seq;
   const key = JSON.stringify([base.id, base.wrist, joints, base.finger]);
   if (state.hand.posed && state.hand.posed.key === key) return true;
   busy(true, "posing the hand…");
@@ -943,11 +983,11 @@ async function poseHand() {
     });
     if (seq !== state.hand.seq) return true; // a newer pose superseded this one
     buildHand(doc, base.finger);
-    if (state.hand.framed !== base.id) {
+    if (state.hand.framed !== frameKey) {
       frameHand();
-      state.hand.framed = base.id;
+      state.hand.framed = frameKey;
     }
-    state.hand.posed = { key, id: base.id, joints, finger: base.finger, grasp: g ? g.rank : null, doc };
+    state.hand.posed = { key, id: base.id, joints, finger: base.finger, grasp, doc };
     return true;
   } catch (exc) {
     if (seq !== state.hand.seq) return true;
@@ -997,6 +1037,9 @@ async function setHandOn(on) {
   }
   $("#hand-on").checked = on;
   $("#hand-form").hidden = !on;
+  $("#synth-form").hidden = !on;
+  $("#synth-hint").hidden = !on;
+  if (!on) state.synthMode = false;
   clearError();
   if (on && !$("#hand-position").value) {
     try {
@@ -1011,6 +1054,7 @@ async function setHandOn(on) {
 
 function handChanged() {
   state.plan = null;
+  state.synth = null;
   state.selected = null;
   paint(null);
   renderResult();
@@ -1143,6 +1187,11 @@ function renderMeshInfo() {
 }
 
 function renderResult() {
+  if (state.synth) {
+    renderSynthesis();
+    return;
+  }
+  $("#last-column").textContent = "robust mm";
   const doc = state.plan;
   const wasHidden = $("#results").hidden;
   $("#results").hidden = !doc;
@@ -1185,6 +1234,52 @@ function renderResult() {
   renderDetails();
 }
 
+// The grasps of a synthesis with a hand: rank, epsilon, margin, min friction, hand clearance.
+function renderSynthesis() {
+  const doc = state.synth.doc;
+  const wasHidden = $("#results").hidden;
+  $("#results").hidden = false;
+  if (wasHidden) resize();
+  $("#legend").hidden = true;
+  $("#last-column").textContent = "clear mm";
+  $("#summary").textContent =
+    `${doc.grasps.length} whole grasps of hand ${doc.hand} (${doc.fingers.join(", ")}) · ` +
+    `${doc.strategy}, ${doc.wrist_samples} wrist samples, ended by ${doc.ended_by} · ${fmt(doc.timings_ms.total, 0)} ms`;
+  const ul = $("#warnings");
+  ul.replaceChildren(...doc.warnings.map((w) => Object.assign(document.createElement("li"), { textContent: w })));
+  const body = $("#grasps tbody");
+  body.replaceChildren();
+  const si = state.selected && state.selected.kind === "synth" ? state.selected.index : null;
+  doc.grasps.forEach((g, i) => {
+    const tr = document.createElement("tr");
+    tr.dataset.rank = String(g.rank);
+    if (i === si) tr.classList.add("selected");
+    const cells = [g.rank, fmt(g.epsilon), fmt(g.margin), fmt(g.min_friction, 3),
+      g.clearance === null ? "∞" : (g.clearance * 1e3).toFixed(1)];
+    cells.forEach((text, k) => {
+      const td = document.createElement("td");
+      if (k === 0) td.className = "rank";
+      td.textContent = String(text);
+      tr.appendChild(td);
+    });
+    tr.addEventListener("click", () => selectSynth(i));
+    body.appendChild(tr);
+  });
+  if (!doc.grasps.length) {
+    const tr = document.createElement("tr");
+    const td = Object.assign(document.createElement("td"), { colSpan: 5, textContent: "no grasp found" });
+    tr.appendChild(td);
+    body.appendChild(tr);
+  }
+  renderDetails();
+}
+
+function selectSynth(i) {
+  state.selected = { kind: "synth", index: i };
+  renderResult();
+  return drawScene();
+}
+
 function renderLegend(heatmap) {
   const root = $("#legend");
   root.replaceChildren();
@@ -1214,11 +1309,25 @@ function renderDetails() {
   dl.replaceChildren();
   const rows = [];
   const sel = state.selected;
-  if (!sel || !state.plan) {
+  const sg = selectedSynth();
+  if (!sel || (!state.plan && !sg)) {
     box.hidden = true;
     return;
   }
-  if (sel.kind === "grasp") {
+  if (sg) {
+    $("#details-title").textContent = `Grasp ${sg.rank}: the whole hand`;
+    rows.push(
+      ["epsilon", fmt(sg.epsilon, 5)], ["margin", fmt(sg.margin, 5)],
+      ["min_friction", fmt(sg.min_friction, 4)],
+      ["hand clearance", sg.clearance === null ? "∞" : mm(sg.clearance)],
+      ["collision free", String(sg.collision_free)],
+      ["wrist position", vec(sg.wrist.position)], ["wrist quaternion", vec(sg.wrist.quaternion)],
+      ["certificate", `finger ${sg.certificate.finger}, B⁻¹g < 0, max ${fmt(Math.max(...sg.certificate.coefficients), 4)}`],
+      ...sg.contacts.map((c) => [`${c.finger} (${c.link})`, `${vec(c.position)} · candidate ${c.candidate}`]),
+      ...Object.entries(sg.joints).map(([k, v]) => [k, `${fmt(v, 4)} rad`]),
+    );
+    rows.push(...holdingRows(sg));
+  } else if (sel.kind === "grasp") {
     const g = state.plan.grasps[sel.index];
     $("#details-title").textContent = `Grasp ${g.rank}: finger ${state.plan.fingers} here`;
     rows.push(
@@ -1369,6 +1478,10 @@ function addressQuery() {
     q.set("wrist", [...h.wrist.position, ...h.wrist.quaternion].map(String).join(","));
     q.set("joints", Object.entries(h.joints).map(([k, v]) => `${k}:${v}`).join(","));
     q.set("nth", h.finger);
+    if (state.synthMode) { // whole grasps: the search chooses the wrist and the joints
+      for (const name of ["wrist", "joints", "nth", "top_k", "method", "rank_by"]) q.delete(name);
+      q.set("synthesize", $("#synth-count").value.trim());
+    }
   }
   return q.toString().replace(/%2C/g, ",").replace(/%3A/g, ":");
 }
@@ -1382,8 +1495,10 @@ function updateAddress() {
 
 // `keep`: select the same grasp (candidate) again if the new plan has it (a changed load).
 async function runPlan({ keep = false } = {}) {
+  if (state.synthMode && state.hand.on) return runSynthesis(); // the hand panel synthesises
   const body = requestBody(true);
   if (!body) return;
+  state.synth = null;
   if (!body.hand && state.contacts.length < 3) {
     showError(new ApiError({ title: "Too few fingertips", detail: `place at least 3 fixed fingertips; ${state.contacts.length} so far`, field: "contacts" }), "Plan");
     return;
@@ -1411,6 +1526,56 @@ async function runPlan({ keep = false } = {}) {
     renderResult();
     drawScene();
     showError(exc, "Plan");
+  } finally {
+    busy(false);
+  }
+}
+
+// Whole grasps of the hand panel's hand (POST /v1/grasps with `hand`: the search chooses the
+// wrist and every joint), with the Plan panel's friction, cone edges, candidates and table.
+function synthesisBody() {
+  const plan = requestBody(false);
+  const body = {
+    mesh: plan.mesh,
+    hand: { id: handValues().id },
+    count: num($("#synth-count").value.trim()),
+    friction: plan.friction,
+    cone_edges: plan.cone_edges,
+    candidates: plan.candidates.source === "surface"
+      ? { source: "surface", count: plan.candidates.count }
+      : { source: "vertices" },
+    seed: num(formValues().seed),
+    obstacles: plan.obstacles,
+  };
+  Object.assign(body, loadFields());
+  return body;
+}
+
+async function runSynthesis() {
+  if (!state.meshId) return;
+  state.synthMode = true;
+  const body = synthesisBody();
+  const seq = ++state.requestSeq;
+  clearError();
+  setStatus("synthesising");
+  busy(true, "synthesising whole grasps…");
+  updateAddress();
+  try {
+    const doc = await api("v1/grasps", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
+    if (seq !== state.requestSeq) return;
+    state.plan = null;
+    state.synth = { doc, request: body };
+    state.selected = doc.grasps.length ? { kind: "synth", index: 0 } : null;
+    paint(null);
+    renderResult();
+    if (await drawScene()) setStatus("synthesised");
+  } catch (exc) {
+    if (seq !== state.requestSeq) return;
+    state.synth = null;
+    state.selected = null;
+    renderResult();
+    drawScene();
+    showError(exc, "Synthesis");
   } finally {
     busy(false);
   }
@@ -1540,6 +1705,10 @@ function wire() {
     }
     handChanged();
   });
+  $("#synth-form").addEventListener("submit", (e) => {
+    e.preventDefault();
+    runSynthesis();
+  });
   $("#hand-demo").addEventListener("click", async () => {
     try {
       await demoHand();
@@ -1600,6 +1769,10 @@ async function start() {
   const ok = await openMesh(q.get("mesh") || "demo");
   if (!ok) return;
   if (q.has("hand") && !(await handFromAddress(q))) return;
+  if (q.has("synthesize") && state.hand.on) {
+    $("#synth-count").value = q.get("synthesize");
+    state.synthMode = true;
+  }
   state.contacts = contacts;
   for (const c of contacts) if (!c.shown) c.shown = nearestVertexNormal(c.position);
   renderContacts();
@@ -1619,6 +1792,8 @@ async function handFromAddress(q) {
   state.hand.on = true;
   $("#hand-on").checked = true;
   $("#hand-form").hidden = false;
+  $("#synth-form").hidden = false;
+  $("#synth-hint").hidden = false;
   try {
     if (id === "demo-hand") await demoHand();
     else {
@@ -1665,8 +1840,10 @@ window.viewer = {
     return hit ? { point: hit.point.toArray(), vertex: nearestCorner(hit) } : null;
   },
   runPlan,
+  runSynthesis,
   openMesh,
   selectGrasp,
+  selectSynth,
   handDrawn,
   handScreenBox,
   forcesDrawn, // the drawn force arrows: [{origin, tip, meshes}], metres
