@@ -4,7 +4,8 @@ The page (``service/static/viewer/``) talks to the REST API only: it fetches a s
 arrays from ``GET /v1/meshes/{id}/geometry``, uploads dropped files to ``POST /v1/meshes`` and
 plans with ``POST /v1/plan`` (``return_heatmap``), so it shows exactly what the API returns.
 With a hand it reads the hand's fingers from ``GET /v1/hands/{id}`` and draws its collision
-shapes from ``POST /v1/hands/{id}/shapes``; ``GET /viewer/demo-hand`` gives the demo hand's
+shapes from ``POST /v1/hands/{id}/shapes`` (for a hand's plan, and for each whole grasp of
+its synthesis, ``POST /v1/grasps`` with ``hand``); ``GET /viewer/demo-hand`` gives the demo hand's
 pose on the demo mesh (:data:`planner.DEMO_HAND_WRIST`, ``DEMO_HAND_JOINTS``,
 ``DEMO_HAND_FREE``) that its hand panel starts from.
 three.js is vendored from the npm registry under ``service/static/vendor/three/`` (version in
