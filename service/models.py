@@ -1361,6 +1361,10 @@ class SynthesizedGraspOut(HoldingOut):
 
 
 class GraspsResponse(BaseModel):
+    # the answer without a hand: it never has `hand` (so that a hand's answer, which has every
+    # field of this one, matches exactly one of the operation's two answers)
+    model_config = ConfigDict(json_schema_extra={"not": {"required": ["hand"]}})
+
     friction_model: Literal["linearized"]
     torsional_friction: float
     grasps: list[SynthesizedGraspOut]

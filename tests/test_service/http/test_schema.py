@@ -195,8 +195,13 @@ def with_valid_mesh(body: Any, variant: str, path: str, uploaded_id: str) -> Any
     fourth = path in ("/v1/force-closure", "/v1/forces")
     if path == "/v1/forces" and variant == "hand":  # (contacts only: the demo mesh's)
         variant = "demo"
-    if path == "/v1/grasps":  # no contacts, no hand: the mesh alone
-        variant = "demo" if variant == "hand" else variant
+    if path == "/v1/grasps":  # no contacts: the mesh alone, or the demo hand's on the demo
+        if variant == "hand":
+            out["mesh"] = {"id": "demo"}
+            out["hand"] = {"id": "demo-hand"}
+            out.pop("finger", None)  # (the links are the fingers, and their number the hand's)
+            out.pop("fingers", None)
+            return out
         out["mesh"] = {
             "demo": {"id": "demo"},
             "uploaded": {"id": uploaded_id},
