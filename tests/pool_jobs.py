@@ -189,14 +189,16 @@ class StepClock:
 
 
 def grasps_on_a_step_clock(job: dict[str, Any]) -> dict[str, Any]:
-    """The ``grasps`` job of :mod:`service.jobs`, its time budget read from a clock that
-    advances 0.5 s a reading."""
-    from service.jobs import _mesh
+    """The ``grasps`` job of :mod:`service.jobs` (with a hand too), its time budget read from
+    a clock that advances 0.5 s a reading."""
+    from service.jobs import _mesh, hand_of
     from service.jobs import run_synthesis as run_synthesis_
 
     info = _mesh(job["mesh_id"], job["mesh"])
+    ref = job.get("hand")
+    hand = None if ref is None else hand_of(ref)
     result = run_synthesis_(
-        info, job["params"], threads=job.get("threads", 1), clock=StepClock(0.5)
+        info, job["params"], hand=hand, threads=job.get("threads", 1), clock=StepClock(0.5)
     )
     return result.to_dict()
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from pool_jobs import STEPPED_TABLE
 
 from planner import Plane, demo_hand, run_synthesis, torus1225
 from planner.hands import demo_hand_path
@@ -191,3 +192,19 @@ def test_an_impossible_table_is_200_with_no_grasp_and_a_warning(client: TestClie
     r = client.post("/v1/grasps", json={**QUICK, "obstacles": obstacles})
     assert r.status_code == 200, r.text
     assert r.json()["grasps"] == [] and r.json()["warnings"], r.json()
+
+
+def test_the_budget_is_capped_to_fit_the_request_deadline() -> None:
+    """As without a hand: a budget past the deadline is cut to 80% of it, and what the search
+    held by then is answered with both warnings. The worker's search reads a clock that
+    advances 0.5 s a reading (pool_jobs.STEPPED_TABLE), so the 24 s run out after the same
+    readings on any machine, long before the real 30 s."""
+    app = create_app(Settings(pool_size=1, deadline_s=30.0), job_table=STEPPED_TABLE)
+    with TestClient(app) as c:
+        body = {**EXAMPLE, "time_budget_s": 100.0, "attempts": 100_000, "count": 5}
+        r = c.post("/v1/grasps", json=body)
+    assert r.status_code == 200, r.text
+    warnings = r.json()["warnings"]
+    assert warnings[0].startswith("time_budget_s 100 s is capped at 24 s"), warnings
+    assert any("time budget of 24 s ran out" in w for w in warnings), warnings
+    assert r.json()["ended_by"] == "budget" and r.json()["hand"] == "demo_hand"
