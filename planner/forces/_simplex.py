@@ -121,6 +121,34 @@ def _column(
         col[6 + i] = f_n
 
 
+def _entering(
+    kind: int,
+    i: int,
+    xbest: Any,
+    xq: Any,
+    wh: Any,
+    normal: Any,
+    bound: Any,
+    gi: int,
+    n: int,
+    d: int,
+    col: Any,
+    binv: Any,
+    dv: Any,
+) -> None:  # pragma: no cover - compiled
+    """The entering variable (ray ``xbest`` of contact ``i``): ``xq``, its column ``col`` and
+    ``dv = B^-1 col``."""
+    for p in range(d):
+        xq[p] = xbest[p]
+    _column(kind, i, xq, wh, normal, bound, gi, n, d, col)
+    m = 6 + n
+    for r in range(m):
+        s = 0.0
+        for c in range(m):
+            s += binv[r, c] * col[c]
+        dv[r] = s
+
+
 def _cold_start(
     rhs: Any, binv: Any, xb: Any, kind: Any, con: Any, cost: Any, m: int
 ) -> None:  # pragma: no cover - compiled
@@ -281,14 +309,7 @@ def _solve_all(
                 if q_kind < 0:  # not feasible with these columns: start afresh
                     ready = False
                     break
-                for p in range(d):
-                    xq[p] = xbest[p]
-                _column(q_kind, q_con, xq, wh, normal, bound, gi, n, d, col)
-                for r in range(m):
-                    s = 0.0
-                    for c in range(m):
-                        s += binv[r, c] * col[c]
-                    dv[r] = s
+                _entering(q_kind, q_con, xbest, xq, wh, normal, bound, gi, n, d, col, binv, dv)
                 if kind[leave] == _SLACK:
                     basic_slack[con[leave]] = False
                 if kind[leave] == _S:
@@ -385,14 +406,7 @@ def _solve_all(
                     for r in range(m):
                         cost[r] = 1.0 if kind[r] == _S else 0.0
                     continue
-                for p in range(d):
-                    xq[p] = xbest[p]
-                _column(q_kind, q_con, xq, wh, normal, bound, gi, n, d, col)
-                for r in range(m):
-                    s = 0.0
-                    for c in range(m):
-                        s += binv[r, c] * col[c]
-                    dv[r] = s
+                _entering(q_kind, q_con, xbest, xq, wh, normal, bound, gi, n, d, col, binv, dv)
                 # the ratio test (in phase 2 an artificial leaves as soon as a step moves it)
                 leave = -1
                 theta = np.inf
@@ -479,8 +493,9 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
 def _kernel() -> Callable[..., Any]:
     with _COMPILE_LOCK:  # (a plan's threads may ask at once, the first time)
         if "solve" not in _COMPILED:
-            global _column, _pivot, _cold_start
+            global _column, _pivot, _cold_start, _entering
             _column = _COMPILED["column"] = _jit(_column)
+            _entering = _COMPILED["entering"] = _jit(_entering)
             _cold_start = _COMPILED["cold"] = _jit(_cold_start)
             _pivot = _COMPILED["pivot"] = _jit(_pivot)
             _COMPILED["solve"] = _jit(_solve_all)

@@ -262,20 +262,7 @@ def grip_force(
             contacts.options.max_iter,
         )
         if quick.ok[0] and np.isfinite(quick.needed[0]).all():  # (else the certificates)
-            needed = quick.needed[0]
-            worst = int(np.argmax(needed))
-            return GripForce(
-                feasible=True,
-                status=ForceStatus.OPTIMAL,
-                force=float(needed[worst]),
-                worst=worst,
-                worst_direction=readonly(dirs[worst]),
-                needed=readonly(needed),
-                holds=np.ones(len(dirs), dtype=bool),
-                directions=readonly(dirs),
-                forces=readonly(quick.forces[0]),
-                torsion=readonly(quick.torsion[0]),
-            )
+            return _held_everywhere(dirs, quick.needed[0], quick.forces[0], quick.torsion[0])
         fast = _grip_blocks(contacts, dirs, wrenches)
         if fast is not None:
             return fast
@@ -314,6 +301,14 @@ def _grip_blocks(contacts: Contacts, dirs: FloatArray, wrenches: FloatArray) -> 
         if not check_answer(contacts, wrenches[j], forces[j], torsion[j], floor=scale).valid:
             return None
     needed = (-np.einsum("kic,ic->ki", forces, contacts.normals)).max(axis=1)
+    return _held_everywhere(dirs, needed, forces, torsion)
+
+
+def _held_everywhere(
+    dirs: FloatArray, needed: FloatArray, forces: FloatArray, torsion: FloatArray
+) -> GripForce:
+    """The :class:`GripForce` of a load held along every direction (k, 3) with the normal-force
+    limits ``needed`` (k,) N by ``forces`` (k, n, 3) N and ``torsion`` (k, n) N m."""
     worst = int(np.argmax(needed))
     return GripForce(
         feasible=True,
@@ -322,7 +317,7 @@ def _grip_blocks(contacts: Contacts, dirs: FloatArray, wrenches: FloatArray) -> 
         worst=worst,
         worst_direction=readonly(dirs[worst]),
         needed=readonly(needed),
-        holds=np.ones(k, dtype=bool),
+        holds=np.ones(len(dirs), dtype=bool),
         directions=readonly(dirs),
         forces=readonly(forces),
         torsion=readonly(torsion),

@@ -11,10 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from planner._types import FloatArray, IntArray, readonly
+from planner._types import FloatArray, readonly
 from planner.closure.certificates import Certificate
 from planner.pipeline.holding import holding_doc, holding_of_doc
 from planner.synthesis.hand_simulation import GraspSimulation
+from planner.synthesis.results import ContactRows
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ class HandContact:
 
 
 @dataclass(frozen=True)
-class HandGrasp:
+class HandGrasp(ContactRows):
     """A whole grasp of the hand: force closure, collision free, within the joint limits.
 
     Attributes
@@ -105,21 +106,6 @@ class HandGrasp:
     payload: float | None = None
     payload_direction: FloatArray | None = None
     simulated: GraspSimulation | None = None
-
-    @property
-    def points(self) -> FloatArray:
-        """(n, 3) float, metres: the contact positions."""
-        return np.array([c.position for c in self.contacts])
-
-    @property
-    def normals(self) -> FloatArray:
-        """(n, 3) float: the outward normals."""
-        return np.array([c.normal for c in self.contacts])
-
-    @property
-    def candidates(self) -> IntArray:
-        """(n,) int: the candidate indices."""
-        return np.array([c.candidate for c in self.contacts], dtype=np.intp)
 
     def to_dict(self) -> dict[str, Any]:
         doc: dict[str, Any] = {

@@ -51,8 +51,30 @@ class GraspContact:
         )
 
 
+class ContactRows:
+    """The contacts of a grasp as arrays (a grasp class with ``contacts``, each with
+    ``position``, ``normal`` and ``candidate``, mixes this in)."""
+
+    contacts: tuple[Any, ...]
+
+    @property
+    def points(self) -> FloatArray:
+        """(n, 3) float, metres: the contact positions."""
+        return np.array([c.position for c in self.contacts])
+
+    @property
+    def normals(self) -> FloatArray:
+        """(n, 3) float: the outward normals."""
+        return np.array([c.normal for c in self.contacts])
+
+    @property
+    def candidates(self) -> IntArray:
+        """(n,) int: the candidate indices."""
+        return np.array([c.candidate for c in self.contacts], dtype=np.intp)
+
+
 @dataclass(frozen=True)
-class SynthesizedGrasp:
+class SynthesizedGrasp(ContactRows):
     """A whole force-closure grasp.
 
     Attributes
@@ -103,21 +125,6 @@ class SynthesizedGrasp:
     grip_force: float | None = None
     payload: float | None = None
     payload_direction: FloatArray | None = None
-
-    @property
-    def points(self) -> FloatArray:
-        """(n, 3) float, metres: the contact positions."""
-        return np.array([c.position for c in self.contacts])
-
-    @property
-    def normals(self) -> FloatArray:
-        """(n, 3) float: the outward normals."""
-        return np.array([c.normal for c in self.contacts])
-
-    @property
-    def candidates(self) -> IntArray:
-        """(n,) int: the candidate indices."""
-        return np.array([c.candidate for c in self.contacts], dtype=np.intp)
 
     def to_dict(self) -> dict[str, Any]:
         doc: dict[str, Any] = {

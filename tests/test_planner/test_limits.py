@@ -37,7 +37,10 @@ def _prop(doc: dict[str, Any], *path: str) -> dict[str, Any]:
 
 def _number(doc: dict[str, Any], *path: str) -> dict[str, Any]:
     *parents, last = path
-    return (_prop(doc, *parents) if parents else doc)["properties"][last]  # type: ignore[no-any-return]
+    node: dict[str, Any] = (_prop(doc, *parents) if parents else doc)["properties"][last]
+    if "anyOf" in node:  # optional (null: the default, e.g. a hand's own finger count)
+        (node,) = [m for m in node["anyOf"] if m.get("type") != "null"]
+    return node
 
 
 def test_http_never_accepts_more_than_the_library() -> None:
