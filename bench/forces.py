@@ -7,9 +7,9 @@ untimed first (warm: the clarabel solver of that shape is built, cvxpy has compi
 model), then timed; medians over the grasps. Rows: the fast path (clarabel's API, the
 program built once per shape and updated in place), the same with the solver rebuilt on every
 call (bench-only switch, to show what the update buys), and the cvxpy reference (DPP
-parameters; payload and grip one direction at a time). The payload's default is the compiled
-simplex (:mod:`planner.forces.simplex`, the first row); the clarabel rows switch it off
-(bench-only) and measure the block program. BLAS on one thread.
+parameters; payload and grip one direction at a time). The payload's and the grip force's default is
+the compiled simplex (:mod:`planner.forces.simplex`, the first row); the clarabel rows switch
+it off (bench-only) and measure the block programs. BLAS on one thread.
 
 The payload ranking of a plan (issue 24, item 5): ``plan(demo, top_k=20)`` against
 ``plan(demo, top_k=20, max_force=10)`` (the demo torus, its 3 fixed contacts, finger model and
@@ -87,11 +87,18 @@ _SOLVE = conic.solve
 payload_module = importlib.import_module("planner.forces.payload")  # (planner.forces.payload
 # is also the function's name)
 _SIMPLEX = payload_module.simplex_payloads
+_SIMPLEX_GRIP = payload_module.simplex_grip_forces
 
 
 def without_simplex(points: Any, *args: Any, **kwargs: Any) -> Any:
-    """The simplex switched off: no grasp answered, each goes to clarabel."""
+    """The payload's simplex switched off: no grasp answered, each goes to clarabel."""
     out = _SIMPLEX(points, *args, **kwargs)
+    return dataclasses.replace(out, ok=np.zeros_like(out.ok))
+
+
+def without_simplex_grip(points: Any, *args: Any, **kwargs: Any) -> Any:
+    """The grip force's simplex switched off."""
+    out = _SIMPLEX_GRIP(points, *args, **kwargs)
     return dataclasses.replace(out, ok=np.zeros_like(out.ok))
 
 
@@ -154,8 +161,9 @@ def main(argv: list[str]) -> None:
             ),
         }
 
-    rows["default (payload: simplex)"] = table(None)
-    payload_module.simplex_payloads = without_simplex  # type: ignore[assignment]  # bench-only
+    rows["default (the simplex)"] = table(None)
+    payload_module.simplex_payloads = without_simplex  # bench-only switches
+    payload_module.simplex_grip_forces = without_simplex_grip
     try:
         rows["clarabel, built once"] = table(None)
         conic.solve = rebuilt  # type: ignore[assignment]  # the bench-only switch
@@ -165,13 +173,14 @@ def main(argv: list[str]) -> None:
             conic.solve = _SOLVE
     finally:
         payload_module.simplex_payloads = _SIMPLEX
+        payload_module.simplex_grip_forces = _SIMPLEX_GRIP
     rows["cvxpy reference"] = table(ref)
     cols = ["forces_ms", "forces_soft_ms", "payload26_ms", "grip26_ms"]
     print(f"{args.grasps} random 4-finger grasps, 300 g, Coulomb; median ms per call\n")
     print(f"{'path':28s}" + "".join(f"{c:>16s}" for c in cols))
     for name, row in rows.items():
         print(f"{name:28s}" + "".join(f"{row[c]:16.3f}" for c in cols))
-    fast = rows["default (payload: simplex)"]
+    fast = rows["default (the simplex)"]
     ranking = plan_ranking(args.plans)
     print(
         f"\npayload ranking of the demo plan's top 20 ({args.plans} plans each, medians): "
