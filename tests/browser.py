@@ -30,6 +30,8 @@ BASE_ARGS = (
     "--disable-component-update",
     "--disable-sync",
 )
+#: the viewer tests' window (tests/test_service/http/conftest.py)
+VIEWPORT = {"width": 1280, "height": 800}
 #: software WebGL (SwiftShader), for pages that draw with three.js
 WEBGL_ARGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist")
 

@@ -10,16 +10,14 @@ import io
 import json
 import re
 import urllib.request
-from collections.abc import Iterator
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 import pytest
-from browser import chromium
-from live_server import LiveServer, shared_server
+from live_server import LiveServer
 from PIL import Image
-from playwright.sync_api import Browser, Page
+from playwright.sync_api import Page
 
 from planner import Contact, plan
 from planner.geometry.collision import FingerModel, Plane
@@ -29,33 +27,7 @@ from planner.pipeline.export import heatmap
 from service.cli import main as cli_main
 from service.models import DEMO_PLAN, DEMO_POSITIONS, DEMO_TABLE_Z
 
-VIEWPORT = {"width": 1280, "height": 800}
 TIMEOUT_MS = 60_000
-
-
-@pytest.fixture(scope="module")
-def server() -> Iterator[LiveServer]:
-    with shared_server() as s:
-        yield s
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with chromium(webgl=True) as b:
-        yield b
-
-
-@pytest.fixture
-def page(browser: Browser) -> Iterator[Page]:
-    context = browser.new_context(viewport=VIEWPORT)
-    p = context.new_page()
-    errors: list[str] = []
-    p.on("pageerror", lambda e: errors.append(str(e)))
-    try:
-        yield p
-    finally:
-        context.close()
-    assert not errors, errors
 
 
 def wait_state(page: Page, *states: str) -> str:

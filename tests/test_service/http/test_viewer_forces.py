@@ -7,47 +7,20 @@ from __future__ import annotations
 import colorsys
 import json
 import re
-from collections.abc import Iterator
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 import pytest
-from browser import chromium
-from live_server import LiveServer, shared_server
-from playwright.sync_api import Browser, Page
-from test_viewer import TIMEOUT_MS, VIEWPORT, api, demo_link, stage_pixels
+from live_server import LiveServer
+from playwright.sync_api import Page
+from test_viewer import TIMEOUT_MS, api, demo_link, stage_pixels
 
 from planner.geometry.objects import torus1225
 from service.cli import main as cli_main
 
 MASS = 0.3  # kg, the mug
 SHARE = 0.3  # the largest arrow over the object's bounding-box diagonal (viewer.js FORCE_SHARE)
-
-
-@pytest.fixture(scope="module")
-def server() -> Iterator[LiveServer]:
-    with shared_server() as s:
-        yield s
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with chromium(webgl=True) as b:
-        yield b
-
-
-@pytest.fixture
-def page(browser: Browser) -> Iterator[Page]:
-    context = browser.new_context(viewport=VIEWPORT)
-    p = context.new_page()
-    errors: list[str] = []
-    p.on("pageerror", lambda e: errors.append(str(e)))
-    try:
-        yield p
-    finally:
-        context.close()
-    assert not errors, errors
 
 
 def diagonal() -> float:

@@ -5,15 +5,13 @@ the hand drawn is the server's posed collision geometry in the selected grasp's 
 from __future__ import annotations
 
 import colorsys
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
-from browser import chromium
-from live_server import LiveServer, shared_server
-from playwright.sync_api import Browser, Page
-from test_viewer import TIMEOUT_MS, VIEWPORT, api, stage_pixels, wait_state
+from live_server import LiveServer
+from playwright.sync_api import Page
+from test_viewer import TIMEOUT_MS, api, stage_pixels, wait_state
 
 from planner import (
     DEMO_HAND_FREE,
@@ -29,31 +27,6 @@ from planner.pipeline.export import STATUS_LABELS, vertex_states
 
 TABLE_Z = -0.02  # under the torus, as in docs/library/hand-plan.md
 TOP_K = 10  # the viewer's default
-
-
-@pytest.fixture(scope="module")
-def server() -> Iterator[LiveServer]:
-    with shared_server() as s:
-        yield s
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with chromium(webgl=True) as b:
-        yield b
-
-
-@pytest.fixture
-def page(browser: Browser) -> Iterator[Page]:
-    context = browser.new_context(viewport=VIEWPORT)
-    p = context.new_page()
-    errors: list[str] = []
-    p.on("pageerror", lambda e: errors.append(str(e)))
-    try:
-        yield p
-    finally:
-        context.close()
-    assert not errors, errors
 
 
 @pytest.fixture(scope="module")

@@ -6,46 +6,18 @@ reproduces the synthesis; a bad count is the service's problem."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-import pytest
-from browser import chromium
-from live_server import LiveServer, shared_server
-from playwright.sync_api import Browser, Page
-from test_viewer import TIMEOUT_MS, VIEWPORT, api, wait_state
+from live_server import LiveServer
+from playwright.sync_api import Page
+from test_viewer import TIMEOUT_MS, api, wait_state
 from test_viewer_hand import _hand_pixels
 
 from planner import demo_hand
 
 TABLE_Z = -0.02  # under the torus
 COUNT = 3
-
-
-@pytest.fixture(scope="module")
-def server() -> Iterator[LiveServer]:
-    with shared_server() as s:
-        yield s
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with chromium(webgl=True) as b:
-        yield b
-
-
-@pytest.fixture
-def page(browser: Browser) -> Iterator[Page]:
-    context = browser.new_context(viewport=VIEWPORT)
-    p = context.new_page()
-    errors: list[str] = []
-    p.on("pageerror", lambda e: errors.append(str(e)))
-    try:
-        yield p
-    finally:
-        context.close()
-    assert not errors, errors
 
 
 def _posed(page: Page, rank: int) -> None:
