@@ -101,13 +101,11 @@ def _invert(b: Any, out: Any, work: Any) -> bool:  # pragma: no cover - compiled
 def _column(
     kind: int, i: int, xq: Any, wh: Any, normal: Any, bound: Any, gi: int, n: int, d: int, col: Any
 ) -> None:  # pragma: no cover - compiled
-    """``col`` (6 + n): the column of a variable of the given kind (a ray: ``xq`` (d,) of
-    contact ``i``; an artificial: row ``i`` with sign ``xq[0]``)."""
+    """``col`` (6 + n): the column of an entering variable of the given kind (a slack or a
+    ray ``xq`` (d,) of contact ``i``, or s; artificials never enter)."""
     for r in range(6 + n):
         col[r] = 0.0
-    if kind == _ART:
-        col[i] = xq[0]
-    elif kind == _SLACK:
+    if kind == _SLACK:
         col[6 + i] = 1.0
     elif kind == _S:
         for c in range(n):
@@ -532,15 +530,17 @@ def solve(
 
     Returns
     -------
-    t : (g, k) float
+    s : (g, k) float
+        The smallest force scale holding a unit weight (``inf`` where not solved).
     x : (g, k, n, d) float
     y : (g, k, 6 + n) float, the row duals
-    status : (g, k) int, :data:`OPTIMAL`, :data:`ITERATIONS` or :data:`UNBOUNDED`
+    status : (g, k) int, :data:`OPTIMAL`, :data:`INFEASIBLE` (not held), :data:`ITERATIONS`
+        or :data:`UNBOUNDED`
     steps : (g, k) int
     """
     g, n, d, _ = wh.shape
     k = len(dirs)
-    t = np.zeros((g, k))  # (the force scale s)
+    s = np.zeros((g, k))
     x = np.zeros((g, k, n, d))
     y = np.zeros((g, k, 6 + n))
     status = np.zeros((g, k), dtype=np.int64)
@@ -553,13 +553,13 @@ def solve(
         float(tolerance),
         int(max_iter),
         bool(warm),
-        t,
+        s,
         x,
         y,
         status,
         steps,
     )
-    return t, x, y, status, steps
+    return s, x, y, status, steps
 
 
 def warm_up() -> None:

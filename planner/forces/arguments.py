@@ -87,6 +87,11 @@ class Contacts:
     def torque_scale(self) -> float:
         return self.model.frame[1]
 
+    @property
+    def joints_limited(self) -> bool:
+        """Some joint's torque is bounded (the programs carry torque rows)."""
+        return self.torques is not None and bool(len(self.torques.limited))
+
 
 def checked_contacts(
     points: Any,

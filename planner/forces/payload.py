@@ -102,9 +102,7 @@ def payload(
         raise AssertionError  # (unreachable: the line above raises)
     dirs = checked_directions(directions)
     g = checked_gravity(gravity)
-    cols = columns(contacts.points, contacts.normals, contacts.model, contacts.center)
-    scale = float(contacts.max_force.max())
-    if contacts.options.backend == "clarabel" and torque_rows(contacts, cols, scale) is None:
+    if contacts.options.backend == "clarabel" and not contacts.joints_limited:
         fast = simplex_payloads(
             contacts.points[None],
             contacts.normals[None],
@@ -120,6 +118,8 @@ def payload(
             return _payload_of(
                 contacts, dirs, g, "optimal", fast.masses[0], fast.forces[0], fast.torsion[0], ""
             )
+    cols = columns(contacts.points, contacts.normals, contacts.model, contacts.center)
+    scale = float(contacts.max_force.max())
     g_hat = normalised(cols, contacts.torque_scale)
     u_hat = contacts.max_force / scale
     k = len(dirs)

@@ -47,15 +47,12 @@ class SimplexPayloads:
     ok : (g,) bool
         Every direction of the grasp solved and both checks passed (else its rows are
         meaningless).
-    steps : (g, k) int
-        Simplex steps (for the benchmarks).
     """
 
     masses: FloatArray
     forces: FloatArray
     torsion: FloatArray
     ok: BoolArray
-    steps: IntArray
 
 
 @dataclass(frozen=True)
@@ -83,7 +80,7 @@ class SimplexGrips:
 class _Unit:
     """The kernel's answers, checked against their dual bounds: ``t`` (g, k) the heaviest
     weight held (in the bounds' unit), ``x`` (g, k, n, d) the variables holding a unit weight,
-    ``held`` (g, k), ``ok`` (g,), the columns, the torque scales ``rho`` (g,), the steps."""
+    ``held`` (g, k), ``ok`` (g,), the columns, the torque scales ``rho`` (g,)."""
 
     t: FloatArray
     x: FloatArray
@@ -91,7 +88,6 @@ class _Unit:
     ok: BoolArray
     cols: Columns
     rho: FloatArray
-    steps: IntArray
 
 
 def _unit_weights(
@@ -135,11 +131,11 @@ def _unit_weights(
     if parts > 1 and executor is not None:  # (the kernel releases the GIL)
         cuts = [g * j // parts for j in range(parts + 1)]
         answers = list(executor.map(solve, [slice(a, b) for a, b in itertools.pairwise(cuts)]))
-        s, x, y, status, steps = (np.concatenate(a) for a in zip(*answers, strict=True))
+        s, x, y, status, _ = (np.concatenate(a) for a in zip(*answers, strict=True))
     else:
-        s, x, y, status, steps = solve(slice(0, g))
+        s, x, y, status, _ = solve(slice(0, g))
     back = np.argsort(order)
-    s, x, y, status, steps = s[:, back], x[:, back], y[:, back], status[:, back], steps[:, back]
+    s, x, y, status = s[:, back], x[:, back], y[:, back], status[:, back]
     held = (status == _simplex.OPTIMAL) & (s > 0)
     ok = ((status == _simplex.OPTIMAL) | (status == _simplex.INFEASIBLE)).all(axis=1)
     ok &= ~((status == _simplex.OPTIMAL) & ~(s > 0)).any(axis=1)
@@ -157,7 +153,7 @@ def _unit_weights(
     with np.errstate(divide="ignore", invalid="ignore"):
         upper = np.where(lift > 0, reach / lift, np.inf)
     ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
-    return _Unit(t, x, held, ok, cols, rho, steps)
+    return _Unit(t, x, held, ok, cols, rho)
 
 
 def _newtons(unit: _Unit, weights: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -238,7 +234,7 @@ def simplex_payloads(
     ok = unit.ok.copy()
     for mask, _ in fails:
         ok &= ~mask.any(axis=1)
-    return SimplexPayloads(masses, forces, torsion, ok, unit.steps)
+    return SimplexPayloads(masses, forces, torsion, ok)
 
 
 def simplex_grip_forces(

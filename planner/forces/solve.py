@@ -153,7 +153,7 @@ def torque_rows(
     """The limited joints' torque rows in the program's units: ``T`` (m, n, d) over ``rho``
     and their efforts (m,) over ``scale rho`` (None: no joint limited)."""
     torques = contacts.torques
-    if torques is None or not len(torques.limited):
+    if torques is None or not contacts.joints_limited:
         return None
     rho = contacts.torque_scale
     t = torque_columns(cols, torques.jacobians)[:, :, torques.limited]

@@ -828,7 +828,7 @@ class _Hold:
             fc.friction_model,  # type: ignore[arg-type]
             fc.torsional_friction,
         )
-        unit = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+        unit = normalised_rows(nrm.reshape(-1, 3)).reshape(nrm.shape)  # (planner.payload's bits)
         return holdings(
             pts,
             unit,
