@@ -5,10 +5,13 @@
 #   docker run --rm -p 8000:8000 grasp-planner:0.1.0
 # or: docker compose -f docker/compose.yaml up -d   (see docker/README.md)
 #
-# Two stages on the same slim Debian Python: the builder fills a virtualenv at /opt/venv from the
-# pinned docker/requirements.txt (manylinux wheels only, so no compiler; one apt package, libgomp1) and
-# then installs the project itself without dependencies; the runtime stage copies only that
-# virtualenv and runs it as an unprivileged user.
+# Three stages. The builder, on the slim Debian Python, fills a virtualenv at /opt/venv from the
+# pinned docker/requirements.txt (manylinux wheels only, so no compiler; one apt package,
+# libgomp1), installs the project itself without dependencies, slims the virtualenv
+# (docker/slim.py) and compiles the kernels. `root`, on the same base, adds libgomp1, the
+# service's unprivileged user and that virtualenv, and removes what the service never runs
+# (docker/slim-base.sh). The image is `root`'s file system as one layer (FROM scratch), so what
+# was removed from the base does not count in it.
 #
 # Built and run for real by `make container-test` (docker/smoke.sh, with podman; see
 # docker/README.md for a machine without an image registry or behind a TLS-intercepting proxy).
@@ -55,21 +58,22 @@ RUN pip install --no-cache-dir --no-deps . \
 
 # What the service never runs: pip and setuptools (nothing installs at run time, the root is
 # read-only), Cython (17 MB: python-fcl declares it, its compiled module never imports it), the
-# test suites numpy and scipy ship (about 40 MB), and the C++ build prefix of the
-# Pinocchio wheels less the libraries its Python modules load (docker/slim.py: about 230 MB of
-# headers, static libraries, tools and duplicate copies) and the symbol tables of its shared
-# objects (strip --strip-unneeded keeps what the loader needs: 118 -> 80 MB). Only there: the
-# other wheels' libraries were patched by auditwheel, and a stripped one no longer loads. Then
-# the hand models load as the service loads them, URDF and MJCF: a library slim.py removed that
-# is needed fails here.
-COPY docker/slim.py docker/slim.py
+# test suites numpy and scipy ship (about 40 MB); then docker/slim.py: the C++ build prefix of
+# the Pinocchio wheels less the libraries its Python modules load (about 230 MB of headers, static
+# libraries, tools and duplicate copies), the parts of numba, numpy and scipy no module of the
+# service imports, the symbol tables of every shared object that still loads stripped (strip is
+# binutils, of this stage only), identical copies as links (docker/README.md has the table).
+# Then every module of planner/ and service/ is imported (docker/imports.py; a kernel compiled
+# at import goes to the cache below, not into the package's __pycache__) and the hand
+# models load as the service loads them, URDF and MJCF: a part slim.py removed that is needed
+# fails here.
+COPY docker/slim.py docker/imports.py docker/
 RUN python -m pip uninstall --yes --quiet pip setuptools Cython \
     && find /opt/venv/lib/python3.11/site-packages/numpy /opt/venv/lib/python3.11/site-packages/scipy \
        -depth -type d -name tests -exec rm -rf {} + \
     && python -I docker/slim.py /opt/venv/lib/python3.11/site-packages \
-    && find /opt/venv/lib/python3.11/site-packages/cmeel.prefix -type f -name '*.so*' \
-       -exec strip --strip-unneeded {} + \
-    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, service.http.app" \
+    && NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I docker/imports.py \
+    && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, clarabel, pinocchio, service.http.app" \
     && grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.urdf \
     && grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.xml
 
@@ -81,7 +85,44 @@ RUN python -m pip uninstall --yes --quiet pip setuptools Cython \
 RUN NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I -m service.runtime.warmup
 
 # ---------------------------------------------------------------------------------------------
-FROM python:3.11-slim-bookworm AS runtime
+# The runtime's root file system: the base, libgomp1, the service's user, the virtualenv; then
+# docker/slim-base.sh removes what the service never runs (package management, user and disk
+# tools, parts of the standard library: about 65 MB) and checks that every program and library
+# left still finds the libraries it needs.
+FROM python:3.11-slim-bookworm AS root
+
+# libgomp1 for Pinocchio, as in the builder; apt's lists and caches go with it (80 MB on the
+# stand-in base, which lacks the official images' apt clean-up hook).
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install --yes --no-install-recommends libgomp1 \
+    && apt-get clean \
+    && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin
+
+# Unprivileged user with no home and no login shell. The writable places at run time are /tmp
+# and the mesh store's volume, /var/lib/grasp-planner (owned by the user here, so a new volume
+# mounted there gets that owner).
+RUN groupadd --system --gid 10001 grasp \
+    && useradd --system --uid 10001 --gid grasp --no-create-home --home-dir /nonexistent \
+       --shell /usr/sbin/nologin grasp \
+    && mkdir -p /var/lib/grasp-planner \
+    && chown 10001:10001 /var/lib/grasp-planner
+
+COPY --from=builder /opt/venv /opt/venv
+COPY docker/slim-base.sh /tmp/slim-base.sh
+RUN sh /tmp/slim-base.sh \
+    && rm /tmp/slim-base.sh \
+    && /opt/venv/bin/python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, clarabel, pinocchio, numba, service.http.app" \
+    && /opt/venv/bin/grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.urdf > /dev/null
+
+# ---------------------------------------------------------------------------------------------
+# The image: that root as one layer. What slim-base.sh removed is not in it at all (in a stage
+# FROM the base it would still count in the base's layers).
+FROM scratch AS runtime
+
+# The whole file system of `root` is the point of this stage (it is the slimmed base).
+# hadolint ignore=DL3067
+COPY --from=root / /
 
 ARG VERSION=0.1.0
 LABEL org.opencontainers.image.title="grasp-planner" \
@@ -90,28 +131,13 @@ LABEL org.opencontainers.image.title="grasp-planner" \
       org.opencontainers.image.licenses="MIT" \
       org.opencontainers.image.base.name="docker.io/library/python:3.11-slim-bookworm"
 
-# Unprivileged user with no home and no login shell. The writable places at run time are /tmp
-# and the mesh store's volume, /var/lib/grasp-planner (owned by the user here, so a new volume
-# mounted there gets that owner).
-# libgomp1 for Pinocchio, as in the builder.
-# hadolint ignore=DL3008
-RUN apt-get update \
-    && apt-get install --yes --no-install-recommends libgomp1 \
-    && rm -rf /var/lib/apt/lists/*
-
-RUN groupadd --system --gid 10001 grasp \
-    && useradd --system --uid 10001 --gid grasp --no-create-home --home-dir /nonexistent \
-       --shell /usr/sbin/nologin grasp \
-    && mkdir -p /var/lib/grasp-planner \
-    && chown 10001:10001 /var/lib/grasp-planner
-
-COPY --from=builder /opt/venv /opt/venv
-
 # HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml);
 # so does numba's cache of the compiled exact-test kernels (written when the planning workers
 # warm up, before the service reports ready).
 # GRASP_* are the service settings (service/settings.py); more can be set with -e at run time.
-ENV PATH=/opt/venv/bin:$PATH \
+# PATH and LANG as the base image sets them (a FROM scratch stage inherits no ENV).
+ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
+    LANG=C.UTF-8 \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     HOME=/tmp \

@@ -8,7 +8,8 @@
 #    docker format (the OCI format drops HEALTHCHECK). If the machine's CA bundle exists it is
 #    mounted read-only into the build and pip is pointed at it (a TLS-intercepting proxy); it
 #    does not enter the image. Prints the build time and the image and virtualenv sizes, and
-#    fails if the virtualenv is over VENV_BUDGET_MB (default 560).
+#    fails if the image (its size as `podman image inspect` reports it, in MB of 10^6 bytes) is
+#    over IMAGE_BUDGET_MB or the virtualenv over VENV_BUDGET_MB.
 # 2. Runs it hardened as the compose file does: an init as PID 1, read-only root, /tmp a 256 MiB
 #    tmpfs, all capabilities dropped, no-new-privileges, 2 GiB of memory, 2 CPUs (at most the
 #    machine's), a named volume for the mesh store, the compose file's GRASP_* settings (read
@@ -17,7 +18,8 @@
 # 3. Checks over HTTP (docker/smoke_http.py): readiness (and how long it took), liveness, the
 #    docs page and its assets, a plan on the demo mesh with grasps, an STL upload and a plan on
 #    it (compared with the host's CLI when .venv exists), the mesh listing, force closure,
-#    the demo hand and an uploaded URDF planning the same grasps, metrics.
+#    the demo hand and an uploaded URDF planning the same grasps, every example request of
+#    /openapi.json (both friction models, whole grasps, clarabel's contact forces), metrics.
 # 4. Checks in the container: every process runs as uid/gid 10001; no capability; no new
 #    privileges; the root is read-only and /tmp writable; the memory limit; the image's
 #    HEALTHCHECK is there and `podman healthcheck run` passes; SIGTERM stops it cleanly.
@@ -27,14 +29,16 @@
 # if all passed.
 #
 # Environment: IMAGE (tag to build), PULL (base image pull policy, default missing), CA_BUNDLE
-# (the bundle to mount; empty: none), VENV_BUDGET_MB, NO_CACHE=1 (build without the layer cache).
+# (the bundle to mount; empty: none), IMAGE_BUDGET_MB, VENV_BUDGET_MB, NO_CACHE=1 (build without the layer cache).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 version=$(sed -nE 's/^version = "([^"]+)"/\1/p' pyproject.toml | head -n1)
 IMAGE=${IMAGE:-grasp-planner:$version}
 PULL=${PULL:-missing}
-VENV_BUDGET_MB=${VENV_BUDGET_MB:-560}
+# issue 26's goal for the image is 400 MB, not met: 513 MB measured (docker/README.md, Image size)
+VENV_BUDGET_MB=${VENV_BUDGET_MB:-460}
+IMAGE_BUDGET_MB=${IMAGE_BUDGET_MB:-530}
 NAME=grasp-smoke-$$
 STORE=grasp-smoke-store-$$
 elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
@@ -119,11 +123,13 @@ current=$(podman image inspect --format '{{.Id}}' "$IMAGE")
 if [[ -n $previous && $previous != "$current" ]]; then podman rmi "$previous" >/dev/null 2>&1 || true; fi
 size=$(podman image inspect --format '{{.Size}}' "$IMAGE")
 venv_mb=$(podman run --rm --network none --no-healthcheck --entrypoint du "$IMAGE" -sm /opt/venv | cut -f1)
-base_ref=$(sed -nE 's/^FROM ([^ ]+) AS runtime/\1/p' docker/Dockerfile)
+base_ref=$(sed -nE 's/^FROM ([^ ]+) AS root/\1/p' docker/Dockerfile)
 base_size=$(podman image inspect --format '{{.Size}}' "$base_ref" 2>/dev/null || echo 0)
 echo "  built in $(elapsed "$t0" "$t1") s; image $((size / 1000000)) MB" \
     "(base $((base_size / 1000000)) MB, /opt/venv $venv_mb MB)"
 ((venv_mb <= VENV_BUDGET_MB)) || fail "/opt/venv is $venv_mb MB, over VENV_BUDGET_MB=$VENV_BUDGET_MB"
+((size <= IMAGE_BUDGET_MB * 1000000)) ||
+    fail "the image is $((size / 1000000)) MB (podman image inspect), over IMAGE_BUDGET_MB=$IMAGE_BUDGET_MB"
 # the packages' data files (vendored assets under service/static) made it into the image; the
 # re-vendor scripts (*.sh) are kept out of the wheel on purpose (pyproject exclude-package-data)
 # shellcheck disable=SC2016  # expanded by the container's shell

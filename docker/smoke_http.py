@@ -9,7 +9,8 @@ package data, nothing remote); a plan on the built-in demo mesh that returns ran
 the upload of an STL file (201 and an id) and a plan on it; the mesh listing (the durable
 store has it); a whole-grasp force-closure check; the hands: the built-in demo hand described,
 a plan of its thumb, the upload of the demo hand's URDF (201 and an id) planning the same
-grasps; the Prometheus metrics. Run with a Python
+grasps; every example request of /openapi.json (both friction models, whole grasps, contact
+forces, hand shapes); the Prometheus metrics. Run with a Python
 that has the project installed (the repository's .venv), it also compares the container's plan
 on the uploaded STL with the host's own `grasp-planner plan --json` on the same file: same
 grasps, same epsilons. ``--id-file`` writes the uploaded mesh's and hand's ids there (one line,
@@ -254,6 +255,35 @@ def check_hands(base: str) -> str:
     return str(up["id"])
 
 
+#: what a path parameter of an example request is filled with (the built-in ones)
+PATH_VALUES = {"hand_id": "demo-hand", "mesh_id": "demo"}
+#: the answers of POST /v1/forces that a working solver gives (solver_error is not one)
+FORCES_STATUSES = {"optimal", "infeasible"}
+
+
+def check_examples(base: str) -> None:
+    """Every example request body that /openapi.json lists (every JSON POST operation: plans in
+    both friction models, force closure, whole grasps, contact forces with clarabel, hand
+    shapes) answers 200 with a JSON object; /v1/forces with a solver's verdict."""
+    status, spec = get_json(base + "/openapi.json")
+    check(status == 200, f"/openapi.json: {status}")
+    done: list[str] = []
+    for path, operations in spec["paths"].items():
+        for method, op in operations.items():
+            content = op.get("requestBody", {}).get("content", {}).get("application/json", {})
+            for name, example in content.get("examples", {}).items():
+                check(method == "post", f"{method} {path}: only POST examples are run")
+                url = base + re.sub(r"\{(\w+)\}", lambda m: PATH_VALUES[m.group(1)], path)
+                status, doc = post_json(url, example["value"])
+                what = f"POST {path} example {name!r}"
+                check(status == 200 and isinstance(doc, dict), f"{what}: {status} {doc}")
+                if path == "/v1/forces":
+                    check(doc.get("status") in FORCES_STATUSES, f"{what}: {doc.get('status')}")
+                done.append(f"{path.rsplit('/', 1)[-1]}:{name}")
+    check(len(done) > 0, "/openapi.json lists no example request")
+    print(f"  the {len(done)} example requests of /openapi.json: 200 ({', '.join(done)})")
+
+
 def check_stored(base: str, wait_s: float, started: float, ids: str) -> None:
     """After a restart: the mesh and the hand uploaded before are listed, served and planned
     on."""
@@ -344,6 +374,8 @@ def run(base: str, wait_s: float, started: float, id_file: str | None = None) ->
         f"force-closure epsilon {fc['epsilon']} != plan's {uploaded[0]['epsilon']}",
     )
     print(f"  POST /v1/force-closure (best grasp): force closure, epsilon {fc['epsilon']:.4g}")
+
+    check_examples(base)
 
     status, headers, body = request(base + "/metrics")
     text = body.decode()

@@ -209,28 +209,48 @@ def test_stages_use_one_pinned_slim_debian_python() -> None:
     assert len(stages) >= 2, "expected a multi-stage build (builder + runtime)"
     names = set()
     bases = set()
-    for stage in stages:
+    for i, stage in enumerate(stages):
         image, name = _from(stage[0])
+        if name:
+            names.add(name)
         if image in names:  # FROM an earlier stage
+            continue
+        if image == "scratch":  # only the final stage, a copy of an earlier stage's root
+            assert i == len(stages) - 1, f"a stage FROM scratch that is not the last: {name}"
             continue
         assert SLIM_PYTHON.match(image), f"not a tag-pinned slim Debian python image: {image}"
         assert not image.endswith(":latest")
         bases.add(image)
-        if name:
-            names.add(name)
     # /opt/venv is copied between stages: its interpreter symlinks need the very same Python
     assert len(bases) == 1, f"builder and runtime stages must share one base image: {bases}"
 
 
-def test_final_stage_copies_only_the_venv_from_the_builder() -> None:
-    stages = _stages()
-    final = stages[-1]
+def _stage_named(name: str) -> list[dict[str, Any]]:
+    for stage in _stages():
+        if _from(stage[0])[1] == name:
+            return stage
+    raise AssertionError(f"no stage named {name!r}")
+
+
+def test_final_stage_is_the_root_stage_with_only_the_venv_from_the_builder() -> None:
+    """The image is one copy of the `root` stage's file system (FROM scratch), and that stage
+    takes from the builder only the virtualenv, from the context only docker/slim-base.sh."""
+    final = _stages()[-1]
+    assert _from(final[0]) == ("scratch", "runtime"), final[0]
     copies = _of(final, "COPY") + _of(final, "ADD")
-    assert copies, "the runtime stage copies nothing"
-    for ins in copies:
+    assert [c["value"].split() for c in copies] == [["--from=root", "/", "/"]], copies
+    root = _stage_named("root")
+    assert SLIM_PYTHON.match(_from(root[0])[0]), root[0]
+    for ins in _of(root, "COPY") + _of(root, "ADD"):
         words = ins["value"].split()
-        assert any(w.startswith("--from=") for w in words), f"runtime copies from context: {ins}"
-        assert [w for w in words if not w.startswith("--")] == ["/opt/venv", "/opt/venv"], ins
+        paths = [w for w in words if not w.startswith("--")]
+        if any(w.startswith("--from=") for w in words):
+            assert words[0] == "--from=builder" and paths == ["/opt/venv", "/opt/venv"], ins
+        else:
+            assert paths == ["docker/slim-base.sh", "/tmp/slim-base.sh"], ins
+    # the script is removed in the same RUN that runs it: it is not in the image
+    runs = " ".join(i["value"] for i in _of(root, "RUN"))
+    assert "sh /tmp/slim-base.sh" in runs and "rm /tmp/slim-base.sh" in runs, runs
 
 
 def test_final_stage_runs_as_non_root() -> None:
@@ -310,8 +330,7 @@ def test_cmd_exec_form_serves() -> None:
 
 
 def test_final_stage_has_no_build_tools() -> None:
-    final = _stages()[-1]
-    for ins in _of(final, "RUN"):
+    for ins in _of(_stages()[-1], "RUN") + _of(_stage_named("root"), "RUN"):
         found = BUILD_TOOLS.search(ins["value"])
         assert found is None, f"build tool {found.group(0)!r} in the runtime stage: {ins}"
 
