@@ -34,7 +34,7 @@ from scipy.optimize import nnls
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.cone import FixedCone, cached_fixed_cone
 from planner.closure.coulomb import (
-    check_forces_batch,
+    check_forces_candidates,
     contact_basis,
     coulomb_margins,
     coulomb_min_friction,
@@ -293,9 +293,9 @@ class _Work:
         those that pass (with ``code``); returns which passed."""
         if len(rows) == 0:
             return np.zeros(0, dtype=bool)
-        fixed = np.broadcast_to(self.fixed_basis, (len(rows), *self.fixed_basis.shape))
-        basis = np.concatenate([fixed, self.cand_basis[rows, None]], axis=1)
-        valid, slack = check_forces_batch(basis, forces, self.friction, self.gp, self.tol)
+        valid, slack = check_forces_candidates(
+            self.fixed_basis, self.cand_basis[rows], forces, self.friction, self.gp, self.tol
+        )
         ok = rows[valid]
         self.feasible[ok] = True
         self.forces[ok] = forces[valid]

@@ -168,9 +168,8 @@ class _Program:
 
     def solve(self, cand: FloatArray) -> tuple[str, float, FloatArray]:
         """Status, optimum ``t*`` and local forces (k + 1, d) for a candidate's columns (d, 6)."""
-        data = self.a.data.copy()
-        data[self.slots] = cand
-        a = sp.csc_matrix((data, self.a.indices, self.a.indptr), self.a.shape)
+        a = self.a
+        a.data[self.slots] = cand  # in place: only the candidate's entries change
         self.solver.update(A=a)
         sol = self.solver.solve()
         if str(sol.status) not in _OK:
@@ -435,6 +434,53 @@ def check_forces_batch(
             & (s > tol.strict * total)
             & (residual * lip / sigma_min < s)
         )
+    return valid, s
+
+
+def check_forces_candidates(
+    fixed: FloatArray,
+    candidates: FloatArray,
+    forces: FloatArray,
+    friction: float,
+    gamma: float,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> tuple[BoolArray, FloatArray]:
+    """:func:`check_forces_batch` of the grasps "fixed contacts + candidate ``u``", the same
+    verdicts at a fraction of the cost: ``fixed`` (k, d, 6), ``candidates`` (U, d, 6),
+    ``forces`` (U, k + 1, d) (fixed contacts first); returns valid (U,) bool and the smallest
+    slack (U,) float.
+
+    Adding columns to a matrix does not lower its singular values (``G G^T = G_F G_F^T +
+    G_c G_c^T``), so the fixed contacts' ``sigma_min`` (one SVD) bounds every grasp's from
+    below, and ``sqrt(sigma_max_F^2 + ||G_c||_F^2)`` its ``sigma_max`` from above: a grasp that
+    passes the checks with those bounds passes them with its own singular values. The few that
+    do not are checked by :func:`check_forces_batch` (their own SVD)."""
+    u = len(candidates)
+    k, d, _ = fixed.shape
+    if u == 0:
+        return np.zeros(0, dtype=bool), np.zeros(0)
+    sv = np.linalg.svd(fixed.reshape(-1, 6), compute_uv=False)
+    low = float(sv[5]) if len(sv) >= 6 else 0.0
+    high = np.sqrt(float(sv[0]) ** 2 + np.einsum("uij,uij->u", candidates, candidates))
+    s = slacks(forces.reshape(u * (k + 1), d), friction, gamma).reshape(u, k + 1).min(axis=1)
+    net = forces[:, :k].reshape(u, k * d) @ fixed.reshape(k * d, 6)
+    net += np.einsum("ud,udi->ui", forces[:, k], candidates)
+    residual = np.linalg.norm(net, axis=1)
+    lip = _lipschitz(friction, gamma, d == 4)
+    total = np.maximum(forces[:, :, 0].sum(axis=1), 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        valid = (
+            np.isfinite(forces).all(axis=(1, 2))
+            & (low > tol.rank * high)
+            & (s > tol.strict * total)
+            & (residual * lip / low < s)
+        )
+    rest = np.flatnonzero(~valid)
+    if len(rest):
+        basis = np.concatenate(
+            [np.broadcast_to(fixed, (len(rest), k, d, 6)), candidates[rest, None]], axis=1
+        )
+        valid[rest], s[rest] = check_forces_batch(basis, forces[rest], friction, gamma, tol)
     return valid, s
 
 
