@@ -32,6 +32,7 @@ import numpy.typing as npt
 from scipy.optimize import nnls
 
 from planner._types import BoolArray, FloatArray, IntArray
+from planner.closure import _conic_kernels
 from planner.closure.cone import FixedCone, cached_fixed_cone
 from planner.closure.coulomb import (
     check_forces_candidates,
@@ -39,7 +40,7 @@ from planner.closure.coulomb import (
     coulomb_margins,
     coulomb_min_friction,
 )
-from planner.closure.exact import exact_test
+from planner.closure.exact import exact_test, section_basis_wrenches
 from planner.closure.prism import prism_exact_test
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import cone_angles, primitive_wrenches
@@ -74,7 +75,10 @@ class CoulombOutcome:
         The certificate's smallest slack (a lower bound of the conic margin ``t*``, equal to it
         where the conic program decided); 0 where not feasible.
     conic : (V,) float
-        ``t*`` where the conic program ran, ``nan`` elsewhere.
+        Where the conic program decided: ``t*`` (clarabel) or, where the compiled decision did
+        (hard fingers, :mod:`planner.closure._conic_kernels`), a number on ``t*``'s side of
+        ``tol.conic``: the accepted forces' least slack (``<= t*``), or a value ``<= tol.conic``
+        that proves ``t* <= tol.conic``; ``nan`` elsewhere.
     forces : (V, k + 1, d) float
         The certificate's local forces where feasible (fixed contacts first), 0 elsewhere.
     decided_by : (V,) int8
@@ -147,13 +151,31 @@ def coulomb_test(
     flat_in = primitive_wrenches(fp, fn, friction, cone_edges, center, torque_scale).reshape(-1, 6)
     cone_in = cached_fixed_cone(flat_in, tol)
     fixed_basis = contact_basis(fp, fn, center, torque_scale, soft)
-    cand_basis = contact_basis(cp, cn, center, torque_scale, soft)
+    # hard fingers: the same columns, compiled once the kernels are warm
+    cand_basis = (
+        contact_basis(cp, cn, center, torque_scale, soft)
+        if soft
+        else section_basis_wrenches(cp, cn, center, torque_scale)
+    )
     out = _Work(fixed_basis, cand_basis, friction, gp, tol)
+    # hard fingers with the compiled conic decision: no refined round, the decision is cheaper
+    compiled = not soft and _conic_kernels.ready()
 
     # 1. inscribed: a solution there is a Coulomb solution; 2. circumscribed: no solution
     # there means none under Coulomb
     inside, witness, depth, rejected = _brackets(
-        cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol
+        cone_in,
+        fp,
+        fn,
+        cp,
+        cn,
+        friction,
+        cone_edges,
+        gamma,
+        center,
+        torque_scale,
+        tol,
+        refine=not compiled,
     )
     out.decided[rejected] = CIRCUMSCRIBED_REJECT
     maybe = ~inside & ~rejected
@@ -175,10 +197,13 @@ def coulomb_test(
         valid = out.accept(acc, f_acc, FIXED_CLOSURE if cone_in.full_space else INSCRIBED_ACCEPT)
         maybe[acc[~valid]] = True
 
-    # 3. the conic program for the rest
+    # 3. the conic program for the rest: hard fingers by the compiled decision first, clarabel
+    # for what it leaves undecided (or whose forces fail the check)
     gap = np.flatnonzero(maybe)
     uncertified = 0
-    if len(gap):
+    rest = _compiled_conic(out, gap) if compiled else gap
+    if len(rest):
+        gap = rest
         t, sol = coulomb_margins(fixed_basis, cand_basis[gap], friction, gp)
         out.conic[gap] = t
         above = t > tol.conic
@@ -192,11 +217,32 @@ def coulomb_test(
         out.conic,
         out.forces,
         out.decided,
-        len(gap),
+        int(np.count_nonzero(maybe)),
         uncertified,
         cone_in,
         flat_in,
     )
+
+
+def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
+    """Decide the candidates ``gap`` by the compiled margin decision
+    (:mod:`planner.closure._conic_kernels`, hard fingers): its accepted forces are checked
+    like every certificate, its rejections carry their proof (an upper bound of ``t*`` at most
+    ``tol.conic``). Returns the candidates left for clarabel (undecided, or forces that failed
+    the check)."""
+    if len(gap) == 0:
+        return gap
+    status, value, forces = _conic_kernels.decide(
+        out.fixed_basis, out.cand_basis[gap], out.friction, out.tol.conic
+    )
+    out.conic[gap] = value
+    acc = status == _conic_kernels.ACCEPT
+    valid = out.accept(gap[acc], forces[acc], CONIC_ACCEPT)
+    rej = status == _conic_kernels.REJECT
+    out.decided[gap[rej]] = CONIC_REJECT
+    left = ~rej
+    left[np.flatnonzero(acc)[valid]] = False
+    return gap[left]
 
 
 def _brackets(
@@ -211,15 +257,16 @@ def _brackets(
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances,
+    refine: bool = True,
 ) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
-    """The inscribed and circumscribed tests, then both again with only the candidate's
-    polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the candidates still
-    open: accepted (V,), witness (V, 2), margin (V,), rejected (V,)."""
+    """The inscribed and circumscribed tests, then (``refine``) both again with only the
+    candidate's polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the
+    candidates still open: accepted (V,), witness (V, 2), margin (V,), rejected (V,)."""
     inside, witness, depth = _inscribed(
         cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
     )
     rejected = np.zeros(len(cp), dtype=bool)
-    for cand_edges in (cone_edges, REFINED_EDGES):
+    for cand_edges in (cone_edges, REFINED_EDGES) if refine else (cone_edges,):
         if cand_edges > cone_edges and not cone_in.full_space:
             sub = np.flatnonzero(~inside & ~rejected)
             res = exact_test(

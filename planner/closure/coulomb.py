@@ -45,6 +45,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from planner._types import BoolArray, FloatArray, Normals, Points
+from planner.closure import _conic_kernels
 from planner.closure.certificates import Certificate
 from planner.closure.wrenches import contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -461,7 +462,40 @@ def check_forces_candidates(
         return np.zeros(0, dtype=bool), np.zeros(0)
     sv = np.linalg.svd(fixed.reshape(-1, 6), compute_uv=False)
     low = float(sv[5]) if len(sv) >= 6 else 0.0
-    high = np.sqrt(float(sv[0]) ** 2 + np.einsum("uij,uij->u", candidates, candidates))
+    lip = _lipschitz(friction, gamma, d == 4)
+    if d == 3 and _conic_kernels.ready():
+        valid, s = _conic_kernels.check(
+            fixed, candidates, forces, friction, low, float(sv[0]), tol.rank, tol.strict, lip
+        )
+    else:
+        valid, s = _bounded_checks(
+            fixed, candidates, forces, friction, gamma, low, float(sv[0]), tol
+        )
+    rest = np.flatnonzero(~valid)
+    if len(rest):
+        basis = np.concatenate(
+            [np.broadcast_to(fixed, (len(rest), k, d, 6)), candidates[rest, None]], axis=1
+        )
+        valid[rest], s[rest] = check_forces_batch(basis, forces[rest], friction, gamma, tol)
+    return valid, s
+
+
+def _bounded_checks(
+    fixed: FloatArray,
+    candidates: FloatArray,
+    forces: FloatArray,
+    friction: float,
+    gamma: float,
+    low: float,
+    high0: float,
+    tol: Tolerances,
+) -> tuple[BoolArray, FloatArray]:
+    """The checks of :func:`check_forces_candidates` with the fixed contacts' least and
+    largest singular values ``low``, ``high0`` as bounds, in numpy: valid (U,), least slack
+    (U,)."""
+    u = len(candidates)
+    k, d, _ = fixed.shape
+    high = np.sqrt(high0**2 + np.einsum("uij,uij->u", candidates, candidates))
     s = slacks(forces.reshape(u * (k + 1), d), friction, gamma).reshape(u, k + 1).min(axis=1)
     net = forces[:, :k].reshape(u, k * d) @ fixed.reshape(k * d, 6)
     net += np.einsum("ud,udi->ui", forces[:, k], candidates)
@@ -475,12 +509,6 @@ def check_forces_candidates(
             & (s > tol.strict * total)
             & (residual * lip / low < s)
         )
-    rest = np.flatnonzero(~valid)
-    if len(rest):
-        basis = np.concatenate(
-            [np.broadcast_to(fixed, (len(rest), k, d, 6)), candidates[rest, None]], axis=1
-        )
-        valid[rest], s[rest] = check_forces_batch(basis, forces[rest], friction, gamma, tol)
     return valid, s
 
 

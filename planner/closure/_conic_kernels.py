@@ -1,0 +1,537 @@
+"""A compiled decision of the Coulomb margin program for hard fingers (numba).
+
+The candidates the brackets of :mod:`planner.closure.bracket` leave open each need the sign of
+the optimum ``t*`` of the margin program of :mod:`planner.closure.coulomb` (``t* > tol.conic``:
+force closure). Here one compiled loop per candidate runs a small barrier method on that
+program and stops as soon as the sign is *proved* either way:
+
+* **the program.** The balanced forces with a unit total normal force are the affine space
+  ``f = f0 + N z`` (``A f = e_7`` with ``A = [G; 1 1 ... 1 on the normal components]``, from the
+  SVD of the 7 x 3K matrix ``A``; ``N`` its null space). The barrier method maximises ``t`` over
+  ``(z, t)`` with the barrier ``-sum_i log((mu f_n,i - t)^2 - ||f_t,i||^2)`` of the cones
+  ``||f_t,i|| <= mu f_n,i - t``, starting from ``z = 0`` and ``t`` one below the least slack
+  (strictly feasible: ``t`` is free), Newton steps with a backtracking line search, the
+  barrier's weight ten times larger after each centering.
+* **accept.** Every iterate is strictly feasible, so its forces have every slack
+  ``mu f_n,i - ||f_t,i|| > t``; once the least slack exceeds ``tol.conic`` the forces are
+  returned (the caller checks them as a certificate, like the conic program's: nothing is
+  trusted).
+* **reject.** For any ``y`` in R^6, with ``u_i = G_i^T y`` (the components along ``n_in``,
+  ``t1``, ``t2`` of contact ``i``), every feasible point with ``t > 0`` has ``f_n,i >= 0`` and
+  ``0 = y . G f = sum_i u_i . f_i <= sum_i f_n,i (u_n,i + mu ||u_t,i||) - t sum_i ||u_t,i||``,
+  so ``t* <= S(y) / T(y)`` with ``S = max_i (u_n,i + mu ||u_t,i||)`` and ``T = sum_i
+  ||u_t,i||``. After each centering ``y`` is read from the multipliers of ``A f = e_7`` (least
+  squares of the barrier's gradient on ``A^T``), and both ``y`` and ``-y`` are tried: a bound
+  ``<= tol.conic`` rejects (the bound is recomputed from ``G``, whatever the iterate's accuracy).
+* **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
+  or a rank-deficient ``A``): the caller runs clarabel's program for those.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.closure._kernels import KernelSet, kernel_input
+
+#: values of the ``status`` output
+UNDECIDED, ACCEPT, REJECT = 0, 1, 2
+#: Newton steps per candidate at most (all centerings together)
+MAX_STEPS = 200
+#: the barrier weight grows by this factor after each centering
+_GROWTH = 10.0
+
+_WARM = [False]
+_WARM_LOCK = threading.Lock()
+
+
+def _barrier(
+    jac: FloatArray, const: FloatArray, x: FloatArray, n_c: int, p1: int, tau: float
+) -> float:
+    """The objective ``-tau t - sum_i log(a_i^2 - |b_i|^2)`` at ``x``; inf outside the cones."""
+    value = -tau * x[p1 - 1]
+    for i in range(n_c):
+        a = const[i, 0]
+        b1 = const[i, 1]
+        b2 = const[i, 2]
+        for j in range(p1):
+            a += jac[i, 0, j] * x[j]
+            b1 += jac[i, 1, j] * x[j]
+            b2 += jac[i, 2, j] * x[j]
+        det = a * a - b1 * b1 - b2 * b2
+        if not (a > 0.0 and det > 0.0):
+            return np.inf
+        value -= math.log(det)
+    return value
+
+
+def _bound(a_mat: FloatArray, y: FloatArray, n_c: int, friction: float, sign: float) -> float:
+    """``S(s y) / T(s y)`` for the sign ``s`` (module docstring); inf when ``T = 0``."""
+    top = -np.inf
+    total = 0.0
+    for i in range(n_c):
+        u0, u1, u2 = 0.0, 0.0, 0.0
+        for r in range(6):
+            u0 += a_mat[r, 3 * i] * y[r]
+            u1 += a_mat[r, 3 * i + 1] * y[r]
+            u2 += a_mat[r, 3 * i + 2] * y[r]
+        tang = math.sqrt(u1 * u1 + u2 * u2)
+        top = max(top, sign * u0 + friction * tang)
+        total += tang
+    if not total > 0.0:
+        return np.inf
+    return top / total
+
+
+def _null_space(
+    a_mat: FloatArray,
+    qmat: FloatArray,
+    rmat: FloatArray,
+    work: FloatArray,
+    f0: FloatArray,
+    null: FloatArray,
+) -> bool:
+    """Householder QR ``A^T = Q R`` of ``a_mat`` (7, n): ``qmat`` (n, n) orthogonal, ``rmat``
+    (7, 7) upper triangular; ``null`` (n, n - 7) the null space of ``A`` (the last columns of
+    ``Q``) and ``f0`` (n,) the least-norm solution of ``A f = e_7``. False when ``A`` is
+    (numerically) of rank < 7."""
+    n = a_mat.shape[1]
+    for q in range(n):
+        for r in range(7):
+            work[q, r] = a_mat[r, q]
+        for r in range(n):
+            qmat[q, r] = 1.0 if q == r else 0.0
+    v = np.empty(n)
+    big = 0.0
+    for j in range(7):
+        norm = 0.0
+        for q in range(j, n):
+            norm += work[q, j] * work[q, j]
+        norm = math.sqrt(norm)
+        if not norm > 0.0:
+            return False
+        alpha = -norm if work[j, j] >= 0.0 else norm
+        vv = 0.0
+        for q in range(j, n):
+            v[q] = work[q, j]
+        v[j] -= alpha
+        for q in range(j, n):
+            vv += v[q] * v[q]
+        if vv > 0.0:
+            for col in range(j, 7):
+                dot = 0.0
+                for q in range(j, n):
+                    dot += v[q] * work[q, col]
+                dot *= 2.0 / vv
+                for q in range(j, n):
+                    work[q, col] -= dot * v[q]
+            for row in range(n):
+                dot = 0.0
+                for q in range(j, n):
+                    dot += qmat[row, q] * v[q]
+                dot *= 2.0 / vv
+                for q in range(j, n):
+                    qmat[row, q] -= dot * v[q]
+        big = max(big, abs(work[j, j]))
+    for j in range(7):
+        for col in range(7):
+            rmat[j, col] = work[j, col] if col >= j else 0.0
+    for j in range(7):
+        if not abs(rmat[j, j]) > 1e-12 * big:
+            return False
+    # f0 = Q_1 y with R^T y = e_7
+    y = np.zeros(7)
+    for j in range(7):
+        acc = 1.0 if j == 6 else 0.0
+        for q in range(j):
+            acc -= rmat[q, j] * y[q]
+        y[j] = acc / rmat[j, j]
+    for q in range(n):
+        acc = 0.0
+        for j in range(7):
+            acc += qmat[q, j] * y[j]
+        f0[q] = acc
+        for j in range(n - 7):
+            null[q, j] = qmat[q, 7 + j]
+    return True
+
+
+def _decide_scan(
+    fixed: FloatArray,
+    cands: FloatArray,
+    friction: float,
+    level: float,
+    max_steps: int,
+    status: np.ndarray,
+    value: FloatArray,
+    forces: FloatArray,
+) -> None:
+    """Decide each candidate (module docstring); outputs written in place.
+
+    Parameters
+    ----------
+    fixed : (k, 3, 6) float
+        The fixed contacts' wrench columns (unit forces along ``n_in``, ``t1``, ``t2``).
+    cands : (U, 3, 6) float
+        Each candidate's.
+    friction : float
+    level : float
+        ``tol.conic``.
+    max_steps : int
+        Newton steps per candidate at most.
+    status : (U,) int8
+        ``ACCEPT``, ``REJECT`` or ``UNDECIDED``.
+    value : (U,) float
+        Accepted: the forces' least slack (a lower bound of ``t*``); rejected: the upper bound
+        ``S / T`` of ``t*``; nan where undecided.
+    forces : (U, k + 1, 3) float
+        Accepted: the forces (fixed contacts first, unit total normal force); 0 elsewhere.
+    """
+    k = fixed.shape[0]
+    n_c = k + 1
+    n = 3 * n_c
+    p = n - 7
+    p1 = p + 1
+    a_mat = np.zeros((7, n))
+    for i in range(n_c):
+        a_mat[6, 3 * i] = 1.0
+    jac = np.zeros((n_c, 3, p1))
+    const = np.zeros((n_c, 3))
+    null = np.zeros((n, p))
+    f0 = np.zeros(n)
+    x = np.zeros(p1)
+    trial = np.zeros(p1)
+    grad = np.zeros(p1)
+    hess = np.zeros((p1, p1))
+    step = np.zeros(p1)
+    chol = np.zeros((p1, p1))
+    gf = np.zeros(n)
+    nu = np.zeros(7)
+    ab = np.zeros(3)
+    qmat = np.zeros((n, n))
+    rmat = np.zeros((7, 7))
+    work = np.zeros((n, 7))
+    for c in range(cands.shape[0]):
+        status[c] = UNDECIDED
+        value[c] = np.nan
+        for i in range(n_c):
+            for j in range(3):
+                forces[c, i, j] = 0.0
+        for i in range(n_c):
+            for j in range(3):
+                for r in range(6):
+                    a_mat[r, 3 * i + j] = fixed[i, j, r] if i < k else cands[c, j, r]
+        if not _null_space(a_mat, qmat, rmat, work, f0, null):
+            continue
+        # contact i: a = mu f_n - t, b = f_t, as const + jac @ (z, t)
+        for i in range(n_c):
+            const[i, 0] = friction * f0[3 * i]
+            const[i, 1] = f0[3 * i + 1]
+            const[i, 2] = f0[3 * i + 2]
+            for j in range(p):
+                jac[i, 0, j] = friction * null[3 * i, j]
+                jac[i, 1, j] = null[3 * i + 1, j]
+                jac[i, 2, j] = null[3 * i + 2, j]
+            jac[i, 0, p] = -1.0
+            jac[i, 1, p] = 0.0
+            jac[i, 2, p] = 0.0
+        least = np.inf
+        for i in range(n_c):
+            least = min(least, const[i, 0] - math.sqrt(const[i, 1] ** 2 + const[i, 2] ** 2))
+        for j in range(p):
+            x[j] = 0.0
+        x[p] = least - 1.0
+        tau = 1.0
+        steps = 0
+        done = False
+        while steps < max_steps and not done:
+            # centering: Newton steps on the barrier objective at weight tau
+            while steps < max_steps:
+                steps += 1
+                for j in range(p1):
+                    grad[j] = 0.0
+                    for q2 in range(p1):
+                        hess[j, q2] = 0.0
+                grad[p] = -tau
+                least = np.inf
+                for i in range(n_c):
+                    for r in range(3):
+                        ab[r] = const[i, r]
+                        for j in range(p1):
+                            ab[r] += jac[i, r, j] * x[j]
+                    a, b1, b2 = ab[0], ab[1], ab[2]
+                    det = a * a - b1 * b1 - b2 * b2
+                    least = min(least, a + x[p] - math.sqrt(b1 * b1 + b2 * b2))
+                    # gradient and Hessian of -log(a^2 - |b|^2) in (a, b1, b2)
+                    ga = -2.0 * a / det
+                    g1 = 2.0 * b1 / det
+                    g2 = 2.0 * b2 / det
+                    ia = 2.0 / det
+                    for j in range(p1):
+                        ja0, ja1, ja2 = jac[i, 0, j], jac[i, 1, j], jac[i, 2, j]
+                        grad[j] += ga * ja0 + g1 * ja1 + g2 * ja2
+                        # H = -ia diag(1, -1, -1) + g g^T (the barrier's Hessian)
+                        hj0 = -ia * ja0 + ga * (ga * ja0 + g1 * ja1 + g2 * ja2)
+                        hj1 = ia * ja1 + g1 * (ga * ja0 + g1 * ja1 + g2 * ja2)
+                        hj2 = ia * ja2 + g2 * (ga * ja0 + g1 * ja1 + g2 * ja2)
+                        for q2 in range(j + 1):
+                            hess[j, q2] += (
+                                hj0 * jac[i, 0, q2] + hj1 * jac[i, 1, q2] + hj2 * jac[i, 2, q2]
+                            )
+                if least > level:
+                    # an iterate strictly inside every cone, its least slack above the level
+                    for i in range(n_c):
+                        for j in range(3):
+                            s = f0[3 * i + j]
+                            for q2 in range(p):
+                                s += null[3 * i + j, q2] * x[q2]
+                            forces[c, i, j] = s
+                    status[c] = ACCEPT
+                    value[c] = least
+                    done = True
+                    break
+                # Cholesky of the Hessian (lower triangle), a small ridge if it is not definite
+                ridge = 0.0
+                ok = False
+                for attempt in range(4):
+                    ok = True
+                    for j in range(p1):
+                        for q2 in range(j + 1):
+                            s = hess[j, q2] + (ridge if j == q2 else 0.0)
+                            for q in range(q2):
+                                s -= chol[j, q] * chol[q2, q]
+                            if j == q2:
+                                if not s > 0.0:
+                                    ok = False
+                                    break
+                                chol[j, j] = math.sqrt(s)
+                            else:
+                                chol[j, q2] = s / chol[q2, q2]
+                        if not ok:
+                            break
+                    if ok:
+                        break
+                    scale = 0.0
+                    for j in range(p1):
+                        scale = max(scale, abs(hess[j, j]))
+                    ridge = 1e-12 * scale * 10.0 ** (3 * attempt) + 1e-300
+                if not ok:
+                    steps = max_steps
+                    break
+                for j in range(p1):
+                    s = -grad[j]
+                    for q in range(j):
+                        s -= chol[j, q] * step[q]
+                    step[j] = s / chol[j, j]
+                for j in range(p1 - 1, -1, -1):
+                    s = step[j]
+                    for q in range(j + 1, p1):
+                        s -= chol[q, j] * step[q]
+                    step[j] = s / chol[j, j]
+                decrement = 0.0
+                for j in range(p1):
+                    decrement -= grad[j] * step[j]
+                if decrement < 1e-10:
+                    break
+                f_now = _barrier(jac, const, x, n_c, p1, tau)
+                alpha = 1.0
+                moved = False
+                for _ in range(60):
+                    for j in range(p1):
+                        trial[j] = x[j] + alpha * step[j]
+                    if _barrier(jac, const, trial, n_c, p1, tau) <= (
+                        f_now - 0.25 * alpha * decrement
+                    ):
+                        moved = True
+                        break
+                    alpha *= 0.5
+                if not moved:
+                    steps = max_steps
+                    break
+                for j in range(p1):
+                    x[j] = trial[j]
+                if decrement < 1e-6:
+                    break
+            if done or steps >= max_steps:
+                break
+            # y from the multipliers of A f = e_7: least squares of A^T nu = grad_f barrier
+            for i in range(n_c):
+                for r in range(3):
+                    ab[r] = const[i, r]
+                    for j in range(p1):
+                        ab[r] += jac[i, r, j] * x[j]
+                det = ab[0] * ab[0] - ab[1] * ab[1] - ab[2] * ab[2]
+                gf[3 * i] = -2.0 * friction * ab[0] / det
+                gf[3 * i + 1] = 2.0 * ab[1] / det
+                gf[3 * i + 2] = 2.0 * ab[2] / det
+            # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
+            for r in range(6, -1, -1):
+                acc = 0.0
+                for q in range(n):
+                    acc += qmat[q, r] * gf[q]
+                for q in range(r + 1, 7):
+                    acc -= rmat[r, q] * nu[q]
+                nu[r] = acc / rmat[r, r]
+            upper = min(
+                _bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0)
+            )
+            if upper <= level:
+                status[c] = REJECT
+                value[c] = upper
+                done = True
+                break
+            tau *= _GROWTH
+            if tau > 1e13:
+                break
+
+
+def _check_scan(
+    fixed: FloatArray,
+    cands: FloatArray,
+    forces: FloatArray,
+    friction: float,
+    low: float,
+    high0: float,
+    rank_tol: float,
+    strict: float,
+    lip: float,
+    valid: np.ndarray,
+    slack: FloatArray,
+) -> None:
+    """The bounded certificate checks of
+    :func:`planner.closure.coulomb.check_forces_candidates` for hard fingers, one loop per grasp
+    (``valid`` (U,) bool and ``slack`` (U,) float written in place): ``low`` the fixed
+    contacts' ``sigma_min``, ``high0`` their ``sigma_max``."""
+    k = fixed.shape[0]
+    for u in range(cands.shape[0]):
+        finite = True
+        least = np.inf
+        total = 0.0
+        net = np.zeros(6)
+        norm2 = 0.0
+        for i in range(k + 1):
+            f_n, f_1, f_2 = forces[u, i, 0], forces[u, i, 1], forces[u, i, 2]
+            if not (np.isfinite(f_n) and np.isfinite(f_1) and np.isfinite(f_2)):
+                finite = False
+            least = min(least, friction * f_n - math.sqrt(f_1 * f_1 + f_2 * f_2))
+            total += f_n
+            for j in range(3):
+                f = forces[u, i, j]
+                for r in range(6):
+                    col = fixed[i, j, r] if i < k else cands[u, j, r]
+                    net[r] += f * col
+                    if i == k:
+                        norm2 += col * col
+        residual = 0.0
+        for r in range(6):
+            residual += net[r] * net[r]
+        residual = math.sqrt(residual)
+        high = math.sqrt(high0 * high0 + norm2)
+        slack[u] = least
+        valid[u] = (
+            finite
+            and low > rank_tol * high
+            and least > strict * max(total, 1e-300)
+            and residual * lip / low < least
+        )
+
+
+_kernel = KernelSet(
+    globals(), ("_barrier", "_bound", "_null_space"), ("_decide_scan", "_check_scan")
+)
+
+
+def ready() -> bool:
+    """The kernel is compiled (:func:`warm_up` ran in this process)."""
+    return _WARM[0]
+
+
+def decide(
+    fixed: FloatArray, candidates: FloatArray, friction: float, level: float
+) -> tuple[np.ndarray, FloatArray, FloatArray]:
+    """The compiled decision (module docstring) of "fixed contacts + each candidate".
+
+    Parameters
+    ----------
+    fixed : (k, 3, 6) float
+        The fixed contacts' wrench columns (:func:`planner.closure.coulomb.contact_basis`).
+    candidates : (U, 3, 6) float
+    friction : float
+    level : float
+        ``tol.conic``.
+
+    Returns
+    -------
+    status : (U,) int8
+        ``ACCEPT``, ``REJECT`` or ``UNDECIDED``.
+    value : (U,) float
+        The least slack of the accepted forces; the proved upper bound of ``t*`` of the
+        rejected; nan where undecided.
+    forces : (U, k + 1, 3) float
+        The accepted forces (unit total normal force), fixed contacts first; 0 elsewhere.
+    """
+    u = len(candidates)
+    status = np.zeros(u, dtype=np.int8)
+    value = np.full(u, np.nan)
+    forces = np.zeros((u, len(fixed) + 1, 3))
+    if u:
+        _kernel("_decide_scan")(
+            kernel_input(fixed),
+            kernel_input(candidates),
+            float(friction),
+            float(level),
+            MAX_STEPS,
+            status,
+            value,
+            forces,
+        )
+    return status, value, forces
+
+
+def check(
+    fixed: FloatArray,
+    candidates: FloatArray,
+    forces: FloatArray,
+    friction: float,
+    low: float,
+    high: float,
+    rank_tol: float,
+    strict: float,
+    lip: float,
+) -> tuple[np.ndarray, FloatArray]:
+    """Compiled bounded checks (:func:`_check_scan`): valid (U,) bool, least slack (U,)."""
+    u = len(candidates)
+    valid = np.zeros(u, dtype=np.bool_)
+    slack = np.zeros(u)
+    if u:
+        _kernel("_check_scan")(
+            kernel_input(fixed),
+            kernel_input(candidates),
+            kernel_input(forces),
+            float(friction),
+            float(low),
+            float(high),
+            float(rank_tol),
+            float(strict),
+            float(lip),
+            valid,
+            slack,
+        )
+    return valid, slack
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the kernel, once per process."""
+    if _WARM[0]:
+        return
+    with _WARM_LOCK:
+        if _WARM[0]:
+            return
+        rng = np.random.default_rng(0)
+        fixed, cands = rng.normal(size=(3, 3, 6)), rng.normal(size=(2, 3, 6))
+        decide(fixed, cands, 0.5, 1e-7)
+        check(fixed, cands, np.ones((2, 4, 3)), 0.5, 1.0, 2.0, 1e-9, 1e-9, 1.2)
+        _WARM[0] = True
