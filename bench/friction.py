@@ -13,8 +13,10 @@ Reported, per object:
   with 4, 6, 8 edges (the paper's first cause of missed solutions, measured; the linearised
   cones are inscribed, so they never find more);
 * ``time ratio``: the median over the runs of (Coulomb mode time / linearised exact time at
-  m = 8), both with certificates, and ``conic``: the share of candidates that needed a conic
-  program;
+  m = 8), both with certificates; ``cpu``: the same with this process's CPU time (on a machine
+  shared with other work the wall time also counts the waits for a core, which a call of a
+  few milliseconds may or may not meet); ``conic``: the share of candidates that needed a conic
+  program (the compiled decision or clarabel);
 * ``flips lin / coul``: verdicts that change under ``--rotations`` random rotations of the
   object (summed over rotations and runs): the linearised exact test at m = 8, and Coulomb off
   the boundary (``|t*| > 1e-6``, ``t*`` the conic margin of every candidate, computed once per
@@ -67,10 +69,13 @@ def pick_contacts(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
 
 
 def timed(fn):  # type: ignore[no-untyped-def]
+    """``fn()``, its wall time and its CPU time (this process's; BLAS on one thread and the
+    kernels single-threaded, so on a machine shared with other work the CPU time is the
+    call's own cost while the wall time also counts the waits for a core)."""
     clear_cache()
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     out = fn()
-    return out, time.perf_counter() - t
+    return out, time.perf_counter() - t, time.process_time() - c
 
 
 def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict[str, float]:  # type: ignore[no-untyped-def]
@@ -96,7 +101,7 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
             "soft_coul",
         )
     }
-    ratios, soft_lin_r, soft_coul_r = [], [], []
+    ratios, cpu_ratios, soft_lin_r, soft_coul_r = [], [], [], []
     for _ in range(runs):
         idx = pick_contacts(v, n, c, rho, rng)
 
@@ -106,9 +111,10 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
                 pts[idx], nrm[idx], pts, nrm, friction=MU, center=ctr, torque_scale=rho, **kw
             )
 
-        lin8, t_lin = timed(lambda: call())
-        coul, t_coul = timed(lambda: call(friction_model="coulomb"))
+        lin8, t_lin, c_lin = timed(lambda: call())
+        coul, t_coul, c_coul = timed(lambda: call(friction_model="coulomb"))
         ratios.append(t_coul / t_lin)
+        cpu_ratios.append(c_coul / c_lin)
         acc["coul"] += coul.feasible.sum()
         acc["conic"] += coul.n_conic
         acc["cand"] += len(v)
@@ -128,8 +134,8 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
             acc["flip_lin"] += (call(rv, rn, rc).feasible != lin8.feasible).sum()
             rot = call(rv, rn, rc, friction_model="coulomb", certify=False)
             acc["flip_coul"] += (rot.feasible[off] != coul.feasible[off]).sum()
-        soft_l, t_sl = timed(lambda: call(torsional_friction=gamma))
-        soft_c, t_sc = timed(lambda: call(torsional_friction=gamma, friction_model="coulomb"))
+        soft_l, t_sl, _ = timed(lambda: call(torsional_friction=gamma))
+        soft_c, t_sc, _ = timed(lambda: call(torsional_friction=gamma, friction_model="coulomb"))
         acc["hard_lin"] += lin8.feasible.sum()
         acc["soft_lin"] += soft_l.feasible.sum()
         acc["soft_coul"] += soft_c.feasible.sum()
@@ -142,6 +148,7 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
             file=sys.stderr,
         )
     acc["ratio"] = statistics.median(ratios)
+    acc["cpu_ratio"] = statistics.median(cpu_ratios)
     acc["t_lin"] = t_lin
     acc["soft_lin_ratio"] = statistics.median(soft_lin_r)
     acc["soft_coul_ratio"] = statistics.median(soft_coul_r)
@@ -168,11 +175,11 @@ def main(argv: list[str] | None = None) -> int:
         f"seed {args.seed}, soft gamma = {args.gamma} m; times: medians over the runs\n"
     )
     print(
-        "| object | Coulomb sol. | found m=4 | m=6 | m=8 | time coul/lin m=8 | conic | "
-        "flips lin | flips coul (off band) | near band | soft gain lin | soft gain coul | "
+        "| object | Coulomb sol. | found m=4 | m=6 | m=8 | time coul/lin m=8 | cpu coul/lin | "
+        "conic | flips lin | flips coul (off band) | near band | soft gain lin | soft gain coul | "
         "soft/hard time lin | soft/hard time coul |"
     )
-    print("|" + "---|" * 14)
+    print("|" + "---|" * 15)
     checks: list[tuple[str, bool]] = []
     for name, a in rows:
         coul = a["coul"]
@@ -180,12 +187,13 @@ def main(argv: list[str] | None = None) -> int:
         gain_c = (a["soft_coul"] - coul) / max(coul, 1)
         print(
             f"| {name} | {coul / args.runs:.1f} | {a['lin4'] / coul:.1%} | {a['lin6'] / coul:.1%} "
-            f"| {a['lin8'] / coul:.1%} | {a['ratio']:.2f}x | {a['conic'] / a['cand']:.1%} | "
+            f"| {a['lin8'] / coul:.1%} | {a['ratio']:.2f}x | {a['cpu_ratio']:.2f}x | "
+            f"{a['conic'] / a['cand']:.1%} | "
             f"{int(a['flip_lin'])} | {int(a['flip_coul'])} | {int(a['near'])} | {gain_l:+.1%} | "
             f"{gain_c:+.1%} | {a['soft_lin_ratio']:.2f}x | {a['soft_coul_ratio']:.2f}x |"
         )
         checks.append(
-            (f"{name}: Coulomb / linearised exact time <= 3x at m = 8", a["ratio"] <= 3.0)
+            (f"{name}: Coulomb / linearised exact time <= 1.5x at m = 8", a["ratio"] <= 1.5)
         )
         checks.append((f"{name}: 0 Coulomb flips off the boundary", a["flip_coul"] == 0))
         checks.append((f"{name}: linearised finds <= 100% of Coulomb", a["lin8"] <= coul))

@@ -43,6 +43,8 @@ UNDECIDED, ACCEPT, REJECT = 0, 1, 2
 MAX_STEPS = 200
 #: the barrier weight grows by this factor after each centering
 _GROWTH = 10.0
+#: the barrier weight of the first centering
+_TAU0 = 10.0
 
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
@@ -244,7 +246,7 @@ def _decide_scan(
         for j in range(p):
             x[j] = 0.0
         x[p] = least - 1.0
-        tau = 1.0
+        tau = _TAU0
         steps = 0
         done = False
         while steps < max_steps and not done:

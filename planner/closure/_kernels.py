@@ -64,7 +64,16 @@ def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
 
 def kernel_input(value: Any, dtype: Any = np.float64) -> Any:
     """``value`` as a C-contiguous, writeable array of ``dtype`` (copied only when it is not
-    one): the signature the kernels were warmed up with (a read-only array would compile anew)."""
+    one): the signature the kernels were warmed up with (a read-only array would compile anew).
+    An array that already is one is returned at the cost of a few attribute reads (``np.require``
+    costs some microseconds even then, and the kernels' callers pass a dozen arrays a query)."""
+    if (
+        type(value) is np.ndarray
+        and value.dtype == dtype
+        and value.flags.c_contiguous
+        and value.flags.writeable
+    ):
+        return value
     return np.require(value, dtype=dtype, requirements=["C", "W"])
 
 

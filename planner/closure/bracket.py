@@ -39,6 +39,7 @@ from planner.closure.coulomb import (
     contact_basis,
     coulomb_margins,
     coulomb_min_friction,
+    fixed_singular_values,
 )
 from planner.closure.exact import exact_test, section_basis_wrenches
 from planner.closure.prism import prism_exact_test
@@ -119,6 +120,7 @@ def coulomb_test(
     torque_scale: float,
     tol: Tolerances,
     certifier: Certifier | None = None,
+    fixed_wrenches: FloatArray | None = None,
 ) -> CoulombOutcome:
     """Decide every candidate under Coulomb friction (module docstring).
 
@@ -140,6 +142,8 @@ def coulomb_test(
         fixed generators (the exact mode's ray shooting); returns (indices (U, 6), ``B^-1 g``
         (U, 6), margins, found (U,)). Without it (or where it finds none) a non-negative least
         squares per candidate.
+    fixed_wrenches : (k m, 6) float, optional
+        The fixed contacts' inscribed primitive wrenches, when the caller has them.
 
     Returns
     -------
@@ -148,14 +152,17 @@ def coulomb_test(
     soft = gamma > 0
     gp = gamma / torque_scale
     k = len(fp)
-    flat_in = primitive_wrenches(fp, fn, friction, cone_edges, center, torque_scale).reshape(-1, 6)
+    flat_in = (
+        primitive_wrenches(fp, fn, friction, cone_edges, center, torque_scale).reshape(-1, 6)
+        if fixed_wrenches is None
+        else fixed_wrenches
+    )
     cone_in = cached_fixed_cone(flat_in, tol)
-    fixed_basis = contact_basis(fp, fn, center, torque_scale, soft)
     # hard fingers: the same columns, compiled once the kernels are warm
-    cand_basis = (
-        contact_basis(cp, cn, center, torque_scale, soft)
+    fixed_basis, cand_basis = (
+        (contact_basis(p, n, center, torque_scale, soft) for p, n in ((fp, fn), (cp, cn)))
         if soft
-        else section_basis_wrenches(cp, cn, center, torque_scale)
+        else (section_basis_wrenches(p, n, center, torque_scale) for p, n in ((fp, fn), (cp, cn)))
     )
     out = _Work(fixed_basis, cand_basis, friction, gp, tol)
     # hard fingers with the compiled conic decision: no refined round, the decision is cheaper
@@ -329,6 +336,7 @@ class _Work:
         self.fixed_basis, self.cand_basis = fixed_basis, cand_basis
         self.friction, self.gp, self.tol = friction, gp, tol
         self.d = d
+        self.fixed_sv: tuple[float, float] | None = None
         self.feasible = np.zeros(n_cand, dtype=bool)
         self.decided = np.zeros(n_cand, dtype=np.int8)
         self.margin = np.zeros(n_cand)
@@ -340,8 +348,16 @@ class _Work:
         those that pass (with ``code``); returns which passed."""
         if len(rows) == 0:
             return np.zeros(0, dtype=bool)
+        if self.fixed_sv is None:
+            self.fixed_sv = fixed_singular_values(self.fixed_basis)
         valid, slack = check_forces_candidates(
-            self.fixed_basis, self.cand_basis[rows], forces, self.friction, self.gp, self.tol
+            self.fixed_basis,
+            self.cand_basis[rows],
+            forces,
+            self.friction,
+            self.gp,
+            self.tol,
+            self.fixed_sv,
         )
         ok = rows[valid]
         self.feasible[ok] = True

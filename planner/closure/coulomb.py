@@ -445,11 +445,13 @@ def check_forces_candidates(
     friction: float,
     gamma: float,
     tol: Tolerances = DEFAULT_TOLERANCES,
+    fixed_sv: tuple[float, float] | None = None,
 ) -> tuple[BoolArray, FloatArray]:
     """:func:`check_forces_batch` of the grasps "fixed contacts + candidate ``u``", the same
     verdicts at a fraction of the cost: ``fixed`` (k, d, 6), ``candidates`` (U, d, 6),
     ``forces`` (U, k + 1, d) (fixed contacts first); returns valid (U,) bool and the smallest
-    slack (U,) float.
+    slack (U,) float. ``fixed_sv``: the fixed contacts' least and largest singular values, when
+    the caller has them (:func:`fixed_singular_values`).
 
     Adding columns to a matrix does not lower its singular values (``G G^T = G_F G_F^T +
     G_c G_c^T``), so the fixed contacts' ``sigma_min`` (one SVD) bounds every grasp's from
@@ -460,17 +462,14 @@ def check_forces_candidates(
     k, d, _ = fixed.shape
     if u == 0:
         return np.zeros(0, dtype=bool), np.zeros(0)
-    sv = np.linalg.svd(fixed.reshape(-1, 6), compute_uv=False)
-    low = float(sv[5]) if len(sv) >= 6 else 0.0
+    low, high = fixed_singular_values(fixed) if fixed_sv is None else fixed_sv
     lip = _lipschitz(friction, gamma, d == 4)
     if d == 3 and _conic_kernels.ready():
         valid, s = _conic_kernels.check(
-            fixed, candidates, forces, friction, low, float(sv[0]), tol.rank, tol.strict, lip
+            fixed, candidates, forces, friction, low, high, tol.rank, tol.strict, lip
         )
     else:
-        valid, s = _bounded_checks(
-            fixed, candidates, forces, friction, gamma, low, float(sv[0]), tol
-        )
+        valid, s = _bounded_checks(fixed, candidates, forces, friction, gamma, low, high, tol)
     rest = np.flatnonzero(~valid)
     if len(rest):
         basis = np.concatenate(
@@ -478,6 +477,13 @@ def check_forces_candidates(
         )
         valid[rest], s[rest] = check_forces_batch(basis, forces[rest], friction, gamma, tol)
     return valid, s
+
+
+def fixed_singular_values(fixed: FloatArray) -> tuple[float, float]:
+    """The least and largest singular values of the wrench columns ``fixed`` (k, d, 6) (the
+    least is 0 below rank 6)."""
+    sv = np.linalg.svd(fixed.reshape(-1, 6), compute_uv=False)
+    return (float(sv[5]) if len(sv) >= 6 else 0.0), float(sv[0])
 
 
 def _bounded_checks(

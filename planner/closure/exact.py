@@ -331,7 +331,8 @@ def _screen_order(
 
 def _plain(arr: FloatArray) -> FloatArray:
     """``arr`` as a writable C-contiguous float64 array (a copy only when it is not one)."""
-    return np.require(arr, dtype=np.float64, requirements=["C", "W"])
+    out: FloatArray = _kernels.kernel_input(arr)
+    return out
 
 
 def _exact_test_compiled(

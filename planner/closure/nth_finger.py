@@ -590,7 +590,18 @@ def decide(
         pools = [select_random(flat, q.n_bases, rng, tol)] if cone.full_space else []
         quick, _ = _exact_certifier(flat, cone, pools, None, rng, tol)
         out = coulomb_test(
-            q.fp, q.fn, q.cp, q.cn, q.mu, q.m, q.gamma, q.c, q.rho, tol, quick if certify else None
+            q.fp,
+            q.fn,
+            q.cp,
+            q.cn,
+            q.mu,
+            q.m,
+            q.gamma,
+            q.c,
+            q.rho,
+            tol,
+            quick if certify else None,
+            fixed_wrenches=flat,
         )
         times["coulomb"] = (time.perf_counter() - t) * 1e3
         times["total"] = (time.perf_counter() - t0) * 1e3
