@@ -185,3 +185,14 @@ def test_the_compiled_certificate_check_is_the_numpy_one(sphere) -> None:  # typ
     # and the whole check (bounds, then an SVD for the rows they miss) accepts what either does
     whole = coulomb.check_forces_candidates(fixed, cands[rows], f, MU, 0.0)[0]
     assert not (compiled[0] & ~whole).any()
+
+
+@pytest.mark.parametrize("k", [2, 4, 5])
+def test_other_numbers_of_fixed_contacts(box, k: int) -> None:  # type: ignore[no-untyped-def]
+    """2, 4 and 5 fixed contacts (null spaces of dimension 2, 8 and 11): the program's
+    verdicts; what the kernel cannot decide (a rank-deficient balance, t* = -inf) it leaves to
+    clarabel."""
+    v, n, c, rho = box
+    idx = np.random.default_rng(1).choice(len(v), k, replace=False)
+    fixed = contact_basis(v[idx], n[idx], c, rho, False)
+    _check_against_the_program(fixed, contact_basis(v, n, c, rho, False))
