@@ -8,11 +8,13 @@ the circle). Cones are monotone in force closure, so
 * a candidate the circumscribed test rejects (every finger circumscribed) is none;
 
 and only the candidates between the two need the second-order cone program of
-:mod:`planner.closure.coulomb`. For soft fingers (the elliptic contact) the inscribed bracket is
-the hard-finger polygon (torsion 0 lies inside the ellipse) and the circumscribed one the prism
-"circumscribed polygon x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the
-ellipse. The verdict does not depend on ``m``: ``m`` only moves candidates between the
-bracket and the conic program.
+:mod:`planner.closure.coulomb`: for hard fingers its compiled, proved decision
+(:mod:`planner.closure._conic_kernels`) first, clarabel for what that leaves; soft fingers first
+refine the candidate's polygon (``REFINED_EDGES``), then clarabel. For soft fingers (the
+elliptic contact) the inscribed bracket is the hard-finger polygon (torsion 0 lies inside the
+ellipse) and the circumscribed one the prism "circumscribed polygon x [-gamma', gamma']"
+(:mod:`planner.closure.prism`), which contains the ellipse. The verdict does not depend on
+``m``: ``m`` only moves candidates between the bracket and the conic program.
 
 Every accepted candidate gets a :class:`planner.closure.coulomb.CoulombCertificate`: from the
 conic solution, or for an inscribed acceptance from its linearised witness made strictly interior
@@ -56,7 +58,8 @@ FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
 
 
 #: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
-#: ``cone_edges``: refining only the candidate costs no new fixed cone)
+#: ``cone_edges``: refining only the candidate costs no new fixed cone); soft fingers, and hard
+#: ones when the compiled decision is not loaded
 REFINED_EDGES = 64
 
 
