@@ -44,7 +44,14 @@ from typing import Literal
 import numpy as np
 
 from planner._types import BoolArray, FloatArray, IntArray, Normals, Points
-from planner.closure import _basis_kernels, _cone_hull, _frame_kernels, _incremental_hull, _kernels
+from planner.closure import (
+    _basis_kernels,
+    _cone_hull,
+    _frame_kernels,
+    _incremental_hull,
+    _kernels,
+    _prism_kernels,
+)
 from planner.closure.cone import FixedCone
 from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -97,6 +104,7 @@ def warm_up() -> None:
     _cone_hull.warm_up()
     _basis_kernels.warm_up()
     _frame_kernels.warm_up()
+    _prism_kernels.warm_up()
 
 
 def section_basis_wrenches(

@@ -36,7 +36,7 @@ from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, con
 from planner.closure.contact_model import ContactModel, FrictionModel
 from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
-from planner.closure.prism import prism_exact_test
+from planner.closure.prism import covering_bases, prism_exact_test, prism_random_witnesses
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import primitive_wrenches
@@ -296,8 +296,10 @@ def _certify(
     triangulation: BasisSet | None,
     rng: np.random.Generator,
     tol: Tolerances,
+    fallbacks: bool = True,
 ) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
-    """Find, for each wrench ``g``, a basis with ``B^-1 g < 0`` strictly.
+    """Find, for each wrench ``g``, a basis with ``B^-1 g < 0`` strictly (``fallbacks=False``:
+    in ``pools`` only, without the LPs, the triangulation and the large random pool).
 
     Returns
     -------
@@ -346,6 +348,8 @@ def _certify(
 
     for pool in pools:
         use(pool)
+    if not fallbacks:
+        return indices, coeffs, found_margin, found
     if 0 < (~found).sum() <= _LP_FIRST:
         # a few left: one LP each costs less than building the pools below
         lp()
@@ -954,6 +958,17 @@ def _certify_feasible(
         # then the triangulation's
         pools = [select_random(flat, q.n_bases, rng, tol)]
     quick, thorough = _exact_certifier(flat, cone, pools, v.tri_pool, rng, tol)
+    if cone.full_space and q.gamma > 0:
+        # soft fingers' fixed wrenches (2 m per contact) make the fallbacks' triangulation
+        # costly: the random pool first, with random witnesses of the prisms, then the rest
+
+        cover = covering_bases(flat, pools[0], tol)
+        first = pools if cover is None else [cover, *pools]
+
+        def pooled(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+            return _certify(g, first, flat, v.tri_pool, rng, tol, fallbacks=False)
+
+        quick = pooled
     idx, coef, cmargin, found = quick(v.cert_wrench[newly])
     v.cert_idx[newly[found]] = idx[found]
     v.cert_coef[newly] = coef
@@ -962,13 +977,23 @@ def _certify_feasible(
     for attempt in range(_WITNESS_RETRIES + 1):
         if found.all():
             break
-        if q.gamma > 0 and attempt < _WITNESS_RETRIES:
-            continue  # the random witnesses are the polygon's: soft fingers go to thorough
         redo = newly[~found]
         # the witness lies on walls between cells (symmetry): a random one does
         # not; the last try takes the thorough search
         if q.gamma > 0:
-            g = v.cert_wrench[redo]
+            g = prism_random_witnesses(
+                cone,
+                q.cp[redo],
+                q.cn[redo],
+                v.cert_wrench[redo],
+                q.mu,
+                q.m,
+                q.gamma / q.rho,
+                q.c,
+                q.rho,
+                rng,
+                tol,
+            )
         else:
             g = _random_witnesses(cone, q.cp[redo], q.cn[redo], q.mu, q.m, q.c, q.rho, tol, rng)
         search = quick if attempt < _WITNESS_RETRIES else thorough

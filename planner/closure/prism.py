@@ -13,9 +13,14 @@ affine over the fixed cone's facets ``a_f``. The rules, with the same tolerances
 
 1. accept when the centre or one of the ``2 m`` vertices of ``P`` has ``min_f h_f > tol``;
    reject when one facet has ``h_f <= tol`` at every vertex (hence on all of ``P``);
-2. the rest: the linear program ``max t : h_f(y) >= t, y in P`` (HiGHS); feasible iff its
+2. the rest: the linear program ``max t : h_f(y) >= t, y in P``; feasible iff its
    optimum exceeds ``2 tol`` and ``min_f h_f`` at the optimal point, recomputed, exceeds ``tol``
    (the point is then the witness). A solver failure is a :class:`planner.errors.SolverError`.
+
+Two paths, the same rules: the compiled kernel (:mod:`planner.closure._prism_kernels`: one loop
+per candidate, the program by a four-variable simplex over the facets not already satisfied on
+all of ``P``, HiGHS for a program it does not finish) and vectorised numpy passes with every
+program in HiGHS (the reference the tests compare the kernel with).
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from planner._types import FloatArray, Normals, Points
+from planner.closure import _prism_kernels
+from planner.closure.bases import BasisSet, make_bases
 from planner.closure.cone import FixedCone
 from planner.closure.coulomb import contact_basis
 from planner.closure.exact import (
@@ -33,7 +40,9 @@ from planner.closure.exact import (
     FACET_REJECT,
     VERTEX_ACCEPT,
     ExactOutcome,
+    Kernel,
     polygon_vertices,
+    section_basis_wrenches,
 )
 from planner.closure.wrenches import cone_angles
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -42,6 +51,8 @@ from planner.errors import SolverError
 _CHUNK_FLOATS = 4_000_000
 #: undecided candidates per block-diagonal LP
 _LP_BATCH = 128
+#: simplex pivots allowed per candidate's program in the compiled kernel (then HiGHS)
+_MAX_PIVOTS = 200
 
 
 def prism_vertices(friction: float, cone_edges: int, gamma: float) -> FloatArray:
@@ -69,6 +80,7 @@ def prism_exact_test(
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances = DEFAULT_TOLERANCES,
+    kernel: Kernel = "auto",
 ) -> ExactOutcome:
     """Decide every candidate on its prism (module docstring).
 
@@ -83,12 +95,18 @@ def prism_exact_test(
         ``gamma' = gamma / rho`` (normalised torsion per unit normal force).
     center : (3,) float, metres
     torque_scale : float, metres
+    kernel : "auto", "compiled" or "numpy"
+        The compiled kernel (``"auto"``) or the numpy passes with HiGHS: the same rules.
 
     Returns
     -------
     ExactOutcome
         With ``witness`` of shape (V, 3): ``(x1, x2, s)``.
     """
+    if kernel != "numpy":
+        return _prism_test_compiled(
+            cone, points, normals, friction, cone_edges, gamma, center, torque_scale, tol
+        )
     n_cand = len(points)
     feasible = np.zeros(n_cand, dtype=bool)
     margin = np.zeros(n_cand)
@@ -129,6 +147,74 @@ def prism_exact_test(
             witness[rows[ok]] = y[ok]
             margin[rows[ok]] = value[ok]
             decided[rows] = np.where(ok, CLIP_ACCEPT, CLIP_REJECT)
+    return ExactOutcome(feasible, margin, witness, decided)
+
+
+def _soft_basis(
+    points: Points, normals: Normals, center: FloatArray, torque_scale: float
+) -> FloatArray:
+    """(V, 4, 6) float: :func:`planner.closure.coulomb.contact_basis` (soft), from the
+    compiled section wrenches: ``E0..E2`` and the torsion ``E3 = (0, n_in)``, ``n_in`` being
+    ``E0``'s force."""
+    b3 = section_basis_wrenches(points, normals, center, torque_scale)
+    basis = np.zeros((len(b3), 4, 6))
+    basis[:, :3] = b3
+    basis[:, 3, 3:] = b3[:, 0, :3]
+    return basis
+
+
+def _prism_test_compiled(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> ExactOutcome:
+    """:func:`prism_exact_test` by :func:`planner.closure._prism_kernels.prism_scan`; the
+    programs it leaves go to HiGHS (:func:`_prism_lps`)."""
+    n_cand = len(points)
+    feasible = np.zeros(n_cand, dtype=np.bool_)
+    margin = np.zeros(n_cand)
+    witness = np.zeros((n_cand, 3))
+    decided = np.zeros(n_cand, dtype=np.int8)
+    if n_cand == 0:
+        return ExactOutcome(feasible, margin, witness, decided)
+    fallback = np.zeros(n_cand, dtype=np.bool_)
+    basis = _soft_basis(points, normals, center, torque_scale)
+    facets_t = np.ascontiguousarray(cone.facets.T, dtype=np.float64)
+    dirs, dist = _polygon_halfplanes(cone_edges)
+    _prism_kernels.prism_scan(
+        np.ascontiguousarray(basis, dtype=np.float64),
+        facets_t,
+        np.arange(facets_t.shape[1], dtype=np.int64),
+        np.ascontiguousarray(polygon_vertices(friction, cone_edges)),
+        float(gamma),
+        np.ascontiguousarray(dirs),
+        float(friction * dist),
+        float(tol.strict),
+        2.0 * float(tol.strict),
+        _MAX_PIVOTS,
+        feasible,
+        margin,
+        witness,
+        decided,
+        fallback,
+    )
+    rest = np.flatnonzero(fallback)
+    for start in range(0, len(rest), _LP_BATCH):
+        part = rest[start : start + _LP_BATCH]
+        h = basis[part] @ cone.facets.T  # (c, 4, F)
+        t_opt, y = _prism_lps(h, dirs, friction * dist, gamma)
+        value = (h[:, 0, :] + np.einsum("ck,ckf->cf", y, h[:, 1:, :])).min(axis=1)
+        ok = (t_opt > 2.0 * tol.strict) & (value > tol.strict)
+        feasible[part[ok]] = True
+        witness[part[ok]] = y[ok]
+        margin[part[ok]] = value[ok]
+        decided[part] = np.where(ok, CLIP_ACCEPT, CLIP_REJECT)
     return ExactOutcome(feasible, margin, witness, decided)
 
 
@@ -228,3 +314,71 @@ def prism_min_friction(
             raise SolverError(f"HiGHS: the prism min-friction program ended with {res.status}")
         out[i] = float(np.clip(res.x[3], 0.0, friction))
     return out
+
+
+#: how far toward a random point of the prism a soft witness may move (largest first)
+_MIX_STEPS = (0.5, 0.25, 0.1, 0.03, 0.01)
+
+
+def prism_random_witnesses(
+    cone: FixedCone,
+    points: Points,
+    normals: Normals,
+    wrenches: FloatArray,
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    center: FloatArray,
+    torque_scale: float,
+    rng: np.random.Generator,
+    tol: Tolerances = DEFAULT_TOLERANCES,
+) -> FloatArray:
+    """(U, 6) float: a random witness wrench for each of U feasible soft candidates, off the
+    walls between simplicial cones on which ``wrenches`` (U, 6) (their witnesses) may lie.
+
+    A random point ``u`` of each prism (Dirichlet weights on its ``2 m`` vertices) gives the
+    wrench ``g(u)``. When ``C = R^6`` that is the witness; otherwise the witness moves toward it,
+    ``(1 - lam) w + lam g(u)``, by the largest ``lam`` of ``_MIX_STEPS`` that keeps ``-g``
+    strictly inside ``C`` (depth ``> tol.strict``); ``w`` itself where none does (``gamma`` is
+    ``gamma'``; points (U, 3) metres, unit normals, centre (3,) and torque scale metres)."""
+    basis = _soft_basis(points, normals, center, torque_scale)
+    verts = prism_vertices(friction, cone_edges, gamma)
+    weight = -np.log(rng.random((len(points), len(verts))) + 1e-300)
+    u = (weight / weight.sum(axis=1, keepdims=True)) @ verts  # (U, 3)
+    g_rand = basis[:, 0] + np.einsum("uk,uki->ui", u, basis[:, 1:])
+    if cone.full_space:
+        return g_rand
+    out = wrenches.copy()
+    todo = np.ones(len(points), dtype=bool)
+    for lam in _MIX_STEPS:
+        mixed = (1.0 - lam) * wrenches + lam * g_rand
+        ok = todo & (cone.depth(-mixed) > tol.strict)
+        out[ok] = mixed[ok]
+        todo &= ~ok
+    return out
+
+
+def covering_bases(
+    flat: FloatArray, pool: BasisSet, tol: Tolerances = DEFAULT_TOLERANCES
+) -> BasisSet | None:
+    """Seven bases whose cones cover ``R^6``, from fixed wrenches ``flat`` (N, 6) whose cone is
+    the whole space; None when ``pool`` offers none.
+
+    A basis ``B`` of ``pool`` and a wrench ``w`` of ``flat`` with ``B^-1 w < 0`` (every
+    coefficient negative) positively span ``R^6`` (``w + sum_i |beta_i| b_i = 0``): any ``x``
+    is ``sum_i a_i t_i`` over those seven ``t_i``, and adding a multiple of the dependency
+    makes one coefficient 0 and keeps the others ``>= 0``, so the seven cones "drop one ``t_i``"
+    cover the space. Certificates of soft fingers whose fixed contacts are already force
+    closure use them first (their ``2 m`` wrenches per contact make a triangulation costly);
+    ``w`` is the one with the most negative largest coefficient over the pool."""
+    if len(pool) == 0:
+        return None
+    coef = pool.inverse @ flat.T  # (nb, 6, N)
+    worst = coef.max(axis=1)  # (nb, N)
+    b, j = np.unravel_index(int(np.argmin(worst)), worst.shape)
+    if not worst[b, j] < -tol.strict:
+        return None
+    seven = np.append(pool.indices[b], j)
+    subsets = np.sort(np.array([np.delete(seven, i) for i in range(7)]), axis=1)
+    bases = make_bases(flat, subsets, tol)
+    return bases if len(bases) == 7 else None

@@ -1,0 +1,280 @@
+"""The linearised soft-finger (prism) test: the compiled kernel against the numpy path with
+every program in HiGHS and against the 6D hull test, boundary cases (box faces, symmetric
+contacts), invariance (translation, contact and candidate order), the HiGHS fallback, and the
+certificates of soft fingers (random prism witnesses, the covering bases when the fixed contacts
+are already force closure)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import nth_finger, verify_certificate
+from planner.closure import prism
+from planner.closure.bases import select_random
+from planner.closure.classic import classic_nth_finger
+from planner.closure.cone import fixed_cone
+from planner.closure.coulomb import contact_basis
+from planner.closure.prism import (
+    covering_bases,
+    prism_exact_test,
+    prism_random_witnesses,
+    prism_vertices,
+)
+from planner.closure.wrenches import primitive_wrenches
+from planner.config import DEFAULT_TOLERANCES
+from planner.geometry.objects import box602
+
+MU = 0.5
+GAMMA = 0.005
+TOL = DEFAULT_TOLERANCES.strict
+
+
+def _pick(v, n, c, rho, rng, gamma=GAMMA):  # type: ignore[no-untyped-def]
+    """3 vertex contacts, rank 6, whose soft fixed cone is not the whole space."""
+    while True:
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho, gamma).reshape(-1, 6)
+        sv = np.linalg.svd(w, compute_uv=False)
+        if sv[-1] > 1e-6 * sv[0] and not fixed_cone(w).full_space:
+            return idx, fixed_cone(w)
+
+
+def _in_prism(y: np.ndarray, gp: float) -> np.ndarray:
+    """(V,) bool: the points y (V, 3) lie in P = Q x [-gp, gp] (mu = MU, m = 8), to 1e-12."""
+    theta = 2 * np.pi * np.arange(8) / 8 + np.pi / 8
+    dirs = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    inside = (y[:, :2] @ dirs.T <= MU * np.cos(np.pi / 8) + 1e-12).all(axis=1)
+    return inside & (np.abs(y[:, 2]) <= gp + 1e-12)
+
+
+@pytest.mark.parametrize("name", ["box", "torus", "sphere"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_prism_test_is_the_numpy_one(request, name: str, seed: int) -> None:  # type: ignore[no-untyped-def]
+    """The same verdict and decision code on every candidate; the same margin where a vertex
+    or the centre decided; every accepted witness in P with its margin recomputed > tol."""
+    v, n, c, rho = request.getfixturevalue(name)
+    _, cone = _pick(v, n, c, rho, np.random.default_rng(seed))
+    gp = GAMMA / rho
+    fast = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="compiled")
+    ref = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="numpy")
+    assert np.array_equal(fast.feasible, ref.feasible)
+    assert np.array_equal(fast.decided_by, ref.decided_by)
+    assert (np.isin(fast.decided_by, [3, -2])).sum() > 0  # the programs had work
+    vertex = fast.decided_by == 2
+    assert np.allclose(fast.margin[vertex], ref.margin[vertex], rtol=0, atol=1e-12)
+    ok = np.flatnonzero(fast.feasible)
+    assert _in_prism(fast.witness[ok], gp).all()
+    basis = contact_basis(v[ok], n[ok], c, rho, soft=True)
+    g = basis[:, 0] + np.einsum("uk,uki->ui", fast.witness[ok], basis[:, 1:])
+    depth = cone.depth(-g)
+    assert (depth > TOL).all()
+    assert np.allclose(depth, fast.margin[ok], rtol=1e-9, atol=1e-12)
+    clip = fast.decided_by[ok] == 3
+    # the programs' optima: the compiled optimum is HiGHS's, to its accuracy
+    assert np.allclose(fast.margin[ok][clip], ref.margin[ok][clip], rtol=0, atol=1e-7)
+
+
+def test_the_highs_fallback_decides_what_the_simplex_leaves(monkeypatch, torus) -> None:  # type: ignore[no-untyped-def]
+    """With one pivot allowed, most programs go to HiGHS: the verdicts do not change."""
+    v, n, c, rho = torus
+    _, cone = _pick(v, n, c, rho, np.random.default_rng(3))
+    gp = GAMMA / rho
+    ref = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="numpy")
+    monkeypatch.setattr(prism, "_MAX_PIVOTS", 1)
+    fast = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="compiled")
+    assert np.array_equal(fast.feasible, ref.feasible)
+    assert np.array_equal(fast.decided_by, ref.decided_by)
+
+
+@pytest.mark.parametrize("name", ["box", "sphere", "torus"])
+def test_soft_nth_finger_matches_the_hull_test(request, name: str) -> None:  # type: ignore[no-untyped-def]
+    """The whole soft n-th finger query (the compiled prism test) against the classic 6D hull
+    test on the same soft wrenches (an independent LP-free oracle); its certificates verify."""
+    v, n, c, rho = request.getfixturevalue(name)
+    rng = np.random.default_rng(11)
+    idx, _ = _pick(v, n, c, rho, rng)
+    cand = rng.choice(len(v), 200, replace=False)
+    res = nth_finger(
+        v[idx], n[idx], v[cand], n[cand], center=c, torque_scale=rho, torsional_friction=GAMMA
+    )
+    fixed = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho, GAMMA).reshape(-1, 6)
+    hull = classic_nth_finger(fixed, primitive_wrenches(v[cand], n[cand], MU, 8, c, rho, GAMMA))
+    assert np.array_equal(res.feasible, hull.feasible)
+    assert res.uncertified == 0
+    for i in np.flatnonzero(res.feasible)[::7]:
+        cert = res.certificate(int(i))
+        assert cert is not None
+        check = verify_certificate(
+            cert,
+            v[idx],
+            n[idx],
+            v[cand[i]],
+            n[cand[i]],
+            friction=MU,
+            cone_edges=8,
+            center=c,
+            torque_scale=rho,
+            torsional_friction=GAMMA,
+        )
+        assert check.valid, check.reasons
+
+
+def test_box_faces_and_symmetric_contacts() -> None:
+    """Fixed soft fingers at the centres of three faces of a box (symmetric, every candidate
+    normal on a face axis): the prism test, its numpy path and the hull test agree on every
+    vertex of the box, flat faces included (values exactly at 0 count as not closure)."""
+    mesh = box602()
+    v = np.asarray(mesh.vertices)
+    n = np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    half = (v.max(axis=0) - v.min(axis=0)) / 2
+    fp = c + np.array([[half[0], 0, 0], [-half[0], 0, 0], [0, half[1], 0]])
+    fn = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0]])
+    rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+    for gamma in (1e-4, GAMMA):
+        res = nth_finger(fp, fn, v, n, center=c, torque_scale=rho, torsional_friction=gamma)
+        fixed = primitive_wrenches(fp, fn, MU, 8, c, rho, gamma).reshape(-1, 6)
+        hull = classic_nth_finger(fixed, primitive_wrenches(v, n, MU, 8, c, rho, gamma))
+        assert np.array_equal(res.feasible, hull.feasible), gamma
+        cone = fixed_cone(fixed)
+        if not cone.full_space:
+            ref = prism_exact_test(cone, v, n, MU, 8, gamma / rho, c, rho, kernel="numpy")
+            assert np.array_equal(res.feasible, ref.feasible)
+        assert res.uncertified == 0
+
+
+def test_invariance_translation_contact_and_candidate_order(torus) -> None:  # type: ignore[no-untyped-def]
+    """Translating the object (points and centre), reordering the fixed contacts and
+    permuting the candidates leave every soft verdict unchanged (the linearised prism depends
+    on the normals' tangent frames, so rotations are the Coulomb mode's invariance)."""
+    v, n, c, rho = torus
+    rng = np.random.default_rng(5)
+    idx, _ = _pick(v, n, c, rho, rng)
+    base = nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA)
+    shift = np.array([0.3, -0.2, 0.7])
+    moved = nth_finger(
+        v[idx] + shift, n[idx], v + shift, n, center=c + shift, torque_scale=rho,
+        torsional_friction=GAMMA,
+    )  # fmt: skip
+    assert np.array_equal(moved.feasible, base.feasible)
+    order = idx[[2, 0, 1]]
+    swapped = nth_finger(
+        v[order], n[order], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA
+    )
+    assert np.array_equal(swapped.feasible, base.feasible)
+    perm = rng.permutation(len(v))
+    shuffled = nth_finger(
+        v[idx], n[idx], v[perm], n[perm], center=c, torque_scale=rho, torsional_friction=GAMMA
+    )
+    assert np.array_equal(shuffled.feasible, base.feasible[perm])
+
+
+def test_soft_coulomb_rotation_invariance(sphere) -> None:  # type: ignore[no-untyped-def]
+    """Soft Coulomb verdicts (whose circumscribed bracket is the compiled prism test) do not
+    change under a rigid motion, off the conic boundary band."""
+    from scipy.spatial.transform import Rotation
+
+    v, n, c, rho = sphere
+    rng = np.random.default_rng(2)
+    idx, _ = _pick(v, n, c, rho, rng)
+    cand = rng.choice(len(v), 120, replace=False)
+    kw = {"torque_scale": rho, "torsional_friction": GAMMA, "friction_model": "coulomb"}
+    base = nth_finger(v[idx], n[idx], v[cand], n[cand], center=c, **kw)
+    rot = Rotation.random(random_state=4)
+    shift = np.array([0.1, 0.0, -0.2])
+    rv, rn, rc = rot.apply(v.copy()) + shift, rot.apply(n.copy()), rot.apply(c.copy()) + shift
+    moved = nth_finger(rv[idx], rn[idx], rv[cand], rn[cand], center=rc, **kw)
+    off = np.ones(len(cand), dtype=bool)
+    for res in (base, moved):
+        if res.conic_margin is not None:
+            off &= ~(np.abs(np.nan_to_num(res.conic_margin, nan=1.0)) <= 1e-6)
+    assert np.array_equal(moved.feasible[off], base.feasible[off])
+
+
+def test_random_prism_witnesses_are_witnesses(box) -> None:  # type: ignore[no-untyped-def]
+    """Each random witness is the wrench of a point of the candidate's prism, strictly inside
+    ``-C``; with ``C = R^6`` a random point of the prism."""
+    v, n, c, rho = box
+    _, cone = _pick(v, n, c, rho, np.random.default_rng(0))
+    gp = GAMMA / rho
+    out = prism_exact_test(cone, v, n, MU, 8, gp, c, rho)
+    ok = np.flatnonzero(out.feasible)
+    basis = contact_basis(v[ok], n[ok], c, rho, soft=True)
+    w = basis[:, 0] + np.einsum("uk,uki->ui", out.witness[ok], basis[:, 1:])
+    rng = np.random.default_rng(1)
+    g = prism_random_witnesses(cone, v[ok], n[ok], w, MU, 8, gp, c, rho, rng)
+    assert (cone.depth(-g) > TOL).all()
+    assert not np.allclose(g, w)  # moved off the first witnesses
+    y = np.einsum("uij,uj->ui", np.linalg.pinv(basis[:, 1:].transpose(0, 2, 1)), g - basis[:, 0])
+    assert np.allclose(basis[:, 0] + np.einsum("uk,uki->ui", y, basis[:, 1:]), g, atol=1e-12)
+    assert _in_prism(y, gp).all()
+    full = fixed_cone(np.vstack([np.eye(6), -np.eye(6)]))
+    g_full = prism_random_witnesses(full, v[ok], n[ok], w, MU, 8, gp, c, rho, rng)
+    y_full = np.einsum(
+        "uij,uj->ui", np.linalg.pinv(basis[:, 1:].transpose(0, 2, 1)), g_full - basis[:, 0]
+    )
+    assert _in_prism(y_full, gp).all()
+    assert len(prism_vertices(MU, 8, gp)) == 16
+
+
+def test_covering_bases_cover_the_space() -> None:
+    """The seven bases' cones cover R^6: every random direction lies in one of them."""
+    rng = np.random.default_rng(0)
+    flat = rng.normal(size=(40, 6))
+    bases = covering_bases(flat, select_random(flat, 100, rng))
+    assert bases is not None and len(bases) == 7
+    x = rng.normal(size=(2000, 6))
+    coef = np.einsum("bij,xj->xbi", bases.inverse, x)  # (X, 7, 6)
+    assert (coef.min(axis=2) >= -1e-12).any(axis=1).all()
+    # a pool whose every generator is a nonnegative combination of each basis: no cover
+    half = np.abs(rng.normal(size=(12, 6)))
+    assert covering_bases(half, select_random(half, 50, rng)) is None
+
+
+def test_soft_fixed_force_closure_is_certified_by_the_cover() -> None:
+    """Soft fixed contacts that are already force closure: every candidate feasible and
+    certified (the covering bases, then random prism witnesses), every certificate valid."""
+    mesh = box602()
+    v = np.asarray(mesh.vertices)
+    n = np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+    rng = np.random.default_rng(0)
+    while True:
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho, GAMMA).reshape(-1, 6)
+        if np.linalg.matrix_rank(w) == 6 and fixed_cone(w).full_space:
+            break
+    res = nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA)
+    assert res.fixed_force_closure and res.feasible.all()
+    assert res.uncertified == 0
+    for i in range(0, len(v), 37):
+        cert = res.certificate(i)
+        assert cert is not None
+        check = verify_certificate(
+            cert,
+            v[idx],
+            n[idx],
+            v[i],
+            n[i],
+            friction=MU,
+            cone_edges=8,
+            center=c,
+            torque_scale=rho,
+            torsional_friction=GAMMA,
+        )
+        assert check.valid, check.reasons
+
+
+def test_one_compiled_specialisation_serves_warm_up_and_queries(torus) -> None:  # type: ignore[no-untyped-def]
+    """The warm-up's call and a query's call share one machine-code specialisation (the
+    container compiles it at build; a second one would compile at a request)."""
+    from planner.closure import _prism_kernels
+    from planner.closure.exact import warm_up
+
+    warm_up()
+    v, n, c, rho = torus
+    idx, _ = _pick(v, n, c, rho, np.random.default_rng(8))
+    nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA)
+    assert len(_prism_kernels._kernel.compiled["_prism_scan"].signatures) == 1
