@@ -9,15 +9,17 @@ first), then every facet at the centre and the ``2 m`` vertices of ``P`` (accept
 with ``min_f h_f > tol``; reject when one facet has ``h_f <= tol`` at every vertex), and only
 for the candidates these leave undecided the linear program
 
-    max t  subject to  t <= h_f(y) (the facets below ``level`` somewhere on P),  y in P
+    max t  subject to  t <= h_f(y) for every facet f,  y in P
 
-in its four variables ``(x1, x2, s, t)``, by a dense primal simplex (:func:`_simplex`) that
-walks the vertices of the program's polyhedron from a vertex of ``P``. The facets satisfied
-(``h_f >= level``) at every vertex of ``P`` hold on all of it and are left out of the program;
-the witness's value is then recomputed on every facet, as the numpy path does with HiGHS's
-point: feasible iff ``t* > level`` and that value ``> tol``. A program the simplex cannot
-finish (a singular 4 x 4 basis, or more than ``max_iter`` pivots) is flagged for the numpy
-path's HiGHS program, so no candidate is ever decided by an unfinished walk.
+in its four variables ``(x1, x2, s, t)``, by cutting planes: a dense primal simplex
+(:func:`_simplex`, from a vertex of ``P``) on ``P``'s rows and the facets least at ``P``'s
+vertices, then again with the facet least at the optimum added, until no facet is below the
+optimum (the program's optimum) or the relaxation's optimum is already ``<= level`` (a
+relaxation bounds the program: reject). As on the numpy path with HiGHS's point: feasible iff
+``t* > level`` and ``min_f h_f`` at the optimal point, recomputed on every facet, ``> tol``. A
+program the simplex cannot finish (a singular 4 x 4 basis, more than ``max_iter`` pivots in a
+round, a cut violated again through rounding) is flagged for the numpy path's HiGHS program,
+so no candidate is ever decided by an unfinished walk.
 
 Compilation as in :mod:`planner.closure._kernels` (``cache=True``; :func:`warm_up` compiles or
 loads the kernel, the service calls it when its planning processes start).
