@@ -9,7 +9,9 @@ the circle). Cones are monotone in force closure, so
 
 and only the candidates between the two need the second-order cone program of
 :mod:`planner.closure.coulomb`. For soft fingers (the elliptic contact) the inscribed bracket is
-the hard-finger polygon (torsion 0 lies inside the ellipse) and the circumscribed one the prism
+the hard-finger polygon (torsion 0 lies inside the ellipse), then for the candidates it leaves
+their prism "polygon x [-gamma', gamma']" scaled by ``1 / sqrt(2)`` (its corners on the
+ellipse; the fixed contacts keep their hard polygons), and the circumscribed one the prism
 "circumscribed polygon x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the
 ellipse. The verdict does not depend on ``m``: ``m`` only moves candidates between the
 bracket and the conic program.
@@ -56,6 +58,10 @@ FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
 #: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
 #: ``cone_edges``: refining only the candidate costs no new fixed cone)
 REFINED_EDGES = 64
+#: soft fingers: the candidate's inscribed prisms, tried in turn on the candidates the hard
+#: polygon leaves: at elevation ``a`` the polygon of friction ``cos(a) mu`` times the torsion
+#: interval ``[-sin(a) gamma', sin(a) gamma']`` (its corners on the ellipse)
+SOFT_INSCRIBED_ANGLES = (math.pi / 4, math.pi / 6, math.pi / 3)
 
 
 def circumscribed_friction(friction: float, cone_edges: int) -> float:
@@ -214,7 +220,8 @@ def _brackets(
 ) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
     """The inscribed and circumscribed tests, then both again with only the candidate's
     polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the candidates still
-    open: accepted (V,), witness (V, 2), margin (V,), rejected (V,)."""
+    open, and for soft fingers their scaled prisms: accepted (V,), witness (V, 2) (soft:
+    (V, 3), the torsion last), margin (V,), rejected (V,)."""
     inside, witness, depth = _inscribed(
         cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
     )
@@ -246,6 +253,27 @@ def _brackets(
             tol,
         )
         rejected[sub[out]] = True
+    if gamma > 0 and not cone_in.full_space:
+        witness = np.hstack([witness, np.zeros((len(cp), 1))])
+        for angle in SOFT_INSCRIBED_ANGLES:
+            sub = np.flatnonzero(~inside & ~rejected)
+            res = prism_exact_test(
+                cone_in,
+                cp[sub],
+                cn[sub],
+                math.cos(angle) * friction,
+                cone_edges,
+                math.sin(angle) * gamma / torque_scale,
+                center,
+                torque_scale,
+                tol,
+            )
+            ok = res.feasible
+            inside[sub[ok]], witness[sub[ok]], depth[sub[ok]] = (
+                True,
+                res.witness[ok],
+                res.margin[ok],
+            )
     return inside, witness, depth, rejected
 
 
@@ -352,11 +380,14 @@ def _interior_certificates(
     certifier: Certifier | None,
 ) -> FloatArray:
     """(U, k + 1, d) local forces strictly inside the inscribed cones balancing each accepted
-    candidate's witness (:func:`planner.closure.coulomb.interior_forces`, vectorised: the
+    candidate's witness (U, 2) ``(x1, x2)``, or (U, 3) ``(x1, x2, s)`` for soft fingers
+    (:func:`planner.closure.coulomb.interior_forces`, vectorised: the
     shifted targets go to ``certifier`` first); rows left at 0 where none was found (they
     then fail the check)."""
     n = len(cand_basis)
     g = cand_basis[:, 0] + witness[:, 0:1] * cand_basis[:, 1] + witness[:, 1:2] * cand_basis[:, 2]
+    if witness.shape[1] == 3:  # soft: the torsion of a prism witness
+        g = g + witness[:, 2:3] * cand_basis[:, 3]
     total = flat.sum(axis=0)[None, :] + cand_basis[:, 0]  # (U, 6): S + g_n
     norm = np.maximum(np.linalg.norm(total, axis=1), 1e-300)
     dep = np.where(np.isfinite(depth), depth, 2.0 * norm)
@@ -381,7 +412,7 @@ def _interior_certificates(
     f = np.zeros((n, k + 1, d))
     f[:, :k, :3] = weights.reshape(n, k, m) @ local_edges
     f[:, k, 0] = 1.0 + e
-    f[:, k, 1:3] = witness
+    f[:, k, 1 : witness.shape[1] + 1] = witness
     f /= f[:, :, 0].sum(axis=1)[:, None, None]
     f[~found] = 0.0
     return f
