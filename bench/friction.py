@@ -22,7 +22,9 @@ Reported, per object:
 * soft fingers (gamma = ``--gamma`` m): the solutions gained over hard fingers, linearised
   (m = 8 prism) and Coulomb (elliptic), and the time ratios soft / hard of each.
 
-Run: ``python bench/friction.py [--runs 5] [--rotations 20] [--seed 0] [--gamma 0.005]``
+Run: ``python bench/friction.py [--runs 5] [--rotations 20] [--seed 0] [--gamma 0.005]
+[--repeat 1]`` (``--repeat r``: each timed call is the least of r calls, cache cleared before
+each, against the scheduler's noise on a loaded machine; the counts do not change)
 """
 
 from __future__ import annotations
@@ -66,11 +68,19 @@ def pick_contacts(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
             return idx
 
 
+REPEAT = [1]
+
+
 def timed(fn):  # type: ignore[no-untyped-def]
-    clear_cache()
-    t = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t
+    """``fn()`` and its time: the least of ``--repeat`` calls, the cone cache cleared before
+    each (on a loaded machine a single call's time is mostly the scheduler's)."""
+    best = float("inf")
+    for _ in range(REPEAT[0]):
+        clear_cache()
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return out, best
 
 
 def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict[str, float]:  # type: ignore[no-untyped-def]
@@ -155,7 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--gamma", type=float, default=0.005)
     parser.add_argument("--objects", nargs="*", default=None)
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="time each call as the least of this many"
+    )
     args = parser.parse_args(argv)
+    REPEAT[0] = max(1, args.repeat)
     warm_up()
     objects = benchmark_objects()
     names = args.objects or list(objects)
@@ -165,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
     print(
         f"\nmu = {MU}, {args.runs} runs per object, {args.rotations} rotations per run, "
-        f"seed {args.seed}, soft gamma = {args.gamma} m; times: medians over the runs\n"
+        f"seed {args.seed}, soft gamma = {args.gamma} m; times: medians over the runs"
+        f" (each the least of {REPEAT[0]} calls)\n"
     )
     print(
         "| object | Coulomb sol. | found m=4 | m=6 | m=8 | time coul/lin m=8 | conic | "
