@@ -51,6 +51,7 @@ from planner.closure import (
     _frame_kernels,
     _incremental_hull,
     _kernels,
+    _prism_kernels,
 )
 from planner.closure.cone import FixedCone
 from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
@@ -105,6 +106,7 @@ def warm_up() -> None:
     _basis_kernels.warm_up()
     _frame_kernels.warm_up()
     _conic_kernels.warm_up()
+    _prism_kernels.warm_up()
 
 
 def section_basis_wrenches(
