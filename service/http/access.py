@@ -258,7 +258,7 @@ def read_only(method: str, path: str, token: Token) -> ProblemError:
     )
 
 
-def require_write(request: Request) -> None:
+async def require_write(request: Request) -> None:
     """The dependency of a route that changes the mesh store (uploading, deleting a mesh): a
     read-only token may not call it (403 ``read-only-token``). Declared on the route,
     ``dependencies=[Depends(require_write)]``; :class:`Access` enforces it first (see the

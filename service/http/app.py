@@ -104,6 +104,8 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     hands_dir = None if mesh_store is None else mesh_store.root / "hands"
     app.state.hands = Hands(hands_dir, cfg.store_bytes)
     app.state.pool = pool
+    # work requests under way: at most what the workers and their queue hold (Intake)
+    admission = app.state.admission = middleware.Admission(cfg.pool_size + cfg.queue_size)
     app.state.metrics = metrics
     app.mount("/static/swagger", StaticFiles(directory=SWAGGER_DIR), name="swagger")
     app.add_middleware(
@@ -112,6 +114,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
         max_json_bytes=cfg.max_json_bytes,
         overloaded=lambda: pool.saturated,
         on_shed=metrics.shed,
+        admission=admission,
         body_timeout_s=cfg.body_timeout_s,
     )
     access.install(app, cfg, metrics)  # who may call: wraps Intake, inside the request counter
@@ -121,7 +124,7 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
         hosts=allowed_hosts(cfg.allowed_hosts, cfg.host),
         cors_origins=cfg.cors_origins,
     )
-    app.middleware("http")(middleware.count)
+    app.add_middleware(middleware.Count, metrics=metrics)
     # outermost: a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
     handlers.install(app)

@@ -5,6 +5,11 @@ client's included, has its own: settings, mesh cache, metrics, the worker pool; 
 services over them, :class:`Runner` (a job in the pool, within the request deadline) and
 :class:`MeshResolver` (a request's mesh: by id, inline arrays or inline file bytes), over the
 durable store's :class:`service.store.durable.Meshes` (memory and disk).
+
+Every dependency here is an ``async def``: FastAPI runs a plain ``def`` dependency in a thread
+of its pool, and a request of ``POST /v1/plan`` resolves ten of them, so under load each
+request made ten round trips through that pool (a hand-off, a wake-up and the GIL back each
+time) for work of a microsecond; on the event loop they cost nothing and never block it.
 """
 
 from __future__ import annotations
@@ -28,37 +33,37 @@ from service.store.durable import Meshes, MeshMissing, MeshStore
 from service.store.hands import DEMO_HAND_ID, HandMissing, Hands, StoredHand
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_cache(request: Request) -> MeshCache:
+async def get_cache(request: Request) -> MeshCache:
     cache: MeshCache = request.app.state.cache
     return cache
 
 
-def get_metrics(request: Request) -> Metrics:
+async def get_metrics(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics
 
 
-def get_pool(request: Request) -> WorkerPool:
+async def get_pool(request: Request) -> WorkerPool:
     pool: WorkerPool = request.app.state.pool
     return pool
 
 
-def get_store(request: Request) -> MeshStore | None:
+async def get_store(request: Request) -> MeshStore | None:
     store: MeshStore | None = request.app.state.store
     return store
 
 
-def get_mesh_index(request: Request) -> Meshes:
+async def get_mesh_index(request: Request) -> Meshes:
     meshes: Meshes = request.app.state.meshes
     return meshes
 
 
-def get_hands(request: Request) -> Hands:
+async def get_hands(request: Request) -> Hands:
     hands: Hands = request.app.state.hands
     return hands
 
@@ -94,7 +99,7 @@ class Runner:
             raise rebuild(exc) from None
 
 
-def get_runner(pool: PoolDep, metrics: MetricsDep, settings: SettingsDep) -> Runner:
+async def get_runner(pool: PoolDep, metrics: MetricsDep, settings: SettingsDep) -> Runner:
     return Runner(pool, metrics, settings.deadline_s)
 
 
@@ -192,7 +197,7 @@ def _arrays_job(ref: MeshArrays, max_faces: int) -> dict[str, Any]:
     }
 
 
-def get_resolver(
+async def get_resolver(
     cache: CacheDep,
     meshes: MeshIndexDep,
     store: StoreDep,
@@ -232,7 +237,7 @@ class HandResolver:
         return (await self.lookup(key, field, hint)).ref()
 
 
-def get_hand_resolver(hands: HandsDep, run: RunnerDep) -> HandResolver:
+async def get_hand_resolver(hands: HandsDep, run: RunnerDep) -> HandResolver:
     return HandResolver(hands, run)
 
 

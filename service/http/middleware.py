@@ -1,5 +1,5 @@
 """The service's ASGI middleware: body limits and shedding (:class:`Intake`), request metrics
-(:func:`count`)."""
+(:class:`Count`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import asyncio
 import time
 from typing import Any
 
-from fastapi import Request, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.http.disconnect import CLIENT_CLOSED
@@ -16,14 +15,56 @@ from service.http.metrics import Metrics
 from service.problems import ProblemError
 
 
+class Admission:
+    """The work requests (``POST /v1/...``) under way at once, from their complete body to
+    their answer: at most ``limit`` (the planning workers plus their queue, so that every
+    request admitted finds a worker or a place in the queue). :class:`Intake` takes a place
+    when a body has arrived, before anything parses it, and gives it back after the answer;
+    a request that finds no place is refused with 503 at once."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.admitted = 0
+
+    @property
+    def full(self) -> bool:
+        return self.admitted >= self.limit
+
+    def take(self) -> bool:
+        """Take a place; False (and nothing taken) when every place is taken."""
+        if self.full:
+            return False
+        self.admitted += 1
+        return True
+
+    def give_back(self) -> None:
+        self.admitted -= 1
+
+
+def overloaded_problem() -> ProblemError:
+    """The 503 ``overloaded`` of a work request the service has no room for."""
+    return ProblemError(
+        503,
+        "Overloaded",
+        "every planning worker is busy and the queue is full; retry later",
+        kind="overloaded",
+        headers={"Retry-After": "1"},
+    )
+
+
 class Intake:
     """Refuse bodies over ``max_bytes`` (JSON bodies: over ``max_json_bytes``), counted on the
     bytes actually received (a lying or absent Content-Length, chunked transfer) as well as on
     the declared length, and bodies
     that do not arrive within ``body_timeout_s`` of the headers (408: a slow body would hold
-    its client's slots, ``GRASP_CLIENT_CONCURRENCY``, for as long as it trickles). Also sheds
-    work requests with 503 before reading their bodies when the planning pool is saturated
-    (``overloaded()``), so overload is answered in constant time."""
+    its client's slots, ``GRASP_CLIENT_CONCURRENCY``, for as long as it trickles).
+
+    And it sheds work requests (``POST /v1/...``) with 503 before any expensive work: on their
+    headers, without reading the body, when the planning pool is saturated (``overloaded()``)
+    or every place of ``admission`` is taken; else when the body has arrived, before anything
+    decodes or validates it, if no place of ``admission`` is left (the others took the last
+    ones meanwhile). So a refusal costs the event loop the same small work whatever the body,
+    and a request admitted is never refused later for a full queue."""
 
     def __init__(
         self,
@@ -33,8 +74,10 @@ class Intake:
         on_shed: Any = None,
         body_timeout_s: float = 60.0,
         max_json_bytes: int | None = None,
+        admission: Admission | None = None,
     ) -> None:
         self.app = app
+        self.admission = admission
         self.max_bytes = max_bytes
         self.max_json_bytes = max_bytes if max_json_bytes is None else max_json_bytes
         self.overloaded = overloaded
@@ -45,24 +88,14 @@ class Intake:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        if (
-            self.overloaded is not None
-            and scope.get("method") == "POST"
-            and str(scope.get("path", "")).startswith("/v1/")
-            and self.overloaded()
+        work = scope.get("method") == "POST" and str(scope.get("path", "")).startswith("/v1/")
+        if work and (
+            (self.overloaded is not None and self.overloaded())
+            or (self.admission is not None and self.admission.full)
         ):
             if self.on_shed is not None:
                 self.on_shed()
-            response = problem_response(
-                ProblemError(
-                    503,
-                    "Overloaded",
-                    "every planning worker is busy and the queue is full; retry later",
-                    kind="overloaded",
-                    headers={"Retry-After": "1"},
-                )
-            )
-            await response(scope, receive, send)
+            await problem_response(overloaded_problem())(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")
@@ -107,9 +140,29 @@ class Intake:
                         _detail(f"sent more than {limit} bytes", limit, setting),
                         field="body",
                     )
+                if complete and work:
+                    admit()
             return message
 
-        await self.app(scope, counted, send)
+        admitted = False
+
+        def admit() -> None:
+            """The body has arrived: take a place before anything reads it, or refuse."""
+            nonlocal admitted
+            if self.admission is None or admitted:
+                return
+            if not self.admission.take():
+                if self.on_shed is not None:
+                    self.on_shed()
+                raise overloaded_problem()
+            admitted = True
+
+        try:
+            await self.app(scope, counted, send)
+        finally:
+            if admitted:
+                assert self.admission is not None
+                self.admission.give_back()
 
     def _too_slow(self, received: int, declared: bytes | None) -> ProblemError:
         """The 408 for a body that did not arrive within ``body_timeout_s`` of the headers;
@@ -139,19 +192,37 @@ def _is_json(content_type: bytes) -> bool:
     return main == b"application" and (sub == b"json" or sub.endswith(b"+json"))
 
 
-async def count(request: Request, call_next: Any) -> Response:
-    """Count every request by method, route and status, with its latency."""
-    metrics: Metrics = request.app.state.metrics
-    start = time.perf_counter()
-    status = 500
-    try:
-        response = await call_next(request)
-        status = response.status_code
-        return response
-    except asyncio.CancelledError:  # the client hung up first (service.http.disconnect)
-        status = CLIENT_CLOSED
-        raise
-    finally:
-        route = request.scope.get("route")
-        path = getattr(route, "path", None) or "unmatched"
-        metrics.request(request.method, path, status, time.perf_counter() - start)
+class Count:
+    """ASGI middleware: count every request by method, route and status, with its latency.
+
+    Pure ASGI, not ``app.middleware("http")``: Starlette's ``BaseHTTPMiddleware`` (what that
+    decorator builds) runs each request through a task group and memory streams of its own,
+    which under a flood of requests is a good part of the event loop's work per request."""
+
+    def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
+        self.app = app
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        status = 500  # unless an answer starts: an exception the server answers with a 500
+
+        async def counted(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = int(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, counted)
+        except asyncio.CancelledError:  # the client hung up first (service.http.disconnect)
+            status = CLIENT_CLOSED
+            raise
+        finally:
+            route = scope.get("route")
+            path = getattr(route, "path", None) or "unmatched"
+            method = str(scope.get("method", ""))
+            self.metrics.request(method, path, status, time.perf_counter() - start)
