@@ -3,9 +3,12 @@
 Starts ``grasp-planner serve`` on a free port (settings from the environment, defaults
 otherwise), then for each concurrency level sends a fixed number of demo plan requests
 (torus1225, exact, finger collisions and a table, top 20), with one upload of a distinct mesh
-per 20 plans, from that many client threads (keep-alive connections). A separate thread asks
-``/healthz`` every 50 ms throughout. Finally an overload level (concurrency 64 by default) checks
-that the service sheds with 503 quickly instead of queueing without bound.
+per 20 plans, from that many client threads (keep-alive connections). A separate process asks
+``/healthz`` every 50 ms throughout (its own process, so that the time it measures is the
+service's, not a wait for its interpreter's lock behind the client threads: in the same process
+as the 64 threads of the overload level, a health check's time included theirs). Finally an
+overload level (concurrency 64 by default) checks that the service sheds with 503 quickly
+instead of queueing without bound.
 
 Each client thread is its own client for the per-client cap (``GRASP_CLIENT_CONCURRENCY``): it
 sends its own ``X-Forwarded-For`` address, which uvicorn believes because the server is started
@@ -261,42 +264,41 @@ def run_levels(
     with ``doc``, the table goes into ``doc["levels"]`` too."""
 
     server = Server(_free_port())
-    health: list[float] = []
-    health_errors = [0]
-    done = threading.Event()
-
-    def watch() -> None:
-        while not done.is_set():
-            t = time.perf_counter()
-            try:
-                status, _ = server.get("/healthz")
-            except OSError:
-                status = 599
-            health.append(time.perf_counter() - t)
-            if status != 200:
-                health_errors[0] += 1
-            time.sleep(0.05)
-
-    watcher = threading.Thread(target=watch, daemon=True)
     levels = [Level(f"c={c}", c) for c in (int(x) for x in args.levels.split(","))]
     if args.overload:
         levels.append(Level(f"overload c={args.overload}", args.overload))
     seq = [0]
+    windows: list[tuple[float, float]] = []  # each level's (start, end), time.monotonic()
+    watcher: subprocess.Popen[str] | None = None
     try:
         # warm-up: every worker has the demo mesh and its BVH
         for _ in range(6):
             run_level(server, Level("warm-up", 2), 2, 60, seq)
         rss_start = _rss_bytes(server.proc.pid)
-        watcher.start()
+        watcher = subprocess.Popen(
+            [sys.executable, __file__, "--watch", str(server.port)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        time.sleep(1.0)  # the watcher's interpreter has started
         for level in levels:
             n = args.overload_requests if level.name.startswith("overload") else args.requests
-            mark = len(health)
+            start = time.monotonic()
             run_level(server, level, n, args.max_seconds, seq)
-            level.health = health[mark:]
+            windows.append((start, time.monotonic()))
         rss_end = _rss_bytes(server.proc.pid)
     finally:
-        done.set()
+        checks_seen: list[list[float]] = []
+        if watcher is not None:
+            watcher.send_signal(signal.SIGTERM)
+            out, _ = watcher.communicate(timeout=60)
+            checks_seen = json.loads(out.strip().splitlines()[-1])
         server.stop()
+    # (start, seconds, status) of every check; a level's are those that started in it
+    health = [seconds for _, seconds, _ in checks_seen]
+    health_errors = [sum(1 for *_, status in checks_seen if status != 200)]
+    for level, (start, end) in zip(levels, windows, strict=True):
+        level.health = [sec for t, sec, _ in checks_seen if start <= t < end]
 
     print(
         f"\nbench/load.py: demo plan (torus1225, exact, finger + table, top 20), one distinct mesh "
@@ -353,6 +355,30 @@ def run_levels(
         ("health checks all 200 and max < 100 ms", health_errors[0] == 0 and max(health) < 0.1)
     )
     return checks
+
+
+def _watch_main(port: int) -> int:
+    """The health watcher (its own process): ``GET /healthz`` every 50 ms on a new connection
+    until SIGTERM; prints ``[start (time.monotonic()), seconds, status]`` of each as JSON."""
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    checks: list[tuple[float, float, int]] = []
+    while not stop.is_set():
+        start, t = time.monotonic(), time.perf_counter()
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+        try:
+            conn.request("GET", "/healthz")
+            r = conn.getresponse()
+            r.read()
+            status = r.status
+        except (OSError, http.client.HTTPException):
+            status = 599
+        finally:
+            conn.close()
+        checks.append((start, time.perf_counter() - t, status))
+        stop.wait(0.05)
+    print(json.dumps(checks), flush=True)
+    return 0
 
 
 # ------------------------------------------------------------------------------ fair sharing
@@ -556,7 +582,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--flood", nargs=3, metavar=("PORT", "TOKEN", "THREADS"), help=argparse.SUPPRESS
     )
+    parser.add_argument("--watch", type=int, metavar="PORT", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.watch:
+        return _watch_main(args.watch)
     if args.flood:
         port, token, threads = args.flood
         return _flood_main(int(port), "" if token == "-" else token, int(threads))
