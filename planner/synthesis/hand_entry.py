@@ -25,6 +25,7 @@ from planner.pipeline.ranking import rank_order_by
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.synthesis.arguments import Args, checked_args, separation
 from planner.synthesis.details import certify, min_friction
+from planner.synthesis.hand_hold import MotorCheck
 from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
 from planner.synthesis.hand_search import HandHeld, HandSearch, run_hand_guided, run_hand_random
 from planner.synthesis.hand_simulation import (
@@ -35,6 +36,7 @@ from planner.synthesis.hand_simulation import (
 )
 from planner.synthesis.params import SynthesisParams
 from planner.synthesis.search import OutOfTime, Search, synthesis_candidates
+from planner.synthesis.sharp import face_normal_candidates
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
 
 
@@ -163,20 +165,41 @@ def _returned(
     watch: Stopwatch,
     warnings: list[str],
 ) -> tuple[list[HandGrasp], tuple[int, int]]:
-    """The grasps returned (detailed; simulated with ``sim``, only those that hold with
-    ``keep_holding``) and how many were simulated and held."""
-    if sim is not None and keep_holding:
-        sieve = _Sieve(h.info, h.hand, sim)
-        grasps = _filtered(h, a, run, sieve, warnings)
+    """The grasps returned (detailed; those whose motors hold the load, :class:`MotorCheck`,
+    unless ``tuning.hold_mass`` is 0 and no load is given; simulated with ``sim``, only those
+    that hold with ``keep_holding``) and how many were simulated and held."""
+    motors = _motor_check(h, a)
+    sieve = _Sieve(h.info, h.hand, sim) if sim is not None and keep_holding else None
+    if motors is None and sieve is None:
+        grasps = _details(h, a, warnings)
+    else:
+        grasps = _filtered(h, a, run, motors, sieve, warnings)
+    if sieve is not None:
         watch.stage("simulate")  # the details, the simulations and any resumed search
         return grasps, (sieve.tried, sieve.holding)
-    grasps = _details(h, a, warnings)
     watch.stage("details")
     if sim is None:
         return grasps, (0, 0)
     grasps = _simulated(h.info, h.hand, grasps, sim, warnings)
     watch.stage("simulate")
     return grasps, (len(grasps), sum(g.simulated is not None and g.simulated.holds for g in grasps))
+
+
+def _motor_check(h: HandSearch, a: Args) -> MotorCheck | None:
+    """The check that the hand's motors hold ``tuning.hold_margin`` times the load (the
+    request's, else ``tuning.hold_mass``); None when ``tuning.hold_mass`` is 0."""
+    t = h.tuning
+    if not t.hold_mass > 0.0:
+        return None
+    mass = t.hold_mass if a.load is None else float(a.load.mass_kg)
+    return MotorCheck(
+        h.hand,
+        np.asarray(h.info.center_of_mass, dtype=np.float64),
+        mass,
+        t.hold_margin,
+        t.hold_friction * a.contact.friction,
+        float(a.contact.torsional_friction),
+    )
 
 
 def _new_hand_search(
@@ -191,6 +214,8 @@ def _new_hand_search(
     """The search state over the candidates (those with a normal), its deadline the budget
     from ``t0`` less the reserve for the details."""
     ids, pts, nrm = synthesis_candidates(info.mesh, a.source, a.samples, a.seed)
+    if a.source == "vertices" and tuning.sharp_angle > 0.0:
+        ids, pts, nrm = face_normal_candidates(info.mesh, ids, pts, nrm, tuning.sharp_angle)
     good = np.linalg.norm(nrm, axis=1) > 0.5  # a candidate without a normal cannot be touched
     reserve = min(0.25 * a.budget, tuning.hand_detail_reserve_s * a.count)
     s = Search(
@@ -333,17 +358,29 @@ def _filtered(
     h: HandSearch,
     a: Args,
     run: Callable[[HandSearch, int, int, bool], list[str]],
-    sieve: _Sieve,
+    motors: MotorCheck | None,
+    sieve: _Sieve | None,
     warnings: list[str],
 ) -> list[HandGrasp]:
-    """``simulate="filter"``: the held grasps, best first, each simulated, those that hold
-    kept; while fewer than ``count`` hold and the search may go on (``attempts`` not given,
-    time left, at most :data:`FILTER_ROUNDS` times), the search resumes for as many more."""
+    """The held grasps, best first, those the motors hold (``motors``) and, of them, those
+    that hold in simulation (``sieve``, ``simulate="filter"``) kept; while fewer than
+    ``count`` are kept and the search may go on (``attempts`` not given, time left, at most
+    :data:`FILTER_ROUNDS` times), the search resumes for as many more."""
     s = h.s
-    warnings += [f"simulation: {note}" for note in sieve.pieces.warnings]
+    if sieve is not None:
+        warnings += [f"simulation: {note}" for note in sieve.pieces.warnings]
+
+    def accept(held: HandHeld, grasp: HandGrasp) -> HandGrasp | None:
+        kept: HandGrasp | None = grasp
+        if motors is not None:
+            kept = motors(held, grasp)
+        if kept is not None and sieve is not None:
+            kept = sieve(held, kept)
+        return kept
+
     for round_ in range(FILTER_ROUNDS + 1):
         notes: list[str] = []
-        grasps = _details(h, a, notes, sieve)
+        grasps = _details(h, a, notes, accept)
         missing = a.count - len(grasps)
         done = missing <= 0 or round_ == FILTER_ROUNDS or not a.keep_going
         if done or s.out_of_time or s.ended == "crowded":
@@ -356,7 +393,9 @@ def _filtered(
         if (len(s.held), s.made) == before:
             break
     warnings += notes
-    if sieve.tried > sieve.holding:
+    if motors is not None:
+        warnings += motors.notes(h.tuning.hold_friction)
+    if sieve is not None and sieve.tried > sieve.holding:
         warnings.append(
             f"{sieve.tried - sieve.holding} of the {sieve.tried} grasps simulated did not hold "
             "in simulation: left out (simulate='filter')"

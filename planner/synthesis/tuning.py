@@ -97,6 +97,19 @@ class SearchTuning:
         lifted for the check. Stricter than the check's default (5 %), so that no link of a
         returned grasp reaches deeper into the object than a fraction of a millimetre (2 % of
         the demo hand's 12 mm: 0.24 mm).
+    sharp_angle : float, radians
+        With vertex candidates: a vertex with an incident face whose normal is more than this
+        from its vertex normal is on a sharp edge or corner, and stands as one candidate per
+        face group with the face's normal (:mod:`planner.synthesis.sharp`); 0 turns it off.
+    hold_mass : float, kg
+        The object's mass for the check that the hand's motors hold it before a grasp is
+        returned, when the request gives no ``load`` (then the load's mass); 0 turns the
+        check off (:mod:`planner.synthesis.hand_hold`).
+    hold_margin : float
+        The check asks the motors to hold ``hold_margin`` times that mass with gravity along
+        each of +-x, +-y, +-z (>= 1).
+    hold_friction : float
+        The share of the request's friction the check allows (1: all of it).
     """
 
     base_directions: int = 256
@@ -131,8 +144,12 @@ class SearchTuning:
     wrist_shift: float = 0.003
     wrist_turn: float = 0.06
     max_empty_batches: int = 50
-    hand_detail_reserve_s: float = 0.04
+    hand_detail_reserve_s: float = 0.05
     touch_tolerance: float = 0.02
+    sharp_angle: float = 0.35  # 20 degrees
+    hold_mass: float = 0.1
+    hold_margin: float = 3.0
+    hold_friction: float = 1.0
 
 
 #: the measured defaults
