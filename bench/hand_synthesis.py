@@ -214,11 +214,19 @@ def main(argv: list[str] | None = None) -> int:
         ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
         checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
                        ratio is not None and ratio >= 2.0))  # fmt: skip
-        d = demo["default"]
-        if d["survives"] is not None:  # the grasps the default call returns
-            what = f"{d['survives']:.0%} of {d['simulated']}, the default call"
-            checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
-                           d["survives"] >= 0.9))  # fmt: skip
+        for method, label in (("guided", f"the {args.budget:g} s runs"),
+                              ("default", "the default call")):  # fmt: skip
+            d = demo[method]
+            if d["survives"] is not None:  # the grasps returned
+                what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}, {label}"
+                checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
+                               d["survives"] >= 0.9))  # fmt: skip
+    box = rows.get("box602")
+    if box and box["default"]["survives"] is not None:
+        d = box["default"]
+        what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}"
+        checks.append((f"the box's default-call grasps hold in simulation ({what}; goal 90%)",
+                       d["survives"] >= 0.9))  # fmt: skip
     print_targets(checks)
     if not sim:
         print("  (not measured)  at least 90% of returned grasps hold in simulation")
