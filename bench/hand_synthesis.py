@@ -31,8 +31,12 @@ share that held before filtering (every returned grasp holds by construction).
 ``--candidates surface``: every method on seeded surface samples (face normals) instead of the
 mesh's vertices (vertex normals, averaged over the faces at a box's edges and corners).
 
+``--cpu-clock``: the budgets and the times in this process's CPU seconds
+(``synthesize(..., clock=time.process_time)``): on a machine other work loads, about what a quiet
+one does in wall seconds (the search runs on one thread).
+
 Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
-[--candidates vertices|surface] [--no-simulate]``
+[--candidates vertices|surface] [--cpu-clock] [--no-simulate]``
 """
 
 from __future__ import annotations
@@ -77,9 +81,10 @@ def _run(
     tuning: SearchTuning | None = None,
     simulate: bool | str = False,
     candidates: str = "vertices",
+    clock: Any = time.perf_counter,
 ) -> dict:
     hand = demo_hand()
-    start = time.perf_counter()
+    start = clock()
     r = synthesize(
         info,
         hand=hand,
@@ -94,8 +99,9 @@ def _run(
         tuning=tuning or SearchTuning(),
         simulate=simulate,  # type: ignore[arg-type]
         candidates=candidates,  # type: ignore[arg-type]
+        clock=clock,
     )
-    total = time.perf_counter() - start
+    total = clock() - start
     if simulate is True:  # the simulation after the search is not the search's time
         total -= r.timings_ms.get("simulate", 0.0) / 1e3
     eps = [g.epsilon for g in r.grasps]
@@ -143,13 +149,20 @@ def main(argv: list[str] | None = None) -> int:
         "--no-simulate", action="store_true", help="leave out the MuJoCo check (no sim extra)"
     )
     parser.add_argument("--candidates", choices=("vertices", "surface"), default="vertices")
+    parser.add_argument(
+        "--cpu-clock",
+        action="store_true",
+        help="budgets and times in this process's CPU seconds (time.process_time), not wall "
+        "seconds: on a machine loaded by others, what a quiet one does in wall time",
+    )
     args = parser.parse_args(argv)
     sim = not args.no_simulate
     load_before = os.getloadavg()
     warm_up()
     meshes = benchmark_objects()
     rows: dict[str, dict[str, Any]] = {}
-    run = functools.partial(_run, candidates=args.candidates)
+    clock = time.process_time if args.cpu_clock else time.perf_counter
+    run = functools.partial(_run, candidates=args.candidates, clock=clock)
     for name in args.objects.split(","):
         info = as_mesh_info(meshes[name])
         run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
@@ -175,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\ndemo hand, {COUNT} grasps, friction {MU}, {M} cone edges, {args.candidates} "
         "candidates, a table under each object, "
+        f"{'CPU' if args.cpu_clock else 'wall'}-clock "
         f"budget {args.budget:g} s, medians of {args.seeds} seeds; load average "
         f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
     )

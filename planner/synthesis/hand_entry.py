@@ -187,9 +187,10 @@ def _returned(
 
 def _motor_check(h: HandSearch, a: Args) -> MotorCheck | None:
     """The check that the hand's motors hold ``tuning.hold_margin`` times the load (the
-    request's, else ``tuning.hold_mass``); None when ``tuning.hold_mass`` is 0."""
+    request's, else ``tuning.hold_mass``); None when ``tuning.hold_mass`` is 0, and for the
+    random protocol (the baseline keeps what closed, as the papers' protocol does)."""
     t = h.tuning
-    if not t.hold_mass > 0.0:
+    if not t.hold_mass > 0.0 or a.strategy != "guided":
         return None
     mass = t.hold_mass if a.load is None else float(a.load.mass_kg)
     return MotorCheck(

@@ -3,17 +3,20 @@
 
 Force closure says the contacts can resist any wrench with forces large enough; a real hand's
 motors give only so much torque. A grasp passes when, with gravity along each of ``+-x, +-y,
-+-z`` in turn, contact forces exist inside friction cones of ``hold_friction`` times the
-request's friction that hold ``hold_mass`` kg at the object's centre of mass, with the joint
-torques ``tau = sum_i J_i^T f_i`` within every joint's effort limit (:func:`planner.payload`
-with the hand's contact Jacobians: the largest mass held in each direction, the Coulomb cones).
-The narrower cones are a margin against slipping; the mass is the request's ``load`` when it
-gives one, else :attr:`planner.SearchTuning.hold_mass` (0.1 kg, the simulator's default).
++-z`` in turn, contact forces exist inside Coulomb cones of ``hold_friction`` times the
+request's friction that hold ``hold_margin`` times the load's mass at the object's centre of
+mass, with the joint torques ``tau = sum_i J_i^T f_i`` within every joint's effort limit
+(:func:`planner.payload` with the hand's contact Jacobians: the largest mass held in each
+direction). The load is the request's
+``load`` when it gives one, else :attr:`planner.SearchTuning.hold_mass` (0.1 kg, the
+simulator's default); the margin (3 by default) stands for what the planner's rigid model does
+not see: the fingers' position control gives way under the load, and the contacts shift.
 
-Why: of the whole-hand grasps that failed in MuJoCo (:func:`planner.simulate_grasp`) on the
-demo torus, those cut short by a 2 s budget, every one whose motors held 0.1 kg at full
-friction in every direction but not at 70 % of it slipped, and so did every one whose motors
-could not hold it at all (docs/synthesis.md, "Measured").
+Why (docs/synthesis.md, "Why grasps slipped"): the demo hand's grasps that slipped in MuJoCo
+(:func:`planner.simulate_grasp`) were those whose motors held the load with little to spare
+(the demo hand's 0.7 N m joints hold 0.02 to 0.27 kg in their worst direction there), or that
+needed nearly all the friction; of the default call's torus grasps whose motors held 0.3 kg
+in every direction, every one held in simulation.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ machine.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import trimesh
@@ -27,6 +29,7 @@ from planner import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.geometry.objects import box602, torus1225
 from planner.hands import Hand
+from planner.synthesis.hand_entry import _motor_check
 from planner.synthesis.hand_hold import HOLD_DIRECTIONS, held_mass
 from planner.synthesis.sharp import face_normal_candidates
 
@@ -161,8 +164,8 @@ def test_every_returned_grasp_s_motors_hold_three_times_the_load(
 
 def test_the_check_leaves_out_weak_grasps_and_says_so(hand: Hand, torus: MeshInfo) -> None:
     """A margin no grasp meets (the motors of the demo hand hold well under 30 kg) leaves every
-    grasp out, with a warning; the check off returns grasps without one; a request's load is
-    the mass checked."""
+    grasp out, with a warning; the check off returns grasps without one, and so does the
+    random protocol; a request's load is the mass checked."""
     kw = dict(count=3, attempts=3, friction=MU, obstacles=[TABLE], seed=0, clock=frozen)
     none = synthesize(torus, hand=hand, tuning=SearchTuning(hold_margin=300.0), **kw)
     assert none.grasps == ()
@@ -170,6 +173,11 @@ def test_the_check_leaves_out_weak_grasps_and_says_so(hand: Hand, torus: MeshInf
     off = synthesize(torus, hand=hand, tuning=SearchTuning(hold_mass=0.0), **kw)
     assert off.grasps
     assert not any("motors" in w for w in off.warnings)
+    contact = SimpleNamespace(friction=MU, torsional_friction=0.0)
+    search = SimpleNamespace(tuning=SearchTuning(), hand=hand, info=torus)
+    for strategy, checked in (("guided", True), ("random", False)):  # the baseline: no check
+        args = SimpleNamespace(strategy=strategy, load=None, contact=contact)
+        assert (_motor_check(search, args) is not None) == checked  # type: ignore[arg-type]
     loaded = synthesize(torus, hand=hand, load=0.2, tuning=SearchTuning(hold_margin=1.0), **kw)
     assert loaded.grasps, loaded.warnings
     for g in loaded.grasps:
