@@ -223,8 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     if demo:
         g, r = demo["guided"], demo["random"]
         to = g["to_count_s"]
-        checks.append((f"10 diverse grasps on the demo object within 2 s ({_f(to, '.2f')} s)",
-                       to is not None and to <= 2.0))  # fmt: skip
+        checks.append((f"10 diverse grasps on the demo object within 2 s (10 held at "
+                       f"{_f(to, '.2f')} s, {_f(g['returned'], '.0f')} returned)",
+                       to is not None and to <= 2.0 and (g["returned"] or 0) >= COUNT))  # fmt: skip
         ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
         checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
                        ratio is not None and ratio >= 2.0))  # fmt: skip
