@@ -15,8 +15,8 @@ not see: the fingers' position control gives way under the load, and the contact
 Why (docs/synthesis.md, "Why grasps slipped"): the demo hand's grasps that slipped in MuJoCo
 (:func:`planner.simulate_grasp`) were those whose motors held the load with little to spare
 (the demo hand's 0.7 N m joints hold 0.02 to 0.27 kg in their worst direction there), or that
-needed nearly all the friction; of the default call's torus grasps whose motors held 0.3 kg
-in every direction, every one held in simulation.
+needed nearly all the friction; of 32 torus grasps whose motors held 0.3 kg in every
+direction, 31 held in simulation.
 """
 
 from __future__ import annotations
