@@ -31,8 +31,12 @@ share that held before filtering (every returned grasp holds by construction).
 ``--candidates surface``: every method on seeded surface samples (face normals) instead of the
 mesh's vertices (vertex normals, averaged over the faces at a box's edges and corners).
 
+``--cpu-clock``: the budgets and the times in this process's CPU seconds
+(``synthesize(..., clock=time.process_time)``): on a machine other work loads, about what a quiet
+one does in wall seconds (the search runs on one thread).
+
 Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
-[--candidates vertices|surface] [--no-simulate]``
+[--candidates vertices|surface] [--cpu-clock] [--no-simulate]``
 """
 
 from __future__ import annotations
@@ -77,9 +81,10 @@ def _run(
     tuning: SearchTuning | None = None,
     simulate: bool | str = False,
     candidates: str = "vertices",
+    clock: Any = time.perf_counter,
 ) -> dict:
     hand = demo_hand()
-    start = time.perf_counter()
+    start = clock()
     r = synthesize(
         info,
         hand=hand,
@@ -94,8 +99,9 @@ def _run(
         tuning=tuning or SearchTuning(),
         simulate=simulate,  # type: ignore[arg-type]
         candidates=candidates,  # type: ignore[arg-type]
+        clock=clock,
     )
-    total = time.perf_counter() - start
+    total = clock() - start
     if simulate is True:  # the simulation after the search is not the search's time
         total -= r.timings_ms.get("simulate", 0.0) / 1e3
     eps = [g.epsilon for g in r.grasps]
@@ -143,13 +149,20 @@ def main(argv: list[str] | None = None) -> int:
         "--no-simulate", action="store_true", help="leave out the MuJoCo check (no sim extra)"
     )
     parser.add_argument("--candidates", choices=("vertices", "surface"), default="vertices")
+    parser.add_argument(
+        "--cpu-clock",
+        action="store_true",
+        help="budgets and times in this process's CPU seconds (time.process_time), not wall "
+        "seconds: on a machine loaded by others, what a quiet one does in wall time",
+    )
     args = parser.parse_args(argv)
     sim = not args.no_simulate
     load_before = os.getloadavg()
     warm_up()
     meshes = benchmark_objects()
     rows: dict[str, dict[str, Any]] = {}
-    run = functools.partial(_run, candidates=args.candidates)
+    clock = time.process_time if args.cpu_clock else time.perf_counter
+    run = functools.partial(_run, candidates=args.candidates, clock=clock)
     for name in args.objects.split(","):
         info = as_mesh_info(meshes[name])
         run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
@@ -175,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\ndemo hand, {COUNT} grasps, friction {MU}, {M} cone edges, {args.candidates} "
         "candidates, a table under each object, "
+        f"{'CPU' if args.cpu_clock else 'wall'}-clock "
         f"budget {args.budget:g} s, medians of {args.seeds} seeds; load average "
         f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
     )
@@ -209,16 +223,25 @@ def main(argv: list[str] | None = None) -> int:
     if demo:
         g, r = demo["guided"], demo["random"]
         to = g["to_count_s"]
-        checks.append((f"10 diverse grasps on the demo object within 2 s ({_f(to, '.2f')} s)",
-                       to is not None and to <= 2.0))  # fmt: skip
+        checks.append((f"10 diverse grasps on the demo object within 2 s (10 held at "
+                       f"{_f(to, '.2f')} s, {_f(g['returned'], '.0f')} returned)",
+                       to is not None and to <= 2.0 and (g["returned"] or 0) >= COUNT))  # fmt: skip
         ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
         checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
                        ratio is not None and ratio >= 2.0))  # fmt: skip
-        d = demo["default"]
-        if d["survives"] is not None:  # the grasps the default call returns
-            what = f"{d['survives']:.0%} of {d['simulated']}, the default call"
-            checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
-                           d["survives"] >= 0.9))  # fmt: skip
+        for method, label in (("guided", f"the {args.budget:g} s runs"),
+                              ("default", "the default call")):  # fmt: skip
+            d = demo[method]
+            if d["survives"] is not None:  # the grasps returned
+                what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}, {label}"
+                checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
+                               d["survives"] >= 0.9))  # fmt: skip
+    box = rows.get("box602")
+    if box and box["default"]["survives"] is not None:
+        d = box["default"]
+        what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}"
+        checks.append((f"the box's default-call grasps hold in simulation ({what}; goal 90%)",
+                       d["survives"] >= 0.9))  # fmt: skip
     print_targets(checks)
     if not sim:
         print("  (not measured)  at least 90% of returned grasps hold in simulation")
