@@ -15,7 +15,9 @@ The payload ranking of a plan (issue 24, item 5): ``plan(demo, top_k=20)`` again
 ``plan(demo, top_k=20, max_force=10)`` (the demo torus, its 3 fixed contacts, finger model and
 table, as ``grasp-planner demo``), alternated in one run after a warm-up, ``--plans`` times
 each; medians, the difference (the 20 grasps' payloads, 26 directions each) and its ratio to
-the plan's own time (goal <= 10%).
+the plan's own time (goal <= 10%). Under each friction model named (``friction_model=
+"linearized"``, the pyramid of 8 edges, and ``"coulomb"``), never the library's default, so a
+change of default does not change what a row means.
 
 Run: ``python bench/forces.py [--grasps 50] [--plans 15] [--seed 0] [--json PATH]``
 """
@@ -102,14 +104,23 @@ def without_simplex_grip(points: Any, *args: Any, **kwargs: Any) -> Any:
     return dataclasses.replace(out, ok=np.zeros_like(out.ok))
 
 
-def plan_ranking(plans: int) -> dict[str, float]:
-    """Median ms of the demo plan (top 20) without and with ``max_force=10`` (alternated)."""
+FRICTION_MODELS = ("linearized", "coulomb")
+
+
+def plan_ranking(plans: int, friction_model: str) -> dict[str, float]:
+    """Median ms of the demo plan (top 20) under ``friction_model`` without and with
+    ``max_force=10`` (alternated)."""
     t = torus1225()
     info = mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
     v = np.asarray(info.mesh.vertices)
     contacts = [Contact(v[i]) for i in DEMO_CONTACT_VERTICES]
     table = Plane([0.0, 0.0, float(v[:, 2].min())], [0.0, 0.0, 1.0])
-    demo: dict[str, Any] = {"finger": FingerModel(*DEMO_FINGER), "obstacles": (table,), "top_k": 20}
+    demo: dict[str, Any] = {
+        "finger": FingerModel(*DEMO_FINGER),
+        "obstacles": (table,),
+        "top_k": 20,
+        "friction_model": friction_model,
+    }
     plain: list[float] = []
     held: list[float] = []
     for i in range(plans + 1):
@@ -181,13 +192,15 @@ def main(argv: list[str]) -> None:
     for name, row in rows.items():
         print(f"{name:28s}" + "".join(f"{row[c]:16.3f}" for c in cols))
     fast = rows["default (the simplex)"]
-    ranking = plan_ranking(args.plans)
-    print(
-        f"\npayload ranking of the demo plan's top 20 ({args.plans} plans each, medians): "
-        f"plan {ranking['plan_ms']:.1f} ms, with max_force {ranking['plan_max_force_ms']:.1f} "
-        f"ms, payloads {ranking['payload_ranking_ms']:.1f} ms = "
-        f"{100 * ranking['ratio']:.0f}% of the plan"
-    )
+    ranking = {law: plan_ranking(args.plans, law) for law in FRICTION_MODELS}
+    print(f"\npayload ranking of the demo plan's top 20 ({args.plans} plans each, medians):")
+    heads = ("plan ms", "max_force ms", "payloads ms", "ratio")
+    print(f"{'friction model':16s}" + "".join(f"{h:>14s}" for h in heads))
+    for law, r in ranking.items():
+        print(
+            f"{law:16s}{r['plan_ms']:14.1f}{r['plan_max_force_ms']:14.1f}"
+            f"{r['payload_ranking_ms']:14.2f}{100 * r['ratio']:13.1f}%"
+        )
     print_targets(
         [
             (
@@ -198,11 +211,14 @@ def main(argv: list[str]) -> None:
                 f"payload over 26 directions <= 30 ms ({fast['payload26_ms']:.2f} ms)",
                 fast["payload26_ms"] <= 30,
             ),
+        ]
+        + [
             (
-                "payload ranking of the demo plan's top 20 <= 10% of the plan's time "
-                f"({100 * ranking['ratio']:.0f}%)",
-                ranking["ratio"] <= 0.10,
-            ),
+                f"payload ranking of the demo plan's top 20 <= 10% of the plan's time, {law} "
+                f"({100 * r['ratio']:.1f}%)",
+                r["ratio"] <= 0.10,
+            )
+            for law, r in ranking.items()
         ]
     )
     if args.json:

@@ -39,7 +39,7 @@ import logging
 import math
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -141,10 +141,12 @@ def _entering(
     _column(kind, i, xq, wh, normal, bound, gi, n, d, col)
     m = 6 + n
     for r in range(m):
-        s = 0.0
-        for c in range(m):
-            s += binv[r, c] * col[c]
-        dv[r] = s
+        dv[r] = 0.0
+    for c in range(m):  # (column by column: independent sums, not one chain per row)
+        f = col[c]
+        if f != 0.0:
+            for r in range(m):
+                dv[r] += binv[r, c] * f
 
 
 def _cold_start(
@@ -162,6 +164,42 @@ def _cold_start(
             sign = 1.0
             kind[r], con[r], xb[r], cost[r] = _SLACK, r - 6, 0.0, 0.0
         binv[r, r] = sign
+
+
+def _row_times_columns(
+    binv: Any, r: int, wt: Any, n: int, d: int, out: Any
+) -> None:  # pragma: no cover - compiled
+    """``out`` (n d): row ``r`` of ``B^-1`` times every variable's column (its wrench rows
+    and its contact's bound row), from the transposed columns ``wt`` (7, n d)."""
+    for i in range(n):
+        f = binv[r, 6 + i]
+        for p in range(d):
+            out[i * d + p] = f * wt[6, i * d + p]
+    for c in range(6):
+        f = binv[r, c]
+        for j in range(n * d):
+            out[j] += f * wt[c, j]
+
+
+def _wrench_prices(y: Any, wt: Any, nd: int, out: Any) -> None:  # pragma: no cover - compiled
+    """``out`` (n d): the wrench rows' duals ``y[:6]`` times every variable's wrench."""
+    for j in range(nd):
+        out[j] = 0.0
+    for c in range(6):
+        f = y[c]
+        for j in range(nd):
+            out[j] += f * wt[c, j]
+
+
+def _duals(cost: Any, binv: Any, m: int, y: Any) -> None:  # pragma: no cover - compiled
+    """``y`` (m): the row duals ``c_B^T B^-1`` (row by row over the basic costs)."""
+    for c in range(m):
+        y[c] = 0.0
+    for r in range(m):
+        f = cost[r]
+        if f != 0.0:
+            for c in range(m):
+                y[c] += f * binv[r, c]
 
 
 def _pivot(binv: Any, xb: Any, dv: Any, leave: int, m: int) -> None:  # pragma: no cover
@@ -186,6 +224,7 @@ def _solve_all(
     normal: Any,
     bound: Any,
     dirs: Any,
+    order: Any,
     soc: bool,
     mu: float,
     tolerance: float,
@@ -212,17 +251,26 @@ def _solve_all(
     y = np.empty(m)
     col = np.empty(m)
     dv = np.empty(m)
-    a = np.empty(d)
-    alph = np.empty((n, d))
-    dred = np.zeros((n, d))
+    a = np.empty(n * d)
+    alph = np.empty(n * d)
+    dred = np.zeros(n * d)
+    # the grasp's columns transposed (row c: every variable's wrench component c; row 6: its
+    # normal force), so that a row of B^-1 times every column is six vector updates
+    wt = np.empty((7, n * d))
     d_sl = np.zeros(n)
     d_s = 0.0
     xq = np.empty(d)
     xbest = np.empty(d)
     basic_slack = np.empty(n, dtype=np.bool_)
     for gi in range(g_count):
+        for i in range(n):
+            for p in range(d):
+                for c in range(6):
+                    wt[c, i * d + p] = wh[gi, i, p, c]
+                wt[6, i * d + p] = normal[gi, i, p]
         ready = False  # the basis is optimal for the last direction (dual feasible here)
-        for kj in range(k_count):
+        for step in range(k_count):
+            kj = order[step]  # (the directions in the caller's order, answers in their own)
             for r in range(3):
                 rhs[r] = -dirs[kj, r]
             it = 0
@@ -277,15 +325,12 @@ def _solve_all(
                         ratio = max(d_sl[i], 0.0) / -alpha
                         if ratio < best:
                             best, q_kind, q_con = ratio, _SLACK, i
+                _row_times_columns(binv, leave, wt, n, d, alph)
                 for i in range(n):
                     for p in range(d):
-                        t = binv[leave, 6 + i] * normal[gi, i, p]
-                        for c in range(6):
-                            t += binv[leave, c] * wh[gi, i, p, c]
-                        alph[i, p] = t
-                        alpha = sign * t
+                        alpha = sign * alph[i * d + p]
                         if alpha < -tol_pivot:
-                            ratio = max(dred[i, p], 0.0) / -alpha
+                            ratio = max(dred[i * d + p], 0.0) / -alpha
                             if ratio < best:
                                 best, q_kind, q_con, q_ray = ratio, _RAY, i, p
                 if q_kind >= 0:  # the reduced costs after the step
@@ -294,12 +339,12 @@ def _solve_all(
                     elif q_kind == _SLACK:
                         theta_d = d_sl[q_con] / binv[leave, 6 + q_con]
                     else:
-                        theta_d = dred[q_con, q_ray] / alph[q_con, q_ray]
+                        theta_d = dred[q_con * d + q_ray] / alph[q_con * d + q_ray]
                     d_s -= theta_d * a_s
                     for i in range(n):
                         d_sl[i] -= theta_d * binv[leave, 6 + i]
-                        for p in range(d):
-                            dred[i, p] -= theta_d * alph[i, p]
+                    for j in range(n * d):
+                        dred[j] -= theta_d * alph[j]
                     if q_kind == _RAY:
                         for p in range(d):
                             xbest[p] = 0.0
@@ -339,12 +384,7 @@ def _solve_all(
             if ready and not soc:
                 status = OPTIMAL
             while status != OPTIMAL and it < max_iter:
-                for c in range(m):
-                    s = 0.0
-                    for r in range(m):
-                        if cost[r] != 0.0:
-                            s += cost[r] * binv[r, c]
-                    y[c] = s
+                _duals(cost, binv, m, y)
                 bland = it >= BLAND_AFTER and not soc
                 best = -tolerance
                 q_kind = -1
@@ -360,28 +400,24 @@ def _solve_all(
                         break
                     if not basic_slack[i] and -y[6 + i] < best:
                         best, q_kind, q_con = -y[6 + i], _SLACK, i
+                _wrench_prices(y, wt, n * d, a)
                 for i in range(n):
                     if bland and q_kind >= 0:
                         break
-                    for p in range(d):
-                        s = 0.0
-                        for c in range(6):
-                            s += y[c] * wh[gi, i, p, c]
-                        a[p] = s
                     if soc:
                         norm = 0.0
                         for p in range(1, d):
-                            norm += a[p] * a[p]
+                            norm += a[i * d + p] * a[i * d + p]
                         norm = math.sqrt(norm)
-                        dj = -(a[0] + y[6 + i]) - mu * norm
+                        dj = -(a[i * d] + y[6 + i]) - mu * norm
                         if dj < best:
                             best, q_kind, q_con = dj, _RAY, i
                             xbest[0] = 1.0
                             for p in range(1, d):
-                                xbest[p] = mu * a[p] / norm if norm > 0.0 else 0.0
+                                xbest[p] = mu * a[i * d + p] / norm if norm > 0.0 else 0.0
                     else:
                         for p in range(d):
-                            dj = -(a[p] + y[6 + i] * normal[gi, i, p])
+                            dj = -(a[i * d + p] + y[6 + i] * wt[6, i * d + p])
                             if dj < best:
                                 best, q_kind, q_con = dj, _RAY, i
                                 for c in range(d):
@@ -454,12 +490,9 @@ def _solve_all(
                         for p in range(d):
                             x_out[gi, kj, con[r], p] += v * bx[r, p]
             s_out[gi, kj] = s_val
+            _duals(cost, binv, m, y)
             for c in range(m):
-                s = 0.0
-                for r in range(m):
-                    if cost[r] != 0.0:
-                        s += cost[r] * binv[r, c]
-                y_out[gi, kj, c] = s
+                y_out[gi, kj, c] = y[c]
             status_out[gi, kj] = status
             iters_out[gi, kj] = it
             ready = warm and status == OPTIMAL and not soc
@@ -468,34 +501,40 @@ def _solve_all(
                 for c in range(n):
                     d_s += binv[s_row, 6 + c] * bound[gi, c] if s_row >= 0 else 0.0
                 for i in range(n):
-                    y6 = binv[s_row, 6 + i] if s_row >= 0 else 0.0
-                    d_sl[i] = -y6
-                    for p in range(d):
-                        t = y6 * normal[gi, i, p]
-                        if s_row >= 0:
-                            for c in range(6):
-                                t += binv[s_row, c] * wh[gi, i, p, c]
-                        dred[i, p] = -t
+                    d_sl[i] = -binv[s_row, 6 + i] if s_row >= 0 else 0.0
+                if s_row >= 0:
+                    _row_times_columns(binv, s_row, wt, n, d, dred)
+                    for j in range(n * d):
+                        dred[j] = -dred[j]
+                else:
+                    for j in range(n * d):
+                        dred[j] = 0.0
 
 
-def _jit(func: Callable[..., Any]) -> Callable[..., Any]:
+def _jit(
+    func: Callable[..., Any], inline: Literal["never", "always"] = "never"
+) -> Callable[..., Any]:
     import numba  # imported on first use
 
     try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy")(func)
+        return numba.njit(cache=True, nogil=True, error_model="numpy", inline=inline)(func)
     except RuntimeError as exc:  # "cannot cache function ...: no locator available"
         logger.info("numba cache unavailable (%s); compiling without a cache", exc)
-        return numba.njit(cache=False, nogil=True, error_model="numpy")(func)
+        return numba.njit(cache=False, nogil=True, error_model="numpy", inline=inline)(func)
 
 
 def _kernel() -> Callable[..., Any]:
     with _COMPILE_LOCK:  # (a plan's threads may ask at once, the first time)
         if "solve" not in _COMPILED:
-            global _column, _pivot, _cold_start, _entering
-            _column = _COMPILED["column"] = _jit(_column)
-            _entering = _COMPILED["entering"] = _jit(_entering)
-            _cold_start = _COMPILED["cold"] = _jit(_cold_start)
-            _pivot = _COMPILED["pivot"] = _jit(_pivot)
+            global _column, _pivot, _cold_start, _entering, _row_times_columns, _wrench_prices
+            global _duals
+            _duals = _COMPILED["duals"] = _jit(_duals, "always")
+            _column = _COMPILED["column"] = _jit(_column, "always")
+            _row_times_columns = _COMPILED["row"] = _jit(_row_times_columns, "always")
+            _wrench_prices = _COMPILED["prices"] = _jit(_wrench_prices, "always")
+            _entering = _COMPILED["entering"] = _jit(_entering, "always")
+            _cold_start = _COMPILED["cold"] = _jit(_cold_start, "always")
+            _pivot = _COMPILED["pivot"] = _jit(_pivot, "always")
             _COMPILED["solve"] = _jit(_solve_all)
         return _COMPILED["solve"]
 
@@ -510,6 +549,7 @@ def solve(
     tolerance: float = 1e-10,
     max_iter: int = 500,
     warm: bool = True,
+    order: IntArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
     """The payload programs of ``g`` grasps along ``k`` directions (module docstring).
 
@@ -527,6 +567,10 @@ def solve(
         Second-order cones ``mu x_0 >= ||x'||`` (else the variables are rays, ``x >= 0``).
     tolerance, max_iter
         The largest reduced cost at an optimum; the steps allowed per problem.
+    warm, order
+        Start each direction from the last one's optimal basis (fixed columns only); the
+        order (k,) in which the directions are solved (default as given; the answers are
+        always in the order of ``dirs``).
 
     Returns
     -------
@@ -546,8 +590,12 @@ def solve(
     status = np.zeros((g, k), dtype=np.int64)
     steps = np.zeros((g, k), dtype=np.int64)
     args = [np.require(v, np.float64, ["C", "W"]) for v in (wh, normal, bound, dirs)]
+    path = (
+        np.arange(k, dtype=np.int64) if order is None else np.require(order, np.int64, ["C", "W"])
+    )
     _kernel()(
         *args,
+        path,
         bool(soc),
         float(mu),
         float(tolerance),

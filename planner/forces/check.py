@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner._rows import cross_rows
-from planner._types import BoolArray, FloatArray
+from planner._rows import along, distinct_slots, dots
+from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
 from planner.closure.wrenches import contact_frames
 from planner.forces.arguments import Contacts
@@ -14,7 +14,7 @@ from planner.forces.cones import (
     Columns,
     dual_margins,
     margins,
-    margins_in_frames,
+    margins_of_local,
     torque_columns,
     wrenches,
 )
@@ -205,11 +205,10 @@ def _answer_scales(
     wrench: FloatArray, forces: FloatArray, rho: FloatArray, floor: float
 ) -> FloatArray:
     """(g, k) each answer's force scale: its wrench's, its largest force, ``floor``."""
-    w_scale = (
-        np.linalg.norm(wrench[..., :3], axis=-1)
-        + np.linalg.norm(wrench[..., 3:], axis=-1) / rho[:, None]
-    )
-    biggest = np.abs(forces).max(axis=(2, 3))
+    w_f, w_t = wrench[..., :3], wrench[..., 3:]
+    w_scale = np.sqrt(dots(w_f, w_f)) + np.sqrt(dots(w_t, w_t)) / rho[:, None]
+    g, k = forces.shape[:2]
+    biggest = along(np.maximum, np.abs(forces).reshape(g, k, -1), 2)
     return np.asarray(np.maximum(np.maximum(w_scale, biggest), max(floor, 1e-300)))
 
 
@@ -225,36 +224,53 @@ def answer_failures(
     forces: FloatArray,
     torsion: FloatArray,
     floor: float = 0.0,
+    slots: tuple[IntArray, IntArray] | None = None,
 ) -> list[tuple[BoolArray, str]]:
     """:func:`check_answer`'s tests (joint torques apart) of ``k`` answers on each of ``g``
     grasps: points and normals (g, n, 3), torque scales ``rho`` (g,) metres, wrenches
     (g, k, 6), forces (g, k, n, 3) N, torsions (g, k, n) N m, ``max_force`` (n,) N or one per
-    answer (broadcast against (g, k, n)). Each test's failures (g, k) bool and its reason."""
-    g, n = points.shape[:2]
+    answer (broadcast against (g, k, n)). Each test's failures (g, k) bool and its reason.
+    ``slots``: :func:`planner._rows.distinct_slots` of the points and normals, if known (the
+    contact frames are computed once per distinct contact)."""
     if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
         bad = np.asarray(~(np.isfinite(forces).all(axis=(2, 3)) & np.isfinite(torsion).all(axis=2)))
         return [(bad, "forces and torsion must be finite")]
     scale = _answer_scales(wrench, forces, rho, floor)
-    n_in, t1, t2 = (f.reshape(g, 1, n, 3) for f in contact_frames(normals.reshape(-1, 3)))
-    arm = (points - center)[:, None]
-    moments = cross_rows(arm, forces) + torsion[..., None] * n_in
-    r_f = forces.sum(axis=2) + wrench[..., :3]
-    r_t = moments.sum(axis=2) + wrench[..., 3:]
-    residual = np.sqrt((r_f * r_f).sum(axis=-1) + (r_t * r_t).sum(axis=-1) / (rho * rho)[:, None])
-    m = margins_in_frames((n_in, t1, t2), forces, torsion, model)
+    g, k, n = forces.shape[:3]
+    pick, index = distinct_slots(normals) if slots is None else slots
+    n_in, t1, t2 = (f[index] for f in contact_frames(normals.reshape(-1, 3)[pick]))
+    # one map (g, 3n, 6 + 3n) of every answer's forces (g, k, 3n): to their total wrench
+    # (forces and moments about the centre) and to each force in its contact frame
+    a = points - center
+    cross = np.zeros((g, n, 3, 3))  # cross[g, i, c] = a_i x e_c: the moment of f_c = 1
+    cross[..., 0, 1], cross[..., 0, 2] = a[..., 2], -a[..., 1]
+    cross[..., 1, 0], cross[..., 1, 2] = -a[..., 2], a[..., 0]
+    cross[..., 2, 0], cross[..., 2, 1] = a[..., 1], -a[..., 0]
+    grasp = np.zeros((g, n, 3, 6 + 3 * n))
+    grasp[..., :3] = np.eye(3)
+    grasp[..., 3:6] = cross
+    frames = np.stack([n_in, t1, t2], axis=-1)  # (g, n, 3 coordinates, 3 axes)
+    for i in range(n):
+        grasp[:, i, :, 6 + 3 * i : 9 + 3 * i] = frames[:, i]
+    out = forces.reshape(g, k, 3 * n) @ grasp.reshape(g, 3 * n, 6 + 3 * n)
+    r_f = out[..., :3] + wrench[..., :3]
+    r_t = out[..., 3:6] + torsion @ n_in + wrench[..., 3:]
+    residual = np.sqrt(dots(r_f, r_f) + dots(r_t, r_t) / (rho * rho)[:, None])
+    local = out[..., 6:].reshape(g, k, n, 3)
+    f_n = local[..., 0]
+    m = margins_of_local((f_n, local[..., 1], local[..., 2]), torsion, model)
     fails = [
         (~(residual / scale <= tol), "the forces do not balance the wrench"),
-        (~(m.min(axis=2) >= -tol * scale), "a contact is outside its cone"),
+        (~(along(np.minimum, m, 2) >= -tol * scale), "a contact is outside its cone"),
     ]
     if model.torsional_friction == 0:
         fails.append(
             (
-                ~(np.abs(torsion).max(axis=2) <= tol * scale * rho[:, None]),
+                ~(along(np.maximum, np.abs(torsion), 2) <= tol * scale * rho[:, None]),
                 "a hard finger has a torsion",
             )
         )
     if max_force is not None:
-        f_n = (forces * n_in).sum(axis=-1)
-        over = (f_n - max_force).max(axis=2)
+        over = along(np.maximum, f_n - max_force, 2)
         fails.append((~(over <= tol * scale), "a contact pushes more than max_force"))
     return fails

@@ -23,7 +23,7 @@ from typing import Literal
 
 import numpy as np
 
-from planner._rows import cross_rows
+from planner._rows import cross_rows, dots
 from planner._types import FloatArray, Normals, Points
 from planner.closure.contact_model import ContactModel
 from planner.closure.wrenches import cone_angles, contact_frames
@@ -119,13 +119,22 @@ def margins_in_frames(
     frames ``(n_in, t1, t2)`` of :func:`planner.closure.wrenches.contact_frames`, each
     (..., 3) and broadcast against the forces (many answers on the same contacts)."""
     n_in, t1, t2 = frames
+    local = (dots(forces, n_in), dots(forces, t1), dots(forces, t2))
+    return margins_of_local(local, torsion, model)
+
+
+def margins_of_local(
+    local: tuple[FloatArray, FloatArray, FloatArray], torsion: FloatArray, model: ContactModel
+) -> FloatArray:
+    """:func:`margins` (...,) of forces given in their contact frames: ``local`` the normal
+    force ``f_n`` and the tangential components ``u1``, ``u2`` (each (...,) N, along
+    ``n_in``, ``t1``, ``t2``), torsions (...,) N m."""
+    f_n, u1, u2 = local
     mu, gamma = model.friction, model.torsional_friction
-    f_n = (forces * n_in).sum(axis=-1)
-    tang = forces - f_n[..., None] * n_in
     if mu == 0:
-        out = np.minimum(f_n, -np.linalg.norm(tang, axis=-1))
+        out = np.minimum(f_n, -np.hypot(u1, u2))
     elif model.friction_model == "coulomb":
-        t = np.linalg.norm(tang, axis=-1)
+        t = np.hypot(u1, u2)
         if gamma > 0:
             t = np.hypot(t, mu * torsion / gamma)
         return np.asarray((mu * f_n - t) / math.sqrt(1.0 + mu * mu))
@@ -136,12 +145,9 @@ def margins_in_frames(
         mid = theta + half
         a_n = mu * math.cos(half)
         norm = math.hypot(a_n, 1.0)
-        u1 = (forces * t1).sum(axis=-1)
-        u2 = (forces * t2).sum(axis=-1)
-        dist = (
-            a_n * f_n[..., None] - np.cos(mid) * u1[..., None] - np.sin(mid) * u2[..., None]
-        ) / norm
-        out = dist.min(axis=-1)
+        coords = np.stack([f_n, u1, u2]).reshape(3, -1)
+        facets = np.stack([np.full(len(mid), a_n), -np.cos(mid), -np.sin(mid)], 1) / norm
+        out = (facets @ coords).min(axis=0).reshape(f_n.shape)  # (the nearest facet's distance)
     if gamma > 0:
         out = np.minimum(out, (gamma * f_n - np.abs(torsion)) / gamma)
     return np.asarray(out)

@@ -25,11 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner._rows import along, distinct_slots, dots
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
 from planner.forces import _simplex
 from planner.forces.check import answer_failures
-from planner.forces.cones import Columns, columns
+from planner.forces.cones import columns
 
 #: simplex steps per direction allowed per interior-point iteration of ForceOptions.max_iter
 STEPS_PER_ITERATION = 5
@@ -80,14 +81,18 @@ class SimplexGrips:
 class _Unit:
     """The kernel's answers, checked against their dual bounds: ``t`` (g, k) the heaviest
     weight held (in the bounds' unit), ``x`` (g, k, n, d) the variables holding a unit weight,
-    ``held`` (g, k), ``ok`` (g,), the columns, the torque scales ``rho`` (g,)."""
+    ``held`` (g, k), ``ok`` (g,), the variables' forces ``force`` (g, n, d, 3) and torsions
+    ``torsion`` (g, n, d) (None: hard fingers, no torsion), the torque scales ``rho`` (g,),
+    the contacts' :func:`planner._rows.distinct_slots`."""
 
     t: FloatArray
     x: FloatArray
     held: BoolArray
     ok: BoolArray
-    cols: Columns
+    force: FloatArray
+    torsion: FloatArray | None
     rho: FloatArray
+    slots: tuple[IntArray, IntArray]
 
 
 def _unit_weights(
@@ -105,12 +110,13 @@ def _unit_weights(
     """Solve the kernel for every grasp and direction (bounds ``bound`` (n,), the largest 1)
     and check each answer against the bound of its duals (module docstring)."""
     g, n = points.shape[:2]
-    cols = columns(points.reshape(-1, 3), normals.reshape(-1, 3), model, center)
+    pick, index = distinct_slots(points, normals)  # (a plan's fixed contacts: once)
+    cols = columns(points.reshape(-1, 3)[pick], normals.reshape(-1, 3)[pick], model, center)
     d = cols.shape[1]
     rho = np.maximum(np.linalg.norm(points - center, axis=2).max(axis=1), 1e-9)  # (g,)
-    wh = cols.wrench.reshape(g, n, d, 6).copy()
+    wh = cols.wrench[index]  # (g, n, d, 6)
     wh[..., 3:] /= rho[:, None, None, None]
-    normal = cols.normal.reshape(g, n, d)
+    normal = cols.normal[index]
     bounds = np.broadcast_to(bound, (g, n))
     soc = cols.kind == "soc"
     order = _path(directions)
@@ -120,11 +126,12 @@ def _unit_weights(
             wh[part],
             normal[part],
             bounds[part],
-            directions[order],
+            directions,
             soc,
             model.friction,
             max_iter=STEPS_PER_ITERATION * max_iter,
             warm=not soc,
+            order=order,
         )
 
     parts = min(threads, g) if executor is not None else 1
@@ -134,35 +141,35 @@ def _unit_weights(
         s, x, y, status, _ = (np.concatenate(a) for a in zip(*answers, strict=True))
     else:
         s, x, y, status, _ = solve(slice(0, g))
-    back = np.argsort(order)
-    s, x, y, status = s[:, back], x[:, back], y[:, back], status[:, back]
-    held = (status == _simplex.OPTIMAL) & (s > 0)
-    ok = ((status == _simplex.OPTIMAL) | (status == _simplex.INFEASIBLE)).all(axis=1)
-    ok &= ~((status == _simplex.OPTIMAL) & ~(s > 0)).any(axis=1)
+    optimal = status == _simplex.OPTIMAL
+    held = optimal & (s > 0)
+    ok = (optimal | (status == _simplex.INFEASIBLE)).all(axis=1) & ~(optimal & ~held).any(axis=1)
     t = np.where(held, 1.0 / np.where(held, s, 1.0), 0.0)
-    x = np.where(held[..., None, None], x, 0.0)
-    # the bound of the duals
+    x[~held] = 0.0
+    # the bound of the duals: h (g, k, n, d), each variable's c . W_i x
     c = y[..., :6]
-    h = np.einsum("gkc,gidc->gkid", c, wh)
+    h = (c @ wh.reshape(g, n * d, 6).transpose(0, 2, 1)).reshape(g, -1, n, d)
     if soc:
-        top = h[..., 0] + model.friction * np.linalg.norm(h[..., 1:], axis=-1)
+        top = h[..., 0] + model.friction * np.sqrt(along(np.add, h[..., 1:] ** 2, 3))
     else:
-        top = h.max(axis=-1)
-    lift = -np.einsum("gkc,kc->gk", c[..., :3], directions)
-    reach = np.einsum("gki,gi->gk", np.maximum(top, 0.0), bounds)
+        top = along(np.maximum, h, 3)
+    lift = -dots(c[..., :3], directions)  # (g, k)
+    reach = (np.maximum(top, 0.0) @ bounds[..., None])[..., 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         upper = np.where(lift > 0, reach / lift, np.inf)
     ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
-    return _Unit(t, x, held, ok, cols, rho)
+    torsion = cols.torsion[index] if cols.torsion.any() else None
+    return _Unit(t, x, held, ok, cols.force[index], torsion, rho, (pick, index))
 
 
 def _newtons(unit: _Unit, weights: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The forces (g, k, n, 3) N and torsions (g, k, n) N m of the unit-weight answers times
     ``weights`` (g, k) N."""
-    g, _k, n, d = unit.x.shape
-    x = unit.x * weights[..., None, None]
-    forces = np.einsum("gkid,gidc->gkic", x, unit.cols.force.reshape(g, n, d, 3))
-    torsion = np.einsum("gkid,gid->gki", x, unit.cols.torsion.reshape(g, n, d))
+    x = (unit.x * weights[..., None, None]).transpose(0, 2, 1, 3)  # (g, n, k, d)
+    forces = np.ascontiguousarray((x @ unit.force).transpose(0, 2, 1, 3))
+    if unit.torsion is None:
+        return forces, np.zeros(forces.shape[:3])
+    torsion = np.ascontiguousarray((x @ unit.torsion[..., None])[..., 0].transpose(0, 2, 1))
     return forces, torsion
 
 
@@ -230,6 +237,7 @@ def simplex_payloads(
         forces,
         torsion,
         scale,
+        unit.slots,
     )
     ok = unit.ok.copy()
     for mask, _ in fails:
@@ -269,7 +277,17 @@ def simplex_grip_forces(
     wrench[..., :3] = np.where(held[..., None], loads, 0.0)  # (not held: its dual bound)
     limit = np.where(held, needed, 0.0)[..., None]
     fails = answer_failures(
-        points, normals, model, center, unit.rho, limit, tolerance, wrench, forces, torsion
+        points,
+        normals,
+        model,
+        center,
+        unit.rho,
+        limit,
+        tolerance,
+        wrench,
+        forces,
+        torsion,
+        slots=unit.slots,
     )
     ok = unit.ok.copy()
     for mask, _ in fails:

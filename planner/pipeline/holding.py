@@ -184,25 +184,31 @@ def holdings(
             executor,
             threads,
         )
+    grip_ok = np.zeros(g, dtype=bool) if grips is None else grips.ok
+    mass_ok = np.zeros(g, dtype=bool) if fast is None else fast.ok
+    needed = [] if grips is None else grips.needed.max(axis=1).tolist()  # (inf: not held)
+    worst = [] if fast is None else np.argmin(fast.masses, axis=1).tolist()
+    least = [] if fast is None else np.maximum(fast.masses.min(axis=1), 0.0).tolist()
     out = []
     for j in range(g):
-        grip_ok = grips is not None and bool(grips.ok[j])
-        mass_ok = fast is not None and bool(fast.ok[j])
-        slow = holding(
-            points[j],
-            normals[j],
-            contact,
-            center,
-            None if grip_ok else load,
-            None if mass_ok else max_force,
-        )
-        grip, mass, worst = slow.grip_force, slow.payload, slow.payload_direction
-        if grips is not None and grip_ok:
-            grip = float(grips.needed[j].max())  # (inf: some direction is not held)
-        if fast is not None and mass_ok:
-            w = int(np.argmin(fast.masses[j]))
-            mass, worst = max(float(fast.masses[j, w]), 0.0), _UNIT_DIRECTIONS[w]
-        out.append(Holding(grip, mass, worst))
+        grip: float | None = None
+        mass: float | None = None
+        direction: FloatArray | None = None
+        if (load is not None and not grip_ok[j]) or (max_force is not None and not mass_ok[j]):
+            slow = holding(
+                points[j],
+                normals[j],
+                contact,
+                center,
+                None if grip_ok[j] else load,
+                None if mass_ok[j] else max_force,
+            )
+            grip, mass, direction = slow.grip_force, slow.payload, slow.payload_direction
+        if grip_ok[j]:
+            grip = needed[j]
+        if mass_ok[j]:
+            mass, direction = least[j], _UNIT_DIRECTIONS[worst[j]]
+        out.append(Holding(grip, mass, direction))
     return out
 
 

@@ -615,3 +615,17 @@ def test_rank_shortcut_never_disagrees_with_wrench_rank(objects) -> None:  # typ
     nrm = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
     w = primitive_wrenches(pts, nrm, MU, 6, np.array([0.05, 0.02, 0.0]), 0.1).reshape(-1, 6)
     assert wrench_rank(w, TOL) < 6 and bk.rank_bound(w) <= limit
+
+
+def test_short_axis_reductions_are_numpy_s() -> None:
+    """planner._rows.dots and along (the payload's re-checks): numpy's sums, maxima and
+    minima over a short axis, the same bits (the sums to rounding: left to right)."""
+    from planner._rows import along, dots
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(4, 5, 6, 3)), rng.normal(size=(6, 3))
+    np.testing.assert_array_equal(dots(a, b), (a * b).sum(axis=-1))
+    for axis in (0, 2, 3, -1):
+        np.testing.assert_array_equal(along(np.maximum, a, axis), a.max(axis=axis))
+        np.testing.assert_array_equal(along(np.minimum, a, axis), a.min(axis=axis))
+        np.testing.assert_allclose(along(np.add, a, axis), a.sum(axis=axis), rtol=1e-12)

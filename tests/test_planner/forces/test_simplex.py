@@ -225,3 +225,56 @@ def test_threads_asking_for_the_kernel_at_once_compile_it_once() -> None:
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[1.0, 1.0, 1.0, 1.0]"
+
+
+def test_a_plan_s_shared_contacts_are_built_once_and_answer_as_each_grasp_alone() -> None:
+    """Grasps sharing their first three contacts (a plan's fixed ones; their columns and
+    frames are built once, planner._rows.distinct_slots): the batch's answers are each grasp's
+    own, bit for bit, and the reference's."""
+    from planner._rows import distinct_slots
+
+    pts, nrm, c = grasps(6, 4, seed=11)
+    pts[:, :3], nrm[:, :3] = pts[0, :3], nrm[0, :3]
+    pick, index = distinct_slots(pts, nrm)
+    assert len(pick) == 3 + 6
+    np.testing.assert_array_equal(pts.reshape(-1, 3)[pick][index], pts)
+    for physics in (MODELS[0], MODELS[2]):
+        model = model_of(physics)
+        limits = np.full(4, 10.0)
+        dirs = default_directions()
+        batch = fast.simplex_payloads(pts, nrm, model, c, limits, dirs, G, 1e-6)
+        assert batch.ok.any()
+        for j in range(len(pts)):
+            one = fast.simplex_payloads(
+                pts[j : j + 1], nrm[j : j + 1], model, c, limits, dirs, G, 1e-6
+            )
+            assert one.ok[0] == batch.ok[j]
+            np.testing.assert_array_equal(one.masses[0], batch.masses[j])
+            np.testing.assert_array_equal(one.forces[0], batch.forces[j])
+        j = int(np.argmax(batch.ok))
+        ref = payload(pts[j], nrm[j], max_force=limits, center=c, options=CVXPY, **physics)
+        top = max(float(ref.masses_kg.max()), 1e-3)
+        np.testing.assert_allclose(batch.masses[j], ref.masses_kg, rtol=1e-4, atol=1e-4 * top)
+
+
+def test_a_solving_order_changes_the_path_not_the_answers() -> None:
+    """The kernel solves the directions in ``order`` (the warm path) and answers in the
+    caller's order: the same as solving the reordered directions and undoing the order."""
+    pts, nrm, c = grasps(3, 4, seed=3)
+    from planner.forces.cones import columns
+
+    cols = columns(pts.reshape(-1, 3), nrm.reshape(-1, 3), model_of(MODELS[0]), c)
+    d = cols.shape[1]
+    wh = cols.wrench.reshape(3, 4, d, 6).copy()
+    wh[..., 3:] /= 0.07
+    dirs = default_directions()
+    order = fast._path(dirs)
+    assert not np.array_equal(order, np.arange(len(dirs)))
+    args = (wh, cols.normal.reshape(3, 4, d), np.ones((3, 4)))
+    s_path, x_path, y_path, st_path, _ = _simplex.solve(*args, dirs, False, 0.5, order=order)
+    s_ref, x_ref, y_ref, st_ref, _ = _simplex.solve(*args, dirs[order], False, 0.5)
+    back = np.argsort(order)
+    np.testing.assert_array_equal(st_path, st_ref[:, back])
+    np.testing.assert_array_equal(s_path, s_ref[:, back])
+    np.testing.assert_array_equal(x_path, x_ref[:, back])
+    np.testing.assert_array_equal(y_path, y_ref[:, back])
