@@ -19,7 +19,11 @@ the plan's own time (goal <= 10%). Under each friction model named (``friction_m
 "linearized"``, the pyramid of 8 edges, and ``"coulomb"``), never the library's default, so a
 change of default does not change what a row means.
 
-Run: ``python bench/forces.py [--grasps 50] [--plans 15] [--seed 0] [--json PATH]``
+Each plan is timed on the wall and in CPU time (``time.process_time``, all threads): on a
+loaded machine the wall's difference is mostly other programs' time, the CPU's much less.
+
+Run: ``python bench/forces.py [--grasps 50] [--plans 15] [--seed 0] [--json PATH]
+[--ranking-only]``
 """
 
 from __future__ import annotations
@@ -121,22 +125,43 @@ def plan_ranking(plans: int, friction_model: str) -> dict[str, float]:
         "top_k": 20,
         "friction_model": friction_model,
     }
-    plain: list[float] = []
-    held: list[float] = []
+    plain: list[tuple[float, float]] = []
+    held: list[tuple[float, float]] = []
     for i in range(plans + 1):
         for out, extra in ((plain, {}), (held, {"max_force": 10.0})):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = plan(info, contacts, **demo, **extra)
             if i:  # (the first round warms up)
-                out.append((time.perf_counter() - t0) * 1e3)
+                out.append(((time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3))
             assert len(result.grasps) == 20
-    base, with_payload = statistics.median(plain), statistics.median(held)
+    base, with_payload = (statistics.median(w for w, _ in x) for x in (plain, held))
+    base_cpu, with_cpu = (statistics.median(c for _, c in x) for x in (plain, held))
     return {
         "plan_ms": base,
         "plan_max_force_ms": with_payload,
         "payload_ranking_ms": with_payload - base,
         "ratio": (with_payload - base) / base,
+        # the same in CPU time (all threads; less sensitive to a loaded machine than the wall)
+        "plan_cpu_ms": base_cpu,
+        "payload_ranking_cpu_ms": with_cpu - base_cpu,
+        "cpu_ratio": (with_cpu - base_cpu) / base_cpu,
     }
+
+
+def print_ranking(plans: int) -> dict[str, dict[str, float]]:
+    """The payload ranking under each friction model, printed (wall and CPU time)."""
+    ranking = {law: plan_ranking(plans, law) for law in FRICTION_MODELS}
+    print(f"\npayload ranking of the demo plan's top 20 ({plans} plans each, medians):")
+    heads = ("plan ms", "max_force ms", "payloads ms", "ratio", "CPU: plan", "payloads", "ratio")
+    print(f"{'friction model':16s}" + "".join(f"{h:>13s}" for h in heads))
+    for law, r in ranking.items():
+        print(
+            f"{law:16s}{r['plan_ms']:13.1f}{r['plan_max_force_ms']:13.1f}"
+            f"{r['payload_ranking_ms']:13.2f}{100 * r['ratio']:12.1f}%"
+            f"{r['plan_cpu_ms']:13.1f}{r['payload_ranking_cpu_ms']:13.2f}"
+            f"{100 * r['cpu_ratio']:12.1f}%"
+        )
+    return ranking
 
 
 def main(argv: list[str]) -> None:
@@ -145,7 +170,11 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--plans", type=int, default=15)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--ranking-only", action="store_true", help="only the plans' payload ranking")
     args = ap.parse_args(argv)
+    if args.ranking_only:
+        print_ranking(args.plans)
+        return
     items = grasps(args.grasps, args.seed)
     ref = ForceOptions(backend="cvxpy")
     rows: dict[str, dict[str, float]] = {}
@@ -192,15 +221,7 @@ def main(argv: list[str]) -> None:
     for name, row in rows.items():
         print(f"{name:28s}" + "".join(f"{row[c]:16.3f}" for c in cols))
     fast = rows["default (the simplex)"]
-    ranking = {law: plan_ranking(args.plans, law) for law in FRICTION_MODELS}
-    print(f"\npayload ranking of the demo plan's top 20 ({args.plans} plans each, medians):")
-    heads = ("plan ms", "max_force ms", "payloads ms", "ratio")
-    print(f"{'friction model':16s}" + "".join(f"{h:>14s}" for h in heads))
-    for law, r in ranking.items():
-        print(
-            f"{law:16s}{r['plan_ms']:14.1f}{r['plan_max_force_ms']:14.1f}"
-            f"{r['payload_ranking_ms']:14.2f}{100 * r['ratio']:13.1f}%"
-        )
+    ranking = print_ranking(args.plans)
     print_targets(
         [
             (

@@ -207,8 +207,8 @@ def _answer_scales(
     """(g, k) each answer's force scale: its wrench's, its largest force, ``floor``."""
     w_f, w_t = wrench[..., :3], wrench[..., 3:]
     w_scale = np.sqrt(dots(w_f, w_f)) + np.sqrt(dots(w_t, w_t)) / rho[:, None]
-    g, k = forces.shape[:2]
-    biggest = along(np.maximum, np.abs(forces).reshape(g, k, -1), 2)
+    g, k, n = forces.shape[:3]
+    biggest = np.abs(forces).reshape(g * k, 3 * n).T.max(axis=0, initial=0.0).reshape(g, k)
     return np.asarray(np.maximum(np.maximum(w_scale, biggest), max(floor, 1e-300)))
 
 
