@@ -39,6 +39,13 @@ location completes force closure).
    within that distance of a better one it is dropped. ``count`` grasps climb at a time, one
    move each in turn (once more than ``count`` are held, only those among the best ``count``
    keep climbing); a finished, dropped or outranked one makes room for the next start.
+4. *Spreading:* a grasp among the best ``count`` that no move can improve (while planned
+   starts remain) spreads to its neighbours one finger away: for each finger, the best
+   location of it (an exact move, above the ``count``-th best epsilon held) that puts the
+   grasp more than ``min_separation`` from every held grasp. Each one found is held and
+   climbs, only where it stays apart. Where many grasps are nearly as good as the best (the
+   flat faces of a box) these are the next best diverse grasps, which random starts rarely
+   reach (``SearchTuning(spread=False)`` switches it off).
 
 What each part is worth is measured by ``bench/synthesis.py`` (docs/benchmarks/synthesis.md).
 
@@ -47,8 +54,9 @@ What ends a search
 Both strategies plan ``attempts`` draws or starts (default ``2 * count``). Given explicitly,
 that is also the most they make. Not given, a search that holds fewer than ``count`` grasps
 after them goes on with draws or starts never tried before (the guided ones taken as they are,
-not climbed on the bounds, and climbed by exact moves only while they stay more than
-``min_separation`` from every other held grasp, so each one that is force closure adds a grasp)
+not climbed on the bounds, and climbed by exact moves only to locations that keep them more
+than ``min_separation`` from every other held grasp, so each one that is force closure adds a
+grasp)
 until it holds ``count``. When the free candidates make at most ``tuning.enumerable`` sets of n (n-1
 for random), those sets are listed (in a seeded order) and taken in turn, so a search can also
 end because every set that could start it was tried: none is left (the same list is used when

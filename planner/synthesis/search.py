@@ -242,6 +242,27 @@ class Search:
             return False  # matched contacts within sep have centroids within sep
         return bottleneck_within(pa, pb, self.sep)
 
+    def apart_from(self, others: IntArray, grasps: list[HeldGrasp]) -> BoolArray:
+        """(C,) bool: the candidates ``c`` for which ``others`` (n-1,) plus ``c`` is more than
+        the separation from every grasp of ``grasps`` (exactly :meth:`close`'s rule: ``c``
+        is within it of ``h`` iff some contact ``h_j`` is within the separation of ``c`` and
+        ``others`` match the rest of ``h`` within it)."""
+        mask = np.ones(len(self.pts), dtype=bool)
+        if not grasps:
+            return mask
+        p = self.pts[others]  # (n-1, 3)
+        held = self.pts[np.stack([h.idx for h in grasps])]  # (H, n, 3)
+        near = np.linalg.norm(p[None, :, None] - held[:, None], axis=3) <= self.sep
+        # only grasps each of whose n-1 others has a contact within the separation can be met
+        for k in np.flatnonzero(near.any(axis=2).all(axis=1)):
+            for j in range(held.shape[1]):
+                rest = np.delete(held[k], j, axis=0)
+                if near[k][:, np.arange(held.shape[1]) != j].any(axis=0).all() and (
+                    bottleneck_within(p, rest, self.sep)
+                ):
+                    mask &= np.linalg.norm(self.pts - held[k, j], axis=1) > self.sep
+        return mask
+
     def hold(self, g: HeldGrasp) -> bool:
         """Keep ``g`` unless a better held grasp is within the separation; drop the worse ones
         within it. Held grasps stay pairwise more than the separation apart."""

@@ -202,7 +202,8 @@ def _realize(s: Search, idx: IntArray, climb: bool = True) -> HeldGrasp | None:
 def _improve(s: Search, g: HeldGrasp) -> None:
     """One move: the next finger not known to be stable is taken off and put back where the
     others allow the highest epsilon (a new location only when epsilon rises; for a grasp that
-    keeps apart, only when it stays more than the separation from every other held grasp)."""
+    keeps apart, the best location that keeps it more than the separation from every other
+    held grasp)."""
     while g.turn in g.stable:
         g.turn = (g.turn + 1) % s.n
     i = g.turn
@@ -210,22 +211,51 @@ def _improve(s: Search, g: HeldGrasp) -> None:
     others = np.delete(g.idx, i)
     f = g.facets
     seed = np.where(f // s.g == g.idx[i], -1 - f % s.g, f)
-    found = best_completion(s, others, g.eps, seed)
+    apart = s.apart_from(others, [h for h in s.held if h is not g]) if g.keep_apart else None
+    found = best_completion(s, others, g.eps, seed, apart)
     if found is None:
         g.stable.add(i)
         return
     c, eps, facets = found
-    idx = g.idx.copy()
-    idx[i] = c
-    if g.keep_apart and any(h is not g and s.close(idx, h.idx) for h in s.held):
-        g.stable.add(i)
-        return
-    g.idx = idx
+    g.idx = g.idx.copy()
+    g.idx[i] = c
     g.eps = eps
     g.facets = facets
     g.stable = {i}
     g.last = i
     s.hold(g)
+
+
+def _spread(s: Search, g: HeldGrasp, count: int) -> list[HeldGrasp]:
+    """The grasps one finger away from ``g`` (a local optimum): for each finger in turn, the
+    best location of it that puts the grasp more than the separation from every held grasp
+    (an exact move). Each one found is held (it keeps apart: it climbs only where it stays a
+    grasp of its own). On a box, whose flat faces give many grasps nearly as good as the best
+    one, these are the next best grasps; the best ``count`` random starts rarely reach them."""
+    out = []
+    for i in range(s.n):
+        others = np.delete(g.idx, i)
+        f = g.facets
+        seed = np.where(f // s.g == g.idx[i], -1 - f % s.g, f)
+        floor = _kth(s, count)
+        found = best_completion(s, others, floor, seed, s.apart_from(others, s.held))
+        if found is None:
+            continue
+        c, eps, facets = found
+        idx = g.idx.copy()
+        idx[i] = c
+        child = HeldGrasp(idx=idx, eps=eps, stable={i}, turn=(i + 1) % s.n, last=i, facets=facets)
+        child.keep_apart = True
+        if s.hold(child):
+            out.append(child)
+    return out
+
+
+def _kth(s: Search, count: int) -> float:
+    """The epsilon of the ``count``-th best held grasp (0 while fewer are held)."""
+    if len(s.held) < count:
+        return 0.0
+    return sorted((h.eps for h in s.held), reverse=True)[count - 1]
 
 
 def run_guided(s: Search, count: int, attempts: int, keep_going: bool) -> list[str]:
@@ -299,3 +329,7 @@ def run_guided(s: Search, count: int, attempts: int, keep_going: bool) -> list[s
         s.note_count(count)
         if g.alive and len(g.stable) < s.n:
             active.append(g)
+        elif g.alive and s.tuning.spread and s.made < attempts and g.eps >= _kth(s, count):
+            for child in _spread(s, g, count):
+                active.append(child)
+                s.note_count(count)

@@ -47,6 +47,10 @@ class SearchTuning:
         Starts made per batch.
     moves : bool
         Improvement moves (False: the ranked starts only, an ablation).
+    spread : bool
+        A grasp among the best ``count`` that no move can improve spreads: for each finger,
+        the best grasp with that finger moved beyond the separation from every held grasp
+        joins the climb (False: it ends there, an ablation).
     rank_digits : int
         Significant digits kept when comparing epsilons (ties then break by candidate index).
     rise : float
@@ -113,6 +117,7 @@ class SearchTuning:
     sets_per_start: int = 32
     start_batch: int = 16
     moves: bool = True
+    spread: bool = True
     rank_digits: int = 12
     rise: float = 1e-8
     friction_steps: int = 12

@@ -22,7 +22,7 @@ from planner.closure.wrenches import primitive_wrenches
 from planner.geometry.collision import Box, FingerModel, Plane, check_fingers
 from planner.geometry.mesh import MeshInfo, mesh_from_arrays
 from planner.geometry.objects import box602, torus1225
-from planner.synthesis import SynthesisResult, grasp_distance, synthesize
+from planner.synthesis import SearchTuning, SynthesisResult, grasp_distance, synthesize
 
 MU, M = 0.5, 6
 FINGER = FingerModel(radius=0.004, length=0.03, clearance=0.001)
@@ -654,21 +654,22 @@ LOAF_FINGER = FingerModel(radius=0.004, length=0.03)
 
 
 def test_the_search_goes_on_until_it_holds_count(loaf: MeshInfo) -> None:
-    """Issue 21: the 20 planned starts give 9 distinct grasps of the 10 asked for (what the
-    search returned before, with most of its budget left: the same run with ``attempts=20``
-    shows it); without ``attempts`` it goes on with new starts until it holds 10."""
-    kw = {**LOAF, "finger": LOAF_FINGER, "min_separation": 0.00487, "clock": frozen}
+    """Issue 21: the 20 planned starts give 5 distinct grasps 5.5 mm apart of the 10 asked
+    for (what the search returned before, with most of its budget left: the same run with
+    ``attempts=20`` shows it); without ``attempts`` it goes on with new starts until it holds
+    10."""
+    kw = {**LOAF, "finger": LOAF_FINGER, "min_separation": 0.0055, "clock": frozen}
     planned = synthesize(loaf, **kw, attempts=20)
-    assert len(planned.grasps) == 9 and planned.ended_by == "attempts"
+    assert len(planned.grasps) == 5 and planned.ended_by == "attempts"
     assert planned.warnings == (
-        "found 9 of the 10 grasps asked for, pairwise more than 0.00487 m apart: the 20 "
+        "found 5 of the 10 grasps asked for, pairwise more than 0.0055 m apart: the 20 "
         "attempts asked for were made (more may find more)",
     )
     r = synthesize(loaf, **kw)
     assert len(r.grasps) == 10 and r.ended_by == "count" and r.warnings == ()
     assert r.attempts == 20 and r.attempts_made > 20
     for a, b in itertools.combinations(r.grasps, 2):
-        assert grasp_distance(a.points, b.points) > 0.00487
+        assert grasp_distance(a.points, b.points) > 0.0055
     for g in r.grasps:
         w = primitive_wrenches(g.points, g.normals, 0.6, 6, loaf.center_of_mass, loaf.torque_scale)
         assert hull_force_closure(w.reshape(-1, 6)).force_closure
@@ -734,3 +735,96 @@ def test_the_docs_params_example_runs() -> None:
     keywords = synthesize(scope["mesh"], **scope["params"].options())
     assert [g.epsilon for g in scope["same"].grasps] == [g.epsilon for g in keywords.grasps]
     assert scope["same"].grasps
+
+
+# ------------------------------------------------------------------ spreading a local optimum
+
+
+def test_spreading_fills_issue_21s_case_within_the_planned_starts(loaf: MeshInfo) -> None:
+    """The loaf of issue 21, grasps 4.87 mm apart: the 20 planned starts alone gave 9 of the
+    10 grasps asked for; each of the best grasps spreading to its neighbours one finger away
+    (``SearchTuning.spread``) gives all 10 from the same starts, pairwise apart, each force
+    closure, and at every rank at least as good."""
+    kw = {**LOAF, "finger": LOAF_FINGER, "min_separation": 0.00487, "clock": frozen}
+    alone = synthesize(loaf, **kw, attempts=20, tuning=SearchTuning(spread=False))
+    spread = synthesize(loaf, **kw, attempts=20)
+    assert len(alone.grasps) == 9 and alone.ended_by == "attempts"
+    assert len(spread.grasps) == 10 and spread.warnings == ()
+    assert spread.attempts_made == alone.attempts_made == 20
+    for a, b in itertools.combinations(spread.grasps, 2):
+        assert grasp_distance(a.points, b.points) > 0.00487
+    for g in spread.grasps:
+        w = primitive_wrenches(g.points, g.normals, 0.6, 6, loaf.center_of_mass, loaf.torque_scale)
+        assert hull_force_closure(w.reshape(-1, 6)).force_closure
+    assert all(
+        a.epsilon >= b.epsilon - 1e-12 for a, b in zip(spread.grasps, alone.grasps, strict=False)
+    )
+
+
+def test_spreading_raises_the_median_on_the_box_at_one_budget(box: MeshInfo) -> None:
+    """box602's flat faces: many grasps nearly as good as the best differ from it by one
+    finger. On one budget (a clock of 4 ms a reading, 750 readings: the same work on any
+    machine), the search that spreads its best grasps returns 10 whose median epsilon is
+    higher than the search without it (0.258 against 0.243 when written)."""
+    out = {}
+    for spread in (False, True):
+        out[spread] = _run(
+            box,
+            count=10,
+            attempts=100_000,
+            time_budget_s=3.0,
+            seed=3,
+            clock=StepClock(0.004),
+            tuning=SearchTuning(spread=spread),
+        )
+        assert out[spread].budget_exhausted and len(out[spread].grasps) == 10
+    on = [g.epsilon for g in out[True].grasps]
+    off = [g.epsilon for g in out[False].grasps]
+    assert np.median(on) > np.median(off), (on, off)
+
+
+def test_apart_from_is_the_separation_rule_of_close(box: MeshInfo) -> None:
+    """``Search.apart_from(others, held)`` marks exactly the candidates ``c`` for which
+    ``others + c`` is more than the separation from every held grasp under
+    :meth:`Search.close` (seeded random grasps of the box, some one finger from a held one)."""
+    from planner.closure.contact_model import ContactModel
+    from planner.config import DEFAULT_TOLERANCES
+    from planner.synthesis.search import HeldGrasp, Search
+    from planner.synthesis.tuning import DEFAULT_TUNING
+
+    pts = np.asarray(box.mesh.vertices, dtype=np.float64)
+    nrm = np.asarray(box.mesh.vertex_normals, dtype=np.float64)
+    rng = np.random.default_rng(5)
+    s = Search(
+        pts,
+        nrm,
+        np.arange(len(pts)),
+        np.ones(len(pts), dtype=bool),
+        box.mesh,
+        fingers=4,
+        contact=ContactModel(MU, M).framed(np.asarray(box.center_of_mass), box.torque_scale),
+        finger=None,
+        keep_out=0.0,
+        separation=0.05 * float(np.linalg.norm(box.extents)),
+        rng=rng,
+        threads=1,
+        executor=None,
+        deadline=math.inf,
+        tol=DEFAULT_TOLERANCES,
+        tuning=DEFAULT_TUNING,
+    )
+    held = [HeldGrasp(idx=rng.choice(len(pts), 4, replace=False), eps=0.1) for _ in range(6)]
+    some_close = 0
+    for trial in range(12):
+        base = held[trial % len(held)].idx
+        # three of a held grasp's fingers (then some c complete it within the separation) or
+        # three random ones
+        others = np.delete(base, trial % 4) if trial < 8 else rng.choice(len(pts), 3)
+        mask = s.apart_from(others, held)
+        expect = np.array(
+            [not any(s.close(np.append(others, c), h.idx) for h in held) for c in range(len(pts))]
+        )
+        assert np.array_equal(mask, expect)
+        some_close += int((~mask).any())
+    assert some_close >= 8
+    assert s.apart_from(others, []).all()
