@@ -11,8 +11,8 @@ from typing import Any, Literal, cast, overload
 
 import numpy as np
 import trimesh
-from threadpoolctl import threadpool_limits
 
+from planner._threads import single_threaded_blas
 from planner._types import BoolArray, FloatArray, IntArray, readonly
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import InputError
@@ -337,17 +337,17 @@ def run_synthesis(
     n_clear = int(rows[3].sum())
     executor = ThreadPoolExecutor(a.threads, "synthesis") if a.threads > 1 else None
     # OpenBLAS worker threads spin after each product and fight the qhull threads (and each
-    # other) for the cores: small products run ten times slower on a busy machine
-    blas = threadpool_limits(limits=1, user_api="blas")
+    # other) for the cores: small products run ten times slower on a busy machine (through
+    # the process's one controller: threadpool_limits looks the libraries up again, ~10 ms)
     try:
-        search = _new_search(info, a, rows, sep, watch.t0, executor, tol, tuning)
-        watch.stage("prepare")
-        warnings += _search(search, a, n_clear)
-        watch.stage("search")
-        grasps = details(search, a, warnings)
-        watch.stage("details")
+        with single_threaded_blas():
+            search = _new_search(info, a, rows, sep, watch.t0, executor, tol, tuning)
+            watch.stage("prepare")
+            warnings += _search(search, a, n_clear)
+            watch.stage("search")
+            grasps = details(search, a, warnings)
+            watch.stage("details")
     finally:
-        blas.restore_original_limits()
         if executor is not None:
             executor.shutdown(wait=True)
 
