@@ -237,6 +237,8 @@ def _spread(s: Search, g: HeldGrasp, count: int) -> list[HeldGrasp]:
         others = np.delete(g.idx, i)
         f = g.facets
         seed = np.where(f // s.g == g.idx[i], -1 - f % s.g, f)
+        # only a grasp that would be among the best count is worth finding (the bound of
+        # most candidates is below the count-th epsilon: they are never asked)
         floor = _kth(s, count)
         found = best_completion(s, others, floor, seed, s.apart_from(others, s.held))
         if found is None:
@@ -252,9 +254,7 @@ def _spread(s: Search, g: HeldGrasp, count: int) -> list[HeldGrasp]:
 
 
 def _kth(s: Search, count: int) -> float:
-    """The epsilon of the ``count``-th best held grasp (0 while fewer are held)."""
-    if len(s.held) < count:
-        return 0.0
+    """The epsilon of the ``count``-th best held grasp (``count`` are held)."""
     return sorted((h.eps for h in s.held), reverse=True)[count - 1]
 
 
@@ -329,7 +329,13 @@ def run_guided(s: Search, count: int, attempts: int, keep_going: bool) -> list[s
         s.note_count(count)
         if g.alive and len(g.stable) < s.n:
             active.append(g)
-        elif g.alive and s.tuning.spread and s.made < attempts and g.eps >= _kth(s, count):
+        elif (
+            g.alive
+            and s.tuning.spread
+            and s.made < attempts
+            and len(s.held) >= count
+            and g.eps >= _kth(s, count)
+        ):
             for child in _spread(s, g, count):
                 active.append(child)
                 s.note_count(count)
