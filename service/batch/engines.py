@@ -7,9 +7,11 @@ running :func:`service.batch.worker.execute` there:
   worker that dies is replaced and its job recorded (503), a job over the memory limit fails
   alone (413).
 * :class:`RayEngine`: Ray tasks (``ray.init()`` embedded, or ``address=`` an existing cluster).
-  Each distinct mesh file is read once by the driver and put once in Ray's object store; the
-  tasks of that mesh take it from there, and each Ray worker parses it once. No scheduler of
-  our own: at most a few tasks per CPU are in flight and Ray places them.
+  Each distinct mesh file is read once by the driver and put once in Ray's object store; a
+  worker fetches it from there only when it has not parsed that mesh yet, and parses it
+  once. A task runs up to :data:`TASK_JOBS` consecutive jobs of one mesh (fewer near the
+  end): Ray's cost per task is paid once for them. No scheduler of our own: at most a few
+  tasks per CPU are in flight and Ray places them.
 """
 
 from __future__ import annotations
@@ -22,7 +24,14 @@ from pathlib import Path
 from typing import Any
 
 from service.batch.manifest import Job, problem_doc
-from service.batch.worker import BATCH_TABLE, DEFAULT_TABLE, OnDone, Outcome, execute
+from service.batch.worker import (
+    BATCH_TABLE,
+    DEFAULT_TABLE,
+    OnDone,
+    Outcome,
+    execute,
+    has_mesh,
+)
 from service.runtime.workers import DeadlineExceeded, JobFailed, PoolClosed, WorkerDied, WorkerPool
 
 logger = logging.getLogger(__name__)
@@ -113,12 +122,41 @@ def _failed(doc: dict[str, Any], t: float) -> Outcome:
     }
 
 
-def _ray_execute(job: dict[str, Any], data: bytes | None) -> Outcome:
-    """The Ray task: :func:`execute` with OpenBLAS on one thread (a task has one CPU)."""
-    from threadpoolctl import threadpool_limits
+#: the Ray worker process's one threadpoolctl controller (made at its first task: looking the
+#: libraries up costs ~10 ms, which ``threadpool_limits`` would pay again at every task)
+_CONTROLLER: list[Any] = []
 
-    with threadpool_limits(1):
-        return execute(job, data)
+
+def _one_thread() -> Any:
+    """A context in which OpenBLAS and OpenMP run one thread in this process."""
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1)
+
+
+def _ray_execute(jobs: list[dict[str, Any]], shipped: list[Any]) -> list[Outcome]:
+    """The Ray task: :func:`execute` for each of ``jobs`` (jobs of one mesh, in order) with
+    OpenBLAS on one thread (a task has one CPU). ``shipped``: ``[ObjectRef of the mesh's
+    bytes]`` or ``[None]``, in a list so that Ray does not fetch the bytes before the task
+    runs: they are fetched only when this worker has not parsed the mesh yet."""
+    import ray
+
+    ref = shipped[0]
+    data: bytes | None = None
+    out = []
+    with _one_thread():
+        for job in jobs:
+            if data is None and ref is not None and not has_mesh(job["mesh_key"]):
+                data = ray.get(ref)
+            out.append(execute(job, data))
+    return out
+
+
+#: the most jobs (of one mesh) a Ray task runs: a task costs the driver, the raylet and the
+#: worker a few milliseconds each, a sizeable part of a job of ~50-100 ms
+TASK_JOBS = 4
 
 
 class RayEngine:
@@ -171,24 +209,26 @@ class RayEngine:
         for job, _ in todo:
             remaining[job.mesh_key] = remaining.get(job.mesh_key, 0) + 1
         shared: dict[str, Any] = {}  # mesh key -> ObjectRef of its bytes, while jobs need it
-        pending: dict[Any, tuple[Job, float]] = {}
+        pending: dict[Any, tuple[list[Job], float]] = {}
         queue = list(reversed(todo))
         try:
             while queue or pending:
                 while queue and len(pending) < window:
-                    job, payload = queue.pop()
-                    payload = {**payload, "deadline_s": self.deadline_s}
-                    ref = shared.get(job.mesh_key)
+                    chunk = _next_task(queue, self.workers_used)
+                    key = chunk[0][0].mesh_key
+                    ref = shared.get(key)
                     if ref is None:
-                        raw = _shipped_bytes(payload["mesh"])
+                        raw = _shipped_bytes(chunk[0][1]["mesh"])
                         ref = ray.put(raw) if raw is not None else None
-                        shared[job.mesh_key] = ref
-                    pending[task.remote(payload, ref)] = (job, time.perf_counter())
+                        shared[key] = ref
+                    payloads = [{**p, "deadline_s": self.deadline_s} for _, p in chunk]
+                    jobs = [job for job, _ in chunk]
+                    pending[task.remote(payloads, [ref])] = (jobs, time.perf_counter())
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 for r in ready:
-                    job, t = pending.pop(r)
+                    jobs, t = pending.pop(r)
                     try:
-                        out = ray.get(r)
+                        outs = ray.get(r)
                     except TaskCancelledError:
                         continue
                     except RayError as exc:  # the worker process died (or its node)
@@ -196,16 +236,32 @@ class RayEngine:
                         doc = problem_doc(
                             "worker-died", f"the Ray worker died ({why}); retry", None
                         )
-                        out = _failed(doc, t)
-                    out["wall_ms"] = 1e3 * (time.perf_counter() - t)
-                    remaining[job.mesh_key] -= 1
-                    if remaining[job.mesh_key] == 0:
-                        shared.pop(job.mesh_key, None)  # the object store may free it
-                    on_done(job, out)
+                        outs = [_failed(doc, t) for _ in jobs]
+                    wall_ms = 1e3 * (time.perf_counter() - t)
+                    for job, out in zip(jobs, outs, strict=True):
+                        out["wall_ms"] = wall_ms
+                        remaining[job.mesh_key] -= 1
+                        if remaining[job.mesh_key] == 0:
+                            shared.pop(job.mesh_key, None)  # the object store may free it
+                        on_done(job, out)
         finally:
             for r in pending:
                 with contextlib.suppress(Exception):
                     ray.cancel(r, force=True)
+
+
+def _next_task(
+    queue: list[tuple[Job, dict[str, Any]]], workers: int
+) -> list[tuple[Job, dict[str, Any]]]:
+    """The jobs of the next Ray task, taken from the end of ``queue`` (the next job first):
+    up to :data:`TASK_JOBS` consecutive jobs of one mesh, fewer as the queue runs short (at
+    most a quarter of what is left per worker, so that the last tasks keep every worker busy
+    to the end)."""
+    size = max(1, min(TASK_JOBS, len(queue) // max(1, 4 * workers)))
+    chunk = [queue.pop()]
+    while queue and len(chunk) < size and queue[-1][0].mesh_key == chunk[0][0].mesh_key:
+        chunk.append(queue.pop())
+    return chunk
 
 
 def _shipped_bytes(spec: dict[str, Any] | None) -> bytes | None:

@@ -115,6 +115,11 @@ class _Damaged(Exception):
         self.why = why
 
 
+def has_mesh(key: str) -> bool:
+    """This process holds the mesh of content key ``key`` (parsed, or its problem)."""
+    return key in _LOADED
+
+
 def _mesh(
     job: dict[str, Any], data: bytes | None
 ) -> tuple[tuple[str, dict[str, Any]] | None, dict[str, Any] | None, float]:

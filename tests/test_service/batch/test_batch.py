@@ -17,6 +17,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ from planner.hands import demo_hand_path
 from service.batch import (
     RESULTS,
     BatchInterrupted,
+    engines,
     read_manifest,
     rest_bytes,
     run_batch,
@@ -274,6 +276,54 @@ def test_ray_gives_the_documents_of_the_local_run(
         r["job_ms"] > 0 for r in rows if r["worker"]
     )
     _loads_per_worker(tmp_path)
+
+
+def test_ray_tasks_of_several_jobs_give_the_same_documents(
+    ray_session: Any, dataset: Path, local_run: Any, tmp_path: Path, monkeypatch: Any
+) -> None:
+    """Every task as long as :data:`~service.batch.engines.TASK_JOBS` allows (a run of 10
+    jobs would otherwise take one job a task): the documents are the local run's, each job
+    gets its own row, and each worker still parses each mesh once (a task fetches the mesh's
+    bytes only when its worker has not parsed it)."""
+    sizes: list[int] = []
+
+    def chunked(queue: list[Any], workers: int) -> list[Any]:
+        chunk = [queue.pop()]
+        while queue and len(chunk) < engines.TASK_JOBS:
+            if queue[-1][0].mesh_key != chunk[0][0].mesh_key:
+                break
+            chunk.append(queue.pop())
+        sizes.append(len(chunk))
+        return chunk
+
+    monkeypatch.setattr(engines, "_next_task", chunked)
+    _, local_out = local_run
+    report = run_batch(_write_manifest(dataset), tmp_path, ray=True)
+    assert report.ran == 10 and sum(sizes) == 10 and max(sizes) > 1, sizes
+    local, remote = _docs_by_line(local_out), _docs_by_line(tmp_path)
+    assert set(local) == set(remote)
+    for line in local:
+        assert _without_timings(remote[line]) == _without_timings(local[line]), line
+    _loads_per_worker(tmp_path)
+
+
+def test_ray_tasks_take_jobs_of_one_mesh_fewer_near_the_end() -> None:
+    """``_next_task``: consecutive jobs of one mesh, at most TASK_JOBS, and one job a task
+    once fewer than 8 per worker are left (the last tasks keep both workers busy)."""
+
+    def job(key: str) -> Any:
+        return (SimpleNamespace(mesh_key=key), {})
+
+    queue = list(reversed([job("a")] * 30 + [job("b")] * 3 + [job("c")] * 7))
+    sizes, keys = [], []
+    while queue:
+        chunk = engines._next_task(queue, 2)
+        sizes.append(len(chunk))
+        keys.append({j.mesh_key for j, _ in chunk})
+    assert all(len(k) == 1 for k in keys)
+    assert max(sizes) == engines.TASK_JOBS and sum(sizes) == 40
+    # 40 jobs left: 4 a task; 28 left: 3; 22 left: 2; 14 left: 1 (b and c each one a task)
+    assert sizes == [4, 4, 4, 3, 3, 2, 2, 2, 2] + [1] * 14
 
 
 def _held(seed: int) -> dict[str, Any]:
