@@ -192,6 +192,8 @@ def _decide_scan(
     forces : (U, k + 1, 3) float
         Accepted: the forces (fixed contacts first, unit total normal force); 0 elsewhere.
     """
+    # one piece: numba compiles the loop over candidates and Newton steps as a whole (the
+    # affine basis, the barrier steps, the proofs); split, each piece is a call in the hot loop
     k = fixed.shape[0]
     n_c = k + 1
     n = 3 * n_c

@@ -211,6 +211,8 @@ def _prism_scan(
     fallback : (V,) bool
         Output: the candidates whose program the simplex did not finish (undecided, code 0).
     """
+    # one piece: numba compiles the loop over candidates as a whole (frame, vertex rules, the
+    # cutting-plane programs), as the hard kernel's scan; split, each piece is a call per candidate
     n_cand = basis4.shape[0]
     n_fac = facets_t.shape[1]
     m = verts.shape[0]

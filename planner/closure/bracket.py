@@ -180,19 +180,9 @@ def coulomb_test(
     # 1. inscribed: a solution there is a Coulomb solution; 2. circumscribed: no solution
     # there means none under Coulomb
     inside, witness, depth, rejected = _brackets(
-        cone_in,
-        fp,
-        fn,
-        cp,
-        cn,
-        friction,
-        cone_edges,
-        gamma,
-        center,
-        torque_scale,
-        tol,
+        cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol,
         refine=not compiled,
-    )
+    )  # fmt: skip
     out.decided[rejected] = CIRCUMSCRIBED_REJECT
     maybe = ~inside & ~rejected
 
@@ -200,33 +190,17 @@ def coulomb_test(
     acc = np.flatnonzero(inside)
     if len(acc):
         f_acc = _interior_certificates(
-            flat_in,
-            cand_basis[acc],
-            witness[acc],
-            depth[acc],
-            k,
-            cone_edges,
-            friction,
-            out.d,
+            flat_in, cand_basis[acc], witness[acc], depth[acc], k, cone_edges, friction, out.d,
             certifier,
-        )
+        )  # fmt: skip
         valid = out.accept(acc, f_acc, FIXED_CLOSURE if cone_in.full_space else INSCRIBED_ACCEPT)
         maybe[acc[~valid]] = True
 
     # 3. the conic program for the rest: hard fingers by the compiled decision first, clarabel
     # for what it leaves undecided (or whose forces fail the check)
     gap = np.flatnonzero(maybe)
-    uncertified = 0
     rest = _compiled_conic(out, gap) if compiled else gap
-    if len(rest):
-        gap = rest
-        t, sol = coulomb_margins(fixed_basis, cand_basis[gap], friction, gp)
-        out.conic[gap] = t
-        above = t > tol.conic
-        valid = out.accept(gap[above], sol[above], CONIC_ACCEPT)
-        out.decided[gap[~above]] = CONIC_REJECT
-        out.decided[gap[above][~valid]] = CONIC_REJECT
-        uncertified = int((~valid).sum())
+    uncertified = _clarabel_conic(out, rest, fixed_basis, cand_basis, friction, gp, tol)
     return CoulombOutcome(
         out.feasible,
         out.margin,
@@ -238,6 +212,29 @@ def coulomb_test(
         cone_in,
         flat_in,
     )
+
+
+def _clarabel_conic(
+    out: _Work,
+    gap: IntArray,
+    fixed_basis: FloatArray,
+    cand_basis: FloatArray,
+    friction: float,
+    gp: float,
+    tol: Tolerances,
+) -> int:
+    """Decide the candidates ``gap`` by the conic program (clarabel, one solve each): accepted
+    where ``t* > tol.conic`` and its forces pass the check, rejected otherwise. Returns how many
+    had ``t*`` above the level but forces that failed the check (rejected: uncertified)."""
+    if len(gap) == 0:
+        return 0
+    t, sol = coulomb_margins(fixed_basis, cand_basis[gap], friction, gp)
+    out.conic[gap] = t
+    above = t > tol.conic
+    valid = out.accept(gap[above], sol[above], CONIC_ACCEPT)
+    out.decided[gap[~above]] = CONIC_REJECT
+    out.decided[gap[above][~valid]] = CONIC_REJECT
+    return int((~valid).sum())
 
 
 def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
