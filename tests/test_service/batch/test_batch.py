@@ -218,14 +218,18 @@ def test_the_results_table(local_run: Any) -> None:
     assert json.loads(by_line[2]["options"])["top_k"] == 5  # a line's own value wins
 
 
-def _loads_per_worker(out: Path) -> None:
-    """Each mesh is parsed at most once per worker process (``mesh_ms`` > 0 only there)."""
+def _loads_per_worker(out: Path, *, fresh: bool = True) -> None:
+    """Each mesh is parsed at most once per worker process (``mesh_ms`` > 0 only there), and
+    in workers started for this run (``fresh``: the local pool's) once. Ray's workers outlive
+    a run: on a session an earlier run used, a worker may have parsed every mesh already."""
     rows = [r for r in pq.read_table(out / RESULTS).to_pylist() if r["worker"]]
     loads: dict[tuple[str, str], int] = {}
     for r in rows:
         key = (r["worker"], r["mesh_key"])
         loads[key] = loads.get(key, 0) + int((r["mesh_ms"] or 0) > 0)
-    assert loads and max(loads.values()) == 1, loads
+    assert loads and max(loads.values()) <= 1, loads
+    if fresh:
+        assert max(loads.values()) == 1, loads
 
 
 def test_each_mesh_is_loaded_once_per_worker(
@@ -275,7 +279,7 @@ def test_ray_gives_the_documents_of_the_local_run(
     assert {r["worker"] for r in rows if r["worker"]} and all(
         r["job_ms"] > 0 for r in rows if r["worker"]
     )
-    _loads_per_worker(tmp_path)
+    _loads_per_worker(tmp_path, fresh=False)
 
 
 def test_ray_tasks_of_several_jobs_give_the_same_documents(
@@ -304,7 +308,7 @@ def test_ray_tasks_of_several_jobs_give_the_same_documents(
     assert set(local) == set(remote)
     for line in local:
         assert _without_timings(remote[line]) == _without_timings(local[line]), line
-    _loads_per_worker(tmp_path)
+    _loads_per_worker(tmp_path, fresh=False)
 
 
 def test_ray_tasks_take_jobs_of_one_mesh_fewer_near_the_end() -> None:
