@@ -1009,21 +1009,27 @@ def _grasps_body(mesh: Any, opts: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _synthesis_request_fields(opts: dict[str, Any]) -> dict[str, Any]:
+    """What a synthesis result records of its request that the answer does not carry (both
+    kinds, fingertips and hand): from the options sent."""
+    sep, attempts = opts["min_separation"], opts["attempts"]
+    return {
+        "friction": float(opts["friction"]),
+        "cone_edges": int(opts["cone_edges"]),
+        "candidate_source": str(opts["candidates"]),
+        "min_separation": math.nan if sep is None else float(sep),
+        "attempts": 0 if attempts is None else int(attempts),
+    }
+
+
 def grasps_call(mesh: Any, options: SynthesisOptions) -> Call[SynthesisResult]:
     """``POST /v1/grasps``: :func:`planner.synthesize` with ``options`` on ``mesh``."""
     opts: dict[str, Any] = {**SYNTHESIS_DEFAULTS, **options}
     body = _grasps_body(mesh, opts)
-    sep, attempts = opts["min_separation"], opts["attempts"]
 
     def read(doc: Any) -> SynthesisResult:
         return SynthesisResult.from_dict(
-            doc,
-            fingers=int(opts["fingers"]),
-            friction=float(opts["friction"]),
-            cone_edges=int(opts["cone_edges"]),
-            candidate_source=str(opts["candidates"]),
-            min_separation=math.nan if sep is None else float(sep),
-            attempts=0 if attempts is None else int(attempts),
+            doc, fingers=int(opts["fingers"]), **_synthesis_request_fields(opts)
         )
 
     return Call("POST", "/v1/grasps", read, json=body)
@@ -1039,17 +1045,9 @@ def hand_grasps_call(
     body = {**_grasps_body(mesh, opts), "hand": {"id": _hand_id(hand)}}
     if "fingers" not in options:
         del body["fingers"]
-    sep, attempts = opts["min_separation"], opts["attempts"]
 
     def read(doc: Any) -> HandSynthesisResult:
-        return HandSynthesisResult.from_dict(
-            doc,
-            friction=float(opts["friction"]),
-            cone_edges=int(opts["cone_edges"]),
-            candidate_source=str(opts["candidates"]),
-            min_separation=math.nan if sep is None else float(sep),
-            attempts=0 if attempts is None else int(attempts),
-        )
+        return HandSynthesisResult.from_dict(doc, **_synthesis_request_fields(opts))
 
     return Call("POST", "/v1/grasps", read, json=body)
 
