@@ -65,6 +65,11 @@ async def _http_error(request: Request, exc: Exception) -> Response:
         return response(exc.__cause__)  # the body (it wraps anything but an HTTPException)
     if isinstance(exc.__cause__, ClientDisconnect):  # FastAPI's 400 for a JSON body cut short
         return await _client_closed(request, exc.__cause__)
+    # the pool's own answer while a worker decoded a large body (service.http.bodies): a
+    # deadline is a 504, a full queue a 503, not a body that "cannot be read"
+    pooled = None if exc.__cause__ is None else problem_of(exc.__cause__)
+    if pooled is not None:
+        return response(pooled)
     headers = getattr(exc, "headers", None)
     if exc.status_code == 400:  # the framework could not read the body (JSON or multipart)
         cause = exc.__cause__

@@ -35,6 +35,7 @@ from service.models import (
     UPLOAD_OBJ_EXAMPLE,
 )
 from service.problems import PROBLEM_TYPES
+from service.runtime.workers import DeadlineExceeded, QueueFull, WorkerDied
 from service.settings import Settings
 from tests.live_server import ROOT, LiveServer, start_server
 
@@ -500,3 +501,41 @@ def test_a_large_body_decoded_by_a_worker_gets_the_same_answers(
     assert client.app.state.pool.started - started >= len(cases)  # type: ignore[attr-defined]
     assert [s for s, _ in in_thread] == [200, 422, 422, 400, 400]
     assert in_worker == in_thread
+
+
+@pytest.mark.parametrize(
+    ("error", "status", "kind"),
+    [
+        (DeadlineExceeded("the request ran out of time"), 504, "deadline"),
+        (QueueFull("16 requests are waiting"), 503, "overloaded"),
+        (WorkerDied("the worker died"), 503, "worker-died"),
+    ],
+)
+def test_the_pools_answer_while_a_worker_decodes_a_body_is_its_own_problem(
+    client: TestClient,
+    monkeypatch: pytest.MonkeyPatch,
+    error: Exception,
+    status: int,
+    kind: str,
+) -> None:
+    """A large body goes to a planning worker (WORKER_BODY_BYTES); when the pool answers with a
+    deadline, a full queue or a dead worker instead, that is the client's answer, not the 400
+    ``malformed-body`` of a body that cannot be read (FastAPI wraps whatever reading the body
+    raises in a 400)."""
+
+    class Refusing:
+        def __init__(self, *args: Any) -> None:
+            pass
+
+        async def __call__(self, job: str, payload: Any) -> Any:
+            assert job == "decode_body"
+            raise error
+
+    monkeypatch.setattr(bodies, "WORKER_BODY_BYTES", 0)
+    monkeypatch.setattr(bodies, "Runner", Refusing)
+    r = client.post("/v1/plan", json=DEMO_PLAN)
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"] == "application/problem+json"
+    doc = r.json()
+    assert doc["status"] == status and doc["type"].endswith("/" + kind), doc
+    assert "cannot be read" not in doc["detail"]
