@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import _aot
 from planner._types import FloatArray, IntArray
 from planner.closure.verdict import DecidedBy
 
@@ -108,12 +109,19 @@ class KernelSet:
         if compiled is None:
             with self._lock:
                 if not self.compiled:
-                    for helper in self._helpers:
-                        self._namespace[helper] = _jit(self._namespace[helper])
-                    for kernel in self._kernels:
-                        self.compiled[kernel] = _jit(self._namespace[kernel])
+                    self._compile()
                 compiled = self.compiled[name]
         return compiled
+
+    def _compile(self) -> None:
+        if not _aot.numba_available():  # the container image: the kernels its build compiled
+            module = self._namespace["__name__"]
+            self.compiled.update({k: _aot.compiled(module, k) for k in self._kernels})
+            return
+        for helper in self._helpers:
+            self._namespace[helper] = _jit(self._namespace[helper])
+        for kernel in self._kernels:
+            self.compiled[kernel] = _jit(self._namespace[kernel])
 
 
 _kernel = KernelSet(

@@ -43,6 +43,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from planner import _aot
 from planner._types import FloatArray, IntArray
 
 logger = logging.getLogger(__name__)
@@ -525,6 +526,8 @@ def _jit(
 
 def _kernel() -> Callable[..., Any]:
     with _COMPILE_LOCK:  # (a plan's threads may ask at once, the first time)
+        if "solve" not in _COMPILED and not _aot.numba_available():
+            _COMPILED["solve"] = _aot.compiled(__name__, "_solve_all")  # the container image
         if "solve" not in _COMPILED:
             global _column, _pivot, _cold_start, _entering, _row_times_columns, _wrench_prices
             global _duals

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import _aot
 from planner._types import FloatArray
 
 logger = logging.getLogger(__name__)
@@ -229,15 +230,21 @@ def _jit(func: Callable[..., Any], **options: Any) -> Callable[..., Any]:
         return numba.njit(cache=False, nogil=True, error_model="numpy", **options)(func)
 
 
+#: the kernels by the names :func:`_kernel` takes
+_KERNELS = {"descend": "_descend_all", "frames": "_frames_all"}
+
+
 def _kernel(name: str = "descend") -> Callable[..., Any]:
     with _COMPILE_LOCK:  # (threads may ask at once, the first time)
+        if name not in _COMPILED and not _aot.numba_available():  # the container image
+            _COMPILED[name] = _aot.compiled(__name__, _KERNELS[name])
         if name not in _COMPILED:
             if "motion" not in _COMPILED:
                 # both kernels call it: compiled first and put in its name's place (numba
                 # types a kernel's globals when it compiles it), inlined into each
                 global _joint_motion
                 _joint_motion = _COMPILED["motion"] = _jit(_joint_motion, inline="always")
-            _COMPILED[name] = _jit(_descend_all if name == "descend" else _frames_all)
+            _COMPILED[name] = _jit(globals()[_KERNELS[name]])
         return _COMPILED[name]
 
 
