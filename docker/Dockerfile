@@ -31,11 +31,16 @@ ENV PIP_DISABLE_PIP_VERSION_CHECK=1 \
 
 # Pinocchio's extension (the `hands` extra) links GCC's OpenMP runtime, libgomp1, which the slim
 # image lacks: the one system package of the image (about 0.3 MB), in both stages; the builder
-# also takes binutils, to strip the wheels' shared objects below (it stays in this stage). Not
-# pinned to versions: Debian's point releases replace them, and the suite fixes their series.
+# also takes binutils, to strip the wheels' shared objects below, and a C compiler with Python's
+# headers for numba's ahead-of-time compiler (docker/aot.py; pycc checks for g++ too; the
+# stand-in base's Python is Debian's, whose headers are libpython3.11-dev). They stay in this
+# stage. Not pinned to versions: Debian's point releases replace them, and the suite fixes
+# their series.
 # hadolint ignore=DL3008
 RUN apt-get update \
-    && apt-get install --yes --no-install-recommends libgomp1 binutils \
+    && apt-get install --yes --no-install-recommends libgomp1 binutils gcc g++ libc6-dev \
+    && (python3 -c "import os, sys, sysconfig; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()['include'], 'Python.h')))" \
+        || apt-get install --yes --no-install-recommends libpython3.11-dev) \
     && rm -rf /var/lib/apt/lists/*
 
 RUN python -m venv /opt/venv
@@ -56,33 +61,36 @@ COPY service/ service/
 RUN pip install --no-cache-dir --no-deps . \
     && grasp-planner --help > /dev/null
 
+# The planner's kernels compiled ahead of time (numba.pycc) into planner/_aot_kernels*.so, for
+# the signatures the planner's warm-up calls them with: the image then ships neither numba nor
+# llvmlite (177 MB), and a worker starts with its kernels loaded (planner/_aot.py). Before the
+# slimming below: pycc needs setuptools and numpy's headers. Several minutes.
+COPY docker/aot.py docker/
+RUN NUMBA_CACHE_DIR=/tmp/numba-aot python -I docker/aot.py \
+    && rm -rf /tmp/numba-aot
+
 # What the service never runs: pip and setuptools (nothing installs at run time, the root is
-# read-only), Cython (17 MB: python-fcl declares it, its compiled module never imports it), the
+# read-only), numba and llvmlite (the kernels are compiled above), Cython (17 MB: python-fcl
+# declares it, its compiled module never imports it), the
 # test suites numpy and scipy ship (about 40 MB); then docker/slim.py: the C++ build prefix of
 # the Pinocchio wheels less the libraries its Python modules load (about 230 MB of headers, static
 # libraries, tools and duplicate copies), the parts of numba, numpy and scipy no module of the
 # service imports, the symbol tables of every shared object that still loads stripped (strip is
 # binutils, of this stage only), identical copies as links (docker/README.md has the table).
-# Then every module of planner/ and service/ is imported (docker/imports.py; a kernel compiled
-# at import goes to the cache below, not into the package's __pycache__) and the hand
-# models load as the service loads them, URDF and MJCF: a part slim.py removed that is needed
-# fails here.
+# Then every module of planner/ and service/ is imported (docker/imports.py), the kernels are
+# loaded from the ahead-of-time module with numba absent (the warm-up the planning pool's fork
+# server runs; it fails if a kernel is missing) and the hand models load as the service loads
+# them, URDF and MJCF: a part slim.py removed that is needed fails here.
 COPY docker/slim.py docker/imports.py docker/
-RUN python -m pip uninstall --yes --quiet pip setuptools Cython \
+RUN python -m pip uninstall --yes --quiet pip setuptools Cython numba llvmlite \
     && find /opt/venv/lib/python3.11/site-packages/numpy /opt/venv/lib/python3.11/site-packages/scipy \
        -depth -type d -name tests -exec rm -rf {} + \
     && python -I docker/slim.py /opt/venv/lib/python3.11/site-packages \
-    && NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I docker/imports.py \
+    && python -I docker/imports.py \
     && python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, clarabel, pinocchio, service.http.app" \
+    && python -I -c "import planner; planner.warm_up()" \
     && grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.urdf \
     && grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.xml
-
-# The planner's compiled kernels, built here into a cache inside the virtualenv that the runtime
-# copies to its writable NUMBA_CACHE_DIR at start (service/runtime/warmup.py, PLANNER_KERNEL_CACHE_SEED):
-# the workers then load them in a fraction of a second instead of compiling for half a minute.
-# The source files keep their paths and times in the runtime stage, so the entries stay valid;
-# on another CPU numba finds no matching entry and compiles as without them.
-RUN NUMBA_CACHE_DIR=/opt/venv/numba-cache python -I -m service.runtime.warmup
 
 # ---------------------------------------------------------------------------------------------
 # The runtime's root file system: the base, libgomp1, the service's user, the virtualenv; then
@@ -112,7 +120,7 @@ COPY --from=builder /opt/venv /opt/venv
 COPY docker/slim-base.sh /tmp/slim-base.sh
 RUN sh /tmp/slim-base.sh \
     && rm /tmp/slim-base.sh \
-    && /opt/venv/bin/python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, clarabel, pinocchio, numba, service.http.app" \
+    && /opt/venv/bin/python -I -c "import numpy, scipy.spatial, scipy.optimize, fcl, trimesh, clarabel, pinocchio, service.http.app, planner._aot_kernels" \
     && /opt/venv/bin/grasp-planner hand /opt/venv/lib/python3.11/site-packages/planner/hands/data/demo_hand.urdf > /dev/null
 
 # ---------------------------------------------------------------------------------------------
@@ -131,9 +139,8 @@ LABEL org.opencontainers.image.title="grasp-planner" \
       org.opencontainers.image.licenses="MIT" \
       org.opencontainers.image.base.name="docker.io/library/python:3.11-slim-bookworm"
 
-# HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml);
-# so does numba's cache of the compiled exact-test kernels (written when the planning workers
-# warm up, before the service reports ready).
+# HOME and TMPDIR point at /tmp (a tmpfs when the root is read-only, see docker/compose.yaml).
+# No numba: the kernels are planner/_aot_kernels*.so, compiled at build time (docker/aot.py).
 # GRASP_* are the service settings (service/settings.py); more can be set with -e at run time.
 # PATH and LANG as the base image sets them (a FROM scratch stage inherits no ENV).
 ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
@@ -142,8 +149,6 @@ ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/
     PYTHONDONTWRITEBYTECODE=1 \
     HOME=/tmp \
     TMPDIR=/tmp \
-    NUMBA_CACHE_DIR=/tmp/numba-cache \
-    PLANNER_KERNEL_CACHE_SEED=/opt/venv/numba-cache \
     GRASP_HOST=0.0.0.0 \
     GRASP_PORT=8000 \
     GRASP_STORE_DIR=/var/lib/grasp-planner/meshes

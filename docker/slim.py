@@ -40,10 +40,9 @@ PREFIX = "cmeel.prefix"
 
 #: site-packages paths (directories or files) the service never imports, and why. (numpy/f2py
 #: stays: scipy's array_api_compat runs ``from numpy import *``, and numpy's ``__all__`` names it.)
+#: (numba and llvmlite are uninstalled before it runs: the kernels were compiled ahead of
+#: time, docker/aot.py.)
 UNUSED: dict[str, str] = {
-    "numba/tests": "numba's test suite",
-    "numba/cuda/tests": "numba's CUDA test suite",
-    "llvmlite/tests": "llvmlite's test suite",
     "numpy/distutils": "numpy's build helpers (imported only by setup scripts)",
     "numpy/_pyinstaller": "PyInstaller hooks",
     "numpy/_core/include": "C headers (for compiling against numpy)",

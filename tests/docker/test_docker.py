@@ -128,13 +128,17 @@ def _exec_form(value: str) -> list[str]:
 
 
 def _commands(run_value: str) -> list[list[str]]:
-    """The simple commands of a RUN (split on ``&&``, ``;`` and ``||``), as argv lists."""
-    out: list[list[str]] = []
-    for part in re.split(r"&&|\|\||;", run_value):
-        argv = shlex.split(part)
-        if argv:
-            out.append(argv)
-    return out
+    """The simple commands of a RUN (split on ``&&``, ``;``, ``||`` and parentheses outside
+    quotes: a ``python -c "a; b"`` is one command), as argv lists."""
+    lexer = shlex.shlex(run_value, posix=True, punctuation_chars=True)
+    lexer.whitespace_split = True
+    out: list[list[str]] = [[]]
+    for token in lexer:
+        if token in {"&&", "||", ";", "(", ")"}:
+            out.append([])
+        else:
+            out[-1].append(token)
+    return [argv for argv in out if argv]
 
 
 def _user_is_root(user: str) -> bool:
