@@ -36,9 +36,9 @@ cd "$(dirname "$0")/.."
 version=$(sed -nE 's/^version = "([^"]+)"/\1/p' pyproject.toml | head -n1)
 IMAGE=${IMAGE:-grasp-planner:$version}
 PULL=${PULL:-missing}
-# issue 26 goal 3: the image <= 400 MB (docker/README.md, Image size)
-VENV_BUDGET_MB=${VENV_BUDGET_MB:-460}
-IMAGE_BUDGET_MB=${IMAGE_BUDGET_MB:-530}
+# issue 26 goal 3: the image <= 400 MB; 330 MB measured (docker/README.md, Image size)
+VENV_BUDGET_MB=${VENV_BUDGET_MB:-275}
+IMAGE_BUDGET_MB=${IMAGE_BUDGET_MB:-345}
 NAME=grasp-smoke-$$
 STORE=grasp-smoke-store-$$
 elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
