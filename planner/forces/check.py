@@ -9,12 +9,14 @@ from planner._rows import along, distinct_slots, dots
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
 from planner.closure.wrenches import contact_frames
+from planner.forces import _checks
 from planner.forces.arguments import Contacts
 from planner.forces.cones import (
     Columns,
     dual_margins,
     margins,
     margins_of_local,
+    pyramid_facets,
     torque_columns,
     wrenches,
 )
@@ -260,17 +262,65 @@ def answer_failures(
     f_n = local[..., 0]
     m = margins_of_local((f_n, local[..., 1], local[..., 2]), torsion, model)
     fails = [
-        (~(residual / scale <= tol), "the forces do not balance the wrench"),
-        (~(along(np.minimum, m, 2) >= -tol * scale), "a contact is outside its cone"),
+        (~(residual / scale <= tol), BALANCE),
+        (~(along(np.minimum, m, 2) >= -tol * scale), CONE),
     ]
     if model.torsional_friction == 0:
         fails.append(
-            (
-                ~(along(np.maximum, np.abs(torsion), 2) <= tol * scale * rho[:, None]),
-                "a hard finger has a torsion",
-            )
+            (~(along(np.maximum, np.abs(torsion), 2) <= tol * scale * rho[:, None]), TWIST)
         )
     if max_force is not None:
         over = along(np.maximum, f_n - max_force, 2)
-        fails.append((~(over <= tol * scale), "a contact pushes more than max_force"))
+        fails.append((~(over <= tol * scale), LIMIT))
+    return fails
+
+
+#: the reasons of :func:`answer_failures` and :func:`compiled_answer_failures`
+BALANCE = "the forces do not balance the wrench"
+CONE = "a contact is outside its cone"
+TWIST = "a hard finger has a torsion"
+LIMIT = "a contact pushes more than max_force"
+
+
+def compiled_answer_failures(
+    points: FloatArray,
+    normals: FloatArray,
+    model: ContactModel,
+    center: FloatArray,
+    rho: FloatArray,
+    max_force: FloatArray | None,
+    tol: float,
+    wrench: FloatArray,
+    forces: FloatArray,
+    torsion: FloatArray,
+    floor: float = 0.0,
+    slots: tuple[IntArray, IntArray] | None = None,
+) -> list[tuple[BoolArray, str]]:
+    """:func:`answer_failures` in one compiled pass (:mod:`planner.forces._checks`): the same
+    arguments, tests, reasons and order; the same formulas, summed in another order (an
+    answer within a few ulps of a threshold may be judged the other way). Non-finite answers
+    go to :func:`answer_failures`."""
+    if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
+        return answer_failures(
+            points, normals, model, center, rho, max_force, tol, wrench, forces, torsion, floor
+        )
+    g, k, n = forces.shape[:3]
+    pick, index = distinct_slots(normals) if slots is None else slots
+    frames = np.stack(contact_frames(normals.reshape(-1, 3)[pick]), axis=1)[index]
+    limit = np.broadcast_to(np.inf if max_force is None else max_force, (g, k, n))
+    mu, gamma = model.friction, model.torsional_friction
+    if mu == 0:
+        cone = (_checks.FRICTIONLESS, mu, gamma, np.zeros((1, 3)))
+    elif model.friction_model == "coulomb":
+        cone = (_checks.COULOMB, mu, gamma, np.zeros((1, 3)))
+    else:
+        cone = (_checks.PYRAMID, mu, gamma, pyramid_facets(model))
+    out = _checks.failures(
+        points - center, frames, rho, limit, tol, floor, wrench, forces, torsion, cone
+    )
+    fails = [(out[0], BALANCE), (out[1], CONE)]
+    if gamma == 0:
+        fails.append((out[2], TWIST))
+    if max_force is not None:
+        fails.append((out[3], LIMIT))
     return fails

@@ -139,18 +139,22 @@ def margins_of_local(
             t = np.hypot(t, mu * torsion / gamma)
         return np.asarray((mu * f_n - t) / math.sqrt(1.0 + mu * mu))
     else:
-        theta = cone_angles(model.cone_edges)
-        half = math.pi / model.cone_edges
-        # facet j (between edges j and j + 1): inward unit normal in the contact frame
-        mid = theta + half
-        a_n = mu * math.cos(half)
-        norm = math.hypot(a_n, 1.0)
         coords = np.stack([f_n, u1, u2]).reshape(3, -1)
-        facets = np.stack([np.full(len(mid), a_n), -np.cos(mid), -np.sin(mid)], 1) / norm
+        facets = pyramid_facets(model)
         out = (facets @ coords).min(axis=0).reshape(f_n.shape)  # (the nearest facet's distance)
     if gamma > 0:
         out = np.minimum(out, (gamma * f_n - np.abs(torsion)) / gamma)
     return np.asarray(out)
+
+
+def pyramid_facets(model: ContactModel) -> FloatArray:
+    """(m, 3) float: the inward unit normals of the pyramid's facets in the contact frame
+    (``n_in``, ``t1``, ``t2``; facet ``j`` between edges ``j`` and ``j + 1``)."""
+    half = math.pi / model.cone_edges
+    mid = cone_angles(model.cone_edges) + half
+    a_n = model.friction * math.cos(half)
+    norm = math.hypot(a_n, 1.0)
+    return np.stack([np.full(len(mid), a_n), -np.cos(mid), -np.sin(mid)], 1) / norm
 
 
 def torque_columns(cols: Columns, jacobians: FloatArray) -> FloatArray:

@@ -1,17 +1,19 @@
 """The payload's fast path: the compiled simplex of :mod:`planner.forces._simplex` over many
-grasps and directions at once, its answers re-checked in numpy.
+grasps and directions at once, its answers re-checked by compiled code that trusts no solver.
 
 For each grasp and gravity direction ``e`` the kernel finds the smallest force scale ``s``
 that holds a unit weight along ``e`` (``sum_i W_i x_i = -(e, 0)``, ``f_n,i <= u_i s``); the
 largest mass held is ``1 / s`` in those units. Two checks that trust no solver follow:
 
-* the forces: :func:`planner.forces.check.answer_failures` (balance, cones, bounds) of the
-  forces scaled to the payload;
+* the forces: :func:`planner.forces.check.answer_failures`' tests (balance, cones, bounds)
+  of the forces scaled to the payload, compiled
+  (:func:`planner.forces.check.compiled_answer_failures`);
 * the bound: the kernel's row duals ``c`` (the first six) bound every answer from above,
   ``t <= sum_i u_i max(0, h_i(c)) / (-c . e)`` with ``h_i(c)`` the largest ``c . W_i x`` over
   contact ``i``'s unit-normal forces (a pyramid: its generators; a quadratic cone: in closed
-  form); the answer stands when the bound is within the tolerance of it (an infeasible
-  direction: a bound of 0, a Farkas certificate).
+  form), compiled (:func:`planner.forces._checks.upper_bounds`); the answer stands when the
+  bound is within the tolerance of it (an infeasible direction: a bound of 0, a Farkas
+  certificate).
 
 A grasp any of whose directions fails either check (or the kernel) is not answered here: the
 caller solves it with clarabel.
@@ -25,11 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner._rows import along, distinct_slots, dots
+from planner._rows import distinct_slots
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
-from planner.forces import _simplex
-from planner.forces.check import answer_failures
+from planner.forces import _checks, _simplex
+from planner.forces.check import compiled_answer_failures
 from planner.forces.cones import columns
 
 #: simplex steps per direction allowed per interior-point iteration of ForceOptions.max_iter
@@ -112,7 +114,6 @@ def _unit_weights(
     g, n = points.shape[:2]
     pick, index = distinct_slots(points, normals)  # (a plan's fixed contacts: once)
     cols = columns(points.reshape(-1, 3)[pick], normals.reshape(-1, 3)[pick], model, center)
-    d = cols.shape[1]
     rho = np.maximum(np.linalg.norm(points - center, axis=2).max(axis=1), 1e-9)  # (g,)
     wh = cols.wrench[index]  # (g, n, d, 6)
     wh[..., 3:] /= rho[:, None, None, None]
@@ -146,17 +147,8 @@ def _unit_weights(
     ok = (optimal | (status == _simplex.INFEASIBLE)).all(axis=1) & ~(optimal & ~held).any(axis=1)
     t = np.where(held, 1.0 / np.where(held, s, 1.0), 0.0)
     x[~held] = 0.0
-    # the bound of the duals: h (g, k, n, d), each variable's c . W_i x
-    c = y[..., :6]
-    h = (c @ wh.reshape(g, n * d, 6).transpose(0, 2, 1)).reshape(g, -1, n, d)
-    if soc:
-        top = h[..., 0] + model.friction * np.sqrt(along(np.add, h[..., 1:] ** 2, 3))
-    else:
-        top = along(np.maximum, h, 3)
-    lift = -dots(c[..., :3], directions)  # (g, k)
-    reach = (np.maximum(top, 0.0) @ bounds[..., None])[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        upper = np.where(lift > 0, reach / lift, np.inf)
+    # the bound of the duals (compiled; the tests hold it to its numpy formula)
+    upper = _checks.upper_bounds(y, wh, bounds, directions, soc, model.friction)
     ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
     torsion = cols.torsion[index] if cols.torsion.any() else None
     return _Unit(t, x, held, ok, cols.force[index], torsion, rho, (pick, index))
@@ -225,7 +217,7 @@ def simplex_payloads(
     forces, torsion = _newtons(unit, weights)
     wrench = np.zeros((*masses.shape, 6))
     wrench[..., :3] = weights[..., None] * directions
-    fails = answer_failures(
+    fails = compiled_answer_failures(
         points,
         normals,
         model,
@@ -276,7 +268,7 @@ def simplex_grip_forces(
     wrench = np.zeros((*needed.shape, 6))
     wrench[..., :3] = np.where(held[..., None], loads, 0.0)  # (not held: its dual bound)
     limit = np.where(held, needed, 0.0)[..., None]
-    fails = answer_failures(
+    fails = compiled_answer_failures(
         points,
         normals,
         model,

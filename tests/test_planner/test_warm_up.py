@@ -1,6 +1,6 @@
 """planner.warm_up compiles every kernel a plan uses, the hand's kinematics and the payload's
-simplex too: in a fresh process, after warm_up, moving and solving the demo hand and the
-payloads of a plan compile nothing new."""
+simplex and re-checks too: in a fresh process, after warm_up, moving and solving the demo hand
+and the payloads of a plan compile nothing new."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PROBE = """
 import json
 import planner
-from planner.forces import _simplex
+from planner.forces import _checks, _simplex
 from planner.hands import _ik_kernel
 
 def signatures():
@@ -22,6 +22,8 @@ def signatures():
            if n in _ik_kernel._COMPILED}
     if "solve" in _simplex._COMPILED:
         out["simplex"] = len(_simplex._COMPILED["solve"].signatures)
+    for name, kernel in _checks._kernel.compiled.items():
+        out[name] = len(kernel.signatures)
     return out
 
 planner.warm_up()
@@ -47,6 +49,12 @@ def test_warm_up_leaves_the_hand_and_payload_kernels_compiled_for_a_plan_s_calls
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout.strip().splitlines()[-1])
     assert doc["ready"]
-    assert doc["warm"] == {"frames": 1, "descend": 1, "simplex": 1}
+    assert doc["warm"] == {
+        "frames": 1,
+        "descend": 1,
+        "simplex": 1,
+        "_failures": 1,
+        "_upper_bounds": 1,
+    }
     # the hand's and the payloads' calls found their machine code compiled
     assert doc["used"] == doc["warm"]
