@@ -51,9 +51,28 @@ def _margin(
     return out
 
 
+def _frame(normals: Any, gi: int, i: int, fr: Any) -> None:  # pragma: no cover - compiled
+    """``fr`` (3, 3): the frame ``n_in``, ``t1``, ``t2`` of contact ``i`` of grasp ``gi``, the
+    operations of :func:`planner.closure.wrenches.contact_frames` (so the same bits)."""
+    n0, n1, n2 = -normals[gi, i, 0], -normals[gi, i, 1], -normals[gi, i, 2]
+    use_y = abs(n0) >= 0.9
+    a0 = 0.0 if use_y else 1.0
+    a1 = 1.0 if use_y else 0.0
+    c0 = n1 * 0.0 - n2 * a1
+    c1 = n2 * a0 - n0 * 0.0
+    c2 = n0 * a1 - n1 * a0
+    length = math.sqrt((c0 * c0 + c1 * c1) + c2 * c2)
+    c0, c1, c2 = c0 / length, c1 / length, c2 / length
+    fr[0, 0], fr[0, 1], fr[0, 2] = n0, n1, n2
+    fr[1, 0], fr[1, 1], fr[1, 2] = c0, c1, c2
+    fr[2, 0] = n1 * c2 - n2 * c1
+    fr[2, 1] = n2 * c0 - n0 * c2
+    fr[2, 2] = n0 * c1 - n1 * c0
+
+
 def _failures(
     arm: Any,
-    frames: Any,
+    normals: Any,
     rho: Any,
     limit: Any,
     tol: float,
@@ -68,12 +87,16 @@ def _failures(
     out: Any,
 ) -> None:  # pragma: no cover - compiled
     """``out`` (4, g, k) bool: each answer fails the balance, its cones, a hard finger's
-    torsion, the limits ``limit`` (g, k, n) N (``answer_failures``' tests, in its order).
-    ``arm`` (g, n, 3) the contacts about the centre, ``frames`` (g, n, 3, 3) their ``n_in``,
-    ``t1``, ``t2``."""
+    torsion, the limits ``limit`` (N; 3-d, broadcast against (g, k, n)) (``answer_failures``'
+    tests, in its order). ``arm`` (g, n, 3) the contacts about the centre, ``normals``
+    (g, n, 3) their outward unit normals."""
     g_count, k_count, n, _ = forces.shape
+    lg, lk, ln = limit.shape
+    frames = np.empty((n, 3, 3))
     for gi in range(g_count):
         rg = rho[gi]
+        for i in range(n):
+            _frame(normals, gi, i, frames[i])
         for kj in range(k_count):
             w = wrench[gi, kj]
             w_scale = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
@@ -86,7 +109,7 @@ def _failures(
             for i in range(n):
                 f0, f1, f2 = forces[gi, kj, i, 0], forces[gi, kj, i, 1], forces[gi, kj, i, 2]
                 a0, a1, a2 = arm[gi, i, 0], arm[gi, i, 1], arm[gi, i, 2]
-                fr = frames[gi, i]
+                fr = frames[i]
                 tau = torsion[gi, kj, i]
                 biggest = max(biggest, abs(f0), abs(f1), abs(f2))
                 r0, r1, r2 = r0 + f0, r1 + f1, r2 + f2
@@ -98,7 +121,8 @@ def _failures(
                 u2 = fr[2, 0] * f0 + fr[2, 1] * f1 + fr[2, 2] * f2
                 cone = min(cone, _margin(mode, mu, gamma, facets, f_n, u1, u2, tau))
                 twist = max(twist, abs(tau))
-                over = max(over, f_n - limit[gi, kj, i])
+                u = limit[gi if lg > 1 else 0, kj if lk > 1 else 0, i if ln > 1 else 0]
+                over = max(over, f_n - u)
             scale = max(max(w_scale, biggest), max(floor, 1e-300))
             force_sq = r0 * r0 + r1 * r1 + r2 * r2
             torque_sq = r3 * r3 + r4 * r4 + r5 * r5
@@ -141,12 +165,12 @@ def _upper_bounds(
             out[gi, kj] = reach / lift if lift > 0 else np.inf
 
 
-_kernel = KernelSet(globals(), ("_margin",), ("_failures", "_upper_bounds"))
+_kernel = KernelSet(globals(), ("_margin", "_frame"), ("_failures", "_upper_bounds"))
 
 
 def failures(
     arm: FloatArray,
-    frames: FloatArray,
+    normals: FloatArray,
     rho: FloatArray,
     limit: FloatArray,
     tol: float,
@@ -162,7 +186,7 @@ def failures(
     g, k = forces.shape[:2]
     out = np.empty((4, g, k), dtype=np.bool_)
     mode, mu, gamma, facets = cone
-    arrays = (arm, frames, rho, limit)
+    arrays = (arm, normals, rho, limit)
     answers = (wrench, forces, torsion)
     _kernel("_failures")(
         *(kernel_input(a) for a in arrays),
@@ -192,17 +216,17 @@ def upper_bounds(
 def warm_up() -> None:
     """Compile (or load) both checks: one answer of a two-finger grasp."""
     arm = np.zeros((1, 2, 3))
-    frames = np.tile(np.eye(3), (1, 2, 1, 1))
+    normals = np.tile(np.eye(3)[0], (1, 2, 1))
     answers = (np.zeros((1, 1, 6)), np.zeros((1, 1, 2, 3)), np.zeros((1, 1, 2)))
     failures(
         arm,
-        frames,
+        normals,
         np.ones(1),
         np.ones((1, 1, 2)),
         1e-6,
         1.0,
         *answers,
-        (1, 0.5, 0.0, frames[0, 0]),
+        (COULOMB, 0.5, 0.0, np.zeros((1, 3))),
     )
     upper_bounds(
         np.zeros((1, 1, 8)), np.zeros((1, 2, 3, 6)), np.ones((1, 2)), np.eye(3)[:1], True, 0.5

@@ -3,6 +3,8 @@ no solver (what :func:`planner.verify_forces` and every solve run before they an
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from planner._rows import along, distinct_slots, dots
@@ -275,6 +277,15 @@ def answer_failures(
     return fails
 
 
+_NO_FACETS = np.zeros((1, 3))
+
+
+@functools.lru_cache(maxsize=16)
+def _facets(friction: float, cone_edges: int) -> FloatArray:
+    """:func:`planner.forces.cones.pyramid_facets`, once per friction and number of edges."""
+    return pyramid_facets(ContactModel(friction, cone_edges, "linearized", 0.0))
+
+
 #: the reasons of :func:`answer_failures` and :func:`compiled_answer_failures`
 BALANCE = "the forces do not balance the wrench"
 CONE = "a contact is outside its cone"
@@ -299,25 +310,23 @@ def compiled_answer_failures(
     """:func:`answer_failures` in one compiled pass (:mod:`planner.forces._checks`): the same
     arguments, tests, reasons and order; the same formulas, summed in another order (an
     answer within a few ulps of a threshold may be judged the other way). Non-finite answers
-    go to :func:`answer_failures`."""
+    go to :func:`answer_failures`; ``slots`` is not needed (the kernel builds each contact's
+    frame as it goes)."""
     if not (np.isfinite(forces).all() and np.isfinite(torsion).all()):
         return answer_failures(
             points, normals, model, center, rho, max_force, tol, wrench, forces, torsion, floor
         )
-    g, k, n = forces.shape[:3]
-    pick, index = distinct_slots(normals) if slots is None else slots
-    frames = np.stack(contact_frames(normals.reshape(-1, 3)[pick]), axis=1)[index]
-    limit = np.broadcast_to(np.inf if max_force is None else max_force, (g, k, n))
+    limit = np.asarray(np.inf if max_force is None else max_force, dtype=np.float64)
+    limit = limit.reshape((1,) * (3 - limit.ndim) + limit.shape)  # (broadcast in the kernel)
     mu, gamma = model.friction, model.torsional_friction
     if mu == 0:
-        cone = (_checks.FRICTIONLESS, mu, gamma, np.zeros((1, 3)))
+        cone = (_checks.FRICTIONLESS, mu, gamma, _NO_FACETS)
     elif model.friction_model == "coulomb":
-        cone = (_checks.COULOMB, mu, gamma, np.zeros((1, 3)))
+        cone = (_checks.COULOMB, mu, gamma, _NO_FACETS)
     else:
-        cone = (_checks.PYRAMID, mu, gamma, pyramid_facets(model))
-    out = _checks.failures(
-        points - center, frames, rho, limit, tol, floor, wrench, forces, torsion, cone
-    )
+        cone = (_checks.PYRAMID, mu, gamma, _facets(mu, model.cone_edges))
+    arm = points - center
+    out = _checks.failures(arm, normals, rho, limit, tol, floor, wrench, forces, torsion, cone)
     fails = [(out[0], BALANCE), (out[1], CONE)]
     if gamma == 0:
         fails.append((out[2], TWIST))
