@@ -22,8 +22,13 @@ change of default does not change what a row means.
 Each plan is timed on the wall and in CPU time (``time.process_time``, all threads): on a
 loaded machine the wall's difference is mostly other programs' time, the CPU's much less.
 
+The payloads alone (``--holdings``): the call the plan makes for them
+(``planner.pipeline.holding.holdings``) on the linearised demo plan's 20 grasps, with the
+kernel on one thread and shared by two, alternated call by call, ``--calls`` times each:
+medians and minima, wall and CPU (whether the second thread pays for 20 x 26 directions).
+
 Run: ``python bench/forces.py [--grasps 50] [--plans 15] [--seed 0] [--json PATH]
-[--ranking-only]``
+[--ranking-only] [--holdings [--calls 400]]``
 """
 
 from __future__ import annotations
@@ -59,6 +64,9 @@ from planner import (
     plan,
     torus1225,
 )
+from planner.closure.contact_model import ContactModel
+from planner.pipeline.holding import holdings
+from planner.validation import normalised_rows
 
 LOAD = Load(0.3)
 
@@ -148,6 +156,56 @@ def plan_ranking(plans: int, friction_model: str) -> dict[str, float]:
     }
 
 
+def demo_plan(friction_model: str, **extra: Any) -> Any:
+    """``plan(demo, top_k=20)`` (the demo torus, its fixed contacts, finger and table)."""
+    t = torus1225()
+    info = mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
+    v = np.asarray(info.mesh.vertices)
+    contacts = [Contact(v[i]) for i in DEMO_CONTACT_VERTICES]
+    table = Plane([0.0, 0.0, float(v[:, 2].min())], [0.0, 0.0, 1.0])
+    finger = FingerModel(*DEMO_FINGER)
+    return plan(
+        info,
+        contacts,
+        finger=finger,
+        obstacles=(table,),
+        top_k=20,
+        friction_model=friction_model,
+        **extra,
+    )
+
+
+def print_holdings(calls: int) -> None:
+    """The linearised demo plan's 20 payloads alone, the kernel on 1 and on 2 threads."""
+    result = demo_plan("linearized", max_force=10.0)
+    fixed = [(c.position, c.normal) for c in result.fixed_contacts]
+    pts = np.array([[p for p, _ in fixed] + [g.position] for g in result.grasps])
+    nrm = np.array([[n for _, n in fixed] + [g.normal] for g in result.grasps])
+    nrm = normalised_rows(nrm.reshape(-1, 3)).reshape(nrm.shape)  # (as the plan does)
+    model = ContactModel(result.friction, result.cone_edges, "linearized", 0.0)
+    limit = np.full(pts.shape[1], 10.0)
+    com = np.asarray(result.center_of_mass)
+    times: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
+    for i in range(calls + 1):
+        for threads, out in times.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            held = holdings(pts, nrm, model, com, None, limit, threads)
+            if i:
+                out.append(((time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3))
+            assert [h.payload for h in held] == [g.payload for g in result.grasps]
+    print(f"\nthe linearised demo plan's 20 payloads alone ({calls} calls each, alternated), ms:")
+    print(
+        f"{'threads':10s}"
+        + "".join(f"{h:>14s}" for h in ("wall median", "wall min", "CPU median", "CPU min"))
+    )
+    for threads, rows in times.items():
+        wall, cpu = [w for w, _ in rows], [c for _, c in rows]
+        print(
+            f"{threads:<10d}{statistics.median(wall):14.3f}{min(wall):14.3f}"
+            f"{statistics.median(cpu):14.3f}{min(cpu):14.3f}"
+        )
+
+
 def print_ranking(plans: int) -> dict[str, dict[str, float]]:
     """The payload ranking under each friction model, printed (wall and CPU time)."""
     ranking = {law: plan_ranking(plans, law) for law in FRICTION_MODELS}
@@ -171,7 +229,12 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
     ap.add_argument("--ranking-only", action="store_true", help="only the plans' payload ranking")
+    ap.add_argument("--holdings", action="store_true", help="only the demo plan's payloads")
+    ap.add_argument("--calls", type=int, default=400)
     args = ap.parse_args(argv)
+    if args.holdings:
+        print_holdings(args.calls)
+        return
     if args.ranking_only:
         print_ranking(args.plans)
         return
