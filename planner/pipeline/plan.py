@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal, cast
 
@@ -933,33 +933,32 @@ def _forces_stage(
     fp: FloatArray,
     fn: FloatArray,
     fc: NthFingerResult,
-    grasps: list[Grasp],
+    cand: _Candidates,
+    top: IntArray,
     hold: _Hold,
     held: list[Holding] | None,
     warnings: list[str],
     clock: Stopwatch,
     threads: int = 1,
-) -> list[Grasp]:
-    """Each ranked grasp with its grip force (with a load) and payload (with ``max_force``;
-    already computed when ranked by it), the fixed contacts and the grasp's own together
-    (the stage ``forces``, only when asked: other plans' timings keep their stages)."""
+) -> list[Holding] | None:
+    """What each ranked candidate ``top`` holds: its grip force (with a load) and payload
+    (with ``max_force``; already computed when ranked by it), the fixed contacts and the
+    grasp's own together (the stage ``forces``, only when asked: other plans' timings keep
+    their stages); None when neither is asked. :func:`_details_stage` puts them in the
+    grasps (each built once)."""
     if not hold.asked:
-        return grasps
-    out: list[Grasp] = []
-    pts = _grasps_of(fp, np.array([g.position for g in grasps]).reshape(-1, 3))
-    nrm = _grasps_of(fn, np.array([g.normal for g in grasps]).reshape(-1, 3))
+        return None
+    pts = _grasps_of(fp, cand.pts[top])
+    nrm = _grasps_of(fn, cand.nrm[top])
     hs = hold.of(fc, pts, nrm, True, held is None, threads)
-    for r, (g, h) in enumerate(zip(grasps, hs, strict=True)):
-        if held is not None:
-            h = replace(h, payload=held[r].payload, payload_direction=held[r].payload_direction)
-        out.append(
-            replace(
-                g, grip_force=h.grip_force, payload=h.payload, payload_direction=h.payload_direction
-            )
-        )
-    warnings += holding_warnings("the grasps of", [g.rank for g in out], out)
+    if held is not None:
+        hs = [
+            Holding(h.grip_force, ranked.payload, ranked.payload_direction)
+            for h, ranked in zip(hs, held, strict=True)
+        ]
+    warnings += holding_warnings("the grasps of", list(range(1, len(hs) + 1)), hs)
     clock.stage("forces")
-    return out
+    return hs
 
 
 def _min_frictions(
@@ -1009,6 +1008,9 @@ def _min_frictions(
     return np.asarray(mf, dtype=np.float64)
 
 
+_NOT_ASKED = Holding()
+
+
 def _details_stage(
     fc: NthFingerResult,
     cand: _Candidates,
@@ -1020,10 +1022,11 @@ def _details_stage(
     tol: Tolerances,
     joints: Mapping[int, Mapping[str, float]] | None,
     warnings: list[str],
+    holds: list[Holding] | None = None,
 ) -> list[Grasp]:
     """The ranked grasps: min friction, robustness (distance to the nearest tested
     non-feasible candidate, metres) and the certificate of each (a warning when the epsilon
-    of some is null)."""
+    of some is null); what each holds from ``holds`` (:func:`_forces_stage`), if given."""
     ids, pts, nrm, t_idx = cand.ids, cand.pts, cand.nrm, cand.t_idx
     # position of each top candidate among the tested ones (the engine's arrays)
     where = np.searchsorted(t_idx, top)
@@ -1034,6 +1037,7 @@ def _details_stage(
     else:
         robust = np.full(len(top), np.inf)
     checked, joints = col.checked, joints or {}
+    hs = holds if holds is not None else [_NOT_ASKED] * len(top)
     grasps = [
         Grasp(
             rank=r + 1,
@@ -1053,8 +1057,11 @@ def _details_stage(
             if eps_up is None
             else (max(float(eps_up[r]), 0.0) if math.isfinite(eps_up[r]) else math.nan),
             joints=MappingProxyType(dict(joints[int(i)])) if joints else None,
+            grip_force=h.grip_force,
+            payload=h.payload,
+            payload_direction=h.payload_direction,
         )
-        for r, (i, w) in enumerate(zip(top, where, strict=True))
+        for r, (i, w, h) in enumerate(zip(top, where, hs, strict=True))
     ]
     if any(not math.isfinite(g.epsilon) for g in grasps):
         warnings.append("qhull failed on the hull of some ranked grasps: their epsilon is null")
@@ -1110,9 +1117,10 @@ def run_plan(
         fp, fn, fc, cand, col, closure.margin, req, warnings, tol, hold
     )
     clock.stage("ranking")
-    grasps = _details_stage(fc, cand, col, closure.margin, top, eps, eps_up, tol, joints, warnings)
+    holds = _forces_stage(fp, fn, fc, cand, top, hold, held, warnings, clock, req.n_threads)
+    ranked = (fc, cand, col, closure.margin, top, eps, eps_up, tol, joints, warnings)
+    grasps = _details_stage(*ranked, holds)
     clock.stage("details")
-    grasps = _forces_stage(fp, fn, fc, grasps, hold, held, warnings, clock, req.n_threads)
     clock.finish()
     return PlanResult(
         fixed_contacts=fixed,
