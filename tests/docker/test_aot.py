@@ -138,3 +138,27 @@ def test_wrappers_take_aot_without_numba(
     out = np.empty((1, 3))
     assert unit_rows(np.array([[0.0, 0.0, 2.0]]), out) is True
     np.testing.assert_array_equal(out, [[0.0, 0.0, 1.0]])
+
+
+def test_the_build_finds_every_kernel_with_one_signature(aot_script: ModuleType) -> None:
+    """What the image's build exports: after ``planner.warm_up()`` every ``KernelSet`` of the
+    planner lives in a module the build lists, and every compiled kernel has exactly one
+    signature (a second one fails the build, a kernel left out is an ImportError in the image
+    when it is first called)."""
+    pytest.importorskip("numba")
+    import pkgutil
+
+    import planner
+
+    planner.warm_up()
+    sets = set()
+    for info in pkgutil.walk_packages(planner.__path__, "planner."):
+        module = importlib.import_module(info.name)
+        for value in vars(module).values():
+            if isinstance(value, KernelSet):  # (or one imported from its module)
+                sets.add(value._namespace["__name__"])
+    assert sets <= set(aot_script.KERNEL_SET_MODULES), sets - set(aot_script.KERNEL_SET_MODULES)
+    entries = list(aot_script.kernels())
+    assert {m for m, _, _ in entries} >= sets
+    for module, kernel, dispatcher in entries:
+        assert len(dispatcher.nopython_signatures) == 1, (module, kernel)
