@@ -14,6 +14,7 @@ root frame in the object frame, ``(position (3,) metres, quaternion (4,) w x y z
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -71,6 +72,30 @@ class IKResult:
     converged: BoolArray
     error: FloatArray
     tolerance: float
+
+
+def quaternion(rot: FloatArray) -> tuple[float, float, float, float]:
+    """The unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), ``w >= 0``."""
+    m = np.asarray(rot, dtype=np.float64)
+    tr = float(np.trace(m))
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = np.array(
+            [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+        )
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 1e-300))
+        q = np.zeros(4)
+        q[0] = (m[k, j] - m[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j, i] + m[i, j]) / s
+        q[1 + k] = (m[k, i] + m[i, k]) / s
+    q /= np.linalg.norm(q)
+    if q[0] < 0.0:
+        q = -q
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
 def wrist_matrix(wrist: Wrist | None) -> FloatArray:

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-import math
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -14,10 +14,11 @@ import numpy as np
 import trimesh
 from threadpoolctl import threadpool_limits
 
-from planner._types import FloatArray, readonly
+from planner._types import readonly
 from planner.config import DEFAULT_TOLERANCES, Tolerances
 from planner.errors import InputError
 from planner.geometry.mesh import MeshInfo, as_mesh_info
+from planner.hands.kinematics import quaternion
 from planner.hands.model import Hand
 from planner.hands.simulate import SimulationOptions
 from planner.pipeline.holding import Holding, holding, holding_warnings, payload_pool
@@ -38,30 +39,6 @@ from planner.synthesis.params import SynthesisParams
 from planner.synthesis.search import OutOfTime, Search, synthesis_candidates
 from planner.synthesis.sharp import face_normal_candidates
 from planner.synthesis.tuning import DEFAULT_TUNING, SearchTuning
-
-
-def quaternion(rot: FloatArray) -> tuple[float, float, float, float]:
-    """The unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), ``w >= 0``."""
-    m = np.asarray(rot, dtype=np.float64)
-    tr = float(np.trace(m))
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = np.array(
-            [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-        )
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 1e-300))
-        q = np.zeros(4)
-        q[0] = (m[k, j] - m[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (m[j, i] + m[i, j]) / s
-        q[1 + k] = (m[k, i] + m[i, k]) / s
-    q /= np.linalg.norm(q)
-    if q[0] < 0.0:
-        q = -q
-    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
 def checked_hand(params: SynthesisParams, hand: object) -> Hand:
@@ -111,6 +88,9 @@ def run_hand_synthesis(
     try:
         h = _new_hand_search(info, a, hand, sep, watch.t0, tol, tuning)
         s = h.s
+        motors = _motor_check(h, a)
+        if motors is not None and tuning.hold_gate:  # only grasps whose motors hold are held
+            h.gate = functools.partial(motors.holds, points=s.pts, normals=s.nrm)
         watch.stage("prepare")
         run = run_hand_guided if a.strategy == "guided" else run_hand_random
         try:
@@ -120,7 +100,7 @@ def run_hand_synthesis(
         if not s.ended:
             s.ended = "count" if s.made > a.attempts else "attempts"
         watch.stage("search")
-        grasps, simulated = _returned(h, a, run, sim, simulate == "filter", watch, warnings)
+        grasps, simulated = _returned(h, a, run, motors, sim, simulate == "filter", watch, warnings)
     finally:
         blas.restore_original_limits()
     warnings += _closing_warnings(h, a, len(grasps), sep)
@@ -160,6 +140,7 @@ def _returned(
     h: HandSearch,
     a: Args,
     run: Callable[[HandSearch, int, int, bool], list[str]],
+    motors: MotorCheck | None,
     sim: SimulationOptions | None,
     keep_holding: bool,
     watch: Stopwatch,
@@ -168,7 +149,6 @@ def _returned(
     """The grasps returned (detailed; those whose motors hold the load, :class:`MotorCheck`,
     unless ``tuning.hold_mass`` is 0 and no load is given; simulated with ``sim``, only those
     that hold with ``keep_holding``) and how many were simulated and held."""
-    motors = _motor_check(h, a)
     sieve = _Sieve(h.info, h.hand, sim) if sim is not None and keep_holding else None
     if motors is None and sieve is None:
         grasps = _details(h, a, warnings)

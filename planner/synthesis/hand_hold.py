@@ -25,6 +25,7 @@ import numpy as np
 
 from planner.forces import ForceStatus, payload
 from planner.hands.jacobians import contact_jacobians
+from planner.hands.kinematics import quaternion
 from planner.hands.model import Hand
 from planner.hands.pose import HandPose
 from planner.synthesis.hand_results import HandGrasp
@@ -65,7 +66,21 @@ def held_mass(
     points = np.array([c.position for c in grasp.contacts], dtype=np.float64)
     normals = np.array([c.normal for c in grasp.contacts], dtype=np.float64)
     pose = HandPose(hand, grasp.wrist, dict(grasp.joints), touching=names)
-    effort = [j.effort for j in hand.joints]
+    return _mass(pose, names, points, normals, center, friction, torsional_friction)
+
+
+def _mass(
+    pose: HandPose,
+    names: tuple[str, ...],
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    friction: float,
+    torsional_friction: float,
+) -> float | None:
+    """:func:`held_mass` of the hand at ``pose`` touching with fingers ``names`` at
+    ``points`` (n, 3) metres with outward ``normals`` (n, 3), object frame."""
+    effort = [j.effort for j in pose.hand.joints]
     result = payload(
         points,
         normals,
@@ -103,15 +118,50 @@ class MotorCheck:
         self.tried = self.weak = self.failed = 0
 
     def __call__(self, held: HandHeld, grasp: HandGrasp) -> HandGrasp | None:
+        return grasp if self._held(held, grasp) else None
+
+    def holds(self, held: HandHeld, points: np.ndarray, normals: np.ndarray) -> bool:
+        """Whether the motors of the search's grasp ``held`` hold the load: its fingers at
+        ``points[held.idx]`` with outward ``normals[held.idx]`` ((C, 3) the search's
+        candidates, object frame, metres); the gate of the search
+        (:attr:`planner.synthesis.hand_search.HandSearch.gate`)."""
+        return self._held(held, None, points, normals)
+
+    def _held(
+        self,
+        held: HandHeld,
+        grasp: HandGrasp | None,
+        points: np.ndarray | None = None,
+        normals: np.ndarray | None = None,
+    ) -> bool:
+        """The verdict on ``held`` (cached by its contacts, wrist and joints), computed from
+        ``grasp`` when given, else from the candidates ``points`` and ``normals``."""
         key = b"".join(np.ascontiguousarray(x).tobytes() for x in (held.idx, held.wrist, held.q))
         if key not in self.seen:
-            got = held_mass(self.hand, grasp, self.center, self.friction, self.torsional)
+            if grasp is not None:
+                got = held_mass(self.hand, grasp, self.center, self.friction, self.torsional)
+            else:
+                assert points is not None and normals is not None
+                hand = self.hand
+                wrist = (tuple(float(v) for v in held.wrist[:3, 3]), quaternion(held.wrist[:3, :3]))
+                joints = {name: float(held.q[i]) for i, name in enumerate(hand.joint_names)}
+                names = hand.finger_names
+                pose = HandPose(hand, wrist, joints, touching=names)
+                got = _mass(
+                    pose,
+                    names,
+                    np.asarray(points[held.idx], dtype=np.float64),
+                    np.asarray(normals[held.idx], dtype=np.float64),
+                    self.center,
+                    self.friction,
+                    self.torsional,
+                )
             self.seen[key] = got
             self.tried += 1
             self.failed += int(got is None)
             self.weak += int(got is not None and got < self.mass)
         got = self.seen[key]
-        return grasp if got is not None and got >= self.mass else None
+        return got is not None and got >= self.mass
 
     def notes(self, share: float) -> list[str]:
         """What the caller should know: the grasps left out, and why."""
