@@ -25,7 +25,16 @@ with the link pairs and touching fingertips of the hand-aware plan).
    every finger still reaches its contact and the whole hand is free with more clearance, the
    grasp moves there, and the moves start again from the new wrist (``tuning.wrist_rounds``).
 4. *Diversity* as without a hand: grasps pairwise more than ``min_separation`` apart by the
-   bottleneck distance of their contacts; ``count`` grasps climb at a time.
+   bottleneck distance of their contacts; ``count`` grasps climb at a time. With
+   ``tuning.hold_gate``, depth first instead: a new start is made only when no grasp held
+   has a step left, and steps 5 and 6 apply.
+5. *Spread.* A grasp done climbing spreads at its wrist (:meth:`HandSearch.spread`): each
+   finger moved to the best location it reaches beyond the separation from every held
+   grasp; the grasps of one start spread while fewer than ``tuning.spread_family`` are held.
+6. *The gate* (:attr:`HandSearch.gate`, the motors' check of
+   :mod:`planner.synthesis.hand_hold`): a start whose grasp fails it is not held (or climbs
+   ``tuning.pending_steps`` steps unheld, held once it passes), a step of a held grasp that
+   would fail it is undone, a spread grasp that fails it is not kept: every grasp held passes.
 
 ``"random"``, the paper-style protocol and the baseline: seeded wrist poses, the fingers closed,
 no moves: a sample is kept when every finger touches, the whole hand is free and the contacts
@@ -36,6 +45,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,6 +86,12 @@ class HandHeld(HeldGrasp):
     q: FloatArray = field(default_factory=lambda: np.zeros(0))
     clearance: float = math.inf
     refined: int = 0
+    spread: bool = False  # its neighbours one finger away were looked for
+    family: int = 0  # the start it came from (its number), shared by its spread
+    # climbing but not held: it does not pass the search's gate yet (held once it does);
+    # the steps it made so (at most tuning.pending_steps)
+    pending: bool = False
+    pending_steps: int = 0
     # finger -> (reach mask (C,), the finger's joint values (C, j)) from this wrist
     reach: dict[int, tuple[BoolArray, FloatArray]] = field(default_factory=dict)
 
@@ -126,6 +142,13 @@ class HandSearch:
         self.checks = 0
         self.samples = 0
         self.empty_batches = 0
+        # what a grasp must pass to be held, besides force closure and a free hand (the
+        # motors' check, :class:`planner.synthesis.hand_hold.MotorCheck`); None: nothing
+        self.gate: Callable[[HandHeld], bool] | None = None
+
+    def passes(self, g: HandHeld) -> bool:
+        """``g`` passes :attr:`gate` (True without one)."""
+        return self.gate is None or self.gate(g)
 
     # -- reach and collisions ---------------------------------------------------------------
 
@@ -441,6 +464,47 @@ class HandSearch:
         g.reach = {}
         return True
 
+    def spread(self, g: HandHeld, floor: float) -> list[HandHeld]:
+        """The grasps one finger away from ``g`` (done climbing), at its wrist: for each
+        finger, the best location above ``floor`` it reaches that puts the grasp more than the
+        separation from every held grasp (:meth:`Search.apart_from`), the whole hand free
+        there (up to ``tuning.move_tries`` locations) and passing :attr:`gate`. Each one found
+        is held, done climbing (its other fingers are where ``g``'s were best)."""
+        s = self.s
+        out: list[HandHeld] = []
+        kin = sum(isinstance(x, HandHeld) and x.family == g.family for x in s.held)
+        room = self.tuning.spread_family - kin
+        for fi in range(self.n):
+            if len(out) >= room:
+                break
+            mask, values = self.reach(g, fi)
+            others = np.delete(g.idx, fi)
+            allowed = mask & s.apart_from(others, s.held)
+            f = g.facets
+            seed = np.where(f // s.g == g.idx[fi], -1 - f % s.g, f) if len(f) else None
+            for _ in range(self.tuning.move_tries):
+                found = best_completion(s, others, floor, seed, allowed=allowed)
+                if found is None:
+                    break
+                c, eps, facets = found
+                q = g.q.copy()
+                q[self.cols[fi]] = values[c]
+                free, clear = self.check(q[None], g.wrist[None])
+                if not free[0]:
+                    allowed[c] = False
+                    continue
+                idx = g.idx.copy()
+                idx[fi] = c
+                child = HandHeld(
+                    idx=idx, eps=eps, stable=set(range(self.n)), last=fi, facets=facets,
+                    keep_apart=True, wrist=g.wrist, q=q, clearance=float(clear[0]),
+                    refined=self.tuning.wrist_rounds, reach=g.reach, family=g.family,
+                )  # fmt: skip
+                if self.passes(child) and s.hold(child):
+                    out.append(child)
+                break
+        return out
+
 
 def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) -> list[str]:
     """The guided search (module docstring): ranked starts, moves, wrist refinement, ``count``
@@ -452,7 +516,8 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
     while True:
         planned = s.made < attempts
         beyond = keep_going and not planned and len(s.held) < count
-        if len(active) < count and (planned or beyond):
+        depth_first = s.tuning.hold_gate
+        if (not active if depth_first else len(active) < count) and (planned or beyond):
             if not buffer:
                 buffer = h.ranked(h.starts(full_only=False))
                 if not buffer:
@@ -465,7 +530,10 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
             st = buffer.pop(0)
             s.made += 1
             g = h.held_of(st, require_closure=False)
-            if g is not None and s.hold(g):
+            if g is None:
+                continue
+            g.family, g.pending = s.made, not h.passes(g)
+            if g.pending or s.hold(g):
                 active.append(g)
                 s.note_count(count)
             continue
@@ -478,29 +546,76 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
             kth = sorted((x.eps for x in s.held), reverse=True)[count - 1]
             if g.eps < kth:
                 continue
+        if len(g.stable) >= h.n and g.refined >= s.tuning.wrist_rounds:
+            if (
+                s.tuning.hold_gate and s.tuning.spread and not g.spread and not g.pending
+            ):  # done climbing: its neighbours
+                g.spread = True
+                active.extend(h.spread(g, _floor(s, count)))
+                s.note_count(count)
+            continue
+        if g.pending:
+            if g.pending_steps >= s.tuning.pending_steps:
+                continue  # dropped: its motors do not hold, and its steps did not change that
+            g.pending_steps += 1
         _climb(h, g)
         s.note_count(count)
-        if g.alive and (len(g.stable) < h.n or g.refined < s.tuning.wrist_rounds):
+        if g.alive:
             active.append(g)
 
 
 def _climb(h: HandSearch, g: HandHeld) -> None:
-    """One step of ``g``: the next finger's move, or once none improves, a wrist refinement."""
+    """One step of ``g``: the next finger's move, or once none improves, a wrist refinement.
+    A held grasp's step whose grasp does not pass the gate (:meth:`HandSearch.passes`) is
+    undone; a pending grasp's is kept, and the grasp is held once it passes."""
     s = h.s
+    before = (g.idx, g.eps, g.facets, g.q, g.clearance, g.last, g.wrist, g.reach)
     if len(g.stable) >= h.n:
         g.refined += 1
-        if h.refine_wrist(g):
-            g.stable = set()
+        if not h.refine_wrist(g):
+            return
+        if not _kept(h, g):
+            _undo(g, before)
+            return
+        g.stable = set()
+        if not g.pending:
+            s.hold(g)
         return
     while g.turn in g.stable:
         g.turn = (g.turn + 1) % h.n
     fi = g.turn
     g.turn = (fi + 1) % h.n
     if s.tuning.moves and h.move(g, fi, g.eps):
-        g.stable = {fi}
-        s.hold(g)
-    else:
-        g.stable.add(fi)
+        if _kept(h, g):
+            g.stable = {fi}
+            if not g.pending:
+                s.hold(g)
+            return
+        _undo(g, before)
+    g.stable.add(fi)
+
+
+def _kept(h: HandSearch, g: HandHeld) -> bool:
+    """Whether the step just made on ``g`` stays: it passes the gate (a pending grasp then
+    is held from now on), or ``g`` is pending."""
+    if h.passes(g):
+        g.pending = False
+        return True
+    return g.pending
+
+
+def _undo(g: HandHeld, before: tuple) -> None:
+    """``g`` back to the state ``before`` (idx, eps, facets, q, clearance, last, wrist,
+    reach) a step changed."""
+    g.idx, g.eps, g.facets, g.q, g.clearance, g.last, g.wrist, g.reach = before
+
+
+def _floor(s: Search, count: int) -> float:
+    """The epsilon a new grasp must beat to matter: the ``count``-th best held one's, 0 while
+    fewer are held."""
+    if len(s.held) < count:
+        return 0.0
+    return sorted((x.eps for x in s.held), reverse=True)[count - 1]
 
 
 def run_hand_random(h: HandSearch, count: int, attempts: int, keep_going: bool) -> list[str]:

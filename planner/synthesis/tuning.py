@@ -85,6 +85,20 @@ class SearchTuning:
         Best locations one move tries (each whole-hand check that fails excludes one).
     wrist_rounds : int
         Wrist refinements per grasp, each once no finger can improve.
+    hold_gate : bool
+        With a hand: the motors' check (``hold_mass``) as the search's gate (only grasps that
+        pass are held and climb), the work depth first, and a grasp done climbing spreads
+        (``spread_family``). Off by default: with few ``attempts`` it returns fewer grasps
+        (the starts that fail the check are not climbed), see docs/synthesis.md.
+    spread_family : int
+        With ``hold_gate``, a grasp done climbing spreads (``spread``) at its wrist: each finger
+        moved to the best location it reaches beyond the separation from every held grasp;
+        the grasps of one start (its own and its spread's) spread while fewer than this many
+        of them are held, so that the grasps returned come from several wrist poses.
+    pending_steps : int
+        With ``hold_gate``, a start whose contacts are force closure but whose motors do not hold
+        the load (``hold_mass``) climbs this many steps unheld; held once a step makes its
+        motors hold, dropped if none does (0: dropped at once).
     wrist_perturbations : int
         Wrist poses tried per refinement.
     wrist_shift, wrist_turn : float, metres and radians
@@ -145,6 +159,9 @@ class SearchTuning:
     ik_seeds: int = 3
     move_tries: int = 4
     wrist_rounds: int = 1
+    hold_gate: bool = False
+    spread_family: int = 4
+    pending_steps: int = 0
     wrist_perturbations: int = 16
     wrist_shift: float = 0.003
     wrist_turn: float = 0.06

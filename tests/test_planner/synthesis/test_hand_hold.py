@@ -29,6 +29,7 @@ from planner import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.geometry.objects import box602, torus1225
 from planner.hands import Hand
+from planner.synthesis import grasp_distance
 from planner.synthesis.hand_entry import _motor_check
 from planner.synthesis.hand_hold import HOLD_DIRECTIONS, held_mass
 from planner.synthesis.sharp import face_normal_candidates
@@ -183,3 +184,39 @@ def test_the_check_leaves_out_weak_grasps_and_says_so(hand: Hand, torus: MeshInf
     for g in loaded.grasps:
         mass = held_mass(hand, g, np.asarray(torus.center_of_mass), MU, 0.0)
         assert mass is not None and mass >= 0.2
+
+
+def test_the_spread_keeps_to_its_family_and_apart(hand: Hand, torus: MeshInfo) -> None:
+    """A grasp done climbing spreads at its wrist (each finger moved beyond the separation
+    from every held grasp): grasps that share a wrist pose, at most ``spread_family`` of them,
+    pairwise more than the separation apart by the bottleneck distance; with
+    ``spread_family=1`` no grasp shares its wrist."""
+    family = SearchTuning().spread_family
+    held = synthesize(
+        torus, hand=hand, count=10, friction=MU, obstacles=[TABLE], seed=1, clock=frozen,
+        tuning=SearchTuning(hold_gate=True),
+    )  # fmt: skip
+    assert len(held.grasps) == 10, held.warnings
+    center = np.asarray(torus.center_of_mass)
+    for g in held.grasps:  # the gate held only grasps whose motors hold 3 x 0.1 kg
+        mass = held_mass(hand, g, center, MU, 0.0)
+        assert mass is not None and mass >= 0.3
+    wrists: dict[tuple[float, ...], list[int]] = {}
+    for i, g in enumerate(held.grasps):
+        wrists.setdefault(tuple(g.wrist[0]) + tuple(g.wrist[1]), []).append(i)
+    sizes = sorted(len(v) for v in wrists.values())
+    assert sizes[-1] >= 2, sizes  # the spread found some
+    assert sizes[-1] <= family, sizes
+    for rows in wrists.values():
+        for a in rows:
+            for b in rows:
+                if a < b:
+                    pa, pb = held.grasps[a].points, held.grasps[b].points
+                    assert grasp_distance(pa, pb) > held.min_separation
+    alone = synthesize(
+        torus, hand=hand, count=4, attempts=8, friction=MU, obstacles=[TABLE], seed=1,
+        clock=frozen, tuning=SearchTuning(hold_gate=True, spread_family=1),
+    )  # fmt: skip
+    assert alone.grasps, alone.warnings
+    keys = {tuple(g.wrist[0]) + tuple(g.wrist[1]) for g in alone.grasps}
+    assert len(keys) == len(alone.grasps)
