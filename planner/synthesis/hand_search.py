@@ -560,7 +560,8 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
             g.pending_steps += 1
         _climb(h, g)
         s.note_count(count)
-        if g.alive:
+        done = len(g.stable) >= h.n and g.refined >= s.tuning.wrist_rounds
+        if g.alive and (depth_first or not done):  # a done grasp stays only to spread
             active.append(g)
 
 
