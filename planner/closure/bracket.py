@@ -36,7 +36,7 @@ import numpy.typing as npt
 from scipy.optimize import nnls
 
 from planner._types import BoolArray, FloatArray, IntArray
-from planner.closure import _conic_kernels
+from planner.closure import _conic_kernels, _soft_conic_kernels
 from planner.closure.cone import FixedCone, cached_fixed_cone
 from planner.closure.coulomb import (
     check_forces_candidates,
@@ -167,21 +167,20 @@ def coulomb_test(
         else fixed_wrenches
     )
     cone_in = cached_fixed_cone(flat_in, tol)
-    # hard fingers: the same columns, compiled once the kernels are warm
     fixed_basis, cand_basis = (
-        (contact_basis(p, n, center, torque_scale, soft) for p, n in ((fp, fn), (cp, cn)))
-        if soft
-        else (section_basis_wrenches(p, n, center, torque_scale) for p, n in ((fp, fn), (cp, cn)))
+        _columns(p, n, center, torque_scale, soft) for p, n in ((fp, fn), (cp, cn))
     )
     out = _Work(fixed_basis, cand_basis, friction, gp, tol)
     # hard fingers with the compiled conic decision: no refined round, the decision is cheaper
     compiled = not soft and _conic_kernels.ready()
+    # soft fingers with theirs: neither the refined round nor the inscribed prisms either
+    soft_compiled = soft and _soft_conic_kernels.ready()
 
     # 1. inscribed: a solution there is a Coulomb solution; 2. circumscribed: no solution
     # there means none under Coulomb
     inside, witness, depth, rejected = _brackets(
         cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol,
-        refine=not compiled,
+        refine=not (compiled or soft_compiled), prisms=not soft_compiled,
     )  # fmt: skip
     out.decided[rejected] = CIRCUMSCRIBED_REJECT
     maybe = ~inside & ~rejected
@@ -200,6 +199,8 @@ def coulomb_test(
     # for what it leaves undecided (or whose forces fail the check)
     gap = np.flatnonzero(maybe)
     rest = _compiled_conic(out, gap) if compiled else gap
+    if soft_compiled:
+        rest = _compiled_soft_conic(out, rest)
     uncertified = _clarabel_conic(out, rest, fixed_basis, cand_basis, friction, gp, tol)
     return CoulombOutcome(
         out.feasible,
@@ -212,6 +213,22 @@ def coulomb_test(
         cone_in,
         flat_in,
     )
+
+
+def _columns(
+    points: FloatArray, normals: FloatArray, center: FloatArray, torque_scale: float, soft: bool
+) -> FloatArray:
+    """(n, d, 6) float: :func:`planner.closure.coulomb.contact_basis` from the compiled section
+    wrenches (the same columns once the kernels are warm): ``n_in``, ``t1``, ``t2`` and, soft
+    (``d = 4``), the unit normalised torsion ``(0, n_in)``, ``n_in`` being the first column's
+    force."""
+    b3 = section_basis_wrenches(points, normals, center, torque_scale)
+    if not soft:
+        return b3
+    basis = np.zeros((len(b3), 4, 6))
+    basis[:, :3] = b3
+    basis[:, 3, 3:] = b3[:, 0, :3]
+    return basis
 
 
 def _clarabel_conic(
@@ -258,6 +275,29 @@ def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
     return gap[left]
 
 
+def _compiled_soft_conic(out: _Work, gap: IntArray) -> IntArray:
+    """Decide the soft candidates ``gap`` by the compiled margin decision
+    (:mod:`planner.closure._soft_conic_kernels`) on the columns with the torsion times
+    ``gamma'``: its accepted forces, scaled back, are checked like every certificate, its
+    rejections carry their proof (an upper bound of ``t*`` at most ``tol.conic``). Returns the
+    candidates left for clarabel (undecided, or forces that failed the check)."""
+    if len(gap) == 0:
+        return gap
+    fixed, cands = out.fixed_basis.copy(), out.cand_basis[gap]
+    fixed[:, 3] *= out.gp
+    cands[:, 3] *= out.gp
+    status, value, forces = _soft_conic_kernels.decide(fixed, cands, out.friction, out.tol.conic)
+    forces[..., 3] *= out.gp  # the torsion tau' / rho from the kernel's tau' / gamma'
+    out.conic[gap] = value
+    acc = status == _soft_conic_kernels.ACCEPT
+    valid = out.accept(gap[acc], forces[acc], CONIC_ACCEPT)
+    rej = status == _soft_conic_kernels.REJECT
+    out.decided[gap[rej]] = CONIC_REJECT
+    left = ~rej
+    left[np.flatnonzero(acc)[valid]] = False
+    return gap[left]
+
+
 def _brackets(
     cone_in: FixedCone,
     fp: FloatArray,
@@ -271,11 +311,13 @@ def _brackets(
     torque_scale: float,
     tol: Tolerances,
     refine: bool = True,
+    prisms: bool = True,
 ) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
     """The inscribed and circumscribed tests, then (``refine``) both again with only the
     candidate's polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the
-    candidates still open, and for soft fingers their inscribed prisms: accepted (V,), witness
-    (V, 2) (soft: (V, 3), the torsion last), margin (V,), rejected (V,)."""
+    candidates still open, and for soft fingers (``prisms``) their inscribed prisms: accepted
+    (V,), witness (V, 2) (soft with prisms: (V, 3), the torsion last), margin (V,), rejected
+    (V,)."""
     inside, witness, depth = _inscribed(
         cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
     )
@@ -307,7 +349,7 @@ def _brackets(
             tol,
         )
         rejected[sub[out]] = True
-    if gamma > 0 and not cone_in.full_space:
+    if gamma > 0 and prisms and not cone_in.full_space:
         witness = np.hstack([witness, np.zeros((len(cp), 1))])
         for angle in SOFT_INSCRIBED_ANGLES:
             sub = np.flatnonzero(~inside & ~rejected)

@@ -52,6 +52,7 @@ from planner.closure import (
     _incremental_hull,
     _kernels,
     _prism_kernels,
+    _soft_conic_kernels,
 )
 from planner.closure.cone import FixedCone
 from planner.closure.wrenches import cone_angles, contact_frames, wrenches_of_forces
@@ -107,6 +108,7 @@ def warm_up() -> None:
     _frame_kernels.warm_up()
     _conic_kernels.warm_up()
     _prism_kernels.warm_up()
+    _soft_conic_kernels.warm_up()
 
 
 def section_basis_wrenches(

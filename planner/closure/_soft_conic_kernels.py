@@ -1,0 +1,537 @@
+"""A compiled decision of the Coulomb margin program for soft fingers (numba).
+
+The soft-finger twin of :mod:`planner.closure._conic_kernels` (the hard fingers' decision): the
+candidates the brackets of :mod:`planner.closure.bracket` leave open each need the sign of the
+optimum ``t*`` of the margin program of :mod:`planner.closure.coulomb` with the elliptic soft
+contact; one compiled loop per candidate runs a small barrier method on it and stops as soon as
+the sign is *proved* either way. The same method, with ``d`` components per contact:
+
+* **the program.** Each contact's columns are ``n_in``, ``t1``, ``t2`` and, soft, the torsion
+  column times ``gamma'`` (:func:`planner.closure.coulomb._scaled`: its variable is
+  ``w = tau' / gamma'``). A contact's cone is ``||b_i|| <= a_i`` with ``a_i = mu f_n - t`` and
+  ``b_i = (f_t1, f_t2, mu w)`` (the elliptic contact ``||(f_t, mu tau' / gamma')|| <= mu f_n``
+  shrunk by ``t``); hard fingers (``d = 3``) drop the last component. The balanced forces with a
+  unit total normal force are ``f = f0 + N z`` (Householder QR of the 7 x d K matrix ``A = [G;
+  1 on the normal components]``); the barrier ``-sum_i log(a_i^2 - ||b_i||^2)`` with the weight
+  of ``-t`` ten times larger after each centering, Newton steps with a backtracking line search,
+  from ``z = 0`` and ``t`` one below the least slack (strictly feasible).
+* **accept.** Every iterate is strictly feasible: once its least slack exceeds ``tol.conic``
+  its forces are returned (scaled back by the caller, then checked as a certificate like the
+  conic program's: nothing is trusted).
+* **reject.** For any ``y`` in R^6, with ``u_i = A_i^T y`` and ``v_i = (u_t1, u_t2, u_w / mu)``
+  (hard: ``(u_t1, u_t2)``), every feasible point with ``t > 0`` has ``f_n,i > 0`` and
+  ``u_i . f_i = u_n f_n + v_i . b_i <= f_n (u_n + mu ||v_i||) - t ||v_i||`` (Cauchy-Schwarz,
+  ``||b_i|| <= mu f_n - t``), so ``0 = y . G f`` gives ``t* <= S(y) / T(y)`` with
+  ``S = max_i (u_n,i + mu ||v_i||)`` and ``T = sum_i ||v_i||``. ``y`` is read from the
+  multipliers of ``A f = e_7`` after each centering, both ``y`` and ``-y`` tried: a bound
+  ``<= tol.conic`` rejects (recomputed from ``A``, whatever the iterate's accuracy).
+* **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
+  or a rank-deficient ``A``): the caller runs clarabel's program for those.
+
+The hard fingers keep their own kernel (tuned for ``d = 3``); this one is written for any
+``d`` and tested against it on hard fingers too.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.closure._kernels import KernelSet, kernel_input
+
+#: values of the ``status`` output (those of :mod:`planner.closure._conic_kernels`)
+UNDECIDED, ACCEPT, REJECT = 0, 1, 2
+#: Newton steps per candidate at most (all centerings together)
+MAX_STEPS = 200
+#: the barrier weight grows by this factor after each centering
+_GROWTH = 100.0
+#: the barrier weight of the first centering
+_TAU0 = 1000.0
+
+_WARM = [False]
+_WARM_LOCK = threading.Lock()
+
+
+def _cone_point(
+    jac: FloatArray, const: FloatArray, x: FloatArray, i: int, d: int, ab: FloatArray
+) -> float:
+    """Contact ``i``'s ``(a, b)`` at ``x`` into ``ab`` (d,); returns ``a^2 - ||b||^2``."""
+    p1 = x.shape[0]
+    det = 0.0
+    for r in range(d):
+        s = const[i, r]
+        for j in range(p1):
+            s += jac[i, r, j] * x[j]
+        ab[r] = s
+        det += s * s if r == 0 else -s * s
+    return det
+
+
+def _objective(
+    jac: FloatArray, const: FloatArray, x: FloatArray, d: int, tau: float, ab: FloatArray
+) -> float:
+    """The barrier objective ``-tau t - sum_i log(a_i^2 - ||b_i||^2)`` at ``x``; inf outside."""
+    value = -tau * x[x.shape[0] - 1]
+    for i in range(const.shape[0]):
+        det = _cone_point(jac, const, x, i, d, ab)
+        if not (ab[0] > 0.0 and det > 0.0):
+            return np.inf
+        value -= math.log(det)
+    return value
+
+
+def _assemble(
+    jac: FloatArray,
+    const: FloatArray,
+    x: FloatArray,
+    d: int,
+    tau: float,
+    grad: FloatArray,
+    hess: FloatArray,
+    ab: FloatArray,
+    hj: FloatArray,
+) -> float:
+    """Gradient (p1,) and lower-triangle Hessian (p1, p1) of the barrier objective at ``x``,
+    in place (``hj`` (d, p1) scratch); returns the iterate's least slack
+    ``min_i (a_i + t - ||b_i||)``."""
+    p1 = x.shape[0]
+    for j in range(p1):
+        grad[j] = 0.0
+        for q in range(p1):
+            hess[j, q] = 0.0
+    grad[p1 - 1] = -tau
+    least = np.inf
+    for i in range(const.shape[0]):
+        det = _cone_point(jac, const, x, i, d, ab)
+        norm = 0.0
+        for r in range(1, d):
+            norm += ab[r] * ab[r]
+        least = min(least, ab[0] + x[p1 - 1] - math.sqrt(norm))
+        # -log(a^2 - |b|^2): gradient g = (-2a, 2b) / det, Hessian diag(-2, 2, ..) / det + g g^T;
+        # hj = H J (d, p1), then J^T hj
+        ia = 2.0 / det
+        for j in range(p1):
+            gj = 0.0
+            for r in range(d):
+                gj += (-ia if r == 0 else ia) * ab[r] * jac[i, r, j]
+            grad[j] += gj
+            for r in range(d):
+                g_r = (-ia if r == 0 else ia) * ab[r]
+                hj[r, j] = (-ia if r == 0 else ia) * jac[i, r, j] + g_r * gj
+        for j in range(p1):
+            for q in range(j + 1):
+                s = 0.0
+                for r in range(d):
+                    s += hj[r, j] * jac[i, r, q]
+                hess[j, q] += s
+    return least
+
+
+def _newton_step(hess: FloatArray, grad: FloatArray, chol: FloatArray, step: FloatArray) -> bool:
+    """``step = -H^-1 grad`` by Cholesky (lower triangle of ``hess``), a growing ridge when it
+    is not definite; False when even that fails."""
+    p1 = grad.shape[0]
+    ridge = 0.0
+    ok = False
+    for attempt in range(4):
+        ok = True
+        for j in range(p1):
+            for q2 in range(j + 1):
+                s = hess[j, q2] + (ridge if j == q2 else 0.0)
+                for q in range(q2):
+                    s -= chol[j, q] * chol[q2, q]
+                if j == q2:
+                    if not s > 0.0:
+                        ok = False
+                        break
+                    chol[j, j] = math.sqrt(s)
+                else:
+                    chol[j, q2] = s / chol[q2, q2]
+            if not ok:
+                break
+        if ok:
+            break
+        scale = 0.0
+        for j in range(p1):
+            scale = max(scale, abs(hess[j, j]))
+        ridge = 1e-12 * scale * 10.0 ** (3 * attempt) + 1e-300
+    if not ok:
+        return False
+    for j in range(p1):
+        s = -grad[j]
+        for q in range(j):
+            s -= chol[j, q] * step[q]
+        step[j] = s / chol[j, j]
+    for j in range(p1 - 1, -1, -1):
+        s = step[j]
+        for q in range(j + 1, p1):
+            s -= chol[q, j] * step[q]
+        step[j] = s / chol[j, j]
+    return True
+
+
+def _null_space(
+    a_mat: FloatArray,
+    qmat: FloatArray,
+    rmat: FloatArray,
+    work: FloatArray,
+    f0: FloatArray,
+    null: FloatArray,
+) -> bool:
+    """Householder QR ``A^T = Q R`` of ``a_mat`` (7, n): ``qmat`` (n, n) orthogonal, ``rmat``
+    (7, 7) upper triangular; ``null`` (n, n - 7) the null space of ``A`` and ``f0`` (n,) the
+    least-norm solution of ``A f = e_7``. False when ``A`` is (numerically) of rank < 7. (The
+    hard kernel's, copied: a kernel may call only helpers of its own file.)"""
+    n = a_mat.shape[1]
+    for q in range(n):
+        for r in range(7):
+            work[q, r] = a_mat[r, q]
+        for r in range(n):
+            qmat[q, r] = 1.0 if q == r else 0.0
+    v = np.empty(n)
+    big = 0.0
+    for j in range(7):
+        norm = 0.0
+        for q in range(j, n):
+            norm += work[q, j] * work[q, j]
+        norm = math.sqrt(norm)
+        if not norm > 0.0:
+            return False
+        alpha = -norm if work[j, j] >= 0.0 else norm
+        for q in range(j, n):
+            v[q] = work[q, j]
+        v[j] -= alpha
+        vv = 0.0
+        for q in range(j, n):
+            vv += v[q] * v[q]
+        if vv > 0.0:
+            for col in range(j, 7):
+                dot = 0.0
+                for q in range(j, n):
+                    dot += v[q] * work[q, col]
+                dot *= 2.0 / vv
+                for q in range(j, n):
+                    work[q, col] -= dot * v[q]
+            for row in range(n):
+                dot = 0.0
+                for q in range(j, n):
+                    dot += qmat[row, q] * v[q]
+                dot *= 2.0 / vv
+                for q in range(j, n):
+                    qmat[row, q] -= dot * v[q]
+        big = max(big, abs(work[j, j]))
+    for j in range(7):
+        for col in range(7):
+            rmat[j, col] = work[j, col] if col >= j else 0.0
+    for j in range(7):
+        if not abs(rmat[j, j]) > 1e-12 * big:
+            return False
+    y = np.zeros(7)  # f0 = Q_1 y with R^T y = e_7
+    for j in range(7):
+        acc = 1.0 if j == 6 else 0.0
+        for q in range(j):
+            acc -= rmat[q, j] * y[q]
+        y[j] = acc / rmat[j, j]
+    for q in range(n):
+        acc = 0.0
+        for j in range(7):
+            acc += qmat[q, j] * y[j]
+        f0[q] = acc
+        for j in range(n - 7):
+            null[q, j] = qmat[q, 7 + j]
+    return True
+
+
+def _bound(a_mat: FloatArray, y: FloatArray, d: int, scale: FloatArray, sign: float) -> float:
+    """``S(s y) / T(s y)`` for the sign ``s`` (module docstring); inf when ``T = 0``.
+    ``scale`` (d,): ``(mu, 1, 1[, mu])``, the factor of each component in ``(a + t, b)``."""
+    top = -np.inf
+    total = 0.0
+    for i in range(a_mat.shape[1] // d):
+        u_n = 0.0
+        tang = 0.0
+        for j in range(d):
+            u = 0.0
+            for r in range(6):
+                u += a_mat[r, d * i + j] * y[r]
+            if j == 0:
+                u_n = sign * u
+            else:
+                tang += (u / scale[j]) ** 2
+        tang = math.sqrt(tang)
+        top = max(top, u_n + scale[0] * tang)
+        total += tang
+    if not total > 0.0:
+        return np.inf
+    return top / total
+
+
+def _setup(
+    fixed: FloatArray,
+    cand: FloatArray,
+    scale: FloatArray,
+    a_mat: FloatArray,
+    qr: tuple[FloatArray, FloatArray, FloatArray],
+    f0: FloatArray,
+    null: FloatArray,
+    jac: FloatArray,
+    const: FloatArray,
+) -> bool:
+    """The affine parametrisation of one grasp "fixed + cand": ``A``, its null space and the
+    cones' ``(a, b) = const + jac @ (z, t)``; False when ``A`` has rank < 7."""
+    k, d = fixed.shape[0], fixed.shape[1]
+    p = null.shape[1]
+    for i in range(k + 1):
+        a_mat[6, d * i] = 1.0
+        for j in range(d):
+            for r in range(6):
+                a_mat[r, d * i + j] = fixed[i, j, r] if i < k else cand[j, r]
+    if not _null_space(a_mat, qr[0], qr[1], qr[2], f0, null):
+        return False
+    for i in range(k + 1):
+        for r in range(d):
+            const[i, r] = scale[r] * f0[d * i + r]
+            for j in range(p):
+                jac[i, r, j] = scale[r] * null[d * i + r, j]
+            jac[i, r, p] = -1.0 if r == 0 else 0.0
+    return True
+
+
+def _dual_bound(
+    a_mat: FloatArray,
+    qr: tuple[FloatArray, FloatArray, FloatArray],
+    jac: FloatArray,
+    const: FloatArray,
+    x: FloatArray,
+    scale: FloatArray,
+    gf: FloatArray,
+    nu: FloatArray,
+    ab: FloatArray,
+) -> float:
+    """The least of ``S / T`` at ``y`` and ``-y``, ``y`` the multipliers of ``A f = e_7`` at a
+    centred ``x`` (least squares of ``A^T nu = grad_f`` of the barrier, ``A^T = Q_1 R``)."""
+    qmat, rmat = qr[0], qr[1]
+    d = scale.shape[0]
+    n = a_mat.shape[1]
+    for i in range(const.shape[0]):
+        det = _cone_point(jac, const, x, i, d, ab)
+        for r in range(d):
+            gf[d * i + r] = (-2.0 if r == 0 else 2.0) * scale[r] * ab[r] / det
+    for r in range(6, -1, -1):
+        acc = 0.0
+        for q in range(n):
+            acc += qmat[q, r] * gf[q]
+        for q in range(r + 1, 7):
+            acc -= rmat[r, q] * nu[q]
+        nu[r] = acc / rmat[r, r]
+    return min(_bound(a_mat, nu, d, scale, 1.0), _bound(a_mat, nu, d, scale, -1.0))
+
+
+def _centre(
+    jac: FloatArray,
+    const: FloatArray,
+    x: FloatArray,
+    d: int,
+    tau: float,
+    level: float,
+    budget: int,
+    work: tuple[FloatArray, ...],
+) -> tuple[int, int, float]:
+    """Newton steps on the barrier objective at weight ``tau`` from ``x`` (updated in place),
+    at most ``budget``: returns (steps taken, outcome, least slack) with outcome 1 when an
+    iterate's least slack exceeds ``level`` (``x`` that iterate), 0 when centred, -1 when
+    stuck (no descent, or no definite Hessian)."""
+    grad, hess, chol, step, trial, ab, hj = work
+    p1 = x.shape[0]
+    steps = 0
+    while steps < budget:
+        steps += 1
+        least = _assemble(jac, const, x, d, tau, grad, hess, ab, hj)
+        if least > level:
+            return steps, 1, least
+        if not _newton_step(hess, grad, chol, step):
+            return steps, -1, least
+        decrement = 0.0
+        for j in range(p1):
+            decrement -= grad[j] * step[j]
+        if decrement < 1e-10:
+            return steps, 0, least
+        f_now = _objective(jac, const, x, d, tau, ab)
+        alpha = 1.0
+        moved = False
+        for _ in range(60):
+            for j in range(p1):
+                trial[j] = x[j] + alpha * step[j]
+            if _objective(jac, const, trial, d, tau, ab) <= f_now - 0.25 * alpha * decrement:
+                moved = True
+                break
+            alpha *= 0.5
+        if not moved:
+            return steps, -1, least
+        for j in range(p1):
+            x[j] = trial[j]
+        if decrement < 1e-6:
+            return steps, 0, least
+    return steps, -1, -np.inf
+
+
+def _soft_decide_scan(
+    fixed: FloatArray,
+    cands: FloatArray,
+    friction: float,
+    level: float,
+    max_steps: int,
+    status: np.ndarray,
+    value: FloatArray,
+    forces: FloatArray,
+) -> None:
+    """Decide each candidate (module docstring); outputs written in place.
+
+    Parameters
+    ----------
+    fixed : (k, d, 6) float
+        The fixed contacts' wrench columns, ``d = 4`` soft (the torsion column times
+        ``gamma'``) or 3.
+    cands : (U, d, 6) float
+    friction : float
+    level : float
+        ``tol.conic``.
+    max_steps : int
+        Newton steps per candidate at most.
+    status : (U,) int8
+        ``ACCEPT``, ``REJECT`` or ``UNDECIDED``.
+    value : (U,) float
+        Accepted: the forces' least slack; rejected: the proved upper bound of ``t*``; nan
+        where undecided.
+    forces : (U, k + 1, d) float
+        Accepted: the forces in the scaled variables (unit total normal force); 0 elsewhere.
+    """
+    k, d = fixed.shape[0], fixed.shape[1]
+    n = d * (k + 1)
+    p1 = n - 6
+    scale = np.ones(d)
+    scale[0] = friction
+    if d == 4:
+        scale[3] = friction
+    a_mat = np.zeros((7, n))
+    qr = (np.zeros((n, n)), np.zeros((7, 7)), np.zeros((n, 7)))
+    f0, null = np.zeros(n), np.zeros((n, p1 - 1))
+    jac, const = np.zeros((k + 1, d, p1)), np.zeros((k + 1, d))
+    x, gf, nu, ab = np.zeros(p1), np.zeros(n), np.zeros(7), np.zeros(d)
+    work = (
+        np.zeros(p1), np.zeros((p1, p1)), np.zeros((p1, p1)), np.zeros(p1), np.zeros(p1), ab,
+        np.zeros((d, p1)),
+    )  # fmt: skip
+    for c in range(cands.shape[0]):
+        status[c] = UNDECIDED
+        value[c] = np.nan
+        forces[c] = 0.0
+        if not _setup(fixed, cands[c], scale, a_mat, qr, f0, null, jac, const):
+            continue
+        x[:] = 0.0
+        least = np.inf
+        for i in range(k + 1):
+            _cone_point(jac, const, x, i, d, ab)
+            least = min(least, ab[0] - math.sqrt(max(0.0, np.sum(ab[1:] ** 2))))
+        x[p1 - 1] = least - 1.0
+        tau = _TAU0
+        steps = 0
+        while steps < max_steps and tau <= 1e13:
+            taken, outcome, least = _centre(jac, const, x, d, tau, level, max_steps - steps, work)
+            steps += taken
+            if outcome == 1:
+                for q in range(n):
+                    s = f0[q]
+                    for j in range(p1 - 1):
+                        s += null[q, j] * x[j]
+                    forces[c, q // d, q % d] = s
+                status[c], value[c] = ACCEPT, least
+                break
+            if outcome < 0:
+                break
+            upper = _dual_bound(a_mat, qr, jac, const, x, scale, gf, nu, ab)
+            if upper <= level:
+                status[c], value[c] = REJECT, upper
+                break
+            tau *= _GROWTH
+
+
+_kernel = KernelSet(
+    globals(),
+    (
+        "_cone_point",
+        "_objective",
+        "_assemble",
+        "_newton_step",
+        "_null_space",
+        "_bound",
+        "_setup",
+        "_dual_bound",
+        "_centre",
+    ),
+    ("_soft_decide_scan",),
+)
+
+
+def ready() -> bool:
+    """The kernel is compiled (:func:`warm_up` ran in this process)."""
+    return _WARM[0]
+
+
+def decide(
+    fixed: FloatArray, candidates: FloatArray, friction: float, level: float
+) -> tuple[np.ndarray, FloatArray, FloatArray]:
+    """The compiled decision (module docstring) of "fixed contacts + each candidate".
+
+    Parameters
+    ----------
+    fixed : (k, d, 6) float
+        The fixed contacts' wrench columns (:func:`planner.closure.coulomb.contact_basis`, soft
+        ones with the torsion column times ``gamma'``).
+    candidates : (U, d, 6) float
+    friction : float
+    level : float
+        ``tol.conic``.
+
+    Returns
+    -------
+    status : (U,) int8
+        ``ACCEPT``, ``REJECT`` or ``UNDECIDED``.
+    value : (U,) float
+        The least slack of the accepted forces; the proved upper bound of ``t*`` of the
+        rejected; nan where undecided.
+    forces : (U, k + 1, d) float
+        The accepted forces (unit total normal force, the scaled variables), fixed contacts
+        first; 0 elsewhere.
+    """
+    u = len(candidates)
+    status = np.zeros(u, dtype=np.int8)
+    value = np.full(u, np.nan)
+    forces = np.zeros((u, len(fixed) + 1, fixed.shape[1]))
+    if u:
+        _kernel("_soft_decide_scan")(
+            kernel_input(fixed),
+            kernel_input(candidates),
+            float(friction),
+            float(level),
+            MAX_STEPS,
+            status,
+            value,
+            forces,
+        )
+    return status, value, forces
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the kernel, once per process."""
+    if _WARM[0]:
+        return
+    with _WARM_LOCK:
+        if _WARM[0]:
+            return
+        rng = np.random.default_rng(0)
+        decide(rng.normal(size=(3, 4, 6)), rng.normal(size=(2, 4, 6)), 0.5, 1e-7)
+        _WARM[0] = True

@@ -1,0 +1,209 @@
+"""The compiled Coulomb margin decision for soft fingers (planner.closure._soft_conic_kernels)
+against clarabel's margin program, the independent oracle: on every vertex of the Table I
+objects as the 4th finger, the same verdict off the boundary band, never force closure where
+the program denies it, accepted forces that pass the certificate check (numpy, rebuilt from the
+unscaled columns), rejection values at most tol.conic and the lemma behind them; on hard
+fingers the hard kernel's verdicts; and the engine that uses it, with a count of what still
+goes to clarabel (the compiled path is taken) and its verdicts against the engine without it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import nth_finger, verify_coulomb_certificate
+from planner.closure import _conic_kernels, _soft_conic_kernels, bracket
+from planner.closure.cone import fixed_cone
+from planner.closure.coulomb import check_forces_batch, contact_basis, coulomb_margins
+from planner.closure.wrenches import primitive_wrenches
+from planner.config import DEFAULT_TOLERANCES
+from planner.geometry.objects import benchmark_objects
+
+MU = 0.5
+GAMMA = 0.005  # metres
+LEVEL = DEFAULT_TOLERANCES.conic
+OBJECTS = benchmark_objects()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm() -> None:
+    _soft_conic_kernels.warm_up()
+    _conic_kernels.warm_up()
+
+
+def _frame(mesh):  # type: ignore[no-untyped-def]
+    v = np.asarray(mesh.vertices)
+    n = np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    return v, n, c, float(np.max(np.linalg.norm(v - c, axis=1)))
+
+
+def _pick(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
+    while True:
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho).reshape(-1, 6)
+        sv = np.linalg.svd(w, compute_uv=False)
+        if sv[-1] > 1e-6 * sv[0] and not fixed_cone(w).full_space:
+            return idx
+
+
+def _scaled(basis, gp):  # type: ignore[no-untyped-def]
+    """The kernel's columns: the torsion column times gamma'."""
+    out = basis.copy()
+    out[:, 3] *= gp
+    return out
+
+
+def _bound(basis, y, friction, gp):  # type: ignore[no-untyped-def]
+    """S(y) / T(y) of the kernel's rejection proof for soft fingers, in numpy, on the scaled
+    columns (n, 4, 6): v_i = (u_t1, u_t2, u_w / mu)."""
+    u = _scaled(basis, gp) @ y  # (n, 4)
+    v = np.column_stack([u[:, 1], u[:, 2], u[:, 3] / friction])
+    tang = np.linalg.norm(v, axis=1)
+    return float((u[:, 0] + friction * tang).max() / tang.sum())
+
+
+def _check_against_the_program(fixed, cands, gp):  # type: ignore[no-untyped-def]
+    """The kernel's decisions on unscaled soft columns against clarabel's t*."""
+    status, value, forces = _soft_conic_kernels.decide(
+        _scaled(fixed, gp), _scaled(cands, gp), MU, LEVEL
+    )
+    forces[..., 3] *= gp
+    t, _ = coulomb_margins(fixed, cands, MU, gp)
+    acc = status == _soft_conic_kernels.ACCEPT
+    rej = status == _soft_conic_kernels.REJECT
+    off = np.abs(t) > 1e-6
+    assert not (acc & (t <= LEVEL) & off).any()
+    assert not (rej & (t > LEVEL) & off).any()
+    rows = np.flatnonzero(acc)
+    basis = np.concatenate(
+        [np.broadcast_to(fixed, (len(rows), *fixed.shape)), cands[rows, None]], axis=1
+    )
+    valid, slack = check_forces_batch(basis, forces[rows], MU, gp)
+    assert valid.all()
+    assert np.all(slack > LEVEL) and np.allclose(value[rows], slack)
+    assert np.all(value[rows] <= t[rows] + 1e-7)  # a lower bound of t*
+    assert np.allclose(forces[rows, :, 0].sum(axis=1), 1.0)
+    assert np.all(value[rej] <= LEVEL)
+    assert np.all(np.isnan(value[~acc & ~rej]))
+    return status, t
+
+
+@pytest.mark.parametrize("name", list(OBJECTS))
+def test_the_soft_decision_is_the_program_s_on_every_vertex(name: str) -> None:
+    v, n, c, rho = _frame(OBJECTS[name])
+    rng = np.random.default_rng(22)
+    undecided, decided = 0, 0
+    for _ in range(2):
+        idx = _pick(v, n, c, rho, rng)
+        fixed = contact_basis(v[idx], n[idx], c, rho, True)
+        status, _ = _check_against_the_program(
+            fixed, contact_basis(v, n, c, rho, True), GAMMA / rho
+        )
+        undecided += int((status == _soft_conic_kernels.UNDECIDED).sum())
+        decided += int((status != _soft_conic_kernels.UNDECIDED).sum())
+    assert undecided <= 2 and decided >= 2 * len(v) - 2
+
+
+@pytest.mark.parametrize("gamma", [1e-4, 0.05])
+def test_small_and_large_torsion(box, gamma: float) -> None:  # type: ignore[no-untyped-def]
+    """gamma' far from 1 both ways (the scaled variable keeps the cones of order 1)."""
+    v, n, c, rho = box
+    idx = _pick(v, n, c, rho, np.random.default_rng(5))
+    fixed = contact_basis(v[idx], n[idx], c, rho, True)
+    status, _ = _check_against_the_program(fixed, contact_basis(v, n, c, rho, True), gamma / rho)
+    assert (status != _soft_conic_kernels.UNDECIDED).sum() >= len(v) - 2
+
+
+def test_the_soft_rejection_lemma_bounds_t_star(torus) -> None:  # type: ignore[no-untyped-def]
+    """For any y, S(y) / T(y) bounds t* from above wherever t* > 0 (random y, force-closure
+    soft candidates); and it is not a loose bound: the kernel's y reaches t* <= tol.conic."""
+    v, n, c, rho = torus
+    gp = GAMMA / rho
+    rng = np.random.default_rng(4)
+    idx = _pick(v, n, c, rho, rng)
+    fixed = contact_basis(v[idx], n[idx], c, rho, True)
+    cands = contact_basis(v, n, c, rho, True)
+    t, _ = coulomb_margins(fixed, cands[:200], MU, gp)
+    for i in np.flatnonzero(t > 1e-4)[:30]:
+        basis = np.concatenate([fixed, cands[i : i + 1]])
+        for y in rng.normal(size=(20, 6)):
+            assert _bound(basis, y, MU, gp) >= t[i] - 1e-9
+
+
+def test_on_hard_fingers_it_is_the_hard_kernel(sphere) -> None:  # type: ignore[no-untyped-def]
+    """d = 3 columns: the same decisions as the hard kernel's (an independent implementation
+    of the same method)."""
+    v, n, c, rho = sphere
+    idx = _pick(v, n, c, rho, np.random.default_rng(7))
+    fixed = contact_basis(v[idx], n[idx], c, rho, False)
+    cands = contact_basis(v, n, c, rho, False)
+    a, _, fa = _soft_conic_kernels.decide(fixed, cands, MU, LEVEL)
+    b, _, _ = _conic_kernels.decide(fixed, cands, MU, LEVEL)
+    both = (a != _soft_conic_kernels.UNDECIDED) & (b != _conic_kernels.UNDECIDED)
+    assert both.sum() >= len(v) - 2
+    assert np.array_equal(a[both], b[both])
+    rows = np.flatnonzero(a == _soft_conic_kernels.ACCEPT)
+    basis = np.concatenate(
+        [np.broadcast_to(fixed, (len(rows), *fixed.shape)), cands[rows, None]], axis=1
+    )
+    assert check_forces_batch(basis, fa[rows], MU, 0.0)[0].all()
+
+
+def _counting_clarabel(monkeypatch):  # type: ignore[no-untyped-def]
+    """Candidates the engine sends to clarabel, counted."""
+    sent = [0]
+    real = bracket.coulomb_margins
+
+    def counting(fixed, cands, friction, gamma):  # type: ignore[no-untyped-def]
+        sent[0] += len(cands)
+        return real(fixed, cands, friction, gamma)
+
+    monkeypatch.setattr(bracket, "coulomb_margins", counting)
+    return sent
+
+
+@pytest.mark.parametrize("name", ["box602", "cylinder546"])
+def test_nth_finger_soft_coulomb_takes_the_compiled_path(monkeypatch, name: str) -> None:  # type: ignore[no-untyped-def]
+    """The engine: the program's verdicts off the band, every certificate verifies from the raw
+    contacts, and the conic candidates are decided by the kernel (clarabel gets almost none);
+    without the kernel, the same verdicts with every conic candidate in clarabel."""
+    v, n, c, rho = _frame(OBJECTS[name])
+    kw = {
+        "friction": MU, "center": c, "torque_scale": rho, "friction_model": "coulomb",
+        "torsional_friction": GAMMA,
+    }  # fmt: skip
+    sent = _counting_clarabel(monkeypatch)
+    ready = _soft_conic_kernels.ready
+    rng = np.random.default_rng(9)
+    n_conic, compiled_sent = 0, 0
+    for _ in range(2):
+        idx = _pick(v, n, c, rho, rng)
+        before = sent[0]
+        res = nth_finger(v[idx], n[idx], v, n, **kw)
+        compiled_sent += sent[0] - before
+        n_conic += res.n_conic
+        t, _ = coulomb_margins(
+            contact_basis(v[idx], n[idx], c, rho, True), contact_basis(v, n, c, rho, True),
+            MU, GAMMA / rho,
+        )  # fmt: skip
+        off = np.abs(t) > 1e-6
+        assert np.array_equal(res.feasible[off], t[off] > LEVEL)
+        assert res.uncertified == 0
+        for i in np.flatnonzero(res.feasible)[::25]:
+            cert = res.coulomb_certificate(int(i))
+            assert cert is not None
+            pts, nrm = np.vstack([v[idx], v[i]]), np.vstack([n[idx], n[i]])
+            check = verify_coulomb_certificate(
+                cert, pts, nrm, friction=MU, torsional_friction=GAMMA, center=c,
+                torque_scale=rho,
+            )  # fmt: skip
+            assert check.valid, check.reasons
+        # the reference: the engine without the soft kernel (every conic candidate to clarabel)
+        monkeypatch.setattr(_soft_conic_kernels, "ready", lambda: False)
+        before = sent[0]
+        plain = nth_finger(v[idx], n[idx], v, n, **kw)
+        assert sent[0] - before >= plain.n_conic > 0
+        assert np.array_equal(plain.feasible[off], res.feasible[off])
+        monkeypatch.setattr(_soft_conic_kernels, "ready", ready)
+    assert n_conic > 0 and compiled_sent <= 2
