@@ -22,7 +22,8 @@ Reported, per object:
   the boundary (``|t*| > 1e-6``, ``t*`` the conic margin of every candidate, computed once per
   run); ``near``: candidates within that band;
 * soft fingers (gamma = ``--gamma`` m): the solutions gained over hard fingers, linearised
-  (m = 8 prism) and Coulomb (elliptic), and the time ratios soft / hard of each.
+  (m = 8 prism) and Coulomb (elliptic), and the time ratios soft / hard of each (medians over
+  the runs), wall and CPU (the targets: CPU soft / hard <= 2x in both models).
 
 Run: ``python bench/friction.py [--runs 5] [--rotations 20] [--seed 0] [--gamma 0.005]
 [--repeat 1]`` (``--repeat r``: each timed call is the least of r calls, cache cleared before
@@ -113,6 +114,7 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
         )
     }
     ratios, cpu_ratios, soft_lin_r, soft_coul_r = [], [], [], []
+    soft_lin_cpu, soft_coul_cpu = [], []
     for _ in range(runs):
         idx = pick_contacts(v, n, c, rho, rng)
 
@@ -145,13 +147,15 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
             acc["flip_lin"] += (call(rv, rn, rc).feasible != lin8.feasible).sum()
             rot = call(rv, rn, rc, friction_model="coulomb", certify=False)
             acc["flip_coul"] += (rot.feasible[off] != coul.feasible[off]).sum()
-        soft_l, t_sl, _ = timed(lambda: call(torsional_friction=gamma))
-        soft_c, t_sc, _ = timed(lambda: call(torsional_friction=gamma, friction_model="coulomb"))
+        soft_l, t_sl, c_sl = timed(lambda: call(torsional_friction=gamma))
+        soft_c, t_sc, c_sc = timed(lambda: call(torsional_friction=gamma, friction_model="coulomb"))
         acc["hard_lin"] += lin8.feasible.sum()
         acc["soft_lin"] += soft_l.feasible.sum()
         acc["soft_coul"] += soft_c.feasible.sum()
         soft_lin_r.append(t_sl / t_lin)
         soft_coul_r.append(t_sc / t_coul)
+        soft_lin_cpu.append(c_sl / c_lin)
+        soft_coul_cpu.append(c_sc / c_coul)
         print(
             f"  run: coulomb {int(coul.feasible.sum())}, linearised m=8 "
             f"{int(lin8.feasible.sum())}, conic {coul.n_conic}, "
@@ -163,6 +167,8 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
     acc["t_lin"] = t_lin
     acc["soft_lin_ratio"] = statistics.median(soft_lin_r)
     acc["soft_coul_ratio"] = statistics.median(soft_coul_r)
+    acc["soft_lin_cpu"] = statistics.median(soft_lin_cpu)
+    acc["soft_coul_cpu"] = statistics.median(soft_coul_cpu)
     return acc
 
 
@@ -193,9 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     print(
         "| object | Coulomb sol. | found m=4 | m=6 | m=8 | time coul/lin m=8 | cpu coul/lin | "
         "conic | flips lin | flips coul (off band) | near band | soft gain lin | soft gain coul | "
-        "soft/hard time lin | soft/hard time coul |"
+        "soft/hard time lin | soft/hard time coul | soft/hard cpu lin | soft/hard cpu coul |"
     )
-    print("|" + "---|" * 15)
+    print("|" + "---|" * 17)
     checks: list[tuple[str, bool]] = []
     for name, a in rows:
         coul = a["coul"]
@@ -206,13 +212,21 @@ def main(argv: list[str] | None = None) -> int:
             f"| {a['lin8'] / coul:.1%} | {a['ratio']:.2f}x | {a['cpu_ratio']:.2f}x | "
             f"{a['conic'] / a['cand']:.1%} | "
             f"{int(a['flip_lin'])} | {int(a['flip_coul'])} | {int(a['near'])} | {gain_l:+.1%} | "
-            f"{gain_c:+.1%} | {a['soft_lin_ratio']:.2f}x | {a['soft_coul_ratio']:.2f}x |"
+            f"{gain_c:+.1%} | {a['soft_lin_ratio']:.2f}x | {a['soft_coul_ratio']:.2f}x | "
+            f"{a['soft_lin_cpu']:.2f}x | {a['soft_coul_cpu']:.2f}x |"
         )
         checks.append(
             (f"{name}: Coulomb / linearised exact time <= 1.5x at m = 8", a["ratio"] <= 1.5)
         )
         checks.append((f"{name}: 0 Coulomb flips off the boundary", a["flip_coul"] == 0))
         checks.append((f"{name}: linearised finds <= 100% of Coulomb", a["lin8"] <= coul))
+        for model in ("lin", "coul"):
+            checks.append(
+                (
+                    f"{name}: soft / hard time <= 2x, {model} (cpu)",
+                    a[f"soft_{model}_cpu"] <= 2.0,
+                )
+            )
     print_targets(checks)
     return 0
 
