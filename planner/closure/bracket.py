@@ -46,7 +46,7 @@ from planner.closure.coulomb import (
     fixed_singular_values,
 )
 from planner.closure.exact import exact_test, section_basis_wrenches
-from planner.closure.prism import prism_exact_test
+from planner.closure.prism import prism_exact_test, soft_basis
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import cone_angles, primitive_wrenches
 from planner.config import Tolerances
@@ -219,16 +219,10 @@ def _columns(
     points: FloatArray, normals: FloatArray, center: FloatArray, torque_scale: float, soft: bool
 ) -> FloatArray:
     """(n, d, 6) float: :func:`planner.closure.coulomb.contact_basis` from the compiled section
-    wrenches (the same columns once the kernels are warm): ``n_in``, ``t1``, ``t2`` and, soft
-    (``d = 4``), the unit normalised torsion ``(0, n_in)``, ``n_in`` being the first column's
-    force."""
-    b3 = section_basis_wrenches(points, normals, center, torque_scale)
-    if not soft:
-        return b3
-    basis = np.zeros((len(b3), 4, 6))
-    basis[:, :3] = b3
-    basis[:, 3, 3:] = b3[:, 0, :3]
-    return basis
+    wrenches (the same columns once the kernels are warm; soft: :func:`soft_basis`)."""
+    if soft:
+        return soft_basis(points, normals, center, torque_scale)
+    return section_basis_wrenches(points, normals, center, torque_scale)
 
 
 def _clarabel_conic(

@@ -36,7 +36,12 @@ from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, con
 from planner.closure.contact_model import ContactModel, FrictionModel
 from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
-from planner.closure.prism import covering_bases, prism_exact_test, prism_random_witnesses
+from planner.closure.prism import (
+    covering_bases,
+    prism_exact_test,
+    prism_random_witnesses,
+    soft_basis,
+)
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import primitive_wrenches
@@ -934,7 +939,7 @@ def _exact_branch(q: NthFingerQuery, cone: FixedCone, tol: Tolerances, v: _Verdi
         v.feasible, v.margin = out.feasible, out.margin
         v.decided = out.decided_by.astype(np.int8)
         ok = np.flatnonzero(v.feasible)
-        b4 = contact_basis(q.cp[ok], q.cn[ok], q.c, q.rho, soft=True)
+        b4 = soft_basis(q.cp[ok], q.cn[ok], q.c, q.rho)  # compiled columns
         v.cert_wrench[ok] = b4[:, 0] + np.einsum("uk,uki->ui", out.witness[ok], b4[:, 1:])
         return
     out = exact_test(cone, q.cp, q.cn, q.mu, q.m, q.c, q.rho, tol)

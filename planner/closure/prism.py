@@ -150,7 +150,7 @@ def prism_exact_test(
     return ExactOutcome(feasible, margin, witness, decided)
 
 
-def _soft_basis(
+def soft_basis(
     points: Points, normals: Normals, center: FloatArray, torque_scale: float
 ) -> FloatArray:
     """(V, 4, 6) float: :func:`planner.closure.coulomb.contact_basis` (soft), from the
@@ -184,7 +184,7 @@ def _prism_test_compiled(
     if n_cand == 0:
         return ExactOutcome(feasible, margin, witness, decided)
     fallback = np.zeros(n_cand, dtype=np.bool_)
-    basis = _soft_basis(points, normals, center, torque_scale)
+    basis = soft_basis(points, normals, center, torque_scale)
     facets_t = np.ascontiguousarray(cone.facets.T, dtype=np.float64)
     dirs, dist = _polygon_halfplanes(cone_edges)
     _prism_kernels.prism_scan(
@@ -341,7 +341,7 @@ def prism_random_witnesses(
     ``(1 - lam) w + lam g(u)``, by the largest ``lam`` of ``_MIX_STEPS`` that keeps ``-g``
     strictly inside ``C`` (depth ``> tol.strict``); ``w`` itself where none does (``gamma`` is
     ``gamma'``; points (U, 3) metres, unit normals, centre (3,) and torque scale metres)."""
-    basis = _soft_basis(points, normals, center, torque_scale)
+    basis = soft_basis(points, normals, center, torque_scale)
     verts = prism_vertices(friction, cone_edges, gamma)
     weight = -np.log(rng.random((len(points), len(verts))) + 1e-300)
     u = (weight / weight.sum(axis=1, keepdims=True)) @ verts  # (U, 3)
