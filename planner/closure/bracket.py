@@ -8,11 +8,13 @@ the circle). Cones are monotone in force closure, so
 * a candidate the circumscribed test rejects (every finger circumscribed) is none;
 
 and only the candidates between the two need the second-order cone program of
-:mod:`planner.closure.coulomb`: for hard fingers its compiled, proved decision
-(:mod:`planner.closure._conic_kernels`) first, clarabel for what that leaves; soft fingers first
-refine the candidate's polygon (``REFINED_EDGES``), then try the candidate's inscribed prisms,
-then clarabel. For soft fingers (the elliptic contact) the inscribed bracket is the hard-finger
-polygon (torsion 0 lies inside the ellipse), then for the candidates it leaves their prism
+:mod:`planner.closure.coulomb`: its compiled, proved decision first
+(:mod:`planner.closure._conic_kernels` for hard fingers,
+:mod:`planner.closure._soft_conic_kernels` for soft ones), clarabel for what that leaves; without
+the compiled kernels soft fingers first refine the candidate's polygon (``REFINED_EDGES``), then
+try the candidate's inscribed prisms, then clarabel. For soft fingers (the elliptic contact)
+the inscribed bracket is the hard-finger polygon (torsion 0 lies inside the ellipse), then
+(without the compiled kernels) for the candidates it leaves their prism
 "polygon x [-gamma', gamma']" scaled onto the ellipse (``SOFT_INSCRIBED_ANGLES``; the fixed
 contacts keep their hard polygons), and the circumscribed one the prism "circumscribed polygon
 x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the ellipse. The verdict
@@ -85,10 +87,10 @@ class CoulombOutcome:
         The certificate's smallest slack (a lower bound of the conic margin ``t*``, equal to it
         where the conic program decided); 0 where not feasible.
     conic : (V,) float
-        Where the conic program decided: ``t*`` (clarabel) or, where the compiled decision did
-        (hard fingers, :mod:`planner.closure._conic_kernels`), a number on ``t*``'s side of
-        ``tol.conic``: the accepted forces' least slack (``<= t*``), or a value ``<= tol.conic``
-        that proves ``t* <= tol.conic``; ``nan`` elsewhere.
+        Where the conic program decided: ``t*`` (clarabel) or, where a compiled decision did
+        (:mod:`planner.closure._conic_kernels`, ``_soft_conic_kernels``), a number on ``t*``'s
+        side of ``tol.conic``: the accepted forces' least slack (``<= t*``), or a value
+        ``<= tol.conic`` that proves ``t* <= tol.conic``; ``nan`` elsewhere.
     forces : (V, k + 1, d) float
         The certificate's local forces where feasible (fixed contacts first), 0 elsewhere.
     decided_by : (V,) int8
