@@ -70,17 +70,41 @@ def _cone_point(
     return det
 
 
-def _objective(
-    jac: FloatArray, const: FloatArray, x: FloatArray, d: int, tau: float, ab: FloatArray
+def _along(
+    at: FloatArray, ds: FloatArray, alpha: float, t_now: float, t_step: float, tau: float
 ) -> float:
-    """The barrier objective ``-tau t - sum_i log(a_i^2 - ||b_i||^2)`` at ``x``; inf outside."""
-    value = -tau * x[x.shape[0] - 1]
-    for i in range(const.shape[0]):
-        det = _cone_point(jac, const, x, i, d, ab)
-        if not (ab[0] > 0.0 and det > 0.0):
+    """The barrier objective ``-tau t - sum_i log(a_i^2 - ||b_i||^2)`` at ``x + alpha step``
+    from each contact's ``(a, b)`` at ``x`` (``at`` (n_c, d)) and its change along ``step``
+    (``ds`` (n_c, d)); inf outside the cones."""
+    value = -tau * (t_now + alpha * t_step)
+    d = at.shape[1]
+    for i in range(at.shape[0]):
+        a = at[i, 0] + alpha * ds[i, 0]
+        det = a * a
+        for r in range(1, d):
+            b = at[i, r] + alpha * ds[i, r]
+            det -= b * b
+        if not (a > 0.0 and det > 0.0):
             return np.inf
         value -= math.log(det)
     return value
+
+
+def _directions(
+    jac: FloatArray, const: FloatArray, x: FloatArray, step: FloatArray, at: FloatArray,
+    ds: FloatArray,
+) -> None:  # fmt: skip
+    """Each contact's ``(a, b)`` at ``x`` into ``at`` and ``jac @ step`` into ``ds``."""
+    p1 = x.shape[0]
+    for i in range(at.shape[0]):
+        for r in range(at.shape[1]):
+            s = const[i, r]
+            g = 0.0
+            for j in range(p1):
+                s += jac[i, r, j] * x[j]
+                g += jac[i, r, j] * step[j]
+            at[i, r] = s
+            ds[i, r] = g
 
 
 def _assemble(
@@ -344,7 +368,7 @@ def _centre(
     at most ``budget``: returns (steps taken, outcome, least slack) with outcome 1 when an
     iterate's least slack exceeds ``level`` (``x`` that iterate), 0 when centred, -1 when
     stuck (no descent, or no definite Hessian)."""
-    grad, hess, chol, step, trial, ab, hj = work
+    grad, hess, chol, step, trial, ab, hj, at, ds = work
     p1 = x.shape[0]
     steps = 0
     while steps < budget:
@@ -359,16 +383,18 @@ def _centre(
             decrement -= grad[j] * step[j]
         if decrement < 1e-10:
             return steps, 0, least
-        f_now = _objective(jac, const, x, d, tau, ab)
+        _directions(jac, const, x, step, at, ds)
+        t_now, t_step = x[p1 - 1], step[p1 - 1]
+        f_now = _along(at, ds, 0.0, t_now, t_step, tau)
         alpha = 1.0
         moved = False
         for _ in range(60):
-            for j in range(p1):
-                trial[j] = x[j] + alpha * step[j]
-            if _objective(jac, const, trial, d, tau, ab) <= f_now - 0.25 * alpha * decrement:
+            if _along(at, ds, alpha, t_now, t_step, tau) <= f_now - 0.25 * alpha * decrement:
                 moved = True
                 break
             alpha *= 0.5
+        for j in range(p1):
+            trial[j] = x[j] + alpha * step[j]
         if not moved:
             return steps, -1, least
         for j in range(p1):
@@ -423,7 +449,7 @@ def _soft_decide_scan(
     x, gf, nu, ab = np.zeros(p1), np.zeros(n), np.zeros(7), np.zeros(d)
     work = (
         np.zeros(p1), np.zeros((p1, p1)), np.zeros((p1, p1)), np.zeros(p1), np.zeros(p1), ab,
-        np.zeros((d, p1)),
+        np.zeros((d, p1)), np.zeros((k + 1, d)), np.zeros((k + 1, d)),
     )  # fmt: skip
     for c in range(cands.shape[0]):
         status[c] = UNDECIDED
@@ -463,7 +489,8 @@ _kernel = KernelSet(
     globals(),
     (
         "_cone_point",
-        "_objective",
+        "_along",
+        "_directions",
         "_assemble",
         "_newton_step",
         "_null_space",
