@@ -37,6 +37,7 @@ KERNEL_SET_MODULES = (
     "planner.closure._frame_kernels",
     "planner.closure._hull_kernels",
     "planner.closure._prism_kernels",
+    "planner.closure._soft_conic_kernels",
     "planner.forces._checks",
 )
 
