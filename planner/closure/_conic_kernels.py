@@ -11,7 +11,7 @@ program and stops as soon as the sign is *proved* either way:
   ``(z, t)`` with the barrier ``-sum_i log((mu f_n,i - t)^2 - ||f_t,i||^2)`` of the cones
   ``||f_t,i|| <= mu f_n,i - t``, starting from ``z = 0`` and ``t`` one below the least slack
   (strictly feasible: ``t`` is free), Newton steps with a backtracking line search, the
-  barrier's weight ten times larger after each centering.
+  barrier's weight ``_TAU0`` at first and ``_GROWTH`` times larger after each centering.
 * **accept.** Every iterate is strictly feasible, so its forces have every slack
   ``mu f_n,i - ||f_t,i|| > t``; once the least slack exceeds ``tol.conic`` the forces are
   returned (the caller checks them as a certificate, like the conic program's: nothing is
@@ -41,10 +41,13 @@ from planner.closure._kernels import KernelSet, kernel_input
 UNDECIDED, ACCEPT, REJECT = 0, 1, 2
 #: Newton steps per candidate at most (all centerings together)
 MAX_STEPS = 200
-#: the barrier weight grows by this factor after each centering
-_GROWTH = 10.0
-#: the barrier weight of the first centering
-_TAU0 = 10.0
+#: the barrier weight grows by this factor after each centering, and the weight of the first
+#: centering: on the candidates the brackets leave in bench/friction.py (20 fixed-contact sets
+#: on the four Table I objects) 1000 and 30 take 35% fewer Newton steps than 10 and 10, with
+#: none undecided (larger still left some undecided, for clarabel); the verdicts are proved
+#: either way, only the steps change
+_GROWTH = 30.0
+_TAU0 = 1000.0
 
 _WARM = [False]
 _WARM_LOCK = threading.Lock()

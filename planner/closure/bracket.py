@@ -448,44 +448,49 @@ def _interior_certificates(
     shifted targets go to ``certifier`` first); rows left at 0 where none was found (they
     then fail the check)."""
     n = len(cand_basis)
-    g = cand_basis[:, 0] + witness[:, 0:1] * cand_basis[:, 1] + witness[:, 1:2] * cand_basis[:, 2]
-    if witness.shape[1] == 3:  # soft: the torsion of a prism witness
-        g = g + witness[:, 2:3] * cand_basis[:, 3]
-    total = flat.sum(axis=0)[None, :] + cand_basis[:, 0]  # (U, 6): S + g_n
-    norm = np.maximum(np.linalg.norm(total, axis=1), 1e-300)
-    dep = np.where(np.isfinite(depth), depth, 2.0 * norm)
-    e = 0.25 * dep / norm
+    dims = witness.shape[1]  # 2, or 3 for soft (the torsion of a prism witness)
+    g = cand_basis[:, 0] + np.einsum("uj,uji->ui", witness, cand_basis[:, 1 : dims + 1])
+    total = flat.sum(axis=0) + cand_basis[:, 0]  # (U, 6): S + g_n
+    norm = np.maximum(np.sqrt(np.einsum("ui,ui->u", total, total)), 1e-300)
+    e = 0.25 * np.where(np.isfinite(depth), depth, 2.0 * norm) / norm
     target = g + e[:, None] * total  # -target is inside the fixed cone
-    weights = np.zeros((n, len(flat)))
+    idx = np.zeros((n, 6), dtype=np.intp)
+    coef = np.zeros((n, 6))
     found = np.zeros(n, dtype=bool)
     if certifier is not None:
-        idx, coef, _, found = certifier(target)
-        rows = np.flatnonzero(found)
-        weights[rows] = _scatter(n_gen=len(flat), idx=idx[rows], values=-coef[rows])
-    for i in np.flatnonzero(~found):
-        a, residual = nnls(flat.T, -target[i])
-        if residual <= 1e-9 * max(float(np.linalg.norm(target[i])), 1e-300):
-            weights[i] = a
-            found[i] = True
-    weights += e[:, None]
+        idx[:], coef[:], _, found[:] = certifier(target)
+        coef *= -1.0
+    weights, solved = _nnls_weights(flat, target, found)  # where the certifier found none
+    rows = np.flatnonzero(found)
+    weights[rows[:, None], idx[rows]] = coef[rows]
     theta = cone_angles(m)
     local_edges = np.stack(
         [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
     ) / math.sqrt(1.0 + friction * friction)  # (m, 3): (f_n, f_t1, f_t2) of each unit edge
+    weights += e[:, None]
     f = np.zeros((n, k + 1, d))
-    f[:, :k, :3] = weights.reshape(n, k, m) @ local_edges
+    f[:, :k, :3] = (weights.reshape(n * k, m) @ local_edges).reshape(n, k, 3)
     f[:, k, 0] = 1.0 + e
-    f[:, k, 1 : witness.shape[1] + 1] = witness
+    f[:, k, 1 : dims + 1] = witness
     f /= f[:, :, 0].sum(axis=1)[:, None, None]
-    f[~found] = 0.0
+    f[~(found | solved)] = 0.0
     return f
 
 
-def _scatter(n_gen: int, idx: IntArray, values: FloatArray) -> FloatArray:
-    """(U, n_gen) float: ``values`` (U, 6) at columns ``idx`` (U, 6), 0 elsewhere."""
-    out = np.zeros((len(idx), n_gen))
-    np.put_along_axis(out, idx, values, axis=1)
-    return out
+def _nnls_weights(
+    flat: FloatArray, target: FloatArray, found: BoolArray
+) -> tuple[FloatArray, BoolArray]:
+    """For each row of ``target`` (U, 6) not ``found``: non-negative weights of the fixed
+    generators ``flat`` (N, 6) with ``flat^T a = -target`` (non-negative least squares, kept
+    where its residual is small). Returns the weights (U, N; 0 elsewhere) and where they were
+    kept (U,) bool."""
+    out = np.zeros((len(target), len(flat)))
+    solved = np.zeros(len(target), dtype=bool)
+    for i in np.flatnonzero(~found):
+        a, residual = nnls(flat.T, -target[i])
+        if residual <= 1e-9 * max(float(np.linalg.norm(target[i])), 1e-300):
+            out[i], solved[i] = a, True
+    return out, solved
 
 
 def coulomb_min_friction_of(
