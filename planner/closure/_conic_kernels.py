@@ -91,7 +91,7 @@ def _bound(a_mat: FloatArray, y: FloatArray, n_c: int, friction: float, sign: fl
     return top / total
 
 
-def _null_space(
+def null_space(
     a_mat: FloatArray,
     qmat: FloatArray,
     rmat: FloatArray,
@@ -164,6 +164,49 @@ def _null_space(
     return True
 
 
+def newton_step(hess: FloatArray, grad: FloatArray, chol: FloatArray, step: FloatArray) -> bool:
+    """``step = -H^-1 grad`` by Cholesky (lower triangle of ``hess``), a growing ridge when it
+    is not definite; False when even that fails."""
+    p1 = grad.shape[0]
+    ridge = 0.0
+    ok = False
+    for attempt in range(4):
+        ok = True
+        for j in range(p1):
+            for q2 in range(j + 1):
+                s = hess[j, q2] + (ridge if j == q2 else 0.0)
+                for q in range(q2):
+                    s -= chol[j, q] * chol[q2, q]
+                if j == q2:
+                    if not s > 0.0:
+                        ok = False
+                        break
+                    chol[j, j] = math.sqrt(s)
+                else:
+                    chol[j, q2] = s / chol[q2, q2]
+            if not ok:
+                break
+        if ok:
+            break
+        scale = 0.0
+        for j in range(p1):
+            scale = max(scale, abs(hess[j, j]))
+        ridge = 1e-12 * scale * 10.0 ** (3 * attempt) + 1e-300
+    if not ok:
+        return False
+    for j in range(p1):
+        s = -grad[j]
+        for q in range(j):
+            s -= chol[j, q] * step[q]
+        step[j] = s / chol[j, j]
+    for j in range(p1 - 1, -1, -1):
+        s = step[j]
+        for q in range(j + 1, p1):
+            s -= chol[q, j] * step[q]
+        step[j] = s / chol[j, j]
+    return True
+
+
 def _decide_scan(
     fixed: FloatArray,
     cands: FloatArray,
@@ -231,7 +274,7 @@ def _decide_scan(
             for j in range(3):
                 for r in range(6):
                     a_mat[r, 3 * i + j] = fixed[i, j, r] if i < k else cands[c, j, r]
-        if not _null_space(a_mat, qmat, rmat, work, f0, null):
+        if not null_space(a_mat, qmat, rmat, work, f0, null):
             continue
         # contact i: a = mu f_n - t, b = f_t, as const + jac @ (z, t)
         for i in range(n_c):
@@ -300,44 +343,9 @@ def _decide_scan(
                     value[c] = least
                     done = True
                     break
-                # Cholesky of the Hessian (lower triangle), a small ridge if it is not definite
-                ridge = 0.0
-                ok = False
-                for attempt in range(4):
-                    ok = True
-                    for j in range(p1):
-                        for q2 in range(j + 1):
-                            s = hess[j, q2] + (ridge if j == q2 else 0.0)
-                            for q in range(q2):
-                                s -= chol[j, q] * chol[q2, q]
-                            if j == q2:
-                                if not s > 0.0:
-                                    ok = False
-                                    break
-                                chol[j, j] = math.sqrt(s)
-                            else:
-                                chol[j, q2] = s / chol[q2, q2]
-                        if not ok:
-                            break
-                    if ok:
-                        break
-                    scale = 0.0
-                    for j in range(p1):
-                        scale = max(scale, abs(hess[j, j]))
-                    ridge = 1e-12 * scale * 10.0 ** (3 * attempt) + 1e-300
-                if not ok:
+                if not newton_step(hess, grad, chol, step):  # Cholesky, a ridge if needed
                     steps = max_steps
                     break
-                for j in range(p1):
-                    s = -grad[j]
-                    for q in range(j):
-                        s -= chol[j, q] * step[q]
-                    step[j] = s / chol[j, j]
-                for j in range(p1 - 1, -1, -1):
-                    s = step[j]
-                    for q in range(j + 1, p1):
-                        s -= chol[q, j] * step[q]
-                    step[j] = s / chol[j, j]
                 decrement = 0.0
                 for j in range(p1):
                     decrement -= grad[j] * step[j]
@@ -447,7 +455,9 @@ def _check_scan(
 
 
 _kernel = KernelSet(
-    globals(), ("_barrier", "_bound", "_null_space"), ("_decide_scan", "_check_scan")
+    globals(),
+    ("_barrier", "_bound", "null_space", "newton_step"),
+    ("_decide_scan", "_check_scan"),
 )
 
 

@@ -40,6 +40,7 @@ import threading
 import numpy as np
 
 from planner._types import FloatArray
+from planner.closure._conic_kernels import newton_step, null_space
 from planner.closure._kernels import KernelSet, kernel_input
 
 #: values of the ``status`` output (those of :mod:`planner.closure._conic_kernels`)
@@ -154,121 +155,6 @@ def _assemble(
     return least
 
 
-def _newton_step(hess: FloatArray, grad: FloatArray, chol: FloatArray, step: FloatArray) -> bool:
-    """``step = -H^-1 grad`` by Cholesky (lower triangle of ``hess``), a growing ridge when it
-    is not definite; False when even that fails."""
-    p1 = grad.shape[0]
-    ridge = 0.0
-    ok = False
-    for attempt in range(4):
-        ok = True
-        for j in range(p1):
-            for q2 in range(j + 1):
-                s = hess[j, q2] + (ridge if j == q2 else 0.0)
-                for q in range(q2):
-                    s -= chol[j, q] * chol[q2, q]
-                if j == q2:
-                    if not s > 0.0:
-                        ok = False
-                        break
-                    chol[j, j] = math.sqrt(s)
-                else:
-                    chol[j, q2] = s / chol[q2, q2]
-            if not ok:
-                break
-        if ok:
-            break
-        scale = 0.0
-        for j in range(p1):
-            scale = max(scale, abs(hess[j, j]))
-        ridge = 1e-12 * scale * 10.0 ** (3 * attempt) + 1e-300
-    if not ok:
-        return False
-    for j in range(p1):
-        s = -grad[j]
-        for q in range(j):
-            s -= chol[j, q] * step[q]
-        step[j] = s / chol[j, j]
-    for j in range(p1 - 1, -1, -1):
-        s = step[j]
-        for q in range(j + 1, p1):
-            s -= chol[q, j] * step[q]
-        step[j] = s / chol[j, j]
-    return True
-
-
-def _null_space(
-    a_mat: FloatArray,
-    qmat: FloatArray,
-    rmat: FloatArray,
-    work: FloatArray,
-    f0: FloatArray,
-    null: FloatArray,
-) -> bool:
-    """Householder QR ``A^T = Q R`` of ``a_mat`` (7, n): ``qmat`` (n, n) orthogonal, ``rmat``
-    (7, 7) upper triangular; ``null`` (n, n - 7) the null space of ``A`` and ``f0`` (n,) the
-    least-norm solution of ``A f = e_7``. False when ``A`` is (numerically) of rank < 7. (The
-    hard kernel's, copied: a kernel may call only helpers of its own file.)"""
-    n = a_mat.shape[1]
-    for q in range(n):
-        for r in range(7):
-            work[q, r] = a_mat[r, q]
-        for r in range(n):
-            qmat[q, r] = 1.0 if q == r else 0.0
-    v = np.empty(n)
-    big = 0.0
-    for j in range(7):
-        norm = 0.0
-        for q in range(j, n):
-            norm += work[q, j] * work[q, j]
-        norm = math.sqrt(norm)
-        if not norm > 0.0:
-            return False
-        alpha = -norm if work[j, j] >= 0.0 else norm
-        for q in range(j, n):
-            v[q] = work[q, j]
-        v[j] -= alpha
-        vv = 0.0
-        for q in range(j, n):
-            vv += v[q] * v[q]
-        if vv > 0.0:
-            for col in range(j, 7):
-                dot = 0.0
-                for q in range(j, n):
-                    dot += v[q] * work[q, col]
-                dot *= 2.0 / vv
-                for q in range(j, n):
-                    work[q, col] -= dot * v[q]
-            for row in range(n):
-                dot = 0.0
-                for q in range(j, n):
-                    dot += qmat[row, q] * v[q]
-                dot *= 2.0 / vv
-                for q in range(j, n):
-                    qmat[row, q] -= dot * v[q]
-        big = max(big, abs(work[j, j]))
-    for j in range(7):
-        for col in range(7):
-            rmat[j, col] = work[j, col] if col >= j else 0.0
-    for j in range(7):
-        if not abs(rmat[j, j]) > 1e-12 * big:
-            return False
-    y = np.zeros(7)  # f0 = Q_1 y with R^T y = e_7
-    for j in range(7):
-        acc = 1.0 if j == 6 else 0.0
-        for q in range(j):
-            acc -= rmat[q, j] * y[q]
-        y[j] = acc / rmat[j, j]
-    for q in range(n):
-        acc = 0.0
-        for j in range(7):
-            acc += qmat[q, j] * y[j]
-        f0[q] = acc
-        for j in range(n - 7):
-            null[q, j] = qmat[q, 7 + j]
-    return True
-
-
 def _bound(a_mat: FloatArray, y: FloatArray, d: int, scale: FloatArray, sign: float) -> float:
     """``S(s y) / T(s y)`` for the sign ``s`` (module docstring); inf when ``T = 0``.
     ``scale`` (d,): ``(mu, 1, 1[, mu])``, the factor of each component in ``(a + t, b)``."""
@@ -313,7 +199,7 @@ def _setup(
         for j in range(d):
             for r in range(6):
                 a_mat[r, d * i + j] = fixed[i, j, r] if i < k else cand[j, r]
-    if not _null_space(a_mat, qr[0], qr[1], qr[2], f0, null):
+    if not null_space(a_mat, qr[0], qr[1], qr[2], f0, null):
         return False
     for i in range(k + 1):
         for r in range(d):
@@ -376,7 +262,7 @@ def _centre(
         least = _assemble(jac, const, x, d, tau, grad, hess, ab, hj)
         if least > level:
             return steps, 1, least
-        if not _newton_step(hess, grad, chol, step):
+        if not newton_step(hess, grad, chol, step):
             return steps, -1, least
         decrement = 0.0
         for j in range(p1):
@@ -492,8 +378,8 @@ _kernel = KernelSet(
         "_along",
         "_directions",
         "_assemble",
-        "_newton_step",
-        "_null_space",
+        "newton_step",
+        "null_space",
         "_bound",
         "_setup",
         "_dual_bound",
