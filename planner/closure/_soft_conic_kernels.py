@@ -40,13 +40,16 @@ import threading
 import numpy as np
 
 from planner._types import FloatArray
-from planner.closure._conic_kernels import newton_step, null_space
+from planner.closure._conic_kernels import (  # its status values and step bound too
+    ACCEPT,
+    MAX_STEPS,
+    REJECT,
+    UNDECIDED,
+    newton_step,
+    null_space,
+)
 from planner.closure._kernels import KernelSet, kernel_input
 
-#: values of the ``status`` output (those of :mod:`planner.closure._conic_kernels`)
-UNDECIDED, ACCEPT, REJECT = 0, 1, 2
-#: Newton steps per candidate at most (all centerings together)
-MAX_STEPS = 200
 #: the barrier weight grows by this factor after each centering
 _GROWTH = 100.0
 #: the barrier weight of the first centering

@@ -261,14 +261,7 @@ def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
     status, value, forces = _conic_kernels.decide(
         out.fixed_basis, out.cand_basis[gap], out.friction, out.tol.conic
     )
-    out.conic[gap] = value
-    acc = status == _conic_kernels.ACCEPT
-    valid = out.accept(gap[acc], forces[acc], CONIC_ACCEPT)
-    rej = status == _conic_kernels.REJECT
-    out.decided[gap[rej]] = CONIC_REJECT
-    left = ~rej
-    left[np.flatnonzero(acc)[valid]] = False
-    return gap[left]
+    return _take_conic(out, gap, status, value, forces)
 
 
 def _compiled_soft_conic(out: _Work, gap: IntArray) -> IntArray:
@@ -284,10 +277,20 @@ def _compiled_soft_conic(out: _Work, gap: IntArray) -> IntArray:
     cands[:, 3] *= out.gp
     status, value, forces = _soft_conic_kernels.decide(fixed, cands, out.friction, out.tol.conic)
     forces[..., 3] *= out.gp  # the torsion tau' / rho from the kernel's tau' / gamma'
+    return _take_conic(out, gap, status, value, forces)
+
+
+def _take_conic(
+    out: _Work, gap: IntArray, status: IntArray, value: FloatArray, forces: FloatArray
+) -> IntArray:
+    """Record a compiled conic decision of the candidates ``gap`` (the hard or the soft
+    kernel's, one status code set): every margin, the accepted forces checked as certificates,
+    the rejections; returns the candidates left for clarabel (undecided, or forces that failed
+    the check)."""
     out.conic[gap] = value
-    acc = status == _soft_conic_kernels.ACCEPT
+    acc = status == _conic_kernels.ACCEPT
     valid = out.accept(gap[acc], forces[acc], CONIC_ACCEPT)
-    rej = status == _soft_conic_kernels.REJECT
+    rej = status == _conic_kernels.REJECT
     out.decided[gap[rej]] = CONIC_REJECT
     left = ~rej
     left[np.flatnonzero(acc)[valid]] = False
