@@ -46,7 +46,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -412,21 +412,24 @@ def checked_mesh(mesh: Any) -> trimesh.Trimesh:
 
 
 def checked_obstacles(obstacles: Any) -> tuple[Plane | Box, ...]:
-    """``obstacles`` (one Plane or Box, or a sequence of them) as a tuple; else an
-    :class:`InputError` naming ``obstacles``."""
+    """``obstacles`` (None, one Plane or Box, or a sequence of them) as a tuple; else an
+    :class:`InputError` naming ``obstacles`` (or ``obstacles[i]``, the item that is neither)."""
+    if obstacles is None:
+        return ()
     if isinstance(obstacles, (Plane, Box)):
         return (obstacles,)
-    if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Sequence):
+    if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Iterable):
         raise InputError(
             "obstacles",
             f"expected a sequence of Plane or Box; got {type(obstacles).__name__}",
         )
-    for i, item in enumerate(obstacles):
+    obs = tuple(obstacles)
+    for i, item in enumerate(obs):
         if not isinstance(item, (Plane, Box)):
             raise InputError(
-                "obstacles", f"expected Plane or Box items; item {i} is {type(item).__name__}"
+                f"obstacles[{i}]", f"expected a Plane or a Box; got {type(item).__name__}"
             )
-    return tuple(obstacles)
+    return obs
 
 
 def _is_empty(value: Any) -> bool:

@@ -64,6 +64,7 @@ from planner.geometry.collision import (
     Plane,
     capsule_obstacle_distances,
     check_fingers,
+    checked_obstacles,
 )
 from planner.geometry.contacts import (
     DUPLICATE_FRACTION,
@@ -582,12 +583,7 @@ def _checked_options(
     )
     if finger is not None and not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
-    obs = tuple(obstacles)
-    for i, o in enumerate(obs):
-        if not isinstance(o, (Plane, Box)):
-            raise InputError(
-                f"obstacles[{i}]", f"expected a Plane or a Box; got {type(o).__name__}"
-            )
+    obs = checked_obstacles(obstacles)
     return _Options(source, n_samples, k, rank_by, seed, n_threads, finger, obs)
 
 

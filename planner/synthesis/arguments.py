@@ -13,7 +13,7 @@ from planner._types import FloatArray
 from planner.closure.contact_model import ContactModel
 from planner.errors import InputError
 from planner.forces.results import Load
-from planner.geometry.collision import Box, FingerModel, Plane
+from planner.geometry.collision import Box, FingerModel, Plane, checked_obstacles
 from planner.limits import (
     SAMPLES,
     SYNTH_ATTEMPTS,
@@ -115,12 +115,7 @@ def checked_args(params: SynthesisParams, *, threads: Any, clock: Any) -> Args:
     finger = p.finger
     if finger is not None and not isinstance(finger, FingerModel):
         raise InputError("finger", f"expected a FingerModel or None; got {type(finger).__name__}")
-    obs = tuple(obstacles)
-    for i, o in enumerate(obs):
-        if not isinstance(o, (Plane, Box)):
-            raise InputError(
-                f"obstacles[{i}]", f"expected a Plane or a Box; got {type(o).__name__}"
-            )
+    obs = checked_obstacles(obstacles)
     if not callable(clock):
         raise InputError("clock", f"expected a callable returning seconds; got {clock!r}")
     rank_by = choice(p.rank_by, "rank_by", ("epsilon", "payload"))

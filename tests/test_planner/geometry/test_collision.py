@@ -361,7 +361,7 @@ def test_bad_check_arguments() -> None:
         check_fingers(trimesh.Trimesh(), NONE, NONE, p, n, FINGER)
     with pytest.raises(InputError, match=r"^finger: expected a FingerModel; got float"):
         check_fingers(box, NONE, NONE, p, n, 0.01)  # type: ignore[arg-type]
-    with pytest.raises(InputError, match=r"^obstacles: expected Plane or Box items; item 0 is"):
+    with pytest.raises(InputError, match=r"^obstacles\[0\]: expected a Plane or a Box; got tuple"):
         check_fingers(box, NONE, NONE, p, n, FINGER, [(0, 0, 1)])  # type: ignore[list-item]
     with pytest.raises(InputError, match=r"^obstacles: expected a sequence of Plane or Box; got"):
         check_fingers(box, NONE, NONE, p, n, FINGER, 3)  # type: ignore[arg-type]

@@ -569,7 +569,7 @@ def _bad_pose(kind: str) -> np.ndarray:
         ("shapes", [(True, SPHERE)], r"shapes: item 0: expected an integer link"),
         ("shapes", SPHERE, r"shapes: expected a sequence"),
         ("mesh", "cube.stl", r"mesh: expected a trimesh.Trimesh"),
-        ("obstacles", ["table"], r"obstacles: expected Plane or Box items"),
+        ("obstacles", ["table"], r"obstacles\[0\]: expected a Plane or a Box; got str"),
         ("touching", {5: ((0, 0, 0), 0.01)}, r"touching: link 5 out of range for 2 links"),
         ("touching", {0: ((0, 0), 0.01)}, r"touching: expected shape \(3,\)"),
         ("touching", {0: ((0, 0, 0), -0.01)}, r"touching: expected a finite number > 0"),
@@ -586,7 +586,7 @@ def test_bad_input_names_its_field(field: str, value, match: str) -> None:
     args[field] = value
     with pytest.raises(InputError, match=match) as info:
         check_hand(**args)
-    assert info.value.field == field
+    assert info.value.field.split("[")[0] == field  # an item's error names it: obstacles[0]
 
 
 @pytest.mark.parametrize(

@@ -146,6 +146,13 @@ def test_rank_deficient_contacts_name_the_contacts(torus) -> None:  # type: igno
     assert info.value.field == "contacts"
 
 
+def test_no_obstacles_may_be_none(torus, demo_contacts) -> None:  # type: ignore[no-untyped-def]
+    """``obstacles=None`` is no obstacle (it used to raise a TypeError from ``tuple(None)``)."""
+    none = plan(torus, demo_contacts, obstacles=None, top_k=3)
+    empty = plan(torus, demo_contacts, obstacles=(), top_k=3)
+    assert [g.candidate for g in none.grasps] == [g.candidate for g in empty.grasps]
+
+
 @pytest.mark.parametrize(
     ("kw", "field"),
     [
@@ -156,6 +163,7 @@ def test_rank_deficient_contacts_name_the_contacts(torus) -> None:  # type: igno
         ({"rank_by": "luck"}, "rank_by"),
         ({"finger": 0.004}, "finger"),
         ({"obstacles": ["table"]}, "obstacles[0]"),
+        ({"obstacles": 5}, "obstacles"),
         ({"friction": float("nan")}, "friction"),
         ({"friction": -1.0}, "friction"),
         ({"cone_edges": 2}, "cone_edges"),

@@ -459,6 +459,7 @@ def test_strategies_are_named(results: dict[str, SynthesisResult]) -> None:
         ({"clock": "now"}, "clock"),
         ({"finger": "thick"}, "finger"),
         ({"obstacles": ["table"]}, "obstacles[0]"),
+        ({"obstacles": 5}, "obstacles"),
         ({"mesh": "torus.stl"}, "mesh"),
     ],
 )
