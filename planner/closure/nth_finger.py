@@ -41,6 +41,7 @@ from planner.closure.prism import (
     prism_exact_test,
     prism_random_witnesses,
     soft_basis,
+    spanning_cover,
 )
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.verdict import DecidedBy
@@ -588,10 +589,11 @@ def decide(
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
-    cone = cached_fixed_cone(flat, tol)
+    cone, cover = _soft_fixed_cone(q, flat, tol)
     times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
     v = _Verdicts.empty(len(q.cp))
+    v.cover = cover
     n_uncertified = 0
     n_used_bases = 0
     if q.model == "coulomb":
@@ -880,6 +882,7 @@ class _Verdicts:
     cert_coef: FloatArray
     margin: FloatArray
     tri_pool: BasisSet | None = None
+    cover: BasisSet | None = None
 
     @classmethod
     def empty(cls, n_cand: int) -> _Verdicts:
@@ -891,6 +894,21 @@ class _Verdicts:
             cert_coef=np.zeros((n_cand, 6)),
             margin=np.zeros(n_cand),
         )
+
+
+def _soft_fixed_cone(
+    q: NthFingerQuery, flat: FloatArray, tol: Tolerances
+) -> tuple[FixedCone, BasisSet | None]:
+    """The fixed cone, and for linearised soft fingers (exact method) whose fixed wrenches
+    are already force closure the seven covering bases that prove it
+    (:func:`planner.closure.prism.spanning_cover`), which then stand in for the hull: ``C =
+    R^6`` has no facets to compute. Otherwise (no cover found, hard fingers, Coulomb, the
+    sufficient method) the cached hull and None."""
+    if q.gamma > 0 and q.model == "linearized" and q.method == "exact":
+        cover = spanning_cover(flat, tol)
+        if cover is not None:
+            return FixedCone(facets=np.zeros((0, 6)), full_space=True), cover
+    return cached_fixed_cone(flat, tol), None
 
 
 def _sufficient_branch(
@@ -968,6 +986,9 @@ def _certify_feasible(
     newly = np.flatnonzero(v.feasible)
     if not len(newly):
         return 0
+    if v.cover is not None:
+        quick, thorough = _cover_certifiers(q, flat, v.cover, rng, tol)
+        return _certify_retries(q, cone, rng, tol, v, newly, quick, thorough)
     pools: list[BasisSet] = []
     if cone.full_space:
         # every basis's cone lies in C = R^6: random bases (the paper's pool) and
@@ -985,6 +1006,40 @@ def _certify_feasible(
             return _certify(g, first, flat, v.tri_pool, rng, tol, fallbacks=False)
 
         quick = pooled
+    return _certify_retries(q, cone, rng, tol, v, newly, quick, thorough)
+
+
+def _cover_certifiers(
+    q: NthFingerQuery, flat: FloatArray, cover: BasisSet, rng: np.random.Generator, tol: Tolerances
+) -> tuple[Certifier, Certifier]:
+    """``quick`` and ``thorough`` certifiers of soft fixed contacts proved force closure by
+    ``cover`` (seven bases covering ``R^6``): ``quick`` tries the cover alone (every wrench
+    lies in one of its closed cones; only those on a wall between two are left), ``thorough``
+    adds the random pool of ``q.n_bases`` bases, built only then, and :func:`_certify`'s
+    fallbacks."""
+
+    def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        return _certify(g, [cover], flat, None, rng, tol, fallbacks=False)
+
+    def thorough(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        pools = [cover, select_random(flat, q.n_bases, rng, tol)]
+        return _certify(g, pools, flat, None, rng, tol)
+
+    return quick, thorough
+
+
+def _certify_retries(
+    q: NthFingerQuery,
+    cone: FixedCone,
+    rng: np.random.Generator,
+    tol: Tolerances,
+    v: _Verdicts,
+    newly: IntArray,
+    quick: Certifier,
+    thorough: Certifier,
+) -> int:
+    """Certify the feasible candidates ``newly`` with ``quick``, retrying the ones left with
+    random witnesses (``thorough`` on the last try); returns how many stay uncertified."""
     idx, coef, cmargin, found = quick(v.cert_wrench[newly])
     v.cert_idx[newly[found]] = idx[found]
     v.cert_coef[newly] = coef

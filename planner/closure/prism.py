@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
+from scipy.optimize import linprog, nnls
 
-from planner._types import FloatArray, Normals, Points
+from planner._types import FloatArray, IntArray, Normals, Points
 from planner.closure import _prism_kernels
 from planner.closure.bases import BasisSet, make_bases
 from planner.closure.cone import FixedCone
@@ -318,6 +318,10 @@ def prism_min_friction(
 
 #: how far toward a random point of the prism a soft witness may move (largest first)
 _MIX_STEPS = (0.5, 0.25, 0.1, 0.03, 0.01)
+#: fixed wrenches tried as the seventh of a spanning cover (:func:`spanning_cover`)
+_COVER_TRIES = 3
+#: the least-squares residual of a spanning cover, relative to the wrench, that counts as 0
+_COVER_RESIDUAL = 1e-10
 
 
 def prism_random_witnesses(
@@ -382,3 +386,49 @@ def covering_bases(
     subsets = np.sort(np.array([np.delete(seven, i) for i in range(7)]), axis=1)
     bases = make_bases(flat, subsets, tol)
     return bases if len(bases) == 7 else None
+
+
+def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> BasisSet | None:
+    """Seven bases whose cones cover ``R^6`` (as :func:`covering_bases`), found without the
+    fixed cone's hull or a basis pool: a proof that ``cone(flat) = R^6`` (fixed wrenches
+    ``flat`` (N, 6)), or None when the tries find none (the cone may still be ``R^6``: the
+    caller then builds the hull). When ``cone(W) = R^6``, ``-w_j`` is in it, so in the cone
+    of the other wrenches (``-w_j = W' a + b w_j`` gives ``-(1 + b) w_j = W' a``): a first try
+    whose residual is not 0 ends the search.
+
+    For a few wrenches ``w_j`` (spread over ``flat``), nonnegative least squares
+    ``min |W' a + w_j|, a >= 0`` over the other wrenches ``W'``: the active-set solution has
+    linearly independent columns, so a zero residual with exactly six of them is a basis
+    ``B`` with ``B^-1 w_j = -a < 0``, which with ``w_j`` positively spans ``R^6``. Of the tries,
+    the one with the largest smallest ``a`` is kept (:func:`covering_bases`' choice, the most
+    negative largest coefficient); the proof is then rechecked on ``B``'s inverse (every
+    coefficient of ``B^-1 w_j`` below ``-tol.strict``, the seven bases within the pools'
+    condition bound). About 35 us a try, where the hull of soft fingers' ``2 m`` wrenches per
+    contact takes 1-2 ms."""
+    n = len(flat)
+    best: tuple[float, IntArray, int] | None = None
+    for j in np.unique(np.linspace(0, n - 1, min(_COVER_TRIES, n)).astype(np.intp)):
+        others = np.arange(n) != j
+        try:
+            a, residual = nnls(flat[others].T, -flat[j])
+        except (RuntimeError, ValueError):
+            continue
+        if residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j])):
+            return None  # -w_j is not in cone(W'), so cone(W) is not R^6 (docstring)
+        support = np.flatnonzero(others)[a > 0]
+        if len(support) != 6:
+            continue
+        smallest = float(a[a > 0].min())
+        if best is None or smallest > best[0]:
+            best = (smallest, support, int(j))
+    if best is None:
+        return None
+    _, support, j = best
+    seven = np.sort(np.append(support, j))
+    bases = make_bases(flat, np.array([np.delete(seven, i) for i in range(7)]), tol)
+    if len(bases) != 7:
+        return None
+    drop_j = int(np.searchsorted(seven, j))  # the subset without j is the support
+    if not float((bases.inverse[drop_j] @ flat[j]).max()) < -tol.strict:
+        return None
+    return bases

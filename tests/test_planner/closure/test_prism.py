@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from planner import nth_finger, verify_certificate
+from planner.closure import nth_finger as nth_finger_module
 from planner.closure import prism
 from planner.closure.bases import select_random
 from planner.closure.classic import classic_nth_finger
@@ -20,6 +21,7 @@ from planner.closure.prism import (
     prism_exact_test,
     prism_random_witnesses,
     prism_vertices,
+    spanning_cover,
 )
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES
@@ -278,3 +280,102 @@ def test_one_compiled_specialisation_serves_warm_up_and_queries(torus) -> None: 
     idx, _ = _pick(v, n, c, rho, np.random.default_rng(8))
     nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA)
     assert len(_prism_kernels._kernel.compiled["_prism_scan"].signatures) == 1
+
+
+def _box_sets(count: int) -> list[tuple[np.ndarray, bool]]:
+    """The soft fixed wrenches (48, 6) of ``count`` seeded box602 contact triples of rank 6,
+    with whether the 6D hull of ``{0} u W`` (:func:`fixed_cone`) finds them force closure."""
+    mesh = box602()
+    v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+    rng = np.random.default_rng(3)
+    out = []
+    while len(out) < count:
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho, GAMMA).reshape(-1, 6)
+        if np.linalg.matrix_rank(w) == 6:
+            out.append((w, fixed_cone(w).full_space))
+    return out
+
+
+def test_spanning_cover_is_a_proof_and_agrees_with_the_hull() -> None:
+    """On 40 box602 soft triples (both kinds occur): a cover exactly where the hull says
+    R^6 (a None would only cost the hull; here none is missed), and each cover rechecked in
+    numpy: its seven rows positively span R^6 (their dependency is strictly positive) and
+    every random direction lies in one of the seven cones."""
+    sets = _box_sets(40)
+    kinds = {full for _, full in sets}
+    assert kinds == {True, False}
+    rng = np.random.default_rng(0)
+    for w, full in sets:
+        cover = spanning_cover(w)
+        assert (cover is not None) == full
+        if cover is None:
+            continue
+        seven = np.unique(cover.indices)
+        assert len(cover) == 7 and len(seven) == 7
+        null = np.linalg.svd(w[seven].T)[2][-1]  # the dependency of the seven rows
+        null *= np.sign(null.sum())
+        assert np.abs(w[seven].T @ null).max() < 1e-12 and null.min() > 1e-9
+        x = rng.normal(size=(500, 6))
+        sol = np.stack([np.linalg.solve(w[b].T, x.T).T for b in cover.indices], axis=1)
+        assert (sol.min(axis=2) >= -1e-9).any(axis=1).all()
+
+
+def test_spanning_cover_none_off_the_full_space() -> None:
+    """A pointed cone, a half-space and a rank-deficient set have no spanning cover."""
+    rng = np.random.default_rng(1)
+    assert spanning_cover(np.abs(rng.normal(size=(20, 6)))) is None
+    half = rng.normal(size=(20, 6))
+    half[:, 0] = -np.abs(half[:, 0])
+    assert spanning_cover(half) is None
+    flat = rng.normal(size=(20, 6))
+    flat[:, 5] = 0.0
+    assert spanning_cover(flat) is None
+
+
+def test_soft_force_closure_takes_the_cover_not_the_hull(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Soft fixed contacts already force closure: nth_finger proves it with the spanning
+    cover (the hull is never built: it raises here) and certifies every candidate from the
+    cover, each certificate rechecked: ``verify_certificate`` and, in numpy, ``B c = g`` with
+    every ``c < 0`` for the basis's fixed wrenches ``B`` and the witness ``g``."""
+    mesh = box602()
+    v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
+    c = np.asarray(mesh.center_mass)
+    rho = float(np.max(np.linalg.norm(v - c, axis=1)))
+    rng = np.random.default_rng(0)
+    while True:
+        idx = rng.choice(len(v), 3, replace=False)
+        w = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho, GAMMA).reshape(-1, 6)
+        if np.linalg.matrix_rank(w) == 6 and fixed_cone(w).full_space:
+            break
+
+    def no_hull(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the hull was built")
+
+    monkeypatch.setattr(nth_finger_module, "cached_fixed_cone", no_hull)
+    res = nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA)
+    assert res.fixed_force_closure and res.feasible.all() and res.uncertified == 0
+    flat = res.fixed_wrenches
+    assert flat is not None and np.allclose(flat, w)
+    for i in range(len(v)):
+        cert = res.certificate(i)
+        assert cert is not None
+        rows = cert.basis[:, 0] * 16 + cert.basis[:, 1]
+        coef = np.linalg.solve(flat[rows].T, cert.wrench)
+        assert (coef < 0).all() and np.allclose(coef, cert.coefficients)
+        if i % 29 == 0:
+            check = verify_certificate(
+                cert,
+                v[idx],
+                n[idx],
+                v[i],
+                n[i],
+                friction=MU,
+                cone_edges=8,
+                center=c,
+                torque_scale=rho,
+                torsional_friction=GAMMA,
+            )
+            assert check.valid, check.reasons
