@@ -403,10 +403,10 @@ def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> Ba
     the one with the largest smallest ``a`` is kept (:func:`covering_bases`' choice, the most
     negative largest coefficient); the proof is then rechecked on ``B``'s inverse (every
     coefficient of ``B^-1 w_j`` below ``-tol.strict``, the seven bases within the pools'
-    condition bound). About 35 us a try, where the hull of soft fingers' ``2 m`` wrenches per
-    contact takes 1-2 ms."""
+    condition bound; else the next try). About 35 us a try, where the hull of soft fingers'
+    ``2 m`` wrenches per contact takes 1-2 ms."""
     n = len(flat)
-    best: tuple[float, IntArray, int] | None = None
+    found: list[tuple[float, IntArray, int]] = []
     for j in np.unique(np.linspace(0, n - 1, min(_COVER_TRIES, n)).astype(np.intp)):
         others = np.arange(n) != j
         try:
@@ -416,19 +416,12 @@ def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> Ba
         if residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j])):
             return None  # -w_j is not in cone(W'), so cone(W) is not R^6 (docstring)
         support = np.flatnonzero(others)[a > 0]
-        if len(support) != 6:
-            continue
-        smallest = float(a[a > 0].min())
-        if best is None or smallest > best[0]:
-            best = (smallest, support, int(j))
-    if best is None:
-        return None
-    _, support, j = best
-    seven = np.sort(np.append(support, j))
-    bases = make_bases(flat, np.array([np.delete(seven, i) for i in range(7)]), tol)
-    if len(bases) != 7:
-        return None
-    drop_j = int(np.searchsorted(seven, j))  # the subset without j is the support
-    if not float((bases.inverse[drop_j] @ flat[j]).max()) < -tol.strict:
-        return None
-    return bases
+        if len(support) == 6:
+            found.append((-float(a[a > 0].min()), support, int(j)))
+    for _, support, j in sorted(found, key=lambda item: item[0]):
+        seven = np.sort(np.append(support, j))
+        bases = make_bases(flat, np.array([np.delete(seven, i) for i in range(7)]), tol)
+        drop_j = int(np.searchsorted(seven, j))  # the subset without j is the support
+        if len(bases) == 7 and float((bases.inverse[drop_j] @ flat[j]).max()) < -tol.strict:
+            return bases
+    return None
