@@ -29,12 +29,17 @@ from planner.closure.bases import (
     select_random,
     triangulation_pool,
 )
-from planner.closure.bracket import coulomb_test
+from planner.closure.bracket import CoulombOutcome, coulomb_test
 from planner.closure.certificates import Certificate
 from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.closure.contact_model import ContactModel, FrictionModel
-from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
+from planner.closure.coulomb import (
+    CoulombCertificate,
+    check_forces_candidates,
+    contact_basis,
+    make_certificate,
+)
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.prism import (
     covering_bases,
@@ -43,6 +48,7 @@ from planner.closure.prism import (
     soft_basis,
     spanning_cover,
 )
+from planner.closure.soft_fixed import soft_fixed_forces, soft_fixed_proof
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import primitive_wrenches
@@ -600,7 +606,8 @@ def decide(
         t = time.perf_counter()
         pools = [select_random(flat, q.n_bases, rng, tol)] if cone.full_space else []
         quick, _ = _exact_certifier(flat, cone, pools, None, rng, tol)
-        out = coulomb_test(
+        soft_closure = _soft_coulomb_closure(q, flat, cone, tol) if q.gamma > 0 else None
+        out = soft_closure or coulomb_test(
             q.fp,
             q.fn,
             q.cp,
@@ -620,6 +627,7 @@ def decide(
         res = _result(q, flat, cone, v, 0, out.uncertified, times)
         return replace(
             res,
+            fixed_force_closure=res.fixed_force_closure or soft_closure is not None,
             n_conic=out.n_conic,
             conic_margin=out.conic,
             coulomb_forces=out.forces,
@@ -909,6 +917,38 @@ def _soft_fixed_cone(
         if cover is not None:
             return FixedCone(facets=np.zeros((0, 6)), full_space=True), cover
     return cached_fixed_cone(flat, tol), None
+
+
+def _soft_coulomb_closure(
+    q: NthFingerQuery, flat: FloatArray, cone: FixedCone, tol: Tolerances
+) -> CoulombOutcome | None:
+    """Soft fingers under Coulomb whose fixed contacts are already force closure
+    (:mod:`planner.closure.soft_fixed`): every candidate feasible, each with its checked
+    certificate forces (``FIXED_FORCE_CLOSURE``); None when the proof is not found or a
+    certificate fails its check (then :func:`coulomb_test` decides them all). ``flat`` and
+    ``cone``: the inscribed hard fixed wrenches and cone, reported as coulomb_test does."""
+    gp = q.gamma / q.rho
+    fixed_basis = contact_basis(q.fp, q.fn, q.c, q.rho, True)
+    proof = soft_fixed_proof(fixed_basis, q.mu, q.m, gp, tol)
+    if proof is None:
+        return None
+    cand_basis = contact_basis(q.cp, q.cn, q.c, q.rho, True)
+    forces = soft_fixed_forces(proof, cand_basis)
+    valid, slack = check_forces_candidates(fixed_basis, cand_basis, forces, q.mu, gp, tol)
+    if not valid.all():
+        return None
+    n = len(q.cp)
+    return CoulombOutcome(
+        feasible=np.ones(n, dtype=bool),
+        margin=slack,
+        conic=np.full(n, np.nan),
+        forces=forces,
+        decided_by=np.full(n, DecidedBy.FIXED_FORCE_CLOSURE, dtype=np.int8),
+        n_conic=0,
+        uncertified=0,
+        fixed_cone=cone,
+        fixed_wrenches=flat,
+    )
 
 
 def _sufficient_branch(
