@@ -29,7 +29,7 @@ from planner.closure.bases import (
     select_random,
     triangulation_pool,
 )
-from planner.closure.bracket import CoulombOutcome, coulomb_test
+from planner.closure.bracket import CoulombOutcome, circumscribed_friction, coulomb_test
 from planner.closure.certificates import Certificate
 from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
@@ -928,6 +928,13 @@ def _soft_coulomb_closure(
     certificate fails its check (then :func:`coulomb_test` decides them all). ``flat`` and
     ``cone``: the inscribed hard fixed wrenches and cone, reported as coulomb_test does."""
     gp = q.gamma / q.rho
+    # the elliptic cones lie inside the circumscribed prisms: when those are not force closure
+    # (one least-squares try, about 40 us) neither are they
+    outer = primitive_wrenches(
+        q.fp, q.fn, circumscribed_friction(q.mu, q.m), q.m, q.c, q.rho, q.gamma
+    ).reshape(-1, 6)
+    if spanning_cover(outer, tol) is None:
+        return None
     fixed_basis = contact_basis(q.fp, q.fn, q.c, q.rho, True)
     proof = soft_fixed_proof(fixed_basis, q.mu, q.m, gp, tol)
     if proof is None:

@@ -24,6 +24,7 @@ and positively homogeneous: ``s(phi + t F) >= s(phi) + t s(F) > 0``).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -41,6 +42,7 @@ from planner.config import Tolerances
 _DEPENDENCY_RESIDUAL = 1e-10
 
 
+@functools.lru_cache(maxsize=32)
 def inscribed_corners(friction: float, cone_edges: int, gamma: float) -> FloatArray:
     """(M, 4) float: the local forces ``(f_n, f_t1, f_t2, tau')`` at the corners of a soft
     contact's inscribed prisms (``M = 2 m`` per angle of
@@ -62,7 +64,9 @@ def inscribed_corners(friction: float, cone_edges: int, gamma: float) -> FloatAr
                     axis=1,
                 )
             )
-    return np.vstack(rows)
+    out = np.vstack(rows)
+    out.flags.writeable = False  # shared by the cache
+    return out
 
 
 @dataclass(frozen=True)
