@@ -43,6 +43,7 @@ from planner.closure.coulomb import (
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.prism import (
     covering_bases,
+    not_spanning,
     prism_exact_test,
     prism_random_witnesses,
     soft_basis,
@@ -933,7 +934,7 @@ def _soft_coulomb_closure(
     outer = primitive_wrenches(
         q.fp, q.fn, circumscribed_friction(q.mu, q.m), q.m, q.c, q.rho, q.gamma
     ).reshape(-1, 6)
-    if spanning_cover(outer, tol) is None:
+    if not_spanning(outer):
         return None
     fixed_basis = contact_basis(q.fp, q.fn, q.c, q.rho, True)
     proof = soft_fixed_proof(fixed_basis, q.mu, q.m, gp, tol)

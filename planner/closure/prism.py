@@ -388,6 +388,19 @@ def covering_bases(
     return bases if len(bases) == 7 else None
 
 
+def not_spanning(flat: FloatArray, j: int = 0) -> bool:
+    """True when one non-negative least-squares solve proves that the fixed wrenches ``flat``
+    (N, 6) do not positively span ``R^6``: ``-w_j`` is not in the cone of the others (if
+    ``cone(W) = R^6``, ``-w_j = W' a + b w_j`` gives ``-(1 + b) w_j = W' a``); False when it
+    is (then unknown). About 40 us for 48 wrenches."""
+    others = np.arange(len(flat)) != j
+    try:
+        _, residual = nnls(flat[others].T, -flat[j])
+    except (RuntimeError, ValueError):
+        return False
+    return bool(residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j])))
+
+
 def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> BasisSet | None:
     """Seven bases whose cones cover ``R^6`` (as :func:`covering_bases`), found without the
     fixed cone's hull or a basis pool: a proof that ``cone(flat) = R^6`` (fixed wrenches
@@ -414,7 +427,7 @@ def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> Ba
         except (RuntimeError, ValueError):
             continue
         if residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j])):
-            return None  # -w_j is not in cone(W'), so cone(W) is not R^6 (docstring)
+            return None  # -w_j is not in cone(W'), so cone(W) is not R^6 (not_spanning)
         support = np.flatnonzero(others)[a > 0]
         if len(support) == 6:
             found.append((-float(a[a > 0].min()), support, int(j)))

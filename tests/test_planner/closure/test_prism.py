@@ -324,7 +324,8 @@ def test_spanning_cover_is_a_proof_and_agrees_with_the_hull() -> None:
 
 
 def test_spanning_cover_none_off_the_full_space() -> None:
-    """A pointed cone, a half-space and a rank-deficient set have no spanning cover."""
+    """A pointed cone, a half-space and a rank-deficient set have no spanning cover, and
+    ``not_spanning`` says so of the first two (not of R^6's generators)."""
     rng = np.random.default_rng(1)
     assert spanning_cover(np.abs(rng.normal(size=(20, 6)))) is None
     half = rng.normal(size=(20, 6))
@@ -333,6 +334,10 @@ def test_spanning_cover_none_off_the_full_space() -> None:
     flat = rng.normal(size=(20, 6))
     flat[:, 5] = 0.0
     assert spanning_cover(flat) is None
+    # one least-squares solve proves the pointed cone and the half-space are not R^6
+    assert prism.not_spanning(np.abs(rng.normal(size=(20, 6))))
+    assert prism.not_spanning(half)
+    assert not prism.not_spanning(np.vstack([np.eye(6), -np.eye(6)]))
 
 
 def test_soft_force_closure_takes_the_cover_not_the_hull(monkeypatch) -> None:  # type: ignore[no-untyped-def]
