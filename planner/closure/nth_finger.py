@@ -29,19 +29,27 @@ from planner.closure.bases import (
     select_random,
     triangulation_pool,
 )
-from planner.closure.bracket import coulomb_test
+from planner.closure.bracket import CoulombOutcome, circumscribed_friction, coulomb_test
 from planner.closure.certificates import Certificate
 from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
 from planner.closure.contact_model import ContactModel, FrictionModel
-from planner.closure.coulomb import CoulombCertificate, contact_basis, make_certificate
+from planner.closure.coulomb import (
+    CoulombCertificate,
+    check_forces_candidates,
+    contact_basis,
+    make_certificate,
+)
 from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.prism import (
     covering_bases,
+    not_spanning,
     prism_exact_test,
     prism_random_witnesses,
     soft_basis,
+    spanning_cover,
 )
+from planner.closure.soft_fixed import soft_fixed_forces, soft_fixed_proof
 from planner.closure.sufficient import candidate_wrenches, sufficient_test
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import primitive_wrenches
@@ -588,17 +596,19 @@ def decide(
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
-    cone = cached_fixed_cone(flat, tol)
+    cone, cover = _soft_fixed_cone(q, flat, tol)
     times["fixed_cone"] = (time.perf_counter() - t) * 1e3
 
     v = _Verdicts.empty(len(q.cp))
+    v.cover = cover
     n_uncertified = 0
     n_used_bases = 0
     if q.model == "coulomb":
         t = time.perf_counter()
         pools = [select_random(flat, q.n_bases, rng, tol)] if cone.full_space else []
         quick, _ = _exact_certifier(flat, cone, pools, None, rng, tol)
-        out = coulomb_test(
+        soft_closure = _soft_coulomb_closure(q, flat, cone, tol) if q.gamma > 0 else None
+        out = soft_closure or coulomb_test(
             q.fp,
             q.fn,
             q.cp,
@@ -618,6 +628,7 @@ def decide(
         res = _result(q, flat, cone, v, 0, out.uncertified, times)
         return replace(
             res,
+            fixed_force_closure=res.fixed_force_closure or soft_closure is not None,
             n_conic=out.n_conic,
             conic_margin=out.conic,
             coulomb_forces=out.forces,
@@ -880,6 +891,7 @@ class _Verdicts:
     cert_coef: FloatArray
     margin: FloatArray
     tri_pool: BasisSet | None = None
+    cover: BasisSet | None = None
 
     @classmethod
     def empty(cls, n_cand: int) -> _Verdicts:
@@ -891,6 +903,60 @@ class _Verdicts:
             cert_coef=np.zeros((n_cand, 6)),
             margin=np.zeros(n_cand),
         )
+
+
+def _soft_fixed_cone(
+    q: NthFingerQuery, flat: FloatArray, tol: Tolerances
+) -> tuple[FixedCone, BasisSet | None]:
+    """The fixed cone, and for linearised soft fingers (exact method) whose fixed wrenches
+    are already force closure the seven covering bases that prove it
+    (:func:`planner.closure.prism.spanning_cover`), which then stand in for the hull: ``C =
+    R^6`` has no facets to compute. Otherwise (no cover found, hard fingers, Coulomb, the
+    sufficient method) the cached hull and None."""
+    if q.gamma > 0 and q.model == "linearized" and q.method == "exact":
+        cover = spanning_cover(flat, tol)
+        if cover is not None:
+            return FixedCone(facets=np.zeros((0, 6)), full_space=True), cover
+    return cached_fixed_cone(flat, tol), None
+
+
+def _soft_coulomb_closure(
+    q: NthFingerQuery, flat: FloatArray, cone: FixedCone, tol: Tolerances
+) -> CoulombOutcome | None:
+    """Soft fingers under Coulomb whose fixed contacts are already force closure
+    (:mod:`planner.closure.soft_fixed`): every candidate feasible, each with its checked
+    certificate forces (``FIXED_FORCE_CLOSURE``); None when the proof is not found or a
+    certificate fails its check (then :func:`coulomb_test` decides them all). ``flat`` and
+    ``cone``: the inscribed hard fixed wrenches and cone, reported as coulomb_test does."""
+    gp = q.gamma / q.rho
+    # the elliptic cones lie inside the circumscribed prisms: when those are not force closure
+    # (one least-squares try, about 40 us) neither are they
+    outer = primitive_wrenches(
+        q.fp, q.fn, circumscribed_friction(q.mu, q.m), q.m, q.c, q.rho, q.gamma
+    ).reshape(-1, 6)
+    if not_spanning(outer):
+        return None
+    fixed_basis = contact_basis(q.fp, q.fn, q.c, q.rho, True)
+    proof = soft_fixed_proof(fixed_basis, q.mu, q.m, gp, tol)
+    if proof is None:
+        return None
+    cand_basis = contact_basis(q.cp, q.cn, q.c, q.rho, True)
+    forces = soft_fixed_forces(proof, cand_basis)
+    valid, slack = check_forces_candidates(fixed_basis, cand_basis, forces, q.mu, gp, tol)
+    if not valid.all():
+        return None
+    n = len(q.cp)
+    return CoulombOutcome(
+        feasible=np.ones(n, dtype=bool),
+        margin=slack,
+        conic=np.full(n, np.nan),
+        forces=forces,
+        decided_by=np.full(n, DecidedBy.FIXED_FORCE_CLOSURE, dtype=np.int8),
+        n_conic=0,
+        uncertified=0,
+        fixed_cone=cone,
+        fixed_wrenches=flat,
+    )
 
 
 def _sufficient_branch(
@@ -968,6 +1034,9 @@ def _certify_feasible(
     newly = np.flatnonzero(v.feasible)
     if not len(newly):
         return 0
+    if v.cover is not None:
+        quick, thorough = _cover_certifiers(q, flat, v.cover, rng, tol)
+        return _certify_retries(q, cone, rng, tol, v, newly, quick, thorough)
     pools: list[BasisSet] = []
     if cone.full_space:
         # every basis's cone lies in C = R^6: random bases (the paper's pool) and
@@ -985,6 +1054,40 @@ def _certify_feasible(
             return _certify(g, first, flat, v.tri_pool, rng, tol, fallbacks=False)
 
         quick = pooled
+    return _certify_retries(q, cone, rng, tol, v, newly, quick, thorough)
+
+
+def _cover_certifiers(
+    q: NthFingerQuery, flat: FloatArray, cover: BasisSet, rng: np.random.Generator, tol: Tolerances
+) -> tuple[Certifier, Certifier]:
+    """``quick`` and ``thorough`` certifiers of soft fixed contacts proved force closure by
+    ``cover`` (seven bases covering ``R^6``): ``quick`` tries the cover alone (every wrench
+    lies in one of its closed cones; only those on a wall between two are left), ``thorough``
+    adds the random pool of ``q.n_bases`` bases, built only then, and :func:`_certify`'s
+    fallbacks."""
+
+    def quick(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        return _certify(g, [cover], flat, None, rng, tol, fallbacks=False)
+
+    def thorough(g: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, BoolArray]:
+        pools = [cover, select_random(flat, q.n_bases, rng, tol)]
+        return _certify(g, pools, flat, None, rng, tol)
+
+    return quick, thorough
+
+
+def _certify_retries(
+    q: NthFingerQuery,
+    cone: FixedCone,
+    rng: np.random.Generator,
+    tol: Tolerances,
+    v: _Verdicts,
+    newly: IntArray,
+    quick: Certifier,
+    thorough: Certifier,
+) -> int:
+    """Certify the feasible candidates ``newly`` with ``quick``, retrying the ones left with
+    random witnesses (``thorough`` on the last try); returns how many stay uncertified."""
     idx, coef, cmargin, found = quick(v.cert_wrench[newly])
     v.cert_idx[newly[found]] = idx[found]
     v.cert_coef[newly] = coef
