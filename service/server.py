@@ -65,6 +65,12 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
             file=sys.stderr,
         )
         return 2
+    try:  # the parser and the loop: one that is asked for but not installed stops the start
+        parser = connections.parser_name(settings.http_parser)
+        loop = connections.loop_name(settings.event_loop)
+    except connections.ServerOptionError as exc:
+        print(f"grasp-planner: error: {exc}", file=sys.stderr)
+        return 2
     if settings.store_dir:
         try:  # before any worker starts: a store that cannot be written stops the start
             MeshStore(settings.store_dir, settings.store_bytes)
@@ -78,9 +84,10 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
     print(f"grasp-planner: docs at {url}/docs, demo mesh id 'demo'", file=sys.stderr, flush=True)
     store = f"meshes stored in {settings.store_dir}" if settings.store_dir else "no mesh store"
     print(f"grasp-planner: {store} (GRASP_STORE_DIR)", file=sys.stderr, flush=True)
+    print(f"grasp-planner: HTTP parser {parser}, event loop {loop}", file=sys.stderr, flush=True)
     if settings.workers > 1:
         # several processes: uvicorn imports the factory in each (settings from GRASP_*)
-        # (and the header timeout from GRASP_HEADER_TIMEOUT_S: service.http.connections)
+        # (and the header timeout from GRASP_HEADER_TIMEOUT_S: service.http.protocols)
         uvicorn.run(
             "service.http.app:create_app",
             factory=True,
@@ -92,7 +99,8 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
             # was killed and restarted over and over (seen in a full test run)
             timeout_worker_healthcheck=WORKER_HEALTHCHECK_S,
             timeout_graceful_shutdown=int(settings.deadline_s) + 5,
-            http="service.http.connections:TimedH11Protocol",
+            http=connections.PROTOCOLS[parser],
+            loop=loop,
             log_config=connections.log_config(),
             **connections.proxy_options(settings),
         )
@@ -104,7 +112,8 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
         port=settings.port,
         timeout_graceful_shutdown=int(settings.deadline_s) + 5,
         log_level="info",
-        http=connections.timed_protocol(settings.header_timeout_s),
+        http=connections.timed_protocol(settings.header_timeout_s, parser),
+        loop=loop,
         log_config=connections.log_config(),
         **connections.proxy_options(settings),
     )

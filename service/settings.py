@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import ipaddress
 import re
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 from urllib.parse import urlsplit
 
 from pydantic import Field, SecretStr, field_validator
@@ -74,6 +74,11 @@ class Settings(BaseSettings):
         the first byte of a further request on it); beyond it: 408 and the connection is closed.
     body_timeout_s : float
         Seconds a request's body may take to arrive, from its first read; beyond it: 408.
+    http_parser : {"auto", "httptools", "h11"}
+        uvicorn's HTTP parser (:mod:`service.http.connections`): ``auto``, httptools when it
+        is installed, else h11.
+    event_loop : {"auto", "uvloop", "asyncio"}
+        The server's event loop: ``auto``, uvloop when it is installed, else asyncio's own.
     allowed_hosts : tuple of str
         Host names (the ``Host`` header, without its port) requests may use, comma-separated,
         or ``*`` for any; empty (the default): ``localhost``, ``127.0.0.1``, ``::1`` and
@@ -146,6 +151,8 @@ class Settings(BaseSettings):
     store_bytes: int = Field(10 * 1024**3, ge=1024 * 1024)
     header_timeout_s: float = Field(10.0, gt=0, le=3600)
     body_timeout_s: float = Field(60.0, gt=0, le=24 * 3600)
+    http_parser: Literal["auto", "httptools", "h11"] = "auto"
+    event_loop: Literal["auto", "uvloop", "asyncio"] = "auto"
     trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()
     allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()
     docs_url: str = "http://127.0.0.1:8001/"

@@ -1,13 +1,15 @@
 """What uvicorn is told about connections: how long a request's headers may take, which peers
 may speak for a client (``X-Forwarded-For``), and an access log without query strings.
 
-* **Header timeout** (``GRASP_HEADER_TIMEOUT_S``): uvicorn's h11 protocol has a keep-alive
-  timeout between requests but none while a request's headers arrive, so a connection that
-  sends half a header stays open for good (and 60 of them hold 60 sockets).
-  :class:`TimedH11Protocol` arms a timer when a connection opens and when the first byte of
-  a further request arrives; if the request's headers are not complete when it fires, the
-  client gets a 408 ``request-timeout`` problem and the connection is closed. (The body's
-  timeout, ``GRASP_BODY_TIMEOUT_S``, is the ASGI intake's: :class:`service.http.middleware.Intake`.)
+* **The HTTP parser and the event loop** (``GRASP_HTTP_PARSER``, ``GRASP_EVENT_LOOP``, both
+  ``auto`` by default): httptools (llhttp, in C) and uvloop (libuv) when they are installed,
+  else h11 and asyncio's own loop (:func:`parser_name`, :func:`loop_name`). Under a flood the
+  server's event loop is the bottleneck, and httptools on uvloop costs it a fraction of the
+  CPU per request of h11 on asyncio (docs/reliability.md, ``bench/protocols.py``).
+* **Header timeout** (``GRASP_HEADER_TIMEOUT_S``): both parsers' protocols answer a request
+  whose headers do not arrive in time with a 408 and close the connection
+  (:mod:`service.http.protocols`). (The body's timeout, ``GRASP_BODY_TIMEOUT_S``, is the ASGI
+  intake's: :class:`service.http.middleware.Intake`.)
 * **Trusted proxies** (``GRASP_TRUSTED_PROXIES``, default none): uvicorn reads
   ``X-Forwarded-For`` and ``X-Forwarded-Proto`` only from these peers (its
   ``forwarded_allow_ips``); uvicorn's own default trusts 127.0.0.1, so any local client
@@ -20,112 +22,85 @@ from __future__ import annotations
 
 import asyncio
 import copy
-import functools
+import importlib
+import importlib.util
 import logging
-from typing import Any
+from typing import Any, Literal
 
-import h11
 from uvicorn.config import LOGGING_CONFIG
-from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from service.http.handlers import response as problem_response
-from service.problems import PROBLEM, ProblemError
 from service.settings import Settings
 
-logger = logging.getLogger(__name__)
+#: the protocol class of each HTTP parser (``module:class``; a worker process of
+#: ``--workers N`` imports it, the header timeout from ``GRASP_HEADER_TIMEOUT_S``)
+PROTOCOLS = {
+    "httptools": "service.http.protocols_httptools:TimedHttpToolsProtocol",
+    "h11": "service.http.protocols:TimedH11Protocol",
+}
 
 
-def header_timeout_problem(seconds: float) -> ProblemError:
-    """The 408 for a request whose headers did not arrive within ``seconds``."""
-    return ProblemError(
-        408,
-        "Request timeout",
-        f"the request's headers did not arrive within {seconds:g} s (GRASP_HEADER_TIMEOUT_S)",
-        kind="request-timeout",
-    )
+class ServerOptionError(ValueError):
+    """A parser or event loop was asked for that is not installed (``GRASP_HTTP_PARSER``,
+    ``GRASP_EVENT_LOOP``)."""
 
 
-@functools.cache
-def _environment_header_timeout() -> float:
-    """``GRASP_HEADER_TIMEOUT_S`` of the environment (a worker process of ``--workers N``)."""
-    return Settings().header_timeout_s
+def _installed(module: str) -> bool:
+    return importlib.util.find_spec(module) is not None
 
 
-class TimedH11Protocol(H11Protocol):
-    """uvicorn's h11 protocol with a timeout on a request's headers (see the module)."""
+def parser_name(setting: str) -> Literal["httptools", "h11"]:
+    """The HTTP parser for ``GRASP_HTTP_PARSER``: ``auto`` is httptools when it is installed,
+    else h11.
 
-    #: seconds; None: ``GRASP_HEADER_TIMEOUT_S`` from the environment
-    header_timeout_s: float | None = None
-
-    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
-        self._header_timer: asyncio.TimerHandle | None = None
-        super().connection_made(transport)
-        self._arm_header_timer()
-
-    def data_received(self, data: bytes) -> None:
-        super().data_received(data)
-        if self.conn.their_state is h11.IDLE and self.conn.trailing_data[0]:
-            self._arm_header_timer()  # part of a request's headers: they have until the timer
-        elif self.conn.their_state is not h11.IDLE:
-            self._cancel_header_timer()  # the headers are complete
-
-    def connection_lost(self, exc: Exception | None) -> None:
-        self._cancel_header_timer()
-        super().connection_lost(exc)
-
-    def on_response_complete(self) -> None:
-        super().on_response_complete()  # between requests: uvicorn's keep-alive timeout
-        self._cancel_header_timer()
-
-    def _arm_header_timer(self) -> None:
-        if self._header_timer is None:
-            seconds = self.header_timeout_s
-            if seconds is None:
-                seconds = _environment_header_timeout()
-            self._header_timer = self.loop.call_later(seconds, self._headers_too_slow, seconds)
-
-    def _cancel_header_timer(self) -> None:
-        if self._header_timer is not None:
-            self._header_timer.cancel()
-            self._header_timer = None
-
-    def _headers_too_slow(self, seconds: float) -> None:
-        self._header_timer = None
-        if self.transport.is_closing() or self.conn.their_state is not h11.IDLE:
-            return
-        if not self.conn.trailing_data[0]:  # nothing of a request arrived: a plain close
-            self.transport.close()
-            return
-        problem = header_timeout_problem(seconds)
-        logger.info("closing a connection from %s: %s", _peer(self.client), problem.detail)
-        body = bytes(problem_response(problem).body)
-        try:
-            for event in (
-                h11.Response(
-                    status_code=408,
-                    reason=b"Request Timeout",
-                    headers=[
-                        (b"content-type", PROBLEM.encode()),
-                        (b"content-length", str(len(body)).encode()),
-                        (b"connection", b"close"),
-                    ],
-                ),
-                h11.Data(data=body),
-                h11.EndOfMessage(),
-            ):
-                self.transport.write(self.conn.send(event) or b"")
-        except h11.LocalProtocolError:
-            pass  # the connection's state does not allow an answer: close it anyway
-        self.transport.close()
+    Raises
+    ------
+    ServerOptionError
+        ``httptools`` was asked for and is not installed.
+    """
+    if setting == "h11":
+        return "h11"
+    if _installed("httptools"):
+        return "httptools"
+    if setting == "httptools":
+        raise ServerOptionError(
+            "http_parser: expected an installed parser; got 'httptools', which is not "
+            "installed (pip install httptools, or GRASP_HTTP_PARSER=h11)"
+        )
+    return "h11"
 
 
-def _peer(client: tuple[str, int] | None) -> str:
-    return f"{client[0]}:{client[1]}" if client else "an unknown peer"
+def loop_name(setting: str) -> Literal["uvloop", "asyncio"]:
+    """uvicorn's event loop for ``GRASP_EVENT_LOOP``: ``auto`` is uvloop when it is installed,
+    else asyncio's own.
+
+    Raises
+    ------
+    ServerOptionError
+        ``uvloop`` was asked for and is not installed.
+    """
+    if setting == "asyncio":
+        return "asyncio"
+    if _installed("uvloop"):
+        return "uvloop"
+    if setting == "uvloop":
+        raise ServerOptionError(
+            "event_loop: expected an installed event loop; got 'uvloop', which is not "
+            "installed (pip install uvloop, or GRASP_EVENT_LOOP=asyncio)"
+        )
+    return "asyncio"
 
 
-def timed_protocol(seconds: float) -> type[TimedH11Protocol]:
-    """:class:`TimedH11Protocol` with a header timeout of ``seconds`` (one server process)."""
-    return type("TimedH11Protocol", (TimedH11Protocol,), {"header_timeout_s": seconds})
+def protocol_class(parser: str) -> type[asyncio.Protocol]:
+    """The protocol class of ``parser`` (``GRASP_HTTP_PARSER``, see :func:`parser_name`)."""
+    module, _, name = PROTOCOLS[parser_name(parser)].partition(":")
+    cls: type[asyncio.Protocol] = getattr(importlib.import_module(module), name)
+    return cls
+
+
+def timed_protocol(seconds: float, parser: str = "auto") -> type[asyncio.Protocol]:
+    """:func:`protocol_class` with a header timeout of ``seconds`` (one server process)."""
+    base = protocol_class(parser)
+    return type(base.__name__, (base,), {"header_timeout_s": seconds})
 
 
 class DropQueryString(logging.Filter):

@@ -52,6 +52,25 @@ def overloaded_problem() -> ProblemError:
     )
 
 
+class Canned:
+    """A fixed answer rendered once (an ASGI app): its status, headers and body bytes are sent
+    as they are, without building a response per request (a shed request's 503 under a flood:
+    what the event loop spends per refusal, every other request waits for)."""
+
+    def __init__(self, problem: ProblemError) -> None:
+        response = problem_response(problem)
+        self.status = response.status_code
+        self.headers = response.raw_headers
+        self.body = bytes(response.body)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        # a fresh list of headers each time: middleware may add to it (CORS)
+        await send(
+            {"type": "http.response.start", "status": self.status, "headers": [*self.headers]}
+        )
+        await send({"type": "http.response.body", "body": self.body})
+
+
 class Intake:
     """Refuse bodies over ``max_bytes`` (JSON bodies: over ``max_json_bytes``), counted on the
     bytes actually received (a lying or absent Content-Length, chunked transfer) as well as on
@@ -83,6 +102,7 @@ class Intake:
         self.overloaded = overloaded
         self.on_shed = on_shed
         self.body_timeout_s = body_timeout_s
+        self.shed = Canned(overloaded_problem())
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -95,7 +115,7 @@ class Intake:
         ):
             if self.on_shed is not None:
                 self.on_shed()
-            await problem_response(overloaded_problem())(scope, receive, send)
+            await self.shed(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")

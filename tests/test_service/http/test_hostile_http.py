@@ -20,6 +20,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from live_server import ROOT, LiveServer, start_server
 
 from planner.limits import MAX_FACES
 from service.http import bodies
@@ -37,7 +38,6 @@ from service.models import (
 from service.problems import PROBLEM_TYPES
 from service.runtime.workers import DeadlineExceeded, QueueFull, WorkerDied
 from service.settings import Settings
-from tests.live_server import ROOT, LiveServer, start_server
 
 SECRET1 = "pB3x0l0XnmQ2rJzOqfK1s7c3n7PjY3hWm2v3cq9Jb0U"
 SECRET2 = "Qm1hV2t0cXc5Tm5Yd2RkZ1lKc2VhQ1dqR0tOZ3ZqUlE"
@@ -116,17 +116,20 @@ def test_random_methods_and_paths_do_not_grow_the_metrics(client: TestClient) ->
 # -- live servers: timeouts (6), the access log (9), hang-ups (10), forwarded headers (11) ------
 
 
-@pytest.fixture(scope="module")
-def quick() -> Iterator[LiveServer]:
-    """A real server with short timeouts: headers 1 s, bodies 1 s."""
+@pytest.fixture(scope="module", params=["httptools", "h11"])
+def quick(request: pytest.FixtureRequest) -> Iterator[LiveServer]:
+    """A real server with short timeouts: headers 1 s, bodies 1 s; once with each HTTP parser
+    (httptools, the default, and h11, the fallback: each has its own header timer)."""
     server = start_server(
         env={
             "GRASP_HEADER_TIMEOUT_S": "1",
             "GRASP_BODY_TIMEOUT_S": "1",
             "GRASP_POOL_SIZE": "1",
             "GRASP_PRELOAD_DEMO": "false",
+            "GRASP_HTTP_PARSER": request.param,
         }
     )
+    assert f"HTTP parser {request.param}," in server.stderr(10**6)
     yield server
     server.stop()
 

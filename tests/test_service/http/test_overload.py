@@ -23,7 +23,8 @@ from pool_jobs import TABLE, Gate
 from starlette.types import Message, Receive, Scope, Send
 
 from service.http.app import create_app
-from service.http.middleware import Admission, Intake
+from service.http.handlers import response as problem_response
+from service.http.middleware import Admission, Intake, overloaded_problem
 from service.models import PlanRequest
 from service.problems import ProblemError
 from service.settings import Settings
@@ -130,6 +131,30 @@ def test_a_full_service_answers_503_without_reading_the_body(why: str) -> None:
         assert conn.asked == 0 and inner.calls == 0  # the body was never read
         assert shed == [1]
         assert admission.admitted == (1 if why == "full admission" else 0)
+
+    asyncio.run(asyncio.wait_for(main(), 60))
+
+
+def test_the_canned_503_is_the_overloaded_problem_and_each_answer_has_its_own_headers() -> None:
+    """Intake renders the 503 once: the same bytes as the problem's response, and a header
+    list per answer (a layer that adds a header to one answer must not add it to the next)."""
+
+    async def main() -> None:
+        inner, shed = Inner(), []
+        intake = _intake(inner, Admission(1), [True], shed)
+        answers = []
+        for _ in range(2):
+            conn = Connection()
+            await asyncio.wait_for(intake(_scope(), conn.receive, conn.send), 5)
+            _assert_overloaded(conn)
+            answers.append(conn)
+        expected = problem_response(overloaded_problem())
+        for conn in answers:
+            assert conn.sent[0]["headers"] == expected.raw_headers
+            assert conn.sent[1]["body"] == expected.body
+        answers[0].sent[0]["headers"].append((b"x-added", b"1"))
+        assert answers[1].sent[0]["headers"] == expected.raw_headers
+        assert shed == [1, 1]
 
     asyncio.run(asyncio.wait_for(main(), 60))
 
