@@ -125,8 +125,12 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
         cors_origins=cfg.cors_origins,
     )
     app.add_middleware(middleware.Count, metrics=metrics)
-    # outermost: a client that hangs up before its answer starts cancels the request's work
+    # a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
+    # outermost: work that arrives while the pool is full is refused before anything else runs
+    app.add_middleware(
+        middleware.Shed, overloaded=lambda: pool.saturated, admission=admission, metrics=metrics
+    )
     handlers.install(app)
     for module in (docs, health, meshes, hands, planning, grasps, forces):
         app.include_router(module.router)

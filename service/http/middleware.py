@@ -71,6 +71,49 @@ class Canned:
         await send({"type": "http.response.body", "body": self.body})
 
 
+def is_work(scope: Scope) -> bool:
+    """Whether a request is work for the planning pool (``POST /v1/...``)."""
+    return scope.get("method") == "POST" and str(scope.get("path", "")).startswith("/v1/")
+
+
+class Shed:
+    """The outermost layer: a work request (``POST /v1/...``) that arrives while the planning
+    pool is saturated (``overloaded()``) or every place of ``admission`` is taken gets the
+    503 ``overloaded`` (:class:`Canned`) at once, on its headers, before any other layer runs
+    (the disconnect watcher's task, the Host and cross-site checks, access control and the
+    per-client cap, the intake); it is counted as the request counter would count it
+    (``unmatched``, 503) and as shed. Under a flood these refusals are most of what the event
+    loop does, and every health check and admitted request waits behind them. So a client
+    without a valid token, or over its cap, learns only that the service is full (503 with
+    ``Retry-After``, as it would at its next try) while the pool is; everything else goes on
+    to the other layers, whose own checks are unchanged (:class:`Intake` checks again: the pool
+    may fill between this layer and it)."""
+
+    def __init__(
+        self,
+        app: ASGIApp,
+        overloaded: Any,
+        admission: Admission,
+        metrics: Metrics,
+    ) -> None:
+        self.app = app
+        self.overloaded = overloaded
+        self.admission = admission
+        self.metrics = metrics
+        self.answer = Canned(overloaded_problem())
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and is_work(scope):
+            if self.admission.full or self.overloaded():
+                start = time.perf_counter()
+                self.metrics.shed()
+                await self.answer(scope, receive, send)
+                elapsed = time.perf_counter() - start
+                self.metrics.request("POST", "unmatched", 503, elapsed)
+                return
+        await self.app(scope, receive, send)
+
+
 class Intake:
     """Refuse bodies over ``max_bytes`` (JSON bodies: over ``max_json_bytes``), counted on the
     bytes actually received (a lying or absent Content-Length, chunked transfer) as well as on
@@ -108,7 +151,7 @@ class Intake:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        work = scope.get("method") == "POST" and str(scope.get("path", "")).startswith("/v1/")
+        work = is_work(scope)
         if work and (
             (self.overloaded is not None and self.overloaded())
             or (self.admission is not None and self.admission.full)

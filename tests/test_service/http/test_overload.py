@@ -260,6 +260,34 @@ def test_healthz_answers_while_every_worker_is_busy_and_work_is_refused(
     assert client.app.state.admission.admitted == 0  # type: ignore[attr-defined]
 
 
+def test_a_full_pool_sheds_work_before_the_other_layers_and_counts_it() -> None:
+    """With tokens required and the pool saturated, a plan without a token, one naming a
+    foreign Host and one from another site's page are each the 503 (not 401, 421 or 403: the
+    outermost layer refused them before those checks ran), counted as shed and as
+    ``unmatched`` 503s; once the pool has room, the same requests get those answers."""
+    token = "t" * 32
+    settings = Settings(pool_size=1, queue_size=0, deadline_s=120.0, api_tokens=token)  # type: ignore[call-arg]
+    strangers = [
+        ({}, 401),
+        ({"authorization": f"Bearer {token}", "host": "evil.example"}, 421),
+        ({"authorization": f"Bearer {token}", "origin": "https://evil.example"}, 403),
+    ]
+    with TestClient(create_app(settings, job_table=TABLE)) as c:
+        pool = c.app.state.pool  # type: ignore[attr-defined]
+        with Gate("overload-shed-first") as gate:
+            busy = c.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+            gate.wait_arrived()
+            for headers, _ in strangers:
+                r = c.post("/v1/plan", json=PLAN, headers=headers)
+                assert r.status_code == 503 and r.json()["type"].endswith("/overloaded"), r.text
+            text = c.get("/metrics", headers={"authorization": f"Bearer {token}"}).text
+            assert "grasp_shed_total 3.0" in text
+            assert 'grasp_requests_total{method="POST",route="unmatched",status="503"} 3.0' in text
+        busy.result(timeout=60)
+        for headers, status in strangers:
+            assert c.post("/v1/plan", json=PLAN, headers=headers).status_code == status
+
+
 def test_no_route_dependency_runs_in_a_thread(client: TestClient) -> None:
     def calls(dependant: Any) -> Iterator[Any]:
         for sub in dependant.dependencies:
