@@ -4,8 +4,9 @@ may speak for a client (``X-Forwarded-For``), and an access log without query st
 * **The HTTP parser and the event loop** (``GRASP_HTTP_PARSER``, ``GRASP_EVENT_LOOP``, both
   ``auto`` by default): httptools (llhttp, in C) and uvloop (libuv) when they are installed,
   else h11 and asyncio's own loop (:func:`parser_name`, :func:`loop_name`). Under a flood the
-  server's event loop is the bottleneck, and httptools on uvloop costs it a fraction of the
-  CPU per request of h11 on asyncio (docs/reliability.md, ``bench/protocols.py``).
+  server's event loop is the bottleneck, and httptools on uvloop costs it 0.44x the CPU per
+  shed request of h11 on asyncio, 0.57x per health check (docs/reliability.md,
+  ``bench/protocols.py``).
 * **Header timeout** (``GRASP_HEADER_TIMEOUT_S``): both parsers' protocols answer a request
   whose headers do not arrive in time with a 408 and close the connection
   (:mod:`service.http.protocols`). (The body's timeout, ``GRASP_BODY_TIMEOUT_S``, is the ASGI
