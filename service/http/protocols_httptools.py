@@ -18,9 +18,10 @@ class TimedHttpToolsProtocol(HeaderTimer, HttpToolsProtocol):
 
     llhttp calls :meth:`on_message_begin` at a request's first byte and
     :meth:`on_headers_complete` at the end of its headers: the timer (armed at the
-    connection's opening) is armed at the first and cancelled at the second. A pipelined
-    request whose headers are still arriving when the previous answer completes keeps its
-    timer."""
+    connection's opening) is armed at the first and cancelled at the second. While an answer
+    is under way the timer does nothing (a pipelined request's half headers never cut the
+    answer before them); when that answer completes, a pipelined request whose headers are
+    still arriving is timed again."""
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         self._header_timer = None
@@ -44,15 +45,18 @@ class TimedHttpToolsProtocol(HeaderTimer, HttpToolsProtocol):
 
     def on_response_complete(self) -> None:
         super().on_response_complete()  # between requests: uvicorn's keep-alive timeout
-        if not self._in_headers:
+        if self._in_headers:  # a pipelined request's headers are still arriving: timed
+            self._arm_header_timer(self.loop)
+        else:
             self._cancel_header_timer()
 
     def _headers_too_slow(self, seconds: float) -> None:
         if self.transport.is_closing():
             return
-        if not self._in_headers:  # nothing of a request arrived (or a request is under way)
-            if self.cycle is None or self.cycle.response_complete:
-                self.transport.close()
+        if self.cycle is not None and not self.cycle.response_complete:
+            return  # an answer is under way: its end arms the timer again (above)
+        if not self._in_headers:  # nothing of a request arrived: a plain close
+            self.transport.close()
             return
         body = self._timeout_answer(seconds, self.client)
         head = [STATUS_LINE[408]]
