@@ -23,7 +23,8 @@ from pool_jobs import TABLE, Gate
 from starlette.types import Message, Receive, Scope, Send
 
 from service.http.app import create_app
-from service.http.middleware import Admission, Intake
+from service.http.handlers import response as problem_response
+from service.http.middleware import Admission, Intake, overloaded_problem
 from service.models import PlanRequest
 from service.problems import ProblemError
 from service.settings import Settings
@@ -134,6 +135,30 @@ def test_a_full_service_answers_503_without_reading_the_body(why: str) -> None:
     asyncio.run(asyncio.wait_for(main(), 60))
 
 
+def test_the_canned_503_is_the_overloaded_problem_and_each_answer_has_its_own_headers() -> None:
+    """Intake renders the 503 once: the same bytes as the problem's response, and a header
+    list per answer (a layer that adds a header to one answer must not add it to the next)."""
+
+    async def main() -> None:
+        inner, shed = Inner(), []
+        intake = _intake(inner, Admission(1), [True], shed)
+        answers = []
+        for _ in range(2):
+            conn = Connection()
+            await asyncio.wait_for(intake(_scope(), conn.receive, conn.send), 5)
+            _assert_overloaded(conn)
+            answers.append(conn)
+        expected = problem_response(overloaded_problem())
+        for conn in answers:
+            assert conn.sent[0]["headers"] == expected.raw_headers
+            assert conn.sent[1]["body"] == expected.body
+        answers[0].sent[0]["headers"].append((b"x-added", b"1"))
+        assert answers[1].sent[0]["headers"] == expected.raw_headers
+        assert shed == [1, 1]
+
+    asyncio.run(asyncio.wait_for(main(), 60))
+
+
 def test_only_work_requests_are_shed() -> None:
     async def main() -> None:
         inner, shed = Inner(), []
@@ -233,6 +258,34 @@ def test_healthz_answers_while_every_worker_is_busy_and_work_is_refused(
     assert busy.result(timeout=60) == {"gate": "overload-busy"}
     assert client.post("/v1/plan", json=PLAN).status_code == 200
     assert client.app.state.admission.admitted == 0  # type: ignore[attr-defined]
+
+
+def test_a_full_pool_sheds_work_before_the_other_layers_and_counts_it() -> None:
+    """With tokens required and the pool saturated, a plan without a token, one naming a
+    foreign Host and one from another site's page are each the 503 (not 401, 421 or 403: the
+    outermost layer refused them before those checks ran), counted as shed and as
+    ``unmatched`` 503s; once the pool has room, the same requests get those answers."""
+    token = "t" * 32
+    settings = Settings(pool_size=1, queue_size=0, deadline_s=120.0, api_tokens=token)  # type: ignore[call-arg]
+    strangers = [
+        ({}, 401),
+        ({"authorization": f"Bearer {token}", "host": "evil.example"}, 421),
+        ({"authorization": f"Bearer {token}", "origin": "https://evil.example"}, 403),
+    ]
+    with TestClient(create_app(settings, job_table=TABLE)) as c:
+        pool = c.app.state.pool  # type: ignore[attr-defined]
+        with Gate("overload-shed-first") as gate:
+            busy = c.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+            gate.wait_arrived()
+            for headers, _ in strangers:
+                r = c.post("/v1/plan", json=PLAN, headers=headers)
+                assert r.status_code == 503 and r.json()["type"].endswith("/overloaded"), r.text
+            text = c.get("/metrics", headers={"authorization": f"Bearer {token}"}).text
+            assert "grasp_shed_total 3.0" in text
+            assert 'grasp_requests_total{method="POST",route="unmatched",status="503"} 3.0' in text
+        busy.result(timeout=60)
+        for headers, status in strangers:
+            assert c.post("/v1/plan", json=PLAN, headers=headers).status_code == status
 
 
 def test_no_route_dependency_runs_in_a_thread(client: TestClient) -> None:
