@@ -464,16 +464,18 @@ class HandSearch:
         g.reach = {}
         return True
 
-    def spread(self, g: HandHeld, floor: float) -> list[HandHeld]:
+    def spread(self, g: HandHeld, floor: float, count: int) -> list[HandHeld]:
         """The grasps one finger away from ``g`` (done climbing), at its wrist: for each
         finger, the best location above ``floor`` it reaches that puts the grasp more than the
         separation from every held grasp (:meth:`Search.apart_from`), the whole hand free
         there (up to ``tuning.move_tries`` locations) and passing :attr:`gate`. Each one found
-        is held, done climbing (its other fingers are where ``g``'s were best)."""
+        is held, done climbing (its other fingers are where ``g``'s were best). A family
+        (``g``'s start's grasps) grows to at most ``tuning.spread_family`` grasps, and never
+        beyond the ``count`` asked for."""
         s = self.s
         out: list[HandHeld] = []
         kin = sum(isinstance(x, HandHeld) and x.family == g.family for x in s.held)
-        room = self.tuning.spread_family - kin
+        room = min(self.tuning.spread_family, count) - kin
         for fi in range(self.n):
             if len(out) >= room:
                 break
@@ -551,7 +553,7 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
                 s.tuning.hold_gate and s.tuning.spread and not g.spread and not g.pending
             ):  # done climbing: its neighbours
                 g.spread = True
-                active.extend(h.spread(g, _floor(s, count)))
+                active.extend(h.spread(g, _floor(s, count), count))
                 s.note_count(count)
             continue
         if g.pending:

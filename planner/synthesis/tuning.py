@@ -88,13 +88,16 @@ class SearchTuning:
     hold_gate : bool
         With a hand: the motors' check (``hold_mass``) as the search's gate (only grasps that
         pass are held and climb), the work depth first, and a grasp done climbing spreads
-        (``spread_family``). Off by default: with few ``attempts`` it returns fewer grasps
-        (the starts that fail the check are not climbed), see docs/synthesis.md.
+        (``spread_family``). On by default (session 12: with the spread of a family up to the
+        count, a 2 s search returns 10 on the demo torus); with few ``attempts`` it returns
+        fewer grasps than without it (the starts that fail the check are not climbed), see
+        docs/synthesis.md.
     spread_family : int
         With ``hold_gate``, a grasp done climbing spreads (``spread``) at its wrist: each finger
         moved to the best location it reaches beyond the separation from every held grasp;
         the grasps of one start (its own and its spread's) spread while fewer than this many
-        of them are held, so that the grasps returned come from several wrist poses.
+        of them are held (10: one start may fill a count of 10; fewer, the grasps returned
+        come from more wrist poses, and fewer are found in a budget).
     pending_steps : int
         With ``hold_gate``, a start whose contacts are force closure but whose motors do not hold
         the load (``hold_mass``) climbs this many steps unheld; held once a step makes its
@@ -159,8 +162,8 @@ class SearchTuning:
     ik_seeds: int = 3
     move_tries: int = 4
     wrist_rounds: int = 1
-    hold_gate: bool = False
-    spread_family: int = 4
+    hold_gate: bool = True
+    spread_family: int = 10
     pending_steps: int = 0
     wrist_perturbations: int = 16
     wrist_shift: float = 0.003
