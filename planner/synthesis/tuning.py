@@ -88,10 +88,10 @@ class SearchTuning:
     hold_gate : bool
         With a hand: the motors' check (``hold_mass``) as the search's gate (only grasps that
         pass are held and climb), the work depth first, and a grasp done climbing spreads
-        (``spread_family``). On by default (session 12: with the spread of a family up to the
-        count, a 2 s search returns 10 on the demo torus); with few ``attempts`` it returns
-        fewer grasps than without it (the starts that fail the check are not climbed), see
-        docs/synthesis.md.
+        (``spread_family``). Off by default: with few ``attempts`` it returns fewer grasps
+        (the starts that fail the check are not climbed), and on the box602 of the benchmark
+        (seed 2) the default call found none within its 10 s where without it it returns 10;
+        on the demo torus it returns 10 in a 2 s search (4 without), see docs/synthesis.md.
     spread_family : int
         With ``hold_gate``, a grasp done climbing spreads (``spread``) at its wrist: each finger
         moved to the best location it reaches beyond the separation from every held grasp;
@@ -162,7 +162,7 @@ class SearchTuning:
     ik_seeds: int = 3
     move_tries: int = 4
     wrist_rounds: int = 1
-    hold_gate: bool = True
+    hold_gate: bool = False
     spread_family: int = 10
     pending_steps: int = 0
     wrist_perturbations: int = 16

@@ -209,8 +209,7 @@ def test_synthesize_simulate_attaches_the_verdicts(
         lambda mesh, method: ConvexPieces((np.asarray(mesh.vertices),), "hull"),
     )
     argv = ["synthesize", str(torus_stl), "--hand", str(demo_hand_path()), "--count", "1"]
-    # 3 starts: with the motors' check as the search's gate the first two fail it
-    argv += ["--attempts", "3", "--time-budget", "600", "--quiet", "--simulate"]
+    argv += ["--attempts", "1", "--time-budget", "600", "--quiet", "--simulate"]
     assert main([*argv, "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["grasps"] and all(isinstance(g["simulated"]["holds"], bool) for g in doc["grasps"])

@@ -261,14 +261,13 @@ def test_hand_grasps_equal_synthesize_with_the_hand(api: Client, demo) -> None: 
     library's HandSynthesisResult, and each grasp closes as a whole grasp."""
     info, _, extra = demo
     table = extra["obstacles"]
-    # 4 starts: with the motors' check as the search's gate (the default) 2 give none
-    options: dict[str, Any] = {"count": 2, "attempts": 4, "seed": 3, "cone_edges": 6}
+    options: dict[str, Any] = {"count": 2, "attempts": 2, "seed": 3, "cone_edges": 6}
     local = synthesize(info, hand=demo_hand(), obstacles=table, **options)
     assert local.grasps and not local.budget_exhausted
     remote = api.grasps("demo", hand="demo-hand", obstacles=table, **options)
     assert isinstance(remote, HandSynthesisResult) and remote.grasps
     _same(remote.to_dict(), local.to_dict())
-    assert (remote.friction, remote.cone_edges, remote.attempts) == (0.5, 6, 4)
+    assert (remote.friction, remote.cone_edges, remote.attempts) == (0.5, 6, 2)
     stored = api.upload_hand(demo_hand_path("urdf"))
     again = api.grasps("demo", hand=stored, obstacles=table, fingers=4, **options)
     _same(again.to_dict(), local.to_dict())

@@ -110,15 +110,10 @@ def test_a_subdivided_box_splits_only_its_edges_and_corners() -> None:
 def test_the_hand_s_box_grasps_touch_its_faces(hand: Hand) -> None:
     """The hand's synthesis on the box runs on those candidates (the fingertip synthesis
     does not), so every returned contact's normal is a face's; ``sharp_angle=0`` keeps the
-    vertices as they are. Without the gate (``hold_gate=False``): these 4 starts are climbed
-    before the motors' check, where with the gate (the default) the box needs about 150
-    starts for two that pass (the candidates, not the gate, are what this test is about)."""
+    vertices as they are."""
     box = as_mesh_info(box602())
     table = Plane((0.0, 0.0, -0.05), (0.0, 0.0, 1.0))
-    r = synthesize(
-        box, hand=hand, count=2, attempts=4, obstacles=[table], seed=0, clock=frozen,
-        tuning=SearchTuning(hold_gate=False),
-    )  # fmt: skip
+    r = synthesize(box, hand=hand, count=2, attempts=4, obstacles=[table], seed=0, clock=frozen)
     assert r.candidates_total == 726
     assert r.grasps, r.warnings
     for g in r.grasps:
@@ -148,8 +143,7 @@ def test_every_returned_grasp_s_motors_hold_three_times_the_load(
     """With gravity along each of +-x, +-y, +-z, ``evaluate_grasp`` (the contact forces of
     that one load, torques within the effort limits) says the motors hold 3 x 0.1 kg; the same
     search without the check returns grasps that do not (so the check left some out, and
-    said so, and the search went on for others): the breadth-first search without the gate
-    (``hold_gate=False``; with the gate and no check, one start's spread fills the count)."""
+    said so, and the search went on for others)."""
     assert len(held.grasps) == 10, held.warnings
     assert any("motors do not hold 3 x 0.1 kg" in w for w in held.warnings), held.warnings
     center = np.asarray(torus.center_of_mass)
@@ -163,7 +157,7 @@ def test_every_returned_grasp_s_motors_hold_three_times_the_load(
         assert mass is not None and mass >= 0.3
     off = synthesize(
         torus, hand=hand, count=10, friction=MU, obstacles=[TABLE], seed=1, clock=frozen,
-        tuning=SearchTuning(hold_mass=0.0, hold_gate=False),
+        tuning=SearchTuning(hold_mass=0.0),
     )  # fmt: skip
     weak = [held_mass(hand, g, center, MU, 0.0) for g in off.grasps]
     assert any(m is not None and m < 0.3 for m in weak), weak
@@ -232,9 +226,9 @@ def test_the_spread_keeps_to_its_family_and_apart(hand: Hand, torus: MeshInfo) -
 def test_a_family_grows_no_further_than_the_count(
     hand: Hand, torus: MeshInfo, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """With ``spread_family`` (10) above the count, a start's family stops spreading once it
-    holds ``count`` grasps: after every spread, no family of the held set has more than
-    ``count``; and some family reached it (the spread ran)."""
+    """With the gate and ``spread_family`` (10) above the count, a start's family stops
+    spreading once it holds ``count`` grasps: after every spread, no family of the held set
+    has more than ``count``; and some family reached it (the spread ran)."""
     from planner.synthesis import hand_search
 
     sizes: list[int] = []
@@ -249,7 +243,7 @@ def test_a_family_grows_no_further_than_the_count(
     monkeypatch.setattr(hand_search.HandSearch, "spread", watched)
     r = synthesize(
         torus, hand=hand, count=2, attempts=6, friction=MU, obstacles=[TABLE], seed=1,
-        clock=frozen, tuning=SearchTuning(spread_family=10),
+        clock=frozen, tuning=SearchTuning(hold_gate=True, spread_family=10),
     )  # fmt: skip
     assert r.grasps, r.warnings
     assert sizes and max(sizes) == 2, sizes
