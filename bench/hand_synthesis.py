@@ -15,10 +15,9 @@ friction 0.5, 8 cone edges, grasps pairwise more than 5% of the bounding-box dia
 
 On the demo object, what the parts of ``guided`` are worth at the same budget: without the
 moves (``SearchTuning(moves=False)``: the ranked starts, a missing finger still placed by the
-query) and without the wrist refinement (``wrist_rounds=0``); and ``ungated``, the tuning
-before the motors' check became the search's gate (``SearchTuning(hold_gate=False,
-spread_family=4)``: the check only before a grasp is returned), the 2 s search and the default
-call, simulated, side by side.
+query) and without the wrist refinement (``wrist_rounds=0``); and ``gated``, the motors' check
+as the search's gate (``SearchTuning(hold_gate=True)``, a start's family up to
+``spread_family``, 10), the 2 s search and the default call, simulated, side by side.
 
 Per method, medians over ``--seeds`` seeds: the time to 10 (when 10 pairwise-diverse grasps
 were first held; "-" if never), grasps per second (10 / time to 10), how many are returned,
@@ -73,9 +72,8 @@ ABLATIONS = {
     "no_moves": SearchTuning(moves=False),
     "no_wrist": SearchTuning(wrist_rounds=0),
 }
-#: the tuning before the motors' check became the search's gate (session 12), for the same
-#: 2 s search side by side, simulated
-UNGATED = SearchTuning(hold_gate=False, spread_family=4)
+#: the motors' check as the search's gate, for the same calls side by side, simulated
+GATED = SearchTuning(hold_gate=True)
 
 
 def _run(
@@ -175,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         table: dict[str, Any] = {}
         methods = ["guided", "random", "default"]
         if name == "torus1225":
-            methods += ["ungated", "ungated_default", *ABLATIONS] + (["filter"] if sim else [])
+            methods += ["gated", "gated_default", *ABLATIONS] + (["filter"] if sim else [])
         for method in methods:
             runs = []
             for seed in range(args.seeds):
@@ -183,10 +181,10 @@ def main(argv: list[str] | None = None) -> int:
                     runs.append(run(info, "guided", 10.0, seed, False, simulate=sim))
                 elif method == "filter":
                     runs.append(run(info, "guided", 10.0, seed, False, simulate="filter"))
-                elif method == "ungated_default":
-                    runs.append(run(info, "guided", 10.0, seed, False, UNGATED, sim))
-                elif method == "ungated":
-                    runs.append(run(info, "guided", args.budget, seed, True, UNGATED, sim))
+                elif method == "gated_default":
+                    runs.append(run(info, "guided", 10.0, seed, False, GATED, sim))
+                elif method == "gated":
+                    runs.append(run(info, "guided", args.budget, seed, True, GATED, sim))
                 elif method in ABLATIONS:
                     runs.append(run(info, "guided", args.budget, seed, True, ABLATIONS[method]))
                 else:
@@ -213,8 +211,8 @@ def main(argv: list[str] | None = None) -> int:
                 "guided": f"guided, {args.budget:g} s",
                 "random": f"random protocol, {args.budget:g} s",
                 "default": "guided, default call",
-                "ungated": f"guided without the gate (hold_gate=False), {args.budget:g} s",
-                "ungated_default": "guided without the gate, default call",
+                "gated": f"guided with the gate (hold_gate=True), {args.budget:g} s",
+                "gated_default": "guided with the gate, default call",
                 "no_moves": f"guided without the moves, {args.budget:g} s",
                 "no_wrist": f"guided without the wrist refinement, {args.budget:g} s",
                 "filter": "guided, default call, simulate='filter'",
