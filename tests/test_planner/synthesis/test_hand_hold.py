@@ -190,11 +190,12 @@ def test_the_spread_keeps_to_its_family_and_apart(hand: Hand, torus: MeshInfo) -
     """A grasp done climbing spreads at its wrist (each finger moved beyond the separation
     from every held grasp): grasps that share a wrist pose, at most ``spread_family`` of them,
     pairwise more than the separation apart by the bottleneck distance; with
-    ``spread_family=1`` no grasp shares its wrist."""
-    family = SearchTuning().spread_family
+    ``spread_family=1`` no grasp shares its wrist. (A family of 4, below the count: the
+    default, 10, lets one start fill the count.)"""
+    family = 4
     held = synthesize(
         torus, hand=hand, count=10, friction=MU, obstacles=[TABLE], seed=1, clock=frozen,
-        tuning=SearchTuning(hold_gate=True),
+        tuning=SearchTuning(hold_gate=True, spread_family=family),
     )  # fmt: skip
     assert len(held.grasps) == 10, held.warnings
     center = np.asarray(torus.center_of_mass)
@@ -220,3 +221,29 @@ def test_the_spread_keeps_to_its_family_and_apart(hand: Hand, torus: MeshInfo) -
     assert alone.grasps, alone.warnings
     keys = {tuple(g.wrist[0]) + tuple(g.wrist[1]) for g in alone.grasps}
     assert len(keys) == len(alone.grasps)
+
+
+def test_a_family_grows_no_further_than_the_count(
+    hand: Hand, torus: MeshInfo, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the gate and ``spread_family`` (10) above the count, a start's family stops
+    spreading once it holds ``count`` grasps: after every spread, no family of the held set
+    has more than ``count``; and some family reached it (the spread ran)."""
+    from planner.synthesis import hand_search
+
+    sizes: list[int] = []
+    spread = hand_search.HandSearch.spread
+
+    def watched(self: hand_search.HandSearch, g: hand_search.HandHeld, floor: float, count: int):
+        out = spread(self, g, floor, count)
+        families = [x.family for x in self.s.held if isinstance(x, hand_search.HandHeld)]
+        sizes.append(max(families.count(f) for f in families))
+        return out
+
+    monkeypatch.setattr(hand_search.HandSearch, "spread", watched)
+    r = synthesize(
+        torus, hand=hand, count=2, attempts=6, friction=MU, obstacles=[TABLE], seed=1,
+        clock=frozen, tuning=SearchTuning(hold_gate=True, spread_family=10),
+    )  # fmt: skip
+    assert r.grasps, r.warnings
+    assert sizes and max(sizes) == 2, sizes
