@@ -220,8 +220,8 @@ def coulomb_wrench_sets(
 
     * inner (a lower bound): unit forces on the boundary of the Coulomb cone at ``m`` angles
       (the inscribed linearisation); soft fingers: points of the elliptic contact's boundary
-      ``||(x / mu, s / gamma')|| = 1`` at ``m`` angles and the elevations 0 and +-60 degrees,
-      plus the pure torsions ``(0, +-gamma')``, each scaled to a unit force. Every one is a
+      ``||(x / mu, s / gamma')|| = 1`` at ``m`` angles at elevation 0 and ``m / 2`` angles
+      (half a step apart) at the elevations +-60 degrees, plus the pure torsions ``(0, +-gamma')``, each scaled to a unit force. Every one is a
       unit-force wrench of the law, so their hull lies inside the law's.
     * outer (an upper bound): the circumscribed cone's edges with a unit *normal* component
       (``n_in + mu / cos(pi / m) (cos, sin)``; soft: with torsions ``+-gamma'``, the prism's
@@ -242,11 +242,21 @@ def coulomb_wrench_sets(
     gp = torsional_friction / torque_scale
     basis = contact_basis(points, normals, center, torque_scale, soft)  # (n, d, 6)
     if soft:
-        rows = []
-        for elev in (0.0, np.pi / 3, -np.pi / 3):
+        # the rings at +-60 degrees have half the points, half a step apart: a 6D hull's cost
+        # grows steeply with its points (the demo torus's 4 contacts: 200 points 255 ms, 136
+        # points 48 ms), and its epsilon moved by 1e-4 of itself there
+        half = max(m // 2, 4)
+        tilt = 2.0 * np.pi * (np.arange(half) + 0.5) / half
+        tilted = np.stack([np.cos(tilt), np.sin(tilt)], axis=1)
+        rows = [np.column_stack([np.ones(m), friction * ring, np.zeros(m)])]
+        for elev in (np.pi / 3, -np.pi / 3):
             rows.append(
                 np.column_stack(
-                    [np.ones(m), friction * np.cos(elev) * ring, np.full(m, gp * np.sin(elev))]
+                    [
+                        np.ones(half),
+                        friction * np.cos(elev) * tilted,
+                        np.full(half, gp * np.sin(elev)),
+                    ]
                 )
             )
         rows.append(np.array([[1.0, 0.0, 0.0, gp], [1.0, 0.0, 0.0, -gp]]))
