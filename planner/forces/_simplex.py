@@ -39,6 +39,7 @@ import logging
 import math
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -53,8 +54,9 @@ _WARM = [False]
 _WARM_LOCK = threading.Lock()
 _COMPILE_LOCK = threading.Lock()
 
-#: statuses of :func:`solve`
-OPTIMAL, ITERATIONS, UNBOUNDED, INFEASIBLE = 0, 1, 2, 3
+#: statuses of :func:`solve` (SKIPPED: not solved, known to hold more than the least, with
+#: ``prune``)
+OPTIMAL, ITERATIONS, UNBOUNDED, INFEASIBLE, SKIPPED = 0, 1, 2, 3, 4
 #: after this many steps a problem prices by the smallest index (Bland's rule)
 BLAND_AFTER = 60
 #: the smallest pivots accepted in the primal and the dual ratio tests (the columns are O(1))
@@ -220,6 +222,63 @@ def _pivot(binv: Any, xb: Any, dv: Any, leave: int, m: int) -> None:  # pragma: 
                 binv[r, c] -= f * binv[leave, c]
 
 
+def _pruned(
+    step: int,
+    kj: int,
+    status: int,
+    s_val: float,
+    combos: Any,
+    s_seen: Any,
+    s_up: Any,
+) -> bool:  # pragma: no cover - compiled
+    """(pruning) Direction ``kj``, at ``step`` of the path, is solved: record its ``s`` and
+    tighten the bound ``s_up`` of each later direction ``e = sum_j c_j e_j`` (``c >= 0``)
+    whose combination's last member it is, ``s(e) <= sum_j c_j s_j`` (the smallest force
+    scale is a gauge: convex and positively homogeneous). ``combos``: the combinations
+    (:func:`solve`'s ``prune``). False when the direction is neither held nor infeasible:
+    that grasp is not pruned further (it will not be answered by the simplex anyway)."""
+    c_at, c_target, c_members, c_coef = combos
+    if status == OPTIMAL and s_val > 0.0:
+        s_seen[kj] = s_val
+    elif status != INFEASIBLE:
+        return False
+    for ci in range(c_at[step], c_at[step + 1]):
+        v = 0.0
+        for r in range(3):
+            if c_coef[ci, r] > 0.0:
+                v += c_coef[ci, r] * s_seen[c_members[ci, r]]  # (inf: a member not held)
+        t = c_target[ci]
+        if v < s_up[t]:
+            s_up[t] = v
+    return True
+
+
+def _skip_rest(
+    gi: int,
+    step: int,
+    order: Any,
+    margin: float,
+    s_most: float,
+    s_up: Any,
+    s_out: Any,
+    status_out: Any,
+) -> bool:  # pragma: no cover - compiled
+    """(pruning) When every direction after ``step`` on the path ``order`` is bounded below
+    the largest ``s`` solved (so holds more than the least weight, by the relative
+    ``margin``), mark them :data:`SKIPPED` with their bounds in ``s_out``; True if so."""
+    k = order.shape[0]
+    if step + 1 >= k:
+        return False
+    for q in range(step + 1, k):
+        if not s_up[order[q]] * (1.0 + margin) < s_most:
+            return False
+    for q in range(step + 1, k):
+        j = order[q]
+        s_out[gi, j] = s_up[j]
+        status_out[gi, j] = SKIPPED
+    return True
+
+
 def _solve_all(
     wh: Any,
     normal: Any,
@@ -231,6 +290,12 @@ def _solve_all(
     tolerance: float,
     max_iter: int,
     warm: bool,
+    prune: bool,
+    margin: float,
+    c_at: Any,
+    c_target: Any,
+    c_members: Any,
+    c_coef: Any,
     s_out: Any,
     x_out: Any,
     y_out: Any,
@@ -263,7 +328,15 @@ def _solve_all(
     xq = np.empty(d)
     xbest = np.empty(d)
     basic_slack = np.empty(n, dtype=np.bool_)
+    s_seen = np.empty(k_count)  # (pruning) each solved direction's s
+    s_up = np.empty(k_count)  # (pruning) an upper bound on each direction's s
+    combos = (c_at, c_target, c_members, c_coef)
     for gi in range(g_count):
+        pruning = prune
+        s_most = 0.0  # the largest s solved (the least weight held is 1 / s_most)
+        for j in range(k_count):
+            s_seen[j] = np.inf
+            s_up[j] = np.inf
         for i in range(n):
             for p in range(d):
                 for c in range(6):
@@ -496,6 +569,11 @@ def _solve_all(
                 y_out[gi, kj, c] = y[c]
             status_out[gi, kj] = status
             iters_out[gi, kj] = it
+            if pruning:  # (the rest of the path, if every direction left holds more)
+                s_most = max(s_most, s_val)  # (inf: not held)
+                pruning = _pruned(step, kj, status, s_val, combos, s_seen, s_up)
+                if pruning and _skip_rest(gi, step, order, margin, s_most, s_up, s_out, status_out):
+                    break
             ready = warm and status == OPTIMAL and not soc
             if ready:  # the fixed columns' reduced costs, for the next direction's dual simplex
                 d_s = 1.0
@@ -530,8 +608,10 @@ def _kernel() -> Callable[..., Any]:
             _COMPILED["solve"] = _aot.compiled(__name__, "_solve_all")  # the container image
         if "solve" not in _COMPILED:
             global _column, _pivot, _cold_start, _entering, _row_times_columns, _wrench_prices
-            global _duals
+            global _duals, _pruned, _skip_rest
             _duals = _COMPILED["duals"] = _jit(_duals, "always")
+            _pruned = _COMPILED["pruned"] = _jit(_pruned, "always")
+            _skip_rest = _COMPILED["skip"] = _jit(_skip_rest, "always")
             _column = _COMPILED["column"] = _jit(_column, "always")
             _row_times_columns = _COMPILED["row"] = _jit(_row_times_columns, "always")
             _wrench_prices = _COMPILED["prices"] = _jit(_wrench_prices, "always")
@@ -540,6 +620,40 @@ def _kernel() -> Callable[..., Any]:
             _pivot = _COMPILED["pivot"] = _jit(_pivot, "always")
             _COMPILED["solve"] = _jit(_solve_all)
         return _COMPILED["solve"]
+
+
+@dataclass(frozen=True)
+class Combinations:
+    """Directions as non-negative combinations of directions solved before them on a path
+    (for :func:`solve`'s ``prune``): combination ``c`` is ``e[target[c]] = sum_r coef[c, r]
+    e[members[c, r]]`` (``coef >= 0``; a pair has a third coefficient 0), listed by the path
+    position of its last member: those of position ``p`` are ``at[p]:at[p + 1]``.
+
+    Attributes
+    ----------
+    at : (k + 1,) int64
+    target : (C,) int64
+    members : (C, 3) int64
+    coef : (C, 3) float64
+    margin : float
+        A direction is skipped only when its bound holds more than the least weight so far
+        times ``1 + margin``.
+    """
+
+    at: IntArray
+    target: IntArray
+    members: IntArray
+    coef: FloatArray
+    margin: float
+
+
+_NO_COMBINATIONS = Combinations(
+    np.zeros(1, dtype=np.int64),
+    np.zeros(0, dtype=np.int64),
+    np.zeros((0, 3), dtype=np.int64),
+    np.zeros((0, 3)),
+    0.0,
+)
 
 
 def solve(
@@ -553,6 +667,7 @@ def solve(
     max_iter: int = 500,
     warm: bool = True,
     order: IntArray | None = None,
+    prune: Combinations | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
     """The payload programs of ``g`` grasps along ``k`` directions (module docstring).
 
@@ -574,6 +689,14 @@ def solve(
         Start each direction from the last one's optimal basis (fixed columns only); the
         order (k,) in which the directions are solved (default as given; the answers are
         always in the order of ``dirs``).
+    prune : Combinations, optional
+        Only the least weight held is wanted (its direction and value): a grasp's directions
+        are solved along ``order`` until every one left on it is bounded to hold more than
+        the least so far (by ``prune.margin``, relative), from the combinations ``prune``
+        of directions solved before it (:class:`Combinations`); those are :data:`SKIPPED`,
+        their ``s`` the bound (an upper bound: ``1 / s`` is a lower bound of the weight).
+        The directions solved are solved exactly as without ``prune`` (the same steps, the
+        same bits): only a suffix of the path is skipped.
 
     Returns
     -------
@@ -581,8 +704,8 @@ def solve(
         The smallest force scale holding a unit weight (``inf`` where not solved).
     x : (g, k, n, d) float
     y : (g, k, 6 + n) float, the row duals
-    status : (g, k) int, :data:`OPTIMAL`, :data:`INFEASIBLE` (not held), :data:`ITERATIONS`
-        or :data:`UNBOUNDED`
+    status : (g, k) int, :data:`OPTIMAL`, :data:`INFEASIBLE` (not held), :data:`ITERATIONS`,
+        :data:`UNBOUNDED` or (with ``prune``) :data:`SKIPPED`
     steps : (g, k) int
     """
     g, n, d, _ = wh.shape
@@ -596,6 +719,8 @@ def solve(
     path = (
         np.arange(k, dtype=np.int64) if order is None else np.require(order, np.int64, ["C", "W"])
     )
+    combos = _NO_COMBINATIONS if prune is None else prune
+    table = (combos.at, combos.target, combos.members, combos.coef)
     _kernel()(
         *args,
         path,
@@ -604,6 +729,9 @@ def solve(
         float(tolerance),
         int(max_iter),
         bool(warm),
+        prune is not None,
+        float(combos.margin),
+        *(np.require(a, a.dtype, ["C", "W"]) for a in table),  # (writable: one signature)
         s,
         x,
         y,

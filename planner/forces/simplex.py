@@ -36,6 +36,13 @@ from planner.forces.cones import columns
 
 #: simplex steps per direction allowed per interior-point iteration of ForceOptions.max_iter
 STEPS_PER_ITERATION = 5
+#: ``least_only``: a direction is bounded by combinations of those within this cosine of it
+#: (its hemisphere)
+NEAR_COSINE = 0.0
+#: ``least_only``: a direction is skipped when its bound holds this much more (relative) than
+#: the least so far (far above the simplex's rounding, so the full computation's least and
+#: its direction are the same)
+PRUNE_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -45,17 +52,22 @@ class SimplexPayloads:
     Attributes
     ----------
     masses : (g, k) float, kg
-    forces : (g, k, n, 3) float, N: forces holding each mass
+        Each direction's largest mass held; where not ``solved``, a lower bound of it, above
+        the least of the grasp's solved masses.
+    forces : (g, k, n, 3) float, N: forces holding each mass (zero where not ``solved``)
     torsion : (g, k, n) float, N m
     ok : (g,) bool
-        Every direction of the grasp solved and both checks passed (else its rows are
-        meaningless).
+        Every direction of the grasp solved (or skipped) and both checks passed (else its
+        rows are meaningless).
+    solved : (g, k) bool
+        The directions solved (all of them, unless ``least_only``).
     """
 
     masses: FloatArray
     forces: FloatArray
     torsion: FloatArray
     ok: BoolArray
+    solved: BoolArray
 
 
 @dataclass(frozen=True)
@@ -85,12 +97,14 @@ class _Unit:
     weight held (in the bounds' unit), ``x`` (g, k, n, d) the variables holding a unit weight,
     ``held`` (g, k), ``ok`` (g,), the variables' forces ``force`` (g, n, d, 3) and torsions
     ``torsion`` (g, n, d) (None: hard fingers, no torsion), the torque scales ``rho`` (g,),
-    the contacts' :func:`planner._rows.distinct_slots`."""
+    the contacts' :func:`planner._rows.distinct_slots`; ``solved`` (g, k) (not solved: ``t``
+    is a lower bound, ``x`` zero)."""
 
     t: FloatArray
     x: FloatArray
     held: BoolArray
     ok: BoolArray
+    solved: BoolArray
     force: FloatArray
     torsion: FloatArray | None
     rho: FloatArray
@@ -108,9 +122,12 @@ def _unit_weights(
     max_iter: int,
     executor: Executor | None,
     threads: int,
+    least_only: bool = False,
 ) -> _Unit:
     """Solve the kernel for every grasp and direction (bounds ``bound`` (n,), the largest 1)
-    and check each answer against the bound of its duals (module docstring)."""
+    and check each answer against the bound of its duals (module docstring); with
+    ``least_only``, only the directions needed for the least weight held
+    (:func:`planner.forces._simplex.solve`'s ``prune``)."""
     g, n = points.shape[:2]
     pick, index = distinct_slots(points, normals)  # (a plan's fixed contacts: once)
     cols = columns(points.reshape(-1, 3)[pick], normals.reshape(-1, 3)[pick], model, center)
@@ -121,6 +138,7 @@ def _unit_weights(
     bounds = np.broadcast_to(bound, (g, n))
     soc = cols.kind == "soc"
     order = _path(directions)
+    prune = _combinations(directions, order) if least_only else None
 
     def solve(part: slice) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
         return _simplex.solve(
@@ -133,6 +151,7 @@ def _unit_weights(
             max_iter=STEPS_PER_ITERATION * max_iter,
             warm=not soc,
             order=order,
+            prune=prune,
         )
 
     parts = min(threads, g) if executor is not None else 1
@@ -143,15 +162,18 @@ def _unit_weights(
     else:
         s, x, y, status, _ = solve(slice(0, g))
     optimal = status == _simplex.OPTIMAL
+    solved = status != _simplex.SKIPPED
     held = optimal & (s > 0)
-    ok = (optimal | (status == _simplex.INFEASIBLE)).all(axis=1) & ~(optimal & ~held).any(axis=1)
-    t = np.where(held, 1.0 / np.where(held, s, 1.0), 0.0)
+    ok = (optimal | ~solved | (status == _simplex.INFEASIBLE)).all(axis=1)
+    ok &= ~(optimal & ~held).any(axis=1)
+    weighed = held | ~solved  # (skipped: 1 / s bounds the weight from below)
+    t = np.where(weighed, 1.0 / np.where(weighed, s, 1.0), 0.0)
     x[~held] = 0.0
     # the bound of the duals (compiled; the tests hold it to its numpy formula)
     upper = _checks.upper_bounds(y, wh, bounds, directions, soc, model.friction)
-    ok &= (upper <= t + tolerance * np.maximum(t, 1.0)).all(axis=1)
+    ok &= ((upper <= t + tolerance * np.maximum(t, 1.0)) | ~solved).all(axis=1)
     torsion = cols.torsion[index] if cols.torsion.any() else None
-    return _Unit(t, x, held, ok, cols.force[index], torsion, rho, (pick, index))
+    return _Unit(t, x, held, ok, solved, cols.force[index], torsion, rho, (pick, index))
 
 
 def _newtons(unit: _Unit, weights: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -177,6 +199,7 @@ def simplex_payloads(
     max_iter: int = 200,
     executor: Executor | None = None,
     threads: int = 1,
+    least_only: bool = False,
 ) -> SimplexPayloads:
     """The payloads of ``g`` grasps of ``n`` contacts each.
 
@@ -198,6 +221,10 @@ def simplex_payloads(
         take ``STEPS_PER_ITERATION max_iter`` simplex steps.
     executor, threads : optional
         Threads to share the grasps among (the compiled kernel runs without the GIL).
+    least_only : bool
+        Only each grasp's least mass and its direction are wanted: the directions that
+        cannot be the least are not solved (``solved``; :func:`_combinations`). The least
+        and the first direction reaching it are those of the full computation, bit for bit.
     """
     scale = float(max_force.max())
     unit = _unit_weights(
@@ -211,12 +238,13 @@ def simplex_payloads(
         max_iter,
         executor,
         threads,
+        least_only,
     )
     weights = unit.t * scale  # N: each direction's heaviest weight
     masses = weights / gravity
     forces, torsion = _newtons(unit, weights)
     wrench = np.zeros((*masses.shape, 6))
-    wrench[..., :3] = weights[..., None] * directions
+    wrench[..., :3] = np.where(unit.solved, weights, 0.0)[..., None] * directions
     fails = compiled_answer_failures(
         points,
         normals,
@@ -234,7 +262,7 @@ def simplex_payloads(
     ok = unit.ok.copy()
     for mask, _ in fails:
         ok &= ~mask.any(axis=1)
-    return SimplexPayloads(masses, forces, torsion, ok)
+    return SimplexPayloads(masses, forces, torsion, ok, unit.solved)
 
 
 def simplex_grip_forces(
@@ -315,3 +343,67 @@ def _nearest_path(directions: FloatArray) -> IntArray:
     out = np.array(order, dtype=np.intp)
     out.setflags(write=False)
     return out
+
+
+def _combinations(directions: FloatArray, order: IntArray) -> _simplex.Combinations:
+    """Each direction as non-negative combinations of two or three directions within
+    :data:`NEAR_COSINE` of it solved before it on the path ``order`` (cached per direction
+    set and path)."""
+    key = directions.tobytes() + order.tobytes()
+    if key not in _COMBINATIONS:
+        if len(_COMBINATIONS) > 64:
+            _COMBINATIONS.clear()
+        _COMBINATIONS[key] = _path_combinations(directions, order)
+    return _COMBINATIONS[key]
+
+
+_COMBINATIONS: dict[bytes, _simplex.Combinations] = {}
+
+
+def _path_combinations(directions: FloatArray, order: IntArray) -> _simplex.Combinations:
+    k = len(directions)
+    position = np.empty(k, dtype=np.intp)
+    position[order] = np.arange(k)
+    rows: list[tuple[IntArray, IntArray, FloatArray]] = []  # (targets, members, coefficients)
+    for target in range(k):
+        e = directions[target]
+        near = np.flatnonzero(
+            (position < position[target]) & (directions @ e >= NEAR_COSINE - 1e-9)
+        ).tolist()
+        for size in (2, 3):
+            members = np.array(list(itertools.combinations(near, size)), dtype=np.int64)
+            if len(members):
+                keep, coef = _nonnegative_combinations(directions[members], e)
+                pad = np.repeat(members[keep, :1], 3 - size, axis=1)  # (a coefficient 0)
+                full = np.concatenate([members[keep], pad], axis=1)
+                c = np.concatenate([coef[keep], np.zeros((len(full), 3 - size))], axis=1)
+                rows.append((np.full(len(full), target, dtype=np.int64), full, c))
+    targets = np.concatenate([r[0] for r in rows]) if rows else np.zeros(0, dtype=np.int64)
+    members_out = np.concatenate([r[1] for r in rows]) if rows else np.zeros((0, 3), np.int64)
+    coef_out = np.concatenate([r[2] for r in rows]) if rows else np.zeros((0, 3))
+    last = position[members_out].max(axis=1) if len(targets) else np.zeros(0, dtype=np.intp)
+    by = np.argsort(last, kind="stable")
+    targets, members_out, coef_out = targets[by], members_out[by], coef_out[by]
+    at = np.searchsorted(last[by], np.arange(k + 1), side="left").astype(np.int64)
+    arrays = (at, np.ascontiguousarray(targets), np.ascontiguousarray(members_out))
+    for a in (*arrays, coef_out):
+        a.setflags(write=False)
+    return _simplex.Combinations(*arrays, np.ascontiguousarray(coef_out), PRUNE_MARGIN)
+
+
+def _nonnegative_combinations(members: FloatArray, e: FloatArray) -> tuple[BoolArray, FloatArray]:
+    """For ``members`` (c, m, 3) (m = 2 or 3 directions each) the ``c`` (c, m) with
+    ``c_i @ members_i == e`` (to 1e-12) and which of them are all positive."""
+    a = members.transpose(0, 2, 1)  # (c, 3, m)
+    if members.shape[1] == 3:
+        usable = np.abs(np.linalg.det(a)) >= 1e-9
+        coef = np.zeros(members.shape[:2])
+        rhs = np.broadcast_to(e, (int(usable.sum()), 3))[..., None]
+        coef[usable] = np.linalg.solve(a[usable], rhs)[..., 0]
+    else:  # (the least squares of the pair, by its normal equations)
+        gram = members @ a  # (c, 2, 2)
+        usable = np.abs(np.linalg.det(gram)) >= 1e-9
+        coef = np.zeros(members.shape[:2])
+        coef[usable] = np.linalg.solve(gram[usable], (members[usable] @ e)[..., None])[..., 0]
+    exact = np.abs(np.einsum("cij,cj->ci", a, coef) - e).max(axis=1) <= 1e-12
+    return usable & exact & (coef > 1e-12).all(axis=1), coef

@@ -149,7 +149,8 @@ def holdings(
     """:func:`holding` of ``g`` grasps (contacts ``points`` (g, n, 3) metres, outward unit
     ``normals`` (g, n, 3)): the grip forces and the payloads of all of them in one compiled
     pass each (:mod:`planner.forces.simplex`, re-checked; the kernel shares the grasps among
-    ``threads`` threads); a grasp it does not answer one at a time by
+    ``threads`` threads; of the payload's directions only those that can be a grasp's least,
+    ``least_only``); a grasp it does not answer one at a time by
     :func:`planner.grip_force` / :func:`planner.payload`."""
     g = len(points)
     executor = epsilon_executor(threads) if threads > 1 else None
@@ -183,12 +184,15 @@ def holdings(
             opts.max_iter,
             executor,
             threads,
+            least_only=True,
         )
     grip_ok = np.zeros(g, dtype=bool) if grips is None else grips.ok
     mass_ok = np.zeros(g, dtype=bool) if fast is None else fast.ok
     needed = [] if grips is None else grips.needed.max(axis=1).tolist()  # (inf: not held)
-    worst = [] if fast is None else np.argmin(fast.masses, axis=1).tolist()
-    least = [] if fast is None else np.maximum(fast.masses.min(axis=1), 0.0).tolist()
+    # (the directions not solved hold more than the least: left out, the same least and worst)
+    masses = None if fast is None else np.where(fast.solved, fast.masses, np.inf)
+    worst = [] if masses is None else np.argmin(masses, axis=1).tolist()
+    least = [] if masses is None else np.maximum(masses.min(axis=1), 0.0).tolist()
     out = []
     for j in range(g):
         grip: float | None = None

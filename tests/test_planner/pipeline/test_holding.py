@@ -221,3 +221,58 @@ def test_synthesis_reports_and_ranks_by_payload(demo) -> None:  # type: ignore[n
         g.payload for g in held.grasps
     )
     assert [g.rank for g in ranked.grasps] == list(range(1, len(ranked.grasps) + 1))
+
+
+def _plan_answers(result: Any) -> list[tuple[Any, ...]]:
+    return [
+        (g.candidate, g.epsilon, g.payload, tuple(np.asarray(g.payload_direction).tolist()))
+        for g in result.grasps
+    ]
+
+
+@pytest.mark.parametrize("rank_by", ["epsilon", "payload"])
+@pytest.mark.parametrize(
+    ("mesh", "physics"),
+    [
+        ("torus", {"friction_model": "linearized"}),
+        ("torus", {"friction_model": "coulomb", "friction": 0.6}),
+        ("box", {"friction_model": "linearized"}),
+        ("box", {"friction_model": "coulomb"}),
+    ],
+)
+def test_a_plan_s_pruned_payloads_are_the_full_computation_s(
+    demo, rank_by, mesh, physics, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    """The plan computes only the directions that can be a grasp's least (``least_only``):
+    its grasps, their order, payloads and worst directions are those of every direction
+    solved, bit for bit (the box: flat faces, antipodal pairs, ties between directions), and
+    fewer directions are solved."""
+    from planner.forces import simplex as fast
+    from planner.geometry.objects import box602
+    from planner.pipeline import holding as holding_module
+
+    info, contacts, extra = demo
+    if mesh == "box":
+        box = box602()
+        info = mesh_from_arrays(np.asarray(box.vertices), np.asarray(box.faces))
+        v = np.asarray(info.mesh.vertices)
+        contacts = [Contact(v[i]) for i in np.random.default_rng(0).choice(len(v), 3, False)]
+        extra = {}
+    solved: dict[bool, list[int]] = {True: [], False: []}
+    real = fast.simplex_payloads
+
+    def counted(*args: Any, least_only: bool = False, **kwargs: Any) -> Any:
+        out = real(*args, least_only=least_only and not full[0], **kwargs)
+        solved[not full[0]].append(int(out.solved.sum()))
+        return out
+
+    full = [False]
+    monkeypatch.setattr(holding_module, "simplex_payloads", counted)
+    kw = {"top_k": 5, "max_force": [8.0, 9.0, 10.0, 12.0], "rank_by": rank_by, **extra}
+    pruned = plan(info, contacts, **kw, **physics)
+    full[0] = True
+    every = plan(info, contacts, **kw, **physics)
+    assert len(pruned.grasps) == 5
+    assert _plan_answers(pruned) == _plan_answers(every)
+    assert pruned.warnings == every.warnings
+    assert sum(solved[True]) < sum(solved[False])  # (the pruning was taken)
