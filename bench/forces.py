@@ -24,8 +24,10 @@ loaded machine the wall's difference is mostly other programs' time, the CPU's m
 
 The payloads alone (``--holdings``): the call the plan makes for them
 (``planner.pipeline.holding.holdings``) on the linearised demo plan's 20 grasps, with the
-kernel on one thread and shared by two, alternated call by call, ``--calls`` times each:
-medians and minima, wall and CPU (whether the second thread pays for 20 x 26 directions).
+kernel on one thread and shared by two, only the directions that can be a grasp's least (the
+plan's ``least_only``) and every direction (a bench-only switch), alternated call by call,
+``--calls`` times each: medians and minima, wall and CPU, and the CPU ratio of the two
+(the median of the pairs' ratios).
 
 Run: ``python bench/forces.py [--grasps 50] [--plans 15] [--seed 0] [--json PATH]
 [--ranking-only] [--holdings [--calls 400]]``
@@ -65,6 +67,7 @@ from planner import (
     torus1225,
 )
 from planner.closure.contact_model import ContactModel
+from planner.pipeline import holding as holding_module
 from planner.pipeline.holding import holdings
 from planner.validation import normalised_rows
 
@@ -175,8 +178,14 @@ def demo_plan(friction_model: str, **extra: Any) -> Any:
     )
 
 
+def every_direction(*args: Any, least_only: bool = False, **kwargs: Any) -> Any:
+    """The payload's simplex solving every direction (bench-only: no ``least_only``)."""
+    return _SIMPLEX(*args, **kwargs)
+
+
 def print_holdings(calls: int) -> None:
-    """The linearised demo plan's 20 payloads alone, the kernel on 1 and on 2 threads."""
+    """The linearised demo plan's 20 payloads alone, the kernel on 1 and on 2 threads, only
+    the directions that can be the least (the default) and every direction."""
     result = demo_plan("linearized", max_force=10.0)
     fixed = [(c.position, c.normal) for c in result.fixed_contacts]
     pts = np.array([[p for p, _ in fixed] + [g.position] for g in result.grasps])
@@ -185,25 +194,34 @@ def print_holdings(calls: int) -> None:
     model = ContactModel(result.friction, result.cone_edges, "linearized", 0.0)
     limit = np.full(pts.shape[1], 10.0)
     com = np.asarray(result.center_of_mass)
-    times: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
+    rows = [(threads, least) for least in (True, False) for threads in (1, 2)]
+    times: dict[tuple[int, bool], list[tuple[float, float]]] = {row: [] for row in rows}
     for i in range(calls + 1):
-        for threads, out in times.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            held = holdings(pts, nrm, model, com, None, limit, threads)
+        for (threads, least), out in times.items():
+            holding_module.simplex_payloads = _SIMPLEX if least else every_direction
+            try:
+                t0, c0 = time.perf_counter(), time.process_time()
+                held = holdings(pts, nrm, model, com, None, limit, threads)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            finally:
+                holding_module.simplex_payloads = _SIMPLEX
             if i:
-                out.append(((time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3))
+                out.append((wall * 1e3, cpu * 1e3))
             assert [h.payload for h in held] == [g.payload for g in result.grasps]
     print(f"\nthe linearised demo plan's 20 payloads alone ({calls} calls each, alternated), ms:")
-    print(
-        f"{'threads':10s}"
-        + "".join(f"{h:>14s}" for h in ("wall median", "wall min", "CPU median", "CPU min"))
-    )
-    for threads, rows in times.items():
-        wall, cpu = [w for w, _ in rows], [c for _, c in rows]
+    heads = ("wall median", "wall min", "CPU median", "CPU min")
+    print(f"{'directions':14s}{'threads':>8s}" + "".join(f"{h:>14s}" for h in heads))
+    for (threads, least), got in times.items():
+        wall, cpu = [w for w, _ in got], [c for _, c in got]
         print(
-            f"{threads:<10d}{statistics.median(wall):14.3f}{min(wall):14.3f}"
+            f"{'least only' if least else 'every one':14s}{threads:8d}"
+            f"{statistics.median(wall):14.3f}{min(wall):14.3f}"
             f"{statistics.median(cpu):14.3f}{min(cpu):14.3f}"
         )
+    for threads in (1, 2):
+        pairs = zip(times[(threads, True)], times[(threads, False)], strict=True)
+        ratio = statistics.median(a[1] / b[1] for a, b in pairs)
+        print(f"least only / every one, {threads} thread(s), CPU (median of pairs): {ratio:.2f}")
 
 
 def print_ranking(plans: int) -> dict[str, dict[str, float]]:

@@ -26,6 +26,13 @@ feasible for the next: the dual simplex (its reduced costs updated by the pivot 
 back to a feasible, hence optimal, basis in a few steps. An ill-conditioned warm basis, or a
 dual simplex that finds no entering column, starts afresh.
 
+When only the least weight held is wanted (``prune``), the smallest force scale being a gauge
+of the direction (convex, positively homogeneous: ``s(sum_j c_j e_j) <= sum_j c_j s(e_j)`` for
+``c >= 0``), each direction solved bounds the ``s`` of those ahead on the path that are
+non-negative combinations of directions already solved; a grasp stops once every direction
+ahead is bounded to hold more than the least so far (they are :data:`SKIPPED`). Only the end of
+the path is skipped: the directions solved take the same steps as without ``prune``.
+
 The answer: ``s``, each contact's ``x_i`` (the sum of its basic rays) and the row duals ``y``
 (6 + n: phase 2's, or phase 1's for a direction not held). ``y``'s first six entries bound the
 answer from the other side without a solver (:mod:`planner.forces.simplex` re-checks both).
