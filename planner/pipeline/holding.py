@@ -186,8 +186,8 @@ def holdings(
             threads,
             least_only=True,
         )
-    grip_ok = np.zeros(g, dtype=bool) if grips is None else grips.ok
-    mass_ok = np.zeros(g, dtype=bool) if fast is None else fast.ok
+    grip_ok = [False] * g if grips is None else grips.ok.tolist()  # (lists: cheap to index)
+    mass_ok = [False] * g if fast is None else fast.ok.tolist()
     needed = [] if grips is None else grips.needed.max(axis=1).tolist()  # (inf: not held)
     # (the directions not solved hold more than the least: left out, the same least and worst)
     masses = None if fast is None else np.where(fast.solved, fast.masses, np.inf)
