@@ -454,10 +454,228 @@ def _check_scan(
         )
 
 
+def _interior_scan(
+    idx: np.ndarray,
+    coef: FloatArray,
+    dense: FloatArray,
+    use_dense: np.ndarray,
+    ok: np.ndarray,
+    extra: FloatArray,
+    witness: FloatArray,
+    local_edges: FloatArray,
+    forces: FloatArray,
+) -> None:
+    """The local forces of :func:`planner.closure.bracket._interior_certificates` from the
+    generators' weights, one loop per candidate (``forces`` (U, k + 1, 3) written in place).
+
+    Row ``u`` weighs the fixed generators ``coef[u]`` at ``idx[u]`` (a certificate basis)
+    or, where ``use_dense[u]``, ``dense[u]`` (non-negative least squares), each plus
+    ``extra[u]``; contact ``c``'s force is ``sum_j w[c m + j] local_edges[j]``, the
+    candidate's ``(1 + extra, witness)``, all divided by their total normal force; 0 where
+    not ``ok[u]``. ``local_edges`` (m, 3): the unit edges ``(f_n, f_t1, f_t2)``."""
+    n_cand = idx.shape[0]
+    m = local_edges.shape[0]
+    k = forces.shape[1] - 1
+    weights = np.empty(k * m)
+    for u in range(n_cand):
+        for c in range(k + 1):
+            for d in range(3):
+                forces[u, c, d] = 0.0
+        if not ok[u]:
+            continue
+        if use_dense[u]:
+            for j in range(k * m):
+                weights[j] = dense[u, j]
+        else:
+            for j in range(k * m):
+                weights[j] = 0.0
+            for b in range(idx.shape[1]):
+                weights[idx[u, b]] = coef[u, b]
+        e = extra[u]
+        for c in range(k):
+            for j in range(m):
+                w = weights[c * m + j] + e
+                for d in range(3):
+                    forces[u, c, d] += w * local_edges[j, d]
+        forces[u, k, 0] = 1.0 + e
+        forces[u, k, 1] = witness[u, 0]
+        forces[u, k, 2] = witness[u, 1]
+        total = 0.0
+        for c in range(k + 1):
+            total += forces[u, c, 0]
+        for c in range(k + 1):
+            for d in range(3):
+                forces[u, c, d] /= total
+
+
+def _separation_scan(
+    fixed: FloatArray,
+    cands: FloatArray,
+    directions: FloatArray,
+    friction: float,
+    level: float,
+    bound: FloatArray,
+    best: np.ndarray,
+) -> None:
+    """The bounds of :func:`planner.closure.bracket.separating_bounds`, one loop per
+    candidate (``bound`` (U,) float and ``best`` (U,) int written in place): the first
+    direction whose bound is at most ``level``, else the least bound (``best`` -1 and
+    ``bound`` inf without directions). The directions are tried in an adaptive order, the
+    last one that separated first: neighbouring candidates are mostly separated by the same
+    one (as in the exact test's facet order, :mod:`planner.closure._kernels`)."""
+    n_dir = directions.shape[0]
+    k = fixed.shape[0]
+    top_fixed = np.empty(n_dir)
+    spread_fixed = np.empty(n_dir)
+    for j in range(n_dir):
+        top, spread = -np.inf, 0.0
+        for i in range(k):
+            un, u1, u2 = 0.0, 0.0, 0.0
+            for r in range(6):
+                un += fixed[i, 0, r] * directions[j, r]
+                u1 += fixed[i, 1, r] * directions[j, r]
+                u2 += fixed[i, 2, r] * directions[j, r]
+            tang = math.sqrt(u1 * u1 + u2 * u2)
+            top = max(top, un + friction * tang)
+            spread += tang
+        top_fixed[j] = top
+        spread_fixed[j] = spread
+    order = np.arange(n_dir)  # the last direction that separated first (move to front)
+    for c in range(cands.shape[0]):
+        least = np.inf
+        pick = -1
+        for q in range(n_dir):
+            j = order[q]
+            un, u1, u2 = 0.0, 0.0, 0.0
+            for r in range(6):
+                un += cands[c, 0, r] * directions[j, r]
+                u1 += cands[c, 1, r] * directions[j, r]
+                u2 += cands[c, 2, r] * directions[j, r]
+            tang = math.sqrt(u1 * u1 + u2 * u2)
+            top = max(top_fixed[j], un + friction * tang)
+            spread = spread_fixed[j] + tang
+            if spread > 0.0:
+                value = top / spread
+            elif top < 0.0:
+                value = -np.inf
+            else:
+                value = np.inf
+            if value < least or pick < 0:
+                least = value
+                pick = j
+            if least <= level:
+                if q > 0:
+                    order[q] = order[0]
+                    order[0] = j
+                break
+        bound[c] = least
+        best[c] = pick
+
+
+def _cell_normal(
+    wrenches: FloatArray, cell: np.ndarray, basis: FloatArray, normal: FloatArray
+) -> bool:
+    """A unit normal (6,) of the hyperplane through the 5 generators ``wrenches[cell]``,
+    written to ``normal`` (Gram-Schmidt on the rows in ``basis`` (5, 6), then the unit vector
+    least in their span made orthogonal to them); False where the rows have rank < 5."""
+    scale = 0.0
+    for i in range(5):
+        norm2 = 0.0
+        for d in range(6):
+            basis[i, d] = wrenches[cell[i], d]
+            norm2 += basis[i, d] * basis[i, d]
+        scale = max(scale, math.sqrt(norm2))
+    for i in range(5):  # modified Gram-Schmidt
+        for j in range(i):
+            dot = 0.0
+            for d in range(6):
+                dot += basis[i, d] * basis[j, d]
+            for d in range(6):
+                basis[i, d] -= dot * basis[j, d]
+        norm = 0.0
+        for d in range(6):
+            norm += basis[i, d] * basis[i, d]
+        norm = math.sqrt(norm)
+        if norm <= 1e-9 * scale:
+            return False
+        for d in range(6):
+            basis[i, d] /= norm
+    best, best_part = 0, -1.0
+    for e in range(6):  # the unit vector with the largest part outside the span
+        part = 1.0
+        for i in range(5):
+            part -= basis[i, e] * basis[i, e]
+        if part > best_part:
+            best_part, best = part, e
+    for d in range(6):
+        normal[d] = 0.0
+    normal[best] = 1.0
+    for i in range(5):
+        dot = basis[i, best]
+        for d in range(6):
+            normal[d] -= dot * basis[i, d]
+    norm = 0.0
+    for d in range(6):
+        norm += normal[d] * normal[d]
+    norm = math.sqrt(norm)
+    for d in range(6):
+        normal[d] /= norm
+    return True
+
+
+def _refit_scan(
+    wrenches: FloatArray, cells: np.ndarray, eps: float, same: float, normals: FloatArray
+) -> int:
+    """The hyperplanes through the generators ``wrenches[cells[s]]`` (5 rows each) that
+    support ``cone(wrenches)``, one loop per cell: each cell's unit normal
+    (:func:`_cell_normal`), oriented so that every generator has ``normal . w <= eps ||w||``;
+    cells whose hyperplane does not support the cone that way (generators on both sides) or
+    whose rows have rank < 5 are dropped, and so are repeats (a kept normal within Euclidean
+    distance ``same``, as the hull's ``tol.facet_dedupe``). The kept normals are written to
+    ``normals[:count]``; returns ``count``."""
+    n_gen = wrenches.shape[0]
+    basis = np.empty((5, 6))
+    cand = np.empty(6)
+    count = 0
+    for s in range(cells.shape[0]):
+        if not _cell_normal(wrenches, cells[s], basis, cand):
+            continue
+        lo, hi = 0.0, 0.0  # the generators' extreme values, relative to their norms
+        for g in range(n_gen):
+            dot, norm2 = 0.0, 0.0
+            for d in range(6):
+                dot += cand[d] * wrenches[g, d]
+                norm2 += wrenches[g, d] * wrenches[g, d]
+            rel = dot / max(math.sqrt(norm2), 1e-300)
+            lo = min(lo, rel)
+            hi = max(hi, rel)
+        if hi > eps and lo < -eps:
+            continue  # generators on both sides: not a supporting hyperplane
+        if hi > eps:
+            for d in range(6):
+                cand[d] = -cand[d]
+        repeat = False
+        for j in range(count):
+            dist2 = 0.0
+            for d in range(6):
+                gap = normals[j, d] - cand[d]
+                dist2 += gap * gap
+                if dist2 > same * same:
+                    break
+            if dist2 <= same * same:
+                repeat = True
+                break
+        if not repeat:
+            for d in range(6):
+                normals[count, d] = cand[d]
+            count += 1
+    return count
+
+
 _kernel = KernelSet(
     globals(),
-    ("_barrier", "_bound", "null_space", "newton_step"),
-    ("_decide_scan", "_check_scan"),
+    ("_barrier", "_bound", "null_space", "newton_step", "_cell_normal"),
+    ("_decide_scan", "_check_scan", "_interior_scan", "_separation_scan", "_refit_scan"),
 )
 
 
@@ -540,6 +758,73 @@ def check(
     return valid, slack
 
 
+def interior_forces(
+    idx: np.ndarray,
+    coef: FloatArray,
+    dense: FloatArray,
+    use_dense: np.ndarray,
+    ok: np.ndarray,
+    extra: FloatArray,
+    witness: FloatArray,
+    local_edges: FloatArray,
+    n_fixed: int,
+) -> FloatArray:
+    """(U, k + 1, 3) float: the compiled assembly of the interior certificates'
+    local forces (:func:`_interior_scan`): ``idx`` (U, 6) int and ``coef`` (U, 6) the
+    certificate bases and their weights, ``dense`` (U, k m) the least-squares
+    weights used where ``use_dense`` (U,) bool, ``ok`` (U,) bool the rows with weights,
+    ``extra`` (U,) the added weight ``e``, ``witness`` (U, 2), ``local_edges`` (m, 3)."""
+    forces = np.zeros((len(idx), n_fixed + 1, 3))
+    if len(idx):
+        _kernel("_interior_scan")(
+            kernel_input(idx, np.intp),
+            kernel_input(coef),
+            kernel_input(dense),
+            kernel_input(use_dense, np.bool_),
+            kernel_input(ok, np.bool_),
+            kernel_input(extra),
+            kernel_input(witness),
+            kernel_input(local_edges),
+            forces,
+        )
+    return forces
+
+
+def separation(
+    fixed: FloatArray, candidates: FloatArray, directions: FloatArray, friction: float, level: float
+) -> tuple[FloatArray, np.ndarray]:
+    """Compiled :func:`_separation_scan`: ``fixed`` (k, 3, 6), ``candidates`` (U, 3, 6) wrench
+    columns, ``directions`` (D, 6); returns bound (U,) float and best (U,) int."""
+    u = len(candidates)
+    bound = np.full(u, np.inf)
+    best = np.full(u, -1, dtype=np.intp)
+    if u and len(directions):
+        _kernel("_separation_scan")(
+            kernel_input(fixed),
+            kernel_input(candidates),
+            kernel_input(directions),
+            float(friction),
+            float(level),
+            bound,
+            best,
+        )
+    return bound, best
+
+
+def refit_facets(wrenches: FloatArray, cells: np.ndarray, eps: float, same: float) -> FloatArray:
+    """(F, 6) float: the distinct supporting hyperplanes of ``cone(wrenches)`` ((N, 6)
+    generators) through the generator rows ``cells`` (S, 5) int, as unit outward normals
+    (compiled :func:`_refit_scan`; ``eps``: the relative slack a generator may have,
+    ``same``: normals closer than this are one)."""
+    normals = np.zeros((len(cells), 6))
+    count = 0
+    if len(cells):
+        count = _kernel("_refit_scan")(
+            kernel_input(wrenches), kernel_input(cells, np.intp), float(eps), float(same), normals
+        )
+    return normals[:count]
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel, once per process."""
     if _WARM[0]:
@@ -551,4 +836,18 @@ def warm_up() -> None:
         fixed, cands = rng.normal(size=(3, 3, 6)), rng.normal(size=(2, 3, 6))
         decide(fixed, cands, 0.5, 1e-7)
         check(fixed, cands, np.ones((2, 4, 3)), 0.5, 1.0, 2.0, 1e-9, 1e-9, 1.2)
+        separation(fixed, cands, rng.normal(size=(2, 6)), 0.5, 1e-7)
+        refit_facets(rng.normal(size=(7, 6)), np.arange(10).reshape(2, 5) % 7, 1e-10, 1e-7)
+        flags = np.array([True, False])
+        interior_forces(
+            np.zeros((2, 6), dtype=np.intp),
+            np.ones((2, 6)),
+            np.ones((2, 24)),
+            flags,
+            flags,
+            np.ones(2),
+            np.ones((2, 2)),
+            np.ones((8, 3)),
+            3,
+        )
         _WARM[0] = True

@@ -106,6 +106,11 @@ class CoulombOutcome:
         The inscribed fixed cone.
     fixed_wrenches : (k m, 6) float
         Its generators.
+    n_separated : int
+        Candidates the circumscribed polygon test left open that a separating direction
+        rejected (:func:`separating_bounds`: a facet of the circumscribed fixed cone against
+        the candidate's Coulomb cone); counted under ``CIRCUMSCRIBED_REJECT``, not in
+        ``n_conic``.
     """
 
     feasible: BoolArray
@@ -117,6 +122,7 @@ class CoulombOutcome:
     uncertified: int
     fixed_cone: FixedCone
     fixed_wrenches: FloatArray
+    n_separated: int = 0
 
 
 def coulomb_test(
@@ -180,10 +186,16 @@ def coulomb_test(
 
     # 1. inscribed: a solution there is a Coulomb solution; 2. circumscribed: no solution
     # there means none under Coulomb
-    inside, witness, depth, rejected = _brackets(
-        cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol,
-        refine=not (compiled or soft_compiled), prisms=not soft_compiled,
-    )  # fmt: skip
+    n_separated = 0
+    if compiled:
+        inside, witness, depth, rejected, n_separated = _hard_brackets(
+            out, cone_in, fp, fn, cp, cn, cone_edges, center, torque_scale
+        )
+    else:
+        inside, witness, depth, rejected = _brackets(
+            cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol,
+            refine=not soft_compiled, prisms=not soft_compiled,
+        )  # fmt: skip
     out.decided[rejected] = CIRCUMSCRIBED_REJECT
     maybe = ~inside & ~rejected
 
@@ -214,6 +226,7 @@ def coulomb_test(
         uncertified,
         cone_in,
         flat_in,
+        n_separated,
     )
 
 
@@ -248,6 +261,131 @@ def _clarabel_conic(
     out.decided[gap[~above]] = CONIC_REJECT
     out.decided[gap[above][~valid]] = CONIC_REJECT
     return int((~valid).sum())
+
+
+def separating_bounds(
+    fixed: FloatArray, candidates: FloatArray, directions: FloatArray, friction: float
+) -> tuple[FloatArray, IntArray]:
+    """Upper bounds of each candidate's conic margin ``t*`` from separating directions.
+
+    For a direction ``y`` (6,) and a contact with wrench columns ``B`` (3, 6), let ``u = B y``
+    (its components along ``n_in``, ``t1``, ``t2``), ``q = u_n + mu ||u_t||`` (the largest
+    ``y . w`` over the contact's Coulomb cone per unit normal force) and ``r = ||u_t||``.
+    Every balanced force set with unit total normal force and every slack ``>= t > 0`` has
+    ``f_n >= 0`` and ``0 = y . G f <= sum_i f_n,i q_i - t sum_i r_i``, so ``t* <= max_i q_i /
+    sum_i r_i`` (the bound of the compiled decision, :mod:`planner.closure._conic_kernels`);
+    a bound ``<= tol.conic`` proves the grasp is not force closure.
+
+    Parameters
+    ----------
+    fixed : (k, 3, 6) float
+        The fixed contacts' wrench columns (:func:`planner.closure.coulomb.contact_basis`).
+    candidates : (U, 3, 6) float
+    directions : (D, 6) float
+        Candidate separating directions (any scale: the bound does not depend on it).
+    friction : float
+
+    Returns
+    -------
+    bound : (U,) float
+        The least bound over the directions (``-inf`` where a direction has ``q < 0`` at
+        every contact and ``r = 0`` at every one, ``inf`` with no directions).
+    best : (U,) int
+        The direction that gave it (-1 with no directions).
+    """
+    u = len(candidates)
+    if len(directions) == 0 or u == 0:
+        return np.full(u, np.inf), np.full(u, -1, dtype=np.intp)
+    fixed_q, fixed_r = _support(fixed, directions, friction)  # (k, D)
+    cand_q, cand_r = _support(candidates, directions, friction)  # (U, D)
+    top = np.maximum(fixed_q.max(axis=0)[None, :], cand_q)
+    spread = fixed_r.sum(axis=0)[None, :] + cand_r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(spread > 0, top / spread, np.where(top < 0, -np.inf, np.inf))
+    best = np.argmin(bound, axis=1)
+    return bound[np.arange(u), best], best
+
+
+def _support(
+    basis: FloatArray, directions: FloatArray, friction: float
+) -> tuple[FloatArray, FloatArray]:
+    """``q`` and ``r`` of :func:`separating_bounds` for contacts ``basis`` (n, 3, 6) and
+    ``directions`` (D, 6): two (n, D) arrays."""
+    comp = basis @ directions.T  # (n, 3, D)
+    r = np.sqrt(comp[:, 1] ** 2 + comp[:, 2] ** 2)
+    return comp[:, 0] + friction * r, r
+
+
+#: relative slack of a generator on the supporting side of a refitted facet
+#: (:func:`_circumscribed_facets`)
+REFIT_SLACK = 1e-10
+
+
+def _circumscribed_facets(
+    cone_in: FixedCone,
+    fp: FloatArray,
+    fn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> FloatArray:
+    """(F, 6) float: facets of the hard fixed contacts' circumscribed cone, refitted from the
+    inscribed cone's cells (:func:`planner.closure._conic_kernels.refit_facets`: the
+    hyperplane through the same five generators of the circumscribed polygons, kept where
+    it supports the circumscribed cone; no hull). Where the two cones' faces differ some
+    facets are missing: the cone they bound contains the circumscribed one, so what they
+    reject stays rejected, the rest goes on to the conic decision."""
+    if len(cone_in.cells) == 0:
+        return np.zeros((0, 6))
+    mu_out = circumscribed_friction(friction, cone_edges)
+    flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale).reshape(-1, 6)
+    return _conic_kernels.refit_facets(flat_out, cone_in.cells, REFIT_SLACK, tol.facet_dedupe)
+
+
+def _hard_brackets(
+    out: _Work,
+    cone_in: FixedCone,
+    fp: FloatArray,
+    fn: FloatArray,
+    cp: FloatArray,
+    cn: FloatArray,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray, int]:
+    """The brackets of hard fingers with the compiled kernels: the inscribed test, then for
+    the candidates it does not accept the facets of the circumscribed fixed cone as
+    separating directions against each candidate's own Coulomb cone (compiled,
+    :func:`separating_bounds`: most rejections cost a few dot products, and the true cone is
+    smaller than the circumscribed polygon), then the circumscribed polygon test for the
+    rest. Returns accepted (V,), witness (V, 2), margin (V,), rejected (V,) and how many the
+    directions rejected."""
+    tol, friction = out.tol, out.friction
+    inside, witness, depth = _inscribed(
+        cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
+    )
+    rejected = np.zeros(len(cp), dtype=bool)
+    todo = np.flatnonzero(~inside)
+    if len(todo) == 0:
+        return inside, witness, depth, rejected, 0
+    facets = _circumscribed_facets(cone_in, fp, fn, friction, cone_edges, center, torque_scale, tol)
+    if len(facets) == 0:
+        return inside, witness, depth, rejected, 0
+    bound, _ = _conic_kernels.separation(
+        out.fixed_basis, out.cand_basis[todo], facets, friction, tol.conic
+    )
+    sep = bound <= tol.conic
+    rejected[todo[sep]] = True
+    rest = todo[~sep]
+    if len(rest):
+        res = exact_test(
+            FixedCone(facets, False), cp[rest], cn[rest],
+            circumscribed_friction(friction, cone_edges), cone_edges, center, torque_scale, tol,
+        )  # fmt: skip
+        rejected[rest] = ~res.feasible
+    return inside, witness, depth, rejected, int(sep.sum())
 
 
 def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
@@ -500,14 +638,18 @@ def _interior_certificates(
     found = np.zeros(n, dtype=bool)
     if certifier is not None:
         idx[:], coef[:], _, found[:] = certifier(target)
-        coef *= -1.0
+        coef *= -1.0  # the weights -B^-1 target
     weights, solved = _nnls_weights(flat, target, found)  # where the certifier found none
-    rows = np.flatnonzero(found)
-    weights[rows[:, None], idx[rows]] = coef[rows]
     theta = cone_angles(m)
     local_edges = np.stack(
         [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
     ) / math.sqrt(1.0 + friction * friction)  # (m, 3): (f_n, f_t1, f_t2) of each unit edge
+    if d == 3 and dims == 2 and _conic_kernels.ready():  # the same sums in one compiled loop
+        return _conic_kernels.interior_forces(
+            idx, coef, weights, ~found, found | solved, e, witness, local_edges, k
+        )
+    rows = np.flatnonzero(found)
+    weights[rows[:, None], idx[rows]] = coef[rows]
     weights += e[:, None]
     f = np.zeros((n, k + 1, d))
     f[:, :k, :3] = (weights.reshape(n * k, m) @ local_edges).reshape(n, k, 3)
