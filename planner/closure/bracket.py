@@ -7,7 +7,10 @@ the circle). Cones are monotone in force closure, so
 * a candidate the inscribed test accepts (every finger inscribed) is a Coulomb solution;
 * a candidate the circumscribed test rejects (every finger circumscribed) is none;
 
-and only the candidates between the two need the second-order cone program of
+(for hard fingers with the compiled kernels the circumscribed cone's facets, refitted from the
+inscribed cone's cells, are first tried as separating directions against each candidate's own
+Coulomb cone, :func:`separating_bounds`, each rejection a proved bound of ``t*``), and only the
+candidates between the two need the second-order cone program of
 :mod:`planner.closure.coulomb`: its compiled, proved decision first
 (:mod:`planner.closure._conic_kernels` for hard fingers,
 :mod:`planner.closure._soft_conic_kernels` for soft ones), clarabel for what that leaves; without
@@ -107,10 +110,10 @@ class CoulombOutcome:
     fixed_wrenches : (k m, 6) float
         Its generators.
     n_separated : int
-        Candidates the circumscribed polygon test left open that a separating direction
-        rejected (:func:`separating_bounds`: a facet of the circumscribed fixed cone against
-        the candidate's Coulomb cone); counted under ``CIRCUMSCRIBED_REJECT``, not in
-        ``n_conic``.
+        Hard fingers: candidates the inscribed test did not accept that a separating
+        direction rejected (:func:`separating_bounds`: a facet of the circumscribed fixed cone
+        against the candidate's own Coulomb cone) before the circumscribed polygon test;
+        counted under ``CIRCUMSCRIBED_REJECT``.
     """
 
     feasible: BoolArray
@@ -337,10 +340,11 @@ def _circumscribed_facets(
     it supports the circumscribed cone; no hull). Where the two cones' faces differ some
     facets are missing: the cone they bound contains the circumscribed one, so what they
     reject stays rejected, the rest goes on to the conic decision."""
-    if len(cone_in.cells) == 0:
-        return np.zeros((0, 6))
     mu_out = circumscribed_friction(friction, cone_edges)
     flat_out = primitive_wrenches(fp, fn, mu_out, cone_edges, center, torque_scale).reshape(-1, 6)
+    if len(cone_in.cells) == 0:  # no cells to refit (another lineality space): the hull's
+        cone_out = cached_fixed_cone(flat_out, tol)
+        return np.zeros((0, 6)) if cone_out.full_space else cone_out.facets
     return _conic_kernels.refit_facets(flat_out, cone_in.cells, REFIT_SLACK, tol.facet_dedupe)
 
 

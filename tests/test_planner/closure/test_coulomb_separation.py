@@ -192,3 +192,16 @@ def test_compiled_interior_forces_are_the_numpy_ones(
     plain = bracket._interior_certificates(*args)
     assert np.allclose(compiled, plain, rtol=1e-12, atol=1e-15)
     assert np.any(compiled[:, :, 0] > 0)
+
+
+def test_without_cells_the_circumscribed_facets_are_the_hull_s(torus) -> None:  # type: ignore[no-untyped-def]
+    """An inscribed cone without cells (qhull's, under another lineality space) has nothing
+    to refit: the circumscribed facets are then the hull's."""
+    from dataclasses import replace
+
+    v, n, c, rho = torus
+    idx = _pick(v, n, c, rho, np.random.default_rng(3))
+    _, flat_out, cone_in, _ = _refit(v, n, c, rho, idx)
+    bare = replace(cone_in, cells=np.zeros((0, 5), dtype=np.intp))
+    facets = bracket._circumscribed_facets(bare, v[idx], n[idx], MU, M, c, rho, TOL)
+    assert np.array_equal(facets, fixed_cone(flat_out).facets)
