@@ -221,8 +221,9 @@ def coulomb_wrench_sets(
     * inner (a lower bound): unit forces on the boundary of the Coulomb cone at ``m`` angles
       (the inscribed linearisation); soft fingers: points of the elliptic contact's boundary
       ``||(x / mu, s / gamma')|| = 1`` at ``m`` angles at elevation 0 and ``m / 2`` angles
-      (half a step apart) at the elevations +-60 degrees, plus the pure torsions ``(0, +-gamma')``, each scaled to a unit force. Every one is a
-      unit-force wrench of the law, so their hull lies inside the law's.
+      (half a step apart) at the elevations +-60 degrees, plus the pure torsions
+      ``(0, +-gamma')``, each scaled to a unit force. Every one is a unit-force wrench of the
+      law, so their hull lies inside the law's.
     * outer (an upper bound): the circumscribed cone's edges with a unit *normal* component
       (``n_in + mu / cos(pi / m) (cos, sin)``; soft: with torsions ``+-gamma'``, the prism's
       vertices). A unit force of the law has a normal component <= 1, so it lies in the pyramid
