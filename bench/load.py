@@ -167,15 +167,31 @@ def _mesh(i: int) -> bytes:
     return bytes(box602(0.05 + 1e-4 * i).export(file_type="stl"))
 
 
+def _lower_priority(niceness: int) -> None:
+    """This thread's niceness raised by ``niceness`` (Linux schedules threads, and takes a
+    thread id here; elsewhere nothing happens)."""
+    if niceness and sys.platform.startswith("linux"):
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + niceness)
+
+
 def run_level(
-    server: Server, level: Level, requests: int, max_seconds: float, seq: list[int]
+    server: Server,
+    level: Level,
+    requests: int,
+    max_seconds: float,
+    seq: list[int],
+    niceness: int = 0,
 ) -> None:
+    """``level.concurrency`` client threads send ``requests`` requests; with ``niceness``
+    each thread runs that much nicer than the server (see ``--client-nice``)."""
     body = json.dumps(PLAN).encode()
     counter = iter(range(requests))
     lock = threading.Lock()
     stop_at = time.monotonic() + max_seconds
 
     def client(k: int) -> None:
+        _lower_priority(niceness)
         conn = server.connection()
         address = {"x-forwarded-for": f"10.0.{k // 250}.{k % 250 + 1}"}  # one client per thread
         while time.monotonic() < stop_at:
@@ -284,7 +300,7 @@ def run_levels(
         for level in levels:
             n = args.overload_requests if level.name.startswith("overload") else args.requests
             start = time.monotonic()
-            run_level(server, level, n, args.max_seconds, seq)
+            run_level(server, level, n, args.max_seconds, seq, args.client_nice)
             windows.append((start, time.monotonic()))
         rss_end = _rss_bytes(server.proc.pid)
     finally:
@@ -575,6 +591,12 @@ def main(argv: list[str] | None = None) -> int:
         "--phase-seconds", type=float, default=60.0, help="bound of each polite phase beside"
     )
     parser.add_argument("--flood-threads", type=int, default=16)
+    parser.add_argument(
+        "--client-nice",
+        type=int,
+        default=10,
+        help="niceness the levels' client threads add to their own (0: the server's priority)",
+    )
     parser.add_argument("--only", choices=["levels", "fairness"], default=None)
     parser.add_argument(
         "--json", metavar="PATH", help="also write the levels' table (and latencies) as JSON"

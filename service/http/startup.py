@@ -4,6 +4,7 @@ worker with one demo plan (ready only after), stop the pool at shutdown."""
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -61,11 +62,17 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     if cfg.preload_demo:
         demo = await _preload_demo(app.state.cache)
         await _warm_up(pool, cfg, demo)
+    # Every object the start made (the imports, the app and its schemas, the demo mesh) leaves
+    # the cycle collector's reach: a full collection walked them all, 50-85 ms during which the
+    # event loop answered nothing (a health check waited that long; docs/reliability.md).
+    gc.collect()
+    gc.freeze()
     app.state.ready = True
     logger.info("grasp-planner ready: %d planning workers", cfg.pool_size)
     try:
         yield
     finally:
+        gc.unfreeze()  # an app made and stopped in a process that goes on (tests) leaks nothing
         app.state.ready = False
         await pool.close()
         app.state.hands.close()  # the temporary directory without a store

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import gc
 import json
 
 import numpy as np
@@ -51,6 +52,17 @@ def _problem(r, status: int, field: str | None = None) -> dict:  # type: ignore[
 
 
 # ---------------------------------------------------------------- health, docs, metrics
+
+
+def test_the_start_freezes_its_objects_for_the_collector_and_the_stop_thaws_them() -> None:
+    """A full collection walked every object of the start (50-85 ms of a stalled event loop,
+    docs/reliability.md): once ready they are frozen; after the stop nothing stays frozen."""
+    before = gc.get_freeze_count()
+    with _client(pool_size=1, preload_demo=False) as c:
+        assert c.get("/readyz").status_code == 200
+        frozen = gc.get_freeze_count()
+        assert frozen > before + 10_000, (before, frozen)  # the imports and the app, at least
+    assert gc.get_freeze_count() == 0
 
 
 def test_health_ready_metrics(client) -> None:  # type: ignore[no-untyped-def]
