@@ -355,7 +355,7 @@ def test_an_obstacle_through_the_hand_is_a_collision_of_the_whole_grasp(pose, me
         ({}, "contacts"),
         ({"hand": 1}, "hand"),
         ({"contacts": [[0, 0, 0]] * 3, "obstacles": [Plane((0, 0, -1), (0, 0, 1))]}, "obstacles"),
-        ({"hand": "pose", "obstacles": ["table"]}, "obstacles"),
+        ({"hand": "pose", "obstacles": ["table"]}, "obstacles[0]"),
     ],
 )
 def test_evaluate_grasp_s_bad_arguments(pose, mesh, kwargs, field) -> None:  # type: ignore[no-untyped-def]
