@@ -382,10 +382,28 @@ def covering_bases(
     b, j = np.unravel_index(int(np.argmin(worst)), worst.shape)
     if not worst[b, j] < -tol.strict:
         return None
-    seven = np.append(pool.indices[b], j)
+    return _drop_one_bases(flat, np.append(pool.indices[b], j), tol)
+
+
+def _drop_one_bases(flat: FloatArray, seven: IntArray, tol: Tolerances) -> BasisSet | None:
+    """The seven bases "drop one of ``seven``" (7,) int (rows of ``flat`` (N, 6)), each
+    basis's indices sorted, basis ``i`` without ``seven[i]``; None unless all seven are bases
+    (within the pools' condition bound)."""
     subsets = np.sort(np.array([np.delete(seven, i) for i in range(7)]), axis=1)
     bases = make_bases(flat, subsets, tol)
     return bases if len(bases) == 7 else None
+
+
+def _minus_in_cone(flat: FloatArray, j: int) -> tuple[FloatArray, bool] | None:
+    """Nonnegative least squares ``min |W' a + w_j|, a >= 0`` over the wrenches ``W'`` of
+    ``flat`` (N, 6) other than ``w_j``: ``a`` (N - 1,) and whether the residual is 0 (relative
+    to ``w_j``: ``-w_j`` is in the cone of the others); None when the solver fails."""
+    others = np.arange(len(flat)) != j
+    try:
+        a, residual = nnls(flat[others].T, -flat[j])
+    except (RuntimeError, ValueError):
+        return None
+    return a, not residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j]))
 
 
 def not_spanning(flat: FloatArray, j: int = 0) -> bool:
@@ -393,12 +411,8 @@ def not_spanning(flat: FloatArray, j: int = 0) -> bool:
     (N, 6) do not positively span ``R^6``: ``-w_j`` is not in the cone of the others (if
     ``cone(W) = R^6``, ``-w_j = W' a + b w_j`` gives ``-(1 + b) w_j = W' a``); False when it
     is (then unknown). About 40 us for 48 wrenches."""
-    others = np.arange(len(flat)) != j
-    try:
-        _, residual = nnls(flat[others].T, -flat[j])
-    except (RuntimeError, ValueError):
-        return False
-    return bool(residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j])))
+    tried = _minus_in_cone(flat, j)
+    return tried is not None and not tried[1]
 
 
 def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> BasisSet | None:
@@ -421,20 +435,19 @@ def spanning_cover(flat: FloatArray, tol: Tolerances = DEFAULT_TOLERANCES) -> Ba
     n = len(flat)
     found: list[tuple[float, IntArray, int]] = []
     for j in np.unique(np.linspace(0, n - 1, min(_COVER_TRIES, n)).astype(np.intp)):
-        others = np.arange(n) != j
-        try:
-            a, residual = nnls(flat[others].T, -flat[j])
-        except (RuntimeError, ValueError):
+        tried = _minus_in_cone(flat, int(j))
+        if tried is None:
             continue
-        if residual > _COVER_RESIDUAL * float(np.linalg.norm(flat[j])):
+        a, in_cone = tried
+        if not in_cone:
             return None  # -w_j is not in cone(W'), so cone(W) is not R^6 (not_spanning)
-        support = np.flatnonzero(others)[a > 0]
+        support = np.flatnonzero(np.arange(n) != j)[a > 0]
         if len(support) == 6:
             found.append((-float(a[a > 0].min()), support, int(j)))
     for _, support, j in sorted(found, key=lambda item: item[0]):
         seven = np.sort(np.append(support, j))
-        bases = make_bases(flat, np.array([np.delete(seven, i) for i in range(7)]), tol)
+        bases = _drop_one_bases(flat, seven, tol)
         drop_j = int(np.searchsorted(seven, j))  # the subset without j is the support
-        if len(bases) == 7 and float((bases.inverse[drop_j] @ flat[j]).max()) < -tol.strict:
+        if bases is not None and float((bases.inverse[drop_j] @ flat[j]).max()) < -tol.strict:
             return bases
     return None
