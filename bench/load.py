@@ -34,8 +34,8 @@ sharing alone); with two tokens and the default cap of 4. Targets for the last: 
 client's p99 within 2x of its p99 alone, and not one 503 (nor any other error) for it.
 
 Run: ``python bench/load.py [--requests 700] [--levels 1,4,16] [--overload 64]
-[--client-procs 8] [--client-nice 10] [--polite-requests 300] [--only levels|fairness]`` (bounded: each level stops after its request
-count or ``--max-seconds``).
+[--client-procs 8] [--client-nice 10] [--polite-requests 300] [--only levels|fairness]``
+(bounded: each level stops after its request count or ``--max-seconds``).
 """
 
 from __future__ import annotations

@@ -21,6 +21,11 @@ from planner.geometry.objects import box602, icosphere642, torus1225
 #: service/http/guard.py). tests/live_server.py starts real servers without it (their default).
 TEST_CLIENT_HOSTS = "testserver,localhost,127.0.0.1,::1"
 os.environ.setdefault("GRASP_ALLOWED_HOSTS", TEST_CLIENT_HOSTS)
+#: the request deadline of every app and server a test makes without choosing one: the default
+#: 30 s is a statement about the machine's speed (a heavy documented example on a loaded 2-core
+#: machine can take it), and no test may depend on that. The tests of deadlines choose theirs
+#: (``deadline_s=...``, ``GRASP_DEADLINE_S``) and hold their jobs at gates past it.
+os.environ.setdefault("GRASP_DEADLINE_S", "600")
 _GATES = "GRASP_TEST_GATES"  # pool_jobs.GATES_ENV (not imported here: it imports the service)
 
 

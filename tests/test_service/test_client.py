@@ -220,8 +220,8 @@ def test_grasps_equal_synthesize(api: Client, demo) -> None:  # type: ignore[no-
     """A small seeded synthesis whose attempts end it (the time budget never does)."""
     info, _, extra = demo
     options: dict[str, Any] = {"fingers": 3, "count": 2, "seed": 1, "attempts": 4}
-    remote = api.grasps("demo", **options, **extra, time_budget_s=20.0)
-    local = synthesize(info, **options, **extra, time_budget_s=20.0)
+    remote = api.grasps("demo", **options, **extra, time_budget_s=300.0)
+    local = synthesize(info, **options, **extra, time_budget_s=300.0)
     assert isinstance(remote, SynthesisResult) and remote.grasps and not local.budget_exhausted
     _same(remote.to_dict(), local.to_dict())
     assert (remote.fingers, remote.attempts, remote.friction) == (3, 4, 0.5)
@@ -261,7 +261,14 @@ def test_hand_grasps_equal_synthesize_with_the_hand(api: Client, demo) -> None: 
     library's HandSynthesisResult, and each grasp closes as a whole grasp."""
     info, _, extra = demo
     table = extra["obstacles"]
-    options: dict[str, Any] = {"count": 2, "attempts": 2, "seed": 3, "cone_edges": 6}
+    # the attempts end it, never the budget (the default 10 s of a loaded machine's clock could)
+    options: dict[str, Any] = {
+        "count": 2,
+        "attempts": 2,
+        "seed": 3,
+        "cone_edges": 6,
+        "time_budget_s": 300.0,
+    }
     local = synthesize(info, hand=demo_hand(), obstacles=table, **options)
     assert local.grasps and not local.budget_exhausted
     remote = api.grasps("demo", hand="demo-hand", obstacles=table, **options)
