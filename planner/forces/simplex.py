@@ -31,6 +31,7 @@ from planner._rows import distinct_slots
 from planner._types import BoolArray, FloatArray, IntArray
 from planner.closure.contact_model import ContactModel
 from planner.forces import _checks, _simplex
+from planner.forces.arguments import default_directions
 from planner.forces.check import compiled_answer_failures
 from planner.forces.cones import columns
 
@@ -358,6 +359,13 @@ def _combinations(directions: FloatArray, order: IntArray) -> _simplex.Combinati
 
 
 _COMBINATIONS: dict[bytes, _simplex.Combinations] = {}
+
+
+def warm_up() -> None:
+    """Build the combinations of the default 26 directions now (about 10 ms), so that the
+    first plan ranked with ``max_force`` does not (:func:`planner.warm_up` calls this)."""
+    directions = default_directions()
+    _combinations(directions, _path(directions))
 
 
 def _path_combinations(directions: FloatArray, order: IntArray) -> _simplex.Combinations:

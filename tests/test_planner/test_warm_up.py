@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PROBE = """
 import json
 import planner
-from planner.forces import _checks, _simplex
+from planner.forces import _checks, _simplex, simplex
 from planner.hands import _ik_kernel
 
 def signatures():
@@ -28,6 +28,7 @@ def signatures():
 
 planner.warm_up()
 warm = signatures()
+tables = set(simplex._COMBINATIONS)
 hand = planner.demo_hand()
 q = hand.neutral()
 planner.forward_kinematics(hand, q, ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)))
@@ -38,7 +39,8 @@ contacts = [planner.Contact(mesh.mesh.vertices[i]) for i in planner.DEMO_CONTACT
 for law in ("linearized", "coulomb"):
     planner.plan(mesh, contacts, top_k=2, max_force=10.0, friction_model=law)
 ready = _ik_kernel.ready() and _simplex.ready()
-print(json.dumps({"ready": ready, "warm": warm, "used": signatures()}))
+tables_built = len(tables) == 1 and set(simplex._COMBINATIONS) == tables
+print(json.dumps({"ready": ready, "warm": warm, "used": signatures(), "tables": tables_built}))
 """
 
 
@@ -49,6 +51,7 @@ def test_warm_up_leaves_the_hand_and_payload_kernels_compiled_for_a_plan_s_calls
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout.strip().splitlines()[-1])
     assert doc["ready"]
+    assert doc["tables"]  # the payload pruning's combinations: built by warm_up, not the plans
     assert doc["warm"] == {
         "frames": 1,
         "descend": 1,
