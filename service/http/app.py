@@ -129,7 +129,12 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     app.add_middleware(CancelOnDisconnect)
     # outermost: work that arrives while the pool is full is refused before anything else runs
     app.add_middleware(
-        middleware.Shed, overloaded=lambda: pool.saturated, admission=admission, metrics=metrics
+        middleware.Shed,
+        overloaded=lambda: pool.saturated,
+        admission=admission,
+        metrics=metrics,
+        cors_origins=cfg.cors_origins,
+        cors_expose=access.CORS_EXPOSE,
     )
     handlers.install(app)
     for module in (docs, health, meshes, hands, planning, grasps, forces):

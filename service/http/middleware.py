@@ -87,7 +87,12 @@ class Shed:
     without a valid token, or over its cap, learns only that the service is full (503 with
     ``Retry-After``, as it would at its next try) while the pool is; everything else goes on
     to the other layers, whose own checks are unchanged (:class:`Intake` checks again: the pool
-    may fill between this layer and it)."""
+    may fill between this layer and it).
+
+    A cross-origin page's request from one of ``cors_origins`` (``GRASP_CORS_ORIGINS``) gets
+    the headers the CORS layer would have added (``Access-Control-Allow-Origin``, the exposed
+    ``cors_expose`` headers, ``Vary: Origin``), so the page reads the 503 and its
+    ``Retry-After`` instead of a CORS failure."""
 
     def __init__(
         self,
@@ -95,18 +100,43 @@ class Shed:
         overloaded: Any,
         admission: Admission,
         metrics: Metrics,
+        cors_origins: tuple[str, ...] = (),
+        cors_expose: tuple[str, ...] = (),
     ) -> None:
         self.app = app
         self.overloaded = overloaded
         self.admission = admission
         self.metrics = metrics
         self.answer = Canned(overloaded_problem())
+        self.any_origin = "*" in cors_origins
+        self.origins = {o.encode("latin-1") for o in cors_origins}
+        self.expose = ", ".join(cors_expose).encode("latin-1")
+
+    def _cors(self, scope: Scope, send: Send) -> Send:
+        """``send`` adding the CORS headers when the request comes from an allowed origin."""
+        origin = next((v for k, v in scope.get("headers", ()) if k == b"origin"), None)
+        if origin is None or not (self.any_origin or origin in self.origins):
+            return send
+        extra = [(b"access-control-allow-origin", b"*" if self.any_origin else origin)]
+        if self.expose:
+            extra.append((b"access-control-expose-headers", self.expose))
+        if not self.any_origin:
+            extra.append((b"vary", b"Origin"))
+
+        async def with_cors(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                message["headers"] = [*message["headers"], *extra]
+            await send(message)
+
+        return with_cors
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "http" and is_work(scope):
             if self.admission.full or self.overloaded():
                 start = time.perf_counter()
                 self.metrics.shed()
+                if self.origins or self.any_origin:
+                    send = self._cors(scope, send)
                 await self.answer(scope, receive, send)
                 elapsed = time.perf_counter() - start
                 self.metrics.request("POST", "unmatched", 503, elapsed)

@@ -288,6 +288,35 @@ def test_a_full_pool_sheds_work_before_the_other_layers_and_counts_it() -> None:
             assert c.post("/v1/plan", json=PLAN, headers=headers).status_code == status
 
 
+def test_a_shed_503_carries_the_cors_headers_an_allowed_page_needs_to_read_it() -> None:
+    """While the pool is full, a page of an allowed origin gets the 503 with the headers the
+    CORS layer gives every other answer (it could not read it otherwise, nor its Retry-After);
+    a page of another origin gets none of them; the same page's answer once the pool has room
+    has the same CORS headers."""
+    lab = "https://lab.example"
+    settings = Settings(pool_size=1, queue_size=0, deadline_s=120.0, cors_origins=lab)  # type: ignore[call-arg]
+    cors = ("access-control-allow-origin", "access-control-expose-headers", "vary")
+    with TestClient(create_app(settings, job_table=TABLE)) as c:
+        pool = c.app.state.pool  # type: ignore[attr-defined]
+        with Gate("overload-shed-cors") as gate:
+            busy = c.portal.start_task_soon(pool.run, "block", {"gate": gate.name}, 60.0)
+            gate.wait_arrived()
+            shed = c.post("/v1/plan", json=PLAN, headers={"origin": lab})
+            other = c.post("/v1/plan", json=PLAN, headers={"origin": "https://other.example"})
+            plain = c.post("/v1/plan", json=PLAN)
+        busy.result(timeout=60)
+        served = c.post("/v1/plan", json=PLAN, headers={"origin": lab})
+    assert shed.status_code == 503 and shed.json()["type"].endswith("/overloaded")
+    assert shed.headers["access-control-allow-origin"] == lab
+    assert "retry-after" in shed.headers["access-control-expose-headers"]
+    assert shed.headers["vary"] == "Origin"
+    assert served.status_code == 200
+    assert {h: served.headers.get(h) for h in cors} == {h: shed.headers.get(h) for h in cors}
+    assert other.status_code == plain.status_code == 503
+    for r in (other, plain):
+        assert not any(h in r.headers for h in cors[:2]), r.headers
+
+
 def test_no_route_dependency_runs_in_a_thread(client: TestClient) -> None:
     def calls(dependant: Any) -> Iterator[Any]:
         for sub in dependant.dependencies:
