@@ -3,10 +3,7 @@
 Starts ``grasp-planner serve`` on a free port (settings from the environment, defaults
 otherwise), then for each concurrency level sends a fixed number of demo plan requests
 (torus1225, exact, finger collisions and a table, top 20), with one upload of a distinct mesh
-per 20 plans, from that many client threads (keep-alive connections), spread over up to
-``--client-procs`` processes (8 by default: the overload level's 64 threads are 8 processes of
-8, so that a request's time is not a wait for one client interpreter's lock behind 63 other
-threads; each process started and imported before its level begins). A separate process asks
+per 20 plans, from that many client threads (keep-alive connections). A separate process asks
 ``/healthz`` every 50 ms throughout (its own process, so that the time it measures is the
 service's, not a wait for its interpreter's lock behind the client threads: in the same process
 as the 64 threads of the overload level, a health check's time included theirs). Finally an
@@ -34,8 +31,8 @@ sharing alone); with two tokens and the default cap of 4. Targets for the last: 
 client's p99 within 2x of its p99 alone, and not one 503 (nor any other error) for it.
 
 Run: ``python bench/load.py [--requests 700] [--levels 1,4,16] [--overload 64]
-[--client-procs 8] [--client-nice 10] [--polite-requests 300] [--only levels|fairness]``
-(bounded: each level stops after its request count or ``--max-seconds``).
+[--polite-requests 300] [--only levels|fairness]`` (bounded: each level stops after its request
+count or ``--max-seconds``).
 """
 
 from __future__ import annotations
@@ -178,34 +175,25 @@ def _lower_priority(niceness: int) -> None:
         os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + niceness)
 
 
-def _clients(
-    port: int,
-    concurrency: int,
+def run_level(
+    server: Server,
+    level: Level,
     requests: int,
     max_seconds: float,
-    mesh_id: Any,
+    seq: list[int],
     niceness: int = 0,
-    address_base: int = 0,
-) -> dict[str, Any]:
-    """``concurrency`` client threads of this process send ``requests`` requests between them
-    (one upload of a distinct mesh, numbered by ``mesh_id()``, per 20); client ``k`` sends the
-    address ``address_base + k``; with ``niceness`` each thread runs that much nicer than the
-    server (see ``--client-nice``). Returns the statuses, the plans' and the 503s' latencies
-    (seconds), the uploads and the seconds the threads took."""
+) -> None:
+    """``level.concurrency`` client threads send ``requests`` requests; with ``niceness``
+    each thread runs that much nicer than the server (see ``--client-nice``)."""
     body = json.dumps(PLAN).encode()
     counter = iter(range(requests))
     lock = threading.Lock()
     stop_at = time.monotonic() + max_seconds
-    out: dict[str, Any] = {"statuses": {}, "latencies": [], "shed": [], "uploads": 0}
-
-    def connection() -> http.client.HTTPConnection:
-        return http.client.HTTPConnection("127.0.0.1", port, timeout=120)
 
     def client(k: int) -> None:
         _lower_priority(niceness)
-        conn = connection()
-        a = address_base + k
-        address = {"x-forwarded-for": f"10.0.{a // 250}.{a % 250 + 1}"}  # one client per thread
+        conn = server.connection()
+        address = {"x-forwarded-for": f"10.0.{k // 250}.{k % 250 + 1}"}  # one client per thread
         while time.monotonic() < stop_at:
             with lock:
                 i = next(counter, None)
@@ -216,7 +204,8 @@ def _clients(
             try:
                 if upload:
                     with lock:
-                        n = mesh_id()
+                        seq[0] += 1
+                        n = seq[0]
                     conn.request(
                         "POST", "/v1/meshes", _mesh(n), {"content-type": "model/stl", **address}
                     )
@@ -230,119 +219,25 @@ def _clients(
             except (OSError, http.client.HTTPException):
                 status = 599
                 conn.close()
-                conn = connection()
+                conn = server.connection()
             dt = time.perf_counter() - t
             with lock:
-                out["statuses"][status] = out["statuses"].get(status, 0) + 1
+                level.statuses[status] = level.statuses.get(status, 0) + 1
                 if upload:
-                    out["uploads"] += 1
+                    level.uploads += 1
                 elif status == 200:
-                    out["latencies"].append(dt)
+                    level.latencies.append(dt)
                 elif status == 503:
-                    out["shed"].append(dt)
+                    level.shed.append(dt)
         conn.close()
 
+    level.rss_before = _rss_bytes(server.proc.pid)
     t0 = time.perf_counter()
-    threads = [threading.Thread(target=client, args=(k,)) for k in range(concurrency)]
+    threads = [threading.Thread(target=client, args=(k,)) for k in range(level.concurrency)]
     for th in threads:
         th.start()
     for th in threads:
         th.join()
-    out["seconds"] = time.perf_counter() - t0
-    return out
-
-
-def _clients_main(spec: str) -> int:
-    """One client process of a level (``--clients``, JSON ``spec``): imports done, prints
-    ``ready``, waits for a line on stdin, sends its share of the level, prints its
-    ``_clients`` result as JSON."""
-    a = json.loads(spec)
-    ids = iter(range(a["mesh_base"], 2**31, a["mesh_stride"]))
-    print("ready", flush=True)
-    sys.stdin.readline()
-    out = _clients(
-        a["port"],
-        a["concurrency"],
-        a["requests"],
-        a["max_seconds"],
-        lambda: next(ids),
-        a["niceness"],
-        a["address_base"],
-    )
-    print(json.dumps(out), flush=True)
-    return 0
-
-
-def _split(total: int, parts: int) -> list[int]:
-    """``total`` split into ``parts`` near-equal counts (the first ones one larger)."""
-    return [total // parts + (j < total % parts) for j in range(parts)]
-
-
-def _add(level: Level, out: dict[str, Any]) -> None:
-    for k, v in out["statuses"].items():
-        level.statuses[int(k)] = level.statuses.get(int(k), 0) + v
-    level.latencies += out["latencies"]
-    level.shed += out["shed"]
-    level.uploads += out["uploads"]
-
-
-def run_level(
-    server: Server,
-    level: Level,
-    requests: int,
-    max_seconds: float,
-    seq: list[int],
-    niceness: int = 0,
-    procs: int = 1,
-) -> None:
-    """The level's ``level.concurrency`` client threads send ``requests`` requests; spread over
-    up to ``procs`` client processes (``--client-procs``: threads and requests split evenly;
-    one process: the threads run in this one, sharing the requests)."""
-    level.rss_before = _rss_bytes(server.proc.pid)
-    procs = max(1, min(procs, level.concurrency))
-    if procs == 1:
-
-        def mesh_id() -> int:
-            seq[0] += 1
-            return seq[0]
-
-        out = _clients(server.port, level.concurrency, requests, max_seconds, mesh_id, niceness)
-        _add(level, out)
-        level.seconds = out["seconds"]
-        level.rss_after = _rss_bytes(server.proc.pid)
-        return
-    workers = []
-    threads, shares = _split(level.concurrency, procs), _split(requests, procs)
-    for j in range(procs):
-        spec = {
-            "port": server.port,
-            "concurrency": threads[j],
-            "requests": shares[j],
-            "max_seconds": max_seconds,
-            "mesh_base": seq[0] + 1 + j,
-            "mesh_stride": procs,
-            "niceness": niceness,
-            "address_base": sum(threads[:j]),
-        }
-        workers.append(
-            subprocess.Popen(
-                [sys.executable, __file__, "--clients", json.dumps(spec)],
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                text=True,
-            )
-        )
-    seq[0] += procs * (max(shares) // 20 + 1)
-    for w in workers:  # every interpreter has started and imported before the level begins
-        assert w.stdout is not None and w.stdout.readline().strip() == "ready"
-    t0 = time.perf_counter()
-    for w in workers:
-        assert w.stdin is not None
-        w.stdin.write("go\n")
-        w.stdin.flush()
-    for w in workers:
-        text, _ = w.communicate(timeout=max_seconds + 120)
-        _add(level, json.loads(text.strip().splitlines()[-1]))
     level.seconds = time.perf_counter() - t0
     level.rss_after = _rss_bytes(server.proc.pid)
 
@@ -405,7 +300,7 @@ def run_levels(
         for level in levels:
             n = args.overload_requests if level.name.startswith("overload") else args.requests
             start = time.monotonic()
-            run_level(server, level, n, args.max_seconds, seq, args.client_nice, args.client_procs)
+            run_level(server, level, n, args.max_seconds, seq, args.client_nice)
             windows.append((start, time.monotonic()))
         rss_end = _rss_bytes(server.proc.pid)
     finally:
@@ -702,12 +597,6 @@ def main(argv: list[str] | None = None) -> int:
         default=10,
         help="niceness the levels' client threads add to their own (0: the server's priority)",
     )
-    parser.add_argument(
-        "--client-procs",
-        type=int,
-        default=8,
-        help="processes the levels' client threads are spread over (1: all in this one)",
-    )
     parser.add_argument("--only", choices=["levels", "fairness"], default=None)
     parser.add_argument(
         "--json", metavar="PATH", help="also write the levels' table (and latencies) as JSON"
@@ -716,10 +605,7 @@ def main(argv: list[str] | None = None) -> int:
         "--flood", nargs=3, metavar=("PORT", "TOKEN", "THREADS"), help=argparse.SUPPRESS
     )
     parser.add_argument("--watch", type=int, metavar="PORT", help=argparse.SUPPRESS)
-    parser.add_argument("--clients", metavar="SPEC", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.clients:
-        return _clients_main(args.clients)
     if args.watch:
         return _watch_main(args.watch)
     if args.flood:
