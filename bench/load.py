@@ -8,7 +8,11 @@ per 20 plans, from that many client threads (keep-alive connections). A separate
 service's, not a wait for its interpreter's lock behind the client threads: in the same process
 as the 64 threads of the overload level, a health check's time included theirs). Finally an
 overload level (concurrency 64 by default) checks that the service sheds with 503 quickly
-instead of queueing without bound.
+instead of queueing without bound; beside it the overload probe (its own process, like the
+watcher, at the server's priority) sends the demo plan every 25 ms on a new connection, and
+the 503 target is on its 503s: the flood's 64 threads run at ``--client-nice`` in one
+interpreter beside the planning workers, so their own times include their wait for a core and
+for their interpreter's lock (both columns are printed).
 
 Each client thread is its own client for the per-client cap (``GRASP_CLIENT_CONCURRENCY``): it
 sends its own ``X-Forwarded-For`` address, which uvicorn believes because the server is started
@@ -18,8 +22,8 @@ Prints per level: requests, throughput, p50/p95/p99 latency of the plans, errors
 503s and their p99, the health-check p99 and max, and the server's RSS (main process plus
 workers) before and after. Then PASS/FAIL against the targets: zero errors and zero 5xx at
 every level; p99 under 200 ms at concurrency 4; RSS growth under 10% over the run (at least
-2,000 requests); at overload, 503s answered quickly (p99 under 100 ms) and every health check
-under 100 ms.
+2,000 requests); at overload, 503s answered quickly (the probe's p99 under 100 ms) and every
+health check under 100 ms.
 
 Then the fair-sharing scenario: a polite client (one request at a time) plans alone, then
 again while a flooding client keeps 16 requests going from another process and sends each
@@ -109,6 +113,8 @@ class Level:
     rss_before: int = 0
     rss_after: int = 0
     health: list[float] = field(default_factory=list)
+    probe_shed: list[float] = field(default_factory=list)
+    probe_statuses: dict[int, int] = field(default_factory=dict)
 
 
 class Server:
@@ -265,6 +271,8 @@ def _level_doc(lv: Level) -> dict[str, Any]:
         "p99_ms": _ms(_pct(lv.latencies, 99)),
         "statuses": {str(k): v for k, v in sorted(lv.statuses.items())},
         "shed_p99_ms": _ms(_pct(lv.shed, 99)),
+        "probe_shed_p99_ms": _ms(_pct(lv.probe_shed, 99)),
+        "probe_statuses": {str(k): v for k, v in sorted(lv.probe_statuses.items())},
         "health_p99_ms": _ms(_pct(lv.health, 99)),
         "health_max_ms": _ms(max(lv.health, default=0) * 1e3),
         "rss_before_mb": lv.rss_before / 2**20,
@@ -299,9 +307,17 @@ def run_levels(
         time.sleep(1.0)  # the watcher's interpreter has started
         for level in levels:
             n = args.overload_requests if level.name.startswith("overload") else args.requests
-            start = time.monotonic()
-            run_level(server, level, n, args.max_seconds, seq, args.client_nice)
-            windows.append((start, time.monotonic()))
+            start = [time.monotonic()]
+
+            def go(level: Level = level, n: int = n, start: list[float] = start) -> None:
+                start[0] = time.monotonic()  # (after the probe's start: see _probed)
+                run_level(server, level, n, args.max_seconds, seq, args.client_nice)
+
+            if level.name.startswith("overload"):
+                _probed(server, level, go)
+            else:
+                go()
+            windows.append((start[0], time.monotonic()))
         rss_end = _rss_bytes(server.proc.pid)
     finally:
         checks_seen: list[list[float]] = []
@@ -325,9 +341,10 @@ def run_levels(
     )
     print(
         "| level | requests | plans/s | p50 ms | p95 ms | p99 ms | errors | 5xx | 503 | 503 p99 ms "
-        "| health p99 ms | health max ms | RSS before MB | RSS after MB |"
+        "| probe 503s | probe 503 p99 ms | health p99 ms | health max ms | RSS before MB "
+        "| RSS after MB |"
     )
-    print("|" + "---|" * 14)
+    print("|" + "---|" * 16)
     total = 0
     for lv in levels:
         n = sum(lv.statuses.values())
@@ -338,7 +355,8 @@ def run_levels(
             f"| {lv.name} | {n} | {len(lv.latencies) / lv.seconds:.1f} "
             f"| {_pct(lv.latencies, 50):.0f} | {_pct(lv.latencies, 95):.0f} "
             f"| {_pct(lv.latencies, 99):.0f} | {errors} | {five} | "
-            f"{lv.statuses.get(503, 0)} | {_pct(lv.shed, 99):.0f} | {_pct(lv.health, 99):.0f} | "
+            f"{lv.statuses.get(503, 0)} | {_pct(lv.shed, 99):.0f} | {len(lv.probe_shed)} | "
+            f"{_pct(lv.probe_shed, 99):.0f} | {_pct(lv.health, 99):.0f} | "
             f"{max(lv.health, default=0) * 1e3:.0f} | {lv.rss_before / 2**20:.0f} | "
             f"{lv.rss_after / 2**20:.0f} |"
         )
@@ -366,24 +384,40 @@ def run_levels(
         lv = over[0]
         others = {k: v for k, v in lv.statuses.items() if k not in (200, 201, 503)}
         checks.append((f"{lv.name}: sheds with 503", lv.statuses.get(503, 0) > 0 and not others))
-        checks.append((f"{lv.name}: 503 p99 < 100 ms", _pct(lv.shed, 99) < 100))
+        probe = _pct(lv.probe_shed, 99)
+        checks.append(
+            (
+                f"{lv.name}: 503 p99 < 100 ms (the probe's {len(lv.probe_shed)} 503s; the flood "
+                f"clients' own: {_pct(lv.shed, 99):.0f} ms)",
+                probe < 100,
+            )
+        )
     checks.append(
         ("health checks all 200 and max < 100 ms", health_errors[0] == 0 and max(health) < 0.1)
     )
     return checks
 
 
-def _watch_main(port: int) -> int:
+def _watch_main(port: int, probe: bool = False) -> int:
     """The health watcher (its own process): ``GET /healthz`` every 50 ms on a new connection
-    until SIGTERM; prints ``[start (time.monotonic()), seconds, status]`` of each as JSON."""
+    until SIGTERM; prints ``[start (time.monotonic()), seconds, status]`` of each as JSON.
+    With ``probe`` (the overload probe): prints ``ready``, waits for a line on stdin, then sends
+    the demo plan (``POST /v1/plan``) every 25 ms instead, each on a new connection, as a
+    client on another machine would."""
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    method, path, body, headers, pause = "GET", "/healthz", None, {}, 0.05
+    if probe:
+        method, path, body, pause = "POST", "/v1/plan", json.dumps(PLAN).encode(), 0.025
+        headers = {"content-type": "application/json", "x-forwarded-for": "10.1.0.1"}
+        print("ready", flush=True)
+        sys.stdin.readline()
     checks: list[tuple[float, float, int]] = []
     while not stop.is_set():
         start, t = time.monotonic(), time.perf_counter()
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
         try:
-            conn.request("GET", "/healthz")
+            conn.request(method, path, body, headers)
             r = conn.getresponse()
             r.read()
             status = r.status
@@ -392,9 +426,34 @@ def _watch_main(port: int) -> int:
         finally:
             conn.close()
         checks.append((start, time.perf_counter() - t, status))
-        stop.wait(0.05)
+        stop.wait(pause)
     print(json.dumps(checks), flush=True)
     return 0
+
+
+def _probed(server: Server, level: Level, run: Any) -> None:
+    """``run()`` (the overload level) with the overload probe beside it (its own process, at
+    the server's priority: :func:`_watch_main`); its 503s' times go to ``level.probe_shed``,
+    its other answers' statuses to ``level.probe_statuses``."""
+    prober = subprocess.Popen(
+        [sys.executable, __file__, "--probe", str(server.port)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert prober.stdin is not None and prober.stdout is not None
+    try:
+        assert prober.stdout.readline().strip() == "ready"  # started and imported
+        prober.stdin.write("go\n")
+        prober.stdin.flush()
+        run()
+    finally:
+        prober.send_signal(signal.SIGTERM)
+        out, _ = prober.communicate(timeout=180)
+    for _, seconds, status in json.loads(out.strip().splitlines()[-1]):
+        level.probe_statuses[status] = level.probe_statuses.get(status, 0) + 1
+        if status == 503:
+            level.probe_shed.append(seconds)
 
 
 # ------------------------------------------------------------------------------ fair sharing
@@ -605,9 +664,12 @@ def main(argv: list[str] | None = None) -> int:
         "--flood", nargs=3, metavar=("PORT", "TOKEN", "THREADS"), help=argparse.SUPPRESS
     )
     parser.add_argument("--watch", type=int, metavar="PORT", help=argparse.SUPPRESS)
+    parser.add_argument("--probe", type=int, metavar="PORT", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.watch:
         return _watch_main(args.watch)
+    if args.probe:
+        return _watch_main(args.probe, probe=True)
     if args.flood:
         port, token, threads = args.flood
         return _flood_main(int(port), "" if token == "-" else token, int(threads))
