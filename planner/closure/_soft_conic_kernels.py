@@ -25,6 +25,11 @@ the sign is *proved* either way. The same method, with ``d`` components per cont
   ``S = max_i (u_n,i + mu ||v_i||)`` and ``T = sum_i ||v_i||``. ``y`` is read from the
   multipliers of ``A f = e_7`` after each centering, both ``y`` and ``-y`` tried: a bound
   ``<= tol.conic`` rejects (recomputed from ``A``, whatever the iterate's accuracy).
+* **remembered directions.** The bound holds for every ``y``: the ``y`` that proved each of
+  the last :data:`MEMORY` rejections is tried on every next candidate before its barrier
+  method (a few dot products a direction; neighbouring candidates are mostly separated by the
+  same ones: on the bench's torus1225 sets a third to a half of the conic rejections), its
+  bound recomputed from the candidate's own columns.
 * **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
   or a rank-deficient ``A``): the caller runs clarabel's program for those.
 
@@ -182,6 +187,65 @@ def _bound(a_mat: FloatArray, y: FloatArray, d: int, scale: FloatArray, sign: fl
     return top / total
 
 
+def _support(cols: FloatArray, y: FloatArray, scale: FloatArray) -> tuple[float, float]:
+    """``(q, r)`` of one contact with columns ``cols`` (d, 6) along ``y`` (6,): ``r = ||v||``
+    and ``q = u_n + mu r``, the contact's terms of ``S(y)`` and ``T(y)`` (module docstring;
+    ``q`` is the largest ``y . w`` over the contact's cone per unit normal force)."""
+    u_n = 0.0
+    tang = 0.0
+    for j in range(cols.shape[0]):
+        u = 0.0
+        for r in range(6):
+            u += cols[j, r] * y[r]
+        if j == 0:
+            u_n = u
+        else:
+            tang += (u / scale[j]) ** 2
+    tang = math.sqrt(tang)
+    return u_n + scale[0] * tang, tang
+
+
+def _fixed_support(fixed: FloatArray, y: FloatArray, scale: FloatArray) -> tuple[float, float]:
+    """The fixed contacts' part of ``S(y)`` and ``T(y)``: ``max_i q_i`` and ``sum_i r_i``."""
+    top, spread = -np.inf, 0.0
+    for i in range(fixed.shape[0]):
+        q, r = _support(fixed[i], y, scale)
+        top = max(top, q)
+        spread += r
+    return top, spread
+
+
+def _ratio(top: float, spread: float) -> float:
+    """``S / T`` (``-inf`` when ``T = 0`` and ``S < 0``, ``inf`` when ``T = 0`` otherwise)."""
+    if spread > 0.0:
+        return top / spread
+    return -np.inf if top < 0.0 else np.inf
+
+
+def _remembered(
+    memory: FloatArray,
+    mem_fixed: FloatArray,
+    n_mem: int,
+    newest: int,
+    cand: FloatArray,
+    scale: FloatArray,
+    level: float,
+) -> float:
+    """The first bound ``S / T <= level`` of the candidate with columns ``cand`` (d, 6) over
+    the ``n_mem`` remembered directions of the ring ``memory`` (R, 6) (newest first; their
+    fixed contacts' ``(max q, sum r)`` in ``mem_fixed`` (R, 2)), else inf."""
+    size = memory.shape[0]
+    for q in range(n_mem):
+        j = newest - q
+        if j < 0:
+            j += size
+        qc, rc = _support(cand, memory[j], scale)
+        value = _ratio(max(mem_fixed[j, 0], qc), mem_fixed[j, 1] + rc)
+        if value <= level:
+            return value
+    return np.inf
+
+
 def _setup(
     fixed: FloatArray,
     cand: FloatArray,
@@ -293,15 +357,66 @@ def _centre(
     return steps, -1, -np.inf
 
 
+def _barrier(
+    a_mat: FloatArray,
+    qr: tuple[FloatArray, FloatArray, FloatArray],
+    f0: FloatArray,
+    null: FloatArray,
+    jac: FloatArray,
+    const: FloatArray,
+    scale: FloatArray,
+    level: float,
+    max_steps: int,
+    scratch: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    work: tuple[FloatArray, ...],
+    forces: FloatArray,
+) -> tuple[int, float]:
+    """The barrier method on one grasp set up by :func:`_setup` (module docstring): returns
+    (status, value) with the accepted forces (k + 1, d) written to ``forces`` and a rejection's
+    ``y`` (the sign that proves it) left in ``scratch[2]`` (``nu``)."""
+    x, gf, nu, ab = scratch
+    k1, d = const.shape[0], const.shape[1]
+    n, p1 = d * k1, x.shape[0]
+    x[:] = 0.0
+    least = np.inf
+    for i in range(k1):
+        _cone_point(jac, const, x, i, d, ab)
+        least = min(least, ab[0] - math.sqrt(max(0.0, np.sum(ab[1:] ** 2))))
+    x[p1 - 1] = least - 1.0
+    tau = _TAU0
+    steps = 0
+    while steps < max_steps and tau <= 1e13:
+        taken, outcome, least = _centre(jac, const, x, d, tau, level, max_steps - steps, work)
+        steps += taken
+        if outcome == 1:
+            for q in range(n):
+                s = f0[q]
+                for j in range(p1 - 1):
+                    s += null[q, j] * x[j]
+                forces[q // d, q % d] = s
+            return ACCEPT, least
+        if outcome < 0:
+            break
+        upper = _dual_bound(a_mat, qr, jac, const, x, scale, gf, nu, ab)
+        if upper <= level:
+            if not _bound(a_mat, nu, d, scale, 1.0) <= level:
+                nu *= -1.0  # the sign whose bound proves it
+            return REJECT, upper
+        tau *= _GROWTH
+    return UNDECIDED, np.nan
+
+
 def _soft_decide_scan(
     fixed: FloatArray,
     cands: FloatArray,
     friction: float,
     level: float,
     max_steps: int,
+    memory: FloatArray,
     status: np.ndarray,
     value: FloatArray,
     forces: FloatArray,
+    by_memory: np.ndarray,
 ) -> None:
     """Decide each candidate (module docstring); outputs written in place.
 
@@ -316,6 +431,9 @@ def _soft_decide_scan(
         ``tol.conic``.
     max_steps : int
         Newton steps per candidate at most.
+    memory : (R, 6) float
+        Scratch: the ring of the last ``R`` rejections' directions, tried on each candidate
+        before its barrier method (``R = 0``: none).
     status : (U,) int8
         ``ACCEPT``, ``REJECT`` or ``UNDECIDED``.
     value : (U,) float
@@ -323,6 +441,8 @@ def _soft_decide_scan(
         where undecided.
     forces : (U, k + 1, d) float
         Accepted: the forces in the scaled variables (unit total normal force); 0 elsewhere.
+    by_memory : (U,) int8
+        1 where a remembered direction rejected the candidate, else 0.
     """
     k, d = fixed.shape[0], fixed.shape[1]
     n = d * (k + 1)
@@ -335,43 +455,34 @@ def _soft_decide_scan(
     qr = (np.zeros((n, n)), np.zeros((7, 7)), np.zeros((n, 7)))
     f0, null = np.zeros(n), np.zeros((n, p1 - 1))
     jac, const = np.zeros((k + 1, d, p1)), np.zeros((k + 1, d))
-    x, gf, nu, ab = np.zeros(p1), np.zeros(n), np.zeros(7), np.zeros(d)
+    ab = np.zeros(d)
+    scratch = (np.zeros(p1), np.zeros(n), np.zeros(7), ab)
     work = (
         np.zeros(p1), np.zeros((p1, p1)), np.zeros((p1, p1)), np.zeros(p1), np.zeros(p1), ab,
         np.zeros((d, p1)), np.zeros((k + 1, d)), np.zeros((k + 1, d)),
     )  # fmt: skip
+    size = memory.shape[0]
+    mem_fixed = np.zeros((size, 2))
+    n_mem, newest = 0, -1
     for c in range(cands.shape[0]):
-        status[c] = UNDECIDED
-        value[c] = np.nan
+        status[c], value[c], by_memory[c] = UNDECIDED, np.nan, 0
         forces[c] = 0.0
+        upper = _remembered(memory, mem_fixed, n_mem, newest, cands[c], scale, level)
+        if upper <= level:
+            status[c], value[c], by_memory[c] = REJECT, upper, 1
+            continue
         if not _setup(fixed, cands[c], scale, a_mat, qr, f0, null, jac, const):
             continue
-        x[:] = 0.0
-        least = np.inf
-        for i in range(k + 1):
-            _cone_point(jac, const, x, i, d, ab)
-            least = min(least, ab[0] - math.sqrt(max(0.0, np.sum(ab[1:] ** 2))))
-        x[p1 - 1] = least - 1.0
-        tau = _TAU0
-        steps = 0
-        while steps < max_steps and tau <= 1e13:
-            taken, outcome, least = _centre(jac, const, x, d, tau, level, max_steps - steps, work)
-            steps += taken
-            if outcome == 1:
-                for q in range(n):
-                    s = f0[q]
-                    for j in range(p1 - 1):
-                        s += null[q, j] * x[j]
-                    forces[c, q // d, q % d] = s
-                status[c], value[c] = ACCEPT, least
-                break
-            if outcome < 0:
-                break
-            upper = _dual_bound(a_mat, qr, jac, const, x, scale, gf, nu, ab)
-            if upper <= level:
-                status[c], value[c] = REJECT, upper
-                break
-            tau *= _GROWTH
+        status[c], value[c] = _barrier(
+            a_mat, qr, f0, null, jac, const, scale, level, max_steps, scratch, work, forces[c]
+        )
+        if status[c] == REJECT and size > 0:
+            newest = (newest + 1) % size
+            memory[newest] = scratch[2][:6]
+            mem_fixed[newest, 0], mem_fixed[newest, 1] = _fixed_support(
+                fixed, memory[newest], scale
+            )
+            n_mem = min(n_mem + 1, size)
 
 
 _kernel = KernelSet(
@@ -387,6 +498,11 @@ _kernel = KernelSet(
         "_setup",
         "_dual_bound",
         "_centre",
+        "_support",
+        "_fixed_support",
+        "_ratio",
+        "_remembered",
+        "_barrier",
     ),
     ("_soft_decide_scan",),
 )
@@ -397,10 +513,28 @@ def ready() -> bool:
     return _WARM[0]
 
 
+#: rejections' directions the decision remembers (tried on each next candidate first)
+MEMORY = 16
+
+
 def decide(
     fixed: FloatArray, candidates: FloatArray, friction: float, level: float
 ) -> tuple[np.ndarray, FloatArray, FloatArray]:
-    """The compiled decision (module docstring) of "fixed contacts + each candidate".
+    """The compiled decision (module docstring) of "fixed contacts + each candidate", with the
+    last :data:`MEMORY` rejections' directions tried on each candidate first
+    (:func:`decide_remembering`)."""
+    status, value, forces, _ = decide_remembering(fixed, candidates, friction, level, MEMORY)
+    return status, value, forces
+
+
+def decide_remembering(
+    fixed: FloatArray, candidates: FloatArray, friction: float, level: float, memory: int
+) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray]:
+    """The compiled decision (module docstring) of "fixed contacts + each candidate": before a
+    candidate's barrier method, the directions ``y`` that proved the last ``memory``
+    rejections (neighbouring candidates are mostly separated by the same ones) are tried as
+    its proof, ``S(y) / T(y) <= level`` (a few dot products a direction against a barrier
+    method of tens of Newton steps).
 
     Parameters
     ----------
@@ -411,6 +545,8 @@ def decide(
     friction : float
     level : float
         ``tol.conic``.
+    memory : int
+        Directions remembered (0: none, every candidate's own barrier method).
 
     Returns
     -------
@@ -422,11 +558,14 @@ def decide(
     forces : (U, k + 1, d) float
         The accepted forces (unit total normal force, the scaled variables), fixed contacts
         first; 0 elsewhere.
+    by_memory : (U,) bool
+        Rejected by a remembered direction.
     """
     u = len(candidates)
     status = np.zeros(u, dtype=np.int8)
     value = np.full(u, np.nan)
     forces = np.zeros((u, len(fixed) + 1, fixed.shape[1]))
+    by_memory = np.zeros(u, dtype=np.int8)
     if u:
         _kernel("_soft_decide_scan")(
             kernel_input(fixed),
@@ -434,11 +573,13 @@ def decide(
             float(friction),
             float(level),
             MAX_STEPS,
+            np.zeros((max(0, int(memory)), 6)),
             status,
             value,
             forces,
+            by_memory,
         )
-    return status, value, forces
+    return status, value, forces, by_memory.astype(bool)
 
 
 def warm_up() -> None:

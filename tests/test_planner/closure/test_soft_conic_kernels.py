@@ -131,6 +131,34 @@ def test_the_soft_rejection_lemma_bounds_t_star(torus) -> None:  # type: ignore[
             assert _bound(basis, y, MU, gp) >= t[i] - 1e-9
 
 
+def test_remembered_directions_reject_with_the_program_s_verdicts(torus) -> None:  # type: ignore[no-untyped-def]
+    """The last rejections' directions, tried first, reject a share of the candidates (the fast
+    path is taken: the test fails if fewer than 50 are), with the verdicts of the decision
+    without memory, each value (the bound S / T) at most tol.conic and clarabel's t* of every
+    such candidate at most tol.conic (within the boundary band)."""
+    v, n, c, rho = torus
+    gp = GAMMA / rho
+    rng = np.random.default_rng(3)
+    remembered = 0
+    for _ in range(2):
+        idx = _pick(v, n, c, rho, rng)
+        fixed = contact_basis(v[idx], n[idx], c, rho, True)
+        cands = contact_basis(v, n, c, rho, True)
+        args = (_scaled(fixed, gp), _scaled(cands, gp), MU, LEVEL)
+        plain, _, _, none = _soft_conic_kernels.decide_remembering(*args, 0)
+        status, value, _, by_memory = _soft_conic_kernels.decide_remembering(*args, 16)
+        assert not none.any()
+        both = (plain != _soft_conic_kernels.UNDECIDED) & (status != _soft_conic_kernels.UNDECIDED)
+        assert np.array_equal(plain[both], status[both])
+        assert np.all(status[by_memory] == _soft_conic_kernels.REJECT)
+        assert np.all(value[by_memory] <= LEVEL)
+        rows = np.flatnonzero(by_memory)
+        t, _ = coulomb_margins(fixed, cands[rows], MU, gp)
+        assert np.all(t <= LEVEL + 1e-6)
+        remembered += len(rows)
+    assert remembered >= 50
+
+
 def test_on_hard_fingers_it_is_the_hard_kernel(sphere) -> None:  # type: ignore[no-untyped-def]
     """d = 3 columns: the same decisions as the hard kernel's (an independent implementation
     of the same method)."""
