@@ -11,6 +11,11 @@ on the ellipse ``||(f_t / mu, tau' / gamma')|| = f_n``) give ``M`` local forces 
 the elliptic cone; when their wrenches ``W`` (k M, 6) positively span ``R^6``
 (:func:`planner.closure.prism.spanning_cover`) so do the elliptic cones.
 
+When the first corners' wrenches do not span ``R^6`` (the prisms are a coarse inside of the
+ellipse), a finer set is tried: ``FINE_EDGES``-edge polygons at the five elevations of
+``FINE_ANGLES`` (on the bench's box602 sets, two of three soft Coulomb force-closure sets are
+proved only by it); a first least-squares try that fails ends each search.
+
 The certificates (:class:`planner.closure.coulomb.CoulombCertificate`, checked like every
 other): the candidate pushes along its normal (slack ``mu``). Its wrench ``g`` is balanced by
 the fixed contacts' corners: ``-g`` lies in one of the cover's seven closed simplicial cones,
@@ -40,17 +45,26 @@ from planner.config import Tolerances
 
 #: the least-squares residual of the dependency, relative to ``|W^T 1|``, that counts as 0
 _DEPENDENCY_RESIDUAL = 1e-10
+#: the finer corners' elevations (radians) and least polygon edges, tried when the first
+#: corners (``SOFT_INSCRIBED_ANGLES``, ``cone_edges``) give no proof
+FINE_ANGLES = tuple(math.radians(a) for a in (15.0, 30.0, 45.0, 60.0, 75.0))
+FINE_EDGES = 12
 
 
 @functools.lru_cache(maxsize=32)
-def inscribed_corners(friction: float, cone_edges: int, gamma: float) -> FloatArray:
+def inscribed_corners(
+    friction: float,
+    cone_edges: int,
+    gamma: float,
+    angles: tuple[float, ...] = SOFT_INSCRIBED_ANGLES,
+) -> FloatArray:
     """(M, 4) float: the local forces ``(f_n, f_t1, f_t2, tau')`` at the corners of a soft
-    contact's inscribed prisms (``M = 2 m`` per angle of
-    :data:`planner.closure.bracket.SOFT_INSCRIBED_ANGLES`), each on
-    the ellipse with ``f_n = 1``; ``gamma`` is ``gamma'``."""
+    contact's inscribed prisms (``M = 2 m`` per elevation of ``angles``, radians in ``(0, pi /
+    2)``; by default :data:`planner.closure.bracket.SOFT_INSCRIBED_ANGLES`), each on the
+    ellipse with ``f_n = 1``; ``gamma`` is ``gamma'``."""
     theta = cone_angles(cone_edges)
     rows = []
-    for angle in SOFT_INSCRIBED_ANGLES:
+    for angle in angles:
         mu_a, tau_a = math.cos(angle) * friction, math.sin(angle) * gamma
         for sign in (1.0, -1.0):
             rows.append(
@@ -94,10 +108,24 @@ def soft_fixed_proof(
     """The proof that the fixed soft contacts with wrench columns ``fixed_basis`` (k, 4, 6)
     (:func:`planner.closure.coulomb.contact_basis`, soft) are force closure under the
     elliptic law, or None when it is not found (the caller then runs the usual test);
-    ``cone_edges``: the inscribed prisms' polygon edges, ``gamma``: ``gamma'``. About 0.1 ms
-    when the first least-squares try fails, which ends the search."""
+    ``cone_edges``: the inscribed prisms' polygon edges, ``gamma``: ``gamma'``. The first
+    corners, then the finer ones (module docstring); about 0.1 ms and 0.4 ms when their first
+    least-squares tries fail, which ends each search."""
+    for corners in (
+        inscribed_corners(friction, cone_edges, gamma),
+        inscribed_corners(friction, max(cone_edges, FINE_EDGES), gamma, FINE_ANGLES),
+    ):
+        proof = _corner_proof(fixed_basis, corners, tol)
+        if proof is not None:
+            return proof
+    return None
+
+
+def _corner_proof(
+    fixed_basis: FloatArray, corners: FloatArray, tol: Tolerances
+) -> SoftFixedProof | None:
+    """:func:`soft_fixed_proof` on the corners ``corners`` (M, 4) of every fixed contact."""
     k = len(fixed_basis)
-    corners = inscribed_corners(friction, cone_edges, gamma)  # (M, 4)
     flat = np.einsum("md,kdi->kmi", corners, fixed_basis).reshape(k * len(corners), 6)
     cover = spanning_cover(flat, tol)
     if cover is None:
@@ -117,12 +145,18 @@ def soft_fixed_forces(proof: SoftFixedProof, cand_basis: FloatArray) -> FloatArr
     (:func:`planner.closure.coulomb.check_forces_candidates`) before trusting them."""
     k, n_corner = len(proof.interior), len(proof.corners)
     g = cand_basis[:, 0]  # (V, 6): the candidate's normal force
-    coef = np.einsum("bij,vj->vbi", proof.cover.inverse, -g)  # (V, 7, 6)
-    best = coef.min(axis=2).argmax(axis=1)
+    inverse = proof.cover.inverse  # (7, 6, 6)
+    coef = ((-g) @ inverse.reshape(-1, 6).T).reshape(len(g), *inverse.shape[:2])  # (V, 7, 6)
+    least = coef[..., 0].copy()  # (V, 7): each basis's least coefficient
+    for j in range(1, coef.shape[2]):
+        np.minimum(least, coef[..., j], out=least)
+    best = least.argmax(axis=1)
     rows = np.arange(len(g))
-    weights = np.zeros((len(g), k * n_corner))
-    weights[rows[:, None], proof.cover.indices[best]] = np.maximum(coef[rows, best], 0.0)
-    phi = weights.reshape(len(g), k, n_corner) @ proof.corners  # (V, k, 4), closed cones
+    idx = proof.cover.indices[best]  # (V, 6) rows of the corners' wrenches
+    weight = np.maximum(coef[rows, best], 0.0)  # (V, 6)
+    corner_forces = weight[:, :, None] * proof.corners[idx % n_corner]  # (V, 6, 4)
+    onto = (idx // n_corner)[:, None, :] == np.arange(k)[None, :, None]  # (V, k, 6): contact
+    phi = onto.astype(float) @ corner_forces  # (V, k, 4): closed cones
     scale = np.maximum(phi[:, :, 0].sum(axis=1), 1.0) / float(proof.interior[:, 0].sum())
     forces = np.zeros((len(g), k + 1, 4))
     forces[:, :k] = phi + scale[:, None, None] * proof.interior[None]

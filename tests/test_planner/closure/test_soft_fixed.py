@@ -10,7 +10,13 @@ import pytest
 from planner import nth_finger, verify_coulomb_certificate
 from planner.closure import nth_finger as nth_finger_module
 from planner.closure.coulomb import contact_basis, coulomb_margins
-from planner.closure.soft_fixed import inscribed_corners, soft_fixed_proof
+from planner.closure.soft_fixed import (
+    FINE_ANGLES,
+    FINE_EDGES,
+    _corner_proof,
+    inscribed_corners,
+    soft_fixed_proof,
+)
 from planner.config import DEFAULT_TOLERANCES
 from planner.geometry.objects import box602
 
@@ -93,6 +99,56 @@ def test_proof_and_certificates_match_the_conic_programs(box, monkeypatch) -> No
                 torque_scale=rho,
             )  # fmt: skip
             assert check.valid, check.reasons
+
+
+def test_the_finer_corners_prove_what_the_first_miss(box, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Triples whose first corners give no proof but the finer ones do: the proof holds the
+    fine corners (on the ellipse too), and nth_finger takes the shortcut (coulomb_test raises
+    here) with every candidate feasible as clarabel's margins say and every certificate's
+    forces rechecked in numpy (balanced to 1e-12, every slack > 0)."""
+    v, n, c, rho = box
+    gp = GAMMA / rho
+    rng = np.random.default_rng(5)
+    found: list[np.ndarray] = []
+    for _ in range(300):  # 2 in the first 38 of this seed
+        if len(found) == 2:
+            break
+        idx = rng.choice(len(v), 3, replace=False)
+        basis = contact_basis(v[idx], n[idx], c, rho, True)
+        if np.linalg.matrix_rank(basis.reshape(-1, 6)) < 6:
+            continue
+        if _corner_proof(basis, inscribed_corners(MU, 8, gp), DEFAULT_TOLERANCES) is not None:
+            continue
+        proof = soft_fixed_proof(basis, MU, 8, gp, DEFAULT_TOLERANCES)
+        if proof is not None:
+            assert proof.corners.shape == (2 * FINE_EDGES * len(FINE_ANGLES), 4)
+            radius = np.hypot(np.hypot(proof.corners[:, 1], proof.corners[:, 2]) / MU,
+                              proof.corners[:, 3] / gp)  # fmt: skip
+            assert np.allclose(radius, 1.0, atol=1e-12)
+            found.append(idx)
+    assert len(found) == 2
+
+    def no_test(*args: object, **kwargs: object) -> None:
+        raise AssertionError("coulomb_test ran")
+
+    monkeypatch.setattr(nth_finger_module, "coulomb_test", no_test)
+    cand = contact_basis(v, n, c, rho, True)
+    for idx in found:
+        res = nth_finger(
+            v[idx], n[idx], v, n, center=c, torque_scale=rho, torsional_friction=GAMMA,
+            friction_model="coulomb",
+        )  # fmt: skip
+        assert res.feasible.all() and np.all(res.decided_by == 4)
+        fixed = contact_basis(v[idx], n[idx], c, rho, True)
+        t, _ = coulomb_margins(fixed, cand[::7], MU, gp)
+        assert np.all(t[np.abs(t) > 1e-6] > LEVEL)
+        forces = res.coulomb_forces
+        assert forces is not None
+        net = np.einsum("ukd,kdi->ui", forces[:, :3], fixed)
+        net += np.einsum("ud,udi->ui", forces[:, 3], cand)
+        assert np.abs(net).max() < 1e-12
+        tang = np.concatenate([forces[..., 1:3], (MU / gp) * forces[..., 3:4]], axis=2)
+        assert (MU * forces[..., 0] - np.linalg.norm(tang, axis=2)).min() > 0
 
 
 def test_no_proof_takes_the_usual_test(box) -> None:  # type: ignore[no-untyped-def]
