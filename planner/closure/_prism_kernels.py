@@ -167,6 +167,26 @@ def _simplex(
     return False
 
 
+def _sample_value(
+    basis4: FloatArray, i: int, facets_t: FloatArray, y: FloatArray, tol: float
+) -> float:
+    """``min_f h_f(y)`` of candidate ``i`` at the point ``y`` (3,) of its prism, from its one
+    wrench ``g(y)``; stops at the first facet with ``h_f <= tol`` (returns that value)."""
+    g = np.empty(6)
+    for k in range(6):
+        g[k] = basis4[i, 0, k] + y[0] * basis4[i, 1, k] + y[1] * basis4[i, 2, k]
+        g[k] += y[2] * basis4[i, 3, k]
+    low = np.inf
+    for f in range(facets_t.shape[1]):
+        v = 0.0
+        for k in range(6):
+            v += facets_t[k, f] * g[k]
+        if v <= tol:
+            return v
+        low = min(low, v)
+    return low
+
+
 def _prism_scan(
     basis4: FloatArray,
     facets_t: FloatArray,
@@ -178,6 +198,7 @@ def _prism_scan(
     tol: float,
     level: float,
     max_iter: int,
+    reuse: bool,
     feasible: np.ndarray,
     margin: FloatArray,
     witness: FloatArray,
@@ -206,6 +227,12 @@ def _prism_scan(
         ``tol.strict`` and ``2 tol.strict``.
     max_iter : int
         Pivots allowed per program.
+    reuse : bool
+        Try the last accepted candidate's witness first on each candidate the probe does not
+        reject (one wrench against every facet, stopping at the first that fails, where the
+        vertex rules evaluate every facet at ``2 m + 1`` points): accepted there
+        (``VERTEX_ACCEPT``) with that witness and its ``min_f h_f`` as the margin (a lower bound
+        of the best vertex's).
     feasible : (V,) bool, margin : (V,) float, witness : (V, 3) float, decided : (V,) int8
         Outputs (``witness``: ``(x1, x2, s)``).
     fallback : (V,) bool
@@ -233,6 +260,8 @@ def _prism_scan(
     lam = np.empty(4)
     d = np.empty(4)
     work = np.empty((4, 5))
+    last = np.zeros(3)  # the last accepted candidate's witness
+    have_last = False
     for i in range(n_cand):
         feasible[i] = False
         margin[i] = 0.0
@@ -263,6 +292,14 @@ def _prism_scan(
         if rejected:
             decided[i] = FACET_REJECT
             continue
+        if reuse and have_last:  # neighbouring candidates mostly accept at the same point
+            low = _sample_value(basis4, i, facets_t, last, tol)
+            if low > tol:
+                feasible[i] = True
+                margin[i] = low
+                witness[i, 0], witness[i, 1], witness[i, 2] = last[0], last[1], last[2]
+                decided[i] = VERTEX_ACCEPT
+                continue
         # 2. every facet at the centre and the 2 m vertices (s = +gamma' first)
         for k in range(4):
             for f in range(n_fac):
@@ -316,6 +353,8 @@ def _prism_scan(
                 witness[i, 1] = verts[p, 1]
                 witness[i, 2] = gamma if best_s < m else -gamma
             decided[i] = VERTEX_ACCEPT
+            last[0], last[1], last[2] = witness[i, 0], witness[i, 1], witness[i, 2]
+            have_last = True
             continue
         for f in range(n_fac):
             if tops[f] + gamma * abs(h[3, f]) <= tol:
@@ -412,11 +451,15 @@ def _prism_scan(
             witness[i, 1] = y1
             witness[i, 2] = y2
             decided[i] = CLIP_ACCEPT
+            last[0], last[1], last[2] = y0, y1, y2
+            have_last = True
         else:
             decided[i] = CLIP_REJECT
 
 
-_kernel = KernelSet(globals(), ("_solve4", "_simplex", "_put_facet"), ("_prism_scan",))
+_kernel = KernelSet(
+    globals(), ("_solve4", "_simplex", "_put_facet", "_sample_value"), ("_prism_scan",)
+)
 
 
 def prism_scan(*args: Any) -> None:
@@ -459,6 +502,7 @@ def warm_up() -> None:
             1e-9,
             2e-9,
             100,
+            True,
             np.zeros(2, dtype=np.bool_),
             np.zeros(2),
             np.zeros((2, 3)),

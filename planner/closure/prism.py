@@ -81,6 +81,7 @@ def prism_exact_test(
     torque_scale: float,
     tol: Tolerances = DEFAULT_TOLERANCES,
     kernel: Kernel = "auto",
+    reuse_witness: bool = True,
 ) -> ExactOutcome:
     """Decide every candidate on its prism (module docstring).
 
@@ -97,6 +98,12 @@ def prism_exact_test(
     torque_scale : float, metres
     kernel : "auto", "compiled" or "numpy"
         The compiled kernel (``"auto"``) or the numpy passes with HiGHS: the same rules.
+    reuse_witness : bool
+        Compiled kernel: try the last accepted candidate's witness first on each candidate
+        (:func:`planner.closure._prism_kernels._prism_scan`'s ``reuse``): the same verdicts,
+        some accepted there (``VERTEX_ACCEPT``, that witness's margin) that the vertex rules or
+        the program would have accepted at a deeper point. False: the numpy path's codes and
+        margins exactly.
 
     Returns
     -------
@@ -105,8 +112,9 @@ def prism_exact_test(
     """
     if kernel != "numpy":
         return _prism_test_compiled(
-            cone, points, normals, friction, cone_edges, gamma, center, torque_scale, tol
-        )
+            cone, points, normals, friction, cone_edges, gamma, center, torque_scale, tol,
+            reuse_witness,
+        )  # fmt: skip
     n_cand = len(points)
     feasible = np.zeros(n_cand, dtype=bool)
     margin = np.zeros(n_cand)
@@ -173,6 +181,7 @@ def _prism_test_compiled(
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances,
+    reuse_witness: bool = True,
 ) -> ExactOutcome:
     """:func:`prism_exact_test` by :func:`planner.closure._prism_kernels.prism_scan`; the
     programs it leaves go to HiGHS (:func:`_prism_lps`)."""
@@ -198,6 +207,7 @@ def _prism_test_compiled(
         float(tol.strict),
         2.0 * float(tol.strict),
         _MAX_PIVOTS,
+        bool(reuse_witness),
         feasible,
         margin,
         witness,

@@ -58,7 +58,7 @@ def test_compiled_prism_test_is_the_numpy_one(request, name: str, seed: int) -> 
     v, n, c, rho = request.getfixturevalue(name)
     _, cone = _pick(v, n, c, rho, np.random.default_rng(seed))
     gp = GAMMA / rho
-    fast = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="compiled")
+    fast = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="compiled", reuse_witness=False)
     ref = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="numpy")
     assert np.array_equal(fast.feasible, ref.feasible)
     assert np.array_equal(fast.decided_by, ref.decided_by)
@@ -75,6 +75,35 @@ def test_compiled_prism_test_is_the_numpy_one(request, name: str, seed: int) -> 
     clip = fast.decided_by[ok] == 3
     # the programs' optima: the compiled optimum is HiGHS's, to its accuracy
     assert np.allclose(fast.margin[ok][clip], ref.margin[ok][clip], rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["box", "torus", "sphere"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_last_witness_first_keeps_every_verdict(request, name: str, seed: int) -> None:  # type: ignore[no-untyped-def]
+    """The compiled kernel trying the last accepted witness first: the verdicts of the numpy
+    path on every candidate; it accepts there (the fast path is taken: some accepted
+    candidates' margins lie below the full vertex rules' best, a test that fails if it never
+    is); only accept codes change (a program's or a vertex's acceptance becomes a sample's),
+    every rejection keeps its code; every accepted witness lies in P and its margin is its
+    depth in the fixed cone, recomputed from the cone's facets."""
+    v, n, c, rho = request.getfixturevalue(name)
+    _, cone = _pick(v, n, c, rho, np.random.default_rng(seed))
+    gp = GAMMA / rho
+    fast = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="compiled")
+    full = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="compiled", reuse_witness=False)
+    ref = prism_exact_test(cone, v, n, MU, 8, gp, c, rho, kernel="numpy")
+    assert np.array_equal(fast.feasible, ref.feasible)
+    rejected = ~fast.feasible
+    assert np.array_equal(fast.decided_by[rejected], ref.decided_by[rejected])
+    ok = np.flatnonzero(fast.feasible)
+    assert np.isin(fast.decided_by[ok], [2, 3]).all()
+    assert (fast.margin[ok] < full.margin[ok] - 1e-12).sum() > 0
+    assert _in_prism(fast.witness[ok], gp).all()
+    basis = contact_basis(v[ok], n[ok], c, rho, soft=True)
+    g = basis[:, 0] + np.einsum("uk,uki->ui", fast.witness[ok], basis[:, 1:])
+    depth = cone.depth(-g)
+    assert (depth > TOL).all()
+    assert np.allclose(depth, fast.margin[ok], rtol=1e-9, atol=1e-12)
 
 
 def test_the_highs_fallback_decides_what_the_simplex_leaves(monkeypatch, torus) -> None:  # type: ignore[no-untyped-def]
