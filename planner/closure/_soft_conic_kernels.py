@@ -370,14 +370,23 @@ def _barrier(
     scratch: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     work: tuple[FloatArray, ...],
     forces: FloatArray,
+    start: FloatArray,
+    warm: bool,
 ) -> tuple[int, float]:
     """The barrier method on one grasp set up by :func:`_setup` (module docstring): returns
     (status, value) with the accepted forces (k + 1, d) written to ``forces`` and a rejection's
-    ``y`` (the sign that proves it) left in ``scratch[2]`` (``nu``)."""
+    ``y`` (the sign that proves it) left in ``scratch[2]`` (``nu``). ``warm``: start from the
+    balanced forces nearest to ``start`` (n,) (``z = N^T (start - f0)``), else from ``f0``."""
     x, gf, nu, ab = scratch
     k1, d = const.shape[0], const.shape[1]
     n, p1 = d * k1, x.shape[0]
     x[:] = 0.0
+    if warm:
+        for j in range(p1 - 1):
+            s = 0.0
+            for q in range(n):
+                s += null[q, j] * (start[q] - f0[q])
+            x[j] = s
     least = np.inf
     for i in range(k1):
         _cone_point(jac, const, x, i, d, ab)
@@ -413,6 +422,7 @@ def _soft_decide_scan(
     level: float,
     max_steps: int,
     memory: FloatArray,
+    warm: bool,
     status: np.ndarray,
     value: FloatArray,
     forces: FloatArray,
@@ -434,6 +444,9 @@ def _soft_decide_scan(
     memory : (R, 6) float
         Scratch: the ring of the last ``R`` rejections' directions, tried on each candidate
         before its barrier method (``R = 0``: none).
+    warm : bool
+        Start each barrier method from the balanced forces nearest to the last accepted
+        candidate's (else from the least-norm ``f0``).
     status : (U,) int8
         ``ACCEPT``, ``REJECT`` or ``UNDECIDED``.
     value : (U,) float
@@ -464,6 +477,8 @@ def _soft_decide_scan(
     size = memory.shape[0]
     mem_fixed = np.zeros((size, 2))
     n_mem, newest = 0, -1
+    last = np.zeros(n)  # the last accepted forces (the scaled variables), a warm start
+    have_last = False
     for c in range(cands.shape[0]):
         status[c], value[c], by_memory[c] = UNDECIDED, np.nan, 0
         forces[c] = 0.0
@@ -474,8 +489,13 @@ def _soft_decide_scan(
         if not _setup(fixed, cands[c], scale, a_mat, qr, f0, null, jac, const):
             continue
         status[c], value[c] = _barrier(
-            a_mat, qr, f0, null, jac, const, scale, level, max_steps, scratch, work, forces[c]
-        )
+            a_mat, qr, f0, null, jac, const, scale, level, max_steps, scratch, work, forces[c],
+            last, warm and have_last,
+        )  # fmt: skip
+        if status[c] == ACCEPT:
+            for q in range(n):
+                last[q] = forces[c, q // d, q % d]
+            have_last = True
         if status[c] == REJECT and size > 0:
             newest = (newest + 1) % size
             memory[newest] = scratch[2][:6]
@@ -528,7 +548,12 @@ def decide(
 
 
 def decide_remembering(
-    fixed: FloatArray, candidates: FloatArray, friction: float, level: float, memory: int
+    fixed: FloatArray,
+    candidates: FloatArray,
+    friction: float,
+    level: float,
+    memory: int,
+    warm: bool = True,
 ) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray]:
     """The compiled decision (module docstring) of "fixed contacts + each candidate": before a
     candidate's barrier method, the directions ``y`` that proved the last ``memory``
@@ -547,6 +572,10 @@ def decide_remembering(
         ``tol.conic``.
     memory : int
         Directions remembered (0: none, every candidate's own barrier method).
+    warm : bool
+        Start each barrier method from the balanced forces nearest to the last accepted
+        candidate's (neighbouring candidates' forces are close; an accepted iterate is
+        checked like any other), else from the least-norm balanced forces.
 
     Returns
     -------
@@ -574,6 +603,7 @@ def decide_remembering(
             float(level),
             MAX_STEPS,
             np.zeros((max(0, int(memory)), 6)),
+            bool(warm),
             status,
             value,
             forces,

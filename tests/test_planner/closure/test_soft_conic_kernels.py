@@ -134,8 +134,8 @@ def test_the_soft_rejection_lemma_bounds_t_star(torus) -> None:  # type: ignore[
 def test_remembered_directions_reject_with_the_program_s_verdicts(torus) -> None:  # type: ignore[no-untyped-def]
     """The last rejections' directions, tried first, reject a share of the candidates (the fast
     path is taken: the test fails if fewer than 50 are), with the verdicts of the decision
-    without memory, each value (the bound S / T) at most tol.conic and clarabel's t* of every
-    such candidate at most tol.conic (within the boundary band)."""
+    without memory and without warm starts, each value (the bound S / T) at most tol.conic
+    and clarabel's t* of every such candidate at most tol.conic (within the boundary band)."""
     v, n, c, rho = torus
     gp = GAMMA / rho
     rng = np.random.default_rng(3)
@@ -145,7 +145,7 @@ def test_remembered_directions_reject_with_the_program_s_verdicts(torus) -> None
         fixed = contact_basis(v[idx], n[idx], c, rho, True)
         cands = contact_basis(v, n, c, rho, True)
         args = (_scaled(fixed, gp), _scaled(cands, gp), MU, LEVEL)
-        plain, _, _, none = _soft_conic_kernels.decide_remembering(*args, 0)
+        plain, _, _, none = _soft_conic_kernels.decide_remembering(*args, 0, warm=False)
         status, value, _, by_memory = _soft_conic_kernels.decide_remembering(*args, 16)
         assert not none.any()
         both = (plain != _soft_conic_kernels.UNDECIDED) & (status != _soft_conic_kernels.UNDECIDED)
