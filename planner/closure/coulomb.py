@@ -45,7 +45,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from planner._types import BoolArray, FloatArray, Normals, Points
-from planner.closure import _conic_kernels
+from planner.closure import _conic_kernels, _soft_conic_kernels
 from planner.closure.certificates import Certificate
 from planner.closure.wrenches import contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -467,6 +467,10 @@ def check_forces_candidates(
     if d == 3 and _conic_kernels.ready():
         valid, s = _conic_kernels.check(
             fixed, candidates, forces, friction, low, high, tol.rank, tol.strict, lip
+        )
+    elif d == 4 and _soft_conic_kernels.ready():
+        valid, s = _soft_conic_kernels.check(
+            fixed, candidates, forces, friction, gamma, (low, high), tol.rank, tol.strict, lip
         )
     else:
         valid, s = _bounded_checks(fixed, candidates, forces, friction, gamma, low, high, tol)

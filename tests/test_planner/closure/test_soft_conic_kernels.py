@@ -159,6 +159,44 @@ def test_remembered_directions_reject_with_the_program_s_verdicts(torus) -> None
     assert remembered >= 50
 
 
+def test_the_compiled_soft_check_is_the_numpy_one(box) -> None:  # type: ignore[no-untyped-def]
+    """The compiled bounded checks of soft certificates give the numpy checks' verdicts and
+    slacks: on the engine's certificate forces (valid) and on copies with too much torsion, a
+    slipping tangential force, a residual and a nan (invalid)."""
+    from planner.closure.coulomb import _bounded_checks, _lipschitz, fixed_singular_values
+
+    v, n, c, rho = box
+    gp = GAMMA / rho
+    idx = _pick(v, n, c, rho, np.random.default_rng(11))
+    res = nth_finger(
+        v[idx], n[idx], v, n, friction=MU, center=c, torque_scale=rho, friction_model="coulomb",
+        torsional_friction=GAMMA,
+    )  # fmt: skip
+    ok = np.flatnonzero(res.feasible)
+    assert res.coulomb_forces is not None and len(ok) > 50
+    good = res.coulomb_forces[ok]
+    bad = [good.copy() for _ in range(4)]
+    bad[0][:, 0, 3] = 2.0 * gp * good[:, 0, 0]  # torsion beyond gamma' f_n
+    bad[1][:, 1, 1] = 2.0 * MU * good[:, 1, 0]  # slipping
+    bad[2][:, 2, 0] += 0.1  # unbalanced
+    bad[3][:, 0, 2] = np.nan
+    forces = np.concatenate([good, *bad])
+    fixed = contact_basis(v[idx], n[idx], c, rho, True)
+    cands = np.concatenate([contact_basis(v[ok], n[ok], c, rho, True)] * 5)
+    low, high = fixed_singular_values(fixed)
+    ref_valid, ref_slack = _bounded_checks(
+        fixed, cands, forces, MU, gp, low, high, DEFAULT_TOLERANCES
+    )
+    valid, slack = _soft_conic_kernels.check(
+        fixed, cands, forces, MU, gp, (low, high), DEFAULT_TOLERANCES.rank,
+        DEFAULT_TOLERANCES.strict, _lipschitz(MU, gp, True),
+    )  # fmt: skip
+    assert np.array_equal(valid, ref_valid)
+    finite = np.isfinite(ref_slack)  # the nan rows: invalid in both (slack unspecified)
+    assert np.allclose(slack[finite], ref_slack[finite], rtol=0, atol=1e-12)
+    assert valid[: len(ok)].sum() >= len(ok) - 2 and not valid[len(ok) :].any()
+
+
 def test_on_hard_fingers_it_is_the_hard_kernel(sphere) -> None:  # type: ignore[no-untyped-def]
     """d = 3 columns: the same decisions as the hard kernel's (an independent implementation
     of the same method)."""
