@@ -27,9 +27,11 @@ the sign is *proved* either way. The same method, with ``d`` components per cont
   ``<= tol.conic`` rejects (recomputed from ``A``, whatever the iterate's accuracy).
 * **remembered directions.** The bound holds for every ``y``: the ``y`` that proved each of
   the last :data:`MEMORY` rejections is tried on every next candidate before its barrier
-  method (a few dot products a direction; neighbouring candidates are mostly separated by the
-  same ones: on the bench's torus1225 sets a third to a half of the conic rejections), its
-  bound recomputed from the candidate's own columns.
+  method, its bound recomputed from the candidate's own columns (a few dot products a
+  direction; neighbouring candidates are mostly separated by the same ones: on the bench's
+  torus1225 sets 24-67 of the 115-179 candidates that reach the decision).
+* **warm start.** Each barrier method starts from the balanced forces nearest to the last
+  accepted candidate's, ``z = N^T (f_prev - f0)`` (accepted iterates are checked as ever).
 * **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
   or a rank-deficient ``A``): the caller runs clarabel's program for those.
 
