@@ -38,17 +38,23 @@ mesh's vertices (vertex normals, averaged over the faces at a box's edges and co
 one does in wall seconds (the search runs on one thread).
 
 Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
-[--candidates vertices|surface] [--cpu-clock] [--no-simulate]``
+[--candidates vertices|surface] [--cpu-clock] [--no-simulate] [--hold-turn DEG] [--hold-grip N]``
+
+``--hold-turn 0 --hold-grip 0``: every guided run without the grip's checks
+(``SearchTuning(hold_turn=0, hold_grip=0)``: the motors' check as it was before them), for a
+before/after side by side.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import math
 import os
 import statistics
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -58,6 +64,7 @@ from planner import Plane, SearchTuning, demo_hand, synthesize, warm_up
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.geometry.objects import benchmark_objects
 from planner.limits import SYNTH_ATTEMPTS
+from planner.synthesis.tuning import DEFAULT_TUNING
 
 COUNT, MU, M = 10, 0.5, 8
 OBJECTS = ("torus1225", "box602", "icosphere642", "cylinder546")
@@ -67,13 +74,13 @@ def _table(info: MeshInfo) -> Plane:
     return Plane([0.0, 0.0, float(np.asarray(info.mesh.vertices)[:, 2].min())], [0.0, 0.0, 1.0])
 
 
-#: the ablations on the demo object: label -> tuning
-ABLATIONS = {
-    "no_moves": SearchTuning(moves=False),
-    "no_wrist": SearchTuning(wrist_rounds=0),
+#: the ablations on the demo object: label -> what they change in the tuning
+ABLATIONS: dict[str, dict[str, Any]] = {
+    "no_moves": {"moves": False},
+    "no_wrist": {"wrist_rounds": 0},
 }
 #: the motors' check as the search's gate, for the same calls side by side, simulated
-GATED = SearchTuning(hold_gate=True)
+GATED: dict[str, Any] = {"hold_gate": True}
 
 
 def _run(
@@ -86,6 +93,7 @@ def _run(
     simulate: bool | str = False,
     candidates: str = "vertices",
     clock: Any = time.perf_counter,
+    base: SearchTuning = DEFAULT_TUNING,
 ) -> dict:
     hand = demo_hand()
     start = clock()
@@ -100,7 +108,7 @@ def _run(
         seed=seed,
         time_budget_s=budget,
         attempts=int(SYNTH_ATTEMPTS.hi) if search_all else None,
-        tuning=tuning or SearchTuning(),
+        tuning=tuning or base,
         simulate=simulate,  # type: ignore[arg-type]
         candidates=candidates,  # type: ignore[arg-type]
         clock=clock,
@@ -159,14 +167,35 @@ def main(argv: list[str] | None = None) -> int:
         help="budgets and times in this process's CPU seconds (time.process_time), not wall "
         "seconds: on a machine loaded by others, what a quiet one does in wall time",
     )
+    parser.add_argument(
+        "--hold-turn",
+        type=float,
+        metavar="DEG",
+        help="SearchTuning.hold_turn in degrees for every guided run (0: the grip's turn not "
+        "checked, the check before it; default: the tuning's)",
+    )
+    parser.add_argument(
+        "--hold-grip",
+        type=float,
+        metavar="N",
+        help="SearchTuning.hold_grip in newtons for every guided run (0: the squeeze not "
+        "checked; default: the tuning's)",
+    )
     args = parser.parse_args(argv)
     sim = not args.no_simulate
+    base = SearchTuning()
+    if args.hold_turn is not None:
+        base = replace(base, hold_turn=math.radians(args.hold_turn))
+    if args.hold_grip is not None:
+        base = replace(base, hold_grip=args.hold_grip)
+    gated = replace(base, **GATED)
+    ablations = {k: replace(base, **v) for k, v in ABLATIONS.items()}
     load_before = os.getloadavg()
     warm_up()
     meshes = benchmark_objects()
     rows: dict[str, dict[str, Any]] = {}
     clock = time.process_time if args.cpu_clock else time.perf_counter
-    run = functools.partial(_run, candidates=args.candidates, clock=clock)
+    run = functools.partial(_run, candidates=args.candidates, clock=clock, base=base)
     for name in args.objects.split(","):
         info = as_mesh_info(meshes[name])
         run(info, "guided", 0.5, 99, False)  # warm: the object's caches (BVH, k-d trees)
@@ -182,11 +211,11 @@ def main(argv: list[str] | None = None) -> int:
                 elif method == "filter":
                     runs.append(run(info, "guided", 10.0, seed, False, simulate="filter"))
                 elif method == "gated_default":
-                    runs.append(run(info, "guided", 10.0, seed, False, GATED, sim))
+                    runs.append(run(info, "guided", 10.0, seed, False, gated, sim))
                 elif method == "gated":
-                    runs.append(run(info, "guided", args.budget, seed, True, GATED, sim))
-                elif method in ABLATIONS:
-                    runs.append(run(info, "guided", args.budget, seed, True, ABLATIONS[method]))
+                    runs.append(run(info, "guided", args.budget, seed, True, gated, sim))
+                elif method in ablations:
+                    runs.append(run(info, "guided", args.budget, seed, True, ablations[method]))
                 else:
                     runs.append(run(info, method, args.budget, seed, True, simulate=sim))
             table[method] = _summary(runs)
@@ -197,7 +226,9 @@ def main(argv: list[str] | None = None) -> int:
         f"\ndemo hand, {COUNT} grasps, friction {MU}, {M} cone edges, {args.candidates} "
         "candidates, a table under each object, "
         f"{'CPU' if args.cpu_clock else 'wall'}-clock "
-        f"budget {args.budget:g} s, medians of {args.seeds} seeds; load average "
+        f"budget {args.budget:g} s, hold_turn {math.degrees(base.hold_turn):.2g} degrees, "
+        f"hold_grip {base.hold_grip:g} N, "
+        f"medians of {args.seeds} seeds; load average "
         f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
     )
     print(

@@ -594,14 +594,50 @@ def balanced_forces(
     return np.asarray(np.einsum("nm,nmk->nk", np.reshape(res.x, (n, m)), edges))
 
 
+def balanced_squeeze(
+    points: FloatArray,
+    normals: FloatArray,
+    jacobians: FloatArray,
+    effort: FloatArray,
+    friction: float,
+    grip: float,
+) -> tuple[FloatArray, float] | None:
+    """The balanced squeeze (``SimulationOptions.squeeze="balanced"``): :func:`balanced_forces`
+    in the narrowest cone share of :data:`_FRICTION_SHARES` times ``friction`` that admits
+    them (forces as near the normals as balance allows, which holds better in MuJoCo than
+    forces on the cones' rims, even where the motors then give less of them), each normal part
+    at least ``grip`` newtons, then scaled so that every joint torque ``J^T f`` stays within 80 %
+    of its effort limit: the forces (n, 3) newtons on the object, object frame, and the scale
+    (<= 1); None when no share balances.
+
+    Parameters
+    ----------
+    points : (n, 3) float, metres, object frame
+    normals : (n, 3) float, unit outward normals
+    jacobians : (n, 3, dof) float
+        The contact Jacobians (:func:`planner.contact_jacobians`).
+    effort : (dof,) float, N m or N
+        The joints' effort limits (``inf``: none).
+    friction : float
+    grip : float, newtons
+    """
+    for share in _FRICTION_SHARES:
+        forces = balanced_forces(points, normals, share * friction, grip)
+        if forces is None:
+            continue
+        tau = np.einsum("nkd,nk->d", jacobians, forces)
+        worst = float(np.max(np.abs(tau) / effort))
+        scale = min(1.0, 0.8 / worst) if worst > 0 else 1.0
+        return np.asarray(scale * forces), scale
+    return None
+
+
 def _balanced(
     pose: HandPose, names: tuple[str, ...], normals: FloatArray, opts: SimulationOptions
 ) -> tuple[FloatArray, FloatArray, float] | None:
-    """The balanced squeeze in the narrowest cone share that admits one
-    (:data:`_FRICTION_SHARES`: forces as near the normals as balance allows, which holds
-    better in MuJoCo than forces on the cones' rims, even where the motors then give less of
-    them): its joint torques ``J^T f`` (dof,), each finger's normal force (n,) newtons, and
-    the scale (<= 1) that keeps every torque within 80 % of its effort limit; None when no
+    """The balanced squeeze (:func:`balanced_squeeze`) at the fingertips of ``pose``: its
+    joint torques ``J^T f`` (dof,) unscaled, each finger's normal force (n,) newtons unscaled,
+    and the scale (<= 1) that keeps every torque within 80 % of its effort limit; None when no
     share balances."""
     hand = pose.hand
     radii = np.array([hand.finger(n).tip.radius for n in names])
@@ -609,15 +645,13 @@ def _balanced(
     points = centres - radii[:, None] * normals
     jacobians = contact_jacobians(pose, names, points)
     effort = np.array([np.inf if j.effort is None else j.effort for j in hand.joints])
-    for share in _FRICTION_SHARES:
-        forces = balanced_forces(points, normals, share * opts.friction, opts.grip)
-        if forces is None:
-            continue
-        tau = np.einsum("nkd,nk->d", jacobians, forces)
-        worst = float(np.max(np.abs(tau) / effort))
-        scale = min(1.0, 0.8 / worst) if worst > 0 else 1.0
-        return tau, -np.einsum("nk,nk->n", forces, normals), scale
-    return None
+    found = balanced_squeeze(points, normals, jacobians, effort, opts.friction, opts.grip)
+    if found is None:
+        return None
+    forces, scale = found
+    forces = forces / scale
+    tau = np.einsum("nkd,nk->d", jacobians, forces)
+    return tau, -np.einsum("nk,nk->n", forces, normals), scale
 
 
 def _goal(

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -26,7 +27,7 @@ from planner.pipeline.ranking import rank_order_by
 from planner.pipeline.stopwatch import Progress, Stopwatch
 from planner.synthesis.arguments import Args, checked_args, separation
 from planner.synthesis.details import certify, min_friction
-from planner.synthesis.hand_hold import MotorCheck
+from planner.synthesis.hand_hold import GripOptions, MotorCheck
 from planner.synthesis.hand_results import HandContact, HandGrasp, HandSynthesisResult
 from planner.synthesis.hand_search import HandHeld, HandSearch, run_hand_guided, run_hand_random
 from planner.synthesis.hand_simulation import (
@@ -166,21 +167,25 @@ def _returned(
 
 
 def _motor_check(h: HandSearch, a: Args) -> MotorCheck | None:
-    """The check that the hand's motors hold ``tuning.hold_margin`` times the load (the
-    request's, else ``tuning.hold_mass``); None when ``tuning.hold_mass`` is 0, and for the
+    """The check that the hand's grip turns the object by at most ``tuning.hold_turn`` under
+    the load (0: not checked) and its motors hold ``tuning.hold_margin`` times it (the
+    request's load, else ``tuning.hold_mass``); None when ``tuning.hold_mass`` is 0, and for the
     random protocol (the baseline keeps what closed, as the papers' protocol does)."""
     t = h.tuning
     if not t.hold_mass > 0.0 or a.strategy != "guided":
         return None
     mass = t.hold_mass if a.load is None else float(a.load.mass_kg)
-    return MotorCheck(
-        h.hand,
-        np.asarray(h.info.center_of_mass, dtype=np.float64),
-        mass,
-        t.hold_margin,
-        t.hold_friction * a.contact.friction,
-        float(a.contact.torsional_friction),
+    options = GripOptions(
+        mass=mass,
+        margin=t.hold_margin,
+        friction=t.hold_friction * a.contact.friction,
+        torsional_friction=float(a.contact.torsional_friction),
+        max_turn=t.hold_turn if t.hold_turn > 0.0 else math.inf,
+        stiffness=t.hold_stiffness,
+        linear_stiffness=t.hold_linear_stiffness,
+        grip=t.hold_grip,
     )
+    return MotorCheck(h.hand, np.asarray(h.info.center_of_mass, dtype=np.float64), options)
 
 
 def _new_hand_search(

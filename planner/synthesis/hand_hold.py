@@ -12,6 +12,19 @@ direction). The load is the request's
 simulator's default); the margin (3 by default) stands for what the planner's rigid model does
 not see: the fingers' position control gives way under the load, and the contacts shift.
 
+And the grip must be stiff enough (:func:`grip_turn`): the fingers are position-controlled
+joints, springs of :attr:`planner.SearchTuning.hold_stiffness` (5 N m / rad, the simulator's
+gain); with the contacts sticking, each fingertip is a spring of stiffness
+``(J_i K^-1 J_i^T)^-1`` at its contact, the grasp a 6 x 6 spring ``sum_i G_i K_i G_i^T`` on
+the object (``G_i`` the contact's wrench map about the centre of mass), and the load (its mass,
+gravity along each of +-x, +-y, +-z) turns the object by ``K^-1 w``. A grasp whose object
+turns more than :attr:`planner.SearchTuning.hold_turn` (0.8 degrees) in some direction is
+left out: its grip gives way about an axis only a few weak fingers resist. The motors' program
+cannot see that (it takes the best forces that exist, as if the fingers were rigid), and the
+simulator does: there the weak fingers lose their grip and the object turns about the line of
+the two that pinch it until another link stops it, past 10 degrees (docs/synthesis.md, "Why
+the grip turned"). The check is cheap (a 6 x 6 solve) and runs first.
+
 Why (docs/synthesis.md, "Why grasps slipped"): the demo hand's grasps that slipped in MuJoCo
 (:func:`planner.simulate_grasp`) were those whose motors held the load with little to spare
 (the demo hand's 0.7 N m joints hold 0.02 to 0.27 kg in their worst direction there), or that
@@ -21,6 +34,9 @@ direction, 31 held in simulation.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from planner.forces import ForceStatus, payload
@@ -28,6 +44,7 @@ from planner.hands.jacobians import contact_jacobians
 from planner.hands.kinematics import quaternion
 from planner.hands.model import Hand
 from planner.hands.pose import HandPose
+from planner.hands.simulate import balanced_squeeze
 from planner.synthesis.hand_results import HandGrasp
 from planner.synthesis.hand_search import HandHeld
 
@@ -38,6 +55,113 @@ HOLD_DIRECTIONS = np.array(
 )  # fmt: skip
 #: newtons: each finger's normal force bound in the payload program (the effort limits bind)
 _UNBOUNDED = 1e4
+#: m / N: each contact's own compliance, in series with its finger's (a finger at a singular
+#: configuration is then stiff, not infinitely so, along the directions its joints cannot move)
+CONTACT_COMPLIANCE = 1e-6
+#: m / s^2: gravity of the grip's load
+GRAVITY = 9.81
+
+
+def grip_turn(
+    pose: HandPose,
+    names: tuple[str, ...],
+    points: np.ndarray,
+    center: np.ndarray,
+    mass: float,
+    stiffness: float,
+    linear_stiffness: float,
+    jacobians: np.ndarray | None = None,
+) -> float:
+    """The largest turn (radians) of the object held by the fingers ``names`` of ``pose`` at
+    ``points`` under gravity on ``mass`` (kg) along each of :data:`HOLD_DIRECTIONS`, the
+    joints springs of ``stiffness`` (N m / rad, revolute) or ``linear_stiffness`` (N / m,
+    prismatic), the contacts sticking (module docstring); ``inf`` when the grip has no
+    stiffness about some axis.
+
+    Parameters
+    ----------
+    pose : HandPose
+    names : tuple of str, length n
+        The touching fingers.
+    points : (n, 3) float, metres, object frame
+        Their contacts.
+    center : (3,) float, metres
+        The object's centre of mass, where the load acts and about which the object turns.
+    mass : float, kg
+    stiffness, linear_stiffness : float
+    jacobians : (n, 3, dof) float, optional
+        The contacts' Jacobians (:func:`planner.contact_jacobians`), when computed already.
+    """
+    hand = pose.hand
+    gains = np.array([stiffness if j.kind == "revolute" else linear_stiffness for j in hand.joints])
+    jac = np.asarray(contact_jacobians(pose, names, points) if jacobians is None else jacobians)
+    compliance = np.einsum("nkd,nld->nkl", jac / gains, jac) + CONTACT_COMPLIANCE * np.eye(3)
+    springs = np.linalg.inv(compliance)  # (n, 3, 3), N / m
+    arms = np.asarray(points, dtype=np.float64) - np.asarray(center, dtype=np.float64)
+    cross = np.zeros((len(arms), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -arms[:, 2], arms[:, 1], -arms[:, 0]
+    cross -= np.transpose(cross, (0, 2, 1))
+    maps = np.concatenate([np.broadcast_to(np.eye(3), cross.shape), cross], axis=1)  # (n, 6, 3)
+    grip = np.einsum("nai,nij,nbj->ab", maps, springs, maps)
+    loads = np.zeros((6, len(HOLD_DIRECTIONS)))
+    loads[:3] = mass * GRAVITY * HOLD_DIRECTIONS.T
+    values = np.linalg.eigvalsh(0.5 * (grip + grip.T))
+    if not values[0] > 1e-9 * values[-1]:
+        return math.inf
+    moved = np.linalg.solve(grip, loads)
+    return float(np.linalg.norm(moved[3:], axis=0).max())
+
+
+def squeeze_mass(
+    pose: HandPose,
+    names: tuple[str, ...],
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    friction: float,
+    torsional_friction: float,
+    grip: float,
+    jacobians: np.ndarray | None = None,
+) -> float | None:
+    """The largest mass (kg) held with gravity along each of :data:`HOLD_DIRECTIONS` (the
+    smallest over them) by contact forces in Coulomb cones of ``friction`` whose normal parts
+    are at most those of the hand's squeeze (:func:`planner.hands.simulate.balanced_squeeze`
+    with ``grip`` newtons, within 80 % of the motors: how hard each position-controlled finger
+    presses), the torques within the effort limits; 0 when no squeeze balances, None when the
+    program failed (never a verdict).
+
+    Parameters
+    ----------
+    pose : HandPose
+    names : tuple of str, length n
+    points, normals : (n, 3) float
+        The contacts (metres) and their outward unit normals, object frame.
+    center : (3,) float, metres
+    friction : float
+    torsional_friction : float, metres
+    grip : float, newtons
+    jacobians : (n, 3, dof) float, optional
+    """
+    jac = np.asarray(contact_jacobians(pose, names, points) if jacobians is None else jacobians)
+    effort = np.array([math.inf if j.effort is None else j.effort for j in pose.hand.joints])
+    found = balanced_squeeze(points, normals, jac, effort, friction, grip)
+    if found is None:
+        return 0.0
+    pressing = -np.einsum("nk,nk->n", found[0], normals)
+    result = payload(
+        points,
+        normals,
+        max_force=np.maximum(pressing, 1e-9),
+        directions=HOLD_DIRECTIONS,
+        friction=friction,
+        torsional_friction=torsional_friction,
+        center=center,
+        jacobians=jac,
+        effort=[j.effort for j in pose.hand.joints],
+    )
+    if result.status != ForceStatus.OPTIMAL:
+        return None
+    return float(result.mass_kg)
 
 
 def held_mass(
@@ -97,32 +221,57 @@ def _mass(
     return float(result.mass_kg)
 
 
+@dataclass(frozen=True)
+class GripOptions:
+    """What :class:`MotorCheck` asks of a grasp (:class:`planner.SearchTuning`'s ``hold_*``).
+
+    Attributes
+    ----------
+    mass : float, kg
+        The load.
+    margin : float
+        The motors hold ``margin`` times ``mass`` in every direction.
+    friction : float
+        The Coulomb coefficient the motors' program allows.
+    torsional_friction : float, metres
+    max_turn : float, radians
+        The largest turn of the object under ``mass`` (:func:`grip_turn`); ``inf``: no limit.
+    stiffness : float, N m / rad
+    linear_stiffness : float, N / m
+    grip : float, newtons
+        The squeeze's smallest normal force (:func:`squeeze_mass`); 0: the squeeze not checked.
+    """
+
+    mass: float
+    margin: float
+    friction: float
+    torsional_friction: float
+    max_turn: float = math.inf
+    stiffness: float = 5.0
+    linear_stiffness: float = 200.0
+    grip: float = 0.0
+
+
 class MotorCheck:
     """The accept of :func:`planner.synthesis.hand_entry._details`: a held grasp is kept when
-    its motors hold ``margin`` times ``mass`` (kg) in every direction with ``friction``
-    (module docstring); each grasp checked once (by its contacts, wrist and joints)."""
+    its grip turns the object by at most ``options.max_turn`` under the load and its motors
+    hold ``margin`` times the load (kg) in every direction with ``friction`` (module
+    docstring); each grasp checked once (by its contacts, wrist and joints)."""
 
-    def __init__(
-        self,
-        hand: Hand,
-        center: np.ndarray,
-        mass: float,
-        margin: float,
-        friction: float,
-        torsional_friction: float,
-    ) -> None:
+    def __init__(self, hand: Hand, center: np.ndarray, options: GripOptions) -> None:
         self.hand, self.center = hand, np.asarray(center, dtype=np.float64)
-        self.load, self.margin, self.mass = mass, margin, mass * margin
-        self.friction, self.torsional = friction, torsional_friction
-        self.seen: dict[bytes, float | None] = {}
-        self.tried = self.weak = self.failed = 0
+        self.options = options
+        self.load, self.margin = options.mass, options.margin
+        self.mass = options.mass * options.margin
+        self.seen: dict[bytes, bool] = {}
+        self.tried = self.weak = self.failed = self.loose = self.slack = 0
 
     def __call__(self, held: HandHeld, grasp: HandGrasp) -> HandGrasp | None:
         return grasp if self._held(held, grasp) else None
 
     def holds(self, held: HandHeld, points: np.ndarray, normals: np.ndarray) -> bool:
-        """Whether the motors of the search's grasp ``held`` hold the load: its fingers at
-        ``points[held.idx]`` with outward ``normals[held.idx]`` ((C, 3) the search's
+        """Whether the grip and the motors of the search's grasp ``held`` hold the load: its
+        fingers at ``points[held.idx]`` with outward ``normals[held.idx]`` ((C, 3) the search's
         candidates, object frame, metres); the gate of the search
         (:attr:`planner.synthesis.hand_search.HandSearch.gate`)."""
         return self._held(held, None, points, normals)
@@ -138,34 +287,68 @@ class MotorCheck:
         ``grasp`` when given, else from the candidates ``points`` and ``normals``."""
         key = b"".join(np.ascontiguousarray(x).tobytes() for x in (held.idx, held.wrist, held.q))
         if key not in self.seen:
+            hand = self.hand
+            names = hand.finger_names
             if grasp is not None:
-                got = held_mass(self.hand, grasp, self.center, self.friction, self.torsional)
+                names = tuple(c.finger for c in grasp.contacts)
+                at = np.array([c.position for c in grasp.contacts], dtype=np.float64)
+                out = np.array([c.normal for c in grasp.contacts], dtype=np.float64)
+                pose = HandPose(hand, grasp.wrist, dict(grasp.joints), touching=names)
             else:
                 assert points is not None and normals is not None
-                hand = self.hand
                 wrist = (tuple(float(v) for v in held.wrist[:3, 3]), quaternion(held.wrist[:3, :3]))
                 joints = {name: float(held.q[i]) for i, name in enumerate(hand.joint_names)}
-                names = hand.finger_names
                 pose = HandPose(hand, wrist, joints, touching=names)
-                got = _mass(
-                    pose,
-                    names,
-                    np.asarray(points[held.idx], dtype=np.float64),
-                    np.asarray(normals[held.idx], dtype=np.float64),
-                    self.center,
-                    self.friction,
-                    self.torsional,
-                )
-            self.seen[key] = got
+                at = np.asarray(points[held.idx], dtype=np.float64)
+                out = np.asarray(normals[held.idx], dtype=np.float64)
+            self.seen[key] = self._verdict(pose, names, at, out)
             self.tried += 1
-            self.failed += int(got is None)
-            self.weak += int(got is not None and got < self.mass)
-        got = self.seen[key]
+        return self.seen[key]
+
+    def _verdict(
+        self, pose: HandPose, names: tuple[str, ...], points: np.ndarray, normals: np.ndarray
+    ) -> bool:
+        """The grip's turn first (cheap), then the motors' program; the counts of each
+        failure kept for :meth:`notes`."""
+        o = self.options
+        jac = np.asarray(contact_jacobians(pose, names, points))
+        if math.isfinite(o.max_turn):
+            turn = grip_turn(
+                pose, names, points, self.center, o.mass, o.stiffness, o.linear_stiffness, jac
+            )
+            if not turn <= o.max_turn:
+                self.loose += 1
+                return False
+        if o.grip > 0.0:
+            held = squeeze_mass(
+                pose, names, points, normals, self.center, o.friction, o.torsional_friction,
+                o.grip, jac,
+            )  # fmt: skip
+            if held is None or held < o.mass:
+                self.slack += 1
+                return False
+        got = _mass(pose, names, points, normals, self.center, o.friction, o.torsional_friction)
+        self.failed += int(got is None)
+        self.weak += int(got is not None and got < self.mass)
         return got is not None and got >= self.mass
 
     def notes(self, share: float) -> list[str]:
         """What the caller should know: the grasps left out, and why."""
         out = []
+        if self.loose:
+            out.append(
+                f"{self.loose} of the {self.tried} grasps checked were left out: their grip "
+                f"turns the object by more than {math.degrees(self.options.max_turn):.2g} "
+                f"degrees under {self.load:g} kg (fingers of {self.options.stiffness:g} N m/rad; "
+                "SearchTuning.hold_turn, hold_stiffness)"
+            )
+        if self.slack:
+            out.append(
+                f"{self.slack} of the {self.tried} grasps checked were left out: the fingers "
+                f"pressing only as hard as the hand's squeeze ({self.options.grip:g} N at "
+                f"least, within 80 % of the motors) do not hold {self.load:g} kg in every "
+                "direction (SearchTuning.hold_grip)"
+            )
         if self.weak:
             out.append(
                 f"{self.weak} of the {self.tried} grasps checked were left out: the hand's "

@@ -131,6 +131,26 @@ class SearchTuning:
         each of +-x, +-y, +-z (>= 1).
     hold_friction : float
         The share of the request's friction the check allows (1: all of it).
+    hold_turn : float, radians
+        The check also asks the grip to be stiff: the object turns by at most this much under
+        the load's mass (gravity along each of +-x, +-y, +-z; the fingers' joints springs of
+        ``hold_stiffness``, the contacts sticking: :func:`planner.synthesis.hand_hold.grip_turn`);
+        0 turns that part off. 0.8 degrees: on the benchmark objects' grasps the ones above it
+        were those that turned past 10 degrees in the simulator (docs/synthesis.md, "Why the
+        grip turned").
+    hold_stiffness : float, N m / rad
+        The revolute joints' position gain the grip's turn is computed with (the simulator's,
+        :attr:`planner.SimulationOptions.stiffness`).
+    hold_linear_stiffness : float, N / m
+        The prismatic joints' gain, likewise.
+    hold_grip : float, newtons
+        And the check asks the fingers to hold the load's mass (1 x, every direction) pressing
+        no harder than the hand's squeeze does: the balanced squeeze of the simulator
+        (:func:`planner.hands.simulate.balanced_squeeze`: contact forces of zero net wrench,
+        each normal part at least this, the least in total, scaled within 80 % of the motors).
+        A finger the squeeze barely presses then adds nothing, so a grasp whose squeeze is a
+        pinch of two fingers fails (:func:`planner.synthesis.hand_hold.squeeze_mass`); 0 turns
+        that part off.
     """
 
     base_directions: int = 256
@@ -175,6 +195,10 @@ class SearchTuning:
     hold_mass: float = 0.1
     hold_margin: float = 3.0
     hold_friction: float = 1.0
+    hold_turn: float = 0.014  # 0.8 degrees
+    hold_stiffness: float = 5.0
+    hold_linear_stiffness: float = 200.0
+    hold_grip: float = 2.0
 
 
 #: the measured defaults

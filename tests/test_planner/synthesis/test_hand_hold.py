@@ -10,6 +10,9 @@ machine.
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -24,6 +27,7 @@ from planner import (
     SearchTuning,
     demo_hand,
     evaluate_grasp,
+    load_hand,
     synthesize,
 )
 from planner.geometry.mesh import MeshInfo, as_mesh_info
@@ -31,7 +35,15 @@ from planner.geometry.objects import box602, torus1225
 from planner.hands import Hand
 from planner.synthesis import grasp_distance
 from planner.synthesis.hand_entry import _motor_check
-from planner.synthesis.hand_hold import HOLD_DIRECTIONS, held_mass
+from planner.synthesis.hand_hold import (
+    CONTACT_COMPLIANCE,
+    HOLD_DIRECTIONS,
+    GripOptions,
+    MotorCheck,
+    grip_turn,
+    held_mass,
+    squeeze_mass,
+)
 from planner.synthesis.sharp import face_normal_candidates
 
 MU = 0.5
@@ -166,7 +178,8 @@ def test_every_returned_grasp_s_motors_hold_three_times_the_load(
 def test_the_check_leaves_out_weak_grasps_and_says_so(hand: Hand, torus: MeshInfo) -> None:
     """A margin no grasp meets (the motors of the demo hand hold well under 30 kg) leaves every
     grasp out, with a warning; the check off returns grasps without one, and so does the
-    random protocol; a request's load is the mass checked."""
+    random protocol; a request's load is the mass the motors are checked with (their part of
+    the check alone: the grip's turn under 0.2 kg is more than 0.8 degrees on these three)."""
     kw = dict(count=3, attempts=3, friction=MU, obstacles=[TABLE], seed=0, clock=frozen)
     none = synthesize(torus, hand=hand, tuning=SearchTuning(hold_margin=300.0), **kw)
     assert none.grasps == ()
@@ -179,7 +192,8 @@ def test_the_check_leaves_out_weak_grasps_and_says_so(hand: Hand, torus: MeshInf
     for strategy, checked in (("guided", True), ("random", False)):  # the baseline: no check
         args = SimpleNamespace(strategy=strategy, load=None, contact=contact)
         assert (_motor_check(search, args) is not None) == checked  # type: ignore[arg-type]
-    loaded = synthesize(torus, hand=hand, load=0.2, tuning=SearchTuning(hold_margin=1.0), **kw)
+    motors = SearchTuning(hold_margin=1.0, hold_turn=0.0, hold_grip=0.0)  # the motors alone
+    loaded = synthesize(torus, hand=hand, load=0.2, tuning=motors, **kw)
     assert loaded.grasps, loaded.warnings
     for g in loaded.grasps:
         mass = held_mass(hand, g, np.asarray(torus.center_of_mass), MU, 0.0)
@@ -247,3 +261,144 @@ def test_a_family_grows_no_further_than_the_count(
     )  # fmt: skip
     assert r.grasps, r.warnings
     assert sizes and max(sizes) == 2, sizes
+
+
+# ------------------------------------------------------------------------------ the grip's turn
+
+
+def _square_hand(tmp: Path) -> Hand:
+    """Four fingers, each three prismatic joints along x, y, z (a point spring of the same
+    stiffness in every direction at its tip), their tips 3 cm from the palm's centre along
+    +-x and +-y in the plane z = 0."""
+    parts = ['<robot name="square">', '<link name="palm"/>']
+    for name, (x, y) in (("a", (0.03, 0)), ("b", (-0.03, 0)), ("c", (0, 0.03)), ("d", (0, -0.03))):
+        parent = "palm"
+        for j, axis in enumerate(("1 0 0", "0 1 0", "0 0 1")):
+            child = f"{name}_l{j}"
+            shape = '<sphere radius="0.005"/>' if j == 2 else ""
+            body = f"<collision><geometry>{shape}</geometry></collision>" if shape else ""
+            origin = f"{x} {y} 0" if j == 0 else "0 0 0"
+            parts += [
+                f'<link name="{child}">{body}</link>',
+                f'<joint name="{name}_j{j}" type="prismatic"><parent link="{parent}"/>'
+                f'<child link="{child}"/><origin xyz="{origin}"/><axis xyz="{axis}"/>'
+                '<limit lower="-0.1" upper="0.1" effort="10" velocity="1"/></joint>',
+            ]
+            parent = child
+    parts.append("</robot>")
+    path = tmp / "square.urdf"
+    path.write_text("\n".join(parts))
+    return load_hand(path)
+
+
+def test_the_grip_turn_of_four_springs_in_a_square(tmp_path: Path) -> None:
+    """Four contacts at (+-a, 0, 0) and (0, +-a, 0), each a spring of k = 200 N/m in every
+    direction: the grip's rotational stiffness about x and y is 2 k a^2; the load m g on a
+    centre of mass h above the square's centre (gravity along x or y) has the torque m g h,
+    so the object turns by m g h / (2 k a^2): 0.136 rad for m = 0.1 kg, h = 5 cm, a = 3 cm
+    (gravity along z: no turn), each contact's own 1e-6 m/N in series. The centre of mass
+    at the square's centre: no turn in any direction. Two contacts (a line) have no stiffness
+    about their line: inf."""
+    hand = _square_hand(tmp_path)
+    assert hand.finger_names == ("a", "b", "c", "d")
+    assert all(j.kind == "prismatic" for j in hand.joints)
+    pose = HandPose(hand, ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), {}, touching=hand.finger_names)
+    a, k, m, h = 0.03, 200.0, 0.1, 0.05
+    points = np.array([[a, 0, 0], [-a, 0, 0], [0, a, 0], [0, -a, 0]], dtype=float)
+    names = hand.finger_names
+    for gain in (k, 100 * k):  # in series with each contact's own compliance
+        spring = 1.0 / (1.0 / gain + CONTACT_COMPLIANCE)
+        turn = grip_turn(pose, names, points, np.array([0.0, 0.0, h]), m, 5.0, gain)
+        assert turn == pytest.approx(m * 9.81 * h / (2 * spring * a * a), rel=1e-9)
+    assert m * 9.81 * h / (2 * k * a * a) == pytest.approx(0.136, abs=1e-3)
+    centred = grip_turn(pose, names, points, np.zeros(3), m, 5.0, k)
+    assert centred == pytest.approx(0.0, abs=1e-9)
+    line = grip_turn(pose, ("a", "b"), points[:2], np.zeros(3), m, 5.0, k)
+    assert line == math.inf
+
+
+def test_a_loose_grip_fails_the_check_and_a_stiff_one_passes(tmp_path: Path) -> None:
+    """The same square through the check (:class:`MotorCheck`, the motors' program too):
+    the centre of mass 5 cm above (a 7.8 degree turn) fails a 0.8 degree limit, and is
+    counted as loose; 5 mm above (0.78 degrees) passes it."""
+    hand = _square_hand(tmp_path)
+    a = 0.03
+    points = np.array([[a, 0, 0], [-a, 0, 0], [0, a, 0], [0, -a, 0]], dtype=float)
+    normals = points / a  # outward: the object is the square's inside
+    held = SimpleNamespace(idx=np.arange(4), wrist=np.eye(4), q=np.zeros(hand.dof))
+    options = GripOptions(
+        mass=0.1, margin=1.0, friction=MU, torsional_friction=0.0,
+        max_turn=math.radians(0.8), stiffness=5.0, linear_stiffness=200.0,
+    )  # fmt: skip
+    loose = MotorCheck(hand, np.array([0.0, 0.0, 0.05]), options)
+    assert not loose.holds(held, points, normals)  # type: ignore[arg-type]
+    assert loose.loose == 1 and loose.weak == 0
+    assert any("grip turns the object" in n for n in loose.notes(1.0))
+    firm = MotorCheck(hand, np.array([0.0, 0.0, 0.005]), options)
+    assert firm.holds(held, points, normals)  # type: ignore[arg-type]
+    assert firm.loose == 0
+    off = MotorCheck(hand, np.array([0.0, 0.0, 0.05]), replace(options, max_turn=math.inf))
+    assert off.holds(held, points, normals)  # type: ignore[arg-type]
+
+
+def test_every_returned_grasp_s_grip_turns_the_load_less_than_the_limit(
+    held: HandSynthesisResult, hand: Hand, torus: MeshInfo
+) -> None:
+    """The search's grasps (seed 1, the default check): each turns the object by at most
+    ``hold_turn`` under 0.1 kg; without the grip's parts of the check (``hold_turn=0,
+    hold_grip=0``) the same search returns some that turn more (so the check left them out,
+    and said so)."""
+    limit = SearchTuning().hold_turn
+    center = np.asarray(torus.center_of_mass)
+
+    def turns(r: HandSynthesisResult) -> list[float]:
+        out = []
+        for g in r.grasps:
+            pose = HandPose(hand, g.wrist, dict(g.joints), touching=hand.finger_names)
+            out.append(grip_turn(pose, hand.finger_names, g.points, center, 0.1, 5.0, 200.0))
+        return out
+
+    assert len(held.grasps) == 10, held.warnings
+    assert max(turns(held)) <= limit
+    assert any("grip turns the object" in w for w in held.warnings), held.warnings
+    off = synthesize(
+        torus, hand=hand, count=10, friction=MU, obstacles=[TABLE], seed=1, clock=frozen,
+        tuning=SearchTuning(hold_turn=0.0, hold_grip=0.0),
+    )  # fmt: skip
+    assert len(off.grasps) == 10, off.warnings
+    assert max(turns(off)) > limit
+    assert not any("grip turns" in w for w in off.warnings)
+    squeezed = [
+        squeeze_mass(
+            HandPose(hand, g.wrist, dict(g.joints), touching=hand.finger_names),
+            hand.finger_names, g.points, g.normals, center, MU, 0.0, 2.0,
+        )
+        for g in (*held.grasps, *off.grasps)
+    ]  # fmt: skip
+    assert all(m is not None and m >= 0.1 for m in squeezed[:10]), squeezed
+    assert any(m is not None and m < 0.1 for m in squeezed[10:]), squeezed
+    assert any("pressing only as hard as the hand's squeeze" in w for w in held.warnings)
+
+
+def test_the_squeeze_of_four_springs_in_a_square_holds_by_its_friction(tmp_path: Path) -> None:
+    """The square's four fingers pressing inwards: the balanced squeeze presses each with the
+    grip (2 N; symmetric, the least in total), and the load is held with normal forces at
+    most that: along z by friction alone, 4 x 0.5 x 2 N; along x by the +x finger's 2 N and
+    the friction of the two y fingers, 2 x 0.5 x 2 N: 4 N both, 0.408 kg. Twice the grip, twice
+    the mass; 20 N is more than 80 % of the 10 N effort limits, scaled to 8 N: 1.63 kg."""
+    hand = _square_hand(tmp_path)
+    pose = HandPose(hand, ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), {}, touching=hand.finger_names)
+    a = 0.03
+    points = np.array([[a, 0, 0], [-a, 0, 0], [0, a, 0], [0, -a, 0]], dtype=float)
+    normals = points / a
+    names, center = hand.finger_names, np.zeros(3)
+    for grip, newtons in ((2.0, 4.0), (4.0, 8.0), (20.0, 16.0)):
+        mass = squeeze_mass(pose, names, points, normals, center, MU, 0.0, grip)
+        assert mass == pytest.approx(newtons / 9.81, rel=1e-3), grip
+    # two opposed fingers: a pinch holds its friction's 2 x 0.5 x 2 N with the centre of mass
+    # on its line, nothing with it 1 cm off (a torque about the line that no force resists)
+    on_line = squeeze_mass(pose, names[:2], points[:2], normals[:2], center, MU, 0.0, 2.0)
+    assert on_line == pytest.approx(2.0 / 9.81, rel=1e-3)
+    off = np.array([0.0, 0.01, 0.0])
+    pinch = squeeze_mass(pose, names[:2], points[:2], normals[:2], off, MU, 0.0, 2.0)
+    assert pinch is not None and pinch < 1e-6
