@@ -25,6 +25,14 @@ simulator does: there the weak fingers lose their grip and the object turns abou
 the two that pinch it until another link stops it, past 10 degrees (docs/synthesis.md, "Why
 the grip turned"). The check is cheap (a 6 x 6 solve) and runs first.
 
+And the fingers press only as hard as the hand squeezes (:func:`squeeze_mass`): the load
+(1 x) must be held with each finger's normal force at most what the hand's balanced squeeze
+presses it with (:attr:`planner.SearchTuning.hold_grip`, 2 N at least, within 80 % of the
+motors: :func:`planner.hands.simulate.balanced_squeeze`, the squeeze the simulator applies).
+A finger the squeeze barely presses then adds nothing: a grasp whose squeeze is a pinch of
+two fingers, the others pressing tenths of a newton, fails (the object turns about the
+pinch's line in the simulator). It runs last, on the grasps whose motors hold.
+
 Why (docs/synthesis.md, "Why grasps slipped"): the demo hand's grasps that slipped in MuJoCo
 (:func:`planner.simulate_grasp`) were those whose motors held the load with little to spare
 (the demo hand's 0.7 N m joints hold 0.02 to 0.27 kg in their worst direction there), or that
@@ -308,8 +316,10 @@ class MotorCheck:
     def _verdict(
         self, pose: HandPose, names: tuple[str, ...], points: np.ndarray, normals: np.ndarray
     ) -> bool:
-        """The grip's turn first (cheap), then the motors' program; the counts of each
-        failure kept for :meth:`notes`."""
+        """The grip's turn first (a 6 x 6 solve), then the motors' program (six cone
+        programs, about 20 ms; most starts fail it), then the squeeze's (its squeeze's linear
+        programs and six cone programs, about 40 ms); the counts of each failure kept for
+        :meth:`notes`."""
         o = self.options
         jac = np.asarray(contact_jacobians(pose, names, points))
         if math.isfinite(o.max_turn):
@@ -319,6 +329,11 @@ class MotorCheck:
             if not turn <= o.max_turn:
                 self.loose += 1
                 return False
+        got = _mass(pose, names, points, normals, self.center, o.friction, o.torsional_friction)
+        self.failed += int(got is None)
+        self.weak += int(got is not None and got < self.mass)
+        if got is None or got < self.mass:
+            return False
         if o.grip > 0.0:
             held = squeeze_mass(
                 pose, names, points, normals, self.center, o.friction, o.torsional_friction,
@@ -327,10 +342,7 @@ class MotorCheck:
             if held is None or held < o.mass:
                 self.slack += 1
                 return False
-        got = _mass(pose, names, points, normals, self.center, o.friction, o.torsional_friction)
-        self.failed += int(got is None)
-        self.weak += int(got is not None and got < self.mass)
-        return got is not None and got >= self.mass
+        return True
 
     def notes(self, share: float) -> list[str]:
         """What the caller should know: the grasps left out, and why."""

@@ -347,7 +347,8 @@ def test_every_returned_grasp_s_grip_turns_the_load_less_than_the_limit(
     """The search's grasps (seed 1, the default check): each turns the object by at most
     ``hold_turn`` under 0.1 kg; without the grip's parts of the check (``hold_turn=0,
     hold_grip=0``) the same search returns some that turn more (so the check left them out,
-    and said so)."""
+    and said so), and one whose squeeze holds less than 0.1 kg, which the squeeze's part alone
+    (``hold_turn=0``) leaves out."""
     limit = SearchTuning().hold_turn
     center = np.asarray(torus.center_of_mass)
 
@@ -368,16 +369,21 @@ def test_every_returned_grasp_s_grip_turns_the_load_less_than_the_limit(
     assert len(off.grasps) == 10, off.warnings
     assert max(turns(off)) > limit
     assert not any("grip turns" in w for w in off.warnings)
+    squeezing = synthesize(
+        torus, hand=hand, count=10, friction=MU, obstacles=[TABLE], seed=1, clock=frozen,
+        tuning=SearchTuning(hold_turn=0.0),
+    )  # fmt: skip
+    assert len(squeezing.grasps) == 10, squeezing.warnings
     squeezed = [
         squeeze_mass(
             HandPose(hand, g.wrist, dict(g.joints), touching=hand.finger_names),
             hand.finger_names, g.points, g.normals, center, MU, 0.0, 2.0,
         )
-        for g in (*held.grasps, *off.grasps)
+        for g in (*squeezing.grasps, *off.grasps)
     ]  # fmt: skip
     assert all(m is not None and m >= 0.1 for m in squeezed[:10]), squeezed
     assert any(m is not None and m < 0.1 for m in squeezed[10:]), squeezed
-    assert any("pressing only as hard as the hand's squeeze" in w for w in held.warnings)
+    assert any("pressing only as hard as the hand's squeeze" in w for w in squeezing.warnings)
 
 
 def test_the_squeeze_of_four_springs_in_a_square_holds_by_its_friction(tmp_path: Path) -> None:

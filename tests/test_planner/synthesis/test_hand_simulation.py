@@ -140,8 +140,10 @@ def test_the_options_given_are_the_ones_simulated(
 ) -> None:
     monkeypatch.setattr(hand_entry, "object_pieces", lambda mesh, method: sectors)
     options = SimulationOptions(mass=0.05, directions=[(0.0, 0.0, -1.0)], friction=0.8)
+    # attempts not given: the search resumes until a grasp passes the hold check (the first
+    # start's grasp turns more than SearchTuning.hold_turn)
     r = synthesize(
-        torus, hand=hand, count=1, attempts=1, friction=MU, cone_edges=M, obstacles=[TABLE],
+        torus, hand=hand, count=1, friction=MU, cone_edges=M, obstacles=[TABLE],
         clock=frozen, simulate=True, simulation=options,
     )  # fmt: skip
     (g,) = r.grasps
