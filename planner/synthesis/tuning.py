@@ -135,9 +135,10 @@ class SearchTuning:
         The check also asks the grip to be stiff: the object turns by at most this much under
         the load's mass (gravity along each of +-x, +-y, +-z; the fingers' joints springs of
         ``hold_stiffness``, the contacts sticking: :func:`planner.synthesis.hand_hold.grip_turn`);
-        0 turns that part off. 0.8 degrees: on the benchmark objects' grasps the ones above it
-        were those that turned past 10 degrees in the simulator (docs/synthesis.md, "Why the
-        grip turned").
+        0 turns that part off. 0.8 degrees: chosen on the grasps of the demo torus's gated
+        2 s search and of the default call on the four benchmark objects, where it put 10 of
+        the 12 slips in simulation above it and 8 of the 168 holders (docs/synthesis.md, "Why
+        the grip turned"; a measured choice, not a bound).
     hold_stiffness : float, N m / rad
         The revolute joints' position gain the grip's turn is computed with (the simulator's,
         :attr:`planner.SimulationOptions.stiffness`).
