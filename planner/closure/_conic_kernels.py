@@ -9,8 +9,9 @@ program and stops as soon as the sign is *proved* either way:
   ``f = f0 + N z`` (``A f = e_7`` with ``A = [G; 1 1 ... 1 on the normal components]``, from the
   SVD of the 7 x 3K matrix ``A``; ``N`` its null space). The barrier method maximises ``t`` over
   ``(z, t)`` with the barrier ``-sum_i log((mu f_n,i - t)^2 - ||f_t,i||^2)`` of the cones
-  ``||f_t,i|| <= mu f_n,i - t``, starting from ``z = 0`` and ``t`` one below the least slack
-  (strictly feasible: ``t`` is free), Newton steps with a backtracking line search, the
+  ``||f_t,i|| <= mu f_n,i - t``, starting from ``z = 0`` and ``t`` ``_START_GAP`` below the
+  least slack (strictly feasible: ``t`` is free), Newton steps with a backtracking line search
+  (the cones' arguments are affine in ``(z, t)``: each trial updates them along the step), the
   barrier's weight ``_TAU0`` at first and ``_GROWTH`` times larger after each centering.
 * **accept.** Every iterate is strictly feasible, so its forces have every slack
   ``mu f_n,i - ||f_t,i|| > t``; once the least slack exceeds ``tol.conic`` the forces are
@@ -20,8 +21,9 @@ program and stops as soon as the sign is *proved* either way:
   ``t1``, ``t2`` of contact ``i``), every feasible point with ``t > 0`` has ``f_n,i >= 0`` and
   ``0 = y . G f = sum_i u_i . f_i <= sum_i f_n,i (u_n,i + mu ||u_t,i||) - t sum_i ||u_t,i||``,
   so ``t* <= S(y) / T(y)`` with ``S = max_i (u_n,i + mu ||u_t,i||)`` and ``T = sum_i
-  ||u_t,i||``. After each centering ``y`` is read from the multipliers of ``A f = e_7`` (least
-  squares of the barrier's gradient on ``A^T``), and both ``y`` and ``-y`` are tried: a bound
+  ||u_t,i||``. After each centering, and after every ``_BOUND_EVERY`` Newton steps, ``y`` is
+  read from the multipliers of ``A f = e_7`` (least squares of the barrier's gradient on
+  ``A^T``), and both ``y`` and ``-y`` are tried: a bound
   ``<= tol.conic`` rejects (the bound is recomputed from ``G``, whatever the iterate's accuracy).
 * **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
   or a rank-deficient ``A``): the caller runs clarabel's program for those.
@@ -48,29 +50,17 @@ MAX_STEPS = 200
 #: either way, only the steps change
 _GROWTH = 30.0
 _TAU0 = 1000.0
+#: the first iterate's ``t`` lies this far below its least slack (unit total normal force):
+#: on the same candidates 0.1 takes about 10% less time than 1.0 (the first steps are less
+#: damped), with the same verdicts and none undecided
+_START_GAP = 0.1
+#: after every this many Newton steps the multipliers' bound is tried too (not only after a
+#: centering): a rejection is proved by any ``y``, and an early one saves the rest of the
+#: centering
+_BOUND_EVERY = 2
 
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
-
-
-def _barrier(
-    jac: FloatArray, const: FloatArray, x: FloatArray, n_c: int, p1: int, tau: float
-) -> float:
-    """The objective ``-tau t - sum_i log(a_i^2 - |b_i|^2)`` at ``x``; inf outside the cones."""
-    value = -tau * x[p1 - 1]
-    for i in range(n_c):
-        a = const[i, 0]
-        b1 = const[i, 1]
-        b2 = const[i, 2]
-        for j in range(p1):
-            a += jac[i, 0, j] * x[j]
-            b1 += jac[i, 1, j] * x[j]
-            b2 += jac[i, 2, j] * x[j]
-        det = a * a - b1 * b1 - b2 * b2
-        if not (a > 0.0 and det > 0.0):
-            return np.inf
-        value -= math.log(det)
-    return value
 
 
 def _bound(a_mat: FloatArray, y: FloatArray, n_c: int, friction: float, sign: float) -> float:
@@ -253,14 +243,14 @@ def _decide_scan(
     null = np.zeros((n, p))
     f0 = np.zeros(n)
     x = np.zeros(p1)
-    trial = np.zeros(p1)
     grad = np.zeros(p1)
     hess = np.zeros((p1, p1))
     step = np.zeros(p1)
     chol = np.zeros((p1, p1))
     gf = np.zeros(n)
     nu = np.zeros(7)
-    ab = np.zeros(3)
+    abx = np.zeros((n_c, 3))
+    dab = np.zeros((n_c, 3))
     qmat = np.zeros((n, n))
     rmat = np.zeros((7, 7))
     work = np.zeros((n, 7))
@@ -293,7 +283,7 @@ def _decide_scan(
             least = min(least, const[i, 0] - math.sqrt(const[i, 1] ** 2 + const[i, 2] ** 2))
         for j in range(p):
             x[j] = 0.0
-        x[p] = least - 1.0
+        x[p] = least - _START_GAP
         tau = _TAU0
         steps = 0
         done = False
@@ -307,13 +297,16 @@ def _decide_scan(
                         hess[j, q2] = 0.0
                 grad[p] = -tau
                 least = np.inf
+                f_now = -tau * x[p]
                 for i in range(n_c):
                     for r in range(3):
-                        ab[r] = const[i, r]
+                        acc = const[i, r]
                         for j in range(p1):
-                            ab[r] += jac[i, r, j] * x[j]
-                    a, b1, b2 = ab[0], ab[1], ab[2]
+                            acc += jac[i, r, j] * x[j]
+                        abx[i, r] = acc
+                    a, b1, b2 = abx[i, 0], abx[i, 1], abx[i, 2]
                     det = a * a - b1 * b1 - b2 * b2
+                    f_now -= math.log(det)
                     least = min(least, a + x[p] - math.sqrt(b1 * b1 + b2 * b2))
                     # gradient and Hessian of -log(a^2 - |b|^2) in (a, b1, b2)
                     ga = -2.0 * a / det
@@ -351,48 +344,25 @@ def _decide_scan(
                     decrement -= grad[j] * step[j]
                 if decrement < 1e-10:
                     break
-                f_now = _barrier(jac, const, x, n_c, p1, tau)
-                alpha = 1.0
-                moved = False
-                for _ in range(60):
-                    for j in range(p1):
-                        trial[j] = x[j] + alpha * step[j]
-                    if _barrier(jac, const, trial, n_c, p1, tau) <= (
-                        f_now - 0.25 * alpha * decrement
-                    ):
-                        moved = True
-                        break
-                    alpha *= 0.5
-                if not moved:
+                alpha = _line_search(abx, jac, step, dab, x[p], tau, f_now, decrement, n_c, p1)
+                if not alpha > 0.0:
                     steps = max_steps
                     break
                 for j in range(p1):
-                    x[j] = trial[j]
+                    x[j] += alpha * step[j]
+                if steps % _BOUND_EVERY == 0:
+                    # a bound from the multipliers at this iterate (any y bounds t*)
+                    upper = _dual_bound(a_mat, qmat, rmat, const, jac, x, gf, nu, n_c, friction)
+                    if upper <= level:
+                        status[c] = REJECT
+                        value[c] = upper
+                        done = True
+                        break
                 if decrement < 1e-6:
                     break
             if done or steps >= max_steps:
                 break
-            # y from the multipliers of A f = e_7: least squares of A^T nu = grad_f barrier
-            for i in range(n_c):
-                for r in range(3):
-                    ab[r] = const[i, r]
-                    for j in range(p1):
-                        ab[r] += jac[i, r, j] * x[j]
-                det = ab[0] * ab[0] - ab[1] * ab[1] - ab[2] * ab[2]
-                gf[3 * i] = -2.0 * friction * ab[0] / det
-                gf[3 * i + 1] = 2.0 * ab[1] / det
-                gf[3 * i + 2] = 2.0 * ab[2] / det
-            # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
-            for r in range(6, -1, -1):
-                acc = 0.0
-                for q in range(n):
-                    acc += qmat[q, r] * gf[q]
-                for q in range(r + 1, 7):
-                    acc -= rmat[r, q] * nu[q]
-                nu[r] = acc / rmat[r, r]
-            upper = min(
-                _bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0)
-            )
+            upper = _dual_bound(a_mat, qmat, rmat, const, jac, x, gf, nu, n_c, friction)
             if upper <= level:
                 status[c] = REJECT
                 value[c] = upper
@@ -401,6 +371,92 @@ def _decide_scan(
             tau *= _GROWTH
             if tau > 1e13:
                 break
+
+
+def _line_search(
+    abx: FloatArray,
+    jac: FloatArray,
+    step: FloatArray,
+    dab: FloatArray,
+    t_now: float,
+    tau: float,
+    f_now: float,
+    decrement: float,
+    n_c: int,
+    p1: int,
+) -> float:
+    """The backtracking step length along ``step`` from the iterate whose cone arguments
+    ``(a, b1, b2)`` per contact are ``abx`` (n_c, 3) and whose ``t`` is ``t_now``: the first
+    of 1, 1/2, 1/4, ... (60 at most) that keeps every cone strictly feasible and lowers the
+    barrier objective (value ``f_now``) by at least a quarter of ``alpha`` times the Newton
+    decrement (Armijo); 0 when none does. The arguments are affine in the iterate, so each
+    trial costs one update of ``abx`` by ``alpha dab`` (``dab = jac @ step``, filled here)."""
+    for i in range(n_c):
+        for r in range(3):
+            acc = 0.0
+            for j in range(p1):
+                acc += jac[i, r, j] * step[j]
+            dab[i, r] = acc
+    alpha = 1.0
+    for _ in range(60):
+        value = -tau * (t_now + alpha * step[p1 - 1])
+        inside = True
+        for i in range(n_c):
+            a = abx[i, 0] + alpha * dab[i, 0]
+            b1 = abx[i, 1] + alpha * dab[i, 1]
+            b2 = abx[i, 2] + alpha * dab[i, 2]
+            det = a * a - b1 * b1 - b2 * b2
+            if not (a > 0.0 and det > 0.0):
+                inside = False
+                break
+            value -= math.log(det)
+        if inside and value <= f_now - 0.25 * alpha * decrement:
+            return alpha
+        alpha *= 0.5
+    return 0.0
+
+
+def _dual_bound(
+    a_mat: FloatArray,
+    qmat: FloatArray,
+    rmat: FloatArray,
+    const: FloatArray,
+    jac: FloatArray,
+    x: FloatArray,
+    gf: FloatArray,
+    nu: FloatArray,
+    n_c: int,
+    friction: float,
+) -> float:
+    """The least of ``S(y) / T(y)`` and ``S(-y) / T(-y)`` (module docstring) for ``y`` the
+    multipliers of ``A f = e_7`` at the iterate ``x``: the least squares solution ``nu`` (7,)
+    of ``A^T nu = `` the barrier's gradient in ``f`` (``gf``, scratch), from ``A^T = Q_1 R``;
+    ``y`` is its first six entries (``_bound`` reads those). Any ``y`` gives an upper bound of
+    ``t*``: a centred iterate's is close to the optimum, an earlier one's may already prove
+    ``t* <= level``."""
+    n = 3 * n_c
+    p1 = x.shape[0]
+    for i in range(n_c):
+        a = const[i, 0]
+        b1 = const[i, 1]
+        b2 = const[i, 2]
+        for j in range(p1):
+            a += jac[i, 0, j] * x[j]
+            b1 += jac[i, 1, j] * x[j]
+            b2 += jac[i, 2, j] * x[j]
+        det = a * a - b1 * b1 - b2 * b2
+        gf[3 * i] = -2.0 * friction * a / det
+        gf[3 * i + 1] = 2.0 * b1 / det
+        gf[3 * i + 2] = 2.0 * b2 / det
+    # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
+    for r in range(6, -1, -1):
+        acc = 0.0
+        for q in range(n):
+            acc += qmat[q, r] * gf[q]
+        for q in range(r + 1, 7):
+            acc -= rmat[r, q] * nu[q]
+        nu[r] = acc / rmat[r, r]
+    return min(_bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0))
 
 
 def _check_scan(
@@ -674,7 +730,14 @@ def _refit_scan(
 
 _kernel = KernelSet(
     globals(),
-    ("_barrier", "_bound", "null_space", "newton_step", "_cell_normal"),
+    (
+        "_bound",
+        "null_space",
+        "newton_step",
+        "_cell_normal",
+        "_line_search",
+        "_dual_bound",
+    ),
     ("_decide_scan", "_check_scan", "_interior_scan", "_separation_scan", "_refit_scan"),
 )
 
