@@ -41,6 +41,9 @@ from planner.closure._kernels import KernelSet, kernel_input
 
 #: values of the ``status`` output
 UNDECIDED, ACCEPT, REJECT = 0, 1, 2
+#: values of :func:`circumscribed`'s ``status``: neither rejects, a facet separates, the
+#: circumscribed polygon test rejects
+OPEN, SEPARATED, POLYGON_REJECT = 0, 1, 2
 #: Newton steps per candidate at most (all centerings together)
 MAX_STEPS = 200
 #: the barrier weight grows by this factor after each centering, and the weight of the first
@@ -564,9 +567,37 @@ def _interior_scan(
                 forces[u, c, d] /= total
 
 
+def _target_scan(
+    cands: FloatArray,
+    witness: FloatArray,
+    depth: FloatArray,
+    fixed_sum: FloatArray,
+    target: FloatArray,
+    extra: FloatArray,
+) -> None:
+    """The shifted targets of :func:`planner.closure.bracket._interior_certificates` for hard
+    fingers, one loop per candidate (``target`` (U, 6) and ``extra`` (U,) written in place):
+    ``g = c_n + x1 c_1 + x2 c_2`` (``cands`` (U, 3, 6), ``witness`` (U, 2)), ``total = S + c_n``
+    (``fixed_sum`` (6,): ``S``), ``e = depth / (4 ||total||)`` (``2 ||total||`` for an
+    infinite ``depth``, over the same) and ``target = g + e total``."""
+    for u in range(cands.shape[0]):
+        norm2 = 0.0
+        for r in range(6):
+            t = fixed_sum[r] + cands[u, 0, r]
+            norm2 += t * t
+        norm = max(math.sqrt(norm2), 1e-300)
+        d = depth[u]
+        e = 0.25 * (d if np.isfinite(d) else 2.0 * norm) / norm
+        extra[u] = e
+        for r in range(6):
+            g = cands[u, 0, r] + (witness[u, 0] * cands[u, 1, r] + witness[u, 1] * cands[u, 2, r])
+            target[u, r] = g + e * (fixed_sum[r] + cands[u, 0, r])
+
+
 def _separation_scan(
     fixed: FloatArray,
     cands: FloatArray,
+    rows: np.ndarray,
     directions: FloatArray,
     friction: float,
     level: float,
@@ -574,16 +605,36 @@ def _separation_scan(
     best: np.ndarray,
 ) -> None:
     """The bounds of :func:`planner.closure.bracket.separating_bounds`, one loop per
-    candidate (``bound`` (U,) float and ``best`` (U,) int written in place): the first
-    direction whose bound is at most ``level``, else the least bound (``best`` -1 and
-    ``bound`` inf without directions). The directions are tried in an adaptive order, the
-    last one that separated first: neighbouring candidates are mostly separated by the same
-    one (as in the exact test's facet order, :mod:`planner.closure._kernels`)."""
+    candidate ``cands[rows[u]]`` (``bound`` (U,) float and ``best`` (U,) int written in place,
+    U = ``len(rows)``): the first direction whose bound is at most ``level``, else the least
+    bound (``best`` -1 and ``bound`` inf without directions). The directions are tried in an
+    adaptive order, the last one that separated first: neighbouring candidates are mostly
+    separated by the same one (as in the exact test's facet order,
+    :mod:`planner.closure._kernels`)."""
     n_dir = directions.shape[0]
-    k = fixed.shape[0]
     top_fixed = np.empty(n_dir)
     spread_fixed = np.empty(n_dir)
-    for j in range(n_dir):
+    _fixed_support(fixed, directions, friction, top_fixed, spread_fixed)
+    order = np.arange(n_dir)  # the last direction that separated first (move to front)
+    h = np.empty((n_dir, 3))
+    for c in range(rows.shape[0]):
+        bound[c], best[c] = _separate(
+            cands, rows[c], directions, friction, level, top_fixed, spread_fixed, order, h
+        )
+
+
+def _fixed_support(
+    fixed: FloatArray,
+    directions: FloatArray,
+    friction: float,
+    top_fixed: FloatArray,
+    spread_fixed: FloatArray,
+) -> None:
+    """Per direction (D,): the fixed contacts' largest ``q`` and their sum of ``r``
+    (:func:`planner.closure.bracket.separating_bounds`), written to ``top_fixed`` and
+    ``spread_fixed``."""
+    k = fixed.shape[0]
+    for j in range(directions.shape[0]):
         top, spread = -np.inf, 0.0
         for i in range(k):
             un, u1, u2 = 0.0, 0.0, 0.0
@@ -596,36 +647,173 @@ def _separation_scan(
             spread += tang
         top_fixed[j] = top
         spread_fixed[j] = spread
-    order = np.arange(n_dir)  # the last direction that separated first (move to front)
-    for c in range(cands.shape[0]):
-        least = np.inf
-        pick = -1
-        for q in range(n_dir):
-            j = order[q]
-            un, u1, u2 = 0.0, 0.0, 0.0
-            for r in range(6):
-                un += cands[c, 0, r] * directions[j, r]
-                u1 += cands[c, 1, r] * directions[j, r]
-                u2 += cands[c, 2, r] * directions[j, r]
-            tang = math.sqrt(u1 * u1 + u2 * u2)
-            top = max(top_fixed[j], un + friction * tang)
-            spread = spread_fixed[j] + tang
-            if spread > 0.0:
-                value = top / spread
-            elif top < 0.0:
-                value = -np.inf
-            else:
-                value = np.inf
-            if value < least or pick < 0:
-                least = value
-                pick = j
-            if least <= level:
-                if q > 0:
-                    order[q] = order[0]
-                    order[0] = j
+
+
+def _separate(
+    cands: FloatArray,
+    row: int,
+    directions: FloatArray,
+    friction: float,
+    level: float,
+    top_fixed: FloatArray,
+    spread_fixed: FloatArray,
+    order: np.ndarray,
+    h: FloatArray,
+) -> tuple[float, int]:
+    """One candidate ``cands[row]`` of :func:`_separation_scan`: ``(bound, direction)``, the
+    directions tried in ``order`` (updated: a separating one moves to the front) until one's
+    bound is at most ``level``; ``h[j]`` (D, 3) gets ``cands[row] @ directions[j]`` for every
+    direction tried (all of them when none separates)."""
+    least = np.inf
+    pick = -1
+    for q in range(directions.shape[0]):
+        j = order[q]
+        un, u1, u2 = 0.0, 0.0, 0.0
+        for r in range(6):
+            un += cands[row, 0, r] * directions[j, r]
+            u1 += cands[row, 1, r] * directions[j, r]
+            u2 += cands[row, 2, r] * directions[j, r]
+        h[j, 0], h[j, 1], h[j, 2] = un, u1, u2
+        tang = math.sqrt(u1 * u1 + u2 * u2)
+        top = max(top_fixed[j], un + friction * tang)
+        spread = spread_fixed[j] + tang
+        if spread > 0.0:
+            value = top / spread
+        elif top < 0.0:
+            value = -np.inf
+        else:
+            value = np.inf
+        if value < least or pick < 0:
+            least = value
+            pick = j
+        if least <= level:
+            if q > 0:
+                order[q] = order[0]
+                order[0] = j
+            break
+    return least, pick
+
+
+def _circumscribed_scan(
+    fixed: FloatArray,
+    cands: FloatArray,
+    rows: np.ndarray,
+    facets: FloatArray,
+    friction: float,
+    level: float,
+    verts: FloatArray,
+    strict: float,
+    status: np.ndarray,
+) -> None:
+    """Both circumscribed rejections of :func:`planner.closure.bracket._hard_brackets`, one
+    loop per candidate ``cands[rows[u]]`` (``status`` (U,) int8 written in place:
+    ``SEPARATED``, ``POLYGON_REJECT`` or ``OPEN``): first the facets as separating directions
+    (:func:`_separate`, a bound of ``t*`` at most ``level``), then, for a candidate none
+    separates, the circumscribed polygon test on the values ``h`` the directions left
+    (:func:`_polygon_rejects`: ``verts`` (m, 2) the circumscribed polygon's vertices,
+    ``strict`` ``tol.strict``)."""
+    n_dir = facets.shape[0]
+    top_fixed = np.empty(n_dir)
+    spread_fixed = np.empty(n_dir)
+    _fixed_support(fixed, facets, friction, top_fixed, spread_fixed)
+    order = np.arange(n_dir)
+    h = np.empty((n_dir, 3))
+    cap = verts.shape[0] + n_dir + 2
+    poly = np.empty((cap, 2))
+    nxt = np.empty((cap, 2))
+    vmin = np.empty(n_dir)
+    for c in range(rows.shape[0]):
+        bound, _ = _separate(
+            cands, rows[c], facets, friction, level, top_fixed, spread_fixed, order, h
+        )
+        if bound <= level:
+            status[c] = SEPARATED
+        elif _polygon_rejects(h, verts, strict, 2.0 * strict, poly, nxt, vmin):
+            status[c] = POLYGON_REJECT
+        else:
+            status[c] = OPEN
+
+
+def _polygon_rejects(
+    h: FloatArray,
+    verts: FloatArray,
+    strict: float,
+    clip: float,
+    poly: FloatArray,
+    nxt: FloatArray,
+    vmin: FloatArray,
+) -> bool:
+    """The rejection of the exact test (:mod:`planner.closure.exact`) for one candidate
+    whose facet values are ``h`` (F, 3) (``h_f(x) = h[f, 0] + x1 h[f, 1] + x2 h[f, 2]``) on
+    the polygon ``verts`` (m, 2): a facet at most ``strict`` at every vertex and the centre
+    rejects; a vertex or the centre with every ``h_f > strict`` does not; otherwise the
+    polygon clipped by ``h_f >= clip`` for every facet (Sutherland-Hodgman, in facet order:
+    only emptiness is asked, which the order does not change) rejects when it is empty.
+    ``poly``, ``nxt`` (m + F + 2, 2) and ``vmin`` (F,) are scratch."""
+    n_fac = h.shape[0]
+    m = verts.shape[0]
+    centre = np.inf
+    any_low = False
+    for f in range(n_fac):
+        top, low = -np.inf, np.inf
+        for j in range(m):
+            v = h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2]
+            top = max(top, v)
+            low = min(low, v)
+        vmin[f] = low
+        if top <= strict:
+            if h[f, 0] <= strict:
+                return True
+            any_low = True
+        centre = min(centre, h[f, 0])
+    if centre > strict:
+        return False
+    for j in range(m):
+        worst = np.inf
+        for f in range(n_fac):
+            worst = min(worst, h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2])
+            if worst <= strict:
                 break
-        bound[c] = least
-        best[c] = pick
+        if worst > strict:
+            return False
+    if any_low:
+        return True
+    count = m
+    for j in range(m):
+        poly[j, 0] = verts[j, 0]
+        poly[j, 1] = verts[j, 1]
+    for f in range(n_fac):
+        if vmin[f] < clip:
+            count = _cut_row(h, f, clip, poly, nxt, count)
+            if count == 0:
+                return True
+    return False
+
+
+def _cut_row(
+    h: FloatArray, f: int, level: float, poly: FloatArray, nxt: FloatArray, count: int
+) -> int:
+    """Clip ``poly[:count]`` (counter-clockwise) by ``h[f, 0] + h[f, 1] x1 + h[f, 2] x2 >=
+    level`` in place (Sutherland-Hodgman, ``nxt`` scratch); returns the new count."""
+    new_count = 0
+    for j in range(count):
+        jn = j + 1 if j + 1 < count else 0
+        s0 = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2] - level
+        s1 = h[f, 0] + poly[jn, 0] * h[f, 1] + poly[jn, 1] * h[f, 2] - level
+        inside = s0 >= 0.0
+        if inside:
+            nxt[new_count, 0] = poly[j, 0]
+            nxt[new_count, 1] = poly[j, 1]
+            new_count += 1
+        if inside != (s1 >= 0.0):
+            t = s0 / (s0 - s1)
+            nxt[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
+            nxt[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
+            new_count += 1
+    for j in range(new_count):
+        poly[j, 0] = nxt[j, 0]
+        poly[j, 1] = nxt[j, 1]
+    return new_count
 
 
 def _cell_normal(
@@ -692,19 +880,26 @@ def _refit_scan(
     n_gen = wrenches.shape[0]
     basis = np.empty((5, 6))
     cand = np.empty(6)
+    inverse = np.empty(n_gen)  # 1 / ||w||, once for every cell
+    for g in range(n_gen):
+        norm2 = 0.0
+        for d in range(6):
+            norm2 += wrenches[g, d] * wrenches[g, d]
+        inverse[g] = 1.0 / max(math.sqrt(norm2), 1e-300)
     count = 0
     for s in range(cells.shape[0]):
         if not _cell_normal(wrenches, cells[s], basis, cand):
             continue
         lo, hi = 0.0, 0.0  # the generators' extreme values, relative to their norms
         for g in range(n_gen):
-            dot, norm2 = 0.0, 0.0
+            dot = 0.0
             for d in range(6):
                 dot += cand[d] * wrenches[g, d]
-                norm2 += wrenches[g, d] * wrenches[g, d]
-            rel = dot / max(math.sqrt(norm2), 1e-300)
+            rel = dot * inverse[g]
             lo = min(lo, rel)
             hi = max(hi, rel)
+            if hi > eps and lo < -eps:
+                break
         if hi > eps and lo < -eps:
             continue  # generators on both sides: not a supporting hyperplane
         if hi > eps:
@@ -737,8 +932,20 @@ _kernel = KernelSet(
         "_cell_normal",
         "_line_search",
         "_dual_bound",
+        "_fixed_support",
+        "_separate",
+        "_polygon_rejects",
+        "_cut_row",
     ),
-    ("_decide_scan", "_check_scan", "_interior_scan", "_separation_scan", "_refit_scan"),
+    (
+        "_decide_scan",
+        "_check_scan",
+        "_interior_scan",
+        "_target_scan",
+        "_separation_scan",
+        "_circumscribed_scan",
+        "_refit_scan",
+    ),
 )
 
 
@@ -853,18 +1060,48 @@ def interior_forces(
     return forces
 
 
-def separation(
-    fixed: FloatArray, candidates: FloatArray, directions: FloatArray, friction: float, level: float
-) -> tuple[FloatArray, np.ndarray]:
-    """Compiled :func:`_separation_scan`: ``fixed`` (k, 3, 6), ``candidates`` (U, 3, 6) wrench
-    columns, ``directions`` (D, 6); returns bound (U,) float and best (U,) int."""
+def interior_targets(
+    candidates: FloatArray, witness: FloatArray, depth: FloatArray, fixed_sum: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Compiled :func:`_target_scan`: ``candidates`` (U, 3, 6) wrench columns, ``witness``
+    (U, 2), ``depth`` (U,), ``fixed_sum`` (6,); returns target (U, 6) and the added weight
+    ``e`` (U,)."""
     u = len(candidates)
+    target = np.zeros((u, 6))
+    extra = np.zeros(u)
+    if u:
+        _kernel("_target_scan")(
+            kernel_input(candidates),
+            kernel_input(witness),
+            kernel_input(depth),
+            kernel_input(fixed_sum),
+            target,
+            extra,
+        )
+    return target, extra
+
+
+def separation(
+    fixed: FloatArray,
+    candidates: FloatArray,
+    directions: FloatArray,
+    friction: float,
+    level: float,
+    rows: np.ndarray | None = None,
+) -> tuple[FloatArray, np.ndarray]:
+    """Compiled :func:`_separation_scan`: ``fixed`` (k, 3, 6), ``candidates`` (V, 3, 6) wrench
+    columns, ``directions`` (D, 6), ``rows`` (U,) int the candidates to scan (all V without
+    it; no gathered copy); returns bound (U,) float and best (U,) int."""
+    if rows is None:
+        rows = np.arange(len(candidates))
+    u = len(rows)
     bound = np.full(u, np.inf)
     best = np.full(u, -1, dtype=np.intp)
     if u and len(directions):
         _kernel("_separation_scan")(
             kernel_input(fixed),
             kernel_input(candidates),
+            kernel_input(rows, np.intp),
             kernel_input(directions),
             float(friction),
             float(level),
@@ -872,6 +1109,36 @@ def separation(
             best,
         )
     return bound, best
+
+
+def circumscribed(
+    fixed: FloatArray,
+    candidates: FloatArray,
+    rows: np.ndarray,
+    facets: FloatArray,
+    friction: float,
+    level: float,
+    verts: FloatArray,
+    strict: float,
+) -> np.ndarray:
+    """Compiled :func:`_circumscribed_scan`: ``fixed`` (k, 3, 6) and ``candidates`` (V, 3, 6)
+    wrench columns, ``rows`` (U,) int the candidates to test, ``facets`` (F, 6) the
+    circumscribed fixed cone's, ``verts`` (m, 2) the circumscribed polygon's vertices;
+    returns status (U,) int8: ``OPEN``, ``SEPARATED`` or ``POLYGON_REJECT``."""
+    status = np.zeros(len(rows), dtype=np.int8)
+    if len(rows) and len(facets):
+        _kernel("_circumscribed_scan")(
+            kernel_input(fixed),
+            kernel_input(candidates),
+            kernel_input(rows, np.intp),
+            kernel_input(facets),
+            float(friction),
+            float(level),
+            kernel_input(verts),
+            float(strict),
+            status,
+        )
+    return status
 
 
 def refit_facets(wrenches: FloatArray, cells: np.ndarray, eps: float, same: float) -> FloatArray:
@@ -900,6 +1167,9 @@ def warm_up() -> None:
         decide(fixed, cands, 0.5, 1e-7)
         check(fixed, cands, np.ones((2, 4, 3)), 0.5, 1.0, 2.0, 1e-9, 1e-9, 1.2)
         separation(fixed, cands, rng.normal(size=(2, 6)), 0.5, 1e-7)
+        square = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        circumscribed(fixed, cands, np.arange(2), rng.normal(size=(3, 6)), 0.5, 1e-7, square, 1e-9)
+        interior_targets(cands, np.ones((2, 2)), np.array([1.0, np.inf]), np.ones(6))
         refit_facets(rng.normal(size=(7, 6)), np.arange(10).reshape(2, 5) % 7, 1e-10, 1e-7)
         flags = np.array([True, False])
         interior_forces(

@@ -32,6 +32,7 @@ construction does not verify is decided by the conic program instead.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,7 +51,7 @@ from planner.closure.coulomb import (
     coulomb_min_friction,
     fixed_singular_values,
 )
-from planner.closure.exact import exact_test, section_basis_wrenches
+from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches
 from planner.closure.prism import prism_exact_test, soft_basis
 from planner.closure.verdict import DecidedBy
 from planner.closure.wrenches import cone_angles, primitive_wrenches
@@ -62,6 +63,7 @@ CONIC_ACCEPT = int(DecidedBy.COULOMB_CONIC)
 CIRCUMSCRIBED_REJECT = int(DecidedBy.COULOMB_CIRCUMSCRIBED_REJECT)
 CONIC_REJECT = int(DecidedBy.COULOMB_CONIC_REJECT)
 FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
+_SEPARATED = _conic_kernels.SEPARATED
 
 
 #: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
@@ -364,8 +366,10 @@ def _hard_brackets(
     separating directions against each candidate's own Coulomb cone (compiled,
     :func:`separating_bounds`: most rejections cost a few dot products, and the true cone is
     smaller than the circumscribed polygon), then the circumscribed polygon test for the
-    rest. Returns accepted (V,), witness (V, 2), margin (V,), rejected (V,) and how many the
-    directions rejected."""
+    rest on the facet values the directions computed (one compiled scan,
+    :func:`planner.closure._conic_kernels.circumscribed`; its rejections are the exact
+    test's). Returns accepted (V,), witness (V, 2), margin (V,), rejected (V,) and how many
+    the directions rejected."""
     tol, friction = out.tol, out.friction
     inside, witness, depth = _inscribed(
         cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
@@ -377,19 +381,12 @@ def _hard_brackets(
     facets = _circumscribed_facets(cone_in, fp, fn, friction, cone_edges, center, torque_scale, tol)
     if len(facets) == 0:
         return inside, witness, depth, rejected, 0
-    bound, _ = _conic_kernels.separation(
-        out.fixed_basis, out.cand_basis[todo], facets, friction, tol.conic
+    verts = polygon_vertices(circumscribed_friction(friction, cone_edges), cone_edges)
+    status = _conic_kernels.circumscribed(
+        out.fixed_basis, out.cand_basis, todo, facets, friction, tol.conic, verts, tol.strict
     )
-    sep = bound <= tol.conic
-    rejected[todo[sep]] = True
-    rest = todo[~sep]
-    if len(rest):
-        res = exact_test(
-            FixedCone(facets, False), cp[rest], cn[rest],
-            circumscribed_friction(friction, cone_edges), cone_edges, center, torque_scale, tol,
-        )  # fmt: skip
-        rejected[rest] = ~res.feasible
-    return inside, witness, depth, rejected, int(sep.sum())
+    rejected[todo] = status != _conic_kernels.OPEN
+    return inside, witness, depth, rejected, int(np.count_nonzero(status == _SEPARATED))
 
 
 def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
@@ -632,11 +629,15 @@ def _interior_certificates(
     then fail the check)."""
     n = len(cand_basis)
     dims = witness.shape[1]  # 2, or 3 for soft (the torsion of a prism witness)
-    g = cand_basis[:, 0] + np.einsum("uj,uji->ui", witness, cand_basis[:, 1 : dims + 1])
-    total = flat.sum(axis=0) + cand_basis[:, 0]  # (U, 6): S + g_n
-    norm = np.maximum(np.sqrt(np.einsum("ui,ui->u", total, total)), 1e-300)
-    e = 0.25 * np.where(np.isfinite(depth), depth, 2.0 * norm) / norm
-    target = g + e[:, None] * total  # -target is inside the fixed cone
+    compiled = d == 3 and dims == 2 and _conic_kernels.ready()
+    if compiled:  # the same sums in one compiled loop
+        target, e = _conic_kernels.interior_targets(cand_basis, witness, depth, flat.sum(axis=0))
+    else:
+        g = cand_basis[:, 0] + np.einsum("uj,uji->ui", witness, cand_basis[:, 1 : dims + 1])
+        total = flat.sum(axis=0) + cand_basis[:, 0]  # (U, 6): S + g_n
+        norm = np.maximum(np.sqrt(np.einsum("ui,ui->u", total, total)), 1e-300)
+        e = 0.25 * np.where(np.isfinite(depth), depth, 2.0 * norm) / norm
+        target = g + e[:, None] * total  # -target is inside the fixed cone
     idx = np.zeros((n, 6), dtype=np.intp)
     coef = np.zeros((n, 6))
     found = np.zeros(n, dtype=bool)
@@ -644,11 +645,8 @@ def _interior_certificates(
         idx[:], coef[:], _, found[:] = certifier(target)
         coef *= -1.0  # the weights -B^-1 target
     weights, solved = _nnls_weights(flat, target, found)  # where the certifier found none
-    theta = cone_angles(m)
-    local_edges = np.stack(
-        [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
-    ) / math.sqrt(1.0 + friction * friction)  # (m, 3): (f_n, f_t1, f_t2) of each unit edge
-    if d == 3 and dims == 2 and _conic_kernels.ready():  # the same sums in one compiled loop
+    local_edges = _local_edges(m, friction)
+    if compiled:  # the same sums in one compiled loop
         return _conic_kernels.interior_forces(
             idx, coef, weights, ~found, found | solved, e, witness, local_edges, k
         )
@@ -662,6 +660,18 @@ def _interior_certificates(
     f /= f[:, :, 0].sum(axis=1)[:, None, None]
     f[~(found | solved)] = 0.0
     return f
+
+
+@functools.lru_cache(maxsize=64)
+def _local_edges(m: int, friction: float) -> FloatArray:
+    """(m, 3) float, read-only: ``(f_n, f_t1, f_t2)`` of each unit edge of the ``m``-edge
+    inscribed cone of ``friction`` (made once per ``(m, friction)``)."""
+    theta = cone_angles(m)
+    edges = np.stack(
+        [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
+    ) / math.sqrt(1.0 + friction * friction)
+    edges.flags.writeable = False
+    return edges
 
 
 def _nnls_weights(

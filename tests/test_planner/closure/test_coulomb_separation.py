@@ -18,9 +18,9 @@ from planner.closure.bracket import (
     coulomb_test,
     separating_bounds,
 )
-from planner.closure.cone import fixed_cone
+from planner.closure.cone import FixedCone, fixed_cone
 from planner.closure.coulomb import contact_basis, coulomb_margins
-from planner.closure.exact import exact_test, section_basis_wrenches, warm_up
+from planner.closure.exact import exact_test, polygon_vertices, section_basis_wrenches, warm_up
 from planner.closure.nth_finger import _exact_certifier
 from planner.closure.wrenches import primitive_wrenches
 from planner.config import DEFAULT_TOLERANCES
@@ -205,3 +205,41 @@ def test_without_cells_the_circumscribed_facets_are_the_hull_s(torus) -> None:  
     bare = replace(cone_in, cells=np.zeros((0, 5), dtype=np.intp))
     facets = bracket._circumscribed_facets(bare, v[idx], n[idx], MU, M, c, rho, TOL)
     assert np.array_equal(facets, fixed_cone(flat_out).facets)
+
+
+@pytest.mark.parametrize("name", list(OBJECTS))
+def test_one_circumscribed_scan_is_the_directions_then_the_polygon_test(name: str) -> None:
+    """The compiled circumscribed scan (the facets as separating directions, then the
+    circumscribed polygon test on the values they leave) against its two independent parts:
+    SEPARATED exactly where the separation's bound is at most tol.conic, POLYGON_REJECT
+    exactly where the exact test (planner.closure.exact, its own frames and clipping order)
+    rejects the others with the circumscribed cones, and clarabel's t* at most tol.conic on
+    every rejection; the polygon path is taken on every object over the sets."""
+    v, n, c, rho = _frame(OBJECTS[name])
+    rng = np.random.default_rng(11)
+    verts = polygon_vertices(circumscribed_friction(MU, M), M)
+    by_polygon = 0
+    for _ in range(3):
+        idx = _pick(v, n, c, rho, rng)
+        _, _, cone_in, facets = _refit(v, n, c, rho, idx)
+        fixed = contact_basis(v[idx], n[idx], c, rho, False)
+        cands = contact_basis(v, n, c, rho, False)
+        todo = np.flatnonzero(~exact_test(cone_in, v, n, MU, M, c, rho, TOL).feasible)
+        status = _conic_kernels.circumscribed(
+            fixed, cands, todo, facets, MU, LEVEL, verts, TOL.strict
+        )
+        bound, _ = separating_bounds(fixed, cands[todo], facets, MU)
+        assert np.array_equal(status == _conic_kernels.SEPARATED, bound <= LEVEL)
+        rest = todo[bound > LEVEL]
+        poly = exact_test(
+            FixedCone(facets, False), v[rest], n[rest], circumscribed_friction(MU, M), M, c, rho,
+            TOL,
+        )  # fmt: skip
+        assert np.array_equal(
+            status[bound > LEVEL] == _conic_kernels.POLYGON_REJECT, ~poly.feasible
+        )
+        hit = todo[status != _conic_kernels.OPEN]
+        t, _ = coulomb_margins(fixed, cands[hit], MU, 0.0)
+        assert np.all(t <= LEVEL + BAND)
+        by_polygon += int(np.count_nonzero(status == _conic_kernels.POLYGON_REJECT))
+    assert by_polygon > 0
