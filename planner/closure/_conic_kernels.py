@@ -723,12 +723,12 @@ def _circumscribed_scan(
     nxt = np.empty((cap, 2))
     vmin = np.empty(n_dir)
     for c in range(rows.shape[0]):
-        bound, _ = _separate(
+        bound, pick = _separate(
             cands, rows[c], facets, friction, level, top_fixed, spread_fixed, order, h
         )
         if bound <= level:
             status[c] = SEPARATED
-        elif _polygon_rejects(h, verts, strict, 2.0 * strict, poly, nxt, vmin):
+        elif _polygon_rejects(h, verts, strict, 2.0 * strict, poly, nxt, vmin, pick):
             status[c] = POLYGON_REJECT
         else:
             status[c] = OPEN
@@ -742,14 +742,16 @@ def _polygon_rejects(
     poly: FloatArray,
     nxt: FloatArray,
     vmin: FloatArray,
+    first: int,
 ) -> bool:
     """The rejection of the exact test (:mod:`planner.closure.exact`) for one candidate
     whose facet values are ``h`` (F, 3) (``h_f(x) = h[f, 0] + x1 h[f, 1] + x2 h[f, 2]``) on
     the polygon ``verts`` (m, 2): a facet at most ``strict`` at every vertex and the centre
     rejects; a vertex or the centre with every ``h_f > strict`` does not; otherwise the
-    polygon clipped by ``h_f >= clip`` for every facet (Sutherland-Hodgman, in facet order:
-    only emptiness is asked, which the order does not change) rejects when it is empty.
-    ``poly``, ``nxt`` (m + F + 2, 2) and ``vmin`` (F,) are scratch."""
+    polygon clipped by ``h_f >= clip`` for every facet (Sutherland-Hodgman, facet ``first``
+    first, the separation's least bound, then in facet order: only emptiness is asked, which
+    the order does not change) rejects when it is empty. ``poly``, ``nxt`` (m + F + 2, 2) and
+    ``vmin`` (F,) are scratch."""
     n_fac = h.shape[0]
     m = verts.shape[0]
     centre = np.inf
@@ -782,8 +784,12 @@ def _polygon_rejects(
     for j in range(m):
         poly[j, 0] = verts[j, 0]
         poly[j, 1] = verts[j, 1]
+    if first >= 0 and vmin[first] < clip:  # the nearest separating direction cuts most
+        count = _cut_row(h, first, clip, poly, nxt, count)
+        if count == 0:
+            return True
     for f in range(n_fac):
-        if vmin[f] < clip:
+        if vmin[f] < clip and f != first:
             count = _cut_row(h, f, clip, poly, nxt, count)
             if count == 0:
                 return True
