@@ -25,6 +25,9 @@ program and stops as soon as the sign is *proved* either way:
   read from the multipliers of ``A f = e_7`` (least squares of the barrier's gradient on
   ``A^T``), and both ``y`` and ``-y`` are tried: a bound
   ``<= tol.conic`` rejects (the bound is recomputed from ``G``, whatever the iterate's accuracy).
+  The rejecting directions of the call's earlier candidates (the last ``_POOL``) are tried on
+  each candidate first, with its own columns: neighbouring candidates are often rejected by
+  the same one (on cylinder546 of bench/friction.py most are), at a few dot products each.
 * **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
   or a rank-deficient ``A``): the caller runs clarabel's program for those.
 """
@@ -57,6 +60,11 @@ _TAU0 = 1000.0
 #: on the same candidates 0.1 takes about 10% less time than 1.0 (the first steps are less
 #: damped), with the same verdicts and none undecided
 _START_GAP = 0.1
+#: the directions of this many earlier rejections (in the same call) are tried on each
+#: candidate before its barrier method: neighbouring candidates are often rejected by the same
+#: direction, each a proof like any other (the bound ``S(y) / T(y)`` from the candidate's
+#: own columns)
+_POOL = 16
 #: after every this many Newton steps the multipliers' bound is tried too (not only after a
 #: centering): a rejection is proved by any ``y``, and an early one saves the rest of the
 #: centering
@@ -209,6 +217,7 @@ def _decide_scan(
     status: np.ndarray,
     value: FloatArray,
     forces: FloatArray,
+    used: np.ndarray,
 ) -> None:
     """Decide each candidate (module docstring); outputs written in place.
 
@@ -230,6 +239,9 @@ def _decide_scan(
         ``S / T`` of ``t*``; nan where undecided.
     forces : (U, k + 1, 3) float
         Accepted: the forces (fixed contacts first, unit total normal force); 0 elsewhere.
+    used : (U,) int
+        The Newton steps each candidate took (0: rejected by a pooled direction, or a
+        rank-deficient ``A``).
     """
     # one piece: numba compiles the loop over candidates and Newton steps as a whole (the
     # affine basis, the barrier steps, the proofs); split, each piece is a call in the hot loop
@@ -257,9 +269,12 @@ def _decide_scan(
     qmat = np.zeros((n, n))
     rmat = np.zeros((7, 7))
     work = np.zeros((n, 7))
+    pool = np.zeros((_POOL, 6))  # directions of earlier rejections, the latest hit first
+    n_pool = 0
     for c in range(cands.shape[0]):
         status[c] = UNDECIDED
         value[c] = np.nan
+        used[c] = 0
         for i in range(n_c):
             for j in range(3):
                 forces[c, i, j] = 0.0
@@ -267,6 +282,11 @@ def _decide_scan(
             for j in range(3):
                 for r in range(6):
                     a_mat[r, 3 * i + j] = fixed[i, j, r] if i < k else cands[c, j, r]
+        upper = _pooled_bound(a_mat, pool, n_pool, n_c, friction, level)
+        if upper <= level:
+            status[c] = REJECT
+            value[c] = upper
+            continue
         if not null_space(a_mat, qmat, rmat, work, f0, null):
             continue
         # contact i: a = mu f_n - t, b = f_t, as const + jac @ (z, t)
@@ -359,6 +379,7 @@ def _decide_scan(
                     if upper <= level:
                         status[c] = REJECT
                         value[c] = upper
+                        n_pool = _remember(pool, n_pool, nu, a_mat, n_c, friction)
                         done = True
                         break
                 if decrement < 1e-6:
@@ -369,11 +390,46 @@ def _decide_scan(
             if upper <= level:
                 status[c] = REJECT
                 value[c] = upper
+                n_pool = _remember(pool, n_pool, nu, a_mat, n_c, friction)
                 done = True
                 break
             tau *= _GROWTH
             if tau > 1e13:
                 break
+        used[c] = steps
+
+
+def _pooled_bound(
+    a_mat: FloatArray, pool: FloatArray, n_pool: int, n_c: int, friction: float, level: float
+) -> float:
+    """The first bound ``S(y) / T(y)`` (module docstring) at most ``level`` over the pooled
+    directions ``pool[:n_pool]`` (6 each) for the grasp whose columns are ``a_mat``'s first six
+    rows, the direction that gave it moved to the front; ``inf`` when none is."""
+    for q in range(n_pool):
+        upper = _bound(a_mat, pool[q], n_c, friction, 1.0)
+        if upper <= level:
+            for q2 in range(q, 0, -1):
+                for r in range(6):
+                    pool[q2, r], pool[q2 - 1, r] = pool[q2 - 1, r], pool[q2, r]
+            return upper
+    return np.inf
+
+
+def _remember(
+    pool: FloatArray, n_pool: int, nu: FloatArray, a_mat: FloatArray, n_c: int, friction: float
+) -> int:
+    """Put the rejecting direction ``y = +-nu[:6]`` (the sign whose bound is the lesser) at the
+    front of ``pool`` (the last of ``_POOL`` drops out); returns the new count."""
+    sign = 1.0
+    if _bound(a_mat, nu, n_c, friction, -1.0) < _bound(a_mat, nu, n_c, friction, 1.0):
+        sign = -1.0
+    count = min(n_pool + 1, pool.shape[0])
+    for q in range(count - 1, 0, -1):
+        for r in range(6):
+            pool[q, r] = pool[q - 1, r]
+    for r in range(6):
+        pool[0, r] = sign * nu[r]
+    return count
 
 
 def _line_search(
@@ -938,6 +994,8 @@ _kernel = KernelSet(
         "_cell_normal",
         "_line_search",
         "_dual_bound",
+        "_pooled_bound",
+        "_remember",
         "_fixed_support",
         "_separate",
         "_polygon_rejects",
@@ -984,10 +1042,20 @@ def decide(
     forces : (U, k + 1, 3) float
         The accepted forces (unit total normal force), fixed contacts first; 0 elsewhere.
     """
+    status, value, forces, _ = decide_steps(fixed, candidates, friction, level)
+    return status, value, forces
+
+
+def decide_steps(
+    fixed: FloatArray, candidates: FloatArray, friction: float, level: float
+) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray]:
+    """:func:`decide`, and the Newton steps each candidate took (U,) int (0 where a pooled
+    direction of an earlier rejection rejected it, or ``A`` is rank-deficient)."""
     u = len(candidates)
     status = np.zeros(u, dtype=np.int8)
     value = np.full(u, np.nan)
     forces = np.zeros((u, len(fixed) + 1, 3))
+    used = np.zeros(u, dtype=np.int64)
     if u:
         _kernel("_decide_scan")(
             kernel_input(fixed),
@@ -998,8 +1066,9 @@ def decide(
             status,
             value,
             forces,
+            used,
         )
-    return status, value, forces
+    return status, value, forces, used
 
 
 def check(

@@ -196,3 +196,28 @@ def test_other_numbers_of_fixed_contacts(box, k: int) -> None:  # type: ignore[n
     idx = np.random.default_rng(1).choice(len(v), k, replace=False)
     fixed = contact_basis(v[idx], n[idx], c, rho, False)
     _check_against_the_program(fixed, contact_basis(v, n, c, rho, False))
+
+
+@pytest.mark.parametrize("name", ["cylinder546", "torus1225"])
+def test_pooled_directions_reject_as_the_program(name: str) -> None:
+    """The directions of earlier rejections, tried first on each candidate: on every vertex
+    they reject many without a Newton step (a test that fails if the path is never taken),
+    each such candidate has clarabel's t* at most tol.conic (off the band), and deciding the
+    candidates one call each (no pool) gives the same verdicts."""
+    v, n, c, rho = _frame(OBJECTS[name])
+    idx = _pick(v, n, c, rho, np.random.default_rng(23))
+    fixed = contact_basis(v[idx], n[idx], c, rho, False)
+    cands = contact_basis(v, n, c, rho, False)
+    status, value, _, used = _conic_kernels.decide_steps(fixed, cands, MU, LEVEL)
+    pooled = np.flatnonzero((status == _conic_kernels.REJECT) & (used == 0))
+    assert len(pooled) > 10
+    assert np.all(value[pooled] <= LEVEL)
+    t, _ = coulomb_margins(fixed, cands[pooled], MU, 0.0)
+    assert np.all(t <= LEVEL + 1e-6)
+    sample = np.random.default_rng(0).choice(len(cands), 60, replace=False)
+    alone = np.array(
+        [int(_conic_kernels.decide(fixed, cands[i : i + 1], MU, LEVEL)[0][0]) for i in sample]
+    )
+    both = (status[sample] != _conic_kernels.UNDECIDED) & (alone != _conic_kernels.UNDECIDED)
+    assert both.sum() > 50
+    assert np.array_equal(alone[both], status[sample][both])
