@@ -536,11 +536,13 @@ def _check_scan(
     (``valid`` (U,) bool and ``slack`` (U,) float written in place): ``low`` the fixed
     contacts' ``sigma_min``, ``high0`` their ``sigma_max``."""
     k = fixed.shape[0]
+    net = np.empty(6)
     for u in range(cands.shape[0]):
         finite = True
         least = np.inf
         total = 0.0
-        net = np.zeros(6)
+        for r in range(6):
+            net[r] = 0.0
         norm2 = 0.0
         for i in range(k + 1):
             f_n, f_1, f_2 = forces[u, i, 0], forces[u, i, 1], forces[u, i, 2]

@@ -567,10 +567,12 @@ class _Work:
             self.tol,
             self.fixed_sv,
         )
-        ok = rows[valid]
+        ok = rows
+        if not valid.all():  # the usual case needs no second gather
+            ok, forces, slack = rows[valid], forces[valid], slack[valid]
         self.feasible[ok] = True
-        self.forces[ok] = forces[valid]
-        self.margin[ok] = slack[valid]
+        self.forces[ok] = forces
+        self.margin[ok] = slack
         self.decided[ok] = code
         return valid
 
