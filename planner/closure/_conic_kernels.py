@@ -1159,18 +1159,13 @@ def interior_targets(
 
 
 def separation(
-    fixed: FloatArray,
-    candidates: FloatArray,
-    directions: FloatArray,
-    friction: float,
-    level: float,
-    rows: np.ndarray | None = None,
+    fixed: FloatArray, candidates: FloatArray, directions: FloatArray, friction: float, level: float
 ) -> tuple[FloatArray, np.ndarray]:
-    """Compiled :func:`_separation_scan`: ``fixed`` (k, 3, 6), ``candidates`` (V, 3, 6) wrench
-    columns, ``directions`` (D, 6), ``rows`` (U,) int the candidates to scan (all V without
-    it; no gathered copy); returns bound (U,) float and best (U,) int."""
-    if rows is None:
-        rows = np.arange(len(candidates))
+    """Compiled :func:`_separation_scan` on every candidate: ``fixed`` (k, 3, 6),
+    ``candidates`` (U, 3, 6) wrench columns, ``directions`` (D, 6); returns bound (U,) float
+    and best (U,) int (the engine uses :func:`circumscribed`, which starts with the same
+    separation)."""
+    rows = np.arange(len(candidates))
     u = len(rows)
     bound = np.full(u, np.inf)
     best = np.full(u, -1, dtype=np.intp)
