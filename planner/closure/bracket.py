@@ -32,7 +32,6 @@ construction does not verify is decided by the conic program instead.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -63,7 +62,6 @@ CONIC_ACCEPT = int(DecidedBy.COULOMB_CONIC)
 CIRCUMSCRIBED_REJECT = int(DecidedBy.COULOMB_CIRCUMSCRIBED_REJECT)
 CONIC_REJECT = int(DecidedBy.COULOMB_CONIC_REJECT)
 FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
-_SEPARATED = _conic_kernels.SEPARATED
 
 
 #: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
@@ -386,7 +384,8 @@ def _hard_brackets(
         out.fixed_basis, out.cand_basis, todo, facets, friction, tol.conic, verts, tol.strict
     )
     rejected[todo] = status != _conic_kernels.OPEN
-    return inside, witness, depth, rejected, int(np.count_nonzero(status == _SEPARATED))
+    separated = int(np.count_nonzero(status == _conic_kernels.SEPARATED))
+    return inside, witness, depth, rejected, separated
 
 
 def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
@@ -664,16 +663,13 @@ def _interior_certificates(
     return f
 
 
-@functools.lru_cache(maxsize=64)
 def _local_edges(m: int, friction: float) -> FloatArray:
-    """(m, 3) float, read-only: ``(f_n, f_t1, f_t2)`` of each unit edge of the ``m``-edge
-    inscribed cone of ``friction`` (made once per ``(m, friction)``)."""
+    """(m, 3) float: ``(f_n, f_t1, f_t2)`` of each unit edge of the ``m``-edge inscribed cone
+    of ``friction``."""
     theta = cone_angles(m)
-    edges = np.stack(
+    return np.stack(
         [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
     ) / math.sqrt(1.0 + friction * friction)
-    edges.flags.writeable = False
-    return edges
 
 
 def _nnls_weights(
