@@ -9,8 +9,9 @@ program and stops as soon as the sign is *proved* either way:
   ``f = f0 + N z`` (``A f = e_7`` with ``A = [G; 1 1 ... 1 on the normal components]``, from the
   SVD of the 7 x 3K matrix ``A``; ``N`` its null space). The barrier method maximises ``t`` over
   ``(z, t)`` with the barrier ``-sum_i log((mu f_n,i - t)^2 - ||f_t,i||^2)`` of the cones
-  ``||f_t,i|| <= mu f_n,i - t``, starting from ``z = 0`` and ``t`` one below the least slack
-  (strictly feasible: ``t`` is free), Newton steps with a backtracking line search, the
+  ``||f_t,i|| <= mu f_n,i - t``, starting from ``z = 0`` and ``t`` ``_START_GAP`` below the
+  least slack (strictly feasible: ``t`` is free), Newton steps with a backtracking line search
+  (the cones' arguments are affine in ``(z, t)``: each trial updates them along the step), the
   barrier's weight ``_TAU0`` at first and ``_GROWTH`` times larger after each centering.
 * **accept.** Every iterate is strictly feasible, so its forces have every slack
   ``mu f_n,i - ||f_t,i|| > t``; once the least slack exceeds ``tol.conic`` the forces are
@@ -20,9 +21,13 @@ program and stops as soon as the sign is *proved* either way:
   ``t1``, ``t2`` of contact ``i``), every feasible point with ``t > 0`` has ``f_n,i >= 0`` and
   ``0 = y . G f = sum_i u_i . f_i <= sum_i f_n,i (u_n,i + mu ||u_t,i||) - t sum_i ||u_t,i||``,
   so ``t* <= S(y) / T(y)`` with ``S = max_i (u_n,i + mu ||u_t,i||)`` and ``T = sum_i
-  ||u_t,i||``. After each centering ``y`` is read from the multipliers of ``A f = e_7`` (least
-  squares of the barrier's gradient on ``A^T``), and both ``y`` and ``-y`` are tried: a bound
+  ||u_t,i||``. After each centering, and after every ``_BOUND_EVERY`` Newton steps, ``y`` is
+  read from the multipliers of ``A f = e_7`` (least squares of the barrier's gradient on
+  ``A^T``), and both ``y`` and ``-y`` are tried: a bound
   ``<= tol.conic`` rejects (the bound is recomputed from ``G``, whatever the iterate's accuracy).
+  The rejecting directions of the call's earlier candidates (the last ``_POOL``) are tried on
+  each candidate first, with its own columns: neighbouring candidates are often rejected by
+  the same one (on cylinder546 of bench/friction.py most are), at a few dot products each.
 * **undecided.** Neither within the step budget (``t*`` within about ``1e-9`` of ``tol.conic``,
   or a rank-deficient ``A``): the caller runs clarabel's program for those.
 """
@@ -39,6 +44,9 @@ from planner.closure._kernels import KernelSet, kernel_input
 
 #: values of the ``status`` output
 UNDECIDED, ACCEPT, REJECT = 0, 1, 2
+#: values of :func:`circumscribed`'s ``status``: neither rejects, a facet separates, the
+#: circumscribed polygon test rejects
+OPEN, SEPARATED, POLYGON_REJECT = 0, 1, 2
 #: Newton steps per candidate at most (all centerings together)
 MAX_STEPS = 200
 #: the barrier weight grows by this factor after each centering, and the weight of the first
@@ -48,29 +56,22 @@ MAX_STEPS = 200
 #: either way, only the steps change
 _GROWTH = 30.0
 _TAU0 = 1000.0
+#: the first iterate's ``t`` lies this far below its least slack (unit total normal force):
+#: on the same candidates 0.1 takes about 10% less time than 1.0 (the first steps are less
+#: damped), with the same verdicts and none undecided
+_START_GAP = 0.1
+#: the directions of this many earlier rejections (in the same call) are tried on each
+#: candidate before its barrier method: neighbouring candidates are often rejected by the same
+#: direction, each a proof like any other (the bound ``S(y) / T(y)`` from the candidate's
+#: own columns)
+_POOL = 16
+#: after every this many Newton steps the multipliers' bound is tried too (not only after a
+#: centering): a rejection is proved by any ``y``, and an early one saves the rest of the
+#: centering
+_BOUND_EVERY = 2
 
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
-
-
-def _barrier(
-    jac: FloatArray, const: FloatArray, x: FloatArray, n_c: int, p1: int, tau: float
-) -> float:
-    """The objective ``-tau t - sum_i log(a_i^2 - |b_i|^2)`` at ``x``; inf outside the cones."""
-    value = -tau * x[p1 - 1]
-    for i in range(n_c):
-        a = const[i, 0]
-        b1 = const[i, 1]
-        b2 = const[i, 2]
-        for j in range(p1):
-            a += jac[i, 0, j] * x[j]
-            b1 += jac[i, 1, j] * x[j]
-            b2 += jac[i, 2, j] * x[j]
-        det = a * a - b1 * b1 - b2 * b2
-        if not (a > 0.0 and det > 0.0):
-            return np.inf
-        value -= math.log(det)
-    return value
 
 
 def _bound(a_mat: FloatArray, y: FloatArray, n_c: int, friction: float, sign: float) -> float:
@@ -216,6 +217,7 @@ def _decide_scan(
     status: np.ndarray,
     value: FloatArray,
     forces: FloatArray,
+    used: np.ndarray,
 ) -> None:
     """Decide each candidate (module docstring); outputs written in place.
 
@@ -237,6 +239,9 @@ def _decide_scan(
         ``S / T`` of ``t*``; nan where undecided.
     forces : (U, k + 1, 3) float
         Accepted: the forces (fixed contacts first, unit total normal force); 0 elsewhere.
+    used : (U,) int
+        The Newton steps each candidate took (0: rejected by a pooled direction, or a
+        rank-deficient ``A``).
     """
     # one piece: numba compiles the loop over candidates and Newton steps as a whole (the
     # affine basis, the barrier steps, the proofs); split, each piece is a call in the hot loop
@@ -253,20 +258,23 @@ def _decide_scan(
     null = np.zeros((n, p))
     f0 = np.zeros(n)
     x = np.zeros(p1)
-    trial = np.zeros(p1)
     grad = np.zeros(p1)
     hess = np.zeros((p1, p1))
     step = np.zeros(p1)
     chol = np.zeros((p1, p1))
     gf = np.zeros(n)
     nu = np.zeros(7)
-    ab = np.zeros(3)
+    abx = np.zeros((n_c, 3))
+    dab = np.zeros((n_c, 3))
     qmat = np.zeros((n, n))
     rmat = np.zeros((7, 7))
     work = np.zeros((n, 7))
+    pool = np.zeros((_POOL, 6))  # directions of earlier rejections, the latest hit first
+    n_pool = 0
     for c in range(cands.shape[0]):
         status[c] = UNDECIDED
         value[c] = np.nan
+        used[c] = 0
         for i in range(n_c):
             for j in range(3):
                 forces[c, i, j] = 0.0
@@ -274,6 +282,11 @@ def _decide_scan(
             for j in range(3):
                 for r in range(6):
                     a_mat[r, 3 * i + j] = fixed[i, j, r] if i < k else cands[c, j, r]
+        upper = _pooled_bound(a_mat, pool, n_pool, n_c, friction, level)
+        if upper <= level:
+            status[c] = REJECT
+            value[c] = upper
+            continue
         if not null_space(a_mat, qmat, rmat, work, f0, null):
             continue
         # contact i: a = mu f_n - t, b = f_t, as const + jac @ (z, t)
@@ -293,7 +306,7 @@ def _decide_scan(
             least = min(least, const[i, 0] - math.sqrt(const[i, 1] ** 2 + const[i, 2] ** 2))
         for j in range(p):
             x[j] = 0.0
-        x[p] = least - 1.0
+        x[p] = least - _START_GAP
         tau = _TAU0
         steps = 0
         done = False
@@ -307,13 +320,16 @@ def _decide_scan(
                         hess[j, q2] = 0.0
                 grad[p] = -tau
                 least = np.inf
+                f_now = -tau * x[p]
                 for i in range(n_c):
                     for r in range(3):
-                        ab[r] = const[i, r]
+                        acc = const[i, r]
                         for j in range(p1):
-                            ab[r] += jac[i, r, j] * x[j]
-                    a, b1, b2 = ab[0], ab[1], ab[2]
+                            acc += jac[i, r, j] * x[j]
+                        abx[i, r] = acc
+                    a, b1, b2 = abx[i, 0], abx[i, 1], abx[i, 2]
                     det = a * a - b1 * b1 - b2 * b2
+                    f_now -= math.log(det)
                     least = min(least, a + x[p] - math.sqrt(b1 * b1 + b2 * b2))
                     # gradient and Hessian of -log(a^2 - |b|^2) in (a, b1, b2)
                     ga = -2.0 * a / det
@@ -351,56 +367,155 @@ def _decide_scan(
                     decrement -= grad[j] * step[j]
                 if decrement < 1e-10:
                     break
-                f_now = _barrier(jac, const, x, n_c, p1, tau)
-                alpha = 1.0
-                moved = False
-                for _ in range(60):
-                    for j in range(p1):
-                        trial[j] = x[j] + alpha * step[j]
-                    if _barrier(jac, const, trial, n_c, p1, tau) <= (
-                        f_now - 0.25 * alpha * decrement
-                    ):
-                        moved = True
-                        break
-                    alpha *= 0.5
-                if not moved:
+                alpha = _line_search(abx, jac, step, dab, x[p], tau, f_now, decrement, n_c, p1)
+                if not alpha > 0.0:
                     steps = max_steps
                     break
                 for j in range(p1):
-                    x[j] = trial[j]
+                    x[j] += alpha * step[j]
+                if steps % _BOUND_EVERY == 0:
+                    # a bound from the multipliers at this iterate (any y bounds t*)
+                    upper = _dual_bound(a_mat, qmat, rmat, const, jac, x, gf, nu, n_c, friction)
+                    if upper <= level:
+                        status[c] = REJECT
+                        value[c] = upper
+                        n_pool = _remember(pool, n_pool, nu, a_mat, n_c, friction)
+                        done = True
+                        break
                 if decrement < 1e-6:
                     break
             if done or steps >= max_steps:
                 break
-            # y from the multipliers of A f = e_7: least squares of A^T nu = grad_f barrier
-            for i in range(n_c):
-                for r in range(3):
-                    ab[r] = const[i, r]
-                    for j in range(p1):
-                        ab[r] += jac[i, r, j] * x[j]
-                det = ab[0] * ab[0] - ab[1] * ab[1] - ab[2] * ab[2]
-                gf[3 * i] = -2.0 * friction * ab[0] / det
-                gf[3 * i + 1] = 2.0 * ab[1] / det
-                gf[3 * i + 2] = 2.0 * ab[2] / det
-            # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
-            for r in range(6, -1, -1):
-                acc = 0.0
-                for q in range(n):
-                    acc += qmat[q, r] * gf[q]
-                for q in range(r + 1, 7):
-                    acc -= rmat[r, q] * nu[q]
-                nu[r] = acc / rmat[r, r]
-            upper = min(
-                _bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0)
-            )
+            upper = _dual_bound(a_mat, qmat, rmat, const, jac, x, gf, nu, n_c, friction)
             if upper <= level:
                 status[c] = REJECT
                 value[c] = upper
+                n_pool = _remember(pool, n_pool, nu, a_mat, n_c, friction)
                 done = True
                 break
             tau *= _GROWTH
             if tau > 1e13:
                 break
+        used[c] = steps
+
+
+def _pooled_bound(
+    a_mat: FloatArray, pool: FloatArray, n_pool: int, n_c: int, friction: float, level: float
+) -> float:
+    """The first bound ``S(y) / T(y)`` (module docstring) at most ``level`` over the pooled
+    directions ``pool[:n_pool]`` (6 each) for the grasp whose columns are ``a_mat``'s first six
+    rows, the direction that gave it moved to the front; ``inf`` when none is."""
+    for q in range(n_pool):
+        upper = _bound(a_mat, pool[q], n_c, friction, 1.0)
+        if upper <= level:
+            for q2 in range(q, 0, -1):
+                for r in range(6):
+                    pool[q2, r], pool[q2 - 1, r] = pool[q2 - 1, r], pool[q2, r]
+            return upper
+    return np.inf
+
+
+def _remember(
+    pool: FloatArray, n_pool: int, nu: FloatArray, a_mat: FloatArray, n_c: int, friction: float
+) -> int:
+    """Put the rejecting direction ``y = +-nu[:6]`` (the sign whose bound is the lesser) at the
+    front of ``pool`` (the last of ``_POOL`` drops out); returns the new count."""
+    sign = 1.0
+    if _bound(a_mat, nu, n_c, friction, -1.0) < _bound(a_mat, nu, n_c, friction, 1.0):
+        sign = -1.0
+    count = min(n_pool + 1, pool.shape[0])
+    for q in range(count - 1, 0, -1):
+        for r in range(6):
+            pool[q, r] = pool[q - 1, r]
+    for r in range(6):
+        pool[0, r] = sign * nu[r]
+    return count
+
+
+def _line_search(
+    abx: FloatArray,
+    jac: FloatArray,
+    step: FloatArray,
+    dab: FloatArray,
+    t_now: float,
+    tau: float,
+    f_now: float,
+    decrement: float,
+    n_c: int,
+    p1: int,
+) -> float:
+    """The backtracking step length along ``step`` from the iterate whose cone arguments
+    ``(a, b1, b2)`` per contact are ``abx`` (n_c, 3) and whose ``t`` is ``t_now``: the first
+    of 1, 1/2, 1/4, ... (60 at most) that keeps every cone strictly feasible and lowers the
+    barrier objective (value ``f_now``) by at least a quarter of ``alpha`` times the Newton
+    decrement (Armijo); 0 when none does. The arguments are affine in the iterate, so each
+    trial costs one update of ``abx`` by ``alpha dab`` (``dab = jac @ step``, filled here)."""
+    for i in range(n_c):
+        for r in range(3):
+            acc = 0.0
+            for j in range(p1):
+                acc += jac[i, r, j] * step[j]
+            dab[i, r] = acc
+    alpha = 1.0
+    for _ in range(60):
+        value = -tau * (t_now + alpha * step[p1 - 1])
+        inside = True
+        for i in range(n_c):
+            a = abx[i, 0] + alpha * dab[i, 0]
+            b1 = abx[i, 1] + alpha * dab[i, 1]
+            b2 = abx[i, 2] + alpha * dab[i, 2]
+            det = a * a - b1 * b1 - b2 * b2
+            if not (a > 0.0 and det > 0.0):
+                inside = False
+                break
+            value -= math.log(det)
+        if inside and value <= f_now - 0.25 * alpha * decrement:
+            return alpha
+        alpha *= 0.5
+    return 0.0
+
+
+def _dual_bound(
+    a_mat: FloatArray,
+    qmat: FloatArray,
+    rmat: FloatArray,
+    const: FloatArray,
+    jac: FloatArray,
+    x: FloatArray,
+    gf: FloatArray,
+    nu: FloatArray,
+    n_c: int,
+    friction: float,
+) -> float:
+    """The least of ``S(y) / T(y)`` and ``S(-y) / T(-y)`` (module docstring) for ``y`` the
+    multipliers of ``A f = e_7`` at the iterate ``x``: the least squares solution ``nu`` (7,)
+    of ``A^T nu = `` the barrier's gradient in ``f`` (``gf``, scratch), from ``A^T = Q_1 R``;
+    ``y`` is its first six entries (``_bound`` reads those). Any ``y`` gives an upper bound of
+    ``t*``: a centred iterate's is close to the optimum, an earlier one's may already prove
+    ``t* <= level``."""
+    n = 3 * n_c
+    p1 = x.shape[0]
+    for i in range(n_c):
+        a = const[i, 0]
+        b1 = const[i, 1]
+        b2 = const[i, 2]
+        for j in range(p1):
+            a += jac[i, 0, j] * x[j]
+            b1 += jac[i, 1, j] * x[j]
+            b2 += jac[i, 2, j] * x[j]
+        det = a * a - b1 * b1 - b2 * b2
+        gf[3 * i] = -2.0 * friction * a / det
+        gf[3 * i + 1] = 2.0 * b1 / det
+        gf[3 * i + 2] = 2.0 * b2 / det
+    # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
+    for r in range(6, -1, -1):
+        acc = 0.0
+        for q in range(n):
+            acc += qmat[q, r] * gf[q]
+        for q in range(r + 1, 7):
+            acc -= rmat[r, q] * nu[q]
+        nu[r] = acc / rmat[r, r]
+    return min(_bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0))
 
 
 def _check_scan(
@@ -421,11 +536,13 @@ def _check_scan(
     (``valid`` (U,) bool and ``slack`` (U,) float written in place): ``low`` the fixed
     contacts' ``sigma_min``, ``high0`` their ``sigma_max``."""
     k = fixed.shape[0]
+    net = np.empty(6)
     for u in range(cands.shape[0]):
         finite = True
         least = np.inf
         total = 0.0
-        net = np.zeros(6)
+        for r in range(6):
+            net[r] = 0.0
         norm2 = 0.0
         for i in range(k + 1):
             f_n, f_1, f_2 = forces[u, i, 0], forces[u, i, 1], forces[u, i, 2]
@@ -508,9 +625,37 @@ def _interior_scan(
                 forces[u, c, d] /= total
 
 
+def _target_scan(
+    cands: FloatArray,
+    witness: FloatArray,
+    depth: FloatArray,
+    fixed_sum: FloatArray,
+    target: FloatArray,
+    extra: FloatArray,
+) -> None:
+    """The shifted targets of :func:`planner.closure.bracket._interior_certificates` for hard
+    fingers, one loop per candidate (``target`` (U, 6) and ``extra`` (U,) written in place):
+    ``g = c_n + x1 c_1 + x2 c_2`` (``cands`` (U, 3, 6), ``witness`` (U, 2)), ``total = S + c_n``
+    (``fixed_sum`` (6,): ``S``), ``e = depth / (4 ||total||)`` (``2 ||total||`` for an
+    infinite ``depth``, over the same) and ``target = g + e total``."""
+    for u in range(cands.shape[0]):
+        norm2 = 0.0
+        for r in range(6):
+            t = fixed_sum[r] + cands[u, 0, r]
+            norm2 += t * t
+        norm = max(math.sqrt(norm2), 1e-300)
+        d = depth[u]
+        e = 0.25 * (d if np.isfinite(d) else 2.0 * norm) / norm
+        extra[u] = e
+        for r in range(6):
+            g = cands[u, 0, r] + (witness[u, 0] * cands[u, 1, r] + witness[u, 1] * cands[u, 2, r])
+            target[u, r] = g + e * (fixed_sum[r] + cands[u, 0, r])
+
+
 def _separation_scan(
     fixed: FloatArray,
     cands: FloatArray,
+    rows: np.ndarray,
     directions: FloatArray,
     friction: float,
     level: float,
@@ -518,16 +663,36 @@ def _separation_scan(
     best: np.ndarray,
 ) -> None:
     """The bounds of :func:`planner.closure.bracket.separating_bounds`, one loop per
-    candidate (``bound`` (U,) float and ``best`` (U,) int written in place): the first
-    direction whose bound is at most ``level``, else the least bound (``best`` -1 and
-    ``bound`` inf without directions). The directions are tried in an adaptive order, the
-    last one that separated first: neighbouring candidates are mostly separated by the same
-    one (as in the exact test's facet order, :mod:`planner.closure._kernels`)."""
+    candidate ``cands[rows[u]]`` (``bound`` (U,) float and ``best`` (U,) int written in place,
+    U = ``len(rows)``): the first direction whose bound is at most ``level``, else the least
+    bound (``best`` -1 and ``bound`` inf without directions). The directions are tried in an
+    adaptive order, the last one that separated first: neighbouring candidates are mostly
+    separated by the same one (as in the exact test's facet order,
+    :mod:`planner.closure._kernels`)."""
     n_dir = directions.shape[0]
-    k = fixed.shape[0]
     top_fixed = np.empty(n_dir)
     spread_fixed = np.empty(n_dir)
-    for j in range(n_dir):
+    _fixed_support(fixed, directions, friction, top_fixed, spread_fixed)
+    order = np.arange(n_dir)  # the last direction that separated first (move to front)
+    h = np.empty((n_dir, 3))
+    for c in range(rows.shape[0]):
+        bound[c], best[c] = _separate(
+            cands, rows[c], directions, friction, level, top_fixed, spread_fixed, order, h
+        )
+
+
+def _fixed_support(
+    fixed: FloatArray,
+    directions: FloatArray,
+    friction: float,
+    top_fixed: FloatArray,
+    spread_fixed: FloatArray,
+) -> None:
+    """Per direction (D,): the fixed contacts' largest ``q`` and their sum of ``r``
+    (:func:`planner.closure.bracket.separating_bounds`), written to ``top_fixed`` and
+    ``spread_fixed``."""
+    k = fixed.shape[0]
+    for j in range(directions.shape[0]):
         top, spread = -np.inf, 0.0
         for i in range(k):
             un, u1, u2 = 0.0, 0.0, 0.0
@@ -540,36 +705,179 @@ def _separation_scan(
             spread += tang
         top_fixed[j] = top
         spread_fixed[j] = spread
-    order = np.arange(n_dir)  # the last direction that separated first (move to front)
-    for c in range(cands.shape[0]):
-        least = np.inf
-        pick = -1
-        for q in range(n_dir):
-            j = order[q]
-            un, u1, u2 = 0.0, 0.0, 0.0
-            for r in range(6):
-                un += cands[c, 0, r] * directions[j, r]
-                u1 += cands[c, 1, r] * directions[j, r]
-                u2 += cands[c, 2, r] * directions[j, r]
-            tang = math.sqrt(u1 * u1 + u2 * u2)
-            top = max(top_fixed[j], un + friction * tang)
-            spread = spread_fixed[j] + tang
-            if spread > 0.0:
-                value = top / spread
-            elif top < 0.0:
-                value = -np.inf
-            else:
-                value = np.inf
-            if value < least or pick < 0:
-                least = value
-                pick = j
-            if least <= level:
-                if q > 0:
-                    order[q] = order[0]
-                    order[0] = j
+
+
+def _separate(
+    cands: FloatArray,
+    row: int,
+    directions: FloatArray,
+    friction: float,
+    level: float,
+    top_fixed: FloatArray,
+    spread_fixed: FloatArray,
+    order: np.ndarray,
+    h: FloatArray,
+) -> tuple[float, int]:
+    """One candidate ``cands[row]`` of :func:`_separation_scan`: ``(bound, direction)``, the
+    directions tried in ``order`` (updated: a separating one moves to the front) until one's
+    bound is at most ``level``; ``h[j]`` (D, 3) gets ``cands[row] @ directions[j]`` for every
+    direction tried (all of them when none separates)."""
+    least = np.inf
+    pick = -1
+    for q in range(directions.shape[0]):
+        j = order[q]
+        un, u1, u2 = 0.0, 0.0, 0.0
+        for r in range(6):
+            un += cands[row, 0, r] * directions[j, r]
+            u1 += cands[row, 1, r] * directions[j, r]
+            u2 += cands[row, 2, r] * directions[j, r]
+        h[j, 0], h[j, 1], h[j, 2] = un, u1, u2
+        tang = math.sqrt(u1 * u1 + u2 * u2)
+        top = max(top_fixed[j], un + friction * tang)
+        spread = spread_fixed[j] + tang
+        if spread > 0.0:
+            value = top / spread
+        elif top < 0.0:
+            value = -np.inf
+        else:
+            value = np.inf
+        if value < least or pick < 0:
+            least = value
+            pick = j
+        if least <= level:
+            if q > 0:
+                order[q] = order[0]
+                order[0] = j
+            break
+    return least, pick
+
+
+def _circumscribed_scan(
+    fixed: FloatArray,
+    cands: FloatArray,
+    rows: np.ndarray,
+    facets: FloatArray,
+    friction: float,
+    level: float,
+    verts: FloatArray,
+    strict: float,
+    status: np.ndarray,
+) -> None:
+    """Both circumscribed rejections of :func:`planner.closure.bracket._hard_brackets`, one
+    loop per candidate ``cands[rows[u]]`` (``status`` (U,) int8 written in place:
+    ``SEPARATED``, ``POLYGON_REJECT`` or ``OPEN``): first the facets as separating directions
+    (:func:`_separate`, a bound of ``t*`` at most ``level``), then, for a candidate none
+    separates, the circumscribed polygon test on the values ``h`` the directions left
+    (:func:`_polygon_rejects`: ``verts`` (m, 2) the circumscribed polygon's vertices,
+    ``strict`` ``tol.strict``)."""
+    n_dir = facets.shape[0]
+    top_fixed = np.empty(n_dir)
+    spread_fixed = np.empty(n_dir)
+    _fixed_support(fixed, facets, friction, top_fixed, spread_fixed)
+    order = np.arange(n_dir)
+    h = np.empty((n_dir, 3))
+    cap = verts.shape[0] + n_dir + 2
+    poly = np.empty((cap, 2))
+    nxt = np.empty((cap, 2))
+    vmin = np.empty(n_dir)
+    for c in range(rows.shape[0]):
+        bound, pick = _separate(
+            cands, rows[c], facets, friction, level, top_fixed, spread_fixed, order, h
+        )
+        if bound <= level:
+            status[c] = SEPARATED
+        elif _polygon_rejects(h, verts, strict, 2.0 * strict, poly, nxt, vmin, pick):
+            status[c] = POLYGON_REJECT
+        else:
+            status[c] = OPEN
+
+
+def _polygon_rejects(
+    h: FloatArray,
+    verts: FloatArray,
+    strict: float,
+    clip: float,
+    poly: FloatArray,
+    nxt: FloatArray,
+    vmin: FloatArray,
+    first: int,
+) -> bool:
+    """The rejection of the exact test (:mod:`planner.closure.exact`) for one candidate
+    whose facet values are ``h`` (F, 3) (``h_f(x) = h[f, 0] + x1 h[f, 1] + x2 h[f, 2]``) on
+    the polygon ``verts`` (m, 2): a facet at most ``strict`` at every vertex and the centre
+    rejects; a vertex or the centre with every ``h_f > strict`` does not; otherwise the
+    polygon clipped by ``h_f >= clip`` for every facet (Sutherland-Hodgman, facet ``first``
+    first, the separation's least bound, then in facet order: only emptiness is asked, which
+    the order does not change) rejects when it is empty. ``poly``, ``nxt`` (m + F + 2, 2) and
+    ``vmin`` (F,) are scratch."""
+    n_fac = h.shape[0]
+    m = verts.shape[0]
+    centre = np.inf
+    any_low = False
+    for f in range(n_fac):
+        top, low = -np.inf, np.inf
+        for j in range(m):
+            v = h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2]
+            top = max(top, v)
+            low = min(low, v)
+        vmin[f] = low
+        if top <= strict:
+            if h[f, 0] <= strict:
+                return True
+            any_low = True
+        centre = min(centre, h[f, 0])
+    if centre > strict:
+        return False
+    for j in range(m):
+        worst = np.inf
+        for f in range(n_fac):
+            worst = min(worst, h[f, 0] + verts[j, 0] * h[f, 1] + verts[j, 1] * h[f, 2])
+            if worst <= strict:
                 break
-        bound[c] = least
-        best[c] = pick
+        if worst > strict:
+            return False
+    if any_low:
+        return True
+    count = m
+    for j in range(m):
+        poly[j, 0] = verts[j, 0]
+        poly[j, 1] = verts[j, 1]
+    if first >= 0 and vmin[first] < clip:  # the nearest separating direction cuts most
+        count = _cut_row(h, first, clip, poly, nxt, count)
+        if count == 0:
+            return True
+    for f in range(n_fac):
+        if vmin[f] < clip and f != first:
+            count = _cut_row(h, f, clip, poly, nxt, count)
+            if count == 0:
+                return True
+    return False
+
+
+def _cut_row(
+    h: FloatArray, f: int, level: float, poly: FloatArray, nxt: FloatArray, count: int
+) -> int:
+    """Clip ``poly[:count]`` (counter-clockwise) by ``h[f, 0] + h[f, 1] x1 + h[f, 2] x2 >=
+    level`` in place (Sutherland-Hodgman, ``nxt`` scratch); returns the new count."""
+    new_count = 0
+    for j in range(count):
+        jn = j + 1 if j + 1 < count else 0
+        s0 = h[f, 0] + poly[j, 0] * h[f, 1] + poly[j, 1] * h[f, 2] - level
+        s1 = h[f, 0] + poly[jn, 0] * h[f, 1] + poly[jn, 1] * h[f, 2] - level
+        inside = s0 >= 0.0
+        if inside:
+            nxt[new_count, 0] = poly[j, 0]
+            nxt[new_count, 1] = poly[j, 1]
+            new_count += 1
+        if inside != (s1 >= 0.0):
+            t = s0 / (s0 - s1)
+            nxt[new_count, 0] = poly[j, 0] + t * (poly[jn, 0] - poly[j, 0])
+            nxt[new_count, 1] = poly[j, 1] + t * (poly[jn, 1] - poly[j, 1])
+            new_count += 1
+    for j in range(new_count):
+        poly[j, 0] = nxt[j, 0]
+        poly[j, 1] = nxt[j, 1]
+    return new_count
 
 
 def _cell_normal(
@@ -636,19 +944,26 @@ def _refit_scan(
     n_gen = wrenches.shape[0]
     basis = np.empty((5, 6))
     cand = np.empty(6)
+    inverse = np.empty(n_gen)  # 1 / ||w||, once for every cell
+    for g in range(n_gen):
+        norm2 = 0.0
+        for d in range(6):
+            norm2 += wrenches[g, d] * wrenches[g, d]
+        inverse[g] = 1.0 / max(math.sqrt(norm2), 1e-300)
     count = 0
     for s in range(cells.shape[0]):
         if not _cell_normal(wrenches, cells[s], basis, cand):
             continue
         lo, hi = 0.0, 0.0  # the generators' extreme values, relative to their norms
         for g in range(n_gen):
-            dot, norm2 = 0.0, 0.0
+            dot = 0.0
             for d in range(6):
                 dot += cand[d] * wrenches[g, d]
-                norm2 += wrenches[g, d] * wrenches[g, d]
-            rel = dot / max(math.sqrt(norm2), 1e-300)
+            rel = dot * inverse[g]
             lo = min(lo, rel)
             hi = max(hi, rel)
+            if hi > eps and lo < -eps:
+                break
         if hi > eps and lo < -eps:
             continue  # generators on both sides: not a supporting hyperplane
         if hi > eps:
@@ -674,8 +989,29 @@ def _refit_scan(
 
 _kernel = KernelSet(
     globals(),
-    ("_barrier", "_bound", "null_space", "newton_step", "_cell_normal"),
-    ("_decide_scan", "_check_scan", "_interior_scan", "_separation_scan", "_refit_scan"),
+    (
+        "_bound",
+        "null_space",
+        "newton_step",
+        "_cell_normal",
+        "_line_search",
+        "_dual_bound",
+        "_pooled_bound",
+        "_remember",
+        "_fixed_support",
+        "_separate",
+        "_polygon_rejects",
+        "_cut_row",
+    ),
+    (
+        "_decide_scan",
+        "_check_scan",
+        "_interior_scan",
+        "_target_scan",
+        "_separation_scan",
+        "_circumscribed_scan",
+        "_refit_scan",
+    ),
 )
 
 
@@ -708,10 +1044,20 @@ def decide(
     forces : (U, k + 1, 3) float
         The accepted forces (unit total normal force), fixed contacts first; 0 elsewhere.
     """
+    status, value, forces, _ = decide_steps(fixed, candidates, friction, level)
+    return status, value, forces
+
+
+def decide_steps(
+    fixed: FloatArray, candidates: FloatArray, friction: float, level: float
+) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray]:
+    """:func:`decide`, and the Newton steps each candidate took (U,) int (0 where a pooled
+    direction of an earlier rejection rejected it, or ``A`` is rank-deficient)."""
     u = len(candidates)
     status = np.zeros(u, dtype=np.int8)
     value = np.full(u, np.nan)
     forces = np.zeros((u, len(fixed) + 1, 3))
+    used = np.zeros(u, dtype=np.int64)
     if u:
         _kernel("_decide_scan")(
             kernel_input(fixed),
@@ -722,8 +1068,9 @@ def decide(
             status,
             value,
             forces,
+            used,
         )
-    return status, value, forces
+    return status, value, forces, used
 
 
 def check(
@@ -790,18 +1137,43 @@ def interior_forces(
     return forces
 
 
+def interior_targets(
+    candidates: FloatArray, witness: FloatArray, depth: FloatArray, fixed_sum: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Compiled :func:`_target_scan`: ``candidates`` (U, 3, 6) wrench columns, ``witness``
+    (U, 2), ``depth`` (U,), ``fixed_sum`` (6,); returns target (U, 6) and the added weight
+    ``e`` (U,)."""
+    u = len(candidates)
+    target = np.zeros((u, 6))
+    extra = np.zeros(u)
+    if u:
+        _kernel("_target_scan")(
+            kernel_input(candidates),
+            kernel_input(witness),
+            kernel_input(depth),
+            kernel_input(fixed_sum),
+            target,
+            extra,
+        )
+    return target, extra
+
+
 def separation(
     fixed: FloatArray, candidates: FloatArray, directions: FloatArray, friction: float, level: float
 ) -> tuple[FloatArray, np.ndarray]:
-    """Compiled :func:`_separation_scan`: ``fixed`` (k, 3, 6), ``candidates`` (U, 3, 6) wrench
-    columns, ``directions`` (D, 6); returns bound (U,) float and best (U,) int."""
-    u = len(candidates)
+    """Compiled :func:`_separation_scan` on every candidate: ``fixed`` (k, 3, 6),
+    ``candidates`` (U, 3, 6) wrench columns, ``directions`` (D, 6); returns bound (U,) float
+    and best (U,) int (the engine uses :func:`circumscribed`, which starts with the same
+    separation)."""
+    rows = np.arange(len(candidates))
+    u = len(rows)
     bound = np.full(u, np.inf)
     best = np.full(u, -1, dtype=np.intp)
     if u and len(directions):
         _kernel("_separation_scan")(
             kernel_input(fixed),
             kernel_input(candidates),
+            kernel_input(rows, np.intp),
             kernel_input(directions),
             float(friction),
             float(level),
@@ -809,6 +1181,36 @@ def separation(
             best,
         )
     return bound, best
+
+
+def circumscribed(
+    fixed: FloatArray,
+    candidates: FloatArray,
+    rows: np.ndarray,
+    facets: FloatArray,
+    friction: float,
+    level: float,
+    verts: FloatArray,
+    strict: float,
+) -> np.ndarray:
+    """Compiled :func:`_circumscribed_scan`: ``fixed`` (k, 3, 6) and ``candidates`` (V, 3, 6)
+    wrench columns, ``rows`` (U,) int the candidates to test, ``facets`` (F, 6) the
+    circumscribed fixed cone's, ``verts`` (m, 2) the circumscribed polygon's vertices;
+    returns status (U,) int8: ``OPEN``, ``SEPARATED`` or ``POLYGON_REJECT``."""
+    status = np.zeros(len(rows), dtype=np.int8)
+    if len(rows) and len(facets):
+        _kernel("_circumscribed_scan")(
+            kernel_input(fixed),
+            kernel_input(candidates),
+            kernel_input(rows, np.intp),
+            kernel_input(facets),
+            float(friction),
+            float(level),
+            kernel_input(verts),
+            float(strict),
+            status,
+        )
+    return status
 
 
 def refit_facets(wrenches: FloatArray, cells: np.ndarray, eps: float, same: float) -> FloatArray:
@@ -837,6 +1239,9 @@ def warm_up() -> None:
         decide(fixed, cands, 0.5, 1e-7)
         check(fixed, cands, np.ones((2, 4, 3)), 0.5, 1.0, 2.0, 1e-9, 1e-9, 1.2)
         separation(fixed, cands, rng.normal(size=(2, 6)), 0.5, 1e-7)
+        square = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+        circumscribed(fixed, cands, np.arange(2), rng.normal(size=(3, 6)), 0.5, 1e-7, square, 1e-9)
+        interior_targets(cands, np.ones((2, 2)), np.array([1.0, np.inf]), np.ones(6))
         refit_facets(rng.normal(size=(7, 6)), np.arange(10).reshape(2, 5) % 7, 1e-10, 1e-7)
         flags = np.array([True, False])
         interior_forces(
