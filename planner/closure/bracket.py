@@ -20,7 +20,10 @@ the inscribed bracket is the hard-finger polygon (torsion 0 lies inside the elli
 (without the compiled kernels) for the candidates it leaves their prism
 "polygon x [-gamma', gamma']" scaled onto the ellipse (``SOFT_INSCRIBED_ANGLES``; the fixed
 contacts keep their hard polygons), and the circumscribed one the prism "circumscribed polygon
-x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the ellipse. The verdict
+x [-gamma', gamma']" (:mod:`planner.closure.prism`), which contains the ellipse; with the
+compiled soft decision there is no circumscribed bracket (:func:`_soft_brackets`: the
+decision's remembered directions reject those candidates for less than the prisms' hull and
+test). The verdict
 does not depend on ``m``: ``m`` only moves candidates between the bracket and the conic program.
 
 Every accepted candidate gets a :class:`planner.closure.coulomb.CoulombCertificate`: from the
@@ -194,10 +197,13 @@ def coulomb_test(
         inside, witness, depth, rejected, n_separated = _hard_brackets(
             out, cone_in, fp, fn, cp, cn, cone_edges, center, torque_scale
         )
+    elif soft_compiled:
+        inside, witness, depth, rejected = _soft_brackets(
+            cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
+        )
     else:
         inside, witness, depth, rejected = _brackets(
-            cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol,
-            refine=not soft_compiled, prisms=not soft_compiled,
+            cone_in, fp, fn, cp, cn, friction, cone_edges, gamma, center, torque_scale, tol
         )  # fmt: skip
     out.decided[rejected] = CIRCUMSCRIBED_REJECT
     maybe = ~inside & ~rejected
@@ -512,6 +518,30 @@ def _brackets(
                 res.margin[ok],
             )
     return inside, witness, depth, rejected
+
+
+def _soft_brackets(
+    cone_in: FixedCone,
+    cp: FloatArray,
+    cn: FloatArray,
+    friction: float,
+    cone_edges: int,
+    center: FloatArray,
+    torque_scale: float,
+    tol: Tolerances,
+) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
+    """The brackets of soft fingers with the compiled soft decision: the inscribed test (the
+    hard polygons) only, no circumscribed prism test. Every candidate it does not accept goes
+    to :func:`planner.closure._soft_conic_kernels.decide`, whose remembered directions reject
+    most of them in a few dot products each (on ``bench/friction.py``'s torus1225 sets 734-963
+    of the 829-1093 it leaves): cheaper than the circumscribed prisms' hull and prism test,
+    which reject the same candidates (both are proofs of ``t* <= 0``; what either leaves
+    undecided goes to clarabel). Returns accepted (V,), witness (V, 2), margin (V,) and
+    rejected (V,; all False)."""
+    inside, witness, depth = _inscribed(
+        cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
+    )
+    return inside, witness, depth, np.zeros(len(cp), dtype=bool)
 
 
 def _inscribed(

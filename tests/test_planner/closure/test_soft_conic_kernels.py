@@ -273,3 +273,39 @@ def test_nth_finger_soft_coulomb_takes_the_compiled_path(monkeypatch, name: str)
         assert np.array_equal(plain.feasible[off], res.feasible[off])
         monkeypatch.setattr(_soft_conic_kernels, "ready", ready)
     assert n_conic > 0 and compiled_sent <= 2
+
+
+def test_soft_coulomb_skips_the_circumscribed_prisms(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """With the soft kernel, the candidates the inscribed polygons leave go straight to the
+    compiled decision (no circumscribed prism hull nor prism test: both would raise here):
+    every rejection is a conic one with its proof, the verdicts are the program's off the band
+    and the engine's without the kernel (which takes the circumscribed prisms first)."""
+    v, n, c, rho = _frame(OBJECTS["torus1225"])
+    kw = {
+        "friction": MU, "center": c, "torque_scale": rho, "friction_model": "coulomb",
+        "torsional_friction": GAMMA,
+    }  # fmt: skip
+    idx = _pick(v, n, c, rho, np.random.default_rng(3))
+    plain_ready = _soft_conic_kernels.ready
+    monkeypatch.setattr(_soft_conic_kernels, "ready", lambda: False)
+    plain = nth_finger(v[idx], n[idx], v, n, **kw)
+    assert (plain.decided_by == bracket.CIRCUMSCRIBED_REJECT).sum() > 0
+    monkeypatch.setattr(_soft_conic_kernels, "ready", plain_ready)
+
+    def banned(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("the circumscribed prisms were built")
+
+    monkeypatch.setattr(bracket, "_circumscribed_rejects", banned)
+    monkeypatch.setattr(bracket, "prism_exact_test", banned)
+    res = nth_finger(v[idx], n[idx], v, n, **kw)
+    assert not (res.decided_by == bracket.CIRCUMSCRIBED_REJECT).any()
+    rejected = ~res.feasible
+    assert np.all(res.decided_by[rejected] == bracket.CONIC_REJECT)
+    t, _ = coulomb_margins(
+        contact_basis(v[idx], n[idx], c, rho, True), contact_basis(v, n, c, rho, True),
+        MU, GAMMA / rho,
+    )  # fmt: skip
+    off = np.abs(t) > 1e-6
+    assert np.array_equal(res.feasible[off], t[off] > LEVEL)
+    assert np.array_equal(res.feasible, plain.feasible)
+    assert res.uncertified == 0
