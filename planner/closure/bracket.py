@@ -678,15 +678,10 @@ def _interior_certificates(
     local_edges = np.stack(
         [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
     ) / math.sqrt(1.0 + friction * friction)  # (m, 3): (f_n, f_t1, f_t2) of each unit edge
-    if dims == 2 and _conic_kernels.ready():  # the same sums in one compiled loop
-        hard = _conic_kernels.interior_forces(
+    if d == 3 and dims == 2 and _conic_kernels.ready():  # the same sums in one compiled loop
+        return _conic_kernels.interior_forces(
             idx, coef, weights, ~found, found | solved, e, witness, local_edges, k
         )
-        if d == 3:
-            return hard
-        soft = np.zeros((n, k + 1, d))  # soft fingers, a hard-polygon witness: no torsion
-        soft[..., :3] = hard
-        return soft
     rows = np.flatnonzero(found)
     weights[rows[:, None], idx[rows]] = coef[rows]
     weights += e[:, None]

@@ -309,39 +309,3 @@ def test_soft_coulomb_skips_the_circumscribed_prisms(monkeypatch) -> None:  # ty
     assert np.array_equal(res.feasible[off], t[off] > LEVEL)
     assert np.array_equal(res.feasible, plain.feasible)
     assert res.uncertified == 0
-
-
-@pytest.mark.parametrize("with_certifier", [True, False])
-def test_soft_interior_forces_compiled_are_the_numpy_ones(  # type: ignore[no-untyped-def]
-    monkeypatch, with_certifier: bool
-) -> None:
-    """bracket._interior_certificates of soft fingers (d = 4 columns, hard-polygon witnesses):
-    the compiled assembly padded with zero torsion gives numpy's forces, and they pass the
-    soft certificate check."""
-    from planner.closure.exact import exact_test
-    from planner.closure.nth_finger import _exact_certifier
-    from planner.closure.prism import soft_basis
-
-    v, n, c, rho = _frame(OBJECTS["box602"])
-    idx = _pick(v, n, c, rho, np.random.default_rng(4))
-    flat = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho).reshape(-1, 6)
-    cone = fixed_cone(flat)
-    res = exact_test(cone, v, n, MU, 8, c, rho, DEFAULT_TOLERANCES)
-    acc = np.flatnonzero(res.feasible)
-    assert len(acc) > 0
-    basis = soft_basis(v[acc], n[acc], c, rho)
-    certifier = None
-    if with_certifier:
-        certifier, _ = _exact_certifier(
-            flat, cone, [], None, np.random.default_rng(0), DEFAULT_TOLERANCES
-        )
-    args = (flat, basis, res.witness[acc], res.margin[acc], 3, 8, MU, 4, certifier)
-    compiled = bracket._interior_certificates(*args)
-    assert compiled.shape == (len(acc), 4, 4)
-    monkeypatch.setattr(_conic_kernels, "ready", lambda: False)
-    plain = bracket._interior_certificates(*args)
-    assert np.allclose(compiled, plain, rtol=1e-12, atol=1e-15)
-    fixed = soft_basis(v[idx], n[idx], c, rho)
-    full = np.concatenate([np.broadcast_to(fixed, (len(acc), *fixed.shape)), basis[:, None]], 1)
-    gp = GAMMA / rho
-    assert check_forces_batch(full, compiled, MU, gp)[0].all()
