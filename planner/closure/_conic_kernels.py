@@ -523,6 +523,7 @@ def _check_scan(
     cands: FloatArray,
     forces: FloatArray,
     friction: float,
+    ratio: float,
     low: float,
     high0: float,
     rank_tol: float,
@@ -532,10 +533,13 @@ def _check_scan(
     slack: FloatArray,
 ) -> None:
     """The bounded certificate checks of
-    :func:`planner.closure.coulomb.check_forces_candidates` for hard fingers, one loop per grasp
-    (``valid`` (U,) bool and ``slack`` (U,) float written in place): ``low`` the fixed
-    contacts' ``sigma_min``, ``high0`` their ``sigma_max``."""
-    k = fixed.shape[0]
+    :func:`planner.closure.coulomb.check_forces_candidates`, one loop per grasp (``valid``
+    (U,) bool and ``slack`` (U,) float written in place): columns ``fixed`` (k, d, 6) and
+    ``cands`` (U, d, 6) unscaled, ``forces`` (U, k + 1, d); each contact's slack
+    ``mu f_n - ||(f_t1, f_t2)||`` for hard fingers (d = 3), ``mu f_n - ||(f_t1, f_t2,
+    ratio tau')||`` with the torsion ``tau'`` for soft ones (d = 4, ``ratio = mu / gamma'``);
+    ``low`` the fixed contacts' ``sigma_min``, ``high0`` their ``sigma_max``."""
+    k, d = fixed.shape[0], fixed.shape[1]
     net = np.empty(6)
     for u in range(cands.shape[0]):
         finite = True
@@ -545,18 +549,22 @@ def _check_scan(
             net[r] = 0.0
         norm2 = 0.0
         for i in range(k + 1):
-            f_n, f_1, f_2 = forces[u, i, 0], forces[u, i, 1], forces[u, i, 2]
-            if not (np.isfinite(f_n) and np.isfinite(f_1) and np.isfinite(f_2)):
-                finite = False
-            least = min(least, friction * f_n - math.sqrt(f_1 * f_1 + f_2 * f_2))
-            total += f_n
-            for j in range(3):
+            tang = 0.0
+            for j in range(d):
                 f = forces[u, i, j]
+                if not np.isfinite(f):
+                    finite = False
+                if j == 1 or j == 2:
+                    tang += f * f
+                elif j == 3:
+                    tang += (ratio * f) ** 2
                 for r in range(6):
                     col = fixed[i, j, r] if i < k else cands[u, j, r]
                     net[r] += f * col
                     if i == k:
                         norm2 += col * col
+            least = min(least, friction * forces[u, i, 0] - math.sqrt(tang))
+            total += forces[u, i, 0]
         residual = 0.0
         for r in range(6):
             residual += net[r] * net[r]
@@ -1083,8 +1091,10 @@ def check(
     rank_tol: float,
     strict: float,
     lip: float,
+    gamma: float | None = None,
 ) -> tuple[np.ndarray, FloatArray]:
-    """Compiled bounded checks (:func:`_check_scan`): valid (U,) bool, least slack (U,)."""
+    """Compiled bounded checks (:func:`_check_scan`) of hard grasps (d = 3) or, with the soft
+    fingers' ``gamma`` (gamma'), of soft ones (d = 4): valid (U,) bool, least slack (U,)."""
     u = len(candidates)
     valid = np.zeros(u, dtype=np.bool_)
     slack = np.zeros(u)
@@ -1094,6 +1104,7 @@ def check(
             kernel_input(candidates),
             kernel_input(forces),
             float(friction),
+            0.0 if gamma is None else float(friction) / float(gamma),
             float(low),
             float(high),
             float(rank_tol),

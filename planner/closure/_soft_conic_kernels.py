@@ -507,67 +507,6 @@ def _soft_decide_scan(
             n_mem = min(n_mem + 1, size)
 
 
-def _soft_check_scan(
-    fixed: FloatArray,
-    cands: FloatArray,
-    forces: FloatArray,
-    friction: float,
-    gamma: float,
-    low: float,
-    high0: float,
-    rank_tol: float,
-    strict: float,
-    lip: float,
-    valid: np.ndarray,
-    slack: FloatArray,
-) -> None:
-    """The bounded certificate checks of
-    :func:`planner.closure.coulomb.check_forces_candidates` for soft fingers (the twin of
-    :func:`planner.closure._conic_kernels._check_scan`), one loop per grasp (``valid`` (U,)
-    bool and ``slack`` (U,) float written in place): columns ``fixed`` (k, 4, 6) and
-    ``cands`` (U, 4, 6) unscaled, ``forces`` (U, k + 1, 4) with the torsion ``tau'``, each
-    contact's slack ``mu f_n - ||(f_t1, f_t2, mu tau' / gamma')||``; ``low`` the fixed
-    contacts' ``sigma_min``, ``high0`` their ``sigma_max``."""
-    k, d = fixed.shape[0], fixed.shape[1]
-    ratio = friction / gamma
-    net = np.zeros(6)
-    for u in range(cands.shape[0]):
-        finite = True
-        least = np.inf
-        total = 0.0
-        net[:] = 0.0
-        norm2 = 0.0
-        for i in range(k + 1):
-            tang = 0.0
-            for j in range(d):
-                f = forces[u, i, j]
-                if not np.isfinite(f):
-                    finite = False
-                if j == 1 or j == 2:
-                    tang += f * f
-                elif j == 3:
-                    tang += (ratio * f) ** 2
-                for r in range(6):
-                    col = fixed[i, j, r] if i < k else cands[u, j, r]
-                    net[r] += f * col
-                    if i == k:
-                        norm2 += col * col
-            least = min(least, friction * forces[u, i, 0] - math.sqrt(tang))
-            total += forces[u, i, 0]
-        residual = 0.0
-        for r in range(6):
-            residual += net[r] * net[r]
-        residual = math.sqrt(residual)
-        high = math.sqrt(high0 * high0 + norm2)
-        slack[u] = least
-        valid[u] = (
-            finite
-            and low > rank_tol * high
-            and least > strict * max(total, 1e-300)
-            and residual * lip / low < least
-        )
-
-
 _kernel = KernelSet(
     globals(),
     (
@@ -587,7 +526,7 @@ _kernel = KernelSet(
         "_remembered",
         "_barrier",
     ),
-    ("_soft_decide_scan", "_soft_check_scan"),
+    ("_soft_decide_scan",),
 )
 
 
@@ -675,40 +614,6 @@ def decide_remembering(
     return status, value, forces, by_memory.astype(bool)
 
 
-def check(
-    fixed: FloatArray,
-    candidates: FloatArray,
-    forces: FloatArray,
-    friction: float,
-    gamma: float,
-    bounds: tuple[float, float],
-    rank_tol: float,
-    strict: float,
-    lip: float,
-) -> tuple[np.ndarray, FloatArray]:
-    """Compiled bounded checks of soft grasps (:func:`_soft_check_scan`; ``bounds``: the fixed
-    contacts' least and largest singular values): valid (U,) bool, least slack (U,)."""
-    u = len(candidates)
-    valid = np.zeros(u, dtype=np.bool_)
-    slack = np.zeros(u)
-    if u:
-        _kernel("_soft_check_scan")(
-            kernel_input(fixed),
-            kernel_input(candidates),
-            kernel_input(forces),
-            float(friction),
-            float(gamma),
-            float(bounds[0]),
-            float(bounds[1]),
-            float(rank_tol),
-            float(strict),
-            float(lip),
-            valid,
-            slack,
-        )
-    return valid, slack
-
-
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel, once per process."""
     if _WARM[0]:
@@ -718,8 +623,4 @@ def warm_up() -> None:
             return
         rng = np.random.default_rng(0)
         decide(rng.normal(size=(3, 4, 6)), rng.normal(size=(2, 4, 6)), 0.5, 1e-7)
-        check(
-            rng.normal(size=(3, 4, 6)), rng.normal(size=(2, 4, 6)), rng.random((2, 4, 4)),
-            0.5, 0.05, (0.1, 2.0), 1e-12, 1e-9, 2.0,
-        )  # fmt: skip
         _WARM[0] = True

@@ -45,7 +45,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from planner._types import BoolArray, FloatArray, Normals, Points
-from planner.closure import _conic_kernels, _soft_conic_kernels
+from planner.closure import _conic_kernels
 from planner.closure.certificates import Certificate
 from planner.closure.wrenches import contact_frames, wrenches_of_forces
 from planner.config import DEFAULT_TOLERANCES, Tolerances
@@ -464,14 +464,11 @@ def check_forces_candidates(
         return np.zeros(0, dtype=bool), np.zeros(0)
     low, high = fixed_singular_values(fixed) if fixed_sv is None else fixed_sv
     lip = _lipschitz(friction, gamma, d == 4)
-    if d == 3 and _conic_kernels.ready():
+    if _conic_kernels.ready():
         valid, s = _conic_kernels.check(
-            fixed, candidates, forces, friction, low, high, tol.rank, tol.strict, lip
-        )
-    elif d == 4 and _soft_conic_kernels.ready():
-        valid, s = _soft_conic_kernels.check(
-            fixed, candidates, forces, friction, gamma, (low, high), tol.rank, tol.strict, lip
-        )
+            fixed, candidates, forces, friction, low, high, tol.rank, tol.strict, lip,
+            gamma if d == 4 else None,
+        )  # fmt: skip
     else:
         valid, s = _bounded_checks(fixed, candidates, forces, friction, gamma, low, high, tol)
     rest = np.flatnonzero(~valid)

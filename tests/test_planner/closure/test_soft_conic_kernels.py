@@ -187,9 +187,9 @@ def test_the_compiled_soft_check_is_the_numpy_one(box) -> None:  # type: ignore[
     ref_valid, ref_slack = _bounded_checks(
         fixed, cands, forces, MU, gp, low, high, DEFAULT_TOLERANCES
     )
-    valid, slack = _soft_conic_kernels.check(
-        fixed, cands, forces, MU, gp, (low, high), DEFAULT_TOLERANCES.rank,
-        DEFAULT_TOLERANCES.strict, _lipschitz(MU, gp, True),
+    valid, slack = _conic_kernels.check(
+        fixed, cands, forces, MU, low, high, DEFAULT_TOLERANCES.rank,
+        DEFAULT_TOLERANCES.strict, _lipschitz(MU, gp, True), gamma=gp,
     )  # fmt: skip
     assert np.array_equal(valid, ref_valid)
     finite = np.isfinite(ref_slack)  # the nan rows: invalid in both (slack unspecified)
