@@ -184,6 +184,7 @@ def _motor_check(h: HandSearch, a: Args) -> MotorCheck | None:
         stiffness=t.hold_stiffness,
         linear_stiffness=t.hold_linear_stiffness,
         grip=t.hold_grip,
+        max_slip_turn=t.hold_slip_turn if t.hold_slip_turn > 0.0 else math.inf,
     )
     return MotorCheck(h.hand, np.asarray(h.info.center_of_mass, dtype=np.float64), options)
 

@@ -33,6 +33,16 @@ A finger the squeeze barely presses then adds nothing: a grasp whose squeeze is 
 two fingers, the others pressing tenths of a newton, fails (the object turns about the
 pinch's line in the simulator). It runs last, on the grasps whose motors hold.
 
+And, before the squeeze's hold, the grip must not give way when its contacts slip
+(:func:`slip_turn`, :attr:`planner.SearchTuning.hold_slip_turn`, 1.5 degrees): the fingertip
+springs of :func:`grip_turn`, pressed by that squeeze, under the load; a contact whose force
+leaves its friction cone slides (its spring along the normal only, a friction force of
+``mu`` times its normal force along its tangential force), one whose normal force vanishes
+lets go, and the springs are solved again until no contact changes (a few 6 x 6 solves). The
+sticking turn cannot see a weak finger slip: the demo torus's grasps that slipped in the
+simulator after the two checks above were pinches whose weak fingers slid off and let the
+object turn about the pinch's line (docs/synthesis.md, "Why the pinch slipped").
+
 Why (docs/synthesis.md, "Why grasps slipped"): the demo hand's grasps that slipped in MuJoCo
 (:func:`planner.simulate_grasp`) were those whose motors held the load with little to spare
 (the demo hand's 0.7 N m joints hold 0.02 to 0.27 kg in their worst direction there), or that
@@ -70,6 +80,30 @@ CONTACT_COMPLIANCE = 1e-6
 GRAVITY = 9.81
 
 
+def grip_springs(
+    hand: Hand, jacobians: np.ndarray, stiffness: float, linear_stiffness: float
+) -> np.ndarray:
+    """(n, 3, 3) float, N / m: each fingertip's stiffness ``(J_i K^-1 J_i^T + c I)^-1`` at
+    its contact, the joints springs of ``stiffness`` (N m / rad, revolute) or
+    ``linear_stiffness`` (N / m, prismatic), ``c`` :data:`CONTACT_COMPLIANCE`;
+    ``jacobians`` (n, 3, dof) the contacts' (:func:`planner.contact_jacobians`)."""
+    gains = np.array([stiffness if j.kind == "revolute" else linear_stiffness for j in hand.joints])
+    jac = np.asarray(jacobians, dtype=np.float64)
+    compliance = np.einsum("nkd,nld->nkl", jac / gains, jac) + CONTACT_COMPLIANCE * np.eye(3)
+    return np.asarray(np.linalg.inv(compliance))
+
+
+def _wrench_maps(points: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """(n, 6, 3): each contact's map from a force at ``points[i]`` (n, 3) to its wrench about
+    ``center`` (3,) (force, then torque), and (transposed) from the object's small motion
+    (translation, rotation) to the contact's displacement."""
+    arms = points - center
+    cross = np.zeros((len(arms), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -arms[:, 2], arms[:, 1], -arms[:, 0]
+    cross -= np.transpose(cross, (0, 2, 1))
+    return np.concatenate([np.broadcast_to(np.eye(3), cross.shape), cross], axis=1)
+
+
 def grip_turn(
     pose: HandPose,
     names: tuple[str, ...],
@@ -100,16 +134,9 @@ def grip_turn(
     jacobians : (n, 3, dof) float, optional
         The contacts' Jacobians (:func:`planner.contact_jacobians`), when computed already.
     """
-    hand = pose.hand
-    gains = np.array([stiffness if j.kind == "revolute" else linear_stiffness for j in hand.joints])
     jac = np.asarray(contact_jacobians(pose, names, points) if jacobians is None else jacobians)
-    compliance = np.einsum("nkd,nld->nkl", jac / gains, jac) + CONTACT_COMPLIANCE * np.eye(3)
-    springs = np.linalg.inv(compliance)  # (n, 3, 3), N / m
-    arms = np.asarray(points, dtype=np.float64) - np.asarray(center, dtype=np.float64)
-    cross = np.zeros((len(arms), 3, 3))
-    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -arms[:, 2], arms[:, 1], -arms[:, 0]
-    cross -= np.transpose(cross, (0, 2, 1))
-    maps = np.concatenate([np.broadcast_to(np.eye(3), cross.shape), cross], axis=1)  # (n, 6, 3)
+    springs = grip_springs(pose.hand, jac, stiffness, linear_stiffness)
+    maps = _wrench_maps(np.asarray(points, dtype=np.float64), np.asarray(center, dtype=np.float64))
     grip = np.einsum("nai,nij,nbj->ab", maps, springs, maps)
     loads = np.zeros((6, len(HOLD_DIRECTIONS)))
     loads[:3] = mass * GRAVITY * HOLD_DIRECTIONS.T
@@ -118,6 +145,113 @@ def grip_turn(
         return math.inf
     moved = np.linalg.solve(grip, loads)
     return float(np.linalg.norm(moved[3:], axis=0).max())
+
+
+def slip_turn(
+    points: np.ndarray,
+    normals: np.ndarray,
+    center: np.ndarray,
+    springs: np.ndarray,
+    squeeze: np.ndarray,
+    mass: float,
+    friction: float,
+) -> float:
+    """The largest turn (radians) of the object under gravity on ``mass`` (kg) along each of
+    :data:`HOLD_DIRECTIONS`, held by fingertip springs pressing with the hand's squeeze, the
+    contacts slipping where Coulomb's law says so (module docstring): each contact sticks
+    (its spring ``springs[i]`` whole) until the force on it leaves the cone of ``friction``;
+    then it slides (only its spring along the normal; a friction force of ``friction`` times
+    its normal force along the tangential force it had) and lets go when its normal force
+    does; solved again until no contact changes (each contact changes at most twice, so at
+    most ``2 n + 1`` solves of 6 x 6 per direction). ``inf`` when nothing resists the load
+    (a pinch of two contacts, the others slipping, with the load turning the object about
+    the pinch's line).
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float
+        The contacts (metres) and their outward unit normals, object frame.
+    center : (3,) float, metres
+        The object's centre of mass, where the load acts and about which the object turns.
+    springs : (n, 3, 3) float, N / m
+        Each fingertip's stiffness at its contact (:func:`grip_springs`).
+    squeeze : (n, 3) float, newtons
+        The squeeze's forces on the object, with zero net force and torque
+        (:func:`planner.hands.simulate.balanced_squeeze`).
+    mass : float, kg
+    friction : float
+    """
+    maps = _wrench_maps(np.asarray(points, dtype=np.float64), np.asarray(center, dtype=np.float64))
+    normal_springs = 1.0 / np.einsum("nk,nkl,nl->n", normals, np.linalg.inv(springs), normals)
+    worst = 0.0
+    for direction in HOLD_DIRECTIONS:
+        load = np.concatenate([mass * GRAVITY * direction, np.zeros(3)])
+        turn = _slipping(maps, normals, springs, normal_springs, squeeze, load, friction)
+        worst = max(worst, turn)
+    return worst
+
+
+def _slipping(
+    maps: np.ndarray,
+    normals: np.ndarray,
+    springs: np.ndarray,
+    normal_springs: np.ndarray,
+    squeeze: np.ndarray,
+    load: np.ndarray,
+    friction: float,
+) -> float:
+    """:func:`slip_turn` under one ``load`` (6,) (newtons, newton metres about the centre):
+    the contacts' states (0 sticking, 1 sliding, 2 let go) from all sticking until none
+    changes; a sliding contact's force is ``(-n + friction t) (p + k_n n . d)`` (``p`` its
+    squeeze's normal force, ``d`` its displacement, ``t`` its slip's fixed direction)."""
+    n = len(maps)
+    state, slide = np.zeros(n, dtype=np.int64), np.zeros((n, 3))
+    pressing = -np.einsum("nk,nk->n", squeeze, normals)
+    for _ in range(2 * n + 1):
+        grip, rhs = np.zeros((6, 6)), load.copy()
+        for i in np.flatnonzero(state == 0):
+            grip += maps[i] @ springs[i] @ maps[i].T
+            rhs += maps[i] @ squeeze[i]
+        for i in np.flatnonzero(state == 1):
+            cone = maps[i] @ (friction * slide[i] - normals[i])
+            grip -= np.outer(cone, normal_springs[i] * (maps[i] @ normals[i]))
+            rhs += cone * pressing[i]
+        moved = np.linalg.lstsq(grip, rhs, rcond=1e-9)[0]
+        if not np.linalg.norm(grip @ moved - rhs) <= 1e-6 * np.linalg.norm(rhs):
+            return math.inf  # nothing resists some part of the load
+        shift = np.einsum("nai,a->ni", maps, moved)  # (n, 3) each contact's displacement
+        forces = squeeze - np.einsum("nij,nj->ni", springs, shift)
+        normal = -np.einsum("nk,nk->n", forces, normals)
+        tangent = forces + normal[:, None] * normals
+        sliding_normal = pressing + normal_springs * np.einsum("nk,nk->n", normals, shift)
+        before = state.copy()
+        state[(state == 1) & (sliding_normal <= 0.0)] = 2
+        stuck = state == 0
+        state[stuck & (normal <= 0.0)] = 2
+        slips = stuck & (normal > 0.0) & (np.linalg.norm(tangent, axis=1) > friction * normal)
+        state[slips] = 1
+        slide[slips] = tangent[slips] / np.linalg.norm(tangent[slips], axis=1)[:, None]
+        if np.array_equal(state, before):
+            return float(np.linalg.norm(moved[3:]))
+    return float(np.linalg.norm(moved[3:]))
+
+
+def hand_squeeze(
+    hand: Hand,
+    points: np.ndarray,
+    normals: np.ndarray,
+    jacobians: np.ndarray,
+    friction: float,
+    grip: float,
+) -> np.ndarray | None:
+    """(n, 3) float, newtons: the forces on the object of ``hand``'s balanced squeeze at the
+    contacts ``points`` with outward ``normals`` ((n, 3), object frame) and Jacobians
+    (n, 3, dof), each normal part at least ``grip`` newtons before the scaling that keeps the
+    torques within 80 % of the motors (:func:`planner.hands.simulate.balanced_squeeze`);
+    None when no squeeze balances."""
+    effort = np.array([math.inf if j.effort is None else j.effort for j in hand.joints])
+    found = balanced_squeeze(points, normals, jacobians, effort, friction, grip)
+    return None if found is None else np.asarray(found[0])
 
 
 def squeeze_mass(
@@ -130,6 +264,7 @@ def squeeze_mass(
     torsional_friction: float,
     grip: float,
     jacobians: np.ndarray | None = None,
+    squeeze: np.ndarray | None = None,
 ) -> float | None:
     """The largest mass (kg) held with gravity along each of :data:`HOLD_DIRECTIONS` (the
     smallest over them) by contact forces in Coulomb cones of ``friction`` whose normal parts
@@ -149,13 +284,18 @@ def squeeze_mass(
     torsional_friction : float, metres
     grip : float, newtons
     jacobians : (n, 3, dof) float, optional
+    squeeze : (n, 3) float, newtons, optional
+        The squeeze's forces (:func:`hand_squeeze`), when computed already.
     """
     jac = np.asarray(contact_jacobians(pose, names, points) if jacobians is None else jacobians)
-    effort = np.array([math.inf if j.effort is None else j.effort for j in pose.hand.joints])
-    found = balanced_squeeze(points, normals, jac, effort, friction, grip)
+    found = (
+        hand_squeeze(pose.hand, points, normals, jac, friction, grip)
+        if squeeze is None
+        else squeeze
+    )
     if found is None:
         return 0.0
-    pressing = -np.einsum("nk,nk->n", found[0], normals)
+    pressing = -np.einsum("nk,nk->n", found, normals)
     result = payload(
         points,
         normals,
@@ -248,6 +388,9 @@ class GripOptions:
     linear_stiffness : float, N / m
     grip : float, newtons
         The squeeze's smallest normal force (:func:`squeeze_mass`); 0: the squeeze not checked.
+    max_slip_turn : float, radians
+        The largest turn of the object under ``mass`` held by the squeeze, the contacts
+        slipping (:func:`slip_turn`); ``inf``, or ``grip`` 0: not checked.
     """
 
     mass: float
@@ -258,6 +401,7 @@ class GripOptions:
     stiffness: float = 5.0
     linear_stiffness: float = 200.0
     grip: float = 0.0
+    max_slip_turn: float = math.inf
 
 
 class MotorCheck:
@@ -272,7 +416,7 @@ class MotorCheck:
         self.load, self.margin = options.mass, options.margin
         self.mass = options.mass * options.margin
         self.seen: dict[bytes, bool] = {}
-        self.tried = self.weak = self.failed = self.loose = self.slack = 0
+        self.tried = self.weak = self.failed = self.loose = self.slack = self.sliding = 0
 
     def __call__(self, held: HandHeld, grasp: HandGrasp) -> HandGrasp | None:
         return grasp if self._held(held, grasp) else None
@@ -317,9 +461,9 @@ class MotorCheck:
         self, pose: HandPose, names: tuple[str, ...], points: np.ndarray, normals: np.ndarray
     ) -> bool:
         """The grip's turn first (a 6 x 6 solve), then the motors' program (six cone
-        programs, about 20 ms; most starts fail it), then the squeeze's (its squeeze's linear
-        programs and six cone programs, about 40 ms); the counts of each failure kept for
-        :meth:`notes`."""
+        programs, about 20 ms; most starts fail it), then the squeeze's parts (its squeeze's
+        linear programs, the turn with the contacts slipping, six cone programs, about 40 ms);
+        the counts of each failure kept for :meth:`notes`."""
         o = self.options
         jac = np.asarray(contact_jacobians(pose, names, points))
         if math.isfinite(o.max_turn):
@@ -334,14 +478,36 @@ class MotorCheck:
         self.weak += int(got is not None and got < self.mass)
         if got is None or got < self.mass:
             return False
-        if o.grip > 0.0:
-            held = squeeze_mass(
-                pose, names, points, normals, self.center, o.friction, o.torsional_friction,
-                o.grip, jac,
-            )  # fmt: skip
-            if held is None or held < o.mass:
-                self.slack += 1
+        return o.grip <= 0.0 or self._squeezed(pose, names, points, normals, jac)
+
+    def _squeezed(
+        self,
+        pose: HandPose,
+        names: tuple[str, ...],
+        points: np.ndarray,
+        normals: np.ndarray,
+        jac: np.ndarray,
+    ) -> bool:
+        """The squeeze's parts of :meth:`_verdict`: the turn with the contacts slipping (a
+        few 6 x 6 solves), then the squeeze's hold (six cone programs)."""
+        o = self.options
+        squeeze = hand_squeeze(self.hand, points, normals, jac, o.friction, o.grip)
+        if squeeze is None:  # no squeeze balances: it holds nothing
+            self.slack += 1
+            return False
+        if math.isfinite(o.max_slip_turn):
+            springs = grip_springs(self.hand, jac, o.stiffness, o.linear_stiffness)
+            turn = slip_turn(points, normals, self.center, springs, squeeze, o.mass, o.friction)
+            if not turn <= o.max_slip_turn:
+                self.sliding += 1
                 return False
+        held = squeeze_mass(
+            pose, names, points, normals, self.center, o.friction, o.torsional_friction,
+            o.grip, jac, squeeze,
+        )  # fmt: skip
+        if held is None or held < o.mass:
+            self.slack += 1
+            return False
         return True
 
     def notes(self, share: float) -> list[str]:
@@ -360,6 +526,14 @@ class MotorCheck:
                 f"pressing only as hard as the hand's squeeze ({self.options.grip:g} N at "
                 f"least, within 80 % of the motors) do not hold {self.load:g} kg in every "
                 "direction (SearchTuning.hold_grip)"
+            )
+        if self.sliding:
+            out.append(
+                f"{self.sliding} of the {self.tried} grasps checked were left out: held by the "
+                f"hand's squeeze, their contacts slipping where the load pushes them out of "
+                f"the friction cone, the object turns by more than "
+                f"{math.degrees(self.options.max_slip_turn):.2g} degrees under {self.load:g} kg "
+                "(SearchTuning.hold_slip_turn)"
             )
         if self.weak:
             out.append(

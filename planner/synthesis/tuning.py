@@ -151,7 +151,15 @@ class SearchTuning:
         each normal part at least this, the least in total, scaled within 80 % of the motors).
         A finger the squeeze barely presses then adds nothing, so a grasp whose squeeze is a
         pinch of two fingers fails (:func:`planner.synthesis.hand_hold.squeeze_mass`); 0 turns
-        that part off.
+        that part off (and the next).
+    hold_slip_turn : float, radians
+        And the object held by that squeeze must turn by at most this much under the load's
+        mass with the contacts slipping (:func:`planner.synthesis.hand_hold.slip_turn`: the
+        fingertips springs as for ``hold_turn``, pressed by the squeeze; a contact whose force
+        leaves its friction cone slides, one whose normal force vanishes lets go); 0 turns
+        that part off. 1.5 degrees: chosen on the grasps of the demo torus's gated 2 s search
+        (4 slips in simulation at 1.9 to 10.9 degrees, 55 of 56 holders at most 1 degree;
+        docs/synthesis.md, "Why the pinch slipped"; a measured choice, not a bound).
     """
 
     base_directions: int = 256
@@ -200,6 +208,7 @@ class SearchTuning:
     hold_stiffness: float = 5.0
     hold_linear_stiffness: float = 200.0
     hold_grip: float = 2.0
+    hold_slip_turn: float = 0.026  # 1.5 degrees
 
 
 #: the measured defaults

@@ -25,6 +25,7 @@ from planner import (
     Load,
     Plane,
     SearchTuning,
+    contact_jacobians,
     demo_hand,
     evaluate_grasp,
     load_hand,
@@ -33,15 +34,17 @@ from planner import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.geometry.objects import box602, torus1225
 from planner.hands import Hand
-from planner.synthesis import grasp_distance
+from planner.synthesis import grasp_distance, hand_hold
 from planner.synthesis.hand_entry import _motor_check
 from planner.synthesis.hand_hold import (
     CONTACT_COMPLIANCE,
     HOLD_DIRECTIONS,
     GripOptions,
     MotorCheck,
+    grip_springs,
     grip_turn,
     held_mass,
+    slip_turn,
     squeeze_mass,
 )
 from planner.synthesis.sharp import face_normal_candidates
@@ -347,8 +350,8 @@ def test_every_returned_grasp_s_grip_turns_the_load_less_than_the_limit(
     """The search's grasps (seed 1, the default check): each turns the object by at most
     ``hold_turn`` under 0.1 kg; without the grip's parts of the check (``hold_turn=0,
     hold_grip=0``) the same search returns some that turn more (so the check left them out,
-    and said so), and one whose squeeze holds less than 0.1 kg, which the squeeze's part alone
-    (``hold_turn=0``) leaves out."""
+    and said so), and one whose squeeze holds less than 0.1 kg, which the squeeze's hold alone
+    (``hold_turn=0, hold_slip_turn=0``) leaves out."""
     limit = SearchTuning().hold_turn
     center = np.asarray(torus.center_of_mass)
 
@@ -371,7 +374,7 @@ def test_every_returned_grasp_s_grip_turns_the_load_less_than_the_limit(
     assert not any("grip turns" in w for w in off.warnings)
     squeezing = synthesize(
         torus, hand=hand, count=10, friction=MU, obstacles=[TABLE], seed=1, clock=frozen,
-        tuning=SearchTuning(hold_turn=0.0),
+        tuning=SearchTuning(hold_turn=0.0, hold_slip_turn=0.0),
     )  # fmt: skip
     assert len(squeezing.grasps) == 10, squeezing.warnings
     squeezed = [
@@ -408,3 +411,117 @@ def test_the_squeeze_of_four_springs_in_a_square_holds_by_its_friction(tmp_path:
     off = np.array([0.0, 0.01, 0.0])
     pinch = squeeze_mass(pose, names[:2], points[:2], normals[:2], off, MU, 0.0, 2.0)
     assert pinch is not None and pinch < 1e-6
+
+
+# ------------------------------------------------------------------ the turn, the contacts slipping
+
+
+def _square_springs(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The square's contacts (fingers a, b on +-x, c, d on +-y, 3 cm out), outward normals
+    and springs (each isotropic, 200 N/m in series with the contact's 1e-6 m/N)."""
+    a = 0.03
+    points = np.array([[a, 0, 0], [-a, 0, 0], [0, a, 0], [0, -a, 0]], dtype=float)
+    pose = HandPose(hand, ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), {}, touching=hand.finger_names)
+    jac = np.asarray(contact_jacobians(pose, hand.finger_names, points))
+    return points, points / a, grip_springs(hand, jac, 5.0, 200.0)
+
+
+def test_a_pinch_with_two_weak_fingers_slips_and_turns(tmp_path: Path) -> None:
+    """A pinch of a and b (10 N each, across x) with c and d pressing less, the centre of
+    mass h = 5 mm above the square's centre, 0.1 kg (F = 0.981 N), friction 0.5, springs k.
+    Gravity along y turns the object about x, the pinch's line, which only c's and d's
+    tangential springs resist: sticking, by h F / (2 k a^2) = 0.78 degrees (:func:`grip_turn`'s
+    turn), each of them carrying h F / (2 a) = 0.08 N along z while the load's F / 4 = 0.245 N
+    moves from d's normal force to c's. With c and d at 2 N they stick: the same turn. At 0.3 N
+    d keeps p = 0.3 - F / 4 = 0.055 N, whose cone (0.0275 N) the 0.08 N leaves: d slides, a
+    friction force mu p along -z; the object shifts by t along z and turns by phi about x,
+    a's and b's springs stretched by t, c's by t + a phi: the forces along z, k (3 t + a phi)
+    = -mu p, and the torques about x, h F = k a (t + a phi) - a mu p, give
+    phi = (3 h F - 4 a mu p) / (2 k a^2) = 1.82 degrees. At 0.1 N d lets go (0.1 - F / 4 < 0)
+    and c sticks (its h F / a = 0.164 N within its 0.5 x 0.345 N): phi = 3 h F / (2 k a^2) =
+    2.34 degrees. With the centre of mass 2 cm above, c slides too (its h F / (2 a) = 0.33 N
+    over 0.5 x 0.345 N), and nothing resists a turn about the pinch's line: inf. The centre
+    of mass on the line (h = 0): no turn, whatever slides."""
+    hand = _square_hand(tmp_path)
+    points, normals, springs = _square_springs(hand)
+    a, h, mass, mu, force = 0.03, 0.005, 0.1, 0.5, 0.1 * 9.81
+    k = 1.0 / (1.0 / 200.0 + CONTACT_COMPLIANCE)
+
+    def turn(weak: float, center: tuple[float, float, float] = (0.0, 0.0, h)) -> float:
+        squeeze = -np.array([10.0, 10.0, weak, weak])[:, None] * normals
+        return slip_turn(points, normals, np.array(center), springs, squeeze, mass, mu)
+
+    sticking = h * force / (2 * k * a * a)
+    assert math.degrees(sticking) == pytest.approx(0.78, abs=0.005)
+    pose = HandPose(hand, ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), {}, touching=hand.finger_names)
+    assert grip_turn(pose, hand.finger_names, points, np.array([0, 0, h]), mass, 5.0, 200.0) == (
+        pytest.approx(sticking, rel=1e-9)
+    )
+    assert turn(2.0) == pytest.approx(sticking, rel=1e-9)
+    sliding = (3 * h * force - 4 * a * mu * (0.3 - force / 4)) / (2 * k * a * a)
+    assert math.degrees(sliding) == pytest.approx(1.82, abs=0.005)
+    assert turn(0.3) == pytest.approx(sliding, rel=1e-6)
+    let_go = 3 * h * force / (2 * k * a * a)
+    assert math.degrees(let_go) == pytest.approx(2.34, abs=0.005)
+    assert turn(0.1) == pytest.approx(let_go, rel=1e-6)
+    assert turn(0.1, (0.0, 0.0, 0.02)) == math.inf
+    assert turn(0.1, (0.0, 0.0, 0.0)) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_grip_that_slips_fails_the_check_and_one_that_sticks_passes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The square through the check with the squeeze: at 2 N each (the balanced squeeze of
+    the square, 2 N at least) the centre of mass 5 mm above sticks (0.78 degrees) and passes
+    a 1.5 degree limit on the slipping turn; at 0.3 N each a and b too slide under gravity
+    along y (its 0.245 N per finger over their 0.15 N cones), the turn leaves the limit, and the
+    grasp is counted as sliding, before the squeeze's hold is asked. And the verdict comes
+    from :func:`slip_turn`: with it answering inf the same firm grip fails; with no limit it is
+    not asked."""
+    hand = _square_hand(tmp_path)
+    points, normals, _ = _square_springs(hand)
+    held = SimpleNamespace(idx=np.arange(4), wrist=np.eye(4), q=np.zeros(hand.dof))
+    options = GripOptions(
+        mass=0.1, margin=1.0, friction=MU, torsional_friction=0.0, stiffness=5.0,
+        linear_stiffness=200.0, grip=2.0, max_slip_turn=math.radians(1.5),
+    )  # fmt: skip
+    center = np.array([0.0, 0.0, 0.005])
+    firm = MotorCheck(hand, center, options)
+    assert firm.holds(held, points, normals)  # type: ignore[arg-type]
+    assert firm.sliding == 0 and firm.slack == 0
+    weak = MotorCheck(hand, center, replace(options, grip=0.3))
+    assert not weak.holds(held, points, normals)  # type: ignore[arg-type]
+    assert weak.sliding == 1 and weak.slack == 0
+    assert any("contacts slipping" in n for n in weak.notes(1.0))
+    calls: list[float] = []
+
+    def slipping(*args: object) -> float:
+        calls.append(1.0)
+        return math.inf
+
+    monkeypatch.setattr(hand_hold, "slip_turn", slipping)
+    patched = MotorCheck(hand, center, options)
+    assert not patched.holds(held, points, normals)  # type: ignore[arg-type]
+    assert patched.sliding == 1 and calls == [1.0]
+    off = MotorCheck(hand, center, replace(options, max_slip_turn=math.inf))
+    assert off.holds(held, points, normals)  # type: ignore[arg-type]
+    assert calls == [1.0]
+
+
+def test_every_returned_grasp_s_slipping_turn_is_within_the_limit(
+    held: HandSynthesisResult, hand: Hand, torus: MeshInfo
+) -> None:
+    """The search's grasps (seed 1, the default check), re-checked from their returned wrist,
+    joints and contacts: held by the hand's squeeze (2 N at least), the contacts slipping, the
+    object turns by at most ``hold_slip_turn`` under 0.1 kg."""
+    tuning = SearchTuning()
+    center = np.asarray(torus.center_of_mass)
+    assert len(held.grasps) == 10, held.warnings
+    for g in held.grasps:
+        pose = HandPose(hand, g.wrist, dict(g.joints), touching=hand.finger_names)
+        jac = np.asarray(contact_jacobians(pose, hand.finger_names, g.points))
+        squeeze = hand_hold.hand_squeeze(hand, g.points, g.normals, jac, MU, tuning.hold_grip)
+        assert squeeze is not None
+        springs = grip_springs(hand, jac, tuning.hold_stiffness, tuning.hold_linear_stiffness)
+        turn = slip_turn(g.points, g.normals, center, springs, squeeze, 0.1, MU)
+        assert turn <= tuning.hold_slip_turn, (g.rank, math.degrees(turn))
