@@ -38,11 +38,13 @@ mesh's vertices (vertex normals, averaged over the faces at a box's edges and co
 one does in wall seconds (the search runs on one thread).
 
 Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
-[--candidates vertices|surface] [--cpu-clock] [--no-simulate] [--hold-turn DEG] [--hold-grip N]``
+[--candidates vertices|surface] [--cpu-clock] [--no-simulate] [--hold-turn DEG] [--hold-grip N]
+[--hold-slip-turn DEG]``
 
 ``--hold-turn 0 --hold-grip 0``: every guided run without the grip's checks
 (``SearchTuning(hold_turn=0, hold_grip=0)``: the motors' check as it was before them), for a
-before/after side by side.
+before/after side by side; ``--hold-slip-turn 0`` likewise without the turn with the contacts
+slipping only.
 """
 
 from __future__ import annotations
@@ -181,6 +183,13 @@ def main(argv: list[str] | None = None) -> int:
         help="SearchTuning.hold_grip in newtons for every guided run (0: the squeeze not "
         "checked; default: the tuning's)",
     )
+    parser.add_argument(
+        "--hold-slip-turn",
+        type=float,
+        metavar="DEG",
+        help="SearchTuning.hold_slip_turn in degrees for every guided run (0: the turn with "
+        "the contacts slipping not checked; default: the tuning's)",
+    )
     args = parser.parse_args(argv)
     sim = not args.no_simulate
     base = SearchTuning()
@@ -188,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
         base = replace(base, hold_turn=math.radians(args.hold_turn))
     if args.hold_grip is not None:
         base = replace(base, hold_grip=args.hold_grip)
+    if args.hold_slip_turn is not None:
+        base = replace(base, hold_slip_turn=math.radians(args.hold_slip_turn))
     gated = replace(base, **GATED)
     ablations = {k: replace(base, **v) for k, v in ABLATIONS.items()}
     load_before = os.getloadavg()
@@ -228,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{'CPU' if args.cpu_clock else 'wall'}-clock "
         f"budget {args.budget:g} s, hold_turn {math.degrees(base.hold_turn):.2g} degrees, "
         f"hold_grip {base.hold_grip:g} N, "
+        f"hold_slip_turn {math.degrees(base.hold_slip_turn):.2g} degrees, "
         f"medians of {args.seeds} seeds; load average "
         f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
     )
