@@ -19,7 +19,9 @@ from service.models import GRASPS_EXAMPLES, GraspsRequest, HandGraspsResponse
 from service.settings import Settings
 
 #: the documented example: three grasps of the demo hand above a table
-EXAMPLE: dict[str, Any] = GRASPS_EXAMPLES["demo-hand"]["value"]
+#: the documented example, with a budget its count ends long before (its 10 s default is wall
+#: time, which a loaded machine can use up: the answer would then depend on the machine)
+EXAMPLE: dict[str, Any] = {**GRASPS_EXAMPLES["demo-hand"]["value"], "time_budget_s": 300.0}
 #: a quicker one for the error tests (they fail before any search)
 QUICK: dict[str, Any] = {**EXAMPLE, "count": 1, "attempts": 1}
 
