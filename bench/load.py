@@ -404,8 +404,10 @@ def _watch_main(port: int, probe: bool = False) -> int:
     With ``probe`` (the overload probe): prints ``ready``, waits for a line on stdin, then sends
     the demo plan (``POST /v1/plan``) every 25 ms instead, each on a new connection, as a
     client on another machine would."""
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # a flag, not a threading.Event: the handler runs in this thread, and Event.set() there
+    # deadlocks if the signal lands while stop.wait() holds the Event's (non-reentrant) lock
+    stopped = [False]
+    signal.signal(signal.SIGTERM, lambda *_: stopped.__setitem__(0, True))
     method, path, body, headers, pause = "GET", "/healthz", None, {}, 0.05
     if probe:
         method, path, body, pause = "POST", "/v1/plan", json.dumps(PLAN).encode(), 0.025
@@ -413,7 +415,7 @@ def _watch_main(port: int, probe: bool = False) -> int:
         print("ready", flush=True)
         sys.stdin.readline()
     checks: list[tuple[float, float, int]] = []
-    while not stop.is_set():
+    while not stopped[0]:
         start, t = time.monotonic(), time.perf_counter()
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
         try:
@@ -426,7 +428,8 @@ def _watch_main(port: int, probe: bool = False) -> int:
         finally:
             conn.close()
         checks.append((start, time.perf_counter() - t, status))
-        stop.wait(pause)
+        if not stopped[0]:
+            time.sleep(pause)
     print(json.dumps(checks), flush=True)
     return 0
 
