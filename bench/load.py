@@ -42,6 +42,7 @@ count or ``--max-seconds``).
 from __future__ import annotations
 
 import argparse
+import gc
 import http.client
 import json
 import os
@@ -408,6 +409,9 @@ def _watch_main(port: int, probe: bool = False) -> int:
     # deadlocks if the signal lands while stop.wait() holds the Event's (non-reentrant) lock
     stopped = [False]
     signal.signal(signal.SIGTERM, lambda *_: stopped.__setitem__(0, True))
+    # no cycle collector here: its full collections (19-38 ms, logged by a gc.callbacks probe
+    # in this process as ``checks`` grew) fell inside timed checks; this loop makes no cycles
+    gc.disable()
     method, path, body, headers, pause = "GET", "/healthz", None, {}, 0.05
     if probe:
         method, path, body, pause = "POST", "/v1/plan", json.dumps(PLAN).encode(), 0.025
