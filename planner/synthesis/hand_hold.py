@@ -296,20 +296,10 @@ def squeeze_mass(
     if found is None:
         return 0.0
     pressing = -np.einsum("nk,nk->n", found, normals)
-    result = payload(
-        points,
-        normals,
-        max_force=np.maximum(pressing, 1e-9),
-        directions=HOLD_DIRECTIONS,
-        friction=friction,
-        torsional_friction=torsional_friction,
-        center=center,
-        jacobians=jac,
-        effort=[j.effort for j in pose.hand.joints],
-    )
-    if result.status != ForceStatus.OPTIMAL:
-        return None
-    return float(result.mass_kg)
+    return _mass(
+        pose, names, points, normals, center, friction, torsional_friction,
+        max_force=np.maximum(pressing, 1e-9), jacobians=jac,
+    )  # fmt: skip
 
 
 def held_mass(
@@ -334,11 +324,19 @@ def held_mass(
     friction : float
     torsional_friction : float, metres
     """
+    pose, names, points, normals = _touching(hand, grasp)
+    return _mass(pose, names, points, normals, center, friction, torsional_friction)
+
+
+def _touching(
+    hand: Hand, grasp: HandGrasp
+) -> tuple[HandPose, tuple[str, ...], np.ndarray, np.ndarray]:
+    """The pose of ``hand`` in ``grasp`` touching with its contacts' fingers, those fingers,
+    and the contacts' points and outward normals ((n, 3), object frame, metres)."""
     names = tuple(c.finger for c in grasp.contacts)
     points = np.array([c.position for c in grasp.contacts], dtype=np.float64)
     normals = np.array([c.normal for c in grasp.contacts], dtype=np.float64)
-    pose = HandPose(hand, grasp.wrist, dict(grasp.joints), touching=names)
-    return _mass(pose, names, points, normals, center, friction, torsional_friction)
+    return HandPose(hand, grasp.wrist, dict(grasp.joints), touching=names), names, points, normals
 
 
 def _mass(
@@ -349,20 +347,25 @@ def _mass(
     center: np.ndarray,
     friction: float,
     torsional_friction: float,
+    max_force: float | np.ndarray = _UNBOUNDED,
+    jacobians: np.ndarray | None = None,
 ) -> float | None:
     """:func:`held_mass` of the hand at ``pose`` touching with fingers ``names`` at
-    ``points`` (n, 3) metres with outward ``normals`` (n, 3), object frame."""
-    effort = [j.effort for j in pose.hand.joints]
+    ``points`` (n, 3) metres with outward ``normals`` (n, 3), object frame; each finger's
+    normal force at most ``max_force`` (newtons: a scalar or (n,)); ``jacobians`` (n, 3,
+    dof) the contacts' when computed already."""
+    if jacobians is None:
+        jacobians = contact_jacobians(pose, names, points)
     result = payload(
         points,
         normals,
-        max_force=_UNBOUNDED,
+        max_force=max_force,
         directions=HOLD_DIRECTIONS,
         friction=friction,
         torsional_friction=torsional_friction,
         center=center,
-        jacobians=contact_jacobians(pose, names, points),
-        effort=effort,
+        jacobians=jacobians,
+        effort=[j.effort for j in pose.hand.joints],
     )
     if result.status != ForceStatus.OPTIMAL:
         return None
@@ -442,10 +445,7 @@ class MotorCheck:
             hand = self.hand
             names = hand.finger_names
             if grasp is not None:
-                names = tuple(c.finger for c in grasp.contacts)
-                at = np.array([c.position for c in grasp.contacts], dtype=np.float64)
-                out = np.array([c.normal for c in grasp.contacts], dtype=np.float64)
-                pose = HandPose(hand, grasp.wrist, dict(grasp.joints), touching=names)
+                pose, names, at, out = _touching(hand, grasp)
             else:
                 assert points is not None and normals is not None
                 wrist = (tuple(float(v) for v in held.wrist[:3, 3]), quaternion(held.wrist[:3, :3]))
@@ -473,7 +473,10 @@ class MotorCheck:
             if not turn <= o.max_turn:
                 self.loose += 1
                 return False
-        got = _mass(pose, names, points, normals, self.center, o.friction, o.torsional_friction)
+        got = _mass(
+            pose, names, points, normals, self.center, o.friction, o.torsional_friction,
+            jacobians=jac,
+        )  # fmt: skip
         self.failed += int(got is None)
         self.weak += int(got is not None and got < self.mass)
         if got is None or got < self.mass:
