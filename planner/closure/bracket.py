@@ -453,19 +453,17 @@ def _brackets(
     center: FloatArray,
     torque_scale: float,
     tol: Tolerances,
-    refine: bool = True,
-    prisms: bool = True,
 ) -> tuple[BoolArray, FloatArray, FloatArray, BoolArray]:
-    """The inscribed and circumscribed tests, then (``refine``) both again with only the
-    candidate's polygon refined to ``REFINED_EDGES`` (the fixed cones unchanged) for the
-    candidates still open, and for soft fingers (``prisms``) their inscribed prisms: accepted
-    (V,), witness (V, 2) (soft with prisms: (V, 3), the torsion last), margin (V,), rejected
+    """The brackets without the compiled kernels: the inscribed and circumscribed tests, then
+    both again with only the candidate's polygon refined to ``REFINED_EDGES`` (the fixed cones
+    unchanged) for the candidates still open, and for soft fingers their inscribed prisms:
+    accepted (V,), witness (V, 2) (soft: (V, 3), the torsion last), margin (V,), rejected
     (V,)."""
     inside, witness, depth = _inscribed(
         cone_in, cp, cn, friction, cone_edges, center, torque_scale, tol
     )
     rejected = np.zeros(len(cp), dtype=bool)
-    for cand_edges in (cone_edges, REFINED_EDGES) if refine else (cone_edges,):
+    for cand_edges in (cone_edges, REFINED_EDGES):
         if cand_edges > cone_edges and not cone_in.full_space:
             sub = np.flatnonzero(~inside & ~rejected)
             res = exact_test(
@@ -492,7 +490,7 @@ def _brackets(
             tol,
         )
         rejected[sub[out]] = True
-    if gamma > 0 and prisms and not cone_in.full_space:
+    if gamma > 0 and not cone_in.full_space:
         witness = np.hstack([witness, np.zeros((len(cp), 1))])
         for angle in SOFT_INSCRIBED_ANGLES:
             sub = np.flatnonzero(~inside & ~rejected)
