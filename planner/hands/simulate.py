@@ -621,6 +621,23 @@ def balanced_squeeze(
     friction : float
     grip : float, newtons
     """
+    found = _squeeze(points, normals, jacobians, effort, friction, grip)
+    if found is None:
+        return None
+    forces, _, scale = found
+    return np.asarray(scale * forces), scale
+
+
+def _squeeze(
+    points: FloatArray,
+    normals: FloatArray,
+    jacobians: FloatArray,
+    effort: FloatArray,
+    friction: float,
+    grip: float,
+) -> tuple[FloatArray, FloatArray, float] | None:
+    """:func:`balanced_squeeze` before its scaling: the forces (n, 3), their joint torques
+    ``J^T f`` (dof,) and the scale (<= 1); None when no share balances."""
     for share in _FRICTION_SHARES:
         forces = balanced_forces(points, normals, share * friction, grip)
         if forces is None:
@@ -628,7 +645,7 @@ def balanced_squeeze(
         tau = np.einsum("nkd,nk->d", jacobians, forces)
         worst = float(np.max(np.abs(tau) / effort))
         scale = min(1.0, 0.8 / worst) if worst > 0 else 1.0
-        return np.asarray(scale * forces), scale
+        return forces, tau, scale
     return None
 
 
@@ -645,12 +662,10 @@ def _balanced(
     points = centres - radii[:, None] * normals
     jacobians = contact_jacobians(pose, names, points)
     effort = np.array([np.inf if j.effort is None else j.effort for j in hand.joints])
-    found = balanced_squeeze(points, normals, jacobians, effort, opts.friction, opts.grip)
+    found = _squeeze(points, normals, jacobians, effort, opts.friction, opts.grip)
     if found is None:
         return None
-    forces, scale = found
-    forces = forces / scale
-    tau = np.einsum("nkd,nk->d", jacobians, forces)
+    forces, tau, scale = found
     return tau, -np.einsum("nk,nk->n", forces, normals), scale
 
 
