@@ -3,10 +3,14 @@
 On SIGTERM or SIGINT the app's readiness turns 503 first (``/readyz``: load balancers stop
 sending), then uvicorn stops accepting connections and waits for in-flight requests before the
 planning workers are stopped.
+
+Every server process writes its logs from a thread of its own (:mod:`service.http.logs`): a
+log reader that falls behind (a full pipe, a paused terminal) never blocks the event loop.
 """
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import sys
@@ -14,7 +18,7 @@ from typing import Any
 
 import uvicorn
 
-from service.http import connections
+from service.http import connections, logs
 from service.http.access import AccessConfigError, settings_tokens
 from service.http.app import create_app
 from service.settings import Settings
@@ -23,6 +27,13 @@ from service.store.durable import MeshStore, StoreUnavailable, default_store_dir
 #: seconds uvicorn's supervisor waits for a worker process's answer to its health ping before
 #: it kills the process (``timeout_worker_healthcheck``; uvicorn's default is 5 s)
 WORKER_HEALTHCHECK_S = 30
+
+
+def worker_app() -> Any:
+    """The app of one process of ``--workers N`` (uvicorn imports this factory in each, after
+    configuring its logging): :func:`create_app` with its logs written off the event loop."""
+    atexit.register(logs.offload().close)
+    return create_app()
 
 
 class DrainingServer(uvicorn.Server):
@@ -89,7 +100,7 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
         # several processes: uvicorn imports the factory in each (settings from GRASP_*)
         # (and the header timeout from GRASP_HEADER_TIMEOUT_S: service.http.protocols)
         uvicorn.run(
-            "service.http.app:create_app",
+            "service.server:worker_app",
             factory=True,
             host=settings.host,
             port=settings.port,
@@ -105,6 +116,13 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
             **connections.proxy_options(settings),
         )
         return 0
+    _serve_one(settings, parser, loop)
+    return 0
+
+
+def _serve_one(settings: Settings, parser: str, loop: str) -> None:
+    """One server process: the app, uvicorn with the header timeout, the drain on SIGTERM,
+    the logs written off the event loop."""
     app = create_app(settings)
     config = uvicorn.Config(
         app,
@@ -117,5 +135,8 @@ def serve(host: str | None = None, port: int | None = None, workers: int | None 
         log_config=connections.log_config(),
         **connections.proxy_options(settings),
     )
-    DrainingServer(config, app).run()
-    return 0
+    writer = logs.offload()  # (after uvicorn.Config: it configures the loggers)
+    try:
+        DrainingServer(config, app).run()
+    finally:
+        writer.close()
