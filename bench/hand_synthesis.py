@@ -17,7 +17,10 @@ On the demo object, what the parts of ``guided`` are worth at the same budget: w
 moves (``SearchTuning(moves=False)``: the ranked starts, a missing finger still placed by the
 query) and without the wrist refinement (``wrist_rounds=0``); and ``gated``, the motors' check
 as the search's gate (``SearchTuning(hold_gate=True)``, a start's family up to
-``spread_family``, 10), the 2 s search and the default call, simulated, side by side.
+``spread_family``, 10), the 2 s search and the default call, simulated, side by side; and
+``gated_before``, the same with the gate as session 13 left it (``start_turn=0``,
+``pending_steps=0``, ``early_spread=False``: no screen of the starts, no pending steps, no
+early spread), for a before/after in one run.
 
 Per method, medians over ``--seeds`` seeds: the time to 10 (when 10 pairwise-diverse grasps
 were first held; "-" if never), grasps per second (10 / time to 10), how many are returned,
@@ -83,6 +86,13 @@ ABLATIONS: dict[str, dict[str, Any]] = {
 }
 #: the motors' check as the search's gate, for the same calls side by side, simulated
 GATED: dict[str, Any] = {"hold_gate": True}
+#: the gate as session 13 left it: no screen of the starts, no pending steps, no early spread
+GATED_BEFORE: dict[str, Any] = {
+    "hold_gate": True,
+    "start_turn": 0.0,
+    "pending_steps": 0,
+    "early_spread": False,
+}
 
 
 def _run(
@@ -200,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.hold_slip_turn is not None:
         base = replace(base, hold_slip_turn=math.radians(args.hold_slip_turn))
     gated = replace(base, **GATED)
+    before = replace(base, **GATED_BEFORE)
     ablations = {k: replace(base, **v) for k, v in ABLATIONS.items()}
     load_before = os.getloadavg()
     warm_up()
@@ -213,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
         table: dict[str, Any] = {}
         methods = ["guided", "random", "default"]
         if name == "torus1225":
-            methods += ["gated", "gated_default", *ABLATIONS] + (["filter"] if sim else [])
+            methods += ["gated", "gated_before", "gated_default", "gated_default_before"]
+            methods += [*ABLATIONS] + (["filter"] if sim else [])
         for method in methods:
             runs = []
             for seed in range(args.seeds):
@@ -223,8 +235,12 @@ def main(argv: list[str] | None = None) -> int:
                     runs.append(run(info, "guided", 10.0, seed, False, simulate="filter"))
                 elif method == "gated_default":
                     runs.append(run(info, "guided", 10.0, seed, False, gated, sim))
+                elif method == "gated_default_before":
+                    runs.append(run(info, "guided", 10.0, seed, False, before, sim))
                 elif method == "gated":
                     runs.append(run(info, "guided", args.budget, seed, True, gated, sim))
+                elif method == "gated_before":
+                    runs.append(run(info, "guided", args.budget, seed, True, before, sim))
                 elif method in ablations:
                     runs.append(run(info, "guided", args.budget, seed, True, ablations[method]))
                 else:
@@ -255,7 +271,10 @@ def main(argv: list[str] | None = None) -> int:
                 "random": f"random protocol, {args.budget:g} s",
                 "default": "guided, default call",
                 "gated": f"guided with the gate (hold_gate=True), {args.budget:g} s",
+                "gated_before": f"the gate as in session 13 (no screen, no pending steps, "
+                f"no early spread), {args.budget:g} s",
                 "gated_default": "guided with the gate, default call",
+                "gated_default_before": "the gate as in session 13, default call",
                 "no_moves": f"guided without the moves, {args.budget:g} s",
                 "no_wrist": f"guided without the wrist refinement, {args.budget:g} s",
                 "filter": "guided, default call, simulate='filter'",
@@ -289,6 +308,13 @@ def main(argv: list[str] | None = None) -> int:
                 what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}, {label}"
                 checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
                                d["survives"] >= 0.9))  # fmt: skip
+        gate = demo.get("gated")
+        if gate and gate["survives"] is not None:  # the goal together, on the gated search
+            what = (f"{_f(gate['returned'], '.0f')} returned (median), {gate['holding']}/"
+                    f"{gate['simulated']} = {gate['survives']:.0%} holding")  # fmt: skip
+            met = (gate["returned"] or 0) >= COUNT and gate["survives"] >= 0.9
+            checks.append((f"the gated {args.budget:g} s search: 10 grasps and at least 90% "
+                           f"holding ({what})", met))  # fmt: skip
     box = rows.get("box602")
     if box and box["default"]["survives"] is not None:
         d = box["default"]

@@ -92,6 +92,7 @@ def run_hand_synthesis(
         motors = _motor_check(h, a)
         if motors is not None and tuning.hold_gate:  # only grasps whose motors hold are held
             h.gate = functools.partial(motors.holds, points=s.pts, normals=s.nrm)
+            h.screen = functools.partial(motors.promising, points=s.pts)
         watch.stage("prepare")
         run = run_hand_guided if a.strategy == "guided" else run_hand_random
         try:
@@ -185,6 +186,7 @@ def _motor_check(h: HandSearch, a: Args) -> MotorCheck | None:
         linear_stiffness=t.hold_linear_stiffness,
         grip=t.hold_grip,
         max_slip_turn=t.hold_slip_turn if t.hold_slip_turn > 0.0 else math.inf,
+        start_turn=t.start_turn if t.start_turn > 0.0 else math.inf,
     )
     return MotorCheck(h.hand, np.asarray(h.info.center_of_mass, dtype=np.float64), options)
 

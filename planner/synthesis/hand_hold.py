@@ -394,6 +394,10 @@ class GripOptions:
     max_slip_turn : float, radians
         The largest turn of the object under ``mass`` held by the squeeze, the contacts
         slipping (:func:`slip_turn`); ``inf``, or ``grip`` 0: not checked.
+    start_turn : float, radians
+        :meth:`MotorCheck.promising`: a start whose own touching contacts' grip turns the
+        object by more than this under ``mass`` is passed over (:func:`grip_turn`); ``inf``:
+        every start is climbed.
     """
 
     mass: float
@@ -405,6 +409,15 @@ class GripOptions:
     linear_stiffness: float = 200.0
     grip: float = 0.0
     max_slip_turn: float = math.inf
+    start_turn: float = math.inf
+
+
+def _wrist_pose(hand: Hand, wrist: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> HandPose:
+    """The pose of ``hand`` at ``wrist`` (4, 4), object frame, with the configuration ``q``
+    (dof,) radians (metres for a prismatic joint), touching with the fingers ``names``."""
+    position = tuple(float(v) for v in wrist[:3, 3])
+    joints = {name: float(q[i]) for i, name in enumerate(hand.joint_names)}
+    return HandPose(hand, (position, quaternion(wrist[:3, :3])), joints, touching=names)
 
 
 class MotorCheck:
@@ -431,6 +444,30 @@ class MotorCheck:
         (:attr:`planner.synthesis.hand_search.HandSearch.gate`)."""
         return self._held(held, None, points, normals)
 
+    def promising(
+        self,
+        wrist: np.ndarray,
+        q: np.ndarray,
+        rows: np.ndarray,
+        points: np.ndarray,
+    ) -> bool:
+        """Whether a start of the search is worth its moves: the grip of its touching fingers
+        (``rows`` (n,) their candidates, -1 where one does not touch, of ``points`` (C, 3)
+        metres, object frame) at ``wrist`` (4, 4) with the configuration ``q`` (dof,) turns the
+        object by at most ``options.start_turn`` under the load (:func:`grip_turn`). A
+        predictor of the gate, not a bound: a start's moves change one finger's contact, and
+        with it the grip (the screen of
+        :attr:`planner.synthesis.hand_search.HandSearch.screen`)."""
+        o = self.options
+        if not math.isfinite(o.start_turn):
+            return True
+        touching = np.flatnonzero(rows >= 0)
+        names = tuple(self.hand.finger_names[i] for i in touching)
+        at = np.asarray(points[rows[touching]], dtype=np.float64)
+        pose = _wrist_pose(self.hand, wrist, q, names)
+        turn = grip_turn(pose, names, at, self.center, o.mass, o.stiffness, o.linear_stiffness)
+        return turn <= o.start_turn
+
     def _held(
         self,
         held: HandHeld,
@@ -448,9 +485,7 @@ class MotorCheck:
                 pose, names, at, out = _touching(hand, grasp)
             else:
                 assert points is not None and normals is not None
-                wrist = (tuple(float(v) for v in held.wrist[:3, 3]), quaternion(held.wrist[:3, :3]))
-                joints = {name: float(held.q[i]) for i, name in enumerate(hand.joint_names)}
-                pose = HandPose(hand, wrist, joints, touching=names)
+                pose = _wrist_pose(hand, held.wrist, held.q, names)
                 at = np.asarray(points[held.idx], dtype=np.float64)
                 out = np.asarray(normals[held.idx], dtype=np.float64)
             self.seen[key] = self._verdict(pose, names, at, out)

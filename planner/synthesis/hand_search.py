@@ -31,10 +31,14 @@ with the link pairs and touching fingertips of the hand-aware plan).
 5. *Spread.* A grasp done climbing spreads at its wrist (:meth:`HandSearch.spread`): each
    finger moved to the best location it reaches beyond the separation from every held
    grasp; the grasps of one start spread while fewer than ``tuning.spread_family`` are held.
+   With ``tuning.early_spread``, a grasp held while fewer than ``count`` are held also spreads
+   at once, before it climbs.
 6. *The gate* (:attr:`HandSearch.gate`, the motors' check of
    :mod:`planner.synthesis.hand_hold`): a start whose grasp fails it is not held (or climbs
    ``tuning.pending_steps`` steps unheld, held once it passes), a step of a held grasp that
    would fail it is undone, a spread grasp that fails it is not kept: every grasp held passes.
+   Before its whole-hand check, a start passes the gate's screen (:attr:`HandSearch.screen`,
+   ``tuning.start_turn``: the grip of its own touching fingers) or is passed over.
 
 ``"random"``, the paper-style protocol and the baseline: seeded wrist poses, the fingers closed,
 no moves: a sample is kept when every finger touches, the whole hand is free and the contacts
@@ -87,6 +91,7 @@ class HandHeld(HeldGrasp):
     clearance: float = math.inf
     refined: int = 0
     spread: bool = False  # its neighbours one finger away were looked for
+    early: bool = False  # ... and before it climbed (while fewer than count were held)
     family: int = 0  # the start it came from (its number), shared by its spread
     # climbing but not held: it does not pass the search's gate yet (held once it does);
     # the steps it made so (at most tuning.pending_steps)
@@ -145,6 +150,11 @@ class HandSearch:
         # what a grasp must pass to be held, besides force closure and a free hand (the
         # motors' check, :class:`planner.synthesis.hand_hold.MotorCheck`); None: nothing
         self.gate: Callable[[HandHeld], bool] | None = None
+        # with the gate, what a start must pass before its whole-hand check and its moves: a
+        # cheap predictor of the gate on the start's own contacts (wrist (4, 4), configuration
+        # (dof,), candidate per finger (n,), -1 where one does not touch); None: no screen
+        self.screen: Callable[[FloatArray, FloatArray, IntArray], bool] | None = None
+        self.screened = 0  # the starts passed over by :attr:`screen`
 
     def passes(self, g: HandHeld) -> bool:
         """``g`` passes :attr:`gate` (True without one)."""
@@ -334,13 +344,25 @@ class HandSearch:
         out: list[_Start] = []
         # one check of every usable sample, every fingertip allowed at the surface (one that
         # closed without touching is checked like any link: it is not near the surface)
-        sel = np.flatnonzero(touching >= need)
+        sel = self._screened(np.flatnonzero(touching >= need), wrists, q, rows)
         if len(sel):
             free, clear = self.check(q[sel], wrists[sel])
             for j in np.flatnonzero(free):
                 row = sel[j]
                 out.append(_Start(wrists[row], q[row].copy(), rows[row].copy(), float(clear[j])))
         return out
+
+    def _screened(
+        self, sel: IntArray, wrists: FloatArray, q: FloatArray, rows: IntArray
+    ) -> IntArray:
+        """The samples ``sel`` of a batch (wrists (k, 4, 4), configurations (k, dof), candidate
+        per finger (k, n)) that pass :attr:`screen` (all without one); those that do not are
+        counted in :attr:`screened`."""
+        if self.screen is None or not len(sel):
+            return sel
+        keep = np.array([self.screen(wrists[i], q[i], rows[i]) for i in sel], dtype=bool)
+        self.screened += int((~keep).sum())
+        return sel[keep]
 
     def ranked(self, starts: list[_Start]) -> list[_Start]:
         """The starts in decreasing order of the bound of their touching contacts (those with
@@ -521,14 +543,18 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
         depth_first = s.tuning.hold_gate
         if (not active if depth_first else len(active) < count) and (planned or beyond):
             if not buffer:
+                screened = h.screened
                 buffer = h.ranked(h.starts(full_only=False))
-                if not buffer:
+                s.made += h.screened - screened  # the screen's rejects are attempts too
+                if not buffer and h.screened == screened:
                     h.empty_batches += 1
                     if h.empty_batches >= s.tuning.max_empty_batches:
                         s.ended = "crowded"
                         return [_crowded(h)]
                     continue
                 h.empty_batches = 0
+                if not buffer:
+                    continue
             st = buffer.pop(0)
             s.made += 1
             g = h.held_of(st, require_closure=False)
@@ -556,6 +582,13 @@ def run_hand_guided(h: HandSearch, count: int, attempts: int, keep_going: bool) 
                 active.extend(h.spread(g, _floor(s, count), count))
                 s.note_count(count)
             continue
+        if (
+            s.tuning.hold_gate and s.tuning.spread and s.tuning.early_spread
+            and not g.early and not g.pending and len(s.held) < count
+        ):  # fmt: skip
+            g.early = True
+            active.extend(h.spread(g, _floor(s, count), count))
+            s.note_count(count)
         if g.pending:
             if g.pending_steps >= s.tuning.pending_steps:
                 continue  # dropped: its motors do not hold, and its steps did not change that

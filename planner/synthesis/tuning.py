@@ -98,10 +98,22 @@ class SearchTuning:
         the grasps of one start (its own and its spread's) spread while fewer than this many
         of them are held (10: one start may fill a count of 10; fewer, the grasps returned
         come from more wrist poses, and fewer are found in a budget).
+    early_spread : bool
+        With ``hold_gate`` (and ``spread``), a grasp held while fewer than the ``count`` asked
+        for are held spreads at once, before it climbs (and again once done climbing, while
+        its family has room): the count fills from a passing start's wrist before the climb's
+        moves (about 20 ms each, with the gate's check) improve its epsilon. True (session
+        14): on the demo torus's gated 2 s search, seeds 0 to 11, it returned 10 on 10 seeds
+        where without it 7 did (docs/synthesis.md, "The starts' screen, their pending steps
+        and the early spread"); False: spread only when done climbing.
     pending_steps : int
-        With ``hold_gate``, a start whose contacts are force closure but whose motors do not hold
-        the load (``hold_mass``) climbs this many steps unheld; held once a step makes its
-        motors hold, dropped if none does (0: dropped at once).
+        With ``hold_gate``, a start whose contacts are force closure but whose grasp fails the
+        gate (``hold_mass``: the motors, the grip's turn, the squeeze) climbs this many steps
+        unheld; held once a step makes it pass, dropped if none does (0: dropped at once).
+        3 (session 14; was 0): on the demo torus's gated search (seeds 0 to 11, 5 CPU s each,
+        no spread) 1.8x as many starts passed per CPU second, and on the box602 15 where none
+        did (docs/synthesis.md, "The starts' screen, their pending steps and the early
+        spread").
     wrist_perturbations : int
         Wrist poses tried per refinement.
     wrist_shift, wrist_turn : float, metres and radians
@@ -160,6 +172,15 @@ class SearchTuning:
         that part off. 1.5 degrees: chosen on the grasps of the demo torus's gated 2 s search
         (4 slips in simulation at 1.9 to 10.9 degrees, 55 of 56 holders at most 1 degree;
         docs/synthesis.md, "Why the pinch slipped"; a measured choice, not a bound).
+    start_turn : float, radians
+        With ``hold_gate`` (and ``hold_mass``): a start whose own touching contacts' grip
+        turns the object by more than this under the load's mass (as for ``hold_turn``) is
+        passed over before its moves (:meth:`planner.synthesis.hand_hold.MotorCheck.promising`);
+        0 turns the screen off. A predictor, not a bound (a start's moves change a contact):
+        0.8 degrees, chosen on the starts of the demo torus's gated search, seeds 0 to 5, where
+        it kept 120 of 335 starts and 22 of the 31 that passed the gate (docs/synthesis.md,
+        "The starts' screen, their pending steps and the early spread"). The starts it passes
+        over count as attempts made.
     """
 
     base_directions: int = 256
@@ -193,7 +214,8 @@ class SearchTuning:
     wrist_rounds: int = 1
     hold_gate: bool = False
     spread_family: int = 10
-    pending_steps: int = 0
+    pending_steps: int = 3
+    early_spread: bool = True
     wrist_perturbations: int = 16
     wrist_shift: float = 0.003
     wrist_turn: float = 0.06
@@ -209,6 +231,7 @@ class SearchTuning:
     hold_linear_stiffness: float = 200.0
     hold_grip: float = 2.0
     hold_slip_turn: float = 0.026  # 1.5 degrees
+    start_turn: float = 0.014  # 0.8 degrees
 
 
 #: the measured defaults

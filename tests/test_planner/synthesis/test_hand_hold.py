@@ -34,6 +34,7 @@ from planner import (
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.geometry.objects import box602, torus1225
 from planner.hands import Hand
+from planner.hands.kinematics import wrist_matrix
 from planner.synthesis import grasp_distance, hand_hold
 from planner.synthesis.hand_entry import _motor_check
 from planner.synthesis.hand_hold import (
@@ -264,6 +265,104 @@ def test_a_family_grows_no_further_than_the_count(
     )  # fmt: skip
     assert r.grasps, r.warnings
     assert sizes and max(sizes) == 2, sizes
+
+
+def test_the_screen_is_the_grip_turn_of_the_touching_fingers(
+    held: HandSynthesisResult, hand: Hand, torus: MeshInfo
+) -> None:
+    """:meth:`MotorCheck.promising` on a returned grasp's wrist, joints and contacts: its
+    grip's turn (:func:`grip_turn` of the touching fingers) against ``start_turn``, the
+    finger that does not touch (-1) left out of the grip; no limit, no screen."""
+    g = held.grasps[0]
+    center = np.asarray(torus.center_of_mass)
+    pose = HandPose(hand, g.wrist, dict(g.joints), touching=hand.finger_names)
+    wrist = wrist_matrix(pose.wrist)
+    q = np.asarray(pose.q)
+    points = np.asarray(g.points)
+    every = np.arange(len(points))
+    turn = grip_turn(pose, hand.finger_names, points, center, 0.1, 5.0, 200.0)
+    three = grip_turn(pose, hand.finger_names[1:], points[1:], center, 0.1, 5.0, 200.0)
+    assert 0.0 < turn < three < math.inf  # a finger fewer: a softer grip
+
+    def check(limit: float) -> MotorCheck:
+        return MotorCheck(hand, center, GripOptions(0.1, 3.0, MU, 0.0, start_turn=limit))
+
+    assert check(1.01 * turn).promising(wrist, q, every, points)
+    assert not check(0.99 * turn).promising(wrist, q, every, points)
+    missing = np.array([-1, 1, 2, 3])
+    assert check(1.01 * three).promising(wrist, q, missing, points)
+    assert not check(0.99 * three).promising(wrist, q, missing, points)
+    assert check(math.inf).promising(wrist, q, every, points[::-1] * 100.0)  # not computed
+
+
+def test_the_gated_search_screens_its_starts_and_repeats_by_seed(
+    hand: Hand, torus: MeshInfo, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the gate, starts whose own grip turns the object by more than ``start_turn`` are
+    passed over before their check and moves (counted as attempts made); without the gate,
+    or with ``start_turn=0``, none is; and a seed repeats the gated search's grasps."""
+    from planner.synthesis import hand_search
+
+    screened: list[int] = []
+    init = hand_search.HandSearch.__init__
+
+    def watched(self: hand_search.HandSearch, *args, **kwargs) -> None:
+        init(self, *args, **kwargs)
+        screened.append(0)
+        original = self._screened
+
+        def counted(sel, wrists, q, rows):  # type: ignore[no-untyped-def]
+            kept = original(sel, wrists, q, rows)
+            screened[-1] += len(sel) - len(kept)
+            return kept
+
+        self._screened = counted  # type: ignore[method-assign]
+
+    monkeypatch.setattr(hand_search.HandSearch, "__init__", watched)
+    kw = dict(count=2, attempts=8, friction=MU, obstacles=[TABLE], seed=1, clock=frozen)
+    gated = synthesize(torus, hand=hand, tuning=SearchTuning(hold_gate=True), **kw)
+    again = synthesize(torus, hand=hand, tuning=SearchTuning(hold_gate=True), **kw)
+    synthesize(torus, hand=hand, tuning=SearchTuning(hold_gate=True, start_turn=0.0), **kw)
+    synthesize(torus, hand=hand, **kw)
+    assert screened[0] > 0 and screened[0] == screened[1], screened
+    assert screened[2:] == [0, 0], screened
+    assert gated.grasps, gated.warnings
+    assert gated.attempts_made >= 8
+    assert [(g.wrist, dict(g.joints)) for g in gated.grasps] == [
+        (g.wrist, dict(g.joints)) for g in again.grasps
+    ]
+
+
+def test_a_pending_start_is_held_once_a_step_makes_it_pass(
+    hand: Hand, torus: MeshInfo, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the gate, a start whose grasp fails it climbs ``pending_steps`` steps unheld and
+    is held once one makes it pass (every grasp returned passes the check); with
+    ``pending_steps=0`` no pending grasp is ever held."""
+    from planner.synthesis import hand_search
+
+    became: list[int] = []
+    kept = hand_search._kept
+
+    def watched(h: hand_search.HandSearch, g: hand_search.HandHeld) -> bool:
+        was = g.pending
+        out = kept(h, g)
+        if was and not g.pending:
+            became.append(g.pending_steps)
+        return out
+
+    monkeypatch.setattr(hand_search, "_kept", watched)
+    kw = dict(count=2, attempts=30, friction=MU, obstacles=[TABLE], seed=1, clock=frozen)
+    r = synthesize(torus, hand=hand, tuning=SearchTuning(hold_gate=True), **kw)
+    assert became and max(became) <= SearchTuning().pending_steps == 3, became
+    assert r.grasps, r.warnings
+    center = np.asarray(torus.center_of_mass)
+    for g in r.grasps:
+        mass = held_mass(hand, g, center, MU, 0.0)
+        assert mass is not None and mass >= 0.3
+    became.clear()
+    synthesize(torus, hand=hand, tuning=SearchTuning(hold_gate=True, pending_steps=0), **kw)
+    assert became == []
 
 
 # ------------------------------------------------------------------------------ the grip's turn
