@@ -88,10 +88,13 @@ class SearchTuning:
     hold_gate : bool
         With a hand: the motors' check (``hold_mass``) as the search's gate (only grasps that
         pass are held and climb), the work depth first, and a grasp done climbing spreads
-        (``spread_family``). Off by default: with few ``attempts`` it returns fewer grasps
-        (the starts that fail the check are not climbed), and on the box602 of the benchmark
-        (seed 2) the default call found none within its 10 s where without it it returns 10;
-        on the demo torus it returns 10 in a 2 s search (4 without), see docs/synthesis.md.
+        (``spread_family``; ``start_turn``, ``pending_steps``, ``early_spread``). Off by
+        default: with few ``attempts`` it returns fewer grasps (the starts it screens or that
+        fail the check count as attempts), and the share of its grasps that hold in simulation
+        sits at the 90 % goal (the torus's gated default call 109 of 120 over seeds 0 to 11,
+        the gate off 29 of 30 over the bench's three); with it the 2 s search returns 10 on
+        most seeds of the demo torus (3 without) and on every seed 0 to 2 of the box602
+        (none before session 14), see docs/synthesis.md.
     spread_family : int
         With ``hold_gate``, a grasp done climbing spreads (``spread``) at its wrist: each finger
         moved to the best location it reaches beyond the separation from every held grasp;
@@ -103,9 +106,10 @@ class SearchTuning:
         for are held spreads at once, before it climbs (and again once done climbing, while
         its family has room): the count fills from a passing start's wrist before the climb's
         moves (about 20 ms each, with the gate's check) improve its epsilon. True (session
-        14): on the demo torus's gated 2 s search, seeds 0 to 11, it returned 10 on 10 seeds
-        where without it 7 did (docs/synthesis.md, "The starts' screen, their pending steps
-        and the early spread"); False: spread only when done climbing.
+        14): on the demo torus's gated 2 s search, seeds 0 to 11, it returned 10 on 10 and
+        on 7 seeds in two runs where without it 7 did, at a lower epsilon, 91 to 92 % of the
+        grasps holding in simulation against 100 % (docs/synthesis.md, "The starts' screen,
+        their pending steps and the early spread"); False: spread only when done climbing.
     pending_steps : int
         With ``hold_gate``, a start whose contacts are force closure but whose grasp fails the
         gate (``hold_mass``: the motors, the grip's turn, the squeeze) climbs this many steps

@@ -333,6 +333,32 @@ def test_the_gated_search_screens_its_starts_and_repeats_by_seed(
     ]
 
 
+def test_the_early_spread_runs_before_the_climb(
+    hand: Hand, torus: MeshInfo, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the gate and ``early_spread``, a grasp held while fewer than the count are held
+    spreads before it is done climbing (some finger still has a move to try); without it,
+    only grasps done climbing spread."""
+    from planner.synthesis import hand_search
+
+    climbing: list[bool] = []
+    spread = hand_search.HandSearch.spread
+
+    def watched(self: hand_search.HandSearch, g: hand_search.HandHeld, floor: float, count: int):
+        climbing.append(len(g.stable) < self.n or g.refined < self.tuning.wrist_rounds)
+        return spread(self, g, floor, count)
+
+    monkeypatch.setattr(hand_search.HandSearch, "spread", watched)
+    kw = dict(count=4, attempts=6, friction=MU, obstacles=[TABLE], seed=1, clock=frozen)
+    early = synthesize(torus, hand=hand, tuning=SearchTuning(hold_gate=True), **kw)
+    assert early.grasps, early.warnings
+    assert any(climbing), climbing
+    climbing.clear()
+    late = SearchTuning(hold_gate=True, early_spread=False)
+    synthesize(torus, hand=hand, tuning=late, **kw)
+    assert climbing and not any(climbing), climbing
+
+
 def test_a_pending_start_is_held_once_a_step_makes_it_pass(
     hand: Hand, torus: MeshInfo, monkeypatch: pytest.MonkeyPatch
 ) -> None:
