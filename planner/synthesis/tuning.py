@@ -106,8 +106,8 @@ class SearchTuning:
         for are held spreads at once, before it climbs (and again once done climbing, while
         its family has room): the count fills from a passing start's wrist before the climb's
         moves (about 20 ms each, with the gate's check) improve its epsilon. True (session
-        14): on the demo torus's gated 2 s search, seeds 0 to 11, it returned 10 on 10 and
-        on 7 seeds in two runs where without it 7 did, at a lower epsilon, 91 to 92 % of the
+        14): on the demo torus's gated 2 s search, seeds 0 to 11, it returned 10 on 10, 7 and
+        8 seeds in three runs where without it 7 did, at a lower epsilon, 89 to 92 % of the
         grasps holding in simulation against 100 % (docs/synthesis.md, "The starts' screen,
         their pending steps and the early spread"); False: spread only when done climbing.
     pending_steps : int
