@@ -21,10 +21,12 @@ program and stops as soon as the sign is *proved* either way:
   ``t1``, ``t2`` of contact ``i``), every feasible point with ``t > 0`` has ``f_n,i >= 0`` and
   ``0 = y . G f = sum_i u_i . f_i <= sum_i f_n,i (u_n,i + mu ||u_t,i||) - t sum_i ||u_t,i||``,
   so ``t* <= S(y) / T(y)`` with ``S = max_i (u_n,i + mu ||u_t,i||)`` and ``T = sum_i
-  ||u_t,i||``. After each centering, and after every ``_BOUND_EVERY`` Newton steps, ``y`` is
-  read from the multipliers of ``A f = e_7`` (least squares of the barrier's gradient on
-  ``A^T``), and both ``y`` and ``-y`` are tried: a bound
-  ``<= tol.conic`` rejects (the bound is recomputed from ``G``, whatever the iterate's accuracy).
+  ||u_t,i||``. After each centering ``y`` is read from the multipliers of ``A f = e_7``
+  (least squares of the barrier's gradient on ``A^T``), and every ``_BOUND_EVERY`` Newton
+  steps from the Newton step's own multipliers (the same least squares of the gradient
+  predicted at the full step, :func:`_predicted_bound`), and both ``y`` and ``-y`` are
+  tried: a bound ``<= tol.conic`` rejects (the bound is recomputed from ``G``, whatever the
+  iterate's accuracy).
   The rejecting directions of the call's earlier candidates (the last ``_POOL``) are tried on
   each candidate first, with its own columns: neighbouring candidates are often rejected by
   the same one (on cylinder546 of bench/friction.py most are), at a few dot products each.
@@ -65,9 +67,9 @@ _START_GAP = 0.1
 #: direction, each a proof like any other (the bound ``S(y) / T(y)`` from the candidate's
 #: own columns)
 _POOL = 16
-#: after every this many Newton steps the multipliers' bound is tried too (not only after a
-#: centering): a rejection is proved by any ``y``, and an early one saves the rest of the
-#: centering
+#: every this many Newton steps the bound of the step's multipliers is tried too (not only
+#: after a centering): a rejection is proved by any ``y``, and an early one saves the rest of
+#: the centering
 _BOUND_EVERY = 2
 
 _WARM = [False]
@@ -367,21 +369,22 @@ def _decide_scan(
                     decrement -= grad[j] * step[j]
                 if decrement < 1e-10:
                     break
-                alpha = _line_search(abx, jac, step, dab, x[p], tau, f_now, decrement, n_c, p1)
-                if not alpha > 0.0:
-                    steps = max_steps
-                    break
-                for j in range(p1):
-                    x[j] += alpha * step[j]
+                _step_arguments(jac, step, dab, n_c, p1)
                 if steps % _BOUND_EVERY == 0:
-                    # a bound from the multipliers at this iterate (any y bounds t*)
-                    upper = _dual_bound(a_mat, qmat, rmat, const, jac, x, gf, nu, n_c, friction)
+                    # a bound from the multipliers of this Newton step (any y bounds t*)
+                    upper = _predicted_bound(a_mat, qmat, rmat, abx, dab, gf, nu, n_c, friction)
                     if upper <= level:
                         status[c] = REJECT
                         value[c] = upper
                         n_pool = _remember(pool, n_pool, nu, a_mat, n_c, friction)
                         done = True
                         break
+                alpha = _line_search(abx, step, dab, x[p], tau, f_now, decrement, n_c, p1)
+                if not alpha > 0.0:
+                    steps = max_steps
+                    break
+                for j in range(p1):
+                    x[j] += alpha * step[j]
                 if decrement < 1e-6:
                     break
             if done or steps >= max_steps:
@@ -432,9 +435,61 @@ def _remember(
     return count
 
 
+def _step_arguments(jac: FloatArray, step: FloatArray, dab: FloatArray, n_c: int, p1: int) -> None:
+    """``dab = jac @ step`` (n_c, 3): the change of each contact's cone arguments
+    ``(a, b1, b2)`` along the Newton step ``step`` (p1,)."""
+    for i in range(n_c):
+        for r in range(3):
+            acc = 0.0
+            for j in range(p1):
+                acc += jac[i, r, j] * step[j]
+            dab[i, r] = acc
+
+
+def _predicted_bound(
+    a_mat: FloatArray,
+    qmat: FloatArray,
+    rmat: FloatArray,
+    abx: FloatArray,
+    dab: FloatArray,
+    gf: FloatArray,
+    nu: FloatArray,
+    n_c: int,
+    friction: float,
+) -> float:
+    """:func:`_dual_bound` for the multipliers of the Newton step rather than of the iterate:
+    the barrier's gradient in ``f`` predicted at the full step (per contact, the gradient
+    plus the Hessian times ``dab`` in the cone arguments ``abx`` (n_c, 3)), then its least
+    squares on ``A^T`` as there (``nu`` (7,), ``gf`` (3 n_c,) scratch). Near the central
+    path these are the Newton system's own multipliers of ``A f = e_7``, closer to the
+    optimum's than the iterate's (on the candidates the brackets leave in bench/friction.py,
+    11-15% fewer Newton steps for the same verdicts); any ``y`` bounds ``t*``, and the bound
+    is recomputed from the columns."""
+    n = 3 * n_c
+    for i in range(n_c):
+        a, b1, b2 = abx[i, 0], abx[i, 1], abx[i, 2]
+        det = a * a - b1 * b1 - b2 * b2
+        ga = -2.0 * a / det
+        g1 = 2.0 * b1 / det
+        g2 = 2.0 * b2 / det
+        ia = 2.0 / det
+        d0, d1, d2 = dab[i, 0], dab[i, 1], dab[i, 2]
+        s = ga * d0 + g1 * d1 + g2 * d2  # H = -ia diag(1, -1, -1) + g g^T, as in the step
+        gf[3 * i] = friction * (ga - ia * d0 + ga * s)
+        gf[3 * i + 1] = g1 + ia * d1 + g1 * s
+        gf[3 * i + 2] = g2 + ia * d2 + g2 * s
+    for r in range(6, -1, -1):  # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
+        acc = 0.0
+        for q in range(n):
+            acc += qmat[q, r] * gf[q]
+        for q in range(r + 1, 7):
+            acc -= rmat[r, q] * nu[q]
+        nu[r] = acc / rmat[r, r]
+    return min(_bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0))
+
+
 def _line_search(
     abx: FloatArray,
-    jac: FloatArray,
     step: FloatArray,
     dab: FloatArray,
     t_now: float,
@@ -449,13 +504,8 @@ def _line_search(
     of 1, 1/2, 1/4, ... (60 at most) that keeps every cone strictly feasible and lowers the
     barrier objective (value ``f_now``) by at least a quarter of ``alpha`` times the Newton
     decrement (Armijo); 0 when none does. The arguments are affine in the iterate, so each
-    trial costs one update of ``abx`` by ``alpha dab`` (``dab = jac @ step``, filled here)."""
-    for i in range(n_c):
-        for r in range(3):
-            acc = 0.0
-            for j in range(p1):
-                acc += jac[i, r, j] * step[j]
-            dab[i, r] = acc
+    trial costs one update of ``abx`` by ``alpha dab`` (``dab = jac @ step``,
+    :func:`_step_arguments`)."""
     alpha = 1.0
     for _ in range(60):
         value = -tau * (t_now + alpha * step[p1 - 1])
@@ -1003,6 +1053,8 @@ _kernel = KernelSet(
         "newton_step",
         "_cell_normal",
         "_line_search",
+        "_step_arguments",
+        "_predicted_bound",
         "_dual_bound",
         "_pooled_bound",
         "_remember",

@@ -221,3 +221,46 @@ def test_pooled_directions_reject_as_the_program(name: str) -> None:
     both = (status[sample] != _conic_kernels.UNDECIDED) & (alone != _conic_kernels.UNDECIDED)
     assert both.sum() > 50
     assert np.array_equal(alone[both], status[sample][both])
+
+
+def test_the_newton_step_s_multipliers_are_their_numpy_formula(torus) -> None:  # type: ignore[no-untyped-def]
+    """The compiled bound from the Newton step's multipliers (the barrier's gradient in f
+    predicted at the full step, its least squares on A^T, then the better of y and -y)
+    against the same formula in numpy on a torus grasp, at random strictly feasible cone
+    arguments and steps; and the barrier rejections it serves agree with clarabel."""
+    v, n, c, rho = torus
+    idx = _pick(v, n, c, rho, np.random.default_rng(29))
+    fixed = contact_basis(v[idx], n[idx], c, rho, False)
+    cand = contact_basis(v[:1], n[:1], c, rho, False)
+    cols = np.concatenate([fixed, cand])  # (4, 3, 6)
+    a_mat = np.zeros((7, 12))
+    a_mat[:6] = cols.transpose(2, 0, 1).reshape(6, 12)
+    a_mat[6, 0::3] = 1.0
+    qmat, rmat, work = np.zeros((12, 12)), np.zeros((7, 7)), np.zeros((12, 7))
+    f0, null = np.zeros(12), np.zeros((12, 5))
+    assert _conic_kernels.null_space(a_mat, qmat, rmat, work, f0, null)
+    rng = np.random.default_rng(31)
+    for _ in range(5):
+        b = rng.normal(size=(4, 2))
+        a = np.linalg.norm(b, axis=1) + rng.uniform(0.1, 1.0, 4)
+        abx = np.column_stack([a, b])
+        dab = 0.1 * rng.normal(size=(4, 3))
+        gf, nu = np.zeros(12), np.zeros(7)
+        got = _conic_kernels._predicted_bound(a_mat, qmat, rmat, abx, dab, gf, nu, 4, MU)
+        det = abx[:, 0] ** 2 - (abx[:, 1:] ** 2).sum(axis=1)
+        g = 2.0 * abx / det[:, None] * np.array([-1.0, 1.0, 1.0])
+        pred = np.array(
+            [g[i] + (-2.0 / det[i] * np.diag([1.0, -1.0, -1.0]) + np.outer(g[i], g[i])) @ dab[i]
+             for i in range(4)]
+        )  # fmt: skip
+        pred[:, 0] *= MU
+        y = np.linalg.lstsq(a_mat.T, pred.reshape(-1), rcond=None)[0][:6]
+        want = min(_bound(cols, y, MU), _bound(cols, -y, MU))
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
+    cands = contact_basis(v, n, c, rho, False)
+    status, value, _, used = _conic_kernels.decide_steps(fixed, cands, MU, LEVEL)
+    barrier = np.flatnonzero((status == _conic_kernels.REJECT) & (used > 0))
+    assert len(barrier) > 0
+    assert np.all(value[barrier] <= LEVEL)
+    t, _ = coulomb_margins(fixed, cands[barrier], MU, 0.0)
+    assert np.all(t <= LEVEL + 1e-6)
