@@ -35,6 +35,7 @@ construction does not verify is decided by the conic program instead.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -144,6 +145,7 @@ def coulomb_test(
     tol: Tolerances,
     certifier: Certifier | None = None,
     fixed_wrenches: FloatArray | None = None,
+    fixed_cone: FixedCone | None = None,
 ) -> CoulombOutcome:
     """Decide every candidate under Coulomb friction (module docstring).
 
@@ -167,6 +169,9 @@ def coulomb_test(
         squares per candidate.
     fixed_wrenches : (k m, 6) float, optional
         The fixed contacts' inscribed primitive wrenches, when the caller has them.
+    fixed_cone : FixedCone, optional
+        Their cone (:func:`planner.closure.cone.cached_fixed_cone` of ``fixed_wrenches``),
+        when the caller has it.
 
     Returns
     -------
@@ -180,7 +185,7 @@ def coulomb_test(
         if fixed_wrenches is None
         else fixed_wrenches
     )
-    cone_in = cached_fixed_cone(flat_in, tol)
+    cone_in = cached_fixed_cone(flat_in, tol) if fixed_cone is None else fixed_cone
     fixed_basis, cand_basis = (
         _columns(p, n, center, torque_scale, soft) for p, n in ((fp, fn), (cp, cn))
     )
@@ -385,13 +390,23 @@ def _hard_brackets(
     facets = _circumscribed_facets(cone_in, fp, fn, friction, cone_edges, center, torque_scale, tol)
     if len(facets) == 0:
         return inside, witness, depth, rejected, 0
-    verts = polygon_vertices(circumscribed_friction(friction, cone_edges), cone_edges)
+    verts = _circumscribed_vertices(friction, cone_edges).copy()  # the kernels' writable input
     status = _conic_kernels.circumscribed(
         out.fixed_basis, out.cand_basis, todo, facets, friction, tol.conic, verts, tol.strict
     )
     rejected[todo] = status != _conic_kernels.OPEN
     separated = int(np.count_nonzero(status == _conic_kernels.SEPARATED))
     return inside, witness, depth, rejected, separated
+
+
+@functools.lru_cache(maxsize=64)
+def _circumscribed_vertices(friction: float, cone_edges: int) -> FloatArray:
+    """(m, 2) float, read-only: the circumscribed polygon's vertices
+    (:func:`planner.closure.exact.polygon_vertices` of :func:`circumscribed_friction`), made
+    once per ``(friction, m)``."""
+    verts = polygon_vertices(circumscribed_friction(friction, cone_edges), cone_edges)
+    verts.flags.writeable = False
+    return verts
 
 
 def _compiled_conic(out: _Work, gap: IntArray) -> IntArray:
@@ -674,7 +689,7 @@ def _interior_certificates(
         idx[:], coef[:], _, found[:] = certifier(target)
         coef *= -1.0  # the weights -B^-1 target
     weights, solved = _nnls_weights(flat, target, found)  # where the certifier found none
-    local_edges = _local_edges(m, friction)
+    local_edges = _local_edges(m, friction).copy()  # the kernels' writable input
     if compiled:  # the same sums in one compiled loop
         return _conic_kernels.interior_forces(
             idx, coef, weights, ~found, found | solved, e, witness, local_edges, k
@@ -691,13 +706,16 @@ def _interior_certificates(
     return f
 
 
+@functools.lru_cache(maxsize=64)
 def _local_edges(m: int, friction: float) -> FloatArray:
-    """(m, 3) float: ``(f_n, f_t1, f_t2)`` of each unit edge of the ``m``-edge inscribed cone
-    of ``friction``."""
+    """(m, 3) float, read-only: ``(f_n, f_t1, f_t2)`` of each unit edge of the ``m``-edge
+    inscribed cone of ``friction`` (made once per ``(m, friction)``)."""
     theta = cone_angles(m)
-    return np.stack(
+    edges = np.stack(
         [np.ones(m), friction * np.cos(theta), friction * np.sin(theta)], axis=1
     ) / math.sqrt(1.0 + friction * friction)
+    edges.flags.writeable = False
+    return edges
 
 
 def _nnls_weights(

@@ -621,6 +621,7 @@ def decide(
             tol,
             quick if certify else None,
             fixed_wrenches=flat,
+            fixed_cone=cone,
         )
         times["coulomb"] = (time.perf_counter() - t) * 1e3
         times["total"] = (time.perf_counter() - t0) * 1e3
