@@ -271,7 +271,8 @@ def _decide_scan(
     qmat = np.zeros((n, n))
     rmat = np.zeros((7, 7))
     work = np.zeros((n, 7))
-    pool = np.zeros((_POOL, 6))  # directions of earlier rejections, the latest hit first
+    # directions of earlier rejections, the latest hit first, and their fixed part
+    pool = np.zeros((_POOL, 8))
     n_pool = 0
     for c in range(cands.shape[0]):
         status[c] = UNDECIDED
@@ -406,13 +407,27 @@ def _pooled_bound(
     a_mat: FloatArray, pool: FloatArray, n_pool: int, n_c: int, friction: float, level: float
 ) -> float:
     """The first bound ``S(y) / T(y)`` (module docstring) at most ``level`` over the pooled
-    directions ``pool[:n_pool]`` (6 each) for the grasp whose columns are ``a_mat``'s first six
-    rows, the direction that gave it moved to the front; ``inf`` when none is."""
+    directions ``pool[:n_pool]`` for the grasp whose columns are ``a_mat``'s first six rows,
+    the direction that gave it moved to the front; ``inf`` when none is. Each row of
+    ``pool`` (8,) holds the direction (6) and the fixed contacts' part of its bound, the
+    largest ``u_n + mu ||u_t||`` and the sum of ``||u_t||`` over the first ``n_c - 1``
+    contacts (the same for every candidate of the call, :func:`_remember`): only the
+    candidate's contact is computed here, the same sums in the same order as
+    :func:`_bound`'s."""
+    k = n_c - 1
     for q in range(n_pool):
-        upper = _bound(a_mat, pool[q], n_c, friction, 1.0)
+        u0, u1, u2 = 0.0, 0.0, 0.0
+        for r in range(6):
+            u0 += a_mat[r, 3 * k] * pool[q, r]
+            u1 += a_mat[r, 3 * k + 1] * pool[q, r]
+            u2 += a_mat[r, 3 * k + 2] * pool[q, r]
+        tang = math.sqrt(u1 * u1 + u2 * u2)
+        top = max(pool[q, 6], u0 + friction * tang)
+        total = pool[q, 7] + tang
+        upper = top / total if total > 0.0 else np.inf
         if upper <= level:
             for q2 in range(q, 0, -1):
-                for r in range(6):
+                for r in range(8):
                     pool[q2, r], pool[q2 - 1, r] = pool[q2 - 1, r], pool[q2, r]
             return upper
     return np.inf
@@ -422,16 +437,30 @@ def _remember(
     pool: FloatArray, n_pool: int, nu: FloatArray, a_mat: FloatArray, n_c: int, friction: float
 ) -> int:
     """Put the rejecting direction ``y = +-nu[:6]`` (the sign whose bound is the lesser) at the
-    front of ``pool`` (the last of ``_POOL`` drops out); returns the new count."""
+    front of ``pool`` (the last of ``_POOL`` drops out), with the fixed contacts' part of its
+    bound (:func:`_pooled_bound`); returns the new count."""
     sign = 1.0
     if _bound(a_mat, nu, n_c, friction, -1.0) < _bound(a_mat, nu, n_c, friction, 1.0):
         sign = -1.0
     count = min(n_pool + 1, pool.shape[0])
     for q in range(count - 1, 0, -1):
-        for r in range(6):
+        for r in range(8):
             pool[q, r] = pool[q - 1, r]
     for r in range(6):
         pool[0, r] = sign * nu[r]
+    top = -np.inf
+    total = 0.0
+    for i in range(n_c - 1):
+        u0, u1, u2 = 0.0, 0.0, 0.0
+        for r in range(6):
+            u0 += a_mat[r, 3 * i] * pool[0, r]
+            u1 += a_mat[r, 3 * i + 1] * pool[0, r]
+            u2 += a_mat[r, 3 * i + 2] * pool[0, r]
+        tang = math.sqrt(u1 * u1 + u2 * u2)
+        top = max(top, u0 + friction * tang)
+        total += tang
+    pool[0, 6] = top
+    pool[0, 7] = total
     return count
 
 
