@@ -26,8 +26,10 @@ Reported, per object:
   the runs), wall and CPU (the targets: CPU soft / hard <= 2x in both models).
 
 Run: ``python bench/friction.py [--runs 5] [--rotations 20] [--seed 0] [--gamma 0.005]
-[--repeat 1]`` (``--repeat r``: each timed call is the least of r calls, cache cleared before
-each, against the scheduler's noise on a loaded machine; the counts do not change)
+[--repeat 1] [--coulomb-edges 8]`` (``--repeat r``: each timed call is the least of r calls,
+cache cleared before each, against the scheduler's noise on a loaded machine; the counts do not
+change; ``--coulomb-edges m``: every Coulomb call, hard and soft, with ``cone_edges=m``, the
+brackets' resolution, which moves no verdict; the linearised calls stay at m = 8)
 """
 
 from __future__ import annotations
@@ -72,6 +74,8 @@ def pick_contacts(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
 
 
 REPEAT = [1]
+#: cone_edges of the Coulomb calls (--coulomb-edges)
+COULOMB_EDGES = [8]
 
 
 def timed(fn):  # type: ignore[no-untyped-def]
@@ -125,7 +129,9 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
             )
 
         lin8, t_lin, c_lin = timed(lambda: call())
-        coul, t_coul, c_coul = timed(lambda: call(friction_model="coulomb"))
+        coul, t_coul, c_coul = timed(
+            lambda: call(friction_model="coulomb", cone_edges=COULOMB_EDGES[0])
+        )
         ratios.append(t_coul / t_lin)
         cpu_ratios.append(c_coul / c_lin)
         acc["coul"] += coul.feasible.sum()
@@ -145,10 +151,16 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
         for r in Rotation.random(rotations, random_state=int(rng.integers(2**31))):
             rv, rn, rc = r.apply(v.copy()), r.apply(n.copy()), r.apply(c.copy())
             acc["flip_lin"] += (call(rv, rn, rc).feasible != lin8.feasible).sum()
-            rot = call(rv, rn, rc, friction_model="coulomb", certify=False)
+            rot = call(
+                rv, rn, rc, friction_model="coulomb", certify=False, cone_edges=COULOMB_EDGES[0]
+            )
             acc["flip_coul"] += (rot.feasible[off] != coul.feasible[off]).sum()
         soft_l, t_sl, c_sl = timed(lambda: call(torsional_friction=gamma))
-        soft_c, t_sc, c_sc = timed(lambda: call(torsional_friction=gamma, friction_model="coulomb"))
+        soft_c, t_sc, c_sc = timed(
+            lambda: call(
+                torsional_friction=gamma, friction_model="coulomb", cone_edges=COULOMB_EDGES[0]
+            )
+        )
         acc["hard_lin"] += lin8.feasible.sum()
         acc["soft_lin"] += soft_l.feasible.sum()
         acc["soft_coul"] += soft_c.feasible.sum()
@@ -182,8 +194,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--repeat", type=int, default=1, help="time each call as the least of this many"
     )
+    parser.add_argument(
+        "--coulomb-edges",
+        type=int,
+        default=8,
+        help="cone_edges of the Coulomb calls (their brackets); the linearised stay at 8",
+    )
     args = parser.parse_args(argv)
     REPEAT[0] = max(1, args.repeat)
+    COULOMB_EDGES[0] = args.coulomb_edges
     warm_up()
     objects = benchmark_objects()
     names = args.objects or list(objects)
@@ -194,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nmu = {MU}, {args.runs} runs per object, {args.rotations} rotations per run, "
         f"seed {args.seed}, soft gamma = {args.gamma} m; times: medians over the runs"
-        f" (each the least of {REPEAT[0]} calls)\n"
+        f" (each the least of {REPEAT[0]} calls); Coulomb calls at cone_edges="
+        f"{COULOMB_EDGES[0]}\n"
     )
     print(
         "| object | Coulomb sol. | found m=4 | m=6 | m=8 | time coul/lin m=8 | cpu coul/lin | "
