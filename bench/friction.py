@@ -26,10 +26,12 @@ Reported, per object:
   the runs), wall and CPU (the targets: CPU soft / hard <= 2x in both models).
 
 Run: ``python bench/friction.py [--runs 5] [--rotations 20] [--seed 0] [--gamma 0.005]
-[--repeat 1] [--coulomb-edges 8]`` (``--repeat r``: each timed call is the least of r calls,
+[--repeat 1] [--bracket-edges M]`` (``--repeat r``: each timed call is the least of r calls,
 cache cleared before each, against the scheduler's noise on a loaded machine; the counts do not
-change; ``--coulomb-edges m``: every Coulomb call, hard and soft, with ``cone_edges=m``, the
-brackets' resolution, which moves no verdict; the linearised calls stay at m = 8)
+change; ``--bracket-edges M``: the Coulomb calls' brackets, hard and soft, with M edges
+(``planner.closure.nth_finger.BRACKET_EDGES`` set for the run; default the engine's,
+``planner.closure.bracket.BRACKET_EDGES``), which move no verdict; every call is made with
+``cone_edges=8``)
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ from _targets import print_targets
 from scipy.spatial.transform import Rotation
 
 from planner import nth_finger
-from planner.closure.bracket import circumscribed_friction
+from planner.closure import nth_finger as nth_finger_module
+from planner.closure.bracket import BRACKET_EDGES, circumscribed_friction
 from planner.closure.cone import clear_cache, fixed_cone
 from planner.closure.coulomb import contact_basis, coulomb_margins
 from planner.closure.exact import warm_up
@@ -74,8 +77,6 @@ def pick_contacts(v, n, c, rho, rng):  # type: ignore[no-untyped-def]
 
 
 REPEAT = [1]
-#: cone_edges of the Coulomb calls (--coulomb-edges)
-COULOMB_EDGES = [8]
 
 
 def timed(fn):  # type: ignore[no-untyped-def]
@@ -129,9 +130,7 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
             )
 
         lin8, t_lin, c_lin = timed(lambda: call())
-        coul, t_coul, c_coul = timed(
-            lambda: call(friction_model="coulomb", cone_edges=COULOMB_EDGES[0])
-        )
+        coul, t_coul, c_coul = timed(lambda: call(friction_model="coulomb"))
         ratios.append(t_coul / t_lin)
         cpu_ratios.append(c_coul / c_lin)
         acc["coul"] += coul.feasible.sum()
@@ -151,16 +150,10 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
         for r in Rotation.random(rotations, random_state=int(rng.integers(2**31))):
             rv, rn, rc = r.apply(v.copy()), r.apply(n.copy()), r.apply(c.copy())
             acc["flip_lin"] += (call(rv, rn, rc).feasible != lin8.feasible).sum()
-            rot = call(
-                rv, rn, rc, friction_model="coulomb", certify=False, cone_edges=COULOMB_EDGES[0]
-            )
+            rot = call(rv, rn, rc, friction_model="coulomb", certify=False)
             acc["flip_coul"] += (rot.feasible[off] != coul.feasible[off]).sum()
         soft_l, t_sl, c_sl = timed(lambda: call(torsional_friction=gamma))
-        soft_c, t_sc, c_sc = timed(
-            lambda: call(
-                torsional_friction=gamma, friction_model="coulomb", cone_edges=COULOMB_EDGES[0]
-            )
-        )
+        soft_c, t_sc, c_sc = timed(lambda: call(torsional_friction=gamma, friction_model="coulomb"))
         acc["hard_lin"] += lin8.feasible.sum()
         acc["soft_lin"] += soft_l.feasible.sum()
         acc["soft_coul"] += soft_c.feasible.sum()
@@ -195,14 +188,14 @@ def main(argv: list[str] | None = None) -> int:
         "--repeat", type=int, default=1, help="time each call as the least of this many"
     )
     parser.add_argument(
-        "--coulomb-edges",
+        "--bracket-edges",
         type=int,
-        default=8,
-        help="cone_edges of the Coulomb calls (their brackets); the linearised stay at 8",
+        default=BRACKET_EDGES,
+        help="edges of the Coulomb calls' brackets (the engine's BRACKET_EDGES by default)",
     )
     args = parser.parse_args(argv)
     REPEAT[0] = max(1, args.repeat)
-    COULOMB_EDGES[0] = args.coulomb_edges
+    nth_finger_module.BRACKET_EDGES = args.bracket_edges  # read at each Coulomb call
     warm_up()
     objects = benchmark_objects()
     names = args.objects or list(objects)
@@ -213,8 +206,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nmu = {MU}, {args.runs} runs per object, {args.rotations} rotations per run, "
         f"seed {args.seed}, soft gamma = {args.gamma} m; times: medians over the runs"
-        f" (each the least of {REPEAT[0]} calls); Coulomb calls at cone_edges="
-        f"{COULOMB_EDGES[0]}\n"
+        f" (each the least of {REPEAT[0]} calls); Coulomb brackets of "
+        f"{nth_finger_module.BRACKET_EDGES} edges\n"
     )
     print(
         "| object | Coulomb sol. | found m=4 | m=6 | m=8 | time coul/lin m=8 | cpu coul/lin | "

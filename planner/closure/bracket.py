@@ -68,6 +68,16 @@ CONIC_REJECT = int(DecidedBy.COULOMB_CONIC_REJECT)
 FIXED_CLOSURE = int(DecidedBy.FIXED_FORCE_CLOSURE)
 
 
+#: edges of the brackets' polygons under Coulomb (:func:`planner.nth_finger` builds the fixed
+#: contacts' cones with these, whatever ``cone_edges`` is: the brackets move no verdict, only
+#: time). Fewer edges make the fixed cone and the exact scans cheaper and send more candidates
+#: to the compiled conic decision; ``python bench/friction.py --runs 5 --rotations 20
+#: --bracket-edges M`` (session 14, quiet, load 0.4-1.0) gave the hard Coulomb call's CPU time
+#: against the linearised call at m = 8 on the four Table I objects: 0.87-1.32x at 5 edges,
+#: 0.93-1.49x at 6, 1.28-1.64x at 8, the same verdicts at each (docs/benchmarks/friction.md);
+#: the soft Coulomb call is about 5-10% quicker at 6 than at 5
+BRACKET_EDGES = 5
+
 #: edges of the candidate's polygon in the second round of the brackets (the fixed cones keep
 #: ``cone_edges``: refining only the candidate costs no new fixed cone); soft fingers, and hard
 #: ones when the compiled decision is not loaded

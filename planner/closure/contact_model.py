@@ -28,7 +28,8 @@ class ContactModel:
         Coulomb coefficient mu, 0 < mu <= 100 (the same at every finger).
     cone_edges : int
         Edges m of each linearised friction cone, 3..64 (under ``"coulomb"`` only the
-        resolution of the bracketing linearisations).
+        resolution of the quality's linearisation: the brackets of the decision have
+        :data:`planner.closure.bracket.BRACKET_EDGES` edges).
     friction_model : "linearized" or "coulomb"
         The ``cone_edges``-edge polygon inscribed in the Coulomb cone (the paper's model), or
         the true cone ``||f_t|| <= mu f_n``.

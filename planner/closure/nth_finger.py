@@ -29,7 +29,12 @@ from planner.closure.bases import (
     select_random,
     triangulation_pool,
 )
-from planner.closure.bracket import CoulombOutcome, circumscribed_friction, coulomb_test
+from planner.closure.bracket import (
+    BRACKET_EDGES,
+    CoulombOutcome,
+    circumscribed_friction,
+    coulomb_test,
+)
 from planner.closure.certificates import Certificate
 from planner.closure.classic import wrench_rank
 from planner.closure.cone import FixedCone, cached_fixed_cone, cone_derived, cone_key
@@ -497,9 +502,11 @@ def nth_finger(
         ``"linearized"``: every finger's cone is the ``cone_edges``-edge polygon inscribed in
         the Coulomb cone (the paper's model). ``"coulomb"``: the true cones
         ``||f_t|| <= mu f_n``, decided exactly by two bracketing linearisations and a conic
-        program for the candidates between them (:mod:`planner.closure.bracket`); the verdict
-        does not depend on ``cone_edges`` (which only sets the brackets' resolution) nor on
-        any tangent convention. Needs ``method="exact"``.
+        program for the candidates between them (:mod:`planner.closure.bracket`, with
+        :data:`planner.closure.bracket.BRACKET_EDGES` edges whatever ``cone_edges`` is; the
+        result's ``fixed_cone`` and ``fixed_wrenches`` are the brackets'); the verdict
+        depends neither on the brackets' edges nor on any tangent convention. Needs
+        ``method="exact"``.
     torsional_friction : float, metres
         gamma >= 0: soft fingers resisting a torsion ``|tau_n| <= gamma f_n`` about their normal
         (every finger, fixed ones included); 0 is the hard finger. Linearised: each edge gains
@@ -577,6 +584,15 @@ def nth_finger_of(
     return decide(q, certify=certify, tol=tol, started=t0)
 
 
+def _bracketed(q: NthFingerQuery) -> NthFingerQuery:
+    """``q`` with the Coulomb brackets' edges (:data:`planner.closure.bracket.BRACKET_EDGES`)
+    for its ``cone_edges`` under Coulomb (they set only the brackets there, never a verdict);
+    ``q`` itself under the linearised model."""
+    if q.model != "coulomb" or q.m == BRACKET_EDGES:
+        return q
+    return replace(q, contact=replace(q.contact, cone_edges=BRACKET_EDGES))
+
+
 def decide(
     q: NthFingerQuery,
     *,
@@ -592,6 +608,7 @@ def decide(
     times: dict[str, float] = {}
     t0 = time.perf_counter() if started is None else started
     rng = cast(np.random.Generator, _LazyGenerator(q.seed))
+    user, q = q, _bracketed(q)  # (the result reports the caller's cone_edges)
     flat = _fixed_wrenches(q, tol)
     times["validate"] = (time.perf_counter() - t0) * 1e3
 
@@ -626,7 +643,7 @@ def decide(
         times["coulomb"] = (time.perf_counter() - t) * 1e3
         times["total"] = (time.perf_counter() - t0) * 1e3
         v.feasible, v.margin, v.decided = out.feasible, out.margin, out.decided_by
-        res = _result(q, flat, cone, v, 0, out.uncertified, times)
+        res = _result(user, flat, cone, v, 0, out.uncertified, times)
         return replace(
             res,
             fixed_force_closure=res.fixed_force_closure or soft_closure is not None,

@@ -20,7 +20,8 @@ from planner import (
     plan,
     verify_coulomb_certificate,
 )
-from planner.closure.bracket import circumscribed_friction
+from planner.closure import nth_finger as nth_finger_module
+from planner.closure.bracket import BRACKET_EDGES, circumscribed_friction
 from planner.closure.classic import classic_nth_finger, lp_force_closure
 from planner.closure.cone import fixed_cone
 from planner.closure.coulomb import (
@@ -194,7 +195,43 @@ def test_coulomb_equals_a_very_fine_linearisation_off_the_boundary(box) -> None:
     assert np.array_equal(fine, coul.feasible[pick])
 
 
-def test_verdict_does_not_depend_on_cone_edges(sphere) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("gamma", [0.0, 0.004], ids=["hard", "soft"])
+def test_verdict_does_not_depend_on_the_brackets_edges(sphere, monkeypatch, gamma) -> None:  # type: ignore[no-untyped-def]
+    """The brackets' polygons (``BRACKET_EDGES``, here set to 4, 6, 8 and 12) move candidates
+    between the brackets and the conic decision, never a verdict off the boundary band."""
+    v, n, c, rho = sphere
+    idx = _pick(v, n, c, rho, np.random.default_rng(4))
+    runs = []
+    for m in (4, 6, 8, 12):
+        monkeypatch.setattr(nth_finger_module, "BRACKET_EDGES", m)
+        runs.append(
+            nth_finger(
+                v[idx],
+                n[idx],
+                v,
+                n,
+                friction=MU,
+                center=c,
+                torque_scale=rho,
+                friction_model="coulomb",
+                torsional_friction=gamma,
+            )
+        )
+        assert runs[-1].fixed_wrenches is not None and len(runs[-1].fixed_wrenches) == 3 * m
+    if gamma == 0.0:
+        assert len({r.n_conic for r in runs}) > 1  # the brackets did differ
+        t = _conic_all(v, n, c, rho, idx)
+        off = np.abs(t) > 1e-6
+    else:
+        off = np.ones(len(v), dtype=bool)
+    for r in runs[1:]:
+        assert np.array_equal(r.feasible[off], runs[0].feasible[off])
+
+
+def test_coulomb_brackets_have_their_own_edges(sphere) -> None:  # type: ignore[no-untyped-def]
+    """Under Coulomb the fixed cones are built with ``BRACKET_EDGES`` whatever ``cone_edges``
+    is (which the result still reports, and the quality's linearisation still reads): the
+    same brackets, the same conic candidates, the same verdicts and margins."""
     v, n, c, rho = sphere
     idx = _pick(v, n, c, rho, np.random.default_rng(4))
     runs = [
@@ -209,12 +246,16 @@ def test_verdict_does_not_depend_on_cone_edges(sphere) -> None:  # type: ignore[
             torque_scale=rho,
             friction_model="coulomb",
         )
-        for m in (4, 6, 8, 12)
+        for m in (4, 8, 12)
     ]
-    t = _conic_all(v, n, c, rho, idx)
-    off = np.abs(t) > 1e-6
-    for r in runs[1:]:
-        assert np.array_equal(r.feasible[off], runs[0].feasible[off])
+    assert [r.cone_edges for r in runs] == [4, 8, 12]
+    for r in runs:
+        assert r.fixed_wrenches is not None and len(r.fixed_wrenches) == 3 * BRACKET_EDGES
+        assert r.n_conic == runs[0].n_conic
+        assert np.array_equal(r.feasible, runs[0].feasible)
+        assert np.array_equal(r.margin, runs[0].margin)
+    lin = nth_finger(v[idx], n[idx], v, n, friction=MU, cone_edges=12, center=c, torque_scale=rho)
+    assert lin.fixed_wrenches is not None and len(lin.fixed_wrenches) == 3 * 12
 
 
 def test_rotations_leave_coulomb_verdicts_unchanged(torus) -> None:  # type: ignore[no-untyped-def]
