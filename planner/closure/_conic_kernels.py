@@ -494,7 +494,6 @@ def _predicted_bound(
     optimum's than the iterate's (on the candidates the brackets leave in bench/friction.py,
     11-15% fewer Newton steps for the same verdicts); any ``y`` bounds ``t*``, and the bound
     is recomputed from the columns."""
-    n = 3 * n_c
     for i in range(n_c):
         a, b1, b2 = abx[i, 0], abx[i, 1], abx[i, 2]
         det = a * a - b1 * b1 - b2 * b2
@@ -507,14 +506,7 @@ def _predicted_bound(
         gf[3 * i] = friction * (ga - ia * d0 + ga * s)
         gf[3 * i + 1] = g1 + ia * d1 + g1 * s
         gf[3 * i + 2] = g2 + ia * d2 + g2 * s
-    for r in range(6, -1, -1):  # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
-        acc = 0.0
-        for q in range(n):
-            acc += qmat[q, r] * gf[q]
-        for q in range(r + 1, 7):
-            acc -= rmat[r, q] * nu[q]
-        nu[r] = acc / rmat[r, r]
-    return min(_bound(a_mat, nu, n_c, friction, 1.0), _bound(a_mat, nu, n_c, friction, -1.0))
+    return _multiplier_bound(a_mat, qmat, rmat, gf, nu, n_c, friction)
 
 
 def _line_search(
@@ -572,7 +564,6 @@ def _dual_bound(
     ``y`` is its first six entries (``_bound`` reads those). Any ``y`` gives an upper bound of
     ``t*``: a centred iterate's is close to the optimum, an earlier one's may already prove
     ``t* <= level``."""
-    n = 3 * n_c
     p1 = x.shape[0]
     for i in range(n_c):
         a = const[i, 0]
@@ -586,7 +577,22 @@ def _dual_bound(
         gf[3 * i] = -2.0 * friction * a / det
         gf[3 * i + 1] = 2.0 * b1 / det
         gf[3 * i + 2] = 2.0 * b2 / det
-    # nu = R^-1 Q_1^T gf (A^T = Q_1 R)
+    return _multiplier_bound(a_mat, qmat, rmat, gf, nu, n_c, friction)
+
+
+def _multiplier_bound(
+    a_mat: FloatArray,
+    qmat: FloatArray,
+    rmat: FloatArray,
+    gf: FloatArray,
+    nu: FloatArray,
+    n_c: int,
+    friction: float,
+) -> float:
+    """The bound of :func:`_dual_bound` for the barrier's gradient ``gf`` (3 n_c,): its least
+    squares ``nu = R^-1 Q_1^T gf`` (7,) on ``A^T = Q_1 R``, then the least of ``S(y) / T(y)``
+    and ``S(-y) / T(-y)`` for ``y`` its first six entries."""
+    n = 3 * n_c
     for r in range(6, -1, -1):
         acc = 0.0
         for q in range(n):
@@ -1083,6 +1089,7 @@ _kernel = KernelSet(
         "_cell_normal",
         "_line_search",
         "_step_arguments",
+        "_multiplier_bound",
         "_predicted_bound",
         "_dual_bound",
         "_pooled_bound",
