@@ -519,6 +519,18 @@ def test_tokens_never_reach_the_logs(caplog: pytest.LogCaptureFixture) -> None:
         assert secret not in text
 
 
+def _logged(server: Any, text: str, timeout: float = 30.0) -> str:
+    """The server's stderr and stdout once ``text`` is in them (a server process writes its
+    logs from a thread of its own, so a line may follow the answer it logs by a moment)."""
+    end = time.monotonic() + timeout
+    while True:
+        log = str(server.stderr(tail=10**6)) + server.stdout_path.read_text()
+        if text in log:
+            return log
+        assert time.monotonic() < end, f"{text!r} not logged within {timeout:g} s"
+        time.sleep(0.05)
+
+
 def _cli_uploads_with_grasp_token(base: str, tmp_path: Path) -> None:
     """``grasp-planner plan --viewer URL`` uploads with ``GRASP_TOKEN``, and says what is
     missing without it."""
@@ -567,9 +579,8 @@ def test_a_live_server_logs_no_token(tmp_path: Path) -> None:
             _cli_uploads_with_grasp_token(server.base_url, tmp_path)
             broken = {"content-type": "application/json", **bearer(RW)}
             _problem(c.post("/v1/plan", content=b"{", headers=broken), 400, "malformed-body")
-        log = server.stderr(tail=10**6) + server.stdout_path.read_text()
+        log = _logged(server, '"POST /v1/meshes HTTP/1.1" 403')  # uvicorn's access log is on
         assert f"2 tokens (1 read-write, 1 read-only) from the file {tokens}" in log
-        assert '"POST /v1/meshes HTTP/1.1" 403' in log  # uvicorn's access log is on
         for secret in SECRETS:
             assert secret not in log
     finally:
@@ -865,7 +876,7 @@ def test_a_live_server_caps_a_client_and_counts_it(tmp_path: Path) -> None:
                 'grasp_requests_total{method="GET",route="/v1/meshes/{mesh_id}",status="429"} '
                 f"{refused}.0" in text
             )
-        assert "the token 'robot-1' is over its cap of 2 requests" in server.stderr(10**6)
+        _logged(server, "the token 'robot-1' is over its cap of 2 requests")
     finally:
         server.stop()
 

@@ -247,9 +247,15 @@ def test_a_client_that_hangs_up_mid_body_is_a_499_and_one_line(
     time.sleep(0.2)  # (not needed for the outcome: the body is incomplete either way)
     sock.close()
     _eventually(lambda: (_metric(quick, counted) or 0.0) > before, f"{counted} counted")
+    # (the log line is written by the server's log thread: it may follow the count)
+    lines = _eventually(
+        lambda: [
+            ln for ln in quick.stderr(10**7).splitlines() if f"POST {path}: the client closed" in ln
+        ],
+        "the hang-up's log line",
+    )
     log = quick.stderr(10**7)
     assert "Traceback" not in log and "unhandled error" not in log, log
-    lines = [ln for ln in log.splitlines() if f"POST {path}: the client closed" in ln]
     assert len(lines) == 1, log
     for status in ("500", "400"):
         assert _metric(quick, counted.replace("499", status)) is None
