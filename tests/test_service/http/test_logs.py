@@ -102,13 +102,16 @@ def test_a_stuck_log_pipe_does_not_stop_the_server(args: list[str], tmp_path: Pa
             time.sleep(0.1)
         drain()
         checks, still = 0, 0
-        while still < 20:  # the pipe's fill level has not moved in 20 answered checks
+        # until the pipe is full (no access line fits any more) and its fill level has not
+        # moved in 20 answered checks (a level that stands still short of full is only the
+        # writer thread lagging behind on a loaded machine: it does not count)
+        while still < 20:
             before = _unread(read_end)
             assert _get(port, "/healthz", timeout=60) == 200
             checks += 1
-            still = still + 1 if _unread(read_end) == before else 0
-            assert checks < 2000, f"the pipe never filled ({_unread(read_end)} of {capacity})"
-        assert _unread(read_end) > capacity - 512  # full: no access line fits any more
+            now = _unread(read_end)
+            still = still + 1 if now == before and now > capacity - 512 else 0
+            assert checks < 2000, f"the pipe never filled ({now} of {capacity})"
         for _ in range(200):
             assert _get(port, "/healthz", timeout=60) == 200
         drain()
