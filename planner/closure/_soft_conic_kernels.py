@@ -23,8 +23,13 @@ the sign is *proved* either way. The same method, with ``d`` components per cont
   ``u_i . f_i = u_n f_n + v_i . b_i <= f_n (u_n + mu ||v_i||) - t ||v_i||`` (Cauchy-Schwarz,
   ``||b_i|| <= mu f_n - t``), so ``0 = y . G f`` gives ``t* <= S(y) / T(y)`` with
   ``S = max_i (u_n,i + mu ||v_i||)`` and ``T = sum_i ||v_i||``. ``y`` is read from the
-  multipliers of ``A f = e_7`` after each centering, both ``y`` and ``-y`` tried: a bound
-  ``<= tol.conic`` rejects (recomputed from ``A``, whatever the iterate's accuracy).
+  multipliers of ``A f = e_7`` after each centering and, every :data:`_BOUND_EVERY` Newton
+  steps, from the step's own (the barrier's gradient predicted at the full step,
+  :func:`_predicted_bound`, as in the hard kernel), both ``y`` and ``-y`` tried: a bound
+  ``<= tol.conic`` rejects (recomputed from ``A``, whatever the iterate's accuracy). On the
+  candidates the brackets leave in ``bench/friction.py``'s five soft sets of an object, this and
+  the start :data:`_START_GAP` below the least slack (was 1) take 5,233 Newton steps to 2,064
+  on torus1225 (box602 3,242 to 1,278), the same verdicts.
 * **remembered directions.** The bound holds for every ``y``: the ``y`` that proved each of
   the last :data:`MEMORY` rejections is tried on every next candidate before its barrier
   method, its bound recomputed from the candidate's own columns (a few dot products a
@@ -61,6 +66,13 @@ from planner.closure._kernels import KernelSet, kernel_input
 _GROWTH = 100.0
 #: the barrier weight of the first centering
 _TAU0 = 1000.0
+#: the first iterate's ``t`` lies this far below its least slack (unit total normal force):
+#: Newton steps on the bench's five torus1225 sets 2,064 at 0.03, 2,071 at 0.01, 2,325 at
+#: 0.1, 2,776 at 0.3, 3,313 at 1 (with the step's bound every 2 steps), the same verdicts
+_START_GAP = 0.03
+#: every this many Newton steps the bound of the step's multipliers is tried too (not only
+#: after a centering; :func:`_predicted_bound`): any ``y`` proves a rejection
+_BOUND_EVERY = 2
 
 _WARM = [False]
 _WARM_LOCK = threading.Lock()
@@ -292,13 +304,57 @@ def _dual_bound(
 ) -> float:
     """The least of ``S / T`` at ``y`` and ``-y``, ``y`` the multipliers of ``A f = e_7`` at a
     centred ``x`` (least squares of ``A^T nu = grad_f`` of the barrier, ``A^T = Q_1 R``)."""
-    qmat, rmat = qr[0], qr[1]
     d = scale.shape[0]
-    n = a_mat.shape[1]
     for i in range(const.shape[0]):
         det = _cone_point(jac, const, x, i, d, ab)
         for r in range(d):
             gf[d * i + r] = (-2.0 if r == 0 else 2.0) * scale[r] * ab[r] / det
+    return _multiplier_bound(a_mat, qr, gf, nu, scale)
+
+
+def _predicted_bound(
+    a_mat: FloatArray,
+    qr: tuple[FloatArray, FloatArray, FloatArray],
+    at: FloatArray,
+    ds: FloatArray,
+    scale: FloatArray,
+    gf: FloatArray,
+    nu: FloatArray,
+) -> float:
+    """:func:`_dual_bound` for the multipliers of the Newton step rather than of the iterate:
+    the barrier's gradient in ``f`` predicted at the full step (per contact, the gradient plus
+    the Hessian times ``ds`` in the cone arguments ``at`` (n_c, d); the hard kernel's
+    :func:`planner.closure._conic_kernels._predicted_bound` for any ``d``), then its least
+    squares on ``A^T``. Any ``y`` bounds ``t*``, and the bound is recomputed from the
+    columns."""
+    d = scale.shape[0]
+    for i in range(at.shape[0]):
+        det = at[i, 0] * at[i, 0]
+        for r in range(1, d):
+            det -= at[i, r] * at[i, r]
+        ia = 2.0 / det
+        s = 0.0  # g . ds, g = (-2 a, 2 b) / det the gradient in (a, b)
+        for r in range(d):
+            s += (-ia if r == 0 else ia) * at[i, r] * ds[i, r]
+        for r in range(d):
+            sign = -ia if r == 0 else ia  # H = diag(-ia, ia, ..) + g g^T
+            gf[d * i + r] = scale[r] * (sign * at[i, r] + sign * ds[i, r] + sign * at[i, r] * s)
+    return _multiplier_bound(a_mat, qr, gf, nu, scale)
+
+
+def _multiplier_bound(
+    a_mat: FloatArray,
+    qr: tuple[FloatArray, FloatArray, FloatArray],
+    gf: FloatArray,
+    nu: FloatArray,
+    scale: FloatArray,
+) -> float:
+    """The bound for the barrier's gradient ``gf`` (n,) in ``f``: its least squares ``nu =
+    R^-1 Q_1^T gf`` (7,) on ``A^T = Q_1 R``, then the least of ``S / T`` at ``y`` and ``-y``
+    for ``y`` its first six entries."""
+    qmat, rmat = qr[0], qr[1]
+    d = scale.shape[0]
+    n = a_mat.shape[1]
     for r in range(6, -1, -1):
         acc = 0.0
         for q in range(n):
@@ -318,11 +374,17 @@ def _centre(
     level: float,
     budget: int,
     work: tuple[FloatArray, ...],
+    prove: tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray], FloatArray],
+    gf: FloatArray,
+    nu: FloatArray,
 ) -> tuple[int, int, float]:
     """Newton steps on the barrier objective at weight ``tau`` from ``x`` (updated in place),
-    at most ``budget``: returns (steps taken, outcome, least slack) with outcome 1 when an
-    iterate's least slack exceeds ``level`` (``x`` that iterate), 0 when centred, -1 when
-    stuck (no descent, or no definite Hessian)."""
+    at most ``budget``: returns (steps taken, outcome, value) with outcome 1 when an
+    iterate's least slack exceeds ``level`` (``x`` that iterate, the value its least slack),
+    2 when every :data:`_BOUND_EVERY` steps the bound of a step's multipliers
+    (:func:`_predicted_bound` with ``prove`` = ``(A, its QR, scale)``, ``gf`` and ``nu``
+    scratch; ``nu`` left holding ``y``) proves ``t* <= level`` (the value that bound), 0 when
+    centred, -1 when stuck (no descent, or no definite Hessian)."""
     grad, hess, chol, step, trial, ab, hj, at, ds = work
     p1 = x.shape[0]
     steps = 0
@@ -339,6 +401,10 @@ def _centre(
         if decrement < 1e-10:
             return steps, 0, least
         _directions(jac, const, x, step, at, ds)
+        if steps % _BOUND_EVERY == 0:
+            upper = _predicted_bound(prove[0], prove[1], at, ds, prove[2], gf, nu)
+            if upper <= level:
+                return steps, 2, upper
         t_now, t_step = x[p1 - 1], step[p1 - 1]
         f_now = _along(at, ds, 0.0, t_now, t_step, tau)
         alpha = 1.0
@@ -374,11 +440,12 @@ def _barrier(
     forces: FloatArray,
     start: FloatArray,
     warm: bool,
-) -> tuple[int, float]:
+) -> tuple[int, float, int]:
     """The barrier method on one grasp set up by :func:`_setup` (module docstring): returns
-    (status, value) with the accepted forces (k + 1, d) written to ``forces`` and a rejection's
-    ``y`` (the sign that proves it) left in ``scratch[2]`` (``nu``). ``warm``: start from the
-    balanced forces nearest to ``start`` (n,) (``z = N^T (start - f0)``), else from ``f0``."""
+    (status, value, Newton steps) with the accepted forces (k + 1, d) written to ``forces``
+    and a rejection's ``y`` (the sign that proves it) left in ``scratch[2]`` (``nu``).
+    ``warm``: start from the balanced forces nearest to ``start`` (n,) (``z = N^T (start -
+    f0)``), else from ``f0``."""
     x, gf, nu, ab = scratch
     k1, d = const.shape[0], const.shape[1]
     n, p1 = d * k1, x.shape[0]
@@ -393,28 +460,35 @@ def _barrier(
     for i in range(k1):
         _cone_point(jac, const, x, i, d, ab)
         least = min(least, ab[0] - math.sqrt(max(0.0, np.sum(ab[1:] ** 2))))
-    x[p1 - 1] = least - 1.0
+    x[p1 - 1] = least - _START_GAP
     tau = _TAU0
     steps = 0
+    prove = (a_mat, qr, scale)
     while steps < max_steps and tau <= 1e13:
-        taken, outcome, least = _centre(jac, const, x, d, tau, level, max_steps - steps, work)
+        taken, outcome, least = _centre(
+            jac, const, x, d, tau, level, max_steps - steps, work, prove, gf, nu
+        )
         steps += taken
+        if outcome == 2:
+            if not _bound(a_mat, nu, d, scale, 1.0) <= level:
+                nu *= -1.0  # the sign whose bound proves it
+            return REJECT, least, steps
         if outcome == 1:
             for q in range(n):
                 s = f0[q]
                 for j in range(p1 - 1):
                     s += null[q, j] * x[j]
                 forces[q // d, q % d] = s
-            return ACCEPT, least
+            return ACCEPT, least, steps
         if outcome < 0:
             break
         upper = _dual_bound(a_mat, qr, jac, const, x, scale, gf, nu, ab)
         if upper <= level:
             if not _bound(a_mat, nu, d, scale, 1.0) <= level:
                 nu *= -1.0  # the sign whose bound proves it
-            return REJECT, upper
+            return REJECT, upper, steps
         tau *= _GROWTH
-    return UNDECIDED, np.nan
+    return UNDECIDED, np.nan, steps
 
 
 def _soft_decide_scan(
@@ -429,6 +503,7 @@ def _soft_decide_scan(
     value: FloatArray,
     forces: FloatArray,
     by_memory: np.ndarray,
+    used: np.ndarray,
 ) -> None:
     """Decide each candidate (module docstring); outputs written in place.
 
@@ -458,6 +533,9 @@ def _soft_decide_scan(
         Accepted: the forces in the scaled variables (unit total normal force); 0 elsewhere.
     by_memory : (U,) int8
         1 where a remembered direction rejected the candidate, else 0.
+    used : (U,) int64
+        The Newton steps each candidate's barrier method took (0 where a remembered direction
+        rejected it, or ``A`` is rank-deficient).
     """
     k, d = fixed.shape[0], fixed.shape[1]
     n = d * (k + 1)
@@ -482,7 +560,7 @@ def _soft_decide_scan(
     last = np.zeros(n)  # the last accepted forces (the scaled variables), a warm start
     have_last = False
     for c in range(cands.shape[0]):
-        status[c], value[c], by_memory[c] = UNDECIDED, np.nan, 0
+        status[c], value[c], by_memory[c], used[c] = UNDECIDED, np.nan, 0, 0
         forces[c] = 0.0
         upper = _remembered(memory, mem_fixed, n_mem, newest, cands[c], scale, level)
         if upper <= level:
@@ -490,7 +568,7 @@ def _soft_decide_scan(
             continue
         if not _setup(fixed, cands[c], scale, a_mat, qr, f0, null, jac, const):
             continue
-        status[c], value[c] = _barrier(
+        status[c], value[c], used[c] = _barrier(
             a_mat, qr, f0, null, jac, const, scale, level, max_steps, scratch, work, forces[c],
             last, warm and have_last,
         )  # fmt: skip
@@ -518,7 +596,9 @@ _kernel = KernelSet(
         "null_space",
         "_bound",
         "_setup",
+        "_multiplier_bound",
         "_dual_bound",
+        "_predicted_bound",
         "_centre",
         "_support",
         "_fixed_support",
@@ -545,7 +625,7 @@ def decide(
     """The compiled decision (module docstring) of "fixed contacts + each candidate", with the
     last :data:`MEMORY` rejections' directions tried on each candidate first
     (:func:`decide_remembering`)."""
-    status, value, forces, _ = decide_remembering(fixed, candidates, friction, level, MEMORY)
+    status, value, forces, _, _ = decide_remembering(fixed, candidates, friction, level, MEMORY)
     return status, value, forces
 
 
@@ -556,7 +636,7 @@ def decide_remembering(
     level: float,
     memory: int,
     warm: bool = True,
-) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray]:
+) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray, np.ndarray]:
     """The compiled decision (module docstring) of "fixed contacts + each candidate": before a
     candidate's barrier method, the directions ``y`` that proved the last ``memory``
     rejections (neighbouring candidates are mostly separated by the same ones) are tried as
@@ -591,12 +671,16 @@ def decide_remembering(
         first; 0 elsewhere.
     by_memory : (U,) bool
         Rejected by a remembered direction.
+    steps : (U,) int
+        The Newton steps of each candidate's barrier method (0 where a remembered direction
+        rejected it, or ``A`` is rank-deficient).
     """
     u = len(candidates)
     status = np.zeros(u, dtype=np.int8)
     value = np.full(u, np.nan)
     forces = np.zeros((u, len(fixed) + 1, fixed.shape[1]))
     by_memory = np.zeros(u, dtype=np.int8)
+    used = np.zeros(u, dtype=np.int64)
     if u:
         _kernel("_soft_decide_scan")(
             kernel_input(fixed),
@@ -610,8 +694,9 @@ def decide_remembering(
             value,
             forces,
             by_memory,
+            used,
         )
-    return status, value, forces, by_memory.astype(bool)
+    return status, value, forces, by_memory.astype(bool), used
 
 
 def warm_up() -> None:

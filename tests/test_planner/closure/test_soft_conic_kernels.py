@@ -145,8 +145,8 @@ def test_remembered_directions_reject_with_the_program_s_verdicts(torus) -> None
         fixed = contact_basis(v[idx], n[idx], c, rho, True)
         cands = contact_basis(v, n, c, rho, True)
         args = (_scaled(fixed, gp), _scaled(cands, gp), MU, LEVEL)
-        plain, _, _, none = _soft_conic_kernels.decide_remembering(*args, 0, warm=False)
-        status, value, _, by_memory = _soft_conic_kernels.decide_remembering(*args, 16)
+        plain, _, _, none, _ = _soft_conic_kernels.decide_remembering(*args, 0, warm=False)
+        status, value, _, by_memory, _ = _soft_conic_kernels.decide_remembering(*args, 16)
         assert not none.any()
         both = (plain != _soft_conic_kernels.UNDECIDED) & (status != _soft_conic_kernels.UNDECIDED)
         assert np.array_equal(plain[both], status[both])
@@ -309,3 +309,51 @@ def test_soft_coulomb_skips_the_circumscribed_prisms(monkeypatch) -> None:  # ty
     assert np.array_equal(res.feasible[off], t[off] > LEVEL)
     assert np.array_equal(res.feasible, plain.feasible)
     assert res.uncertified == 0
+
+
+def test_the_soft_newton_step_s_multipliers_are_their_numpy_formula(torus) -> None:  # type: ignore[no-untyped-def]
+    """The compiled bound from a Newton step's multipliers (the barrier's gradient in f
+    predicted at the full step, its least squares on A^T, then the better of y and -y) against
+    the same formula in numpy on a soft torus grasp, at random strictly feasible cone arguments
+    and steps; a memory rejection takes no Newton step, and the barrier rejections (which the
+    predicted bound ends early) agree with clarabel."""
+    v, n, c, rho = torus
+    gp = GAMMA / rho
+    idx = _pick(v, n, c, rho, np.random.default_rng(29))
+    fixed = _scaled(contact_basis(v[idx], n[idx], c, rho, True), gp)
+    cols = np.concatenate([fixed, _scaled(contact_basis(v[:1], n[:1], c, rho, True), gp)])
+    a_mat = np.zeros((7, 16))
+    a_mat[:6] = cols.transpose(2, 0, 1).reshape(6, 16)
+    a_mat[6, 0::4] = 1.0
+    qr = (np.zeros((16, 16)), np.zeros((7, 7)), np.zeros((16, 7)))
+    f0, null = np.zeros(16), np.zeros((16, 9))
+    assert _conic_kernels.null_space(a_mat, *qr, f0, null)
+    scale = np.array([MU, 1.0, 1.0, MU])
+    rng = np.random.default_rng(31)
+    for _ in range(5):
+        b = rng.normal(size=(4, 3))
+        at = np.column_stack([np.linalg.norm(b, axis=1) + rng.uniform(0.1, 1.0, 4), b])
+        ds = 0.1 * rng.normal(size=(4, 4))
+        gf, nu = np.zeros(16), np.zeros(7)
+        got = _soft_conic_kernels._predicted_bound(a_mat, qr, at, ds, scale, gf, nu)
+        det = at[:, 0] ** 2 - (at[:, 1:] ** 2).sum(axis=1)
+        sign = np.array([-1.0, 1.0, 1.0, 1.0])
+        g = 2.0 * at / det[:, None] * sign
+        pred = np.array(
+            [g[i] + (2.0 / det[i] * np.diag(sign) + np.outer(g[i], g[i])) @ ds[i] for i in range(4)]
+        )
+        y = np.linalg.lstsq(a_mat.T, (pred * scale).reshape(-1), rcond=None)[0][:6]
+        cols_raw = cols.copy()
+        cols_raw[:, 3] /= gp
+        want = min(_bound(cols_raw, y, MU, gp), _bound(cols_raw, -y, MU, gp))
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
+    cands = contact_basis(v, n, c, rho, True)
+    status, value, _, by_memory, steps = _soft_conic_kernels.decide_remembering(
+        fixed, _scaled(cands, gp), MU, LEVEL, 16
+    )
+    assert np.all(steps[by_memory] == 0)
+    barrier = np.flatnonzero((status == _soft_conic_kernels.REJECT) & ~by_memory)
+    assert len(barrier) > 0 and np.all(steps[barrier] > 0)
+    assert np.all(value[barrier] <= LEVEL)
+    t, _ = coulomb_margins(contact_basis(v[idx], n[idx], c, rho, True), cands[barrier], MU, gp)
+    assert np.all(t <= LEVEL + 1e-6)
