@@ -187,8 +187,24 @@ def _motor_check(h: HandSearch, a: Args) -> MotorCheck | None:
         grip=t.hold_grip,
         max_slip_turn=t.hold_slip_turn if t.hold_slip_turn > 0.0 else math.inf,
         start_turn=t.start_turn if t.start_turn > 0.0 else math.inf,
+        squeeze_friction=squeeze_share(t) * a.contact.friction,
     )
     return MotorCheck(h.hand, np.asarray(h.info.center_of_mass, dtype=np.float64), options)
+
+
+#: the share of the friction the squeeze's hold allows with the gate when the tuning leaves it
+#: open (``SearchTuning.hold_squeeze_friction=None``): docs/synthesis.md, "Why the squeeze's
+#: families slipped"
+GATED_SQUEEZE_FRICTION = 0.7
+
+
+def squeeze_share(tuning: SearchTuning) -> float:
+    """The share of the request's friction the squeeze's hold allows under ``tuning``: its
+    ``hold_squeeze_friction``, else :data:`GATED_SQUEEZE_FRICTION` with ``hold_gate`` and 1
+    without."""
+    if tuning.hold_squeeze_friction is not None:
+        return float(tuning.hold_squeeze_friction)
+    return GATED_SQUEEZE_FRICTION if tuning.hold_gate else 1.0
 
 
 def _new_hand_search(

@@ -31,7 +31,12 @@ presses it with (:attr:`planner.SearchTuning.hold_grip`, 2 N at least, within 80
 motors: :func:`planner.hands.simulate.balanced_squeeze`, the squeeze the simulator applies).
 A finger the squeeze barely presses then adds nothing: a grasp whose squeeze is a pinch of
 two fingers, the others pressing tenths of a newton, fails (the object turns about the
-pinch's line in the simulator). It runs last, on the grasps whose motors hold.
+pinch's line in the simulator). It runs last, on the grasps whose motors hold, with a share
+of the friction (:attr:`planner.SearchTuning.hold_squeeze_friction`, 0.7 with the search's
+gate and 1 without; the squeeze itself made with the whole): the gated search's grasps of
+the demo torus that slipped in the simulator after the other parts came in families (one
+wrist's grasps) whose squeeze held the load with little friction to spare
+(docs/synthesis.md, "Why the squeeze's families slipped").
 
 And, before the squeeze's hold, the grip must not give way when its contacts slip
 (:func:`slip_turn`, :attr:`planner.SearchTuning.hold_slip_turn`, 1.5 degrees): the fingertip
@@ -394,6 +399,10 @@ class GripOptions:
     max_slip_turn : float, radians
         The largest turn of the object under ``mass`` held by the squeeze, the contacts
         slipping (:func:`slip_turn`); ``inf``, or ``grip`` 0: not checked.
+    squeeze_friction : float or None
+        The Coulomb coefficient of the squeeze's hold (:func:`squeeze_mass`: the load held
+        with the squeeze's normal forces); the squeeze itself is made with ``friction``, as
+        the simulator's is. None: ``friction``.
     start_turn : float, radians
         :meth:`MotorCheck.promising`: a start whose own touching contacts' grip turns the
         object by more than this under ``mass`` is passed over (:func:`grip_turn`); ``inf``:
@@ -410,6 +419,7 @@ class GripOptions:
     grip: float = 0.0
     max_slip_turn: float = math.inf
     start_turn: float = math.inf
+    squeeze_friction: float | None = None
 
 
 def _wrist_pose(hand: Hand, wrist: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> HandPose:
@@ -527,7 +537,8 @@ class MotorCheck:
         jac: np.ndarray,
     ) -> bool:
         """The squeeze's parts of :meth:`_verdict`: the turn with the contacts slipping (a
-        few 6 x 6 solves), then the squeeze's hold (six cone programs)."""
+        few 6 x 6 solves), then the squeeze's hold (six cone programs, with
+        ``options.squeeze_friction``)."""
         o = self.options
         squeeze = hand_squeeze(self.hand, points, normals, jac, o.friction, o.grip)
         if squeeze is None:  # no squeeze balances: it holds nothing
@@ -540,13 +551,18 @@ class MotorCheck:
                 self.sliding += 1
                 return False
         held = squeeze_mass(
-            pose, names, points, normals, self.center, o.friction, o.torsional_friction,
-            o.grip, jac, squeeze,
+            pose, names, points, normals, self.center, self._squeeze_mu(),
+            o.torsional_friction, o.grip, jac, squeeze,
         )  # fmt: skip
         if held is None or held < o.mass:
             self.slack += 1
             return False
         return True
+
+    def _squeeze_mu(self) -> float:
+        """The Coulomb coefficient of the squeeze's hold."""
+        o = self.options
+        return o.friction if o.squeeze_friction is None else o.squeeze_friction
 
     def notes(self, share: float) -> list[str]:
         """What the caller should know: the grasps left out, and why."""
@@ -563,7 +579,8 @@ class MotorCheck:
                 f"{self.slack} of the {self.tried} grasps checked were left out: the fingers "
                 f"pressing only as hard as the hand's squeeze ({self.options.grip:g} N at "
                 f"least, within 80 % of the motors) do not hold {self.load:g} kg in every "
-                "direction (SearchTuning.hold_grip)"
+                f"direction with friction {self._squeeze_mu():.2g} (SearchTuning.hold_grip, "
+                "hold_squeeze_friction)"
             )
         if self.sliding:
             out.append(

@@ -176,6 +176,19 @@ class SearchTuning:
         that part off. 1.5 degrees: chosen on the grasps of the demo torus's gated 2 s search
         (4 slips in simulation at 1.9 to 10.9 degrees, 55 of 56 holders at most 1 degree;
         docs/synthesis.md, "Why the pinch slipped"; a measured choice, not a bound).
+    hold_squeeze_friction : float or None
+        The share of the request's friction the squeeze's hold (``hold_grip``) allows: the
+        load held with each finger's normal force at most the squeeze's, in Coulomb cones of
+        this share of the friction (the squeeze itself made with the whole, as the
+        simulator's is). None (the default): 0.7 with ``hold_gate`` (session 15), 1 without
+        (as before). 0.7: on the 103 grasps of the demo torus's gated 2 s search, seeds 0 to
+        11 (session 14's gate), it put 8 of the 10 that slipped in MuJoCo below the load and
+        11 of the 93 that held (a measured choice, not a bound); with it the gated 2 s search's
+        grasps held 89 of 91 (98 %) against 93 of 104 side by side. The gated search fills its
+        count from few wrists (a family spreads up to 10), so one wrist's slip costs many of
+        its grasps; without the gate the default call's grasps held 27 of 28 at 1, and at 0.7
+        its 10 CPU s returned fewer on the box602 (18 against 23 over seeds 0 to 2, one run,
+        load about 10): docs/synthesis.md, "Why the squeeze's families slipped".
     start_turn : float, radians
         With ``hold_gate`` (and ``hold_mass``): a start whose own touching contacts' grip
         turns the object by more than this under the load's mass (as for ``hold_turn``) is
@@ -236,6 +249,7 @@ class SearchTuning:
     hold_grip: float = 2.0
     hold_slip_turn: float = 0.026  # 1.5 degrees
     start_turn: float = 0.014  # 0.8 degrees
+    hold_squeeze_friction: float | None = None
 
 
 #: the measured defaults

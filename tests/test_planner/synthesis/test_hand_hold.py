@@ -36,7 +36,7 @@ from planner.geometry.objects import box602, torus1225
 from planner.hands import Hand
 from planner.hands.kinematics import wrist_matrix
 from planner.synthesis import grasp_distance, hand_hold
-from planner.synthesis.hand_entry import _motor_check
+from planner.synthesis.hand_entry import GATED_SQUEEZE_FRICTION, _motor_check, squeeze_share
 from planner.synthesis.hand_hold import (
     CONTACT_COMPLIANCE,
     HOLD_DIRECTIONS,
@@ -536,6 +536,53 @@ def test_the_squeeze_of_four_springs_in_a_square_holds_by_its_friction(tmp_path:
     off = np.array([0.0, 0.01, 0.0])
     pinch = squeeze_mass(pose, names[:2], points[:2], normals[:2], off, MU, 0.0, 2.0)
     assert pinch is not None and pinch < 1e-6
+
+
+def test_the_squeeze_s_hold_takes_its_own_share_of_the_friction(tmp_path: Path) -> None:
+    """The square's balanced squeeze (2 N each) holds 4 N along z by friction alone at 0.5
+    (0.408 kg, the test above); the squeeze's hold with friction 0.35 (``squeeze_friction``,
+    the squeeze itself still made at 0.5) holds 4 x 0.35 x 2 = 2.8 N along z (and 2 + 2 x 0.35
+    x 2 = 3.4 N along x): 0.285 kg. So a check asking 0.3 kg passes at the whole friction and
+    fails at 0.35, counted as slack, and its note names the friction."""
+    hand = _square_hand(tmp_path)
+    points, normals, _ = _square_springs(hand)
+    pose = HandPose(hand, ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), {}, touching=hand.finger_names)
+    center = np.zeros(3)
+    jac = np.asarray(contact_jacobians(pose, hand.finger_names, points))
+    squeeze = hand_hold.hand_squeeze(hand, points, normals, jac, MU, 2.0)
+    names = hand.finger_names
+    low = squeeze_mass(pose, names, points, normals, center, 0.35, 0.0, 2.0, jac, squeeze)
+    assert low == pytest.approx(2.8 / 9.81, rel=1e-3)
+    held = SimpleNamespace(idx=np.arange(4), wrist=np.eye(4), q=np.zeros(hand.dof))
+    options = GripOptions(
+        mass=0.3, margin=1.0, friction=MU, torsional_friction=0.0, stiffness=5.0,
+        linear_stiffness=200.0, grip=2.0,
+    )  # fmt: skip
+    whole = MotorCheck(hand, center, options)
+    assert whole.holds(held, points, normals)  # type: ignore[arg-type]
+    assert whole.slack == 0
+    share = MotorCheck(hand, center, replace(options, squeeze_friction=0.35))
+    assert not share.holds(held, points, normals)  # type: ignore[arg-type]
+    assert share.slack == 1 and share.weak == 0
+    assert any("with friction 0.35" in n for n in share.notes(1.0))
+
+
+def test_the_gated_search_s_squeeze_takes_0_7_of_the_friction_by_default(
+    hand: Hand, torus: MeshInfo
+) -> None:
+    """``hold_squeeze_friction=None`` (the default): the squeeze's hold at 0.7 of the request's
+    friction with the gate, the whole without; a value given is taken either way; the check
+    the search builds carries it (``GripOptions.squeeze_friction``)."""
+    assert squeeze_share(SearchTuning()) == 1.0
+    assert squeeze_share(SearchTuning(hold_gate=True)) == GATED_SQUEEZE_FRICTION == 0.7
+    assert squeeze_share(SearchTuning(hold_squeeze_friction=0.5)) == 0.5
+    assert squeeze_share(SearchTuning(hold_gate=True, hold_squeeze_friction=1.0)) == 1.0
+    contact = SimpleNamespace(friction=MU, torsional_friction=0.0)
+    args = SimpleNamespace(strategy="guided", load=None, contact=contact)
+    for tuning, mu in ((SearchTuning(), MU), (SearchTuning(hold_gate=True), 0.7 * MU)):
+        search = SimpleNamespace(tuning=tuning, hand=hand, info=torus)
+        check = _motor_check(search, args)  # type: ignore[arg-type]
+        assert check is not None and check.options.squeeze_friction == pytest.approx(mu)
 
 
 # ------------------------------------------------------------------ the turn, the contacts slipping
