@@ -18,9 +18,8 @@ moves (``SearchTuning(moves=False)``: the ranked starts, a missing finger still 
 query) and without the wrist refinement (``wrist_rounds=0``); and ``gated``, the motors' check
 as the search's gate (``SearchTuning(hold_gate=True)``, a start's family up to
 ``spread_family``, 10), the 2 s search and the default call, simulated, side by side; and
-``gated_before``, the same with the gate as session 13 left it (``start_turn=0``,
-``pending_steps=0``, ``early_spread=False``: no screen of the starts, no pending steps, no
-early spread), for a before/after in one run.
+``gated_before``, the same with the gate as session 14 left it (``hold_squeeze_friction=1``:
+the squeeze's hold at the whole friction), for a before/after in one run.
 
 Per method, medians over ``--seeds`` seeds: the time to 10 (when 10 pairwise-diverse grasps
 were first held; "-" if never), grasps per second (10 / time to 10), how many are returned,
@@ -42,12 +41,16 @@ one does in wall seconds (the search runs on one thread).
 
 Run: ``python bench/hand_synthesis.py [--budget 2] [--seeds 3] [--objects torus1225,...]
 [--candidates vertices|surface] [--cpu-clock] [--no-simulate] [--hold-turn DEG] [--hold-grip N]
-[--hold-slip-turn DEG]``
+[--hold-slip-turn DEG] [--hold-squeeze-friction SHARE] [--methods M,M]``
 
 ``--hold-turn 0 --hold-grip 0``: every guided run without the grip's checks
 (``SearchTuning(hold_turn=0, hold_grip=0)``: the motors' check as it was before them), for a
 before/after side by side; ``--hold-slip-turn 0`` likewise without the turn with the contacts
 slipping only.
+
+Below the table, the gated methods' grasps returned (and holding in simulation) seed by seed;
+the gated search's target line asks for 10 on every seed and 90 % holding over them.
+``--methods gated,gated_before``: only those methods (the others' target lines left out).
 """
 
 from __future__ import annotations
@@ -86,13 +89,8 @@ ABLATIONS: dict[str, dict[str, Any]] = {
 }
 #: the motors' check as the search's gate, for the same calls side by side, simulated
 GATED: dict[str, Any] = {"hold_gate": True}
-#: the gate as session 13 left it: no screen of the starts, no pending steps, no early spread
-GATED_BEFORE: dict[str, Any] = {
-    "hold_gate": True,
-    "start_turn": 0.0,
-    "pending_steps": 0,
-    "early_spread": False,
-}
+#: the gate as session 14 left it: the squeeze's hold at the whole friction
+GATED_BEFORE: dict[str, Any] = {"hold_gate": True, "hold_squeeze_friction": 1.0}
 
 
 def _run(
@@ -151,9 +149,11 @@ def _median(values: list[Any]) -> float | None:
 
 def _summary(runs: list[dict]) -> dict[str, Any]:
     out = {k: _median([r[k] for r in runs]) for k in runs[0] if k not in ("simulated", "holding")}
+    out["seeds_to_count"] = sum(r["returned"] >= COUNT for r in runs)
     simulated, holding = sum(r["simulated"] for r in runs), sum(r["holding"] for r in runs)
     out["simulated"], out["holding"] = simulated, holding
     out["survives"] = holding / simulated if simulated else None
+    out["per_seed"] = [[r["returned"], r["holding"]] for r in runs]
     to = out["to_count_s"]
     out["grasps_per_s"] = COUNT / to if to else None
     return out
@@ -161,6 +161,51 @@ def _summary(runs: list[dict]) -> dict[str, Any]:
 
 def _f(v: float | None, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
+
+
+def _per_seed(rows: dict[str, dict[str, Any]]) -> None:
+    """The gated methods' grasps returned and holding in simulation, seed by seed."""
+    for name, table in rows.items():
+        for method, row in table.items():
+            if method.startswith("gated"):
+                seeds = " ".join(f"{n}" + (f"({h})" if row["simulated"] else "")
+                                 for n, h in row["per_seed"])  # fmt: skip
+                print(f"  {name} {method}: returned (holding) per seed from 0: {seeds}")
+
+
+def _checks(rows: dict[str, dict[str, Any]], budget: float, seeds: int) -> list[tuple[str, bool]]:
+    """The issue's targets, for the methods that ran."""
+    checks = []
+    demo = rows.get("torus1225", {})
+    if "guided" in demo and "random" in demo:
+        g, r = demo["guided"], demo["random"]
+        to = g["to_count_s"]
+        checks.append((f"10 diverse grasps on the demo object within 2 s (10 held at "
+                       f"{_f(to, '.2f')} s, {_f(g['returned'], '.0f')} returned)",
+                       to is not None and to <= 2.0 and (g["returned"] or 0) >= COUNT))  # fmt: skip
+        ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
+        checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
+                       ratio is not None and ratio >= 2.0))  # fmt: skip
+    for method, label in (("guided", f"the {budget:g} s runs"), ("default", "the default call")):
+        d = demo.get(method)
+        if d and d["survives"] is not None:  # the grasps returned
+            what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}, {label}"
+            checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
+                           d["survives"] >= 0.9))  # fmt: skip
+    gate = demo.get("gated")
+    if gate and gate["survives"] is not None:  # the goal together, on the gated search
+        what = (f"10 returned on {gate['seeds_to_count']} of {seeds} seeds, {gate['holding']}/"
+                f"{gate['simulated']} = {gate['survives']:.0%} holding")  # fmt: skip
+        met = gate["seeds_to_count"] == seeds and gate["survives"] >= 0.9
+        checks.append((f"the gated {budget:g} s search: 10 grasps on every seed and at least "
+                       f"90% holding ({what})", met))  # fmt: skip
+    box = rows.get("box602", {})
+    if "default" in box and box["default"]["survives"] is not None:
+        d = box["default"]
+        what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}"
+        checks.append((f"the box's default-call grasps hold in simulation ({what}; goal 90%)",
+                       d["survives"] >= 0.9))  # fmt: skip
+    return checks
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -173,6 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         "--no-simulate", action="store_true", help="leave out the MuJoCo check (no sim extra)"
     )
     parser.add_argument("--candidates", choices=("vertices", "surface"), default="vertices")
+    parser.add_argument(
+        "--methods",
+        metavar="M,M",
+        help="only these methods (e.g. gated,gated_before; default: every one); the target "
+        "lines of a method left out are not printed",
+    )
     parser.add_argument(
         "--cpu-clock",
         action="store_true",
@@ -200,6 +251,14 @@ def main(argv: list[str] | None = None) -> int:
         help="SearchTuning.hold_slip_turn in degrees for every guided run (0: the turn with "
         "the contacts slipping not checked; default: the tuning's)",
     )
+    parser.add_argument(
+        "--hold-squeeze-friction",
+        type=float,
+        metavar="SHARE",
+        help="SearchTuning.hold_squeeze_friction for every guided run (1: the squeeze's hold "
+        "at the whole friction, as before session 15; default: the tuning's, 0.7 with the "
+        "gate and 1 without)",
+    )
     args = parser.parse_args(argv)
     sim = not args.no_simulate
     base = SearchTuning()
@@ -209,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
         base = replace(base, hold_grip=args.hold_grip)
     if args.hold_slip_turn is not None:
         base = replace(base, hold_slip_turn=math.radians(args.hold_slip_turn))
+    if args.hold_squeeze_friction is not None:
+        base = replace(base, hold_squeeze_friction=args.hold_squeeze_friction)
     gated = replace(base, **GATED)
     before = replace(base, **GATED_BEFORE)
     ablations = {k: replace(base, **v) for k, v in ABLATIONS.items()}
@@ -226,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
         if name == "torus1225":
             methods += ["gated", "gated_before", "gated_default", "gated_default_before"]
             methods += [*ABLATIONS] + (["filter"] if sim else [])
+        if args.methods:
+            methods = [m for m in methods if m in args.methods.split(",")]
         for method in methods:
             runs = []
             for seed in range(args.seeds):
@@ -256,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
         f"budget {args.budget:g} s, hold_turn {math.degrees(base.hold_turn):.2g} degrees, "
         f"hold_grip {base.hold_grip:g} N, "
         f"hold_slip_turn {math.degrees(base.hold_slip_turn):.2g} degrees, "
+        f"hold_squeeze_friction {base.hold_squeeze_friction} (None: 0.7 gated, 1 not), "
         f"medians of {args.seeds} seeds; load average "
         f"{load_before[0]:.2f} before, {load_after[0]:.2f} after ({os.cpu_count()} cpus)\n"
     )
@@ -271,10 +335,10 @@ def main(argv: list[str] | None = None) -> int:
                 "random": f"random protocol, {args.budget:g} s",
                 "default": "guided, default call",
                 "gated": f"guided with the gate (hold_gate=True), {args.budget:g} s",
-                "gated_before": f"the gate as in session 13 (no screen, no pending steps, "
-                f"no early spread), {args.budget:g} s",
+                "gated_before": f"the gate as in session 14 (the squeeze's hold at the "
+                f"whole friction), {args.budget:g} s",
                 "gated_default": "guided with the gate, default call",
-                "gated_default_before": "the gate as in session 13, default call",
+                "gated_default_before": "the gate as in session 14, default call",
                 "no_moves": f"guided without the moves, {args.budget:g} s",
                 "no_wrist": f"guided without the wrist refinement, {args.budget:g} s",
                 "filter": "guided, default call, simulate='filter'",
@@ -290,37 +354,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{_f(s['median_eps'], '.4f')} | {_f(s['best_eps'], '.4f')} | "
                 f"{_f(s['samples'], '.0f')} | {_f(s['checks'], '.0f')} | {survives} |"
             )
-    checks = []
-    demo = rows.get("torus1225")
-    if demo:
-        g, r = demo["guided"], demo["random"]
-        to = g["to_count_s"]
-        checks.append((f"10 diverse grasps on the demo object within 2 s (10 held at "
-                       f"{_f(to, '.2f')} s, {_f(g['returned'], '.0f')} returned)",
-                       to is not None and to <= 2.0 and (g["returned"] or 0) >= COUNT))  # fmt: skip
-        ratio = g["median_eps"] / r["median_eps"] if g["median_eps"] and r["median_eps"] else None
-        checks.append((f"median epsilon >= 2x the random protocol's ({_f(ratio, '.2f')}x)",
-                       ratio is not None and ratio >= 2.0))  # fmt: skip
-        for method, label in (("guided", f"the {args.budget:g} s runs"),
-                              ("default", "the default call")):  # fmt: skip
-            d = demo[method]
-            if d["survives"] is not None:  # the grasps returned
-                what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}, {label}"
-                checks.append((f"at least 90% of returned grasps hold in simulation ({what})",
-                               d["survives"] >= 0.9))  # fmt: skip
-        gate = demo.get("gated")
-        if gate and gate["survives"] is not None:  # the goal together, on the gated search
-            what = (f"{_f(gate['returned'], '.0f')} returned (median), {gate['holding']}/"
-                    f"{gate['simulated']} = {gate['survives']:.0%} holding")  # fmt: skip
-            met = (gate["returned"] or 0) >= COUNT and gate["survives"] >= 0.9
-            checks.append((f"the gated {args.budget:g} s search: 10 grasps and at least 90% "
-                           f"holding ({what})", met))  # fmt: skip
-    box = rows.get("box602")
-    if box and box["default"]["survives"] is not None:
-        d = box["default"]
-        what = f"{d['holding']}/{d['simulated']} = {d['survives']:.0%}"
-        checks.append((f"the box's default-call grasps hold in simulation ({what}; goal 90%)",
-                       d["survives"] >= 0.9))  # fmt: skip
+    _per_seed(rows)
+    checks = _checks(rows, args.budget, args.seeds)
     print_targets(checks)
     if not sim:
         print("  (not measured)  at least 90% of returned grasps hold in simulation")
