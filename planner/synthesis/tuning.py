@@ -90,11 +90,12 @@ class SearchTuning:
         pass are held and climb), the work depth first, and a grasp done climbing spreads
         (``spread_family``; ``start_turn``, ``pending_steps``, ``early_spread``). Off by
         default: with few ``attempts`` it returns fewer grasps (the starts it screens or that
-        fail the check count as attempts), and the share of its grasps that hold in simulation
-        sits at the 90 % goal (the torus's gated default call 109 of 120 over seeds 0 to 11,
-        the gate off 29 of 30 over the bench's three); with it the 2 s search returns 10 on
-        most seeds of the demo torus (3 without) and on every seed 0 to 2 of the box602
-        (none before session 14), see docs/synthesis.md.
+        fail the check count as attempts), and within 2 s it does not return 10 on every seed
+        of the demo torus (session 15, its squeeze's hold at 0.7 of the friction,
+        ``hold_squeeze_friction``: seeds 0 and 4 of 0 to 11 none or one, 10 by 2.1 and 3.4
+        CPU s; its grasps held 89 of 91 in simulation, session 14's 93 of 104); with it the
+        2 s search returns 10 on most seeds of the demo torus (3 without) and on every seed
+        0 to 2 of the box602 (none before session 14), see docs/synthesis.md.
     spread_family : int
         With ``hold_gate``, a grasp done climbing spreads (``spread``) at its wrist: each finger
         moved to the best location it reaches beyond the separation from every held grasp;
