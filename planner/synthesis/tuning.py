@@ -90,11 +90,12 @@ class SearchTuning:
         pass are held and climb), the work depth first, and a grasp done climbing spreads
         (``spread_family``; ``start_turn``, ``pending_steps``, ``early_spread``). Off by
         default: with few ``attempts`` it returns fewer grasps (the starts it screens or that
-        fail the check count as attempts), and the share of its grasps that hold in simulation
-        sits at the 90 % goal (the torus's gated default call 109 of 120 over seeds 0 to 11,
-        the gate off 29 of 30 over the bench's three); with it the 2 s search returns 10 on
-        most seeds of the demo torus (3 without) and on every seed 0 to 2 of the box602
-        (none before session 14), see docs/synthesis.md.
+        fail the check count as attempts), and within 2 s it does not return 10 on every seed
+        of the demo torus (session 15, its squeeze's hold at 0.7 of the friction,
+        ``hold_squeeze_friction``: seeds 0 and 4 of 0 to 11 none or one, 10 by 2.1 and 3.4
+        CPU s; its grasps held 89 of 91 in simulation, session 14's 93 of 104); with it the
+        2 s search returns 10 on most seeds of the demo torus (3 without) and on every seed
+        0 to 2 of the box602 (none before session 14), see docs/synthesis.md.
     spread_family : int
         With ``hold_gate``, a grasp done climbing spreads (``spread``) at its wrist: each finger
         moved to the best location it reaches beyond the separation from every held grasp;
@@ -176,6 +177,19 @@ class SearchTuning:
         that part off. 1.5 degrees: chosen on the grasps of the demo torus's gated 2 s search
         (4 slips in simulation at 1.9 to 10.9 degrees, 55 of 56 holders at most 1 degree;
         docs/synthesis.md, "Why the pinch slipped"; a measured choice, not a bound).
+    hold_squeeze_friction : float or None
+        The share of the request's friction the squeeze's hold (``hold_grip``) allows: the
+        load held with each finger's normal force at most the squeeze's, in Coulomb cones of
+        this share of the friction (the squeeze itself made with the whole, as the
+        simulator's is). None (the default): 0.7 with ``hold_gate`` (session 15), 1 without
+        (as before). 0.7: on the 103 grasps of the demo torus's gated 2 s search, seeds 0 to
+        11 (session 14's gate), it put 8 of the 10 that slipped in MuJoCo below the load and
+        11 of the 93 that held (a measured choice, not a bound); with it the gated 2 s search's
+        grasps held 89 of 91 (98 %) against 93 of 104 side by side. The gated search fills its
+        count from few wrists (a family spreads up to 10), so one wrist's slip costs many of
+        its grasps; without the gate the default call's grasps held 27 of 28 at 1, and at 0.7
+        its 10 CPU s returned fewer on the box602 (18 against 23 over seeds 0 to 2, one run,
+        load about 10): docs/synthesis.md, "Why the squeeze's families slipped".
     start_turn : float, radians
         With ``hold_gate`` (and ``hold_mass``): a start whose own touching contacts' grip
         turns the object by more than this under the load's mass (as for ``hold_turn``) is
@@ -236,6 +250,7 @@ class SearchTuning:
     hold_grip: float = 2.0
     hold_slip_turn: float = 0.026  # 1.5 degrees
     start_turn: float = 0.014  # 0.8 degrees
+    hold_squeeze_friction: float | None = None
 
 
 #: the measured defaults
