@@ -128,14 +128,15 @@ def create_app(settings: Settings | None = None, *, job_table: str | None = None
     # a client that hangs up before its answer starts cancels the request's work
     app.add_middleware(CancelOnDisconnect)
     # outermost: work that arrives while the pool is full is refused before anything else runs
-    app.add_middleware(
-        middleware.Shed,
+    # (the httptools protocol refuses the same requests before any ASGI task: app.state.refusal)
+    refusal = app.state.refusal = middleware.Refusal(
         overloaded=lambda: pool.saturated,
         admission=admission,
         metrics=metrics,
         cors_origins=cfg.cors_origins,
         cors_expose=access.CORS_EXPOSE,
     )
+    app.add_middleware(middleware.Shed, refusal=refusal)
     handlers.install(app)
     for module in (docs, health, meshes, hands, planning, grasps, forces):
         app.include_router(module.router)

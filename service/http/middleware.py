@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Mapping
 from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -71,39 +72,33 @@ class Canned:
         await send({"type": "http.response.body", "body": self.body})
 
 
-def is_work(scope: Scope) -> bool:
+def is_work(scope: Mapping[str, object]) -> bool:
     """Whether a request is work for the planning pool (``POST /v1/...``)."""
     return scope.get("method") == "POST" and str(scope.get("path", "")).startswith("/v1/")
 
 
-class Shed:
-    """The outermost layer: a work request (``POST /v1/...``) that arrives while the planning
-    pool is saturated (``overloaded()``) or every place of ``admission`` is taken gets the
-    503 ``overloaded`` (:class:`Canned`) at once, on its headers, before any other layer runs
-    (the disconnect watcher's task, the Host and cross-site checks, access control and the
-    per-client cap, the intake); it is counted as the request counter would count it
-    (``unmatched``, 503) and as shed. Under a flood these refusals are most of what the event
-    loop does, and every health check and admitted request waits behind them. So a client
-    without a valid token, or over its cap, learns only that the service is full (503 with
-    ``Retry-After``, as it would at its next try) while the pool is; everything else goes on
-    to the other layers, whose own checks are unchanged (:class:`Intake` checks again: the pool
-    may fill between this layer and it).
+class Refusal:
+    """What the service refuses while it is full, and how: a work request (``POST /v1/...``)
+    that arrives while the planning pool is saturated (``overloaded()``) or every place of
+    ``admission`` is taken gets the 503 ``overloaded`` rendered once (:attr:`answer`), counted
+    as the request counter would count it (``unmatched``, 503) and as shed.
 
-    A cross-origin page's request from one of ``cors_origins`` (``GRASP_CORS_ORIGINS``) gets
-    the headers the CORS layer would have added (``Access-Control-Allow-Origin``, the exposed
-    ``cors_expose`` headers, ``Vary: Origin``), so the page reads the 503 and its
-    ``Retry-After`` instead of a CORS failure."""
+    Two places answer it: :class:`Shed`, the app's outermost ASGI layer, and, before any ASGI
+    task is made, the httptools protocol (:mod:`service.http.protocols_httptools`, which finds
+    this object as ``app.state.refusal``); both give the same bytes, the same counts and the
+    same access log line. A cross-origin page's request from one of ``cors_origins``
+    (``GRASP_CORS_ORIGINS``) gets the headers the CORS layer would have added
+    (``Access-Control-Allow-Origin``, the exposed ``cors_expose`` headers, ``Vary: Origin``),
+    so the page reads the 503 and its ``Retry-After`` instead of a CORS failure."""
 
     def __init__(
         self,
-        app: ASGIApp,
         overloaded: Any,
         admission: Admission,
         metrics: Metrics,
         cors_origins: tuple[str, ...] = (),
         cors_expose: tuple[str, ...] = (),
     ) -> None:
-        self.app = app
         self.overloaded = overloaded
         self.admission = admission
         self.metrics = metrics
@@ -112,35 +107,60 @@ class Shed:
         self.origins = {o.encode("latin-1") for o in cors_origins}
         self.expose = ", ".join(cors_expose).encode("latin-1")
 
-    def _cors(self, scope: Scope, send: Send) -> Send:
-        """``send`` adding the CORS headers when the request comes from an allowed origin."""
-        origin = next((v for k, v in scope.get("headers", ()) if k == b"origin"), None)
+    def refuses(self, scope: Mapping[str, object]) -> bool:
+        """Whether the request of ``scope`` (an ASGI HTTP scope) is refused now."""
+        return is_work(scope) and (self.admission.full or self.overloaded())
+
+    def cors_headers(self, headers: Any) -> list[tuple[bytes, bytes]]:
+        """The CORS headers of the 503 for a request with ``headers`` (lower-case names, as
+        in an ASGI scope): none unless it comes from an allowed origin."""
+        if not (self.origins or self.any_origin):
+            return []
+        origin = next((v for k, v in headers if k == b"origin"), None)
         if origin is None or not (self.any_origin or origin in self.origins):
-            return send
+            return []
         extra = [(b"access-control-allow-origin", b"*" if self.any_origin else origin)]
         if self.expose:
             extra.append((b"access-control-expose-headers", self.expose))
         if not self.any_origin:
             extra.append((b"vary", b"Origin"))
+        return extra
 
-        async def with_cors(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                message["headers"] = [*message["headers"], *extra]
-            await send(message)
+    def count(self, seconds: float) -> None:
+        """Count one refusal that took ``seconds`` to answer."""
+        self.metrics.shed()
+        self.metrics.request("POST", "unmatched", 503, seconds)
 
-        return with_cors
+
+class Shed:
+    """The outermost layer: a work request that :class:`Refusal` refuses gets its 503 at once,
+    on its headers, before any other layer runs (the disconnect watcher's task, the Host and
+    cross-site checks, access control and the per-client cap, the intake). Under a flood these
+    refusals are most of what the event loop does, and every health check and admitted request
+    waits behind them. So a client without a valid token, or over its cap, learns only that
+    the service is full (503 with ``Retry-After``, as it would at its next try) while the pool
+    is; everything else goes on to the other layers, whose own checks are unchanged
+    (:class:`Intake` checks again: the pool may fill between this layer and it).
+
+    The httptools protocol answers most of these refusals itself, before this layer; this
+    layer answers those of the h11 protocol, of a pipelined request, and of a test client."""
+
+    def __init__(self, app: ASGIApp, refusal: Refusal) -> None:
+        self.app = app
+        self.refusal = refusal
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] == "http" and is_work(scope):
-            if self.admission.full or self.overloaded():
-                start = time.perf_counter()
-                self.metrics.shed()
-                if self.origins or self.any_origin:
-                    send = self._cors(scope, send)
-                await self.answer(scope, receive, send)
-                elapsed = time.perf_counter() - start
-                self.metrics.request("POST", "unmatched", 503, elapsed)
-                return
+        refusal = self.refusal
+        if scope["type"] == "http" and refusal.refuses(scope):
+            start = time.perf_counter()
+            extra = refusal.cors_headers(scope.get("headers", ()))
+            answer = refusal.answer
+            # a fresh list of headers each time: the server adds to it
+            head = [*answer.headers, *extra]
+            await send({"type": "http.response.start", "status": answer.status, "headers": head})
+            await send({"type": "http.response.body", "body": answer.body})
+            refusal.count(time.perf_counter() - start)
+            return
         await self.app(scope, receive, send)
 
 
