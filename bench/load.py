@@ -34,9 +34,15 @@ tokens (``GRASP_API_TOKENS``) and no cap (``GRASP_CLIENT_CONCURRENCY=0``: the po
 sharing alone); with two tokens and the default cap of 4. Targets for the last: the polite
 client's p99 within 2x of its p99 alone, and not one 503 (nor any other error) for it.
 
+Diagnostics (``bench/_serve.py`` runs the server): ``--trace`` notes, inside the server, when
+each of the probe's requests was accepted, read, parsed, given an ASGI task and answered, and
+prints for each of its 503s where its time went beside the probe's own marks (connected, sent,
+answer read; one clock, ``time.monotonic``); ``--asgi-shed`` answers the overload's 503s in
+the ASGI layer instead of the HTTP protocol (the service before session 15), for comparison.
+
 Run: ``python bench/load.py [--requests 700] [--levels 1,4,16] [--overload 64]
-[--polite-requests 300] [--only levels|fairness]`` (bounded: each level stops after its request
-count or ``--max-seconds``).
+[--polite-requests 300] [--only levels|fairness] [--trace] [--asgi-shed]`` (bounded: each
+level stops after its request count or ``--max-seconds``).
 """
 
 from __future__ import annotations
@@ -116,10 +122,24 @@ class Level:
     health: list[float] = field(default_factory=list)
     probe_shed: list[float] = field(default_factory=list)
     probe_statuses: dict[int, int] = field(default_factory=dict)
+    #: the probe's 503s: probe number -> {event: time.monotonic()} (its side; see --trace)
+    probe_marks: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 class Server:
-    def __init__(self, port: int, env: dict[str, str] | None = None, log: str = "server") -> None:
+    """``grasp-planner serve`` on ``port``; with ``trace`` (a file) or ``asgi_shed``, the
+    diagnostic server of ``_serve.py``: it writes its notes of the probe's requests to
+    ``trace`` at exit; with ``asgi_shed`` the overload's 503s are the ASGI layer's, as before
+    session 15 (not the protocol's)."""
+
+    def __init__(
+        self,
+        port: int,
+        env: dict[str, str] | None = None,
+        log: str = "server",
+        trace: Path | None = None,
+        asgi_shed: bool = False,
+    ) -> None:
         env = {
             **os.environ,
             "GRASP_PORT": str(port),
@@ -127,12 +147,19 @@ class Server:
             "GRASP_TRUSTED_PROXIES": "127.0.0.1",  # the clients' X-Forwarded-For (see above)
             **(env or {}),
         }
+        command = [sys.executable, "-m", "service.cli", "serve"]
+        if trace is not None:
+            env["GRASP_TRACE_OUT"] = str(trace)
+        if asgi_shed:
+            env["GRASP_BENCH_ASGI_SHED"] = "1"
+        if trace is not None or asgi_shed:
+            command = [sys.executable, str(ROOT / "bench" / "_serve.py"), "serve"]
         # uploads go to a durable store, as with `serve`'s default, but not the user's own
         env.setdefault("GRASP_STORE_DIR", tempfile.mkdtemp(prefix="grasp-load-store-"))
         self.port = port
         self.log = open(ROOT / "bench" / f".load-{log}.log", "w")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve"],
+            command,
             cwd=ROOT,
             env=env,
             stdout=self.log,
@@ -288,7 +315,8 @@ def run_levels(
     """The concurrency levels and the overload level (one client per thread); the checks;
     with ``doc``, the table goes into ``doc["levels"]`` too."""
 
-    server = Server(_free_port())
+    trace = Path(tempfile.mkdtemp(prefix="grasp-load-trace-")) / "notes.json"
+    server = Server(_free_port(), trace=trace if args.trace else None, asgi_shed=args.asgi_shed)
     levels = [Level(f"c={c}", c) for c in (int(x) for x in args.levels.split(","))]
     if args.overload:
         levels.append(Level(f"overload c={args.overload}", args.overload))
@@ -369,6 +397,10 @@ def run_levels(
         f"\nRSS (server + workers) {rss_start / 2**20:.0f} MB -> {rss_end / 2**20:.0f} MB over "
         f"{total} requests ({growth:+.1%}); health checks: {len(health)}, failed {health_errors[0]}"
     )
+    if args.trace:
+        for lv in levels:
+            if lv.probe_marks:
+                _print_split(lv, json.loads(trace.read_text()))
     normal = [lv for lv in levels if not lv.name.startswith("overload")]
     checks = []
     for lv in normal:
@@ -399,6 +431,42 @@ def run_levels(
     return checks
 
 
+#: the legs of a probe's refusal: (name, from, to), the probe's marks and the server's notes
+LEGS = (
+    ("connect", "start", "connected"),
+    ("to accept", "start", "made"),
+    ("accept to read", "made", "data"),
+    ("read to headers", "data", "headers"),
+    ("headers to task", "headers", "task"),
+    ("task to written", "task", "written"),
+    ("written to read", "written", "head"),
+    ("total", "start", "end"),
+)
+
+
+def _print_split(level: Level, notes: dict[str, dict[str, float]]) -> None:
+    """Where each of the probe's 503s spent its time (ms), from the probe's marks and the
+    traced server's notes (one clock: time.monotonic), slowest first; medians last."""
+    rows = []
+    for seq, marks in level.probe_marks.items():
+        events = {**marks, **notes.get(seq, {})}
+        rows.append(
+            [
+                (events[b] - events[a]) * 1e3 if a in events and b in events else float("nan")
+                for _, a, b in LEGS
+            ]
+        )
+    rows.sort(key=lambda r: -r[-1])
+    print(f"\n{level.name}: where the probe's 503s spent their time (ms; --trace)\n")
+    print("| " + " | ".join(name for name, *_ in LEGS) + " |")
+    print("|" + "---|" * len(LEGS))
+    for r in rows:
+        print("| " + " | ".join(f"{x:.1f}" for x in r) + " |")
+    table = np.asarray(rows)
+    medians = [np.median(c[~np.isnan(c)]) if (~np.isnan(c)).any() else np.nan for c in table.T]
+    print("| " + " | ".join(f"**{x:.1f}**" for x in medians) + " | (medians)")
+
+
 def _watch_main(port: int, probe: bool = False) -> int:
     """The health watcher (its own process): ``GET /healthz`` every 50 ms on a new connection
     until SIGTERM; prints ``[start (time.monotonic()), seconds, status]`` of each as JSON.
@@ -418,20 +486,26 @@ def _watch_main(port: int, probe: bool = False) -> int:
         headers = {"content-type": "application/json", "x-forwarded-for": "10.1.0.1"}
         print("ready", flush=True)
         sys.stdin.readline()
-    checks: list[tuple[float, float, int]] = []
+    checks: list[tuple[float, ...]] = []
     while not stopped[0]:
         start, t = time.monotonic(), time.perf_counter()
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+        marks = [start] * 3  # time.monotonic() connected, sent, answer's head read
         try:
-            conn.request(method, path, body, headers)
+            conn.connect()
+            marks[0] = time.monotonic()
+            numbered = {**headers, "x-probe": str(len(checks))} if probe else headers
+            conn.request(method, path, body, numbered)
+            marks[1] = time.monotonic()
             r = conn.getresponse()
+            marks[2] = time.monotonic()
             r.read()
             status = r.status
         except (OSError, http.client.HTTPException):
             status = 599
         finally:
             conn.close()
-        checks.append((start, time.perf_counter() - t, status))
+        checks.append((start, time.perf_counter() - t, status, *(marks if probe else ())))
         if not stopped[0]:
             time.sleep(pause)
     print(json.dumps(checks), flush=True)
@@ -457,10 +531,17 @@ def _probed(server: Server, level: Level, run: Any) -> None:
     finally:
         prober.send_signal(signal.SIGTERM)
         out, _ = prober.communicate(timeout=180)
-    for _, seconds, status in json.loads(out.strip().splitlines()[-1]):
+    for seq, (start, seconds, status, *marks) in enumerate(
+        json.loads(out.strip().splitlines()[-1])
+    ):
         level.probe_statuses[status] = level.probe_statuses.get(status, 0) + 1
         if status == 503:
             level.probe_shed.append(seconds)
+            level.probe_marks[str(seq)] = {
+                "start": start,
+                **dict(zip(("connected", "sent", "head"), marks, strict=True)),
+                "end": start + seconds,
+            }
 
 
 # ------------------------------------------------------------------------------ fair sharing
@@ -662,6 +743,18 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=10,
         help="niceness the levels' client threads add to their own (0: the server's priority)",
+    )
+    parser.add_argument(
+        "--trace",
+        action="store_true",
+        help="time the probe's 503s inside the server too (bench/_serve.py) and print "
+        "where they spent their time",
+    )
+    parser.add_argument(
+        "--asgi-shed",
+        action="store_true",
+        help="the overload's 503s from the ASGI layer, not the protocol (bench/_serve.py: the "
+        "service before session 15), for comparison",
     )
     parser.add_argument("--only", choices=["levels", "fairness"], default=None)
     parser.add_argument(

@@ -8,7 +8,9 @@ threads, not its planning workers), which does not depend on how many other proc
 the cores.
 
 For each configuration (``GRASP_HTTP_PARSER`` h11 or httptools, ``GRASP_EVENT_LOOP`` asyncio
-or uvloop) a real ``grasp-planner serve`` starts on 127.0.0.1 with one planning worker and no
+or uvloop; and httptools + uvloop once more with the overload's 503 answered by the ASGI layer
+instead of the protocol, ``ASGI shed``: the service before session 15, through
+``_serve.py``) a real ``grasp-planner serve`` starts on 127.0.0.1 with one planning worker and no
 queue, whose only worker is held by one plan (``_held_jobs.py``: the plan waits while a file
 exists), so the pool is saturated. Then, per round and configuration in turn (side by side),
 a client process floods it from ``--connections`` keep-alive connections, each with its own
@@ -55,7 +57,17 @@ from _targets import print_targets, write_json  # noqa: E402
 
 from service.models import DEMO_PLAN  # noqa: E402
 
-CONFIGS = [("h11", "asyncio"), ("h11", "uvloop"), ("httptools", "asyncio"), ("httptools", "uvloop")]
+#: (parser, loop, shed): ``protocol``, the service's (httptools answers the overload's 503
+#: itself, before any ASGI task); ``asgi``, the ASGI layer's 503 for every request (the
+#: service before session 15; ``_serve.py``'s ``GRASP_BENCH_ASGI_SHED``)
+CONFIGS = [
+    ("h11", "asyncio", "protocol"),
+    ("h11", "uvloop", "protocol"),
+    ("httptools", "asyncio", "protocol"),
+    ("httptools", "uvloop", "asgi"),
+    ("httptools", "uvloop", "protocol"),
+]
+ASGI_SHED = "httptools + uvloop, ASGI shed"
 PLAN_BODY = json.dumps(DEMO_PLAN).encode()
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -81,8 +93,8 @@ class HeldServer:
     """``grasp-planner serve`` with one planning worker, no queue, and that worker held by a
     plan until :meth:`stop` (so every further plan is shed)."""
 
-    def __init__(self, parser: str, loop: str) -> None:
-        self.name = f"{parser} + {loop}"
+    def __init__(self, parser: str, loop: str, shed: str = "protocol") -> None:
+        self.name = f"{parser} + {loop}" + (", ASGI shed" if shed == "asgi" else "")
         self.port = _free_port()
         self.hold = Path(tempfile.mkdtemp(prefix="grasp-bench-")) / "hold"  # made after warm-up
         env = {
@@ -102,8 +114,11 @@ class HeldServer:
             ),
             HOLD_ENV: str(self.hold),
         }
-        self.log = open(BENCH / f".protocols-{parser}-{loop}.log", "w")
+        self.log = open(BENCH / f".protocols-{parser}-{loop}-{shed}.log", "w")
         cmd = [sys.executable, "-m", "service.cli", "serve"]
+        if shed == "asgi":
+            env["GRASP_BENCH_ASGI_SHED"] = "1"
+            cmd = [sys.executable, str(BENCH / "_serve.py"), "serve"]
         self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=self.log, stderr=self.log)
         self._wait("/readyz", lambda status, _: status == 200)
         self.hold.touch()
@@ -323,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="also write the figures as JSON here")
     args = p.parse_args(argv)
     print(f"load average at the start: {os.getloadavg()}", file=sys.stderr)
-    servers = [HeldServer(parser, loop) for parser, loop in CONFIGS]
+    servers = [HeldServer(*config) for config in CONFIGS]
     results: Results = {s.name: {kind: [] for kind in KINDS} for s in servers}
     try:
         for _ in range(args.rounds):
@@ -338,10 +353,19 @@ def main(argv: list[str] | None = None) -> int:
     _print_table(results, app)
     fast = {kind: _median(results["httptools + uvloop"][kind], "cpu_ms") for kind in KINDS}
     slow = {kind: _median(results["h11 + asyncio"][kind], "cpu_ms") for kind in KINDS}
+    before = {kind: _median(results[ASGI_SHED][kind], "cpu_ms") for kind in KINDS}
+    print(
+        "\nhttptools + uvloop, the 503 in the protocol / in the ASGI layer: "
+        + ", ".join(f"{kind} {fast[kind] / before[kind]:.2f}x" for kind in KINDS)
+    )
     clean = all(not r["unexpected"] for k in results.values() for rs in k.values() for r in rs)
     print_targets(
         [
             ("every flood answered as expected (503 shed, 200 healthz)", clean),
+            (
+                "shed 503: the protocol's refusal under the ASGI layer's CPU (httptools + uvloop)",
+                fast["shed 503"] < before["shed 503"],
+            ),
             *(
                 (
                     f"{kind}: httptools + uvloop under half the CPU of h11 + asyncio",
