@@ -8,7 +8,8 @@ the requests behind them wait (or, with a full queue, get 503) for answers nobod
 :class:`CancelOnDisconnect` passes the request's messages through as the application asks for
 them (the body is never read ahead, so the intake's size limit still stops an oversized upload
 early). Once the body is complete it listens for ``http.disconnect``; if that comes before the
-response has started, it cancels the application's task. A request still waiting for a worker
+response has started, it cancels the request's task (the application runs in it: no task of
+its own). A request still waiting for a worker
 leaves the queue (:meth:`service.runtime.workers.WorkerPool.run` hands on a worker that reached it
 meanwhile); a job already in a worker runs to its end, and the pool's helper thread hands the
 worker back. The request counter records such a request with status 499 (nginx's "client
@@ -37,14 +38,19 @@ class CancelOnDisconnect:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        # The app runs in the request's own task, which the watcher cancels: a task of its own
+        # would cost two turns of the event loop per request (its start, and waking this one),
+        # and under a flood each turn serves every connection that is ready.
+        task = asyncio.current_task()
         cycle = _Cycle(receive, send)
-        task = asyncio.ensure_future(self.app(scope, cycle.receive, cycle.send))
         cycle.task = task
         try:
-            await task  # if this request is cancelled from outside, so is the task
+            await self.app(scope, cycle.receive, cycle.send)
         except asyncio.CancelledError:
             if not cycle.cancelled:  # not ours: the server's (shutdown); pass it on
                 raise
+            assert task is not None
+            task.uncancel()  # ours, answered here: the request's task goes on to its end
         finally:
             cycle.stop()
 

@@ -239,7 +239,10 @@ class Intake:
             if complete:  # after the body: the wait for a disconnect has no deadline
                 return await receive()
             try:
-                message = await asyncio.wait_for(receive(), deadline - loop.time())
+                # (a deadline on this task, not wait_for: in 3.11 that runs receive() as a task
+                # of its own, and under a flood each hand-off waits for a turn of the loop)
+                async with asyncio.timeout_at(deadline):
+                    message = await receive()
             except TimeoutError:
                 raise self._too_slow(received, declared) from None
             if message["type"] != "http.request" or not message.get("more_body", False):

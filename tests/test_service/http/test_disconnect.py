@@ -143,3 +143,34 @@ def test_a_cancel_from_the_server_passes_through() -> None:
         return False
 
     assert asyncio.run(main())
+
+
+def test_the_app_runs_in_the_requests_own_task_which_goes_on_after_a_hang_up() -> None:
+    """No task of its own per request (under a flood, each would cost two turns of the event
+    loop): the app runs in the caller's task. A hang-up cancels the work in that task, and
+    once this layer has answered for it the task is no longer being cancelled: what the server
+    does after the app (its own bookkeeping, awaits included) runs."""
+    tasks: list[asyncio.Task[Any] | None] = []
+
+    async def app(scope: Scope, receive: Receive, send: Send) -> None:
+        tasks.append(asyncio.current_task())
+        await receive()
+        await asyncio.sleep(60)  # waiting for a worker: the client hangs up
+
+    async def main() -> tuple[asyncio.Task[Any] | None, int, bool]:
+        client = Client(BODY)
+
+        async def request() -> tuple[asyncio.Task[Any] | None, int, bool]:
+            await CancelOnDisconnect(app)(SCOPE, client.receive, client.send)
+            me = asyncio.current_task()
+            assert me is not None
+            await asyncio.sleep(0)  # the server's own await after the app: not cancelled
+            return me, me.cancelling(), True
+
+        task = asyncio.ensure_future(request())
+        await asyncio.sleep(0.01)
+        client.inbox.put_nowait(GONE)
+        return await asyncio.wait_for(task, 5)
+
+    me, cancelling, went_on = asyncio.run(main())
+    assert tasks == [me] and cancelling == 0 and went_on

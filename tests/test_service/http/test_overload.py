@@ -337,3 +337,26 @@ def test_no_route_dependency_runs_in_a_thread(client: TestClient) -> None:
             seen += 1
             assert inspect.iscoroutinefunction(call), (route.path, call)
     assert seen > 10
+
+
+def test_the_intake_reads_the_body_in_the_requests_own_task() -> None:
+    """The body's deadline is on the request's task: each message is received there, not in a
+    task of its own (``asyncio.wait_for`` in 3.11 makes one per message, and under a flood
+    every hand-off waits for a turn of the event loop)."""
+
+    async def main() -> None:
+        inner, conn = Inner(), Connection()
+        inner.go.set()
+        me = asyncio.current_task()
+        where: list[asyncio.Task[Any] | None] = []
+
+        async def receive() -> Message:
+            where.append(asyncio.current_task())
+            return await conn.receive()
+
+        conn.arrive(BODY)
+        await _intake(inner, Admission(1), [False], [])(_scope(), receive, conn.send)
+        assert conn.status == 200 and inner.bodies == [BODY]
+        assert where == [me]
+
+    asyncio.run(asyncio.wait_for(main(), 30))
