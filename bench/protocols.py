@@ -26,7 +26,12 @@ app``: the same two requests sent to the ASGI app directly (no server, no socket
 request by ``time.process_time``: what the app's middleware and routes cost, the rest being
 the protocol's and the loop's.
 
-Run: ``python bench/protocols.py [--requests 3000] [--connections 32] [--rounds 3]``.
+With ``--baseline TREE`` (a checkout of the service, e.g. ``git worktree add`` of main) a sixth
+server, httptools + uvloop run from that tree, is flooded beside the others: before and after
+a change in one run.
+
+Run: ``python bench/protocols.py [--requests 3000] [--connections 32] [--rounds 3]
+[--baseline TREE]``.
 """
 
 from __future__ import annotations
@@ -93,8 +98,13 @@ class HeldServer:
     """``grasp-planner serve`` with one planning worker, no queue, and that worker held by a
     plan until :meth:`stop` (so every further plan is shed)."""
 
-    def __init__(self, parser: str, loop: str, shed: str = "protocol") -> None:
+    def __init__(
+        self, parser: str, loop: str, shed: str = "protocol", tree: Path | None = None
+    ) -> None:
         self.name = f"{parser} + {loop}" + (", ASGI shed" if shed == "asgi" else "")
+        if tree is not None:  # the service of another checkout (--baseline)
+            self.name += f", {tree.name}"
+        root = tree or ROOT
         self.port = _free_port()
         self.hold = Path(tempfile.mkdtemp(prefix="grasp-bench-")) / "hold"  # made after warm-up
         env = {
@@ -110,16 +120,17 @@ class HeldServer:
             "GRASP_STORE_DIR": "",
             "GRASP_JOB_TABLE": "_held_jobs:JOBS",
             "PYTHONPATH": os.pathsep.join(
-                [str(BENCH), str(ROOT), os.environ.get("PYTHONPATH", "")]
+                [str(BENCH), str(root), os.environ.get("PYTHONPATH", "")]
             ),
             HOLD_ENV: str(self.hold),
         }
-        self.log = open(BENCH / f".protocols-{parser}-{loop}-{shed}.log", "w")
+        suffix = f"-{tree.name}" if tree is not None else ""
+        self.log = open(BENCH / f".protocols-{parser}-{loop}-{shed}{suffix}.log", "w")
         cmd = [sys.executable, "-m", "service.cli", "serve"]
         if shed == "asgi":
             env["GRASP_BENCH_ASGI_SHED"] = "1"
             cmd = [sys.executable, str(BENCH / "_serve.py"), "serve"]
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=self.log, stderr=self.log)
+        self.proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=self.log, stderr=self.log)
         self._wait("/readyz", lambda status, _: status == 200)
         self.hold.touch()
         self.holder = threading.Thread(target=self._post_plan, daemon=True)
@@ -336,9 +347,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connections", type=int, default=32, help="keep-alive client connections")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--json", default=None, help="also write the figures as JSON here")
+    p.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="a checkout of the service (e.g. main's): its httptools + uvloop server beside",
+    )
     args = p.parse_args(argv)
     print(f"load average at the start: {os.getloadavg()}", file=sys.stderr)
     servers = [HeldServer(*config) for config in CONFIGS]
+    if args.baseline is not None:
+        servers.append(HeldServer("httptools", "uvloop", tree=args.baseline.resolve()))
     results: Results = {s.name: {kind: [] for kind in KINDS} for s in servers}
     try:
         for _ in range(args.rounds):
