@@ -24,7 +24,9 @@ request, the ratio to h11 on asyncio (the service before), and the client's wall
 and p99 (noisy on a loaded machine; the CPU column is the figure). Beside them, ``in-process
 app``: the same two requests sent to the ASGI app directly (no server, no sockets), CPU per
 request by ``time.process_time``: what the app's middleware and routes cost, the rest being
-the protocol's and the loop's.
+the protocol's and the loop's. And ``in-process protocol + app``: a shed plan's bytes fed to
+the httptools protocol in front of the app on asyncio's loop (no sockets, no kernel), with the
+503 written by the protocol and, alternating, from the ASGI layer (:func:`in_protocol`).
 
 With ``--baseline TREE`` (a checkout of the service, e.g. ``git worktree add`` of main) a sixth
 server, httptools + uvloop run from that tree, is flooded beside the others: before and after
@@ -306,6 +308,77 @@ async def _app_loop(app: Any, scope: dict[str, Any], body: bytes, requests: int)
     return 1000 * cpu / requests
 
 
+class _NullTransport(asyncio.Transport):
+    """A connection that takes every answer and drops it (:func:`in_protocol`)."""
+
+    def write(self, data: Any) -> None:
+        pass
+
+    def is_closing(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass
+
+    def get_extra_info(self, name: str, default: Any = None) -> Any:
+        return {"peername": ("127.0.0.1", 50000), "sockname": ("127.0.0.1", 8000)}.get(
+            name, default
+        )
+
+    def pause_reading(self) -> None:
+        pass
+
+    def resume_reading(self) -> None:
+        pass
+
+
+def in_protocol(requests: int, rounds: int) -> dict[str, float]:
+    """CPU ms per shed plan of the httptools protocol and the app together, no sockets: the
+    request's bytes fed to the protocol on one keep-alive connection, each answer awaited
+    (its ASGI task run by the loop, if it has one). ``protocol``: the service's, the 503
+    written by the protocol; ``ASGI shed``: uvicorn's task for every request, the 503 from the
+    app's outermost layer (as before session 15). Median of ``rounds``, the two alternating."""
+    from uvicorn.config import Config
+    from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+    from uvicorn.server import ServerState
+
+    from service.http.app import create_app
+    from service.http.protocols_httptools import TimedHttpToolsProtocol
+    from service.settings import Settings
+
+    app = create_app(Settings(pool_size=1, preload_demo=False, trusted_proxies="127.0.0.1"))
+    app.state.pool.__class__ = type(
+        "Saturated", (type(app.state.pool),), {"saturated": property(lambda self: True)}
+    )
+    asgi = type("AsgiShed", (TimedHttpToolsProtocol,), {})
+    asgi._start_asgi_task = HttpToolsProtocol._start_asgi_task  # type: ignore[method-assign]
+    request = _request("shed 503", 0)
+
+    async def flood(cls: type[TimedHttpToolsProtocol]) -> float:
+        config = Config(app=app, http="httptools", lifespan="off", log_level="warning")
+        config.forwarded_allow_ips = "127.0.0.1"
+        state = ServerState()
+        p = cls(config=config, server_state=state, app_state={})
+        p.header_timeout_s = 3600.0
+        p.connection_made(_NullTransport())
+        t0 = 0.0
+        for i in range(requests + 50):  # 50 of warm-up
+            if i == 50:
+                t0 = time.process_time()
+            p.data_received(request)
+            while state.tasks:
+                await asyncio.sleep(0)
+        cpu = time.process_time() - t0
+        p.connection_lost(None)
+        return 1000 * cpu / requests
+
+    out: dict[str, list[float]] = {"protocol": [], "ASGI shed": []}
+    for _ in range(rounds):
+        out["ASGI shed"].append(asyncio.run(flood(asgi)))
+        out["protocol"].append(asyncio.run(flood(TimedHttpToolsProtocol)))
+    return {name: statistics.median(v) for name, v in out.items()}
+
+
 Results = dict[str, dict[str, list[dict[str, Any]]]]
 
 
@@ -368,10 +441,17 @@ def main(argv: list[str] | None = None) -> int:
         for s in servers:
             s.stop()
     app = in_process(args.requests)
+    proto = in_protocol(args.requests, 5)
     print(f"load average at the end: {os.getloadavg()}", file=sys.stderr)
     _print_table(results, app)
     fast = {kind: _median(results["httptools + uvloop"][kind], "cpu_ms") for kind in KINDS}
     slow = {kind: _median(results["h11 + asyncio"][kind], "cpu_ms") for kind in KINDS}
+    print(
+        f"| in-process protocol + app (asyncio), 503 in the protocol | shed 503 | "
+        f"{proto['protocol']:.3f} | | | | | | |\n"
+        f"| in-process protocol + app (asyncio), ASGI shed | shed 503 | {proto['ASGI shed']:.3f}"
+        " | | | | | | |"
+    )
     before = {kind: _median(results[ASGI_SHED][kind], "cpu_ms") for kind in KINDS}
     print(
         "\nhttptools + uvloop, the 503 in the protocol / in the ASGI layer: "
@@ -396,7 +476,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.json:
         write_json(
-            args.json, "protocols.py", argv or sys.argv[1:], {"servers": results, "app": app}
+            args.json,
+            "protocols.py",
+            argv or sys.argv[1:],
+            {"servers": results, "app": app, "in_protocol": proto},
         )
     return 0 if clean else 1
 
