@@ -239,10 +239,7 @@ class Intake:
             if complete:  # after the body: the wait for a disconnect has no deadline
                 return await receive()
             try:
-                # (a deadline on this task, not wait_for: in 3.11 that runs receive() as a task
-                # of its own, and under a flood each hand-off waits for a turn of the loop)
-                async with asyncio.timeout_at(deadline):
-                    message = await receive()
+                message = await _received_by(receive, deadline)
             except TimeoutError:
                 raise self._too_slow(received, declared) from None
             if message["type"] != "http.request" or not message.get("more_body", False):
@@ -293,6 +290,14 @@ class Intake:
             kind="request-timeout",
             headers={"Connection": "close"},
         )
+
+
+async def _received_by(receive: Receive, deadline: float) -> Message:
+    """``receive()`` by ``deadline`` (the loop's clock; else TimeoutError), in the caller's
+    task: not ``asyncio.wait_for``, which in Python 3.11 runs it as a task of its own, and under
+    a flood each hand-off between tasks waits for a turn of the event loop."""
+    async with asyncio.timeout_at(deadline):
+        return await receive()
 
 
 def _detail(what: str, limit: int, setting: str) -> str:
