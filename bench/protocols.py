@@ -8,7 +8,9 @@ threads, not its planning workers), which does not depend on how many other proc
 the cores.
 
 For each configuration (``GRASP_HTTP_PARSER`` h11 or httptools, ``GRASP_EVENT_LOOP`` asyncio
-or uvloop) a real ``grasp-planner serve`` starts on 127.0.0.1 with one planning worker and no
+or uvloop; and httptools + uvloop once more with the overload's 503 answered by the ASGI layer
+instead of the protocol, ``ASGI shed``: the service before session 15, through
+``_serve.py``) a real ``grasp-planner serve`` starts on 127.0.0.1 with one planning worker and no
 queue, whose only worker is held by one plan (``_held_jobs.py``: the plan waits while a file
 exists), so the pool is saturated. Then, per round and configuration in turn (side by side),
 a client process floods it from ``--connections`` keep-alive connections, each with its own
@@ -22,9 +24,16 @@ request, the ratio to h11 on asyncio (the service before), and the client's wall
 and p99 (noisy on a loaded machine; the CPU column is the figure). Beside them, ``in-process
 app``: the same two requests sent to the ASGI app directly (no server, no sockets), CPU per
 request by ``time.process_time``: what the app's middleware and routes cost, the rest being
-the protocol's and the loop's.
+the protocol's and the loop's. And ``in-process protocol + app``: a shed plan's bytes fed to
+the httptools protocol in front of the app on asyncio's loop (no sockets, no kernel), with the
+503 written by the protocol and, alternating, from the ASGI layer (:func:`in_protocol`).
 
-Run: ``python bench/protocols.py [--requests 3000] [--connections 32] [--rounds 3]``.
+With ``--baseline TREE`` (a checkout of the service, e.g. ``git worktree add`` of main) a sixth
+server, httptools + uvloop run from that tree, is flooded beside the others: before and after
+a change in one run.
+
+Run: ``python bench/protocols.py [--requests 3000] [--connections 32] [--rounds 3]
+[--baseline TREE]``.
 """
 
 from __future__ import annotations
@@ -55,7 +64,17 @@ from _targets import print_targets, write_json  # noqa: E402
 
 from service.models import DEMO_PLAN  # noqa: E402
 
-CONFIGS = [("h11", "asyncio"), ("h11", "uvloop"), ("httptools", "asyncio"), ("httptools", "uvloop")]
+#: (parser, loop, shed): ``protocol``, the service's (httptools answers the overload's 503
+#: itself, before any ASGI task); ``asgi``, the ASGI layer's 503 for every request (the
+#: service before session 15; ``_serve.py``'s ``GRASP_BENCH_ASGI_SHED``)
+CONFIGS = [
+    ("h11", "asyncio", "protocol"),
+    ("h11", "uvloop", "protocol"),
+    ("httptools", "asyncio", "protocol"),
+    ("httptools", "uvloop", "asgi"),
+    ("httptools", "uvloop", "protocol"),
+]
+ASGI_SHED = "httptools + uvloop, ASGI shed"
 PLAN_BODY = json.dumps(DEMO_PLAN).encode()
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -81,8 +100,13 @@ class HeldServer:
     """``grasp-planner serve`` with one planning worker, no queue, and that worker held by a
     plan until :meth:`stop` (so every further plan is shed)."""
 
-    def __init__(self, parser: str, loop: str) -> None:
-        self.name = f"{parser} + {loop}"
+    def __init__(
+        self, parser: str, loop: str, shed: str = "protocol", tree: Path | None = None
+    ) -> None:
+        self.name = f"{parser} + {loop}" + (", ASGI shed" if shed == "asgi" else "")
+        if tree is not None:  # the service of another checkout (--baseline)
+            self.name += f", {tree.name}"
+        root = tree or ROOT
         self.port = _free_port()
         self.hold = Path(tempfile.mkdtemp(prefix="grasp-bench-")) / "hold"  # made after warm-up
         env = {
@@ -98,13 +122,17 @@ class HeldServer:
             "GRASP_STORE_DIR": "",
             "GRASP_JOB_TABLE": "_held_jobs:JOBS",
             "PYTHONPATH": os.pathsep.join(
-                [str(BENCH), str(ROOT), os.environ.get("PYTHONPATH", "")]
+                [str(BENCH), str(root), os.environ.get("PYTHONPATH", "")]
             ),
             HOLD_ENV: str(self.hold),
         }
-        self.log = open(BENCH / f".protocols-{parser}-{loop}.log", "w")
+        suffix = f"-{tree.name}" if tree is not None else ""
+        self.log = open(BENCH / f".protocols-{parser}-{loop}-{shed}{suffix}.log", "w")
         cmd = [sys.executable, "-m", "service.cli", "serve"]
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=self.log, stderr=self.log)
+        if shed == "asgi":
+            env["GRASP_BENCH_ASGI_SHED"] = "1"
+            cmd = [sys.executable, str(BENCH / "_serve.py"), "serve"]
+        self.proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=self.log, stderr=self.log)
         self._wait("/readyz", lambda status, _: status == 200)
         self.hold.touch()
         self.holder = threading.Thread(target=self._post_plan, daemon=True)
@@ -280,6 +308,77 @@ async def _app_loop(app: Any, scope: dict[str, Any], body: bytes, requests: int)
     return 1000 * cpu / requests
 
 
+class _NullTransport(asyncio.Transport):
+    """A connection that takes every answer and drops it (:func:`in_protocol`)."""
+
+    def write(self, data: Any) -> None:
+        pass
+
+    def is_closing(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass
+
+    def get_extra_info(self, name: str, default: Any = None) -> Any:
+        return {"peername": ("127.0.0.1", 50000), "sockname": ("127.0.0.1", 8000)}.get(
+            name, default
+        )
+
+    def pause_reading(self) -> None:
+        pass
+
+    def resume_reading(self) -> None:
+        pass
+
+
+def in_protocol(requests: int, rounds: int) -> dict[str, float]:
+    """CPU ms per shed plan of the httptools protocol and the app together, no sockets: the
+    request's bytes fed to the protocol on one keep-alive connection, each answer awaited
+    (its ASGI task run by the loop, if it has one). ``protocol``: the service's, the 503
+    written by the protocol; ``ASGI shed``: uvicorn's task for every request, the 503 from the
+    app's outermost layer (as before session 15). Median of ``rounds``, the two alternating."""
+    from uvicorn.config import Config
+    from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+    from uvicorn.server import ServerState
+
+    from service.http.app import create_app
+    from service.http.protocols_httptools import TimedHttpToolsProtocol
+    from service.settings import Settings
+
+    app = create_app(Settings(pool_size=1, preload_demo=False, trusted_proxies="127.0.0.1"))
+    app.state.pool.__class__ = type(
+        "Saturated", (type(app.state.pool),), {"saturated": property(lambda self: True)}
+    )
+    asgi = type("AsgiShed", (TimedHttpToolsProtocol,), {})
+    asgi._start_asgi_task = HttpToolsProtocol._start_asgi_task  # type: ignore[method-assign]
+    request = _request("shed 503", 0)
+
+    async def flood(cls: type[TimedHttpToolsProtocol]) -> float:
+        config = Config(app=app, http="httptools", lifespan="off", log_level="warning")
+        config.forwarded_allow_ips = "127.0.0.1"
+        state = ServerState()
+        p = cls(config=config, server_state=state, app_state={})
+        p.header_timeout_s = 3600.0
+        p.connection_made(_NullTransport())
+        t0 = 0.0
+        for i in range(requests + 50):  # 50 of warm-up
+            if i == 50:
+                t0 = time.process_time()
+            p.data_received(request)
+            while state.tasks:
+                await asyncio.sleep(0)
+        cpu = time.process_time() - t0
+        p.connection_lost(None)
+        return 1000 * cpu / requests
+
+    out: dict[str, list[float]] = {"protocol": [], "ASGI shed": []}
+    for _ in range(rounds):
+        out["ASGI shed"].append(asyncio.run(flood(asgi)))
+        out["protocol"].append(asyncio.run(flood(TimedHttpToolsProtocol)))
+    return {name: statistics.median(v) for name, v in out.items()}
+
+
 Results = dict[str, dict[str, list[dict[str, Any]]]]
 
 
@@ -321,9 +420,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connections", type=int, default=32, help="keep-alive client connections")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--json", default=None, help="also write the figures as JSON here")
+    p.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="a checkout of the service (e.g. main's): its httptools + uvloop server beside",
+    )
     args = p.parse_args(argv)
     print(f"load average at the start: {os.getloadavg()}", file=sys.stderr)
-    servers = [HeldServer(parser, loop) for parser, loop in CONFIGS]
+    servers = [HeldServer(*config) for config in CONFIGS]
+    if args.baseline is not None:
+        servers.append(HeldServer("httptools", "uvloop", tree=args.baseline.resolve()))
     results: Results = {s.name: {kind: [] for kind in KINDS} for s in servers}
     try:
         for _ in range(args.rounds):
@@ -334,14 +441,30 @@ def main(argv: list[str] | None = None) -> int:
         for s in servers:
             s.stop()
     app = in_process(args.requests)
+    proto = in_protocol(args.requests, 5)
     print(f"load average at the end: {os.getloadavg()}", file=sys.stderr)
     _print_table(results, app)
     fast = {kind: _median(results["httptools + uvloop"][kind], "cpu_ms") for kind in KINDS}
     slow = {kind: _median(results["h11 + asyncio"][kind], "cpu_ms") for kind in KINDS}
+    print(
+        f"| in-process protocol + app (asyncio), 503 in the protocol | shed 503 | "
+        f"{proto['protocol']:.3f} | | | | | | |\n"
+        f"| in-process protocol + app (asyncio), ASGI shed | shed 503 | {proto['ASGI shed']:.3f}"
+        " | | | | | | |"
+    )
+    before = {kind: _median(results[ASGI_SHED][kind], "cpu_ms") for kind in KINDS}
+    print(
+        "\nhttptools + uvloop, the 503 in the protocol / in the ASGI layer: "
+        + ", ".join(f"{kind} {fast[kind] / before[kind]:.2f}x" for kind in KINDS)
+    )
     clean = all(not r["unexpected"] for k in results.values() for rs in k.values() for r in rs)
     print_targets(
         [
             ("every flood answered as expected (503 shed, 200 healthz)", clean),
+            (
+                "shed 503: the protocol's refusal under the ASGI layer's CPU (httptools + uvloop)",
+                fast["shed 503"] < before["shed 503"],
+            ),
             *(
                 (
                     f"{kind}: httptools + uvloop under half the CPU of h11 + asyncio",
@@ -353,7 +476,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.json:
         write_json(
-            args.json, "protocols.py", argv or sys.argv[1:], {"servers": results, "app": app}
+            args.json,
+            "protocols.py",
+            argv or sys.argv[1:],
+            {"servers": results, "app": app, "in_protocol": proto},
         )
     return 0 if clean else 1
 
