@@ -125,6 +125,7 @@ def run_object(mesh, runs: int, rotations: int, gamma: float, seed: int) -> dict
 
         def call(pts=v, nrm=n, ctr=c, idx=idx, **kw):  # type: ignore[no-untyped-def]
             kw.setdefault("cone_edges", 8)
+            kw.setdefault("friction_model", "linearized")  # the baseline (not the default)
             return nth_finger(
                 pts[idx], nrm[idx], pts, nrm, friction=MU, center=ctr, torque_scale=rho, **kw
             )

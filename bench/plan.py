@@ -8,6 +8,10 @@ once, as a lab or the service does, so ``mesh`` is not part of the plan time):
 * ``torus100k``: the same problem on a torus of 100,352 faces (``planner.geometry.objects.torus``
   with a 224 x 224 grid) with 20,000 seeded surface candidates.
 
+Both linearised (``friction_model="linearized"``, as the figures of docs/benchmarks/planning.md
+were measured); the demo problem then runs again, warm and cold, under the library's default
+``"coulomb"``, and the Coulomb / linearised ratios of its median total and CPU time are printed.
+
 The demo problem runs twice: with the caches a service has after its first request on these
 fixed contacts (the fixed cone, its certificate bases and the fixed hull's bound directions,
 kept per fixed wrench set by ``planner.closure.cone.cached_fixed_cone``), and cold (those caches
@@ -90,13 +94,14 @@ def _case(  # type: ignore[no-untyped-def]
         "obstacles": [Plane([0.0, 0.0, zmin], [0.0, 0.0, 1.0])],
         "top_k": 20,
         "threads": threads,
+        "friction_model": "linearized",  # the documented figures' (the default is "coulomb")
         **kw,
     }
     _plan(mesh, contacts, cold, **args)  # warm-up
     return [_plan(mesh, contacts, cold, **args) for _ in range(runs)]
 
 
-def _row(name: str, runs) -> tuple[str, float]:  # type: ignore[no-untyped-def]
+def _row(name: str, runs) -> tuple[str, float, float]:  # type: ignore[no-untyped-def]
     results = [r for r, _, _ in runs]
     med = {s: statistics.median(r.timings_ms[s] for r in results) for s in STAGES}
     hulls = statistics.median(h for _, h, _ in runs)
@@ -110,7 +115,7 @@ def _row(name: str, runs) -> tuple[str, float]:  # type: ignore[no-untyped-def]
         f"| {name} | {len(r0.candidate_ids)} | {r0.feasible_count} | {r0.collision_free_count} | "
         f"{r0.epsilon_hulls} | {cells} | {min(totals):.1f}-{max(totals):.1f} | {cpu:.1f} |"
     )
-    return line, med["total"]
+    return line, med["total"], cpu
 
 
 def _load() -> str:
@@ -146,6 +151,12 @@ def main(argv: list[str] | None = None) -> int:
         samples=20_000,
     )
     rows.append(_row(f"torus100k ({len(big_info.mesh.faces)} faces, 20k surface)", big_runs))
+    # the library's default friction law on the demo problem, beside the linearised rows
+    coulomb = {"friction_model": "coulomb"}
+    coul_runs = _case(small_info, contacts, args.runs, args.threads, **coulomb)
+    rows.append(_row("torus1225 (vertices), Coulomb", coul_runs))
+    coul_cold = _case(small_info, contacts, args.runs, args.threads, cold=True, **coulomb)
+    rows.append(_row("torus1225 (vertices), cold caches, Coulomb", coul_cold))
 
     print(
         f"\nplan(): exact, finger collisions + table, top 20 by epsilon; median ms per stage over "
@@ -157,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         + " | total range | CPU ms |"
     )
     print("|" + "---|" * (7 + len(STAGES)))
-    for line, _ in rows:
+    for line, _, _ in rows:
         print(line)
     checks = [
         ("torus1225 median total < 50 ms", rows[0][1] < 50.0),
@@ -165,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
         ("torus100k median total < 1000 ms", rows[2][1] < 1000.0),
     ]
     print(f"\nratio torus100k / torus1225 median total: {rows[2][1] / rows[0][1]:.1f}")
+    print(
+        "Coulomb / linearised, torus1225 median total (CPU): "
+        f"warm {rows[3][1] / rows[0][1]:.2f}x ({rows[3][2] / rows[0][2]:.2f}x), "
+        f"cold {rows[4][1] / rows[1][1]:.2f}x ({rows[4][2] / rows[1][2]:.2f}x)"
+    )
     print(f"load averages (1, 5, 15 min): before {load_before}, after {_load()}")
     print_targets(checks)
     return 0

@@ -1,14 +1,16 @@
 """The demo's grasps simulated in MuJoCo (planner.simulate_grasp): how long one grasp's six
 directions take, and the share of the hand-aware plan's top grasps that hold.
 
-The plan: the thumb (DEMO_HAND_FREE) on the demo torus, the demo hand at DEMO_HAND_WRIST with
-DEMO_HAND_JOINTS, a table 2 cm under the torus' centre (as bench/hand.py). Each grasp is the
-placed joints merged with the thumb's, all four fingertips touching. The torus is decomposed
-once with CoACD (timed apart); after one untimed warm-up call, each grasp is simulated
-``--runs`` times (the median time is reported; the verdicts are the same every run).
-Verdicts under the project's rule (2 cm, 10 degrees) and DexGraspBench's (5 cm, 15 degrees).
+The plan (linearised unless ``--friction-model coulomb``, the library's default: the figures
+of docs/library/hands.md are the linearised plan's): the thumb (DEMO_HAND_FREE) on the demo
+torus, the demo hand at DEMO_HAND_WRIST with DEMO_HAND_JOINTS, a table 2 cm under the torus'
+centre (as bench/hand.py). Each grasp is the placed joints merged with the thumb's, all four
+fingertips touching. The torus is decomposed once with CoACD (timed apart); after one untimed
+warm-up call, each grasp is simulated ``--runs`` times (the median time is reported; the
+verdicts are the same every run). Verdicts under the project's rule (2 cm, 10 degrees) and
+DexGraspBench's (5 cm, 15 degrees).
 
-    python bench/simulate.py [--top 10] [--runs 3] [--json PATH]
+    python bench/simulate.py [--top 10] [--runs 3] [--friction-model coulomb] [--json PATH]
 """
 
 from __future__ import annotations
@@ -47,6 +49,12 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--friction", type=float, default=0.5)
     parser.add_argument("--grip", type=float, default=2.0, help="newtons (balanced squeeze)")
     parser.add_argument("--squeeze", choices=("balanced", "normal"), default="balanced")
+    parser.add_argument(
+        "--friction-model",
+        choices=["linearized", "coulomb"],
+        default="linearized",
+        help="the plan's friction law (linearized: as docs/library/hands.md measured it)",
+    )
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     common = {"mass": args.mass, "friction": args.friction, "grip": args.grip}
@@ -57,7 +65,7 @@ def main(argv: list[str]) -> None:
     table = Plane((0.0, 0.0, -0.02), (0.0, 0.0, 1.0))
     grasps = plan(
         info, hand=pose, finger=DEMO_HAND_FREE, obstacles=[table], top_k=args.top,
-        friction=args.friction,
+        friction=args.friction, friction_model=args.friction_model,
     )  # fmt: skip
     start = time.perf_counter()
     pieces = convex_pieces(info.mesh)

@@ -60,21 +60,30 @@ def library_documents() -> dict[str, Any]:
     box = planner.mesh_from_arrays(box602().vertices, box602().faces)
     table = [Plane(point=[0.0, 0.0, float(torus.mesh.bounds[0][2])], normal=[0.0, 0.0, 1.0])]
     docs: dict[str, Any] = {}
+    lin = {"friction_model": "linearized"}  # the names without "coulomb": the paper's polygons
     plans: dict[str, tuple[Any, list[list[float]], dict[str, Any]]] = {
-        "plan_torus_exact": (torus, TORUS_CONTACTS, {"finger": FINGER, "obstacles": table}),
-        "plan_torus_sufficient": (torus, TORUS_CONTACTS, {"method": "sufficient", "seed": 3}),
+        "plan_torus_exact": (torus, TORUS_CONTACTS, {"finger": FINGER, "obstacles": table, **lin}),
+        "plan_torus_sufficient": (
+            torus,
+            TORUS_CONTACTS,
+            {"method": "sufficient", "seed": 3, **lin},
+        ),
         "plan_torus_coulomb": (torus, TORUS_CONTACTS, {"friction_model": "coulomb"}),
         "plan_torus_soft": (
             torus,
             TORUS_CONTACTS,
-            {"torsional_friction": 0.005, "cone_edges": 6},
+            {"torsional_friction": 0.005, "cone_edges": 6, **lin},
         ),
         "plan_torus_surface": (
             torus,
             TORUS_CONTACTS,
-            {"candidates": "surface", "samples": 3000, "seed": 7, "rank_by": "margin"},
+            {"candidates": "surface", "samples": 3000, "seed": 7, "rank_by": "margin", **lin},
         ),
-        "plan_box_exact": (box, BOX_CONTACTS, {"friction": 0.4, "finger": FINGER, "top_k": 30}),
+        "plan_box_exact": (
+            box,
+            BOX_CONTACTS,
+            {"friction": 0.4, "finger": FINGER, "top_k": 30, **lin},
+        ),
         "plan_box_coulomb_soft": (
             box,
             BOX_CONTACTS,
@@ -101,10 +110,10 @@ def library_documents() -> dict[str, Any]:
     docs["synthesize_box_soft"] = result.to_dict()
     best = docs["plan_torus_exact"]["grasps"][0]["position"]
     for name, contacts, options in (
-        ("evaluate_torus_fc", [*TORUS_CONTACTS, best], {}),
-        ("evaluate_torus_three", TORUS_CONTACTS, {}),
+        ("evaluate_torus_fc", [*TORUS_CONTACTS, best], lin),
+        ("evaluate_torus_three", TORUS_CONTACTS, lin),
         ("evaluate_torus_coulomb", [*TORUS_CONTACTS, best], {"friction_model": "coulomb"}),
-        ("evaluate_box_soft", BOX_CONTACTS, {"torsional_friction": 0.01, "friction": 0.8}),
+        ("evaluate_box_soft", BOX_CONTACTS, {"torsional_friction": 0.01, "friction": 0.8, **lin}),
     ):
         evaluation = planner.evaluate_grasp(
             torus if "torus" in name else box, [Contact(p) for p in contacts], **options

@@ -89,7 +89,8 @@ def nth_call(
 ) -> NthFingerResult:
     """:func:`planner.nth_finger` with the fixed contacts at vertices ``idx`` of ``frame``
     (:func:`object_frame`) and the (V, 3) candidates ``points`` and ``normals``, at mu = 0.5,
-    m = 6; ``kwargs`` as nth_finger's."""
+    m = 6, linearised (the paper's model, not the library's default); ``kwargs`` as
+    nth_finger's."""
     vertices, vertex_normals, center, rho = frame
     return nth_finger(
         vertices[idx],
@@ -100,6 +101,7 @@ def nth_call(
         cone_edges=M,
         center=center,
         torque_scale=rho,
+        friction_model="linearized",  # the paper's Table I: its cones are the polygons
         **kwargs,  # type: ignore[arg-type]
     )
 

@@ -82,7 +82,12 @@ from planner.pipeline.export import export_heatmap, heatmap_document
 from planner.pipeline.grasp import GraspEvaluation, evaluate_grasp, run_evaluation
 from planner.pipeline.hand_forces import hand_forces
 from planner.pipeline.params import DEFAULTS as PLAN_DEFAULTS
-from planner.pipeline.params import FINGER_DEFAULTS, EvaluationParams, PlanParams
+from planner.pipeline.params import (
+    EVALUATION_DEFAULTS,
+    FINGER_DEFAULTS,
+    EvaluationParams,
+    PlanParams,
+)
 from planner.pipeline.plan import Grasp, PlanResult, plan, run_plan
 from planner.pipeline.warm import warm_up
 from planner.synthesis import ENDINGS as SYNTHESIS_ENDINGS
@@ -109,6 +114,7 @@ __all__ = [
     "DEMO_HAND_FREE",
     "DEMO_HAND_JOINTS",
     "DEMO_HAND_WRIST",
+    "EVALUATION_DEFAULTS",
     "FINGER_DEFAULTS",
     "IK_SEEDS",
     "IK_TOLERANCE",

@@ -40,6 +40,10 @@ TORSIONAL_FRICTION = Bound(0, 1.0)
 TORSIONAL_FRICTION_MIN = 1e-6
 #: the friction models
 FRICTION_MODELS = ("linearized", "coulomb")
+#: the friction law of a stored plan or evaluation document that has no ``friction_model``
+#: (written before the field existed, when every verdict was linearised): ``from_dict`` reads
+#: such a document as linearised, whatever the default of a new request is ("coulomb")
+DOCUMENT_FRICTION_MODEL = "linearized"
 #: edges of each linearised friction cone
 CONE_EDGES = Bound(
     3,

@@ -30,9 +30,9 @@ class ContactModel:
         Edges m of each linearised friction cone, 3..64 (under ``"coulomb"`` only the
         resolution of the quality's linearisation: the brackets of the decision have
         :data:`planner.closure.bracket.BRACKET_EDGES` edges).
-    friction_model : "linearized" or "coulomb"
-        The ``cone_edges``-edge polygon inscribed in the Coulomb cone (the paper's model), or
-        the true cone ``||f_t|| <= mu f_n``.
+    friction_model : "coulomb" (default) or "linearized"
+        The true cone ``||f_t|| <= mu f_n``, or the ``cone_edges``-edge polygon inscribed in
+        it (the paper's model; the only one of ``method="sufficient"``).
     torsional_friction : float, metres
         gamma: 0 (hard fingers) or soft fingers resisting a torsion ``|tau_n| <= gamma f_n``
         about their normal (>= 1e-6 m).
@@ -44,7 +44,7 @@ class ContactModel:
 
     friction: float = 0.5
     cone_edges: int = 8
-    friction_model: FrictionModel = "linearized"
+    friction_model: FrictionModel = "coulomb"
     torsional_friction: float = 0.0
     center: FloatArray | None = None
     torque_scale: float | None = None

@@ -452,7 +452,7 @@ def nth_finger(
     seed: int = 0,
     test_wrenches: Literal["cone", "normal"] = "cone",
     certify: bool = True,
-    friction_model: FrictionModel = "linearized",
+    friction_model: FrictionModel = "coulomb",
     torsional_friction: float = 0.0,
     tol: Tolerances = DEFAULT_TOLERANCES,
 ) -> NthFingerResult:
@@ -498,15 +498,17 @@ def nth_finger(
         is stored either way, ``certificate_wrench``; without a basis,
         :meth:`NthFingerResult.certificate` returns None for it). The sufficient method always
         has its certificates.
-    friction_model : "linearized" or "coulomb"
-        ``"linearized"``: every finger's cone is the ``cone_edges``-edge polygon inscribed in
-        the Coulomb cone (the paper's model). ``"coulomb"``: the true cones
+    friction_model : "coulomb" (default) or "linearized"
+        ``"coulomb"``: the true cones
         ``||f_t|| <= mu f_n``, decided exactly by two bracketing linearisations and a conic
         program for the candidates between them (:mod:`planner.closure.bracket`, with
         :data:`planner.closure.bracket.BRACKET_EDGES` edges whatever ``cone_edges`` is; the
         result's ``fixed_cone`` and ``fixed_wrenches`` are the brackets'); the verdict
         depends neither on the brackets' edges nor on any tangent convention. Needs
-        ``method="exact"``.
+        ``method="exact"``: ``method="sufficient"`` with it is an :class:`InputError`
+        naming ``friction_model`` (the paper's test exists only on the polygons).
+        ``"linearized"``: every finger's cone is the ``cone_edges``-edge polygon inscribed in
+        the Coulomb cone (the paper's model, the default of earlier versions).
     torsional_friction : float, metres
         gamma >= 0: soft fingers resisting a torsion ``|tau_n| <= gamma f_n`` about their normal
         (every finger, fixed ones included); 0 is the hard finger. Linearised: each edge gains
@@ -762,7 +764,8 @@ def checked_options(
     if model == "coulomb" and checked_method != "exact":
         raise InputError(
             "friction_model",
-            f"'coulomb' needs method='exact' (the sufficient test is linearised); got method "
+            f"'coulomb' (the default) needs method='exact': the sufficient test is "
+            f"linearised, pass friction_model='linearized' with it; got method "
             f"{checked_method!r}",
         )
     return NthFingerOptions(

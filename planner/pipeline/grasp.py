@@ -51,6 +51,7 @@ from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.pose import HandPose
 from planner.limits import (
     CONE_EDGES,
+    DOCUMENT_FRICTION_MODEL,
     FRICTION,
     FRICTION_MODELS,
 )
@@ -173,16 +174,18 @@ class GraspEvaluation:
         """The evaluation of its :meth:`to_dict` document, whose ``to_dict`` is that document
         again (``from_json`` True: see there). A null ``epsilon`` is ``nan`` (qhull failed), a
         null ``epsilon_upper`` ``nan`` under Coulomb and None when linearised, a null
-        ``grip_force`` ``inf``, a null ``payload`` ``nan``."""
+        ``grip_force`` ``inf``, a null ``payload`` ``nan``. A document without
+        ``friction_model`` (and ``torsional_friction``) is an older one: linearised, hard
+        fingers (:data:`planner.limits.DOCUMENT_FRICTION_MODEL`)."""
         held = holding_of_doc(doc)
-        model = str(doc["friction_model"])
+        model = str(doc.get("friction_model", DOCUMENT_FRICTION_MODEL))
         coulomb = model == "coulomb"
         fc = bool(doc["force_closure"])
         if coulomb:
             decided = DecidedBy.COULOMB_CONIC if fc else DecidedBy.COULOMB_CONIC_REJECT
         else:
             decided = DecidedBy.NOT_DECIDED
-        up = doc["epsilon_upper"]
+        up = doc.get("epsilon_upper")
         return cls(
             force_closure=fc,
             epsilon=math.nan if doc["epsilon"] is None else float(doc["epsilon"]),
@@ -193,7 +196,7 @@ class GraspEvaluation:
             contacts=(),
             decided_by=decided,
             friction_model=model,
-            torsional_friction=float(doc["torsional_friction"]),
+            torsional_friction=float(doc.get("torsional_friction", 0.0)),
             epsilon_upper=float(up) if up is not None else (math.nan if coulomb else None),
             from_json=True,
             collision_free=None
@@ -219,7 +222,7 @@ def evaluate_grasp(
     friction: float = 0.5,
     cone_edges: int = 8,
     snap_tolerance: float | None = None,
-    friction_model: str = "linearized",
+    friction_model: str = "coulomb",
     torsional_friction: float = 0.0,
     load: Load | float | None = None,
     max_force: float | Sequence[float] | None = None,
@@ -247,7 +250,7 @@ def evaluate_grasp(
     friction, cone_edges
         As for :func:`planner.nth_finger`.
     snap_tolerance : float, metres, optional
-    friction_model : "linearized" or "coulomb"
+    friction_model : "coulomb" (default) or "linearized"
     torsional_friction : float, metres
         As for :func:`planner.nth_finger` (soft fingers).
     load : Load or float, optional
@@ -374,7 +377,7 @@ def _evaluation(info: MeshInfo, params: EvaluationParams, tol: Tolerances) -> Gr
             center,
             rho,
             0,
-            NthFingerOptions(ContactModel(mu, m, torsional_friction=gamma)),
+            NthFingerOptions(ContactModel(mu, m, "linearized", gamma)),
         )
         try:
             res = decide(query)

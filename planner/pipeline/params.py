@@ -81,7 +81,7 @@ class PlanParams(RequestParams):
     top_k: int = 20
     rank_by: Literal["epsilon", "margin", "payload"] = "epsilon"
     snap_tolerance: float | None = None
-    friction_model: Literal["linearized", "coulomb"] = "linearized"
+    friction_model: Literal["linearized", "coulomb"] = "coulomb"
     torsional_friction: float = 0.0
     load: Load | float | None = None
     max_force: float | tuple[float, ...] | None = None
@@ -97,7 +97,7 @@ class EvaluationParams(RequestParams):
     friction: float = 0.5
     cone_edges: int = 8
     snap_tolerance: float | None = None
-    friction_model: Literal["linearized", "coulomb"] = "linearized"
+    friction_model: Literal["linearized", "coulomb"] = "coulomb"
     torsional_friction: float = 0.0
     load: Load | float | None = None
     max_force: float | tuple[float, ...] | None = None
@@ -112,10 +112,11 @@ FINGER_DEFAULTS: dict[str, Any] = {
 """The finger model's defaults, by field: ``length``, ``clearance``, ``touch_tolerance``."""
 
 
-#: :class:`EvaluationParams`' defaults, by field
 EVALUATION_DEFAULTS: dict[str, Any] = {
     f.name: f.default for f in fields(EvaluationParams) if f.name != "contacts"
 }
+"""The defaults of :class:`EvaluationParams`, by field (``planner.EVALUATION_DEFAULTS``; the
+REST request ``POST /v1/force-closure`` reads its own from here)."""
 
 
 def describe_contact(c: Contact) -> dict[str, Any]:

@@ -75,7 +75,7 @@ from planner.geometry.contacts import (
 )
 from planner.geometry.mesh import MeshInfo, as_mesh_info
 from planner.hands.pose import HandPose
-from planner.limits import SAMPLES, SEED, THREADS, TOP_K
+from planner.limits import DOCUMENT_FRICTION_MODEL, SAMPLES, SEED, THREADS, TOP_K
 from planner.pipeline.hand import hand_contacts, hand_reach
 from planner.pipeline.holding import (
     Holding,
@@ -346,8 +346,10 @@ class PlanResult:
         (``friction``, ``cone_edges``, ``method``, ``rank_by``, ``candidate_source``) and which
         contacts had a normal (``FixedContact.normal_given``) come from ``params``, the rest
         from the document. ``to_dict(include_feasible=...)`` gives the document back, with
-        ``include_feasible`` True when it listed ``feasible``."""
-        model = str(doc["friction_model"])
+        ``include_feasible`` True when it listed ``feasible``. A document without
+        ``friction_model`` (and ``torsional_friction``) is an older one: linearised, hard
+        fingers (:data:`planner.limits.DOCUMENT_FRICTION_MODEL`), whatever ``params`` says."""
+        model = str(doc.get("friction_model", DOCUMENT_FRICTION_MODEL))
         fixed = tuple(
             FixedContact.from_dict(c, normal_given=given.normal is not None)
             for c, given in zip(doc["fixed_contacts"], params.contacts, strict=True)
@@ -379,7 +381,7 @@ class PlanResult:
             timings_ms=MappingProxyType({str(k): float(v) for k, v in doc["timings_ms"].items()}),
             warnings=tuple(str(w) for w in doc["warnings"]),
             friction_model=model,
-            torsional_friction=float(doc["torsional_friction"]),
+            torsional_friction=float(doc.get("torsional_friction", 0.0)),
             from_json=True,
         )
 
@@ -410,7 +412,7 @@ def plan(
     top_k: int = 20,
     rank_by: Literal["epsilon", "margin", "payload"] = "epsilon",
     snap_tolerance: float | None = None,
-    friction_model: Literal["linearized", "coulomb"] = "linearized",
+    friction_model: Literal["linearized", "coulomb"] = "coulomb",
     torsional_friction: float = 0.0,
     load: Load | float | None = None,
     max_force: float | Sequence[float] | None = None,
@@ -463,8 +465,10 @@ def plan(
         candidate index).
     snap_tolerance : float, metres, optional
         Default 1% of the bounding-box diagonal.
-    friction_model : "linearized" or "coulomb"
-        As for :func:`planner.nth_finger`. Under ``"coulomb"`` the ranking epsilon is the
+    friction_model : "coulomb" (default) or "linearized"
+        As for :func:`planner.nth_finger` (``method="sufficient"`` needs ``"linearized"``:
+        an :class:`InputError` naming ``friction_model`` otherwise). Under ``"coulomb"`` the
+        ranking epsilon is the
         lower bound of an interval (``Grasp.epsilon`` .. ``Grasp.epsilon_upper``) and
         ``min_friction`` is exact.
     torsional_friction : float, metres

@@ -94,7 +94,10 @@ def _boundaries() -> dict[str, Callable[..., Any]]:
     v, n = np.asarray(mesh.vertices), np.asarray(mesh.vertex_normals)
     fixed = [0, 300, 500]
     center = mesh.center_mass
-    res = nth_finger(v[fixed], n[fixed], v[:50], n[:50], friction=0.5, cone_edges=4, center=center)
+    res = nth_finger(
+        v[fixed], n[fixed], v[:50], n[:50], friction=0.5, cone_edges=4, center=center,
+        friction_model="linearized",  # (a basis certificate for verify_certificate)
+    )  # fmt: skip
     feasible = np.flatnonzero(res.feasible)
     cert = res.certificate(int(feasible[0])) if len(feasible) else None
 

@@ -85,8 +85,8 @@ def test_evaluate_grasp_checks_friction_and_cone_edges_once(
         {},
         {"friction": 0.3, "cone_edges": 5},
         {"torsional_friction": 0.003},
-        {"method": "sufficient", "bases": 40},
-        {"friction_model": "coulomb"},
+        {"method": "sufficient", "bases": 40, "friction_model": "linearized"},
+        {"friction_model": "linearized"},
     ],
 )
 def test_the_trusted_core_answers_as_the_public_nth_finger(

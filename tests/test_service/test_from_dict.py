@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -61,7 +62,7 @@ def _params(demo: tuple[MeshInfo, list[Contact], float], **options: Any) -> Plan
 
 @pytest.mark.parametrize(
     "options",
-    [{}, {"friction_model": "coulomb", "torsional_friction": 0.005}],
+    [{"friction_model": "linearized"}, {"torsional_friction": 0.005}],
     ids=["linearized", "coulomb-soft"],
 )
 def test_a_rebuilt_plan_gives_its_document_back(demo, options) -> None:  # type: ignore[no-untyped-def]
@@ -97,7 +98,7 @@ def test_a_rebuilt_plan_gives_its_document_back(demo, options) -> None:  # type:
 
 def test_a_rebuilt_certificate_still_verifies(demo) -> None:  # type: ignore[no-untyped-def]
     info = demo[0]
-    params = _params(demo)
+    params = _params(demo, friction_model="linearized")  # (bases: the polygons' certificates)
     doc = _json(plan(info, list(params.contacts), **params.options()).to_dict())
     back = PlanResult.from_dict(doc, params)
     fp = np.array([c.position for c in back.fixed_contacts])
@@ -165,6 +166,29 @@ def test_a_rebuilt_evaluation_gives_its_document_back(demo, model) -> None:  # t
     # two contacts: not force closure, no certificate
     two = GraspEvaluation.from_dict(_json(evaluate_grasp(info, contacts[:2]).to_dict()))
     assert not two.force_closure and two.certificate is None
+
+
+def test_a_document_without_a_friction_model_is_linearised(demo) -> None:  # type: ignore[no-untyped-def]
+    """A plan or evaluation document written before ``friction_model`` and
+    ``torsional_friction`` existed (every verdict linearised, hard fingers) is read as
+    linearised, whatever the default of a new request is: its certificates are bases."""
+    info, contacts, _ = demo
+    params = _params(demo, friction_model="linearized")
+    doc = _json(plan(info, list(params.contacts), **params.options()).to_dict())
+    old = {k: v for k, v in doc.items() if k not in ("friction_model", "torsional_friction")}
+    old["grasps"] = [{k: v for k, v in g.items() if k != "epsilon_upper"} for g in doc["grasps"]]
+    back = PlanResult.from_dict(old, replace(params, friction_model="coulomb"))
+    assert back.friction_model == "linearized" and back.torsional_friction == 0.0
+    assert back.grasps and all(isinstance(g.certificate, Certificate) for g in back.grasps)
+    assert all(g.epsilon_upper is None for g in back.grasps)
+    assert back.to_dict() == doc  # the fields it lacked, as they were
+    grasp = [*contacts, Contact(np.asarray(info.mesh.vertices)[FOURTH])]
+    ev = _json(evaluate_grasp(info, grasp, friction_model="linearized").to_dict())
+    gone = ("friction_model", "torsional_friction", "epsilon_upper")
+    old_ev = GraspEvaluation.from_dict({k: v for k, v in ev.items() if k not in gone})
+    assert old_ev.friction_model == "linearized" and old_ev.torsional_friction == 0.0
+    assert isinstance(old_ev.certificate, Certificate) and old_ev.epsilon_upper is None
+    assert old_ev.to_dict() == ev
 
 
 def test_a_rebuilt_synthesis_gives_its_document_back(demo) -> None:  # type: ignore[no-untyped-def]

@@ -452,7 +452,7 @@ def test_result_basis_pairs_are_the_divmod_of_the_rows(objects, gamma) -> None: 
         n[idx],
         v[:50],
         n[:50],
-        ContactModel(MU, 6, torsional_friction=gamma, center=c, torque_scale=rho),
+        ContactModel(MU, 6, "linearized", gamma, c, rho),
         "exact",
         100,
         "lp_margin",

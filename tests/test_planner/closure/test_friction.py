@@ -109,7 +109,7 @@ def test_two_antipodal_soft_fingers_on_a_sphere(mu: float, gamma: float) -> None
     assert check.valid, check.reasons
 
 
-def test_default_is_the_linearised_hard_finger_bit_for_bit(torus) -> None:  # type: ignore[no-untyped-def]
+def test_default_is_the_coulomb_hard_finger_bit_for_bit(torus) -> None:  # type: ignore[no-untyped-def]
     v, n, c, rho = torus
     idx = _pick(v, n, c, rho, np.random.default_rng(0))
     a = nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho)
@@ -120,12 +120,85 @@ def test_default_is_the_linearised_hard_finger_bit_for_bit(torus) -> None:  # ty
         n,
         center=c,
         torque_scale=rho,
-        friction_model="linearized",
+        friction_model="coulomb",
         torsional_friction=0.0,
     )
-    for name in ("feasible", "margin", "certificate_basis", "certificate_wrench", "decided_by"):
-        assert np.array_equal(getattr(a, name), getattr(b, name)), name
-    assert a.friction_model == "linearized" and a.coulomb_certificate(0) is None
+    for name in ("feasible", "margin", "decided_by", "conic_margin", "coulomb_forces"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    assert a.friction_model == "coulomb" and a.n_conic == b.n_conic
+    first = int(np.flatnonzero(a.feasible)[0])
+    assert a.coulomb_certificate(first) is not None and a.certificate(first) is None
+    # the linearised model stays, named: the polygon's verdicts, a subset of Coulomb's
+    lin = nth_finger(v[idx], n[idx], v, n, center=c, torque_scale=rho, friction_model="linearized")
+    assert lin.friction_model == "linearized" and lin.coulomb_certificate(first) is None
+    assert not np.any(lin.feasible & ~a.feasible) and a.feasible.sum() > lin.feasible.sum()
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.004])
+def test_a_coulomb_answer_does_not_depend_on_an_earlier_warm_up(torus, monkeypatch, gamma) -> None:  # type: ignore[no-untyped-def]
+    """The first Coulomb query of a process compiles the conic kernels (planner.warm_up need
+    not have run): the same margins and certificates as in a warmed-up process (the
+    service's workers), not the uncompiled decision's own."""
+    from planner.closure import _conic_kernels, _soft_conic_kernels
+
+    v, n, c, rho = torus
+    idx = _pick(v, n, c, rho, np.random.default_rng(2))
+    kw = {"center": c, "torque_scale": rho, "torsional_friction": gamma}
+    warm = nth_finger(v[idx], n[idx], v, n, **kw)
+    for module in (_conic_kernels, _soft_conic_kernels):
+        monkeypatch.setattr(module, "_WARM", [False])  # as in a fresh process
+    fresh = nth_finger(v[idx], n[idx], v, n, **kw)
+    assert _conic_kernels.ready() and (gamma == 0 or _soft_conic_kernels.ready())
+    assert np.array_equal(fresh.feasible, warm.feasible)
+    assert np.array_equal(fresh.margin, warm.margin)
+    assert np.array_equal(fresh.coulomb_forces, warm.coulomb_forces, equal_nan=True)
+
+
+def test_every_library_default_is_coulomb_but_the_synthesis() -> None:
+    """The library's entry points and parameter objects default to the true friction law;
+    the synthesis, which ranks by the linearised epsilon and refuses Coulomb, keeps its own
+    stated default (docs/library/friction.md, "The default")."""
+    import inspect
+
+    from planner import (
+        EVALUATION_DEFAULTS,
+        PLAN_DEFAULTS,
+        SYNTHESIS_DEFAULTS,
+        ContactModel,
+        EvaluationParams,
+        PlanParams,
+        evaluate_grasp,
+        plan,
+        synthesize,
+    )
+
+    for function in (nth_finger, plan, evaluate_grasp):
+        default = inspect.signature(function).parameters["friction_model"].default
+        assert default == "coulomb", function.__name__
+    of = inspect.signature(nth_finger_module.nth_finger_of).parameters
+    assert "friction_model" not in of  # (its contact model's)
+    assert ContactModel().friction_model == "coulomb"
+    assert PlanParams(()).friction_model == EvaluationParams(()).friction_model == "coulomb"
+    assert PLAN_DEFAULTS["friction_model"] == EVALUATION_DEFAULTS["friction_model"] == "coulomb"
+    assert inspect.signature(synthesize).parameters["friction_model"].default == "linearized"
+    assert SYNTHESIS_DEFAULTS["friction_model"] == "linearized"
+
+
+def test_the_sufficient_method_needs_the_linearised_model_named(sphere) -> None:  # type: ignore[no-untyped-def]
+    """``method="sufficient"`` with the default friction law is an InputError naming
+    ``friction_model`` and saying what to pass; named, it runs on the polygons."""
+    v, n, c, _ = sphere
+    for call in (
+        lambda **kw: nth_finger(v[:3], n[:3], v[3:9], n[3:9], center=c, **kw),
+        lambda **kw: plan(OBJECTS["icosphere642"], v[[0, 200, 400]], **kw),
+    ):
+        with pytest.raises(InputError, match="pass friction_model='linearized'") as err:
+            call(method="sufficient")
+        assert err.value.field == "friction_model"
+        assert "the default" in err.value.message
+        assert call(method="sufficient", friction_model="linearized").friction_model == (
+            "linearized"
+        )
 
 
 # ---------------------------------------------------------------- the bracket
@@ -254,7 +327,10 @@ def test_coulomb_brackets_have_their_own_edges(sphere) -> None:  # type: ignore[
         assert r.n_conic == runs[0].n_conic
         assert np.array_equal(r.feasible, runs[0].feasible)
         assert np.array_equal(r.margin, runs[0].margin)
-    lin = nth_finger(v[idx], n[idx], v, n, friction=MU, cone_edges=12, center=c, torque_scale=rho)
+    lin = nth_finger(
+        v[idx], n[idx], v, n, friction=MU, cone_edges=12, center=c, torque_scale=rho,
+        friction_model="linearized",
+    )  # fmt: skip
     assert lin.fixed_wrenches is not None and len(lin.fixed_wrenches) == 3 * 12
 
 
@@ -268,7 +344,9 @@ def test_rotations_leave_coulomb_verdicts_unchanged(torus) -> None:  # type: ign
     base = nth_finger(
         v[idx], n[idx], v, n, friction=MU, center=c, torque_scale=rho, friction_model="coulomb"
     ).feasible
-    lin_base = nth_finger(v[idx], n[idx], v, n, friction=MU, center=c, torque_scale=rho).feasible
+    lin = {"friction_model": "linearized"}
+    lin_base = nth_finger(v[idx], n[idx], v, n, friction=MU, center=c, torque_scale=rho, **lin)
+    lin_base = lin_base.feasible
     lin_flips = 0
     for r in Rotation.random(4, random_state=3):
         rv, rn, rc = r.apply(v.copy()), r.apply(n.copy()), r.apply(c.copy())
@@ -283,8 +361,10 @@ def test_rotations_leave_coulomb_verdicts_unchanged(torus) -> None:  # type: ign
             friction_model="coulomb",
         )
         assert np.array_equal(res.feasible[off], base[off])
-        lin = nth_finger(rv[idx], rn[idx], rv, rn, friction=MU, center=rc, torque_scale=rho)
-        lin_flips += int((lin.feasible != lin_base).sum())
+        turned = nth_finger(
+            rv[idx], rn[idx], rv, rn, friction=MU, center=rc, torque_scale=rho, **lin
+        )
+        lin_flips += int((turned.feasible != lin_base).sum())
     assert lin_flips > 0
 
 
@@ -299,13 +379,15 @@ def test_linearised_soft_prism_matches_the_hull_test(box) -> None:  # type: igno
     rng = np.random.default_rng(7)
     idx = _pick(v, n, c, rho, rng)
     cand = rng.choice(len(v), 150, replace=False)
+    lin = {"friction_model": "linearized"}
     res = nth_finger(
-        v[idx], n[idx], v[cand], n[cand], center=c, torque_scale=rho, torsional_friction=gamma
-    )
+        v[idx], n[idx], v[cand], n[cand], center=c, torque_scale=rho, torsional_friction=gamma,
+        **lin,
+    )  # fmt: skip
     fixed = primitive_wrenches(v[idx], n[idx], MU, 8, c, rho, gamma).reshape(-1, 6)
     hull = classic_nth_finger(fixed, primitive_wrenches(v[cand], n[cand], MU, 8, c, rho, gamma))
     assert np.array_equal(res.feasible, hull.feasible)
-    hard = nth_finger(v[idx], n[idx], v[cand], n[cand], center=c, torque_scale=rho)
+    hard = nth_finger(v[idx], n[idx], v[cand], n[cand], center=c, torque_scale=rho, **lin)
     assert not (hard.feasible & ~res.feasible).any()
     assert res.uncertified == 0
     from planner import verify_certificate
@@ -386,7 +468,7 @@ def test_plan_under_coulomb(box) -> None:  # type: ignore[no-untyped-def]
     idx = _pick(v, n, c, rho, np.random.default_rng(11))
     contacts = [[*v[i], *n[i]] for i in idx]
     res = plan(mesh, contacts, friction_model="coulomb", torsional_friction=0.002, top_k=5)
-    lin = plan(mesh, contacts, torsional_friction=0.002, top_k=5)
+    lin = plan(mesh, contacts, friction_model="linearized", torsional_friction=0.002, top_k=5)
     doc = res.to_dict()
     assert doc["friction_model"] == "coulomb" and doc["torsional_friction"] == 0.002
     assert lin.to_dict()["friction_model"] == "linearized"
@@ -429,6 +511,7 @@ def test_plan_under_coulomb(box) -> None:  # type: ignore[no-untyped-def]
         ({"torsional_friction": True}, "torsional_friction"),
         ({"torsional_friction": "soft"}, "torsional_friction"),
         ({"friction_model": "coulomb", "method": "sufficient"}, "friction_model"),
+        ({"method": "sufficient"}, "friction_model"),  # the default law
     ],
 )
 def test_bad_values_name_the_field(sphere, kwargs, field) -> None:  # type: ignore[no-untyped-def]
@@ -456,9 +539,22 @@ def test_rest_and_cli_carry_the_model(capsys) -> None:  # type: ignore[no-untype
         r = client.post("/v1/force-closure", json={**fc_doc, "friction_model": "coulomb"})
         assert r.status_code == 200, r.text
         assert r.json()["friction_model"] == "coulomb" and r.json()["force_closure"]
-        assert client.post("/v1/force-closure", json=fc_doc).json()["friction_model"] == (
+        # the default law of both requests is Coulomb; the linearised one stays, named
+        unstated = {k: v for k, v in plan_doc.items() if k != "friction_model"}
+        assert client.post("/v1/plan", json=unstated).json()["friction_model"] == "coulomb"
+        assert "friction_model" not in fc_doc
+        assert client.post("/v1/force-closure", json=fc_doc).json()["friction_model"] == ("coulomb")
+        linear = {**fc_doc, "friction_model": "linearized"}
+        assert client.post("/v1/force-closure", json=linear).json()["friction_model"] == (
             "linearized"
         )
+        r = client.post("/v1/plan", json={**unstated, "method": "sufficient"})
+        assert r.status_code == 422 and r.json()["field"] == "friction_model", r.text
+        assert "pass friction_model='linearized'" in r.json()["detail"], r.text
+        schema = client.get("/openapi.json").json()["components"]["schemas"]
+        for name in ("PlanRequest", "ForceClosureRequest"):
+            assert schema[name]["properties"]["friction_model"]["default"] == "coulomb", name
+        assert schema["GraspsRequest"]["properties"]["friction_model"]["default"] == ("linearized")
         for bad, field in (
             ({"friction_model": "cone"}, "friction_model"),
             ({"torsional_friction": -1}, "torsional_friction"),
@@ -480,6 +576,37 @@ def test_rest_and_cli_carry_the_model(capsys) -> None:  # type: ignore[no-untype
 
     doc = json.loads(out)
     assert doc["friction_model"] == "coulomb" and doc["torsional_friction"] == 0.002
+
+
+def test_the_command_line_defaults_to_coulomb(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``plan`` and ``demo`` decide the true cones unless told; ``--help`` says so;
+    ``--method sufficient`` alone exits 2 naming ``friction_model``; ``synthesize`` keeps the
+    linearised model, its only one."""
+    import json
+
+    from service.cli import build_parser
+    from service.cli import main as cli_main
+
+    parser = build_parser()
+    mesh = OBJECTS["icosphere642"]
+    path = str(tmp_path / "s.stl")
+    mesh.export(path)
+    v = np.asarray(mesh.vertices)
+    contacts = ["--contact=" + ",".join(str(float(x)) for x in v[i]) for i in (0, 200, 400)]
+    assert parser.parse_args(["plan", path, *contacts]).friction_model == "coulomb"
+    assert parser.parse_args(["demo"]).friction_model == "coulomb"
+    assert parser.parse_args(["synthesize", path]).friction_model == "linearized"
+    with pytest.raises(SystemExit):
+        cli_main(["plan", "--help"])
+    assert "coulomb (the default)" in " ".join(capsys.readouterr().out.split())
+    assert cli_main(["plan", path, *contacts, "--json", "--quiet"]) == 0
+    assert json.loads(capsys.readouterr().out)["friction_model"] == "coulomb"
+    assert cli_main(["plan", path, *contacts, "--method", "sufficient", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "friction_model" in err and "pass friction_model='linearized'" in err, err
+    args = ["plan", path, *contacts, "--method", "sufficient", "--friction-model", "linearized"]
+    assert cli_main([*args, "--json", "--quiet"]) == 0
+    assert json.loads(capsys.readouterr().out)["friction_model"] == "linearized"
 
 
 def test_the_docs_friction_example() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -9,15 +11,23 @@ from scipy.optimize import linprog
 from planner import (
     DegenerateContactsError,
     InputError,
-    nth_finger,
+    NthFingerResult,
     verify_certificate,
 )
+from planner import nth_finger as _nth_finger
 from planner.closure.certificates import Certificate
 from planner.closure.classic import classic_nth_finger, hull_force_closure, lp_force_closure
 from planner.closure.cone import fixed_cone
 from planner.closure.wrenches import primitive_wrenches
 
 MU, M = 0.5, 6
+
+
+def nth_finger(*args: Any, **kwargs: Any) -> NthFingerResult:
+    """:func:`planner.nth_finger` on the paper's linearised cones, this module's subject
+    unless a test names another law (the library's default is Coulomb: test_friction.py)."""
+    kwargs.setdefault("friction_model", "linearized")
+    return _nth_finger(*args, **kwargs)
 
 
 def _pick(v, n, c, rho, rng, k=3, mu=MU, m=M):  # type: ignore[no-untyped-def]

@@ -6,10 +6,13 @@ are already force closure)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
-from planner import nth_finger, verify_certificate
+from planner import NthFingerResult, verify_certificate
+from planner import nth_finger as _nth_finger
 from planner.closure import nth_finger as nth_finger_module
 from planner.closure import prism
 from planner.closure.bases import select_random
@@ -30,6 +33,13 @@ from planner.geometry.objects import box602
 MU = 0.5
 GAMMA = 0.005
 TOL = DEFAULT_TOLERANCES.strict
+
+
+def nth_finger(*args: Any, **kwargs: Any) -> NthFingerResult:
+    """:func:`planner.nth_finger` on the linearised cones (the prism), this module's subject
+    unless a test names another law (the library's default is Coulomb: test_friction.py)."""
+    kwargs.setdefault("friction_model", "linearized")
+    return _nth_finger(*args, **kwargs)
 
 
 def _pick(v, n, c, rho, rng, gamma=GAMMA):  # type: ignore[no-untyped-def]

@@ -30,6 +30,7 @@ def test_nth_finger_codes_are_members() -> None:
             n,
             center=info.center_of_mass,
             method=method,
+            friction_model="linearized",  # the engine's codes (Coulomb has its own two)
         )
         codes = {int(c) for c in np.unique(res.decided_by)}
         assert codes <= set(DECIDED_BY)
@@ -40,10 +41,12 @@ def test_nth_finger_codes_are_members() -> None:
 def test_a_whole_grasp_says_how_it_was_decided() -> None:
     info, v, _ = _demo()
     four = [Contact(position=v[i]) for i in (*DEMO_CONTACT_VERTICES, 1224)]
-    exact = evaluate_grasp(info, four)
+    exact = evaluate_grasp(info, four, friction_model="linearized")
     assert exact.force_closure and exact.decided_by in (
         DecidedBy.EXACT_VERTEX,
         DecidedBy.EXACT_CLIP,
     )
-    two = evaluate_grasp(info, four[:2])  # 2 contacts: no n-th finger query, the hull decides
+    two = evaluate_grasp(info, four[:2], friction_model="linearized")  # the hull decides
     assert two.decided_by is DecidedBy.HULL and not two.force_closure
+    coulomb = evaluate_grasp(info, four)  # the default law: one conic program
+    assert coulomb.force_closure and coulomb.decided_by is DecidedBy.COULOMB_CONIC

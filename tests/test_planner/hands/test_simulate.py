@@ -183,7 +183,10 @@ def demo():  # type: ignore[no-untyped-def]
     mesh = torus1225()
     pose = HandPose(hand, DEMO_HAND_WRIST, DEMO_HAND_JOINTS)
     table = Plane((0.0, 0.0, -0.02), (0.0, 0.0, 1.0))
-    grasps = plan(mesh, hand=pose, finger=DEMO_HAND_FREE, obstacles=[table], top_k=5).grasps
+    grasps = plan(  # linearised: the plan of bench/simulate.py and docs/library/hands.md
+        mesh, hand=pose, finger=DEMO_HAND_FREE, obstacles=[table], top_k=5,
+        friction_model="linearized",
+    ).grasps  # fmt: skip
     return hand, mesh, grasps, torus_sectors(mesh)
 
 

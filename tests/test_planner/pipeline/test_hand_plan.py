@@ -375,8 +375,8 @@ def test_with_a_load_the_evaluation_says_whether_the_motors_hold_it(result, pose
     assert g.joints is not None
     closed = HandPose(pose.hand, DEMO_HAND_WRIST, {**DEMO_HAND_JOINTS, **g.joints})
     light = evaluate_grasp(mesh, hand=closed, load=0.05, friction=OPTIONS["friction"])
-    ref = hand_forces(
-        mesh, closed, load=Load(0.05), friction=OPTIONS["friction"], friction_model="linearized"
+    ref = hand_forces(  # under the evaluation's (default) law
+        mesh, closed, load=Load(0.05), friction=OPTIONS["friction"], friction_model="coulomb"
     )
     assert light.motors_hold is True and light.torques is not None and ref.torques is not None
     assert list(light.torques) == list(pose.hand.joint_names)

@@ -50,9 +50,9 @@ def _contacts_of(result: Any, g: Any) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize(
     "physics",
     [
-        {},
-        {"friction_model": "coulomb", "friction": 0.6},
-        {"torsional_friction": 0.004, "cone_edges": 6},
+        {"friction_model": "linearized"},
+        {"friction": 0.6},  # the default law, Coulomb
+        {"torsional_friction": 0.004, "cone_edges": 6, "friction_model": "linearized"},
     ],
 )
 def test_a_plans_grip_force_and_payload_are_the_librarys(demo, physics) -> None:  # type: ignore[no-untyped-def]
@@ -63,7 +63,7 @@ def test_a_plans_grip_force_and_payload_are_the_librarys(demo, physics) -> None:
     assert len(result.grasps) == 3 and "forces" in result.timings_ms
     same = {
         "friction": physics.get("friction", 0.5),
-        "friction_model": physics.get("friction_model", "linearized"),
+        "friction_model": physics.get("friction_model", "coulomb"),
         "cone_edges": physics.get("cone_edges", 8),
         "torsional_friction": physics.get("torsional_friction", 0.0),
         "center": info.center_of_mass,
@@ -130,7 +130,7 @@ def test_evaluate_grasp_reports_grip_force_and_payload(demo) -> None:  # type: i
     info, contacts, _ = demo
     v = np.asarray(info.mesh.vertices)
     grasp = [*contacts, Contact(v[1224])]
-    e = evaluate_grasp(info, grasp, load=0.3, max_force=10.0)
+    e = evaluate_grasp(info, grasp, load=0.3, max_force=10.0, friction_model="linearized")
     pts = np.array([c.position for c in e.contacts])
     nrm = np.array([c.normal for c in e.contacts])
     direct = grip_force(

@@ -40,8 +40,11 @@ def demo_contacts(torus):  # type: ignore[no-untyped-def]
 
 @pytest.fixture(scope="module")
 def demo_plan(torus, demo_contacts):  # type: ignore[no-untyped-def]
+    """The demo plan on the linearised cones: its known answers (basis certificates, the hull
+    test's friction threshold) are the polygons'."""
     zmin = float(torus.mesh.vertices[:, 2].min())
-    return plan(torus, demo_contacts, finger=FINGER, obstacles=[Plane([0, 0, zmin], [0, 0, 1])])
+    table = [Plane([0, 0, zmin], [0, 0, 1])]
+    return plan(torus, demo_contacts, finger=FINGER, obstacles=table, friction_model="linearized")
 
 
 def _key(result):  # type: ignore[no-untyped-def]
@@ -221,7 +224,7 @@ def test_epsilons_match_ferrari_canny_and_the_top_k_is_exact() -> None:
     mesh = mesh_from_arrays(np.asarray(s.vertices), np.asarray(s.faces))
     v = np.asarray(mesh.mesh.vertices)
     contacts = v[[59, 289, 521]]
-    r = plan(mesh, contacts, top_k=6, cone_edges=6, friction=0.3)
+    r = plan(mesh, contacts, top_k=6, cone_edges=6, friction=0.3, friction_model="linearized")
     assert not r.fixed_force_closure and r.feasible_count > 20
     fp = np.array([c.position for c in r.fixed_contacts])
     fn = np.array([c.normal for c in r.fixed_contacts])

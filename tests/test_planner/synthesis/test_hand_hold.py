@@ -167,7 +167,9 @@ def test_every_returned_grasp_s_motors_hold_three_times_the_load(
         pose = HandPose(hand, g.wrist, dict(g.joints))
         for d in HOLD_DIRECTIONS:
             load = Load(0.3, gravity=(9.81 * d[0], 9.81 * d[1], 9.81 * d[2]))
-            ev = evaluate_grasp(torus, hand=pose, friction=MU, load=load)
+            ev = evaluate_grasp(  # on the search's own (linearised) cones, as strict as it
+                torus, hand=pose, friction=MU, load=load, friction_model="linearized"
+            )
             assert ev.force_closure and ev.motors_hold is True, (g.rank, d)
         mass = held_mass(hand, g, center, MU, 0.0)
         assert mass is not None and mass >= 0.3

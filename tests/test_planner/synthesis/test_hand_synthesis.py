@@ -248,6 +248,7 @@ def test_the_hand_aware_evaluation_agrees(
             obstacles=[TABLE],
             friction=MU,
             cone_edges=M,
+            friction_model="linearized",  # the search's own law
         )
         assert e.force_closure and e.collision_free, g.rank
         assert e.clearance == pytest.approx(g.clearance, abs=1e-5)

@@ -218,8 +218,9 @@ def test_any_finger_can_play_the_nth(
         for j in range(len(g.contacts)):
             o = [k for k in range(len(g.contacts)) if k != j]
             res = nth_finger(
-                g.points[o], g.normals[o], g.points[j : j + 1], g.normals[j : j + 1], **kw
-            )
+                g.points[o], g.normals[o], g.points[j : j + 1], g.normals[j : j + 1], **kw,
+                friction_model="linearized",  # the synthesis' own law
+            )  # fmt: skip
             assert res.feasible[0]
             cert = res.certificate(0)
             assert cert is not None
@@ -803,7 +804,9 @@ def test_apart_from_is_the_separation_rule_of_close(box: MeshInfo) -> None:
         np.ones(len(pts), dtype=bool),
         box.mesh,
         fingers=4,
-        contact=ContactModel(MU, M).framed(np.asarray(box.center_of_mass), box.torque_scale),
+        contact=ContactModel(MU, M, "linearized").framed(
+            np.asarray(box.center_of_mass), box.torque_scale
+        ),
         finger=None,
         keep_out=0.0,
         separation=0.05 * float(np.linalg.norm(box.extents)),
