@@ -811,9 +811,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cone-edges", type=int, default=d["cone_edges"], help="edges per cone")
     p.add_argument(
         "--friction-model",
-        choices=["linearized", "coulomb"],
+        choices=["coulomb", "linearized"],
         default=d["friction_model"],
-        help="linearized: the inscribed cone_edges-edge polygon; coulomb: the true cones",
+        help="coulomb (the default): the true cones, decided exactly; linearized: the "
+        "inscribed cone_edges-edge polygon (the paper's model; --method sufficient needs it)",
     )
     p.add_argument(
         "--torsional-friction",

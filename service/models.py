@@ -31,6 +31,7 @@ from planner import (
     DEMO_HAND_FREE,
     DEMO_HAND_JOINTS,
     DEMO_HAND_WRIST,
+    EVALUATION_DEFAULTS,
     FINGER_DEFAULTS,
     PLAN_DEFAULTS,
     SYNTHESIS_DEFAULTS,
@@ -374,6 +375,7 @@ _PLAN_EXAMPLE: Any = {
     "obstacles": [{"type": "plane", "point": [0.0, 0.0, DEMO_TABLE_Z], "normal": [0.0, 0.0, 1.0]}],
     "top_k": 5,
     "rank_by": "epsilon",
+    "friction_model": "coulomb",
     "return_feasible": False,
 }
 
@@ -418,9 +420,23 @@ PLAN_EXAMPLES: dict[str, Any] = {
     },
     "coulomb-soft": {
         "summary": "The demo plan under the true friction law, with soft fingertips",
-        "description": "Coulomb cones (verdicts exact for them, certificates are contact "
-        "forces) and a torsional friction of 5 mm.",
+        "description": "Coulomb cones (the default: verdicts exact for them, certificates "
+        "are contact forces) and a torsional friction of 5 mm.",
         "value": {**_PLAN_EXAMPLE, "friction_model": "coulomb", "torsional_friction": 0.005},
+    },
+    "linearized": {
+        "summary": "The demo plan on the paper's linearised cones",
+        "description": "Every cone the `cone_edges`-edge polygon inscribed in the Coulomb "
+        "cone (the default of earlier versions): verdicts exact for the polygons, "
+        "certificates are bases.",
+        "value": {**_PLAN_EXAMPLE, "friction_model": "linearized"},
+    },
+    "sufficient": {
+        "summary": "The paper's sufficient test (linearised cones only)",
+        "description": "`method: sufficient` needs `friction_model: linearized` (the test "
+        "exists only on the polygons; with the default `coulomb` the answer is a 422 naming "
+        "`friction_model`).",
+        "value": {**_PLAN_EXAMPLE, "method": "sufficient", "friction_model": "linearized"},
     },
     "hold-a-load": {
         "summary": "The demo plan ranked by payload, with the grip force for 300 g",
@@ -440,9 +456,11 @@ PLAN_EXAMPLES: dict[str, Any] = {
 FrictionModelField = Annotated[
     Literal["linearized", "coulomb"],
     Field(
-        description="`linearized`: every cone is the `cone_edges`-edge polygon inscribed in the "
-        "Coulomb cone (the paper's model); `coulomb`: the true cones, decided exactly (the "
-        "verdict does not depend on `cone_edges`), certificates are contact forces"
+        description="`coulomb` (the default): the true cones, decided exactly (the verdict "
+        "does not depend on `cone_edges`), certificates are contact forces; `linearized`: "
+        "every cone is the `cone_edges`-edge polygon inscribed in the Coulomb cone (the "
+        "paper's model, the default of earlier versions; the only one of `method: "
+        "sufficient`)"
     ),
 ]
 TorsionalFrictionField = Annotated[
@@ -774,7 +792,7 @@ class ForceClosureRequest(_ContactsOrHand):
     )
     friction: Annotated[float, Field(**_within(limits.FRICTION), allow_inf_nan=False)] = 0.5
     cone_edges: Annotated[int, Field(**_within(limits.CONE_EDGES))] = 8
-    friction_model: FrictionModelField = "linearized"
+    friction_model: FrictionModelField = EVALUATION_DEFAULTS["friction_model"]
     torsional_friction: TorsionalFrictionField = 0.0
     load: LoadField = None
     max_force: MaxForceField = None

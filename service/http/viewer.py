@@ -46,7 +46,7 @@ def viewer_query(plan: dict[str, Any]) -> str:
     for c in plan.get("contacts", []):
         values = list(c["position"]) + list(c.get("normal") or [])
         params.append(("contact", ",".join(_fmt(v) for v in values)))
-    for key in ("friction", "cone_edges", "top_k", "method", "rank_by"):
+    for key in ("friction", "cone_edges", "top_k", "method", "friction_model", "rank_by"):
         if key in plan:
             params.append((key, str(plan[key])))
     candidates = plan.get("candidates") or {}

@@ -151,23 +151,25 @@ def test_a_mesh_info_goes_inline(api: Client) -> None:
     "options",
     [
         {"top_k": 5},
-        {"top_k": 3, "friction_model": "coulomb", "torsional_friction": 0.005},
+        {"top_k": 5, "friction_model": "linearized"},
+        {"top_k": 3, "torsional_friction": 0.005},
         {"candidates": "surface", "samples": 400, "seed": 3, "rank_by": "margin", "top_k": 4},
     ],
-    ids=["linearized", "coulomb-soft", "surface-margin"],
+    ids=["default", "linearized", "coulomb-soft", "surface-margin"],
 )
 def test_plan_equals_the_library(api: Client, demo, options) -> None:  # type: ignore[no-untyped-def]
     info, contacts, extra = demo
     remote = api.plan("demo", contacts, **extra, **options)
     local = plan(info, contacts, **extra, **options, threads=THREADS)
     assert remote.grasps
+    assert remote.friction_model == options.get("friction_model", "coulomb")  # the default
     _same(remote.to_dict(), local.to_dict())
 
 
 def test_force_closure_equals_evaluate_grasp(api: Client, demo) -> None:  # type: ignore[no-untyped-def]
     info, contacts, _ = demo
     grasp = [*contacts, Contact(np.asarray(info.mesh.vertices)[FOURTH])]
-    for options in ({}, {"friction_model": "coulomb"}, {"friction": 0.3, "cone_edges": 6}):
+    for options in ({}, {"friction_model": "linearized"}, {"friction": 0.3, "cone_edges": 6}):
         remote = api.force_closure("demo", grasp, **options)  # type: ignore[arg-type]
         local = evaluate_grasp(info, grasp, **options)  # type: ignore[arg-type]
         assert isinstance(remote, GraspEvaluation) and remote.from_json

@@ -30,7 +30,7 @@ const FORCE_SHARE = 0.3; // the largest arrow's length over the object's boundin
 const MAX_LABELS = 20;
 const PARAMS = [
   "friction", "cone_edges", "finger_radius", "finger_length", "clearance", "table", "top_k",
-  "method", "rank_by", "candidates", "samples", "seed",
+  "method", "friction_model", "rank_by", "candidates", "samples", "seed",
 ];
 
 const LOAD_PARAMS = ["mass", "max_force"]; // the Load panel (address: the same names)
@@ -1337,8 +1337,11 @@ function renderDetails() {
       ["collision free", g.collision_free === null ? "not checked" : String(g.collision_free)],
       [state.request.candidates && state.request.candidates.source === "surface" ? "sample" : "vertex", String(g.candidate)],
       ["position", vec(g.position)], ["normal", vec(g.normal, 3)],
-      ["certificate", g.certificate ? `B⁻¹g < 0, max ${fmt(Math.max(...g.certificate.coefficients), 4)}` : "—"],
+      ["certificate", certificateText(g.certificate)],
     );
+    if (g.epsilon_upper !== null && g.epsilon_upper !== undefined) {
+      rows.splice(1, 0, ["epsilon upper", fmt(g.epsilon_upper, 5)]); // Coulomb: an interval
+    }
     if (g.joints) {
       rows.push(["finger", state.request.hand.finger],
         ...Object.entries(g.joints).map(([k, v]) => [k, `${fmt(v, 4)} rad`]));
@@ -1363,6 +1366,14 @@ function renderDetails() {
       Object.assign(document.createElement("dd"), { textContent: v }));
   }
   box.hidden = false;
+}
+
+// A ranked grasp's certificate in one line: a basis (linearised, B⁻¹g < 0) or, under Coulomb,
+// contact forces each strictly inside its cone (the least slack of the contacts).
+function certificateText(c) {
+  if (!c) return "—";
+  if (c.coefficients) return `B⁻¹g < 0, max ${fmt(Math.max(...c.coefficients), 4)}`;
+  return `contact forces, least slack ${fmt(Math.min(...c.slack), 4)}`;
 }
 
 function selectGrasp(i) {
@@ -1401,6 +1412,7 @@ async function inspectVertex(i) {
       { position: vertex(i) }],
     friction: state.request.friction,
     cone_edges: state.request.cone_edges,
+    friction_model: state.request.friction_model, // the plan's law, as its heatmap
   };
   try {
     const doc = await api("v1/force-closure", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
@@ -1433,6 +1445,7 @@ function requestBody(heatmap = true) {
     friction: num(f.friction),
     cone_edges: num(f.cone_edges),
     method: f.method,
+    friction_model: f.friction_model,
     rank_by: f.rank_by,
     top_k: num(f.top_k),
     candidates: f.candidates === "surface"
@@ -1461,7 +1474,8 @@ function addressQuery() {
   const f = formValues();
   const defaults = {
     friction: "0.5", cone_edges: "8", finger_length: "0.03", clearance: "0", top_k: "10",
-    method: "exact", rank_by: "epsilon", candidates: "vertices", samples: "2000", seed: "0",
+    method: "exact", friction_model: "coulomb", rank_by: "epsilon", candidates: "vertices",
+    samples: "2000", seed: "0",
   };
   for (const name of PARAMS) {
     if (f[name] === "" || f[name] === defaults[name]) continue;
@@ -1479,7 +1493,7 @@ function addressQuery() {
     q.set("joints", Object.entries(h.joints).map(([k, v]) => `${k}:${v}`).join(","));
     q.set("nth", h.finger);
     if (state.synthMode) { // whole grasps: the search chooses the wrist and the joints
-      for (const name of ["wrist", "joints", "nth", "top_k", "method", "rank_by"]) q.delete(name);
+      for (const name of ["wrist", "joints", "nth", "top_k", "method", "friction_model", "rank_by"]) q.delete(name);
       q.set("synthesize", $("#synth-count").value.trim());
     }
   }

@@ -641,8 +641,16 @@ def test_job_hashes_follow_content_and_options(tmp_path: Path, dataset: Path) ->
 def test_options_added_later_keep_the_hash_of_a_job_that_does_not_use_them() -> None:
     """A job's hash (and so its result file, which a resumed run skips) is that of the version
     before load / max_force / the synthesis' rank_by while it leaves them at their defaults
-    (the hashes below are main's before they were added); using them changes it."""
-    plan = {"job": "plan", "mesh": {"id": "demo"}, "contacts": BOX_CONTACTS, "top_k": 3}
+    (the hashes below are main's before they were added); using them changes it. The plan
+    line names the linearised friction law, the default when those hashes were made (see
+    the next test)."""
+    plan = {
+        "job": "plan",
+        "mesh": {"id": "demo"},
+        "contacts": BOX_CONTACTS,
+        "top_k": 3,
+        "friction_model": "linearized",
+    }
     grasps = {"job": "grasps", "mesh": {"id": "demo"}, "fingers": 3, "count": 2}
     lines = [plan, grasps, {**plan, "load": None}, {**plan, "max_force": 10.0}]
     lines += [{**grasps, "rank_by": "payload", "max_force": 10.0}, {**plan, "load": {"mass_kg": 1}}]
@@ -653,6 +661,19 @@ def test_options_added_later_keep_the_hash_of_a_job_that_does_not_use_them() -> 
         "8fb7e7a74b675fb9208ddff9757a712c",
     ]
     assert len(set(h[2:])) == 4
+
+
+def test_a_changed_default_is_a_new_job() -> None:
+    """A plan line without ``friction_model`` was linearised and is Coulomb now: its hash is
+    that of the line naming ``"coulomb"``, not main's linearised one, so a resumed run never
+    reads a linearised result file for it; a line naming ``"linearized"`` keeps its hash."""
+    plan = {"job": "plan", "mesh": {"id": "demo"}, "contacts": BOX_CONTACTS, "top_k": 3}
+    lines = [plan, {**plan, "friction_model": "coulomb"}, {**plan, "friction_model": "linearized"}]
+    jobs = read_manifest(lines, settings=Settings(store_dir=""))
+    assert jobs[0].request["friction_model"] == "coulomb"
+    unstated, coulomb, linear = (j.hash for j in jobs)
+    assert unstated == coulomb != linear
+    assert linear == "8fb7e7a74b675fb9208ddff9757a712c"  # main's, before the default changed
 
 
 def test_meshes_by_id_come_from_the_service_store(tmp_path: Path) -> None:

@@ -433,11 +433,14 @@ def test_force_closure_and_grasps_with_a_load(client) -> None:  # type: ignore[n
 
 
 def test_force_closure(client) -> None:  # type: ignore[no-untyped-def]
-    r = client.post("/v1/force-closure", json=FC)
+    r = client.post("/v1/force-closure", json={**FC, "friction_model": "linearized"})
     assert r.status_code == 200, r.text
     doc = r.json()
     assert doc["force_closure"] and doc["epsilon"] > 0 and doc["margin"] > 0
     assert len(doc["certificate"]["basis"]) == 6 and max(doc["certificate"]["coefficients"]) < 0
+    coulomb = client.post("/v1/force-closure", json=FC).json()  # the default law
+    assert coulomb["friction_model"] == "coulomb" and coulomb["force_closure"]
+    assert min(coulomb["certificate"]["slack"]) > 0 and coulomb["epsilon_upper"] >= doc["epsilon"]
     two = client.post("/v1/force-closure", json={**FC, "contacts": FC["contacts"][:2]})
     assert two.status_code == 200 and two.json()["force_closure"] is False
     assert two.json()["certificate"] is None

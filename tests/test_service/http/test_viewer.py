@@ -96,7 +96,9 @@ def demo_link(server: LiveServer) -> str:
 
 @pytest.fixture(scope="module")
 def demo_heatmap_colours() -> np.ndarray:
-    """(V, 3) uint8: the PLY export's colours for the documented demo plan (the library)."""
+    """(V, 3) uint8: the PLY export's colours for the documented demo plan (the library; under
+    Coulomb, the default, the same in this process as in the service's warmed-up workers:
+    planner.closure._conic_kernels.ready)."""
     t = torus1225()
     mesh = mesh_from_arrays(np.asarray(t.vertices), np.asarray(t.faces))
     result = plan(
@@ -151,6 +153,31 @@ def test_a_plan_opened_from_the_address_shows_the_heatmap(
     assert "table" in page.url
 
 
+def test_the_friction_law_control_starts_on_coulomb(page: Page, server: LiveServer) -> None:
+    """The Plan panel's friction law is Coulomb, the library's default, unless the address
+    says otherwise; linearised it plans the polygons (the address keeps it); the sufficient
+    method under Coulomb shows the service's error naming ``friction_model``."""
+    page.goto(server.base_url + "/viewer?" + re.sub(r"&friction_model=\w+", "", urlsplit(
+        demo_link(server)).query))  # fmt: skip
+    assert wait_state(page, "planned", "error") == "planned", page.text_content("#error")
+    control = page.locator('#params [name="friction_model"]')
+    assert control.input_value() == "coulomb"
+    assert page.evaluate("viewer.state.request.friction_model") == "coulomb"
+    assert page.evaluate("viewer.state.plan.friction_model") == "coulomb"
+    control.select_option("linearized")  # a change plans again
+    page.wait_for_function(
+        "viewer.state.plan && viewer.state.plan.friction_model === 'linearized'",
+        timeout=TIMEOUT_MS,
+    )
+    assert parse_qs(urlsplit(page.url).query)["friction_model"] == ["linearized"]
+    page.locator('#params [name="method"]').select_option("sufficient")
+    page.wait_for_function("viewer.state.request.method === 'sufficient'", timeout=TIMEOUT_MS)
+    assert wait_state(page, "planned", "error") == "planned", page.text_content("#error")
+    control.select_option("coulomb")
+    assert wait_state(page, "error") == "error"
+    assert "friction_model" in (page.text_content("#error") or "")
+
+
 def test_clicking_a_ranked_grasp_shows_its_numbers(page: Page, server: LiveServer) -> None:
     page.goto(demo_link(server))
     assert wait_state(page, "planned", "error") == "planned"
@@ -169,6 +196,11 @@ def test_clicking_a_ranked_grasp_shows_its_numbers(page: Page, server: LiveServe
     assert values["robustness"] == f"{g['robustness'] * 1e3:.2f} mm"
     assert values["clearance"] == f"{g['clearance'] * 1e3:.2f} mm"
     assert values["vertex"] == str(g["candidate"])
+    # the default law, Coulomb: an epsilon interval and a certificate of contact forces
+    assert doc["friction_model"] == "coulomb"
+    assert values["epsilon upper"] == f"{g['epsilon_upper']:.5f}"
+    least = min(g["certificate"]["slack"])
+    assert values["certificate"] == f"contact forces, least slack {least:.4f}", values
     # a changed parameter replans, and the address follows
     page.fill("input[name=friction]", "0.3")
     page.press("input[name=friction]", "Enter")

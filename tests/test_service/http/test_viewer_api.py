@@ -141,6 +141,14 @@ def test_viewer_query_of_normals_and_no_finger() -> None:
     assert query == "mesh=abc&contact=0.1,0.0,0.0,1.0,0.0,0.0&friction=0.3"
 
 
+def test_viewer_query_carries_the_friction_law() -> None:
+    """The plan's friction law is the Plan panel's control (its default, Coulomb, too: the CLI's
+    ``--viewer`` link opens the plan it printed)."""
+    for law in ("linearized", "coulomb"):
+        query = viewer_query({"mesh": {"id": "abc"}, "method": "exact", "friction_model": law})
+        assert query == f"mesh=abc&method=exact&friction_model={law}"
+
+
 def test_viewer_query_of_a_load() -> None:
     """A load under the default gravity is the Load panel's ``mass``; ``max_force`` one number or
     one per contact; a load the panel cannot show (another gravity) is left out."""
@@ -279,23 +287,29 @@ def test_heatmap_of_surface_samples_takes_the_nearest_candidate(demo_mesh) -> No
 
 def test_inspecting_a_vertex_agrees_with_its_heatmap_margin(client) -> None:  # type: ignore[no-untyped-def]
     """The viewer asks /v1/force-closure for a clicked vertex (the snapped fixed contacts plus
-    the vertex): same verdict and margin as the plan's heatmap."""
-    doc = client.post("/v1/plan", json={**DEMO_PLAN, "return_heatmap": True}).json()
-    h = doc["heatmap"]
+    the vertex) under the plan's friction law: the same verdict as the plan's heatmap, and
+    linearised the same margin (under Coulomb the whole grasp's conic margin is another
+    number than the n-th finger test's certificate slack)."""
     v = np.asarray(torus1225().vertices)
-    fixed = [{"position": c["position"], "normal": c["normal"]} for c in doc["fixed_contacts"]]
-    status = np.array(h["status"])
-    picks = [int(np.flatnonzero(status == s)[k]) for s in (1, 2, 3) for k in (0, 7)]
-    for i in picks:
-        body = {
-            "mesh": {"id": "demo"},
-            "contacts": [*fixed, {"position": v[i].tolist()}],
-            "friction": 0.5,
-            "cone_edges": 8,
-        }
-        fc = client.post("/v1/force-closure", json=body).json()
-        assert fc["force_closure"] == (status[i] in (2, 3)), i
-        assert fc["margin"] == pytest.approx(h["margin"][i], rel=1e-9, abs=1e-12), i
+    for law in ("linearized", "coulomb"):
+        plan = {**DEMO_PLAN, "return_heatmap": True, "friction_model": law}
+        doc = client.post("/v1/plan", json=plan).json()
+        h = doc["heatmap"]
+        fixed = [{"position": c["position"], "normal": c["normal"]} for c in doc["fixed_contacts"]]
+        status = np.array(h["status"])
+        picks = [int(np.flatnonzero(status == s)[k]) for s in (1, 2, 3) for k in (0, 7)]
+        for i in picks:
+            body = {
+                "mesh": {"id": "demo"},
+                "contacts": [*fixed, {"position": v[i].tolist()}],
+                "friction": 0.5,
+                "cone_edges": 8,
+                "friction_model": law,
+            }
+            fc = client.post("/v1/force-closure", json=body).json()
+            assert fc["force_closure"] == (status[i] in (2, 3)), (law, i)
+            if law == "linearized":
+                assert fc["margin"] == pytest.approx(h["margin"][i], rel=1e-9, abs=1e-12), i
 
 
 # ---------------------------------------------------------------- the hand panel
