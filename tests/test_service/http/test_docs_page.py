@@ -197,8 +197,14 @@ def test_try_it_out_force_closure(docs: DocsPage) -> None:
     status, body = docs.execute(op, "/v1/force-closure")
     assert status == 200
     assert body["force_closure"] is True and body["epsilon"] > 0 and body["margin"] > 0
-    assert len(body["certificate"]["basis"]) == 6
-    assert len(FC_EXAMPLES["demo"]["value"]["contacts"]) == 4
+    # the default friction law is Coulomb: a certificate of contact forces, one per contact,
+    # each strictly inside its cone, and an upper bound of the epsilon
+    assert body["friction_model"] == "coulomb"
+    assert body["epsilon_upper"] >= body["epsilon"]
+    contacts = FC_EXAMPLES["demo"]["value"]["contacts"]
+    assert len(contacts) == 4
+    assert len(body["certificate"]["forces"]) == len(contacts)
+    assert min(body["certificate"]["slack"]) > 0
 
 
 def test_try_it_out_grasps(docs: DocsPage, server: LiveServer) -> None:
