@@ -45,8 +45,14 @@ __all__ = [
 ]
 
 #: edges of the inscribed and circumscribed linearisations that bound the Coulomb epsilon
-#: (at least; more when the request's ``cone_edges`` is larger)
-COULOMB_QUALITY_EDGES = 16
+#: (at least; more when the request's ``cone_edges`` is larger). A 6D hull's cost grows
+#: steeply with its points: on the demo plan (torus1225, 3 fixed fingertips, top 20, hard
+#: fingers) the Coulomb plan took 141 ms at 16 edges, 80 at 12, 59 at 10 and 38 at 8 against
+#: the linearised plan's 21 ms (median of 5, one process, session 15, load about 2), its best
+#: grasp's interval [0.0537, 0.0613] at 16 and [0.0531, 0.0646] at 8 (the lower bound at 8 is
+#: the 8-edge polygons' epsilon: inscribed polygons of different edge counts are not nested,
+#: so it is not monotone in the edges, 0.0545 at 10)
+COULOMB_QUALITY_EDGES = 8
 
 
 #: How an :class:`Epsilon` was obtained: the status of the hull it was read from (one enum, the
