@@ -611,13 +611,8 @@ _kernel = KernelSet(
 
 
 def ready() -> bool:
-    """The kernel is compiled: :func:`warm_up` runs on the first call in a process (or loads
-    it from numba's cache), so that every process decides Coulomb queries the same way. The
-    compiled and the uncompiled decisions give the same verdicts but each its own
-    certificates, hence margins and epsilons: with the compilation left to ``warm_up`` alone,
-    a process that never called it (a script, a Ray worker) answered otherwise than one that
-    did (the service's workers). Only Coulomb queries ask, so the linearised model never
-    pays for it."""
+    """The kernel is compiled, by :func:`warm_up` on the first call in a process, as the hard
+    kernel's :func:`planner.closure._conic_kernels.ready` (why: there)."""
     if not _WARM[0]:
         warm_up()
     return _WARM[0]
