@@ -65,10 +65,13 @@ class Canned:
         self.body = bytes(response.body)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        # a fresh list of headers each time: middleware may add to it (CORS)
-        await send(
-            {"type": "http.response.start", "status": self.status, "headers": [*self.headers]}
-        )
+        await self.send_to(send)
+
+    async def send_to(self, send: Send, extra: list[tuple[bytes, bytes]] | None = None) -> None:
+        """Send the answer through ``send``, with the ``extra`` headers after its own."""
+        # a fresh list of headers each time: middleware (and the server) may add to it
+        head = [*self.headers, *(extra or ())]
+        await send({"type": "http.response.start", "status": self.status, "headers": head})
         await send({"type": "http.response.body", "body": self.body})
 
 
@@ -153,12 +156,7 @@ class Shed:
         refusal = self.refusal
         if scope["type"] == "http" and refusal.refuses(scope):
             start = time.perf_counter()
-            extra = refusal.cors_headers(scope.get("headers", ()))
-            answer = refusal.answer
-            # a fresh list of headers each time: the server adds to it
-            head = [*answer.headers, *extra]
-            await send({"type": "http.response.start", "status": answer.status, "headers": head})
-            await send({"type": "http.response.body", "body": answer.body})
+            await refusal.answer.send_to(send, refusal.cors_headers(scope.get("headers", ())))
             refusal.count(time.perf_counter() - start)
             return
         await self.app(scope, receive, send)

@@ -73,6 +73,15 @@ def _client(scope: Any, proxy: ProxyHeadersMiddleware | None) -> str:
     return f"{client[0]}:{client[1]}" if client else ""
 
 
+def _head(status: int, headers: list[tuple[bytes, bytes]]) -> bytes:
+    """An answer's status line and header lines, up to the blank line before its body."""
+    head = [STATUS_LINE[status]]
+    for name, value in headers:
+        head.extend([name, b": ", value, b"\r\n"])
+    head.append(b"\r\n")
+    return b"".join(head)
+
+
 class TimedHttpToolsProtocol(HeaderTimer, HttpToolsProtocol):
     """uvicorn's httptools protocol with a timeout on a request's headers.
 
@@ -110,10 +119,6 @@ class TimedHttpToolsProtocol(HeaderTimer, HttpToolsProtocol):
         headers = [*cycle.default_headers, *answer.headers, *refusal.cors_headers(scope["headers"])]
         if not cycle.keep_alive:
             headers.append((b"connection", b"close"))
-        head = [STATUS_LINE[answer.status]]
-        for name, value in headers:
-            head.extend([name, b": ", value, b"\r\n"])
-        head.append(b"\r\n")
         if self.access_log:
             self.access_logger.info(
                 '%s - "%s %s HTTP/%s" %d',
@@ -125,7 +130,7 @@ class TimedHttpToolsProtocol(HeaderTimer, HttpToolsProtocol):
             )
         cycle.response_started = cycle.response_complete = True
         if not self.transport.is_closing():
-            self.transport.write(b"".join(head) + answer.body)
+            self.transport.write(_head(answer.status, headers) + answer.body)
         cycle.message_event.set()
         if not cycle.keep_alive:
             self.transport.close()
@@ -162,15 +167,11 @@ class TimedHttpToolsProtocol(HeaderTimer, HttpToolsProtocol):
             self.transport.close()
             return
         body = self._timeout_answer(seconds, self.client)
-        head = [STATUS_LINE[408]]
-        for name, value in self.server_state.default_headers:
-            head.extend([name, b": ", value, b"\r\n"])
-        head.extend(
-            [
-                b"content-type: " + PROBLEM.encode() + b"\r\n",
-                b"content-length: " + str(len(body)).encode() + b"\r\n",
-                b"connection: close\r\n\r\n",
-            ]
-        )
-        self.transport.write(b"".join(head) + body)
+        headers = [
+            *self.server_state.default_headers,
+            (b"content-type", PROBLEM.encode()),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+        ]
+        self.transport.write(_head(408, headers) + body)
         self.transport.close()
